@@ -1,0 +1,288 @@
+"""One TOML file per axis: the plant, its reference model, the design choices and the scenario.
+
+Everything is validated here, once, and every error names the key, what was expected and what came.
+Nothing from a config is ever evaluated as code. Built-in presets live in ``presets/``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import axis as axis_mod
+from .axis import Axis, ReferenceModel
+from .errors import ConfigError, ModelError
+
+__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "load", "load_preset", "parse", "PRESETS", "DEFAULT_PRESET"]
+
+PRESETS = ("paper", "paper-printed")
+DEFAULT_PRESET = "paper"
+LQR_METHODS = ("sampled", "continuous", "given")
+OBSERVER_METHODS = ("bandwidth", "given")
+# Default observer bandwidth as a fraction of the sampling frequency 2 pi / Ts (rad/s): 1/50 puts
+# the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
+# the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
+DEFAULT_BANDWIDTH_FRACTION = 1 / 50
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the controller runs: period ``Ts`` (s) and actuator limit ``u_max`` (``inf``: none)."""
+
+    Ts: float
+    u_max: float = math.inf
+
+
+@dataclass(frozen=True, eq=False)
+class LqrConfig:
+    """Step 2-3 choices: weights, the cost level ``gamma``, the LMI kind or a given gain."""
+
+    method: str
+    Q: np.ndarray
+    R: np.ndarray
+    gamma: float
+    initial_error: object = "identity"
+    K: np.ndarray | None = None
+    robust: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class ObserverConfig:
+    """Step 4 choices: bandwidth ``L B1`` (rad/s) or a given ``L``; ``gamma`` of eq. (37)."""
+
+    method: str
+    bandwidth: float
+    gamma: float
+    L: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Config:
+    """A validated configuration."""
+
+    name: str
+    axis: Axis
+    ref: ReferenceModel
+    loop: LoopConfig
+    lqr: LqrConfig
+    observer: ObserverConfig
+    solver: str | None = None
+    scenario: dict = field(default_factory=dict)
+
+
+def _section(data: dict, key: str, allowed: set[str], *, required: bool = True) -> dict:
+    if key not in data:
+        if required:
+            raise ConfigError(f"[{key}] is missing; the config must have sections {sorted(SECTIONS)}")
+        return {}
+    sec = data[key]
+    if not isinstance(sec, dict):
+        raise ConfigError(f"[{key}] must be a table; got {type(sec).__name__}")
+    unknown = set(sec) - allowed
+    if unknown:
+        raise ConfigError(f"unknown key(s) {sorted(unknown)} in [{key}]; expected some of {sorted(allowed)}")
+    return sec
+
+
+def _get(sec: dict, section: str, key: str, kind=float, default=...):
+    if key not in sec:
+        if default is ...:
+            raise ConfigError(f"[{section}] {key} is missing")
+        return default
+    v = sec[key]
+    if kind is float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"[{section}] {key} must be a number; got {v!r}")
+        v = float(v)
+        if math.isnan(v):
+            raise ConfigError(f"[{section}] {key} must be a number; got nan")
+        return v
+    if kind is str:
+        if not isinstance(v, str):
+            raise ConfigError(f"[{section}] {key} must be a string; got {v!r}")
+        return v
+    if kind is bool:
+        if not isinstance(v, bool):
+            raise ConfigError(f"[{section}] {key} must be true or false; got {v!r}")
+        return v
+    return v
+
+
+def _choice(sec, section, key, choices, default=...):
+    v = _get(sec, section, key, str, default)
+    if v not in choices:
+        raise ConfigError(f"[{section}] {key} must be one of {list(choices)}; got {v!r}")
+    return v
+
+
+def _model(call, section: str):
+    """Run a model constructor and prefix its error with the config section."""
+    try:
+        return call()
+    except ModelError as exc:
+        raise type(exc)(f"[{section}] {exc}") from None
+
+
+AXIS_KEYS = {
+    "transfer_function": {"K", "a", "b", "T"},
+    "motor": {"Ra", "La", "Kb", "Cm", "fm", "Km", "JL", "reduction", "keep_lag"},
+    "state_space": {"A1", "B1", "C1", "state_names"},
+}
+SECTIONS = {"name", "axis", "reference", "loop", "lqr", "observer", "solver", "scenario"}
+
+
+def _axis(sec: dict) -> Axis:
+    model = _choice(sec, "axis", "model", tuple(AXIS_KEYS))
+    allowed = AXIS_KEYS[model] | {"model", "D2", "E1", "Dw"}
+    unknown = set(sec) - allowed
+    if unknown:
+        raise ConfigError(f"unknown key(s) {sorted(unknown)} in [axis] for model = {model!r}; expected some of {sorted(allowed)}")
+    unc = {k: sec[k] for k in ("D2", "E1", "Dw") if k in sec}
+    if model == "transfer_function":
+        T = _get(sec, "axis", "T", float, None)
+        args = [_get(sec, "axis", k) for k in ("K", "a", "b")]
+        return _model(lambda: axis_mod.from_transfer_function(*args, T=T, **unc), "axis")
+    if model == "motor":
+        args = [_get(sec, "axis", k) for k in ("Ra", "La", "Kb", "Cm", "fm", "Km", "JL")]
+        red = _choice(sec, "axis", "reduction", ("exact", "La0"), "exact")
+        lag = _get(sec, "axis", "keep_lag", bool, False)
+        return _model(lambda: axis_mod.from_motor_constants(*args, reduction=red, keep_lag=lag, **unc), "axis")
+    for k in ("A1", "B1"):
+        if k not in sec:
+            raise ConfigError(f"[axis] {k} is missing (model = 'state_space')")
+    return _model(
+        lambda: axis_mod.from_state_space(sec["A1"], sec["B1"], sec.get("C1"), state_names=sec.get("state_names"), **unc),
+        "axis",
+    )
+
+
+def _matrix(sec, section, key, shape, default=...):
+    from ._validate import as_matrix
+
+    if key not in sec:
+        if default is ...:
+            raise ConfigError(f"[{section}] {key} is missing")
+        return default
+    try:
+        return as_matrix(f"[{section}] {key}", sec[key], shape)
+    except ModelError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def parse(data: dict, *, name: str = "config") -> Config:
+    """Validate a parsed TOML document and build the :class:`Config`.
+
+    Raises
+    ------
+    ConfigError
+        For a missing, unknown or malformed key.
+    ModelError
+        When the axis or reference model breaks an assumption (e.g. Ar not Hurwitz).
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"a config must be a TOML table; got {type(data).__name__}")
+    unknown = set(data) - SECTIONS
+    if unknown:
+        raise ConfigError(f"unknown section(s) {sorted(unknown)}; expected some of {sorted(SECTIONS)}")
+    ax = _axis(_section(data, "axis", set().union(*AXIS_KEYS.values()) | {"model", "D2", "E1", "Dw"}))
+    nx = ax.nx
+    rsec = _section(data, "reference", {"Ar", "Br"})
+    Ar = _matrix(rsec, "reference", "Ar", (nx, nx))
+    Br = _matrix(rsec, "reference", "Br", (nx, 1))
+    ref = _model(lambda: ReferenceModel(Ar, Br), "reference")
+
+    lsec = _section(data, "loop", {"Ts", "u_max"})
+    Ts = _get(lsec, "loop", "Ts")
+    if not (0 < Ts < math.inf):
+        raise ConfigError(f"[loop] Ts must be a positive sample period in seconds; got {Ts!r}")
+    u_max = _get(lsec, "loop", "u_max", float, math.inf)
+    if not u_max > 0:
+        raise ConfigError(f"[loop] u_max must be a positive actuator limit (or absent for none); got {u_max!r}")
+    loop = LoopConfig(Ts, u_max)
+
+    qsec = _section(data, "lqr", {"method", "Q", "R", "gamma", "initial_error", "K", "robust"})
+    method = _choice(qsec, "lqr", "method", LQR_METHODS, "sampled")
+    Q = _matrix(qsec, "lqr", "Q", (nx, nx))
+    if not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() < -1e-12 * max(np.abs(Q).max(), 1):
+        raise ConfigError(f"[lqr] Q must be symmetric positive semidefinite; got eigenvalues {np.linalg.eigvals(Q)}")
+    R = _matrix(qsec, "lqr", "R", (1, 1))
+    if R[0, 0] <= 0:
+        raise ConfigError(f"[lqr] R must be positive; got {R[0, 0]!r}")
+    gamma = _get(qsec, "lqr", "gamma", float, math.inf)
+    if not gamma > 0:
+        raise ConfigError(f"[lqr] gamma must be a positive cost level; got {gamma!r}")
+    init = qsec.get("initial_error", "identity")
+    if isinstance(init, str):
+        if init != "identity":
+            raise ConfigError(f"[lqr] initial_error must be 'identity' or a vector of {nx} numbers; got {init!r}")
+    else:
+        init = _matrix(qsec, "lqr", "initial_error", (nx, 1)).ravel()
+        if not np.any(init):
+            raise ConfigError("[lqr] initial_error must not be zero: with x0 = 0 every stabilising gain is optimal")
+    K = _matrix(qsec, "lqr", "K", (1, nx), None)
+    if method == "given" and K is None:
+        raise ConfigError("[lqr] K is missing: method = 'given' needs the gain")
+    if method != "given" and K is not None:
+        raise ConfigError(f"[lqr] K is given but method = {method!r}; set method = 'given' to use it")
+    robust = _get(qsec, "lqr", "robust", bool, True)
+    lqr = LqrConfig(method, Q, R, gamma, init, K, robust)
+
+    osec = _section(data, "observer", {"method", "bandwidth", "gamma", "L"})
+    omethod = _choice(osec, "observer", "method", OBSERVER_METHODS, "bandwidth")
+    bw = _get(osec, "observer", "bandwidth", float, DEFAULT_BANDWIDTH_FRACTION * 2 * math.pi / Ts)
+    if not (0 < bw < math.inf):
+        raise ConfigError(f"[observer] bandwidth must be a positive number of rad/s; got {bw!r}")
+    L = _matrix(osec, "observer", "L", (1, nx), None)
+    if omethod == "given" and L is None:
+        raise ConfigError("[observer] L is missing: method = 'given' needs the gain")
+    if omethod != "given" and L is not None:
+        raise ConfigError(f"[observer] L is given but method = {omethod!r}; set method = 'given' to use it")
+    ogamma = _get(osec, "observer", "gamma", float, 10.0)
+    if not (0 < ogamma < math.inf):
+        raise ConfigError(f"[observer] gamma must be a positive finite L2-Linf level; got {ogamma!r}")
+    obs = ObserverConfig(omethod, bw, ogamma, L)
+
+    solver = data.get("solver")
+    if solver is not None and not isinstance(solver, str):
+        raise ConfigError(f"solver must be a solver name such as 'CLARABEL'; got {solver!r}")
+    scenario = data.get("scenario", {})
+    if not isinstance(scenario, dict):
+        raise ConfigError(f"[scenario] must be a table; got {type(scenario).__name__}")
+    cname = data.get("name", name)
+    if not isinstance(cname, str):
+        raise ConfigError(f"name must be a string; got {cname!r}")
+    return Config(cname, ax, ref, loop, lqr, obs, solver, scenario)
+
+
+def load(path: str | Path) -> Config:
+    """Read and validate a TOML config file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {str(p)!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    return parse(data, name=p.stem)
+
+
+def load_preset(name: str = DEFAULT_PRESET) -> Config:
+    """A built-in configuration: ``"paper"`` or ``"paper-printed"``."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; the built-in presets are {list(PRESETS)}")
+    text = resources.files("lqrdob_casadi.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    return parse(tomllib.loads(text), name=name)
+
+
+def preset_text(name: str) -> str:
+    """The TOML text of a preset, to start a config of one's own from."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; the built-in presets are {list(PRESETS)}")
+    return resources.files("lqrdob_casadi.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")

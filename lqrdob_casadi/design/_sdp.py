@@ -1,0 +1,29 @@
+"""The one place that calls the SDP solver: status checks and solver errors in plain words."""
+
+from __future__ import annotations
+
+from ..errors import DesignInfeasibleError, SolverMissingError
+
+DEFAULT_SOLVER = "CLARABEL"
+
+
+def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
+    """Solve a cvxpy problem or raise an error that names the LMI and what to relax.
+
+    ``optimal_inaccurate`` is accepted here only because every caller checks its certificate with
+    numpy afterwards; the solver's word alone never certifies anything.
+    """
+    import cvxpy as cp
+
+    name = (solver or DEFAULT_SOLVER).upper()
+    if name not in cp.installed_solvers():
+        raise SolverMissingError(
+            f"the SDP solver {name!r} is not installed (installed: {', '.join(cp.installed_solvers())}); "
+            "install it, e.g. `pip install clarabel`, or choose another with design.solver"
+        )
+    try:
+        problem.solve(solver=name)
+    except cp.error.SolverError as exc:
+        raise DesignInfeasibleError(f"{what}: the solver {name} failed ({exc}); {relax}") from None
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {relax}")

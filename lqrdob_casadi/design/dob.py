@@ -1,0 +1,172 @@
+"""Step 4: the disturbance-observer gain ``L`` by LMI (eq. 33 and 37, as corrected in ERRATA.md).
+
+The observer (25) is ``d_hat = sigma + L x``, ``sigma' = -L (A1 x + B1 u + B1 d_hat)``; its error
+``e_d = d - d_hat`` obeys ``e_d' = -L B1 e_d - L dA1 x - L Dw w + d'``, so the scalar ``L B1`` is
+the observer's bandwidth (rad/s). The LMIs only ask that the augmented error system (27) have a
+storage function ``e' diag(P1, P2, P3) e`` and be L2-Linf stable; they hold for bandwidths from a
+few rad/s to far beyond what a sampled loop can run, so they do not choose ``L`` by themselves.
+
+This module makes the choice explicit:
+
+- ``method="bandwidth"`` (default): ``L = wo B1^+`` (the least-norm gain with ``L B1 = wo``, which
+  passes the least measurement noise into ``d_hat``); the LMI then certifies it.
+- ``method="given"``: a printed or hand-tuned ``L`` is certified as it is.
+
+Leaving ``L~ = P2 L`` free, as the paper does, was tried and rejected: with ``L~ B1 = wo P2``
+pinned, ``mu`` is flat in the other directions of ``L`` and the solver returns an arbitrary
+position gain (``L = [3.17, 0.292]`` for ``wo = 60.5`` rad/s on the paper's axis, which feeds
+3.17 times the position noise into ``d_hat``) that changes with solver tolerances.
+
+In every case the disturbance inputs' blocks of (33) carry ``-mu I`` instead of ``-I`` and ``mu`` is
+minimised: ``mu <= 1`` is the paper's condition and ``gamma sqrt(mu)`` bounds the L2-Linf gain from
+``(w, d', r)`` to ``z``. The output term ``Ce' Ce`` of eq. (31) is kept as an extra Schur block, so a
+solution satisfies the printed ``Phi < 0`` that :mod:`certify` checks, not only the typeset (33).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..axis import Axis, ReferenceModel
+from ._sdp import solve
+
+__all__ = ["DobDesign", "dob_lmi", "bandwidth_gain"]
+
+# Strictness margin of the solved LMIs; the entries of P~ are O(1e-2 .. 1e2) for servo axes.
+LMI_MARGIN = 1e-7
+
+
+@dataclass(frozen=True, eq=False)
+class DobDesign:
+    """An observer gain with its LMI certificate.
+
+    Attributes
+    ----------
+    L : (1, nx) array
+    P1, P2, P3 : arrays
+        Blocks of the storage matrix ``P~ = diag(P1, P2, P3)`` (eq. 28).
+    mu : float
+        Attenuation level of the disturbance channels; ``mu <= 1`` meets the paper's LMI.
+    gamma : float
+        The L2-Linf level of eq. (37).
+    method : str
+        ``"bandwidth"`` or ``"given"``.
+    """
+
+    L: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
+    P3: np.ndarray
+    mu: float
+    gamma: float
+    method: str
+
+
+def bandwidth_gain(axis: Axis, bandwidth: float) -> np.ndarray:
+    """The least-norm observer gain with ``L B1 = bandwidth`` (rad/s)."""
+    B1 = axis.B1
+    return bandwidth * B1.T / (B1.T @ B1)[0, 0]
+
+
+def _he(M):
+    return M + M.T
+
+
+def dob_lmi(
+    axis: Axis,
+    ref: ReferenceModel,
+    K: np.ndarray,
+    *,
+    gamma: float,
+    L: np.ndarray,
+    method: str = "given",
+    solver: str | None = None,
+) -> DobDesign:
+    """Solve the observer LMIs (33) + (37) for a fixed LQR gain ``K``.
+
+    Parameters
+    ----------
+    axis, ref : Axis, ReferenceModel
+    K : (1, nx) array
+        The LQR gain from step 3 (``K3`` in eq. 32-33).
+    gamma : float
+        The L2-Linf level in eq. (37).
+    L : (1, nx) array
+        The observer gain to certify (from :func:`bandwidth_gain` or given).
+
+    Raises
+    ------
+    DesignInfeasibleError
+        When no storage function exists; the message says what to relax.
+    """
+    import cvxpy as cp
+
+    nx, nw = axis.nx, axis.nw
+    A1, B1, C1, D2, E1, Dw = axis.A1, axis.B1, axis.C1, axis.D2, axis.E1, axis.Dw
+    Ar, Br = ref.Ar, ref.Br
+    P1 = cp.Variable((nx, nx), symmetric=True)
+    P2 = cp.Variable((1, 1), symmetric=True)
+    P3 = cp.Variable((nx, nx), symmetric=True)
+    b1, b2, b3, a4 = (cp.Variable(nonneg=True) for _ in range(4))
+    mu = cp.Variable(nonneg=True)
+    L = np.asarray(L, dtype=float).reshape(1, nx)
+    Lt = P2 @ L
+    EE = E1.T @ E1
+    Z = np.zeros
+    I1 = np.eye(1)
+    # Block order: e_x, e_d, x_r, w, d', r, the two slack pairs of Lemma 2 for P1 D2 and L~ D2.
+    top = [
+        _he(P1 @ (A1 + B1 @ K)) + (b1 + b3) * EE, P1 @ B1, Z((nx, nx)), P1 @ Dw, Z((nx, 1)), Z((nx, 1)),
+        cp.hstack([P1 @ D2, P1 @ D2]), Z((nx, 2)),
+    ]
+    rows = [
+        top,
+        [None, -_he(Lt @ B1), Z((1, nx)), -Lt @ Dw, P2, Z((1, 1)), Z((1, 2)), cp.hstack([Lt @ D2, Lt @ D2])],
+        [None, None, _he(P3 @ Ar) + (b2 + a4) * EE, Z((nx, nw)), Z((nx, 1)), P3 @ Br, Z((nx, 2)), Z((nx, 2))],
+        [None] * 3 + [-mu * np.eye(nw), Z((nw, 1)), Z((nw, 1)), Z((nw, 2)), Z((nw, 2))],
+        [None] * 4 + [-mu * I1, Z((1, 1)), Z((1, 2)), Z((1, 2))],
+        [None] * 5 + [-mu * I1, Z((1, 2)), Z((1, 2))],
+        [None] * 6 + [-cp.diag(cp.hstack([b1, b2])), Z((2, 2))],
+        [None] * 7 + [-cp.diag(cp.hstack([b3, a4]))],
+    ]
+    for i in range(len(rows)):
+        for j in range(i):
+            rows[i][j] = rows[j][i].T
+    Lam = cp.bmat(rows)
+    Ce = np.hstack([C1, Z((1, 1)), C1, Z((1, nw + 2 + 4))])
+    Lam = cp.bmat([[Lam, Ce.T], [Ce, -I1]])
+    CC = C1.T @ C1
+    M37 = cp.bmat(
+        [[CC - gamma**2 * P1, Z((nx, 1)), CC], [Z((1, nx)), -(gamma**2) * P2, Z((1, nx))], [CC, Z((nx, 1)), CC - gamma**2 * P3]]
+    )
+    n_lam = Lam.shape[0]
+    cons = [
+        Lam << -LMI_MARGIN * np.eye(n_lam),
+        M37 << -LMI_MARGIN * np.eye(2 * nx + 1),
+        P1 >> LMI_MARGIN * np.eye(nx),
+        P2 >> LMI_MARGIN,
+        P3 >> LMI_MARGIN * np.eye(nx),
+    ]
+    objective = mu
+    what = "the observer LMIs (33) and (37)"
+    relax = (
+        f"relax gamma (now {gamma:g}) in eq. (37), lower the observer bandwidth, or reduce the "
+        "uncertainty D2, E1 and the disturbance input Dw"
+    )
+    solve(cp.Problem(cp.Minimize(objective), cons), what=what, relax=relax, solver=solver)
+    return DobDesign(
+        L=L,
+        P1=_sym(P1.value),
+        P2=_sym(P2.value),
+        P3=_sym(P3.value),
+        mu=float(mu.value),
+        gamma=float(gamma),
+        method=method,
+    )
+
+
+def _sym(M):
+    M = np.asarray(M, dtype=float)
+    return (M + M.T) / 2

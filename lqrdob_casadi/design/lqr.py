@@ -1,0 +1,228 @@
+"""Step 3: the LQR tracking gain ``K`` by LMI, continuous (eq. 20-24) or sampled at ``Ts``.
+
+Both designs bound the cost ``J = int e'(Q + K'R K) e dt`` of the error system (16) by
+``trace(sqrt(Q) X sqrt(Q)) + trace(Y)``, where ``X`` bounds the state's gramian from the initial
+error term ``G`` (the paper's ``x0 x0^T``) and ``Y >= sqrt(R) W X^-1 W' sqrt(R)`` (eq. 22).
+
+- ``continuous``: eq. (23), the robust Lyapunov LMI with one multiplier ``alpha`` for
+  ``dA1 = D2 F E1``. This is the paper's design. Its optimum puts a pole near -65,000 rad/s for the
+  paper's axis, which a 5 kHz loop cannot realise (see the sampled-loop certificate).
+- ``sampled``: the same cost sampled exactly for a zero-order-hold input (Van Loan), on the ZOH
+  plant, with the Lyapunov LMI ``[[X - G, Ad X + Bd W], [*, X]] >= 0`` imposed at the uncertainty's
+  vertices ``F = -1, +1`` (a common ``X``: a polytopic guaranteed-cost design). Its gain is exactly
+  implementable at ``Ts`` and is the default whenever the loop rate is known.
+
+With no uncertainty and ``G = I`` the minimisers are the Riccati gains (``solve_continuous_are``,
+``solve_discrete_are``), which the tests and the design report use as a cross-check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..axis import Axis
+from ..sampling import zoh, zoh_cost
+from ._sdp import solve
+
+__all__ = ["LqrDesign", "lqr_lmi", "riccati_gain"]
+
+
+@dataclass(frozen=True, eq=False)
+class LqrDesign:
+    """An LQR gain with the matrices that certify it.
+
+    Attributes
+    ----------
+    K : (1, nx) array
+        Gain of ``u_l = K e_x`` (eq. 18).
+    X : (nx, nx) array
+        Gramian bound of the LMI (``K = W X^-1``, eq. 24).
+    alpha : float
+        Multiplier of the uncertainty in eq. (23) (continuous only; ``nan`` otherwise).
+    kind : str
+        ``"continuous"`` or ``"sampled"``.
+    G : (nx, nx) array
+        The initial-error term in place of ``x0 x0^T``.
+    Ts : float
+        Sample period of a sampled design, ``nan`` for a continuous one.
+    given : bool
+        True when ``K`` was given and only ``X`` was sought (an analysis, not a synthesis).
+    """
+
+    K: np.ndarray
+    X: np.ndarray
+    alpha: float
+    kind: str
+    G: np.ndarray
+    Ts: float
+    given: bool
+
+
+def _psd_sqrt(M: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh((M + M.T) / 2)
+    return (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
+def initial_error_term(initial_error, nx: int) -> np.ndarray:
+    """The matrix ``G`` that stands for ``x0 x0^T`` in eq. (20).
+
+    ``"identity"`` averages the cost over unit initial errors in every direction (the H2 form, whose
+    minimiser is the Riccati gain). A vector ``x0`` gives ``x0 x0^T + 1e-3 |x0|^2 I``: the small full
+    rank part makes the minimiser unique and the Lyapunov certificate strict, which the rank-one
+    term of the paper does not (with it every stabilising gain is feasible for ``x0 = 0``).
+    """
+    if isinstance(initial_error, str):
+        return np.eye(nx)
+    x0 = np.asarray(initial_error, dtype=float).reshape(-1, 1)
+    return x0 @ x0.T + 1e-3 * float(x0.T @ x0) * np.eye(nx)
+
+
+def _uncertain(axis: Axis) -> bool:
+    return bool(np.any(axis.D2) and np.any(axis.E1))
+
+
+def lqr_lmi(
+    axis: Axis,
+    Q: np.ndarray,
+    R: np.ndarray,
+    *,
+    Ts: float | None = None,
+    initial_error="identity",
+    robust: bool = True,
+    K: np.ndarray | None = None,
+    solver: str | None = None,
+) -> LqrDesign:
+    """Solve the LQR LMI, continuous (``Ts=None``, eq. 20-24) or sampled at ``Ts``.
+
+    Parameters
+    ----------
+    axis : Axis
+    Q : (nx, nx) array
+        State weight, positive semidefinite.
+    R : (1, 1) array
+        Control weight, positive definite.
+    Ts : float, optional
+        Sample period in seconds; ``None`` gives the paper's continuous design.
+    initial_error : "identity" or (nx,) array_like
+        What replaces ``x0 x0^T``; see :func:`initial_error_term`.
+    robust : bool
+        Include the uncertainty ``D2 F E1`` (ignored when it is zero).
+    K : (1, nx) array, optional
+        A given gain: only the cost bound ``X`` is sought (analysis of e.g. the paper's printed gain).
+    solver : str, optional
+        cvxpy solver name, default Clarabel.
+
+    Raises
+    ------
+    DesignInfeasibleError
+        When the LMI has no solution (e.g. a given ``K`` that is not robustly stabilising).
+    """
+    G = initial_error_term(initial_error, axis.nx)
+    robust = robust and _uncertain(axis)
+    # Coordinates x = S z in which the gramian bound has a unit diagonal: the paper's axis has a slow
+    # position mode and a fast speed mode, and the unscaled X spans ten decades, which costs the
+    # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati (or
+    # given) closed loop, a refinement from the LMI's own solution. Scaling changes coordinates,
+    # not the problem: the LMI alone decides the gain.
+    S = _initial_scaling(axis, Q, R, G, Ts, K)
+    for _ in range(2):
+        (X, Kz), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=K, solver=solver)
+        S = np.diag(np.sqrt(np.abs(np.diag(X))))
+    Kout = Kz if K is None else np.asarray(K, dtype=float).reshape(1, -1)
+    return LqrDesign(
+        K=Kout,
+        X=X,
+        alpha=alpha,
+        kind="continuous" if Ts is None else "sampled",
+        G=G,
+        Ts=float("nan") if Ts is None else float(Ts),
+        given=K is not None,
+    )
+
+
+def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
+    try:
+        Kc = riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0] if K is None else np.asarray(K, float).reshape(1, -1)
+        if Ts is None:
+            X = sla.solve_continuous_lyapunov(axis.A1 + axis.B1 @ Kc, -G)
+        else:
+            Ad, Bd = zoh(axis.A1, axis.B1, Ts)
+            X = sla.solve_discrete_lyapunov(Ad + Bd @ Kc, G)
+        d = np.diag(X)
+        if np.all(np.isfinite(d)) and np.all(d > 0):
+            return np.diag(np.sqrt(d))
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    return np.eye(axis.nx)
+
+
+def _solve_scaled(axis, Q, R, G, S, *, Ts, robust, K, solver):
+    """One LMI solve in coordinates ``x = S z``; returns ``((X, K), alpha)`` in the original ones."""
+    import cvxpy as cp
+
+    nx = axis.nx
+    Si = np.linalg.inv(S)
+    Gz = Si @ G @ Si.T
+    Xz = cp.Variable((nx, nx), symmetric=True)
+    Y = cp.Variable((1, 1), symmetric=True)
+    cons = []
+    if Ts is None:
+        Az, Bz = Si @ axis.A1 @ S, Si @ axis.B1
+        Wz = cp.Variable((1, nx)) if K is None else (np.asarray(K, float).reshape(1, -1) @ S) @ Xz
+        Qh, Rh = _psd_sqrt(S @ Q @ S), _psd_sqrt(R)
+        lyap = Az @ Xz + Xz @ Az.T + Bz @ Wz + (Bz @ Wz).T + Gz
+        alpha = cp.Variable(nonneg=True)
+        if robust:
+            Dz, Ez = Si @ axis.D2, axis.E1 @ S
+            cons.append(cp.bmat([[lyap + alpha * (Dz @ Dz.T), Xz @ Ez.T], [Ez @ Xz, -alpha * np.eye(1)]]) << 0)
+        else:
+            cons.append(lyap << 0)
+        Kshift = np.zeros((1, nx))
+    else:
+        Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, Ts)
+        # u = Kshift x + v removes the cross term: cost x'(Qd - Nd Rd^-1 Nd')x + v'Rd v.
+        Kshift = -np.linalg.solve(Rd, Nd.T)
+        Qt = Qd - Nd @ np.linalg.solve(Rd, Nd.T)
+        Qh, Rh = _psd_sqrt(S @ Qt @ S), _psd_sqrt(Rd)
+        vertices = (-1.0, 1.0) if robust else (0.0,)
+        Kv = None if K is None else (np.asarray(K, float).reshape(1, -1) - Kshift) @ S
+        Wz = cp.Variable((1, nx)) if K is None else Kv @ Xz
+        for F in vertices:
+            Ad, Bd = zoh(axis.A(F), axis.B1, Ts)
+            Az, Bz = Si @ (Ad + Bd @ Kshift) @ S, Si @ Bd
+            M = Az @ Xz + Bz @ Wz
+            cons.append(cp.bmat([[Xz - Gz, M], [M.T, Xz]]) >> 0)
+        alpha = None
+    cons.append(cp.bmat([[Y, Rh @ Wz], [(Rh @ Wz).T, Xz]]) >> 0)
+    problem = cp.Problem(cp.Minimize(cp.trace(Qh @ Xz @ Qh) + cp.trace(Y)), cons)
+    what = "the LQR LMI (eq. 21-23)" if Ts is None else f"the sampled LQR LMI at Ts = {Ts:g} s"
+    relax = (
+        "the given K does not robustly stabilise the error system; choose another K"
+        if K is not None
+        else "check that (A1, B1) is controllable, or reduce the uncertainty D2, E1"
+    )
+    solve(problem, what=what, relax=relax, solver=solver)
+    Xv = S @ Xz.value @ S.T
+    Xv = (Xv + Xv.T) / 2
+    Wv = (Wz.value if K is None else np.asarray(Wz.value)) @ S.T
+    Kout = Wv @ np.linalg.inv(Xv) + Kshift
+    a = float("nan") if alpha is None or alpha.value is None or not robust else float(alpha.value)
+    return (Xv, Kout), a
+
+
+def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, Ts: float | None = None):
+    """The nominal LQR gain from the Riccati equation (a second method to cross-check the LMIs).
+
+    Continuous (``Ts=None``): ``solve_continuous_are``. Sampled: ``solve_discrete_are`` on the ZOH
+    plant with the exactly sampled cost, cross term included. Returns ``(K, P)`` with ``u = K x``.
+    """
+    if Ts is None:
+        P = sla.solve_continuous_are(A, B, Q, R)
+        return -np.linalg.solve(R, B.T @ P), P
+    Ad, Bd = zoh(A, B, Ts)
+    Qd, Rd, Nd = zoh_cost(A, B, Q, R, Ts)
+    P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
+    return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T), P
