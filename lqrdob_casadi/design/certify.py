@@ -36,11 +36,18 @@ VERTICES = (-1.0, 1.0)
 
 @dataclass(frozen=True)
 class Check:
-    """One eigenvalue test: ``margin > 0`` means it holds (``-max eig``, ``min eig`` or ``1 - rho``)."""
+    """One eigenvalue test.
+
+    ``margin`` is dimensionless: ``-max eig / scale`` for ``M < 0``, ``min eig / scale`` for ``M > 0``
+    (``scale``: the largest entry of the terms that make up ``M``), ``1 - rho`` for a spectral radius.
+    A strict check holds when ``margin > 1e-10``; a tight one (``strict=False``, the LMI that an
+    optimum makes active) when ``margin >= -1e-6``, the solver's tolerance.
+    """
 
     name: str
     margin: float
     holds: bool
+    strict: bool = True
 
 
 def _negdef(name: str, M: np.ndarray, *, tol: float = STRICT, strict: bool = True, scale: float = 0.0) -> Check:
@@ -48,13 +55,12 @@ def _negdef(name: str, M: np.ndarray, *, tol: float = STRICT, strict: bool = Tru
     M = (M + M.T) / 2
     lam = float(np.linalg.eigvalsh(M).max())
     scale = max(scale, float(np.abs(M).max()), 1e-300)
-    ok = lam < -tol * scale if strict else lam <= tol * scale
-    return Check(name, -lam, bool(ok))
+    margin = -lam / scale
+    return Check(name, margin, bool(margin > tol if strict else margin >= -tol), strict)
 
 
 def _posdef(name: str, M: np.ndarray) -> Check:
-    c = _negdef(name, -M)
-    return c
+    return _negdef(name, -M)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,140 @@
+"""The named CasADi Functions: plant (eq. 6), reference model (eq. 7), observer (eq. 25) and the
+controller step at ``Ts``.
+
+``controller_step`` is the single definition of what the controller computes in one sample: the
+simulator evaluates it and the C generator generates it. Nothing else re-implements the step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from .axis import Axis, ReferenceModel
+from .design.controller import DiscreteController
+
+__all__ = [
+    "plant_function",
+    "reference_function",
+    "observer_function",
+    "controller_step",
+    "controller_parameters",
+    "parameter_layout",
+]
+
+
+def plant_function(axis: Axis) -> ca.Function:
+    """``x' = (A1 + D2 F E1) x + B1 (u + d) + Dw w`` as ``plant(x, u, d, w, F) -> xdot``."""
+    nx, nw = axis.nx, axis.nw
+    x, u, d, w, F = ca.SX.sym("x", nx), ca.SX.sym("u"), ca.SX.sym("d"), ca.SX.sym("w", nw), ca.SX.sym("F")
+    A1, B1, D2, E1, Dw = (ca.DM(m) for m in (axis.A1, axis.B1, axis.D2, axis.E1, axis.Dw))
+    xdot = ca.mtimes(A1, x) + ca.mtimes(D2, F * ca.mtimes(E1, x)) + ca.mtimes(B1, u + d) + ca.mtimes(Dw, w)
+    return ca.Function("plant", [x, u, d, w, F], [xdot], ["x", "u", "d", "w", "F"], ["xdot"])
+
+
+def reference_function(ref: ReferenceModel) -> ca.Function:
+    """``xr' = Ar xr + Br r`` as ``reference(xr, r) -> xr_dot``."""
+    nx = ref.Ar.shape[0]
+    xr, r = ca.SX.sym("xr", nx), ca.SX.sym("r")
+    return ca.Function(
+        "reference", [xr, r], [ca.mtimes(ca.DM(ref.Ar), xr) + ca.mtimes(ca.DM(ref.Br), r)], ["xr", "r"], ["xr_dot"]
+    )
+
+
+def observer_function(axis: Axis, L: np.ndarray) -> ca.Function:
+    """Eq. (25) fed the applied control: ``observer(sigma, x, u) -> (sigma_dot, d_hat)``."""
+    nx = axis.nx
+    sigma, x, u = ca.SX.sym("sigma"), ca.SX.sym("x", nx), ca.SX.sym("u")
+    Lm, A1, B1 = ca.DM(L), ca.DM(axis.A1), ca.DM(axis.B1)
+    d_hat = sigma + ca.mtimes(Lm, x)
+    sigma_dot = -ca.mtimes(Lm, ca.mtimes(A1, x) + ca.mtimes(B1, u) + ca.mtimes(B1, d_hat))
+    return ca.Function("observer", [sigma, x, u], [sigma_dot, d_hat], ["sigma", "x", "u"], ["sigma_dot", "d_hat"])
+
+
+def parameter_layout(nx: int) -> list[tuple[str, tuple[int, int]]]:
+    """Names and shapes of the entries of the parameter vector ``p``, in order (column-major each)."""
+    return [
+        ("K1", (1, nx)),
+        ("K2", (1, 1)),
+        ("K", (1, nx)),
+        ("L", (1, nx)),
+        ("Phi_minus_I", (nx, nx)),
+        ("Gamma", (nx, 1)),
+        ("Phi_r_minus_I", (nx, nx)),
+        ("Gamma_r", (nx, 1)),
+        ("u_max", (1, 1)),
+    ]
+
+
+def controller_parameters(ctrl: DiscreteController) -> np.ndarray:
+    """The controller's numbers flattened in :func:`parameter_layout` order."""
+    parts = []
+    for name, shape in parameter_layout(ctrl.nx):
+        v = np.asarray(getattr(ctrl, name), dtype=float).reshape(shape)
+        parts.append(v.ravel(order="F"))
+    return np.concatenate(parts)
+
+
+def _unpack(p, nx):
+    out, k = {}, 0
+    for name, (r, c) in parameter_layout(nx):
+        out[name] = ca.reshape(p[k : k + r * c], r, c)
+        k += r * c
+    return out
+
+
+def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
+    """One sample of the controller: ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``.
+
+    Parameters
+    ----------
+    ctrl : DiscreteController
+    parametric : bool
+        If True the gains and matrices come in through a parameter vector ``p``
+        (:func:`controller_parameters`) instead of being constants folded into the expressions.
+    name : str
+        Function name (the C symbol of the generated core).
+
+    Notes
+    -----
+    The controller state is ``s = (xr, sigma)``. The step (see :mod:`lqrdob_casadi.design.controller`)::
+
+        d_hat  = sigma + L x
+        u_raw  = K1 xr + K2 r + K (x - xr) - d_hat
+        u      = min(max(u_raw, -u_max), u_max)
+        sigma' = sigma - (L (Phi - I) x + L Gamma (u + d_hat))
+        xr'    = xr + ((Phi_r - I) xr + Gamma_r r)
+
+    Saturation is written with comparisons (``if_else``), so the generated C needs no libm, and the
+    observer sees the saturated ``u``. Increments are formed before they are added to the state, so
+    single precision keeps them.
+    """
+    nx = ctrl.nx
+    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r"), ca.SX.sym("s", nx + 1)
+    if parametric:
+        p = ca.SX.sym("p", int(controller_parameters(ctrl).size))
+        m = _unpack(p, nx)
+        u_max = m["u_max"]
+        saturate = True
+    else:
+        m = {name_: ca.DM(np.asarray(getattr(ctrl, name_), float).reshape(shape)) for name_, shape in parameter_layout(nx)}
+        u_max = ctrl.u_max
+        saturate = math.isfinite(u_max)
+    xr, sigma = s[:nx], s[nx]
+    d_hat = sigma + ca.mtimes(m["L"], x)
+    u_raw = ca.mtimes(m["K1"], xr) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], x - xr) - d_hat
+    if saturate:
+        u = ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
+    else:
+        u = u_raw
+    # L (Phi - I) and L Gamma are per-sample quantities of order Ts: fold them before they meet x.
+    d_sigma = ca.mtimes(ca.mtimes(m["L"], m["Phi_minus_I"]), x) + ca.mtimes(m["L"], m["Gamma"]) * (u + d_hat)
+    d_xr = ca.mtimes(m["Phi_r_minus_I"], xr) + ca.mtimes(m["Gamma_r"], r)
+    s_next = ca.vertcat(xr + d_xr, sigma - d_sigma)
+    ins, names = [x, r, s], ["x", "r", "s"]
+    if parametric:
+        ins.append(p)
+        names.append("p")
+    return ca.Function(name, ins, [u, s_next, d_hat, u_raw], names, ["u", "s_next", "d_hat", "u_raw"])
