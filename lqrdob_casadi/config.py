@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -17,6 +17,7 @@ import numpy as np
 from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
 from .errors import ConfigError, ModelError
+from .scenario import Scenario, parse_scenario
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "load", "load_preset", "parse", "PRESETS", "DEFAULT_PRESET"]
 
@@ -72,7 +73,7 @@ class Config:
     lqr: LqrConfig
     observer: ObserverConfig
     solver: str | None = None
-    scenario: dict = field(default_factory=dict)
+    scenario: Scenario | None = None
 
 
 def _section(data: dict, key: str, allowed: set[str], *, required: bool = True) -> dict:
@@ -250,9 +251,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
     solver = data.get("solver")
     if solver is not None and not isinstance(solver, str):
         raise ConfigError(f"solver must be a solver name such as 'CLARABEL'; got {solver!r}")
-    scenario = data.get("scenario", {})
-    if not isinstance(scenario, dict):
-        raise ConfigError(f"[scenario] must be a table; got {type(scenario).__name__}")
+    scenario = parse_scenario(data.get("scenario"), nx=nx, nw=ax.nw)
     cname = data.get("name", name)
     if not isinstance(cname, str):
         raise ConfigError(f"name must be a string; got {cname!r}")

@@ -1,0 +1,380 @@
+"""The ``[scenario]`` of a config: what the simulated axis is asked to do and what it suffers.
+
+A scenario is validated once, here, into frozen dataclasses; every error names the key, what was
+expected and what came. Signals are small tables, ``r = { kind = "step", amplitude = 1.0 }``, and
+evaluate as numpy functions of time (seconds): the simulator samples them at its integrator's stage
+times. Keys, kinds and defaults are listed in ``docs/simulation.md``.
+
+=========  ==============================================  ===================================
+key        meaning                                         default
+=========  ==============================================  ===================================
+duration   simulated time, s, > 0                          10.0
+r          reference: step, sine, ramp, table              step of amplitude 1 at t = 0
+d          input disturbance (enters with u): the kinds    zero
+           of r plus exp and zero
+w          exogenous disturbance through Dw: as d; one     zero
+           table for every channel or a list of nw
+F          uncertainty dA1 = D2 F(t) E1, |F| <= 1: sin,    zero
+           constant, switching, zero
+noise      measurement noise { std = [...], seed = 0 }     none
+x0         initial plant state, nx numbers                 zeros
+delay      0 or 1 sample of computational delay            0
+=========  ==============================================  ===================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .errors import ScenarioError
+
+__all__ = [
+    "Scenario",
+    "Signal",
+    "Zero",
+    "Constant",
+    "Step",
+    "Sine",
+    "Ramp",
+    "Table",
+    "Exp",
+    "Switching",
+    "parse_scenario",
+    "paper_scenario",
+    "REFERENCE_KINDS",
+    "DISTURBANCE_KINDS",
+    "UNCERTAINTY_KINDS",
+]
+
+SIGNAL_EXAMPLE = '{ kind = "step", amplitude = 1.0 }'
+
+
+class Signal:
+    """A scalar signal of time; subclasses are frozen dataclasses with a ``kind``."""
+
+    kind: ClassVar[str]
+
+    def __call__(self, t) -> np.ndarray:
+        """The signal at the times ``t`` (s), an array of the same shape."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Zero(Signal):
+    """``0``."""
+
+    kind: ClassVar[str] = "zero"
+
+    def __call__(self, t):
+        return np.zeros(np.shape(t))
+
+
+@dataclass(frozen=True)
+class Constant(Signal):
+    """``value``."""
+
+    value: float
+    kind: ClassVar[str] = "constant"
+
+    def __call__(self, t):
+        return np.full(np.shape(t), self.value)
+
+
+@dataclass(frozen=True)
+class Step(Signal):
+    """``amplitude`` for ``t >= time``, 0 before."""
+
+    amplitude: float = 1.0
+    time: float = 0.0
+    kind: ClassVar[str] = "step"
+
+    def __call__(self, t):
+        return np.where(np.asarray(t) >= self.time, self.amplitude, 0.0)
+
+
+@dataclass(frozen=True)
+class Sine(Signal):
+    """``amplitude sin(frequency t + phase)``; frequency in rad/s, phase in rad."""
+
+    amplitude: float = 1.0
+    frequency: float = 1.0
+    phase: float = 0.0
+    kind: ClassVar[str] = "sine"
+
+    def __call__(self, t):
+        return self.amplitude * np.sin(self.frequency * np.asarray(t) + self.phase)
+
+
+@dataclass(frozen=True)
+class Ramp(Signal):
+    """``slope (t - time)`` for ``t >= time``, 0 before."""
+
+    slope: float = 1.0
+    time: float = 0.0
+    kind: ClassVar[str] = "ramp"
+
+    def __call__(self, t):
+        return self.slope * np.maximum(np.asarray(t) - self.time, 0.0)
+
+
+@dataclass(frozen=True)
+class Table(Signal):
+    """Samples ``(t, value)`` interpolated linearly; the end values hold outside ``[t[0], t[-1]]``."""
+
+    t: tuple[float, ...]
+    value: tuple[float, ...]
+    kind: ClassVar[str] = "table"
+
+    def __call__(self, t):
+        return np.interp(np.asarray(t, dtype=float), self.t, self.value)
+
+
+@dataclass(frozen=True)
+class Exp(Signal):
+    """``amplitude exp(-rate t)``, rate in 1/s."""
+
+    amplitude: float = 1.0
+    rate: float = 1.0
+    kind: ClassVar[str] = "exp"
+
+    def __call__(self, t):
+        return self.amplitude * np.exp(-self.rate * np.asarray(t))
+
+
+@dataclass(frozen=True)
+class Switching(Signal):
+    """The worst-case sign of a norm-bounded uncertainty: a square wave of ``period`` s.
+
+    ``sign`` on the first half of every period and ``-sign`` on the second, so the sign flips every
+    ``period / 2`` s.
+    """
+
+    period: float
+    sign: float = 1.0
+    kind: ClassVar[str] = "switching"
+
+    def __call__(self, t):
+        half = np.floor(2.0 * np.asarray(t) / self.period)
+        return np.where(np.mod(half, 2.0) == 0.0, self.sign, -self.sign)
+
+
+# kind -> (class, {key: default}); ``...`` marks a required key.
+_SIGNALS = {
+    "zero": (Zero, {}),
+    "step": (Step, {"amplitude": 1.0, "time": 0.0}),
+    "sine": (Sine, {"amplitude": 1.0, "frequency": 1.0, "phase": 0.0}),
+    "ramp": (Ramp, {"slope": 1.0, "time": 0.0}),
+    "table": (Table, {"t": ..., "value": ...}),
+    "exp": (Exp, {"amplitude": 1.0, "rate": 1.0}),
+}
+REFERENCE_KINDS = ("step", "sine", "ramp", "table")
+DISTURBANCE_KINDS = ("step", "sine", "ramp", "table", "exp", "zero")
+UNCERTAINTY_KINDS = ("sin", "constant", "switching", "zero")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated simulation scenario.
+
+    Attributes
+    ----------
+    duration : float
+        Simulated time, s; samples run from 0 to ``duration`` inclusive.
+    r : Signal
+        Reference input of the reference model.
+    d : Signal
+        Input disturbance, entering with ``u`` through ``B1``.
+    w : tuple of Signal
+        Exogenous disturbance, one signal per column of ``Dw``.
+    F : Signal
+        Uncertainty value, ``|F(t)| <= 1``.
+    noise_std : tuple of float
+        Standard deviation of the measurement noise on each state (state units); zeros for none.
+    noise_seed : int
+        Seed of the noise generator, so that runs repeat.
+    x0 : tuple of float
+        Initial plant state.
+    delay : int
+        0, or 1: the ``u`` computed at sample ``k`` is applied from sample ``k + 1``.
+    """
+
+    duration: float
+    r: Signal
+    d: Signal
+    w: tuple[Signal, ...]
+    F: Signal
+    noise_std: tuple[float, ...]
+    noise_seed: int
+    x0: tuple[float, ...]
+    delay: int
+
+    @property
+    def has_noise(self) -> bool:
+        return any(s > 0 for s in self.noise_std)
+
+
+KEYS = ("duration", "r", "d", "w", "F", "noise", "x0", "delay")
+
+
+def _fail(key: str, expected: str, got) -> ScenarioError:
+    text = repr(got)
+    text = text if len(text) <= 60 else text[:57] + "..."
+    return ScenarioError(f"[scenario] {key} must be {expected}; got {text}")
+
+
+def _number(key: str, v, *, positive: bool = False, nonneg: bool = False, bound: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise _fail(key, "a number", v)
+    v = float(v)
+    if not math.isfinite(v):
+        raise _fail(key, "a finite number", v)
+    if positive and not v > 0:
+        raise _fail(key, "a positive number", v)
+    if nonneg and v < 0:
+        raise _fail(key, "a number >= 0", v)
+    if bound is not None and abs(v) > bound:
+        raise _fail(key, f"a number in [-{bound:g}, {bound:g}] (the uncertainty is norm-bounded)", v)
+    return v
+
+
+def _vector(key: str, v, n: int, **kw) -> tuple[float, ...]:
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise _fail(key, f"a list of {n} numbers", v)
+    return tuple(_number(f"{key}[{i}]", e, **kw) for i, e in enumerate(v))
+
+
+def _table(key: str, sec: dict) -> Table:
+    tk, vk = f"{key}.t", f"{key}.value"
+    for k, name in (("t", tk), ("value", vk)):
+        if not isinstance(sec[k], (list, tuple)) or len(sec[k]) < 1:
+            raise _fail(name, "a non-empty list of numbers", sec[k])
+    t = _vector(tk, sec["t"], len(sec["t"]))
+    value = _vector(vk, sec["value"], len(sec["t"]))
+    if any(b <= a for a, b in zip(t, t[1:])):
+        raise _fail(tk, "strictly increasing times", list(t))
+    return Table(t, value)
+
+
+def _kind(key: str, sec, kinds: tuple[str, ...]) -> str:
+    if not isinstance(sec, dict):
+        raise _fail(key, f"a table like {SIGNAL_EXAMPLE}", sec)
+    kind = sec.get("kind")
+    if kind not in kinds:
+        raise _fail(f"{key}.kind", f"one of {list(kinds)}", kind)
+    return kind
+
+
+def _signal(key: str, sec, kinds: tuple[str, ...]) -> Signal:
+    kind = _kind(key, sec, kinds)
+    cls, defaults = _SIGNALS[kind]
+    _check_keys(key, sec, defaults, kind)
+    if kind == "table":
+        return _table(key, sec)
+    return cls(**{k: _number(f"{key}.{k}", sec.get(k, v)) for k, v in defaults.items()})
+
+
+def _check_keys(key: str, sec: dict, defaults: dict, kind: str) -> None:
+    unknown = set(sec) - set(defaults) - {"kind"}
+    if unknown:
+        raise ScenarioError(
+            f"[scenario] unknown key(s) {sorted(unknown)} in {key} of kind {kind!r}; expected some of {sorted(defaults)}"
+        )
+    missing = [k for k, v in defaults.items() if v is ... and k not in sec]
+    if missing:
+        raise ScenarioError(f"[scenario] {key} of kind {kind!r} needs {missing}")
+
+
+def _uncertainty(key: str, sec) -> Signal:
+    kind = _kind(key, sec, UNCERTAINTY_KINDS)
+    if kind == "sin":
+        # The paper's F = sin t; amplitude <= 1 keeps |F| <= 1, the bound the design assumed.
+        defaults = {"amplitude": 1.0, "frequency": 1.0, "phase": 0.0}
+        _check_keys(key, sec, defaults, kind)
+        amp = _number(f"{key}.amplitude", sec.get("amplitude", 1.0), bound=1.0)
+        freq = _number(f"{key}.frequency", sec.get("frequency", 1.0))
+        phase = _number(f"{key}.phase", sec.get("phase", 0.0))
+        return Sine(amp, freq, phase)
+    if kind == "constant":
+        _check_keys(key, sec, {"value": ...}, kind)
+        return Constant(_number(f"{key}.value", sec["value"], bound=1.0))
+    if kind == "switching":
+        _check_keys(key, sec, {"period": ..., "sign": 1.0}, kind)
+        sign = _number(f"{key}.sign", sec.get("sign", 1.0))
+        if sign not in (1.0, -1.0):
+            raise _fail(f"{key}.sign", "+1 or -1", sign)
+        return Switching(_number(f"{key}.period", sec["period"], positive=True), sign)
+    _check_keys(key, sec, {}, kind)
+    return Zero()
+
+
+def parse_scenario(data: dict | None, *, nx: int, nw: int = 1) -> Scenario:
+    """Validate the ``[scenario]`` table of a config.
+
+    Parameters
+    ----------
+    data : dict or None
+        The parsed TOML table; ``None`` or ``{}`` gives the defaults (a unit step, nothing else).
+    nx : int
+        Number of plant states (length of ``x0`` and ``noise.std``).
+    nw : int
+        Number of exogenous disturbance channels (columns of ``Dw``).
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown key or kind, a value of the wrong type, a NaN or infinity, a duration that is
+        not positive, ``|F| > 1``, or a list of the wrong length.
+    """
+    data = {} if data is None else data
+    if not isinstance(data, dict):
+        raise ScenarioError(f"[scenario] must be a table; got {type(data).__name__}")
+    unknown = set(data) - set(KEYS)
+    if unknown:
+        raise ScenarioError(f"unknown key(s) {sorted(unknown)} in [scenario]; expected some of {list(KEYS)}")
+    duration = _number("duration", data.get("duration", 10.0), positive=True)
+    r = _signal("r", data.get("r", {"kind": "step"}), REFERENCE_KINDS)
+    d = _signal("d", data.get("d", {"kind": "zero"}), DISTURBANCE_KINDS)
+    w_data = data.get("w", {"kind": "zero"})
+    if isinstance(w_data, list):
+        if len(w_data) != nw:
+            raise _fail("w", f"one table for every channel or a list of {nw} tables (Dw has {nw} columns)", w_data)
+        w = tuple(_signal(f"w[{i}]", s, DISTURBANCE_KINDS) for i, s in enumerate(w_data))
+    else:
+        w = (_signal("w", w_data, DISTURBANCE_KINDS),) * nw
+    F = _uncertainty("F", data.get("F", {"kind": "zero"}))
+    noise = data.get("noise", {})
+    if not isinstance(noise, dict):
+        raise _fail("noise", "a table like { std = [1e-6, 1e-4], seed = 0 }", noise)
+    bad = set(noise) - {"std", "seed"}
+    if bad:
+        raise ScenarioError(f"[scenario] unknown key(s) {sorted(bad)} in noise; expected some of ['seed', 'std']")
+    std = noise.get("std", [0.0] * nx)
+    std = (_number("noise.std", std, nonneg=True),) * nx if not isinstance(std, (list, tuple)) else std
+    std = _vector("noise.std", std, nx, nonneg=True)
+    seed = noise.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _fail("noise.seed", "an integer >= 0", seed)
+    x0 = _vector("x0", data.get("x0", [0.0] * nx), nx)
+    delay = data.get("delay", 0)
+    if isinstance(delay, bool) or delay not in (0, 1):
+        raise _fail("delay", "0 or 1 (samples of computational delay)", delay)
+    return Scenario(duration, r, d, w, F, std, seed, x0, int(delay))
+
+
+def paper_scenario(*, nx: int = 2, nw: int = 1, duration: float = 40.0) -> Scenario:
+    """Section 4.1: ``r = 1`` step, ``d = sin t``, ``w = exp(-5 t)``, ``F = sin t``, 40 s, no noise."""
+    return parse_scenario(
+        {
+            "duration": duration,
+            "r": {"kind": "step", "amplitude": 1.0},
+            "d": {"kind": "sine", "amplitude": 1.0, "frequency": 1.0},
+            "w": {"kind": "exp", "amplitude": 1.0, "rate": 5.0},
+            "F": {"kind": "sin"},
+        },
+        nx=nx,
+        nw=nw,
+    )
