@@ -1,0 +1,153 @@
+"""How well a simulated run tracks: the measures of the paper's Tables 1-2 and two error norms.
+
+Numpy only, on a :class:`~lqrdob_casadi.simulate.SimResult`; every step measure comes from
+:func:`lqrdob_casadi.metrics.step_info` (2 % band, 10-90 % rise). The definitions, also in
+``docs/simulation.md``:
+
+- **position**: ``step_info`` of ``z = C1 x`` against the final value the reference model commands,
+  ``z_final = -C1 Ar^-1 Br r_final``: a method that settles elsewhere does not settle.
+- **speed**: the speed of a step response rises and returns to 0, so it is measured against the
+  peak ``V`` of the reference speed ``v_r`` (the reference state named "speed", ``xr2`` of eq. 40):
+  ``rise_time`` from first reaching 10 % to first reaching 90 % of ``V``; ``overshoot`` by how many
+  percent of ``V`` the speed's peak exceeds ``V``; ``settling_time`` when ``|v|`` last enters the
+  band of 2 % of ``V`` around its final value 0.
+- **tracking_rms**: RMS of ``z - z_r`` (the reference model's output) over ``t >= T_ref``, the
+  reference model's own 2 % settling time, when the reference has finished moving (all ``t`` for a
+  reference that is not a step).
+- **dob_error_rms**: RMS of ``d - d_hat`` over ``t >= 0.1 s``: the observer's start from
+  ``d_hat = 0`` is left out. ``d_hat_k`` is compared with ``d(t_k)`` as the step outputs it.
+
+RMS values are over samples (the samples are evenly spaced, so this is the time RMS).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .metrics import control_effort, step_info, tracking_error
+from .scenario import Step
+
+__all__ = ["StepMeasures", "Performance", "performance", "commanded_final_position", "DOB_T_START"]
+
+DOB_T_START = 0.1  # s: the observer's transient from d_hat(0) = 0 is over (pole 628 rad/s: 60 time constants)
+
+
+@dataclass(frozen=True)
+class StepMeasures:
+    """Settling time and rise time (s) and overshoot (percent) of one signal."""
+
+    settling_time: float
+    rise_time: float
+    overshoot: float
+
+    def as_dict(self) -> dict:
+        return {"settling_time": self.settling_time, "rise_time": self.rise_time, "overshoot": self.overshoot}
+
+
+@dataclass(frozen=True)
+class Performance:
+    """The measures of one run; step measures are None when the reference is not a step.
+
+    Attributes
+    ----------
+    position, speed : StepMeasures or None
+    reference_position, reference_speed : StepMeasures or None
+        The same measures of the reference model's own response (its speed overshoot is 0).
+    tracking_rms, tracking_max : float
+        RMS and largest ``|z - z_r|`` over ``t >= tracking_t_start`` (rad).
+    tracking_t_start : float
+        The reference model's 2 % settling time (s), or 0.
+    dob_error_rms : float
+        RMS of ``d - d_hat`` over ``t >= 0.1 s`` (V).
+    u_peak, u_rms : float
+        Of the applied control (V).
+    diverged_at : float or None
+        When the run's state stopped being finite (then every measure is nan), or None.
+    """
+
+    position: StepMeasures | None
+    speed: StepMeasures | None
+    reference_position: StepMeasures | None
+    reference_speed: StepMeasures | None
+    tracking_rms: float
+    tracking_max: float
+    tracking_t_start: float
+    dob_error_rms: float
+    u_peak: float
+    u_rms: float
+    diverged_at: float | None = None
+
+
+def _speed_index(state_names) -> int:
+    return list(state_names).index("speed") if "speed" in state_names else 1
+
+
+def _position(t, z, z_final) -> StepMeasures:
+    s = step_info(t, z, y_final=z_final)
+    return StepMeasures(s.settling_time, s.rise_time, s.overshoot)
+
+
+def _speed(t, v, V) -> StepMeasures:
+    rise = step_info(t, v, y_final=V)  # 10-90 % of the reference speed's peak, and the peak's excess
+    # The return to 0 as a step from V to 0: the 2 % band is then 2 % of V around 0.
+    back = step_info(t, v, y_final=0.0, y_initial=V)
+    return StepMeasures(back.settling_time, rise.rise_time, rise.overshoot)
+
+
+def performance(result, *, z_final: float | None, state_names=("position", "speed")) -> Performance:
+    """Measure a run.
+
+    Parameters
+    ----------
+    result : SimResult
+    z_final : float or None
+        Final position the reference model commands (``-C1 Ar^-1 Br`` times the step's amplitude);
+        None when the reference is not a step: then no step measures are taken.
+    state_names : sequence of str
+        The axis' state names, to find the speed.
+
+    Returns
+    -------
+    Performance
+    """
+    t = result.t
+    if result.diverged_at is not None:
+        nan = math.nan
+        return Performance(None, None, None, None, nan, nan, nan, nan, nan, nan, diverged_at=result.diverged_at)
+    iv = _speed_index(state_names)
+    position = speed = ref_position = ref_speed = None
+    t_start = 0.0
+    if z_final is not None:
+        ref_position = _position(t, result.z_r, z_final)
+        position = _position(t, result.z, z_final)
+        v_r = result.xr[:, iv]
+        V = float(v_r[np.argmax(np.abs(v_r))])
+        ref_speed = _speed(t, v_r, V)
+        speed = _speed(t, result.x[:, iv], V)
+        t_start = ref_position.settling_time if math.isfinite(ref_position.settling_time) else 0.0
+    track = tracking_error(t, result.z, result.z_r, t_start=t_start)
+    dob = tracking_error(t, result.d, result.d_hat, t_start=DOB_T_START)
+    effort = control_effort(t, result.u_applied)
+    return Performance(
+        position=position,
+        speed=speed,
+        reference_position=ref_position,
+        reference_speed=ref_speed,
+        tracking_rms=track.rms,
+        tracking_max=track.max_abs,
+        tracking_t_start=t_start,
+        dob_error_rms=dob.rms,
+        u_peak=effort.peak,
+        u_rms=effort.rms,
+    )
+
+
+def commanded_final_position(axis, ref, scenario) -> float | None:
+    """``-C1 Ar^-1 Br`` times the amplitude of a step reference; None for other references."""
+    if not isinstance(scenario.r, Step):
+        return None
+    gain = float(-(axis.C1 @ np.linalg.solve(ref.Ar, ref.Br))[0, 0])
+    return gain * scenario.r.amplitude
