@@ -10,6 +10,7 @@ __all__ = [
     "SampledLoopUnstableError",
     "CertificateError",
     "ScenarioError",
+    "CompileError",
 ]
 
 
@@ -47,3 +48,7 @@ class SampledLoopUnstableError(LqrdobError, RuntimeError):
 
 class ScenarioError(ConfigError):
     """A simulation scenario (signals, duration, options) is malformed."""
+
+
+class CompileError(LqrdobError, RuntimeError):
+    """Generated C code failed to compile or to load."""
