@@ -1,0 +1,159 @@
+"""Tables 1-2 of the paper, measured: every method of :mod:`baselines` run on one scenario.
+
+Each method with a stable sampled loop is simulated (:func:`lqrdob_casadi.simulate.simulate`, one
+compiled loop shared by all of them) and measured (:mod:`lqrdob_casadi.performance`); a method
+whose loop is unstable at ``Ts`` is reported with its spectral radius instead of a simulation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .baselines import methods
+from .config import Config
+from .performance import Performance, StepMeasures, commanded_final_position, performance
+from .simulate import SimResult, simulate
+
+__all__ = ["Row", "Comparison", "compare", "format_table"]
+
+
+@dataclass(frozen=True, eq=False)
+class Row:
+    """One method's line of the table; ``performance`` is None when the loop is unstable."""
+
+    name: str
+    description: str
+    K: np.ndarray
+    L: np.ndarray
+    spectral_radius: float
+    stable: bool
+    performance: Performance | None
+
+    def as_dict(self) -> dict:
+        p = self.performance
+        out = {
+            "name": self.name,
+            "description": self.description,
+            "K": [float(v) for v in np.ravel(self.K)],
+            "L": [float(v) for v in np.ravel(self.L)],
+            "spectral_radius": self.spectral_radius,
+            "stable": self.stable,
+            "simulated": p is not None,
+        }
+        if p is not None:
+            out |= performance_dict(p)
+        return out
+
+
+def performance_dict(p: Performance) -> dict:
+    """A Performance as JSON-able values (nan becomes None)."""
+
+    def num(v):
+        return None if v is None or not math.isfinite(v) else float(v)
+
+    def steps(s: StepMeasures | None):
+        return None if s is None else {k: num(v) for k, v in s.as_dict().items()}
+
+    return {
+        "position": steps(p.position),
+        "speed": steps(p.speed),
+        "tracking_rms": num(p.tracking_rms),
+        "tracking_max": num(p.tracking_max),
+        "tracking_t_start": num(p.tracking_t_start),
+        "dob_error_rms": num(p.dob_error_rms),
+        "u_peak": num(p.u_peak),
+        "u_rms": num(p.u_rms),
+        "diverged_at": p.diverged_at,
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class Comparison:
+    """The rows, the reference model's own measures and the simulated runs by row name."""
+
+    rows: tuple[Row, ...]
+    reference_position: StepMeasures | None
+    reference_speed: StepMeasures | None
+    results: dict[str, SimResult] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        ref = {
+            "position": None if self.reference_position is None else self.reference_position.as_dict(),
+            "speed": None if self.reference_speed is None else self.reference_speed.as_dict(),
+        }
+        return {"reference_model": ref, "rows": [r.as_dict() for r in self.rows]}
+
+    def ratios(self, metric: str) -> dict[str, float]:
+        """Each simulated row's ``metric`` divided by the first row's (the proposed design)."""
+        base = getattr(self.rows[0].performance, metric)
+        return {r.name: getattr(r.performance, metric) / base for r in self.rows[1:] if r.performance is not None}
+
+
+def compare(
+    config: Config, *, others: dict[str, Config] | None = None, compiled: bool = True, step=None, cache_dir=None
+) -> Comparison:
+    """Design, simulate and measure every method on the config's scenario.
+
+    Parameters
+    ----------
+    config : Config
+        The proposed design's config; its scenario is the one every method runs.
+    others : dict of str to Config, optional
+        Further proposed designs of the same axis to include (e.g. the paper's printed gains).
+    compiled : bool
+        Passed to :func:`~lqrdob_casadi.simulate.simulate`.
+    step : casadi.Function, optional
+        A step to run the first row (the proposed design) with, e.g. compiled C.
+    """
+    scenario = config.scenario
+    z_final = commanded_final_position(config.axis, config.ref, scenario)
+    rows, results = [], {}
+    ref_pos = ref_speed = None
+    for i, m in enumerate(methods(config, others=others)):
+        perf = None
+        if m.stable:
+            res = simulate(config.axis, m.controller, scenario, compiled=compiled, step=step if i == 0 else None, cache_dir=cache_dir)
+            perf = performance(res, z_final=z_final, state_names=config.axis.state_names)
+            results[m.name] = res
+            if perf.reference_position is not None:
+                ref_pos, ref_speed = perf.reference_position, perf.reference_speed
+        rows.append(Row(m.name, m.description, m.controller.K, m.controller.L, m.sampled.rho, m.stable, perf))
+    return Comparison(tuple(rows), ref_pos, ref_speed, results)
+
+
+def _f(v, fmt) -> str:
+    """``v`` formatted, or a dash of the same width for a value that does not exist (nan)."""
+    if v is None or not math.isfinite(v):
+        return "-".rjust(int(fmt.split(".")[0]))
+    return format(v, fmt)
+
+
+def format_table(c: Comparison) -> str:
+    """The table as text: position and speed settling/rise/overshoot, then the error norms."""
+    head = (
+        f"{'method':26s} {'position Ts':>11s} {'Tr':>6s} {'OS %':>6s}  {'speed Ts':>8s} {'Tr':>6s} {'OS %':>6s}  "
+        f"{'tracking_rms':>12s} {'dob_err_rms':>11s} {'|u|max':>6s}"
+    )
+    lines = [head, "-" * len(head)]
+
+    def steps(s):
+        return f"{_f(s.settling_time, '11.3f')} {_f(s.rise_time, '6.3f')} {_f(s.overshoot, '6.2f')}" if s else " " * 25
+
+    if c.reference_position is not None:
+        lines.append(f"{'reference model':26s} {steps(c.reference_position)}  {steps(c.reference_speed)[3:]}")
+    for r in c.rows:
+        p = r.performance
+        if p is None:
+            lines.append(f"{r.name:26s} UNSTABLE at Ts: spectral radius {r.spectral_radius:.4g} >= 1, not simulated")
+            continue
+        if p.diverged_at is not None:
+            lines.append(f"{r.name:26s} DIVERGED at t = {p.diverged_at:.3g} s (the scenario leaves the certified loop)")
+            continue
+        lines.append(
+            f"{r.name:26s} {steps(p.position)}  {steps(p.speed)[3:]}  "
+            f"{_f(p.tracking_rms, '12.3e')} {_f(p.dob_error_rms, '11.3e')} {_f(p.u_peak, '6.2f')}"
+        )
+    return "\n".join(lines)
