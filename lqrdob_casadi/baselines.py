@@ -173,14 +173,15 @@ def _observer_bandwidth(d) -> float:
     return float((d.L @ d.axis.B1)[0, 0])
 
 
-def methods(config: Config, *, others: dict[str, Config] | None = None) -> list[Method]:
+def methods(config: Config, *, others: dict[str, Config] | None = None, main=None) -> list[Method]:
     """The proposed design of ``config``, the given ``others`` (e.g. the paper's printed gains),
     the two baselines and the ablations, in table order.
 
-    ``others`` maps a row name to a config of the same axis; each is designed as it is.
+    ``others`` maps a row name to a config of the same axis; each is designed as it is. ``main`` is
+    ``design(config)`` when the caller has it already.
     """
     ax, ref = config.axis, config.ref
-    main = design(config)
+    main = design(config) if main is None else main
     rows = [Method(f"LQR-DOB ({config.name})", "the proposed controller, designed by this package", main.controller, main.sampled)]
     for name, other in (others or {}).items():
         d = design(other)

@@ -93,7 +93,13 @@ class Comparison:
 
 
 def compare(
-    config: Config, *, others: dict[str, Config] | None = None, compiled: bool = True, step=None, cache_dir=None
+    config: Config,
+    *,
+    others: dict[str, Config] | None = None,
+    compiled: bool = True,
+    step=None,
+    main=None,
+    cache_dir=None,
 ) -> Comparison:
     """Design, simulate and measure every method on the config's scenario.
 
@@ -107,12 +113,14 @@ def compare(
         Passed to :func:`~lqrdob_casadi.simulate.simulate`.
     step : casadi.Function, optional
         A step to run the first row (the proposed design) with, e.g. compiled C.
+    main : Design, optional
+        ``design(config)``, when the caller has it already.
     """
     scenario = config.scenario
     z_final = commanded_final_position(config.axis, config.ref, scenario)
     rows, results = [], {}
     ref_pos = ref_speed = None
-    for i, m in enumerate(methods(config, others=others)):
+    for i, m in enumerate(methods(config, others=others, main=main)):
         perf = None
         if m.stable:
             res = simulate(config.axis, m.controller, scenario, compiled=compiled, step=step if i == 0 else None, cache_dir=cache_dir)
