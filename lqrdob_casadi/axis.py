@@ -226,14 +226,18 @@ def from_motor_constants(
         K, a, b = Cm / (JL * Ra), (fm * Ra + Kb * Cm) / (JL * Ra), Km / JL
         T = La / Ra
     else:
-        cubic = [JL * La, JL * Ra + fm * La, fm * Ra + Km * La + Kb * Cm, Km * Ra]
-        roots = np.roots(cubic)
+        c = np.array([JL * Ra + fm * La, fm * Ra + Km * La + Kb * Cm, Km * Ra]) / (JL * La)  # monic cubic
+        roots = np.roots(np.r_[1.0, c])
         real = roots[np.abs(roots.imag) <= 1e-9 * np.abs(roots)].real
         fast = real.min()
+        for _ in range(3):  # Newton polish: np.roots loses digits on the widely spread roots of small La
+            fast -= np.polyval(np.r_[1.0, c], fast) / np.polyval([3.0, 2 * c[0], c[1]], fast)
         if fast >= 0:
             raise ModelError(f"the electrical pole of the motor is not stable (root {fast:.6g}); check La, Ra")
         T = -1.0 / fast
-        quad = np.real(np.polydiv(cubic, [1.0, -fast])[0]) / (JL * La)
-        a, b = quad[1], quad[2]
+        # (s - p)(s^2 + a s + b) = s^3 + c0 s^2 + c1 s + c2: b = -c2/p and a = (b - c1)/p divide by the
+        # large p instead of subtracting large numbers (a = c0 + p would cancel as La -> 0).
+        b = -c[2] / fast
+        a = (b - c[1]) / fast
         K = Cm * T / (JL * La)
     return from_transfer_function(K, a, b, T=T if keep_lag and T > 0 else None, D2=D2, E1=E1, Dw=Dw)

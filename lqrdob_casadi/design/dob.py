@@ -148,6 +148,7 @@ def dob_lmi(
         P1 >> LMI_MARGIN * np.eye(nx),
         P2 >> LMI_MARGIN,
         P3 >> LMI_MARGIN * np.eye(nx),
+        mu <= 1,  # the paper's -I blocks: mu > 1 would certify a weaker attenuation than (33) asks
     ]
     objective = mu
     what = "the observer LMIs (33) and (37)"

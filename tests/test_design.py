@@ -1,0 +1,212 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, PAPER_R, TS
+from lqrdob_casadi import axis as ax
+from lqrdob_casadi.config import load_preset
+from lqrdob_casadi.design import (
+    DobDesign,
+    certify_dob,
+    certify_sampled,
+    closed_loop_matrix,
+    design,
+    discretize,
+    lqr_lmi,
+    match_reference,
+)
+from lqrdob_casadi.errors import (
+    DesignInfeasibleError,
+    MatchingError,
+    SampledLoopUnstableError,
+    SolverMissingError,
+)
+
+
+def test_model_matching_reproduces_the_papers_K1_K2(paper_axis, paper_ref):
+    K1, K2 = match_reference(paper_axis, paper_ref)
+    # eq. (41) prints K1 = [5.542, 0.111], K2 = 0.0048; exactly (Ar - A1)[1]/207 and 1/207.
+    np.testing.assert_allclose(K1, [[1147.2 / 207, 22.952 / 207]], rtol=1e-12)
+    np.testing.assert_allclose(K1, [[5.542, 0.111]], atol=5e-4)
+    assert K2[0, 0] == pytest.approx(1 / 207, rel=1e-12)
+
+
+def test_unmatchable_reference_model_is_an_error(paper_axis):
+    ref = ax.ReferenceModel([[-1.0, 1.0], [-4.0, -2.828]], [[0.0], [1.0]])  # position row differs
+    with pytest.raises(MatchingError, match=r"Ar - A1 has a part outside the range of B1 in row\(s\) \[0\]"):
+        match_reference(paper_axis, ref)
+
+
+def test_reference_input_outside_range_of_B1_is_an_error(paper_axis):
+    ref = ax.ReferenceModel([[0.0, 1.0], [-4.0, -2.828]], [[1.0], [1.0]])
+    with pytest.raises(MatchingError, match="Br has a part outside the range of B1"):
+        match_reference(paper_axis, ref)
+
+
+def _rel(K, Kref):
+    return np.abs(K - Kref).max() / np.abs(Kref).max()
+
+
+AXES = [(207.0, 25.78, 1151.2), (50.0, -3.0, 400.0), (1000.0, 2.0, -100.0), (5.0, 0.5, 1.0)]
+
+
+@pytest.mark.parametrize("K, a, b", AXES)
+def test_continuous_lmi_gain_equals_care(K, a, b):
+    axis = ax.from_transfer_function(K, a, b)
+    Q, R = np.diag([10.0, 1.0]), np.array([[0.1]])
+    P = sla.solve_continuous_are(axis.A1, axis.B1, Q, R)
+    K_are = -np.linalg.solve(R, axis.B1.T @ P)
+    assert _rel(lqr_lmi(axis, Q, R).K, K_are) < 1e-3
+
+
+@pytest.mark.parametrize("K, a, b", AXES)
+def test_sampled_lmi_gain_equals_dare_on_the_zoh_plant(K, a, b):
+    axis = ax.from_transfer_function(K, a, b)
+    Q, R, Ts = np.diag([10.0, 1.0]), np.array([[0.1]]), 1e-3
+    # Second method: the ZOH plant and the exactly sampled cost built here from one block
+    # exponential each (Van Loan), solved by scipy's DARE with its cross term.
+    n = 2
+    M = np.zeros((3, 3))
+    M[:2, :2], M[:2, 2:] = axis.A1, axis.B1
+    E = sla.expm(M * Ts)
+    Ad, Bd = E[:2, :2], E[:2, 2:]
+    H = np.zeros((6, 6))
+    H[:3, :3], H[:3, 3:], H[3:, 3:] = -M.T, sla.block_diag(Q, R), M
+    EH = sla.expm(H * Ts)
+    W = EH[3:, 3:].T @ EH[:3, 3:]
+    W = (W + W.T) / 2
+    P = sla.solve_discrete_are(Ad, Bd, W[:n, :n], W[n:, n:], s=W[:n, n:])
+    K_dare = -np.linalg.solve(W[n:, n:] + Bd.T @ P @ Bd, Bd.T @ P @ Ad + W[:n, n:].T)
+    assert _rel(lqr_lmi(axis, Q, R, Ts=Ts).K, K_dare) < 1e-3
+
+
+def test_paper_gains_pass_the_dob_certificate_with_the_papers_own_P(paper_axis, paper_ref):
+    # eq. (44): the paper's P1, P2, P3 with its K (42) and L (43) satisfy Phi(F = +-1) < 0 and (37).
+    dob = DobDesign(PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, mu=1.0, gamma=10.0, method="given")
+    cert = certify_dob(paper_axis, paper_ref, PAPER_K, dob)
+    assert cert.holds, cert.checks
+    # eq. (45): the printed eigenvalues of P1 and P3
+    np.testing.assert_allclose(np.linalg.eigvalsh(PAPER_P1), [0.0264, 30.2572], atol=2e-4)
+    np.testing.assert_allclose(np.linalg.eigvalsh(PAPER_P3), [3.666, 17.4429], atol=2e-3)
+
+
+def test_a_wrong_P_fails_the_dob_certificate(paper_axis, paper_ref):
+    # The check can fail: flip the sign of P2 (not positive definite, and Phi loses its negativity).
+    dob = DobDesign(PAPER_L, PAPER_P1, -PAPER_P2, PAPER_P3, mu=1.0, gamma=10.0, method="given")
+    assert not certify_dob(paper_axis, paper_ref, PAPER_K, dob).holds
+
+
+def test_paper_printed_preset_certifies_the_printed_gains(printed_design):
+    d = printed_design
+    np.testing.assert_array_equal(d.K, PAPER_K)
+    np.testing.assert_array_equal(d.L, PAPER_L)
+    assert d.certified
+    # Observer pole L B1 = 0.2924 * 207 = 60.5 rad/s (ERRATA.md)
+    assert (d.L @ d.axis.B1)[0, 0] == pytest.approx(60.5268)
+
+
+def test_paper_preset_is_certified_at_5kHz(paper_design):
+    d = paper_design
+    assert d.certified
+    assert d.config.loop.Ts == TS
+    assert d.sampled.rho < 1
+    np.testing.assert_allclose(d.K1, [[5.54203, 0.110879]], atol=1e-5)
+    assert d.K2[0, 0] == pytest.approx(0.0048309, abs=1e-7)
+
+
+def test_sampled_loop_radius_equals_an_independent_simulation(paper_design):
+    # Second method: iterate the linear sampled loop with scipy's ZOH and the controller
+    # equations written out here, and read the decay rate of the slowest mode.
+    d = paper_design
+    c = d.controller
+    Phi, Gam = (sla.expm(np.block([[d.axis.A1, d.axis.B1], [np.zeros((1, 3))]]) * TS)[:2, k] for k in (slice(0, 2), slice(2, 3)))
+    Phir = np.eye(2) + c.Phi_r_minus_I
+    x, xr, sigma = np.array([1.0, 0.0]), np.zeros(2), 0.0
+    hist = []
+    for _ in range(4000):
+        d_hat = sigma + (c.L @ x)[0]
+        u = (c.K1 @ xr + c.K @ (x - xr))[0] - d_hat
+        x_next = Phi @ x + Gam[:, 0] * u
+        sigma = sigma - (c.L @ (Phi - np.eye(2)) @ x)[0] - (c.L @ Gam)[0, 0] * (u + d_hat)
+        xr = Phir @ xr
+        x = x_next
+        hist.append(np.linalg.norm(np.r_[x, xr, sigma]))
+    rate = (hist[-1] / hist[-1001]) ** (1 / 1000)
+    assert rate == pytest.approx(certify_sampled(d.axis, c).spectral_radius[0.0], abs=1e-6)
+
+
+def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
+    import casadi as ca
+
+    from lqrdob_casadi.sampling import zoh
+    from lqrdob_casadi.symbolic import controller_step
+
+    d = paper_design
+    f = controller_step(d.controller)
+    x, s = ca.MX.sym("x", 2), ca.MX.sym("s", 3)
+    out = f(x=x, r=0, s=s)
+    J = ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])
+    Ju = np.array(J(np.zeros(2), np.zeros(3)))
+    Phi, Gam = zoh(d.axis.A1, d.axis.B1, TS)
+    M = np.vstack([np.hstack([Phi, np.zeros((2, 3))]) + Gam @ Ju[:1], Ju[1:]])
+    np.testing.assert_allclose(M, closed_loop_matrix(d.axis, d.controller), atol=1e-12)
+
+
+def test_continuous_riccati_gain_is_unstable_at_5kHz(paper_design):
+    cc = paper_design.cross_checks
+    # ERRATA.md: a closed-loop pole near -65,000 rad/s maps to z ~ -12 at Ts = 200 us.
+    assert cc["continuous_riccati_at_Ts"]["fastest_pole_rad_s"] == pytest.approx(-65000, rel=0.02)
+    assert cc["continuous_riccati_at_Ts"]["spectral_radius"] == pytest.approx(12, rel=0.05)
+    assert cc["continuous"]["relative_error"] < 1e-3
+    assert cc["sampled"]["relative_error"] < 1e-3
+
+
+def test_continuous_design_is_refused_at_5kHz():
+    cfg = load_preset("paper")
+    cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, method="continuous"))
+    with pytest.raises(SampledLoopUnstableError, match=r"unstable: spectral radius 12\..*method = 'sampled'"):
+        design(cfg)
+    d = design(cfg, strict=False)
+    assert not d.certified and d.sampled.rho > 1
+
+
+def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met(paper_design):
+    c = paper_design.lqr_certificate
+    # ERRATA.md: x0'Px0 with the Riccati P ~ [[361.8, .], [., 0.153]] is about 362 for the identity.
+    assert c.cost_bound == pytest.approx(362, rel=0.01)
+    assert c.cost_nominal <= c.cost_bound * (1 + 1e-6)
+    assert not c.gamma_met and c.gamma == 10
+
+
+def test_too_strict_observer_gamma_is_infeasible_and_says_what_to_relax():
+    cfg = load_preset("paper")
+    cfg = dataclasses.replace(cfg, observer=dataclasses.replace(cfg.observer, gamma=0.1))
+    with pytest.raises(DesignInfeasibleError, match=r"observer LMIs \(33\) and \(37\).*relax gamma \(now 0.1\)"):
+        design(cfg)
+
+
+def test_a_given_destabilising_K_is_rejected_by_the_lqr_analysis_lmi():
+    cfg = load_preset("paper-printed")
+    bad = dataclasses.replace(cfg.lqr, K=np.array([[10.0, 0.0]]))  # spring removed: 1151 - 2070 < 0
+    with pytest.raises(DesignInfeasibleError, match="does not robustly stabilise"):
+        design(dataclasses.replace(cfg, lqr=bad))
+
+
+def test_missing_solver_is_named():
+    cfg = dataclasses.replace(load_preset("paper"), solver="NO_SUCH_SOLVER")
+    with pytest.raises(SolverMissingError, match="'NO_SUCH_SOLVER' is not installed.*clarabel"):
+        design(cfg)
+
+
+def test_sampled_design_is_robust_at_both_vertices(paper_design):
+    # X certifies decrease for F = -1 and F = +1 with a common Lyapunov matrix (checked in numpy here).
+    d = paper_design
+    from lqrdob_casadi.sampling import zoh
+
+    Xi = np.linalg.inv(d.lqr.X)
+    for F in (-1.0, 1.0):
+        Phi, Gam = zoh(d.axis.A(F), d.axis.B1, TS)
+        Acl = Phi + Gam @ d.K
+        assert np.linalg.eigvalsh(Acl.T @ Xi @ Acl - Xi).max() < 0
