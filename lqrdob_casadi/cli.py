@@ -72,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     args = sub.parse_args(argv[1:])
     try:
         return int(module.run(args) or 0)
+    except BrokenPipeError:  # `lqrdob design | head`: the reader left, nothing to report
+        sys.stderr.close()
+        return 0
     except LqrdobError as exc:
         from .errors import ConfigError, ModelError
 

@@ -26,7 +26,7 @@ def design_summary(d) -> dict:
     lc, dc, sc = d.lqr_certificate, d.dob_certificate, d.sampled
 
     def checks(group):
-        return [{"name": k.name, "margin": k.margin, "holds": k.holds, "strict": k.strict} for k in group.checks]
+        return [{"name": k.name, "margin": k.margin, "holds": k.holds} for k in group.checks]
 
     return {
         "name": c.name,
@@ -49,12 +49,15 @@ def design_summary(d) -> dict:
             "cost_nominal": lc.cost_nominal,
             "gamma": lc.gamma,
             "gamma_met": lc.gamma_met,
+            "bound_scale": lc.scale,
         },
         "dob_certificate": {
             "holds": dc.holds,
             "checks": checks(dc),
             "mu": dc.mu,
             "l2linf_bound": dc.l2linf_bound,
+            "gamma": dc.gamma,
+            "gamma_met": dc.gamma_met,
             "P1": np.asarray(d.dob.P1).tolist(),
             "P2": float(d.dob.P2[0, 0]),
             "P3": np.asarray(d.dob.P3).tolist(),
@@ -79,22 +82,18 @@ def format_report(s: dict) -> str:
         "certificates (numpy eigenvalues; margin > 0 holds):",
     ]
     for title, group in (("LQR", lc), ("observer", dc)):
-        strict = [c for c in group["checks"] if c["strict"]]
-        worst = min(strict, key=lambda c: c["margin"])
-        line = (
+        worst = min(group["checks"], key=lambda c: c["margin"])
+        lines.append(
             f"  {title:9s} {'holds' if group['holds'] else 'FAILS'}: {len(group['checks'])} checks, "
             f"smallest relative margin {worst['margin']:.3g} ({worst['name']})"
         )
-        tight = [c for c in group["checks"] if not c["strict"]]
-        if tight:
-            line += f"; tight cost LMI residual {max(-c['margin'] for c in tight):.2g}"
-        lines.append(line)
     met = "met" if lc["gamma_met"] else "not met"
     lines.append(
         f"  LQR cost bound {lc['cost_bound']:.4g} vs gamma {lc['gamma']:g}: {met} "
         f"(ratio {lc['cost_bound'] / lc['gamma']:.3g}; nominal cost {lc['cost_nominal']:.4g}); not part of 'certified'"
     )
-    lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc['l2linf_bound']:.4g} (mu = {dc['mu']:.4g})")
+    met = "met" if dc["gamma_met"] else "not met"
+    lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc['l2linf_bound']:.4g} vs gamma {dc['gamma']:g}: {met}")
     rho = ", ".join(f"F={k}: {v:.9f}" for k, v in s["sampled_spectral_radius_by_F"].items())
     lines.append(f"  sampled loop at Ts: spectral radius {s['sampled_spectral_radius']:.9f} ({rho})")
     lines.append(f"certified: {'yes' if s['certified'] else 'NO'}")

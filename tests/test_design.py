@@ -180,11 +180,22 @@ def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met(paper_design):
     assert not c.gamma_met and c.gamma == 10
 
 
-def test_too_strict_observer_gamma_is_infeasible_and_says_what_to_relax():
+def test_observer_bound_does_not_depend_on_the_gamma_of_eq37():
+    # (33) is homogeneous in (P~, betas, mu): gamma only rescales P~, so gamma*sqrt(mu) is invariant.
     cfg = load_preset("paper")
-    cfg = dataclasses.replace(cfg, observer=dataclasses.replace(cfg.observer, gamma=0.1))
-    with pytest.raises(DesignInfeasibleError, match=r"observer LMIs \(33\) and \(37\).*relax gamma \(now 0.1\)"):
-        design(cfg)
+    bounds = []
+    for g in (1.0, 10.0, 100.0):
+        c = dataclasses.replace(cfg, observer=dataclasses.replace(cfg.observer, gamma=g))
+        bounds.append(design(c).dob_certificate.l2linf_bound)
+    assert bounds[0] == pytest.approx(bounds[1], rel=1e-3)
+    assert bounds[2] == pytest.approx(bounds[1], rel=1e-3)
+
+
+def test_an_unstable_observer_is_infeasible_and_says_what_to_check():
+    cfg = load_preset("paper-printed")
+    bad = dataclasses.replace(cfg.observer, L=-PAPER_L)  # L B1 = -60.5: the observer error grows
+    with pytest.raises(DesignInfeasibleError, match=r"observer LMIs \(33\) and \(37\) has no solution.*sign of L B1"):
+        design(dataclasses.replace(cfg, observer=bad))
 
 
 def test_a_given_destabilising_K_is_rejected_by_the_lqr_analysis_lmi():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 from ..errors import DesignInfeasibleError, SolverMissingError
 
 DEFAULT_SOLVER = "CLARABEL"
@@ -22,8 +24,12 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
             "install it, e.g. `pip install clarabel`, or choose another with design.solver"
         )
     try:
-        problem.solve(solver=name)
-    except cp.error.SolverError as exc:
-        raise DesignInfeasibleError(f"{what}: the solver {name} failed ({exc}); {relax}") from None
+        with warnings.catch_warnings():
+            # cvxpy warns on optimal_inaccurate; the caller's numpy certificate is the judge.
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=name)
+    except cp.error.SolverError:
+        # Clarabel gives up rather than certify infeasibility on some infeasible LMIs.
+        raise DesignInfeasibleError(f"{what} has no solution (the solver {name} gave up); {relax}") from None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {relax}")

@@ -4,11 +4,12 @@ Every check is an eigenvalue computation with a strict margin; every result says
 the number found and whether it holds. Three groups:
 
 - LQR (eq. 20-23): ``X > 0``; robust decrease ``He(Acl(F) X) < 0`` (continuous) or
-  ``Acl X Acl' - X < 0`` (sampled) at ``F = -1, +1``; and, up to solver tolerance, the LMI with the
-  initial-error term ``G``, which is what makes ``trace((Q + K'RK) X)`` a bound on the cost. The
-  optimum makes that last LMI tight, so it is checked as ``<= 0`` within a tolerance, not strictly.
+  ``Acl X Acl' - X < 0`` (sampled) at ``F = -1, +1``. The cost bound ``trace((Q + K'RK) c X)`` uses
+  the smallest ``c`` for which ``c X`` satisfies the LMI with the initial-error term ``G`` exactly,
+  found by numpy, so the bound does not rest on the solver's tolerance.
 - Observer (eq. 31, 37): ``P~ > 0``; ``Phi(F) < 0`` at ``F = -1, +1`` (``Phi`` is affine in ``F``, so the
-  two vertices cover ``|F| <= 1``); and (37).
+  two vertices cover ``|F| <= 1``); and (37). Their L2-Linf bound ``gamma sqrt(mu)`` is reported
+  against ``gamma``, like the LQR cost bound, and is not part of ``holds``.
 - Sampled loop: spectral radius of the loop as it runs at ``Ts`` (ZOH plant, discrete reference
   model and observer, controller) for ``F`` in ``{-1, 0, +1}``.
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..axis import Axis, ReferenceModel
 from ..sampling import zoh, zoh_cost
@@ -27,10 +29,9 @@ from .lqr import LqrDesign
 
 __all__ = ["Check", "LqrCertificate", "DobCertificate", "SampledLoopCertificate", "certify_lqr", "certify_dob", "certify_sampled"]
 
-# A definite matrix must clear zero by this fraction of its largest entry: well above rounding.
-STRICT = 1e-10
-# A tight LMI (the cost bound's) may exceed zero by this fraction: the solver's own tolerance.
-TIGHT = 1e-6
+# A definite matrix must clear zero by this fraction of its largest entry: a hundred times the
+# rounding error of a symmetric eigenvalue solve of these sizes.
+STRICT = 1e-12
 VERTICES = (-1.0, 1.0)
 
 
@@ -38,25 +39,21 @@ VERTICES = (-1.0, 1.0)
 class Check:
     """One eigenvalue test.
 
-    ``margin`` is dimensionless: ``-max eig / scale`` for ``M < 0``, ``min eig / scale`` for ``M > 0``
-    (``scale``: the largest entry of the terms that make up ``M``), ``1 - rho`` for a spectral radius.
-    A strict check holds when ``margin > 1e-10``; a tight one (``strict=False``, the LMI that an
-    optimum makes active) when ``margin >= -1e-6``, the solver's tolerance.
+    ``margin`` is dimensionless: ``-max eig / max|M|`` for ``M < 0``, ``min eig / max|M|`` for
+    ``M > 0``, ``1 - rho`` for a spectral radius. It holds when ``margin > 1e-12``.
     """
 
     name: str
     margin: float
     holds: bool
-    strict: bool = True
 
 
-def _negdef(name: str, M: np.ndarray, *, tol: float = STRICT, strict: bool = True, scale: float = 0.0) -> Check:
-    """``M < 0`` (or ``M <= 0`` within ``tol``), relative to ``scale``: the size of the terms summed into ``M``."""
+def _negdef(name: str, M: np.ndarray) -> Check:
+    """``M < 0`` with a margin relative to the largest entry of ``M``."""
     M = (M + M.T) / 2
     lam = float(np.linalg.eigvalsh(M).max())
-    scale = max(scale, float(np.abs(M).max()), 1e-300)
-    margin = -lam / scale
-    return Check(name, margin, bool(margin > tol if strict else margin >= -tol), strict)
+    margin = -lam / max(float(np.abs(M).max()), 1e-300)
+    return Check(name, margin, bool(margin > STRICT))
 
 
 def _posdef(name: str, M: np.ndarray) -> Check:
@@ -71,6 +68,8 @@ class LqrCertificate:
     cost_bound: float
     cost_nominal: float
     gamma: float
+    scale: float = 1.0
+    """The factor ``c`` by which the solver's ``X`` was scaled to make it an exact bound."""
 
     @property
     def holds(self) -> bool:
@@ -83,15 +82,24 @@ class LqrCertificate:
 
 @dataclass(frozen=True)
 class DobCertificate:
-    """Checks of the observer LMIs; ``l2linf_bound = gamma sqrt(mu)``."""
+    """Checks of the observer LMIs, and the L2-Linf bound ``gamma sqrt(mu)`` against ``gamma``."""
 
     checks: tuple[Check, ...]
     mu: float
-    l2linf_bound: float
+    gamma: float
 
     @property
     def holds(self) -> bool:
         return all(c.holds for c in self.checks)
+
+    @property
+    def l2linf_bound(self) -> float:
+        return self.gamma * float(np.sqrt(max(self.mu, 0.0)))
+
+    @property
+    def gamma_met(self) -> bool:
+        """The paper's form of (33), ``-I`` blocks, holds: the bound is at most ``gamma``."""
+        return self.mu <= 1.0
 
 
 @dataclass(frozen=True)
@@ -123,19 +131,24 @@ def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma:
     K, X, G = lqr.K, lqr.X, lqr.G
     checks = [_posdef("X > 0", X)]
     sampled = lqr.kind == "sampled"
+    # The optimum makes the cost LMI "decrease + G <= 0" tight, so the solver leaves it off by its
+    # own tolerance. Instead of trusting that, scale X by the smallest c with c*decrease + G <= 0,
+    # which numpy finds from the strict decrease: c X is then an exact gramian bound.
+    c = 0.0
     for F in _vertices(axis):
         if sampled:
             Phi, Gam = zoh(axis.A(F), axis.B1, lqr.Ts)
             Acl = Phi + Gam @ K
-            AX = Acl @ X @ Acl.T
-            decrease = AX - X
+            decrease = Acl @ X @ Acl.T - X
         else:
             Acl = axis.A(F) + axis.B1 @ K
-            AX = Acl @ X
-            decrease = AX + AX.T
-        scale = max(np.abs(AX).max(), np.abs(X).max(), np.abs(G).max())
-        checks.append(_negdef(f"decrease(F={F:+g}) < 0", decrease))
-        checks.append(_negdef(f"bound LMI(F={F:+g}) <= 0", decrease + G, tol=TIGHT, strict=False, scale=scale))
+            decrease = Acl @ X + X @ Acl.T
+        check = _negdef(f"decrease(F={F:+g}) < 0", decrease)
+        checks.append(check)
+        if check.holds:
+            c = max(c, float(sla.eigh(G, -(decrease + decrease.T) / 2, eigvals_only=True).max()))
+        else:
+            c = float("inf")
     if sampled:
         Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, lqr.Ts)
         W = np.block([[Qd, Nd], [Nd.T, Rd]])
@@ -147,7 +160,7 @@ def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma:
     else:
         Wcl = Q + K.T @ R @ K
         nominal = _clyap_cost(axis.A1 + axis.B1 @ K, G, Wcl)
-    return LqrCertificate(tuple(checks), float(np.trace(Wcl @ X)), nominal, float(gamma))
+    return LqrCertificate(tuple(checks), c * float(np.trace(Wcl @ X)), nominal, float(gamma), c)
 
 
 def _clyap_cost(Acl, G, W) -> float:
@@ -166,10 +179,11 @@ def _dlyap_cost(Acl, G, W) -> float:
     return float(np.trace(W @ sla.solve_discrete_lyapunov(Acl, G)))
 
 
-def phi_matrix(axis: Axis, ref: ReferenceModel, K, L, P1, P2, P3, F: float) -> np.ndarray:
-    """``Phi`` of eq. (31) at uncertainty ``F``: ``[[P~Ae + Ae'P~ + Ce'Ce, P~De], [*, -I]]``.
+def phi_matrix(axis: Axis, ref: ReferenceModel, K, L, P1, P2, P3, F: float, mu: float = 1.0) -> np.ndarray:
+    """``Phi`` of eq. (31) at uncertainty ``F``: ``[[P~Ae + Ae'P~, P~De], [*, -mu I]]``.
 
-    ``Ae, De, Ce`` are those of eq. (27) with the disturbance channel ``d'`` (ERRATA.md).
+    ``Ae, De`` are those of eq. (27) with the disturbance channel ``d'`` (ERRATA.md); ``mu = 1`` is the
+    paper's form. The ``Ce'Ce`` term of the printed (31) is left out (see :mod:`.dob`).
     """
     nx, nw = axis.nx, axis.nw
     dA = F * (axis.D2 @ axis.E1)
@@ -178,10 +192,9 @@ def phi_matrix(axis: Axis, ref: ReferenceModel, K, L, P1, P2, P3, F: float) -> n
     De = np.block(
         [[axis.Dw, Z((nx, 1)), Z((nx, 1))], [-L @ axis.Dw, np.eye(1), Z((1, 1))], [Z((nx, nw)), Z((nx, 1)), ref.Br]]
     )
-    Ce = np.hstack([axis.C1, Z((1, 1)), axis.C1])
     P = np.block([[P1, Z((nx, 1)), Z((nx, nx))], [Z((1, nx)), P2, Z((1, nx))], [Z((nx, nx)), Z((nx, 1)), P3]])
-    top = P @ Ae + Ae.T @ P + Ce.T @ Ce
-    return np.block([[top, P @ De], [De.T @ P, -np.eye(De.shape[1])]])
+    top = P @ Ae + Ae.T @ P
+    return np.block([[top, P @ De], [De.T @ P, -mu * np.eye(De.shape[1])]])
 
 
 def certify_dob(axis: Axis, ref: ReferenceModel, K: np.ndarray, dob: DobDesign) -> DobCertificate:
@@ -189,14 +202,14 @@ def certify_dob(axis: Axis, ref: ReferenceModel, K: np.ndarray, dob: DobDesign) 
     P1, P2, P3, L = dob.P1, dob.P2, dob.P3, dob.L
     checks = [_posdef("P1 > 0", P1), _posdef("P2 > 0", P2), _posdef("P3 > 0", P3)]
     for F in VERTICES:
-        checks.append(_negdef(f"Phi(F={F:+g}) < 0", phi_matrix(axis, ref, K, L, P1, P2, P3, F)))
+        checks.append(_negdef(f"Phi(F={F:+g}) < 0", phi_matrix(axis, ref, K, L, P1, P2, P3, F, dob.mu)))
     CC = axis.C1.T @ axis.C1
     g2 = dob.gamma**2
     nx = axis.nx
     Z = np.zeros
     M37 = np.block([[CC - g2 * P1, Z((nx, 1)), CC], [Z((1, nx)), -g2 * P2, Z((1, nx))], [CC, Z((nx, 1)), CC - g2 * P3]])
     checks.append(_negdef("eq. (37) < 0", M37))
-    return DobCertificate(tuple(checks), dob.mu, dob.gamma * float(np.sqrt(max(dob.mu, 0.0))))
+    return DobCertificate(tuple(checks), dob.mu, dob.gamma)
 
 
 def certify_sampled(axis: Axis, ctrl: DiscreteController) -> SampledLoopCertificate:

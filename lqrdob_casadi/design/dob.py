@@ -18,9 +18,16 @@ position gain (``L = [3.17, 0.292]`` for ``wo = 60.5`` rad/s on the paper's axis
 3.17 times the position noise into ``d_hat``) that changes with solver tolerances.
 
 In every case the disturbance inputs' blocks of (33) carry ``-mu I`` instead of ``-I`` and ``mu`` is
-minimised: ``mu <= 1`` is the paper's condition and ``gamma sqrt(mu)`` bounds the L2-Linf gain from
-``(w, d', r)`` to ``z``. The output term ``Ce' Ce`` of eq. (31) is kept as an extra Schur block, so a
-solution satisfies the printed ``Phi < 0`` that :mod:`certify` checks, not only the typeset (33).
+minimised. The storage inequality ``V' < mu w1'w1`` and (37), ``z'z < gamma^2 V``, give the L2-Linf
+bound ``|z(t)|^2 < gamma^2 mu int |w1|^2`` from ``w1 = (w, d', r)`` to ``z``. (33) is homogeneous in
+``(P~, betas, mu)``, so only ``gamma sqrt(mu)`` is meaningful: the paper's condition (``-I`` blocks)
+is ``mu <= 1``, i.e. a bound of at most ``gamma``. The bound is reported against ``gamma``, like the
+LQR cost, and the stability part of the certificate does not depend on it.
+
+The printed Phi of eq. (31) also carries ``Ce' Ce``; that term belongs to an H-infinity argument,
+not to the L2-Linf proof of (34), which uses ``J1 = V - int w1'w1`` alone, and with it the LMI would
+demand an H-infinity gain below one from ``r`` to ``z`` (false for any reference model with unit
+DC gain and some overshoot). It is left out, as in the typeset (32)-(33).
 """
 
 from __future__ import annotations
@@ -34,7 +41,8 @@ from ._sdp import solve
 
 __all__ = ["DobDesign", "dob_lmi", "bandwidth_gain"]
 
-# Strictness margin of the solved LMIs; the entries of P~ are O(1e-2 .. 1e2) for servo axes.
+# Strictness margin of the solved LMIs relative to trace(P~): (33) is homogeneous in P~, so an
+# absolute margin would vanish relative to a P~ that the solver happens to scale up.
 LMI_MARGIN = 1e-7
 
 
@@ -50,7 +58,7 @@ class DobDesign:
     mu : float
         Attenuation level of the disturbance channels; ``mu <= 1`` meets the paper's LMI.
     gamma : float
-        The L2-Linf level of eq. (37).
+        The L2-Linf level of eq. (37); ``gamma sqrt(mu)`` is the certified bound.
     method : str
         ``"bandwidth"`` or ``"given"``.
     """
@@ -135,26 +143,25 @@ def dob_lmi(
         for j in range(i):
             rows[i][j] = rows[j][i].T
     Lam = cp.bmat(rows)
-    Ce = np.hstack([C1, Z((1, 1)), C1, Z((1, nw + 2 + 4))])
-    Lam = cp.bmat([[Lam, Ce.T], [Ce, -I1]])
     CC = C1.T @ C1
     M37 = cp.bmat(
         [[CC - gamma**2 * P1, Z((nx, 1)), CC], [Z((1, nx)), -(gamma**2) * P2, Z((1, nx))], [CC, Z((nx, 1)), CC - gamma**2 * P3]]
     )
     n_lam = Lam.shape[0]
+    eps = LMI_MARGIN * (cp.trace(P1) + cp.trace(P2) + cp.trace(P3))
     cons = [
-        Lam << -LMI_MARGIN * np.eye(n_lam),
-        M37 << -LMI_MARGIN * np.eye(2 * nx + 1),
-        P1 >> LMI_MARGIN * np.eye(nx),
-        P2 >> LMI_MARGIN,
-        P3 >> LMI_MARGIN * np.eye(nx),
-        mu <= 1,  # the paper's -I blocks: mu > 1 would certify a weaker attenuation than (33) asks
+        Lam << -eps * np.eye(n_lam),
+        M37 << -(gamma**2) * eps * np.eye(2 * nx + 1),
+        P1 >> eps * np.eye(nx),
+        P2 >> eps,
+        P3 >> eps * np.eye(nx),
     ]
     objective = mu
     what = "the observer LMIs (33) and (37)"
     relax = (
-        f"relax gamma (now {gamma:g}) in eq. (37), lower the observer bandwidth, or reduce the "
-        "uncertainty D2, E1 and the disturbance input Dw"
+        "the loop A1 + B1 K, the observer pole -L B1 or the reference model is not robustly stable "
+        "in continuous time for the uncertainty D2, E1: check the sign of L B1, soften the LQR "
+        "weights, or reduce the uncertainty"
     )
     solve(cp.Problem(cp.Minimize(objective), cons), what=what, relax=relax, solver=solver)
     return DobDesign(

@@ -1,0 +1,76 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lqrdob_casadi.cli import EXIT_DESIGN, EXIT_INPUT, main
+from lqrdob_casadi.config import preset_text
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_design_json_has_the_keys_and_the_papers_matching_gains(capsys):
+    code, out, _ = run(capsys, "design", "--json")
+    assert code == 0
+    s = json.loads(out)
+    assert s["K1"] == pytest.approx([5.54203, 0.110879], abs=1e-5)
+    assert s["K2"] == pytest.approx(0.0048309, abs=1e-7)
+    assert len(s["K"]) == 2 and len(s["L"]) == 2
+    assert s["certified"] is True
+    assert 0 < s["sampled_spectral_radius"] < 1
+    assert s["Ts"] == 2e-4
+
+
+def test_design_json_certifies_the_papers_printed_gains(capsys):
+    code, out, _ = run(capsys, "design", "--preset", "paper-printed", "--json", "--no-cross-check")
+    s = json.loads(out)
+    assert code == 0 and s["certified"] is True
+    assert s["K"] == [-0.0596, -0.003] and s["L"] == [0.0072, 0.2924]
+
+
+def test_human_report_shows_gains_margins_radius_and_cross_checks(capsys):
+    code, out, _ = run(capsys, "design")
+    assert code == 0
+    for text in ("K1 =", "L  =", "smallest relative margin", "spectral radius", "solve_discrete_are", "UNSTABLE", "certified: yes"):
+        assert text in out
+    assert len(out.splitlines()) < 25
+
+
+def _config(tmp_path, old, new):
+    text = preset_text("paper")
+    assert old in text
+    p = tmp_path / "axis.toml"
+    p.write_text(text.replace(old, new))
+    return str(p)
+
+
+def test_non_hurwitz_reference_exits_2_with_one_paragraph(tmp_path, capsys):
+    path = _config(tmp_path, "[-4.0, -2.828]", "[4.0, -2.828]")
+    code, out, err = run(capsys, "design", path)
+    assert code == EXIT_INPUT and out == ""
+    assert "Hurwitz" in err and "Traceback" not in err
+    assert "\n\n" not in err.strip()
+
+
+def test_continuous_design_at_5kHz_exits_3_and_says_what_to_change(tmp_path, capsys):
+    path = _config(tmp_path, 'method = "sampled"', 'method = "continuous"')
+    code, _, err = run(capsys, "design", path, "--no-cross-check")
+    assert code == EXIT_DESIGN
+    assert "SampledLoopUnstableError" in err and "method = 'sampled'" in err
+
+
+def test_config_and_preset_together_is_refused(tmp_path, capsys):
+    path = _config(tmp_path, "name", "name")
+    code, _, err = run(capsys, "design", path, "--preset", "paper")
+    assert code == EXIT_INPUT and "not both" in err
+
+
+def test_the_installed_command_runs():
+    proc = subprocess.run([sys.executable, "-m", "lqrdob_casadi.cli", "design", "--no-cross-check", "--json"], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["certified"] is True
