@@ -9,6 +9,7 @@ Heavy imports (cvxpy, CasADi) happen in the modules that need them, not here.
 
 from .errors import (
     CertificateError,
+    CodegenError,
     ConfigError,
     DesignInfeasibleError,
     LqrdobError,
@@ -32,4 +33,5 @@ __all__ = [
     "CertificateError",
     "SampledLoopUnstableError",
     "ScenarioError",
+    "CodegenError",
 ]

@@ -10,6 +10,7 @@ __all__ = [
     "SampledLoopUnstableError",
     "CertificateError",
     "ScenarioError",
+    "CodegenError",
 ]
 
 
@@ -47,3 +48,7 @@ class SampledLoopUnstableError(LqrdobError, RuntimeError):
 
 class ScenarioError(ConfigError):
     """A simulation scenario (signals, duration, options) is malformed."""
+
+
+class CodegenError(LqrdobError, RuntimeError):
+    """C code generation or a build of the generated code failed (CasADi output, compiler, linker)."""
