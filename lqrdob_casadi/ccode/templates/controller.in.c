@@ -1,0 +1,98 @@
+${banner}
+#include "${p}.h"
+#include "${p}_core.h"
+${math_include}
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "${p}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf check of ${p}_step; build without them"
+#endif
+
+/* The CasADi core and this wrapper must agree on the real type (casadi_real comes from ${p}_core.h). */
+typedef char ${p}_core_real_matches[(sizeof(casadi_real) == sizeof(${p}_real)) ? 1 : -1];
+${params_def}
+/* 1 if v is finite: NaN - NaN and Inf - Inf are NaN, and NaN == 0 is false. No libm. */
+static int ${p}_is_finite(${p}_real v)
+{
+    return (v - v) == (${p}_real)0;
+}
+
+static int ${p}_reject(${p}_state *s, ${p}_real *u, int flag)
+{
+    s->n_rejected++;
+    s->flags = flag;
+    *u = s->u;
+    return flag;
+}
+
+void ${p}_init(${p}_state *s)
+{
+    int i;
+    for (i = 0; i < ${P}_NX; ++i) {
+        s->xr[i] = (${p}_real)0;
+    }
+    s->sigma = (${p}_real)0;
+    s->u = (${p}_real)0;
+    s->d_hat = (${p}_real)0;
+    s->u_raw = (${p}_real)0;
+    s->n_rejected = 0;
+    s->flags = 0;
+}
+
+${step_signature}
+{
+    /* The core's work arrays live on this stack, at the sizes its ${p}_core_work reports. */
+    const ${p}_real *arg[${sz_arg}];
+    ${p}_real *res[${sz_res}];
+${work_decls}    ${p}_real s_now[${P}_NX + 1], s_next[${P}_NX + 1];
+    ${p}_real u_new, d_hat, u_raw;
+    int i, ok, flags = 0;
+${params_pack}
+    ok = ${p}_is_finite(r);
+    for (i = 0; i < ${P}_NX; ++i) {
+        ok &= ${p}_is_finite(x[i]);
+    }
+    if (!ok) {
+        return ${p}_reject(s, u, ${P}_FLAG_REJECTED_INPUT);
+    }
+
+    for (i = 0; i < ${P}_NX; ++i) {
+        s_now[i] = s->xr[i];
+    }
+    s_now[${P}_NX] = s->sigma;
+    arg[0] = x;
+    arg[1] = &r;
+    arg[2] = s_now;
+${arg_params}    res[0] = &u_new;
+    res[1] = s_next;
+    res[2] = &d_hat;
+    res[3] = &u_raw;
+    if (${p}_core(arg, res, ${iw_arg}, ${w_arg}, 0) != 0) {
+        return ${p}_reject(s, u, ${P}_FLAG_REJECTED_RESULT);
+    }
+
+    ok = ${p}_is_finite(u_new) & ${p}_is_finite(d_hat) & ${p}_is_finite(u_raw);
+    for (i = 0; i < ${P}_NX + 1; ++i) {
+        ok &= ${p}_is_finite(s_next[i]);
+    }
+    if (!ok) {
+        return ${p}_reject(s, u, ${P}_FLAG_REJECTED_RESULT);
+    }
+    if (u_new != u_raw) {
+        flags |= ${P}_FLAG_SATURATED;
+    }
+
+    for (i = 0; i < ${P}_NX; ++i) {
+        s->xr[i] = s_next[i];
+    }
+    s->sigma = s_next[${P}_NX];
+    s->u = u_new;
+    s->d_hat = d_hat;
+    s->u_raw = u_raw;
+    s->flags = flags;
+    *u = u_new;
+    return flags;
+}
+${step_default}
+${p}_real ${p}_d_hat(const ${p}_state *s)
+{
+    return s->d_hat;
+}
