@@ -1,0 +1,181 @@
+"""Software in the loop: the generated C, compiled on the host, as a CasADi Function and via ctypes.
+
+``compiled_step(design)`` builds ``<prefix>.c`` and ``<prefix>_core.c`` (exactly what
+``lqrdob codegen`` ships) together with a small shim in CasADi's external-function convention,
+and loads it with ``casadi.external``: the result has the signature of
+``symbolic.controller_step``, ``(x, r, s) -> (u, s_next, d_hat, u_raw)``, so a simulator can put
+the shipped code in the loop where it would put the CasADi step. :class:`CController` drives the
+same library statefully, with a caller-owned ``<prefix>_state``, as the firmware does.
+
+Builds are cached by a hash of their sources and compiler command in ``$LQRDOB_SIL_CACHE`` (by
+default ``<tmp>/lqrdob-sil``); a build directory is complete before it gets its final name.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..errors import CodegenError
+from .generate import CodegenOptions, render, render_sil
+
+__all__ = ["SilBuild", "build", "compiled_step", "CController", "CFLAGS"]
+
+CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-fPIC")
+
+
+@dataclass(frozen=True)
+class SilBuild:
+    """A compiled shared library of the generated controller and its shim.
+
+    Attributes
+    ----------
+    library : Path
+    name : str
+        The shim's CasADi function name (``<prefix>_sil``); its entry points start with it.
+    options : CodegenOptions
+    design_hash : str
+    """
+
+    library: Path
+    name: str
+    options: CodegenOptions
+    design_hash: str
+
+
+def _cache_root() -> Path:
+    return Path(os.environ.get("LQRDOB_SIL_CACHE") or Path(tempfile.gettempdir(), "lqrdob-sil"))
+
+
+def build(design, *, real: str = "double", params: bool = False, prefix: str = "lqrdob", cc: str | None = None) -> SilBuild:
+    """Compile the generated controller for this host (cached).
+
+    Raises
+    ------
+    CodegenError
+        Without a C compiler, or when it fails (its output is in the message).
+    """
+    options = CodegenOptions(prefix=prefix, real=real, params=params)
+    code = render(design, options)
+    name = f"{prefix}_sil"
+    files = dict(code.files)
+    files[f"{name}.c"] = render_sil(design, code, name)
+    cc = cc or os.environ.get("CC") or "gcc"
+    if shutil.which(cc) is None:
+        raise CodegenError(f"no C compiler {cc!r} on PATH; install gcc (or set CC) to build the SIL library")
+    link = ["-shared"] + (["-Wl,-Bsymbolic"] if sys.platform.startswith("linux") else [])
+    sources = sorted(n for n in files if n.endswith(".c"))
+    key = hashlib.sha256()
+    for n in sorted(files):
+        key.update(n.encode() + b"\0" + files[n].encode() + b"\0")
+    key.update(" ".join([cc, *CFLAGS, *link, sys.platform]).encode())
+    root = _cache_root()
+    final = root / key.hexdigest()[:20]
+    lib = final / f"lib{name}.so"
+    if not lib.exists():
+        root.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix="build-", dir=root))
+        for n, text in files.items():
+            (stage / n).write_text(text, encoding="utf-8")
+        cmd = [cc, *CFLAGS, *link, "-o", str(stage / lib.name), *[str(stage / n) for n in sources]]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise CodegenError(f"building the SIL library failed: {' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
+        try:
+            os.replace(stage, final)
+        except OSError:  # another process finished the same build first
+            shutil.rmtree(stage, ignore_errors=True)
+    return SilBuild(library=lib, name=name, options=options, design_hash=code.design_hash)
+
+
+def compiled_step(design, *, real: str = "double", params: bool = False) -> ca.Function:
+    """The shipped ``<prefix>_step`` as ``f(x, r, s) -> (u, s_next, d_hat, u_raw)``.
+
+    Each call starts from a fresh ``<prefix>_state`` loaded with ``s``: on a rejected sample (NaN/Inf
+    in ``x`` or ``r``) it returns ``s_next = s`` and ``u = d_hat = u_raw = 0``, the values after init;
+    the held last output needs the state kept across calls (:class:`CController`).
+
+    Parameters
+    ----------
+    design : Design
+    real : {"double", "float"}
+        The C type; with ``"float"`` inputs and outputs are converted at the boundary.
+    params : bool
+        Build the ``--params`` variant (run with its default parameters).
+    """
+    b = build(design, real=real, params=params)
+    return ca.external(b.name, str(b.library))
+
+
+class CController:
+    """The compiled controller with its state kept in memory owned here, sample after sample.
+
+    Parameters
+    ----------
+    sil : SilBuild
+        From :func:`build`.
+    """
+
+    def __init__(self, sil: SilBuild):
+        self.sil = sil
+        lib = ctypes.CDLL(str(sil.library))
+        p, n = sil.options.prefix, sil.name
+        self.nx = int(getattr(lib, f"{n}_nx")())
+        size = getattr(lib, f"{n}_sizeof_state")
+        size.restype = ctypes.c_size_t
+        self._state = (ctypes.c_double * ((size() + 7) // 8))()  # 8-byte aligned storage
+        self._init = getattr(lib, f"{p}_init")
+        self._step = getattr(lib, f"{n}_step_d")
+        self._step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double,
+                               ctypes.POINTER(ctypes.c_double)]
+        self._get = getattr(lib, f"{n}_get")
+        self._set_s = getattr(lib, f"{n}_set_s")
+        self._step_params = None
+        if sil.options.params:
+            self._step_params = getattr(lib, f"{n}_step_params_d")
+            self._step_params.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)] + self._step.argtypes[1:]
+        self.real_is_float = bool(getattr(lib, f"{n}_real_is_float")())
+        self.reset()
+
+    def reset(self) -> None:
+        """``<prefix>_init``: at rest."""
+        self._init(ctypes.byref(self._state))
+
+    def step(self, x, r: float, *, p=None) -> tuple[float, int]:
+        """One ``<prefix>_step`` (or ``<prefix>_step_params`` with the vector ``p``): ``(u, flags)``."""
+        xv = np.ascontiguousarray(x, dtype=float)
+        u = ctypes.c_double()
+        xp = xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        if p is None:
+            flags = self._step(ctypes.byref(self._state), xp, float(r), ctypes.byref(u))
+        else:
+            if self._step_params is None:
+                raise CodegenError("step(p=...) needs a build with params=True")
+            pv = np.ascontiguousarray(p, dtype=float)
+            flags = self._step_params(ctypes.byref(self._state), pv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                                      xp, float(r), ctypes.byref(u))
+        return u.value, int(flags)
+
+    def state(self) -> dict:
+        """The ``<prefix>_state`` fields: ``s = (xr, sigma)``, ``u``, ``d_hat``, ``u_raw``, ``flags``, ``n_rejected``."""
+        nx = self.nx
+        v = np.zeros(nx + 6)
+        self._get(ctypes.byref(self._state), v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        return {"s": v[: nx + 1].copy(), "u": v[nx + 1], "d_hat": v[nx + 2], "u_raw": v[nx + 3],
+                "flags": int(v[nx + 4]), "n_rejected": int(v[nx + 5])}
+
+    def set_s(self, s) -> None:
+        """Load ``s = (xr, sigma)`` into the state (the other fields stay)."""
+        sv = np.ascontiguousarray(s, dtype=float)
+        self._set_s(ctypes.byref(self._state), sv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
