@@ -18,7 +18,7 @@ import math
 import os
 import re
 import string
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -82,6 +82,8 @@ class GeneratedCode:
         The Function that was generated (evaluate it to compare with the C code).
     directory : Path or None
     vectors : Path or None
+    parameters : (np,) array
+        ``controller_parameters`` of the design (the values behind ``<prefix>_params_default``).
     """
 
     files: dict
@@ -91,7 +93,7 @@ class GeneratedCode:
     step: ca.Function
     directory: Path | None = None
     vectors: Path | None = None
-    parameters: np.ndarray = field(default=None)
+    parameters: np.ndarray | None = None
 
     @property
     def sources(self) -> list[str]:

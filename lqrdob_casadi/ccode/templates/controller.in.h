@@ -40,7 +40,7 @@ typedef ${real} ${p}_real;
 #define ${P}_NX ${nx}                  /* plant states fed to the step: ${state_names} */
 #define ${P}_TS ${ts_literal}           /* s, the sample period the gains were computed for */
 ${u_max_macro}
-#define ${P}_FLAG_SATURATED 1        /* |u_raw| > u_max: u was limited (u is still applied) */
+#define ${P}_FLAG_SATURATED 1        /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
 #define ${P}_FLAG_REJECTED_INPUT 2   /* NaN/Inf in x or r: output held, state not advanced */
 #define ${P}_FLAG_REJECTED_RESULT 4  /* the step overflowed: output held, state not advanced */
 #define ${P}_DESIGN_SHA256 "${design_hash}"
