@@ -9,7 +9,7 @@ Heavy imports (cvxpy, CasADi) happen in the modules that need them, not here.
 
 from .errors import (
     CertificateError,
-    CompileError,
+    CodegenError,
     ConfigError,
     DesignInfeasibleError,
     LqrdobError,
@@ -33,5 +33,5 @@ __all__ = [
     "CertificateError",
     "SampledLoopUnstableError",
     "ScenarioError",
-    "CompileError",
+    "CodegenError",
 ]

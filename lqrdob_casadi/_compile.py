@@ -18,7 +18,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .errors import CompileError
+from .errors import CodegenError
 
 __all__ = ["Compiled", "c_compiler", "default_cache_dir", "compile_function"]
 
@@ -54,12 +54,12 @@ def compile_function(f: ca.Function, *, cache_dir: str | Path | None = None) -> 
 
     Raises
     ------
-    CompileError
+    CodegenError
         When there is no C compiler, or the compiler or the loader fails (with the compiler's output).
     """
     cc = c_compiler()
     if cc is None:
-        raise CompileError("no C compiler found (set $CC or install gcc); use compiled=False for the CasADi VM")
+        raise CodegenError("no C compiler found (set $CC or install gcc); use compiled=False for the CasADi VM")
     t0 = time.perf_counter()
     name = f.name()
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -77,11 +77,11 @@ def compile_function(f: ca.Function, *, cache_dir: str | Path | None = None) -> 
             c_file.write_text(source)
             proc = subprocess.run([*cmd, str(c_file), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
             if proc.returncode != 0:
-                raise CompileError(f"{cc} failed on the generated {name}.c (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+                raise CodegenError(f"{cc} failed on the generated {name}.c (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
             os.replace(tmp_lib, lib)
     compile_s = 0.0 if cached else time.perf_counter() - t0
     try:
         loaded = ca.external(name, str(lib))
     except RuntimeError as exc:
-        raise CompileError(f"cannot load the compiled {lib}: {exc}") from None
+        raise CodegenError(f"cannot load the compiled {lib}: {exc}") from None
     return Compiled(loaded, lib, compile_s, cached)

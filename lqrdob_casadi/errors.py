@@ -10,7 +10,7 @@ __all__ = [
     "SampledLoopUnstableError",
     "CertificateError",
     "ScenarioError",
-    "CompileError",
+    "CodegenError",
 ]
 
 
@@ -50,5 +50,5 @@ class ScenarioError(ConfigError):
     """A simulation scenario (signals, duration, options) is malformed."""
 
 
-class CompileError(LqrdobError, RuntimeError):
-    """Generated C code failed to compile or to load."""
+class CodegenError(LqrdobError, RuntimeError):
+    """C code generation or a build of the generated code failed (CasADi output, compiler, linker)."""
