@@ -1,0 +1,180 @@
+"""``lqrdob simulate``: run the config's scenario, measure it, and compare with the baselines.
+
+``lqrdob simulate [CONFIG | --preset NAME] [--plot DIR] [--json] [--controller casadi|c]``
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import warnings
+
+import numpy as np
+
+from .cli import EXIT_INPUT, add_config_arguments, load_config
+
+__all__ = ["add_arguments", "run", "simulation_summary"]
+
+
+def add_arguments(p) -> None:
+    add_config_arguments(p)
+    p.add_argument("--plot", metavar="DIR", help="write the figures (position, speed, disturbance) as PNG into DIR")
+    p.add_argument(
+        "--controller", choices=("casadi", "c"), default="casadi",
+        help="the step in the loop: the CasADi Function (default) or the generated C (software in the loop)",
+    )
+    p.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
+    p.add_argument("--no-compare", action="store_true", help="simulate the config's design only, without the table")
+
+
+def _signal(sig) -> str:
+    fields = {k: v for k, v in vars(sig).items()}
+    inner = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in fields.items())
+    return f"{sig.kind}({inner})" if inner else sig.kind
+
+
+def _companions(config) -> dict:
+    """The other paper preset, when ``config`` is one of them: the printed gains vs our design."""
+    from .config import PRESETS, load_preset
+
+    if config.name not in PRESETS:
+        return {}
+    out = {}
+    for name in PRESETS:
+        if name == config.name:
+            continue
+        other = load_preset(name)
+        same_axis = all(np.array_equal(getattr(other.axis, m), getattr(config.axis, m)) for m in ("A1", "B1", "D2", "E1", "Dw"))
+        if same_axis and other.scenario == config.scenario:
+            out[f"LQR-DOB ({name})"] = other
+    return out
+
+
+def _c_step(d):
+    """The generated C step, or None (after saying why) when the C generator is not installed."""
+    try:
+        from .ccode.sil import compiled_step
+    except ImportError as exc:
+        print(
+            "lqrdob simulate: --controller c needs the C generator (lqrdob_casadi.ccode.sil), which this "
+            f"installation does not have ({exc}); use --controller casadi",
+            file=sys.stderr,
+        )
+        return None
+    return compiled_step(d)
+
+
+def simulation_summary(res, perf, comparison=None, *, name: str, controller: str) -> dict:
+    """Everything the command reports, as JSON-able values (nan as None)."""
+    from .compare import performance_dict
+
+    out = {
+        "name": name,
+        "controller": controller,
+        "compiled": res.compiled,
+        "Ts": res.Ts,
+        "duration": float(res.t[-1]),
+        "samples": int(res.t.size),
+        "substeps": res.substeps,
+        "delay": res.delay,
+        "wall_s": res.wall_s,
+        "compile_s": res.compile_s,
+        "build_s": res.build_s,
+    }
+    out |= performance_dict(perf)
+    ref = {"position": perf.reference_position, "speed": perf.reference_speed}
+    out["reference_model"] = {k: None if v is None else v.as_dict() for k, v in ref.items()}
+    if comparison is not None:
+        out["comparison"] = comparison.as_dict()["rows"]
+    return out
+
+
+def _measures(s) -> str:
+    if s is None:
+        return "-"
+
+    def f(v, unit):
+        return "never" if v is None or not math.isfinite(v) else f"{v:.3f} {unit}"
+
+    return f"settling {f(s.settling_time, 's')}, rise {f(s.rise_time, 's')}, overshoot {f(s.overshoot, '%')}"
+
+
+def _where(controller: str, compiled: bool) -> str:
+    if controller == "c":
+        return "generated C step (ccode.sil) in a CasADi VM loop"
+    return "CasADi step, loop compiled to C" if compiled else "CasADi step, loop in the CasADi VM"
+
+
+def format_summary(cfg, res, perf, *, controller: str) -> str:
+    sc = cfg.scenario
+    lines = [
+        f"{cfg.name}: {sc.duration:g} s at Ts = {res.Ts:g} s ({res.t.size} samples); r = {_signal(sc.r)}, "
+        f"d = {_signal(sc.d)}, w = {', '.join(_signal(w) for w in sc.w)}, F = {_signal(sc.F)}"
+        + (f", noise std {list(sc.noise_std)}" if sc.has_noise else "")
+        + (", 1 sample of delay" if sc.delay else ""),
+        f"  {_where(controller, res.compiled)}, RK4 with {res.substeps} sub-steps a sample: "
+        f"simulation {res.wall_s:.3f} s (compile {res.compile_s:.2f} s, build {res.build_s:.2f} s)",
+    ]
+    if perf.diverged_at is not None:
+        lines.append(f"  DIVERGED at t = {perf.diverged_at:.4g} s: the scenario (delay, saturation) leaves the certified loop")
+        return "\n".join(lines)
+    if perf.position is not None:
+        lines += [
+            f"  position: {_measures(perf.position)}   (reference model: {_measures(perf.reference_position)})",
+            f"  speed:    {_measures(perf.speed)}   (reference model: {_measures(perf.reference_speed)})",
+        ]
+    lines.append(
+        f"  tracking_rms {perf.tracking_rms:.3e} rad (t >= {perf.tracking_t_start:.3g} s), "
+        f"dob_error_rms {perf.dob_error_rms:.3e} V (t >= 0.1 s), |u| <= {perf.u_peak:.3g} V"
+    )
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from .compare import compare, format_table
+    from .design import design
+    from .performance import commanded_final_position, performance
+    from .simulate import simulate
+
+    cfg = load_config(args)
+    d = design(cfg)
+    step = None
+    if args.controller == "c":
+        step = _c_step(d)
+        if step is None:
+            return EXIT_INPUT
+    compiled = not args.no_compile
+    comparison = None
+    with warnings.catch_warnings():
+        # "runs in the VM" (a C step, or no compiler): the summary line says where the loop ran.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if args.no_compare:
+            res = simulate(d.axis, d.controller, cfg.scenario, step=step, compiled=compiled)
+        else:
+            comparison = compare(cfg, others=_companions(cfg), compiled=compiled, step=step, main=d)
+            res = comparison.results[comparison.rows[0].name]
+    perf = performance(res, z_final=commanded_final_position(d.axis, d.ref, cfg.scenario), state_names=d.axis.state_names)
+    figures = []
+    if args.plot:
+        from .plots import plot_runs
+
+        runs = comparison.results if comparison is not None else {f"LQR-DOB ({cfg.name})": res}
+        figures = [str(p) for p in plot_runs(runs, args.plot, state_names=d.axis.state_names)]
+    if args.json:
+        summary = simulation_summary(res, perf, comparison, name=cfg.name, controller=args.controller)
+        summary["figures"] = figures
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(format_summary(cfg, res, perf, controller=args.controller))
+    if comparison is not None:
+        print("\ncomparison on the same scenario (Tables 1-2; Ts settling time, Tr rise time, OS overshoot):")
+        print(format_table(comparison))
+        sim = [r for r in comparison.rows[1:] if r.performance is not None and r.performance.diverged_at is None]
+        if sim and comparison.rows[0].performance.diverged_at is None:
+            ratios = comparison.ratios("tracking_rms")
+            text = ", ".join(f"{r.name} {ratios[r.name]:.3g}x" for r in sim)
+            print(f"tracking_rms relative to {comparison.rows[0].name}: {text}")
+    for f in figures:
+        print(f"wrote {f}")
+    return 0
