@@ -27,6 +27,7 @@ import numpy as np
 
 from .axis import Axis
 from .design.controller import DiscreteController
+from .errors import ScenarioError
 from .scenario import Scenario
 from .symbolic import controller_parameters, controller_step, plant_function
 
@@ -212,6 +213,10 @@ def _is_expression(step: ca.Function) -> bool:
 
 def _grid(scenario: Scenario, Ts: float) -> np.ndarray:
     n = int(np.floor(scenario.duration / Ts + 1e-9)) + 1
+    if n < 2:
+        raise ScenarioError(
+            f"[scenario] duration must be at least one sample period Ts = {Ts:g} s; got {scenario.duration!r}"
+        )
     return np.arange(n) * Ts
 
 
@@ -220,7 +225,7 @@ def _noise(scenario: Scenario, n: int) -> np.ndarray:
     return rng.standard_normal((n, len(scenario.noise_std))) * np.asarray(scenario.noise_std)
 
 
-def _data(axis, scenario, t, Ts, substeps, noise) -> np.ndarray:
+def _data(scenario, t, Ts, substeps, noise) -> np.ndarray:
     """The input columns of every sample, one row per sample, in :func:`_layout` order."""
     S = 2 * substeps + 1
     stages = t[:, None] + (Ts / substeps / 2) * np.arange(S)[None, :]
@@ -332,7 +337,7 @@ def simulate(
     # The last block runs past the duration; its extra samples are dropped.
     t_run = np.arange(n_blocks * BLOCK) * Ts
     noise = _noise(scenario, t_run.size) if scenario.has_noise else None
-    data = _data(axis, scenario, t_run, Ts, substeps, noise)
+    data = _data(scenario, t_run, Ts, substeps, noise)
     run, use_c, compile_s = _loop(
         axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, n_blocks, compiled, cache_dir, reuse=reuse
     )

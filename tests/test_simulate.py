@@ -11,6 +11,7 @@ from lqrdob_casadi._compile import c_compiler, compile_function
 from lqrdob_casadi.config import load_preset
 from lqrdob_casadi.design import design, discretize
 from lqrdob_casadi.performance import performance
+from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.scenario import Step, Zero, parse_scenario
 from lqrdob_casadi.simulate import simulate, simulate_reference
 from lqrdob_casadi.symbolic import controller_step
@@ -234,3 +235,8 @@ def test_initial_state_and_duration_shape_the_grid(paper):
     res = simulate(paper.axis, paper.controller, sc, compiled=False)
     assert res.t.size == 51 and res.t[-1] == pytest.approx(0.01)
     assert res.x[0, 0] == 0.1 and res.z[0] == 0.1 and res.z_r[0] == 0.0
+
+
+def test_a_run_shorter_than_one_sample_is_refused_naming_the_key(paper):
+    with pytest.raises(ScenarioError, match=r"\[scenario\] duration must be at least one sample period Ts = 0.0002 s"):
+        simulate(paper.axis, paper.controller, short(paper, 1e-4), compiled=False)
