@@ -161,7 +161,12 @@ def _certify_without_observer(axis: Axis, ctrl: DiscreteController) -> SampledLo
     1 is neither excited nor seen, so it is left out of the spectral radius.
     """
     Fs = (-1.0, 0.0, 1.0) if np.any(axis.D2) and np.any(axis.E1) else (0.0,)
-    rho = {F: float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(axis, ctrl, F)[:-1, :-1])))) for F in Fs}
+    i = 2 * axis.nx  # sigma's place in z = (x, e_r, sigma, r_prev)
+
+    def without_sigma(M):
+        return np.delete(np.delete(M, i, axis=0), i, axis=1)
+
+    rho = {F: float(np.max(np.abs(np.linalg.eigvals(without_sigma(closed_loop_matrix(axis, ctrl, F)))))) for F in Fs}
     return SampledLoopCertificate(ctrl.Ts, rho)
 
 

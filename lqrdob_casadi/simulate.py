@@ -64,8 +64,10 @@ class SimResult:
         Sample times, s.
     x, x_meas : (N, nx) arrays
         Plant state at the samples, and the state the controller read (``x`` plus noise).
+    s : (N, ns) array
+        The controller's own state fed to the step at each sample, ``(e_r, sigma, r_prev)``.
     xr : (N, nx) array
-        Reference state (the controller's ``s[:nx]``).
+        Reference state (from ``s``, :meth:`DiscreteController.split_state`).
     sigma : (N,) array
         Observer state (``s[nx]``).
     z, z_r : (N,) arrays
@@ -96,6 +98,7 @@ class SimResult:
     t: np.ndarray
     x: np.ndarray
     x_meas: np.ndarray
+    s: np.ndarray
     xr: np.ndarray
     sigma: np.ndarray
     z: np.ndarray
@@ -178,7 +181,7 @@ def sample_function(
     (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded.
     """
     nx, nw = axis.nx, axis.nw
-    ns = nx + 1
+    ns = step.size1_in(2)
     lay = _layout(nx, nw, substeps, noise)
     rk4 = rk4_function(axis, Ts, substeps)
     acc, data = ca.SX.sym("acc", nx + ns + 1 + n_p), ca.SX.sym("data", lay["size"])
@@ -343,14 +346,15 @@ def simulate(
     )
     build_s = time.perf_counter() - t0 - compile_s
 
-    # xr(0) = 0 and sigma(0) = 0: the controller starts at rest; u_prev = 0 before the first sample.
-    acc0 = np.concatenate([scenario.x0, np.zeros(nx + 2), p])
-    y = np.empty((n_blocks * BLOCK, 2 * nx + 4))
+    # s(0) = 0: the controller starts at rest; u_prev = 0 before the first sample.
+    ns = step.size1_in(2)
+    acc0 = np.concatenate([scenario.x0, np.zeros(ns + 1), p])
+    y = np.empty((n_blocks * BLOCK, nx + ns + 3))
     t1 = time.perf_counter()
     _evaluate(run, acc0, data, y)
     wall_s = time.perf_counter() - t1
     return _result(
-        axis, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s, compiled=use_c, substeps=substeps
+        axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s, compiled=use_c, substeps=substeps
     )
 
 
@@ -372,16 +376,18 @@ def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarra
         raise RuntimeError(f"the simulation Function {run.name()} returned {buf.ret()}")
 
 
-def _result(axis, scenario, t, y, noise, **info) -> SimResult:
+def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
     nx = axis.nx
     n = t.size
-    x, xr, sigma = y[:, :nx], y[:, nx : 2 * nx], y[:, 2 * nx]
-    u, u_raw, d_hat = y[:, 2 * nx + 1], y[:, 2 * nx + 2], y[:, 2 * nx + 3]
+    ns = y.shape[1] - nx - 3
+    x, s = y[:, :nx], y[:, nx : nx + ns]
+    xr, sigma = controller.split_state(s)
+    u, u_raw, d_hat = y[:, nx + ns], y[:, nx + ns + 1], y[:, nx + ns + 2]
     x_meas = x + noise[:n] if noise is not None else x.copy()
     u_applied = np.concatenate([[0.0], u[:-1]]) if scenario.delay else u.copy()
     C1 = axis.C1[0]
     return SimResult(
-        t=t, x=x, x_meas=x_meas, xr=xr, sigma=sigma, z=x @ C1, z_r=xr @ C1,
+        t=t, x=x, x_meas=x_meas, s=s, xr=xr, sigma=sigma, z=x @ C1, z_r=xr @ C1,
         r=scenario.r(t), d=scenario.d(t), w=np.column_stack([sig(t) for sig in scenario.w]), F=scenario.F(t),
         d_hat=d_hat, u=u, u_raw=u_raw, u_applied=u_applied, delay=scenario.delay, **info,
     )
@@ -418,9 +424,9 @@ def simulate_reference(
 
     t1 = time.perf_counter()
     x = np.asarray(scenario.x0, dtype=float)
-    s = np.zeros(nx + 1)
+    s = np.zeros(step.size1_in(2))
     u_prev = 0.0
-    y = np.empty((t.size, 2 * nx + 4))
+    y = np.empty((t.size, nx + s.size + 3))
     for k in range(t.size):
         x_meas = x + noise[k] if noise is not None else x
         u, s_next, d_hat, u_raw = (float(v) if v.numel() == 1 else np.asarray(v).ravel() for v in step(x_meas, r[k], s, *extra))
@@ -429,4 +435,4 @@ def simulate_reference(
         sol = solve_ivp(rhs, (t[k], t[k] + Ts), x, method="DOP853", rtol=rtol, atol=atol, args=(u_applied,))
         x, s, u_prev = sol.y[:, -1], s_next, u
     wall_s = time.perf_counter() - t1
-    return _result(axis, scenario, t, y, noise, wall_s=wall_s, compile_s=0.0, build_s=0.0, compiled=False, substeps=0)
+    return _result(axis, controller, scenario, t, y, noise, wall_s=wall_s, compile_s=0.0, build_s=0.0, compiled=False, substeps=0)

@@ -63,7 +63,8 @@ def parameter_layout(nx: int) -> list[tuple[str, tuple[int, int]]]:
         ("Phi_minus_I", (nx, nx)),
         ("Gamma", (nx, 1)),
         ("Phi_r_minus_I", (nx, nx)),
-        ("Gamma_r", (nx, 1)),
+        ("M_r", (nx, 1)),
+        ("Phi_r_M_r", (nx, 1)),
         ("u_max", (1, 1)),
     ]
 
@@ -88,6 +89,8 @@ def _unpack(p, nx):
 def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
     """One sample of the controller: ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``.
 
+    ``s = (e_r, sigma, r_prev)`` has ``nx + 2`` entries (:attr:`DiscreteController.ns`).
+
     Parameters
     ----------
     ctrl : DiscreteController
@@ -99,20 +102,23 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
 
     Notes
     -----
-    The controller state is ``s = (xr, sigma)``. The step (see :mod:`lqrdob_casadi.design.controller`)::
+    The step (see :mod:`lqrdob_casadi.design.controller`, which also says why the reference model
+    is kept as a deviation ``e_r`` from its equilibrium)::
 
-        d_hat  = sigma + L x
-        u_raw  = K1 xr + K2 r + K (x - xr) - d_hat
-        u      = min(max(u_raw, -u_max), u_max)
-        sigma' = sigma - (L (Phi - I) x + L Gamma (u + d_hat))
-        xr'    = xr + ((Phi_r - I) xr + Gamma_r r)
+        xr      = e_r + M_r r_prev
+        d_hat   = sigma + L x
+        u_raw   = K1 xr + K2 r + K (x - xr) - d_hat
+        u       = min(max(u_raw, -u_max), u_max)
+        sigma'  = sigma - (L (Phi - I) x + L Gamma (u + d_hat))
+        e_r'    = e_r + ((Phi_r - I) e_r + Phi_r M_r (r_prev - r))
+        r_prev' = r
 
     Saturation is written with comparisons (``if_else``), so the generated C needs no libm, and the
     observer sees the saturated ``u``. Increments are formed before they are added to the state, so
     single precision keeps them.
     """
     nx = ctrl.nx
-    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r"), ca.SX.sym("s", nx + 1)
+    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r"), ca.SX.sym("s", ctrl.ns)
     if parametric:
         p = ca.SX.sym("p", int(controller_parameters(ctrl).size))
         m = _unpack(p, nx)
@@ -122,7 +128,8 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
         m = {name_: ca.DM(np.asarray(getattr(ctrl, name_), float).reshape(shape)) for name_, shape in parameter_layout(nx)}
         u_max = ctrl.u_max
         saturate = math.isfinite(u_max)
-    xr, sigma = s[:nx], s[nx]
+    e_r, sigma, r_prev = s[:nx], s[nx], s[nx + 1]
+    xr = e_r + ca.mtimes(m["M_r"], r_prev)
     d_hat = sigma + ca.mtimes(m["L"], x)
     u_raw = ca.mtimes(m["K1"], xr) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], x - xr) - d_hat
     if saturate:
@@ -131,8 +138,8 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
         u = u_raw
     # L (Phi - I) and L Gamma are per-sample quantities of order Ts: fold them before they meet x.
     d_sigma = ca.mtimes(ca.mtimes(m["L"], m["Phi_minus_I"]), x) + ca.mtimes(m["L"], m["Gamma"]) * (u + d_hat)
-    d_xr = ca.mtimes(m["Phi_r_minus_I"], xr) + ca.mtimes(m["Gamma_r"], r)
-    s_next = ca.vertcat(xr + d_xr, sigma - d_sigma)
+    d_er = ca.mtimes(m["Phi_r_minus_I"], e_r) + ca.mtimes(m["Phi_r_M_r"], r_prev - r)
+    s_next = ca.vertcat(e_r + d_er, sigma - d_sigma, r)
     ins, names = [x, r, s], ["x", "r", "s"]
     if parametric:
         ins.append(p)

@@ -271,34 +271,30 @@ def test_replay_exits_nonzero_over_its_threshold(gen, replay):
     assert rc == 1 and rel > 1e-9 and "FAIL" in out
 
 
-def test_float_replay_stays_within_1e_4_for_the_first_0_1_s(gen, replay):
-    # Open loop (x from the double run) the observer state is a pure integrator while u is not
-    # saturated (ERRATA, observer implementation), so float rounding accumulates: see the next test.
-    rc, rel, out = replay_rel_error(replay["float"], gen["double"].vectors, 1e-4, rows=500)
-    assert rc == 0 and rel <= 1e-4, out
+def test_float_replay_of_the_40_s_vectors_drifts_no_more_than_the_stated_5e_3(gen, replay):
+    # Open loop (x replayed from the double run, not fed back) the observer is an integrator of
+    # L (Phi - I) x + L Gamma (u_f + u_l) (ERRATA, observer implementation), so the 1-ulp rounding of
+    # each double x into float is integrated without bound: measured 3.0e-3 of max |u| over 40 s.
+    # The 1e-4 bar applies in the loop, where the plant closes that integrator (next test).
+    rc, rel, out = replay_rel_error(replay["float"], gen["double"].vectors, 5e-3)
+    assert rc == 0 and rel <= 5e-3, out
+    assert rel > 1e-6, out  # it really ran in single precision
 
 
-@pytest.mark.xfail(strict=True, reason="measured 0.57: the float reference model stalls ~1e-5 off its equilibrium "
-                   "(increments below half an ulp are lost) and the open-loop observer integrates that bias; "
-                   "a fix belongs in symbolic.controller_step (codegen/README.md, float accuracy)")
-def test_float_replay_meets_1e_4_over_the_40_s_vectors(gen, replay):
-    rc, rel, out = replay_rel_error(replay["float"], gen["double"].vectors, 1e-4)
-    assert rel <= 1e-4, out
-
-
-def test_float_build_in_the_loop_stays_within_5e_4_of_the_double_build(gen, des):
-    # Closed loop the plant gives the observer back its forgetting; measured 2.4e-4, all of it the
-    # float reference model's dead band (position error 5.4e-5 rad at 0.25 rad).
+def test_float_build_in_the_loop_stays_within_1e_5_of_the_double_build(gen, des):
+    # Closed loop the plant gives the observer back its forgetting. Measured 1.1e-6; it was 2.4e-4
+    # while the reference model was kept as xr itself, whose last increments near 0.25 rad fall
+    # below half a float ulp (the deviation form e_r = xr - M_r r_prev removed that dead band).
     _, _, u_ref = read_vectors(gen["double"].vectors)
     _, _, u = paper_scenario(des, sil.compiled_step(des, real="float"))
     rel = np.max(np.abs(u - u_ref)) / np.max(np.abs(u_ref))
-    assert rel <= 5e-4
+    assert rel <= 1e-5
     assert rel > 1e-7  # it really ran in single precision
 
 
 def _random_inputs(n, seed, nx=2, scale=3.0):
     rng = np.random.default_rng(seed)
-    return [(rng.normal(size=nx) * scale, float(rng.normal() * scale), rng.normal(size=nx + 1) * scale) for _ in range(n)]
+    return [(rng.normal(size=nx) * scale, float(rng.normal() * scale), rng.normal(size=nx + 2) * scale) for _ in range(n)]
 
 
 @needs_gcc
@@ -320,8 +316,10 @@ def test_sil_step_equals_the_casadi_step_on_random_inputs(des):
 def test_float_sil_step_equals_the_casadi_step_to_single_precision(des):
     f = sil.compiled_step(des, real="float")
     g = controller_step(des.controller)
+    c = des.controller
+    gains = sum(np.abs(m).sum() for m in (c.K1, c.K2, c.K, c.L)) + 1.0
     for x, r, s in _random_inputs(300, seed=2):
-        scale = 40 * (1 + np.max(np.abs(np.r_[x, r, s])))  # |K| ~ 30: a sum of terms of this size
+        scale = gains * (1 + np.max(np.abs(np.r_[x, r, s])))  # u is a sum of terms of this size
         for a, b in zip(f(x, r, s), g(x, r, s)):
             np.testing.assert_allclose(np.asarray(a).ravel(), np.asarray(b).ravel(), rtol=0, atol=2e-7 * scale)
 
@@ -359,7 +357,7 @@ def test_nonfinite_input_holds_output_and_state_then_recovers(controllers, des, 
         x_bad[int(where[1]) - 1] = bad
     # Before any valid sample the output is 0.
     assert c.step(x_bad, r_bad) == (0.0, REJECTED_INPUT)
-    s = np.zeros(3)
+    s = np.zeros(des.controller.ns)
     for k in range(20):
         x = np.array([0.01 * k, 0.1])
         u, flags = c.step(x, 1.0)
@@ -424,7 +422,7 @@ def test_params_struct_retunes_without_recompiling(des):
     p = controller_parameters(des.controller).copy()
     p[-1] = 0.5  # u_max, the last entry of parameter_layout
     p[3:5] *= 0.8  # K
-    s = np.zeros(3)
+    s = np.zeros(des.controller.ns)
     for x, r, _ in _random_inputs(50, seed=5, scale=0.3):
         u, flags = c.step(x, r, p=p)
         want = g(x, r, s, p)

@@ -17,8 +17,10 @@ def test_presets_load_with_the_papers_numbers():
     for name in PRESETS:
         cfg = load_preset(name)
         np.testing.assert_array_equal(cfg.axis.A1, [[0, 1], [-1151.2, -25.78]])
-        np.testing.assert_array_equal(cfg.lqr.Q, np.diag([10.0, 1e4]))
-        assert cfg.loop.Ts == 2e-4 and cfg.lqr.gamma == 10
+        assert cfg.loop.Ts == 2e-4 and cfg.lqr.gamma == 10 and cfg.lqr.R[0, 0] == 0.1
+    # paper-printed keeps the paper's Q; paper raises the position weight (docs/reproduction.md)
+    np.testing.assert_array_equal(load_preset("paper-printed").lqr.Q, np.diag([10.0, 1e4]))
+    np.testing.assert_array_equal(load_preset("paper").lqr.Q, np.diag([1e5, 1e4]))
     assert load_preset("paper-printed").lqr.K.tolist() == [[-0.0596, -0.003]]
 
 

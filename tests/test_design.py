@@ -12,6 +12,7 @@ from lqrdob_casadi.design import (
     certify_dob,
     certify_sampled,
     closed_loop_matrix,
+    cross_checks,
     design,
     discretize,
     lqr_lmi,
@@ -123,9 +124,9 @@ def test_sampled_loop_radius_equals_an_independent_simulation(paper_design):
     c = d.controller
     Phi, Gam = (sla.expm(np.block([[d.axis.A1, d.axis.B1], [np.zeros((1, 3))]]) * TS)[:2, k] for k in (slice(0, 2), slice(2, 3)))
     Phir = np.eye(2) + c.Phi_r_minus_I
-    x, xr, sigma = np.array([1.0, 0.0]), np.zeros(2), 0.0
+    x, xr, sigma = np.array([1.0, 0.0]), np.array([0.5, 0.0]), 0.1  # every mode excited
     hist = []
-    for _ in range(4000):
+    for _ in range(40000):  # long enough for the slowest mode to dominate the next (0.99937)
         d_hat = sigma + (c.L @ x)[0]
         u = (c.K1 @ xr + c.K @ (x - xr))[0] - d_hat
         x_next = Phi @ x + Gam[:, 0] * u
@@ -133,7 +134,7 @@ def test_sampled_loop_radius_equals_an_independent_simulation(paper_design):
         xr = Phir @ xr
         x = x_next
         hist.append(np.linalg.norm(np.r_[x, xr, sigma]))
-    rate = (hist[-1] / hist[-1001]) ** (1 / 1000)
+    rate = (hist[-1] / hist[-10001]) ** (1 / 10000)
     assert rate == pytest.approx(certify_sampled(d.axis, c).spectral_radius[0.0], abs=1e-6)
 
 
@@ -145,17 +146,18 @@ def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
 
     d = paper_design
     f = controller_step(d.controller)
-    x, s = ca.MX.sym("x", 2), ca.MX.sym("s", 3)
+    ns = d.controller.ns
+    x, s = ca.MX.sym("x", 2), ca.MX.sym("s", ns)
     out = f(x=x, r=0, s=s)
     J = ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])
-    Ju = np.array(J(np.zeros(2), np.zeros(3)))
+    Ju = np.array(J(np.zeros(2), np.zeros(ns)))
     Phi, Gam = zoh(d.axis.A1, d.axis.B1, TS)
-    M = np.vstack([np.hstack([Phi, np.zeros((2, 3))]) + Gam @ Ju[:1], Ju[1:]])
+    M = np.vstack([np.hstack([Phi, np.zeros((2, ns))]) + Gam @ Ju[:1], Ju[1:]])
     np.testing.assert_allclose(M, closed_loop_matrix(d.axis, d.controller), atol=1e-12)
 
 
-def test_continuous_riccati_gain_is_unstable_at_5kHz(paper_design):
-    cc = paper_design.cross_checks
+def test_continuous_riccati_gain_is_unstable_at_5kHz():
+    cc = cross_checks(load_preset("paper-printed"))  # the paper's own Q and R
     # ERRATA.md: a closed-loop pole near -65,000 rad/s maps to z ~ -12 at Ts = 200 us.
     assert cc["continuous_riccati_at_Ts"]["fastest_pole_rad_s"] == pytest.approx(-65000, rel=0.02)
     assert cc["continuous_riccati_at_Ts"]["spectral_radius"] == pytest.approx(12, rel=0.05)
@@ -172,8 +174,10 @@ def test_continuous_design_is_refused_at_5kHz():
     assert not d.certified and d.sampled.rho > 1
 
 
-def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met(paper_design):
-    c = paper_design.lqr_certificate
+def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met():
+    cfg = load_preset("paper")
+    paper_q = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, Q=PAPER_Q))
+    c = design(paper_q).lqr_certificate
     # ERRATA.md: x0'Px0 with the Riccati P ~ [[361.8, .], [., 0.153]] is about 362 for the identity.
     assert c.cost_bound == pytest.approx(362, rel=0.01)
     assert c.cost_nominal <= c.cost_bound * (1 + 1e-6)

@@ -23,15 +23,15 @@ DOCUMENTED = (CertificateError, ConfigError, DesignInfeasibleError, ModelError, 
 
 def sampled_radius_via_casadi(d, F):
     """Spectral radius from the CasADi step's Jacobian and scipy's ZOH: independent of certify.py."""
-    nx = d.axis.nx
+    nx, ns = d.axis.nx, d.controller.ns
     f = controller_step(d.controller)
-    x, s = ca.SX.sym("x", nx), ca.SX.sym("s", nx + 1)
+    x, s = ca.SX.sym("x", nx), ca.SX.sym("s", ns)
     out = f(x=x, r=0, s=s)
-    J = np.array(ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])(np.zeros(nx), np.zeros(nx + 1)))
+    J = np.array(ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])(np.zeros(nx), np.zeros(ns)))
     A = d.axis.A1 + F * d.axis.D2 @ d.axis.E1
     E = sla.expm(np.block([[A, d.axis.B1], [np.zeros((1, nx + 1))]]) * d.config.loop.Ts)
     Phi, Gam = E[:nx, :nx], E[:nx, nx:]
-    M = np.vstack([np.hstack([Phi, np.zeros((nx, nx + 1))]) + Gam @ J[:1], J[1:]])
+    M = np.vstack([np.hstack([Phi, np.zeros((nx, ns))]) + Gam @ J[:1], J[1:]])
     return np.max(np.abs(np.linalg.eigvals(M)))
 
 

@@ -51,7 +51,7 @@ def test_simulated_controller_outputs_equal_controller_step_on_the_recorded_inpu
     sc = dataclasses.replace(short(paper, 0.2), noise_std=tuple(noise["std"]), noise_seed=noise["seed"], delay=1)
     res = simulate(paper.axis, ctrl, sc, compiled=False)
     step = controller_step(ctrl)  # the constant-folded step, not the parametric one the run used
-    s = np.column_stack([res.xr, res.sigma])
+    s = res.s
     for k in range(res.t.size - 1):
         u, s_next, d_hat, u_raw = (np.asarray(v).ravel() for v in step(res.x_meas[k], res.r[k], s[k]))
         np.testing.assert_allclose([u[0], u_raw[0], d_hat[0]], [res.u[k], res.u_raw[k], res.d_hat[k]], rtol=1e-12, atol=1e-12)

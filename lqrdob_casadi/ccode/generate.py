@@ -236,7 +236,7 @@ def render(design, options: CodegenOptions = CodegenOptions()) -> GeneratedCode:
     needs_math = options.params and not math.isfinite(u_max)
     files = {}
     files[f"{p}.h"] = _template("controller.in.h").substitute(
-        banner=_banner(f"{p}.h", design, options, digest), p=p, P=P, real=real, nx=ctrl.nx, state_names=state,
+        banner=_banner(f"{p}.h", design, options, digest), p=p, P=P, real=real, nx=ctrl.nx, ns=ctrl.ns, state_names=state,
         ts_literal=c_literal(ctrl.Ts, real), u_max_macro=u_max_macro, design_hash=digest, version=__version__,
         params_decl=parts["params_decl"],
     )
@@ -259,7 +259,7 @@ def render_sil(design, code: GeneratedCode, name: str) -> str:
     nx = design.controller.nx
     return _template("sil.in.c").substitute(
         banner=_banner(f"{name}.c", design, o, code.design_hash), p=o.prefix, P=o.prefix.upper(), sil=name,
-        nx=nx, ns=nx + 1, params_shim=_params_parts(design.controller, o, sil=name)["shim"],
+        nx=nx, ns=design.controller.ns, params_shim=_params_parts(design.controller, o, sil=name)["shim"],
     )
 
 

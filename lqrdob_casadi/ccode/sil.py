@@ -132,6 +132,7 @@ class CController:
         lib = ctypes.CDLL(str(sil.library))
         p, n = sil.options.prefix, sil.name
         self.nx = int(getattr(lib, f"{n}_nx")())
+        self.ns = int(getattr(lib, f"{n}_ns")())
         size = getattr(lib, f"{n}_sizeof_state")
         size.restype = ctypes.c_size_t
         self._state = (ctypes.c_double * ((size() + 7) // 8))()  # 8-byte aligned storage
@@ -168,14 +169,14 @@ class CController:
         return u.value, int(flags)
 
     def state(self) -> dict:
-        """The ``<prefix>_state`` fields: ``s = (xr, sigma)``, ``u``, ``d_hat``, ``u_raw``, ``flags``, ``n_rejected``."""
-        nx = self.nx
-        v = np.zeros(nx + 6)
+        """The ``<prefix>_state`` fields: ``s = (e_r, sigma, r_prev)``, ``u``, ``d_hat``, ``u_raw``, ``flags``, ``n_rejected``."""
+        ns = self.ns
+        v = np.zeros(ns + 5)
         self._get(ctypes.byref(self._state), v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
-        return {"s": v[: nx + 1].copy(), "u": v[nx + 1], "d_hat": v[nx + 2], "u_raw": v[nx + 3],
-                "flags": int(v[nx + 4]), "n_rejected": int(v[nx + 5])}
+        return {"s": v[:ns].copy(), "u": v[ns], "d_hat": v[ns + 1], "u_raw": v[ns + 2],
+                "flags": int(v[ns + 3]), "n_rejected": int(v[ns + 4])}
 
     def set_s(self, s) -> None:
-        """Load ``s = (xr, sigma)`` into the state (the other fields stay)."""
+        """Load ``s = (e_r, sigma, r_prev)`` into the state (the other fields stay)."""
         sv = np.ascontiguousarray(s, dtype=float)
         self._set_s(ctypes.byref(self._state), sv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))

@@ -48,7 +48,7 @@ def paper_scenario(design, step: ca.Function, *, p=None, duration: float = DURAT
     nx, Ts = ctrl.nx, ctrl.Ts
     n = int(round(duration / Ts))
     Phi, Gam = zoh(axis.A1, axis.B1, Ts)
-    x, s = ca.MX.sym("x", nx), ca.MX.sym("s", nx + 1)
+    x, s = ca.MX.sym("x", nx), ca.MX.sym("s", ctrl.ns)
     rd = ca.MX.sym("rd", 2)  # (r_k, d_k)
     args = [x, rd[0], s] + ([ca.DM(np.asarray(p, float))] if p is not None else [])
     u, s_next = step(*args)[:2]
@@ -56,7 +56,7 @@ def paper_scenario(design, step: ca.Function, *, p=None, duration: float = DURAT
     loop = ca.Function("loop", [ca.vertcat(x, s), rd], [ca.vertcat(x_next, s_next), ca.vertcat(x, u)])
     t = np.arange(n) * Ts
     rs = np.full(n, float(r))
-    _, ys = loop.mapaccum(n)(np.zeros(2 * nx + 1), np.vstack([rs, np.sin(t)]))
+    _, ys = loop.mapaccum(n)(np.zeros(nx + ctrl.ns), np.vstack([rs, np.sin(t)]))
     ys = np.asarray(ys)
     return rs, ys[:nx].T.copy(), ys[nx].copy()
 

@@ -26,10 +26,9 @@ static int ${p}_reject(${p}_state *s, ${p}_real *u, int flag)
 void ${p}_init(${p}_state *s)
 {
     int i;
-    for (i = 0; i < ${P}_NX; ++i) {
-        s->xr[i] = (${p}_real)0;
+    for (i = 0; i < ${P}_NS; ++i) {
+        s->s[i] = (${p}_real)0;
     }
-    s->sigma = (${p}_real)0;
     s->u = (${p}_real)0;
     s->d_hat = (${p}_real)0;
     s->u_raw = (${p}_real)0;
@@ -42,7 +41,7 @@ ${step_signature}
     /* The core's work arrays live on this stack, at the sizes its ${p}_core_work reports. */
     const ${p}_real *arg[${sz_arg}];
     ${p}_real *res[${sz_res}];
-${work_decls}    ${p}_real s_now[${P}_NX + 1], s_next[${P}_NX + 1];
+${work_decls}    ${p}_real s_next[${P}_NS];
     ${p}_real u_new, d_hat, u_raw;
     int i, ok, flags = 0;
 ${params_pack}
@@ -54,13 +53,9 @@ ${params_pack}
         return ${p}_reject(s, u, ${P}_FLAG_REJECTED_INPUT);
     }
 
-    for (i = 0; i < ${P}_NX; ++i) {
-        s_now[i] = s->xr[i];
-    }
-    s_now[${P}_NX] = s->sigma;
     arg[0] = x;
     arg[1] = &r;
-    arg[2] = s_now;
+    arg[2] = s->s;
 ${arg_params}    res[0] = &u_new;
     res[1] = s_next;
     res[2] = &d_hat;
@@ -70,7 +65,7 @@ ${arg_params}    res[0] = &u_new;
     }
 
     ok = ${p}_is_finite(u_new) & ${p}_is_finite(d_hat) & ${p}_is_finite(u_raw);
-    for (i = 0; i < ${P}_NX + 1; ++i) {
+    for (i = 0; i < ${P}_NS; ++i) {
         ok &= ${p}_is_finite(s_next[i]);
     }
     if (!ok) {
@@ -80,10 +75,9 @@ ${arg_params}    res[0] = &u_new;
         flags |= ${P}_FLAG_SATURATED;
     }
 
-    for (i = 0; i < ${P}_NX; ++i) {
-        s->xr[i] = s_next[i];
+    for (i = 0; i < ${P}_NS; ++i) {
+        s->s[i] = s_next[i];
     }
-    s->sigma = s_next[${P}_NX];
     s->u = u_new;
     s->d_hat = d_hat;
     s->u_raw = u_raw;

@@ -11,15 +11,16 @@ ${banner}
  *
  * What ${p}_step does, in this order:
  *   1. If x[0..${P}_NX-1] or r is NaN or +-Inf, the sample is rejected: *u is the last safe output
- *      (0 before the first accepted sample), the controller state (xr, sigma, d_hat) is not
- *      advanced, ${P}_FLAG_REJECTED_INPUT is returned. The next finite sample continues from the
- *      held state.
- *   2. Otherwise the step computes, with s = (xr, sigma):
- *        d_hat  = sigma + L x
- *        u_raw  = K1 xr + K2 r + K (x - xr) - d_hat
- *        u      = min(max(u_raw, -u_max), u_max)        (by comparison; no libm)
- *        sigma' = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)
- *        xr'    = xr + (Phi_r - I) xr + Gamma_r r
+ *      (0 before the first accepted sample), the controller state (s, d_hat) is not advanced,
+ *      ${P}_FLAG_REJECTED_INPUT is returned. The next finite sample continues from the held state.
+ *   2. Otherwise the step computes, with s = (e_r, sigma, r_prev):
+ *        xr      = e_r + M_r r_prev                     (reference state; e_r its deviation)
+ *        d_hat   = sigma + L x
+ *        u_raw   = K1 xr + K2 r + K (x - xr) - d_hat
+ *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)
+ *        sigma'  = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)
+ *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
+ *        r_prev' = r
  *   3. If any result is not finite (overflow from huge finite inputs), the sample is rejected as in
  *      1 with ${P}_FLAG_REJECTED_RESULT.
  *   4. Otherwise the state advances, *u = u, and the return value is 0, or ${P}_FLAG_SATURATED when
@@ -38,6 +39,7 @@ extern "C" {
 typedef ${real} ${p}_real;
 
 #define ${P}_NX ${nx}                  /* plant states fed to the step: ${state_names} */
+#define ${P}_NS ${ns}                  /* controller states: e_r[${P}_NX], sigma, r_prev */
 #define ${P}_TS ${ts_literal}           /* s, the sample period the gains were computed for */
 ${u_max_macro}
 #define ${P}_FLAG_SATURATED 1        /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
@@ -48,8 +50,7 @@ ${u_max_macro}
 
 /* The controller's state. Owned by the caller; set by ${p}_init, written only by the step. */
 typedef struct {
-    ${p}_real xr[${P}_NX];  /* reference model state */
-    ${p}_real sigma;        /* observer auxiliary state */
+    ${p}_real s[${P}_NS];   /* e_r: reference model minus its equilibrium, sigma: observer, r_prev */
     ${p}_real u;            /* last safe output: the control of the last accepted sample (0 after init) */
     ${p}_real d_hat;        /* disturbance estimate of the last accepted sample */
     ${p}_real u_raw;        /* control before the actuator limit, last accepted sample */

@@ -3,7 +3,7 @@ ${banner}
  * Software-in-the-loop shim: ${p}_step (the shipped wrapper, with its NaN/Inf and saturation logic)
  * behind CasADi's external-function calling convention, so that casadi.external() loads it as
  *   ${sil}(x[${nx}], r, s[${ns}]) -> (u, s_next[${ns}], d_hat, u_raw)
- * with the signature of lqrdob_casadi.symbolic.controller_step. Each call packs s = (xr, sigma) into a
+ * with the signature of lqrdob_casadi.symbolic.controller_step. Each call packs s = (e_r, sigma, r_prev) into a
  * fresh ${p}_state: a rejected sample therefore returns s_next = s and u = d_hat = u_raw = 0 (the
  * values after ${p}_init). The stateful entry points below (${sil}_*) keep a caller-owned state
  * across calls, as the firmware does. For the host only: never part of a firmware build.
@@ -20,10 +20,9 @@ static const ${sil}_int ${sil}_sp_s[3] = {${ns}, 1, 1};
 static void ${sil}_load_s(${p}_state *st, const double *s)
 {
     int i;
-    for (i = 0; i < ${P}_NX; ++i) {
-        st->xr[i] = (${p}_real)s[i];
+    for (i = 0; i < ${P}_NS; ++i) {
+        st->s[i] = (${p}_real)s[i];
     }
-    st->sigma = (${p}_real)s[${P}_NX];
 }
 
 int ${sil}(const double **arg, double **res, ${sil}_int *iw, double *w, int mem)
@@ -47,10 +46,9 @@ int ${sil}(const double **arg, double **res, ${sil}_int *iw, double *w, int mem)
         res[0][0] = (double)u;
     }
     if (res[1]) {
-        for (i = 0; i < ${P}_NX; ++i) {
-            res[1][i] = (double)st.xr[i];
+        for (i = 0; i < ${P}_NS; ++i) {
+            res[1][i] = (double)st.s[i];
         }
-        res[1][${P}_NX] = (double)st.sigma;
     }
     if (res[2]) {
         res[2][0] = (double)${p}_d_hat(&st);
@@ -118,6 +116,7 @@ int ${sil}_work(${sil}_int *sz_arg, ${sil}_int *sz_res, ${sil}_int *sz_iw, ${sil
 /* Stateful access for tests and simulators (ctypes): the state stays in caller-owned memory. */
 size_t ${sil}_sizeof_state(void) { return sizeof(${p}_state); }
 int ${sil}_nx(void) { return ${P}_NX; }
+int ${sil}_ns(void) { return ${P}_NS; }
 int ${sil}_real_is_float(void) { return sizeof(${p}_real) == sizeof(float); }
 
 int ${sil}_step_d(${p}_state *st, const double *x, double r, double *u)
@@ -132,19 +131,18 @@ int ${sil}_step_d(${p}_state *st, const double *x, double r, double *u)
     return flags;
 }
 
-/* out = (xr[0..NX-1], sigma, u, d_hat, u_raw, flags, n_rejected) */
+/* out = (s[0..NS-1], u, d_hat, u_raw, flags, n_rejected) */
 void ${sil}_get(const ${p}_state *st, double *out)
 {
     int i;
-    for (i = 0; i < ${P}_NX; ++i) {
-        out[i] = (double)st->xr[i];
+    for (i = 0; i < ${P}_NS; ++i) {
+        out[i] = (double)st->s[i];
     }
-    out[${P}_NX] = (double)st->sigma;
-    out[${P}_NX + 1] = (double)st->u;
-    out[${P}_NX + 2] = (double)${p}_d_hat(st);
-    out[${P}_NX + 3] = (double)st->u_raw;
-    out[${P}_NX + 4] = (double)st->flags;
-    out[${P}_NX + 5] = (double)st->n_rejected;
+    out[${P}_NS] = (double)st->u;
+    out[${P}_NS + 1] = (double)${p}_d_hat(st);
+    out[${P}_NS + 2] = (double)st->u_raw;
+    out[${P}_NS + 3] = (double)st->flags;
+    out[${P}_NS + 4] = (double)st->n_rejected;
 }
 
 void ${sil}_set_s(${p}_state *st, const double *s)
