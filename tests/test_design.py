@@ -117,25 +117,27 @@ def test_paper_preset_is_certified_at_5kHz(paper_design):
     assert d.K2[0, 0] == pytest.approx(0.0048309, abs=1e-7)
 
 
-def test_sampled_loop_radius_equals_an_independent_simulation(paper_design):
-    # Second method: iterate the linear sampled loop with scipy's ZOH and the controller
-    # equations written out here, and read the decay rate of the slowest mode.
+def test_sampled_loop_radius_equals_an_independent_construction(paper_design):
+    # Second method: one sample of the loop written out here in the plain (x, xr, sigma) form with
+    # scipy's ZOH, applied to unit vectors to build its matrix column by column.
     d = paper_design
     c = d.controller
-    Phi, Gam = (sla.expm(np.block([[d.axis.A1, d.axis.B1], [np.zeros((1, 3))]]) * TS)[:2, k] for k in (slice(0, 2), slice(2, 3)))
-    Phir = np.eye(2) + c.Phi_r_minus_I
-    x, xr, sigma = np.array([1.0, 0.0]), np.array([0.5, 0.0]), 0.1  # every mode excited
-    hist = []
-    for _ in range(40000):  # long enough for the slowest mode to dominate the next (0.99937)
+    E = sla.expm(np.block([[d.axis.A1, d.axis.B1], [np.zeros((1, 3))]]) * TS)
+    Phi, Gam = E[:2, :2], E[:2, 2]
+    Er = sla.expm(np.block([[d.ref.Ar, d.ref.Br], [np.zeros((1, 3))]]) * TS)
+    Phir = Er[:2, :2]
+
+    def sample(z):
+        x, xr, sigma = z[:2], z[2:4], z[4]
         d_hat = sigma + (c.L @ x)[0]
         u = (c.K1 @ xr + c.K @ (x - xr))[0] - d_hat
-        x_next = Phi @ x + Gam[:, 0] * u
-        sigma = sigma - (c.L @ (Phi - np.eye(2)) @ x)[0] - (c.L @ Gam)[0, 0] * (u + d_hat)
-        xr = Phir @ xr
-        x = x_next
-        hist.append(np.linalg.norm(np.r_[x, xr, sigma]))
-    rate = (hist[-1] / hist[-10001]) ** (1 / 10000)
-    assert rate == pytest.approx(certify_sampled(d.axis, c).spectral_radius[0.0], abs=1e-6)
+        sigma_next = sigma + (c.L @ x)[0] - (c.L @ (Phi @ x + Gam * (u + d_hat)))[0]
+        return np.r_[Phi @ x + Gam * u, Phir @ xr, sigma_next]
+
+    M = np.column_stack([sample(e) for e in np.eye(5)])
+    rho = np.max(np.abs(np.linalg.eigvals(M)))
+    assert rho == pytest.approx(certify_sampled(d.axis, c).spectral_radius[0.0], abs=1e-12)
+    assert rho < 1
 
 
 def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
