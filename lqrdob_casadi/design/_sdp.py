@@ -7,6 +7,9 @@ import warnings
 from ..errors import DesignInfeasibleError, SolverMissingError
 
 DEFAULT_SOLVER = "CLARABEL"
+# Clarabel's default 1e-8 leaves the LQR gains 1e-3 from the Riccati ones for the paper's axis with
+# Q11 = 1e5 (its gramian spans ten decades); 1e-10 brings them to 4e-5 at no measurable cost.
+CLARABEL_OPTIONS = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
 
 
 def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
@@ -27,7 +30,7 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
         with warnings.catch_warnings():
             # cvxpy warns on optimal_inaccurate; the caller's numpy certificate is the judge.
             warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=name)
+            problem.solve(solver=name, **(CLARABEL_OPTIONS if name == "CLARABEL" else {}))
     except cp.error.SolverError:
         # Clarabel gives up rather than certify infeasibility on some infeasible LMIs.
         raise DesignInfeasibleError(f"{what} has no solution (the solver {name} gave up); {relax}") from None
