@@ -33,10 +33,13 @@ DEFAULT_BANDWIDTH_FRACTION = 1 / 50
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """How the controller runs: period ``Ts`` (s) and actuator limit ``u_max`` (``inf``: none)."""
+    """How the controller runs: period ``Ts`` (s), actuator limit ``u_max`` (``inf``: none) and
+    ``delay``, the samples between reading ``x`` and applying ``u`` (0: in the same interrupt;
+    1: ``u`` is written at the next one, and the step predicts the state it will act on)."""
 
     Ts: float
     u_max: float = math.inf
+    delay: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,14 +200,17 @@ def parse(data: dict, *, name: str = "config") -> Config:
     Br = _matrix(rsec, "reference", "Br", (nx, 1))
     ref = _model(lambda: ReferenceModel(Ar, Br), "reference")
 
-    lsec = _section(data, "loop", {"Ts", "u_max"})
+    lsec = _section(data, "loop", {"Ts", "u_max", "delay"})
     Ts = _get(lsec, "loop", "Ts")
     if not (0 < Ts < math.inf):
         raise ConfigError(f"[loop] Ts must be a positive sample period in seconds; got {Ts!r}")
     u_max = _get(lsec, "loop", "u_max", float, math.inf)
     if not u_max > 0:
         raise ConfigError(f"[loop] u_max must be a positive actuator limit (or absent for none); got {u_max!r}")
-    loop = LoopConfig(Ts, u_max)
+    delay = lsec.get("delay", 0)
+    if isinstance(delay, bool) or delay not in (0, 1):
+        raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
+    loop = LoopConfig(Ts, u_max, int(delay))
 
     qsec = _section(data, "lqr", {"method", "Q", "R", "gamma", "initial_error", "K", "robust"})
     method = _choice(qsec, "lqr", "method", LQR_METHODS, "sampled")
@@ -251,7 +257,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
     solver = data.get("solver")
     if solver is not None and not isinstance(solver, str):
         raise ConfigError(f"solver must be a solver name such as 'CLARABEL'; got {solver!r}")
-    scenario = parse_scenario(data.get("scenario"), nx=nx, nw=ax.nw)
+    scenario = parse_scenario(data.get("scenario"), nx=nx, nw=ax.nw, default_delay=loop.delay)
     cname = data.get("name", name)
     if not isinstance(cname, str):
         raise ConfigError(f"name must be a string; got {cname!r}")

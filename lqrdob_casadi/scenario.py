@@ -311,7 +311,7 @@ def _uncertainty(key: str, sec) -> Signal:
     return Zero()
 
 
-def parse_scenario(data: dict | None, *, nx: int, nw: int = 1) -> Scenario:
+def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: int = 0) -> Scenario:
     """Validate the ``[scenario]`` table of a config.
 
     Parameters
@@ -322,6 +322,8 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1) -> Scenario:
         Number of plant states (length of ``x0`` and ``noise.std``).
     nw : int
         Number of exogenous disturbance channels (columns of ``Dw``).
+    default_delay : int
+        ``delay`` when the table does not give it: the ``[loop] delay`` the controller is designed for.
 
     Raises
     ------
@@ -359,7 +361,7 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1) -> Scenario:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _fail("noise.seed", "an integer >= 0", seed)
     x0 = _vector("x0", data.get("x0", [0.0] * nx), nx)
-    delay = data.get("delay", 0)
+    delay = data.get("delay", default_delay)
     if isinstance(delay, bool) or delay not in (0, 1):
         raise _fail("delay", "0 or 1 (samples of computational delay)", delay)
     return Scenario(duration, r, d, w, F, std, seed, x0, int(delay))

@@ -268,7 +268,8 @@ def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache
     key = None
     if reuse:
         mats = tuple(np.asarray(m, float).tobytes() for m in (axis.A1, axis.B1, axis.D2, axis.E1, axis.Dw))
-        key = (mats, axis.nx, axis.nw, n_p, Ts, substeps, delay, noise, n_blocks, compiled, str(cache_dir))
+        # The step's state size tells its structure apart (ns grows by u_prev for a delay design).
+        key = (mats, axis.nx, axis.nw, step.size1_in(2), n_p, Ts, substeps, delay, noise, n_blocks, compiled, str(cache_dir))
         if key in _LOOPS:
             return (*_LOOPS[key], 0.0)
     sample = sample_function(axis, step, Ts, substeps=substeps, delay=delay, noise=noise, n_p=n_p)

@@ -89,7 +89,8 @@ def _unpack(p, nx):
 def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
     """One sample of the controller: ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``.
 
-    ``s = (e_r, sigma, r_prev)`` has ``nx + 2`` entries (:attr:`DiscreteController.ns`).
+    ``s = (e_r, sigma, r_prev)`` has ``nx + 2`` entries, ``nx + 3`` with ``u_prev`` for a controller
+    designed for one sample of delay (:attr:`DiscreteController.ns`).
 
     Parameters
     ----------
@@ -113,6 +114,9 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
         e_r'    = e_r + ((Phi_r - I) e_r + Phi_r M_r (r_prev - r))
         r_prev' = r
 
+    With ``ctrl.delay = 1`` the step acts on the predicted next state and feeds the observer the
+    control applied now, ``u_prev`` (see :mod:`lqrdob_casadi.design.controller`).
+
     Saturation is written with comparisons (``if_else``), so the generated C needs no libm, and the
     observer sees the saturated ``u``. Increments are formed before they are added to the state, so
     single precision keeps them.
@@ -131,15 +135,24 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
     e_r, sigma, r_prev = s[:nx], s[nx], s[nx + 1]
     xr = e_r + ca.mtimes(m["M_r"], r_prev)
     d_hat = sigma + ca.mtimes(m["L"], x)
-    u_raw = ca.mtimes(m["K1"], xr) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], x - xr) - d_hat
+    d_er = ca.mtimes(m["Phi_r_minus_I"], e_r) + ca.mtimes(m["Phi_r_M_r"], r_prev - r)
+    # L (Phi - I) and L Gamma are per-sample quantities of order Ts: fold them before they meet x.
+    L_PmI, L_Gam = ca.mtimes(m["L"], m["Phi_minus_I"]), ca.mtimes(m["L"], m["Gamma"])
+    if ctrl.delay:
+        # u acts from the next sample on: act on the predicted state, with the control applied now.
+        u_now = s[nx + 2]
+        x_act = x + ca.mtimes(m["Phi_minus_I"], x) + m["Gamma"] * (u_now + d_hat)
+        xr_act = e_r + d_er + ca.mtimes(m["M_r"], r)
+    else:
+        x_act, xr_act = x, xr
+    u_raw = ca.mtimes(m["K1"], xr_act) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], x_act - xr_act) - d_hat
     if saturate:
         u = ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
     else:
         u = u_raw
-    # L (Phi - I) and L Gamma are per-sample quantities of order Ts: fold them before they meet x.
-    d_sigma = ca.mtimes(ca.mtimes(m["L"], m["Phi_minus_I"]), x) + ca.mtimes(m["L"], m["Gamma"]) * (u + d_hat)
-    d_er = ca.mtimes(m["Phi_r_minus_I"], e_r) + ca.mtimes(m["Phi_r_M_r"], r_prev - r)
-    s_next = ca.vertcat(e_r + d_er, sigma - d_sigma, r)
+    u_applied = u_now if ctrl.delay else u  # what the plant gets over this sample: the observer's input
+    d_sigma = ca.mtimes(L_PmI, x) + L_Gam * (u_applied + d_hat)
+    s_next = ca.vertcat(e_r + d_er, sigma - d_sigma, r, *([u] if ctrl.delay else []))
     ins, names = [x, r, s], ["x", "r", "s"]
     if parametric:
         ins.append(p)

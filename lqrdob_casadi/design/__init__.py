@@ -147,7 +147,7 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
                 f"1/Ts = {1 / Ts:g} rad/s (default {2 * np.pi / Ts / 50:.4g})"
             )
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)
-    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, config.loop.u_max)
+    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, config.loop.u_max, delay=config.loop.delay)
     result = Design(
         config=config,
         K1=K1,

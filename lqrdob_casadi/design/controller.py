@@ -10,6 +10,18 @@ Function and, from there, into C) is, with the controller state ``s = (e_r, sigm
     e_r'    = e_r + ((Phi_r - I) e_r + Phi_r M_r (r_prev - r))
     r_prev' = r
 
+With ``delay = 1`` (``u`` computed from ``x_k`` is applied over ``[t_k+1, t_k+2)``) the state also
+holds ``u_prev``, the control being applied now, and the step acts on the state it predicts:
+
+    x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      x at the next sample
+    xr_next = e_r' + M_r r                                 xr at the next sample
+    u       = sat(K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat)
+    sigma'  = sigma - (L (Phi - I) x + L Gamma (u_prev + d_hat))   fed the control applied now
+
+so the nominal loop is the undelayed one shifted by a sample, the prediction error being
+``Gamma e_d``. The same gains serve; without the prediction a near-deadbeat sampled gain loses its
+margin to one sample of delay (docs/reproduction.md).
+
 The observer is eq. (25) written for the ZOH plant ``x+ = Phi x + Gamma (u + d)``: its error obeys
 ``e_d+ = (1 - L Gamma) e_d + (d+ - d)`` exactly, the discrete twin of ``e_d' = -L B1 e_d + d'``, and
 it is fed the control actually applied (after saturation), so it cannot wind up.
@@ -56,6 +68,8 @@ class DiscreteController:
         ``Phi_r M_r``.
     u_max : float
         Actuator limit, ``|u| <= u_max``; ``inf`` for none.
+    delay : int
+        Samples from reading ``x`` to applying ``u``: 0 or 1.
     """
 
     K1: np.ndarray
@@ -70,6 +84,7 @@ class DiscreteController:
     M_r: np.ndarray
     Phi_r_M_r: np.ndarray
     u_max: float
+    delay: int = 0
 
     @property
     def nx(self) -> int:
@@ -77,8 +92,8 @@ class DiscreteController:
 
     @property
     def ns(self) -> int:
-        """Size of the controller's own state ``(e_r, sigma, r_prev)``."""
-        return self.nx + 2
+        """Size of the controller's own state ``(e_r, sigma, r_prev[, u_prev])``."""
+        return self.nx + 2 + self.delay
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` from controller states ``s`` (shape ``(..., ns)``)."""
@@ -95,7 +110,9 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
     return A @ G_int, G_int @ B
 
 
-def discretize(axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, u_max: float = np.inf) -> DiscreteController:
+def discretize(
+    axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, u_max: float = np.inf, *, delay: int = 0
+) -> DiscreteController:
     """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers."""
     PmI, Gam = _expm_minus_identity(axis.A1, axis.B1, Ts)
     PrmI, Gamr = _expm_minus_identity(ref.Ar, ref.Br, Ts)
@@ -104,27 +121,38 @@ def discretize(axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, u_max: 
     return DiscreteController(
         K1=np.atleast_2d(K1), K2=np.atleast_2d(K2), K=np.atleast_2d(K), L=np.atleast_2d(L), Ts=float(Ts),
         Phi_minus_I=PmI, Gamma=Gam, Phi_r_minus_I=PrmI, Gamma_r=Gamr, M_r=M_r, Phi_r_M_r=M_r + PrmI @ M_r,
-        u_max=float(u_max),
+        u_max=float(u_max), delay=int(delay),
     )
 
 
 def closed_loop_matrix(axis: Axis, ctrl: DiscreteController, F: float = 0.0) -> np.ndarray:
-    """The sampled loop ``z+ = M z`` with ``z = (x, e_r, sigma, r_prev)``, no saturation, ``r = d = w = 0``.
+    """The sampled loop ``z+ = M z``, ``z = (x, e_r, sigma, r_prev[, u_prev])``, no saturation, ``r = d = w = 0``.
 
     The plant is the ZOH of ``A1 + D2 F E1``; the controller uses the nominal model, as it will.
+    With ``delay = 1`` the plant is driven by ``u_prev``, the control computed a sample earlier.
     """
-    nx = ctrl.nx
+    nx, nz = ctrl.nx, ctrl.nx + ctrl.ns
     Phi, Gam = zoh(axis.A(F), axis.B1, ctrl.Ts)
-    I, Z = np.eye(nx), np.zeros
     K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
-    one = np.ones((1, 1))
-    # Rows of z for each quantity: x, xr = e_r + M_r r_prev, d_hat = L x + sigma, u = K1 xr + K (x - xr) - d_hat
-    Xz = np.hstack([I, Z((nx, nx + 2))])
-    XRz = np.hstack([Z((nx, nx)), I, Z((nx, 1)), M_r])
-    Dz = np.hstack([L, Z((1, nx)), one, Z((1, 1))])
-    Uz = (K1 - K) @ XRz + K @ Xz - Dz
-    Sz = np.hstack([Z((1, 2 * nx)), one, Z((1, 1))])
-    x_next = Phi @ Xz + Gam @ Uz
-    er_next = np.hstack([Z((nx, nx)), I + ctrl.Phi_r_minus_I, Z((nx, 1)), ctrl.Phi_r_M_r])
-    s_next = Sz - L @ ctrl.Phi_minus_I @ Xz - L @ ctrl.Gamma @ (Uz + Dz)
-    return np.vstack([x_next, er_next, s_next, Z((1, 2 * nx + 2))])
+    Phin = np.eye(nx) + ctrl.Phi_minus_I
+
+    def pick(i, n=1):  # the rows of z that hold entries i .. i+n-1
+        return np.eye(nz)[i : i + n]
+
+    X, Er, S, Rp = pick(0, nx), pick(nx, nx), pick(2 * nx), pick(2 * nx + 1)
+    Xr = Er + M_r @ Rp
+    D = L @ X + S
+    Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp  # r = 0
+    if ctrl.delay:
+        Up = pick(2 * nx + 2)
+        U_in = Up  # the control applied over this sample
+        X_pred = Phin @ X + ctrl.Gamma @ (Up + D)
+        U = (K1 - K) @ Er_next + K @ X_pred - D  # xr_next = e_r' + M_r r, r = 0
+    else:
+        U = (K1 - K) @ Xr + K @ X - D
+        U_in = U
+    S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_in + D)
+    rows = [Phi @ X + Gam @ U_in, Er_next, S_next, np.zeros((1, nz))]
+    if ctrl.delay:
+        rows.append(U)
+    return np.vstack(rows)
