@@ -8,6 +8,11 @@ void hand_init(hand_state *s)
     s->sigma = 0;
 }
 
+int hand_state_size(void)
+{
+    return (int)(sizeof(hand_state) / sizeof(REAL));
+}
+
 REAL hand_step(hand_state *s, const REAL x[HAND_NX], REAL r)
 {
     static const REAL K1[HAND_NX] = D_K1, K[HAND_NX] = D_K, L[HAND_NX] = D_L;
@@ -19,8 +24,10 @@ REAL hand_step(hand_state *s, const REAL x[HAND_NX], REAL r)
         u += K1[i] * s->xr[i] + K[i] * (x[i] - s->xr[i]);
     }
     u -= d_hat;
+#ifdef D_UMAX /* as the generated step: no comparisons for a design without an actuator limit */
     if (u > D_UMAX) u = D_UMAX;
     if (u < -D_UMAX) u = -D_UMAX;
+#endif
     ds = D_LG * (u + d_hat);
     for (i = 0; i < HAND_NX; ++i) {
         ds += LPmI[i] * x[i];

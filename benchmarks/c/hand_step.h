@@ -19,6 +19,8 @@ typedef struct {
 } hand_state;
 
 void hand_init(hand_state *s);
+/* Numbers in a hand_state (for the test that compares this step with the CasADi one). */
+int hand_state_size(void);
 REAL hand_step(hand_state *s, const REAL x[HAND_NX], REAL r);
 
 #endif
