@@ -1,0 +1,231 @@
+"""Item 1: the controller step in C, generated against hand-written, double and float.
+
+Builds (into the build folder, never the source tree):
+
+* the generated controller, ``lqrdob codegen``'s files for ``real = double`` and ``float``, through
+  ``codegen/Makefile`` (its strict flags, ``-O2``) into ``liblqrdob.a``;
+* the hand-written ``c/hand_step.c`` with ``design.h`` from :mod:`benchmarks.design_header`, the
+  same flags, ``REAL = double`` and ``float``;
+* ``c/bench_step.c`` once per step (and once around an empty step, the harness's own cost).
+
+Measures instructions per step with callgrind (``--toggle-collect`` on the step function: the
+instructions of that function and what it calls, divided by the calls) and ns per step with
+``clock_gettime`` over batches of calls; checks the float builds for double precision with
+``objdump``/``nm``, on the host and, where ``arm-none-eabi-gcc`` exists, for a Cortex-M4F.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from .design_header import design_header
+from .stats import log, median, percentile
+
+HERE = Path(__file__).resolve().parent
+C_DIR = HERE / "c"
+CODEGEN = HERE.parent / "codegen"
+# The flags of codegen/Makefile (CFLAGS = -std=c99 $(WARN) $(OPT)), used for every object here too.
+CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"]
+M4_ARCH = "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard"
+BUDGET_NS = 200_000.0  # the 5 kHz loop's period, 200 us
+
+VARIANTS = ("generated_double", "generated_float", "hand_double", "hand_float")
+STEP_SYMBOL = {"generated": "lqrdob_step", "hand": "hand_step"}
+
+WORST_CASE = (
+    "not measured: the worst single call on a shared VM is set by the hypervisor and the host's other "
+    "tenants (preemption, cache and TLB flushes), not by the step; the p99 here is of batch means. "
+    "Bound it on the target (cycle counter around the ISR, caches cold) instead."
+)
+
+# Double precision in a float build. x86-64: scalar/packed double SSE/AVX arithmetic, conversions and
+# compares, and x87; any target: soft-float double helpers and double libm functions.
+_X86_DOUBLE = re.compile(
+    r"^v?(add|sub|mul|div|sqrt|min|max|cmp\w*|comi|ucomi|movs|movap|movup|unpck[lh]|shufp|andp|andnp|orp|xorp|"
+    r"fmadd\w*|fmsub\w*|fnmadd\w*|fnmsub\w*)(sd|pd)$|cvt\w*(sd|pd)\w*$|^f(ld|st|add|sub|mul|div|comi|ucomi)\w*$"
+)
+_ARM_DOUBLE = re.compile(r"\.f64\b")
+_DOUBLE_SYMBOLS = re.compile(
+    r"^(__aeabi_d\w+|__\w*df\w*|sin|cos|tan|sqrt|exp|log|pow|fabs|fmin|fmax|floor|ceil|round|trunc|fmod|copysign)$"
+)
+
+
+def _run(cmd, **kw) -> subprocess.CompletedProcess:
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stdout}{proc.stderr}")
+    return proc
+
+
+def _cc() -> str:
+    return os.environ.get("CC", "gcc")
+
+
+def build(design, out: Path) -> dict:
+    """Generate, compile and link everything; returns the paths."""
+    from lqrdob_casadi.ccode import CodegenOptions, generate
+
+    out = out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "design.h").write_text(design_header(design), encoding="utf-8")
+    paths = {"bin": {}, "objects": {}}
+    for real in ("double", "float"):
+        gen = out / f"gen_{real}"
+        generate(design, gen, options=CodegenOptions(real=real), vectors=False)
+        lib_dir = out / f"lib_{real}"
+        _run(["make", "-s", "-C", CODEGEN, f"GEN={gen}", f"OUT={lib_dir}", f"CC={_cc()}", "lib"])
+        paths["objects"][f"generated_{real}"] = [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"]
+        hand_o = out / f"hand_step_{real}.o"
+        _run([_cc(), *CFLAGS, f"-DREAL={real}", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_step.c", "-o", hand_o])
+        paths["objects"][f"hand_{real}"] = [hand_o]
+        bench = C_DIR / "bench_step.c"
+        exe = out / f"bench_generated_{real}"
+        _run([_cc(), *CFLAGS, "-DBENCH_GEN", f"-I{gen}", bench, lib_dir / "liblqrdob.a", "-lm", "-o", exe])
+        paths["bin"][f"generated_{real}"] = exe
+        exe = out / f"bench_hand_{real}"
+        _run([_cc(), *CFLAGS, "-DBENCH_HAND", f"-DREAL={real}", f"-I{C_DIR}", bench, hand_o, "-lm", "-o", exe])
+        paths["bin"][f"hand_{real}"] = exe
+        paths["gen_" + real] = gen
+    exe = out / "bench_null_double"
+    _run([_cc(), *CFLAGS, "-DBENCH_NULL", C_DIR / "bench_step.c", "-lm", "-o", exe])
+    paths["bin"]["null_double"] = exe
+    return paths
+
+
+def callgrind(exe: Path, symbol: str, calls: int, out: Path) -> dict:
+    """Instructions per call inside ``symbol`` (inclusive), and the split by function."""
+    cg = out / f"callgrind.{exe.name}.out"
+    _run(["valgrind", "--tool=callgrind", f"--toggle-collect={symbol}", f"--callgrind-out-file={cg}", exe, "count", calls])
+    total = None
+    for line in cg.read_text(encoding="utf-8", errors="replace").splitlines():
+        if line.startswith(("summary:", "totals:")):
+            total = int(line.split()[1])
+    if total is None:
+        raise RuntimeError(f"no summary line in {cg}")
+    split = {}
+    if shutil.which("callgrind_annotate"):
+        ann = _run(["callgrind_annotate", "--inclusive=no", "--threshold=100", cg]).stdout
+        for m in re.finditer(r"^\s*([\d,]+)\s+(?:\(\s*[\d.]+%\)\s+)?\S*?:?(\w+)\s", ann, re.M):
+            n, fn = int(m.group(1).replace(",", "")), m.group(2)
+            if fn != "PROGRAM" and n > 0:
+                split[fn] = round(n / calls, 2)
+    return {"instructions_per_step": total / calls, "calls": calls, "self_by_function": split}
+
+
+def time_steps(bins: dict, *, rounds: int, batches: int, calls: int) -> dict:
+    """ns per call of every binary: ``rounds`` runs of each, interleaved, pooled."""
+    samples = {k: [] for k in bins}
+    for _ in range(rounds):
+        for k, exe in bins.items():
+            out = _run([exe, "time", batches, calls]).stdout.split()
+            samples[k].extend(float(v) for v in out)
+    return samples
+
+
+def _objdump(tool: str, objects) -> set[str]:
+    text = _run([tool, "-d", "--no-show-raw-insn", *objects]).stdout
+    mnemonics = set()
+    for line in text.splitlines():
+        parts = line.split("\t")
+        if len(parts) >= 2 and parts[0].strip().endswith(":"):
+            mnemonics.add(parts[1].split()[0] if parts[1].split() else "")
+    return mnemonics
+
+
+def _undefined(tool: str, objects) -> set[str]:
+    text = _run([tool, "-u", *objects]).stdout
+    return {line.split()[-1] for line in text.splitlines() if line.strip() and not line.endswith(":")}
+
+
+def double_check(objects, *, objdump="objdump", nm="nm", arm=False) -> dict:
+    mnemonics = _objdump(objdump, objects)
+    if arm:
+        text = _run([objdump, "-d", "--no-show-raw-insn", *objects]).stdout
+        double_insns = sorted({m.group(0) for m in re.finditer(r"\bv\w+\.f64\b", text)})
+    else:
+        double_insns = sorted(m for m in mnemonics if _X86_DOUBLE.search(m))
+    undefined = sorted(_undefined(nm, objects))
+    double_calls = [s for s in undefined if _DOUBLE_SYMBOLS.match(s)]
+    return {
+        "double_instructions": double_insns,
+        "undefined_symbols": undefined,
+        "double_calls": double_calls,
+        "ok": not double_insns and not double_calls,
+    }
+
+
+def arm_objects(design_paths: dict, out: Path) -> dict | None:
+    """The float builds for a Cortex-M4F (single-precision FPU), if the cross compiler is here."""
+    cc = shutil.which("arm-none-eabi-gcc")
+    if cc is None:
+        return None
+    lib_dir = out / "lib_float_m4"
+    _run(["make", "-s", "-C", CODEGEN, f"GEN={design_paths['gen_float']}", f"OUT={lib_dir}", f"CC={cc}",
+          f"ARCH={M4_ARCH}", "AR=arm-none-eabi-ar", "lib"])
+    hand_o = out / "hand_step_float_m4.o"
+    _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_step.c", "-o", hand_o])
+    return {"generated_float": [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"], "hand_float": [hand_o]}
+
+
+def run(design, out: Path, *, smoke: bool) -> dict:
+    log("C step: building the generated and hand-written steps")
+    out = out.resolve()
+    paths = build(design, out)
+    result: dict = {"variants": {}, "worst_case": WORST_CASE}
+
+    # Instructions.
+    calls = 2_000 if smoke else 100_000
+    if shutil.which("valgrind"):
+        for v in VARIANTS:
+            log(f"C step: callgrind {v}")
+            result["variants"].setdefault(v, {}).update(callgrind(paths["bin"][v], STEP_SYMBOL[v.split("_")[0]], calls, out))
+        result["callgrind"] = {"calls": calls}
+    else:
+        result["callgrind"] = {"skipped": "valgrind is not installed (apt-get install valgrind)"}
+
+    # Time.
+    rounds, batches, per_batch = (2, 20, 1000) if smoke else (5, 400, 1000)
+    log(f"C step: timing {rounds} x {batches} batches of {per_batch} calls")
+    samples = time_steps(paths["bin"], rounds=rounds, batches=batches, calls=per_batch)
+    for v, ns in samples.items():
+        ns = np.asarray(ns)
+        entry = result["variants"].setdefault(v, {})
+        entry.update({
+            "ns_median": median(ns), "ns_p99": percentile(ns, 99), "ns_min": float(ns.min()),
+            "batches": int(ns.size), "calls_per_batch": per_batch,
+        })
+        if not v.startswith("null"):
+            entry["budget_ratio"] = BUDGET_NS / entry["ns_median"]
+            entry["budget_ratio_p99"] = BUDGET_NS / entry["ns_p99"]
+    result["timing"] = {"rounds": rounds, "batches_per_round": batches, "calls_per_batch": per_batch,
+                        "budget_ns": BUDGET_NS}
+
+    # Ratios generated / hand-written.
+    V = result["variants"]
+    result["ratios"] = {}
+    for real in ("double", "float"):
+        g, h = V[f"generated_{real}"], V[f"hand_{real}"]
+        r = {"ns_median": g["ns_median"] / h["ns_median"]}
+        if "instructions_per_step" in g:
+            r["instructions"] = g["instructions_per_step"] / h["instructions_per_step"]
+        result["ratios"][real] = r
+
+    # Double precision in the float builds.
+    checks = {"x86_64": {k: double_check(paths["objects"][k]) for k in ("generated_float", "hand_float")}}
+    m4 = arm_objects(paths, out)
+    if m4 is None:
+        checks["cortex_m4"] = {"skipped": "arm-none-eabi-gcc is not installed (apt-get install gcc-arm-none-eabi)"}
+    else:
+        checks["cortex_m4"] = {k: double_check(o, objdump="arm-none-eabi-objdump", nm="arm-none-eabi-nm", arm=True)
+                               for k, o in m4.items()}
+    # And the double build, to show the check finds double precision where there is some.
+    checks["x86_64_double_build_control"] = {"generated_double": double_check(paths["objects"]["generated_double"])}
+    result["float_double_precision"] = checks
+    result["flags"] = " ".join(CFLAGS)
+    return result
