@@ -1,0 +1,52 @@
+"""``lqrdob bench``: the step-cost and simulator-speed benchmarks of a source checkout.
+
+The benchmarks are not part of the installed package: they live in ``benchmarks/`` next to
+``lqrdob_casadi/`` in the repository (an editable install), with their C harnesses and the
+hand-written references. This runs ``python -m benchmarks`` there.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+__all__ = ["add_arguments", "run", "benchmarks_dir"]
+
+EXIT_NO_CHECKOUT = 2
+
+
+def benchmarks_dir() -> Path:
+    """Where a source checkout keeps the benchmarks: ``<repo>/benchmarks`` beside the package."""
+    import lqrdob_casadi
+
+    return Path(lqrdob_casadi.__file__).resolve().parents[1] / "benchmarks"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--smoke", action="store_true", help="a quick run (seconds) that checks the benchmarks work")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    p.add_argument("--out", help="where to write the results JSON (default: benchmarks/results.json for a full run)")
+
+
+def run(args) -> int:
+    bench = benchmarks_dir()
+    if not (bench / "__main__.py").is_file():
+        print(
+            f"lqrdob bench: the benchmarks run from a source checkout (an editable install, pip install -e .); "
+            f"this lqrdob_casadi is installed without them (no {bench}/__main__.py)",
+            file=sys.stderr,
+        )
+        return EXIT_NO_CHECKOUT
+    root = bench.parent
+    cmd = [sys.executable, "-m", "benchmarks"]
+    if args.smoke:
+        cmd.append("--smoke")
+    if args.json:
+        cmd.append("--json")
+    if args.out:
+        cmd += ["--out", str(Path(args.out).resolve())]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
+    return subprocess.call(cmd, cwd=root, env=env)
