@@ -53,10 +53,19 @@ def run(design, *, smoke: bool) -> dict:
     repeats, number = (3, 200) if smoke else (15, 2000)
     out = {"repeats": repeats, "calls_per_repeat": number, "state_size": ns,
            "numpy_vs_casadi_max_rel_diff": worst, "agreement_tolerance": AGREE_TOL}
+    out["compiled_vs_casadi_max_rel_diff"] = max(
+        float(np.max(np.abs(_outputs(c_step(xi, 1.0, si)) - _outputs(casadi_step(xi, 1.0, si)))))
+        for xi, si in ((rng.normal(size=ctrl.nx), rng.normal(size=ns)) for _ in range(5))
+    )
+    import casadi as ca
+
+    x_dm, s_dm = ca.DM(x), ca.DM(s)
     for key, fn in (
         ("casadi_function", lambda: casadi_step(x, r, s)),
         ("compiled_step", lambda: c_step(x, r, s)),
         ("numpy", lambda: np_step(x, r, s)),
+        # Diagnostic: the same call with the inputs already DM, to show the numpy -> DM conversion.
+        ("casadi_function_dm_inputs", lambda: casadi_step(x_dm, r, s_dm)),
     ):
         us = per_call_us(fn, repeats=repeats, number=number)
         out[key] = {"us_median": median(us), "us_min": float(min(us))}

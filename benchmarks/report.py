@@ -168,7 +168,8 @@ def markdown(res: dict) -> str:
         lines += [_row("implementation", "us / call, median", "us / call, min"), _row("---", "---", "---")]
         for k, label in (("casadi_function", "CasADi Function `controller_step(ctrl)`, numpy in"),
                          ("compiled_step", "generated C via `ccode.sil.compiled_step` (casadi.external)"),
-                         ("numpy", "plain numpy (`benchmarks/numpy_impl.py`)")):
+                         ("numpy", "plain numpy (`benchmarks/numpy_impl.py`)"),
+                         ("casadi_function_dm_inputs", "diagnostic: the CasADi Function with inputs already `casadi.DM`")):
             lines.append(_row(label, _f(p[k]["us_median"]), _f(p[k]["us_min"])))
         lines.append("")
 
