@@ -87,18 +87,57 @@ def reference(design, scenario, cache: Path) -> tuple[np.ndarray, dict]:
     return res.x, {"cached": False, "wall_s": res.wall_s, "file": path.name}
 
 
+def exact_interval_reference(design, scenario, n: int, cache: Path) -> np.ndarray:
+    """A check on the reference: DOP853 (rtol 1e-12) over sample intervals of length exactly Ts.
+
+    ``simulate_reference`` integrates each sample from ``t_k`` to ``fl(t_k + Ts)``: an interval
+    whose length is Ts only to the rounding of ``t_k`` (4e-16 s at 2 s, 2e-12 of Ts), and whose end
+    is not the next sample's start ``(k + 1) Ts``. Here each sample is integrated in local time
+    ``tau`` in ``[0, Ts]`` with the signals at ``t_k + tau``. The two references differ by the floor
+    below which a deviation from either says nothing (about 2e-14 over 2 s on the paper's run).
+    """
+    from scipy.integrate import solve_ivp
+
+    path = cache / f"exact-reference-{_reference_key(design, scenario)}-{n}.npy"
+    if path.exists():
+        return np.load(path)
+    ax, ctrl, sc = design.axis, design.controller, scenario
+    Ts, step = ctrl.Ts, NumpyStep(ctrl)
+    DE, B1, Dw = ax.D2 @ ax.E1, ax.B1[:, 0], ax.Dw
+    t = np.arange(n) * Ts
+    r = sc.r(t)
+
+    def rhs(tau, x, u, tk):
+        T = tk + tau
+        w = np.array([float(sig(T)) for sig in sc.w])
+        return (ax.A1 + float(sc.F(T)) * DE) @ x + B1 * (u + float(sc.d(T))) + Dw @ w
+
+    x, s = np.asarray(sc.x0, float), np.zeros(step.ns)
+    X = np.empty((n, ax.nx))
+    for k in range(n):
+        X[k] = x
+        u, s, _, _ = step(x, r[k], s)
+        x = solve_ivp(rhs, (0.0, Ts), x, method="DOP853", rtol=1e-12, atol=1e-14, args=(u, t[k])).y[:, -1]
+    cache.mkdir(parents=True, exist_ok=True)
+    np.save(path.with_suffix(".tmp.npy"), X)
+    os.replace(path.with_suffix(".tmp.npy"), path)
+    return X
+
+
 # --- the toolkit -----------------------------------------------------------------------------------
 
-def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, repeats: int, step=None) -> dict:
+def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, repeats: int, step=None, substeps=None) -> dict:
     """``simulate`` from a cold cache (compile and build timed), then ``repeats`` timed runs."""
     from lqrdob_casadi.simulate import simulate
 
     if cache_dir.exists():
         shutil.rmtree(cache_dir)
-    first = simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step)
+    first = simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step,
+                     substeps=substeps)
     walls = []
     for _ in range(repeats):
-        r = simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step)
+        r = simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step,
+                     substeps=substeps)
         walls.append(r.wall_s)
     return {
         "wall_s": median(walls), "wall_s_runs": walls, "first_wall_s": first.wall_s,
@@ -248,12 +287,16 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
     slow_sc = dataclasses.replace(scenario, duration=slow_T)
     n_full, n_slow = _samples(full_T, Ts), _samples(slow_T, Ts)
     x_ref, ref_info = reference(design, full_sc, build / "reference")
+    log(f"loop: the exact-interval reference over {slow_T:g} s (a check on the reference)")
+    x_exact = exact_interval_reference(design, slow_sc, n_slow, build / "reference")
+    ref_info["exact_interval_vs_reference"] = _deviation(x_exact, x_ref[:n_slow])["max_state_deviation"]
 
     methods: dict = {}
 
     def record(key, res, *, label, horizon_s, scaled=False):
         x = res.pop("x")
         entry = {"label": label, **res, **_deviation(x, x_ref), "horizon_s": horizon_s, "samples_run": len(x)}
+        entry["max_state_deviation_exact_ref"] = _deviation(x[:n_slow], x_exact)["max_state_deviation"]
         if scaled:
             entry["scaled_from_s"] = horizon_s
             entry["wall_s"] = res["wall_run_s"] * (n_full - 1) / (len(x) - 1)
@@ -276,6 +319,10 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
            toolkit(design, full_sc, build / "simcache-folded", compiled=True, repeats=min(repeats, 3),
                    step=controller_step(ctrl)),
            label="diagnostic: compiled, step with gains as constants (step=controller_step(ctrl))", horizon_s=full_T)
+    log("loop: toolkit, compiled, 8 RK4 sub-steps (diagnostic)")
+    record("toolkit_compiled_substeps8",
+           toolkit(design, full_sc, build / "simcache-ss8", compiled=True, repeats=min(repeats, 3), substeps=8),
+           label="diagnostic: compiled, substeps=8 (RK4 truncation below roundoff)", horizon_s=full_T)
     log("loop: hand-written C")
     record("hand_c", hand_loop(design, n_full, build / "hand_loop", repeats=repeats, substeps=substeps),
            label="hand-written C loop (the limit)", horizon_s=full_T)

@@ -41,6 +41,31 @@ def _first_line(cmd: list[str]) -> str | None:
     return text[0] if text else None
 
 
+def _openblas() -> dict:
+    """The OpenBLAS numpy loaded: its kernel (core name) and thread count, read from the library itself."""
+    import ctypes
+
+    import numpy  # noqa: F401  (loads the library)
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            libs = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ln.split()[-1].startswith("/")})
+    except OSError:
+        return {}
+    for path in libs:
+        lib = ctypes.CDLL(path)
+        out = {"library": os.path.basename(path)}
+        for prefix in ("scipy_openblas_", "openblas_"):
+            for suffix in ("64_", ""):
+                core = getattr(lib, f"{prefix}get_corename{suffix}", None)
+                threads = getattr(lib, f"{prefix}get_num_threads{suffix}", None)
+                if core is not None and threads is not None:
+                    core.restype = ctypes.c_char_p
+                    out.update(core=core().decode(), threads=int(threads()))
+                    return out
+    return {}
+
+
 def machine_info() -> dict:
     import casadi
     import numpy
@@ -58,7 +83,12 @@ def machine_info() -> dict:
         "gcc": _first_line([os.environ.get("CC", "gcc"), "--version"]),
         "valgrind": _first_line(["valgrind", "--version"]),
         "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
+    try:
+        info["openblas"] = _openblas()
+    except OSError:
+        info["openblas"] = {}
     try:
         import cvxpy
 

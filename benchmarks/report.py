@@ -116,7 +116,9 @@ def markdown(res: dict) -> str:
         f"Machine: {m['cpu']}, {m['cores']} cores ({', '.join(m['cpu_flags']) or 'no SIMD flags read'}); {m['platform']}; "
         f"Python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, CasADi {m['casadi']}, cvxpy {m.get('cvxpy')}, "
         f"python-control {m.get('control') or 'absent'}; {m['gcc']}; {m.get('valgrind') or 'no valgrind'}"
-        + (f"; OPENBLAS_CORETYPE={m['OPENBLAS_CORETYPE']}" if m.get("OPENBLAS_CORETYPE") else "") + ".",
+        + (f"; OPENBLAS_CORETYPE={m['OPENBLAS_CORETYPE']}" if m.get("OPENBLAS_CORETYPE") else "")
+        + (f"; numpy's OpenBLAS: kernel {m['openblas']['core']}, {m['openblas']['threads']} threads" if _get(m, "openblas", "core") else "")
+        + ".",
         "",
     ]
     if res.get("smoke"):
@@ -182,17 +184,23 @@ def markdown(res: dict) -> str:
                   f"Deviation: largest |x - x_ref| over the samples run, x_ref from `simulate_reference` (DOP853, rtol 1e-12); "
                   f"|x_ref| reaches {', '.join(_f(v) for v in lp.get('reference_max_abs_by_state', []))} (position, velocity).", ""]
         lines += [_row("method", f"wall s ({_f(lp['duration_s'])} s)", "ran, s", "x hand C", "x simulate (compiled)",
-                       "max deviation", "compile s", "build s"), _row(*["---"] * 8)]
+                       "max deviation", f"deviation, first {_f(lp['slow_horizon_s'])} s", f"vs exact-interval ref, first {_f(lp['slow_horizon_s'])} s",
+                       "compile s", "build s"), _row(*["---"] * 10)]
         for k, e in lp["methods"].items():
             if "skipped" in e:
-                lines.append(_row(e["label"], f"skipped: {e['skipped']}", "", "", "", "", "", ""))
+                lines.append(_row(e["label"], f"skipped: {e['skipped']}", *[""] * 8))
                 continue
             lines.append(_row(e["label"], _f(e["wall_s"]), _f(e["horizon_s"]) + (" (scaled)" if e.get("scaled_from_s") else ""),
                               _f(e["ratio_to_hand_c"]), _f(e["ratio_to_toolkit_compiled"]), _f(e["max_state_deviation"]),
-                              _f(e.get("compile_s")), _f(e.get("build_s"))))
+                              _f(e.get("max_state_deviation_slow_horizon", e["max_state_deviation"])),
+                              _f(e.get("max_state_deviation_exact_ref")), _f(e.get("compile_s")), _f(e.get("build_s"))))
         hand = lp["methods"].get("hand_c", {})
         lines += ["", f"The hand-written loop's signal table (sin/exp at the stage times, before its clock starts) takes "
-                  f"{_f(hand.get('signal_table_s'))} s; the toolkit's input data is in its build s.", ""]
+                  f"{_f(hand.get('signal_table_s'))} s; the toolkit's input data is in its build s. "
+                  f"The reference itself: `simulate_reference` and DOP853 on sample intervals of exactly Ts differ by "
+                  f"{_f(_get(lp, 'reference', 'exact_interval_vs_reference'))} over the first {_f(lp['slow_horizon_s'])} s"
+                  + (f"; computing the reference took {_f(_get(lp, 'reference', 'wall_s'))} s" if _get(lp, "reference", "wall_s") else
+                     " (reference from the build folder's cache)") + ".", ""]
 
     # 4. Start-up.
     s = res.get("startup")
@@ -201,7 +209,8 @@ def markdown(res: dict) -> str:
         lines += ["**Design and start-up** (fresh interpreters; imports: median wall of `python -c \"import ...\"` minus "
                   f"`python -c pass`, {im['repeats']} runs each)", ""]
         lines += [_row("what", "s"), _row("---", "---"),
-                  _row(f"`design(config)` after imports, median of {d['repeats']}", _f(d["design_s"])),
+                  _row(f"`design(config)` after imports, median of {d['repeats']} calls in each of {d['processes']} processes", _f(d["design_s"])),
+                  _row("the same with `OPENBLAS_NUM_THREADS=1` (diagnostic)", _f(_get(s, "design_one_blas_thread", "design_s"))),
                   _row("`design(config)`, first call in the process (lazy cvxpy import, first solver set-up)", _f(d["first_design_s"])),
                   _row("`import lqrdob_casadi`", _f(im["lqrdob_casadi"]["import_s"])),
                   _row("`import lqrdob_casadi.design`", _f(im["lqrdob_casadi.design"]["import_s"])),

@@ -73,12 +73,25 @@ def import_times(repeats: int) -> dict:
     return out
 
 
-def design_times(preset: str, repeats: int) -> dict:
+def design_times(preset: str, repeats: int, *, processes: int = 1, blas_threads: int | None = None) -> dict:
+    """``repeats`` calls after the first in each of ``processes`` fresh interpreters, pooled.
+
+    Several processes, because on this 2-core VM the speed of a process's BLAS calls can differ
+    from one process to the next (OpenBLAS threads; see docs/benchmarks.md).
+    """
     script = _DESIGN_SCRIPT.format(preset=preset, n=repeats)
-    proc = subprocess.run([sys.executable, "-c", script], env=_env(), check=True, capture_output=True, text=True, cwd=REPO)
-    data = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {"repeats": repeats, "design_s": median(data["runs"]), "design_s_runs": data["runs"],
-            "first_design_s": data["first_s"], "import_s_in_process": data["import_s"]}
+    env = _env()
+    if blas_threads is not None:
+        env["OPENBLAS_NUM_THREADS"] = str(blas_threads)
+    runs, firsts, imports = [], [], []
+    for _ in range(processes):
+        proc = subprocess.run([sys.executable, "-c", script], env=env, check=True, capture_output=True, text=True, cwd=REPO)
+        data = json.loads(proc.stdout.strip().splitlines()[-1])
+        runs += data["runs"]
+        firsts.append(data["first_s"])
+        imports.append(data["import_s"])
+    return {"repeats": repeats, "processes": processes, "design_s": median(runs), "design_s_runs": runs,
+            "first_design_s": median(firsts), "import_s_in_process": median(imports), "OPENBLAS_NUM_THREADS": blas_threads}
 
 
 def first_output(repeats: int) -> dict:
@@ -105,7 +118,10 @@ def first_output(repeats: int) -> dict:
 def run(*, smoke: bool, preset: str = "paper") -> dict:
     reps = 1 if smoke else 5
     log("start-up: design() in a fresh interpreter")
-    out = {"design": design_times(preset, 2 if smoke else 5)}
+    procs = 1 if smoke else 3
+    out = {"design": design_times(preset, 2 if smoke else 5, processes=procs)}
+    # Diagnostic: the same with OpenBLAS on one thread (its second thread costs more than it brings here).
+    out["design_one_blas_thread"] = design_times(preset, 2 if smoke else 5, processes=procs, blas_threads=1)
     log("start-up: import times")
     out["imports"] = import_times(reps)
     log("start-up: lqrdob design, time to first output")
