@@ -12,6 +12,7 @@ from lqrdob_casadi.design import (
     certify_dob,
     certify_sampled,
     closed_loop_matrix,
+    cross_checks,
     design,
     discretize,
     lqr_lmi,
@@ -116,25 +117,27 @@ def test_paper_preset_is_certified_at_5kHz(paper_design):
     assert d.K2[0, 0] == pytest.approx(0.0048309, abs=1e-7)
 
 
-def test_sampled_loop_radius_equals_an_independent_simulation(paper_design):
-    # Second method: iterate the linear sampled loop with scipy's ZOH and the controller
-    # equations written out here, and read the decay rate of the slowest mode.
+def test_sampled_loop_radius_equals_an_independent_construction(paper_design):
+    # Second method: one sample of the loop written out here in the plain (x, xr, sigma) form with
+    # scipy's ZOH, applied to unit vectors to build its matrix column by column.
     d = paper_design
     c = d.controller
-    Phi, Gam = (sla.expm(np.block([[d.axis.A1, d.axis.B1], [np.zeros((1, 3))]]) * TS)[:2, k] for k in (slice(0, 2), slice(2, 3)))
-    Phir = np.eye(2) + c.Phi_r_minus_I
-    x, xr, sigma = np.array([1.0, 0.0]), np.zeros(2), 0.0
-    hist = []
-    for _ in range(4000):
+    E = sla.expm(np.block([[d.axis.A1, d.axis.B1], [np.zeros((1, 3))]]) * TS)
+    Phi, Gam = E[:2, :2], E[:2, 2]
+    Er = sla.expm(np.block([[d.ref.Ar, d.ref.Br], [np.zeros((1, 3))]]) * TS)
+    Phir = Er[:2, :2]
+
+    def sample(z):
+        x, xr, sigma = z[:2], z[2:4], z[4]
         d_hat = sigma + (c.L @ x)[0]
         u = (c.K1 @ xr + c.K @ (x - xr))[0] - d_hat
-        x_next = Phi @ x + Gam[:, 0] * u
-        sigma = sigma - (c.L @ (Phi - np.eye(2)) @ x)[0] - (c.L @ Gam)[0, 0] * (u + d_hat)
-        xr = Phir @ xr
-        x = x_next
-        hist.append(np.linalg.norm(np.r_[x, xr, sigma]))
-    rate = (hist[-1] / hist[-1001]) ** (1 / 1000)
-    assert rate == pytest.approx(certify_sampled(d.axis, c).spectral_radius[0.0], abs=1e-6)
+        sigma_next = sigma + (c.L @ x)[0] - (c.L @ (Phi @ x + Gam * (u + d_hat)))[0]
+        return np.r_[Phi @ x + Gam * u, Phir @ xr, sigma_next]
+
+    M = np.column_stack([sample(e) for e in np.eye(5)])
+    rho = np.max(np.abs(np.linalg.eigvals(M)))
+    assert rho == pytest.approx(certify_sampled(d.axis, c).spectral_radius[0.0], abs=1e-12)
+    assert rho < 1
 
 
 def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
@@ -145,17 +148,18 @@ def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
 
     d = paper_design
     f = controller_step(d.controller)
-    x, s = ca.MX.sym("x", 2), ca.MX.sym("s", 3)
+    ns = d.controller.ns
+    x, s = ca.MX.sym("x", 2), ca.MX.sym("s", ns)
     out = f(x=x, r=0, s=s)
     J = ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])
-    Ju = np.array(J(np.zeros(2), np.zeros(3)))
+    Ju = np.array(J(np.zeros(2), np.zeros(ns)))
     Phi, Gam = zoh(d.axis.A1, d.axis.B1, TS)
-    M = np.vstack([np.hstack([Phi, np.zeros((2, 3))]) + Gam @ Ju[:1], Ju[1:]])
+    M = np.vstack([np.hstack([Phi, np.zeros((2, ns))]) + Gam @ Ju[:1], Ju[1:]])
     np.testing.assert_allclose(M, closed_loop_matrix(d.axis, d.controller), atol=1e-12)
 
 
-def test_continuous_riccati_gain_is_unstable_at_5kHz(paper_design):
-    cc = paper_design.cross_checks
+def test_continuous_riccati_gain_is_unstable_at_5kHz():
+    cc = cross_checks(load_preset("paper-printed"))  # the paper's own Q and R
     # ERRATA.md: a closed-loop pole near -65,000 rad/s maps to z ~ -12 at Ts = 200 us.
     assert cc["continuous_riccati_at_Ts"]["fastest_pole_rad_s"] == pytest.approx(-65000, rel=0.02)
     assert cc["continuous_riccati_at_Ts"]["spectral_radius"] == pytest.approx(12, rel=0.05)
@@ -172,8 +176,10 @@ def test_continuous_design_is_refused_at_5kHz():
     assert not d.certified and d.sampled.rho > 1
 
 
-def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met(paper_design):
-    c = paper_design.lqr_certificate
+def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met():
+    cfg = load_preset("paper")
+    paper_q = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, Q=PAPER_Q))
+    c = design(paper_q).lqr_certificate
     # ERRATA.md: x0'Px0 with the Riccati P ~ [[361.8, .], [., 0.153]] is about 362 for the identity.
     assert c.cost_bound == pytest.approx(362, rel=0.01)
     assert c.cost_nominal <= c.cost_bound * (1 + 1e-6)

@@ -1,17 +1,37 @@
 """The controller as it runs at ``Ts``: its numbers, and its closed loop with the sampled plant.
 
 One sample of the controller (the definition that :mod:`lqrdob_casadi.symbolic` turns into a CasADi
-Function and, from there, into C) is, with ``s = (xr, sigma)``:
+Function and, from there, into C) is, with the controller state ``s = (e_r, sigma, r_prev)``:
 
-    d_hat  = sigma + L x                                   observer output (eq. 25)
-    u      = sat(K1 xr + K2 r + K (x - xr) - d_hat)        eq. (13), (14), (18)
-    sigma' = sigma - L (Phi - I) x - L Gamma (u + d_hat)    discrete observer on the ZOH plant
-    xr'    = xr + (Phi_r - I) xr + Gamma_r r               reference model, exact ZOH
+    xr      = e_r + M_r r_prev                             reference state (eq. 7, exact ZOH)
+    d_hat   = sigma + L x                                  observer output (eq. 25)
+    u       = sat(K1 xr + K2 r + K (x - xr) - d_hat)       eq. (13), (14), (18)
+    sigma'  = sigma - (L (Phi - I) x + L Gamma (u + d_hat)) discrete observer on the ZOH plant
+    e_r'    = e_r + ((Phi_r - I) e_r + Phi_r M_r (r_prev - r))
+    r_prev' = r
+
+With ``delay = 1`` (``u`` computed from ``x_k`` is applied over ``[t_k+1, t_k+2)``) the state also
+holds ``u_prev``, the control being applied now, and the step acts on the state it predicts:
+
+    x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      x at the next sample
+    xr_next = e_r' + M_r r                                 xr at the next sample
+    u       = sat(K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat)
+    sigma'  = sigma - (L (Phi - I) x + L Gamma (u_prev + d_hat))   fed the control applied now
+
+so the nominal loop is the undelayed one shifted by a sample, the prediction error being
+``Gamma e_d``. The same gains serve; without the prediction a near-deadbeat sampled gain loses its
+margin to one sample of delay (docs/reproduction.md).
 
 The observer is eq. (25) written for the ZOH plant ``x+ = Phi x + Gamma (u + d)``: its error obeys
 ``e_d+ = (1 - L Gamma) e_d + (d+ - d)`` exactly, the discrete twin of ``e_d' = -L B1 e_d + d'``, and
-it is fed the control actually applied (after saturation), so it cannot wind up. Updates are in
-increment form (``Phi - I``) so that single precision keeps their small per-sample changes.
+it is fed the control actually applied (after saturation), so it cannot wind up.
+
+The reference model ``xr+ = Phi_r xr + Gamma_r r`` is kept as its deviation ``e_r = xr - M_r r_prev``
+from the equilibrium ``M_r r`` (``M_r = (I - Phi_r)^-1 Gamma_r``), which is algebraically the same
+recursion. The deviation decays to zero, so single precision keeps its small per-sample changes;
+``xr`` itself sits near ``M_r r`` where half an ulp of float is larger than the last steps of its
+approach, and stalls there (a 1e-5 dead band on the paper's axis). Updates are formed as increments
+(``Phi - I``) before they are added, for the same reason.
 """
 
 from __future__ import annotations
@@ -42,8 +62,14 @@ class DiscreteController:
         ZOH of the nominal plant, ``Phi - I`` and ``Gamma``.
     Phi_r_minus_I, Gamma_r : arrays
         ZOH of the reference model.
+    M_r : (nx, 1) array
+        Equilibrium of the sampled reference model per unit ``r``: ``(I - Phi_r)^-1 Gamma_r``.
+    Phi_r_M_r : (nx, 1) array
+        ``Phi_r M_r``.
     u_max : float
         Actuator limit, ``|u| <= u_max``; ``inf`` for none.
+    delay : int
+        Samples from reading ``x`` to applying ``u``: 0 or 1.
     """
 
     K1: np.ndarray
@@ -55,7 +81,10 @@ class DiscreteController:
     Gamma: np.ndarray
     Phi_r_minus_I: np.ndarray
     Gamma_r: np.ndarray
+    M_r: np.ndarray
+    Phi_r_M_r: np.ndarray
     u_max: float
+    delay: int = 0
 
     @property
     def nx(self) -> int:
@@ -63,8 +92,14 @@ class DiscreteController:
 
     @property
     def ns(self) -> int:
-        """Size of the controller's own state ``(xr, sigma)``."""
-        return self.nx + 1
+        """Size of the controller's own state ``(e_r, sigma, r_prev[, u_prev])``."""
+        return self.nx + 2 + self.delay
+
+    def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(xr, sigma)`` from controller states ``s`` (shape ``(..., ns)``)."""
+        s = np.asarray(s, dtype=float)
+        nx = self.nx
+        return s[..., :nx] + s[..., nx + 1 : nx + 2] * self.M_r[:, 0], s[..., nx]
 
 
 def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
@@ -75,31 +110,49 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
     return A @ G_int, G_int @ B
 
 
-def discretize(axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, u_max: float = np.inf) -> DiscreteController:
+def discretize(
+    axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, u_max: float = np.inf, *, delay: int = 0
+) -> DiscreteController:
     """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers."""
     PmI, Gam = _expm_minus_identity(axis.A1, axis.B1, Ts)
     PrmI, Gamr = _expm_minus_identity(ref.Ar, ref.Br, Ts)
+    # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
+    M_r = -np.linalg.solve(ref.Ar, ref.Br)
     return DiscreteController(
         K1=np.atleast_2d(K1), K2=np.atleast_2d(K2), K=np.atleast_2d(K), L=np.atleast_2d(L), Ts=float(Ts),
-        Phi_minus_I=PmI, Gamma=Gam, Phi_r_minus_I=PrmI, Gamma_r=Gamr, u_max=float(u_max),
+        Phi_minus_I=PmI, Gamma=Gam, Phi_r_minus_I=PrmI, Gamma_r=Gamr, M_r=M_r, Phi_r_M_r=M_r + PrmI @ M_r,
+        u_max=float(u_max), delay=int(delay),
     )
 
 
 def closed_loop_matrix(axis: Axis, ctrl: DiscreteController, F: float = 0.0) -> np.ndarray:
-    """The sampled loop ``z+ = M z`` with ``z = (x, xr, sigma)``, no saturation, ``r = d = w = 0``.
+    """The sampled loop ``z+ = M z``, ``z = (x, e_r, sigma, r_prev[, u_prev])``, no saturation, ``r = d = w = 0``.
 
     The plant is the ZOH of ``A1 + D2 F E1``; the controller uses the nominal model, as it will.
+    With ``delay = 1`` the plant is driven by ``u_prev``, the control computed a sample earlier.
     """
-    nx = ctrl.nx
+    nx, nz = ctrl.nx, ctrl.nx + ctrl.ns
     Phi, Gam = zoh(axis.A(F), axis.B1, ctrl.Ts)
-    I = np.eye(nx)
-    K1, K, L = ctrl.K1, ctrl.K, ctrl.L
-    # u = (K - L) x + (K1 - K) xr - sigma;  d_hat = L x + sigma
-    Uz = np.hstack([K - L, K1 - K, -np.ones((1, 1))])
-    Dz = np.hstack([L, np.zeros((1, nx)), np.ones((1, 1))])
-    Xz = np.hstack([I, np.zeros((nx, nx + 1))])
-    Sz = np.hstack([np.zeros((1, 2 * nx)), np.ones((1, 1))])
-    x_next = np.hstack([Phi, np.zeros((nx, nx + 1))]) + Gam @ Uz
-    xr_next = np.hstack([np.zeros((nx, nx)), I + ctrl.Phi_r_minus_I, np.zeros((nx, 1))])
-    s_next = Sz - L @ ctrl.Phi_minus_I @ Xz - L @ ctrl.Gamma @ (Uz + Dz)
-    return np.vstack([x_next, xr_next, s_next])
+    K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
+    Phin = np.eye(nx) + ctrl.Phi_minus_I
+
+    def pick(i, n=1):  # the rows of z that hold entries i .. i+n-1
+        return np.eye(nz)[i : i + n]
+
+    X, Er, S, Rp = pick(0, nx), pick(nx, nx), pick(2 * nx), pick(2 * nx + 1)
+    Xr = Er + M_r @ Rp
+    D = L @ X + S
+    Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp  # r = 0
+    if ctrl.delay:
+        Up = pick(2 * nx + 2)
+        U_in = Up  # the control applied over this sample
+        X_pred = Phin @ X + ctrl.Gamma @ (Up + D)
+        U = (K1 - K) @ Er_next + K @ X_pred - D  # xr_next = e_r' + M_r r, r = 0
+    else:
+        U = (K1 - K) @ Xr + K @ X - D
+        U_in = U
+    S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_in + D)
+    rows = [Phi @ X + Gam @ U_in, Er_next, S_next, np.zeros((1, nz))]
+    if ctrl.delay:
+        rows.append(U)
+    return np.vstack(rows)
