@@ -15,33 +15,49 @@ import numpy as np
 
 
 class NumpyStep:
-    """``step(x, r, s) -> (u, s_next, d_hat, u_raw)`` with ``s = (xr, sigma)``."""
+    """``step(x, r, s) -> (u, s_next, d_hat, u_raw)`` with ``s = (e_r, sigma, r_prev[, u_prev])``.
+
+    With ``s`` holding ``e_r``, the reference model's deviation from its equilibrium, ``xr = e_r +
+    M_r r_prev``; a design for one sample of delay acts on the predicted state and feeds the
+    observer ``u_prev`` (see :mod:`lqrdob_casadi.design.controller`).
+    """
 
     def __init__(self, ctrl):
         self.nx = nx = ctrl.nx
-        self.ns = nx + 1
-        self.K1 = np.asarray(ctrl.K1, float).reshape(nx)
-        self.K2 = float(np.asarray(ctrl.K2).reshape(()))
-        self.K = np.asarray(ctrl.K, float).reshape(nx)
-        self.L = np.asarray(ctrl.L, float).reshape(nx)
-        self.LPmI = (np.asarray(ctrl.L, float) @ np.asarray(ctrl.Phi_minus_I, float)).reshape(nx)
-        self.LG = float((np.asarray(ctrl.L, float) @ np.asarray(ctrl.Gamma, float)).reshape(()))
-        self.PrmI = np.asarray(ctrl.Phi_r_minus_I, float)
-        self.Gr = np.asarray(ctrl.Gamma_r, float).reshape(nx)
+        self.delay = int(getattr(ctrl, "delay", 0))
+        self.ns = int(ctrl.ns)
+        f = lambda name: np.asarray(getattr(ctrl, name), float)  # noqa: E731
+        self.K1, self.K, self.L = f("K1").reshape(nx), f("K").reshape(nx), f("L").reshape(nx)
+        self.K2 = float(f("K2").reshape(()))
+        self.PmI, self.Gamma = f("Phi_minus_I"), f("Gamma").reshape(nx)
+        self.LPmI = (f("L") @ f("Phi_minus_I")).reshape(nx)
+        self.LG = float((f("L") @ f("Gamma")).reshape(()))
+        self.PrmI, self.Mr, self.PrMr = f("Phi_r_minus_I"), f("M_r").reshape(nx), f("Phi_r_M_r").reshape(nx)
         self.u_max = float(ctrl.u_max)
         self.saturate = math.isfinite(self.u_max)
 
     def __call__(self, x, r, s):
         nx = self.nx
-        xr, sigma = s[:nx], s[nx]
+        e_r, sigma, r_prev = s[:nx], s[nx], s[nx + 1]
+        xr = e_r + self.Mr * r_prev
         d_hat = sigma + self.L @ x
-        u_raw = self.K1 @ xr + self.K2 * r + self.K @ (x - xr) - d_hat
+        d_er = self.PrmI @ e_r + self.PrMr * (r_prev - r)
+        if self.delay:
+            u_now = s[nx + 2]
+            x_act = x + self.PmI @ x + self.Gamma * (u_now + d_hat)
+            xr_act = e_r + d_er + self.Mr * r
+        else:
+            x_act, xr_act = x, xr
+        u_raw = self.K1 @ xr_act + self.K2 * r + self.K @ (x_act - xr_act) - d_hat
         u = min(max(u_raw, -self.u_max), self.u_max) if self.saturate else u_raw
-        d_sigma = self.LPmI @ x + self.LG * (u + d_hat)
-        d_xr = self.PrmI @ xr + self.Gr * r
+        u_applied = u_now if self.delay else u
+        d_sigma = self.LPmI @ x + self.LG * (u_applied + d_hat)
         s_next = np.empty(self.ns)
-        s_next[:nx] = xr + d_xr
+        s_next[:nx] = e_r + d_er
         s_next[nx] = sigma - d_sigma
+        s_next[nx + 1] = r
+        if self.delay:
+            s_next[nx + 2] = u
         return u, s_next, d_hat, u_raw
 
 

@@ -69,8 +69,18 @@ def import_times(repeats: int) -> dict:
     out = {"repeats": repeats, "bare_interpreter_s": bare}
     for k in cases:
         if k != "bare_interpreter":
-            out[k] = {"import_s": max(median(walls[k]) - bare, 0.0), "process_s": median(walls[k])}
+            # The difference of two noisy medians can come out below 0 for an import this small.
+            out[k] = {"import_s": max(median(walls[k]) - bare, 0.0), "process_s": median(walls[k]),
+                      "in_process_s": _in_process(cases[k], repeats, env)}
     return out
+
+
+def _in_process(code: str, repeats: int, env: dict) -> float:
+    """The import timed by perf_counter inside a fresh interpreter (median): no start-up noise."""
+    script = f"import time\nt = time.perf_counter()\n{code}\nprint(time.perf_counter() - t)"
+    runs = [float(subprocess.run([sys.executable, "-c", script], env=env, check=True, capture_output=True,
+                                 text=True, cwd=REPO).stdout.split()[-1]) for _ in range(repeats)]
+    return median(runs)
 
 
 def design_times(preset: str, repeats: int, *, processes: int = 1, blas_threads: int | None = None) -> dict:

@@ -134,6 +134,22 @@ def test_numpy_step_matches_casadi_step(design_):
     assert agreement(design_.controller, controller_step(design_.controller), n=50) <= 1e-12
 
 
+def test_numpy_step_matches_casadi_step_with_delay():
+    import dataclasses
+
+    from benchmarks.pystep import agreement
+    from lqrdob_casadi.config import load_preset
+    from lqrdob_casadi.design import design
+    from lqrdob_casadi.symbolic import controller_step
+
+    cfg = load_preset("paper")
+    if "delay" not in {f.name for f in dataclasses.fields(cfg.loop)}:
+        pytest.skip("this version has no [loop] delay")
+    cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, delay=1))
+    ctrl = design(cfg).controller
+    assert agreement(ctrl, controller_step(ctrl), n=50) <= 1e-12
+
+
 @pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="no C compiler")
 def test_hand_step_matches_casadi_step(design_, tmp_path):
     """benchmarks/c/hand_step.c with design.h computes controller_step, state and output."""
