@@ -210,7 +210,6 @@ def markdown(res: dict) -> str:
                   f"`python -c pass`, {im['repeats']} runs each)", ""]
         lines += [_row("what", "s"), _row("---", "---"),
                   _row(f"`design(config)` after imports, median of {d['repeats']} calls in each of {d['processes']} processes", _f(d["design_s"])),
-                  _row("the same with `OPENBLAS_NUM_THREADS=1` (diagnostic)", _f(_get(s, "design_one_blas_thread", "design_s"))),
                   _row("`design(config)`, first call in the process (lazy cvxpy import, first solver set-up)", _f(d["first_design_s"])),
                   _row("`import lqrdob_casadi` (timed inside the interpreter)",
                        f"{_f(im['lqrdob_casadi']['import_s'])} ({_f(im['lqrdob_casadi'].get('in_process_s'))})"),

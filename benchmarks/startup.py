@@ -86,8 +86,8 @@ def _in_process(code: str, repeats: int, env: dict) -> float:
 def design_times(preset: str, repeats: int, *, processes: int = 1, blas_threads: int | None = None) -> dict:
     """``repeats`` calls after the first in each of ``processes`` fresh interpreters, pooled.
 
-    Several processes, because on this 2-core VM the speed of a process's BLAS calls can differ
-    from one process to the next (OpenBLAS threads; see docs/benchmarks.md).
+    Several processes, because on this shared 2-core VM one process can run at a third of the speed
+    of the next (docs/benchmarks.md).
     """
     script = _DESIGN_SCRIPT.format(preset=preset, n=repeats)
     env = _env()
@@ -130,8 +130,6 @@ def run(*, smoke: bool, preset: str = "paper") -> dict:
     log("start-up: design() in a fresh interpreter")
     procs = 1 if smoke else 3
     out = {"design": design_times(preset, 2 if smoke else 5, processes=procs)}
-    # Diagnostic: the same with OpenBLAS on one thread (its second thread costs more than it brings here).
-    out["design_one_blas_thread"] = design_times(preset, 2 if smoke else 5, processes=procs, blas_threads=1)
     log("start-up: import times")
     out["imports"] = import_times(reps)
     log("start-up: lqrdob design, time to first output")
