@@ -126,24 +126,21 @@ def exact_interval_reference(design, scenario, n: int, cache: Path) -> np.ndarra
 
 # --- the toolkit -----------------------------------------------------------------------------------
 
-def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, repeats: int, step=None, substeps=None) -> dict:
-    """``simulate`` from a cold cache (compile and build timed), then ``repeats`` timed runs."""
+def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, step=None, substeps=None):
+    """``simulate`` from a cold cache (compile and build timed); returns that and a timer of one more run."""
     from lqrdob_casadi.simulate import simulate
 
     if cache_dir.exists():
         shutil.rmtree(cache_dir)
-    first = simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step,
-                     substeps=substeps)
-    walls = []
-    for _ in range(repeats):
-        r = simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step,
-                     substeps=substeps)
-        walls.append(r.wall_s)
-    return {
-        "wall_s": median(walls), "wall_s_runs": walls, "first_wall_s": first.wall_s,
-        "compile_s": first.compile_s, "build_s": first.build_s, "rebuild_s": r.build_s,
-        "compiled": r.compiled, "x": r.x,
-    }
+
+    def once():
+        return simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step,
+                        substeps=substeps)
+
+    first = once()
+    info = {"first_wall_s": first.wall_s, "compile_s": first.compile_s, "build_s": first.build_s,
+            "compiled": first.compiled, "x": first.x}
+    return info, lambda: once().wall_s
 
 
 # --- per-sample Python loops -----------------------------------------------------------------------
@@ -252,23 +249,34 @@ def control_method(design, scenario, n: int, *, substeps: int, interconnect: boo
 
 # --- the hand-written C loop -----------------------------------------------------------------------
 
-def hand_loop(design, n: int, out: Path, *, repeats: int, substeps: int) -> dict:
+def hand_loop(design, n: int, out: Path, *, substeps: int):
+    """Build and run the hand-written loop once with its trajectory; returns that and a timer of one run."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "design.h").write_text(design_header(design), encoding="utf-8")
     exe = out / "hand_loop"
     cmd = [_cc(), *CFLAGS, f"-DSUBSTEPS={substeps}", f"-I{out}", f"-I{C_DIR}", str(C_DIR / "hand_loop.c"),
            str(C_DIR / "hand_step.c"), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
-    walls, table = [], []
-    for _ in range(repeats):
-        fields = subprocess.run([str(exe), str(n)], check=True, capture_output=True, text=True).stdout.split()
-        walls.append(float(fields[0]))
-        table.append(float(fields[1]))
     traj = out / "hand_loop_traj.bin"
-    subprocess.run([str(exe), str(n), str(traj)], check=True, capture_output=True, text=True)
+    fields = subprocess.run([str(exe), str(n), str(traj)], check=True, capture_output=True, text=True).stdout.split()
     X = np.fromfile(traj, dtype=np.float64).reshape(n, 2)
-    return {"wall_s": median(walls), "wall_s_runs": walls, "signal_table_s": median(table), "x": X,
-            "flags": " ".join(CFLAGS)}
+    info = {"signal_table_s": float(fields[1]), "x": X, "flags": " ".join(CFLAGS)}
+
+    def once():
+        return float(subprocess.run([str(exe), str(n)], check=True, capture_output=True, text=True).stdout.split()[0])
+
+    return info, once
+
+
+def interleaved(timers: dict, repeats: dict) -> dict:
+    """Wall times of the fast methods, one run of each in turn, so that a slow phase of a shared
+    machine falls on all of them rather than on whichever ran then."""
+    walls = {k: [] for k in timers}
+    for i in range(max(repeats.values())):
+        for k, once in timers.items():
+            if i < repeats[k]:
+                walls[k].append(once())
+    return walls
 
 
 # --- all of it -------------------------------------------------------------------------------------
@@ -306,26 +314,33 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
             entry["max_state_deviation_slow_horizon"] = _deviation(x[:n_slow], x_ref[:n_slow])["max_state_deviation"]
         methods[key] = entry
 
-    log(f"loop: toolkit, compiled ({n_full} samples)")
-    record("toolkit_compiled", toolkit(design, full_sc, build / "simcache", compiled=True, repeats=repeats),
-           label="lqrdob simulate, compiled C", horizon_s=full_T)
-    log("loop: toolkit, CasADi VM")
-    record("toolkit_vm", toolkit(design, full_sc, build / "simcache-vm", compiled=False, repeats=max(2, repeats // 2)),
-           label="lqrdob simulate, CasADi VM (compiled=False)", horizon_s=full_T)
     from lqrdob_casadi.symbolic import controller_step
 
-    log("loop: toolkit, compiled, gains folded in (diagnostic)")
-    record("toolkit_compiled_folded",
-           toolkit(design, full_sc, build / "simcache-folded", compiled=True, repeats=min(repeats, 3),
-                   step=controller_step(ctrl)),
-           label="diagnostic: compiled, step with gains as constants (step=controller_step(ctrl))", horizon_s=full_T)
-    log("loop: toolkit, compiled, 8 RK4 sub-steps (diagnostic)")
-    record("toolkit_compiled_substeps8",
-           toolkit(design, full_sc, build / "simcache-ss8", compiled=True, repeats=min(repeats, 3), substeps=8),
-           label="diagnostic: compiled, substeps=8 (RK4 truncation below roundoff)", horizon_s=full_T)
-    log("loop: hand-written C")
-    record("hand_c", hand_loop(design, n_full, build / "hand_loop", repeats=repeats, substeps=substeps),
-           label="hand-written C loop (the limit)", horizon_s=full_T)
+    fast = {  # key: (label, prepare, repeats)
+        "toolkit_compiled": ("lqrdob simulate, compiled C",
+                             lambda: toolkit(design, full_sc, build / "simcache", compiled=True), repeats),
+        "toolkit_vm": ("lqrdob simulate, CasADi VM (compiled=False)",
+                       lambda: toolkit(design, full_sc, build / "simcache-vm", compiled=False), max(2, repeats // 2)),
+        # A given step is rebuilt on every call (about a second), hence fewer runs of the diagnostics.
+        "toolkit_compiled_folded": ("diagnostic: compiled, step with gains as constants (step=controller_step(ctrl))",
+                                    lambda: toolkit(design, full_sc, build / "simcache-folded", compiled=True,
+                                                    step=controller_step(ctrl)), min(repeats, 3)),
+        "toolkit_compiled_substeps8": ("diagnostic: compiled, substeps=8 (RK4 truncation below roundoff)",
+                                       lambda: toolkit(design, full_sc, build / "simcache-ss8", compiled=True, substeps=8),
+                                       min(repeats, 3)),
+        "hand_c": ("hand-written C loop (the limit)",
+                   lambda: hand_loop(design, n_full, build / "hand_loop", substeps=substeps), repeats),
+    }
+    infos, timers = {}, {}
+    for key, (label, prepare, _) in fast.items():
+        log(f"loop: {label}: first run ({n_full} samples)")
+        infos[key], timers[key] = prepare()
+    log("loop: the fast methods, interleaved")
+    walls = interleaved(timers, {k: v[2] for k, v in fast.items()})
+    for key, (label, _, _) in fast.items():
+        info = infos[key]
+        info.update(wall_s=median(walls[key]), wall_s_runs=walls[key])
+        record(key, info, label=label, horizon_s=full_T)
 
     log(f"loop: per-sample numpy loop ({n_slow} samples)")
     record("numpy_loop", numpy_method(design, slow_sc, n_slow, substeps=substeps, repeats=1 if smoke else 3),
