@@ -383,8 +383,12 @@ def test_overflowing_step_is_rejected_like_a_nonfinite_input(controllers, real):
     c = sil.CController(controllers[real])
     u0, _ = c.step([0.1, 0.0], 1.0)
     huge = float(np.finfo(np.float64 if real == "double" else np.float32).max)
-    u, flags = c.step([huge, huge], 1.0)  # finite input, but K x overflows
+    u, flags = c.step([huge / 4, 0.0], 1.0)  # finite input, but K x overflows (|K1| ~ 90)
     assert (u, flags) == (u0, REJECTED_RESULT) and np.all(np.isfinite(c.state()["s"]))
+    # Inputs are tested on their sum (one test, not one per input): a sum that overflows is rejected
+    # as an input, which is the safe side (lqrdob.h, step 1).
+    u, flags = c.step([huge, huge], 1.0)
+    assert (u, flags) == (u0, REJECTED_INPUT)
 
 
 def test_saturation_limits_u_sets_the_flag_and_feeds_the_observer_the_applied_u(controllers, des):

@@ -2,8 +2,12 @@
 
 CasADi writes a C file and header for the step. Two things in that output keep it from building
 with ``-Wall -Wextra -Werror`` (and, for ``float``, with ``-Wfloat-conversion``): unused function
-parameters (``iw``, ``w``, ``mem``) and floating constants written as ``double`` literals. This
-module applies exactly those two rewrites, each checked to have matched what it expects, and then
+parameters (``iw``, ``w``, ``mem``) and floating constants written as ``double`` literals. A third
+costs the 5 kHz step its time: every read and write tests its pointer (``arg[2]? arg[2][0] : 0``,
+``if (res[0]!=0) ...``) because a CasADi Function may be called with outputs left out. The wrapper
+always passes every pointer (the core is internal to ``<prefix>.c``), so those tests are dropped:
+they were 37 of the double step's 233 instructions (``python -m benchmarks``, docs/benchmarks.md).
+This module applies exactly those rewrites, each checked to have matched what it expects, and then
 refuses output that would break the embedded rules (a memory object, libm calls, double literals
 left in a float build). Nothing else in CasADi's output is touched.
 """
@@ -102,6 +106,17 @@ def _function_bodies(src: str) -> str:
     return "\n".join(line for line in src.splitlines() if line[:1].isspace())
 
 
+_ARG_READ = re.compile(r"arg\[(\d+)\]\? (arg\[\1\]\[\d+\]) : 0")
+_RES_WRITE = re.compile(r"if \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)")
+
+
+def _drop_pointer_tests(src: str) -> tuple[str, int]:
+    """``arg[i]? arg[i][j] : 0`` -> ``arg[i][j]`` and ``if (res[i]!=0) res[i][j]=`` -> ``res[i][j]=``."""
+    src, n_arg = _ARG_READ.subn(r"\2", src)
+    src, n_res = _RES_WRITE.subn(r"\2", src)
+    return src, n_arg + n_res
+
+
 def _type_constants(src: str, real: str) -> tuple[str, int]:
     """Rewrite CasADi's constant assignments ``aN=1.5e+00;`` as constants of type ``real``."""
     return _CONST_ASSIGN.subn(lambda m: m.group(1) + c_literal(float(m.group(2)), real) + ";", src)
@@ -157,6 +172,9 @@ def generate_core(step: ca.Function, *, real: str) -> CoreSource:
     source, n_void = _silence_unused_parameters(source)
     if n_void == 0:
         raise CodegenError(f"{name}: expected CasADi's unused work-array parameters; its output format changed")
+    source, n_ptr = _drop_pointer_tests(source)
+    if n_ptr == 0 or "!=0)" in _function_bodies(source) or "]? arg" in source:
+        raise CodegenError(f"{name}: expected CasADi's pointer tests on arg/res; its output format changed")
     if real == "float":
         # Whatever this misses, _check finds: no double literal survives into a float core.
         source, _ = _type_constants(source, real)

@@ -42,14 +42,16 @@ ${step_signature}
     const ${p}_real *arg[${sz_arg}];
     ${p}_real *res[${sz_res}];
 ${work_decls}    ${p}_real s_next[${P}_NS];
-    ${p}_real u_new, d_hat, u_raw;
-    int i, ok, flags = 0;
+    ${p}_real u_new, d_hat, u_raw, check;
+    int i, flags = 0;
 ${params_pack}
-    ok = ${p}_is_finite(r);
+    /* One test on the sum: a NaN or Inf in any input makes it NaN or Inf. A finite sum that
+       overflows (inputs beyond 1e308, 3e38 in float) is rejected too: the safe side. */
+    check = r;
     for (i = 0; i < ${P}_NX; ++i) {
-        ok &= ${p}_is_finite(x[i]);
+        check += x[i];
     }
-    if (!ok) {
+    if (!${p}_is_finite(check)) {
         return ${p}_reject(s, u, ${P}_FLAG_REJECTED_INPUT);
     }
 
@@ -64,11 +66,11 @@ ${arg_params}    res[0] = &u_new;
         return ${p}_reject(s, u, ${P}_FLAG_REJECTED_RESULT);
     }
 
-    ok = ${p}_is_finite(u_new) & ${p}_is_finite(d_hat) & ${p}_is_finite(u_raw);
+    check = u_new + d_hat + u_raw;
     for (i = 0; i < ${P}_NS; ++i) {
-        ok &= ${p}_is_finite(s_next[i]);
+        check += s_next[i];
     }
-    if (!ok) {
+    if (!${p}_is_finite(check)) {
         return ${p}_reject(s, u, ${P}_FLAG_REJECTED_RESULT);
     }
     if (u_new != u_raw) {

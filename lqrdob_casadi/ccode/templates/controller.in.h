@@ -10,7 +10,8 @@ ${banner}
  * Call ${p}_init once, then ${p}_step once per sample.
  *
  * What ${p}_step does, in this order:
- *   1. If x[0..${P}_NX-1] or r is NaN or +-Inf, the sample is rejected: *u is the last safe output
+ *   1. If x[0..${P}_NX-1] or r is NaN or +-Inf (tested on their sum, so a sum that overflows, with
+ *      inputs near the largest ${p}_real, is rejected too), the sample is rejected: *u is the last safe output
  *      (0 before the first accepted sample), the controller state (s, d_hat) is not advanced,
  *      ${P}_FLAG_REJECTED_INPUT is returned. The next finite sample continues from the held state.
  *   2. Otherwise the step computes, with s = (e_r, sigma, r_prev):
