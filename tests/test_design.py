@@ -227,3 +227,13 @@ def test_sampled_design_is_robust_at_both_vertices(paper_design):
         Phi, Gam = zoh(d.axis.A(F), d.axis.B1, TS)
         Acl = Phi + Gam @ d.K
         assert np.linalg.eigvalsh(Acl.T @ Xi @ Acl - Xi).max() < 0
+
+
+def test_an_observer_faster_than_the_loop_rate_supports_is_refused():
+    # L Gamma = wo * Gamma2 / B12 ~ wo Ts: at 1e5 rad/s and Ts = 200 us the discrete pole would be 1 - 20.
+    cfg = load_preset("paper")
+    fast = dataclasses.replace(cfg, observer=dataclasses.replace(cfg.observer, bandwidth=1e5))
+    from lqrdob_casadi.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"bandwidth = 100000 rad/s is too fast for Ts = 0.0002 s"):
+        design(fast)

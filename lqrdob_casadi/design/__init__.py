@@ -134,12 +134,11 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
     else:
         lqr = lqr_lmi(ax, lc.Q, lc.R, Ts=Ts if lc.method == "sampled" else None, **kw)
     K = lqr.K
-    if oc.method == "given":
-        L = oc.L
-    else:
+    L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
+    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, config.loop.u_max, delay=config.loop.delay)
+    if oc.method != "given":
         # L Gamma < 1 keeps the discrete observer pole 1 - L Gamma inside (0, 1): no ringing.
-        L = bandwidth_gain(ax, oc.bandwidth)
-        LG = float((L @ discretize(ax, ref, K1, K2, K, L, Ts).Gamma)[0, 0])
+        LG = float((L @ ctrl.Gamma)[0, 0])
         if not 0 < LG < 1:
             raise ConfigError(
                 f"[observer] bandwidth = {oc.bandwidth:g} rad/s is too fast for Ts = {Ts:g} s: the discrete "
@@ -147,7 +146,6 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
                 f"1/Ts = {1 / Ts:g} rad/s (default {2 * np.pi / Ts / 50:.4g})"
             )
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)
-    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, config.loop.u_max, delay=config.loop.delay)
     result = Design(
         config=config,
         K1=K1,
