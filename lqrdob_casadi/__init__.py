@@ -7,31 +7,14 @@ The pipeline, one module a stage: :mod:`axis` (the plant and reference model) ->
 Heavy imports (cvxpy, CasADi) happen in the modules that need them, not here.
 """
 
-from .errors import (
-    CertificateError,
-    CodegenError,
-    ConfigError,
-    DesignInfeasibleError,
-    LqrdobError,
-    MatchingError,
-    ModelError,
-    SampledLoopUnstableError,
-    ScenarioError,
-    SolverMissingError,
-)
+from importlib.metadata import PackageNotFoundError, version
 
-__version__ = "0.1.0"
+from . import errors
+from .errors import *  # noqa: F403  (the exceptions are the package's public face)
 
-__all__ = [
-    "__version__",
-    "LqrdobError",
-    "ConfigError",
-    "ModelError",
-    "MatchingError",
-    "DesignInfeasibleError",
-    "SolverMissingError",
-    "CertificateError",
-    "SampledLoopUnstableError",
-    "ScenarioError",
-    "CodegenError",
-]
+try:
+    __version__ = version("lqrdob-casadi")  # one place for the version: pyproject.toml
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0+unknown"
+
+__all__ = ["__version__", *errors.__all__]
