@@ -280,10 +280,7 @@ def load(path: str | Path) -> Config:
 
 def load_preset(name: str = DEFAULT_PRESET) -> Config:
     """A built-in configuration: ``"paper"`` or ``"paper-printed"``."""
-    if name not in PRESETS:
-        raise ConfigError(f"unknown preset {name!r}; the built-in presets are {list(PRESETS)}")
-    text = resources.files("lqrdob_casadi.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
-    return parse(tomllib.loads(text), name=name)
+    return parse(tomllib.loads(preset_text(name)), name=name)
 
 
 def preset_text(name: str) -> str:
