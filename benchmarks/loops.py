@@ -2,7 +2,7 @@
 
 Every method simulates the same sampled-data loop (the step at ``t_k = k Ts``, its ``u`` held over
 the sample, the plant integrated between samples) and is judged by its wall time and by the largest
-deviation of its plant state from :func:`lqrdob_casadi.simulate.simulate_reference` (DOP853,
+deviation of its plant state from :func:`lqrdob_casadi.analysis.simulate.simulate_reference` (DOP853,
 rtol 1e-12) over the samples it ran. Wall times cover the simulation only: like the toolkit's
 ``wall_s``, they leave out computing the input signals where a method takes them as data.
 
@@ -45,7 +45,7 @@ def _deviation(x: np.ndarray, x_ref: np.ndarray) -> dict:
 
 def check_paper_scenario(scenario, axis) -> None:
     """The hand-written C loop hard-codes the paper scenario; refuse any other."""
-    from lqrdob_casadi.scenario import Exp, Sine, Step
+    from lqrdob_casadi.model.scenario import Exp, Sine, Step
 
     ok = (
         scenario.r == Step(1.0, 0.0) and scenario.d == Sine(1.0, 1.0, 0.0) and scenario.F == Sine(1.0, 1.0, 0.0)
@@ -59,7 +59,8 @@ def check_paper_scenario(scenario, axis) -> None:
 # --- the reference ---------------------------------------------------------------------------------
 
 def _reference_key(design, scenario) -> str:
-    from lqrdob_casadi import simulate as sim_mod, symbolic
+    from lqrdob_casadi import symbolic
+    from lqrdob_casadi.analysis import simulate as sim_mod
     from lqrdob_casadi.symbolic import controller_parameters
 
     h = hashlib.sha256()
@@ -74,7 +75,7 @@ def _reference_key(design, scenario) -> str:
 
 def reference(design, scenario, cache: Path) -> tuple[np.ndarray, dict]:
     """``simulate_reference`` on the scenario, from the cache when the same inputs ran before."""
-    from lqrdob_casadi.simulate import simulate_reference
+    from lqrdob_casadi.analysis.simulate import simulate_reference
 
     cache.mkdir(parents=True, exist_ok=True)
     path = cache / f"reference-{_reference_key(design, scenario)}.npy"
@@ -128,7 +129,7 @@ def exact_interval_reference(design, scenario, n: int, cache: Path) -> np.ndarra
 
 def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, step=None, substeps=None):
     """``simulate`` from a cold cache (compile and build timed); returns that and a timer of one more run."""
-    from lqrdob_casadi.simulate import simulate
+    from lqrdob_casadi.analysis.simulate import simulate
 
     if cache_dir.exists():
         shutil.rmtree(cache_dir)
@@ -282,7 +283,7 @@ def interleaved(timers: dict, repeats: dict) -> dict:
 # --- all of it -------------------------------------------------------------------------------------
 
 def run(design, scenario, build: Path, *, smoke: bool) -> dict:
-    from lqrdob_casadi.simulate import default_substeps
+    from lqrdob_casadi.analysis.simulate import default_substeps
 
     ctrl = design.controller
     Ts = ctrl.Ts

@@ -2,7 +2,7 @@
 
 :class:`NumpyStep` is the step of :func:`lqrdob_casadi.symbolic.controller_step` written again with
 numpy, from the same :class:`~lqrdob_casadi.design.controller.DiscreteController` numbers (the test
-suite checks that the two agree to 1e-12). :func:`rk4` is :func:`lqrdob_casadi.simulate.rk4_function`
+suite checks that the two agree to 1e-12). :func:`rk4` is :func:`lqrdob_casadi.analysis.simulate.rk4_function`
 in numpy, on the same signal values at the RK4 stage times. Together they are the loop a user would
 write without the toolkit.
 """
@@ -91,7 +91,7 @@ class NumpyPlant:
 
 
 def stage_signals(scenario, t: np.ndarray, Ts: float, substeps: int):
-    """``d, W, F`` at the stage times ``t_k + i Ts / (2 substeps)``, as :mod:`lqrdob_casadi.simulate` takes them.
+    """``d, W, F`` at the stage times ``t_k + i Ts / (2 substeps)``, as :mod:`lqrdob_casadi.analysis.simulate` takes them.
 
     Returns ``d (n, S)``, ``W (n, S, nw)``, ``F (n, S)``.
     """
@@ -104,7 +104,7 @@ def stage_signals(scenario, t: np.ndarray, Ts: float, substeps: int):
 def loop_inputs(scenario, Ts: float, substeps: int, n: int) -> dict:
     """Everything the per-sample loops read, precomputed: ``t, r`` and the stage values ``d, W, F``.
 
-    As in :func:`lqrdob_casadi.simulate.simulate`, computing them is not part of the loop's wall time.
+    As in :func:`lqrdob_casadi.analysis.simulate.simulate`, computing them is not part of the loop's wall time.
     """
     t = np.arange(n) * Ts
     d, W, F = stage_signals(scenario, t, Ts, substeps)

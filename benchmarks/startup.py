@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 _DESIGN_SCRIPT = """
 import json, time
 t0 = time.perf_counter()
-from lqrdob_casadi.config import load_preset
+from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import design
 t1 = time.perf_counter()
 cfg = load_preset({preset!r})

@@ -1,8 +1,9 @@
 """lqrdob-casadi: disturbance-observer-based LQR tracking control for a servo axis.
 
-The pipeline, one module a stage: :mod:`axis` (the plant and reference model) -> :mod:`config` ->
+The pipeline, one folder a stage: :mod:`model` (axis, reference model, scenario, config) ->
 :mod:`design` (model matching, LQR and observer LMIs, numpy-checked certificates) ->
-:mod:`symbolic` (CasADi Functions) -> simulation -> C code generation.
+:mod:`symbolic` (CasADi Functions) -> :mod:`analysis` (simulation, metrics, comparisons) ->
+:mod:`ccode` (C code generation); :mod:`cli` is the `lqrdob` command.
 
 Heavy imports (cvxpy, CasADi) happen in the modules that need them, not here.
 """

@@ -12,7 +12,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from .axis import Axis, ReferenceModel
+from .model.axis import Axis, ReferenceModel
 from .design.controller import DiscreteController
 
 __all__ = [

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from lqrdob_casadi import axis as axis_mod
-from lqrdob_casadi.config import load_preset
+from lqrdob_casadi.model import axis as axis_mod
+from lqrdob_casadi.model.config import load_preset
 
 # The paper's tip-tilt axis, eq. (38)-(40), and its printed results (41)-(44).
 PAPER = dict(K=207.0, a=25.78, b=1151.2)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from lqrdob_casadi import axis as ax
+from lqrdob_casadi.model import axis as ax
 from lqrdob_casadi.errors import ModelError
 
 # A voice-coil-like motor: Ra [Ohm], La [H], Kb [V s/rad], Cm [N m/A], fm [N m s/rad], Km [N m/rad], JL [kg m^2]

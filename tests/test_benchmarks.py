@@ -121,7 +121,7 @@ def test_markdown_replaces_only_between_markers(smoke, tmp_path):
 
 @pytest.fixture(scope="module")
 def design_():
-    from lqrdob_casadi.config import load_preset
+    from lqrdob_casadi.model.config import load_preset
     from lqrdob_casadi.design import design
 
     return design(load_preset("paper"))
@@ -138,7 +138,7 @@ def test_numpy_step_matches_casadi_step_with_delay():
     import dataclasses
 
     from benchmarks.pystep import agreement
-    from lqrdob_casadi.config import load_preset
+    from lqrdob_casadi.model.config import load_preset
     from lqrdob_casadi.design import design
     from lqrdob_casadi.symbolic import controller_step
 
@@ -180,7 +180,7 @@ def test_hand_step_matches_casadi_step(design_, tmp_path):
 # --- lqrdob bench ------------------------------------------------------------------------------------
 
 def test_lqrdob_bench_without_checkout(monkeypatch, tmp_path, capsys):
-    from lqrdob_casadi import bench
+    from lqrdob_casadi.cli import bench
 
     monkeypatch.setattr(bench, "benchmarks_dir", lambda: tmp_path / "benchmarks")
     assert bench.run(Namespace(smoke=True, json=False, out=None)) == 2
@@ -188,8 +188,6 @@ def test_lqrdob_bench_without_checkout(monkeypatch, tmp_path, capsys):
 
 
 def test_lqrdob_bench_finds_the_checkout():
-    from lqrdob_casadi import bench
-    from lqrdob_casadi.cli import COMMANDS
+    from lqrdob_casadi.cli import bench
 
-    assert COMMANDS["bench"][0] == "lqrdob_casadi.bench"
     assert bench.benchmarks_dir() == BENCH

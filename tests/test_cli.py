@@ -5,7 +5,7 @@ import sys
 import pytest
 
 from lqrdob_casadi.cli import EXIT_DESIGN, EXIT_INPUT, main
-from lqrdob_casadi.config import preset_text
+from lqrdob_casadi.model.config import preset_text
 
 
 def run(capsys, *argv):

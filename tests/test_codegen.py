@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lqrdob_casadi import __version__, config
+from lqrdob_casadi import __version__
+from lqrdob_casadi.model import config
 from lqrdob_casadi.ccode import CodegenOptions, generate, render
 from lqrdob_casadi.ccode import sil
 from lqrdob_casadi.ccode.vectors import paper_scenario, read_vectors

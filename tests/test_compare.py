@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from lqrdob_casadi.baselines import hinf_dob
-from lqrdob_casadi.compare import compare, format_table
-from lqrdob_casadi.config import load_preset
+from lqrdob_casadi.analysis.baselines import hinf_dob
+from lqrdob_casadi.analysis.compare import compare, format_table
+from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import design
 
 PRINTED = "LQR-DOB (paper-printed)"
@@ -85,7 +85,7 @@ def test_dob_error_rms_matches_the_discrete_observers_closed_form(table, name):
 
 
 def _gamma(Ts):
-    from lqrdob_casadi.sampling import zoh
+    from lqrdob_casadi.model.sampling import zoh
 
     ax = load_preset("paper").axis
     return zoh(ax.A1, ax.B1, Ts)[1][:, 0]

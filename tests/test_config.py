@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from lqrdob_casadi.config import PRESETS, load, load_preset, parse, preset_text
+from lqrdob_casadi.model.config import PRESETS, load, load_preset, parse, preset_text
 from lqrdob_casadi.errors import ConfigError, ModelError
 
 import tomllib

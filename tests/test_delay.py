@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.config import load_preset, parse, preset_text
+from lqrdob_casadi.model.config import load_preset, parse, preset_text
 from lqrdob_casadi.design import closed_loop_matrix, design
 from lqrdob_casadi.errors import ConfigError
-from lqrdob_casadi.simulate import simulate
+from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.symbolic import controller_step
 
 import tomllib

@@ -5,8 +5,8 @@ import pytest
 import scipy.linalg as sla
 
 from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, PAPER_R, TS
-from lqrdob_casadi import axis as ax
-from lqrdob_casadi.config import load_preset
+from lqrdob_casadi.model import axis as ax
+from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import (
     DobDesign,
     certify_dob,
@@ -143,7 +143,7 @@ def test_sampled_loop_radius_equals_an_independent_construction(paper_design):
 def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
     import casadi as ca
 
-    from lqrdob_casadi.sampling import zoh
+    from lqrdob_casadi.model.sampling import zoh
     from lqrdob_casadi.symbolic import controller_step
 
     d = paper_design
@@ -220,7 +220,7 @@ def test_missing_solver_is_named():
 def test_sampled_design_is_robust_at_both_vertices(paper_design):
     # X certifies decrease for F = -1 and F = +1 with a common Lyapunov matrix (checked in numpy here).
     d = paper_design
-    from lqrdob_casadi.sampling import zoh
+    from lqrdob_casadi.model.sampling import zoh
 
     Xi = np.linalg.inv(d.lqr.X)
     for F in (-1.0, 1.0):

@@ -7,7 +7,7 @@ import scipy.linalg as sla
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lqrdob_casadi.config import parse
+from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.design import design
 from lqrdob_casadi.errors import (
     CertificateError,

@@ -1,4 +1,4 @@
-"""Tests of lqrdob_casadi.metrics, each against a source that does not use it.
+"""Tests of lqrdob_casadi.analysis.metrics, each against a source that does not use it.
 
 Sources: the step-response reference cases (MATLAB's documentation and python-control's
 test suite, in <root>/shared/data/stepinfo_reference_cases.json), closed-form responses of
@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from scipy import optimize, signal
 
 from lqrdob_casadi.errors import ScenarioError
-from lqrdob_casadi.metrics import control_effort, rms, step_info, tracking_error
+from lqrdob_casadi.analysis.metrics import control_effort, rms, step_info, tracking_error
 
 CASES_FILE = Path("data") / "stepinfo_reference_cases.json"
 FIELDS = {  # reference file key -> StepInfo field

@@ -6,9 +6,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from lqrdob_casadi.config import load_preset, parse, preset_text
+from lqrdob_casadi.model.config import load_preset, parse, preset_text
 from lqrdob_casadi.errors import ConfigError, ScenarioError
-from lqrdob_casadi.scenario import Exp, Sine, Step, Switching, Zero, paper_scenario, parse_scenario
+from lqrdob_casadi.model.scenario import Exp, Sine, Step, Switching, Zero, paper_scenario, parse_scenario
 
 
 def test_empty_scenario_is_a_unit_step_without_disturbances():

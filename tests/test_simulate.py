@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi._compile import c_compiler, compile_function
-from lqrdob_casadi.config import load_preset
+from lqrdob_casadi.ccode.build import c_compiler, compile_function
+from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import design, discretize
-from lqrdob_casadi.performance import performance
+from lqrdob_casadi.analysis.performance import performance
 from lqrdob_casadi.errors import ScenarioError
-from lqrdob_casadi.scenario import Step, Zero, parse_scenario
-from lqrdob_casadi.simulate import simulate, simulate_reference
+from lqrdob_casadi.model.scenario import Step, Zero, parse_scenario
+from lqrdob_casadi.analysis.simulate import simulate, simulate_reference
 from lqrdob_casadi.symbolic import controller_step
 
 needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler")

@@ -5,9 +5,9 @@ import sys
 
 import pytest
 
-from lqrdob_casadi._compile import c_compiler
+from lqrdob_casadi.ccode.build import c_compiler
 from lqrdob_casadi.cli import EXIT_INPUT, main
-from lqrdob_casadi.config import preset_text
+from lqrdob_casadi.model.config import preset_text
 
 
 @pytest.fixture(autouse=True, scope="module")

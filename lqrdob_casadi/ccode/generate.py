@@ -16,7 +16,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import string
 from dataclasses import dataclass
 from importlib import resources
@@ -26,45 +25,11 @@ import casadi as ca
 import numpy as np
 
 from .. import __version__
-from ..errors import ConfigError
 from ..symbolic import controller_parameters, controller_step, parameter_layout
 from .core import CoreSource, c_literal, generate_core
+from .options import REALS, VECTORS, CodegenOptions
 
 __all__ = ["CodegenOptions", "GeneratedCode", "REALS", "core_function", "design_hash", "render", "render_sil", "generate"]
-
-REALS = ("double", "float")
-VECTORS = "vectors.csv"
-_PREFIX = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
-
-
-@dataclass(frozen=True)
-class CodegenOptions:
-    """What to generate.
-
-    Attributes
-    ----------
-    prefix : str
-        Lower-case C identifier that starts every exported symbol (``<prefix>_step``) and, upper-cased,
-        every macro (``<PREFIX>_NX``); also the file names.
-    real : {"double", "float"}
-        The C type of every number, ``<prefix>_real``.
-    params : bool
-        Gains in a ``<prefix>_params`` struct (retunable without recompiling) instead of constants.
-    """
-
-    prefix: str = "lqrdob"
-    real: str = "double"
-    params: bool = False
-
-    def __post_init__(self):
-        if not isinstance(self.prefix, str) or not _PREFIX.match(self.prefix) or self.prefix.endswith("_"):
-            raise ConfigError(
-                f"prefix must be a lower-case C identifier of at most 31 characters ([a-z][a-z0-9_]*, not "
-                f"ending in '_'); got {self.prefix!r}"
-            )
-        if self.real not in REALS:
-            raise ConfigError(f"real must be one of {list(REALS)}; got {self.real!r}")
-
 
 @dataclass(frozen=True, eq=False)
 class GeneratedCode:

@@ -1,7 +1,7 @@
 """Golden vectors: the paper scenario run in closed loop with the CasADi controller step.
 
 The C code is checked against these rows: ``r, x`` are what the step was fed and ``u`` what the
-CasADi step (the Function that was code-generated) produced. Until ``lqrdob_casadi.simulate`` lands,
+CasADi step (the Function that was code-generated) produced. Until ``lqrdob_casadi.analysis.simulate`` lands,
 the loop is the smallest one that exercises the step: the nominal plant sampled exactly (ZOH), the
 disturbance ``d = sin(t)`` held over each sample and added to ``u``, ``r = 1``, from rest.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..sampling import zoh
+from ..model.sampling import zoh
 
 __all__ = ["paper_scenario", "write_vectors", "read_vectors"]
 

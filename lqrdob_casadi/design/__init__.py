@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..axis import Axis, ReferenceModel
-from ..config import Config
+from ..model.axis import Axis, ReferenceModel
+from ..model.config import Config
 from ..errors import CertificateError, ConfigError, SampledLoopUnstableError
 from .certify import (
     Check,
@@ -202,7 +202,7 @@ def cross_checks(config: Config) -> dict:
             "relative_error": float(np.abs(K_lmi - K_are).max() / np.abs(K_are).max()),
         }
     K_c = np.array(out["continuous"]["K_riccati"]).reshape(1, -1)
-    from ..sampling import zoh
+    from ..model.sampling import zoh
 
     Phi, Gam = zoh(ax.A1, ax.B1, Ts)
     out["continuous_riccati_at_Ts"] = {

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..axis import Axis, ReferenceModel
-from ..sampling import zoh, zoh_cost
+from ..model.axis import Axis, ReferenceModel
+from ..model.sampling import zoh, zoh_cost
 from .controller import DiscreteController, closed_loop_matrix
 from .dob import DobDesign
 from .lqr import LqrDesign

@@ -40,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..axis import Axis, ReferenceModel
-from ..sampling import zoh
+from ..model.axis import Axis, ReferenceModel
+from ..model.sampling import zoh
 
 __all__ = ["DiscreteController", "discretize", "closed_loop_matrix"]
 

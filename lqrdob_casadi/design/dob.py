@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..axis import Axis, ReferenceModel
+from ..model.axis import Axis, ReferenceModel
 from ._sdp import solve
 
 __all__ = ["DobDesign", "dob_lmi", "bandwidth_gain"]

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..axis import Axis
-from ..sampling import zoh, zoh_cost
+from ..model.axis import Axis
+from ..model.sampling import zoh, zoh_cost
 from ._sdp import solve
 
 __all__ = ["LqrDesign", "lqr_lmi", "riccati_gain"]

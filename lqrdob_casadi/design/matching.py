@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..axis import Axis, ReferenceModel
+from ..model.axis import Axis, ReferenceModel
 from ..errors import MatchingError
 
 __all__ = ["match_reference"]

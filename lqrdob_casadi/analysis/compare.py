@@ -1,7 +1,7 @@
 """Tables 1-2 of the paper, measured: every method of :mod:`baselines` run on one scenario.
 
-Each method with a stable sampled loop is simulated (:func:`lqrdob_casadi.simulate.simulate`, one
-compiled loop shared by all of them) and measured (:mod:`lqrdob_casadi.performance`); a method
+Each method with a stable sampled loop is simulated (:func:`lqrdob_casadi.analysis.simulate.simulate`, one
+compiled loop shared by all of them) and measured (:mod:`lqrdob_casadi.analysis.performance`); a method
 whose loop is unstable at ``Ts`` is reported with its spectral radius instead of a simulation.
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .baselines import methods
-from .config import Config
+from ..model.config import Config
 from .performance import Performance, StepMeasures, commanded_final_position, performance
 from .simulate import SimResult, simulate
 
@@ -110,7 +110,7 @@ def compare(
     others : dict of str to Config, optional
         Further proposed designs of the same axis to include (e.g. the paper's printed gains).
     compiled : bool
-        Passed to :func:`~lqrdob_casadi.simulate.simulate`.
+        Passed to :func:`~lqrdob_casadi.analysis.simulate.simulate`.
     step : casadi.Function, optional
         A step to run the first row (the proposed design) with, e.g. compiled C.
     main : Design, optional

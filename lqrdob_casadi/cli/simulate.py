@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 
-from .cli import EXIT_INPUT, add_config_arguments, load_config
+from ._common import EXIT_INPUT, add_config_arguments, load_config
 
 __all__ = ["add_arguments", "run", "simulation_summary"]
 
@@ -36,7 +36,7 @@ def _signal(sig) -> str:
 
 def _companions(config) -> dict:
     """The other paper preset, when ``config`` is one of them: the printed gains vs our design."""
-    from .config import PRESETS, load_preset
+    from ..model.config import PRESETS, load_preset
 
     if config.name not in PRESETS:
         return {}
@@ -54,7 +54,7 @@ def _companions(config) -> dict:
 def _c_step(d):
     """The generated C step, or None (after saying why) when the C generator is not installed."""
     try:
-        from .ccode.sil import compiled_step
+        from ..ccode.sil import compiled_step
     except ImportError as exc:
         print(
             "lqrdob simulate: --controller c needs the C generator (lqrdob_casadi.ccode.sil), which this "
@@ -67,7 +67,7 @@ def _c_step(d):
 
 def simulation_summary(res, perf, comparison=None, *, name: str, controller: str) -> dict:
     """Everything the command reports, as JSON-able values (nan as None)."""
-    from .compare import performance_dict
+    from ..analysis.compare import performance_dict
 
     out = {
         "name": name,
@@ -132,10 +132,10 @@ def format_summary(cfg, res, perf, *, controller: str) -> str:
 
 
 def run(args) -> int:
-    from .compare import compare, format_table
-    from .design import design
-    from .performance import commanded_final_position, performance
-    from .simulate import simulate
+    from ..analysis.compare import compare, format_table
+    from ..design import design
+    from ..analysis.performance import commanded_final_position, performance
+    from ..analysis.simulate import simulate
 
     cfg = load_config(args)
     d = design(cfg)
@@ -157,7 +157,7 @@ def run(args) -> int:
     perf = performance(res, z_final=commanded_final_position(d.axis, d.ref, cfg.scenario), state_names=d.axis.state_names)
     figures = []
     if args.plot:
-        from .plots import plot_runs
+        from ..analysis.plots import plot_runs
 
         runs = comparison.results if comparison is not None else {f"LQR-DOB ({cfg.name})": res}
         figures = [str(p) for p in plot_runs(runs, args.plot, state_names=d.axis.state_names)]

@@ -25,11 +25,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .axis import Axis
-from .design.controller import DiscreteController
-from .errors import ScenarioError
-from .scenario import Scenario
-from .symbolic import controller_parameters, controller_step, plant_function
+from ..model.axis import Axis
+from ..design.controller import DiscreteController
+from ..errors import ScenarioError
+from ..model.scenario import Scenario
+from ..symbolic import controller_parameters, controller_step, plant_function
 
 __all__ = [
     "SimResult",
@@ -263,7 +263,7 @@ _MAX_LOOPS = 8
 
 def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache_dir, *, reuse):
     """The run Function, whether it is compiled, and the seconds spent compiling it now."""
-    from ._compile import c_compiler, compile_function
+    from ..ccode.build import c_compiler, compile_function
 
     key = None
     if reuse:
@@ -322,7 +322,7 @@ def simulate(
         Generate C for the run, compile it with ``$CC`` (default gcc) ``-O2`` into a cache and
         evaluate that. Without a compiler (or with an opaque step) the VM runs it, with a warning.
     cache_dir : path, optional
-        Where compiled runs are kept (default :func:`lqrdob_casadi._compile.default_cache_dir`).
+        Where compiled runs are kept (default :func:`lqrdob_casadi.ccode.build.default_cache_dir`).
 
     Returns
     -------

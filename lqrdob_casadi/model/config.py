@@ -16,7 +16,7 @@ import numpy as np
 
 from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
-from .errors import ConfigError, ModelError
+from ..errors import ConfigError, ModelError
 from .scenario import Scenario, parse_scenario
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "load", "load_preset", "parse", "PRESETS", "DEFAULT_PRESET"]
@@ -166,7 +166,7 @@ def _axis(sec: dict) -> Axis:
 
 
 def _matrix(sec, section, key, shape, default=...):
-    from ._validate import as_matrix
+    from .._validate import as_matrix
 
     if key not in sec:
         if default is ...:
@@ -287,4 +287,4 @@ def preset_text(name: str) -> str:
     """The TOML text of a preset, to start a config of one's own from."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; the built-in presets are {list(PRESETS)}")
-    return resources.files("lqrdob_casadi.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    return resources.files("lqrdob_casadi.model.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .errors import CodegenError
+from ..errors import CodegenError
 
 __all__ = ["Compiled", "c_compiler", "default_cache_dir", "compile_function"]
 

@@ -30,7 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .errors import ScenarioError
+from ..errors import ScenarioError
 
 __all__ = [
     "Scenario",

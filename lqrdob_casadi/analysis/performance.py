@@ -1,7 +1,7 @@
 """How well a simulated run tracks: the measures of the paper's Tables 1-2 and two error norms.
 
-Numpy only, on a :class:`~lqrdob_casadi.simulate.SimResult`; every step measure comes from
-:func:`lqrdob_casadi.metrics.step_info` (2 % band, 10-90 % rise). The definitions, also in
+Numpy only, on a :class:`~lqrdob_casadi.analysis.simulate.SimResult`; every step measure comes from
+:func:`lqrdob_casadi.analysis.metrics.step_info` (2 % band, 10-90 % rise). The definitions, also in
 ``docs/simulation.md``:
 
 - **position**: ``step_info`` of ``z = C1 x`` against the final value the reference model commands,
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .metrics import control_effort, step_info, tracking_error
-from .scenario import Step
+from ..model.scenario import Step
 
 __all__ = ["StepMeasures", "Performance", "performance", "commanded_final_position", "DOB_T_START"]
 

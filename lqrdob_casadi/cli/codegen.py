@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from ..cli import add_config_arguments, load_config
-from .generate import REALS, VECTORS, CodegenOptions
+from ._common import add_config_arguments, load_config
+from ..ccode.options import REALS, VECTORS, CodegenOptions
 
 __all__ = ["add_arguments", "run"]
 
@@ -23,7 +23,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..design import design
-    from .generate import generate
+    from ..ccode.generate import generate
 
     options = CodegenOptions(prefix=args.prefix, real=args.real, params=args.params)
     d = design(load_config(args))

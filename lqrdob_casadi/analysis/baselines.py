@@ -25,11 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .axis import Axis
-from .config import Config
-from .design import design
-from .design.certify import Check, SampledLoopCertificate, certify_sampled
-from .design.controller import DiscreteController, closed_loop_matrix, discretize
+from ..model.axis import Axis
+from ..model.config import Config
+from ..design import design
+from ..design.certify import Check, SampledLoopCertificate, certify_sampled
+from ..design.controller import DiscreteController, closed_loop_matrix, discretize
 
 __all__ = ["HinfDob", "hinf_dob", "Method", "methods"]
 
@@ -99,7 +99,7 @@ def hinf_dob(axis: Axis, *, bandwidth: float, solver: str | None = None) -> Hinf
     """
     import cvxpy as cp
 
-    from .design._sdp import solve
+    from ..design._sdp import solve
 
     nx, nw = axis.nx, axis.nw
     B1, Dw = axis.B1, axis.Dw

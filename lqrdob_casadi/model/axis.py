@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_matrix, as_positive
-from .errors import ModelError
+from .._validate import as_matrix, as_positive
+from ..errors import ModelError
 
 __all__ = [
     "Axis",

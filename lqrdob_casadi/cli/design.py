@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from .cli import add_config_arguments, load_config
+from ._common import add_config_arguments, load_config
 
 __all__ = ["design_summary", "add_arguments", "run"]
 
@@ -115,7 +115,7 @@ def format_report(s: dict) -> str:
 
 
 def run(args) -> int:
-    from .design import design
+    from ..design import design
 
     d = design(load_config(args), cross_check=not args.no_cross_check)
     s = design_summary(d)
