@@ -92,3 +92,13 @@ def test_bad_matrices_name_the_parameter(kwargs, match):
 def test_zero_gain_is_rejected():
     with pytest.raises(ModelError, match="K must be a finite nonzero gain"):
         ax.from_transfer_function(0.0, 1.0, 1.0)
+
+
+def test_uncertainty_vertices_follow_from_d2_and_e1(paper_axis, nominal_axis):
+    # The paper's axis has D2 = E1' = [0.01, 0.01]: uncertain; eq. (38) without them is not.
+    assert paper_axis.is_uncertain and paper_axis.vertices() == (-1.0, 1.0)
+    assert paper_axis.vertices(nominal=True) == (-1.0, 0.0, 1.0)
+    assert not nominal_axis.is_uncertain and nominal_axis.vertices(nominal=True) == (0.0,)
+    # One factor zero is no uncertainty, however large the other.
+    half = ax.from_transfer_function(207.0, 25.78, 1151.2, D2=[1.0, 1.0])
+    assert not half.is_uncertain and half.vertices() == (0.0,)

@@ -160,13 +160,12 @@ def _certify_without_observer(axis: Axis, ctrl: DiscreteController) -> SampledLo
     With ``L = 0`` the observer state ``sigma`` never moves from 0 (``sigma+ = sigma``): its eigenvalue
     1 is neither excited nor seen, so it is left out of the spectral radius.
     """
-    Fs = (-1.0, 0.0, 1.0) if np.any(axis.D2) and np.any(axis.E1) else (0.0,)
     i = 2 * axis.nx  # sigma's place in z = (x, e_r, sigma, r_prev)
 
     def without_sigma(M):
         return np.delete(np.delete(M, i, axis=0), i, axis=1)
 
-    rho = {F: float(np.max(np.abs(np.linalg.eigvals(without_sigma(closed_loop_matrix(axis, ctrl, F)))))) for F in Fs}
+    rho = {F: float(np.max(np.abs(np.linalg.eigvals(without_sigma(closed_loop_matrix(axis, ctrl, F)))))) for F in axis.vertices(nominal=True)}
     return SampledLoopCertificate(ctrl.Ts, rho)
 
 

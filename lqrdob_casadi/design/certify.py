@@ -122,10 +122,6 @@ class SampledLoopCertificate:
         return all(c.holds for c in self.checks)
 
 
-def _vertices(axis: Axis):
-    return VERTICES if np.any(axis.D2) and np.any(axis.E1) else (0.0,)
-
-
 def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma: float) -> LqrCertificate:
     """Check the LQR certificate ``(K, X)`` and compute the cost bound and the nominal cost."""
     K, X, G = lqr.K, lqr.X, lqr.G
@@ -135,7 +131,7 @@ def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma:
     # own tolerance. Instead of trusting that, scale X by the smallest c with c*decrease + G <= 0,
     # which numpy finds from the strict decrease: c X is then an exact gramian bound.
     c = 0.0
-    for F in _vertices(axis):
+    for F in axis.vertices():
         if sampled:
             Phi, Gam = zoh(axis.A(F), axis.B1, lqr.Ts)
             Acl = Phi + Gam @ K
@@ -214,6 +210,5 @@ def certify_dob(axis: Axis, ref: ReferenceModel, K: np.ndarray, dob: DobDesign) 
 
 def certify_sampled(axis: Axis, ctrl: DiscreteController) -> SampledLoopCertificate:
     """Spectral radius of the loop sampled at ``ctrl.Ts`` for ``F`` in ``{-1, 0, +1}``."""
-    values = (-1.0, 0.0, 1.0) if np.any(axis.D2) and np.any(axis.E1) else (0.0,)
-    rho = {F: float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(axis, ctrl, F))))) for F in values}
+    rho = {F: float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(axis, ctrl, F))))) for F in axis.vertices(nominal=True)}
     return SampledLoopCertificate(ctrl.Ts, rho)

@@ -80,10 +80,6 @@ def initial_error_term(initial_error, nx: int) -> np.ndarray:
     return x0 @ x0.T + 1e-3 * float(x0.T @ x0) * np.eye(nx)
 
 
-def _uncertain(axis: Axis) -> bool:
-    return bool(np.any(axis.D2) and np.any(axis.E1))
-
-
 def lqr_lmi(
     axis: Axis,
     Q: np.ndarray,
@@ -121,7 +117,7 @@ def lqr_lmi(
         When the LMI has no solution (e.g. a given ``K`` that is not robustly stabilising).
     """
     G = initial_error_term(initial_error, axis.nx)
-    robust = robust and _uncertain(axis)
+    robust = robust and axis.is_uncertain
     # Coordinates x = S z in which the gramian bound has a unit diagonal: the paper's axis has a slow
     # position mode and a fast speed mode, and the unscaled X spans ten decades, which costs the
     # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati (or

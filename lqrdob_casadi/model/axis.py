@@ -68,6 +68,27 @@ class Axis:
         """The system matrix ``A1 + D2 F E1`` at uncertainty value ``F``."""
         return self.A1 + F * (self.D2 @ self.E1)
 
+    @property
+    def is_uncertain(self) -> bool:
+        """``D2 E1`` is nonzero: the axis has an uncertainty for the designs and checks to cover."""
+        return bool(np.any(self.D2) and np.any(self.E1))
+
+    def vertices(self, *, nominal: bool = False) -> tuple[float, ...]:
+        """The values of ``F`` at which a check covers ``|F| <= 1``.
+
+        ``(-1, +1)`` for an uncertain axis (the LMIs and the Lyapunov decrease are affine in ``F``,
+        so the two vertices cover the interval), with ``nominal=True`` also ``0`` between them
+        (a spectral radius is not convex in ``F``: the nominal loop is checked as well);
+        ``(0,)`` for an axis without uncertainty.
+
+        See Also
+        --------
+        A : the system matrix at one of these values.
+        """
+        if not self.is_uncertain:
+            return (0.0,)
+        return (-1.0, 0.0, 1.0) if nominal else (-1.0, 1.0)
+
 
 @dataclass(frozen=True, eq=False)
 class ReferenceModel:
