@@ -100,12 +100,12 @@ def test_without_observer_the_estimate_error_is_the_disturbance_itself(table):
     assert math.isnan(r.performance.position.settling_time)  # sin t is never rejected: it never settles
 
 
-def test_continuous_lmi_design_is_reported_unstable_and_not_simulated(table):
+def test_continuous_lmi_design_is_reported_unstable_and_not_simulated(table, paper_design):
     r = rows(table)["continuous LMI K"]
     # Its gain is the Riccati gain (up to the LMI's 1e-7), whose sampled radius the design report shows.
-    report = design(load_preset("paper"), cross_check=True).cross_checks["continuous_riccati_at_Ts"]
+    report = paper_design.cross_checks.continuous_riccati_at_Ts
     assert not r.stable and r.performance is None and r.name not in table.results
-    assert r.spectral_radius == pytest.approx(report["spectral_radius"], rel=0.01)
+    assert r.spectral_radius == pytest.approx(report.spectral_radius, rel=0.01)
     assert "continuous LMI K           UNSTABLE at Ts: spectral radius 12.06" in format_table(table)
 
 

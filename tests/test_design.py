@@ -161,10 +161,10 @@ def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
 def test_continuous_riccati_gain_is_unstable_at_5kHz():
     cc = cross_checks(load_preset("paper-printed"))  # the paper's own Q and R
     # ERRATA.md: a closed-loop pole near -65,000 rad/s maps to z ~ -12 at Ts = 200 us.
-    assert cc["continuous_riccati_at_Ts"]["fastest_pole_rad_s"] == pytest.approx(-65000, rel=0.02)
-    assert cc["continuous_riccati_at_Ts"]["spectral_radius"] == pytest.approx(12, rel=0.05)
-    assert cc["continuous"]["relative_error"] < 1e-3
-    assert cc["sampled"]["relative_error"] < 1e-3
+    assert cc.continuous_riccati_at_Ts.fastest_pole_rad_s == pytest.approx(-65000, rel=0.02)
+    assert cc.continuous_riccati_at_Ts.spectral_radius == pytest.approx(12, rel=0.05)
+    assert cc.continuous.relative_error < 1e-3
+    assert cc.sampled.relative_error < 1e-3
 
 
 def test_continuous_design_is_refused_at_5kHz():

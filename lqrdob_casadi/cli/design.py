@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 
+from .._json import to_jsonable
 from ._common import add_config_arguments, load_config
 
 __all__ = ["design_summary", "add_arguments", "run"]
@@ -62,7 +63,7 @@ def design_summary(d) -> dict:
             "P2": float(d.dob.P2[0, 0]),
             "P3": np.asarray(d.dob.P3).tolist(),
         },
-        "cross_checks": d.cross_checks,
+        "cross_checks": to_jsonable(d.cross_checks) or {},
     }
 
 

@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from .certify import (
 )
 from .controller import DiscreteController, closed_loop_matrix, discretize
 from .dob import DobDesign, bandwidth_gain, dob_lmi
-from .lqr import LqrDesign, lqr_lmi, riccati_gain
+from .lqr import CrossChecks, LqrDesign, LqrKind, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
 
 __all__ = [
@@ -39,7 +39,11 @@ __all__ = [
     "discretize",
     "closed_loop_matrix",
     "DiscreteController",
+    "LqrKind",
     "LqrDesign",
+    "CrossChecks",
+    "RiccatiCheck",
+    "SampledRiccati",
     "DobDesign",
     "Check",
     "LqrCertificate",
@@ -65,6 +69,8 @@ class Design:
     controller : DiscreteController
         The numbers of the controller step at ``Ts``.
     lqr_certificate, dob_certificate, sampled : certificates
+    cross_checks : CrossChecks or None
+        The Riccati cross-checks, when asked for (``design(..., cross_check=True)``).
     """
 
     config: Config
@@ -76,7 +82,7 @@ class Design:
     lqr_certificate: LqrCertificate
     dob_certificate: DobCertificate
     sampled: SampledLoopCertificate
-    cross_checks: dict = field(default_factory=dict)
+    cross_checks: CrossChecks | None = None
 
     @property
     def axis(self) -> Axis:
@@ -127,12 +133,12 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
     ax, ref, lc, oc = config.axis, config.ref, config.lqr, config.observer
     Ts = config.loop.Ts
     K1, K2 = match_reference(ax, ref)
-    kw = dict(initial_error=lc.initial_error, robust=lc.robust, solver=config.solver)
-    if lc.method == "given":
-        # The printed gain is analysed with the LMI of the loop it runs in: the sampled one.
-        lqr = lqr_lmi(ax, lc.Q, lc.R, Ts=Ts, K=lc.K, **kw)
-    else:
-        lqr = lqr_lmi(ax, lc.Q, lc.R, Ts=Ts if lc.method == "sampled" else None, **kw)
+    kind = LqrKind(lc.method)
+    # A given gain is analysed with the LMI of the loop it runs in: the sampled one.
+    lqr = lqr_lmi(
+        ax, lc.Q, lc.R, Ts=None if kind is LqrKind.CONTINUOUS else Ts, K=lc.K if kind is LqrKind.GIVEN else None,
+        initial_error=lc.initial_error, robust=lc.robust, solver=config.solver,
+    )
     K = lqr.K
     L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
     ctrl = discretize(ax, ref, K1, K2, K, L, Ts, config.loop.u_max, delay=config.loop.delay)
@@ -156,7 +162,7 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
         lqr_certificate=certify_lqr(ax, lc.Q, lc.R, lqr, lc.gamma),
         dob_certificate=certify_dob(ax, ref, K, dob),
         sampled=certify_sampled(ax, ctrl),
-        cross_checks=cross_checks(config) if cross_check else {},
+        cross_checks=cross_checks(config) if cross_check else None,
     )
     if strict:
         _raise_if_uncertified(result)
@@ -167,7 +173,7 @@ def _raise_if_uncertified(d: Design) -> None:
     if not d.sampled.holds:
         advice = (
             "the continuous LQR gain ignores the sample rate: use [lqr] method = 'sampled'"
-            if d.config.lqr.method == "continuous"
+            if d.lqr.kind is LqrKind.CONTINUOUS
             else "lower the observer bandwidth, soften Q relative to R, or shorten Ts"
         )
         raise SampledLoopUnstableError(
@@ -183,7 +189,7 @@ def _raise_if_uncertified(d: Design) -> None:
         )
 
 
-def cross_checks(config: Config) -> dict:
+def cross_checks(config: Config) -> CrossChecks:
     """The second-method checks the design report shows.
 
     - the continuous LMI without uncertainty vs ``solve_continuous_are`` (relative gain error);
@@ -192,21 +198,17 @@ def cross_checks(config: Config) -> dict:
     """
     ax, lc, Ts = config.axis, config.lqr, config.loop.Ts
     nominal = Axis(ax.A1, ax.B1, ax.C1, 0 * ax.D2, 0 * ax.E1, ax.Dw, ax.state_names)
-    out = {}
+    checks = {}
     for key, T in (("continuous", None), ("sampled", Ts)):
         K_lmi = lqr_lmi(nominal, lc.Q, lc.R, Ts=T, solver=config.solver).K
         K_are, _ = riccati_gain(ax.A1, ax.B1, lc.Q, lc.R, Ts=T)
-        out[key] = {
-            "K_lmi": K_lmi.ravel().tolist(),
-            "K_riccati": K_are.ravel().tolist(),
-            "relative_error": float(np.abs(K_lmi - K_are).max() / np.abs(K_are).max()),
-        }
-    K_c = np.array(out["continuous"]["K_riccati"]).reshape(1, -1)
+        checks[key] = RiccatiCheck(K_lmi, K_are, float(np.abs(K_lmi - K_are).max() / np.abs(K_are).max()))
+    K_c = checks["continuous"].K_riccati
     from ..model.sampling import zoh
 
     Phi, Gam = zoh(ax.A1, ax.B1, Ts)
-    out["continuous_riccati_at_Ts"] = {
-        "spectral_radius": float(np.max(np.abs(np.linalg.eigvals(Phi + Gam @ K_c)))),
-        "fastest_pole_rad_s": float(np.min(np.linalg.eigvals(ax.A1 + ax.B1 @ K_c).real)),
-    }
-    return out
+    at_Ts = SampledRiccati(
+        spectral_radius=float(np.max(np.abs(np.linalg.eigvals(Phi + Gam @ K_c)))),
+        fastest_pole_rad_s=float(np.min(np.linalg.eigvals(ax.A1 + ax.B1 @ K_c).real)),
+    )
+    return CrossChecks(checks["continuous"], checks["sampled"], at_Ts)

@@ -126,14 +126,14 @@ def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma:
     """Check the LQR certificate ``(K, X)`` and compute the cost bound and the nominal cost."""
     K, X, G = lqr.K, lqr.X, lqr.G
     checks = [_posdef("X > 0", X)]
-    sampled = lqr.kind == "sampled"
+    Ts = lqr.Ts  # None: the continuous LMI's certificate
     # The optimum makes the cost LMI "decrease + G <= 0" tight, so the solver leaves it off by its
     # own tolerance. Instead of trusting that, scale X by the smallest c with c*decrease + G <= 0,
     # which numpy finds from the strict decrease: c X is then an exact gramian bound.
     c = 0.0
     for F in axis.vertices():
-        if sampled:
-            Phi, Gam = zoh(axis.A(F), axis.B1, lqr.Ts)
+        if Ts is not None:
+            Phi, Gam = zoh(axis.A(F), axis.B1, Ts)
             Acl = Phi + Gam @ K
             decrease = Acl @ X @ Acl.T - X
         else:
@@ -145,12 +145,12 @@ def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma:
             c = max(c, float(sla.eigh(G, -(decrease + decrease.T) / 2, eigvals_only=True).max()))
         else:
             c = float("inf")
-    if sampled:
-        Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, lqr.Ts)
+    if Ts is not None:
+        Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, Ts)
         W = np.block([[Qd, Nd], [Nd.T, Rd]])
         IK = np.vstack([np.eye(axis.nx), K])
         Wcl = IK.T @ W @ IK
-        Phi, Gam = zoh(axis.A1, axis.B1, lqr.Ts)
+        Phi, Gam = zoh(axis.A1, axis.B1, Ts)
         Acl = Phi + Gam @ K
         nominal = _dlyap_cost(Acl, G, Wcl)
     else:

@@ -18,16 +18,29 @@ With no uncertainty and ``G = I`` the minimisers are the Riccati gains (``solve_
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 import scipy.linalg as sla
 
+from .._json import FLAT
 from ..model.axis import Axis
 from ..model.sampling import zoh, zoh_cost
 from ._sdp import solve
 
-__all__ = ["LqrDesign", "lqr_lmi", "riccati_gain"]
+__all__ = ["LqrKind", "LqrDesign", "RiccatiCheck", "SampledRiccati", "CrossChecks", "lqr_lmi", "riccati_gain"]
+
+
+class LqrKind(StrEnum):
+    """How ``K`` was obtained: the ``[lqr] method`` of a config (a ``str``, so it compares equal to one)."""
+
+    CONTINUOUS = "continuous"
+    """Synthesised by the paper's continuous LMI (eq. 20-24)."""
+    SAMPLED = "sampled"
+    """Synthesised by the LMI of the loop sampled at ``Ts``."""
+    GIVEN = "given"
+    """Given (e.g. the paper's printed gain); only its cost bound ``X`` was sought."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,24 +54,32 @@ class LqrDesign:
     X : (nx, nx) array
         Gramian bound of the LMI (``K = W X^-1``, eq. 24).
     alpha : float
-        Multiplier of the uncertainty in eq. (23) (continuous only; ``nan`` otherwise).
-    kind : str
-        ``"continuous"`` or ``"sampled"``.
+        Multiplier of the uncertainty in eq. (23) (continuous LMI only; ``nan`` otherwise).
+    kind : LqrKind
+        Synthesised continuous or sampled, or given and analysed.
     G : (nx, nx) array
         The initial-error term in place of ``x0 x0^T``.
-    Ts : float
-        Sample period of a sampled design, ``nan`` for a continuous one.
-    given : bool
-        True when ``K`` was given and only ``X`` was sought (an analysis, not a synthesis).
+    Ts : float or None
+        The sample period of the LMI (sampled, or given and analysed at ``Ts``); None when the
+        LMI is the continuous one.
     """
 
     K: np.ndarray
     X: np.ndarray
     alpha: float
-    kind: str
+    kind: LqrKind
     G: np.ndarray
-    Ts: float
-    given: bool
+    Ts: float | None
+
+    @property
+    def sampled(self) -> bool:
+        """The certificate ``X`` is one of the loop sampled at ``Ts`` (else of the continuous loop)."""
+        return self.Ts is not None
+
+    @property
+    def given(self) -> bool:
+        """``K`` was given and only ``X`` was sought: an analysis, not a synthesis."""
+        return self.kind is LqrKind.GIVEN
 
 
 def _psd_sqrt(M: np.ndarray) -> np.ndarray:
@@ -111,10 +132,20 @@ def lqr_lmi(
     solver : str, optional
         cvxpy solver name, default Clarabel.
 
+    Returns
+    -------
+    LqrDesign
+        Its ``kind`` is ``GIVEN`` with ``K``, else ``CONTINUOUS`` or ``SAMPLED`` as ``Ts`` says.
+
     Raises
     ------
     DesignInfeasibleError
         When the LMI has no solution (e.g. a given ``K`` that is not robustly stabilising).
+
+    See Also
+    --------
+    riccati_gain : the nominal gain by the Riccati equation, the second method.
+    lqrdob_casadi.design.certify.certify_lqr : the numpy check of the returned certificate.
     """
     G = initial_error_term(initial_error, axis.nx)
     robust = robust and axis.is_uncertain
@@ -128,15 +159,8 @@ def lqr_lmi(
         (X, Kz), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=K, solver=solver)
         S = np.diag(np.sqrt(np.abs(np.diag(X))))
     Kout = Kz if K is None else np.asarray(K, dtype=float).reshape(1, -1)
-    return LqrDesign(
-        K=Kout,
-        X=X,
-        alpha=alpha,
-        kind="continuous" if Ts is None else "sampled",
-        G=G,
-        Ts=float("nan") if Ts is None else float(Ts),
-        given=K is not None,
-    )
+    kind = LqrKind.GIVEN if K is not None else LqrKind.CONTINUOUS if Ts is None else LqrKind.SAMPLED
+    return LqrDesign(K=Kout, X=X, alpha=alpha, kind=kind, G=G, Ts=None if Ts is None else float(Ts))
 
 
 def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
@@ -214,6 +238,10 @@ def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, 
 
     Continuous (``Ts=None``): ``solve_continuous_are``. Sampled: ``solve_discrete_are`` on the ZOH
     plant with the exactly sampled cost, cross term included. Returns ``(K, P)`` with ``u = K x``.
+
+    See Also
+    --------
+    lqr_lmi : the LMI design that this cross-checks.
     """
     if Ts is None:
         P = sla.solve_continuous_are(A, B, Q, R)
@@ -222,3 +250,54 @@ def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, 
     Qd, Rd, Nd = zoh_cost(A, B, Q, R, Ts)
     P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
     return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T), P
+
+
+@dataclass(frozen=True, eq=False)
+class RiccatiCheck:
+    """An LMI gain of the nominal axis against the Riccati gain of the same problem.
+
+    Attributes
+    ----------
+    K_lmi, K_riccati : (1, nx) arrays
+    relative_error : float
+        ``max |K_lmi - K_riccati| / max |K_riccati|``.
+    """
+
+    K_lmi: np.ndarray = field(metadata=FLAT)
+    K_riccati: np.ndarray = field(metadata=FLAT)
+    relative_error: float
+
+
+@dataclass(frozen=True)
+class SampledRiccati:
+    """The continuous Riccati gain run at ``Ts``.
+
+    Attributes
+    ----------
+    spectral_radius : float
+        Of the nominal ZOH loop ``Phi + Gamma K``; ``>= 1`` is unstable.
+    fastest_pole_rad_s : float
+        The most negative real part of ``A1 + B1 K`` (rad/s): what the sample rate must resolve.
+    """
+
+    spectral_radius: float
+    fastest_pole_rad_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class CrossChecks:
+    """The second-method checks of the LQR step (see :func:`lqrdob_casadi.design.cross_checks`).
+
+    Attributes
+    ----------
+    continuous : RiccatiCheck
+        The continuous LMI without uncertainty vs ``solve_continuous_are``.
+    sampled : RiccatiCheck
+        The sampled LMI without uncertainty vs ``solve_discrete_are`` on the ZOH plant.
+    continuous_riccati_at_Ts : SampledRiccati
+        The continuous Riccati gain in the sampled loop (unstable for the paper's axis at 5 kHz).
+    """
+
+    continuous: RiccatiCheck
+    sampled: RiccatiCheck
+    continuous_riccati_at_Ts: SampledRiccati
