@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from lqrdob_casadi.analysis.baselines import hinf_dob
+from lqrdob_casadi.design.hinf import hinf_dob
 from lqrdob_casadi.analysis.compare import compare, format_table
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import design

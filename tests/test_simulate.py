@@ -153,7 +153,7 @@ def test_one_sample_of_delay_shifts_a_feedforward_loop_by_one_sample(printed):
     # K = 0, L = 0 leaves the model-matching feedforward only: the plant sees the same input
     # sequence one sample later, so its response is the on-time one shifted by exactly one sample.
     c = printed.controller
-    ff = discretize(printed.axis, printed.ref, c.K1, c.K2, 0 * c.K, 0 * c.L, c.Ts)
+    ff = c.with_gains(K=0 * c.K, L=0 * c.L)
     sc = short(printed, 3.0, d=Zero(), w=(Zero(),), F=Zero())
     on_time = simulate(printed.axis, ff, sc, compiled=False)
     late = simulate(printed.axis, ff, dataclasses.replace(sc, delay=1), compiled=False)

@@ -12,8 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .baselines import methods
+from .._json import FLAT, SKIP, to_jsonable
+from ..design import Design
 from ..model.config import Config
+from .baselines import MethodKind, methods
 from .performance import Performance, StepMeasures, commanded_final_position, performance
 from .simulate import SimResult, simulate
 
@@ -22,52 +24,40 @@ __all__ = ["Row", "Comparison", "compare", "format_table"]
 
 @dataclass(frozen=True, eq=False)
 class Row:
-    """One method's line of the table; ``performance`` is None when the loop is unstable."""
+    """One method's line of the table; ``performance`` is None when the loop is unstable.
 
+    Attributes
+    ----------
+    kind : MethodKind
+        What the row is (not in the JSON, whose rows are told apart by ``name``).
+    name, description : str
+    K, L : (1, nx) arrays
+        The row's LQR and observer gains.
+    spectral_radius : float
+        Of its loop at ``Ts`` (the worst over the uncertainty's vertices).
+    stable : bool
+    performance : Performance or None
+    """
+
+    kind: MethodKind = field(metadata=SKIP)
     name: str
     description: str
-    K: np.ndarray
-    L: np.ndarray
+    K: np.ndarray = field(metadata=FLAT)
+    L: np.ndarray = field(metadata=FLAT)
     spectral_radius: float
     stable: bool
-    performance: Performance | None
+    performance: Performance | None = field(metadata=SKIP)
 
     def as_dict(self) -> dict:
+        """JSON-able values: the row's fields, ``simulated`` and, when simulated, its measures inline."""
         p = self.performance
-        out = {
-            "name": self.name,
-            "description": self.description,
-            "K": [float(v) for v in np.ravel(self.K)],
-            "L": [float(v) for v in np.ravel(self.L)],
-            "spectral_radius": self.spectral_radius,
-            "stable": self.stable,
-            "simulated": p is not None,
-        }
-        if p is not None:
-            out |= performance_dict(p)
-        return out
+        out = to_jsonable(self) | {"simulated": p is not None}
+        return out | p.as_dict() if p is not None else out
 
 
 def performance_dict(p: Performance) -> dict:
-    """A Performance as JSON-able values (nan becomes None)."""
-
-    def num(v):
-        return None if v is None or not math.isfinite(v) else float(v)
-
-    def steps(s: StepMeasures | None):
-        return None if s is None else {k: num(v) for k, v in s.as_dict().items()}
-
-    return {
-        "position": steps(p.position),
-        "speed": steps(p.speed),
-        "tracking_rms": num(p.tracking_rms),
-        "tracking_max": num(p.tracking_max),
-        "tracking_t_start": num(p.tracking_t_start),
-        "dob_error_rms": num(p.dob_error_rms),
-        "u_peak": num(p.u_peak),
-        "u_rms": num(p.u_rms),
-        "diverged_at": p.diverged_at,
-    }
+    """``p.as_dict()``: kept for ``cli/simulate.py`` until it calls that itself."""
+    return p.as_dict()
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,16 +70,25 @@ class Comparison:
     results: dict[str, SimResult] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        ref = {
-            "position": None if self.reference_position is None else self.reference_position.as_dict(),
-            "speed": None if self.reference_speed is None else self.reference_speed.as_dict(),
-        }
-        return {"reference_model": ref, "rows": [r.as_dict() for r in self.rows]}
+        """JSON-able values: the reference model's measures once, then the rows."""
+        ref = {"position": self.reference_position, "speed": self.reference_speed}
+        return {"reference_model": to_jsonable(ref), "rows": [r.as_dict() for r in self.rows]}
+
+    def row(self, kind: MethodKind) -> Row:
+        """The first row of that kind (there is one of each, except ``OTHER``)."""
+        for r in self.rows:
+            if r.kind is kind:
+                return r
+        raise KeyError(f"no {kind.value!r} row in this comparison")
 
     def ratios(self, metric: str) -> dict[str, float]:
-        """Each simulated row's ``metric`` divided by the first row's (the proposed design)."""
-        base = getattr(self.rows[0].performance, metric)
-        return {r.name: getattr(r.performance, metric) / base for r in self.rows[1:] if r.performance is not None}
+        """Each simulated row's ``metric`` divided by the proposed design's."""
+        base = getattr(self.row(MethodKind.PROPOSED).performance, metric)
+        return {
+            r.name: getattr(r.performance, metric) / base
+            for r in self.rows
+            if r.kind is not MethodKind.PROPOSED and r.performance is not None
+        }
 
 
 def compare(
@@ -98,7 +97,7 @@ def compare(
     others: dict[str, Config] | None = None,
     compiled: bool = True,
     step=None,
-    main=None,
+    main: Design | None = None,
     cache_dir=None,
 ) -> Comparison:
     """Design, simulate and measure every method on the config's scenario.
@@ -115,20 +114,28 @@ def compare(
         A step to run the first row (the proposed design) with, e.g. compiled C.
     main : Design, optional
         ``design(config)``, when the caller has it already.
+    cache_dir : path, optional
+        Passed to :func:`~lqrdob_casadi.analysis.simulate.simulate`.
+
+    See Also
+    --------
+    lqrdob_casadi.analysis.baselines.methods : the rows and how each controller is built.
+    format_table : the table as text.
     """
     scenario = config.scenario
     z_final = commanded_final_position(config.axis, config.ref, scenario)
     rows, results = [], {}
     ref_pos = ref_speed = None
-    for i, m in enumerate(methods(config, others=others, main=main)):
+    for m in methods(config, others=others, main=main):
         perf = None
         if m.stable:
-            res = simulate(config.axis, m.controller, scenario, compiled=compiled, step=step if i == 0 else None, cache_dir=cache_dir)
+            own = step if m.kind is MethodKind.PROPOSED else None
+            res = simulate(config.axis, m.controller, scenario, compiled=compiled, step=own, cache_dir=cache_dir)
             perf = performance(res, z_final=z_final, state_names=config.axis.state_names)
             results[m.name] = res
             if perf.reference_position is not None:
                 ref_pos, ref_speed = perf.reference_position, perf.reference_speed
-        rows.append(Row(m.name, m.description, m.controller.K, m.controller.L, m.sampled.rho, m.stable, perf))
+        rows.append(Row(m.kind, m.name, m.description, m.controller.K, m.controller.L, m.sampled.rho, m.stable, perf))
     return Comparison(tuple(rows), ref_pos, ref_speed, results)
 
 

@@ -27,8 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .metrics import control_effort, step_info, tracking_error
+from .._json import to_jsonable
 from ..model.scenario import Step
+from .metrics import control_effort, step_info, tracking_error
 
 __all__ = ["StepMeasures", "Performance", "performance", "commanded_final_position", "DOB_T_START"]
 
@@ -44,7 +45,8 @@ class StepMeasures:
     overshoot: float
 
     def as_dict(self) -> dict:
-        return {"settling_time": self.settling_time, "rise_time": self.rise_time, "overshoot": self.overshoot}
+        """JSON-able values (nan: None), by :func:`lqrdob_casadi._json.to_jsonable`."""
+        return to_jsonable(self)
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,14 @@ class Performance:
     u_peak: float
     u_rms: float
     diverged_at: float | None = None
+
+    def as_dict(self) -> dict:
+        """The run's measures as JSON-able values (nan: None); the reference model's are left out.
+
+        They are the same for every controller on one scenario, so a report gives them once
+        (:meth:`lqrdob_casadi.analysis.compare.Comparison.as_dict`).
+        """
+        return to_jsonable(self, exclude=("reference_position", "reference_speed"))
 
 
 def _speed_index(state_names) -> int:

@@ -141,7 +141,7 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
     )
     K = lqr.K
     L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
-    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, config.loop.u_max, delay=config.loop.delay)
+    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
     if oc.method != "given":
         # L Gamma < 1 keeps the discrete observer pole 1 - L Gamma inside (0, 1): no ringing.
         LG = float((L @ ctrl.Gamma)[0, 0])

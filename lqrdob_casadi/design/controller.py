@@ -36,10 +36,12 @@ approach, and stalls there (a 1e-5 dead band on the paper's axis). Updates are f
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import as_matrix
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh
 
@@ -48,7 +50,11 @@ __all__ = ["DiscreteController", "discretize", "closed_loop_matrix"]
 
 @dataclass(frozen=True, eq=False)
 class DiscreteController:
-    """Every number the controller step needs.
+    """Every number the controller step needs; built by :func:`discretize`, varied by :meth:`with_gains`.
+
+    Every controller the project runs (the design, the baselines and ablations, the simulator's,
+    the generated C's and the benchmarks') is one of these, so the loop settings ``Ts``, ``u_max``
+    and ``delay`` travel with the gains and no path can drop one.
 
     Attributes
     ----------
@@ -95,6 +101,35 @@ class DiscreteController:
         """Size of the controller's own state ``(e_r, sigma, r_prev[, u_prev])``."""
         return self.nx + 2 + self.delay
 
+    def with_gains(self, *, K1=None, K2=None, K=None, L=None) -> DiscreteController:
+        """The same controller (``Ts``, ``u_max``, ``delay``, sampled plant and reference model) with other gains.
+
+        For the ablations and baselines: e.g. ``ctrl.with_gains(L=0 * ctrl.L)`` is the loop without
+        its observer. None of the sampled matrices depends on a gain, so nothing is re-derived.
+
+        Parameters
+        ----------
+        K1 : (1, nx) array_like, optional
+        K2 : (1, 1) array_like, optional
+        K : (1, nx) array_like, optional
+        L : (1, nx) array_like, optional
+            The gains to replace; a gain left None is kept.
+
+        Raises
+        ------
+        ModelError
+            When a gain has the wrong shape or is not finite; the message names it.
+
+        See Also
+        --------
+        discretize : the constructor from the axis, the reference model and the gains.
+        """
+        nx = self.nx
+        shapes = {"K1": (1, nx), "K2": (1, 1), "K": (1, nx), "L": (1, nx)}
+        given = {"K1": K1, "K2": K2, "K": K, "L": L}
+        changes = {name: as_matrix(name, v, shapes[name]) for name, v in given.items() if v is not None}
+        return dataclasses.replace(self, **changes)
+
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` from controller states ``s`` (shape ``(..., ns)``)."""
         s = np.asarray(s, dtype=float)
@@ -111,9 +146,31 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
 
 
 def discretize(
-    axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, u_max: float = np.inf, *, delay: int = 0
+    axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
 ) -> DiscreteController:
-    """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers."""
+    """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers.
+
+    Parameters
+    ----------
+    axis : Axis
+        Its nominal ``A1, B1`` are sampled: the controller knows no uncertainty.
+    ref : ReferenceModel
+    K1, K2 : array_like
+        Model-matching gains (1 x nx, 1 x 1).
+    K, L : (1, nx) array_like
+        LQR and observer gains.
+    Ts : float
+        Sample period, s.
+    u_max : float
+        Actuator limit (``inf``: none).
+    delay : int
+        0 or 1 sample from reading ``x`` to applying ``u``.
+
+    See Also
+    --------
+    DiscreteController.with_gains : the same loop with other gains (ablations, baselines).
+    lqrdob_casadi.design.design : the pipeline that calls this with the config's ``[loop]``.
+    """
     PmI, Gam = _expm_minus_identity(axis.A1, axis.B1, Ts)
     PrmI, Gamr = _expm_minus_identity(ref.Ar, ref.Br, Ts)
     # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
@@ -130,6 +187,10 @@ def closed_loop_matrix(axis: Axis, ctrl: DiscreteController, F: float = 0.0) -> 
 
     The plant is the ZOH of ``A1 + D2 F E1``; the controller uses the nominal model, as it will.
     With ``delay = 1`` the plant is driven by ``u_prev``, the control computed a sample earlier.
+
+    See Also
+    --------
+    lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
     """
     nx, nz = ctrl.nx, ctrl.nx + ctrl.ns
     Phi, Gam = zoh(axis.A(F), axis.B1, ctrl.Ts)
