@@ -24,7 +24,7 @@ def design_header(d: Design) -> str:
     c, ax = d.controller, d.axis
     if ax.nx != 2 or ax.nw != 1:
         raise ValueError(f"the hand-written reference is for two-state axes with one w channel; this one has nx={ax.nx}, nw={ax.nw}")
-    if getattr(c, "delay", 0):
+    if c.delay:
         raise ValueError("the hand-written reference step is for designs without computational delay ([loop] delay = 0)")
     lines = {
         "D_K1": _init(c.K1), "D_K2": _real(c.K2[0, 0]), "D_K": _init(c.K), "D_L": _init(c.L),

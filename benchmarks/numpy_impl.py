@@ -24,7 +24,7 @@ class NumpyStep:
 
     def __init__(self, ctrl):
         self.nx = nx = ctrl.nx
-        self.delay = int(getattr(ctrl, "delay", 0))
+        self.delay = int(ctrl.delay)
         self.ns = int(ctrl.ns)
         f = lambda name: np.asarray(getattr(ctrl, name), float)  # noqa: E731
         self.K1, self.K, self.L = f("K1").reshape(nx), f("K").reshape(nx), f("L").reshape(nx)

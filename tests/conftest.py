@@ -1,3 +1,18 @@
+"""Shared fixtures and helpers: the paper's numbers, one design of each preset, the loop matrix by a
+second method, the compiler marker and the installed command.
+
+Test modules import the helpers with ``from conftest import ...`` (pytest puts ``tests/`` on the path).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -16,6 +31,11 @@ PAPER_P1 = np.array([[30.2459, 0.5843], [0.5843, 0.0377]])
 PAPER_P2 = np.array([[31.1002]])
 PAPER_P3 = np.array([[17.3446, 1.1595], [1.1595, 3.7649]])
 TS = 2e-4  # s, the 5 kHz loop
+
+requires_cc = pytest.mark.skipif(
+    shutil.which(os.environ.get("CC", "gcc")) is None, reason="needs a C compiler ($CC, default gcc)"
+)
+"""Marker for a test that compiles C: skipped, with the reason, where there is no compiler."""
 
 
 @pytest.fixture(scope="session")
@@ -36,6 +56,7 @@ def paper_ref():
 
 @pytest.fixture(scope="session")
 def paper_design():
+    """``design`` of the paper preset, cross-checks included: the one design the tests share."""
     from lqrdob_casadi.design import design
 
     return design(load_preset("paper"), cross_check=True)
@@ -43,6 +64,70 @@ def paper_design():
 
 @pytest.fixture(scope="session")
 def printed_design():
+    """``design`` of the paper-printed preset (the paper's own gains, certified)."""
     from lqrdob_casadi.design import design
 
     return design(load_preset("paper-printed"))
+
+
+@pytest.fixture(scope="session")
+def delayed_design():
+    """``design`` of the paper preset with ``[loop] delay = 1`` (and the scenario's delay with it)."""
+    from lqrdob_casadi.design import design
+
+    return design(with_loop(load_preset("paper"), delay=1))
+
+
+def with_loop(config, *, duration: float | None = None, **loop):
+    """``config`` with ``[loop]`` settings changed, as a config file with them would parse.
+
+    The scenario's ``delay`` follows ``[loop] delay`` (its default in a config); ``duration``
+    shortens the scenario.
+    """
+    cfg = dataclasses.replace(config, loop=dataclasses.replace(config.loop, **loop))
+    sc = {"delay": loop["delay"]} if "delay" in loop else {}
+    if duration is not None:
+        sc["duration"] = duration
+    return dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, **sc)) if sc else cfg
+
+
+def loop_matrix_via_casadi(axis, ctrl, F: float = 0.0) -> np.ndarray:
+    """The sampled loop ``z+ = M z``, ``z = (x, s)``, from the CasADi step's Jacobian and scipy's ZOH.
+
+    A second derivation of :func:`lqrdob_casadi.design.closed_loop_matrix`: the controller is
+    linearised at rest (``r = 0``, inside any actuator limit) by CasADi, the plant ``A1 + F D2 E1``
+    is sampled by ``expm`` of the augmented matrix, and the plant is driven by ``u`` (no delay) or
+    by ``u_prev``, the last entry of ``s`` (one sample of delay).
+    """
+    import casadi as ca
+    import scipy.linalg as sla
+
+    from lqrdob_casadi.symbolic import controller_step
+
+    nx, ns = axis.nx, ctrl.ns
+    x, s = ca.SX.sym("x", nx), ca.SX.sym("s", ns)
+    out = controller_step(ctrl)(x=x, r=0, s=s)
+    J = ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])
+    Ju = np.array(J(np.zeros(nx), np.zeros(ns)))
+    A = axis.A1 + F * axis.D2 @ axis.E1
+    E = sla.expm(np.block([[A, axis.B1], [np.zeros((1, nx + 1))]]) * ctrl.Ts)
+    Phi, Gam = E[:nx, :nx], E[:nx, nx:]
+    u_applied = Ju[:1] if ctrl.delay == 0 else np.eye(1, nx + ns, nx + ns - 1)
+    return np.vstack([np.hstack([Phi, np.zeros((nx, ns))]) + Gam @ u_applied, Ju[1:]])
+
+
+def lqrdob_script() -> Path:
+    """The ``lqrdob`` console script that ``pip install`` put next to this Python."""
+    return Path(sys.executable).with_name("lqrdob.exe" if os.name == "nt" else "lqrdob")
+
+
+def run_cli(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run the installed ``lqrdob`` script with ``argv`` in a subprocess; output captured as text.
+
+    Fails (does not skip) when the script is missing: the package is then not installed the way a
+    user installs it (``pip install -e .``), and that is what these tests are for.
+    """
+    exe = lqrdob_script()
+    if not exe.is_file():
+        pytest.fail(f"the lqrdob script is not installed next to {sys.executable}: run pip install -e .")
+    return subprocess.run([str(exe), *argv], capture_output=True, text=True, check=False, timeout=timeout)

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import requires_cc, with_loop
+
 REPO = Path(__file__).resolve().parents[1]
 BENCH = REPO / "benchmarks"
 
@@ -119,12 +121,9 @@ def test_markdown_replaces_only_between_markers(smoke, tmp_path):
 
 # --- the references are the toolkit's step -----------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def design_():
-    from lqrdob_casadi.model.config import load_preset
-    from lqrdob_casadi.design import design
-
-    return design(load_preset("paper"))
+@pytest.fixture
+def design_(paper_design):
+    return paper_design
 
 
 def test_numpy_step_matches_casadi_step(design_):
@@ -134,23 +133,31 @@ def test_numpy_step_matches_casadi_step(design_):
     assert agreement(design_.controller, controller_step(design_.controller), n=50) <= 1e-12
 
 
-def test_numpy_step_matches_casadi_step_with_delay():
-    import dataclasses
-
+def test_numpy_step_matches_casadi_step_with_delay(delayed_design):
     from benchmarks.pystep import agreement
-    from lqrdob_casadi.model.config import load_preset
-    from lqrdob_casadi.design import design
     from lqrdob_casadi.symbolic import controller_step
 
-    cfg = load_preset("paper")
-    if "delay" not in {f.name for f in dataclasses.fields(cfg.loop)}:
-        pytest.skip("this version has no [loop] delay")
-    cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, delay=1))
-    ctrl = design(cfg).controller
+    ctrl = delayed_design.controller
     assert agreement(ctrl, controller_step(ctrl), n=50) <= 1e-12
 
 
-@pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="no C compiler")
+def test_numpy_step_matches_casadi_step_with_the_configs_actuator_limit(paper_design):
+    # [loop] u_max reaches the benchmarks' numpy step through the design's controller.
+    from benchmarks.numpy_impl import NumpyStep
+    from benchmarks.pystep import agreement
+    from lqrdob_casadi.design import design
+    from lqrdob_casadi.symbolic import controller_step
+
+    ctrl = design(with_loop(paper_design.config, u_max=0.05)).controller
+    f, ref = controller_step(ctrl), NumpyStep(ctrl)
+    assert agreement(ctrl, f, n=50) <= 1e-12
+    x, s = 10 * np.ones(ctrl.nx), np.zeros(ctrl.ns)
+    u, _, _, u_raw = (float(np.asarray(v).ravel()[0]) for v in f(x, 1.0, s))
+    assert abs(u_raw) > 0.05 and abs(u) == 0.05  # the limit is active here
+    assert float(ref(x, 1.0, s)[0]) == u
+
+
+@requires_cc
 def test_hand_step_matches_casadi_step(design_, tmp_path):
     """benchmarks/c/hand_step.c with design.h computes controller_step, state and output."""
     from benchmarks.design_header import design_header

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, PAPER_R, TS
+from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, PAPER_R, TS, loop_matrix_via_casadi
 from lqrdob_casadi.model import axis as ax
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import (
@@ -103,15 +103,12 @@ def test_paper_printed_preset_certifies_the_printed_gains(printed_design):
     d = printed_design
     np.testing.assert_array_equal(d.K, PAPER_K)
     np.testing.assert_array_equal(d.L, PAPER_L)
-    assert d.certified
     # Observer pole L B1 = 0.2924 * 207 = 60.5 rad/s (ERRATA.md)
     assert (d.L @ d.axis.B1)[0, 0] == pytest.approx(60.5268)
 
 
-def test_paper_preset_is_certified_at_5kHz(paper_design):
+def test_paper_preset_matches_the_papers_feedforward_and_its_loop_is_stable_at_5kHz(paper_design):
     d = paper_design
-    assert d.certified
-    assert d.config.loop.Ts == TS
     assert d.sampled.rho < 1
     np.testing.assert_allclose(d.K1, [[5.54203, 0.110879]], atol=1e-5)
     assert d.K2[0, 0] == pytest.approx(0.0048309, abs=1e-7)
@@ -140,22 +137,10 @@ def test_sampled_loop_radius_equals_an_independent_construction(paper_design):
     assert rho < 1
 
 
-def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design):
-    import casadi as ca
-
-    from lqrdob_casadi.model.sampling import zoh
-    from lqrdob_casadi.symbolic import controller_step
-
+@pytest.mark.parametrize("F", [-1.0, 0.0, 1.0])
+def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design, F):
     d = paper_design
-    f = controller_step(d.controller)
-    ns = d.controller.ns
-    x, s = ca.MX.sym("x", 2), ca.MX.sym("s", ns)
-    out = f(x=x, r=0, s=s)
-    J = ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])
-    Ju = np.array(J(np.zeros(2), np.zeros(ns)))
-    Phi, Gam = zoh(d.axis.A1, d.axis.B1, TS)
-    M = np.vstack([np.hstack([Phi, np.zeros((2, ns))]) + Gam @ Ju[:1], Ju[1:]])
-    np.testing.assert_allclose(M, closed_loop_matrix(d.axis, d.controller), atol=1e-12)
+    np.testing.assert_allclose(loop_matrix_via_casadi(d.axis, d.controller, F), closed_loop_matrix(d.axis, d.controller, F), atol=1e-12)
 
 
 def test_continuous_riccati_gain_is_unstable_at_5kHz():

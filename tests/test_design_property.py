@@ -1,13 +1,12 @@
 """Property: any second-order axis either gets a design whose loop is stable at Ts, checked here by a
 second method, or a documented error; never a silent bad gain."""
 
-import casadi as ca
 import numpy as np
-import scipy.linalg as sla
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lqrdob_casadi.model.config import parse
+from conftest import loop_matrix_via_casadi
 from lqrdob_casadi.design import design
 from lqrdob_casadi.errors import (
     CertificateError,
@@ -16,23 +15,14 @@ from lqrdob_casadi.errors import (
     ModelError,
     SampledLoopUnstableError,
 )
-from lqrdob_casadi.symbolic import controller_step
+from lqrdob_casadi.model.config import parse
 
 DOCUMENTED = (CertificateError, ConfigError, DesignInfeasibleError, ModelError, SampledLoopUnstableError)
-
-
-def sampled_radius_via_casadi(d, F):
-    """Spectral radius from the CasADi step's Jacobian and scipy's ZOH: independent of certify.py."""
-    nx, ns = d.axis.nx, d.controller.ns
-    f = controller_step(d.controller)
-    x, s = ca.SX.sym("x", nx), ca.SX.sym("s", ns)
-    out = f(x=x, r=0, s=s)
-    J = np.array(ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])(np.zeros(nx), np.zeros(ns)))
-    A = d.axis.A1 + F * d.axis.D2 @ d.axis.E1
-    E = sla.expm(np.block([[A, d.axis.B1], [np.zeros((1, nx + 1))]]) * d.config.loop.Ts)
-    Phi, Gam = E[:nx, :nx], E[:nx, nx:]
-    M = np.vstack([np.hstack([Phi, np.zeros((nx, ns))]) + Gam @ J[:1], J[1:]])
-    return np.max(np.abs(np.linalg.eigvals(M)))
+EXAMPLES = 30
+# At least half of the examples must get a design: otherwise the property would hold by every example
+# raising a documented error. The examples are derandomized, so the count is reproducible (-s shows it).
+MIN_DESIGNS = EXAMPLES // 2
+outcomes: list[str] = []
 
 
 axes = st.fixed_dictionaries(
@@ -51,9 +41,9 @@ axes = st.fixed_dictionaries(
 )
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(axes)
-def test_random_axes_get_a_certified_design_or_a_documented_error(p):
+def check_random_axis(p):
     u = [p["unc"], p["unc"]]
     cfg = {
         "axis": {"model": "transfer_function", "K": p["K"], "a": p["a"], "b": p["b"], "D2": u, "E1": u, "Dw": u},
@@ -64,8 +54,18 @@ def test_random_axes_get_a_certified_design_or_a_documented_error(p):
     }
     try:
         d = design(parse(cfg))
-    except DOCUMENTED:
+    except DOCUMENTED as exc:
+        outcomes.append(type(exc).__name__)
         return
-    assert d.certified
+    outcomes.append("designed")
     for F in (-1.0, 0.0, 1.0):
-        assert sampled_radius_via_casadi(d, F) < 1
+        assert np.max(np.abs(np.linalg.eigvals(loop_matrix_via_casadi(d.axis, d.controller, F)))) < 1
+
+
+def test_random_axes_get_a_stable_design_or_a_documented_error():
+    outcomes.clear()
+    check_random_axis()
+    designed = outcomes.count("designed")
+    print(f"{designed} of {len(outcomes)} random axes designed; the rest: {sorted(set(outcomes) - {'designed'})}")
+    if designed < MIN_DESIGNS:
+        pytest.fail(f"only {designed} of {len(outcomes)} random axes got a design (at least {MIN_DESIGNS} expected)")

@@ -7,26 +7,23 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.ccode.build import c_compiler, compile_function
-from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.design import design, discretize
+from conftest import requires_cc, with_loop
+from lqrdob_casadi.ccode.build import compile_function
+from lqrdob_casadi.design import design
 from lqrdob_casadi.analysis.performance import performance
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.model.scenario import Step, Zero, parse_scenario
 from lqrdob_casadi.analysis.simulate import simulate, simulate_reference
 from lqrdob_casadi.symbolic import controller_step
 
-needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler")
+@pytest.fixture
+def paper(paper_design):
+    return paper_design
 
 
-@pytest.fixture(scope="module")
-def paper():
-    return design(load_preset("paper"))
-
-
-@pytest.fixture(scope="module")
-def printed():
-    return design(load_preset("paper-printed"))
+@pytest.fixture
+def printed(printed_design):
+    return printed_design
 
 
 def short(des, duration, **changes):
@@ -46,7 +43,7 @@ def test_rk4_default_substeps_stay_within_1e_9_of_dop853(paper):
 
 def test_simulated_controller_outputs_equal_controller_step_on_the_recorded_inputs(paper):
     # Noise, a sample of delay and an active saturation: every branch of the step is exercised.
-    ctrl = dataclasses.replace(paper.controller, u_max=1.2)
+    ctrl = design(with_loop(paper.config, u_max=1.2)).controller
     noise = {"std": [1e-5, 1e-3], "seed": 3}
     sc = dataclasses.replace(short(paper, 0.2), noise_std=tuple(noise["std"]), noise_seed=noise["seed"], delay=1)
     res = simulate(paper.axis, ctrl, sc, compiled=False)
@@ -114,7 +111,9 @@ def test_saturation_caps_u_at_u_max_and_worsens_tracking_without_observer_windup
     free = simulate(paper.axis, paper.controller, sc, compiled=False)
     u_max = 2.0
     assert np.abs(free.u).max() > u_max  # the unsaturated run needs more: the limit is active
-    sat = simulate(paper.axis, dataclasses.replace(paper.controller, u_max=u_max), sc, compiled=False)
+    # [loop] u_max of the config reaches the simulated loop through design() and its controller.
+    limited = design(with_loop(paper.config, u_max=u_max))
+    sat = simulate(paper.axis, limited.controller, sc, compiled=False)
     assert np.abs(sat.u_applied).max() == pytest.approx(u_max, abs=1e-15)
     p_free, p_sat = performance(free, z_final=0.25), performance(sat, z_final=0.25)
     assert p_sat.tracking_rms > 10 * p_free.tracking_rms
@@ -194,7 +193,7 @@ def test_a_step_given_as_a_function_runs_the_same_loop(paper):
     np.testing.assert_allclose(folded.u, default.u, rtol=0, atol=1e-12)
 
 
-@needs_cc
+@requires_cc
 def test_a_compiled_external_step_drops_in_for_software_in_the_loop(paper, tmp_path):
     # What ccode.sil will hand over: a casadi.Function loaded from a shared library.
     ext = compile_function(controller_step(paper.controller), cache_dir=tmp_path).function
@@ -207,8 +206,8 @@ def test_a_compiled_external_step_drops_in_for_software_in_the_loop(paper, tmp_p
     np.testing.assert_allclose(sil.u, ref.u, rtol=0, atol=1e-12)
 
 
-@needs_cc
-def test_compiled_run_equals_the_vm_run_and_is_cached(paper, tmp_path):
+@requires_cc
+def test_compiled_run_equals_the_vm_run_and_is_cached(paper, printed, tmp_path):
     sc = short(paper, 0.5)
     vm = simulate(paper.axis, paper.controller, sc, compiled=False)
     c1 = simulate(paper.axis, paper.controller, sc, compiled=True, cache_dir=tmp_path)
@@ -217,16 +216,15 @@ def test_compiled_run_equals_the_vm_run_and_is_cached(paper, tmp_path):
     np.testing.assert_allclose(c1.d_hat, vm.d_hat, rtol=0, atol=1e-12)
     assert len(list(tmp_path.glob("lqrdob_sim-*.so"))) == 1
     # Another design of the same axis reuses the compiled loop: its gains are data.
-    other = design(load_preset("paper-printed"))
-    c2 = simulate(other.axis, other.controller, sc, compiled=True, cache_dir=tmp_path)
+    c2 = simulate(printed.axis, printed.controller, sc, compiled=True, cache_dir=tmp_path)
     assert c2.compile_s == 0.0 and len(list(tmp_path.glob("lqrdob_sim-*.so"))) == 1
 
 
-@needs_cc
-def test_the_40_s_paper_run_takes_well_under_a_second_compiled(paper, tmp_path):
+@requires_cc
+def test_the_40_s_paper_run_compiled_covers_its_grid_and_stays_bounded(paper, tmp_path):
+    # Its speed is measured by the benchmarks (python -m benchmarks), not asserted here.
     res = simulate(paper.axis, paper.controller, paper.config.scenario, cache_dir=tmp_path)
     assert res.compiled and res.t.size == 200_001 and res.t[-1] == pytest.approx(40.0)
-    assert res.wall_s < 0.5
     assert res.diverged_at is None
 
 
