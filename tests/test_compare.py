@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from lqrdob_casadi.design.hinf import hinf_dob
+from conftest import loop_matrix_via_casadi, with_loop
+from lqrdob_casadi.analysis.baselines import MethodKind, methods
 from lqrdob_casadi.analysis.compare import compare, format_table
+from lqrdob_casadi.design.hinf import hinf_dob
 from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.design import design
 
 PRINTED = "LQR-DOB (paper-printed)"
 
@@ -129,3 +130,41 @@ def test_comparison_serialises_to_json_with_nulls_for_the_unsimulated(table):
     assert by_name["continuous LMI K"]["simulated"] is False and "tracking_rms" not in by_name["continuous LMI K"]
     assert by_name["no observer, L = 0"]["position"]["settling_time"] is None
     assert set(by_name["LQR-DOB (paper)"]["speed"]) == {"settling_time", "rise_time", "overshoot"}
+
+
+@pytest.fixture(scope="module")
+def delayed_table(delayed_design):
+    """Every method on 4 s of the paper's scenario with [loop] delay = 1 (so the scenario's delay too)."""
+    cfg = with_loop(delayed_design.config, duration=4.0)
+    return cfg, compare(cfg, compiled=False, main=delayed_design)
+
+
+def test_with_a_sample_of_delay_every_row_is_certified_for_the_delayed_loop(delayed_table):
+    # Before the rows shared one constructor, the H-inf and L = 0 rows were certified undelayed and
+    # then DIVERGED in the delayed scenario. Second method: the radius of each row's loop from the
+    # CasADi step's Jacobian (the plant fed u_prev), not from certify.py.
+    cfg, table = delayed_table
+    for m in methods(cfg):
+        assert m.controller.delay == 1 and m.controller.u_max == cfg.loop.u_max, m.name
+        M = loop_matrix_via_casadi(cfg.axis, m.controller, 0.0)
+        if m.kind is MethodKind.NO_OBSERVER:  # sigma stays 0 with L = 0: its eigenvalue 1 is not part of the loop
+            i = 2 * cfg.axis.nx
+            M = np.delete(np.delete(M, i, axis=0), i, axis=1)
+        assert np.max(np.abs(np.linalg.eigvals(M))) == pytest.approx(m.sampled.spectral_radius[0.0], abs=1e-9), m.name
+
+
+def test_with_a_sample_of_delay_every_stable_row_runs_without_diverging(delayed_table):
+    _, table = delayed_table
+    for r in table.rows:
+        if r.kind is MethodKind.CONTINUOUS:  # the paper's continuous gain is unstable at Ts, delay or not
+            assert not r.stable and r.performance is None
+            continue
+        assert r.stable and r.performance.diverged_at is None, r.name
+    assert "DIVERGED" not in format_table(table)
+
+
+def test_the_configs_actuator_limit_reaches_every_row(paper_design):
+    cfg = with_loop(paper_design.config, u_max=2.0)
+    rows_ = methods(cfg)
+    assert {m.kind for m in rows_} >= {MethodKind.PROPOSED, MethodKind.HINF, MethodKind.NO_LQR, MethodKind.NO_OBSERVER}
+    assert all(m.controller.u_max == 2.0 and m.controller.delay == 0 for m in rows_)
