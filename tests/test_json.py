@@ -55,3 +55,12 @@ def test_design_cross_checks_are_a_json_object_with_the_report_keys(paper_design
     assert set(cc) == {"continuous", "sampled", "continuous_riccati_at_Ts"}
     assert set(cc["continuous"]) == {"K_lmi", "K_riccati", "relative_error"}
     assert len(cc["sampled"]["K_riccati"]) == paper_design.axis.nx  # flat, as the report prints it
+
+
+@pytest.mark.parametrize("cross_check", [True, False])
+def test_design_summary_is_the_json_the_design_command_prints(paper_design, printed_design, cross_check):
+    # The keys scripts read from `lqrdob design --json` (cli/design.py's design_summary) stay as they are.
+    from lqrdob_casadi.cli.design import design_summary
+
+    d = paper_design if cross_check else printed_design
+    assert json.loads(json.dumps(to_jsonable(d.summary()), allow_nan=False)) == json.loads(json.dumps(design_summary(d)))

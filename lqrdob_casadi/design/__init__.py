@@ -26,9 +26,11 @@ from .controller import DiscreteController, closed_loop_matrix, discretize
 from .dob import DobDesign, bandwidth_gain, dob_lmi
 from .lqr import CrossChecks, LqrDesign, LqrKind, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
+from .summary import DesignSummary, summarize
 
 __all__ = [
     "Design",
+    "DesignSummary",
     "design",
     "cross_checks",
     "match_reference",
@@ -104,6 +106,10 @@ class Design:
     def certified(self) -> bool:
         """Every certificate holds: LQR, observer and the sampled loop (the cost level is not one)."""
         return self.lqr_certificate.holds and self.dob_certificate.holds and self.sampled.holds
+
+    def summary(self) -> DesignSummary:
+        """What ``lqrdob design`` reports; ``to_jsonable(d.summary())`` is its JSON."""
+        return summarize(self)
 
     def failed_checks(self) -> list[Check]:
         groups = (self.lqr_certificate.checks, self.dob_certificate.checks, self.sampled.checks)
