@@ -8,14 +8,14 @@ The pipeline, one folder a stage: :mod:`model` (axis, reference model, scenario,
 Heavy imports (cvxpy, CasADi) happen in the modules that need them, not here.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from importlib import metadata as _metadata
 
 from . import errors
 from .errors import *  # noqa: F403  (the exceptions are the package's public face)
 
 try:
-    __version__ = version("lqrdob-casadi")  # one place for the version: pyproject.toml
-except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = _metadata.version("lqrdob-casadi")  # one place for the version: pyproject.toml
+except _metadata.PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0+unknown"
 
 __all__ = ["__version__", *errors.__all__]

@@ -2,7 +2,16 @@
 controller step at ``Ts``.
 
 ``controller_step`` is the single definition of what the controller computes in one sample: the
-simulator evaluates it and the C generator generates it. Nothing else re-implements the step.
+simulator evaluates it and the C generator generates it. Three references write the step again,
+on purpose, each as a second method that must agree with it:
+
+- :func:`lqrdob_casadi.design.controller.closed_loop_matrix`, the linear loop without saturation
+  that the sampled-loop certificate is computed from (tests: it equals this step's CasADi Jacobian);
+- ``benchmarks/numpy_impl.py`` (``NumpyStep``), the per-sample numpy baseline of the benchmarks;
+- ``benchmarks/c/hand_step.c``, the hand-written C the generated C is timed against.
+
+The benchmark references are checked against this step to 1e-12 by ``tests/test_benchmarks.py``; a
+change to the step that they miss fails there, not silently.
 """
 
 from __future__ import annotations
