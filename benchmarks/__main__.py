@@ -23,10 +23,18 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
     p.add_argument("--smoke", action="store_true", help="seconds, not minutes: tiny horizons, few repetitions")
     p.add_argument("--out", type=Path, help="results JSON (default: benchmarks/results.json; a smoke run writes none)")
-    p.add_argument("--docs", type=Path, help="markdown file whose results section to rewrite (default: docs/benchmarks.md; "
-                                             "a smoke run writes none)")
+    p.add_argument(
+        "--docs",
+        type=Path,
+        help="markdown file whose results section to rewrite (default: docs/benchmarks.md; a smoke run writes none)",
+    )
     p.add_argument("--no-docs", action="store_true", help="leave docs/benchmarks.md alone")
-    p.add_argument("--build", type=Path, default=DEFAULT_BUILD, help="scratch folder for builds and caches (default: benchmarks/_build)")
+    p.add_argument(
+        "--build",
+        type=Path,
+        default=DEFAULT_BUILD,
+        help="scratch folder for builds and caches (default: benchmarks/_build)",
+    )
     p.add_argument("--json", action="store_true", help="print the results JSON on stdout (progress goes to stderr)")
     return p
 
@@ -41,7 +49,11 @@ def main(argv: list[str] | None = None) -> int:
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text, encoding="utf-8")
-    docs = args.docs if args.docs is not None else (None if args.smoke or args.no_docs else REPO / "docs" / "benchmarks.md")
+    docs = (
+        args.docs
+        if args.docs is not None
+        else (None if args.smoke or args.no_docs else REPO / "docs" / "benchmarks.md")
+    )
     table = markdown(res)
     if docs is not None and not args.no_docs:
         update_docs(docs, table)

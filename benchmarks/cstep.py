@@ -101,7 +101,17 @@ def build(design, out: Path) -> dict:
 def callgrind(exe: Path, symbol: str, calls: int, out: Path) -> dict:
     """Instructions per call inside ``symbol`` (inclusive), and the split by function."""
     cg = out / f"callgrind.{exe.name}.out"
-    _run(["valgrind", "--tool=callgrind", f"--toggle-collect={symbol}", f"--callgrind-out-file={cg}", exe, "count", calls])
+    _run(
+        [
+            "valgrind",
+            "--tool=callgrind",
+            f"--toggle-collect={symbol}",
+            f"--callgrind-out-file={cg}",
+            exe,
+            "count",
+            calls,
+        ]
+    )
     total = None
     for line in cg.read_text(encoding="utf-8", errors="replace").splitlines():
         if line.startswith(("summary:", "totals:")):
@@ -166,10 +176,35 @@ def arm_objects(design_paths: dict, out: Path) -> dict | None:
     if cc is None:
         return None
     lib_dir = out / "lib_float_m4"
-    _run(["make", "-s", "-C", CODEGEN, f"GEN={design_paths['gen_float']}", f"OUT={lib_dir}", f"CC={cc}",
-          f"ARCH={M4_ARCH}", "AR=arm-none-eabi-ar", "lib"])
+    _run(
+        [
+            "make",
+            "-s",
+            "-C",
+            CODEGEN,
+            f"GEN={design_paths['gen_float']}",
+            f"OUT={lib_dir}",
+            f"CC={cc}",
+            f"ARCH={M4_ARCH}",
+            "AR=arm-none-eabi-ar",
+            "lib",
+        ]
+    )
     hand_o = out / "hand_step_float_m4.o"
-    _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_step.c", "-o", hand_o])
+    _run(
+        [
+            cc,
+            *CFLAGS,
+            *M4_ARCH.split(),
+            "-DREAL=float",
+            f"-I{out}",
+            f"-I{C_DIR}",
+            "-c",
+            C_DIR / "hand_step.c",
+            "-o",
+            hand_o,
+        ]
+    )
     return {"generated_float": [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"], "hand_float": [hand_o]}
 
 
@@ -184,7 +219,9 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     if shutil.which("valgrind"):
         for v in VARIANTS:
             log(f"C step: callgrind {v}")
-            result["variants"].setdefault(v, {}).update(callgrind(paths["bin"][v], STEP_SYMBOL[v.split("_")[0]], calls, out))
+            result["variants"].setdefault(v, {}).update(
+                callgrind(paths["bin"][v], STEP_SYMBOL[v.split("_")[0]], calls, out)
+            )
         result["callgrind"] = {"calls": calls}
     else:
         result["callgrind"] = {"skipped": "valgrind is not installed (apt-get install valgrind)"}
@@ -196,15 +233,24 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     for v, ns in samples.items():
         ns = np.asarray(ns)
         entry = result["variants"].setdefault(v, {})
-        entry.update({
-            "ns_median": median(ns), "ns_p99": percentile(ns, 99), "ns_min": float(ns.min()),
-            "batches": int(ns.size), "calls_per_batch": per_batch,
-        })
+        entry.update(
+            {
+                "ns_median": median(ns),
+                "ns_p99": percentile(ns, 99),
+                "ns_min": float(ns.min()),
+                "batches": int(ns.size),
+                "calls_per_batch": per_batch,
+            }
+        )
         if not v.startswith("null"):
             entry["budget_ratio"] = BUDGET_NS / entry["ns_median"]
             entry["budget_ratio_p99"] = BUDGET_NS / entry["ns_p99"]
-    result["timing"] = {"rounds": rounds, "batches_per_round": batches, "calls_per_batch": per_batch,
-                        "budget_ns": BUDGET_NS}
+    result["timing"] = {
+        "rounds": rounds,
+        "batches_per_round": batches,
+        "calls_per_batch": per_batch,
+        "budget_ns": BUDGET_NS,
+    }
 
     # Ratios generated / hand-written.
     V = result["variants"]
@@ -222,8 +268,9 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     if m4 is None:
         checks["cortex_m4"] = {"skipped": "arm-none-eabi-gcc is not installed (apt-get install gcc-arm-none-eabi)"}
     else:
-        checks["cortex_m4"] = {k: double_check(o, objdump="arm-none-eabi-objdump", nm="arm-none-eabi-nm", arm=True)
-                               for k, o in m4.items()}
+        checks["cortex_m4"] = {
+            k: double_check(o, objdump="arm-none-eabi-objdump", nm="arm-none-eabi-nm", arm=True) for k, o in m4.items()
+        }
     # And the double build, to show the check finds double precision where there is some.
     checks["x86_64_double_build_control"] = {"generated_double": double_check(paths["objects"]["generated_double"])}
     result["float_double_precision"] = checks

@@ -23,15 +23,29 @@ def design_header(d: Design) -> str:
     """
     c, ax = d.controller, d.axis
     if ax.nx != 2 or ax.nw != 1:
-        raise ValueError(f"the hand-written reference is for two-state axes with one w channel; this one has nx={ax.nx}, nw={ax.nw}")
+        raise ValueError(
+            f"the hand-written reference is for two-state axes with one w channel; this one has nx={ax.nx}, nw={ax.nw}"
+        )
     if c.delay:
-        raise ValueError("the hand-written reference step is for designs without computational delay ([loop] delay = 0)")
+        raise ValueError(
+            "the hand-written reference step is for designs without computational delay ([loop] delay = 0)"
+        )
     lines = {
-        "D_K1": _init(c.K1), "D_K2": _real(c.K2[0, 0]), "D_K": _init(c.K), "D_L": _init(c.L),
-        "D_LPMI": _init(c.L @ c.Phi_minus_I), "D_LG": _real((c.L @ c.Gamma)[0, 0]),
-        "D_PRMI": _init(c.Phi_r_minus_I), "D_MR": _init(c.M_r), "D_PRMR": _init(c.Phi_r_M_r),
-        "D_TS": f"{c.Ts:.17g}", "D_A1": _init(ax.A1), "D_B1": _init(ax.B1), "D_D2": _init(ax.D2),
-        "D_E1": _init(ax.E1), "D_DW": _init(ax.Dw[:, 0]),
+        "D_K1": _init(c.K1),
+        "D_K2": _real(c.K2[0, 0]),
+        "D_K": _init(c.K),
+        "D_L": _init(c.L),
+        "D_LPMI": _init(c.L @ c.Phi_minus_I),
+        "D_LG": _real((c.L @ c.Gamma)[0, 0]),
+        "D_PRMI": _init(c.Phi_r_minus_I),
+        "D_MR": _init(c.M_r),
+        "D_PRMR": _init(c.Phi_r_M_r),
+        "D_TS": f"{c.Ts:.17g}",
+        "D_A1": _init(ax.A1),
+        "D_B1": _init(ax.B1),
+        "D_D2": _init(ax.D2),
+        "D_E1": _init(ax.E1),
+        "D_DW": _init(ax.Dw[:, 0]),
     }
     if np.isfinite(c.u_max):
         lines["D_UMAX"] = _real(c.u_max)

@@ -48,15 +48,22 @@ def check_paper_scenario(scenario, axis) -> None:
     from lqrdob_casadi.model.scenario import Exp, Sine, Step
 
     ok = (
-        scenario.r == Step(1.0, 0.0) and scenario.d == Sine(1.0, 1.0, 0.0) and scenario.F == Sine(1.0, 1.0, 0.0)
-        and scenario.w == (Exp(1.0, 5.0),) and not scenario.has_noise and scenario.delay == 0
-        and all(v == 0 for v in scenario.x0) and axis.nx == 2 and axis.nw == 1
+        scenario.r == Step(1.0, 0.0)
+        and scenario.d == Sine(1.0, 1.0, 0.0)
+        and scenario.F == Sine(1.0, 1.0, 0.0)
+        and scenario.w == (Exp(1.0, 5.0),)
+        and not scenario.has_noise
+        and scenario.delay == 0
+        and all(v == 0 for v in scenario.x0)
+        and axis.nx == 2
+        and axis.nw == 1
     )
     if not ok:
         raise ValueError(f"benchmarks/c/hand_loop.c simulates the paper scenario only; got {scenario}")
 
 
 # --- the reference ---------------------------------------------------------------------------------
+
 
 def _reference_key(design, scenario) -> str:
     from lqrdob_casadi import symbolic
@@ -127,6 +134,7 @@ def exact_interval_reference(design, scenario, n: int, cache: Path) -> np.ndarra
 
 # --- the toolkit -----------------------------------------------------------------------------------
 
+
 def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, step=None, substeps=None):
     """``simulate`` from a cold cache (compile and build timed); returns that and a timer of one more run."""
     from lqrdob_casadi.analysis.simulate import simulate
@@ -135,16 +143,29 @@ def toolkit(design, scenario, cache_dir: Path, *, compiled: bool, step=None, sub
         shutil.rmtree(cache_dir)
 
     def once():
-        return simulate(design.axis, design.controller, scenario, compiled=compiled, cache_dir=cache_dir, step=step,
-                        substeps=substeps)
+        return simulate(
+            design.axis,
+            design.controller,
+            scenario,
+            compiled=compiled,
+            cache_dir=cache_dir,
+            step=step,
+            substeps=substeps,
+        )
 
     first = once()
-    info = {"first_wall_s": first.wall_s, "compile_s": first.compile_s, "build_s": first.build_s,
-            "compiled": first.compiled, "x": first.x}
+    info = {
+        "first_wall_s": first.wall_s,
+        "compile_s": first.compile_s,
+        "build_s": first.build_s,
+        "compiled": first.compiled,
+        "x": first.x,
+    }
     return info, lambda: once().wall_s
 
 
 # --- per-sample Python loops -----------------------------------------------------------------------
+
 
 def numpy_method(design, scenario, n: int, *, substeps: int, repeats: int) -> dict:
     inputs = loop_inputs(scenario, design.controller.Ts, substeps, n)
@@ -213,10 +234,13 @@ def control_method(design, scenario, n: int, *, substeps: int, interconnect: boo
     def unpack(v):  # the signal inputs of one sample -> d, W, F
         return v[:S], v[S : S + S * nw].reshape(S, nw), v[S + S * nw :]
 
-    sig_names = [f"d{i}" for i in range(S)] + [f"w{i}_{c}" for i in range(S) for c in range(nw)] + [f"F{i}" for i in range(S)]
+    sig_names = (
+        [f"d{i}" for i in range(S)] + [f"w{i}_{c}" for i in range(S) for c in range(nw)] + [f"F{i}" for i in range(S)]
+    )
     x_names = [f"x{i}" for i in range(nx)]
     X0 = np.asarray(scenario.x0, float)
     if interconnect:
+
         def plant_upd(_t, x, u, _p):
             d, W, F = unpack(u[1:])
             return plant.rk4(x, u[0], d, W, F)
@@ -227,20 +251,35 @@ def control_method(design, scenario, n: int, *, substeps: int, interconnect: boo
         def ctrl_out(_t, s, u, _p):
             return np.array([step(u[:nx], u[nx], s)[0]])
 
-        p_sys = ct.nlsys(plant_upd, lambda _t, x, _u, _p: x, inputs=["u", *sig_names], outputs=x_names, states=nx,
-                         dt=Ts, name="plant")
+        p_sys = ct.nlsys(
+            plant_upd,
+            lambda _t, x, _u, _p: x,
+            inputs=["u", *sig_names],
+            outputs=x_names,
+            states=nx,
+            dt=Ts,
+            name="plant",
+        )
         c_sys = ct.nlsys(ctrl_upd, ctrl_out, inputs=[*x_names, "r"], outputs=["u"], states=ns, dt=Ts, name="ctrl")
         sys = ct.interconnect([p_sys, c_sys], inplist=["r", *sig_names], outlist=x_names, dt=Ts)
         Z0 = np.concatenate([X0, np.zeros(ns)])
     else:
+
         def loop_upd(_t, z, u, _p):
             x, s = z[:nx], z[nx:]
             uc, s_next, _, _ = step(x, u[0], s)
             d, W, F = unpack(u[1:])
             return np.concatenate([plant.rk4(x, uc, d, W, F), s_next])
 
-        sys = ct.nlsys(loop_upd, lambda _t, z, _u, _p: z[:nx], inputs=["r", *sig_names], outputs=x_names,
-                       states=nx + ns, dt=Ts, name="loop")
+        sys = ct.nlsys(
+            loop_upd,
+            lambda _t, z, _u, _p: z[:nx],
+            inputs=["r", *sig_names],
+            outputs=x_names,
+            states=nx + ns,
+            dt=Ts,
+            name="loop",
+        )
         Z0 = np.concatenate([X0, np.zeros(ns)])
     t0 = time.perf_counter()
     resp = ct.input_output_response(sys, t, U, Z0, t_eval=t)
@@ -250,13 +289,24 @@ def control_method(design, scenario, n: int, *, substeps: int, interconnect: boo
 
 # --- the hand-written C loop -----------------------------------------------------------------------
 
+
 def hand_loop(design, n: int, out: Path, *, substeps: int):
     """Build and run the hand-written loop once with its trajectory; returns that and a timer of one run."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "design.h").write_text(design_header(design), encoding="utf-8")
     exe = out / "hand_loop"
-    cmd = [_cc(), *CFLAGS, f"-DSUBSTEPS={substeps}", f"-I{out}", f"-I{C_DIR}", str(C_DIR / "hand_loop.c"),
-           str(C_DIR / "hand_step.c"), "-lm", "-o", str(exe)]
+    cmd = [
+        _cc(),
+        *CFLAGS,
+        f"-DSUBSTEPS={substeps}",
+        f"-I{out}",
+        f"-I{C_DIR}",
+        str(C_DIR / "hand_loop.c"),
+        str(C_DIR / "hand_step.c"),
+        "-lm",
+        "-o",
+        str(exe),
+    ]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     traj = out / "hand_loop_traj.bin"
     fields = subprocess.run([str(exe), str(n), str(traj)], check=True, capture_output=True, text=True).stdout.split()
@@ -281,6 +331,7 @@ def interleaved(timers: dict, repeats: dict) -> dict:
 
 
 # --- all of it -------------------------------------------------------------------------------------
+
 
 def run(design, scenario, build: Path, *, smoke: bool) -> dict:
     from lqrdob_casadi.analysis.simulate import default_substeps
@@ -318,19 +369,32 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
     from lqrdob_casadi.symbolic import controller_step
 
     fast = {  # key: (label, prepare, repeats)
-        "toolkit_compiled": ("lqrdob simulate, compiled C",
-                             lambda: toolkit(design, full_sc, build / "simcache", compiled=True), repeats),
-        "toolkit_vm": ("lqrdob simulate, CasADi VM (compiled=False)",
-                       lambda: toolkit(design, full_sc, build / "simcache-vm", compiled=False), max(2, repeats // 2)),
+        "toolkit_compiled": (
+            "lqrdob simulate, compiled C",
+            lambda: toolkit(design, full_sc, build / "simcache", compiled=True),
+            repeats,
+        ),
+        "toolkit_vm": (
+            "lqrdob simulate, CasADi VM (compiled=False)",
+            lambda: toolkit(design, full_sc, build / "simcache-vm", compiled=False),
+            max(2, repeats // 2),
+        ),
         # A given step is rebuilt on every call (about a second), hence fewer runs of the diagnostics.
-        "toolkit_compiled_folded": ("diagnostic: compiled, step with gains as constants (step=controller_step(ctrl))",
-                                    lambda: toolkit(design, full_sc, build / "simcache-folded", compiled=True,
-                                                    step=controller_step(ctrl)), min(repeats, 3)),
-        "toolkit_compiled_substeps8": ("diagnostic: compiled, substeps=8 (RK4 truncation below roundoff)",
-                                       lambda: toolkit(design, full_sc, build / "simcache-ss8", compiled=True, substeps=8),
-                                       min(repeats, 3)),
-        "hand_c": ("hand-written C loop (the limit)",
-                   lambda: hand_loop(design, n_full, build / "hand_loop", substeps=substeps), repeats),
+        "toolkit_compiled_folded": (
+            "diagnostic: compiled, step with gains as constants (step=controller_step(ctrl))",
+            lambda: toolkit(design, full_sc, build / "simcache-folded", compiled=True, step=controller_step(ctrl)),
+            min(repeats, 3),
+        ),
+        "toolkit_compiled_substeps8": (
+            "diagnostic: compiled, substeps=8 (RK4 truncation below roundoff)",
+            lambda: toolkit(design, full_sc, build / "simcache-ss8", compiled=True, substeps=8),
+            min(repeats, 3),
+        ),
+        "hand_c": (
+            "hand-written C loop (the limit)",
+            lambda: hand_loop(design, n_full, build / "hand_loop", substeps=substeps),
+            repeats,
+        ),
     }
     infos, timers = {}, {}
     for key, (label, prepare, _) in fast.items():
@@ -344,15 +408,25 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
         record(key, info, label=label, horizon_s=full_T)
 
     log(f"loop: per-sample numpy loop ({n_slow} samples)")
-    record("numpy_loop", numpy_method(design, slow_sc, n_slow, substeps=substeps, repeats=1 if smoke else 3),
-           label="per-sample Python loop, numpy RK4", horizon_s=slow_T, scaled=True)
+    record(
+        "numpy_loop",
+        numpy_method(design, slow_sc, n_slow, substeps=substeps, repeats=1 if smoke else 3),
+        label="per-sample Python loop, numpy RK4",
+        horizon_s=slow_T,
+        scaled=True,
+    )
     for key, method, rtol, atol, label in (
         ("scipy_rk45", "RK45", 1e-3, 1e-6, "per-sample solve_ivp, RK45, default tolerances"),
         ("scipy_dop853", "DOP853", 1e-10, 1e-12, "per-sample solve_ivp, DOP853, rtol 1e-10"),
     ):
         log(f"loop: {label}")
-        record(key, scipy_method(design, slow_sc, n_slow, method=method, rtol=rtol, atol=atol),
-               label=label, horizon_s=slow_T, scaled=True)
+        record(
+            key,
+            scipy_method(design, slow_sc, n_slow, method=method, rtol=rtol, atol=atol),
+            label=label,
+            horizon_s=slow_T,
+            scaled=True,
+        )
     try:
         import control  # noqa: F401
 
@@ -367,8 +441,13 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
             methods[key] = {"label": label, "skipped": "python-control is not installed (pip install control)"}
             continue
         log(f"loop: {label}")
-        record(key, control_method(design, slow_sc, n_slow, substeps=substeps, interconnect=inter),
-               label=label, horizon_s=slow_T, scaled=True)
+        record(
+            key,
+            control_method(design, slow_sc, n_slow, substeps=substeps, interconnect=inter),
+            label=label,
+            horizon_s=slow_T,
+            scaled=True,
+        )
 
     hand = methods["hand_c"]["wall_s"]
     comp = methods["toolkit_compiled"]["wall_s"]
@@ -377,7 +456,13 @@ def run(design, scenario, build: Path, *, smoke: bool) -> dict:
             m["ratio_to_hand_c"] = m["wall_s"] / hand
             m["ratio_to_toolkit_compiled"] = m["wall_s"] / comp
     return {
-        "duration_s": full_T, "samples": n_full, "Ts": Ts, "substeps": substeps, "slow_horizon_s": slow_T,
-        "repeats": repeats, "reference": ref_info, "methods": methods,
+        "duration_s": full_T,
+        "samples": n_full,
+        "Ts": Ts,
+        "substeps": substeps,
+        "slow_horizon_s": slow_T,
+        "repeats": repeats,
+        "reference": ref_info,
+        "methods": methods,
         "reference_max_abs_by_state": [float(v) for v in np.max(np.abs(x_ref), axis=0)],
     }

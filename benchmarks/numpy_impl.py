@@ -91,7 +91,7 @@ class NumpyPlant:
 
 
 def stage_signals(scenario, t: np.ndarray, Ts: float, substeps: int):
-    """``d, W, F`` at the stage times ``t_k + i Ts / (2 substeps)``, as :mod:`lqrdob_casadi.analysis.simulate` takes them.
+    """``d, W, F`` at the stage times ``t_k + i Ts / (2 substeps)``, as the simulator takes them.
 
     Returns ``d (n, S)``, ``W (n, S, nw)``, ``F (n, S)``.
     """

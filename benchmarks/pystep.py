@@ -27,7 +27,9 @@ def agreement(ctrl, step, *, n: int = 20, seed: int = 0) -> float:
     ref = NumpyStep(ctrl)
     ns = step.size1_in(2)
     if ns != ref.ns:
-        raise AssertionError(f"the CasADi step's state has {ns} entries, NumpyStep's {ref.ns}: update benchmarks/numpy_impl.py")
+        raise AssertionError(
+            f"the CasADi step's state has {ns} entries, NumpyStep's {ref.ns}: update benchmarks/numpy_impl.py"
+        )
     worst = 0.0
     for _ in range(n):
         x, r, s = rng.normal(size=ctrl.nx), float(rng.normal()), rng.normal(size=ns)
@@ -51,8 +53,13 @@ def run(design, *, smoke: bool) -> dict:
     np_step = NumpyStep(ctrl)
     c_step = compiled_step(design)
     repeats, number = (3, 200) if smoke else (15, 2000)
-    out = {"repeats": repeats, "calls_per_repeat": number, "state_size": ns,
-           "numpy_vs_casadi_max_rel_diff": worst, "agreement_tolerance": AGREE_TOL}
+    out = {
+        "repeats": repeats,
+        "calls_per_repeat": number,
+        "state_size": ns,
+        "numpy_vs_casadi_max_rel_diff": worst,
+        "agreement_tolerance": AGREE_TOL,
+    }
     out["compiled_vs_casadi_max_rel_diff"] = max(
         float(np.max(np.abs(_outputs(c_step(xi, 1.0, si)) - _outputs(casadi_step(xi, 1.0, si)))))
         for xi, si in ((rng.normal(size=ctrl.nx), rng.normal(size=ns)) for _ in range(5))

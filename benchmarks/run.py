@@ -28,7 +28,11 @@ def _git() -> dict:
 
     commit = q("rev-parse", "--short=12", "HEAD")
     status = q("status", "--porcelain", "--untracked-files=no")
-    return {"commit": commit, "branch": q("rev-parse", "--abbrev-ref", "HEAD"), "dirty": bool(status) if status is not None else None}
+    return {
+        "commit": commit,
+        "branch": q("rev-parse", "--abbrev-ref", "HEAD"),
+        "dirty": bool(status) if status is not None else None,
+    }
 
 
 def jsonable(v):
@@ -51,8 +55,8 @@ def jsonable(v):
 
 
 def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python -m benchmarks") -> dict:
-    from lqrdob_casadi.model.config import load_preset
     from lqrdob_casadi.design import design
+    from lqrdob_casadi.model.config import load_preset
     from lqrdob_casadi.symbolic import controller_step
 
     build = Path(build).resolve()
@@ -64,11 +68,16 @@ def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python 
         "schema": 1,
         "smoke": smoke,
         "command": command,
-        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "git": _git(),
         "machine": machine_info(),
-        "design": {"preset": PRESET, "nx": d.controller.nx, "state_size": controller_step(d.controller).size1_in(2),
-                   "u_max": float(d.controller.u_max) if np.isfinite(d.controller.u_max) else None, "Ts": d.controller.Ts},
+        "design": {
+            "preset": PRESET,
+            "nx": d.controller.nx,
+            "state_size": controller_step(d.controller).size1_in(2),
+            "u_max": float(d.controller.u_max) if np.isfinite(d.controller.u_max) else None,
+            "Ts": d.controller.Ts,
+        },
     }
     res["c_step"] = cstep.run(d, build / "c_step", smoke=smoke)
     res["py_step"] = pystep.run(d, smoke=smoke)

@@ -70,16 +70,25 @@ def import_times(repeats: int) -> dict:
     for k in cases:
         if k != "bare_interpreter":
             # The difference of two noisy medians can come out below 0 for an import this small.
-            out[k] = {"import_s": max(median(walls[k]) - bare, 0.0), "process_s": median(walls[k]),
-                      "in_process_s": _in_process(cases[k], repeats, env)}
+            out[k] = {
+                "import_s": max(median(walls[k]) - bare, 0.0),
+                "process_s": median(walls[k]),
+                "in_process_s": _in_process(cases[k], repeats, env),
+            }
     return out
 
 
 def _in_process(code: str, repeats: int, env: dict) -> float:
     """The import timed by perf_counter inside a fresh interpreter (median): no start-up noise."""
     script = f"import time\nt = time.perf_counter()\n{code}\nprint(time.perf_counter() - t)"
-    runs = [float(subprocess.run([sys.executable, "-c", script], env=env, check=True, capture_output=True,
-                                 text=True, cwd=REPO).stdout.split()[-1]) for _ in range(repeats)]
+    runs = [
+        float(
+            subprocess.run(
+                [sys.executable, "-c", script], env=env, check=True, capture_output=True, text=True, cwd=REPO
+            ).stdout.split()[-1]
+        )
+        for _ in range(repeats)
+    ]
     return median(runs)
 
 
@@ -95,13 +104,22 @@ def design_times(preset: str, repeats: int, *, processes: int = 1, blas_threads:
         env["OPENBLAS_NUM_THREADS"] = str(blas_threads)
     runs, firsts, imports = [], [], []
     for _ in range(processes):
-        proc = subprocess.run([sys.executable, "-c", script], env=env, check=True, capture_output=True, text=True, cwd=REPO)
+        proc = subprocess.run(
+            [sys.executable, "-c", script], env=env, check=True, capture_output=True, text=True, cwd=REPO
+        )
         data = json.loads(proc.stdout.strip().splitlines()[-1])
         runs += data["runs"]
         firsts.append(data["first_s"])
         imports.append(data["import_s"])
-    return {"repeats": repeats, "processes": processes, "design_s": median(runs), "design_s_runs": runs,
-            "first_design_s": median(firsts), "import_s_in_process": median(imports), "OPENBLAS_NUM_THREADS": blas_threads}
+    return {
+        "repeats": repeats,
+        "processes": processes,
+        "design_s": median(runs),
+        "design_s_runs": runs,
+        "first_design_s": median(firsts),
+        "import_s_in_process": median(imports),
+        "OPENBLAS_NUM_THREADS": blas_threads,
+    }
 
 
 def first_output(repeats: int) -> dict:
@@ -111,8 +129,13 @@ def first_output(repeats: int) -> dict:
     firsts, totals = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-m", "lqrdob_casadi.cli", "design"], env=env, cwd=REPO,
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "lqrdob_casadi.cli", "design"],
+            env=env,
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+        )
         first = proc.stdout.read(1)
         t1 = time.perf_counter()
         proc.stdout.read()

@@ -21,8 +21,8 @@ import math
 import casadi as ca
 import numpy as np
 
-from .model.axis import Axis, ReferenceModel
 from .design.controller import DiscreteController
+from .model.axis import Axis, ReferenceModel
 
 __all__ = [
     "plant_function",
@@ -138,7 +138,10 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
         u_max = m["u_max"]
         saturate = True
     else:
-        m = {name_: ca.DM(np.asarray(getattr(ctrl, name_), float).reshape(shape)) for name_, shape in parameter_layout(nx)}
+        m = {
+            name_: ca.DM(np.asarray(getattr(ctrl, name_), float).reshape(shape))
+            for name_, shape in parameter_layout(nx)
+        }
         u_max = ctrl.u_max
         saturate = math.isfinite(u_max)
     e_r, sigma, r_prev = s[:nx], s[nx], s[nx + 1]

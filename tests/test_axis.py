@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from lqrdob_casadi.model import axis as ax
 from lqrdob_casadi.errors import ModelError
+from lqrdob_casadi.model import axis as ax
 
 # A voice-coil-like motor: Ra [Ohm], La [H], Kb [V s/rad], Cm [N m/A], fm [N m s/rad], Km [N m/rad], JL [kg m^2]
 MOTOR = dict(Ra=2.0, La=1e-3, Kb=0.05, Cm=0.05, fm=1e-4, Km=0.5, JL=1e-3)
@@ -34,7 +34,12 @@ def test_exact_motor_reduction_with_lag_equals_eq2(w):
 def test_exact_reduction_keeps_the_slow_roots_of_the_cubic():
     a = ax.from_motor_constants(**MOTOR)
     m = MOTOR
-    cubic = [m["JL"] * m["La"], m["JL"] * m["Ra"] + m["fm"] * m["La"], m["fm"] * m["Ra"] + m["Km"] * m["La"] + m["Kb"] * m["Cm"], m["Km"] * m["Ra"]]
+    cubic = [
+        m["JL"] * m["La"],
+        m["JL"] * m["Ra"] + m["fm"] * m["La"],
+        m["fm"] * m["Ra"] + m["Km"] * m["La"] + m["Kb"] * m["Cm"],
+        m["Km"] * m["Ra"],
+    ]
     roots = np.roots(cubic)
     slow = sorted(roots[np.argsort(np.abs(roots))[:2]], key=lambda z: z.imag)
     np.testing.assert_allclose(sorted(np.linalg.eigvals(a.A1), key=lambda z: z.imag), slow, rtol=1e-9)
@@ -64,7 +69,7 @@ def test_uncontrollable_plant_is_rejected():
 
 
 def test_non_hurwitz_reference_is_rejected():
-    with pytest.raises(ModelError, match="Ar has eigenvalue .* must be Hurwitz"):
+    with pytest.raises(ModelError, match=r"Ar has eigenvalue .* must be Hurwitz"):
         ax.ReferenceModel([[0.0, 1.0], [4.0, -2.0]], [[0.0], [1.0]])
 
 

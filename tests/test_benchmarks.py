@@ -45,8 +45,23 @@ def smoke(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bench")
     out = tmp / "results.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks", "--smoke", "--out", str(out), "--build", str(tmp / "build"), "--no-docs", "--json"],
-        cwd=REPO, env=_env(), capture_output=True, text=True, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "benchmarks",
+            "--smoke",
+            "--out",
+            str(out),
+            "--build",
+            str(tmp / "build"),
+            "--no-docs",
+            "--json",
+        ],
+        cwd=REPO,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = json.loads(out.read_text())
@@ -83,8 +98,16 @@ def test_smoke_python_step(smoke):
 
 def test_smoke_loop(smoke):
     lp = smoke["loop"]
-    for key in ("toolkit_compiled", "toolkit_vm", "hand_c", "numpy_loop", "scipy_rk45", "scipy_dop853",
-                "control_one_system", "control_interconnect"):
+    for key in (
+        "toolkit_compiled",
+        "toolkit_vm",
+        "hand_c",
+        "numpy_loop",
+        "scipy_rk45",
+        "scipy_dop853",
+        "control_one_system",
+        "control_interconnect",
+    ):
         e = lp["methods"][key]
         if "skipped" in e:
             assert key.startswith("control") and "python-control" in e["skipped"]
@@ -92,7 +115,9 @@ def test_smoke_loop(smoke):
         assert _positive(e["wall_s"]) and _positive(e["ratio_to_hand_c"]), (key, e)
         # Every method simulates the same loop: all agree with the reference to far below the signal.
         assert 0 <= e["max_state_deviation"] < 1e-8, (key, e["max_state_deviation"])
-        assert (e["scaled_from_s"] is None) == (key in ("toolkit_compiled", "toolkit_vm", "hand_c", "toolkit_compiled_folded"))
+        assert (e["scaled_from_s"] is None) == (
+            key in ("toolkit_compiled", "toolkit_vm", "hand_c", "toolkit_compiled_folded")
+        )
     assert _positive(lp["methods"]["toolkit_compiled"]["compile_s"])
 
 
@@ -120,6 +145,7 @@ def test_markdown_replaces_only_between_markers(smoke, tmp_path):
 
 
 # --- the references are the toolkit's step -----------------------------------------------------------
+
 
 @pytest.fixture
 def design_(paper_design):
@@ -165,14 +191,30 @@ def test_hand_step_matches_casadi_step(design_, tmp_path):
 
     (tmp_path / "design.h").write_text(design_header(design_))
     lib = tmp_path / "libhand.so"
-    subprocess.run([os.environ.get("CC", "gcc"), "-std=c99", "-O2", "-shared", "-fPIC", "-DREAL=double", f"-I{tmp_path}",
-                    f"-I{BENCH / 'c'}", str(BENCH / "c" / "hand_step.c"), "-o", str(lib)], check=True)
+    subprocess.run(
+        [
+            os.environ.get("CC", "gcc"),
+            "-std=c99",
+            "-O2",
+            "-shared",
+            "-fPIC",
+            "-DREAL=double",
+            f"-I{tmp_path}",
+            f"-I{BENCH / 'c'}",
+            str(BENCH / "c" / "hand_step.c"),
+            "-o",
+            str(lib),
+        ],
+        check=True,
+    )
     hand = ctypes.CDLL(str(lib))
     hand.hand_step.restype = ctypes.c_double
     hand.hand_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double]
     f = controller_step(design_.controller)
     ns = f.size1_in(2)
-    assert hand.hand_state_size() == ns, "the step's state changed: update benchmarks/c/hand_step.c and design_header.py"
+    assert hand.hand_state_size() == ns, (
+        "the step's state changed: update benchmarks/c/hand_step.c and design_header.py"
+    )
     rng = np.random.default_rng(3)
     for _ in range(50):
         x, r, s = rng.normal(size=f.size1_in(0)), float(rng.normal()), rng.normal(size=ns)
@@ -185,6 +227,7 @@ def test_hand_step_matches_casadi_step(design_, tmp_path):
 
 
 # --- lqrdob bench ------------------------------------------------------------------------------------
+
 
 def test_lqrdob_bench_without_checkout(monkeypatch, tmp_path, capsys):
     from lqrdob_casadi.cli import bench

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from conftest import loop_matrix_via_casadi, with_loop
 from lqrdob_casadi.analysis.baselines import MethodKind, methods
 from lqrdob_casadi.analysis.compare import compare, format_table
 from lqrdob_casadi.design.hinf import hinf_dob
 from lqrdob_casadi.model.config import load_preset
+
+from conftest import loop_matrix_via_casadi, with_loop
 
 PRINTED = "LQR-DOB (paper-printed)"
 
@@ -143,7 +144,7 @@ def test_with_a_sample_of_delay_every_row_is_certified_for_the_delayed_loop(dela
     # Before the rows shared one constructor, the H-inf and L = 0 rows were certified undelayed and
     # then DIVERGED in the delayed scenario. Second method: the radius of each row's loop from the
     # CasADi step's Jacobian (the plant fed u_prev), not from certify.py.
-    cfg, table = delayed_table
+    cfg, _ = delayed_table
     for m in methods(cfg):
         assert m.controller.delay == 1 and m.controller.u_max == cfg.loop.u_max, m.name
         M = loop_matrix_via_casadi(cfg.axis, m.controller, 0.0)

@@ -5,12 +5,13 @@ import tomllib
 import numpy as np
 import pytest
 
-from conftest import loop_matrix_via_casadi, requires_cc, with_loop
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.design import closed_loop_matrix
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.symbolic import controller_step
+
+from conftest import loop_matrix_via_casadi, requires_cc, with_loop
 
 
 @pytest.fixture
@@ -53,7 +54,9 @@ def test_the_delay_design_predicts_the_state_one_sample_ahead(delayed, paper_des
     lam_plain = np.sort_complex(np.linalg.eigvals(closed_loop_matrix(plain.axis, plain.controller)))
     lam_delay = np.linalg.eigvals(closed_loop_matrix(delayed.axis, delayed.controller))
     nonzero = np.sort_complex(lam_delay[np.abs(lam_delay) > 1e-9])
-    np.testing.assert_allclose(np.sort(np.abs(nonzero)), np.sort(np.abs(lam_plain[np.abs(lam_plain) > 1e-9])), rtol=1e-6)
+    np.testing.assert_allclose(
+        np.sort(np.abs(nonzero)), np.sort(np.abs(lam_plain[np.abs(lam_plain) > 1e-9])), rtol=1e-6
+    )
 
 
 @requires_cc

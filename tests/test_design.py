@@ -4,9 +4,6 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, PAPER_R, TS, loop_matrix_via_casadi
-from lqrdob_casadi.model import axis as ax
-from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.design import (
     DobDesign,
     certify_dob,
@@ -14,7 +11,6 @@ from lqrdob_casadi.design import (
     closed_loop_matrix,
     cross_checks,
     design,
-    discretize,
     lqr_lmi,
     match_reference,
 )
@@ -24,6 +20,10 @@ from lqrdob_casadi.errors import (
     SampledLoopUnstableError,
     SolverMissingError,
 )
+from lqrdob_casadi.model import axis as ax
+from lqrdob_casadi.model.config import load_preset
+
+from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, TS, loop_matrix_via_casadi
 
 
 def test_model_matching_reproduces_the_papers_K1_K2(paper_axis, paper_ref):
@@ -140,7 +140,9 @@ def test_sampled_loop_radius_equals_an_independent_construction(paper_design):
 @pytest.mark.parametrize("F", [-1.0, 0.0, 1.0])
 def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design, F):
     d = paper_design
-    np.testing.assert_allclose(loop_matrix_via_casadi(d.axis, d.controller, F), closed_loop_matrix(d.axis, d.controller, F), atol=1e-12)
+    np.testing.assert_allclose(
+        loop_matrix_via_casadi(d.axis, d.controller, F), closed_loop_matrix(d.axis, d.controller, F), atol=1e-12
+    )
 
 
 def test_continuous_riccati_gain_is_unstable_at_5kHz():
@@ -198,7 +200,7 @@ def test_a_given_destabilising_K_is_rejected_by_the_lqr_analysis_lmi():
 
 def test_missing_solver_is_named():
     cfg = dataclasses.replace(load_preset("paper"), solver="NO_SUCH_SOLVER")
-    with pytest.raises(SolverMissingError, match="'NO_SUCH_SOLVER' is not installed.*clarabel"):
+    with pytest.raises(SolverMissingError, match=r"'NO_SUCH_SOLVER' is not installed.*clarabel"):
         design(cfg)
 
 

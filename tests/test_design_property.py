@@ -6,7 +6,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import loop_matrix_via_casadi
 from lqrdob_casadi.design import design
 from lqrdob_casadi.errors import (
     CertificateError,
@@ -16,6 +15,8 @@ from lqrdob_casadi.errors import (
     SampledLoopUnstableError,
 )
 from lqrdob_casadi.model.config import parse
+
+from conftest import loop_matrix_via_casadi
 
 DOCUMENTED = (CertificateError, ConfigError, DesignInfeasibleError, ModelError, SampledLoopUnstableError)
 EXAMPLES = 30
@@ -47,7 +48,7 @@ def check_random_axis(p):
     u = [p["unc"], p["unc"]]
     cfg = {
         "axis": {"model": "transfer_function", "K": p["K"], "a": p["a"], "b": p["b"], "D2": u, "E1": u, "Dw": u},
-        "reference": {"Ar": [[0.0, 1.0], [-p["wn"] ** 2, -2 * p["zeta"] * p["wn"]]], "Br": [0.0, p["wn"] ** 2]},
+        "reference": {"Ar": [[0.0, 1.0], [-(p["wn"] ** 2), -2 * p["zeta"] * p["wn"]]], "Br": [0.0, p["wn"] ** 2]},
         "loop": {"Ts": p["Ts"]},
         "lqr": {"Q": [[p["q1"], 0.0], [0.0, p["q2"]]], "R": p["R"]},
         "observer": {},

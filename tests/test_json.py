@@ -63,4 +63,6 @@ def test_design_summary_is_the_json_the_design_command_prints(paper_design, prin
     from lqrdob_casadi.cli.design import design_summary
 
     d = paper_design if cross_check else printed_design
-    assert json.loads(json.dumps(to_jsonable(d.summary()), allow_nan=False)) == json.loads(json.dumps(design_summary(d)))
+    assert json.loads(json.dumps(to_jsonable(d.summary()), allow_nan=False)) == json.loads(
+        json.dumps(design_summary(d))
+    )

@@ -7,14 +7,16 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from conftest import requires_cc, with_loop
+from lqrdob_casadi.analysis.performance import performance
+from lqrdob_casadi.analysis.simulate import simulate, simulate_reference
 from lqrdob_casadi.ccode.build import compile_function
 from lqrdob_casadi.design import design
-from lqrdob_casadi.analysis.performance import performance
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.model.scenario import Step, Zero, parse_scenario
-from lqrdob_casadi.analysis.simulate import simulate, simulate_reference
 from lqrdob_casadi.symbolic import controller_step
+
+from conftest import requires_cc, with_loop
+
 
 @pytest.fixture
 def paper(paper_design):
@@ -51,7 +53,9 @@ def test_simulated_controller_outputs_equal_controller_step_on_the_recorded_inpu
     s = res.s
     for k in range(res.t.size - 1):
         u, s_next, d_hat, u_raw = (np.asarray(v).ravel() for v in step(res.x_meas[k], res.r[k], s[k]))
-        np.testing.assert_allclose([u[0], u_raw[0], d_hat[0]], [res.u[k], res.u_raw[k], res.d_hat[k]], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            [u[0], u_raw[0], d_hat[0]], [res.u[k], res.u_raw[k], res.d_hat[k]], rtol=1e-12, atol=1e-12
+        )
         np.testing.assert_allclose(s_next, s[k + 1], rtol=1e-12, atol=1e-15)
     assert np.any(np.abs(res.u_raw) > 1.2) and np.abs(res.u).max() == 1.2
     np.testing.assert_array_equal(res.u_applied[1:], res.u[:-1])
@@ -98,7 +102,8 @@ def test_observer_error_decays_with_the_discrete_pole_one_minus_L_Gamma(name, du
     d = request.getfixturevalue(name)
     sc = short(d, duration, d=Step(0.5), w=(Zero(),), F=Zero())
     res = simulate(d.axis, d.controller, sc, compiled=False)
-    pole = 1.0 - float((d.controller.L @ d.controller.Gamma)[0, 0])  # e_d+ = (1 - L Gamma) e_d, exactly for the ZOH plant
+    # e_d+ = (1 - L Gamma) e_d, exactly for the ZOH plant
+    pole = 1.0 - float((d.controller.L @ d.controller.Gamma)[0, 0])
     k = np.arange(res.t.size)
     e_d = res.d - res.d_hat
     np.testing.assert_allclose(e_d, 0.5 * pole**k, rtol=1e-9, atol=1e-12)

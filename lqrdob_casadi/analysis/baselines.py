@@ -8,8 +8,8 @@ The paper names its two baselines but gives neither's design; these are our read
 they can be argued with:
 
 - **LQR + DOB with H-infinity performance**: the proposed controller's LQR term ``K`` with an
-  observer gain from :func:`~lqrdob_casadi.design.hinf.hinf_dob`, the LMI that minimises the L2 gain from ``(w, d')`` to the
-  observer error ``e_d`` over the nominal error dynamics (eq. 26 with ``dA1 = 0``)
+  observer gain from :func:`~lqrdob_casadi.design.hinf.hinf_dob`, the LMI that minimises the L2
+  gain from ``(w, d')`` to the observer error ``e_d`` over the nominal error dynamics (eq. 26 with ``dA1 = 0``)
   ``e_d' = -L B1 e_d - L Dw w + d'``. That gain is ``|[-L Dw, 1]| / (L B1)``: it falls without bound
   as the observer gets faster, so the LMI needs the bandwidth cap that the sample rate imposes
   anyway; we give it the same cap as the proposed observer (``[observer] bandwidth``), so the two
@@ -56,6 +56,7 @@ class MethodKind(StrEnum):
     """``L = 0``: model matching and LQR only (ablation)."""
     CONTINUOUS = "continuous"
     """The paper's continuous LMI gain run at ``Ts`` (reported by its certificate)."""
+
 
 @dataclass(frozen=True, eq=False)
 class Method:
@@ -120,12 +121,19 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
     """
     main = design(config) if main is None else main
     rows = [
-        Method(MethodKind.PROPOSED, f"LQR-DOB ({config.name})", "the proposed controller, designed by this package",
-               main.controller, main.sampled)
+        Method(
+            MethodKind.PROPOSED,
+            f"LQR-DOB ({config.name})",
+            "the proposed controller, designed by this package",
+            main.controller,
+            main.sampled,
+        )
     ]
     for name, other in (others or {}).items():
         d = design(other)
-        rows.append(Method(MethodKind.OTHER, name, f"the proposed controller of config {other.name!r}", d.controller, d.sampled))
+        rows.append(
+            Method(MethodKind.OTHER, name, f"the proposed controller of config {other.name!r}", d.controller, d.sampled)
+        )
 
     ax, c = config.axis, main.controller
     hinf = hinf_dob(ax, bandwidth=_observer_bandwidth(main), solver=config.solver)
@@ -134,18 +142,40 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
         Method(
             MethodKind.HINF,
             "LQR + DOB, H-inf",
-            f"K of the proposed design, L from the H-infinity LMI (gamma = {hinf.gamma:.3g}, L B1 <= {hinf.bandwidth_cap:.4g} rad/s)",
+            f"K of the proposed design, L from the H-infinity LMI (gamma = {hinf.gamma:.3g}, "
+            f"L B1 <= {hinf.bandwidth_cap:.4g} rad/s)",
             ctrl,
             certify_sampled(ax, ctrl),
         )
     )
     no_lqr = design(_with_lqr(config, method=LqrKind.GIVEN, K=np.zeros((1, ax.nx))))
-    rows.append(Method(MethodKind.NO_LQR, "DOB L2-Linf, K = 0", "no LQR term; the project's certified observer for K = 0",
-                       no_lqr.controller, no_lqr.sampled))
+    rows.append(
+        Method(
+            MethodKind.NO_LQR,
+            "DOB L2-Linf, K = 0",
+            "no LQR term; the project's certified observer for K = 0",
+            no_lqr.controller,
+            no_lqr.sampled,
+        )
+    )
     ctrl = c.with_gains(L=np.zeros((1, ax.nx)))
-    rows.append(Method(MethodKind.NO_OBSERVER, "no observer, L = 0", "K of the proposed design, d_hat = 0", ctrl,
-                       _certify_without_observer(ax, ctrl)))
+    rows.append(
+        Method(
+            MethodKind.NO_OBSERVER,
+            "no observer, L = 0",
+            "K of the proposed design, d_hat = 0",
+            ctrl,
+            _certify_without_observer(ax, ctrl),
+        )
+    )
     cont = design(_with_lqr(config, method=LqrKind.CONTINUOUS, K=None), strict=False)
-    rows.append(Method(MethodKind.CONTINUOUS, "continuous LMI K", "[lqr] method = 'continuous' (eq. 20-24) run at Ts",
-                       cont.controller, cont.sampled))
+    rows.append(
+        Method(
+            MethodKind.CONTINUOUS,
+            "continuous LMI K",
+            "[lqr] method = 'continuous' (eq. 20-24) run at Ts",
+            cont.controller,
+            cont.sampled,
+        )
+    )
     return rows

@@ -176,9 +176,19 @@ def discretize(
     # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
     M_r = -np.linalg.solve(ref.Ar, ref.Br)
     return DiscreteController(
-        K1=np.atleast_2d(K1), K2=np.atleast_2d(K2), K=np.atleast_2d(K), L=np.atleast_2d(L), Ts=float(Ts),
-        Phi_minus_I=PmI, Gamma=Gam, Phi_r_minus_I=PrmI, Gamma_r=Gamr, M_r=M_r, Phi_r_M_r=M_r + PrmI @ M_r,
-        u_max=float(u_max), delay=int(delay),
+        K1=np.atleast_2d(K1),
+        K2=np.atleast_2d(K2),
+        K=np.atleast_2d(K),
+        L=np.atleast_2d(L),
+        Ts=float(Ts),
+        Phi_minus_I=PmI,
+        Gamma=Gam,
+        Phi_r_minus_I=PrmI,
+        Gamma_r=Gamr,
+        M_r=M_r,
+        Phi_r_M_r=M_r + PrmI @ M_r,
+        u_max=float(u_max),
+        delay=int(delay),
     )
 
 

@@ -126,8 +126,14 @@ def dob_lmi(
     I1 = np.eye(1)
     # Block order: e_x, e_d, x_r, w, d', r, the two slack pairs of Lemma 2 for P1 D2 and L~ D2.
     top = [
-        _he(P1 @ (A1 + B1 @ K)) + (b1 + b3) * EE, P1 @ B1, Z((nx, nx)), P1 @ Dw, Z((nx, 1)), Z((nx, 1)),
-        cp.hstack([P1 @ D2, P1 @ D2]), Z((nx, 2)),
+        _he(P1 @ (A1 + B1 @ K)) + (b1 + b3) * EE,
+        P1 @ B1,
+        Z((nx, nx)),
+        P1 @ Dw,
+        Z((nx, 1)),
+        Z((nx, 1)),
+        cp.hstack([P1 @ D2, P1 @ D2]),
+        Z((nx, 2)),
     ]
     rows = [
         top,
@@ -145,7 +151,11 @@ def dob_lmi(
     Lam = cp.bmat(rows)
     CC = C1.T @ C1
     M37 = cp.bmat(
-        [[CC - gamma**2 * P1, Z((nx, 1)), CC], [Z((1, nx)), -(gamma**2) * P2, Z((1, nx))], [CC, Z((nx, 1)), CC - gamma**2 * P3]]
+        [
+            [CC - gamma**2 * P1, Z((nx, 1)), CC],
+            [Z((1, nx)), -(gamma**2) * P2, Z((1, nx))],
+            [CC, Z((nx, 1)), CC - gamma**2 * P3],
+        ]
     )
     n_lam = Lam.shape[0]
     eps = LMI_MARGIN * (cp.trace(P1) + cp.trace(P2) + cp.trace(P3))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.axis import Axis, ReferenceModel
 from ..errors import MatchingError
+from ..model.axis import Axis, ReferenceModel
 
 __all__ = ["match_reference"]
 
