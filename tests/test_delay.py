@@ -1,5 +1,6 @@
 """A controller designed for one sample of computational delay ([loop] delay = 1)."""
 
+import dataclasses
 import tomllib
 
 import numpy as np
@@ -69,3 +70,17 @@ def test_generated_c_of_the_delay_design_equals_its_casadi_step(delayed):
         x, r, s = rng.normal(size=2), float(rng.normal()), rng.normal(size=delayed.controller.ns)
         for a, b in zip(f(x, r, s), g(x, r, s)):
             np.testing.assert_allclose(np.asarray(a).ravel(), np.asarray(b).ravel(), rtol=1e-13, atol=1e-13)
+
+
+def test_with_gains_keeps_the_loop_settings_and_equals_a_fresh_discretization(delayed):
+    from lqrdob_casadi.design import discretize
+    from lqrdob_casadi.errors import ModelError
+
+    c, d = delayed.controller, delayed
+    L2 = 2 * c.L
+    fresh = discretize(d.axis, d.ref, c.K1, c.K2, c.K, L2, c.Ts, u_max=1.5, delay=1)
+    varied = dataclasses.replace(c, u_max=1.5).with_gains(L=L2.ravel())  # a flat row is read as (1, nx)
+    assert (varied.delay, varied.u_max, varied.Ts) == (1, 1.5, c.Ts)
+    np.testing.assert_array_equal(closed_loop_matrix(d.axis, varied), closed_loop_matrix(d.axis, fresh))
+    with pytest.raises(ModelError, match=r"K must have shape 1x2"):
+        c.with_gains(K=[1.0, 2.0, 3.0])

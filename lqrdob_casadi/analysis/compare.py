@@ -14,6 +14,7 @@ import numpy as np
 
 from .._json import FLAT, SKIP, to_jsonable
 from ..design import Design
+from ..errors import ConfigError
 from ..model.config import Config
 from .baselines import MethodKind, methods
 from .performance import Performance, StepMeasures, commanded_final_position, performance
@@ -123,6 +124,8 @@ def compare(
     format_table : the table as text.
     """
     scenario = config.scenario
+    if scenario is None:
+        raise ConfigError(f"config {config.name!r} has no [scenario]: the comparison runs every method on one")
     z_final = commanded_final_position(config.axis, config.ref, scenario)
     rows, results = [], {}
     ref_pos = ref_speed = None

@@ -124,11 +124,13 @@ class DiscreteController:
         --------
         discretize : the constructor from the axis, the reference model and the gains.
         """
-        nx = self.nx
-        shapes = {"K1": (1, nx), "K2": (1, 1), "K": (1, nx), "L": (1, nx)}
-        given = {"K1": K1, "K2": K2, "K": K, "L": L}
-        changes = {name: as_matrix(name, v, shapes[name]) for name, v in given.items() if v is not None}
-        return dataclasses.replace(self, **changes)
+
+        def gain(name: str, new, old: np.ndarray) -> np.ndarray:
+            return old if new is None else as_matrix(name, new, old.shape)
+
+        return dataclasses.replace(
+            self, K1=gain("K1", K1, self.K1), K2=gain("K2", K2, self.K2), K=gain("K", K, self.K), L=gain("L", L, self.L)
+        )
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` from controller states ``s`` (shape ``(..., ns)``)."""

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import DesignInfeasibleError
 from ..model.axis import Axis, ReferenceModel
 from ._sdp import solve
 
@@ -179,10 +180,17 @@ def dob_lmi(
         P1=_sym(P1.value),
         P2=_sym(P2.value),
         P3=_sym(P3.value),
-        mu=float(mu.value),
+        mu=float(_solved(mu)),
         gamma=float(gamma),
         method=method,
     )
+
+
+def _solved(v) -> np.ndarray:
+    """The value of a variable of a problem that ``solve`` has accepted (so it has one)."""
+    if v.value is None:
+        raise DesignInfeasibleError(f"the solver returned no value for {v.name()} despite its status")
+    return np.asarray(v.value, dtype=float)
 
 
 def _sym(M):

@@ -16,6 +16,7 @@ import numpy as np
 from ..model.axis import Axis
 from ._sdp import solve
 from .certify import Check
+from .dob import _solved
 
 __all__ = ["HinfDob", "hinf_dob"]
 
@@ -113,13 +114,13 @@ def hinf_dob(axis: Axis, *, bandwidth: float, solver: str | None = None) -> Hinf
         relax="raise the observer bandwidth cap",
         solver=solver,
     )
-    Pv, gv = float(P.value[0, 0]), float(g.value)
-    L = np.asarray(Lt.value) / Pv
+    Pv, gv = float(_solved(P)[0, 0]), float(_solved(g))
+    L = _solved(Lt) / Pv
     a = float((L @ B1)[0, 0])
     Mv = _brl(np.array([[a * Pv]]), np.hstack([-Pv * L @ Dw, [[Pv]]]), Pv, gv, nw)
     lam = float(np.linalg.eigvalsh((Mv + Mv.T) / 2).max())
     scale = max(float(np.abs(Mv).max()), 1e-300)
-    checks = (
+    checks: tuple[Check, ...] = (
         Check("P > 0", Pv / max(abs(Pv), 1e-300), Pv > 0),
         Check("BRL < 0", -lam / scale, -lam / scale > 1e-10),
         Check("L B1 <= cap", 1 - a / bandwidth, a <= bandwidth * (1 + 1e-9)),
