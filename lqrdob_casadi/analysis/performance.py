@@ -33,7 +33,9 @@ from .metrics import control_effort, step_info, tracking_error
 
 __all__ = ["StepMeasures", "Performance", "performance", "commanded_final_position", "DOB_T_START"]
 
-DOB_T_START = 0.1  # s: the observer's transient from d_hat(0) = 0 is over (pole 628 rad/s: 60 time constants)
+# s: the observer's transient from d_hat(0) = 0 is over by then for any bandwidth above some 50 rad/s
+# (five time constants); the default bandwidth at 5 kHz is an order of magnitude faster.
+DOB_T_START = 0.1
 
 
 @dataclass(frozen=True)

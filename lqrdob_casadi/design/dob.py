@@ -14,8 +14,8 @@ This module makes the choice explicit:
 
 Leaving ``L~ = P2 L`` free, as the paper does, was tried and rejected: with ``L~ B1 = wo P2``
 pinned, ``mu`` is flat in the other directions of ``L`` and the solver returns an arbitrary
-position gain (``L = [3.17, 0.292]`` for ``wo = 60.5`` rad/s on the paper's axis, which feeds
-3.17 times the position noise into ``d_hat``) that changes with solver tolerances.
+position gain, which feeds position noise into ``d_hat`` and changes with solver tolerances
+(docs/design.md gives the gain it returned on the paper's axis).
 
 In every case the disturbance inputs' blocks of (33) carry ``-mu I`` instead of ``-I`` and ``mu`` is
 minimised. The storage inequality ``V' < mu w1'w1`` and (37), ``z'z < gamma^2 V``, give the L2-Linf
