@@ -150,7 +150,12 @@ def _f(v, fmt) -> str:
 
 
 def format_table(c: Comparison) -> str:
-    """The table as text: position and speed settling/rise/overshoot, then the error norms."""
+    """The table as text: position and speed settling/rise/overshoot, then the error norms.
+
+    See Also
+    --------
+    Comparison.as_dict : the same table as JSON-able values.
+    """
     head = (
         f"{'method':26s} {'position Ts':>11s} {'Tr':>6s} {'OS %':>6s}  {'speed Ts':>8s} {'Tr':>6s} {'OS %':>6s}  "
         f"{'tracking_rms':>12s} {'dob_err_rms':>11s} {'|u|max':>6s}"

@@ -124,6 +124,11 @@ def performance(result, *, z_final: float | None, state_names=("position", "spee
     Returns
     -------
     Performance
+
+    See Also
+    --------
+    commanded_final_position : the ``z_final`` of a config's scenario.
+    lqrdob_casadi.analysis.metrics.step_info : the step measures underneath.
     """
     t = result.t
     if result.diverged_at is not None:

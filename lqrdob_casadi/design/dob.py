@@ -74,7 +74,13 @@ class DobDesign:
 
 
 def bandwidth_gain(axis: Axis, bandwidth: float) -> np.ndarray:
-    """The least-norm observer gain with ``L B1 = bandwidth`` (rad/s)."""
+    """The least-norm observer gain with ``L B1 = bandwidth`` (rad/s).
+
+    See Also
+    --------
+    dob_lmi : certifies the gain.
+    lqrdob_casadi.design.hinf.hinf_dob : the baseline's gain for the same bandwidth cap.
+    """
     B1 = axis.B1
     return bandwidth * B1.T / (B1.T @ B1)[0, 0]
 
@@ -109,6 +115,11 @@ def dob_lmi(
     ------
     DesignInfeasibleError
         When no storage function exists; the message says what to relax.
+
+    See Also
+    --------
+    bandwidth_gain : the default ``L``.
+    lqrdob_casadi.design.certify.certify_dob : the numpy check of the returned certificate.
     """
     import cvxpy as cp
 
