@@ -6,6 +6,7 @@ import scipy.linalg as sla
 
 from lqrdob_casadi.design import (
     DobDesign,
+    ObserverMethod,
     certify_dob,
     certify_sampled,
     closed_loop_matrix,
@@ -85,7 +86,7 @@ def test_sampled_lmi_gain_equals_dare_on_the_zoh_plant(K, a, b):
 
 def test_paper_gains_pass_the_dob_certificate_with_the_papers_own_P(paper_axis, paper_ref):
     # eq. (44): the paper's P1, P2, P3 with its K (42) and L (43) satisfy Phi(F = +-1) < 0 and (37).
-    dob = DobDesign(PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, mu=1.0, gamma=10.0, method="given")
+    dob = DobDesign(PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, mu=1.0, gamma=10.0, method=ObserverMethod.GIVEN)
     cert = certify_dob(paper_axis, paper_ref, PAPER_K, dob)
     assert cert.holds, cert.checks
     # eq. (45): the printed eigenvalues of P1 and P3
@@ -95,7 +96,7 @@ def test_paper_gains_pass_the_dob_certificate_with_the_papers_own_P(paper_axis, 
 
 def test_a_wrong_P_fails_the_dob_certificate(paper_axis, paper_ref):
     # The check can fail: flip the sign of P2 (not positive definite, and Phi loses its negativity).
-    dob = DobDesign(PAPER_L, PAPER_P1, -PAPER_P2, PAPER_P3, mu=1.0, gamma=10.0, method="given")
+    dob = DobDesign(PAPER_L, PAPER_P1, -PAPER_P2, PAPER_P3, mu=1.0, gamma=10.0, method=ObserverMethod.GIVEN)
     assert not certify_dob(paper_axis, paper_ref, PAPER_K, dob).holds
 
 

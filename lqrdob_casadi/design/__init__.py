@@ -23,7 +23,7 @@ from .certify import (
     certify_sampled,
 )
 from .controller import DiscreteController, closed_loop_matrix, discretize
-from .dob import DobDesign, bandwidth_gain, dob_lmi
+from .dob import DobDesign, ObserverMethod, bandwidth_gain, dob_lmi
 from .lqr import CrossChecks, LqrDesign, LqrKind, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
 from .summary import DesignSummary, summarize
@@ -46,6 +46,7 @@ __all__ = [
     "CrossChecks",
     "RiccatiCheck",
     "SampledRiccati",
+    "ObserverMethod",
     "DobDesign",
     "Check",
     "LqrCertificate",

@@ -33,6 +33,7 @@ DC gain and some overshoot). It is left out, as in the typeset (32)-(33).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -40,7 +41,17 @@ from ..errors import DesignInfeasibleError
 from ..model.axis import Axis, ReferenceModel
 from ._sdp import solve
 
-__all__ = ["DobDesign", "dob_lmi", "bandwidth_gain"]
+__all__ = ["ObserverMethod", "DobDesign", "dob_lmi", "bandwidth_gain"]
+
+
+class ObserverMethod(StrEnum):
+    """Where ``L`` came from: the ``[observer] method`` of a config (a ``str``, so it compares equal to one)."""
+
+    BANDWIDTH = "bandwidth"
+    """The least-norm gain for ``[observer] bandwidth`` (:func:`bandwidth_gain`)."""
+    GIVEN = "given"
+    """A printed or hand-tuned ``L``, certified as it is."""
+
 
 # Strictness margin of the solved LMIs relative to trace(P~): (33) is homogeneous in P~, so an
 # absolute margin would vanish relative to a P~ that the solver happens to scale up.
@@ -60,8 +71,7 @@ class DobDesign:
         Attenuation level of the disturbance channels; ``mu <= 1`` meets the paper's LMI.
     gamma : float
         The L2-Linf level of eq. (37); ``gamma sqrt(mu)`` is the certified bound.
-    method : str
-        ``"bandwidth"`` or ``"given"``.
+    method : ObserverMethod
     """
 
     L: np.ndarray
@@ -70,7 +80,7 @@ class DobDesign:
     P3: np.ndarray
     mu: float
     gamma: float
-    method: str
+    method: ObserverMethod
 
 
 def bandwidth_gain(axis: Axis, bandwidth: float) -> np.ndarray:
@@ -96,7 +106,7 @@ def dob_lmi(
     *,
     gamma: float,
     L: np.ndarray,
-    method: str = "given",
+    method: ObserverMethod | str = ObserverMethod.GIVEN,
     solver: str | None = None,
 ) -> DobDesign:
     """Solve the observer LMIs (33) + (37) for a fixed LQR gain ``K``.
@@ -110,6 +120,8 @@ def dob_lmi(
         The L2-Linf level in eq. (37).
     L : (1, nx) array
         The observer gain to certify (from :func:`bandwidth_gain` or given).
+    method : ObserverMethod or str
+        Where ``L`` came from, recorded in the result.
 
     Raises
     ------
@@ -193,7 +205,7 @@ def dob_lmi(
         P3=_sym(P3.value),
         mu=float(_solved(mu)),
         gamma=float(gamma),
-        method=method,
+        method=ObserverMethod(method),
     )
 
 

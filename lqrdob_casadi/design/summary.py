@@ -14,6 +14,7 @@ import numpy as np
 
 from .._json import FLAT, JSON
 from .certify import Check
+from .dob import ObserverMethod
 from .lqr import CrossChecks, LqrKind
 
 if TYPE_CHECKING:
@@ -71,7 +72,7 @@ class DesignSummary:
     u_max : float
         Actuator limit, V (``inf``: none; ``null`` in JSON).
     lqr_method : LqrKind
-    observer_method : str
+    observer_method : ObserverMethod
     K1, K2, K, L
         The gains (``K1, K, L`` as flat rows in JSON).
     observer_bandwidth : float
@@ -95,7 +96,7 @@ class DesignSummary:
     Ts: float
     u_max: float
     lqr_method: LqrKind
-    observer_method: str
+    observer_method: ObserverMethod
     K1: np.ndarray = field(metadata=FLAT)
     K2: float
     K: np.ndarray = field(metadata=FLAT)
@@ -118,7 +119,7 @@ def summarize(d: Design) -> DesignSummary:
         Ts=c.loop.Ts,
         u_max=c.loop.u_max,
         lqr_method=d.lqr.kind,
-        observer_method=c.observer.method,
+        observer_method=d.dob.method,
         K1=d.K1,
         K2=float(d.K2[0, 0]),
         K=d.K,
