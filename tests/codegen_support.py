@@ -1,0 +1,60 @@
+"""Shared pieces of the generated-C tests: the designs, the tools, the strict flag set.
+
+Not a test module (no ``test_`` prefix); the ``test_codegen*`` files import it.
+"""
+
+from __future__ import annotations
+
+import functools
+import shutil
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from lqrdob_casadi.model import config
+
+ROOT = Path(__file__).resolve().parents[1]
+CODEGEN = ROOT / "codegen"
+U_MAX = 2.0  # V; the paper scenario's u peaks at 2.39 V, so the limit acts
+SATURATED, REJECTED_INPUT, REJECTED_RESULT, REJECTED_PARAMS, FAULT = 1, 2, 4, 8, 16
+
+# The strict firmware flag set of issue 8, for C; for C++ the flags C++ accepts, plus its twin of
+# -Wmissing-prototypes.
+STRICT = ["-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Wcast-qual", "-Werror"]
+STRICT_C = ["-std=c99", *STRICT, "-Wstrict-prototypes", "-Wmissing-prototypes", "-O2"]
+STRICT_CXX = ["-x", "c++", "-std=c++11", *STRICT, "-Wmissing-declarations", "-O2"]
+M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
+
+
+def tool(name):
+    return pytest.mark.skipif(shutil.which(name) is None, reason=f"{name} is not installed")
+
+
+def run(cmd, **kw):
+    """Run a command; on failure show its output (not just the exit code)."""
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    assert proc.returncode == 0, f"{' '.join(map(str, cmd))} exited {proc.returncode}\n{proc.stdout}{proc.stderr}"
+    return proc
+
+
+def config_data(*, u_max: float | None = U_MAX, delay: int = 0) -> dict:
+    """codegen/paper-2V.toml with the actuator limit and the delay set as asked."""
+    data = tomllib.loads((CODEGEN / "paper-2V.toml").read_text())
+    loop = {"Ts": data["loop"]["Ts"]}
+    if u_max is not None:
+        loop["u_max"] = u_max
+    if delay:
+        loop["delay"] = delay
+    data["loop"] = loop
+    data["name"] = f"paper-{'%gV' % u_max if u_max else 'nolimit'}-delay{delay}"
+    return data
+
+
+@functools.lru_cache(maxsize=None)
+def design_of(u_max: float | None = U_MAX, delay: int = 0):
+    """The paper axis designed with this limit and delay (the same LMIs as the paper preset)."""
+    from lqrdob_casadi.design import design
+
+    return design(config.parse(config_data(u_max=u_max, delay=delay)))

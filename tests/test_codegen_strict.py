@@ -1,0 +1,174 @@
+"""The generated C under a strict firmware build, and what its header says (issue 8, defects 1, 4, 5, 6).
+
+Every variant (double/float x limit/no limit x params/baked x delay 0/1, and a non-default prefix) is
+built with gcc and clang (where installed), as C99 and as C++11, under the strict flag set.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from codegen_support import CODEGEN, M4F, STRICT_C, STRICT_CXX, U_MAX, design_of, run, tool
+
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.ccode import CodegenOptions, generate, render
+from lqrdob_casadi.ccode.vectors import read_vectors
+
+VARIANTS = [
+    dict(real=real, u_max=u_max, params=params, delay=delay, prefix="lqrdob")
+    for real, u_max, params, delay in itertools.product(("double", "float"), (U_MAX, None), (False, True), (0, 1))
+] + [dict(real="float", u_max=U_MAX, params=True, delay=1, prefix="tilt_x")]
+COMPILERS = [("gcc", STRICT_C), ("clang", STRICT_C), ("g++", STRICT_CXX), ("clang++", STRICT_CXX)]
+
+
+def _id(v):
+    return f"{v['real']}-{'limit' if v['u_max'] else 'nolimit'}-{'params' if v['params'] else 'baked'}-delay{v['delay']}-{v['prefix']}"
+
+
+@pytest.fixture(scope="module")
+def variants(tmp_path_factory):
+    root = tmp_path_factory.mktemp("variants")
+    out = {}
+    for v in VARIANTS:
+        opts = CodegenOptions(prefix=v["prefix"], real=v["real"], params=v["params"])
+        out[_id(v)] = generate(design_of(v["u_max"], v["delay"]), root / _id(v), options=opts, vectors=False)
+    return out
+
+
+@pytest.mark.parametrize("cc, flags", COMPILERS, ids=[c for c, _ in COMPILERS])
+@pytest.mark.parametrize("variant", [_id(v) for v in VARIANTS])
+def test_every_variant_builds_under_the_strict_flag_set(variants, variant, cc, flags, tmp_path):
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed")
+    code = variants[variant]
+    for src in code.sources:
+        run([cc, *flags, "-I", code.directory, "-c", code.directory / src, "-o", tmp_path / (src + ".o")])
+
+
+def test_the_core_includes_its_own_guarded_header_and_exports_only_its_step(variants, tmp_path):
+    code = variants["float-limit-params-delay1-tilt_x"]
+    core_c, core_h = code.files["tilt_x_core.c"], code.files["tilt_x_core.h"]
+    assert '#include "tilt_x_core.h"' in core_c
+    assert re.search(r"^#ifndef TILT_X_CORE_H\n#define TILT_X_CORE_H$", core_h, re.M) and core_h.rstrip().endswith("#endif /* TILT_X_CORE_H */")
+    for meta in ("name_in", "name_out", "sparsity_in", "sparsity_out", "_work", "n_in", "checkout", "incref"):
+        assert meta not in core_c + core_h, meta
+    assert "_CASADI_NAMESPACE_CONCAT" not in core_c and "##" not in core_c
+    if shutil.which("nm") and shutil.which("gcc"):
+        obj = tmp_path / "core.o"
+        run(["gcc", *STRICT_C, "-I", code.directory, "-c", code.directory / "tilt_x_core.c", "-o", obj])
+        exported = {ln.split()[-1] for ln in run(["nm", "--defined-only", "-g", obj]).stdout.splitlines()}
+        assert exported == {"tilt_x_core"}
+
+
+def test_the_wrapper_has_no_unreachable_core_return_code_path(variants):
+    c = variants["double-limit-baked-delay0-lqrdob"].files["lqrdob.c"]
+    assert "lqrdob_core(" in c and "!= 0)" not in c.split("lqrdob_core(", 1)[1].split(";", 1)[0]
+
+
+# ---- defect 1: the delay reaches the C, the vectors come from the simulator -----------------------------------
+
+
+def test_design_hash_changes_with_every_number_and_switch_of_the_step():
+    d0, d1, d3 = design_of(U_MAX, 0), design_of(U_MAX, 1), design_of(3.0, 0)
+    base = CodegenOptions()
+    hashes = {
+        "base": render(d0, base).design_hash,
+        "delay": render(d1, base).design_hash,
+        "u_max": render(d3, base).design_hash,
+        "real": render(d0, CodegenOptions(real="float")).design_hash,
+        "params": render(d0, CodegenOptions(params=True)).design_hash,
+        "prefix": render(d0, CodegenOptions(prefix="tilt")).design_hash,
+        "input_max": render(d0, CodegenOptions(input_max=10.0)).design_hash,
+        "fault_after": render(d0, CodegenOptions(fault_after=7)).design_hash,
+    }
+    assert len(set(hashes.values())) == len(hashes), hashes
+
+
+def test_the_header_documents_the_delayed_step_and_names_u_prev():
+    h = render(design_of(U_MAX, 1)).files["lqrdob.h"]
+    assert "#define LQRDOB_NS 5" in h
+    assert re.search(r"#define LQRDOB_S_U_PREV 4\b", h)
+    assert "x_pred" in h and "u_prev" in h
+    h0 = render(design_of(U_MAX, 0)).files["lqrdob.h"]
+    assert "x_pred" not in h0 and "LQRDOB_S_U_PREV" not in h0
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_vectors_are_the_simulators_run_of_the_configs_scenario(delay, tmp_path):
+    d = design_of(U_MAX, delay)
+    code = generate(d, tmp_path)
+    r, x, u = read_vectors(code.vectors)
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(x))
+    # A second method: the simulator's default (parametric) step, not the Function that was generated.
+    sim = simulate(d.axis, d.controller, d.config.scenario)
+    assert sim.delay == delay == d.controller.delay
+    np.testing.assert_array_equal(r, sim.r)
+    np.testing.assert_allclose(x, sim.x_meas, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(u, sim.u, rtol=0, atol=1e-12 * np.max(np.abs(sim.u)))
+    assert np.max(np.abs(u)) == U_MAX
+
+
+@tool("make")
+@tool("gcc")
+def test_delay_design_vectors_replay_through_the_c_step_to_1e_12(tmp_path):
+    code = generate(design_of(U_MAX, 1), tmp_path / "gen")
+    run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={tmp_path / 'build'}", "CC=gcc", "check", "TOL=1e-12"])
+
+
+# ---- defect 5: no limit is said loudly -------------------------------------------------------------------------
+
+
+def test_codegen_without_u_max_warns_on_stderr_and_in_the_header(tmp_path, capsys):
+    from lqrdob_casadi.cli import main
+
+    assert main(["codegen", "--preset", "paper", "-o", str(tmp_path), "--no-vectors"]) == 0
+    err = capsys.readouterr().err
+    assert "UNBOUNDED" in err and "u_max" in err
+    h = (tmp_path / "lqrdob.h").read_text()
+    assert "UNBOUNDED" in h and "#define LQRDOB_U_MAX" not in h
+    assert main(["codegen", str(CODEGEN / "paper-2V.toml"), "-o", str(tmp_path / "b"), "--no-vectors", "--json"]) == 0
+    out = capsys.readouterr()
+    assert "UNBOUNDED" not in out.err and json.loads(out.out)["u_max"] == U_MAX
+
+
+# ---- defect 6: names, units, fixed-width counters --------------------------------------------------------------
+
+
+def test_the_header_names_the_state_indices_and_units():
+    h = render(design_of(U_MAX, 0)).files["lqrdob.h"]
+    for define in ("LQRDOB_X_POSITION 0", "LQRDOB_X_SPEED 1", "LQRDOB_S_E_R 0", "LQRDOB_S_SIGMA 2", "LQRDOB_S_R_PREV 3"):
+        assert re.search(rf"#define {define}\b", h), define
+    assert re.search(r"position.*\brad\b", h) and "rad/s" in h and re.search(r"\bu\b.*\bV\b", h)
+    assert "#include <stdint.h>" in h and "uint32_t n_rejected;" in h and "unsigned long" not in h
+    core = render(design_of(U_MAX, 0), CodegenOptions(params=True)).files["lqrdob.h"]
+    for what in ("M_r", "Phi_r_minus_I", "Gamma"):
+        assert re.search(rf"{what}\[?\d*\]?; /\* .*\w{{4}}", core), what  # each constant carries a comment
+
+
+@tool("arm-none-eabi-gcc")
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_the_state_struct_has_the_same_size_on_host_and_target(real, tmp_path):
+    code = generate(design_of(U_MAX, 1), tmp_path, options=CodegenOptions(real=real), vectors=False)
+    probe = tmp_path / "sz.c"
+    probe.write_text('#include "lqrdob.h"\nchar state_size[sizeof(lqrdob_state)];\n')
+    sizes = []
+    for cc, nm, flags in (("gcc", "nm", []), ("arm-none-eabi-gcc", "arm-none-eabi-nm", M4F)):
+        obj = tmp_path / f"sz-{cc}.o"
+        run([cc, *STRICT_C, *flags, "-I", code.directory, "-c", probe, "-o", obj])
+        line = next(ln for ln in run([nm, "-S", obj]).stdout.splitlines() if "state_size" in ln)
+        sizes.append(int(line.split()[1], 16))
+    assert sizes[0] == sizes[1], sizes
+
+
+@tool("gcc")
+def test_fast_math_is_refused_because_it_removes_the_nan_check(variants, tmp_path):
+    code = variants["double-limit-baked-delay0-lqrdob"]
+    proc = subprocess.run(["gcc", *STRICT_C, "-ffast-math", "-I", str(code.directory), "-c", str(code.directory / "lqrdob.c"),
+                           "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
+    assert proc.returncode != 0 and "-ffast-math" in proc.stderr
