@@ -62,8 +62,7 @@ def test_float_lockup_reproducer_recovers_on_the_first_plausible_sample():
 def test_an_input_beyond_the_plausibility_bound_is_rejected_and_the_next_one_accepted(real):
     d = design_of(None, 0)
     c = controller(d, real=real)
-    limit = float(render(d, CodegenOptions(real=real)).context["input_max"])
-    assert limit == 1e6
+    assert CodegenOptions().input_max == 1e6  # the documented default bound, units of x and r
     for bad in ([0.0, 0.0], 1e36), ([2e6, 0.0], 1.0), ([0.0, -2e6], 1.0), ([0.0, 0.0], -1e30):
         u, flags = c.step(*bad)
         assert (u, flags) == (0.0, REJECTED_INPUT)
@@ -168,10 +167,16 @@ def closed_loop(c, d, n, fault=lambda k: None):
     return z
 
 
+# The faults strike at t = 10 s, when the reference model has settled (its slowest mode exp(-1.41 t) is
+# below 1e-6): a held reference model then costs nothing, and what is measured is the loop's recovery.
+# The design is the paper preset (no limit), as in the audit of issue 8.
+START, N_RUN = 50_000, 70_000
+
+
 @pytest.fixture(scope="module")
 def undisturbed():
-    d = design_of(U_MAX, 0)
-    return d, closed_loop(controller(d), d, 20_000)
+    d = design_of(None, 0)
+    return d, closed_loop(controller(d), d, N_RUN)
 
 
 def _recovered_after(z, z_ref, start, tol=1e-6):
@@ -183,21 +188,21 @@ def _recovered_after(z, z_ref, start, tol=1e-6):
 
 def test_a_short_nan_burst_rides_through_and_recovers_within_2_s(undisturbed):
     d, z_ref = undisturbed
-    start, burst = 5000, 40  # 8 ms of NaN, below the 10 ms of the fault counter
-    z = closed_loop(controller(d), d, 20_000, lambda k: ([math.nan, 0.0], 1.0) if start <= k < start + burst else None)
+    start, burst = START, 40  # 8 ms of NaN, below the 10 ms of the fault counter
+    z = closed_loop(controller(d), d, N_RUN, lambda k: ([math.nan, 0.0], 1.0) if start <= k < start + burst else None)
     assert np.max(np.abs(z - z_ref)) > 1e-6  # the burst did disturb the loop
     assert _recovered_after(z, z_ref, start + burst) < 2.0
 
 
 def test_one_sample_of_r_1e30_is_rejected_as_implausible_and_barely_disturbs_the_loop(undisturbed):
     d, z_ref = undisturbed
-    z = closed_loop(controller(d), d, 20_000, lambda k: (None if k != 5000 else ([z_ref[k], 0.0], 1e30)))
-    assert _recovered_after(z, z_ref, 5001) < 0.1
+    z = closed_loop(controller(d), d, N_RUN, lambda k: (None if k != START else ([z_ref[k], 0.0], 1e30)))
+    assert _recovered_after(z, z_ref, START + 1) < 0.1
 
 
 def test_a_1_s_outage_latches_the_fault_and_init_restarts_tracking(undisturbed):
     d, z_ref = undisturbed
-    start, end = 5000, 10_000
+    start, end = START, START + 5000
     c = controller(d)
 
     def fault(k):
@@ -205,10 +210,11 @@ def test_a_1_s_outage_latches_the_fault_and_init_restarts_tracking(undisturbed):
             return ([math.nan, math.nan], 1.0)
         return "init" if k == end + 100 else None  # the firmware sees FAULT and restarts the controller
 
-    z = closed_loop(c, d, 60_000, fault)
+    z = closed_loop(c, d, end + 100 + 50_000, fault)
     assert c.state()["flags"] == 0
+    assert np.all(z[start + 60 : end + 100] != 0)  # the mirror drifted with u = 0 (d = sin t acts on it)
     # After init the loop is a fresh start from wherever the mirror was: it tracks again within 1e-4 rad
     # of the undisturbed run once the reference model's transient (exp(-1.41 t), 2.98 s settling) is over.
-    z_long = closed_loop(controller(d), d, 60_000)
+    z_long = closed_loop(controller(d), d, z.size)
     after = end + 100 + 8 * 5000
     assert np.max(np.abs(z[after:] - z_long[after:])) < 1e-4

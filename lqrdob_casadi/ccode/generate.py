@@ -1,35 +1,44 @@
 """C code for the 5 kHz loop, from ``symbolic.controller_step``: the stages, in order.
 
 1. ``controller_step(ctrl, parametric=...)`` -> a named CasADi Function ``<prefix>_core``;
-2. CasADi's CodeGenerator -> ``<prefix>_core.c/.h`` (:mod:`.core` makes it embeddable);
-3. the templates -> the wrapper ``<prefix>.c/.h`` (state struct, NaN/Inf handling, flags);
-4. the golden vectors -> ``vectors.csv`` (:mod:`.vectors`).
+2. CasADi's CodeGenerator -> the body of ``<prefix>_core`` (:mod:`.core` makes it embeddable);
+3. one context dict (:func:`context`: parameter layout, delay, state names and units, slots, real
+   type, prefix, limits) -> the Jinja2 templates ``templates/*.in.c|h`` -> ``<prefix>.c/.h`` (the
+   wrapper: state, input and result checks, fail-safe, flags) and ``<prefix>_core.c/.h``;
+4. the golden vectors -> ``vectors.csv``: the project's simulator on the config's scenario (:mod:`.vectors`).
 
 Output is a pure function of the design and the options: no dates, no paths, no dictionary order,
 so two runs write byte-identical files. A banner in every file names the package version and a
-sha256 of the design, which says when generated code is stale.
+sha256 of the context, which says when generated code is stale.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
-import string
+import warnings
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from .. import __version__
-from ..symbolic import controller_parameters, controller_step, parameter_layout
-from .core import CoreSource, c_literal, generate_core
+from ..errors import CodegenError
+from ..symbolic import controller_parameters, controller_step
+from .context import context as _context
+from .core import CoreSource, generate_core
 from .options import REALS, VECTORS, CodegenOptions
+from .templating import render_template
 
-__all__ = ["CodegenOptions", "GeneratedCode", "REALS", "core_function", "design_hash", "render", "render_sil", "generate"]
+__all__ = ["CodegenOptions", "GeneratedCode", "REALS", "core_function", "context", "design_hash", "render",
+           "render_sil", "generate", "UnboundedOutputWarning"]
+
+
+class UnboundedOutputWarning(UserWarning):
+    """The design has no actuator limit: the generated step's output is unbounded."""
+
 
 @dataclass(frozen=True, eq=False)
 class GeneratedCode:
@@ -40,11 +49,13 @@ class GeneratedCode:
     files : dict
         File name -> text, the C sources and headers (not the vectors).
     design_hash : str
-        sha256 of the controller's numbers, ``Ts`` and the options that change the numerics.
+        sha256 of the render context: every number and switch that changes the generated step.
     options : CodegenOptions
     core : CoreSource
     step : casadi.Function
         The Function that was generated (evaluate it to compare with the C code).
+    context : dict
+        What the templates were rendered from (:func:`context`).
     directory : Path or None
     vectors : Path or None
     parameters : (np,) array
@@ -56,6 +67,7 @@ class GeneratedCode:
     options: CodegenOptions
     core: CoreSource
     step: ca.Function
+    context: dict
     directory: Path | None = None
     vectors: Path | None = None
     parameters: np.ndarray | None = None
@@ -71,91 +83,23 @@ def core_function(ctrl, options: CodegenOptions) -> ca.Function:
     return controller_step(ctrl, parametric=options.params, name=f"{options.prefix}_core")
 
 
-def design_hash(ctrl, options: CodegenOptions) -> str:
-    """sha256 over the parameter vector, ``Ts`` and ``real``/``params`` (exact: ``float.hex``)."""
-    doc = {
-        "format": 1,
-        "nx": int(ctrl.nx),
-        "Ts": float(ctrl.Ts).hex(),
-        "p": [float(v).hex() for v in controller_parameters(ctrl)],
-        "real": options.real,
-        "params": bool(options.params),
-    }
+def design_hash(ctx: dict) -> str:
+    """sha256 over the context (the numbers as ``float.hex`` and as written, the switches, the names)."""
+    doc = {k: v for k, v in ctx.items() if k not in ("design_hash", "version", "casadi_version")}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode("ascii")).hexdigest()
 
 
-def _template(name: str) -> string.Template:
-    return string.Template(resources.files("lqrdob_casadi.ccode").joinpath("templates", name).read_text(encoding="utf-8"))
+def context(design, options: CodegenOptions = CodegenOptions()) -> dict:
+    """The one dict the templates are rendered from (JSON-able; ``design_sha256`` included)."""
+    step = core_function(design.controller, options)
+    core = generate_core(step, real=options.real, real_type=f"{options.prefix}_real")
+    return _with_hash(_context(design, options, core, step))
 
 
-def _banner(fname: str, design, options: CodegenOptions, digest: str) -> str:
-    ctrl = design.controller
-    gains = "gains in <prefix>_params" if options.params else "gains baked in"
-    gains = gains.replace("<prefix>", options.prefix)
-    return (
-        "/*\n"
-        f" * {fname}: LQR-DOB controller '{design.config.name}' for a {1 / ctrl.Ts:g} Hz loop; real = {options.real}, {gains}.\n"
-        f" * Generated by lqrdob-casadi {__version__} with CasADi {ca.__version__} from symbolic.controller_step.\n"
-        f" * Design sha256 {digest}\n"
-        " * Do not edit: regenerate with `lqrdob codegen`.\n"
-        " */"
-    )
-
-
-def _literal(v: float, real: str, prefix: str) -> str:
-    if math.isinf(v):
-        return f"({'-' if v < 0 else ''}({prefix}_real)INFINITY)"
-    return c_literal(v, real)
-
-
-def _params_parts(ctrl, options: CodegenOptions, sil: str = "") -> dict:
-    """The params struct, its default initialiser, the packing into the core's ``p`` and the SIL setter."""
-    p, P, real, nx = options.prefix, options.prefix.upper(), options.real, ctrl.nx
-    values = controller_parameters(ctrl)
-    if not options.params:
-        return {"params_decl": "", "params_def": "", "params_pack": "", "pack_decl": "", "arg_params": "", "shim": ""}
-    fields, inits, pack, shim, k = [], [], [], [], 0
-    for name, (r, c) in parameter_layout(nx):
-        n = r * c
-        vals = [_literal(float(v), real, p) for v in values[k : k + n]]
-        order = ", column-major" if r > 1 and c > 1 else ""
-        if n == 1:
-            fields.append(f"    {p}_real {name}; /* ({r}, {c}) */")
-            inits.append(f"    {vals[0]}, /* {name} */")
-            pack.append(f"    pv[{k}] = prm->{name};")
-            shim.append(f"    prm.{name} = ({p}_real)pv[{k}];")
-        else:
-            fields.append(f"    {p}_real {name}[{n}]; /* ({r}, {c}){order} */")
-            inits.append(f"    {{{', '.join(vals)}}}, /* {name} */")
-            pack.append(f"    for (i = 0; i < {n}; ++i) {{\n        pv[{k} + i] = prm->{name}[i];\n    }}")
-            shim.append(f"    for (i = 0; i < {n}; ++i) {{\n        prm.{name}[i] = ({p}_real)pv[{k} + i];\n    }}")
-        k += n
-    decl = (
-        f"\n#define {P}_NP {k} /* numbers in {p}_params */\n\n"
-        f"/* The controller's numbers (lqrdob_casadi.symbolic.parameter_layout), to retune without recompiling. */\n"
-        "typedef struct {\n" + "\n".join(fields) + f"\n}} {p}_params;\n\n"
-        f"/* The designed values; {p}_step uses them. */\n"
-        f"extern const {p}_params {p}_params_default;\n\n"
-        f"/* {p}_step with the numbers in *prm (which must stay valid during the call). */\n"
-        f"int {p}_step_params({p}_state *s, const {p}_params *prm, const {p}_real x[{P}_NX], {p}_real r, {p}_real *u);\n"
-    )
-    definition = f"\nconst {p}_params {p}_params_default = {{\n" + "\n".join(inits) + "\n};\n"
-    shim_fn = (
-        f"\n/* {p}_step_params with the numbers pv[] in parameter_layout order, packed into {p}_params by field. */\n"
-        f"int {sil}_step_params_d({p}_state *st, const double *pv, const double *x, double r, double *u)\n{{\n"
-        f"    {p}_params prm;\n    {p}_real xv[{P}_NX], uv;\n    int i, flags;\n"
-        + "\n".join(shim)
-        + f"\n    for (i = 0; i < {P}_NX; ++i) {{\n        xv[i] = ({p}_real)x[i];\n    }}\n"
-        f"    flags = {p}_step_params(st, &prm, xv, ({p}_real)r, &uv);\n    *u = (double)uv;\n    return flags;\n}}\n"
-    )
-    return {
-        "params_decl": decl,
-        "params_def": definition,
-        "params_pack": "\n".join(pack) + "\n",
-        "pack_decl": f"    {p}_real pv[{P}_NP];\n",
-        "arg_params": "    arg[3] = pv;\n",
-        "shim": shim_fn,
-    }
+def _with_hash(ctx: dict) -> dict:
+    ctx = dict(ctx, version=__version__, casadi_version=ca.__version__)
+    ctx["design_hash"] = design_hash(ctx)
+    return ctx
 
 
 def render(design, options: CodegenOptions = CodegenOptions()) -> GeneratedCode:
@@ -173,59 +117,33 @@ def render(design, options: CodegenOptions = CodegenOptions()) -> GeneratedCode:
         ``<prefix>.h``, ``<prefix>.c``, ``<prefix>_core.c``, ``<prefix>_core.h``.
     """
     ctrl = design.controller
-    p, P, real = options.prefix, options.prefix.upper(), options.real
+    p = options.prefix
     step = core_function(ctrl, options)
-    core = generate_core(step, real=real)
-    digest = design_hash(ctrl, options)
-    parts = _params_parts(ctrl, options)
-    u_max = float(ctrl.u_max)
-    if math.isfinite(u_max):
-        what = f"default of {p}_params.u_max" if options.params else "actuator limit"
-        u_max_macro = f"#define {P}_U_MAX {c_literal(u_max, real)} /* {what}: |u| <= {P}_U_MAX, units of u */"
-    else:
-        u_max_macro = f"/* No actuator limit ([loop] u_max not set): {P}_FLAG_SATURATED is never returned. */"
-    state = ", ".join(design.axis.state_names)
-    sig_args = f"{p}_state *s, const {p}_real x[{P}_NX], {p}_real r, {p}_real *u"
-    if options.params:
-        signature = f"int {p}_step_params({p}_state *s, const {p}_params *prm, const {p}_real x[{P}_NX], {p}_real r, {p}_real *u)"
-        default = f"\nint {p}_step({sig_args})\n{{\n    return {p}_step_params(s, &{p}_params_default, x, r, u);\n}}\n"
-    else:
-        signature, default = f"int {p}_step({sig_args})", ""
-    # Zero-length arrays are not C: a work array CasADi does not need is passed as a null pointer.
-    work = ""
-    if core.sz_iw:
-        work += f"    casadi_int iw[{core.name}_SZ_IW];\n"
-    if core.sz_w:
-        work += f"    {p}_real w[{core.name}_SZ_W];\n"
-    work += parts["pack_decl"]
-    needs_math = options.params and not math.isfinite(u_max)
-    files = {}
-    files[f"{p}.h"] = _template("controller.in.h").substitute(
-        banner=_banner(f"{p}.h", design, options, digest), p=p, P=P, real=real, nx=ctrl.nx, ns=ctrl.ns, state_names=state,
-        ts_literal=c_literal(ctrl.Ts, real), u_max_macro=u_max_macro, design_hash=digest, version=__version__,
-        params_decl=parts["params_decl"],
-    )
-    files[f"{p}.c"] = _template("controller.in.c").substitute(
-        banner=_banner(f"{p}.c", design, options, digest), p=p, P=P,
-        math_include="#include <math.h> /* INFINITY, a constant: no libm function is called */\n" if needs_math else "",
-        params_def=parts["params_def"], step_signature=signature, step_default=default,
-        sz_arg=f"{core.name}_SZ_ARG", sz_res=f"{core.name}_SZ_RES", work_decls=work, params_pack=parts["params_pack"],
-        arg_params=parts["arg_params"], iw_arg="iw" if core.sz_iw else "0", w_arg="w" if core.sz_w else "0",
-    )
-    files[f"{p}_core.c"] = _banner(f"{p}_core.c", design, options, digest) + "\n" + core.source
-    files[f"{p}_core.h"] = _banner(f"{p}_core.h", design, options, digest) + "\n" + core.header
-    return GeneratedCode(files=files, design_hash=digest, options=options, core=core, step=step,
-                         parameters=controller_parameters(ctrl))
+    core = generate_core(step, real=options.real, real_type=f"{p}_real")
+    ctx = _with_hash(_context(design, options, core, step))
+    files = {
+        f"{p}.h": render_template("controller.in.h", ctx, f"{p}.h"),
+        f"{p}.c": render_template("controller.in.c", ctx, f"{p}.c"),
+        f"{p}_core.h": render_template("core.in.h", ctx, f"{p}_core.h"),
+        f"{p}_core.c": render_template("core.in.c", ctx, f"{p}_core.c"),
+    }
+    return GeneratedCode(files=files, design_hash=ctx["design_hash"], options=options, core=core, step=step,
+                         context=ctx, parameters=controller_parameters(ctrl))
 
 
 def render_sil(design, code: GeneratedCode, name: str) -> str:
-    """The CasADi-ABI shim ``name(x, r, s) -> (u, s_next, d_hat, u_raw)`` around ``<prefix>_step``."""
-    o = code.options
-    nx = design.controller.nx
-    return _template("sil.in.c").substitute(
-        banner=_banner(f"{name}.c", design, o, code.design_hash), p=o.prefix, P=o.prefix.upper(), sil=name,
-        nx=nx, ns=design.controller.ns, params_shim=_params_parts(design.controller, o, sil=name)["shim"],
-    )
+    """The CasADi-ABI shim ``name(x, r, s) -> (u, s_next, d_hat, u_raw)`` around ``<prefix>_step``.
+
+    Its interface (inputs, outputs, their names and sizes, ``casadi_int``) is read from the
+    Function it stands for, ``controller_step(ctrl)``, and from CasADi's own code generator.
+    """
+    from .core import slots
+    from .context import casadi_int_type
+
+    ins, outs = slots(controller_step(design.controller))
+    ctx = dict(code.context, sil=name, sil_int=casadi_int_type(),
+               sil_inputs=[s.__dict__ for s in ins], sil_outputs=[s.__dict__ for s in outs])
+    return render_template("sil.in.c", ctx, f"{name}.c")
 
 
 def _write(path: Path, text: str) -> None:
@@ -238,21 +156,36 @@ def generate(design, directory, *, options: CodegenOptions = CodegenOptions(), v
     """Write the C controller (and, by default, ``vectors.csv``) into ``directory``.
 
     Existing files of the same names are replaced; nothing else in ``directory`` is touched.
+
+    Warns
+    -----
+    UnboundedOutputWarning
+        When the design has no ``[loop] u_max`` (and no ``--params``, whose ``u_max`` can be set):
+        nothing then bounds the output the firmware writes to its driver.
     """
-    from .vectors import paper_scenario, write_vectors
+    from .vectors import golden_vectors, write_vectors
 
     code = render(design, options)
+    if code.context["u_max"] is None:
+        warnings.warn(UNBOUNDED_MESSAGE, UnboundedOutputWarning, stacklevel=2)
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     for name, text in code.files.items():
         _write(out / name, text)
     vec = None
     if vectors:
-        p = code.parameters if options.params else None
-        r, x, u = paper_scenario(design, code.step, p=p)
+        r, x, u = golden_vectors(design, code.step)
+        if not (np.isfinite(u).all() and np.isfinite(x).all()):
+            raise CodegenError(f"the closed loop of {design.config.name!r} diverges in its scenario; no golden vectors")
         tmp = out / (VECTORS + ".tmp")
         write_vectors(tmp, r, x, u)
         vec = out / VECTORS
         os.replace(tmp, vec)
     return GeneratedCode(files=code.files, design_hash=code.design_hash, options=options, core=code.core,
-                         step=code.step, directory=out, vectors=vec, parameters=code.parameters)
+                         step=code.step, context=code.context, directory=out, vectors=vec, parameters=code.parameters)
+
+
+UNBOUNDED_MESSAGE = (
+    "the design has no [loop] u_max: the generated step's output is UNBOUNDED (no <PREFIX>_U_MAX, "
+    "FLAG_SATURATED never set). Set [loop] u_max to the mirror driver's range (V) before this goes to hardware."
+)

@@ -57,17 +57,21 @@ def _cache_root() -> Path:
     return Path(os.environ.get("LQRDOB_SIL_CACHE") or Path(tempfile.gettempdir(), "lqrdob-sil"))
 
 
-def build(design, *, real: str = "double", params: bool = False, prefix: str = "lqrdob", cc: str | None = None) -> SilBuild:
+def build(design, *, real: str = "double", params: bool = False, prefix: str = "lqrdob", cc: str | None = None,
+          options: CodegenOptions | None = None) -> SilBuild:
     """Compile the generated controller for this host (cached).
+
+    ``options`` (all of :class:`CodegenOptions`) replaces ``real``, ``params`` and ``prefix`` when given.
 
     Raises
     ------
     CodegenError
         Without a C compiler, or when it fails (its output is in the message).
     """
-    options = CodegenOptions(prefix=prefix, real=real, params=params)
+    if options is None:
+        options = CodegenOptions(prefix=prefix, real=real, params=params)
     code = render(design, options)
-    name = f"{prefix}_sil"
+    name = f"{options.prefix}_sil"
     files = dict(code.files)
     files[f"{name}.c"] = render_sil(design, code, name)
     cc = cc or os.environ.get("CC") or "gcc"
@@ -143,9 +147,12 @@ class CController:
         self._get = getattr(lib, f"{n}_get")
         self._set_s = getattr(lib, f"{n}_set_s")
         self._step_params = None
+        self._params_set = None
         if sil.options.params:
             self._step_params = getattr(lib, f"{n}_step_params_d")
             self._step_params.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)] + self._step.argtypes[1:]
+            self._params_set = getattr(lib, f"{n}_params_set_d")
+            self._params_set.argtypes = [ctypes.POINTER(ctypes.c_double)]
         self.real_is_float = bool(getattr(lib, f"{n}_real_is_float")())
         self.reset()
 
@@ -168,13 +175,21 @@ class CController:
                                       xp, float(r), ctypes.byref(u))
         return u.value, int(flags)
 
+    def set_params(self, p) -> int:
+        """``<prefix>_params_set`` on the vector ``p``: 0, or the ``<PREFIX>_PARAMS_*`` error (nothing is kept)."""
+        if self._params_set is None:
+            raise CodegenError("set_params needs a build with params=True")
+        pv = np.ascontiguousarray(p, dtype=float)
+        return int(self._params_set(pv.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
+
     def state(self) -> dict:
-        """The ``<prefix>_state`` fields: ``s = (e_r, sigma, r_prev)``, ``u``, ``d_hat``, ``u_raw``, ``flags``, ``n_rejected``."""
+        """The ``<prefix>_state`` fields: ``s`` (``s[<PREFIX>_S_*]``), ``u``, ``d_hat``, ``u_raw``, ``flags``,
+        ``n_rejected``, ``n_in_a_row``."""
         ns = self.ns
-        v = np.zeros(ns + 5)
+        v = np.zeros(ns + 6)
         self._get(ctypes.byref(self._state), v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
         return {"s": v[:ns].copy(), "u": v[ns], "d_hat": v[ns + 1], "u_raw": v[ns + 2],
-                "flags": int(v[ns + 3]), "n_rejected": int(v[ns + 4])}
+                "flags": int(v[ns + 3]), "n_rejected": int(v[ns + 4]), "n_in_a_row": int(v[ns + 5])}
 
     def set_s(self, s) -> None:
         """Load ``s = (e_r, sigma, r_prev)`` into the state (the other fields stay)."""

@@ -1,9 +1,11 @@
-"""Golden vectors: the paper scenario run in closed loop with the CasADi controller step.
+"""Golden vectors: what the generated step was fed and what it output, in the project's own simulation.
 
-The C code is checked against these rows: ``r, x`` are what the step was fed and ``u`` what the
-CasADi step (the Function that was code-generated) produced. Until ``lqrdob_casadi.analysis.simulate`` lands,
-the loop is the smallest one that exercises the step: the nominal plant sampled exactly (ZOH), the
-disturbance ``d = sin(t)`` held over each sample and added to ``u``, ``r = 1``, from rest.
+The rows come from :func:`lqrdob_casadi.analysis.simulate.simulate` run on the config's scenario
+(the paper's Section 4.1 scenario when the config has none) with the very Function that was
+code-generated as its step, so the delay, the limit and every other switch of the loop are the
+simulator's: there is no second loop here. ``r`` and ``x`` are what the step read (``x`` measured,
+noise included), ``u`` what it returned; the C code is checked by replaying ``(r, x)`` and
+comparing ``u``.
 """
 
 from __future__ import annotations
@@ -13,28 +15,34 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..model.sampling import zoh
-
-__all__ = ["paper_scenario", "write_vectors", "read_vectors"]
-
-DURATION = 40.0  # s, the paper's simulation (Section 4)
+__all__ = ["golden_vectors", "scenario_of", "write_vectors", "read_vectors"]
 
 
-def paper_scenario(design, step: ca.Function, *, p=None, duration: float = DURATION, r: float = 1.0):
-    """Run the sampled loop and return what the step saw and did.
+def scenario_of(design):
+    """The config's scenario, else the paper's (built through ``model.scenario``, with the config's delay)."""
+    from ..model.scenario import paper_scenario
+
+    sc = design.config.scenario
+    if sc is None:
+        sc = paper_scenario(nx=design.axis.nx, nw=design.axis.nw)
+        if design.controller.delay:
+            from dataclasses import replace
+
+            sc = replace(sc, delay=design.controller.delay)
+    return sc
+
+
+def golden_vectors(design, step: ca.Function, *, scenario=None):
+    """Simulate the closed loop with ``step`` and return what the step saw and did.
 
     Parameters
     ----------
     design : Design
-        Supplies the plant (``axis.A1, axis.B1``) and ``Ts``.
+        Supplies the axis, the controller's numbers (``p`` of a parametric ``step``) and the scenario.
     step : casadi.Function
-        ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``, evaluated as it is (one call a sample).
-    p : (np,) array_like, optional
-        The parameter vector, for a parametric ``step``.
-    duration : float
-        s; ``round(duration / Ts)`` samples.
-    r : float
-        The constant reference.
+        ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``: the generated Function.
+    scenario : Scenario, optional
+        Default :func:`scenario_of`.
 
     Returns
     -------
@@ -44,21 +52,10 @@ def paper_scenario(design, step: ca.Function, *, p=None, duration: float = DURAT
     u : (N,) array
         The control the step produced for it.
     """
-    ctrl, axis = design.controller, design.axis
-    nx, Ts = ctrl.nx, ctrl.Ts
-    n = int(round(duration / Ts))
-    Phi, Gam = zoh(axis.A1, axis.B1, Ts)
-    x, s = ca.MX.sym("x", nx), ca.MX.sym("s", ctrl.ns)
-    rd = ca.MX.sym("rd", 2)  # (r_k, d_k)
-    args = [x, rd[0], s] + ([ca.DM(np.asarray(p, float))] if p is not None else [])
-    u, s_next = step(*args)[:2]
-    x_next = ca.mtimes(ca.DM(Phi), x) + ca.mtimes(ca.DM(Gam), u + rd[1])
-    loop = ca.Function("loop", [ca.vertcat(x, s), rd], [ca.vertcat(x_next, s_next), ca.vertcat(x, u)])
-    t = np.arange(n) * Ts
-    rs = np.full(n, float(r))
-    _, ys = loop.mapaccum(n)(np.zeros(nx + ctrl.ns), np.vstack([rs, np.sin(t)]))
-    ys = np.asarray(ys)
-    return rs, ys[:nx].T.copy(), ys[nx].copy()
+    from ..analysis.simulate import simulate
+
+    sim = simulate(design.axis, design.controller, scenario if scenario is not None else scenario_of(design), step=step)
+    return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
 
 
 def write_vectors(path: str | Path, r, x, u) -> Path:

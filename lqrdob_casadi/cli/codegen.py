@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
+import sys
+import warnings
 
 from ._common import add_config_arguments, load_config
-from ..ccode.options import REALS, VECTORS, CodegenOptions
+from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
 
 __all__ = ["add_arguments", "run"]
 
@@ -18,24 +21,39 @@ def add_arguments(p) -> None:
     p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
     p.add_argument("--params", action="store_true",
                    help="gains in a <prefix>_params struct (retunable without recompiling) instead of constants")
-    p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the 40 s golden trajectory)")
+    p.add_argument("--input-max", type=float, default=INPUT_MAX, metavar="V",
+                   help=f"reject a sample with |x_i| or |r| above this as implausible (default {INPUT_MAX:g}; inf: NaN/Inf only)")
+    p.add_argument("--fault-after", type=int, default=None, metavar="N",
+                   help=f"latch FAULT and output 0 after N rejected samples in a row (default: {FAULT_AFTER_S * 1e3:g} ms of samples)")
+    p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
 
 def run(args) -> int:
     from ..design import design
-    from ..ccode.generate import generate
+    from ..ccode.generate import UnboundedOutputWarning, generate
 
-    options = CodegenOptions(prefix=args.prefix, real=args.real, params=args.params)
+    options = CodegenOptions(prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max,
+                             fault_after=args.fault_after)
     d = design(load_config(args))
-    code = generate(d, args.output, options=options, vectors=not args.no_vectors)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnboundedOutputWarning)
+        code = generate(d, args.output, options=options, vectors=not args.no_vectors)
+    for w in caught:
+        if issubclass(w.category, UnboundedOutputWarning):
+            print(f"lqrdob codegen: WARNING: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
+    u_max = float(d.controller.u_max)
     if args.json:
         print(json.dumps({"directory": str(code.directory), "files": files, "design_sha256": code.design_hash,
                           "prefix": options.prefix, "real": options.real, "params": options.params,
-                          "certified": bool(d.certified)}, indent=2))
+                          "delay": int(d.controller.delay), "u_max": u_max if math.isfinite(u_max) else None,
+                          "input_max": options.input_max if math.isfinite(options.input_max) else None,
+                          "fault_after": code.context["fault_after"], "certified": bool(d.certified)}, indent=2))
     else:
         print(f"{d.config.name}: wrote {', '.join(files)} to {code.directory}")
         print(f"  real = {options.real}, prefix = {options.prefix}, "
-              f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}; "
-              f"design sha256 {code.design_hash[:16]}")
+              f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
+              f"delay = {d.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}")
     return 0

@@ -1,94 +1,192 @@
-${banner}
-#include "${p}.h"
-#include "${p}_core.h"
-${math_include}
-#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
-#error "${p}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf check of ${p}_step; build without them"
+{% from "_macros.in" import banner with context %}
+{{ banner(fname) }}
+#include "{{ p }}.h"
+#include "{{ p }}_core.h"
+
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
+#error "{{ p }}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf checks of {{ p }}_step; build without them"
 #endif
+{% if params %}
 
-/* The CasADi core and this wrapper must agree on the real type (casadi_real comes from ${p}_core.h). */
-typedef char ${p}_core_real_matches[(sizeof(casadi_real) == sizeof(${p}_real)) ? 1 : -1];
-${params_def}
-/* 1 if v is finite: NaN - NaN and Inf - Inf are NaN, and NaN == 0 is false. No libm. */
-static int ${p}_is_finite(${p}_real v)
+const {{ p }}_params {{ p }}_params_default = {
+{% for f in parameters %}
+{% if f.size == 1 %}
+    {{ f.literals[0] }}, /* {{ f.name }} */
+{% else %}
+    { {{ f.literals | join(", ") }} }, /* {{ f.name }} */
+{% endif %}
+{% endfor %}
+};
+{% endif %}
+
+/* 1 if -lim <= v <= lim, else 0: NaN fails every comparison, +-Inf fails for a finite lim. No libm. */
+static int {{ p }}_in_range({{ p }}_real v, {{ p }}_real lim)
 {
-    return (v - v) == (${p}_real)0;
+    return ((v <= lim) && (v >= -lim)) ? 1 : 0;
 }
 
-static int ${p}_reject(${p}_state *s, ${p}_real *u, int flag)
-{
-    s->n_rejected++;
-    s->flags = flag;
-    *u = s->u;
-    return flag;
-}
-
-void ${p}_init(${p}_state *s)
+/* The controller at rest: reference model and observer at zero, output 0. */
+static void {{ p }}_rest({{ p }}_state *s)
 {
     int i;
-    for (i = 0; i < ${P}_NS; ++i) {
-        s->s[i] = (${p}_real)0;
+    for (i = 0; i < {{ P }}_NS; ++i) {
+        s->s[i] = ({{ p }}_real)0;
     }
-    s->u = (${p}_real)0;
-    s->d_hat = (${p}_real)0;
-    s->u_raw = (${p}_real)0;
-    s->n_rejected = 0;
-    s->flags = 0;
+    s->u = ({{ p }}_real)0;
+    s->d_hat = ({{ p }}_real)0;
+    s->u_raw = ({{ p }}_real)0;
 }
 
-${step_signature}
+/* A rejected sample: the output held, or 0 once {{ P }}_FAULT_AFTER samples in a row were rejected. */
+static uint32_t {{ p }}_reject({{ p }}_state *s, {{ p }}_real *u, uint32_t flag)
 {
-    /* The core's work arrays live on this stack, at the sizes its ${p}_core_work reports. */
-    const ${p}_real *arg[${sz_arg}];
-    ${p}_real *res[${sz_res}];
-${work_decls}    ${p}_real s_next[${P}_NS];
-    ${p}_real u_new, d_hat, u_raw, check;
-    int i, flags = 0;
-${params_pack}
-    /* One test on the sum: a NaN or Inf in any input makes it NaN or Inf. A finite sum that
-       overflows (inputs beyond 1e308, 3e38 in float) is rejected too: the safe side. */
-    check = r;
-    for (i = 0; i < ${P}_NX; ++i) {
-        check += x[i];
+    uint32_t flags = flag;
+    s->n_rejected++;
+    if (s->n_in_a_row < {{ P }}_FAULT_AFTER) {
+        s->n_in_a_row++;
     }
-    if (!${p}_is_finite(check)) {
-        return ${p}_reject(s, u, ${P}_FLAG_REJECTED_INPUT);
+    if (s->n_in_a_row >= {{ P }}_FAULT_AFTER) {
+        flags |= {{ P }}_FLAG_FAULT;
+        s->u = ({{ p }}_real)0;
     }
+    s->flags = flags;
+    *u = s->u;
+    return flags;
+}
 
-    arg[0] = x;
-    arg[1] = &r;
-    arg[2] = s->s;
-${arg_params}    res[0] = &u_new;
-    res[1] = s_next;
-    res[2] = &d_hat;
-    res[3] = &u_raw;
-    if (${p}_core(arg, res, ${iw_arg}, ${w_arg}, 0) != 0) {
-        return ${p}_reject(s, u, ${P}_FLAG_REJECTED_RESULT);
-    }
+void {{ p }}_init({{ p }}_state *s)
+{
+    {{ p }}_rest(s);
+    s->n_rejected = 0u;
+    s->n_in_a_row = 0u;
+    s->flags = 0u;
+}
+{% if params %}
 
-    check = u_new + d_hat + u_raw;
-    for (i = 0; i < ${P}_NS; ++i) {
-        check += s_next[i];
+int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src)
+{
+    int ok = 1;
+{% if parameters | selectattr("size", "gt", 1) | list %}
+    int i;
+{% endif %}
+{% for f in parameters if f.name != "u_max" %}
+{% if f.size == 1 %}
+    ok = (ok != 0) ? {{ p }}_in_range(src->{{ f.name }}, {{ P }}_REAL_MAX) : 0;
+{% else %}
+    for (i = 0; i < {{ f.size }}; ++i) {
+        ok = (ok != 0) ? {{ p }}_in_range(src->{{ f.name }}[i], {{ P }}_REAL_MAX) : 0;
     }
-    if (!${p}_is_finite(check)) {
-        return ${p}_reject(s, u, ${P}_FLAG_REJECTED_RESULT);
+{% endif %}
+{% endfor %}
+    if (ok == 0) {
+        return {{ P }}_PARAMS_NOT_FINITE;
+    }
+    if (!(src->u_max > ({{ p }}_real)0)) { /* NaN fails this too */
+        return {{ P }}_PARAMS_BAD_U_MAX;
+    }
+    *dst = *src;
+    return {{ P }}_PARAMS_OK;
+}
+{% endif %}
+
+{% if params %}
+uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+{% else %}
+uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+{% endif %}
+{
+{% set bind_in = {"x": "x", "r": "&r", "s": "s->s", "p": "pv"} %}
+{% set bind_out = {"u": "&u_new", "s_next": "s_next", "d_hat": "&d_hat", "u_raw": "&u_raw"} %}
+    const {{ p }}_real *arg[{{ P }}_CORE_N_IN];
+    {{ p }}_real *res[{{ P }}_CORE_N_OUT];
+    {{ p }}_real s_next[{{ P }}_NS];
+    {{ p }}_real u_new = ({{ p }}_real)0;
+    {{ p }}_real d_hat = ({{ p }}_real)0;
+    {{ p }}_real u_raw = ({{ p }}_real)0;
+{% if params %}
+    {{ p }}_real pv[{{ P }}_NP];
+{% endif %}
+    uint32_t flags = 0u;
+    int i, ok;
+
+    if ((s->flags & {{ P }}_FLAG_FAULT) != 0u) {
+        s->flags = {{ P }}_FLAG_FAULT;
+        *u = ({{ p }}_real)0;
+        return s->flags;
+    }
+{% if params %}
+    if (!(prm->u_max > ({{ p }}_real)0)) { /* NaN, 0 or negative: the limit would act wrongly */
+        return {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS);
+    }
+{% endif %}
+    /* Each input on its own (a sum could overflow where every input is plausible). */
+    ok = {{ p }}_in_range(r, {{ P }}_INPUT_MAX);
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
+    }
+    if (ok == 0) {
+        return {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT);
+    }
+{% if params %}
+
+    /* The core reads the numbers as one vector, in parameter_layout order. */
+{% for f in parameters %}
+{% if f.size == 1 %}
+    pv[{{ f.offset }}] = prm->{{ f.name }};
+{% else %}
+    for (i = 0; i < {{ f.size }}; ++i) {
+        pv[{{ f.offset }} + i] = prm->{{ f.name }}[i];
+    }
+{% endif %}
+{% endfor %}
+{% endif %}
+
+{% for slot in core.inputs %}
+    arg[{{ P }}_CORE_IN_{{ slot.name | upper }}] = {{ bind_in[slot.name] }};
+{% endfor %}
+{% for slot in core.outputs %}
+    res[{{ P }}_CORE_OUT_{{ slot.name | upper }}] = {{ bind_out[slot.name] }};
+{% endfor %}
+    {{ core.name }}(arg, res);
+
+    /* Each result on its own: a sum of finite results can overflow, and then a test on the sum would
+       reject the same held state forever. */
+    ok = {{ p }}_in_range(u_new, {{ P }}_REAL_MAX);
+    ok = (ok != 0) ? {{ p }}_in_range(d_hat, {{ P }}_REAL_MAX) : 0;
+    ok = (ok != 0) ? {{ p }}_in_range(u_raw, {{ P }}_REAL_MAX) : 0;
+    for (i = 0; i < {{ P }}_NS; ++i) {
+        ok = (ok != 0) ? {{ p }}_in_range(s_next[i], {{ P }}_REAL_MAX) : 0;
+    }
+    if (ok == 0) {
+        /* The state that overflowed means nothing any more: restart from rest, from which a plausible
+           sample cannot overflow, so the next one is accepted. */
+        {{ p }}_rest(s);
+        return {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT);
     }
     if (u_new != u_raw) {
-        flags |= ${P}_FLAG_SATURATED;
+        flags |= {{ P }}_FLAG_SATURATED;
     }
 
-    for (i = 0; i < ${P}_NS; ++i) {
+    for (i = 0; i < {{ P }}_NS; ++i) {
         s->s[i] = s_next[i];
     }
     s->u = u_new;
     s->d_hat = d_hat;
     s->u_raw = u_raw;
+    s->n_in_a_row = 0u;
     s->flags = flags;
     *u = u_new;
     return flags;
 }
-${step_default}
-${p}_real ${p}_d_hat(const ${p}_state *s)
+{% if params %}
+
+uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+{
+    return {{ p }}_step_params(s, &{{ p }}_params_default, x, r, u);
+}
+{% endif %}
+
+{{ p }}_real {{ p }}_d_hat(const {{ p }}_state *s)
 {
     return s->d_hat;
 }

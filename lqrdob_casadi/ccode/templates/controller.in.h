@@ -1,76 +1,161 @@
-${banner}
-#ifndef ${P}_H
-#define ${P}_H
+{% from "_macros.in" import banner, unit with context %}
+{{ banner(fname) }}
+#ifndef {{ P }}_H
+#define {{ P }}_H
+
+#include <float.h>  /* {{ real_max }}: the finiteness bound of results; no libm */
+#include <stdint.h> /* uint32_t: the counters and flags have one size on host and target */
 
 /*
- * One sample of the LQR-DOB tracking controller, for a loop at ${P}_TS s.
+ * One sample of the LQR-DOB tracking controller, for a loop at {{ P }}_TS s.
  *
- * The caller owns every byte of state (a ${p}_state); the code has no heap, no mutable globals and no
- * I/O, so it is reentrant: two ${p}_state run independently, and the step may be called from an ISR.
- * Call ${p}_init once, then ${p}_step once per sample.
+ * The caller owns every byte of state (a {{ p }}_state); the code has no heap, no mutable globals and no
+ * I/O, so it is reentrant: two {{ p }}_state run independently, and the step may be called from an ISR.
+ * Call {{ p }}_init once, then {{ p }}_step once per sample.
+{% if u_max is none %}
  *
- * What ${p}_step does, in this order:
- *   1. If x[0..${P}_NX-1] or r is NaN or +-Inf (tested on their sum, so a sum that overflows, with
- *      inputs near the largest ${p}_real, is rejected too), the sample is rejected: *u is the last safe output
- *      (0 before the first accepted sample), the controller state (s, d_hat) is not advanced,
- *      ${P}_FLAG_REJECTED_INPUT is returned. The next finite sample continues from the held state.
- *   2. Otherwise the step computes, with s = (e_r, sigma, r_prev):
+ * WARNING: OUTPUT UNBOUNDED. The design has no actuator limit ([loop] u_max not set): nothing here
+{% if params %}
+ * bounds u unless {{ p }}_params.u_max is set ({{ p }}_params_set). Give [loop] u_max, the mirror
+{% else %}
+ * bounds u and {{ P }}_FLAG_SATURATED is never returned. Regenerate with [loop] u_max, the mirror
+{% endif %}
+ * driver's range in {{ unit(u_unit, "units of u") }}, before this drives hardware.
+{% endif %}
+ *
+ * What {{ p }}_step does, in this order:
+ *   0. While {{ P }}_FLAG_FAULT is latched (below), *u = 0 and {{ P }}_FLAG_FAULT is returned; nothing else.
+{% if params %}
+ *      With {{ p }}_step_params, a u_max that is not > 0 (NaN, 0, negative) rejects the sample as in 1,
+ *      with {{ P }}_FLAG_REJECTED_PARAMS; {{ p }}_params_set refuses such parameters up front.
+{% endif %}
+ *   1. If any x[i] or r is NaN, +-Inf or beyond the plausibility bound |v| <= {{ P }}_INPUT_MAX, the
+ *      sample is rejected: *u is the last safe output (0 before the first accepted sample), the
+ *      controller state s is not advanced, {{ P }}_FLAG_REJECTED_INPUT is returned.
+ *   2. Otherwise the step computes, with s = ({% for r in state %}{{ r.macro | lower }}{{ ", " if not loop.last }}{% endfor %}):
  *        xr      = e_r + M_r r_prev                     (reference state; e_r its deviation)
- *        d_hat   = sigma + L x
+ *        d_hat   = sigma + L x                          (disturbance estimate, units of u)
+{% if delay %}
+ *        x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      (x at the next sample, when u acts)
+ *        xr_next = e_r' + M_r r                                  (xr at the next sample)
+ *        u_raw   = K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat
+ *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)
+ *        sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)
+ *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
+ *        r_prev' = r
+ *        u_prev' = u                                    (written by the caller at the next sample)
+{% else %}
  *        u_raw   = K1 xr + K2 r + K (x - xr) - d_hat
  *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)
  *        sigma'  = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)
  *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
  *        r_prev' = r
- *   3. If any result is not finite (overflow from huge finite inputs), the sample is rejected as in
- *      1 with ${P}_FLAG_REJECTED_RESULT.
- *   4. Otherwise the state advances, *u = u, and the return value is 0, or ${P}_FLAG_SATURATED when
+{% endif %}
+{% if u_max is none and not params %}
+ *      Here there is no limit: u = u_raw.
+{% endif %}
+ *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
+ *      overflowed, the state is no longer meaningful and is restarted at rest (as by {{ p }}_init, the
+ *      counters aside), *u = 0 and {{ P }}_FLAG_REJECTED_RESULT is returned. From rest a sample within
+ *      {{ P }}_INPUT_MAX cannot overflow (the generator checked), so the next plausible sample is accepted.
+ *   4. Otherwise the state advances, *u = u, and the return value is 0, or {{ P }}_FLAG_SATURATED when
  *      u != u_raw (the actuator limit was applied).
- * s->flags holds the return value of the last call and s->n_rejected counts rejected samples.
+ * After {{ P }}_FAULT_AFTER consecutive rejected samples ({{ fault_after_ms }} ms) the step latches
+ * {{ P }}_FLAG_FAULT and outputs 0 (the safe value) until {{ p }}_init is called again.
+ * s->flags holds the return value of the last call, s->n_rejected counts rejected samples (wraps).
  *
- * The finiteness test is (v - v) == 0, which IEEE 754 arithmetic makes false for NaN and Inf.
- * -ffast-math and -ffinite-math-only let the compiler assume there are no NaN/Inf and remove it:
- * they are not supported, and ${p}.c refuses to compile under them.
+ * The tests are comparisons (v <= lim && v >= -lim), false for NaN under IEEE 754. -ffast-math and
+ * -ffinite-math-only let the compiler assume there are no NaN/Inf and remove them: they are not
+ * supported, and {{ p }}.c refuses to compile under them.
  */
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-typedef ${real} ${p}_real;
+typedef {{ real }} {{ p }}_real;
 
-#define ${P}_NX ${nx}                  /* plant states fed to the step: ${state_names} */
-#define ${P}_NS ${ns}                  /* controller states: e_r[${P}_NX], sigma, r_prev */
-#define ${P}_TS ${ts_literal}           /* s, the sample period the gains were computed for */
-${u_max_macro}
-#define ${P}_FLAG_SATURATED 1        /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
-#define ${P}_FLAG_REJECTED_INPUT 2   /* NaN/Inf in x or r: output held, state not advanced */
-#define ${P}_FLAG_REJECTED_RESULT 4  /* the step overflowed: output held, state not advanced */
-#define ${P}_DESIGN_SHA256 "${design_hash}"
-#define ${P}_GENERATOR_VERSION "${version}"
+#define {{ P }}_NX {{ nx }} /* plant states fed to the step, x[{{ P }}_X_*] */
+{% for v in x %}
+#define {{ P }}_X_{{ v.macro }} {{ v.index }} /* {{ v.name }}, {{ unit(v.unit, "units of the model") }} */
+{% endfor %}
+#define {{ P }}_NS {{ ns }} /* controller states, s[{{ P }}_S_*] */
+{% for r in state %}
+#define {{ P }}_S_{{ r.macro }} {{ r.index }} /* {{ r.doc }}; {{ r.unit }} */
+{% endfor %}
+#define {{ P }}_TS {{ Ts }} /* s, the sample period the gains were computed for */
+#define {{ P }}_REAL_MAX {{ real_max }} /* largest finite {{ p }}_real: results beyond it are rejected */
+{% if u_max is none %}
+/* No actuator limit ([loop] u_max not set): the output is UNBOUNDED. */
+{% else %}
+#define {{ P }}_U_MAX {{ u_max }} /* {{ "default of " ~ p ~ "_params.u_max" if params else "actuator limit" }}: |u| <= {{ P }}_U_MAX, {{ unit(u_unit, "units of u") }} */
+{% endif %}
+{% if input_max is none %}
+#define {{ P }}_INPUT_MAX {{ P }}_REAL_MAX /* no plausibility bound: only NaN and Inf are rejected */
+{% else %}
+#define {{ P }}_INPUT_MAX {{ input_max }} /* plausibility bound on |x[i]| and |r|, units of x and r */
+{% endif %}
+#define {{ P }}_FAULT_AFTER {{ fault_after }}u /* consecutive rejected samples ({{ fault_after_ms }} ms) that latch the fault */
+#define {{ P }}_FLAG_SATURATED 1u /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
+#define {{ P }}_FLAG_REJECTED_INPUT 2u /* NaN/Inf/implausible x or r: output held, state not advanced */
+#define {{ P }}_FLAG_REJECTED_RESULT 4u /* the step overflowed: state restarted at rest, *u = 0 */
+#define {{ P }}_FLAG_REJECTED_PARAMS 8u /* {{ p }}_step_params: u_max not > 0: output held, state not advanced */
+#define {{ P }}_FLAG_FAULT 16u /* latched after {{ P }}_FAULT_AFTER rejections in a row: *u = 0 until {{ p }}_init */
+#define {{ P }}_DESIGN_SHA256 "{{ design_hash }}"
+#define {{ P }}_GENERATOR_VERSION "{{ version }}"
 
-/* The controller's state. Owned by the caller; set by ${p}_init, written only by the step. */
+/* The controller's state. Owned by the caller; set by {{ p }}_init, written only by the step. */
 typedef struct {
-    ${p}_real s[${P}_NS];   /* e_r: reference model minus its equilibrium, sigma: observer, r_prev */
-    ${p}_real u;            /* last safe output: the control of the last accepted sample (0 after init) */
-    ${p}_real d_hat;        /* disturbance estimate of the last accepted sample */
-    ${p}_real u_raw;        /* control before the actuator limit, last accepted sample */
-    unsigned long n_rejected; /* samples rejected since init (wraps around) */
-    int flags;              /* return value of the last ${p}_step */
-} ${p}_state;
-${params_decl}
-/* Puts the controller at rest: reference model and observer at zero, output 0, no flags. */
-void ${p}_init(${p}_state *s);
+    {{ p }}_real s[{{ P }}_NS]; /* s[{{ P }}_S_*]: {% for r in state %}{{ r.macro | lower }}{{ ", " if not loop.last }}{% endfor %} */
+    {{ p }}_real u; /* last safe output, {{ unit(u_unit, "units of u") }}: the control of the last accepted sample (0 after init) */
+    {{ p }}_real d_hat; /* disturbance estimate of the last accepted sample, {{ unit(u_unit, "units of u") }} */
+    {{ p }}_real u_raw; /* control before the actuator limit, last accepted sample */
+    uint32_t n_rejected; /* samples rejected since init (wraps around) */
+    uint32_t n_in_a_row; /* consecutive rejected samples, up to {{ P }}_FAULT_AFTER */
+    uint32_t flags; /* return value of the last {{ p }}_step */
+} {{ p }}_state;
+{% if params %}
 
-/* One sample: reads x (the measured plant state) and r (the reference), writes the control to *u and
- * returns 0 or a combination of the ${P}_FLAG_* bits. s and u must be valid; x must hold ${P}_NX values. */
-int ${p}_step(${p}_state *s, const ${p}_real x[${P}_NX], ${p}_real r, ${p}_real *u);
+#define {{ P }}_NP {{ np }} /* numbers in {{ p }}_params */
+#define {{ P }}_PARAMS_OK 0 /* {{ p }}_params_set: accepted */
+#define {{ P }}_PARAMS_NOT_FINITE (-1) /* {{ p }}_params_set: a number is NaN or Inf (u_max aside) */
+#define {{ P }}_PARAMS_BAD_U_MAX (-2) /* {{ p }}_params_set: u_max is not > 0 */
 
-/* The disturbance estimate d_hat (input-referred, units of u) of the last accepted sample. */
-${p}_real ${p}_d_hat(const ${p}_state *s);
+/* The controller's numbers (lqrdob_casadi.symbolic.parameter_layout), to retune without recompiling. */
+typedef struct {
+{% for f in parameters %}
+{% if f.size == 1 %}
+    {{ p }}_real {{ f.name }}; /* {{ f.doc }} */
+{% else %}
+    {{ p }}_real {{ f.name }}[{{ f.size }}]; /* ({{ f.rows }}, {{ f.cols }}){{ " column-major" if f.rows > 1 and f.cols > 1 }}: {{ f.doc }} */
+{% endif %}
+{% endfor %}
+} {{ p }}_params;
+
+/* The designed values; {{ p }}_step uses them. */
+extern const {{ p }}_params {{ p }}_params_default;
+
+/* Copies *src into *dst if every number is finite and u_max > 0 (u_max may be {{ P }}_REAL_MAX: no limit);
+ * otherwise leaves *dst as it was. Returns {{ P }}_PARAMS_OK or the {{ P }}_PARAMS_* error. Retune through this. */
+int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
+
+/* {{ p }}_step with the numbers in *prm (set through {{ p }}_params_set; valid during the call). */
+uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
+{% endif %}
+
+/* Puts the controller at rest: reference model and observer at zero, output 0, no flags, fault cleared. */
+void {{ p }}_init({{ p }}_state *s);
+
+/* One sample: reads x (the measured plant state, x[{{ P }}_X_*]) and r (the reference, {{ unit(r_unit, "units of C1 x") }}),
+ * writes the control ({{ unit(u_unit, "units of u") }}) to *u and returns 0 or a combination of the
+ * {{ P }}_FLAG_* bits. s and u must be valid; x must hold {{ P }}_NX values. */
+uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
+
+/* The disturbance estimate d_hat (input-referred, {{ unit(u_unit, "units of u") }}) of the last accepted sample. */
+{{ p }}_real {{ p }}_d_hat(const {{ p }}_state *s);
 
 #ifdef __cplusplus
 } /* extern "C" */
 #endif
 
-#endif /* ${P}_H */
+#endif /* {{ P }}_H */
