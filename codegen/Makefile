@@ -16,7 +16,9 @@ TOL    ?= 1e-12
 ROWS   ?=
 ARCH   ?=
 OPT    ?= -O2
-WARN   ?= -pedantic -Wall -Wextra -Werror
+# The strict firmware flag set the generated code is tested with (tests/test_codegen_strict.py).
+WARN   ?= -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Wshadow -Wcast-qual -Wstrict-prototypes \
+          -Wmissing-prototypes -Werror
 CFLAGS ?= -std=c99 $(WARN) $(OPT) $(ARCH)
 SIZE   ?= size
 AR     ?= ar

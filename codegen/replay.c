@@ -10,6 +10,7 @@
  * Build against a controller generated with another --prefix by defining LQRDOB_REPLAY_PREFIX
  * (e.g. foo) and LQRDOB_REPLAY_PREFIX_UC (FOO); the Makefile and CMakeLists.txt do.
  */
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -73,7 +74,8 @@ int main(int argc, char **argv)
     API(_state) st;
     real_t x[NX], u;
     FILE *f;
-    int i, flags, bad;
+    uint32_t flags;
+    int i, bad;
 
     if (argc < 2 || argc > 4) {
         fprintf(stderr, "usage: %s VECTORS.csv [MAX_REL_ERR [MAX_ROWS]]\n", argv[0]);
@@ -90,7 +92,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "replay: cannot open %s\n", argv[1]);
         return 2;
     }
-    if (!fgets(line, sizeof line, f) || strncmp(line, "r,", 2) != 0 || count_columns(line) != NCOL) {
+    if (!fgets(line, (int)sizeof line, f) || strncmp(line, "r,", 2) != 0 || count_columns(line) != NCOL) {
         fprintf(stderr, "replay: %s: expected the header r,x1,...,x%d,u\n", argv[1], NX);
         fclose(f);
         return 2;
@@ -98,7 +100,7 @@ int main(int argc, char **argv)
 
     API(_init)(&st);
     bad = 0;
-    while ((max_rows < 0 || rows < max_rows) && fgets(line, sizeof line, f)) {
+    while ((max_rows < 0 || rows < max_rows) && fgets(line, (int)sizeof line, f)) {
         double e, a;
         if (!parse_row(line, v, NCOL)) {
             fprintf(stderr, "replay: %s: row %ld is not %d numbers\n", argv[1], rows + 1, NCOL);
@@ -109,8 +111,8 @@ int main(int argc, char **argv)
             x[i] = (real_t)v[1 + i];
         }
         flags = API(_step)(&st, x, (real_t)v[0], &u);
-        saturated += (flags & MACRO(_FLAG_SATURATED)) != 0;
-        rejected += (flags & (MACRO(_FLAG_REJECTED_INPUT) | MACRO(_FLAG_REJECTED_RESULT))) != 0;
+        saturated += (flags & MACRO(_FLAG_SATURATED)) != 0u;
+        rejected += (flags & (MACRO(_FLAG_REJECTED_INPUT) | MACRO(_FLAG_REJECTED_RESULT) | MACRO(_FLAG_FAULT))) != 0u;
         e = (double)u - v[NCOL - 1];
         e = e < 0 ? -e : e;
         if (e > worst || worst_row < 0) {
