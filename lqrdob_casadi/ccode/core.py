@@ -122,6 +122,9 @@ def _rewrite(body: str, name: str, real: str, real_type: str) -> str:
     body = _NOT.sub(rf"\1=((\2 == {zero}) ? {one} : {zero});", body)
     body = _CONST_ASSIGN.sub(lambda m: m.group(1) + c_literal(float(m.group(2)), real) + ";", body)
     body = re.sub(r"\bcasadi_real\b", real_type, body)
+    # One local per declaration: a comma-separated list is a comma in MISRA's reading (12.3).
+    body = re.sub(rf"^  {real_type} (a\d+(?:, a\d+)*);$",
+                  lambda m: "\n".join(f"  {real_type} {v};" for v in m.group(1).split(", ")), body, flags=re.M)
     lines = [ln for ln in body.splitlines() if not re.fullmatch(r"\s*\(void\)(iw|w|mem);", ln)]
     return "\n".join("    " + ln[2:] if ln.startswith("  ") else ln for ln in lines)
 

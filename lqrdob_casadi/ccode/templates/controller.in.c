@@ -66,6 +66,7 @@ void {{ p }}_init({{ p }}_state *s)
 int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src)
 {
     int ok = 1;
+    int status;
 {% if parameters | selectattr("size", "gt", 1) | list %}
     int i;
 {% endif %}
@@ -79,13 +80,14 @@ int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src)
 {% endif %}
 {% endfor %}
     if (ok == 0) {
-        return {{ P }}_PARAMS_NOT_FINITE;
+        status = {{ P }}_PARAMS_NOT_FINITE;
+    } else if (!(src->u_max > ({{ p }}_real)0)) { /* NaN fails this too */
+        status = {{ P }}_PARAMS_BAD_U_MAX;
+    } else {
+        *dst = *src;
+        status = {{ P }}_PARAMS_OK;
     }
-    if (!(src->u_max > ({{ p }}_real)0)) { /* NaN fails this too */
-        return {{ P }}_PARAMS_BAD_U_MAX;
-    }
-    *dst = *src;
-    return {{ P }}_PARAMS_OK;
+    return status;
 }
 {% endif %}
 
@@ -107,75 +109,73 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
     {{ p }}_real pv[{{ P }}_NP];
 {% endif %}
     uint32_t flags = 0u;
-    int i, ok;
+    int i;
+    int ok;
 
-    if ((s->flags & {{ P }}_FLAG_FAULT) != 0u) {
-        s->flags = {{ P }}_FLAG_FAULT;
-        *u = ({{ p }}_real)0;
-        return s->flags;
-    }
-{% if params %}
-    if (!(prm->u_max > ({{ p }}_real)0)) { /* NaN, 0 or negative: the limit would act wrongly */
-        return {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS);
-    }
-{% endif %}
     /* Each input on its own (a sum could overflow where every input is plausible). */
     ok = {{ p }}_in_range(r, {{ P }}_INPUT_MAX);
     for (i = 0; i < {{ P }}_NX; ++i) {
         ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
     }
-    if (ok == 0) {
-        return {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT);
-    }
+    if ((s->flags & {{ P }}_FLAG_FAULT) != 0u) {
+        s->flags = {{ P }}_FLAG_FAULT;
+        *u = ({{ p }}_real)0;
+        flags = {{ P }}_FLAG_FAULT;
 {% if params %}
-
-    /* The core reads the numbers as one vector, in parameter_layout order. */
+    } else if (!(prm->u_max > ({{ p }}_real)0)) { /* NaN, 0 or negative: the limit would act wrongly */
+        flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS);
+{% endif %}
+    } else if (ok == 0) {
+        flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT);
+    } else {
+{% if params %}
+        /* The core reads the numbers as one vector, in parameter_layout order. */
 {% for f in parameters %}
 {% if f.size == 1 %}
-    pv[{{ f.offset }}] = prm->{{ f.name }};
+        pv[{{ f.offset }}] = prm->{{ f.name }};
 {% else %}
-    for (i = 0; i < {{ f.size }}; ++i) {
-        pv[{{ f.offset }} + i] = prm->{{ f.name }}[i];
-    }
+        for (i = 0; i < {{ f.size }}; ++i) {
+            pv[{{ f.offset ~ " + " if f.offset else "" }}i] = prm->{{ f.name }}[i];
+        }
 {% endif %}
 {% endfor %}
 {% endif %}
-
 {% for slot in core.inputs %}
-    arg[{{ P }}_CORE_IN_{{ slot.name | upper }}] = {{ bind_in[slot.name] }};
+        arg[{{ P }}_CORE_IN_{{ slot.name | upper }}] = {{ bind_in[slot.name] }};
 {% endfor %}
 {% for slot in core.outputs %}
-    res[{{ P }}_CORE_OUT_{{ slot.name | upper }}] = {{ bind_out[slot.name] }};
+        res[{{ P }}_CORE_OUT_{{ slot.name | upper }}] = {{ bind_out[slot.name] }};
 {% endfor %}
-    {{ core.name }}(arg, res);
+        {{ core.name }}(arg, res);
 
-    /* Each result on its own: a sum of finite results can overflow, and then a test on the sum would
-       reject the same held state forever. */
-    ok = {{ p }}_in_range(u_new, {{ P }}_REAL_MAX);
-    ok = (ok != 0) ? {{ p }}_in_range(d_hat, {{ P }}_REAL_MAX) : 0;
-    ok = (ok != 0) ? {{ p }}_in_range(u_raw, {{ P }}_REAL_MAX) : 0;
-    for (i = 0; i < {{ P }}_NS; ++i) {
-        ok = (ok != 0) ? {{ p }}_in_range(s_next[i], {{ P }}_REAL_MAX) : 0;
+        /* Each result on its own: a sum of finite results can overflow, and then a test on the sum
+           would reject the same held state forever. */
+        ok = {{ p }}_in_range(u_new, {{ P }}_REAL_MAX);
+        ok = (ok != 0) ? {{ p }}_in_range(d_hat, {{ P }}_REAL_MAX) : 0;
+        ok = (ok != 0) ? {{ p }}_in_range(u_raw, {{ P }}_REAL_MAX) : 0;
+        for (i = 0; i < {{ P }}_NS; ++i) {
+            ok = (ok != 0) ? {{ p }}_in_range(s_next[i], {{ P }}_REAL_MAX) : 0;
+        }
+        if (ok == 0) {
+            /* The state that overflowed means nothing any more: restart from rest, from which a
+               plausible sample cannot overflow, so the next one is accepted. */
+            {{ p }}_rest(s);
+            flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT);
+        } else {
+            if (u_new != u_raw) {
+                flags = {{ P }}_FLAG_SATURATED;
+            }
+            for (i = 0; i < {{ P }}_NS; ++i) {
+                s->s[i] = s_next[i];
+            }
+            s->u = u_new;
+            s->d_hat = d_hat;
+            s->u_raw = u_raw;
+            s->n_in_a_row = 0u;
+            s->flags = flags;
+            *u = u_new;
+        }
     }
-    if (ok == 0) {
-        /* The state that overflowed means nothing any more: restart from rest, from which a plausible
-           sample cannot overflow, so the next one is accepted. */
-        {{ p }}_rest(s);
-        return {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT);
-    }
-    if (u_new != u_raw) {
-        flags |= {{ P }}_FLAG_SATURATED;
-    }
-
-    for (i = 0; i < {{ P }}_NS; ++i) {
-        s->s[i] = s_next[i];
-    }
-    s->u = u_new;
-    s->d_hat = d_hat;
-    s->u_raw = u_raw;
-    s->n_in_a_row = 0u;
-    s->flags = flags;
-    *u = u_new;
     return flags;
 }
 {% if params %}

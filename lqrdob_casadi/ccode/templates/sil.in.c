@@ -184,7 +184,7 @@ static void {{ sil }}_pack({{ p }}_params *prm, const double *pv)
     prm->{{ f.name }} = ({{ p }}_real)pv[{{ f.offset }}];
 {% else %}
     for (i = 0; i < {{ f.size }}; ++i) {
-        prm->{{ f.name }}[i] = ({{ p }}_real)pv[{{ f.offset }} + i];
+        prm->{{ f.name }}[i] = ({{ p }}_real)pv[{{ f.offset ~ " + " if f.offset else "" }}i];
     }
 {% endif %}
 {% endfor %}
