@@ -37,7 +37,9 @@ add_library(${_p}::controller ALIAS ${_p}_controller)
 target_include_directories(${_p}_controller PUBLIC "${_gen}")
 set_target_properties(${_p}_controller PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(${_p}_controller PRIVATE -pedantic -Wall -Wextra $<$<BOOL:${LQRDOB_WERROR}>:-Werror>)
+  # The strict firmware flag set the generated code is tested with (tests/test_codegen_strict.py).
+  target_compile_options(${_p}_controller PRIVATE -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Wshadow
+                         -Wcast-qual -Wstrict-prototypes -Wmissing-prototypes $<$<BOOL:${LQRDOB_WERROR}>:-Werror>)
 endif()
 
 if(LQRDOB_BUILD_REPLAY)

@@ -137,7 +137,8 @@ def test_folder_holds_header_wrapper_core_and_vectors_and_no_main(gen):
     h = (code.directory / "lqrdob.h").read_text()
     for decl in ["typedef double lqrdob_real;", "#define LQRDOB_NX 2", "} lqrdob_state;",
                  "void lqrdob_init(lqrdob_state *s);",
-                 "uint32_t lqrdob_step(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u);",
+                 "uint32_t lqrdob_step(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, "
+                 "lqrdob_real *u);",
                  "lqrdob_real lqrdob_d_hat(const lqrdob_state *s);", "#define LQRDOB_U_MAX 2.0"]:
         assert decl in h
     assert "typedef float lqrdob_real;" in (gen["float"].directory / "lqrdob.h").read_text()
@@ -255,7 +256,8 @@ def test_float_build_in_the_loop_stays_within_1e_5_of_the_double_build(gen, des)
 
 def _random_inputs(n, seed, nx=2, scale=3.0):
     rng = np.random.default_rng(seed)
-    return [(rng.normal(size=nx) * scale, float(rng.normal() * scale), rng.normal(size=nx + 2) * scale) for _ in range(n)]
+    return [(rng.normal(size=nx) * scale, float(rng.normal() * scale), rng.normal(size=nx + 2) * scale)
+            for _ in range(n)]
 
 
 @needs_gcc

@@ -73,7 +73,7 @@ def _isr_example() -> str:
 @tool("gcc")
 @pytest.mark.parametrize("u_max", [U_MAX, None], ids=["limit", "no-limit"])
 def test_the_readme_isr_example_builds_with_and_without_a_limit(u_max, tmp_path):
-    code = generate(design_of(u_max, 0), tmp_path, options=CodegenOptions(real="float"), vectors=False)
+    generate(design_of(u_max, 0), tmp_path, options=CodegenOptions(real="float"), vectors=False)
     stubs = ("#include \"lqrdob.h\"\n"
              "lqrdob_real position(void); lqrdob_real speed(void); lqrdob_real reference(void);\n"
              "void pwm_set(lqrdob_real u); void report_fault(void);\n"

@@ -28,7 +28,8 @@ COMPILERS = [("gcc", STRICT_C), ("clang", STRICT_C), ("g++", STRICT_CXX), ("clan
 
 
 def _id(v):
-    return f"{v['real']}-{'limit' if v['u_max'] else 'nolimit'}-{'params' if v['params'] else 'baked'}-delay{v['delay']}-{v['prefix']}"
+    limit, params = "limit" if v["u_max"] else "nolimit", "params" if v["params"] else "baked"
+    return f"{v['real']}-{limit}-{params}-delay{v['delay']}-{v['prefix']}"
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,8 @@ def test_the_core_includes_its_own_guarded_header_and_exports_only_its_step(vari
     code = variants["float-limit-params-delay1-tilt_x"]
     core_c, core_h = code.files["tilt_x_core.c"], code.files["tilt_x_core.h"]
     assert '#include "tilt_x_core.h"' in core_c
-    assert re.search(r"^#ifndef TILT_X_CORE_H\n#define TILT_X_CORE_H$", core_h, re.M) and core_h.rstrip().endswith("#endif /* TILT_X_CORE_H */")
+    assert re.search(r"^#ifndef TILT_X_CORE_H\n#define TILT_X_CORE_H$", core_h, re.M)
+    assert core_h.rstrip().endswith("#endif /* TILT_X_CORE_H */")
     for meta in ("name_in", "name_out", "sparsity_in", "sparsity_out", "_work", "n_in", "checkout", "incref"):
         assert meta not in core_c + core_h, meta
     assert "_CASADI_NAMESPACE_CONCAT" not in core_c and "##" not in core_c
@@ -118,7 +120,8 @@ def test_vectors_are_the_simulators_run_of_the_configs_scenario(delay, tmp_path)
 @tool("gcc")
 def test_delay_design_vectors_replay_through_the_c_step_to_1e_12(tmp_path):
     code = generate(design_of(U_MAX, 1), tmp_path / "gen")
-    run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={tmp_path / 'build'}", "CC=gcc", "check", "TOL=1e-12"])
+    run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={tmp_path / 'build'}", "CC=gcc", "check",
+         "TOL=1e-12"])
 
 
 # ---- defect 5: no limit is said loudly -------------------------------------------------------------------------
@@ -142,7 +145,8 @@ def test_codegen_without_u_max_warns_on_stderr_and_in_the_header(tmp_path, capsy
 
 def test_the_header_names_the_state_indices_and_units():
     h = render(design_of(U_MAX, 0)).files["lqrdob.h"]
-    for define in ("LQRDOB_X_POSITION 0", "LQRDOB_X_SPEED 1", "LQRDOB_S_E_R 0", "LQRDOB_S_SIGMA 2", "LQRDOB_S_R_PREV 3"):
+    defines = ("LQRDOB_X_POSITION 0", "LQRDOB_X_SPEED 1", "LQRDOB_S_E_R 0", "LQRDOB_S_SIGMA 2", "LQRDOB_S_R_PREV 3")
+    for define in defines:
         assert re.search(rf"#define {define}\b", h), define
     assert re.search(r"position.*\brad\b", h) and "rad/s" in h and re.search(r"\bu\b.*\bV\b", h)
     assert "#include <stdint.h>" in h and "uint32_t n_rejected;" in h and "unsigned long" not in h
@@ -169,6 +173,7 @@ def test_the_state_struct_has_the_same_size_on_host_and_target(real, tmp_path):
 @tool("gcc")
 def test_fast_math_is_refused_because_it_removes_the_nan_check(variants, tmp_path):
     code = variants["double-limit-baked-delay0-lqrdob"]
-    proc = subprocess.run(["gcc", *STRICT_C, "-ffast-math", "-I", str(code.directory), "-c", str(code.directory / "lqrdob.c"),
-                           "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
+    proc = subprocess.run(["gcc", *STRICT_C, "-ffast-math", "-I", str(code.directory), "-c",
+                           str(code.directory / "lqrdob.c"), "-o", str(tmp_path / "x.o")],
+                          capture_output=True, text=True)
     assert proc.returncode != 0 and "-ffast-math" in proc.stderr

@@ -1,14 +1,15 @@
 """C code generation for the sampled loop, and the generated code back in the loop (SIL).
 
-``generate(design, dir)`` writes ``<prefix>.h/.c`` (the wrapper, from ``templates/``) and
-``<prefix>_core.c/.h`` (CasADi's code of :func:`lqrdob_casadi.symbolic.controller_step`), plus the
-golden vectors; :func:`sil.compiled_step` compiles the same sources and returns them as a
-``casadi.Function`` with the signature of the step.
+``generate(design, dir)`` writes ``<prefix>.h/.c`` (the wrapper) and ``<prefix>_core.c/.h``
+(CasADi's code of :func:`lqrdob_casadi.symbolic.controller_step`), all rendered by Jinja2 from
+``templates/*.in.c|h`` and one context (:func:`context`), plus the golden vectors (the project's
+simulator on the config's scenario); :func:`sil.compiled_step` compiles the same sources and returns
+them as a ``casadi.Function`` with the signature of the step.
 """
 
-from .generate import REALS, CodegenOptions, GeneratedCode, design_hash, generate, render
+from .generate import REALS, CodegenOptions, GeneratedCode, context, design_hash, generate, render
 
-__all__ = ["CodegenOptions", "GeneratedCode", "REALS", "design_hash", "generate", "render", "compiled_step"]
+__all__ = ["REALS", "CodegenOptions", "GeneratedCode", "compiled_step", "context", "design_hash", "generate", "render"]
 
 
 def compiled_step(design, *, real: str = "double", **kwargs):

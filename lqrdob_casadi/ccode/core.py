@@ -86,7 +86,8 @@ def slots(f: ca.Function) -> tuple[tuple[Slot, ...], tuple[Slot, ...]]:
     """The Function's inputs and outputs as :class:`Slot` s; every one must be dense."""
     def one(i, name, sp):
         if sp.nnz() != sp.numel():
-            raise CodegenError(f"{f.name()}: {name} is sparse ({sp.nnz()} of {sp.numel()}); the C API passes dense arrays")
+            raise CodegenError(f"{f.name()}: {name} is sparse ({sp.nnz()} of {sp.numel()}); the C API passes dense "
+                               "arrays")
         return Slot(i, name, int(sp.nnz()))
 
     ins = tuple(one(i, f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in()))
@@ -131,17 +132,20 @@ def _rewrite(body: str, name: str, real: str, real_type: str) -> str:
 
 def _check(body: str, name: str, real: str) -> None:
     if re.search(r"\b(iw|w|mem)\b", body):
-        raise CodegenError(f"{name}: the generated step uses work arrays or a memory object; the core must be stateless")
+        raise CodegenError(f"{name}: the generated step uses work arrays or a memory object; the core must be "
+                           "stateless")
     calls = sorted({c for c in LIBM_CALLS if re.search(rf"\b{c}\s*\(", body)})
     if calls:
-        raise CodegenError(f"{name}: the generated step calls {calls}; it must need no libm (write saturation with if_else)")
+        raise CodegenError(f"{name}: the generated step calls {calls}; it must need no libm (write saturation "
+                           "with if_else)")
     for ln in body.splitlines():
         if ("?" in ln or "!" in ln or "<" in ln or ">" in ln) and not re.search(r"\? \S+ : \S+\);$", ln):
             raise CodegenError(f"{name}: a comparison the rewrites do not know: {ln.strip()!r}")
     if real == "float":
         loose = [m.group(0) for m in _FLOAT_TOKEN.finditer(body) if not m.group(3)]
         if loose:
-            raise CodegenError(f"{name}: double literals {loose[:5]} left in the float core; they would promote to double")
+            raise CodegenError(f"{name}: double literals {loose[:5]} left in the float core; they would promote "
+                               "to double")
 
 
 def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource:
@@ -178,7 +182,8 @@ def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource
             raise CodegenError(f"{name}: CasADi's header has no {name}_SZ_{key}; its output format changed")
         sizes[key] = int(m.group(1))
     if sizes["IW"] or sizes["W"]:
-        raise CodegenError(f"{name}: CasADi asks for work arrays (iw {sizes['IW']}, w {sizes['W']}); the core takes none")
+        raise CodegenError(f"{name}: CasADi asks for work arrays (iw {sizes['IW']}, w {sizes['W']}); the core "
+                           "takes none")
     body = _rewrite(_body_of_f0(source, name), name, real, real_type)
     _check(body, name, real)
     ins, outs = slots(step)

@@ -137,8 +137,8 @@ def render_sil(design, code: GeneratedCode, name: str) -> str:
     Its interface (inputs, outputs, their names and sizes, ``casadi_int``) is read from the
     Function it stands for, ``controller_step(ctrl)``, and from CasADi's own code generator.
     """
-    from .core import slots
     from .context import casadi_int_type
+    from .core import slots
 
     ins, outs = slots(controller_step(design.controller))
     ctx = dict(code.context, sil=name, sil_int=casadi_int_type(),

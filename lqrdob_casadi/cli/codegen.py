@@ -7,8 +7,8 @@ import math
 import sys
 import warnings
 
-from ._common import add_config_arguments, load_config
 from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
+from ._common import add_config_arguments, load_config
 
 __all__ = ["add_arguments", "run"]
 
@@ -22,15 +22,17 @@ def add_arguments(p) -> None:
     p.add_argument("--params", action="store_true",
                    help="gains in a <prefix>_params struct (retunable without recompiling) instead of constants")
     p.add_argument("--input-max", type=float, default=INPUT_MAX, metavar="V",
-                   help=f"reject a sample with |x_i| or |r| above this as implausible (default {INPUT_MAX:g}; inf: NaN/Inf only)")
+                   help=f"reject a sample with |x_i| or |r| above this as implausible (default {INPUT_MAX:g}; "
+                        "inf: NaN/Inf only)")
     p.add_argument("--fault-after", type=int, default=None, metavar="N",
-                   help=f"latch FAULT and output 0 after N rejected samples in a row (default: {FAULT_AFTER_S * 1e3:g} ms of samples)")
+                   help="latch FAULT and output 0 after N rejected samples in a row "
+                        f"(default: {FAULT_AFTER_S * 1e3:g} ms of samples)")
     p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
 
 def run(args) -> int:
-    from ..design import design
     from ..ccode.generate import UnboundedOutputWarning, generate
+    from ..design import design
 
     options = CodegenOptions(prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max,
                              fault_after=args.fault_after)
