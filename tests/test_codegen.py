@@ -243,6 +243,7 @@ def test_float_replay_of_the_40_s_vectors_drifts_no_more_than_the_stated_5e_3(ge
     assert rel > 1e-6, out  # it really ran in single precision
 
 
+@pytest.mark.filterwarnings("ignore:the step is not a CasADi expression")  # an External step runs in the VM
 def test_float_build_in_the_loop_stays_within_1e_5_of_the_double_build(gen, des):
     # Closed loop the plant gives the observer back its forgetting. Measured 1.1e-6; it was 2.4e-4
     # while the reference model was kept as xr itself, whose last increments near 0.25 rad fall

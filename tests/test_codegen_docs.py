@@ -15,6 +15,7 @@ from codegen_support import CODEGEN, ROOT, STRICT_C, U_MAX, design_of, run, tool
 
 from lqrdob_casadi.ccode import CodegenOptions, generate, sil
 
+pytestmark = pytest.mark.filterwarnings("ignore::lqrdob_casadi.ccode.generate.UnboundedOutputWarning")
 README = (CODEGEN / "README.md").read_text(encoding="utf-8")
 
 

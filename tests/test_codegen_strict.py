@@ -24,6 +24,8 @@ VARIANTS = [
     dict(real=real, u_max=u_max, params=params, delay=delay, prefix="lqrdob")
     for real, u_max, params, delay in itertools.product(("double", "float"), (U_MAX, None), (False, True), (0, 1))
 ] + [dict(real="float", u_max=U_MAX, params=True, delay=1, prefix="tilt_x")]
+# A design without a limit warns at every generate(); here that is expected (the warning has its own test).
+pytestmark = pytest.mark.filterwarnings("ignore::lqrdob_casadi.ccode.generate.UnboundedOutputWarning")
 COMPILERS = [("gcc", STRICT_C), ("clang", STRICT_C), ("g++", STRICT_CXX), ("clang++", STRICT_CXX)]
 
 
@@ -177,3 +179,38 @@ def test_fast_math_is_refused_because_it_removes_the_nan_check(variants, tmp_pat
                            str(code.directory / "lqrdob.c"), "-o", str(tmp_path / "x.o")],
                           capture_output=True, text=True)
     assert proc.returncode != 0 and "-ffast-math" in proc.stderr
+
+
+def test_generate_warns_when_the_design_has_no_limit(tmp_path):
+    from lqrdob_casadi.ccode.generate import UnboundedOutputWarning
+
+    with pytest.warns(UnboundedOutputWarning, match="UNBOUNDED"):
+        generate(design_of(None, 0), tmp_path / "a", vectors=False)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnboundedOutputWarning)
+        generate(design_of(U_MAX, 0), tmp_path / "b", vectors=False)  # a limit: no warning
+
+
+def test_the_core_generator_refuses_a_step_that_needs_libm_or_sparse_slots():
+    import casadi as ca
+
+    from lqrdob_casadi.ccode.core import generate_core
+    from lqrdob_casadi.errors import CodegenError
+
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(CodegenError, match="libm"):
+        generate_core(ca.Function("t_core", [x], [ca.sqrt(x[0]) + x[1]], ["x"], ["y"]), real="double", real_type="t_real")
+    sparse = ca.SX.sym("s", ca.Sparsity.diag(2))
+    with pytest.raises(CodegenError, match="sparse"):
+        generate_core(ca.Function("t_core", [sparse], [sparse[0, 0] * 2.0], ["s"], ["y"]), real="double",
+                      real_type="t_real")
+
+
+def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():
+    from lqrdob_casadi.errors import CodegenError
+
+    with pytest.raises(CodegenError, match="input_max = 1e\\+30 is too large for real = float"):
+        render(design_of(U_MAX, 0), CodegenOptions(real="float", input_max=1e30))
+    render(design_of(U_MAX, 0), CodegenOptions(real="double", input_max=1e30))  # double has the room
