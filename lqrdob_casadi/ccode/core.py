@@ -9,7 +9,7 @@ prefix macros with ``##``). A firmware build wants none of that API, so only the
 matched what it expects:
 
 - the pointer tests (``arg[2]? arg[2][0] : 0``, ``if (res[0]!=0) ...``) go: the wrapper passes every
-  slot (they were 37 of the double step's 233 instructions, docs/benchmarks.md);
+  slot (docs/benchmarks.md measures what they cost);
 - comparisons stored in a real (``a1=(a0<a2)``) and selections on a real (``a3=(a1?a0:0)``, ``!a1``)
   become explicit ``? 1.0 : 0.0`` and ``!= 0.0`` (clang's -Wfloat-conversion, MISRA 10.3/14.4);
 - constants are written in the real type (``2.0f``), so a float build has no double literal;

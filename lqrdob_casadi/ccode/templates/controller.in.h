@@ -57,7 +57,8 @@
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by {{ p }}_init, the
  *      counters aside), *u = 0 and {{ P }}_FLAG_REJECTED_RESULT is returned. From rest a sample within
- *      {{ P }}_INPUT_MAX cannot overflow (the generator checked), so the next plausible sample is accepted.
+ *      {{ P }}_INPUT_MAX cannot overflow (the generator checked{{ ", for the default parameters" if params }}), so the next
+ *      plausible sample is accepted.
  *   4. Otherwise the state advances, *u = u, and the return value is 0, or {{ P }}_FLAG_SATURATED when
  *      u != u_raw (the actuator limit was applied).
  * After {{ P }}_FAULT_AFTER consecutive rejected samples ({{ fault_after_ms }} ms) the step latches
@@ -135,7 +136,7 @@ typedef struct {
 /* The designed values; {{ p }}_step uses them. */
 extern const {{ p }}_params {{ p }}_params_default;
 
-/* Copies *src into *dst if every number is finite and u_max > 0 (u_max may be {{ P }}_REAL_MAX: no limit);
+/* Copies *src into *dst if every number is finite and u_max > 0 (u_max may be {{ P }}_REAL_MAX or +Inf: no limit);
  * otherwise leaves *dst as it was. Returns {{ P }}_PARAMS_OK or the {{ P }}_PARAMS_* error. Retune through this. */
 int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
 

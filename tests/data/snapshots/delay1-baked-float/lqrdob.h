@@ -36,7 +36,8 @@
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by lqrdob_init, the
  *      counters aside), *u = 0 and LQRDOB_FLAG_REJECTED_RESULT is returned. From rest a sample within
- *      LQRDOB_INPUT_MAX cannot overflow (the generator checked), so the next plausible sample is accepted.
+ *      LQRDOB_INPUT_MAX cannot overflow (the generator checked), so the next
+ *      plausible sample is accepted.
  *   4. Otherwise the state advances, *u = u, and the return value is 0, or LQRDOB_FLAG_SATURATED when
  *      u != u_raw (the actuator limit was applied).
  * After LQRDOB_FAULT_AFTER consecutive rejected samples (10 ms) the step latches

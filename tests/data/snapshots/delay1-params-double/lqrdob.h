@@ -38,7 +38,8 @@
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by lqrdob_init, the
  *      counters aside), *u = 0 and LQRDOB_FLAG_REJECTED_RESULT is returned. From rest a sample within
- *      LQRDOB_INPUT_MAX cannot overflow (the generator checked), so the next plausible sample is accepted.
+ *      LQRDOB_INPUT_MAX cannot overflow (the generator checked, for the default parameters), so the next
+ *      plausible sample is accepted.
  *   4. Otherwise the state advances, *u = u, and the return value is 0, or LQRDOB_FLAG_SATURATED when
  *      u != u_raw (the actuator limit was applied).
  * After LQRDOB_FAULT_AFTER consecutive rejected samples (10 ms) the step latches
@@ -110,7 +111,7 @@ typedef struct {
 /* The designed values; lqrdob_step uses them. */
 extern const lqrdob_params lqrdob_params_default;
 
-/* Copies *src into *dst if every number is finite and u_max > 0 (u_max may be LQRDOB_REAL_MAX: no limit);
+/* Copies *src into *dst if every number is finite and u_max > 0 (u_max may be LQRDOB_REAL_MAX or +Inf: no limit);
  * otherwise leaves *dst as it was. Returns LQRDOB_PARAMS_OK or the LQRDOB_PARAMS_* error. Retune through this. */
 int lqrdob_params_set(lqrdob_params *dst, const lqrdob_params *src);
 
