@@ -42,13 +42,15 @@ def from_rest(design, x, r):
 # ---- defect 2: no lock-up ---------------------------------------------------------------------------------
 
 
-def test_float_lockup_reproducer_recovers_on_the_first_plausible_sample():
-    # Issue 8's reproducer: the paper design (no limit), float, no plausibility bound on the inputs, so
-    # r = 1e36 is accepted until the step overflows; then a plausible sample must be accepted at once.
+@pytest.mark.parametrize("real, r_huge", [("float", 1e36), ("double", 1e306)])
+def test_float_lockup_reproducer_recovers_on_the_first_plausible_sample(real, r_huge):
+    # Issue 8's reproducer: the paper design (no limit), no plausibility bound on the inputs, so
+    # r = 1e36 (1e306 in double) is accepted until the step overflows; then a plausible sample must be
+    # accepted at once (it was rejected for good: the held state overflowed the tested sum again).
     d = design_of(None, 0)
-    c = controller(d, real="float", input_max=math.inf)
+    c = controller(d, real=real, input_max=math.inf)
     for k in range(20_000):
-        u, flags = c.step([0.0, 0.0], 1e36)
+        u, flags = c.step([0.0, 0.0], r_huge)
         if flags & REJECTED_RESULT:
             break
     assert flags & REJECTED_RESULT, "r = 1e36 never overflowed the float step"
@@ -56,6 +58,8 @@ def test_float_lockup_reproducer_recovers_on_the_first_plausible_sample():
     u, flags = c.step([0.1, 0.1], 1.0)
     assert flags == 0 and math.isfinite(u)
     np.testing.assert_allclose(u, from_rest(d, [0.1, 0.1], 1.0), rtol=1e-5)  # restarted at rest
+    for _ in range(1000):  # and it stays accepted
+        assert c.step([0.1, 0.1], 1.0)[1] == 0
 
 
 @pytest.mark.parametrize("real", ["double", "float"])
