@@ -1,4 +1,9 @@
 {% from "_macros.in" import banner, unit with context %}
+{% if u_max is none and not params %}
+{% set sat_line = " *        u       = u_raw                                (no actuator limit)\n" %}
+{% else %}
+{% set sat_line = " *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)\n" %}
+{% endif %}
 {{ banner(fname) }}
 #ifndef {{ P }}_H
 #define {{ P }}_H
@@ -39,20 +44,15 @@
  *        x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      (x at the next sample, when u acts)
  *        xr_next = e_r' + M_r r                                  (xr at the next sample)
  *        u_raw   = K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat
- *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)
- *        sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)
+{{ sat_line }} *        sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)
  *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
  *        r_prev' = r
- *        u_prev' = u                                    (written by the caller at the next sample)
+ *        u_prev' = u                                    (the caller applies u at the next interrupt)
 {% else %}
  *        u_raw   = K1 xr + K2 r + K (x - xr) - d_hat
- *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)
- *        sigma'  = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)
+{{ sat_line }} *        sigma'  = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)
  *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
  *        r_prev' = r
-{% endif %}
-{% if u_max is none and not params %}
- *      Here there is no limit: u = u_raw.
 {% endif %}
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by {{ p }}_init, the

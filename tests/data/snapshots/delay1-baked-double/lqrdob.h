@@ -32,7 +32,7 @@
  *        sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)
  *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
  *        r_prev' = r
- *        u_prev' = u                                    (written by the caller at the next sample)
+ *        u_prev' = u                                    (the caller applies u at the next interrupt)
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by lqrdob_init, the
  *      counters aside), *u = 0 and LQRDOB_FLAG_REJECTED_RESULT is returned. From rest a sample within
