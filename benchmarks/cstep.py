@@ -6,7 +6,11 @@ Builds (into the build folder, never the source tree):
   ``codegen/Makefile`` (its strict flags, ``-O2``) into ``liblqrdob.a``;
 * the hand-written ``c/hand_step.c`` with ``design.h`` from :mod:`benchmarks.design_header`, the
   same flags, ``REAL = double`` and ``float``;
-* ``c/bench_step.c`` once per step (and once around an empty step, the harness's own cost).
+* the hand-written ``c/hand_contract.c``: the same arithmetic with the generated step's contract
+  (input check, result check, held output, flags, ``n_rejected``), same header, same flags;
+* ``c/bench_step.c`` once per step (and once around an empty step, the harness's own cost); the
+  same-contract step goes through its ``-DBENCH_GEN`` path behind a ``lqrdob.h`` that maps the
+  generated API's names onto ``hand_contract_*`` (:data:`CONTRACT_SHIM`).
 
 Measures instructions per step with callgrind (``--toggle-collect`` on the step function: the
 instructions of that function and what it calls, divided by the calls) and ns per step with
@@ -35,8 +39,19 @@ CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"]
 M4_ARCH = "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard"
 BUDGET_NS = 200_000.0  # the 5 kHz loop's period, 200 us
 
-VARIANTS = ("generated_double", "generated_float", "hand_double", "hand_float")
-STEP_SYMBOL = {"generated": "lqrdob_step", "hand": "hand_step"}
+VARIANTS = ("generated_double", "generated_float", "hand_double", "hand_float", "contract_double", "contract_float")
+STEP_SYMBOL = {"generated": "lqrdob_step", "hand": "hand_step", "contract": "hand_contract_step"}
+
+# bench_step.c's BENCH_GEN path calls the generated API; this header, found first on the include
+# path, points those names at the same-contract hand-written step.
+CONTRACT_SHIM = """/* written by benchmarks/cstep.py: the generated API's names for hand_contract.c */
+#include "hand_contract.h"
+typedef hand_contract_real lqrdob_real;
+typedef hand_contract_state lqrdob_state;
+#define LQRDOB_NX HAND_CONTRACT_NX
+#define lqrdob_init hand_contract_init
+#define lqrdob_step hand_contract_step
+"""
 
 WORST_CASE = (
     "not measured: the worst single call on a shared VM is set by the hypervisor and the host's other "
@@ -91,6 +106,15 @@ def build(design, out: Path) -> dict:
         exe = out / f"bench_hand_{real}"
         _run([_cc(), *CFLAGS, "-DBENCH_HAND", f"-DREAL={real}", f"-I{C_DIR}", bench, hand_o, "-lm", "-o", exe])
         paths["bin"][f"hand_{real}"] = exe
+        contract_o = out / f"hand_contract_{real}.o"
+        _run([_cc(), *CFLAGS, f"-DREAL={real}", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_contract.c", "-o", contract_o])
+        paths["objects"][f"contract_{real}"] = [contract_o]
+        shim = out / f"contract_shim_{real}"
+        shim.mkdir(exist_ok=True)
+        (shim / "lqrdob.h").write_text(CONTRACT_SHIM, encoding="utf-8")
+        exe = out / f"bench_contract_{real}"
+        _run([_cc(), *CFLAGS, "-DBENCH_GEN", f"-DREAL={real}", f"-I{shim}", f"-I{C_DIR}", bench, contract_o, "-lm", "-o", exe])
+        paths["bin"][f"contract_{real}"] = exe
         paths["gen_" + real] = gen
     exe = out / "bench_null_double"
     _run([_cc(), *CFLAGS, "-DBENCH_NULL", C_DIR / "bench_step.c", "-lm", "-o", exe])
@@ -170,7 +194,11 @@ def arm_objects(design_paths: dict, out: Path) -> dict | None:
           f"ARCH={M4_ARCH}", "AR=arm-none-eabi-ar", "lib"])
     hand_o = out / "hand_step_float_m4.o"
     _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_step.c", "-o", hand_o])
-    return {"generated_float": [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"], "hand_float": [hand_o]}
+    contract_o = out / "hand_contract_float_m4.o"
+    _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_contract.c",
+          "-o", contract_o])
+    return {"generated_float": [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"], "hand_float": [hand_o],
+            "contract_float": [contract_o]}
 
 
 def run(design, out: Path, *, smoke: bool) -> dict:
@@ -210,14 +238,15 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     V = result["variants"]
     result["ratios"] = {}
     for real in ("double", "float"):
-        g, h = V[f"generated_{real}"], V[f"hand_{real}"]
-        r = {"ns_median": g["ns_median"] / h["ns_median"]}
+        g, h, hc = V[f"generated_{real}"], V[f"hand_{real}"], V[f"contract_{real}"]
+        r = {"ns_median": g["ns_median"] / h["ns_median"], "ns_median_vs_contract": g["ns_median"] / hc["ns_median"]}
         if "instructions_per_step" in g:
             r["instructions"] = g["instructions_per_step"] / h["instructions_per_step"]
+            r["instructions_vs_contract"] = g["instructions_per_step"] / hc["instructions_per_step"]
         result["ratios"][real] = r
 
     # Double precision in the float builds.
-    checks = {"x86_64": {k: double_check(paths["objects"][k]) for k in ("generated_float", "hand_float")}}
+    checks = {"x86_64": {k: double_check(paths["objects"][k]) for k in ("generated_float", "hand_float", "contract_float")}}
     m4 = arm_objects(paths, out)
     if m4 is None:
         checks["cortex_m4"] = {"skipped": "arm-none-eabi-gcc is not installed (apt-get install gcc-arm-none-eabi)"}

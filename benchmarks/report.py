@@ -43,6 +43,9 @@ def targets(res: dict) -> list[dict]:
                            _get(c, "ratios", real, "instructions"), "<=", 1.3, "x"))
         out.append(_target(f"c_{real}_instr", f"generated {real} step, instructions per step",
                            _get(V, f"generated_{real}", "instructions_per_step"), "<=", 100, "instructions"))
+        out.append(_target(f"c_{real}_instr_vs_contract",
+                           f"generated {real} step instructions / hand-written {real} with the same contract",
+                           _get(c, "ratios", real, "instructions_vs_contract"), "<=", 1.1, "x"))
     fp = _get(c, "float_double_precision")
     if fp:
         ok = all(v.get("ok") for arch, group in fp.items() if not arch.endswith("control") and "skipped" not in group
@@ -134,13 +137,23 @@ def markdown(res: dict) -> str:
         lines += [_row("step", "instructions / step", "ns / step, median", "ns, p99 of batches", "generated / hand, instructions",
                        "generated / hand, ns", "budget 200 us / median"), _row(*["---"] * 7)]
         for v, label in (("generated_double", "generated, double"), ("hand_double", "hand-written, double"),
-                         ("generated_float", "generated, float"), ("hand_float", "hand-written, float")):
+                         ("contract_double", "hand-written, same contract, double"),
+                         ("generated_float", "generated, float"), ("hand_float", "hand-written, float"),
+                         ("contract_float", "hand-written, same contract, float")):
             e = V.get(v, {})
+            if not e:
+                continue
             real = v.split("_")[1]
             gen = v.startswith("generated")
             lines.append(_row(label, _f(e.get("instructions_per_step")), _f(e.get("ns_median")), _f(e.get("ns_p99")),
                               _f(_get(c, "ratios", real, "instructions")) if gen else "", _f(_get(c, "ratios", real, "ns_median")) if gen else "",
                               _f(e.get("budget_ratio"))))
+        vs = [f"{real} {_f(_get(c, 'ratios', real, 'instructions_vs_contract'))}x instructions, "
+              f"{_f(_get(c, 'ratios', real, 'ns_median_vs_contract'))}x ns" for real in ("double", "float")
+              if _get(c, "ratios", real, "instructions_vs_contract") is not None]
+        if vs:
+            lines += ["", "Generated / hand-written with the same contract (`benchmarks/c/hand_contract.c`: input check, "
+                      "result check, held output, flags, `n_rejected`): " + "; ".join(vs) + "."]
         nul = V.get("null_double", {})
         split = _get(V, "generated_double", "self_by_function") or {}
         lines += ["", f"Harness loop with an empty step: {_f(nul.get('ns_median'))} ns a call (included above). "
