@@ -52,3 +52,6 @@ clean:
 	rm -rf $(OUT)
 
 .PHONY: all lib check size clean
+
+# Processor-in-the-loop on QEMU's Cortex-M4F (codegen/PIL.md): make -C codegen GEN=... pil
+include $(HERE)pil/pil.mk
