@@ -23,7 +23,7 @@ import struct
 import sys
 from pathlib import Path
 
-__all__ = ["real_type", "write_table", "read_run", "compare", "main"]
+__all__ = ["compare", "main", "read_run", "real_type", "write_table"]
 
 
 class PilError(Exception):
@@ -128,8 +128,8 @@ def compare(vectors: Path, runs: dict[str, Path], *, rows: int) -> dict:
 
 def _format(res: dict) -> str:
     ref = res["reference_run"]
-    lines = [f"pil: {res['rows']} rows; errors relative to max|u_py| = {res['max_abs_u_py']:.6g} "
-             f"(u_py: the Python model, double, vectors.csv)",
+    lines = [(f"pil: {res['rows']} rows; errors relative to max|u_py| = {res['max_abs_u_py']:.6g} "
+              "(u_py: the Python model, double, vectors.csv)"),
              f"  {'run':<14} {'vs ' + ref:>12} {'vs python':>12} {'bit-equal':>10} {'flags equal':>12} {'saturated':>10}"]
     for k, e in res["runs"].items():
         lines.append(f"  {k:<14} {e[f'max_rel_err_vs_{ref}']:>12.3e} {e['max_rel_err_vs_python']:>12.3e} "

@@ -1,0 +1,69 @@
+/*
+ * Driver for codegen/m4cycles.py: one call of <prefix>_step per case, in this order, then the flags
+ * each returned, printed over semihosting (`case NAME flags F`). The tool traces the run on QEMU and
+ * cuts the trace at the entries of <prefix>_step and the returns into main.
+ *
+ *   common          small finite inputs from rest: accepted, not saturated
+ *   saturated       a large position error: |u_raw| beyond u_max (for a design with a limit)
+ *   rejected_input  x[0] = NaN: input check fails, output held
+ *   rejected_result finite inputs near the largest real whose step overflows: result check fails
+ *
+ * PIL_PREFIX / PIL_PREFIX_UC name the API (lqrdob / LQRDOB by default; hand_contract / HAND_CONTRACT
+ * for benchmarks/c/hand_contract.c).
+ */
+#include <stdio.h>
+
+#ifndef PIL_PREFIX
+#define PIL_PREFIX lqrdob
+#define PIL_PREFIX_UC LQRDOB
+#endif
+#define PIL_CAT_(a, b) a##b
+#define PIL_CAT(a, b) PIL_CAT_(a, b)
+#define PIL_STR_(a) #a
+#define PIL_STR(a) PIL_STR_(a)
+#define API(name) PIL_CAT(PIL_PREFIX, name)
+#define MACRO(name) PIL_CAT(PIL_PREFIX_UC, name)
+
+#include PIL_STR(PIL_PREFIX.h)
+
+#define NX MACRO(_NX)
+#define NCASES 4
+typedef API(_real) real_t;
+
+static const char *const names[NCASES] = {"common", "saturated", "rejected_input", "rejected_result"};
+/* volatile: the inputs are read at run time, nothing about them is known to the compiler. */
+static volatile real_t zero = 0, big = sizeof(real_t) == 4 ? (real_t)1e37f : (real_t)1e307;
+static volatile real_t sink;
+
+int main(void)
+{
+    static API(_state) st;
+    real_t x[NX], r, u;
+    int c, i, flags[NCASES];
+
+    API(_init)(&st);
+    for (c = 0; c < NCASES; ++c) {
+        for (i = 0; i < NX; ++i) {
+            x[i] = zero;
+        }
+        r = zero;
+        if (c == 0) {
+            x[0] = (real_t)1e-3 + zero;
+            r = (real_t)1e-3 + zero;
+        } else if (c == 1) {
+            x[0] = (real_t)-1 + zero;
+        } else if (c == 2) {
+            x[0] = zero / zero;
+        } else {
+            x[0] = big;
+            x[NX - 1] = NX > 1 ? -big : big;
+            r = big;
+        }
+        flags[c] = API(_step)(&st, x, r, &u);
+        sink = u;
+    }
+    for (c = 0; c < NCASES; ++c) {
+        printf("case %s flags %d\n", names[c], flags[c]);
+    }
+    return 0;
+}
