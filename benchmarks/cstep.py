@@ -15,7 +15,8 @@ Builds (into the build folder, never the source tree):
 Measures instructions per step with callgrind (``--toggle-collect`` on the step function: the
 instructions of that function and what it calls, divided by the calls) and ns per step with
 ``clock_gettime`` over batches of calls; checks the float builds for double precision with
-``objdump``/``nm``, on the host and, where ``arm-none-eabi-gcc`` exists, for a Cortex-M4F.
+``objdump``/``nm``, on the host and, where ``arm-none-eabi-gcc`` exists, for a Cortex-M4F; and,
+where QEMU is installed too, counts the Cortex-M4F cycles of the float steps with ``codegen/m4cycles.py``.
 """
 
 from __future__ import annotations
@@ -201,6 +202,31 @@ def arm_objects(design_paths: dict, out: Path) -> dict | None:
             "contract_float": [contract_o]}
 
 
+M4_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-objdump", "arm-none-eabi-nm", "qemu-system-arm")
+
+
+def m4_cycles(design_paths: dict, out: Path) -> dict:
+    """Cortex-M4F cycles of the generated and the same-contract float steps (codegen/m4cycles.py),
+    without and with floating-point contraction."""
+    import importlib.util
+
+    missing = [t for t in M4_TOOLS if shutil.which(t) is None]
+    if missing:
+        return {"skipped": f"not installed: {', '.join(missing)} (apt-get install gcc-arm-none-eabi "
+                           "libnewlib-arm-none-eabi qemu-system-arm)"}
+    import sys
+
+    mod = sys.modules.get("m4cycles")
+    if mod is None:  # a script in codegen/, not a package: load it by path (dataclasses need it registered)
+        spec = importlib.util.spec_from_file_location("m4cycles", CODEGEN / "m4cycles.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["m4cycles"] = mod
+        spec.loader.exec_module(mod)
+    return {f"fp_contract_{mode}": mod.measure(design_paths["gen_float"], design_header=out / "design.h",
+                                               fp_contract=mode, out=out / f"m4cycles_{mode}")
+            for mode in ("off", "fast")}
+
+
 def run(design, out: Path, *, smoke: bool) -> dict:
     log("C step: building the generated and hand-written steps")
     out = out.resolve()
@@ -256,5 +282,7 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     # And the double build, to show the check finds double precision where there is some.
     checks["x86_64_double_build_control"] = {"generated_double": double_check(paths["objects"]["generated_double"])}
     result["float_double_precision"] = checks
+    log("C step: Cortex-M4F cycles (codegen/m4cycles.py on QEMU)")
+    result["m4_cycles"] = m4_cycles(paths, out)
     result["flags"] = " ".join(CFLAGS)
     return result

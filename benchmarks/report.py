@@ -52,6 +52,10 @@ def targets(res: dict) -> list[dict]:
                  for k, v in group.items() if k.startswith("generated"))
         out.append(_target("c_float_no_double", "generated float step: no double-precision instructions or calls", ok, "==", True))
 
+    m4 = _get(c, "m4_cycles", "fp_contract_off", "ratio", "common")
+    out.append(_target("m4_cycles_vs_contract", "Cortex-M4F cycles, generated / same-contract hand-written, common path "
+                       "(the larger of the lo and hi bounds)", max(m4["lo"], m4["hi"]) if m4 else None, "<=", 1.2, "x"))
+
     L = _get(res, "loop", "methods") or {}
     comp = L.get("toolkit_compiled", {})
     hand = L.get("hand_c", {})
@@ -174,6 +178,31 @@ def markdown(res: dict) -> str:
         ctrl_check = _get(fp, "x86_64_double_build_control", "generated_double", "double_instructions")
         lines += ["Float builds, `objdump -d` and `nm -u`: " + "; ".join(bits)
                   + (f" (the same check on the double build finds {', '.join(ctrl_check)})." if ctrl_check else "."), ""]
+
+    m4 = _get(c, "m4_cycles") if c else None
+    if m4 and "skipped" in m4:
+        lines += [f"**Cortex-M4F cycles**: skipped ({m4['skipped']}).", ""]
+    elif m4:
+        off = m4["fp_contract_off"]
+        lines += [f"**Cortex-M4F cycles of the float step** (`python3 codegen/m4cycles.py GEN --design-header design.h "
+                  f"[--fp-contract fast]`: the executed path of each case traced on QEMU's mps2-an386, priced with "
+                  f"{off['model']}; `{off['flags']}`)", ""]
+        lines += [_row("step", "-ffp-contract", "common, cycles", "worst, cycles", "worst case", "instructions (common)",
+                       "code B + literal pool B"), _row(*["---"] * 7)]
+        for mode, r in m4.items():
+            for who, label in (("generated", "generated"), ("hand_contract", "hand-written, same contract")):
+                e = r.get(who)
+                if not e:
+                    continue
+                cm, w, code = e["cases"]["common"], e["worst"], e["code"]
+                lines.append(_row(label, mode.rsplit("_", 1)[1], f"{cm['cycles_lo']}-{cm['cycles_hi']}",
+                                  f"{w['cycles_lo']}-{w['cycles_hi']}", w["case"].replace("_", " "), cm["instructions"],
+                                  f"{code['text_bytes']} + {code['literal_pool_bytes']}"))
+        q = off.get("ratio", {})
+        if q:
+            lines += ["", "Generated / same-contract, `-ffp-contract=off`: common "
+                      f"{q['common']['lo']:.2f}-{q['common']['hi']:.2f}x, worst {q['worst']['lo']:.2f}-{q['worst']['hi']:.2f}x."]
+        lines.append("")
 
     # 2. Python step.
     p = res.get("py_step")

@@ -426,7 +426,8 @@ def _format(res: dict) -> str:
             note = "" if e["path_as_named"] else f"  (returned {e['flags']}: not this path; left out of the worst case)"
             lines.append(f"    {name:<16} {e['cycles_lo']:>4}-{e['cycles_hi']:<4} cycles  {e['instructions']:>4} instructions"
                          f"  flags {e['flags']}{note}")
-        lines.append(f"    worst: {r['worst']['case']}, {r['worst']['cycles_lo']}-{r['worst']['cycles_hi']} cycles")
+        lines.append(f"    worst over the cases: {r['worst']['cycles_lo']}-{r['worst']['cycles_hi']} cycles "
+                     f"(longest: {r['worst']['case']})")
     if "ratio" in res:
         for case, q in res["ratio"].items():
             lines.append(f"  generated / hand-written same contract, {case}: {q['lo']:.2f} (lo) .. {q['hi']:.2f} (hi)")

@@ -300,3 +300,17 @@ def test_smoke_contract_step(smoke):
             assert c["variants"][f"hand_{real}"]["instructions_per_step"] < e["instructions_per_step"]
             assert _positive(c["ratios"][real]["instructions_vs_contract"])
     assert c["float_double_precision"]["x86_64"]["contract_float"]["ok"]
+
+
+def test_smoke_m4_cycles(smoke):
+    m4 = smoke["c_step"]["m4_cycles"]
+    if "skipped" in m4:
+        assert "not installed" in m4["skipped"]
+        pytest.skip(m4["skipped"])
+    for mode in ("fp_contract_off", "fp_contract_fast"):
+        for who in ("generated", "hand_contract"):
+            common = m4[mode][who]["cases"]["common"]
+            assert common["path_as_named"] and 0 < common["cycles_lo"] <= common["cycles_hi"]
+        assert _positive(m4[mode]["ratio"]["common"]["lo"])
+    keys = {t["key"] for t in smoke["targets"]}
+    assert "m4_cycles_vs_contract" in keys
