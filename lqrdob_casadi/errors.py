@@ -10,6 +10,7 @@ __all__ = [
     "SampledLoopUnstableError",
     "CertificateError",
     "ScenarioError",
+    "DataError",
     "CodegenError",
 ]
 
@@ -52,3 +53,7 @@ class ScenarioError(ConfigError):
 
 class CodegenError(LqrdobError, RuntimeError):
     """C code generation or a build of the generated code failed (CasADi output, compiler, linker)."""
+
+
+class DataError(ConfigError):
+    """A measured-data file (frequency response or time record) is malformed or too short to fit."""

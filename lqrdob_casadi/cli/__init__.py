@@ -23,6 +23,7 @@ COMMANDS = {
     "design": ("design", "design the controller and check its certificates"),
     "simulate": ("simulate", "simulate the sampled-data closed loop and compare"),
     "codegen": ("codegen", "generate the C controller for the loop"),
+    "fit": ("fit", "fit the axis to a measured frequency response or time record"),
     "bench": ("bench", "measure the step cost and the simulator's speed"),
 }
 

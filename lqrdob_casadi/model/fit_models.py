@@ -1,0 +1,127 @@
+"""The two model structures that ``lqrdob fit`` identifies, and what every fit shares.
+
+``tf2``: ``G(s) = K / (s^2 + a s + b)`` (eq. 4); ``tf3``: ``G(s) = K / ((s^2 + a s + b)(T s + 1))``
+(eq. 3, the driver lag). Parameters are always ordered ``K, a, b[, T]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["PARAMS", "MODELS", "ModelFit", "response", "log_jacobian", "state_space", "intervals", "CONFIDENCE"]
+
+PARAMS = {"tf2": ("K", "a", "b"), "tf3": ("K", "a", "b", "T")}
+MODELS = tuple(PARAMS)
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True, eq=False)
+class ModelFit:
+    """One model structure fitted to one data set.
+
+    Attributes
+    ----------
+    model : str
+        ``"tf2"`` or ``"tf3"``.
+    theta : (p,) array
+        ``K, a, b[, T]`` at the optimum.
+    cov : (p, p) array
+        ``s^2 (J^T J)^-1``: the residual variance estimate times the inverse Gauss-Newton Hessian.
+    ci95 : dict
+        ``{name: (low, high)}``: ``theta +- t_{0.975, dof} sqrt(diag(cov))`` (Student t, ``dof =
+        n_residuals - p``), or the bootstrap percentiles when ``ci_method == "bootstrap"``.
+    residuals : (n_residuals,) array
+        Weighted residuals at the optimum (log-magnitude and phase in rad, or output error in rad).
+    n_points : int
+        Frequency points or samples.
+    fit_rms : dict
+        ``log_magnitude`` (natural log) and ``phase_deg``, or ``output`` (rad) and ``relative``.
+    aic, bic : float
+        ``n ln(SSR/n) + 2 p`` and ``n ln(SSR/n) + p ln n``, ``n`` the number of real residuals.
+    ci_method : str
+        ``"jacobian"`` or ``"bootstrap"``.
+    ci95_jacobian : dict
+        The Jacobian intervals, kept when the bootstrap replaces them.
+    converged : bool
+        The nonlinear least squares reported convergence.
+    """
+
+    model: str
+    theta: np.ndarray
+    cov: np.ndarray
+    ci95: dict
+    residuals: np.ndarray
+    n_points: int
+    fit_rms: dict
+    aic: float
+    bic: float
+    ci_method: str = "jacobian"
+    ci95_jacobian: dict | None = None
+    converged: bool = True
+
+    @property
+    def params(self) -> dict:
+        """``{"K": ..., "a": ..., "b": ..., "T": ... or None}``."""
+        p = dict(zip(PARAMS[self.model], (float(v) for v in self.theta)))
+        p.setdefault("T", None)
+        return p
+
+    @property
+    def stderr(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov))
+
+
+def response(model: str, theta, s: np.ndarray) -> np.ndarray:
+    """``G(s)`` of ``model`` at the complex frequencies ``s``."""
+    K, a, b = theta[:3]
+    G = K / (s * s + a * s + b)
+    if model == "tf3":
+        G = G / (theta[3] * s + 1)
+    return G
+
+
+def log_jacobian(model: str, theta, s: np.ndarray) -> np.ndarray:
+    """``d log G(s) / d theta``, one column per parameter (complex)."""
+    K, a, b = theta[:3]
+    D = s * s + a * s + b
+    cols = [np.full_like(s, 1 / K), -s / D, -1 / D]
+    if model == "tf3":
+        cols.append(-s / (theta[3] * s + 1))
+    return np.column_stack(cols)
+
+
+def state_space(model: str, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A1, B1, C1)`` in the axis's own coordinates (position, speed[, lag]), as :mod:`.axis` builds them."""
+    K, a, b = theta[:3]
+    if model == "tf2":
+        return np.array([[0.0, 1.0], [-b, -a]]), np.array([[0.0], [K]]), np.array([[1.0, 0.0]])
+    T = theta[3]
+    A = np.array([[0.0, 1.0, 0.0], [-b, -a, K], [0.0, 0.0, -1.0 / T]])
+    return A, np.array([[0.0], [0.0], [1.0 / T]]), np.array([[1.0, 0.0, 0.0]])
+
+
+def intervals(model: str, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Covariance and 95 % intervals from the Jacobian ``J`` of the residuals at the optimum.
+
+    ``cov = s^2 (J^T J)^-1`` with ``s^2 = SSR / (n - p)``; the half-width is the Student-t quantile
+    ``t_{0.975, n - p}`` times the standard error (for the hundreds of residuals of real data it is
+    the normal 1.96 to three digits). A pseudo-inverse keeps an unidentifiable direction (a lag ``T``
+    far above the data's band) from raising: its interval then comes out huge, which is the truth.
+    """
+    n, p = J.shape
+    dof = max(n - p, 1)
+    s2 = float(residuals @ residuals) / dof
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    half = stats.t.ppf(0.5 + CONFIDENCE / 2, dof) * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    ci = {name: (float(v - h), float(v + h)) for name, v, h in zip(PARAMS[model], theta, half)}
+    return cov, ci
+
+
+def information(residuals: np.ndarray, p: int) -> tuple[float, float]:
+    """``(AIC, BIC)`` of a Gaussian least-squares fit with ``p`` parameters."""
+    n = residuals.size
+    ll = n * np.log(max(float(residuals @ residuals), 1e-300) / n)
+    return float(ll + 2 * p), float(ll + p * np.log(n))
