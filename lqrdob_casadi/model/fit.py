@@ -27,8 +27,10 @@ from .measured import FrequencyResponse, TimeRecord, require_points
 __all__ = ["FitResult", "fit", "uncertainty", "config_text", "CRITERION"]
 
 CRITERION = "BIC"
-# T this close to its lower bound means the data cannot see the lag (the fit ran to T -> 0).
-LAG_AT_BOUND = 1e-9  # s, frequency data (bound 0)
+# A time fit whose output error is this fraction of rms y or more has not found the axis.
+NO_FIT = 0.5
+# A lag whose corner lies this far above the data's band is no lag the data can see (the fit ran to T -> 0).
+LAG_INVISIBLE = 1e-4  # T times the highest measured angular frequency (or times pi / Ts)
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,11 +84,9 @@ def _fit_one(model, data):
     return fit_frequency(model, data) if isinstance(data, FrequencyResponse) else fit_time(model, data)
 
 
-def _lag_degenerate(f: ModelFit, data) -> bool:
-    if f.model != "tf3":
-        return False
-    floor = LAG_AT_BOUND if isinstance(data, FrequencyResponse) else 0.1 * data.Ts * (1 + 1e-6)
-    return f.theta[3] <= floor
+def _lag_invisible(f: ModelFit, data) -> bool:
+    w_max = data.omega[-1] if isinstance(data, FrequencyResponse) else np.pi / data.Ts
+    return f.theta[3] * w_max < LAG_INVISIBLE
 
 
 def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap: int = 0, seed: int = 0) -> FitResult:
@@ -124,15 +124,27 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
         wanted = [model]
     cands = {m: _fit_one(m, data) for m in wanted}
     eligible = dict(cands)
-    if "tf3" in cands and _lag_degenerate(cands["tf3"], data):
-        if model == "tf3":
-            raise DataError(
-                f"{data.source}: the lag T is not identifiable from this data (the fit runs to its lower bound "
-                f"T = {cands['tf3'].theta[3]:.3g} s): the data show no lag in their band; fit model 'tf2'"
-            )
-        notes.append("tf3 not eligible: its lag T ran to the lower bound (no lag visible in the data)")
-        del eligible["tf3"]
+    if "tf3" in cands:
+        f3 = cands["tf3"]
+        if _lag_invisible(f3, data):
+            if model == "tf3":
+                raise DataError(
+                    f"{data.source}: the lag T is not identifiable from this data (the fit runs to T = "
+                    f"{f3.theta[3]:.3g} s, a corner far above the data's band): fit model 'tf2'"
+                )
+            notes.append(f"tf3 not eligible: its lag ran to T = {f3.theta[3]:.3g} s (no lag visible in the data)")
+            del eligible["tf3"]
+        elif model == "auto" and f3.ci95["T"][0] <= 0:
+            notes.append(f"tf3 not eligible: the 95 % interval of T, {list(f3.ci95['T'])}, includes 0")
+            del eligible["tf3"]
     best = min(eligible.values(), key=lambda f: f.bic)
+    if kind == "time" and best.fit_rms["relative"] > NO_FIT:
+        raise DataError(
+            f"{data.source}: the fitted model explains almost none of y (rms output error "
+            f"{100 * best.fit_rms['relative']:.0f} % of rms y): the output error did not converge. For an unstable "
+            "axis, fit a window of a few of its time constants (docs/fit.md, 'Time records'); check that u is the "
+            "plant input actually applied and that the record starts at rest"
+        )
     if bootstrap:
         best = _bootstrap(best, data, bootstrap, seed)
     return FitResult(best, cands, kind, data, tuple(notes))

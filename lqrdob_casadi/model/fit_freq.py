@@ -91,13 +91,15 @@ def refine(model: str, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.
         J = log_jacobian(model, theta, s)
         return np.vstack([J.real, J.imag])
 
-    kw = {"method": "lm"} if model == "tf2" else {"method": "trf", "bounds": ([-np.inf] * 3 + [0.0], [np.inf] * 4)}
     theta0 = np.array(theta0, dtype=float)
+    # MINPACK's Levenberg-Marquardt, unconstrained: the model uses |T|, so no bound is needed, and
+    # no threaded LAPACK call runs per iteration (trf's SVD of J fights the BLAS threads on a busy machine).
+    sol = least_squares(lambda th: _residuals(model, th, s, H), theta0, jac=jac, x_scale="jac", method="lm",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
+    theta = sol.x.copy()
     if model == "tf3":
-        theta0[3] = max(theta0[3], 1e-9)
-    sol = least_squares(lambda th: _residuals(model, th, s, H), theta0, jac=jac, x_scale="jac",
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000, **kw)
-    return sol.x, sol.fun, bool(sol.status > 0)
+        theta[3] = abs(theta[3])
+    return theta, sol.fun, bool(sol.status > 0)
 
 
 def fit_frequency(model: str, data: FrequencyResponse) -> ModelFit:

@@ -78,8 +78,8 @@ def response(model: str, theta, s: np.ndarray) -> np.ndarray:
     """``G(s)`` of ``model`` at the complex frequencies ``s``."""
     K, a, b = theta[:3]
     G = K / (s * s + a * s + b)
-    if model == "tf3":
-        G = G / (theta[3] * s + 1)
+    if model == "tf3":  # |T|: the fits run unconstrained (MINPACK's lm), and only T > 0 is a lag
+        G = G / (abs(theta[3]) * s + 1)
     return G
 
 
@@ -89,7 +89,7 @@ def log_jacobian(model: str, theta, s: np.ndarray) -> np.ndarray:
     D = s * s + a * s + b
     cols = [np.full_like(s, 1 / K), -s / D, -1 / D]
     if model == "tf3":
-        cols.append(-s / (theta[3] * s + 1))
+        cols.append(-np.sign(theta[3]) * s / (abs(theta[3]) * s + 1))
     return np.column_stack(cols)
 
 
@@ -98,7 +98,7 @@ def state_space(model: str, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     K, a, b = theta[:3]
     if model == "tf2":
         return np.array([[0.0, 1.0], [-b, -a]]), np.array([[0.0], [K]]), np.array([[1.0, 0.0]])
-    T = theta[3]
+    T = abs(theta[3])
     A = np.array([[0.0, 1.0, 0.0], [-b, -a, K], [0.0, 0.0, -1.0 / T]])
     return A, np.array([[0.0], [0.0], [1.0 / T]]), np.array([[1.0, 0.0, 0.0]])
 

@@ -7,7 +7,7 @@ rest at the first sample. The model is sampled exactly at the record's own perio
 1. Linear start (ARX): ``y_k + alpha_1 y_(k-1) + ... = beta_1 u_(k-1) + ...`` by least squares; the
    poles of ``z^n + alpha_1 z^(n-1) + ...`` mapped back by ``s = ln(z) / Ts`` give ``a, b[, T]``, and
    ``K`` follows from one linear least squares on the simulated output.
-2. Output error: ``scipy.optimize.least_squares`` on ``y - y_sim(theta)``, the Jacobian by central
+2. Output error: ``scipy.optimize.least_squares`` on ``y - y_sim(theta)``, the Jacobian by finite
    differences, the simulation by ``scipy.signal.lfilter`` (C speed: 20,000 samples in well under a
    millisecond).
 
@@ -30,13 +30,34 @@ from .fit_models import PARAMS, ModelFit, information, intervals, state_space
 from .measured import TimeRecord
 from .sampling import zoh
 
-__all__ = ["fit_time", "simulate", "arx_start"]
+__all__ = ["fit_time", "simulate", "arx_start", "svf_start", "zoh_modal"]
+
+
+# Eigenvector matrices worse conditioned than this (near-repeated poles) go to sampling.zoh.
+EIG_COND_MAX = 1e6
+
+
+def zoh_modal(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ZOH ``(Phi, Gamma)`` of :func:`.sampling.zoh`, through the eigenvalues ``A = V diag(lam) V^-1``.
+
+    ``Phi = V diag(e^(lam Ts)) V^-1`` and ``Gamma = V diag((e^(lam Ts) - 1) / lam) V^-1 B``: exact
+    for a diagonalisable ``A``, and numpy-only. The fit samples the model a thousand times, and
+    scipy's ``expm`` of a 3x3 matrix, a few microseconds on an idle machine, now and then waits tens
+    of milliseconds for its BLAS threads on a busy one. Near-repeated poles fall back to ``zoh``.
+    """
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > EIG_COND_MAX:
+        return zoh(A, B, Ts)
+    Vi = np.linalg.inv(V)
+    x = lam * Ts
+    g = np.where(np.abs(x) > 1e-12, np.expm1(x) / np.where(lam == 0, 1, lam), Ts)
+    return ((V * np.exp(x)) @ Vi).real, ((V * g) @ (Vi @ B)).real
 
 
 def _discrete_tf(model: str, theta, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Numerator and denominator (in ``z^-1``) of the ZOH-sampled model."""
     A, B, C = state_space(model, theta)
-    Phi, Gamma = zoh(A, B, Ts)
+    Phi, Gamma = zoh_modal(A, B, Ts)
     den = np.real(np.poly(np.linalg.eigvals(Phi)))
     # num(z) = C adj(zI - Phi) Gamma = det(zI - Phi + Gamma C) - det(zI - Phi): the single-output identity.
     num = np.real(np.poly(np.linalg.eigvals(Phi - Gamma @ C))) - den
@@ -161,12 +182,14 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
         starts = [th for th in (arx_start(model, data), svf_start(model, data)) if th is not None]
         theta0 = min(starts, key=lambda th: float(np.sum(fun(th) ** 2)))
     theta0 = np.array(theta0, dtype=float)
-    kw = {"method": "lm"} if model == "tf2" else {"method": "trf", "bounds": ([-np.inf] * 3 + [0.1 * Ts], [np.inf] * 4)}
     if model == "tf3":
-        theta0[3] = max(theta0[3], 0.1 * Ts)
-    sol = least_squares(fun, theta0, jac=lambda th: _jacobian(fun, th, central=False),
-                        x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200, **kw)
-    theta = sol.x
+        theta0[3] = max(abs(theta0[3]), 0.1 * Ts)
+    # MINPACK's lm, unconstrained (the model uses |T|): see fit_freq.refine.
+    sol = least_squares(fun, theta0, jac=lambda th: _jacobian(fun, th, central=False), method="lm",
+                        x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
+    theta = sol.x.copy()
+    if model == "tf3":
+        theta[3] = abs(theta[3])
     r = fun(theta) * scale
     cov, ci = intervals(model, theta, _jacobian(fun, theta) * scale, r)
     rms = float(np.sqrt(np.mean(r**2)))
