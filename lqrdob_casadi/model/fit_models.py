@@ -113,8 +113,10 @@ def intervals(model: str, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[
     """
     n, p = J.shape
     dof = max(n - p, 1)
-    s2 = float(residuals @ residuals) / dof
-    cov = s2 * np.linalg.pinv(J.T @ J)
+    # Sums by numpy's own loops, not BLAS: on a busy machine a threaded ddot/dgemm of 20,000 rows
+    # can wait tens of milliseconds for its threads, longer than the arithmetic.
+    s2 = float(np.sum(residuals * residuals)) / dof
+    cov = s2 * np.linalg.pinv(np.einsum("ij,ik->jk", J, J))
     half = stats.t.ppf(0.5 + CONFIDENCE / 2, dof) * np.sqrt(np.maximum(np.diag(cov), 0.0))
     ci = {name: (float(v - h), float(v + h)) for name, v, h in zip(PARAMS[model], theta, half)}
     return cov, ci
@@ -123,5 +125,5 @@ def intervals(model: str, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[
 def information(residuals: np.ndarray, p: int) -> tuple[float, float]:
     """``(AIC, BIC)`` of a Gaussian least-squares fit with ``p`` parameters."""
     n = residuals.size
-    ll = n * np.log(max(float(residuals @ residuals), 1e-300) / n)
+    ll = n * np.log(max(float(np.sum(residuals * residuals)), 1e-300) / n)
     return float(ll + 2 * p), float(ll + p * np.log(n))

@@ -104,8 +104,8 @@ def arx_start(model: str, data: TimeRecord) -> np.ndarray:
             return np.r_[arx_start("tf2", data), 2 * Ts]
         theta = np.array([1.0, 1.0 / Ts, 1.0])  # a slow, well-damped guess; output error takes over
     y1 = simulate(model, theta, u, Ts)
-    if np.all(np.isfinite(y1)) and y1 @ y1 > 0:
-        theta[0] = (y1 @ y) / (y1 @ y1)  # y_sim is linear in K
+    if np.all(np.isfinite(y1)) and np.sum(y1 * y1) > 0:
+        theta[0] = np.sum(y1 * y) / np.sum(y1 * y1)  # y_sim is linear in K
     return theta
 
 
@@ -180,13 +180,13 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
 
     if theta0 is None:
         starts = [th for th in (arx_start(model, data), svf_start(model, data)) if th is not None]
-        theta0 = min(starts, key=lambda th: float(np.sum(fun(th) ** 2)))
+        theta0 = min(starts, key=lambda th: float(np.sum(fun(th) ** 2)))  # the better start by the OE cost
     theta0 = np.array(theta0, dtype=float)
     if model == "tf3":
         theta0[3] = max(abs(theta0[3]), 0.1 * Ts)
     # MINPACK's lm, unconstrained (the model uses |T|): see fit_freq.refine.
     sol = least_squares(fun, theta0, jac=lambda th: _jacobian(fun, th, central=False), method="lm",
-                        x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
+                        x_scale="jac", xtol=1e-8, ftol=1e-9, gtol=1e-8, max_nfev=200)
     theta = sol.x.copy()
     if model == "tf3":
         theta[3] = abs(theta[3])
