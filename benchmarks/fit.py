@@ -59,8 +59,14 @@ def _time_fit(data, repeats: int) -> dict:
         t0 = time.perf_counter()
         r = fit(data)
         walls.append(time.perf_counter() - t0)
-    return {"n_points": data.n_points, "model": r.best.model, "params": r.best.params, "repeats": repeats,
-            "wall_s": median(walls), "wall_s_runs": walls}
+    return {
+        "n_points": data.n_points,
+        "model": r.best.model,
+        "params": r.best.params,
+        "repeats": repeats,
+        "wall_s": median(walls),
+        "wall_s_runs": walls,
+    }
 
 
 def _time_read(data, kind: str, repeats: int) -> float:
@@ -100,10 +106,22 @@ def targets(res: dict) -> list[dict]:
     from .report import _get, _target
 
     return [
-        _target("fit_frequency_s", f"fit(auto) of a {N_FREQ}-point frequency response, median",
-                _get(res, "fit", "frequency", "wall_s"), "<=", LIMITS["frequency"], "s"),
-        _target("fit_time_s", f"fit(auto) of a {N_TIME:,}-sample chirp record, median",
-                _get(res, "fit", "time", "wall_s"), "<=", LIMITS["time"], "s"),
+        _target(
+            "fit_frequency_s",
+            f"fit(auto) of a {N_FREQ}-point frequency response, median",
+            _get(res, "fit", "frequency", "wall_s"),
+            "<=",
+            LIMITS["frequency"],
+            "s",
+        ),
+        _target(
+            "fit_time_s",
+            f"fit(auto) of a {N_TIME:,}-sample chirp record, median",
+            _get(res, "fit", "time", "wall_s"),
+            "<=",
+            LIMITS["time"],
+            "s",
+        ),
     ]
 
 

@@ -24,8 +24,11 @@ def freq_lines(n=12):
 def test_magnitude_phase_and_real_imag_give_the_same_response(tmp_path):
     f, G = freq_lines()
     mp = "frequency_hz,magnitude,phase_deg\n" + "".join(
-        f"{x:.17g},{abs(g):.17g},{np.degrees(np.angle(g)):.17g}\n" for x, g in zip(f, G))
-    ri = "# exported by an analyser\nfrequency_hz,real,imag\n\n" + "".join(f"{x:.17g},{g.real:.17g},{g.imag:.17g}\n" for x, g in zip(f, G))
+        f"{x:.17g},{abs(g):.17g},{np.degrees(np.angle(g)):.17g}\n" for x, g in zip(f, G)
+    )
+    ri = "# exported by an analyser\nfrequency_hz,real,imag\n\n" + "".join(
+        f"{x:.17g},{g.real:.17g},{g.imag:.17g}\n" for x, g in zip(f, G)
+    )
     a, b = read_csv(write(tmp_path, mp, "a.csv")), read_csv(write(tmp_path, ri, "b.csv"))
     assert isinstance(a, FrequencyResponse) and a.n_points == 12
     np.testing.assert_allclose(a.H, G, rtol=1e-12)
@@ -40,7 +43,9 @@ def test_wrapped_phase_is_unwrapped(tmp_path):
     true = np.degrees(np.unwrap(np.angle(G)))
     assert true.min() < -200
     wrapped = (true + 180) % 360 - 180
-    text = "frequency_hz,magnitude,phase_deg\n" + "".join(f"{x:.17g},{abs(g):.17g},{p:.17g}\n" for x, g, p in zip(f, G, wrapped))
+    text = "frequency_hz,magnitude,phase_deg\n" + "".join(
+        f"{x:.17g},{abs(g):.17g},{p:.17g}\n" for x, g, p in zip(f, G, wrapped)
+    )
     d = read_csv(write(tmp_path, text))
     np.testing.assert_allclose(d.phase_deg, true, atol=1e-9)
 

@@ -55,8 +55,9 @@ def test_closed_loop_record_of_an_unstable_axis():
     # u is the plant input the controller actually applied (u = 5 (r - y) - 0.1 dy/dt), y the noisy
     # position it read: a 1 s record, about three time constants of the unstable pole.
     Kp, a, b = K, A, -100.0
-    Ad, Bd, *_ = signal.cont2discrete((np.array([[0, 1], [-b, -a]]), np.array([[0], [Kp]]), np.eye(2), np.zeros((2, 1))),
-                                      TS, method="zoh")
+    Ad, Bd, *_ = signal.cont2discrete(
+        (np.array([[0, 1], [-b, -a]]), np.array([[0], [Kp]]), np.eye(2), np.zeros((2, 1))), TS, method="zoh"
+    )
     n = 5000
     t = np.arange(n) * TS
     r = 0.1 * signal.chirp(t, 0.2, t[-1], 30, method="logarithmic")
@@ -80,8 +81,10 @@ def test_a_record_the_model_cannot_follow_is_refused():
         fit(TimeRecord(t, rng.standard_normal(4000), rng.standard_normal(4000), TS, "noise"), model="tf2")
 
 
-@pytest.mark.parametrize("model, theta", [("tf2", (K, A, B)), ("tf2", (K, A, -100.0)), ("tf3", (K, A, B, 1e-3)),
-                                          ("tf2", (K, 2 * np.sqrt(B), B))])
+@pytest.mark.parametrize(
+    "model, theta",
+    [("tf2", (K, A, B)), ("tf2", (K, A, -100.0)), ("tf3", (K, A, B, 1e-3)), ("tf2", (K, 2 * np.sqrt(B), B))],
+)
 def test_modal_zoh_matches_the_packages_zoh(model, theta):
     # The last one is critically damped (a double pole): the modal form must hand over to expm.
     Am, Bm, _ = state_space(model, np.array(theta))

@@ -15,19 +15,34 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(p) -> None:
     p.add_argument("data", help="CSV with a header: frequency_hz,magnitude,phase_deg | frequency_hz,real,imag | t,u,y")
-    p.add_argument("--model", choices=("auto", "tf2", "tf3"), default="auto",
-                   help="tf2 = K/(s^2+as+b), tf3 = tf2/(Ts+1); auto: the lower BIC (default)")
+    p.add_argument(
+        "--model",
+        choices=("auto", "tf2", "tf3"),
+        default="auto",
+        help="tf2 = K/(s^2+as+b), tf3 = tf2/(Ts+1); auto: the lower BIC (default)",
+    )
     p.add_argument("-o", "--output", metavar="TOML", help="write a complete config (the paper preset's other sections)")
-    p.add_argument("--plot", metavar="DIR", help="write the figure (Bode with the 95 %% band, or y and residual) into DIR")
+    p.add_argument(
+        "--plot", metavar="DIR", help="write the figure (Bode with the 95 %% band, or y and residual) into DIR"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
-    p.add_argument("--bootstrap", type=int, default=0, metavar="N",
-                   help="replace the Jacobian intervals by those of N residual-bootstrap refits")
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=0,
+        metavar="N",
+        help="replace the Jacobian intervals by those of N residual-bootstrap refits",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
 
 
 def _report(s: dict) -> str:
-    lines = [f"{s['data']} data, {s['n_points']} points: model {s['model']} (by {s['criterion']}; "
-             f"95 % intervals: {s['ci_method']})"]
+    lines = [
+        (
+            f"{s['data']} data, {s['n_points']} points: model {s['model']} (by {s['criterion']}; "
+            f"95 % intervals: {s['ci_method']})"
+        )
+    ]
     for k, (lo, hi) in s["ci95"].items():
         lines.append(f"  {k:2s} = {s[k]:<12.6g} [{lo:.6g}, {hi:.6g}]")
     lines.append("  fit rms: " + ", ".join(f"{k} {v:.3g}" for k, v in s["fit_rms"].items()))
@@ -55,7 +70,14 @@ def run(args) -> int:
 
         s["figures"] = [str(p) for p in plot_fit(result, args.plot)]
     if args.json:
-        print(json.dumps(s, indent=2, allow_nan=False, default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v))
+        print(
+            json.dumps(
+                s,
+                indent=2,
+                allow_nan=False,
+                default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v,
+            )
+        )
     else:
         print(_report(s))
         for key in ("config", "figures"):

@@ -24,7 +24,7 @@ from .fit_models import CONFIDENCE, MODELS, PARAMS, ModelFit, response
 from .fit_time import fit_time, simulate
 from .measured import FrequencyResponse, TimeRecord, require_points
 
-__all__ = ["FitResult", "fit", "uncertainty", "config_text", "CRITERION"]
+__all__ = ["CRITERION", "FitResult", "config_text", "fit", "uncertainty"]
 
 CRITERION = "BIC"
 # A time fit whose output error is this fraction of rms y or more has not found the axis.
@@ -58,12 +58,26 @@ class FitResult:
     def summary(self) -> dict:
         """The JSON of ``lqrdob fit --json``."""
         b = self.best
-        out = {"model": b.model, **b.params, "ci95": {k: list(v) for k, v in b.ci95.items()},
-               "ci_method": b.ci_method, "fit_rms": b.fit_rms, "n_points": b.n_points, "data": self.kind,
-               "criterion": CRITERION, "confidence": CONFIDENCE}
+        out = {
+            "model": b.model,
+            **b.params,
+            "ci95": {k: list(v) for k, v in b.ci95.items()},
+            "ci_method": b.ci_method,
+            "fit_rms": b.fit_rms,
+            "n_points": b.n_points,
+            "data": self.kind,
+            "criterion": CRITERION,
+            "confidence": CONFIDENCE,
+        }
         out["candidates"] = {
-            m: {**f.params, "ci95": {k: list(v) for k, v in f.ci95.items()}, "fit_rms": f.fit_rms, "aic": f.aic,
-                "bic": f.bic, "converged": f.converged}
+            m: {
+                **f.params,
+                "ci95": {k: list(v) for k, v in f.ci95.items()},
+                "fit_rms": f.fit_rms,
+                "aic": f.aic,
+                "bic": f.bic,
+                "converged": f.converged,
+            }
             for m, f in self.candidates.items()
         }
         if b.ci95_jacobian is not None:
@@ -244,8 +258,10 @@ def config_text(result: FitResult, *, name: str = "fitted", preset: str = "paper
     ci = "; ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in f.ci95.items())
     rms = ", ".join(f"{k} {v:.3g}" for k, v in f.fit_rms.items())
     head = [
-        f"# Written by `lqrdob fit {result.data.source}`: model {f.model} chosen by {CRITERION} "
-        f"from {', '.join(result.candidates)} on {f.n_points} {result.kind} points.",
+        (
+            f"# Written by `lqrdob fit {result.data.source}`: model {f.model} chosen by {CRITERION} "
+            f"from {', '.join(result.candidates)} on {f.n_points} {result.kind} points."
+        ),
         f"# 95 % intervals ({f.ci_method}): {ci}.",
         f"# Fit rms: {rms}. Sections after [axis] come from the {preset!r} preset.",
         f'name = "{name}"',
@@ -271,13 +287,23 @@ def config_text(result: FitResult, *, name: str = "fitted", preset: str = "paper
             continue
         if nx == 3 and key == "reference":
             Ar, Br = _lag_reference(p, np.array(base["reference"]["Ar"]), np.ravel(base["reference"]["Br"]))
-            lines = ["[reference]                   # the preset's two poles and the lag's own pole -1/T",
-                     f"Ar = {_mat(Ar)}", f"Br = {_vec(Br)}", ""]
+            lines = [
+                "[reference]                   # the preset's two poles and the lag's own pole -1/T",
+                f"Ar = {_mat(Ar)}",
+                f"Br = {_vec(Br)}",
+                "",
+            ]
         elif nx == 3 and key == "lqr":
             Q = np.zeros((3, 3))
             Q[:2, :2] = base["lqr"]["Q"]
-            lines = [(f"Q = {_mat(Q)}   # the lag state (the input seen through the lag) costs through R only"
-                      if ln.startswith("Q =") else ln) for ln in lines]
+            lines = [
+                (
+                    f"Q = {_mat(Q)}   # the lag state (the input seen through the lag) costs through R only"
+                    if ln.startswith("Q =")
+                    else ln
+                )
+                for ln in lines
+            ]
         body += lines
     text = "\n".join(head + body) + "\n"
     parse(tomllib.loads(text), name=name)  # never write a config that does not load

@@ -94,8 +94,17 @@ def refine(model: str, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.
     theta0 = np.array(theta0, dtype=float)
     # MINPACK's Levenberg-Marquardt, unconstrained: the model uses |T|, so no bound is needed, and
     # no threaded LAPACK call runs per iteration (trf's SVD of J fights the BLAS threads on a busy machine).
-    sol = least_squares(lambda th: _residuals(model, th, s, H), theta0, jac=jac, x_scale="jac", method="lm",
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
+    sol = least_squares(
+        lambda th: _residuals(model, th, s, H),
+        theta0,
+        jac=jac,
+        x_scale="jac",
+        method="lm",
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        max_nfev=2000,
+    )
     theta = sol.x.copy()
     if model == "tf3":
         theta[3] = abs(theta[3])
@@ -114,6 +123,9 @@ def fit_frequency(model: str, data: FrequencyResponse) -> ModelFit:
     J = log_jacobian(model, theta, s)
     cov, ci = intervals(model, theta, np.vstack([J.real, J.imag]), r)
     n = data.n_points
-    rms = {"log_magnitude": float(np.sqrt(np.mean(r[:n] ** 2))), "phase_deg": float(np.degrees(np.sqrt(np.mean(r[n:] ** 2))))}
+    rms = {
+        "log_magnitude": float(np.sqrt(np.mean(r[:n] ** 2))),
+        "phase_deg": float(np.degrees(np.sqrt(np.mean(r[n:] ** 2)))),
+    }
     aic, bic = information(r, len(PARAMS[model]))
     return ModelFit(model, theta, cov, ci, r, n, rms, aic, bic, converged=ok)

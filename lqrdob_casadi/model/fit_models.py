@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["PARAMS", "MODELS", "ModelFit", "response", "log_jacobian", "state_space", "intervals", "CONFIDENCE"]
+__all__ = ["CONFIDENCE", "MODELS", "PARAMS", "ModelFit", "intervals", "log_jacobian", "response", "state_space"]
 
 PARAMS = {"tf2": ("K", "a", "b"), "tf3": ("K", "a", "b", "T")}
 MODELS = tuple(PARAMS)

@@ -64,8 +64,9 @@ def plot_fit(result, directory: str | Path) -> list[Path]:
         # The band is far narrower than the Bode plot's range: show it, and the data, about the fit.
         Gd = response(f.model, f.theta, 2j * np.pi * fd)
         dev = np.log(data.H / Gd)
-        dtop.fill_between(fg, mlo - mag_fit, mhi - mag_fit, color="tab:orange", alpha=0.35, lw=0,
-                          label="95 % band of the fit")
+        dtop.fill_between(
+            fg, mlo - mag_fit, mhi - mag_fit, color="tab:orange", alpha=0.35, lw=0, label="95 % band of the fit"
+        )
         dtop.semilogx(fd, 20 / np.log(10) * dev.real, ".", color="tab:blue", ms=4, label="data - fit")
         dbottom.fill_between(fg, plo - ph_fit, phi - ph_fit, color="tab:orange", alpha=0.35, lw=0)
         dbottom.semilogx(fd, np.degrees(dev.imag), ".", color="tab:blue", ms=4)
@@ -80,8 +81,10 @@ def plot_fit(result, directory: str | Path) -> list[Path]:
             ax.set_xlabel("frequency (Hz)")
         dtop.legend(loc="best")
         rms = f.fit_rms
-        top.set_title(f"rms error: log-magnitude {rms['log_magnitude']:.3g} (natural log), phase {rms['phase_deg']:.3g} deg",
-                      fontsize=10)
+        top.set_title(
+            f"rms error: log-magnitude {rms['log_magnitude']:.3g} (natural log), phase {rms['phase_deg']:.3g} deg",
+            fontsize=10,
+        )
         name = "fit_bode.png"
     else:
         top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
@@ -93,8 +96,10 @@ def plot_fit(result, directory: str | Path) -> list[Path]:
         top.set_ylabel("position y (rad)")
         bottom.set_ylabel("residual y - y_sim (rad)")
         bottom.set_xlabel("time t (s)")
-        top.set_title(f"rms output error {f.fit_rms['output']:.3g} rad ({100 * f.fit_rms['relative']:.3g} % of rms y)",
-                      fontsize=10)
+        top.set_title(
+            f"rms output error {f.fit_rms['output']:.3g} rad ({100 * f.fit_rms['relative']:.3g} % of rms y)",
+            fontsize=10,
+        )
         name = "fit_time.png"
     for ax in (top, bottom):
         ax.grid(True, which="both", alpha=0.35)

@@ -30,7 +30,7 @@ from .fit_models import PARAMS, ModelFit, information, intervals, state_space
 from .measured import TimeRecord
 from .sampling import zoh
 
-__all__ = ["fit_time", "simulate", "arx_start", "svf_start", "zoh_modal"]
+__all__ = ["arx_start", "fit_time", "simulate", "svf_start", "zoh_modal"]
 
 
 # Eigenvector matrices worse conditioned than this (near-repeated poles) go to sampling.zoh.
@@ -87,7 +87,9 @@ def arx_start(model: str, data: TimeRecord) -> np.ndarray:
     """
     y, u, Ts = data.y, data.u, data.Ts
     n = 2 if model == "tf2" else 3
-    rows = np.column_stack([-y[n - i - 1 : y.size - i - 1] for i in range(n)] + [u[n - i - 1 : u.size - i - 1] for i in range(n)])
+    rows = np.column_stack(
+        [-y[n - i - 1 : y.size - i - 1] for i in range(n)] + [u[n - i - 1 : u.size - i - 1] for i in range(n)]
+    )
     sol, *_ = np.linalg.lstsq(rows, y[n:], rcond=None)
     s = _continuous_poles(sol[:n], Ts)
     theta = None
@@ -185,8 +187,17 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
     if model == "tf3":
         theta0[3] = max(abs(theta0[3]), 0.1 * Ts)
     # MINPACK's lm, unconstrained (the model uses |T|): see fit_freq.refine.
-    sol = least_squares(fun, theta0, jac=lambda th: _jacobian(fun, th, central=False), method="lm",
-                        x_scale="jac", xtol=1e-8, ftol=1e-9, gtol=1e-8, max_nfev=200)
+    sol = least_squares(
+        fun,
+        theta0,
+        jac=lambda th: _jacobian(fun, th, central=False),
+        method="lm",
+        x_scale="jac",
+        xtol=1e-8,
+        ftol=1e-9,
+        gtol=1e-8,
+        max_nfev=200,
+    )
     theta = sol.x.copy()
     if model == "tf3":
         theta[3] = abs(theta[3])
@@ -194,5 +205,15 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
     cov, ci = intervals(model, theta, _jacobian(fun, theta) * scale, r)
     rms = float(np.sqrt(np.mean(r**2)))
     aic, bic = information(r, len(PARAMS[model]))
-    return ModelFit(model, theta, cov, ci, r, data.n_points, {"output": rms, "relative": rms / scale},
-                    aic, bic, converged=bool(sol.status > 0))
+    return ModelFit(
+        model,
+        theta,
+        cov,
+        ci,
+        r,
+        data.n_points,
+        {"output": rms, "relative": rms / scale},
+        aic,
+        bic,
+        converged=bool(sol.status > 0),
+    )

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import DataError
 
-__all__ = ["FrequencyResponse", "TimeRecord", "read_csv", "require_points", "LAYOUTS"]
+__all__ = ["LAYOUTS", "FrequencyResponse", "TimeRecord", "read_csv", "require_points"]
 
 LAYOUTS = {
     "magnitude_phase": ("frequency_hz", "magnitude", "phase_deg"),
@@ -143,7 +143,9 @@ def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
     values, lines = [], []
     for lineno, cells in rows:
         if len(cells) != len(header):
-            raise DataError(f"{path}, line {lineno}: {len(cells)} cells; the header has {len(header)} ({','.join(header)})")
+            raise DataError(
+                f"{path}, line {lineno}: {len(cells)} cells; the header has {len(header)} ({','.join(header)})"
+            )
         row = []
         for name, j in zip(cols, order):
             cell = cells[j]
@@ -199,7 +201,9 @@ def _time_record(path, lines, col0, data) -> TimeRecord:
     n = t.size
     Ts = (t[-1] - t[0]) / (n - 1)
     if not Ts > 0:
-        raise DataError(f"{path}, line {lines[-1]}, {col0}: t must increase; the last t {t[-1]!r} <= the first {t[0]!r}")
+        raise DataError(
+            f"{path}, line {lines[-1]}, {col0}: t must increase; the last t {t[-1]!r} <= the first {t[0]!r}"
+        )
     dev = np.abs(t - (t[0] + Ts * np.arange(n)))
     bad = np.flatnonzero((dev > UNIFORM_TOL * Ts) | np.r_[False, np.diff(t) <= 0])
     if bad.size:
