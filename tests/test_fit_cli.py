@@ -63,7 +63,7 @@ def test_json_contract_and_the_config_it_writes(capsys, freq_csv, tmp_path):
     assert (figs / "fit_bode.png").stat().st_size > 10_000
     c = load(cfg)
     np.testing.assert_allclose(c.axis.A1, from_transfer_function(s["K"], s["a"], s["b"]).A1, rtol=1e-15)
-    code, out, err = run(capsys, "design", cfg, "--json", "--no-cross-check")
+    code, out, err = run(capsys, "design", cfg, "--json")  # exactly as a user runs it, cross-checks included
     assert code == 0, err
     d = json.loads(out)
     assert d["certified"] is True and 0 < d["sampled_spectral_radius"] < 1
@@ -81,6 +81,8 @@ def test_chirp_with_a_lag_gives_a_three_state_config_that_designs(capsys, chirp_
     # The reference keeps the preset's poles -1.414 +- 1.414j and adds the lag's own -1/T.
     want = np.sort_complex(np.r_[np.roots([1, 2.828, 4]), -1 / s["T"]])
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(c.ref.Ar)), want, rtol=1e-9)
+    # --no-cross-check: the report's nominal sampled LQR LMI (no uncertainty), a second method only,
+    # is at Clarabel's numerical edge for three states with a 1 ms lag at 5 kHz (docs/fit.md, limits).
     code, out, err = run(capsys, "design", cfg, "--json", "--no-cross-check")
     assert code == 0, err
     assert json.loads(out)["certified"] is True

@@ -149,7 +149,8 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
             notes.append(f"tf3 not eligible: its lag ran to T = {f3.theta[3]:.3g} s (no lag visible in the data)")
             del eligible["tf3"]
         elif model == "auto" and f3.ci95["T"][0] <= 0:
-            notes.append(f"tf3 not eligible: the 95 % interval of T, {list(f3.ci95['T'])}, includes 0")
+            lo, hi = f3.ci95["T"]
+            notes.append(f"tf3 not eligible: the 95 % interval of T, [{lo:.3g}, {hi:.3g}] s, includes 0")
             del eligible["tf3"]
     best = min(eligible.values(), key=lambda f: f.bic)
     if kind == "time" and best.fit_rms["relative"] > NO_FIT:
@@ -264,6 +265,14 @@ def config_text(result: FitResult, *, name: str = "fitted", preset: str = "paper
         ),
         f"# 95 % intervals ({f.ci_method}): {ci}.",
         f"# Fit rms: {rms}. Sections after [axis] come from the {preset!r} preset.",
+        *(
+            [
+                "# Three states: if the design report's cross-check (the nominal sampled LQR LMI) makes the solver",
+                "# give up, `lqrdob design --no-cross-check` still designs and certifies (docs/fit.md, Limits).",
+            ]
+            if p["T"] is not None
+            else []
+        ),
         f'name = "{name}"',
         "",
         "[axis]",
