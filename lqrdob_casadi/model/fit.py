@@ -160,6 +160,8 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
             "axis, fit a window of a few of its time constants (docs/fit.md, 'Time records'); check that u is the "
             "plant input actually applied and that the record starts at rest"
         )
+    if not best.converged:
+        notes.append(f"{best.model}: the least squares stopped at its evaluation limit before its tolerances")
     if bootstrap:
         best = _bootstrap(best, data, bootstrap, seed)
     return FitResult(best, cands, kind, data, tuple(notes))
