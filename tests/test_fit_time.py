@@ -96,3 +96,19 @@ def test_svf_start_is_close_enough_where_discrete_arx_is_not():
     # The continuous-time equation error lands within a few percent on a 1 % noise record.
     d = chirp_record(K, A, B, None, 20_000, 0.01, seed=2)
     np.testing.assert_allclose(svf_start("tf2", d), [K, A, B], rtol=0.05)
+
+
+def test_95_percent_intervals_of_output_error_cover_the_truth_in_90_to_99_percent_of_noise_draws():
+    # 200 draws of a cheap record: 2 s at 1 kHz, a 0.5-50 Hz chirp, 5 % white output noise.
+    Ts, n = 1e-3, 2000
+    t = np.arange(n) * Ts
+    u = signal.chirp(t, 0.5, t[-1], 50.0, method="logarithmic")
+    num, den, _ = signal.cont2discrete(([K], [1.0, A, B]), Ts, method="zoh")
+    y0 = signal.lfilter(num.ravel(), den, u)
+    hits = np.zeros(3)
+    for seed in range(200):
+        y = y0 + 0.05 * np.std(y0) * np.random.default_rng(seed).standard_normal(n)
+        r = fit(TimeRecord(t, u, y, Ts, "draw"), model="tf2")
+        hits += [lo <= v <= hi for v, (lo, hi) in zip((K, A, B), r.best.ci95.values())]
+    coverage = hits / 200
+    assert np.all((0.90 <= coverage) & (coverage <= 0.99)), coverage
