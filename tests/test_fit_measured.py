@@ -106,3 +106,13 @@ def test_cli_bad_file_exits_2_with_the_line(tmp_path, capsys):
     assert "DataError" in err and "line 3, column 2" in err and "Traceback" not in err
     assert main(["fit", str(tmp_path / "missing.csv")]) == EXIT_INPUT
     assert "cannot read data file" in capsys.readouterr().err
+
+
+def test_cli_unwritable_output_exits_2(tmp_path, capsys):
+    f, G = freq_lines(12)
+    p = write(
+        tmp_path, "frequency_hz,real,imag\n" + "".join(f"{x:.17g},{g.real:.17g},{g.imag:.17g}\n" for x, g in zip(f, G))
+    )
+    code = main(["fit", str(p), "-o", str(tmp_path / "no" / "such" / "dir" / "axis.toml")])
+    err = " ".join(capsys.readouterr().err.split())
+    assert code == EXIT_INPUT and "cannot write" in err and "Traceback" not in err

@@ -61,14 +61,17 @@ def run(args) -> int:
         raise DataError(f"--bootstrap must be a number of resamples >= 0; got {args.bootstrap}")
     result = fit(read_csv(args.data), model=args.model, bootstrap=args.bootstrap, seed=args.seed)
     s = result.summary()
-    if args.output:
-        out = Path(args.output)
-        out.write_text(config_text(result, name=out.stem), encoding="utf-8")
-        s["config"] = str(out)
-    if args.plot:
-        from ..model.fit_plot import plot_fit
+    try:
+        if args.output:
+            out = Path(args.output)
+            out.write_text(config_text(result, name=out.stem), encoding="utf-8")
+            s["config"] = str(out)
+        if args.plot:
+            from ..model.fit_plot import plot_fit
 
-        s["figures"] = [str(p) for p in plot_fit(result, args.plot)]
+            s["figures"] = [str(p) for p in plot_fit(result, args.plot)]
+    except OSError as exc:
+        raise DataError(f"cannot write {exc.filename!r}: {exc.strerror}") from None
     if args.json:
         print(
             json.dumps(
