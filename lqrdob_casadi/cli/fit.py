@@ -52,6 +52,17 @@ def _report(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _finite(v):
+    """JSON has no NaN or infinity: an undefined number (an interval of an unidentifiable parameter) is null."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def run(args) -> int:
     from ..errors import DataError
     from ..model.fit import config_text, fit
@@ -73,14 +84,7 @@ def run(args) -> int:
     except OSError as exc:
         raise DataError(f"cannot write {exc.filename!r}: {exc.strerror}") from None
     if args.json:
-        print(
-            json.dumps(
-                s,
-                indent=2,
-                allow_nan=False,
-                default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v,
-            )
-        )
+        print(json.dumps(_finite(s), indent=2, allow_nan=False))
     else:
         print(_report(s))
         for key in ("config", "figures"):
