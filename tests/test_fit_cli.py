@@ -92,3 +92,20 @@ def test_human_report_and_bootstrap(capsys, freq_csv):
     code, out, _ = run(capsys, "fit", freq_csv, "--bootstrap", "30", "--seed", "1")
     assert code == 0
     assert "model tf2" in out and "bootstrap" in out and "candidate tf3: BIC" in out
+
+
+@pytest.mark.parametrize("a, b", [(A, -100.0), (2 * 0.01 * np.sqrt(B), B)], ids=["unstable", "zeta_0.01"])
+def test_configs_of_unstable_and_lightly_damped_axes_design(capsys, tmp_path, a, b):
+    rng = np.random.default_rng(5)
+    f = np.logspace(-1, 2.5, 150)
+    s = 2j * np.pi * f
+    H = K / (s**2 + a * s + b) * np.exp(0.02 * (rng.standard_normal(150) + 1j * rng.standard_normal(150)))
+    data, cfg = tmp_path / "h.csv", tmp_path / "axis.toml"
+    data.write_text("frequency_hz,real,imag\n" + "".join(f"{x:.9g},{h.real:.9g},{h.imag:.9g}\n" for x, h in zip(f, H)))
+    code, out, err = run(capsys, "fit", data, "--json", "-o", cfg)
+    assert code == 0, err
+    fitted = json.loads(out)
+    assert fitted["model"] == "tf2" and fitted["ci95"]["b"][0] < b < fitted["ci95"]["b"][1]
+    code, out, err = run(capsys, "design", cfg, "--json")
+    assert code == 0, err
+    assert json.loads(out)["certified"] is True
