@@ -73,6 +73,12 @@ def test_closed_loop_record_of_an_unstable_axis():
     assert lo < b < hi
 
 
+def test_a_record_without_excitation_is_refused():
+    t = np.arange(100) * TS
+    with pytest.raises(DataError, match="u is constant over the record"):
+        fit(TimeRecord(t, np.ones(100), np.linspace(0, 1, 100), TS, "flat"))
+
+
 def test_a_record_the_model_cannot_follow_is_refused():
     # White noise for y: no axis explains it, and the fit says so instead of writing nonsense.
     rng = np.random.default_rng(1)

@@ -127,6 +127,12 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
     if not (isinstance(bootstrap, int) and bootstrap >= 0):
         raise DataError(f"bootstrap must be a number of resamples >= 0; got {bootstrap!r}")
     kind = "frequency" if isinstance(data, FrequencyResponse) else "time"
+    if kind == "time":
+        for name, v in (("u", data.u), ("y", data.y)):
+            if not np.ptp(v) > 0:
+                raise DataError(
+                    f"{data.source}: {name} is constant over the record; a fit needs an input that moves the axis"
+                )
     notes = []
     if model == "auto":
         require_points(data, len(PARAMS["tf2"]), "tf2")
@@ -136,7 +142,14 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
     else:
         require_points(data, len(PARAMS[model]), model)
         wanted = [model]
-    cands = {m: _fit_one(m, data) for m in wanted}
+    cands = {}
+    for m in wanted:
+        try:
+            cands[m] = _fit_one(m, data)
+        except np.linalg.LinAlgError as exc:  # a numerical failure of the optional candidate only
+            if model != "auto" or m == "tf2":
+                raise DataError(f"{data.source}: the {m} fit failed numerically ({exc})") from None
+            notes.append(f"{m} not fitted: {exc}")
     eligible = dict(cands)
     if "tf3" in cands:
         f3 = cands["tf3"]
