@@ -186,11 +186,23 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
     theta0 = np.array(theta0, dtype=float)
     if model == "tf3":
         theta0[3] = max(abs(theta0[3]), 0.1 * Ts)
-    # MINPACK's lm, unconstrained (the model uses |T|): see fit_freq.refine.
+
+    # The optimiser works on (K, a, b, ln T): on a record without a lag the cost flattens as T -> 0
+    # and the search stops there, where in T itself it would creep towards 0 step after step.
+    def to_x(th):
+        return th if model == "tf2" else np.r_[th[:3], np.log(th[3])]
+
+    def to_theta(x):
+        return x if model == "tf2" else np.r_[x[:3], np.exp(x[3])]
+
+    def fun_x(x):
+        return fun(to_theta(x))
+
+    # MINPACK's lm, unconstrained: see fit_freq.refine.
     sol = least_squares(
-        fun,
-        theta0,
-        jac=lambda th: _jacobian(fun, th, central=False),
+        fun_x,
+        to_x(theta0),
+        jac=lambda x: _jacobian(fun_x, x, central=False),
         method="lm",
         x_scale="jac",
         xtol=1e-8,
@@ -198,9 +210,7 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
         gtol=1e-8,
         max_nfev=200,
     )
-    theta = sol.x.copy()
-    if model == "tf3":
-        theta[3] = abs(theta[3])
+    theta = to_theta(sol.x)
     r = fun(theta) * scale
     cov, ci = intervals(model, theta, _jacobian(fun, theta) * scale, r)
     rms = float(np.sqrt(np.mean(r**2)))
