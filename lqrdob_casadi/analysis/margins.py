@@ -1,0 +1,348 @@
+"""Margins, sensitivity peaks, rejection bandwidth and closed-loop poles of the sampled loop.
+
+Every crossing is bracketed on a dense grid and refined with ``brentq`` on the exact frequency
+response (:mod:`lqrdob_casadi.analysis.frequency`); every peak is refined with a bounded scalar
+search around the grid's best point. The conventions (python-control's ``stability_margins``):
+
+- **gain margin**: at the crossings of the negative real axis by ``L`` (including ``z = -1``, the
+  Nyquist frequency, where ``L`` is real), ``1 / |L|``; the one closest to 0 dB is reported (it is
+  negative in dB when the loop tolerates only a gain *reduction* there); ``None`` without a crossing.
+- **phase margin**: ``angle(L) mod 360 - 180`` at each gain crossover ``|L| = 1``; the smallest in
+  magnitude is reported, with its crossover.
+- **delay margin**: at each crossover the delay that rotates ``L`` clockwise onto -1,
+  ``((angle(L) + 180) mod 360) / w_c``; the smallest is reported. In samples it is exact for the
+  discrete loop: a delay of ``n`` whole samples multiplies ``L`` by ``z^-n = exp(-j w n Ts)``, so the
+  loop with ``floor`` of it is stable and with ``ceil`` of it (a whole sample more) is not, when the
+  margin is set by a single crossover.
+- **disk margin** (balanced, skew 0; Seiler, Packard and Gahinet, "An Introduction to Disk Margins",
+  IEEE Control Systems Magazine 40(5), 2020): ``alpha = 1 / max_w |S - 1/2| = 2 / max_w |S - T|``;
+  the loop stays stable for every simultaneous gain and phase change ``f = (1 + alpha delta / 2) /
+  (1 - alpha delta / 2)``, ``|delta| <= 1``: gains ``[(2 - alpha) / (2 + alpha), (2 + alpha) / (2 -
+  alpha)]`` (unbounded for ``alpha >= 2``) and phase ``+- 2 atan(alpha / 2)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from ..design.controller import DiscreteController
+from ..model.axis import Axis
+from .frequency import FrequencyResponse, SampledLoop, default_frequencies, sampled_loop
+
+__all__ = [
+    "REJECTION_DB",
+    "Crossover",
+    "DiskMargin",
+    "LoopAnalysis",
+    "Pole",
+    "analyze_loop",
+    "loop_margins",
+]
+
+REJECTION_DB = (
+    -3.0
+)  # the error-rejection bandwidth: the lowest frequency where |S| reaches -3 dB
+_XTOL = 1e-12  # brentq's absolute tolerance on the frequency, Hz (relative 4e-16 is its other stop)
+
+
+def _db(v) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return 20 * np.log10(np.abs(v))
+
+
+@dataclass(frozen=True)
+class Crossover:
+    """A gain crossover ``|L| = 1``: frequency (Hz), phase margin (deg) and delay margin (s) there."""
+
+    frequency_hz: float
+    phase_margin_deg: float
+    delay_margin_s: float
+
+
+@dataclass(frozen=True)
+class DiskMargin:
+    """The balanced disk margin ``alpha`` and the gain (dB, ``[low, high]``) and phase (deg) it guarantees."""
+
+    alpha: float
+    frequency_hz: float
+    gain_margin_db: tuple[float, float]
+    phase_margin_deg: float
+
+    @classmethod
+    def from_alpha(cls, alpha: float, frequency_hz: float) -> DiskMargin:
+        if alpha >= 2:
+            gains = (-math.inf, math.inf)
+        else:
+            g = (2 + alpha) / (2 - alpha)
+            gains = (-20 * math.log10(g), 20 * math.log10(g))
+        return cls(alpha, frequency_hz, gains, math.degrees(2 * math.atan(alpha / 2)))
+
+
+@dataclass(frozen=True)
+class Pole:
+    """A closed-loop pole ``z`` and its s-plane equivalent ``s = log(z) / Ts`` (one per conjugate pair)."""
+
+    z: complex
+    z_abs: float
+    freq_hz: float
+    zeta: float
+    tau_s: float
+
+    @classmethod
+    def from_z(cls, z: complex, Ts: float) -> Pole:
+        if z == 0:
+            return cls(z, 0.0, math.inf, 1.0, 0.0)  # deadbeat: gone in one sample
+        s = complex(np.log(complex(z))) / Ts
+        wn = abs(s)
+        return cls(
+            complex(z),
+            abs(z),
+            wn / (2 * math.pi),
+            -s.real / wn if wn > 0 else 1.0,
+            -1.0 / s.real if s.real != 0 else math.inf,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class LoopAnalysis:
+    """The sampled loop's frequency-domain figures (frequencies in Hz, gains in dB).
+
+    Attributes
+    ----------
+    Ts, delay, F : float, int, float
+    spectral_radius : float
+        Largest ``|z|`` of the closed loop; the margins mean what they say only when it is below 1.
+    crossover_hz, phase_margin_deg : float
+        The crossover with the smallest phase margin in magnitude (NaN without a crossover).
+    crossovers : tuple of Crossover
+        Every gain crossover.
+    gain_margin_db, phase_crossover_hz : float or None
+        None when ``L`` never crosses the negative real axis.
+    delay_margin_s, delay_margin_samples, delay_margin_hz : float
+        The smallest delay margin, in seconds and samples, and the crossover that sets it.
+    disk : DiskMargin
+    peak_sensitivity_db, peak_sensitivity_hz, peak_complementary_db, peak_complementary_hz : float
+    rejection_bandwidth_hz : float or None
+        The lowest frequency where ``|S|`` reaches -3 dB (None if it never does below Nyquist).
+    poles : tuple of Pole
+        The loop's poles (plant, observer, ``u_prev``), slowest first.
+    response : FrequencyResponse
+        Every transfer function on the analysis grid.
+    loop : SampledLoop
+    """
+
+    Ts: float
+    delay: int
+    F: float
+    spectral_radius: float
+    crossover_hz: float
+    phase_margin_deg: float
+    crossovers: tuple[Crossover, ...]
+    gain_margin_db: float | None
+    phase_crossover_hz: float | None
+    delay_margin_s: float
+    delay_margin_samples: float
+    delay_margin_hz: float
+    disk: DiskMargin
+    peak_sensitivity_db: float
+    peak_sensitivity_hz: float
+    peak_complementary_db: float
+    peak_complementary_hz: float
+    rejection_bandwidth_hz: float | None
+    poles: tuple[Pole, ...]
+    response: FrequencyResponse
+    loop: SampledLoop
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+    def at(self, frequencies_hz) -> FrequencyResponse:
+        """The transfer functions at other frequencies (Hz), e.g. the vibration lines."""
+        return self.loop.response(frequencies_hz)
+
+    def lines(self, frequencies_hz) -> list[dict]:
+        """``{frequency_hz, sensitivity_db, w_to_error_db, d_to_error_db}`` at each line (Hz)."""
+        fr = self.at(frequencies_hz)
+        w = np.linalg.norm(
+            fr.w_to_error, axis=1
+        )  # the largest gain over unit w directions
+        return [
+            {
+                "frequency_hz": float(f),
+                "sensitivity_db": float(_db(s)),
+                "w_to_error_db": float(_db(wi)),
+                "d_to_error_db": float(_db(de)),
+            }
+            for f, s, wi, de in zip(fr.f, fr.S, w, fr.d_to_error)
+        ]
+
+
+def _refine_roots(fun, f: np.ndarray, g: np.ndarray) -> list[float]:
+    """Roots of ``fun`` bracketed by sign changes of its grid values ``g`` on ``f``."""
+    out = []
+    idx = np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) <= 0)
+    for i in idx:
+        if g[i] == 0:
+            out.append(float(f[i]))
+        elif g[i + 1] != 0:
+            out.append(brentq(fun, f[i], f[i + 1], xtol=_XTOL))
+    return sorted(set(out))
+
+
+def _refine_peak(fun, f: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """``(argmax, max)`` of ``fun`` near the grid's best point, by a bounded Brent search."""
+    i = int(np.argmax(v))
+    lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
+    best_f, best_v = float(f[i]), float(v[i])
+    if hi > lo:
+        r = minimize_scalar(
+            lambda x: -fun(x),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-9 * hi},
+        )
+        if -r.fun > best_v:
+            best_f, best_v = float(r.x), float(-r.fun)
+    return best_f, best_v
+
+
+def _poles(A_cl: np.ndarray, Ts: float) -> tuple[Pole, ...]:
+    z = np.linalg.eigvals(A_cl)
+    keep = z[z.imag >= -1e-12 * np.maximum(np.abs(z), 1e-300)]
+    return tuple(
+        sorted(
+            (Pole.from_z(complex(v.real, max(v.imag, 0.0)), Ts) for v in keep),
+            key=lambda p: -p.z_abs,
+        )
+    )
+
+
+def analyze_loop(
+    loop: SampledLoop, frequencies=None, *, F: float = 0.0
+) -> LoopAnalysis:
+    """Every figure of :class:`LoopAnalysis` for a built :class:`SampledLoop` on the grid ``frequencies`` (Hz)."""
+    Ts = loop.Ts
+    f_nyq = 0.5 / Ts
+    f = (
+        default_frequencies(Ts)
+        if frequencies is None
+        else np.sort(np.asarray(frequencies, dtype=float))
+    )
+    fr = loop.response(f)
+
+    def L1(x):
+        return loop.loop_gain(x)[0]
+
+    # Gain crossovers |L| = 1.
+    wc = _refine_roots(lambda x: math.log(abs(L1(x))), f, np.log(np.abs(fr.L)))
+    crossovers = []
+    for fc in wc:
+        ang = math.degrees(np.angle(L1(fc)))
+        pm = (ang % 360.0) - 180.0
+        dm = ((ang + 180.0) % 360.0) / 360.0 / fc
+        crossovers.append(Crossover(fc, pm, dm))
+    if crossovers:
+        worst = min(crossovers, key=lambda c: abs(c.phase_margin_deg))
+        crossover_hz, pm = worst.frequency_hz, worst.phase_margin_deg
+        dmin = min(crossovers, key=lambda c: c.delay_margin_s)
+        dm_s, dm_hz = dmin.delay_margin_s, dmin.frequency_hz
+    else:
+        crossover_hz = pm = dm_hz = math.nan
+        dm_s = math.inf
+
+    # Crossings of the negative real axis: Im L = 0 with Re L < 0; z = -1 (Nyquist) is one when L(-1) < 0.
+    inner = f < f_nyq * (1 - 1e-12)
+    w180 = [
+        x
+        for x in _refine_roots(lambda x: L1(x).imag, f[inner], fr.L.imag[inner])
+        if L1(x).real < 0
+    ]
+    if not inner.all() and L1(f_nyq).real < 0:
+        w180.append(f_nyq)
+    gm_db = gm_hz = None
+    if w180:
+        gms = [-20 * math.log10(abs(L1(x))) for x in w180]
+        k = int(np.argmin(np.abs(gms)))
+        gm_db, gm_hz = gms[k], w180[k]
+
+    # Peaks: |S|, |T|, and |S - T| for the disk margin.
+    def mag(fun):
+        return lambda x: float(abs(fun(L1(x))))
+
+    fs, s_pk = _refine_peak(mag(lambda Lv: 1 / (1 + Lv)), f, np.abs(fr.S))
+    ft, t_pk = _refine_peak(mag(lambda Lv: Lv / (1 + Lv)), f, np.abs(fr.T))
+    fd, st_pk = _refine_peak(
+        mag(lambda Lv: (1 - Lv) / (1 + Lv)), f, np.abs(fr.S - fr.T)
+    )
+
+    # Rejection bandwidth: the first frequency where |S| reaches -3 dB.
+    level = REJECTION_DB
+    sdb = _db(fr.S) - level
+    above = np.flatnonzero(sdb >= 0)
+    bw = None
+    if above.size:
+        i = int(above[0])
+        bw = (
+            float(f[i])
+            if i == 0
+            else brentq(
+                lambda x: float(_db(1 / (1 + L1(x)))) - level,
+                f[i - 1],
+                f[i],
+                xtol=_XTOL,
+            )
+        )
+
+    rho = float(np.max(np.abs(np.linalg.eigvals(loop.A_cl))))
+    return LoopAnalysis(
+        Ts=Ts,
+        delay=loop.delay,
+        F=float(F),
+        spectral_radius=rho,
+        crossover_hz=crossover_hz,
+        phase_margin_deg=pm,
+        crossovers=tuple(crossovers),
+        gain_margin_db=gm_db,
+        phase_crossover_hz=gm_hz,
+        delay_margin_s=dm_s,
+        delay_margin_samples=dm_s / Ts,
+        delay_margin_hz=dm_hz,
+        disk=DiskMargin.from_alpha(2.0 / st_pk, fd),
+        peak_sensitivity_db=float(_db(s_pk)),
+        peak_sensitivity_hz=fs,
+        peak_complementary_db=float(_db(t_pk)),
+        peak_complementary_hz=ft,
+        rejection_bandwidth_hz=bw,
+        poles=_poles(loop.A_cl, Ts),
+        response=fr,
+        loop=loop,
+    )
+
+
+def loop_margins(
+    axis: Axis, controller: DiscreteController, *, F: float = 0.0, frequencies=None
+) -> LoopAnalysis:
+    """The frequency-domain analysis of ``controller`` on the ZOH of ``axis`` at uncertainty ``F``.
+
+    Parameters
+    ----------
+    axis : Axis
+        The plant; a perturbed axis analyses a perturbed plant with the same controller.
+    controller : DiscreteController
+        As designed (``design(config).controller``); its ``delay`` is part of the loop.
+    F : float
+        Uncertainty value of ``A1 + D2 F E1`` (the controller keeps its nominal model).
+    frequencies : array_like, optional
+        The grid (Hz) on which crossings are bracketed and peaks sought, up to ``1 / (2 Ts)``;
+        default 1,000 log-spaced points over the six decades below the Nyquist frequency.
+
+    Returns
+    -------
+    LoopAnalysis
+    """
+    return analyze_loop(sampled_loop(axis, controller, F=F), frequencies, F=F)
