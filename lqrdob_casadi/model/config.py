@@ -29,6 +29,13 @@ OBSERVER_METHODS = ("bandwidth", "given")
 # the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
 # the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
 DEFAULT_BANDWIDTH_FRACTION = 1 / 50
+# [lqr] targets: key -> (meaning, unit); every value a positive number (see design/targets.py).
+TARGET_KEYS = {
+    "peak_sensitivity_db": ("largest |S| at the plant input", "dB"),
+    "delay_margin_samples": ("smallest delay margin", "samples"),
+    "disk_alpha": ("smallest balanced disk margin alpha", ""),
+    "crossover_hz_max": ("highest gain crossover", "Hz"),
+}
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,8 @@ class LqrConfig:
     initial_error: object = "identity"
     K: np.ndarray | None = None
     robust: bool = True
+    # Frequency-domain targets (TARGET_KEYS -> value): the design then chooses the scale on R (design/targets.py).
+    targets: dict | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,6 +187,25 @@ def _matrix(sec, section, key, shape, default=...):
         raise ConfigError(str(exc)) from None
 
 
+def _targets(qsec: dict, method: str) -> dict | None:
+    """``[lqr] targets = { peak_sensitivity_db = 6.0, ... }``: a table of positive numbers, or None."""
+    if "targets" not in qsec:
+        return None
+    t = qsec["targets"]
+    if not isinstance(t, dict) or not t:
+        raise ConfigError(f"[lqr] targets must be a non-empty table of some of {sorted(TARGET_KEYS)}; got {t!r}")
+    unknown = set(t) - set(TARGET_KEYS)
+    if unknown:
+        raise ConfigError(f"unknown key(s) {sorted(unknown)} in [lqr] targets; expected some of {sorted(TARGET_KEYS)}")
+    out = {k: _get(t, "lqr", k) for k in t}
+    for k, v in out.items():
+        if not (0 < v < math.inf):
+            raise ConfigError(f"[lqr] targets.{k} must be a positive finite number ({TARGET_KEYS[k][1] or 'ratio'}); got {v!r}")
+    if method == "given":
+        raise ConfigError("[lqr] targets need a designed gain (method = 'sampled' or 'continuous'); method = 'given' fixes K")
+    return out
+
+
 def parse(data: dict, *, name: str = "config") -> Config:
     """Validate a parsed TOML document and build the :class:`Config`.
 
@@ -212,7 +240,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
         raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
     loop = LoopConfig(Ts, u_max, int(delay))
 
-    qsec = _section(data, "lqr", {"method", "Q", "R", "gamma", "initial_error", "K", "robust"})
+    qsec = _section(data, "lqr", {"method", "Q", "R", "gamma", "initial_error", "K", "robust", "targets"})
     method = _choice(qsec, "lqr", "method", LQR_METHODS, "sampled")
     Q = _matrix(qsec, "lqr", "Q", (nx, nx))
     if not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() < -1e-12 * max(np.abs(Q).max(), 1):
@@ -237,7 +265,8 @@ def parse(data: dict, *, name: str = "config") -> Config:
     if method != "given" and K is not None:
         raise ConfigError(f"[lqr] K is given but method = {method!r}; set method = 'given' to use it")
     robust = _get(qsec, "lqr", "robust", bool, True)
-    lqr = LqrConfig(method, Q, R, gamma, init, K, robust)
+    targets = _targets(qsec, method)
+    lqr = LqrConfig(method, Q, R, gamma, init, K, robust, targets)
 
     osec = _section(data, "observer", {"method", "bandwidth", "gamma", "L"})
     omethod = _choice(osec, "observer", "method", OBSERVER_METHODS, "bandwidth")
