@@ -276,7 +276,7 @@ def test_continuous_input_next_to_an_eigenvalue_on_the_axis_is_exact():
     for f in (0.0, 1e-6, 1.0, 400.0):
         w = 2 * np.pi * f
 
-        def integrand(t):
+        def integrand(t, w=w):
             return sla.expm(ax.A1 * (1e-3 - t)) @ ax.B1[:, 0] * np.exp(1j * w * t)
 
         ref_G, _ = quad_vec(integrand, 0, 1e-3, epsabs=1e-16, epsrel=1e-12)

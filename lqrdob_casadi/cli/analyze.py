@@ -1,0 +1,195 @@
+"""``lqrdob analyze``: the sampled loop in the frequency domain: margins, sensitivity, rejection, poles.
+
+``lqrdob analyze [CONFIG | --preset NAME] [--lines HZ,HZ,...] [--plot DIR] [--json] [--compare]``
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ._common import add_config_arguments, load_config
+
+__all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
+
+# Vibration lines of a mirror's mount: 1 and 10 Hz (pointing, wind), 29 Hz (a telescope structure), 100 Hz.
+DEFAULT_LINES_HZ = (1.0, 10.0, 29.0, 100.0)
+
+
+def _lines(text: str) -> tuple[float, ...]:
+    from ..errors import ConfigError
+
+    try:
+        out = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(
+            f"--lines must be comma-separated frequencies in Hz, e.g. 1,10,29,100; got {text!r}"
+        ) from None
+    if not out or not all(0 < f < math.inf for f in out):
+        raise ConfigError(f"--lines must be positive frequencies in Hz; got {text!r}")
+    return out
+
+
+def add_arguments(p) -> None:
+    add_config_arguments(p)
+    p.add_argument("--lines", metavar="HZ,HZ,...", help="vibration lines for the rejection table (default 1,10,29,100)")
+    p.add_argument("--plot", metavar="DIR", help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR")
+    p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
+
+
+def _num(v):
+    """A float for JSON: None for nan and infinities."""
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def analysis_summary(a, lines_hz) -> dict:
+    """The JSON contract of ``lqrdob analyze`` for one :class:`~lqrdob_casadi.analysis.margins.LoopAnalysis`."""
+    f_nyq = 0.5 / a.Ts
+    return {
+        "crossover_hz": _num(a.crossover_hz),
+        "phase_margin_deg": _num(a.phase_margin_deg),
+        "gain_margin_db": _num(a.gain_margin_db),
+        "phase_crossover_hz": _num(a.phase_crossover_hz),
+        "delay_margin_s": _num(a.delay_margin_s),
+        "delay_margin_samples": _num(a.delay_margin_samples),
+        "disk_margin": {
+            "alpha": _num(a.disk.alpha),
+            "gain_margin_db": [_num(g) for g in a.disk.gain_margin_db],
+            "phase_margin_deg": _num(a.disk.phase_margin_deg),
+        },
+        "peak_sensitivity_db": _num(a.peak_sensitivity_db),
+        "peak_sensitivity_hz": _num(a.peak_sensitivity_hz),
+        "peak_complementary_db": _num(a.peak_complementary_db),
+        "rejection_bandwidth_hz": _num(a.rejection_bandwidth_hz),
+        "lines": [
+            {
+                "frequency_hz": r["frequency_hz"],
+                "sensitivity_db": _num(r["sensitivity_db"]),
+                "w_to_error_db": _num(r["w_to_error_db"]),
+            }
+            for r in a.lines([f for f in lines_hz if f <= f_nyq])
+        ],
+        "poles": [
+            {"z_abs": p.z_abs, "freq_hz": _num(p.freq_hz), "zeta": _num(p.zeta), "tau_s": _num(p.tau_s)}
+            for p in a.poles
+        ],
+        "spectral_radius": a.spectral_radius,
+        "Ts": a.Ts,
+        "delay": a.delay,
+    }
+
+
+def _f(v, spec: str) -> str:
+    """``v`` formatted, or a dash of the same width for None (no crossover, unbounded)."""
+    width = int(spec.split(".")[0] or 0)
+    return format(v, spec) if v is not None else "-".rjust(width)
+
+
+def _weighting(d) -> dict | None:
+    w = getattr(d, "weighting", None)
+    return None if w is None else w.summary()
+
+
+def _report(name, s, lines_hz) -> list[str]:
+    dm = s["disk_margin"]
+    gm = (
+        "none (L never crosses the negative real axis)"
+        if s["gain_margin_db"] is None
+        else (f"{s['gain_margin_db']:.2f} dB at {s['phase_crossover_hz']:.4g} Hz")
+    )
+    lo, hi = (
+        f"{g:+.2f}" if g is not None else ("-inf" if i == 0 else "+inf") for i, g in enumerate(dm["gain_margin_db"])
+    )
+    bw = s["rejection_bandwidth_hz"]
+    out = [
+        f"{name}: sampled loop at Ts = {s['Ts']:g} s, delay {s['delay']}, broken at the plant input (u_in = -L u_in)",
+        (
+            f"  crossover {_f(s['crossover_hz'], '.4g')} Hz, phase margin {_f(s['phase_margin_deg'], '.1f')} deg; "
+            f"gain margin {gm}"
+        ),
+        f"  delay margin {_f(s['delay_margin_samples'], '.3g')} samples ("
+        + (f"{s['delay_margin_s'] * 1e6:.4g} us)" if s["delay_margin_s"] is not None else "unbounded)"),
+        f"  disk margin alpha {dm['alpha']:.3g}: gain [{lo}, {hi}] dB, phase +-{dm['phase_margin_deg']:.1f} deg",
+        f"  peak |S| {s['peak_sensitivity_db']:.2f} dB at {s['peak_sensitivity_hz']:.4g} Hz, peak |T| "
+        f"{s['peak_complementary_db']:.2f} dB; |S| reaches -3 dB at " + (f"{bw:.4g} Hz" if bw else "no frequency"),
+        "  rejection at the lines:   "
+        + "   ".join(
+            f"{r['frequency_hz']:g} Hz: |S| {r['sensitivity_db']:.1f} dB, w->e {r['w_to_error_db']:.1f} dB"
+            for r in s["lines"]
+        ),
+        "  poles (slowest first): "
+        + ", ".join(
+            f"|z| {p['z_abs']:.6f} ({p['freq_hz']:.4g} Hz, zeta {p['zeta']:.2f}, tau {p['tau_s']:.3g} s)"
+            if p["freq_hz"] is not None and p["tau_s"] is not None
+            else f"|z| {p['z_abs']:.6f}"
+            for p in s["poles"]
+        ),
+    ]
+    return out
+
+
+def _compare_rows(config, d, lines_hz):
+    from ..analysis.baselines import methods
+    from ..analysis.margins import loop_margins
+    from .simulate import _companions
+
+    rows = []
+    for m in methods(config, others=_companions(config), main=d):
+        a = loop_margins(config.axis, m.controller) if m.stable else None
+        rows.append((m, a, analysis_summary(a, lines_hz) if a else None))
+    return rows
+
+
+def _table(rows, lines_hz) -> list[str]:
+    head = f"  {'method':28s} {'crossover':>10s} {'PM':>6s} {'DM':>7s} {'peak|S|':>8s} {'alpha':>6s} " + " ".join(
+        f"{'|S|@' + format(f, 'g'):>9s}" for f in lines_hz
+    )
+    out = ["baselines (Hz, deg, samples, dB):", head]
+    for m, _, s in rows:
+        if s is None:
+            out.append(f"  {m.name:28s} unstable at Ts (spectral radius {m.sampled.rho:.4g}): no margins")
+            continue
+        out.append(
+            f"  {m.name:28s} {_f(s['crossover_hz'], '10.4g')} {_f(s['phase_margin_deg'], '6.1f')} "
+            f"{_f(s['delay_margin_samples'], '7.3g')} {_f(s['peak_sensitivity_db'], '8.2f')} "
+            f"{_f(s['disk_margin']['alpha'], '6.3g')} " + " ".join(_f(r["sensitivity_db"], "9.1f") for r in s["lines"])
+        )
+    return out
+
+
+def run(args) -> int:
+    from ..analysis.margins import loop_margins
+    from ..design import design
+
+    lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
+    config = load_config(args)
+    d = design(config)
+    a = loop_margins(d.axis, d.controller)
+    s = {"name": config.name, **analysis_summary(a, lines_hz)}
+    weighting = _weighting(d)
+    if weighting:
+        s["weighting"] = weighting
+    rows = _compare_rows(config, d, lines_hz) if args.compare else []
+    if rows:
+        s["baselines"] = [
+            {"name": m.name, "description": m.description, "stable": m.stable, **(r or {})} for m, _, r in rows
+        ]
+    if args.plot:
+        from ..analysis.freqplots import plot_loops
+
+        loops = {f"LQR-DOB ({config.name})": a}
+        loops.update({m.name: an for m, an, _ in rows[1:] if an is not None})
+        paths = plot_loops(loops, args.plot, lines_hz=lines_hz)
+        s["figures"] = [str(p) for p in paths]
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    out = _report(config.name, s, lines_hz)
+    if weighting:
+        out.insert(1, f"  weighting chosen for the targets: {weighting['text']}")
+    if rows:
+        out += _table(rows, lines_hz)
+    if args.plot:
+        out.append("figures: " + ", ".join(s["figures"]))
+    print("\n".join(out))
+    return 0

@@ -1,0 +1,76 @@
+"""``lqrdob analyze``: the JSON contract, the human report, the figures and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lqrdob_casadi.cli import main
+
+CONTRACT = {
+    "crossover_hz",
+    "phase_margin_deg",
+    "gain_margin_db",
+    "phase_crossover_hz",
+    "delay_margin_s",
+    "delay_margin_samples",
+    "disk_margin",
+    "peak_sensitivity_db",
+    "peak_sensitivity_hz",
+    "peak_complementary_db",
+    "rejection_bandwidth_hz",
+    "lines",
+    "poles",
+}
+
+
+def run_json(capsys, *argv):
+    assert main(["analyze", *argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_json_contract_of_the_printed_gains_with_the_issue_figures(capsys):
+    s = run_json(capsys, "--preset", "paper-printed", "--lines", "10,29")
+    assert CONTRACT <= set(s)
+    assert set(s["disk_margin"]) == {"alpha", "gain_margin_db", "phase_margin_deg"}
+    assert [set(r) for r in s["lines"]] == [{"frequency_hz", "sensitivity_db", "w_to_error_db"}] * 2
+    assert all(set(p) == {"z_abs", "freq_hz", "zeta", "tau_s"} for p in s["poles"])
+    # the issue's independent measurement of the printed gains
+    assert s["crossover_hz"] == pytest.approx(9.8, abs=0.05)
+    assert s["phase_margin_deg"] == pytest.approx(89.1, abs=0.05)
+    assert s["lines"][0]["sensitivity_db"] == pytest.approx(-2.8, abs=0.05)
+    assert s["disk_margin"]["alpha"] == pytest.approx(1.97, abs=0.005)
+    assert s["delay_margin_s"] == pytest.approx(s["delay_margin_samples"] * 2e-4)
+
+
+def test_json_of_a_config_of_ones_own(tmp_path, capsys):
+    from lqrdob_casadi.model.config import preset_text
+
+    text = preset_text("paper").replace('name = "paper"', 'name = "mine"')
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("targets"))
+    text = text.replace("R = 0.1", "R = 100.0")
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text(text)
+    s = run_json(capsys, str(cfg))
+    assert s["name"] == "mine"
+    # the issue's independent measurement of the paper axis with R = 100
+    assert s["crossover_hz"] == pytest.approx(362, abs=0.5)
+    assert s["delay_margin_samples"] == pytest.approx(2.5, abs=0.05)
+    assert s["peak_sensitivity_db"] == pytest.approx(2.2, abs=0.05)
+
+
+def test_report_compare_and_figures(tmp_path, capsys):
+    from lqrdob_casadi.analysis.freqplots import FREQUENCY_FIGURES
+
+    assert main(["analyze", "--preset", "paper-printed", "--compare", "--plot", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "phase margin" in out and "DOB L2-Linf, K = 0" in out and "unstable at Ts" in out
+    for name in FREQUENCY_FIGURES:
+        assert (tmp_path / name).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("lines", ["a,b", "0,10", "-5"])
+def test_bad_lines_are_refused_with_the_parameter_named(lines, capsys):
+    assert main(["analyze", "--preset", "paper-printed", "--lines", lines]) == 2
+    assert "--lines" in capsys.readouterr().err
