@@ -202,6 +202,20 @@ def test_delay_margin_in_samples_separates_stable_from_unstable(which, request):
     assert rho(stable) < 1 < rho(control.feedback(Lsys * zinv ** (n + 1), 1))
 
 
+def test_with_L_above_one_at_nyquist_whole_samples_are_checked_directly():
+    # delay = 1 and R = 10.12: |L(-1)| = 3.8, and the phase-based margin (1.6 samples) is wrong: a
+    # fraction of a sample opens the Nyquist curve at z = -1 and the encirclement changes there.
+    d = design(paper_with(10.12, delay=1))
+    P, C = independent_loop(d)
+    Lsys = -(C * P)
+    assert abs(complex(Lsys(-1.0))) > 1
+    a = loop_margins(d.axis, d.controller)
+    assert a.delay_margin_phase_samples > 1
+    zinv = control.tf([1], [1, 0], dt=d.controller.Ts)
+    assert rho(control.feedback(Lsys, 1)) < 1 < rho(control.feedback(Lsys * zinv, 1))
+    assert a.delay_margin_whole_samples == 0 and a.delay_margin_samples == 0
+
+
 # --- the time-domain simulator: a sine at d, its steady-state amplitude and phase at the samples ---
 
 

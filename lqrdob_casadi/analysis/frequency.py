@@ -33,6 +33,7 @@ Sensor noise is a sampled sequence added to the measured ``x``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
@@ -49,9 +50,10 @@ __all__ = [
     "sampled_loop",
 ]
 
-# Below this |lambda(A) - j w| Ts the solve for G(w) loses more than ~1e-12 to cancellation
-# (its numerator Phi - exp(j w Ts) I vanishes with it): those few frequencies use a block exponential.
-_NEAR_EIGENVALUE = 1e-2
+# Below this |lambda(A) - j w| Ts the solve for G(w) divides a vanishing numerator (Phi - exp(j w Ts) I)
+# by a vanishing A - j w I: the relative error grows as eps / (|lambda - j w| Ts), squared for a Jordan
+# block (a double integrator), so 1e-4 keeps it below 1e-8. Those few frequencies use a block exponential.
+_NEAR_EIGENVALUE = 1e-4
 
 
 def controller_state_space(ctrl: DiscreteController):
@@ -75,9 +77,7 @@ def controller_state_space(ctrl: DiscreteController):
     return Ac, Bc, np.array([[0.0, 1.0]]), np.zeros((1, nx))
 
 
-def default_frequencies(
-    Ts: float, n: int = 1000, *, decades: float = 6.0
-) -> np.ndarray:
+def default_frequencies(Ts: float, n: int = 1000, *, decades: float = 6.0) -> np.ndarray:
     """``n`` log-spaced frequencies (Hz) from ``decades`` below the Nyquist frequency up to it."""
     f_nyq = 0.5 / Ts
     return np.logspace(np.log10(f_nyq) - decades, np.log10(f_nyq), int(n))
@@ -162,6 +162,10 @@ class SampledLoop:
 
     def loop_gain(self, f) -> np.ndarray:
         """``L(exp(j 2 pi f Ts))`` at the frequencies ``f`` (Hz): cheap, for root finding."""
+        if np.ndim(f) == 0:  # one frequency (brentq's calls): a plain solve, without the batching
+            z = np.exp(2j * np.pi * float(f) * self.Ts)
+            n = self.A_ol.shape[0]
+            return np.array([-(self.C_ol @ np.linalg.solve(z * np.eye(n) - self.A_ol, self.B_ol))[0, 0]])
         f = np.atleast_1d(np.asarray(f, dtype=float))
         X = self._resolvent(self.A_ol, f, self.B_ol.astype(complex))
         return -(self.C_ol @ X)[:, 0, 0]
@@ -177,18 +181,13 @@ class SampledLoop:
         ez = np.exp(1j * w * Ts)
         Aj = self.A[None, :, :] - 1j * w[:, None, None] * np.eye(n)
         lam = np.linalg.eigvals(self.A)
-        near = (
-            np.min(np.abs(lam[None, :] - 1j * w[:, None]), axis=1) * Ts
-            < _NEAR_EIGENVALUE
-        )
+        near = np.min(np.abs(lam[None, :] - 1j * w[:, None]), axis=1) * Ts < _NEAR_EIGENVALUE
         G = np.empty((w.size, n, self.Bin.shape[1]), dtype=complex)
         ok = ~near
         if ok.any():
             num = (self.Phi[None, :, :] - ez[ok, None, None] * np.eye(n)) @ self.Bin
             G[ok] = np.linalg.solve(Aj[ok], num)
-        for i in np.flatnonzero(
-            near
-        ):  # at most a handful: w next to an eigenvalue of A on the j-axis
+        for i in np.flatnonzero(near):  # at most a handful: w next to an eigenvalue of A on the j-axis
             m = self.Bin.shape[1]
             M = np.zeros((n + m, n + m), dtype=complex)
             M[:n, :n], M[:n, n:] = Aj[i], self.Bin
@@ -226,16 +225,25 @@ class SampledLoop:
         )
 
 
-def sampled_loop(
-    axis: Axis, controller: DiscreteController, *, F: float = 0.0
-) -> SampledLoop:
+@lru_cache(maxsize=64)
+def _zoh_cached(A: bytes, B: bytes, n: int, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    # A search or a sweep analyses many controllers on the same few plants: one exponential each.
+    return zoh(np.frombuffer(A).reshape(n, n), np.frombuffer(B).reshape(n, -1), Ts)
+
+
+def sampled_loop(axis: Axis, controller: DiscreteController, *, F: float = 0.0) -> SampledLoop:
     """The loop of ``controller`` around the ZOH of ``axis`` at uncertainty ``F``, broken at the plant input.
 
     The controller keeps its own (nominal) model; only the plant moves with ``F``: pass a perturbed
     :class:`~lqrdob_casadi.model.axis.Axis` to analyse another plant with the same controller.
     """
     A = axis.A(F)
-    Phi, Gam = zoh(A, axis.B1, controller.Ts)
+    Phi, Gam = _zoh_cached(
+        np.ascontiguousarray(A, float).tobytes(),
+        np.ascontiguousarray(axis.B1, float).tobytes(),
+        axis.nx,
+        float(controller.Ts),
+    )
     Ac, Bc, Cc, Dc = controller_state_space(controller)
     nx, nc = axis.nx, Ac.shape[0]
     A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])

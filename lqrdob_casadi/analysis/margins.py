@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from ..design.controller import DiscreteController
 from ..model.axis import Axis
@@ -43,9 +43,10 @@ __all__ = [
     "loop_margins",
 ]
 
-REJECTION_DB = (
-    -3.0
-)  # the error-rejection bandwidth: the lowest frequency where |S| reaches -3 dB
+# The error-rejection bandwidth: the lowest frequency where |S| reaches -3 dB.
+REJECTION_DB = -3.0
+# The whole-sample delay check stops here (a margin that large is not the question).
+WHOLE_SAMPLE_CAP = 32
 _XTOL = 1e-12  # brentq's absolute tolerance on the frequency, Hz (relative 4e-16 is its other stop)
 
 
@@ -123,7 +124,13 @@ class LoopAnalysis:
     gain_margin_db, phase_crossover_hz : float or None
         None when ``L`` never crosses the negative real axis.
     delay_margin_s, delay_margin_samples, delay_margin_hz : float
-        The smallest delay margin, in seconds and samples, and the crossover that sets it.
+        The delay margin in seconds and samples, and the crossover that sets it: the phase-based
+        figure when the whole-sample check agrees with it, else the whole-sample figure.
+    delay_margin_phase_samples : float
+        The phase-based delay margin, ``min((angle(L) + 180 deg) mod 360 / w_c) / Ts`` over crossovers.
+    delay_margin_whole_samples : int
+        Whole samples of added delay the loop tolerates, by the eigenvalues of the loop closed
+        through ``z^-n`` for ``n = 1, 2, ...`` (up to :data:`WHOLE_SAMPLE_CAP`).
     disk : DiskMargin
     peak_sensitivity_db, peak_sensitivity_hz, peak_complementary_db, peak_complementary_hz : float
     rejection_bandwidth_hz : float or None
@@ -147,6 +154,8 @@ class LoopAnalysis:
     delay_margin_s: float
     delay_margin_samples: float
     delay_margin_hz: float
+    delay_margin_phase_samples: float
+    delay_margin_whole_samples: int
     disk: DiskMargin
     peak_sensitivity_db: float
     peak_sensitivity_hz: float
@@ -168,9 +177,7 @@ class LoopAnalysis:
     def lines(self, frequencies_hz) -> list[dict]:
         """``{frequency_hz, sensitivity_db, w_to_error_db, d_to_error_db}`` at each line (Hz)."""
         fr = self.at(frequencies_hz)
-        w = np.linalg.norm(
-            fr.w_to_error, axis=1
-        )  # the largest gain over unit w directions
+        w = np.linalg.norm(fr.w_to_error, axis=1)  # the largest gain over unit w directions
         return [
             {
                 "frequency_hz": float(f),
@@ -194,21 +201,45 @@ def _refine_roots(fun, f: np.ndarray, g: np.ndarray) -> list[float]:
     return sorted(set(out))
 
 
-def _refine_peak(fun, f: np.ndarray, v: np.ndarray) -> tuple[float, float]:
-    """``(argmax, max)`` of ``fun`` near the grid's best point, by a bounded Brent search."""
+def _refine_peak(fun, f: np.ndarray, v: np.ndarray, *, passes: int = 3, n: int = 33) -> tuple[float, float]:
+    """``(argmax, max)`` of ``fun`` (vectorised over frequencies) near the grid's best point.
+
+    Each pass evaluates ``n`` points across the two grid intervals around the best point so far, in
+    one batched call: three passes narrow the grid's spacing by ``(n - 1)^3 / 8``, and the peak value,
+    flat at its maximum, is then exact to far below print (its error is quadratic in the frequency's).
+    """
     i = int(np.argmax(v))
-    lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
     best_f, best_v = float(f[i]), float(v[i])
-    if hi > lo:
-        r = minimize_scalar(
-            lambda x: -fun(x),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-9 * hi},
-        )
-        if -r.fun > best_v:
-            best_f, best_v = float(r.x), float(-r.fun)
+    lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
+    for _ in range(passes):
+        if not hi > lo:
+            break
+        x = np.geomspace(lo, hi, n)
+        y = fun(x)
+        k = int(np.argmax(y))
+        if y[k] > best_v:
+            best_f, best_v = float(x[k]), float(y[k])
+        lo, hi = x[max(k - 1, 0)], x[min(k + 1, n - 1)]
     return best_f, best_v
+
+
+def _spectral_radius_with_delay(loop: SampledLoop, n: int) -> float:
+    """The loop closed through ``n`` more samples of delay at the plant input: ``u_in = z^-n u``."""
+    m = loop.A_ol.shape[0]
+    M = np.zeros((m + n, m + n))
+    M[:m, :m] = loop.A_ol
+    M[:m, m + n - 1 : m + n] = loop.B_ol  # the plant gets the oldest of the held controls
+    M[m : m + 1, :m] = loop.C_ol  # the newest is the controller's output
+    M[m + 1 :, m : m + n - 1] = np.eye(n - 1)
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def _whole_samples(loop: SampledLoop, upto: int) -> int:
+    """The largest ``n <= upto`` such that the loop is stable with every added delay ``1 .. n`` samples."""
+    for n in range(1, upto + 1):
+        if _spectral_radius_with_delay(loop, n) >= 1:
+            return n - 1
+    return upto
 
 
 def _poles(A_cl: np.ndarray, Ts: float) -> tuple[Pole, ...]:
@@ -222,17 +253,11 @@ def _poles(A_cl: np.ndarray, Ts: float) -> tuple[Pole, ...]:
     )
 
 
-def analyze_loop(
-    loop: SampledLoop, frequencies=None, *, F: float = 0.0
-) -> LoopAnalysis:
+def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0) -> LoopAnalysis:
     """Every figure of :class:`LoopAnalysis` for a built :class:`SampledLoop` on the grid ``frequencies`` (Hz)."""
     Ts = loop.Ts
     f_nyq = 0.5 / Ts
-    f = (
-        default_frequencies(Ts)
-        if frequencies is None
-        else np.sort(np.asarray(frequencies, dtype=float))
-    )
+    f = default_frequencies(Ts) if frequencies is None else np.sort(np.asarray(frequencies, dtype=float))
     fr = loop.response(f)
 
     def L1(x):
@@ -257,11 +282,7 @@ def analyze_loop(
 
     # Crossings of the negative real axis: Im L = 0 with Re L < 0; z = -1 (Nyquist) is one when L(-1) < 0.
     inner = f < f_nyq * (1 - 1e-12)
-    w180 = [
-        x
-        for x in _refine_roots(lambda x: L1(x).imag, f[inner], fr.L.imag[inner])
-        if L1(x).real < 0
-    ]
+    w180 = [x for x in _refine_roots(lambda x: L1(x).imag, f[inner], fr.L.imag[inner]) if L1(x).real < 0]
     if not inner.all() and L1(f_nyq).real < 0:
         w180.append(f_nyq)
     gm_db = gm_hz = None
@@ -272,13 +293,11 @@ def analyze_loop(
 
     # Peaks: |S|, |T|, and |S - T| for the disk margin.
     def mag(fun):
-        return lambda x: float(abs(fun(L1(x))))
+        return lambda x: np.abs(fun(loop.loop_gain(x)))
 
     fs, s_pk = _refine_peak(mag(lambda Lv: 1 / (1 + Lv)), f, np.abs(fr.S))
     ft, t_pk = _refine_peak(mag(lambda Lv: Lv / (1 + Lv)), f, np.abs(fr.T))
-    fd, st_pk = _refine_peak(
-        mag(lambda Lv: (1 - Lv) / (1 + Lv)), f, np.abs(fr.S - fr.T)
-    )
+    fd, st_pk = _refine_peak(mag(lambda Lv: (1 - Lv) / (1 + Lv)), f, np.abs(fr.S - fr.T))
 
     # Rejection bandwidth: the first frequency where |S| reaches -3 dB.
     level = REJECTION_DB
@@ -299,6 +318,14 @@ def analyze_loop(
         )
 
     rho = float(np.max(np.abs(np.linalg.eigvals(loop.A_cl))))
+    # The phase-based margin assumes the Nyquist curve can only cross -1 at a crossover. A delay of
+    # a fraction of a sample leaves a gap in the curve at z = -1, through which the encirclement can
+    # change when |L| >= 1 near the Nyquist frequency: whole samples are then checked directly.
+    dm_phase = dm_s / Ts
+    cap = WHOLE_SAMPLE_CAP if not math.isfinite(dm_phase) else min(WHOLE_SAMPLE_CAP, math.floor(dm_phase) + 1)
+    whole = _whole_samples(loop, cap) if rho < 1 else 0
+    if whole < min(math.floor(dm_phase), WHOLE_SAMPLE_CAP):
+        dm_s = whole * Ts
     return LoopAnalysis(
         Ts=Ts,
         delay=loop.delay,
@@ -312,6 +339,8 @@ def analyze_loop(
         delay_margin_s=dm_s,
         delay_margin_samples=dm_s / Ts,
         delay_margin_hz=dm_hz,
+        delay_margin_phase_samples=dm_phase,
+        delay_margin_whole_samples=whole,
         disk=DiskMargin.from_alpha(2.0 / st_pk, fd),
         peak_sensitivity_db=float(_db(s_pk)),
         peak_sensitivity_hz=fs,
@@ -324,9 +353,7 @@ def analyze_loop(
     )
 
 
-def loop_margins(
-    axis: Axis, controller: DiscreteController, *, F: float = 0.0, frequencies=None
-) -> LoopAnalysis:
+def loop_margins(axis: Axis, controller: DiscreteController, *, F: float = 0.0, frequencies=None) -> LoopAnalysis:
     """The frequency-domain analysis of ``controller`` on the ZOH of ``axis`` at uncertainty ``F``.
 
     Parameters

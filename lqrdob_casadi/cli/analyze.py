@@ -52,6 +52,8 @@ def analysis_summary(a, lines_hz) -> dict:
         "phase_crossover_hz": _num(a.phase_crossover_hz),
         "delay_margin_s": _num(a.delay_margin_s),
         "delay_margin_samples": _num(a.delay_margin_samples),
+        "delay_margin_phase_samples": _num(a.delay_margin_phase_samples),
+        "delay_margin_whole_samples": a.delay_margin_whole_samples,
         "disk_margin": {
             "alpha": _num(a.disk.alpha),
             "gain_margin_db": [_num(g) for g in a.disk.gain_margin_db],
@@ -108,7 +110,13 @@ def _report(name, s, lines_hz) -> list[str]:
             f"gain margin {gm}"
         ),
         f"  delay margin {_f(s['delay_margin_samples'], '.3g')} samples ("
-        + (f"{s['delay_margin_s'] * 1e6:.4g} us)" if s["delay_margin_s"] is not None else "unbounded)"),
+        + (f"{s['delay_margin_s'] * 1e6:.4g} us)" if s["delay_margin_s"] is not None else "unbounded)")
+        + f"; stable with up to {s['delay_margin_whole_samples']} whole samples added"
+        + (
+            ""
+            if s["delay_margin_phase_samples"] == s["delay_margin_samples"]
+            else f" (the phase alone suggests {s['delay_margin_phase_samples']:.3g}: |L| > 1 near Nyquist)"
+        ),
         f"  disk margin alpha {dm['alpha']:.3g}: gain [{lo}, {hi}] dB, phase +-{dm['phase_margin_deg']:.1f} deg",
         f"  peak |S| {s['peak_sensitivity_db']:.2f} dB at {s['peak_sensitivity_hz']:.4g} Hz, peak |T| "
         f"{s['peak_complementary_db']:.2f} dB; |S| reaches -3 dB at " + (f"{bw:.4g} Hz" if bw else "no frequency"),

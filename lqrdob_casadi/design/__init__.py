@@ -77,6 +77,8 @@ class Design:
     dob_certificate: DobCertificate
     sampled: SampledLoopCertificate
     cross_checks: dict = field(default_factory=dict)
+    # With [lqr] targets: the weighting chosen for them (design/targets.py TargetDesign), else None.
+    weighting: object = None
 
     @property
     def axis(self) -> Axis:
@@ -124,6 +126,12 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
     CertificateError
         When an LMI certificate fails the numpy check (``strict`` only).
     """
+    if config.lqr.targets:
+        # Frequency-domain targets: choose R for them first, then design as below (design/targets.py).
+        from .targets import design_for_targets
+
+        return design_for_targets(config, strict=strict, cross_check=cross_check)
+
     ax, ref, lc, oc = config.axis, config.ref, config.lqr, config.observer
     Ts = config.loop.Ts
     K1, K2 = match_reference(ax, ref)

@@ -1,0 +1,289 @@
+"""Design for frequency-domain targets: choose the scale on ``R`` that meets them with the best rejection.
+
+``[lqr] targets = { peak_sensitivity_db = 6.0, delay_margin_samples = 1.0 }`` (any subset of
+``peak_sensitivity_db``, ``delay_margin_samples``, ``disk_alpha``, ``crossover_hz_max``) makes the
+design choose ``R = rho R_config``: the **smallest** ``rho`` whose sampled loop (with the config's
+delay, at every vertex ``F = -1, 0, 1`` of the uncertainty) meets every target. The smallest is the
+best low-frequency rejection because on this family the rejection gets monotonically better as
+``R`` falls while the peak sensitivity rises and the margins shrink: ``R`` trades the two along one
+axis. That is measured, not assumed: on the paper's axis ``|S|`` at 1 and 10 Hz, the peak ``|S|``,
+the delay and disk margins and the crossover are each monotone in ``R`` over ``1e-4 .. 1e7``
+(docs/analysis.md has the sweep), and the search itself checks it on a grid of one point a decade
+before it bisects.
+
+The search runs on the nominal Riccati gain of the same cost (:func:`~lqrdob_casadi.design.lqr.
+riccati_gain`: milliseconds, where an LMI takes a few hundred), bisecting ``log rho`` to 0.1 %; the
+chosen ``R`` is then designed by the LMIs and certified as usual, and its loop is checked again
+with the LMI's own gain (stepping ``rho`` up by 0.5 % until it passes, a few times at most).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..analysis.frequency import default_frequencies
+from ..analysis.margins import LoopAnalysis, loop_margins
+from ..errors import DesignInfeasibleError
+from ..model.config import Config
+from ..model.sampling import zoh, zoh_cost
+from .controller import discretize
+from .dob import bandwidth_gain
+from .lqr import riccati_gain
+from .matching import match_reference
+
+__all__ = ["TargetDesign", "TargetsInfeasibleError", "choose_weighting", "design_for_targets", "loop_figures"]
+
+DECADES = (-4, 8)  # the search range of rho = R / R_config, in decades
+REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relative)
+STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
+MAX_STEPS = 20
+N_FREQ = 400  # the search's grid: crossings and peaks are refined off-grid, so it need not be dense
+_CACHE: dict[tuple, tuple[float, bool]] = {}  # config -> (rho, at_bound): one search per config and process
+
+
+class TargetsInfeasibleError(DesignInfeasibleError):
+    """No scale on ``R`` meets the targets; ``best`` holds the best figure each target reached."""
+
+    def __init__(self, message: str, *, best: dict, targets: dict):
+        super().__init__(message)
+        self.best = best
+        self.targets = targets
+
+
+def loop_figures(a: LoopAnalysis) -> dict:
+    """The four target figures of one analysed loop (the highest crossover, for ``crossover_hz_max``)."""
+    return {
+        "peak_sensitivity_db": a.peak_sensitivity_db,
+        "delay_margin_samples": a.delay_margin_samples,
+        "disk_alpha": a.disk.alpha,
+        "crossover_hz_max": max((c.frequency_hz for c in a.crossovers), default=0.0),
+    }
+
+
+def _worst(figs: list[dict]) -> dict:
+    return {
+        "peak_sensitivity_db": max(f["peak_sensitivity_db"] for f in figs),
+        "delay_margin_samples": min(f["delay_margin_samples"] for f in figs),
+        "disk_alpha": min(f["disk_alpha"] for f in figs),
+        "crossover_hz_max": max(f["crossover_hz_max"] for f in figs),
+    }
+
+
+def _meets(fig: dict, targets: dict) -> bool:
+    upper = ("peak_sensitivity_db", "crossover_hz_max")  # the rest are lower bounds
+    return all(fig[k] <= v if k in upper else fig[k] >= v for k, v in targets.items())
+
+
+@dataclass(frozen=True)
+class TargetDesign:
+    """The weighting the targets chose and what the loop reached.
+
+    Attributes
+    ----------
+    targets : dict
+        As configured.
+    R_config, R : float
+        The config's ``R`` and the chosen one, ``rho R_config``.
+    rho : float
+    reached : dict
+        The four target figures of the designed loop (worst over the uncertainty's vertices).
+    binding : tuple of str
+        The targets within 1 % of their bound: those that stop ``R`` from falling further.
+    at_bound : bool
+        ``rho`` is the search's lower end (the targets would allow an even lower ``R``).
+    """
+
+    targets: dict
+    R_config: float
+    R: float
+    rho: float
+    reached: dict
+    binding: tuple[str, ...]
+    at_bound: bool
+
+    def summary(self) -> dict:
+        """JSON-able, with a one-line ``text`` for reports."""
+        bound = " (the search's lower end)" if self.at_bound else ""
+        text = (
+            f"R = {self.R:.4g} = {self.rho:.4g} x the config's {self.R_config:g}{bound}; reached "
+            + ", ".join(f"{k} {self.reached[k]:.4g} (target {v:g})" for k, v in self.targets.items())
+            + (f"; binding: {', '.join(self.binding)}" if self.binding else "")
+        )
+        return {
+            "targets": dict(self.targets),
+            "R_config": self.R_config,
+            "R": self.R,
+            "R_scale": self.rho,
+            "reached": dict(self.reached),
+            "binding": list(self.binding),
+            "at_bound": self.at_bound,
+            "text": text,
+        }
+
+
+def _vertices(config: Config) -> tuple[float, ...]:
+    ax = config.axis
+    return (-1.0, 0.0, 1.0) if np.any(ax.D2) and np.any(ax.E1) else (0.0,)
+
+
+def _figures_of(config: Config, controller) -> dict:
+    f = default_frequencies(config.loop.Ts, N_FREQ)
+    out = []
+    for F in _vertices(config):
+        a = loop_margins(config.axis, controller, F=F, frequencies=f)
+        if not a.stable:
+            return {
+                "peak_sensitivity_db": math.inf,
+                "delay_margin_samples": 0.0,
+                "disk_alpha": 0.0,
+                "crossover_hz_max": math.inf,
+            }
+        out.append(loop_figures(a))
+    return _worst(out)
+
+
+def _riccati_family(ax, Q, R, Ts):
+    """``rho -> K``: the nominal LQR gain for ``(Q, rho R)`` (:func:`riccati_gain`'s equations).
+
+    The sampled cost is linear in the weights, so it is sampled once for ``Q`` and once for ``R``
+    and combined: a search then needs no matrix exponential per step.
+    """
+    if Ts is None:
+        return lambda rho: riccati_gain(ax.A1, ax.B1, Q, R * rho)[0]
+    Ad, Bd = zoh(ax.A1, ax.B1, Ts)
+    zero = np.zeros_like(R)
+    Qq, Rq, Nq = zoh_cost(ax.A1, ax.B1, Q, zero, Ts)
+    Qr, Rr, Nr = zoh_cost(ax.A1, ax.B1, np.zeros_like(Q), R, Ts)
+
+    def gain(rho: float) -> np.ndarray:
+        Qd, Rd, Nd = Qq + rho * Qr, Rq + rho * Rr, Nq + rho * Nr
+        P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
+        return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+
+    return gain
+
+
+def choose_weighting(config: Config) -> tuple[float, dict]:
+    """``(rho, figures)``: the smallest scale on ``R`` whose loop (nominal Riccati gain) meets the targets.
+
+    Raises
+    ------
+    TargetsInfeasibleError
+        When even the largest ``R`` of the search misses a target, with the best figures reached.
+    """
+    ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, config.lqr.targets
+    K1, K2 = match_reference(ax, config.ref)
+    oc = config.observer
+    L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
+    R0 = float(lc.R[0, 0])
+
+    ctrl0 = discretize(ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, delay=config.loop.delay)
+    gain = _riccati_family(ax, lc.Q, lc.R, None if lc.method == "continuous" else Ts)
+
+    def figures(log_rho: float) -> dict:
+        # Only K moves with R: the sampled matrices of the controller are those of ctrl0.
+        return _figures_of(config, dataclasses.replace(ctrl0, K=gain(10.0**log_rho)))
+
+    grid = np.arange(DECADES[0], DECADES[1] + 1, dtype=float)
+    figs = [figures(g) for g in grid]
+    ok = [_meets(f, targets) for f in figs]
+    if not ok[-1]:
+        best = {
+            k: (min if k in ("peak_sensitivity_db", "crossover_hz_max") else max)(f[k] for f in figs) for k in targets
+        }
+        at_top = figs[-1]
+        raise TargetsInfeasibleError(
+            "no weighting meets [lqr] targets "
+            + ", ".join(f"{k} {v:g}" for k, v in targets.items())
+            + f": scaling R = {R0:g} from 1e{DECADES[0]} to 1e{DECADES[1]} x, the best reached is "
+            + ", ".join(f"{k} {best[k]:.4g}" for k in targets)
+            + f" (at R = {R0 * 10.0 ** DECADES[1]:.3g}: "
+            + ", ".join(f"{k} {at_top[k]:.4g}" for k in targets)
+            + "); relax a target, lower the observer bandwidth or shorten Ts",
+            best=best,
+            targets=dict(targets),
+        )
+    # The lowest grid point from which every larger one meets the targets; bisect below it.
+    i = len(ok) - 1
+    while i > 0 and ok[i - 1]:
+        i -= 1
+    if i == 0:
+        return 10.0 ** grid[0], figs[0]
+    lo, hi, f_hi = grid[i - 1], grid[i], figs[i]
+    while (hi - lo) * math.log(10) > REL_TOL:
+        mid = (lo + hi) / 2
+        f_mid = figures(mid)
+        if _meets(f_mid, targets):
+            hi, f_hi = mid, f_mid
+        else:
+            lo = mid
+    return 10.0**hi, f_hi
+
+
+def _key(config: Config) -> tuple:
+    ax, lc, oc, lp = config.axis, config.lqr, config.observer, config.loop
+    mats = (ax.A1, ax.B1, ax.D2, ax.E1, config.ref.Ar, config.ref.Br, lc.Q, lc.R)
+    L = None if oc.L is None else np.asarray(oc.L).tobytes()
+    init = lc.initial_error if isinstance(lc.initial_error, str) else np.asarray(lc.initial_error).tobytes()
+    return (
+        tuple(np.asarray(m, float).tobytes() for m in mats),
+        lp.Ts,
+        lp.delay,
+        lc.method,
+        lc.robust,
+        str(init),
+        oc.method,
+        oc.bandwidth,
+        L,
+        tuple(sorted(lc.targets.items())),
+        config.solver,
+    )
+
+
+def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool = False):
+    """:func:`~lqrdob_casadi.design.design` with ``R`` chosen for ``config.lqr.targets``.
+
+    Returns the certified :class:`~lqrdob_casadi.design.Design` of the chosen ``R``, its config
+    carrying the chosen ``R`` (and the targets), and ``weighting`` the :class:`TargetDesign`.
+
+    Raises
+    ------
+    TargetsInfeasibleError
+        When no scale on ``R`` meets the targets (with the best figures reached), or when the LMI
+        gain misses them after the steps up.
+    """
+    from . import design
+
+    targets = dict(config.lqr.targets)
+    R0 = float(config.lqr.R[0, 0])
+    key = _key(config)
+    if key in _CACHE:
+        rho, at_bound = _CACHE[key]
+    else:
+        rho, _ = choose_weighting(config)
+        at_bound = math.isclose(rho, 10.0 ** DECADES[0])
+    for _ in range(MAX_STEPS):
+        cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
+        d = design(cfg, strict=strict, cross_check=cross_check)
+        reached = _figures_of(cfg, d.controller)
+        if _meets(reached, targets):
+            break
+        rho *= STEP_UP
+    else:
+        raise TargetsInfeasibleError(
+            f"the LMI gain misses [lqr] targets {targets} at R = {R0 * rho:.4g} after {MAX_STEPS} steps up from the "
+            f"Riccati choice; reached {reached}",
+            best=reached,
+            targets=targets,
+        )
+    _CACHE[key] = (rho, at_bound)
+    upper = ("peak_sensitivity_db", "crossover_hz_max")
+    binding = tuple(k for k, v in targets.items() if (reached[k] >= 0.99 * v if k in upper else reached[k] <= 1.01 * v))
+    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
+    final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
+    return dataclasses.replace(d, config=final_cfg, weighting=choice)
