@@ -76,6 +76,11 @@ def targets(res: dict) -> list[dict]:
             t["their_deviation"] = {m["label"]: m["max_state_deviation"] for m in ms}
         out.append(t)
 
+    A = res.get("analysis", {})
+    out.append(_target("analysis_ms", "frequency analysis of one design (1,000 frequencies, margins, poles), median",
+                       A.get("ours_ms"), "<=", 50, "ms"))
+    out.append(_target("analysis_vs_control", "python-control on the same loop / ours (median wall)", A.get("ratio"), ">=", 1, "x"))
+
     S = res.get("startup", {})
     out.append(_target("design_s", "design(config) after imports, median", _get(S, "design", "design_s"), "<=", 0.2, "s"))
     out.append(_target("import_s", "import lqrdob_casadi (minus the bare interpreter)", _get(S, "imports", "lqrdob_casadi", "import_s"),

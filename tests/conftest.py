@@ -18,6 +18,19 @@ PAPER_P3 = np.array([[17.3446, 1.1595], [1.1595, 3.7649]])
 TS = 2e-4  # s, the 5 kHz loop
 
 
+def paper_weights():
+    """The ``paper`` preset with its ``[lqr] targets`` removed: the weights as written (R = 0.1).
+
+    Tests whose premise is the design at the paper's weights (the continuous design unstable at
+    5 kHz, one sample of delay breaking the loop) use this; the preset itself scales R for its
+    frequency-domain targets (docs/analysis.md, tests/test_targets.py).
+    """
+    import dataclasses
+
+    cfg = load_preset("paper")
+    return dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=None))
+
+
 @pytest.fixture(scope="session")
 def paper_axis():
     u = [0.01, 0.01]

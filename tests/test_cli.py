@@ -33,16 +33,22 @@ def test_design_json_certifies_the_papers_printed_gains(capsys):
     assert s["K"] == [-0.0596, -0.003] and s["L"] == [0.0072, 0.2924]
 
 
-def test_human_report_shows_gains_margins_radius_and_cross_checks(capsys):
-    code, out, _ = run(capsys, "design")
+def test_human_report_shows_gains_margins_radius_and_cross_checks(tmp_path, capsys):
+    # at the paper's weights (no targets), where the continuous Riccati gain is unstable at Ts
+    code, out, _ = run(capsys, "design", _config(tmp_path, TARGETS, ""))
     assert code == 0
     for text in ("K1 =", "L  =", "smallest relative margin", "spectral radius", "solve_discrete_are", "UNSTABLE", "certified: yes"):
         assert text in out
     assert len(out.splitlines()) < 25
 
 
-def _config(tmp_path, old, new):
+TARGETS = "targets = { peak_sensitivity_db = 6.0, delay_margin_samples = 1.0 }"
+
+
+def _config(tmp_path, old, new, *, drop_targets=False):
     text = preset_text("paper")
+    if drop_targets:  # the paper's weights as written (targets need method = 'sampled')
+        text = text.replace(TARGETS, "")
     assert old in text
     p = tmp_path / "axis.toml"
     p.write_text(text.replace(old, new))
@@ -58,7 +64,7 @@ def test_non_hurwitz_reference_exits_2_with_one_paragraph(tmp_path, capsys):
 
 
 def test_continuous_design_at_5kHz_exits_3_and_says_what_to_change(tmp_path, capsys):
-    path = _config(tmp_path, 'method = "sampled"', 'method = "continuous"')
+    path = _config(tmp_path, 'method = "sampled"', 'method = "continuous"', drop_targets=True)
     code, _, err = run(capsys, "design", path, "--no-cross-check")
     assert code == EXIT_DESIGN
     assert "SampledLoopUnstableError" in err and "method = 'sampled'" in err

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import paper_weights
 import scipy.optimize
 
 from lqrdob_casadi.analysis.baselines import hinf_dob
@@ -103,7 +104,8 @@ def test_without_observer_the_estimate_error_is_the_disturbance_itself(table):
 def test_continuous_lmi_design_is_reported_unstable_and_not_simulated(table):
     r = rows(table)["continuous LMI K"]
     # Its gain is the Riccati gain (up to the LMI's 1e-7), whose sampled radius the design report shows.
-    report = design(load_preset("paper"), cross_check=True).cross_checks["continuous_riccati_at_Ts"]
+    # The row is designed at the config's R = 0.1 (the paper's weights): so is this report.
+    report = design(paper_weights(), cross_check=True).cross_checks["continuous_riccati_at_Ts"]
     assert not r.stable and r.performance is None and r.name not in table.results
     assert r.spectral_radius == pytest.approx(report["spectral_radius"], rel=0.01)
     assert "continuous LMI K           UNSTABLE at Ts: spectral radius 12.06" in format_table(table)

@@ -5,6 +5,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import paper_weights
 import scipy.linalg as sla
 
 from lqrdob_casadi.model.config import load_preset, parse, preset_text
@@ -17,7 +18,8 @@ import tomllib
 
 
 def with_delay(name="paper", delay=1, duration=None):
-    cfg = load_preset(name)
+    # the paper's weights as written: the same gains with and without the delay
+    cfg = paper_weights() if name == "paper" else load_preset(name)
     cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, delay=delay))
     sc = dataclasses.replace(cfg.scenario, delay=delay, **({"duration": duration} if duration else {}))
     return dataclasses.replace(cfg, scenario=sc)
@@ -52,7 +54,7 @@ def test_delayed_loop_matrix_equals_the_casadi_step_jacobian_with_u_applied_late
 
 
 def test_the_delay_design_survives_the_delay_that_breaks_the_undelayed_one(delayed):
-    plain = design(load_preset("paper"))
+    plain = design(paper_weights())
     late = with_delay(duration=10.0).scenario
     assert simulate(plain.axis, plain.controller, late).diverged_at is not None  # docs/reproduction.md
     res = simulate(delayed.axis, delayed.controller, late)
@@ -64,7 +66,7 @@ def test_the_delay_design_survives_the_delay_that_breaks_the_undelayed_one(delay
 
 def test_the_delay_design_predicts_the_state_one_sample_ahead(delayed):
     # Without disturbance the delayed loop is the undelayed one shifted by a sample: same poles plus zeros.
-    plain = design(load_preset("paper"))
+    plain = design(paper_weights())
     lam_plain = np.sort_complex(np.linalg.eigvals(closed_loop_matrix(plain.axis, plain.controller)))
     lam_delay = np.linalg.eigvals(closed_loop_matrix(delayed.axis, delayed.controller))
     nonzero = np.sort_complex(lam_delay[np.abs(lam_delay) > 1e-9])

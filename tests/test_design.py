@@ -2,6 +2,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import paper_weights
 import scipy.linalg as sla
 
 from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, PAPER_R, TS
@@ -177,7 +178,7 @@ def test_continuous_design_is_refused_at_5kHz():
 
 
 def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met():
-    cfg = load_preset("paper")
+    cfg = paper_weights()  # the paper's Q with R = 0.1
     paper_q = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, Q=PAPER_Q))
     c = design(paper_q).lqr_certificate
     # ERRATA.md: x0'Px0 with the Riccati P ~ [[361.8, .], [., 0.153]] is about 362 for the identity.

@@ -5,6 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import paper_weights
 import scipy.linalg as sla
 
 from lqrdob_casadi.ccode.build import c_compiler, compile_function
@@ -21,7 +22,7 @@ needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler")
 
 @pytest.fixture(scope="module")
 def paper():
-    return design(load_preset("paper"))
+    return design(paper_weights())  # the paper's weights as written (R = 0.1): the simulator's tests
 
 
 @pytest.fixture(scope="module")

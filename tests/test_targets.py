@@ -67,7 +67,7 @@ def test_targets_with_a_given_gain_are_refused():
             "K = [-0.0596, -0.003]", "K = [-0.0596, -0.003]\ntargets = { disk_alpha = 0.5 }"
         )
     )
-    with pytest.raises(ConfigError, match="method = 'given'"):
+    with pytest.raises(ConfigError, match="method = 'sampled'"):
         parse(data)
 
 
@@ -121,9 +121,10 @@ def test_with_delay_the_targets_apply_to_the_delayed_loop():
     assert d.controller.delay == 1
     assert peak_S_db(d) <= 6.0
     assert rho(loop_with_delay(d, 1)) < 1
-    # and the binding target binds: 2 % less R breaks peak |S| <= 6 dB
-    assert "peak_sensitivity_db" in d.weighting.binding
-    assert peak_S_db(design(paper_with(d.weighting.R * 0.98, delay=1))) > 6.0
+    # The delay target binds, through the whole-sample check (|L| > 1 near Nyquist below this R):
+    # 2 % less R and one more sample of delay destabilises the loop, by python-control.
+    assert d.weighting.binding == ("delay_margin_samples",)
+    assert rho(loop_with_delay(design(paper_with(d.weighting.R * 0.98, delay=1)), 1)) > 1
 
 
 def test_unreachable_targets_are_refused_with_the_best_figures():

@@ -194,6 +194,16 @@ class SampledLoop:
             G[i] = ez[i] * sla.expm(M * Ts)[:n, n:]
         return G
 
+    def loop_response(self, f) -> FrequencyResponse:
+        """``L``, ``S`` and ``T`` at the frequencies ``f`` (Hz); the disturbance and noise entries are empty."""
+        f = np.atleast_1d(np.asarray(f, dtype=float))
+        Lg = self.loop_gain(f)
+        S = 1.0 / (1.0 + Lg)
+        empty = np.zeros((f.size, 0), dtype=complex)
+        return FrequencyResponse(
+            f=f, L=Lg, S=S, T=1.0 - S, d_to_error=np.zeros(f.size, dtype=complex), w_to_error=empty, noise_to_u=empty
+        )
+
     def response(self, f) -> FrequencyResponse:
         """Every transfer function at the frequencies ``f`` (Hz), in two batched solves."""
         f = np.atleast_1d(np.asarray(f, dtype=float))

@@ -234,10 +234,15 @@ def _spectral_radius_with_delay(loop: SampledLoop, n: int) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-def _whole_samples(loop: SampledLoop, upto: int) -> int:
-    """The largest ``n <= upto`` such that the loop is stable with every added delay ``1 .. n`` samples."""
+def _whole_samples(loop: SampledLoop, upto: int, rho0: float) -> int:
+    """The largest ``n <= upto`` such that the loop is stable with every added delay ``1 .. n`` samples.
+
+    ``rho0`` is the undelayed loop's spectral radius: a mode at exactly ``|z| = 1`` that no delay
+    moves (the dead observer state of an ``L = 0`` controller) does not count as the delay's doing.
+    """
     for n in range(1, upto + 1):
-        if _spectral_radius_with_delay(loop, n) >= 1:
+        r = _spectral_radius_with_delay(loop, n)
+        if r >= 1 and r > rho0 + 1e-9:
             return n - 1
     return upto
 
@@ -253,12 +258,12 @@ def _poles(A_cl: np.ndarray, Ts: float) -> tuple[Pole, ...]:
     )
 
 
-def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0) -> LoopAnalysis:
+def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0, transfers: bool = True) -> LoopAnalysis:
     """Every figure of :class:`LoopAnalysis` for a built :class:`SampledLoop` on the grid ``frequencies`` (Hz)."""
     Ts = loop.Ts
     f_nyq = 0.5 / Ts
     f = default_frequencies(Ts) if frequencies is None else np.sort(np.asarray(frequencies, dtype=float))
-    fr = loop.response(f)
+    fr = loop.response(f) if transfers else loop.loop_response(f)
 
     def L1(x):
         return loop.loop_gain(x)[0]
@@ -323,8 +328,8 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0) -> Loop
     # change when |L| >= 1 near the Nyquist frequency: whole samples are then checked directly.
     dm_phase = dm_s / Ts
     cap = WHOLE_SAMPLE_CAP if not math.isfinite(dm_phase) else min(WHOLE_SAMPLE_CAP, math.floor(dm_phase) + 1)
-    whole = _whole_samples(loop, cap) if rho < 1 else 0
-    if whole < min(math.floor(dm_phase), WHOLE_SAMPLE_CAP):
+    whole = _whole_samples(loop, cap, rho) if rho <= 1 + 1e-12 else 0
+    if whole < (WHOLE_SAMPLE_CAP if not math.isfinite(dm_phase) else min(math.floor(dm_phase), WHOLE_SAMPLE_CAP)):
         dm_s = whole * Ts
     return LoopAnalysis(
         Ts=Ts,
@@ -353,7 +358,9 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0) -> Loop
     )
 
 
-def loop_margins(axis: Axis, controller: DiscreteController, *, F: float = 0.0, frequencies=None) -> LoopAnalysis:
+def loop_margins(
+    axis: Axis, controller: DiscreteController, *, F: float = 0.0, frequencies=None, transfers: bool = True
+) -> LoopAnalysis:
     """The frequency-domain analysis of ``controller`` on the ZOH of ``axis`` at uncertainty ``F``.
 
     Parameters
@@ -367,9 +374,12 @@ def loop_margins(axis: Axis, controller: DiscreteController, *, F: float = 0.0, 
     frequencies : array_like, optional
         The grid (Hz) on which crossings are bracketed and peaks sought, up to ``1 / (2 Ts)``;
         default 1,000 log-spaced points over the six decades below the Nyquist frequency.
+    transfers : bool
+        Also compute ``d``, ``w`` and noise transfer functions on the grid (``response``); False keeps
+        ``L``, ``S``, ``T`` only, for searches and sweeps that need the margins alone.
 
     Returns
     -------
     LoopAnalysis
     """
-    return analyze_loop(sampled_loop(axis, controller, F=F), frequencies, F=F)
+    return analyze_loop(sampled_loop(axis, controller, F=F), frequencies, F=F, transfers=transfers)

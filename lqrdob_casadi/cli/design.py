@@ -63,6 +63,8 @@ def design_summary(d) -> dict:
             "P3": np.asarray(d.dob.P3).tolist(),
         },
         "cross_checks": d.cross_checks,
+        # [lqr] targets: the weighting the design chose for them (design/targets.py), else None
+        "weighting": d.weighting.summary() if getattr(d, "weighting", None) is not None else None,
     }
 
 
@@ -96,6 +98,8 @@ def format_report(s: dict) -> str:
     lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc['l2linf_bound']:.4g} vs gamma {dc['gamma']:g}: {met}")
     rho = ", ".join(f"F={k}: {v:.9f}" for k, v in s["sampled_spectral_radius_by_F"].items())
     lines.append(f"  sampled loop at Ts: spectral radius {s['sampled_spectral_radius']:.9f} ({rho})")
+    if s.get("weighting"):
+        lines.append(f"weighting for [lqr] targets: {s['weighting']['text']}")
     lines.append(f"certified: {'yes' if s['certified'] else 'NO'}")
     cc = s["cross_checks"]
     if cc:

@@ -126,8 +126,9 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
     CertificateError
         When an LMI certificate fails the numpy check (``strict`` only).
     """
-    if config.lqr.targets:
+    if config.lqr.targets and config.lqr.method == "sampled":
         # Frequency-domain targets: choose R for them first, then design as below (design/targets.py).
+        # A config derived with another method (the baselines' given or continuous K) has no R to choose.
         from .targets import design_for_targets
 
         return design_for_targets(config, strict=strict, cross_check=cross_check)

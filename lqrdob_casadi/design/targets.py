@@ -9,7 +9,7 @@ best low-frequency rejection because on this family the rejection gets monotonic
 axis. That is measured, not assumed: on the paper's axis ``|S|`` at 1 and 10 Hz, the peak ``|S|``,
 the delay and disk margins and the crossover are each monotone in ``R`` over ``1e-4 .. 1e7``
 (docs/analysis.md has the sweep), and the search itself checks it on a grid of one point a decade
-before it bisects.
+before it bisects. The search runs on the nominal plant; the chosen design is checked at every vertex.
 
 The search runs on the nominal Riccati gain of the same cost (:func:`~lqrdob_casadi.design.lqr.
 riccati_gain`: milliseconds, where an LMI takes a few hundred), bisecting ``log rho`` to 0.1 %; the
@@ -33,7 +33,6 @@ from ..model.config import Config
 from ..model.sampling import zoh, zoh_cost
 from .controller import discretize
 from .dob import bandwidth_gain
-from .lqr import riccati_gain
 from .matching import match_reference
 
 __all__ = ["TargetDesign", "TargetsInfeasibleError", "choose_weighting", "design_for_targets", "loop_figures"]
@@ -43,7 +42,7 @@ REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relati
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
 N_FREQ = 400  # the search's grid: crossings and peaks are refined off-grid, so it need not be dense
-_CACHE: dict[tuple, tuple[float, bool]] = {}  # config -> (rho, at_bound): one search per config and process
+_CACHE: dict[tuple, tuple[float, bool, tuple]] = {}  # config -> (rho, at_bound): one search per config and process
 
 
 class TargetsInfeasibleError(DesignInfeasibleError):
@@ -93,7 +92,8 @@ class TargetDesign:
     reached : dict
         The four target figures of the designed loop (worst over the uncertainty's vertices).
     binding : tuple of str
-        The targets within 1 % of their bound: those that stop ``R`` from falling further.
+        The targets that fail just below the chosen ``R`` (0.1 % lower): those that stop it falling.
+        For the delay margin this can be the whole-sample check rather than the phase-based figure.
     at_bound : bool
         ``rho`` is the search's lower end (the targets would allow an even lower ``R``).
     """
@@ -131,11 +131,11 @@ def _vertices(config: Config) -> tuple[float, ...]:
     return (-1.0, 0.0, 1.0) if np.any(ax.D2) and np.any(ax.E1) else (0.0,)
 
 
-def _figures_of(config: Config, controller) -> dict:
+def _figures_of(config: Config, controller, vertices=None) -> dict:
     f = default_frequencies(config.loop.Ts, N_FREQ)
     out = []
-    for F in _vertices(config):
-        a = loop_margins(config.axis, controller, F=F, frequencies=f)
+    for F in _vertices(config) if vertices is None else vertices:
+        a = loop_margins(config.axis, controller, F=F, frequencies=f, transfers=False)
         if not a.stable:
             return {
                 "peak_sensitivity_db": math.inf,
@@ -148,13 +148,11 @@ def _figures_of(config: Config, controller) -> dict:
 
 
 def _riccati_family(ax, Q, R, Ts):
-    """``rho -> K``: the nominal LQR gain for ``(Q, rho R)`` (:func:`riccati_gain`'s equations).
+    """``rho -> K``: the nominal sampled LQR gain for ``(Q, rho R)`` (:func:`riccati_gain`'s equations).
 
     The sampled cost is linear in the weights, so it is sampled once for ``Q`` and once for ``R``
     and combined: a search then needs no matrix exponential per step.
     """
-    if Ts is None:
-        return lambda rho: riccati_gain(ax.A1, ax.B1, Q, R * rho)[0]
     Ad, Bd = zoh(ax.A1, ax.B1, Ts)
     zero = np.zeros_like(R)
     Qq, Rq, Nq = zoh_cost(ax.A1, ax.B1, Q, zero, Ts)
@@ -168,8 +166,9 @@ def _riccati_family(ax, Q, R, Ts):
     return gain
 
 
-def choose_weighting(config: Config) -> tuple[float, dict]:
-    """``(rho, figures)``: the smallest scale on ``R`` whose loop (nominal Riccati gain) meets the targets.
+def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
+    """``(rho, figures, binding)``: the smallest scale on ``R`` whose loop (nominal Riccati gain) meets
+    the targets, its figures, and the targets that fail just below it.
 
     Raises
     ------
@@ -183,11 +182,16 @@ def choose_weighting(config: Config) -> tuple[float, dict]:
     R0 = float(lc.R[0, 0])
 
     ctrl0 = discretize(ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, delay=config.loop.delay)
-    gain = _riccati_family(ax, lc.Q, lc.R, None if lc.method == "continuous" else Ts)
+    if oc.method != "given" and not 0 < float((L @ ctrl0.Gamma)[0, 0]) < 1:
+        from . import design
+
+        design(dataclasses.replace(config, lqr=dataclasses.replace(lc, targets=None)))  # raises its ConfigError
+    gain = _riccati_family(ax, lc.Q, lc.R, Ts)
 
     def figures(log_rho: float) -> dict:
         # Only K moves with R: the sampled matrices of the controller are those of ctrl0.
-        return _figures_of(config, dataclasses.replace(ctrl0, K=gain(10.0**log_rho)))
+        # The nominal plant only: the vertices are checked on the chosen design (design_for_targets).
+        return _figures_of(config, dataclasses.replace(ctrl0, K=gain(10.0**log_rho)), vertices=(0.0,))
 
     grid = np.arange(DECADES[0], DECADES[1] + 1, dtype=float)
     figs = [figures(g) for g in grid]
@@ -213,16 +217,17 @@ def choose_weighting(config: Config) -> tuple[float, dict]:
     while i > 0 and ok[i - 1]:
         i -= 1
     if i == 0:
-        return 10.0 ** grid[0], figs[0]
-    lo, hi, f_hi = grid[i - 1], grid[i], figs[i]
+        return 10.0 ** grid[0], figs[0], ()
+    lo, hi, f_lo, f_hi = grid[i - 1], grid[i], figs[i - 1], figs[i]
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
         f_mid = figures(mid)
         if _meets(f_mid, targets):
             hi, f_hi = mid, f_mid
         else:
-            lo = mid
-    return 10.0**hi, f_hi
+            lo, f_lo = mid, f_mid
+    # The targets that fail just below the chosen R are the ones that stop it there.
+    return 10.0**hi, f_hi, tuple(k for k in targets if not _meets(f_lo, {k: targets[k]}))
 
 
 def _key(config: Config) -> tuple:
@@ -263,9 +268,9 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     R0 = float(config.lqr.R[0, 0])
     key = _key(config)
     if key in _CACHE:
-        rho, at_bound = _CACHE[key]
+        rho, at_bound, binding = _CACHE[key]
     else:
-        rho, _ = choose_weighting(config)
+        rho, _, binding = choose_weighting(config)
         at_bound = math.isclose(rho, 10.0 ** DECADES[0])
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
@@ -281,9 +286,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
             best=reached,
             targets=targets,
         )
-    _CACHE[key] = (rho, at_bound)
-    upper = ("peak_sensitivity_db", "crossover_hz_max")
-    binding = tuple(k for k, v in targets.items() if (reached[k] >= 0.99 * v if k in upper else reached[k] <= 1.01 * v))
+    _CACHE[key] = (rho, at_bound, binding)
     choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
     return dataclasses.replace(d, config=final_cfg, weighting=choice)

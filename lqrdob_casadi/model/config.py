@@ -201,8 +201,10 @@ def _targets(qsec: dict, method: str) -> dict | None:
     for k, v in out.items():
         if not (0 < v < math.inf):
             raise ConfigError(f"[lqr] targets.{k} must be a positive finite number ({TARGET_KEYS[k][1] or 'ratio'}); got {v!r}")
-    if method == "given":
-        raise ConfigError("[lqr] targets need a designed gain (method = 'sampled' or 'continuous'); method = 'given' fixes K")
+    if method != "sampled":
+        raise ConfigError(
+            f"[lqr] targets need method = 'sampled' (the gain the sampled loop runs); got method = {method!r}"
+        )
     return out
 
 
