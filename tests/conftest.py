@@ -38,6 +38,19 @@ requires_cc = pytest.mark.skipif(
 """Marker for a test that compiles C: skipped, with the reason, where there is no compiler."""
 
 
+def paper_weights():
+    """The ``paper`` preset with its ``[lqr] targets`` removed: the weights as written (R = 0.1).
+
+    Tests whose premise is the design at the paper's weights (the continuous design unstable at
+    5 kHz, one sample of delay breaking the loop) use this; the preset itself scales R for its
+    frequency-domain targets (docs/analysis.md, tests/test_targets.py).
+    """
+    import dataclasses
+
+    cfg = load_preset("paper")
+    return dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=None))
+
+
 @pytest.fixture(scope="session")
 def paper_axis():
     u = [0.01, 0.01]
@@ -76,6 +89,22 @@ def delayed_design():
     from lqrdob_casadi.design import design
 
     return design(with_loop(load_preset("paper"), delay=1))
+
+
+@pytest.fixture(scope="session")
+def paper_weights_design():
+    """``design`` at the paper's weights as written (:func:`paper_weights`, R = 0.1), cross-checks included."""
+    from lqrdob_casadi.design import design
+
+    return design(paper_weights(), cross_check=True)
+
+
+@pytest.fixture(scope="session")
+def paper_weights_delayed_design():
+    """:func:`paper_weights` with ``[loop] delay = 1``: the same gains as ``paper_weights_design``, delayed."""
+    from lqrdob_casadi.design import design
+
+    return design(with_loop(paper_weights(), delay=1))
 
 
 def with_loop(config, *, duration: float | None = None, **loop):

@@ -102,10 +102,11 @@ def test_without_observer_the_estimate_error_is_the_disturbance_itself(table):
     assert math.isnan(r.performance.position.settling_time)  # sin t is never rejected: it never settles
 
 
-def test_continuous_lmi_design_is_reported_unstable_and_not_simulated(table, paper_design):
+def test_continuous_lmi_design_is_reported_unstable_and_not_simulated(table, paper_weights_design):
     r = rows(table)["continuous LMI K"]
     # Its gain is the Riccati gain (up to the LMI's 1e-7), whose sampled radius the design report shows.
-    report = paper_design.cross_checks.continuous_riccati_at_Ts
+    # The row is designed at the config's R = 0.1 (the paper's weights): so is this report.
+    report = paper_weights_design.cross_checks.continuous_riccati_at_Ts
     assert not r.stable and r.performance is None and r.name not in table.results
     assert r.spectral_radius == pytest.approx(report.spectral_radius, rel=0.01)
     assert "continuous LMI K           UNSTABLE at Ts: spectral radius 12.06" in format_table(table)

@@ -16,8 +16,8 @@ from conftest import loop_matrix_via_casadi, requires_cc, with_loop
 
 
 @pytest.fixture
-def delayed(delayed_design):
-    return delayed_design
+def delayed(paper_weights_delayed_design):
+    return paper_weights_delayed_design  # the paper's weights as written, delayed: the same gains
 
 
 def test_config_delay_sets_the_design_and_the_default_scenario():
@@ -38,8 +38,8 @@ def test_delayed_loop_matrix_equals_the_casadi_step_jacobian_with_u_applied_late
     np.testing.assert_allclose(M, closed_loop_matrix(d.axis, d.controller, F), atol=1e-12)
 
 
-def test_the_delay_design_survives_the_delay_that_breaks_the_undelayed_one(delayed, paper_design):
-    plain = paper_design
+def test_the_delay_design_survives_the_delay_that_breaks_the_undelayed_one(delayed, paper_weights_design):
+    plain = paper_weights_design
     late = with_loop(plain.config, delay=1, duration=10.0).scenario
     assert simulate(plain.axis, plain.controller, late).diverged_at is not None  # docs/reproduction.md
     res = simulate(delayed.axis, delayed.controller, late)
@@ -49,9 +49,9 @@ def test_the_delay_design_survives_the_delay_that_breaks_the_undelayed_one(delay
     assert np.sqrt(np.mean(err**2)) < 1e-4
 
 
-def test_the_delay_design_predicts_the_state_one_sample_ahead(delayed, paper_design):
+def test_the_delay_design_predicts_the_state_one_sample_ahead(delayed, paper_weights_design):
     # Without disturbance the delayed loop is the undelayed one shifted by a sample: same poles plus zeros.
-    plain = paper_design
+    plain = paper_weights_design
     lam_plain = np.sort_complex(np.linalg.eigvals(closed_loop_matrix(plain.axis, plain.controller)))
     lam_delay = np.linalg.eigvals(closed_loop_matrix(delayed.axis, delayed.controller))
     nonzero = np.sort_complex(lam_delay[np.abs(lam_delay) > 1e-9])

@@ -5,6 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import paper_weights
 import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.performance import performance
@@ -19,8 +20,8 @@ from conftest import requires_cc, with_loop
 
 
 @pytest.fixture
-def paper(paper_design):
-    return paper_design
+def paper(paper_weights_design):
+    return paper_weights_design  # the paper's weights as written (R = 0.1): the simulator's tests
 
 
 @pytest.fixture
