@@ -1,13 +1,12 @@
 """Tests of lqrdob_casadi.analysis.metrics, each against a source that does not use it.
 
 Sources: the step-response reference cases (MATLAB's documentation and python-control's
-test suite, in <root>/shared/data/stepinfo_reference_cases.json), closed-form responses of
+test suite, copied into tests/data/stepinfo_reference_cases.json), closed-form responses of
 first- and second-order systems, and integrals computed by hand.
 """
 
 import json
 import math
-import os
 import re
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import optimize, signal
 
-from lqrdob_casadi.errors import ScenarioError
+from lqrdob_casadi.errors import SignalError
 from lqrdob_casadi.analysis.metrics import control_effort, rms, step_info, tracking_error
 
 CASES_FILE = Path("data") / "stepinfo_reference_cases.json"
@@ -36,28 +35,14 @@ TIME_KEYS = ("RiseTime", "SettlingTime", "PeakTime", "TransientTime")
 AMPLITUDE_KEYS = ("Overshoot", "Undershoot", "Peak", "SteadyStateValue")
 
 
-def _find_reference_cases():
-    if "LQRDOB_SHARED" in os.environ:
-        path = Path(os.environ["LQRDOB_SHARED"]) / CASES_FILE
-        return path if path.is_file() else None
-    for folder in Path(__file__).resolve().parents:
-        if (folder / "shared" / CASES_FILE).is_file():
-            return folder / "shared" / CASES_FILE
-    return None
-
-
-CASES_PATH = _find_reference_cases()
-REFERENCE = json.loads(CASES_PATH.read_text()) if CASES_PATH else None
-MISSING = pytest.mark.skip(
-    reason=f"reference data not found: set LQRDOB_SHARED to the folder holding {CASES_FILE}, "
-    "or keep the repository beside <root>/shared"
-)
+# A copy of the step-response reference cases (MATLAB's stepinfo documentation and python-control's
+# test suite), kept in the repository so the tests run, and never skip, in a bare clone.
+CASES_PATH = Path(__file__).resolve().parent / CASES_FILE
+REFERENCE = json.loads(CASES_PATH.read_text())
 
 
 def _reference_params():
     """One parameter per case and output/input channel, with the case id (and channel) as test id."""
-    if REFERENCE is None:
-        return [pytest.param(None, 0, 0, id="reference-data-missing", marks=MISSING)]
     params = []
     for case in REFERENCE["cases"]:
         if isinstance(case["expected"], dict):
@@ -69,8 +54,6 @@ def _reference_params():
 
 
 def _reference_case(case_id):
-    if REFERENCE is None:
-        pytest.skip(MISSING.kwargs["reason"])
     return next(c for c in REFERENCE["cases"] if c["id"] == case_id)
 
 
@@ -358,7 +341,7 @@ T3, Y3 = [0.0, 1.0, 2.0], [0.0, 0.5, 1.0]
          "settling_threshold-1", "band-unknown"],
 )
 def test_step_info_rejects_bad_input_naming_the_parameter(kwargs, message):
-    with pytest.raises(ScenarioError, match=message):
+    with pytest.raises(SignalError, match=message):
         step_info(**kwargs)
 
 
@@ -375,7 +358,7 @@ def test_step_info_rejects_bad_input_naming_the_parameter(kwargs, message):
     ids=["rms-empty", "rms-nan", "y_ref-short", "t_start-late", "u-short", "t-decreasing"],
 )
 def test_error_measures_reject_bad_input_naming_the_parameter(call, message):
-    with pytest.raises(ScenarioError, match=message):
+    with pytest.raises(SignalError, match=message):
         call()
 
 

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lqrdob_casadi.errors import ScenarioError
+from lqrdob_casadi._validate import signal as _signal, time_vector as _time
+from lqrdob_casadi.errors import SignalError
 
 __all__ = ["StepInfo", "TrackingError", "ControlEffort", "step_info", "rms", "tracking_error",
            "control_effort"]
@@ -45,32 +46,6 @@ class ControlEffort:
     rms: float
     peak: float
     energy: float
-
-
-def _signal(name, x, n=None):
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"{name} must be an array of real numbers; got {type(x).__name__}") from exc
-    if a.ndim != 1:
-        raise ScenarioError(f"{name} must be a 1-D array; got shape {a.shape}")
-    if n is not None and a.size != n:
-        raise ScenarioError(f"{name} must have the same length as t ({n}); got length {a.size}")
-    bad = np.flatnonzero(~np.isfinite(a))
-    if bad.size:
-        raise ScenarioError(f"{name} must be finite; got {name}[{bad[0]}] = {a[bad[0]]}")
-    return a
-
-
-def _time(t):
-    a = _signal("t", t)
-    if a.size < 2:
-        raise ScenarioError(f"t must have at least 2 samples; got {a.size}")
-    bad = np.flatnonzero(np.diff(a) <= 0)
-    if bad.size:
-        i = bad[0]
-        raise ScenarioError(f"t must be strictly increasing; got t[{i + 1}] = {a[i + 1]} after t[{i}] = {a[i]}")
-    return a
 
 
 def _reach_time(t, y, k, level, interpolate):
@@ -127,7 +102,7 @@ def step_info(t, y, *, y_final=None, settling_threshold=0.02, rise_limits=(0.1, 
 
     Raises
     ------
-    ScenarioError
+    SignalError
         If `t` or `y` is malformed (length, order, non-finite values), if
         ``y_final == y_initial`` or if an option is out of range.
 
@@ -145,23 +120,23 @@ def step_info(t, y, *, y_final=None, settling_threshold=0.02, rise_limits=(0.1, 
     y = _signal("y", y, t.size)
     y_initial = float(y_initial)
     if not math.isfinite(y_initial):
-        raise ScenarioError(f"y_initial must be finite; got {y_initial}")
+        raise SignalError(f"y_initial must be finite; got {y_initial}")
     y_final = float(y[-1] if y_final is None else y_final)
     if math.isnan(y_final):
-        raise ScenarioError("y_final must be a number or +-inf; got nan")
+        raise SignalError("y_final must be a number or +-inf; got nan")
     if y_final == y_initial:
-        raise ScenarioError(f"y_final (the last sample of y unless given) must differ from y_initial "
+        raise SignalError(f"y_final (the last sample of y unless given) must differ from y_initial "
                             f"(a step of zero size); got y_final = y_initial = {y_final}")
     if not 0.0 < settling_threshold < 1.0:
-        raise ScenarioError(f"settling_threshold must be in (0, 1); got {settling_threshold!r}")
+        raise SignalError(f"settling_threshold must be in (0, 1); got {settling_threshold!r}")
     try:
         lo, hi = (float(v) for v in rise_limits)
     except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"rise_limits must be a pair (lo, hi) of numbers; got {rise_limits!r}") from exc
+        raise SignalError(f"rise_limits must be a pair (lo, hi) of numbers; got {rise_limits!r}") from exc
     if not 0.0 <= lo < hi <= 1.0:
-        raise ScenarioError(f"rise_limits must satisfy 0 <= lo < hi <= 1; got {rise_limits!r}")
+        raise SignalError(f"rise_limits must satisfy 0 <= lo < hi <= 1; got {rise_limits!r}")
     if band not in ("final", "peak"):
-        raise ScenarioError(f"band must be 'final' or 'peak'; got {band!r}")
+        raise SignalError(f"band must be 'final' or 'peak'; got {band!r}")
 
     nan = math.nan
     if math.isinf(y_final):
@@ -220,7 +195,7 @@ def rms(x) -> float:
     """
     x = _signal("x", x)
     if x.size == 0:
-        raise ScenarioError("x must have at least 1 sample; got 0")
+        raise SignalError("x must have at least 1 sample; got 0")
     return float(np.sqrt(np.mean(x**2)))
 
 
@@ -245,7 +220,7 @@ def tracking_error(t, y, y_ref, *, t_start=0.0) -> TrackingError:
     y_ref = _signal("y_ref", np.full(t.size, y_ref) if np.ndim(y_ref) == 0 else y_ref, t.size)
     kept = t >= t_start
     if not kept.any():
-        raise ScenarioError(f"t_start must not be after the last sample t[-1] = {t[-1]}; got {t_start!r}")
+        raise SignalError(f"t_start must not be after the last sample t[-1] = {t[-1]}; got {t_start!r}")
     e = (y - y_ref)[kept]
     return TrackingError(rms=rms(e), max_abs=float(np.max(np.abs(e))))
 

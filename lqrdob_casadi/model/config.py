@@ -1,12 +1,15 @@
 """One TOML file per axis: the plant, its reference model, the design choices and the scenario.
 
-Everything is validated here, once, and every error names the key, what was expected and what came.
-Nothing from a config is ever evaluated as code. Built-in presets live in ``presets/``.
+Everything is validated here, once (with the checks of :mod:`lqrdob_casadi._validate`), and every
+error names the key, what was expected and what came. Nothing from a config is ever evaluated as
+code. Built-in presets live in ``presets/``. :data:`SCHEMA` is the one list of every key: the parser
+takes its allowed keys and defaults from it, and ``docs/config.md`` is checked against it.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -15,11 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from . import axis as axis_mod
+from .. import _validate as v
 from .axis import Axis, ReferenceModel
 from ..errors import ConfigError, ModelError
 from .scenario import Scenario, parse_scenario
 
-__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "load", "load_preset", "parse", "PRESETS", "DEFAULT_PRESET"]
+__all__ = [
+    "Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA",
+    "load", "load_preset", "parse", "preset_text", "PRESETS", "DEFAULT_PRESET",
+]
 
 PRESETS = ("paper", "paper-printed")
 DEFAULT_PRESET = "paper"
@@ -29,6 +36,83 @@ OBSERVER_METHODS = ("bandwidth", "given")
 # the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
 # the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
 DEFAULT_BANDWIDTH_FRACTION = 1 / 50
+
+
+@dataclass(frozen=True)
+class Key:
+    """One row of the config schema: where the key lives, its type, unit, default and meaning."""
+
+    section: str  # "" for a top-level key
+    key: str
+    type: str
+    unit: str
+    default: str  # "required" or the default as docs/config.md shows it
+    meaning: str
+    models: tuple[str, ...] = ()  # [axis] only: the models that take the key
+
+
+_TF, _MOTOR, _SS = ("transfer_function",), ("motor",), ("state_space",)
+_ALL = ("transfer_function", "motor", "state_space")
+SCHEMA: tuple[Key, ...] = (
+    Key("", "name", "string", "-", "file name", "name of the design; 1-64 of A-Z a-z 0-9 _ . + -"),
+    Key("", "solver", "string", "-", '"CLARABEL"', "cvxpy SDP solver for every LMI"),
+    Key("axis", "model", "string", "-", "required", "transfer_function, motor or state_space"),
+    Key("axis", "K", "number", "rad/s^2/V", "required", "gain of G(s) = K/(s^2 + a s + b), nonzero", _TF),
+    Key("axis", "a", "number", "1/s", "required", "a = 2 zeta wn of the open-loop resonance", _TF),
+    Key("axis", "b", "number", "1/s^2", "required", "b = wn^2 of the open-loop resonance", _TF),
+    Key("axis", "T", "number", "s", "none", "parasitic lag 1/(T s + 1), kept as a third state", _TF),
+    Key("axis", "Ra", "number", "Ohm", "required", "armature resistance, > 0", _MOTOR),
+    Key("axis", "La", "number", "H", "required", "armature inductance, >= 0", _MOTOR),
+    Key("axis", "Kb", "number", "V s/rad", "required", "back-EMF constant, >= 0", _MOTOR),
+    Key("axis", "Cm", "number", "N m/A", "required", "torque constant, > 0", _MOTOR),
+    Key("axis", "fm", "number", "N m s/rad", "required", "viscous friction, >= 0", _MOTOR),
+    Key("axis", "Km", "number", "N m/rad", "required", "spring stiffness, >= 0", _MOTOR),
+    Key("axis", "JL", "number", "kg m^2", "required", "load inertia, > 0", _MOTOR),
+    Key("axis", "reduction", "string", "-", '"exact"', "exact (factor the electrical pole) or La0", _MOTOR),
+    Key("axis", "keep_lag", "bool", "-", "false", "keep the electrical lag as a third state", _MOTOR),
+    Key("axis", "A1", "matrix nx x nx", "state units", "required", "system matrix", _SS),
+    Key("axis", "B1", "vector nx", "state units/V", "required", "input matrix of u + d", _SS),
+    Key("axis", "C1", "vector nx", "-", "[1, 0, ...]", "controlled output (position)", _SS),
+    Key("axis", "state_names", "list of strings", "-", "x1, x2, ...", "names of the states", _SS),
+    Key("axis", "D2", "vector nx", "state units", "zeros", "left factor of dA1 = D2 F(t) E1", _ALL),
+    Key("axis", "E1", "vector nx", "-", "zeros", "right factor of dA1 = D2 F(t) E1", _ALL),
+    Key("axis", "Dw", "matrix nx x nw", "state units", "zeros", "input matrix of the disturbance w", _ALL),
+    Key("reference", "Ar", "matrix nx x nx", "1/s", "required*", "reference model xr' = Ar xr + Br r, Hurwitz"),
+    Key("reference", "Br", "vector nx", "1/s", "required*", "input of r into the reference model"),
+    Key("reference", "wn", "number", "rad/s", "required*", "natural frequency (2-state axes; instead of Ar, Br)"),
+    Key("reference", "zeta", "number", "-", "required*", "damping ratio, > 0 (with wn)"),
+    Key("reference", "dc_gain", "number", "rad per unit r", "1", "position per unit r at rest (with wn)"),
+    Key("loop", "Ts", "number", "s", "required", "sample period of the controller"),
+    Key("loop", "u_max", "number", "V", "none", "actuator limit |u| <= u_max"),
+    Key("loop", "delay", "integer", "samples", "0", "0: u in the same interrupt; 1: at the next"),
+    Key("lqr", "method", "string", "-", '"sampled"', "sampled (ZOH LMI), continuous, or given (K)"),
+    Key("lqr", "Q", "matrix nx x nx", "1/state^2", "required", "state weight, symmetric >= 0"),
+    Key("lqr", "R", "number", "1/V^2", "required", "control weight, > 0"),
+    Key("lqr", "gamma", "number", "-", "inf", "cost level reported against the cost bound"),
+    Key("lqr", "initial_error", "string or vector nx", "state units", '"identity"', "initial error of the cost"),
+    Key("lqr", "K", "vector nx", "V/state", "none", "the gain, with method = given"),
+    Key("lqr", "robust", "bool", "-", "true", "design against |F| <= 1 (false: nominal gain, checked robustly)"),
+    Key("observer", "method", "string", "-", '"bandwidth"', "bandwidth (L = wo B1^+) or given (L)"),
+    Key("observer", "bandwidth", "number", "rad/s", "2 pi/(50 Ts)", "observer bandwidth L B1"),
+    Key("observer", "gamma", "number", "-", "10", "L2-Linf level of eq. (37)"),
+    Key("observer", "L", "vector nx", "1/(state units)", "none", "the gain, with method = given"),
+    Key("scenario", "duration", "number", "s", "10", "simulated time (at most MAX_SAMPLES samples)"),
+    Key("scenario", "r", "signal table", "rad", "step of 1", "reference: step, sine, ramp, table"),
+    Key("scenario", "d", "signal table", "V", "zero", "input disturbance: step, sine, ramp, table, exp, zero"),
+    Key("scenario", "w", "signal table(s)", "-", "zero", "disturbance through Dw: as d; one table or nw"),
+    Key("scenario", "F", "uncertainty table", "-", "zero", "F(t), |F| <= 1: sin, constant, switching, zero"),
+    Key("scenario", "noise", "table", "state units", "none", "measurement noise { std = [...], seed = 0 }"),
+    Key("scenario", "x0", "vector nx", "state units", "zeros", "initial plant state"),
+    Key("scenario", "delay", "integer", "samples", "[loop] delay", "computational delay in the simulated plant"),
+)
+REQUIRED_SECTIONS = ("axis", "reference", "loop", "lqr")
+OPTIONAL_SECTIONS = ("observer", "scenario")
+TOP_KEYS = tuple(k.key for k in SCHEMA if not k.section)
+
+
+def keys(section: str, model: str | None = None) -> set[str]:
+    """The keys :data:`SCHEMA` allows in ``[section]`` (for ``[axis]``: of that model, or any)."""
+    return {k.key for k in SCHEMA if k.section == section and (model is None or not k.models or model in k.models)}
 
 
 @dataclass(frozen=True)
@@ -79,49 +163,38 @@ class Config:
     scenario: Scenario | None = None
 
 
-def _section(data: dict, key: str, allowed: set[str], *, required: bool = True) -> dict:
+def _section(data: dict, key: str) -> dict:
     if key not in data:
-        if required:
-            raise ConfigError(f"[{key}] is missing; the config must have sections {sorted(SECTIONS)}")
+        if key in REQUIRED_SECTIONS:
+            missing = [s for s in REQUIRED_SECTIONS if s not in data]
+            raise ConfigError(
+                f"[{key}] is missing; a config needs the required sections {list(REQUIRED_SECTIONS)} "
+                f"(missing: {missing}); optional: {list(OPTIONAL_SECTIONS)} and the keys {list(TOP_KEYS)}"
+            )
         return {}
     sec = data[key]
     if not isinstance(sec, dict):
         raise ConfigError(f"[{key}] must be a table; got {type(sec).__name__}")
+    allowed = keys(key)
     unknown = set(sec) - allowed
     if unknown:
         raise ConfigError(f"unknown key(s) {sorted(unknown)} in [{key}]; expected some of {sorted(allowed)}")
     return sec
 
 
-def _get(sec: dict, section: str, key: str, kind=float, default=...):
-    if key not in sec:
-        if default is ...:
-            raise ConfigError(f"[{section}] {key} is missing")
-        return default
-    v = sec[key]
-    if kind is float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"[{section}] {key} must be a number; got {v!r}")
-        v = float(v)
-        if math.isnan(v):
-            raise ConfigError(f"[{section}] {key} must be a number; got nan")
-        return v
-    if kind is str:
-        if not isinstance(v, str):
-            raise ConfigError(f"[{section}] {key} must be a string; got {v!r}")
-        return v
-    if kind is bool:
-        if not isinstance(v, bool):
-            raise ConfigError(f"[{section}] {key} must be true or false; got {v!r}")
-        return v
-    return v
+def _num(sec: dict, section: str, key: str, default=..., **kw) -> float:
+    """A number key, within the magnitude the LMI design can carry (infinity passes as 'none')."""
+    value = v.get(sec, section, key, float, default, **kw)
+    if value is not None and math.isfinite(value):
+        v.check_magnitude(f"[{section}] {key}", value)
+    return value
 
 
 def _choice(sec, section, key, choices, default=...):
-    v = _get(sec, section, key, str, default)
-    if v not in choices:
-        raise ConfigError(f"[{section}] {key} must be one of {list(choices)}; got {v!r}")
-    return v
+    value = v.get(sec, section, key, str, default)
+    if value not in choices:
+        raise ConfigError(f"[{section}] {key} must be one of {list(choices)}; got {value!r}")
+    return value
 
 
 def _model(call, section: str):
@@ -132,29 +205,42 @@ def _model(call, section: str):
         raise type(exc)(f"[{section}] {exc}") from None
 
 
-AXIS_KEYS = {
-    "transfer_function": {"K", "a", "b", "T"},
-    "motor": {"Ra", "La", "Kb", "Cm", "fm", "Km", "JL", "reduction", "keep_lag"},
-    "state_space": {"A1", "B1", "C1", "state_names"},
-}
-SECTIONS = {"name", "axis", "reference", "loop", "lqr", "observer", "solver", "scenario"}
+def _matrix(sec, section, key, shape, default=...):
+    if key not in sec:
+        if default is ...:
+            raise ConfigError(f"[{section}] {key} is missing")
+        return default
+    where = f"[{section}] {key}"
+    M = v.as_matrix(where, sec[key], shape, error=ConfigError)
+    v.check_magnitude(where, M)
+    return M
 
 
 def _axis(sec: dict) -> Axis:
-    model = _choice(sec, "axis", "model", tuple(AXIS_KEYS))
-    allowed = AXIS_KEYS[model] | {"model", "D2", "E1", "Dw"}
+    model = _choice(sec, "axis", "model", tuple(m for m in ("transfer_function", "motor", "state_space")))
+    allowed = keys("axis", model)
     unknown = set(sec) - allowed
     if unknown:
-        raise ConfigError(f"unknown key(s) {sorted(unknown)} in [axis] for model = {model!r}; expected some of {sorted(allowed)}")
+        raise ConfigError(
+            f"unknown key(s) {sorted(unknown)} in [axis] for model = {model!r}; expected some of {sorted(allowed)}"
+        )
     unc = {k: sec[k] for k in ("D2", "E1", "Dw") if k in sec}
+    ax = _axis_of(model, sec, unc)
+    for k in ("A1", "B1", "C1", "D2", "E1", "Dw"):  # given, or built from the motor constants
+        if k in sec or (model == "motor" and k in ("A1", "B1")):
+            v.check_magnitude(f"[axis] {k}" + (" (from the motor constants)" if k not in sec else ""), getattr(ax, k))
+    return ax
+
+
+def _axis_of(model: str, sec: dict, unc: dict) -> Axis:
     if model == "transfer_function":
-        T = _get(sec, "axis", "T", float, None)
-        args = [_get(sec, "axis", k) for k in ("K", "a", "b")]
+        T = _num(sec, "axis", "T", None, positive=True)
+        args = [_num(sec, "axis", k) for k in ("K", "a", "b")]
         return _model(lambda: axis_mod.from_transfer_function(*args, T=T, **unc), "axis")
     if model == "motor":
-        args = [_get(sec, "axis", k) for k in ("Ra", "La", "Kb", "Cm", "fm", "Km", "JL")]
+        args = [_num(sec, "axis", k) for k in ("Ra", "La", "Kb", "Cm", "fm", "Km", "JL")]
         red = _choice(sec, "axis", "reduction", ("exact", "La0"), "exact")
-        lag = _get(sec, "axis", "keep_lag", bool, False)
+        lag = v.get(sec, "axis", "keep_lag", bool, False)
         return _model(lambda: axis_mod.from_motor_constants(*args, reduction=red, keep_lag=lag, **unc), "axis")
     for k in ("A1", "B1"):
         if k not in sec:
@@ -165,17 +251,110 @@ def _axis(sec: dict) -> Axis:
     )
 
 
-def _matrix(sec, section, key, shape, default=...):
-    from .._validate import as_matrix
+def _reference(sec: dict, nx: int) -> ReferenceModel:
+    """``Ar``/``Br``, or ``wn``/``zeta`` (and ``dc_gain``) of a 2-state second-order model: exactly one form."""
+    matrices, numbers = {"Ar", "Br"} & set(sec), {"wn", "zeta", "dc_gain"} & set(sec)
+    if matrices and numbers:
+        raise ConfigError(
+            f"[reference] gives both {sorted(matrices)} and {sorted(numbers)}; give either Ar and Br, "
+            "or wn and zeta (and optionally dc_gain)"
+        )
+    if numbers:
+        wn = _num(sec, "reference", "wn", positive=True)
+        zeta = _num(sec, "reference", "zeta", positive=True)
+        dc = _num(sec, "reference", "dc_gain", 1.0)
+        if dc == 0:
+            raise ConfigError("[reference] dc_gain must be nonzero; got 0.0")
+        if nx != 2:
+            raise ConfigError(
+                f"[reference] wn and zeta give a 2-state reference model, but this axis has {nx} states; give Ar and Br"
+            )
+        # xr'' + 2 zeta wn xr' + wn^2 xr = dc_gain wn^2 r: at rest xr = dc_gain r.
+        Ar = np.array([[0.0, 1.0], [-wn**2, -2 * zeta * wn]])
+        Br = np.array([[0.0], [dc * wn**2]])
+    else:
+        Ar = _matrix(sec, "reference", "Ar", (nx, nx))
+        Br = _matrix(sec, "reference", "Br", (nx, 1))
+    return _model(lambda: ReferenceModel(Ar, Br), "reference")
 
-    if key not in sec:
-        if default is ...:
-            raise ConfigError(f"[{section}] {key} is missing")
-        return default
-    try:
-        return as_matrix(f"[{section}] {key}", sec[key], shape)
-    except ModelError as exc:
-        raise ConfigError(str(exc)) from None
+
+def _rates(ax: Axis, ref: ReferenceModel) -> tuple[float, float]:
+    """The reference model's slowest rate and the fastest of plant and reference (rad/s)."""
+    slow = float(np.min(np.abs(np.linalg.eigvals(ref.Ar))))
+    fast = max(float(np.max(np.abs(np.linalg.eigvals(M)))) for M in (ax.A1, ref.Ar))
+    return slow, fast
+
+
+def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
+    Ts = v.get(sec, "loop", "Ts", float)
+    if not (0 < Ts < math.inf):
+        raise ConfigError(f"[loop] Ts must be a positive sample period in seconds; got {Ts!r}")
+    slow, fast = _rates(ax, ref)
+    v.check_sample_period(Ts, rate_slow=slow, rate_fast=fast)
+    u_max = v.get(sec, "loop", "u_max", float, math.inf)
+    if not u_max > 0:
+        raise ConfigError(f"[loop] u_max must be a positive actuator limit (or absent for none); got {u_max!r}")
+    delay = sec.get("delay", 0)
+    if isinstance(delay, bool) or delay not in (0, 1):
+        raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
+    return LoopConfig(Ts, u_max, int(delay))
+
+
+def _lqr(sec: dict, nx: int) -> LqrConfig:
+    method = _choice(sec, "lqr", "method", LQR_METHODS, "sampled")
+    Q = _matrix(sec, "lqr", "Q", (nx, nx))
+    if not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() < -1e-12 * max(np.abs(Q).max(), 1):
+        raise ConfigError(f"[lqr] Q must be symmetric positive semidefinite; got eigenvalues {np.linalg.eigvals(Q)}")
+    if not np.any(Q):
+        raise ConfigError("[lqr] Q must not be zero: with no state weight every stabilising gain is optimal")
+    R = _matrix(sec, "lqr", "R", (1, 1))
+    if R[0, 0] <= 0:
+        raise ConfigError(f"[lqr] R must be positive; got {R[0, 0]!r}")
+    spread = float(np.abs(Q).max() / R[0, 0])
+    if not 1 / v.MAX_MAGNITUDE <= spread <= v.MAX_MAGNITUDE:
+        raise ConfigError(
+            f"[lqr] R = {R[0, 0]:g} against max|Q| = {np.abs(Q).max():g}: their ratio {spread:.3g} is beyond the "
+            f"usable range [{1 / v.MAX_MAGNITUDE:g}, {v.MAX_MAGNITUDE:g}] of the double-precision LMI design"
+        )
+    gamma = _num(sec, "lqr", "gamma", math.inf)
+    if not gamma > 0:
+        raise ConfigError(f"[lqr] gamma must be a positive cost level; got {gamma!r}")
+    init = sec.get("initial_error", "identity")
+    if isinstance(init, str):
+        if init != "identity":
+            raise ConfigError(f"[lqr] initial_error must be 'identity' or a vector of {nx} numbers; got {init!r}")
+    else:
+        init = _matrix(sec, "lqr", "initial_error", (nx, 1)).ravel()
+        if not np.any(init):
+            raise ConfigError("[lqr] initial_error must not be zero: with x0 = 0 every stabilising gain is optimal")
+    K = _matrix(sec, "lqr", "K", (1, nx), None)
+    if method == "given" and K is None:
+        raise ConfigError("[lqr] K is missing: method = 'given' needs the gain")
+    if method != "given" and K is not None:
+        raise ConfigError(f"[lqr] K is given but method = {method!r}; set method = 'given' to use it")
+    robust = v.get(sec, "lqr", "robust", bool, True)
+    return LqrConfig(method, Q, R, gamma, init, K, robust)
+
+
+def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
+    method = _choice(sec, "observer", "method", OBSERVER_METHODS, "bandwidth")
+    bw = _num(sec, "observer", "bandwidth", DEFAULT_BANDWIDTH_FRACTION * 2 * math.pi / Ts)
+    if not (0 < bw < math.inf):
+        raise ConfigError(f"[observer] bandwidth must be a positive number of rad/s; got {bw!r}")
+    L = _matrix(sec, "observer", "L", (1, nx), None)
+    if method == "given" and L is None:
+        raise ConfigError("[observer] L is missing: method = 'given' needs the gain")
+    if method != "given" and L is not None:
+        raise ConfigError(f"[observer] L is given but method = {method!r}; set method = 'given' to use it")
+    gamma = _num(sec, "observer", "gamma", 10.0)
+    if not (0 < gamma < math.inf):
+        raise ConfigError(f"[observer] gamma must be a positive finite L2-Linf level; got {gamma!r}")
+    return ObserverConfig(method, bw, gamma, L)
+
+
+def _default_name(stem: str) -> str:
+    """A file's stem made safe for the name: characters outside the safe set become ``_``."""
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64] or "config"
 
 
 def parse(data: dict, *, name: str = "config") -> Config:
@@ -184,83 +363,28 @@ def parse(data: dict, *, name: str = "config") -> Config:
     Raises
     ------
     ConfigError
-        For a missing, unknown or malformed key.
+        For a missing, unknown or malformed key, or a number beyond the range the design can carry.
     ModelError
         When the axis or reference model breaks an assumption (e.g. Ar not Hurwitz).
     """
     if not isinstance(data, dict):
         raise ConfigError(f"a config must be a TOML table; got {type(data).__name__}")
-    unknown = set(data) - SECTIONS
+    known = (*REQUIRED_SECTIONS, *OPTIONAL_SECTIONS, *TOP_KEYS)
+    unknown = set(data) - set(known)
     if unknown:
-        raise ConfigError(f"unknown section(s) {sorted(unknown)}; expected some of {sorted(SECTIONS)}")
-    ax = _axis(_section(data, "axis", set().union(*AXIS_KEYS.values()) | {"model", "D2", "E1", "Dw"}))
-    nx = ax.nx
-    rsec = _section(data, "reference", {"Ar", "Br"})
-    Ar = _matrix(rsec, "reference", "Ar", (nx, nx))
-    Br = _matrix(rsec, "reference", "Br", (nx, 1))
-    ref = _model(lambda: ReferenceModel(Ar, Br), "reference")
-
-    lsec = _section(data, "loop", {"Ts", "u_max", "delay"})
-    Ts = _get(lsec, "loop", "Ts")
-    if not (0 < Ts < math.inf):
-        raise ConfigError(f"[loop] Ts must be a positive sample period in seconds; got {Ts!r}")
-    u_max = _get(lsec, "loop", "u_max", float, math.inf)
-    if not u_max > 0:
-        raise ConfigError(f"[loop] u_max must be a positive actuator limit (or absent for none); got {u_max!r}")
-    delay = lsec.get("delay", 0)
-    if isinstance(delay, bool) or delay not in (0, 1):
-        raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
-    loop = LoopConfig(Ts, u_max, int(delay))
-
-    qsec = _section(data, "lqr", {"method", "Q", "R", "gamma", "initial_error", "K", "robust"})
-    method = _choice(qsec, "lqr", "method", LQR_METHODS, "sampled")
-    Q = _matrix(qsec, "lqr", "Q", (nx, nx))
-    if not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() < -1e-12 * max(np.abs(Q).max(), 1):
-        raise ConfigError(f"[lqr] Q must be symmetric positive semidefinite; got eigenvalues {np.linalg.eigvals(Q)}")
-    R = _matrix(qsec, "lqr", "R", (1, 1))
-    if R[0, 0] <= 0:
-        raise ConfigError(f"[lqr] R must be positive; got {R[0, 0]!r}")
-    gamma = _get(qsec, "lqr", "gamma", float, math.inf)
-    if not gamma > 0:
-        raise ConfigError(f"[lqr] gamma must be a positive cost level; got {gamma!r}")
-    init = qsec.get("initial_error", "identity")
-    if isinstance(init, str):
-        if init != "identity":
-            raise ConfigError(f"[lqr] initial_error must be 'identity' or a vector of {nx} numbers; got {init!r}")
-    else:
-        init = _matrix(qsec, "lqr", "initial_error", (nx, 1)).ravel()
-        if not np.any(init):
-            raise ConfigError("[lqr] initial_error must not be zero: with x0 = 0 every stabilising gain is optimal")
-    K = _matrix(qsec, "lqr", "K", (1, nx), None)
-    if method == "given" and K is None:
-        raise ConfigError("[lqr] K is missing: method = 'given' needs the gain")
-    if method != "given" and K is not None:
-        raise ConfigError(f"[lqr] K is given but method = {method!r}; set method = 'given' to use it")
-    robust = _get(qsec, "lqr", "robust", bool, True)
-    lqr = LqrConfig(method, Q, R, gamma, init, K, robust)
-
-    osec = _section(data, "observer", {"method", "bandwidth", "gamma", "L"})
-    omethod = _choice(osec, "observer", "method", OBSERVER_METHODS, "bandwidth")
-    bw = _get(osec, "observer", "bandwidth", float, DEFAULT_BANDWIDTH_FRACTION * 2 * math.pi / Ts)
-    if not (0 < bw < math.inf):
-        raise ConfigError(f"[observer] bandwidth must be a positive number of rad/s; got {bw!r}")
-    L = _matrix(osec, "observer", "L", (1, nx), None)
-    if omethod == "given" and L is None:
-        raise ConfigError("[observer] L is missing: method = 'given' needs the gain")
-    if omethod != "given" and L is not None:
-        raise ConfigError(f"[observer] L is given but method = {omethod!r}; set method = 'given' to use it")
-    ogamma = _get(osec, "observer", "gamma", float, 10.0)
-    if not (0 < ogamma < math.inf):
-        raise ConfigError(f"[observer] gamma must be a positive finite L2-Linf level; got {ogamma!r}")
-    obs = ObserverConfig(omethod, bw, ogamma, L)
-
+        raise ConfigError(f"unknown section(s) {sorted(unknown)}; expected some of {sorted(known)}")
+    ax = _axis(_section(data, "axis"))
+    ref = _reference(_section(data, "reference"), ax.nx)
+    loop = _loop(_section(data, "loop"), ax, ref)
+    lqr = _lqr(_section(data, "lqr"), ax.nx)
+    obs = _observer(_section(data, "observer"), ax.nx, loop.Ts)
     solver = data.get("solver")
     if solver is not None and not isinstance(solver, str):
         raise ConfigError(f"solver must be a solver name such as 'CLARABEL'; got {solver!r}")
-    scenario = parse_scenario(data.get("scenario"), nx=nx, nw=ax.nw, default_delay=loop.delay)
-    cname = data.get("name", name)
-    if not isinstance(cname, str):
-        raise ConfigError(f"name must be a string; got {cname!r}")
+    if "scenario" in data and not isinstance(data["scenario"], dict):
+        raise ConfigError(f"[scenario] must be a table; got {type(data['scenario']).__name__}")
+    scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.delay)
+    cname = v.safe_name("name", data["name"]) if "name" in data else _default_name(name)
     return Config(cname, ax, ref, loop, lqr, obs, solver, scenario)
 
 
@@ -271,6 +395,8 @@ def load(path: str | Path) -> Config:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read config {str(p)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"cannot read config {str(p)!r}: not UTF-8 text ({exc.reason})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

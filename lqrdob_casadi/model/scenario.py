@@ -30,6 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .._validate import number
 from ..errors import ScenarioError
 
 __all__ = [
@@ -227,18 +228,9 @@ def _fail(key: str, expected: str, got) -> ScenarioError:
 
 
 def _number(key: str, v, *, positive: bool = False, nonneg: bool = False, bound: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise _fail(key, "a number", v)
-    v = float(v)
-    if not math.isfinite(v):
-        raise _fail(key, "a finite number", v)
-    if positive and not v > 0:
-        raise _fail(key, "a positive number", v)
-    if nonneg and v < 0:
-        raise _fail(key, "a number >= 0", v)
-    if bound is not None and abs(v) > bound:
-        raise _fail(key, f"a number in [-{bound:g}, {bound:g}] (the uncertainty is norm-bounded)", v)
-    return v
+    expected = f"a number in [-{bound:g}, {bound:g}] (the uncertainty is norm-bounded)" if bound is not None else None
+    return number(f"[scenario] {key}", v, error=ScenarioError, positive=positive, nonneg=nonneg, bound=bound,
+                  expected=expected)
 
 
 def _vector(key: str, v, n: int, **kw) -> tuple[float, ...]:
