@@ -55,10 +55,10 @@ def test_the_paper_preset_prints_its_table_with_the_printed_gains_beside_it(caps
     assert len(out.splitlines()) < 25
 
 
-def test_plot_writes_the_three_figures(capsys, tmp_path):
+def test_plot_writes_the_four_figures(capsys, tmp_path):
     code, out, _ = run(capsys, "simulate", short_paper(tmp_path, 2.0), "--no-compile", "--plot", str(tmp_path / "fig"))
     assert code == 0
-    for name in ("fig3_position.png", "fig4_speed.png", "fig5_disturbance.png"):
+    for name in ("fig3_position.png", "fig4_speed.png", "fig5_disturbance.png", "fig6_control.png"):
         f = tmp_path / "fig" / name
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"wrote {f}" in out
 

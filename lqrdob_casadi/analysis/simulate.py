@@ -18,6 +18,7 @@ the same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -38,7 +39,11 @@ __all__ = [
     "sample_function",
     "rk4_function",
     "default_substeps",
+    "check_run_length",
+    "run_bytes",
     "DEFAULT_SUBSTEPS",
+    "MEMORY_BUDGET",
+    "UNROLL_MAX",
 ]
 
 # RK4 steps per sample, at least. On the paper's axis (fastest open-loop mode |lambda| = 34 rad/s,
@@ -52,6 +57,12 @@ H_LAMBDA_MAX = 0.02
 # of calls (about 6 us each), 1.2 s for 200,000 samples; a block of samples per call divides that
 # and leaves the arithmetic (and the generated C) unchanged.
 BLOCK = 25
+# Sub-steps written out in the generated C; above this the RK4 step is one Function looped over by
+# CasADi's fold, so the generated simulator (and its compile time) does not grow with the count.
+UNROLL_MAX = 16
+# What a run may hold in memory: its inputs, outputs and the SimResult arrays (run_bytes). A longer
+# run is refused before it starts, with the samples and memory it would need.
+MEMORY_BUDGET = 1.5e9  # bytes
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,27 +146,83 @@ def default_substeps(axis: Axis, Ts: float) -> int:
     return max(DEFAULT_SUBSTEPS, int(np.ceil(Ts * lam / H_LAMBDA_MAX)))
 
 
+def run_bytes(axis: Axis, *, ns: int, substeps: int, noise: bool) -> int:
+    """Bytes a run holds per sample: its input column, its output row and the SimResult arrays."""
+    nx, nw = axis.nx, axis.nw
+    data = _layout(nx, nw, substeps, noise)["size"]
+    y = nx + ns + 3
+    result = 1 + 4 * nx + ns + nw + 10  # t, x, x_meas, xr, noise, s, w and the scalar signals
+    return 8 * (data + y + result)
+
+
+def check_run_length(axis: Axis, scenario: Scenario, Ts: float, *, ns: int, substeps: int | None = None,
+                     runs: int = 1, budget: float = MEMORY_BUDGET) -> int:
+    """Refuse, before anything is built, a run whose arrays would exceed ``budget`` bytes.
+
+    ``runs`` is how many such runs are held at once (a comparison keeps every method's). Returns
+    the number of samples. Raises :class:`~lqrdob_casadi.errors.ScenarioError` naming
+    ``[scenario] duration`` with the samples and memory the run would need.
+    """
+    substeps = default_substeps(axis, Ts) if substeps is None else substeps
+    samples = math.floor(scenario.duration / Ts + 1e-9) + 1 if math.isfinite(scenario.duration / Ts) else math.inf
+    need = samples * run_bytes(axis, ns=ns, substeps=substeps, noise=scenario.has_noise) * runs
+    if need > budget:
+        longest = budget / (run_bytes(axis, ns=ns, substeps=substeps, noise=scenario.has_noise) * runs) * Ts
+        raise ScenarioError(
+            f"[scenario] duration = {scenario.duration:g} s is {samples:.4g} samples at Ts = {Ts:g} s and would "
+            f"need {need / 1e9:.3g} GB of memory{f' for {runs} runs' if runs > 1 else ''}, over the budget of "
+            f"{budget / 1e9:g} GB; shorten it to at most {longest:.4g} s"
+            + (" (or simulate the design alone with --no-compare)" if runs > 1 else "")
+        )
+    return int(samples)
+
+
+def _rk4_substep(axis: Axis, h: float, x, u, d, W, F):
+    """One RK4 step of length ``h``; ``d, W, F`` hold the start, middle and end stage values."""
+    plant = plant_function(axis)
+    k1 = plant(x, u, d[0], W[:, 0], F[0])
+    k2 = plant(x + h / 2 * k1, u, d[1], W[:, 1], F[1])
+    k3 = plant(x + h / 2 * k2, u, d[1], W[:, 1], F[1])
+    k4 = plant(x + h * k3, u, d[2], W[:, 2], F[2])
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     """The plant over one sample with ``u`` held: ``rk4(x, u, d, w, F) -> x_next``.
 
     ``d`` and ``F`` hold the signal at the ``2 substeps + 1`` stage times ``t_k + i h / 2``
-    (``h = Ts / substeps``); ``w`` holds them for every channel, channel after channel.
+    (``h = Ts / substeps``); ``w`` holds them for every channel, channel after channel. Up to
+    :data:`UNROLL_MAX` sub-steps are written out (SX); more are one sub-step Function folded over
+    the sub-steps (``mapaccum``), whose size does not depend on their number.
     """
-    plant = plant_function(axis)
     nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
-    d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
-    W = ca.reshape(w, S, nw).T  # column i: w at stage time i
     h = Ts / substeps
-    xi = x
-    for j in range(substeps):
-        a, m, b = 2 * j, 2 * j + 1, 2 * j + 2  # start, middle and end of the sub-step
-        k1 = plant(xi, u, d[a], W[:, a], F[a])
-        k2 = plant(xi + h / 2 * k1, u, d[m], W[:, m], F[m])
-        k3 = plant(xi + h / 2 * k2, u, d[m], W[:, m], F[m])
-        k4 = plant(xi + h * k3, u, d[b], W[:, b], F[b])
-        xi = xi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
+    if substeps <= UNROLL_MAX:
+        x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
+        d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
+        W = ca.reshape(w, S, nw).T  # column i: w at stage time i
+        xi = x
+        for j in range(substeps):
+            a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
+            xi = _rk4_substep(axis, h, xi, u, d[a:b], W[:, a:b], F[a:b])
+        return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
+    # One sub-step on its three stage values (and u, held), folded over the sub-steps.
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
+    d3, w3, F3 = ca.SX.sym("d", 3), ca.SX.sym("w", nw * 3), ca.SX.sym("F", 3)
+    one = ca.Function("rk4_substep", [x, u, d3, w3, F3],
+                      [_rk4_substep(axis, h, x, u, d3, ca.reshape(w3, nw, 3), F3)])
+    fold = one.mapaccum("rk4_fold", substeps)
+    x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
+    d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
+    W = ca.reshape(w, S, nw).T  # (nw, S)
+
+    def stages(v):  # (1 or nw, S) -> (3 rows per channel, substeps): start, middle, end of each sub-step
+        return ca.vertcat(v[:, 0:S - 1:2], v[:, 1:S:2], v[:, 2:S:2])
+
+    # w3 of the sub-step is column-major (nw, 3): channel values at start, then middle, then end.
+    Wst = ca.vertcat(W[:, 0:S - 1:2], W[:, 1:S:2], W[:, 2:S:2])
+    xs = fold(x, ca.repmat(u, 1, substeps), stages(d.T), Wst, stages(F.T))
+    return ca.Function("rk4", [x, u, d, w, F], [xs[:, -1]], ["x", "u", "d", "w", "F"], ["x_next"])
 
 
 def _layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, slice]:
@@ -184,7 +251,8 @@ def sample_function(
     ns = step.size1_in(2)
     lay = _layout(nx, nw, substeps, noise)
     rk4 = rk4_function(axis, Ts, substeps)
-    acc, data = ca.SX.sym("acc", nx + ns + 1 + n_p), ca.SX.sym("data", lay["size"])
+    sym = ca.SX if substeps <= UNROLL_MAX else ca.MX  # MX keeps the folded sub-steps a loop
+    acc, data = sym.sym("acc", nx + ns + 1 + n_p), sym.sym("data", lay["size"])
     x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[nx + ns + 1 :]
     x_meas = x + data[lay["noise"]] if noise else x
     args = [x_meas, data[lay["r"]], s] + ([p] if n_p else [])
@@ -200,7 +268,8 @@ def sample_function(
 def _block_function(sample: ca.Function, block: int) -> ca.Function:
     """``block`` samples in one Function, on the samples' columns stacked into one."""
     n_in = sample.size1_in(1)
-    acc, data = ca.SX.sym("acc", sample.size1_in(0)), ca.SX.sym("data", n_in * block)
+    sym = ca.SX if sample.is_a("SXFunction") else ca.MX
+    acc, data = sym.sym("acc", sample.size1_in(0)), sym.sym("data", n_in * block)
     ys = []
     a = acc
     for j in range(block):
@@ -335,6 +404,7 @@ def simulate(
         raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
     reuse = step is None
     step, p = _step_and_parameters(controller, step)
+    check_run_length(axis, scenario, Ts, ns=step.size1_in(2), substeps=substeps)
     t = _grid(scenario, Ts)
     n = t.size
     n_blocks = -(-n // BLOCK)

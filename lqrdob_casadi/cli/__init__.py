@@ -2,21 +2,23 @@
 
 Each subcommand module provides ``add_arguments(parser)`` and ``run(args) -> int`` and imports its
 heavy dependencies (cvxpy, CasADi, matplotlib) inside ``run``, so ``lqrdob --help`` stays fast.
-This module only parses and turns the package's errors into a one-paragraph message and a
-non-zero exit code.
+This module only parses and turns the package's errors into a one-paragraph message and the exit
+code of the error's class (``errors.EXIT_CODES``, the table in README.md). No traceback and no
+Python warning reaches the terminal: a warning left over from a dependency becomes a ``note:`` line.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
-import textwrap
+import warnings
 
-from ..errors import LqrdobError
+from ..errors import EXIT_CODES, LqrdobError
 from ._common import EXIT_DESIGN, EXIT_INPUT
 
-__all__ = ["main", "COMMANDS"]
+__all__ = ["main", "parser", "COMMANDS", "EXIT_DESIGN", "EXIT_INPUT", "EXIT_CODES"]
 
 # name -> (module in this package, one-line help)
 COMMANDS = {
@@ -27,12 +29,21 @@ COMMANDS = {
 }
 
 
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
 def parser() -> argparse.ArgumentParser:
     """The whole command line: every subcommand with its arguments and its ``run``."""
+    codes = "; ".join(f"{k} {v.split(' (')[0]}" for k, v in EXIT_CODES.items())
     top = argparse.ArgumentParser(
         prog="lqrdob",
         description="Disturbance-observer-based LQR tracking control of a servo axis: design, simulate, generate C.",
+        epilog=f"exit codes: {codes}",
     )
+    top.add_argument("--version", action="version", version=f"lqrdob {_version()}")
     sub = top.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_) in COMMANDS.items():
         module = importlib.import_module(f"{__name__}.{module_name}")
@@ -42,21 +53,42 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+def _message(command: str, exc: BaseException) -> str:
+    # One paragraph, never wrapped: a terminal wraps at its own width, and a break inside a
+    # quoted identifier ('paper-' / 'printed') makes it impossible to copy.
+    return f"lqrdob {command}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
 def main(argv: list[str] | None = None) -> int:
     top = parser()
     args = top.parse_args(sys.argv[1:] if argv is None else argv)
     if args.command is None:
         top.print_help()
         return EXIT_INPUT
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code = _run(args)
+    notes = dict.fromkeys(" ".join(str(w.message).split()) for w in caught)
+    for note in notes:  # left-over warnings of the dependencies, once each, without their source lines
+        print(f"lqrdob {args.command}: note: {note}", file=sys.stderr)
+    return code
+
+
+def _run(args) -> int:
     try:
         return int(args.run(args) or 0)
     except BrokenPipeError:  # `lqrdob design | head`: the reader left, nothing to report
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:
+        print(f"\nlqrdob {args.command}: interrupted", file=sys.stderr)
+        return 130
     except LqrdobError as exc:
-        from ..errors import ConfigError, ModelError
-
-        code = EXIT_INPUT if isinstance(exc, (ConfigError, ModelError)) else EXIT_DESIGN
-        kind = type(exc).__name__
-        print(textwrap.fill(f"lqrdob {args.command}: {kind}: {exc}", width=100), file=sys.stderr)
-        return code
+        print(_message(args.command, exc), file=sys.stderr)
+        return exc.exit_code
+    except Exception as exc:  # a bug: say so in one line; LQRDOB_DEBUG=1 shows the traceback
+        if os.environ.get("LQRDOB_DEBUG"):
+            raise
+        print(_message(args.command, exc) + " (an internal error; please report it, with the traceback that "
+              "LQRDOB_DEBUG=1 shows)", file=sys.stderr)
+        return 1

@@ -1,12 +1,22 @@
-"""What every subcommand shares: the config arguments, loading the config, the exit codes."""
+"""What every subcommand shares: the config arguments, loading the config, output paths, progress."""
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+import threading
+import time
+from pathlib import Path
 
-__all__ = ["EXIT_OK", "EXIT_INPUT", "EXIT_DESIGN", "add_config_arguments", "load_config"]
+from ..errors import EXIT_CODES, OutputPathError
 
-# Exit codes: 2 bad input (config, model), 3 design failed (infeasible, uncertified, unstable at Ts).
+__all__ = [
+    "EXIT_OK", "EXIT_INPUT", "EXIT_DESIGN", "EXIT_CODES", "add_config_arguments", "load_config",
+    "check_output_dir", "Progress",
+]
+
+# The exit code of each failure class is the ``exit_code`` of its error (errors.EXIT_CODES, README).
 EXIT_OK, EXIT_INPUT, EXIT_DESIGN = 0, 2, 3
 
 
@@ -26,3 +36,83 @@ def load_config(args):
     if args.config:
         return cfg.load(args.config)
     return cfg.load_preset(args.preset or cfg.DEFAULT_PRESET)
+
+
+def check_output_dir(path, option: str = "-o") -> Path:
+    """Check, before any work, that ``path`` is a folder this process can create or write into.
+
+    Nothing is created: the folder is made only when the results are written. Raises
+    :class:`~lqrdob_casadi.errors.OutputPathError` naming the option and the path.
+    """
+    p = Path(path).expanduser()
+
+    def fail(why: str) -> OutputPathError:
+        return OutputPathError(f"{option} {str(path)!r}: {why}; give a folder you can write to")
+
+    if p.exists():
+        if not p.is_dir():
+            raise fail("exists and is not a folder")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise fail("is a folder you cannot write into")
+        return p
+    parent = p.parent
+    while not parent.exists():  # the nearest existing ancestor decides whether it can be created
+        if parent == parent.parent:
+            raise fail("no ancestor folder exists")
+        parent = parent.parent
+    if not parent.is_dir():
+        raise fail(f"{str(parent)!r} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise fail(f"cannot create it: {str(parent)!r} is not writable")
+    # /proc and /sys accept no new folders even as root: probe by creating and removing one.
+    probe = parent / f".lqrdob-probe-{os.getpid()}"
+    try:
+        probe.mkdir()
+    except OSError as exc:
+        raise fail(f"cannot create it in {str(parent)!r} ({exc.strerror})") from None
+    probe.rmdir()
+    return p
+
+
+class Progress:
+    """One status line on stderr for work that takes more than ``after`` seconds.
+
+    It updates in place (``\\r``) with the phase and the elapsed time, and is silent when ``quiet``
+    (``--json``) or when stderr is not a terminal. Use as a context manager; ``phase(text)`` names
+    the current step.
+    """
+
+    def __init__(self, command: str, *, quiet: bool = False, after: float = 2.0, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.command, self.after = command, after
+        self._text, self._t0, self._shown = "", time.monotonic(), False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True) if self.enabled else None
+
+    def phase(self, text: str) -> None:
+        self._text = text
+
+    def _line(self) -> str:
+        return f"lqrdob {self.command}: {self._text} ... {time.monotonic() - self._t0:.0f} s"
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.5):
+            if time.monotonic() - self._t0 >= self.after:
+                self.stream.write("\r" + self._line()[:119].ljust(80))
+                self.stream.flush()
+                self._shown = True
+
+    def __enter__(self):
+        if self._thread is not None:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            if self._shown:
+                self.stream.write("\r" + " " * 80 + "\r")
+                self.stream.flush()
+        return False

@@ -12,7 +12,8 @@ import warnings
 
 import numpy as np
 
-from ._common import EXIT_INPUT, add_config_arguments, load_config
+from ._common import EXIT_INPUT, Progress, add_config_arguments, check_output_dir, load_config
+
 
 __all__ = ["add_arguments", "run", "simulation_summary"]
 
@@ -133,34 +134,49 @@ def format_summary(cfg, res, perf, *, controller: str) -> str:
 
 def run(args) -> int:
     from ..analysis.compare import compare, format_table
-    from ..design import design
     from ..analysis.performance import commanded_final_position, performance
-    from ..analysis.simulate import simulate
+    from ..analysis.simulate import check_run_length, simulate
+    from ..design import design
 
-    cfg = load_config(args)
-    d = design(cfg)
-    step = None
-    if args.controller == "c":
-        step = _c_step(d)
-        if step is None:
-            return EXIT_INPUT
-    compiled = not args.no_compile
-    comparison = None
-    with warnings.catch_warnings():
-        # "runs in the VM" (a C step, or no compiler): the summary line says where the loop ran.
-        warnings.simplefilter("ignore", RuntimeWarning)
-        if args.no_compare:
-            res = simulate(d.axis, d.controller, cfg.scenario, step=step, compiled=compiled)
-        else:
-            comparison = compare(cfg, others=_companions(cfg), compiled=compiled, step=step, main=d)
-            res = comparison.results[comparison.rows[0].name]
-    perf = performance(res, z_final=commanded_final_position(d.axis, d.ref, cfg.scenario), state_names=d.axis.state_names)
-    figures = []
     if args.plot:
-        from ..analysis.plots import plot_runs
+        check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
+    cfg = load_config(args)
+    others = {} if args.no_compare else _companions(cfg)
+    # The comparison keeps every method's run: the proposed design, the companions and four baselines.
+    runs = 1 if args.no_compare else 5 + len(others)
+    check_run_length(cfg.axis, cfg.scenario, cfg.loop.Ts, ns=cfg.axis.nx + 2 + cfg.loop.delay, runs=runs)
+    with Progress("simulate", quiet=args.json) as progress:
+        progress.phase("designing")
+        d = design(cfg)
+        step = None
+        if args.controller == "c":
+            progress.phase("building the C step")
+            step = _c_step(d)
+            if step is None:
+                return EXIT_INPUT
+        compiled = not args.no_compile
+        comparison = None
+        with warnings.catch_warnings():
+            # "runs in the VM" (a C step, or no compiler): the summary line says where the loop ran.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            if args.no_compare:
+                progress.phase("simulating (the first run of an axis compiles its loop)")
+                res = simulate(d.axis, d.controller, cfg.scenario, step=step, compiled=compiled)
+            else:
+                progress.phase(f"simulating {runs} methods (the first run of an axis compiles its loop)")
+                comparison = compare(cfg, others=others, compiled=compiled, step=step, main=d)
+                res = comparison.results[comparison.rows[0].name]
+        progress.phase("measuring")
+        perf = performance(res, z_final=commanded_final_position(d.axis, d.ref, cfg.scenario),
+                           state_names=d.axis.state_names)
+        figures = []
+        if args.plot:
+            from ..analysis.plots import plot_runs
 
-        runs = comparison.results if comparison is not None else {f"LQR-DOB ({cfg.name})": res}
-        figures = [str(p) for p in plot_runs(runs, args.plot, state_names=d.axis.state_names)]
+            progress.phase("writing the figures")
+            runs_ = comparison.results if comparison is not None else {f"LQR-DOB ({cfg.name})": res}
+            figures = [str(p) for p in plot_runs(runs_, args.plot, state_names=d.axis.state_names,
+                                                 paper=not args.config, u_max=cfg.loop.u_max)]
     if args.json:
         summary = simulation_summary(res, perf, comparison, name=cfg.name, controller=args.controller)
         summary["figures"] = figures
