@@ -8,7 +8,7 @@ import numpy as np
 
 from ._common import add_config_arguments, load_config
 
-__all__ = ["design_summary", "add_arguments", "run"]
+__all__ = ["design_summary", "format_report", "format_warnings", "add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
@@ -42,6 +42,13 @@ def design_summary(d) -> dict:
         "certified": bool(d.certified),
         "sampled_spectral_radius": sc.rho,
         "sampled_spectral_radius_by_F": {f"{F:+g}": v for F, v in sc.spectral_radius.items()},
+        "feedback_loop": {
+            "spectral_radius": sc.loop_rho,
+            "slowest_time_constant_s": sc.loop_time_constant if np.isfinite(sc.loop_time_constant) else None,
+            "reference_model_spectral_radius": float(np.max(np.abs(np.linalg.eigvals(
+                np.eye(d.axis.nx) + d.controller.Phi_r_minus_I)))),
+        },
+        "warnings": list(d.warnings),
         "lqr_certificate": {
             "holds": lc.holds,
             "checks": checks(lc),
@@ -96,7 +103,15 @@ def format_report(s: dict) -> str:
     lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc['l2linf_bound']:.4g} vs gamma {dc['gamma']:g}: {met}")
     rho = ", ".join(f"F={k}: {v:.9f}" for k, v in s["sampled_spectral_radius_by_F"].items())
     lines.append(f"  sampled loop at Ts: spectral radius {s['sampled_spectral_radius']:.9f} ({rho})")
+    fb = s["feedback_loop"]
+    tau = fb["slowest_time_constant_s"]
+    lines.append(
+        f"  feedback loop alone (reference model's states removed): spectral radius {fb['spectral_radius']:.9f}, "
+        f"slowest time constant {'inf' if tau is None else f'{tau:.4g}'} s "
+        f"(reference model's own radius {fb['reference_model_spectral_radius']:.9f})"
+    )
     lines.append(f"certified: {'yes' if s['certified'] else 'NO'}")
+    lines += format_warnings(s["warnings"])
     cc = s["cross_checks"]
     if cc:
         lines.append("cross-checks (no uncertainty, identity initial error):")
@@ -114,10 +129,22 @@ def format_report(s: dict) -> str:
     return "\n".join(lines)
 
 
+def format_warnings(warnings) -> list[str]:
+    """The ``warnings:`` block of a report (empty without warnings); ``codegen`` prints it too."""
+    if not warnings:
+        return []
+    return [f"warnings ({len(warnings)}: certified, but the loop may not do its job):"] + [f"  - {w}" for w in warnings]
+
+
 def run(args) -> int:
     from ..design import design
 
-    d = design(load_config(args), cross_check=not args.no_cross_check)
+    from ._common import Progress
+
+    cfg = load_config(args)
+    with Progress("design", quiet=args.json) as progress:
+        progress.phase("solving the LMIs" + ("" if args.no_cross_check else " and the Riccati cross-checks"))
+        d = design(cfg, cross_check=not args.no_cross_check)
     s = design_summary(d)
     print(json.dumps(s, indent=2) if args.json else format_report(s))
     return 0

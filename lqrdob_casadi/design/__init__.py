@@ -6,13 +6,14 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
-from ..errors import CertificateError, ConfigError, SampledLoopUnstableError
+from ..errors import CertificateError, ConfigError, LqrdobError, SampledLoopUnstableError, SolverFailedError
 from .certify import (
     Check,
     DobCertificate,
@@ -30,6 +31,7 @@ from .matching import match_reference
 __all__ = [
     "Design",
     "design",
+    "fitness_warnings",
     "cross_checks",
     "match_reference",
     "lqr_lmi",
@@ -65,6 +67,9 @@ class Design:
     controller : DiscreteController
         The numbers of the controller step at ``Ts``.
     lqr_certificate, dob_certificate, sampled : certificates
+    warnings : tuple of str
+        Certified but unfit: the sample rate, the loop's speed, the observer bandwidth (rules in
+        :func:`fitness_warnings`).
     """
 
     config: Config
@@ -77,6 +82,8 @@ class Design:
     dob_certificate: DobCertificate
     sampled: SampledLoopCertificate
     cross_checks: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    """Why a certified controller may still not do its job (:func:`fitness_warnings`); ``codegen`` repeats them."""
 
     @property
     def axis(self) -> Axis:
@@ -124,6 +131,25 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
     CertificateError
         When an LMI certificate fails the numpy check (``strict`` only).
     """
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # Overflow and invalid-value warnings of numpy or scipy carry no advice of their own: a
+        # non-finite intermediate surfaces as a failed certificate, which names the check.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            result = _design(config, cross_check=cross_check)
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+            if isinstance(exc, LqrdobError):
+                raise
+            raise SolverFailedError(
+                f"the design failed numerically ({type(exc).__name__}: {exc}); the data is at the edge of what a "
+                "double-precision design carries: rescale the axis' units (docs/config.md gives the ranges)"
+            ) from None
+    if strict:
+        _raise_if_uncertified(result)
+    return result
+
+
+def _design(config: Config, *, cross_check: bool) -> Design:
     ax, ref, lc, oc = config.axis, config.ref, config.lqr, config.observer
     Ts = config.loop.Ts
     K1, K2 = match_reference(ax, ref)
@@ -146,7 +172,8 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
                 f"1/Ts = {1 / Ts:g} rad/s (default {2 * np.pi / Ts / 50:.4g})"
             )
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)
-    result = Design(
+    sampled = certify_sampled(ax, ctrl)
+    return Design(
         config=config,
         K1=K1,
         K2=K2,
@@ -155,12 +182,55 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
         controller=ctrl,
         lqr_certificate=certify_lqr(ax, lc.Q, lc.R, lqr, lc.gamma),
         dob_certificate=certify_dob(ax, ref, K, dob),
-        sampled=certify_sampled(ax, ctrl),
+        sampled=sampled,
         cross_checks=cross_checks(config) if cross_check else {},
+        warnings=fitness_warnings(config, L, sampled),
     )
-    if strict:
-        _raise_if_uncertified(result)
-    return result
+
+
+# Sample at least 20 times the frequency of the fastest mode of the plant and the reference model:
+# Ts * |lambda| <= 2 pi / 20. Keep the observer bandwidth below a tenth of the sampling frequency:
+# (L B1) Ts <= 2 pi / 10. Slower sampling or a faster observer is certified but leaves the ZOH's
+# half-sample delay and the discrete observer's own lag in the loop's response.
+SAMPLES_PER_PERIOD = 20
+OBSERVER_FRACTION = 10
+
+
+def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertificate) -> tuple[str, ...]:
+    """Reasons a certified loop may still not do its job, each with its rule and its numbers.
+
+    - the sample rate is too slow for the reference model or the plant: ``Ts |lambda| > 2 pi / 20``;
+    - the feedback loop's slowest error mode is slower than the reference model's slowest mode, so
+      the error outlives the transient it should track;
+    - the observer bandwidth ``L B1`` is beyond what ``Ts`` supports: ``(L B1) Ts > 2 pi / 10``.
+    """
+    ax, ref, Ts = config.axis, config.ref, config.loop.Ts
+    out = []
+    limit = 2 * np.pi / SAMPLES_PER_PERIOD
+    for what, M in (("reference model", ref.Ar), ("plant", ax.A1)):
+        fast = float(np.max(np.abs(np.linalg.eigvals(M))))
+        if Ts * fast > limit:
+            out.append(
+                f"sample rate too slow for the {what}: its fastest mode is {fast:.4g} rad/s and Ts * |lambda| = "
+                f"{Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least {SAMPLES_PER_PERIOD} times "
+                f"the mode's frequency: Ts <= {limit / fast:.3g} s)"
+            )
+    ref_tau = 1.0 / float(np.min(-np.linalg.eigvals(ref.Ar).real))
+    loop_tau = sampled.loop_time_constant
+    if loop_tau > ref_tau:
+        out.append(
+            f"the feedback loop's slowest error mode (time constant {loop_tau:.4g} s, spectral radius "
+            f"{sampled.loop_rho:.9f}) is slower than the reference model's ({ref_tau:.4g} s): the tracking error "
+            "outlives the transient; raise Q relative to R or shorten Ts"
+        )
+    wo = float(abs((L @ ax.B1)[0, 0]))
+    olimit = 2 * np.pi / OBSERVER_FRACTION
+    if wo * Ts > olimit:
+        out.append(
+            f"observer bandwidth L B1 = {wo:.4g} rad/s is beyond what Ts = {Ts:g} s supports: (L B1) Ts = {wo * Ts:.3g} "
+            f"> 2 pi/{OBSERVER_FRACTION} = {olimit:.3g} (keep it below {olimit / Ts:.4g} rad/s)"
+        )
+    return tuple(out)
 
 
 def _raise_if_uncertified(d: Design) -> None:
@@ -175,6 +245,14 @@ def _raise_if_uncertified(d: Design) -> None:
             f"(K = {np.round(d.K, 6).tolist()}, L = {np.round(d.L, 6).tolist()}); {advice}"
         )
     failed = d.failed_checks()
+    lqr_failed = [c for c in d.lqr_certificate.checks if not c.holds]
+    if lqr_failed and not d.config.lqr.robust and np.any(d.axis.D2) and np.any(d.axis.E1):
+        names = ", ".join(f"{c.name} (margin {c.margin:.3g})" for c in lqr_failed)
+        raise CertificateError(
+            "[lqr] robust = false designed the nominal gain, and the certificate checks it against the "
+            f"uncertainty dA1 = D2 F E1, |F| <= 1, of [axis]: it fails there ({names}); set robust = true "
+            "to design for the uncertainty, or give D2 and E1 the uncertainty the axis really has"
+        )
     if failed:
         names = ", ".join(f"{c.name} (margin {c.margin:.3g})" for c in failed)
         raise CertificateError(

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import warnings
 
-from ..errors import DesignInfeasibleError, SolverMissingError
+import numpy as np
+
+from ..errors import DesignInfeasibleError, SolverFailedError, SolverMissingError
 
 DEFAULT_SOLVER = "CLARABEL"
 # Clarabel's default 1e-8 leaves the LQR gains 1e-3 from the Riccati ones for the paper's axis with
@@ -24,15 +26,24 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
     if name not in cp.installed_solvers():
         raise SolverMissingError(
             f"the SDP solver {name!r} is not installed (installed: {', '.join(cp.installed_solvers())}); "
-            "install it, e.g. `pip install clarabel`, or choose another with design.solver"
+            "install it, e.g. `pip install clarabel`, or choose another with the config's top-level key "
+            "solver = \"...\""
         )
     try:
-        with warnings.catch_warnings():
-            # cvxpy warns on optimal_inaccurate; the caller's numpy certificate is the judge.
-            warnings.simplefilter("ignore", UserWarning)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            # cvxpy warns on optimal_inaccurate; the caller's numpy certificate is the judge. Its
+            # other warnings (and numpy's) carry no advice a user can act on: the status check does.
+            warnings.simplefilter("ignore")
             problem.solve(solver=name, **(CLARABEL_OPTIONS if name == "CLARABEL" else {}))
     except cp.error.SolverError:
         # Clarabel gives up rather than certify infeasibility on some infeasible LMIs.
         raise DesignInfeasibleError(f"{what} has no solution (the solver {name} gave up); {relax}") from None
+    except (ValueError, ArithmeticError, cp.error.DCPError) as exc:
+        # cvxpy refuses data with NaN/Inf ("Problem data contains NaN or Inf"): an intermediate
+        # (a scaling, a ZOH) overflowed. The config's range checks keep this from user data.
+        raise SolverFailedError(
+            f"{what}: the solver {name} cannot take the problem data ({' '.join(str(exc).split())}); the data is "
+            "beyond what a double-precision SDP carries: rescale the axis' units (docs/config.md gives the ranges)"
+        ) from None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {relax}")

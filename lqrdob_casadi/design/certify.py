@@ -16,7 +16,7 @@ the number found and whether it holds. Three groups:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -104,10 +104,17 @@ class DobCertificate:
 
 @dataclass(frozen=True)
 class SampledLoopCertificate:
-    """Spectral radius of the sampled loop at each uncertainty value."""
+    """Spectral radius of the sampled loop at each uncertainty value.
+
+    ``spectral_radius`` is of the whole loop, reference model included: the reference model drives
+    the loop and is not driven by it, so its poles (``Phi_r``) are the loop's too, and they are the
+    slowest in a good design. ``loop_spectral_radius`` is of the feedback alone, the error dynamics
+    with the reference model's states removed: that is what the gains did.
+    """
 
     Ts: float
     spectral_radius: dict[float, float]
+    loop_spectral_radius: dict[float, float] = field(default_factory=dict)
 
     @property
     def checks(self) -> tuple[Check, ...]:
@@ -120,6 +127,30 @@ class SampledLoopCertificate:
     @property
     def holds(self) -> bool:
         return all(c.holds for c in self.checks)
+
+    @property
+    def loop_rho(self) -> float:
+        """Spectral radius of the feedback loop alone (nan when not computed)."""
+        return max(self.loop_spectral_radius.values()) if self.loop_spectral_radius else float("nan")
+
+    @property
+    def loop_time_constant(self) -> float:
+        """Slowest time constant of the feedback loop, s: ``-Ts / ln(rho)`` (inf at rho >= 1, 0 at rho = 0)."""
+        rho = self.loop_rho
+        if not rho < 1:
+            return float("inf")
+        return 0.0 if rho == 0 else -self.Ts / float(np.log(rho))
+
+
+def loop_states(ctrl: DiscreteController) -> np.ndarray:
+    """Indices of ``closed_loop_matrix``'s state that are the feedback's, not the reference model's.
+
+    ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
+    triangular), so the loop's own modes are the eigenvalues of the rest.
+    """
+    nx = ctrl.nx
+    idx = [*range(nx), 2 * nx] + ([2 * nx + 2] if ctrl.delay else [])
+    return np.array(idx)
 
 
 def _vertices(axis: Axis):
@@ -215,5 +246,10 @@ def certify_dob(axis: Axis, ref: ReferenceModel, K: np.ndarray, dob: DobDesign) 
 def certify_sampled(axis: Axis, ctrl: DiscreteController) -> SampledLoopCertificate:
     """Spectral radius of the loop sampled at ``ctrl.Ts`` for ``F`` in ``{-1, 0, +1}``."""
     values = (-1.0, 0.0, 1.0) if np.any(axis.D2) and np.any(axis.E1) else (0.0,)
-    rho = {F: float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(axis, ctrl, F))))) for F in values}
-    return SampledLoopCertificate(ctrl.Ts, rho)
+    idx = loop_states(ctrl)
+    rho, loop = {}, {}
+    for F in values:
+        M = closed_loop_matrix(axis, ctrl, F)
+        rho[F] = float(np.max(np.abs(np.linalg.eigvals(M))))
+        loop[F] = float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)]))))
+    return SampledLoopCertificate(ctrl.Ts, rho, loop)
