@@ -206,29 +206,42 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
             a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
             xi = _rk4_substep(axis, h, xi, u, d[a:b], W[:, a:b], F[a:b])
         return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
-    # One sub-step on its three stage values (and u, held), folded over the sub-steps.
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
-    d3, w3, F3 = ca.SX.sym("d", 3), ca.SX.sym("w", nw * 3), ca.SX.sym("F", 3)
-    one = ca.Function("rk4_substep", [x, u, d3, w3, F3],
-                      [_rk4_substep(axis, h, x, u, d3, ca.reshape(w3, nw, 3), F3)])
-    fold = one.mapaccum("rk4_fold", substeps)
+    # Convenience form of the folded integrator: the stage values as the unrolled one takes them.
     x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
     d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
     W = ca.reshape(w, S, nw).T  # (nw, S)
+    per_step = [ca.vertcat(d[2 * j:2 * j + 3], ca.vec(W[:, 2 * j:2 * j + 3]), F[2 * j:2 * j + 3]) for j in range(substeps)]
+    x_next = _rk4_folded(axis, Ts, substeps)(x, u, ca.vertcat(*per_step))
+    return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
 
-    def stages(v):  # (1 or nw, S) -> (3 rows per channel, substeps): start, middle, end of each sub-step
-        return ca.vertcat(v[:, 0:S - 1:2], v[:, 1:S:2], v[:, 2:S:2])
 
-    # w3 of the sub-step is column-major (nw, 3): channel values at start, then middle, then end.
-    Wst = ca.vertcat(W[:, 0:S - 1:2], W[:, 1:S:2], W[:, 2:S:2])
-    xs = fold(x, ca.repmat(u, 1, substeps), stages(d.T), Wst, stages(F.T))
-    return ca.Function("rk4", [x, u, d, w, F], [xs[:, -1]], ["x", "u", "d", "w", "F"], ["x_next"])
+def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
+    """``rk4(x, u, stages) -> x_next`` as one sub-step folded over the sub-steps (``mapaccum``).
+
+    ``stages`` holds, sub-step after sub-step, the three stage values (start, middle, end) of ``d``,
+    of every ``w`` channel (channel-major per stage) and of ``F``: ``3 (2 + nw)`` numbers each. The
+    data is laid out so that the fold reads it by a reshape, with no index list: the Function's
+    generated C is the same size for any number of sub-steps.
+    """
+    nx, nw = axis.nx, axis.nw
+    h = Ts / substeps
+    xu, st = ca.SX.sym("xu", nx + 1), ca.SX.sym("stage", 3 * (2 + nw))
+    x, u = xu[:nx], xu[nx]
+    x_next = _rk4_substep(axis, h, x, u, st[0:3], ca.reshape(st[3:3 + 3 * nw], nw, 3), st[3 + 3 * nw:])
+    one = ca.Function("rk4_substep", [xu, st], [ca.vertcat(x_next, u)])
+    fold = one.fold(substeps)  # the final accumulator only
+    x, u, stages = ca.MX.sym("x", nx), ca.MX.sym("u"), ca.MX.sym("stages", 3 * (2 + nw) * substeps)
+    out = fold(ca.vertcat(x, u), ca.reshape(stages, 3 * (2 + nw), substeps))
+    return ca.Function("rk4", [x, u, stages], [out[:nx]], ["x", "u", "stages"], ["x_next"])
 
 
 def _layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, slice]:
-    """Where each quantity sits in one sample's input column."""
+    """Where each quantity sits in one sample's input column (folded sub-steps: :func:`_rk4_folded`)."""
     S = 2 * substeps + 1
-    sizes = [("r", 1), ("noise", nx if noise else 0), ("d", S), ("w", nw * S), ("F", S)]
+    if substeps > UNROLL_MAX:
+        sizes = [("r", 1), ("noise", nx if noise else 0), ("stages", 3 * (2 + nw) * substeps)]
+    else:
+        sizes = [("r", 1), ("noise", nx if noise else 0), ("d", S), ("w", nw * S), ("F", S)]
     out, k = {}, 0
     for key, n in sizes:
         out[key] = slice(k, k + n)
@@ -250,15 +263,19 @@ def sample_function(
     nx, nw = axis.nx, axis.nw
     ns = step.size1_in(2)
     lay = _layout(nx, nw, substeps, noise)
-    rk4 = rk4_function(axis, Ts, substeps)
-    sym = ca.SX if substeps <= UNROLL_MAX else ca.MX  # MX keeps the folded sub-steps a loop
+    folded = substeps > UNROLL_MAX
+    rk4 = _rk4_folded(axis, Ts, substeps) if folded else rk4_function(axis, Ts, substeps)
+    sym = ca.MX if folded else ca.SX  # MX keeps the folded sub-steps a loop
     acc, data = sym.sym("acc", nx + ns + 1 + n_p), sym.sym("data", lay["size"])
     x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[nx + ns + 1 :]
     x_meas = x + data[lay["noise"]] if noise else x
     args = [x_meas, data[lay["r"]], s] + ([p] if n_p else [])
     u, s_next, d_hat, u_raw = step(*args)
     u_applied = u_prev if delay else u
-    x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], data[lay["F"]])
+    if folded:
+        x_next = rk4(x, u_applied, data[lay["stages"]])
+    else:
+        x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], data[lay["F"]])
     return ca.Function(
         "lqrdob_sample", [acc, data], [ca.vertcat(x_next, s_next, u, p), ca.vertcat(x, s, u, u_raw, d_hat)],
         ["acc", "data"], ["acc_next", "y"],
@@ -304,9 +321,18 @@ def _data(scenario, t, Ts, substeps, noise) -> np.ndarray:
     parts = [scenario.r(t)[:, None]]
     if noise is not None:
         parts.append(noise)
-    parts.append(scenario.d(stages))
-    parts.extend(sig(stages) for sig in scenario.w)
-    parts.append(scenario.F(stages))
+    d, F = scenario.d(stages), scenario.F(stages)
+    w = [sig(stages) for sig in scenario.w]
+    if substeps <= UNROLL_MAX:
+        parts += [d, *w, F]
+        return np.hstack(parts)
+    # Sub-step j reads stages 2j, 2j+1, 2j+2: d's three, w's three (channel-major), F's three.
+    idx = 2 * np.arange(substeps)[:, None] + np.arange(3)[None, :]  # (substeps, 3)
+    n = t.size
+    block = [d[:, idx]]  # (n, substeps, 3)
+    block.append(np.stack([wc[:, idx] for wc in w], axis=-1).reshape(n, substeps, 3 * len(w)))
+    block.append(F[:, idx])
+    parts.append(np.concatenate(block, axis=2).reshape(n, -1))
     return np.hstack(parts)
 
 

@@ -7,19 +7,13 @@ and loads it with ``casadi.external``: the result has the signature of
 the shipped code in the loop where it would put the CasADi step. :class:`CController` drives the
 same library statefully, with a caller-owned ``<prefix>_state``, as the firmware does.
 
-Builds are cached by a hash of their sources and compiler command in ``$LQRDOB_SIL_CACHE`` (by
-default ``<tmp>/lqrdob-sil``); a build directory is complete before it gets its final name.
+Builds go through :func:`.build.build_library`: the one compiler look-up and the one cache
+(``$LQRDOB_CACHE_DIR``), whose entries are complete before they get their final name.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import CodegenError
+from .build import build_library
 from .generate import CodegenOptions, render, render_sil
 
 __all__ = ["SilBuild", "build", "compiled_step", "CController", "CFLAGS"]
@@ -53,10 +48,6 @@ class SilBuild:
     design_hash: str
 
 
-def _cache_root() -> Path:
-    return Path(os.environ.get("LQRDOB_SIL_CACHE") or Path(tempfile.gettempdir(), "lqrdob-sil"))
-
-
 def build(design, *, real: str = "double", params: bool = False, prefix: str = "lqrdob", cc: str | None = None) -> SilBuild:
     """Compile the generated controller for this host (cached).
 
@@ -70,32 +61,7 @@ def build(design, *, real: str = "double", params: bool = False, prefix: str = "
     name = f"{prefix}_sil"
     files = dict(code.files)
     files[f"{name}.c"] = render_sil(design, code, name)
-    cc = cc or os.environ.get("CC") or "gcc"
-    if shutil.which(cc) is None:
-        raise CodegenError(f"no C compiler {cc!r} on PATH; install gcc (or set CC) to build the SIL library")
-    link = ["-shared"] + (["-Wl,-Bsymbolic"] if sys.platform.startswith("linux") else [])
-    sources = sorted(n for n in files if n.endswith(".c"))
-    key = hashlib.sha256()
-    for n in sorted(files):
-        key.update(n.encode() + b"\0" + files[n].encode() + b"\0")
-    key.update(" ".join([cc, *CFLAGS, *link, sys.platform]).encode())
-    root = _cache_root()
-    final = root / key.hexdigest()[:20]
-    lib = final / f"lib{name}.so"
-    if not lib.exists():
-        root.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix="build-", dir=root))
-        for n, text in files.items():
-            (stage / n).write_text(text, encoding="utf-8")
-        cmd = [cc, *CFLAGS, *link, "-o", str(stage / lib.name), *[str(stage / n) for n in sources]]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            shutil.rmtree(stage, ignore_errors=True)
-            raise CodegenError(f"building the SIL library failed: {' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
-        try:
-            os.replace(stage, final)
-        except OSError:  # another process finished the same build first
-            shutil.rmtree(stage, ignore_errors=True)
+    lib, _ = build_library(files, name=name, cflags=CFLAGS, cc=cc)
     return SilBuild(library=lib, name=name, options=options, design_hash=code.design_hash)
 
 

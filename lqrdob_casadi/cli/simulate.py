@@ -12,6 +12,7 @@ import warnings
 
 import numpy as np
 
+from .design import format_warnings
 from ._common import EXIT_INPUT, Progress, add_config_arguments, check_output_dir, load_config
 
 
@@ -180,9 +181,12 @@ def run(args) -> int:
     if args.json:
         summary = simulation_summary(res, perf, comparison, name=cfg.name, controller=args.controller)
         summary["figures"] = figures
+        summary["warnings"] = list(d.warnings)
         print(json.dumps(summary, indent=2))
         return 0
     print(format_summary(cfg, res, perf, controller=args.controller))
+    for line in format_warnings(d.warnings):
+        print(line)
     if comparison is not None:
         print("\ncomparison on the same scenario (Tables 1-2; Ts settling time, Tr rise time, OS overshoot):")
         print(format_table(comparison))
