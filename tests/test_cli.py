@@ -36,8 +36,10 @@ def test_design_json_certifies_the_papers_printed_gains(capsys):
 def test_human_report_shows_gains_margins_radius_and_cross_checks(capsys):
     code, out, _ = run(capsys, "design")
     assert code == 0
-    for text in ("K1 =", "L  =", "smallest relative margin", "spectral radius", "solve_discrete_are", "UNSTABLE", "certified: yes"):
+    for text in ("K1 =", "L  =", "smallest relative margin", "spectral radius", "solve_discrete_are", "UNSTABLE",
+                 "certified: yes", "feedback loop alone"):
         assert text in out
+    assert "warnings" not in out  # the paper's design at 5 kHz is fit for its job
     assert len(out.splitlines()) < 25
 
 
@@ -71,6 +73,37 @@ def test_config_and_preset_together_is_refused(tmp_path, capsys):
 
 
 def test_the_installed_command_runs():
-    proc = subprocess.run([sys.executable, "-m", "lqrdob_casadi.cli", "design", "--no-cross-check", "--json"], capture_output=True, text=True, check=False)
+    import shutil
+    from pathlib import Path
+
+    script = shutil.which("lqrdob", path=str(Path(sys.executable).parent))
+    assert script is not None, "the lqrdob script is not installed beside this interpreter"
+    proc = subprocess.run([script, "design", "--no-cross-check", "--json"], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["certified"] is True
+
+
+def test_design_json_reports_the_feedback_loops_own_radius_apart_from_the_reference_models(capsys):
+    import numpy as np
+
+    code, out, _ = run(capsys, "design", "--json", "--no-cross-check")
+    s = json.loads(out)
+    fb = s["feedback_loop"]
+    # The reference model's own pole at 5 kHz: exp(-zeta wn Ts) = exp(-1.414 * 2e-4) (eq. 40), which is the
+    # whole loop's radius; the feedback's own radius is a different, smaller number.
+    assert fb["reference_model_spectral_radius"] == pytest.approx(np.exp(-1.414 * 2e-4), rel=1e-12)
+    assert s["sampled_spectral_radius"] == pytest.approx(fb["reference_model_spectral_radius"], rel=1e-12)
+    assert fb["spectral_radius"] < fb["reference_model_spectral_radius"]
+    assert fb["slowest_time_constant_s"] == pytest.approx(-2e-4 / np.log(fb["spectral_radius"]))
+    assert s["warnings"] == []
+
+
+def test_a_slow_sample_rate_is_certified_but_warned_with_the_rule_and_numbers(tmp_path, capsys):
+    path = _config(tmp_path, "Ts = 2e-4", "Ts = 0.5")
+    code, out, _ = run(capsys, "design", path, "--json", "--no-cross-check")
+    s = json.loads(out)
+    assert code == 0 and s["certified"] is True
+    text = " ".join(s["warnings"])
+    # Plant: wn = sqrt(1151.2) = 33.93 rad/s, Ts wn = 16.96 > 2 pi / 20; reference: 2 rad/s, Ts wn = 1.
+    assert "33.93 rad/s" in text and "Ts * |lambda| = 17" in text and "Ts * |lambda| = 1 " in text
+    assert "slower than the reference model" in text

@@ -119,3 +119,42 @@ def test_state_space_axis_config():
     d["axis"] = dict(model="state_space", A1=[[0, 1], [-1151.2, -25.78]], B1=[0, 207])
     cfg = parse(d)
     np.testing.assert_array_equal(cfg.axis.B1, [[0], [207]])
+
+
+def test_reference_from_wn_zeta_is_the_papers_eq_40_model():
+    # Eq. (40): zeta = 0.707, wn = 2 gives Ar = [[0, 1], [-4, -2.828]]; the paper's Br = [0, 1] is dc_gain 1/4.
+    d = paper_dict()
+    d["reference"] = {"wn": 2.0, "zeta": 0.707, "dc_gain": 0.25}
+    ref = parse(d).ref
+    np.testing.assert_allclose(ref.Ar, [[0.0, 1.0], [-4.0, -2.828]], rtol=1e-15)
+    np.testing.assert_allclose(ref.Br, [[0.0], [1.0]], rtol=1e-15)
+    # Position at rest per unit r: -C1 Ar^-1 Br.
+    assert (-np.linalg.solve(ref.Ar, ref.Br))[0, 0] == pytest.approx(0.25)
+    d["reference"] = {"wn": 2.0, "zeta": 0.707}
+    assert (-np.linalg.solve(parse(d).ref.Ar, parse(d).ref.Br))[0, 0] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "reference, match",
+    [
+        ({"wn": 2.0, "zeta": 0.707, "Ar": [[0.0, 1.0], [-4.0, -2.828]]}, r"gives both \['Ar'\] and \['wn', 'zeta'\]"),
+        ({"wn": 2.0}, r"\[reference\] zeta is missing"),
+        ({"wn": -2.0, "zeta": 0.7}, r"\[reference\] wn must be a positive number"),
+        ({}, r"\[reference\] Ar is missing"),
+    ],
+)
+def test_reference_takes_exactly_one_form(reference, match):
+    d = paper_dict()
+    d["reference"] = reference
+    with pytest.raises(ConfigError, match=match):
+        parse(d)
+
+
+def test_a_name_with_c_comment_characters_is_refused_and_a_file_stem_is_made_safe(tmp_path):
+    d = paper_dict()
+    d["name"] = 'x"; */ #error injected /*'
+    with pytest.raises(ConfigError, match=r"name must be 1 to 64 characters from A-Z"):
+        parse(d)
+    p = tmp_path / "my axis*.toml"
+    p.write_text(preset_text("paper").replace('name = "paper"\n', ""))
+    assert load(p).name == "my_axis_"

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_matrix, as_positive
+from .._validate import as_finite, as_matrix, as_positive
 from ..errors import ModelError
 
 __all__ = [
@@ -166,8 +166,8 @@ def from_transfer_function(K, a, b, *, T=None, D2=None, E1=None, Dw=None) -> Axi
     T : float, optional
         Parasitic time constant in seconds, > 0.
     """
-    K = float(K)
-    if not np.isfinite(K) or K == 0:
+    K = as_finite("K", K)
+    if K == 0:
         raise ModelError(f"K must be a finite nonzero gain; got {K!r}")
     a = as_matrix("a", a, (1, 1))[0, 0]
     b = as_matrix("b", b, (1, 1))[0, 0]
@@ -216,9 +216,9 @@ def from_motor_constants(
         Load inertia, kg m^2, > 0.
     """
     Ra, Cm, JL = (as_positive(n, v) for n, v in (("Ra", Ra), ("Cm", Cm), ("JL", JL)))
-    La, Kb, fm, Km = (float(v) for v in (La, Kb, fm, Km))
+    La, Kb, fm, Km = (as_finite(n, v) for n, v in (("La", La), ("Kb", Kb), ("fm", fm), ("Km", Km)))
     for name, v in (("La", La), ("Kb", Kb), ("fm", fm), ("Km", Km)):
-        if not np.isfinite(v) or v < 0:
+        if v < 0:
             raise ModelError(f"{name} must be a finite number >= 0; got {v!r}")
     if reduction not in ("exact", "La0"):
         raise ModelError(f"reduction must be 'exact' or 'La0'; got {reduction!r}")
