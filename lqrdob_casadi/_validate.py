@@ -162,8 +162,8 @@ def check_magnitude(where: str, value, *, error=ConfigError) -> None:
     if arr.size and float(arr.max()) > MAX_MAGNITUDE:
         worst = float(np.asarray(value, dtype=float).ravel()[int(np.argmax(arr))])
         raise error(
-            f"{where} = {worst:.6g} is beyond the usable range |value| <= {MAX_MAGNITUDE:g} of the "
-            "double-precision LMI design; rescale the units (e.g. mrad, ms) so the numbers stay within it"
+            f"{where} = {worst:.6g} is beyond the usable range |value| <= {MAX_MAGNITUDE:g}: the LMI design and "
+            "the simulation run in double precision; rescale the units (e.g. mrad, ms) so the numbers stay within it"
         )
 
 

@@ -89,3 +89,20 @@ def test_a_killed_build_leaves_no_cache_entry_and_the_next_build_sweeps_it(tmp_p
     assert not cached and lib.is_file()
     assert sorted(p.name for p in cache.iterdir()) == [lib.parent.name]  # the partial one is gone
     assert os.listdir(lib.parent) == [lib.name] or lib.name in os.listdir(lib.parent)
+
+
+def test_a_run_in_chunks_is_the_run_in_one_piece(monkeypatch):
+    # The chunked evaluation carries (x, s, u_prev, p) from chunk to chunk: the same numbers, bit for bit.
+    from lqrdob_casadi.analysis import simulate as sim
+    from lqrdob_casadi.model.scenario import paper_scenario
+
+    d = design(load_preset("paper"))
+    scenario = paper_scenario(duration=0.5)  # 2,501 samples: 101 blocks
+    whole = sim.simulate(d.axis, d.controller, scenario, compiled=False)
+    monkeypatch.setattr(sim, "CHUNK_BLOCKS", 7)  # 15 chunks, the last one partly past the end
+    sim._LOOPS.clear()
+    chunked = sim.simulate(d.axis, d.controller, scenario, compiled=False)
+    sim._LOOPS.clear()
+    np.testing.assert_array_equal(chunked.x, whole.x)
+    np.testing.assert_array_equal(chunked.u, whole.u)
+    np.testing.assert_array_equal(chunked.s, whole.s)

@@ -215,11 +215,11 @@ def test_compiled_run_equals_the_vm_run_and_is_cached(paper, tmp_path):
     assert c1.compiled and vm.substeps == c1.substeps
     np.testing.assert_allclose(c1.x, vm.x, rtol=0, atol=1e-13)
     np.testing.assert_allclose(c1.d_hat, vm.d_hat, rtol=0, atol=1e-12)
-    assert len(list(tmp_path.glob("lqrdob_sim-*.so"))) == 1
+    assert len(list(tmp_path.glob("lqrdob_sim-*/liblqrdob_sim.so"))) == 1
     # Another design of the same axis reuses the compiled loop: its gains are data.
     other = design(load_preset("paper-printed"))
     c2 = simulate(other.axis, other.controller, sc, compiled=True, cache_dir=tmp_path)
-    assert c2.compile_s == 0.0 and len(list(tmp_path.glob("lqrdob_sim-*.so"))) == 1
+    assert c2.compile_s == 0.0 and len(list(tmp_path.glob("lqrdob_sim-*/liblqrdob_sim.so"))) == 1
 
 
 @needs_cc

@@ -57,6 +57,8 @@ H_LAMBDA_MAX = 0.02
 # of calls (about 6 us each), 1.2 s for 200,000 samples; a block of samples per call divides that
 # and leaves the arithmetic (and the generated C) unchanged.
 BLOCK = 25
+# Blocks per evaluated chunk: 204,800 samples, so the paper's 40 s run (200,001) is one chunk.
+CHUNK_BLOCKS = 8192
 # Sub-steps written out in the generated C; above this the RK4 step is one Function looped over by
 # CasADi's fold, so the generated simulator (and its compile time) does not grow with the count.
 UNROLL_MAX = 16
@@ -434,33 +436,43 @@ def simulate(
     t = _grid(scenario, Ts)
     n = t.size
     n_blocks = -(-n // BLOCK)
-    # The last block runs past the duration; its extra samples are dropped.
-    t_run = np.arange(n_blocks * BLOCK) * Ts
-    noise = _noise(scenario, t_run.size) if scenario.has_noise else None
-    data = _data(scenario, t_run, Ts, substeps, noise)
+    # A long run is evaluated in chunks of CHUNK_BLOCKS blocks through one Function, the state carried
+    # from chunk to chunk: building a mapaccum costs time and memory beyond linear in its calls
+    # (800,000 samples in one took 30 s and 2 GB), and each chunk's input data is made just in time.
+    chunk = min(n_blocks, CHUNK_BLOCKS)
+    n_chunks = -(-n_blocks // chunk)
+    # The last block (and chunk) runs past the duration; its extra samples are dropped.
+    n_run = n_chunks * chunk * BLOCK
+    noise = _noise(scenario, n_run) if scenario.has_noise else None
     run, use_c, compile_s = _loop(
-        axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, n_blocks, compiled, cache_dir, reuse=reuse
+        axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, chunk, compiled, cache_dir, reuse=reuse
     )
     build_s = time.perf_counter() - t0 - compile_s
 
     # s(0) = 0: the controller starts at rest; u_prev = 0 before the first sample.
     ns = step.size1_in(2)
-    acc0 = np.concatenate([scenario.x0, np.zeros(ns + 1), p])
-    y = np.empty((n_blocks * BLOCK, nx + ns + 3))
-    t1 = time.perf_counter()
-    _evaluate(run, acc0, data, y)
-    wall_s = time.perf_counter() - t1
+    acc = np.concatenate([scenario.x0, np.zeros(ns + 1), p])
+    y = np.empty((n_run, nx + ns + 3))
+    wall_s = 0.0
+    rows = chunk * BLOCK
+    for c in range(n_chunks):
+        k = slice(c * rows, (c + 1) * rows)
+        data = _data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k])
+        t1 = time.perf_counter()
+        acc = _evaluate(run, acc, data, y[k])
+        wall_s += time.perf_counter() - t1
     return _result(
         axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s, compiled=use_c, substeps=substeps
     )
 
 
-def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> None:
+def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Evaluate the run on numpy memory, without converting to and from DM.
 
     A C-contiguous ``(samples, rows)`` array is, byte for byte, CasADi's column-major
     ``(rows * BLOCK, blocks)`` input with one block per column, and likewise for the output ``y``;
-    converting 5 million doubles through DM would cost more than the simulation itself.
+    converting 5 million doubles through DM would cost more than the simulation itself. Returns
+    the accumulator after the last sample, to start the next chunk from.
     """
     acc_out = np.empty((run.size2_out(0), run.size1_out(0)))
     buf, evaluate = run.buffer()
@@ -471,6 +483,7 @@ def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarra
     evaluate()
     if buf.ret() != 0:
         raise RuntimeError(f"the simulation Function {run.name()} returned {buf.ret()}")
+    return acc_out[-1].copy()
 
 
 def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:

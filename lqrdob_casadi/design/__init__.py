@@ -165,7 +165,17 @@ def _design(config: Config, *, cross_check: bool) -> Design:
     if oc.method != "given":
         # L Gamma < 1 keeps the discrete observer pole 1 - L Gamma inside (0, 1): no ringing.
         LG = float((L @ ctrl.Gamma)[0, 0])
-        if not 0 < LG < 1:
+        if LG <= 0:
+            # The sampled input gain Gamma has turned against B1: the plant's own modes swing through
+            # more than half a period within one sample, and no observer bandwidth mends that.
+            fast = float(np.max(np.abs(np.linalg.eigvals(ax.A1))))
+            raise ConfigError(
+                f"[loop] Ts = {Ts:g} s is too slow for the plant: the observer's sampled gain L Gamma = {LG:.3g} "
+                f"is not positive, because the plant's fastest mode ({fast:.4g} rad/s) turns {Ts * fast:.3g} rad "
+                f"within one sample; sample at least {SAMPLES_PER_PERIOD} times that mode's frequency "
+                f"(Ts <= {2 * np.pi / SAMPLES_PER_PERIOD / fast:.3g} s)"
+            )
+        if LG >= 1:
             raise ConfigError(
                 f"[observer] bandwidth = {oc.bandwidth:g} rad/s is too fast for Ts = {Ts:g} s: the discrete "
                 f"observer pole 1 - L Gamma = {1 - LG:.3g} must lie in (0, 1); keep the bandwidth well below "
