@@ -24,7 +24,8 @@ LIMIT = 2e9  # bytes: the issue's bound
 
 def _run(lqrdob, path, env) -> dict:
     # A tiny parent that waits for lqrdob with wait4, so ru_maxrss is that child's alone.
-    code = ("import os,subprocess,sys,json;p=subprocess.Popen(sys.argv[1:],stdout=subprocess.DEVNULL,stderr=subprocess.PIPE);"
+    code = ("import os,subprocess,sys,json;"
+            "p=subprocess.Popen(sys.argv[1:],stdout=subprocess.DEVNULL,stderr=subprocess.PIPE);"
             "e=p.stderr.read();_,s,u=os.wait4(p.pid,0);"
             "print(json.dumps({'exit':os.waitstatus_to_exitcode(s),'maxrss_kB':u.ru_maxrss,'stderr':e.decode()[-300:]}))")
     t0 = time.perf_counter()

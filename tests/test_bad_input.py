@@ -147,7 +147,8 @@ def test_messages_are_not_wrapped_inside_identifiers(tmp_path):
 
 def test_robust_false_with_uncertainty_says_the_nominal_gain_was_checked_against_it(tmp_path):
     path = config(tmp_path, 'initial_error = "identity"', 'initial_error = "identity"\nrobust = false')
-    text = path.read_text().replace("D2 = [0.01, 0.01]", "D2 = [0.0, 30.0]").replace("E1 = [0.01, 0.01]", "E1 = [30.0, 3.0]")
+    text = path.read_text().replace("D2 = [0.01, 0.01]", "D2 = [0.0, 30.0]")
+    text = text.replace("E1 = [0.01, 0.01]", "E1 = [30.0, 3.0]")
     path.write_text(text)
     code, out, err = lqrdob("design", path, "--no-cross-check")
     if code == 0:

@@ -30,7 +30,7 @@ VALUES = st.one_of(SCALARS, st.lists(SCALARS, max_size=3), st.lists(st.lists(MAG
 
 
 def _scale(value, factor):
-    if isinstance(value, bool) or isinstance(value, str):
+    if isinstance(value, (bool, str)):
         return value
     if isinstance(value, (int, float)):
         return value * factor

@@ -86,3 +86,35 @@ def test_a_bad_scenario_exits_2_naming_the_key(capsys, tmp_path):
     p.write_text(preset_text("paper").replace('d = { kind = "sine"', 'd = { kind = "sinus"'))
     code, _, err = run(capsys, "simulate", str(p))
     assert code == EXIT_INPUT and "d.kind must be one of" in err and "'sinus'" in err
+
+
+def test_progress_updates_one_line_in_place_on_a_terminal_and_is_silent_otherwise():
+    import io
+    import time
+
+    from lqrdob_casadi.cli._common import Progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    with Progress("simulate", after=0.0, stream=tty) as p:
+        p.phase("compiling the loop")
+        time.sleep(1.2)
+    text = tty.getvalue()
+    assert text.startswith("\rlqrdob simulate: compiling the loop ... ") and "\n" not in text
+    assert text.endswith("\r")  # the line is cleared for the report that follows
+    for stream, quiet in ((io.StringIO(), False), (Tty(), True)):  # not a terminal; --json
+        with Progress("simulate", after=0.0, stream=stream, quiet=quiet) as p:
+            p.phase("x")
+            time.sleep(0.7)
+        assert stream.getvalue() == ""
+
+
+def test_plot_colours_belong_to_the_method_not_to_its_position():
+    from lqrdob_casadi.analysis.plots import method_color
+
+    assert method_color("LQR-DOB (mine)", first=True) == "tab:blue"
+    assert method_color("LQR + DOB, H-inf") == "tab:orange" == method_color("LQR + DOB, H-inf")
+    assert method_color("LQR-DOB (paper-printed)") == method_color("LQR-DOB (paper-printed)") != "tab:blue"

@@ -10,9 +10,12 @@ or over ``[t_k+1, t_k+2)`` with one sample of computational delay. Between sampl
 is integrated with fixed-step RK4, ``substeps`` steps a sample, the signals ``d, w, F`` taken at the
 RK4 stage times (precomputed with numpy and fed in as data).
 
-The whole run is one CasADi evaluation: a per-sample Function (step + RK4) composed with
-``mapaccum`` over the samples, through generated and compiled C where a compiler is present and
-CasADi's virtual machine otherwise. :func:`simulate_reference` is the slow second method for tests:
+A run is one CasADi Function evaluated chunk after chunk: a per-sample Function (step + RK4)
+composed with ``mapaccum`` over up to ``CHUNK_BLOCKS`` blocks of samples, the state carried between
+chunks, through generated and compiled C where a compiler is present and CasADi's virtual machine
+otherwise. Above ``UNROLL_MAX`` RK4 sub-steps a sample (a slow ``Ts``) the sub-steps are folded, not
+written out, so the generated C does not grow with them. A run longer than ``MEMORY_BUDGET`` allows
+is refused before it starts (:func:`check_run_length`). :func:`simulate_reference` is the slow second method for tests:
 the same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis matrices.
 """
 
@@ -212,7 +215,8 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
     d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
     W = ca.reshape(w, S, nw).T  # (nw, S)
-    per_step = [ca.vertcat(d[2 * j:2 * j + 3], ca.vec(W[:, 2 * j:2 * j + 3]), F[2 * j:2 * j + 3]) for j in range(substeps)]
+    per_step = [ca.vertcat(d[2 * j:2 * j + 3], ca.vec(W[:, 2 * j:2 * j + 3]), F[2 * j:2 * j + 3])
+                for j in range(substeps)]
     x_next = _rk4_folded(axis, Ts, substeps)(x, u, ca.vertcat(*per_step))
     return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
 
@@ -462,7 +466,8 @@ def simulate(
         acc = _evaluate(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1
     return _result(
-        axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s, compiled=use_c, substeps=substeps
+        axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s,
+        compiled=use_c, substeps=substeps,
     )
 
 

@@ -222,7 +222,8 @@ def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertific
         if Ts * fast > limit:
             out.append(
                 f"sample rate too slow for the {what}: its fastest mode is {fast:.4g} rad/s and Ts * |lambda| = "
-                f"{Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least {SAMPLES_PER_PERIOD} times "
+                f"{Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least {SAMPLES_PER_PERIOD} "
+                "times "
                 f"the mode's frequency: Ts <= {limit / fast:.3g} s)"
             )
     ref_tau = 1.0 / float(np.min(-np.linalg.eigvals(ref.Ar).real))
@@ -237,7 +238,8 @@ def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertific
     olimit = 2 * np.pi / OBSERVER_FRACTION
     if wo * Ts > olimit:
         out.append(
-            f"observer bandwidth L B1 = {wo:.4g} rad/s is beyond what Ts = {Ts:g} s supports: (L B1) Ts = {wo * Ts:.3g} "
+            f"observer bandwidth L B1 = {wo:.4g} rad/s is beyond what Ts = {Ts:g} s supports: "
+            f"(L B1) Ts = {wo * Ts:.3g} "
             f"> 2 pi/{OBSERVER_FRACTION} = {olimit:.3g} (keep it below {olimit / Ts:.4g} rad/s)"
         )
     return tuple(out)

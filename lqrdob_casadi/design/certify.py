@@ -213,7 +213,7 @@ def _dlyap_cost(Acl, G, W) -> float:
 def phi_matrix(axis: Axis, ref: ReferenceModel, K, L, P1, P2, P3, F: float, mu: float = 1.0) -> np.ndarray:
     """``Phi`` of eq. (31) at uncertainty ``F``: ``[[P~Ae + Ae'P~, P~De], [*, -mu I]]``.
 
-    ``Ae, De`` are those of eq. (27) with the disturbance channel ``d'`` (ERRATA.md); ``mu = 1`` is the
+    ``Ae, De`` are those of eq. (27) with the disturbance channel ``d'`` (docs/paper-notes.md); ``mu = 1`` is the
     paper's form. The ``Ce'Ce`` term of the printed (31) is left out (see :mod:`.dob`).
     """
     nx, nw = axis.nx, axis.nw

@@ -1,4 +1,4 @@
-"""Step 4: the disturbance-observer gain ``L`` by LMI (eq. 33 and 37, as corrected in ERRATA.md).
+"""Step 4: the disturbance-observer gain ``L`` by LMI (eq. 33 and 37, as corrected in docs/paper-notes.md).
 
 The observer (25) is ``d_hat = sigma + L x``, ``sigma' = -L (A1 x + B1 u + B1 d_hat)``; its error
 ``e_d = d - d_hat`` obeys ``e_d' = -L B1 e_d - L dA1 x - L Dw w + d'``, so the scalar ``L B1`` is

@@ -246,7 +246,8 @@ def _axis_of(model: str, sec: dict, unc: dict) -> Axis:
         if k not in sec:
             raise ConfigError(f"[axis] {k} is missing (model = 'state_space')")
     return _model(
-        lambda: axis_mod.from_state_space(sec["A1"], sec["B1"], sec.get("C1"), state_names=sec.get("state_names"), **unc),
+        lambda: axis_mod.from_state_space(sec["A1"], sec["B1"], sec.get("C1"), state_names=sec.get("state_names"),
+                                          **unc),
         "axis",
     )
 

@@ -24,7 +24,6 @@ delay      0 or 1 sample of computational delay            0
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
