@@ -33,7 +33,18 @@ from ..model.axis import Axis
 from ..design.controller import DiscreteController
 from ..errors import ScenarioError
 from ..model.scenario import Scenario
-from ..symbolic import controller_parameters, controller_step, plant_function
+from ..symbolic import controller_parameters, controller_step
+from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)
+    DEFAULT_SUBSTEPS,
+    H_LAMBDA_MAX,
+    UNROLL_MAX,
+    block_function,
+    default_substeps,
+    layout,
+    rk4_function,
+    sample_data,
+    sample_function,
+)
 
 __all__ = [
     "SimResult",
@@ -49,22 +60,12 @@ __all__ = [
     "UNROLL_MAX",
 ]
 
-# RK4 steps per sample, at least. On the paper's axis (fastest open-loop mode |lambda| = 34 rad/s,
-# Ts = 200 us) 2 steps give a largest state error of 1.7e-13 over the 40 s run against DOP853 at
-# rtol 1e-12 (1 step: 3e-12; docs/simulation.md). A stiffer axis gets enough steps to keep
-# h |lambda| <= 0.02: RK4's global error grows as (h lambda)^4, which extrapolates the measured
-# 1.7e-13 at h |lambda| = 0.0034 to about 2e-10 there (an extrapolation, not a measurement).
-DEFAULT_SUBSTEPS = 2
-H_LAMBDA_MAX = 0.02
 # Samples per call of the mapaccum'd Function. CasADi builds mapaccum in time linear in the number
 # of calls (about 6 us each), 1.2 s for 200,000 samples; a block of samples per call divides that
 # and leaves the arithmetic (and the generated C) unchanged.
 BLOCK = 25
 # Blocks per evaluated chunk: 204,800 samples, so the paper's 40 s run (200,001) is one chunk.
 CHUNK_BLOCKS = 8192
-# Sub-steps written out in the generated C; above this the RK4 step is one Function looped over by
-# CasADi's fold, so the generated simulator (and its compile time) does not grow with the count.
-UNROLL_MAX = 16
 # What a run may hold in memory: its inputs, outputs and the SimResult arrays (run_bytes). A longer
 # run is refused before it starts, with the samples and memory it would need.
 MEMORY_BUDGET = 1.5e9  # bytes
@@ -145,16 +146,10 @@ class SimResult:
         return float(self.t[bad[0]]) if bad.size else None
 
 
-def default_substeps(axis: Axis, Ts: float) -> int:
-    """RK4 steps per sample: ``DEFAULT_SUBSTEPS``, or more for an axis with faster modes."""
-    lam = max(float(np.max(np.abs(np.linalg.eigvals(axis.A(F))))) for F in (-1.0, 0.0, 1.0))
-    return max(DEFAULT_SUBSTEPS, int(np.ceil(Ts * lam / H_LAMBDA_MAX)))
-
-
 def run_bytes(axis: Axis, *, ns: int, substeps: int, noise: bool) -> int:
     """Bytes a run holds per sample: its input column, its output row and the SimResult arrays."""
     nx, nw = axis.nx, axis.nw
-    data = _layout(nx, nw, substeps, noise)["size"]
+    data = layout(nx, nw, substeps, noise)["size"]
     y = nx + ns + 3
     result = 1 + 4 * nx + ns + nw + 10  # t, x, x_meas, xr, noise, s, w and the scalar signals
     return 8 * (data + y + result)
@@ -182,125 +177,6 @@ def check_run_length(axis: Axis, scenario: Scenario, Ts: float, *, ns: int, subs
     return int(samples)
 
 
-def _rk4_substep(axis: Axis, h: float, x, u, d, W, F):
-    """One RK4 step of length ``h``; ``d, W, F`` hold the start, middle and end stage values."""
-    plant = plant_function(axis)
-    k1 = plant(x, u, d[0], W[:, 0], F[0])
-    k2 = plant(x + h / 2 * k1, u, d[1], W[:, 1], F[1])
-    k3 = plant(x + h / 2 * k2, u, d[1], W[:, 1], F[1])
-    k4 = plant(x + h * k3, u, d[2], W[:, 2], F[2])
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
-def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
-    """The plant over one sample with ``u`` held: ``rk4(x, u, d, w, F) -> x_next``.
-
-    ``d`` and ``F`` hold the signal at the ``2 substeps + 1`` stage times ``t_k + i h / 2``
-    (``h = Ts / substeps``); ``w`` holds them for every channel, channel after channel. Up to
-    :data:`UNROLL_MAX` sub-steps are written out (SX); more are one sub-step Function folded over
-    the sub-steps (``mapaccum``), whose size does not depend on their number.
-    """
-    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
-    h = Ts / substeps
-    if substeps <= UNROLL_MAX:
-        x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
-        d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
-        W = ca.reshape(w, S, nw).T  # column i: w at stage time i
-        xi = x
-        for j in range(substeps):
-            a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
-            xi = _rk4_substep(axis, h, xi, u, d[a:b], W[:, a:b], F[a:b])
-        return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
-    # Convenience form of the folded integrator: the stage values as the unrolled one takes them.
-    x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
-    d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
-    W = ca.reshape(w, S, nw).T  # (nw, S)
-    per_step = [ca.vertcat(d[2 * j:2 * j + 3], ca.vec(W[:, 2 * j:2 * j + 3]), F[2 * j:2 * j + 3])
-                for j in range(substeps)]
-    x_next = _rk4_folded(axis, Ts, substeps)(x, u, ca.vertcat(*per_step))
-    return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
-
-
-def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
-    """``rk4(x, u, stages) -> x_next`` as one sub-step folded over the sub-steps (``mapaccum``).
-
-    ``stages`` holds, sub-step after sub-step, the three stage values (start, middle, end) of ``d``,
-    of every ``w`` channel (channel-major per stage) and of ``F``: ``3 (2 + nw)`` numbers each. The
-    data is laid out so that the fold reads it by a reshape, with no index list: the Function's
-    generated C is the same size for any number of sub-steps.
-    """
-    nx, nw = axis.nx, axis.nw
-    h = Ts / substeps
-    xu, st = ca.SX.sym("xu", nx + 1), ca.SX.sym("stage", 3 * (2 + nw))
-    x, u = xu[:nx], xu[nx]
-    x_next = _rk4_substep(axis, h, x, u, st[0:3], ca.reshape(st[3:3 + 3 * nw], nw, 3), st[3 + 3 * nw:])
-    one = ca.Function("rk4_substep", [xu, st], [ca.vertcat(x_next, u)])
-    fold = one.fold(substeps)  # the final accumulator only
-    x, u, stages = ca.MX.sym("x", nx), ca.MX.sym("u"), ca.MX.sym("stages", 3 * (2 + nw) * substeps)
-    out = fold(ca.vertcat(x, u), ca.reshape(stages, 3 * (2 + nw), substeps))
-    return ca.Function("rk4", [x, u, stages], [out[:nx]], ["x", "u", "stages"], ["x_next"])
-
-
-def _layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, slice]:
-    """Where each quantity sits in one sample's input column (folded sub-steps: :func:`_rk4_folded`)."""
-    S = 2 * substeps + 1
-    if substeps > UNROLL_MAX:
-        sizes = [("r", 1), ("noise", nx if noise else 0), ("stages", 3 * (2 + nw) * substeps)]
-    else:
-        sizes = [("r", 1), ("noise", nx if noise else 0), ("d", S), ("w", nw * S), ("F", S)]
-    out, k = {}, 0
-    for key, n in sizes:
-        out[key] = slice(k, k + n)
-        k += n
-    out["size"] = k
-    return out
-
-
-def sample_function(
-    axis: Axis, step: ca.Function, Ts: float, *, substeps: int, delay: int, noise: bool, n_p: int = 0
-) -> ca.Function:
-    """One sample of the loop: ``sample(acc, data) -> (acc_next, y)``.
-
-    ``acc = (x, s, u_prev, p)`` is the plant state, the controller state, the last computed control
-    and the step's parameter vector (``n_p`` entries, carried through unchanged, so that one
-    compiled loop serves every design of the same axis); ``data`` is the sample's input column
-    (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded.
-    """
-    nx, nw = axis.nx, axis.nw
-    ns = step.size1_in(2)
-    lay = _layout(nx, nw, substeps, noise)
-    folded = substeps > UNROLL_MAX
-    rk4 = _rk4_folded(axis, Ts, substeps) if folded else rk4_function(axis, Ts, substeps)
-    sym = ca.MX if folded else ca.SX  # MX keeps the folded sub-steps a loop
-    acc, data = sym.sym("acc", nx + ns + 1 + n_p), sym.sym("data", lay["size"])
-    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[nx + ns + 1 :]
-    x_meas = x + data[lay["noise"]] if noise else x
-    args = [x_meas, data[lay["r"]], s] + ([p] if n_p else [])
-    u, s_next, d_hat, u_raw = step(*args)
-    u_applied = u_prev if delay else u
-    if folded:
-        x_next = rk4(x, u_applied, data[lay["stages"]])
-    else:
-        x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], data[lay["F"]])
-    return ca.Function(
-        "lqrdob_sample", [acc, data], [ca.vertcat(x_next, s_next, u, p), ca.vertcat(x, s, u, u_raw, d_hat)],
-        ["acc", "data"], ["acc_next", "y"],
-    )
-
-
-def _block_function(sample: ca.Function, block: int) -> ca.Function:
-    """``block`` samples in one Function, on the samples' columns stacked into one."""
-    n_in = sample.size1_in(1)
-    sym = ca.SX if sample.is_a("SXFunction") else ca.MX
-    acc, data = sym.sym("acc", sample.size1_in(0)), sym.sym("data", n_in * block)
-    ys = []
-    a = acc
-    for j in range(block):
-        a, y = sample(a, data[j * n_in : (j + 1) * n_in])
-        ys.append(y)
-    return ca.Function("lqrdob_block", [acc, data], [a, ca.vertcat(*ys)], ["acc", "data"], ["acc_next", "y"])
-
-
 def _is_expression(step: ca.Function) -> bool:
     """True for a step CasADi can inline and generate (not an External or a Callback)."""
     return step.is_a("SXFunction") or step.is_a("MXFunction")
@@ -318,28 +194,6 @@ def _grid(scenario: Scenario, Ts: float) -> np.ndarray:
 def _noise(scenario: Scenario, n: int) -> np.ndarray:
     rng = np.random.default_rng(scenario.noise_seed)
     return rng.standard_normal((n, len(scenario.noise_std))) * np.asarray(scenario.noise_std)
-
-
-def _data(scenario, t, Ts, substeps, noise) -> np.ndarray:
-    """The input columns of every sample, one row per sample, in :func:`_layout` order."""
-    S = 2 * substeps + 1
-    stages = t[:, None] + (Ts / substeps / 2) * np.arange(S)[None, :]
-    parts = [scenario.r(t)[:, None]]
-    if noise is not None:
-        parts.append(noise)
-    d, F = scenario.d(stages), scenario.F(stages)
-    w = [sig(stages) for sig in scenario.w]
-    if substeps <= UNROLL_MAX:
-        parts += [d, *w, F]
-        return np.hstack(parts)
-    # Sub-step j reads stages 2j, 2j+1, 2j+2: d's three, w's three (channel-major), F's three.
-    idx = 2 * np.arange(substeps)[:, None] + np.arange(3)[None, :]  # (substeps, 3)
-    n = t.size
-    block = [d[:, idx]]  # (n, substeps, 3)
-    block.append(np.stack([wc[:, idx] for wc in w], axis=-1).reshape(n, substeps, 3 * len(w)))
-    block.append(F[:, idx])
-    parts.append(np.concatenate(block, axis=2).reshape(n, -1))
-    return np.hstack(parts)
 
 
 def _step_and_parameters(controller: DiscreteController, step: ca.Function | None):
@@ -374,7 +228,7 @@ def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache
         if key in _LOOPS:
             return (*_LOOPS[key], 0.0)
     sample = sample_function(axis, step, Ts, substeps=substeps, delay=delay, noise=noise, n_p=n_p)
-    run = _block_function(sample, BLOCK).mapaccum("lqrdob_sim", n_blocks)
+    run = block_function(sample, BLOCK).mapaccum("lqrdob_sim", n_blocks)
     use_c, compile_s = compiled, 0.0
     if compiled and not _is_expression(step):
         warnings.warn("the step is not a CasADi expression (e.g. an External): the loop runs in the VM", RuntimeWarning, stacklevel=3)
@@ -461,7 +315,7 @@ def simulate(
     rows = chunk * BLOCK
     for c in range(n_chunks):
         k = slice(c * rows, (c + 1) * rows)
-        data = _data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k])
+        data = sample_data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k])
         t1 = time.perf_counter()
         acc = _evaluate(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1

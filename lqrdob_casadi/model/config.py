@@ -2,7 +2,7 @@
 
 Everything is validated here, once (with the checks of :mod:`lqrdob_casadi._validate`), and every
 error names the key, what was expected and what came. Nothing from a config is ever evaluated as
-code. Built-in presets live in ``presets/``. :data:`SCHEMA` is the one list of every key: the parser
+code. Built-in presets live in ``presets/``. :data:`~.schema.SCHEMA` is the one list of every key: the parser
 takes its allowed keys and defaults from it, and ``docs/config.md`` is checked against it.
 """
 
@@ -22,6 +22,7 @@ from .. import _validate as v
 from .axis import Axis, ReferenceModel
 from ..errors import ConfigError, ModelError
 from .scenario import Scenario, parse_scenario
+from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
 
 __all__ = [
     "Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA",
@@ -36,83 +37,6 @@ OBSERVER_METHODS = ("bandwidth", "given")
 # the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
 # the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
 DEFAULT_BANDWIDTH_FRACTION = 1 / 50
-
-
-@dataclass(frozen=True)
-class Key:
-    """One row of the config schema: where the key lives, its type, unit, default and meaning."""
-
-    section: str  # "" for a top-level key
-    key: str
-    type: str
-    unit: str
-    default: str  # "required" or the default as docs/config.md shows it
-    meaning: str
-    models: tuple[str, ...] = ()  # [axis] only: the models that take the key
-
-
-_TF, _MOTOR, _SS = ("transfer_function",), ("motor",), ("state_space",)
-_ALL = ("transfer_function", "motor", "state_space")
-SCHEMA: tuple[Key, ...] = (
-    Key("", "name", "string", "-", "file name", "name of the design; 1-64 of A-Z a-z 0-9 _ . + -"),
-    Key("", "solver", "string", "-", '"CLARABEL"', "cvxpy SDP solver for every LMI"),
-    Key("axis", "model", "string", "-", "required", "transfer_function, motor or state_space"),
-    Key("axis", "K", "number", "rad/s^2/V", "required", "gain of G(s) = K/(s^2 + a s + b), nonzero", _TF),
-    Key("axis", "a", "number", "1/s", "required", "a = 2 zeta wn of the open-loop resonance", _TF),
-    Key("axis", "b", "number", "1/s^2", "required", "b = wn^2 of the open-loop resonance", _TF),
-    Key("axis", "T", "number", "s", "none", "parasitic lag 1/(T s + 1), kept as a third state", _TF),
-    Key("axis", "Ra", "number", "Ohm", "required", "armature resistance, > 0", _MOTOR),
-    Key("axis", "La", "number", "H", "required", "armature inductance, >= 0", _MOTOR),
-    Key("axis", "Kb", "number", "V s/rad", "required", "back-EMF constant, >= 0", _MOTOR),
-    Key("axis", "Cm", "number", "N m/A", "required", "torque constant, > 0", _MOTOR),
-    Key("axis", "fm", "number", "N m s/rad", "required", "viscous friction, >= 0", _MOTOR),
-    Key("axis", "Km", "number", "N m/rad", "required", "spring stiffness, >= 0", _MOTOR),
-    Key("axis", "JL", "number", "kg m^2", "required", "load inertia, > 0", _MOTOR),
-    Key("axis", "reduction", "string", "-", '"exact"', "exact (factor the electrical pole) or La0", _MOTOR),
-    Key("axis", "keep_lag", "bool", "-", "false", "keep the electrical lag as a third state", _MOTOR),
-    Key("axis", "A1", "matrix nx x nx", "state units", "required", "system matrix", _SS),
-    Key("axis", "B1", "vector nx", "state units/V", "required", "input matrix of u + d", _SS),
-    Key("axis", "C1", "vector nx", "-", "[1, 0, ...]", "controlled output (position)", _SS),
-    Key("axis", "state_names", "list of strings", "-", "x1, x2, ...", "names of the states", _SS),
-    Key("axis", "D2", "vector nx", "state units", "zeros", "left factor of dA1 = D2 F(t) E1", _ALL),
-    Key("axis", "E1", "vector nx", "-", "zeros", "right factor of dA1 = D2 F(t) E1", _ALL),
-    Key("axis", "Dw", "matrix nx x nw", "state units", "zeros", "input matrix of the disturbance w", _ALL),
-    Key("reference", "Ar", "matrix nx x nx", "1/s", "required*", "reference model xr' = Ar xr + Br r, Hurwitz"),
-    Key("reference", "Br", "vector nx", "1/s", "required*", "input of r into the reference model"),
-    Key("reference", "wn", "number", "rad/s", "required*", "natural frequency (2-state axes; instead of Ar, Br)"),
-    Key("reference", "zeta", "number", "-", "required*", "damping ratio, > 0 (with wn)"),
-    Key("reference", "dc_gain", "number", "rad per unit r", "1", "position per unit r at rest (with wn)"),
-    Key("loop", "Ts", "number", "s", "required", "sample period of the controller"),
-    Key("loop", "u_max", "number", "V", "none", "actuator limit |u| <= u_max"),
-    Key("loop", "delay", "integer", "samples", "0", "0: u in the same interrupt; 1: at the next"),
-    Key("lqr", "method", "string", "-", '"sampled"', "sampled (ZOH LMI), continuous, or given (K)"),
-    Key("lqr", "Q", "matrix nx x nx", "1/state^2", "required", "state weight, symmetric >= 0"),
-    Key("lqr", "R", "number", "1/V^2", "required", "control weight, > 0"),
-    Key("lqr", "gamma", "number", "-", "inf", "cost level reported against the cost bound"),
-    Key("lqr", "initial_error", "string or vector nx", "state units", '"identity"', "initial error of the cost"),
-    Key("lqr", "K", "vector nx", "V/state", "none", "the gain, with method = given"),
-    Key("lqr", "robust", "bool", "-", "true", "design against |F| <= 1 (false: nominal gain, checked robustly)"),
-    Key("observer", "method", "string", "-", '"bandwidth"', "bandwidth (L = wo B1^+) or given (L)"),
-    Key("observer", "bandwidth", "number", "rad/s", "2 pi/(50 Ts)", "observer bandwidth L B1"),
-    Key("observer", "gamma", "number", "-", "10", "L2-Linf level of eq. (37)"),
-    Key("observer", "L", "vector nx", "1/(state units)", "none", "the gain, with method = given"),
-    Key("scenario", "duration", "number", "s", "10", "simulated time (at most MAX_SAMPLES samples)"),
-    Key("scenario", "r", "signal table", "rad", "step of 1", "reference: step, sine, ramp, table"),
-    Key("scenario", "d", "signal table", "V", "zero", "input disturbance: step, sine, ramp, table, exp, zero"),
-    Key("scenario", "w", "signal table(s)", "-", "zero", "disturbance through Dw: as d; one table or nw"),
-    Key("scenario", "F", "uncertainty table", "-", "zero", "F(t), |F| <= 1: sin, constant, switching, zero"),
-    Key("scenario", "noise", "table", "state units", "none", "measurement noise { std = [...], seed = 0 }"),
-    Key("scenario", "x0", "vector nx", "state units", "zeros", "initial plant state"),
-    Key("scenario", "delay", "integer", "samples", "[loop] delay", "computational delay in the simulated plant"),
-)
-REQUIRED_SECTIONS = ("axis", "reference", "loop", "lqr")
-OPTIONAL_SECTIONS = ("observer", "scenario")
-TOP_KEYS = tuple(k.key for k in SCHEMA if not k.section)
-
-
-def keys(section: str, model: str | None = None) -> set[str]:
-    """The keys :data:`SCHEMA` allows in ``[section]`` (for ``[axis]``: of that model, or any)."""
-    return {k.key for k in SCHEMA if k.section == section and (model is None or not k.models or model in k.models)}
 
 
 @dataclass(frozen=True)
