@@ -29,8 +29,8 @@ def cache(tmp_path_factory):
     return str(tmp_path_factory.mktemp("cache"))
 
 
-def lqrdob(*argv, cache=None, timeout=300):
-    env = dict(os.environ)
+def lqrdob(*argv, cache=None, timeout=300, **extra_env):
+    env = dict(os.environ, **extra_env)
     if cache:
         env["LQRDOB_CACHE_DIR"] = cache
     proc = subprocess.run([LQRDOB, *map(str, argv)], capture_output=True, text=True, timeout=timeout, env=env)
@@ -184,3 +184,19 @@ def test_slow_ts_warns_that_the_certified_controller_cannot_do_its_job(tmp_path)
 def test_bench_smoke_help_does_not_promise_seconds():
     code, out, _ = lqrdob("bench", "--help")
     assert code == 0 and "(seconds)" not in out
+
+
+def test_no_compiler_is_a_codegen_error_with_its_own_exit_code(tmp_path, cache):
+    code, out, err = lqrdob("simulate", "--controller", "c", "--no-compare", cache=cache, CC="no-such-cc")
+    assert_clean_failure(code, out, err, exit_code=errors.CodegenError.exit_code, names=["CodegenError", "no-such-cc"])
+    assert errors.CodegenError.exit_code != errors.DesignInfeasibleError.exit_code
+
+
+def test_a_slow_ts_simulates_and_says_why_the_result_is_poor(tmp_path, cache):
+    # 849 RK4 sub-steps a sample: the simulator is folded, not unrolled, so this compiles in seconds
+    # (the size bound is tested in test_build_cache.py; the timeout only keeps a regression from hanging).
+    path = config(tmp_path, "Ts = 2e-4", "Ts = 0.5")
+    code, out, err = lqrdob("simulate", path, "--no-compare", cache=cache, timeout=120)
+    assert code == 0, err
+    assert "849 sub-steps" in out and "sample rate too slow for the plant" in out
+    assert not WARNING_TEXT.search(err) and "Traceback" not in err
