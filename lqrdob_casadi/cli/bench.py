@@ -39,6 +39,14 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return EXIT_NO_CHECKOUT
+    from ._common import Progress, check_output_dir
+
+    if args.out:
+        out = Path(args.out)
+        if out.is_dir():
+            print(f"lqrdob bench: OutputPathError: --out {args.out!r} is a folder; give a file name", file=sys.stderr)
+            return EXIT_NO_CHECKOUT
+        check_output_dir(out.resolve().parent, "--out")  # before a minute of benchmarks, not after
     root = bench.parent
     cmd = [sys.executable, "-m", "benchmarks"]
     if args.smoke:
@@ -49,4 +57,6 @@ def run(args) -> int:
         cmd += ["--out", str(Path(args.out).resolve())]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
-    return subprocess.call(cmd, cwd=root, env=env)
+    with Progress("bench", quiet=args.json) as progress:
+        progress.phase("running the benchmarks" + (" (smoke: about a minute)" if args.smoke else " (several minutes)"))
+        return subprocess.call(cmd, cwd=root, env=env)
