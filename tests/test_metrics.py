@@ -341,8 +341,12 @@ T3, Y3 = [0.0, 1.0, 2.0], [0.0, 0.5, 1.0]
          "settling_threshold-1", "band-unknown"],
 )
 def test_step_info_rejects_bad_input_naming_the_parameter(kwargs, message):
-    with pytest.raises(SignalError, match=message):
+    # A malformed array is the caller's, not the config's: the CLI must not blame the config for it.
+    from lqrdob_casadi.errors import ConfigError
+
+    with pytest.raises(SignalError, match=message) as info:
         step_info(**kwargs)
+    assert not isinstance(info.value, ConfigError) and info.value.exit_code != ConfigError.exit_code
 
 
 @pytest.mark.parametrize(

@@ -91,6 +91,8 @@ def test_one_w_table_drives_every_channel_or_a_list_gives_one_each():
         ({"noise": {"std": [0.0, 0.0], "seed": -1}}, r"noise\.seed must be an integer >= 0"),
         ({"delay": 2}, r"\[scenario\] delay must be 0 or 1 \(samples of computational delay\); got 2"),
         ({"u_max": 5.0}, r"unknown key\(s\) \['u_max'\] in \[scenario\]"),
+        ({"r": {"kind": "step", "amplitude": 1e300}}, r"\[scenario\] r\.amplitude = 1e\+300 is beyond the usable range"),
+        ({"x0": [1e13, 0.0]}, r"\[scenario\] x0\[0\] = 1e\+13 is beyond the usable range \|value\| <= 1e\+12"),
     ],
 )
 def test_bad_scenario_names_the_key_expected_and_got(data, match):
