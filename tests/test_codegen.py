@@ -56,7 +56,7 @@ def saturated_config():
 def fresh_sil_cache(tmp_path_factory):
     """Build the SIL libraries anew for this module rather than reuse a cache from an earlier run."""
     mp = pytest.MonkeyPatch()
-    mp.setenv("LQRDOB_SIL_CACHE", str(tmp_path_factory.mktemp("sil-cache")))
+    mp.setenv("LQRDOB_CACHE_DIR", str(tmp_path_factory.mktemp("sil-cache")))
     yield
     mp.undo()
 
@@ -235,7 +235,7 @@ def test_replay_exits_nonzero_over_its_threshold(gen, replay):
 
 def test_float_replay_of_the_40_s_vectors_drifts_no_more_than_the_stated_5e_3(gen, replay):
     # Open loop (x replayed from the double run, not fed back) the observer is an integrator of
-    # L (Phi - I) x + L Gamma (u_f + u_l) (ERRATA, observer implementation), so the 1-ulp rounding of
+    # L (Phi - I) x + L Gamma (u_f + u_l) (docs/paper-notes.md, observer implementation), so the 1-ulp rounding of
     # each double x into float is integrated without bound: measured 3.0e-3 of max |u| over 40 s.
     # The 1e-4 bar applies in the loop, where the plant closes that integrator (next test).
     rc, rel, out = replay_rel_error(replay["float"], gen["double"].vectors, 5e-3)

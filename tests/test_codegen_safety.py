@@ -25,7 +25,7 @@ TS = 2e-4  # s, the paper's 5 kHz loop
 @pytest.fixture(scope="module", autouse=True)
 def fresh_sil_cache(tmp_path_factory):
     mp = pytest.MonkeyPatch()
-    mp.setenv("LQRDOB_SIL_CACHE", str(tmp_path_factory.mktemp("sil-cache")))
+    mp.setenv("LQRDOB_CACHE_DIR", str(tmp_path_factory.mktemp("sil-cache")))
     yield
     mp.undo()
 

@@ -68,7 +68,7 @@ def test_reference_model_row_has_the_second_order_closed_form_measures(table):
     band = 0.02 * y_final
     settle = max(crossing(lambda t: y(t) - y_final - band, grid) + crossing(lambda t: y(t) - y_final + band, grid))
     assert p.settling_time == pytest.approx(settle, abs=1e-4)
-    assert p.settling_time == pytest.approx(2.98, abs=0.005)  # the paper's 2.97 s (ERRATA.md)
+    assert p.settling_time == pytest.approx(2.98, abs=0.005)  # the paper's 2.97 s (docs/paper-notes.md)
 
 
 @pytest.mark.parametrize("name", ["LQR-DOB (paper)", PRINTED, "DOB L2-Linf, K = 0"])

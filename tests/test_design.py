@@ -105,7 +105,7 @@ def test_paper_printed_preset_certifies_the_printed_gains(printed_design):
     d = printed_design
     np.testing.assert_array_equal(d.K, PAPER_K)
     np.testing.assert_array_equal(d.L, PAPER_L)
-    # Observer pole L B1 = 0.2924 * 207 = 60.5 rad/s (ERRATA.md)
+    # Observer pole L B1 = 0.2924 * 207 = 60.5 rad/s (docs/paper-notes.md)
     assert (d.L @ d.axis.B1)[0, 0] == pytest.approx(60.5268)
 
 
@@ -149,7 +149,7 @@ def test_closed_loop_matrix_equals_the_casadi_step_jacobian(paper_design, F):
 
 def test_continuous_riccati_gain_is_unstable_at_5kHz():
     cc = cross_checks(load_preset("paper-printed"))  # the paper's own Q and R
-    # ERRATA.md: a closed-loop pole near -65,000 rad/s maps to z ~ -12 at Ts = 200 us.
+    # docs/paper-notes.md: a closed-loop pole near -65,000 rad/s maps to z ~ -12 at Ts = 200 us.
     assert cc.continuous_riccati_at_Ts.fastest_pole_rad_s == pytest.approx(-65000, rel=0.02)
     assert cc.continuous_riccati_at_Ts.spectral_radius == pytest.approx(12, rel=0.05)
     assert cc.continuous.relative_error < 1e-3
@@ -169,7 +169,7 @@ def test_cost_bound_is_about_362_and_the_papers_gamma_is_not_met():
     cfg = paper_weights()  # the paper's Q with R = 0.1
     paper_q = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, Q=PAPER_Q))
     c = design(paper_q).lqr_certificate
-    # ERRATA.md: x0'Px0 with the Riccati P ~ [[361.8, .], [., 0.153]] is about 362 for the identity.
+    # docs/paper-notes.md: x0'Px0 with the Riccati P ~ [[361.8, .], [., 0.153]] is about 362 for the identity.
     assert c.cost_bound == pytest.approx(362, rel=0.01)
     assert c.cost_nominal <= c.cost_bound * (1 + 1e-6)
     assert not c.gamma_met and c.gamma == 10

@@ -10,14 +10,18 @@ or over ``[t_k+1, t_k+2)`` with one sample of computational delay. Between sampl
 is integrated with fixed-step RK4, ``substeps`` steps a sample, the signals ``d, w, F`` taken at the
 RK4 stage times (precomputed with numpy and fed in as data).
 
-The whole run is one CasADi evaluation: a per-sample Function (step + RK4) composed with
-``mapaccum`` over the samples, through generated and compiled C where a compiler is present and
-CasADi's virtual machine otherwise. :func:`simulate_reference` is the slow second method for tests:
+A run is one CasADi Function evaluated chunk after chunk: a per-sample Function (step + RK4)
+composed with ``mapaccum`` over up to ``CHUNK_BLOCKS`` blocks of samples, the state carried between
+chunks, through generated and compiled C where a compiler is present and CasADi's virtual machine
+otherwise. Above ``UNROLL_MAX`` RK4 sub-steps a sample (a slow ``Ts``) the sub-steps are folded, not
+written out, so the generated C does not grow with them. A run longer than ``MEMORY_BUDGET`` allows
+is refused before it starts (:func:`check_run_length`). :func:`simulate_reference` is the slow second method for tests:
 the same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis matrices.
 """
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -29,7 +33,18 @@ from ..model.axis import Axis
 from ..design.controller import DiscreteController
 from ..errors import ScenarioError
 from ..model.scenario import Scenario
-from ..symbolic import controller_parameters, controller_step, plant_function
+from ..symbolic import controller_parameters, controller_step
+from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)
+    DEFAULT_SUBSTEPS,
+    H_LAMBDA_MAX,
+    UNROLL_MAX,
+    block_function,
+    default_substeps,
+    layout,
+    rk4_function,
+    sample_data,
+    sample_function,
+)
 
 __all__ = [
     "SimResult",
@@ -38,20 +53,22 @@ __all__ = [
     "sample_function",
     "rk4_function",
     "default_substeps",
+    "check_run_length",
+    "run_bytes",
     "DEFAULT_SUBSTEPS",
+    "MEMORY_BUDGET",
+    "UNROLL_MAX",
 ]
 
-# RK4 steps per sample, at least. On the paper's axis (fastest open-loop mode |lambda| = 34 rad/s,
-# Ts = 200 us) 2 steps give a largest state error of 1.7e-13 over the 40 s run against DOP853 at
-# rtol 1e-12 (1 step: 3e-12; docs/simulation.md). A stiffer axis gets enough steps to keep
-# h |lambda| <= 0.02: RK4's global error grows as (h lambda)^4, which extrapolates the measured
-# 1.7e-13 at h |lambda| = 0.0034 to about 2e-10 there (an extrapolation, not a measurement).
-DEFAULT_SUBSTEPS = 2
-H_LAMBDA_MAX = 0.02
 # Samples per call of the mapaccum'd Function. CasADi builds mapaccum in time linear in the number
 # of calls (about 6 us each), 1.2 s for 200,000 samples; a block of samples per call divides that
 # and leaves the arithmetic (and the generated C) unchanged.
 BLOCK = 25
+# Blocks per evaluated chunk: 204,800 samples, so the paper's 40 s run (200,001) is one chunk.
+CHUNK_BLOCKS = 8192
+# What a run may hold in memory: its inputs, outputs and the SimResult arrays (run_bytes). A longer
+# run is refused before it starts, with the samples and memory it would need.
+MEMORY_BUDGET = 1.5e9  # bytes
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,84 +146,35 @@ class SimResult:
         return float(self.t[bad[0]]) if bad.size else None
 
 
-def default_substeps(axis: Axis, Ts: float) -> int:
-    """RK4 steps per sample: ``DEFAULT_SUBSTEPS``, or more for an axis with faster modes."""
-    lam = max(float(np.max(np.abs(np.linalg.eigvals(axis.A(F))))) for F in (-1.0, 0.0, 1.0))
-    return max(DEFAULT_SUBSTEPS, int(np.ceil(Ts * lam / H_LAMBDA_MAX)))
-
-
-def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
-    """The plant over one sample with ``u`` held: ``rk4(x, u, d, w, F) -> x_next``.
-
-    ``d`` and ``F`` hold the signal at the ``2 substeps + 1`` stage times ``t_k + i h / 2``
-    (``h = Ts / substeps``); ``w`` holds them for every channel, channel after channel.
-    """
-    plant = plant_function(axis)
-    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
-    d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
-    W = ca.reshape(w, S, nw).T  # column i: w at stage time i
-    h = Ts / substeps
-    xi = x
-    for j in range(substeps):
-        a, m, b = 2 * j, 2 * j + 1, 2 * j + 2  # start, middle and end of the sub-step
-        k1 = plant(xi, u, d[a], W[:, a], F[a])
-        k2 = plant(xi + h / 2 * k1, u, d[m], W[:, m], F[m])
-        k3 = plant(xi + h / 2 * k2, u, d[m], W[:, m], F[m])
-        k4 = plant(xi + h * k3, u, d[b], W[:, b], F[b])
-        xi = xi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
-
-
-def _layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, slice]:
-    """Where each quantity sits in one sample's input column."""
-    S = 2 * substeps + 1
-    sizes = [("r", 1), ("noise", nx if noise else 0), ("d", S), ("w", nw * S), ("F", S)]
-    out, k = {}, 0
-    for key, n in sizes:
-        out[key] = slice(k, k + n)
-        k += n
-    out["size"] = k
-    return out
-
-
-def sample_function(
-    axis: Axis, step: ca.Function, Ts: float, *, substeps: int, delay: int, noise: bool, n_p: int = 0
-) -> ca.Function:
-    """One sample of the loop: ``sample(acc, data) -> (acc_next, y)``.
-
-    ``acc = (x, s, u_prev, p)`` is the plant state, the controller state, the last computed control
-    and the step's parameter vector (``n_p`` entries, carried through unchanged, so that one
-    compiled loop serves every design of the same axis); ``data`` is the sample's input column
-    (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded.
-    """
+def run_bytes(axis: Axis, *, ns: int, substeps: int, noise: bool) -> int:
+    """Bytes a run holds per sample: its input column, its output row and the SimResult arrays."""
     nx, nw = axis.nx, axis.nw
-    ns = step.size1_in(2)
-    lay = _layout(nx, nw, substeps, noise)
-    rk4 = rk4_function(axis, Ts, substeps)
-    acc, data = ca.SX.sym("acc", nx + ns + 1 + n_p), ca.SX.sym("data", lay["size"])
-    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[nx + ns + 1 :]
-    x_meas = x + data[lay["noise"]] if noise else x
-    args = [x_meas, data[lay["r"]], s] + ([p] if n_p else [])
-    u, s_next, d_hat, u_raw = step(*args)
-    u_applied = u_prev if delay else u
-    x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], data[lay["F"]])
-    return ca.Function(
-        "lqrdob_sample", [acc, data], [ca.vertcat(x_next, s_next, u, p), ca.vertcat(x, s, u, u_raw, d_hat)],
-        ["acc", "data"], ["acc_next", "y"],
-    )
+    data = layout(nx, nw, substeps, noise)["size"]
+    y = nx + ns + 3
+    result = 1 + 4 * nx + ns + nw + 10  # t, x, x_meas, xr, noise, s, w and the scalar signals
+    return 8 * (data + y + result)
 
 
-def _block_function(sample: ca.Function, block: int) -> ca.Function:
-    """``block`` samples in one Function, on the samples' columns stacked into one."""
-    n_in = sample.size1_in(1)
-    acc, data = ca.SX.sym("acc", sample.size1_in(0)), ca.SX.sym("data", n_in * block)
-    ys = []
-    a = acc
-    for j in range(block):
-        a, y = sample(a, data[j * n_in : (j + 1) * n_in])
-        ys.append(y)
-    return ca.Function("lqrdob_block", [acc, data], [a, ca.vertcat(*ys)], ["acc", "data"], ["acc_next", "y"])
+def check_run_length(axis: Axis, scenario: Scenario, Ts: float, *, ns: int, substeps: int | None = None,
+                     runs: int = 1, budget: float = MEMORY_BUDGET) -> int:
+    """Refuse, before anything is built, a run whose arrays would exceed ``budget`` bytes.
+
+    ``runs`` is how many such runs are held at once (a comparison keeps every method's). Returns
+    the number of samples. Raises :class:`~lqrdob_casadi.errors.ScenarioError` naming
+    ``[scenario] duration`` with the samples and memory the run would need.
+    """
+    substeps = default_substeps(axis, Ts) if substeps is None else substeps
+    samples = math.floor(scenario.duration / Ts + 1e-9) + 1 if math.isfinite(scenario.duration / Ts) else math.inf
+    need = samples * run_bytes(axis, ns=ns, substeps=substeps, noise=scenario.has_noise) * runs
+    if need > budget:
+        longest = budget / (run_bytes(axis, ns=ns, substeps=substeps, noise=scenario.has_noise) * runs) * Ts
+        raise ScenarioError(
+            f"[scenario] duration = {scenario.duration:g} s is {samples:.4g} samples at Ts = {Ts:g} s and would "
+            f"need {need / 1e9:.3g} GB of memory{f' for {runs} runs' if runs > 1 else ''}, over the budget of "
+            f"{budget / 1e9:g} GB; shorten it to at most {longest:.4g} s"
+            + (" (or simulate the design alone with --no-compare)" if runs > 1 else "")
+        )
+    return int(samples)
 
 
 def _is_expression(step: ca.Function) -> bool:
@@ -226,19 +194,6 @@ def _grid(scenario: Scenario, Ts: float) -> np.ndarray:
 def _noise(scenario: Scenario, n: int) -> np.ndarray:
     rng = np.random.default_rng(scenario.noise_seed)
     return rng.standard_normal((n, len(scenario.noise_std))) * np.asarray(scenario.noise_std)
-
-
-def _data(scenario, t, Ts, substeps, noise) -> np.ndarray:
-    """The input columns of every sample, one row per sample, in :func:`_layout` order."""
-    S = 2 * substeps + 1
-    stages = t[:, None] + (Ts / substeps / 2) * np.arange(S)[None, :]
-    parts = [scenario.r(t)[:, None]]
-    if noise is not None:
-        parts.append(noise)
-    parts.append(scenario.d(stages))
-    parts.extend(sig(stages) for sig in scenario.w)
-    parts.append(scenario.F(stages))
-    return np.hstack(parts)
 
 
 def _step_and_parameters(controller: DiscreteController, step: ca.Function | None):
@@ -273,7 +228,7 @@ def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache
         if key in _LOOPS:
             return (*_LOOPS[key], 0.0)
     sample = sample_function(axis, step, Ts, substeps=substeps, delay=delay, noise=noise, n_p=n_p)
-    run = _block_function(sample, BLOCK).mapaccum("lqrdob_sim", n_blocks)
+    run = block_function(sample, BLOCK).mapaccum("lqrdob_sim", n_blocks)
     use_c, compile_s = compiled, 0.0
     if compiled and not _is_expression(step):
         warnings.warn("the step is not a CasADi expression (e.g. an External): the loop runs in the VM", RuntimeWarning, stacklevel=3)
@@ -335,36 +290,48 @@ def simulate(
         raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
     reuse = step is None
     step, p = _step_and_parameters(controller, step)
+    check_run_length(axis, scenario, Ts, ns=step.size1_in(2), substeps=substeps)
     t = _grid(scenario, Ts)
     n = t.size
     n_blocks = -(-n // BLOCK)
-    # The last block runs past the duration; its extra samples are dropped.
-    t_run = np.arange(n_blocks * BLOCK) * Ts
-    noise = _noise(scenario, t_run.size) if scenario.has_noise else None
-    data = _data(scenario, t_run, Ts, substeps, noise)
+    # A long run is evaluated in chunks of CHUNK_BLOCKS blocks through one Function, the state carried
+    # from chunk to chunk: building a mapaccum costs time and memory beyond linear in its calls
+    # (800,000 samples in one took 30 s and 2 GB), and each chunk's input data is made just in time.
+    chunk = min(n_blocks, CHUNK_BLOCKS)
+    n_chunks = -(-n_blocks // chunk)
+    # The last block (and chunk) runs past the duration; its extra samples are dropped.
+    n_run = n_chunks * chunk * BLOCK
+    noise = _noise(scenario, n_run) if scenario.has_noise else None
     run, use_c, compile_s = _loop(
-        axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, n_blocks, compiled, cache_dir, reuse=reuse
+        axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, chunk, compiled, cache_dir, reuse=reuse
     )
     build_s = time.perf_counter() - t0 - compile_s
 
     # s(0) = 0: the controller starts at rest; u_prev = 0 before the first sample.
     ns = step.size1_in(2)
-    acc0 = np.concatenate([scenario.x0, np.zeros(ns + 1), p])
-    y = np.empty((n_blocks * BLOCK, nx + ns + 3))
-    t1 = time.perf_counter()
-    _evaluate(run, acc0, data, y)
-    wall_s = time.perf_counter() - t1
+    acc = np.concatenate([scenario.x0, np.zeros(ns + 1), p])
+    y = np.empty((n_run, nx + ns + 3))
+    wall_s = 0.0
+    rows = chunk * BLOCK
+    for c in range(n_chunks):
+        k = slice(c * rows, (c + 1) * rows)
+        data = sample_data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k])
+        t1 = time.perf_counter()
+        acc = _evaluate(run, acc, data, y[k])
+        wall_s += time.perf_counter() - t1
     return _result(
-        axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s, compiled=use_c, substeps=substeps
+        axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s,
+        compiled=use_c, substeps=substeps,
     )
 
 
-def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> None:
+def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Evaluate the run on numpy memory, without converting to and from DM.
 
     A C-contiguous ``(samples, rows)`` array is, byte for byte, CasADi's column-major
     ``(rows * BLOCK, blocks)`` input with one block per column, and likewise for the output ``y``;
-    converting 5 million doubles through DM would cost more than the simulation itself.
+    converting 5 million doubles through DM would cost more than the simulation itself. Returns
+    the accumulator after the last sample, to start the next chunk from.
     """
     acc_out = np.empty((run.size2_out(0), run.size1_out(0)))
     buf, evaluate = run.buffer()
@@ -375,6 +342,7 @@ def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarra
     evaluate()
     if buf.ret() != 0:
         raise RuntimeError(f"the simulation Function {run.name()} returned {buf.ret()}")
+    return acc_out[-1].copy()
 
 
 def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:

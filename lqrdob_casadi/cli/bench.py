@@ -25,7 +25,7 @@ def benchmarks_dir() -> Path:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--smoke", action="store_true", help="a quick run (seconds) that checks the benchmarks work")
+    p.add_argument("--smoke", action="store_true", help="a quick run (about a minute) that checks every benchmark works")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.add_argument("--out", help="where to write the results JSON (default: benchmarks/results.json for a full run)")
 
@@ -39,6 +39,14 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return EXIT_NO_CHECKOUT
+    from ._common import Progress, check_output_dir
+
+    if args.out:
+        out = Path(args.out)
+        if out.is_dir():
+            print(f"lqrdob bench: OutputPathError: --out {args.out!r} is a folder; give a file name", file=sys.stderr)
+            return EXIT_NO_CHECKOUT
+        check_output_dir(out.resolve().parent, "--out")  # before a minute of benchmarks, not after
     root = bench.parent
     cmd = [sys.executable, "-m", "benchmarks"]
     if args.smoke:
@@ -49,4 +57,6 @@ def run(args) -> int:
         cmd += ["--out", str(Path(args.out).resolve())]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
-    return subprocess.call(cmd, cwd=root, env=env)
+    with Progress("bench", quiet=args.json) as progress:
+        progress.phase("running the benchmarks" + (" (smoke: about a minute)" if args.smoke else " (several minutes)"))
+        return subprocess.call(cmd, cwd=root, env=env)

@@ -8,7 +8,8 @@ import sys
 import warnings
 
 from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
-from ._common import add_config_arguments, load_config
+from ._common import add_config_arguments, check_output_dir, load_config
+from .design import format_warnings
 
 __all__ = ["add_arguments", "run"]
 
@@ -34,6 +35,7 @@ def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
     from ..design import design
 
+    check_output_dir(args.output, "-o")
     options = CodegenOptions(prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max,
                              fault_after=args.fault_after)
     d = design(load_config(args))
@@ -45,6 +47,8 @@ def run(args) -> int:
             print(f"lqrdob codegen: WARNING: {w.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for line in format_warnings(d.warnings):  # certified but perhaps unfit: said where the C is written too
+        print(f"lqrdob codegen: {line}", file=sys.stderr)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
     u_max = float(d.controller.u_max)
     if args.json:
@@ -52,7 +56,8 @@ def run(args) -> int:
                           "prefix": options.prefix, "real": options.real, "params": options.params,
                           "delay": int(d.controller.delay), "u_max": u_max if math.isfinite(u_max) else None,
                           "input_max": options.input_max if math.isfinite(options.input_max) else None,
-                          "fault_after": code.context["fault_after"], "certified": bool(d.certified)}, indent=2))
+                          "fault_after": code.context["fault_after"], "certified": bool(d.certified),
+                          "warnings": list(d.warnings)}, indent=2))
     else:
         print(f"{d.config.name}: wrote {', '.join(files)} to {code.directory}")
         print(f"  real = {options.real}, prefix = {options.prefix}, "
