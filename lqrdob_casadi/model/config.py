@@ -21,7 +21,7 @@ from .scenario import Scenario, parse_scenario
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "load", "load_preset", "parse", "PRESETS", "DEFAULT_PRESET"]
 
-PRESETS = ("paper", "paper-printed")
+PRESETS = ("paper", "paper-printed", "paper-jitter")  # paper-jitter: docs/jitter.md
 DEFAULT_PRESET = "paper"
 LQR_METHODS = ("sampled", "continuous", "given")
 OBSERVER_METHODS = ("bandwidth", "given")

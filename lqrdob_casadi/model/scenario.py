@@ -172,7 +172,7 @@ _SIGNALS = {
     "exp": (Exp, {"amplitude": 1.0, "rate": 1.0}),
 }
 REFERENCE_KINDS = ("step", "sine", "ramp", "table")
-DISTURBANCE_KINDS = ("step", "sine", "ramp", "table", "exp", "zero")
+DISTURBANCE_KINDS = ("step", "sine", "ramp", "table", "exp", "zero", "psd")  # psd: model/spectrum.py
 UNCERTAINTY_KINDS = ("sin", "constant", "switching", "zero")
 
 
@@ -270,6 +270,10 @@ def _kind(key: str, sec, kinds: tuple[str, ...]) -> str:
 
 def _signal(key: str, sec, kinds: tuple[str, ...]) -> Signal:
     kind = _kind(key, sec, kinds)
+    if kind == "psd":  # a random process from its spectrum: validated by its own module
+        from .spectrum import parse_psd
+
+        return parse_psd(key, sec)
     cls, defaults = _SIGNALS[kind]
     _check_keys(key, sec, defaults, kind)
     if kind == "table":
