@@ -1,0 +1,100 @@
+"""What every controller of the jitter comparison offers: the step the simulator runs, the state space
+the frequency analysis uses, and the loop settings they share.
+
+A competitor is defined once, by its CasADi step ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` (the
+signature of :func:`lqrdob_casadi.symbolic.controller_step`). Its state space is *derived* from that
+step, as the Jacobians of the step without saturation at ``r = 0``, so the loop that is analysed is
+the loop that is simulated and there is no second transcription to drift:
+
+    c+ = Ac c + Bc x,   u = Cc c + Dc x      (u: the control that reaches the plant over the sample)
+
+With ``delay = 1`` the last entry of ``s`` is ``u_prev``, the control being applied now: then
+``u = u_prev`` (``Cc`` picks it, ``Dc = 0``), as :func:`lqrdob_casadi.analysis.frequency.sampled_loop`
+expects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Competitor", "saturate"]
+
+
+def saturate(u_raw, u_max: float, enabled: bool = True):
+    """``min(max(u_raw, -u_max), u_max)`` with comparisons (no libm in generated C); identity if disabled."""
+    if not enabled or not math.isfinite(u_max):
+        return u_raw
+    return ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
+
+
+@dataclass(frozen=True, eq=False)
+class Competitor:
+    """Base of the jitter comparison's controllers (subclasses are frozen dataclasses).
+
+    Attributes
+    ----------
+    name : str
+        Label in tables and figures.
+    Ts : float
+        Sample period, s.
+    u_max : float
+        Actuator limit, ``|u| <= u_max`` (``inf``: none).
+    delay : int
+        Samples from reading ``x`` to applying ``u``, 0 or 1 (``[loop] delay``).
+    nx : int
+        Plant states (the step reads the whole measured ``x``; a PID uses only ``C1 x``).
+    knob : float or None
+        The one tuning parameter's value (None for a controller that is not tuned).
+    knob_name : str
+        What the knob is, with its unit.
+    """
+
+    name: str
+    Ts: float
+    u_max: float
+    delay: int
+    nx: int
+    knob: float | None
+    knob_name: str
+
+    @property
+    def nc(self) -> int:
+        """The controller's own state without ``u_prev``."""
+        raise NotImplementedError
+
+    @property
+    def ns(self) -> int:
+        """Size of the step's state ``s`` (``nc``, plus ``u_prev`` with a delay)."""
+        return self.nc + self.delay
+
+    def _step(self, x, r, s, *, sat: bool):
+        """``(u, s_next, d_hat, u_raw)`` as CasADi expressions; subclasses define the law."""
+        raise NotImplementedError
+
+    def step_function(self, *, saturated: bool = True, name: str | None = None) -> ca.Function:
+        """The controller step ``step(x, r, s) -> (u, s_next, d_hat, u_raw)`` (gains folded in)."""
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        u, s_next, d_hat, u_raw = self._step(x, r, s, sat=saturated)
+        fname = name or f"{type(self).__name__.lower()}_step"
+        return ca.Function(fname, [x, r, s], [u, s_next, d_hat, u_raw], ["x", "r", "s"], ["u", "s_next", "d_hat", "u_raw"])
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(Ac, Bc, Cc, Dc)`` from the measured ``x`` to the control at the plant input (``r = 0``, linear)."""
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        u, s_next, _, _ = self._step(x, r, s, sat=False)
+        jac = ca.Function("linearized", [x, r, s], [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)])
+        Ac, Bc, Cu, Du = (np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
+        if self.delay:
+            Cc = np.zeros((1, self.ns))
+            Cc[0, -1] = 1.0
+            return Ac, Bc, Cc, np.zeros((1, self.nx))
+        return Ac, Bc, Cu.reshape(1, -1), Du.reshape(1, -1)
+
+    def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""
+        s = np.asarray(s, dtype=float)
+        return np.zeros((*s.shape[:-1], self.nx)), s[..., 0]
