@@ -236,7 +236,10 @@ def sampled_loop(
     """
     A = axis.A(F)
     Phi, Gam = zoh(A, axis.B1, controller.Ts)
-    Ac, Bc, Cc, Dc = controller_state_space(controller)
+    # Any controller that offers its discrete state space (measured x -> u at the plant input) joins
+    # the analysis: the jitter comparison's PID, ADRC and LQG (design/competitors).
+    state_space = getattr(controller, "state_space", None)
+    Ac, Bc, Cc, Dc = state_space() if callable(state_space) else controller_state_space(controller)
     nx, nc = axis.nx, Ac.shape[0]
     A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
     B_ol = np.vstack([Gam, np.zeros((nc, 1))])
