@@ -77,6 +77,9 @@ class Spectrum(Signal):
     frequencies: np.ndarray = field(init=False, repr=False, compare=False)
     amplitudes: np.ndarray = field(init=False, repr=False, compare=False)
     phases: np.ndarray = field(init=False, repr=False, compare=False)
+    # The last few evaluations by their time grid: a comparison simulates one scenario once per
+    # controller, and 100 sinusoids on 300,000 stage times cost more than the rest of the input data.
+    _memo: dict = field(init=False, repr=False, compare=False, default_factory=dict)
     kind: ClassVar[str] = "psd"
 
     def __post_init__(self):
@@ -125,6 +128,17 @@ class Spectrum(Signal):
 
     def __call__(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
+        key = (t.shape, hash(t.tobytes()))
+        if key in self._memo:
+            return self._memo[key].copy()
+        out = self._evaluate(t)
+        if t.size > 1000:
+            if len(self._memo) >= 4:
+                self._memo.pop(next(iter(self._memo)))
+            self._memo[key] = out.copy()
+        return out
+
+    def _evaluate(self, t: np.ndarray) -> np.ndarray:
         flat = t.reshape(-1)
         out = np.zeros(flat.size)
         w = 2.0 * np.pi * self.frequencies

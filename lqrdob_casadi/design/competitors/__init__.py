@@ -84,7 +84,7 @@ def _dob(config, knob, K, L, noise_std):
 FAMILIES = {
     "PID": Family("PID", "crossover (Hz)", 1.0, 1000.0, _pid),
     "ADRC": Family("ADRC", "wc (rad/s)", 5.0, 5000.0, _adrc),
-    "LQG": Family("LQG", "q (V^2/sample)", 1e-20, 1e-2, _lqg),
+    "LQG": Family("LQG", "q (V^2/sample)", 1e-16, 1e-2, _lqg),
     "DOB-LQR": Family("DOB-LQR", "R scale", 1e-3, 1e6, _dob),
 }
 

@@ -1,0 +1,195 @@
+"""The jitter comparison: every controller tuned by the one rule, then simulated on the same spectrum.
+
+For each family of :data:`~lqrdob_casadi.design.competitors.FAMILIES` the knob is tuned
+(:func:`~lqrdob_casadi.analysis.jitter.tune`); the config's DOB-LQR as designed and, on the paper's
+axis, the paper's printed gains are added untuned. Each is simulated by
+:func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
+scenario (same seeds), and the residual is measured after ``settle`` seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..design import design
+from ..design.competitors import FAMILIES, DobLqr
+from ..design.controller import discretize
+from ..design.matching import match_reference
+from ..errors import ScenarioError
+from ..model.config import Config, load_preset
+from ..model.scenario import Scenario
+from ..model.spectrum import Spectrum
+from .jitter import Targets, Tuned, check_spectral, evaluate, tune
+from .margins import analyze_loop
+from .frequency import sampled_loop
+from .simulate import simulate
+
+__all__ = ["JitterRun", "JitterComparison", "jitter_scenario", "compare_jitter", "DEFAULT_SETTLE"]
+
+DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
+
+
+@dataclass(frozen=True, eq=False)
+class JitterRun:
+    """One controller of the comparison, tuned, analysed and simulated.
+
+    Attributes
+    ----------
+    name, family : str
+    tuned : Tuned
+        Controller, margins on the full analysis grid, predicted jitter, verdict on the targets.
+    t, z, u : arrays
+        Sample times, position (rad) and computed control (V) after the settling time.
+    residual_rms, u_rms, u_peak : float
+        Simulated: rms of ``z`` (rad), rms and peak of ``u`` (V), after settling.
+    """
+
+    name: str
+    family: str
+    tuned: Tuned
+    t: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    residual_rms: float
+    u_rms: float
+    u_peak: float
+
+    @property
+    def knob(self) -> float | None:
+        return self.tuned.controller.knob
+
+    def as_dict(self) -> dict:
+        """The JSON row: ``name, knob, residual_rms`` (rad), ``u_rms`` (V), margins, and the rest."""
+        an, pred = self.tuned.analysis, self.tuned.prediction
+
+        def num(v):
+            return None if v is None or not math.isfinite(v) else float(v)
+
+        return {
+            "name": self.name,
+            "family": self.family,
+            "knob": num(self.knob),
+            "knob_name": self.tuned.controller.knob_name,
+            "residual_rms": num(self.residual_rms),
+            "predicted_residual_rms": num(pred.residual_rms),
+            "predicted_parts": {k: num(v) for k, v in pred.residual_parts.items()},
+            "u_rms": num(self.u_rms),
+            "u_peak": num(self.u_peak),
+            "peak_sensitivity_db": num(an.peak_sensitivity_db),
+            "delay_margin_samples": num(an.delay_margin_samples),
+            "crossover_hz": num(an.crossover_hz),
+            "meets_targets": self.tuned.feasible,
+            "violations": list(self.tuned.violations),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class JitterComparison:
+    """Every run, the scenario they shared, the targets and the time it all took (s)."""
+
+    runs: tuple[JitterRun, ...]
+    scenario: Scenario
+    targets: Targets
+    settle: float
+    wall_s: float
+
+    def best_tuned(self) -> JitterRun:
+        """The tuned run with the least simulated residual among those that meet the targets."""
+        ok = [r for r in self.runs if r.family in FAMILIES and r.tuned.feasible]
+        return min(ok or self.runs, key=lambda r: r.residual_rms)
+
+
+def jitter_scenario(config: Config, *, duration: float | None = None, seed: int | None = None) -> Scenario:
+    """The config's scenario, checked to be spectral, with ``duration`` and the seeds replaced if given.
+
+    ``seed`` reseeds ``d`` (``seed``), each distinct ``w`` spectrum (``seed + 1``, ...) and the noise (``seed + 100``).
+    """
+    sc = config.scenario
+    if sc is None:
+        raise ScenarioError("the jitter comparison needs a [scenario] with d or w of kind 'psd'")
+    check_spectral(sc)
+    if not any(isinstance(s, Spectrum) for s in (sc.d, *sc.w)) and not sc.has_noise:
+        raise ScenarioError("[scenario] has neither a 'psd' disturbance nor sensor noise: there is no jitter to compare")
+    kw = {}
+    if duration is not None:
+        if not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
+            raise ScenarioError(f"--duration must be a positive number of seconds; got {duration!r}")
+        kw["duration"] = float(duration)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(f"--seed must be an integer >= 0; got {seed!r}")
+        if isinstance(sc.d, Spectrum):
+            kw["d"] = dataclasses.replace(sc.d, seed=seed)
+        fresh = {}
+        for s in sc.w:
+            if isinstance(s, Spectrum) and id(s) not in fresh:
+                fresh[id(s)] = dataclasses.replace(s, seed=seed + 1 + len(fresh))
+        kw["w"] = tuple(fresh.get(id(s), s) for s in sc.w)
+        kw["noise_seed"] = seed + 100
+    return dataclasses.replace(sc, **kw)
+
+
+def _printed(config: Config):
+    """The paper's printed K and L on this config's loop, or None when the axis is not the paper's."""
+    pp = load_preset("paper-printed")
+    same = all(np.array_equal(getattr(pp.axis, m), getattr(config.axis, m)) for m in ("A1", "B1"))
+    if not same:
+        return None
+    K1, K2 = match_reference(config.axis, config.ref)
+    lp = config.loop
+    ctrl = discretize(config.axis, config.ref, K1, K2, pp.lqr.K, pp.observer.L, lp.Ts, lp.u_max, delay=lp.delay)
+    return DobLqr.wrap("DOB-LQR (printed gains)", ctrl, None)
+
+
+def _simulate(config: Config, controller, scenario: Scenario, settle: float):
+    if isinstance(controller, DobLqr):
+        res = simulate(config.axis, controller.controller, scenario, compiled=False)
+    else:
+        res = simulate(config.axis, controller, scenario, step=controller.step_function(), compiled=False)
+    keep = res.t >= settle
+    if keep.sum() < 2:
+        raise ScenarioError(f"[scenario] duration {scenario.duration:g} s leaves nothing after the {settle:g} s of settling")
+    z, u = res.z[keep], res.u[keep]
+    return res.t[keep], z, u
+
+
+def compare_jitter(
+    config: Config, *, duration: float | None = None, seed: int | None = None, settle: float = DEFAULT_SETTLE,
+    targets: Targets = Targets(), families=tuple(FAMILIES),
+) -> JitterComparison:
+    """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual."""
+    t0 = time.perf_counter()
+    scenario = jitter_scenario(config, duration=duration, seed=seed)
+    d = design(config)
+    entries = []
+    for fam in families:
+        tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
+        entries.append((f"{fam} (tuned)", fam, tuned.controller))
+    entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, 1.0)))
+    printed = _printed(config)
+    if printed is not None:
+        entries.append((printed.name, "printed", printed))
+    runs = []
+    for name, fam, ctrl in entries:
+        # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
+        full = evaluate(config.axis, ctrl, scenario, targets, frequencies=_full_grid(ctrl.Ts))
+        t, z, u = _simulate(config, ctrl, scenario, settle)
+        runs.append(
+            JitterRun(name, fam, full, t, z, u, float(np.sqrt(np.mean(z**2))), float(np.sqrt(np.mean(u**2))), float(np.max(np.abs(u))))
+        )
+    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0)
+
+
+def _full_grid(Ts: float) -> np.ndarray:
+    from .frequency import default_frequencies
+
+    return default_frequencies(Ts)
+
+
+# Re-exported for callers that analyse one controller by hand.
+analyze = lambda axis, ctrl: analyze_loop(sampled_loop(axis, ctrl))  # noqa: E731
