@@ -24,6 +24,7 @@ COMMANDS = {
     "simulate": ("simulate", "simulate the sampled-data closed loop and compare"),
     "codegen": ("codegen", "generate the C controller for the loop"),
     "bench": ("bench", "measure the step cost and the simulator's speed"),
+    "jitter": ("jitter", "residual jitter of DOB-LQR against tuned PID, ADRC and LQG"),
     "analyze": ("analyze", "margins, sensitivity and rejection of the sampled loop"),
 }
 

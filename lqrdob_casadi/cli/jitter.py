@@ -1,0 +1,96 @@
+"""``lqrdob jitter``: residual jitter of DOB-LQR against PID, ADRC and LQG, each tuned by one rule.
+
+``lqrdob jitter [CONFIG | --preset NAME] [--duration S] [--seed S] [--plot DIR] [--json]``
+
+The config's ``[scenario]`` must give ``d`` and/or ``w`` of kind ``psd`` and/or sensor noise (the
+``paper-jitter`` preset does). Every family's knob is chosen for the least predicted residual with
+peak |S| <= 6 dB, delay margin >= 1 sample and 4 u_rms <= u_max (docs/jitter.md).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ._common import add_config_arguments, load_config
+
+__all__ = ["add_arguments", "run", "DEFAULT_PRESET"]
+
+DEFAULT_PRESET = "paper-jitter"
+
+
+def add_arguments(p) -> None:
+    add_config_arguments(p)
+    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
+    p.add_argument("--seed", type=int, metavar="S", help="reseed the spectra and the sensor noise")
+    p.add_argument("--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR")
+
+
+def _fmt(v, spec: str, scale: float = 1.0) -> str:
+    return "-" if v is None or not math.isfinite(v) else format(v * scale, spec)
+
+
+def _table(cmp) -> str:
+    head = (
+        f"{'controller':<26} {'knob':>18} {'residual':>10} {'predicted':>10} {'u rms':>8} {'peak |u|':>8} "
+        f"{'peak |S|':>8} {'delay m.':>8}  targets"
+    )
+    units = f"{'':<26} {'':>18} {'(urad)':>10} {'(urad)':>10} {'(V)':>8} {'(V)':>8} {'(dB)':>8} {'(samp.)':>8}"
+    rows = [head, units]
+    for r in cmp.runs:
+        d = r.as_dict()
+        knob = "-" if d["knob"] is None else f"{d['knob_name'].split(' ')[0]}={d['knob']:.4g}"
+        rows.append(
+            f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} {_fmt(d['predicted_residual_rms'], '.3f', 1e6):>10} "
+            f"{_fmt(d['u_rms'], '.4f'):>8} {_fmt(d['u_peak'], '.3f'):>8} {_fmt(d['peak_sensitivity_db'], '.2f'):>8} "
+            f"{_fmt(d['delay_margin_samples'], '.2f'):>8}  {'met' if d['meets_targets'] else '; '.join(d['violations'])}"
+        )
+    return "\n".join(rows)
+
+
+def run(args) -> int:
+    from ..analysis.jitter_compare import compare_jitter
+    from ..model import config as cfg
+
+    if args.config and args.preset:
+        raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
+    config = load_config(args) if (args.config or args.preset) else cfg.load_preset(DEFAULT_PRESET)
+    cmp = compare_jitter(config, duration=args.duration, seed=args.seed)
+    figures = []
+    if args.plot:
+        from ..analysis.jitter_plots import plot_jitter
+
+        figures = [str(p) for p in plot_jitter(cmp, args.plot)]
+    best = cmp.best_tuned()
+    dob = next((r for r in cmp.runs if r.family == "DOB-LQR"), None)
+    if args.json:
+        out = {
+            "name": config.name,
+            "duration": cmp.scenario.duration,
+            "settle": cmp.settle,
+            "targets": {
+                "peak_sensitivity_db": cmp.targets.peak_sensitivity_db,
+                "delay_margin_samples": cmp.targets.delay_margin_samples,
+                "u_peak_sigmas": cmp.targets.u_peak_sigmas,
+            },
+            "controllers": [r.as_dict() for r in cmp.runs],
+            "best": best.name,
+            "wall_s": cmp.wall_s,
+            "figures": figures,
+        }
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"lqrdob jitter: {config.name}, {cmp.scenario.duration:g} s simulated, rms after {cmp.settle:g} s")
+    print(
+        f"tuning rule: least predicted residual with peak |S| <= {cmp.targets.peak_sensitivity_db:g} dB, delay margin >= "
+        f"{cmp.targets.delay_margin_samples:g} sample, {cmp.targets.u_peak_sigmas:g} u_rms <= u_max"
+    )
+    print(_table(cmp))
+    if dob is not None:
+        ratio = dob.residual_rms / best.residual_rms
+        verdict = "is the best" if best is dob else f"is {ratio:.2f}x the best tuned ({best.name}, {best.residual_rms * 1e6:.3f} urad)"
+        print(f"DOB-LQR (tuned), {dob.residual_rms * 1e6:.3f} urad, {verdict}")
+    for f in figures:
+        print(f"wrote {f}")
+    print(f"({cmp.wall_s:.1f} s)")
+    return 0
