@@ -52,7 +52,7 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
         ls = STYLES[i % len(STYLES)]
         ax.loglog(f[1:], P[1:] * 1e12, ls=ls, label=f"{run.name}: {run.residual_rms * 1e6:.2f} urad rms")
         cum = np.sqrt(np.cumsum(P) * (f[1] - f[0]))
-        ax2.semilogx(f[1:], cum[1:] * 1e6, ls=ls, label=run.name)
+        ax2.loglog(f[1:], cum[1:] * 1e6, ls=ls, label=run.name)  # log: the runs span two decades
     ax.set(xlabel="frequency (Hz)", ylabel="PSD (urad^2/Hz)")
     ax2.set(xlabel="frequency (Hz)", ylabel="cumulative rms (urad)")
     for a in (ax, ax2):

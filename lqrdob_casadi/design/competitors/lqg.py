@@ -35,8 +35,8 @@ from ._base import Competitor, saturate
 
 __all__ = ["Lqg", "augmented_model", "kalman_gain"]
 
-# A sensor channel the scenario calls noiseless gets this fraction of the noisiest one's variance:
-# a zero variance makes the filter's Riccati equation singular.
+# A sensor channel the scenario calls noiseless gets this fraction of the noisiest one's variance
+# (a zero variance makes the filter's Riccati equation singular); the others keep their own.
 NOISE_FLOOR = 1e-6
 
 
@@ -114,7 +114,7 @@ class Lqg(Competitor):
             )
         if not q > 0:
             raise ConfigError(f"LQG disturbance intensity q must be positive (V^2 per sample); got {q!r}")
-        var = np.maximum(std**2, NOISE_FLOOR * float(np.max(std**2)))
+        var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))  # only the noiseless channels
         Aa, Ba, Ca, G = augmented_model(axis, Ts)
         M, _ = kalman_gain(Aa, Ca, G, q, np.diag(var))
         return cls("LQG", Ts, u_max, delay, axis.nx, q, "q (V^2/sample)", np.atleast_2d(K), M, Aa, Ba, float(q))
