@@ -158,6 +158,15 @@ def _sources(scenario: Scenario, nw: int, which: str):
     return list(groups.values())
 
 
+def _stationary_covariance(A: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """``Sigma = A Sigma A' + W`` on the balanced ``A``: the loop's states differ by orders of magnitude in
+    scale (rad, V, V s), which alone makes the Kronecker system look singular to LAPACK."""
+    Ab, (sc, perm) = sla.matrix_balance(A, permute=False, separate=True)
+    Tinv = 1.0 / sc
+    Sb = sla.solve_discrete_lyapunov(Ab, (Tinv[:, None] * W) * Tinv[None, :])
+    return (sc[:, None] * Sb) * sc[None, :]
+
+
 def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:
     """The stationary residual and control rms of ``loop`` under ``scenario``'s spectra and noise."""
     check_spectral(scenario)
@@ -170,7 +179,7 @@ def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:
         N = np.diag(np.asarray(scenario.noise_std, dtype=float) ** 2)
         # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
         Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
-        Sigma = sla.solve_discrete_lyapunov(loop.A_cl, Bn @ N @ Bn.T)
+        Sigma = _stationary_covariance(loop.A_cl, Bn @ N @ Bn.T)
         nc = loop.Ac.shape[0]
         Cp = np.hstack([loop.C1, np.zeros((1, nc))])
         vz_n = float((Cp @ Sigma @ Cp.T)[0, 0])
