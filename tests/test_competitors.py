@@ -11,13 +11,12 @@ import math
 import control
 import numpy as np
 import pytest
+from conftest import PAPER, TS
 
 from lqrdob_casadi.analysis.frequency import controller_state_space, sampled_loop
 from lqrdob_casadi.design.competitors import Adrc, DobLqr, Lqg, Pid
 from lqrdob_casadi.design.competitors.lqg import augmented_model
 from lqrdob_casadi.errors import ConfigError, ModelError
-
-from conftest import PAPER, TS
 
 
 def _tf_of(ss4, z):
@@ -64,7 +63,7 @@ def test_pid_anti_windup_holds_the_integral_at_the_back_calculation_fixed_point(
     step = pid.step_function()
     x, s = np.array([-1e-2, 0.0]), np.zeros(3)  # e = +1e-2 rad: Kp e alone is far beyond u_max
     for _ in range(20000):
-        u, s, _, u_raw = step(x, 0.0, s)
+        u, s, _, _ = step(x, 0.0, s)
     e = 1e-2
     # Back-calculation at rest: Ki Ts e + (Ts / Tt) (u_max - u_raw) = 0, u_raw = Kp e + I + Ki Ts e.
     I_fixed = pid.u_max + pid.Tt * pid.Ki * e - pid.Kp * e - pid.Ki * TS * e
@@ -77,8 +76,8 @@ def test_lqg_filter_is_python_controls_dlqe(paper_axis):
     std = np.array([1e-6, 7e-3])
     q = 1e-8
     lqg = Lqg.tuned(paper_axis, TS, K, q, std)
-    Aa, Ba, Ca, G = augmented_model(paper_axis, TS)
-    L_pred, P, _ = control.dlqe(Aa, G, Ca, [[q]], np.diag(std**2))
+    Aa, _, Ca, G = augmented_model(paper_axis, TS)
+    L_pred, _, _ = control.dlqe(Aa, G, Ca, [[q]], np.diag(std**2))
     # python-control's gain is the predictor's, x_{k+1|k} = A x_{k|k-1} + ... + L (y - C x): L = Aa M.
     np.testing.assert_allclose(Aa @ lqg.M, L_pred, rtol=1e-7, atol=1e-12)
 

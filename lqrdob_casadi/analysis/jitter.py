@@ -37,7 +37,7 @@ from ..model.spectrum import Spectrum
 from .frequency import SampledLoop, default_frequencies, sampled_loop
 from .margins import LoopAnalysis, analyze_loop
 
-__all__ = ["Targets", "JitterPrediction", "Tuned", "predict_jitter", "check_spectral", "evaluate", "shared_input_loop", "tune", "GRID_POINTS"]
+__all__ = ["GRID_POINTS", "JitterPrediction", "Targets", "Tuned", "check_spectral", "evaluate", "predict_jitter", "shared_input_loop", "tune"]
 
 GRID_POINTS = 16  # log grid over each family's knob range
 REFINE_POINTS = 6  # more between the best grid point's neighbours
@@ -161,7 +161,7 @@ def _sources(scenario: Scenario, nw: int, which: str):
 def _stationary_covariance(A: np.ndarray, W: np.ndarray) -> np.ndarray:
     """``Sigma = A Sigma A' + W`` on the balanced ``A``: the loop's states differ by orders of magnitude in
     scale (rad, V, V s), which alone makes the Kronecker system look singular to LAPACK."""
-    Ab, (sc, perm) = sla.matrix_balance(A, permute=False, separate=True)
+    Ab, (sc, _perm) = sla.matrix_balance(A, permute=False, separate=True)
     Tinv = 1.0 / sc
     Sb = sla.solve_discrete_lyapunov(Ab, (Tinv[:, None] * W) * Tinv[None, :])
     return (sc[:, None] * Sb) * sc[None, :]

@@ -25,11 +25,9 @@ from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
 from ..model.spectrum import Spectrum
 from .jitter import Targets, Tuned, check_spectral, evaluate, tune
-from .margins import analyze_loop
-from .frequency import sampled_loop
 from .simulate import simulate
 
-__all__ = ["JitterRun", "JitterComparison", "jitter_scenario", "compare_jitter", "DEFAULT_SETTLE"]
+__all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
 
 DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
 
@@ -160,10 +158,11 @@ def _simulate(config: Config, controller, scenario: Scenario, settle: float):
 
 def compare_jitter(
     config: Config, *, duration: float | None = None, seed: int | None = None, settle: float = DEFAULT_SETTLE,
-    targets: Targets = Targets(), families=tuple(FAMILIES),
+    targets: Targets | None = None, families=tuple(FAMILIES),
 ) -> JitterComparison:
     """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual."""
     t0 = time.perf_counter()
+    targets = Targets() if targets is None else targets
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
     entries = []
@@ -190,6 +189,3 @@ def _full_grid(Ts: float) -> np.ndarray:
 
     return default_frequencies(Ts)
 
-
-# Re-exported for callers that analyse one controller by hand.
-analyze = lambda axis, ctrl: analyze_loop(sampled_loop(axis, ctrl))  # noqa: E731

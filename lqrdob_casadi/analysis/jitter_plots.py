@@ -26,7 +26,7 @@ STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 
 def residual_psd(z: np.ndarray, Ts: float, *, resolution_hz: float = 0.2):
     """``(f, PSD)`` of ``z`` (one-sided, units^2/Hz) by Welch with segments of ``1 / resolution_hz`` s."""
-    nper = min(z.size, int(round(1.0 / (resolution_hz * Ts))))
+    nper = min(z.size, round(1.0 / (resolution_hz * Ts)))
     return welch(z, fs=1.0 / Ts, window="hann", nperseg=nper, detrend="constant")
 
 

@@ -14,7 +14,7 @@ import math
 
 from ._common import add_config_arguments, load_config
 
-__all__ = ["add_arguments", "run", "DEFAULT_PRESET"]
+__all__ = ["DEFAULT_PRESET", "add_arguments", "run"]
 
 DEFAULT_PRESET = "paper-jitter"
 

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import ScenarioError
 from .scenario import Signal
 
-__all__ = ["Spectrum", "parse_psd", "PSD_KEYS"]
+__all__ = ["PSD_KEYS", "Spectrum", "parse_psd"]
 
 # key -> default (``...``: required). Lines and floor both default to none: the empty spectrum is zero.
 PSD_KEYS = {
@@ -100,7 +100,7 @@ class Spectrum(Signal):
         """Midpoints of the floor's grid, Hz (empty without a floor)."""
         if self.floor <= 0:
             return np.zeros(0)
-        n = max(1, int(round((self.f_max - self.f_min) / self.resolution)))
+        n = max(1, round((self.f_max - self.f_min) / self.resolution))
         return self.f_min + (np.arange(n) + 0.5) * self.resolution
 
     def psd(self, f) -> np.ndarray:

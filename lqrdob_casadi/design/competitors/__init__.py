@@ -19,8 +19,8 @@ DOB-LQR    the paper's controller                 R scale                     ``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -34,7 +34,7 @@ from .doblqr import DobLqr
 from .lqg import Lqg
 from .pid import Pid
 
-__all__ = ["Competitor", "Pid", "Adrc", "Lqg", "DobLqr", "Family", "FAMILIES", "build", "dob_lqr", "saturate"]
+__all__ = ["FAMILIES", "Adrc", "Competitor", "DobLqr", "Family", "Lqg", "Pid", "build", "dob_lqr", "saturate"]
 
 
 def dob_lqr(config: Config, r_scale: float, L: np.ndarray, *, name: str = "DOB-LQR") -> DobLqr:

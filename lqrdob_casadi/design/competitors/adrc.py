@@ -32,7 +32,7 @@ from ...model.axis import Axis
 from ...model.sampling import zoh
 from ._base import Competitor, saturate
 
-__all__ = ["Adrc", "eso_matrices", "DEFAULT_OBSERVER_RATIO"]
+__all__ = ["DEFAULT_OBSERVER_RATIO", "Adrc", "eso_matrices"]
 
 DEFAULT_OBSERVER_RATIO = 5.0  # wo / wc
 

@@ -30,7 +30,7 @@ from ...model.axis import Axis
 from ...model.sampling import zoh
 from ._base import Competitor, saturate
 
-__all__ = ["Pid", "LEAD_RATIO", "INTEGRAL_RATIO"]
+__all__ = ["INTEGRAL_RATIO", "LEAD_RATIO", "Pid"]
 
 LEAD_RATIO = 3.0  # derivative zero at wc / 3, filter pole at 3 wc
 INTEGRAL_RATIO = 10.0  # integral zero at wc / 10
