@@ -169,7 +169,9 @@ def compare_jitter(
     for fam in families:
         tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
         entries.append((f"{fam} (tuned)", fam, tuned.controller))
-    entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, 1.0)))
+    # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
+    rho = float(d.weighting.rho) if getattr(d, "weighting", None) is not None else 1.0
+    entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, rho)))
     printed = _printed(config)
     if printed is not None:
         entries.append((printed.name, "printed", printed))
