@@ -155,3 +155,24 @@ def test_every_competitor_runs_in_the_sampled_loop_analysis(paper_axis):
     for c in (Pid.tuned(paper_axis, TS, 100.0), Adrc.tuned(paper_axis, TS, 200.0)):
         loop = sampled_loop(paper_axis, c)
         assert np.max(np.abs(np.linalg.eigvals(loop.A_cl))) < 1
+
+
+@pytest.mark.parametrize("family", ["PID", "ADRC", "LQG"])
+def test_competitor_step_compiles_to_c_that_matches_casadi(paper_axis, family, tmp_path):
+    from lqrdob_casadi.ccode.build import c_compiler, compile_function
+
+    if c_compiler() is None:
+        pytest.skip("no C compiler")
+    K = np.array([[-60.0, -20.0]])
+    make = {
+        "PID": lambda: Pid.tuned(paper_axis, TS, 300.0, u_max=0.5),
+        "ADRC": lambda: Adrc.tuned(paper_axis, TS, 300.0, u_max=0.5),
+        "LQG": lambda: Lqg.tuned(paper_axis, TS, K, 1e-8, [1e-6, 7e-3], u_max=0.5),
+    }
+    step = make[family]().step_function()
+    built = compile_function(step, cache_dir=tmp_path).function
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # some inside and some beyond the +-0.5 V limit
+        args = (rng.normal(0, [1e-2, 1.0]), rng.normal(0, 1e-2), rng.normal(0, 0.3, step.size1_in(2)))
+        for a, b in zip(step(*args), built(*args)):
+            np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-12, atol=1e-15)

@@ -97,7 +97,7 @@ def test_unknown_section_is_named():
 
 
 def test_unknown_preset_lists_the_presets():
-    with pytest.raises(ConfigError, match=r"unknown preset 'paper2'; the built-in presets are \['paper', 'paper-printed'\]"):
+    with pytest.raises(ConfigError, match=r"unknown preset 'paper2'; the built-in presets are \['paper', 'paper-printed', 'paper-jitter'\]"):
         load_preset("paper2")
 
 
