@@ -176,3 +176,12 @@ def test_competitor_step_compiles_to_c_that_matches_casadi(paper_axis, family, t
         args = (rng.normal(0, [1e-2, 1.0]), rng.normal(0, 1e-2), rng.normal(0, 0.3, step.size1_in(2)))
         for a, b in zip(step(*args), built(*args)):
             np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-12, atol=1e-15)
+
+
+def test_one_sample_of_delay_makes_the_pid_z_to_the_minus_one_times_itself(paper_axis):
+    # A PID has no model to predict with, and in the linear loop nothing inside it sees u: the
+    # delayed one is the undelayed one times z^-1. (ADRC's ESO is fed the control applied now, so its
+    # inner loop changes with the delay and no such identity holds.)
+    z = _z(FREQS)
+    d0, d1 = (Pid.tuned(paper_axis, TS, 200.0, delay=d).state_space() for d in (0, 1))
+    np.testing.assert_allclose(_tf_of(d1, z), _tf_of(d0, z) / z[:, None, None], rtol=1e-8)
