@@ -27,6 +27,7 @@ COMMANDS = {
     "codegen": ("codegen", "generate the C controller for the loop"),
     "fit": ("fit", "fit the axis to a measured frequency response or time record"),
     "bench": ("bench", "measure the step cost and the simulator's speed"),
+    "jitter": ("jitter", "residual jitter of DOB-LQR against tuned PID, ADRC and LQG"),
     "analyze": ("analyze", "margins, sensitivity and rejection of the sampled loop"),
 }
 

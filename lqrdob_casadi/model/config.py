@@ -29,7 +29,7 @@ __all__ = [
     "load", "load_preset", "parse", "preset_text", "PRESETS", "DEFAULT_PRESET",
 ]
 
-PRESETS = ("paper", "paper-printed")
+PRESETS = ("paper", "paper-printed", "paper-jitter")  # paper-jitter: docs/jitter.md
 DEFAULT_PRESET = "paper"
 LQR_METHODS = ("sampled", "continuous", "given")
 OBSERVER_METHODS = ("bandwidth", "given")
