@@ -158,10 +158,12 @@ def test_with_a_sample_of_delay_every_row_is_certified_for_the_delayed_loop(dela
 def test_with_a_sample_of_delay_every_stable_row_runs_without_diverging(delayed_table):
     _, table = delayed_table
     for r in table.rows:
-        if r.kind is MethodKind.CONTINUOUS:  # the paper's continuous gain is unstable at Ts, delay or not
-            assert not r.stable and r.performance is None
+        if not r.stable:
+            # Only the continuous-time gain may be unstable at Ts (it is at the paper's weights), and an
+            # unstable row is reported, not simulated.
+            assert r.kind is MethodKind.CONTINUOUS and r.performance is None, r.name
             continue
-        assert r.stable and r.performance.diverged_at is None, r.name
+        assert r.performance.diverged_at is None, r.name
     assert "DIVERGED" not in format_table(table)
 
 

@@ -57,12 +57,22 @@ def test_design_cross_checks_are_a_json_object_with_the_report_keys(paper_design
     assert len(cc["sampled"]["K_riccati"]) == paper_design.axis.nx  # flat, as the report prints it
 
 
-@pytest.mark.parametrize("cross_check", [True, False])
-def test_design_summary_is_the_json_the_design_command_prints(paper_design, printed_design, cross_check):
-    # The keys scripts read from `lqrdob design --json` (cli/design.py's design_summary) stay as they are.
-    from lqrdob_casadi.cli.design import design_summary
+# The keys scripts read from `lqrdob design --json` (README.md, docs/design.md): they stay as they are.
+DESIGN_JSON_KEYS = {
+    "name", "Ts", "u_max", "lqr_method", "observer_method", "K1", "K2", "K", "L", "observer_bandwidth",
+    "certified", "sampled_spectral_radius", "sampled_spectral_radius_by_F", "feedback_loop", "warnings",
+    "lqr_certificate", "dob_certificate", "cross_checks", "weighting",
+}
 
+
+@pytest.mark.parametrize("cross_check", [True, False])
+def test_design_json_has_the_documented_keys_and_the_designs_numbers(paper_design, printed_design, cross_check):
     d = paper_design if cross_check else printed_design
-    assert json.loads(json.dumps(to_jsonable(d.summary()), allow_nan=False)) == json.loads(
-        json.dumps(design_summary(d))
-    )
+    s = json.loads(json.dumps(to_jsonable(d.summary()), allow_nan=False))
+    assert set(s) == DESIGN_JSON_KEYS
+    np.testing.assert_array_equal(s["K"], np.ravel(d.K))
+    np.testing.assert_array_equal(s["L"], np.ravel(d.L))
+    assert s["u_max"] is None  # no actuator limit in either preset: JSON null, never Infinity
+    assert s["sampled_spectral_radius"] == max(d.sampled.spectral_radius.values())
+    assert (s["cross_checks"] == {}) is (not cross_check)
+    assert (s["weighting"] is None) is (d.config.lqr.targets is None)

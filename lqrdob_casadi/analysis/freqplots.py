@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from .margins import LoopAnalysis
-from .plots import COLORS, STYLES
+from .plots import STYLES, method_color
 
 __all__ = ["FREQUENCY_FIGURES", "plot_loops"]
 
@@ -44,7 +44,8 @@ def _fmin(loops) -> float:
 
 def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
     fig, (mag, ph) = _fig(2, "Loop gain L at the plant input (sampled loop; u_in = -L u_in)")
-    for i, ((name, a), color, style) in enumerate(zip(loops.items(), COLORS, STYLES)):
+    for i, ((name, a), style) in enumerate(zip(loops.items(), STYLES)):
+        color = method_color(name, first=i == 0)
         r = a.response
         z = 10 - i
         gm = "none" if a.gain_margin_db is None else f"{a.gain_margin_db:.1f} dB"
@@ -80,7 +81,8 @@ def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
 
 def _sensitivity(loops: Mapping[str, LoopAnalysis], lines_hz, path: Path) -> None:
     fig, (sa, ta) = _fig(2, "Sensitivity |S| (error rejection) and complementary sensitivity |T| at the plant input")
-    for i, ((name, a), color, style) in enumerate(zip(loops.items(), COLORS, STYLES)):
+    for i, ((name, a), style) in enumerate(zip(loops.items(), STYLES)):
+        color = method_color(name, first=i == 0)
         r = a.response
         z = 10 - i
         sa.semilogx(
@@ -124,8 +126,8 @@ def _nyquist(name: str, a: LoopAnalysis, path: Path) -> None:
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     L = a.response.L
-    ax.plot(L.real, L.imag, color=COLORS[0], lw=1.5, label=f"L, 0 < f <= Nyquist ({name})")
-    ax.plot(L.real, -L.imag, color=COLORS[0], lw=0.8, ls="--", alpha=0.6, label="L, negative frequencies")
+    ax.plot(L.real, L.imag, color=method_color(name, first=True), lw=1.5, label=f"L, 0 < f <= Nyquist ({name})")
+    ax.plot(L.real, -L.imag, color=method_color(name, first=True), lw=0.8, ls="--", alpha=0.6, label="L, negative frequencies")
     ax.add_patch(Circle((0, 0), 1, fill=False, color="0.5", lw=0.8, ls=":"))
     alpha = a.disk.alpha
     if alpha < 2:

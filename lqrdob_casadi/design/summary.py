@@ -20,7 +20,7 @@ from .lqr import CrossChecks, LqrKind
 if TYPE_CHECKING:
     from . import Design
 
-__all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "summarize"]
+__all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "FeedbackLoopSummary", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,18 @@ class DobCertificateSummary:
     P3: np.ndarray
 
 
+@dataclass(frozen=True)
+class FeedbackLoopSummary:
+    """The feedback loop alone: the sampled loop with the reference model's states removed.
+
+    ``slowest_time_constant_s`` is ``inf`` (``null`` in JSON) when the loop does not decay.
+    """
+
+    spectral_radius: float
+    slowest_time_constant_s: float
+    reference_model_spectral_radius: float
+
+
 def _empty_when_none(value):
     # The report has always printed {} for a design without cross-checks; scripts may test for it.
     return {} if value is None else value
@@ -82,10 +94,15 @@ class DesignSummary:
         The worst over the uncertainty's values.
     sampled_spectral_radius_by_F : dict of str to float
         Keyed ``"-1"``, ``"+0"``, ``"+1"``.
+    feedback_loop : FeedbackLoopSummary
+    warnings : tuple of str
+        Why the certified loop may still not do its job (:func:`lqrdob_casadi.design.fitness_warnings`).
     lqr_certificate : LqrCertificateSummary
     dob_certificate : DobCertificateSummary
     cross_checks : CrossChecks or None
         ``{}`` in JSON when not computed.
+    weighting : dict or None
+        With ``[lqr] targets``: the weighting chosen for them (:meth:`TargetDesign.summary`).
 
     See Also
     --------
@@ -105,9 +122,12 @@ class DesignSummary:
     certified: bool
     sampled_spectral_radius: float
     sampled_spectral_radius_by_F: dict[str, float]
+    feedback_loop: FeedbackLoopSummary
+    warnings: tuple[str, ...]
     lqr_certificate: LqrCertificateSummary
     dob_certificate: DobCertificateSummary
     cross_checks: CrossChecks | None = field(default=None, metadata={JSON: _empty_when_none})
+    weighting: dict | None = None
 
 
 def summarize(d: Design) -> DesignSummary:
@@ -128,6 +148,14 @@ def summarize(d: Design) -> DesignSummary:
         certified=d.certified,
         sampled_spectral_radius=sc.rho,
         sampled_spectral_radius_by_F={f"{F:+g}": v for F, v in sc.spectral_radius.items()},
+        feedback_loop=FeedbackLoopSummary(
+            spectral_radius=sc.loop_rho,
+            slowest_time_constant_s=sc.loop_time_constant,
+            reference_model_spectral_radius=float(
+                np.max(np.abs(np.linalg.eigvals(np.eye(d.axis.nx) + d.controller.Phi_r_minus_I)))
+            ),
+        ),
+        warnings=tuple(d.warnings),
         lqr_certificate=LqrCertificateSummary(
             holds=lc.holds,
             checks=lc.checks,
@@ -149,4 +177,5 @@ def summarize(d: Design) -> DesignSummary:
             P3=d.dob.P3,
         ),
         cross_checks=d.cross_checks,
+        weighting=None if d.weighting is None else d.weighting.summary(),
     )
