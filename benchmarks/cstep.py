@@ -96,7 +96,7 @@ def build(design, out: Path) -> dict:
         generate(design, gen, options=CodegenOptions(real=real), vectors=False)
         lib_dir = out / f"lib_{real}"
         _run(["make", "-s", "-C", CODEGEN, f"GEN={gen}", f"OUT={lib_dir}", f"CC={_cc()}", "lib"])
-        paths["objects"][f"generated_{real}"] = [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"]
+        paths["objects"][f"generated_{real}"] = [lib_dir / "lqrdob.o"]
         hand_o = out / f"hand_step_{real}.o"
         _run([_cc(), *CFLAGS, f"-DREAL={real}", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_step.c", "-o", hand_o])
         paths["objects"][f"hand_{real}"] = [hand_o]
@@ -198,7 +198,7 @@ def arm_objects(design_paths: dict, out: Path) -> dict | None:
     contract_o = out / "hand_contract_float_m4.o"
     _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_contract.c",
           "-o", contract_o])
-    return {"generated_float": [lib_dir / "lqrdob.o", lib_dir / "lqrdob_core.o"], "hand_float": [hand_o],
+    return {"generated_float": [lib_dir / "lqrdob.o"], "hand_float": [hand_o],
             "contract_float": [contract_o]}
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lqrdob_casadi.ccode import CodegenOptions
 from lqrdob_casadi.design import Design
 
 
@@ -49,5 +50,9 @@ def design_header(d: Design) -> str:
     }
     if np.isfinite(c.u_max):
         lines["D_UMAX"] = _real(c.u_max)
+    # hand_contract.c's plausibility bound and fail-safe counter: the generated step's defaults.
+    opts = CodegenOptions()
+    lines["D_INPUT_MAX"] = _real(opts.input_max) if np.isfinite(opts.input_max) else "REAL_MAX"
+    lines["D_FAULT_AFTER"] = f"{opts.fault_samples(c.Ts)}u"
     body = "\n".join(f"#define {k} {v}" for k, v in lines.items())
     return f"/* written by benchmarks/design_header.py for {d.config.name!r} */\n{body}\n"

@@ -25,8 +25,8 @@ AR     ?= ar
 
 HERE      := $(dir $(lastword $(MAKEFILE_LIST)))
 PREFIX_UC := $(shell echo '$(PREFIX)' | tr '[:lower:]' '[:upper:]')
-LIB_OBJ   := $(OUT)/$(PREFIX).o $(OUT)/$(PREFIX)_core.o
-HEADERS   := $(GEN)/$(PREFIX).h $(GEN)/$(PREFIX)_core.h
+LIB_OBJ   := $(OUT)/$(PREFIX).o
+HEADERS   := $(GEN)/$(PREFIX).h
 
 all: lib $(OUT)/replay
 lib: $(OUT)/lib$(PREFIX).a

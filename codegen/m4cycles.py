@@ -17,7 +17,7 @@ Method (codegen/PIL.md has the why):
    executed instruction, with its address. QEMU only says which instructions ran; it says nothing
    about time.
 3. Cut the trace from each entry of ``<prefix>_step`` to the first address back in ``main``: the
-   executed path of that call, callees (the CasADi core) included, the caller's ``BL`` not.
+   executed path of that call, callees (the reject path's helpers) included, the caller's ``BL`` not.
 4. Price every instruction of the path with :data:`TIMINGS`, from ``arm-none-eabi-objdump -d``:
    a conditional branch costs the taken price when the next executed address is not the next
    instruction. Literal-pool words (``.word`` in the disassembly) are data: counted as bytes, never
@@ -382,7 +382,7 @@ def measure(gen_dir: Path, *, prefix: str = "lqrdob", design_header: Path | None
     """Cycles of the generated step in ``gen_dir`` and, with ``design_header``, of the hand-written
     same-contract step; their ratios."""
     gen_dir = Path(gen_dir).resolve()
-    for f in (f"{prefix}.c", f"{prefix}_core.c", f"{prefix}.h"):
+    for f in (f"{prefix}.c", f"{prefix}.h"):
         if not (gen_dir / f).is_file():
             raise M4CyclesError(f"{gen_dir}: no {f} (write it with `lqrdob codegen ... --real float -o {gen_dir}`)")
     with tempfile.TemporaryDirectory() as tmp:
@@ -391,7 +391,7 @@ def measure(gen_dir: Path, *, prefix: str = "lqrdob", design_header: Path | None
         res = {"flags": " ".join([*CFLAGS, *ARCH, f"-ffp-contract={fp_contract}"]),
                "model": "ARM Cortex-M4 TRM (DDI 0439) Tables 3-1 and 7-1; lo: P=1, loads/stores pipelined; "
                         "hi: P=3, none pipelined; zero wait states"}
-        elf = build_elf([gen_dir / f"{prefix}.c", gen_dir / f"{prefix}_core.c"], [gen_dir], prefix,
+        elf = build_elf([gen_dir / f"{prefix}.c"], [gen_dir], prefix,
                         work / "cycles_generated.elf", fp_contract=fp_contract)
         res["generated"] = trace_elf(elf, prefix)
         if design_header is not None:

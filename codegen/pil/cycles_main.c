@@ -6,7 +6,8 @@
  *   common          small finite inputs from rest: accepted, not saturated
  *   saturated       a large position error: |u_raw| beyond u_max (for a design with a limit)
  *   rejected_input  x[0] = NaN: input check fails, output held
- *   rejected_result finite inputs near the largest real whose step overflows: result check fails
+ *   rejected_result plausible inputs from a state near the largest real: the step overflows, the
+ *                   result check fails
  *
  * PIL_PREFIX / PIL_PREFIX_UC name the API (lqrdob / LQRDOB by default; hand_contract / HAND_CONTRACT
  * for benchmarks/c/hand_contract.c).
@@ -32,7 +33,7 @@ typedef API(_real) real_t;
 
 static const char *const names[NCASES] = {"common", "saturated", "rejected_input", "rejected_result"};
 /* volatile: the inputs are read at run time, nothing about them is known to the compiler. */
-static volatile real_t zero = 0, big = sizeof(real_t) == 4 ? (real_t)1e37f : (real_t)1e307;
+static volatile real_t zero = 0, big = sizeof(real_t) == 4 ? (real_t)3e38f : (real_t)1.7e308;
 static volatile real_t sink;
 
 int main(void)
@@ -55,9 +56,10 @@ int main(void)
         } else if (c == 2) {
             x[0] = zero / zero;
         } else {
-            x[0] = big;
-            x[NX - 1] = NX > 1 ? -big : big;
-            r = big;
+            /* Plausible inputs from a state near the largest real: the step overflows (the inputs
+               themselves would be rejected by the plausibility bound before any arithmetic). */
+            x[0] = (real_t)1e-3 + zero;
+            st.s[0] = big;
         }
         flags[c] = API(_step)(&st, x, r, &u);
         sink = u;

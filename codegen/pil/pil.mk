@@ -20,7 +20,7 @@ PIL_CFLAGS  := -std=c99 -pedantic -Wall -Wextra -Werror -O2
 PIL_DIR     := $(HERE)pil/
 PIL_OUT     := $(OUT)/pil
 PIL_TABLE   := $(PIL_OUT)/pil_table_$(PIL_ROWS).c
-PIL_SRC     := $(GEN)/$(PREFIX).c $(GEN)/$(PREFIX)_core.c $(PIL_DIR)pil_main.c $(PIL_TABLE)
+PIL_SRC     := $(GEN)/$(PREFIX).c $(PIL_DIR)pil_main.c $(PIL_TABLE)
 PIL_DEFS    := -I$(GEN) -DPIL_PREFIX=$(PREFIX) -DPIL_PREFIX_UC=$(PREFIX_UC)
 
 $(PIL_OUT):

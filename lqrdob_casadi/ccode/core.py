@@ -3,13 +3,17 @@
 CasADi's CodeGenerator writes the step as one static function ``casadi_f0`` wrapped in its
 external-function API (``_n_in``, ``_name_in``, ``_sparsity_in``, ``_work``, reference counting,
 prefix macros with ``##``). A firmware build wants none of that API, so only the body of
-``casadi_f0`` is kept, and ``templates/core.in.c`` puts it in a function of our own,
-``<prefix>_core(arg, res)``, whose argument and result slots come from the Function's metadata
-(:func:`slots`). Four rewrites make the body build under the strict flag set, each checked to have
-matched what it expects:
+``casadi_f0`` is kept, and ``templates/controller.in.c`` puts it in a ``static`` function of the
+wrapper's translation unit, ``<prefix>_core``, whose parameters and result fields are the Function's
+own slots (:func:`slots`). The step calls it once, so the compiler inlines it: no pointer arrays,
+no call, the results in registers until the wrapper's checks commit them. Five rewrites make the
+body build under the strict flag set, each checked to have matched what it expects:
 
 - the pointer tests (``arg[2]? arg[2][0] : 0``, ``if (res[0]!=0) ...``) go: the wrapper passes every
-  slot (docs/benchmarks.md measures what they cost);
+  slot;
+- the slots are bound by name: ``arg[i][j]`` becomes the parameter named after input ``i``
+  (``x[j]``, or ``r`` for a one-number input, passed by value), ``res[i][j]=`` the field named after
+  output ``i`` of the result struct (``out->s_next[j]``, ``out->u``);
 - comparisons stored in a real (``a1=(a0<a2)``) and selections on a real (``a3=(a1?a0:0)``, ``!a1``)
   become explicit ``? 1.0 : 0.0`` and ``!= 0.0`` (clang's -Wfloat-conversion, MISRA 10.3/14.4);
 - constants are written in the real type (``2.0f``), so a float build has no double literal;
@@ -56,7 +60,9 @@ class CoreSource:
     name : str
         C symbol of the evaluation function (``<prefix>_core``).
     body : str
-        The statements of CasADi's ``casadi_f0``, rewritten (four-space indented).
+        The statements of CasADi's ``casadi_f0``, rewritten (four-space indented): inputs read as
+        ``name[j]`` (``name`` for a one-number input), results written as ``out->name[j]``
+        (``out->name``).
     inputs, outputs : tuple of Slot
         From the Function's ``name_in``/``sparsity_in`` and ``name_out``/``sparsity_out``.
     sz_iw, sz_w : int
@@ -112,11 +118,30 @@ def _body_of_f0(src: str, name: str) -> str:
     return m.group(1)
 
 
-def _rewrite(body: str, name: str, real: str, real_type: str) -> str:
+def _bind(body: str, name: str, ins, outs) -> str:
+    """``arg[i][j]`` -> the input's name, ``res[i][j]=`` -> the result field's, by the slots' names."""
+    def ref(slot, j, prefix=""):
+        j = int(j)
+        if not 0 <= j < slot.size:
+            raise CodegenError(f"{name}: entry {j} of {slot.name}[{slot.size}]; its output format changed")
+        return f"{prefix}{slot.name}" if slot.size == 1 else f"{prefix}{slot.name}[{j}]"
+
+    for s in (*ins, *outs):
+        if not re.fullmatch(r"[A-Za-z_]\w*", s.name) or s.name == "out" or re.fullmatch(r"a\d+", s.name):
+            raise CodegenError(f"{name}: slot name {s.name!r} cannot name a C parameter or field here")
+    body = re.sub(r"\barg\[(\d+)\]\[(\d+)\]", lambda m: ref(ins[int(m.group(1))], m.group(2)), body)
+    body = re.sub(r"\bres\[(\d+)\]\[(\d+)\]=", lambda m: ref(outs[int(m.group(1))], m.group(2), "out->") + "=", body)
+    if re.search(r"\b(arg|res)\b", body):
+        raise CodegenError(f"{name}: a use of arg/res the binding does not know; its output format changed")
+    return body
+
+
+def _rewrite(body: str, name: str, real: str, real_type: str, ins=(), outs=()) -> str:
     body, n_arg = _ARG_READ.subn(r"\2", body)
     body, n_res = _RES_WRITE.subn(r"\2", body)
     if n_arg + n_res == 0 or "]? arg" in body or "!=0)" in body:
         raise CodegenError(f"{name}: expected CasADi's pointer tests on arg/res; its output format changed")
+    body = _bind(body, name, ins, outs)
     one, zero = c_literal(1.0, real), c_literal(0.0, real)
     body = _CMP.sub(rf"\1=((\2\3\4) ? {one} : {zero});", body)
     body = _SEL.sub(rf"\1=((\2 != {zero}) ? \3 : {zero});", body)
@@ -138,7 +163,7 @@ def _check(body: str, name: str, real: str) -> None:
     if calls:
         raise CodegenError(f"{name}: the generated step calls {calls}; it must need no libm (write saturation "
                            "with if_else)")
-    for ln in body.splitlines():
+    for ln in body.replace("out->", "out.").splitlines():
         if ("?" in ln or "!" in ln or "<" in ln or ">" in ln) and not re.search(r"\? \S+ : \S+\);$", ln):
             raise CodegenError(f"{name}: a comparison the rewrites do not know: {ln.strip()!r}")
     if real == "float":
@@ -184,7 +209,7 @@ def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource
     if sizes["IW"] or sizes["W"]:
         raise CodegenError(f"{name}: CasADi asks for work arrays (iw {sizes['IW']}, w {sizes['W']}); the core "
                            "takes none")
-    body = _rewrite(_body_of_f0(source, name), name, real, real_type)
-    _check(body, name, real)
     ins, outs = slots(step)
+    body = _rewrite(_body_of_f0(source, name), name, real, real_type, ins, outs)
+    _check(body, name, real)
     return CoreSource(name=name, body=body, inputs=ins, outputs=outs, sz_iw=sizes["IW"], sz_w=sizes["W"])

@@ -3,8 +3,9 @@
 1. ``controller_step(ctrl, parametric=...)`` -> a named CasADi Function ``<prefix>_core``;
 2. CasADi's CodeGenerator -> the body of ``<prefix>_core`` (:mod:`.core` makes it embeddable);
 3. one context dict (:func:`context`: parameter layout, delay, state names and units, slots, real
-   type, prefix, limits) -> the Jinja2 templates ``templates/*.in.c|h`` -> ``<prefix>.c/.h`` (the
-   wrapper: state, input and result checks, fail-safe, flags) and ``<prefix>_core.c/.h``;
+   type, prefix, limits) -> the Jinja2 templates ``templates/controller.in.c|h`` -> ``<prefix>.h`` and
+   ``<prefix>.c``: the wrapper (state, input and result checks, fail-safe, flags) with the core as a
+   ``static`` function of the same translation unit, which the compiler inlines into the step;
 4. the golden vectors -> ``vectors.csv``: the project's simulator on the config's scenario (:mod:`.vectors`).
 
 Output is a pure function of the design and the options: no dates, no paths, no dictionary order,
@@ -114,7 +115,7 @@ def render(design, options: CodegenOptions = CodegenOptions()) -> GeneratedCode:
     Returns
     -------
     GeneratedCode
-        ``<prefix>.h``, ``<prefix>.c``, ``<prefix>_core.c``, ``<prefix>_core.h``.
+        ``<prefix>.h`` and ``<prefix>.c`` (the core is a ``static`` function inside ``<prefix>.c``).
     """
     ctrl = design.controller
     p = options.prefix
@@ -124,8 +125,6 @@ def render(design, options: CodegenOptions = CodegenOptions()) -> GeneratedCode:
     files = {
         f"{p}.h": render_template("controller.in.h", ctx, f"{p}.h"),
         f"{p}.c": render_template("controller.in.c", ctx, f"{p}.c"),
-        f"{p}_core.h": render_template("core.in.h", ctx, f"{p}_core.h"),
-        f"{p}_core.c": render_template("core.in.c", ctx, f"{p}_core.c"),
     }
     return GeneratedCode(files=files, design_hash=ctx["design_hash"], options=options, core=core, step=step,
                          context=ctx, parameters=controller_parameters(ctrl))

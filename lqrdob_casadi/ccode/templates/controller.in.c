@@ -1,7 +1,6 @@
 {% from "_macros.in" import banner with context %}
 {{ banner(fname) }}
 #include "{{ p }}.h"
-#include "{{ p }}_core.h"
 
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
 #error "{{ p }}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf checks of {{ p }}_step; build without them"
@@ -18,6 +17,33 @@ const {{ p }}_params {{ p }}_params_default = {
 {% endfor %}
 };
 {% endif %}
+
+/* What one evaluation of the core writes: the results of {{ core.signature }},
+   held here until the step's checks commit them to the state. */
+typedef struct {
+{% for o in core.outputs %}
+    {{ p }}_real {{ o.name }}{{ "[" ~ o.size ~ "]" if o.size > 1 }};
+{% endfor %}
+} {{ p }}_result;
+
+/*
+ * The body is CasADi's code of {{ core.signature }}
+ * (lqrdob_casadi.ccode.core says what was rewritten; nothing else was touched).
+{% if params %}
+ * The numbers come in through p, in the order of {{ p }}_params ({{ p }}.h).
+{% else %}
+ * The numbers are folded into its constants:
+{% for f in parameters %}
+ *   {{ f.name }} ({{ f.rows }}x{{ f.cols }}): {{ f.doc }}
+{% endfor %}
+ *   L (Phi - I) and L Gamma = {{ L_Gamma }} are formed once, before they meet x (they are of order Ts).
+{% endif %}
+ * Called once, from the step, so the compiler inlines it: the results stay in registers.
+ */
+static void {{ core.name }}({% for i in core.inputs %}{{ p ~ "_real " ~ i.name if i.size == 1 else "const " ~ p ~ "_real " ~ i.name ~ "[" ~ i.size ~ "]" }}, {% endfor %}{{ p }}_result *out)
+{
+{{ core.body }}
+}
 
 /* 1 if -lim <= v <= lim, else 0: NaN fails every comparison, +-Inf fails for a finite lim. No libm. */
 static int {{ p }}_in_range({{ p }}_real v, {{ p }}_real lim)
@@ -97,26 +123,15 @@ uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const 
 uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
 {% endif %}
 {
-{% set bind_in = {"x": "x", "r": "&r", "s": "s->s", "p": "pv"} %}
-{% set bind_out = {"u": "&u_new", "s_next": "s_next", "d_hat": "&d_hat", "u_raw": "&u_raw"} %}
-    const {{ p }}_real *arg[{{ P }}_CORE_N_IN];
-    {{ p }}_real *res[{{ P }}_CORE_N_OUT];
-    {{ p }}_real s_next[{{ P }}_NS];
-    {{ p }}_real u_new = ({{ p }}_real)0;
-    {{ p }}_real d_hat = ({{ p }}_real)0;
-    {{ p }}_real u_raw = ({{ p }}_real)0;
+    {{ p }}_result res;
 {% if params %}
     {{ p }}_real pv[{{ P }}_NP];
-{% endif %}
-    uint32_t flags = 0u;
     int i;
+{% endif %}
+    {{ p }}_real z;
+    uint32_t flags = 0u;
     int ok;
 
-    /* Each input on its own (a sum could overflow where every input is plausible). */
-    ok = {{ p }}_in_range(r, {{ P }}_INPUT_MAX);
-    for (i = 0; i < {{ P }}_NX; ++i) {
-        ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
-    }
     if ((s->flags & {{ P }}_FLAG_FAULT) != 0u) {
         s->flags = {{ P }}_FLAG_FAULT;
         *u = ({{ p }}_real)0;
@@ -125,55 +140,69 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
     } else if (!(prm->u_max > ({{ p }}_real)0)) { /* NaN, 0 or negative: the limit would act wrongly */
         flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS);
 {% endif %}
-    } else if (ok == 0) {
-        flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT);
     } else {
+        /* Each input on its own (a sum could overflow where every input is plausible). */
+        ok = {{ p }}_in_range(r, {{ P }}_INPUT_MAX);
+{% for v in x %}
+        ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_INPUT_MAX) : 0;
+{% endfor %}
+        if (ok == 0) {
+            flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT);
+        } else {
 {% if params %}
-        /* The core reads the numbers as one vector, in parameter_layout order. */
+            /* The core reads the numbers as one vector, in parameter_layout order. */
 {% for f in parameters %}
 {% if f.size == 1 %}
-        pv[{{ f.offset }}] = prm->{{ f.name }};
+            pv[{{ f.offset }}] = prm->{{ f.name }};
 {% else %}
-        for (i = 0; i < {{ f.size }}; ++i) {
-            pv[{{ f.offset ~ " + " if f.offset else "" }}i] = prm->{{ f.name }}[i];
-        }
+            for (i = 0; i < {{ f.size }}; ++i) {
+                pv[{{ f.offset ~ " + " if f.offset else "" }}i] = prm->{{ f.name }}[i];
+            }
 {% endif %}
 {% endfor %}
 {% endif %}
-{% for slot in core.inputs %}
-        arg[{{ P }}_CORE_IN_{{ slot.name | upper }}] = {{ bind_in[slot.name] }};
+{% set bind_in = {"x": "x", "r": "r", "s": "s->s", "p": "pv"} %}
+            {{ core.name }}({% for i in core.inputs %}{{ bind_in[i.name] }}, {% endfor %}&res);
+{% set results = [] %}
+{% for o in core.outputs %}
+{% for j in range(o.size) %}
+{% set _ = results.append("res." ~ o.name ~ ("[" ~ j ~ "]" if o.size > 1 else "")) %}
 {% endfor %}
-{% for slot in core.outputs %}
-        res[{{ P }}_CORE_OUT_{{ slot.name | upper }}] = {{ bind_out[slot.name] }};
 {% endfor %}
-        {{ core.name }}(arg, res);
-
-        /* Each result on its own: a sum of finite results can overflow, and then a test on the sum
-           would reject the same held state forever. */
-        ok = {{ p }}_in_range(u_new, {{ P }}_REAL_MAX);
-        ok = (ok != 0) ? {{ p }}_in_range(d_hat, {{ P }}_REAL_MAX) : 0;
-        ok = (ok != 0) ? {{ p }}_in_range(u_raw, {{ P }}_REAL_MAX) : 0;
-        for (i = 0; i < {{ P }}_NS; ++i) {
-            ok = (ok != 0) ? {{ p }}_in_range(s_next[i], {{ P }}_REAL_MAX) : 0;
-        }
-        if (ok == 0) {
-            /* The state that overflowed means nothing any more: restart from rest, from which a
-               plausible sample cannot overflow, so the next one is accepted. */
-            {{ p }}_rest(s);
-            flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT);
-        } else {
-            if (u_new != u_raw) {
-                flags = {{ P }}_FLAG_SATURATED;
+            /* Each result on its own, with a fast path: a finite sum means every result is finite (an
+               Inf or NaN among them makes the sum Inf or NaN). Only a sum that is not finite (a result
+               is not, or finite results overflowed the sum) has each result tested: a test on the sum
+               alone rejected a state whose sum overflowed, and so the same held state, for ever. */
+{% for e in results %}
+            {{ "z = " if loop.first else "    + " }}{{ e }}{{ ";" if loop.last }}
+{% endfor %}
+            ok = {{ p }}_in_range(z, {{ P }}_REAL_MAX);
+            if (ok == 0) {
+{% for e in results %}
+                ok = {{ "(ok != 0) ? " if not loop.first }}{{ p }}_in_range({{ e }}, {{ P }}_REAL_MAX){{ " : 0" if not loop.first }};
+{% endfor %}
             }
-            for (i = 0; i < {{ P }}_NS; ++i) {
-                s->s[i] = s_next[i];
+            if (ok == 0) {
+                /* The state that overflowed means nothing any more: restart from rest, from which a
+                   plausible sample cannot overflow, so the next one is accepted. */
+                {{ p }}_rest(s);
+                flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT);
+            } else {
+{% if u_max is not none or params %}
+                if (res.u != res.u_raw) {
+                    flags = {{ P }}_FLAG_SATURATED;
+                }
+{% endif %}
+{% for j in range(ns) %}
+                s->s[{{ j }}] = res.s_next[{{ j }}];
+{% endfor %}
+                s->u = res.u;
+                s->d_hat = res.d_hat;
+                s->u_raw = res.u_raw;
+                s->n_in_a_row = 0u;
+                s->flags = flags;
+                *u = res.u;
             }
-            s->u = u_new;
-            s->d_hat = d_hat;
-            s->u_raw = u_raw;
-            s->n_in_a_row = 0u;
-            s->flags = flags;
-            *u = u_new;
         }
     }
     return flags;
