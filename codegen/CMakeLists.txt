@@ -25,14 +25,14 @@ option(LQRDOB_BUILD_REPLAY "build the host replay harness and its test" ${_lqrdo
 
 get_filename_component(_gen "${LQRDOB_GENERATED_DIR}" ABSOLUTE BASE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
 set(_p "${LQRDOB_PREFIX}")
-foreach(_f "${_p}.h" "${_p}.c" "${_p}_core.h" "${_p}_core.c")
+foreach(_f "${_p}.h" "${_p}.c")
   if(NOT EXISTS "${_gen}/${_f}")
     message(FATAL_ERROR "${_gen}/${_f} is missing: run `lqrdob codegen -o ${_gen} --prefix ${_p}` "
                         "or set LQRDOB_GENERATED_DIR / LQRDOB_PREFIX")
   endif()
 endforeach()
 
-add_library(${_p}_controller STATIC "${_gen}/${_p}.c" "${_gen}/${_p}_core.c")
+add_library(${_p}_controller STATIC "${_gen}/${_p}.c")
 add_library(${_p}::controller ALIAS ${_p}_controller)
 target_include_directories(${_p}_controller PUBLIC "${_gen}")
 set_target_properties(${_p}_controller PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

@@ -251,36 +251,39 @@ _CONTRACT_SHIM = r"""
 static lqrdob_state g;
 static hand_contract_state h;
 void both_init(void) { lqrdob_init(&g); hand_contract_init(&h); }
-int gen_step(const double *x, double r, double *u) { return lqrdob_step(&g, x, r, u); }
-int hc_step(const double *x, double r, double *u) { return hand_contract_step(&h, x, r, u); }
+unsigned gen_step(const double *x, double r, double *u) { return lqrdob_step(&g, x, r, u); }
+unsigned hc_step(const double *x, double r, double *u) { return hand_contract_step(&h, x, r, u); }
 double gen_d_hat(void) { return lqrdob_d_hat(&g); }
 double hc_d_hat(void) { return hand_contract_d_hat(&h); }
-unsigned long gen_rejected(void) { return g.n_rejected; }
-unsigned long hc_rejected(void) { return h.n_rejected; }
-int gen_flags(void) { return g.flags; }
-int hc_flags(void) { return h.flags; }
+/* The counters and the flags: n_rejected, n_in_a_row, flags. */
+void gen_counts(unsigned *o) { o[0] = g.n_rejected; o[1] = g.n_in_a_row; o[2] = g.flags; }
+void hc_counts(unsigned *o) { o[0] = h.n_rejected; o[1] = h.n_in_a_row; o[2] = h.flags; }
 /* What the step committed: e_r, sigma, r_prev, held u, d_hat, u_raw. */
 void gen_state(double *o) { int i; for (i = 0; i < 4; ++i) o[i] = g.s[i]; o[4] = g.u; o[5] = g.d_hat; o[6] = g.u_raw; }
-void hc_state(double *o)
-{
-    o[0] = h.e_r[0]; o[1] = h.e_r[1]; o[2] = h.sigma; o[3] = h.r_prev; o[4] = h.u; o[5] = h.d_hat; o[6] = h.u_raw;
-}
+void hc_state(double *o) { int i; for (i = 0; i < 4; ++i) o[i] = h.s[i]; o[4] = h.u; o[5] = h.d_hat; o[6] = h.u_raw; }
+/* A state near the largest double: the next step overflows from plausible inputs. */
+void poison(double v) { g.s[0] = v; }
 /* Both steps from the same state: the observer integrates its input open-loop here (x is recorded,
    not fed back), so two independent runs would drift apart by their summed rounding. */
 void sync(void)
 {
-    h.e_r[0] = g.s[0]; h.e_r[1] = g.s[1]; h.sigma = g.s[2]; h.r_prev = g.s[3];
+    int i;
+    for (i = 0; i < 4; ++i) h.s[i] = g.s[i];
     h.u = g.u; h.d_hat = g.d_hat; h.u_raw = g.u_raw;
 }
 """
+
+# codegen/README.md's table of what a sample does (the flags are lqrdob.h's, 1 2 4 16).
+SATURATED, REJECTED_INPUT, REJECTED_RESULT, FAULT = 1, 2, 4, 16
 
 
 @pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="no C compiler")
 @pytest.mark.parametrize("u_max", [None, 5.0])
 def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
     """benchmarks/c/hand_contract.c and the generated lqrdob_step, C against C: the same u, state,
-    flags, held output and n_rejected on a stretch of the golden loop with non-finite and overflowing
-    samples in it, and on random (x, r); with an actuator limit, the random rows saturate."""
+    flags, held output and counters on a stretch of the golden loop with NaN, Inf, implausible and
+    overflowing samples, a burst that latches the fault, and random (x, r); with an actuator limit,
+    the random rows saturate. The expected flags and counters follow the README's table."""
     import dataclasses
 
     from benchmarks.design_header import design_header
@@ -291,53 +294,85 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
         cfg = load_preset("paper")
         design_ = design(dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, u_max=u_max)))
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.ccode.vectors import paper_scenario
+    from lqrdob_casadi.ccode.vectors import golden_vectors
+    from lqrdob_casadi.model.scenario import paper_scenario
 
-    code = generate(design_, tmp_path / "gen", options=CodegenOptions(real="double"), vectors=False)
+    opts = CodegenOptions(real="double")
+    fault_after = opts.fault_samples(design_.controller.Ts)
+    code = generate(design_, tmp_path / "gen", options=opts, vectors=False)
     (tmp_path / "design.h").write_text(design_header(design_))
     (tmp_path / "shim.c").write_text(_CONTRACT_SHIM)
     lib = tmp_path / "libboth.so"
     gen = tmp_path / "gen"
     subprocess.run([os.environ.get("CC", "gcc"), "-std=c99", "-O2", "-shared", "-fPIC", "-DREAL=double",
                     f"-I{gen}", f"-I{tmp_path}", f"-I{BENCH / 'c'}", str(tmp_path / "shim.c"), str(gen / "lqrdob.c"),
-                    str(gen / "lqrdob_core.c"), str(BENCH / "c" / "hand_contract.c"), "-o", str(lib)], check=True)
+                    str(BENCH / "c" / "hand_contract.c"), "-o", str(lib)], check=True)
     c = ctypes.CDLL(str(lib))
     dbl = ctypes.c_double
     for f in ("gen_step", "hc_step"):
         getattr(c, f).argtypes = [ctypes.POINTER(dbl), dbl, ctypes.POINTER(dbl)]
+        getattr(c, f).restype = ctypes.c_uint
     for f in ("gen_d_hat", "hc_d_hat"):
         getattr(c, f).restype = dbl
-    for f in ("gen_rejected", "hc_rejected"):
-        getattr(c, f).restype = ctypes.c_ulong
 
-    r, x, u = paper_scenario(design_, code.step, duration=1.0)
+    r, x, u = golden_vectors(design_, code.step, scenario=paper_scenario(duration=1.0))
     rng = np.random.default_rng(14)
     xs = np.vstack([x, rng.normal(scale=0.3, size=(500, 2))])
     rs = np.concatenate([r, rng.normal(size=500)])
-    # Faults the contract handles: NaN and Inf inputs (rejected input), finite inputs whose step
-    # overflows (rejected result); the stretch continues after each from the held state.
-    xs[100, 0], rs[2000], xs[3000] = np.nan, np.inf, (1e307, -1e307)
-    rs[3000] = 1e307
+    # Faults the contract handles: NaN, Inf and implausible inputs (rejected input), a state whose
+    # step overflows (rejected result, restart at rest), a burst of NaN longer than fault_after
+    # (FAULT latched until init); the stretch continues after each.
+    xs[100, 0], rs[2000], xs[2500, 1] = np.nan, np.inf, 2e6  # 2e6 > the default bound 1e6
+    poison_at, burst, init_at = 3000, range(3500, 3500 + fault_after + 10), 3600
+    xs[burst, 0] = np.nan
     c.both_init()
     ug, uh = dbl(), dbl()
     scale = float(np.max(np.abs(u)))
-    worst, flags_seen = 0.0, set()
-    sg, sh = (dbl * 7)(), (dbl * 7)()
+    worst, flags_seen, n_rejected, n_in_a_row, latched = 0.0, set(), 0, 0, False
+    sg, sh, cg, ch = (dbl * 7)(), (dbl * 7)(), (ctypes.c_uint * 3)(), (ctypes.c_uint * 3)()
     for k in range(len(rs)):
+        if k == init_at:
+            c.both_init()
+            n_rejected, n_in_a_row, latched = 0, 0, False
+        if k == poison_at:
+            c.poison(dbl(1e308))
         xv = (dbl * 2)(*xs[k])
         c.sync()
         fg = c.gen_step(xv, float(rs[k]), ctypes.byref(ug))
         fh = c.hc_step(xv, float(rs[k]), ctypes.byref(uh))
-        assert fg == fh and c.gen_flags() == c.hc_flags() == fg, (k, fg, fh)
-        assert c.gen_rejected() == c.hc_rejected(), k
+        # The flags the README's table gives for this sample.
+        if latched:
+            want = FAULT
+        elif not (np.all(np.abs(xs[k]) <= 1e6) and abs(rs[k]) <= 1e6):
+            want = REJECTED_INPUT
+        elif k == poison_at:
+            want = REJECTED_RESULT
+        else:
+            want = None  # accepted: 0 or SATURATED
+        if want in (REJECTED_INPUT, REJECTED_RESULT):
+            n_rejected, n_in_a_row = n_rejected + 1, min(n_in_a_row + 1, fault_after)
+            latched = n_in_a_row >= fault_after
+            want |= FAULT if latched else 0
+        elif want is None:
+            n_in_a_row = 0
+        assert fg == fh, (k, fg, fh)
+        assert fg == want if want is not None else fg in (0, SATURATED), (k, fg, want)
+        c.gen_counts(cg)
+        c.hc_counts(ch)
+        assert list(cg) == list(ch) == [n_rejected, n_in_a_row, fg], (k, list(cg), list(ch))
+        if fg & (FAULT | REJECTED_RESULT):
+            assert ug.value == uh.value == 0.0, k
         flags_seen.add(fg)
         worst = max(worst, abs(ug.value - uh.value) / max(scale, abs(ug.value)))
         assert abs(c.gen_d_hat() - c.hc_d_hat()) <= 1e-12 * max(1.0, abs(c.gen_d_hat())), k
         c.gen_state(sg)
         c.hc_state(sh)
         np.testing.assert_allclose(sh[:], sg[:], rtol=1e-12, atol=1e-12 * scale, err_msg=f"sample {k}")
+        if k == poison_at:
+            assert list(sg) == [0.0] * 7, sg[:]  # restarted at rest
     assert worst <= 1e-12, worst
-    assert flags_seen == ({0, 2, 4} if u_max is None else {0, 1, 2, 4}) and c.gen_rejected() == 3
+    expected = {0, REJECTED_INPUT, REJECTED_RESULT, REJECTED_INPUT | FAULT, FAULT}
+    assert flags_seen == (expected if u_max is None else expected | {SATURATED}), flags_seen
 
 
 def test_smoke_contract_step(smoke):

@@ -128,10 +128,10 @@ def controllers(des):
 # ---- the folder and the API ---------------------------------------------------------------------------------
 
 
-def test_folder_holds_header_wrapper_core_and_vectors_and_no_main(gen):
+def test_folder_holds_header_wrapper_and_vectors_and_no_main(gen):
     code = gen["double"]
     names = sorted(p.name for p in code.directory.iterdir())
-    assert names == ["lqrdob.c", "lqrdob.h", "lqrdob_core.c", "lqrdob_core.h", "vectors.csv"]
+    assert names == ["lqrdob.c", "lqrdob.h", "vectors.csv"]
     for n in code.sources:
         assert not re.search(r"\bmain\s*\(", (code.directory / n).read_text())
     h = (code.directory / "lqrdob.h").read_text()
@@ -184,9 +184,8 @@ def test_two_runs_write_byte_identical_files(gen, tmp_path):
 def test_objects_use_no_heap_stdio_or_libm(gen, key, tmp_path):
     objs = objects(gen[key], tmp_path)
     undefined = {name for t, name in nm_symbols(objs) if t == "U"}
-    assert undefined <= {"lqrdob_core"}, undefined
-    assert not undefined & (LIBM | HEAP_STDIO)
-    core = gen[key].files["lqrdob_core.c"]
+    assert not undefined, undefined  # the core is a static function of lqrdob.c: nothing outside is called
+    core = gen[key].files["lqrdob.c"]
     assert not re.search(r"\b(fmin|fmax|fabs|sqrt)\w*\s*\(", core)
     assert "#include <math.h>" not in core and "alloc_mem" not in core
 
@@ -205,7 +204,7 @@ def test_no_mutable_globals_only_code_and_constants(gen, key, tmp_path):
 @needs_gcc
 def test_prefix_renames_every_symbol_and_macro(des, tmp_path):
     code = generate(des, tmp_path, options=CodegenOptions(prefix="tilt", real="float", params=True), vectors=False)
-    assert sorted(code.files) == ["tilt.c", "tilt.h", "tilt_core.c", "tilt_core.h"]
+    assert sorted(code.files) == ["tilt.c", "tilt.h"]
     exported = {name for t, name in nm_symbols(objects(code, tmp_path)) if t.isupper() and t != "U"}
     assert exported and all(name.startswith("tilt_") for name in exported), exported
     macros = re.findall(r"^#define (\w+)", code.files["tilt.h"], re.M)
@@ -412,7 +411,7 @@ def test_float_build_cross_compiles_for_cortex_m4f_in_single_precision(gen, tmp_
     code = gen["float"]
     objs = objects(code, tmp_path, cc="arm-none-eabi-gcc", flags=M4F)
     undefined = {name for t, name in nm_symbols(objs, nm="arm-none-eabi-nm") if t == "U"}
-    assert undefined == {"lqrdob_core"}, undefined  # no __aeabi_d* (soft double), no libm
+    assert not undefined, undefined  # no __aeabi_d* (soft double), no libm, no separate core
     asm = run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", *objs]).stdout
     assert ".f32" in asm and ".f64" not in asm and "__aeabi_d" not in asm
     sizes = run(["arm-none-eabi-size", *objs]).stdout
@@ -451,7 +450,7 @@ def test_cli_codegen_writes_the_folder_and_rejects_a_bad_prefix(tmp_path, capsys
     from lqrdob_casadi.cli import main
 
     assert main(["codegen", "--preset", "paper", "-o", str(tmp_path), "--real", "float", "--no-vectors"]) == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["lqrdob.c", "lqrdob.h", "lqrdob_core.c", "lqrdob_core.h"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lqrdob.c", "lqrdob.h"]
     assert "No actuator limit" in (tmp_path / "lqrdob.h").read_text()  # the paper preset has no u_max
     assert main(["codegen", "-o", str(tmp_path), "--prefix", "Tilt"]) == 2
     assert "prefix must be a lower-case C identifier" in capsys.readouterr().err

@@ -93,7 +93,7 @@ def test_misra_reading_finds_only_the_documented_deviations():
     assert documented == MISRA_DEVIATIONS
     found = set()
     for folder in sorted((ROOT / "tests" / "data" / "snapshots").glob("delay*")):
-        proc = subprocess.run(["cppcheck", "--addon=misra", "--std=c99", "-q", "lqrdob.c", "lqrdob_core.c"],
+        proc = subprocess.run(["cppcheck", "--addon=misra", "--std=c99", "-q", "lqrdob.c"],
                               cwd=folder, capture_output=True, text=True)
         if "misra" not in proc.stderr and proc.returncode != 0:
             pytest.skip(f"cppcheck's misra addon did not run: {proc.stderr[-300:]}")

@@ -54,25 +54,31 @@ def test_every_variant_builds_under_the_strict_flag_set(variants, variant, cc, f
         run([cc, *flags, "-I", code.directory, "-c", code.directory / src, "-o", tmp_path / (src + ".o")])
 
 
-def test_the_core_includes_its_own_guarded_header_and_exports_only_its_step(variants, tmp_path):
+def test_the_core_is_a_static_inlined_function_and_the_object_exports_only_the_api(variants, tmp_path):
     code = variants["float-limit-params-delay1-tilt_x"]
-    core_c, core_h = code.files["tilt_x_core.c"], code.files["tilt_x_core.h"]
-    assert '#include "tilt_x_core.h"' in core_c
-    assert re.search(r"^#ifndef TILT_X_CORE_H\n#define TILT_X_CORE_H$", core_h, re.M)
-    assert core_h.rstrip().endswith("#endif /* TILT_X_CORE_H */")
-    for meta in ("name_in", "name_out", "sparsity_in", "sparsity_out", "_work", "n_in", "checkout", "incref"):
-        assert meta not in core_c + core_h, meta
-    assert "_CASADI_NAMESPACE_CONCAT" not in core_c and "##" not in core_c
+    assert sorted(code.files) == ["tilt_x.c", "tilt_x.h"]
+    c, h = code.files["tilt_x.c"], code.files["tilt_x.h"]
+    assert re.search(r"^static void tilt_x_core\(", c, re.M) and "tilt_x_core" not in h
+    assert re.search(r"^#ifndef TILT_X_H\n#define TILT_X_H$", h, re.M) and h.rstrip().endswith("#endif /* TILT_X_H */")
+    for meta in ("name_in", "name_out", "sparsity_in", "sparsity_out", "_work", "_n_in(", "checkout", "incref"):
+        assert meta not in c + h, meta
+    assert "_CASADI_NAMESPACE_CONCAT" not in c and "##" not in c
     if shutil.which("nm") and shutil.which("gcc"):
-        obj = tmp_path / "core.o"
-        run(["gcc", *STRICT_C, "-I", code.directory, "-c", code.directory / "tilt_x_core.c", "-o", obj])
+        obj = tmp_path / "tilt_x.o"
+        run(["gcc", *STRICT_C, "-O2", "-I", code.directory, "-c", code.directory / "tilt_x.c", "-o", obj])
+        syms = run(["nm", obj]).stdout
         exported = {ln.split()[-1] for ln in run(["nm", "--defined-only", "-g", obj]).stdout.splitlines()}
-        assert exported == {"tilt_x_core"}
+        # The API of tilt_x.h (its function and object declarations), nothing else.
+        declared = set(re.findall(r"\b(tilt_x_\w+)\((?:const )?tilt_x_(?:state|params)", h))
+        declared |= set(re.findall(r"^extern const tilt_x_params (tilt_x_\w+);", h, re.M))
+        assert exported == declared and "tilt_x_params_default" in exported, (exported, declared)
+        assert "tilt_x_core" not in syms  # called once: inlined into the step at -O2, no call left
 
 
 def test_the_wrapper_has_no_unreachable_core_return_code_path(variants):
     c = variants["double-limit-baked-delay0-lqrdob"].files["lqrdob.c"]
-    assert "lqrdob_core(" in c and "!= 0)" not in c.split("lqrdob_core(", 1)[1].split(";", 1)[0]
+    calls = re.findall(r"^( +)(.*)\blqrdob_core\((.*)$", c, re.M)
+    assert len(calls) == 1 and calls[0][1] == "" and calls[0][2].endswith(");"), calls  # a statement, not tested
 
 
 # ---- defect 1: the delay reaches the C, the vectors come from the simulator -----------------------------------

@@ -1,8 +1,8 @@
 """C code generation for the sampled loop, and the generated code back in the loop (SIL).
 
-``generate(design, dir)`` writes ``<prefix>.h/.c`` (the wrapper) and ``<prefix>_core.c/.h``
-(CasADi's code of :func:`lqrdob_casadi.symbolic.controller_step`), all rendered by Jinja2 from
-``templates/*.in.c|h`` and one context (:func:`context`), plus the golden vectors (the project's
+``generate(design, dir)`` writes ``<prefix>.h/.c``: the wrapper with, as a ``static`` function of
+the same file, CasADi's code of :func:`lqrdob_casadi.symbolic.controller_step`, rendered by Jinja2
+from ``templates/controller.in.c|h`` and one context (:func:`context`), plus the golden vectors (the project's
 simulator on the config's scenario); :func:`sil.compiled_step` compiles the same sources and returns
 them as a ``casadi.Function`` with the signature of the step.
 """

@@ -1,8 +1,8 @@
 """Software in the loop: the generated C, compiled on the host, as a CasADi Function and via ctypes.
 
-``compiled_step(design)`` builds ``<prefix>.c`` and ``<prefix>_core.c`` (exactly what
-``lqrdob codegen`` ships) together with a small shim in CasADi's external-function convention,
-and loads it with ``casadi.external``: the result has the signature of
+``compiled_step(design)`` builds ``<prefix>.c`` (exactly what ``lqrdob codegen`` ships) together
+with a small shim in CasADi's external-function convention, and loads it with
+``casadi.external``: the result has the signature of
 ``symbolic.controller_step``, ``(x, r, s) -> (u, s_next, d_hat, u_raw)``, so a simulator can put
 the shipped code in the loop where it would put the CasADi step. :class:`CController` drives the
 same library statefully, with a caller-owned ``<prefix>_state``, as the firmware does.
