@@ -220,3 +220,18 @@ def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():
     with pytest.raises(CodegenError, match="input_max = 1e\\+30 is too large for real = float"):
         render(design_of(U_MAX, 0), CodegenOptions(real="float", input_max=1e30))
     render(design_of(U_MAX, 0), CodegenOptions(real="double", input_max=1e30))  # double has the room
+
+
+def test_result_copies_are_found_only_for_unchanged_copies_of_bounded_inputs_or_results():
+    # A body written by hand in CasADi's form: what the wrapper may leave out of its result test.
+    from lqrdob_casadi.ccode.core import copies
+
+    body = "\n".join([
+        "    a0=x[1];", "    out->y[0]=a0;",           # a copy of a bounded input
+        "    a0=(a0*a1);", "    out->y[1]=a0;",       # reassigned first: computed, tested
+        "    out->z=a0;",                             # the same value as y[1]: a copy of a result
+        "    a2=s[0];", "    out->w=a2;",             # the state is not bounded by the input test
+        "    a3=r;", "    a3=(-a3);", "    out->v=a3;",  # changed after the copy
+        "    a4=r;", "    out->q=a4;",
+    ])
+    assert copies(body) == (("y[0]", "x[1]"), ("z", "y[1]"), ("q", "r"))

@@ -139,7 +139,7 @@ tst_init:
 HEADER = """
 typedef float tst_real;
 #define TST_NX 2
-typedef struct { int unused; } tst_state;
+typedef struct { tst_real s[1]; } tst_state; /* cycles_main writes s[0] for its overflow case */
 void tst_init(tst_state *s);
 int tst_step(tst_state *s, const tst_real x[TST_NX], tst_real r, tst_real *u);
 """
@@ -177,8 +177,9 @@ def test_generated_and_same_contract_steps(tmp_path):
         assert all(c["path_as_named"] for c in cases.values()), {k: c["flags"] for k, c in cases.items()}
         # A rejected input returns before any arithmetic; the overflow is found after all of it.
         assert cases["rejected_input"]["cycles_hi"] < cases["rejected_result"]["cycles_lo"]
-        assert cases["rejected_input"]["instructions"] < 30
+        # Before the arithmetic: the fault test, two comparisons per input, the reject bookkeeping.
+        assert cases["rejected_input"]["instructions"] < cases["common"]["instructions"] / 2
         assert res[who]["code"]["literal_pool_words"] > 0
         assert 0 < cases["common"]["cycles_lo"] <= cases["common"]["cycles_hi"] <= 3 * cases["common"]["instructions"]
-    assert "lqrdob_step" in res["generated"]["functions"]  # and the core, unless it is inlined
+    assert res["generated"]["functions"] == ["lqrdob_step"]  # the core is inlined: no call on any path
     assert res["ratio"]["common"]["lo"] > 0

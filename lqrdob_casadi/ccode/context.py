@@ -147,5 +147,5 @@ def context(design, options: CodegenOptions, core: CoreSource, step: ca.Function
         "state": _state_layout(ctrl, x_units, u_unit, r_unit),
         "core": dict(name=core.name, body=core.body, signature=str(step).rsplit(" ", 1)[0],
                      inputs=[s.__dict__ for s in ins], outputs=[s.__dict__ for s in outs],
-                     sz_iw=core.sz_iw, sz_w=core.sz_w),
+                     sz_iw=core.sz_iw, sz_w=core.sz_w, copies=[list(c) for c in core.copies]),
     }

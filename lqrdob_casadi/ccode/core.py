@@ -67,6 +67,10 @@ class CoreSource:
         From the Function's ``name_in``/``sparsity_in`` and ``name_out``/``sparsity_out``.
     sz_iw, sz_w : int
         The work arrays CasADi's code asks for (always 0: refused otherwise).
+    copies : tuple of (str, str)
+        Result entries the body writes as a plain copy of an input the wrapper has bounded, or of
+        another result, and what they copy (``("s_next[3]", "r")``, ``("u_raw", "u")``): finite
+        when that is, so the wrapper's result test need not test them again (:func:`copies`).
     """
 
     name: str
@@ -75,6 +79,7 @@ class CoreSource:
     outputs: tuple[Slot, ...]
     sz_iw: int
     sz_w: int
+    copies: tuple[tuple[str, str], ...] = ()
 
 
 def c_literal(v: float, real: str) -> str:
@@ -108,6 +113,38 @@ _CMP = re.compile(r"^(\s+a\d+)=\((a\d+)(<=|<|>=|>|==|!=)(a\d+)\);$", re.M)
 _SEL = re.compile(r"^(\s+a\d+)=\((a\d+)\?(a\d+):0\);$", re.M)
 _NOT = re.compile(r"^(\s+a\d+)=\(!(a\d+)\);$", re.M)
 _FLOAT_TOKEN = re.compile(r"(?<![\w.])(\d+\.\d*|\.\d+|\d+(?=[eE]))([eE][+-]?\d+)?([fF]?)(?![\w.])")
+
+
+_ASSIGN = re.compile(r"^\s*(a\d+)=(.*);$")
+_OUT = re.compile(r"^\s*out->(\w+(?:\[\d+\])?)=(a\d+);$")
+
+
+def copies(body: str, bounded: tuple[str, ...] = ("x", "r")) -> tuple[tuple[str, str], ...]:
+    """The result entries ``body`` writes as an unchanged copy of a ``bounded`` input or of an earlier result.
+
+    Follows each local ``aNN`` through the straight-line body: it holds a copy of an input entry
+    from ``aNN=x[0];`` until its next assignment, and a result's value from ``out->u=aNN;`` on. Any
+    other write of a result is not a copy. Conservative: what this does not recognise is tested.
+    """
+    held: dict[str, str] = {}
+    out = []
+    ref = re.compile(rf"(?:{'|'.join(map(re.escape, bounded))})(?:\[\d+\])?")
+    for ln in body.splitlines():
+        m = _OUT.match(ln)
+        if m:
+            field, var = m.groups()
+            if var in held:
+                out.append((field, held[var]))
+            else:
+                held[var] = field
+            continue
+        m = _ASSIGN.match(ln)
+        if m:
+            var, rhs = m.groups()
+            held.pop(var, None)
+            if ref.fullmatch(rhs):
+                held[var] = rhs
+    return tuple(out)
 
 
 def _body_of_f0(src: str, name: str) -> str:
@@ -212,4 +249,5 @@ def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource
     ins, outs = slots(step)
     body = _rewrite(_body_of_f0(source, name), name, real, real_type, ins, outs)
     _check(body, name, real)
-    return CoreSource(name=name, body=body, inputs=ins, outputs=outs, sz_iw=sizes["IW"], sz_w=sizes["W"])
+    return CoreSource(name=name, body=body, inputs=ins, outputs=outs, sz_iw=sizes["IW"], sz_w=sizes["W"],
+                      copies=copies(body))

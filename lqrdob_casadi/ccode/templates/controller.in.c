@@ -163,16 +163,22 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
 {% endif %}
 {% set bind_in = {"x": "x", "r": "r", "s": "s->s", "p": "pv"} %}
             {{ core.name }}({% for i in core.inputs %}{{ bind_in[i.name] }}, {% endfor %}&res);
+{% set copied = core.copies | map("first") | list %}
 {% set results = [] %}
 {% for o in core.outputs %}
 {% for j in range(o.size) %}
-{% set _ = results.append("res." ~ o.name ~ ("[" ~ j ~ "]" if o.size > 1 else "")) %}
+{% set f = o.name ~ ("[" ~ j ~ "]" if o.size > 1 else "") %}
+{% if f not in copied %}
+{% set _ = results.append("res." ~ f) %}
+{% endif %}
 {% endfor %}
 {% endfor %}
             /* Each result on its own, with a fast path: a finite sum means every result is finite (an
                Inf or NaN among them makes the sum Inf or NaN). Only a sum that is not finite (a result
                is not, or finite results overflowed the sum) has each result tested: a test on the sum
-               alone rejected a state whose sum overflowed, and so the same held state, for ever. */
+               alone rejected a state whose sum overflowed, and so the same held state, for ever.{% if core.copies %}
+
+               Not tested again, the core writes them as copies of what was tested:{% for f, src in core.copies %} {{ f }} = {{ src }}{{ "," if not loop.last else "." }}{% endfor %}{% endif %} */
 {% for e in results %}
             {{ "z = " if loop.first else "    + " }}{{ e }}{{ ";" if loop.last }}
 {% endfor %}
