@@ -74,10 +74,11 @@ uint32_t hand_contract_step(hand_contract_state *s, const REAL x[HAND_CONTRACT_N
     /* r is within D_INPUT_MAX (checked above): the new r_prev needs no test, and un is u_raw or
        the finite limit. A finite sum means every term is finite; only when it is not (a term is
        not, or finite terms overflowed the sum) is each tested on its own. */
-    sum = u_raw + d_hat + sigma + n0 + n1;
+    sum = n0 + n1 + sigma + d_hat + u_raw;
+    /* In the order of the step's results (s', d_hat, u_raw), as the generated step tests them. */
     if (!IN_RANGE(sum, REAL_MAX)
-        && !(IN_RANGE(u_raw, REAL_MAX) && IN_RANGE(d_hat, REAL_MAX) && IN_RANGE(sigma, REAL_MAX)
-             && IN_RANGE(n0, REAL_MAX) && IN_RANGE(n1, REAL_MAX))) {
+        && !(IN_RANGE(n0, REAL_MAX) && IN_RANGE(n1, REAL_MAX) && IN_RANGE(sigma, REAL_MAX)
+             && IN_RANGE(d_hat, REAL_MAX) && IN_RANGE(u_raw, REAL_MAX))) {
         rest(s);
         return reject(s, u, HC_FLAG_REJECTED_RESULT);
     }
