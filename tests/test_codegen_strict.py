@@ -54,25 +54,31 @@ def test_every_variant_builds_under_the_strict_flag_set(variants, variant, cc, f
         run([cc, *flags, "-I", code.directory, "-c", code.directory / src, "-o", tmp_path / (src + ".o")])
 
 
-def test_the_core_includes_its_own_guarded_header_and_exports_only_its_step(variants, tmp_path):
+def test_the_core_is_a_static_inlined_function_and_the_object_exports_only_the_api(variants, tmp_path):
     code = variants["float-limit-params-delay1-tilt_x"]
-    core_c, core_h = code.files["tilt_x_core.c"], code.files["tilt_x_core.h"]
-    assert '#include "tilt_x_core.h"' in core_c
-    assert re.search(r"^#ifndef TILT_X_CORE_H\n#define TILT_X_CORE_H$", core_h, re.M)
-    assert core_h.rstrip().endswith("#endif /* TILT_X_CORE_H */")
-    for meta in ("name_in", "name_out", "sparsity_in", "sparsity_out", "_work", "n_in", "checkout", "incref"):
-        assert meta not in core_c + core_h, meta
-    assert "_CASADI_NAMESPACE_CONCAT" not in core_c and "##" not in core_c
+    assert sorted(code.files) == ["tilt_x.c", "tilt_x.h"]
+    c, h = code.files["tilt_x.c"], code.files["tilt_x.h"]
+    assert re.search(r"^static void tilt_x_core\(", c, re.M) and "tilt_x_core" not in h
+    assert re.search(r"^#ifndef TILT_X_H\n#define TILT_X_H$", h, re.M) and h.rstrip().endswith("#endif /* TILT_X_H */")
+    for meta in ("name_in", "name_out", "sparsity_in", "sparsity_out", "_work", "_n_in(", "checkout", "incref"):
+        assert meta not in c + h, meta
+    assert "_CASADI_NAMESPACE_CONCAT" not in c and "##" not in c
     if shutil.which("nm") and shutil.which("gcc"):
-        obj = tmp_path / "core.o"
-        run(["gcc", *STRICT_C, "-I", code.directory, "-c", code.directory / "tilt_x_core.c", "-o", obj])
+        obj = tmp_path / "tilt_x.o"
+        run(["gcc", *STRICT_C, "-O2", "-I", code.directory, "-c", code.directory / "tilt_x.c", "-o", obj])
+        syms = run(["nm", obj]).stdout
         exported = {ln.split()[-1] for ln in run(["nm", "--defined-only", "-g", obj]).stdout.splitlines()}
-        assert exported == {"tilt_x_core"}
+        # The API of tilt_x.h (its function and object declarations), nothing else.
+        declared = set(re.findall(r"\b(tilt_x_\w+)\((?:const )?tilt_x_(?:state|params)", h))
+        declared |= set(re.findall(r"^extern const tilt_x_params (tilt_x_\w+);", h, re.M))
+        assert exported == declared and "tilt_x_params_default" in exported, (exported, declared)
+        assert "tilt_x_core" not in syms  # called once: inlined into the step at -O2, no call left
 
 
 def test_the_wrapper_has_no_unreachable_core_return_code_path(variants):
     c = variants["double-limit-baked-delay0-lqrdob"].files["lqrdob.c"]
-    assert "lqrdob_core(" in c and "!= 0)" not in c.split("lqrdob_core(", 1)[1].split(";", 1)[0]
+    calls = re.findall(r"^( +)(.*)\blqrdob_core\((.*)$", c, re.M)
+    assert len(calls) == 1 and calls[0][1] == "" and calls[0][2].endswith(");"), calls  # a statement, not tested
 
 
 # ---- defect 1: the delay reaches the C, the vectors come from the simulator -----------------------------------
@@ -214,3 +220,18 @@ def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():
     with pytest.raises(CodegenError, match="input_max = 1e\\+30 is too large for real = float"):
         render(design_of(U_MAX, 0), CodegenOptions(real="float", input_max=1e30))
     render(design_of(U_MAX, 0), CodegenOptions(real="double", input_max=1e30))  # double has the room
+
+
+def test_result_copies_are_found_only_for_unchanged_copies_of_bounded_inputs_or_results():
+    # A body written by hand in CasADi's form: what the wrapper may leave out of its result test.
+    from lqrdob_casadi.ccode.core import copies
+
+    body = "\n".join([
+        "    a0=x[1];", "    out->y[0]=a0;",           # a copy of a bounded input
+        "    a0=(a0*a1);", "    out->y[1]=a0;",       # reassigned first: computed, tested
+        "    out->z=a0;",                             # the same value as y[1]: a copy of a result
+        "    a2=s[0];", "    out->w=a2;",             # the state is not bounded by the input test
+        "    a3=r;", "    a3=(-a3);", "    out->v=a3;",  # changed after the copy
+        "    a4=r;", "    out->q=a4;",
+    ])
+    assert copies(body) == (("y[0]", "x[1]"), ("z", "y[1]"), ("q", "r"))
