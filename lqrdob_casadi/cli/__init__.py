@@ -24,6 +24,7 @@ COMMANDS = {
     "simulate": ("simulate", "simulate the sampled-data closed loop and compare"),
     "codegen": ("codegen", "generate the C controller for the loop"),
     "bench": ("bench", "measure the step cost and the simulator's speed"),
+    "robust": ("robust", "Monte Carlo of the designed controller over the plant's spread (local or Dask)"),
 }
 
 

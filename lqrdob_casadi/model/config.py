@@ -18,6 +18,7 @@ from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
 from ..errors import ConfigError, ModelError
 from .scenario import Scenario, parse_scenario
+from .spread import Spread, parse_robustness
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "load", "load_preset", "parse", "PRESETS", "DEFAULT_PRESET"]
 
@@ -77,6 +78,7 @@ class Config:
     observer: ObserverConfig
     solver: str | None = None
     scenario: Scenario | None = None
+    robustness: Spread | None = None
 
 
 def _section(data: dict, key: str, allowed: set[str], *, required: bool = True) -> dict:
@@ -137,7 +139,7 @@ AXIS_KEYS = {
     "motor": {"Ra", "La", "Kb", "Cm", "fm", "Km", "JL", "reduction", "keep_lag"},
     "state_space": {"A1", "B1", "C1", "state_names"},
 }
-SECTIONS = {"name", "axis", "reference", "loop", "lqr", "observer", "solver", "scenario"}
+SECTIONS = {"name", "axis", "reference", "loop", "lqr", "observer", "solver", "scenario", "robustness"}
 
 
 def _axis(sec: dict) -> Axis:
@@ -261,7 +263,12 @@ def parse(data: dict, *, name: str = "config") -> Config:
     cname = data.get("name", name)
     if not isinstance(cname, str):
         raise ConfigError(f"name must be a string; got {cname!r}")
-    return Config(cname, ax, ref, loop, lqr, obs, solver, scenario)
+    model = data["axis"]["model"]
+    spread = parse_robustness(
+        data.get("robustness"), axis_model=model, A1=ax.A1, B1=ax.B1, has_lag=ax.nx == 3 and model != "state_space",
+        loop_delay=loop.delay,
+    )
+    return Config(cname, ax, ref, loop, lqr, obs, solver, scenario, spread)
 
 
 def load(path: str | Path) -> Config:

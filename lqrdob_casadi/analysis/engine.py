@@ -1,0 +1,423 @@
+"""One sample of the robustness study: the designed controller, unchanged, on a drawn plant.
+
+Per sample (:func:`evaluate`): the perturbed plant (:func:`perturbed_axis`, or its matrices for a
+whole batch, :func:`plant_matrices`), the spectral radius of the sampled loop it closes with the
+nominal controller (:func:`loop_matrix`) and, optionally, the scenario simulated on it with all the
+measures of :mod:`lqrdob_casadi.analysis.performance`.
+
+**The loop with a plant the controller was not designed for.** :func:`design.controller.closed_loop_matrix`
+assumes the plant has the controller's states and the latency it was designed for. Here the plant
+may carry a driver lag (a third state the controller never reads: it measures the first ``nx``) and
+a latency the design did not assume. The controller's recursion stays as designed; only the plant's
+input changes: with ``delay = 1`` the plant is driven by the control computed a sample earlier,
+which a controller designed for ``delay = 1`` holds in its own ``u_prev`` and a controller designed
+for ``delay = 0`` does not (then the loop gets a one-sample buffer state); with ``delay = 0`` on a
+``delay = 1`` design the plant gets the new control at once while the controller still predicts.
+
+**The simulation.** :func:`lqrdob_casadi.analysis.simulate.simulate` compiles a loop per plant (the
+plant's matrices are constants of the generated C), about a second a plant. The loop here is the
+same composition (the project's controller step, RK4 with the signals at the stage times, blocks
+of samples under ``mapaccum``, compiled through :mod:`lqrdob_casadi.ccode.build`) with the plant's
+matrices, the gain on ``F`` and the latency as data, so one compiled loop serves every sample;
+``tests/test_robust.py`` checks it against ``simulate`` on a drawn plant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..design.controller import DiscreteController
+from ..model import axis as axis_mod
+from ..model.axis import Axis
+from ..model.config import Config
+from ..model.spread import Spread
+from ..symbolic import controller_parameters, controller_step
+from . import simulate as sim
+from .performance import commanded_final_position, performance
+
+__all__ = [
+    "Job",
+    "perturbed_axis",
+    "plant_matrices",
+    "loop_matrix",
+    "spectral_radii",
+    "evaluate",
+    "METRICS",
+    "simulate_plant",
+]
+
+METRICS = (
+    "settling_time", "rise_time", "overshoot", "speed_settling_time", "speed_rise_time", "speed_overshoot",
+    "tracking_rms", "tracking_max", "dob_error_rms", "u_peak", "u_rms", "diverged_at",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Job:
+    """Everything a worker needs, picklable: the config, the designed controller, what to compute."""
+
+    config: Config
+    controller: DiscreteController
+    spread: Spread
+    simulate: bool = True
+    margins: bool = False
+
+
+def _nominal_tf(axis: Axis) -> tuple[float, float, float, float | None]:
+    """``K, a, b`` and the lag ``T`` (or None) of a transfer-function axis (eq. 4, or eq. 3)."""
+    A1 = axis.A1
+    if axis.nx == 3:
+        return float(A1[1, 2]), -float(A1[1, 1]), -float(A1[1, 0]), -1.0 / float(A1[2, 2])
+    return float(axis.B1[1, 0]), -float(A1[1, 1]), -float(A1[1, 0]), None
+
+
+def _pad(axis: Axis, n: int):
+    """``D2, E1, Dw`` with zero rows/columns for the added lag state."""
+    k = n - axis.nx
+    return (np.vstack([axis.D2, np.zeros((k, 1))]), np.hstack([axis.E1, np.zeros((1, k))]),
+            np.vstack([axis.Dw, np.zeros((k, axis.nw))]))
+
+
+def perturbed_axis(config: Config, draw: dict) -> Axis:
+    """The plant of one sample, built by the model's own constructors (which validate it)."""
+    ax, spread = config.axis, config.robustness
+    if spread.entries:
+        mats = {"A1": ax.A1.copy(), "B1": ax.B1.copy()}
+        for e in spread.entries:
+            for (i, j), name in zip(e.entries, e.names()):
+                mats[e.matrix][i, j] *= 1.0 + draw[name]
+        return axis_mod.from_state_space(mats["A1"], mats["B1"], ax.C1, D2=ax.D2, E1=ax.E1, Dw=ax.Dw, state_names=ax.state_names)
+    K, a, b, T = _nominal_tf(ax)
+    K, a, b = (v * (1.0 + draw[k]) for k, v in zip(("K", "a", "b"), (K, a, b)))
+    T = draw.get("T", T)
+    n = 2 if T is None else 3
+    D2, E1, Dw = _pad(ax, n)
+    return axis_mod.from_transfer_function(K, a, b, T=T, D2=D2, E1=E1, Dw=Dw)
+
+
+def plant_matrices(config: Config, draws: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """``A1`` (N, n, n) and ``B1`` (N, n, 1) of many samples at once (the same as :func:`perturbed_axis`)."""
+    ax, spread = config.axis, config.robustness
+    N = len(draws)
+    if spread.entries:
+        A1 = np.repeat(ax.A1[None], N, axis=0)
+        B1 = np.repeat(ax.B1[None], N, axis=0)
+        mats = {"A1": A1, "B1": B1}
+        for e in spread.entries:
+            for (i, j), name in zip(e.entries, e.names()):
+                mats[e.matrix][:, i, j] *= 1.0 + np.array([d[name] for d in draws])
+        return A1, B1
+    K0, a0, b0, T0 = _nominal_tf(ax)
+    K, a, b = (v * (1.0 + np.array([d[k] for d in draws])) for k, v in zip(("K", "a", "b"), (K0, a0, b0)))
+    lag = spread.T is not None or T0 is not None
+    n = 3 if lag else 2
+    A1, B1 = np.zeros((N, n, n)), np.zeros((N, n, 1))
+    A1[:, 0, 1] = 1.0
+    A1[:, 1, 0], A1[:, 1, 1] = -b, -a
+    if lag:
+        T = np.array([d["T"] for d in draws]) if spread.T is not None else np.full(N, T0)
+        A1[:, 1, 2], A1[:, 2, 2], B1[:, 2, 0] = K, -1.0 / T, 1.0 / T
+    else:
+        B1[:, 1, 0] = K
+    return A1, B1
+
+
+def _loop_structure(ctrl: DiscreteController, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
+    """The loop ``z+ = M z`` without the plant's rows, and the row of ``z`` that is the plant's input.
+
+    ``z = (x, e_r, sigma, r_prev[, u_prev][, u_buf])``: ``x`` has the plant's ``n`` states, of which
+    the controller reads the first ``nx``; ``u_prev`` is the design's own (``ctrl.delay = 1``);
+    ``u_buf`` holds the last control for a plant latency the design did not assume. ``r = d = w = 0``,
+    no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH.
+    """
+    nx = ctrl.nx
+    buf = int(delay == 1 and ctrl.delay == 0)
+    nz = n + nx + 2 + ctrl.delay + buf
+    eye = np.eye(nz)
+    X, Er, S, Rp = eye[:nx], eye[n : n + nx], eye[n + nx : n + nx + 1], eye[n + nx + 1 : n + nx + 2]
+    K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
+    Xr = Er + M_r @ Rp
+    D = L @ X + S
+    Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp
+    if ctrl.delay:
+        Up = eye[n + nx + 2 : n + nx + 3]
+        X_pred = X + ctrl.Phi_minus_I @ X + ctrl.Gamma @ (Up + D)
+        U = (K1 - K) @ Er_next + K @ X_pred - D
+        U_obs = Up  # the design believes the plant gets u_prev now
+    else:
+        U = (K1 - K) @ Xr + K @ X - D
+        U_obs = U
+    U_in = (Up if ctrl.delay else eye[nz - 1 : nz]) if delay else U
+    S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_obs + D)
+    rows = [np.zeros((n, nz)), Er_next, S_next, np.zeros((1, nz))]
+    if ctrl.delay:
+        rows.append(U)
+    if buf:
+        rows.append(U)
+    return np.vstack(rows), U_in
+
+
+def _expm_batch(X: np.ndarray, terms: int = 12) -> np.ndarray:
+    """``expm`` of each matrix of ``X`` (N, n, n): Taylor on ``X / 2^s`` with ``|X / 2^s|_inf <= 1/4``.
+
+    The truncation error is below ``(1/4)^13 / 13! < 1e-17`` relative before squaring. ``s`` is each
+    matrix's own, so a matrix's exponential does not depend on the others in the batch (results
+    identical for any chunking). 20x faster than ``scipy.linalg.expm`` on a stack of 4x4 matrices,
+    which calls its Pade kernel once a matrix.
+    """
+    norm = np.abs(X).sum(axis=2).max(axis=1)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.25))).astype(int)
+    Y = X / (2.0**s)[:, None, None]
+    E = np.broadcast_to(np.eye(X.shape[1]), X.shape).copy()
+    T = E.copy()
+    for k in range(1, terms + 1):
+        T = T @ Y / k
+        E = E + T
+    for k in range(int(s.max(initial=0))):
+        m = s > k
+        E[m] = E[m] @ E[m]
+    return E
+
+
+def _zoh_batch(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    N, n = A.shape[0], A.shape[1]
+    blk = np.zeros((N, n + 1, n + 1))
+    blk[:, :n, :n], blk[:, :n, n:] = A * Ts, B * Ts
+    E = _expm_batch(blk)
+    return E[:, :n, :n], E[:, :n, n:]
+
+
+def loop_matrix(plant: Axis, ctrl: DiscreteController, *, F: float = 0.0, delay: int | None = None) -> np.ndarray:
+    """The sampled loop of ``ctrl`` (unchanged) on ``plant`` frozen at ``F``, with plant latency ``delay``.
+
+    With ``plant`` the design's axis and ``delay = ctrl.delay`` it is
+    :func:`~lqrdob_casadi.design.controller.closed_loop_matrix`.
+    """
+    delay = ctrl.delay if delay is None else delay
+    return _loop_batch(plant.A1[None], plant.B1[None], plant.D2 @ plant.E1, ctrl, F=F, delay=delay)[0]
+
+
+def _loop_batch(A1, B1, DE, ctrl, *, F, delay):
+    n = A1.shape[1]
+    M0, U_in = _loop_structure(ctrl, n, delay)
+    F = np.broadcast_to(np.asarray(F, float), (A1.shape[0],))
+    Phi, Gam = _zoh_batch(A1 + F[:, None, None] * DE, B1, ctrl.Ts)
+    M = np.repeat(M0[None], A1.shape[0], axis=0)
+    M[:, :n, :n] = Phi
+    M[:, :n, :] += Gam @ U_in[None]
+    return M
+
+
+def spectral_radii(job: Job, draws: list[dict], F_peak: float) -> np.ndarray:
+    """Largest ``|eig|`` of each sample's loop, the worse of ``F = +-F F_peak`` (frozen)."""
+    A1, B1 = plant_matrices(job.config, draws)
+    ax = job.config.axis
+    D2, E1, _ = _pad(ax, A1.shape[1])
+    DE = D2 @ E1
+    delays = np.array([d["delay"] for d in draws])
+    Fv = np.array([d["F"] for d in draws]) * F_peak
+    rho = np.zeros(len(draws))
+    for dl in np.unique(delays):
+        idx = np.flatnonzero(delays == dl)
+        for sign in (1.0, -1.0):
+            M = _loop_batch(A1[idx], B1[idx], DE, job.controller, F=sign * Fv[idx], delay=int(dl))
+            rho[idx] = np.maximum(rho[idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
+    return rho
+
+
+# ---- the simulation: one compiled loop for every plant of the same structure ------------------
+
+def _rk4_parametric(n: int, nw: int, Ts: float, substeps: int) -> ca.Function:
+    """RK4 over one sample (as :func:`simulate.rk4_function`) with the plant as data ``q``."""
+    S = 2 * substeps + 1
+    x, u = ca.SX.sym("x", n), ca.SX.sym("u")
+    d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
+    q = ca.SX.sym("q", 2 * n * n + n + n * nw)
+    A1 = ca.reshape(q[: n * n], n, n)
+    DE = ca.reshape(q[n * n : 2 * n * n], n, n)
+    B1 = q[2 * n * n : 2 * n * n + n]
+    Dw = ca.reshape(q[2 * n * n + n :], n, nw)
+    W = ca.reshape(w, S, nw).T
+
+    def f(xi, i):
+        return ca.mtimes(A1, xi) + ca.mtimes(DE, F[i] * xi) + B1 * (u + d[i]) + ca.mtimes(Dw, W[:, i])
+
+    h = Ts / substeps
+    xi = x
+    for j in range(substeps):
+        a, m, b = 2 * j, 2 * j + 1, 2 * j + 2
+        k1 = f(xi, a)
+        k2 = f(xi + h / 2 * k1, m)
+        k3 = f(xi + h / 2 * k2, m)
+        k4 = f(xi + h * k3, b)
+        xi = xi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4q", [x, u, d, w, F, q], [xi])
+
+
+def _sample_parametric(n, nw, step, n_p, Ts, substeps, nx):
+    """One sample: ``acc = (x, s, u_prev, p, q, F_gain, delay)``; the plant's latency is data."""
+    ns = step.size1_in(2)
+    lay = sim._layout(n, nw, substeps, False)
+    rk4 = _rk4_parametric(n, nw, Ts, substeps)
+    n_q = 2 * n * n + n + n * nw
+    acc, data = ca.SX.sym("acc", n + ns + 1 + n_p + n_q + 2), ca.SX.sym("data", lay["size"])
+    k = n + ns + 1
+    x, s, u_prev, p, q = acc[:n], acc[n : n + ns], acc[n + ns], acc[k : k + n_p], acc[k + n_p : k + n_p + n_q]
+    gain, late = acc[k + n_p + n_q], acc[k + n_p + n_q + 1]
+    u, s_next, d_hat, u_raw = step(x[:nx], data[lay["r"]], s, p)
+    u_applied = ca.if_else(late > 0.5, u_prev, u)
+    x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], gain * data[lay["F"]], q)
+    return ca.Function(
+        "lqrdob_robust_sample", [acc, data],
+        [ca.vertcat(x_next, s_next, u, acc[k:]), ca.vertcat(x, s, u, u_raw, d_hat)],
+    )
+
+
+_LOOPS: dict[tuple, tuple] = {}
+
+
+def _substeps(job: Job, n: int) -> int:
+    """RK4 steps a sample for the fastest plant of the spread: its largest lag pole ``1/T_min``."""
+    ax, Ts = job.config.axis, job.controller.Ts
+    base = sim.default_substeps(ax, Ts)
+    T = job.spread.T
+    if T is not None:
+        base = max(base, int(np.ceil(Ts / T.lo / sim.H_LAMBDA_MAX)))
+    return base
+
+
+def _compiled_loop(job: Job, n: int, n_samples: int):
+    ctrl, ax = job.controller, job.config.axis
+    substeps = _substeps(job, n)
+    n_blocks = -(-n_samples // sim.BLOCK)
+    step = controller_step(ctrl, parametric=True)
+    key = (n, ax.nw, ctrl.nx, ctrl.ns, ctrl.Ts, substeps, n_blocks)
+    if key not in _LOOPS:
+        from ..ccode.build import c_compiler, compile_function
+
+        sample = _sample_parametric(n, ax.nw, step, controller_parameters(ctrl).size, ctrl.Ts, substeps, ctrl.nx)
+        run = sim._block_function(sample, sim.BLOCK).mapaccum("lqrdob_robust", n_blocks)
+        if c_compiler() is not None:
+            run = compile_function(run).function
+        _LOOPS[key] = (run, substeps, n_blocks)
+    return _LOOPS[key]
+
+
+def simulate_plant(job: Job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimResult:
+    """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
+    ctrl, sc = job.controller, job.config.scenario
+    n, nx = plant.nx, ctrl.nx
+    t = sim._grid(sc, ctrl.Ts)
+    run, substeps, n_blocks = _compiled_loop(job, n, t.size)
+    t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
+    data = _scenario_data(sc, t_run, ctrl.Ts, substeps)
+    p = controller_parameters(ctrl)
+    q = np.concatenate([plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")])
+    x0 = np.concatenate([sc.x0, np.zeros(n - nx)])
+    acc0 = np.concatenate([x0, np.zeros(ctrl.ns + 1), p, q, [F_gain, float(delay)]])
+    y = np.empty((n_blocks * sim.BLOCK, n + ctrl.ns + 3))
+    sim._evaluate(run, acc0, data, y)
+    y = y[: t.size]
+    x, s = y[:, :n], y[:, n : n + ctrl.ns]
+    xr, sigma = ctrl.split_state(s)
+    u, u_raw, d_hat = y[:, n + ctrl.ns], y[:, n + ctrl.ns + 1], y[:, n + ctrl.ns + 2]
+    return sim.SimResult(
+        t=t, x=x, x_meas=x, s=s, xr=xr, sigma=sigma, z=x @ plant.C1[0], z_r=xr @ job.config.axis.C1[0],
+        r=sc.r(t), d=sc.d(t), w=np.column_stack([g(t) for g in sc.w]), F=F_gain * sc.F(t), d_hat=d_hat, u=u,
+        u_raw=u_raw, u_applied=np.concatenate([[0.0], u[:-1]]) if delay else u.copy(), wall_s=0.0, compile_s=0.0,
+        build_s=0.0, compiled=True, substeps=substeps, delay=delay,
+    )
+
+
+_DATA: dict[tuple, np.ndarray] = {}
+
+
+def _scenario_data(sc, t_run, Ts, substeps):
+    """The input columns of the scenario, once per worker (they do not depend on the plant)."""
+    key = (id(sc), t_run.size, Ts, substeps)
+    if key not in _DATA:
+        _DATA.clear()
+        _DATA[key] = np.ascontiguousarray(sim._data(sc, t_run, Ts, substeps, None))
+    return _DATA[key]
+
+
+def _measures(job: Job, res) -> dict:
+    cfg = job.config
+    perf = performance(res, z_final=commanded_final_position(cfg.axis, cfg.ref, cfg.scenario), state_names=cfg.axis.state_names)
+    nan = math.nan
+    pos, spd = perf.position, perf.speed
+    return {
+        "settling_time": pos.settling_time if pos else nan, "rise_time": pos.rise_time if pos else nan,
+        "overshoot": pos.overshoot if pos else nan, "speed_settling_time": spd.settling_time if spd else nan,
+        "speed_rise_time": spd.rise_time if spd else nan, "speed_overshoot": spd.overshoot if spd else nan,
+        "tracking_rms": perf.tracking_rms, "tracking_max": perf.tracking_max, "dob_error_rms": perf.dob_error_rms,
+        "u_peak": perf.u_peak, "u_rms": perf.u_rms, "diverged_at": nan if perf.diverged_at is None else perf.diverged_at,
+    }
+
+
+def F_peak(job: Job) -> float:
+    """The largest ``|F(t)|`` of the scenario on its sample grid: the gain ``F`` scales it."""
+    sc = job.config.scenario
+    return float(np.max(np.abs(sc.F(sim._grid(sc, job.controller.Ts)))))
+
+
+def values(job: Job, draw: dict) -> dict:
+    """The drawn parameters as the plant's values under their config keys (``K`` in rad/s^2/V, ...)."""
+    ax, out = job.config.axis, dict(draw)
+    if job.spread.entries:
+        mats = {"A1": ax.A1, "B1": ax.B1}
+        for e in job.spread.entries:
+            for (i, j), name in zip(e.entries, e.names()):
+                out[name] = float(mats[e.matrix][i, j] * (1.0 + draw[name]))
+    else:
+        for k, v in zip(("K", "a", "b"), _nominal_tf(ax)[:3]):
+            out[k] = v * (1.0 + draw[k])
+    return out
+
+
+def nominal_values(job: Job) -> dict:
+    """The parameters of the nominal plant under the same keys (delay: the design's, F: 0)."""
+    zero = {n: 0.0 for n in job.spread.parameter_names()} | {"delay": job.controller.delay, "F": 0.0}
+    out = values(job, zero)
+    if job.spread.T is not None:
+        out.pop("T")
+    return out
+
+
+def certified(job: Job, draw: dict, F_peak: float) -> bool:
+    """Whether the sample lies in the set the design certifies: ``A1 + D2 F E1``, ``|F| <= 1``, at its latency.
+
+    The relative draws must all be zero (``D2 F E1`` is the only deviation the LMIs cover), no lag
+    added, the latency the design assumed.
+    """
+    rel = [k for k, _ in job.spread.tf] + [n for e in job.spread.entries for n in e.names()]
+    return (
+        all(draw[k] == 0.0 for k in rel) and "T" not in draw and draw["delay"] == job.controller.delay
+        and abs(draw["F"]) * F_peak <= 1.0
+    )
+
+
+def evaluate(job: Job, indices) -> list[dict]:
+    """The CSV rows of samples ``indices``: draw, ``rho``, ``stable``, metrics (and margins)."""
+    import warnings
+
+    spread = job.spread
+    draws = [spread.draw(int(i)) for i in indices]
+    peak = F_peak(job)
+    rho = spectral_radii(job, draws, peak)
+    rows = []
+    for i, dr, r in zip(indices, draws, rho):
+        row = {"sample": int(i), **values(job, dr), "rho": float(r), "stable": bool(r < 1.0)}
+        row["certified"] = certified(job, dr, peak)
+        if job.simulate:
+            plant = perturbed_axis(job.config, dr)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
+                res = simulate_plant(job, plant, F_gain=dr["F"], delay=dr["delay"])
+                row |= _measures(job, res)
+        rows.append(row)
+    return rows

@@ -1,0 +1,390 @@
+"""Monte Carlo over the plant's spread: the designed controller, unchanged, on many drawn plants.
+
+:func:`run_robust` evaluates samples ``0 .. N-1`` of the config's ``[robustness]`` spread
+(:mod:`lqrdob_casadi.model.spread`) in chunks, here, in a local process pool or on a Dask cluster,
+and streams one CSV row per sample to ``out`` in sample order (chunks finish in any order; a row
+waits until every row before it is written, so a file cut short is a prefix and ``resume``
+continues it). Every sample's draw comes from its own seed (``spawn_key = (index,)``) and every
+computation on it is its own, so the rows are byte-identical for any worker count, chunking and
+scheduler on the same machine. The report (:func:`summarize`) is computed from the rows.
+
+What ``stable`` and ``passes_spec`` mean is in ``docs/robustness.md``: ``stable`` is ``rho < 1``
+for the sampled loop frozen at both extremes of the scenario's ``F(t)``; ``passes_spec`` is
+``stable`` and every spec bound that was evaluated.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..model.spread import MARGIN_SPEC_KEYS, SIMULATION_SPEC_KEYS, SPEC_KEYS
+from . import engine
+from .engine import METRICS, Job
+
+__all__ = ["RobustReport", "make_job", "margins_available", "run_robust", "summarize", "columns", "read_rows", "MARGIN_COLUMNS"]
+
+# Margins come from the frequency analysis (issue 11); empty until it is merged.
+MARGIN_COLUMNS: tuple[str, ...] = ()
+CHUNK_SIMULATE = 8  # samples a task: ~0.5 s of work, so a pool of two stays balanced to the end
+CHUNK_RHO = 2000
+
+
+@dataclass(frozen=True)
+class RobustReport:
+    """The yields of a study and the spread of every measure.
+
+    Attributes
+    ----------
+    samples : int
+    stable_fraction, spec_fraction : float
+    certified_samples : int
+        Samples inside the certified set ``A1 + D2 F E1``, ``|F| <= 1``, at the design's latency.
+    certified_stable : bool or None
+        Whether every one of those is stable (None when there are none).
+    percentiles : dict
+        ``{measure: {p50, p95, p99, worst, nan}}``; for a measure bounded from below (a margin) the
+        percentiles are taken from the bottom (p95: 95 % of the samples do at least this well).
+    worst : dict
+        ``{measure: {sample, value, parameters}}``.
+    spec : dict
+        The bounds, and which were evaluated (``checked``).
+    wall_s : float
+        Seconds of this run (samples resumed from the file cost nothing).
+    evaluated : int
+        Samples evaluated by this run.
+    workers : int
+    scheduler : str or None
+    """
+
+    samples: int
+    stable_fraction: float
+    spec_fraction: float
+    certified_samples: int
+    certified_stable: bool | None
+    percentiles: dict
+    worst: dict
+    spec: dict
+    wall_s: float = 0.0
+    evaluated: int = 0
+    workers: int = 1
+    scheduler: str | None = None
+    parameters: tuple[str, ...] = field(default=())
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__} | {"parameters": list(self.parameters)}
+
+
+def margins_available() -> bool:
+    """Whether the frequency analysis (``analysis.frequency``, issue 11) is installed."""
+    return bool(MARGIN_COLUMNS)
+
+
+def make_job(config, controller, *, simulate: bool = True) -> Job:
+    """The study of ``config`` (its ``[robustness]``) for the designed ``controller``.
+
+    Raises
+    ------
+    ConfigError
+        When the spec bounds a margin and the frequency analysis is not available.
+    """
+    wanted = [k for k in config.robustness.spec.keys if k in MARGIN_SPEC_KEYS]
+    if wanted and not margins_available():
+        raise ConfigError(
+            f"[robustness] spec {', '.join(wanted)}: margins need the frequency analysis "
+            "(lqrdob_casadi.analysis.frequency, issue 11), which this installation does not have; "
+            "remove the key(s) or install a version with it"
+        )
+    return Job(config, controller, config.robustness, simulate=simulate, margins=margins_available())
+
+
+def columns(job: Job) -> list[str]:
+    """The CSV header: ``sample``, the drawn parameters by config key, ``rho``, ``stable``, measures, ``passes_spec``."""
+    cols = ["sample", *job.spread.parameter_names(), "rho", "stable", "certified"]
+    if job.simulate:
+        cols += METRICS
+    if job.margins:
+        cols += MARGIN_COLUMNS
+    return cols + ["passes_spec"]
+
+
+def _checked(job: Job) -> tuple[str, ...]:
+    keys = ["rho"] + (list(SIMULATION_SPEC_KEYS) if job.simulate else []) + (list(MARGIN_SPEC_KEYS) if job.margins else [])
+    return tuple(k for k in job.spread.spec.keys if k in keys)
+
+
+def _format(v) -> str:
+    if isinstance(v, bool | np.bool_):
+        return "true" if v else "false"
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    return repr(float(v))  # round-trips: the file holds the exact doubles
+
+
+def _parse(key: str, v: str):
+    if key in ("sample", "delay"):
+        return int(v)
+    if key in ("stable", "certified", "passes_spec"):
+        return v == "true"
+    return float(v)
+
+
+def read_rows(path: str | Path) -> list[dict]:
+    """The complete rows of a study's CSV, by sample (a last line cut short is ignored)."""
+    with open(path, newline="") as f:
+        text = f.read()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.DictReader(text.splitlines()))
+    return sorted(({k: _parse(k, v) for k, v in r.items()} for r in rows), key=lambda r: r["sample"])
+
+
+def _fingerprint(job: Job, cols: list[str]) -> str:
+    """What the rows depend on: the spread, the seed, the design, the scenario, the columns."""
+    ctrl = job.controller
+    parts = [repr(job.spread), repr(job.config.scenario), repr(cols), ctrl.delay, ctrl.Ts]
+    parts += [np.asarray(getattr(ctrl, k)).tobytes().hex() for k in ("K1", "K2", "K", "L")]
+    parts += [np.asarray(getattr(job.config.axis, k)).tobytes().hex() for k in ("A1", "B1", "D2", "E1", "Dw")]
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
+
+
+class _OrderedWriter:
+    """Writes rows to the CSV in sample order as chunks arrive in any order."""
+
+    def __init__(self, path, cols, todo, *, append: bool):
+        self.cols, self.todo, self.pos, self.pending = cols, todo, 0, {}
+        self.f = None
+        if path is not None:
+            self.f = open(path, "a" if append else "w", newline="")
+            if not append:
+                self.f.write(",".join(cols) + "\n")
+
+    def add(self, rows) -> None:
+        for r in rows:
+            self.pending[r["sample"]] = r
+        while self.pos < len(self.todo) and self.todo[self.pos] in self.pending:
+            r = self.pending.pop(self.todo[self.pos])
+            if self.f is not None:
+                self.f.write(",".join(_format(r[c]) for c in self.cols) + "\n")
+            self.pos += 1
+        if self.f is not None:
+            self.f.flush()
+
+    def close(self) -> None:
+        if self.f is not None:
+            self.f.close()
+
+
+_WORKER_JOB: Job | None = None
+
+
+def _init_worker(job: Job) -> None:
+    global _WORKER_JOB
+    _WORKER_JOB = job
+
+
+def _work(indices) -> list[dict]:
+    return _finish(_WORKER_JOB, engine.evaluate(_WORKER_JOB, indices))
+
+
+def _finish(job: Job, rows: list[dict]) -> list[dict]:
+    checked = _checked(job)
+    for r in rows:
+        r["passes_spec"] = bool(r["stable"]) and job.spread.spec.passes(r, checked=checked)
+    return rows
+
+
+def evaluate_chunk(job: Job, indices) -> list[dict]:
+    """Rows of ``indices`` with ``passes_spec``: the task a pool or a Dask worker runs."""
+    return _finish(job, engine.evaluate(job, indices))
+
+
+def _chunks(todo: list[int], size: int) -> list[list[int]]:
+    return [todo[i : i + size] for i in range(0, len(todo), size)]
+
+
+def run_robust(
+    job: Job,
+    *,
+    samples: int | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    chunk: int | None = None,
+    progress: bool = False,
+) -> tuple[RobustReport, list[dict]]:
+    """Evaluate samples ``0 .. samples-1`` of ``job.spread`` and summarize them.
+
+    Parameters
+    ----------
+    job : Job
+        The config (with its ``[robustness]``), the designed controller, whether to simulate.
+    samples : int, optional
+        Default ``[robustness] samples``.
+    workers : int
+        Local processes (1: in this process).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``); then ``workers`` is ignored.
+    out : path, optional
+        CSV to stream the rows to; with ``resume`` the samples already in it are skipped.
+    chunk : int, optional
+        Samples a task (default 8 simulating, 2000 without).
+    progress : bool
+        A tqdm bar on stderr.
+
+    Returns
+    -------
+    (RobustReport, rows)
+    """
+    n = job.spread.samples if samples is None else samples
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1; got {workers!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ConfigError(f"samples must be an integer >= 1; got {n!r}")
+    if resume and out is None:
+        raise ConfigError("resume needs out: the CSV whose samples to skip")
+    cols = columns(job)
+    done: dict[int, dict] = {}
+    meta = Path(f"{out}.meta.json") if out is not None else None
+    fp = _fingerprint(job, cols)
+    append = False
+    if resume and Path(out).exists():
+        old = json.loads(meta.read_text()) if meta.exists() else {}
+        if old.get("fingerprint") != fp:
+            raise ConfigError(
+                f"cannot resume {out}: it was written for another spread, seed, design or columns "
+                f"(fingerprint {old.get('fingerprint')!r}, now {fp!r}); remove it or choose another --out"
+            )
+        done = {r["sample"]: r for r in read_rows(out) if r["sample"] < n}
+        _truncate_partial_line(out)
+        append = True
+    if meta is not None:
+        meta.write_text(json.dumps({"fingerprint": fp, "seed": job.spread.seed, "columns": cols}) + "\n")
+    todo = [i for i in range(n) if i not in done]
+    size = chunk or (CHUNK_SIMULATE if job.simulate else CHUNK_RHO)
+    tasks = _chunks(todo, size)
+    writer = _OrderedWriter(out, cols, todo, append=append)
+    rows = list(done.values())
+    t0 = time.perf_counter()
+    bar = _bar(len(todo), progress)
+    try:
+        for chunk_rows in _execute(job, tasks, workers=workers, scheduler=scheduler):
+            writer.add(chunk_rows)
+            rows += chunk_rows
+            bar.update(len(chunk_rows))
+    finally:
+        bar.close()
+        writer.close()
+    wall = time.perf_counter() - t0
+    rows.sort(key=lambda r: r["sample"])
+    report = summarize(job, rows, wall_s=wall, evaluated=len(todo), workers=1 if scheduler else workers, scheduler=scheduler)
+    return report, rows
+
+
+def _truncate_partial_line(path) -> None:
+    with open(path, "rb+") as f:
+        data = f.read()
+        if data and not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+def _bar(total, enabled):
+    from tqdm import tqdm
+
+    return tqdm(total=total, disable=not enabled, unit="sample", desc="lqrdob robust", leave=False)
+
+
+def _execute(job: Job, tasks, *, workers: int, scheduler: str | None):
+    """Yield each task's rows as it finishes: in process, a local pool, or a Dask cluster."""
+    if not tasks:
+        return
+    if job.simulate:
+        engine.evaluate(job, tasks[0][:1])  # compile the loop once here; pool workers load it from the cache
+    if scheduler is not None:
+        yield from _execute_dask(job, tasks, scheduler)
+        return
+    if workers == 1:
+        for t in tasks:
+            yield evaluate_chunk(job, t)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(job,)) as pool:
+        pending = {pool.submit(_work, t) for t in tasks}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                yield f.result()
+
+
+def _execute_dask(job: Job, tasks, address: str):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise ConfigError(
+            "--scheduler needs Dask's distributed scheduler: pip install 'lqrdob-casadi[distributed]'"
+        ) from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+    with client:
+        job_f = client.scatter(job, broadcast=True)
+        futures = [client.submit(evaluate_chunk, job_f, t, pure=False) for t in tasks]
+        for f in as_completed(futures):
+            yield f.result()
+
+
+def _sense(key: str) -> str:
+    return SPEC_KEYS.get(key, ("max",))[0]
+
+
+def summarize(job: Job, rows: list[dict], **info) -> RobustReport:
+    """The report of a study from its rows."""
+    n = len(rows)
+    params = job.spread.parameter_names()
+    measures = ["rho"] + [c for c in columns(job) if c in METRICS or c in MARGIN_COLUMNS]
+    pct, worst = {}, {}
+    for m in measures:
+        v = np.array([r[m] for r in rows], dtype=float)
+        ok = np.isfinite(v)
+        entry = {"p50": None, "p95": None, "p99": None, "worst": None, "nan": int((~ok).sum())}
+        if ok.any():
+            lo = _sense(m) == "min"
+            q = np.percentile(v[ok], [50, 5, 1] if lo else [50, 95, 99])
+            entry |= {"p50": float(q[0]), "p95": float(q[1]), "p99": float(q[2])}
+            i = int(np.flatnonzero(ok)[np.argmin(v[ok]) if lo else np.argmax(v[ok])])
+            entry["worst"] = float(v[i])
+            worst[m] = {"sample": rows[i]["sample"], "value": float(v[i]), "parameters": {p: rows[i][p] for p in params}}
+        pct[m] = entry
+    cert = [r for r in rows if r["certified"]]
+    spec = {k: b for k, b in job.spread.spec.bounds}
+    return RobustReport(
+        samples=n,
+        stable_fraction=sum(r["stable"] for r in rows) / n if n else math.nan,
+        spec_fraction=sum(r["passes_spec"] for r in rows) / n if n else math.nan,
+        certified_samples=len(cert),
+        certified_stable=all(r["stable"] for r in cert) if cert else None,
+        percentiles=pct,
+        worst=worst,
+        spec={"bounds": spec, "checked": list(_checked(job))},
+        parameters=tuple(params),
+        **info,
+    )
+
+
+def workers_default() -> int:
+    """The processes a local run uses when ``--workers`` is not given: the cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

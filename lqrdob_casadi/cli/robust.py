@@ -1,0 +1,137 @@
+"""``lqrdob robust``: the designed controller, unchanged, on many plants drawn from the config's spread.
+
+``lqrdob robust [CONFIG | --preset NAME] [--samples N] [--seed S] [--workers W | --scheduler ADDRESS]
+[--out FILE] [--resume] [--plot DIR] [--json] [--no-simulate]``
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import replace
+
+from ._common import add_config_arguments, load_config
+
+__all__ = ["add_arguments", "run", "format_report"]
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1; got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1; got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0; got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0; got {v}")
+    return v
+
+
+def add_arguments(p) -> None:
+    add_config_arguments(p)
+    p.add_argument("--samples", type=_positive_int, help="plants to draw (default: [robustness] samples, 1000)")
+    p.add_argument("--seed", type=_seed, help="seed of the draws (default: [robustness] seed, 0)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, help="local worker processes (default: the cores available)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--out", metavar="FILE", help="CSV, one row per sample, written as the samples finish")
+    p.add_argument("--resume", action="store_true", help="skip the samples already in --out")
+    p.add_argument("--plot", metavar="DIR", help="write the histograms and the stability/spec regions as PNG into DIR")
+    p.add_argument("--no-simulate", action="store_true", help="spectral radius (and margins) only, no 40 s run a sample")
+    p.add_argument("--chunk", type=_positive_int, help="samples a task (default 8 simulating, 2000 without)")
+
+
+def _fmt(v, key: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if key in ("rho",):
+        return f"{v:.6f}"
+    return f"{v:.4g}"
+
+
+def _spread_text(spread) -> str:
+    parts = [f"{k} +-{s.rel * 100:g} % {s.dist}" for k, s in spread.tf]
+    parts += [f"{e.matrix}{list(map(list, e.entries))} +-{e.spread.rel * 100:g} % {e.spread.dist}" for e in spread.entries]
+    if spread.T is not None:
+        parts.append(f"T in [{spread.T.lo:g}, {spread.T.hi:g}] s")
+    parts.append(f"delay in {list(spread.delay)}")
+    parts.append(f"F gain {spread.F.lo:g}" if spread.F.lo == spread.F.hi else f"F gain in [{spread.F.lo:g}, {spread.F.hi:g}]")
+    return ", ".join(parts)
+
+
+def format_report(name: str, spread, rep) -> str:
+    where = f"Dask scheduler {rep.scheduler}" if rep.scheduler else f"{rep.workers} worker{'s' if rep.workers > 1 else ''}"
+    lines = [
+        f"{name}: {rep.samples} plants drawn (seed {spread.seed}): {_spread_text(spread)}",
+        f"  {rep.evaluated} evaluated in {rep.wall_s:.1f} s on {where}",
+        f"  stable (rho < 1): {rep.stable_fraction * 100:.2f} %   passes spec: {rep.spec_fraction * 100:.2f} %"
+        + ("" if rep.spec["bounds"] else "   (no [robustness] spec: passes = stable)"),
+    ]
+    unchecked = [k for k in rep.spec["bounds"] if k not in rep.spec["checked"]]
+    if unchecked:
+        lines.append(f"  spec keys not evaluated in this run (need the simulation): {', '.join(unchecked)}")
+    if rep.certified_samples:
+        verdict = "all stable, as the paper claims" if rep.certified_stable else "NOT all stable: the paper's claim fails"
+        lines.append(f"  inside the certified set A1 + D2 F E1 (|F| <= 1): {rep.certified_samples} samples, {verdict}")
+    else:
+        lines.append("  no sample inside the certified set A1 + D2 F E1 (the spread moves K, a, b, T or the delay)")
+    lines.append(f"  {'measure':<20} {'p50':>11} {'p95':>11} {'p99':>11} {'worst':>11}  worst sample")
+    for key, e in rep.percentiles.items():
+        w = rep.worst.get(key)
+        where = "" if w is None else f"#{w['sample']} " + ", ".join(f"{p}={v:.4g}" for p, v in w["parameters"].items())
+        nan = f" ({e['nan']} nan)" if e["nan"] and key != "diverged_at" else ""
+        if key == "diverged_at":
+            lines.append(f"  {'diverged':<20} {rep.samples - e['nan']} of {rep.samples} runs diverged")
+            continue
+        lines.append(f"  {key:<20} " + " ".join(f"{_fmt(e[q], key):>11}" for q in ("p50", "p95", "p99", "worst")) + f"  {where}{nan}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from ..analysis.robust import make_job, run_robust, workers_default
+    from ..design import design
+    from ..errors import ConfigError
+
+    cfg = load_config(args)
+    if args.resume and not args.out:
+        raise ConfigError("--resume needs --out FILE: the CSV whose samples to skip")
+    spread = cfg.robustness
+    if args.seed is not None:
+        spread = replace(spread, seed=args.seed)
+    if args.samples is not None:
+        spread = replace(spread, samples=args.samples)
+    cfg = replace(cfg, robustness=spread)
+    d = design(cfg)
+    job = make_job(cfg, d.controller, simulate=not args.no_simulate)
+    progress = not args.json and sys.stderr.isatty()
+    workers = args.workers or (1 if args.scheduler else workers_default())
+    rep, rows = run_robust(job, workers=workers, scheduler=args.scheduler, out=args.out, resume=args.resume,
+                           chunk=args.chunk, progress=progress)
+    figures = []
+    if args.plot:
+        from ..analysis.robust_plots import plot_study
+
+        figures = [str(p) for p in plot_study(job, rows, args.plot)]
+    if args.json:
+        out = {"name": cfg.name, "seed": spread.seed, "out": args.out, "figures": figures} | rep.as_dict()
+        print(json.dumps(out, indent=2, allow_nan=False, default=str))
+        return 0
+    print(format_report(cfg.name, spread, rep))
+    if args.out:
+        print(f"wrote {args.out}")
+    for f in figures:
+        print(f"wrote {f}")
+    return 0
