@@ -44,12 +44,13 @@ __all__ = [
     "perturbed_axis",
     "plant_matrices",
     "loop_matrix",
-    "spectral_radii",
+    "loop_measures",
     "evaluate",
     "METRICS",
     "simulate_plant",
 ]
 
+MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 METRICS = (
     "settling_time", "rise_time", "overshoot", "speed_settling_time", "speed_rise_time", "speed_overshoot",
     "tracking_rms", "tracking_max", "dob_error_rms", "u_peak", "u_rms", "diverged_at",
@@ -212,21 +213,37 @@ def _loop_batch(A1, B1, DE, ctrl, *, F, delay):
     return M
 
 
-def spectral_radii(job: Job, draws: list[dict], F_peak: float) -> np.ndarray:
-    """Largest ``|eig|`` of each sample's loop, the worse of ``F = +-F F_peak`` (frozen)."""
+def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.ndarray]:
+    """``rho`` and (with ``job.margins``) the margins of each sample, the worse of ``F = +-F F_peak``.
+
+    ``rho`` is the largest ``|eig|`` of the sampled loop frozen at the uncertainty's extremes; the
+    margins are those of the same frozen loops (:mod:`lqrdob_casadi.analysis.robust_margins`).
+    """
+    from .robust_margins import batch_margins
+
     A1, B1 = plant_matrices(job.config, draws)
-    ax = job.config.axis
-    D2, E1, _ = _pad(ax, A1.shape[1])
-    DE = D2 @ E1
+    D2, E1, _ = _pad(job.config.axis, A1.shape[1])
+    DE, ctrl = D2 @ E1, job.controller
     delays = np.array([d["delay"] for d in draws])
     Fv = np.array([d["F"] for d in draws]) * F_peak
-    rho = np.zeros(len(draws))
+    N = len(draws)
+    out = {"rho": np.zeros(N)}
+    if job.margins:
+        out |= {"peak_sensitivity_db": np.full(N, -np.inf), "delay_margin_samples": np.full(N, np.inf)}
     for dl in np.unique(delays):
         idx = np.flatnonzero(delays == dl)
+        M0, U_in = _loop_structure(ctrl, A1.shape[1], int(dl))
         for sign in (1.0, -1.0):
-            M = _loop_batch(A1[idx], B1[idx], DE, job.controller, F=sign * Fv[idx], delay=int(dl))
-            rho[idx] = np.maximum(rho[idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
-    return rho
+            Phi, Gam = _zoh_batch(A1[idx] + (sign * Fv[idx])[:, None, None] * DE, B1[idx], ctrl.Ts)
+            M = np.repeat(M0[None], idx.size, axis=0)
+            M[:, : Phi.shape[1], : Phi.shape[1]] = Phi
+            M[:, : Phi.shape[1], :] += Gam @ U_in[None]
+            out["rho"][idx] = np.maximum(out["rho"][idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
+            if job.margins:
+                m = batch_margins(Phi, Gam, ctrl, int(dl))
+                out["peak_sensitivity_db"][idx] = np.maximum(out["peak_sensitivity_db"][idx], m["peak_sensitivity_db"])
+                out["delay_margin_samples"][idx] = np.minimum(out["delay_margin_samples"][idx], m["delay_margin_samples"])
+    return out
 
 
 # ---- the simulation: one compiled loop for every plant of the same structure ------------------
@@ -408,11 +425,13 @@ def evaluate(job: Job, indices) -> list[dict]:
     spread = job.spread
     draws = [spread.draw(int(i)) for i in indices]
     peak = F_peak(job)
-    rho = spectral_radii(job, draws, peak)
+    loop = loop_measures(job, draws, peak)
     rows = []
-    for i, dr, r in zip(indices, draws, rho):
-        row = {"sample": int(i), **values(job, dr), "rho": float(r), "stable": bool(r < 1.0)}
+    for k, (i, dr) in enumerate(zip(indices, draws)):
+        r = float(loop["rho"][k])
+        row = {"sample": int(i), **values(job, dr), "rho": r, "stable": bool(r < 1.0)}
         row["certified"] = certified(job, dr, peak)
+        row |= {m: float(loop[m][k]) for m in MARGINS if m in loop}
         if job.simulate:
             plant = perturbed_axis(job.config, dr)
             with warnings.catch_warnings():

@@ -33,8 +33,8 @@ from .engine import METRICS, Job
 
 __all__ = ["RobustReport", "make_job", "margins_available", "run_robust", "summarize", "columns", "read_rows", "MARGIN_COLUMNS"]
 
-# Margins come from the frequency analysis (issue 11); empty until it is merged.
-MARGIN_COLUMNS: tuple[str, ...] = ()
+# The margins of the frequency analysis (issue 11) that the spec can bound.
+MARGIN_COLUMNS: tuple[str, ...] = engine.MARGINS
 CHUNK_SIMULATE = 8  # samples a task: ~0.5 s of work, so a pool of two stays balanced to the end
 CHUNK_RHO = 2000
 
@@ -86,7 +86,11 @@ class RobustReport:
 
 def margins_available() -> bool:
     """Whether the frequency analysis (``analysis.frequency``, issue 11) is installed."""
-    return bool(MARGIN_COLUMNS)
+    try:
+        from . import robust_margins  # noqa: F401  (imports analysis.frequency)
+    except ImportError:
+        return False
+    return True
 
 
 def make_job(config, controller, *, simulate: bool = True) -> Job:

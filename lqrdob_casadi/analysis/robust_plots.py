@@ -35,8 +35,11 @@ def influence(rows: list[dict], params: list[str], key: str = "rho") -> dict[str
 
 
 def _two_parameters(job: Job, rows: list[dict]) -> list[str]:
-    """The two varying parameters that move the outcome most (rho; then a failing spec as 0/1)."""
-    params = [p for p in job.spread.parameter_names() if np.ptp([r[p] for r in rows]) > 0]
+    """The two varying continuous parameters that move the outcome most (rho; a failing spec as 0/1).
+
+    ``delay`` takes two values: the regions figure has a panel per latency instead.
+    """
+    params = [p for p in job.spread.parameter_names() if p != "delay" and np.ptp([r[p] for r in rows]) > 0]
     score = influence(rows, params, "rho")
     fails = np.array([not r["passes_spec"] for r in rows], float)
     if 0 < fails.sum() < len(rows):
@@ -62,12 +65,19 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
         v = np.array([r[key] for r in rows], float)
         ok = np.isfinite(v)
         fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+        bins = min(50, max(10, int(np.sqrt(max(ok.sum(), 1)))))
         if ok.any():
-            ax.hist(v[ok], bins=min(50, max(10, int(np.sqrt(ok.sum())))), color="#4c72b0", edgecolor="white")
+            ax.hist(v[ok], bins=bins, color="#4c72b0", edgecolor="white", label="samples")
         bound = dict(job.spread.spec.bounds).get(key)
-        if bound is not None:
-            ax.axvline(bound, color="#c44e52", linestyle="--", label=f"spec {bound:g}")
-            ax.legend()
+        if bound is not None and ok.any():
+            lo, hi = v[ok].min(), v[ok].max()
+            span = max(hi - lo, 1e-12 * max(abs(hi), 1.0))
+            if lo - 2 * span <= bound <= hi + 2 * span:  # in view next to the data: draw it
+                ax.axvline(bound, color="#c44e52", linestyle="--", label=f"spec {bound:g}")
+            else:  # far away: a line there would squeeze the data into one bar
+                side = "above" if bound > hi else "below"
+                ax.plot([], [], color="#c44e52", linestyle="--", label=f"spec {bound:g}: off the axis, {side} every sample")
+            ax.legend(fontsize=8)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
         missing = f", {int((~ok).sum())} diverged or undefined" if (~ok).any() else ""
@@ -85,33 +95,39 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
 
 def _regions(job: Job, rows, two, folder, plt) -> Path:
     px, py = two
-    x = np.array([r[px] for r in rows], float)
-    y = np.array([r[py] for r in rows], float)
-    stable = np.array([r["stable"] for r in rows])
-    passes = np.array([r["passes_spec"] for r in rows])
-    fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
-    groups = [
-        (passes, "#55a868", "o", "stable, passes spec"),
-        (stable & ~passes, "#dd8452", "s", "stable, fails spec"),
-        (~stable, "#c44e52", "x", "unstable (rho >= 1)"),
-    ]
-    for mask, color, marker, label in groups:
-        if mask.any():
-            ax.scatter(x[mask], y[mask], s=12, c=color, marker=marker, label=f"{label}: {int(mask.sum())}", alpha=0.8)
+    delays = sorted({r["delay"] for r in rows})
+    fig, axes = plt.subplots(1, len(delays), figsize=(5.2 * len(delays) + 1.2, 5.0), layout="constrained",
+                             sharex=True, sharey=True, squeeze=False)
     nom = nominal_values(job)
-    # The certified set A1 + D2 F E1 (|F| <= 1) moves no K, a, b, T and no delay: in this plane it is
-    # the nominal point (for a gain on F it is the interval |F| <= 1 at the nominal plant).
-    cx = [nom.get(px, np.nan)] if px != "F" else [-1.0, 1.0]
-    cy = [nom.get(py, np.nan)] if py != "F" else [-1.0, 1.0]
-    if len(cx) == 2 or len(cy) == 2:
-        ax.plot(np.broadcast_to(cx, 2), np.broadcast_to(cy, 2), color="black", lw=3, label="certified set (D2 F E1, |F| <= 1)")
-    else:
-        ax.plot(cx, cy, marker="*", markersize=16, color="black", linestyle="none",
-                label="certified set (D2 F E1, |F| <= 1):\nthe nominal plant in this plane")
-    ax.set_xlabel(px)
-    ax.set_ylabel(py)
-    ax.set_title(f"{len(rows)} drawn plants, over the two most influential parameters", fontsize=10)
-    ax.legend(fontsize=8, loc="best", framealpha=0.9)
+    for ax, dl in zip(axes[0], delays):
+        sub = [r for r in rows if r["delay"] == dl]
+        x = np.array([r[px] for r in sub], float)
+        y = np.array([r[py] for r in sub], float)
+        stable = np.array([r["stable"] for r in sub])
+        passes = np.array([r["passes_spec"] for r in sub])
+        groups = [
+            (passes, "#55a868", "o", "stable, passes spec"),
+            (stable & ~passes, "#dd8452", "s", "stable, fails spec"),
+            (~stable, "#c44e52", "x", "unstable (rho >= 1)"),
+        ]
+        for mask, color, marker, label in groups:
+            if mask.any():
+                ax.scatter(x[mask], y[mask], s=14, c=color, marker=marker, label=f"{label}: {int(mask.sum())}", alpha=0.8)
+        if dl == job.controller.delay:
+            # The certified set A1 + D2 F E1 (|F| <= 1) moves no K, a, b, T: in this plane it is the
+            # nominal point, or the segment |F| <= 1 at it when F is one of the axes.
+            cx = [-1.0, 1.0] if px == "F" else [nom.get(px, np.nan)] * 2
+            cy = [-1.0, 1.0] if py == "F" else [nom.get(py, np.nan)] * 2
+            if "F" in (px, py):
+                ax.plot(cx, cy, color="black", lw=3, label="certified set (D2 F E1, |F| <= 1)")
+            else:
+                ax.plot(cx[:1], cy[:1], marker="*", markersize=16, color="black", linestyle="none",
+                        label="certified set (D2 F E1, |F| <= 1):\nthe nominal plant in this plane")
+        ax.set_xlabel(px)
+        ax.set_title(f"plant latency delay = {dl}: {len(sub)} plants", fontsize=10)
+        ax.legend(fontsize=8, loc="best", framealpha=0.9)
+    axes[0][0].set_ylabel(py)
+    fig.suptitle(f"{len(rows)} drawn plants over the two most influential parameters", fontsize=11)
     p = folder / "robust_regions.png"
     fig.savefig(p, dpi=120)
     plt.close(fig)
