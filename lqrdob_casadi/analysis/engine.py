@@ -40,20 +40,30 @@ from . import simulate as sim
 from .performance import commanded_final_position, performance
 
 __all__ = [
+    "METRICS",
     "Job",
-    "perturbed_axis",
-    "plant_matrices",
+    "evaluate",
     "loop_matrix",
     "loop_measures",
-    "evaluate",
-    "METRICS",
+    "perturbed_axis",
+    "plant_matrices",
     "simulate_plant",
 ]
 
 MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 METRICS = (
-    "settling_time", "rise_time", "overshoot", "speed_settling_time", "speed_rise_time", "speed_overshoot",
-    "tracking_rms", "tracking_max", "dob_error_rms", "u_peak", "u_rms", "diverged_at",
+    "settling_time",
+    "rise_time",
+    "overshoot",
+    "speed_settling_time",
+    "speed_rise_time",
+    "speed_overshoot",
+    "tracking_rms",
+    "tracking_max",
+    "dob_error_rms",
+    "u_peak",
+    "u_rms",
+    "diverged_at",
 )
 
 
@@ -79,8 +89,11 @@ def _nominal_tf(axis: Axis) -> tuple[float, float, float, float | None]:
 def _pad(axis: Axis, n: int):
     """``D2, E1, Dw`` with zero rows/columns for the added lag state."""
     k = n - axis.nx
-    return (np.vstack([axis.D2, np.zeros((k, 1))]), np.hstack([axis.E1, np.zeros((1, k))]),
-            np.vstack([axis.Dw, np.zeros((k, axis.nw))]))
+    return (
+        np.vstack([axis.D2, np.zeros((k, 1))]),
+        np.hstack([axis.E1, np.zeros((1, k))]),
+        np.vstack([axis.Dw, np.zeros((k, axis.nw))]),
+    )
 
 
 def perturbed_axis(config: Config, draw: dict) -> Axis:
@@ -91,7 +104,9 @@ def perturbed_axis(config: Config, draw: dict) -> Axis:
         for e in spread.entries:
             for (i, j), name in zip(e.entries, e.names()):
                 mats[e.matrix][i, j] *= 1.0 + draw[name]
-        return axis_mod.from_state_space(mats["A1"], mats["B1"], ax.C1, D2=ax.D2, E1=ax.E1, Dw=ax.Dw, state_names=ax.state_names)
+        return axis_mod.from_state_space(
+            mats["A1"], mats["B1"], ax.C1, D2=ax.D2, E1=ax.E1, Dw=ax.Dw, state_names=ax.state_names
+        )
     K, a, b, T = _nominal_tf(ax)
     K, a, b = (v * (1.0 + draw[k]) for k, v in zip(("K", "a", "b"), (K, a, b)))
     T = draw.get("T", T)
@@ -242,11 +257,14 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
             if job.margins:
                 m = batch_margins(Phi, Gam, ctrl, int(dl))
                 out["peak_sensitivity_db"][idx] = np.maximum(out["peak_sensitivity_db"][idx], m["peak_sensitivity_db"])
-                out["delay_margin_samples"][idx] = np.minimum(out["delay_margin_samples"][idx], m["delay_margin_samples"])
+                out["delay_margin_samples"][idx] = np.minimum(
+                    out["delay_margin_samples"][idx], m["delay_margin_samples"]
+                )
     return out
 
 
 # ---- the simulation: one compiled loop for every plant of the same structure ------------------
+
 
 def _rk4_parametric(n: int, nw: int, Ts: float, substeps: int) -> ca.Function:
     """RK4 over one sample (as :func:`simulate.rk4_function`) with the plant as data ``q``."""
@@ -289,7 +307,8 @@ def _sample_parametric(n, nw, step, n_p, Ts, substeps, nx):
     u_applied = ca.if_else(late > 0.5, u_prev, u)
     x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], gain * data[lay["F"]], q)
     return ca.Function(
-        "lqrdob_robust_sample", [acc, data],
+        "lqrdob_robust_sample",
+        [acc, data],
         [ca.vertcat(x_next, s_next, u, acc[k:]), ca.vertcat(x, s, u, u_raw, d_hat)],
     )
 
@@ -333,7 +352,9 @@ def simulate_plant(job: Job, plant: Axis, *, F_gain: float, delay: int) -> sim.S
     t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
     data = _scenario_data(sc, t_run, ctrl.Ts, substeps)
     p = controller_parameters(ctrl)
-    q = np.concatenate([plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")])
+    q = np.concatenate(
+        [plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")]
+    )
     x0 = np.concatenate([sc.x0, np.zeros(n - nx)])
     acc0 = np.concatenate([x0, np.zeros(ctrl.ns + 1), p, q, [F_gain, float(delay)]])
     y = np.empty((n_blocks * sim.BLOCK, n + ctrl.ns + 3))
@@ -343,10 +364,28 @@ def simulate_plant(job: Job, plant: Axis, *, F_gain: float, delay: int) -> sim.S
     xr, sigma = ctrl.split_state(s)
     u, u_raw, d_hat = y[:, n + ctrl.ns], y[:, n + ctrl.ns + 1], y[:, n + ctrl.ns + 2]
     return sim.SimResult(
-        t=t, x=x, x_meas=x, s=s, xr=xr, sigma=sigma, z=x @ plant.C1[0], z_r=xr @ job.config.axis.C1[0],
-        r=sc.r(t), d=sc.d(t), w=np.column_stack([g(t) for g in sc.w]), F=F_gain * sc.F(t), d_hat=d_hat, u=u,
-        u_raw=u_raw, u_applied=np.concatenate([[0.0], u[:-1]]) if delay else u.copy(), wall_s=0.0, compile_s=0.0,
-        build_s=0.0, compiled=True, substeps=substeps, delay=delay,
+        t=t,
+        x=x,
+        x_meas=x,
+        s=s,
+        xr=xr,
+        sigma=sigma,
+        z=x @ plant.C1[0],
+        z_r=xr @ job.config.axis.C1[0],
+        r=sc.r(t),
+        d=sc.d(t),
+        w=np.column_stack([g(t) for g in sc.w]),
+        F=F_gain * sc.F(t),
+        d_hat=d_hat,
+        u=u,
+        u_raw=u_raw,
+        u_applied=np.concatenate([[0.0], u[:-1]]) if delay else u.copy(),
+        wall_s=0.0,
+        compile_s=0.0,
+        build_s=0.0,
+        compiled=True,
+        substeps=substeps,
+        delay=delay,
     )
 
 
@@ -364,15 +403,24 @@ def _scenario_data(sc, t_run, Ts, substeps):
 
 def _measures(job: Job, res) -> dict:
     cfg = job.config
-    perf = performance(res, z_final=commanded_final_position(cfg.axis, cfg.ref, cfg.scenario), state_names=cfg.axis.state_names)
+    perf = performance(
+        res, z_final=commanded_final_position(cfg.axis, cfg.ref, cfg.scenario), state_names=cfg.axis.state_names
+    )
     nan = math.nan
     pos, spd = perf.position, perf.speed
     return {
-        "settling_time": pos.settling_time if pos else nan, "rise_time": pos.rise_time if pos else nan,
-        "overshoot": pos.overshoot if pos else nan, "speed_settling_time": spd.settling_time if spd else nan,
-        "speed_rise_time": spd.rise_time if spd else nan, "speed_overshoot": spd.overshoot if spd else nan,
-        "tracking_rms": perf.tracking_rms, "tracking_max": perf.tracking_max, "dob_error_rms": perf.dob_error_rms,
-        "u_peak": perf.u_peak, "u_rms": perf.u_rms, "diverged_at": nan if perf.diverged_at is None else perf.diverged_at,
+        "settling_time": pos.settling_time if pos else nan,
+        "rise_time": pos.rise_time if pos else nan,
+        "overshoot": pos.overshoot if pos else nan,
+        "speed_settling_time": spd.settling_time if spd else nan,
+        "speed_rise_time": spd.rise_time if spd else nan,
+        "speed_overshoot": spd.overshoot if spd else nan,
+        "tracking_rms": perf.tracking_rms,
+        "tracking_max": perf.tracking_max,
+        "dob_error_rms": perf.dob_error_rms,
+        "u_peak": perf.u_peak,
+        "u_rms": perf.u_rms,
+        "diverged_at": nan if perf.diverged_at is None else perf.diverged_at,
     }
 
 
@@ -413,7 +461,9 @@ def certified(job: Job, draw: dict, F_peak: float) -> bool:
     """
     rel = [k for k, _ in job.spread.tf] + [n for e in job.spread.entries for n in e.names()]
     return (
-        all(draw[k] == 0.0 for k in rel) and "T" not in draw and draw["delay"] == job.controller.delay
+        all(draw[k] == 0.0 for k in rel)
+        and "T" not in draw
+        and draw["delay"] == job.controller.delay
         and abs(draw["F"]) * F_peak <= 1.0
     )
 

@@ -31,7 +31,16 @@ from ..model.spread import MARGIN_SPEC_KEYS, SIMULATION_SPEC_KEYS, SPEC_KEYS
 from . import engine
 from .engine import METRICS, Job
 
-__all__ = ["RobustReport", "make_job", "margins_available", "run_robust", "summarize", "columns", "read_rows", "MARGIN_COLUMNS"]
+__all__ = [
+    "MARGIN_COLUMNS",
+    "RobustReport",
+    "columns",
+    "make_job",
+    "margins_available",
+    "read_rows",
+    "run_robust",
+    "summarize",
+]
 
 # The margins of the frequency analysis (issue 11) that the spec can bound.
 MARGIN_COLUMNS: tuple[str, ...] = engine.MARGINS
@@ -122,7 +131,9 @@ def columns(job: Job) -> list[str]:
 
 
 def _checked(job: Job) -> tuple[str, ...]:
-    keys = ["rho"] + (list(SIMULATION_SPEC_KEYS) if job.simulate else []) + (list(MARGIN_SPEC_KEYS) if job.margins else [])
+    keys = (
+        ["rho"] + (list(SIMULATION_SPEC_KEYS) if job.simulate else []) + (list(MARGIN_SPEC_KEYS) if job.margins else [])
+    )
     return tuple(k for k in job.spread.spec.keys if k in keys)
 
 
@@ -168,7 +179,7 @@ class _OrderedWriter:
         self.cols, self.todo, self.pos, self.pending = cols, todo, 0, {}
         self.f = None
         if path is not None:
-            self.f = open(path, "a" if append else "w", newline="")
+            self.f = open(path, "a" if append else "w", newline="")  # noqa: SIM115 (open across chunks; close())
             if not append:
                 self.f.write(",".join(cols) + "\n")
 
@@ -291,7 +302,9 @@ def run_robust(
         writer.close()
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["sample"])
-    report = summarize(job, rows, wall_s=wall, evaluated=len(todo), workers=1 if scheduler else workers, scheduler=scheduler)
+    report = summarize(
+        job, rows, wall_s=wall, evaluated=len(todo), workers=1 if scheduler else workers, scheduler=scheduler
+    )
     return report, rows
 
 
@@ -371,7 +384,11 @@ def summarize(job: Job, rows: list[dict], **info) -> RobustReport:
             entry |= {"p50": float(q[0]), "p95": float(q[1]), "p99": float(q[2])}
             i = int(np.flatnonzero(ok)[np.argmin(v[ok]) if lo else np.argmax(v[ok])])
             entry["worst"] = float(v[i])
-            worst[m] = {"sample": rows[i]["sample"], "value": float(v[i]), "parameters": {p: rows[i][p] for p in params}}
+            worst[m] = {
+                "sample": rows[i]["sample"],
+                "value": float(v[i]),
+                "parameters": {p: rows[i][p] for p in params},
+            }
         pct[m] = entry
     cert = [r for r in rows if r["certified"]]
     spec = {k: b for k, b in job.spread.spec.bounds}

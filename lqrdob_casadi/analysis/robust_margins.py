@@ -20,7 +20,7 @@ import numpy as np
 
 from .frequency import controller_state_space
 
-__all__ = ["batch_margins", "open_loops", "MARGINS", "GRID_POINTS"]
+__all__ = ["GRID_POINTS", "MARGINS", "batch_margins", "open_loops"]
 
 MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 GRID_POINTS = 400

@@ -11,7 +11,7 @@ import numpy as np
 
 from .engine import Job, nominal_values
 
-__all__ = ["plot_study", "influence"]
+__all__ = ["influence", "plot_study"]
 
 HISTOGRAMS = (
     ("settling_time", "position settling time (2 %), s"),
@@ -76,7 +76,9 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
                 ax.axvline(bound, color="#c44e52", linestyle="--", label=f"spec {bound:g}")
             else:  # far away: a line there would squeeze the data into one bar
                 side = "above" if bound > hi else "below"
-                ax.plot([], [], color="#c44e52", linestyle="--", label=f"spec {bound:g}: off the axis, {side} every sample")
+                ax.plot(
+                    [], [], color="#c44e52", linestyle="--", label=f"spec {bound:g}: off the axis, {side} every sample"
+                )
             ax.legend(fontsize=8)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
@@ -96,8 +98,15 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
 def _regions(job: Job, rows, two, folder, plt) -> Path:
     px, py = two
     delays = sorted({r["delay"] for r in rows})
-    fig, axes = plt.subplots(1, len(delays), figsize=(5.2 * len(delays) + 1.2, 5.0), layout="constrained",
-                             sharex=True, sharey=True, squeeze=False)
+    fig, axes = plt.subplots(
+        1,
+        len(delays),
+        figsize=(5.2 * len(delays) + 1.2, 5.0),
+        layout="constrained",
+        sharex=True,
+        sharey=True,
+        squeeze=False,
+    )
     nom = nominal_values(job)
     for ax, dl in zip(axes[0], delays):
         sub = [r for r in rows if r["delay"] == dl]
@@ -112,7 +121,9 @@ def _regions(job: Job, rows, two, folder, plt) -> Path:
         ]
         for mask, color, marker, label in groups:
             if mask.any():
-                ax.scatter(x[mask], y[mask], s=14, c=color, marker=marker, label=f"{label}: {int(mask.sum())}", alpha=0.8)
+                ax.scatter(
+                    x[mask], y[mask], s=14, c=color, marker=marker, label=f"{label}: {int(mask.sum())}", alpha=0.8
+                )
         if dl == job.controller.delay:
             # The certified set A1 + D2 F E1 (|F| <= 1) moves no K, a, b, T: in this plane it is the
             # nominal point, or the segment |F| <= 1 at it when F is one of the axes.
@@ -121,8 +132,15 @@ def _regions(job: Job, rows, two, folder, plt) -> Path:
             if "F" in (px, py):
                 ax.plot(cx, cy, color="black", lw=3, label="certified set (D2 F E1, |F| <= 1)")
             else:
-                ax.plot(cx[:1], cy[:1], marker="*", markersize=16, color="black", linestyle="none",
-                        label="certified set (D2 F E1, |F| <= 1):\nthe nominal plant in this plane")
+                ax.plot(
+                    cx[:1],
+                    cy[:1],
+                    marker="*",
+                    markersize=16,
+                    color="black",
+                    linestyle="none",
+                    label="certified set (D2 F E1, |F| <= 1):\nthe nominal plant in this plane",
+                )
         ax.set_xlabel(px)
         ax.set_title(f"plant latency delay = {dl}: {len(sub)} plants", fontsize=10)
         ax.legend(fontsize=8, loc="best", framealpha=0.9)

@@ -13,7 +13,7 @@ from dataclasses import replace
 
 from ._common import add_config_arguments, load_config
 
-__all__ = ["add_arguments", "run", "format_report"]
+__all__ = ["add_arguments", "format_report", "run"]
 
 
 def _positive_int(text: str) -> int:
@@ -50,7 +50,9 @@ def add_arguments(p) -> None:
     p.add_argument("--out", metavar="FILE", help="CSV, one row per sample, written as the samples finish")
     p.add_argument("--resume", action="store_true", help="skip the samples already in --out")
     p.add_argument("--plot", metavar="DIR", help="write the histograms and the stability/spec regions as PNG into DIR")
-    p.add_argument("--no-simulate", action="store_true", help="spectral radius (and margins) only, no 40 s run a sample")
+    p.add_argument(
+        "--no-simulate", action="store_true", help="spectral radius (and margins) only, no 40 s run a sample"
+    )
     p.add_argument("--chunk", type=_positive_int, help="samples a task (default 8 simulating, 2000 without)")
 
 
@@ -64,16 +66,22 @@ def _fmt(v, key: str) -> str:
 
 def _spread_text(spread) -> str:
     parts = [f"{k} +-{s.rel * 100:g} % {s.dist}" for k, s in spread.tf]
-    parts += [f"{e.matrix}{list(map(list, e.entries))} +-{e.spread.rel * 100:g} % {e.spread.dist}" for e in spread.entries]
+    parts += [
+        f"{e.matrix}{list(map(list, e.entries))} +-{e.spread.rel * 100:g} % {e.spread.dist}" for e in spread.entries
+    ]
     if spread.T is not None:
         parts.append(f"T in [{spread.T.lo:g}, {spread.T.hi:g}] s")
     parts.append(f"delay in {list(spread.delay)}")
-    parts.append(f"F gain {spread.F.lo:g}" if spread.F.lo == spread.F.hi else f"F gain in [{spread.F.lo:g}, {spread.F.hi:g}]")
+    parts.append(
+        f"F gain {spread.F.lo:g}" if spread.F.lo == spread.F.hi else f"F gain in [{spread.F.lo:g}, {spread.F.hi:g}]"
+    )
     return ", ".join(parts)
 
 
 def format_report(name: str, spread, rep) -> str:
-    where = f"Dask scheduler {rep.scheduler}" if rep.scheduler else f"{rep.workers} worker{'s' if rep.workers > 1 else ''}"
+    where = (
+        f"Dask scheduler {rep.scheduler}" if rep.scheduler else f"{rep.workers} worker{'s' if rep.workers > 1 else ''}"
+    )
     lines = [
         f"{name}: {rep.samples} plants drawn (seed {spread.seed}): {_spread_text(spread)}",
         f"  {rep.evaluated} evaluated in {rep.wall_s:.1f} s on {where}",
@@ -84,7 +92,9 @@ def format_report(name: str, spread, rep) -> str:
     if unchecked:
         lines.append(f"  spec keys not evaluated in this run (need the simulation): {', '.join(unchecked)}")
     if rep.certified_samples:
-        verdict = "all stable, as the paper claims" if rep.certified_stable else "NOT all stable: the paper's claim fails"
+        verdict = (
+            "all stable, as the paper claims" if rep.certified_stable else "NOT all stable: the paper's claim fails"
+        )
         lines.append(f"  inside the certified set A1 + D2 F E1 (|F| <= 1): {rep.certified_samples} samples, {verdict}")
     else:
         lines.append("  no sample inside the certified set A1 + D2 F E1 (the spread moves K, a, b, T or the delay)")
@@ -96,7 +106,11 @@ def format_report(name: str, spread, rep) -> str:
         if key == "diverged_at":
             lines.append(f"  {'diverged':<20} {rep.samples - e['nan']} of {rep.samples} runs diverged")
             continue
-        lines.append(f"  {key:<20} " + " ".join(f"{_fmt(e[q], key):>11}" for q in ("p50", "p95", "p99", "worst")) + f"  {where}{nan}")
+        lines.append(
+            f"  {key:<20} "
+            + " ".join(f"{_fmt(e[q], key):>11}" for q in ("p50", "p95", "p99", "worst"))
+            + f"  {where}{nan}"
+        )
     return "\n".join(lines)
 
 
@@ -118,8 +132,15 @@ def run(args) -> int:
     job = make_job(cfg, d.controller, simulate=not args.no_simulate)
     progress = not args.json and sys.stderr.isatty()
     workers = args.workers or (1 if args.scheduler else workers_default())
-    rep, rows = run_robust(job, workers=workers, scheduler=args.scheduler, out=args.out, resume=args.resume,
-                           chunk=args.chunk, progress=progress)
+    rep, rows = run_robust(
+        job,
+        workers=workers,
+        scheduler=args.scheduler,
+        out=args.out,
+        resume=args.resume,
+        chunk=args.chunk,
+        progress=progress,
+    )
     figures = []
     if args.plot:
         from ..analysis.robust_plots import plot_study

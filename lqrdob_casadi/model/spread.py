@@ -35,18 +35,18 @@ import numpy as np
 from ..errors import ConfigError
 
 __all__ = [
-    "RelSpread",
-    "RangeSpread",
+    "DEFAULT_REL",
+    "DEFAULT_SAMPLES",
+    "MARGIN_SPEC_KEYS",
+    "SIMULATION_SPEC_KEYS",
+    "SPEC_KEYS",
     "EntrySpread",
+    "RangeSpread",
+    "RelSpread",
     "Spec",
     "Spread",
     "parse_robustness",
     "sample_rng",
-    "SPEC_KEYS",
-    "SIMULATION_SPEC_KEYS",
-    "MARGIN_SPEC_KEYS",
-    "DEFAULT_REL",
-    "DEFAULT_SAMPLES",
 ]
 
 DEFAULT_REL = 0.2
@@ -250,8 +250,13 @@ def _entries(key: str, v, A: np.ndarray) -> tuple[tuple[int, int], ...]:
     if "entries" not in v:
         return tuple((int(i), int(j)) for i, j in zip(*np.nonzero(A)))
     ent = v["entries"]
-    ok = isinstance(ent, list) and ent and all(
-        isinstance(e, list) and len(e) == 2 and all(isinstance(k, int) and not isinstance(k, bool) for k in e) for e in ent
+    ok = (
+        isinstance(ent, list)
+        and ent
+        and all(
+            isinstance(e, list) and len(e) == 2 and all(isinstance(k, int) and not isinstance(k, bool) for k in e)
+            for e in ent
+        )
     )
     if not ok:
         raise _fail(f"{key}.entries", "a list of [row, column] index pairs, e.g. [[1, 0], [1, 1]]", ent)
@@ -319,7 +324,9 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
     if state_space:
         mats = {"A1": np.asarray(A1, float), "B1": np.asarray(B1, float)}
         entries = tuple(
-            EntrySpread(k, _entries(k, data.get(k, default), mats[k]), _rel(k, data.get(k, default), gain=k in GAIN_KEYS))
+            EntrySpread(
+                k, _entries(k, data.get(k, default), mats[k]), _rel(k, data.get(k, default), gain=k in GAIN_KEYS)
+            )
             for k in ("A1", "B1")
         )
     else:
@@ -327,12 +334,16 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
     T = None
     if "T" in data:
         if has_lag:
-            raise ConfigError("[robustness] T adds a driver lag, but [axis] already has one (T or keep_lag); remove one")
+            raise ConfigError(
+                "[robustness] T adds a driver lag, but [axis] already has one (T or keep_lag); remove one"
+            )
         T = _range("T", data["T"], positive=True)
     delay = data.get("delay", [loop_delay])
     delay = delay if isinstance(delay, list) else [delay]
     if not delay or any(isinstance(x, bool) or x not in (0, 1) for x in delay):
-        raise _fail("delay", "a list of plant latencies in samples drawn from, each 0 or 1, e.g. [0, 1]", data.get("delay"))
+        raise _fail(
+            "delay", "a list of plant latencies in samples drawn from, each 0 or 1, e.g. [0, 1]", data.get("delay")
+        )
     F = _range("F", data.get("F", 1.0))
     spec = _spec(data.get("spec", {}))
-    return Spread(samples, seed, tf, entries, T, tuple(sorted(set(int(x) for x in delay))), F, spec)
+    return Spread(samples, seed, tf, entries, T, tuple(sorted({int(x) for x in delay})), F, spec)
