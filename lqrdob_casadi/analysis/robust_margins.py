@@ -5,7 +5,7 @@ The loop is the one of :mod:`lqrdob_casadi.analysis.frequency`, broken at the pl
 and ``P`` the ZOH of the drawn plant. :func:`lqrdob_casadi.analysis.margins.loop_margins` refines every
 crossing with ``brentq`` (about 50 ms a plant); 100,000 plants need a batch: each open loop is
 diagonalised once, ``L(z) = -sum_k r_k / (z - lambda_k)``, evaluated on a log grid for a whole chunk
-of plants, the peak of ``|S|`` refined by a parabola in ``log f`` and each gain crossover by secant
+of plants, the peak of ``|S|`` refined on a finer grid and a parabola in ``log f`` and each gain crossover by secant
 steps on ``log |L|``. ``tests/test_robust_margins.py`` compares both with ``loop_margins``.
 
 A plant the design did not expect changes only the plant side: a driver lag is a third plant state
@@ -26,6 +26,7 @@ MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 GRID_POINTS = 400
 DECADES = 6.0
 _SECANT_STEPS = 4
+_FINE = 33
 
 
 def open_loops(Phi: np.ndarray, Gam: np.ndarray, ctrl, delay: int):
@@ -77,14 +78,17 @@ def batch_margins(Phi, Gam, ctrl, delay: int, *, points: int = GRID_POINTS) -> d
     N = A.shape[0]
     L = _gain(lam, res, np.broadcast_to(z, (N, points)))
     s_db = -20 * np.log10(np.abs(1.0 + L))
-    # Peak of |S|: a parabola through the grid's best point and its neighbours (in log f).
-    j = np.clip(np.argmax(s_db, axis=1), 1, points - 2)
+    # Peak of |S|: a fine grid between the neighbours of the grid's best point, then a parabola there.
     rows = np.arange(N)
-    y0, y1, y2 = s_db[rows, j - 1], s_db[rows, j], s_db[rows, j + 1]
+    j = np.clip(np.argmax(s_db, axis=1), 1, points - 2)
+    fine = logf[j - 1][:, None] + (logf[j + 1] - logf[j - 1])[:, None] * np.linspace(0.0, 1.0, _FINE)[None, :]
+    s_fine = -20 * np.log10(np.abs(1.0 + _gain(lam, res, np.exp(2j * np.pi * 10.0**fine * Ts))))
+    k = np.clip(np.argmax(s_fine, axis=1), 1, _FINE - 2)
+    y0, y1, y2 = s_fine[rows, k - 1], s_fine[rows, k], s_fine[rows, k + 1]
     den = y0 - 2 * y1 + y2
-    step = np.where(den < 0, 0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), 0.0)
-    peak = np.where(den < 0, y1 - 0.25 * (y0 - y2) * step, y1)
-    peak = np.maximum(peak, s_db.max(axis=1))
+    safe = np.where(den < 0, den, -1.0)
+    peak = np.where(den < 0, y1 - (y0 - y2) ** 2 / (8 * safe), y1)
+    peak = np.maximum(peak, np.maximum(s_fine.max(axis=1), s_db.max(axis=1)))
     # Gain crossovers: sign changes of log|L|, refined by secant steps on log|L| in log f.
     g = np.log(np.abs(L))
     pi, pj = np.nonzero(np.sign(g[:, :-1]) != np.sign(g[:, 1:]))
