@@ -80,6 +80,13 @@ def targets(res: dict) -> list[dict]:
     out.append(_target("design_s", "design(config) after imports, median", _get(S, "design", "design_s"), "<=", 0.2, "s"))
     out.append(_target("import_s", "import lqrdob_casadi (minus the bare interpreter)", _get(S, "imports", "lqrdob_casadi", "import_s"),
                        "<=", 0.3, "s"))
+    R = res.get("robust", {})
+    out.append(_target("robust_1000_s", "lqrdob robust: 1,000 plants of the 40 s scenario, 2 workers",
+                       _get(R, "simulate_big", "wall_s") if _get(R, "simulate_big", "samples") == 1000 else None, "<=", 60, "s"))
+    out.append(_target("robust_speedup_2", "lqrdob robust: 2 workers / 1 worker (simulated samples)",
+                       _get(R, "speedup_2_workers"), ">=", 1.7, "x"))
+    out.append(_target("robust_margins_100k_s", "lqrdob robust --no-simulate: 100,000 plants, 2 workers",
+                       _get(R, "no_simulate", "wall_s") if _get(R, "no_simulate", "samples") == 100_000 else None, "<=", 10, "s"))
     return out
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cstep, loops, pystep, startup
+from . import cstep, loops, pystep, robust, startup
 from .machine import machine_info
 from .report import targets
 from .stats import log
@@ -74,5 +74,6 @@ def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python 
     res["py_step"] = pystep.run(d, smoke=smoke)
     res["loop"] = loops.run(d, cfg.scenario, build / "loop", smoke=smoke)
     res["startup"] = startup.run(smoke=smoke, preset=PRESET)
+    res["robust"] = robust.run(d, cfg, build / "robust", smoke=smoke)
     res["targets"] = targets(res)
     return jsonable(res)

@@ -1,0 +1,111 @@
+"""The robustness study's speed: 1,000 plants of the 40 s scenario, worker scaling, margins-only, Dask.
+
+Measured with :func:`lqrdob_casadi.analysis.robust.run_robust` as ``lqrdob robust`` runs it (rows to
+a CSV), so the figures include drawing, the loop matrices, the margins, the compiled simulation,
+the metrics and the writing. Also: one compiled loop called plant after plant against a CasADi
+``map`` over the same plants (serial and threaded), the other batching the issue names.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .stats import log
+
+
+def _job(cfg, d, *, simulate: bool, duration: float | None = None):
+    from lqrdob_casadi.analysis.robust import make_job
+    from lqrdob_casadi.model.config import parse, preset_text
+
+    data = tomllib.loads(preset_text(cfg.name))
+    data["robustness"] = {"delay": [0, 1]}  # K, a, b +-20 % (the defaults), latency 0 or 1
+    if duration is not None:
+        data["scenario"]["duration"] = duration
+    return make_job(parse(copy.deepcopy(data), name=cfg.name), d.controller, simulate=simulate)
+
+
+def _timed(job, out: Path, **kw) -> dict:
+    from lqrdob_casadi.analysis.robust import run_robust
+
+    t0 = time.perf_counter()
+    rep, _ = run_robust(job, out=out, **kw)
+    wall = time.perf_counter() - t0
+    return {"samples": rep.samples, "wall_s": wall, "per_sample_ms": 1e3 * wall / rep.samples,
+            "stable_fraction": rep.stable_fraction, **{k: v for k, v in kw.items() if k != "scheduler"}}
+
+
+def _map_vs_loop(job, n_plants: int) -> dict:
+    """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores)."""
+    import casadi as ca
+
+    from lqrdob_casadi.analysis import engine, simulate as sim
+    from lqrdob_casadi.symbolic import controller_parameters
+
+    ctrl, sc = job.controller, job.config.scenario
+    t = sim._grid(sc, ctrl.Ts)
+    run, substeps, n_blocks = engine._compiled_loop(job, job.config.axis.nx, t.size)
+    data = ca.DM(engine._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(-1, n_blocks, order="F"))
+    p = controller_parameters(ctrl)
+    accs = []
+    for i in range(n_plants):
+        plant = engine.perturbed_axis(job.config, job.spread.draw(i))
+        q = np.concatenate([plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")])
+        accs.append(np.concatenate([sc.x0, np.zeros(ctrl.ns + 1), p, q, [1.0, 0.0]]))
+    out = {"plants": n_plants}
+    t0 = time.perf_counter()
+    for a in accs:
+        run(a, data)
+    out["loop_s"] = time.perf_counter() - t0
+    A = ca.DM(np.column_stack(accs))
+    for label, f in (("map_serial_s", run.map(n_plants)), ("map_thread2_s", run.map(n_plants, "thread", 2))):
+        t0 = time.perf_counter()
+        f(A, data)
+        out[label] = time.perf_counter() - t0
+    return out
+
+
+def _dask(job_sim, job_fast, build: Path, *, n_sim: int, n_fast: int, chunk_fast: int) -> dict:
+    try:
+        from dask.distributed import LocalCluster
+    except ImportError as exc:
+        return {"skipped": f"dask.distributed is not installed ({exc})"}
+    out = {}
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        addr = cluster.scheduler_address
+        for key, job, n, chunk in (("simulate", job_sim, n_sim, None), ("no_simulate", job_fast, n_fast, chunk_fast)):
+            pool = _timed(job, build / f"pool_{key}.csv", samples=n, workers=2, chunk=chunk)
+            dask = _timed(job, build / f"dask_{key}.csv", samples=n, scheduler=addr, chunk=chunk)
+            same = (build / f"pool_{key}.csv").read_bytes() == (build / f"dask_{key}.csv").read_bytes()
+            out[key] = {"pool_s": pool["wall_s"], "dask_s": dask["wall_s"], "samples": n,
+                        "overhead_per_sample_ms": 1e3 * (dask["wall_s"] - pool["wall_s"]) / n, "rows_identical": same}
+    return out
+
+
+def run(d, cfg, build: Path, *, smoke: bool) -> dict:
+    build = Path(build)
+    build.mkdir(parents=True, exist_ok=True)
+    duration = 2.0 if smoke else None
+    sim_job = _job(cfg, d, simulate=True, duration=duration)
+    fast_job = _job(cfg, d, simulate=False)
+    n_big, n_ratio, n_fast = (16, 8, 4000) if smoke else (1000, 200, 100_000)
+    res = {"spread": "K, a, b +-20 % uniform, delay 0 or 1", "duration_s": sim_job.config.scenario.duration}
+    log(f"robust: {n_ratio} simulated samples on 1 and 2 workers")
+    one = _timed(sim_job, build / "w1.csv", samples=n_ratio, workers=1)
+    two = _timed(sim_job, build / "w2.csv", samples=n_ratio, workers=2)
+    res["workers_1"], res["workers_2"] = one, two
+    res["speedup_2_workers"] = one["wall_s"] / two["wall_s"]
+    log(f"robust: {n_big} simulated samples on 2 workers")
+    res["simulate_big"] = _timed(sim_job, build / "big.csv", samples=n_big, workers=2)
+    res["simulate_big"]["controller_steps"] = n_big * (int(round(sim_job.config.scenario.duration / d.controller.Ts)) + 1)
+    log(f"robust: {n_fast} samples, margins only, 2 workers")
+    res["no_simulate"] = _timed(fast_job, build / "fast.csv", samples=n_fast, workers=2)
+    log("robust: CasADi map over plants vs one call a plant")
+    res["map_vs_loop"] = _map_vs_loop(sim_job, 4 if smoke else 8)
+    log("robust: Dask LocalCluster vs the local pool")
+    res["dask"] = _dask(sim_job, fast_job, build, n_sim=8 if smoke else 40, n_fast=n_fast // 5, chunk_fast=500)
+    return res
