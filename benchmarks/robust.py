@@ -35,26 +35,38 @@ def _timed(job, out: Path, **kw) -> dict:
     t0 = time.perf_counter()
     rep, _ = run_robust(job, out=out, **kw)
     wall = time.perf_counter() - t0
-    return {"samples": rep.samples, "wall_s": wall, "per_sample_ms": 1e3 * wall / rep.samples,
-            "stable_fraction": rep.stable_fraction, **{k: v for k, v in kw.items() if k != "scheduler"}}
+    return {
+        "samples": rep.samples,
+        "wall_s": wall,
+        "per_sample_ms": 1e3 * wall / rep.samples,
+        "stable_fraction": rep.stable_fraction,
+        **{k: v for k, v in kw.items() if k != "scheduler"},
+    }
 
 
 def _map_vs_loop(job, n_plants: int) -> dict:
     """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores)."""
     import casadi as ca
 
-    from lqrdob_casadi.analysis import engine, simulate as sim
+    from lqrdob_casadi.analysis import engine
+    from lqrdob_casadi.analysis import simulate as sim
     from lqrdob_casadi.symbolic import controller_parameters
 
     ctrl, sc = job.controller, job.config.scenario
     t = sim._grid(sc, ctrl.Ts)
     run, substeps, n_blocks = engine._compiled_loop(job, job.config.axis.nx, t.size)
-    data = ca.DM(engine._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(-1, n_blocks, order="F"))
+    data = ca.DM(
+        engine._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(
+            -1, n_blocks, order="F"
+        )
+    )
     p = controller_parameters(ctrl)
     accs = []
     for i in range(n_plants):
         plant = engine.perturbed_axis(job.config, job.spread.draw(i))
-        q = np.concatenate([plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")])
+        q = np.concatenate(
+            [plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")]
+        )
         accs.append(np.concatenate([sc.x0, np.zeros(ctrl.ns + 1), p, q, [1.0, 0.0]]))
     out = {"plants": n_plants}
     t0 = time.perf_counter()
@@ -81,8 +93,13 @@ def _dask(job_sim, job_fast, build: Path, *, n_sim: int, n_fast: int, chunk_fast
             pool = _timed(job, build / f"pool_{key}.csv", samples=n, workers=2, chunk=chunk)
             dask = _timed(job, build / f"dask_{key}.csv", samples=n, scheduler=addr, chunk=chunk)
             same = (build / f"pool_{key}.csv").read_bytes() == (build / f"dask_{key}.csv").read_bytes()
-            out[key] = {"pool_s": pool["wall_s"], "dask_s": dask["wall_s"], "samples": n,
-                        "overhead_per_sample_ms": 1e3 * (dask["wall_s"] - pool["wall_s"]) / n, "rows_identical": same}
+            out[key] = {
+                "pool_s": pool["wall_s"],
+                "dask_s": dask["wall_s"],
+                "samples": n,
+                "overhead_per_sample_ms": 1e3 * (dask["wall_s"] - pool["wall_s"]) / n,
+                "rows_identical": same,
+            }
     return out
 
 
@@ -101,7 +118,7 @@ def run(d, cfg, build: Path, *, smoke: bool) -> dict:
     res["speedup_2_workers"] = one["wall_s"] / two["wall_s"]
     log(f"robust: {n_big} simulated samples on 2 workers")
     res["simulate_big"] = _timed(sim_job, build / "big.csv", samples=n_big, workers=2)
-    res["simulate_big"]["controller_steps"] = n_big * (int(round(sim_job.config.scenario.duration / d.controller.Ts)) + 1)
+    res["simulate_big"]["controller_steps"] = n_big * (round(sim_job.config.scenario.duration / d.controller.Ts) + 1)
     log(f"robust: {n_fast} samples, margins only, 2 workers")
     res["no_simulate"] = _timed(fast_job, build / "fast.csv", samples=n_fast, workers=2)
     log("robust: CasADi map over plants vs one call a plant")

@@ -191,3 +191,14 @@ def test_lqrdob_bench_finds_the_checkout():
     from lqrdob_casadi.cli import bench
 
     assert bench.benchmarks_dir() == BENCH
+
+
+def test_smoke_robust(smoke):
+    r = smoke["robust"]
+    for key in ("workers_1", "workers_2", "simulate_big", "no_simulate"):
+        assert _positive(r[key]["wall_s"]) and _positive(r[key]["per_sample_ms"]), key
+    assert _positive(r["speedup_2_workers"])
+    for k in ("loop_s", "map_serial_s", "map_thread2_s"):
+        assert _positive(r["map_vs_loop"][k])
+    if "skipped" not in r["dask"]:
+        assert r["dask"]["simulate"]["rows_identical"] and r["dask"]["no_simulate"]["rows_identical"]

@@ -48,20 +48,24 @@ def test_loop_matrix_is_the_designs_closed_loop_on_the_nominal_plant(paper):
     cfg, d = paper
     for F in (-1.0, 0.0, 0.7):  # the batched Taylor ZOH against the design's scipy.linalg.expm
         M = closed_loop_matrix(cfg.axis, d.controller, F)
-        np.testing.assert_allclose(engine.loop_matrix(cfg.axis, d.controller, F=F), M, rtol=1e-14, atol=1e-15 * np.abs(M).max())
+        np.testing.assert_allclose(
+            engine.loop_matrix(cfg.axis, d.controller, F=F), M, rtol=1e-14, atol=1e-15 * np.abs(M).max()
+        )
 
 
 def test_loop_matrix_of_a_delay_design_is_its_closed_loop():
     cfg = config(delay=1)
     d = design(cfg)
-    np.testing.assert_allclose(engine.loop_matrix(cfg.axis, d.controller, F=0.3), closed_loop_matrix(cfg.axis, d.controller, 0.3), atol=1e-15)
+    np.testing.assert_allclose(
+        engine.loop_matrix(cfg.axis, d.controller, F=0.3), closed_loop_matrix(cfg.axis, d.controller, 0.3), atol=1e-15
+    )
 
 
 def test_unassumed_latency_destabilises_the_paper_design_as_the_simulation_shows(paper):
     cfg, d = paper
     spread = replace(cfg.robustness, delay=(1,), samples=20)
     job = make_job(replace(cfg, robustness=spread), d.controller, simulate=False)
-    rep, rows = run_robust(job)
+    rep, _rows = run_robust(job)
     assert rep.stable_fraction == 0.0
     # Independent: the project's simulator with one sample of latency on the nominal plant, the
     # delay-0 controller unchanged, grows at the loop's spectral radius per sample.
@@ -88,8 +92,14 @@ def test_plant_matrices_match_the_model_constructors():
 
 def test_state_space_spread_moves_the_named_entries_only():
     data = copy.deepcopy(PAPER)
-    data["axis"] = {"model": "state_space", "A1": [[0.0, 1.0], [-1151.2, -25.78]], "B1": [0.0, 207.0],
-                    "D2": [0.01, 0.01], "E1": [0.01, 0.01], "Dw": [0.01, 0.01]}
+    data["axis"] = {
+        "model": "state_space",
+        "A1": [[0.0, 1.0], [-1151.2, -25.78]],
+        "B1": [0.0, 207.0],
+        "D2": [0.01, 0.01],
+        "E1": [0.01, 0.01],
+        "Dw": [0.01, 0.01],
+    }
     cfg = config({"A1": {"rel": 0.1, "entries": [[1, 0]]}, "B1": {"rel": 0.2}}, data=data)
     assert cfg.robustness.parameter_names() == ["A1[1,0]", "B1[1,0]", "delay", "F"]
     dr = cfg.robustness.draw(3)
@@ -126,7 +136,9 @@ def test_rows_identical_for_any_worker_count_and_chunking(paper, tmp_path):
     two = _csv(tmp_path, "two.csv", job, samples=7, workers=2, chunk=2)
     assert one == two
     fast = make_job(cfg, d.controller, simulate=False)
-    assert _csv(tmp_path, "a.csv", fast, samples=500, chunk=500) == _csv(tmp_path, "b.csv", fast, samples=500, workers=2, chunk=37)
+    assert _csv(tmp_path, "a.csv", fast, samples=500, chunk=500) == _csv(
+        tmp_path, "b.csv", fast, samples=500, workers=2, chunk=37
+    )
 
 
 def test_rows_identical_on_a_dask_cluster(paper, tmp_path):
@@ -148,7 +160,7 @@ def test_resume_completes_a_file_cut_short(paper, tmp_path):
     lines = full.split(b"\n")
     (tmp_path / "full.csv.meta.json").rename(tmp_path / "cut.csv.meta.json")
     cut.write_bytes(b"\n".join(lines[:12]) + b"\n" + lines[12][:9])  # 11 rows and half of the next
-    rep, rows = run_robust(job, samples=40, out=cut, resume=True)
+    rep, _rows = run_robust(job, samples=40, out=cut, resume=True)
     assert cut.read_bytes() == full
     assert rep.evaluated == 29 and [r["sample"] for r in read_rows(cut)] == list(range(40))
 
@@ -156,7 +168,9 @@ def test_resume_completes_a_file_cut_short(paper, tmp_path):
 def test_paper_claim_samples_in_the_certified_set_are_all_stable(paper):
     # The paper certifies A1 + D2 F E1 for every |F| <= 1: drawn F in [-1, 1], nothing else moved.
     cfg, d = paper
-    cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "F": [-1.0, 1.0], "samples": 3000, "seed": 11})
+    cfg = config(
+        {"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "F": [-1.0, 1.0], "samples": 3000, "seed": 11}
+    )
     rep, rows = run_robust(make_job(cfg, d.controller, simulate=False))
     assert rep.certified_samples == 3000
     assert rep.certified_stable is True and all(r["rho"] < 1 for r in rows)
@@ -200,3 +214,17 @@ def test_spec_fails_a_sample_whose_margin_is_short(paper):
     rep, rows = run_robust(make_job(cfg, d.controller, simulate=False), samples=3)
     assert rep.stable_fraction == 1.0 and rep.spec_fraction == 0.0
     assert dm < 1.0 and rows[0]["delay_margin_samples"] == pytest.approx(dm, rel=1e-9)
+
+
+def test_a_vanishing_driver_lag_leaves_the_margins_of_the_plant_without_it(paper):
+    # T -> 0: the third state follows u within a sample; the loop tends to the two-state one.
+    from lqrdob_casadi.analysis.margins import loop_margins
+
+    cfg, d = paper
+    cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "T": 1e-8, "F": 0.0})
+    job = make_job(cfg, d.controller, simulate=False)
+    got = engine.loop_measures(job, [cfg.robustness.draw(0)], 0.0)
+    m = loop_margins(cfg.axis, d.controller)
+    assert got["delay_margin_samples"][0] == pytest.approx(m.delay_margin_samples, abs=1e-3)
+    assert got["peak_sensitivity_db"][0] == pytest.approx(m.peak_sensitivity_db, abs=1e-3)
+    assert got["rho"][0] < 1

@@ -51,7 +51,11 @@ def test_large_relative_spread_of_a_damping_is_allowed():
 
 def test_defaults_spread_K_a_b_by_twenty_percent_at_the_designs_latency():
     spread = parse(copy.deepcopy(PAPER)).robustness
-    assert [(k, s.rel, s.dist) for k, s in spread.tf] == [("K", 0.2, "uniform"), ("a", 0.2, "uniform"), ("b", 0.2, "uniform")]
+    assert [(k, s.rel, s.dist) for k, s in spread.tf] == [
+        ("K", 0.2, "uniform"),
+        ("a", 0.2, "uniform"),
+        ("b", 0.2, "uniform"),
+    ]
     assert spread.delay == (0,) and spread.samples == 1000 and spread.seed == 0
 
 

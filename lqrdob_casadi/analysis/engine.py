@@ -394,7 +394,10 @@ _DATA: dict[tuple, np.ndarray] = {}
 
 def _scenario_data(sc, t_run, Ts, substeps):
     """The input columns of the scenario, once per worker (they do not depend on the plant)."""
-    key = (id(sc), t_run.size, Ts, substeps)
+    try:
+        key = (hash(sc), sc, t_run.size, Ts, substeps)  # frozen dataclasses: equal scenarios share the data
+    except TypeError:
+        key = (id(sc), None, t_run.size, Ts, substeps)
     if key not in _DATA:
         _DATA.clear()
         _DATA[key] = np.ascontiguousarray(sim._data(sc, t_run, Ts, substeps, None))
