@@ -29,16 +29,36 @@ def _job(cfg, d, *, simulate: bool, duration: float | None = None):
     return make_job(parse(copy.deepcopy(data), name=cfg.name), d.controller, simulate=simulate)
 
 
+def _load() -> float | None:
+    """The 1-minute load average: above the core count, other jobs share the cores and walls stretch."""
+    import os
+
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+
+
+def _cpu_s() -> float:
+    """User + system seconds of this process and of its reaped children (the pool's workers)."""
+    import resource
+
+    self_, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return self_.ru_utime + self_.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _timed(job, out: Path, **kw) -> dict:
+    """Wall and CPU seconds of a study. The CPU figure does not grow when other jobs share the cores;
+    ``cpu_s / cores`` is what the run would take on an idle machine (Dask's workers are not counted)."""
     from lqrdob_casadi.analysis.robust import run_robust
 
-    t0 = time.perf_counter()
+    c0, t0 = _cpu_s(), time.perf_counter()
     rep, _ = run_robust(job, out=out, **kw)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
     return {
         "samples": rep.samples,
         "wall_s": wall,
         "per_sample_ms": 1e3 * wall / rep.samples,
+        "cpu_s": cpu,
+        "cpu_per_sample_ms": 1e3 * cpu / rep.samples,
+        "load_average_1min": _load(),
         "stable_fraction": rep.stable_fraction,
         **{k: v for k, v in kw.items() if k != "scheduler"},
     }
