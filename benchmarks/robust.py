@@ -68,15 +68,15 @@ def _map_vs_loop(job, n_plants: int) -> dict:
     """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores)."""
     import casadi as ca
 
-    from lqrdob_casadi.analysis import engine
+    from lqrdob_casadi.analysis import engine, robust_sim
     from lqrdob_casadi.analysis import simulate as sim
     from lqrdob_casadi.symbolic import controller_parameters
 
     ctrl, sc = job.controller, job.config.scenario
     t = sim._grid(sc, ctrl.Ts)
-    run, substeps, n_blocks = engine._compiled_loop(job, job.config.axis.nx, t.size)
+    run, substeps, n_blocks = robust_sim._compiled_loop(job, job.config.axis.nx, t.size)
     data = ca.DM(
-        engine._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(
+        robust_sim._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(
             -1, n_blocks, order="F"
         )
     )

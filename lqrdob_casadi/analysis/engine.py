@@ -14,20 +14,13 @@ which a controller designed for ``delay = 1`` holds in its own ``u_prev`` and a 
 for ``delay = 0`` does not (then the loop gets a one-sample buffer state); with ``delay = 0`` on a
 ``delay = 1`` design the plant gets the new control at once while the controller still predicts.
 
-**The simulation.** :func:`lqrdob_casadi.analysis.simulate.simulate` compiles a loop per plant (the
-plant's matrices are constants of the generated C), about a second a plant. The loop here is the
-same composition (the project's controller step, RK4 with the signals at the stage times, blocks
-of samples under ``mapaccum``, compiled through :mod:`lqrdob_casadi.ccode.build`) with the plant's
-matrices, the gain on ``F`` and the latency as data, so one compiled loop serves every sample;
-``tests/test_robust.py`` checks it against ``simulate`` on a drawn plant.
+**The simulation** is :mod:`lqrdob_casadi.analysis.robust_sim`: one compiled loop with the plant as data.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ..design.controller import DiscreteController
@@ -35,9 +28,8 @@ from ..model import axis as axis_mod
 from ..model.axis import Axis
 from ..model.config import Config
 from ..model.spread import Spread
-from ..symbolic import controller_parameters, controller_step
 from . import simulate as sim
-from .performance import commanded_final_position, performance
+from .robust_sim import METRICS, measures, simulate_plant
 
 __all__ = [
     "METRICS",
@@ -51,20 +43,6 @@ __all__ = [
 ]
 
 MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
-METRICS = (
-    "settling_time",
-    "rise_time",
-    "overshoot",
-    "speed_settling_time",
-    "speed_rise_time",
-    "speed_overshoot",
-    "tracking_rms",
-    "tracking_max",
-    "dob_error_rms",
-    "u_peak",
-    "u_rms",
-    "diverged_at",
-)
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,170 +241,6 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
     return out
 
 
-# ---- the simulation: one compiled loop for every plant of the same structure ------------------
-
-
-def _rk4_parametric(n: int, nw: int, Ts: float, substeps: int) -> ca.Function:
-    """RK4 over one sample (as :func:`simulate.rk4_function`) with the plant as data ``q``."""
-    S = 2 * substeps + 1
-    x, u = ca.SX.sym("x", n), ca.SX.sym("u")
-    d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
-    q = ca.SX.sym("q", 2 * n * n + n + n * nw)
-    A1 = ca.reshape(q[: n * n], n, n)
-    DE = ca.reshape(q[n * n : 2 * n * n], n, n)
-    B1 = q[2 * n * n : 2 * n * n + n]
-    Dw = ca.reshape(q[2 * n * n + n :], n, nw)
-    W = ca.reshape(w, S, nw).T
-
-    def f(xi, i):
-        return ca.mtimes(A1, xi) + ca.mtimes(DE, F[i] * xi) + B1 * (u + d[i]) + ca.mtimes(Dw, W[:, i])
-
-    h = Ts / substeps
-    xi = x
-    for j in range(substeps):
-        a, m, b = 2 * j, 2 * j + 1, 2 * j + 2
-        k1 = f(xi, a)
-        k2 = f(xi + h / 2 * k1, m)
-        k3 = f(xi + h / 2 * k2, m)
-        k4 = f(xi + h * k3, b)
-        xi = xi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("rk4q", [x, u, d, w, F, q], [xi])
-
-
-def _sample_parametric(n, nw, step, n_p, Ts, substeps, nx):
-    """One sample: ``acc = (x, s, u_prev, p, q, F_gain, delay)``; the plant's latency is data."""
-    ns = step.size1_in(2)
-    lay = sim._layout(n, nw, substeps, False)
-    rk4 = _rk4_parametric(n, nw, Ts, substeps)
-    n_q = 2 * n * n + n + n * nw
-    acc, data = ca.SX.sym("acc", n + ns + 1 + n_p + n_q + 2), ca.SX.sym("data", lay["size"])
-    k = n + ns + 1
-    x, s, u_prev, p, q = acc[:n], acc[n : n + ns], acc[n + ns], acc[k : k + n_p], acc[k + n_p : k + n_p + n_q]
-    gain, late = acc[k + n_p + n_q], acc[k + n_p + n_q + 1]
-    u, s_next, d_hat, u_raw = step(x[:nx], data[lay["r"]], s, p)
-    u_applied = ca.if_else(late > 0.5, u_prev, u)
-    x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], gain * data[lay["F"]], q)
-    return ca.Function(
-        "lqrdob_robust_sample",
-        [acc, data],
-        [ca.vertcat(x_next, s_next, u, acc[k:]), ca.vertcat(x, s, u, u_raw, d_hat)],
-    )
-
-
-_LOOPS: dict[tuple, tuple] = {}
-
-
-def _substeps(job: Job, n: int) -> int:
-    """RK4 steps a sample for the fastest plant of the spread: its largest lag pole ``1/T_min``."""
-    ax, Ts = job.config.axis, job.controller.Ts
-    base = sim.default_substeps(ax, Ts)
-    T = job.spread.T
-    if T is not None:
-        base = max(base, int(np.ceil(Ts / T.lo / sim.H_LAMBDA_MAX)))
-    return base
-
-
-def _compiled_loop(job: Job, n: int, n_samples: int):
-    ctrl, ax = job.controller, job.config.axis
-    substeps = _substeps(job, n)
-    n_blocks = -(-n_samples // sim.BLOCK)
-    step = controller_step(ctrl, parametric=True)
-    key = (n, ax.nw, ctrl.nx, ctrl.ns, ctrl.Ts, substeps, n_blocks)
-    if key not in _LOOPS:
-        from ..ccode.build import c_compiler, compile_function
-
-        sample = _sample_parametric(n, ax.nw, step, controller_parameters(ctrl).size, ctrl.Ts, substeps, ctrl.nx)
-        run = sim._block_function(sample, sim.BLOCK).mapaccum("lqrdob_robust", n_blocks)
-        if c_compiler() is not None:
-            run = compile_function(run).function
-        _LOOPS[key] = (run, substeps, n_blocks)
-    return _LOOPS[key]
-
-
-def simulate_plant(job: Job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimResult:
-    """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
-    ctrl, sc = job.controller, job.config.scenario
-    n, nx = plant.nx, ctrl.nx
-    t = sim._grid(sc, ctrl.Ts)
-    run, substeps, n_blocks = _compiled_loop(job, n, t.size)
-    t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
-    data = _scenario_data(sc, t_run, ctrl.Ts, substeps)
-    p = controller_parameters(ctrl)
-    q = np.concatenate(
-        [plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")]
-    )
-    x0 = np.concatenate([sc.x0, np.zeros(n - nx)])
-    acc0 = np.concatenate([x0, np.zeros(ctrl.ns + 1), p, q, [F_gain, float(delay)]])
-    y = np.empty((n_blocks * sim.BLOCK, n + ctrl.ns + 3))
-    sim._evaluate(run, acc0, data, y)
-    y = y[: t.size]
-    x, s = y[:, :n], y[:, n : n + ctrl.ns]
-    xr, sigma = ctrl.split_state(s)
-    u, u_raw, d_hat = y[:, n + ctrl.ns], y[:, n + ctrl.ns + 1], y[:, n + ctrl.ns + 2]
-    return sim.SimResult(
-        t=t,
-        x=x,
-        x_meas=x,
-        s=s,
-        xr=xr,
-        sigma=sigma,
-        z=x @ plant.C1[0],
-        z_r=xr @ job.config.axis.C1[0],
-        r=sc.r(t),
-        d=sc.d(t),
-        w=np.column_stack([g(t) for g in sc.w]),
-        F=F_gain * sc.F(t),
-        d_hat=d_hat,
-        u=u,
-        u_raw=u_raw,
-        u_applied=np.concatenate([[0.0], u[:-1]]) if delay else u.copy(),
-        wall_s=0.0,
-        compile_s=0.0,
-        build_s=0.0,
-        compiled=True,
-        substeps=substeps,
-        delay=delay,
-    )
-
-
-_DATA: dict[tuple, np.ndarray] = {}
-
-
-def _scenario_data(sc, t_run, Ts, substeps):
-    """The input columns of the scenario, once per worker (they do not depend on the plant)."""
-    try:
-        key = (hash(sc), sc, t_run.size, Ts, substeps)  # frozen dataclasses: equal scenarios share the data
-    except TypeError:
-        key = (id(sc), None, t_run.size, Ts, substeps)
-    if key not in _DATA:
-        _DATA.clear()
-        _DATA[key] = np.ascontiguousarray(sim._data(sc, t_run, Ts, substeps, None))
-    return _DATA[key]
-
-
-def _measures(job: Job, res) -> dict:
-    cfg = job.config
-    perf = performance(
-        res, z_final=commanded_final_position(cfg.axis, cfg.ref, cfg.scenario), state_names=cfg.axis.state_names
-    )
-    nan = math.nan
-    pos, spd = perf.position, perf.speed
-    return {
-        "settling_time": pos.settling_time if pos else nan,
-        "rise_time": pos.rise_time if pos else nan,
-        "overshoot": pos.overshoot if pos else nan,
-        "speed_settling_time": spd.settling_time if spd else nan,
-        "speed_rise_time": spd.rise_time if spd else nan,
-        "speed_overshoot": spd.overshoot if spd else nan,
-        "tracking_rms": perf.tracking_rms,
-        "tracking_max": perf.tracking_max,
-        "dob_error_rms": perf.dob_error_rms,
-        "u_peak": perf.u_peak,
-        "u_rms": perf.u_rms,
-        "diverged_at": nan if perf.diverged_at is None else perf.diverged_at,
-    }
-
-
 def F_peak(job: Job) -> float:
     """The largest ``|F(t)|`` of the scenario on its sample grid: the gain ``F`` scales it."""
     sc = job.config.scenario
@@ -490,6 +304,6 @@ def evaluate(job: Job, indices) -> list[dict]:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
                 res = simulate_plant(job, plant, F_gain=dr["F"], delay=dr["delay"])
-                row |= _measures(job, res)
+                row |= measures(job, res)
         rows.append(row)
     return rows
