@@ -35,12 +35,15 @@ def influence(rows: list[dict], params: list[str], key: str = "rho") -> dict[str
 
 
 def _two_parameters(job: Job, rows: list[dict]) -> list[str]:
-    """The two varying continuous parameters that move the outcome most (rho; a failing spec as 0/1).
+    """The two varying continuous parameters that move the outcome most (|Spearman| with rho, the
+    margins, or a failing spec as 0/1).
 
     ``delay`` takes two values: the regions figure has a panel per latency instead.
     """
     params = [p for p in job.spread.parameter_names() if p != "delay" and np.ptp([r[p] for r in rows]) > 0]
-    score = influence(rows, params, "rho")
+    # rho sits on the reference model's pole for every stable plant: the margins tell plants apart.
+    keys = [k for k in ("rho", "delay_margin_samples", "peak_sensitivity_db") if k in rows[0]]
+    score = {p: max(influence(rows, params, k)[p] for k in keys) for p in params}
     fails = np.array([not r["passes_spec"] for r in rows], float)
     if 0 < fails.sum() < len(rows):
         for p, v in influence([dict(r, _fail=f) for r, f in zip(rows, fails)], params, "_fail").items():
