@@ -217,14 +217,15 @@ def test_spec_fails_a_sample_whose_margin_is_short(paper):
 
 
 def test_a_vanishing_driver_lag_leaves_the_margins_of_the_plant_without_it(paper):
-    # T -> 0: the third state follows u within a sample; the loop tends to the two-state one.
+    # T -> 0: the third state follows u within a sample; the loop tends to the two-state one, the
+    # margins linearly in T (1.6e-3 dB of peak sensitivity at T = 1e-8 s): 1e-10 s leaves 2e-5 dB.
     from lqrdob_casadi.analysis.margins import loop_margins
 
     cfg, d = paper
-    cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "T": 1e-8, "F": 0.0})
+    cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "T": 1e-10, "F": 0.0})
     job = make_job(cfg, d.controller, simulate=False)
     got = engine.loop_measures(job, [cfg.robustness.draw(0)], 0.0)
     m = loop_margins(cfg.axis, d.controller)
-    assert got["delay_margin_samples"][0] == pytest.approx(m.delay_margin_samples, abs=1e-3)
-    assert got["peak_sensitivity_db"][0] == pytest.approx(m.peak_sensitivity_db, abs=1e-3)
+    assert got["delay_margin_samples"][0] == pytest.approx(m.delay_margin_samples, abs=1e-5)
+    assert got["peak_sensitivity_db"][0] == pytest.approx(m.peak_sensitivity_db, abs=1e-4)
     assert got["rho"][0] < 1

@@ -19,6 +19,7 @@ for ``delay = 0`` does not (then the loop gets a one-sample buffer state); with 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -298,7 +299,8 @@ def evaluate(job: Job, indices) -> list[dict]:
         r = float(loop["rho"][k])
         row = {"sample": int(i), **values(job, dr), "rho": r, "stable": bool(r < 1.0)}
         row["certified"] = certified(job, dr, peak)
-        row |= {m: float(loop[m][k]) for m in MARGINS if m in loop}
+        # A margin measures how far a stable loop is from instability: for an unstable one it is undefined.
+        row |= {m: float(loop[m][k]) if row["stable"] else math.nan for m in MARGINS if m in loop}
         if job.simulate:
             plant = perturbed_axis(job.config, dr)
             with warnings.catch_warnings():
