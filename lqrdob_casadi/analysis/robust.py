@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model.spread import MARGIN_SPEC_KEYS, SIMULATION_SPEC_KEYS, SPEC_KEYS
-from . import engine
+from . import engine, robust_sim
 from .engine import METRICS, Job
 
 __all__ = [
@@ -325,11 +325,11 @@ def _execute(job: Job, tasks, *, workers: int, scheduler: str | None):
     """Yield each task's rows as it finishes: in process, a local pool, or a Dask cluster."""
     if not tasks:
         return
-    if job.simulate:
-        engine.evaluate(job, tasks[0][:1])  # compile the loop once here; pool workers load it from the cache
-    if scheduler is not None:
+    if scheduler is not None:  # each Dask worker compiles (or loads) the loop itself
         yield from _execute_dask(job, tasks, scheduler)
         return
+    if job.simulate and workers > 1:
+        robust_sim.precompile(job)  # once here: the forked workers inherit the loaded loop
     if workers == 1:
         for t in tasks:
             yield evaluate_chunk(job, t)

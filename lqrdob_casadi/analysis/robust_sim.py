@@ -20,7 +20,7 @@ from ..symbolic import controller_parameters, controller_step
 from . import simulate as sim
 from .performance import commanded_final_position, performance
 
-__all__ = ["METRICS", "measures", "simulate_plant"]
+__all__ = ["METRICS", "measures", "precompile", "simulate_plant"]
 
 METRICS = (
     "settling_time",
@@ -111,6 +111,12 @@ def _compiled_loop(job, n: int, n_samples: int):
         run = sim._block_function(sample, sim.BLOCK).mapaccum("lqrdob_robust", n_blocks)
         if c_compiler() is not None:
             run = compile_function(run).function
+        else:
+            import warnings
+
+            warnings.warn(
+                "no C compiler found: the robustness runs go through CasADi's VM (slow)", RuntimeWarning, stacklevel=2
+            )
         _LOOPS[key] = (run, substeps, n_blocks)
     return _LOOPS[key]
 
@@ -198,3 +204,9 @@ def measures(job, res) -> dict:
         "u_rms": perf.u_rms,
         "diverged_at": nan if perf.diverged_at is None else perf.diverged_at,
     }
+
+
+def precompile(job) -> None:
+    """Build (or load from the cache) the compiled loop of ``job``'s plants in this process."""
+    n = job.config.axis.nx + (1 if job.spread.T is not None else 0)
+    _compiled_loop(job, n, sim._grid(job.config.scenario, job.controller.Ts).size)
