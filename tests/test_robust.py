@@ -229,3 +229,31 @@ def test_a_vanishing_driver_lag_leaves_the_margins_of_the_plant_without_it(paper
     assert got["delay_margin_samples"][0] == pytest.approx(m.delay_margin_samples, abs=1e-5)
     assert got["peak_sensitivity_db"][0] == pytest.approx(m.peak_sensitivity_db, abs=1e-4)
     assert got["rho"][0] < 1
+
+
+# One sample count and one lag range: two compiled loops in all (2 and 3 plant states), the latency is data.
+@pytest.mark.parametrize(("spread", "n"), [({"T": 1e-3}, 100), ({"delay": [1]}, 100), ({"T": 1e-3, "delay": [1]}, 100)])
+def test_simulated_lag_and_latency_follow_the_loop_matrix(paper, spread, n):
+    # With r = d = w = 0 the sampled loop is z+ = M z exactly (ZOH by expm): the compiled RK4 loop
+    # on the drawn plant (lag state, latency) must reproduce M^k z0 at the samples.
+    _, d = paper
+    cfg = config({"K": {"rel": 0.1}, "a": {"rel": 0.1}, "b": {"rel": 0.1}, "F": 0.0, **spread})
+    sc = parse_scenario({"duration": n * 2e-4, "r": {"kind": "step", "amplitude": 0.0}, "x0": [1e-3, 0.0]}, nx=2)
+    cfg = replace(cfg, scenario=sc)
+    job = make_job(cfg, d.controller)
+    dr = cfg.robustness.draw(2)
+    plant = engine.perturbed_axis(cfg, dr)
+    res = engine.simulate_plant(job, plant, F_gain=0.0, delay=dr["delay"])
+    M = engine.loop_matrix(plant, d.controller, delay=dr["delay"])
+    z = np.zeros(M.shape[0])
+    z[0] = 1e-3
+    xs = []
+    for _ in range(res.t.size):
+        xs.append(z[: plant.nx].copy())
+        z = M @ z
+    xs = np.array(xs)
+    scale = np.abs(xs).max(axis=0)
+    # RK4 runs the lag pole at h |lambda| <= 0.02 (simulate.H_LAMBDA_MAX): a few 1e-7 of error there;
+    # a wrong latency or a lag wired wrong would be off by order one.
+    tol = 1e-6 if "T" in spread else 1e-9
+    np.testing.assert_allclose(res.x / scale, xs / scale, atol=tol)
