@@ -20,8 +20,10 @@ from lqrdob_casadi.model.spread import sample_rng
 PAPER = tomllib.loads(preset_text("paper"))
 
 
-def config(robustness=None, *, duration=None, delay=None, data=PAPER):
+def config(robustness=None, *, duration=None, delay=None, data=PAPER, targets=True):
     d = copy.deepcopy(data)
+    if not targets:  # R = 0.1 as configured: the near-deadbeat gain without the margin targets
+        d["lqr"].pop("targets", None)
     if robustness is not None:
         d["robustness"] = robustness
     if duration is not None:
@@ -61,8 +63,13 @@ def test_loop_matrix_of_a_delay_design_is_its_closed_loop():
     )
 
 
-def test_unassumed_latency_destabilises_the_paper_design_as_the_simulation_shows(paper):
-    cfg, d = paper
+def test_unassumed_latency_destabilises_a_design_without_delay_margin():
+    from lqrdob_casadi.analysis.margins import loop_margins
+
+    cfg = config(targets=False)
+    d = design(cfg)
+    # The frequency analysis gives this design less than one sample of delay margin.
+    assert loop_margins(cfg.axis, d.controller).delay_margin_samples < 1.0
     spread = replace(cfg.robustness, delay=(1,), samples=20)
     job = make_job(replace(cfg, robustness=spread), d.controller, simulate=False)
     rep, _rows = run_robust(job)
@@ -204,13 +211,15 @@ def test_a_sample_of_unassumed_latency_costs_the_delay_margin_one_sample(paper):
     assert got == pytest.approx((m.delay_margin_samples - 1.0) % turn, rel=1e-9)
 
 
-def test_spec_fails_a_sample_whose_margin_is_short(paper):
+def test_spec_fails_a_sample_whose_margin_is_short():
     from lqrdob_casadi.analysis.margins import loop_margins
 
-    cfg, d = paper
-    # The paper design's delay margin is 0.56 samples (frequency analysis): a 1-sample spec fails it.
+    cfg = config(
+        {"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "spec": {"delay_margin_samples": 1.0}}, targets=False
+    )
+    d = design(cfg)
+    # Without its targets the design keeps 0.56 sample of delay margin (frequency analysis): a 1-sample spec fails it.
     dm = min(loop_margins(cfg.axis, d.controller, F=F).delay_margin_samples for F in (-1.0, 1.0))
-    cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "spec": {"delay_margin_samples": 1.0}})
     rep, rows = run_robust(make_job(cfg, d.controller, simulate=False), samples=3)
     assert rep.stable_fraction == 1.0 and rep.spec_fraction == 0.0
     assert dm < 1.0 and rows[0]["delay_margin_samples"] == pytest.approx(dm, rel=1e-9)
