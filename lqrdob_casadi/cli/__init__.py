@@ -29,6 +29,7 @@ COMMANDS = {
     "bench": ("bench", "measure the step cost and the simulator's speed"),
     "jitter": ("jitter", "residual jitter of DOB-LQR against tuned PID, ADRC and LQG"),
     "analyze": ("analyze", "margins, sensitivity and rejection of the sampled loop"),
+    "robust": ("robust", "Monte Carlo of the designed controller over the plant's spread (local or Dask)"),
 }
 
 

@@ -23,6 +23,7 @@ from .axis import Axis, ReferenceModel
 from ..errors import ConfigError, ModelError
 from .scenario import Scenario, parse_scenario
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
+from .spread import Spread, parse_robustness
 
 __all__ = [
     "Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA",
@@ -94,6 +95,7 @@ class Config:
     observer: ObserverConfig
     solver: str | None = None
     scenario: Scenario | None = None
+    robustness: Spread | None = None
 
 
 def _section(data: dict, key: str) -> dict:
@@ -340,7 +342,12 @@ def parse(data: dict, *, name: str = "config") -> Config:
         raise ConfigError(f"[scenario] must be a table; got {type(data['scenario']).__name__}")
     scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.delay)
     cname = v.safe_name("name", data["name"]) if "name" in data else _default_name(name)
-    return Config(cname, ax, ref, loop, lqr, obs, solver, scenario)
+    model = data["axis"]["model"]
+    spread = parse_robustness(
+        data.get("robustness"), axis_model=model, A1=ax.A1, B1=ax.B1, has_lag=ax.nx == 3 and model != "state_space",
+        loop_delay=loop.delay,
+    )
+    return Config(cname, ax, ref, loop, lqr, obs, solver, scenario, spread)
 
 
 def load(path: str | Path) -> Config:

@@ -70,6 +70,17 @@ SCHEMA: tuple[Key, ...] = (
     Key("observer", "bandwidth", "number", "rad/s", "2 pi/(50 Ts)", "observer bandwidth L B1"),
     Key("observer", "gamma", "number", "-", "10", "L2-Linf level of eq. (37)"),
     Key("observer", "L", "vector nx", "1/(state units)", "none", "the gain, with method = given"),
+    Key("robustness", "samples", "integer", "-", "1000", "plants drawn by lqrdob robust"),
+    Key("robustness", "seed", "integer", "-", "0", "seed of the draws (each sample its own child SeedSequence)"),
+    Key("robustness", "K", "spread table", "-", "{ rel = 0.2 }", "relative spread of K (uniform, or dist = normal: rel = 3 sigma)"),
+    Key("robustness", "a", "spread table", "-", "{ rel = 0.2 }", "relative spread of a"),
+    Key("robustness", "b", "spread table", "-", "{ rel = 0.2 }", "relative spread of b"),
+    Key("robustness", "A1", "spread table", "-", "{ rel = 0.2 }", "state space: spread of each nonzero entry (or entries = [[i, j]])"),
+    Key("robustness", "B1", "spread table", "-", "{ rel = 0.2 }", "state space: spread of each nonzero entry (or entries = [[i, j]])"),
+    Key("robustness", "T", "[lo, hi]", "s", "none", "added driver lag 1/(T s + 1), uniform"),
+    Key("robustness", "delay", "list of 0/1", "samples", "[loop] delay", "plant latency drawn from the list"),
+    Key("robustness", "F", "[lo, hi]", "-", "1", "gain on the scenario's F(t)"),
+    Key("robustness", "spec", "table", "-", "none", "bounds each sample passes or fails (docs/robustness.md)"),
     Key("scenario", "duration", "number", "s", "10", "simulated time (at most MAX_SAMPLES samples)"),
     Key("scenario", "r", "signal table", "rad", "step of 1", "reference: step, sine, ramp, table"),
     Key("scenario", "d", "signal table", "V", "zero", "input disturbance: step, sine, ramp, table, exp, zero"),
@@ -80,7 +91,7 @@ SCHEMA: tuple[Key, ...] = (
     Key("scenario", "delay", "integer", "samples", "[loop] delay", "computational delay in the simulated plant"),
 )
 REQUIRED_SECTIONS = ("axis", "reference", "loop", "lqr")
-OPTIONAL_SECTIONS = ("observer", "scenario")
+OPTIONAL_SECTIONS = ("observer", "scenario", "robustness")
 TOP_KEYS = tuple(k.key for k in SCHEMA if not k.section)
 
 
