@@ -37,3 +37,9 @@ def test_a_key_outside_the_schema_is_refused_and_every_schema_key_is_known(secti
     data.setdefault(section, {})["not_a_key"] = 1.0
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['not_a_key'\]"):
         parse(data)
+
+
+def test_the_robustness_keys_of_the_schema_are_the_parsers():
+    from lqrdob_casadi.model.spread import KEYS
+
+    assert {k.key for k in SCHEMA if k.section == "robustness"} == set(KEYS)
