@@ -15,8 +15,10 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..errors import ConfigError
 from ..model.axis import Axis
 from ..symbolic import controller_parameters, controller_step
+from . import sample as smp
 from . import simulate as sim
 from .performance import commanded_final_position, performance
 
@@ -68,7 +70,7 @@ def _rk4_parametric(n: int, nw: int, Ts: float, substeps: int) -> ca.Function:
 def _sample_parametric(n, nw, step, n_p, Ts, substeps, nx):
     """One sample: ``acc = (x, s, u_prev, p, q, F_gain, delay)``; the plant's latency is data."""
     ns = step.size1_in(2)
-    lay = sim._layout(n, nw, substeps, False)
+    lay = smp.layout(n, nw, substeps, False)
     rk4 = _rk4_parametric(n, nw, Ts, substeps)
     n_q = 2 * n * n + n + n * nw
     acc, data = ca.SX.sym("acc", n + ns + 1 + n_p + n_q + 2), ca.SX.sym("data", lay["size"])
@@ -94,7 +96,14 @@ def _substeps(job, n: int) -> int:
     base = sim.default_substeps(ax, Ts)
     T = job.spread.T
     if T is not None:
-        base = max(base, int(np.ceil(Ts / T.lo / sim.H_LAMBDA_MAX)))
+        base = max(base, int(np.ceil(Ts / T.lo / smp.H_LAMBDA_MAX)))
+    if base > smp.UNROLL_MAX:
+        # The plant-as-data loop unrolls its sub-steps (the simulator folds them beyond this count).
+        raise ConfigError(
+            f"[robustness] T = [{T.lo:g}, ...] s needs {base} RK4 sub-steps a sample at Ts = {Ts:g} s; the sweep's "
+            f"loop runs at most {smp.UNROLL_MAX}: give T a lower end of at least "
+            f"{Ts / (smp.UNROLL_MAX * smp.H_LAMBDA_MAX):.3g} s"
+        )
     return base
 
 
@@ -108,7 +117,7 @@ def _compiled_loop(job, n: int, n_samples: int):
         from ..ccode.build import c_compiler, compile_function
 
         sample = _sample_parametric(n, ax.nw, step, controller_parameters(ctrl).size, ctrl.Ts, substeps, ctrl.nx)
-        run = sim._block_function(sample, sim.BLOCK).mapaccum("lqrdob_robust", n_blocks)
+        run = smp.block_function(sample, sim.BLOCK).mapaccum("lqrdob_robust", n_blocks)
         if c_compiler() is not None:
             run = compile_function(run).function
         else:
@@ -178,7 +187,7 @@ def _scenario_data(sc, t_run, Ts, substeps):
         key = (id(sc), None, t_run.size, Ts, substeps)
     if key not in _DATA:
         _DATA.clear()
-        _DATA[key] = np.ascontiguousarray(sim._data(sc, t_run, Ts, substeps, None))
+        _DATA[key] = np.ascontiguousarray(smp.sample_data(sc, t_run, Ts, substeps, None))
     return _DATA[key]
 
 
