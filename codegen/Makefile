@@ -1,6 +1,6 @@
 # The generated controller and the replay harness, built on the host with the strict flags.
 #
-#   make -C codegen GEN=../generated                 # build/liblqrdob.a and build/replay
+#   make -C codegen GEN=../generated                 # build/generated/liblqrdob.a and .../replay
 #   make -C codegen GEN=../generated check TOL=1e-12 # replay vectors.csv, fail above TOL
 #   make -C codegen GEN=../generated size            # text/data/bss of the controller objects
 #
@@ -11,7 +11,8 @@
 
 GEN    ?= ../generated
 PREFIX ?= lqrdob
-OUT    ?= build
+# One build folder per GEN: two generated folders never share (and silently reuse) an object.
+OUT    ?= build/$(notdir $(abspath $(GEN)))
 TOL    ?= 1e-12
 ROWS   ?=
 ARCH   ?=
