@@ -81,11 +81,15 @@ def test_chirp_with_a_lag_gives_a_three_state_config_that_designs(capsys, chirp_
     # The reference keeps the preset's poles -1.414 +- 1.414j and adds the lag's own -1/T.
     want = np.sort_complex(np.r_[np.roots([1, 2.828, 4]), -1 / s["T"]])
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(c.ref.Ar)), want, rtol=1e-9)
-    # --no-cross-check: the report's nominal sampled LQR LMI (no uncertainty), a second method only,
-    # is at Clarabel's numerical edge for three states with a 1 ms lag at 5 kHz (docs/fit.md, limits).
-    code, out, err = run(capsys, "design", cfg, "--json", "--no-cross-check")
+    # With the cross-checks, as a user runs it: the report's nominal sampled LQR LMI (no uncertainty),
+    # a second method only, is at Clarabel's numerical edge for three states with a 1 ms lag at 5 kHz
+    # (docs/fit.md, limits); where it gives up the report says so and the design still stands.
+    code, out, err = run(capsys, "design", cfg, "--json")
     assert code == 0, err
-    assert json.loads(out)["certified"] is True
+    s = json.loads(out)
+    assert s["certified"] is True
+    for check in (s["cross_checks"]["continuous"], s["cross_checks"]["sampled"]):
+        assert (check["failed"] is None) == (check["relative_error"] is not None), check
 
 
 def test_human_report_and_bootstrap(capsys, freq_csv):

@@ -64,6 +64,9 @@ def format_report(s) -> str:
             ("continuous", cc.continuous, "solve_continuous_are"),
             ("sampled", cc.sampled, "solve_discrete_are"),
         ):
+            if check.failed:
+                lines.append(f"  {key} LMI vs {solver}: not compared, the nominal LMI failed ({check.failed})")
+                continue
             lines.append(
                 f"  {key} LMI vs {solver}: relative gain error {check.relative_error:.2g} "
                 f"(K_riccati = {_fmt(check.K_riccati)})"

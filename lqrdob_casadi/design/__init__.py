@@ -13,7 +13,14 @@ import numpy as np
 
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
-from ..errors import CertificateError, ConfigError, LqrdobError, SampledLoopUnstableError, SolverFailedError
+from ..errors import (
+    CertificateError,
+    ConfigError,
+    DesignInfeasibleError,
+    LqrdobError,
+    SampledLoopUnstableError,
+    SolverFailedError,
+)
 from .certify import (
     Check,
     DobCertificate,
@@ -305,8 +312,12 @@ def cross_checks(config: Config) -> CrossChecks:
     nominal = Axis(ax.A1, ax.B1, ax.C1, 0 * ax.D2, 0 * ax.E1, ax.Dw, ax.state_names)
     checks = {}
     for key, T in (("continuous", None), ("sampled", Ts)):
-        K_lmi = lqr_lmi(nominal, lc.Q, lc.R, Ts=T, solver=config.solver).K
         K_are, _ = riccati_gain(ax.A1, ax.B1, lc.Q, lc.R, Ts=T)
+        try:
+            K_lmi = lqr_lmi(nominal, lc.Q, lc.R, Ts=T, solver=config.solver).K
+        except (DesignInfeasibleError, SolverFailedError) as exc:
+            checks[key] = RiccatiCheck(None, K_are, float("nan"), failed=str(exc))
+            continue
         checks[key] = RiccatiCheck(K_lmi, K_are, float(np.abs(K_lmi - K_are).max() / np.abs(K_are).max()))
     K_c = checks["continuous"].K_riccati
     from ..model.sampling import zoh

@@ -258,14 +258,21 @@ class RiccatiCheck:
 
     Attributes
     ----------
-    K_lmi, K_riccati : (1, nx) arrays
+    K_lmi : (1, nx) array or None
+        None when the nominal LMI itself failed (``failed`` says how).
+    K_riccati : (1, nx) array
     relative_error : float
-        ``max |K_lmi - K_riccati| / max |K_riccati|``.
+        ``max |K_lmi - K_riccati| / max |K_riccati|``; nan when the LMI failed.
+    failed : str or None
+        Why the nominal LMI gave no gain. The cross-check is a diagnostic of the design, not part of
+        it: its identity initial error and zero uncertainty can make the solver give up where the
+        design's own problem did not (seen on three-state axes with a fast driver lag).
     """
 
-    K_lmi: np.ndarray = field(metadata=FLAT)
+    K_lmi: np.ndarray | None = field(metadata=FLAT)
     K_riccati: np.ndarray = field(metadata=FLAT)
     relative_error: float
+    failed: str | None = None
 
 
 @dataclass(frozen=True)

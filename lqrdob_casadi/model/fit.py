@@ -282,8 +282,8 @@ def config_text(result: FitResult, *, name: str = "fitted", preset: str = "paper
         f"# Fit rms: {rms}. Sections after [axis] come from the {preset!r} preset.",
         *(
             [
-                "# Three states: if the design report's cross-check (the nominal sampled LQR LMI) makes the solver",
-                "# give up, `lqrdob design --no-cross-check` still designs and certifies (docs/fit.md, Limits).",
+                "# Three states: the design report's cross-check (the nominal sampled LQR LMI) may make the solver",
+                "# give up; the report then says so and the design is unaffected (docs/fit.md, Limits).",
             ]
             if p["T"] is not None
             else []
