@@ -16,8 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from lqrdob_casadi.model.config import load_preset, preset_text
 from lqrdob_casadi.analysis.simulate import MEMORY_BUDGET, run_bytes
+from lqrdob_casadi.model.config import load_preset, preset_text
 
 LIMIT = 2e9  # bytes: the bound
 

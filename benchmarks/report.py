@@ -173,7 +173,7 @@ def markdown(res: dict) -> str:
         nul = V.get("null_double", {})
         split = _get(V, "generated_double", "self_by_function") or {}
         lines += ["", f"Harness loop with an empty step: {_f(nul.get('ns_median'))} ns a call (included above). "
-                  + (f"The generated double step's instructions by function: "
+                  + ("The generated double step's instructions by function: "
                      + ", ".join(f"`{k}` {_f(v)}" for k, v in split.items()) + ". " if split else "")
                   + f"Worst case single call: {c['worst_case']}", ""]
         fp = c.get("float_double_precision", {})
@@ -240,7 +240,7 @@ def markdown(res: dict) -> str:
         lines += [_row("method", f"wall s ({_f(lp['duration_s'])} s)", "ran, s", "x hand C", "x simulate (compiled)",
                        "max deviation", f"deviation, first {_f(lp['slow_horizon_s'])} s", f"vs exact-interval ref, first {_f(lp['slow_horizon_s'])} s",
                        "compile s", "build s"), _row(*["---"] * 10)]
-        for k, e in lp["methods"].items():
+        for e in lp["methods"].values():
             if "skipped" in e:
                 lines.append(_row(e["label"], f"skipped: {e['skipped']}", *[""] * 8))
                 continue

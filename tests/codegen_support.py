@@ -48,11 +48,11 @@ def config_data(*, u_max: float | None = U_MAX, delay: int = 0) -> dict:
     if delay:
         loop["delay"] = delay
     data["loop"] = loop
-    data["name"] = f"paper-{'%gV' % u_max if u_max else 'nolimit'}-delay{delay}"
+    data["name"] = f"paper-{f'{u_max:g}V' if u_max else 'nolimit'}-delay{delay}"
     return data
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def design_of(u_max: float | None = U_MAX, delay: int = 0):
     """The paper axis designed with this limit and delay (the same LMIs as the paper preset)."""
     from lqrdob_casadi.design import design

@@ -143,7 +143,7 @@ def test_robust_false_with_uncertainty_says_the_nominal_gain_was_checked_against
     text = path.read_text().replace("D2 = [0.01, 0.01]", "D2 = [0.0, 30.0]")
     text = text.replace("E1 = [0.01, 0.01]", "E1 = [30.0, 3.0]")
     path.write_text(text)
-    code, out, err = lqrdob("design", path, "--no-cross-check")
+    code, _out, err = lqrdob("design", path, "--no-cross-check")
     if code == 0:
         pytest.skip("this uncertainty happens to be carried by the nominal gain")
     assert "Traceback" not in err
@@ -151,7 +151,7 @@ def test_robust_false_with_uncertainty_says_the_nominal_gain_was_checked_against
 
 
 def test_version_is_printed():
-    code, out, err = lqrdob("--version")
+    code, out, _err = lqrdob("--version")
     from lqrdob_casadi import __version__
 
     assert code == 0 and __version__ in out

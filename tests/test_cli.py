@@ -92,7 +92,7 @@ def test_the_installed_command_runs():
 def test_design_json_reports_the_feedback_loops_own_radius_apart_from_the_reference_models(capsys):
     import numpy as np
 
-    code, out, _ = run(capsys, "design", "--json", "--no-cross-check")
+    _code, out, _ = run(capsys, "design", "--json", "--no-cross-check")
     s = json.loads(out)
     fb = s["feedback_loop"]
     # The reference model's own pole at 5 kHz: exp(-zeta wn Ts) = exp(-1.414 * 2e-4) (eq. 40), which is the

@@ -378,7 +378,7 @@ def test_params_struct_retunes_without_recompiling(des):
     p[3:5] *= 0.8  # K
     s = np.zeros(des.controller.ns)
     for x, r, _ in _random_inputs(50, seed=5, scale=0.3):
-        u, flags = c.step(x, r, p=p)
+        u, _flags = c.step(x, r, p=p)
         want = g(x, r, s, p)
         s = np.asarray(want[1]).ravel()
         assert u == float(want[0]) and abs(u) <= 0.5

@@ -39,7 +39,7 @@ def replays(tmp_path_factory):
 
 
 def test_readme_replay_figures_are_what_make_check_prints(replays):
-    m = re.search(r"replays all ([\d,]+)\s+rows: worst \|u − u_ref\| = 0 \(([\d,]+) samples saturated\)", README)
+    m = re.search(r"replays all ([\d,]+)\s+rows: worst \|u \N{MINUS SIGN} u_ref\| = 0 \(([\d,]+) samples saturated\)", README)
     assert m, "the README's double replay sentence changed; update this test with it"
     rows, saturated = int(_number(m.group(1))), int(_number(m.group(2)))
     assert f"replay: {rows} rows" in replays["double"]
@@ -56,7 +56,7 @@ def test_readme_state_sizes_are_the_hosts(real, size):
     row = next(ln for ln in README.splitlines() if ln.startswith("| `sizeof(lqrdob_state)`"))
     assert row.split("|")[2 if real == "float" else 4].strip() == f"{size} B"
     c = sil.CController(sil.build(design_of(U_MAX, 0), real=real))
-    assert int(getattr(__import__("ctypes").CDLL(str(c.sil.library)), "lqrdob_sil_sizeof_state")()) == size
+    assert int(__import__("ctypes").CDLL(str(c.sil.library)).lqrdob_sil_sizeof_state()) == size
 
 
 def test_readme_defaults_are_the_generators():

@@ -49,7 +49,7 @@ def test_float_lockup_reproducer_recovers_on_the_first_plausible_sample(real, r_
     # accepted at once (it was rejected for good: the held state overflowed the tested sum again).
     d = design_of(None, 0)
     c = controller(d, real=real, input_max=math.inf)
-    for k in range(20_000):
+    for k in range(20_000):  # noqa: B007  (k is read after the loop: how long it ran)
         u, flags = c.step([0.0, 0.0], r_huge)
         if flags & REJECTED_RESULT:
             break
@@ -205,7 +205,7 @@ def test_one_sample_of_r_1e30_is_rejected_as_implausible_and_barely_disturbs_the
 
 
 def test_a_1_s_outage_latches_the_fault_and_init_restarts_tracking(undisturbed):
-    d, z_ref = undisturbed
+    d, _z_ref = undisturbed
     start, end = START, START + 5000
     c = controller(d)
 

@@ -11,12 +11,13 @@ import math
 import control
 import numpy as np
 import pytest
-from conftest import PAPER, TS
 
 from lqrdob_casadi.analysis.frequency import controller_state_space, sampled_loop
 from lqrdob_casadi.design.competitors import Adrc, DobLqr, Lqg, Pid
 from lqrdob_casadi.design.competitors.lqg import augmented_model
 from lqrdob_casadi.errors import ConfigError, ModelError
+
+from conftest import PAPER, TS
 
 
 def _tf_of(ss4, z):
@@ -99,7 +100,7 @@ def test_lqg_compensator_is_the_current_estimator_of_the_textbook(paper_axis):
 
 
 def test_lqg_needs_sensor_noise(paper_axis):
-    with pytest.raises(ConfigError, match="noise.std"):
+    with pytest.raises(ConfigError, match=r"noise\.std"):
         Lqg.tuned(paper_axis, TS, np.array([[-1.0, -1.0]]), 1e-8, [0.0, 0.0])
 
 

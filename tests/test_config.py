@@ -1,12 +1,11 @@
 import math
+import tomllib
 
 import numpy as np
 import pytest
 
-from lqrdob_casadi.model.config import PRESETS, load, load_preset, parse, preset_text
 from lqrdob_casadi.errors import ConfigError, ModelError
-
-import tomllib
+from lqrdob_casadi.model.config import PRESETS, load, load_preset, parse, preset_text
 
 
 def paper_dict():

@@ -2,7 +2,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import paper_weights
 import scipy.linalg as sla
 
 from lqrdob_casadi.design import (
@@ -25,7 +24,7 @@ from lqrdob_casadi.errors import (
 from lqrdob_casadi.model import axis as ax
 from lqrdob_casadi.model.config import load_preset
 
-from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, TS, loop_matrix_via_casadi
+from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, TS, loop_matrix_via_casadi, paper_weights
 
 
 def test_model_matching_reproduces_the_papers_K1_K2(paper_axis, paper_ref):

@@ -12,7 +12,6 @@ import math
 import control
 import numpy as np
 import pytest
-from conftest import PAPER, TS
 
 from lqrdob_casadi.analysis.frequency import sampled_loop
 from lqrdob_casadi.analysis.jitter import Targets, evaluate, predict_jitter, tune
@@ -23,6 +22,8 @@ from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.spectrum import Spectrum
+
+from conftest import PAPER, TS
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import optimize, signal
 
-from lqrdob_casadi.errors import SignalError
 from lqrdob_casadi.analysis.metrics import control_effort, rms, step_info, tracking_error
+from lqrdob_casadi.errors import SignalError
 
 CASES_FILE = Path("data") / "stepinfo_reference_cases.json"
 FIELDS = {  # reference file key -> StepInfo field
@@ -156,7 +156,7 @@ def test_final_band_reproduces_python_control_settling_times_of_the_matlab_mimo_
     python_control = [[3.0, 3.8], [3.0, 3.4]]
     for i in range(2):
         for j in range(2):
-            t, y, y_final, dt, _ = _response(case, i, j)
+            t, y, y_final, _dt, _ = _response(case, i, j)
             info = step_info(t, y, y_final=y_final, interpolate=False)
             assert info.settling_time == pytest.approx(python_control[i][j], abs=1e-9)
 
@@ -166,7 +166,7 @@ def test_step_from_feedthrough_value_gives_matlab_rise_time_of_channel_1_1():
     # and MATLAB from the initial value (0.4 s, in the file's deviations_from_matlab).
     case = _reference_case("mimo_ss_step_matlab")
     matlab = next(d for d in case["deviations_from_matlab"] if d["field"] == "RiseTime")
-    t, y, y_final, dt, _ = _response(case, *matlab["channel"])
+    t, y, y_final, _dt, _ = _response(case, *matlab["channel"])
     info = step_info(t, y, y_final=y_final, y_initial=y[0], interpolate=False)
     assert info.rise_time == pytest.approx(matlab["matlab"], abs=1e-9)
 

@@ -95,7 +95,7 @@ def test_table_and_compare_refuse_bad_input(tmp_path):
         pil.write_table(vec, hdr, tmp_path / "t.c", rows=3)
     out = pil.write_table(vec, hdr, tmp_path / "t.c", rows=2).read_text()
     assert "{1.0f, 0.100000001f, 0.200000003f}," in out  # each value rounded once to float, 9 digits
-    with pytest.raises(pil.PilError, match="no 'typedef float|double foo_real;'"):
+    with pytest.raises(pil.PilError, match=r"no 'typedef float\|double foo_real;'"):
         pil.real_type(hdr, "foo")
     run_file = tmp_path / "run.txt"
     run_file.write_text("u 3f000000 0\n")  # one sample, no end line: the run died

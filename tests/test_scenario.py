@@ -6,8 +6,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from lqrdob_casadi.model.config import load_preset, parse, preset_text
 from lqrdob_casadi.errors import ConfigError, ScenarioError
+from lqrdob_casadi.model.config import load_preset, parse, preset_text
 from lqrdob_casadi.model.scenario import Exp, Sine, Step, Switching, Zero, paper_scenario, parse_scenario
 
 

@@ -5,7 +5,6 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import paper_weights
 import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.performance import performance

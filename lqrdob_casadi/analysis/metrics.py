@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lqrdob_casadi._validate import signal as _signal, time_vector as _time
+from lqrdob_casadi._validate import signal as _signal
+from lqrdob_casadi._validate import time_vector as _time
 from lqrdob_casadi.errors import SignalError
 
 __all__ = ["StepInfo", "TrackingError", "ControlEffort", "step_info", "rms", "tracking_error",

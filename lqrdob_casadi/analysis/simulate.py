@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..model.axis import Axis
 from ..design.controller import DiscreteController
 from ..errors import ScenarioError
+from ..model.axis import Axis
 from ..model.scenario import Scenario
 from ..symbolic import controller_parameters, controller_step
 from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)

@@ -33,6 +33,9 @@ from .core import CoreSource, generate_core
 from .options import REALS, VECTORS, CodegenOptions
 from .templating import render_template
 
+# One shared default: CodegenOptions is frozen, so sharing the instance is safe.
+DEFAULT_OPTIONS = CodegenOptions()
+
 __all__ = ["CodegenOptions", "GeneratedCode", "REALS", "core_function", "context", "design_hash", "render",
            "render_sil", "generate", "UnboundedOutputWarning"]
 
@@ -90,7 +93,7 @@ def design_hash(ctx: dict) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode("ascii")).hexdigest()
 
 
-def context(design, options: CodegenOptions = CodegenOptions()) -> dict:
+def context(design, options: CodegenOptions = DEFAULT_OPTIONS) -> dict:
     """The one dict the templates are rendered from (JSON-able; ``design_sha256`` included)."""
     step = core_function(design.controller, options)
     core = generate_core(step, real=options.real, real_type=f"{options.prefix}_real")
@@ -103,7 +106,7 @@ def _with_hash(ctx: dict) -> dict:
     return ctx
 
 
-def render(design, options: CodegenOptions = CodegenOptions()) -> GeneratedCode:
+def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
     """Generate the C sources in memory.
 
     Parameters
@@ -151,7 +154,7 @@ def _write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def generate(design, directory, *, options: CodegenOptions = CodegenOptions(), vectors: bool = True) -> GeneratedCode:
+def generate(design, directory, *, options: CodegenOptions = DEFAULT_OPTIONS, vectors: bool = True) -> GeneratedCode:
     """Write the C controller (and, by default, ``vectors.csv``) into ``directory``.
 
     Existing files of the same names are replaced; nothing else in ``directory`` is touched.

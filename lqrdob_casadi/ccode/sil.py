@@ -123,7 +123,7 @@ class CController:
         self._params_set = None
         if sil.options.params:
             self._step_params = getattr(lib, f"{n}_step_params_d")
-            self._step_params.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)] + self._step.argtypes[1:]
+            self._step_params.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), *self._step.argtypes[1:]]
             self._params_set = getattr(lib, f"{n}_params_set_d")
             self._params_set.argtypes = [ctypes.POINTER(ctypes.c_double)]
         self.real_is_float = bool(getattr(lib, f"{n}_real_is_float")())

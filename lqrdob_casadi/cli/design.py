@@ -86,7 +86,6 @@ def format_warnings(warnings) -> list[str]:
 
 def run(args) -> int:
     from ..design import design
-
     from ._common import Progress
 
     cfg = load_config(args)

@@ -12,9 +12,8 @@ import warnings
 
 import numpy as np
 
-from .design import format_warnings
 from ._common import EXIT_INPUT, Progress, add_config_arguments, check_output_dir, load_config
-
+from .design import format_warnings
 
 __all__ = ["add_arguments", "run", "simulation_summary"]
 

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import CertificateError, ConfigError, LqrdobError, SampledLoopUnstableError, SolverFailedError
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
-from ..errors import CertificateError, ConfigError, LqrdobError, SampledLoopUnstableError, SolverFailedError
 from .certify import (
     Check,
     DobCertificate,

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import axis as axis_mod
 from .. import _validate as v
-from .axis import Axis, ReferenceModel
 from ..errors import ConfigError, ModelError
+from . import axis as axis_mod
+from .axis import Axis, ReferenceModel
 from .scenario import Scenario, parse_scenario
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
 from .spread import Spread, parse_robustness
@@ -304,9 +304,11 @@ def _targets(qsec: dict, method: str) -> dict | None:
     if unknown:
         raise ConfigError(f"unknown key(s) {sorted(unknown)} in [lqr] targets; expected some of {sorted(TARGET_KEYS)}")
     out = {k: _num(t, "lqr targets", k) for k in t}
-    for k, v in out.items():
-        if not (0 < v < math.inf):
-            raise ConfigError(f"[lqr] targets.{k} must be a positive finite number ({TARGET_KEYS[k][1] or 'ratio'}); got {v!r}")
+    for k, val in out.items():
+        if not (0 < val < math.inf):
+            raise ConfigError(
+                f"[lqr] targets.{k} must be a positive finite number ({TARGET_KEYS[k][1] or 'ratio'}); got {val!r}"
+            )
     if method != "sampled":
         raise ConfigError(
             f"[lqr] targets need method = 'sampled' (the gain the sampled loop runs); got method = {method!r}"

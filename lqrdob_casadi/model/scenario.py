@@ -25,6 +25,7 @@ delay      0 or 1 sample of computational delay            0
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import ClassVar
 
 import numpy as np
@@ -248,7 +249,7 @@ def _table(key: str, sec: dict) -> Table:
             raise _fail(name, "a non-empty list of numbers", sec[k])
     t = _vector(tk, sec["t"], len(sec["t"]))
     value = _vector(vk, sec["value"], len(sec["t"]))
-    if any(b <= a for a, b in zip(t, t[1:])):
+    if any(b <= a for a, b in pairwise(t)):
         raise _fail(tk, "strictly increasing times", list(t))
     return Table(t, value)
 
