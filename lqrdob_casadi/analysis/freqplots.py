@@ -60,8 +60,8 @@ def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
             pc = float(np.interp(np.log(fc), np.log(r.f), phase))
             mag.plot([fc], [0], "o", color=color, zorder=z)
             ph.annotate("", xy=(fc, pc), xytext=(fc, pc - a.phase_margin_deg), arrowprops=arrow)
-        if a.gain_margin_db is not None:  # the gain margin: from |L| at the phase crossover up to 0 dB
-            fg = a.phase_crossover_hz
+        fg = a.phase_crossover_hz
+        if a.gain_margin_db is not None and fg is not None:  # the gain margin: from |L| at the phase crossover up to 0 dB
             lg = float(np.interp(np.log(fg), np.log(r.f), _db(r.L)))
             mag.annotate("", xy=(fg, 0), xytext=(fg, lg), arrowprops=arrow)
     mag.axhline(0, color="k", lw=0.8)

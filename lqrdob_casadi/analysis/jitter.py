@@ -260,6 +260,8 @@ def tune(
     """
     fam = FAMILIES[family]
     scenario = config.scenario if scenario is None else scenario
+    if scenario is None:
+        raise ScenarioError("tuning needs a scenario: the config has no [scenario] and none was given")
     check_spectral(scenario)
     lo = fam.lo if lo is None else lo
     hi = fam.hi if hi is None else hi

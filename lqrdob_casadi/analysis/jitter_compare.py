@@ -13,6 +13,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def jitter_scenario(config: Config, *, duration: float | None = None, seed: int 
     check_spectral(sc)
     if not any(isinstance(s, Spectrum) for s in (sc.d, *sc.w)) and not sc.has_noise:
         raise ScenarioError("[scenario] has neither a 'psd' disturbance nor sensor noise: there is no jitter to compare")
-    kw = {}
+    kw: dict[str, Any] = {}
     if duration is not None:
         if not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
             raise ScenarioError(f"--duration must be a positive number of seconds; got {duration!r}")
@@ -123,7 +124,7 @@ def jitter_scenario(config: Config, *, duration: float | None = None, seed: int 
             raise ScenarioError(f"--seed must be an integer >= 0; got {seed!r}")
         if isinstance(sc.d, Spectrum):
             kw["d"] = dataclasses.replace(sc.d, seed=seed)
-        fresh = {}
+        fresh: dict[int, Spectrum] = {}
         for s in sc.w:
             if isinstance(s, Spectrum) and id(s) not in fresh:
                 fresh[id(s)] = dataclasses.replace(s, seed=seed + 1 + len(fresh))
@@ -170,7 +171,7 @@ def compare_jitter(
         tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
         entries.append((f"{fam} (tuned)", fam, tuned.controller))
     # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
-    rho = float(d.weighting.rho) if getattr(d, "weighting", None) is not None else 1.0
+    rho = float(d.weighting.rho) if d.weighting is not None else 1.0
     entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, rho)))
     printed = _printed(config)
     if printed is not None:

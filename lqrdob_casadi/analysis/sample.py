@@ -9,6 +9,8 @@ number of digits of the count, not the count. :mod:`.simulate` runs these Functi
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -54,17 +56,9 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     :data:`UNROLL_MAX` sub-steps are written out (SX); more are one sub-step Function folded over
     the sub-steps (``mapaccum``), whose generated C grows only with the count's number of digits.
     """
-    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
-    h = Ts / substeps
     if substeps <= UNROLL_MAX:
-        x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
-        d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
-        W = ca.reshape(w, S, nw).T  # column i: w at stage time i
-        xi = x
-        for j in range(substeps):
-            a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
-            xi = _rk4_substep(axis, h, xi, u, d[a:b], W[:, a:b], F[a:b])
-        return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
+        return _rk4_unrolled(axis, Ts, substeps)
+    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
     # Convenience form of the folded integrator: the stage values as the unrolled one takes them.
     x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
     d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
@@ -73,6 +67,20 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
                 for j in range(substeps)]
     x_next = _rk4_folded(axis, Ts, substeps)(x, u, ca.vertcat(*per_step))
     return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
+
+
+def _rk4_unrolled(axis: Axis, Ts: float, substeps: int) -> ca.Function:
+    """:func:`rk4_function` with every sub-step written out (SX)."""
+    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
+    h = Ts / substeps
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
+    d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
+    W = ca.reshape(w, S, nw).T  # column i: w at stage time i
+    xi = x
+    for j in range(substeps):
+        a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
+        xi = _rk4_substep(axis, h, xi, u, d[a:b], W[:, a:b], F[a:b])
+    return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
 
 
 def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
@@ -90,19 +98,24 @@ def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     x_next = _rk4_substep(axis, h, x, u, st[0:3], ca.reshape(st[3:3 + 3 * nw], nw, 3), st[3 + 3 * nw:])
     one = ca.Function("rk4_substep", [xu, st], [ca.vertcat(x_next, u)])
     fold = one.fold(substeps)  # the final accumulator only
-    x, u, stages = ca.MX.sym("x", nx), ca.MX.sym("u"), ca.MX.sym("stages", 3 * (2 + nw) * substeps)
-    out = fold(ca.vertcat(x, u), ca.reshape(stages, 3 * (2 + nw), substeps))
-    return ca.Function("rk4", [x, u, stages], [out[:nx]], ["x", "u", "stages"], ["x_next"])
+    # The Function's own inputs are MX (a fold is an MX node), the sub-step's above SX.
+    xm, um, stages = ca.MX.sym("x", nx), ca.MX.sym("u"), ca.MX.sym("stages", 3 * (2 + nw) * substeps)
+    out = fold(ca.vertcat(xm, um), ca.reshape(stages, 3 * (2 + nw), substeps))
+    return ca.Function("rk4", [xm, um, stages], [out[:nx]], ["x", "u", "stages"], ["x_next"])
 
 
-def layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, slice]:
-    """Where each quantity sits in one sample's input column (folded sub-steps: :func:`_rk4_folded`)."""
+def layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, Any]:
+    """Where each quantity sits in one sample's input column (folded sub-steps: :func:`_rk4_folded`).
+
+    A slice per quantity, and ``"size"``: the column's length (an int).
+    """
     S = 2 * substeps + 1
     if substeps > UNROLL_MAX:
         sizes = [("r", 1), ("noise", nx if noise else 0), ("stages", 3 * (2 + nw) * substeps)]
     else:
         sizes = [("r", 1), ("noise", nx if noise else 0), ("d", S), ("w", nw * S), ("F", S)]
-    out, k = {}, 0
+    out: dict[str, Any] = {}
+    k = 0
     for key, n in sizes:
         out[key] = slice(k, k + n)
         k += n
@@ -125,7 +138,9 @@ def sample_function(
     lay = layout(nx, nw, substeps, noise)
     folded = substeps > UNROLL_MAX
     rk4 = _rk4_folded(axis, Ts, substeps) if folded else rk4_function(axis, Ts, substeps)
-    sym = ca.MX if folded else ca.SX  # MX keeps the folded sub-steps a loop
+    # MX keeps the folded sub-steps a loop. The stubs type SX and MX expressions apart; this code is
+    # the same for both, so the symbols are untyped (Any) rather than cast at every use.
+    sym: Any = ca.MX if folded else ca.SX
     acc, data = sym.sym("acc", nx + ns + 1 + n_p), sym.sym("data", lay["size"])
     x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[nx + ns + 1 :]
     x_meas = x + data[lay["noise"]] if noise else x
@@ -145,7 +160,7 @@ def sample_function(
 def block_function(sample: ca.Function, block: int) -> ca.Function:
     """``block`` samples in one Function, on the samples' columns stacked into one."""
     n_in = sample.size1_in(1)
-    sym = ca.SX if sample.is_a("SXFunction") else ca.MX
+    sym: Any = ca.SX if sample.is_a("SXFunction") else ca.MX  # either kind: see sample_function
     acc, data = sym.sym("acc", sample.size1_in(0)), sym.sym("data", n_in * block)
     ys = []
     a = acc

@@ -336,9 +336,11 @@ def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarra
     acc_out = np.empty((run.size2_out(0), run.size1_out(0)))
     buf, evaluate = run.buffer()
     for i, a in enumerate((np.ascontiguousarray(acc0), np.ascontiguousarray(data))):
-        buf.set_arg(i, memoryview(a))
-    buf.set_res(0, memoryview(acc_out))
-    buf.set_res(1, memoryview(y))
+        # CasADi's binding takes a buffer alone (its stubs want a size too), and numpy's stubs give
+        # ndarray the buffer protocol only for Python >= 3.12: two stub gaps, not errors.
+        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+    buf.set_res(0, memoryview(acc_out))  # type: ignore[call-arg, arg-type]
+    buf.set_res(1, memoryview(y))  # type: ignore[call-arg, arg-type]
     evaluate()
     if buf.ret() != 0:
         raise RuntimeError(f"the simulation Function {run.name()} returned {buf.ret()}")
@@ -398,7 +400,8 @@ def simulate_reference(
     y = np.empty((t.size, nx + s.size + 3))
     for k in range(t.size):
         x_meas = x + noise[k] if noise is not None else x
-        u, s_next, d_hat, u_raw = (float(v) if v.numel() == 1 else np.asarray(v).ravel() for v in step(x_meas, r[k], s, *extra))
+        u_k, s_k, d_hat_k, u_raw_k = step(x_meas, r[k], s, *extra)
+        u, s_next, d_hat, u_raw = float(u_k), np.asarray(s_k).ravel(), float(d_hat_k), float(u_raw_k)
         y[k] = np.concatenate([x, s, [u, u_raw, d_hat]])
         u_applied = u_prev if scenario.delay else u
         sol = solve_ivp(rhs, (t[k], t[k] + Ts), x, method="DOP853", rtol=rtol, atol=atol, args=(u_applied,))

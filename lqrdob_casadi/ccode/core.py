@@ -229,7 +229,7 @@ def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource
         a float core, or no longer has the form the rewrites expect.
     """
     name = step.name()
-    opts = {"with_header": True, "casadi_real": real, "casadi_int": "int", "prefix": name, "verbose": False,
+    opts: dict[str, bool | str] = {"with_header": True, "casadi_real": real, "casadi_int": "int", "prefix": name, "verbose": False,
             "with_export": False, "include_math": False, "main": False, "mex": False}
     cg = ca.CodeGenerator(f"{name}.c", opts)
     cg.add(step)

@@ -101,7 +101,7 @@ def context(design, options: CodegenOptions = DEFAULT_OPTIONS) -> dict:
 
 
 def _with_hash(ctx: dict) -> dict:
-    ctx = dict(ctx, version=__version__, casadi_version=ca.__version__)
+    ctx = dict(ctx, version=__version__, casadi_version=ca.__version__)  # type: ignore[attr-defined]  # not in casadi's stubs
     ctx["design_hash"] = design_hash(ctx)
     return ctx
 

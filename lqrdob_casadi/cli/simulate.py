@@ -190,7 +190,8 @@ def run(args) -> int:
         print("\ncomparison on the same scenario (Tables 1-2; Ts settling time, Tr rise time, OS overshoot):")
         print(format_table(comparison))
         sim = [r for r in comparison.rows[1:] if r.performance is not None and r.performance.diverged_at is None]
-        if sim and comparison.rows[0].performance.diverged_at is None:
+        ours = comparison.rows[0].performance  # the proposed design; None when its sampled loop is unstable
+        if sim and ours is not None and ours.diverged_at is None:
             ratios = comparison.ratios("tracking_rms")
             text = ", ".join(f"{r.name} {ratios[r.name]:.3g}x" for r in sim)
             print(f"tracking_rms relative to {comparison.rows[0].name}: {text}")

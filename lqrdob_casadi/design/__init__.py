@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from .dob import DobDesign, ObserverMethod, bandwidth_gain, dob_lmi
 from .lqr import CrossChecks, LqrDesign, LqrKind, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
 from .summary import DesignSummary, summarize
+
+if TYPE_CHECKING:  # targets imports this package: a type only, no import cycle at run time
+    from .targets import TargetDesign
 
 __all__ = [
     "Design",
@@ -92,7 +96,7 @@ class Design:
     sampled: SampledLoopCertificate
     cross_checks: CrossChecks | None = None
     # With [lqr] targets: the weighting chosen for them (design/targets.py TargetDesign), else None.
-    weighting: object = None
+    weighting: TargetDesign | None = None
     warnings: tuple[str, ...] = ()
     """Why a certified controller may still not do its job (:func:`fitness_warnings`); ``codegen`` repeats them."""
 
@@ -181,7 +185,12 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         initial_error=lc.initial_error, robust=lc.robust, solver=config.solver,
     )
     K = lqr.K
-    L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
+    if oc.method != "given":
+        L = bandwidth_gain(ax, oc.bandwidth)
+    elif oc.L is None:  # the config parser requires it; a hand-built ObserverConfig may not have it
+        raise ConfigError("[observer] method = 'given' needs L = [l1, l2, ...]; got none")
+    else:
+        L = oc.L
     ctrl = discretize(ax, ref, K1, K2, K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
     if oc.method != "given":
         # L Gamma < 1 keeps the discrete observer pole 1 - L Gamma inside (0, 1): no ringing.

@@ -28,7 +28,7 @@ import scipy.linalg as sla
 
 from ..analysis.frequency import default_frequencies
 from ..analysis.margins import LoopAnalysis, loop_margins
-from ..errors import DesignInfeasibleError
+from ..errors import ConfigError, DesignInfeasibleError
 from ..model.config import Config
 from ..model.sampling import zoh, zoh_cost
 from .controller import discretize
@@ -71,6 +71,13 @@ def _worst(figs: list[dict]) -> dict:
         "disk_alpha": min(f["disk_alpha"] for f in figs),
         "crossover_hz_max": max(f["crossover_hz_max"] for f in figs),
     }
+
+
+def _targets_of(config: Config) -> dict:
+    """``config.lqr.targets``, which every function here needs set."""
+    if config.lqr.targets is None:
+        raise ConfigError("[lqr] targets: a design for targets needs the table set; got none")
+    return config.lqr.targets
 
 
 def _meets(fig: dict, targets: dict) -> bool:
@@ -175,7 +182,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
     TargetsInfeasibleError
         When even the largest ``R`` of the search misses a target, with the best figures reached.
     """
-    ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, config.lqr.targets
+    ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, _targets_of(config)
     K1, K2 = match_reference(ax, config.ref)
     oc = config.observer
     L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
@@ -245,7 +252,7 @@ def _key(config: Config) -> tuple:
         oc.method,
         oc.bandwidth,
         L,
-        tuple(sorted(lc.targets.items())),
+        tuple(sorted(_targets_of(config).items())),
         config.solver,
     )
 
@@ -264,7 +271,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     """
     from . import design
 
-    targets = dict(config.lqr.targets)
+    targets = dict(_targets_of(config))
     R0 = float(config.lqr.R[0, 0])
     key = _key(config)
     if key in _CACHE:

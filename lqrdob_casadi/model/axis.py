@@ -195,7 +195,7 @@ def from_transfer_function(K, a, b, *, T=None, D2=None, E1=None, Dw=None) -> Axi
     if T is None:
         A1 = [[0.0, 1.0], [-b, -a]]
         B1 = [[0.0], [K]]
-        names = ("position", "speed")
+        names: tuple[str, ...] = ("position", "speed")
     else:
         T = as_positive("T", T)
         A1 = [[0.0, 1.0, 0.0], [-b, -a, K], [0.0, 0.0, -1.0 / T]]

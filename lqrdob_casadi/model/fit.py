@@ -88,10 +88,10 @@ class FitResult:
 
     def model_output(self, fit: ModelFit | None = None):
         """The fitted model on the data's own grid: ``G(j w)`` or the simulated ``y``."""
-        f = fit or self.best
-        if self.kind == "frequency":
-            return response(f.model, f.theta, 1j * self.data.omega)
-        return simulate(f.model, f.theta, self.data.u, self.data.Ts)
+        f, data = fit or self.best, self.data
+        if isinstance(data, FrequencyResponse):  # self.kind == "frequency"
+            return response(f.model, f.theta, 1j * data.omega)
+        return simulate(f.model, f.theta, data.u, data.Ts)
 
 
 def _fit_one(model, data):
@@ -127,7 +127,7 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
     if not (isinstance(bootstrap, int) and bootstrap >= 0):
         raise DataError(f"bootstrap must be a number of resamples >= 0; got {bootstrap!r}")
     kind = "frequency" if isinstance(data, FrequencyResponse) else "time"
-    if kind == "time":
+    if not isinstance(data, FrequencyResponse):  # kind == "time", spelled so that the type narrows
         for name, v in (("u", data.u), ("y", data.y)):
             if not np.ptp(v) > 0:
                 raise DataError(
@@ -245,7 +245,8 @@ def _mat(M) -> str:
 
 def _sections(text: str) -> dict:
     """The preset's text cut at its ``[section]`` lines (the part before the first under ``""``)."""
-    out, key = {"": []}, ""
+    out: dict[str, list[str]] = {"": []}
+    key = ""
     for line in text.splitlines():
         if line.startswith("["):
             key = line.split("]")[0][1:]

@@ -50,7 +50,7 @@ def linear_start(model: str, data: FrequencyResponse) -> np.ndarray:
         cols, rhs = [H * s, H, -np.ones_like(H)], -H * s * s
     else:
         cols, rhs = [H * s**3, H * s, H, -np.ones_like(H)], -H * s * s
-    x = None
+    x: np.ndarray  # set by the first pass: the loop runs at least once
     for _ in range(SK_ITERATIONS + 1):
         x = _solve(cols, rhs, w)
         if model == "tf2":

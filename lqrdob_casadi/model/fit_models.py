@@ -65,7 +65,7 @@ class ModelFit:
     @property
     def params(self) -> dict:
         """``{"K": ..., "a": ..., "b": ..., "T": ... or None}``."""
-        p = dict(zip(PARAMS[self.model], (float(v) for v in self.theta)))
+        p: dict[str, float | None] = dict(zip(PARAMS[self.model], (float(v) for v in self.theta)))
         p.setdefault("T", None)
         return p
 

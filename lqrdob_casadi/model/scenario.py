@@ -164,7 +164,7 @@ class Switching(Signal):
 
 
 # kind -> (class, {key: default}); ``...`` marks a required key.
-_SIGNALS = {
+_SIGNALS: dict[str, tuple[type[Signal], dict]] = {
     "zero": (Zero, {}),
     "step": (Step, {"amplitude": 1.0, "time": 0.0}),
     "sine": (Sine, {"amplitude": 1.0, "frequency": 1.0, "phase": 0.0}),

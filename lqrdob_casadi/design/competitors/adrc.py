@@ -61,12 +61,12 @@ class Adrc(Competitor):
     C1 : (1, nx) array
     """
 
-    wc: float = 0.0
-    wo: float = 0.0
-    b0: float = 1.0
-    Phi_o: np.ndarray | None = None
-    Gamma_o: np.ndarray | None = None
-    C1: np.ndarray | None = None
+    wc: float
+    wo: float
+    b0: float
+    Phi_o: np.ndarray
+    Gamma_o: np.ndarray
+    C1: np.ndarray
 
     @property
     def nc(self) -> int:

@@ -25,7 +25,7 @@ __all__ = ["DobLqr"]
 class DobLqr(Competitor):
     """A DOB-LQR controller (:class:`DiscreteController`) with a name and a knob."""
 
-    controller: DiscreteController | None = None
+    controller: DiscreteController
 
     @property
     def nc(self) -> int:

@@ -75,11 +75,11 @@ class Lqg(Competitor):
         Disturbance intensity, V^2 per sample.
     """
 
-    K: np.ndarray | None = None
-    M: np.ndarray | None = None
-    Aa: np.ndarray | None = None
-    Ba: np.ndarray | None = None
-    q: float = 0.0
+    K: np.ndarray
+    M: np.ndarray
+    Aa: np.ndarray
+    Ba: np.ndarray
+    q: float
 
     @property
     def nc(self) -> int:

@@ -48,11 +48,11 @@ class Pid(Competitor):
         The position output the PID regulates.
     """
 
-    Kp: float = 0.0
-    Ki: float = 0.0
-    Kd: float = 0.0
-    Tf: float = 0.0
-    C1: np.ndarray | None = None
+    Kp: float
+    Ki: float
+    Kd: float
+    Tf: float
+    C1: np.ndarray
 
     @property
     def nc(self) -> int:
