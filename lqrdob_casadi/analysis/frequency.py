@@ -152,7 +152,10 @@ class SampledLoop:
         return self.Phi.shape[0]
 
     def _resolvent(self, M: np.ndarray, f: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """``(z I - M)^-1 rhs`` at ``z = exp(j 2 pi f Ts)``, batched over ``f``; ``rhs`` is ``(n, k)`` or ``(N, n, k)``."""
+        """``(z I - M)^-1 rhs`` at ``z = exp(j 2 pi f Ts)``, batched over ``f``.
+
+        ``rhs`` is ``(n, k)`` or ``(N, n, k)``.
+        """
         z = np.exp(2j * np.pi * np.asarray(f, dtype=float) * self.Ts)
         n = M.shape[0]
         Z = z[:, None, None] * np.eye(n) - M

@@ -231,7 +231,10 @@ def evaluate(axis, controller: Competitor, scenario: Scenario, targets: Targets,
     if an.delay_margin_samples < targets.delay_margin_samples:
         bad.append(f"delay margin {an.delay_margin_samples:.2f} < {targets.delay_margin_samples:g} samples")
     if targets.u_peak_sigmas * pred.u_rms > controller.u_max:
-        bad.append(f"{targets.u_peak_sigmas:g} u_rms = {targets.u_peak_sigmas * pred.u_rms:.3g} V > u_max = {controller.u_max:g} V")
+        bad.append(
+            f"{targets.u_peak_sigmas:g} u_rms = {targets.u_peak_sigmas * pred.u_rms:.3g} V "
+            f"> u_max = {controller.u_max:g} V"
+        )
     return Tuned(controller, an, pred, not bad, tuple(bad))
 
 

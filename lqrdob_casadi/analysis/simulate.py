@@ -205,7 +205,8 @@ def _step_and_parameters(controller: DiscreteController, step: ca.Function | Non
         return step, controller_parameters(controller)
     if step.n_in() != 3 or step.n_out() != 4:
         raise ValueError(
-            f"step must map (x, r, s[, p]) to (u, s_next, d_hat, u_raw); got {step.n_in()} inputs and {step.n_out()} outputs"
+            f"step must map (x, r, s[, p]) to (u, s_next, d_hat, u_raw); "
+            f"got {step.n_in()} inputs and {step.n_out()} outputs"
         )
     return step, np.zeros(0)
 

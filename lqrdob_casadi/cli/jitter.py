@@ -41,9 +41,11 @@ def _table(cmp) -> str:
         d = r.as_dict()
         knob = "-" if d["knob"] is None else f"{d['knob_name'].split(' ')[0]}={d['knob']:.4g}"
         rows.append(
-            f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} {_fmt(d['predicted_residual_rms'], '.3f', 1e6):>10} "
+            f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "
+            f"{_fmt(d['predicted_residual_rms'], '.3f', 1e6):>10} "
             f"{_fmt(d['u_rms'], '.4f'):>8} {_fmt(d['u_peak'], '.3f'):>8} {_fmt(d['peak_sensitivity_db'], '.2f'):>8} "
-            f"{_fmt(d['delay_margin_samples'], '.2f'):>8}  {'met' if d['meets_targets'] else '; '.join(d['violations'])}"
+            f"{_fmt(d['delay_margin_samples'], '.2f'):>8}  "
+            f"{'met' if d['meets_targets'] else '; '.join(d['violations'])}"
         )
     return "\n".join(rows)
 
@@ -82,7 +84,8 @@ def run(args) -> int:
         return 0
     print(f"lqrdob jitter: {config.name}, {cmp.scenario.duration:g} s simulated, rms after {cmp.settle:g} s")
     print(
-        f"tuning rule: least predicted residual with peak |S| <= {cmp.targets.peak_sensitivity_db:g} dB, delay margin >= "
+        f"tuning rule: least predicted residual with peak |S| <= {cmp.targets.peak_sensitivity_db:g} dB, "
+        "delay margin >= "
         f"{cmp.targets.delay_margin_samples:g} sample, {cmp.targets.u_peak_sigmas:g} u_rms <= u_max"
     )
     print(_table(cmp))

@@ -280,7 +280,8 @@ def _check_keys(key: str, sec: dict, defaults: dict, kind: str) -> None:
     unknown = set(sec) - set(defaults) - {"kind"}
     if unknown:
         raise ScenarioError(
-            f"[scenario] unknown key(s) {sorted(unknown)} in {key} of kind {kind!r}; expected some of {sorted(defaults)}"
+            f"[scenario] unknown key(s) {sorted(unknown)} in {key} of kind {kind!r}; "
+            f"expected some of {sorted(defaults)}"
         )
     missing = [k for k, v in defaults.items() if v is ... and k not in sec]
     if missing:

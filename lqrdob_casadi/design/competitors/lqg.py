@@ -109,7 +109,8 @@ class Lqg(Competitor):
         std = np.asarray(noise_std, dtype=float).reshape(-1)
         if std.size != axis.nx or not np.all(np.isfinite(std)) or std.max(initial=0.0) <= 0:
             raise ConfigError(
-                f"LQG needs the sensor noise of every measured state ([scenario] noise.std, {axis.nx} numbers, one > 0); "
+                "LQG needs the sensor noise of every measured state "
+                f"([scenario] noise.std, {axis.nx} numbers, one > 0); "
                 f"got {std.tolist()}"
             )
         if not q > 0:
