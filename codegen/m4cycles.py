@@ -421,7 +421,8 @@ def _format(res: dict) -> str:
         r = res[who]
         c = r["code"]
         lines.append(f"  {who}: functions {', '.join(r['functions'])}; {c['instructions_static']} instructions, "
-                     f"{c['text_bytes']} B code + {c['literal_pool_words']} literal-pool words ({c['literal_pool_bytes']} B data)")
+                     f"{c['text_bytes']} B code + {c['literal_pool_words']} literal-pool words "
+                     f"({c['literal_pool_bytes']} B data)")
         for name, e in r["cases"].items():
             note = "" if e["path_as_named"] else f"  (returned {e['flags']}: not this path; left out of the worst case)"
             lines.append(f"    {name:<16} {e['cycles_lo']:>4}-{e['cycles_hi']:<4} cycles  {e['instructions']:>4} instructions"
