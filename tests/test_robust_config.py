@@ -36,6 +36,8 @@ def parsed(robustness):
         ({"A1": {"rel": 0.1}}, r"A1 does not apply to \[axis\] model = 'transfer_function'"),
         ({"spec": {"settling": 3.0}}, r"unknown key\(s\) \['settling'\] in spec"),
         ({"samples": 0}, r"samples must be an integer >= 1"),
+        # an integer beyond every double (TOML allows it; hypothesis found it as an OverflowError)
+        ({"K": {"rel": 10**400}}, r"K\.rel must be a finite number"),
     ],
 )
 def test_bad_spread_is_refused_with_its_key(section, match):

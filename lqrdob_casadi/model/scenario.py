@@ -25,6 +25,7 @@ delay      0 or 1 sample of computational delay            0
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import ClassVar
 
 import numpy as np
@@ -163,7 +164,7 @@ class Switching(Signal):
 
 
 # kind -> (class, {key: default}); ``...`` marks a required key.
-_SIGNALS = {
+_SIGNALS: dict[str, tuple[type[Signal], dict]] = {
     "zero": (Zero, {}),
     "step": (Step, {"amplitude": 1.0, "time": 0.0}),
     "sine": (Sine, {"amplitude": 1.0, "frequency": 1.0, "phase": 0.0}),
@@ -248,7 +249,7 @@ def _table(key: str, sec: dict) -> Table:
             raise _fail(name, "a non-empty list of numbers", sec[k])
     t = _vector(tk, sec["t"], len(sec["t"]))
     value = _vector(vk, sec["value"], len(sec["t"]))
-    if any(b <= a for a, b in zip(t, t[1:])):
+    if any(b <= a for a, b in pairwise(t)):
         raise _fail(tk, "strictly increasing times", list(t))
     return Table(t, value)
 
@@ -279,7 +280,8 @@ def _check_keys(key: str, sec: dict, defaults: dict, kind: str) -> None:
     unknown = set(sec) - set(defaults) - {"kind"}
     if unknown:
         raise ScenarioError(
-            f"[scenario] unknown key(s) {sorted(unknown)} in {key} of kind {kind!r}; expected some of {sorted(defaults)}"
+            f"[scenario] unknown key(s) {sorted(unknown)} in {key} of kind {kind!r}; "
+            f"expected some of {sorted(defaults)}"
         )
     missing = [k for k, v in defaults.items() if v is ... and k not in sec]
     if missing:

@@ -208,9 +208,15 @@ def _fail(key: str, expected: str, got) -> ConfigError:
 
 
 def _number(key: str, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise _fail(key, "a finite number", v)
-    return float(v)
+    try:
+        f = float(v)  # a TOML integer may be beyond any double: OverflowError
+    except OverflowError:
+        raise _fail(key, "a finite number", v) from None
+    if not math.isfinite(f):
+        raise _fail(key, "a finite number", v)
+    return f
 
 
 def _rel(key: str, v, *, gain: bool) -> RelSpread:

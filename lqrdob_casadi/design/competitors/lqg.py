@@ -75,11 +75,11 @@ class Lqg(Competitor):
         Disturbance intensity, V^2 per sample.
     """
 
-    K: np.ndarray | None = None
-    M: np.ndarray | None = None
-    Aa: np.ndarray | None = None
-    Ba: np.ndarray | None = None
-    q: float = 0.0
+    K: np.ndarray
+    M: np.ndarray
+    Aa: np.ndarray
+    Ba: np.ndarray
+    q: float
 
     @property
     def nc(self) -> int:
@@ -109,7 +109,8 @@ class Lqg(Competitor):
         std = np.asarray(noise_std, dtype=float).reshape(-1)
         if std.size != axis.nx or not np.all(np.isfinite(std)) or std.max(initial=0.0) <= 0:
             raise ConfigError(
-                f"LQG needs the sensor noise of every measured state ([scenario] noise.std, {axis.nx} numbers, one > 0); "
+                "LQG needs the sensor noise of every measured state "
+                f"([scenario] noise.std, {axis.nx} numbers, one > 0); "
                 f"got {std.tolist()}"
             )
         if not q > 0:
