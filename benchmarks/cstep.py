@@ -108,13 +108,39 @@ def build(design, out: Path) -> dict:
         _run([_cc(), *CFLAGS, "-DBENCH_HAND", f"-DREAL={real}", f"-I{C_DIR}", bench, hand_o, "-lm", "-o", exe])
         paths["bin"][f"hand_{real}"] = exe
         contract_o = out / f"hand_contract_{real}.o"
-        _run([_cc(), *CFLAGS, f"-DREAL={real}", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_contract.c", "-o", contract_o])
+        _run(
+            [
+                _cc(),
+                *CFLAGS,
+                f"-DREAL={real}",
+                f"-I{out}",
+                f"-I{C_DIR}",
+                "-c",
+                C_DIR / "hand_contract.c",
+                "-o",
+                contract_o,
+            ]
+        )
         paths["objects"][f"contract_{real}"] = [contract_o]
         shim = out / f"contract_shim_{real}"
         shim.mkdir(exist_ok=True)
         (shim / "lqrdob.h").write_text(CONTRACT_SHIM, encoding="utf-8")
         exe = out / f"bench_contract_{real}"
-        _run([_cc(), *CFLAGS, "-DBENCH_GEN", f"-DREAL={real}", f"-I{shim}", f"-I{C_DIR}", bench, contract_o, "-lm", "-o", exe])
+        _run(
+            [
+                _cc(),
+                *CFLAGS,
+                "-DBENCH_GEN",
+                f"-DREAL={real}",
+                f"-I{shim}",
+                f"-I{C_DIR}",
+                bench,
+                contract_o,
+                "-lm",
+                "-o",
+                exe,
+            ]
+        )
         paths["bin"][f"contract_{real}"] = exe
         paths["gen_" + real] = gen
     exe = out / "bench_null_double"
@@ -126,7 +152,17 @@ def build(design, out: Path) -> dict:
 def callgrind(exe: Path, symbol: str, calls: int, out: Path) -> dict:
     """Instructions per call inside ``symbol`` (inclusive), and the split by function."""
     cg = out / f"callgrind.{exe.name}.out"
-    _run(["valgrind", "--tool=callgrind", f"--toggle-collect={symbol}", f"--callgrind-out-file={cg}", exe, "count", calls])
+    _run(
+        [
+            "valgrind",
+            "--tool=callgrind",
+            f"--toggle-collect={symbol}",
+            f"--callgrind-out-file={cg}",
+            exe,
+            "count",
+            calls,
+        ]
+    )
     total = None
     for line in cg.read_text(encoding="utf-8", errors="replace").splitlines():
         if line.startswith(("summary:", "totals:")):
@@ -191,15 +227,51 @@ def arm_objects(design_paths: dict, out: Path) -> dict | None:
     if cc is None:
         return None
     lib_dir = out / "lib_float_m4"
-    _run(["make", "-s", "-C", CODEGEN, f"GEN={design_paths['gen_float']}", f"OUT={lib_dir}", f"CC={cc}",
-          f"ARCH={M4_ARCH}", "AR=arm-none-eabi-ar", "lib"])
+    _run(
+        [
+            "make",
+            "-s",
+            "-C",
+            CODEGEN,
+            f"GEN={design_paths['gen_float']}",
+            f"OUT={lib_dir}",
+            f"CC={cc}",
+            f"ARCH={M4_ARCH}",
+            "AR=arm-none-eabi-ar",
+            "lib",
+        ]
+    )
     hand_o = out / "hand_step_float_m4.o"
-    _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_step.c", "-o", hand_o])
+    _run(
+        [
+            cc,
+            *CFLAGS,
+            *M4_ARCH.split(),
+            "-DREAL=float",
+            f"-I{out}",
+            f"-I{C_DIR}",
+            "-c",
+            C_DIR / "hand_step.c",
+            "-o",
+            hand_o,
+        ]
+    )
     contract_o = out / "hand_contract_float_m4.o"
-    _run([cc, *CFLAGS, *M4_ARCH.split(), "-DREAL=float", f"-I{out}", f"-I{C_DIR}", "-c", C_DIR / "hand_contract.c",
-          "-o", contract_o])
-    return {"generated_float": [lib_dir / "lqrdob.o"], "hand_float": [hand_o],
-            "contract_float": [contract_o]}
+    _run(
+        [
+            cc,
+            *CFLAGS,
+            *M4_ARCH.split(),
+            "-DREAL=float",
+            f"-I{out}",
+            f"-I{C_DIR}",
+            "-c",
+            C_DIR / "hand_contract.c",
+            "-o",
+            contract_o,
+        ]
+    )
+    return {"generated_float": [lib_dir / "lqrdob.o"], "hand_float": [hand_o], "contract_float": [contract_o]}
 
 
 M4_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-objdump", "arm-none-eabi-nm", "qemu-system-arm")
@@ -212,8 +284,10 @@ def m4_cycles(design_paths: dict, out: Path) -> dict:
 
     missing = [t for t in M4_TOOLS if shutil.which(t) is None]
     if missing:
-        return {"skipped": f"not installed: {', '.join(missing)} (apt-get install gcc-arm-none-eabi "
-                           "libnewlib-arm-none-eabi qemu-system-arm)"}
+        return {
+            "skipped": f"not installed: {', '.join(missing)} (apt-get install gcc-arm-none-eabi "
+            "libnewlib-arm-none-eabi qemu-system-arm)"
+        }
     import sys
 
     mod = sys.modules.get("m4cycles")
@@ -222,9 +296,12 @@ def m4_cycles(design_paths: dict, out: Path) -> dict:
         mod = importlib.util.module_from_spec(spec)
         sys.modules["m4cycles"] = mod
         spec.loader.exec_module(mod)
-    return {f"fp_contract_{mode}": mod.measure(design_paths["gen_float"], design_header=out / "design.h",
-                                               fp_contract=mode, out=out / f"m4cycles_{mode}")
-            for mode in ("off", "fast")}
+    return {
+        f"fp_contract_{mode}": mod.measure(
+            design_paths["gen_float"], design_header=out / "design.h", fp_contract=mode, out=out / f"m4cycles_{mode}"
+        )
+        for mode in ("off", "fast")
+    }
 
 
 def run(design, out: Path, *, smoke: bool) -> dict:
@@ -238,7 +315,9 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     if shutil.which("valgrind"):
         for v in VARIANTS:
             log(f"C step: callgrind {v}")
-            result["variants"].setdefault(v, {}).update(callgrind(paths["bin"][v], STEP_SYMBOL[v.split("_")[0]], calls, out))
+            result["variants"].setdefault(v, {}).update(
+                callgrind(paths["bin"][v], STEP_SYMBOL[v.split("_")[0]], calls, out)
+            )
         result["callgrind"] = {"calls": calls}
     else:
         result["callgrind"] = {"skipped": "valgrind is not installed (apt-get install valgrind)"}
@@ -250,15 +329,24 @@ def run(design, out: Path, *, smoke: bool) -> dict:
     for v, ns in samples.items():
         ns = np.asarray(ns)
         entry = result["variants"].setdefault(v, {})
-        entry.update({
-            "ns_median": median(ns), "ns_p99": percentile(ns, 99), "ns_min": float(ns.min()),
-            "batches": int(ns.size), "calls_per_batch": per_batch,
-        })
+        entry.update(
+            {
+                "ns_median": median(ns),
+                "ns_p99": percentile(ns, 99),
+                "ns_min": float(ns.min()),
+                "batches": int(ns.size),
+                "calls_per_batch": per_batch,
+            }
+        )
         if not v.startswith("null"):
             entry["budget_ratio"] = BUDGET_NS / entry["ns_median"]
             entry["budget_ratio_p99"] = BUDGET_NS / entry["ns_p99"]
-    result["timing"] = {"rounds": rounds, "batches_per_round": batches, "calls_per_batch": per_batch,
-                        "budget_ns": BUDGET_NS}
+    result["timing"] = {
+        "rounds": rounds,
+        "batches_per_round": batches,
+        "calls_per_batch": per_batch,
+        "budget_ns": BUDGET_NS,
+    }
 
     # Ratios generated / hand-written.
     V = result["variants"]
@@ -272,13 +360,16 @@ def run(design, out: Path, *, smoke: bool) -> dict:
         result["ratios"][real] = r
 
     # Double precision in the float builds.
-    checks = {"x86_64": {k: double_check(paths["objects"][k]) for k in ("generated_float", "hand_float", "contract_float")}}
+    checks = {
+        "x86_64": {k: double_check(paths["objects"][k]) for k in ("generated_float", "hand_float", "contract_float")}
+    }
     m4 = arm_objects(paths, out)
     if m4 is None:
         checks["cortex_m4"] = {"skipped": "arm-none-eabi-gcc is not installed (apt-get install gcc-arm-none-eabi)"}
     else:
-        checks["cortex_m4"] = {k: double_check(o, objdump="arm-none-eabi-objdump", nm="arm-none-eabi-nm", arm=True)
-                               for k, o in m4.items()}
+        checks["cortex_m4"] = {
+            k: double_check(o, objdump="arm-none-eabi-objdump", nm="arm-none-eabi-nm", arm=True) for k, o in m4.items()
+        }
     # And the double build, to show the check finds double precision where there is some.
     checks["x86_64_double_build_control"] = {"generated_double": double_check(paths["objects"]["generated_double"])}
     result["float_double_precision"] = checks

@@ -24,13 +24,20 @@ LIMIT = 2e9  # bytes: the issue's bound
 
 def _run(lqrdob, path, env) -> dict:
     # A tiny parent that waits for lqrdob with wait4, so ru_maxrss is that child's alone.
-    code = ("import os,subprocess,sys,json;"
-            "p=subprocess.Popen(sys.argv[1:],stdout=subprocess.DEVNULL,stderr=subprocess.PIPE);"
-            "e=p.stderr.read();_,s,u=os.wait4(p.pid,0);"
-            "print(json.dumps({'exit':os.waitstatus_to_exitcode(s),'maxrss_kB':u.ru_maxrss,'stderr':e.decode()[-300:]}))")
+    code = (
+        "import os,subprocess,sys,json;"
+        "p=subprocess.Popen(sys.argv[1:],stdout=subprocess.DEVNULL,stderr=subprocess.PIPE);"
+        "e=p.stderr.read();_,s,u=os.wait4(p.pid,0);"
+        "print(json.dumps({'exit':os.waitstatus_to_exitcode(s),'maxrss_kB':u.ru_maxrss,'stderr':e.decode()[-300:]}))"
+    )
     t0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-c", code, lqrdob, "simulate", str(path), "--no-compare"],
-                         capture_output=True, text=True, env=env, check=True)
+    res = subprocess.run(
+        [sys.executable, "-c", code, lqrdob, "simulate", str(path), "--no-compare"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
     out = json.loads(res.stdout)
     out["wall_s"] = round(time.perf_counter() - t0, 2)
     out["peak_rss_GB"] = round(out.pop("maxrss_kB") * 1024 / 1e9, 3)
@@ -57,8 +64,11 @@ def main() -> int:
             r["duration_s"], r["samples"] = duration, round(duration / Ts) + 1
             r["under_2GB"] = r["peak_rss_GB"] * 1e9 < LIMIT
             results[name] = r
-    print(json.dumps({"budget_GB": MEMORY_BUDGET / 1e9, "bytes_per_sample_estimate": per_sample,
-                      "cases": results}, indent=2))
+    print(
+        json.dumps(
+            {"budget_GB": MEMORY_BUDGET / 1e9, "bytes_per_sample_estimate": per_sample, "cases": results}, indent=2
+        )
+    )
     return 0 if all(r["under_2GB"] for r in results.values()) else 1
 
 

@@ -56,22 +56,35 @@ def main(argv) -> int:
     z_ref, _ = run(sil.CController(build), d, n, lambda k: None)
     burst = n_fault - 10
     cases = {
-        f"NaN in x for {burst} samples ({burst * Ts * 1e3:g} ms, below the fault counter)":
-            (lambda k: ([math.nan, 0.0], 1.0) if start <= k < start + burst else None, start + burst),
-        "r = 1e30 for one sample (rejected as implausible)":
-            (lambda k: ([z_ref[k], 0.0], 1e30) if k == start else None, start + 1),
-        "NaN in x for 1 s (FAULT latched after the counter; lqrdob_init 20 ms after the sensor returns)":
-            (lambda k: ([math.nan, 0.0], 1.0) if start <= k < start + round(1 / Ts)
-             else ("init" if k == start + round(1.02 / Ts) else None), start + round(1.02 / Ts)),
+        f"NaN in x for {burst} samples ({burst * Ts * 1e3:g} ms, below the fault counter)": (
+            lambda k: ([math.nan, 0.0], 1.0) if start <= k < start + burst else None,
+            start + burst,
+        ),
+        "r = 1e30 for one sample (rejected as implausible)": (
+            lambda k: ([z_ref[k], 0.0], 1e30) if k == start else None,
+            start + 1,
+        ),
+        "NaN in x for 1 s (FAULT latched after the counter; lqrdob_init 20 ms after the sensor returns)": (
+            lambda k: (
+                ([math.nan, 0.0], 1.0)
+                if start <= k < start + round(1 / Ts)
+                else ("init" if k == start + round(1.02 / Ts) else None)
+            ),
+            start + round(1.02 / Ts),
+        ),
     }
-    print(f"{cfg.name}: faults at t = 10 s; fault counter {n_fault} samples ({n_fault * Ts * 1e3:g} ms); "
-          f"recovered = |z - z_undisturbed| <= {TOL:g} rad from then to t = {n * Ts:g} s")
+    print(
+        f"{cfg.name}: faults at t = 10 s; fault counter {n_fault} samples ({n_fault * Ts * 1e3:g} ms); "
+        f"recovered = |z - z_undisturbed| <= {TOL:g} rad from then to t = {n * Ts:g} s"
+    )
     for what, (fault, end) in cases.items():
         z, flags = run(sil.CController(build), d, n, fault)
         t_rec = recovered_after(z, z_ref, end, Ts)
         fault_seen = bool((flags & 16).any())
-        print(f"  {what}: recovered {t_rec:.2f} s after it; FAULT {'latched' if fault_seen else 'never set'}; "
-              f"max |z - z_undisturbed| {np.max(np.abs(z - z_ref)):.2e} rad")
+        print(
+            f"  {what}: recovered {t_rec:.2f} s after it; FAULT {'latched' if fault_seen else 'never set'}; "
+            f"max |z - z_undisturbed| {np.max(np.abs(z - z_ref)):.2e} rad"
+        )
     return 0
 
 

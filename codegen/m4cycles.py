@@ -70,31 +70,31 @@ EXPECTED_FLAGS = {"common": 0, "saturated": 1, "rejected_input": 2, "rejected_re
 # a taken branch, 1 to 3 cycles by the target's alignment and width; N the number of registers moved.
 # (lo, hi) where the manual gives a range or the count depends on the neighbours (see price()).
 TIMINGS = {
-    "alu": (1, 1),        # MOV, ADD, SUB, CMP, AND, ORR, shifts, MOVW/MOVT, UXT*, BFI, ...: 1
-    "mul": (1, 1),        # MUL: 1
-    "mla": (1, 2),        # MLA, MLS: 1 (M4 single-cycle MAC) .. 2
-    "div": (2, 12),       # SDIV, UDIV: 2 to 12 by the operands
-    "ldst": (1, 2),       # LDR/STR (any width): 2; 1 when it pipelines behind a neighbouring load/store
-    "ldst2": (3, 3),      # LDRD, STRD: 1 + N = 3
-    "multi": None,        # LDM, STM, PUSH, POP: 1 + N (+ P when POP/LDM loads PC)
-    "branch": None,       # B<c>, CBZ, CBNZ: 1 not taken, 1 + P taken
-    "call": None,         # BL, BLX, BX: 1 + P
-    "it": (0, 1),         # IT: 1, or 0 when folded into the preceding 16-bit instruction
+    "alu": (1, 1),  # MOV, ADD, SUB, CMP, AND, ORR, shifts, MOVW/MOVT, UXT*, BFI, ...: 1
+    "mul": (1, 1),  # MUL: 1
+    "mla": (1, 2),  # MLA, MLS: 1 (M4 single-cycle MAC) .. 2
+    "div": (2, 12),  # SDIV, UDIV: 2 to 12 by the operands
+    "ldst": (1, 2),  # LDR/STR (any width): 2; 1 when it pipelines behind a neighbouring load/store
+    "ldst2": (3, 3),  # LDRD, STRD: 1 + N = 3
+    "multi": None,  # LDM, STM, PUSH, POP: 1 + N (+ P when POP/LDM loads PC)
+    "branch": None,  # B<c>, CBZ, CBNZ: 1 not taken, 1 + P taken
+    "call": None,  # BL, BLX, BX: 1 + P
+    "it": (0, 1),  # IT: 1, or 0 when folded into the preceding 16-bit instruction
     "nop": (1, 1),
-    "vfp1": (1, 1),       # VADD, VSUB, VMUL, VNMUL, VABS, VNEG, VCMP(E), VCVT, VMOV, VMRS, VMSR .F32: 1
-    "vmov2": (2, 2),      # VMOV of two core registers to/from two singles: 2
-    "vmac": (3, 3),       # VMLA, VMLS, VNMLA, VNMLS, VFMA, VFMS, VFNMA, VFNMS: 3
-    "vdiv": (14, 14),     # VDIV, VSQRT: 14
-    "vldst": (1, 2),      # VLDR, VSTR: 2; 1 taken as pipelined behind a neighbouring load/store (as LDR/STR)
-    "vmulti": None,       # VLDM, VSTM, VPUSH, VPOP: 1 + N
+    "vfp1": (1, 1),  # VADD, VSUB, VMUL, VNMUL, VABS, VNEG, VCMP(E), VCVT, VMOV, VMRS, VMSR .F32: 1
+    "vmov2": (2, 2),  # VMOV of two core registers to/from two singles: 2
+    "vmac": (3, 3),  # VMLA, VMLS, VNMLA, VNMLS, VFMA, VFMS, VFNMA, VFNMS: 3
+    "vdiv": (14, 14),  # VDIV, VSQRT: 14
+    "vldst": (1, 2),  # VLDR, VSTR: 2; 1 taken as pipelined behind a neighbouring load/store (as LDR/STR)
+    "vmulti": None,  # VLDM, VSTM, VPUSH, VPOP: 1 + N
 }
 P_RANGE = (1, 3)
 
 _CLASS = {}
 for _cls, _names in {
     "alu": "mov mvn add sub rsb adc sbc and orr eor bic orn lsl lsr asr ror rrx cmp cmn tst teq movw movt adr addw "
-           "subw uxtb uxth sxtb sxth uxtab uxtah sxtab sxtah ubfx sbfx bfi bfc clz rbit rev rev16 revsh neg ssat usat "
-           "sel uadd8 usub8",
+    "subw uxtb uxth sxtb sxth uxtab uxtah sxtab sxtah ubfx sbfx bfi bfc clz rbit rev rev16 revsh neg ssat usat "
+    "sel uadd8 usub8",
     "mul": "mul smull umull smlal umlal smulbb smulbt smultb smultt smlabb smulwb smulwt smmul",
     "mla": "mla mls",
     "div": "sdiv udiv",
@@ -138,8 +138,9 @@ def _classify(mnemonic: str) -> tuple[str, str]:
         m = m[:-2]
     base, _, types = m.partition(".")
     if "f64" in types.split("."):
-        raise M4CyclesError(f"{mnemonic}: double precision, which the M4F's FPv4-SP does not have (soft-float "
-                            f"calls or a double build?)")
+        raise M4CyclesError(
+            f"{mnemonic}: double precision, which the M4F's FPv4-SP does not have (soft-float calls or a double build?)"
+        )
     if base.startswith("it") and set(base[2:]) <= {"t", "e"}:
         return "it", "it"
     candidates = [base]
@@ -188,7 +189,7 @@ def _reglist(ops: str) -> list[str]:
         a, _, b = part.partition("-")
         if b:  # r4-r7, s16-s31
             prefix = a.rstrip("0123456789")
-            regs += [f"{prefix}{i}" for i in range(int(a[len(prefix):]), int(b[len(prefix):]) + 1)]
+            regs += [f"{prefix}{i}" for i in range(int(a[len(prefix) :]), int(b[len(prefix) :]) + 1)]
         elif part:
             regs.append(part)
     return regs
@@ -267,8 +268,13 @@ class PathCount:
     functions: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        return {"cycles_lo": self.lo, "cycles_hi": self.hi, "instructions": self.instructions,
-                "by_class": dict(sorted(self.by_class.items())), "functions": self.functions}
+        return {
+            "cycles_lo": self.lo,
+            "cycles_hi": self.hi,
+            "instructions": self.instructions,
+            "by_class": dict(sorted(self.by_class.items())),
+            "functions": self.functions,
+        }
 
 
 def count_path(path: list[int], insns: dict[int, Insn]) -> PathCount:
@@ -298,26 +304,45 @@ def count_path(path: list[int], insns: dict[int, Insn]) -> PathCount:
 def _tool(name: str, env: str) -> str:
     path = shutil.which(os.environ.get(env, name))
     if path is None:
-        raise M4CyclesError(f"{name} is not installed ({env} names another): apt-get install "
-                            + ("gcc-arm-none-eabi libnewlib-arm-none-eabi" if "gcc" in name or "objdump" in name
-                               else "qemu-system-arm"))
+        raise M4CyclesError(
+            f"{name} is not installed ({env} names another): apt-get install "
+            + ("gcc-arm-none-eabi libnewlib-arm-none-eabi" if "gcc" in name or "objdump" in name else "qemu-system-arm")
+        )
     return path
 
 
 def _run(cmd, **kw) -> subprocess.CompletedProcess:
     proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, check=False, **kw)
     if proc.returncode != 0:
-        raise M4CyclesError(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+        raise M4CyclesError(
+            f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}"
+        )
     return proc
 
 
 def build_elf(sources, includes, prefix: str, out: Path, *, fp_contract: str = "off", defines=()) -> Path:
     """Link ``sources`` with the cycles driver and the mps2-an386 start-up into ``out``."""
     cc = _tool("arm-none-eabi-gcc", "M4_CC")
-    _run([cc, *CFLAGS, *ARCH, f"-ffp-contract={fp_contract}", *(f"-I{i}" for i in includes),
-          f"-DPIL_PREFIX={prefix}", f"-DPIL_PREFIX_UC={prefix.upper()}", *defines,
-          "--specs=rdimon.specs", "-nostartfiles", f"-T{PIL / 'pil.ld'}", PIL / "startup.c", PIL / "cycles_main.c",
-          *sources, "-o", out])
+    _run(
+        [
+            cc,
+            *CFLAGS,
+            *ARCH,
+            f"-ffp-contract={fp_contract}",
+            *(f"-I{i}" for i in includes),
+            f"-DPIL_PREFIX={prefix}",
+            f"-DPIL_PREFIX_UC={prefix.upper()}",
+            *defines,
+            "--specs=rdimon.specs",
+            "-nostartfiles",
+            f"-T{PIL / 'pil.ld'}",
+            PIL / "startup.c",
+            PIL / "cycles_main.c",
+            *sources,
+            "-o",
+            out,
+        ]
+    )
     return out
 
 
@@ -343,14 +368,32 @@ def trace_elf(elf: Path, prefix: str, timeout: float = 60.0) -> dict:
         raise M4CyclesError(f"{elf}: no {step} or main in the symbol table")
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "exec.log"
-        proc = _run([qemu, "-M", "mps2-an386", "-nographic", "-monitor", "none", "-semihosting", "-singlestep",
-                     "-d", "exec,nochain", "-D", log, "-kernel", elf], timeout=timeout)
+        proc = _run(
+            [
+                qemu,
+                "-M",
+                "mps2-an386",
+                "-nographic",
+                "-monitor",
+                "none",
+                "-semihosting",
+                "-singlestep",
+                "-d",
+                "exec,nochain",
+                "-D",
+                log,
+                "-kernel",
+                elf,
+            ],
+            timeout=timeout,
+        )
         pcs = trace_pcs(log.read_text(encoding="utf-8", errors="replace"))
     flags = dict(re.findall(r"^case (\w+) flags (-?\d+)$", proc.stdout, re.MULTILINE))
     paths = segments(pcs, syms[step][0], syms["main"])
     if len(paths) != len(CASES) or set(flags) != set(CASES):
-        raise M4CyclesError(f"{elf}: expected {len(CASES)} calls and their flags; traced {len(paths)}, "
-                            f"printed {sorted(flags)}")
+        raise M4CyclesError(
+            f"{elf}: expected {len(CASES)} calls and their flags; traced {len(paths)}, printed {sorted(flags)}"
+        )
     cases = {}
     for name, path in zip(CASES, paths):
         c = count_path(path, insns).as_dict()
@@ -371,14 +414,22 @@ def trace_elf(elf: Path, prefix: str, timeout: float = 60.0) -> dict:
     valid = {k: c for k, c in cases.items() if c["path_as_named"]}
     if not valid:
         raise M4CyclesError(f"{elf}: no case returned the flags of its path: {flags}")
-    worst = {"cycles_lo": max(c["cycles_lo"] for c in valid.values()),
-             "cycles_hi": max(c["cycles_hi"] for c in valid.values())}
+    worst = {
+        "cycles_lo": max(c["cycles_lo"] for c in valid.values()),
+        "cycles_hi": max(c["cycles_hi"] for c in valid.values()),
+    }
     worst["case"] = max(valid, key=lambda k: (valid[k]["cycles_hi"], valid[k]["cycles_lo"]))
     return {"cases": cases, "functions": executed, "code": code, "worst": worst}
 
 
-def measure(gen_dir: Path, *, prefix: str = "lqrdob", design_header: Path | None = None, fp_contract: str = "off",
-            out: Path | None = None) -> dict:
+def measure(
+    gen_dir: Path,
+    *,
+    prefix: str = "lqrdob",
+    design_header: Path | None = None,
+    fp_contract: str = "off",
+    out: Path | None = None,
+) -> dict:
     """Cycles of the generated step in ``gen_dir`` and, with ``design_header``, of the hand-written
     same-contract step; their ratios."""
     gen_dir = Path(gen_dir).resolve()
@@ -388,21 +439,32 @@ def measure(gen_dir: Path, *, prefix: str = "lqrdob", design_header: Path | None
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(out).resolve() if out else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        res = {"flags": " ".join([*CFLAGS, *ARCH, f"-ffp-contract={fp_contract}"]),
-               "model": "ARM Cortex-M4 TRM (DDI 0439) Tables 3-1 and 7-1; lo: P=1, loads/stores pipelined; "
-                        "hi: P=3, none pipelined; zero wait states"}
-        elf = build_elf([gen_dir / f"{prefix}.c"], [gen_dir], prefix,
-                        work / "cycles_generated.elf", fp_contract=fp_contract)
+        res = {
+            "flags": " ".join([*CFLAGS, *ARCH, f"-ffp-contract={fp_contract}"]),
+            "model": "ARM Cortex-M4 TRM (DDI 0439) Tables 3-1 and 7-1; lo: P=1, loads/stores pipelined; "
+            "hi: P=3, none pipelined; zero wait states",
+        }
+        elf = build_elf(
+            [gen_dir / f"{prefix}.c"], [gen_dir], prefix, work / "cycles_generated.elf", fp_contract=fp_contract
+        )
         res["generated"] = trace_elf(elf, prefix)
         if design_header is not None:
             design_header = Path(design_header).resolve()
             if not design_header.is_file():
-                raise M4CyclesError(f"--design-header {design_header}: no such file (benchmarks/design_header.py writes it)")
+                raise M4CyclesError(
+                    f"--design-header {design_header}: no such file (benchmarks/design_header.py writes it)"
+                )
             inc = work / "hand_contract_include"  # hand_contract.c includes "design.h", whatever the file's name
             inc.mkdir(exist_ok=True)
             shutil.copyfile(design_header, inc / "design.h")
-            elf = build_elf([HAND_CONTRACT], [inc, HAND_CONTRACT.parent], "hand_contract",
-                            work / "cycles_hand_contract.elf", fp_contract=fp_contract, defines=["-DREAL=float"])
+            elf = build_elf(
+                [HAND_CONTRACT],
+                [inc, HAND_CONTRACT.parent],
+                "hand_contract",
+                work / "cycles_hand_contract.elf",
+                fp_contract=fp_contract,
+                defines=["-DREAL=float"],
+            )
             res["hand_contract"] = trace_elf(elf, "hand_contract")
             g, h = res["generated"], res["hand_contract"]
             res["ratio"] = {}
@@ -420,15 +482,21 @@ def _format(res: dict) -> str:
             continue
         r = res[who]
         c = r["code"]
-        lines.append(f"  {who}: functions {', '.join(r['functions'])}; {c['instructions_static']} instructions, "
-                     f"{c['text_bytes']} B code + {c['literal_pool_words']} literal-pool words "
-                     f"({c['literal_pool_bytes']} B data)")
+        lines.append(
+            f"  {who}: functions {', '.join(r['functions'])}; {c['instructions_static']} instructions, "
+            f"{c['text_bytes']} B code + {c['literal_pool_words']} literal-pool words "
+            f"({c['literal_pool_bytes']} B data)"
+        )
         for name, e in r["cases"].items():
             note = "" if e["path_as_named"] else f"  (returned {e['flags']}: not this path; left out of the worst case)"
-            lines.append(f"    {name:<16} {e['cycles_lo']:>4}-{e['cycles_hi']:<4} cycles  {e['instructions']:>4} instructions"
-                         f"  flags {e['flags']}{note}")
-        lines.append(f"    worst over the cases: {r['worst']['cycles_lo']}-{r['worst']['cycles_hi']} cycles "
-                     f"(longest: {r['worst']['case']})")
+            lines.append(
+                f"    {name:<16} {e['cycles_lo']:>4}-{e['cycles_hi']:<4} cycles  {e['instructions']:>4} instructions"
+                f"  flags {e['flags']}{note}"
+            )
+        lines.append(
+            f"    worst over the cases: {r['worst']['cycles_lo']}-{r['worst']['cycles_hi']} cycles "
+            f"(longest: {r['worst']['case']})"
+        )
     if "ratio" in res:
         for case, q in res["ratio"].items():
             lines.append(f"  generated / hand-written same contract, {case}: {q['lo']:.2f} (lo) .. {q['hi']:.2f} (hi)")
@@ -439,15 +507,19 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="m4cycles.py", description=__doc__.splitlines()[0])
     p.add_argument("gen", type=Path, help="folder `lqrdob codegen --real float -o` wrote")
     p.add_argument("--prefix", default="lqrdob", help="the --prefix of the generated code (default: lqrdob)")
-    p.add_argument("--design-header", type=Path,
-                   help="design.h from benchmarks/design_header.py: also count benchmarks/c/hand_contract.c")
+    p.add_argument(
+        "--design-header",
+        type=Path,
+        help="design.h from benchmarks/design_header.py: also count benchmarks/c/hand_contract.c",
+    )
     p.add_argument("--fp-contract", choices=("off", "fast"), default="off")
     p.add_argument("--out", type=Path, help="keep the ELFs here")
     p.add_argument("--json", action="store_true", help="print JSON")
     args = p.parse_args(argv)
     try:
-        res = measure(args.gen, prefix=args.prefix, design_header=args.design_header, fp_contract=args.fp_contract,
-                      out=args.out)
+        res = measure(
+            args.gen, prefix=args.prefix, design_header=args.design_header, fp_contract=args.fp_contract, out=args.out
+        )
     except (M4CyclesError, subprocess.TimeoutExpired) as e:
         print(f"m4cycles.py: {e}", file=sys.stderr)
         return 2

@@ -123,8 +123,14 @@ def number(
 
 def as_positive(name: str, value, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a float > 0, or raise a ModelError naming ``name``."""
-    return number(name, value, error=ModelError, positive=True, finite=not allow_inf,
-                  expected="a positive finite number" if not allow_inf else None)
+    return number(
+        name,
+        value,
+        error=ModelError,
+        positive=True,
+        finite=not allow_inf,
+        expected="a positive finite number" if not allow_inf else None,
+    )
 
 
 def as_finite(name: str, value) -> float:

@@ -116,8 +116,11 @@ def test_codegen_refuses_an_unwritable_output_before_designing(tmp_path, kind):
 
 @pytest.mark.parametrize("name", ['x"; */ #error injected /*', "a b", "", "é"])
 def test_a_name_outside_the_safe_set_is_refused(tmp_path, name):
-    path = config(tmp_path, 'name = "paper"', f"name = {name!r}".replace("'", '"') if '"' not in name
-                  else "name = 'x\"; */ #error injected /*'")
+    path = config(
+        tmp_path,
+        'name = "paper"',
+        f"name = {name!r}".replace("'", '"') if '"' not in name else "name = 'x\"; */ #error injected /*'",
+    )
     code, out, err = lqrdob("design", path, "--no-cross-check")
     assert_clean_failure(code, out, err, exit_code=2, names=["name", "A-Z"])
 
@@ -161,8 +164,14 @@ def test_readme_lists_every_exit_code():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     for code in errors.EXIT_CODES:
         assert re.search(rf"^\|\s*{code}\s*\|", readme, re.M), f"exit code {code} missing from README's table"
-    for cls in (errors.ConfigError, errors.DesignInfeasibleError, errors.SolverMissingError, errors.CodegenError,
-                errors.SignalError, errors.OutputPathError):
+    for cls in (
+        errors.ConfigError,
+        errors.DesignInfeasibleError,
+        errors.SolverMissingError,
+        errors.CodegenError,
+        errors.SignalError,
+        errors.OutputPathError,
+    ):
         assert cls.__name__ in readme
 
 

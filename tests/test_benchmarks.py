@@ -304,9 +304,25 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
     (tmp_path / "shim.c").write_text(_CONTRACT_SHIM)
     lib = tmp_path / "libboth.so"
     gen = tmp_path / "gen"
-    subprocess.run([os.environ.get("CC", "gcc"), "-std=c99", "-O2", "-shared", "-fPIC", "-DREAL=double",
-                    f"-I{gen}", f"-I{tmp_path}", f"-I{BENCH / 'c'}", str(tmp_path / "shim.c"), str(gen / "lqrdob.c"),
-                    str(BENCH / "c" / "hand_contract.c"), "-o", str(lib)], check=True)
+    subprocess.run(
+        [
+            os.environ.get("CC", "gcc"),
+            "-std=c99",
+            "-O2",
+            "-shared",
+            "-fPIC",
+            "-DREAL=double",
+            f"-I{gen}",
+            f"-I{tmp_path}",
+            f"-I{BENCH / 'c'}",
+            str(tmp_path / "shim.c"),
+            str(gen / "lqrdob.c"),
+            str(BENCH / "c" / "hand_contract.c"),
+            "-o",
+            str(lib),
+        ],
+        check=True,
+    )
     c = ctypes.CDLL(str(lib))
     dbl = ctypes.c_double
     for f in ("gen_step", "hc_step"):

@@ -34,8 +34,10 @@ def test_the_generated_simulator_does_not_grow_with_the_substep_count():
     assert default_substeps(d.axis, 0.5) == 849
     step = controller_step(d.controller, parametric=True)
     n_p = controller_parameters(d.controller).size
-    sizes = {n: _c_size(sample_function(d.axis, step, 0.5, substeps=n, delay=0, noise=False, n_p=n_p))
-             for n in (UNROLL_MAX + 1, 849, 100_000)}
+    sizes = {
+        n: _c_size(sample_function(d.axis, step, 0.5, substeps=n, delay=0, noise=False, n_p=n_p))
+        for n in (UNROLL_MAX + 1, 849, 100_000)
+    }
     # CasADi folds in nested groups of ten calls (its mapaccum base), so the text grows with the
     # number of digits of the count, not the count: 100,000 sub-steps fit in twice the text of 17
     # (unrolled, 849 were 45.8 MB).

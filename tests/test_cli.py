@@ -37,8 +37,16 @@ def test_human_report_shows_gains_margins_radius_and_cross_checks(tmp_path, caps
     # at the paper's weights (no targets), where the continuous Riccati gain is unstable at Ts
     code, out, _ = run(capsys, "design", _config(tmp_path, TARGETS, ""))
     assert code == 0
-    for text in ("K1 =", "L  =", "smallest relative margin", "spectral radius", "solve_discrete_are", "UNSTABLE",
-                 "certified: yes", "feedback loop alone"):
+    for text in (
+        "K1 =",
+        "L  =",
+        "smallest relative margin",
+        "spectral radius",
+        "solve_discrete_are",
+        "UNSTABLE",
+        "certified: yes",
+        "feedback loop alone",
+    ):
         assert text in out
     assert "warnings" not in out  # the paper's design at 5 kHz is fit for its job
     assert len(out.splitlines()) < 25

@@ -27,10 +27,41 @@ from lqrdob_casadi.model import config
 from lqrdob_casadi.symbolic import controller_parameters, controller_step
 
 N_SAMPLES = 200_001  # 40 s at Ts = 200 us, both ends included (the simulator's grid)
-LIBM = {"fmin", "fmax", "fabs", "fabsf", "sqrt", "sqrtf", "exp", "expf", "log", "pow", "sin", "sinf", "cos",
-        "floor", "ceil", "round", "fmod", "copysign", "tanh"}
-HEAP_STDIO = {"malloc", "calloc", "realloc", "free", "printf", "fprintf", "sprintf", "snprintf", "puts", "putchar",
-              "fopen", "fwrite"}
+LIBM = {
+    "fmin",
+    "fmax",
+    "fabs",
+    "fabsf",
+    "sqrt",
+    "sqrtf",
+    "exp",
+    "expf",
+    "log",
+    "pow",
+    "sin",
+    "sinf",
+    "cos",
+    "floor",
+    "ceil",
+    "round",
+    "fmod",
+    "copysign",
+    "tanh",
+}
+HEAP_STDIO = {
+    "malloc",
+    "calloc",
+    "realloc",
+    "free",
+    "printf",
+    "fprintf",
+    "sprintf",
+    "snprintf",
+    "puts",
+    "putchar",
+    "fopen",
+    "fwrite",
+}
 
 
 def _tool(name):
@@ -48,7 +79,9 @@ def saturated_config():
     preset = tomllib.loads(config.preset_text("paper"))
     mine = tomllib.loads((CODEGEN / "paper-2V.toml").read_text())
     assert {k: v for k, v in mine.items() if k != "name"} == {
-        **{k: v for k, v in preset.items() if k != "name"}, "loop": {**preset["loop"], "u_max": U_MAX}}
+        **{k: v for k, v in preset.items() if k != "name"},
+        "loop": {**preset["loop"], "u_max": U_MAX},
+    }
     return cfg
 
 
@@ -70,8 +103,12 @@ def des():
 def gen(des, tmp_path_factory):
     """The four variants on disk; the double ones with their golden vectors."""
     root = tmp_path_factory.mktemp("generated")
-    variants = {"double": ("double", False), "float": ("float", False),
-                "double-params": ("double", True), "float-params": ("float", True)}
+    variants = {
+        "double": ("double", False),
+        "float": ("float", False),
+        "double-params": ("double", True),
+        "float-params": ("float", True),
+    }
     return {
         key: generate(des, root / key, options=CodegenOptions(real=real, params=params), vectors=real == "double")
         for key, (real, params) in variants.items()
@@ -135,11 +172,15 @@ def test_folder_holds_header_wrapper_and_vectors_and_no_main(gen):
     for n in code.sources:
         assert not re.search(r"\bmain\s*\(", (code.directory / n).read_text())
     h = (code.directory / "lqrdob.h").read_text()
-    for decl in ["typedef double lqrdob_real;", "#define LQRDOB_NX 2", "} lqrdob_state;",
-                 "void lqrdob_init(lqrdob_state *s);",
-                 "uint32_t lqrdob_step(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, "
-                 "lqrdob_real *u);",
-                 "lqrdob_real lqrdob_d_hat(const lqrdob_state *s);", "#define LQRDOB_U_MAX 2.0"]:
+    for decl in [
+        "typedef double lqrdob_real;",
+        "#define LQRDOB_NX 2",
+        "} lqrdob_state;",
+        "void lqrdob_init(lqrdob_state *s);",
+        "uint32_t lqrdob_step(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u);",
+        "lqrdob_real lqrdob_d_hat(const lqrdob_state *s);",
+        "#define LQRDOB_U_MAX 2.0",
+    ]:
         assert decl in h
     assert "typedef float lqrdob_real;" in (gen["float"].directory / "lqrdob.h").read_text()
     hp = (gen["double-params"].directory / "lqrdob.h").read_text()
@@ -256,8 +297,9 @@ def test_float_build_in_the_loop_stays_within_1e_5_of_the_double_build(gen, des)
 
 def _random_inputs(n, seed, nx=2, scale=3.0):
     rng = np.random.default_rng(seed)
-    return [(rng.normal(size=nx) * scale, float(rng.normal() * scale), rng.normal(size=nx + 2) * scale)
-            for _ in range(n)]
+    return [
+        (rng.normal(size=nx) * scale, float(rng.normal() * scale), rng.normal(size=nx + 2) * scale) for _ in range(n)
+    ]
 
 
 @needs_gcc
@@ -390,8 +432,18 @@ def test_params_struct_retunes_without_recompiling(des):
 
 @_tool("valgrind")
 def test_replay_runs_clean_under_valgrind(gen, replay):
-    proc = run(["valgrind", "-q", "--error-exitcode=1", "--leak-check=full", replay["double-params"],
-                gen["double-params"].vectors, "1e-12", "2000"])
+    proc = run(
+        [
+            "valgrind",
+            "-q",
+            "--error-exitcode=1",
+            "--leak-check=full",
+            replay["double-params"],
+            gen["double-params"].vectors,
+            "1e-12",
+            "2000",
+        ]
+    )
     assert "2000 rows" in proc.stdout and proc.stderr == ""
 
 
@@ -399,8 +451,20 @@ def test_replay_runs_clean_under_valgrind(gen, replay):
 def test_replay_runs_clean_with_address_and_undefined_sanitizers(gen, tmp_path):
     code = gen["double"]
     exe = tmp_path / "replay-asan"
-    cmd = ["gcc", *STRICT_C[:-1], "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-           "-I", code.directory, CODEGEN / "replay.c", *[code.directory / s for s in code.sources], "-o", exe]
+    cmd = [
+        "gcc",
+        *STRICT_C[:-1],
+        "-O1",
+        "-g",
+        "-fsanitize=address,undefined",
+        "-fno-sanitize-recover=all",
+        "-I",
+        code.directory,
+        CODEGEN / "replay.c",
+        *[code.directory / s for s in code.sources],
+        "-o",
+        exe,
+    ]
     if subprocess.run([str(c) for c in cmd], capture_output=True).returncode != 0:
         pytest.skip("gcc cannot link with -fsanitize=address,undefined here (libasan/libubsan missing)")
     run([exe, code.vectors, "1e-12", "20000"])
@@ -432,7 +496,7 @@ def test_cmake_add_subdirectory_builds_a_firmware_like_target(gen, tmp_path):
     (proj / "CMakeLists.txt").write_text(
         "cmake_minimum_required(VERSION 3.13)\nproject(fw C)\n"
         f'set(LQRDOB_GENERATED_DIR "{gen["float"].directory}" CACHE PATH "" FORCE)\n'
-        "set(LQRDOB_WERROR ON CACHE BOOL \"\" FORCE)\n"
+        'set(LQRDOB_WERROR ON CACHE BOOL "" FORCE)\n'
         f'add_subdirectory("{CODEGEN}" lqrdob)\n'
         "add_executable(fw main.c)\ntarget_link_libraries(fw PRIVATE lqrdob::controller)\n"
     )

@@ -32,14 +32,27 @@ def replays(tmp_path_factory):
     for real, tol in (("double", "1e-12"), ("float", "5e-3")):
         gen = tmp_path_factory.mktemp(f"gen-{real}")
         generate(design_of(U_MAX, 0), gen, options=CodegenOptions(real=real))
-        proc = run(["make", "-s", "-C", CODEGEN, f"GEN={gen}", f"OUT={tmp_path_factory.mktemp('b')}", "CC=gcc",
-                    "check", f"TOL={tol}"])
+        proc = run(
+            [
+                "make",
+                "-s",
+                "-C",
+                CODEGEN,
+                f"GEN={gen}",
+                f"OUT={tmp_path_factory.mktemp('b')}",
+                "CC=gcc",
+                "check",
+                f"TOL={tol}",
+            ]
+        )
         out[real] = proc.stdout
     return out
 
 
 def test_readme_replay_figures_are_what_make_check_prints(replays):
-    m = re.search(r"replays all ([\d,]+)\s+rows: worst \|u \N{MINUS SIGN} u_ref\| = 0 \(([\d,]+) samples saturated\)", README)
+    m = re.search(
+        r"replays all ([\d,]+)\s+rows: worst \|u \N{MINUS SIGN} u_ref\| = 0 \(([\d,]+) samples saturated\)", README
+    )
     assert m, "the README's double replay sentence changed; update this test with it"
     rows, saturated = int(_number(m.group(1))), int(_number(m.group(2)))
     assert f"replay: {rows} rows" in replays["double"]
@@ -75,10 +88,12 @@ def _isr_example() -> str:
 @pytest.mark.parametrize("u_max", [U_MAX, None], ids=["limit", "no-limit"])
 def test_the_readme_isr_example_builds_with_and_without_a_limit(u_max, tmp_path):
     generate(design_of(u_max, 0), tmp_path, options=CodegenOptions(real="float"), vectors=False)
-    stubs = ("#include \"lqrdob.h\"\n"
-             "lqrdob_real position(void); lqrdob_real speed(void); lqrdob_real reference(void);\n"
-             "void pwm_set(lqrdob_real u); void report_fault(void);\n"
-             "void control_start(void); void TIMx_IRQHandler(void);\n")
+    stubs = (
+        '#include "lqrdob.h"\n'
+        "lqrdob_real position(void); lqrdob_real speed(void); lqrdob_real reference(void);\n"
+        "void pwm_set(lqrdob_real u); void report_fault(void);\n"
+        "void control_start(void); void TIMx_IRQHandler(void);\n"
+    )
     (tmp_path / "isr.c").write_text(stubs + _isr_example())
     run(["gcc", *STRICT_C, "-I", tmp_path, "-c", tmp_path / "isr.c", "-o", tmp_path / "isr.o"])
 
@@ -93,8 +108,9 @@ def test_misra_reading_finds_only_the_documented_deviations():
     assert documented == MISRA_DEVIATIONS
     found = set()
     for folder in sorted((ROOT / "tests" / "data" / "snapshots").glob("delay*")):
-        proc = subprocess.run(["cppcheck", "--addon=misra", "--std=c99", "-q", "lqrdob.c"],
-                              cwd=folder, capture_output=True, text=True)
+        proc = subprocess.run(
+            ["cppcheck", "--addon=misra", "--std=c99", "-q", "lqrdob.c"], cwd=folder, capture_output=True, text=True
+        )
         if "misra" not in proc.stderr and proc.returncode != 0:
             pytest.skip(f"cppcheck's misra addon did not run: {proc.stderr[-300:]}")
         found |= set(re.findall(r"\[misra-c2012-(\d+\.\d+)\]", proc.stderr))

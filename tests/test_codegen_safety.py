@@ -200,7 +200,7 @@ def test_a_short_nan_burst_rides_through_and_recovers_within_2_s(undisturbed):
 
 def test_one_sample_of_r_1e30_is_rejected_as_implausible_and_barely_disturbs_the_loop(undisturbed):
     d, z_ref = undisturbed
-    z = closed_loop(controller(d), d, N_RUN, lambda k: (None if k != START else ([z_ref[k], 0.0], 1e30)))
+    z = closed_loop(controller(d), d, N_RUN, lambda k: None if k != START else ([z_ref[k], 0.0], 1e30))
     assert _recovered_after(z, z_ref, START + 1) < 0.1
 
 

@@ -128,8 +128,19 @@ def test_vectors_are_the_simulators_run_of_the_configs_scenario(delay, tmp_path)
 @tool("gcc")
 def test_delay_design_vectors_replay_through_the_c_step_to_1e_12(tmp_path):
     code = generate(design_of(U_MAX, 1), tmp_path / "gen")
-    run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={tmp_path / 'build'}", "CC=gcc", "check",
-         "TOL=1e-12"])
+    run(
+        [
+            "make",
+            "-s",
+            "-C",
+            CODEGEN,
+            f"GEN={code.directory}",
+            f"OUT={tmp_path / 'build'}",
+            "CC=gcc",
+            "check",
+            "TOL=1e-12",
+        ]
+    )
 
 
 # ---- defect 5: no limit is said loudly -------------------------------------------------------------------------
@@ -181,9 +192,21 @@ def test_the_state_struct_has_the_same_size_on_host_and_target(real, tmp_path):
 @tool("gcc")
 def test_fast_math_is_refused_because_it_removes_the_nan_check(variants, tmp_path):
     code = variants["double-limit-baked-delay0-lqrdob"]
-    proc = subprocess.run(["gcc", *STRICT_C, "-ffast-math", "-I", str(code.directory), "-c",
-                           str(code.directory / "lqrdob.c"), "-o", str(tmp_path / "x.o")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            "gcc",
+            *STRICT_C,
+            "-ffast-math",
+            "-I",
+            str(code.directory),
+            "-c",
+            str(code.directory / "lqrdob.c"),
+            "-o",
+            str(tmp_path / "x.o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode != 0 and "-ffast-math" in proc.stderr
 
 
@@ -207,11 +230,14 @@ def test_the_core_generator_refuses_a_step_that_needs_libm_or_sparse_slots():
 
     x = ca.SX.sym("x", 2)
     with pytest.raises(CodegenError, match="libm"):
-        generate_core(ca.Function("t_core", [x], [ca.sqrt(x[0]) + x[1]], ["x"], ["y"]), real="double", real_type="t_real")
+        generate_core(
+            ca.Function("t_core", [x], [ca.sqrt(x[0]) + x[1]], ["x"], ["y"]), real="double", real_type="t_real"
+        )
     sparse = ca.SX.sym("s", ca.Sparsity.diag(2))
     with pytest.raises(CodegenError, match="sparse"):
-        generate_core(ca.Function("t_core", [sparse], [sparse[0, 0] * 2.0], ["s"], ["y"]), real="double",
-                      real_type="t_real")
+        generate_core(
+            ca.Function("t_core", [sparse], [sparse[0, 0] * 2.0], ["s"], ["y"]), real="double", real_type="t_real"
+        )
 
 
 def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():
@@ -226,12 +252,20 @@ def test_result_copies_are_found_only_for_unchanged_copies_of_bounded_inputs_or_
     # A body written by hand in CasADi's form: what the wrapper may leave out of its result test.
     from lqrdob_casadi.ccode.core import copies
 
-    body = "\n".join([
-        "    a0=x[1];", "    out->y[0]=a0;",           # a copy of a bounded input
-        "    a0=(a0*a1);", "    out->y[1]=a0;",       # reassigned first: computed, tested
-        "    out->z=a0;",                             # the same value as y[1]: a copy of a result
-        "    a2=s[0];", "    out->w=a2;",             # the state is not bounded by the input test
-        "    a3=r;", "    a3=(-a3);", "    out->v=a3;",  # changed after the copy
-        "    a4=r;", "    out->q=a4;",
-    ])
+    body = "\n".join(
+        [
+            "    a0=x[1];",
+            "    out->y[0]=a0;",  # a copy of a bounded input
+            "    a0=(a0*a1);",
+            "    out->y[1]=a0;",  # reassigned first: computed, tested
+            "    out->z=a0;",  # the same value as y[1]: a copy of a result
+            "    a2=s[0];",
+            "    out->w=a2;",  # the state is not bounded by the input test
+            "    a3=r;",
+            "    a3=(-a3);",
+            "    out->v=a3;",  # changed after the copy
+            "    a4=r;",
+            "    out->q=a4;",
+        ]
+    )
     assert copies(body) == (("y[0]", "x[1]"), ("z", "y[1]"), ("q", "r"))

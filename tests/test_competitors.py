@@ -146,7 +146,9 @@ def test_dob_lqr_jacobian_of_its_step_is_the_hand_derived_state_space(paper_desi
     step = DobLqr.wrap("DOB-LQR", ctrl, 1.0).step_function(saturated=False)
     x, s = ca.SX.sym("x", 2), ca.SX.sym("s", ctrl.ns)
     u, s_next, _, _ = step(x, 0.0, s)
-    J = ca.Function("linearized", [x, s], [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)])
+    J = ca.Function(
+        "linearized", [x, s], [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)]
+    )
     ss = tuple(np.array(m, dtype=float) for m in J(np.zeros(2), np.zeros(ctrl.ns)))
     z = _z(FREQS)
     np.testing.assert_allclose(_tf_of(ss, z), _tf_of(controller_state_space(ctrl), z), rtol=1e-8)

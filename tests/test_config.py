@@ -64,7 +64,12 @@ def _with(section, key, value):
         ("lqr", "Q", [[1.0, 0.0], [0.0, -1.0]], r"\[lqr\] Q must be symmetric positive semidefinite"),
         ("lqr", "Q", [[1.0, 2.0, 3.0]], r"\[lqr\] Q must have shape 2x2; got 1x3"),
         ("lqr", "R", 0.0, r"\[lqr\] R must be positive"),
-        ("lqr", "method", "riccati", r"\[lqr\] method must be one of \['sampled', 'continuous', 'given'\]; got 'riccati'"),
+        (
+            "lqr",
+            "method",
+            "riccati",
+            r"\[lqr\] method must be one of \['sampled', 'continuous', 'given'\]; got 'riccati'",
+        ),
         ("lqr", "Qq", 1.0, r"unknown key\(s\) \['Qq'\] in \[lqr\]"),
         ("lqr", "initial_error", [0.0, 0.0], r"initial_error must not be zero"),
         ("lqr", "K", [1.0, 2.0], r"\[lqr\] K is given but method = 'sampled'"),
@@ -96,7 +101,10 @@ def test_unknown_section_is_named():
 
 
 def test_unknown_preset_lists_the_presets():
-    with pytest.raises(ConfigError, match=r"unknown preset 'paper2'; the built-in presets are \['paper', 'paper-printed', 'paper-jitter'\]"):
+    with pytest.raises(
+        ConfigError,
+        match=r"unknown preset 'paper2'; the built-in presets are \['paper', 'paper-printed', 'paper-jitter'\]",
+    ):
         load_preset("paper2")
 
 

@@ -33,7 +33,9 @@ def jitter_config():
 
 def test_spectrum_puts_each_lines_rms_at_its_frequency():
     # Lines on the floor's grid of 0.1 Hz: over one period (10 s) the FFT bins are exactly the components.
-    sp = Spectrum(lines=((3.0, 0.5), (29.0, 0.02)), floor=1e-4, slope=2.0, f_min=0.1, f_max=10.0, resolution=0.1, seed=3)
+    sp = Spectrum(
+        lines=((3.0, 0.5), (29.0, 0.02)), floor=1e-4, slope=2.0, f_min=0.1, f_max=10.0, resolution=0.1, seed=3
+    )
     fs, T = 1000.0, 20.0  # two periods of the floor's 0.05 Hz-offset midpoints
     t = np.arange(int(T * fs)) / fs
     X = np.fft.rfft(sp(t)) / t.size

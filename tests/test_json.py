@@ -60,9 +60,25 @@ def test_design_cross_checks_are_a_json_object_with_the_report_keys(paper_design
 
 # The keys scripts read from `lqrdob design --json` (README.md, docs/design.md): they stay as they are.
 DESIGN_JSON_KEYS = {
-    "name", "Ts", "u_max", "lqr_method", "observer_method", "K1", "K2", "K", "L", "observer_bandwidth",
-    "certified", "sampled_spectral_radius", "sampled_spectral_radius_by_F", "feedback_loop", "warnings",
-    "lqr_certificate", "dob_certificate", "cross_checks", "weighting",
+    "name",
+    "Ts",
+    "u_max",
+    "lqr_method",
+    "observer_method",
+    "K1",
+    "K2",
+    "K",
+    "L",
+    "observer_bandwidth",
+    "certified",
+    "sampled_spectral_radius",
+    "sampled_spectral_radius_by_F",
+    "feedback_loop",
+    "warnings",
+    "lqr_certificate",
+    "dob_certificate",
+    "cross_checks",
+    "weighting",
 }
 
 

@@ -34,30 +34,33 @@ def insn(mnemonic, operands="", addr=0, size=4):
     return m4.Insn(addr, size, mnemonic, operands, "f")
 
 
-@pytest.mark.parametrize(("mnemonic", "operands", "cycles"), [
-    ("vadd.f32", "s0, s1, s2", (1, 1)),     # TRM 7-1: VADD.F32 1
-    ("vmul.f32", "s0, s1, s2", (1, 1)),
-    ("vsub.f32", "s15, s15, s15", (1, 1)),
-    ("vcmpe.f32", "s0, s1", (1, 1)),
-    ("vmrs", "APSR_nzcv, fpscr", (1, 1)),
-    ("vdiv.f32", "s0, s1, s2", (14, 14)),   # VDIV 14
-    ("vsqrt.f32", "s0, s1", (14, 14)),
-    ("vmla.f32", "s0, s1, s2", (3, 3)),     # VMLA 3
-    ("vfma.f32", "s0, s1, s2", (3, 3)),     # VFMA 3
-    ("vmov", "r0, r1, s0, s1", (2, 2)),     # two core registers: 2
-    ("vmov", "s0, r1", (1, 1)),
-    ("push", "{r4, r5, lr}", (4, 4)),       # 1 + N
-    ("pop", "{r4, r5, pc}", (5, 7)),        # 1 + N + P, P = 1..3
-    ("vpush", "{s16-s19}", (5, 5)),         # 1 + N
-    ("strd", "r1, r0, [r3, #28]", (3, 3)),  # 1 + N
-    ("bl", "1f0 <lqrdob_core>", (2, 4)),    # 1 + P
-    ("bx", "lr", (2, 4)),
-    ("movs", "r0, #2", (1, 1)),
-    ("movne", "r0, #1", (1, 1)),            # in an IT block
-    ("adds.w", "r1, r1, #1", (1, 1)),
-    ("ite", "ne", (0, 1)),
-    ("sdiv", "r0, r1, r2", (2, 12)),
-])
+@pytest.mark.parametrize(
+    ("mnemonic", "operands", "cycles"),
+    [
+        ("vadd.f32", "s0, s1, s2", (1, 1)),  # TRM 7-1: VADD.F32 1
+        ("vmul.f32", "s0, s1, s2", (1, 1)),
+        ("vsub.f32", "s15, s15, s15", (1, 1)),
+        ("vcmpe.f32", "s0, s1", (1, 1)),
+        ("vmrs", "APSR_nzcv, fpscr", (1, 1)),
+        ("vdiv.f32", "s0, s1, s2", (14, 14)),  # VDIV 14
+        ("vsqrt.f32", "s0, s1", (14, 14)),
+        ("vmla.f32", "s0, s1, s2", (3, 3)),  # VMLA 3
+        ("vfma.f32", "s0, s1, s2", (3, 3)),  # VFMA 3
+        ("vmov", "r0, r1, s0, s1", (2, 2)),  # two core registers: 2
+        ("vmov", "s0, r1", (1, 1)),
+        ("push", "{r4, r5, lr}", (4, 4)),  # 1 + N
+        ("pop", "{r4, r5, pc}", (5, 7)),  # 1 + N + P, P = 1..3
+        ("vpush", "{s16-s19}", (5, 5)),  # 1 + N
+        ("strd", "r1, r0, [r3, #28]", (3, 3)),  # 1 + N
+        ("bl", "1f0 <lqrdob_core>", (2, 4)),  # 1 + P
+        ("bx", "lr", (2, 4)),
+        ("movs", "r0, #2", (1, 1)),
+        ("movne", "r0, #1", (1, 1)),  # in an IT block
+        ("adds.w", "r1, r1, #1", (1, 1)),
+        ("ite", "ne", (0, 1)),
+        ("sdiv", "r0, r1, r2", (2, 12)),
+    ],
+)
 def test_prices_are_the_manuals(mnemonic, operands, cycles):
     assert m4.price(insn(mnemonic, operands), taken=mnemonic in ("bl", "bx", "pop"), prev=None) == cycles
 
@@ -68,9 +71,9 @@ def test_branches_loads_and_pipelining():
     assert m4.price(insn("cbnz", "r0, 1a0"), taken=False, prev=None) == (1, 1)
     ld = insn("ldr", "r3, [r0, #28]")
     assert m4.price(ld, taken=False, prev=None) == (2, 2)
-    assert m4.price(insn("vldr", "s14, [r4, #16]"), taken=False, prev=ld) == (1, 2)      # neighbours pipeline
-    assert m4.price(insn("ldr", "r2, [r3, #4]"), taken=False, prev=ld) == (2, 2)         # needs r3 from ld
-    assert m4.price(insn("ldr", "pc, [sp], #4"), taken=True, prev=None) == (3, 5)        # 2 + P
+    assert m4.price(insn("vldr", "s14, [r4, #16]"), taken=False, prev=ld) == (1, 2)  # neighbours pipeline
+    assert m4.price(insn("ldr", "r2, [r3, #4]"), taken=False, prev=ld) == (2, 2)  # needs r3 from ld
+    assert m4.price(insn("ldr", "pc, [sp], #4"), taken=True, prev=None) == (3, 5)  # 2 + P
 
 
 def test_double_precision_and_unknown_instructions_are_errors():
@@ -89,8 +92,12 @@ def test_objdump_literal_pool_is_data():
         "      e0:\t3f800000 \t.word\t0x3f800000\n"
     )
     d = m4.parse_objdump(text)
-    assert [(a, i.size, i.data) for a, i in sorted(d.items())] == [(0xD8, 4, False), (0xDC, 2, False),
-                                                                   (0xDE, 2, False), (0xE0, 4, True)]
+    assert [(a, i.size, i.data) for a, i in sorted(d.items())] == [
+        (0xD8, 4, False),
+        (0xDC, 2, False),
+        (0xDE, 2, False),
+        (0xE0, 4, True),
+    ]
     with pytest.raises(m4.M4CyclesError, match="literal-pool word"):
         m4.count_path([0xD8, 0xE0], d)
 
@@ -157,7 +164,9 @@ def test_hand_priced_assembly_step(tmp_path):
     # It always returns 0: the other cases did not take their paths and are not the worst case.
     assert not any(res["cases"][c]["path_as_named"] for c in ("saturated", "rejected_input", "rejected_result"))
     assert res["worst"] == {"case": "common", "cycles_lo": 29, "cycles_hi": 35}
-    assert res["code"]["literal_pool_words"] == 1 and res["code"]["instructions_static"] == 13  # tst_step only (executed)
+    assert (
+        res["code"]["literal_pool_words"] == 1 and res["code"]["instructions_static"] == 13
+    )  # tst_step only (executed)
 
 
 @needs_tools

@@ -200,8 +200,9 @@ def _second_order_exact(zeta, wn, threshold=0.02):
     root = math.sqrt(1 - zeta**2)
     half_period = math.pi / (wn * root)
     y = lambda s: float(_second_order(zeta, wn, np.array(s)))  # noqa: E731
-    rise = (optimize.brentq(lambda s: y(s) - 0.9, 0, half_period, xtol=1e-14)
-            - optimize.brentq(lambda s: y(s) - 0.1, 0, half_period, xtol=1e-14))
+    rise = optimize.brentq(lambda s: y(s) - 0.9, 0, half_period, xtol=1e-14) - optimize.brentq(
+        lambda s: y(s) - 0.1, 0, half_period, xtol=1e-14
+    )
     k = math.floor(math.log(1 / threshold) * root / (math.pi * zeta))
     edge = threshold if k % 2 else -threshold  # e(t_k) > 0 at the peaks (odd k)
     settle = optimize.brentq(lambda s: y(s) - 1 - edge, k * half_period, (k + 1) * half_period, xtol=1e-14)
@@ -335,10 +336,25 @@ T3, Y3 = [0.0, 1.0, 2.0], [0.0, 0.5, 1.0]
         (dict(t=T3, y=Y3, settling_threshold=1.0), "settling_threshold"),
         (dict(t=T3, y=Y3, band="middle"), "band must be 'final' or 'peak'"),
     ],
-    ids=["t-repeated", "t-decreasing", "y-short", "one-sample", "t-nan", "y-inf", "y-2d",
-         "zero-step-from-last-sample", "zero-step-given", "y_final-nan", "rise_limits-reversed",
-         "rise_limits-negative", "rise_limits-above-1", "rise_limits-one-value", "settling_threshold-0",
-         "settling_threshold-1", "band-unknown"],
+    ids=[
+        "t-repeated",
+        "t-decreasing",
+        "y-short",
+        "one-sample",
+        "t-nan",
+        "y-inf",
+        "y-2d",
+        "zero-step-from-last-sample",
+        "zero-step-given",
+        "y_final-nan",
+        "rise_limits-reversed",
+        "rise_limits-negative",
+        "rise_limits-above-1",
+        "rise_limits-one-value",
+        "settling_threshold-0",
+        "settling_threshold-1",
+        "band-unknown",
+    ],
 )
 def test_step_info_rejects_bad_input_naming_the_parameter(kwargs, message):
     # A malformed array is the caller's, not the config's: the CLI must not blame the config for it.

@@ -36,8 +36,10 @@ pil = _pil_module()
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     if _missing:
-        pytest.skip(f"not installed: {', '.join(_missing)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
-                    "qemu-system-arm)")
+        pytest.skip(
+            f"not installed: {', '.join(_missing)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+            "qemu-system-arm)"
+        )
     if shutil.which(os.environ.get("CC", "cc")) is None:
         pytest.skip("no host C compiler")
     from lqrdob_casadi.ccode import CodegenOptions, generate
@@ -48,9 +50,24 @@ def run(tmp_path_factory):
     # The 2 V design: the limit acts in the first seconds, so the saturated path runs on the target too.
     generate(design(load(REPO / "codegen" / "paper-2V.toml")), tmp / "gen", options=CodegenOptions(real="float"))
     figures = tmp / "pil.json"
-    proc = subprocess.run(["make", "-C", str(REPO / "codegen"), f"GEN={tmp / 'gen'}", f"OUT={tmp / 'build'}",
-                           f"PIL_ROWS={ROWS}", f"PIL_JSON={figures}", f"PYTHON={sys.executable}", "PIL_TIMEOUT=50", "pil"],
-                          capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [
+            "make",
+            "-C",
+            str(REPO / "codegen"),
+            f"GEN={tmp / 'gen'}",
+            f"OUT={tmp / 'build'}",
+            f"PIL_ROWS={ROWS}",
+            f"PIL_JSON={figures}",
+            f"PYTHON={sys.executable}",
+            "PIL_TIMEOUT=50",
+            "pil",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return {"figures": json.loads(figures.read_text()), "stdout": proc.stdout, "build": tmp / "build" / "pil"}
 
@@ -77,8 +94,12 @@ def test_target_against_the_python_model(run):
 def test_contraction_changes_the_bits_not_the_accuracy(run):
     f = run["figures"]
     fast = f["runs"]["m4-fast"]
-    dis = subprocess.run(["arm-none-eabi-objdump", "-d", str(run["build"] / f"m4-fast-{ROWS}.elf")],
-                         capture_output=True, text=True, check=True).stdout
+    dis = subprocess.run(
+        ["arm-none-eabi-objdump", "-d", str(run["build"] / f"m4-fast-{ROWS}.elf")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "vfma.f32" in dis  # -ffp-contract=fast did fuse on the target
     assert fast["bit_identical_to_host"] < ROWS
     assert 0 < fast["max_rel_err_vs_host"] <= 1e-4

@@ -21,12 +21,23 @@ from lqrdob_casadi.model.config import SCHEMA, parse, preset_text
 
 BASE = tomllib.loads(preset_text("paper"))
 KEYS = [(k.section, k.key) for k in SCHEMA if k.section != "scenario"] + [("axis", "bogus"), ("", "bogus")]
-MAGNITUDES = st.sampled_from([0.0, 1e-300, 1e-12, 1e-3, 1.0, 7.0, 1e3, 1e12, 1e300, -1e300, -1.0,
-                              math.nan, math.inf, -math.inf])
-SCALARS = st.one_of(MAGNITUDES, st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**400, 10**400),
-                    st.booleans(), st.text(max_size=8))
-VALUES = st.one_of(SCALARS, st.lists(SCALARS, max_size=3), st.lists(st.lists(MAGNITUDES, max_size=3), max_size=3),
-                   st.just({}), st.dictionaries(st.text(max_size=4), SCALARS, max_size=2))
+MAGNITUDES = st.sampled_from(
+    [0.0, 1e-300, 1e-12, 1e-3, 1.0, 7.0, 1e3, 1e12, 1e300, -1e300, -1.0, math.nan, math.inf, -math.inf]
+)
+SCALARS = st.one_of(
+    MAGNITUDES,
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-(10**400), 10**400),
+    st.booleans(),
+    st.text(max_size=8),
+)
+VALUES = st.one_of(
+    SCALARS,
+    st.lists(SCALARS, max_size=3),
+    st.lists(st.lists(MAGNITUDES, max_size=3), max_size=3),
+    st.just({}),
+    st.dictionaries(st.text(max_size=4), SCALARS, max_size=2),
+)
 
 
 def _scale(value, factor):
@@ -44,9 +55,15 @@ def documents(draw):
     doc = {k: (dict(v) if isinstance(v, dict) else v) for k, v in BASE.items()}
     kind = draw(st.sampled_from(["rescale", "rescale", "rescale", "edit", "edit", "section"]))
     if kind == "rescale":  # valid most of the time: the design runs
-        for section, key in draw(st.lists(st.sampled_from([("axis", "K"), ("axis", "a"), ("axis", "b"),
-                                                            ("lqr", "R"), ("loop", "Ts"), ("lqr", "Q")]),
-                                          min_size=1, max_size=2)):
+        for section, key in draw(
+            st.lists(
+                st.sampled_from(
+                    [("axis", "K"), ("axis", "a"), ("axis", "b"), ("lqr", "R"), ("loop", "Ts"), ("lqr", "Q")]
+                ),
+                min_size=1,
+                max_size=2,
+            )
+        ):
             doc[section][key] = _scale(doc[section][key], draw(st.floats(0.5, 2.0)))
     elif kind == "edit":
         for section, key in draw(st.lists(st.sampled_from(KEYS), min_size=1, max_size=3)):

@@ -70,7 +70,10 @@ def test_one_w_table_drives_every_channel_or_a_list_gives_one_each():
 @pytest.mark.parametrize(
     "data, match",
     [
-        ({"r": {"kind": "square"}}, r"\[scenario\] r\.kind must be one of \['step', 'sine', 'ramp', 'table'\]; got 'square'"),
+        (
+            {"r": {"kind": "square"}},
+            r"\[scenario\] r\.kind must be one of \['step', 'sine', 'ramp', 'table'\]; got 'square'",
+        ),
         ({"d": {"kind": "chirp"}}, r"\[scenario\] d\.kind must be one of .*; got 'chirp'"),
         ({"r": {"kind": "exp"}}, r"r\.kind must be one of"),  # exp is a disturbance, not a reference
         ({"F": {"kind": "sine"}}, r"F\.kind must be one of \['sin', 'constant', 'switching', 'zero'\]; got 'sine'"),
@@ -91,7 +94,10 @@ def test_one_w_table_drives_every_channel_or_a_list_gives_one_each():
         ({"noise": {"std": [0.0, 0.0], "seed": -1}}, r"noise\.seed must be an integer >= 0"),
         ({"delay": 2}, r"\[scenario\] delay must be 0 or 1 \(samples of computational delay\); got 2"),
         ({"u_max": 5.0}, r"unknown key\(s\) \['u_max'\] in \[scenario\]"),
-        ({"r": {"kind": "step", "amplitude": 1e300}}, r"\[scenario\] r\.amplitude = 1e\+300 is beyond the usable range"),
+        (
+            {"r": {"kind": "step", "amplitude": 1e300}},
+            r"\[scenario\] r\.amplitude = 1e\+300 is beyond the usable range",
+        ),
         ({"x0": [1e13, 0.0]}, r"\[scenario\] x0\[0\] = 1e\+13 is beyond the usable range \|value\| <= 1e\+12"),
     ],
 )

@@ -49,8 +49,16 @@ def test_json_has_the_measures_wall_time_and_the_comparison_rows(capsys, tmp_pat
 def test_the_paper_preset_prints_its_table_with_the_printed_gains_beside_it(capsys):
     code, out, _ = run(capsys, "simulate")
     assert code == 0
-    for text in ("position: settling", "tracking_rms", "LQR-DOB (paper)", "LQR-DOB (paper-printed)",
-                 "LQR + DOB, H-inf", "DOB L2-Linf, K = 0", "no observer, L = 0", "UNSTABLE at Ts"):
+    for text in (
+        "position: settling",
+        "tracking_rms",
+        "LQR-DOB (paper)",
+        "LQR-DOB (paper-printed)",
+        "LQR + DOB, H-inf",
+        "DOB L2-Linf, K = 0",
+        "no observer, L = 0",
+        "UNSTABLE at Ts",
+    ):
         assert text in out
     assert len(out.splitlines()) < 25
 

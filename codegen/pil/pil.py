@@ -73,9 +73,13 @@ def write_table(vectors: Path, header: Path, out: Path, *, rows: int, prefix: st
     real = real_type(header, prefix)
     head, data = _read_vectors(Path(vectors), rows)
     ncol = len(head) - 1  # r, x1..xN (not u)
-    lines = [f"/* written by codegen/pil/pil.py from {Path(vectors).name}: {rows} rows of r, x; real = {real} */",
-             f'#include "{prefix}.h"', "", f"const long pil_rows = {rows}L;",
-             f"const {prefix}_real pil_table[{rows}][{ncol}] = {{"]
+    lines = [
+        f"/* written by codegen/pil/pil.py from {Path(vectors).name}: {rows} rows of r, x; real = {real} */",
+        f'#include "{prefix}.h"',
+        "",
+        f"const long pil_rows = {rows}L;",
+        f"const {prefix}_real pil_table[{rows}][{ncol}] = {{",
+    ]
     lines += ["    {" + ", ".join(_literal(v, real) for v in row[:ncol]) + "}," for row in data]
     lines += ["};", ""]
     out = Path(out)
@@ -128,12 +132,18 @@ def compare(vectors: Path, runs: dict[str, Path], *, rows: int) -> dict:
 
 def _format(res: dict) -> str:
     ref = res["reference_run"]
-    lines = [(f"pil: {res['rows']} rows; errors relative to max|u_py| = {res['max_abs_u_py']:.6g} "
-              "(u_py: the Python model, double, vectors.csv)"),
-             f"  {'run':<14} {'vs ' + ref:>12} {'vs python':>12} {'bit-equal':>10} {'flags equal':>12} {'saturated':>10}"]
+    lines = [
+        (
+            f"pil: {res['rows']} rows; errors relative to max|u_py| = {res['max_abs_u_py']:.6g} "
+            "(u_py: the Python model, double, vectors.csv)"
+        ),
+        f"  {'run':<14} {'vs ' + ref:>12} {'vs python':>12} {'bit-equal':>10} {'flags equal':>12} {'saturated':>10}",
+    ]
     for k, e in res["runs"].items():
-        lines.append(f"  {k:<14} {e[f'max_rel_err_vs_{ref}']:>12.3e} {e['max_rel_err_vs_python']:>12.3e} "
-                     f"{e[f'bit_identical_to_{ref}']:>10d} {e[f'flags_equal_to_{ref}']:>12d} {e['saturated']:>10d}")
+        lines.append(
+            f"  {k:<14} {e[f'max_rel_err_vs_{ref}']:>12.3e} {e['max_rel_err_vs_python']:>12.3e} "
+            f"{e[f'bit_identical_to_{ref}']:>10d} {e[f'flags_equal_to_{ref}']:>12d} {e['saturated']:>10d}"
+        )
     return "\n".join(lines)
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..design.controller import DiscreteController
+from ..errors import ConfigError
 from ..model import axis as axis_mod
 from ..model.axis import Axis
 from ..model.config import Config
@@ -75,9 +76,16 @@ def _pad(axis: Axis, n: int):
     )
 
 
+def spread_of(config: Config) -> Spread:
+    """The config's ``[robustness]`` (``parse`` always sets it; a hand-built Config may not)."""
+    if config.robustness is None:
+        raise ConfigError("the config has no [robustness] spread; build it with lqrdob_casadi.model.config.parse")
+    return config.robustness
+
+
 def perturbed_axis(config: Config, draw: dict) -> Axis:
     """The plant of one sample, built by the model's own constructors (which validate it)."""
-    ax, spread = config.axis, config.robustness
+    ax, spread = config.axis, spread_of(config)
     if spread.entries:
         mats = {"A1": ax.A1.copy(), "B1": ax.B1.copy()}
         for e in spread.entries:
@@ -96,7 +104,7 @@ def perturbed_axis(config: Config, draw: dict) -> Axis:
 
 def plant_matrices(config: Config, draws: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """``A1`` (N, n, n) and ``B1`` (N, n, 1) of many samples at once (the same as :func:`perturbed_axis`)."""
-    ax, spread = config.axis, config.robustness
+    ax, spread = config.axis, spread_of(config)
     N = len(draws)
     if spread.entries:
         A1 = np.repeat(ax.A1[None], N, axis=0)
@@ -245,6 +253,8 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
 def F_peak(job: Job) -> float:
     """The largest ``|F(t)|`` of the scenario on its sample grid: the gain ``F`` scales it."""
     sc = job.config.scenario
+    if sc is None:
+        raise ConfigError("the config has no [scenario]; build it with lqrdob_casadi.model.config.parse")
     return float(np.max(np.abs(sc.F(sim._grid(sc, job.controller.Ts)))))
 
 
@@ -305,7 +315,7 @@ def evaluate(job: Job, indices) -> list[dict]:
             plant = perturbed_axis(job.config, dr)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
-                res = simulate_plant(job, plant, F_gain=dr["F"], delay=dr["delay"])
+                res = simulate_plant(job, plant, F_gain=dr["F"], delay=int(dr["delay"]))
                 row |= measures(job, res)
         rows.append(row)
     return rows

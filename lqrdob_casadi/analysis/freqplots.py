@@ -61,7 +61,9 @@ def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
             mag.plot([fc], [0], "o", color=color, zorder=z)
             ph.annotate("", xy=(fc, pc), xytext=(fc, pc - a.phase_margin_deg), arrowprops=arrow)
         fg = a.phase_crossover_hz
-        if a.gain_margin_db is not None and fg is not None:  # the gain margin: from |L| at the phase crossover up to 0 dB
+        if (
+            a.gain_margin_db is not None and fg is not None
+        ):  # the gain margin: from |L| at the phase crossover up to 0 dB
             lg = float(np.interp(np.log(fg), np.log(r.f), _db(r.L)))
             mag.annotate("", xy=(fg, 0), xytext=(fg, lg), arrowprops=arrow)
     mag.axhline(0, color="k", lw=0.8)
@@ -127,7 +129,15 @@ def _nyquist(name: str, a: LoopAnalysis, path: Path) -> None:
     ax = fig.subplots()
     L = a.response.L
     ax.plot(L.real, L.imag, color=method_color(name, first=True), lw=1.5, label=f"L, 0 < f <= Nyquist ({name})")
-    ax.plot(L.real, -L.imag, color=method_color(name, first=True), lw=0.8, ls="--", alpha=0.6, label="L, negative frequencies")
+    ax.plot(
+        L.real,
+        -L.imag,
+        color=method_color(name, first=True),
+        lw=0.8,
+        ls="--",
+        alpha=0.6,
+        label="L, negative frequencies",
+    )
     ax.add_patch(Circle((0, 0), 1, fill=False, color="0.5", lw=0.8, ls=":"))
     alpha = a.disk.alpha
     if alpha < 2:

@@ -37,7 +37,17 @@ from ..model.spectrum import Spectrum
 from .frequency import SampledLoop, default_frequencies, sampled_loop
 from .margins import LoopAnalysis, analyze_loop
 
-__all__ = ["GRID_POINTS", "JitterPrediction", "Targets", "Tuned", "check_spectral", "evaluate", "predict_jitter", "shared_input_loop", "tune"]
+__all__ = [
+    "GRID_POINTS",
+    "JitterPrediction",
+    "Targets",
+    "Tuned",
+    "check_spectral",
+    "evaluate",
+    "predict_jitter",
+    "shared_input_loop",
+    "tune",
+]
 
 GRID_POINTS = 16  # log grid over each family's knob range
 REFINE_POINTS = 6  # more between the best grid point's neighbours
@@ -220,7 +230,11 @@ class Tuned:
 def evaluate(axis, controller: Competitor, scenario: Scenario, targets: Targets, *, frequencies=None) -> Tuned:
     """Margins, predicted jitter and the targets' verdict for one controller."""
     loop = shared_input_loop(axis, controller)
-    f = default_frequencies(controller.Ts, ANALYSIS_POINTS, decades=ANALYSIS_DECADES) if frequencies is None else frequencies
+    f = (
+        default_frequencies(controller.Ts, ANALYSIS_POINTS, decades=ANALYSIS_DECADES)
+        if frequencies is None
+        else frequencies
+    )
     an = analyze_loop(loop, f)
     pred = predict_jitter(loop, scenario)
     bad = []
@@ -239,8 +253,15 @@ def evaluate(axis, controller: Competitor, scenario: Scenario, targets: Targets,
 
 
 def tune(
-    family: str, config: Config, *, K, L, scenario: Scenario | None = None, targets: Targets = Targets(),
-    lo: float | None = None, hi: float | None = None,
+    family: str,
+    config: Config,
+    *,
+    K,
+    L,
+    scenario: Scenario | None = None,
+    targets: Targets = Targets(),
+    lo: float | None = None,
+    hi: float | None = None,
 ) -> Tuned:
     """The controller of ``family`` whose knob gives the least predicted jitter within ``targets``.
 

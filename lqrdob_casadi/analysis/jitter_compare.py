@@ -113,7 +113,9 @@ def jitter_scenario(config: Config, *, duration: float | None = None, seed: int 
         raise ScenarioError("the jitter comparison needs a [scenario] with d or w of kind 'psd'")
     check_spectral(sc)
     if not any(isinstance(s, Spectrum) for s in (sc.d, *sc.w)) and not sc.has_noise:
-        raise ScenarioError("[scenario] has neither a 'psd' disturbance nor sensor noise: there is no jitter to compare")
+        raise ScenarioError(
+            "[scenario] has neither a 'psd' disturbance nor sensor noise: there is no jitter to compare"
+        )
     kw: dict[str, Any] = {}
     if duration is not None:
         if not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
@@ -152,14 +154,21 @@ def _simulate(config: Config, controller, scenario: Scenario, settle: float):
         res = simulate(config.axis, controller, scenario, step=controller.step_function(), compiled=False)
     keep = res.t >= settle
     if keep.sum() < 2:
-        raise ScenarioError(f"[scenario] duration {scenario.duration:g} s leaves nothing after the {settle:g} s of settling")
+        raise ScenarioError(
+            f"[scenario] duration {scenario.duration:g} s leaves nothing after the {settle:g} s of settling"
+        )
     z, u = res.z[keep], res.u[keep]
     return res.t[keep], z, u
 
 
 def compare_jitter(
-    config: Config, *, duration: float | None = None, seed: int | None = None, settle: float = DEFAULT_SETTLE,
-    targets: Targets | None = None, families=tuple(FAMILIES),
+    config: Config,
+    *,
+    duration: float | None = None,
+    seed: int | None = None,
+    settle: float = DEFAULT_SETTLE,
+    targets: Targets | None = None,
+    families=tuple(FAMILIES),
 ) -> JitterComparison:
     """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual."""
     t0 = time.perf_counter()
@@ -182,7 +191,17 @@ def compare_jitter(
         full = evaluate(config.axis, ctrl, scenario, targets, frequencies=_full_grid(ctrl.Ts))
         t, z, u = _simulate(config, ctrl, scenario, settle)
         runs.append(
-            JitterRun(name, fam, full, t, z, u, float(np.sqrt(np.mean(z**2))), float(np.sqrt(np.mean(u**2))), float(np.max(np.abs(u))))
+            JitterRun(
+                name,
+                fam,
+                full,
+                t,
+                z,
+                u,
+                float(np.sqrt(np.mean(z**2))),
+                float(np.sqrt(np.mean(u**2))),
+                float(np.max(np.abs(u))),
+            )
         )
     return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0)
 
@@ -191,4 +210,3 @@ def _full_grid(Ts: float) -> np.ndarray:
     from .frequency import default_frequencies
 
     return default_frequencies(Ts)
-

@@ -67,7 +67,13 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
     for i, run in enumerate(cmp.runs):
         S = run.tuned.analysis.loop.response(f).S
         ax3.semilogx(f, 20 * np.log10(np.abs(S)), ls=STYLES[i % len(STYLES)], label=run.name)
-    ax3.axhline(cmp.targets.peak_sensitivity_db, color="k", lw=0.8, ls=":", label=f"target {cmp.targets.peak_sensitivity_db:g} dB")
+    ax3.axhline(
+        cmp.targets.peak_sensitivity_db,
+        color="k",
+        lw=0.8,
+        ls=":",
+        label=f"target {cmp.targets.peak_sensitivity_db:g} dB",
+    )
     for sig in {id(s): s for s in (cmp.scenario.d, *cmp.scenario.w) if isinstance(s, Spectrum)}.values():
         for fl, _ in sig.lines:
             ax3.axvline(fl, color="tab:gray", lw=1.0, alpha=0.6)

@@ -13,8 +13,7 @@ from lqrdob_casadi._validate import signal as _signal
 from lqrdob_casadi._validate import time_vector as _time
 from lqrdob_casadi.errors import SignalError
 
-__all__ = ["StepInfo", "TrackingError", "ControlEffort", "step_info", "rms", "tracking_error",
-           "control_effort"]
+__all__ = ["StepInfo", "TrackingError", "ControlEffort", "step_info", "rms", "tracking_error", "control_effort"]
 
 
 @dataclass(frozen=True)
@@ -57,8 +56,17 @@ def _reach_time(t, y, k, level, interpolate):
     return float(t[k - 1] + (level - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1]))
 
 
-def step_info(t, y, *, y_final=None, settling_threshold=0.02, rise_limits=(0.1, 0.9),
-              y_initial=0.0, band="final", interpolate=True) -> StepInfo:
+def step_info(
+    t,
+    y,
+    *,
+    y_final=None,
+    settling_threshold=0.02,
+    rise_limits=(0.1, 0.9),
+    y_initial=0.0,
+    band="final",
+    interpolate=True,
+) -> StepInfo:
     """Step-response characteristics of a sampled response, as MATLAB's ``stepinfo``.
 
     The step goes from `y_initial` to `y_final`; below, ``A = |y_final - y_initial|``
@@ -126,8 +134,10 @@ def step_info(t, y, *, y_final=None, settling_threshold=0.02, rise_limits=(0.1, 
     if math.isnan(y_final):
         raise SignalError("y_final must be a number or +-inf; got nan")
     if y_final == y_initial:
-        raise SignalError(f"y_final (the last sample of y unless given) must differ from y_initial "
-                            f"(a step of zero size); got y_final = y_initial = {y_final}")
+        raise SignalError(
+            f"y_final (the last sample of y unless given) must differ from y_initial "
+            f"(a step of zero size); got y_final = y_initial = {y_final}"
+        )
     if not 0.0 < settling_threshold < 1.0:
         raise SignalError(f"settling_threshold must be in (0, 1); got {settling_threshold!r}")
     try:
@@ -149,10 +159,9 @@ def step_info(t, y, *, y_final=None, settling_threshold=0.02, rise_limits=(0.1, 
     reached = [np.flatnonzero(d * (y - (y_initial + f * step)) >= 0) for f in (lo, hi)]
     rise_time = settling_min = settling_max = nan
     if reached[1].size:  # reaching the upper level implies having reached the lower one
-        t_lo, t_hi = (_reach_time(t, y, k[0], y_initial + f * step, interpolate)
-                      for k, f in zip(reached, (lo, hi)))
+        t_lo, t_hi = (_reach_time(t, y, k[0], y_initial + f * step, interpolate) for k, f in zip(reached, (lo, hi)))
         rise_time = t_hi - t_lo
-        after_rise = y[reached[1][0]:]
+        after_rise = y[reached[1][0] :]
         settling_min = min(float(after_rise.min()), y_final)
         settling_max = max(float(after_rise.max()), y_final)
 

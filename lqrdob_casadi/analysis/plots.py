@@ -92,8 +92,7 @@ def _panel(runs, signal, reference, ref_label, title, ylabel, elabel, path, wind
         first = next(iter(runs.values()))
         keep = first.t <= t_max
         k = _stride(int(keep.sum()))
-        top.plot(first.t[keep][k], reference(first)[keep][k], color="k", lw=2.5, alpha=0.35, label=ref_label,
-                 zorder=1)
+        top.plot(first.t[keep][k], reference(first)[keep][k], color="k", lw=2.5, alpha=0.35, label=ref_label, zorder=1)
         for i, ((name, res), style) in enumerate(zip(runs.items(), STYLES)):
             keep = res.t <= t_max
             y, err = signal(res)[keep], np.abs(signal(res) - reference(res))[keep]
@@ -105,16 +104,16 @@ def _panel(runs, signal, reference, ref_label, title, ylabel, elabel, path, wind
         top.set_ylabel(ylabel)
         top.grid(True, alpha=0.4)
         if split:
-            top.set_title(f"the transient, 0 to {t_max:.3g} s" if col == 0 else f"the whole run, 0 to {t_end:.3g} s",
-                          fontsize=10)
+            top.set_title(
+                f"the transient, 0 to {t_max:.3g} s" if col == 0 else f"the whole run, 0 to {t_end:.3g} s", fontsize=10
+            )
         _error_axis(bottom, elabel)
         # The floor: a decade below the smallest typical error; zero crossings dip to 0 on a log axis.
         typical = [np.percentile(e[e > 0], 5) for e in errors if np.any(e > 0)]
         if typical:
             bottom.set_ylim(bottom=10 ** np.floor(np.log10(min(typical)) - 1))
     # Below the axes, in rows: inside them it always covers some curve of one of the figures.
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=9,
-               frameon=False)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     fig.savefig(path, dpi=110)
     return path
 
@@ -132,8 +131,15 @@ def _control(runs, title, path, window, u_max):
         for i, ((name, res), style) in enumerate(zip(runs.items(), STYLES)):
             keep = res.t <= t_max
             k = _stride(int(keep.sum()))
-            ax.plot(res.t[keep][k], res.u_applied[keep][k], color=method_color(name, i == 0), ls=style, lw=1.2,
-                    label=name, zorder=10 - i)
+            ax.plot(
+                res.t[keep][k],
+                res.u_applied[keep][k],
+                color=method_color(name, i == 0),
+                ls=style,
+                lw=1.2,
+                label=name,
+                zorder=10 - i,
+            )
         if np.isfinite(u_max):
             for sign in (1, -1):
                 ax.axhline(sign * u_max, color="k", ls="--", lw=1.0, label="limit u_max" if sign > 0 else None)
@@ -145,8 +151,14 @@ def _control(runs, title, path, window, u_max):
     return path
 
 
-def plot_runs(runs: Mapping[str, object], folder, *, state_names=("position", "speed"), paper: bool = False,
-              u_max: float = math.inf) -> list[Path]:
+def plot_runs(
+    runs: Mapping[str, object],
+    folder,
+    *,
+    state_names=("position", "speed"),
+    paper: bool = False,
+    u_max: float = math.inf,
+) -> list[Path]:
     """Write the four figures of ``runs`` (name -> SimResult) into ``folder`` as PNG.
 
     Parameters
@@ -182,17 +194,43 @@ def plot_runs(runs: Mapping[str, object], folder, *, state_names=("position", "s
 
     return [
         _panel(
-            runs, lambda r: r.z, lambda r: r.z_r, "reference model z_r",
-            f"Position tracking the reference{cf(3)}", "position z (rad)", "|z - z_r| (rad)", pos, window,
+            runs,
+            lambda r: r.z,
+            lambda r: r.z_r,
+            "reference model z_r",
+            f"Position tracking the reference{cf(3)}",
+            "position z (rad)",
+            "|z - z_r| (rad)",
+            pos,
+            window,
         ),
         _panel(
-            runs, lambda r: r.x[:, iv], lambda r: r.xr[:, iv], "reference speed",
-            f"Speed tracking the reference speed{cf(4)}", "speed (rad/s)", "|speed error| (rad/s)", speed, window,
+            runs,
+            lambda r: r.x[:, iv],
+            lambda r: r.xr[:, iv],
+            "reference speed",
+            f"Speed tracking the reference speed{cf(4)}",
+            "speed (rad/s)",
+            "|speed error| (rad/s)",
+            speed,
+            window,
         ),
         _panel(
-            runs, lambda r: r.d_hat, lambda r: r.d, "disturbance d",
-            f"Disturbance and its estimates{cf(5)}", "d and its estimate d_hat (V)", "|d - d_hat| (V)", dist, window,
+            runs,
+            lambda r: r.d_hat,
+            lambda r: r.d,
+            "disturbance d",
+            f"Disturbance and its estimates{cf(5)}",
+            "d and its estimate d_hat (V)",
+            "|d - d_hat| (V)",
+            dist,
+            window,
         ),
-        _control(runs, "Control applied u(t)" + (" and the actuator limit" if np.isfinite(u_max) else ""), control,
-                 window, u_max),
+        _control(
+            runs,
+            "Control applied u(t)" + (" and the actuator limit" if np.isfinite(u_max) else ""),
+            control,
+            window,
+            u_max,
+        ),
     ]

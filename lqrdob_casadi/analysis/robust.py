@@ -121,13 +121,14 @@ def make_job(config, controller, *, simulate: bool = True) -> Job:
 
 
 def columns(job: Job) -> list[str]:
-    """The CSV header: ``sample``, the drawn parameters by config key, ``rho``, ``stable``, measures, ``passes_spec``."""
+    """The CSV header: ``sample``, the drawn parameters by config key, ``rho``, ``stable``, measures,
+    ``passes_spec``."""
     cols = ["sample", *job.spread.parameter_names(), "rho", "stable", "certified"]
     if job.simulate:
         cols += METRICS
     if job.margins:
         cols += MARGIN_COLUMNS
-    return cols + ["passes_spec"]
+    return [*cols, "passes_spec"]
 
 
 def _checked(job: Job) -> tuple[str, ...]:
@@ -176,10 +177,11 @@ class _OrderedWriter:
     """Writes rows to the CSV in sample order as chunks arrive in any order."""
 
     def __init__(self, path, cols, todo, *, append: bool):
-        self.cols, self.todo, self.pos, self.pending = cols, todo, 0, {}
+        self.cols, self.todo, self.pos = cols, todo, 0
+        self.pending: dict[int, dict] = {}
         self.f = None
         if path is not None:
-            self.f = open(path, "a" if append else "w", newline="")  # noqa: SIM115 (open across chunks; close())
+            self.f = open(path, "a" if append else "w", newline="")
             if not append:
                 self.f.write(",".join(cols) + "\n")
 
@@ -208,7 +210,10 @@ def _init_worker(job: Job) -> None:
 
 
 def _work(indices) -> list[dict]:
-    return _finish(_WORKER_JOB, engine.evaluate(_WORKER_JOB, indices))
+    job = _WORKER_JOB
+    if job is None:  # _init_worker runs first in every worker the pool starts
+        raise RuntimeError("robustness worker used before _init_worker")
+    return _finish(job, engine.evaluate(job, indices))
 
 
 def _finish(job: Job, rows: list[dict]) -> list[dict]:
@@ -273,7 +278,7 @@ def run_robust(
     meta = Path(f"{out}.meta.json") if out is not None else None
     fp = _fingerprint(job, cols)
     append = False
-    if resume and Path(out).exists():
+    if resume and out is not None and meta is not None and Path(out).exists():
         old = json.loads(meta.read_text()) if meta.exists() else {}
         if old.get("fingerprint") != fp:
             raise ConfigError(
@@ -377,7 +382,8 @@ def summarize(job: Job, rows: list[dict], **info) -> RobustReport:
     for m in measures:
         v = np.array([r[m] for r in rows], dtype=float)
         ok = np.isfinite(v)
-        entry = {"p50": None, "p95": None, "p99": None, "worst": None, "nan": int((~ok).sum())}
+        entry: dict[str, float | int | None] = {"p50": None, "p95": None, "p99": None, "worst": None}
+        entry["nan"] = int((~ok).sum())
         if ok.any():
             lo = _sense(m) == "min"
             q = np.percentile(v[ok], [50, 5, 1] if lo else [50, 95, 99])

@@ -17,8 +17,17 @@ import numpy as np
 from ..model.axis import Axis
 from ..symbolic import plant_function
 
-__all__ = ["sample_function", "rk4_function", "default_substeps", "sample_data", "layout", "block_function",
-           "DEFAULT_SUBSTEPS", "H_LAMBDA_MAX", "UNROLL_MAX"]
+__all__ = [
+    "sample_function",
+    "rk4_function",
+    "default_substeps",
+    "sample_data",
+    "layout",
+    "block_function",
+    "DEFAULT_SUBSTEPS",
+    "H_LAMBDA_MAX",
+    "UNROLL_MAX",
+]
 
 # RK4 steps per sample, at least. On the paper's axis (fastest open-loop mode |lambda| = 34 rad/s,
 # Ts = 200 us) 2 steps give a largest state error of 1.7e-13 over the 40 s run against DOP853 at
@@ -63,8 +72,9 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
     d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
     W = ca.reshape(w, S, nw).T  # (nw, S)
-    per_step = [ca.vertcat(d[2 * j:2 * j + 3], ca.vec(W[:, 2 * j:2 * j + 3]), F[2 * j:2 * j + 3])
-                for j in range(substeps)]
+    per_step = [
+        ca.vertcat(d[2 * j : 2 * j + 3], ca.vec(W[:, 2 * j : 2 * j + 3]), F[2 * j : 2 * j + 3]) for j in range(substeps)
+    ]
     x_next = _rk4_folded(axis, Ts, substeps)(x, u, ca.vertcat(*per_step))
     return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
 
@@ -95,7 +105,7 @@ def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     h = Ts / substeps
     xu, st = ca.SX.sym("xu", nx + 1), ca.SX.sym("stage", 3 * (2 + nw))
     x, u = xu[:nx], xu[nx]
-    x_next = _rk4_substep(axis, h, x, u, st[0:3], ca.reshape(st[3:3 + 3 * nw], nw, 3), st[3 + 3 * nw:])
+    x_next = _rk4_substep(axis, h, x, u, st[0:3], ca.reshape(st[3 : 3 + 3 * nw], nw, 3), st[3 + 3 * nw :])
     one = ca.Function("rk4_substep", [xu, st], [ca.vertcat(x_next, u)])
     fold = one.fold(substeps)  # the final accumulator only
     # The Function's own inputs are MX (a fold is an MX node), the sub-step's above SX.
@@ -152,8 +162,11 @@ def sample_function(
     else:
         x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], data[lay["F"]])
     return ca.Function(
-        "lqrdob_sample", [acc, data], [ca.vertcat(x_next, s_next, u, p), ca.vertcat(x, s, u, u_raw, d_hat)],
-        ["acc", "data"], ["acc_next", "y"],
+        "lqrdob_sample",
+        [acc, data],
+        [ca.vertcat(x_next, s_next, u, p), ca.vertcat(x, s, u, u_raw, d_hat)],
+        ["acc", "data"],
+        ["acc_next", "y"],
     )
 
 

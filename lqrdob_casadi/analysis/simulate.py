@@ -155,8 +155,16 @@ def run_bytes(axis: Axis, *, ns: int, substeps: int, noise: bool) -> int:
     return 8 * (data + y + result)
 
 
-def check_run_length(axis: Axis, scenario: Scenario, Ts: float, *, ns: int, substeps: int | None = None,
-                     runs: int = 1, budget: float = MEMORY_BUDGET) -> int:
+def check_run_length(
+    axis: Axis,
+    scenario: Scenario,
+    Ts: float,
+    *,
+    ns: int,
+    substeps: int | None = None,
+    runs: int = 1,
+    budget: float = MEMORY_BUDGET,
+) -> int:
     """Refuse, before anything is built, a run whose arrays would exceed ``budget`` bytes.
 
     ``runs`` is how many such runs are held at once (a comparison keeps every method's). Returns
@@ -225,14 +233,31 @@ def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache
     if reuse:
         mats = tuple(np.asarray(m, float).tobytes() for m in (axis.A1, axis.B1, axis.D2, axis.E1, axis.Dw))
         # The step's state size tells its structure apart (ns grows by u_prev for a delay design).
-        key = (mats, axis.nx, axis.nw, step.size1_in(2), n_p, Ts, substeps, delay, noise, n_blocks, compiled, str(cache_dir))
+        key = (
+            mats,
+            axis.nx,
+            axis.nw,
+            step.size1_in(2),
+            n_p,
+            Ts,
+            substeps,
+            delay,
+            noise,
+            n_blocks,
+            compiled,
+            str(cache_dir),
+        )
         if key in _LOOPS:
             return (*_LOOPS[key], 0.0)
     sample = sample_function(axis, step, Ts, substeps=substeps, delay=delay, noise=noise, n_p=n_p)
     run = block_function(sample, BLOCK).mapaccum("lqrdob_sim", n_blocks)
     use_c, compile_s = compiled, 0.0
     if compiled and not _is_expression(step):
-        warnings.warn("the step is not a CasADi expression (e.g. an External): the loop runs in the VM", RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            "the step is not a CasADi expression (e.g. an External): the loop runs in the VM",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         use_c = False
     elif compiled and c_compiler() is None:
         warnings.warn("no C compiler found: the simulation runs in CasADi's VM", RuntimeWarning, stacklevel=3)
@@ -321,8 +346,17 @@ def simulate(
         acc = _evaluate(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1
     return _result(
-        axis, controller, scenario, t, y[:n], noise, wall_s=wall_s, compile_s=compile_s, build_s=build_s,
-        compiled=use_c, substeps=substeps,
+        axis,
+        controller,
+        scenario,
+        t,
+        y[:n],
+        noise,
+        wall_s=wall_s,
+        compile_s=compile_s,
+        build_s=build_s,
+        compiled=use_c,
+        substeps=substeps,
     )
 
 
@@ -359,9 +393,24 @@ def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
     u_applied = np.concatenate([[0.0], u[:-1]]) if scenario.delay else u.copy()
     C1 = axis.C1[0]
     return SimResult(
-        t=t, x=x, x_meas=x_meas, s=s, xr=xr, sigma=sigma, z=x @ C1, z_r=xr @ C1,
-        r=scenario.r(t), d=scenario.d(t), w=np.column_stack([sig(t) for sig in scenario.w]), F=scenario.F(t),
-        d_hat=d_hat, u=u, u_raw=u_raw, u_applied=u_applied, delay=scenario.delay, **info,
+        t=t,
+        x=x,
+        x_meas=x_meas,
+        s=s,
+        xr=xr,
+        sigma=sigma,
+        z=x @ C1,
+        z_r=xr @ C1,
+        r=scenario.r(t),
+        d=scenario.d(t),
+        w=np.column_stack([sig(t) for sig in scenario.w]),
+        F=scenario.F(t),
+        d_hat=d_hat,
+        u=u,
+        u_raw=u_raw,
+        u_applied=u_applied,
+        delay=scenario.delay,
+        **info,
     )
 
 
@@ -408,4 +457,6 @@ def simulate_reference(
         sol = solve_ivp(rhs, (t[k], t[k] + Ts), x, method="DOP853", rtol=rtol, atol=atol, args=(u_applied,))
         x, s, u_prev = sol.y[:, -1], s_next, u
     wall_s = time.perf_counter() - t1
-    return _result(axis, controller, scenario, t, y, noise, wall_s=wall_s, compile_s=0.0, build_s=0.0, compiled=False, substeps=0)
+    return _result(
+        axis, controller, scenario, t, y, noise, wall_s=wall_s, compile_s=0.0, build_s=0.0, compiled=False, substeps=0
+    )

@@ -72,7 +72,7 @@ def _sweep(root: Path) -> None:
     """Remove staging folders whose build process is gone (killed mid-build)."""
     for stage in root.glob(_STAGE + "*"):
         try:
-            pid = int(stage.name[len(_STAGE):].split("-")[0])
+            pid = int(stage.name[len(_STAGE) :].split("-")[0])
         except ValueError:
             continue
         if pid != os.getpid() and not _pid_alive(pid):

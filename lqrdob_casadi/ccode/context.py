@@ -63,13 +63,21 @@ def _ident(name: str) -> str:
 
 def _state_layout(ctrl, x_units, u_unit, r_unit):
     nx = ctrl.nx
-    rows = [("E_R", 0, nx, "e_r[0..NX-1]: reference model state minus its equilibrium, xr = e_r + M_r r_prev",
-             "units of x"),
-            ("SIGMA", nx, 1, "observer state, d_hat = sigma + L x", u_unit or "units of u"),
-            ("R_PREV", nx + 1, 1, "the reference of the previous sample", r_unit or "units of r")]
+    rows = [
+        (
+            "E_R",
+            0,
+            nx,
+            "e_r[0..NX-1]: reference model state minus its equilibrium, xr = e_r + M_r r_prev",
+            "units of x",
+        ),
+        ("SIGMA", nx, 1, "observer state, d_hat = sigma + L x", u_unit or "units of u"),
+        ("R_PREV", nx + 1, 1, "the reference of the previous sample", r_unit or "units of r"),
+    ]
     if ctrl.delay:
-        rows.append(("U_PREV", nx + 2, 1, "the control computed last sample, applied over this one",
-                     u_unit or "units of u"))
+        rows.append(
+            ("U_PREV", nx + 2, 1, "the control computed last sample, applied over this one", u_unit or "units of u")
+        )
     if sum(n for _, _, n, _, _ in rows) != ctrl.ns:
         raise CodegenError(f"the state layout covers {sum(n for *_, n, _, _ in rows)} of the step's {ctrl.ns} states")
     return [dict(macro=m, index=i, size=n, doc=doc, unit=unit) for m, i, n, doc, unit in rows]
@@ -114,8 +122,17 @@ def context(design, options: CodegenOptions, core: CoreSource, step: ca.Function
     for name, (rows, cols) in parameter_layout(nx):
         n = rows * cols
         vals = values[k : k + n]
-        params.append(dict(name=name, rows=rows, cols=cols, size=n, offset=k, doc=PARAMETER_DOCS[name],
-                           literals=[lit(float(v)) for v in vals]))
+        params.append(
+            dict(
+                name=name,
+                rows=rows,
+                cols=cols,
+                size=n,
+                offset=k,
+                doc=PARAMETER_DOCS[name],
+                literals=[lit(float(v)) for v in vals],
+            )
+        )
         k += n
     L = np.asarray(ctrl.L, float)
     ins, outs = core.inputs, core.outputs
@@ -145,7 +162,14 @@ def context(design, options: CodegenOptions, core: CoreSource, step: ca.Function
         "u_unit": u_unit,
         "r_unit": r_unit,
         "state": _state_layout(ctrl, x_units, u_unit, r_unit),
-        "core": dict(name=core.name, body=core.body, signature=str(step).rsplit(" ", 1)[0],
-                     inputs=[s.__dict__ for s in ins], outputs=[s.__dict__ for s in outs],
-                     sz_iw=core.sz_iw, sz_w=core.sz_w, copies=[list(c) for c in core.copies]),
+        "core": dict(
+            name=core.name,
+            body=core.body,
+            signature=str(step).rsplit(" ", 1)[0],
+            inputs=[s.__dict__ for s in ins],
+            outputs=[s.__dict__ for s in outs],
+            sz_iw=core.sz_iw,
+            sz_w=core.sz_w,
+            copies=[list(c) for c in core.copies],
+        ),
     }

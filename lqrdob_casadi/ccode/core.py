@@ -38,8 +38,33 @@ from ..errors import CodegenError
 __all__ = ["CoreSource", "Slot", "generate_core", "c_literal", "slots"]
 
 # libm functions CasADi may call for operations of the graph; the step must need none of them.
-LIBM_CALLS = ("fmin", "fmax", "fabs", "sqrt", "exp", "log", "pow", "sin", "cos", "tan", "floor", "ceil", "copysign",
-              "erf", "tanh", "sinh", "cosh", "atan2", "asin", "acos", "atan", "fmod", "round", "trunc", "casadi_sq")
+LIBM_CALLS = (
+    "fmin",
+    "fmax",
+    "fabs",
+    "sqrt",
+    "exp",
+    "log",
+    "pow",
+    "sin",
+    "cos",
+    "tan",
+    "floor",
+    "ceil",
+    "copysign",
+    "erf",
+    "tanh",
+    "sinh",
+    "cosh",
+    "atan2",
+    "asin",
+    "acos",
+    "atan",
+    "fmod",
+    "round",
+    "trunc",
+    "casadi_sq",
+)
 
 
 @dataclass(frozen=True)
@@ -95,10 +120,12 @@ def c_literal(v: float, real: str) -> str:
 
 def slots(f: ca.Function) -> tuple[tuple[Slot, ...], tuple[Slot, ...]]:
     """The Function's inputs and outputs as :class:`Slot` s; every one must be dense."""
+
     def one(i, name, sp):
         if sp.nnz() != sp.numel():
-            raise CodegenError(f"{f.name()}: {name} is sparse ({sp.nnz()} of {sp.numel()}); the C API passes dense "
-                               "arrays")
+            raise CodegenError(
+                f"{f.name()}: {name} is sparse ({sp.nnz()} of {sp.numel()}); the C API passes dense arrays"
+            )
         return Slot(i, name, int(sp.nnz()))
 
     ins = tuple(one(i, f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in()))
@@ -148,8 +175,12 @@ def copies(body: str, bounded: tuple[str, ...] = ("x", "r")) -> tuple[tuple[str,
 
 
 def _body_of_f0(src: str, name: str) -> str:
-    m = re.search(r"^static int casadi_f0\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
-                  r"casadi_real\* w, int mem\) \{\n(.*?)\n  return 0;\n\}\n", src, re.M | re.S)
+    m = re.search(
+        r"^static int casadi_f0\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
+        r"casadi_real\* w, int mem\) \{\n(.*?)\n  return 0;\n\}\n",
+        src,
+        re.M | re.S,
+    )
     if not m:
         raise CodegenError(f"{name}: CasADi's output has no casadi_f0 of the expected form; its output format changed")
     return m.group(1)
@@ -157,6 +188,7 @@ def _body_of_f0(src: str, name: str) -> str:
 
 def _bind(body: str, name: str, ins, outs) -> str:
     """``arg[i][j]`` -> the input's name, ``res[i][j]=`` -> the result field's, by the slots' names."""
+
     def ref(slot, j, prefix=""):
         j = int(j)
         if not 0 <= j < slot.size:
@@ -186,28 +218,35 @@ def _rewrite(body: str, name: str, real: str, real_type: str, ins=(), outs=()) -
     body = _CONST_ASSIGN.sub(lambda m: m.group(1) + c_literal(float(m.group(2)), real) + ";", body)
     body = re.sub(r"\bcasadi_real\b", real_type, body)
     # One local per declaration: a comma-separated list is a comma in MISRA's reading (12.3).
-    body = re.sub(rf"^  {real_type} (a\d+(?:, a\d+)*);$",
-                  lambda m: "\n".join(f"  {real_type} {v};" for v in m.group(1).split(", ")), body, flags=re.M)
+    body = re.sub(
+        rf"^  {real_type} (a\d+(?:, a\d+)*);$",
+        lambda m: "\n".join(f"  {real_type} {v};" for v in m.group(1).split(", ")),
+        body,
+        flags=re.M,
+    )
     lines = [ln for ln in body.splitlines() if not re.fullmatch(r"\s*\(void\)(iw|w|mem);", ln)]
     return "\n".join("    " + ln[2:] if ln.startswith("  ") else ln for ln in lines)
 
 
 def _check(body: str, name: str, real: str) -> None:
     if re.search(r"\b(iw|w|mem)\b", body):
-        raise CodegenError(f"{name}: the generated step uses work arrays or a memory object; the core must be "
-                           "stateless")
+        raise CodegenError(
+            f"{name}: the generated step uses work arrays or a memory object; the core must be stateless"
+        )
     calls = sorted({c for c in LIBM_CALLS if re.search(rf"\b{c}\s*\(", body)})
     if calls:
-        raise CodegenError(f"{name}: the generated step calls {calls}; it must need no libm (write saturation "
-                           "with if_else)")
+        raise CodegenError(
+            f"{name}: the generated step calls {calls}; it must need no libm (write saturation with if_else)"
+        )
     for ln in body.replace("out->", "out.").splitlines():
         if ("?" in ln or "!" in ln or "<" in ln or ">" in ln) and not re.search(r"\? \S+ : \S+\);$", ln):
             raise CodegenError(f"{name}: a comparison the rewrites do not know: {ln.strip()!r}")
     if real == "float":
         loose = [m.group(0) for m in _FLOAT_TOKEN.finditer(body) if not m.group(3)]
         if loose:
-            raise CodegenError(f"{name}: double literals {loose[:5]} left in the float core; they would promote "
-                               "to double")
+            raise CodegenError(
+                f"{name}: double literals {loose[:5]} left in the float core; they would promote to double"
+            )
 
 
 def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource:
@@ -229,8 +268,17 @@ def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource
         a float core, or no longer has the form the rewrites expect.
     """
     name = step.name()
-    opts: dict[str, bool | str] = {"with_header": True, "casadi_real": real, "casadi_int": "int", "prefix": name, "verbose": False,
-            "with_export": False, "include_math": False, "main": False, "mex": False}
+    opts: dict[str, bool | str] = {
+        "with_header": True,
+        "casadi_real": real,
+        "casadi_int": "int",
+        "prefix": name,
+        "verbose": False,
+        "with_export": False,
+        "include_math": False,
+        "main": False,
+        "mex": False,
+    }
     cg = ca.CodeGenerator(f"{name}.c", opts)
     cg.add(step)
     with tempfile.TemporaryDirectory(prefix="lqrdob-core-") as tmp:
@@ -244,10 +292,12 @@ def generate_core(step: ca.Function, *, real: str, real_type: str) -> CoreSource
             raise CodegenError(f"{name}: CasADi's header has no {name}_SZ_{key}; its output format changed")
         sizes[key] = int(m.group(1))
     if sizes["IW"] or sizes["W"]:
-        raise CodegenError(f"{name}: CasADi asks for work arrays (iw {sizes['IW']}, w {sizes['W']}); the core "
-                           "takes none")
+        raise CodegenError(
+            f"{name}: CasADi asks for work arrays (iw {sizes['IW']}, w {sizes['W']}); the core takes none"
+        )
     ins, outs = slots(step)
     body = _rewrite(_body_of_f0(source, name), name, real, real_type, ins, outs)
     _check(body, name, real)
-    return CoreSource(name=name, body=body, inputs=ins, outputs=outs, sz_iw=sizes["IW"], sz_w=sizes["W"],
-                      copies=copies(body))
+    return CoreSource(
+        name=name, body=body, inputs=ins, outputs=outs, sz_iw=sizes["IW"], sz_w=sizes["W"], copies=copies(body)
+    )

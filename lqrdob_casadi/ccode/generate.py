@@ -36,8 +36,18 @@ from .templating import render_template
 # One shared default: CodegenOptions is frozen, so sharing the instance is safe.
 DEFAULT_OPTIONS = CodegenOptions()
 
-__all__ = ["CodegenOptions", "GeneratedCode", "REALS", "core_function", "context", "design_hash", "render",
-           "render_sil", "generate", "UnboundedOutputWarning"]
+__all__ = [
+    "CodegenOptions",
+    "GeneratedCode",
+    "REALS",
+    "core_function",
+    "context",
+    "design_hash",
+    "render",
+    "render_sil",
+    "generate",
+    "UnboundedOutputWarning",
+]
 
 
 class UnboundedOutputWarning(UserWarning):
@@ -129,8 +139,15 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
         f"{p}.h": render_template("controller.in.h", ctx, f"{p}.h"),
         f"{p}.c": render_template("controller.in.c", ctx, f"{p}.c"),
     }
-    return GeneratedCode(files=files, design_hash=ctx["design_hash"], options=options, core=core, step=step,
-                         context=ctx, parameters=controller_parameters(ctrl))
+    return GeneratedCode(
+        files=files,
+        design_hash=ctx["design_hash"],
+        options=options,
+        core=core,
+        step=step,
+        context=ctx,
+        parameters=controller_parameters(ctrl),
+    )
 
 
 def render_sil(design, code: GeneratedCode, name: str) -> str:
@@ -143,8 +160,13 @@ def render_sil(design, code: GeneratedCode, name: str) -> str:
     from .core import slots
 
     ins, outs = slots(controller_step(design.controller))
-    ctx = dict(code.context, sil=name, sil_int=casadi_int_type(),
-               sil_inputs=[s.__dict__ for s in ins], sil_outputs=[s.__dict__ for s in outs])
+    ctx = dict(
+        code.context,
+        sil=name,
+        sil_int=casadi_int_type(),
+        sil_inputs=[s.__dict__ for s in ins],
+        sil_outputs=[s.__dict__ for s in outs],
+    )
     return render_template("sil.in.c", ctx, f"{name}.c")
 
 
@@ -183,8 +205,17 @@ def generate(design, directory, *, options: CodegenOptions = DEFAULT_OPTIONS, ve
         write_vectors(tmp, r, x, u)
         vec = out / VECTORS
         os.replace(tmp, vec)
-    return GeneratedCode(files=code.files, design_hash=code.design_hash, options=options, core=code.core,
-                         step=code.step, context=code.context, directory=out, vectors=vec, parameters=code.parameters)
+    return GeneratedCode(
+        files=code.files,
+        design_hash=code.design_hash,
+        options=options,
+        core=code.core,
+        step=code.step,
+        context=code.context,
+        directory=out,
+        vectors=vec,
+        parameters=code.parameters,
+    )
 
 
 UNBOUNDED_MESSAGE = (

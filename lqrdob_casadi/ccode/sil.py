@@ -115,8 +115,12 @@ class CController:
         self._state = (ctypes.c_double * ((size() + 7) // 8))()  # 8-byte aligned storage
         self._init = getattr(lib, f"{p}_init")
         self._step = getattr(lib, f"{n}_step_d")
-        self._step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double,
-                               ctypes.POINTER(ctypes.c_double)]
+        self._step.argtypes = [
+            ctypes.c_void_p,
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.c_double,
+            ctypes.POINTER(ctypes.c_double),
+        ]
         self._get = getattr(lib, f"{n}_get")
         self._set_s = getattr(lib, f"{n}_set_s")
         self._step_params = None
@@ -144,8 +148,13 @@ class CController:
             if self._step_params is None:
                 raise CodegenError("step(p=...) needs a build with params=True")
             pv = np.ascontiguousarray(p, dtype=float)
-            flags = self._step_params(ctypes.byref(self._state), pv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                                      xp, float(r), ctypes.byref(u))
+            flags = self._step_params(
+                ctypes.byref(self._state),
+                pv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                xp,
+                float(r),
+                ctypes.byref(u),
+            )
         return u.value, int(flags)
 
     def set_params(self, p) -> int:
@@ -161,8 +170,15 @@ class CController:
         ns = self.ns
         v = np.zeros(ns + 6)
         self._get(ctypes.byref(self._state), v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
-        return {"s": v[:ns].copy(), "u": v[ns], "d_hat": v[ns + 1], "u_raw": v[ns + 2],
-                "flags": int(v[ns + 3]), "n_rejected": int(v[ns + 4]), "n_in_a_row": int(v[ns + 5])}
+        return {
+            "s": v[:ns].copy(),
+            "u": v[ns],
+            "d_hat": v[ns + 1],
+            "u_raw": v[ns + 2],
+            "flags": int(v[ns + 3]),
+            "n_rejected": int(v[ns + 4]),
+            "n_in_a_row": int(v[ns + 5]),
+        }
 
     def set_s(self, s) -> None:
         """Load ``s = (e_r, sigma, r_prev)`` into the state (the other fields stay)."""

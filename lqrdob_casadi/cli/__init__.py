@@ -93,6 +93,9 @@ def _run(args) -> int:
     except Exception as exc:  # a bug: say so in one line; LQRDOB_DEBUG=1 shows the traceback
         if os.environ.get("LQRDOB_DEBUG"):
             raise
-        print(_message(args.command, exc) + " (an internal error; please report it, with the traceback that "
-              "LQRDOB_DEBUG=1 shows)", file=sys.stderr)
+        print(
+            _message(args.command, exc) + " (an internal error; please report it, with the traceback that "
+            "LQRDOB_DEBUG=1 shows)",
+            file=sys.stderr,
+        )
         return 1

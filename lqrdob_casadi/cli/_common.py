@@ -12,8 +12,14 @@ from pathlib import Path
 from ..errors import EXIT_CODES, OutputPathError
 
 __all__ = [
-    "EXIT_OK", "EXIT_INPUT", "EXIT_DESIGN", "EXIT_CODES", "add_config_arguments", "load_config",
-    "check_output_dir", "Progress",
+    "EXIT_OK",
+    "EXIT_INPUT",
+    "EXIT_DESIGN",
+    "EXIT_CODES",
+    "add_config_arguments",
+    "load_config",
+    "check_output_dir",
+    "Progress",
 ]
 
 # The exit code of each failure class is the ``exit_code`` of its error (errors.EXIT_CODES, README).

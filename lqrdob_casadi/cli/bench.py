@@ -25,7 +25,9 @@ def benchmarks_dir() -> Path:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--smoke", action="store_true", help="a quick run (about a minute) that checks every benchmark works")
+    p.add_argument(
+        "--smoke", action="store_true", help="a quick run (about a minute) that checks every benchmark works"
+    )
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.add_argument("--out", help="where to write the results JSON (default: benchmarks/results.json for a full run)")
 

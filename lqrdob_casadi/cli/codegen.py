@@ -16,18 +16,35 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(p) -> None:
     add_config_arguments(p)
-    p.add_argument("-o", "--output", required=True, metavar="DIR",
-                   help="folder to write into (created; only the generated files are replaced)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="DIR",
+        help="folder to write into (created; only the generated files are replaced)",
+    )
     p.add_argument("--real", choices=REALS, default="double", help="C type of every number (default: double)")
     p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
-    p.add_argument("--params", action="store_true",
-                   help="gains in a <prefix>_params struct (retunable without recompiling) instead of constants")
-    p.add_argument("--input-max", type=float, default=INPUT_MAX, metavar="V",
-                   help=f"reject a sample with |x_i| or |r| above this as implausible (default {INPUT_MAX:g}; "
-                        "inf: NaN/Inf only)")
-    p.add_argument("--fault-after", type=int, default=None, metavar="N",
-                   help="latch FAULT and output 0 after N rejected samples in a row "
-                        f"(default: {FAULT_AFTER_S * 1e3:g} ms of samples)")
+    p.add_argument(
+        "--params",
+        action="store_true",
+        help="gains in a <prefix>_params struct (retunable without recompiling) instead of constants",
+    )
+    p.add_argument(
+        "--input-max",
+        type=float,
+        default=INPUT_MAX,
+        metavar="V",
+        help=f"reject a sample with |x_i| or |r| above this as implausible (default {INPUT_MAX:g}; inf: NaN/Inf only)",
+    )
+    p.add_argument(
+        "--fault-after",
+        type=int,
+        default=None,
+        metavar="N",
+        help="latch FAULT and output 0 after N rejected samples in a row "
+        f"(default: {FAULT_AFTER_S * 1e3:g} ms of samples)",
+    )
     p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
 
@@ -36,8 +53,9 @@ def run(args) -> int:
     from ..design import design
 
     check_output_dir(args.output, "-o")
-    options = CodegenOptions(prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max,
-                             fault_after=args.fault_after)
+    options = CodegenOptions(
+        prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max, fault_after=args.fault_after
+    )
     d = design(load_config(args))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
@@ -52,15 +70,30 @@ def run(args) -> int:
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
     u_max = float(d.controller.u_max)
     if args.json:
-        print(json.dumps({"directory": str(code.directory), "files": files, "design_sha256": code.design_hash,
-                          "prefix": options.prefix, "real": options.real, "params": options.params,
-                          "delay": int(d.controller.delay), "u_max": u_max if math.isfinite(u_max) else None,
-                          "input_max": options.input_max if math.isfinite(options.input_max) else None,
-                          "fault_after": code.context["fault_after"], "certified": bool(d.certified),
-                          "warnings": list(d.warnings)}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "directory": str(code.directory),
+                    "files": files,
+                    "design_sha256": code.design_hash,
+                    "prefix": options.prefix,
+                    "real": options.real,
+                    "params": options.params,
+                    "delay": int(d.controller.delay),
+                    "u_max": u_max if math.isfinite(u_max) else None,
+                    "input_max": options.input_max if math.isfinite(options.input_max) else None,
+                    "fault_after": code.context["fault_after"],
+                    "certified": bool(d.certified),
+                    "warnings": list(d.warnings),
+                },
+                indent=2,
+            )
+        )
     else:
         print(f"{d.config.name}: wrote {', '.join(files)} to {code.directory}")
-        print(f"  real = {options.real}, prefix = {options.prefix}, "
-              f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
-              f"delay = {d.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}")
+        print(
+            f"  real = {options.real}, prefix = {options.prefix}, "
+            f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
+            f"delay = {d.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
+        )
     return 0

@@ -23,7 +23,9 @@ def add_arguments(p) -> None:
     add_config_arguments(p)
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, metavar="S", help="reseed the spectra and the sensor noise")
-    p.add_argument("--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR")
+    p.add_argument(
+        "--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR"
+    )
 
 
 def _fmt(v, spec: str, scale: float = 1.0) -> str:
@@ -91,7 +93,11 @@ def run(args) -> int:
     print(_table(cmp))
     if dob is not None:
         ratio = dob.residual_rms / best.residual_rms
-        verdict = "is the best" if best is dob else f"is {ratio:.2f}x the best tuned ({best.name}, {best.residual_rms * 1e6:.3f} urad)"
+        verdict = (
+            "is the best"
+            if best is dob
+            else f"is {ratio:.2f}x the best tuned ({best.name}, {best.residual_rms * 1e6:.3f} urad)"
+        )
         print(f"DOB-LQR (tuned), {dob.residual_rms * 1e6:.3f} urad, {verdict}")
     for f in figures:
         print(f"wrote {f}")

@@ -22,7 +22,9 @@ def add_arguments(p) -> None:
     add_config_arguments(p)
     p.add_argument("--plot", metavar="DIR", help="write the figures (position, speed, disturbance) as PNG into DIR")
     p.add_argument(
-        "--controller", choices=("casadi", "c"), default="casadi",
+        "--controller",
+        choices=("casadi", "c"),
+        default="casadi",
         help="the step in the loop: the CasADi Function (default) or the generated C (software in the loop)",
     )
     p.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
@@ -46,7 +48,9 @@ def _companions(config) -> dict:
         if name == config.name:
             continue
         other = load_preset(name)
-        same_axis = all(np.array_equal(getattr(other.axis, m), getattr(config.axis, m)) for m in ("A1", "B1", "D2", "E1", "Dw"))
+        same_axis = all(
+            np.array_equal(getattr(other.axis, m), getattr(config.axis, m)) for m in ("A1", "B1", "D2", "E1", "Dw")
+        )
         if same_axis and other.scenario == config.scenario:
             out[f"LQR-DOB ({name})"] = other
     return out
@@ -118,7 +122,9 @@ def format_summary(cfg, res, perf, *, controller: str) -> str:
         f"simulation {res.wall_s:.3f} s (compile {res.compile_s:.2f} s, build {res.build_s:.2f} s)",
     ]
     if perf.diverged_at is not None:
-        lines.append(f"  DIVERGED at t = {perf.diverged_at:.4g} s: the scenario (delay, saturation) leaves the certified loop")
+        lines.append(
+            f"  DIVERGED at t = {perf.diverged_at:.4g} s: the scenario (delay, saturation) leaves the certified loop"
+        )
         return "\n".join(lines)
     if perf.position is not None:
         lines += [
@@ -167,16 +173,21 @@ def run(args) -> int:
                 comparison = compare(cfg, others=others, compiled=compiled, step=step, main=d)
                 res = comparison.results[comparison.rows[0].name]
         progress.phase("measuring")
-        perf = performance(res, z_final=commanded_final_position(d.axis, d.ref, cfg.scenario),
-                           state_names=d.axis.state_names)
+        perf = performance(
+            res, z_final=commanded_final_position(d.axis, d.ref, cfg.scenario), state_names=d.axis.state_names
+        )
         figures = []
         if args.plot:
             from ..analysis.plots import plot_runs
 
             progress.phase("writing the figures")
             runs_ = comparison.results if comparison is not None else {f"LQR-DOB ({cfg.name})": res}
-            figures = [str(p) for p in plot_runs(runs_, args.plot, state_names=d.axis.state_names,
-                                                 paper=not args.config, u_max=cfg.loop.u_max)]
+            figures = [
+                str(p)
+                for p in plot_runs(
+                    runs_, args.plot, state_names=d.axis.state_names, paper=not args.config, u_max=cfg.loop.u_max
+                )
+            ]
     if args.json:
         summary = simulation_summary(res, perf, comparison, name=cfg.name, controller=args.controller)
         summary["figures"] = figures

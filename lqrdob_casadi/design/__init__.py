@@ -188,8 +188,14 @@ def _design(config: Config, *, cross_check: bool) -> Design:
     kind = LqrKind(lc.method)
     # A given gain is analysed with the LMI of the loop it runs in: the sampled one.
     lqr = lqr_lmi(
-        ax, lc.Q, lc.R, Ts=None if kind is LqrKind.CONTINUOUS else Ts, K=lc.K if kind is LqrKind.GIVEN else None,
-        initial_error=lc.initial_error, robust=lc.robust, solver=config.solver,
+        ax,
+        lc.Q,
+        lc.R,
+        Ts=None if kind is LqrKind.CONTINUOUS else Ts,
+        K=lc.K if kind is LqrKind.GIVEN else None,
+        initial_error=lc.initial_error,
+        robust=lc.robust,
+        solver=config.solver,
     )
     K = lqr.K
     if oc.method != "given":

@@ -27,7 +27,7 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
         raise SolverMissingError(
             f"the SDP solver {name!r} is not installed (installed: {', '.join(cp.installed_solvers())}); "
             "install it, e.g. `pip install clarabel`, or choose another with the config's top-level key "
-            "solver = \"...\""
+            'solver = "..."'
         )
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):

@@ -27,7 +27,15 @@ from .controller import DiscreteController, closed_loop_matrix
 from .dob import DobDesign
 from .lqr import LqrDesign
 
-__all__ = ["Check", "LqrCertificate", "DobCertificate", "SampledLoopCertificate", "certify_lqr", "certify_dob", "certify_sampled"]
+__all__ = [
+    "Check",
+    "LqrCertificate",
+    "DobCertificate",
+    "SampledLoopCertificate",
+    "certify_lqr",
+    "certify_dob",
+    "certify_sampled",
+]
 
 # A definite matrix must clear zero by this fraction of its largest entry: a hundred times the
 # rounding error of a symmetric eigenvalue solve of these sizes.
@@ -118,7 +126,9 @@ class SampledLoopCertificate:
 
     @property
     def checks(self) -> tuple[Check, ...]:
-        return tuple(Check(f"rho(F={F:+g}) < 1", 1.0 - rho, rho < 1.0 - 1e-12) for F, rho in self.spectral_radius.items())
+        return tuple(
+            Check(f"rho(F={F:+g}) < 1", 1.0 - rho, rho < 1.0 - 1e-12) for F, rho in self.spectral_radius.items()
+        )
 
     @property
     def rho(self) -> float:

@@ -188,7 +188,9 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
     L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
     R0 = float(lc.R[0, 0])
 
-    ctrl0 = discretize(ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
+    ctrl0 = discretize(
+        ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=config.loop.u_max, delay=config.loop.delay
+    )
     if oc.method != "given" and not 0 < float((L @ ctrl0.Gamma)[0, 0]) < 1:
         from . import design
 

@@ -26,8 +26,18 @@ from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key,
 from .spread import Spread, parse_robustness
 
 __all__ = [
-    "Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA",
-    "load", "load_preset", "parse", "preset_text", "PRESETS", "DEFAULT_PRESET",
+    "Config",
+    "LoopConfig",
+    "LqrConfig",
+    "ObserverConfig",
+    "Key",
+    "SCHEMA",
+    "load",
+    "load_preset",
+    "parse",
+    "preset_text",
+    "PRESETS",
+    "DEFAULT_PRESET",
 ]
 
 PRESETS = ("paper", "paper-printed", "paper-jitter")  # paper-jitter: docs/jitter.md
@@ -181,8 +191,9 @@ def _axis_of(model: str, sec: dict, unc: dict) -> Axis:
         if k not in sec:
             raise ConfigError(f"[axis] {k} is missing (model = 'state_space')")
     return _model(
-        lambda: axis_mod.from_state_space(sec["A1"], sec["B1"], sec.get("C1"), state_names=sec.get("state_names"),
-                                          **unc),
+        lambda: axis_mod.from_state_space(
+            sec["A1"], sec["B1"], sec.get("C1"), state_names=sec.get("state_names"), **unc
+        ),
         "axis",
     )
 
@@ -206,7 +217,7 @@ def _reference(sec: dict, nx: int) -> ReferenceModel:
                 f"[reference] wn and zeta give a 2-state reference model, but this axis has {nx} states; give Ar and Br"
             )
         # xr'' + 2 zeta wn xr' + wn^2 xr = dc_gain wn^2 r: at rest xr = dc_gain r.
-        Ar = np.array([[0.0, 1.0], [-wn**2, -2 * zeta * wn]])
+        Ar = np.array([[0.0, 1.0], [-(wn**2), -2 * zeta * wn]])
         Br = np.array([[0.0], [dc * wn**2]])
     else:
         Ar = _matrix(sec, "reference", "Ar", (nx, nx))
@@ -346,7 +357,11 @@ def parse(data: dict, *, name: str = "config") -> Config:
     cname = v.safe_name("name", data["name"]) if "name" in data else _default_name(name)
     model = data["axis"]["model"]
     spread = parse_robustness(
-        data.get("robustness"), axis_model=model, A1=ax.A1, B1=ax.B1, has_lag=ax.nx == 3 and model != "state_space",
+        data.get("robustness"),
+        axis_model=model,
+        A1=ax.A1,
+        B1=ax.B1,
+        has_lag=ax.nx == 3 and model != "state_space",
         loop_delay=loop.delay,
     )
     return Config(cname, ax, ref, loop, lqr, obs, solver, scenario, spread)

@@ -229,8 +229,9 @@ def _fail(key: str, expected: str, got) -> ScenarioError:
 
 def _number(key: str, v, *, positive: bool = False, nonneg: bool = False, bound: float | None = None) -> float:
     expected = f"a number in [-{bound:g}, {bound:g}] (the uncertainty is norm-bounded)" if bound is not None else None
-    out = number(f"[scenario] {key}", v, error=ScenarioError, positive=positive, nonneg=nonneg, bound=bound,
-                 expected=expected)
+    out = number(
+        f"[scenario] {key}", v, error=ScenarioError, positive=positive, nonneg=nonneg, bound=bound, expected=expected
+    )
     if key != "duration":  # the duration has its own check: the samples and memory of the run
         check_magnitude(f"[scenario] {key}", out, error=ScenarioError)
     return out

@@ -180,8 +180,12 @@ def parse_psd(key: str, sec: dict) -> Spectrum:
     for i, ln in enumerate(raw):
         if not isinstance(ln, (list, tuple)) or len(ln) != 2:
             raise _fail(f"{key}.lines[{i}]", "a pair [frequency_hz, rms]", ln)
-        lines.append((_finite(f"{key}.lines[{i}][0]", ln[0], positive=True), _finite(f"{key}.lines[{i}][1]", ln[1], nonneg=True)))
-    opts = {k: _finite(f"{key}.{k}", sec.get(k, PSD_KEYS[k])) for k in ("floor", "slope", "f_min", "f_max", "resolution")}
+        lines.append(
+            (_finite(f"{key}.lines[{i}][0]", ln[0], positive=True), _finite(f"{key}.lines[{i}][1]", ln[1], nonneg=True))
+        )
+    opts = {
+        k: _finite(f"{key}.{k}", sec.get(k, PSD_KEYS[k])) for k in ("floor", "slope", "f_min", "f_max", "resolution")
+    }
     if opts["floor"] < 0:
         raise _fail(f"{key}.floor", "a PSD level >= 0 (units^2/Hz at 1 Hz)", opts["floor"])
     if not opts["f_min"] > 0:
@@ -189,7 +193,11 @@ def parse_psd(key: str, sec: dict) -> Spectrum:
     if not opts["f_max"] > opts["f_min"]:
         raise _fail(f"{key}.f_max", f"a frequency above f_min = {opts['f_min']:g} Hz", opts["f_max"])
     if not 0 < opts["resolution"] <= opts["f_max"] - opts["f_min"]:
-        raise _fail(f"{key}.resolution", f"a spacing in (0, f_max - f_min = {opts['f_max'] - opts['f_min']:g}] Hz", opts["resolution"])
+        raise _fail(
+            f"{key}.resolution",
+            f"a spacing in (0, f_max - f_min = {opts['f_max'] - opts['f_min']:g}] Hz",
+            opts["resolution"],
+        )
     seed = sec.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _fail(f"{key}.seed", "an integer >= 0", seed)

@@ -175,7 +175,7 @@ class Spread:
             names += e.names()
         if self.T is not None:
             names.append("T")
-        return names + ["delay", "F"]
+        return [*names, "delay", "F"]
 
     def draw(self, index: int) -> dict[str, float]:
         """Sample ``index``: relative deviations ``e`` of ``K, a, b`` and entries, ``T``, ``delay``, ``F``.
@@ -319,14 +319,15 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _fail("seed", "an integer >= 0", seed)
     state_space = axis_model == "state_space"
-    wrong = [k for k in (("A1", "B1") if not state_space else TF_KEYS + ("T",)) if k in data]
+    wrong = [k for k in (("A1", "B1") if not state_space else (*TF_KEYS, "T")) if k in data]
     if wrong:
         have = "K, a, b, T" if not state_space else "A1, B1"
         raise ConfigError(
             f"[robustness] {wrong[0]} does not apply to [axis] model = {axis_model!r}; spread its {have} instead"
         )
     default = {"rel": DEFAULT_REL}
-    tf, entries = (), ()
+    tf: tuple[tuple[str, RelSpread], ...] = ()
+    entries: tuple[EntrySpread, ...] = ()
     if state_space:
         mats = {"A1": np.asarray(A1, float), "B1": np.asarray(B1, float)}
         entries = tuple(

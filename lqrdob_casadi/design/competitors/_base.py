@@ -80,13 +80,19 @@ class Competitor:
         x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
         u, s_next, d_hat, u_raw = self._step(x, r, s, sat=saturated)
         fname = name or f"{type(self).__name__.lower()}_step"
-        return ca.Function(fname, [x, r, s], [u, s_next, d_hat, u_raw], ["x", "r", "s"], ["u", "s_next", "d_hat", "u_raw"])
+        return ca.Function(
+            fname, [x, r, s], [u, s_next, d_hat, u_raw], ["x", "r", "s"], ["u", "s_next", "d_hat", "u_raw"]
+        )
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(Ac, Bc, Cc, Dc)`` from the measured ``x`` to the control at the plant input (``r = 0``, linear)."""
         x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
         u, s_next, _, _ = self._step(x, r, s, sat=False)
-        jac = ca.Function("linearized", [x, r, s], [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)])
+        jac = ca.Function(
+            "linearized",
+            [x, r, s],
+            [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)],
+        )
         Ac, Bc, Cu, Du = (np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
         if self.delay:
             Cc = np.zeros((1, self.ns))

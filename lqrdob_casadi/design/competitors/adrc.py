@@ -84,12 +84,20 @@ class Adrc(Competitor):
 
     @classmethod
     def tuned(
-        cls, axis: Axis, Ts: float, wc: float, *, observer_ratio: float = DEFAULT_OBSERVER_RATIO,
-        u_max: float = math.inf, delay: int = 0,
+        cls,
+        axis: Axis,
+        Ts: float,
+        wc: float,
+        *,
+        observer_ratio: float = DEFAULT_OBSERVER_RATIO,
+        u_max: float = math.inf,
+        delay: int = 0,
     ) -> Adrc:
         """The ADRC of bandwidth ``wc`` (rad/s), ``wo = observer_ratio wc``, for ``axis`` sampled at ``Ts``."""
         if not (wc > 0 and observer_ratio > 0):
-            raise ModelError(f"ADRC wc and observer_ratio must be positive; got wc={wc!r}, observer_ratio={observer_ratio!r}")
+            raise ModelError(
+                f"ADRC wc and observer_ratio must be positive; got wc={wc!r}, observer_ratio={observer_ratio!r}"
+            )
         C1, A1, B1 = axis.C1, axis.A1, axis.B1
         hf = float((C1 @ B1)[0, 0])
         b0 = float((C1 @ A1 @ B1)[0, 0])

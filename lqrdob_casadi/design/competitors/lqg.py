@@ -102,9 +102,7 @@ class Lqg(Competitor):
         return u, ca.mtimes(Aa, xf) + Ba * u, xf[nx], u_raw
 
     @classmethod
-    def tuned(
-        cls, axis: Axis, Ts: float, K, q: float, noise_std, *, u_max: float = math.inf, delay: int = 0
-    ) -> Lqg:
+    def tuned(cls, axis: Axis, Ts: float, K, q: float, noise_std, *, u_max: float = math.inf, delay: int = 0) -> Lqg:
         """The LQG with LQR gain ``K`` and disturbance intensity ``q`` (V^2/sample) for sensor noise ``noise_std``."""
         std = np.asarray(noise_std, dtype=float).reshape(-1)
         if std.size != axis.nx or not np.all(np.isfinite(std)) or std.max(initial=0.0) <= 0:

@@ -81,11 +81,15 @@ class Pid(Competitor):
     def tuned(cls, axis: Axis, Ts: float, crossover_hz: float, *, u_max: float = math.inf, delay: int = 0) -> Pid:
         """The PID of the fixed shape whose sampled loop crosses over at ``crossover_hz`` (Hz)."""
         if not 0 < crossover_hz < 0.5 / Ts:
-            raise ConfigError(f"PID crossover_hz must lie in (0, {0.5 / Ts:g}) Hz (below Nyquist); got {crossover_hz!r}")
+            raise ConfigError(
+                f"PID crossover_hz must lie in (0, {0.5 / Ts:g}) Hz (below Nyquist); got {crossover_hz!r}"
+            )
         wc = 2 * math.pi * crossover_hz
         Tf = 1.0 / (LEAD_RATIO * wc)
         Td = LEAD_RATIO / wc - Tf
-        unit = cls("PID", Ts, u_max, delay, axis.nx, crossover_hz, "crossover (Hz)", 1.0, wc / INTEGRAL_RATIO, Td, Tf, axis.C1)
+        unit = cls(
+            "PID", Ts, u_max, delay, axis.nx, crossover_hz, "crossover (Hz)", 1.0, wc / INTEGRAL_RATIO, Td, Tf, axis.C1
+        )
         # |C(z) P(z)| at z = exp(j wc Ts) with Kp = 1 (delay included): Kp = 1 / that.
         Ac, Bc, Cc, Dc = unit.state_space()
         Phi, Gam = zoh(axis.A1, axis.B1, Ts)
@@ -93,4 +97,17 @@ class Pid(Competitor):
         Px = np.linalg.solve(z * np.eye(axis.nx) - Phi, Gam)  # x per unit u
         Cz = Cc @ np.linalg.solve(z * np.eye(Ac.shape[0]) - Ac, Bc) + Dc
         Kp = 1.0 / abs((Cz @ Px)[0, 0])
-        return cls("PID", Ts, u_max, delay, axis.nx, crossover_hz, "crossover (Hz)", Kp, Kp * wc / INTEGRAL_RATIO, Kp * Td, Tf, axis.C1)
+        return cls(
+            "PID",
+            Ts,
+            u_max,
+            delay,
+            axis.nx,
+            crossover_hz,
+            "crossover (Hz)",
+            Kp,
+            Kp * wc / INTEGRAL_RATIO,
+            Kp * Td,
+            Tf,
+            axis.C1,
+        )
