@@ -2,7 +2,7 @@
 
 Every method simulates the same sampled-data loop (the step at ``t_k = k Ts``, its ``u`` held over
 the sample, the plant integrated between samples) and is judged by its wall time and by the largest
-deviation of its plant state from :func:`lqrdob_casadi.analysis.simulate.simulate_reference` (DOP853,
+deviation of its plant state from :func:`lqrdob_casadi.analysis.reference.simulate_reference` (DOP853,
 rtol 1e-12) over the samples it ran. Wall times cover the simulation only: like the toolkit's
 ``wall_s``, they leave out computing the input signals where a method takes them as data.
 
@@ -82,7 +82,7 @@ def _reference_key(design, scenario) -> str:
 
 def reference(design, scenario, cache: Path) -> tuple[np.ndarray, dict]:
     """``simulate_reference`` on the scenario, from the cache when the same inputs ran before."""
-    from lqrdob_casadi.analysis.simulate import simulate_reference
+    from lqrdob_casadi.analysis.reference import simulate_reference
 
     cache.mkdir(parents=True, exist_ok=True)
     path = cache / f"reference-{_reference_key(design, scenario)}.npy"

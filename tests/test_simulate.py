@@ -8,7 +8,8 @@ import pytest
 import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.performance import performance
-from lqrdob_casadi.analysis.simulate import simulate, simulate_reference
+from lqrdob_casadi.analysis.reference import simulate_reference
+from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.ccode.build import compile_function
 from lqrdob_casadi.design import design
 from lqrdob_casadi.errors import ScenarioError

@@ -15,8 +15,9 @@ composed with ``mapaccum`` over up to ``CHUNK_BLOCKS`` blocks of samples, the st
 chunks, through generated and compiled C where a compiler is present and CasADi's virtual machine
 otherwise. Above ``UNROLL_MAX`` RK4 sub-steps a sample (a slow ``Ts``) the sub-steps are folded, not
 written out, so the generated C does not grow with them. A run longer than ``MEMORY_BUDGET`` allows
-is refused before it starts (:func:`check_run_length`). :func:`simulate_reference` is the slow second method for tests:
-the same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis matrices.
+is refused before it starts (:func:`check_run_length`).
+:func:`~lqrdob_casadi.analysis.reference.simulate_reference` is the slow second method for tests: the
+same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis matrices.
 """
 
 from __future__ import annotations
@@ -49,7 +50,6 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
 __all__ = [
     "SimResult",
     "simulate",
-    "simulate_reference",
     "sample_function",
     "rk4_function",
     "default_substeps",
@@ -411,52 +411,4 @@ def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
         u_applied=u_applied,
         delay=scenario.delay,
         **info,
-    )
-
-
-def simulate_reference(
-    axis: Axis,
-    controller: DiscreteController,
-    scenario: Scenario,
-    *,
-    step: ca.Function | None = None,
-    rtol: float = 1e-12,
-    atol: float = 1e-14,
-) -> SimResult:
-    """The same loop with the plant integrated by ``solve_ivp`` (DOP853) between samples.
-
-    A second method for tests: a Python loop over the samples (about a millisecond each), the plant
-    written from the axis matrices with numpy, the signals evaluated wherever DOP853 asks.
-    """
-    from scipy.integrate import solve_ivp
-
-    Ts, nx = controller.Ts, axis.nx
-    step, p = _step_and_parameters(controller, step)
-    extra = [p] if p.size else []
-    t = _grid(scenario, Ts)
-    noise = _noise(scenario, t.size) if scenario.has_noise else None
-    B1, Dw = axis.B1[:, 0], axis.Dw
-    DE = axis.D2 @ axis.E1
-    r = scenario.r(t)
-
-    def rhs(tau, x, u):
-        w = np.array([sig(tau) for sig in scenario.w]).reshape(-1)
-        return (axis.A1 + float(scenario.F(tau)) * DE) @ x + B1 * (u + float(scenario.d(tau))) + Dw @ w
-
-    t1 = time.perf_counter()
-    x = np.asarray(scenario.x0, dtype=float)
-    s = np.zeros(step.size1_in(2))
-    u_prev = 0.0
-    y = np.empty((t.size, nx + s.size + 3))
-    for k in range(t.size):
-        x_meas = x + noise[k] if noise is not None else x
-        u_k, s_k, d_hat_k, u_raw_k = step(x_meas, r[k], s, *extra)
-        u, s_next, d_hat, u_raw = float(u_k), np.asarray(s_k).ravel(), float(d_hat_k), float(u_raw_k)
-        y[k] = np.concatenate([x, s, [u, u_raw, d_hat]])
-        u_applied = u_prev if scenario.delay else u
-        sol = solve_ivp(rhs, (t[k], t[k] + Ts), x, method="DOP853", rtol=rtol, atol=atol, args=(u_applied,))
-        x, s, u_prev = sol.y[:, -1], s_next, u
-    wall_s = time.perf_counter() - t1
-    return _result(
-        axis, controller, scenario, t, y, noise, wall_s=wall_s, compile_s=0.0, build_s=0.0, compiled=False, substeps=0
     )
