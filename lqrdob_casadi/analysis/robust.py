@@ -15,7 +15,6 @@ for the sampled loop frozen at both extremes of the scenario's ``F(t)``; ``passe
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
 import math
@@ -30,6 +29,7 @@ from ..errors import ConfigError
 from ..model.spread import MARGIN_SPEC_KEYS, SIMULATION_SPEC_KEYS, SPEC_KEYS
 from . import engine, robust_sim
 from .engine import METRICS, Job
+from .robust_csv import OrderedWriter, read_rows, truncate_partial_line
 
 __all__ = [
     "MARGIN_COLUMNS",
@@ -138,32 +138,6 @@ def _checked(job: Job) -> tuple[str, ...]:
     return tuple(k for k in job.spread.spec.keys if k in keys)
 
 
-def _format(v) -> str:
-    if isinstance(v, bool | np.bool_):
-        return "true" if v else "false"
-    if isinstance(v, int | np.integer):
-        return str(int(v))
-    return repr(float(v))  # round-trips: the file holds the exact doubles
-
-
-def _parse(key: str, v: str):
-    if key in ("sample", "delay"):
-        return int(v)
-    if key in ("stable", "certified", "passes_spec"):
-        return v == "true"
-    return float(v)
-
-
-def read_rows(path: str | Path) -> list[dict]:
-    """The complete rows of a study's CSV, by sample (a last line cut short is ignored)."""
-    with open(path, newline="") as f:
-        text = f.read()
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    rows = list(csv.DictReader(text.splitlines()))
-    return sorted(({k: _parse(k, v) for k, v in r.items()} for r in rows), key=lambda r: r["sample"])
-
-
 def _fingerprint(job: Job, cols: list[str]) -> str:
     """What the rows depend on: the spread, the seed, the design, the scenario, the columns."""
     ctrl = job.controller
@@ -171,34 +145,6 @@ def _fingerprint(job: Job, cols: list[str]) -> str:
     parts += [np.asarray(getattr(ctrl, k)).tobytes().hex() for k in ("K1", "K2", "K", "L")]
     parts += [np.asarray(getattr(job.config.axis, k)).tobytes().hex() for k in ("A1", "B1", "D2", "E1", "Dw")]
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
-
-
-class _OrderedWriter:
-    """Writes rows to the CSV in sample order as chunks arrive in any order."""
-
-    def __init__(self, path, cols, todo, *, append: bool):
-        self.cols, self.todo, self.pos = cols, todo, 0
-        self.pending: dict[int, dict] = {}
-        self.f = None
-        if path is not None:
-            self.f = open(path, "a" if append else "w", newline="")
-            if not append:
-                self.f.write(",".join(cols) + "\n")
-
-    def add(self, rows) -> None:
-        for r in rows:
-            self.pending[r["sample"]] = r
-        while self.pos < len(self.todo) and self.todo[self.pos] in self.pending:
-            r = self.pending.pop(self.todo[self.pos])
-            if self.f is not None:
-                self.f.write(",".join(_format(r[c]) for c in self.cols) + "\n")
-            self.pos += 1
-        if self.f is not None:
-            self.f.flush()
-
-    def close(self) -> None:
-        if self.f is not None:
-            self.f.close()
 
 
 _WORKER_JOB: Job | None = None
@@ -286,14 +232,14 @@ def run_robust(
                 f"(fingerprint {old.get('fingerprint')!r}, now {fp!r}); remove it or choose another --out"
             )
         done = {r["sample"]: r for r in read_rows(out) if r["sample"] < n}
-        _truncate_partial_line(out)
+        truncate_partial_line(out)
         append = True
     if meta is not None:
         meta.write_text(json.dumps({"fingerprint": fp, "seed": job.spread.seed, "columns": cols}) + "\n")
     todo = [i for i in range(n) if i not in done]
     size = chunk or (CHUNK_SIMULATE if job.simulate else CHUNK_RHO)
     tasks = _chunks(todo, size)
-    writer = _OrderedWriter(out, cols, todo, append=append)
+    writer = OrderedWriter(out, cols, todo, append=append)
     rows = list(done.values())
     t0 = time.perf_counter()
     bar = _bar(len(todo), progress)
@@ -311,13 +257,6 @@ def run_robust(
         job, rows, wall_s=wall, evaluated=len(todo), workers=1 if scheduler else workers, scheduler=scheduler
     )
     return report, rows
-
-
-def _truncate_partial_line(path) -> None:
-    with open(path, "rb+") as f:
-        data = f.read()
-        if data and not data.endswith(b"\n"):
-            f.truncate(data.rfind(b"\n") + 1)
 
 
 def _bar(total, enabled):
