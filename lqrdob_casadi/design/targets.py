@@ -133,15 +133,10 @@ class TargetDesign:
         }
 
 
-def _vertices(config: Config) -> tuple[float, ...]:
-    ax = config.axis
-    return (-1.0, 0.0, 1.0) if np.any(ax.D2) and np.any(ax.E1) else (0.0,)
-
-
 def _figures_of(config: Config, controller, vertices=None) -> dict:
     f = default_frequencies(config.loop.Ts, N_FREQ)
     out = []
-    for F in _vertices(config) if vertices is None else vertices:
+    for F in config.axis.vertices(nominal=True) if vertices is None else vertices:
         a = loop_margins(config.axis, controller, F=F, frequencies=f, transfers=False)
         if not a.stable:
             return {
