@@ -36,6 +36,32 @@ def _load() -> float | None:
     return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
 
+def _burn(n: int) -> int:
+    s = 0
+    for i in range(n):
+        s += i * i
+    return s
+
+
+def parallelism_available(n: int = 10_000_000) -> float:
+    """Speed-up of two processes of plain Python arithmetic over one: what two cores give right now.
+
+    On a machine shared with other jobs this is below 2 whatever the code; the workers' speed-up of
+    the study is to be read against it.
+    """
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    _burn(n)
+    _burn(n)
+    serial = time.perf_counter() - t0
+    with mp.get_context("fork").Pool(2) as pool:
+        t0 = time.perf_counter()
+        pool.map(_burn, [n, n])
+        parallel = time.perf_counter() - t0
+    return serial / parallel
+
+
 def _cpu_s() -> float:
     """User + system seconds of this process and of its reaped children (the pool's workers)."""
     import resource
@@ -131,11 +157,14 @@ def run(d, cfg, build: Path, *, smoke: bool) -> dict:
     fast_job = _job(cfg, d, simulate=False)
     n_big, n_ratio, n_fast = (16, 8, 4000) if smoke else (1000, 200, 100_000)
     res = {"spread": "K, a, b +-20 % uniform, delay 0 or 1", "duration_s": sim_job.config.scenario.duration}
+    burn = 2_000_000 if smoke else 10_000_000
     log(f"robust: {n_ratio} simulated samples on 1 and 2 workers")
+    res["parallelism_before"] = parallelism_available(burn)
     one = _timed(sim_job, build / "w1.csv", samples=n_ratio, workers=1)
     two = _timed(sim_job, build / "w2.csv", samples=n_ratio, workers=2)
     res["workers_1"], res["workers_2"] = one, two
     res["speedup_2_workers"] = one["wall_s"] / two["wall_s"]
+    res["parallelism_after"] = parallelism_available(burn)
     log(f"robust: {n_big} simulated samples on 2 workers")
     res["simulate_big"] = _timed(sim_job, build / "big.csv", samples=n_big, workers=2)
     res["simulate_big"]["controller_steps"] = n_big * (round(sim_job.config.scenario.duration / d.controller.Ts) + 1)
