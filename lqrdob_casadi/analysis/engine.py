@@ -255,7 +255,7 @@ def F_peak(job: Job) -> float:
     sc = job.config.scenario
     if sc is None:
         raise ConfigError("the config has no [scenario]; build it with lqrdob_casadi.model.config.parse")
-    return float(np.max(np.abs(sc.F(sim._grid(sc, job.controller.Ts)))))
+    return float(np.max(np.abs(sc.F(sim.time_grid(sc, job.controller.Ts)))))
 
 
 def values(job: Job, draw: dict) -> dict:

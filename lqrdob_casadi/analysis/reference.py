@@ -18,7 +18,7 @@ import numpy as np
 from ..design.controller import DiscreteController
 from ..model.axis import Axis
 from ..model.scenario import Scenario
-from .simulate import SimResult, _grid, _noise, _result, _step_and_parameters
+from .simulate import SimResult, _noise, _result, _step_and_parameters, time_grid
 
 __all__ = ["simulate_reference"]
 
@@ -42,7 +42,7 @@ def simulate_reference(
     Ts, nx = controller.Ts, axis.nx
     step, p = _step_and_parameters(controller, step)
     extra = [p] if p.size else []
-    t = _grid(scenario, Ts)
+    t = time_grid(scenario, Ts)
     noise = _noise(scenario, t.size) if scenario.has_noise else None
     B1, Dw = axis.B1[:, 0], axis.Dw
     DE = axis.D2 @ axis.E1

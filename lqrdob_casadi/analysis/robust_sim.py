@@ -134,7 +134,7 @@ def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimRes
     """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
     ctrl, sc = job.controller, job.config.scenario
     n, nx = plant.nx, ctrl.nx
-    t = sim._grid(sc, ctrl.Ts)
+    t = sim.time_grid(sc, ctrl.Ts)
     run, substeps, n_blocks = _compiled_loop(job, n, t.size)
     t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
     data = _scenario_data(sc, t_run, ctrl.Ts, substeps)
@@ -145,7 +145,7 @@ def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimRes
     x0 = np.concatenate([sc.x0, np.zeros(n - nx)])
     acc0 = np.concatenate([x0, np.zeros(ctrl.ns + 1), p, q, [F_gain, float(delay)]])
     y = np.empty((n_blocks * sim.BLOCK, n + ctrl.ns + 3))
-    sim._evaluate(run, acc0, data, y)
+    sim.evaluate_run(run, acc0, data, y)
     y = y[: t.size]
     x, s = y[:, :n], y[:, n : n + ctrl.ns]
     xr, sigma = ctrl.split_state(s)
@@ -218,4 +218,4 @@ def measures(job, res) -> dict:
 def precompile(job) -> None:
     """Build (or load from the cache) the compiled loop of ``job``'s plants in this process."""
     n = job.config.axis.nx + (1 if job.spread.T is not None else 0)
-    _compiled_loop(job, n, sim._grid(job.config.scenario, job.controller.Ts).size)
+    _compiled_loop(job, n, sim.time_grid(job.config.scenario, job.controller.Ts).size)

@@ -50,6 +50,8 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
 __all__ = [
     "SimResult",
     "simulate",
+    "time_grid",
+    "evaluate_run",
     "sample_function",
     "rk4_function",
     "default_substeps",
@@ -115,7 +117,8 @@ def _is_expression(step: ca.Function) -> bool:
     return step.is_a("SXFunction") or step.is_a("MXFunction")
 
 
-def _grid(scenario: Scenario, Ts: float) -> np.ndarray:
+def time_grid(scenario: Scenario, Ts: float) -> np.ndarray:
+    """The sample times ``k Ts`` of a run, ``0 <= t <= duration`` (shared by every simulator of the loop)."""
     n = int(np.floor(scenario.duration / Ts + 1e-9)) + 1
     if n < 2:
         raise ScenarioError(
@@ -242,7 +245,7 @@ def simulate(
     reuse = step is None
     step, p = _step_and_parameters(controller, step)
     check_run_length(axis, scenario, Ts, ns=step.size1_in(2), substeps=substeps)
-    t = _grid(scenario, Ts)
+    t = time_grid(scenario, Ts)
     n = t.size
     n_blocks = -(-n // BLOCK)
     # A long run is evaluated in chunks of CHUNK_BLOCKS blocks through one Function, the state carried
@@ -268,7 +271,7 @@ def simulate(
         k = slice(c * rows, (c + 1) * rows)
         data = sample_data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k])
         t1 = time.perf_counter()
-        acc = _evaluate(run, acc, data, y[k])
+        acc = evaluate_run(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1
     return _result(
         axis,
@@ -285,7 +288,7 @@ def simulate(
     )
 
 
-def _evaluate(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
+def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Evaluate the run on numpy memory, without converting to and from DM.
 
     A C-contiguous ``(samples, rows)`` array is, byte for byte, CasADi's column-major
