@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def _samples(duration: float, Ts: float) -> int:
-    """The simulator's grid: samples at 0, Ts, ... up to the duration (as ``simulate._grid``)."""
+    """The simulator's grid: samples at 0, Ts, ... up to the duration (as ``simulate.time_grid``)."""
     return int(np.floor(duration / Ts + 1e-9)) + 1
 
 

@@ -99,7 +99,7 @@ def _map_vs_loop(job, n_plants: int) -> dict:
     from lqrdob_casadi.symbolic import controller_parameters
 
     ctrl, sc = job.controller, job.config.scenario
-    t = sim._grid(sc, ctrl.Ts)
+    t = sim.time_grid(sc, ctrl.Ts)
     run, substeps, n_blocks = robust_sim._compiled_loop(job, job.config.axis.nx, t.size)
     data = ca.DM(
         robust_sim._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(
