@@ -25,6 +25,8 @@ SATURATED, REJECTED_INPUT, REJECTED_RESULT, REJECTED_PARAMS, FAULT = 1, 2, 4, 8,
 STRICT = ["-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Wcast-qual", "-Werror"]
 STRICT_C = ["-std=c99", *STRICT, "-Wstrict-prototypes", "-Wmissing-prototypes", "-O2"]
 STRICT_CXX = ["-x", "c++", "-std=c++11", *STRICT, "-Wmissing-declarations", "-O2"]
+# The advisory MISRA C:2012 rules the generated C deviates from, as codegen/README.md documents them.
+MISRA_DEVIATIONS = {"2.5", "8.7"}
 M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 
 

@@ -11,7 +11,7 @@ import shutil
 import subprocess
 
 import pytest
-from codegen_support import CODEGEN, ROOT, STRICT_C, U_MAX, design_of, run, tool
+from codegen_support import CODEGEN, MISRA_DEVIATIONS, ROOT, STRICT_C, U_MAX, design_of, run, tool
 
 from lqrdob_casadi.ccode import CodegenOptions, generate, sil
 
@@ -96,9 +96,6 @@ def test_the_readme_isr_example_builds_with_and_without_a_limit(u_max, tmp_path)
     )
     (tmp_path / "isr.c").write_text(stubs + _isr_example())
     run(["gcc", *STRICT_C, "-I", tmp_path, "-c", tmp_path / "isr.c", "-o", tmp_path / "isr.o"])
-
-
-MISRA_DEVIATIONS = {"2.5", "8.7"}
 
 
 @tool("cppcheck")

@@ -222,3 +222,19 @@ def test_a_1_s_outage_latches_the_fault_and_init_restarts_tracking(undisturbed):
     z_long = closed_loop(controller(d), d, z.size)
     after = end + 100 + 8 * 5000
     assert np.max(np.abs(z[after:] - z_long[after:])) < 1e-4
+
+
+def test_from_rest_every_sample_within_an_accepted_input_bound_is_computed_without_overflow():
+    # The generator accepts input_max = 1e30 for float (its bound on every number the step computes
+    # from rest is below FLT_MAX / 1e3): the C float step, from rest, must accept the box's corners
+    # and agree with the CasADi step there.
+    d = design_of(U_MAX, 0)
+    c = controller(d, real="float", input_max=1e30)
+    for x0 in (-1e30, 1e30):
+        for x1 in (-1e30, 1e30):
+            for r in (-1e30, 1e30):
+                c.reset()
+                _, flags = c.step([x0, x1], r)
+                assert not flags & REJECTED_RESULT
+                raw = float(controller_step(d.controller)([x0, x1], r, np.zeros(d.controller.ns))[3])
+                assert c.state()["u_raw"] == pytest.approx(raw, rel=1e-5)

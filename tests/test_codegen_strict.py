@@ -243,9 +243,10 @@ def test_the_core_generator_refuses_a_step_that_needs_libm_or_sparse_slots():
 def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():
     from lqrdob_casadi.errors import CodegenError
 
-    with pytest.raises(CodegenError, match="input_max = 1e\\+30 is too large for real = float"):
-        render(design_of(U_MAX, 0), CodegenOptions(real="float", input_max=1e30))
-    render(design_of(U_MAX, 0), CodegenOptions(real="double", input_max=1e30))  # double has the room
+    # An input is itself a number the step holds: a bound within 1e3 of FLT_MAX can never be proven safe.
+    with pytest.raises(CodegenError, match="input_max = 1e\\+36 is too large for real = float"):
+        render(design_of(U_MAX, 0), CodegenOptions(real="float", input_max=1e36))
+    render(design_of(U_MAX, 0), CodegenOptions(real="double", input_max=1e36))  # double has the room
 
 
 def test_result_copies_are_found_only_for_unchanged_copies_of_bounded_inputs_or_results():

@@ -29,12 +29,17 @@ import warnings
 import casadi as ca
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from ..design.controller import DiscreteController
 from ..errors import ScenarioError
 from ..model.axis import Axis
 from ..model.scenario import Scenario
 from ..symbolic import controller_parameters, controller_step
 from .result import SimResult
+
+if TYPE_CHECKING:
+    from ..design.competitors import Competitor
 from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)
     DEFAULT_SUBSTEPS,
     H_LAMBDA_MAX,
@@ -132,12 +137,14 @@ def _noise(scenario: Scenario, n: int) -> np.ndarray:
     return rng.standard_normal((n, len(scenario.noise_std))) * np.asarray(scenario.noise_std)
 
 
-def _step_and_parameters(controller: DiscreteController, step: ca.Function | None):
+def _step_and_parameters(controller: DiscreteController | Competitor, step: ca.Function | None):
     """The step to run and its parameter vector (empty for a step without the ``p`` input)."""
-    if step is None:
+    if not isinstance(controller, DiscreteController):  # a competitor: its own step, gains folded in
+        step = controller.step_function() if step is None else step
+    elif step is None:
         # The parametric step is controller_step with the gains as data instead of folded constants.
         return controller_step(controller, parametric=True), controller_parameters(controller)
-    if step.n_in() == 4:
+    if step.n_in() == 4 and isinstance(controller, DiscreteController):
         return step, controller_parameters(controller)
     if step.n_in() != 3 or step.n_out() != 4:
         raise ValueError(
@@ -202,7 +209,7 @@ def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache
 
 def simulate(
     axis: Axis,
-    controller: DiscreteController,
+    controller: DiscreteController | Competitor,
     scenario: Scenario,
     *,
     step: ca.Function | None = None,
@@ -242,7 +249,7 @@ def simulate(
     substeps = default_substeps(axis, Ts) if substeps is None else substeps
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
-    reuse = step is None
+    reuse = step is None and isinstance(controller, DiscreteController)  # gains as data: one loop for all
     step, p = _step_and_parameters(controller, step)
     check_run_length(axis, scenario, Ts, ns=step.size1_in(2), substeps=substeps)
     t = time_grid(scenario, Ts)

@@ -14,25 +14,18 @@ import casadi as ca
 import numpy as np
 
 from ..errors import CodegenError
-from ..symbolic import controller_parameters, parameter_layout
+from ..symbolic import parameter_layout
+from .bound import magnitude_bound
 from .core import CoreSource, c_literal
 from .options import CodegenOptions
+from .target import PARAMETER_DOCS, Target, u_limit
 
 __all__ = ["context", "casadi_int_type", "state_units", "PARAMETER_DOCS"]
 
-# What each entry of symbolic.parameter_layout is (the comments of <prefix>_params and of the core).
-PARAMETER_DOCS = {
-    "K1": "model-matching gain on the reference state xr (Assumption 2)",
-    "K2": "model-matching gain on the reference r",
-    "K": "LQR gain on the tracking error x - xr",
-    "L": "observer gain, d_hat = sigma + L x (eq. 25)",
-    "Phi_minus_I": "Phi - I: the plant's ZOH over Ts less the identity, the per-sample increment",
-    "Gamma": "the plant's ZOH input matrix over Ts; L Gamma is the observer's gain per sample",
-    "Phi_r_minus_I": "Phi_r - I: the reference model's ZOH over Ts less the identity",
-    "M_r": "equilibrium of the sampled reference model per unit r, (I - Phi_r)^-1 Gamma_r = -Ar^-1 Br",
-    "Phi_r_M_r": "Phi_r M_r, the reference model's response to a change of r",
-    "u_max": "actuator limit, |u| <= u_max (units of u); REAL_MAX for none",
-}
+# The margin kept below the largest real: the bound on every number the step computes from rest
+# must stay a thousand times below it, so rounding in the bound itself cannot matter.
+OVERFLOW_MARGIN = 1e-3
+
 # Units of the states the axis models name (model.axis.from_transfer_function / from_motor_constants:
 # position and speed of the mirror, and the lagged motor voltage); u is the motor voltage there.
 _UNITS = {"position": "rad", "speed": "rad/s", "lag": "V"}
@@ -61,84 +54,105 @@ def _ident(name: str) -> str:
     return out if out and not out[0].isdigit() else f"X_{out}"
 
 
-def _state_layout(ctrl, x_units, u_unit, r_unit):
-    nx = ctrl.nx
-    rows = [
-        (
-            "E_R",
-            0,
-            nx,
-            "e_r[0..NX-1]: reference model state minus its equilibrium, xr = e_r + M_r r_prev",
-            "units of x",
-        ),
-        ("SIGMA", nx, 1, "observer state, d_hat = sigma + L x", u_unit or "units of u"),
-        ("R_PREV", nx + 1, 1, "the reference of the previous sample", r_unit or "units of r"),
-    ]
-    if ctrl.delay:
+def _unit(kind: str, u_unit, r_unit) -> str:
+    """A state entry's unit from its kind (:class:`~.target.StateEntry`), in the axis's units where known."""
+    per = {"y": "", "y/s": "/s", "y/s^2": "/s^2"}
+    if kind == "u":
+        return u_unit or "units of u"
+    if kind == "x":
+        return "units of x"
+    if kind in per:
+        return f"{r_unit}{per[kind]}" if r_unit else "units of C1 x" + per[kind].replace("/", " per ")
+    raise CodegenError(f"unknown unit kind {kind!r} of a state entry")
+
+
+def _state_layout(target: Target, u_unit, r_unit):
+    rows, i = [], 0
+    for e in target.state:
         rows.append(
-            ("U_PREV", nx + 2, 1, "the control computed last sample, applied over this one", u_unit or "units of u")
+            dict(macro=e.macro, symbol=e.name, index=i, size=e.size, doc=e.doc, unit=_unit(e.unit, u_unit, r_unit))
         )
-    if sum(n for _, _, n, _, _ in rows) != ctrl.ns:
-        raise CodegenError(f"the state layout covers {sum(n for *_, n, _, _ in rows)} of the step's {ctrl.ns} states")
-    return [dict(macro=m, index=i, size=n, doc=doc, unit=unit) for m, i, n, doc, unit in rows]
+        i += e.size
+    ns = int(target.controller.ns)
+    if i != ns:
+        raise CodegenError(f"the state layout covers {i} of the step's {ns} states")
+    return rows
 
 
-def _recovery_bound(values, nx: int, input_max: float, real: str) -> None:
+def _recovery_bound(step: ca.Function, params, input_max: float, real: str) -> None:
     """Refuse an ``input_max`` from which a step at rest could overflow: that is what makes recovery provable.
 
-    From rest every result is a sum of at most ``nx + 3`` products of at most four parameters with
-    one input; ``(1 + sum |p|)^4 (nx + 3) input_max`` bounds them all.
+    :func:`.bound.magnitude_bound` follows the generated step's own instructions with magnitudes,
+    from rest (``s = 0``) with every ``x_i`` and ``r`` within ``input_max`` (and the default
+    parameters, with ``--params``): every number the code computes stays below that bound. A
+    parameter that is not finite is ``u_max`` of a design without a limit (``REAL_MAX`` in C, the
+    only number ``<prefix>_params_set`` lets be infinite): it is only compared with and selected
+    against ``u_raw``, and never selected for a finite ``u_raw``, so it counts as 0.
     """
     if math.isinf(input_max):
         return
-    finite = np.abs(values[np.isfinite(values)])
-    bound = (1.0 + float(finite.sum())) ** 4 * (nx + 3) * input_max
+    p = None if params is None else np.where(np.isfinite(params), np.abs(params), 0.0)
+    bounds = {"x": input_max, "r": input_max, "s": 0.0, "p": p if p is not None else 0.0}
+    bound = magnitude_bound(step, [bounds[step.name_in(i)] for i in range(step.n_in())])
     real_max = float(np.finfo(np.float32 if real == "float" else np.float64).max)
-    if not bound < 1e-3 * real_max:
+    if not bound < OVERFLOW_MARGIN * real_max:
         raise CodegenError(
             f"input_max = {input_max:g} is too large for real = {real}: a step from rest could overflow "
             f"(bound {bound:.3g} against {real_max:.3g}); give a smaller plausibility bound"
         )
 
 
-def context(design, options: CodegenOptions, core: CoreSource, step: ca.Function) -> dict:
-    """Everything the templates print, for this design and these options (without the hash)."""
-    ctrl, axis = design.controller, design.axis
+def _blocks(layout, values, lit, docs=None):
+    """``parameter_layout``-shaped rows (name, rows, cols, size, offset, doc[, literals])."""
+    out, k = [], 0
+    for name, rows, cols, doc in layout:
+        n = rows * cols
+        row = dict(name=name, rows=rows, cols=cols, size=n, offset=k, doc=doc)
+        if values is not None:
+            row["literals"] = [lit(float(v)) for v in values[k : k + n]]
+        out.append(row)
+        k += n
+    return out
+
+
+def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.Function) -> dict:
+    """Everything the templates print, for this controller and these options (without the hash)."""
+    ctrl, axis = target.controller, target.axis
     p, real = options.prefix, options.real
     P = p.upper()
-    nx = ctrl.nx
-    values = controller_parameters(ctrl)
-    u_max = float(ctrl.u_max)
-    if math.isnan(u_max) or u_max <= 0:
-        raise CodegenError(f"u_max must be positive or inf; got {u_max!r}")
+    nx = int(ctrl.nx)
+    u_max = u_limit(target)
+    values = target.parameters()
+    if options.params and values is None:
+        target.step(parametric=True)  # raises: only a layout can be retuned
     x_units, u_unit = state_units(axis)
     r_unit = x_units[0] if (axis.C1[0, 0] == 1.0 and np.count_nonzero(axis.C1) == 1) else None
-    _recovery_bound(values, nx, float(options.input_max), real)
+    _recovery_bound(step, values, float(options.input_max), real)
 
     def lit(v: float) -> str:
         return c_literal(v, real) if math.isfinite(v) else f"{P}_REAL_MAX"
 
-    params, k = [], 0
-    for name, (rows, cols) in parameter_layout(nx):
-        n = rows * cols
-        vals = values[k : k + n]
-        params.append(
-            dict(
-                name=name,
-                rows=rows,
-                cols=cols,
-                size=n,
-                offset=k,
-                doc=PARAMETER_DOCS[name],
-                literals=[lit(float(v)) for v in vals],
-            )
-        )
-        k += n
-    L = np.asarray(ctrl.L, float)
+    params = (
+        _blocks([(n, r, c, PARAMETER_DOCS[n]) for n, (r, c) in parameter_layout(nx)], values, lit)
+        if values is not None
+        else []
+    )
+    bounded = u_max < math.inf or options.params
+    sat = (
+        "u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)"
+        if bounded
+        else "u       = u_raw                                (no actuator limit)"
+    )
     ins, outs = core.inputs, core.outputs
     return {
-        "format": 2,
-        "name": design.config.name,
+        "format": 3,
+        "name": target.name,
+        "family": target.family,
+        "source": target.source,
+        "knob": None if target.knob is None else f"{target.knob_name} = {target.knob:.6g}",
+        "law": [sat if ln == "{sat}" else ln for ln in target.law],
+        "constants": _blocks(target.constants, None, lit),
+        "notes": list(target.notes),
         "p": p,
         "P": P,
         "real": real,
@@ -147,7 +161,7 @@ def context(design, options: CodegenOptions, core: CoreSource, step: ca.Function
         "delay": int(ctrl.delay),
         "nx": nx,
         "ns": int(ctrl.ns),
-        "np": int(values.size),
+        "np": 0 if values is None else int(values.size),
         "Ts": c_literal(ctrl.Ts, real),
         "Ts_hex": float(ctrl.Ts).hex(),
         "rate_hz": f"{1 / ctrl.Ts:g}",
@@ -156,12 +170,11 @@ def context(design, options: CodegenOptions, core: CoreSource, step: ca.Function
         "fault_after": options.fault_samples(ctrl.Ts),
         "fault_after_ms": f"{options.fault_samples(ctrl.Ts) * ctrl.Ts * 1e3:g}",
         "parameters": params,
-        "parameters_hex": [float(v).hex() for v in values],
-        "L_Gamma": f"{float((L @ ctrl.Gamma)[0, 0]):.6g}",
+        "parameters_hex": [] if values is None else [float(v).hex() for v in values],
         "x": [dict(index=i, name=n, macro=_ident(n), unit=x_units[i]) for i, n in enumerate(axis.state_names)],
         "u_unit": u_unit,
         "r_unit": r_unit,
-        "state": _state_layout(ctrl, x_units, u_unit, r_unit),
+        "state": _state_layout(target, u_unit, r_unit),
         "core": dict(
             name=core.name,
             body=core.body,

@@ -1,6 +1,9 @@
-"""C code for the 5 kHz loop, from ``symbolic.controller_step``: the stages, in order.
+"""C code for the 5 kHz loop, from the controller's one step: the stages, in order.
 
-1. ``controller_step(ctrl, parametric=...)`` -> a named CasADi Function ``<prefix>_core``;
+0. the controller as a :class:`~.target.Target`: the DOB-LQR of a Design (``symbolic.controller_step``,
+   the only step with a ``--params`` layout) or a competitor of the jitter comparison (its
+   ``step_function``), with its state blocks and its law in words;
+1. the target's step -> a named CasADi Function ``<prefix>_core``;
 2. CasADi's CodeGenerator -> the body of ``<prefix>_core`` (:mod:`.core` makes it embeddable);
 3. one context dict (:func:`context`: parameter layout, delay, state names and units, slots, real
    type, prefix, limits) -> the Jinja2 templates ``templates/controller.in.c|h`` -> ``<prefix>.h`` and
@@ -27,10 +30,10 @@ import numpy as np
 
 from .. import __version__
 from ..errors import CodegenError
-from ..symbolic import controller_parameters, controller_step
 from .context import context as _context
 from .core import CoreSource, generate_core
 from .options import REALS, VECTORS, CodegenOptions
+from .target import Target, as_target
 from .templating import render_template
 
 # One shared default: CodegenOptions is frozen, so sharing the instance is safe.
@@ -72,8 +75,10 @@ class GeneratedCode:
         What the templates were rendered from (:func:`context`).
     directory : Path or None
     vectors : Path or None
-    parameters : (np,) array
-        ``controller_parameters`` of the design (the values behind ``<prefix>_params_default``).
+    parameters : (np,) array or None
+        ``controller_parameters`` of a DOB-LQR (the values behind ``<prefix>_params_default``).
+    target : Target or None
+        What was generated.
     """
 
     files: dict
@@ -85,6 +90,7 @@ class GeneratedCode:
     directory: Path | None = None
     vectors: Path | None = None
     parameters: np.ndarray | None = None
+    target: Target | None = None
 
     @property
     def sources(self) -> list[str]:
@@ -92,9 +98,9 @@ class GeneratedCode:
         return sorted(n for n in self.files if n.endswith(".c"))
 
 
-def core_function(ctrl, options: CodegenOptions) -> ca.Function:
-    """The step exactly as it is generated: ``controller_step`` named ``<prefix>_core``."""
-    return controller_step(ctrl, parametric=options.params, name=f"{options.prefix}_core")
+def core_function(target, options: CodegenOptions) -> ca.Function:
+    """The step exactly as it is generated, named ``<prefix>_core`` (``target``: see :func:`render`)."""
+    return as_target(target).step(parametric=options.params, name=f"{options.prefix}_core")
 
 
 def design_hash(ctx: dict) -> str:
@@ -105,9 +111,10 @@ def design_hash(ctx: dict) -> str:
 
 def context(design, options: CodegenOptions = DEFAULT_OPTIONS) -> dict:
     """The one dict the templates are rendered from (JSON-able; ``design_sha256`` included)."""
-    step = core_function(design.controller, options)
+    target = as_target(design)
+    step = core_function(target, options)
     core = generate_core(step, real=options.real, real_type=f"{options.prefix}_real")
-    return _with_hash(_context(design, options, core, step))
+    return _with_hash(_context(target, options, core, step))
 
 
 def _with_hash(ctx: dict) -> dict:
@@ -121,8 +128,9 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
 
     Parameters
     ----------
-    design : Design
-        From :func:`lqrdob_casadi.design.design`.
+    design : Design or Target
+        From :func:`lqrdob_casadi.design.design` (the DOB-LQR as designed), or a competitor through
+        :func:`lqrdob_casadi.ccode.target.competitor_target`.
     options : CodegenOptions
 
     Returns
@@ -130,11 +138,11 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
     GeneratedCode
         ``<prefix>.h`` and ``<prefix>.c`` (the core is a ``static`` function inside ``<prefix>.c``).
     """
-    ctrl = design.controller
+    target = as_target(design)
     p = options.prefix
-    step = core_function(ctrl, options)
+    step = core_function(target, options)
     core = generate_core(step, real=options.real, real_type=f"{p}_real")
-    ctx = _with_hash(_context(design, options, core, step))
+    ctx = _with_hash(_context(target, options, core, step))
     files = {
         f"{p}.h": render_template("controller.in.h", ctx, f"{p}.h"),
         f"{p}.c": render_template("controller.in.c", ctx, f"{p}.c"),
@@ -146,7 +154,8 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
         core=core,
         step=step,
         context=ctx,
-        parameters=controller_parameters(ctrl),
+        parameters=target.parameters(),
+        target=target,
     )
 
 
@@ -154,12 +163,12 @@ def render_sil(design, code: GeneratedCode, name: str) -> str:
     """The CasADi-ABI shim ``name(x, r, s) -> (u, s_next, d_hat, u_raw)`` around ``<prefix>_step``.
 
     Its interface (inputs, outputs, their names and sizes, ``casadi_int``) is read from the
-    Function it stands for, ``controller_step(ctrl)``, and from CasADi's own code generator.
+    Function it stands for, the target's step without parameters, and from CasADi's own code generator.
     """
     from .context import casadi_int_type
     from .core import slots
 
-    ins, outs = slots(controller_step(design.controller))
+    ins, outs = slots(as_target(design).step())
     ctx = dict(
         code.context,
         sil=name,
@@ -189,7 +198,8 @@ def generate(design, directory, *, options: CodegenOptions = DEFAULT_OPTIONS, ve
     """
     from .vectors import golden_vectors, write_vectors
 
-    code = render(design, options)
+    target = as_target(design)
+    code = render(target, options)
     if code.context["u_max"] is None:
         warnings.warn(UNBOUNDED_MESSAGE, UnboundedOutputWarning, stacklevel=2)
     out = Path(directory)
@@ -198,9 +208,9 @@ def generate(design, directory, *, options: CodegenOptions = DEFAULT_OPTIONS, ve
         _write(out / name, text)
     vec = None
     if vectors:
-        r, x, u = golden_vectors(design, code.step)
+        r, x, u = golden_vectors(target, code.step)
         if not (np.isfinite(u).all() and np.isfinite(x).all()):
-            raise CodegenError(f"the closed loop of {design.config.name!r} diverges in its scenario; no golden vectors")
+            raise CodegenError(f"the closed loop of {target.name!r} diverges in its scenario; no golden vectors")
         tmp = out / (VECTORS + ".tmp")
         write_vectors(tmp, r, x, u)
         vec = out / VECTORS
@@ -215,6 +225,7 @@ def generate(design, directory, *, options: CodegenOptions = DEFAULT_OPTIONS, ve
         directory=out,
         vectors=vec,
         parameters=code.parameters,
+        target=target,
     )
 
 

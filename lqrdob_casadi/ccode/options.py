@@ -8,9 +8,11 @@ from dataclasses import dataclass
 
 from ..errors import ConfigError
 
-__all__ = ["REALS", "VECTORS", "INPUT_MAX", "FAULT_AFTER_S", "CodegenOptions"]
+__all__ = ["CONTROLLERS", "REALS", "VECTORS", "INPUT_MAX", "FAULT_AFTER_S", "CodegenOptions"]
 
 REALS = ("double", "float")
+# The names `lqrdob codegen --controller` takes, and the family (design.competitors.FAMILIES) each is.
+CONTROLLERS = {"dob-lqr": "DOB-LQR", "pid": "PID", "adrc": "ADRC", "lqg": "LQG"}
 VECTORS = "vectors.csv"
 _PREFIX = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 # Default plausibility bound on |x_i| and |r|, in the units of the state (rad, rad/s on the paper's

@@ -21,14 +21,16 @@ __all__ = ["golden_vectors", "scenario_of", "write_vectors", "read_vectors"]
 def scenario_of(design):
     """The config's scenario, else the paper's (built through ``model.scenario``, with the config's delay)."""
     from ..model.scenario import paper_scenario
+    from .target import as_target
 
-    sc = design.config.scenario
+    t = as_target(design)
+    sc = t.config.scenario
     if sc is None:
-        sc = paper_scenario(nx=design.axis.nx, nw=design.axis.nw)
-        if design.controller.delay:
+        sc = paper_scenario(nx=t.axis.nx, nw=t.axis.nw)
+        if t.controller.delay:
             from dataclasses import replace
 
-            sc = replace(sc, delay=design.controller.delay)
+            sc = replace(sc, delay=t.controller.delay)
     return sc
 
 
@@ -37,8 +39,8 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
 
     Parameters
     ----------
-    design : Design
-        Supplies the axis, the controller's numbers (``p`` of a parametric ``step``) and the scenario.
+    design : Design or Target
+        Supplies the axis, the controller (and its numbers, ``p`` of a parametric ``step``) and the scenario.
     step : casadi.Function
         ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``: the generated Function.
     scenario : Scenario, optional
@@ -53,8 +55,10 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
         The control the step produced for it.
     """
     from ..analysis.simulate import simulate
+    from .target import as_target
 
-    sim = simulate(design.axis, design.controller, scenario if scenario is not None else scenario_of(design), step=step)
+    t = as_target(design)
+    sim = simulate(t.axis, t.controller, scenario if scenario is not None else scenario_of(t), step=step)
     return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
 
 

@@ -7,7 +7,7 @@ import math
 import sys
 import warnings
 
-from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
+from ..ccode.options import CONTROLLERS, FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
 from ._common import add_config_arguments, check_output_dir, load_config
 from .design import format_warnings
 
@@ -22,6 +22,20 @@ def add_arguments(p) -> None:
         required=True,
         metavar="DIR",
         help="folder to write into (created; only the generated files are replaced)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=tuple(CONTROLLERS),
+        default="dob-lqr",
+        help="the controller to generate: the config's DOB-LQR design (default), or the PID, ADRC or LQG of "
+        "the jitter comparison, with the same checks and fail-safe",
+    )
+    p.add_argument(
+        "--knob",
+        type=float,
+        metavar="V",
+        help="the family's one knob (PID crossover Hz, ADRC wc rad/s, LQG q, DOB-LQR R scale); default: a "
+        "competitor tuned by the jitter rule on the config's spectral scenario, DOB-LQR as designed",
     )
     p.add_argument("--real", choices=REALS, default="double", help="C type of every number (default: double)")
     p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
@@ -48,27 +62,45 @@ def add_arguments(p) -> None:
     p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
 
+def _margins(target) -> dict:
+    """Peak |S| and delay margin of the generated controller's sampled loop (as `lqrdob analyze` gives them)."""
+    from ..analysis.frequency import default_frequencies, sampled_loop
+    from ..analysis.margins import analyze_loop
+
+    an = analyze_loop(sampled_loop(target.axis, target.controller), default_frequencies(target.controller.Ts))
+    return {
+        "stable": bool(an.stable),
+        "peak_sensitivity_db": float(an.peak_sensitivity_db),
+        "delay_margin_samples": float(an.delay_margin_samples),
+    }
+
+
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
+    from ..ccode.target import controller_target
     from ..design import design
 
     check_output_dir(args.output, "-o")
     options = CodegenOptions(
         prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max, fault_after=args.fault_after
     )
-    d = design(load_config(args))
+    config = load_config(args)
+    d = design(config)
+    target = controller_target(config, args.controller, knob=args.knob, design=d)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
-        code = generate(d, args.output, options=options, vectors=not args.no_vectors)
+        code = generate(target, args.output, options=options, vectors=not args.no_vectors)
     for w in caught:
         if issubclass(w.category, UnboundedOutputWarning):
             print(f"lqrdob codegen: WARNING: {w.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    for line in format_warnings(d.warnings):  # certified but perhaps unfit: said where the C is written too
-        print(f"lqrdob codegen: {line}", file=sys.stderr)
+    if target.family == "DOB-LQR" and target.controller is d.controller:
+        for line in format_warnings(d.warnings):  # certified but perhaps unfit: said where the C is written too
+            print(f"lqrdob codegen: {line}", file=sys.stderr)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
-    u_max = float(d.controller.u_max)
+    u_max = float(target.controller.u_max)
+    margins = _margins(target)
     if args.json:
         print(
             json.dumps(
@@ -76,24 +108,33 @@ def run(args) -> int:
                     "directory": str(code.directory),
                     "files": files,
                     "design_sha256": code.design_hash,
+                    "controller": target.family,
+                    "knob": target.knob,
+                    "knob_name": target.knob_name or None,
                     "prefix": options.prefix,
                     "real": options.real,
                     "params": options.params,
-                    "delay": int(d.controller.delay),
+                    "delay": int(target.controller.delay),
                     "u_max": u_max if math.isfinite(u_max) else None,
                     "input_max": options.input_max if math.isfinite(options.input_max) else None,
                     "fault_after": code.context["fault_after"],
-                    "certified": bool(d.certified),
-                    "warnings": list(d.warnings),
+                    "certified": bool(d.certified) if target.controller is d.controller else None,
+                    "margins": margins,
+                    "warnings": list(d.warnings) if target.controller is d.controller else [],
                 },
                 indent=2,
             )
         )
     else:
-        print(f"{d.config.name}: wrote {', '.join(files)} to {code.directory}")
+        knob = f" ({target.knob_name} = {target.knob:.6g})" if target.knob is not None else ""
+        print(f"{config.name}: {target.family}{knob}: wrote {', '.join(files)} to {code.directory}")
         print(
             f"  real = {options.real}, prefix = {options.prefix}, "
             f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
-            f"delay = {d.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
+            f"delay = {target.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
+        )
+        print(
+            f"  sampled loop: peak |S| {margins['peak_sensitivity_db']:.2f} dB, "
+            f"delay margin {margins['delay_margin_samples']:.2f} samples" + ("" if margins["stable"] else ", UNSTABLE")
         )
     return 0

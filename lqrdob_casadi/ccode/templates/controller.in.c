@@ -33,10 +33,12 @@ typedef struct {
  * The numbers come in through p, in the order of {{ p }}_params ({{ p }}.h).
 {% else %}
  * The numbers are folded into its constants:
-{% for f in parameters %}
+{% for f in constants %}
  *   {{ f.name }} ({{ f.rows }}x{{ f.cols }}): {{ f.doc }}
 {% endfor %}
- *   L (Phi - I) and L Gamma = {{ L_Gamma }} are formed once, before they meet x (they are of order Ts).
+{% for n in notes %}
+ *   {{ n }}
+{% endfor %}
 {% endif %}
  * Called once, from the step, so the compiler inlines it: the results stay in registers.
  */
@@ -51,7 +53,7 @@ static int {{ p }}_in_range({{ p }}_real v, {{ p }}_real lim)
     return ((v <= lim) && (v >= -lim)) ? 1 : 0;
 }
 
-/* The controller at rest: reference model and observer at zero, output 0. */
+/* The controller at rest: every state at zero, output 0. */
 static void {{ p }}_rest({{ p }}_state *s)
 {
     int i;

@@ -1,9 +1,4 @@
 {% from "_macros.in" import banner, unit with context %}
-{% if u_max is none and not params %}
-{% set sat_line = " *        u       = u_raw                                (no actuator limit)\n" %}
-{% else %}
-{% set sat_line = " *        u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)\n" %}
-{% endif %}
 {{ banner(fname) }}
 #ifndef {{ P }}_H
 #define {{ P }}_H
@@ -12,7 +7,7 @@
 #include <stdint.h> /* uint32_t: the counters and flags have one size on host and target */
 
 /*
- * One sample of the LQR-DOB tracking controller, for a loop at {{ P }}_TS s.
+ * One sample of the {{ family }} {{ "tracking " if family == "DOB-LQR" }}controller, for a loop at {{ P }}_TS s.
  *
  * The caller owns every byte of state (a {{ p }}_state); the code has no heap, no mutable globals and no
  * I/O, so it is reentrant: two {{ p }}_state run independently, and the step may be called from an ISR.
@@ -37,23 +32,10 @@
  *   1. If any x[i] or r is NaN, +-Inf or beyond the plausibility bound |v| <= {{ P }}_INPUT_MAX, the
  *      sample is rejected: *u is the last safe output (0 before the first accepted sample), the
  *      controller state s is not advanced, {{ P }}_FLAG_REJECTED_INPUT is returned.
- *   2. Otherwise the step computes, with s = ({% for r in state %}{{ r.macro | lower }}{{ ", " if not loop.last }}{% endfor %}):
- *        xr      = e_r + M_r r_prev                     (reference state; e_r its deviation)
- *        d_hat   = sigma + L x                          (disturbance estimate, units of u)
-{% if delay %}
- *        x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      (x at the next sample, when u acts)
- *        xr_next = e_r' + M_r r                                  (xr at the next sample)
- *        u_raw   = K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat
-{{ sat_line }} *        sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)
- *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
- *        r_prev' = r
- *        u_prev' = u                                    (the caller applies u at the next interrupt)
-{% else %}
- *        u_raw   = K1 xr + K2 r + K (x - xr) - d_hat
-{{ sat_line }} *        sigma'  = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)
- *        e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)
- *        r_prev' = r
-{% endif %}
+ *   2. Otherwise the step computes, with s = ({% for r in state %}{{ r.symbol }}{{ ", " if not loop.last }}{% endfor %}):
+{% for line in law %}
+ *        {{ line }}
+{% endfor %}
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by {{ p }}_init, the
  *      counters aside), *u = 0 and {{ P }}_FLAG_REJECTED_RESULT is returned. From rest a sample within
@@ -107,7 +89,7 @@ typedef {{ real }} {{ p }}_real;
 
 /* The controller's state. Owned by the caller; set by {{ p }}_init, written only by the step. */
 typedef struct {
-    {{ p }}_real s[{{ P }}_NS]; /* s[{{ P }}_S_*]: {% for r in state %}{{ r.macro | lower }}{{ ", " if not loop.last }}{% endfor %} */
+    {{ p }}_real s[{{ P }}_NS]; /* s[{{ P }}_S_*]: {% for r in state %}{{ r.symbol }}{{ ", " if not loop.last }}{% endfor %} */
     {{ p }}_real u; /* last safe output, {{ unit(u_unit, "units of u") }}: the control of the last accepted sample (0 after init) */
     {{ p }}_real d_hat; /* disturbance estimate of the last accepted sample, {{ unit(u_unit, "units of u") }} */
     {{ p }}_real u_raw; /* control before the actuator limit, last accepted sample */
@@ -144,7 +126,7 @@ int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
 uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
 {% endif %}
 
-/* Puts the controller at rest: reference model and observer at zero, output 0, no flags, fault cleared. */
+/* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */
 void {{ p }}_init({{ p }}_state *s);
 
 /* One sample: reads x (the measured plant state, x[{{ P }}_X_*]) and r (the reference, {{ unit(r_unit, "units of C1 x") }}),

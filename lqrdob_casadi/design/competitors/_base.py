@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["Competitor", "saturate"]
+__all__ = ["CDoc", "Competitor", "saturate"]
 
 
 def saturate(u_raw, u_max: float, enabled: bool = True):
@@ -29,6 +30,24 @@ def saturate(u_raw, u_max: float, enabled: bool = True):
     if not enabled or not math.isfinite(u_max):
         return u_raw
     return ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
+
+
+class CDoc(NamedTuple):
+    """What the C generator prints about a step (:mod:`lqrdob_casadi.ccode.target`).
+
+    ``state``: ``(macro, size, doc, unit kind[, symbol])`` per block of ``s`` (kinds ``"u"``, ``"y"``,
+    ``"y/s"``, ``"y/s^2"``, ``"x"``; the symbol is the block's name in the law, default the macro in
+    lower case); ``law``: the step's equations, a line each, ``{sat}`` for the limit's line;
+    ``constants``: ``(name, rows, cols, doc)`` of the numbers folded into the code.
+    """
+
+    state: tuple[tuple, ...]
+    law: tuple[str, ...]
+    constants: tuple[tuple[str, int, int, str], ...]
+
+
+U_PREV = ("U_PREV", 1, "the control computed last sample, applied over this one", "u")
+U_PREV_LAW = "u_prev' = u                                    (the caller applies u at the next interrupt)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +92,16 @@ class Competitor:
 
     def _step(self, x, r, s, *, sat: bool):
         """``(u, s_next, d_hat, u_raw)`` as CasADi expressions; subclasses define the law."""
+        raise NotImplementedError
+
+    def c_doc(self) -> CDoc:
+        """The step in words for the generated C: the family's own blocks and law, with ``u_prev``."""
+        state, law, constants = self._c_doc()
+        if self.delay:
+            return CDoc((*state, U_PREV), (*law, U_PREV_LAW), constants)
+        return CDoc(state, law, constants)
+
+    def _c_doc(self) -> CDoc:
         raise NotImplementedError
 
     def step_function(self, *, saturated: bool = True, name: str | None = None) -> ca.Function:

@@ -30,7 +30,7 @@ import numpy as np
 from ...errors import ModelError
 from ...model.axis import Axis
 from ...model.sampling import zoh
-from ._base import Competitor, saturate
+from ._base import CDoc, Competitor, saturate
 
 __all__ = ["DEFAULT_OBSERVER_RATIO", "Adrc", "eso_matrices"]
 
@@ -81,6 +81,30 @@ class Adrc(Competitor):
         G = ca.DM(self.Gamma_o)
         z_next = ca.mtimes(ca.DM(self.Phi_o), z) + G[:, 0] * u_applied + G[:, 1] * y
         return u, ca.vertcat(z_next, *([u] if self.delay else [])), z[2] / self.b0, u_raw
+
+    def _c_doc(self) -> CDoc:
+        applied = "u_prev" if self.delay else "u"
+        return CDoc(
+            (
+                ("Z1", 1, "ESO estimate of the position y = C1 x", "y"),
+                ("Z2", 1, "ESO estimate of its rate", "y/s"),
+                ("Z3", 1, "ESO estimate of the total disturbance f (y'' = f + b0 u)", "y/s^2"),
+            ),
+            (
+                "y       = C1 x",
+                "u_raw   = (wc^2 (r - z1) - 2 wc z2 - z3) / b0",
+                "{sat}",
+                f"z'      = Phi_o z + Gamma_u {applied} + Gamma_y y    (the ESO's exact ZOH over Ts)",
+                "d_hat   = z3 / b0                           (the total disturbance, input-referred)",
+            ),
+            (
+                ("wc", 1, 1, f"controller bandwidth, {self.wc:.6g} rad/s"),
+                ("b0", 1, 1, f"high-frequency gain C1 A1 B1, {self.b0:.6g}"),
+                ("Phi_o", 3, 3, f"ZOH of the ESO over Ts (observer poles at -wo = -{self.wo:.6g} rad/s)"),
+                ("Gamma_u, Gamma_y", 3, 2, "the ESO's ZOH input matrices for u and y"),
+                ("C1", *self.C1.shape, "the regulated output, y = C1 x"),
+            ),
+        )
 
     @classmethod
     def tuned(

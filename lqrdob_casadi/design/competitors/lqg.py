@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from ...errors import ConfigError
 from ...model.axis import Axis
 from ...model.sampling import zoh
-from ._base import Competitor, saturate
+from ._base import CDoc, Competitor, saturate
 
 __all__ = ["Lqg", "augmented_model", "kalman_gain"]
 
@@ -100,6 +100,38 @@ class Lqg(Competitor):
         u_raw = ca.mtimes(ca.DM(self.K), xf[:nx] - r * e1) - xf[nx]
         u = saturate(u_raw, self.u_max, sat)
         return u, ca.mtimes(Aa, xf) + Ba * u, xf[nx], u_raw
+
+    def _c_doc(self) -> CDoc:
+        nx = self.nx
+        update = ("xf      = xp + M (x - xp[0..NX-1])            (measurement update with this sample)",)
+        law: tuple[str, ...]
+        if self.delay:
+            law = (
+                *update,
+                "xn      = Aa xf + Ba u_prev                   (the estimate where u will act)",
+                "u_raw   = K (xn[0..NX-1] - r e1) - xn[NX]",
+                "{sat}",
+                "xp'     = xn",
+            )
+        else:
+            law = (
+                *update,
+                "u_raw   = K (xf[0..NX-1] - r e1) - xf[NX]     (the LQR gain; the disturbance cancelled)",
+                "{sat}",
+                "xp'     = Aa xf + Ba u                        (time update with the control applied)",
+            )
+        return CDoc(
+            (
+                ("X_HAT", nx, "predicted plant state", "x", "xp[0..NX-1]"),
+                ("D_HAT", 1, "predicted input disturbance", "u", "xp[NX]"),
+            ),
+            (*law, "d_hat   = xf[NX]                              (the filtered disturbance estimate)"),
+            (
+                ("K", 1, nx, "LQR gain (the config's design)"),
+                ("M", nx + 1, nx, f"steady-state current-estimator Kalman gain (disturbance intensity {self.q:.6g})"),
+                ("Aa, Ba", nx + 1, nx + 2, "the ZOH axis with the disturbance as a random walk"),
+            ),
+        )
 
     @classmethod
     def tuned(cls, axis: Axis, Ts: float, K, q: float, noise_std, *, u_max: float = math.inf, delay: int = 0) -> Lqg:

@@ -28,7 +28,7 @@ import numpy as np
 from ...errors import ConfigError
 from ...model.axis import Axis
 from ...model.sampling import zoh
-from ._base import Competitor, saturate
+from ._base import CDoc, Competitor, saturate
 
 __all__ = ["INTEGRAL_RATIO", "LEAD_RATIO", "Pid"]
 
@@ -76,6 +76,35 @@ class Pid(Competitor):
         I_store = I_new + (Ts / self.Tt) * (u - u_raw)  # zero unless saturated
         # d_hat: the integral holds -d at rest, the PID's implicit estimate of the input disturbance.
         return u, ca.vertcat(I_store, D_new, e, *([u] if self.delay else [])), -I_new, u_raw
+
+    def _c_doc(self) -> CDoc:
+        a = (2 * self.Tf - self.Ts) / (2 * self.Tf + self.Ts)
+        b = 2 * self.Kd / (2 * self.Tf + self.Ts)
+        return CDoc(
+            (
+                ("I", 1, "the integral term, after anti-windup", "u", "I"),
+                ("D", 1, "the filtered derivative term", "u", "D"),
+                ("E_PREV", 1, "the position error of the previous sample", "y"),
+            ),
+            (
+                "e       = r - C1 x                            (position error)",
+                "I_new   = I + Ki Ts e                         (backward-Euler integral)",
+                "D'      = a D + b (e - e_prev)                (Tustin derivative filter)",
+                "u_raw   = Kp e + I_new + D'",
+                "{sat}",
+                "I'      = I_new + (Ts / Tt) (u - u_raw)       (back-calculation anti-windup, 0 unless limited)",
+                "e_prev' = e",
+                "d_hat   = -I_new                              (the integral holds -d at rest)",
+            ),
+            (
+                ("Kp", 1, 1, f"proportional gain, {self.Kp:.6g} (units of u per unit of C1 x)"),
+                ("Ki", 1, 1, f"integral gain, {self.Ki:.6g} per s"),
+                ("a", 1, 1, f"derivative filter pole, (2 Tf - Ts) / (2 Tf + Ts) = {a:.6g} (Tf = {self.Tf:.6g} s)"),
+                ("b", 1, 1, f"derivative gain per sample, 2 Kd / (2 Tf + Ts) = {b:.6g} (Kd = {self.Kd:.6g} s)"),
+                ("Ts / Tt", 1, 1, f"anti-windup gain per sample, {self.Ts / self.Tt:.6g} (Tt = sqrt(Ti Td))"),
+                ("C1", *self.C1.shape, "the regulated output, y = C1 x"),
+            ),
+        )
 
     @classmethod
     def tuned(cls, axis: Axis, Ts: float, crossover_hz: float, *, u_max: float = math.inf, delay: int = 0) -> Pid:
