@@ -4,18 +4,31 @@ Each controller's state space is derived (by CasADi Jacobians) from the step the
 it is compared with the same law built another way: python-control's discretizations for the PID,
 python-control's ``dlqe`` for LQG's Kalman filter, a ZOH ESO written here from Gao's equations with
 python-control, and the frequency module's hand-derived DOB-LQR state space.
+
+With ``[loop] delay = 1`` and ``u_max`` from a config, every family built by
+``design.competitors.build`` is checked in simulation (the control of sample k reaches the plant at
+k + 1, saturated at ``u_max``) and against the textbook form of its delayed law: ``z^-1`` times the
+undelayed PID, ADRC as a feedback around its ESO fed the control applied now, LQG's predicted current
+estimator written here in numpy, and the separation principle for the two predicting families.
 """
 
 import math
+import tomllib
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.frequency import controller_state_space, sampled_loop
-from lqrdob_casadi.design.competitors import Adrc, DobLqr, Lqg, Pid
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.design.competitors import FAMILIES, Adrc, DobLqr, Lqg, Pid, build
 from lqrdob_casadi.design.competitors.lqg import augmented_model
+from lqrdob_casadi.design.dob import bandwidth_gain
+from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ConfigError, ModelError
+from lqrdob_casadi.model.config import parse
 
 from conftest import PAPER, TS
 
@@ -112,18 +125,23 @@ def test_adrc_eso_poles_are_exp_of_minus_wo_ts(paper_axis):
     assert adrc.b0 == pytest.approx(PAPER["K"])
 
 
-def test_adrc_matches_an_independent_discrete_eso(paper_axis):
-    wc, k = 300.0, 5.0
-    adrc = Adrc.tuned(paper_axis, TS, wc, observer_ratio=k)
-    wo, b0 = k * wc, PAPER["K"]
+def _independent_eso(wc, k, b0):
+    """``(Phi, Gu, Gy, Kz)``: Gao's ESO by python-control's ZOH, and the law ``u = Kz z`` at ``r = 0``."""
+    wo = k * wc
     # Gao (2003): z' = A z + B (b0 u) + Lo (y - z1), Lo = (3 wo, 3 wo^2, wo^3), written here from scratch.
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     Lo = np.array([[3 * wo], [3 * wo**2], [wo**3]])
     C = np.array([[1.0, 0.0, 0.0]])
     eso = control.ss(A - Lo @ C, np.hstack([[[0.0], [b0], [0.0]], Lo]), np.eye(3), np.zeros((3, 2)))
     d = control.sample_system(eso, TS, method="zoh")
-    Phi, Gu, Gy = d.A, d.B[:, :1], d.B[:, 1:]
     Kz = -np.array([[wc**2, 2 * wc, 1.0]]) / b0  # u = (kp (0 - z1) - kd z2 - z3) / b0
+    return d.A, d.B[:, :1], d.B[:, 1:], Kz
+
+
+def test_adrc_matches_an_independent_discrete_eso(paper_axis):
+    wc, k = 300.0, 5.0
+    adrc = Adrc.tuned(paper_axis, TS, wc, observer_ratio=k)
+    Phi, Gu, Gy, Kz = _independent_eso(wc, k, PAPER["K"])
     ref = (Phi + Gu @ Kz, Gy @ np.array([[1.0, 0.0]]), Kz, np.zeros((1, 2)))
     z = _z(FREQS)
     np.testing.assert_allclose(_tf_of(adrc.state_space(), z), _tf_of(ref, z), rtol=1e-8)
@@ -188,3 +206,157 @@ def test_one_sample_of_delay_makes_the_pid_z_to_the_minus_one_times_itself(paper
     z = _z(FREQS)
     d0, d1 = (Pid.tuned(paper_axis, TS, 200.0, delay=d).state_space() for d in (0, 1))
     np.testing.assert_allclose(_tf_of(d1, z), _tf_of(d0, z) / z[:, None, None], rtol=1e-8)
+
+
+# --- [loop] delay = 1 and u_max from a config, through design.competitors.build ---------------------
+
+DELAY1 = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-delay1.toml"
+U_MAX = 0.25  # V: not the example's 5 V, so that the value seen in the controller is the one written here
+NOISE_STD = (1e-6, 7.07e-3)  # the example's sensor noise, for LQG's filter
+R_SCALE = 300.0  # near the example's designed R scale (docs/jitter.md); LQG shares this K
+KNOBS = {"PID": 160.0, "ADRC": 300.0, "LQG": 1e-8, "DOB-LQR": R_SCALE}
+
+
+def _config(delay=1):
+    """docs/examples/jitter-delay1.toml with ``u_max = U_MAX``, ``delay`` and a short start from an offset."""
+    data = tomllib.loads(DELAY1.read_text(encoding="utf-8"))
+    data["loop"].update(u_max=U_MAX, delay=delay)
+    # 2 cm-rad off and r = 0: every family asks for more than U_MAX at the start (checked below).
+    data["scenario"] = {"duration": 0.1, "r": {"kind": "step", "amplitude": 0.0}, "x0": [2e-2, 0.0]}
+    return parse(data)
+
+
+def _gains(cfg):
+    """``(K, L)``: the sampled Riccati gain at ``R_SCALE`` and the bandwidth observer (no LMI: cheap)."""
+    ax = cfg.axis
+    K, _ = riccati_gain(ax.A1, ax.B1, cfg.lqr.Q, np.atleast_2d(cfg.lqr.R) * R_SCALE, Ts=cfg.loop.Ts)
+    return K, bandwidth_gain(ax, cfg.observer.bandwidth)
+
+
+def _build(family, cfg):
+    K, L = _gains(cfg)
+    return build(family, cfg, KNOBS[family], K=K, L=L, noise_std=NOISE_STD)
+
+
+def _scipy_zoh(ax):
+    """``(Phi, Gamma)`` of the axis by one ``expm`` of the augmented matrix (Van Loan)."""
+    n = ax.nx
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = ax.A1, ax.B1
+    E = sla.expm(M * TS)
+    return E[:n, :n], E[:n, n:]
+
+
+@pytest.mark.parametrize("family", list(FAMILIES))
+def test_config_delay_and_u_max_reach_every_family_and_its_simulation(family):
+    cfg = _config()
+    c = _build(family, cfg)
+    assert (c.delay, c.u_max, c.ns) == (1, U_MAX, c.nc + 1)
+    assert c.step_function().size1_in(2) == c.ns
+    c0 = _build(family, _config(delay=0))
+    assert (c0.delay, c0.ns) == (0, c0.nc)
+    # As the comparison simulates them: DOB-LQR by its DiscreteController, the others by their step.
+    if isinstance(c, DobLqr):
+        res = simulate(cfg.axis, c.controller, cfg.scenario, compiled=False)
+    else:
+        res = simulate(cfg.axis, c, cfg.scenario, step=c.step_function(), compiled=False)
+    x, u = res.x, res.u
+    # The step carries the u it computed at sample k, as the last entry of its state at k + 1.
+    np.testing.assert_array_equal(res.s[1:, -1], u[:-1])
+    # The plant got it a sample late: x_k+1 = Phi x_k + Gamma u_k-1 (exact for a held input; RK4's error
+    # at h |lambda| = 3e-3 is ~1e-14), and not u_k, which misses by more than 0.1 % of the state's range.
+    Phi, Gam = _scipy_zoh(cfg.axis)
+    u_late = np.concatenate([[0.0], u[:-2]])
+    scale = np.max(np.abs(x), axis=0)
+    late = (x[:-1] @ Phi.T + u_late[:, None] * Gam.T - x[1:]) / scale
+    now = (x[:-1] @ Phi.T + u[:-1, None] * Gam.T - x[1:]) / scale
+    assert np.max(np.abs(late)) < 1e-9
+    assert np.max(np.abs(now)) > 1e-3
+    # Saturation at the config's u_max: the step asked for more, the plant got the clipped value.
+    assert np.max(np.abs(res.u_raw)) > 1.2 * U_MAX
+    np.testing.assert_array_equal(u, np.clip(res.u_raw, -U_MAX, U_MAX))
+
+
+def test_config_delay_makes_the_pid_loop_z_to_the_minus_one_times_the_undelayed_one():
+    # The loop gain at the plant input, as the margins and the jitter prediction see it: a PID has
+    # no model to predict with, so the delayed loop is the undelayed one times z^-1 (|L| unchanged, so
+    # is the Kp that puts |L| = 1 at the crossover).
+    loops = [sampled_loop(cfg.axis, _build("PID", cfg)) for cfg in (_config(delay=0), _config(delay=1))]
+    L0, L1 = (lp.loop_gain(np.array(FREQS)) for lp in loops)
+    np.testing.assert_allclose(L1, L0 / _z(FREQS), rtol=1e-8)
+
+
+def test_delayed_adrc_is_a_feedback_around_its_eso_fed_the_control_applied_now():
+    cfg = _config()
+    adrc = _build("ADRC", cfg)
+    wc = KNOBS["ADRC"]
+    Phi, Gu, Gy, Kz = _independent_eso(wc, 5.0, PAPER["K"])
+    # u = Kz z, z+ = Phi z + Gu u_applied + Gy y with u_applied = z^-1 u: u = Hu z^-1 u + Hy y, so the
+    # applied control is z^-1 (1 - z^-1 Hu)^-1 Hy y, with Hu, Hy = Kz (z I - Phi)^-1 (Gu, Gy).
+    z = _z(FREQS)
+    Hu = np.array([(Kz @ np.linalg.solve(zi * np.eye(3) - Phi, Gu))[0, 0] for zi in z])
+    Hy = np.array([(Kz @ np.linalg.solve(zi * np.eye(3) - Phi, Gy))[0, 0] for zi in z])
+    ours = _tf_of(adrc.state_space(), z)[:, 0, :]  # u per unit measured (position, speed)
+    np.testing.assert_allclose(ours[:, 0], Hy / (1 - Hu / z) / z, rtol=1e-9)
+    assert np.all(ours[:, 1] == 0)  # the ESO reads position only
+    # ... which is not z^-1 times the undelayed ADRC: its ESO's inner loop changes with the delay.
+    undelayed = Hy / (1 - Hu)
+    assert np.max(np.abs(ours[:, 0] - undelayed / z) / np.abs(ours[:, 0])) > 0.05
+
+
+def _predicted_current_estimator(Aa, Ba, Ca, M, Kaug, u_max, ys):
+    """LQG with one sample of computation delay, from Franklin, Powell and Workman (sec. 8.2).
+
+    At sample k: the measurement update ``xf = xp + M (y - Ca xp)``; the prediction to the sample where
+    the control will act, ``xn = Aa xf + Ba u_prev`` (``u_prev``: the control applied over this
+    sample); ``u = sat(Kaug xn)``, applied over the next sample; and ``xp, u_prev <- xn, u``.
+    """
+    xp, u_prev, us = np.zeros(Aa.shape[0]), 0.0, []
+    for y in ys:
+        xf = xp + M @ (y - Ca @ xp)
+        xn = Aa @ xf + Ba[:, 0] * u_prev
+        u = float(np.clip(Kaug @ xn, -u_max, u_max)[0])
+        us.append(u)
+        xp, u_prev = xn, u
+    return np.array(us)
+
+
+def test_delayed_lqg_step_is_the_predicted_current_estimator_in_numpy():
+    cfg = _config()
+    lqg = _build("LQG", cfg)
+    K, _ = _gains(cfg)
+    Aa, Ba, Ca, G = augmented_model(cfg.axis, TS)
+    V = np.diag(np.asarray(NOISE_STD) ** 2)
+    _, P, _ = control.dlqe(Aa, G, Ca, [[KNOBS["LQG"]]], V)
+    M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
+    Kaug = np.hstack([K, [[-1.0]]])  # u = K x_hat - d_hat
+    # Measurements of 1 mrad and 0.3 rad/s: the control swings past +-U_MAX, so both branches are run.
+    ys = np.random.default_rng(4).normal(0.0, [1e-3, 0.3], (400, 2))
+    expected = _predicted_current_estimator(Aa, Ba, Ca, M, Kaug, U_MAX, ys)
+    assert np.mean(np.abs(expected) == U_MAX) > 0.05
+    step, s, us = lqg.step_function(), np.zeros(lqg.ns), []
+    for y in ys:
+        u, s, _, _ = step(y, 0.0, s)
+        us.append(float(u))
+    np.testing.assert_allclose(us, expected, rtol=1e-9, atol=1e-12 * U_MAX)
+
+
+@pytest.mark.parametrize("family", ["LQG", "DOB-LQR"])
+def test_delayed_predicting_loop_has_the_undelayed_poles_and_one_at_zero(family):
+    # Separation with a one-step predictor (the estimate is carried to the sample where u acts): the
+    # closed-loop poles are the regulator's eig(Phi + Gamma K), the estimator's, and the delay's 0.
+    cfg = _config()
+    K, L = _gains(cfg)
+    Phi, Gam = _scipy_zoh(cfg.axis)
+    if family == "LQG":
+        Aa, _, Ca, G = augmented_model(cfg.axis, TS)
+        V = np.diag(np.asarray(NOISE_STD) ** 2)
+        _, P, _ = control.dlqe(Aa, G, Ca, [[KNOBS["LQG"]]], V)
+        M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
+        estimator = np.linalg.eigvals(Aa @ (np.eye(3) - M @ Ca))
+    else:
+        estimator = np.array([1.0 - (L @ Gam)[0, 0]])  # the DOB's d_hat+ = (1 - L Gamma) d_hat
+    expected = np.concatenate([np.linalg.eigvals(Phi + Gam @ K), estimator, [0.0]])
+    got = np.linalg.eigvals(sampled_loop(cfg.axis, _build(family, cfg)).A_cl)
+    assert got.size == expected.size
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(expected), atol=1e-7)
