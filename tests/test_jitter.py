@@ -2,24 +2,30 @@
 
 - the spectrum's synthesis against numpy's FFT over one period and the closed-form variance;
 - the predicted residual against one built here from python-control (PID loop, ZOH plant, the
-  plant's own frequency response) and against the simulator, to a few percent;
+  plant's own frequency response) and against the simulator, to a few percent, without and with
+  one sample of delay (docs/examples/jitter-delay1.toml);
 - the tuning rule's choice against its neighbours; the command's JSON and its bad-input errors.
 """
 
 import json
 import math
+import tomllib
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.frequency import sampled_loop
 from lqrdob_casadi.analysis.jitter import Targets, evaluate, predict_jitter, tune
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.cli import main
 from lqrdob_casadi.design.competitors import DobLqr, Pid, build
+from lqrdob_casadi.design.dob import bandwidth_gain
+from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ScenarioError
-from lqrdob_casadi.model.config import load_preset
+from lqrdob_casadi.model.config import load_preset, parse
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.spectrum import Spectrum
 
@@ -72,13 +78,13 @@ def test_bad_psd_tables_name_the_key(d, match):
         parse_scenario({"d": d}, nx=2)
 
 
-def _independent_pid_prediction(pid, scenario):
-    """Residual variance from python-control: S and T of the PID on the ZOH plant, G(jw) for d."""
+def _independent_pid_prediction(pid, scenario, *, delay=0):
+    """Residual rms from python-control: S and T of the PID on the ZOH plant (and z^-delay), G(jw) for d."""
     G = control.tf([PAPER["K"]], [1.0, PAPER["a"], PAPER["b"]])
     P = control.sample_system(G, TS, method="zoh")
     I = control.sample_system(control.tf([pid.Ki], [1.0, 0.0]), TS, method="backward_diff")
     D = control.sample_system(control.tf([pid.Kd, 0.0], [pid.Tf, 1.0]), TS, method="tustin")
-    L = (pid.Kp + I + D) * P
+    L = (pid.Kp + I + D) * P * control.tf([1.0], [1.0] + [0.0] * delay, TS)
     d = scenario.d
     z = np.exp(2j * np.pi * d.frequencies * TS)
     S = 1 / (1 + L(z))
@@ -119,6 +125,89 @@ def test_simulated_dob_lqr_residual_matches_the_prediction(paper_design):
     keep = res.t >= 2.0
     assert float(np.sqrt(np.mean(res.z[keep] ** 2))) == pytest.approx(pred.residual_rms, rel=0.05)
     assert float(np.sqrt(np.mean(res.u[keep] ** 2))) == pytest.approx(pred.u_rms, rel=0.05)
+
+
+DELAY1 = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-delay1.toml"
+
+
+def _delay1(**scenario):
+    """docs/examples/jitter-delay1.toml, with ``[scenario]`` keys replaced (``None`` drops a key)."""
+    data = tomllib.loads(DELAY1.read_text(encoding="utf-8"))
+    for k, v in scenario.items():
+        if v is None:
+            del data["scenario"][k]
+        else:
+            data["scenario"][k] = v
+    cfg = parse(data)
+    assert cfg.loop.delay == 1 and cfg.scenario.delay == 1
+    return cfg
+
+
+def _slowest_regulator_pole(ax, K):
+    """The largest ``|eig(Phi + Gamma K)|``, the ZOH by one ``expm`` of the augmented matrix."""
+    n = ax.nx
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = ax.A1, ax.B1
+    E = sla.expm(M * TS)
+    return float(np.max(np.abs(np.linalg.eigvals(E[:n, :n] + E[:n, n:] @ K))))
+
+
+def _residual(cfg, c, settle=2.0):
+    """Simulated rms of position and control after ``settle`` s, as the comparison simulates ``c``."""
+    if isinstance(c, DobLqr):
+        res = simulate(cfg.axis, c.controller, cfg.scenario, compiled=False)
+    else:
+        res = simulate(cfg.axis, c, cfg.scenario, step=c.step_function(), compiled=False)
+    keep = res.t >= settle
+    return float(np.sqrt(np.mean(res.z[keep] ** 2))), float(np.sqrt(np.mean(res.u[keep] ** 2)))
+
+
+def test_delayed_pid_residual_matches_python_control_and_the_simulation():
+    cfg = _delay1()
+    sc = cfg.scenario
+    pid = build("PID", cfg, 160.0)
+    assert pid.delay == 1
+    expected = _independent_pid_prediction(pid, sc, delay=1)
+    assert predict_jitter(sampled_loop(cfg.axis, pid), sc).residual_rms == pytest.approx(expected, rel=1e-4)
+    # The residual is the spectrum's (99.9 % of the variance predicted), whose amplitudes are exact in
+    # every realization: only the sensor noise's share and the 10 s record's cross terms can differ.
+    assert _residual(cfg, pid)[0] == pytest.approx(expected, rel=0.01)
+
+
+@pytest.mark.parametrize("family", ["LQG", "DOB-LQR"])
+def test_delayed_state_feedback_residual_matches_the_prediction_part_by_part(family):
+    cfg = _delay1()
+    ax, noise = cfg.axis, cfg.scenario.noise_std
+    # The gain of the example's designed R scale (306.8, docs/jitter.md), from the sampled Riccati
+    # equation (no LMI); LQG shares it and filters with the example's noise intensities.
+    rho = 300.0
+    K, _ = riccati_gain(ax.A1, ax.B1, cfg.lqr.Q, np.atleast_2d(cfg.lqr.R) * rho, Ts=TS)
+    L = bandwidth_gain(ax, cfg.observer.bandwidth)
+    c = build(family, cfg, {"LQG": 1e-8, "DOB-LQR": rho}[family], K=K, L=L, noise_std=noise)
+    assert c.delay == 1
+    # The loop is linear at these levels (4 u_rms well inside u_max), so each source is checked alone.
+    # The spectrum's part is deterministic in amplitude: tight.
+    cfg_d = _delay1(noise=None)
+    pred = predict_jitter(sampled_loop(ax, c), cfg_d.scenario)
+    assert 4 * predict_jitter(sampled_loop(ax, c), cfg.scenario).u_rms < cfg.loop.u_max
+    z_rms, u_rms = _residual(cfg_d, c)
+    assert z_rms == pytest.approx(pred.residual_rms, rel=0.01)
+    assert u_rms == pytest.approx(pred.u_rms, rel=0.01)
+    # The noise's part is not: it passes the regulator's slow mode, the largest |eig(Phi + Gamma K)|,
+    # tau = 0.31 s here. A record of T seconds of a process with correlation exp(-|t| / tau) estimates
+    # its rms with a relative scatter of sqrt(tau / (2 T)): 12 % for the example's 10 s (eight seeds
+    # of it scattered by 11 %; the 2-9 % of docs/jitter.md are that scatter). 60 s and three times
+    # the scatter make the test.
+    T = 60.0
+    cfg_n = _delay1(d=None, duration=2.0 + T)
+    pred = predict_jitter(sampled_loop(ax, c), cfg_n.scenario)
+    tau = -TS / math.log(_slowest_regulator_pole(ax, K))
+    tol = 3 * math.sqrt(tau / (2 * T))
+    assert 0.25 < tau < 0.4
+    z_rms, u_rms = _residual(cfg_n, c)
+    assert z_rms == pytest.approx(pred.residual_rms, rel=tol)
+    # The control's noise is broadband (through L and K, no slow mode between): 300,000 samples pin it.
+    assert u_rms == pytest.approx(pred.u_rms, rel=0.02)
 
 
 def test_tuned_pid_meets_the_targets_and_its_neighbours_do_worse(jitter_config, paper_design):
