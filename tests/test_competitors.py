@@ -178,17 +178,18 @@ def test_every_competitor_runs_in_the_sampled_loop_analysis(paper_axis):
         assert np.max(np.abs(np.linalg.eigvals(loop.A_cl))) < 1
 
 
+@pytest.mark.parametrize("delay", [0, 1])
 @pytest.mark.parametrize("family", ["PID", "ADRC", "LQG"])
-def test_competitor_step_compiles_to_c_that_matches_casadi(paper_axis, family, tmp_path):
+def test_competitor_step_compiles_to_c_that_matches_casadi(paper_axis, family, delay, tmp_path):
     from lqrdob_casadi.ccode.build import c_compiler, compile_function
 
     if c_compiler() is None:
         pytest.skip("no C compiler")
     K = np.array([[-60.0, -20.0]])
     make = {
-        "PID": lambda: Pid.tuned(paper_axis, TS, 300.0, u_max=0.5),
-        "ADRC": lambda: Adrc.tuned(paper_axis, TS, 300.0, u_max=0.5),
-        "LQG": lambda: Lqg.tuned(paper_axis, TS, K, 1e-8, [1e-6, 7e-3], u_max=0.5),
+        "PID": lambda: Pid.tuned(paper_axis, TS, 300.0, u_max=0.5, delay=delay),
+        "ADRC": lambda: Adrc.tuned(paper_axis, TS, 300.0, u_max=0.5, delay=delay),
+        "LQG": lambda: Lqg.tuned(paper_axis, TS, K, 1e-8, [1e-6, 7e-3], u_max=0.5, delay=delay),
     }
     step = make[family]().step_function()
     built = compile_function(step, cache_dir=tmp_path).function
