@@ -189,7 +189,7 @@ def test_bench_smoke_help_does_not_promise_seconds():
 
 
 def test_no_compiler_is_a_codegen_error_with_its_own_exit_code(tmp_path, cache):
-    code, out, err = lqrdob("simulate", "--controller", "c", "--no-compare", cache=cache, CC="no-such-cc")
+    code, out, err = lqrdob("simulate", "--step", "c", "--no-compare", cache=cache, CC="no-such-cc")
     assert_clean_failure(code, out, err, exit_code=errors.CodegenError.exit_code, names=["CodegenError", "no-such-cc"])
     assert errors.CodegenError.exit_code != errors.DesignInfeasibleError.exit_code
 

@@ -74,3 +74,17 @@ def test_report_compare_and_figures(tmp_path, capsys):
 def test_bad_lines_are_refused_with_the_parameter_named(lines, capsys):
     assert main(["analyze", "--preset", "paper-printed", "--lines", lines]) == 2
     assert "--lines" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_a_competitor_is_analysed_on_the_same_loop_with_the_configs_delay(tmp_path, capsys, delay):
+    # The PID's Kp puts |C P| = 1 at its knob on the sampled loop, delay included (its tuning rule),
+    # and the loop broken at the plant input has L = C P: the analysis must find the crossover there.
+    from lqrdob_casadi.model.config import preset_text
+
+    text = preset_text("paper-jitter").replace("u_max = 5.0", f"u_max = 5.0\ndelay = {delay}", 1)
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text(text)
+    s = run_json(capsys, str(cfg), "--controller", "pid", "--knob", "300")
+    assert (s["controller"], s["knob"], s["delay"]) == ("PID", 300.0, delay)
+    assert s["crossover_hz"] == pytest.approx(300.0, rel=1e-6)

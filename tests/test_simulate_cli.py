@@ -40,7 +40,7 @@ def test_json_has_the_measures_wall_time_and_the_comparison_rows(capsys, tmp_pat
     for part in ("position", "speed"):
         assert set(s[part]) == {"rise_time", "settling_time", "overshoot"}
     assert s["tracking_rms"] > 0 and s["dob_error_rms"] > 0 and s["wall_s"] > 0
-    assert s["samples"] == 20_001 and s["compiled"] is False and s["controller"] == "casadi"
+    assert s["samples"] == 20_001 and s["compiled"] is False and s["step"] == "casadi" and s["controller"] == "DOB-LQR"
     names = [r["name"] for r in s["comparison"]]
     assert names[0] == "LQR-DOB (short)" and "continuous LMI K" in names
     assert s["comparison"][0]["tracking_rms"] == s["tracking_rms"]
@@ -73,18 +73,18 @@ def test_plot_writes_the_four_figures(capsys, tmp_path):
 
 def test_controller_c_without_the_c_generator_exits_2_and_says_why(capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "lqrdob_casadi.ccode.sil", None)  # makes the import fail
-    code, out, err = run(capsys, "simulate", "--controller", "c", "--no-compare")
+    code, out, err = run(capsys, "simulate", "--step", "c", "--no-compare")
     assert code == EXIT_INPUT and out == ""
-    assert "--controller c needs the C generator" in err
+    assert "--step c needs the C generator" in err
 
 
 @pytest.mark.skipif(c_compiler() is None, reason="no C compiler")
 def test_controller_c_puts_the_shipped_step_in_the_loop_with_the_same_result(capsys, tmp_path):
     path = short_paper(tmp_path, 1.0)
-    _, out_c, _ = run(capsys, "simulate", path, "--json", "--controller", "c", "--no-compare")
+    _, out_c, _ = run(capsys, "simulate", path, "--json", "--step", "c", "--no-compare")
     _, out_ca, _ = run(capsys, "simulate", path, "--json", "--no-compare", "--no-compile")
     c, ca = json.loads(out_c), json.loads(out_ca)
-    assert c["controller"] == "c"
+    assert c["step"] == "c"
     assert c["dob_error_rms"] == pytest.approx(ca["dob_error_rms"], rel=1e-9)
     assert c["tracking_rms"] == pytest.approx(ca["tracking_rms"], rel=1e-6)
 
@@ -126,3 +126,18 @@ def test_plot_colours_belong_to_the_method_not_to_its_position():
     assert method_color("LQR-DOB (mine)", first=True) == "tab:blue"
     assert method_color("LQR + DOB, H-inf") == "tab:orange" == method_color("LQR + DOB, H-inf")
     assert method_color("LQR-DOB (paper-printed)") == method_color("LQR-DOB (paper-printed)") != "tab:blue"
+
+
+def test_a_competitor_runs_alone_on_the_scenario_and_its_c_step_gives_the_same_run(capsys, tmp_path):
+    # The same PID, once as its CasADi step and once as its generated C in the loop (second method).
+    argv = ["--preset", "paper-jitter", "--controller", "pid", "--knob", "300", "--json", "--no-compile"]
+    code, out, _ = run(capsys, "simulate", *argv)
+    assert code == 0
+    s = json.loads(out)
+    assert (s["controller"], s["knob"], s["step"]) == ("PID", 300.0, "casadi") and "comparison" not in s
+    assert s["position"] is None  # r is a step of 0 (the axis held still): no step response to measure
+    code, out, _ = run(capsys, "simulate", *argv, "--step", "c")
+    assert code == 0
+    c = json.loads(out)
+    assert c["tracking_rms"] == pytest.approx(s["tracking_rms"], rel=1e-12)
+    assert c["u_peak"] == pytest.approx(s["u_peak"], rel=1e-12)

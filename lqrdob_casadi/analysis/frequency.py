@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -41,6 +42,9 @@ import scipy.linalg as sla
 from ..design.controller import DiscreteController
 from ..model.axis import Axis
 from ..model.sampling import zoh
+
+if TYPE_CHECKING:
+    from ..design.competitors import Competitor
 
 __all__ = [
     "FrequencyResponse",
@@ -244,7 +248,7 @@ def _zoh_cached(A: bytes, B: bytes, n: int, Ts: float) -> tuple[np.ndarray, np.n
     return zoh(np.frombuffer(A).reshape(n, n), np.frombuffer(B).reshape(n, -1), Ts)
 
 
-def sampled_loop(axis: Axis, controller: DiscreteController, *, F: float = 0.0) -> SampledLoop:
+def sampled_loop(axis: Axis, controller: DiscreteController | Competitor, *, F: float = 0.0) -> SampledLoop:
     """The loop of ``controller`` around the ZOH of ``axis`` at uncertainty ``F``, broken at the plant input.
 
     The controller keeps its own (nominal) model; only the plant moves with ``F``: pass a perturbed
@@ -259,8 +263,10 @@ def sampled_loop(axis: Axis, controller: DiscreteController, *, F: float = 0.0) 
     )
     # Any controller that offers its discrete state space (measured x -> u at the plant input) joins
     # the analysis: the jitter comparison's PID, ADRC and LQG (design/competitors).
-    state_space = getattr(controller, "state_space", None)
-    Ac, Bc, Cc, Dc = state_space() if callable(state_space) else controller_state_space(controller)
+    if isinstance(controller, DiscreteController):
+        Ac, Bc, Cc, Dc = controller_state_space(controller)
+    else:
+        Ac, Bc, Cc, Dc = controller.state_space()
     nx, nc = axis.nx, Ac.shape[0]
     A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
     B_ol = np.vstack([Gam, np.zeros((nc, 1))])

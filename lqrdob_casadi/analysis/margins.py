@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import brentq
@@ -32,6 +33,9 @@ from scipy.optimize import brentq
 from ..design.controller import DiscreteController
 from ..model.axis import Axis
 from .frequency import FrequencyResponse, SampledLoop, default_frequencies, sampled_loop
+
+if TYPE_CHECKING:
+    from ..design.competitors import Competitor
 
 __all__ = [
     "REJECTION_DB",
@@ -359,7 +363,7 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0, transfe
 
 
 def loop_margins(
-    axis: Axis, controller: DiscreteController, *, F: float = 0.0, frequencies=None, transfers: bool = True
+    axis: Axis, controller: DiscreteController | Competitor, *, F: float = 0.0, frequencies=None, transfers: bool = True
 ) -> LoopAnalysis:
     """The frequency-domain analysis of ``controller`` on the ZOH of ``axis`` at uncertainty ``F``.
 

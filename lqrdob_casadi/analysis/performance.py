@@ -163,8 +163,12 @@ def performance(result, *, z_final: float | None, state_names=("position", "spee
 
 
 def commanded_final_position(axis, ref, scenario) -> float | None:
-    """``-C1 Ar^-1 Br`` times the amplitude of a step reference; None for other references."""
-    if not isinstance(scenario.r, Step):
+    """``-C1 Ar^-1 Br`` times the amplitude of a step reference; None for other references.
+
+    A step of zero amplitude (the axis held still, as in a jitter scenario) has no step response to
+    measure: None too.
+    """
+    if not isinstance(scenario.r, Step) or scenario.r.amplitude == 0:
         return None
     gain = float(-(axis.C1 @ np.linalg.solve(ref.Ar, ref.Br))[0, 0])
     return gain * scenario.r.amplitude

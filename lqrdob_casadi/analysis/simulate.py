@@ -25,11 +25,10 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-
-from typing import TYPE_CHECKING
 
 from ..design.controller import DiscreteController
 from ..errors import ScenarioError

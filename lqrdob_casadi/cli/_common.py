@@ -33,6 +33,25 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
 
 
+def add_controller_arguments(p: argparse.ArgumentParser) -> None:
+    """--controller and --knob: which controller of the config (the DOB-LQR design or a competitor)."""
+    from ..ccode.options import CONTROLLERS
+
+    p.add_argument(
+        "--controller",
+        choices=tuple(CONTROLLERS),
+        default="dob-lqr",
+        help="the config's DOB-LQR design (default), or the PID, ADRC or LQG of the jitter comparison",
+    )
+    p.add_argument(
+        "--knob",
+        type=float,
+        metavar="V",
+        help="the family's one knob (PID crossover Hz, ADRC wc rad/s, LQG q, DOB-LQR R scale); default: a "
+        "competitor tuned by the jitter rule on the config's spectral scenario, DOB-LQR as designed",
+    )
+
+
 def load_config(args):
     """The config named by the arguments: a file, a preset, or the default preset."""
     from ..model import config as cfg

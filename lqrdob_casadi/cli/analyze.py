@@ -1,6 +1,7 @@
 """``lqrdob analyze``: the sampled loop in the frequency domain: margins, sensitivity, rejection, poles.
 
-``lqrdob analyze [CONFIG | --preset NAME] [--lines HZ,HZ,...] [--plot DIR] [--json] [--compare]``
+``lqrdob analyze [CONFIG | --preset NAME] [--controller NAME [--knob V]] [--lines HZ,HZ,...] [--plot DIR] [--json]
+[--compare]``
 """
 
 from __future__ import annotations
@@ -8,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 
-from ._common import add_config_arguments, load_config
+from ._common import add_config_arguments, add_controller_arguments, load_config
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
 
@@ -32,6 +33,7 @@ def _lines(text: str) -> tuple[float, ...]:
 
 def add_arguments(p) -> None:
     add_config_arguments(p)
+    add_controller_arguments(p)
     p.add_argument("--lines", metavar="HZ,HZ,...", help="vibration lines for the rejection table (default 1,10,29,100)")
     p.add_argument("--plot", metavar="DIR", help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR")
     p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
@@ -167,14 +169,16 @@ def _table(rows, lines_hz) -> list[str]:
 
 def run(args) -> int:
     from ..analysis.margins import loop_margins
+    from ..ccode.target import controller_target
     from ..design import design
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     config = load_config(args)
     d = design(config)
-    a = loop_margins(d.axis, d.controller)
-    s = {"name": config.name, **analysis_summary(a, lines_hz)}
-    weighting = _weighting(d)
+    target = controller_target(config, args.controller, knob=args.knob, design=d)
+    a = loop_margins(target.axis, target.controller)
+    s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
+    weighting = _weighting(d) if target.controller is d.controller else None
     if weighting:
         s["weighting"] = weighting
     rows = _compare_rows(config, d, lines_hz) if args.compare else []
@@ -185,14 +189,19 @@ def run(args) -> int:
     if args.plot:
         from ..analysis.freqplots import plot_loops
 
-        loops = {f"LQR-DOB ({config.name})": a}
+        loops = {f"{target.family} ({config.name})": a}
         loops.update({m.name: an for m, an, _ in rows[1:] if an is not None})
         paths = plot_loops(loops, args.plot, lines_hz=lines_hz)
         s["figures"] = [str(p) for p in paths]
     if args.json:
         print(json.dumps(s, indent=2))
         return 0
-    out = _report(config.name, s, lines_hz)
+    knob = f", {target.knob_name} = {target.knob:.6g}" if target.knob is not None else ""
+    out = _report(
+        config.name if target.family == "DOB-LQR" and not knob else f"{config.name} ({target.family}{knob})",
+        s,
+        lines_hz,
+    )
     if weighting:
         out.insert(1, f"  weighting chosen for the targets: {weighting['text']}")
     if rows:

@@ -7,8 +7,8 @@ import math
 import sys
 import warnings
 
-from ..ccode.options import CONTROLLERS, FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
-from ._common import add_config_arguments, check_output_dir, load_config
+from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
+from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config
 from .design import format_warnings
 
 __all__ = ["add_arguments", "run"]
@@ -23,20 +23,7 @@ def add_arguments(p) -> None:
         metavar="DIR",
         help="folder to write into (created; only the generated files are replaced)",
     )
-    p.add_argument(
-        "--controller",
-        choices=tuple(CONTROLLERS),
-        default="dob-lqr",
-        help="the controller to generate: the config's DOB-LQR design (default), or the PID, ADRC or LQG of "
-        "the jitter comparison, with the same checks and fail-safe",
-    )
-    p.add_argument(
-        "--knob",
-        type=float,
-        metavar="V",
-        help="the family's one knob (PID crossover Hz, ADRC wc rad/s, LQG q, DOB-LQR R scale); default: a "
-        "competitor tuned by the jitter rule on the config's spectral scenario, DOB-LQR as designed",
-    )
+    add_controller_arguments(p)
     p.add_argument("--real", choices=REALS, default="double", help="C type of every number (default: double)")
     p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
     p.add_argument(

@@ -1,6 +1,6 @@
 """``lqrdob simulate``: run the config's scenario, measure it, and compare with the baselines.
 
-``lqrdob simulate [CONFIG | --preset NAME] [--plot DIR] [--json] [--controller casadi|c]``
+``lqrdob simulate [CONFIG | --preset NAME] [--controller NAME [--knob V]] [--step casadi|c] [--plot DIR] [--json]``
 """
 
 from __future__ import annotations
@@ -12,7 +12,14 @@ import warnings
 
 import numpy as np
 
-from ._common import EXIT_INPUT, Progress, add_config_arguments, check_output_dir, load_config
+from ._common import (
+    EXIT_INPUT,
+    Progress,
+    add_config_arguments,
+    add_controller_arguments,
+    check_output_dir,
+    load_config,
+)
 from .design import format_warnings
 
 __all__ = ["add_arguments", "run", "simulation_summary"]
@@ -20,19 +27,29 @@ __all__ = ["add_arguments", "run", "simulation_summary"]
 
 def add_arguments(p) -> None:
     add_config_arguments(p)
+    add_controller_arguments(p)
     p.add_argument("--plot", metavar="DIR", help="write the figures (position, speed, disturbance) as PNG into DIR")
     p.add_argument(
-        "--controller",
+        "--step",
         choices=("casadi", "c"),
         default="casadi",
         help="the step in the loop: the CasADi Function (default) or the generated C (software in the loop)",
     )
     p.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
-    p.add_argument("--no-compare", action="store_true", help="simulate the config's design only, without the table")
+    p.add_argument(
+        "--no-compare",
+        action="store_true",
+        help="simulate the config's design only, without the table (always so for another --controller)",
+    )
 
 
 def _signal(sig) -> str:
-    fields = {k: v for k, v in vars(sig).items()}
+    import dataclasses
+
+    # The signal's own parameters: its dataclass fields as given, not what it derives (a spectrum's
+    # synthesized phases) or caches.
+    given = {f.name for f in dataclasses.fields(sig) if f.init and f.repr} if dataclasses.is_dataclass(sig) else None
+    fields = {k: v for k, v in vars(sig).items() if given is None or k in given}
     inner = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in fields.items())
     return f"{sig.kind}({inner})" if inner else sig.kind
 
@@ -62,21 +79,23 @@ def _c_step(d):
         from ..ccode.sil import compiled_step
     except ImportError as exc:
         print(
-            "lqrdob simulate: --controller c needs the C generator (lqrdob_casadi.ccode.sil), which this "
-            f"installation does not have ({exc}); use --controller casadi",
+            "lqrdob simulate: --step c needs the C generator (lqrdob_casadi.ccode.sil), which this "
+            f"installation does not have ({exc}); use --step casadi",
             file=sys.stderr,
         )
         return None
     return compiled_step(d)
 
 
-def simulation_summary(res, perf, comparison=None, *, name: str, controller: str) -> dict:
+def simulation_summary(res, perf, comparison=None, *, name: str, step: str, target=None) -> dict:
     """Everything the command reports, as JSON-able values (nan as None)."""
     from ..analysis.compare import performance_dict
 
     out = {
         "name": name,
-        "controller": controller,
+        "controller": "DOB-LQR" if target is None else target.family,
+        "knob": None if target is None else target.knob,
+        "step": step,
         "compiled": res.compiled,
         "Ts": res.Ts,
         "duration": float(res.t[-1]),
@@ -105,20 +124,23 @@ def _measures(s) -> str:
     return f"settling {f(s.settling_time, 's')}, rise {f(s.rise_time, 's')}, overshoot {f(s.overshoot, '%')}"
 
 
-def _where(controller: str, compiled: bool) -> str:
-    if controller == "c":
+def _where(step: str, compiled: bool) -> str:
+    if step == "c":
         return "generated C step (ccode.sil) in a CasADi VM loop"
     return "CasADi step, loop compiled to C" if compiled else "CasADi step, loop in the CasADi VM"
 
 
-def format_summary(cfg, res, perf, *, controller: str) -> str:
+def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
     sc = cfg.scenario
+    who = ""
+    if target is not None and (target.family != "DOB-LQR" or target.knob is not None):
+        who = f" ({target.family}" + (f", {target.knob_name} = {target.knob:.6g})" if target.knob is not None else ")")
     lines = [
-        f"{cfg.name}: {sc.duration:g} s at Ts = {res.Ts:g} s ({res.t.size} samples); r = {_signal(sc.r)}, "
+        f"{cfg.name}{who}: {sc.duration:g} s at Ts = {res.Ts:g} s ({res.t.size} samples); r = {_signal(sc.r)}, "
         f"d = {_signal(sc.d)}, w = {', '.join(_signal(w) for w in sc.w)}, F = {_signal(sc.F)}"
         + (f", noise std {list(sc.noise_std)}" if sc.has_noise else "")
         + (", 1 sample of delay" if sc.delay else ""),
-        f"  {_where(controller, res.compiled)}, RK4 with {res.substeps} sub-steps a sample: "
+        f"  {_where(step, res.compiled)}, RK4 with {res.substeps} sub-steps a sample: "
         f"simulation {res.wall_s:.3f} s (compile {res.compile_s:.2f} s, build {res.build_s:.2f} s)",
     ]
     if perf.diverged_at is not None:
@@ -142,22 +164,26 @@ def run(args) -> int:
     from ..analysis.compare import compare, format_table
     from ..analysis.performance import commanded_final_position, performance
     from ..analysis.simulate import check_run_length, simulate
+    from ..ccode.target import controller_target
     from ..design import design
 
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
     cfg = load_config(args)
-    others = {} if args.no_compare else _companions(cfg)
+    # The comparison is of the paper's family: another controller runs on its own.
+    alone = args.no_compare or args.controller != "dob-lqr" or args.knob is not None
+    others = {} if alone else _companions(cfg)
     # The comparison keeps every method's run: the proposed design, the companions and four baselines.
-    runs = 1 if args.no_compare else 5 + len(others)
+    runs = 1 if alone else 5 + len(others)
     check_run_length(cfg.axis, cfg.scenario, cfg.loop.Ts, ns=cfg.axis.nx + 2 + cfg.loop.delay, runs=runs)
     with Progress("simulate", quiet=args.json) as progress:
         progress.phase("designing")
         d = design(cfg)
+        target = controller_target(cfg, args.controller, knob=args.knob, design=d)
         step = None
-        if args.controller == "c":
+        if args.step == "c":
             progress.phase("building the C step")
-            step = _c_step(d)
+            step = _c_step(target)
             if step is None:
                 return EXIT_INPUT
         compiled = not args.no_compile
@@ -165,9 +191,9 @@ def run(args) -> int:
         with warnings.catch_warnings():
             # "runs in the VM" (a C step, or no compiler): the summary line says where the loop ran.
             warnings.simplefilter("ignore", RuntimeWarning)
-            if args.no_compare:
+            if alone:
                 progress.phase("simulating (the first run of an axis compiles its loop)")
-                res = simulate(d.axis, d.controller, cfg.scenario, step=step, compiled=compiled)
+                res = simulate(target.axis, target.controller, cfg.scenario, step=step, compiled=compiled)
             else:
                 progress.phase(f"simulating {runs} methods (the first run of an axis compiles its loop)")
                 comparison = compare(cfg, others=others, compiled=compiled, step=step, main=d)
@@ -181,7 +207,7 @@ def run(args) -> int:
             from ..analysis.plots import plot_runs
 
             progress.phase("writing the figures")
-            runs_ = comparison.results if comparison is not None else {f"LQR-DOB ({cfg.name})": res}
+            runs_ = comparison.results if comparison is not None else {f"{target.family} ({cfg.name})": res}
             figures = [
                 str(p)
                 for p in plot_runs(
@@ -189,12 +215,12 @@ def run(args) -> int:
                 )
             ]
     if args.json:
-        summary = simulation_summary(res, perf, comparison, name=cfg.name, controller=args.controller)
+        summary = simulation_summary(res, perf, comparison, name=cfg.name, step=args.step, target=target)
         summary["figures"] = figures
         summary["warnings"] = list(d.warnings)
         print(json.dumps(summary, indent=2))
         return 0
-    print(format_summary(cfg, res, perf, controller=args.controller))
+    print(format_summary(cfg, res, perf, step=args.step, target=target))
     for line in format_warnings(d.warnings):
         print(line)
     if comparison is not None:
