@@ -30,6 +30,18 @@ MISRA_DEVIATIONS = {"2.5", "8.7"}
 M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def fresh_sil_cache(tmp_path_factory):
+    """Build the SIL libraries anew for the importing module rather than reuse a cache from an earlier run.
+
+    A module that imports this name gets it as its own autouse fixture.
+    """
+    mp = pytest.MonkeyPatch()
+    mp.setenv("LQRDOB_CACHE_DIR", str(tmp_path_factory.mktemp("sil-cache")))
+    yield
+    mp.undo()
+
+
 def tool(name):
     return pytest.mark.skipif(shutil.which(name) is None, reason=f"{name} is not installed")
 

@@ -17,7 +17,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from codegen_support import CODEGEN, M4F, REJECTED_INPUT, SATURATED, STRICT_C, U_MAX, run
+from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixture, by import)
+    CODEGEN,
+    M4F,
+    REJECTED_INPUT,
+    SATURATED,
+    STRICT_C,
+    U_MAX,
+    fresh_sil_cache,
+    run,
+)
 
 from lqrdob_casadi import __version__
 from lqrdob_casadi.ccode import CodegenOptions, generate, render, sil
@@ -83,15 +92,6 @@ def saturated_config():
         "loop": {**preset["loop"], "u_max": U_MAX},
     }
     return cfg
-
-
-@pytest.fixture(scope="module", autouse=True)
-def fresh_sil_cache(tmp_path_factory):
-    """Build the SIL libraries anew for this module rather than reuse a cache from an earlier run."""
-    mp = pytest.MonkeyPatch()
-    mp.setenv("LQRDOB_CACHE_DIR", str(tmp_path_factory.mktemp("sil-cache")))
-    yield
-    mp.undo()
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from codegen_support import (
+from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixture, by import)
     CODEGEN,
     FAULT,
     MISRA_DEVIATIONS,
@@ -23,6 +23,7 @@ from codegen_support import (
     REJECTED_RESULT,
     SATURATED,
     STRICT_C,
+    fresh_sil_cache,
     run,
     tool,
 )
@@ -37,14 +38,6 @@ KNOBS = {"pid": 300.0, "adrc": 300.0, "lqg": 1e-6}  # fixed knobs: no tuning in 
 U_MAX = 0.05  # V: below the controls' peaks in the jitter scenario, so the limit acts
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the generated C")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def fresh_sil_cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("LQRDOB_CACHE_DIR", str(tmp_path_factory.mktemp("sil-cache")))
-    yield
-    mp.undo()
 
 
 def jitter_config(*, delay: int = 0, u_max: float = U_MAX, duration: float = 2.0):

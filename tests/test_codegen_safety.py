@@ -12,7 +12,15 @@ import shutil
 
 import numpy as np
 import pytest
-from codegen_support import FAULT, REJECTED_INPUT, REJECTED_PARAMS, REJECTED_RESULT, U_MAX, design_of
+from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixture, by import)
+    FAULT,
+    REJECTED_INPUT,
+    REJECTED_PARAMS,
+    REJECTED_RESULT,
+    U_MAX,
+    design_of,
+    fresh_sil_cache,
+)
 
 from lqrdob_casadi.ccode import CodegenOptions, render, sil
 from lqrdob_casadi.model.sampling import zoh
@@ -20,14 +28,6 @@ from lqrdob_casadi.symbolic import controller_parameters, controller_step
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the SIL library")
 TS = 2e-4  # s, the paper's 5 kHz loop
-
-
-@pytest.fixture(scope="module", autouse=True)
-def fresh_sil_cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("LQRDOB_CACHE_DIR", str(tmp_path_factory.mktemp("sil-cache")))
-    yield
-    mp.undo()
 
 
 def controller(design, **options):
