@@ -46,7 +46,7 @@ WO_POINTS, WO_RANGE = 10, (10.0, 5000.0)  # rad/s, log grid; the designed wo is 
 # On Q's speed weight: decades down to none at all (the Riccati equation still has a solution: the
 # position alone is detectable). qv is a grid choice and is not refined.
 QV_SCALES = (1.0, 1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 0.0)
-REFINE = 2  # points between a best point and each neighbour, per refined knob (R, wo)
+REFINE, ROUNDS = 2, 3  # points between a best point and each neighbour, per refined knob (R, wo); zoom rounds
 
 
 class Search:
@@ -87,24 +87,32 @@ class Search:
 
 
 def search_variant(search: Search, axes: dict) -> tuple | None:
-    """Evaluate the product grid of ``axes`` (``R``, ``wo``, ``qv``), then refine R and wo around the best point."""
+    """Evaluate the product grid of ``axes`` (``R``, ``wo``, ``qv``), then zoom in on R and wo around the best point.
+
+    Each round puts ``REFINE`` points between the best point and where its neighbours were (log
+    spacing, within the grid's range) and shrinks that step by ``REFINE + 1``; the optimum usually
+    sits on the delay-margin boundary, which a coarse grid alone misses by a fraction of a step.
+    """
     for key in itertools.product(*axes.values()):
         search.at(*key)
     key = search.best(axes)
     if key is None:
         return None
-    fine = []
-    for (name, grid), v in zip(axes.items(), key):
-        g = sorted(grid)
-        if len(g) == 1 or name == "qv" or v not in g:
-            fine.append([v])
-            continue
-        i = g.index(v)
-        lo, hi = g[max(i - 1, 0)], g[min(i + 1, len(g) - 1)]
-        fine.append([*np.geomspace(lo, v, REFINE + 2)[1:-1], v, *np.geomspace(v, hi, REFINE + 2)[1:-1]])
-    for k in itertools.product(*fine):
-        search.at(*k)
-    return search.best(axes)
+    refined = [n for n, g in axes.items() if len(g) > 1 and n != "qv"]
+    steps = {n: math.log10(max(axes[n]) / min(axes[n])) / (len(axes[n]) - 1) for n in refined}
+    for _ in range(ROUNDS):
+        fine = []
+        for (name, grid), v in zip(axes.items(), key):
+            if name not in refined:
+                fine.append([v])
+                continue
+            offsets = np.linspace(-steps[name], steps[name], 2 * REFINE + 3)
+            fine.append(sorted({float(np.clip(v * 10**o, min(grid), max(grid))) for o in offsets}))
+            steps[name] /= REFINE + 1
+        for k in itertools.product(*fine):
+            search.at(*k)
+        key = search.best(axes)
+    return key
 
 
 def noise_split(loop, scenario) -> dict:
