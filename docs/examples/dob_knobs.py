@@ -13,9 +13,10 @@ prediction (``analysis.jitter.evaluate``):
 Each variant is searched on one coarse product grid, then refined between the best feasible point's
 neighbours; the best point is re-analysed on the full frequency grid (as ``lqrdob jitter`` reports
 margins) and simulated once on the jitter scenario. PID and LQG tuned by the rule are listed for
-reference (predicted only). Usage::
+reference (predicted only), and LQG tuned by the rule on the best point's ``K``: whether a gain
+belongs to the observer or to ``K``. Usage::
 
-    python docs/examples/dob_knobs.py [CONFIG] [--json]
+    python docs/examples/dob_knobs.py [CONFIG] [--json] [--no-simulate] [--r-range LO HI] [--wo-range LO HI]
 
 Without CONFIG it runs the ``paper-jitter`` preset.
 """
