@@ -85,7 +85,8 @@ def compiled_step(design, *, real: str = "double", params: bool = False) -> ca.F
 
     Parameters
     ----------
-    design : Design
+    design : Design or Target
+        The DOB-LQR as designed, or any controller through :func:`.target.controller_target`.
     real : {"double", "float"}
         The C type; with ``"float"`` inputs and outputs are converted at the boundary.
     params : bool
