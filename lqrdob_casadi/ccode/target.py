@@ -12,14 +12,15 @@ its flags are the same code for every controller.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
 from ..design.competitors import Competitor, DobLqr
+from ..design.competitors._base import U_PREV, U_PREV_LAW
 from ..design.controller import DiscreteController
-from ..errors import CodegenError
+from ..errors import CodegenError, ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.config import Config
 from ..symbolic import controller_parameters, controller_step, parameter_layout
@@ -105,8 +106,6 @@ class Target:
         if isinstance(c, DiscreteController):
             return controller_step(c, parametric=parametric, name=name or "lqrdob_step")
         if parametric:
-            from ..errors import ConfigError
-
             raise ConfigError(
                 f"--params: the {self.family} step has no parameter layout (only DOB-LQR's gains can be "
                 "retuned at run time); generate it with its gains baked in"
@@ -127,7 +126,7 @@ def competitor_target(config, controller: Competitor) -> Target:
     """The generator's view of a competitor (``design.competitors.build``) for ``config``'s axis."""
     if isinstance(controller, DobLqr):
         t = _dob_target(config, config.axis, controller.controller)
-        return _with_knob(t, controller)
+        return replace(t, knob=controller.knob, knob_name=controller.knob_name)
     doc = controller.c_doc()
     return Target(
         name=config.name,
@@ -161,7 +160,6 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
     """
     from ..design import design as make_design
     from ..design.competitors import build
-    from ..errors import ConfigError, ScenarioError
 
     if controller not in CONTROLLERS:
         raise ConfigError(f"--controller must be one of {sorted(CONTROLLERS)}; got {controller!r}")
@@ -194,12 +192,6 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
         noise = config.scenario.noise_std if config.scenario is not None else None
         c = build(family, config, float(knob), K=d.K, L=d.L, noise_std=noise)
     return competitor_target(config, c)
-
-
-def _with_knob(t: Target, c: Competitor) -> Target:
-    from dataclasses import replace
-
-    return replace(t, knob=c.knob, knob_name=c.knob_name)
 
 
 # What each entry of symbolic.parameter_layout is (the comments of <prefix>_params and of the core).
@@ -235,7 +227,7 @@ _DOB_LAW_DELAYED = (
     "sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)",
     "e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)",
     "r_prev' = r",
-    "u_prev' = u                                    (the caller applies u at the next interrupt)",
+    U_PREV_LAW,
 )
 
 
@@ -247,7 +239,7 @@ def _dob_target(config, axis, ctrl: DiscreteController) -> Target:
         StateEntry("R_PREV", 1, "the reference of the previous sample", "y"),
     ]
     if ctrl.delay:
-        state.append(StateEntry("U_PREV", 1, "the control computed last sample, applied over this one", "u"))
+        state.append(StateEntry(*U_PREV))
     L = np.asarray(ctrl.L, float)
     l_gamma = float((L @ ctrl.Gamma)[0, 0])
     return Target(
