@@ -91,8 +91,8 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str) -> N
     """
     if math.isinf(input_max):
         return
-    p = None if params is None else np.where(np.isfinite(params), np.abs(params), 0.0)
-    bounds = {"x": input_max, "r": input_max, "s": 0.0, "p": p if p is not None else 0.0}
+    p = 0.0 if params is None else np.where(np.isfinite(params), np.abs(params), 0.0)
+    bounds = {"x": input_max, "r": input_max, "s": 0.0, "p": p}
     bound = magnitude_bound(step, [bounds[step.name_in(i)] for i in range(step.n_in())])
     real_max = float(np.finfo(np.float32 if real == "float" else np.float64).max)
     if not bound < OVERFLOW_MARGIN * real_max:
@@ -102,7 +102,7 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str) -> N
         )
 
 
-def _blocks(layout, values, lit, docs=None):
+def _blocks(layout, values, lit):
     """``parameter_layout``-shaped rows (name, rows, cols, size, offset, doc[, literals])."""
     out, k = [], 0
     for name, rows, cols, doc in layout:
