@@ -36,9 +36,6 @@ from ..model.axis import Axis
 from ..model.scenario import Scenario
 from ..symbolic import controller_parameters, controller_step
 from .result import SimResult
-
-if TYPE_CHECKING:
-    from ..design.competitors import Competitor
 from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)
     DEFAULT_SUBSTEPS,
     H_LAMBDA_MAX,
@@ -50,6 +47,9 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
     sample_data,
     sample_function,
 )
+
+if TYPE_CHECKING:
+    from ..design.competitors import Competitor
 
 __all__ = [
     "SimResult",

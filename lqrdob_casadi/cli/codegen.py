@@ -50,11 +50,10 @@ def add_arguments(p) -> None:
 
 
 def _margins(target) -> dict:
-    """Peak |S| and delay margin of the generated controller's sampled loop (as `lqrdob analyze` gives them)."""
-    from ..analysis.frequency import default_frequencies, sampled_loop
-    from ..analysis.margins import analyze_loop
+    """Peak |S| and delay margin of the generated controller's sampled loop, as `lqrdob analyze` gives them."""
+    from ..analysis.margins import loop_margins
 
-    an = analyze_loop(sampled_loop(target.axis, target.controller), default_frequencies(target.controller.Ts))
+    an = loop_margins(target.axis, target.controller, transfers=False)
     return {
         "stable": bool(an.stable),
         "peak_sensitivity_db": float(an.peak_sensitivity_db),
@@ -74,6 +73,7 @@ def run(args) -> int:
     config = load_config(args)
     d = design(config)
     target = controller_target(config, args.controller, knob=args.knob, design=d)
+    as_designed = target.controller is d.controller  # the certified design, with its warnings
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
         code = generate(target, args.output, options=options, vectors=not args.no_vectors)
@@ -82,7 +82,7 @@ def run(args) -> int:
             print(f"lqrdob codegen: WARNING: {w.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    if target.family == "DOB-LQR" and target.controller is d.controller:
+    if as_designed:
         for line in format_warnings(d.warnings):  # certified but perhaps unfit: said where the C is written too
             print(f"lqrdob codegen: {line}", file=sys.stderr)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
@@ -105,9 +105,9 @@ def run(args) -> int:
                     "u_max": u_max if math.isfinite(u_max) else None,
                     "input_max": options.input_max if math.isfinite(options.input_max) else None,
                     "fault_after": code.context["fault_after"],
-                    "certified": bool(d.certified) if target.controller is d.controller else None,
+                    "certified": bool(d.certified) if as_designed else None,
                     "margins": margins,
-                    "warnings": list(d.warnings) if target.controller is d.controller else [],
+                    "warnings": list(d.warnings) if as_designed else [],
                 },
                 indent=2,
             )
