@@ -89,10 +89,11 @@ def test_huge_duration_is_refused_before_it_starts_with_samples_and_memory(tmp_p
         assert_clean_failure(code, out, err, exit_code=2, names=["[scenario] duration", "samples", "GB"])
 
 
-def test_an_existing_file_as_plot_dir_is_refused_before_the_simulation(tmp_path, cache):
+@pytest.mark.parametrize("command", [("simulate", "--no-compare"), ("robust", "--samples", "3", "--no-simulate")])
+def test_an_existing_file_as_plot_dir_is_refused_before_the_work(tmp_path, cache, command):
     target = tmp_path / "afile"
     target.write_text("keep me")
-    code, out, err = lqrdob("simulate", "--no-compare", "--plot", target, cache=cache)
+    code, out, err = lqrdob(*command, "--plot", target, cache=cache)
     assert_clean_failure(code, out, err, exit_code=2, names=["--plot", str(target)])
     assert target.read_text() == "keep me" and out == ""
 

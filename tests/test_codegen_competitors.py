@@ -188,3 +188,27 @@ def test_the_competitor_c_reads_against_misra_as_the_dob_lqr_c_does(configs, tmp
         proc = run(["cppcheck", "--addon=misra", "--std=c99", "-q", "lqrdob.c"], cwd=folder)
         found |= set(re.findall(r"\[misra-c2012-(\d+\.\d+)\]", proc.stderr))
     assert found <= MISRA_DEVIATIONS, found - MISRA_DEVIATIONS  # only the documented advisory deviations
+
+
+def test_on_a_step_the_vectors_hold_the_setpoint_the_competitor_read_and_the_c_replays_them(tmp_path):
+    # On the paper's step a competitor follows the reference model's output (Competitor.follow): the
+    # vectors' r is that setpoint, DOB-LQR's own reference position (its controller state), and the
+    # C step fed it reproduces the simulation.
+    from lqrdob_casadi.analysis.simulate import simulate
+    from lqrdob_casadi.ccode.vectors import read_vectors
+    from lqrdob_casadi.design import design
+
+    if shutil.which("make") is None:
+        pytest.skip("make is needed for the replay harness")
+    data = tomllib.loads((Path(cfg.__file__).parent / "presets" / "paper.toml").read_text())
+    data["scenario"]["duration"] = 2.0
+    data["loop"]["u_max"] = 0.3  # V: below the 0.54 V the PID asks for in these 2 s
+    config = cfg.parse(data)
+    generate(controller_target(config, "pid", knob=300.0), tmp_path / "gen")
+    r, _, _ = read_vectors(tmp_path / "gen" / "vectors.csv")
+    dob = simulate(config.axis, design(config).controller, config.scenario)
+    np.testing.assert_allclose(r, dob.xr[:, 0], rtol=1e-8, atol=1e-13)
+    proc = run(
+        ["make", "-s", "-C", CODEGEN, f"GEN={tmp_path / 'gen'}", f"OUT={tmp_path / 'build'}", "check", "TOL=1e-12"]
+    )
+    assert int(next(ln for ln in proc.stdout.splitlines() if "saturated samples" in ln).split()[-1]) > 0

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from ..model.config import Config
 from ..model.spread import Spread
 from . import simulate as sim
 from .robust_sim import METRICS, measures, simulate_plant
+
+if TYPE_CHECKING:
+    from ..design.competitors import Competitor
 
 __all__ = [
     "METRICS",
@@ -52,7 +56,7 @@ class Job:
     """Everything a worker needs, picklable: the config, the designed controller, what to compute."""
 
     config: Config
-    controller: DiscreteController
+    controller: DiscreteController | Competitor
     spread: Spread
     simulate: bool = True
     margins: bool = False
@@ -129,14 +133,18 @@ def plant_matrices(config: Config, draws: list[dict]) -> tuple[np.ndarray, np.nd
     return A1, B1
 
 
-def _loop_structure(ctrl: DiscreteController, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
+def _loop_structure(ctrl: DiscreteController | Competitor, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
     """The loop ``z+ = M z`` without the plant's rows, and the row of ``z`` that is the plant's input.
 
     ``z = (x, e_r, sigma, r_prev[, u_prev][, u_buf])``: ``x`` has the plant's ``n`` states, of which
     the controller reads the first ``nx``; ``u_prev`` is the design's own (``ctrl.delay = 1``);
     ``u_buf`` holds the last control for a plant latency the design did not assume. ``r = d = w = 0``,
-    no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH.
+    no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH. A
+    competitor of the jitter comparison has no reference model: its loop is built from its state
+    space (:func:`_competitor_structure`).
     """
+    if not isinstance(ctrl, DiscreteController):
+        return _competitor_structure(ctrl, n, delay)
     nx = ctrl.nx
     buf = int(delay == 1 and ctrl.delay == 0)
     nz = n + nx + 2 + ctrl.delay + buf
@@ -161,6 +169,31 @@ def _loop_structure(ctrl: DiscreteController, n: int, delay: int) -> tuple[np.nd
         rows.append(U)
     if buf:
         rows.append(U)
+    return np.vstack(rows), U_in
+
+
+def _competitor_structure(ctrl: Competitor, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_loop_structure` of a controller given by its state space: ``z = (x, c[, u_buf])``.
+
+    ``c+ = Ac c + Bc x``, ``u = Cc c + Dc x`` (``u_prev`` when the design assumed a delay). A plant
+    latency the design did not assume goes through ``u_buf``; a plant without the latency the design
+    assumed gets ``u_prev``'s update, the new control, at once.
+    """
+    Ac, Bc, Cc, Dc = ctrl.state_space()
+    nx, nc = ctrl.nx, Ac.shape[0]
+    buf = int(delay == 1 and ctrl.delay == 0)
+    nz = n + nc + buf
+    eye = np.eye(nz)
+    X, C = eye[:nx], eye[n : n + nc]
+    C_next = Ac @ C + Bc @ X
+    U = Cc @ C + Dc @ X
+    if delay == ctrl.delay:
+        U_in = U
+    elif buf:
+        U_in = eye[nz - 1 : nz]
+    else:
+        U_in = C_next[-1:]
+    rows = [np.zeros((n, nz)), C_next] + ([U] if buf else [])
     return np.vstack(rows), U_in
 
 
@@ -287,6 +320,8 @@ def certified(job: Job, draw: dict, F_peak: float) -> bool:
     The relative draws must all be zero (``D2 F E1`` is the only deviation the LMIs cover), no lag
     added, the latency the design assumed.
     """
+    if not isinstance(job.controller, DiscreteController):
+        return False  # a competitor of the jitter comparison carries no certificate
     rel = [k for k, _ in job.spread.tf] + [n for e in job.spread.entries for n in e.names()]
     return (
         all(draw[k] == 0.0 for k in rel)

@@ -50,6 +50,7 @@ __all__ = [
     "FrequencyResponse",
     "SampledLoop",
     "controller_state_space",
+    "state_space_of",
     "default_frequencies",
     "sampled_loop",
 ]
@@ -58,6 +59,16 @@ __all__ = [
 # by a vanishing A - j w I: the relative error grows as eps / (|lambda - j w| Ts), squared for a Jordan
 # block (a double integrator), so 1e-4 keeps it below 1e-8. Those few frequencies use a block exponential.
 _NEAR_EIGENVALUE = 1e-4
+
+
+def state_space_of(controller: DiscreteController | Competitor):
+    """``(Ac, Bc, Cc, Dc)`` of any controller: DOB-LQR's (:func:`controller_state_space`) or a competitor's.
+
+    With ``delay = 1`` the last state is ``u_prev`` for both, and its row of ``(Ac, Bc)`` is the new control.
+    """
+    if isinstance(controller, DiscreteController):
+        return controller_state_space(controller)
+    return controller.state_space()
 
 
 def controller_state_space(ctrl: DiscreteController):
@@ -263,10 +274,7 @@ def sampled_loop(axis: Axis, controller: DiscreteController | Competitor, *, F: 
     )
     # Any controller that offers its discrete state space (measured x -> u at the plant input) joins
     # the analysis: the jitter comparison's PID, ADRC and LQG (design/competitors).
-    if isinstance(controller, DiscreteController):
-        Ac, Bc, Cc, Dc = controller_state_space(controller)
-    else:
-        Ac, Bc, Cc, Dc = controller.state_space()
+    Ac, Bc, Cc, Dc = state_space_of(controller)
     nx, nc = axis.nx, Ac.shape[0]
     A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
     B_ol = np.vstack([Gam, np.zeros((nc, 1))])

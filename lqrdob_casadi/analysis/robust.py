@@ -25,10 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..design.controller import DiscreteController
 from ..errors import ConfigError
 from ..model.spread import MARGIN_SPEC_KEYS, SIMULATION_SPEC_KEYS, SPEC_KEYS
 from . import engine, robust_sim
 from .engine import METRICS, Job
+from .frequency import state_space_of
 from .robust_csv import OrderedWriter, read_rows, truncate_partial_line
 
 __all__ = [
@@ -142,7 +144,10 @@ def _fingerprint(job: Job, cols: list[str]) -> str:
     """What the rows depend on: the spread, the seed, the design, the scenario, the columns."""
     ctrl = job.controller
     parts = [repr(job.spread), repr(job.config.scenario), repr(cols), ctrl.delay, ctrl.Ts]
-    parts += [np.asarray(getattr(ctrl, k)).tobytes().hex() for k in ("K1", "K2", "K", "L")]
+    if isinstance(ctrl, DiscreteController):
+        parts += [np.asarray(getattr(ctrl, k)).tobytes().hex() for k in ("K1", "K2", "K", "L")]
+    else:  # a competitor of the jitter comparison: its name and its state space
+        parts += [ctrl.name, *(np.asarray(m).tobytes().hex() for m in state_space_of(ctrl))]
     parts += [np.asarray(getattr(job.config.axis, k)).tobytes().hex() for k in ("A1", "B1", "D2", "E1", "Dw")]
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
 

@@ -15,6 +15,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..design.controller import DiscreteController
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..symbolic import controller_parameters, controller_step
@@ -107,16 +108,26 @@ def _substeps(job, n: int) -> int:
     return base
 
 
+def _step_and_parameters(ctrl):
+    """The step with the gains as data ``p``, and ``p``; a competitor's gains are folded in (``p`` empty)."""
+    if isinstance(ctrl, DiscreteController):
+        return controller_step(ctrl, parametric=True), controller_parameters(ctrl), None
+    folded = ctrl.step_function()
+    x, r, s, p = ca.SX.sym("x", ctrl.nx), ca.SX.sym("r"), ca.SX.sym("s", ctrl.ns), ca.SX.sym("p", 0)
+    step = ca.Function("competitor_step", [x, r, s, p], folded(x, r, s), ["x", "r", "s", "p"], folded.name_out())
+    return step, np.zeros(0), folded.serialize()  # its gains are constants of the loop: part of the key
+
+
 def _compiled_loop(job, n: int, n_samples: int):
     ctrl, ax = job.controller, job.config.axis
     substeps = _substeps(job, n)
     n_blocks = -(-n_samples // sim.BLOCK)
-    step = controller_step(ctrl, parametric=True)
-    key = (n, ax.nw, ctrl.nx, ctrl.ns, ctrl.Ts, substeps, n_blocks)
+    step, p, gains = _step_and_parameters(ctrl)
+    key = (n, ax.nw, ctrl.nx, ctrl.ns, ctrl.Ts, substeps, n_blocks, gains)
     if key not in _LOOPS:
         from ..ccode.build import c_compiler, compile_function
 
-        sample = _sample_parametric(n, ax.nw, step, controller_parameters(ctrl).size, ctrl.Ts, substeps, ctrl.nx)
+        sample = _sample_parametric(n, ax.nw, step, p.size, ctrl.Ts, substeps, ctrl.nx)
         run = smp.block_function(sample, sim.BLOCK).mapaccum("lqrdob_robust", n_blocks)
         if c_compiler() is not None:
             run = compile_function(run).function
@@ -133,12 +144,14 @@ def _compiled_loop(job, n: int, n_samples: int):
 def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimResult:
     """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
     ctrl, sc = job.controller, job.config.scenario
+    if not isinstance(ctrl, DiscreteController):
+        sc = ctrl.follow(sc)  # a competitor follows the reference model's output, as in simulate
     n, nx = plant.nx, ctrl.nx
     t = sim.time_grid(sc, ctrl.Ts)
     run, substeps, n_blocks = _compiled_loop(job, n, t.size)
     t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
     data = _scenario_data(sc, t_run, ctrl.Ts, substeps)
-    p = controller_parameters(ctrl)
+    p = _step_and_parameters(ctrl)[1]
     q = np.concatenate(
         [plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")]
     )
@@ -148,7 +161,7 @@ def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimRes
     sim.evaluate_run(run, acc0, data, y)
     y = y[: t.size]
     x, s = y[:, :n], y[:, n : n + ctrl.ns]
-    xr, sigma = ctrl.split_state(s)
+    xr, sigma = sim.record_state(ctrl, s, sc, t)
     u, u_raw, d_hat = y[:, n + ctrl.ns], y[:, n + ctrl.ns + 1], y[:, n + ctrl.ns + 2]
     return sim.SimResult(
         t=t,

@@ -53,6 +53,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SimResult",
+    "record_state",
     "simulate",
     "time_grid",
     "evaluate_run",
@@ -244,6 +245,8 @@ def simulate(
     SimResult
     """
     t0 = time.perf_counter()
+    if not isinstance(controller, DiscreteController):
+        scenario = controller.follow(scenario)  # a competitor follows the reference model's output
     Ts, nx = controller.Ts, axis.nx
     substeps = default_substeps(axis, Ts) if substeps is None else substeps
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -316,12 +319,19 @@ def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.nda
     return acc_out[-1].copy()
 
 
+def record_state(controller, s: np.ndarray, scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(xr, sigma)`` of a run: the controller's own, or for a competitor the reference model it followed."""
+    xr, sigma = controller.split_state(s)
+    states = getattr(scenario.r, "states", None)  # a competitor's Setpoint (Competitor.follow)
+    return (states(t) if callable(states) else xr), sigma
+
+
 def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
     nx = axis.nx
     n = t.size
     ns = y.shape[1] - nx - 3
     x, s = y[:, :nx], y[:, nx : nx + ns]
-    xr, sigma = controller.split_state(s)
+    xr, sigma = record_state(controller, s, scenario, t)
     u, u_raw, d_hat = y[:, nx + ns], y[:, nx + ns + 1], y[:, nx + ns + 2]
     x_meas = x + noise[:n] if noise is not None else x.copy()
     u_applied = np.concatenate([[0.0], u[:-1]]) if scenario.delay else u.copy()

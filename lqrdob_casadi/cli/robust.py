@@ -11,7 +11,7 @@ import math
 import sys
 from dataclasses import replace
 
-from ._common import add_config_arguments, load_config
+from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config
 
 __all__ = ["add_arguments", "format_report", "run"]
 
@@ -42,6 +42,7 @@ def _seed(text: str) -> int:
 
 def add_arguments(p) -> None:
     add_config_arguments(p)
+    add_controller_arguments(p)
     p.add_argument("--samples", type=_positive_int, help="plants to draw (default: [robustness] samples, 1000)")
     p.add_argument("--seed", type=_seed, help="seed of the draws (default: [robustness] seed, 0)")
     where = p.add_mutually_exclusive_group()
@@ -78,7 +79,7 @@ def _spread_text(spread) -> str:
     return ", ".join(parts)
 
 
-def format_report(name: str, spread, rep) -> str:
+def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str:
     where = (
         f"Dask scheduler {rep.scheduler}" if rep.scheduler else f"{rep.workers} worker{'s' if rep.workers > 1 else ''}"
     )
@@ -96,6 +97,8 @@ def format_report(name: str, spread, rep) -> str:
             "all stable, as the paper claims" if rep.certified_stable else "NOT all stable: the paper's claim fails"
         )
         lines.append(f"  inside the certified set A1 + D2 F E1 (|F| <= 1): {rep.certified_samples} samples, {verdict}")
+    elif controller != "DOB-LQR":
+        lines.append(f"  {controller} carries no certificate: no sample is counted as certified")
     else:
         lines.append("  no sample inside the certified set A1 + D2 F E1 (the spread moves K, a, b, T or the delay)")
     lines.append(f"  {'measure':<20} {'p50':>11} {'p95':>11} {'p99':>11} {'worst':>11}  worst sample")
@@ -116,9 +119,12 @@ def format_report(name: str, spread, rep) -> str:
 
 def run(args) -> int:
     from ..analysis.robust import make_job, run_robust, workers_default
+    from ..ccode.target import controller_target
     from ..design import design
     from ..errors import ConfigError
 
+    if args.plot:
+        check_output_dir(args.plot, "--plot")  # before the study: a bad path fails now, not after it
     cfg = load_config(args)
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out FILE: the CSV whose samples to skip")
@@ -129,7 +135,8 @@ def run(args) -> int:
         spread = replace(spread, samples=args.samples)
     cfg = replace(cfg, robustness=spread)
     d = design(cfg)
-    job = make_job(cfg, d.controller, simulate=not args.no_simulate)
+    target = controller_target(cfg, args.controller, knob=args.knob, design=d)
+    job = make_job(cfg, target.controller, simulate=not args.no_simulate)
     progress = not args.json and sys.stderr.isatty()
     workers = args.workers or (1 if args.scheduler else workers_default())
     rep, rows = run_robust(
@@ -147,10 +154,26 @@ def run(args) -> int:
 
         figures = [str(p) for p in plot_study(job, rows, args.plot)]
     if args.json:
-        out = {"name": cfg.name, "seed": spread.seed, "out": args.out, "figures": figures} | rep.as_dict()
+        out = {
+            "name": cfg.name,
+            "controller": target.family,
+            "knob": target.knob,
+            "seed": spread.seed,
+            "out": args.out,
+            "figures": figures,
+        } | rep.as_dict()
         print(json.dumps(out, indent=2, allow_nan=False, default=str))
         return 0
-    print(format_report(cfg.name, spread, rep))
+    print(
+        format_report(
+            cfg.name
+            if target.knob is None
+            else f"{cfg.name} ({target.family}, {target.knob_name} = {target.knob:.6g})",
+            spread,
+            rep,
+            controller=target.family,
+        )
+    )
     if args.out:
         print(f"wrote {args.out}")
     for f in figures:

@@ -19,12 +19,14 @@ DOB-LQR    the paper's controller                 R scale                     ``
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ...model.config import Config
+from ...model.sampling import zoh
 from ..controller import discretize
 from ..lqr import riccati_gain
 from ..matching import match_reference
@@ -90,9 +92,17 @@ FAMILIES = {
 
 
 def build(family: str, config: Config, knob: float, *, K=None, L=None, noise_std=None) -> Competitor:
-    """The controller of ``family`` (a key of :data:`FAMILIES`) at ``knob`` for ``config``."""
+    """The controller of ``family`` (a key of :data:`FAMILIES`) at ``knob`` for ``config``.
+
+    The one constructor: ``[loop] Ts``, ``u_max`` and ``delay`` from the config, and the config's
+    reference model (sampled at ``Ts``) as what a run's tracking is measured against.
+    """
     if family not in FAMILIES:
         from ...errors import ConfigError
 
         raise ConfigError(f"unknown controller family {family!r}; expected one of {list(FAMILIES)}")
-    return FAMILIES[family].make(config, knob, K, L, noise_std)
+    c = FAMILIES[family].make(config, knob, K, L, noise_std)
+    if isinstance(c, DobLqr):
+        return c  # its reference model is its own
+    Phi_r, Gamma_r = zoh(config.ref.Ar, config.ref.Br, config.loop.Ts)
+    return dataclasses.replace(c, reference=(Phi_r, Gamma_r))

@@ -15,14 +15,17 @@ expects.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar, NamedTuple
 
 import casadi as ca
 import numpy as np
+from scipy.signal import lfilter, ss2tf
 
-__all__ = ["CDoc", "Competitor", "saturate"]
+__all__ = ["CDoc", "Competitor", "Setpoint", "saturate"]
 
 
 def saturate(u_raw, u_max: float, enabled: bool = True):
@@ -70,6 +73,9 @@ class Competitor:
         The one tuning parameter's value (None for a controller that is not tuned).
     knob_name : str
         What the knob is, with its unit.
+    reference : (Phi_r, Gamma_r) or None
+        The config's reference model sampled at ``Ts`` (keyword only; :func:`build` sets it): not
+        part of the law, it is what a run's tracking is measured against, as for DOB-LQR.
     """
 
     name: str
@@ -79,6 +85,7 @@ class Competitor:
     nx: int
     knob: float | None
     knob_name: str
+    reference: tuple[np.ndarray, np.ndarray] | None = field(default=None, kw_only=True, repr=False)
 
     @property
     def nc(self) -> int:
@@ -133,3 +140,49 @@ class Competitor:
         """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""
         s = np.asarray(s, dtype=float)
         return np.zeros((*s.shape[:-1], self.nx)), s[..., 0]
+
+    def follow(self, scenario):
+        """``scenario`` with ``r`` replaced by the :class:`Setpoint` this controller follows.
+
+        DOB-LQR follows its reference model inside its step (``K1 xr + K2 r``); a competitor tracks
+        its setpoint directly, so it is given the same reference model's output, computed in front
+        of it as a trajectory generator would be. A scenario whose ``r`` is zero is returned as it is.
+        """
+        from ...model.scenario import Step, Zero
+
+        r = scenario.r
+        if self.reference is None or isinstance(r, Zero) or (isinstance(r, Step) and r.amplitude == 0):
+            return scenario
+        return dataclasses.replace(scenario, r=Setpoint.of(r, *self.reference, self.Ts))
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """The sampled reference model ``xr+ = Phi_r xr + Gamma_r r_k`` from rest, its position ``xr[0]`` held
+    over each sample: the setpoint a competitor follows (:meth:`Competitor.follow`).
+
+    ``states(t)`` is the whole ``xr`` at the samples: what DOB-LQR's own reference state is.
+    """
+
+    r: Callable[[np.ndarray], np.ndarray]
+    Ts: float
+    b: tuple = field(repr=False)
+    a: tuple = field(repr=False)
+    kind: ClassVar[str] = "setpoint"
+
+    @classmethod
+    def of(cls, r, Phi_r: np.ndarray, Gamma_r: np.ndarray, Ts: float) -> Setpoint:
+        n = Phi_r.shape[0]
+        num, den = ss2tf(Phi_r, Gamma_r, np.eye(n), np.zeros((n, 1)))
+        return cls(r, float(Ts), tuple(map(tuple, np.asarray(num, float))), tuple(np.asarray(den, float)))
+
+    def states(self, t) -> np.ndarray:
+        """``xr`` at the sample instants ``t`` (``(len(t), nx)``)."""
+        t = np.asarray(t, dtype=float)
+        k = np.floor(t / self.Ts + 1e-6).astype(int)
+        rk = self.r(np.arange(int(k.max(initial=0)) + 1) * self.Ts)
+        xr = np.column_stack([lfilter(b, self.a, rk) for b in self.b])
+        return xr[k]
+
+    def __call__(self, t):
+        return self.states(np.atleast_1d(t))[:, 0].reshape(np.shape(t))
