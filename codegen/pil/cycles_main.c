@@ -14,18 +14,7 @@
  */
 #include <stdio.h>
 
-#ifndef PIL_PREFIX
-#define PIL_PREFIX lqrdob
-#define PIL_PREFIX_UC LQRDOB
-#endif
-#define PIL_CAT_(a, b) a##b
-#define PIL_CAT(a, b) PIL_CAT_(a, b)
-#define PIL_STR_(a) #a
-#define PIL_STR(a) PIL_STR_(a)
-#define API(name) PIL_CAT(PIL_PREFIX, name)
-#define MACRO(name) PIL_CAT(PIL_PREFIX_UC, name)
-
-#include PIL_STR(PIL_PREFIX.h)
+#include "pil_prefix.h" /* API(), MACRO() and the generated header, from --prefix */
 
 #define NX MACRO(_NX)
 #define NCASES 4
