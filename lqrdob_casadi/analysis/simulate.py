@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from ..design.competitors._base import Setpoint
 from ..design.controller import DiscreteController
 from ..errors import ScenarioError
 from ..model.axis import Axis
@@ -322,8 +323,7 @@ def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.nda
 def record_state(controller, s: np.ndarray, scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(xr, sigma)`` of a run: the controller's own, or for a competitor the reference model it followed."""
     xr, sigma = controller.split_state(s)
-    states = getattr(scenario.r, "states", None)  # a competitor's Setpoint (Competitor.follow)
-    return (states(t) if callable(states) else xr), sigma
+    return (scenario.r.states(t) if isinstance(scenario.r, Setpoint) else xr), sigma
 
 
 def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:

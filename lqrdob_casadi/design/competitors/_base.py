@@ -23,7 +23,6 @@ from typing import ClassVar, NamedTuple
 
 import casadi as ca
 import numpy as np
-from scipy.signal import lfilter, ss2tf
 
 __all__ = ["CDoc", "Competitor", "Setpoint", "saturate"]
 
@@ -172,12 +171,16 @@ class Setpoint:
 
     @classmethod
     def of(cls, r, Phi_r: np.ndarray, Gamma_r: np.ndarray, Ts: float) -> Setpoint:
+        from scipy.signal import ss2tf  # scipy.signal costs ~0.2 s to import: only when a run needs it
+
         n = Phi_r.shape[0]
         num, den = ss2tf(Phi_r, Gamma_r, np.eye(n), np.zeros((n, 1)))
         return cls(r, float(Ts), tuple(map(tuple, np.asarray(num, float))), tuple(np.asarray(den, float)))
 
     def states(self, t) -> np.ndarray:
         """``xr`` at the sample instants ``t`` (``(len(t), nx)``)."""
+        from scipy.signal import lfilter
+
         t = np.asarray(t, dtype=float)
         k = np.floor(t / self.Ts + 1e-6).astype(int)
         rk = self.r(np.arange(int(k.max(initial=0)) + 1) * self.Ts)
