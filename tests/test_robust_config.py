@@ -74,7 +74,7 @@ def test_cli_robust_json_reports_yields(capsys):
     assert main(["robust", "--preset", "paper", "--samples", "50", "--no-simulate", "--workers", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["samples"] == 50 and out["stable_fraction"] == 1.0
-    assert set(out["percentiles"]) == {"rho", "peak_sensitivity_db", "delay_margin_samples"}
+    assert set(out["percentiles"]) == {"rho", "rho_feedback", "peak_sensitivity_db", "delay_margin_samples"}
     assert set(out["percentiles"]["rho"]) == {"p50", "p95", "p99", "worst", "nan"}
     assert set(out["worst"]["delay_margin_samples"]["parameters"]) == {"K", "a", "b", "delay", "F"}
 

@@ -262,7 +262,7 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
     delays = np.array([d["delay"] for d in draws])
     Fv = np.array([d["F"] for d in draws]) * F_peak
     N = len(draws)
-    out = {"rho": np.zeros(N)}
+    out = {"rho": np.zeros(N), "rho_feedback": np.zeros(N)}
     if job.margins:
         out |= {"peak_sensitivity_db": np.full(N, -np.inf), "delay_margin_samples": np.full(N, np.inf)}
     for dl in np.unique(delays):
@@ -274,6 +274,9 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
             M[:, : Phi.shape[1], : Phi.shape[1]] = Phi
             M[:, : Phi.shape[1], :] += Gam @ U_in[None]
             out["rho"][idx] = np.maximum(out["rho"][idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
+            keep = _feedback_states(M0, Phi.shape[1])
+            fb = np.abs(np.linalg.eigvals(M[:, keep][:, :, keep])).max(axis=1) if keep.size else np.zeros(idx.size)
+            out["rho_feedback"][idx] = np.maximum(out["rho_feedback"][idx], fb)
             if job.margins:
                 m = batch_margins(Phi, Gam, ctrl, int(dl))
                 out["peak_sensitivity_db"][idx] = np.maximum(out["peak_sensitivity_db"][idx], m["peak_sensitivity_db"])
@@ -281,6 +284,28 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
                     out["delay_margin_samples"][idx], m["delay_margin_samples"]
                 )
     return out
+
+
+def _feedback_states(M0: np.ndarray, n: int) -> np.ndarray:
+    """The states of ``z+ = M z`` that are not an autonomous part of the controller.
+
+    The reference model (``e_r``, ``r_prev``) runs on ``r`` alone: no other state enters its rows,
+    so ``M`` is block triangular and its eigenvalues, fixed by the design, are in every sample's
+    ``rho`` (0.999717 for the paper's, the slowest pole of the loop). What the plant's spread moves
+    is the rest: the largest set of controller states whose rows see only each other is removed
+    (found on ``M0``, whose controller rows are every sample's; the plant's first ``n`` rows are
+    never removed).
+    """
+    auto = set(range(n, M0.shape[0]))
+    changed = True
+    while changed:
+        changed = False
+        for i in sorted(auto):
+            outside = [j for j in range(M0.shape[0]) if j not in auto]
+            if np.any(M0[i, outside] != 0.0):
+                auto.discard(i)
+                changed = True
+    return np.array([i for i in range(M0.shape[0]) if i not in auto], dtype=int)
 
 
 def F_peak(job: Job) -> float:
@@ -342,7 +367,8 @@ def evaluate(job: Job, indices) -> list[dict]:
     rows = []
     for k, (i, dr) in enumerate(zip(indices, draws)):
         r = float(loop["rho"][k])
-        row = {"sample": int(i), **values(job, dr), "rho": r, "stable": bool(r < 1.0)}
+        row = {"sample": int(i), **values(job, dr), "rho": r, "rho_feedback": float(loop["rho_feedback"][k])}
+        row["stable"] = bool(r < 1.0)
         row["certified"] = certified(job, dr, peak)
         # A margin measures how far a stable loop is from instability: for an unstable one it is undefined.
         row |= {m: float(loop[m][k]) if row["stable"] else math.nan for m in MARGINS if m in loop}

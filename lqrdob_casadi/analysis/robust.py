@@ -19,6 +19,8 @@ import hashlib
 import json
 import math
 import os
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +37,7 @@ from .robust_csv import OrderedWriter, read_rows, truncate_partial_line
 
 __all__ = [
     "MARGIN_COLUMNS",
+    "RobustInterrupted",
     "RobustReport",
     "columns",
     "make_job",
@@ -125,7 +128,7 @@ def make_job(config, controller, *, simulate: bool = True) -> Job:
 def columns(job: Job) -> list[str]:
     """The CSV header: ``sample``, the drawn parameters by config key, ``rho``, ``stable``, measures,
     ``passes_spec``."""
-    cols = ["sample", *job.spread.parameter_names(), "rho", "stable", "certified"]
+    cols = ["sample", *job.spread.parameter_names(), "rho", "rho_feedback", "stable", "certified"]
     if job.simulate:
         cols += METRICS
     if job.margins:
@@ -210,8 +213,14 @@ def run_robust(
         CSV to stream the rows to; with ``resume`` the samples already in it are skipped.
     chunk : int, optional
         Samples a task (default 8 simulating, 2000 without).
-    progress : bool
-        A tqdm bar on stderr.
+    progress : bool or callable
+        True: a tqdm bar on stderr; a callable ``(done, total)``: called after every finished chunk.
+
+    Raises
+    ------
+    RobustInterrupted
+        On Ctrl-C (SIGINT): the pending chunks are cancelled, the workers stopped and the CSV keeps
+        every row before the first unfinished sample (``resume`` continues it).
 
     Returns
     -------
@@ -247,14 +256,23 @@ def run_robust(
     writer = OrderedWriter(out, cols, todo, append=append)
     rows = list(done.values())
     t0 = time.perf_counter()
-    bar = _bar(len(todo), progress)
+    if tasks and job.simulate and scheduler is None:
+        # Compiling the loop can take seconds: done before Ctrl-C is deferred to the end of a chunk,
+        # so an interrupt here stops at once (nothing is written yet). Forked workers inherit it.
+        robust_sim.precompile(job)
+    report_progress = _progress(len(todo), progress)
+    evaluated = 0
     try:
-        for chunk_rows in _execute(job, tasks, workers=workers, scheduler=scheduler):
-            writer.add(chunk_rows)
-            rows += chunk_rows
-            bar.update(len(chunk_rows))
+        with _StopOnInterrupt() as stop:
+            for chunk_rows in _execute(job, tasks, workers=workers, scheduler=scheduler, stop=stop):
+                writer.add(chunk_rows)
+                rows += chunk_rows
+                evaluated += len(chunk_rows)
+                report_progress(evaluated)
+            if stop.is_set():
+                raise RobustInterrupted(written=len(done) + writer.pos, samples=n, out=out)
     finally:
-        bar.close()
+        report_progress(None)
         writer.close()
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["sample"])
@@ -264,38 +282,134 @@ def run_robust(
     return report, rows
 
 
-def _bar(total, enabled):
+class RobustInterrupted(KeyboardInterrupt):
+    """A study stopped by Ctrl-C (SIGINT): the workers are stopped, the CSV holds a resumable prefix.
+
+    Attributes
+    ----------
+    written : int
+        Samples in the CSV (resumed ones included): every sample before the first unfinished one.
+    samples : int
+        Samples the study was to evaluate.
+    out : path or None
+        The CSV (None when the study streamed to no file).
+    """
+
+    def __init__(self, *, written: int, samples: int, out):
+        super().__init__(f"interrupted: {written} of {samples} samples written")
+        self.written, self.samples, self.out = written, samples, out
+
+
+class _StopOnInterrupt:
+    """SIGINT sets a flag that the executors poll, instead of raising wherever the main thread is.
+
+    A KeyboardInterrupt raised inside ``wait`` or a CSV write would leave the pool's workers
+    computing (the executor's exit waits for them) and could cut a row in half; polling the flag
+    between finished chunks lets the executor cancel what is pending, terminate its workers and
+    keep every complete row. A second Ctrl-C raises at once (the previous handler's behaviour).
+    Outside the main thread (a library call from a thread) signals cannot be caught: a no-op.
+    """
+
+    def __init__(self):
+        self._event = threading.Event()
+        self._previous = None
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def _handler(self, signum, frame):
+        if self._event.is_set():
+            raise KeyboardInterrupt
+        self._event.set()
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
+def _progress(total: int, progress):
+    """``report(done)`` for the study's progress; ``report(None)`` closes it.
+
+    ``progress`` is False (silent), True (a tqdm bar, for a terminal) or a callable
+    ``(done, total)`` (the command's line-per-10 % reporter when stderr is a file or a pipe).
+    """
+    if callable(progress):
+        return lambda done: None if done is None else progress(done, total)
     from tqdm import tqdm
 
-    return tqdm(total=total, disable=not enabled, unit="sample", desc="lqrdob robust", leave=False)
+    bar = tqdm(total=total, disable=not progress, unit="sample", desc="lqrdob robust", leave=False)
+
+    def report(done):
+        if done is None:
+            bar.close()
+        else:
+            bar.n = done
+            bar.refresh()
+
+    return report
 
 
-def _execute(job: Job, tasks, *, workers: int, scheduler: str | None):
-    """Yield each task's rows as it finishes: in process, a local pool, or a Dask cluster."""
+POLL_S = 0.1  # how often a waiting executor looks at the Ctrl-C flag: well inside the 2 s a user waits
+
+
+def _ignore_sigint() -> None:
+    # A Ctrl-C at a terminal reaches the whole process group: the workers leave it to the parent,
+    # which stops them (otherwise each prints its own KeyboardInterrupt traceback).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _init_pool_worker(job: Job) -> None:
+    _ignore_sigint()
+    _init_worker(job)
+
+
+def _execute(job: Job, tasks, *, workers: int, scheduler: str | None, stop: _StopOnInterrupt):
+    """Yield each task's rows as it finishes: in process, a local pool, or a Dask cluster.
+
+    Returns early (after stopping the workers) once ``stop`` is set.
+    """
     if not tasks:
         return
     if scheduler is not None:  # each Dask worker compiles (or loads) the loop itself
-        yield from _execute_dask(job, tasks, scheduler)
+        yield from _execute_dask(job, tasks, scheduler, stop)
         return
-    if job.simulate and workers > 1:
-        robust_sim.precompile(job)  # once here: the forked workers inherit the loaded loop
     if workers == 1:
         for t in tasks:
+            if stop.is_set():
+                return
             yield evaluate_chunk(job, t)
         return
     import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(job,)) as pool:
-        pending = {pool.submit(_work, t) for t in tasks}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in finished:
-                yield f.result()
+    # multiprocessing.Pool, not ProcessPoolExecutor: its terminate() stops running workers, where the
+    # executor's shutdown can only cancel tasks not yet started and then waits for the running ones.
+    pool = ctx.Pool(workers, initializer=_init_pool_worker, initargs=(job,))
+    try:
+        results = pool.imap_unordered(_work, tasks)
+        left = len(tasks)
+        while left:
+            if stop.is_set():
+                return
+            try:
+                rows = results.next(timeout=POLL_S)
+            except mp.TimeoutError:
+                continue
+            left -= 1
+            yield rows
+        pool.close()
+    finally:
+        pool.terminate()
+        pool.join()
 
 
-def _execute_dask(job: Job, tasks, address: str):
+def _execute_dask(job: Job, tasks, address: str, stop: _StopOnInterrupt):
     try:
         from dask.distributed import Client, as_completed
     except ImportError:
@@ -309,8 +423,21 @@ def _execute_dask(job: Job, tasks, address: str):
     with client:
         job_f = client.scatter(job, broadcast=True)
         futures = [client.submit(evaluate_chunk, job_f, t, pure=False) for t in tasks]
-        for f in as_completed(futures):
-            yield f.result()
+        done = as_completed(futures)
+        try:
+            while not done.is_empty():
+                if stop.is_set():
+                    return
+                batch = done.next_batch(block=False)
+                if not batch:
+                    time.sleep(POLL_S)
+                    continue
+                for f in batch:
+                    yield f.result()
+        finally:
+            # Pending and queued chunks are dropped on the scheduler; a chunk already running on a
+            # worker finishes there (Dask cannot stop a running task) and its result is discarded.
+            client.cancel([f for f in futures if not f.done()])
 
 
 def _sense(key: str) -> str:
@@ -321,7 +448,7 @@ def summarize(job: Job, rows: list[dict], **info) -> RobustReport:
     """The report of a study from its rows."""
     n = len(rows)
     params = job.spread.parameter_names()
-    measures = ["rho"] + [c for c in columns(job) if c in METRICS or c in MARGIN_COLUMNS]
+    measures = ["rho", "rho_feedback"] + [c for c in columns(job) if c in METRICS or c in MARGIN_COLUMNS]
     pct, worst = {}, {}
     for m in measures:
         v = np.array([r[m] for r in rows], dtype=float)

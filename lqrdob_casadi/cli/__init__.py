@@ -18,6 +18,8 @@ import warnings
 from ..errors import EXIT_CODES, LqrdobError
 from ._common import EXIT_DESIGN, EXIT_INPUT
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command stopped by Ctrl-C
+
 __all__ = ["main", "parser", "COMMANDS", "EXIT_DESIGN", "EXIT_INPUT", "EXIT_CODES"]
 
 # name -> (module in this package, one-line help)
@@ -75,6 +77,13 @@ def main(argv: list[str] | None = None) -> int:
     notes = dict.fromkeys(" ".join(str(w.message).split()) for w in caught)
     for note in notes:  # left-over warnings of the dependencies, once each, without their source lines
         print(f"lqrdob {args.command}: note: {note}", file=sys.stderr)
+    if code == EXIT_INTERRUPTED and argv is None:
+        # Run as the `lqrdob` script and stopped by Ctrl-C: everything is written and closed, and the
+        # interpreter's teardown of CasADi, cvxpy and Dask takes 1-2 s more on a loaded machine, which
+        # a user who pressed Ctrl-C waits through. (Called with argv, from Python, it returns.)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
 
 
@@ -86,7 +95,7 @@ def _run(args) -> int:
         return 0
     except KeyboardInterrupt:
         print(f"\nlqrdob {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except LqrdobError as exc:
         print(_message(args.command, exc), file=sys.stderr)
         return exc.exit_code

@@ -20,6 +20,9 @@ __all__ = [
     "load_config",
     "check_output_dir",
     "Progress",
+    "ProgressLines",
+    "add_progress_argument",
+    "progress_reporter",
 ]
 
 # The exit code of each failure class is the ``exit_code`` of its error (errors.EXIT_CODES, README).
@@ -141,3 +144,49 @@ class Progress:
                 self.stream.write("\r" + " " * 80 + "\r")
                 self.stream.flush()
         return False
+
+
+class ProgressLines:
+    """One line on stderr each time the work passes another 10 %: progress for a log or a pipe.
+
+    An in-place bar (``\\r``) is unreadable in a file, and a run that prints nothing for minutes
+    looks hung; ten short lines are neither. Call as ``report(done, total)``.
+    """
+
+    def __init__(self, command: str, unit: str = "", *, stream=None, step: int = 10):
+        self.command, self.unit, self.step = command, unit, step
+        self.stream = stream or sys.stderr
+        self._next, self._t0 = step, time.monotonic()
+
+    def __call__(self, done: int, total: int) -> None:
+        if total <= 0:
+            return
+        percent = 100 * done // total
+        if percent < self._next:
+            return
+        self._next = (percent // self.step + 1) * self.step  # several steps at once print one line
+        unit = f" {self.unit}" if self.unit else ""
+        self.stream.write(
+            f"lqrdob {self.command}: {percent} % ({done} of {total}{unit}, {time.monotonic() - self._t0:.0f} s)\n"
+        )
+        self.stream.flush()
+
+
+def add_progress_argument(p: argparse.ArgumentParser) -> None:
+    """--progress: the line-per-10 % progress on stderr even with --json or on a terminal."""
+    p.add_argument(
+        "--progress",
+        action="store_true",
+        help="print one progress line per 10 %% on stderr (the default when stderr is not a terminal, "
+        "except with --json)",
+    )
+
+
+def progress_reporter(args, command: str, unit: str = ""):
+    """What a long command reports progress with: ``True`` (a live bar on a terminal), a
+    :class:`ProgressLines` (stderr is a file or a pipe, or ``--progress``) or ``False`` (``--json``)."""
+    if getattr(args, "progress", False):
+        return ProgressLines(command, unit)
+    if getattr(args, "json", False):
+        return False
+    return True if sys.stderr.isatty() else ProgressLines(command, unit)

@@ -11,7 +11,14 @@ import math
 import sys
 from dataclasses import replace
 
-from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config
+from ._common import (
+    add_config_arguments,
+    add_controller_arguments,
+    add_progress_argument,
+    check_output_dir,
+    load_config,
+    progress_reporter,
+)
 
 __all__ = ["add_arguments", "format_report", "run"]
 
@@ -55,12 +62,13 @@ def add_arguments(p) -> None:
         "--no-simulate", action="store_true", help="spectral radius (and margins) only, no 40 s run a sample"
     )
     p.add_argument("--chunk", type=_positive_int, help="samples a task (default 8 simulating, 2000 without)")
+    add_progress_argument(p)
 
 
 def _fmt(v, key: str) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
-    if key in ("rho",):
+    if key in ("rho", "rho_feedback"):
         return f"{v:.6f}"
     return f"{v:.4g}"
 
@@ -77,6 +85,12 @@ def _spread_text(spread) -> str:
         f"F gain {spread.F.lo:g}" if spread.F.lo == spread.F.hi else f"F gain in [{spread.F.lo:g}, {spread.F.hi:g}]"
     )
     return ", ".join(parts)
+
+
+_CONSTANT_WHY = {
+    "rho": " (the slowest pole is the reference model's, which no plant moves; rho_feedback is the loop's own)",
+    "rho_feedback": " (the feedback loop without the reference model; the margins show the spread)",
+}
 
 
 def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str:
@@ -109,6 +123,13 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
         if key == "diverged_at":
             lines.append(f"  {'diverged':<20} {rep.samples - e['nan']} of {rep.samples} runs diverged")
             continue
+        shown = {_fmt(e[q], key) for q in ("p50", "p95", "p99", "worst")}
+        if e["nan"] == 0 and len(shown) == 1:
+            # Four copies of one number say nothing: the measure does not move over this spread (to
+            # the digits shown). rho sits on the reference model's pole, which no plant moves.
+            why = _CONSTANT_WHY.get(key, "")
+            lines.append(f"  {key:<20} {shown.pop():>11} at every sample{why}")
+            continue
         lines.append(
             f"  {key:<20} "
             + " ".join(f"{_fmt(e[q], key):>11}" for q in ("p50", "p95", "p99", "worst"))
@@ -118,7 +139,7 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
 
 
 def run(args) -> int:
-    from ..analysis.robust import make_job, run_robust, workers_default
+    from ..analysis.robust import RobustInterrupted, make_job, run_robust, workers_default
     from ..ccode.target import controller_target
     from ..design import design
     from ..errors import ConfigError
@@ -137,17 +158,25 @@ def run(args) -> int:
     d = design(cfg)
     target = controller_target(cfg, args.controller, knob=args.knob, design=d)
     job = make_job(cfg, target.controller, simulate=not args.no_simulate)
-    progress = not args.json and sys.stderr.isatty()
     workers = args.workers or (1 if args.scheduler else workers_default())
-    rep, rows = run_robust(
-        job,
-        workers=workers,
-        scheduler=args.scheduler,
-        out=args.out,
-        resume=args.resume,
-        chunk=args.chunk,
-        progress=progress,
-    )
+    try:
+        rep, rows = run_robust(
+            job,
+            workers=workers,
+            scheduler=args.scheduler,
+            out=args.out,
+            resume=args.resume,
+            chunk=args.chunk,
+            progress=progress_reporter(args, "robust", "samples"),
+        )
+    except RobustInterrupted as stop:
+        kept = (
+            f"{args.out} keeps samples 0-{stop.written - 1}; `--resume` continues from there"
+            if args.out and stop.written
+            else (f"no sample finished; {args.out} has its header only" if args.out else "no --out: nothing kept")
+        )
+        print(f"\nlqrdob robust: interrupted: {stop.written} of {stop.samples} samples done; {kept}", file=sys.stderr)
+        return 130
     figures = []
     if args.plot:
         from ..analysis.robust_plots import plot_study
