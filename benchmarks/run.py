@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -79,12 +80,19 @@ def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python 
             "Ts": d.controller.Ts,
         },
     }
-    res["c_step"] = cstep.run(d, build / "c_step", smoke=smoke)
-    res["py_step"] = pystep.run(d, smoke=smoke)
-    res["loop"] = loops.run(d, cfg.scenario, build / "loop", smoke=smoke)
-    res["startup"] = startup.run(smoke=smoke, preset=PRESET)
-    res["fit"] = fit.run(smoke=smoke)
-    res["analysis"] = analysis.run(d, smoke=smoke)
-    res["robust"] = robust.run(d, cfg, build / "robust", smoke=smoke)
+    stages = {
+        "c_step": lambda: cstep.run(d, build / "c_step", smoke=smoke),
+        "py_step": lambda: pystep.run(d, smoke=smoke),
+        "loop": lambda: loops.run(d, cfg.scenario, build / "loop", smoke=smoke),
+        "startup": lambda: startup.run(smoke=smoke, preset=PRESET),
+        "fit": lambda: fit.run(smoke=smoke),
+        "analysis": lambda: analysis.run(d, smoke=smoke),
+        "robust": lambda: robust.run(d, cfg, build / "robust", smoke=smoke),
+    }
+    t0 = time.monotonic()
+    for k, (key, stage) in enumerate(stages.items(), 1):
+        res[key] = stage()
+        # A line a stage (about 14 % each): a log or a pipe shows how far a several-minute run is.
+        log(f"{100 * k // len(stages)} % ({k} of {len(stages)} benchmarks, {key} done, {time.monotonic() - t0:.0f} s)")
     res["targets"] = targets(res) + fit.targets(res)
     return jsonable(res)

@@ -11,6 +11,7 @@ import ctypes
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -39,34 +40,41 @@ def _positive(v) -> bool:
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
+def smoke_run(tmp_path_factory):
+    """One smoke run through the installed ``lqrdob bench`` (``python -m benchmarks`` beneath it)."""
     if shutil.which(os.environ.get("CC", "gcc")) is None:
         pytest.skip("no C compiler: the benchmarks build C")
+    lqrdob = shutil.which("lqrdob", path=str(Path(sys.executable).parent))
+    if lqrdob is None:
+        pytest.skip("the lqrdob script is not installed")
     tmp = tmp_path_factory.mktemp("bench")
     out = tmp / "results.json"
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "benchmarks",
-            "--smoke",
-            "--out",
-            str(out),
-            "--build",
-            str(tmp / "build"),
-            "--no-docs",
-            "--json",
-        ],
-        cwd=REPO,
+        [lqrdob, "bench", "--smoke", "--out", str(out), "--build", str(tmp / "build"), "--json"],
+        cwd=tmp,
         env=_env(),
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = json.loads(out.read_text())
     assert json.loads(proc.stdout) == res  # --json prints what it wrote
-    return res
+    return res, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def smoke(smoke_run):
+    return smoke_run[0]
+
+
+def test_smoke_stderr_has_progress_and_no_raw_python_warning(smoke_run):
+    err = smoke_run[1]
+    # Python's own warning format: "path.py:123: SomeWarning: message" and the source line under it.
+    assert not re.search(r"\.py:\d+: \w*Warning", err), err
+    assert "warnings.warn" not in err, err
+    done = [int(p) for p in re.findall(r"^\[bench\] (\d+) % \(", err, re.M)]
+    assert done == sorted(done) and done[-1] == 100 and len(done) >= 5, err
 
 
 def test_smoke_c_step(smoke):

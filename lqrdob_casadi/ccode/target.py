@@ -76,6 +76,9 @@ class Target:
         More lines for that comment.
     knob : float or None
         The tuned knob of a competitor, with ``knob_name``.
+    tuned_by : str
+        ``""`` (the knob was given, or DOB-LQR as designed), ``"jitter"`` (tuned on the scenario's
+        spectrum) or ``"margins"`` (no spectrum: :mod:`lqrdob_casadi.analysis.knob_default`).
     """
 
     name: str
@@ -90,6 +93,7 @@ class Target:
     notes: tuple[str, ...] = ()
     knob: float | None = None
     knob_name: str = ""
+    tuned_by: str = ""  # how a knob not given was chosen: "jitter" (the spectrum) or "margins" (none)
 
     @property
     def parametric(self) -> bool:
@@ -154,7 +158,9 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
     knob : float, optional
         The family's one knob (:data:`lqrdob_casadi.design.competitors.FAMILIES`). Without it a
         competitor is tuned by the jitter comparison's rule on the config's spectral scenario
-        (:func:`lqrdob_casadi.analysis.jitter.tune`), and DOB-LQR is the config's own design.
+        (:func:`lqrdob_casadi.analysis.jitter.tune`), or, when the scenario has no spectrum, is the
+        most aggressive knob that keeps peak |S| <= 6 dB and a delay margin >= 1 sample
+        (:func:`lqrdob_casadi.analysis.knob_default.tune_for_margins`); DOB-LQR is the config's own design.
     design : Design, optional
         ``design(config)``, if already made (its ``K`` and ``L`` are what LQG and DOB-LQR share).
     """
@@ -175,22 +181,30 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
 
         try:
             scenario = jitter_scenario(config)
-        except ScenarioError as e:
-            raise ScenarioError(
-                f"--controller {controller} without --knob tunes its knob by the jitter rule, and {e}; give --knob"
-            ) from None
+        except ScenarioError:
+            scenario = None  # no spectrum to tune on (the paper's d = sin t): the margin rule instead
+        import warnings
+
+        if scenario is None:
+            from ..analysis.knob_default import tune_for_margins
+
+            by_margins = tune_for_margins(family, config, K=d.K, L=d.L)
+            if not by_margins.feasible:
+                warnings.warn(
+                    f"no {family} knob meets peak |S| <= 6 dB and delay margin >= 1 sample; taking the nearest",
+                    stacklevel=2,
+                )
+            return replace(competitor_target(config, by_margins.controller), tuned_by="margins")
         tuned = tune(family, config, K=d.K, L=d.L, scenario=scenario)
         if not tuned.feasible:
-            import warnings
-
             warnings.warn(
                 f"no {family} knob meets the jitter targets; generating the nearest ({'; '.join(tuned.violations)})",
                 stacklevel=2,
             )
-        c = tuned.controller
-    else:
-        noise = config.scenario.noise_std if config.scenario is not None else None
-        c = build(family, config, float(knob), K=d.K, L=d.L, noise_std=noise)
+        return replace(competitor_target(config, tuned.controller), tuned_by="jitter")
+    from ..analysis.knob_default import filter_noise
+
+    c = build(family, config, float(knob), K=d.K, L=d.L, noise_std=filter_noise(config, family))
     return competitor_target(config, c)
 
 

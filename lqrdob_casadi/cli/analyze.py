@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 
-from ._common import add_config_arguments, add_controller_arguments, load_config
+from ._common import add_config_arguments, add_controller_arguments, load_config, target_knob_text
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
 
@@ -89,6 +89,15 @@ def _f(v, spec: str) -> str:
     return format(v, spec) if v is not None else "-".rjust(width)
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
+def _samples(v) -> str:
+    text = _f(v, ".3g")
+    return f"{text} sample" + ("" if text == "1" else "s")
+
+
 def _weighting(d) -> dict | None:
     w = getattr(d, "weighting", None)
     return None if w is None else w.summary()
@@ -106,14 +115,14 @@ def _report(name, s, lines_hz) -> list[str]:
     )
     bw = s["rejection_bandwidth_hz"]
     out = [
-        f"{name}: sampled loop at Ts = {s['Ts']:g} s, delay {s['delay']}, broken at the plant input (u_in = -L u_in)",
+        f"{name}: sampled loop at Ts = {s['Ts']:g} s, delay {s['delay']}, loop gain taken at the plant input",
         (
             f"  crossover {_f(s['crossover_hz'], '.4g')} Hz, phase margin {_f(s['phase_margin_deg'], '.1f')} deg; "
             f"gain margin {gm}"
         ),
-        f"  delay margin {_f(s['delay_margin_samples'], '.3g')} samples ("
+        f"  delay margin {_samples(s['delay_margin_samples'])} ("
         + (f"{s['delay_margin_s'] * 1e6:.4g} us)" if s["delay_margin_s"] is not None else "unbounded)")
-        + f"; stable with up to {s['delay_margin_whole_samples']} whole samples added"
+        + f"; stable with up to {_count(s['delay_margin_whole_samples'], 'whole sample')} added"
         + (
             ""
             if s["delay_margin_phase_samples"] == s["delay_margin_samples"]
@@ -124,7 +133,9 @@ def _report(name, s, lines_hz) -> list[str]:
         f"{s['peak_complementary_db']:.2f} dB; |S| reaches -3 dB at " + (f"{bw:.4g} Hz" if bw else "no frequency"),
         "  rejection at the lines:   "
         + "   ".join(
-            f"{r['frequency_hz']:g} Hz: |S| {r['sensitivity_db']:.1f} dB, w->e {r['w_to_error_db']:.1f} dB"
+            f"{r['frequency_hz']:g} Hz: |S| {_f(r['sensitivity_db'], '.1f')} dB"
+            # A config without Dw has no w input: there is no w->e to report (its gain is zero).
+            + ("" if r["w_to_error_db"] is None else f", w->e {r['w_to_error_db']:.1f} dB")
             for r in s["lines"]
         ),
         "  poles (slowest first): "
@@ -196,7 +207,7 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(s, indent=2))
         return 0
-    knob = f", {target.knob_name} = {target.knob:.6g}" if target.knob is not None else ""
+    knob = f", {target_knob_text(target, config)}" if target.knob is not None else ""
     out = _report(
         config.name if target.family == "DOB-LQR" and not knob else f"{config.name} ({target.family}{knob})",
         s,

@@ -16,6 +16,21 @@ __all__ = ["add_arguments", "run", "benchmarks_dir"]
 
 EXIT_NO_CHECKOUT = 2
 
+# ``python -m benchmarks`` in a child whose Python warnings read as the command's other output: one
+# ``lqrdob bench: note:`` line each, once, without the file path and source line Python prints (the
+# benchmarks generate C for the paper's design, which has no u_max: the generator warns each time).
+_CHILD = """
+import runpy, sys, warnings
+seen = set()
+def note(message, category, filename, lineno, file=None, line=None):
+    text = " ".join(str(message).split())
+    if text not in seen:
+        seen.add(text)
+        print("lqrdob bench: note: " + text, file=sys.stderr, flush=True)
+warnings.showwarning = note
+runpy.run_module("benchmarks", run_name="__main__", alter_sys=True)
+"""
+
 
 def benchmarks_dir() -> Path:
     """Where a source checkout keeps the benchmarks: ``<repo>/benchmarks`` beside the package."""
@@ -30,6 +45,7 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.add_argument("--out", help="where to write the results JSON (default: benchmarks/results.json for a full run)")
+    p.add_argument("--build", metavar="DIR", help="scratch folder for builds and caches (default: benchmarks/_build)")
 
 
 def run(args) -> int:
@@ -50,13 +66,15 @@ def run(args) -> int:
             return EXIT_NO_CHECKOUT
         check_output_dir(out.resolve().parent, "--out")  # before a minute of benchmarks, not after
     root = bench.parent
-    cmd = [sys.executable, "-m", "benchmarks"]
+    cmd = [sys.executable, "-c", _CHILD]
     if args.smoke:
         cmd.append("--smoke")
     if args.json:
         cmd.append("--json")
     if args.out:
         cmd += ["--out", str(Path(args.out).resolve())]
+    if args.build:
+        cmd += ["--build", str(Path(args.build).resolve())]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
     with Progress("bench", quiet=args.json) as progress:

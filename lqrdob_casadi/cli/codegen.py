@@ -8,8 +8,7 @@ import sys
 import warnings
 
 from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
-from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config
-from .design import format_warnings
+from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config, target_knob_text
 
 __all__ = ["add_arguments", "run"]
 
@@ -77,14 +76,16 @@ def run(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
         code = generate(target, args.output, options=options, vectors=not args.no_vectors)
+    # One list for both channels: what stderr warns of is what --json's "warnings" holds, in order
+    # (the design's own, certified but perhaps unfit, then the generator's).
+    said = list(d.warnings) if as_designed else []
     for w in caught:
         if issubclass(w.category, UnboundedOutputWarning):
-            print(f"lqrdob codegen: WARNING: {w.message}", file=sys.stderr)
+            said.append(" ".join(str(w.message).split()))
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    if as_designed:
-        for line in format_warnings(d.warnings):  # certified but perhaps unfit: said where the C is written too
-            print(f"lqrdob codegen: {line}", file=sys.stderr)
+    for line in said:
+        print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
     u_max = float(target.controller.u_max)
     margins = _margins(target)
@@ -107,13 +108,13 @@ def run(args) -> int:
                     "fault_after": code.context["fault_after"],
                     "certified": bool(d.certified) if as_designed else None,
                     "margins": margins,
-                    "warnings": list(d.warnings) if as_designed else [],
+                    "warnings": said,
                 },
                 indent=2,
             )
         )
     else:
-        knob = f" ({target.knob_name} = {target.knob:.6g})" if target.knob is not None else ""
+        knob = "" if target.knob is None else f" ({target_knob_text(target, config)})"
         print(f"{config.name}: {target.family}{knob}: wrote {', '.join(files)} to {code.directory}")
         print(
             f"  real = {options.real}, prefix = {options.prefix}, "

@@ -39,10 +39,15 @@ def format_report(s) -> str:
             f"  {title:9s} {'holds' if group.holds else 'FAILS'}: {len(group.checks)} checks, "
             f"smallest relative margin {worst.margin:.3g} ({worst.name})"
         )
-    met = "met" if lc.gamma_met else "not met"
+    # The cost level gamma is a performance bound, not a stability certificate: say so on the same line,
+    # or "not met" next to "certified: yes" reads as a contradiction.
+    level = (
+        "within it"
+        if lc.gamma_met
+        else f"{lc.cost_bound / lc.gamma:.3g} times gamma, a cost level (stability is certified apart)"
+    )
     lines.append(
-        f"  LQR cost bound {lc.cost_bound:.4g} vs gamma {lc.gamma:g}: {met} "
-        f"(ratio {lc.cost_bound / lc.gamma:.3g}; nominal cost {lc.cost_nominal:.4g}); not part of 'certified'"
+        f"  LQR cost bound {lc.cost_bound:.4g} vs gamma {lc.gamma:g}: {level}; nominal cost {lc.cost_nominal:.4g}"
     )
     met = "met" if dc.gamma_met else "not met"
     lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} vs gamma {dc.gamma:g}: {met}")

@@ -64,12 +64,19 @@ def _finite(v):
 
 
 def run(args) -> int:
-    from ..errors import DataError
+    from ..errors import DataError, OutputPathError
     from ..model.fit import config_text, fit
     from ..model.measured import read_csv
+    from ._common import check_output_dir, check_output_file
 
     if args.bootstrap < 0:
         raise DataError(f"--bootstrap must be a number of resamples >= 0; got {args.bootstrap}")
+    # Output paths before the fit (a bootstrap can take a minute), and as OutputPathError: the data
+    # is fine, the place to write is not.
+    if args.output:
+        check_output_file(args.output, "-o")
+    if args.plot:
+        check_output_dir(args.plot, "--plot")
     result = fit(read_csv(args.data), model=args.model, bootstrap=args.bootstrap, seed=args.seed)
     s = result.summary()
     try:
@@ -82,7 +89,7 @@ def run(args) -> int:
 
             s["figures"] = [str(p) for p in plot_fit(result, args.plot)]
     except OSError as exc:
-        raise DataError(f"cannot write {exc.filename!r}: {exc.strerror}") from None
+        raise OutputPathError(f"cannot write {exc.filename!r}: {exc.strerror}") from None
     if args.json:
         print(json.dumps(_finite(s), indent=2, allow_nan=False))
     else:

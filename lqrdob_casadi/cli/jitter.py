@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 
-from ._common import add_config_arguments, load_config
+from ._common import add_config_arguments, knob_text, load_config
 
 __all__ = ["DEFAULT_PRESET", "add_arguments", "run"]
 
@@ -32,7 +32,7 @@ def _fmt(v, spec: str, scale: float = 1.0) -> str:
     return "-" if v is None or not math.isfinite(v) else format(v * scale, spec)
 
 
-def _table(cmp) -> str:
+def _table(cmp, config) -> str:
     head = (
         f"{'controller':<26} {'knob':>18} {'residual':>10} {'predicted':>10} {'u rms':>8} {'peak |u|':>8} "
         f"{'peak |S|':>8} {'delay m.':>8}  targets"
@@ -41,7 +41,8 @@ def _table(cmp) -> str:
     rows = [head, units]
     for r in cmp.runs:
         d = r.as_dict()
-        knob = "-" if d["knob"] is None else f"{d['knob_name'].split(' ')[0]}={d['knob']:.4g}"
+        family = d.get("family") if d.get("family") in ("PID", "ADRC", "LQG") else "DOB-LQR"
+        knob = knob_text(family, d["knob"], d["knob_name"], config, compact=True)
         rows.append(
             f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "
             f"{_fmt(d['predicted_residual_rms'], '.3f', 1e6):>10} "
@@ -90,7 +91,7 @@ def run(args) -> int:
         "delay margin >= "
         f"{cmp.targets.delay_margin_samples:g} sample, {cmp.targets.u_peak_sigmas:g} u_rms <= u_max"
     )
-    print(_table(cmp))
+    print(_table(cmp, config))
     if dob is not None:
         ratio = dob.residual_rms / best.residual_rms
         verdict = (

@@ -12,12 +12,14 @@ import sys
 from dataclasses import replace
 
 from ._common import (
+    ESTIMATORS,
     add_config_arguments,
     add_controller_arguments,
     add_progress_argument,
     check_output_dir,
     load_config,
     progress_reporter,
+    target_knob_text,
 )
 
 __all__ = ["add_arguments", "format_report", "run"]
@@ -117,6 +119,8 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
         lines.append("  no sample inside the certified set A1 + D2 F E1 (the spread moves K, a, b, T or the delay)")
     lines.append(f"  {'measure':<20} {'p50':>11} {'p95':>11} {'p99':>11} {'worst':>11}  worst sample")
     for key, e in rep.percentiles.items():
+        if key == "dob_error_rms" and controller not in ESTIMATORS:
+            continue  # a PID has no observer: the column is d itself, not an estimate's error
         w = rep.worst.get(key)
         where = "" if w is None else f"#{w['sample']} " + ", ".join(f"{p}={v:.4g}" for p, v in w["parameters"].items())
         nan = f" ({e['nan']} nan)" if e["nan"] and key != "diverged_at" else ""
@@ -195,9 +199,7 @@ def run(args) -> int:
         return 0
     print(
         format_report(
-            cfg.name
-            if target.knob is None
-            else f"{cfg.name} ({target.family}, {target.knob_name} = {target.knob:.6g})",
+            cfg.name if target.knob is None else f"{cfg.name} ({target.family}, {target_knob_text(target, cfg)})",
             spread,
             rep,
             controller=target.family,

@@ -13,12 +13,14 @@ import warnings
 import numpy as np
 
 from ._common import (
+    ESTIMATORS,
     EXIT_INPUT,
     Progress,
     add_config_arguments,
     add_controller_arguments,
     check_output_dir,
     load_config,
+    target_knob_text,
 )
 from .design import format_warnings
 
@@ -107,6 +109,8 @@ def simulation_summary(res, perf, comparison=None, *, name: str, step: str, targ
         "build_s": res.build_s,
     }
     out |= performance_dict(perf)
+    if out["controller"] not in ESTIMATORS:
+        out["dob_error_rms"] = None  # no observer, no estimate to measure (see format_summary)
     ref = {"position": perf.reference_position, "speed": perf.reference_speed}
     out["reference_model"] = {k: None if v is None else v.as_dict() for k, v in ref.items()}
     if comparison is not None:
@@ -134,7 +138,8 @@ def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
     sc = cfg.scenario
     who = ""
     if target is not None and (target.family != "DOB-LQR" or target.knob is not None):
-        who = f" ({target.family}" + (f", {target.knob_name} = {target.knob:.6g})" if target.knob is not None else ")")
+        knob = target_knob_text(target, cfg)
+        who = f" ({target.family}" + (f", {knob})" if target.knob is not None else ")")
     lines = [
         f"{cfg.name}{who}: {sc.duration:g} s at Ts = {res.Ts:g} s ({res.t.size} samples); r = {_signal(sc.r)}, "
         f"d = {_signal(sc.d)}, w = {', '.join(_signal(w) for w in sc.w)}, F = {_signal(sc.F)}"
@@ -153,9 +158,15 @@ def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
             f"  position: {_measures(perf.position)}   (reference model: {_measures(perf.reference_position)})",
             f"  speed:    {_measures(perf.speed)}   (reference model: {_measures(perf.reference_speed)})",
         ]
+    family = "DOB-LQR" if target is None else target.family
+    estimate = (
+        f"dob_error_rms {perf.dob_error_rms:.3e} V (t >= 0.1 s; the {ESTIMATORS[family]}'s d_hat), "
+        if family in ESTIMATORS
+        else ""  # a PID estimates no disturbance: its integral is not an observer's d_hat
+    )
     lines.append(
         f"  tracking_rms {perf.tracking_rms:.3e} rad (t >= {perf.tracking_t_start:.3g} s), "
-        f"dob_error_rms {perf.dob_error_rms:.3e} V (t >= 0.1 s), |u| <= {perf.u_peak:.3g} V"
+        f"{estimate}|u| <= {perf.u_peak:.3g} V"
     )
     return "\n".join(lines)
 
