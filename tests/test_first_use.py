@@ -115,3 +115,49 @@ def test_human_output_has_no_contradiction_and_no_1_samples(cache):
     assert code == 0, err
     assert not re.search(r"\b1 (whole )?samples\b", out), out
     assert "u_in = -L u_in" not in out
+
+
+def _paper_with(tmp_path, d_table: str, name: str):
+    text = preset_text("paper")
+    old = next(line for line in text.splitlines() if line.startswith("d = "))
+    p = tmp_path / name
+    p.write_text(text.replace(old, f"d = {d_table}"))
+    return p
+
+
+def test_a_sine_written_with_a_bare_frequency_is_refused_with_both_spellings(tmp_path, cache):
+    cfg = _paper_with(tmp_path, '{ kind = "sine", amplitude = 1.0, frequency = 10.0 }', "bare.toml")
+    code, out, err = lqrdob("simulate", cfg, "--no-compare", cache=cache)
+    # 10 rad/s is 10 / (2 pi) = 1.59155 Hz.
+    assert_clean_failure(
+        code,
+        out,
+        err,
+        exit_code=errors.ScenarioError.exit_code,
+        names=["d.frequency", "frequency_hz = 1.59155", "omega = 10"],
+    )
+
+
+def test_frequency_hz_and_omega_are_the_same_sine(tmp_path, cache):
+    import math
+
+    runs = {}
+    for name, table in (
+        ("hz", f'{{ kind = "sine", amplitude = 1.0, frequency_hz = {1 / (2 * math.pi)!r} }}'),
+        ("omega", '{ kind = "sine", amplitude = 1.0, omega = 1.0 }'),
+    ):
+        cfg = _paper_with(tmp_path, table, f"{name}.toml")
+        runs[name], _ = _json("simulate", cfg, "--no-compare", cache=cache)
+    assert runs["hz"]["dob_error_rms"] == pytest.approx(runs["omega"]["dob_error_rms"], rel=1e-12)
+    cfg = _paper_with(tmp_path, '{ kind = "sine", amplitude = 1.0, frequency_hz = 2.0 }', "two.toml")
+    code, out, err = lqrdob("simulate", cfg, "--no-compare", cache=cache)
+    assert code == 0, err
+    assert "d = sine(amplitude=1, frequency_hz=2, phase=0)" in out, out
+    # The signal itself, from the API: sin(2 pi 2 t) at the samples.
+    import numpy as np
+
+    import lqrdob_casadi as lq
+
+    run = lq.simulate(lq.design(lq.load(cfg)))
+    t = run.result.t
+    assert np.allclose(run.result.d, np.sin(2 * np.pi * 2.0 * t), atol=1e-12)

@@ -223,7 +223,7 @@ def sine_response(d, f_hz, duration, channel="d"):
     from lqrdob_casadi.analysis.simulate import simulate
 
     w = 2 * np.pi * f_hz
-    sig = {"kind": "sine", "amplitude": 1.0, "frequency": w}
+    sig = {"kind": "sine", "amplitude": 1.0, "omega": w}
     sc = parse_scenario(
         {"duration": duration, "r": {"kind": "step", "amplitude": 0.0}, channel: sig},
         nx=d.axis.nx,

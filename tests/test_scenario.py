@@ -33,7 +33,7 @@ def test_signals_evaluate_to_their_closed_forms():
     s = parse_scenario(
         {
             "r": {"kind": "ramp", "slope": 2.0, "time": 1.0},
-            "d": {"kind": "sine", "amplitude": 0.5, "frequency": 3.0, "phase": 0.25},
+            "d": {"kind": "sine", "amplitude": 0.5, "omega": 3.0, "phase": 0.25},
             "w": {"kind": "table", "t": [0.0, 1.0, 2.0], "value": [0.0, 2.0, -2.0]},
             "F": {"kind": "constant", "value": -0.5},
         },

@@ -52,6 +52,11 @@ def _signal(sig) -> str:
     # synthesized phases) or caches.
     given = {f.name for f in dataclasses.fields(sig) if f.init and f.repr} if dataclasses.is_dataclass(sig) else None
     fields = {k: v for k, v in vars(sig).items() if given is None or k in given}
+    if "frequency" in fields and hasattr(sig, "frequency_hz"):  # a sine: in Hz, as the config writes it
+        fields = {
+            ("frequency_hz" if k == "frequency" else k): (sig.frequency_hz if k == "frequency" else v)
+            for k, v in fields.items()
+        }
     inner = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in fields.items())
     return f"{sig.kind}({inner})" if inner else sig.kind
 

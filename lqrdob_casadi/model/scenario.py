@@ -24,6 +24,7 @@ delay      0 or 1 sample of computational delay            0
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import ClassVar
@@ -99,12 +100,20 @@ class Step(Signal):
 
 @dataclass(frozen=True)
 class Sine(Signal):
-    """``amplitude sin(frequency t + phase)``; frequency in rad/s, phase in rad."""
+    """``amplitude sin(frequency t + phase)``; ``frequency`` in rad/s (``frequency_hz`` in Hz), phase in rad.
+
+    A config writes ``frequency_hz`` (Hz, like every other frequency the user gives) or ``omega``
+    (rad/s, for the paper's ``sin t``); :func:`sine_frequency` turns either into ``frequency``.
+    """
 
     amplitude: float = 1.0
     frequency: float = 1.0
     phase: float = 0.0
     kind: ClassVar[str] = "sine"
+
+    @property
+    def frequency_hz(self) -> float:
+        return self.frequency / (2.0 * math.pi)
 
     def __call__(self, t):
         return self.amplitude * np.sin(self.frequency * np.asarray(t) + self.phase)
@@ -167,7 +176,7 @@ class Switching(Signal):
 _SIGNALS: dict[str, tuple[type[Signal], dict]] = {
     "zero": (Zero, {}),
     "step": (Step, {"amplitude": 1.0, "time": 0.0}),
-    "sine": (Sine, {"amplitude": 1.0, "frequency": 1.0, "phase": 0.0}),
+    "sine": (Sine, {"amplitude": 1.0, "frequency_hz": None, "omega": None, "phase": 0.0}),
     "ramp": (Ramp, {"slope": 1.0, "time": 0.0}),
     "table": (Table, {"t": ..., "value": ...}),
     "exp": (Exp, {"amplitude": 1.0, "rate": 1.0}),
@@ -271,10 +280,47 @@ def _signal(key: str, sec, kinds: tuple[str, ...]) -> Signal:
 
         return parse_psd(key, sec)
     cls, defaults = _SIGNALS[kind]
+    if kind == "sine":
+        omega = sine_frequency(key, sec)
+        _check_keys(key, sec, defaults, kind)
+        return Sine(
+            _number(f"{key}.amplitude", sec.get("amplitude", 1.0)),
+            omega,
+            _number(f"{key}.phase", sec.get("phase", 0.0)),
+        )
     _check_keys(key, sec, defaults, kind)
     if kind == "table":
         return _table(key, sec)
     return cls(**{k: _number(f"{key}.{k}", sec.get(k, v)) for k, v in defaults.items()})
+
+
+def sine_frequency(key: str, sec: dict) -> float:
+    """The angular frequency (rad/s) of a sine's table: ``frequency_hz`` (Hz) or ``omega`` (rad/s).
+
+    Every frequency a user gives elsewhere (``--lines``, spectra, the reports) is in Hz, so a bare
+    ``frequency`` is refused rather than read as rad/s: ``frequency = 10`` meant as 10 Hz would run
+    at 1.6 Hz without a word. The message gives both spellings of what the key meant before (rad/s).
+    Neither key: 1 rad/s, the paper's ``sin t``.
+    """
+    if "frequency" in sec:
+        v = sec["frequency"]
+        hint = (
+            f"frequency_hz = {v / (2 * math.pi):.6g} for the {v:g} rad/s it meant, or omega = {v:g}"
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            else "frequency_hz = <Hz> or omega = <rad/s>"
+        )
+        raise ScenarioError(
+            f"[scenario] {key}.frequency: a sine's frequency is written frequency_hz (Hz) or omega (rad/s); "
+            f"write {hint}"
+        )
+    if "frequency_hz" in sec and "omega" in sec:
+        raise ScenarioError(
+            f"[scenario] {key}: give frequency_hz (Hz) or omega (rad/s), not both; got "
+            f"frequency_hz = {sec['frequency_hz']!r} and omega = {sec['omega']!r}"
+        )
+    if "frequency_hz" in sec:
+        return 2.0 * math.pi * _number(f"{key}.frequency_hz", sec["frequency_hz"])
+    return _number(f"{key}.omega", sec.get("omega", 1.0))
 
 
 def _check_keys(key: str, sec: dict, defaults: dict, kind: str) -> None:
@@ -293,10 +339,10 @@ def _uncertainty(key: str, sec) -> Signal:
     kind = _kind(key, sec, UNCERTAINTY_KINDS)
     if kind == "sin":
         # The paper's F = sin t; amplitude <= 1 keeps |F| <= 1, the bound the design assumed.
-        defaults = {"amplitude": 1.0, "frequency": 1.0, "phase": 0.0}
+        defaults = {"amplitude": 1.0, "frequency_hz": None, "omega": None, "phase": 0.0}
+        freq = sine_frequency(key, sec)
         _check_keys(key, sec, defaults, kind)
         amp = _number(f"{key}.amplitude", sec.get("amplitude", 1.0), bound=1.0)
-        freq = _number(f"{key}.frequency", sec.get("frequency", 1.0))
         phase = _number(f"{key}.phase", sec.get("phase", 0.0))
         return Sine(amp, freq, phase)
     if kind == "constant":
@@ -374,7 +420,7 @@ def paper_scenario(*, nx: int = 2, nw: int = 1, duration: float = 40.0) -> Scena
         {
             "duration": duration,
             "r": {"kind": "step", "amplitude": 1.0},
-            "d": {"kind": "sine", "amplitude": 1.0, "frequency": 1.0},
+            "d": {"kind": "sine", "amplitude": 1.0, "omega": 1.0},
             "w": {"kind": "exp", "amplitude": 1.0, "rate": 5.0},
             "F": {"kind": "sin"},
         },
