@@ -116,7 +116,14 @@ def intervals(model: str, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[
     # Sums by numpy's own loops, not BLAS: on a busy machine a threaded ddot/dgemm of 20,000 rows
     # can wait tens of milliseconds for its threads, longer than the arithmetic.
     s2 = float(np.sum(residuals * residuals)) / dof
-    cov = s2 * np.linalg.pinv(np.einsum("ij,ik->jk", J, J))
+    # Columns scaled to unit norm before the pseudo-inverse: K, a, b, T of a fast mirror span 1e-4
+    # to 1e5, so J^T J's eigenvalues span ~1e18 and pinv's cutoff (1e-15 of the largest) would drop
+    # b's direction and report a zero-width interval for it. Scaling changes nothing else:
+    # (J D)^+ maps back exactly by D, and an unidentifiable direction still comes out huge.
+    norms = np.sqrt(np.einsum("ij,ij->j", J, J))
+    d = np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 1.0)
+    Js = J * d
+    cov = s2 * (d[:, None] * np.linalg.pinv(np.einsum("ij,ik->jk", Js, Js)) * d[None, :])
     half = stats.t.ppf(0.5 + CONFIDENCE / 2, dof) * np.sqrt(np.maximum(np.diag(cov), 0.0))
     ci = {name: (float(v - h), float(v + h)) for name, v, h in zip(PARAMS[model], theta, half)}
     return cov, ci
