@@ -70,6 +70,9 @@ def test_the_dob_lqr_knob_is_the_same_R_in_every_command(cache):
     assert code == errors.ScenarioError.exit_code, err
     code, out, err = lqrdob("jitter", "--duration", "3", cache=cache)
     assert code == 0, err
+    # Not a terminal: one progress line per 10 % (4 families tuned, 6 controllers run), item 6.
+    percents = [int(p) for p in re.findall(r"^lqrdob jitter: (\d+) % \(\d+ of 10 steps, \d+ s\)$", err, re.M)]
+    assert percents == list(range(10, 101, 10)), err
     row = next(line for line in out.splitlines() if line.startswith("DOB-LQR (as designed)"))
     assert f"R={R:.4g}" in row, (R, row)
     for command in ("analyze", "simulate"):

@@ -169,20 +169,35 @@ def compare_jitter(
     settle: float = DEFAULT_SETTLE,
     targets: Targets | None = None,
     families=tuple(FAMILIES),
+    progress=None,
 ) -> JitterComparison:
-    """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual."""
+    """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual.
+
+    ``progress``, if given, is called as ``progress(done, total)`` after each family is tuned and
+    each controller simulated (``total`` = the families plus the controllers run).
+    """
     t0 = time.perf_counter()
     targets = Targets() if targets is None else targets
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
+    printed = _printed(config)
+    total = 2 * len(families) + 1 + (printed is not None)
+    step = 0
+
+    def advance():
+        nonlocal step
+        step += 1
+        if progress is not None:
+            progress(step, total)
+
     entries = []
     for fam in families:
         tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
         entries.append((f"{fam} (tuned)", fam, tuned.controller))
+        advance()
     # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
     rho = float(d.weighting.rho) if d.weighting is not None else 1.0
     entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, rho)))
-    printed = _printed(config)
     if printed is not None:
         entries.append((printed.name, "printed", printed))
     runs = []
@@ -203,6 +218,7 @@ def compare_jitter(
                 float(np.max(np.abs(u))),
             )
         )
+        advance()
     return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0)
 
 

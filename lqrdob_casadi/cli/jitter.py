@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 
-from ._common import add_config_arguments, knob_text, load_config
+from ._common import add_config_arguments, add_progress_argument, knob_text, load_config, progress_reporter
 
 __all__ = ["DEFAULT_PRESET", "add_arguments", "run"]
 
@@ -26,6 +26,7 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR"
     )
+    add_progress_argument(p)
 
 
 def _fmt(v, spec: str, scale: float = 1.0) -> str:
@@ -60,7 +61,15 @@ def run(args) -> int:
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
     config = load_config(args) if (args.config or args.preset) else cfg.load_preset(DEFAULT_PRESET)
-    cmp = compare_jitter(config, duration=args.duration, seed=args.seed)
+    report = progress_reporter(args, "jitter", "steps")
+    if report is True:  # a terminal: the in-place status line, as every other command
+        from ._common import Progress
+
+        with Progress("jitter") as status:
+            status.phase("tuning and simulating PID, ADRC, LQG and DOB-LQR")
+            cmp = compare_jitter(config, duration=args.duration, seed=args.seed)
+    else:
+        cmp = compare_jitter(config, duration=args.duration, seed=args.seed, progress=report or None)
     figures = []
     if args.plot:
         from ..analysis.jitter_plots import plot_jitter
