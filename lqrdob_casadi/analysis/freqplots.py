@@ -43,7 +43,7 @@ def _fmin(loops) -> float:
 
 
 def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
-    fig, (mag, ph) = _fig(2, "Loop gain L at the plant input (sampled loop; u_in = -L u_in)")
+    fig, (mag, ph) = _fig(2, "Loop gain L of the sampled loop, broken at the plant input")
     for i, ((name, a), style) in enumerate(zip(loops.items(), STYLES)):
         color = method_color(name, first=i == 0)
         r = a.response
@@ -81,31 +81,76 @@ def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+SAME_CURVE_DB = 0.1  # two loops whose |S| and |T| differ by less everywhere are one curve on the plot
+
+
+def _groups(loops: Mapping[str, LoopAnalysis]) -> dict[str, list[str]]:
+    """Each loop to draw, with the later loops whose |S| and |T| lie on it (named together, drawn once)."""
+    kept: dict[str, list[str]] = {}
+    for name, a in loops.items():
+        r = a.response
+        host = next(
+            (
+                k
+                for k in kept
+                if loops[k].response.f.shape == r.f.shape
+                and np.allclose(loops[k].response.f, r.f)
+                and max(
+                    float(np.max(np.abs(_db(loops[k].response.S) - _db(r.S)))),
+                    float(np.max(np.abs(_db(loops[k].response.T) - _db(r.T)))),
+                )
+                < SAME_CURVE_DB
+            ),
+            None,
+        )
+        if host is None:
+            kept[name] = [name]
+        else:
+            kept[host].append(name)
+    return kept
+
+
+def _db_limits(curves, fmask, *, floor: float, pad: float = 5.0, least: float = 12.0) -> tuple[float, float]:
+    """The data's range over the shown frequencies, padded, at least ``least`` dB tall, above ``floor``.
+
+    A fixed range (-80 to 20 dB) made a flat |T| a line on the edge of an empty panel; the range of
+    what is drawn shows its ripple and keeps the 0 and -3 dB lines in view.
+    """
+    vals = np.concatenate([c[fmask] for c in curves])
+    vals = vals[np.isfinite(vals)]
+    lo, hi = (float(vals.min()), float(vals.max())) if vals.size else (-20.0, 0.0)
+    lo, hi = min(lo, -3.0) - pad, max(hi, 0.0) + pad
+    if hi - lo < least:
+        mid = 0.5 * (hi + lo)
+        lo, hi = mid - least / 2, mid + least / 2
+    return max(lo, floor), hi
+
+
 def _sensitivity(loops: Mapping[str, LoopAnalysis], lines_hz, path: Path) -> None:
     fig, (sa, ta) = _fig(2, "Sensitivity |S| (error rejection) and complementary sensitivity |T| at the plant input")
+    groups = _groups(loops)
+    f_lo = _fmin(loops)
+    s_curves, t_curves, masks = [], [], []
     for i, ((name, a), style) in enumerate(zip(loops.items(), STYLES)):
+        if name not in groups:
+            continue  # on another loop's curves: named in its legend entry
         color = method_color(name, first=i == 0)
         r = a.response
         z = 10 - i
-        sa.semilogx(
-            r.f,
-            _db(r.S),
-            color=color,
-            ls=style,
-            lw=1.4,
-            label=f"{name} (peak {a.peak_sensitivity_db:.1f} dB)",
-            zorder=z,
+        names = groups[name]
+        who = names[0] if len(names) == 1 else "; ".join(names) + " (curves coincide)"
+        # round first: a peak of -0.04 dB prints as 0.0, not -0.0
+        label = (
+            f"{who}: peak |S| {round(a.peak_sensitivity_db, 1) + 0.0:.1f} dB, "
+            f"peak |T| {round(a.peak_complementary_db, 1) + 0.0:.1f} dB"
         )
-        ta.semilogx(
-            r.f,
-            _db(r.T),
-            color=color,
-            ls=style,
-            lw=1.4,
-            label=f"{name} (peak {a.peak_complementary_db:.1f} dB)",
-            zorder=z,
-        )
+        S, T = _db(r.S), _db(r.T)
+        sa.semilogx(r.f, S, color=color, ls=style, lw=1.4, label=label, zorder=z)
+        ta.semilogx(r.f, T, color=color, ls=style, lw=1.4, zorder=z)
         sa.plot([a.peak_sensitivity_hz], [a.peak_sensitivity_db], "v", color=color, zorder=z)
+        s_curves.append(S)
+        t_curves.append(T)
+        masks.append(r.f >= f_lo)
     for f in lines_hz:
         for ax in (sa, ta):
             ax.axvline(f, color="0.4", ls=":", lw=1)
@@ -115,11 +160,13 @@ def _sensitivity(loops: Mapping[str, LoopAnalysis], lines_hz, path: Path) -> Non
         ax.axhline(-3, color="k", lw=0.5, ls="--")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="lower left", fontsize=8)
-    sa.set_ylim(-120, 20)
-    ta.set_ylim(-80, 20)
+    mask = masks[0]
+    sa.set_ylim(*_db_limits(s_curves, mask, floor=-160.0))
+    ta.set_ylim(*_db_limits(t_curves, mask, floor=-160.0))
     ta.set_xlabel("frequency (Hz), up to Nyquist")
-    ta.set_xlim(_fmin(loops), next(iter(loops.values())).response.f[-1] * 1.05)
+    ta.set_xlim(f_lo, next(iter(loops.values())).response.f[-1] * 1.05)
+    # Below the panels: inside, it covered the low-frequency end of |S|, where the designs differ most.
+    fig.legend(*sa.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8, frameon=False)
     fig.savefig(path, dpi=110)
 
 

@@ -66,6 +66,49 @@ def _window(res) -> float:
     return min(t_end, WINDOW_SETTLING_TIMES * ts)
 
 
+# Two runs are one curve when they differ by less than this share of the plot's span (top panel,
+# well under a pixel of a 7-inch figure) and of each other's error (bottom panel, a log axis: a
+# pixel is a few percent): drawn apart, the later one would be listed in the legend and invisible.
+SAME_CURVE_SPAN, SAME_CURVE_ERROR = 2e-4, 0.02
+
+
+def _same_curve(a, b, ref, span: float, floor: float) -> bool:
+    if a.shape != b.shape:
+        return False
+    gap = np.abs(a - b)
+    if np.max(gap) > SAME_CURVE_SPAN * span:
+        return False
+    err = np.maximum(np.maximum(np.abs(a - ref), np.abs(b - ref)), floor)
+    return bool(np.percentile(gap / err, 99) < SAME_CURVE_ERROR)
+
+
+def _curves(runs, signal, reference) -> dict[str, list[str]]:
+    """Each run to draw, with the names of the later runs that lie on it (drawn once, named together)."""
+    first = next(iter(runs.values()))
+    ref = reference(first)
+    span = float(np.ptp(ref)) or float(np.max(np.abs(ref))) or 1.0
+    late = first.t >= 0.1  # the observers' start, where every run differs, is left out of the floor
+    errs = [np.abs(signal(r) - reference(r))[late] for r in runs.values()]
+    typical = [np.percentile(e[e > 0], 5) for e in errs if np.any(e > 0)]
+    floor = 0.1 * min(typical) if typical else 0.0
+    kept: dict[str, list[str]] = {}
+    for name, res in runs.items():
+        y = signal(res)
+        host = next(
+            (k for k in kept if _same_curve(signal(runs[k]), y, reference(runs[k]), span, floor)),
+            None,
+        )
+        if host is None:
+            kept[name] = [name]
+        else:
+            kept[host].append(name)
+    return kept
+
+
+def _label(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else "; ".join(names) + " (curves coincide)"
+
+
 def _figure(title: str, split: bool):
     fig = Figure(figsize=(14 if split else 10, 7), layout="constrained")
     FigureCanvasAgg(fig)
@@ -86,6 +129,7 @@ def _panel(runs, signal, reference, ref_label, title, ylabel, elabel, path, wind
     split = window < 0.8 * t_end
     fig, axes = _figure(title, split)
     errors = []
+    curves = _curves(runs, signal, reference)
     for col in range(axes.shape[1]):
         top, bottom = axes[0, col], axes[1, col]
         t_max = window if split and col == 0 else t_end
@@ -94,12 +138,15 @@ def _panel(runs, signal, reference, ref_label, title, ylabel, elabel, path, wind
         k = _stride(int(keep.sum()))
         top.plot(first.t[keep][k], reference(first)[keep][k], color="k", lw=2.5, alpha=0.35, label=ref_label, zorder=1)
         for i, ((name, res), style) in enumerate(zip(runs.items(), STYLES)):
+            if name not in curves:
+                continue  # on another run's curve: named in its legend entry
             keep = res.t <= t_max
             y, err = signal(res)[keep], np.abs(signal(res) - reference(res))[keep]
             z = 10 - i  # the first run on top
             color = method_color(name, i == 0)
-            top.plot(res.t[keep][k], y[k], color=color, ls=style, lw=1.4, label=name, zorder=z)
-            bottom.plot(res.t[keep][k], err[k], color=color, ls=style, lw=1.0, label=name, zorder=z)
+            label = _label(curves[name])
+            top.plot(res.t[keep][k], y[k], color=color, ls=style, lw=1.4, label=label, zorder=z)
+            bottom.plot(res.t[keep][k], err[k], color=color, ls=style, lw=1.0, label=label, zorder=z)
             errors.append(err[res.t[keep] >= 0.1])
         top.set_ylabel(ylabel)
         top.grid(True, alpha=0.4)

@@ -98,6 +98,18 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
     return paths
 
 
+def _axis_label(name: str) -> str:
+    """A drawn parameter with its unit, from the config's schema (``K`` -> ``K (rad/s^2/V)``)."""
+    from ..model.schema import SCHEMA
+
+    if name == "F":
+        return "F, the uncertainty's gain (-)"
+    unit = next((k.unit for k in SCHEMA if k.section == "axis" and k.key == name), None)
+    if unit is None:  # an entry of A1 or B1: the perturbed value, in that entry's own unit
+        return f"{name} (value of the entry)"
+    return f"{name} ({unit})"
+
+
 def _regions(job: Job, rows, two, folder, plt) -> Path:
     px, py = two
     delays = sorted({r["delay"] for r in rows})
@@ -144,10 +156,11 @@ def _regions(job: Job, rows, two, folder, plt) -> Path:
                     linestyle="none",
                     label="certified set (D2 F E1, |F| <= 1):\nthe nominal plant in this plane",
                 )
-        ax.set_xlabel(px)
+        ax.set_xlabel(_axis_label(px))
         ax.set_title(f"plant latency delay = {dl}: {len(sub)} plants", fontsize=10)
-        ax.legend(fontsize=8, loc="best", framealpha=0.9)
-    axes[0][0].set_ylabel(py)
+        # Under the panel: inside it, any place covers some of the points it describes.
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+    axes[0][0].set_ylabel(_axis_label(py))
     fig.suptitle(f"{len(rows)} drawn plants over the two most influential parameters", fontsize=11)
     p = folder / "robust_regions.png"
     fig.savefig(p, dpi=120)
