@@ -44,12 +44,17 @@ def _fmin(loops) -> float:
 
 def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
     fig, (mag, ph) = _fig(2, "Loop gain L of the sampled loop, broken at the plant input")
+    groups = _groups(loops)  # S = 1 / (1 + L): the same S and T is the same L
     for i, ((name, a), style) in enumerate(zip(loops.items(), STYLES)):
+        if name not in groups:
+            continue  # on another loop's curves: named in its legend entry
         color = method_color(name, first=i == 0)
         r = a.response
         z = 10 - i
         gm = "none" if a.gain_margin_db is None else f"{a.gain_margin_db:.1f} dB"
-        label = f"{name}: PM {a.phase_margin_deg:.1f}°, DM {a.delay_margin_samples:.3g} samples, GM {gm}"
+        who = "; ".join(groups[name]) + (" (curves coincide)" if len(groups[name]) > 1 else "")
+        dm = f"{a.delay_margin_samples:.3g}"
+        label = f"{who}: PM {a.phase_margin_deg:.1f}°, DM {dm} sample{'' if dm == '1' else 's'}, GM {gm}"
         mag.semilogx(r.f, _db(r.L), color=color, ls=style, lw=1.4, label=label, zorder=z)
         phase = np.degrees(np.unwrap(np.angle(r.L)))
         phase -= 360 * np.round((phase[0] + 90) / 360)  # low frequencies near -90 deg (the observer's integrator)

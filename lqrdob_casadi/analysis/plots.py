@@ -70,22 +70,27 @@ def _window(res) -> float:
 # well under a pixel of a 7-inch figure) and of each other's error (bottom panel, a log axis: a
 # pixel is a few percent): drawn apart, the later one would be listed in the legend and invisible.
 SAME_CURVE_SPAN, SAME_CURVE_ERROR = 2e-4, 0.02
+# A figure without an error panel (u(t)) has only its linear axis: there a pixel of the 5-inch panel
+# at 110 dpi, about 1/450 of the span, is what tells two curves apart.
+SAME_CURVE_PIXEL = 2e-3
 
 
-def _same_curve(a, b, ref, span: float, floor: float) -> bool:
+def _same_curve(a, b, ref, span: float, floor: float, *, alone: bool = False) -> bool:
     if a.shape != b.shape:
         return False
     gap = np.abs(a - b)
+    if alone:
+        return bool(np.max(gap) <= SAME_CURVE_PIXEL * span)
     if np.max(gap) > SAME_CURVE_SPAN * span:
         return False
     err = np.maximum(np.maximum(np.abs(a - ref), np.abs(b - ref)), floor)
     return bool(np.percentile(gap / err, 99) < SAME_CURVE_ERROR)
 
 
-def _curves(runs, signal, reference) -> dict[str, list[str]]:
+def _curves(runs, signal, reference, *, alone: bool = False) -> dict[str, list[str]]:
     """Each run to draw, with the names of the later runs that lie on it (drawn once, named together)."""
     first = next(iter(runs.values()))
-    ref = reference(first)
+    ref = signal(first) if alone else reference(first)
     span = float(np.ptp(ref)) or float(np.max(np.abs(ref))) or 1.0
     late = first.t >= 0.1  # the observers' start, where every run differs, is left out of the floor
     errs = [np.abs(signal(r) - reference(r))[late] for r in runs.values()]
@@ -95,7 +100,7 @@ def _curves(runs, signal, reference) -> dict[str, list[str]]:
     for name, res in runs.items():
         y = signal(res)
         host = next(
-            (k for k in kept if _same_curve(signal(runs[k]), y, reference(runs[k]), span, floor)),
+            (k for k in kept if _same_curve(signal(runs[k]), y, reference(runs[k]), span, floor, alone=alone)),
             None,
         )
         if host is None:
@@ -173,9 +178,12 @@ def _control(runs, title, path, window, u_max):
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2 if split else 1, squeeze=False)[0]
     fig.suptitle(title)
+    curves = _curves(runs, lambda r: r.u_applied, lambda r: np.zeros_like(r.u_applied), alone=True)
     for col, ax in enumerate(axes):
         t_max = window if split and col == 0 else t_end
         for i, ((name, res), style) in enumerate(zip(runs.items(), STYLES)):
+            if name not in curves:
+                continue  # on another run's curve: named in its legend entry
             keep = res.t <= t_max
             k = _stride(int(keep.sum()))
             ax.plot(
@@ -184,7 +192,7 @@ def _control(runs, title, path, window, u_max):
                 color=method_color(name, i == 0),
                 ls=style,
                 lw=1.2,
-                label=name,
+                label=_label(curves[name]),
                 zorder=10 - i,
             )
         if np.isfinite(u_max):
