@@ -55,7 +55,8 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="V",
         help="the family's one knob (PID crossover Hz, ADRC wc rad/s, LQG q, DOB-LQR R scale); default: a "
-        "competitor tuned by the jitter rule on the config's spectral scenario, DOB-LQR as designed",
+        "competitor tuned by the jitter rule on the config's spectral scenario, or without a spectrum the "
+        "most aggressive knob with peak |S| <= 6 dB and delay margin >= 1 sample; DOB-LQR as designed",
     )
 
 
