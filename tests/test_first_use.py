@@ -60,6 +60,11 @@ def test_a_pid_report_lists_no_observer_error_and_an_adrc_report_does(cache):
     code, out, err = lqrdob("simulate", "--controller", "adrc", "--knob", "300", cache=cache)
     assert code == 0, err
     assert "dob_error_rms" in out and "extended state observer" in out, out
+    code, out, err = lqrdob(
+        "robust", "--controller", "pid", "--knob", "50", "--samples", "4", "--workers", "1", cache=cache
+    )
+    assert code == 0, err
+    assert "dob_error_rms" not in out and "tracking_rms" in out, out
 
 
 def test_the_dob_lqr_knob_is_the_same_R_in_every_command(cache):

@@ -106,6 +106,15 @@ def test_one_sigint_stops_the_local_pool_keeps_rows_and_resume_completes_the_stu
     assert csv.read_text() == ref.read_text()
 
 
+def test_one_sigint_stops_a_study_run_in_this_process(tmp_path, cache):
+    csv = tmp_path / "one.csv"
+    code, took, out, err, _ = _interrupt([*STUDY, "--workers", "1"], csv, cache, group=False)
+    assert code == 130, (code, out, err)
+    assert took < STOP_WITHIN_S, f"exited {took:.2f} s after one SIGINT"
+    assert "Traceback" not in err, err
+    _assert_prefix(csv, 40)
+
+
 def test_one_sigint_stops_a_dask_study_and_cancels_what_is_pending(tmp_path, cache):
     distributed = pytest.importorskip("distributed")
     csv = tmp_path / "dask.csv"
