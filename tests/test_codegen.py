@@ -87,6 +87,11 @@ def saturated_config():
     # The same axis and design choices as the paper preset: only the actuator limit differs.
     preset = tomllib.loads(config.preset_text("paper"))
     mine = tomllib.loads((CODEGEN / "paper-2V.toml").read_text())
+    # The presets write the sine's rad/s as `omega` now; this file may still have the old spelling
+    # `frequency` (read as rad/s, with a note) until it is rewritten: the same number either way.
+    d = mine.get("scenario", {}).get("d", {})
+    if "frequency" in d:
+        d["omega"] = d.pop("frequency")
     assert {k: v for k, v in mine.items() if k != "name"} == {
         **{k: v for k, v in preset.items() if k != "name"},
         "loop": {**preset["loop"], "u_max": U_MAX},

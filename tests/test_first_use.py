@@ -133,16 +133,23 @@ def _paper_with(tmp_path, d_table: str, name: str):
     return p
 
 
-def test_a_sine_written_with_a_bare_frequency_is_refused_with_both_spellings(tmp_path, cache):
-    cfg = _paper_with(tmp_path, '{ kind = "sine", amplitude = 1.0, frequency = 10.0 }', "bare.toml")
-    code, out, err = lqrdob("simulate", cfg, "--no-compare", cache=cache)
-    # 10 rad/s is 10 / (2 pi) = 1.59155 Hz.
+def test_a_sine_written_with_the_old_frequency_key_says_so_with_both_new_spellings(tmp_path, cache):
+    old = _paper_with(tmp_path, '{ kind = "sine", amplitude = 1.0, frequency = 10.0 }', "old.toml")
+    new = _paper_with(tmp_path, '{ kind = "sine", amplitude = 1.0, omega = 10.0 }', "new.toml")
+    code, out, err = lqrdob("simulate", old, "--no-compare", "--json", cache=cache)
+    assert code == 0, err
+    # 10 rad/s is 10 / (2 pi) = 1.59155 Hz; the note is a line of the command's, not a Python warning.
+    note = next(line for line in err.splitlines() if "d.frequency" in line)
+    assert note.startswith("lqrdob simulate: note: ") and "read as rad/s" in note, err
+    assert "omega = 10 (rad/s)" in note and "frequency_hz = 1.59155 (Hz)" in note, note
+    assert not WARNING_TEXT.search(err), err
+    s_new, err_new = _json("simulate", new, "--no-compare", cache=cache)
+    assert "d.frequency" not in err_new
+    assert json.loads(out)["dob_error_rms"] == pytest.approx(s_new["dob_error_rms"], rel=1e-12)
+    both = _paper_with(tmp_path, '{ kind = "sine", frequency_hz = 1.0, omega = 1.0 }', "both.toml")
+    code, out, err = lqrdob("simulate", both, "--no-compare", cache=cache)
     assert_clean_failure(
-        code,
-        out,
-        err,
-        exit_code=errors.ScenarioError.exit_code,
-        names=["d.frequency", "frequency_hz = 1.59155", "omega = 10"],
+        code, out, err, exit_code=errors.ScenarioError.exit_code, names=["frequency_hz", "omega", "not both"]
     )
 
 

@@ -25,6 +25,7 @@ delay      0 or 1 sample of computational delay            0
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import ClassVar
@@ -35,6 +36,7 @@ from .._validate import check_magnitude, number
 from ..errors import ScenarioError
 
 __all__ = [
+    "FrequencyKeyWarning",
     "Scenario",
     "Signal",
     "Zero",
@@ -96,6 +98,10 @@ class Step(Signal):
 
     def __call__(self, t):
         return np.where(np.asarray(t) >= self.time, self.amplitude, 0.0)
+
+
+class FrequencyKeyWarning(FutureWarning):
+    """A sine written with the old, ambiguous ``frequency`` key (rad/s): write ``omega`` or ``frequency_hz``."""
 
 
 @dataclass(frozen=True)
@@ -282,7 +288,7 @@ def _signal(key: str, sec, kinds: tuple[str, ...]) -> Signal:
     cls, defaults = _SIGNALS[kind]
     if kind == "sine":
         omega = sine_frequency(key, sec)
-        _check_keys(key, sec, defaults, kind)
+        _check_keys(key, _without_old_key(sec), defaults, kind)
         return Sine(
             _number(f"{key}.amplitude", sec.get("amplitude", 1.0)),
             omega,
@@ -298,21 +304,28 @@ def sine_frequency(key: str, sec: dict) -> float:
     """The angular frequency (rad/s) of a sine's table: ``frequency_hz`` (Hz) or ``omega`` (rad/s).
 
     Every frequency a user gives elsewhere (``--lines``, spectra, the reports) is in Hz, so a bare
-    ``frequency`` is refused rather than read as rad/s: ``frequency = 10`` meant as 10 Hz would run
-    at 1.6 Hz without a word. The message gives both spellings of what the key meant before (rad/s).
-    Neither key: 1 rad/s, the paper's ``sin t``.
+    ``frequency`` (rad/s until now) is ambiguous: ``frequency = 10`` meant as 10 Hz runs at 1.6 Hz.
+    It is still read as rad/s, with a :class:`FrequencyKeyWarning` that gives both new spellings of
+    its value, so that configs written before keep working until they are rewritten (the repository's
+    own ``codegen/paper-2V*.toml`` among them); then it will be refused. Neither key: 1 rad/s, the
+    paper's ``sin t``.
     """
     if "frequency" in sec:
         v = sec["frequency"]
-        hint = (
-            f"frequency_hz = {v / (2 * math.pi):.6g} for the {v:g} rad/s it meant, or omega = {v:g}"
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            else "frequency_hz = <Hz> or omega = <rad/s>"
+        if "frequency_hz" in sec or "omega" in sec:
+            raise ScenarioError(
+                f"[scenario] {key}: give frequency_hz (Hz) or omega (rad/s), not frequency as well; got {sec!r}"
+            )
+        omega = _number(f"{key}.frequency", v)
+        warnings.warn(
+            FrequencyKeyWarning(
+                f"[scenario] {key}.frequency = {omega:g} is read as rad/s, as before, but the key is ambiguous "
+                f"and will be refused: write omega = {omega:g} (rad/s) or frequency_hz = "
+                f"{omega / (2 * math.pi):.6g} (Hz)"
+            ),
+            stacklevel=2,
         )
-        raise ScenarioError(
-            f"[scenario] {key}.frequency: a sine's frequency is written frequency_hz (Hz) or omega (rad/s); "
-            f"write {hint}"
-        )
+        return omega
     if "frequency_hz" in sec and "omega" in sec:
         raise ScenarioError(
             f"[scenario] {key}: give frequency_hz (Hz) or omega (rad/s), not both; got "
@@ -321,6 +334,11 @@ def sine_frequency(key: str, sec: dict) -> float:
     if "frequency_hz" in sec:
         return 2.0 * math.pi * _number(f"{key}.frequency_hz", sec["frequency_hz"])
     return _number(f"{key}.omega", sec.get("omega", 1.0))
+
+
+def _without_old_key(sec: dict) -> dict:
+    """``sec`` less the old ``frequency``, which :func:`sine_frequency` has read (and warned of)."""
+    return {k: v for k, v in sec.items() if k != "frequency"}
 
 
 def _check_keys(key: str, sec: dict, defaults: dict, kind: str) -> None:
@@ -341,7 +359,7 @@ def _uncertainty(key: str, sec) -> Signal:
         # The paper's F = sin t; amplitude <= 1 keeps |F| <= 1, the bound the design assumed.
         defaults = {"amplitude": 1.0, "frequency_hz": None, "omega": None, "phase": 0.0}
         freq = sine_frequency(key, sec)
-        _check_keys(key, sec, defaults, kind)
+        _check_keys(key, _without_old_key(sec), defaults, kind)
         amp = _number(f"{key}.amplitude", sec.get("amplitude", 1.0), bound=1.0)
         phase = _number(f"{key}.phase", sec.get("phase", 0.0))
         return Sine(amp, freq, phase)

@@ -109,7 +109,7 @@ SCHEMA: tuple[Key, ...] = (
         "signal table",
         "rad",
         "step of 1",
-        "reference: step, sine (frequency_hz in Hz, or omega in rad/s), ramp, table",
+        "reference: step, sine (frequency_hz Hz or omega rad/s; the old frequency is rad/s, noted), ramp, table",
     ),
     Key(
         "scenario",
@@ -117,7 +117,7 @@ SCHEMA: tuple[Key, ...] = (
         "signal table",
         "V",
         "zero",
-        "input disturbance: step, sine (frequency_hz Hz or omega rad/s), ramp, table, exp, zero",
+        "input disturbance: step, sine (frequency_hz Hz or omega rad/s; old frequency: rad/s), ramp, table, exp, zero",
     ),
     Key("scenario", "w", "signal table(s)", "-", "zero", "disturbance through Dw: as d; one table or nw"),
     Key("scenario", "F", "uncertainty table", "-", "zero", "F(t), |F| <= 1: sin, constant, switching, zero"),
