@@ -163,7 +163,8 @@ def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(tmp_path):
     for args, words in [
         (["--controller", "pid", "--params", "--knob", "300"], "--params"),
         (["--controller", "pid", "--knob", "-1"], "--knob"),
-        (["--controller", "pid", "--preset", "paper"], "--knob"),  # no spectral scenario to tune on
+        # Without a spectral scenario a competitor now takes the margin rule's knob (issue 22):
+        # tests/test_first_use.py::test_a_competitor_on_the_default_preset_runs_at_the_most_aggressive_knob...
     ]:
         argv = [
             "codegen",
