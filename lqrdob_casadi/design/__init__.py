@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._digits import significant
 from ..errors import (
     CertificateError,
     ConfigError,
@@ -184,7 +185,7 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
 def _design(config: Config, *, cross_check: bool) -> Design:
     ax, ref, lc, oc = config.axis, config.ref, config.lqr, config.observer
     Ts = config.loop.Ts
-    K1, K2 = match_reference(ax, ref)
+    K1, K2 = (significant(M) for M in match_reference(ax, ref))
     kind = LqrKind(lc.method)
     # A given gain is analysed with the LMI of the loop it runs in: the sampled one.
     lqr = lqr_lmi(
@@ -199,7 +200,7 @@ def _design(config: Config, *, cross_check: bool) -> Design:
     )
     K = lqr.K
     if oc.method != "given":
-        L = bandwidth_gain(ax, oc.bandwidth)
+        L = significant(bandwidth_gain(ax, oc.bandwidth))
     elif oc.L is None:  # the config parser requires it; a hand-built ObserverConfig may not have it
         raise ConfigError("[observer] method = 'given' needs L = [l1, l2, ...]; got none")
     else:
@@ -329,7 +330,7 @@ def cross_checks(config: Config) -> CrossChecks:
     for key, T in (("continuous", None), ("sampled", Ts)):
         K_are, _ = riccati_gain(ax.A1, ax.B1, lc.Q, lc.R, Ts=T)
         try:
-            K_lmi = lqr_lmi(nominal, lc.Q, lc.R, Ts=T, solver=config.solver).K
+            K_lmi = lqr_lmi(nominal, lc.Q, lc.R, Ts=T, solver=config.solver, exact=False).K
         except (DesignInfeasibleError, SolverFailedError) as exc:
             checks[key] = RiccatiCheck(None, K_are, float("nan"), failed=str(exc))
             continue

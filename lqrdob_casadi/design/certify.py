@@ -37,8 +37,8 @@ __all__ = [
     "certify_sampled",
 ]
 
-# A definite matrix must clear zero by this fraction of its largest entry: a hundred times the
-# rounding error of a symmetric eigenvalue solve of these sizes.
+# A definite matrix must clear zero by this much after Jacobi scaling (unit diagonal): a hundred
+# times the rounding error of a symmetric eigenvalue solve of these sizes.
 STRICT = 1e-12
 VERTICES = (-1.0, 1.0)
 
@@ -47,8 +47,10 @@ VERTICES = (-1.0, 1.0)
 class Check:
     """One eigenvalue test.
 
-    ``margin`` is dimensionless: ``-max eig / max|M|`` for ``M < 0``, ``min eig / max|M|`` for
-    ``M > 0``, ``1 - rho`` for a spectral radius. It holds when ``margin > 1e-12``.
+    ``margin`` is dimensionless: ``-max eig(D M D)`` for ``M < 0`` and ``min eig(D M D)`` for ``M > 0``,
+    with ``D = diag(|M_ii|)^-1/2`` (the Jacobi scaling, which keeps the sign of every eigenvalue, as
+    any congruence does, and makes the test independent of the user's units), ``1 - rho`` for a
+    spectral radius. It holds when ``margin > 1e-12``.
     """
 
     name: str
@@ -57,11 +59,13 @@ class Check:
 
 
 def _negdef(name: str, M: np.ndarray) -> Check:
-    """``M < 0`` with a margin relative to the largest entry of ``M``."""
+    """``M < 0`` with a margin relative to its own diagonal (Jacobi scaling)."""
     M = (M + M.T) / 2
-    lam = float(np.linalg.eigvalsh(M).max())
-    margin = -lam / max(float(np.abs(M).max()), 1e-300)
-    return Check(name, margin, bool(margin > STRICT))
+    d = np.abs(np.diag(M))
+    # A zero diagonal entry already rules out definiteness; its unit scale lets the eigenvalue say so.
+    D = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    lam = float(np.linalg.eigvalsh(M * D[:, None] * D[None, :]).max())
+    return Check(name, -lam, bool(-lam > STRICT))
 
 
 def _posdef(name: str, M: np.ndarray) -> Check:

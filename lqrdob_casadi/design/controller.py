@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._digits import significant
 from .._validate import as_matrix
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh
@@ -126,7 +127,7 @@ class DiscreteController:
         """
 
         def gain(name: str, new, old: np.ndarray) -> np.ndarray:
-            return old if new is None else as_matrix(name, new, old.shape)
+            return old if new is None else significant(as_matrix(name, new, old.shape))
 
         return dataclasses.replace(
             self, K1=gain("K1", K1, self.K1), K2=gain("K2", K2, self.K2), K=gain("K", K, self.K), L=gain("L", L, self.L)
@@ -173,22 +174,23 @@ def discretize(
     DiscreteController.with_gains : the same loop with other gains (ablations, baselines).
     lqrdob_casadi.design.design : the pipeline that calls this with the config's ``[loop]``.
     """
-    PmI, Gam = _expm_minus_identity(axis.A1, axis.B1, Ts)
-    PrmI, Gamr = _expm_minus_identity(ref.Ar, ref.Br, Ts)
+    # Every number is given the digits of lqrdob_casadi._digits, so it is the same on every machine.
+    PmI, Gam = (significant(M) for M in _expm_minus_identity(axis.A1, axis.B1, Ts))
+    PrmI, Gamr = (significant(M) for M in _expm_minus_identity(ref.Ar, ref.Br, Ts))
     # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
-    M_r = -np.linalg.solve(ref.Ar, ref.Br)
+    M_r = significant(-np.linalg.solve(ref.Ar, ref.Br))
     return DiscreteController(
-        K1=np.atleast_2d(K1),
-        K2=np.atleast_2d(K2),
-        K=np.atleast_2d(K),
-        L=np.atleast_2d(L),
+        K1=significant(np.atleast_2d(K1)),
+        K2=significant(np.atleast_2d(K2)),
+        K=significant(np.atleast_2d(K)),
+        L=significant(np.atleast_2d(L)),
         Ts=float(Ts),
         Phi_minus_I=PmI,
         Gamma=Gam,
         Phi_r_minus_I=PrmI,
         Gamma_r=Gamr,
         M_r=M_r,
-        Phi_r_M_r=M_r + PrmI @ M_r,
+        Phi_r_M_r=significant(M_r + PrmI @ M_r),
         u_max=float(u_max),
         delay=int(delay),
     )

@@ -53,9 +53,9 @@ class ObserverMethod(StrEnum):
     """A printed or hand-tuned ``L``, certified as it is."""
 
 
-# Strictness margin of the solved LMIs relative to trace(P~): (33) is homogeneous in P~, so an
-# absolute margin would vanish relative to a P~ that the solver happens to scale up.
-LMI_MARGIN = 1e-7
+# Strictness margin of the solved LMIs in the balanced coordinates, relative to the storage's
+# average eigenvalue ((33) is homogeneous in P~): far above the solver's tolerance.
+LMI_MARGIN = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,6 +99,62 @@ def _he(M):
     return M + M.T
 
 
+def _pow2(x: float) -> float:
+    """The power of two nearest ``x > 0``: a scaling by it is exact in floating point."""
+    return float(2.0 ** round(np.log2(x))) if np.isfinite(x) and x > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class ObserverScaling:
+    """The coordinates of the observer LMIs: ``e_x = Tx z_x``, ``e_d = td z_d``, ``x_r = Tr z_r``, ``t = tau / omega``.
+
+    The LMIs are congruences of themselves under these maps (``P_z = T' P T``; the whole of (33) divided
+    by ``omega`` and its input rows multiplied by ``sqrt(omega)``), so ``mu`` and the storage function
+    are the same: only the numbers the solver sees change. Every factor is a power of two, so the map
+    back is exact.
+    """
+
+    Tx: np.ndarray
+    td: float
+    Tr: np.ndarray
+    omega: float
+
+    def spread(self) -> float:
+        """Decades between the largest and the smallest state scale: how badly scaled the user's units are."""
+        t = np.concatenate([np.diag(self.Tx), [self.td], np.diag(self.Tr)])
+        return float(np.log10(t.max() / t.min()))
+
+
+def observer_scaling(axis: Axis, ref: ReferenceModel, K: np.ndarray, L: np.ndarray) -> ObserverScaling:
+    """Balanced coordinates for the observer LMIs, from the loop's own matrices.
+
+    ``Tx`` and ``Tr`` balance the closed loop ``A1 + B1 K`` and the reference model (row and column
+    norms equalised, ``scipy.linalg.matrix_balance``), each then normalised so the output ``C1 T`` has
+    unit size; ``td`` makes the coupling ``B1`` of ``e_d`` into ``e_x`` unit size; ``omega`` is the
+    geometric mean of the loop's fastest and slowest rates, so time runs in units of the loop's own. A fast
+    steering mirror in SI units has ``b = w0^2`` up to 4e7 and a speed a thousand times its position:
+    in these coordinates both are of order one.
+    """
+    import scipy.linalg as sla
+
+    Acl = axis.A1 + axis.B1 @ K
+    rates = np.abs(np.concatenate([np.linalg.eigvals(Acl), np.linalg.eigvals(ref.Ar), (L @ axis.B1).ravel()]))
+    rates = rates[rates > 0]
+    # The geometric mean of the fastest and the slowest mode: both then sit as far from one as the
+    # loop's own spread of rates requires, and no block's inequality is swamped by another's.
+    omega = _pow2(float(np.sqrt(rates.max() * rates.min()))) if rates.size else 1.0
+
+    def balanced(A):
+        _, T = sla.matrix_balance(A, permute=False, separate=True)
+        t = np.asarray(T[0], dtype=float)
+        size = float(np.abs(axis.C1 @ np.diag(t)).max())
+        return np.diag(t / _pow2(size)) if size > 0 else np.diag(t)
+
+    Tx, Tr = balanced(Acl), balanced(ref.Ar)
+    coupling = float(np.abs(np.linalg.solve(Tx, axis.B1)).max()) / omega
+    return ObserverScaling(Tx, _pow2(1.0 / coupling) if coupling > 0 else 1.0, Tr, omega)
+
+
 def dob_lmi(
     axis: Axis,
     ref: ReferenceModel,
@@ -110,6 +166,10 @@ def dob_lmi(
     solver: str | None = None,
 ) -> DobDesign:
     """Solve the observer LMIs (33) + (37) for a fixed LQR gain ``K``.
+
+    The LMIs are solved in the balanced coordinates of :func:`observer_scaling` and the storage
+    matrices mapped back; the numpy certificate (:func:`~lqrdob_casadi.design.certify.certify_dob`)
+    checks them in the user's units.
 
     Parameters
     ----------
@@ -126,7 +186,7 @@ def dob_lmi(
     Raises
     ------
     DesignInfeasibleError
-        When no storage function exists; the message says what to relax.
+        When no storage function exists; the message says which part of the loop stops it.
 
     See Also
     --------
@@ -136,21 +196,29 @@ def dob_lmi(
     import cvxpy as cp
 
     nx, nw = axis.nx, axis.nw
-    A1, B1, C1, D2, E1, Dw = axis.A1, axis.B1, axis.C1, axis.D2, axis.E1, axis.Dw
-    Ar, Br = ref.Ar, ref.Br
+    L = np.asarray(L, dtype=float).reshape(1, nx)
+    sc = observer_scaling(axis, ref, K, L)
+    Tx, td, Tr, om = sc.Tx, sc.td, sc.Tr, sc.omega
+    Txi, Tri, rt = np.linalg.inv(Tx), np.linalg.inv(Tr), np.sqrt(om)
+    # The loop's blocks in the scaled coordinates (see ObserverScaling).
+    Acl = Txi @ (axis.A1 + axis.B1 @ K) @ Tx / om
+    B1 = Txi @ axis.B1 * td / om
+    LB1 = float((L @ axis.B1)[0, 0]) / om
+    Dw, LDw = Txi @ axis.Dw / rt, L @ axis.Dw / (td * rt)
+    D2, LD2 = Txi @ axis.D2 / rt, L @ axis.D2 / (td * rt)
+    EEx, EEr = (T.T @ axis.E1.T @ axis.E1 @ T / om for T in (Tx, Tr))
+    Ar, Br = Tri @ ref.Ar @ Tr / om, Tri @ ref.Br / rt
+    dprime = 1.0 / (td * rt)
+    C1x, C1r = axis.C1 @ Tx, axis.C1 @ Tr
+
     P1 = cp.Variable((nx, nx), symmetric=True)
     P2 = cp.Variable((1, 1), symmetric=True)
     P3 = cp.Variable((nx, nx), symmetric=True)
-    b1, b2, b3, a4 = (cp.Variable(nonneg=True) for _ in range(4))
-    mu = cp.Variable(nonneg=True)
-    L = np.asarray(L, dtype=float).reshape(1, nx)
-    Lt = P2 @ L
-    EE = E1.T @ E1
+    b1, b2, b3, a4, mu = (cp.Variable() for _ in range(5))
     Z = np.zeros
-    I1 = np.eye(1)
     # Block order: e_x, e_d, x_r, w, d', r, the two slack pairs of Lemma 2 for P1 D2 and L~ D2.
     top = [
-        _he(P1 @ (A1 + B1 @ K)) + (b1 + b3) * EE,
+        _he(P1 @ Acl) + (b1 + b3) * EEx,
         P1 @ B1,
         Z((nx, nx)),
         P1 @ Dw,
@@ -161,11 +229,11 @@ def dob_lmi(
     ]
     rows = [
         top,
-        [None, -_he(Lt @ B1), Z((1, nx)), -Lt @ Dw, P2, Z((1, 1)), Z((1, 2)), cp.hstack([Lt @ D2, Lt @ D2])],
-        [None, None, _he(P3 @ Ar) + (b2 + a4) * EE, Z((nx, nw)), Z((nx, 1)), P3 @ Br, Z((nx, 2)), Z((nx, 2))],
+        [None, -2 * LB1 * P2, Z((1, nx)), -P2 @ LDw, dprime * P2, Z((1, 1)), Z((1, 2)), cp.hstack([P2 @ LD2] * 2)],
+        [None, None, _he(P3 @ Ar) + (b2 + a4) * EEr, Z((nx, nw)), Z((nx, 1)), P3 @ Br, Z((nx, 2)), Z((nx, 2))],
         [None] * 3 + [-mu * np.eye(nw), Z((nw, 1)), Z((nw, 1)), Z((nw, 2)), Z((nw, 2))],
-        [None] * 4 + [-mu * I1, Z((1, 1)), Z((1, 2)), Z((1, 2))],
-        [None] * 5 + [-mu * I1, Z((1, 2)), Z((1, 2))],
+        [None] * 4 + [-mu * np.eye(1), Z((1, 1)), Z((1, 2)), Z((1, 2))],
+        [None] * 5 + [-mu * np.eye(1), Z((1, 2)), Z((1, 2))],
         [None] * 6 + [-cp.diag(cp.hstack([b1, b2])), Z((2, 2))],
         [None] * 7 + [-cp.diag(cp.hstack([b3, a4]))],
     ]
@@ -173,39 +241,70 @@ def dob_lmi(
         for j in range(i):
             rows[i][j] = rows[j][i].T
     Lam = cp.bmat(rows)
-    CC = C1.T @ C1
+    g2 = gamma**2
     M37 = cp.bmat(
         [
-            [CC - gamma**2 * P1, Z((nx, 1)), CC],
-            [Z((1, nx)), -(gamma**2) * P2, Z((1, nx))],
-            [CC, Z((nx, 1)), CC - gamma**2 * P3],
+            [C1x.T @ C1x - g2 * P1, Z((nx, 1)), C1x.T @ C1r],
+            [Z((1, nx)), -g2 * P2, Z((1, nx))],
+            [C1r.T @ C1x, Z((nx, 1)), C1r.T @ C1r - g2 * P3],
         ]
     )
-    n_lam = Lam.shape[0]
-    eps = LMI_MARGIN * (cp.trace(P1) + cp.trace(P2) + cp.trace(P3))
+    # (33) is homogeneous in (P~, betas, mu), so the margin is relative to the storage's average
+    # eigenvalue; in these coordinates that is a real margin, not one lost in a badly scaled P~.
+    n_e = 2 * nx + 1
+    eps = LMI_MARGIN * (cp.trace(P1) + cp.trace(P2) + cp.trace(P3)) / n_e
     cons = [
-        Lam << -eps * np.eye(n_lam),
-        M37 << -(gamma**2) * eps * np.eye(2 * nx + 1),
+        Lam << -eps * np.eye(Lam.shape[0]),
+        M37 << -g2 * eps * np.eye(n_e),
         P1 >> eps * np.eye(nx),
-        P2 >> eps,
+        P2 >> eps * np.eye(1),
         P3 >> eps * np.eye(nx),
+        *(b >= 0 for b in (b1, b2, b3, a4)),
     ]
-    objective = mu
-    what = "the observer LMIs (33) and (37)"
-    relax = (
-        "the loop A1 + B1 K, the observer pole -L B1 or the reference model is not robustly stable "
-        "in continuous time for the uncertainty D2, E1: check the sign of L B1, soften the LQR "
-        "weights, or reduce the uncertainty"
+    solve(
+        cp.Problem(cp.Minimize(mu), cons),
+        what="the observer LMIs (33) and (37)",
+        relax=_observer_remedy(axis, ref, K, L, gamma, sc),
+        solver=solver,
     )
-    solve(cp.Problem(cp.Minimize(objective), cons), what=what, relax=relax, solver=solver)
     return DobDesign(
         L=L,
-        P1=_sym(P1.value),
-        P2=_sym(P2.value),
-        P3=_sym(P3.value),
+        P1=_sym(Txi.T @ _solved(P1) @ Txi),
+        P2=_sym(_solved(P2) / td**2),
+        P3=_sym(Tri.T @ _solved(P3) @ Tri),
         mu=float(_solved(mu)),
         gamma=float(gamma),
         method=ObserverMethod(method),
+    )
+
+
+def _observer_remedy(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: ObserverScaling) -> str:
+    """What stops the observer LMIs, found by checking each part of the loop they need stable."""
+    LB1 = float((L @ axis.B1)[0, 0])
+    worst = max(float(np.max(np.linalg.eigvals(axis.A(F) + axis.B1 @ K).real)) for F in axis.vertices(nominal=True))
+    if LB1 <= 0:
+        return (
+            f"the observer pole -L B1 = {-LB1:+.4g} rad/s is unstable: check the sign of L B1 ({LB1:.4g}), "
+            "which must be positive"
+        )
+    if worst >= 0:
+        where = "at a vertex of the uncertainty D2 F E1" if axis.is_uncertain else "for the nominal axis"
+        return (
+            f"the continuous loop A1 + B1 K is not stable {where} (largest real part {worst:.4g} rad/s); the LMIs (33) "
+            "certify the continuous loop, which a gain designed for the sampled one need not stabilise: lower the "
+            "LQR's bandwidth (raise R) or sample faster"
+        )
+    if float(np.max(np.linalg.eigvals(ref.Ar).real)) >= 0:
+        return "the reference model is not stable: give it positive wn and zeta"
+    cause = (
+        "the uncertainty D2 F E1 may be too large for a common storage function: reduce it, or lower the "
+        "observer bandwidth"
+        if axis.is_uncertain
+        else "the loop, the observer and the reference model are each stable, so the LMIs should hold: report this"
+    )
+    return (
+        f"{cause} (the LMIs were solved in balanced coordinates spanning {sc.spread():.1f} decades of state scale, "
+        f"time in units of 1/{sc.omega:.4g} s, gamma = {gamma:g})"
     )
 
 

@@ -12,8 +12,16 @@ error term ``G`` (the paper's ``x0 x0^T``) and ``Y >= sqrt(R) W X^-1 W' sqrt(R)`
   vertices ``F = -1, +1`` (a common ``X``: a polytopic guaranteed-cost design). Its gain is exactly
   implementable at ``Ts`` and is the default whenever the loop rate is known.
 
-With no uncertainty and ``G = I`` the minimisers are the Riccati gains (``solve_continuous_are``,
-``solve_discrete_are``), which the tests and the design report use as a cross-check.
+Without uncertainty the minimiser is the Riccati gain (``solve_continuous_are``,
+``solve_discrete_are``) for every ``G > 0``, and its gramian bound the Lyapunov solution of the closed
+loop: the design computes that optimum exactly instead of the solver's approximation of it, which
+is only determined to the square root of the solver's tolerance (the cost is flat at its minimum:
+Clarabel at 1e-10 leaves ``K`` about 1e-5 off, by an amount that follows the machine's BLAS
+kernel). With uncertainty the nominal Riccati gain is tried first and kept when the robust LMI
+certifies it (``X`` sought for the given gain, at the vertices); only when it cannot is the gain
+synthesised by the LMI, and then its last digits are the solver's (the design warns). The
+cross-check (``exact=False``) solves the synthesis LMI without uncertainty and compares its gain
+with the Riccati one.
 """
 
 from __future__ import annotations
@@ -24,12 +32,24 @@ from enum import StrEnum
 import numpy as np
 import scipy.linalg as sla
 
+from .._digits import significant
 from .._json import FLAT
+from ..errors import DesignInfeasibleError
 from ..model.axis import Axis
 from ..model.sampling import zoh, zoh_cost
 from ._sdp import solve
 
-__all__ = ["LqrKind", "LqrDesign", "RiccatiCheck", "SampledRiccati", "CrossChecks", "lqr_lmi", "riccati_gain"]
+__all__ = [
+    "LqrKind",
+    "LqrSource",
+    "LqrDesign",
+    "RiccatiCheck",
+    "SampledRiccati",
+    "CrossChecks",
+    "lqr_lmi",
+    "lyapunov_bound",
+    "riccati_gain",
+]
 
 
 class LqrKind(StrEnum):
@@ -41,6 +61,19 @@ class LqrKind(StrEnum):
     """Synthesised by the LMI of the loop sampled at ``Ts``."""
     GIVEN = "given"
     """Given (e.g. the paper's printed gain); only its cost bound ``X`` was sought."""
+
+
+class LqrSource(StrEnum):
+    """Where the numbers of ``K`` came from (what decides their digits)."""
+
+    RICCATI = "riccati"
+    """No uncertainty: the LMI's optimum, computed exactly as the Riccati gain."""
+    NOMINAL_CERTIFIED = "nominal-certified"
+    """The nominal Riccati gain, certified over the uncertainty by the robust LMI."""
+    LMI = "lmi"
+    """Synthesised by the LMI: its digits beyond about 1e-5 are the solver's."""
+    GIVEN = "given"
+    """Given by the config; the LMI only sought its cost bound."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +95,8 @@ class LqrDesign:
     Ts : float or None
         The sample period of the LMI (sampled, or given and analysed at ``Ts``); None when the
         LMI is the continuous one.
+    source : LqrSource
+        Where the digits of ``K`` came from.
     """
 
     K: np.ndarray
@@ -70,6 +105,7 @@ class LqrDesign:
     kind: LqrKind
     G: np.ndarray
     Ts: float | None
+    source: LqrSource = LqrSource.LMI
 
     @property
     def sampled(self) -> bool:
@@ -111,8 +147,9 @@ def lqr_lmi(
     robust: bool = True,
     K: np.ndarray | None = None,
     solver: str | None = None,
+    exact: bool = True,
 ) -> LqrDesign:
-    """Solve the LQR LMI, continuous (``Ts=None``, eq. 20-24) or sampled at ``Ts``.
+    """The LQR gain of the LMI, continuous (``Ts=None``, eq. 20-24) or sampled at ``Ts``.
 
     Parameters
     ----------
@@ -131,11 +168,16 @@ def lqr_lmi(
         A given gain: only the cost bound ``X`` is sought (analysis of e.g. the paper's printed gain).
     solver : str, optional
         cvxpy solver name, default Clarabel.
+    exact : bool
+        Return the LMI's optimum where it is known in closed form (the Riccati gain without
+        uncertainty, or the nominal gain where the robust LMI certifies it) rather than the solver's
+        approximation of it. ``False`` returns the synthesis LMI's own solution (the cross-check).
 
     Returns
     -------
     LqrDesign
-        Its ``kind`` is ``GIVEN`` with ``K``, else ``CONTINUOUS`` or ``SAMPLED`` as ``Ts`` says.
+        Its ``kind`` is ``GIVEN`` with ``K``, else ``CONTINUOUS`` or ``SAMPLED`` as ``Ts`` says;
+        its ``source`` says where the digits of ``K`` came from.
 
     Raises
     ------
@@ -149,29 +191,61 @@ def lqr_lmi(
     """
     G = initial_error_term(initial_error, axis.nx)
     robust = robust and axis.is_uncertain
+    kind = LqrKind.GIVEN if K is not None else LqrKind.CONTINUOUS if Ts is None else LqrKind.SAMPLED
+    Ts_out = None if Ts is None else float(Ts)
+
+    def result(Kout, X, alpha, source):
+        return LqrDesign(K=Kout, X=X, alpha=alpha, kind=kind, G=G, Ts=Ts_out, source=source)
+
+    if K is not None:
+        Kg = np.asarray(K, dtype=float).reshape(1, -1)
+        X, alpha = _given(axis, Q, R, G, Kg, Ts=Ts, robust=robust, solver=solver)
+        return result(Kg, X, alpha, LqrSource.GIVEN)
+    if exact:
+        K_ric = significant(riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0])
+        if not robust:
+            return result(K_ric, lyapunov_bound(axis.A1, axis.B1, K_ric, G, Ts), float("nan"), LqrSource.RICCATI)
+        try:
+            X, alpha = _given(axis, Q, R, G, K_ric, Ts=Ts, robust=True, solver=solver)
+            return result(K_ric, X, alpha, LqrSource.NOMINAL_CERTIFIED)
+        except DesignInfeasibleError:
+            pass  # the nominal gain is not robust enough: synthesise one
     # Coordinates x = S z in which the gramian bound has a unit diagonal: the paper's axis has a slow
     # position mode and a fast speed mode, and the unscaled X spans ten decades, which costs the
-    # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati (or
-    # given) closed loop, a refinement from the LMI's own solution. Scaling changes coordinates,
-    # not the problem: the LMI alone decides the gain.
-    S = _initial_scaling(axis, Q, R, G, Ts, K)
+    # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati
+    # closed loop, a refinement from the LMI's own solution. Scaling changes coordinates, not the
+    # problem: the LMI alone decides the gain.
+    S = _initial_scaling(axis, Q, R, G, Ts, None)
     for _ in range(2):
-        (X, Kz), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=K, solver=solver)
+        (X, Kz), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=None, solver=solver)
         S = np.diag(np.sqrt(np.abs(np.diag(X))))
-    Kout = Kz if K is None else np.asarray(K, dtype=float).reshape(1, -1)
-    kind = LqrKind.GIVEN if K is not None else LqrKind.CONTINUOUS if Ts is None else LqrKind.SAMPLED
-    return LqrDesign(K=Kout, X=X, alpha=alpha, kind=kind, G=G, Ts=None if Ts is None else float(Ts))
+    return result(significant(Kz) if exact else Kz, X, alpha, LqrSource.LMI)
+
+
+def _given(axis, Q, R, G, K, *, Ts, robust, solver):
+    """``(X, alpha)``: the least cost bound of a given gain by the LMI, in the scaling of its gramian."""
+    S = _initial_scaling(axis, Q, R, G, Ts, K)
+    (X, _), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=K, solver=solver)
+    return X, alpha
+
+
+def lyapunov_bound(A: np.ndarray, B: np.ndarray, K: np.ndarray, G: np.ndarray, Ts: float | None) -> np.ndarray:
+    """The gramian of the nominal closed loop from ``G``: the LMI's ``X`` at its optimum without uncertainty.
+
+    Continuous: ``Acl X + X Acl' + G = 0``; sampled: ``Acl X Acl' - X + G = 0`` with the ZOH ``Acl``.
+    """
+    if Ts is None:
+        X = sla.solve_continuous_lyapunov(A + B @ K, -G)
+    else:
+        Ad, Bd = zoh(A, B, Ts)
+        X = sla.solve_discrete_lyapunov(Ad + Bd @ K, G)
+    return (X + X.T) / 2
 
 
 def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
     try:
         Kc = riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0] if K is None else np.asarray(K, float).reshape(1, -1)
-        if Ts is None:
-            X = sla.solve_continuous_lyapunov(axis.A1 + axis.B1 @ Kc, -G)
-        else:
-            Ad, Bd = zoh(axis.A1, axis.B1, Ts)
-            X = sla.solve_discrete_lyapunov(Ad + Bd @ Kc, G)
-        d = np.diag(X)
+        d = np.diag(lyapunov_bound(axis.A1, axis.B1, Kc, G, Ts))
         if np.all(np.isfinite(d)) and np.all(d > 0):
             return np.diag(np.sqrt(d))
     except (np.linalg.LinAlgError, ValueError):
