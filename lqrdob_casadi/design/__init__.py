@@ -34,7 +34,7 @@ from .certify import (
 )
 from .controller import DiscreteController, closed_loop_matrix, discretize
 from .dob import DobDesign, ObserverMethod, bandwidth_gain, dob_lmi
-from .lqr import CrossChecks, LqrDesign, LqrKind, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
+from .lqr import CrossChecks, LqrDesign, LqrKind, LqrSource, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
 from .summary import DesignSummary, summarize
 
@@ -56,6 +56,7 @@ __all__ = [
     "closed_loop_matrix",
     "DiscreteController",
     "LqrKind",
+    "LqrSource",
     "LqrDesign",
     "CrossChecks",
     "RiccatiCheck",
@@ -174,8 +175,8 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
             if isinstance(exc, LqrdobError):
                 raise
             raise SolverFailedError(
-                f"the design failed numerically ({type(exc).__name__}: {exc}); the data is at the edge of what a "
-                "double-precision design carries: rescale the axis' units (docs/config.md gives the ranges)"
+                f"the design failed numerically ({type(exc).__name__}: {exc}); the axis' numbers span more than a "
+                "double-precision design carries (docs/config.md gives the ranges it is tested on)"
             ) from None
     if strict:
         _raise_if_uncertified(result)
@@ -238,7 +239,17 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         dob_certificate=certify_dob(ax, ref, K, dob),
         sampled=sampled,
         cross_checks=cross_checks(config) if cross_check else None,
-        warnings=fitness_warnings(config, L, sampled),
+        warnings=fitness_warnings(config, L, sampled) + _source_warnings(lqr),
+    )
+
+
+def _source_warnings(lqr: LqrDesign) -> tuple[str, ...]:
+    """A gain synthesised by the solver is certified, but its last digits are the solver's, not the config's."""
+    if lqr.source is not LqrSource.LMI:
+        return ()
+    return (
+        "the nominal LQR gain is not robust to [axis] D2 F E1, so K was synthesised by the robust LMI: it is "
+        "certified, but its digits beyond about 1e-5 follow the solver and the machine's BLAS, not the config alone",
     )
 
 
@@ -312,8 +323,9 @@ def _raise_if_uncertified(d: Design) -> None:
     if failed:
         names = ", ".join(f"{c.name} (margin {c.margin:.3g})" for c in failed)
         raise CertificateError(
-            f"the solver reported success but these certificate checks fail in numpy: {names}; the "
-            "problem is badly conditioned for the solver: rescale the axis' units or relax gamma"
+            f"the solver reported success but these certificate checks fail in numpy: {names}; the solver's "
+            "solution (computed in balanced coordinates) is not strictly feasible in the user's units: lower "
+            "[observer] bandwidth or soften the LQR weights, which move the loop away from the LMIs' boundary"
         )
 
 

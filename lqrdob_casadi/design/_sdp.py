@@ -42,8 +42,9 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
         # cvxpy refuses data with NaN/Inf ("Problem data contains NaN or Inf"): an intermediate
         # (a scaling, a ZOH) overflowed. The config's range checks keep this from user data.
         raise SolverFailedError(
-            f"{what}: the solver {name} cannot take the problem data ({' '.join(str(exc).split())}); the data is "
-            "beyond what a double-precision SDP carries: rescale the axis' units (docs/config.md gives the ranges)"
+            f"{what}: the solver {name} cannot take the problem data ({' '.join(str(exc).split())}); an "
+            "intermediate overflowed: the axis' numbers span more than a double-precision SDP carries "
+            "(docs/config.md gives the ranges it is tested on)"
         ) from None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {relax}")

@@ -313,17 +313,46 @@ def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, 
     Continuous (``Ts=None``): ``solve_continuous_are``. Sampled: ``solve_discrete_are`` on the ZOH
     plant with the exactly sampled cost, cross term included. Returns ``(K, P)`` with ``u = K x``.
 
+    The Schur solution is then refined by Newton's method on the Riccati equation (Kleinman's
+    iteration, Hewer's in discrete time: the cost of the current gain by a Lyapunov equation, then
+    the gain that is optimal against it). On a stiff mirror in SI units the Schur solution is only
+    good to 1e-9 and follows the machine's BLAS kernel; two Newton steps bring it to 1e-15, the
+    same on every kernel.
+
     See Also
     --------
     lqr_lmi : the LMI design that this cross-checks.
     """
     if Ts is None:
         P = sla.solve_continuous_are(A, B, Q, R)
-        return -np.linalg.solve(R, B.T @ P), P
+        K = -np.linalg.solve(R, B.T @ P)
+        for _ in range(NEWTON_STEPS):
+            Acl = A + B @ K
+            if np.max(np.linalg.eigvals(Acl).real) >= 0:
+                break
+            P = _sym(sla.solve_continuous_lyapunov(Acl.T, -(Q + K.T @ R @ K)))
+            K = -np.linalg.solve(R, B.T @ P)
+        return K, P
     Ad, Bd = zoh(A, B, Ts)
     Qd, Rd, Nd = zoh_cost(A, B, Q, R, Ts)
     P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
-    return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T), P
+    K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+    W = np.block([[Qd, Nd], [Nd.T, Rd]])
+    for _ in range(NEWTON_STEPS):
+        Acl = Ad + Bd @ K
+        if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
+            break
+        IK = np.vstack([np.eye(A.shape[0]), K])
+        P = _sym(sla.solve_discrete_lyapunov(Acl.T, IK.T @ W @ IK))
+        K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+    return K, P
+
+
+NEWTON_STEPS = 2  # after the Schur solution: quadratic convergence, so two reach rounding
+
+
+def _sym(M: np.ndarray) -> np.ndarray:
+    return (M + M.T) / 2
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,7 +15,7 @@ import numpy as np
 from .._json import FLAT, JSON
 from .certify import Check
 from .dob import ObserverMethod
-from .lqr import CrossChecks, LqrKind
+from .lqr import CrossChecks, LqrKind, LqrSource
 
 if TYPE_CHECKING:
     from . import Design
@@ -84,6 +84,9 @@ class DesignSummary:
     u_max : float
         Actuator limit, V (``inf``: none; ``null`` in JSON).
     lqr_method : LqrKind
+    lqr_source : LqrSource
+        Where the digits of ``K`` came from (the Riccati optimum, the certified nominal gain, the
+        solver's synthesis, or given).
     observer_method : ObserverMethod
     K1, K2, K, L
         The gains (``K1, K, L`` as flat rows in JSON).
@@ -113,6 +116,7 @@ class DesignSummary:
     Ts: float
     u_max: float
     lqr_method: LqrKind
+    lqr_source: LqrSource
     observer_method: ObserverMethod
     K1: np.ndarray = field(metadata=FLAT)
     K2: float
@@ -139,6 +143,7 @@ def summarize(d: Design) -> DesignSummary:
         Ts=c.loop.Ts,
         u_max=c.loop.u_max,
         lqr_method=d.lqr.kind,
+        lqr_source=d.lqr.source,
         observer_method=d.dob.method,
         K1=d.K1,
         K2=float(d.K2[0, 0]),

@@ -37,7 +37,8 @@ from .matching import match_reference
 
 __all__ = ["TargetDesign", "TargetsInfeasibleError", "choose_weighting", "design_for_targets", "loop_figures"]
 
-DECADES = (-4, 8)  # the search range of rho = R / R_config, in decades
+DECADES = (-4, 8)  # the first search range of rho = R / R_config, in decades
+FLOOR = -16  # how far the range widens downwards while the targets still hold at its lower end
 REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relative)
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
@@ -133,18 +134,24 @@ class TargetDesign:
         }
 
 
+# The figures of a loop that is unstable, or of no loop at all: they meet no target.
+UNSTABLE = {
+    "peak_sensitivity_db": math.inf,
+    "delay_margin_samples": 0.0,
+    "disk_alpha": 0.0,
+    "crossover_hz_max": math.inf,
+}
+
+
 def _figures_of(config: Config, controller, vertices=None) -> dict:
     f = default_frequencies(config.loop.Ts, N_FREQ)
-    out = []
+    out: list[dict] = []
+    if controller is None:
+        return dict(UNSTABLE)
     for F in config.axis.vertices(nominal=True) if vertices is None else vertices:
         a = loop_margins(config.axis, controller, F=F, frequencies=f, transfers=False)
         if not a.stable:
-            return {
-                "peak_sensitivity_db": math.inf,
-                "delay_margin_samples": 0.0,
-                "disk_alpha": 0.0,
-                "crossover_hz_max": math.inf,
-            }
+            return dict(UNSTABLE)
         out.append(loop_figures(a))
     return _worst(out)
 
@@ -195,10 +202,21 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
     def figures(log_rho: float) -> dict:
         # Only K moves with R: the sampled matrices of the controller are those of ctrl0.
         # The nominal plant only: the vertices are checked on the chosen design (design_for_targets).
-        return _figures_of(config, dataclasses.replace(ctrl0, K=gain(10.0**log_rho)), vertices=(0.0,))
+        try:
+            K = gain(10.0**log_rho)
+        except (np.linalg.LinAlgError, ValueError):
+            # A Riccati solve that fails this far out has no loop to offer: it meets no target.
+            return _figures_of(config, None, vertices=())
+        return _figures_of(config, dataclasses.replace(ctrl0, K=K), vertices=(0.0,))
 
     grid = np.arange(DECADES[0], DECADES[1] + 1, dtype=float)
     figs = [figures(g) for g in grid]
+    # Where even the lowest R of the range meets the targets, they do not bind there: widen the
+    # range downwards (four decades at a time) until one fails or the floor is reached.
+    while _meets(figs[0], targets) and grid[0] > FLOOR:
+        below = np.arange(max(grid[0] - 4, FLOOR), grid[0], dtype=float)
+        figs = [figures(g) for g in below] + figs
+        grid = np.concatenate([below, grid])
     ok = [_meets(f, targets) for f in figs]
     if not ok[-1]:
         best = {
@@ -221,7 +239,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
     while i > 0 and ok[i - 1]:
         i -= 1
     if i == 0:
-        return 10.0 ** grid[0], figs[0], ()
+        return 10.0 ** grid[0], figs[0], ()  # at the floor: design_for_targets warns
     lo, hi, f_lo, f_hi = grid[i - 1], grid[i], figs[i - 1], figs[i]
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
@@ -275,7 +293,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
         rho, at_bound, binding = _CACHE[key]
     else:
         rho, _, binding = choose_weighting(config)
-        at_bound = math.isclose(rho, 10.0 ** DECADES[0])
+        at_bound = rho <= 10.0**FLOOR * (1 + 1e-9)
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
@@ -293,4 +311,12 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     _CACHE[key] = (rho, at_bound, binding)
     choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
-    return dataclasses.replace(d, config=final_cfg, weighting=choice)
+    warn: tuple[str, ...] = ()
+    if at_bound:
+        warn = (
+            f"[lqr] targets do not bind: R = {R0 * rho:.3g} ({rho:.0e} x the config's) still meets "
+            + ", ".join(f"{k} {v:g}" for k, v in targets.items())
+            + "; the search stops there because a lower R gives a gain the double-precision design cannot carry. "
+            "Tighten the targets, or raise Q's weight on the error you want rejected",
+        )
+    return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)
