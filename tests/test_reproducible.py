@@ -16,6 +16,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
 from conftest import lqrdob_script
 
 DATA = Path(__file__).parent / "data"
