@@ -53,9 +53,10 @@ class ObserverMethod(StrEnum):
     """A printed or hand-tuned ``L``, certified as it is."""
 
 
-# Strictness margin of the solved LMIs in the balanced coordinates, relative to the storage's
-# average eigenvalue ((33) is homogeneous in P~): far above the solver's tolerance.
+# Strictness margin of the solved LMIs in the balanced coordinates, relative to each block's own
+# variable ((33) is homogeneous in P~): far above the solver's tolerance.
 LMI_MARGIN = 1e-6
+ROUNDS = 3  # solves of the observer LMIs at most: the first coordinates, then refined from the answer
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +119,16 @@ class ObserverScaling:
     td: float
     Tr: np.ndarray
     omega: float
+
+    def refined(self, P1: np.ndarray, P2: np.ndarray, P3: np.ndarray) -> ObserverScaling:
+        """The coordinates in which the storage ``P1, P2, P3`` (user units) has a unit diagonal (powers of two)."""
+
+        def unit(P):
+            return np.diag([_pow2(1.0 / np.sqrt(p)) if p > 0 else 1.0 for p in np.diag(P)])
+
+        return ObserverScaling(
+            unit(P1), _pow2(1.0 / np.sqrt(float(P2[0, 0]))) if P2[0, 0] > 0 else 1.0, unit(P3), self.omega
+        )
 
     def spread(self) -> float:
         """Decades between the largest and the smallest state scale: how badly scaled the user's units are."""
@@ -193,11 +204,29 @@ def dob_lmi(
     bandwidth_gain : the default ``L``.
     lqrdob_casadi.design.certify.certify_dob : the numpy check of the returned certificate.
     """
+    nx = axis.nx
+    L = np.asarray(L, dtype=float).reshape(1, nx)
+    sc = observer_scaling(axis, ref, K, L)
+    # The solver's answer can still miss its own inequalities where the storage's blocks must differ
+    # by decades (a slow reference model coupled through the uncertainty): then the coordinates are
+    # refined from that answer, so its storage has a unit diagonal, and the LMIs solved again.
+    for _ in range(ROUNDS):
+        P1, P2, P3, mu, miss = _solve_scaled(axis, ref, K, L, gamma, sc, solver)
+        if miss <= 0:
+            break
+        sc = sc.refined(P1, P2, P3)
+    return DobDesign(L=L, P1=P1, P2=P2, P3=P3, mu=mu, gamma=float(gamma), method=ObserverMethod(method))
+
+
+def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: ObserverScaling, solver):
+    """One solve of (33) + (37) in the coordinates ``sc``: ``(P1, P2, P3, mu, miss)``, the storage in user units.
+
+    ``miss`` is the largest eigenvalue, after Jacobi scaling, by which the solver's answer violates
+    its own inequalities in the scaled coordinates (``<= 0``: none).
+    """
     import cvxpy as cp
 
     nx, nw = axis.nx, axis.nw
-    L = np.asarray(L, dtype=float).reshape(1, nx)
-    sc = observer_scaling(axis, ref, K, L)
     Tx, td, Tr, om = sc.Tx, sc.td, sc.Tr, sc.omega
     Txi, Tri, rt = np.linalg.inv(Tx), np.linalg.inv(Tr), np.sqrt(om)
     # The loop's blocks in the scaled coordinates (see ObserverScaling).
@@ -249,16 +278,18 @@ def dob_lmi(
             [C1r.T @ C1x, Z((nx, 1)), C1r.T @ C1r - g2 * P3],
         ]
     )
-    # (33) is homogeneous in (P~, betas, mu), so the margin is relative to the storage's average
-    # eigenvalue; in these coordinates that is a real margin, not one lost in a badly scaled P~.
-    n_e = 2 * nx + 1
-    eps = LMI_MARGIN * (cp.trace(P1) + cp.trace(P2) + cp.trace(P3)) / n_e
+    # (33) is homogeneous in (P~, betas, mu), and the loop's parts may need storage of very different
+    # sizes (a slow reference model coupled through the uncertainty asks for a large P3): every
+    # block's margin is relative to that block's own variable, so no part's margin is set by another's.
+    t1, t2, t3 = cp.trace(P1) / nx, cp.trace(P2), cp.trace(P3) / nx
+    eps = LMI_MARGIN
+    lam_margin = cp.hstack([t1] * nx + [t2] + [t3] * nx + [mu] * (nw + 2) + [b1, b2, b3, a4])
     cons = [
-        Lam << -eps * np.eye(Lam.shape[0]),
-        M37 << -g2 * eps * np.eye(n_e),
-        P1 >> eps * np.eye(nx),
-        P2 >> eps * np.eye(1),
-        P3 >> eps * np.eye(nx),
+        Lam << -eps * cp.diag(lam_margin),
+        M37 << -g2 * eps * cp.diag(cp.hstack([t1] * nx + [t2] + [t3] * nx)),
+        P1 >> eps * t1 * np.eye(nx),
+        P2 >> eps * t2 * np.eye(1),
+        P3 >> eps * t3 * np.eye(nx),
         *(b >= 0 for b in (b1, b2, b3, a4)),
     ]
     solve(
@@ -267,15 +298,24 @@ def dob_lmi(
         relax=_observer_remedy(axis, ref, K, L, gamma, sc),
         solver=solver,
     )
-    return DobDesign(
-        L=L,
-        P1=_sym(Txi.T @ _solved(P1) @ Txi),
-        P2=_sym(_solved(P2) / td**2),
-        P3=_sym(Tri.T @ _solved(P3) @ Tri),
-        mu=float(_solved(mu)),
-        gamma=float(gamma),
-        method=ObserverMethod(method),
+    P1z, P2z, P3z = _solved(P1), _solved(P2), _solved(P3)
+    miss = max(_jacobi_max_eig(M) for M in (Lam.value, M37.value, -P1z, -P2z, -P3z))
+    return (
+        _sym(Txi.T @ P1z @ Txi),
+        _sym(P2z / td**2),
+        _sym(Tri.T @ P3z @ Tri),
+        float(_solved(mu)),
+        miss,
     )
+
+
+def _jacobi_max_eig(M) -> float:
+    """The largest eigenvalue of ``D M D``, ``D = diag(|M_ii|)^-1/2``: the sign test of certify.py, unit-free."""
+    M = np.asarray(M, dtype=float)
+    M = (M + M.T) / 2
+    d = np.abs(np.diag(M))
+    D = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    return float(np.linalg.eigvalsh(M * D[:, None] * D[None, :]).max())
 
 
 def _observer_remedy(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: ObserverScaling) -> str:
