@@ -129,22 +129,28 @@ def run(*, smoke: bool = False, workers: int = WORKERS, grid: list[dict] | None 
 
     pts = list(SMOKE) if smoke else (points() if grid is None else grid)
     # One BLAS thread per worker: the pool is the parallelism, and two workers each running two
-    # BLAS threads would fight over two cores. An explicit setting (to test a kernel) is kept.
+    # BLAS threads would fight over two cores. An explicit setting (to test a kernel) is kept, and
+    # the parent's environment is restored after, for the benchmarks that run after this one.
+    saved = dict(os.environ)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     log(f"mirror grid: {len(pts)} points on {workers} workers")
     t0 = time.perf_counter()
-    # spawn: each worker starts clean and reads the BLAS settings above (a fork would inherit the
-    # parent's BLAS as it was loaded).
-    with mp.get_context("spawn").Pool(workers, initializer=_init) as pool:
-        rows = []
-        for i, row in enumerate(pool.imap(design_point, pts, chunksize=1), 1):
-            rows.append(row)
-            if i % 50 == 0:
-                log(f"mirror grid: {i}/{len(pts)}")
+    try:
+        # spawn: each worker starts clean and reads the BLAS settings above (a fork would inherit
+        # the parent's BLAS as it was loaded).
+        with mp.get_context("spawn").Pool(workers, initializer=_init) as pool:
+            rows = []
+            for i, row in enumerate(pool.imap(design_point, pts, chunksize=1), 1):
+                rows.append(row)
+                if i % 50 == 0:
+                    log(f"mirror grid: {i}/{len(pts)}")
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
     wall = time.perf_counter() - t0
     return {
-        "grid": None if smoke else {k: list(v) for k, v in GRID.items()},
+        "grid": {k: list(v) for k, v in GRID.items()} if not smoke and grid is None else None,
         "u_max": U_MAX,
         **summarize(rows),
         "wall_s": wall,
@@ -198,6 +204,43 @@ def table(res: dict) -> str:
     if not res["failure_classes"]:
         lines.append("  none")
     return "\n".join(lines) + "\n"
+
+
+def markdown(res: dict) -> list[str]:
+    """The grid's section of docs/benchmarks.md: pass rate by resonance, lag, rate and delay, the classes."""
+    from .report import _f, _row
+
+    what = "smoke points" if res.get("grid") is None else "grid points"
+    lines = [
+        f"**Mirror family** (`python -m benchmarks.mirror_grid`; docs/design.md, How to weight a mirror): "
+        f"{res['passed']} of {res['points']} {what} design and certify; median design {_f(res['median_design_s'])} s, "
+        f"wall {_f(res['wall_s'])} s on {res['workers']} workers",
+        "",
+        _row("parameter", "value", "passed", "of"),
+        _row("---", "---", "---", "---"),
+    ]
+    for key in BY[:4]:
+        for value, c in res["by"][key].items():
+            lines.append(_row(f"{key} ({UNITS[key]})", value, c["passed"], c["total"]))
+    lines += ["", _row("failures", "class"), _row("---", "---")]
+    lines += [_row(c["count"], name.replace("|", "/")) for name, c in res["failure_classes"].items()]
+    return [*lines, ""]
+
+
+def targets(res: dict) -> list[dict]:
+    """Issue 19's target in report.py's format: 98 % of the grid designs and certifies (a smoke run measures none)."""
+    from .report import _get, _target
+
+    g = res.get("mirror_grid") or {}
+    return [
+        _target(
+            "mirror_grid_pass_rate",
+            "mirror family: fraction of the grid that designs and certifies",
+            _get(g, "pass_rate") if g.get("grid") is not None else None,
+            ">=",
+            0.98,
+        )
+    ]
 
 
 def write_failures(res: dict, folder: Path) -> list[Path]:

@@ -534,6 +534,12 @@ def markdown(res: dict) -> str:
             "",
         ]
 
+    # 5. The mirror family (issue 19).
+    if res.get("mirror_grid"):
+        from .mirror_grid import markdown as grid_markdown
+
+        lines += grid_markdown(res["mirror_grid"])
+
     # Targets.
     lines += ["**Targets**", "", _row("target", "value", "limit", "met", "by"), _row("---", "---", "---", "---", "---")]
     for t in res.get("targets", []):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis, cstep, fit, loops, pystep, robust, startup
+from . import analysis, cstep, fit, loops, mirror_grid, pystep, robust, startup
 from .machine import machine_info
 from .report import targets
 from .stats import log
@@ -86,5 +86,6 @@ def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python 
     res["fit"] = fit.run(smoke=smoke)
     res["analysis"] = analysis.run(d, smoke=smoke)
     res["robust"] = robust.run(d, cfg, build / "robust", smoke=smoke)
-    res["targets"] = targets(res) + fit.targets(res)
+    res["mirror_grid"] = mirror_grid.run(smoke=smoke)
+    res["targets"] = targets(res) + fit.targets(res) + mirror_grid.targets(res)
     return jsonable(res)
