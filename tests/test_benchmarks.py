@@ -426,3 +426,52 @@ def test_smoke_robust(smoke):
         assert _positive(r["map_vs_loop"][k])
     if "skipped" not in r["dask"]:
         assert r["dask"]["simulate"]["rows_identical"] and r["dask"]["no_simulate"]["rows_identical"]
+
+
+# --- the mirror family (benchmarks/mirror_grid.py) ------------------------------------------------------
+
+
+def test_smoke_mirror_grid(smoke):
+    g = smoke["mirror_grid"]
+    rows = g["rows"]
+    assert g["points"] == len(rows) == 3 and g["grid"] is None
+    assert g["passed"] == sum(r["passed"] for r in rows)
+    assert g["passed"] + sum(c["count"] for c in g["failure_classes"].values()) == g["points"]
+    for key, groups in g["by"].items():
+        assert sum(c["total"] for c in groups.values()) == g["points"], key
+    for r in rows:
+        assert _positive(r["seconds"])
+        assert r["passed"] or (r["failure"] in g["failure_classes"] and r["message"])
+    assert _positive(g["median_design_s"]) and _positive(g["wall_s"]) and g["workers"] == 2
+    # A smoke run is no measurement of the family: its target says so instead of failing it.
+    (t,) = [t for t in smoke["targets"] if t["key"] == "mirror_grid_pass_rate"]
+    assert t["value"] is None and t["met"] is None
+
+
+def test_failure_classes_merge_margins_and_keep_the_checks():
+    from benchmarks.mirror_grid import classify
+
+    a = classify("CertificateError", "checks fail: Phi(F=-1) < 0 (margin -7.97e-08), P1 > 0 (margin -1.2e-3); advice")
+    b = classify("CertificateError", "checks fail: Phi(F=-1) < 0 (margin -2.06e-06), P1 > 0 (margin -4); other advice")
+    c = classify("CertificateError", "checks fail: Phi(F=+1) < 0 (margin -7.97e-08); advice")
+    assert a == "CertificateError: checks fail: Phi(F=-1) < 0, P1 > 0"
+    assert b != a  # an integer margin is not blanked: -4 is no rounding error
+    assert c != a and "Phi(F=+1)" in c
+    d = classify("DesignInfeasibleError", "the observer LMIs (33) and (37) has no solution (status 'infeasible'); x")
+    assert d == "DesignInfeasibleError: the observer LMIs (33) and (37) has no solution (status 'infeasible')"
+    assert classify("ValueError", "") == "ValueError: (no message)"
+
+
+def test_every_grid_point_is_a_valid_config_of_the_documented_grid():
+    from benchmarks.mirror_grid import GRID, mirror, points
+    from lqrdob_casadi.model.mirror import mirror_config
+
+    pts = points()
+    assert len(pts) == 5 * 3 * 2 * 3 * 4 * 2 == 720
+    assert {p["f0"] for p in pts} == {20.0, 50.0, 150.0, 400.0, 1000.0}
+    assert min(p["T"] for p in pts) == 0.0 and max(p["T"] for p in pts) == 5e-4
+    assert {p["fs"] for p in pts} == {2e3, 5e3, 10e3, 20e3} and {p["delay"] for p in pts} == {0, 1}
+    assert set(GRID) == {"f0", "zeta", "dc_gain", "T", "fs", "delay"}
+    for p in pts:  # a ConfigError here would count as a design failure in the benchmark
+        cfg = mirror_config(mirror(p))
+        assert cfg.loop.delay == p["delay"] and cfg.axis.nx == (3 if p["T"] else 2)
