@@ -56,7 +56,7 @@ def test_loop_and_targets_are_the_mirrors(m):
 def test_bryson_weights_from_range_and_u_max(m):
     cfg = mirror_config(m)
     rng = m.dc_gain * m.u_max  # the full static deflection, rad
-    wn = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 20)
+    wn = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 25)
     want = np.diag([1 / rng**2, 1 / (rng * wn) ** 2] + ([0.0] if m.T > 0 else []))
     np.testing.assert_allclose(cfg.lqr.Q, want, rtol=1e-12, atol=0)
     assert cfg.lqr.R[0, 0] == pytest.approx(1 / m.u_max**2, rel=1e-12)
@@ -65,7 +65,7 @@ def test_bryson_weights_from_range_and_u_max(m):
 @pytest.mark.parametrize("m", MIRRORS, ids=lambda m: m.label)
 def test_reference_model_has_the_rules_poles_and_unit_dc_gain(m):
     cfg = mirror_config(m)
-    wn, zeta = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 20), 0.707
+    wn, zeta = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 25), 0.707
     want = [complex(-zeta * wn, s * wn * math.sqrt(1 - zeta**2)) for s in (1, -1)]
     if m.T > 0:
         want.append(complex(-1 / m.T, 0))
@@ -77,8 +77,8 @@ def test_reference_model_has_the_rules_poles_and_unit_dc_gain(m):
 
 
 def test_reference_bandwidth_is_capped_by_the_loop_rate():
-    # A 1 kHz mirror at 2 kHz: the rate's cap, 2 pi 2000 / 20, is below the resonance.
-    assert weighting(Mirror(1000.0, 0.1, 1e-3, 2e3)).wn == pytest.approx(2 * math.pi * 100.0)
+    # A 1 kHz mirror at 2 kHz: the rate's cap, 2 pi 2000 / 25, is below the resonance.
+    assert weighting(Mirror(1000.0, 0.1, 1e-3, 2e3)).wn == pytest.approx(2 * math.pi * 80.0)
     # A 20 Hz mirror at 20 kHz: the resonance is the cap.
     assert weighting(Mirror(20.0, 0.1, 1e-3, 20e3)).wn == pytest.approx(2 * math.pi * 20.0)
 

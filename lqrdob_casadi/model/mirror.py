@@ -28,9 +28,11 @@ __all__ = ["Mirror", "Weighting", "weighting", "config_text", "mirror_config", "
 # (a gain margin of at least 2 and a phase margin of at least 29 deg follow from it), and one sample
 # of delay margin keeps the loop stable if the controller's output slips by one interrupt.
 TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
-# The reference model's bandwidth is kept this far below the sampling frequency 2 pi fs: at one
-# twentieth the 10-90 % rise of its step, 2.2/wn for zeta = 0.707, still spans seven samples.
-REFERENCE_FRACTION = 1 / 20
+# The reference model's bandwidth is kept this far below the sampling frequency 2 pi fs: 20 %
+# inside the design's own fitness rule, Ts |lambda| <= 2 pi / 20 (design/__init__.py), which a cap
+# at exactly 1/20 trips by rounding; the 10-90 % rise of its step, 2.2/wn at zeta = 0.707, then
+# spans nine samples.
+REFERENCE_FRACTION = 1 / 25
 REFERENCE_ZETA = 0.707  # Butterworth: maximally flat, 4 % overshoot, the paper's choice (eq. 40)
 # The observer bandwidth L B1 as a fraction of 2 pi fs: the config's own default (config.py,
 # DEFAULT_BANDWIDTH_FRACTION), written out so the file shows it.
@@ -127,7 +129,7 @@ class Weighting:
     R : float
         ``1/u_max^2``.
     wn : float
-        Reference model's natural frequency, rad/s: ``min(w0, 2 pi fs / 20)``.
+        Reference model's natural frequency, rad/s: ``min(w0, 2 pi fs / 25)``.
     zeta : float
         Reference model's damping, 0.707.
     observer_bandwidth : float
