@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import _validate as v
 from ..errors import ConfigError, ModelError
-from .config import Config, parse
+from .config import DEFAULT_BANDWIDTH_FRACTION, Config, parse
 
 __all__ = ["Mirror", "Weighting", "weighting", "config_text", "mirror_config", "TARGETS"]
 
@@ -34,9 +34,9 @@ TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
 # spans nine samples.
 REFERENCE_FRACTION = 1 / 25
 REFERENCE_ZETA = 0.707  # Butterworth: maximally flat, 4 % overshoot, the paper's choice (eq. 40)
-# The observer bandwidth L B1 as a fraction of 2 pi fs: the config's own default (config.py,
-# DEFAULT_BANDWIDTH_FRACTION), written out so the file shows it.
-OBSERVER_FRACTION = 1 / 50
+# The observer bandwidth L B1 as a fraction of 2 pi fs: the config's own default (1/50, config.py),
+# written out so that the file shows it.
+OBSERVER_FRACTION = DEFAULT_BANDWIDTH_FRACTION
 STEP_FRACTION = 0.1  # the scenario's reference step, as a fraction of the range: small-signal, unsaturated
 
 
