@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._digits import significant
+from .._digits import exact_affine, significant
 from .._validate import as_matrix
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh
@@ -190,7 +190,7 @@ def discretize(
         Phi_r_minus_I=PrmI,
         Gamma_r=Gamr,
         M_r=M_r,
-        Phi_r_M_r=significant(M_r + PrmI @ M_r),
+        Phi_r_M_r=exact_affine(M_r, PrmI, M_r),
         u_max=float(u_max),
         delay=int(delay),
     )
