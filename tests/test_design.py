@@ -6,14 +6,17 @@ import scipy.linalg as sla
 
 from lqrdob_casadi.design import (
     DobDesign,
+    LqrSource,
     ObserverMethod,
     certify_dob,
+    certify_lqr,
     certify_sampled,
     closed_loop_matrix,
     cross_checks,
     design,
     lqr_lmi,
     match_reference,
+    riccati_gain,
 )
 from lqrdob_casadi.errors import (
     DesignInfeasibleError,
@@ -60,7 +63,9 @@ def test_continuous_lmi_gain_equals_care(K, a, b):
     Q, R = np.diag([10.0, 1.0]), np.array([[0.1]])
     P = sla.solve_continuous_are(axis.A1, axis.B1, Q, R)
     K_are = -np.linalg.solve(R, axis.B1.T @ P)
-    assert _rel(lqr_lmi(axis, Q, R).K, K_are) < 1e-3
+    assert _rel(lqr_lmi(axis, Q, R, exact=False).K, K_are) < 1e-3  # the solver's own answer
+    exact = lqr_lmi(axis, Q, R)  # the optimum it approximates, computed exactly
+    assert exact.source is LqrSource.RICCATI and _rel(exact.K, K_are) < 1e-9
 
 
 @pytest.mark.parametrize("K, a, b", AXES)
@@ -81,7 +86,9 @@ def test_sampled_lmi_gain_equals_dare_on_the_zoh_plant(K, a, b):
     W = (W + W.T) / 2
     P = sla.solve_discrete_are(Ad, Bd, W[:n, :n], W[n:, n:], s=W[:n, n:])
     K_dare = -np.linalg.solve(W[n:, n:] + Bd.T @ P @ Bd, Bd.T @ P @ Ad + W[:n, n:].T)
-    assert _rel(lqr_lmi(axis, Q, R, Ts=Ts).K, K_dare) < 1e-3
+    assert _rel(lqr_lmi(axis, Q, R, Ts=Ts, exact=False).K, K_dare) < 1e-3  # the solver's own answer
+    exact = lqr_lmi(axis, Q, R, Ts=Ts)  # the optimum it approximates, computed exactly
+    assert exact.source is LqrSource.RICCATI and _rel(exact.K, K_dare) < 1e-9
 
 
 def test_paper_gains_pass_the_dob_certificate_with_the_papers_own_P(paper_axis, paper_ref):
@@ -225,3 +232,26 @@ def test_an_observer_faster_than_the_loop_rate_supports_is_refused():
 
     with pytest.raises(ConfigError, match=r"bandwidth = 100000 rad/s is too fast for Ts = 0.0002 s"):
         design(fast)
+
+
+def test_an_uncertain_axis_keeps_the_nominal_gain_where_the_robust_lmi_certifies_it():
+    # Second method: scipy's DARE on the nominal ZOH plant (riccati_gain's equations, no LMI).
+    a = ax.from_transfer_function(207.0, 25.78, 1151.2, D2=[0, 2.0], E1=[2.0, 2.0])
+    Q, R, Ts = np.diag([1e5, 1e4]), np.array([[0.1]]), 2e-4
+    d = lqr_lmi(a, Q, R, Ts=Ts)
+    K_nom = riccati_gain(a.A1, a.B1, Q, R, Ts=Ts)[0]
+    assert d.source is LqrSource.NOMINAL_CERTIFIED
+    assert _rel(d.K, K_nom) < 1e-11
+    assert certify_lqr(a, Q, R, d, gamma=np.inf).holds
+
+
+def test_where_the_nominal_gain_is_not_robust_the_lmi_synthesises_one_and_it_is_certified():
+    # A large uncertainty on a lightly weighted axis: the nominal Riccati gain fails the robust LMI.
+    a = ax.from_transfer_function(207.0, 25.78, 1151.2, D2=[0, 30.0], E1=[30.0, 30.0])
+    Q, R, Ts = np.diag([10.0, 1e-2]), np.array([[0.1]]), 2e-4
+    d = lqr_lmi(a, Q, R, Ts=Ts)
+    assert d.source is LqrSource.LMI
+    assert _rel(d.K, riccati_gain(a.A1, a.B1, Q, R, Ts=Ts)[0]) > 1e-2  # not the nominal gain
+    assert certify_lqr(a, Q, R, d, gamma=np.inf).holds
+    with pytest.raises(DesignInfeasibleError):  # and the nominal one is not certifiable: the reason for it
+        lqr_lmi(a, Q, R, Ts=Ts, K=riccati_gain(a.A1, a.B1, Q, R, Ts=Ts)[0])
