@@ -20,11 +20,19 @@ they can be argued with:
 - **no observer**: the proposed ``K`` with ``L = 0`` (``d_hat = 0``: model matching and LQR only).
 - **continuous LMI design**: ``[lqr] method = "continuous"``, the paper's own step 3, which is
   unstable when run at 5 kHz; it is reported by its sampled-loop certificate, never simulated.
+
+A row other than the proposed design that cannot be built (any :class:`~lqrdob_casadi.errors.LqrdobError`
+while designing or certifying it, e.g. ``K = 0`` on an axis that only feedback stabilises, or an
+observer LMI that has no solution for that row's ``K``) is kept as a :class:`Method` with a
+``reason`` and no controller: the table says "not compared: reason", and the commands that show it
+(``lqrdob simulate``, ``lqrdob analyze --compare``) still succeed. The rows are context for the
+config's own design; one of them failing says something about that baseline, not about the design.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -35,10 +43,11 @@ from ..design.certify import SampledLoopCertificate, certify_sampled
 from ..design.controller import DiscreteController, closed_loop_matrix
 from ..design.hinf import hinf_dob
 from ..design.lqr import LqrKind
+from ..errors import LqrdobError
 from ..model.axis import Axis
 from ..model.config import Config
 
-__all__ = ["MethodKind", "Method", "methods"]
+__all__ = ["MethodKind", "Method", "methods", "reason_of"]
 
 
 class MethodKind(StrEnum):
@@ -60,7 +69,7 @@ class MethodKind(StrEnum):
 
 @dataclass(frozen=True, eq=False)
 class Method:
-    """One row of the comparison: a controller, or the reason it is not simulated.
+    """One row of the comparison: a controller, or the reason there is none.
 
     Attributes
     ----------
@@ -68,20 +77,55 @@ class Method:
     name : str
         The table's label.
     description : str
-    controller : DiscreteController
-    sampled : SampledLoopCertificate
-        Its loop at ``Ts``; a method whose loop is unstable is reported, not simulated.
+    controller : DiscreteController or None
+        None when the row could not be built (``reason`` says why).
+    sampled : SampledLoopCertificate or None
+        Its loop at ``Ts``; a method whose loop is unstable is reported, not simulated. None with
+        ``controller``.
+    reason : str or None
+        Why the row is not compared: the error that building it raised, as ``"ErrorClass: message"``
+        (the words ``lqrdob design`` would print for that row's config). None for a built row.
     """
 
     kind: MethodKind
     name: str
     description: str
-    controller: DiscreteController
-    sampled: SampledLoopCertificate
+    controller: DiscreteController | None
+    sampled: SampledLoopCertificate | None
+    reason: str | None = None
+
+    @property
+    def compared(self) -> bool:
+        """Whether the row was built (it may still be unstable at ``Ts``)."""
+        return self.reason is None
 
     @property
     def stable(self) -> bool:
-        return self.sampled.holds
+        """Built, and its sampled loop certified stable at ``Ts``."""
+        return self.sampled is not None and self.sampled.holds
+
+
+def reason_of(exc: BaseException) -> str:
+    """``"ErrorClass: message"`` on one line: how a row that failed says why (as the CLI words errors)."""
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def _attempt(
+    kind: MethodKind,
+    name: str,
+    description: str,
+    build: Callable[[], tuple[DiscreteController, SampledLoopCertificate, str | None]],
+) -> Method:
+    """The row ``build()`` makes (controller, certificate, a description or None for ``description``),
+    or, when it raises a :class:`~lqrdob_casadi.errors.LqrdobError`, the row with that reason.
+
+    Only the package's own errors are caught: anything else is a bug and must surface.
+    """
+    try:
+        ctrl, sampled, desc = build()
+    except LqrdobError as exc:
+        return Method(kind, name, description, None, None, reason=reason_of(exc))
+    return Method(kind, name, desc or description, ctrl, sampled)
 
 
 def _certify_without_observer(axis: Axis, ctrl: DiscreteController) -> SampledLoopCertificate:
@@ -115,6 +159,12 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
     ``others`` maps a row name to a config of the same axis; each is designed as it is. ``main`` is
     ``design(config)`` when the caller has it already.
 
+    Raises
+    ------
+    LqrdobError
+        Only when the proposed design itself fails (``design(config)``, as ``lqrdob design`` would);
+        every other row that fails is returned with its ``reason`` instead (see the module notes).
+
     See Also
     --------
     lqrdob_casadi.analysis.compare.compare : simulates and measures these rows.
@@ -130,52 +180,59 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
         )
     ]
     for name, other in (others or {}).items():
-        d = design(other)
-        rows.append(
-            Method(MethodKind.OTHER, name, f"the proposed controller of config {other.name!r}", d.controller, d.sampled)
-        )
+
+        def build_other(other=other):
+            d = design(other)
+            return d.controller, d.sampled, None
+
+        rows.append(_attempt(MethodKind.OTHER, name, f"the proposed controller of config {other.name!r}", build_other))
 
     ax, c = config.axis, main.controller
-    hinf = hinf_dob(ax, bandwidth=_observer_bandwidth(main), solver=config.solver)
-    ctrl = c.with_gains(L=hinf.L)
-    rows.append(
-        Method(
-            MethodKind.HINF,
-            "LQR + DOB, H-inf",
+
+    def build_hinf():
+        hinf = hinf_dob(ax, bandwidth=_observer_bandwidth(main), solver=config.solver)
+        ctrl = c.with_gains(L=hinf.L)
+        desc = (
             f"K of the proposed design, L from the H-infinity LMI (gamma = {hinf.gamma:.3g}, "
-            f"L B1 <= {hinf.bandwidth_cap:.4g} rad/s)",
-            ctrl,
-            certify_sampled(ax, ctrl),
+            f"L B1 <= {hinf.bandwidth_cap:.4g} rad/s)"
         )
-    )
-    no_lqr = design(_with_lqr(config, method=LqrKind.GIVEN, K=np.zeros((1, ax.nx))))
+        return ctrl, certify_sampled(ax, ctrl), desc
+
     rows.append(
-        Method(
+        _attempt(MethodKind.HINF, "LQR + DOB, H-inf", "K of the proposed design, L from the H-infinity LMI", build_hinf)
+    )
+
+    def build_no_lqr():
+        d = design(_with_lqr(config, method=LqrKind.GIVEN, K=np.zeros((1, ax.nx))))
+        return d.controller, d.sampled, None
+
+    rows.append(
+        _attempt(
             MethodKind.NO_LQR,
             "DOB L2-Linf, K = 0",
             "no LQR term; the project's certified observer for K = 0",
-            no_lqr.controller,
-            no_lqr.sampled,
+            build_no_lqr,
         )
     )
-    ctrl = c.with_gains(L=np.zeros((1, ax.nx)))
+
+    def build_no_observer():
+        ctrl = c.with_gains(L=np.zeros((1, ax.nx)))
+        return ctrl, _certify_without_observer(ax, ctrl), None
+
     rows.append(
-        Method(
-            MethodKind.NO_OBSERVER,
-            "no observer, L = 0",
-            "K of the proposed design, d_hat = 0",
-            ctrl,
-            _certify_without_observer(ax, ctrl),
-        )
+        _attempt(MethodKind.NO_OBSERVER, "no observer, L = 0", "K of the proposed design, d_hat = 0", build_no_observer)
     )
-    cont = design(_with_lqr(config, method=LqrKind.CONTINUOUS, K=None), strict=False)
+
+    def build_continuous():
+        d = design(_with_lqr(config, method=LqrKind.CONTINUOUS, K=None), strict=False)
+        return d.controller, d.sampled, None
+
     rows.append(
-        Method(
+        _attempt(
             MethodKind.CONTINUOUS,
             "continuous LMI K",
             "[lqr] method = 'continuous' (eq. 20-24) run at Ts",
-            cont.controller,
-            cont.sampled,
+            build_continuous,
         )
     )
     return rows

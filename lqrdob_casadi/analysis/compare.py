@@ -2,7 +2,9 @@
 
 Each method with a stable sampled loop is simulated (:func:`lqrdob_casadi.analysis.simulate.simulate`, one
 compiled loop shared by all of them) and measured (:mod:`lqrdob_casadi.analysis.performance`); a method
-whose loop is unstable at ``Ts`` is reported with its spectral radius instead of a simulation.
+whose loop is unstable at ``Ts`` is reported with its spectral radius instead of a simulation, and a
+row that could not be built, or whose simulation raised one of the package's errors, is reported as
+"not compared" with its reason: a baseline never fails the comparison (only the proposed design can).
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ import numpy as np
 
 from .._json import FLAT, SKIP, to_jsonable
 from ..design import Design
-from ..errors import ConfigError
+from ..errors import ConfigError, LqrdobError
 from ..model.config import Config
-from .baselines import MethodKind, methods
+from .baselines import MethodKind, methods, reason_of
 from .performance import Performance, StepMeasures, commanded_final_position, performance
 from .simulate import SimResult, simulate
 
@@ -25,32 +27,39 @@ __all__ = ["Row", "Comparison", "compare", "format_table"]
 
 @dataclass(frozen=True, eq=False)
 class Row:
-    """One method's line of the table; ``performance`` is None when the loop is unstable.
+    """One method's line of the table; ``performance`` is None when the loop is unstable or not compared.
 
     Attributes
     ----------
     kind : MethodKind
         What the row is (not in the JSON, whose rows are told apart by ``name``).
     name, description : str
-    K, L : (1, nx) arrays
-        The row's LQR and observer gains.
+    K, L : (1, nx) arrays or None
+        The row's LQR and observer gains (None when the row could not be built).
     spectral_radius : float
-        Of its loop at ``Ts`` (the worst over the uncertainty's vertices).
+        Of its loop at ``Ts`` (the worst over the uncertainty's vertices); nan when not built.
     stable : bool
     performance : Performance or None
+    compared : bool
+        False when the row could not be built or simulated; ``reason`` then says why.
+    reason : str or None
+        ``"ErrorClass: message"`` of the failure, None for a compared row.
     """
 
     kind: MethodKind = field(metadata=SKIP)
     name: str
     description: str
-    K: np.ndarray = field(metadata=FLAT)
-    L: np.ndarray = field(metadata=FLAT)
+    K: np.ndarray | None = field(metadata=FLAT)
+    L: np.ndarray | None = field(metadata=FLAT)
     spectral_radius: float
     stable: bool
     performance: Performance | None = field(metadata=SKIP)
+    compared: bool = True
+    reason: str | None = None
 
     def as_dict(self) -> dict:
-        """JSON-able values: the row's fields, ``simulated`` and, when simulated, its measures inline."""
+        """JSON-able values: the row's fields (``compared``, ``reason``), ``simulated`` and, when simulated,
+        its measures inline."""
         p = self.performance
         out = to_jsonable(self) | {"simulated": p is not None}
         return out | p.as_dict() if p is not None else out
@@ -83,7 +92,7 @@ class Comparison:
         raise KeyError(f"no {kind.value!r} row in this comparison")
 
     def ratios(self, metric: str) -> dict[str, float]:
-        """Each simulated row's ``metric`` divided by the proposed design's."""
+        """Each simulated row's ``metric`` divided by the proposed design's (rows not compared are left out)."""
         base = getattr(self.row(MethodKind.PROPOSED).performance, metric)
         return {
             r.name: getattr(r.performance, metric) / base
@@ -130,10 +139,20 @@ def compare(
     rows, results = [], {}
     ref_pos = ref_speed = None
     for m in methods(config, others=others, main=main):
+        if m.controller is None or m.sampled is None:
+            rows.append(Row(m.kind, m.name, m.description, None, None, math.nan, False, None, False, m.reason))
+            continue
         perf = None
         if m.stable:
             own = step if m.kind is MethodKind.PROPOSED else None
-            res = simulate(config.axis, m.controller, scenario, compiled=compiled, step=own, cache_dir=cache_dir)
+            try:
+                res = simulate(config.axis, m.controller, scenario, compiled=compiled, step=own, cache_dir=cache_dir)
+            except LqrdobError as exc:
+                if m.kind is MethodKind.PROPOSED:  # the config's own design: its failure is the command's
+                    raise
+                K, L, rho = m.controller.K, m.controller.L, m.sampled.rho
+                rows.append(Row(m.kind, m.name, m.description, K, L, rho, m.stable, None, False, reason_of(exc)))
+                continue
             perf = performance(res, z_final=z_final, state_names=config.axis.state_names)
             results[m.name] = res
             if perf.reference_position is not None:
@@ -169,6 +188,9 @@ def format_table(c: Comparison) -> str:
         lines.append(f"{'reference model':26s} {steps(c.reference_position)}  {steps(c.reference_speed)[3:]}")
     for r in c.rows:
         p = r.performance
+        if not r.compared:
+            lines.append(f"{r.name:26s} not compared: {r.reason}")
+            continue
         if p is None:
             lines.append(f"{r.name:26s} UNSTABLE at Ts: spectral radius {r.spectral_radius:.4g} >= 1, not simulated")
             continue

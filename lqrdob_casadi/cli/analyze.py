@@ -145,7 +145,7 @@ def _compare_rows(config, d, lines_hz):
 
     rows = []
     for m in methods(config, others=_companions(config), main=d):
-        a = loop_margins(config.axis, m.controller) if m.stable else None
+        a = loop_margins(config.axis, m.controller) if m.stable and m.controller is not None else None
         rows.append((m, a, analysis_summary(a, lines_hz) if a else None))
     return rows
 
@@ -156,6 +156,9 @@ def _table(rows, lines_hz) -> list[str]:
     )
     out = ["baselines (Hz, deg, samples, dB):", head]
     for m, _, s in rows:
+        if m.sampled is None:  # the row could not be built: a baseline's failure is not the design's
+            out.append(f"  {m.name:28s} not compared: {m.reason}")
+            continue
         if s is None:
             out.append(f"  {m.name:28s} unstable at Ts (spectral radius {m.sampled.rho:.4g}): no margins")
             continue
@@ -184,7 +187,15 @@ def run(args) -> int:
     rows = _compare_rows(config, d, lines_hz) if args.compare else []
     if rows:
         s["baselines"] = [
-            {"name": m.name, "description": m.description, "stable": m.stable, **(r or {})} for m, _, r in rows
+            {
+                "name": m.name,
+                "description": m.description,
+                "stable": m.stable,
+                "compared": m.compared,
+                "reason": m.reason,
+                **(r or {}),
+            }
+            for m, _, r in rows
         ]
     if args.plot:
         from ..analysis.freqplots import plot_loops
