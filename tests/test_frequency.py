@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 
 import casadi as ca
 import control
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from scipy.optimize import brentq
 
 from lqrdob_casadi.analysis.margins import loop_margins
 from lqrdob_casadi.design import design
@@ -106,6 +108,32 @@ def independent_loop(d, F=0.0):
     return P, C
 
 
+def L_at(Lsys, f_hz) -> complex:
+    """python-control's ``L(exp(j 2 pi f Ts))`` at one frequency (Hz)."""
+    return complex(Lsys(np.exp(2j * np.pi * f_hz * Lsys.dt)))
+
+
+def grid_roots(Lsys, value, scalar, f_lo, f_hi, n=200_001):
+    """Roots in Hz of ``value(L)`` (vectorised over python-control's ``L`` on a dense log grid) where it
+    changes sign, each refined by scipy's brentq on ``scalar(L_at(f))``: written here, independent of
+    margins.py's grid and refinement."""
+    f = np.geomspace(f_lo, f_hi, n)
+    g = value(control.frequency_response(Lsys, 2 * np.pi * f).complex.ravel())
+    idx = np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)
+    return [brentq(lambda x: scalar(L_at(Lsys, x)), f[i], f[i + 1], xtol=1e-12) for i in idx]
+
+
+def independent_gain_margin(Lsys, f_nyq):
+    """``(gm_db, f_hz)`` closest to 0 dB over every crossing of the negative real axis, z = -1 included."""
+    w180 = [x for x in grid_roots(Lsys, np.imag, lambda v: v.imag, 1e-4, f_nyq * (1 - 1e-9)) if L_at(Lsys, x).real < 0]
+    L_nyq = complex(Lsys(-1.0))  # z = -1, where a real-coefficient L is real
+    if L_nyq.real < 0:
+        w180.append(f_nyq)
+    gms = [-20 * np.log10(abs(L_at(Lsys, x))) for x in w180]
+    k = int(np.argmin(np.abs(gms)))
+    return gms[k], w180[k]
+
+
 @pytest.mark.parametrize("which", ["d01", "d100", "d_delay"])
 def test_margins_match_python_control(which, request):
     d = request.getfixturevalue(which)
@@ -133,6 +161,121 @@ def test_margins_match_python_control(which, request):
     # Sensor noise to u: u = C (x + n) and x = P u, so u = (1 - C P)^-1 C n = S C n.
     Cf = control.frequency_response(C, 2 * np.pi * f).complex[0, :, :].T
     assert np.allclose(fr.noise_to_u, Sref[:, None] * Cf, rtol=1e-8, atol=1e-14)
+
+
+# --- every crossover: a loop that crosses 0 dB three times, and a preset ---
+
+
+def stiff_mirror():
+    """A made-up stiff, lightly damped mirror loop that crosses 0 dB three times (issue 19, item 6).
+
+    An 800 Hz axis with damping 0.05 and 5 mrad/V at 5 kHz; ``K`` is scipy's discrete Riccati gain
+    for ``Q = diag(1e6, 1e6 / w0^2)``, ``R = 0.01`` (rounded), ``L`` the bandwidth observer
+    ``2 pi / (50 Ts) B1^+``: no LMI, so the loop is fixed whatever the design code does. The DOB's
+    integral action crosses 0 dB at about 60 Hz, the resonance lifts ``|L|`` above 1 again from
+    about 540 Hz to 1340 Hz. Returns ``(axis, controller)``; also the config ``stiff_mirror_toml``.
+    """
+    from lqrdob_casadi.design.controller import discretize
+    from lqrdob_casadi.model.axis import ReferenceModel, from_transfer_function
+
+    ax = from_transfer_function(**STIFF_AXIS)
+    ref = ReferenceModel([[0.0, 1.0], [-9e4, -480.0]], [[0.0], [9e4]])
+    ctrl = discretize(ax, ref, np.zeros((1, 2)), np.zeros((1, 1)), [STIFF_K], [STIFF_L], 2e-4)
+    return ax, ctrl
+
+
+W0 = 2 * np.pi * 800.0
+STIFF_AXIS = dict(K=5e-3 * W0**2, a=2 * 0.05 * W0, b=W0**2)
+STIFF_K, STIFF_L = [39.36, -0.04055], [0.0, 0.004974]
+
+
+def stiff_mirror_toml() -> str:
+    """The :func:`stiff_mirror` loop as a config: the same axis and the same gains, given."""
+    ax = STIFF_AXIS
+    return f"""name = "stiff"
+[axis]
+model = "transfer_function"
+K = {ax["K"]!r}
+a = {ax["a"]!r}
+b = {ax["b"]!r}
+[reference]
+wn = 300.0
+zeta = 0.8
+[loop]
+Ts = 2e-4
+[lqr]
+method = "given"
+Q = [[1e6, 0.0], [0.0, 0.04]]
+R = 0.01
+K = {STIFF_K!r}
+[observer]
+method = "given"
+L = {STIFF_L!r}
+"""
+
+
+def independent_crossings(Lsys):
+    """python-control's every gain crossover (``stability_margins(returnall=True)``) in Hz, with its PM."""
+    _, pm, _, _, wgc, _ = control.stability_margins(Lsys, returnall=True)
+    order = np.argsort(wgc)
+    return np.asarray(wgc)[order] / (2 * np.pi), np.asarray(pm)[order]
+
+
+def independent_rejection_bandwidth(Lsys, f_nyq):
+    """The lowest frequency where |S| rises through -3 dB: dense grid of python-control's L, brentq."""
+    f = np.geomspace(1e-3, f_nyq, 200_001)
+    sdb = -20 * np.log10(np.abs(1 + control.frequency_response(Lsys, 2 * np.pi * f).complex.ravel())) + 3
+    i = np.flatnonzero((sdb[:-1] < 0) & (sdb[1:] >= 0))[0]
+    return brentq(lambda x: -20 * np.log10(abs(1 + L_at(Lsys, x))) + 3, f[i], f[i + 1], xtol=1e-12)
+
+
+def test_every_crossover_of_a_loop_that_crosses_three_times():
+    ax, ctrl = stiff_mirror()
+    P, C = independent_loop(types.SimpleNamespace(axis=ax, controller=ctrl))
+    Lsys = -(C * P)
+    fc, pm = independent_crossings(Lsys)
+    # A second count, by a dense grid of |L| - 1 (python-control's response, scipy's brentq)
+    dense = grid_roots(Lsys, lambda v: np.abs(v) - 1, lambda v: abs(v) - 1, 1e-3, 2500 * (1 - 1e-9))
+    assert len(fc) == len(dense) == 3
+    assert np.allclose(fc, dense, rtol=1e-9)
+    a = loop_margins(ax, ctrl)
+    assert a.stable
+    assert np.allclose(a.crossovers_hz, fc, rtol=1e-8)
+    assert np.allclose([c.phase_margin_deg for c in a.crossovers], pm, atol=1e-6)
+    # the worst crossover is the one of the smallest |PM|, here the highest, not the first
+    k = int(np.argmin(np.abs(pm)))
+    assert k == 2 and a.crossover_hz == pytest.approx(fc[k], rel=1e-8)
+    assert a.phase_margin_deg == pytest.approx(pm[k], abs=1e-6)
+    # the delay margin at each crossover, and the smallest of them, from python-control's phase
+    dm = [((np.angle(L_at(Lsys, x), deg=True) + 180) % 360) / 360 / x for x in fc]
+    assert np.allclose([c.delay_margin_s for c in a.crossovers], dm, rtol=1e-8)
+    assert a.delay_margin_hz == pytest.approx(fc[int(np.argmin(dm))], rel=1e-8)
+    # the rejection bandwidth is where the rejection ends, below the first crossover, not near the worst
+    bw = independent_rejection_bandwidth(Lsys, 2500.0)
+    assert a.rejection_bandwidth_hz == pytest.approx(bw, rel=1e-9)
+    assert bw < fc[0] < fc[2] / 10
+
+
+def test_every_crossover_of_a_preset():
+    d = design(load_preset("paper-printed"))
+    P, C = independent_loop(d)
+    Lsys = -(C * P)
+    fc, pm = independent_crossings(Lsys)
+    a = loop_margins(d.axis, d.controller)
+    assert len(a.crossovers_hz) == len(fc) >= 1
+    assert np.allclose(a.crossovers_hz, fc, rtol=1e-8)
+    assert np.allclose([c.phase_margin_deg for c in a.crossovers], pm, atol=1e-6)
+    bw = independent_rejection_bandwidth(Lsys, 0.5 / d.controller.Ts)
+    assert a.rejection_bandwidth_hz == pytest.approx(bw, rel=1e-9)
+
+
+def test_rejection_bandwidth_needs_a_rise_from_below():
+    # |S| above -3 dB at the grid's lowest frequency and never below it: no rejection, no bandwidth
+    # (it used to be the grid's first frequency). K = 0 and L = 0 leave L(z) = 0 and |S| = 1.
+    ax, ctrl = stiff_mirror()
+    a = loop_margins(ax, ctrl.with_gains(K=np.zeros((1, 2)), L=np.zeros((1, 2))))
+    assert np.allclose(np.abs(a.response.S), 1.0)
+    assert a.rejection_bandwidth_hz is None and a.crossovers == ()
 
 
 @pytest.mark.parametrize("which", ["d01", "d100"])

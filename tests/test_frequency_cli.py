@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from lqrdob_casadi.cli import main
@@ -20,6 +21,9 @@ CONTRACT = {
     "peak_sensitivity_hz",
     "peak_complementary_db",
     "rejection_bandwidth_hz",
+    "crossovers_hz",
+    "crossovers",
+    "delay_margin_hz",
     "lines",
     "poles",
 }
@@ -88,3 +92,30 @@ def test_a_competitor_is_analysed_on_the_same_loop_with_the_configs_delay(tmp_pa
     s = run_json(capsys, str(cfg), "--controller", "pid", "--knob", "300")
     assert (s["controller"], s["knob"], s["delay"]) == ("PID", 300.0, delay)
     assert s["crossover_hz"] == pytest.approx(300.0, rel=1e-6)
+
+
+def test_json_and_report_list_every_crossover_of_a_stiff_mirror(tmp_path, capsys):
+    # The stiff mirror of test_frequency.py as a config (its gains given): python-control's
+    # stability_margins(returnall=True) on the loop built there from the CasADi step is the reference.
+    from types import SimpleNamespace
+
+    from test_frequency import independent_crossings, independent_loop, stiff_mirror, stiff_mirror_toml
+
+    cfg = tmp_path / "stiff.toml"
+    cfg.write_text(stiff_mirror_toml())
+    ax, ctrl = stiff_mirror()
+    P, C = independent_loop(SimpleNamespace(axis=ax, controller=ctrl))
+    fc, pm = independent_crossings(-(C * P))
+    s = run_json(capsys, str(cfg))
+    assert s["crossovers_hz"] == pytest.approx(list(fc), rel=1e-8)
+    assert [c["phase_margin_deg"] for c in s["crossovers"]] == pytest.approx(list(pm), abs=1e-6)
+    worst = int(np.argmin(np.abs(pm)))
+    assert s["crossover_hz"] == pytest.approx(fc[worst], rel=1e-8)
+    assert s["phase_margin_deg"] == pytest.approx(pm[worst], abs=1e-6)
+    assert min(c["delay_margin_samples"] for c in s["crossovers"]) == pytest.approx(
+        s["delay_margin_phase_samples"], rel=1e-9
+    )
+    assert s["rejection_bandwidth_hz"] < fc[0]
+    assert main(["analyze", str(cfg)]) == 0
+    text = capsys.readouterr().out
+    assert f"3 gain crossovers ({fc[0]:.4g}, {fc[1]:.4g}, {fc[2]:.4g} Hz); the worst at {fc[worst]:.4g} Hz" in text

@@ -8,7 +8,12 @@ search around the grid's best point. The conventions (python-control's ``stabili
   Nyquist frequency, where ``L`` is real), ``1 / |L|``; the one closest to 0 dB is reported (it is
   negative in dB when the loop tolerates only a gain *reduction* there); ``None`` without a crossing.
 - **phase margin**: ``angle(L) mod 360 - 180`` at each gain crossover ``|L| = 1``; the smallest in
-  magnitude is reported, with its crossover.
+  magnitude is reported, with its crossover (the *worst* crossover). Every crossover is kept: a stiff,
+  lightly damped mirror (resonance >= 500 Hz, damping <= 0.1) crosses 0 dB three times, once where the
+  rejection ends (tens of Hz) and twice around the resonance, and the worst is then one of the latter.
+- **rejection bandwidth**: the lowest frequency where ``|S|`` rises through ``-3 dB`` from below (a
+  grid interval with ``|S| < -3 dB`` at its left end and ``>= -3 dB`` at its right); None without one,
+  which includes a loop whose ``|S|`` never falls below -3 dB.
 - **delay margin**: at each crossover the delay that rotates ``L`` clockwise onto -1,
   ``((angle(L) + 180) mod 360) / w_c``; the smallest is reported. In samples it is exact for the
   discrete loop: a delay of ``n`` whole samples multiplies ``L`` by ``z^-n = exp(-j w n Ts)``, so the
@@ -47,7 +52,7 @@ __all__ = [
     "loop_margins",
 ]
 
-# The error-rejection bandwidth: the lowest frequency where |S| reaches -3 dB.
+# The error-rejection bandwidth: the lowest frequency where |S| rises through -3 dB.
 REJECTION_DB = -3.0
 # The whole-sample delay check stops here (a margin that large is not the question).
 WHOLE_SAMPLE_CAP = 32
@@ -122,9 +127,10 @@ class LoopAnalysis:
     spectral_radius : float
         Largest ``|z|`` of the closed loop; the margins mean what they say only when it is below 1.
     crossover_hz, phase_margin_deg : float
-        The crossover with the smallest phase margin in magnitude (NaN without a crossover).
+        The worst crossover, the one with the smallest phase margin in magnitude, and its phase
+        margin (NaN without a crossover).
     crossovers : tuple of Crossover
-        Every gain crossover.
+        Every gain crossover, lowest frequency first (:attr:`crossovers_hz`).
     gain_margin_db, phase_crossover_hz : float or None
         None when ``L`` never crosses the negative real axis.
     delay_margin_s, delay_margin_samples, delay_margin_hz : float
@@ -138,7 +144,8 @@ class LoopAnalysis:
     disk : DiskMargin
     peak_sensitivity_db, peak_sensitivity_hz, peak_complementary_db, peak_complementary_hz : float
     rejection_bandwidth_hz : float or None
-        The lowest frequency where ``|S|`` reaches -3 dB (None if it never does below Nyquist).
+        The lowest frequency where ``|S|`` rises through -3 dB from below (None if it never does
+        below Nyquist, or if ``|S|`` is never below -3 dB on the grid).
     poles : tuple of Pole
         The loop's poles (plant, observer, ``u_prev``), slowest first.
     response : FrequencyResponse
@@ -173,6 +180,11 @@ class LoopAnalysis:
     @property
     def stable(self) -> bool:
         return self.spectral_radius < 1.0
+
+    @property
+    def crossovers_hz(self) -> tuple[float, ...]:
+        """The frequency (Hz) of every gain crossover ``|L| = 1``, lowest first."""
+        return tuple(c.frequency_hz for c in self.crossovers)
 
     def at(self, frequencies_hz) -> FrequencyResponse:
         """The transfer functions at other frequencies (Hz), e.g. the vibration lines."""
@@ -273,7 +285,9 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0, transfe
         return loop.loop_gain(x)[0]
 
     # Gain crossovers |L| = 1.
-    wc = _refine_roots(lambda x: math.log(abs(L1(x))), f, np.log(np.abs(fr.L)))
+    with np.errstate(divide="ignore"):  # L = 0 (no feedback at all) is log 0 = -inf: no crossover, no warning
+        logL = np.log(np.abs(fr.L))
+    wc = _refine_roots(lambda x: math.log(abs(L1(x))), f, logL)
     crossovers = []
     for fc in wc:
         ang = math.degrees(np.angle(L1(fc)))
@@ -308,23 +322,16 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0, transfe
     ft, t_pk = _refine_peak(mag(lambda Lv: Lv / (1 + Lv)), f, np.abs(fr.T))
     fd, st_pk = _refine_peak(mag(lambda Lv: (1 - Lv) / (1 + Lv)), f, np.abs(fr.S - fr.T))
 
-    # Rejection bandwidth: the first frequency where |S| reaches -3 dB.
+    # Rejection bandwidth: the first frequency where |S| rises through -3 dB from below. Only an
+    # upward crossing counts: |S| already above -3 dB at the grid's lowest frequency (a loop without
+    # integral action that rejects nothing there) is no bandwidth at that frequency.
     level = REJECTION_DB
     sdb = _db(fr.S) - level
-    above = np.flatnonzero(sdb >= 0)
+    rises = np.flatnonzero((sdb[:-1] < 0) & (sdb[1:] >= 0))
     bw = None
-    if above.size:
-        i = int(above[0])
-        bw = (
-            float(f[i])
-            if i == 0
-            else brentq(
-                lambda x: float(_db(1 / (1 + L1(x)))) - level,
-                f[i - 1],
-                f[i],
-                xtol=_XTOL,
-            )
-        )
+    if rises.size:
+        i = int(rises[0])
+        bw = brentq(lambda x: float(_db(1 / (1 + L1(x)))) - level, f[i], f[i + 1], xtol=_XTOL)
 
     rho = float(np.max(np.abs(np.linalg.eigvals(loop.A_cl))))
     # The phase-based margin assumes the Nyquist curve can only cross -1 at a crossover. A delay of

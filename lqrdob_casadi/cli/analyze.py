@@ -48,8 +48,19 @@ def analysis_summary(a, lines_hz) -> dict:
     """The JSON contract of ``lqrdob analyze`` for one :class:`~lqrdob_casadi.analysis.margins.LoopAnalysis`."""
     f_nyq = 0.5 / a.Ts
     return {
+        # The worst crossover (smallest |phase margin|) and its margin; every crossover follows.
         "crossover_hz": _num(a.crossover_hz),
         "phase_margin_deg": _num(a.phase_margin_deg),
+        "crossovers_hz": [c.frequency_hz for c in a.crossovers],
+        "crossovers": [
+            {
+                "frequency_hz": c.frequency_hz,
+                "phase_margin_deg": c.phase_margin_deg,
+                "delay_margin_samples": _num(c.delay_margin_s / a.Ts),
+            }
+            for c in a.crossovers
+        ],
+        "delay_margin_hz": _num(a.delay_margin_hz),
         "gain_margin_db": _num(a.gain_margin_db),
         "phase_crossover_hz": _num(a.phase_crossover_hz),
         "delay_margin_s": _num(a.delay_margin_s),
@@ -105,12 +116,16 @@ def _report(name, s, lines_hz) -> list[str]:
         f"{g:+.2f}" if g is not None else ("-inf" if i == 0 else "+inf") for i, g in enumerate(dm["gain_margin_db"])
     )
     bw = s["rejection_bandwidth_hz"]
+    xs = s["crossovers_hz"]
+    crossing = (
+        f"  crossover {_f(s['crossover_hz'], '.4g')} Hz, phase margin {_f(s['phase_margin_deg'], '.1f')} deg"
+        if len(xs) < 2  # with several, say so: the worst need not be where the rejection ends
+        else f"  {len(xs)} gain crossovers ({', '.join(f'{x:.4g}' for x in xs)} Hz); the worst at "
+        f"{s['crossover_hz']:.4g} Hz, phase margin {s['phase_margin_deg']:.1f} deg"
+    )
     out = [
         f"{name}: sampled loop at Ts = {s['Ts']:g} s, delay {s['delay']}, broken at the plant input (u_in = -L u_in)",
-        (
-            f"  crossover {_f(s['crossover_hz'], '.4g')} Hz, phase margin {_f(s['phase_margin_deg'], '.1f')} deg; "
-            f"gain margin {gm}"
-        ),
+        f"{crossing}; gain margin {gm}",
         f"  delay margin {_f(s['delay_margin_samples'], '.3g')} samples ("
         + (f"{s['delay_margin_s'] * 1e6:.4g} us)" if s["delay_margin_s"] is not None else "unbounded)")
         + f"; stable with up to {s['delay_margin_whole_samples']} whole samples added"
@@ -121,10 +136,12 @@ def _report(name, s, lines_hz) -> list[str]:
         ),
         f"  disk margin alpha {dm['alpha']:.3g}: gain [{lo}, {hi}] dB, phase +-{dm['phase_margin_deg']:.1f} deg",
         f"  peak |S| {s['peak_sensitivity_db']:.2f} dB at {s['peak_sensitivity_hz']:.4g} Hz, peak |T| "
-        f"{s['peak_complementary_db']:.2f} dB; |S| reaches -3 dB at " + (f"{bw:.4g} Hz" if bw else "no frequency"),
+        f"{s['peak_complementary_db']:.2f} dB; |S| rises through -3 dB at "
+        + (f"{bw:.4g} Hz (rejection bandwidth)" if bw else "no frequency"),
         "  rejection at the lines:   "
         + "   ".join(
-            f"{r['frequency_hz']:g} Hz: |S| {r['sensitivity_db']:.1f} dB, w->e {r['w_to_error_db']:.1f} dB"
+            # w->e is None (-inf dB) on an axis without Dw
+            f"{r['frequency_hz']:g} Hz: |S| {r['sensitivity_db']:.1f} dB, w->e {_f(r['w_to_error_db'], '.1f')} dB"
             for r in s["lines"]
         ),
         "  poles (slowest first): "
@@ -150,11 +167,17 @@ def _compare_rows(config, d, lines_hz):
     return rows
 
 
+def _crossing(s) -> str:
+    """The worst crossover in 10 columns, with ``(n)`` when the loop crosses 0 dB ``n > 1`` times."""
+    n = len(s["crossovers_hz"])
+    return _f(s["crossover_hz"], "10.4g") if n < 2 else f"{s['crossover_hz']:.4g} ({n})".rjust(10)
+
+
 def _table(rows, lines_hz) -> list[str]:
     head = f"  {'method':28s} {'crossover':>10s} {'PM':>6s} {'DM':>7s} {'peak|S|':>8s} {'alpha':>6s} " + " ".join(
         f"{'|S|@' + format(f, 'g'):>9s}" for f in lines_hz
     )
-    out = ["baselines (Hz, deg, samples, dB):", head]
+    out = ["baselines (Hz, deg, samples, dB; crossover (n): the worst of n crossovers):", head]
     for m, _, s in rows:
         if m.sampled is None:  # the row could not be built: a baseline's failure is not the design's
             out.append(f"  {m.name:28s} not compared: {m.reason}")
@@ -163,7 +186,7 @@ def _table(rows, lines_hz) -> list[str]:
             out.append(f"  {m.name:28s} unstable at Ts (spectral radius {m.sampled.rho:.4g}): no margins")
             continue
         out.append(
-            f"  {m.name:28s} {_f(s['crossover_hz'], '10.4g')} {_f(s['phase_margin_deg'], '6.1f')} "
+            f"  {m.name:28s} {_crossing(s)} {_f(s['phase_margin_deg'], '6.1f')} "
             f"{_f(s['delay_margin_samples'], '7.3g')} {_f(s['peak_sensitivity_db'], '8.2f')} "
             f"{_f(s['disk_margin']['alpha'], '6.3g')} " + " ".join(_f(r["sensitivity_db"], "9.1f") for r in s["lines"])
         )
