@@ -46,16 +46,63 @@ def d_delay():
 
 # --- the issue's table, measured independently (python-control on the generated header's equations) ---
 
+# How far the designed K may sit from the K that issue 11 measured its table with. The sampled LQR
+# LMI's K is not reproducible beyond the solver's path: d01's K moved by 4.6e-4 relative between
+# OpenBLAS' Prescott and Haswell kernels ([-90.270, -30.194] against [-90.312, -30.208], issue 19),
+# and so did its crossover (1126.5 against 1127.0 Hz). 1e-3 is twice that. L is not solved for
+# (the bandwidth observer is a closed form), and every figure is checked at the K it was designed with.
+GAIN_SPREAD = 1e-3
+
+# The issue's figures as it printed them, each with half a unit of its last digit: it rounded
+# (alpha 0.426 is printed 0.43, which truncation would have made 0.42).
+ISSUE_R01 = {
+    "crossover_hz": (1126, 0.5),
+    "phase_margin_deg": (45.5, 0.05),
+    "delay_margin_samples": (0.56, 0.005),
+    "delay_margin_s": (112e-6, 0.5e-6),
+    "peak_sensitivity_db": (9.1, 0.05),
+    "alpha": (0.43, 0.005),
+    "s10_db": (-61.8, 0.05),
+}
+ISSUE_R100 = {
+    "crossover_hz": (362, 0.5),
+    "phase_margin_deg": (65.7, 0.05),
+    "delay_margin_samples": (2.5, 0.05),
+    "peak_sensitivity_db": (2.2, 0.05),
+    "alpha": (1.28, 0.005),
+    "s10_db": (-50.5, 0.05),
+}
+
+
+def issue_figures(a) -> dict:
+    return {
+        "crossover_hz": a.crossover_hz,
+        "phase_margin_deg": a.phase_margin_deg,
+        "delay_margin_samples": a.delay_margin_samples,
+        "delay_margin_s": a.delay_margin_s,
+        "peak_sensitivity_db": a.peak_sensitivity_db,
+        "alpha": a.disk.alpha,
+        "s10_db": a.lines([10.0])[0]["sensitivity_db"],
+    }
+
+
+def assert_reproduces(d, table):
+    """Each figure of ``d``'s loop within the issue's printed half unit plus the most it moves when each
+    entry of K moves by ``GAIN_SPREAD`` relative (the corners of that box, each analysed)."""
+    at = issue_figures(loop_margins(d.axis, d.controller))
+    K = d.controller.K
+    moved = {k: 0.0 for k in table}
+    for signs in np.ndindex(*(2,) * K.size):
+        Kc = K * (1 + GAIN_SPREAD * (2 * np.reshape(signs, K.shape) - 1))
+        corner = issue_figures(loop_margins(d.axis, d.controller.with_gains(K=Kc)))
+        for k in table:
+            moved[k] = max(moved[k], abs(corner[k] - at[k]))
+    for k, (printed, half_unit) in table.items():
+        assert abs(at[k] - printed) <= half_unit + moved[k], (k, at[k], printed, half_unit, moved[k])
+
 
 def test_reproduces_the_issue_table_for_the_paper_weights(d01):
-    a = loop_margins(d01.axis, d01.controller)
-    assert a.crossover_hz == pytest.approx(1126, abs=1.0)  # the issue prints it to the Hz (1126.6)
-    assert a.phase_margin_deg == pytest.approx(45.5, abs=0.05)
-    assert a.delay_margin_samples == pytest.approx(0.56, abs=0.005)
-    assert a.delay_margin_s == pytest.approx(112e-6, abs=0.5e-6)
-    assert a.peak_sensitivity_db == pytest.approx(9.1, abs=0.05)
-    assert a.disk.alpha == pytest.approx(0.43, abs=0.005)
-    assert a.lines([10.0])[0]["sensitivity_db"] == pytest.approx(-61.8, abs=0.05)
+    assert_reproduces(d01, ISSUE_R01)
 
 
 def test_reproduces_the_issue_table_for_the_printed_gains():
@@ -70,13 +117,7 @@ def test_reproduces_the_issue_table_for_the_printed_gains():
 
 
 def test_reproduces_the_issue_table_for_R_100(d100):
-    a = loop_margins(d100.axis, d100.controller)
-    assert a.crossover_hz == pytest.approx(362, abs=0.5)
-    assert a.phase_margin_deg == pytest.approx(65.7, abs=0.05)
-    assert a.delay_margin_samples == pytest.approx(2.5, abs=0.05)
-    assert a.peak_sensitivity_db == pytest.approx(2.2, abs=0.05)
-    assert a.disk.alpha == pytest.approx(1.28, abs=0.005)
-    assert a.lines([10.0])[0]["sensitivity_db"] == pytest.approx(-50.5, abs=0.05)
+    assert_reproduces(d100, ISSUE_R100)
 
 
 # --- python-control on the loop built here: scipy ZOH plant, controller = Jacobians of the CasADi step ---
@@ -139,19 +180,21 @@ def test_margins_match_python_control(which, request):
     d = request.getfixturevalue(which)
     P, C = independent_loop(d)
     Lsys = -(C * P)
-    gm, pm, wpc, wgc = control.margin(Lsys)
+    _, pm, _, wgc = control.margin(Lsys)
     a = loop_margins(d.axis, d.controller)
     assert a.phase_margin_deg == pytest.approx(pm, abs=1e-6)
     assert 2 * np.pi * a.crossover_hz == pytest.approx(wgc, rel=1e-8)
-    if np.isfinite(gm):
-        assert a.gain_margin_db == pytest.approx(20 * np.log10(gm), abs=1e-6)
-        assert 2 * np.pi * a.phase_crossover_hz == pytest.approx(wpc, rel=1e-8)
-    else:
-        # python-control's margin() does not count z = -1, where L is real: the crossing at Nyquist.
-        L_nyq = complex(Lsys(-1.0))
-        assert L_nyq.real < 0 and abs(L_nyq.imag) < 1e-9 * abs(L_nyq)
-        assert a.gain_margin_db == pytest.approx(-20 * np.log10(abs(L_nyq)), abs=1e-9)
-        assert a.phase_crossover_hz == pytest.approx(0.5 / d.controller.Ts)
+    # The gain margin is not compared with margin()'s: its phase crossings are the roots of a
+    # polynomial on the unit circle, and L has a pole at z = 1 (the observer's integrator), where
+    # Im L = 0 is degenerate. Whether margin() reports that root (|L| ~ 1e7 there: a gain margin of
+    # -152 dB for d01 with OpenBLAS' Haswell kernel, -120 dB for d100 with Prescott) or drops it turns
+    # on the last bits of the designed gains; and it never counts z = -1. So the reference is the
+    # definition evaluated here: every sign change of Im L with Re L < 0 on a dense grid of
+    # python-control's frequency response, refined by brentq, plus z = -1, the one nearest 0 dB.
+    f_nyq = 0.5 / d.controller.Ts
+    gm_db, f_pc = independent_gain_margin(Lsys, f_nyq)
+    assert a.gain_margin_db == pytest.approx(gm_db, abs=1e-6)
+    assert a.phase_crossover_hz == pytest.approx(f_pc, rel=1e-8)
     f = np.geomspace(0.1, 2500, 40)
     Lref = control.frequency_response(Lsys, 2 * np.pi * f).complex.ravel()
     fr = a.at(f)
@@ -261,6 +304,9 @@ def test_every_crossover_of_a_preset():
     P, C = independent_loop(d)
     Lsys = -(C * P)
     fc, pm = independent_crossings(Lsys)
+    # python-control falls back to its 'frd' method on this loop (it warns): the dense grid is a second count
+    dense = grid_roots(Lsys, lambda v: np.abs(v) - 1, lambda v: abs(v) - 1, 1e-3, 2500 * (1 - 1e-9))
+    assert np.allclose(fc, dense, rtol=1e-9)
     a = loop_margins(d.axis, d.controller)
     assert len(a.crossovers_hz) == len(fc) >= 1
     assert np.allclose(a.crossovers_hz, fc, rtol=1e-8)
