@@ -84,7 +84,7 @@ class Method:
         ``controller``.
     reason : str or None
         Why the row is not compared: the error that building it raised, as ``"ErrorClass: message"``
-        (the words ``lqrdob design`` would print for that row's config). None for a built row.
+        (worded as the ``lqrdob`` command words an error). None for a built row.
     """
 
     kind: MethodKind
