@@ -239,7 +239,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
     while i > 0 and ok[i - 1]:
         i -= 1
     if i == 0:
-        return 10.0 ** grid[0], figs[0], ()  # at the floor: design_for_targets warns
+        return float(10.0 ** grid[0]), figs[0], ()  # at the floor: design_for_targets warns
     lo, hi, f_lo, f_hi = grid[i - 1], grid[i], figs[i - 1], figs[i]
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
@@ -249,7 +249,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
         else:
             lo, f_lo = mid, f_mid
     # The targets that fail just below the chosen R are the ones that stop it there.
-    return 10.0**hi, f_hi, tuple(k for k in targets if not _meets(f_lo, {k: targets[k]}))
+    return float(10.0**hi), f_hi, tuple(k for k in targets if not _meets(f_lo, {k: targets[k]}))
 
 
 def _key(config: Config) -> tuple:
@@ -293,7 +293,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
         rho, at_bound, binding = _CACHE[key]
     else:
         rho, _, binding = choose_weighting(config)
-        at_bound = rho <= 10.0**FLOOR * (1 + 1e-9)
+        at_bound = bool(rho <= 10.0**FLOOR * (1 + 1e-9))
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
