@@ -35,9 +35,11 @@ def significant(M, digits: int = SIGNIFICANT) -> np.ndarray:
 
 def exact_affine(c: np.ndarray, A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``c + A x``, each entry an exactly rounded sum of exactly rounded products: no BLAS, the same bits anywhere."""
-    c, A, x = (np.asarray(m, dtype=float) for m in (c, A, x))
-    out = np.empty(np.broadcast_shapes(c.shape, (A.shape[0], x.shape[1])))
-    for i in range(out.shape[0]):
-        for j in range(out.shape[1]):
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    x = np.asarray(x, dtype=float).reshape(A.shape[1], -1)
+    c = np.asarray(c, dtype=float).reshape(A.shape[0], x.shape[1])
+    out = np.empty(c.shape)
+    for i in range(c.shape[0]):
+        for j in range(c.shape[1]):
             out[i, j] = math.fsum([float(c[i, j]), *(float(A[i, k]) * float(x[k, j]) for k in range(A.shape[1]))])
     return out

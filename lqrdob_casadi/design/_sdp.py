@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import threading
 import warnings
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -48,3 +52,28 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
         ) from None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {relax}")
+
+
+# Compiling an LMI into the solver's form costs ten times solving it. The design's LMIs are built
+# once per shape with cvxpy Parameters for their data (DPP), kept here, and re-solved with new data:
+# one bounded cache, least recently used first out; the lock makes a shared problem safe to solve
+# from several threads (one at a time).
+MAX_PROBLEMS = 16
+_PROBLEMS: OrderedDict[tuple, Any] = OrderedDict()
+LOCK = threading.RLock()
+
+
+def cached_problem(key: tuple, build: Callable[[], Any]) -> Any:
+    """The problem ``build()`` makes for ``key`` (its shape), built once and kept (at most ``MAX_PROBLEMS``).
+
+    Call it, set the parameters and solve while holding :data:`LOCK`.
+    """
+    with LOCK:
+        if key in _PROBLEMS:
+            _PROBLEMS.move_to_end(key)
+            return _PROBLEMS[key]
+        value = build()
+        _PROBLEMS[key] = value
+        while len(_PROBLEMS) > MAX_PROBLEMS:
+            _PROBLEMS.popitem(last=False)
+        return value

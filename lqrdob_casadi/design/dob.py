@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import DesignInfeasibleError
 from ..model.axis import Axis, ReferenceModel
-from ._sdp import solve
+from ._sdp import LOCK, cached_problem, solve
 
 __all__ = ["ObserverMethod", "DobDesign", "dob_lmi", "bandwidth_gain"]
 
@@ -209,13 +209,33 @@ def dob_lmi(
     sc = observer_scaling(axis, ref, K, L)
     # The solver's answer can still miss its own inequalities where the storage's blocks must differ
     # by decades (a slow reference model coupled through the uncertainty): then the coordinates are
-    # refined from that answer, so its storage has a unit diagonal, and the LMIs solved again.
-    for _ in range(ROUNDS):
-        P1, P2, P3, mu, miss = _solve_scaled(axis, ref, K, L, gamma, sc, solver)
+    # refined from that answer, so its storage has a unit diagonal, and the LMIs solved again. Where
+    # the solver gives up without an answer, the next coordinates come from each block's own
+    # Lyapunov storage, the shape the LMIs' storage takes when the couplings are weak.
+    for attempt in range(ROUNDS):
+        try:
+            P1, P2, P3, mu, miss = _solve_scaled(axis, ref, K, L, gamma, sc, solver)
+        except DesignInfeasibleError:
+            if attempt == ROUNDS - 1:
+                raise
+            sc = sc.refined(*_block_storages(axis, ref, K, L))
+            continue
         if miss <= 0:
             break
         sc = sc.refined(P1, P2, P3)
     return DobDesign(L=L, P1=P1, P2=P2, P3=P3, mu=mu, gamma=float(gamma), method=ObserverMethod(method))
+
+
+def _block_storages(axis: Axis, ref: ReferenceModel, K, L) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each block's own Lyapunov storage: ``He(P1 Acl) = -I``, ``P2 = 1 / (2 L B1)``, ``He(P3 Ar) = -I``."""
+    import scipy.linalg as sla
+
+    Acl = axis.A1 + axis.B1 @ K
+    nx = axis.nx
+    P1 = sla.solve_continuous_lyapunov(Acl.T, -np.eye(nx))
+    P3 = sla.solve_continuous_lyapunov(ref.Ar.T, -np.eye(nx))
+    LB1 = float((L @ axis.B1)[0, 0])
+    return _sym(P1), np.array([[1.0 / (2.0 * LB1) if LB1 > 0 else 1.0]]), _sym(P3)
 
 
 def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: ObserverScaling, solver):
@@ -224,22 +244,59 @@ def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: Obser
     ``miss`` is the largest eigenvalue, after Jacobi scaling, by which the solver's answer violates
     its own inequalities in the scaled coordinates (``<= 0``: none).
     """
-    import cvxpy as cp
-
     nx, nw = axis.nx, axis.nw
     Tx, td, Tr, om = sc.Tx, sc.td, sc.Tr, sc.omega
     Txi, Tri, rt = np.linalg.inv(Tx), np.linalg.inv(Tr), np.sqrt(om)
-    # The loop's blocks in the scaled coordinates (see ObserverScaling).
-    Acl = Txi @ (axis.A1 + axis.B1 @ K) @ Tx / om
-    B1 = Txi @ axis.B1 * td / om
-    LB1 = float((L @ axis.B1)[0, 0]) / om
-    Dw, LDw = Txi @ axis.Dw / rt, L @ axis.Dw / (td * rt)
-    D2, LD2 = Txi @ axis.D2 / rt, L @ axis.D2 / (td * rt)
-    EEx, EEr = (T.T @ axis.E1.T @ axis.E1 @ T / om for T in (Tx, Tr))
-    Ar, Br = Tri @ ref.Ar @ Tr / om, Tri @ ref.Br / rt
-    dprime = 1.0 / (td * rt)
     C1x, C1r = axis.C1 @ Tx, axis.C1 @ Tr
+    # The loop's blocks in the scaled coordinates (see ObserverScaling).
+    data = {
+        "Acl": Txi @ (axis.A1 + axis.B1 @ K) @ Tx / om,
+        "B1": Txi @ axis.B1 * td / om,
+        "LB1": float((L @ axis.B1)[0, 0]) / om,
+        "Dw": Txi @ axis.Dw / rt,
+        "LDw": L @ axis.Dw / (td * rt),
+        "D2": Txi @ axis.D2 / rt,
+        "LD2": L @ axis.D2 / (td * rt),
+        "EEx": Tx.T @ axis.E1.T @ axis.E1 @ Tx / om,
+        "EEr": Tr.T @ axis.E1.T @ axis.E1 @ Tr / om,
+        "Ar": Tri @ ref.Ar @ Tr / om,
+        "Br": Tri @ ref.Br / rt,
+        "dprime": 1.0 / (td * rt),
+        "CCxx": C1x.T @ C1x,
+        "CCxr": C1x.T @ C1r,
+        "CCrr": C1r.T @ C1r,
+        "g2": float(gamma) ** 2,
+    }
+    problem, par, var, Lam, M37 = cached_problem(("observer", nx, nw), lambda: _observer_problem(nx, nw))
+    with LOCK:
+        for k, v in data.items():
+            par[k].value = v
+        solve(
+            problem,
+            what="the observer LMIs (33) and (37)",
+            relax=_observer_remedy(axis, ref, K, L, gamma, sc),
+            solver=solver,
+        )
+        P1z, P2z, P3z = _solved(var["P1"]), _solved(var["P2"]), _solved(var["P3"])
+        miss = max(_jacobi_max_eig(M) for M in (Lam.value, M37.value, -P1z, -P2z, -P3z))
+        mu = float(_solved(var["mu"]))
+    return (_sym(Txi.T @ P1z @ Txi), _sym(P2z / td**2), _sym(Tri.T @ P3z @ Tri), mu, miss)
 
+
+def _observer_problem(nx: int, nw: int):
+    """(33) + (37) for ``nx`` states and ``nw`` inputs of ``w``, the loop's blocks as cvxpy Parameters (DPP).
+
+    Returns ``(problem, parameters, variables, Lam, M37)``; the parameters are named as in
+    ``_solve_scaled``'s ``data``.
+    """
+    import cvxpy as cp
+
+    shapes = {
+        "Acl": (nx, nx), "B1": (nx, 1), "LB1": (), "Dw": (nx, nw), "LDw": (1, nw), "D2": (nx, 1), "LD2": (1, 1),
+        "EEx": (nx, nx), "EEr": (nx, nx), "Ar": (nx, nx), "Br": (nx, 1), "dprime": (), "CCxx": (nx, nx),
+        "CCxr": (nx, nx), "CCrr": (nx, nx), "g2": (),
+    }  # fmt: skip
+    q = {k: cp.Parameter(v) for k, v in shapes.items()}
     P1 = cp.Variable((nx, nx), symmetric=True)
     P2 = cp.Variable((1, 1), symmetric=True)
     P3 = cp.Variable((nx, nx), symmetric=True)
@@ -247,19 +304,21 @@ def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: Obser
     Z = np.zeros
     # Block order: e_x, e_d, x_r, w, d', r, the two slack pairs of Lemma 2 for P1 D2 and L~ D2.
     top = [
-        _he(P1 @ Acl) + (b1 + b3) * EEx,
-        P1 @ B1,
+        _he(P1 @ q["Acl"]) + (b1 + b3) * q["EEx"],
+        P1 @ q["B1"],
         Z((nx, nx)),
-        P1 @ Dw,
+        P1 @ q["Dw"],
         Z((nx, 1)),
         Z((nx, 1)),
-        cp.hstack([P1 @ D2, P1 @ D2]),
+        cp.hstack([P1 @ q["D2"]] * 2),
         Z((nx, 2)),
     ]
+    e_d = [None, -2 * q["LB1"] * P2, Z((1, nx)), -P2 @ q["LDw"], q["dprime"] * P2, Z((1, 1)), Z((1, 2))]
+    x_r = [None, None, _he(P3 @ q["Ar"]) + (b2 + a4) * q["EEr"], Z((nx, nw)), Z((nx, 1)), P3 @ q["Br"]]
     rows = [
         top,
-        [None, -2 * LB1 * P2, Z((1, nx)), -P2 @ LDw, dprime * P2, Z((1, 1)), Z((1, 2)), cp.hstack([P2 @ LD2] * 2)],
-        [None, None, _he(P3 @ Ar) + (b2 + a4) * EEr, Z((nx, nw)), Z((nx, 1)), P3 @ Br, Z((nx, 2)), Z((nx, 2))],
+        [*e_d, cp.hstack([P2 @ q["LD2"]] * 2)],
+        [*x_r, Z((nx, 2)), Z((nx, 2))],
         [None] * 3 + [-mu * np.eye(nw), Z((nw, 1)), Z((nw, 1)), Z((nw, 2)), Z((nw, 2))],
         [None] * 4 + [-mu * np.eye(1), Z((1, 1)), Z((1, 2)), Z((1, 2))],
         [None] * 5 + [-mu * np.eye(1), Z((1, 2)), Z((1, 2))],
@@ -270,12 +329,12 @@ def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: Obser
         for j in range(i):
             rows[i][j] = rows[j][i].T
     Lam = cp.bmat(rows)
-    g2 = gamma**2
+    g2 = q["g2"]
     M37 = cp.bmat(
         [
-            [C1x.T @ C1x - g2 * P1, Z((nx, 1)), C1x.T @ C1r],
+            [q["CCxx"] - g2 * P1, Z((nx, 1)), q["CCxr"]],
             [Z((1, nx)), -g2 * P2, Z((1, nx))],
-            [C1r.T @ C1x, Z((nx, 1)), C1r.T @ C1r - g2 * P3],
+            [q["CCxr"].T, Z((nx, 1)), q["CCrr"] - g2 * P3],
         ]
     )
     # (33) is homogeneous in (P~, betas, mu), and the loop's parts may need storage of very different
@@ -286,27 +345,14 @@ def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: Obser
     lam_margin = cp.hstack([t1] * nx + [t2] + [t3] * nx + [mu] * (nw + 2) + [b1, b2, b3, a4])
     cons = [
         Lam << -eps * cp.diag(lam_margin),
-        M37 << -g2 * eps * cp.diag(cp.hstack([t1] * nx + [t2] + [t3] * nx)),
+        M37 << -eps * g2 * cp.diag(cp.hstack([t1] * nx + [t2] + [t3] * nx)),
         P1 >> eps * t1 * np.eye(nx),
         P2 >> eps * t2 * np.eye(1),
         P3 >> eps * t3 * np.eye(nx),
         *(b >= 0 for b in (b1, b2, b3, a4)),
     ]
-    solve(
-        cp.Problem(cp.Minimize(mu), cons),
-        what="the observer LMIs (33) and (37)",
-        relax=_observer_remedy(axis, ref, K, L, gamma, sc),
-        solver=solver,
-    )
-    P1z, P2z, P3z = _solved(P1), _solved(P2), _solved(P3)
-    miss = max(_jacobi_max_eig(M) for M in (Lam.value, M37.value, -P1z, -P2z, -P3z))
-    return (
-        _sym(Txi.T @ P1z @ Txi),
-        _sym(P2z / td**2),
-        _sym(Tri.T @ P3z @ Tri),
-        float(_solved(mu)),
-        miss,
-    )
+    variables = {"P1": P1, "P2": P2, "P3": P3, "mu": mu}
+    return cp.Problem(cp.Minimize(mu), cons), q, variables, Lam, M37
 
 
 def _jacobi_max_eig(M) -> float:
