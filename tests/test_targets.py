@@ -4,6 +4,7 @@ python-control and by closing the loop with the delay), the smallest R, and the 
 from __future__ import annotations
 
 import dataclasses
+import json
 import tomllib
 
 import control
@@ -12,10 +13,12 @@ import pytest
 from test_frequency import independent_loop, paper_with
 
 from lqrdob_casadi.analysis.margins import loop_margins
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design import design, targets
 from lqrdob_casadi.design.targets import TargetsInfeasibleError
 from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError
 from lqrdob_casadi.model.config import load_preset, parse, preset_text
+
+from conftest import run_cli
 
 TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
 
@@ -147,3 +150,18 @@ def test_analyze_reports_the_chosen_weighting(capsys):
     s = json.loads(capsys.readouterr().out)
     assert s["weighting"]["targets"] == TARGETS
     assert s["peak_sensitivity_db"] <= 6.0 and s["delay_margin_samples"] >= 1.0
+
+
+def test_targets_that_do_not_bind_widen_the_search_and_say_so():
+    # A 40 dB peak is met by every stable loop of this axis: nothing stops R from falling, so the
+    # search widens to its floor and the design must say the targets did not choose R.
+    cfg = load_preset("paper")
+    loose = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets={"peak_sensitivity_db": 40.0}))
+    d = design(loose)
+    assert d.weighting.at_bound
+    assert d.weighting.rho < 10.0 ** targets.DECADES[0]  # below the first range: it widened
+    assert any("do not bind" in w for w in d.warnings)
+    # Second route: the frequency analysis of the designed loop, well inside the target.
+    assert loop_margins(d.axis, d.controller).peak_sensitivity_db < 40.0
+    out = run_cli("design", "--preset", "paper", "--json")  # the preset's own targets do bind: no warning
+    assert not any("do not bind" in w for w in json.loads(out.stdout)["warnings"])

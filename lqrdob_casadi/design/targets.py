@@ -38,7 +38,7 @@ from .matching import match_reference
 __all__ = ["TargetDesign", "TargetsInfeasibleError", "choose_weighting", "design_for_targets", "loop_figures"]
 
 DECADES = (-4, 8)  # the first search range of rho = R / R_config, in decades
-FLOOR = -16  # how far the range widens downwards while the targets still hold at its lower end
+FLOOR = -8  # how far the range widens downwards while the targets still hold at its lower end
 REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relative)
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
@@ -175,9 +175,10 @@ def _riccati_family(ax, Q, R, Ts):
     return gain
 
 
-def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
-    """``(rho, figures, binding)``: the smallest scale on ``R`` whose loop (nominal Riccati gain) meets
-    the targets, its figures, and the targets that fail just below it.
+def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool]:
+    """``(rho, figures, binding, at_bound)``: the smallest scale on ``R`` whose loop (nominal Riccati
+    gain) meets the targets, its figures, the targets that fail just below it, and whether what stops
+    ``R`` is the search's floor or a Riccati solve that fails below it rather than a target.
 
     Raises
     ------
@@ -206,7 +207,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
             K = gain(10.0**log_rho)
         except (np.linalg.LinAlgError, ValueError):
             # A Riccati solve that fails this far out has no loop to offer: it meets no target.
-            return _figures_of(config, None, vertices=())
+            return dict(_figures_of(config, None, vertices=()), riccati_failed=True)
         return _figures_of(config, dataclasses.replace(ctrl0, K=K), vertices=(0.0,))
 
     grid = np.arange(DECADES[0], DECADES[1] + 1, dtype=float)
@@ -239,7 +240,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
     while i > 0 and ok[i - 1]:
         i -= 1
     if i == 0:
-        return float(10.0 ** grid[0]), figs[0], ()  # at the floor: design_for_targets warns
+        return float(10.0 ** grid[0]), figs[0], (), True  # at the floor: design_for_targets warns
     lo, hi, f_lo, f_hi = grid[i - 1], grid[i], figs[i - 1], figs[i]
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
@@ -249,7 +250,8 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...]]:
         else:
             lo, f_lo = mid, f_mid
     # The targets that fail just below the chosen R are the ones that stop it there.
-    return float(10.0**hi), f_hi, tuple(k for k in targets if not _meets(f_lo, {k: targets[k]}))
+    binding = tuple(k for k in targets if not _meets(f_lo, {k: targets[k]}))
+    return float(10.0**hi), f_hi, binding, bool(f_lo.get("riccati_failed", False))
 
 
 def _key(config: Config) -> tuple:
@@ -292,8 +294,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     if key in _CACHE:
         rho, at_bound, binding = _CACHE[key]
     else:
-        rho, _, binding = choose_weighting(config)
-        at_bound = bool(rho <= 10.0**FLOOR * (1 + 1e-9))
+        rho, _, binding, at_bound = choose_weighting(config)
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
@@ -316,7 +317,8 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
         warn = (
             f"[lqr] targets do not bind: R = {R0 * rho:.3g} ({rho:.0e} x the config's) still meets "
             + ", ".join(f"{k} {v:g}" for k, v in targets.items())
-            + "; the search stops there because a lower R gives a gain the double-precision design cannot carry. "
-            "Tighten the targets, or raise Q's weight on the error you want rejected",
+            + "; the search stops there because a lower R gives a gain the double-precision design cannot carry "
+            "(or a 1e-8 x R the loop would not need). Tighten the targets, or raise Q's weight on the error you "
+            "want rejected",
         )
     return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)
