@@ -64,6 +64,7 @@ DESIGN_JSON_KEYS = {
     "Ts",
     "u_max",
     "lqr_method",
+    "lqr_source",
     "observer_method",
     "K1",
     "K2",
