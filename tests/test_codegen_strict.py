@@ -149,7 +149,11 @@ def test_delay_design_vectors_replay_through_the_c_step_to_1e_12(tmp_path):
 def test_codegen_without_u_max_warns_on_stderr_and_in_the_header(tmp_path, capsys):
     from lqrdob_casadi.cli import main
 
-    assert main(["codegen", "--preset", "paper", "-o", str(tmp_path), "--no-vectors"]) == 0
+    # Without --unbounded the limit is required: a usage error (exit 2) naming the key and the option.
+    assert main(["codegen", "--preset", "paper", "-o", str(tmp_path / "refused"), "--no-vectors"]) == 2
+    err = capsys.readouterr().err
+    assert "[loop] u_max" in err and "--unbounded" in err and not (tmp_path / "refused").exists()
+    assert main(["codegen", "--preset", "paper", "-o", str(tmp_path), "--no-vectors", "--unbounded"]) == 0
     err = capsys.readouterr().err
     assert "UNBOUNDED" in err and "u_max" in err
     h = (tmp_path / "lqrdob.h").read_text()

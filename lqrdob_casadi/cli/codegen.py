@@ -46,6 +46,11 @@ def add_arguments(p) -> None:
         help="latch FAULT and output 0 after N rejected samples in a row "
         f"(default: {FAULT_AFTER_S * 1e3:g} ms of samples)",
     )
+    p.add_argument(
+        "--unbounded",
+        action="store_true",
+        help="allow a design without [loop] u_max: the step's output is then unbounded (never for hardware)",
+    )
     p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
 
@@ -61,6 +66,22 @@ def _margins(target) -> dict:
     }
 
 
+def _require_limit(config, args) -> None:
+    """Refuse a config without ``[loop] u_max`` unless ``--unbounded`` says so, before any design work.
+
+    The limit must be inside the step: the observer is fed the applied ``u``, so a clamp outside the
+    step leaves it believing the unclamped ``u`` acted and ``d_hat`` winds up (codegen/README.md).
+    """
+    from ..errors import ConfigError
+
+    if math.isinf(config.loop.u_max) and not args.unbounded:
+        raise ConfigError(
+            f"{config.name!r} has no [loop] u_max: the generated step's output would be unbounded; "
+            "give [loop] u_max (the driver's range, V), or --unbounded to generate it anyway "
+            "(expected a finite u_max or --unbounded; got neither)"
+        )
+
+
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
     from ..ccode.target import controller_target
@@ -71,6 +92,7 @@ def run(args) -> int:
         prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max, fault_after=args.fault_after
     )
     config = load_config(args)
+    _require_limit(config, args)
     d = design(config)
     target = controller_target(config, args.controller, knob=args.knob, design=d)
     as_designed = target.controller is d.controller  # the certified design, with its warnings
