@@ -54,5 +54,12 @@ def design_header(d: Design) -> str:
     opts = CodegenOptions()
     lines["D_INPUT_MAX"] = _real(opts.input_max) if np.isfinite(opts.input_max) else "REAL_MAX"
     lines["D_FAULT_AFTER"] = f"{opts.fault_samples(c.Ts)}u"
+    # The generated step's leaky bucket and latch word (ccode.options).
+    from lqrdob_casadi.ccode.options import ARMED_WORD, FAULT_DOWN, FAULT_UP
+
+    lines["D_FAULT_UP"] = f"{FAULT_UP}u"
+    lines["D_FAULT_DOWN"] = f"{FAULT_DOWN}u"
+    lines["D_FAULT_LIMIT"] = f"{opts.fault_samples(c.Ts) * FAULT_UP}u"
+    lines["D_ARMED"] = f"0x{ARMED_WORD:08X}u"
     body = "\n".join(f"#define {k} {v}" for k, v in lines.items())
     return f"/* written by benchmarks/design_header.py for {d.config.name!r} */\n{body}\n"

@@ -26,7 +26,7 @@ STRICT = ["-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion"
 STRICT_C = ["-std=c99", *STRICT, "-Wstrict-prototypes", "-Wmissing-prototypes", "-O2"]
 STRICT_CXX = ["-x", "c++", "-std=c++11", *STRICT, "-Wmissing-declarations", "-O2"]
 # The advisory MISRA C:2012 rules the generated C deviates from, as codegen/README.md documents them.
-MISRA_DEVIATIONS = {"2.5", "8.7"}
+MISRA_DEVIATIONS = {"2.5"}
 M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 
 

@@ -255,9 +255,9 @@ unsigned gen_step(const double *x, double r, double *u) { return lqrdob_step(&g,
 unsigned hc_step(const double *x, double r, double *u) { return hand_contract_step(&h, x, r, u); }
 double gen_d_hat(void) { return lqrdob_d_hat(&g); }
 double hc_d_hat(void) { return hand_contract_d_hat(&h); }
-/* The counters and the flags: n_rejected, n_in_a_row, flags. */
-void gen_counts(unsigned *o) { o[0] = g.n_rejected; o[1] = g.n_in_a_row; o[2] = g.flags; }
-void hc_counts(unsigned *o) { o[0] = h.n_rejected; o[1] = h.n_in_a_row; o[2] = h.flags; }
+/* The counters and the flags: n_rejected, fault_level (the leaky bucket), flags. */
+void gen_counts(unsigned *o) { o[0] = g.n_rejected; o[1] = g.fault_level; o[2] = g.flags; }
+void hc_counts(unsigned *o) { o[0] = h.n_rejected; o[1] = h.fault_level; o[2] = h.flags; }
 /* What the step committed: e_r, sigma, r_prev, held u, d_hat, u_raw. */
 void gen_state(double *o) { int i; for (i = 0; i < 4; ++i) o[i] = g.s[i]; o[4] = g.u; o[5] = g.d_hat; o[6] = g.u_raw; }
 void hc_state(double *o) { int i; for (i = 0; i < 4; ++i) o[i] = h.s[i]; o[4] = h.u; o[5] = h.d_hat; o[6] = h.u_raw; }
@@ -344,12 +344,14 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
     c.both_init()
     ug, uh = dbl(), dbl()
     scale = float(np.max(np.abs(u)))
-    worst, flags_seen, n_rejected, n_in_a_row, latched = 0.0, set(), 0, 0, False
+    # The README's leaky bucket: +8 a rejection, -1 an accepted sample, latched at 8 fault_after.
+    up, down, limit = 8, 1, 8 * fault_after
+    worst, flags_seen, n_rejected, level, latched = 0.0, set(), 0, 0, False
     sg, sh, cg, ch = (dbl * 7)(), (dbl * 7)(), (ctypes.c_uint * 3)(), (ctypes.c_uint * 3)()
     for k in range(len(rs)):
         if k == init_at:
             c.both_init()
-            n_rejected, n_in_a_row, latched = 0, 0, False
+            n_rejected, level, latched = 0, 0, False
         if k == poison_at:
             c.poison(dbl(1e308))
         xv = (dbl * 2)(*xs[k])
@@ -366,16 +368,16 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
         else:
             want = None  # accepted: 0 or SATURATED
         if want in (REJECTED_INPUT, REJECTED_RESULT):
-            n_rejected, n_in_a_row = n_rejected + 1, min(n_in_a_row + 1, fault_after)
-            latched = n_in_a_row >= fault_after
+            n_rejected, level = n_rejected + 1, min(level + up, limit)
+            latched = level >= limit
             want |= FAULT if latched else 0
         elif want is None:
-            n_in_a_row = 0
+            level = max(level - down, 0)
         assert fg == fh, (k, fg, fh)
         assert fg == want if want is not None else fg in (0, SATURATED), (k, fg, want)
         c.gen_counts(cg)
         c.hc_counts(ch)
-        assert list(cg) == list(ch) == [n_rejected, n_in_a_row, fg], (k, list(cg), list(ch))
+        assert list(cg) == list(ch) == [n_rejected, level, fg], (k, list(cg), list(ch))
         if fg & (FAULT | REJECTED_RESULT):
             assert ug.value == uh.value == 0.0, k
         flags_seen.add(fg)

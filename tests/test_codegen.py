@@ -513,7 +513,10 @@ def test_cmake_add_subdirectory_builds_a_firmware_like_target(gen, tmp_path):
 def test_cli_codegen_writes_the_folder_and_rejects_a_bad_prefix(tmp_path, capsys):
     from lqrdob_casadi.cli import main
 
-    assert main(["codegen", "--preset", "paper", "-o", str(tmp_path), "--real", "float", "--no-vectors", "--unbounded"]) == 0
+    assert (
+        main(["codegen", "--preset", "paper", "-o", str(tmp_path), "--real", "float", "--no-vectors", "--unbounded"])
+        == 0
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lqrdob.c", "lqrdob.h"]
     assert "No actuator limit" in (tmp_path / "lqrdob.h").read_text()  # the paper preset has no u_max
     assert main(["codegen", "-o", str(tmp_path), "--prefix", "Tilt"]) == 2

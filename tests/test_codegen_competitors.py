@@ -164,7 +164,10 @@ def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(tmp_path):
         (["--controller", "pid", "--params", "--knob", "300"], "--params"),
         (["--controller", "pid", "--knob", "-1"], "--knob"),
         (["--controller", "pid", "--preset", "paper", "--unbounded"], "--knob"),
-        (["--controller", "pid", "--preset", "paper", "--knob", "300"], "--unbounded"),  # no u_max  # no spectral scenario to tune on
+        (
+            ["--controller", "pid", "--preset", "paper", "--knob", "300"],
+            "--unbounded",
+        ),  # no u_max  # no spectral scenario to tune on
     ]:
         argv = [
             "codegen",

@@ -142,12 +142,120 @@ def test_n_consecutive_rejections_latch_a_fault_with_zero_output_until_init(real
     np.testing.assert_allclose(u, from_rest(d, x, r), rtol=1e-6 if real == "float" else 1e-15)
 
 
-def test_rejections_that_are_not_consecutive_do_not_latch_a_fault():
-    c = controller(design_of(U_MAX, 0), fault_after=3)
-    for _ in range(10):
-        assert c.step([math.nan, 0.0], 1.0)[1] == REJECTED_INPUT
-        assert c.step([math.nan, 0.0], 1.0)[1] == REJECTED_INPUT
-        assert c.step([0.0, 0.0], 1.0)[1] & FAULT == 0
+def _bucket_latches_at(pattern, n, fault_after, up=8, down=1):
+    """The documented leaky bucket (codegen/README.md), written out: the sample index that latches, or None."""
+    level = 0
+    for k in range(n):
+        if pattern(k):
+            level = min(level + up, up * fault_after)
+            if level >= up * fault_after:
+                return k
+        else:
+            level = max(level - down, 0)
+    return None
+
+
+def test_intermittent_faults_latch_49_bad_then_1_good_repeated():
+    # Issue 21: 49 bad samples, 1 good, repeated, was 98 % rejected and never latched.
+    d = design_of(U_MAX, 0)
+    c = controller(d)
+    h = render(d).files["lqrdob.h"]
+    assert "#define LQRDOB_FAULT_UP 8u" in h and "#define LQRDOB_FAULT_DOWN 1u" in h and "LQRDOB_FAULT_LIMIT 400u" in h
+
+    def bad(k):
+        return k % 50 != 49
+
+    want = _bucket_latches_at(bad, 10_000, 50)
+    assert want == 51  # 49 x 8 - 1 = 391 after the first cycle; 399, then 407 >= 400 at its 2nd rejection
+    for k in range(10_000):
+        u, flags = c.step([math.nan, 0.0] if bad(k) else [0.01, 0.0], 1.0)
+        if flags & FAULT:
+            break
+    assert k == want and (u, flags) == (0.0, REJECTED_INPUT | FAULT)
+    assert c.state()["faulted"]
+    assert c.step([0.01, 0.0], 1.0) == (0.0, FAULT)  # a good sample does not clear the latch
+
+
+@pytest.mark.parametrize("every, latches", [(10, False), (8, True)])
+def test_the_bucket_latches_when_more_than_1_in_9_samples_is_rejected(every, latches):
+    # 1 in 10 rejected drains faster than it fills (8 up, 9 down per period); 1 in 8 fills (8 up, 7 down).
+    c = controller(design_of(U_MAX, 0), fault_after=5)
+
+    def bad(k):
+        return k % every == 0
+
+    want = _bucket_latches_at(bad, 5000, 5)
+    assert (want is not None) == latches
+    seen = None
+    for k in range(5000):
+        if c.step([math.nan, 0.0] if bad(k) else [0.01, 0.0], 1.0)[1] & FAULT:
+            seen = k
+            break
+    assert seen == want
+
+
+def test_the_latch_is_a_check_word_a_zeroed_or_overwritten_state_outputs_the_safe_value():
+    import ctypes
+
+    c = controller(design_of(U_MAX, 0), safe_output=0.25)
+    x, r = [0.01, 0.0], 1.0
+    assert c.step(x, r)[1] == 0
+    # The flags word is informational: a latched fault is not cleared by writing 0 to it.
+    for _ in range(50):
+        c.step([math.nan, 0.0], r)
+    assert c.state()["faulted"] and c.step(x, r) == (0.25, FAULT)
+    real = 8  # double
+    flags_at = real * (c.ns + 3) + 2 * 4  # s[NS], u, d_hat, u_raw, n_rejected, fault_level, then flags
+    ctypes.memset(ctypes.addressof(c._state) + flags_at, 0, 4)
+    assert c.state()["flags"] == 0 and c.step(x, r) == (0.25, FAULT)
+    # A state that was zeroed (never initialised) is not armed: the safe output, not a step from garbage.
+    ctypes.memset(ctypes.addressof(c._state), 0, ctypes.sizeof(c._state))
+    assert c.step(x, r) == (0.25, FAULT)
+    c.reset()
+    assert c.step(x, r)[1] == 0
+
+
+def test_the_safe_output_is_what_a_latched_fault_and_an_overflow_output():
+    from lqrdob_casadi.errors import ConfigError
+
+    c = controller(design_of(U_MAX, 0), safe_output=-0.5, fault_after=3)
+    huge = float(np.finfo(np.float64).max) / 2
+    c.set_s([huge, huge, 0.0, 0.0])
+    assert c.step([0.1, 0.1], 1.0) == (-0.5, REJECTED_RESULT)
+    for _ in range(2):
+        u, flags = c.step([math.nan, 0.0], 1.0)
+    assert (u, flags) == (-0.5, REJECTED_INPUT | FAULT)
+    h = render(design_of(U_MAX, 0), CodegenOptions(safe_output=-0.5)).files["lqrdob.h"]
+    assert "#define LQRDOB_SAFE_OUTPUT (-0.5)" in h
+    with pytest.raises(
+        ConfigError, match=r"safe_output \(--safe-output\) must lie within \[-u_max, u_max\] = \[-2, 2\]; got 3"
+    ):
+        render(design_of(U_MAX, 0), CodegenOptions(safe_output=3.0))
+
+
+def test_codegen_safe_output_option_reaches_the_header_and_bad_values_exit_2(tmp_path, capsys):
+    from codegen_support import CODEGEN
+
+    from lqrdob_casadi.cli import main
+
+    cfg = str(CODEGEN / "paper-2V.toml")
+    assert main(["codegen", cfg, "-o", str(tmp_path), "--no-vectors", "--safe-output", "0.1"]) == 0
+    assert "#define LQRDOB_SAFE_OUTPUT (0.1)" in (tmp_path / "lqrdob.h").read_text()
+    capsys.readouterr()
+    assert main(["codegen", cfg, "-o", str(tmp_path / "b"), "--no-vectors", "--safe-output", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "safe_output" in err and "got 5" in err
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_a_lowered_u_max_limits_the_held_output_at_once(real):
+    d = design_of(U_MAX, 0)
+    c = controller(d, real=real, params=True)
+    p = controller_parameters(d.controller).copy()
+    u, flags = c.step([0.3, 0.0], 1.0, p=p)
+    assert (u, flags) == (-U_MAX, 1)  # saturated
+    p[-1] = 0.5
+    assert c.step([math.nan, 0.0], 1.0, p=p) == (-0.5, REJECTED_INPUT)  # held, within the new limit
 
 
 def closed_loop(c, d, n, fault=lambda k: None):
@@ -238,3 +346,75 @@ def test_from_rest_every_sample_within_an_accepted_input_bound_is_computed_witho
                 assert not flags & REJECTED_RESULT
                 raw = float(controller_step(d.controller)([x0, x1], r, np.zeros(d.controller.ns))[3])
                 assert c.state()["u_raw"] == pytest.approx(raw, rel=1e-5)
+
+
+# ---- issue 21: re-arm after a latched fault, bumpless ------------------------------------------------------
+
+
+def _run(c, d, xs0, n, *, r, dist, delay, feed=None, u_applied=0.0):
+    """``n`` samples of the C step on the nominal ZOH plant from plant state ``xs0`` (constant d, r).
+
+    ``feed(k, x)`` may return what the step reads instead of ``x``. With ``delay = 1`` the plant applies
+    the previous sample's output. Returns the plant state, the output applied last, and every u.
+    """
+    axis = d.axis
+    Phi, Gam = zoh(axis.A1, axis.B1, TS)
+    x, applied, us = np.array(xs0, float), u_applied, []
+    for k in range(n):
+        read = feed(k, x) if feed is not None else x
+        u, _ = c.step(read, r)
+        us.append(u)
+        now = applied if delay else u
+        x = Phi @ x + Gam[:, 0] * (now + dist)
+        applied = u
+    return x, applied, np.array(us)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_same_point(delay):
+    d = design_of(U_MAX, delay)
+    dist, r = 0.5, 0.1  # V of input disturbance, rad of reference: within the 2 V limit throughout
+    Phi, Gam = zoh(d.axis.A1, d.axis.B1, TS)
+    # Where the mirror comes to rest under the disturbance alone (u = 0, the safe output): numpy, exact ZOH.
+    x_eq = -np.linalg.solve(Phi - np.eye(2), Gam[:, 0] * dist)
+    # A fault-free controller that has held that position under d for 15 s (its reference model and
+    # observer settled there), then r steps to 0.1: the first u it gives is the bumpless answer.
+    ref = controller(d)
+    ref_model = d.config.ref
+    m_r = -np.linalg.solve(ref_model.Ar, np.asarray(ref_model.Br, float).reshape(-1))  # xr at rest per unit r
+    x_a, applied_a, _ = _run(ref, d, x_eq, 75_000, r=float(x_eq[0] / m_r[0]), dist=dist, delay=delay)
+    assert abs(applied_a) < 1e-6 and np.allclose(x_a, x_eq, rtol=0, atol=1e-9)  # holding it takes u = 0
+    u_fault_free = ref.step(x_a, r)[0]
+    # The same controller tracking r, then a 2 s sensor outage: latched, u = 0, the mirror drifts to x_eq
+    # (its slowest mode, exp(-12.9 t), is down to 6e-12 after 2 s).
+    c = controller(d)
+    x, applied, _ = _run(c, d, np.zeros(2), 5000, r=r, dist=dist, delay=delay)
+    x, applied, us = _run(
+        c, d, x, 10_000, r=r, dist=dist, delay=delay, feed=lambda k, x: [math.nan, math.nan], u_applied=applied
+    )
+    assert c.state()["faulted"] and us[-1] == 0.0
+    x, applied, _ = _run(c, d, x, 1, r=r, dist=dist, delay=delay, u_applied=applied)  # still latched: u = 0
+    assert applied == 0.0 and np.allclose(x, x_eq, rtol=0, atol=1e-9)
+    assert c.rearm(x, applied) == 0 and not c.state()["faulted"]
+    assert c.state()["d_hat"] == pytest.approx(dist, rel=1e-6)  # the observer starts at the true d
+    u_rearm = c.step(x, r)[0]
+    # init instead: the reference model and observer from zero (issue 21: u = -2.79 V, d_hat = 2.13 V).
+    c2 = controller(d)
+    u_init = c2.step(x, r)[0]
+    print(
+        f"delay {delay}: first u after rearm {u_rearm:.9g} V, fault-free {u_fault_free:.9g} V, after init {u_init:.9g} V"
+    )
+    assert abs(u_rearm - u_fault_free) < 1e-6, (u_rearm, u_fault_free)
+    assert abs(u_init - u_fault_free) > 0.1, (u_init, u_fault_free)
+
+
+def test_rearm_refuses_an_implausible_measurement_and_stays_latched():
+    c = controller(design_of(U_MAX, 0), fault_after=2)
+    for _ in range(2):
+        c.step([math.nan, 0.0], 1.0)
+    assert c.state()["faulted"]
+    for x, u in (([math.nan, 0.0], 0.0), ([2e6, 0.0], 0.0), ([0.0, 0.0], math.inf)):
+        assert c.rearm(x, u) == -1  # LQRDOB_REARM_BAD_INPUT
+        assert c.state()["faulted"] and c.step([0.0, 0.0], 1.0) == (0.0, FAULT)
+    assert c.rearm([0.0, 0.0], 5.0) == 0  # an applied output beyond the limit is held at the limit
+    assert c.state()["u"] == U_MAX

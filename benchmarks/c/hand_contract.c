@@ -21,16 +21,18 @@ void hand_contract_init(hand_contract_state *s)
 {
     rest(s);
     s->n_rejected = 0;
-    s->n_in_a_row = 0;
+    s->fault_level = 0;
     s->flags = 0;
+    s->armed = D_ARMED;
 }
 
 static uint32_t reject(hand_contract_state *s, REAL *u, uint32_t flag)
 {
     s->n_rejected++;
-    if (s->n_in_a_row < D_FAULT_AFTER) s->n_in_a_row++;
-    if (s->n_in_a_row >= D_FAULT_AFTER) {
+    if (s->fault_level < D_FAULT_LIMIT) s->fault_level += D_FAULT_UP;
+    if (s->fault_level >= D_FAULT_LIMIT) {
         flag |= HC_FLAG_FAULT;
+        s->armed = 0;
         s->u = 0;
     }
     s->flags = flag;
@@ -45,8 +47,9 @@ uint32_t hand_contract_step(hand_contract_state *s, const REAL x[HAND_CONTRACT_N
     REAL x0, x1, e0, e1, rp, xr0, xr1, d_hat, u_raw, un, sigma, n0, n1, dr, sum;
     uint32_t flags = 0;
 
-    if (s->flags & HC_FLAG_FAULT) {
+    if (s->armed != D_ARMED) {
         s->flags = HC_FLAG_FAULT;
+        s->u = 0;
         *u = 0;
         return HC_FLAG_FAULT;
     }
@@ -92,7 +95,7 @@ uint32_t hand_contract_step(hand_contract_state *s, const REAL x[HAND_CONTRACT_N
     s->u = un;
     s->d_hat = d_hat;
     s->u_raw = u_raw;
-    s->n_in_a_row = 0;
+    s->fault_level = (s->fault_level > D_FAULT_DOWN) ? s->fault_level - D_FAULT_DOWN : 0;
     s->flags = flags;
     *u = un;
     return flags;

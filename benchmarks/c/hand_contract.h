@@ -4,7 +4,7 @@
  * The arithmetic of hand_step.c (see hand_step.h for the equations) inside the contract of the
  * generated lqrdob.h (codegen/README.md, "What a sample does, and the flags"), written the way a
  * firmware engineer would:
- *   0. while HC_FLAG_FAULT is latched: *u = 0, HC_FLAG_FAULT is returned, nothing else;
+ *   0. while the fault is latched (s->armed is not D_ARMED): *u = 0, HC_FLAG_FAULT is returned, nothing else;
  *   1. any of x[i], r NaN, +-Inf or beyond +-D_INPUT_MAX (each tested on its own, by comparison):
  *      the sample is rejected, *u is the last safe output, the state is not advanced,
  *      HC_FLAG_REJECTED_INPUT is returned;
@@ -14,8 +14,9 @@
  *      their sum first (finite sum: every result finite), the generated step's fast path too;
  *   4. otherwise the state is committed, *u = u, and 0 or HC_FLAG_SATURATED (u != u_raw, only for
  *      a design with an actuator limit, D_UMAX) is returned.
- * A rejection counts in n_rejected and n_in_a_row; after D_FAULT_AFTER in a row the step latches
- * HC_FLAG_FAULT and outputs 0 until hand_contract_init. s->flags holds the last return value.
+ * A rejection counts in n_rejected and adds D_FAULT_UP to the leaky bucket fault_level, an accepted
+ * sample drains D_FAULT_DOWN; at D_FAULT_LIMIT the step latches HC_FLAG_FAULT (armed = 0) and outputs 0
+ * until hand_contract_init. s->flags holds the last return value.
  *
  * The names and the state's layout follow the generated API (<prefix>_init, <prefix>_step,
  * <prefix>_state, <prefix>_real, <PREFIX>_NX) with the prefix hand_contract, so that one harness
@@ -45,8 +46,9 @@ typedef struct {
     REAL d_hat;               /* disturbance estimate of the last accepted sample */
     REAL u_raw;               /* control before the actuator limit, last accepted sample */
     uint32_t n_rejected;      /* samples rejected since init (wraps around) */
-    uint32_t n_in_a_row;      /* consecutive rejected samples, up to D_FAULT_AFTER */
+    uint32_t fault_level;     /* leaky bucket: +D_FAULT_UP a rejection, -D_FAULT_DOWN an accepted sample */
     uint32_t flags;           /* return value of the last step */
+    uint32_t armed;           /* D_ARMED while running: the fault latch */
 } hand_contract_state;
 
 void hand_contract_init(hand_contract_state *s);

@@ -13,11 +13,12 @@ import re
 import casadi as ca
 import numpy as np
 
-from ..errors import CodegenError
+from ..design.controller import DiscreteController
+from ..errors import CodegenError, ConfigError
 from ..symbolic import parameter_layout
 from .bound import magnitude_bound
 from .core import CoreSource, c_literal
-from .options import CodegenOptions
+from .options import ARMED_WORD, FAULT_DOWN, FAULT_UP, CodegenOptions
 from .target import PARAMETER_DOCS, Target, u_limit
 
 __all__ = ["context", "casadi_int_type", "state_units", "PARAMETER_DOCS"]
@@ -102,6 +103,23 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str) -> N
         )
 
 
+def _rearm(ctrl, lit) -> dict | None:
+    """The numbers of a bumpless re-arm of the DOB-LQR (None for a competitor): ``g`` and ``L``.
+
+    ``g = Gamma' (Phi - I) / (Gamma' Gamma)``: the least-squares disturbance that holds the plant at
+    ``x`` under ``u_applied`` is ``d = -g x - u_applied`` (exact at rest), and the observer starts
+    there, ``sigma = d - L x``.
+    """
+    if not isinstance(ctrl, DiscreteController):
+        return None
+    gam = np.asarray(ctrl.Gamma, float).reshape(-1)
+    gg = float(gam @ gam)
+    if not gg > 0:
+        raise CodegenError("Gamma is zero: the plant has no input, and no controller can be generated for it")
+    g = gam @ np.asarray(ctrl.Phi_minus_I, float) / gg
+    return {"g": [lit(float(v)) for v in g], "L": [lit(float(v)) for v in np.asarray(ctrl.L, float).reshape(-1)]}
+
+
 def _blocks(layout, values, lit):
     """``parameter_layout``-shaped rows (name, rows, cols, size, offset, doc[, literals])."""
     out, k = [], 0
@@ -137,6 +155,12 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         if values is not None
         else []
     )
+    safe = float(options.safe_output)
+    if not abs(safe) <= u_max:
+        raise ConfigError(
+            f"safe_output (--safe-output) must lie within [-u_max, u_max] = [{-u_max:g}, {u_max:g}]; got {safe:g}"
+        )
+    fault_after = options.fault_samples(ctrl.Ts)
     bounded = u_max < math.inf or options.params
     sat = (
         "u       = min(max(u_raw, -u_max), u_max)       (by comparison; no libm)"
@@ -167,8 +191,18 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "rate_hz": f"{1 / ctrl.Ts:g}",
         "u_max": c_literal(u_max, real) if math.isfinite(u_max) else None,
         "input_max": c_literal(options.input_max, real) if math.isfinite(options.input_max) else None,
-        "fault_after": options.fault_samples(ctrl.Ts),
-        "fault_after_ms": f"{options.fault_samples(ctrl.Ts) * ctrl.Ts * 1e3:g}",
+        "fault_after": fault_after,
+        "fault_after_ms": f"{fault_after * ctrl.Ts * 1e3:g}",
+        "fault_up": FAULT_UP,
+        "fault_down": FAULT_DOWN,
+        "fault_limit": fault_after * FAULT_UP,
+        "fault_ratio": f"{(FAULT_UP + FAULT_DOWN) / FAULT_DOWN:g}",
+        "armed_word": f"0x{ARMED_WORD:08X}",
+        "safe_output": c_literal(safe, real),
+        "safe_output_hex": safe.hex(),
+        "safe_abs": c_literal(abs(safe), real),
+        "u_lim": "prm->u_max" if options.params else (f"{P}_U_MAX" if math.isfinite(u_max) else f"{P}_REAL_MAX"),
+        "rearm": _rearm(ctrl, lit),
         "parameters": params,
         "parameters_hex": [] if values is None else [float(v).hex() for v in values],
         "x": [dict(index=i, name=n, macro=_ident(n), unit=x_units[i]) for i, n in enumerate(axis.state_names)],

@@ -8,7 +8,18 @@ from dataclasses import dataclass
 
 from ..errors import ConfigError
 
-__all__ = ["CONTROLLERS", "REALS", "VECTORS", "INPUT_MAX", "FAULT_AFTER_S", "CodegenOptions"]
+__all__ = [
+    "CONTROLLERS",
+    "REALS",
+    "VECTORS",
+    "INPUT_MAX",
+    "FAULT_AFTER_S",
+    "FAULT_UP",
+    "FAULT_DOWN",
+    "FAULT_AFTER_MAX",
+    "ARMED_WORD",
+    "CodegenOptions",
+]
 
 REALS = ("double", "float")
 # The names `lqrdob codegen --controller` takes, and the family (design.competitors.FAMILIES) each is.
@@ -22,6 +33,20 @@ INPUT_MAX = 1e6
 # Default time of consecutive rejected samples after which the step latches FAULT and outputs 0:
 # 10 ms, 50 samples at 5 kHz (codegen/README.md says why).
 FAULT_AFTER_S = 0.010
+# The leaky bucket of the fault counter: a rejected sample adds FAULT_UP, an accepted one drains
+# FAULT_DOWN, and the fault latches at FAULT_UP * fault_after. So fault_after rejections in a row
+# latch from an empty bucket (10 ms by default), and over a long run the bucket fills whenever more
+# than FAULT_DOWN / (FAULT_UP + FAULT_DOWN) = 1 in 9 samples is rejected: a sensor that fails that
+# often is faulty even when it never fails 50 times in a row (issue 21: 49 bad + 1 good, repeated,
+# was 98 % rejected and never latched when only rejections in a row counted). A full bucket drains
+# in fault_after * FAULT_UP / FAULT_DOWN accepted samples (80 ms by default): that is its memory.
+FAULT_UP = 8
+FAULT_DOWN = 1
+# fault_after * FAULT_UP must fit a uint32_t with room for one more FAULT_UP.
+FAULT_AFTER_MAX = (2**32 - 1) // FAULT_UP - 1
+# The value of <prefix>_state.armed while the controller runs; any other value (a zeroed or
+# never-initialised state, an accidental write) is a latched fault. Neither 0 nor all ones.
+ARMED_WORD = 0xA5C3_3C5A
 
 
 @dataclass(frozen=True)
@@ -41,8 +66,13 @@ class CodegenOptions:
         A sample with ``|x_i|`` or ``|r|`` above this (or NaN) is rejected as implausible; ``inf``
         rejects only NaN and Inf. Units of the state.
     fault_after : int or None
-        Consecutive rejected samples after which the step latches ``<PREFIX>_FLAG_FAULT`` and
-        outputs 0 until ``<prefix>_init``; None: ``round(FAULT_AFTER_S / Ts)``.
+        Rejected samples in a row, from an empty fault bucket, after which the step latches
+        ``<PREFIX>_FLAG_FAULT`` and outputs ``safe_output`` until ``<prefix>_rearm`` or
+        ``<prefix>_init``; None: ``round(FAULT_AFTER_S / Ts)``. The bucket's rates are
+        :data:`FAULT_UP` and :data:`FAULT_DOWN`.
+    safe_output : float
+        The output while the fault is latched and after an overflow (units of u); within
+        ``[-u_max, u_max]`` of a design with a limit.
     """
 
     prefix: str = "lqrdob"
@@ -50,6 +80,7 @@ class CodegenOptions:
     params: bool = False
     input_max: float = INPUT_MAX
     fault_after: int | None = None
+    safe_output: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.prefix, str) or not _PREFIX.match(self.prefix) or self.prefix.endswith("_"):
@@ -65,8 +96,11 @@ class CodegenOptions:
         if isinstance(im, bool) or not isinstance(im, (int, float)) or math.isnan(im) or im <= 0:
             raise ConfigError(f"input_max must be a positive number (units of the state) or inf; got {im!r}")
         fa = self.fault_after
-        if fa is not None and (isinstance(fa, bool) or not isinstance(fa, int) or not 1 <= fa <= 2**31 - 1):
-            raise ConfigError(f"fault_after must be a whole number of samples from 1 to 2**31 - 1; got {fa!r}")
+        if fa is not None and (isinstance(fa, bool) or not isinstance(fa, int) or not 1 <= fa <= FAULT_AFTER_MAX):
+            raise ConfigError(f"fault_after must be a whole number of samples from 1 to {FAULT_AFTER_MAX}; got {fa!r}")
+        so = self.safe_output
+        if isinstance(so, bool) or not isinstance(so, (int, float)) or not math.isfinite(so):
+            raise ConfigError(f"safe_output must be a finite number (units of u); got {so!r}")
 
     def fault_samples(self, Ts: float) -> int:
         """``fault_after``, or the samples of ``FAULT_AFTER_S`` at ``Ts`` (at least 1)."""

@@ -124,6 +124,8 @@ class CController:
         ]
         self._get = getattr(lib, f"{n}_get")
         self._set_s = getattr(lib, f"{n}_set_s")
+        self._rearm = getattr(lib, f"{n}_rearm_d")
+        self._rearm.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double]
         self._step_params = None
         self._params_set = None
         if sil.options.params:
@@ -167,9 +169,9 @@ class CController:
 
     def state(self) -> dict:
         """The ``<prefix>_state`` fields: ``s`` (``s[<PREFIX>_S_*]``), ``u``, ``d_hat``, ``u_raw``, ``flags``,
-        ``n_rejected``, ``n_in_a_row``."""
+        ``n_rejected``, ``fault_level`` (the leaky bucket) and ``faulted`` (the latch, ``<prefix>_faulted``)."""
         ns = self.ns
-        v = np.zeros(ns + 6)
+        v = np.zeros(ns + 7)
         self._get(ctypes.byref(self._state), v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
         return {
             "s": v[:ns].copy(),
@@ -178,8 +180,16 @@ class CController:
             "u_raw": v[ns + 2],
             "flags": int(v[ns + 3]),
             "n_rejected": int(v[ns + 4]),
-            "n_in_a_row": int(v[ns + 5]),
+            "fault_level": int(v[ns + 5]),
+            "faulted": bool(v[ns + 6]),
         }
+
+    def rearm(self, x, u_applied: float) -> int:
+        """``<prefix>_rearm(s, x, u_applied)``: 0, or ``<PREFIX>_REARM_BAD_INPUT`` (-1, the state unchanged)."""
+        xv = np.ascontiguousarray(x, dtype=float)
+        return int(
+            self._rearm(ctypes.byref(self._state), xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), float(u_applied))
+        )
 
     def set_s(self, s) -> None:
         """Load ``s = (e_r, sigma, r_prev)`` into the state (the other fields stay)."""

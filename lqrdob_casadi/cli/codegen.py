@@ -43,8 +43,15 @@ def add_arguments(p) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="latch FAULT and output 0 after N rejected samples in a row "
-        f"(default: {FAULT_AFTER_S * 1e3:g} ms of samples)",
+        help="latch FAULT and output the safe value after N rejected samples in a row from a clean record; "
+        f"intermittent rejections fill the same leaky bucket (default: {FAULT_AFTER_S * 1e3:g} ms of samples)",
+    )
+    p.add_argument(
+        "--safe-output",
+        type=float,
+        default=0.0,
+        metavar="V",
+        help="the output while the fault is latched and after an overflow (default 0; within +-u_max)",
     )
     p.add_argument(
         "--unbounded",
@@ -89,7 +96,12 @@ def run(args) -> int:
 
     check_output_dir(args.output, "-o")
     options = CodegenOptions(
-        prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max, fault_after=args.fault_after
+        prefix=args.prefix,
+        real=args.real,
+        params=args.params,
+        input_max=args.input_max,
+        fault_after=args.fault_after,
+        safe_output=args.safe_output,
     )
     config = load_config(args)
     _require_limit(config, args)
@@ -127,6 +139,7 @@ def run(args) -> int:
                     "u_max": u_max if math.isfinite(u_max) else None,
                     "input_max": options.input_max if math.isfinite(options.input_max) else None,
                     "fault_after": code.context["fault_after"],
+                    "safe_output": options.safe_output,
                     "certified": bool(d.certified) if as_designed else None,
                     "margins": margins,
                     "warnings": list(d.warnings) if as_designed else [],

@@ -65,17 +65,36 @@ static void {{ p }}_rest({{ p }}_state *s)
     s->u_raw = ({{ p }}_real)0;
 }
 
-/* A rejected sample: the output held, or 0 once {{ P }}_FAULT_AFTER samples in a row were rejected. */
-static uint32_t {{ p }}_reject({{ p }}_state *s, {{ p }}_real *u, uint32_t flag)
+/* v limited to [-lim, lim] by comparison; a NaN lim (refused before it gets here) would leave v. */
+static {{ p }}_real {{ p }}_clamp({{ p }}_real v, {{ p }}_real lim)
+{
+    {{ p }}_real out = v;
+    if (v > lim) {
+        out = lim;
+    } else if (v < -lim) {
+        out = -lim;
+    } else {
+        /* within the limit: unchanged */
+    }
+    return out;
+}
+
+/* A rejected sample: the held output (limited to the u_max in force now), or the safe output once
+   the leaky bucket is full. Each rejection adds {{ P }}_FAULT_UP; the bucket never exceeds
+   {{ P }}_FAULT_LIMIT, a multiple of it, so the sum cannot wrap. */
+static uint32_t {{ p }}_reject({{ p }}_state *s, {{ p }}_real *u, uint32_t flag, {{ p }}_real u_lim)
 {
     uint32_t flags = flag;
     s->n_rejected++;
-    if (s->n_in_a_row < {{ P }}_FAULT_AFTER) {
-        s->n_in_a_row++;
+    if (s->fault_level < {{ P }}_FAULT_LIMIT) {
+        s->fault_level += {{ P }}_FAULT_UP;
     }
-    if (s->n_in_a_row >= {{ P }}_FAULT_AFTER) {
+    if (s->fault_level >= {{ P }}_FAULT_LIMIT) {
         flags |= {{ P }}_FLAG_FAULT;
-        s->u = ({{ p }}_real)0;
+        s->armed = 0u; /* latched: only {{ p }}_init or {{ p }}_rearm write {{ P }}_ARMED back */
+        s->u = {{ P }}_SAFE_OUTPUT;
+    } else {
+        s->u = {{ p }}_clamp(s->u, u_lim);
     }
     s->flags = flags;
     *u = s->u;
@@ -86,12 +105,19 @@ void {{ p }}_init({{ p }}_state *s)
 {
     {{ p }}_rest(s);
     s->n_rejected = 0u;
-    s->n_in_a_row = 0u;
+    s->fault_level = 0u;
     s->flags = 0u;
+    s->armed = {{ P }}_ARMED;
+}
+
+int {{ p }}_faulted(const {{ p }}_state *s)
+{
+    return (s->armed == {{ P }}_ARMED) ? 0 : 1;
 }
 {% if params %}
 
-int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src)
+/* 0 if every number is finite and u_max is a usable limit, else the {{ P }}_PARAMS_* error. */
+static int {{ p }}_params_check(const {{ p }}_params *src)
 {
     int ok = 1;
     int status;
@@ -109,14 +135,179 @@ int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src)
 {% endfor %}
     if (ok == 0) {
         status = {{ P }}_PARAMS_NOT_FINITE;
-    } else if (!(src->u_max > ({{ p }}_real)0)) { /* NaN fails this too */
+    } else if (!((src->u_max > ({{ p }}_real)0) && (src->u_max >= {{ safe_abs }}))) { /* NaN fails this too */
         status = {{ P }}_PARAMS_BAD_U_MAX;
     } else {
-        *dst = *src;
         status = {{ P }}_PARAMS_OK;
     }
     return status;
 }
+{% endif %}
+{% if rearm %}
+
+{% if params %}
+int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+{% else %}
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+{% endif %}
+{
+    {{ p }}_real d;
+    {{ p }}_real lx;
+    {{ p }}_real ua;
+{% if params %}
+    {{ p }}_real gg = ({{ p }}_real)0;
+    {{ p }}_real gi;
+    int j;
+{% endif %}
+    int i;
+    int ok;
+    int status;
+
+    ok = {{ p }}_in_range(u_applied, {{ P }}_REAL_MAX);
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
+    }
+{% if params %}
+    if ((ok != 0) && ({{ p }}_params_check(prm) != {{ P }}_PARAMS_OK)) {
+        ok = 0;
+    }
+{% endif %}
+    status = {{ P }}_REARM_BAD_INPUT;
+    if (ok != 0) {
+        /* The disturbance that holds the plant where it is under the applied output, in the least-squares
+           sense: (Phi - I) x + Gamma (u_applied + d) = 0, so d = -Gamma' (Phi - I) x / (Gamma' Gamma) - u_applied.
+           At rest that is the true d; d_hat starts there instead of at L x. */
+        d = -u_applied;
+        lx = ({{ p }}_real)0;
+{% if params %}
+        for (j = 0; j < {{ P }}_NX; ++j) {
+            gg += prm->Gamma[j] * prm->Gamma[j];
+        }
+        if (!(gg > ({{ p }}_real)0)) {
+            gg = ({{ p }}_real)1; /* Gamma = 0 (no input): d is not observable; the result test below refuses */
+            d = {{ P }}_REAL_MAX * ({{ p }}_real)2;
+        }
+        for (i = 0; i < {{ P }}_NX; ++i) {
+            gi = ({{ p }}_real)0;
+            for (j = 0; j < {{ P }}_NX; ++j) {
+                gi += prm->Gamma[j] * prm->Phi_minus_I[j + ({{ P }}_NX * i)];
+            }
+            d -= (gi / gg) * x[i];
+            lx += prm->L[i] * x[i];
+        }
+        ua = {{ p }}_clamp(u_applied, prm->u_max);
+{% else %}
+{% for i in range(nx) %}
+        d -= {{ rearm.g[i] }} * x[{{ i }}];
+        lx += {{ rearm.L[i] }} * x[{{ i }}];
+{% endfor %}
+        ua = {{ p }}_clamp(u_applied, {{ u_lim }});
+{% endif %}
+        if (({{ p }}_in_range(d, {{ P }}_REAL_MAX) != 0) && ({{ p }}_in_range(d - lx, {{ P }}_REAL_MAX) != 0)) {
+            /* The reference model starts at the measured state (xr = e_r + M_r r_prev = x with r_prev = 0), so it
+               asks for no jump; the observer at d, so d_hat = sigma + L x = d. */
+            for (i = 0; i < {{ P }}_NX; ++i) {
+                s->s[i] = x[i]; /* e_r is s[0 .. NX-1] ({{ P }}_S_E_R = 0) */
+            }
+            s->s[{{ P }}_S_SIGMA] = d - lx;
+            s->s[{{ P }}_S_R_PREV] = ({{ p }}_real)0;
+{% if delay %}
+            s->s[{{ P }}_S_U_PREV] = ua; /* the control applied now, which the next step's prediction uses */
+{% endif %}
+            s->u = ua;
+            s->d_hat = d;
+            s->u_raw = ua;
+            s->fault_level = 0u;
+            s->flags = 0u;
+            s->armed = {{ P }}_ARMED;
+            status = {{ P }}_REARM_OK;
+        }
+    }
+    return status;
+}
+{% if params %}
+
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+{
+    return {{ p }}_rearm_params(s, &{{ p }}_params_default, x, u_applied);
+}
+{% endif %}
+{% else %}
+
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+{
+    int ok;
+    int i;
+    int status = {{ P }}_REARM_BAD_INPUT;
+    ok = {{ p }}_in_range(u_applied, {{ P }}_REAL_MAX);
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
+    }
+    if (ok != 0) {
+        /* The {{ family }} step has no bumpless start here: it restarts at rest, as {{ p }}_init. */
+        {{ p }}_init(s);
+        status = {{ P }}_REARM_OK;
+    }
+    return status;
+}
+{% endif %}
+{% if params %}
+
+int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src)
+{
+    int status = {{ p }}_params_check(src);
+    if (status == {{ P }}_PARAMS_OK) {
+        *dst = *src;
+    }
+    return status;
+}
+
+void {{ p }}_params_bank_init({{ p }}_params_bank *bank)
+{
+    bank->set[0] = {{ p }}_params_default;
+    bank->set[1] = {{ p }}_params_default;
+    bank->active = 0u;
+}
+
+int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src)
+{
+    /* Volatile lvalues: the compiler keeps every store to the idle set before the store that switches. */
+    volatile {{ p }}_params *dst;
+    volatile uint32_t *active = &bank->active;
+    uint32_t idle;
+{% if parameters | selectattr("size", "gt", 1) | list %}
+    int i;
+{% endif %}
+    int status = {{ p }}_params_check(src);
+    if (status == {{ P }}_PARAMS_OK) {
+        if (*active == 0u) {
+            idle = 1u;
+        } else {
+            idle = 0u;
+        }
+        dst = &bank->set[idle];
+{% for f in parameters %}
+{% if f.size == 1 %}
+        dst->{{ f.name }} = src->{{ f.name }};
+{% else %}
+        for (i = 0; i < {{ f.size }}; ++i) {
+            dst->{{ f.name }}[i] = src->{{ f.name }}[i];
+        }
+{% endif %}
+{% endfor %}
+        *active = idle; /* one aligned 32-bit store: a step sees the old set or the new one, whole */
+    }
+    return status;
+}
+{% if rearm %}
+
+int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+{
+    const volatile uint32_t *active = &bank->active;
+    uint32_t k = *active;
+    return {{ p }}_rearm_params(s, &bank->set[(k == 0u) ? 0 : 1], x, u_applied);
+}
+{% endif %}
 {% endif %}
 
 {% if params %}
@@ -134,13 +325,14 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
     uint32_t flags = 0u;
     int ok;
 
-    if ((s->flags & {{ P }}_FLAG_FAULT) != 0u) {
+    if (s->armed != {{ P }}_ARMED) { /* latched, or a state never initialised: the safe output */
         s->flags = {{ P }}_FLAG_FAULT;
-        *u = ({{ p }}_real)0;
+        s->u = {{ P }}_SAFE_OUTPUT;
+        *u = {{ P }}_SAFE_OUTPUT;
         flags = {{ P }}_FLAG_FAULT;
 {% if params %}
-    } else if (!(prm->u_max > ({{ p }}_real)0)) { /* NaN, 0 or negative: the limit would act wrongly */
-        flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS);
+    } else if (!((prm->u_max > ({{ p }}_real)0) && (prm->u_max >= {{ safe_abs }}))) { /* NaN, 0, negative: the limit would act wrongly */
+        flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS, {{ P }}_REAL_MAX);
 {% endif %}
     } else {
         /* Each input on its own (a sum could overflow where every input is plausible). */
@@ -149,7 +341,7 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
         ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_INPUT_MAX) : 0;
 {% endfor %}
         if (ok == 0) {
-            flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT);
+            flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT, {{ u_lim }});
         } else {
 {% if params %}
             /* The core reads the numbers as one vector, in parameter_layout order. */
@@ -194,7 +386,8 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
                 /* The state that overflowed means nothing any more: restart from rest, from which a
                    plausible sample cannot overflow, so the next one is accepted. */
                 {{ p }}_rest(s);
-                flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT);
+                s->u = {{ P }}_SAFE_OUTPUT;
+                flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT, {{ u_lim }});
             } else {
 {% if u_max is not none or params %}
                 if (res.u != res.u_raw) {
@@ -207,7 +400,7 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
                 s->u = res.u;
                 s->d_hat = res.d_hat;
                 s->u_raw = res.u_raw;
-                s->n_in_a_row = 0u;
+                s->fault_level = (s->fault_level > {{ P }}_FAULT_DOWN) ? (s->fault_level - {{ P }}_FAULT_DOWN) : 0u;
                 s->flags = flags;
                 *u = res.u;
             }
@@ -220,6 +413,14 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
 uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
 {
     return {{ p }}_step_params(s, &{{ p }}_params_default, x, r, u);
+}
+
+uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+{
+    /* The index is read once, here: the whole sample then uses that one set, whatever a publisher does. */
+    const volatile uint32_t *active = &bank->active;
+    uint32_t k = *active;
+    return {{ p }}_step_params(s, &bank->set[(k == 0u) ? 0 : 1], x, r, u);
 }
 {% endif %}
 

@@ -24,28 +24,35 @@
 {% endif %}
  *
  * What {{ p }}_step does, in this order:
- *   0. While {{ P }}_FLAG_FAULT is latched (below), *u = 0 and {{ P }}_FLAG_FAULT is returned; nothing else.
+ *   0. While the fault is latched (below), *u = {{ P }}_SAFE_OUTPUT and {{ P }}_FLAG_FAULT is returned; nothing else.
 {% if params %}
  *      With {{ p }}_step_params, a u_max that is not > 0 (NaN, 0, negative) rejects the sample as in 1,
  *      with {{ P }}_FLAG_REJECTED_PARAMS; {{ p }}_params_set refuses such parameters up front.
 {% endif %}
  *   1. If any x[i] or r is NaN, +-Inf or beyond the plausibility bound |v| <= {{ P }}_INPUT_MAX, the
- *      sample is rejected: *u is the last safe output (0 before the first accepted sample), the
- *      controller state s is not advanced, {{ P }}_FLAG_REJECTED_INPUT is returned.
+ *      sample is rejected: *u is the last safe output (0 before the first accepted sample), limited to the
+ *      u_max in force, the controller state s is not advanced, {{ P }}_FLAG_REJECTED_INPUT is returned.
  *   2. Otherwise the step computes, with s = ({% for r in state %}{{ r.symbol }}{{ ", " if not loop.last }}{% endfor %}):
 {% for line in law %}
  *        {{ line }}
 {% endfor %}
  *   3. Each result (u, d_hat, u_raw, every s') is tested on its own: if one is not finite the step
  *      overflowed, the state is no longer meaningful and is restarted at rest (as by {{ p }}_init, the
- *      counters aside), *u = 0 and {{ P }}_FLAG_REJECTED_RESULT is returned. From rest a sample within
+ *      counters aside), *u = {{ P }}_SAFE_OUTPUT and {{ P }}_FLAG_REJECTED_RESULT is returned. From rest a sample within
  *      {{ P }}_INPUT_MAX cannot overflow (the generator checked{{ ", for the default parameters" if params }}), so the next
  *      plausible sample is accepted.
  *   4. Otherwise the state advances, *u = u, and the return value is 0, or {{ P }}_FLAG_SATURATED when
  *      u != u_raw (the actuator limit was applied).
- * After {{ P }}_FAULT_AFTER consecutive rejected samples ({{ fault_after_ms }} ms) the step latches
- * {{ P }}_FLAG_FAULT and outputs 0 (the safe value) until {{ p }}_init is called again.
- * s->flags holds the return value of the last call, s->n_rejected counts rejected samples (wraps).
+ * Faults are counted in a leaky bucket, s->fault_level: each rejected sample adds {{ P }}_FAULT_UP, each
+ * accepted one drains {{ P }}_FAULT_DOWN. When it reaches {{ P }}_FAULT_LIMIT ({{ P }}_FAULT_AFTER rejections in a
+ * row from empty, {{ fault_after_ms }} ms;) the
+ * step latches {{ P }}_FLAG_FAULT and outputs {{ P }}_SAFE_OUTPUT until {{ p }}_rearm (bumpless) or {{ p }}_init.
+ * Intermittent faults latch: over a long run the bucket fills whenever more than
+ * {{ P }}_FAULT_DOWN / ({{ P }}_FAULT_UP + {{ P }}_FAULT_DOWN) = 1 in {{ fault_ratio }} samples is rejected.
+ * The latch is s->armed, a check word: the step runs only while it holds {{ P }}_ARMED, so a state that was
+ * zeroed, never initialised or overwritten by accident outputs the safe value too ({{ p }}_faulted reads it).
+ * s->flags holds the return value of the last call (informational: writing it changes nothing),
+ * s->n_rejected counts rejected samples (wraps).
  *
  * The tests are comparisons (v <= lim && v >= -lim), false for NaN under IEEE 754. -ffast-math and
  * -ffinite-math-only let the compiler assume there are no NaN/Inf and remove them: they are not
@@ -78,12 +85,19 @@ typedef {{ real }} {{ p }}_real;
 {% else %}
 #define {{ P }}_INPUT_MAX {{ input_max }} /* plausibility bound on |x[i]| and |r|, units of x and r */
 {% endif %}
-#define {{ P }}_FAULT_AFTER {{ fault_after }}u /* consecutive rejected samples ({{ fault_after_ms }} ms) that latch the fault */
+#define {{ P }}_FAULT_AFTER {{ fault_after }}u /* rejections in a row, from an empty bucket, that latch the fault ({{ fault_after_ms }} ms) */
+#define {{ P }}_FAULT_UP {{ fault_up }}u /* added to s->fault_level by each rejected sample */
+#define {{ P }}_FAULT_DOWN {{ fault_down }}u /* drained from s->fault_level by each accepted sample */
+#define {{ P }}_FAULT_LIMIT {{ fault_limit }}u /* = FAULT_AFTER * FAULT_UP: the level that latches the fault */
+#define {{ P }}_ARMED {{ armed_word }}u /* s->armed while the controller runs; any other value is a latched fault */
+#define {{ P }}_SAFE_OUTPUT ({{ safe_output }}) /* *u while the fault is latched and after an overflow, {{ unit(u_unit, "units of u") }} */
 #define {{ P }}_FLAG_SATURATED 1u /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
 #define {{ P }}_FLAG_REJECTED_INPUT 2u /* NaN/Inf/implausible x or r: output held, state not advanced */
 #define {{ P }}_FLAG_REJECTED_RESULT 4u /* the step overflowed: state restarted at rest, *u = 0 */
 #define {{ P }}_FLAG_REJECTED_PARAMS 8u /* {{ p }}_step_params: u_max not > 0: output held, state not advanced */
-#define {{ P }}_FLAG_FAULT 16u /* latched after {{ P }}_FAULT_AFTER rejections in a row: *u = 0 until {{ p }}_init */
+#define {{ P }}_FLAG_FAULT 16u /* latched (bucket full): *u = {{ P }}_SAFE_OUTPUT until {{ p }}_rearm or {{ p }}_init */
+#define {{ P }}_REARM_OK 0 /* {{ p }}_rearm: running again */
+#define {{ P }}_REARM_BAD_INPUT (-1) /* {{ p }}_rearm: x beyond {{ P }}_INPUT_MAX, u_applied or parameters not finite; still latched */
 #define {{ P }}_DESIGN_SHA256 "{{ design_hash }}"
 #define {{ P }}_GENERATOR_VERSION "{{ version }}"
 
@@ -94,15 +108,16 @@ typedef struct {
     {{ p }}_real d_hat; /* disturbance estimate of the last accepted sample, {{ unit(u_unit, "units of u") }} */
     {{ p }}_real u_raw; /* control before the actuator limit, last accepted sample */
     uint32_t n_rejected; /* samples rejected since init (wraps around) */
-    uint32_t n_in_a_row; /* consecutive rejected samples, up to {{ P }}_FAULT_AFTER */
-    uint32_t flags; /* return value of the last {{ p }}_step */
+    uint32_t fault_level; /* leaky bucket: +{{ P }}_FAULT_UP a rejection, -{{ P }}_FAULT_DOWN an accepted sample */
+    uint32_t flags; /* return value of the last {{ p }}_step (informational) */
+    uint32_t armed; /* {{ P }}_ARMED while running: the fault latch; read it with {{ p }}_faulted */
 } {{ p }}_state;
 {% if params %}
 
 #define {{ P }}_NP {{ np }} /* numbers in {{ p }}_params */
 #define {{ P }}_PARAMS_OK 0 /* {{ p }}_params_set: accepted */
 #define {{ P }}_PARAMS_NOT_FINITE (-1) /* {{ p }}_params_set: a number is NaN or Inf (u_max aside) */
-#define {{ P }}_PARAMS_BAD_U_MAX (-2) /* {{ p }}_params_set: u_max is not > 0 */
+#define {{ P }}_PARAMS_BAD_U_MAX (-2) /* {{ p }}_params_set: u_max is not > 0 or below |{{ P }}_SAFE_OUTPUT| */
 
 /* The controller's numbers (lqrdob_casadi.symbolic.parameter_layout), to retune without recompiling. */
 typedef struct {
@@ -118,16 +133,64 @@ typedef struct {
 /* The designed values; {{ p }}_step uses them. */
 extern const {{ p }}_params {{ p }}_params_default;
 
-/* Copies *src into *dst if every number is finite and u_max > 0 (u_max may be {{ P }}_REAL_MAX or +Inf: no limit);
- * otherwise leaves *dst as it was. Returns {{ P }}_PARAMS_OK or the {{ P }}_PARAMS_* error. Retune through this. */
+/* Copies *src into *dst if every number is finite and u_max > 0 and >= |{{ P }}_SAFE_OUTPUT| (u_max may be
+ * {{ P }}_REAL_MAX or +Inf: no limit); otherwise leaves *dst as it was. Returns {{ P }}_PARAMS_OK or the
+ * {{ P }}_PARAMS_* error. NOT safe while a step reads *dst from an interrupt: the step can see half the
+ * copy. To retune a running loop use a {{ p }}_params_bank. */
 int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
 
-/* {{ p }}_step with the numbers in *prm (set through {{ p }}_params_set; valid during the call). */
+/* {{ p }}_step with the numbers in *prm (set through {{ p }}_params_set; not written during the call). */
 uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
+
+/*
+ * Retuning a running loop: two parameter sets and the index of the one the step uses.
+ *
+ *   {{ p }}_params_bank_init(&bank);                    once, before the interrupt runs: both sets = default
+ *   {{ p }}_step_bank(&ctl, &bank, x, r, &u);           in the interrupt: reads bank->active once, uses that set
+ *   {{ p }}_params_publish(&bank, &candidate);          in the main loop: validates, writes the set the step is
+ *                                                     not using, then switches with one aligned 32-bit store
+ *
+ * Single core (one writer, preempted by the step's interrupt, which runs to completion): every step sees one
+ * whole set, old or new; a lowered u_max also limits the held output from the next sample on. Only one
+ * context may publish (a publish preempted by another publish breaks the rule).
+ * Multicore (the step on another core, or a writer that can run while a step is part-way): the rule is not
+ * enough. The writer must not publish again until every step that may have read the old index has returned
+ * (for example: publish at most once per sample period, after the step has signalled it started), and both
+ * sides need the core's memory barrier (a DMB on Arm) between the copy and the switch and after reading the
+ * index; C99 has no portable barrier, so that is the integrator's code.
+ */
+typedef struct {
+    {{ p }}_params set[2];
+    uint32_t active; /* 0 or 1: the set {{ p }}_step_bank uses; written only by {{ p }}_params_publish */
+} {{ p }}_params_bank;
+
+void {{ p }}_params_bank_init({{ p }}_params_bank *bank);
+int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src); /* {{ P }}_PARAMS_OK or error; on error nothing changes */
+uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
 {% endif %}
 
 /* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */
 void {{ p }}_init({{ p }}_state *s);
+
+{% if rearm %}
+/* Clears a latched fault bumplessly, from the measured state x and the output u_applied the driver applies
+ * now: the reference model starts at x (xr = x, it asks for no jump) and the observer at the disturbance
+ * that holds the plant at x under u_applied (d_hat = -Gamma'(Phi - I) x / Gamma'Gamma - u_applied, the true d
+ * at rest){{ "; with a delay u_prev = u_applied" if delay }}. Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT
+ * (x beyond {{ P }}_INPUT_MAX or not finite, u_applied not finite) and leaves *s as it was. */
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+{% if params %}
+int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+{% endif %}
+{% else %}
+/* Clears a latched fault: the {{ family }} step restarts at rest (as {{ p }}_init; no bumpless start for it).
+ * Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT (x or u_applied not plausible) and leaves *s as it was. */
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+{% endif %}
+
+/* 1 while the fault is latched (s->armed is not {{ P }}_ARMED), else 0. */
+int {{ p }}_faulted(const {{ p }}_state *s);
 
 /* One sample: reads x (the measured plant state, x[{{ P }}_X_*]) and r (the reference, {{ unit(r_unit, "units of C1 x") }}),
  * writes the control ({{ unit(u_unit, "units of u") }}) to *u and returns 0 or a combination of the

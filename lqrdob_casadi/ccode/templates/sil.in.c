@@ -150,7 +150,7 @@ int {{ sil }}_step_d({{ p }}_state *st, const double *x, double r, double *u)
     return flags;
 }
 
-/* out = (s[0..NS-1], u, d_hat, u_raw, flags, n_rejected, n_in_a_row) */
+/* out = (s[0..NS-1], u, d_hat, u_raw, flags, n_rejected, fault_level, faulted) */
 void {{ sil }}_get(const {{ p }}_state *st, double *out);
 void {{ sil }}_get(const {{ p }}_state *st, double *out)
 {
@@ -163,7 +163,20 @@ void {{ sil }}_get(const {{ p }}_state *st, double *out)
     out[{{ P }}_NS + 2] = (double)st->u_raw;
     out[{{ P }}_NS + 3] = (double)st->flags;
     out[{{ P }}_NS + 4] = (double)st->n_rejected;
-    out[{{ P }}_NS + 5] = (double)st->n_in_a_row;
+    out[{{ P }}_NS + 5] = (double)st->fault_level;
+    out[{{ P }}_NS + 6] = (double){{ p }}_faulted(st);
+}
+
+/* {{ p }}_rearm from doubles: its return code. */
+int {{ sil }}_rearm_d({{ p }}_state *st, const double *x, double u_applied);
+int {{ sil }}_rearm_d({{ p }}_state *st, const double *x, double u_applied)
+{
+    {{ p }}_real xv[{{ P }}_NX];
+    int i;
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        xv[i] = ({{ p }}_real)x[i];
+    }
+    return {{ p }}_rearm(st, xv, ({{ p }}_real)u_applied);
 }
 
 void {{ sil }}_set_s({{ p }}_state *st, const double *s);

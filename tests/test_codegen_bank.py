@@ -1,0 +1,170 @@
+"""Retuning a running loop (issue 21, item 1): the parameter bank of a ``--params`` build.
+
+The expected values come from the step run on each whole parameter set (``<prefix>_step_params``
+on a set no one writes, and the CasADi step ``symbolic.controller_step`` with those numbers), not
+from the bank's own output. The torn-step test runs the step from a POSIX interval timer while the
+main loop publishes (``tests/c/retune_signal.c``); the same harness on the old ``params_set`` path
+shows the tearing the bank removes, so the check is able to fail.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixture, by import)
+    REJECTED_INPUT,
+    SATURATED,
+    STRICT,
+    U_MAX,
+    design_of,
+    fresh_sil_cache,
+    run,
+)
+
+from lqrdob_casadi.ccode import CodegenOptions, generate, render
+from lqrdob_casadi.ccode.build import build_library
+from lqrdob_casadi.symbolic import controller_parameters, controller_step
+
+HARNESS = Path(__file__).parent / "c" / "retune_signal.c"
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed")
+
+
+def _lib(real):
+    """The ``--params`` build as a shared library, with its parameter count and real type for ctypes."""
+    d = design_of(U_MAX, 0)
+    code = render(d, CodegenOptions(real=real, params=True))
+    lib, _ = build_library(code.files, name=f"bank_{real}", cflags=("-std=c99", "-O2", "-fPIC"))
+    np_ = int(re.search(r"#define LQRDOB_NP (\d+)", code.files["lqrdob.h"]).group(1))
+    rt = ctypes.c_float if real == "float" else ctypes.c_double
+    return ctypes.CDLL(str(lib)), np_, rt, d
+
+
+class Bank(ctypes.Structure):
+    pass
+
+
+def _types(np_, rt):
+    # lqrdob_params is NP reals in parameter_layout order (scalars and arrays of the one real type:
+    # no padding); the bank is two of them and a uint32_t index.
+    params = rt * np_
+
+    class B(ctypes.Structure):
+        _fields_ = [("set", params * 2), ("active", ctypes.c_uint32)]
+
+    state = ctypes.c_double * 32  # larger than any lqrdob_state, 8-byte aligned
+    return params, B, state
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_publish_validates_writes_the_idle_set_and_switches(real):
+    lib, np_, rt, d = _lib(real)
+    params, B, _ = _types(np_, rt)
+    default = np.array(params.in_dll(lib, "lqrdob_params_default")[:])
+    np.testing.assert_allclose(default, controller_parameters(d.controller), rtol=1e-7 if real == "float" else 0)
+    bank = B()
+    lib.lqrdob_params_bank_init(ctypes.byref(bank))
+    assert bank.active == 0 and list(bank.set[0]) == list(bank.set[1]) == list(default)
+    cand = default * 1.25
+    assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*cand))) == 0
+    assert bank.active == 1
+    np.testing.assert_array_equal(
+        np.array(bank.set[1][:]), np.asarray(cand, dtype=np.float32 if real == "float" else float)
+    )
+    assert list(bank.set[0]) == list(default)  # the set a step may still be reading is not touched
+    for bad, code in ((math.nan, -1), (math.inf, -1)):
+        v = cand.copy()
+        v[0] = bad
+        assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*v))) == code
+    for bad_u_max in (0.0, -1.0, math.nan):
+        v = cand.copy()
+        v[-1] = bad_u_max
+        assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*v))) == -2
+    assert bank.active == 1 and list(bank.set[0]) == list(default)  # refused: nothing changed
+    assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*default))) == 0
+    assert bank.active == 0
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_step_bank_runs_the_published_set_and_a_lowered_u_max_limits_the_held_output_at_once(real):
+    lib, np_, rt, d = _lib(real)
+    params, B, state = _types(np_, rt)
+    bank, s = B(), state()
+    lib.lqrdob_params_bank_init(ctypes.byref(bank))
+    lib.lqrdob_init(ctypes.byref(s))
+    lib.lqrdob_step_bank.restype = ctypes.c_uint32
+    x, r, u = (rt * 2)(0.3, 0.0), rt(1.0), rt()
+    p = controller_parameters(d.controller)
+    raw = float(controller_step(d.controller)([0.3, 0.0], 1.0, np.zeros(4))[3])
+    assert raw < -U_MAX  # unlimited, u would be -18.2 V here
+    assert lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), x, r, ctypes.byref(u)) == SATURATED
+    assert u.value == -U_MAX
+    # A set whose u_max is 0.5 V: published, the very next sample (rejected: x is NaN) holds -0.5, not -2.
+    low = p.copy()
+    low[-1] = 0.5
+    assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*low))) == 0
+    nan = (rt * 2)(math.nan, 0.0)
+    assert lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), nan, r, ctypes.byref(u)) == REJECTED_INPUT
+    assert u.value == -0.5
+    # Accepted again: the CasADi step with the published numbers, from the same state (rest: the
+    # saturated sample advanced it, so start both from init).
+    lib.lqrdob_init(ctypes.byref(s))
+    other = p * 1.1
+    assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*other))) == 0
+    x1 = (rt * 2)(0.01, 0.02)
+    lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), x1, rt(0.2), ctypes.byref(u))
+    want = float(controller_step(d.controller, parametric=True)([0.01, 0.02], 0.2, np.zeros(4), other)[0])
+    assert u.value == pytest.approx(want, rel=1e-5 if real == "float" else 1e-13)
+
+
+def _harness(tmp_path, real, cc):
+    gen = tmp_path / f"gen-{real}"
+    generate(design_of(U_MAX, 0), gen, options=CodegenOptions(real=real, params=True), vectors=False)
+    exe = tmp_path / f"retune-{real}-{cc}"
+    run(
+        [
+            cc,
+            "-std=c99",
+            "-D_POSIX_C_SOURCE=200809L",
+            *STRICT,
+            "-Wstrict-prototypes",
+            "-Wmissing-prototypes",
+            "-O2",
+            "-I",
+            gen,
+            HARNESS,
+            gen / "lqrdob.c",
+            "-o",
+            exe,
+        ]
+    )
+    return exe
+
+
+def _counts(exe, mode, seconds=1.5, period_us=100):
+    out = run([exe, mode, seconds, period_us], timeout=60).stdout
+    m = re.fullmatch(r"steps (\d+) torn (\d+) a (\d+) b (\d+) publishes (\d+)\n", out)
+    assert m, out
+    return dict(zip(("steps", "torn", "a", "b", "publishes"), map(int, m.groups())))
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_a_timer_signal_stepping_while_main_publishes_never_sees_a_torn_set(tmp_path, real, cc):
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed")
+    c = _counts(_harness(tmp_path, real, cc), "bank")
+    assert c["steps"] > 2000 and c["publishes"] > 100 * c["steps"]  # the step landed amid publishes
+    assert c["a"] > 0 and c["b"] > 0  # both sets were in force
+    assert c["torn"] == 0, c
+
+
+def test_the_old_params_set_path_tears_under_the_same_timer(tmp_path):
+    # What the bank fixes, measured by the same harness: the check above can fail.
+    c = _counts(_harness(tmp_path, "double", "gcc"), "direct")
+    assert c["torn"] > 0, c
