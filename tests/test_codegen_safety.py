@@ -401,9 +401,7 @@ def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_s
     # init instead: the reference model and observer from zero (issue 21: u = -2.79 V, d_hat = 2.13 V).
     c2 = controller(d)
     u_init = c2.step(x, r)[0]
-    print(
-        f"delay {delay}: first u after rearm {u_rearm:.9g} V, fault-free {u_fault_free:.9g} V, after init {u_init:.9g} V"
-    )
+    print(f"delay {delay}: first u after rearm {u_rearm:.9g} V, fault-free {u_fault_free:.9g} V, init {u_init:.9g} V")
     assert abs(u_rearm - u_fault_free) < 1e-6, (u_rearm, u_fault_free)
     assert abs(u_init - u_fault_free) > 0.1, (u_init, u_fault_free)
 
