@@ -64,7 +64,7 @@ def test_readme_replay_figures_are_what_make_check_prints(replays):
 
 
 @tool("gcc")
-@pytest.mark.parametrize("real, size", [("float", 40), ("double", 72)])
+@pytest.mark.parametrize("real, size", [("float", 44), ("double", 72)])
 def test_readme_state_sizes_are_the_hosts(real, size):
     row = next(ln for ln in README.splitlines() if ln.startswith("| `sizeof(lqrdob_state)`"))
     assert row.split("|")[2 if real == "float" else 4].strip() == f"{size} B"
@@ -86,16 +86,21 @@ def _isr_example() -> str:
 
 @tool("gcc")
 @pytest.mark.parametrize("u_max", [U_MAX, None], ids=["limit", "no-limit"])
-def test_the_readme_isr_example_builds_with_and_without_a_limit(u_max, tmp_path):
+def test_the_readme_isr_example_builds_with_a_limit_and_refuses_an_unbounded_build(u_max, tmp_path):
     generate(design_of(u_max, 0), tmp_path, options=CodegenOptions(real="float"), vectors=False)
     stubs = (
         '#include "lqrdob.h"\n'
         "lqrdob_real position(void); lqrdob_real speed(void); lqrdob_real reference(void);\n"
-        "void pwm_set(lqrdob_real u); void report_fault(void);\n"
+        "void pwm_set(lqrdob_real u); void report_fault(void); int sensor_ok(void);\n"
         "void control_start(void); void TIMx_IRQHandler(void);\n"
     )
     (tmp_path / "isr.c").write_text(stubs + _isr_example())
-    run(["gcc", *STRICT_C, "-I", tmp_path, "-c", tmp_path / "isr.c", "-o", tmp_path / "isr.o"])
+    cmd = ["gcc", *STRICT_C, "-I", tmp_path, "-c", tmp_path / "isr.c", "-o", tmp_path / "isr.o"]
+    if u_max is not None:
+        run(cmd)
+    else:
+        proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+        assert proc.returncode != 0 and "regenerate with [loop] u_max" in proc.stderr, proc.stderr
 
 
 @tool("cppcheck")
