@@ -299,6 +299,11 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
 
     opts = CodegenOptions(real="double")
     fault_after = opts.fault_samples(design_.controller.Ts)
+    # The default bound on each |x_i|: ten times the reference model's range (codegen/README.md).
+    from lqrdob_casadi.ccode.context import reference_range
+    from lqrdob_casadi.ccode.target import as_target
+
+    x_max = 10 * reference_range(as_target(design_))
     code = generate(design_, tmp_path / "gen", options=opts, vectors=False)
     (tmp_path / "design.h").write_text(design_header(design_))
     (tmp_path / "shim.c").write_text(_CONTRACT_SHIM)
@@ -338,7 +343,7 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
     # Faults the contract handles: NaN, Inf and implausible inputs (rejected input), a state whose
     # step overflows (rejected result, restart at rest), a burst of NaN longer than fault_after
     # (FAULT latched until init); the stretch continues after each.
-    xs[100, 0], rs[2000], xs[2500, 1] = np.nan, np.inf, 2e6  # 2e6 > the default bound 1e6
+    xs[100, 0], rs[2000], xs[2500, 1] = np.nan, np.inf, 2e6  # 2e6 > the default bounds
     poison_at, burst, init_at = 3000, range(3500, 3500 + fault_after + 10), 3600
     xs[burst, 0] = np.nan
     c.both_init()
@@ -361,7 +366,7 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
         # The flags the README's table gives for this sample.
         if latched:
             want = FAULT
-        elif not (np.all(np.abs(xs[k]) <= 1e6) and abs(rs[k]) <= 1e6):
+        elif not (np.all(np.abs(xs[k]) <= x_max) and abs(rs[k]) <= 1e6):
             want = REJECTED_INPUT
         elif k == poison_at:
             want = REJECTED_RESULT

@@ -159,7 +159,12 @@ def nm_symbols(objs, nm="nm"):
 def controllers(des):
     if shutil.which("gcc") is None:
         pytest.skip("gcc is needed to build the SIL library")
-    return {real: sil.build(des, real=real) for real in ("double", "float")}
+    return {real: sil.build(des, options=WIDE[real]) for real in ("double", "float")}
+
+
+# The random-input tests compare the arithmetic with CasADi's over |x_i| up to ~10, beyond the default
+# plausibility bound (2.7 rad, 4.8 rad/s for this axis): these builds bound |x_i| at 1e3 instead.
+WIDE = {real: CodegenOptions(real=real, x_max=(1e3, 1e3)) for real in ("double", "float")}
 
 
 # ---- the folder and the API ---------------------------------------------------------------------------------
@@ -304,7 +309,7 @@ def _random_inputs(n, seed, nx=2, scale=3.0):
 
 @needs_gcc
 def test_sil_step_equals_the_casadi_step_on_random_inputs(des):
-    f = sil.compiled_step(des, real="double")
+    f = sil.compiled_step(des, options=WIDE["double"])  # the arithmetic, beyond the plausibility bound too
     g = controller_step(des.controller)
     assert f.name_in() == g.name_in() and f.name_out() == g.name_out()
     saturated = 0
@@ -319,7 +324,7 @@ def test_sil_step_equals_the_casadi_step_on_random_inputs(des):
 
 @needs_gcc
 def test_float_sil_step_equals_the_casadi_step_to_single_precision(des):
-    f = sil.compiled_step(des, real="float")
+    f = sil.compiled_step(des, options=WIDE["float"])
     g = controller_step(des.controller)
     c = des.controller
     gains = sum(np.abs(m).sum() for m in (c.K1, c.K2, c.K, c.L)) + 1.0
@@ -386,7 +391,7 @@ def test_nonfinite_input_holds_output_and_state_then_recovers(controllers, des, 
 def test_saturation_limits_u_sets_the_flag_and_feeds_the_observer_the_applied_u(controllers, des):
     ctrl = des.controller
     g = controller_step(ctrl)
-    f = sil.compiled_step(des, real="double")
+    f = sil.compiled_step(des, options=WIDE["double"])
     c = sil.CController(controllers["double"])
     L, LPmI, LG = ctrl.L.ravel(), (ctrl.L @ ctrl.Phi_minus_I).ravel(), float((ctrl.L @ ctrl.Gamma)[0, 0])
     seen = 0

@@ -168,3 +168,50 @@ def test_the_old_params_set_path_tears_under_the_same_timer(tmp_path):
     # What the bank fixes, measured by the same harness: the check above can fail.
     c = _counts(_harness(tmp_path, "double", "gcc"), "direct")
     assert c["torn"] > 0, c
+
+
+IRQ_HARNESS = Path(__file__).parent / "c" / "retune_irq.c"
+PIL = Path(__file__).resolve().parents[1] / "codegen" / "pil"
+_QEMU_TOOLS = ("arm-none-eabi-gcc", "qemu-system-arm")
+
+
+def _qemu_counts(tmp_path, bank: bool):
+    gen = tmp_path / "gen-m4f"
+    if not (gen / "lqrdob.c").exists():
+        generate(design_of(U_MAX, 0), gen, options=CodegenOptions(target="cortex-m4f", params=True), vectors=False)
+    elf = tmp_path / f"retune-{int(bank)}.elf"
+    run(
+        [
+            "arm-none-eabi-gcc",
+            "-std=c99",
+            *STRICT,
+            "-O2",
+            *(gen / "lqrdob.flags").read_text().split(),
+            "-I",
+            gen,
+            f"-DRETUNE_BANK={int(bank)}",
+            "--specs=rdimon.specs",
+            "-nostartfiles",
+            f"-T{PIL / 'pil.ld'}",
+            PIL / "startup.c",
+            IRQ_HARNESS,
+            gen / "lqrdob.c",
+            "-o",
+            elf,
+        ]
+    )
+    cmd = ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none", "-semihosting", "-kernel", elf]
+    out = run(cmd, timeout=120).stdout
+    m = re.search(r"steps (\d+) torn (\d+) a (\d+) b (\d+) publishes (\d+)", out)
+    assert m, out
+    return dict(zip(("steps", "torn", "a", "b", "publishes"), map(int, m.groups())))
+
+
+@pytest.mark.skipif(any(shutil.which(t) is None for t in _QEMU_TOOLS), reason="arm-none-eabi-gcc and QEMU needed")
+def test_in_qemu_a_systick_interrupt_stepping_while_main_publishes_never_sees_a_torn_set(tmp_path):
+    # The Cortex-M4F float build, its step in the SysTick interrupt of QEMU's mps2-an386, main publishing.
+    c = _qemu_counts(tmp_path, bank=True)
+    assert c["steps"] >= 5000 and c["a"] > 0 and c["b"] > 0 and c["publishes"] > 10 * c["steps"]
+    assert c["torn"] == 0, c
+    old = _qemu_counts(tmp_path, bank=False)  # the params_set path under the same interrupt tears
+    assert old["torn"] > 0, old

@@ -8,6 +8,7 @@ and from the header's documented constants.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 
 import numpy as np
@@ -337,7 +338,7 @@ def test_from_rest_every_sample_within_an_accepted_input_bound_is_computed_witho
     # from rest is below FLT_MAX / 1e3): the C float step, from rest, must accept the box's corners
     # and agree with the CasADi step there.
     d = design_of(U_MAX, 0)
-    c = controller(d, real="float", input_max=1e30)
+    c = controller(d, real="float", input_max=1e30, x_max=(1e30, 1e30))
     for x0 in (-1e30, 1e30):
         for x1 in (-1e30, 1e30):
             for r in (-1e30, 1e30):
@@ -416,3 +417,60 @@ def test_rearm_refuses_an_implausible_measurement_and_stays_latched():
         assert c.state()["faulted"] and c.step([0.0, 0.0], 1.0) == (0.0, FAULT)
     assert c.rearm([0.0, 0.0], 5.0) == 0  # an applied output beyond the limit is held at the limit
     assert c.state()["u"] == U_MAX
+
+
+# ---- issue 21: the plausibility bound per state ----------------------------------------------------------
+
+
+def test_the_default_bound_on_each_state_is_ten_times_the_reference_models_range():
+    from lqrdob_casadi.model.sampling import zoh
+
+    d = design_of(U_MAX, 0)
+    # Independently: the reference model's step response to r = 1 (the scenario's largest |r|), its peak
+    # per state, is a lower bound of its range; the l1 bound for the paper model is within 10 % above it.
+    Pr, Gr = zoh(d.config.ref.Ar, np.asarray(d.config.ref.Br, float).reshape(-1, 1), TS)
+    xr, peak = np.zeros(2), np.zeros(2)
+    for _ in range(100_000):
+        xr = Pr @ xr + Gr[:, 0]
+        peak = np.maximum(peak, np.abs(xr))
+    h = render(d).files["lqrdob.h"]
+    got = [float(v) for v in re.findall(r"#define LQRDOB_X_MAX_\w+ ([\d.e+-]+)", h)]
+    assert len(got) == 2
+    for g, p_ in zip(got, peak):
+        assert 10 * p_ <= g <= 10 * 2.2 * p_, (got, peak)
+    assert got[0] == pytest.approx(2.726, rel=1e-3)  # the README's figure
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_a_sensor_stuck_at_1e6_is_rejected_and_latches_instead_of_driving_u(real):
+    # Issue 21: on an unbounded build a position stuck at 1e6 rad (the old bound) gave u up to 3.2e11 V.
+    c = controller(design_of(None, 0), real=real, fault_after=5)
+    assert c.step([0.01, 0.0], 1.0)[1] == 0
+    for _ in range(5):
+        u, flags = c.step([1e6, 0.0], 1.0)
+        assert flags & REJECTED_INPUT and abs(u) < 10
+    assert flags & FAULT and u == 0.0
+    assert c.step([2.7, 0.0], 1.0) == (0.0, FAULT)
+
+
+def test_config_x_max_sets_the_bounds_and_a_bad_one_is_refused_naming_the_key():
+    from codegen_support import config_data
+
+    from lqrdob_casadi.errors import ConfigError
+    from lqrdob_casadi.model import config
+
+    data = config_data()
+    data["loop"]["x_max"] = [0.5, 100.0]
+    d = design_of(U_MAX, 0)
+    cfg = config.parse(data)
+    import dataclasses
+
+    d2 = dataclasses.replace(d, config=cfg)
+    h = render(d2).files["lqrdob.h"]
+    assert "#define LQRDOB_X_MAX_POSITION 0.5 " in h and "#define LQRDOB_X_MAX_SPEED 100.0 " in h
+    c = controller(d2)
+    assert c.step([0.6, 0.0], 1.0)[1] == REJECTED_INPUT and c.step([0.4, 50.0], 1.0)[1] & REJECTED_INPUT == 0
+    for bad, words in (([1.0], "list of 2 positive numbers"), ([1.0, -1.0], "x_max[1] must be a positive number")):
+        data["loop"]["x_max"] = bad
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            config.parse(data)

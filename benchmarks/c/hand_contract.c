@@ -55,7 +55,7 @@ uint32_t hand_contract_step(hand_contract_state *s, const REAL x[HAND_CONTRACT_N
     }
     x0 = x[0];
     x1 = x[1];
-    if (!(IN_RANGE(r, D_INPUT_MAX) && IN_RANGE(x0, D_INPUT_MAX) && IN_RANGE(x1, D_INPUT_MAX))) {
+    if (!(IN_RANGE(r, D_INPUT_MAX) && IN_RANGE(x0, D_X_MAX0) && IN_RANGE(x1, D_X_MAX1))) {
         return reject(s, u, HC_FLAG_REJECTED_INPUT);
     }
     e0 = s->s[0];

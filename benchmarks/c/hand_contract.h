@@ -5,7 +5,7 @@
  * generated lqrdob.h (codegen/README.md, "What a sample does, and the flags"), written the way a
  * firmware engineer would:
  *   0. while the fault is latched (s->armed is not D_ARMED): *u = 0, HC_FLAG_FAULT is returned, nothing else;
- *   1. any of x[i], r NaN, +-Inf or beyond +-D_INPUT_MAX (each tested on its own, by comparison):
+ *   1. any of x[i], r NaN, +-Inf or beyond its bound, D_X_MAX<i> or D_INPUT_MAX (each tested on its own):
  *      the sample is rejected, *u is the last safe output, the state is not advanced,
  *      HC_FLAG_REJECTED_INPUT is returned;
  *   2. the step is computed into locals;

@@ -14,6 +14,8 @@ extern int main(void);
 extern void initialise_monitor_handles(void); /* librdimon: semihosting stdin/stdout/stderr */
 void Reset_Handler(void);
 void Default_Handler(void);
+/* The SysTick interrupt of a harness that defines it (tests/c/retune_irq.c); else the default. */
+void SysTick_Handler(void) __attribute__((weak, alias("Default_Handler")));
 void _init(void);
 void _fini(void);
 
@@ -39,7 +41,7 @@ __attribute__((section(".isr_vector"), used)) static void (*const vectors[16])(v
     Reset_Handler,  Default_Handler, /* NMI */ Default_Handler, /* HardFault */
     Default_Handler, /* MemManage */ Default_Handler, /* BusFault */ Default_Handler, /* UsageFault */
     0, 0, 0, 0,     Default_Handler, /* SVCall */ Default_Handler, /* DebugMon */ 0,
-    Default_Handler, /* PendSV */ Default_Handler, /* SysTick */
+    Default_Handler, /* PendSV */ SysTick_Handler, /* SysTick */
 };
 
 void Reset_Handler(void)

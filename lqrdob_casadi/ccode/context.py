@@ -18,7 +18,7 @@ from ..errors import CodegenError, ConfigError
 from ..symbolic import parameter_layout
 from .bound import magnitude_bound
 from .core import CoreSource, c_literal
-from .options import ARMED_WORD, FAULT_DOWN, FAULT_UP, CodegenOptions
+from .options import ARMED_WORD, FAULT_DOWN, FAULT_UP, TARGETS, X_MAX_FACTOR, CodegenOptions
 from .target import PARAMETER_DOCS, Target, u_limit
 
 __all__ = ["context", "casadi_int_type", "state_units", "PARAMETER_DOCS"]
@@ -80,7 +80,47 @@ def _state_layout(target: Target, u_unit, r_unit):
     return rows
 
 
-def _recovery_bound(step: ca.Function, params, input_max: float, real: str) -> None:
+def reference_range(target: Target) -> np.ndarray:
+    """The largest ``|xr_i|`` a reference within ``+-max(1, max |r|)`` of the config's scenario can produce.
+
+    The l1 norm of the sampled reference model's impulse response, ``sum_k |Phi_r^k Gamma_r|``, times
+    that bound on ``r``: a bound for every reference signal, not one trajectory. Summed in blocks that
+    double in length until the last block adds less than 1e-12 of the sum.
+    """
+    from ..model.sampling import zoh
+    from .vectors import scenario_of
+
+    ref, Ts = target.config.ref, float(target.controller.Ts)
+    Phi_r, Gam_r = zoh(np.asarray(ref.Ar, float), np.asarray(ref.Br, float).reshape(-1, 1), Ts)
+    sc = scenario_of(target)
+    t = np.arange(0.0, sc.duration + Ts / 2, Ts)
+    r_max = max(1.0, float(np.max(np.abs(sc.r(t)))))
+    block, power = Gam_r.copy(), Phi_r.copy()
+    total = np.abs(block).sum(axis=1)
+    for _ in range(40):  # 2**40 samples: far past any Hurwitz model's settling at any Ts
+        block = np.hstack([block, power @ block])
+        power = power @ power
+        tail = np.abs(block[:, block.shape[1] // 2 :]).sum(axis=1)
+        total = total + tail
+        if np.all(tail <= 1e-12 * total):
+            break
+    return total * r_max
+
+
+def _x_bounds(target: Target, options: CodegenOptions) -> list[float]:
+    """The plausibility bound on each ``|x_i|``: the option, the config's ``[loop] x_max``, or the default."""
+    nx = int(target.controller.nx)
+    given = options.x_max if options.x_max is not None else target.config.loop.x_max
+    if given is not None:
+        if len(given) != nx:
+            raise ConfigError(f"x_max must have {nx} entries, one per state; got {len(given)}")
+        xs = [float(v) for v in given]
+    else:
+        xs = [X_MAX_FACTOR * float(v) for v in reference_range(target)]
+    return [min(v, float(options.input_max)) for v in xs]
+
+
+def _recovery_bound(step: ca.Function, params, input_max: float, real: str, x_max=None) -> None:
     """Refuse an ``input_max`` from which a step at rest could overflow: that is what makes recovery provable.
 
     :func:`.bound.magnitude_bound` follows the generated step's own instructions with magnitudes,
@@ -90,10 +130,11 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str) -> N
     only number ``<prefix>_params_set`` lets be infinite): it is only compared with and selected
     against ``u_raw``, and never selected for a finite ``u_raw``, so it counts as 0.
     """
-    if math.isinf(input_max):
+    xb = np.full(1, input_max) if x_max is None else np.asarray(x_max, float)
+    if math.isinf(input_max) or not np.all(np.isfinite(xb)):
         return
     p = 0.0 if params is None else np.where(np.isfinite(params), np.abs(params), 0.0)
-    bounds = {"x": input_max, "r": input_max, "s": 0.0, "p": p}
+    bounds = {"x": xb if xb.size > 1 else float(xb[0]), "r": input_max, "s": 0.0, "p": p}
     bound = magnitude_bound(step, [bounds[step.name_in(i)] for i in range(step.n_in())])
     real_max = float(np.finfo(np.float32 if real == "float" else np.float64).max)
     if not bound < OVERFLOW_MARGIN * real_max:
@@ -145,7 +186,8 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         target.step(parametric=True)  # raises: only a layout can be retuned
     x_units, u_unit = state_units(axis)
     r_unit = x_units[0] if (axis.C1[0, 0] == 1.0 and np.count_nonzero(axis.C1) == 1) else None
-    _recovery_bound(step, values, float(options.input_max), real)
+    x_max = _x_bounds(target, options)
+    _recovery_bound(step, values, float(options.input_max), real, x_max)
 
     def lit(v: float) -> str:
         return c_literal(v, real) if math.isfinite(v) else f"{P}_REAL_MAX"
@@ -180,6 +222,9 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "p": p,
         "P": P,
         "real": real,
+        "target": options.target,
+        "target_flags": TARGETS[options.target].flags,
+        "target_fpu": TARGETS[options.target].fpu,
         "real_max": "FLT_MAX" if real == "float" else "DBL_MAX",
         "params": bool(options.params),
         "delay": int(ctrl.delay),
@@ -205,7 +250,10 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "rearm": _rearm(ctrl, lit),
         "parameters": params,
         "parameters_hex": [] if values is None else [float(v).hex() for v in values],
-        "x": [dict(index=i, name=n, macro=_ident(n), unit=x_units[i]) for i, n in enumerate(axis.state_names)],
+        "x": [
+            dict(index=i, name=n, macro=_ident(n), unit=x_units[i], x_max=lit(x_max[i]), x_max_hex=x_max[i].hex())
+            for i, n in enumerate(axis.state_names)
+        ],
         "u_unit": u_unit,
         "r_unit": r_unit,
         "state": _state_layout(target, u_unit, r_unit),

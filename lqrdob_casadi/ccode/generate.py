@@ -147,6 +147,9 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
         f"{p}.h": render_template("controller.in.h", ctx, f"{p}.h"),
         f"{p}.c": render_template("controller.in.c", ctx, f"{p}.c"),
     }
+    if options.target != "host":
+        # The target's compiler flags, one line, for a build script: $(cat <prefix>.flags).
+        files[f"{p}.flags"] = ctx["target_flags"] + "\n"
     return GeneratedCode(
         files=files,
         design_hash=ctx["design_hash"],

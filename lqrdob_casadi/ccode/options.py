@@ -18,10 +18,41 @@ __all__ = [
     "FAULT_DOWN",
     "FAULT_AFTER_MAX",
     "ARMED_WORD",
+    "X_MAX_FACTOR",
+    "TARGETS",
+    "Processor",
     "CodegenOptions",
 ]
 
 REALS = ("double", "float")
+
+
+@dataclass(frozen=True)
+class Processor:
+    """A processor ``lqrdob codegen --target`` generates for: its default real type and its flags.
+
+    ``fpu`` names the FPU of the flags (empty for the host): the generated ``.c`` checks, when it is
+    built for Arm, that ``__ARM_FP`` (ACLE: bit 0x4 single, 0x8 double precision) has the real
+    type in hardware, and stops with ``#error`` otherwise.
+    """
+
+    name: str
+    real: str
+    flags: str
+    fpu: str
+
+
+# M4F: single-precision FPU only, so float (double would be soft-float: __aeabi_d* calls, 1,364 B and a
+# 104 B stack for the paper's step, issue 21). M7: the double-precision FPU of fpv5-d16.
+TARGETS = {
+    "host": Processor("host", "double", "", ""),
+    "cortex-m4f": Processor(
+        "cortex-m4f", "float", "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard", "fpv4-sp-d16"
+    ),
+    "cortex-m7": Processor(
+        "cortex-m7", "double", "-mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard", "fpv5-d16"
+    ),
+}
 # The names `lqrdob codegen --controller` takes, and the family (design.competitors.FAMILIES) each is.
 CONTROLLERS = {"dob-lqr": "DOB-LQR", "pid": "PID", "adrc": "ADRC", "lqg": "LQG"}
 VECTORS = "vectors.csv"
@@ -44,6 +75,13 @@ FAULT_UP = 8
 FAULT_DOWN = 1
 # fault_after * FAULT_UP must fit a uint32_t with room for one more FAULT_UP.
 FAULT_AFTER_MAX = (2**32 - 1) // FAULT_UP - 1
+# The default plausibility bound on |x_i| ([loop] x_max absent): this factor times the reference
+# model's range, the largest |xr_i| any reference within +-max(1, max |r| of the scenario) can drive
+# it to (the l1 norm of its sampled impulse response times that bound on r). The plant follows the
+# reference model, so a reading ten times beyond anything the reference asks for is a sensor fault
+# (issue 21: the old 1e6 rad was six orders above a mirror's range, and a sensor stuck at 1e6 drove
+# u to 3.2e11 V on an unbounded build). The paper's axis: 2.73 rad and 4.77 rad/s.
+X_MAX_FACTOR = 10.0
 # The value of <prefix>_state.armed while the controller runs; any other value (a zeroed or
 # never-initialised state, an accidental write) is a latched fault. Neither 0 nor all ones.
 ARMED_WORD = 0xA5C3_3C5A
@@ -58,8 +96,11 @@ class CodegenOptions:
     prefix : str
         Lower-case C identifier that starts every exported symbol (``<prefix>_step``) and, upper-cased,
         every macro (``<PREFIX>_NX``); also the file names.
-    real : {"double", "float"}
-        The C type of every number, ``<prefix>_real``.
+    real : {"double", "float"} or ""
+        The C type of every number, ``<prefix>_real``; "" (the default): the target's (:data:`TARGETS`).
+    target : {"host", "cortex-m4f", "cortex-m7"}
+        The processor: its default real type, the flags written to ``<prefix>.flags``, and an
+        ``#error`` in ``<prefix>.c`` when it is built for Arm without the FPU the real type needs.
     params : bool
         Gains in a ``<prefix>_params`` struct (retunable without recompiling) instead of constants.
     input_max : float
@@ -73,14 +114,20 @@ class CodegenOptions:
     safe_output : float
         The output while the fault is latched and after an overflow (units of u); within
         ``[-u_max, u_max]`` of a design with a limit.
+    x_max : tuple of float or None
+        Plausibility bound on each ``|x_i|`` (state units; ``inf``: none); None: the config's
+        ``[loop] x_max``, else :data:`X_MAX_FACTOR` times the reference model's range. Each is
+        also capped by ``input_max``, which alone bounds ``r``.
     """
 
     prefix: str = "lqrdob"
-    real: str = "double"
+    real: str = ""
     params: bool = False
     input_max: float = INPUT_MAX
     fault_after: int | None = None
     safe_output: float = 0.0
+    x_max: tuple[float, ...] | None = None
+    target: str = "host"
 
     def __post_init__(self):
         if not isinstance(self.prefix, str) or not _PREFIX.match(self.prefix) or self.prefix.endswith("_"):
@@ -88,8 +135,18 @@ class CodegenOptions:
                 f"prefix must be a lower-case C identifier of at most 31 characters ([a-z][a-z0-9_]*, not "
                 f"ending in '_'); got {self.prefix!r}"
             )
+        if self.target not in TARGETS:
+            raise ConfigError(f"target must be one of {list(TARGETS)}; got {self.target!r}")
+        if not self.real:
+            object.__setattr__(self, "real", TARGETS[self.target].real)  # frozen: set once, here
         if self.real not in REALS:
             raise ConfigError(f"real must be one of {list(REALS)}; got {self.real!r}")
+        if self.target == "cortex-m4f" and self.real == "double":
+            raise ConfigError(
+                "real = double on target cortex-m4f is software floating point (its FPU is single precision: "
+                "__aeabi_d* calls, twice the code and a 104 B stack); expected real = float (--real float) "
+                "or --target cortex-m7; got --real double --target cortex-m4f"
+            )
         if isinstance(self.params, bool) is False:
             raise ConfigError(f"params must be True or False; got {self.params!r}")
         im = self.input_max
@@ -98,6 +155,13 @@ class CodegenOptions:
         fa = self.fault_after
         if fa is not None and (isinstance(fa, bool) or not isinstance(fa, int) or not 1 <= fa <= FAULT_AFTER_MAX):
             raise ConfigError(f"fault_after must be a whole number of samples from 1 to {FAULT_AFTER_MAX}; got {fa!r}")
+        xm = self.x_max
+        if xm is not None and (
+            not isinstance(xm, tuple)
+            or not xm
+            or any(isinstance(e, bool) or not isinstance(e, (int, float)) or not e > 0 for e in xm)
+        ):
+            raise ConfigError(f"x_max must be a tuple of positive numbers (state units) or None; got {xm!r}")
         so = self.safe_output
         if isinstance(so, bool) or not isinstance(so, (int, float)) or not math.isfinite(so):
             raise ConfigError(f"safe_output must be a finite number (units of u); got {so!r}")

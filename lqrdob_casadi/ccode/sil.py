@@ -76,7 +76,9 @@ def build(
     return SilBuild(library=lib, name=name, options=options, design_hash=code.design_hash)
 
 
-def compiled_step(design, *, real: str = "double", params: bool = False) -> ca.Function:
+def compiled_step(
+    design, *, real: str = "double", params: bool = False, options: CodegenOptions | None = None
+) -> ca.Function:
     """The shipped ``<prefix>_step`` as ``f(x, r, s) -> (u, s_next, d_hat, u_raw)``.
 
     Each call starts from a fresh ``<prefix>_state`` loaded with ``s``: on a rejected sample (NaN/Inf
@@ -91,8 +93,11 @@ def compiled_step(design, *, real: str = "double", params: bool = False) -> ca.F
         The C type; with ``"float"`` inputs and outputs are converted at the boundary.
     params : bool
         Build the ``--params`` variant (run with its default parameters).
+    options : CodegenOptions, optional
+        All the options (replaces ``real`` and ``params``), e.g. a wider ``x_max`` to compare the
+        arithmetic beyond the default plausibility bound.
     """
-    b = build(design, real=real, params=params)
+    b = build(design, real=real, params=params, options=options)
     return ca.external(b.name, str(b.library))
 
 

@@ -7,7 +7,7 @@ import math
 import sys
 import warnings
 
-from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
+from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, TARGETS, VECTORS, CodegenOptions
 from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config
 from .design import format_warnings
 
@@ -24,7 +24,16 @@ def add_arguments(p) -> None:
         help="folder to write into (created; only the generated files are replaced)",
     )
     add_controller_arguments(p)
-    p.add_argument("--real", choices=REALS, default="double", help="C type of every number (default: double)")
+    p.add_argument(
+        "--target",
+        choices=tuple(TARGETS),
+        default="host",
+        help="the processor: host (default), cortex-m4f (float on its single-precision FPU) or cortex-m7 "
+        "(double on its double-precision FPU); sets the default --real and writes <prefix>.flags",
+    )
+    p.add_argument(
+        "--real", choices=REALS, default="", help="C type of every number (default: the target's; host: double)"
+    )
     p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
     p.add_argument(
         "--params",
@@ -98,6 +107,7 @@ def run(args) -> int:
     options = CodegenOptions(
         prefix=args.prefix,
         real=args.real,
+        target=args.target,
         params=args.params,
         input_max=args.input_max,
         fault_after=args.fault_after,
@@ -134,6 +144,7 @@ def run(args) -> int:
                     "knob_name": target.knob_name or None,
                     "prefix": options.prefix,
                     "real": options.real,
+                    "target": options.target,
                     "params": options.params,
                     "delay": int(target.controller.delay),
                     "u_max": u_max if math.isfinite(u_max) else None,
@@ -151,7 +162,7 @@ def run(args) -> int:
         knob = f" ({target.knob_name} = {target.knob:.6g})" if target.knob is not None else ""
         print(f"{config.name}: {target.family}{knob}: wrote {', '.join(files)} to {code.directory}")
         print(
-            f"  real = {options.real}, prefix = {options.prefix}, "
+            f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
             f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
             f"delay = {target.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
         )

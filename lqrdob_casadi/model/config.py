@@ -66,6 +66,7 @@ class LoopConfig:
     Ts: float
     u_max: float = math.inf
     delay: int = 0
+    x_max: tuple[float, ...] | None = None  # plausibility bound of the generated C, per state; None: the default
 
 
 @dataclass(frozen=True, eq=False)
@@ -244,7 +245,12 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
     delay = sec.get("delay", 0)
     if isinstance(delay, bool) or delay not in (0, 1):
         raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
-    return LoopConfig(Ts, u_max, int(delay))
+    x_max = sec.get("x_max")
+    if x_max is not None:
+        if not isinstance(x_max, list) or len(x_max) != ax.nx:
+            raise ConfigError(f"[loop] x_max must be a list of {ax.nx} positive numbers (state units); got {x_max!r}")
+        x_max = tuple(v.number(f"[loop] x_max[{i}]", e, positive=True) for i, e in enumerate(x_max))
+    return LoopConfig(Ts, u_max, int(delay), x_max)
 
 
 def _lqr(sec: dict, nx: int) -> LqrConfig:

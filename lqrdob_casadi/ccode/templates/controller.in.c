@@ -5,6 +5,14 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
 #error "{{ p }}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf checks of {{ p }}_step; build without them"
 #endif
+{% if target != "host" %}
+/* Generated for {{ target }}: {{ real }} must be in the FPU's hardware, or every operation is a library call. */
+#if defined(__arm__) || defined(__thumb__)
+#if !defined(__ARM_FP) || ((__ARM_FP & {{ "0x4" if real == "float" else "0x8" }}) == 0)
+#error "{{ p }}.c: generated for {{ target }} with real = {{ real }}, which needs the {{ target_fpu }} FPU: build with {{ target_flags }}"
+#endif
+#endif
+{% endif %}
 {% if params %}
 
 const {{ p }}_params {{ p }}_params_default = {
@@ -164,9 +172,9 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
     int status;
 
     ok = {{ p }}_in_range(u_applied, {{ P }}_REAL_MAX);
-    for (i = 0; i < {{ P }}_NX; ++i) {
-        ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
-    }
+{% for v in x %}
+    ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_X_MAX_{{ v.macro }}) : 0;
+{% endfor %}
 {% if params %}
     if ((ok != 0) && ({{ p }}_params_check(prm) != {{ P }}_PARAMS_OK)) {
         ok = 0;
@@ -237,15 +245,18 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
 int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
 {
     int ok;
-    int i;
     int status = {{ P }}_REARM_BAD_INPUT;
     ok = {{ p }}_in_range(u_applied, {{ P }}_REAL_MAX);
-    for (i = 0; i < {{ P }}_NX; ++i) {
-        ok = (ok != 0) ? {{ p }}_in_range(x[i], {{ P }}_INPUT_MAX) : 0;
-    }
+{% for v in x %}
+    ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_X_MAX_{{ v.macro }}) : 0;
+{% endfor %}
     if (ok != 0) {
-        /* The {{ family }} step has no bumpless start here: it restarts at rest, as {{ p }}_init. */
-        {{ p }}_init(s);
+        /* The {{ family }} step has no bumpless start here: it restarts at rest, as {{ p }}_init does. */
+        {{ p }}_rest(s);
+        s->n_rejected = 0u;
+        s->fault_level = 0u;
+        s->flags = 0u;
+        s->armed = {{ P }}_ARMED;
         status = {{ P }}_REARM_OK;
     }
     return status;
@@ -338,7 +349,7 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
         /* Each input on its own (a sum could overflow where every input is plausible). */
         ok = {{ p }}_in_range(r, {{ P }}_INPUT_MAX);
 {% for v in x %}
-        ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_INPUT_MAX) : 0;
+        ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_X_MAX_{{ v.macro }}) : 0;
 {% endfor %}
         if (ok == 0) {
             flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_INPUT, {{ u_lim }});

@@ -29,7 +29,7 @@
  *      With {{ p }}_step_params, a u_max that is not > 0 (NaN, 0, negative) rejects the sample as in 1,
  *      with {{ P }}_FLAG_REJECTED_PARAMS; {{ p }}_params_set refuses such parameters up front.
 {% endif %}
- *   1. If any x[i] or r is NaN, +-Inf or beyond the plausibility bound |v| <= {{ P }}_INPUT_MAX, the
+ *   1. If any x[i] or r is NaN, +-Inf or beyond its plausibility bound ({{ P }}_X_MAX_*, {{ P }}_INPUT_MAX for r), the
  *      sample is rejected: *u is the last safe output (0 before the first accepted sample), limited to the
  *      u_max in force, the controller state s is not advanced, {{ P }}_FLAG_REJECTED_INPUT is returned.
  *   2. Otherwise the step computes, with s = ({% for r in state %}{{ r.symbol }}{{ ", " if not loop.last }}{% endfor %}):
@@ -69,6 +69,9 @@ typedef {{ real }} {{ p }}_real;
 {% for v in x %}
 #define {{ P }}_X_{{ v.macro }} {{ v.index }} /* {{ v.name }}, {{ unit(v.unit, "units of the model") }} */
 {% endfor %}
+{% for v in x %}
+#define {{ P }}_X_MAX_{{ v.macro }} {{ v.x_max }} /* plausibility bound on |x[{{ P }}_X_{{ v.macro }}]|, {{ unit(v.unit, "units of the model") }} */
+{% endfor %}
 #define {{ P }}_NS {{ ns }} /* controller states, s[{{ P }}_S_*] */
 {% for r in state %}
 #define {{ P }}_S_{{ r.macro }} {{ r.index }} /* {{ r.doc }}; {{ r.unit }} */
@@ -83,7 +86,7 @@ typedef {{ real }} {{ p }}_real;
 {% if input_max is none %}
 #define {{ P }}_INPUT_MAX {{ P }}_REAL_MAX /* no plausibility bound: only NaN and Inf are rejected */
 {% else %}
-#define {{ P }}_INPUT_MAX {{ input_max }} /* plausibility bound on |x[i]| and |r|, units of x and r */
+#define {{ P }}_INPUT_MAX {{ input_max }} /* plausibility bound on |r| (and a cap on each X_MAX), units of r */
 {% endif %}
 #define {{ P }}_FAULT_AFTER {{ fault_after }}u /* rejections in a row, from an empty bucket, that latch the fault ({{ fault_after_ms }} ms) */
 #define {{ P }}_FAULT_UP {{ fault_up }}u /* added to s->fault_level by each rejected sample */
@@ -97,7 +100,7 @@ typedef {{ real }} {{ p }}_real;
 #define {{ P }}_FLAG_REJECTED_PARAMS 8u /* {{ p }}_step_params: u_max not > 0: output held, state not advanced */
 #define {{ P }}_FLAG_FAULT 16u /* latched (bucket full): *u = {{ P }}_SAFE_OUTPUT until {{ p }}_rearm or {{ p }}_init */
 #define {{ P }}_REARM_OK 0 /* {{ p }}_rearm: running again */
-#define {{ P }}_REARM_BAD_INPUT (-1) /* {{ p }}_rearm: x beyond {{ P }}_INPUT_MAX, u_applied or parameters not finite; still latched */
+#define {{ P }}_REARM_BAD_INPUT (-1) /* {{ p }}_rearm: an x[i] beyond {{ P }}_X_MAX_*, u_applied or parameters not finite; still latched */
 #define {{ P }}_DESIGN_SHA256 "{{ design_hash }}"
 #define {{ P }}_GENERATOR_VERSION "{{ version }}"
 
@@ -177,7 +180,7 @@ void {{ p }}_init({{ p }}_state *s);
  * now: the reference model starts at x (xr = x, it asks for no jump) and the observer at the disturbance
  * that holds the plant at x under u_applied (d_hat = -Gamma'(Phi - I) x / Gamma'Gamma - u_applied, the true d
  * at rest){{ "; with a delay u_prev = u_applied" if delay }}. Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT
- * (x beyond {{ P }}_INPUT_MAX or not finite, u_applied not finite) and leaves *s as it was. */
+ * (an x[i] beyond its {{ P }}_X_MAX_* or not finite, u_applied not finite) and leaves *s as it was. */
 int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
 {% if params %}
 int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
