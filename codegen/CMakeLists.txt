@@ -22,6 +22,7 @@ else()
   set(_lqrdob_top OFF)
 endif()
 option(LQRDOB_BUILD_REPLAY "build the host replay harness and its test" ${_lqrdob_top})
+option(LQRDOB_INSTALL "install the library, its header and the CMake package <prefix>_controller" ${_lqrdob_top})
 
 get_filename_component(_gen "${LQRDOB_GENERATED_DIR}" ABSOLUTE BASE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
 set(_p "${LQRDOB_PREFIX}")
@@ -32,10 +33,12 @@ foreach(_f "${_p}.h" "${_p}.c")
   endif()
 endforeach()
 
+include(GNUInstallDirs)
 add_library(${_p}_controller STATIC "${_gen}/${_p}.c")
 add_library(${_p}::controller ALIAS ${_p}_controller)
-target_include_directories(${_p}_controller PUBLIC "${_gen}")
-set_target_properties(${_p}_controller PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_include_directories(${_p}_controller PUBLIC $<BUILD_INTERFACE:${_gen}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+set_target_properties(${_p}_controller PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
+                      EXPORT_NAME controller PUBLIC_HEADER "${_gen}/${_p}.h")
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   # The strict firmware flag set the generated code is tested with (tests/test_codegen_strict.py).
   target_compile_options(${_p}_controller PRIVATE -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Wshadow
@@ -52,4 +55,29 @@ if(LQRDOB_BUILD_REPLAY)
     enable_testing()
     add_test(NAME ${_p}_replay COMMAND ${_p}_replay "${_gen}/vectors.csv" "${LQRDOB_REPLAY_TOL}")
   endif()
+endif()
+
+# `cmake --install` puts lib<prefix>_controller.a, <prefix>.h and a CMake package in the prefix; a firmware
+# project then does find_package(<prefix>_controller) and links <prefix>::controller. The package also
+# brings lqrdob_generate() (lqrdob_generate.cmake) and <prefix>_controller_DESIGN_SHA256, the hash of
+# the design that was installed.
+if(LQRDOB_INSTALL)
+  include(CMakePackageConfigHelpers)
+  string(TOUPPER "${_p}" _P)
+  file(STRINGS "${_gen}/${_p}.h" _hash_line REGEX "^#define ${_P}_DESIGN_SHA256 ")
+  string(REGEX REPLACE ".*\"([0-9a-f]+)\".*" "\\1" LQRDOB_INSTALLED_SHA256 "${_hash_line}")
+  file(STRINGS "${_gen}/${_p}.h" _version_line REGEX "^#define ${_P}_GENERATOR_VERSION ")
+  string(REGEX REPLACE ".*\"([0-9.]+)[^\"]*\".*" "\\1" _version "${_version_line}")
+  set(_pkg ${_p}_controller)
+  set(_dest "${CMAKE_INSTALL_LIBDIR}/cmake/${_pkg}")
+  install(TARGETS ${_p}_controller EXPORT ${_pkg}Targets
+          ARCHIVE DESTINATION "${CMAKE_INSTALL_LIBDIR}"
+          PUBLIC_HEADER DESTINATION "${CMAKE_INSTALL_INCLUDEDIR}")
+  install(EXPORT ${_pkg}Targets NAMESPACE ${_p}:: DESTINATION "${_dest}")
+  configure_package_config_file("${CMAKE_CURRENT_SOURCE_DIR}/cmake/lqrdob_controllerConfig.cmake.in"
+                                "${CMAKE_CURRENT_BINARY_DIR}/${_pkg}Config.cmake" INSTALL_DESTINATION "${_dest}")
+  write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/${_pkg}ConfigVersion.cmake"
+                                   VERSION "${_version}" COMPATIBILITY SameMajorVersion)
+  install(FILES "${CMAKE_CURRENT_BINARY_DIR}/${_pkg}Config.cmake" "${CMAKE_CURRENT_BINARY_DIR}/${_pkg}ConfigVersion.cmake"
+                "${CMAKE_CURRENT_SOURCE_DIR}/cmake/lqrdob_generate.cmake" DESTINATION "${_dest}")
 endif()

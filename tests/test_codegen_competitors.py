@@ -158,8 +158,9 @@ def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(tmp_path):
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert (doc["controller"], doc["knob"], doc["u_max"], doc["delay"]) == ("ADRC", 250.0, 5.0, 0)
-    assert doc["certified"] is None and sorted(doc["files"]) == ["lqrdob.c", "lqrdob.h", "vectors.csv"]
-    assert "wc (rad/s) = 250" in (out / "lqrdob.h").read_text()
+    # A competitor's default prefix is its family: it links beside the DOB-LQR's lqrdob_* for an A/B test.
+    assert doc["certified"] is None and sorted(doc["files"]) == ["adrc.c", "adrc.h", "vectors.csv"]
+    assert doc["prefix"] == "adrc" and "wc (rad/s) = 250" in (out / "adrc.h").read_text()
     for args, words in [
         (["--controller", "pid", "--params", "--knob", "300"], "--params"),
         (["--controller", "pid", "--knob", "-1"], "--knob"),

@@ -34,7 +34,12 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--real", choices=REALS, default="", help="C type of every number (default: the target's; host: double)"
     )
-    p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
+    p.add_argument(
+        "--prefix",
+        default=None,
+        help="prefix of every C symbol, macro and file (default: lqrdob, and a competitor's family: pid, adrc, "
+        "lqg, so that two controllers link into one firmware for an A/B test)",
+    )
     p.add_argument(
         "--params",
         action="store_true",
@@ -104,8 +109,10 @@ def run(args) -> int:
     from ..design import design
 
     check_output_dir(args.output, "-o")
+    # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test.
+    prefix = args.prefix if args.prefix is not None else ("lqrdob" if args.controller == "dob-lqr" else args.controller)
     options = CodegenOptions(
-        prefix=args.prefix,
+        prefix=prefix,
         real=args.real,
         target=args.target,
         params=args.params,
