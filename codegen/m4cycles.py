@@ -23,9 +23,17 @@ Method (codegen/PIL.md has the why):
    instruction. Literal-pool words (``.word`` in the disassembly) are data: counted as bytes, never
    executed (the tool fails if the trace ever lands on one).
 
+5. The worst case is not one of the cases: :func:`static_worst` follows every conditional branch of
+   the step both ways (and every call into its callee) over the disassembly, prices each path at
+   ``hi`` and reports the costliest, which bounds every executed path, fuzzed or not (the cases are
+   kept as ``worst_traced``). :func:`isr_cycles` does the same for ``TIMx_IRQHandler`` of
+   ``pil/cycles_main.c`` (the step called as a timer interrupt calls it: the call's set-up included)
+   and adds exception entry and return with lazy FP stacking (:data:`ISR_ENTRY` ...) and, with
+   ``--flash-wait W``, W stall cycles per flash line entered and per PC-relative load.
+
 Every count is a range: ``lo`` with the pipeline refill P = 1 and neighbouring loads/stores
-pipelined, ``hi`` with P = 3 and no pipelining. Zero-wait-state memory is assumed (the M4's flash
-accelerator or a TCM); flash wait states come on top.
+pipelined, ``hi`` with P = 3 and no pipelining. The step's figures assume zero-wait-state memory
+(the M4's flash accelerator hitting, or a TCM); the interrupt figure's ``hi`` adds the wait states.
 """
 
 from __future__ import annotations
@@ -52,6 +60,7 @@ __all__ = [
     "parse_objdump",
     "price",
     "segments",
+    "static_worst",
     "trace_pcs",
 ]
 
@@ -89,6 +98,14 @@ TIMINGS = {
     "vmulti": None,  # VLDM, VSTM, VPUSH, VPOP: 1 + N
 }
 P_RANGE = (1, 3)
+# Exception entry and return on the Cortex-M4 at zero wait states (ARM Cortex-M4 TRM DDI 0439 and
+# Application Note 298, "Cortex-M4(F) Lazy Stacking and Context Switching"): 12 cycles to stack the
+# 8-word integer frame and fetch the vector, 10 to return; when the interrupted code had an active FP
+# context (EXC_RETURN 0xFFFFFFE9, a 26-word, 104 B frame) the 17 words S0-S15 and FPSCR are stacked
+# lazily, when the handler's first FP instruction executes, and unstacked on return: 17 cycles each.
+ISR_ENTRY, ISR_EXIT, LAZY_FP_STACK, LAZY_FP_UNSTACK = 12, 10, 17, 17
+ISR_HANDLER = "TIMx_IRQHandler"  # pil/cycles_main.c: the step called as an interrupt calls it
+FLASH_LINE = 16  # bytes of one flash read (128-bit lines: STM32F4's flash interface, for example)
 
 _CLASS = {}
 for _cls, _names in {
@@ -301,6 +318,176 @@ def count_path(path: list[int], insns: dict[int, Insn]) -> PathCount:
     return pc_count
 
 
+_TARGET = re.compile(r"^(?:\w+,\s*)?([0-9a-f]+)\s+<([^>+]+)(?:\+0x([0-9a-f]+))?>")
+
+
+def _branch_target(insn: Insn) -> tuple[int, str]:
+    """(address, function) a direct branch or call goes to: ``bne.n 1a <f+0x1a>``, ``cbz r0, 3e <f+0x3e>``."""
+    m = _TARGET.match(insn.operands)
+    if not m:
+        raise M4CyclesError(
+            f"0x{insn.addr:x}: {insn.mnemonic} {insn.operands}: an indirect branch has no static target"
+        )
+    return int(m.group(1), 16), m.group(2)
+
+
+def _returns(insn: Insn) -> bool:
+    cls, base = _classify(insn.mnemonic)
+    if cls == "call" and base == "bx":
+        if insn.operands.strip().lower() != "lr":
+            raise M4CyclesError(f"0x{insn.addr:x}: bx {insn.operands}: only bx lr (a return) is understood")
+        return True
+    if cls == "multi" and "pc" in _reglist(insn.operands):
+        return True
+    return cls == "ldst" and base.startswith("ldr") and _dest(insn) == "pc"
+
+
+def _conditional(insn: Insn) -> bool:
+    """Whether an instruction carries a condition (in an IT block, or a conditional branch)."""
+    m = insn.mnemonic.lower()
+    if m.endswith((".n", ".w")):
+        m = m[:-2]
+    base = m.partition(".")[0]
+    if base in ("cbz", "cbnz"):
+        return True
+    for stem in ("bx", "bl", "b", "pop", "ldr", "ldm"):
+        if base.startswith(stem) and base[len(stem) :] in _CONDS - {"al"}:
+            return True
+    return False
+
+
+def static_worst(insns: dict[int, Insn], function: str) -> dict:
+    """The costliest path through ``function`` and its callees over every combination of its branches.
+
+    Every conditional branch is followed both ways, every ``bl`` into its callee (and a ``b`` to
+    another function as a tail call), from the entry to a return; each instruction is priced at its
+    ``hi`` (:func:`price`; ``hi`` does not depend on the neighbours). Paths the data can never take
+    are priced too, so the result bounds every executed path: no input, however it is fuzzed, can
+    cost more (to the timing table's accuracy). A loop is refused: its trip count would be needed.
+    Returns the path's addresses in execution order, its cycles (``lo`` re-priced along it with
+    :func:`count_path`) and the branches enumerated.
+    """
+    by_fn: dict[str, list[int]] = {}
+    for a, insn in insns.items():
+        if not insn.data:
+            by_fn.setdefault(insn.function, []).append(a)
+    for v in by_fn.values():
+        v.sort()
+    if function not in by_fn:
+        raise M4CyclesError(f"no function {function!r} in the disassembly")
+    entry = {fn: addrs[0] for fn, addrs in by_fn.items()}
+    nxt_of: dict[int, int | None] = {}
+    for addrs in by_fn.values():
+        for i, a in enumerate(addrs):
+            nxt_of[a] = addrs[i + 1] if i + 1 < len(addrs) else None
+    memo: dict[int, tuple[int, tuple[int, ...]]] = {}
+    active: set[int] = set()
+    branches = 0
+
+    def walk(a: int) -> tuple[int, tuple[int, ...]]:
+        """(hi cycles, path) of the costliest way from instruction ``a`` to the return of its function."""
+        nonlocal branches
+        if a in memo:
+            return memo[a]
+        if a in active:
+            raise M4CyclesError(f"0x{a:x} in {insns[a].function}: a loop; the static bound needs its trip count")
+        active.add(a)
+        insn = insns[a]
+        cls, base = _classify(insn.mnemonic)
+        fall = nxt_of[a]
+        options: list[tuple[int, tuple[int, ...]]] = []
+
+        def then(cost: int, head: tuple[int, ...], at: int | None) -> None:
+            if at is None:
+                raise M4CyclesError(f"0x{a:x}: {insn.function} runs off its end")
+            c, p = walk(at)
+            options.append((cost + c, head + p))
+
+        if _returns(insn):
+            options.append((price(insn, taken=True, prev=None)[1], (a,)))
+            if _conditional(insn):  # a conditional return (in an IT block) may also fall through
+                branches += 1
+                then(price(insn, taken=False, prev=None)[1], (a,), fall)
+        elif cls == "branch":
+            target, fn = _branch_target(insn)
+            taken = price(insn, taken=True, prev=None)[1]
+            if fn != insn.function:  # a tail call: the callee returns for us
+                if fn not in entry:
+                    raise M4CyclesError(f"0x{a:x}: tail call to {fn}, which is not in the disassembly")
+                c, p = walk(entry[fn])
+                options.append((taken + c, (a, *p)))
+            else:
+                then(taken, (a,), target)
+            if _conditional(insn):
+                branches += 1
+                then(price(insn, taken=False, prev=None)[1], (a,), fall)
+        elif cls == "call":
+            if base != "bl":
+                raise M4CyclesError(f"0x{a:x}: {insn.mnemonic} {insn.operands}: an indirect call has no static target")
+            _, fn = _branch_target(insn)
+            if fn not in entry:
+                raise M4CyclesError(f"0x{a:x}: call to {fn}, which is not in the disassembly (a library call?)")
+            c, p = walk(entry[fn])
+            then(price(insn, taken=True, prev=None)[1] + c, (a, *p), fall)
+        else:
+            then(price(insn, taken=False, prev=None)[1], (a,), fall)
+        active.discard(a)
+        memo[a] = max(options, key=lambda o: o[0])
+        return memo[a]
+
+    hi, path = walk(entry[function])
+    count = count_path(list(path), insns)
+    if count.hi != hi:  # the path re-priced in order must agree with the search
+        raise M4CyclesError(f"static path of {function}: {hi} cycles by the search, {count.hi} re-priced")
+    return {**count.as_dict(), "path": list(path), "branches_enumerated": branches}
+
+
+def flash_fetches(path: list[int], insns: dict[int, Insn]) -> dict:
+    """What a path reads from flash: the 16-byte lines its fetch enters, and its PC-relative loads.
+
+    With W wait states and no cache, each costs up to W stall cycles (the prefetch buffer hides some
+    of the sequential ones: this is the bound, the cache-hit case is 0).
+    """
+    lines, last = 0, None
+    pc_loads = 0
+    for a in path:
+        insn = insns[a]
+        first, end = a // FLASH_LINE, (a + insn.size - 1) // FLASH_LINE
+        for line in range(first, end + 1):
+            if line != last:
+                lines += 1
+                last = line
+        if _classify(insn.mnemonic)[0] in ("ldst", "vldst", "ldst2") and "[pc" in insn.operands.replace(" ", ""):
+            pc_loads += 1
+    return {"lines": lines, "pc_relative_loads": pc_loads}
+
+
+def isr_cycles(insns: dict[int, Insn], *, flash_wait: int = 0, handler: str = ISR_HANDLER) -> dict:
+    """The step called from a timer interrupt, worst case: handler path + exception entry and return.
+
+    ``lo``: no FP context to stack, the handler's costliest path at its ``lo`` price, zero wait states
+    (or a flash cache that always hits). ``hi``: lazy FP stacking and unstacking, the path's ``hi``,
+    and ``flash_wait`` stall cycles for every flash line entered and every PC-relative load.
+    """
+    path = static_worst(insns, handler)
+    fl = flash_fetches(path["path"], insns)
+    flash = flash_wait * (fl["lines"] + fl["pc_relative_loads"])
+    lo = ISR_ENTRY + path["cycles_lo"] + ISR_EXIT
+    hi = ISR_ENTRY + LAZY_FP_STACK + path["cycles_hi"] + ISR_EXIT + LAZY_FP_UNSTACK + flash
+    return {
+        "handler": handler,
+        "handler_cycles_lo": path["cycles_lo"],
+        "handler_cycles_hi": path["cycles_hi"],
+        "handler_instructions": path["instructions"],
+        "entry_exit": [ISR_ENTRY + ISR_EXIT, ISR_ENTRY + LAZY_FP_STACK + ISR_EXIT + LAZY_FP_UNSTACK],
+        "flash_wait_states": flash_wait,
+        "flash": fl,
+        "flash_cycles_hi": flash,
+        "cycles_lo": lo,
+        "cycles_hi": hi,
+    }
+
+
 def _tool(name: str, env: str) -> str:
     path = shutil.which(os.environ.get(env, name))
     if path is None:
@@ -357,8 +544,13 @@ def _symbols(elf: Path) -> dict[str, tuple[int, int]]:
     return syms
 
 
-def trace_elf(elf: Path, prefix: str, timeout: float = 60.0) -> dict:
-    """Run ``elf`` under QEMU with the exec trace; the path and cycles of each case."""
+def trace_elf(elf: Path, prefix: str, timeout: float = 60.0, *, flash_wait: int = 0) -> dict:
+    """Run ``elf`` under QEMU with the exec trace; the path and cycles of each case.
+
+    ``worst`` is :func:`static_worst` of the step (every path, the bound), ``worst_traced`` the
+    costliest of the cases run; ``isr`` the step called from an interrupt (:func:`isr_cycles`) at 0
+    and at ``flash_wait`` wait states.
+    """
     qemu = _tool("qemu-system-arm", "QEMU")
     objdump = _tool("arm-none-eabi-objdump", "M4_OBJDUMP")
     insns = parse_objdump(_run([objdump, "-d", elf]).stdout)
@@ -419,7 +611,14 @@ def trace_elf(elf: Path, prefix: str, timeout: float = 60.0) -> dict:
         "cycles_hi": max(c["cycles_hi"] for c in valid.values()),
     }
     worst["case"] = max(valid, key=lambda k: (valid[k]["cycles_hi"], valid[k]["cycles_lo"]))
-    return {"cases": cases, "functions": executed, "code": code, "worst": worst}
+    # The bound: every combination of the step's branches, not only the cases that were run.
+    static = static_worst(insns, step)
+    static.pop("path")
+    static["case"] = "every path (static)"
+    out = {"cases": cases, "functions": executed, "code": code, "worst_traced": worst, "worst": static}
+    if ISR_HANDLER in syms:
+        out["isr"] = {w: isr_cycles(insns, flash_wait=w) for w in sorted({0, flash_wait})}
+    return out
 
 
 def measure(
@@ -429,6 +628,7 @@ def measure(
     design_header: Path | None = None,
     fp_contract: str = "off",
     out: Path | None = None,
+    flash_wait: int = 0,
 ) -> dict:
     """Cycles of the generated step in ``gen_dir`` and, with ``design_header``, of the hand-written
     same-contract step; their ratios."""
@@ -447,7 +647,7 @@ def measure(
         elf = build_elf(
             [gen_dir / f"{prefix}.c"], [gen_dir], prefix, work / "cycles_generated.elf", fp_contract=fp_contract
         )
-        res["generated"] = trace_elf(elf, prefix)
+        res["generated"] = trace_elf(elf, prefix, flash_wait=flash_wait)
         if design_header is not None:
             design_header = Path(design_header).resolve()
             if not design_header.is_file():
@@ -465,7 +665,7 @@ def measure(
                 fp_contract=fp_contract,
                 defines=["-DREAL=float"],
             )
-            res["hand_contract"] = trace_elf(elf, "hand_contract")
+            res["hand_contract"] = trace_elf(elf, "hand_contract", flash_wait=flash_wait)
             g, h = res["generated"], res["hand_contract"]
             res["ratio"] = {}
             for case in ("common", "worst"):
@@ -493,10 +693,18 @@ def _format(res: dict) -> str:
                 f"    {name:<16} {e['cycles_lo']:>4}-{e['cycles_hi']:<4} cycles  {e['instructions']:>4} instructions"
                 f"  flags {e['flags']}{note}"
             )
+        t, w = r["worst_traced"], r["worst"]
+        lines.append(f"    worst of the cases run: {t['cycles_lo']}-{t['cycles_hi']} cycles ({t['case']})")
         lines.append(
-            f"    worst over the cases: {r['worst']['cycles_lo']}-{r['worst']['cycles_hi']} cycles "
-            f"(longest: {r['worst']['case']})"
+            f"    worst over every path (static, {w['branches_enumerated']} branches both ways): "
+            f"{w['cycles_lo']}-{w['cycles_hi']} cycles, {w['instructions']} instructions"
         )
+        for ws, isr in r.get("isr", {}).items():
+            lines.append(
+                f"    as a timer interrupt ({isr['handler']}: call set-up, step, store), entry/exit "
+                f"{isr['entry_exit'][0]}-{isr['entry_exit'][1]} incl. lazy FP stacking, {ws} flash wait states "
+                f"(+{isr['flash_cycles_hi']} hi): {isr['cycles_lo']}-{isr['cycles_hi']} cycles"
+            )
     if "ratio" in res:
         for case, q in res["ratio"].items():
             lines.append(f"  generated / hand-written same contract, {case}: {q['lo']:.2f} (lo) .. {q['hi']:.2f} (hi)")
@@ -514,11 +722,23 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--fp-contract", choices=("off", "fast"), default="off")
     p.add_argument("--out", type=Path, help="keep the ELFs here")
+    p.add_argument(
+        "--flash-wait",
+        type=int,
+        default=0,
+        metavar="W",
+        help="flash wait states for the interrupt figure's upper bound (e.g. 5 at 168 MHz on an STM32F4; default 0)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     args = p.parse_args(argv)
     try:
         res = measure(
-            args.gen, prefix=args.prefix, design_header=args.design_header, fp_contract=args.fp_contract, out=args.out
+            args.gen,
+            prefix=args.prefix,
+            design_header=args.design_header,
+            fp_contract=args.fp_contract,
+            out=args.out,
+            flash_wait=args.flash_wait,
         )
     except (M4CyclesError, subprocess.TimeoutExpired) as e:
         print(f"m4cycles.py: {e}", file=sys.stderr)

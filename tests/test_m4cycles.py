@@ -163,10 +163,67 @@ def test_hand_priced_assembly_step(tmp_path):
     assert common["flags"] == 0 and common["path_as_named"]
     # It always returns 0: the other cases did not take their paths and are not the worst case.
     assert not any(res["cases"][c]["path_as_named"] for c in ("saturated", "rejected_input", "rejected_result"))
-    assert res["worst"] == {"case": "common", "cycles_lo": 29, "cycles_hi": 35}
+    assert res["worst_traced"] == {"case": "common", "cycles_lo": 29, "cycles_hi": 35}
+    # Every path: beq taken -> nop -> bx costs the same 35 at hi as the path run (4 + 1 + 4 = 1 + 4 + 4).
+    w = res["worst"]
+    assert (w["cycles_hi"], w["branches_enumerated"]) == (35, 1) and w["cycles_lo"] == 29
     assert (
         res["code"]["literal_pool_words"] == 1 and res["code"]["instructions_static"] == 13
     )  # tst_step only (executed)
+
+
+def _insns(rows):
+    return {a: m4.Insn(a, size, mn, ops, fn) for a, size, mn, ops, fn in rows}
+
+
+def test_the_static_worst_path_follows_every_branch_both_ways_and_into_callees():
+    # Worked by hand (TRM, hi prices: taken branch 1 + 3, bx lr 1 + 3, vdiv 14, bl 1 + 3):
+    #   f: cmp; beq skip; bl g; vdiv; bx lr  | skip: bx lr       g: vmul; bx lr
+    #   not taken: 1 + 1 + (4 + 1 + 4) + 14 + 4 = 29, 7 instructions; taken: 1 + 4 + 4 = 9.
+    insns = _insns(
+        [
+            (0x0, 2, "cmp", "r0, #0", "f"),
+            (0x2, 2, "beq.n", "e <f+0xe>", "f"),
+            (0x4, 4, "bl", "20 <g>", "f"),
+            (0x8, 4, "vdiv.f32", "s0, s0, s1", "f"),
+            (0xC, 2, "bx", "lr", "f"),
+            (0xE, 2, "bx", "lr", "f"),
+            (0x20, 4, "vmul.f32", "s0, s0, s0", "g"),
+            (0x24, 2, "bx", "lr", "g"),
+        ]
+    )
+    w = m4.static_worst(insns, "f")
+    assert (w["cycles_hi"], w["instructions"], w["branches_enumerated"]) == (29, 7, 1)
+    assert w["path"] == [0x0, 0x2, 0x4, 0x20, 0x24, 0x8, 0xC] and w["functions"] == ["f", "g"]
+    # The same with the costly arm on the taken side: the search must take it there too.
+    # Taken: 1 + 4 + 14 + 14 + 4 = 37 > 29.
+    insns[0xE] = m4.Insn(0xE, 4, "vsqrt.f32", "s0, s0", "f")
+    insns[0x12] = m4.Insn(0x12, 4, "vsqrt.f32", "s0, s0", "f")
+    insns[0x16] = m4.Insn(0x16, 2, "bx", "lr", "f")
+    w = m4.static_worst(insns, "f")
+    assert w["cycles_hi"] == 37 and w["path"] == [0x0, 0x2, 0xE, 0x12, 0x16]
+    # A loop needs a trip count: refused, not under-counted.
+    loop = _insns([(0x0, 2, "subs", "r0, #1", "h"), (0x2, 2, "bne.n", "0 <h>", "h"), (0x4, 2, "bx", "lr", "h")])
+    with pytest.raises(m4.M4CyclesError, match="a loop"):
+        m4.static_worst(loop, "h")
+
+
+def test_the_interrupt_figure_adds_entry_exit_lazy_fp_stacking_and_flash_wait_states():
+    insns = _insns(
+        [
+            (0x0, 2, "push", "{r4, lr}", m4.ISR_HANDLER),
+            (0x2, 4, "bl", "20 <s>", m4.ISR_HANDLER),
+            (0x6, 2, "pop", "{r4, pc}", m4.ISR_HANDLER),
+            (0x20, 4, "vldr", "s0, [pc, #8]", "s"),
+            (0x24, 2, "bx", "lr", "s"),
+        ]
+    )
+    # hi: push 1 + 2, bl 4, vldr 2, bx 4, pop 1 + 2 + 3 = 19; lines entered: 0x0, 0x20, back to 0x0: 3; 1 PC load.
+    zero = m4.isr_cycles(insns, flash_wait=0)
+    assert zero["handler_cycles_hi"] == 19 and zero["cycles_hi"] == 12 + 17 + 19 + 10 + 17
+    assert zero["cycles_lo"] == 12 + zero["handler_cycles_lo"] + 10
+    five = m4.isr_cycles(insns, flash_wait=5)
+    assert five["flash"] == {"lines": 3, "pc_relative_loads": 1} and five["cycles_hi"] == zero["cycles_hi"] + 5 * 4
 
 
 @needs_tools
@@ -191,4 +248,11 @@ def test_generated_and_same_contract_steps(tmp_path):
         assert res[who]["code"]["literal_pool_words"] > 0
         assert 0 < cases["common"]["cycles_lo"] <= cases["common"]["cycles_hi"] <= 3 * cases["common"]["instructions"]
     assert res["generated"]["functions"] == ["lqrdob_step"]  # the core is inlined: no call on any path
+    for who in ("generated", "hand_contract"):
+        r = res[who]
+        # The reported worst bounds every path that was run, the overflow path included.
+        assert all(c["cycles_hi"] <= r["worst"]["cycles_hi"] for c in r["cases"].values()), who
+        assert r["worst"]["cycles_hi"] >= r["worst_traced"]["cycles_hi"] and r["worst"]["branches_enumerated"] > 5
+        isr = r["isr"][0]
+        assert isr["cycles_lo"] > r["worst"]["cycles_lo"] and isr["cycles_hi"] > r["worst"]["cycles_hi"] + 56
     assert res["ratio"]["common"]["lo"] > 0

@@ -12,6 +12,7 @@
  * PIL_PREFIX / PIL_PREFIX_UC name the API (lqrdob / LQRDOB by default; hand_contract / HAND_CONTRACT
  * for benchmarks/c/hand_contract.c).
  */
+#include <stdint.h>
 #include <stdio.h>
 
 #include "pil_prefix.h" /* API(), MACRO() and the generated header, from --prefix */
@@ -24,6 +25,24 @@ static const char *const names[NCASES] = {"common", "saturated", "rejected_input
 /* volatile: the inputs are read at run time, nothing about them is known to the compiler. */
 static volatile real_t zero = 0, big = sizeof(real_t) == 4 ? (real_t)3e38f : (real_t)1.7e308;
 static volatile real_t sink;
+
+/* The step as a 5 kHz timer interrupt calls it: codegen/m4cycles.py prices this handler's costliest
+   static path (the call's set-up, the step, the store of u) for its interrupt figure. Never run here:
+   it is not in the vector table. */
+void TIMx_IRQHandler(void);
+static API(_state) isr_state;
+static volatile real_t isr_x[NX], isr_r, isr_u;
+static volatile uint32_t isr_flags;
+void TIMx_IRQHandler(void)
+{
+    real_t x[NX], u;
+    int i;
+    for (i = 0; i < NX; ++i) {
+        x[i] = isr_x[i];
+    }
+    isr_flags = (uint32_t)API(_step)(&isr_state, x, isr_r, &u);
+    isr_u = u;
+}
 
 int main(void)
 {
