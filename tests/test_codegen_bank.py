@@ -215,3 +215,29 @@ def test_in_qemu_a_systick_interrupt_stepping_while_main_publishes_never_sees_a_
     assert c["torn"] == 0, c
     old = _qemu_counts(tmp_path, bank=False)  # the params_set path under the same interrupt tears
     assert old["torn"] > 0, old
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_rearm_bank_clears_the_latch_with_the_set_in_force(real):
+    lib, np_, rt, d = _lib(real)
+    params, B, state = _types(np_, rt)
+    bank, s = B(), state()
+    lib.lqrdob_params_bank_init(ctypes.byref(bank))
+    lib.lqrdob_init(ctypes.byref(s))
+    lib.lqrdob_step_bank.restype = ctypes.c_uint32
+    nan, u = (rt * 2)(math.nan, 0.0), rt()
+    for _ in range(50):  # the default fault counter: 50 rejections in a row latch
+        flags = lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), nan, rt(0.0), ctypes.byref(u))
+    assert flags & 16 and lib.lqrdob_faulted(ctypes.byref(s)) == 1
+    # Published: a set whose u_max is 0.5 V. Re-armed with an applied 1.5 V: held at the limit in force.
+    low = controller_parameters(d.controller).copy()
+    low[-1] = 0.5
+    assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*low))) == 0
+    x = (rt * 2)(0.01, 0.0)
+    assert lib.lqrdob_rearm_bank(ctypes.byref(s), ctypes.byref(bank), x, rt(1.5)) == 0
+    assert lib.lqrdob_faulted(ctypes.byref(s)) == 0
+    assert (
+        lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), (rt * 2)(math.nan, 0.0), rt(0.0), ctypes.byref(u))
+        == 2
+    )
+    assert u.value == 0.5  # the held output after re-arm is the applied one, within the u_max in force

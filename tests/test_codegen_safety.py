@@ -371,8 +371,9 @@ def _run(c, d, xs0, n, *, r, dist, delay, feed=None, u_applied=0.0):
     return x, applied, np.array(us)
 
 
-@pytest.mark.parametrize("delay", [0, 1])
-def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_same_point(delay):
+@pytest.mark.parametrize("delay, params", [(0, False), (1, False), (0, True), (1, True)])
+def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_same_point(delay, params):
+    # params: lqrdob_rearm_params forms Gamma'(Phi - I) / Gamma'Gamma in C from the struct; baked: literals.
     d = design_of(U_MAX, delay)
     dist, r = 0.5, 0.1  # V of input disturbance, rad of reference: within the 2 V limit throughout
     Phi, Gam = zoh(d.axis.A1, d.axis.B1, TS)
@@ -380,7 +381,7 @@ def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_s
     x_eq = -np.linalg.solve(Phi - np.eye(2), Gam[:, 0] * dist)
     # A fault-free controller that has held that position under d for 15 s (its reference model and
     # observer settled there), then r steps to 0.1: the first u it gives is the bumpless answer.
-    ref = controller(d)
+    ref = controller(d, params=params)
     ref_model = d.config.ref
     m_r = -np.linalg.solve(ref_model.Ar, np.asarray(ref_model.Br, float).reshape(-1))  # xr at rest per unit r
     x_a, applied_a, _ = _run(ref, d, x_eq, 75_000, r=float(x_eq[0] / m_r[0]), dist=dist, delay=delay)
@@ -388,7 +389,7 @@ def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_s
     u_fault_free = ref.step(x_a, r)[0]
     # The same controller tracking r, then a 2 s sensor outage: latched, u = 0, the mirror drifts to x_eq
     # (its slowest mode, exp(-12.9 t), is down to 6e-12 after 2 s).
-    c = controller(d)
+    c = controller(d, params=params)
     x, applied, _ = _run(c, d, np.zeros(2), 5000, r=r, dist=dist, delay=delay)
     x, applied, us = _run(
         c, d, x, 10_000, r=r, dist=dist, delay=delay, feed=lambda k, x: [math.nan, math.nan], u_applied=applied
@@ -400,7 +401,7 @@ def test_rearm_is_bumpless_its_first_sample_is_a_fault_free_controllers_at_the_s
     assert c.state()["d_hat"] == pytest.approx(dist, rel=1e-6)  # the observer starts at the true d
     u_rearm = c.step(x, r)[0]
     # init instead: the reference model and observer from zero (issue 21: u = -2.79 V, d_hat = 2.13 V).
-    c2 = controller(d)
+    c2 = controller(d, params=params)
     u_init = c2.step(x, r)[0]
     print(f"delay {delay}: first u after rearm {u_rearm:.9g} V, fault-free {u_fault_free:.9g} V, init {u_init:.9g} V")
     assert abs(u_rearm - u_fault_free) < 1e-6, (u_rearm, u_fault_free)
