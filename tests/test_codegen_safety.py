@@ -475,3 +475,31 @@ def test_config_x_max_sets_the_bounds_and_a_bad_one_is_refused_naming_the_key():
         data["loop"]["x_max"] = bad
         with pytest.raises(ConfigError, match=re.escape(words)):
             config.parse(data)
+
+
+# ---- issue 21: the limit belongs inside the step ------------------------------------------------------------
+
+
+def test_a_clamp_outside_the_step_winds_the_observer_up_the_limit_inside_does_not():
+    # The README's old recipe for an unbounded build (clamp u after the step) against the right one (the
+    # limit in the step, whose observer is fed the applied u). A 2.5 V disturbance for 2 s is beyond the
+    # 2 V limit, so the loop saturates; then it drops to 0.5 V.
+    Phi, Gam = zoh(design_of(None, 0).axis.A1, design_of(None, 0).axis.B1, TS)
+    results = {}
+    for name, d, clamp in (("outside", design_of(None, 0), True), ("inside", design_of(U_MAX, 0), False)):
+        c = controller(d)
+        x = np.zeros(2)
+        for k in range(25_000):  # 5 s
+            dist = 2.5 if k < 10_000 else 0.5
+            u, _ = c.step(x, 0.1)
+            if k == 9_999:
+                d_hat_saturated = c.state()["d_hat"]
+            applied = min(max(u, -U_MAX), U_MAX) if clamp else u
+            x = Phi @ x + Gam[:, 0] * (applied + dist)
+        results[name] = (d_hat_saturated, abs(x[0] - 0.025))  # r = 0.1 holds the mirror at 0.025 rad
+    (dh_out, err_out), (dh_in, err_in) = results["outside"], results["inside"]
+    print(f"d_hat at the end of saturation: outside {dh_out:.4g} V, inside {dh_in:.4g} V (true 2.5)")
+    print(f"position error 3 s after: outside {err_out:.3g} rad, inside {err_in:.3g} rad")
+    assert abs(dh_in - 2.5) < 0.05  # fed the applied u, the observer sees the true disturbance
+    assert abs(dh_out - 2.5) > 10 * abs(dh_in - 2.5) and abs(dh_out - 2.5) > 0.5
+    assert err_in < 1e-4 and err_out > 10 * err_in
