@@ -69,9 +69,10 @@ PIL = HERE / "pil"
 HAND_CONTRACT = HERE.parent / "benchmarks" / "c" / "hand_contract.c"
 ARCH = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"]
-CASES = ("common", "saturated", "rejected_input", "rejected_result")
-# The flags each case must return for its path to be the one named (saturated: only with a limit).
-EXPECTED_FLAGS = {"common": 0, "saturated": 1, "rejected_input": 2, "rejected_result": 4}
+CASES = ("common", "saturated", "rejected_input", "rejected_result", "sum_overflow")
+# The flags each case must return for its path to be the one named (saturated: only with a limit;
+# sum_overflow: accepted and limited, so only with a limit too).
+EXPECTED_FLAGS = {"common": 0, "saturated": 1, "rejected_input": 2, "rejected_result": 4, "sum_overflow": 1}
 
 # Cortex-M4 instruction timings, cycles. Source: ARM Cortex-M4 Technical Reference Manual (ARM DDI 0439),
 # section 3.3 "Instruction set summary" (Table 3-1, cycle counts of the integer instructions) and

@@ -146,7 +146,7 @@ tst_init:
 HEADER = """
 typedef float tst_real;
 #define TST_NX 2
-typedef struct { tst_real s[1]; } tst_state; /* cycles_main writes s[0] for its overflow case */
+typedef struct { tst_real s[3]; } tst_state; /* cycles_main writes s[0] and s[NX] for its overflow cases */
 void tst_init(tst_state *s);
 int tst_step(tst_state *s, const tst_real x[TST_NX], tst_real r, tst_real *u);
 """
@@ -162,7 +162,8 @@ def test_hand_priced_assembly_step(tmp_path):
     assert (common["cycles_lo"], common["cycles_hi"], common["instructions"]) == (29, 35, 12)
     assert common["flags"] == 0 and common["path_as_named"]
     # It always returns 0: the other cases did not take their paths and are not the worst case.
-    assert not any(res["cases"][c]["path_as_named"] for c in ("saturated", "rejected_input", "rejected_result"))
+    others = ("saturated", "rejected_input", "rejected_result", "sum_overflow")
+    assert not any(res["cases"][c]["path_as_named"] for c in others)
     assert res["worst_traced"] == {"case": "common", "cycles_lo": 29, "cycles_hi": 35}
     # Every path: beq taken -> nop -> bx costs the same 35 at hi as the path run (4 + 1 + 4 = 1 + 4 + 4).
     w = res["worst"]

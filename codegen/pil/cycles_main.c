@@ -8,6 +8,9 @@
  *   rejected_input  x[0] = NaN: input check fails, output held
  *   rejected_result plausible inputs from a state near the largest real: the step overflows, the
  *                   result check fails
+ *   sum_overflow    the observer state at 2/3 of the largest real: every result is finite but their
+ *                   sum is not, so each result is tested on its own and the sample is accepted
+ *                   (limited: u_raw is huge); issue 21's path the four cases above missed
  *
  * PIL_PREFIX / PIL_PREFIX_UC name the API (lqrdob / LQRDOB by default; hand_contract / HAND_CONTRACT
  * for benchmarks/c/hand_contract.c).
@@ -18,10 +21,10 @@
 #include "pil_prefix.h" /* API(), MACRO() and the generated header, from --prefix */
 
 #define NX MACRO(_NX)
-#define NCASES 4
+#define NCASES 5
 typedef API(_real) real_t;
 
-static const char *const names[NCASES] = {"common", "saturated", "rejected_input", "rejected_result"};
+static const char *const names[NCASES] = {"common", "saturated", "rejected_input", "rejected_result", "sum_overflow"};
 /* volatile: the inputs are read at run time, nothing about them is known to the compiler. */
 static volatile real_t zero = 0, big = sizeof(real_t) == 4 ? (real_t)3e38f : (real_t)1.7e308;
 static volatile real_t sink;
@@ -63,11 +66,16 @@ int main(void)
             x[0] = (real_t)-1 + zero;
         } else if (c == 2) {
             x[0] = zero / zero;
-        } else {
+        } else if (c == 3) {
             /* Plausible inputs from a state near the largest real: the step overflows (the inputs
                themselves would be rejected by the plausibility bound before any arithmetic). */
             x[0] = (real_t)1e-3 + zero;
             st.s[0] = big;
+        } else {
+            /* From rest (the overflow restarted it), the observer state (s[NX] of the DOB-LQR layout) at
+               2/3 of the largest real: sigma', d_hat and u_raw are finite, sigma' + d_hat is not. */
+            x[0] = (real_t)1e-3 + zero;
+            st.s[NX] = big * (real_t)0.75;
         }
         flags[c] = API(_step)(&st, x, r, &u);
         sink = u;
