@@ -8,7 +8,7 @@
  *   rejected_input  x[0] = NaN: input check fails, output held
  *   rejected_result plausible inputs from a state near the largest real: the step overflows, the
  *                   result check fails
- *   sum_overflow    the observer state at 2/3 of the largest real: every result is finite but their
+ *   sum_overflow    the observer state at 0.75 of 3e38 (float): every result is finite but their
  *                   sum is not, so each result is tested on its own and the sample is accepted
  *                   (limited: u_raw is huge); issue 21's path the four cases above missed
  *
@@ -73,7 +73,7 @@ int main(void)
             st.s[0] = big;
         } else {
             /* From rest (the overflow restarted it), the observer state (s[NX] of the DOB-LQR layout) at
-               2/3 of the largest real: sigma', d_hat and u_raw are finite, sigma' + d_hat is not. */
+               0.75 of big: sigma', d_hat and u_raw are finite, sigma' + d_hat is not. */
             x[0] = (real_t)1e-3 + zero;
             st.s[NX] = big * (real_t)0.75;
         }
