@@ -20,6 +20,7 @@ import pytest
 from conftest import lqrdob_script
 
 DATA = Path(__file__).parent / "data"
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _kernels() -> list[dict]:
@@ -64,7 +65,7 @@ def test_generated_c_is_byte_identical_on_every_kernel(tmp_path):
     kernels = [env for env in _kernels() if not env or "OPENBLAS_CORETYPE" in env]
     for i, env in enumerate(kernels):
         out = tmp_path / f"gen{i}"
-        p = _run(env, "codegen", "--preset=paper", "-o", str(out))
+        p = _run(env, "codegen", str(REPO / "codegen" / "paper-2V.toml"), "-o", str(out))
         assert p.returncode == 0, p.stderr
         outputs.append({f.name: f.read_bytes() for f in sorted(out.iterdir())})
     assert len(outputs) >= 2
