@@ -263,9 +263,9 @@ unsigned gen_step(const double *x, double r, double *u) { return lqrdob_step(&g,
 unsigned hc_step(const double *x, double r, double *u) { return hand_contract_step(&h, x, r, u); }
 double gen_d_hat(void) { return lqrdob_d_hat(&g); }
 double hc_d_hat(void) { return hand_contract_d_hat(&h); }
-/* The counters and the flags: n_rejected, n_in_a_row, flags. */
-void gen_counts(unsigned *o) { o[0] = g.n_rejected; o[1] = g.n_in_a_row; o[2] = g.flags; }
-void hc_counts(unsigned *o) { o[0] = h.n_rejected; o[1] = h.n_in_a_row; o[2] = h.flags; }
+/* The counters and the flags: n_rejected, fault_level (the leaky bucket), flags. */
+void gen_counts(unsigned *o) { o[0] = g.n_rejected; o[1] = g.fault_level; o[2] = g.flags; }
+void hc_counts(unsigned *o) { o[0] = h.n_rejected; o[1] = h.fault_level; o[2] = h.flags; }
 /* What the step committed: e_r, sigma, r_prev, held u, d_hat, u_raw. */
 void gen_state(double *o) { int i; for (i = 0; i < 4; ++i) o[i] = g.s[i]; o[4] = g.u; o[5] = g.d_hat; o[6] = g.u_raw; }
 void hc_state(double *o) { int i; for (i = 0; i < 4; ++i) o[i] = h.s[i]; o[4] = h.u; o[5] = h.d_hat; o[6] = h.u_raw; }
@@ -307,6 +307,11 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
 
     opts = CodegenOptions(real="double")
     fault_after = opts.fault_samples(design_.controller.Ts)
+    # The default bound on each |x_i|: ten times the reference model's range (codegen/README.md).
+    from lqrdob_casadi.ccode.context import reference_range
+    from lqrdob_casadi.ccode.target import as_target
+
+    x_max = 10 * reference_range(as_target(design_))
     code = generate(design_, tmp_path / "gen", options=opts, vectors=False)
     (tmp_path / "design.h").write_text(design_header(design_))
     (tmp_path / "shim.c").write_text(_CONTRACT_SHIM)
@@ -346,18 +351,20 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
     # Faults the contract handles: NaN, Inf and implausible inputs (rejected input), a state whose
     # step overflows (rejected result, restart at rest), a burst of NaN longer than fault_after
     # (FAULT latched until init); the stretch continues after each.
-    xs[100, 0], rs[2000], xs[2500, 1] = np.nan, np.inf, 2e6  # 2e6 > the default bound 1e6
+    xs[100, 0], rs[2000], xs[2500, 1] = np.nan, np.inf, 2e6  # 2e6 > the default bounds
     poison_at, burst, init_at = 3000, range(3500, 3500 + fault_after + 10), 3600
     xs[burst, 0] = np.nan
     c.both_init()
     ug, uh = dbl(), dbl()
     scale = float(np.max(np.abs(u)))
-    worst, flags_seen, n_rejected, n_in_a_row, latched = 0.0, set(), 0, 0, False
+    # The README's leaky bucket: +8 a rejection, -1 an accepted sample, latched at 8 fault_after.
+    up, down, limit = 8, 1, 8 * fault_after
+    worst, flags_seen, n_rejected, level, latched = 0.0, set(), 0, 0, False
     sg, sh, cg, ch = (dbl * 7)(), (dbl * 7)(), (ctypes.c_uint * 3)(), (ctypes.c_uint * 3)()
     for k in range(len(rs)):
         if k == init_at:
             c.both_init()
-            n_rejected, n_in_a_row, latched = 0, 0, False
+            n_rejected, level, latched = 0, 0, False
         if k == poison_at:
             c.poison(dbl(1e308))
         xv = (dbl * 2)(*xs[k])
@@ -367,23 +374,23 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
         # The flags the README's table gives for this sample.
         if latched:
             want = FAULT
-        elif not (np.all(np.abs(xs[k]) <= 1e6) and abs(rs[k]) <= 1e6):
+        elif not (np.all(np.abs(xs[k]) <= x_max) and abs(rs[k]) <= 1e6):
             want = REJECTED_INPUT
         elif k == poison_at:
             want = REJECTED_RESULT
         else:
             want = None  # accepted: 0 or SATURATED
         if want in (REJECTED_INPUT, REJECTED_RESULT):
-            n_rejected, n_in_a_row = n_rejected + 1, min(n_in_a_row + 1, fault_after)
-            latched = n_in_a_row >= fault_after
+            n_rejected, level = n_rejected + 1, min(level + up, limit)
+            latched = level >= limit
             want |= FAULT if latched else 0
         elif want is None:
-            n_in_a_row = 0
+            level = max(level - down, 0)
         assert fg == fh, (k, fg, fh)
         assert fg == want if want is not None else fg in (0, SATURATED), (k, fg, want)
         c.gen_counts(cg)
         c.hc_counts(ch)
-        assert list(cg) == list(ch) == [n_rejected, n_in_a_row, fg], (k, list(cg), list(ch))
+        assert list(cg) == list(ch) == [n_rejected, level, fg], (k, list(cg), list(ch))
         if fg & (FAULT | REJECTED_RESULT):
             assert ug.value == uh.value == 0.0, k
         flags_seen.add(fg)
@@ -434,3 +441,52 @@ def test_smoke_robust(smoke):
         assert _positive(r["map_vs_loop"][k])
     if "skipped" not in r["dask"]:
         assert r["dask"]["simulate"]["rows_identical"] and r["dask"]["no_simulate"]["rows_identical"]
+
+
+# --- the mirror family (benchmarks/mirror_grid.py) ------------------------------------------------------
+
+
+def test_smoke_mirror_grid(smoke):
+    g = smoke["mirror_grid"]
+    rows = g["rows"]
+    assert g["points"] == len(rows) == 3 and g["grid"] is None
+    assert g["passed"] == sum(r["passed"] for r in rows)
+    assert g["passed"] + sum(c["count"] for c in g["failure_classes"].values()) == g["points"]
+    for key, groups in g["by"].items():
+        assert sum(c["total"] for c in groups.values()) == g["points"], key
+    for r in rows:
+        assert _positive(r["seconds"])
+        assert r["passed"] or (r["failure"] in g["failure_classes"] and r["message"])
+    assert _positive(g["median_design_s"]) and _positive(g["wall_s"]) and g["workers"] == 2
+    # A smoke run is no measurement of the family: its target says so instead of failing it.
+    (t,) = [t for t in smoke["targets"] if t["key"] == "mirror_grid_pass_rate"]
+    assert t["value"] is None and t["met"] is None
+
+
+def test_failure_classes_merge_margins_and_keep_the_checks():
+    from benchmarks.mirror_grid import classify
+
+    a = classify("CertificateError", "checks fail: Phi(F=-1) < 0 (margin -7.97e-08), P1 > 0 (margin -1.2e-3); advice")
+    b = classify("CertificateError", "checks fail: Phi(F=-1) < 0 (margin -2.06e-06), P1 > 0 (margin -4); other advice")
+    c = classify("CertificateError", "checks fail: Phi(F=+1) < 0 (margin -7.97e-08); advice")
+    assert a == "CertificateError: checks fail: Phi(F=-1) < 0, P1 > 0"
+    assert b != a  # an integer margin is not blanked: -4 is no rounding error
+    assert c != a and "Phi(F=+1)" in c
+    d = classify("DesignInfeasibleError", "the observer LMIs (33) and (37) has no solution (status 'infeasible'); x")
+    assert d == "DesignInfeasibleError: the observer LMIs (33) and (37) has no solution (status 'infeasible')"
+    assert classify("ValueError", "") == "ValueError: (no message)"
+
+
+def test_every_grid_point_is_a_valid_config_of_the_documented_grid():
+    from benchmarks.mirror_grid import GRID, mirror, points
+    from lqrdob_casadi.model.mirror import mirror_config
+
+    pts = points()
+    assert len(pts) == 5 * 3 * 2 * 3 * 4 * 2 == 720
+    assert {p["f0"] for p in pts} == {20.0, 50.0, 150.0, 400.0, 1000.0}
+    assert min(p["T"] for p in pts) == 0.0 and max(p["T"] for p in pts) == 5e-4
+    assert {p["fs"] for p in pts} == {2e3, 5e3, 10e3, 20e3} and {p["delay"] for p in pts} == {0, 1}
+    assert set(GRID) == {"f0", "zeta", "dc_gain", "T", "fs", "delay"}
+    for p in pts:  # a ConfigError here would count as a design failure in the benchmark
+        cfg = mirror_config(mirror(p))
+        assert cfg.loop.delay == p["delay"] and cfg.axis.nx == (3 if p["T"] else 2)

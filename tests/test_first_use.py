@@ -87,7 +87,7 @@ def test_the_dob_lqr_knob_is_the_same_R_in_every_command(cache):
 
 
 def test_codegen_warns_the_same_in_json_and_on_stderr(tmp_path, cache):
-    s, err = _json("codegen", "-o", tmp_path / "c", cache=cache)
+    s, err = _json("codegen", "-o", tmp_path / "c", "--unbounded", cache=cache)
     said = [line.removeprefix("lqrdob codegen: WARNING: ") for line in err.splitlines() if "WARNING:" in line]
     assert s["warnings"], "the paper preset has no u_max: the generator warns that the output is unbounded"
     assert s["warnings"] == said, (s["warnings"], err)

@@ -7,7 +7,7 @@ import math
 import sys
 import warnings
 
-from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, VECTORS, CodegenOptions
+from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, TARGETS, VECTORS, CodegenOptions
 from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config, target_knob_text
 
 __all__ = ["add_arguments", "run"]
@@ -23,8 +23,22 @@ def add_arguments(p) -> None:
         help="folder to write into (created; only the generated files are replaced)",
     )
     add_controller_arguments(p)
-    p.add_argument("--real", choices=REALS, default="double", help="C type of every number (default: double)")
-    p.add_argument("--prefix", default="lqrdob", help="prefix of every C symbol, macro and file (default: lqrdob)")
+    p.add_argument(
+        "--target",
+        choices=tuple(TARGETS),
+        default="host",
+        help="the processor: host (default), cortex-m4f (float on its single-precision FPU) or cortex-m7 "
+        "(double on its double-precision FPU); sets the default --real and writes <prefix>.flags",
+    )
+    p.add_argument(
+        "--real", choices=REALS, default="", help="C type of every number (default: the target's; host: double)"
+    )
+    p.add_argument(
+        "--prefix",
+        default=None,
+        help="prefix of every C symbol, macro and file (default: lqrdob, and a competitor's family: pid, adrc, "
+        "lqg, so that two controllers link into one firmware for an A/B test)",
+    )
     p.add_argument(
         "--params",
         action="store_true",
@@ -42,8 +56,20 @@ def add_arguments(p) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="latch FAULT and output 0 after N rejected samples in a row "
-        f"(default: {FAULT_AFTER_S * 1e3:g} ms of samples)",
+        help="latch FAULT and output the safe value after N rejected samples in a row from a clean record; "
+        f"intermittent rejections fill the same leaky bucket (default: {FAULT_AFTER_S * 1e3:g} ms of samples)",
+    )
+    p.add_argument(
+        "--safe-output",
+        type=float,
+        default=0.0,
+        metavar="V",
+        help="the output while the fault is latched and after an overflow (default 0; within +-u_max)",
+    )
+    p.add_argument(
+        "--unbounded",
+        action="store_true",
+        help="allow a design without [loop] u_max: the step's output is then unbounded (never for hardware)",
     )
     p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
@@ -60,16 +86,41 @@ def _margins(target) -> dict:
     }
 
 
+def _require_limit(config, args) -> None:
+    """Refuse a config without ``[loop] u_max`` unless ``--unbounded`` says so, before any design work.
+
+    The limit must be inside the step: the observer is fed the applied ``u``, so a clamp outside the
+    step leaves it believing the unclamped ``u`` acted and ``d_hat`` winds up (codegen/README.md).
+    """
+    from ..errors import ConfigError
+
+    if math.isinf(config.loop.u_max) and not args.unbounded:
+        raise ConfigError(
+            f"{config.name!r} has no [loop] u_max: the generated step's output would be unbounded; "
+            "give [loop] u_max (the driver's range, V), or --unbounded to generate it anyway "
+            "(expected a finite u_max or --unbounded; got neither)"
+        )
+
+
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
     from ..ccode.target import controller_target
     from ..design import design
 
     check_output_dir(args.output, "-o")
+    # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test.
+    prefix = args.prefix if args.prefix is not None else ("lqrdob" if args.controller == "dob-lqr" else args.controller)
     options = CodegenOptions(
-        prefix=args.prefix, real=args.real, params=args.params, input_max=args.input_max, fault_after=args.fault_after
+        prefix=prefix,
+        real=args.real,
+        target=args.target,
+        params=args.params,
+        input_max=args.input_max,
+        fault_after=args.fault_after,
+        safe_output=args.safe_output,
     )
     config = load_config(args)
+    _require_limit(config, args)
     d = design(config)
     target = controller_target(config, args.controller, knob=args.knob, design=d)
     as_designed = target.controller is d.controller  # the certified design, with its warnings
@@ -101,11 +152,13 @@ def run(args) -> int:
                     "knob_name": target.knob_name or None,
                     "prefix": options.prefix,
                     "real": options.real,
+                    "target": options.target,
                     "params": options.params,
                     "delay": int(target.controller.delay),
                     "u_max": u_max if math.isfinite(u_max) else None,
                     "input_max": options.input_max if math.isfinite(options.input_max) else None,
                     "fault_after": code.context["fault_after"],
+                    "safe_output": options.safe_output,
                     "certified": bool(d.certified) if as_designed else None,
                     "margins": margins,
                     "warnings": said,
@@ -117,7 +170,7 @@ def run(args) -> int:
         knob = "" if target.knob is None else f" ({target_knob_text(target, config)})"
         print(f"{config.name}: {target.family}{knob}: wrote {', '.join(files)} to {code.directory}")
         print(
-            f"  real = {options.real}, prefix = {options.prefix}, "
+            f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
             f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
             f"delay = {target.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
         )

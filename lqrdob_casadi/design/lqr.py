@@ -12,8 +12,16 @@ error term ``G`` (the paper's ``x0 x0^T``) and ``Y >= sqrt(R) W X^-1 W' sqrt(R)`
   vertices ``F = -1, +1`` (a common ``X``: a polytopic guaranteed-cost design). Its gain is exactly
   implementable at ``Ts`` and is the default whenever the loop rate is known.
 
-With no uncertainty and ``G = I`` the minimisers are the Riccati gains (``solve_continuous_are``,
-``solve_discrete_are``), which the tests and the design report use as a cross-check.
+Without uncertainty the minimiser is the Riccati gain (``solve_continuous_are``,
+``solve_discrete_are``) for every ``G > 0``, and its gramian bound the Lyapunov solution of the closed
+loop: the design computes that optimum exactly instead of the solver's approximation of it, which
+is only determined to the square root of the solver's tolerance (the cost is flat at its minimum:
+Clarabel at 1e-10 leaves ``K`` about 1e-5 off, by an amount that follows the machine's BLAS
+kernel). With uncertainty the nominal Riccati gain is tried first and kept when the robust LMI
+certifies it (``X`` sought for the given gain, at the vertices); only when it cannot is the gain
+synthesised by the LMI, and then its last digits are the solver's (the design warns). The
+cross-check (``exact=False``) solves the synthesis LMI without uncertainty and compares its gain
+with the Riccati one.
 """
 
 from __future__ import annotations
@@ -24,12 +32,24 @@ from enum import StrEnum
 import numpy as np
 import scipy.linalg as sla
 
+from .._digits import significant
 from .._json import FLAT
+from ..errors import DesignInfeasibleError
 from ..model.axis import Axis
 from ..model.sampling import zoh, zoh_cost
-from ._sdp import solve
+from ._sdp import LOCK, cached_problem, solve
 
-__all__ = ["LqrKind", "LqrDesign", "RiccatiCheck", "SampledRiccati", "CrossChecks", "lqr_lmi", "riccati_gain"]
+__all__ = [
+    "LqrKind",
+    "LqrSource",
+    "LqrDesign",
+    "RiccatiCheck",
+    "SampledRiccati",
+    "CrossChecks",
+    "lqr_lmi",
+    "lyapunov_bound",
+    "riccati_gain",
+]
 
 
 class LqrKind(StrEnum):
@@ -41,6 +61,19 @@ class LqrKind(StrEnum):
     """Synthesised by the LMI of the loop sampled at ``Ts``."""
     GIVEN = "given"
     """Given (e.g. the paper's printed gain); only its cost bound ``X`` was sought."""
+
+
+class LqrSource(StrEnum):
+    """Where the numbers of ``K`` came from (what decides their digits)."""
+
+    RICCATI = "riccati"
+    """No uncertainty: the LMI's optimum, computed exactly as the Riccati gain."""
+    NOMINAL_CERTIFIED = "nominal-certified"
+    """The nominal Riccati gain, certified over the uncertainty by the robust LMI."""
+    LMI = "lmi"
+    """Synthesised by the LMI: its digits beyond about 1e-5 are the solver's."""
+    GIVEN = "given"
+    """Given by the config; the LMI only sought its cost bound."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +95,8 @@ class LqrDesign:
     Ts : float or None
         The sample period of the LMI (sampled, or given and analysed at ``Ts``); None when the
         LMI is the continuous one.
+    source : LqrSource
+        Where the digits of ``K`` came from.
     """
 
     K: np.ndarray
@@ -70,6 +105,7 @@ class LqrDesign:
     kind: LqrKind
     G: np.ndarray
     Ts: float | None
+    source: LqrSource = LqrSource.LMI
 
     @property
     def sampled(self) -> bool:
@@ -111,8 +147,9 @@ def lqr_lmi(
     robust: bool = True,
     K: np.ndarray | None = None,
     solver: str | None = None,
+    exact: bool = True,
 ) -> LqrDesign:
-    """Solve the LQR LMI, continuous (``Ts=None``, eq. 20-24) or sampled at ``Ts``.
+    """The LQR gain of the LMI, continuous (``Ts=None``, eq. 20-24) or sampled at ``Ts``.
 
     Parameters
     ----------
@@ -131,11 +168,16 @@ def lqr_lmi(
         A given gain: only the cost bound ``X`` is sought (analysis of e.g. the paper's printed gain).
     solver : str, optional
         cvxpy solver name, default Clarabel.
+    exact : bool
+        Return the LMI's optimum where it is known in closed form (the Riccati gain without
+        uncertainty, or the nominal gain where the robust LMI certifies it) rather than the solver's
+        approximation of it. ``False`` returns the synthesis LMI's own solution (the cross-check).
 
     Returns
     -------
     LqrDesign
-        Its ``kind`` is ``GIVEN`` with ``K``, else ``CONTINUOUS`` or ``SAMPLED`` as ``Ts`` says.
+        Its ``kind`` is ``GIVEN`` with ``K``, else ``CONTINUOUS`` or ``SAMPLED`` as ``Ts`` says;
+        its ``source`` says where the digits of ``K`` came from.
 
     Raises
     ------
@@ -149,29 +191,61 @@ def lqr_lmi(
     """
     G = initial_error_term(initial_error, axis.nx)
     robust = robust and axis.is_uncertain
+    kind = LqrKind.GIVEN if K is not None else LqrKind.CONTINUOUS if Ts is None else LqrKind.SAMPLED
+    Ts_out = None if Ts is None else float(Ts)
+
+    def result(Kout, X, alpha, source):
+        return LqrDesign(K=Kout, X=X, alpha=alpha, kind=kind, G=G, Ts=Ts_out, source=source)
+
+    if K is not None:
+        Kg = np.asarray(K, dtype=float).reshape(1, -1)
+        X, alpha = _given(axis, Q, R, G, Kg, Ts=Ts, robust=robust, solver=solver)
+        return result(Kg, X, alpha, LqrSource.GIVEN)
+    if exact:
+        K_ric = significant(riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0])
+        if not robust:
+            return result(K_ric, lyapunov_bound(axis.A1, axis.B1, K_ric, G, Ts), float("nan"), LqrSource.RICCATI)
+        try:
+            X, alpha = _given(axis, Q, R, G, K_ric, Ts=Ts, robust=True, solver=solver)
+            return result(K_ric, X, alpha, LqrSource.NOMINAL_CERTIFIED)
+        except DesignInfeasibleError:
+            pass  # the nominal gain is not robust enough: synthesise one
     # Coordinates x = S z in which the gramian bound has a unit diagonal: the paper's axis has a slow
     # position mode and a fast speed mode, and the unscaled X spans ten decades, which costs the
-    # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati (or
-    # given) closed loop, a refinement from the LMI's own solution. Scaling changes coordinates,
-    # not the problem: the LMI alone decides the gain.
-    S = _initial_scaling(axis, Q, R, G, Ts, K)
+    # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati
+    # closed loop, a refinement from the LMI's own solution. Scaling changes coordinates, not the
+    # problem: the LMI alone decides the gain.
+    S = _initial_scaling(axis, Q, R, G, Ts, None)
     for _ in range(2):
-        (X, Kz), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=K, solver=solver)
+        (X, Kz), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=None, solver=solver)
         S = np.diag(np.sqrt(np.abs(np.diag(X))))
-    Kout = Kz if K is None else np.asarray(K, dtype=float).reshape(1, -1)
-    kind = LqrKind.GIVEN if K is not None else LqrKind.CONTINUOUS if Ts is None else LqrKind.SAMPLED
-    return LqrDesign(K=Kout, X=X, alpha=alpha, kind=kind, G=G, Ts=None if Ts is None else float(Ts))
+    return result(significant(Kz) if exact else Kz, X, alpha, LqrSource.LMI)
+
+
+def _given(axis, Q, R, G, K, *, Ts, robust, solver):
+    """``(X, alpha)``: the least cost bound of a given gain by the LMI, in the scaling of its gramian."""
+    S = _initial_scaling(axis, Q, R, G, Ts, K)
+    (X, _), alpha = _solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=K, solver=solver)
+    return X, alpha
+
+
+def lyapunov_bound(A: np.ndarray, B: np.ndarray, K: np.ndarray, G: np.ndarray, Ts: float | None) -> np.ndarray:
+    """The gramian of the nominal closed loop from ``G``: the LMI's ``X`` at its optimum without uncertainty.
+
+    Continuous: ``Acl X + X Acl' + G = 0``; sampled: ``Acl X Acl' - X + G = 0`` with the ZOH ``Acl``.
+    """
+    if Ts is None:
+        X = sla.solve_continuous_lyapunov(A + B @ K, -G)
+    else:
+        Ad, Bd = zoh(A, B, Ts)
+        X = sla.solve_discrete_lyapunov(Ad + Bd @ K, G)
+    return (X + X.T) / 2
 
 
 def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
     try:
         Kc = riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0] if K is None else np.asarray(K, float).reshape(1, -1)
-        if Ts is None:
-            X = sla.solve_continuous_lyapunov(axis.A1 + axis.B1 @ Kc, -G)
-        else:
-            Ad, Bd = zoh(axis.A1, axis.B1, Ts)
-            X = sla.solve_discrete_lyapunov(Ad + Bd @ Kc, G)
-        d = np.diag(X)
+        d = np.diag(lyapunov_bound(axis.A1, axis.B1, Kc, G, Ts))
         if np.all(np.isfinite(d)) and np.all(d > 0):
             return np.diag(np.sqrt(d))
     except (np.linalg.LinAlgError, ValueError):
@@ -181,56 +255,122 @@ def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
 
 def _solve_scaled(axis, Q, R, G, S, *, Ts, robust, K, solver):
     """One LMI solve in coordinates ``x = S z``; returns ``((X, K), alpha)`` in the original ones."""
+    Si = np.linalg.inv(S)
+    Gz = Si @ G @ Si.T
+    if Ts is None:
+        return _solve_continuous(axis, Q, R, Gz, S, robust=robust, K=K, solver=solver)
+    return _solve_sampled(axis, Q, R, Gz, S, Ts=Ts, robust=robust, K=K, solver=solver), float("nan")
+
+
+def _solve_continuous(axis, Q, R, Gz, S, *, robust, K, solver):
+    """The paper's LMI (21)-(23) in coordinates ``x = S z``: ``((X, K), alpha)``.
+
+    Built anew each time: only the paper's continuous design and the cross-check solve it.
+    """
     import cvxpy as cp
 
     nx = axis.nx
     Si = np.linalg.inv(S)
-    Gz = Si @ G @ Si.T
     Xz = cp.Variable((nx, nx), symmetric=True)
     Y = cp.Variable((1, 1), symmetric=True)
-    cons = []
-    if Ts is None:
-        Az, Bz = Si @ axis.A1 @ S, Si @ axis.B1
-        Wz = cp.Variable((1, nx)) if K is None else (np.asarray(K, float).reshape(1, -1) @ S) @ Xz
-        Qh, Rh = _psd_sqrt(S @ Q @ S), _psd_sqrt(R)
-        lyap = Az @ Xz + Xz @ Az.T + Bz @ Wz + (Bz @ Wz).T + Gz
-        alpha = cp.Variable(nonneg=True)
-        if robust:
-            Dz, Ez = Si @ axis.D2, axis.E1 @ S
-            cons.append(cp.bmat([[lyap + alpha * (Dz @ Dz.T), Xz @ Ez.T], [Ez @ Xz, -alpha * np.eye(1)]]) << 0)
-        else:
-            cons.append(lyap << 0)
-        Kshift = np.zeros((1, nx))
+    Az, Bz = Si @ axis.A1 @ S, Si @ axis.B1
+    Wz = cp.Variable((1, nx)) if K is None else (np.asarray(K, float).reshape(1, -1) @ S) @ Xz
+    Qh, Rh = _psd_sqrt(S @ Q @ S), _psd_sqrt(R)
+    lyap = Az @ Xz + Xz @ Az.T + Bz @ Wz + (Bz @ Wz).T + Gz
+    alpha = cp.Variable(nonneg=True)
+    if robust:
+        Dz, Ez = Si @ axis.D2, axis.E1 @ S
+        cons = [cp.bmat([[lyap + alpha * (Dz @ Dz.T), Xz @ Ez.T], [Ez @ Xz, -alpha * np.eye(1)]]) << 0]
     else:
-        Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, Ts)
-        # u = Kshift x + v removes the cross term: cost x'(Qd - Nd Rd^-1 Nd')x + v'Rd v.
-        Kshift = -np.linalg.solve(Rd, Nd.T)
-        Qt = Qd - Nd @ np.linalg.solve(Rd, Nd.T)
-        Qh, Rh = _psd_sqrt(S @ Qt @ S), _psd_sqrt(Rd)
-        vertices = (-1.0, 1.0) if robust else (0.0,)
-        Kv = None if K is None else (np.asarray(K, float).reshape(1, -1) - Kshift) @ S
-        Wz = cp.Variable((1, nx)) if K is None else Kv @ Xz
-        for F in vertices:
-            Ad, Bd = zoh(axis.A(F), axis.B1, Ts)
-            Az, Bz = Si @ (Ad + Bd @ Kshift) @ S, Si @ Bd
-            M = Az @ Xz + Bz @ Wz
-            cons.append(cp.bmat([[Xz - Gz, M], [M.T, Xz]]) >> 0)
-        alpha = None
+        cons = [lyap << 0]
     cons.append(cp.bmat([[Y, Rh @ Wz], [(Rh @ Wz).T, Xz]]) >> 0)
     problem = cp.Problem(cp.Minimize(cp.trace(Qh @ Xz @ Qh) + cp.trace(Y)), cons)
-    what = "the LQR LMI (eq. 21-23)" if Ts is None else f"the sampled LQR LMI at Ts = {Ts:g} s"
-    relax = (
-        "the given K does not robustly stabilise the error system; choose another K"
-        if K is not None
-        else "check that (A1, B1) is controllable, or reduce the uncertainty D2, E1"
-    )
-    solve(problem, what=what, relax=relax, solver=solver)
-    Xv = S @ Xz.value @ S.T
+    solve(problem, what="the LQR LMI (eq. 21-23)", relax=_relax(K), solver=solver)
+    Wv = Wz.value if K is None else np.asarray(Wz.value)
+    a = float("nan") if alpha.value is None or not robust else float(alpha.value)
+    return _unscaled(S, Xz.value, Wv, np.zeros((1, nx))), a
+
+
+def _relax(K) -> str:
+    if K is not None:
+        return "the given K does not robustly stabilise the error system; choose another K"
+    return "check that (A1, B1) is controllable, or reduce the uncertainty D2, E1"
+
+
+def _unscaled(S, Xz, Wz, Kshift):
+    """``(X, K)`` in the user's coordinates from the scaled solution."""
+    Xv = S @ Xz @ S.T
     Xv = (Xv + Xv.T) / 2
-    Wv = (Wz.value if K is None else np.asarray(Wz.value)) @ S.T
-    Kout = Wv @ np.linalg.inv(Xv) + Kshift
-    a = float("nan") if alpha is None or alpha.value is None or not robust else float(alpha.value)
-    return (Xv, Kout), a
+    return Xv, (Wz @ S.T) @ np.linalg.inv(Xv) + Kshift
+
+
+def _sampled_problem(nx: int, n_vertices: int, given: bool):
+    """The sampled LQR LMI for ``nx`` states and ``n_vertices`` vertices, its data as cvxpy Parameters.
+
+    Synthesis (``given=False``): ``Az, Bz`` per vertex and ``Rh``; with a given gain the loop
+    ``Acl = Az + Bz Kv`` per vertex and ``RK = Rh Kv`` (a product of data is one Parameter, as DPP needs).
+    """
+    import cvxpy as cp
+
+    Xz = cp.Variable((nx, nx), symmetric=True)
+    Y = cp.Variable((1, 1), symmetric=True)
+    Gz = cp.Parameter((nx, nx))
+    QQ = cp.Parameter((nx, nx))
+    par: dict = {"Gz": Gz, "QQ": QQ}
+    cons = []
+    if given:
+        par["Acl"] = [cp.Parameter((nx, nx)) for _ in range(n_vertices)]
+        par["RK"] = cp.Parameter((1, nx))
+        Wz = None
+        RW = par["RK"] @ Xz
+        Ms = [A @ Xz for A in par["Acl"]]
+    else:
+        par["Az"] = [cp.Parameter((nx, nx)) for _ in range(n_vertices)]
+        par["Bz"] = [cp.Parameter((nx, 1)) for _ in range(n_vertices)]
+        par["Rh"] = cp.Parameter((1, 1))
+        Wz = cp.Variable((1, nx))
+        RW = par["Rh"] @ Wz
+        Ms = [A @ Xz + B @ Wz for A, B in zip(par["Az"], par["Bz"], strict=True)]
+    for M in Ms:
+        cons.append(cp.bmat([[Xz - Gz, M], [M.T, Xz]]) >> 0)
+    cons.append(cp.bmat([[Y, RW], [RW.T, Xz]]) >> 0)
+    problem = cp.Problem(cp.Minimize(cp.trace(QQ @ Xz) + cp.trace(Y)), cons)
+    return problem, par, Xz, Wz
+
+
+def _solve_sampled(axis, Q, R, Gz, S, *, Ts, robust, K, solver):
+    """The sampled LMI in coordinates ``x = S z`` (``Gz`` already scaled): ``(X, K)`` in the user's."""
+    nx = axis.nx
+    Si = np.linalg.inv(S)
+    Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, Ts)
+    # u = Kshift x + v removes the cross term: cost x'(Qd - Nd Rd^-1 Nd')x + v'Rd v.
+    Kshift = -np.linalg.solve(Rd, Nd.T)
+    Qt = Qd - Nd @ np.linalg.solve(Rd, Nd.T)
+    Rh = _psd_sqrt(Rd)
+    vertices = (-1.0, 1.0) if robust else (0.0,)
+    loops = []
+    for F in vertices:
+        Ad, Bd = zoh(axis.A(F), axis.B1, Ts)
+        loops.append((Si @ (Ad + Bd @ Kshift) @ S, Si @ Bd))
+    given = K is not None
+    problem, par, Xz, Wz = cached_problem(
+        ("lqr-sampled", nx, len(vertices), given), lambda: _sampled_problem(nx, len(vertices), given)
+    )
+    with LOCK:
+        par["Gz"].value = (Gz + Gz.T) / 2
+        par["QQ"].value = S @ Qt @ S
+        if given:
+            Kv = (np.asarray(K, float).reshape(1, -1) - Kshift) @ S
+            for p, (Az, Bz) in zip(par["Acl"], loops, strict=True):
+                p.value = Az + Bz @ Kv
+            par["RK"].value = Rh @ Kv
+        else:
+            for pa, pb, (Az, Bz) in zip(par["Az"], par["Bz"], loops, strict=True):
+                pa.value, pb.value = Az, Bz
+            par["Rh"].value = Rh
+        solve(problem, what=f"the sampled LQR LMI at Ts = {Ts:g} s", relax=_relax(K), solver=solver)
+        Wv = Kv @ Xz.value if given else Wz.value
+        return _unscaled(S, Xz.value, Wv, Kshift)
 
 
 def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, Ts: float | None = None):
@@ -239,17 +379,46 @@ def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, 
     Continuous (``Ts=None``): ``solve_continuous_are``. Sampled: ``solve_discrete_are`` on the ZOH
     plant with the exactly sampled cost, cross term included. Returns ``(K, P)`` with ``u = K x``.
 
+    The Schur solution is then refined by Newton's method on the Riccati equation (Kleinman's
+    iteration, Hewer's in discrete time: the cost of the current gain by a Lyapunov equation, then
+    the gain that is optimal against it). On a stiff mirror in SI units the Schur solution is only
+    good to 1e-9 and follows the machine's BLAS kernel; two Newton steps bring it to 1e-15, the
+    same on every kernel.
+
     See Also
     --------
     lqr_lmi : the LMI design that this cross-checks.
     """
     if Ts is None:
         P = sla.solve_continuous_are(A, B, Q, R)
-        return -np.linalg.solve(R, B.T @ P), P
+        K = -np.linalg.solve(R, B.T @ P)
+        for _ in range(NEWTON_STEPS):
+            Acl = A + B @ K
+            if np.max(np.linalg.eigvals(Acl).real) >= 0:
+                break
+            P = _sym(sla.solve_continuous_lyapunov(Acl.T, -(Q + K.T @ R @ K)))
+            K = -np.linalg.solve(R, B.T @ P)
+        return K, P
     Ad, Bd = zoh(A, B, Ts)
     Qd, Rd, Nd = zoh_cost(A, B, Q, R, Ts)
     P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
-    return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T), P
+    K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+    W = np.block([[Qd, Nd], [Nd.T, Rd]])
+    for _ in range(NEWTON_STEPS):
+        Acl = Ad + Bd @ K
+        if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
+            break
+        IK = np.vstack([np.eye(A.shape[0]), K])
+        P = _sym(sla.solve_discrete_lyapunov(Acl.T, IK.T @ W @ IK))
+        K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+    return K, P
+
+
+NEWTON_STEPS = 2  # after the Schur solution: quadratic convergence, so two reach rounding
+
+
+def _sym(M: np.ndarray) -> np.ndarray:
+    return (M + M.T) / 2
 
 
 @dataclass(frozen=True, eq=False)
