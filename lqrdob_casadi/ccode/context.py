@@ -13,6 +13,7 @@ import re
 import casadi as ca
 import numpy as np
 
+from .._digits import significant
 from ..design.controller import DiscreteController
 from ..errors import CodegenError, ConfigError
 from ..symbolic import parameter_layout
@@ -116,7 +117,8 @@ def _x_bounds(target: Target, options: CodegenOptions) -> list[float]:
             raise ConfigError(f"x_max must have {nx} entries, one per state; got {len(given)}")
         xs = [float(v) for v in given]
     else:
-        xs = [X_MAX_FACTOR * float(v) for v in reference_range(target)]
+        # Rounded like every number the controller runs with, so the bound is the same on every machine.
+        xs = [float(significant(X_MAX_FACTOR * float(v))) for v in reference_range(target)]
     return [min(v, float(options.input_max)) for v in xs]
 
 
