@@ -20,11 +20,15 @@ from .stats import log, median
 
 REPO = Path(__file__).resolve().parents[1]
 
+# The design imports cvxpy lazily; it is imported here first, so "first" is the first design after
+# every import (it includes compiling the LMIs once per shape), and each later run clears the cache of
+# the targets' R search, so every run searches R as a new config would.
 _DESIGN_SCRIPT = """
 import json, time
 t0 = time.perf_counter()
+import cvxpy
 from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design import design, targets
 t1 = time.perf_counter()
 cfg = load_preset({preset!r})
 t2 = time.perf_counter()
@@ -32,6 +36,7 @@ design(cfg)
 t3 = time.perf_counter()
 runs = []
 for _ in range({n}):
+    targets._CACHE.clear()
     a = time.perf_counter()
     design(cfg)
     runs.append(time.perf_counter() - a)
