@@ -16,8 +16,9 @@ module says why). The control's variance comes the same way.
 **Tuning rule** (the same for every family): over the family's one knob, minimise the predicted
 residual rms subject to a stable loop, peak ``|S| <= 6 dB``, delay margin ``>= 1`` sample and the
 control's predicted peak ``4 u_rms <= u_max`` (``Targets``); the margins are those of
-:func:`lqrdob_casadi.analysis.margins.analyze_loop`, on the loop broken at the plant input. The knob
-is searched on a log grid and refined between the best feasible point's neighbours.
+:func:`lqrdob_casadi.analysis.margins.analyze_loop`, on the loop broken at the plant input. A log
+grid brackets the knob's optimum and golden-section search refines it to the constraint boundary
+(:func:`~lqrdob_casadi.analysis.knob_search.bracket_and_refine`), not to the nearest grid point.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from ..model.config import Config
 from ..model.scenario import Scenario, Zero
 from ..model.spectrum import Spectrum
 from .frequency import SampledLoop, default_frequencies, sampled_loop
+from .knob_search import bracket_and_refine
 from .margins import LoopAnalysis, analyze_loop
 
 __all__ = [
@@ -49,8 +51,7 @@ __all__ = [
     "tune",
 ]
 
-GRID_POINTS = 16  # log grid over each family's knob range
-REFINE_POINTS = 6  # more between the best grid point's neighbours
+GRID_POINTS = 16  # log grid over each family's knob range, to bracket the optimum
 # Frequency grid of the margins during the search, four decades below Nyquist: crossings and peaks
 # are refined on the exact response anyway, and each point near a plant mode costs an expm.
 ANALYSIS_POINTS, ANALYSIS_DECADES = 250, 4.0
@@ -295,15 +296,11 @@ def tune(
         c = build(family, config, float(knob), K=K, L=L, noise_std=noise)
         return evaluate(config.axis, c, scenario, targets)
 
-    grid = np.geomspace(lo, hi, GRID_POINTS)
-    points = [at(k) for k in grid]
-    best = _best(points)
-    i = points.index(best)
-    if best.feasible:
-        a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-        points += [at(k) for k in np.geomspace(a, b, REFINE_POINTS + 2)[1:-1]]
-        best = _best(points)
-    return best
+    def cost(t: Tuned) -> float:
+        return t.prediction.residual_rms if t.feasible else math.inf
+
+    best, points = bracket_and_refine(at, cost, lo, hi, points=GRID_POINTS)
+    return best if best is not None else _best(points)
 
 
 def _best(points: list[Tuned]) -> Tuned:

@@ -4,7 +4,9 @@ For each family of :data:`~lqrdob_casadi.design.competitors.FAMILIES` the knob i
 (:func:`~lqrdob_casadi.analysis.jitter.tune`); the config's DOB-LQR as designed and, on the paper's
 axis, the paper's printed gains are added untuned. Each is simulated by
 :func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
-scenario (same seeds), and the residual is measured after ``settle`` seconds.
+scenario (same seeds), and the residual is measured after ``settle`` seconds. The limit
+(:func:`~lqrdob_casadi.analysis.jitter_limit.jitter_limit`, the best augmented LQG within the same
+targets) is computed on the same scenario, and each row's residual is reported as a ratio to it.
 """
 
 from __future__ import annotations
@@ -26,11 +28,16 @@ from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
 from ..model.spectrum import Spectrum
 from .jitter import Targets, Tuned, check_spectral, evaluate, tune
+from .jitter_limit import Limit, jitter_limit
 from .simulate import simulate
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
 
 DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
+
+# The JSON's family of a run: the tuned families by their lower-case names, the designed DOB-LQR
+# with its family, the printed gains apart (they are the paper's, not a tuning of anything).
+FAMILY_LABELS = {"PID": "pid", "ADRC": "adrc", "LQG": "lqg", "DOB-LQR": "dob-lqr", "designed": "dob-lqr"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,6 +47,7 @@ class JitterRun:
     Attributes
     ----------
     name, family : str
+        ``family`` is a key of :data:`FAMILIES` for a tuned run, ``"designed"`` or ``"printed"``.
     tuned : Tuned
         Controller, margins on the full analysis grid, predicted jitter, verdict on the targets.
     t, z, u : arrays
@@ -62,8 +70,11 @@ class JitterRun:
     def knob(self) -> float | None:
         return self.tuned.controller.knob
 
-    def as_dict(self) -> dict:
-        """The JSON row: ``name, knob, residual_rms`` (rad), ``u_rms`` (V), margins, and the rest."""
+    def as_dict(self, limit: float | None = None) -> dict:
+        """The JSON row: ``name, family, knob, residual_rms`` (rad), ``u_rms`` (V), margins, and the rest.
+
+        With ``limit`` (rad) the row has ``ratio_to_limit``, its simulated residual over it.
+        """
         an, pred = self.tuned.analysis, self.tuned.prediction
 
         def num(v):
@@ -71,7 +82,7 @@ class JitterRun:
 
         return {
             "name": self.name,
-            "family": self.family,
+            "family": FAMILY_LABELS.get(self.family, "printed"),
             "knob": num(self.knob),
             "knob_name": self.tuned.controller.knob_name,
             "residual_rms": num(self.residual_rms),
@@ -84,18 +95,25 @@ class JitterRun:
             "crossover_hz": num(an.crossover_hz),
             "meets_targets": self.tuned.feasible,
             "violations": list(self.tuned.violations),
+            **({} if limit is None else {"ratio_to_limit": num(self.residual_rms / limit)}),
         }
 
 
 @dataclass(frozen=True, eq=False)
 class JitterComparison:
-    """Every run, the scenario they shared, the targets and the time it all took (s)."""
+    """Every run, the scenario they shared, the targets, the limit (or None) and the time it all took (s)."""
 
     runs: tuple[JitterRun, ...]
     scenario: Scenario
     targets: Targets
     settle: float
     wall_s: float
+    limit: Limit | None = None
+
+    def rows(self) -> list[dict]:
+        """Every run's JSON row, with its ratio to the limit when there is one."""
+        lim = None if self.limit is None else self.limit.residual_rms
+        return [r.as_dict(lim) for r in self.runs]
 
     def best_tuned(self) -> JitterRun:
         """The tuned run with the least simulated residual among those that meet the targets."""
@@ -169,8 +187,12 @@ def compare_jitter(
     settle: float = DEFAULT_SETTLE,
     targets: Targets | None = None,
     families=tuple(FAMILIES),
+    limit: bool = True,
 ) -> JitterComparison:
-    """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual."""
+    """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual.
+
+    With ``limit`` the augmented-LQG limit is computed too (:mod:`~lqrdob_casadi.analysis.jitter_limit`).
+    """
     t0 = time.perf_counter()
     targets = Targets() if targets is None else targets
     scenario = jitter_scenario(config, duration=duration, seed=seed)
@@ -203,7 +225,8 @@ def compare_jitter(
                 float(np.max(np.abs(u))),
             )
         )
-    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0)
+    lim = jitter_limit(config, scenario, targets) if limit else None
+    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim)
 
 
 def _full_grid(Ts: float) -> np.ndarray:

@@ -4,7 +4,8 @@
 
 The config's ``[scenario]`` must give ``d`` and/or ``w`` of kind ``psd`` and/or sensor noise (the
 ``paper-jitter`` preset does). Every family's knob is chosen for the least predicted residual with
-peak |S| <= 6 dB, delay margin >= 1 sample and 4 u_rms <= u_max (docs/jitter.md).
+peak |S| <= 6 dB, delay margin >= 1 sample and 4 u_rms <= u_max (docs/jitter.md). The limit, the
+best augmented LQG within the same targets, is reported with each row's ratio to it.
 """
 
 from __future__ import annotations
@@ -35,18 +36,17 @@ def _fmt(v, spec: str, scale: float = 1.0) -> str:
 def _table(cmp) -> str:
     head = (
         f"{'controller':<26} {'knob':>18} {'residual':>10} {'predicted':>10} {'u rms':>8} {'peak |u|':>8} "
-        f"{'peak |S|':>8} {'delay m.':>8}  targets"
+        f"{'peak |S|':>8} {'delay m.':>8}  {'/ limit':>8}  targets"
     )
     units = f"{'':<26} {'':>18} {'(urad)':>10} {'(urad)':>10} {'(V)':>8} {'(V)':>8} {'(dB)':>8} {'(samp.)':>8}"
     rows = [head, units]
-    for r in cmp.runs:
-        d = r.as_dict()
+    for d in cmp.rows():
         knob = "-" if d["knob"] is None else f"{d['knob_name'].split(' ')[0]}={d['knob']:.4g}"
         rows.append(
             f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "
             f"{_fmt(d['predicted_residual_rms'], '.3f', 1e6):>10} "
             f"{_fmt(d['u_rms'], '.4f'):>8} {_fmt(d['u_peak'], '.3f'):>8} {_fmt(d['peak_sensitivity_db'], '.2f'):>8} "
-            f"{_fmt(d['delay_margin_samples'], '.2f'):>8}  "
+            f"{_fmt(d['delay_margin_samples'], '.2f'):>8}  {_fmt(d.get('ratio_to_limit'), '.2f'):>8}  "
             f"{'met' if d['meets_targets'] else '; '.join(d['violations'])}"
         )
     return "\n".join(rows)
@@ -77,7 +77,8 @@ def run(args) -> int:
                 "delay_margin_samples": cmp.targets.delay_margin_samples,
                 "u_peak_sigmas": cmp.targets.u_peak_sigmas,
             },
-            "controllers": [r.as_dict() for r in cmp.runs],
+            "limit": None if cmp.limit is None else cmp.limit.as_dict(),
+            "controllers": cmp.rows(),
             "best": best.name,
             "wall_s": cmp.wall_s,
             "figures": figures,
@@ -91,6 +92,13 @@ def run(args) -> int:
         f"{cmp.targets.delay_margin_samples:g} sample, {cmp.targets.u_peak_sigmas:g} u_rms <= u_max"
     )
     print(_table(cmp))
+    if cmp.limit is not None:
+        lim = cmp.limit.as_dict()
+        print(
+            f"limit: {lim['residual_rms'] * 1e6:.3f} urad predicted, u rms {lim['u_rms']:.3f} V, "
+            f"peak |S| {lim['peak_sensitivity_db']:.2f} dB, delay margin {lim['delay_margin_samples']:.2f} samples "
+            f"({lim['method']})"
+        )
     if dob is not None:
         ratio = dob.residual_rms / best.residual_rms
         verdict = (
