@@ -170,3 +170,13 @@ def test_tuned_knob_is_within_one_percent_of_a_fine_grid_optimum(family, cfg, pa
     assert tuned.feasible
     best = _fine_grid_optimum(family, cfg, K, L, fam.lo, fam.hi)
     assert tuned.prediction.residual_rms <= 1.01 * best
+
+
+def test_a_search_ending_on_a_target_ends_on_its_boundary(cfg):
+    # The PID's residual falls with its crossover until peak |S| stops it (docs/jitter.md): the
+    # search must end at 6 dB to within what 0.1 % of the crossover moves it, and a crossover
+    # 0.5 % higher must miss the target.
+    t = tune("PID", cfg, K=None, L=None)
+    assert t.analysis.peak_sensitivity_db == pytest.approx(Targets().peak_sensitivity_db, abs=0.01)
+    above = evaluate(cfg.axis, build("PID", cfg, t.controller.knob * 1.005), cfg.scenario, Targets())
+    assert not above.feasible
