@@ -245,6 +245,7 @@ def test_jitter_json_lists_every_controller(capsys):
     assert families == ["pid", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed"]
     lim = out["limit"]
     assert {"residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples", "method"} <= set(lim)
+    assert lim["simulated_residual_rms"] > 0
     assert lim["peak_sensitivity_db"] <= 6.0 and lim["delay_margin_samples"] >= 1.0 and 4 * lim["u_rms"] <= 5.0
     for c in out["controllers"]:
         assert c["ratio_to_limit"] == pytest.approx(c["residual_rms"] / lim["residual_rms"], rel=1e-12)

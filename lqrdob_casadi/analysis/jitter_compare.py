@@ -226,6 +226,10 @@ def compare_jitter(
             )
         )
     lim = jitter_limit(config, scenario, targets) if limit else None
+    if lim is not None:
+        # Simulated on the same realization as the rows, so its prediction is checked like theirs.
+        _, z, _ = _simulate(config, lim.controller, scenario, settle)
+        lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
     return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim)
 
 

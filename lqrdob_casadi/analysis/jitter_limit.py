@@ -10,8 +10,10 @@ between samples is exact too):
 
 - the axis ``x' = A1 x + B1 (u + d) + Dw w``;
 - per vibration line ``(f, rms)`` of a ``psd`` source, a resonator ``eta'' + 2 zeta w eta' + w^2 eta =
-  white``, output ``rms sqrt(4 zeta w) eta'`` (variance ``rms^2``), ``zeta`` = :data:`LINE_DAMPING`:
-  nearly undamped, since the scenario's lines are pure sinusoids;
+  white``, output ``rms sqrt(4 zeta w) eta'`` (variance ``rms^2``), with ``zeta = 1 / (w tau)``:
+  its free response decays in ``tau`` = :data:`LINE_SETTLING`. The scenario's lines are pure
+  sinusoids, and a narrower model would reject them better, but its estimate would settle more
+  slowly than a few seconds of record can show (issue 20 asks the same 0.5 s of the DOB's lines);
 - for the ``1/f^2`` floor on ``[f_min, f_max]``, a first-order lag with its corner at ``f_min`` and
   the level ``floor`` at 1 Hz, times a first-order lag at ``f_max`` for the band's end;
 - the process noise of all of them sampled by Van Loan's integral.
@@ -335,11 +337,14 @@ class Limit:
     model : AugmentedModel
     evaluations : int
         Controllers analysed by the search.
+    simulated_residual_rms : float or None
+        The limit controller's residual in the comparison's simulation, rad (None until simulated).
     """
 
     tuned: Tuned
     model: AugmentedModel
     evaluations: int
+    simulated_residual_rms: float | None = None
 
     @property
     def controller(self) -> LimitLqg:
@@ -363,6 +368,7 @@ class Limit:
         an, pred = self.tuned.analysis, self.tuned.prediction
         return {
             "residual_rms": pred.residual_rms,
+            "simulated_residual_rms": self.simulated_residual_rms,
             "u_rms": pred.u_rms,
             "peak_sensitivity_db": an.peak_sensitivity_db,
             "delay_margin_samples": an.delay_margin_samples,

@@ -95,7 +95,8 @@ def run(args) -> int:
     if cmp.limit is not None:
         lim = cmp.limit.as_dict()
         print(
-            f"limit: {lim['residual_rms'] * 1e6:.3f} urad predicted, u rms {lim['u_rms']:.3f} V, "
+            f"limit: {lim['residual_rms'] * 1e6:.3f} urad predicted "
+            f"({_fmt(lim['simulated_residual_rms'], '.3f', 1e6)} simulated), u rms {lim['u_rms']:.3f} V, "
             f"peak |S| {lim['peak_sensitivity_db']:.2f} dB, delay margin {lim['delay_margin_samples']:.2f} samples "
             f"({lim['method']})"
         )
