@@ -37,9 +37,11 @@ def cfg():
     return load_preset("paper-jitter")
 
 
-@pytest.fixture(scope="module")
-def limit(cfg):
-    return jitter_limit(cfg, cfg.scenario)
+# Both sensor models: the speed differenced from the position sensor, and a gyro of its own.
+@pytest.fixture(scope="module", params=["paper-jitter", GYRO])
+def case(request):
+    c = load_preset(request.param) if request.param == "paper-jitter" else load(request.param)
+    return c, jitter_limit(c, c.scenario)
 
 
 def test_the_speed_sensor_is_read_from_the_noise(cfg):
@@ -94,7 +96,8 @@ def _h2_optimum(m, rho):
     return A, (Ac, Bc, Cc, Dc)
 
 
-def test_the_limit_is_not_below_the_unconstrained_h2_optimum(cfg, limit):
+def test_the_limit_is_not_below_the_unconstrained_h2_optimum(case):
+    cfg, limit = case
     m = limit.model
     std = np.asarray(cfg.scenario.noise_std, float)
     N = np.diag(std**2)
@@ -117,7 +120,8 @@ def test_the_limit_is_not_below_the_unconstrained_h2_optimum(cfg, limit):
     assert p2 >= bound
 
 
-def test_the_limit_meets_the_targets(cfg, limit):
+def test_the_limit_meets_the_targets(case):
+    cfg, limit = case
     an, pred = limit.tuned.analysis, limit.tuned.prediction
     t = Targets()
     assert limit.tuned.feasible and an.stable
@@ -129,7 +133,8 @@ def test_the_limit_meets_the_targets(cfg, limit):
     assert limit.residual_rms < pid.prediction.residual_rms
 
 
-def test_the_limit_controller_simulated_leaves_its_predicted_residual(cfg, limit):
+def test_the_limit_controller_simulated_leaves_its_predicted_residual(case):
+    cfg, limit = case
     sc = dataclasses.replace(cfg.scenario, duration=22.0)
     c = limit.controller
     res = simulate(cfg.axis, c, sc, step=c.step_function(), compiled=False)
