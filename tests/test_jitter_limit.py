@@ -16,6 +16,7 @@ import pytest
 import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.jitter import Targets, evaluate, tune
+from lqrdob_casadi.analysis.jitter_compare import compare_jitter
 from lqrdob_casadi.analysis.jitter_limit import (
     augmented_model,
     jitter_limit,
@@ -185,3 +186,11 @@ def test_a_search_ending_on_a_target_ends_on_its_boundary(cfg):
     assert t.analysis.peak_sensitivity_db == pytest.approx(Targets().peak_sensitivity_db, abs=0.01)
     above = evaluate(cfg.axis, build("PID", cfg, t.controller.knob * 1.005), cfg.scenario, Targets())
     assert not above.feasible
+
+
+def test_a_floor_the_limit_does_not_model_leaves_the_table_without_a_limit(cfg):
+    d = dataclasses.replace(cfg.scenario.d, slope=1.5)
+    c = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, d=d))
+    cmp = compare_jitter(c, duration=3.0, families=("PID",))
+    assert cmp.limit is None and "slope 1.5" in cmp.limit_note
+    assert all("ratio_to_limit" not in row for row in cmp.rows())

@@ -109,6 +109,7 @@ class JitterComparison:
     settle: float
     wall_s: float
     limit: Limit | None = None
+    limit_note: str | None = None  # why there is no limit, when there is none
 
     def rows(self) -> list[dict]:
         """Every run's JSON row, with its ratio to the limit when there is one."""
@@ -225,12 +226,18 @@ def compare_jitter(
                 float(np.max(np.abs(u))),
             )
         )
-    lim = jitter_limit(config, scenario, targets) if limit else None
+    lim: Limit | None = None
+    note = None if limit else "not asked for"
+    if limit:
+        try:
+            lim = jitter_limit(config, scenario, targets)
+        except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario the limit does not model: the table stands
+            note = str(e)
     if lim is not None:
         # Simulated on the same realization as the rows, so its prediction is checked like theirs.
         _, z, _ = _simulate(config, lim.controller, scenario, settle)
         lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
-    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim)
+    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note)
 
 
 def _full_grid(Ts: float) -> np.ndarray:

@@ -197,8 +197,11 @@ def augmented_model(
     W = Phi @ E[:na, na:]
     W = (W + W.T) / 2
     Gamma = _zoh_input(A, Bu, Ts)
-    std = np.asarray(scenario.noise_std if scenario.has_noise else np.zeros(nx), dtype=float)
-    var = np.where(std > 0, std**2, NOISE_FLOOR * max(float(np.max(std**2)), 1e-30))
+    if not scenario.has_noise:
+        # Noiseless sensors make the limit zero (a deadbeat estimate of every state): nothing to measure against.
+        raise ScenarioError("the jitter limit needs sensor noise ([scenario] noise); the scenario has none")
+    std = np.asarray(scenario.noise_std, dtype=float)
+    var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))
     sensor = speed_sensor(axis, std, Ts) if sensor is None else sensor
     # A differenced speed is a function of the position samples: the position alone is the measurement.
     select = axis.C1 if sensor == "differenced" else np.eye(nx)

@@ -78,6 +78,7 @@ def run(args) -> int:
                 "u_peak_sigmas": cmp.targets.u_peak_sigmas,
             },
             "limit": None if cmp.limit is None else cmp.limit.as_dict(),
+            **({} if cmp.limit is not None else {"limit_note": cmp.limit_note}),
             "controllers": cmp.rows(),
             "best": best.name,
             "wall_s": cmp.wall_s,
@@ -100,6 +101,8 @@ def run(args) -> int:
             f"peak |S| {lim['peak_sensitivity_db']:.2f} dB, delay margin {lim['delay_margin_samples']:.2f} samples "
             f"({lim['method']})"
         )
+    else:
+        print(f"limit: not computed ({cmp.limit_note})")
     if dob is not None:
         ratio = dob.residual_rms / best.residual_rms
         verdict = (
