@@ -194,3 +194,21 @@ def test_a_floor_the_limit_does_not_model_leaves_the_table_without_a_limit(cfg):
     cmp = compare_jitter(c, duration=3.0, families=("PID",))
     assert cmp.limit is None and "slope 1.5" in cmp.limit_note
     assert all("ratio_to_limit" not in row for row in cmp.rows())
+
+
+def test_no_point_of_a_weight_grid_beats_the_limit(case):
+    # The limit's two-weight search against a product grid over the same (rho, scale) ranges: no
+    # feasible grid point may leave more than 1 % less than the search found.
+    from lqrdob_casadi.analysis.jitter_limit import RHO_RANGE, SCALE_RANGE, filter_gain
+
+    cfg, limit = case
+    m, t = limit.model, Targets()
+    best = math.inf
+    for scale in np.geomspace(*SCALE_RANGE, 9):
+        M = filter_gain(m, scale)
+        for rho in np.geomspace(*RHO_RANGE, 15):
+            p = evaluate(cfg.axis, limit_controller(cfg, m, rho, scale, M=M), cfg.scenario, t)
+            if p.feasible:
+                best = min(best, p.prediction.residual_rms)
+    assert math.isfinite(best)
+    assert limit.residual_rms <= 1.01 * best
