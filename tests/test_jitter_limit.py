@@ -5,7 +5,10 @@
   scipy's Riccati equations and closed by a discrete Lyapunov equation of our own;
 - the limit controller simulated by the project's simulator against its predicted residual,
   within the record's own scatter;
-- every family's tuned knob against a fine grid of the same rule.
+- the limit's two-weight search against a product grid of the same weights;
+- both sensor cases: the speed differenced from the position sensor (paper-jitter) and a gyro;
+- every family's tuned knob against a fine grid of the same rule, and a search that a target
+  stops ending on that target.
 """
 
 import dataclasses
