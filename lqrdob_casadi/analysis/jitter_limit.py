@@ -221,10 +221,12 @@ def _zoh_input(A: np.ndarray, B: np.ndarray, Ts: float) -> np.ndarray:
 def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
     """``K`` of ``u = K xa`` minimising ``E[p^2] + rho E[u^2]`` on the augmented model.
 
-    The filter states are uncontrollable, with poles a hair inside the unit circle, which makes the
-    full Riccati pencil ill-conditioned. So the plant's block comes from the plant's own Riccati
-    equation, and the filters' feedforward from its Stein equation ``P12 = Acl' (P11 G + P12 Ad)``,
-    the (1, 2) block of the same equation.
+    The filter states are uncontrollable, with poles a hair inside the unit circle, which puts
+    eigenvalue pairs ``lambda, 1/lambda`` of the full Riccati pencil next to each other. So the
+    plant's block comes from the plant's own Riccati equation, and the filters' feedforward from
+    its Stein equation ``P12 = Acl' (P11 G + P12 Ad)``, the (1, 2) block of the same equation,
+    which needs no ordering of the pencil (where the full solve succeeds they agree,
+    ``tests/test_jitter_limit.py``).
     """
     nx = model.nx
     Phi, Gam = model.Phi[:nx, :nx], model.Gamma[:nx]
