@@ -157,7 +157,9 @@ def run(*, smoke: bool, preset: str = "paper") -> dict:
     reps = 1 if smoke else 5
     log("start-up: design() in a fresh interpreter")
     procs = 1 if smoke else 3
-    out = {"design": design_times(preset, 2 if smoke else 5, processes=procs)}
+    # One BLAS thread: a design is thousands of tiny matrix operations, which OpenBLAS's threads only
+    # slow down (on this 2-core VM, under load, a 2 x 2 triangular solve took 29 ms with two threads).
+    out = {"design": design_times(preset, 2 if smoke else 5, processes=procs, blas_threads=1)}
     log("start-up: import times")
     out["imports"] = import_times(reps)
     log("start-up: lqrdob design, time to first output")
