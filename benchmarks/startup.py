@@ -20,11 +20,15 @@ from .stats import log, median
 
 REPO = Path(__file__).resolve().parents[1]
 
+# The design imports cvxpy lazily; it is imported here first, so "first" is the first design after
+# every import (it includes compiling the LMIs once per shape), and each later run clears the cache of
+# the targets' R search, so every run searches R as a new config would.
 _DESIGN_SCRIPT = """
 import json, time
 t0 = time.perf_counter()
+import cvxpy
 from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design import design, targets
 t1 = time.perf_counter()
 cfg = load_preset({preset!r})
 t2 = time.perf_counter()
@@ -32,6 +36,7 @@ design(cfg)
 t3 = time.perf_counter()
 runs = []
 for _ in range({n}):
+    targets._CACHE.clear()
     a = time.perf_counter()
     design(cfg)
     runs.append(time.perf_counter() - a)
@@ -152,7 +157,9 @@ def run(*, smoke: bool, preset: str = "paper") -> dict:
     reps = 1 if smoke else 5
     log("start-up: design() in a fresh interpreter")
     procs = 1 if smoke else 3
-    out = {"design": design_times(preset, 2 if smoke else 5, processes=procs)}
+    # One BLAS thread: a design is thousands of tiny matrix operations, which OpenBLAS's threads only
+    # slow down (on this 2-core VM, under load, a 2 x 2 triangular solve took 29 ms with two threads).
+    out = {"design": design_times(preset, 2 if smoke else 5, processes=procs, blas_threads=1)}
     log("start-up: import times")
     out["imports"] = import_times(reps)
     log("start-up: lqrdob design, time to first output")

@@ -75,9 +75,12 @@ def test_the_dob_lqr_knob_is_the_same_R_in_every_command(cache):
     assert code == errors.ScenarioError.exit_code, err
     code, out, err = lqrdob("jitter", "--duration", "3", cache=cache)
     assert code == 0, err
-    # Not a terminal: one progress line per 10 % (4 families tuned, 6 controllers run), item 6.
-    percents = [int(p) for p in re.findall(r"^lqrdob jitter: (\d+) % \(\d+ of 10 steps, \d+ s\)$", err, re.M)]
-    assert percents == list(range(10, 101, 10)), err
+    # Not a terminal: one progress line each time another 10 % is passed (families tuned, runs, the
+    # limit), increasing, ending at 100 %: item 6.
+    got = re.findall(r"^lqrdob jitter: (\d+) % \((\d+) of (\d+) steps, \d+ s\)$", err, re.M)
+    percents = [int(p) for p, _, _ in got]
+    assert len(got) == 10 and percents == sorted(percents) and percents[-1] == 100, err
+    assert all(int(p) == 100 * int(k) // int(n) for p, k, n in got), err
     row = next(line for line in out.splitlines() if line.startswith("DOB-LQR (as designed)"))
     assert f"R={R:.4g}" in row, (R, row)
     for command in ("analyze", "simulate"):
