@@ -80,6 +80,11 @@ def load_preset(name: str = "paper"):
     return _load_preset(name)
 
 
+def _fmt(v, spec: str) -> str:
+    """``v`` formatted for a repr, ``None`` where a figure does not exist (an unstable loop's margins)."""
+    return "None" if v is None else format(v, spec)
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class DesignResult:
     """A certified DOB-LQR design (``lqrdob design``).
@@ -299,9 +304,7 @@ class Analysis:
     loop: Any = field(repr=False)
 
     def __repr__(self) -> str:
-        def f(v, spec):
-            return "None" if v is None else format(v, spec)
-
+        f = _fmt
         return (
             f"Analysis(name={self.name!r}, controller={self.controller!r}, crossover_hz={f(self.crossover_hz, '.4g')}, "
             f"phase_margin_deg={f(self.phase_margin_deg, '.3g')}, "
@@ -393,9 +396,7 @@ class Run:
     performance: Any = field(repr=False)
 
     def __repr__(self) -> str:
-        def f(v, spec):
-            return "None" if v is None else format(v, spec)
-
+        f = _fmt
         return (
             f"Run(name={self.name!r}, controller={self.controller!r}, settling_time={f(self.settling_time, '.4g')}, "
             f"rise_time={f(self.rise_time, '.4g')}, overshoot={f(self.overshoot, '.3g')}, "

@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from .margins import LoopAnalysis
-from .plots import STYLES, method_color
+from .plots import STYLES, group_by_curve, method_color
 
 __all__ = ["FREQUENCY_FIGURES", "plot_loops"]
 
@@ -91,28 +91,15 @@ SAME_CURVE_DB = 0.1  # two loops whose |S| and |T| differ by less everywhere are
 
 def _groups(loops: Mapping[str, LoopAnalysis]) -> dict[str, list[str]]:
     """Each loop to draw, with the later loops whose |S| and |T| lie on it (named together, drawn once)."""
-    kept: dict[str, list[str]] = {}
-    for name, a in loops.items():
-        r = a.response
-        host = next(
-            (
-                k
-                for k in kept
-                if loops[k].response.f.shape == r.f.shape
-                and np.allclose(loops[k].response.f, r.f)
-                and max(
-                    float(np.max(np.abs(_db(loops[k].response.S) - _db(r.S)))),
-                    float(np.max(np.abs(_db(loops[k].response.T) - _db(r.T)))),
-                )
-                < SAME_CURVE_DB
-            ),
-            None,
-        )
-        if host is None:
-            kept[name] = [name]
-        else:
-            kept[host].append(name)
-    return kept
+
+    def same(k: str, n: str) -> bool:
+        a, b = loops[k].response, loops[n].response
+        if a.f.shape != b.f.shape or not np.allclose(a.f, b.f):
+            return False
+        gap = max(float(np.max(np.abs(_db(a.S) - _db(b.S)))), float(np.max(np.abs(_db(a.T) - _db(b.T)))))
+        return gap < SAME_CURVE_DB
+
+    return group_by_curve(list(loops), same)
 
 
 def _db_limits(curves, fmask, *, floor: float, pad: float = 5.0, least: float = 12.0) -> tuple[float, float]:

@@ -96,13 +96,21 @@ def _curves(runs, signal, reference, *, alone: bool = False) -> dict[str, list[s
     errs = [np.abs(signal(r) - reference(r))[late] for r in runs.values()]
     typical = [np.percentile(e[e > 0], 5) for e in errs if np.any(e > 0)]
     floor = 0.1 * min(typical) if typical else 0.0
+    return group_by_curve(
+        list(runs),
+        lambda k, n: _same_curve(signal(runs[k]), signal(runs[n]), reference(runs[k]), span, floor, alone=alone),
+    )
+
+
+def group_by_curve(names, same) -> dict[str, list[str]]:
+    """Each name to draw, with the later names whose curve ``same(drawn, later)`` says lies on it.
+
+    One legend entry then names them together and the curve is drawn once: a run hidden under another's
+    line would otherwise be listed in the legend and invisible (the time plots and the loop plots alike).
+    """
     kept: dict[str, list[str]] = {}
-    for name, res in runs.items():
-        y = signal(res)
-        host = next(
-            (k for k in kept if _same_curve(signal(runs[k]), y, reference(runs[k]), span, floor, alone=alone)),
-            None,
-        )
+    for name in names:
+        host = next((k for k in kept if same(k, name)), None)
         if host is None:
             kept[name] = [name]
         else:
