@@ -23,6 +23,7 @@ import scipy.linalg as sla
 
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh, zoh_cost
+from ._linalg import jacobi_max_eig
 from .controller import DiscreteController, closed_loop_matrix
 from .dob import DobDesign
 from .lqr import LqrDesign
@@ -60,11 +61,7 @@ class Check:
 
 def _negdef(name: str, M: np.ndarray) -> Check:
     """``M < 0`` with a margin relative to its own diagonal (Jacobi scaling)."""
-    M = (M + M.T) / 2
-    d = np.abs(np.diag(M))
-    # A zero diagonal entry already rules out definiteness; its unit scale lets the eigenvalue say so.
-    D = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-    lam = float(np.linalg.eigvalsh(M * D[:, None] * D[None, :]).max())
+    lam = jacobi_max_eig(M)
     return Check(name, -lam, bool(-lam > STRICT))
 
 

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import DesignInfeasibleError
 from ..model.axis import Axis, ReferenceModel
+from ._linalg import jacobi_max_eig, sym
 from ._sdp import LOCK, cached_problem, solve
 
 __all__ = ["ObserverMethod", "DobDesign", "dob_lmi", "bandwidth_gain"]
@@ -235,7 +236,7 @@ def _block_storages(axis: Axis, ref: ReferenceModel, K, L) -> tuple[np.ndarray, 
     P1 = sla.solve_continuous_lyapunov(Acl.T, -np.eye(nx))
     P3 = sla.solve_continuous_lyapunov(ref.Ar.T, -np.eye(nx))
     LB1 = float((L @ axis.B1)[0, 0])
-    return _sym(P1), np.array([[1.0 / (2.0 * LB1) if LB1 > 0 else 1.0]]), _sym(P3)
+    return sym(P1), np.array([[1.0 / (2.0 * LB1) if LB1 > 0 else 1.0]]), sym(P3)
 
 
 def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: ObserverScaling, solver):
@@ -278,9 +279,9 @@ def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: Obser
             solver=solver,
         )
         P1z, P2z, P3z = _solved(var["P1"]), _solved(var["P2"]), _solved(var["P3"])
-        miss = max(_jacobi_max_eig(M) for M in (Lam.value, M37.value, -P1z, -P2z, -P3z))
+        miss = max(jacobi_max_eig(M) for M in (Lam.value, M37.value, -P1z, -P2z, -P3z))
         mu = float(_solved(var["mu"]))
-    return (_sym(Txi.T @ P1z @ Txi), _sym(P2z / td**2), _sym(Tri.T @ P3z @ Tri), mu, miss)
+    return (sym(Txi.T @ P1z @ Txi), sym(P2z / td**2), sym(Tri.T @ P3z @ Tri), mu, miss)
 
 
 def _observer_problem(nx: int, nw: int):
@@ -355,15 +356,6 @@ def _observer_problem(nx: int, nw: int):
     return cp.Problem(cp.Minimize(mu), cons), q, variables, Lam, M37
 
 
-def _jacobi_max_eig(M) -> float:
-    """The largest eigenvalue of ``D M D``, ``D = diag(|M_ii|)^-1/2``: the sign test of certify.py, unit-free."""
-    M = np.asarray(M, dtype=float)
-    M = (M + M.T) / 2
-    d = np.abs(np.diag(M))
-    D = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-    return float(np.linalg.eigvalsh(M * D[:, None] * D[None, :]).max())
-
-
 def _observer_remedy(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: ObserverScaling) -> str:
     """What stops the observer LMIs, found by checking each part of the loop they need stable."""
     LB1 = float((L @ axis.B1)[0, 0])
@@ -399,8 +391,3 @@ def _solved(v) -> np.ndarray:
     if v.value is None:
         raise DesignInfeasibleError(f"the solver returned no value for {v.name()} despite its status")
     return np.asarray(v.value, dtype=float)
-
-
-def _sym(M):
-    M = np.asarray(M, dtype=float)
-    return (M + M.T) / 2
