@@ -18,8 +18,10 @@ DEFAULT_SOLVER = "CLARABEL"
 CLARABEL_OPTIONS = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
 
 
-def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
+def solve(problem, *, what: str, relax: str | Callable[[], str], solver: str | None = None) -> None:
     """Solve a cvxpy problem or raise an error that names the LMI and what to relax.
+
+    ``relax`` may be a function: a diagnosis that costs work is then made only when it is needed.
 
     ``optimal_inaccurate`` is accepted here only because every caller checks its certificate with
     numpy afterwards; the solver's word alone never certifies anything.
@@ -41,7 +43,7 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
             problem.solve(solver=name, **(CLARABEL_OPTIONS if name == "CLARABEL" else {}))
     except cp.error.SolverError:
         # Clarabel gives up rather than certify infeasibility on some infeasible LMIs.
-        raise DesignInfeasibleError(f"{what} has no solution (the solver {name} gave up); {relax}") from None
+        raise DesignInfeasibleError(f"{what} has no solution (the solver {name} gave up); {_text(relax)}") from None
     except (ValueError, ArithmeticError, cp.error.DCPError) as exc:
         # cvxpy refuses data with NaN/Inf ("Problem data contains NaN or Inf"): an intermediate
         # (a scaling, a ZOH) overflowed. The config's range checks keep this from user data.
@@ -51,7 +53,11 @@ def solve(problem, *, what: str, relax: str, solver: str | None = None) -> None:
             "(docs/config.md gives the ranges it is tested on)"
         ) from None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {relax}")
+        raise DesignInfeasibleError(f"{what} has no solution (solver status {problem.status!r}); {_text(relax)}")
+
+
+def _text(relax: str | Callable[[], str]) -> str:
+    return relax() if callable(relax) else relax
 
 
 # Compiling an LMI into the solver's form costs ten times solving it. The design's LMIs are built

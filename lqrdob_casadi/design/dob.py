@@ -275,7 +275,7 @@ def _solve_scaled(axis: Axis, ref: ReferenceModel, K, L, gamma: float, sc: Obser
         solve(
             problem,
             what="the observer LMIs (33) and (37)",
-            relax=_observer_remedy(axis, ref, K, L, gamma, sc),
+            relax=lambda: _observer_remedy(axis, ref, K, L, gamma, sc),
             solver=solver,
         )
         P1z, P2z, P3z = _solved(var["P1"]), _solved(var["P2"]), _solved(var["P3"])
