@@ -24,8 +24,8 @@ def _time(fn, repeats: int) -> list[float]:
 def run(d, *, smoke: bool) -> dict:
     import control
 
-    from lqrdob_casadi.analysis.frequency import default_frequencies, sampled_loop
-    from lqrdob_casadi.analysis.margins import loop_margins
+    from lqrdob_casadi.loop.frequency import default_frequencies, sampled_loop
+    from lqrdob_casadi.loop.margins import loop_margins
 
     repeats = 3 if smoke else 30
     f = default_frequencies(d.controller.Ts, 1000)

@@ -28,7 +28,7 @@ LIMITS = {"frequency": 0.5, "time": 2.0}  # s, issue 13
 
 
 def frequency_data(seed: int = 0):
-    from lqrdob_casadi.model.measured import FrequencyResponse
+    from lqrdob_casadi.model.fit.measured import FrequencyResponse
 
     rng = np.random.default_rng(seed)
     f = np.logspace(np.log10(0.3), np.log10(300.0), N_FREQ)
@@ -40,7 +40,7 @@ def frequency_data(seed: int = 0):
 def chirp_data(seed: int = 0):
     from scipy import signal
 
-    from lqrdob_casadi.model.measured import TimeRecord
+    from lqrdob_casadi.model.fit.measured import TimeRecord
 
     t = np.arange(N_TIME) * TS
     u = signal.chirp(t, 0.5, t[-1], 100.0, method="logarithmic")
@@ -51,7 +51,7 @@ def chirp_data(seed: int = 0):
 
 
 def _time_fit(data, repeats: int) -> dict:
-    from lqrdob_casadi.model.fit import fit
+    from lqrdob_casadi.model.fit.core import fit
 
     r = fit(data)  # warm-up: first-call imports and allocations
     walls = []
@@ -70,7 +70,7 @@ def _time_fit(data, repeats: int) -> dict:
 
 
 def _time_read(data, kind: str, repeats: int) -> float:
-    from lqrdob_casadi.model.measured import read_csv
+    from lqrdob_casadi.model.fit.measured import read_csv
 
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / f"{kind}.csv"

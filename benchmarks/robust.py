@@ -1,6 +1,6 @@
 """The robustness study's speed: 1,000 plants of the 40 s scenario, worker scaling, margins-only, Dask.
 
-Measured with :func:`lqrdob_casadi.analysis.robust.run_robust` as ``lqrdob robust`` runs it (rows to
+Measured with :func:`lqrdob_casadi.analysis.robust.study.run_robust` as ``lqrdob robust`` runs it (rows to
 a CSV), so the figures include drawing, the loop matrices, the margins, the compiled simulation,
 the metrics and the writing. Also: one compiled loop called plant after plant against a CasADi
 ``map`` over the same plants (serial and threaded), the other batching the issue names.
@@ -19,7 +19,7 @@ from .stats import log
 
 
 def _job(cfg, d, *, simulate: bool, duration: float | None = None):
-    from lqrdob_casadi.analysis.robust import make_job
+    from lqrdob_casadi.analysis.robust.study import make_job
     from lqrdob_casadi.model.config import parse, preset_text
 
     data = tomllib.loads(preset_text(cfg.name))
@@ -73,7 +73,7 @@ def _cpu_s() -> float:
 def _timed(job, out: Path, **kw) -> dict:
     """Wall and CPU seconds of a study. The CPU figure does not grow when other jobs share the cores;
     ``cpu_s / cores`` is what the run would take on an idle machine (Dask's workers are not counted)."""
-    from lqrdob_casadi.analysis.robust import run_robust
+    from lqrdob_casadi.analysis.robust.study import run_robust
 
     c0, t0 = _cpu_s(), time.perf_counter()
     rep, _ = run_robust(job, out=out, **kw)
@@ -94,8 +94,9 @@ def _map_vs_loop(job, n_plants: int) -> dict:
     """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores)."""
     import casadi as ca
 
-    from lqrdob_casadi.analysis import engine, robust_sim
     from lqrdob_casadi.analysis import simulate as sim
+    from lqrdob_casadi.analysis.robust import engine
+    from lqrdob_casadi.analysis.robust import sim as robust_sim
     from lqrdob_casadi.symbolic import controller_parameters
 
     ctrl, sc = job.controller, job.config.scenario

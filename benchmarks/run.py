@@ -56,7 +56,7 @@ def jsonable(v):
 
 
 def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python -m benchmarks") -> dict:
-    from lqrdob_casadi.design import design
+    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load_preset
     from lqrdob_casadi.symbolic import controller_step
 

@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 from lqrdob_casadi.ccode import CodegenOptions, sil
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model import config
 from lqrdob_casadi.model.sampling import zoh
 

@@ -18,15 +18,10 @@ Heavy imports (cvxpy, CasADi) happen in the modules that need them, not here.
 import importlib as _importlib
 import sys as _sys
 import types as _types
-from importlib import metadata as _metadata
 
 from . import errors
+from ._version import __version__
 from .errors import *  # noqa: F403  (the exceptions are the package's public face)
-
-try:
-    __version__ = _metadata.version("lqrdob-casadi")  # one place for the version: pyproject.toml
-except _metadata.PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0+unknown"
 
 _API = ("load", "load_preset", "design", "analyze", "simulate", "generate", "competitor")
 _API_TYPES = ("DesignResult", "Controller", "Analysis", "Run", "Code")
@@ -38,7 +33,7 @@ class _DesignEntry:
     The subpackage :mod:`lqrdob_casadi.design` and the API function share the name a user guesses.
     Importing the subpackage binds it as this package's ``design`` attribute; :class:`_Package`
     keeps the function there instead, and this object forwards attribute access to the subpackage,
-    so ``lqrdob_casadi.design.Design`` and ``import lqrdob_casadi.design as m; m.design(...)`` work too.
+    so ``lqrdob_casadi.design.pipeline.Design`` and ``import lqrdob_casadi.design as m; m.design(...)`` work too.
     """
 
     __slots__ = ()

@@ -13,8 +13,8 @@
 
 Every result is a frozen dataclass with a short ``repr`` (the numbers a person reads) and
 ``to_json()`` (the JSON the matching ``lqrdob ... --json`` prints, so a script and the command agree).
-The objects underneath (the certified :class:`~lqrdob_casadi.design.Design`, the
-:class:`~lqrdob_casadi.analysis.margins.LoopAnalysis`, the :class:`~lqrdob_casadi.analysis.result.SimResult`
+The objects underneath (the certified :class:`~lqrdob_casadi.design.pipeline.Design`, the
+:class:`~lqrdob_casadi.loop.margins.LoopAnalysis`, the :class:`~lqrdob_casadi.analysis.result.SimResult`
 with every signal, the :class:`~lqrdob_casadi.ccode.generate.GeneratedCode`) are attributes of each,
 for whoever needs more than the summary. The modules behind are imported on first use.
 """
@@ -111,7 +111,7 @@ class DesignResult:
         Certified, but the loop may not do its job (as ``lqrdob design`` prints them).
     config : Config
     design : Design
-        Everything else: certificates, the :class:`~lqrdob_casadi.design.controller.DiscreteController`.
+        Everything else: certificates, the :class:`~lqrdob_casadi.controllers.discrete.DiscreteController`.
     """
 
     name: str
@@ -206,7 +206,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     DesignInfeasibleError, CertificateError, SampledLoopUnstableError, SolverFailedError
         Rather than return an uncertified controller.
     """
-    from .design import design as _design
+    from .design.pipeline import design as _design
 
     d = _design(config, cross_check=cross_check)
     R = config.lqr.R if d.weighting is None else d.weighting.summary()["R"]
@@ -236,7 +236,7 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
     knob : float, optional
         The family's knob. Without it: tuned by the jitter rule on the scenario's spectrum, or, when
         the scenario has none, the most aggressive knob with peak ``|S|`` <= 6 dB and a delay margin
-        >= 1 sample (:mod:`lqrdob_casadi.analysis.knob_default`).
+        >= 1 sample (:mod:`lqrdob_casadi.tuning.knob_default`).
     design : DesignResult, optional
         ``design(config)``, if already made (LQG shares its ``K``, every family its reference model).
 
@@ -331,8 +331,8 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
     -------
     Analysis
     """
-    from .analysis.margins import loop_margins
     from .cli.analyze import analysis_summary
+    from .loop.margins import loop_margins
 
     lines = tuple(float(f) for f in lines_hz)
     if not lines or not all(0 < f < math.inf for f in lines):

@@ -5,7 +5,7 @@ controller step at ``Ts``.
 simulator evaluates it and the C generator generates it. Three references write the step again,
 on purpose, each as a second method that must agree with it:
 
-- :func:`lqrdob_casadi.design.controller.closed_loop_matrix`, the linear loop without saturation
+- :func:`lqrdob_casadi.controllers.discrete.closed_loop_matrix`, the linear loop without saturation
   that the sampled-loop certificate is computed from (tests: it equals this step's CasADi Jacobian);
 - ``benchmarks/numpy_impl.py`` (``NumpyStep``), the per-sample numpy baseline of the benchmarks;
 - ``benchmarks/c/hand_step.c``, the hand-written C the generated C is timed against.
@@ -17,12 +17,15 @@ change to the step that they miss fails there, not silently.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from .design.controller import DiscreteController
 from .model.axis import Axis, ReferenceModel
+
+if TYPE_CHECKING:  # the step reads the controller's numbers; it needs no controller module to run
+    from .controllers.discrete import DiscreteController
 
 __all__ = [
     "plant_function",
@@ -112,7 +115,7 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
 
     Notes
     -----
-    The step (see :mod:`lqrdob_casadi.design.controller`, which also says why the reference model
+    The step (see :mod:`lqrdob_casadi.controllers.discrete`, which also says why the reference model
     is kept as a deviation ``e_r`` from its equilibrium)::
 
         xr      = e_r + M_r r_prev
@@ -124,7 +127,7 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
         r_prev' = r
 
     With ``ctrl.delay = 1`` the step acts on the predicted next state and feeds the observer the
-    control applied now, ``u_prev`` (see :mod:`lqrdob_casadi.design.controller`).
+    control applied now, ``u_prev`` (see :mod:`lqrdob_casadi.controllers.discrete`).
 
     Saturation is written with comparisons (``if_else``), so the generated C needs no libm, and the
     observer sees the saturated ``u``. Increments are formed before they are added to the state, so

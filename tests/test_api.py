@@ -46,7 +46,7 @@ def test_one_import_gives_the_whole_pipeline_and_the_subpackage_stays_reachable(
     import lqrdob_casadi.design as sub  # the subpackage shares the name of the API's function
 
     assert sub.Design.__module__ == "lqrdob_casadi.design" and callable(lq.design)
-    from lqrdob_casadi.design import design as inner
+    from lqrdob_casadi.design.pipeline import design as inner
 
     assert inner is not lq.design and inner.__module__ == "lqrdob_casadi.design"
     for name in ("load", "load_preset", "design", "analyze", "simulate", "generate", "competitor"):

@@ -13,9 +13,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from lqrdob_casadi._build import build_library, c_compiler, compile_function
 from lqrdob_casadi.analysis.simulate import UNROLL_MAX, default_substeps, rk4_function, sample_function
-from lqrdob_casadi.ccode.build import build_library, c_compiler, compile_function
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.symbolic import controller_parameters, controller_step
 
@@ -76,7 +76,7 @@ def test_a_killed_build_leaves_no_cache_entry_and_the_next_build_sweeps_it(tmp_p
     slow_cc.chmod(0o755)
     cache = tmp_path / "cache"
     script = textwrap.dedent(f"""
-        from lqrdob_casadi.ccode.build import build_library
+        from lqrdob_casadi._build import build_library
         build_library({{"a.c": "int a(void) {{ return 1; }}"}}, name="a", cc={str(slow_cc)!r}, cache_dir={str(cache)!r})
     """)
     proc = subprocess.Popen([sys.executable, "-c", script])

@@ -27,8 +27,8 @@ from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixtur
     run,
 )
 
+from lqrdob_casadi._build import build_library
 from lqrdob_casadi.ccode import CodegenOptions, generate, render
-from lqrdob_casadi.ccode.build import build_library
 from lqrdob_casadi.symbolic import controller_parameters, controller_step
 
 HARNESS = Path(__file__).parent / "c" / "retune_signal.c"

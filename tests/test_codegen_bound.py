@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.ccode.bound import magnitude_bound
-from lqrdob_casadi.design.competitors import Adrc, Lqg, Pid
+from lqrdob_casadi.controllers.adrc import Adrc
+from lqrdob_casadi.controllers.lqg import Lqg
+from lqrdob_casadi.controllers.pid import Pid
 from lqrdob_casadi.errors import CodegenError
 from lqrdob_casadi.symbolic import controller_step
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from lqrdob_casadi.ccode import CodegenOptions, render
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model import config
 
 SNAPSHOTS = Path(__file__).parent / "data" / "snapshots"

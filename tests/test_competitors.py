@@ -21,13 +21,16 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.analysis.frequency import controller_state_space, sampled_loop
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design.competitors import FAMILIES, Adrc, DobLqr, Lqg, Pid, build
-from lqrdob_casadi.design.competitors.lqg import augmented_model
+from lqrdob_casadi.controllers.adrc import Adrc
+from lqrdob_casadi.controllers.doblqr import DobLqr
+from lqrdob_casadi.controllers.lqg import Lqg, augmented_model
+from lqrdob_casadi.controllers.pid import Pid
+from lqrdob_casadi.controllers.registry import FAMILIES, build
 from lqrdob_casadi.design.dob import bandwidth_gain
 from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ConfigError, ModelError
+from lqrdob_casadi.loop.frequency import controller_state_space, sampled_loop
 from lqrdob_casadi.model.config import parse
 
 from conftest import PAPER, TS
@@ -181,7 +184,7 @@ def test_every_competitor_runs_in_the_sampled_loop_analysis(paper_axis):
 @pytest.mark.parametrize("delay", [0, 1])
 @pytest.mark.parametrize("family", ["PID", "ADRC", "LQG"])
 def test_competitor_step_compiles_to_c_that_matches_casadi(paper_axis, family, delay, tmp_path):
-    from lqrdob_casadi.ccode.build import c_compiler, compile_function
+    from lqrdob_casadi._build import c_compiler, compile_function
 
     if c_compiler() is None:
         pytest.skip("no C compiler")

@@ -40,6 +40,6 @@ def test_a_key_outside_the_schema_is_refused_and_every_schema_key_is_known(secti
 
 
 def test_the_robustness_keys_of_the_schema_are_the_parsers():
-    from lqrdob_casadi.model.spread import KEYS
+    from lqrdob_casadi.model.scenario.spread import KEYS
 
     assert {k.key for k in SCHEMA if k.section == "robustness"} == set(KEYS)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design import closed_loop_matrix
+from lqrdob_casadi.design.pipeline import closed_loop_matrix
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.symbolic import controller_step
@@ -73,7 +73,7 @@ def test_generated_c_of_the_delay_design_equals_its_casadi_step(delayed):
 
 
 def test_with_gains_keeps_the_loop_settings_and_equals_a_fresh_discretization(delayed):
-    from lqrdob_casadi.design import discretize
+    from lqrdob_casadi.design.pipeline import discretize
     from lqrdob_casadi.errors import ModelError
 
     c, d = delayed.controller, delayed

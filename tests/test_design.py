@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.design import (
+from lqrdob_casadi.design.pipeline import (
     DobDesign,
     LqrSource,
     ObserverMethod,

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import (
     CertificateError,
     ConfigError,

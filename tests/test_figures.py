@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from test_bad_input import LQRDOB, WARNING_TEXT, lqrdob
 
-from lqrdob_casadi.analysis.freqplots import _db_limits, _groups
-from lqrdob_casadi.analysis.plots import _curves
-from lqrdob_casadi.analysis.robust_plots import _axis_label
+from lqrdob_casadi.analysis.plots.loop import _db_limits, _groups
+from lqrdob_casadi.analysis.plots.robust import _axis_label
+from lqrdob_casadi.analysis.plots.time import _curves
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 

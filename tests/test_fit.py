@@ -9,8 +9,8 @@ import pytest
 from lqrdob_casadi.errors import DataError
 from lqrdob_casadi.model.axis import from_transfer_function
 from lqrdob_casadi.model.config import preset_text
-from lqrdob_casadi.model.fit import fit, uncertainty
-from lqrdob_casadi.model.measured import FrequencyResponse
+from lqrdob_casadi.model.fit.core import fit, uncertainty
+from lqrdob_casadi.model.fit.measured import FrequencyResponse
 
 PAPER = {k: tomllib.loads(preset_text("paper"))["axis"][k] for k in ("K", "a", "b")}
 WN = np.sqrt(PAPER["b"])

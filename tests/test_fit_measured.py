@@ -5,8 +5,8 @@ import pytest
 
 from lqrdob_casadi.cli import EXIT_INPUT, main
 from lqrdob_casadi.errors import ConfigError, DataError
-from lqrdob_casadi.model.fit import fit
-from lqrdob_casadi.model.measured import FrequencyResponse, TimeRecord, read_csv
+from lqrdob_casadi.model.fit.core import fit
+from lqrdob_casadi.model.fit.measured import FrequencyResponse, TimeRecord, read_csv
 
 
 def write(tmp_path, text, name="data.csv"):

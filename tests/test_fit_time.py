@@ -6,10 +6,10 @@ import pytest
 from scipy import signal
 
 from lqrdob_casadi.errors import DataError
-from lqrdob_casadi.model.fit import fit
-from lqrdob_casadi.model.fit_models import state_space
-from lqrdob_casadi.model.fit_time import svf_start, zoh_modal
-from lqrdob_casadi.model.measured import TimeRecord
+from lqrdob_casadi.model.fit.core import fit
+from lqrdob_casadi.model.fit.measured import TimeRecord
+from lqrdob_casadi.model.fit.models import state_space
+from lqrdob_casadi.model.fit.time import svf_start, zoh_modal
 from lqrdob_casadi.model.sampling import zoh
 
 TS = 2e-4  # s, the 5 kHz loop's ADC

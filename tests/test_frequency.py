@@ -15,8 +15,8 @@ import pytest
 import scipy.linalg as sla
 from scipy.optimize import brentq
 
-from lqrdob_casadi.analysis.margins import loop_margins
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
+from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.symbolic import controller_step
@@ -218,7 +218,7 @@ def stiff_mirror():
     integral action crosses 0 dB at about 60 Hz, the resonance lifts ``|L|`` above 1 again from
     about 540 Hz to 1340 Hz. Returns ``(axis, controller)``; also the config ``stiff_mirror_toml``.
     """
-    from lqrdob_casadi.design.controller import discretize
+    from lqrdob_casadi.controllers.discrete import discretize
     from lqrdob_casadi.model.axis import ReferenceModel, from_transfer_function
 
     ax = from_transfer_function(**STIFF_AXIS)
@@ -338,7 +338,7 @@ def test_disk_margin_matches_python_control(which, request):
 
 
 def test_loop_poles_are_eigenvalues_of_the_designs_closed_loop_matrix(d01, d_delay):
-    from lqrdob_casadi.design import closed_loop_matrix
+    from lqrdob_casadi.design.pipeline import closed_loop_matrix
 
     for d in (d01, d_delay):
         a = loop_margins(d.axis, d.controller, F=1.0)
@@ -453,7 +453,7 @@ def test_sine_at_w_through_the_simulator_matches_the_analysis(d01):
 def test_a_held_input_is_not_the_continuous_one():
     # The continuous-input matrix G(w) is the ZOH Gamma at w = 0 and differs from it at Nyquist.
     d = design(paper_with(100.0))
-    from lqrdob_casadi.analysis.frequency import sampled_loop
+    from lqrdob_casadi.loop.frequency import sampled_loop
 
     loop = sampled_loop(d.axis, d.controller)
     G = loop.continuous_input([1e-9, 2500.0])
@@ -466,8 +466,8 @@ def test_continuous_input_next_to_an_eigenvalue_on_the_axis_is_exact():
     # against its defining integral int_0^Ts expm(A (Ts - t)) B1 exp(j w t) dt by quadrature.
     from scipy.integrate import quad_vec
 
-    from lqrdob_casadi.analysis.frequency import sampled_loop
-    from lqrdob_casadi.design.controller import discretize
+    from lqrdob_casadi.controllers.discrete import discretize
+    from lqrdob_casadi.loop.frequency import sampled_loop
     from lqrdob_casadi.model.axis import ReferenceModel, from_state_space
 
     ax = from_state_space([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], Dw=[[0.0], [1.0]])

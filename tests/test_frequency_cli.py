@@ -65,7 +65,7 @@ def test_json_of_a_config_of_ones_own(tmp_path, capsys):
 
 
 def test_report_compare_and_figures(tmp_path, capsys):
-    from lqrdob_casadi.analysis.freqplots import FREQUENCY_FIGURES
+    from lqrdob_casadi.analysis.plots.loop import FREQUENCY_FIGURES
 
     assert main(["analyze", "--preset", "paper-printed", "--compare", "--plot", str(tmp_path)]) == 0
     out = capsys.readouterr().out

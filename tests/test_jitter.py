@@ -17,17 +17,19 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.analysis.frequency import sampled_loop
 from lqrdob_casadi.analysis.jitter import Targets, evaluate, predict_jitter, tune
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.design.competitors import DobLqr, Pid, build
+from lqrdob_casadi.controllers.doblqr import DobLqr
+from lqrdob_casadi.controllers.pid import Pid
+from lqrdob_casadi.controllers.registry import build
 from lqrdob_casadi.design.dob import bandwidth_gain
 from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ScenarioError
+from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.config import load_preset, parse
 from lqrdob_casadi.model.scenario import parse_scenario
-from lqrdob_casadi.model.spectrum import Spectrum
+from lqrdob_casadi.model.scenario.spectrum import Spectrum
 
 from conftest import PAPER, TS
 

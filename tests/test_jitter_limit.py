@@ -19,17 +19,17 @@ import pytest
 import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.jitter import Targets, evaluate, tune
-from lqrdob_casadi.analysis.jitter_compare import compare_jitter
-from lqrdob_casadi.analysis.jitter_limit import (
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.controllers.registry import FAMILIES, build
+from lqrdob_casadi.model.config import load, load_preset
+from lqrdob_casadi.tuning.jitter import compare_jitter
+from lqrdob_casadi.tuning.limit import (
     augmented_model,
     jitter_limit,
     limit_controller,
     regulator_gain,
     speed_sensor,
 )
-from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design.competitors import FAMILIES, build
-from lqrdob_casadi.model.config import load, load_preset
 
 from conftest import TS
 
@@ -202,7 +202,7 @@ def test_a_floor_the_limit_does_not_model_leaves_the_table_without_a_limit(cfg):
 def test_no_point_of_a_weight_grid_beats_the_limit(case):
     # The limit's two-weight search against a product grid over the same (rho, scale) ranges: no
     # feasible grid point may leave more than 1 % less than the search found.
-    from lqrdob_casadi.analysis.jitter_limit import RHO_RANGE, SCALE_RANGE, filter_gain
+    from lqrdob_casadi.tuning.limit import RHO_RANGE, SCALE_RANGE, filter_gain
 
     cfg, limit = case
     m, t = limit.model, Targets()

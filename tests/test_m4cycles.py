@@ -231,7 +231,7 @@ def test_the_interrupt_figure_adds_entry_exit_lazy_fp_stacking_and_flash_wait_st
 def test_generated_and_same_contract_steps(tmp_path):
     from benchmarks.design_header import design_header
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design import design
+    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load
 
     d = design(load(REPO / "codegen" / "paper-2V.toml"))

@@ -19,7 +19,7 @@ import itertools
 
 import pytest
 
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.model.mirror import Mirror, mirror_config
 

@@ -43,7 +43,7 @@ def run(tmp_path_factory):
     if shutil.which(os.environ.get("CC", "cc")) is None:
         pytest.skip("no host C compiler")
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design import design
+    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load
 
     tmp = tmp_path_factory.mktemp("pil")

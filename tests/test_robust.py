@@ -9,13 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lqrdob_casadi.analysis import engine
-from lqrdob_casadi.analysis.robust import make_job, read_rows, run_robust
+from lqrdob_casadi.analysis.robust import engine
+from lqrdob_casadi.analysis.robust.study import make_job, read_rows, run_robust
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design import closed_loop_matrix, design
+from lqrdob_casadi.design.pipeline import closed_loop_matrix, design
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.scenario import parse_scenario
-from lqrdob_casadi.model.spread import sample_rng
+from lqrdob_casadi.model.scenario.spread import sample_rng
 
 PAPER = tomllib.loads(preset_text("paper"))
 
@@ -64,7 +64,7 @@ def test_loop_matrix_of_a_delay_design_is_its_closed_loop():
 
 
 def test_unassumed_latency_destabilises_a_design_without_delay_margin():
-    from lqrdob_casadi.analysis.margins import loop_margins
+    from lqrdob_casadi.loop.margins import loop_margins
 
     cfg = config(targets=False)
     d = design(cfg)
@@ -184,7 +184,7 @@ def test_paper_claim_samples_in_the_certified_set_are_all_stable(paper):
 
 
 def test_margins_match_the_frequency_analysis(paper):
-    from lqrdob_casadi.analysis.margins import loop_margins
+    from lqrdob_casadi.loop.margins import loop_margins
 
     cfg, d = paper
     cfg = config({"K": {"rel": 0.3}, "a": {"rel": 0.3}, "b": {"rel": 0.3}, "F": 0.0})
@@ -199,7 +199,7 @@ def test_margins_match_the_frequency_analysis(paper):
 
 def test_a_sample_of_unassumed_latency_costs_the_delay_margin_one_sample(paper):
     # z^-1 keeps |L| and turns the phase by w Ts: the margin drops by a sample, modulo a turn.
-    from lqrdob_casadi.analysis.margins import loop_margins
+    from lqrdob_casadi.loop.margins import loop_margins
 
     cfg, d = paper
     cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "delay": [1], "F": 0.0})
@@ -212,7 +212,7 @@ def test_a_sample_of_unassumed_latency_costs_the_delay_margin_one_sample(paper):
 
 
 def test_spec_fails_a_sample_whose_margin_is_short():
-    from lqrdob_casadi.analysis.margins import loop_margins
+    from lqrdob_casadi.loop.margins import loop_margins
 
     cfg = config(
         {"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "spec": {"delay_margin_samples": 1.0}}, targets=False
@@ -228,7 +228,7 @@ def test_spec_fails_a_sample_whose_margin_is_short():
 def test_a_vanishing_driver_lag_leaves_the_margins_of_the_plant_without_it(paper):
     # T -> 0: the third state follows u within a sample; the loop tends to the two-state one, the
     # margins linearly in T (1.6e-3 dB of peak sensitivity at T = 1e-8 s): 1e-10 s leaves 2e-5 dB.
-    from lqrdob_casadi.analysis.margins import loop_margins
+    from lqrdob_casadi.loop.margins import loop_margins
 
     cfg, d = paper
     cfg = config({"K": {"rel": 0.0}, "a": {"rel": 0.0}, "b": {"rel": 0.0}, "T": 1e-10, "F": 0.0})

@@ -16,13 +16,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lqrdob_casadi.analysis import engine
-from lqrdob_casadi.analysis.frequency import sampled_loop
-from lqrdob_casadi.analysis.margins import loop_margins
-from lqrdob_casadi.analysis.robust import make_job
+from lqrdob_casadi.analysis.robust import engine
+from lqrdob_casadi.analysis.robust.study import make_job
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design import design
-from lqrdob_casadi.design.competitors import build
+from lqrdob_casadi.controllers.registry import build
+from lqrdob_casadi.design.pipeline import design
+from lqrdob_casadi.loop.frequency import sampled_loop
+from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import parse, preset_text
 
 PAPER = tomllib.loads(preset_text("paper"))

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from lqrdob_casadi._build import compile_function
 from lqrdob_casadi.analysis.performance import performance
 from lqrdob_casadi.analysis.reference import simulate_reference
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.ccode.build import compile_function
-from lqrdob_casadi.design import design
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.model.scenario import Step, Zero, parse_scenario
 from lqrdob_casadi.symbolic import controller_step

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from lqrdob_casadi.ccode.build import c_compiler
+from lqrdob_casadi._build import c_compiler
 from lqrdob_casadi.cli import EXIT_INPUT, main
 from lqrdob_casadi.model.config import preset_text
 
@@ -121,7 +121,7 @@ def test_progress_updates_one_line_in_place_on_a_terminal_and_is_silent_otherwis
 
 
 def test_plot_colours_belong_to_the_method_not_to_its_position():
-    from lqrdob_casadi.analysis.plots import method_color
+    from lqrdob_casadi.analysis.plots.time import method_color
 
     assert method_color("LQR-DOB (mine)", first=True) == "tab:blue"
     assert method_color("LQR + DOB, H-inf") == "tab:orange" == method_color("LQR + DOB, H-inf")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lqrdob_casadi.design import discretize
+from lqrdob_casadi.design.pipeline import discretize
 from lqrdob_casadi.symbolic import controller_step, observer_function, plant_function, reference_function
 
 RNG = np.random.default_rng(11)

@@ -33,14 +33,14 @@ import time
 
 import numpy as np
 
-from lqrdob_casadi.analysis.frequency import default_frequencies
 from lqrdob_casadi.analysis.jitter import Targets, evaluate, predict_jitter, shared_input_loop, tune
-from lqrdob_casadi.analysis.jitter_compare import DEFAULT_SETTLE, jitter_scenario
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design import design
-from lqrdob_casadi.design.competitors import FAMILIES, dob_lqr
+from lqrdob_casadi.controllers.registry import FAMILIES, dob_lqr
+from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import LqrdobError
+from lqrdob_casadi.loop.frequency import default_frequencies
 from lqrdob_casadi.model.config import load, load_preset
+from lqrdob_casadi.tuning.jitter import DEFAULT_SETTLE, jitter_scenario
 
 R_POINTS = 12  # log grid over FAMILIES["DOB-LQR"]'s range, 1e-3 .. 1e6
 WO_POINTS, WO_RANGE = 10, (10.0, 5000.0)  # rad/s, log grid; the designed wo is added to it

@@ -1,7 +1,7 @@
 """The paper's comparison methods (Tables 1-2) and the ablations, each a :class:`MethodKind`.
 
-Every controller here comes from :func:`lqrdob_casadi.design.design` or from the proposed
-design's controller by :meth:`~lqrdob_casadi.design.controller.DiscreteController.with_gains`, so
+Every controller here comes from :func:`lqrdob_casadi.design.pipeline.design` or from the proposed
+design's controller by :meth:`~lqrdob_casadi.controllers.discrete.DiscreteController.with_gains`, so
 each runs at the config's ``[loop]`` (``Ts``, ``u_max``, ``delay``) and is certified for that loop.
 
 The paper names its two baselines but gives neither's design; these are our readings, stated so
@@ -38,11 +38,11 @@ from enum import StrEnum
 
 import numpy as np
 
-from ..design import Design, design
+from ..controllers.discrete import DiscreteController, closed_loop_matrix
 from ..design.certify import SampledLoopCertificate, certify_sampled
-from ..design.controller import DiscreteController, closed_loop_matrix
 from ..design.hinf import hinf_dob
 from ..design.lqr import LqrKind
+from ..design.pipeline import Design, design
 from ..errors import LqrdobError
 from ..model.axis import Axis
 from ..model.config import Config

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._json import FLAT, SKIP, to_jsonable
-from ..design import Design
+from ..design.pipeline import Design
 from ..errors import ConfigError, LqrdobError
 from ..model.config import Config
 from .baselines import MethodKind, methods, reason_of

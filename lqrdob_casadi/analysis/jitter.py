@@ -1,6 +1,6 @@
 """Residual jitter predicted from the spectrum and the sampled loop, and the one tuning rule for all.
 
-**Prediction.** With the disturbances of kind ``psd`` (:class:`~lqrdob_casadi.model.spectrum.Spectrum`,
+**Prediction.** With the disturbances of kind ``psd`` (:class:`~lqrdob_casadi.model.scenario.spectrum.Spectrum`,
 a sum of sinusoids ``P_k`` at ``f_k``) and white sensor noise of variance ``N = diag(std^2)`` at the
 samples, the stationary variance of the position ``C1 x`` at the samples is
 
@@ -8,7 +8,7 @@ samples, the stationary variance of the position ``C1 x`` at the samples is
     Sigma = A_cl Sigma A_cl' + Bn N Bn'      (discrete Lyapunov: the noise part, exact, no grid)
 
 with ``H_d`` the transfer function from the continuous ``d`` to the sampled position
-(:meth:`~lqrdob_casadi.analysis.frequency.SampledLoop.continuous_input`, exact over the sample),
+(:meth:`~lqrdob_casadi.loop.frequency.SampledLoop.continuous_input`, exact over the sample),
 which is ``|S|``-shaped: ``H_d = S P_d``. For the floor this is the discrete form of
 ``int |S|^2 |P_d|^2 PSD df``, and it is exact for the process the simulator is fed (the spectrum's
 module says why). The control's variance comes the same way.
@@ -16,9 +16,9 @@ module says why). The control's variance comes the same way.
 **Tuning rule** (the same for every family): over the family's one knob, minimise the predicted
 residual rms subject to a stable loop, peak ``|S| <= 6 dB``, delay margin ``>= 1`` sample and the
 control's predicted peak ``4 u_rms <= u_max`` (``Targets``); the margins are those of
-:func:`lqrdob_casadi.analysis.margins.analyze_loop`, on the loop broken at the plant input. A log
+:func:`lqrdob_casadi.loop.margins.analyze_loop`, on the loop broken at the plant input. A log
 grid brackets the knob's optimum and golden-section search refines it to the constraint boundary
-(:func:`~lqrdob_casadi.analysis.knob_search.bracket_and_refine`), not to the nearest grid point.
+(:func:`~lqrdob_casadi.tuning.search.bracket_and_refine`), not to the nearest grid point.
 """
 
 from __future__ import annotations
@@ -30,14 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..design.competitors import FAMILIES, Competitor, build
+from ..controllers.base import Competitor
+from ..controllers.registry import FAMILIES, build
 from ..errors import ScenarioError
+from ..loop.frequency import SampledLoop, default_frequencies, sampled_loop
+from ..loop.margins import LoopAnalysis, analyze_loop
 from ..model.config import Config
 from ..model.scenario import Scenario, Zero
-from ..model.spectrum import Spectrum
-from .frequency import SampledLoop, default_frequencies, sampled_loop
-from .knob_search import bracket_and_refine
-from .margins import LoopAnalysis, analyze_loop
+from ..model.scenario.spectrum import Spectrum
+from ..tuning.search import bracket_and_refine
 
 __all__ = [
     "GRID_POINTS",
@@ -269,7 +270,7 @@ def tune(
     Parameters
     ----------
     family : str
-        A key of :data:`lqrdob_casadi.design.competitors.FAMILIES`.
+        A key of :data:`lqrdob_casadi.controllers.registry.FAMILIES`.
     config : Config
         The axis, the loop (``Ts``, ``u_max``, ``delay``) and, unless ``scenario`` is given, the scenario.
     K, L : arrays

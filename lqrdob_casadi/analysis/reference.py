@@ -15,7 +15,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..design.controller import DiscreteController
+from ..controllers.discrete import DiscreteController
 from ..model.axis import Axis
 from ..model.scenario import Scenario
 from .simulate import SimResult, _noise, _result, _step_and_parameters, time_grid

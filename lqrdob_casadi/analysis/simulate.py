@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from ..design.competitors._base import Setpoint
-from ..design.controller import DiscreteController
+from ..controllers.base import Setpoint
+from ..controllers.discrete import DiscreteController
 from ..errors import ScenarioError
 from ..model.axis import Axis
 from ..model.scenario import Scenario
@@ -50,7 +50,7 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
 )
 
 if TYPE_CHECKING:
-    from ..design.competitors import Competitor
+    from ..controllers.base import Competitor
 
 __all__ = [
     "SimResult",
@@ -163,7 +163,7 @@ _MAX_LOOPS = 8
 
 def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache_dir, *, reuse):
     """The run Function, whether it is compiled, and the seconds spent compiling it now."""
-    from ..ccode.build import c_compiler, compile_function
+    from .._build import c_compiler, compile_function
 
     key = None
     if reuse:
@@ -239,7 +239,7 @@ def simulate(
         Generate C for the run, compile it with ``$CC`` (default gcc) ``-O2`` into a cache and
         evaluate that. Without a compiler (or with an opaque step) the VM runs it, with a warning.
     cache_dir : path, optional
-        Where compiled runs are kept (default :func:`lqrdob_casadi.ccode.build.default_cache_dir`).
+        Where compiled runs are kept (default :func:`lqrdob_casadi._build.default_cache_dir`).
 
     Returns
     -------

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from .._digits import significant
-from ..design.controller import DiscreteController
+from ..controllers.discrete import DiscreteController
 from ..errors import CodegenError, ConfigError
 from ..symbolic import parameter_layout
 from .bound import magnitude_bound

@@ -28,7 +28,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import CodegenError
 from .context import context as _context
 from .core import CoreSource, generate_core
@@ -129,7 +129,7 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
     Parameters
     ----------
     design : Design or Target
-        From :func:`lqrdob_casadi.design.design` (the DOB-LQR as designed), or a competitor through
+        From :func:`lqrdob_casadi.design.pipeline.design` (the DOB-LQR as designed), or a competitor through
         :func:`lqrdob_casadi.ccode.target.competitor_target`.
     options : CodegenOptions
 

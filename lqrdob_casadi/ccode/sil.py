@@ -20,8 +20,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .._build import build_library
 from ..errors import CodegenError
-from .build import build_library
 from .generate import CodegenOptions, render, render_sil
 
 __all__ = ["SilBuild", "build", "compiled_step", "CController", "CFLAGS"]

@@ -3,9 +3,9 @@
 The generator needs, of any controller: the step Function ``(x, r, s) -> (u, s_next, d_hat,
 u_raw)`` (the one the simulator runs), the loop settings (``Ts``, ``u_max``, ``delay``), what each
 entry of ``s`` is, the law in words for the header, and the numbers folded into the code. A
-:class:`Target` holds them; :func:`as_target` makes one of a :class:`~lqrdob_casadi.design.Design`
+:class:`Target` holds them; :func:`as_target` makes one of a :class:`~lqrdob_casadi.design.pipeline.Design`
 (the paper's controller, the only one with a ``--params`` layout) or of a competitor of the jitter
-comparison (:mod:`lqrdob_casadi.design.competitors`), so the wrapper, its checks, its fail-safe and
+comparison (:mod:`lqrdob_casadi.controllers`), so the wrapper, its checks, its fail-safe and
 its flags are the same code for every controller.
 """
 
@@ -17,9 +17,9 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from ..design.competitors import Competitor, DobLqr
-from ..design.competitors._base import U_PREV, U_PREV_LAW
-from ..design.controller import DiscreteController
+from ..controllers.base import U_PREV, U_PREV_LAW, Competitor
+from ..controllers.discrete import DiscreteController
+from ..controllers.doblqr import DobLqr
 from ..errors import CodegenError, ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.config import Config
@@ -78,7 +78,7 @@ class Target:
         The tuned knob of a competitor, with ``knob_name``.
     tuned_by : str
         ``""`` (the knob was given, or DOB-LQR as designed), ``"jitter"`` (tuned on the scenario's
-        spectrum) or ``"margins"`` (no spectrum: :mod:`lqrdob_casadi.analysis.knob_default`).
+        spectrum) or ``"margins"`` (no spectrum: :mod:`lqrdob_casadi.tuning.knob_default`).
     """
 
     name: str
@@ -156,16 +156,16 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
     controller : str
         A key of :data:`CONTROLLERS`.
     knob : float, optional
-        The family's one knob (:data:`lqrdob_casadi.design.competitors.FAMILIES`). Without it a
+        The family's one knob (:data:`lqrdob_casadi.controllers.registry.FAMILIES`). Without it a
         competitor is tuned by the jitter comparison's rule on the config's spectral scenario
         (:func:`lqrdob_casadi.analysis.jitter.tune`), or, when the scenario has no spectrum, is the
         most aggressive knob that keeps peak |S| <= 6 dB and a delay margin >= 1 sample
-        (:func:`lqrdob_casadi.analysis.knob_default.tune_for_margins`); DOB-LQR is the config's own design.
+        (:func:`lqrdob_casadi.tuning.knob_default.tune_for_margins`); DOB-LQR is the config's own design.
     design : Design, optional
         ``design(config)``, if already made (its ``K`` and ``L`` are what LQG and DOB-LQR share).
     """
-    from ..design import design as make_design
-    from ..design.competitors import build
+    from ..controllers.registry import build
+    from ..design.pipeline import design as make_design
 
     if controller not in CONTROLLERS:
         raise ConfigError(f"--controller must be one of {sorted(CONTROLLERS)}; got {controller!r}")
@@ -177,7 +177,7 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
         return as_target(d)
     if knob is None:
         from ..analysis.jitter import tune
-        from ..analysis.jitter_compare import jitter_scenario
+        from ..tuning.jitter import jitter_scenario
 
         try:
             scenario = jitter_scenario(config)
@@ -186,7 +186,7 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
         import warnings
 
         if scenario is None:
-            from ..analysis.knob_default import tune_for_margins
+            from ..tuning.knob_default import tune_for_margins
 
             by_margins = tune_for_margins(family, config, K=d.K, L=d.L)
             if not by_margins.feasible:
@@ -202,7 +202,7 @@ def controller_target(config, controller: str = "dob-lqr", *, knob: float | None
                 stacklevel=2,
             )
         return replace(competitor_target(config, tuned.controller), tuned_by="jitter")
-    from ..analysis.knob_default import filter_noise
+    from ..tuning.knob_default import filter_noise
 
     c = build(family, config, float(knob), K=d.K, L=d.L, noise_std=filter_noise(config, family))
     return competitor_target(config, c)

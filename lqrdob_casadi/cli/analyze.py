@@ -45,7 +45,7 @@ def _num(v):
 
 
 def analysis_summary(a, lines_hz) -> dict:
-    """The JSON contract of ``lqrdob analyze`` for one :class:`~lqrdob_casadi.analysis.margins.LoopAnalysis`."""
+    """The JSON contract of ``lqrdob analyze`` for one :class:`~lqrdob_casadi.loop.margins.LoopAnalysis`."""
     f_nyq = 0.5 / a.Ts
     return {
         # The worst crossover (smallest |phase margin|) and its margin; every crossover follows.
@@ -167,7 +167,7 @@ def _report(name, s, lines_hz) -> list[str]:
 
 def _compare_rows(config, d, lines_hz):
     from ..analysis.baselines import methods
-    from ..analysis.margins import loop_margins
+    from ..loop.margins import loop_margins
     from .simulate import _companions
 
     rows = []
@@ -204,9 +204,9 @@ def _table(rows, lines_hz) -> list[str]:
 
 
 def run(args) -> int:
-    from ..analysis.margins import loop_margins
     from ..ccode.target import controller_target
-    from ..design import design
+    from ..design.pipeline import design
+    from ..loop.margins import loop_margins
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     config = load_config(args)
@@ -231,7 +231,7 @@ def run(args) -> int:
             for m, _, r in rows
         ]
     if args.plot:
-        from ..analysis.freqplots import plot_loops
+        from ..analysis.plots.loop import plot_loops
 
         loops = {f"{target.family} ({config.name})": a}
         loops.update({m.name: an for m, an, _ in rows[1:] if an is not None})

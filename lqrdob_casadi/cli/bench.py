@@ -34,9 +34,7 @@ runpy.run_module("benchmarks", run_name="__main__", alter_sys=True)
 
 def benchmarks_dir() -> Path:
     """Where a source checkout keeps the benchmarks: ``<repo>/benchmarks`` beside the package."""
-    import lqrdob_casadi
-
-    return Path(lqrdob_casadi.__file__).resolve().parents[1] / "benchmarks"
+    return Path(__file__).resolve().parents[2] / "benchmarks"
 
 
 def add_arguments(p) -> None:

@@ -76,7 +76,7 @@ def add_arguments(p) -> None:
 
 def _margins(target) -> dict:
     """Peak |S| and delay margin of the generated controller's sampled loop, as `lqrdob analyze` gives them."""
-    from ..analysis.margins import loop_margins
+    from ..loop.margins import loop_margins
 
     an = loop_margins(target.axis, target.controller, transfers=False)
     return {
@@ -105,7 +105,7 @@ def _require_limit(config, args) -> None:
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
     from ..ccode.target import controller_target
-    from ..design import design
+    from ..design.pipeline import design
 
     check_output_dir(args.output, "-o")
     # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test.

@@ -22,7 +22,7 @@ def _fmt(v) -> str:
 
 
 def format_report(s) -> str:
-    """The human report of a :class:`~lqrdob_casadi.design.DesignSummary`: gains, certificates with their
+    """The human report of a :class:`~lqrdob_casadi.design.pipeline.DesignSummary`: gains, certificates with their
     margins, the sampled loop, the cross-checks."""
     lc, dc, fb = s.lqr_certificate, s.dob_certificate, s.feedback_loop
     limit = f", |u| <= {s.u_max:g}" if np.isfinite(s.u_max) else ""
@@ -93,7 +93,7 @@ def format_warnings(warnings) -> list[str]:
 
 
 def run(args) -> int:
-    from ..design import design
+    from ..design.pipeline import design
     from ._common import Progress
 
     cfg = load_config(args)

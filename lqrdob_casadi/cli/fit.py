@@ -65,8 +65,8 @@ def _finite(v):
 
 def run(args) -> int:
     from ..errors import DataError, OutputPathError
-    from ..model.fit import config_text, fit
-    from ..model.measured import read_csv
+    from ..model.fit.core import config_text, fit
+    from ..model.fit.measured import read_csv
     from ._common import check_output_dir, check_output_file
 
     if args.bootstrap < 0:
@@ -85,7 +85,7 @@ def run(args) -> int:
             out.write_text(config_text(result, name=out.stem), encoding="utf-8")
             s["config"] = str(out)
         if args.plot:
-            from ..model.fit_plot import plot_fit
+            from ..model.fit.plot import plot_fit
 
             s["figures"] = [str(p) for p in plot_fit(result, args.plot)]
     except OSError as exc:

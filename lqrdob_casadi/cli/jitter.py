@@ -55,8 +55,8 @@ def _table(cmp, config) -> str:
 
 
 def run(args) -> int:
-    from ..analysis.jitter_compare import compare_jitter
     from ..model import config as cfg
+    from ..tuning.jitter import compare_jitter
 
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
@@ -72,7 +72,7 @@ def run(args) -> int:
         cmp = compare_jitter(config, duration=args.duration, seed=args.seed, progress=report or None)
     figures = []
     if args.plot:
-        from ..analysis.jitter_plots import plot_jitter
+        from ..analysis.plots.jitter import plot_jitter
 
         figures = [str(p) for p in plot_jitter(cmp, args.plot)]
     best = cmp.best_tuned()

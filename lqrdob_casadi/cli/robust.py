@@ -143,9 +143,9 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
 
 
 def run(args) -> int:
-    from ..analysis.robust import RobustInterrupted, make_job, run_robust, workers_default
+    from ..analysis.robust.study import RobustInterrupted, make_job, run_robust, workers_default
     from ..ccode.target import controller_target
-    from ..design import design
+    from ..design.pipeline import design
     from ..errors import ConfigError
 
     if args.plot:
@@ -183,7 +183,7 @@ def run(args) -> int:
         return 130
     figures = []
     if args.plot:
-        from ..analysis.robust_plots import plot_study
+        from ..analysis.plots.robust import plot_study
 
         figures = [str(p) for p in plot_study(job, rows, args.plot)]
     if args.json:

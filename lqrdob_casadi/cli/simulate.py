@@ -181,7 +181,7 @@ def run(args) -> int:
     from ..analysis.performance import commanded_final_position, performance
     from ..analysis.simulate import check_run_length, simulate
     from ..ccode.target import controller_target
-    from ..design import design
+    from ..design.pipeline import design
 
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
@@ -220,7 +220,7 @@ def run(args) -> int:
         )
         figures = []
         if args.plot:
-            from ..analysis.plots import plot_runs
+            from ..analysis.plots.time import plot_runs
 
             progress.phase("writing the figures")
             runs_ = comparison.results if comparison is not None else {f"{target.family} ({cfg.name})": res}

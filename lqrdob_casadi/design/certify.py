@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from ..controllers.discrete import DiscreteController, closed_loop_matrix
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh, zoh_cost
 from ._linalg import jacobi_max_eig
-from .controller import DiscreteController, closed_loop_matrix
 from .dob import DobDesign
 from .lqr import LqrDesign
 

@@ -334,7 +334,7 @@ class SampledRiccati:
 
 @dataclass(frozen=True, eq=False)
 class CrossChecks:
-    """The second-method checks of the LQR step (see :func:`lqrdob_casadi.design.cross_checks`).
+    """The second-method checks of the LQR step (see :func:`lqrdob_casadi.design.pipeline.cross_checks`).
 
     Attributes
     ----------

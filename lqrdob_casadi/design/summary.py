@@ -18,7 +18,7 @@ from .dob import ObserverMethod
 from .lqr import CrossChecks, LqrKind, LqrSource
 
 if TYPE_CHECKING:
-    from . import Design
+    from .pipeline import Design
 
 __all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "FeedbackLoopSummary", "summarize"]
 
@@ -99,7 +99,7 @@ class DesignSummary:
         Keyed ``"-1"``, ``"+0"``, ``"+1"``.
     feedback_loop : FeedbackLoopSummary
     warnings : tuple of str
-        Why the certified loop may still not do its job (:func:`lqrdob_casadi.design.fitness_warnings`).
+        Why the certified loop may still not do its job (:func:`lqrdob_casadi.design.pipeline.fitness_warnings`).
     lqr_certificate : LqrCertificateSummary
     dob_certificate : DobCertificateSummary
     cross_checks : CrossChecks or None
@@ -109,7 +109,7 @@ class DesignSummary:
 
     See Also
     --------
-    summarize : builds it from a :class:`~lqrdob_casadi.design.Design`.
+    summarize : builds it from a :class:`~lqrdob_casadi.design.pipeline.Design`.
     """
 
     name: str
@@ -135,7 +135,7 @@ class DesignSummary:
 
 
 def summarize(d: Design) -> DesignSummary:
-    """The report's view of a design (also :meth:`lqrdob_casadi.design.Design.summary`)."""
+    """The report's view of a design (also :meth:`lqrdob_casadi.design.pipeline.Design.summary`)."""
     c = d.config
     lc, dc, sc = d.lqr_certificate, d.dob_certificate, d.sampled
     return DesignSummary(

@@ -26,16 +26,26 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..analysis.frequency import default_frequencies
-from ..analysis.margins import LoopAnalysis, loop_margins
+from ..controllers.discrete import discretize
 from ..errors import ConfigError, DesignInfeasibleError
+from ..loop.frequency import default_frequencies
+from ..loop.margins import LoopAnalysis, loop_margins
 from ..model.config import Config
 from ..model.sampling import zoh, zoh_cost
-from .controller import discretize
-from .dob import bandwidth_gain
+from .dob import bandwidth_gain, check_observer_pole
 from .matching import match_reference
 
-__all__ = ["TargetDesign", "TargetsInfeasibleError", "choose_weighting", "design_for_targets", "loop_figures"]
+__all__ = [
+    "CHOSEN",
+    "TargetDesign",
+    "TargetsInfeasibleError",
+    "cache_key",
+    "choose_weighting",
+    "figures_of",
+    "loop_figures",
+    "meets",
+    "targets_of",
+]
 
 DECADES = (-4, 8)  # the first search range of rho = R / R_config, in decades
 FLOOR = -8  # how far the range widens downwards while the targets still hold at its lower end
@@ -43,7 +53,7 @@ REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relati
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
 N_FREQ = 400  # the search's grid: crossings and peaks are refined off-grid, so it need not be dense
-_CACHE: dict[tuple, tuple[float, bool, tuple]] = {}  # config -> (rho, at_bound): one search per config and process
+CHOSEN: dict[tuple, tuple[float, bool, tuple]] = {}  # config -> (rho, at_bound): one search per config and process
 
 
 class TargetsInfeasibleError(DesignInfeasibleError):
@@ -74,14 +84,14 @@ def _worst(figs: list[dict]) -> dict:
     }
 
 
-def _targets_of(config: Config) -> dict:
+def targets_of(config: Config) -> dict:
     """``config.lqr.targets``, which every function here needs set."""
     if config.lqr.targets is None:
         raise ConfigError("[lqr] targets: a design for targets needs the table set; got none")
     return config.lqr.targets
 
 
-def _meets(fig: dict, targets: dict) -> bool:
+def meets(fig: dict, targets: dict) -> bool:
     upper = ("peak_sensitivity_db", "crossover_hz_max")  # the rest are lower bounds
     return all(fig[k] <= v if k in upper else fig[k] >= v for k, v in targets.items())
 
@@ -143,7 +153,7 @@ UNSTABLE = {
 }
 
 
-def _figures_of(config: Config, controller, vertices=None) -> dict:
+def figures_of(config: Config, controller, vertices=None) -> dict:
     f = default_frequencies(config.loop.Ts, N_FREQ)
     out: list[dict] = []
     if controller is None:
@@ -185,7 +195,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     TargetsInfeasibleError
         When even the largest ``R`` of the search misses a target, with the best figures reached.
     """
-    ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, _targets_of(config)
+    ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, targets_of(config)
     K1, K2 = match_reference(ax, config.ref)
     oc = config.observer
     L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
@@ -194,10 +204,8 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     ctrl0 = discretize(
         ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=config.loop.u_max, delay=config.loop.delay
     )
-    if oc.method != "given" and not 0 < float((L @ ctrl0.Gamma)[0, 0]) < 1:
-        from . import design
-
-        design(dataclasses.replace(config, lqr=dataclasses.replace(lc, targets=None)))  # raises its ConfigError
+    if oc.method != "given":
+        check_observer_pole(ax, oc.bandwidth, np.asarray(L), ctrl0.Gamma, Ts)
     gain = _riccati_family(ax, lc.Q, lc.R, Ts)
 
     def figures(log_rho: float) -> dict:
@@ -207,18 +215,18 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
             K = gain(10.0**log_rho)
         except (np.linalg.LinAlgError, ValueError):
             # A Riccati solve that fails this far out has no loop to offer: it meets no target.
-            return dict(_figures_of(config, None, vertices=()), riccati_failed=True)
-        return _figures_of(config, dataclasses.replace(ctrl0, K=K), vertices=(0.0,))
+            return dict(figures_of(config, None, vertices=()), riccati_failed=True)
+        return figures_of(config, dataclasses.replace(ctrl0, K=K), vertices=(0.0,))
 
     grid = np.arange(DECADES[0], DECADES[1] + 1, dtype=float)
     figs = [figures(g) for g in grid]
     # Where even the lowest R of the range meets the targets, they do not bind there: widen the
     # range downwards (four decades at a time) until one fails or the floor is reached.
-    while _meets(figs[0], targets) and grid[0] > FLOOR:
+    while meets(figs[0], targets) and grid[0] > FLOOR:
         below = np.arange(max(grid[0] - 4, FLOOR), grid[0], dtype=float)
         figs = [figures(g) for g in below] + figs
         grid = np.concatenate([below, grid])
-    ok = [_meets(f, targets) for f in figs]
+    ok = [meets(f, targets) for f in figs]
     if not ok[-1]:
         best = {
             k: (min if k in ("peak_sensitivity_db", "crossover_hz_max") else max)(f[k] for f in figs) for k in targets
@@ -245,16 +253,16 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
         f_mid = figures(mid)
-        if _meets(f_mid, targets):
+        if meets(f_mid, targets):
             hi, f_hi = mid, f_mid
         else:
             lo, f_lo = mid, f_mid
     # The targets that fail just below the chosen R are the ones that stop it there.
-    binding = tuple(k for k in targets if not _meets(f_lo, {k: targets[k]}))
+    binding = tuple(k for k in targets if not meets(f_lo, {k: targets[k]}))
     return float(10.0**hi), f_hi, binding, bool(f_lo.get("riccati_failed", False))
 
 
-def _key(config: Config) -> tuple:
+def cache_key(config: Config) -> tuple:
     ax, lc, oc, lp = config.axis, config.lqr, config.observer, config.loop
     mats = (ax.A1, ax.B1, ax.D2, ax.E1, config.ref.Ar, config.ref.Br, lc.Q, lc.R)
     L = None if oc.L is None else np.asarray(oc.L).tobytes()
@@ -269,56 +277,6 @@ def _key(config: Config) -> tuple:
         oc.method,
         oc.bandwidth,
         L,
-        tuple(sorted(_targets_of(config).items())),
+        tuple(sorted(targets_of(config).items())),
         config.solver,
     )
-
-
-def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool = False):
-    """:func:`~lqrdob_casadi.design.design` with ``R`` chosen for ``config.lqr.targets``.
-
-    Returns the certified :class:`~lqrdob_casadi.design.Design` of the chosen ``R``, its config
-    carrying the chosen ``R`` (and the targets), and ``weighting`` the :class:`TargetDesign`.
-
-    Raises
-    ------
-    TargetsInfeasibleError
-        When no scale on ``R`` meets the targets (with the best figures reached), or when the LMI
-        gain misses them after the steps up.
-    """
-    from . import design
-
-    targets = dict(_targets_of(config))
-    R0 = float(config.lqr.R[0, 0])
-    key = _key(config)
-    if key in _CACHE:
-        rho, at_bound, binding = _CACHE[key]
-    else:
-        rho, _, binding, at_bound = choose_weighting(config)
-    for _ in range(MAX_STEPS):
-        cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
-        d = design(cfg, strict=strict, cross_check=cross_check)
-        reached = _figures_of(cfg, d.controller)
-        if _meets(reached, targets):
-            break
-        rho *= STEP_UP
-    else:
-        raise TargetsInfeasibleError(
-            f"the LMI gain misses [lqr] targets {targets} at R = {R0 * rho:.4g} after {MAX_STEPS} steps up from the "
-            f"Riccati choice; reached {reached}",
-            best=reached,
-            targets=targets,
-        )
-    _CACHE[key] = (rho, at_bound, binding)
-    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
-    final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
-    warn: tuple[str, ...] = ()
-    if at_bound:
-        warn = (
-            f"[lqr] targets do not bind: R = {R0 * rho:.3g} ({rho:.0e} x the config's) still meets "
-            + ", ".join(f"{k} {v:g}" for k, v in targets.items())
-            + "; the search stops there because a lower R gives a gain the double-precision design cannot carry "
-            "(or a 1e-8 x R the loop would not need). Tighten the targets, or raise Q's weight on the error you "
-            "want rejected",
-        )
-    return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)

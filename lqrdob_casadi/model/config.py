@@ -22,8 +22,8 @@ from ..errors import ConfigError, ModelError
 from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
 from .scenario import Scenario, parse_scenario
+from .scenario.spread import Spread, parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
-from .spread import Spread, parse_robustness
 
 __all__ = [
     "Config",

@@ -182,7 +182,7 @@ def _reference_lines(m: Mirror, w: Weighting) -> list[str]:
     # Three states: the reference model must differ from the plant only in the row the input drives
     # (Assumption 2), so it keeps the plant's two rows and puts its poles at the second-order model's
     # and the lag's own -1/T, as `lqrdob fit` does for a lag axis (model/fit.py).
-    from .fit import _lag_reference
+    from .fit.core import _lag_reference
 
     K, a, b = m.tf
     Ar2 = np.array([[0.0, 1.0], [-(w.wn**2), -2 * w.zeta * w.wn]])

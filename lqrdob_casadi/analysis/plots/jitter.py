@@ -1,0 +1,88 @@
+"""The tip-tilt figures of the jitter comparison: residual PSD, cumulative rms, and |S| with the lines.
+
+Matplotlib's object API with the Agg canvas, as :mod:`lqrdob_casadi.analysis.plots.time`, so nothing
+touches pyplot's global state. The PSD is Welch's (Hann window, half overlap) of the simulated
+position after settling; the cumulative rms is ``sqrt(int_0^f PSD)``, whose value at Nyquist is the
+residual rms of the table (up to the window's leakage).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from scipy.signal import welch
+
+from ...loop.frequency import default_frequencies
+from ...model.scenario.spectrum import Spectrum
+
+__all__ = ["JITTER_FIGURES", "plot_jitter", "residual_psd"]
+
+JITTER_FIGURES = ("jitter_psd.png", "jitter_cumulative.png", "jitter_sensitivity.png")
+STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
+
+
+def residual_psd(z: np.ndarray, Ts: float, *, resolution_hz: float = 0.2):
+    """``(f, PSD)`` of ``z`` (one-sided, units^2/Hz) by Welch with segments of ``1 / resolution_hz`` s."""
+    nper = min(z.size, round(1.0 / (resolution_hz * Ts)))
+    return welch(z, fs=1.0 / Ts, window="hann", nperseg=nper, detrend="constant")
+
+
+def _figure(title):
+    fig = Figure(figsize=(10, 6), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    fig.suptitle(title)
+    return fig, ax
+
+
+def plot_jitter(cmp, out_dir) -> list[Path]:
+    """Write :data:`JITTER_FIGURES` for a :class:`~lqrdob_casadi.tuning.jitter.JitterComparison`."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    Ts = cmp.runs[0].tuned.controller.Ts
+    paths = []
+
+    fig, ax = _figure("Residual position PSD (simulated, after settling)")
+    fig2, ax2 = _figure("Cumulative residual rms from low frequency")
+    for i, run in enumerate(cmp.runs):
+        f, P = residual_psd(run.z, Ts)
+        ls = STYLES[i % len(STYLES)]
+        ax.loglog(f[1:], P[1:] * 1e12, ls=ls, label=f"{run.name}: {run.residual_rms * 1e6:.2f} urad rms")
+        cum = np.sqrt(np.cumsum(P) * (f[1] - f[0]))
+        ax2.loglog(f[1:], cum[1:] * 1e6, ls=ls, label=run.name)  # log: the runs span two decades
+    ax.set(xlabel="frequency (Hz)", ylabel="PSD (urad^2/Hz)")
+    ax2.set(xlabel="frequency (Hz)", ylabel="cumulative rms (urad)")
+    for a in (ax, ax2):
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=8)
+    for name, fg in zip(JITTER_FIGURES[:2], (fig, fig2)):
+        fg.savefig(out / name, dpi=110)
+        paths.append(out / name)
+
+    fig3, ax3 = _figure("|S| at the plant input, with the disturbance lines")
+    f = default_frequencies(Ts, 2000, decades=4)
+    for i, run in enumerate(cmp.runs):
+        S = run.tuned.analysis.loop.response(f).S
+        ax3.semilogx(f, 20 * np.log10(np.abs(S)), ls=STYLES[i % len(STYLES)], label=run.name)
+    ax3.axhline(
+        cmp.targets.peak_sensitivity_db,
+        color="k",
+        lw=0.8,
+        ls=":",
+        label=f"target {cmp.targets.peak_sensitivity_db:g} dB",
+    )
+    for sig in {id(s): s for s in (cmp.scenario.d, *cmp.scenario.w) if isinstance(s, Spectrum)}.values():
+        for fl, _ in sig.lines:
+            ax3.axvline(fl, color="tab:gray", lw=1.0, alpha=0.6)
+            ax3.annotate(f"{fl:g} Hz", (fl, 0.98), xycoords=("data", "axes fraction"), fontsize=8, ha="left", va="top")
+        if sig.floor > 0:
+            ax3.axvspan(sig.f_min, sig.f_max, color="tab:gray", alpha=0.08, label="1/f^slope floor band")
+    ax3.set(xlabel="frequency (Hz)", ylabel="|S| (dB)")
+    ax3.grid(True, which="both", alpha=0.3)
+    ax3.legend(fontsize=8)
+    fig3.savefig(out / JITTER_FIGURES[2], dpi=110)
+    paths.append(out / JITTER_FIGURES[2])
+    return paths

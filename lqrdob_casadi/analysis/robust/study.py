@@ -1,0 +1,489 @@
+"""Monte Carlo over the plant's spread: the designed controller, unchanged, on many drawn plants.
+
+:func:`run_robust` evaluates samples ``0 .. N-1`` of the config's ``[robustness]`` spread
+(:mod:`lqrdob_casadi.model.scenario.spread`) in chunks, here, in a local process pool or on a Dask cluster,
+and streams one CSV row per sample to ``out`` in sample order (chunks finish in any order; a row
+waits until every row before it is written, so a file cut short is a prefix and ``resume``
+continues it). Every sample's draw comes from its own seed (``spawn_key = (index,)``) and every
+computation on it is its own, so the rows are byte-identical for any worker count, chunking and
+scheduler on the same machine. The report (:func:`summarize`) is computed from the rows.
+
+What ``stable`` and ``passes_spec`` mean is in ``docs/robustness.md``: ``stable`` is ``rho < 1``
+for the sampled loop frozen at both extremes of the scenario's ``F(t)``; ``passes_spec`` is
+``stable`` and every spec bound that was evaluated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...controllers.discrete import DiscreteController
+from ...errors import ConfigError
+from ...loop.frequency import state_space_of
+from ...model.scenario.spread import MARGIN_SPEC_KEYS, SIMULATION_SPEC_KEYS, SPEC_KEYS
+from . import engine
+from . import sim as robust_sim
+from .engine import METRICS, Job
+from .table import OrderedWriter, read_rows, truncate_partial_line
+
+__all__ = [
+    "MARGIN_COLUMNS",
+    "RobustInterrupted",
+    "RobustReport",
+    "columns",
+    "make_job",
+    "margins_available",
+    "read_rows",
+    "run_robust",
+    "summarize",
+]
+
+# The margins of the frequency analysis (issue 11) that the spec can bound.
+MARGIN_COLUMNS: tuple[str, ...] = engine.MARGINS
+CHUNK_SIMULATE = 8  # samples a task: ~0.5 s of work, so a pool of two stays balanced to the end
+CHUNK_RHO = 2000
+
+
+@dataclass(frozen=True)
+class RobustReport:
+    """The yields of a study and the spread of every measure.
+
+    Attributes
+    ----------
+    samples : int
+    stable_fraction, spec_fraction : float
+    certified_samples : int
+        Samples inside the certified set ``A1 + D2 F E1``, ``|F| <= 1``, at the design's latency.
+    certified_stable : bool or None
+        Whether every one of those is stable (None when there are none).
+    percentiles : dict
+        ``{measure: {p50, p95, p99, worst, nan}}``; for a measure bounded from below (a margin) the
+        percentiles are taken from the bottom (p95: 95 % of the samples do at least this well).
+    worst : dict
+        ``{measure: {sample, value, parameters}}``.
+    spec : dict
+        The bounds, and which were evaluated (``checked``).
+    wall_s : float
+        Seconds of this run (samples resumed from the file cost nothing).
+    evaluated : int
+        Samples evaluated by this run.
+    workers : int
+    scheduler : str or None
+    """
+
+    samples: int
+    stable_fraction: float
+    spec_fraction: float
+    certified_samples: int
+    certified_stable: bool | None
+    percentiles: dict
+    worst: dict
+    spec: dict
+    wall_s: float = 0.0
+    evaluated: int = 0
+    workers: int = 1
+    scheduler: str | None = None
+    parameters: tuple[str, ...] = field(default=())
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__} | {"parameters": list(self.parameters)}
+
+
+def margins_available() -> bool:
+    """Whether the frequency analysis (``analysis.frequency``, issue 11) is installed."""
+    try:
+        from . import margins  # noqa: F401  (imports loop.frequency)
+    except ImportError:
+        return False
+    return True
+
+
+def make_job(config, controller, *, simulate: bool = True) -> Job:
+    """The study of ``config`` (its ``[robustness]``) for the designed ``controller``.
+
+    Raises
+    ------
+    ConfigError
+        When the spec bounds a margin and the frequency analysis is not available.
+    """
+    wanted = [k for k in config.robustness.spec.keys if k in MARGIN_SPEC_KEYS]
+    if wanted and not margins_available():
+        raise ConfigError(
+            f"[robustness] spec {', '.join(wanted)}: margins need the frequency analysis "
+            "(lqrdob_casadi.loop.frequency, issue 11), which this installation does not have; "
+            "remove the key(s) or install a version with it"
+        )
+    return Job(config, controller, config.robustness, simulate=simulate, margins=margins_available())
+
+
+def columns(job: Job) -> list[str]:
+    """The CSV header: ``sample``, the drawn parameters by config key, ``rho``, ``stable``, measures,
+    ``passes_spec``."""
+    cols = ["sample", *job.spread.parameter_names(), "rho", "rho_feedback", "stable", "certified"]
+    if job.simulate:
+        cols += METRICS
+    if job.margins:
+        cols += MARGIN_COLUMNS
+    return [*cols, "passes_spec"]
+
+
+def _checked(job: Job) -> tuple[str, ...]:
+    keys = (
+        ["rho"] + (list(SIMULATION_SPEC_KEYS) if job.simulate else []) + (list(MARGIN_SPEC_KEYS) if job.margins else [])
+    )
+    return tuple(k for k in job.spread.spec.keys if k in keys)
+
+
+def _fingerprint(job: Job, cols: list[str]) -> str:
+    """What the rows depend on: the spread, the seed, the design, the scenario, the columns."""
+    ctrl = job.controller
+    parts = [repr(job.spread), repr(job.config.scenario), repr(cols), ctrl.delay, ctrl.Ts]
+    if isinstance(ctrl, DiscreteController):
+        parts += [np.asarray(getattr(ctrl, k)).tobytes().hex() for k in ("K1", "K2", "K", "L")]
+    else:  # a competitor of the jitter comparison: its name and its state space
+        parts += [ctrl.name, *(np.asarray(m).tobytes().hex() for m in state_space_of(ctrl))]
+    parts += [np.asarray(getattr(job.config.axis, k)).tobytes().hex() for k in ("A1", "B1", "D2", "E1", "Dw")]
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
+
+
+_WORKER_JOB: Job | None = None
+
+
+def _init_worker(job: Job) -> None:
+    global _WORKER_JOB
+    _WORKER_JOB = job
+
+
+def _work(indices) -> list[dict]:
+    job = _WORKER_JOB
+    if job is None:  # _init_worker runs first in every worker the pool starts
+        raise RuntimeError("robustness worker used before _init_worker")
+    return _finish(job, engine.evaluate(job, indices))
+
+
+def _finish(job: Job, rows: list[dict]) -> list[dict]:
+    checked = _checked(job)
+    for r in rows:
+        r["passes_spec"] = bool(r["stable"]) and job.spread.spec.passes(r, checked=checked)
+    return rows
+
+
+def evaluate_chunk(job: Job, indices) -> list[dict]:
+    """Rows of ``indices`` with ``passes_spec``: the task a pool or a Dask worker runs."""
+    return _finish(job, engine.evaluate(job, indices))
+
+
+def _chunks(todo: list[int], size: int) -> list[list[int]]:
+    return [todo[i : i + size] for i in range(0, len(todo), size)]
+
+
+def run_robust(
+    job: Job,
+    *,
+    samples: int | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    chunk: int | None = None,
+    progress: bool = False,
+) -> tuple[RobustReport, list[dict]]:
+    """Evaluate samples ``0 .. samples-1`` of ``job.spread`` and summarize them.
+
+    Parameters
+    ----------
+    job : Job
+        The config (with its ``[robustness]``), the designed controller, whether to simulate.
+    samples : int, optional
+        Default ``[robustness] samples``.
+    workers : int
+        Local processes (1: in this process).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``); then ``workers`` is ignored.
+    out : path, optional
+        CSV to stream the rows to; with ``resume`` the samples already in it are skipped.
+    chunk : int, optional
+        Samples a task (default 8 simulating, 2000 without).
+    progress : bool or callable
+        True: a tqdm bar on stderr; a callable ``(done, total)``: called after every finished chunk.
+
+    Raises
+    ------
+    RobustInterrupted
+        On Ctrl-C (SIGINT): the pending chunks are cancelled, the workers stopped and the CSV keeps
+        every row before the first unfinished sample (``resume`` continues it).
+
+    Returns
+    -------
+    (RobustReport, rows)
+    """
+    n = job.spread.samples if samples is None else samples
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1; got {workers!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ConfigError(f"samples must be an integer >= 1; got {n!r}")
+    if resume and out is None:
+        raise ConfigError("resume needs out: the CSV whose samples to skip")
+    cols = columns(job)
+    done: dict[int, dict] = {}
+    meta = Path(f"{out}.meta.json") if out is not None else None
+    fp = _fingerprint(job, cols)
+    append = False
+    if resume and out is not None and meta is not None and Path(out).exists():
+        old = json.loads(meta.read_text()) if meta.exists() else {}
+        if old.get("fingerprint") != fp:
+            raise ConfigError(
+                f"cannot resume {out}: it was written for another spread, seed, design or columns "
+                f"(fingerprint {old.get('fingerprint')!r}, now {fp!r}); remove it or choose another --out"
+            )
+        done = {r["sample"]: r for r in read_rows(out) if r["sample"] < n}
+        truncate_partial_line(out)
+        append = True
+    if meta is not None:
+        meta.write_text(json.dumps({"fingerprint": fp, "seed": job.spread.seed, "columns": cols}) + "\n")
+    todo = [i for i in range(n) if i not in done]
+    size = chunk or (CHUNK_SIMULATE if job.simulate else CHUNK_RHO)
+    tasks = _chunks(todo, size)
+    writer = OrderedWriter(out, cols, todo, append=append)
+    rows = list(done.values())
+    t0 = time.perf_counter()
+    if tasks and job.simulate and scheduler is None:
+        # Compiling the loop can take seconds: done before Ctrl-C is deferred to the end of a chunk,
+        # so an interrupt here stops at once (nothing is written yet). Forked workers inherit it.
+        robust_sim.precompile(job)
+    report_progress = _progress(len(todo), progress)
+    evaluated = 0
+    try:
+        with _StopOnInterrupt() as stop:
+            for chunk_rows in _execute(job, tasks, workers=workers, scheduler=scheduler, stop=stop):
+                writer.add(chunk_rows)
+                rows += chunk_rows
+                evaluated += len(chunk_rows)
+                report_progress(evaluated)
+            if stop.is_set():
+                raise RobustInterrupted(written=len(done) + writer.pos, samples=n, out=out)
+    finally:
+        report_progress(None)
+        writer.close()
+    wall = time.perf_counter() - t0
+    rows.sort(key=lambda r: r["sample"])
+    report = summarize(
+        job, rows, wall_s=wall, evaluated=len(todo), workers=1 if scheduler else workers, scheduler=scheduler
+    )
+    return report, rows
+
+
+class RobustInterrupted(KeyboardInterrupt):
+    """A study stopped by Ctrl-C (SIGINT): the workers are stopped, the CSV holds a resumable prefix.
+
+    Attributes
+    ----------
+    written : int
+        Samples in the CSV (resumed ones included): every sample before the first unfinished one.
+    samples : int
+        Samples the study was to evaluate.
+    out : path or None
+        The CSV (None when the study streamed to no file).
+    """
+
+    def __init__(self, *, written: int, samples: int, out):
+        super().__init__(f"interrupted: {written} of {samples} samples written")
+        self.written, self.samples, self.out = written, samples, out
+
+
+class _StopOnInterrupt:
+    """SIGINT sets a flag that the executors poll, instead of raising wherever the main thread is.
+
+    A KeyboardInterrupt raised inside ``wait`` or a CSV write would leave the pool's workers
+    computing (the executor's exit waits for them) and could cut a row in half; polling the flag
+    between finished chunks lets the executor cancel what is pending, terminate its workers and
+    keep every complete row. A second Ctrl-C raises at once (the previous handler's behaviour).
+    Outside the main thread (a library call from a thread) signals cannot be caught: a no-op.
+    """
+
+    def __init__(self):
+        self._event = threading.Event()
+        self._previous = None
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def _handler(self, signum, frame):
+        if self._event.is_set():
+            raise KeyboardInterrupt
+        self._event.set()
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
+def _progress(total: int, progress):
+    """``report(done)`` for the study's progress; ``report(None)`` closes it.
+
+    ``progress`` is False (silent), True (a tqdm bar, for a terminal) or a callable
+    ``(done, total)`` (the command's line-per-10 % reporter when stderr is a file or a pipe).
+    """
+    if callable(progress):
+        return lambda done: None if done is None else progress(done, total)
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, disable=not progress, unit="sample", desc="lqrdob robust", leave=False)
+
+    def report(done):
+        if done is None:
+            bar.close()
+        else:
+            bar.n = done
+            bar.refresh()
+
+    return report
+
+
+POLL_S = 0.1  # how often a waiting executor looks at the Ctrl-C flag: well inside the 2 s a user waits
+
+
+def _ignore_sigint() -> None:
+    # A Ctrl-C at a terminal reaches the whole process group: the workers leave it to the parent,
+    # which stops them (otherwise each prints its own KeyboardInterrupt traceback).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _init_pool_worker(job: Job) -> None:
+    _ignore_sigint()
+    _init_worker(job)
+
+
+def _execute(job: Job, tasks, *, workers: int, scheduler: str | None, stop: _StopOnInterrupt):
+    """Yield each task's rows as it finishes: in process, a local pool, or a Dask cluster.
+
+    Returns early (after stopping the workers) once ``stop`` is set.
+    """
+    if not tasks:
+        return
+    if scheduler is not None:  # each Dask worker compiles (or loads) the loop itself
+        yield from _execute_dask(job, tasks, scheduler, stop)
+        return
+    if workers == 1:
+        for t in tasks:
+            if stop.is_set():
+                return
+            yield evaluate_chunk(job, t)
+        return
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    # multiprocessing.Pool, not ProcessPoolExecutor: its terminate() stops running workers, where the
+    # executor's shutdown can only cancel tasks not yet started and then waits for the running ones.
+    pool = ctx.Pool(workers, initializer=_init_pool_worker, initargs=(job,))
+    try:
+        results = pool.imap_unordered(_work, tasks)
+        left = len(tasks)
+        while left:
+            if stop.is_set():
+                return
+            try:
+                rows = results.next(timeout=POLL_S)
+            except mp.TimeoutError:
+                continue
+            left -= 1
+            yield rows
+        pool.close()
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+def _execute_dask(job: Job, tasks, address: str, stop: _StopOnInterrupt):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise ConfigError(
+            "--scheduler needs Dask's distributed scheduler: pip install 'lqrdob-casadi[distributed]'"
+        ) from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+    with client:
+        job_f = client.scatter(job, broadcast=True)
+        futures = [client.submit(evaluate_chunk, job_f, t, pure=False) for t in tasks]
+        done = as_completed(futures)
+        try:
+            while not done.is_empty():
+                if stop.is_set():
+                    return
+                batch = done.next_batch(block=False)
+                if not batch:
+                    time.sleep(POLL_S)
+                    continue
+                for f in batch:
+                    yield f.result()
+        finally:
+            # Pending and queued chunks are dropped on the scheduler; a chunk already running on a
+            # worker finishes there (Dask cannot stop a running task) and its result is discarded.
+            client.cancel([f for f in futures if not f.done()])
+
+
+def _sense(key: str) -> str:
+    return SPEC_KEYS.get(key, ("max",))[0]
+
+
+def summarize(job: Job, rows: list[dict], **info) -> RobustReport:
+    """The report of a study from its rows."""
+    n = len(rows)
+    params = job.spread.parameter_names()
+    measures = ["rho", "rho_feedback"] + [c for c in columns(job) if c in METRICS or c in MARGIN_COLUMNS]
+    pct, worst = {}, {}
+    for m in measures:
+        v = np.array([r[m] for r in rows], dtype=float)
+        ok = np.isfinite(v)
+        entry: dict[str, float | int | None] = {"p50": None, "p95": None, "p99": None, "worst": None}
+        entry["nan"] = int((~ok).sum())
+        if ok.any():
+            lo = _sense(m) == "min"
+            q = np.percentile(v[ok], [50, 5, 1] if lo else [50, 95, 99])
+            entry |= {"p50": float(q[0]), "p95": float(q[1]), "p99": float(q[2])}
+            i = int(np.flatnonzero(ok)[np.argmin(v[ok]) if lo else np.argmax(v[ok])])
+            entry["worst"] = float(v[i])
+            worst[m] = {
+                "sample": rows[i]["sample"],
+                "value": float(v[i]),
+                "parameters": {p: rows[i][p] for p in params},
+            }
+        pct[m] = entry
+    cert = [r for r in rows if r["certified"]]
+    spec = {k: b for k, b in job.spread.spec.bounds}
+    return RobustReport(
+        samples=n,
+        stable_fraction=sum(r["stable"] for r in rows) / n if n else math.nan,
+        spec_fraction=sum(r["passes_spec"] for r in rows) / n if n else math.nan,
+        certified_samples=len(cert),
+        certified_stable=all(r["stable"] for r in cert) if cert else None,
+        percentiles=pct,
+        worst=worst,
+        spec={"bounds": spec, "checked": list(_checked(job))},
+        parameters=tuple(params),
+        **info,
+    )
+
+
+def workers_default() -> int:
+    """The processes a local run uses when ``--workers`` is not given: the cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

@@ -1,0 +1,191 @@
+"""What every controller of the jitter comparison offers: the step the simulator runs, the state space
+the frequency analysis uses, and the loop settings they share.
+
+A competitor is defined once, by its CasADi step ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` (the
+signature of :func:`lqrdob_casadi.symbolic.controller_step`). Its state space is *derived* from that
+step, as the Jacobians of the step without saturation at ``r = 0``, so the loop that is analysed is
+the loop that is simulated and there is no second transcription to drift:
+
+    c+ = Ac c + Bc x,   u = Cc c + Dc x      (u: the control that reaches the plant over the sample)
+
+With ``delay = 1`` the last entry of ``s`` is ``u_prev``, the control being applied now: then
+``u = u_prev`` (``Cc`` picks it, ``Dc = 0``), as :func:`lqrdob_casadi.loop.frequency.sampled_loop`
+expects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["CDoc", "Competitor", "Setpoint", "saturate"]
+
+
+def saturate(u_raw, u_max: float, enabled: bool = True):
+    """``min(max(u_raw, -u_max), u_max)`` with comparisons (no libm in generated C); identity if disabled."""
+    if not enabled or not math.isfinite(u_max):
+        return u_raw
+    return ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
+
+
+class CDoc(NamedTuple):
+    """What the C generator prints about a step (:mod:`lqrdob_casadi.ccode.target`).
+
+    ``state``: ``(macro, size, doc, unit kind[, symbol])`` per block of ``s`` (kinds ``"u"``, ``"y"``,
+    ``"y/s"``, ``"y/s^2"``, ``"x"``; the symbol is the block's name in the law, default the macro in
+    lower case); ``law``: the step's equations, a line each, ``{sat}`` for the limit's line;
+    ``constants``: ``(name, rows, cols, doc)`` of the numbers folded into the code.
+    """
+
+    state: tuple[tuple, ...]
+    law: tuple[str, ...]
+    constants: tuple[tuple[str, int, int, str], ...]
+
+
+U_PREV = ("U_PREV", 1, "the control computed last sample, applied over this one", "u")
+U_PREV_LAW = "u_prev' = u                                    (the caller applies u at the next interrupt)"
+
+
+@dataclass(frozen=True, eq=False)
+class Competitor:
+    """Base of the jitter comparison's controllers (subclasses are frozen dataclasses).
+
+    Attributes
+    ----------
+    name : str
+        Label in tables and figures.
+    Ts : float
+        Sample period, s.
+    u_max : float
+        Actuator limit, ``|u| <= u_max`` (``inf``: none).
+    delay : int
+        Samples from reading ``x`` to applying ``u``, 0 or 1 (``[loop] delay``).
+    nx : int
+        Plant states (the step reads the whole measured ``x``; a PID uses only ``C1 x``).
+    knob : float or None
+        The one tuning parameter's value (None for a controller that is not tuned).
+    knob_name : str
+        What the knob is, with its unit.
+    reference : (Phi_r, Gamma_r) or None
+        The config's reference model sampled at ``Ts`` (keyword only; :func:`build` sets it): not
+        part of the law, it is what a run's tracking is measured against, as for DOB-LQR.
+    """
+
+    name: str
+    Ts: float
+    u_max: float
+    delay: int
+    nx: int
+    knob: float | None
+    knob_name: str
+    reference: tuple[np.ndarray, np.ndarray] | None = field(default=None, kw_only=True, repr=False)
+
+    @property
+    def nc(self) -> int:
+        """The controller's own state without ``u_prev``."""
+        raise NotImplementedError
+
+    @property
+    def ns(self) -> int:
+        """Size of the step's state ``s`` (``nc``, plus ``u_prev`` with a delay)."""
+        return self.nc + self.delay
+
+    def _step(self, x, r, s, *, sat: bool):
+        """``(u, s_next, d_hat, u_raw)`` as CasADi expressions; subclasses define the law."""
+        raise NotImplementedError
+
+    def c_doc(self) -> CDoc:
+        """The step in words for the generated C: the family's own blocks and law, with ``u_prev``."""
+        state, law, constants = self._c_doc()
+        if self.delay:
+            return CDoc((*state, U_PREV), (*law, U_PREV_LAW), constants)
+        return CDoc(state, law, constants)
+
+    def _c_doc(self) -> CDoc:
+        raise NotImplementedError
+
+    def step_function(self, *, saturated: bool = True, name: str | None = None) -> ca.Function:
+        """The controller step ``step(x, r, s) -> (u, s_next, d_hat, u_raw)`` (gains folded in)."""
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        u, s_next, d_hat, u_raw = self._step(x, r, s, sat=saturated)
+        fname = name or f"{type(self).__name__.lower()}_step"
+        return ca.Function(
+            fname, [x, r, s], [u, s_next, d_hat, u_raw], ["x", "r", "s"], ["u", "s_next", "d_hat", "u_raw"]
+        )
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(Ac, Bc, Cc, Dc)`` from the measured ``x`` to the control at the plant input (``r = 0``, linear)."""
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        u, s_next, _, _ = self._step(x, r, s, sat=False)
+        jac = ca.Function(
+            "linearized",
+            [x, r, s],
+            [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)],
+        )
+        Ac, Bc, Cu, Du = (np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
+        if self.delay:
+            Cc = np.zeros((1, self.ns))
+            Cc[0, -1] = 1.0
+            return Ac, Bc, Cc, np.zeros((1, self.nx))
+        return Ac, Bc, Cu.reshape(1, -1), Du.reshape(1, -1)
+
+    def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""
+        s = np.asarray(s, dtype=float)
+        return np.zeros((*s.shape[:-1], self.nx)), s[..., 0]
+
+    def follow(self, scenario):
+        """``scenario`` with ``r`` replaced by the :class:`Setpoint` this controller follows.
+
+        DOB-LQR follows its reference model inside its step (``K1 xr + K2 r``); a competitor tracks
+        its setpoint directly, so it is given the same reference model's output, computed in front
+        of it as a trajectory generator would be. A scenario whose ``r`` is zero is returned as it is.
+        """
+        from ..model.scenario import Step, Zero
+
+        r = scenario.r
+        if self.reference is None or isinstance(r, Zero) or (isinstance(r, Step) and r.amplitude == 0):
+            return scenario
+        return dataclasses.replace(scenario, r=Setpoint.of(r, *self.reference, self.Ts))
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """The sampled reference model ``xr+ = Phi_r xr + Gamma_r r_k`` from rest, its position ``xr[0]`` held
+    over each sample: the setpoint a competitor follows (:meth:`Competitor.follow`).
+
+    ``states(t)`` is the whole ``xr`` at the samples: what DOB-LQR's own reference state is.
+    """
+
+    r: Callable[[np.ndarray], np.ndarray]
+    Ts: float
+    b: tuple = field(repr=False)
+    a: tuple = field(repr=False)
+    kind: ClassVar[str] = "setpoint"
+
+    @classmethod
+    def of(cls, r, Phi_r: np.ndarray, Gamma_r: np.ndarray, Ts: float) -> Setpoint:
+        from scipy.signal import ss2tf  # scipy.signal costs ~0.2 s to import: only when a run needs it
+
+        n = Phi_r.shape[0]
+        num, den = ss2tf(Phi_r, Gamma_r, np.eye(n), np.zeros((n, 1)))
+        return cls(r, float(Ts), tuple(map(tuple, np.asarray(num, float))), tuple(np.asarray(den, float)))
+
+    def states(self, t) -> np.ndarray:
+        """``xr`` at the sample instants ``t`` (``(len(t), nx)``)."""
+        from scipy.signal import lfilter
+
+        t = np.asarray(t, dtype=float)
+        k = np.floor(t / self.Ts + 1e-6).astype(int)
+        rk = self.r(np.arange(int(k.max(initial=0)) + 1) * self.Ts)
+        xr = np.column_stack([lfilter(b, self.a, rk) for b in self.b])
+        return xr[k]
+
+    def __call__(self, t):
+        return self.states(np.atleast_1d(t))[:, 0].reshape(np.shape(t))

@@ -1,0 +1,298 @@
+"""The sampled loop in the frequency domain, exact at the samples: no Padé, no continuous stand-in.
+
+The loop is broken at the **plant input**, between the controller's output (after its one sample of
+delay, if it has one) and the zero-order hold that drives the plant. With the controller a discrete
+system ``u = C(z) x`` (measured state in, control out, ``r = 0``) and the plant its ZOH
+``x = P(z) u``, ``P(z) = (z I - Phi)^-1 Gamma``, the loop gain is
+
+    L(z) = -C(z) P(z)              (negative-feedback convention: u_in = -L(z) u_in around the loop)
+
+so ``S = 1 / (1 + L)`` and ``T = L / (1 + L)`` are the sensitivity and complementary sensitivity at
+the plant input, evaluated on the unit circle ``z = exp(j w Ts)``, ``0 < w <= pi / Ts``.
+
+The controller's state-space form comes from the step (:mod:`lqrdob_casadi.controllers.discrete`) with
+``r = 0``: the reference state ``e_r`` and ``r_prev`` are then autonomous (neither fed nor seen by
+``x``) and drop out of every transfer function. What is left is the observer state ``sigma`` (and
+``u_prev`` with ``delay = 1``). For ``delay = 0``, since ``u + d_hat = K x``,
+
+    sigma+ = sigma - (L (Phi - I) + L Gamma K) x,      u = -sigma + (K - L) x
+
+(an integrator: the observer gives the loop integral action). For ``delay = 1``, with
+``x_pred = Phi x + Gamma (u_prev + d_hat)`` and the applied control ``u_prev``,
+
+    sigma+  = sigma - L (Phi - I) x - L Gamma (u_prev + sigma + L x)
+    u_prev+ = K x_pred - sigma - L x,                   u_applied = u_prev.
+
+The disturbances ``d`` (with ``u``) and ``w`` (through ``Dw``) are continuous signals: a sine
+``exp(j w t)`` moves the sampled state by ``G(w) = (A - j w I)^-1 (Phi - exp(j w Ts) I) [B1, Dw]``
+per sample (the exact integral of ``expm(A (Ts - t)) exp(j w t)`` over a sample), so their
+transfer functions are those of the sampled states the simulator produces, not of a held input.
+Sensor noise is a sampled sequence added to the measured ``x``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..controllers.discrete import DiscreteController
+from ..model.axis import Axis
+from ..model.sampling import zoh
+
+if TYPE_CHECKING:
+    from ..controllers.base import Competitor
+
+__all__ = [
+    "FrequencyResponse",
+    "SampledLoop",
+    "controller_state_space",
+    "state_space_of",
+    "default_frequencies",
+    "sampled_loop",
+]
+
+# Below this |lambda(A) - j w| Ts the solve for G(w) divides a vanishing numerator (Phi - exp(j w Ts) I)
+# by a vanishing A - j w I: the relative error grows as eps / (|lambda - j w| Ts), squared for a Jordan
+# block (a double integrator), so 1e-4 keeps it below 1e-8. Those few frequencies use a block exponential.
+_NEAR_EIGENVALUE = 1e-4
+
+
+def state_space_of(controller: DiscreteController | Competitor):
+    """``(Ac, Bc, Cc, Dc)`` of any controller: DOB-LQR's (:func:`controller_state_space`) or a competitor's.
+
+    With ``delay = 1`` the last state is ``u_prev`` for both, and its row of ``(Ac, Bc)`` is the new control.
+    """
+    if isinstance(controller, DiscreteController):
+        return controller_state_space(controller)
+    return controller.state_space()
+
+
+def controller_state_space(ctrl: DiscreteController):
+    """The controller as ``c+ = Ac c + Bc x``, ``u = Cc c + Dc x`` (``r = 0``, no saturation).
+
+    ``c = (sigma,)`` for ``delay = 0`` and ``(sigma, u_prev)`` for ``delay = 1``; ``u`` is the control
+    that reaches the plant over the sample. See the module notes for the equations.
+    """
+    K, L, PmI, Gam = ctrl.K, ctrl.L, ctrl.Phi_minus_I, ctrl.Gamma
+    nx = ctrl.nx
+    LG = float((L @ Gam)[0, 0])
+    if not ctrl.delay:
+        Ac = np.ones((1, 1))
+        Bc = -(L @ PmI + LG * K)
+        return Ac, Bc, -np.ones((1, 1)), K - L
+    Phi = np.eye(nx) + PmI
+    # d_hat = sigma + L x; x_pred = Phi x + Gamma (u_prev + d_hat); u = K x_pred - d_hat.
+    KG = float((K @ Gam)[0, 0])
+    Ac = np.array([[1.0 - LG, -LG], [KG - 1.0, KG]])
+    Bc = np.vstack([-(L @ PmI) - LG * L, K @ Phi + KG * L - L])
+    return Ac, Bc, np.array([[0.0, 1.0]]), np.zeros((1, nx))
+
+
+def default_frequencies(Ts: float, n: int = 1000, *, decades: float = 6.0) -> np.ndarray:
+    """``n`` log-spaced frequencies (Hz) from ``decades`` below the Nyquist frequency up to it."""
+    f_nyq = 0.5 / Ts
+    return np.logspace(np.log10(f_nyq) - decades, np.log10(f_nyq), int(n))
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """Transfer functions of the sampled loop at the frequencies ``f`` (Hz).
+
+    Attributes
+    ----------
+    f : (N,) array
+        Frequencies, Hz (up to the Nyquist frequency ``1 / (2 Ts)``).
+    L, S, T : (N,) complex arrays
+        Loop gain at the plant input (``u_in = -L u_in``), ``1 / (1 + L)``, ``L / (1 + L)``.
+    d_to_error : (N,) complex array
+        Input disturbance ``d`` (continuous, entering with ``u``) to the position error ``C1 x`` at the samples.
+    w_to_error : (N, nw) complex array
+        Each channel of ``w`` (continuous, through ``Dw``) to the position error.
+    noise_to_u : (N, nx) complex array
+        Sensor noise on each measured state to the control at the plant input.
+    """
+
+    f: np.ndarray
+    L: np.ndarray
+    S: np.ndarray
+    T: np.ndarray
+    d_to_error: np.ndarray
+    w_to_error: np.ndarray
+    noise_to_u: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SampledLoop:
+    """The sampled loop's matrices: plant ZOH at ``F``, controller, and the loop broken at the plant input.
+
+    Attributes
+    ----------
+    Ts : float
+    delay : int
+    A, Phi, Gamma : arrays
+        The plant ``A1 + D2 F E1`` and its ZOH with ``B1``.
+    Bin : (nx, 1 + nw) array
+        ``[B1, Dw]``: where the continuous ``d`` and ``w`` enter.
+    C1 : (1, nx) array
+    Ac, Bc, Cc, Dc : arrays
+        The controller (:func:`controller_state_space`).
+    A_ol, B_ol, C_ol : arrays
+        The open loop from the plant input to the controller output, state ``(x, c)``.
+    A_cl : array
+        The closed loop ``A_ol + B_ol C_ol``.
+    """
+
+    Ts: float
+    delay: int
+    A: np.ndarray
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    Bin: np.ndarray
+    C1: np.ndarray
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    A_ol: np.ndarray
+    B_ol: np.ndarray
+    C_ol: np.ndarray
+    A_cl: np.ndarray
+
+    @property
+    def nx(self) -> int:
+        return self.Phi.shape[0]
+
+    def _resolvent(self, M: np.ndarray, f: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``(z I - M)^-1 rhs`` at ``z = exp(j 2 pi f Ts)``, batched over ``f``.
+
+        ``rhs`` is ``(n, k)`` or ``(N, n, k)``.
+        """
+        z = np.exp(2j * np.pi * np.asarray(f, dtype=float) * self.Ts)
+        n = M.shape[0]
+        Z = z[:, None, None] * np.eye(n) - M
+        if rhs.ndim == 2:
+            rhs = np.broadcast_to(rhs, (z.size, *rhs.shape))
+        return np.linalg.solve(Z, rhs)
+
+    def loop_gain(self, f) -> np.ndarray:
+        """``L(exp(j 2 pi f Ts))`` at the frequencies ``f`` (Hz): cheap, for root finding."""
+        if np.ndim(f) == 0:  # one frequency (brentq's calls): a plain solve, without the batching
+            z = np.exp(2j * np.pi * float(f) * self.Ts)
+            n = self.A_ol.shape[0]
+            return np.array([-(self.C_ol @ np.linalg.solve(z * np.eye(n) - self.A_ol, self.B_ol))[0, 0]])
+        f = np.atleast_1d(np.asarray(f, dtype=float))
+        X = self._resolvent(self.A_ol, f, self.B_ol.astype(complex))
+        return -(self.C_ol @ X)[:, 0, 0]
+
+    def continuous_input(self, f) -> np.ndarray:
+        """``G(w) = exp(j w Ts) int_0^Ts expm((A - j w I) s) ds [B1, Dw]``, ``(N, nx, 1 + nw)``.
+
+        The per-sample effect on ``x`` of a continuous input ``exp(j w t)`` through ``B1`` and ``Dw``.
+        """
+        f = np.atleast_1d(np.asarray(f, dtype=float))
+        w = 2 * np.pi * f
+        n, Ts = self.nx, self.Ts
+        ez = np.exp(1j * w * Ts)
+        Aj = self.A[None, :, :] - 1j * w[:, None, None] * np.eye(n)
+        lam = np.linalg.eigvals(self.A)
+        near = np.min(np.abs(lam[None, :] - 1j * w[:, None]), axis=1) * Ts < _NEAR_EIGENVALUE
+        G = np.empty((w.size, n, self.Bin.shape[1]), dtype=complex)
+        ok = ~near
+        if ok.any():
+            num = (self.Phi[None, :, :] - ez[ok, None, None] * np.eye(n)) @ self.Bin
+            G[ok] = np.linalg.solve(Aj[ok], num)
+        for i in np.flatnonzero(near):  # at most a handful: w next to an eigenvalue of A on the j-axis
+            m = self.Bin.shape[1]
+            M = np.zeros((n + m, n + m), dtype=complex)
+            M[:n, :n], M[:n, n:] = Aj[i], self.Bin
+            G[i] = ez[i] * sla.expm(M * Ts)[:n, n:]
+        return G
+
+    def loop_response(self, f) -> FrequencyResponse:
+        """``L``, ``S`` and ``T`` at the frequencies ``f`` (Hz); the disturbance and noise entries are empty."""
+        f = np.atleast_1d(np.asarray(f, dtype=float))
+        Lg = self.loop_gain(f)
+        S = 1.0 / (1.0 + Lg)
+        empty = np.zeros((f.size, 0), dtype=complex)
+        return FrequencyResponse(
+            f=f, L=Lg, S=S, T=1.0 - S, d_to_error=np.zeros(f.size, dtype=complex), w_to_error=empty, noise_to_u=empty
+        )
+
+    def response(self, f) -> FrequencyResponse:
+        """Every transfer function at the frequencies ``f`` (Hz), in two batched solves."""
+        f = np.atleast_1d(np.asarray(f, dtype=float))
+        Lg = self.loop_gain(f)
+        S = 1.0 / (1.0 + Lg)
+        nx, nc = self.nx, self.Ac.shape[0]
+        G = self.continuous_input(f)
+        # Closed-loop inputs: [B1, Dw] continuous at x, and the noise on the measured x.
+        noise = np.vstack([self.Gamma @ self.Dc, self.Bc])
+        rhs = np.concatenate(
+            [
+                np.concatenate([G, np.zeros((f.size, nc, G.shape[2]))], axis=1),
+                np.broadcast_to(noise.astype(complex), (f.size, nx + nc, nx)),
+            ],
+            axis=2,
+        )
+        X = self._resolvent(self.A_cl, f, rhs)
+        pos = np.hstack([self.C1, np.zeros((1, nc))])
+        out_err = (pos @ X[:, :, : G.shape[2]])[:, 0, :]
+        n_u = (self.C_ol @ X[:, :, G.shape[2] :])[:, 0, :] + self.Dc
+        return FrequencyResponse(
+            f=f,
+            L=Lg,
+            S=S,
+            T=1.0 - S,
+            d_to_error=out_err[:, 0],
+            w_to_error=out_err[:, 1:],
+            noise_to_u=n_u,
+        )
+
+
+@lru_cache(maxsize=64)
+def _zoh_cached(A: bytes, B: bytes, n: int, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    # A search or a sweep analyses many controllers on the same few plants: one exponential each.
+    return zoh(np.frombuffer(A).reshape(n, n), np.frombuffer(B).reshape(n, -1), Ts)
+
+
+def sampled_loop(axis: Axis, controller: DiscreteController | Competitor, *, F: float = 0.0) -> SampledLoop:
+    """The loop of ``controller`` around the ZOH of ``axis`` at uncertainty ``F``, broken at the plant input.
+
+    The controller keeps its own (nominal) model; only the plant moves with ``F``: pass a perturbed
+    :class:`~lqrdob_casadi.model.axis.Axis` to analyse another plant with the same controller.
+    """
+    A = axis.A(F)
+    Phi, Gam = _zoh_cached(
+        np.ascontiguousarray(A, float).tobytes(),
+        np.ascontiguousarray(axis.B1, float).tobytes(),
+        axis.nx,
+        float(controller.Ts),
+    )
+    # Any controller that offers its discrete state space (measured x -> u at the plant input) joins
+    # the analysis: the jitter comparison's PID, ADRC and LQG (design/competitors).
+    Ac, Bc, Cc, Dc = state_space_of(controller)
+    nx, nc = axis.nx, Ac.shape[0]
+    A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
+    B_ol = np.vstack([Gam, np.zeros((nc, 1))])
+    C_ol = np.hstack([Dc, Cc])
+    return SampledLoop(
+        Ts=controller.Ts,
+        delay=controller.delay,
+        A=A,
+        Phi=Phi,
+        Gamma=Gam,
+        Bin=np.hstack([axis.B1, axis.Dw]),
+        C1=axis.C1,
+        Ac=Ac,
+        Bc=Bc,
+        Cc=Cc,
+        Dc=Dc,
+        A_ol=A_ol,
+        B_ol=B_ol,
+        C_ol=C_ol,
+        A_cl=A_ol + B_ol @ C_ol,
+    )

@@ -1,0 +1,225 @@
+"""Measured data of an axis, read from CSV: a frequency response or a time record.
+
+Three layouts, each a header row and one sample per line (blank lines and lines starting with
+``#`` are skipped, so an analyser's metadata may stay in the file):
+
+=================================  ===================================================================
+header                             meaning
+=================================  ===================================================================
+``frequency_hz,magnitude,phase_deg``  ``|G(j 2 pi f)|`` linear (rad per V), phase in degrees, wrapped
+                                   or unwrapped (it is unwrapped here)
+``frequency_hz,real,imag``         ``G(j 2 pi f)`` as real and imaginary parts
+``t,u,y``                          a time record: uniform ``t`` (s), the plant input ``u`` (V, held
+                                   over each period) and the position ``y`` (rad)
+=================================  ===================================================================
+
+Columns may come in any order. Every refusal names the file, the line and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import DataError
+
+__all__ = ["LAYOUTS", "FrequencyResponse", "TimeRecord", "read_csv", "require_points"]
+
+LAYOUTS = {
+    "magnitude_phase": ("frequency_hz", "magnitude", "phase_deg"),
+    "real_imag": ("frequency_hz", "real", "imag"),
+    "time": ("t", "u", "y"),
+}
+# A time record's steps may deviate from the mean period by this fraction: CSV writers round t.
+UNIFORM_TOL = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """A measured frequency response.
+
+    Attributes
+    ----------
+    frequency_hz : (n,) array
+        Strictly increasing, > 0.
+    H : (n,) complex array
+        ``G(j 2 pi f)`` in rad per V.
+    source : str
+        Where it came from (a file name), for messages.
+    """
+
+    frequency_hz: np.ndarray
+    H: np.ndarray
+    source: str = "data"
+
+    @property
+    def n_points(self) -> int:
+        return self.frequency_hz.size
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Angular frequency, rad/s."""
+        return 2 * np.pi * self.frequency_hz
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """The phase, unwrapped from the lowest frequency, in degrees."""
+        return np.degrees(np.unwrap(np.angle(self.H)))
+
+
+@dataclass(frozen=True, eq=False)
+class TimeRecord:
+    """A uniformly sampled record of the plant input ``u`` and the position ``y``.
+
+    Attributes
+    ----------
+    t, u, y : (n,) arrays
+    Ts : float
+        The record's sample period, s: ``(t[-1] - t[0]) / (n - 1)``.
+    source : str
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    Ts: float
+    source: str = "data"
+
+    @property
+    def n_points(self) -> int:
+        return self.t.size
+
+
+def _rows(path: Path):
+    """(line number, cells) of every non-blank, non-comment line."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise DataError(f"cannot read data file {str(path)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text (UTF-8) CSV file") from None
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        yield lineno, [c.strip() for c in next(csv.reader([line]))]
+
+
+def _layout(path: Path, lineno: int, header: list[str]) -> tuple[str, list[int]]:
+    names = [h.lower() for h in header]
+    for kind, cols in LAYOUTS.items():
+        if sorted(names) == sorted(cols):
+            return kind, [names.index(c) for c in cols]
+    known = "; ".join(",".join(c) for c in LAYOUTS.values())
+    raise DataError(f"{path}, line {lineno}: unknown header {','.join(header)!r}; expected one of: {known}")
+
+
+def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
+    """Read a measured frequency response or time record from a CSV file with a header row.
+
+    Returns
+    -------
+    FrequencyResponse or TimeRecord
+        By the header: frequency layouts give a :class:`FrequencyResponse`, ``t,u,y`` a :class:`TimeRecord`.
+
+    Raises
+    ------
+    DataError
+        Naming the line and column: an unknown header, a wrong number of cells, an empty or
+        non-numeric cell, NaN or infinity, a frequency that is not positive or not strictly
+        increasing, a negative magnitude, a non-uniform ``t``; or fewer than 3 data lines.
+    """
+    path = Path(path)
+    rows = _rows(path)
+    first = next(rows, None)
+    if first is None:
+        raise DataError(f"{path}: no header row; the file is empty")
+    kind, order = _layout(path, *first)
+    cols = LAYOUTS[kind]
+    header = first[1]
+    values, lines = [], []
+    for lineno, cells in rows:
+        if len(cells) != len(header):
+            raise DataError(
+                f"{path}, line {lineno}: {len(cells)} cells; the header has {len(header)} ({','.join(header)})"
+            )
+        row = []
+        for name, j in zip(cols, order):
+            cell = cells[j]
+            where = f"{path}, line {lineno}, column {j + 1} ({name!r})"
+            if cell == "":
+                raise DataError(f"{where}: empty cell; every cell must be a number")
+            try:
+                v = float(cell)
+            except ValueError:
+                raise DataError(f"{where}: {cell!r} is not a number") from None
+            if not math.isfinite(v):
+                raise DataError(f"{where}: {cell!r}; every cell must be a finite number")
+            row.append(v)
+        values.append(row)
+        lines.append(lineno)
+    if len(values) < 3:
+        raise DataError(f"{path}: {len(values)} data line(s); a fit needs many more (3 per model parameter)")
+    data = np.array(values)
+    x = data[:, 0]
+    col0 = f"column {order[0] + 1} ({cols[0]!r})"
+    if kind == "time":
+        return _time_record(path, lines, col0, data)
+    if x[0] <= 0:
+        raise DataError(f"{path}, line {lines[0]}, {col0}: frequency {x[0]!r} Hz; frequencies must be > 0")
+    bad = np.flatnonzero(np.diff(x) <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        what = "repeats" if x[i] == x[i - 1] else "is below"
+        raise DataError(
+            f"{path}, line {lines[i]}, {col0}: frequency {x[i]!r} Hz {what} the previous line's {x[i - 1]!r} Hz; "
+            "frequencies must be strictly increasing"
+        )
+    if kind == "magnitude_phase":
+        mag, phase = data[:, 1], np.radians(np.unwrap(data[:, 2], period=360.0))
+        bad = np.flatnonzero(mag <= 0)
+        if bad.size:
+            i = bad[0]
+            raise DataError(
+                f"{path}, line {lines[i]}, column {order[1] + 1} ('magnitude'): {mag[i]!r}; a magnitude must be "
+                "> 0 (linear, rad per V, not dB)"
+            )
+        H = mag * np.exp(1j * phase)
+    else:
+        H = data[:, 1] + 1j * data[:, 2]
+        bad = np.flatnonzero(H == 0)
+        if bad.size:
+            raise DataError(f"{path}, line {lines[bad[0]]}: real = imag = 0; the response must be nonzero")
+    return FrequencyResponse(x, H, str(path))
+
+
+def _time_record(path, lines, col0, data) -> TimeRecord:
+    t, u, y = data.T
+    n = t.size
+    Ts = (t[-1] - t[0]) / (n - 1)
+    if not Ts > 0:
+        raise DataError(
+            f"{path}, line {lines[-1]}, {col0}: t must increase; the last t {t[-1]!r} <= the first {t[0]!r}"
+        )
+    dev = np.abs(t - (t[0] + Ts * np.arange(n)))
+    bad = np.flatnonzero((dev > UNIFORM_TOL * Ts) | np.r_[False, np.diff(t) <= 0])
+    if bad.size:
+        i = bad[0]
+        raise DataError(
+            f"{path}, line {lines[i]}, {col0}: t = {t[i]!r} s is off the uniform grid t0 + k Ts "
+            f"(Ts = {Ts:.6g} s, expected {t[0] + Ts * i:.6g} s); t must be uniformly sampled"
+        )
+    return TimeRecord(t, u, y, float(Ts), str(path))
+
+
+def require_points(data: FrequencyResponse | TimeRecord, n_params: int, model: str) -> None:
+    """Refuse data with fewer than 3 points per parameter of ``model``."""
+    need = 3 * n_params
+    if data.n_points < need:
+        raise DataError(
+            f"{data.source}: {data.n_points} data points; model {model!r} has {n_params} parameters and needs at "
+            f"least {need} (3 per parameter)"
+        )

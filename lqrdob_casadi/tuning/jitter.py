@@ -1,0 +1,263 @@
+"""The jitter comparison: every controller tuned by the one rule, then simulated on the same spectrum.
+
+For each family of :data:`~lqrdob_casadi.controllers.registry.FAMILIES` the knob is tuned
+(:func:`~lqrdob_casadi.analysis.jitter.tune`); the config's DOB-LQR as designed and, on the paper's
+axis, the paper's printed gains are added untuned. Each is simulated by
+:func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
+scenario (same seeds), and the residual is measured after ``settle`` seconds. The limit
+(:func:`~lqrdob_casadi.tuning.limit.jitter_limit`, the best augmented LQG within the same
+targets) is computed on the same scenario, and each row's residual is reported as a ratio to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..analysis.jitter import Targets, Tuned, check_spectral, evaluate, tune
+from ..analysis.simulate import simulate
+from ..controllers.discrete import discretize
+from ..controllers.doblqr import DobLqr
+from ..controllers.registry import FAMILIES
+from ..design.matching import match_reference
+from ..design.pipeline import design
+from ..errors import ScenarioError
+from ..model.config import Config, load_preset
+from ..model.scenario import Scenario
+from ..model.scenario.spectrum import Spectrum
+from .limit import Limit, jitter_limit
+
+__all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
+
+DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
+
+# The JSON's family of a run: the tuned families by their lower-case names, the designed DOB-LQR
+# with its family, the printed gains apart (they are the paper's, not a tuning of anything).
+FAMILY_LABELS = {"PID": "pid", "ADRC": "adrc", "LQG": "lqg", "DOB-LQR": "dob-lqr", "designed": "dob-lqr"}
+
+
+@dataclass(frozen=True, eq=False)
+class JitterRun:
+    """One controller of the comparison, tuned, analysed and simulated.
+
+    Attributes
+    ----------
+    name, family : str
+        ``family`` is a key of :data:`FAMILIES` for a tuned run, ``"designed"`` or ``"printed"``.
+    tuned : Tuned
+        Controller, margins on the full analysis grid, predicted jitter, verdict on the targets.
+    t, z, u : arrays
+        Sample times, position (rad) and computed control (V) after the settling time.
+    residual_rms, u_rms, u_peak : float
+        Simulated: rms of ``z`` (rad), rms and peak of ``u`` (V), after settling.
+    """
+
+    name: str
+    family: str
+    tuned: Tuned
+    t: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    residual_rms: float
+    u_rms: float
+    u_peak: float
+
+    @property
+    def knob(self) -> float | None:
+        return self.tuned.controller.knob
+
+    def as_dict(self, limit: float | None = None) -> dict:
+        """The JSON row: ``name, family, knob, residual_rms`` (rad), ``u_rms`` (V), margins, and the rest.
+
+        With ``limit`` (rad) the row has ``ratio_to_limit``, its simulated residual over it.
+        """
+        an, pred = self.tuned.analysis, self.tuned.prediction
+
+        def num(v):
+            return None if v is None or not math.isfinite(v) else float(v)
+
+        return {
+            "name": self.name,
+            "family": FAMILY_LABELS.get(self.family, "printed"),
+            "knob": num(self.knob),
+            "knob_name": self.tuned.controller.knob_name,
+            "residual_rms": num(self.residual_rms),
+            "predicted_residual_rms": num(pred.residual_rms),
+            "predicted_parts": {k: num(v) for k, v in pred.residual_parts.items()},
+            "u_rms": num(self.u_rms),
+            "u_peak": num(self.u_peak),
+            "peak_sensitivity_db": num(an.peak_sensitivity_db),
+            "delay_margin_samples": num(an.delay_margin_samples),
+            "crossover_hz": num(an.crossover_hz),
+            "meets_targets": self.tuned.feasible,
+            "violations": list(self.tuned.violations),
+            **({} if limit is None else {"ratio_to_limit": num(self.residual_rms / limit)}),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class JitterComparison:
+    """Every run, the scenario they shared, the targets, the limit (or None) and the time it all took (s)."""
+
+    runs: tuple[JitterRun, ...]
+    scenario: Scenario
+    targets: Targets
+    settle: float
+    wall_s: float
+    limit: Limit | None = None
+    limit_note: str | None = None  # why there is no limit, when there is none
+
+    def rows(self) -> list[dict]:
+        """Every run's JSON row, with its ratio to the limit when there is one."""
+        lim = None if self.limit is None else self.limit.residual_rms
+        return [r.as_dict(lim) for r in self.runs]
+
+    def best_tuned(self) -> JitterRun:
+        """The tuned run with the least simulated residual among those that meet the targets."""
+        ok = [r for r in self.runs if r.family in FAMILIES and r.tuned.feasible]
+        return min(ok or self.runs, key=lambda r: r.residual_rms)
+
+
+def jitter_scenario(config: Config, *, duration: float | None = None, seed: int | None = None) -> Scenario:
+    """The config's scenario, checked to be spectral, with ``duration`` and the seeds replaced if given.
+
+    ``seed`` reseeds ``d`` (``seed``), each distinct ``w`` spectrum (``seed + 1``, ...) and the noise (``seed + 100``).
+    """
+    sc = config.scenario
+    if sc is None:
+        raise ScenarioError("the jitter comparison needs a [scenario] with d or w of kind 'psd'")
+    check_spectral(sc)
+    if not any(isinstance(s, Spectrum) for s in (sc.d, *sc.w)) and not sc.has_noise:
+        raise ScenarioError(
+            "[scenario] has neither a 'psd' disturbance nor sensor noise: there is no jitter to compare"
+        )
+    kw: dict[str, Any] = {}
+    if duration is not None:
+        if not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
+            raise ScenarioError(f"--duration must be a positive number of seconds; got {duration!r}")
+        kw["duration"] = float(duration)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(f"--seed must be an integer >= 0; got {seed!r}")
+        if isinstance(sc.d, Spectrum):
+            kw["d"] = dataclasses.replace(sc.d, seed=seed)
+        fresh: dict[int, Spectrum] = {}
+        for s in sc.w:
+            if isinstance(s, Spectrum) and id(s) not in fresh:
+                fresh[id(s)] = dataclasses.replace(s, seed=seed + 1 + len(fresh))
+        kw["w"] = tuple(fresh.get(id(s), s) for s in sc.w)
+        kw["noise_seed"] = seed + 100
+    return dataclasses.replace(sc, **kw)
+
+
+def _printed(config: Config):
+    """The paper's printed K and L on this config's loop, or None when the axis is not the paper's."""
+    pp = load_preset("paper-printed")
+    same = all(np.array_equal(getattr(pp.axis, m), getattr(config.axis, m)) for m in ("A1", "B1"))
+    if not same:
+        return None
+    K1, K2 = match_reference(config.axis, config.ref)
+    lp = config.loop
+    ctrl = discretize(config.axis, config.ref, K1, K2, pp.lqr.K, pp.observer.L, lp.Ts, u_max=lp.u_max, delay=lp.delay)
+    return DobLqr.wrap("DOB-LQR (printed gains)", ctrl, None)
+
+
+def _simulate(config: Config, controller, scenario: Scenario, settle: float):
+    if isinstance(controller, DobLqr):
+        res = simulate(config.axis, controller.controller, scenario, compiled=False)
+    else:
+        res = simulate(config.axis, controller, scenario, step=controller.step_function(), compiled=False)
+    keep = res.t >= settle
+    if keep.sum() < 2:
+        raise ScenarioError(
+            f"[scenario] duration {scenario.duration:g} s leaves nothing after the {settle:g} s of settling"
+        )
+    z, u = res.z[keep], res.u[keep]
+    return res.t[keep], z, u
+
+
+def compare_jitter(
+    config: Config,
+    *,
+    duration: float | None = None,
+    seed: int | None = None,
+    settle: float = DEFAULT_SETTLE,
+    targets: Targets | None = None,
+    families=tuple(FAMILIES),
+    limit: bool = True,
+    progress=None,
+) -> JitterComparison:
+    """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual.
+
+    With ``limit`` the augmented-LQG limit is computed too (:mod:`~lqrdob_casadi.tuning.limit`).
+    ``progress``, if given, is called as ``progress(done, total)`` after each family is tuned, each
+    controller simulated and the limit computed (``total`` counts them all).
+    """
+    t0 = time.perf_counter()
+    targets = Targets() if targets is None else targets
+    scenario = jitter_scenario(config, duration=duration, seed=seed)
+    d = design(config)
+    printed = _printed(config)
+    total = 2 * len(families) + 1 + (printed is not None) + bool(limit)
+    step = 0
+
+    def advance():
+        nonlocal step
+        step += 1
+        if progress is not None:
+            progress(step, total)
+
+    entries = []
+    for fam in families:
+        tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
+        entries.append((f"{fam} (tuned)", fam, tuned.controller))
+        advance()
+    # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
+    rho = float(d.weighting.rho) if d.weighting is not None else 1.0
+    entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, rho)))
+    if printed is not None:
+        entries.append((printed.name, "printed", printed))
+    runs = []
+    for name, fam, ctrl in entries:
+        # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
+        full = evaluate(config.axis, ctrl, scenario, targets, frequencies=_full_grid(ctrl.Ts))
+        t, z, u = _simulate(config, ctrl, scenario, settle)
+        runs.append(
+            JitterRun(
+                name,
+                fam,
+                full,
+                t,
+                z,
+                u,
+                float(np.sqrt(np.mean(z**2))),
+                float(np.sqrt(np.mean(u**2))),
+                float(np.max(np.abs(u))),
+            )
+        )
+        advance()
+    lim: Limit | None = None
+    note = None if limit else "not asked for"
+    if limit:
+        try:
+            lim = jitter_limit(config, scenario, targets)
+        except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario the limit does not model: the table stands
+            note = str(e)
+    if lim is not None:
+        # Simulated on the same realization as the rows, so its prediction is checked like theirs.
+        _, z, _ = _simulate(config, lim.controller, scenario, settle)
+        lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
+    if limit:
+        advance()
+    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note)
+
+
+def _full_grid(Ts: float) -> np.ndarray:
+    from ..loop.frequency import default_frequencies
+
+    return default_frequencies(Ts)

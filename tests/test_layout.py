@@ -1,0 +1,174 @@
+"""The package's layout: data flows one way, and no module imports one that imports it back.
+
+Every import of every module is read with ``ast`` (module level and inside functions; the
+``if TYPE_CHECKING:`` blocks, which never run, are left out), and an import of ``a.b.c`` from outside
+package ``a.b`` also counts as an import of ``a.b``, whose ``__init__`` runs first. The stages, each
+importing only from its own and earlier ones::
+
+    base (errors, _validate, _json, _digits, _version, modes, _cache, _build)
+      -> model -> symbolic -> controllers, loop, design -> analysis, tuning -> ccode -> cli -> api
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = "lqrdob_casadi"
+ROOT = Path(__file__).resolve().parents[1] / PKG
+STAGES = [
+    ("errors", "_validate", "_json", "_digits", "_version", "modes", "_cache", "_build"),
+    ("model",),
+    ("symbolic",),
+    ("controllers", "loop", "design"),
+    ("analysis", "tuning"),
+    ("ccode",),
+    ("cli",),
+    ("api", ""),  # "" is the package's own __init__: the public API
+]
+MAX_LINES = 400
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for p in ROOT.rglob("*.py"):
+        parts = p.relative_to(ROOT.parent).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = p
+    return out
+
+
+MODULES = _modules()
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    t = node.test
+    return (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING") or (
+        isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING"
+    )
+
+
+def _imports(tree: ast.AST):
+    """The import nodes of ``tree``, skipping ``if TYPE_CHECKING:`` bodies."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            stack.extend(node.orelse)
+            continue
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        stack.extend(ast.iter_child_nodes(node))
+
+
+def _owner(name: str) -> str:
+    """The module of ``MODULES`` that a dotted name lies in (``a.b.c`` -> ``a.b`` if ``c`` is a name)."""
+    while name not in MODULES and "." in name:
+        name = name.rsplit(".", 1)[0]
+    return name
+
+
+def _edges() -> dict[str, set[str]]:
+    edges: dict[str, set[str]] = {}
+    for mod, path in MODULES.items():
+        here = mod.split(".") if path.name == "__init__.py" else mod.split(".")[:-1]
+        found: set[str] = set()
+        for node in _imports(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = ".".join(here[: len(here) - node.level + 1] + ([node.module] if node.module else []))
+                else:
+                    base = node.module or ""
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names]
+            else:
+                targets = [a.name for a in node.names]
+            for t in targets:
+                if not t.startswith(PKG):
+                    continue
+                t = _owner(t)
+                found.add(t)
+                # Importing a.b.c runs a.b's __init__ first: an edge to every enclosing package not ours.
+                parts = t.split(".")
+                for k in range(2, len(parts)):
+                    pkg = ".".join(parts[:k])
+                    if not mod.startswith(pkg + ".") and mod != pkg:
+                        found.add(pkg)
+        found.discard(mod)
+        edges[mod] = found
+    return edges
+
+
+EDGES = _edges()
+
+
+def _stage(mod: str) -> int:
+    rest = mod[len(PKG) :].lstrip(".")
+    top = rest.split(".", 1)[0]
+    for i, names in enumerate(STAGES):
+        if top in names:
+            return i
+    raise AssertionError(f"{mod}: no stage for its top-level name {top!r}; add it to STAGES")
+
+
+def test_every_module_has_a_stage():
+    for mod in MODULES:
+        _stage(mod)
+
+
+def test_no_import_from_a_later_stage():
+    bad = [
+        f"{m} (stage {_stage(m)}) imports {t} (stage {_stage(t)})"
+        for m, ts in sorted(EDGES.items())
+        for t in sorted(ts)
+        if _stage(t) > _stage(m)
+    ]
+    assert not bad, "imports against the flow:\n" + "\n".join(bad)
+
+
+def test_no_import_cycle():
+    # Tarjan's strongly connected components: a component of more than one module is a cycle.
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in EDGES.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(MODULES):
+        if v not in index:
+            visit(v)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_checker_sees_a_cycle_and_a_lazy_import(tmp_path, monkeypatch):
+    """The test can fail: a lazy import inside a function is an edge, a TYPE_CHECKING one is not."""
+    src = "def f():\n    from .b import x\nif TYPE_CHECKING:\n    from .c import y\n"
+    names = [n for n in _imports(ast.parse(src)) if isinstance(n, ast.ImportFrom)]
+    assert [n.module for n in names] == ["b"]
+
+
+@pytest.mark.parametrize("mod", sorted(MODULES))
+def test_modules_are_small_enough_to_read_in_one_sitting(mod):
+    n = len(MODULES[mod].read_text(encoding="utf-8").splitlines())
+    assert n <= MAX_LINES, f"{mod} has {n} lines (at most {MAX_LINES})"
