@@ -1,7 +1,7 @@
 """The controller step and the sampled loop in plain numpy: the per-sample Python baselines.
 
 :class:`NumpyStep` is the step of :func:`lqrdob_casadi.symbolic.controller_step` written again with
-numpy, from the same :class:`~lqrdob_casadi.controllers.discrete.DiscreteController` numbers (the test
+numpy, from the same :class:`~lqrdob_casadi.controllers.doblqr.DobLqr` numbers (the test
 suite checks that the two agree to 1e-12). :func:`rk4` is :func:`lqrdob_casadi.analysis.simulate.rk4_function`
 in numpy, on the same signal values at the RK4 stage times. Together they are the loop a user would
 write without the toolkit.
@@ -19,7 +19,7 @@ class NumpyStep:
 
     With ``s`` holding ``e_r``, the reference model's deviation from its equilibrium, ``xr = e_r +
     M_r r_prev``; a design for one sample of delay acts on the predicted state and feeds the
-    observer ``u_prev`` (see :mod:`lqrdob_casadi.controllers.discrete`).
+    observer ``u_prev`` (see :mod:`lqrdob_casadi.controllers.doblqr`).
     """
 
     def __init__(self, ctrl):

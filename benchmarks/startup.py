@@ -36,7 +36,7 @@ design(cfg)
 t3 = time.perf_counter()
 runs = []
 for _ in range({n}):
-    targets._CACHE.clear()
+    targets.CHOSEN.clear()
     a = time.perf_counter()
     design(cfg)
     runs.append(time.perf_counter() - a)

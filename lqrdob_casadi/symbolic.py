@@ -5,7 +5,7 @@ controller step at ``Ts``.
 simulator evaluates it and the C generator generates it. Three references write the step again,
 on purpose, each as a second method that must agree with it:
 
-- :func:`lqrdob_casadi.controllers.discrete.closed_loop_matrix`, the linear loop without saturation
+- :func:`lqrdob_casadi.controllers.doblqr.closed_loop_matrix`, the linear loop without saturation
   that the sampled-loop certificate is computed from (tests: it equals this step's CasADi Jacobian);
 - ``benchmarks/numpy_impl.py`` (``NumpyStep``), the per-sample numpy baseline of the benchmarks;
 - ``benchmarks/c/hand_step.c``, the hand-written C the generated C is timed against.
@@ -25,7 +25,7 @@ import numpy as np
 from .model.axis import Axis, ReferenceModel
 
 if TYPE_CHECKING:  # the step reads the controller's numbers; it needs no controller module to run
-    from .controllers.discrete import DiscreteController
+    from .controllers.doblqr import DobLqr
 
 __all__ = [
     "plant_function",
@@ -81,7 +81,7 @@ def parameter_layout(nx: int) -> list[tuple[str, tuple[int, int]]]:
     ]
 
 
-def controller_parameters(ctrl: DiscreteController) -> np.ndarray:
+def controller_parameters(ctrl: DobLqr) -> np.ndarray:
     """The controller's numbers flattened in :func:`parameter_layout` order."""
     parts = []
     for name, shape in parameter_layout(ctrl.nx):
@@ -98,15 +98,15 @@ def _unpack(p, nx):
     return out
 
 
-def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
+def controller_step(ctrl: DobLqr, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
     """One sample of the controller: ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``.
 
     ``s = (e_r, sigma, r_prev)`` has ``nx + 2`` entries, ``nx + 3`` with ``u_prev`` for a controller
-    designed for one sample of delay (:attr:`DiscreteController.ns`).
+    designed for one sample of delay (:attr:`DobLqr.ns`).
 
     Parameters
     ----------
-    ctrl : DiscreteController
+    ctrl : DobLqr
     parametric : bool
         If True the gains and matrices come in through a parameter vector ``p``
         (:func:`controller_parameters`) instead of being constants folded into the expressions.
@@ -115,7 +115,7 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
 
     Notes
     -----
-    The step (see :mod:`lqrdob_casadi.controllers.discrete`, which also says why the reference model
+    The step (see :mod:`lqrdob_casadi.controllers.doblqr`, which also says why the reference model
     is kept as a deviation ``e_r`` from its equilibrium)::
 
         xr      = e_r + M_r r_prev
@@ -127,7 +127,7 @@ def controller_step(ctrl: DiscreteController, *, parametric: bool = False, name:
         r_prev' = r
 
     With ``ctrl.delay = 1`` the step acts on the predicted next state and feeds the observer the
-    control applied now, ``u_prev`` (see :mod:`lqrdob_casadi.controllers.discrete`).
+    control applied now, ``u_prev`` (see :mod:`lqrdob_casadi.controllers.doblqr`).
 
     Saturation is written with comparisons (``if_else``), so the generated C needs no libm, and the
     observer sees the saturated ``u``. Increments are formed before they are added to the state, so

@@ -43,12 +43,12 @@ def made(tmp_path_factory):
 
 
 def test_one_import_gives_the_whole_pipeline_and_the_subpackage_stays_reachable():
-    import lqrdob_casadi.design as sub  # the subpackage shares the name of the API's function
+    import lqrdob_casadi.design.pipeline as sub  # the subpackage shares the name of the API's function
 
-    assert sub.Design.__module__ == "lqrdob_casadi.design" and callable(lq.design)
+    assert sub.Design.__module__ == "lqrdob_casadi.design.pipeline" and callable(lq.design)
     from lqrdob_casadi.design.pipeline import design as inner
 
-    assert inner is not lq.design and inner.__module__ == "lqrdob_casadi.design"
+    assert inner is not lq.design and inner.__module__ == "lqrdob_casadi.design.pipeline"
     for name in ("load", "load_preset", "design", "analyze", "simulate", "generate", "competitor"):
         assert callable(getattr(lq, name)), name
 
@@ -107,7 +107,7 @@ def test_generate_lists_every_file_it_writes(made):
 
 
 def test_a_wrong_argument_names_what_was_expected():
-    with pytest.raises(TypeError, match="expected a DesignResult, a Controller or a Config; got str"):
+    with pytest.raises(TypeError, match="expected a DesignResult, a Competitor or a Config; got str"):
         lq.analyze("paper")
     with pytest.raises(lq.ConfigError, match="lines_hz"):
         lq.analyze(lq.load_preset("paper"), lines_hz=(-1.0,))

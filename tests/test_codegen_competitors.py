@@ -29,9 +29,10 @@ from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixtur
 )
 
 from lqrdob_casadi.ccode import CodegenOptions, generate, sil
-from lqrdob_casadi.ccode.target import controller_target
+from lqrdob_casadi.ccode.target import as_target
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model import config as cfg
+from lqrdob_casadi.tuning.select import choose
 
 PRESET = Path(cfg.__file__).parent / "presets" / "paper-jitter.toml"
 KNOBS = {"pid": 300.0, "adrc": 300.0, "lqg": 1e-6}  # fixed knobs: no tuning in these tests
@@ -59,7 +60,7 @@ def test_each_competitor_replays_its_simulation_to_rounding_with_the_limit_actin
     if shutil.which("make") is None:
         pytest.skip("make is needed for the replay harness")
     config = configs[delay]
-    target = controller_target(config, name, knob=KNOBS[name])
+    target = as_target(choose(config, name, knob=KNOBS[name]))
     assert (target.controller.delay, target.controller.u_max) == (delay, U_MAX)  # the one constructor's switches
     code = generate(target, tmp_path / "gen")
     header = code.files["lqrdob.h"]
@@ -80,7 +81,7 @@ def test_each_competitor_builds_under_the_strict_flag_set(configs, name, real, c
     if shutil.which(cc) is None:
         pytest.skip(f"{cc} is not installed")
     code = generate(
-        controller_target(configs[1], name, knob=KNOBS[name]),
+        as_target(choose(configs[1], name, knob=KNOBS[name])),
         tmp_path,
         vectors=False,
         options=CodegenOptions(real=real),
@@ -94,7 +95,7 @@ def sils(configs):
     return {
         name: (t, sil.CController(sil.build(t)))
         for name in sorted(KNOBS)
-        for t in [controller_target(configs[0], name, knob=KNOBS[name])]
+        for t in [as_target(choose(configs[0], name, knob=KNOBS[name]))]
     }
 
 
@@ -147,7 +148,7 @@ def test_the_limit_sets_the_flag_and_a_long_outage_latches_the_fault(sils, name)
 
 def test_a_competitor_has_no_params_layout(configs):
     with pytest.raises(ConfigError, match="--params: the PID step has no parameter layout"):
-        generate(controller_target(configs[0], "pid", knob=300.0), "unused", options=CodegenOptions(params=True))
+        generate(as_target(choose(configs[0], "pid", knob=300.0)), "unused", options=CodegenOptions(params=True))
 
 
 def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(tmp_path):
@@ -190,14 +191,14 @@ def test_the_competitor_c_reads_against_misra_as_the_dob_lqr_c_does(configs, tmp
     found = set()
     for name in sorted(KNOBS):
         folder = tmp_path / name
-        generate(controller_target(configs[1], name, knob=KNOBS[name]), folder, vectors=False)
+        generate(as_target(choose(configs[1], name, knob=KNOBS[name])), folder, vectors=False)
         proc = run(["cppcheck", "--addon=misra", "--std=c99", "-q", "lqrdob.c"], cwd=folder)
         found |= set(re.findall(r"\[misra-c2012-(\d+\.\d+)\]", proc.stderr))
     assert found <= MISRA_DEVIATIONS, found - MISRA_DEVIATIONS  # only the documented advisory deviations
 
 
 def test_on_a_step_the_vectors_hold_the_setpoint_the_competitor_read_and_the_c_replays_them(tmp_path):
-    # On the paper's step a competitor follows the reference model's output (Competitor.follow): the
+    # On the paper's step a competitor follows the reference model's output (Controller.follow): the
     # vectors' r is that setpoint, DOB-LQR's own reference position (its controller state), and the
     # C step fed it reproduces the simulation.
     from lqrdob_casadi.analysis.simulate import simulate
@@ -210,7 +211,7 @@ def test_on_a_step_the_vectors_hold_the_setpoint_the_competitor_read_and_the_c_r
     data["scenario"]["duration"] = 2.0
     data["loop"]["u_max"] = 0.3  # V: below the 0.54 V the PID asks for in these 2 s
     config = cfg.parse(data)
-    generate(controller_target(config, "pid", knob=300.0), tmp_path / "gen")
+    generate(as_target(choose(config, "pid", knob=300.0)), tmp_path / "gen")
     r, _, _ = read_vectors(tmp_path / "gen" / "vectors.csv")
     dob = simulate(config.axis, design(config).controller, config.scenario)
     np.testing.assert_allclose(r, dob.xr[:, 0], rtol=1e-8, atol=1e-13)

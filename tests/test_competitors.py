@@ -12,6 +12,7 @@ undelayed PID, ADRC as a feedback around its ESO fed the control applied now, LQ
 estimator written here in numpy, and the separation principle for the two predicting families.
 """
 
+import dataclasses
 import math
 import tomllib
 from pathlib import Path
@@ -23,15 +24,15 @@ import scipy.linalg as sla
 
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.adrc import Adrc
-from lqrdob_casadi.controllers.doblqr import DobLqr
 from lqrdob_casadi.controllers.lqg import Lqg, augmented_model
 from lqrdob_casadi.controllers.pid import Pid
 from lqrdob_casadi.controllers.registry import FAMILIES, build
-from lqrdob_casadi.design.dob import bandwidth_gain
+from lqrdob_casadi.design.bandwidth import bandwidth_gain
 from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ConfigError, ModelError
-from lqrdob_casadi.loop.frequency import controller_state_space, sampled_loop
+from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.config import parse
+from lqrdob_casadi.modes import Family
 
 from conftest import PAPER, TS
 
@@ -158,21 +159,35 @@ def test_adrc_rejects_an_axis_of_relative_degree_one():
         Adrc.tuned(ax, TS, 100.0)
 
 
-def test_dob_lqr_jacobian_of_its_step_is_the_hand_derived_state_space(paper_design):
-    import casadi as ca
+def _hand_derived_state_space(ctrl):
+    """DOB-LQR from ``x`` to the applied ``u`` at ``r = 0``, derived by hand (docs: loop/frequency.py).
 
-    ctrl = paper_design.controller
-    # The competitors' route (Jacobians of the step) on the project's own step, against the state
-    # space analysis.frequency derives by hand: the two must be the same controller.
-    step = DobLqr.wrap("DOB-LQR", ctrl, 1.0).step_function(saturated=False)
-    x, s = ca.SX.sym("x", 2), ca.SX.sym("s", ctrl.ns)
-    u, s_next, _, _ = step(x, 0.0, s)
-    J = ca.Function(
-        "linearized", [x, s], [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)]
-    )
-    ss = tuple(np.array(m, dtype=float) for m in J(np.zeros(2), np.zeros(ctrl.ns)))
+    ``c = (sigma,)``: ``sigma+ = sigma - (L (Phi - I) + L Gamma K) x``, ``u = -sigma + (K - L) x``;
+    with ``delay = 1``, ``c = (sigma, u_prev)`` and ``x_pred = Phi x + Gamma (u_prev + d_hat)``.
+    """
+    K, L, PmI, Gam = ctrl.K, ctrl.L, ctrl.Phi_minus_I, ctrl.Gamma
+    LG = float((L @ Gam)[0, 0])
+    if not ctrl.delay:
+        return np.ones((1, 1)), -(L @ PmI + LG * K), -np.ones((1, 1)), K - L
+    KG = float((K @ Gam)[0, 0])
+    Ac = np.array([[1.0 - LG, -LG], [KG - 1.0, KG]])
+    Bc = np.vstack([-(L @ PmI) - LG * L, K @ (np.eye(ctrl.nx) + PmI) + KG * L - L])
+    return Ac, Bc, np.array([[0.0, 1.0]]), np.zeros((1, ctrl.nx))
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_dob_lqr_state_space_from_its_step_is_the_hand_derived_one(paper_design, delay):
+    # One protocol: DOB-LQR's state space is its step's Jacobian, as every family's; here against
+    # the equations derived by hand, entry by entry (the reference model and r_prev, which x does
+    # not reach, are left out of the reachable form; the full form has them, the step's order).
+    ctrl = dataclasses.replace(paper_design.controller, delay=delay)
+    for ours, hand in zip(ctrl.state_space(), _hand_derived_state_space(ctrl)):
+        np.testing.assert_allclose(ours, hand, rtol=1e-12, atol=1e-14)
+    Ac, Bc, Cc, Dc = ctrl.state_space(reachable_only=False)
+    assert Ac.shape == (ctrl.ns, ctrl.ns) and Bc.shape == (ctrl.ns, ctrl.nx)
+    np.testing.assert_array_equal(Bc[: ctrl.nx], 0.0)  # e_r is not driven by x
     z = _z(FREQS)
-    np.testing.assert_allclose(_tf_of(ss, z), _tf_of(controller_state_space(ctrl), z), rtol=1e-8)
+    np.testing.assert_allclose(_tf_of((Ac, Bc, Cc, Dc), z), _tf_of(_hand_derived_state_space(ctrl), z), rtol=1e-8)
 
 
 def test_every_competitor_runs_in_the_sampled_loop_analysis(paper_axis):
@@ -218,7 +233,7 @@ DELAY1 = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-del
 U_MAX = 0.25  # V: not the example's 5 V, so that the value seen in the controller is the one written here
 NOISE_STD = (1e-6, 7.07e-3)  # the example's sensor noise, for LQG's filter
 R_SCALE = 300.0  # near the example's designed R scale (docs/jitter.md); LQG shares this K
-KNOBS = {"PID": 160.0, "ADRC": 300.0, "LQG": 1e-8, "DOB-LQR": R_SCALE}
+KNOBS = {Family.PID: 160.0, Family.ADRC: 300.0, Family.LQG: 1e-8, Family.DOB_LQR: R_SCALE}
 
 
 def _config(delay=1):
@@ -239,7 +254,7 @@ def _gains(cfg):
 
 def _build(family, cfg):
     K, L = _gains(cfg)
-    return build(family, cfg, KNOBS[family], K=K, L=L, noise_std=NOISE_STD)
+    return build(family, cfg, KNOBS[Family(family)], K=K, L=L, noise_std=NOISE_STD)
 
 
 def _scipy_zoh(ax):
@@ -259,11 +274,8 @@ def test_config_delay_and_u_max_reach_every_family_and_its_simulation(family):
     assert c.step_function().size1_in(2) == c.ns
     c0 = _build(family, _config(delay=0))
     assert (c0.delay, c0.ns) == (0, c0.nc)
-    # As the comparison simulates them: DOB-LQR by its DiscreteController, the others by their step.
-    if isinstance(c, DobLqr):
-        res = simulate(cfg.axis, c.controller, cfg.scenario, compiled=False)
-    else:
-        res = simulate(cfg.axis, c, cfg.scenario, step=c.step_function(), compiled=False)
+    # As the comparison simulates them: each by its own step (DOB-LQR's with its numbers as data).
+    res = simulate(cfg.axis, c, cfg.scenario, compiled=False)
     x, u = res.x, res.u
     # The step carries the u it computed at sample k, as the last entry of its state at k + 1.
     np.testing.assert_array_equal(res.s[1:, -1], u[:-1])
@@ -293,7 +305,7 @@ def test_config_delay_makes_the_pid_loop_z_to_the_minus_one_times_the_undelayed_
 def test_delayed_adrc_is_a_feedback_around_its_eso_fed_the_control_applied_now():
     cfg = _config()
     adrc = _build("ADRC", cfg)
-    wc = KNOBS["ADRC"]
+    wc = KNOBS[Family.ADRC]
     Phi, Gu, Gy, Kz = _independent_eso(wc, 5.0, PAPER["K"])
     # u = Kz z, z+ = Phi z + Gu u_applied + Gy y with u_applied = z^-1 u: u = Hu z^-1 u + Hy y, so the
     # applied control is z^-1 (1 - z^-1 Hu)^-1 Hy y, with Hu, Hy = Kz (z I - Phi)^-1 (Gu, Gy).
@@ -331,7 +343,7 @@ def test_delayed_lqg_step_is_the_predicted_current_estimator_in_numpy():
     K, _ = _gains(cfg)
     Aa, Ba, Ca, G = augmented_model(cfg.axis, TS)
     V = np.diag(np.asarray(NOISE_STD) ** 2)
-    _, P, _ = control.dlqe(Aa, G, Ca, [[KNOBS["LQG"]]], V)
+    _, P, _ = control.dlqe(Aa, G, Ca, [[KNOBS[Family.LQG]]], V)
     M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
     Kaug = np.hstack([K, [[-1.0]]])  # u = K x_hat - d_hat
     # Measurements of 1 mrad and 0.3 rad/s: the control swings past +-U_MAX, so both branches are run.
@@ -355,7 +367,7 @@ def test_delayed_predicting_loop_has_the_undelayed_poles_and_one_at_zero(family)
     if family == "LQG":
         Aa, _, Ca, G = augmented_model(cfg.axis, TS)
         V = np.diag(np.asarray(NOISE_STD) ** 2)
-        _, P, _ = control.dlqe(Aa, G, Ca, [[KNOBS["LQG"]]], V)
+        _, P, _ = control.dlqe(Aa, G, Ca, [[KNOBS[Family.LQG]]], V)
         M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
         estimator = np.linalg.eigvals(Aa @ (np.eye(3) - M @ Ca))
     else:

@@ -218,7 +218,7 @@ def stiff_mirror():
     integral action crosses 0 dB at about 60 Hz, the resonance lifts ``|L|`` above 1 again from
     about 540 Hz to 1340 Hz. Returns ``(axis, controller)``; also the config ``stiff_mirror_toml``.
     """
-    from lqrdob_casadi.controllers.discrete import discretize
+    from lqrdob_casadi.controllers.doblqr import discretize
     from lqrdob_casadi.model.axis import ReferenceModel, from_transfer_function
 
     ax = from_transfer_function(**STIFF_AXIS)
@@ -466,7 +466,7 @@ def test_continuous_input_next_to_an_eigenvalue_on_the_axis_is_exact():
     # against its defining integral int_0^Ts expm(A (Ts - t)) B1 exp(j w t) dt by quadrature.
     from scipy.integrate import quad_vec
 
-    from lqrdob_casadi.controllers.discrete import discretize
+    from lqrdob_casadi.controllers.doblqr import discretize
     from lqrdob_casadi.loop.frequency import sampled_loop
     from lqrdob_casadi.model.axis import ReferenceModel, from_state_space
 

@@ -17,19 +17,19 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.analysis.jitter import Targets, evaluate, predict_jitter, tune
+from lqrdob_casadi.analysis.jitter import predict_jitter
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.controllers.doblqr import DobLqr
 from lqrdob_casadi.controllers.pid import Pid
 from lqrdob_casadi.controllers.registry import build
-from lqrdob_casadi.design.dob import bandwidth_gain
+from lqrdob_casadi.design.bandwidth import bandwidth_gain
 from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.config import load_preset, parse
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.scenario.spectrum import Spectrum
+from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
 
 from conftest import PAPER, TS
 
@@ -122,7 +122,7 @@ def test_simulated_dob_lqr_residual_matches_the_prediction(paper_design):
 
     sc = dataclasses.replace(cfg.scenario, noise_std=(1e-6, 1e-4))
     ctrl = paper_design.controller
-    pred = predict_jitter(sampled_loop(cfg.axis, DobLqr.wrap("DOB-LQR", ctrl, 1.0)), sc)
+    pred = predict_jitter(sampled_loop(cfg.axis, ctrl.named("DOB-LQR", 1.0)), sc)
     res = simulate(cfg.axis, ctrl, sc, compiled=False)
     keep = res.t >= 2.0
     assert float(np.sqrt(np.mean(res.z[keep] ** 2))) == pytest.approx(pred.residual_rms, rel=0.05)
@@ -156,10 +156,7 @@ def _slowest_regulator_pole(ax, K):
 
 def _residual(cfg, c, settle=2.0):
     """Simulated rms of position and control after ``settle`` s, as the comparison simulates ``c``."""
-    if isinstance(c, DobLqr):
-        res = simulate(cfg.axis, c.controller, cfg.scenario, compiled=False)
-    else:
-        res = simulate(cfg.axis, c, cfg.scenario, step=c.step_function(), compiled=False)
+    res = simulate(cfg.axis, c, cfg.scenario, compiled=False)
     keep = res.t >= settle
     return float(np.sqrt(np.mean(res.z[keep] ** 2))), float(np.sqrt(np.mean(res.u[keep] ** 2)))
 

@@ -26,7 +26,7 @@ STAGES = [
     ("analysis", "tuning"),
     ("ccode",),
     ("cli",),
-    ("api", ""),  # "" is the package's own __init__: the public API
+    ("api", "results", ""),  # "" is the package's own __init__: the public API
 ]
 MAX_LINES = 400
 

@@ -3,7 +3,7 @@
 ``lqrdob jitter`` gives every family one knob (docs/jitter.md); DOB-LQR's is the R scale, with the
 observer ``L = wo B1^+`` as designed. This script asks what the other knobs would buy, under the
 same targets (peak ``|S|`` <= 6 dB, delay margin >= 1 sample, ``4 u_rms <= u_max``) and the same
-prediction (``analysis.jitter.evaluate``):
+prediction (``tuning.rule.evaluate``):
 
 - ``R``:            the R scale alone, as the rule has it (the reference row);
 - ``R, wo``:        also the observer bandwidth ``wo`` (``L`` scaled to ``L B1 = wo``);
@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from lqrdob_casadi.analysis.jitter import Targets, evaluate, predict_jitter, shared_input_loop, tune
+from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.registry import FAMILIES, dob_lqr
 from lqrdob_casadi.design.pipeline import design
@@ -41,6 +41,7 @@ from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.loop.frequency import default_frequencies
 from lqrdob_casadi.model.config import load, load_preset
 from lqrdob_casadi.tuning.jitter import DEFAULT_SETTLE, jitter_scenario
+from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
 
 R_POINTS = 12  # log grid over FAMILIES["DOB-LQR"]'s range, 1e-3 .. 1e6
 WO_POINTS, WO_RANGE = 10, (10.0, 5000.0)  # rad/s, log grid; the designed wo is added to it

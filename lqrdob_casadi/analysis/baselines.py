@@ -1,7 +1,7 @@
 """The paper's comparison methods (Tables 1-2) and the ablations, each a :class:`MethodKind`.
 
 Every controller here comes from :func:`lqrdob_casadi.design.pipeline.design` or from the proposed
-design's controller by :meth:`~lqrdob_casadi.controllers.discrete.DiscreteController.with_gains`, so
+design's controller by :meth:`~lqrdob_casadi.controllers.doblqr.DobLqr.with_gains`, so
 each runs at the config's ``[loop]`` (``Ts``, ``u_max``, ``delay``) and is certified for that loop.
 
 The paper names its two baselines but gives neither's design; these are our readings, stated so
@@ -38,14 +38,14 @@ from enum import StrEnum
 
 import numpy as np
 
-from ..controllers.discrete import DiscreteController, closed_loop_matrix
+from ..controllers.doblqr import DobLqr, closed_loop_matrix
 from ..design.certify import SampledLoopCertificate, certify_sampled
 from ..design.hinf import hinf_dob
-from ..design.lqr import LqrKind
 from ..design.pipeline import Design, design
 from ..errors import LqrdobError
 from ..model.axis import Axis
 from ..model.config import Config
+from ..modes import LqrKind
 
 __all__ = ["MethodKind", "Method", "methods", "reason_of"]
 
@@ -77,7 +77,7 @@ class Method:
     name : str
         The table's label.
     description : str
-    controller : DiscreteController or None
+    controller : DobLqr or None
         None when the row could not be built (``reason`` says why).
     sampled : SampledLoopCertificate or None
         Its loop at ``Ts``; a method whose loop is unstable is reported, not simulated. None with
@@ -90,7 +90,7 @@ class Method:
     kind: MethodKind
     name: str
     description: str
-    controller: DiscreteController | None
+    controller: DobLqr | None
     sampled: SampledLoopCertificate | None
     reason: str | None = None
 
@@ -114,7 +114,7 @@ def _attempt(
     kind: MethodKind,
     name: str,
     description: str,
-    build: Callable[[], tuple[DiscreteController, SampledLoopCertificate, str | None]],
+    build: Callable[[], tuple[DobLqr, SampledLoopCertificate, str | None]],
 ) -> Method:
     """The row ``build()`` makes (controller, certificate, a description or None for ``description``),
     or, when it raises a :class:`~lqrdob_casadi.errors.LqrdobError`, the row with that reason.
@@ -128,7 +128,7 @@ def _attempt(
     return Method(kind, name, desc or description, ctrl, sampled)
 
 
-def _certify_without_observer(axis: Axis, ctrl: DiscreteController) -> SampledLoopCertificate:
+def _certify_without_observer(axis: Axis, ctrl: DobLqr) -> SampledLoopCertificate:
     """The sampled loop of an ``L = 0`` controller without its observer state.
 
     With ``L = 0`` the observer state ``sigma`` never moves from 0 (``sigma+ = sigma``): its eigenvalue

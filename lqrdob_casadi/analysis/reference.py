@@ -15,17 +15,17 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..controllers.discrete import DiscreteController
+from ..controllers.doblqr import DobLqr
 from ..model.axis import Axis
 from ..model.scenario import Scenario
-from .simulate import SimResult, _noise, _result, _step_and_parameters, time_grid
+from .simulate import SimResult, _noise, result, step_and_parameters, time_grid
 
 __all__ = ["simulate_reference"]
 
 
 def simulate_reference(
     axis: Axis,
-    controller: DiscreteController,
+    controller: DobLqr,
     scenario: Scenario,
     *,
     step: ca.Function | None = None,
@@ -40,7 +40,7 @@ def simulate_reference(
     from scipy.integrate import solve_ivp
 
     Ts, nx = controller.Ts, axis.nx
-    step, p = _step_and_parameters(controller, step)
+    step, p = step_and_parameters(controller, step)
     extra = [p] if p.size else []
     t = time_grid(scenario, Ts)
     noise = _noise(scenario, t.size) if scenario.has_noise else None
@@ -66,6 +66,6 @@ def simulate_reference(
         sol = solve_ivp(rhs, (t[k], t[k] + Ts), x, method="DOP853", rtol=rtol, atol=atol, args=(u_applied,))
         x, s, u_prev = sol.y[:, -1], s_next, u
     wall_s = time.perf_counter() - t1
-    return _result(
+    return result(
         axis, controller, scenario, t, y, noise, wall_s=wall_s, compile_s=0.0, build_s=0.0, compiled=False, substeps=0
     )

@@ -22,7 +22,7 @@ class SimResult:
     s : (N, ns) array
         The controller's own state fed to the step at each sample, ``(e_r, sigma, r_prev)``.
     xr : (N, nx) array
-        Reference state (from ``s``, :meth:`DiscreteController.split_state`).
+        Reference state (from ``s``, :meth:`DobLqr.split_state`).
     sigma : (N,) array
         Observer state (``s[nx]``).
     z, z_r : (N,) arrays

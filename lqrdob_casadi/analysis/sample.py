@@ -19,6 +19,7 @@ from ..symbolic import plant_function
 
 __all__ = [
     "sample_function",
+    "plant_parameters",
     "rk4_function",
     "default_substeps",
     "sample_data",
@@ -47,14 +48,34 @@ def default_substeps(axis: Axis, Ts: float) -> int:
     return max(DEFAULT_SUBSTEPS, int(np.ceil(Ts * lam / H_LAMBDA_MAX)))
 
 
-def _rk4_substep(axis: Axis, h: float, x, u, d, W, F):
-    """One RK4 step of length ``h``; ``d, W, F`` hold the start, middle and end stage values."""
-    plant = plant_function(axis)
+def _rk4_substep(plant, h: float, x, u, d, W, F):
+    """One RK4 step of length ``h`` of ``plant(x, u, d, w, F) -> xdot``; ``d, W, F`` hold the start,
+    middle and end stage values."""
     k1 = plant(x, u, d[0], W[:, 0], F[0])
     k2 = plant(x + h / 2 * k1, u, d[1], W[:, 1], F[1])
     k3 = plant(x + h / 2 * k2, u, d[1], W[:, 1], F[1])
     k4 = plant(x + h * k3, u, d[2], W[:, 2], F[2])
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def plant_parameters(plant: Axis) -> np.ndarray:
+    """The plant's matrices as the data ``q`` of a loop whose plant is data (:func:`sample_function`)."""
+    return np.concatenate(
+        [plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")]
+    )
+
+
+def _plant_of(q, n: int, nw: int):
+    """``plant(x, u, d, w, F) -> xdot`` with its matrices read from the data ``q``."""
+    A1 = ca.reshape(q[: n * n], n, n)
+    DE = ca.reshape(q[n * n : 2 * n * n], n, n)
+    B1 = q[2 * n * n : 2 * n * n + n]
+    Dw = ca.reshape(q[2 * n * n + n :], n, nw)
+
+    def plant(x, u, d, w, F):
+        return ca.mtimes(A1, x) + ca.mtimes(DE, F * x) + B1 * (u + d) + ca.mtimes(Dw, w)
+
+    return plant
 
 
 def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
@@ -79,17 +100,22 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
 
 
-def _rk4_unrolled(axis: Axis, Ts: float, substeps: int) -> ca.Function:
-    """:func:`rk4_function` with every sub-step written out (SX)."""
+def _rk4_unrolled(axis: Axis, Ts: float, substeps: int, *, plant_as_data: bool = False) -> ca.Function:
+    """:func:`rk4_function` with every sub-step written out (SX); with ``plant_as_data`` the plant's
+    matrices are a sixth input ``q`` (:func:`plant_parameters`) instead of constants."""
     nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
     h = Ts / substeps
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
     d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
+    q = ca.SX.sym("q", plant_parameters(axis).size)
+    plant = _plant_of(q, nx, nw) if plant_as_data else plant_function(axis)
     W = ca.reshape(w, S, nw).T  # column i: w at stage time i
     xi = x
     for j in range(substeps):
         a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
-        xi = _rk4_substep(axis, h, xi, u, d[a:b], W[:, a:b], F[a:b])
+        xi = _rk4_substep(plant, h, xi, u, d[a:b], W[:, a:b], F[a:b])
+    if plant_as_data:
+        return ca.Function("rk4q", [x, u, d, w, F, q], [xi], ["x", "u", "d", "w", "F", "q"], ["x_next"])
     return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
 
 
@@ -105,7 +131,9 @@ def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     h = Ts / substeps
     xu, st = ca.SX.sym("xu", nx + 1), ca.SX.sym("stage", 3 * (2 + nw))
     x, u = xu[:nx], xu[nx]
-    x_next = _rk4_substep(axis, h, x, u, st[0:3], ca.reshape(st[3 : 3 + 3 * nw], nw, 3), st[3 + 3 * nw :])
+    x_next = _rk4_substep(
+        plant_function(axis), h, x, u, st[0:3], ca.reshape(st[3 : 3 + 3 * nw], nw, 3), st[3 + 3 * nw :]
+    )
     one = ca.Function("rk4_substep", [xu, st], [ca.vertcat(x_next, u)])
     fold = one.fold(substeps)  # the final accumulator only
     # The Function's own inputs are MX (a fold is an MX node), the sub-step's above SX.
@@ -134,37 +162,61 @@ def layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, Any]:
 
 
 def sample_function(
-    axis: Axis, step: ca.Function, Ts: float, *, substeps: int, delay: int, noise: bool, n_p: int = 0
+    axis: Axis,
+    step: ca.Function,
+    Ts: float,
+    *,
+    substeps: int,
+    delay: int,
+    noise: bool,
+    n_p: int = 0,
+    plant_as_data: bool = False,
 ) -> ca.Function:
     """One sample of the loop: ``sample(acc, data) -> (acc_next, y)``.
 
     ``acc = (x, s, u_prev, p)`` is the plant state, the controller state, the last computed control
     and the step's parameter vector (``n_p`` entries, carried through unchanged, so that one
     compiled loop serves every design of the same axis); ``data`` is the sample's input column
-    (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded.
+    (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded. The
+    step reads the first ``step.size1_in(0)`` states of the plant (a driver lag it was not designed
+    for is a state it does not measure).
+
+    With ``plant_as_data`` (the robustness sweep: one compiled loop for every drawn plant) ``acc``
+    also carries, after ``p`` and unchanged, the plant's matrices ``q`` (:func:`plant_parameters`,
+    of ``axis``' shape), a gain on ``F`` and the plant's latency (``> 0.5``: one sample), and
+    ``delay`` is ignored; its sub-steps are written out, at most :data:`UNROLL_MAX`.
     """
     nx, nw = axis.nx, axis.nw
-    ns = step.size1_in(2)
+    ns, n_meas = step.size1_in(2), step.size1_in(0)
     lay = layout(nx, nw, substeps, noise)
     folded = substeps > UNROLL_MAX
-    rk4 = _rk4_folded(axis, Ts, substeps) if folded else rk4_function(axis, Ts, substeps)
+    if folded and plant_as_data:
+        raise ValueError(
+            f"a loop with the plant as data writes its sub-steps out: at most {UNROLL_MAX}, not {substeps}"
+        )
+    rk4 = _rk4_folded(axis, Ts, substeps) if folded else _rk4_unrolled(axis, Ts, substeps, plant_as_data=plant_as_data)
+    n_q = plant_parameters(axis).size + 2 if plant_as_data else 0
     # MX keeps the folded sub-steps a loop. The stubs type SX and MX expressions apart; this code is
     # the same for both, so the symbols are untyped (Any) rather than cast at every use.
     sym: Any = ca.MX if folded else ca.SX
-    acc, data = sym.sym("acc", nx + ns + 1 + n_p), sym.sym("data", lay["size"])
-    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[nx + ns + 1 :]
+    acc, data = sym.sym("acc", nx + ns + 1 + n_p + n_q), sym.sym("data", lay["size"])
+    k = nx + ns + 1
+    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[k : k + n_p]
     x_meas = x + data[lay["noise"]] if noise else x
-    args = [x_meas, data[lay["r"]], s] + ([p] if n_p else [])
+    args = [x_meas[:n_meas], data[lay["r"]], s] + ([p] if n_p else [])
     u, s_next, d_hat, u_raw = step(*args)
-    u_applied = u_prev if delay else u
-    if folded:
-        x_next = rk4(x, u_applied, data[lay["stages"]])
+    if plant_as_data:
+        q, gain, late = acc[k + n_p : k + n_p + n_q - 2], acc[k + n_p + n_q - 2], acc[k + n_p + n_q - 1]
+        u_applied = ca.if_else(late > 0.5, u_prev, u)
+        x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], gain * data[lay["F"]], q)
+    elif folded:
+        x_next = rk4(x, u_prev if delay else u, data[lay["stages"]])
     else:
-        x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], data[lay["F"]])
+        x_next = rk4(x, u_prev if delay else u, data[lay["d"]], data[lay["w"]], data[lay["F"]])
     return ca.Function(
         "lqrdob_sample",
         [acc, data],
-        [ca.vertcat(x_next, s_next, u, p), ca.vertcat(x, s, u, u_raw, d_hat)],
+        [ca.vertcat(x_next, s_next, u, acc[k:]), ca.vertcat(x, s, u, u_raw, d_hat)],
         ["acc", "data"],
         ["acc_next", "y"],
     )

@@ -30,12 +30,11 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from ..controllers.base import Setpoint
-from ..controllers.discrete import DiscreteController
-from ..errors import ScenarioError
+from .._cache import Cache
+from ..controllers.base import Controller, Setpoint
+from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.scenario import Scenario
-from ..symbolic import controller_parameters, controller_step
 from .result import SimResult
 from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)
     DEFAULT_SUBSTEPS,
@@ -50,7 +49,7 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
 )
 
 if TYPE_CHECKING:
-    from ..controllers.base import Competitor
+    from ..controllers.base import Controller
 
 __all__ = [
     "SimResult",
@@ -138,79 +137,88 @@ def _noise(scenario: Scenario, n: int) -> np.ndarray:
     return rng.standard_normal((n, len(scenario.noise_std))) * np.asarray(scenario.noise_std)
 
 
-def _step_and_parameters(controller: DiscreteController | Competitor, step: ca.Function | None):
-    """The step to run and its parameter vector (empty for a step without the ``p`` input)."""
-    if not isinstance(controller, DiscreteController):  # a competitor: its own step, gains folded in
-        step = controller.step_function() if step is None else step
-    elif step is None:
-        # The parametric step is controller_step with the gains as data instead of folded constants.
-        return controller_step(controller, parametric=True), controller_parameters(controller)
-    if step.n_in() == 4 and isinstance(controller, DiscreteController):
-        return step, controller_parameters(controller)
+def step_and_parameters(controller: Controller, step: ca.Function | None):
+    """The step to run and its parameter vector (empty for a step without the ``p`` input).
+
+    A controller whose step takes its numbers as data (:meth:`Controller.parameters`) runs its
+    parametric step, so one compiled loop serves every gain; any other runs its own step.
+    """
+    p = controller.parameters()
+    if step is None:
+        return (controller.step_function(parametric=True), p) if p is not None else (controller.step_function(), _NONE)
+    if step.n_in() == 4 and p is not None:
+        return step, p
     if step.n_in() != 3 or step.n_out() != 4:
-        raise ValueError(
+        raise ConfigError(
             f"step must map (x, r, s[, p]) to (u, s_next, d_hat, u_raw); "
             f"got {step.n_in()} inputs and {step.n_out()} outputs"
         )
-    return step, np.zeros(0)
+    return step, _NONE
 
 
-# Built (and compiled) loops of the default step, by everything they depend on: the plant, Ts, the
-# integrator, the options and the length, but not the gains (which are data).
-_LOOPS: dict[tuple, tuple[ca.Function, bool]] = {}
-_MAX_LOOPS = 8
+_NONE = np.zeros(0)
 
 
-def _loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache_dir, *, reuse):
+# Built (and compiled) loops, by everything they depend on: the plant (or only its shape, when it is
+# data), the step (only its shape, when its numbers are data), Ts, the integrator, the options and
+# the length. Building one costs seconds; a run costs milliseconds.
+LOOPS: Cache[tuple[ca.Function, bool]] = Cache("compiled simulation loops", 16)
+
+
+def loop(axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache_dir, *, plant_as_data=False):
     """The run Function, whether it is compiled, and the seconds spent compiling it now."""
+    args = (axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache_dir, plant_as_data)
+    if not _is_expression(step):  # an External (software in the loop): nothing to know it by
+        return _build_loop(*args, stacklevel=4)
+    if plant_as_data:
+        plant_key: tuple = (axis.nx, axis.nw)
+    else:
+        plant_key = tuple(np.asarray(m, float).tobytes() for m in (axis.A1, axis.B1, axis.D2, axis.E1, axis.Dw))
+    # A parametric step is known by its shape (its numbers are data); any other by its expressions.
+    step_key = (step.size1_in(0), step.size1_in(2), n_p) if n_p else step.serialize()
+    key = (plant_key, plant_as_data, step_key, Ts, substeps, delay, noise, n_blocks, compiled, str(cache_dir))
+    built: tuple = ()
+
+    def make():
+        nonlocal built
+        built = _build_loop(*args, stacklevel=6)  # under make and Cache.get
+        return built[:2]
+
+    run, use_c = LOOPS.get(key, make)
+    return run, use_c, built[2] if built else 0.0
+
+
+def _build_loop(
+    axis, step, n_p, Ts, substeps, delay, noise, n_blocks, compiled, cache_dir, plant_as_data, *, stacklevel
+):
+    """Build (and compile) the run; ``stacklevel`` makes a warning point at the caller of ``simulate``."""
     from .._build import c_compiler, compile_function
 
-    key = None
-    if reuse:
-        mats = tuple(np.asarray(m, float).tobytes() for m in (axis.A1, axis.B1, axis.D2, axis.E1, axis.Dw))
-        # The step's state size tells its structure apart (ns grows by u_prev for a delay design).
-        key = (
-            mats,
-            axis.nx,
-            axis.nw,
-            step.size1_in(2),
-            n_p,
-            Ts,
-            substeps,
-            delay,
-            noise,
-            n_blocks,
-            compiled,
-            str(cache_dir),
-        )
-        if key in _LOOPS:
-            return (*_LOOPS[key], 0.0)
-    sample = sample_function(axis, step, Ts, substeps=substeps, delay=delay, noise=noise, n_p=n_p)
+    sample = sample_function(
+        axis, step, Ts, substeps=substeps, delay=delay, noise=noise, n_p=n_p, plant_as_data=plant_as_data
+    )
     run = block_function(sample, BLOCK).mapaccum("lqrdob_sim", n_blocks)
-    use_c, compile_s = compiled, 0.0
+    use_c = compiled
     if compiled and not _is_expression(step):
         warnings.warn(
             "the step is not a CasADi expression (e.g. an External): the loop runs in the VM",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=stacklevel,
         )
         use_c = False
     elif compiled and c_compiler() is None:
-        warnings.warn("no C compiler found: the simulation runs in CasADi's VM", RuntimeWarning, stacklevel=3)
+        warnings.warn("no C compiler found: the simulation runs in CasADi's VM", RuntimeWarning, stacklevel=stacklevel)
         use_c = False
+    compile_s = 0.0
     if use_c:
         built = compile_function(run, cache_dir=cache_dir)
         run, compile_s = built.function, built.compile_s
-    if key is not None:
-        if len(_LOOPS) >= _MAX_LOOPS:
-            _LOOPS.pop(next(iter(_LOOPS)))
-        _LOOPS[key] = (run, use_c)
     return run, use_c, compile_s
 
 
 def simulate(
     axis: Axis,
-    controller: DiscreteController | Competitor,
+    controller: Controller,
     scenario: Scenario,
     *,
     step: ca.Function | None = None,
@@ -224,14 +232,14 @@ def simulate(
     ----------
     axis : Axis
         The plant as it is (with its uncertainty; the controller only knows the nominal model).
-    controller : DiscreteController
-        The numbers of the step (``design.controller``).
+    controller : Controller
+        DOB-LQR (``design.controller``) or any other family's controller.
     scenario : Scenario
     step : casadi.Function, optional
         The controller step, ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` (or with a fourth input
-        ``p``, fed :func:`~lqrdob_casadi.symbolic.controller_parameters`). Default:
-        ``controller_step(controller, parametric=True)``, whose loop is built and compiled once for
-        every design of the same axis. A compiled C step (software in the loop) can be given here;
+        ``p``, fed ``controller.parameters()``). Default: the controller's own step, parametric where
+        it can be (DOB-LQR), whose loop is then built and compiled once for every design of the same
+        axis. A compiled C step (software in the loop) can be given here;
         a step that CasADi cannot generate (an External) runs the loop in the VM.
     substeps : int, optional
         RK4 steps per sample; default :func:`default_substeps` (2 for the paper's axis).
@@ -246,14 +254,12 @@ def simulate(
     SimResult
     """
     t0 = time.perf_counter()
-    if not isinstance(controller, DiscreteController):
-        scenario = controller.follow(scenario)  # a competitor follows the reference model's output
+    scenario = controller.follow(scenario)  # a competitor follows the reference model's output; DOB-LQR its own
     Ts, nx = controller.Ts, axis.nx
     substeps = default_substeps(axis, Ts) if substeps is None else substeps
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1; got {substeps!r}")
-    reuse = step is None and isinstance(controller, DiscreteController)  # gains as data: one loop for all
-    step, p = _step_and_parameters(controller, step)
+        raise ConfigError(f"substeps must be an integer >= 1; got {substeps!r}")
+    step, p = step_and_parameters(controller, step)
     check_run_length(axis, scenario, Ts, ns=step.size1_in(2), substeps=substeps)
     t = time_grid(scenario, Ts)
     n = t.size
@@ -266,8 +272,8 @@ def simulate(
     # The last block (and chunk) runs past the duration; its extra samples are dropped.
     n_run = n_chunks * chunk * BLOCK
     noise = _noise(scenario, n_run) if scenario.has_noise else None
-    run, use_c, compile_s = _loop(
-        axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, chunk, compiled, cache_dir, reuse=reuse
+    run, use_c, compile_s = loop(
+        axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, chunk, compiled, cache_dir
     )
     build_s = time.perf_counter() - t0 - compile_s
 
@@ -283,7 +289,7 @@ def simulate(
         t1 = time.perf_counter()
         acc = evaluate_run(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1
-    return _result(
+    return result(
         axis,
         controller,
         scenario,
@@ -326,7 +332,12 @@ def record_state(controller, s: np.ndarray, scenario: Scenario, t: np.ndarray) -
     return (scenario.r.states(t) if isinstance(scenario.r, Setpoint) else xr), sigma
 
 
-def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
+def result(axis, controller, scenario, t, y, noise, *, C1_ref=None, F_gain: float = 1.0, **info) -> SimResult:
+    """The :class:`SimResult` of a run's recorded rows ``y = (x, s, u, u_raw, d_hat)``.
+
+    ``axis`` is the plant run (its ``C1`` gives ``z``); ``C1_ref`` the position of the controller's
+    own axis (``z_r``; default the plant's), for a plant with states the design does not have.
+    """
     nx = axis.nx
     n = t.size
     ns = y.shape[1] - nx - 3
@@ -334,8 +345,10 @@ def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
     xr, sigma = record_state(controller, s, scenario, t)
     u, u_raw, d_hat = y[:, nx + ns], y[:, nx + ns + 1], y[:, nx + ns + 2]
     x_meas = x + noise[:n] if noise is not None else x.copy()
-    u_applied = np.concatenate([[0.0], u[:-1]]) if scenario.delay else u.copy()
+    delay = info.pop("delay", scenario.delay)
+    u_applied = np.concatenate([[0.0], u[:-1]]) if delay else u.copy()
     C1 = axis.C1[0]
+    C1r = C1 if C1_ref is None else np.asarray(C1_ref)[0]
     return SimResult(
         t=t,
         x=x,
@@ -344,15 +357,15 @@ def _result(axis, controller, scenario, t, y, noise, **info) -> SimResult:
         xr=xr,
         sigma=sigma,
         z=x @ C1,
-        z_r=xr @ C1,
+        z_r=xr @ C1r,
         r=scenario.r(t),
         d=scenario.d(t),
         w=np.column_stack([sig(t) for sig in scenario.w]),
-        F=scenario.F(t),
+        F=F_gain * scenario.F(t),
         d_hat=d_hat,
         u=u,
         u_raw=u_raw,
         u_applied=u_applied,
-        delay=scenario.delay,
+        delay=delay,
         **info,
     )

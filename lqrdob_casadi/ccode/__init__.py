@@ -2,14 +2,14 @@
 
 ``generate(design, dir)`` writes ``<prefix>.h/.c``: the wrapper with, as a ``static`` function of
 the same file, CasADi's code of :func:`lqrdob_casadi.symbolic.controller_step` (or of a jitter
-competitor's step: ``generate(controller_target(config, "pid"), dir)``), rendered by Jinja2
+competitor's step: ``generate(as_target(choose(config, "pid")), dir)``), rendered by Jinja2
 from ``templates/controller.in.c|h`` and one context (:func:`context`), plus the golden vectors (the project's
 simulator on the config's scenario); :func:`sil.compiled_step` compiles the same sources and returns
 them as a ``casadi.Function`` with the signature of the step.
 """
 
 from .generate import REALS, CodegenOptions, GeneratedCode, context, design_hash, generate, render
-from .target import Target, controller_target
+from .target import Target, as_target, target_of
 
 __all__ = [
     "REALS",
@@ -18,7 +18,8 @@ __all__ = [
     "Target",
     "compiled_step",
     "context",
-    "controller_target",
+    "as_target",
+    "target_of",
     "design_hash",
     "generate",
     "render",

@@ -14,15 +14,14 @@ import casadi as ca
 import numpy as np
 
 from .._digits import significant
-from ..controllers.discrete import DiscreteController
 from ..errors import CodegenError, ConfigError
-from ..symbolic import parameter_layout
+from ..modes import Real
 from .bound import magnitude_bound
 from .core import CoreSource, c_literal
 from .options import ARMED_WORD, FAULT_DOWN, FAULT_UP, TARGETS, X_MAX_FACTOR, CodegenOptions
-from .target import PARAMETER_DOCS, Target, u_limit
+from .target import Target, u_limit
 
-__all__ = ["context", "casadi_int_type", "state_units", "PARAMETER_DOCS"]
+__all__ = ["context", "casadi_int_type", "state_units"]
 
 # The margin kept below the largest real: the bound on every number the step computes from rest
 # must stay a thousand times below it, so rounding in the bound itself cannot matter.
@@ -138,7 +137,7 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str, x_ma
     p = 0.0 if params is None else np.where(np.isfinite(params), np.abs(params), 0.0)
     bounds = {"x": xb if xb.size > 1 else float(xb[0]), "r": input_max, "s": 0.0, "p": p}
     bound = magnitude_bound(step, [bounds[step.name_in(i)] for i in range(step.n_in())])
-    real_max = float(np.finfo(np.float32 if real == "float" else np.float64).max)
+    real_max = float(np.finfo(np.float32 if real == Real.FLOAT else np.float64).max)
     if not bound < OVERFLOW_MARGIN * real_max:
         raise CodegenError(
             f"input_max = {input_max:g} is too large for real = {real}: a step from rest could overflow "
@@ -147,20 +146,12 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str, x_ma
 
 
 def _rearm(ctrl, lit) -> dict | None:
-    """The numbers of a bumpless re-arm of the DOB-LQR (None for a competitor): ``g`` and ``L``.
-
-    ``g = Gamma' (Phi - I) / (Gamma' Gamma)``: the least-squares disturbance that holds the plant at
-    ``x`` under ``u_applied`` is ``d = -g x - u_applied`` (exact at rest), and the observer starts
-    there, ``sigma = d - L x``.
-    """
-    if not isinstance(ctrl, DiscreteController):
+    """The numbers of a bumpless re-arm (:meth:`Controller.bumpless_start`), as literals; None without one."""
+    start = ctrl.bumpless_start()
+    if start is None:
         return None
-    gam = np.asarray(ctrl.Gamma, float).reshape(-1)
-    gg = float(gam @ gam)
-    if not gg > 0:
-        raise CodegenError("Gamma is zero: the plant has no input, and no controller can be generated for it")
-    g = gam @ np.asarray(ctrl.Phi_minus_I, float) / gg
-    return {"g": [lit(float(v)) for v in g], "L": [lit(float(v)) for v in np.asarray(ctrl.L, float).reshape(-1)]}
+    g, L = start
+    return {"g": [lit(float(v)) for v in g], "L": [lit(float(v)) for v in L]}
 
 
 def _blocks(layout, values, lit):
@@ -194,11 +185,7 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
     def lit(v: float) -> str:
         return c_literal(v, real) if math.isfinite(v) else f"{P}_REAL_MAX"
 
-    params = (
-        _blocks([(n, r, c, PARAMETER_DOCS[n]) for n, (r, c) in parameter_layout(nx)], values, lit)
-        if values is not None
-        else []
-    )
+    params = _blocks(target.constants, values, lit) if values is not None else []
     safe = float(options.safe_output)
     if not abs(safe) <= u_max:
         raise ConfigError(
@@ -227,7 +214,7 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "target": options.target,
         "target_flags": TARGETS[options.target].flags,
         "target_fpu": TARGETS[options.target].fpu,
-        "real_max": "FLT_MAX" if real == "float" else "DBL_MAX",
+        "real_max": "FLT_MAX" if real == Real.FLOAT else "DBL_MAX",
         "params": bool(options.params),
         "delay": int(ctrl.delay),
         "nx": nx,

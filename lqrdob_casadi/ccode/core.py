@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import CodegenError
+from ..modes import Real
 
 __all__ = ["CoreSource", "Slot", "generate_core", "c_literal", "slots"]
 
@@ -112,10 +113,10 @@ def c_literal(v: float, real: str) -> str:
     v = float(v)
     if not np.isfinite(v):
         raise CodegenError(f"cannot write {v!r} as a C constant; only finite numbers are emitted as literals")
-    text = repr(v) if real == "double" else str(np.float32(v))
+    text = repr(v) if real == Real.DOUBLE else str(np.float32(v))
     if not any(c in text for c in ".e"):
         text += ".0"
-    return text + ("f" if real == "float" else "")
+    return text + ("f" if real == Real.FLOAT else "")
 
 
 def slots(f: ca.Function) -> tuple[tuple[Slot, ...], tuple[Slot, ...]]:
@@ -241,7 +242,7 @@ def _check(body: str, name: str, real: str) -> None:
     for ln in body.replace("out->", "out.").splitlines():
         if ("?" in ln or "!" in ln or "<" in ln or ">" in ln) and not re.search(r"\? \S+ : \S+\);$", ln):
             raise CodegenError(f"{name}: a comparison the rewrites do not know: {ln.strip()!r}")
-    if real == "float":
+    if real == Real.FLOAT:
         loose = [m.group(0) for m in _FLOAT_TOKEN.finditer(body) if not m.group(3)]
         if loose:
             raise CodegenError(

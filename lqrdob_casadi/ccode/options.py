@@ -7,9 +7,9 @@ import re
 from dataclasses import dataclass
 
 from ..errors import ConfigError
+from ..modes import Real
 
 __all__ = [
-    "CONTROLLERS",
     "REALS",
     "VECTORS",
     "INPUT_MAX",
@@ -24,7 +24,7 @@ __all__ = [
     "CodegenOptions",
 ]
 
-REALS = ("double", "float")
+REALS = tuple(r.value for r in Real)
 
 
 @dataclass(frozen=True)
@@ -45,16 +45,14 @@ class Processor:
 # M4F: single-precision FPU only, so float (double would be soft-float: __aeabi_d* calls, 1,364 B and a
 # 104 B stack for the paper's step, issue 21). M7: the double-precision FPU of fpv5-d16.
 TARGETS = {
-    "host": Processor("host", "double", "", ""),
+    "host": Processor("host", Real.DOUBLE, "", ""),
     "cortex-m4f": Processor(
-        "cortex-m4f", "float", "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard", "fpv4-sp-d16"
+        "cortex-m4f", Real.FLOAT, "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard", "fpv4-sp-d16"
     ),
     "cortex-m7": Processor(
-        "cortex-m7", "double", "-mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard", "fpv5-d16"
+        "cortex-m7", Real.DOUBLE, "-mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard", "fpv5-d16"
     ),
 }
-# The names `lqrdob codegen --controller` takes, and the family (design.competitors.FAMILIES) each is.
-CONTROLLERS = {"dob-lqr": "DOB-LQR", "pid": "PID", "adrc": "ADRC", "lqg": "LQG"}
 VECTORS = "vectors.csv"
 _PREFIX = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 # Default plausibility bound on |x_i| and |r|, in the units of the state (rad, rad/s on the paper's
@@ -141,7 +139,7 @@ class CodegenOptions:
             object.__setattr__(self, "real", TARGETS[self.target].real)  # frozen: set once, here
         if self.real not in REALS:
             raise ConfigError(f"real must be one of {list(REALS)}; got {self.real!r}")
-        if self.target == "cortex-m4f" and self.real == "double":
+        if self.target == "cortex-m4f" and self.real == Real.DOUBLE:
             raise ConfigError(
                 "real = double on target cortex-m4f is software floating point (its FPU is single precision: "
                 "__aeabi_d* calls, twice the code and a 104 B stack); expected real = float (--real float) "

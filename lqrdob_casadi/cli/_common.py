@@ -42,11 +42,11 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_controller_arguments(p: argparse.ArgumentParser) -> None:
     """--controller and --knob: which controller of the config (the DOB-LQR design or a competitor)."""
-    from ..ccode.options import CONTROLLERS
+    from ..modes import Family
 
     p.add_argument(
         "--controller",
-        choices=tuple(CONTROLLERS),
+        choices=tuple(f.value for f in Family),
         default="dob-lqr",
         help="the config's DOB-LQR design (default), or the PID, ADRC or LQG of the jitter comparison",
     )

@@ -204,14 +204,14 @@ def _table(rows, lines_hz) -> list[str]:
 
 
 def run(args) -> int:
-    from ..ccode.target import controller_target
     from ..design.pipeline import design
     from ..loop.margins import loop_margins
+    from ..tuning.select import choose
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     config = load_config(args)
     d = design(config)
-    target = controller_target(config, args.controller, knob=args.knob, design=d)
+    target = choose(config, args.controller, knob=args.knob, design=d)
     a = loop_margins(target.axis, target.controller)
     s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
     weighting = _weighting(d) if target.controller is d.controller else None

@@ -104,8 +104,9 @@ def _require_limit(config, args) -> None:
 
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
-    from ..ccode.target import controller_target
+    from ..ccode.target import as_target
     from ..design.pipeline import design
+    from ..tuning.select import choose
 
     check_output_dir(args.output, "-o")
     # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test.
@@ -122,7 +123,7 @@ def run(args) -> int:
     config = load_config(args)
     _require_limit(config, args)
     d = design(config)
-    target = controller_target(config, args.controller, knob=args.knob, design=d)
+    target = as_target(choose(config, args.controller, knob=args.knob, design=d))
     as_designed = target.controller is d.controller  # the certified design, with its warnings
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)

@@ -10,6 +10,8 @@ import json
 import math
 from pathlib import Path
 
+from ..modes import FitModel
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -17,8 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("data", help="CSV with a header: frequency_hz,magnitude,phase_deg | frequency_hz,real,imag | t,u,y")
     p.add_argument(
         "--model",
-        choices=("auto", "tf2", "tf3"),
-        default="auto",
+        choices=tuple(m.value for m in FitModel),
+        default=FitModel.AUTO.value,
         help="tf2 = K/(s^2+as+b), tf3 = tf2/(Ts+1); auto: the lower BIC (default)",
     )
     p.add_argument("-o", "--output", metavar="TOML", help="write a complete config (the paper preset's other sections)")

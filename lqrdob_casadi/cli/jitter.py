@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 
+from ..modes import Family
 from ._common import add_config_arguments, add_progress_argument, knob_text, load_config, progress_reporter
 
 __all__ = ["DEFAULT_PRESET", "add_arguments", "run"]
@@ -42,7 +43,8 @@ def _table(cmp, config) -> str:
     units = f"{'':<26} {'':>18} {'(urad)':>10} {'(urad)':>10} {'(V)':>8} {'(V)':>8} {'(dB)':>8} {'(samp.)':>8}"
     rows = [head, units]
     for d in cmp.rows():
-        family = d.get("family") if d.get("family") in ("PID", "ADRC", "LQG") else "DOB-LQR"
+        # The JSON's family is the command-line name ("pid"); the printed gains are DOB-LQR's.
+        family = Family(d["family"]).label if d["family"] != "printed" else Family.DOB_LQR.label
         knob = knob_text(family, d["knob"], d["knob_name"], config, compact=True)
         rows.append(
             f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "
@@ -76,7 +78,7 @@ def run(args) -> int:
 
         figures = [str(p) for p in plot_jitter(cmp, args.plot)]
     best = cmp.best_tuned()
-    dob = next((r for r in cmp.runs if r.family == "DOB-LQR"), None)
+    dob = next((r for r in cmp.runs if r.family is Family.DOB_LQR), None)
     if args.json:
         out = {
             "name": config.name,

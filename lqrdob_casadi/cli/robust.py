@@ -144,9 +144,9 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
 
 def run(args) -> int:
     from ..analysis.robust.study import RobustInterrupted, make_job, run_robust, workers_default
-    from ..ccode.target import controller_target
     from ..design.pipeline import design
     from ..errors import ConfigError
+    from ..tuning.select import choose
 
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before the study: a bad path fails now, not after it
@@ -160,7 +160,7 @@ def run(args) -> int:
         spread = replace(spread, samples=args.samples)
     cfg = replace(cfg, robustness=spread)
     d = design(cfg)
-    target = controller_target(cfg, args.controller, knob=args.knob, design=d)
+    target = choose(cfg, args.controller, knob=args.knob, design=d)
     job = make_job(cfg, target.controller, simulate=not args.no_simulate)
     workers = args.workers or (1 if args.scheduler else workers_default())
     try:

@@ -180,8 +180,8 @@ def run(args) -> int:
     from ..analysis.compare import compare, format_table
     from ..analysis.performance import commanded_final_position, performance
     from ..analysis.simulate import check_run_length, simulate
-    from ..ccode.target import controller_target
     from ..design.pipeline import design
+    from ..tuning.select import choose
 
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
@@ -195,7 +195,7 @@ def run(args) -> int:
     with Progress("simulate", quiet=args.json) as progress:
         progress.phase("designing")
         d = design(cfg)
-        target = controller_target(cfg, args.controller, knob=args.knob, design=d)
+        target = choose(cfg, args.controller, knob=args.knob, design=d)
         step = None
         if args.step == "c":
             progress.phase("building the C step")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -30,7 +31,8 @@ import numpy as np
 from ..errors import ModelError
 from ..model.axis import Axis
 from ..model.sampling import zoh
-from .base import CDoc, Competitor, saturate
+from ..modes import Family
+from .base import CDoc, Controller, saturate
 
 __all__ = ["DEFAULT_OBSERVER_RATIO", "Adrc", "eso_matrices"]
 
@@ -47,7 +49,7 @@ def eso_matrices(wo: float, b0: float):
 
 
 @dataclass(frozen=True, eq=False)
-class Adrc(Competitor):
+class Adrc(Controller):
     """Linear ADRC with the ZOH of its ESO.
 
     Attributes
@@ -60,6 +62,8 @@ class Adrc(Competitor):
         ZOH of the ESO; ``Gamma_o[:, 0]`` per unit ``u``, ``Gamma_o[:, 1]`` per unit ``y``.
     C1 : (1, nx) array
     """
+
+    family: ClassVar[Family] = Family.ADRC
 
     wc: float
     wo: float

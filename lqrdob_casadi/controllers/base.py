@@ -1,7 +1,7 @@
-"""What every controller of the jitter comparison offers: the step the simulator runs, the state space
-the frequency analysis uses, and the loop settings they share.
+"""The Controller protocol: the step the simulator runs and the C generator generates, the state space
+the frequency analysis uses, and the loop settings every controller shares.
 
-A competitor is defined once, by its CasADi step ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` (the
+A controller is defined once, by its CasADi step ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` (the
 signature of :func:`lqrdob_casadi.symbolic.controller_step`). Its state space is *derived* from that
 step, as the Jacobians of the step without saturation at ``r = 0``, so the loop that is analysed is
 the loop that is simulated and there is no second transcription to drift:
@@ -24,7 +24,9 @@ from typing import ClassVar, NamedTuple
 import casadi as ca
 import numpy as np
 
-__all__ = ["CDoc", "Competitor", "Setpoint", "saturate"]
+from ..modes import Family
+
+__all__ = ["CDoc", "Controller", "Setpoint", "saturate"]
 
 
 def saturate(u_raw, u_max: float, enabled: bool = True):
@@ -40,12 +42,14 @@ class CDoc(NamedTuple):
     ``state``: ``(macro, size, doc, unit kind[, symbol])`` per block of ``s`` (kinds ``"u"``, ``"y"``,
     ``"y/s"``, ``"y/s^2"``, ``"x"``; the symbol is the block's name in the law, default the macro in
     lower case); ``law``: the step's equations, a line each, ``{sat}`` for the limit's line;
-    ``constants``: ``(name, rows, cols, doc)`` of the numbers folded into the code.
+    ``constants``: ``(name, rows, cols, doc)`` of the numbers folded into the code (or, for a
+    parametric step, of its parameter vector); ``notes``: more lines for the source's comment.
     """
 
     state: tuple[tuple, ...]
     law: tuple[str, ...]
     constants: tuple[tuple[str, int, int, str], ...]
+    notes: tuple[str, ...] = ()
 
 
 U_PREV = ("U_PREV", 1, "the control computed last sample, applied over this one", "u")
@@ -53,8 +57,12 @@ U_PREV_LAW = "u_prev' = u                                    (the caller applies
 
 
 @dataclass(frozen=True, eq=False)
-class Competitor:
-    """Base of the jitter comparison's controllers (subclasses are frozen dataclasses).
+class Controller:
+    """Base of every controller: DOB-LQR (:class:`~.doblqr.DobLqr`) and the families it is compared with.
+
+    Subclasses are frozen dataclasses that define the law (``_step``), its state's size (``nc``),
+    their :attr:`family` and how the generated C describes them (``_c_doc``); everything else (the
+    step Function, the state space, the setpoint they follow) is derived here, once for all.
 
     Attributes
     ----------
@@ -85,6 +93,22 @@ class Competitor:
     knob: float | None
     knob_name: str
     reference: tuple[np.ndarray, np.ndarray] | None = field(default=None, kw_only=True, repr=False)
+    family: ClassVar[Family]
+
+    def parameters(self) -> np.ndarray | None:
+        """The numbers a parametric step takes as data (``step_function(parametric=True)``), or None.
+
+        None: the gains are folded into the step's expressions (every family but DOB-LQR).
+        """
+        return None
+
+    def bumpless_start(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(g, L)`` of a bumpless (re)start of the estimator from a running plant, or None.
+
+        The generated C's ``rearm`` starts the estimate where the plant is held at ``x`` under the
+        applied control (:meth:`DobLqr.bumpless_start`); a family without one restarts from rest.
+        """
+        return None
 
     @property
     def nc(self) -> int:
@@ -102,16 +126,23 @@ class Competitor:
 
     def c_doc(self) -> CDoc:
         """The step in words for the generated C: the family's own blocks and law, with ``u_prev``."""
-        state, law, constants = self._c_doc()
+        doc = self._c_doc()
         if self.delay:
-            return CDoc((*state, U_PREV), (*law, U_PREV_LAW), constants)
-        return CDoc(state, law, constants)
+            return doc._replace(state=(*doc.state, U_PREV), law=(*doc.law, U_PREV_LAW))
+        return doc
 
     def _c_doc(self) -> CDoc:
         raise NotImplementedError
 
-    def step_function(self, *, saturated: bool = True, name: str | None = None) -> ca.Function:
-        """The controller step ``step(x, r, s) -> (u, s_next, d_hat, u_raw)`` (gains folded in)."""
+    def step_function(
+        self, *, saturated: bool = True, name: str | None = None, parametric: bool = False
+    ) -> ca.Function:
+        """The controller step ``step(x, r, s) -> (u, s_next, d_hat, u_raw)`` (gains folded in).
+
+        ``parametric`` (only where :meth:`parameters` is not None) adds the input ``p``.
+        """
+        if parametric:
+            raise TypeError(f"{type(self).__name__} folds its gains into its step; it has no parametric form")
         x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
         u, s_next, d_hat, u_raw = self._step(x, r, s, sat=saturated)
         fname = name or f"{type(self).__name__.lower()}_step"
@@ -119,8 +150,14 @@ class Competitor:
             fname, [x, r, s], [u, s_next, d_hat, u_raw], ["x", "r", "s"], ["u", "s_next", "d_hat", "u_raw"]
         )
 
-    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(Ac, Bc, Cc, Dc)`` from the measured ``x`` to the control at the plant input (``r = 0``, linear)."""
+    def state_space(self, *, reachable_only: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(Ac, Bc, Cc, Dc)`` from the measured ``x`` to the control at the plant input (``r = 0``, linear).
+
+        The Jacobians of the step without saturation. With ``reachable_only`` the states that ``x``
+        cannot reach (at ``r = 0``, DOB-LQR's reference model and ``r_prev``: autonomous, they drop
+        out of every transfer function) are left out; without it every state of ``s`` is kept, in
+        order (the loop whose every pole a certificate must see).
+        """
         x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
         u, s_next, _, _ = self._step(x, r, s, sat=False)
         jac = ca.Function(
@@ -130,10 +167,14 @@ class Competitor:
         )
         Ac, Bc, Cu, Du = (np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
         if self.delay:
-            Cc = np.zeros((1, self.ns))
-            Cc[0, -1] = 1.0
-            return Ac, Bc, Cc, np.zeros((1, self.nx))
-        return Ac, Bc, Cu.reshape(1, -1), Du.reshape(1, -1)
+            Cu = np.zeros((1, self.ns))
+            Cu[0, -1] = 1.0
+            Du = np.zeros((1, self.nx))
+        Cu, Du = Cu.reshape(1, -1), Du.reshape(1, -1)
+        if not reachable_only:
+            return Ac, Bc, Cu, Du
+        keep = _reachable(Ac, Bc)
+        return Ac[np.ix_(keep, keep)], Bc[keep], Cu[:, keep], Du
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""
@@ -155,10 +196,20 @@ class Competitor:
         return dataclasses.replace(scenario, r=Setpoint.of(r, *self.reference, self.Ts))
 
 
+def _reachable(Ac: np.ndarray, Bc: np.ndarray) -> np.ndarray:
+    """Indices of the states that the input reaches through the structure of ``(Ac, Bc)``, in order."""
+    reached = np.any(Bc != 0.0, axis=1)
+    while True:
+        grown = reached | np.any(Ac[:, reached] != 0.0, axis=1)
+        if np.array_equal(grown, reached):
+            return np.flatnonzero(reached)
+        reached = grown
+
+
 @dataclass(frozen=True)
 class Setpoint:
     """The sampled reference model ``xr+ = Phi_r xr + Gamma_r r_k`` from rest, its position ``xr[0]`` held
-    over each sample: the setpoint a competitor follows (:meth:`Competitor.follow`).
+    over each sample: the setpoint a competitor follows (:meth:`Controller.follow`).
 
     ``states(t)`` is the whole ``xr`` at the samples: what DOB-LQR's own reference state is.
     """

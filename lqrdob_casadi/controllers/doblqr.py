@@ -1,59 +1,317 @@
-"""The paper's DOB-LQR in the comparison's protocol: the project's own step and state space.
+"""The controller as it runs at ``Ts``: its numbers, and its closed loop with the sampled plant.
 
-The step is :func:`lqrdob_casadi.symbolic.controller_step` and the state space
-:func:`lqrdob_casadi.loop.frequency.controller_state_space`, both of the
-:class:`~lqrdob_casadi.controllers.discrete.DiscreteController`; this wrapper only adds the knob. The
-knob is a scale ``rho`` on the LQR weight ``R``: ``K`` from the sampled Riccati equation with
-``(Q, rho R)`` (the sampled LMI's nominal optimum; the certified LMI design of the ``paper`` preset
-differs from it by 0.03 %), the observer ``L`` kept as designed.
+One sample of the controller (the definition that :mod:`lqrdob_casadi.symbolic` turns into a CasADi
+Function and, from there, into C) is, with the controller state ``s = (e_r, sigma, r_prev)``:
+
+    xr      = e_r + M_r r_prev                             reference state (eq. 7, exact ZOH)
+    d_hat   = sigma + L x                                  observer output (eq. 25)
+    u       = sat(K1 xr + K2 r + K (x - xr) - d_hat)       eq. (13), (14), (18)
+    sigma'  = sigma - (L (Phi - I) x + L Gamma (u + d_hat)) discrete observer on the ZOH plant
+    e_r'    = e_r + ((Phi_r - I) e_r + Phi_r M_r (r_prev - r))
+    r_prev' = r
+
+With ``delay = 1`` (``u`` computed from ``x_k`` is applied over ``[t_k+1, t_k+2)``) the state also
+holds ``u_prev``, the control being applied now, and the step acts on the state it predicts:
+
+    x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      x at the next sample
+    xr_next = e_r' + M_r r                                 xr at the next sample
+    u       = sat(K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat)
+    sigma'  = sigma - (L (Phi - I) x + L Gamma (u_prev + d_hat))   fed the control applied now
+
+so the nominal loop is the undelayed one shifted by a sample, the prediction error being
+``Gamma e_d``. The same gains serve; without the prediction a near-deadbeat sampled gain loses its
+margin to one sample of delay (docs/reproduction.md).
+
+The observer is eq. (25) written for the ZOH plant ``x+ = Phi x + Gamma (u + d)``: its error obeys
+``e_d+ = (1 - L Gamma) e_d + (d+ - d)`` exactly, the discrete twin of ``e_d' = -L B1 e_d + d'``, and
+it is fed the control actually applied (after saturation), so it cannot wind up.
+
+The reference model ``xr+ = Phi_r xr + Gamma_r r`` is kept as its deviation ``e_r = xr - M_r r_prev``
+from the equilibrium ``M_r r`` (``M_r = (I - Phi_r)^-1 Gamma_r``), which is algebraically the same
+recursion. The deviation decays to zero, so single precision keeps its small per-sample changes;
+``xr`` itself sits near ``M_r r`` where half an ulp of float is larger than the last steps of its
+approach, and stalls there (a 1e-5 dead band on the paper's axis). Updates are formed as increments
+(``Phi - I``) before they are added, for the same reason.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import ClassVar
 
-import casadi as ca
 import numpy as np
 
-from .base import Competitor
-from .discrete import DiscreteController
+from .._digits import exact_affine, significant
+from .._validate import as_matrix
+from ..errors import CodegenError
+from ..model.axis import Axis, ReferenceModel
+from ..model.sampling import zoh
+from ..modes import Family
+from ..symbolic import controller_parameters, controller_step, parameter_layout
+from .base import CDoc, Controller
 
-__all__ = ["DobLqr"]
+__all__ = ["DobLqr", "discretize", "closed_loop_matrix"]
 
 
 @dataclass(frozen=True, eq=False)
-class DobLqr(Competitor):
-    """A DOB-LQR controller (:class:`DiscreteController`) with a name and a knob."""
+class DobLqr(Controller):
+    """The paper's controller: every number its step needs; built by :func:`discretize`, varied by :meth:`with_gains`.
 
-    controller: DiscreteController
+    The design's controller, the baselines and ablations, the jitter comparison's DOB-LQR rows, the
+    simulator's, the generated C's and the benchmarks' are each one of these, so the loop settings
+    ``Ts``, ``u_max`` and ``delay`` travel with the gains and no path can drop one. As every
+    :class:`~lqrdob_casadi.controllers.base.Controller`, its state space is its step's Jacobian;
+    unlike the other families its step can take its numbers as data (:meth:`parameters`), so one
+    compiled simulation or one generated C serves every gain.
+
+    Attributes
+    ----------
+    K1 : (1, nx) array
+    K2 : (1, 1) array
+    K : (1, nx) array
+    L : (1, nx) array
+    Phi_minus_I, Gamma : arrays
+        ZOH of the nominal plant, ``Phi - I`` and ``Gamma``.
+    Phi_r_minus_I, Gamma_r : arrays
+        ZOH of the reference model.
+    M_r : (nx, 1) array
+        Equilibrium of the sampled reference model per unit ``r``: ``(I - Phi_r)^-1 Gamma_r``.
+    Phi_r_M_r : (nx, 1) array
+        ``Phi_r M_r``.
+
+    The protocol's ``name``, ``Ts`` (s), ``u_max`` (``inf`` for none), ``delay`` (0 or 1 sample
+    from reading ``x`` to applying ``u``), ``nx`` and ``knob`` (the scale on ``[lqr] R`` of a tuned
+    row, None as designed) are the base class's.
+    """
+
+    K1: np.ndarray
+    K2: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+    Phi_minus_I: np.ndarray
+    Gamma: np.ndarray
+    Phi_r_minus_I: np.ndarray
+    Gamma_r: np.ndarray
+    M_r: np.ndarray
+    Phi_r_M_r: np.ndarray
+    family: ClassVar[Family] = Family.DOB_LQR
 
     @property
     def nc(self) -> int:
-        return self.controller.ns - self.delay
+        """``(e_r, sigma, r_prev)``: ``nx + 2`` entries, before ``u_prev`` (:attr:`ns`)."""
+        return self.nx + 2
 
-    def step_function(self, *, saturated: bool = True, name: str | None = None) -> ca.Function:
-        from ..symbolic import controller_step
+    def named(self, name: str, knob: float | None = None) -> DobLqr:
+        """The same controller under another ``name`` (a row of a table), at ``knob`` (its R scale)."""
+        return dataclasses.replace(self, name=name, knob=knob)
 
-        ctrl = self.controller
-        if not saturated:
-            ctrl = _replace(ctrl, u_max=np.inf)
-        return controller_step(ctrl, name=name or "lqrdob_step")
+    def step_function(self, *, saturated: bool = True, name: str | None = None, parametric: bool = False):
+        """:func:`lqrdob_casadi.symbolic.controller_step` of these numbers (``parametric``: fed as ``p``)."""
+        ctrl = self if saturated else dataclasses.replace(self, u_max=np.inf)
+        return controller_step(ctrl, parametric=parametric, name=name or "lqrdob_step")
 
-    def state_space(self):
-        from ..loop.frequency import controller_state_space
+    def parameters(self) -> np.ndarray:
+        """The numbers of the parametric step, :func:`~lqrdob_casadi.symbolic.controller_parameters`."""
+        return controller_parameters(self)
 
-        return controller_state_space(self.controller)
+    def bumpless_start(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(g, L)``, ``g = Gamma' (Phi - I) / (Gamma' Gamma)``: the observer's bumpless start.
 
-    def split_state(self, s):
-        return self.controller.split_state(s)
+        The least-squares disturbance that holds the plant at ``x`` under ``u_applied`` is
+        ``d = -g x - u_applied`` (exact at rest), and the observer starts there, ``sigma = d - L x``.
+        """
+        gam = np.asarray(self.Gamma, float).reshape(-1)
+        gg = float(gam @ gam)
+        if not gg > 0:
+            raise CodegenError("Gamma is zero: the plant has no input, and no controller can be generated for it")
+        return gam @ np.asarray(self.Phi_minus_I, float) / gg, np.asarray(self.L, float).reshape(-1)
 
-    @classmethod
-    def wrap(cls, name: str, controller: DiscreteController, knob: float | None = None) -> DobLqr:
-        c = controller
-        return cls(name, c.Ts, c.u_max, c.delay, c.nx, knob, "R scale", c)
+    def _step(self, x, r, s, *, sat: bool):
+        return tuple(self.step_function(saturated=sat)(x, r, s))
+
+    def _c_doc(self) -> CDoc:
+        nx = self.nx
+        state = (
+            ("E_R", nx, "e_r[0..NX-1]: reference model state minus its equilibrium, xr = e_r + M_r r_prev", "x"),
+            ("SIGMA", 1, "observer state, d_hat = sigma + L x", "u"),
+            ("R_PREV", 1, "the reference of the previous sample", "y"),
+        )
+        l_gamma = float((np.asarray(self.L, float) @ self.Gamma)[0, 0])
+        return CDoc(
+            state,
+            _DOB_LAW + (_DOB_LAW_DELAYED if self.delay else _DOB_LAW_NOW),
+            tuple((n, r, c, PARAMETER_DOCS[n]) for n, (r, c) in parameter_layout(nx)),
+            (f"L (Phi - I) and L Gamma = {l_gamma:.6g} are formed once, before they meet x (they are of order Ts).",),
+        )
+
+    def with_gains(self, *, K1=None, K2=None, K=None, L=None) -> DobLqr:
+        """The same controller (``Ts``, ``u_max``, ``delay``, sampled plant and reference model) with other gains.
+
+        For the ablations and baselines: e.g. ``ctrl.with_gains(L=0 * ctrl.L)`` is the loop without
+        its observer. None of the sampled matrices depends on a gain, so nothing is re-derived.
+
+        Parameters
+        ----------
+        K1 : (1, nx) array_like, optional
+        K2 : (1, 1) array_like, optional
+        K : (1, nx) array_like, optional
+        L : (1, nx) array_like, optional
+            The gains to replace; a gain left None is kept.
+
+        Raises
+        ------
+        ModelError
+            When a gain has the wrong shape or is not finite; the message names it.
+
+        See Also
+        --------
+        discretize : the constructor from the axis, the reference model and the gains.
+        """
+
+        def gain(name: str, new, old: np.ndarray) -> np.ndarray:
+            return old if new is None else significant(as_matrix(name, new, old.shape))
+
+        return dataclasses.replace(
+            self, K1=gain("K1", K1, self.K1), K2=gain("K2", K2, self.K2), K=gain("K", K, self.K), L=gain("L", L, self.L)
+        )
+
+    def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(xr, sigma)`` from controller states ``s`` (shape ``(..., ns)``)."""
+        s = np.asarray(s, dtype=float)
+        nx = self.nx
+        return s[..., :nx] + s[..., nx + 1 : nx + 2] * self.M_r[:, 0], s[..., nx]
 
 
-def _replace(ctrl: DiscreteController, **kw) -> DiscreteController:
-    import dataclasses
+# What each entry of symbolic.parameter_layout is (the comments of <prefix>_params and of the core).
+PARAMETER_DOCS = {
+    "K1": "model-matching gain on the reference state xr (Assumption 2)",
+    "K2": "model-matching gain on the reference r",
+    "K": "LQR gain on the tracking error x - xr",
+    "L": "observer gain, d_hat = sigma + L x (eq. 25)",
+    "Phi_minus_I": "Phi - I: the plant's ZOH over Ts less the identity, the per-sample increment",
+    "Gamma": "the plant's ZOH input matrix over Ts; L Gamma is the observer's gain per sample",
+    "Phi_r_minus_I": "Phi_r - I: the reference model's ZOH over Ts less the identity",
+    "M_r": "equilibrium of the sampled reference model per unit r, (I - Phi_r)^-1 Gamma_r = -Ar^-1 Br",
+    "Phi_r_M_r": "Phi_r M_r, the reference model's response to a change of r",
+    "u_max": "actuator limit, |u| <= u_max (units of u); REAL_MAX for none",
+}
 
-    return dataclasses.replace(ctrl, **kw)
+_DOB_LAW = (
+    "xr      = e_r + M_r r_prev                     (reference state; e_r its deviation)",
+    "d_hat   = sigma + L x                          (disturbance estimate, units of u)",
+)
+_DOB_LAW_NOW = (
+    "u_raw   = K1 xr + K2 r + K (x - xr) - d_hat",
+    "{sat}",
+    "sigma'  = sigma - L (Phi - I) x - L Gamma (u + d_hat)   (the observer sees the applied u)",
+    "e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)",
+    "r_prev' = r",
+)
+_DOB_LAW_DELAYED = (
+    "x_pred  = x + (Phi - I) x + Gamma (u_prev + d_hat)      (x at the next sample, when u acts)",
+    "xr_next = e_r' + M_r r                                  (xr at the next sample)",
+    "u_raw   = K1 xr_next + K2 r + K (x_pred - xr_next) - d_hat",
+    "{sat}",
+    "sigma'  = sigma - L (Phi - I) x - L Gamma (u_prev + d_hat)   (fed the control applied now)",
+    "e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)",
+    "r_prev' = r",
+)
+
+
+def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
+    """``(expm(A Ts) - I, Gamma)`` without the cancellation of forming ``expm`` first."""
+    # Phi - I = A int_0^Ts expm(A s) ds, and int_0^Ts expm(A s) ds comes from the same block exponential.
+    n = A.shape[0]
+    _, G_int = zoh(A, np.eye(n), Ts)
+    return A @ G_int, G_int @ B
+
+
+def discretize(
+    axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
+) -> DobLqr:
+    """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers.
+
+    Parameters
+    ----------
+    axis : Axis
+        Its nominal ``A1, B1`` are sampled: the controller knows no uncertainty.
+    ref : ReferenceModel
+    K1, K2 : array_like
+        Model-matching gains (1 x nx, 1 x 1).
+    K, L : (1, nx) array_like
+        LQR and observer gains.
+    Ts : float
+        Sample period, s.
+    u_max : float
+        Actuator limit (``inf``: none).
+    delay : int
+        0 or 1 sample from reading ``x`` to applying ``u``.
+
+    See Also
+    --------
+    DobLqr.with_gains : the same loop with other gains (ablations, baselines).
+    lqrdob_casadi.design.pipeline.design : the pipeline that calls this with the config's ``[loop]``.
+    """
+    # Every number is given the digits of lqrdob_casadi._digits, so it is the same on every machine.
+    PmI, Gam = (significant(M) for M in _expm_minus_identity(axis.A1, axis.B1, Ts))
+    PrmI, Gamr = (significant(M) for M in _expm_minus_identity(ref.Ar, ref.Br, Ts))
+    # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
+    M_r = significant(-np.linalg.solve(ref.Ar, ref.Br))
+    K = significant(np.atleast_2d(K))
+    return DobLqr(
+        name="DOB-LQR",
+        Ts=float(Ts),
+        u_max=float(u_max),
+        delay=int(delay),
+        nx=K.shape[1],
+        knob=None,
+        knob_name="R scale",
+        K1=significant(np.atleast_2d(K1)),
+        K2=significant(np.atleast_2d(K2)),
+        K=K,
+        L=significant(np.atleast_2d(L)),
+        Phi_minus_I=PmI,
+        Gamma=Gam,
+        Phi_r_minus_I=PrmI,
+        Gamma_r=Gamr,
+        M_r=M_r,
+        Phi_r_M_r=exact_affine(M_r, PrmI, M_r),
+    )
+
+
+def closed_loop_matrix(axis: Axis, ctrl: DobLqr, F: float = 0.0) -> np.ndarray:
+    """The sampled loop ``z+ = M z``, ``z = (x, e_r, sigma, r_prev[, u_prev])``, no saturation, ``r = d = w = 0``.
+
+    The plant is the ZOH of ``A1 + D2 F E1``; the controller uses the nominal model, as it will.
+    With ``delay = 1`` the plant is driven by ``u_prev``, the control computed a sample earlier.
+
+    See Also
+    --------
+    lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
+    """
+    nx, nz = ctrl.nx, ctrl.nx + ctrl.ns
+    Phi, Gam = zoh(axis.A(F), axis.B1, ctrl.Ts)
+    K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
+    Phin = np.eye(nx) + ctrl.Phi_minus_I
+
+    def pick(i, n=1):  # the rows of z that hold entries i .. i+n-1
+        return np.eye(nz)[i : i + n]
+
+    X, Er, S, Rp = pick(0, nx), pick(nx, nx), pick(2 * nx), pick(2 * nx + 1)
+    Xr = Er + M_r @ Rp
+    D = L @ X + S
+    Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp  # r = 0
+    if ctrl.delay:
+        Up = pick(2 * nx + 2)
+        U_in = Up  # the control applied over this sample
+        X_pred = Phin @ X + ctrl.Gamma @ (Up + D)
+        U = (K1 - K) @ Er_next + K @ X_pred - D  # xr_next = e_r' + M_r r, r = 0
+    else:
+        U = (K1 - K) @ Xr + K @ X - D
+        U_in = U
+    S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_in + D)
+    rows = [Phi @ X + Gam @ U_in, Er_next, S_next, np.zeros((1, nz))]
+    if ctrl.delay:
+        rows.append(U)
+    return np.vstack(rows)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -31,7 +32,8 @@ import scipy.linalg as sla
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.sampling import zoh
-from .base import CDoc, Competitor, saturate
+from ..modes import Family
+from .base import CDoc, Controller, saturate
 
 __all__ = ["Lqg", "augmented_model", "kalman_gain"]
 
@@ -60,7 +62,7 @@ def kalman_gain(Aa, Ca, G, q: float, V: np.ndarray):
 
 
 @dataclass(frozen=True, eq=False)
-class Lqg(Competitor):
+class Lqg(Controller):
     """LQR gain ``K`` on a steady-state Kalman filter of the disturbance-augmented axis.
 
     Attributes
@@ -74,6 +76,8 @@ class Lqg(Competitor):
     q : float
         Disturbance intensity, V^2 per sample.
     """
+
+    family: ClassVar[Family] = Family.LQG
 
     K: np.ndarray
     M: np.ndarray

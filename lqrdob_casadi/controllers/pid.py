@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -28,7 +29,8 @@ import numpy as np
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.sampling import zoh
-from .base import CDoc, Competitor, saturate
+from ..modes import Family
+from .base import CDoc, Controller, saturate
 
 __all__ = ["INTEGRAL_RATIO", "LEAD_RATIO", "Pid"]
 
@@ -37,7 +39,7 @@ INTEGRAL_RATIO = 10.0  # integral zero at wc / 10
 
 
 @dataclass(frozen=True, eq=False)
-class Pid(Competitor):
+class Pid(Controller):
     """A discrete parallel PID with filtered derivative and back-calculation anti-windup.
 
     Attributes
@@ -47,6 +49,8 @@ class Pid(Competitor):
     C1 : (1, nx) array
         The position output the PID regulates.
     """
+
+    family: ClassVar[Family] = Family.PID
 
     Kp: float
     Ki: float

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import threading
 import warnings
-from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from .._cache import Cache
 from ..errors import DesignInfeasibleError, SolverFailedError, SolverMissingError
 
 DEFAULT_SOLVER = "CLARABEL"
@@ -64,22 +63,13 @@ def _text(relax: str | Callable[[], str]) -> str:
 # once per shape with cvxpy Parameters for their data (DPP), kept here, and re-solved with new data:
 # one bounded cache, least recently used first out; the lock makes a shared problem safe to solve
 # from several threads (one at a time).
-MAX_PROBLEMS = 16
-_PROBLEMS: OrderedDict[tuple, Any] = OrderedDict()
-LOCK = threading.RLock()
+PROBLEMS: Cache[Any] = Cache("compiled LMIs", 16)
+LOCK = PROBLEMS.lock
 
 
 def cached_problem(key: tuple, build: Callable[[], Any]) -> Any:
-    """The problem ``build()`` makes for ``key`` (its shape), built once and kept (at most ``MAX_PROBLEMS``).
+    """The problem ``build()`` makes for ``key`` (its shape), built once and kept (:data:`PROBLEMS`).
 
     Call it, set the parameters and solve while holding :data:`LOCK`.
     """
-    with LOCK:
-        if key in _PROBLEMS:
-            _PROBLEMS.move_to_end(key)
-            return _PROBLEMS[key]
-        value = build()
-        _PROBLEMS[key] = value
-        while len(_PROBLEMS) > MAX_PROBLEMS:
-            _PROBLEMS.popitem(last=False)
-        return value
+    return PROBLEMS.get(key, build)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..controllers.discrete import DiscreteController, closed_loop_matrix
+from ..controllers.doblqr import DobLqr, closed_loop_matrix
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh, zoh_cost
 from ._linalg import jacobi_max_eig
@@ -153,7 +153,7 @@ class SampledLoopCertificate:
         return 0.0 if rho == 0 else -self.Ts / float(np.log(rho))
 
 
-def loop_states(ctrl: DiscreteController) -> np.ndarray:
+def loop_states(ctrl: DobLqr) -> np.ndarray:
     """Indices of ``closed_loop_matrix``'s state that are the feedback's, not the reference model's.
 
     ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
@@ -250,7 +250,7 @@ def certify_dob(axis: Axis, ref: ReferenceModel, K: np.ndarray, dob: DobDesign) 
     return DobCertificate(tuple(checks), dob.mu, dob.gamma)
 
 
-def certify_sampled(axis: Axis, ctrl: DiscreteController) -> SampledLoopCertificate:
+def certify_sampled(axis: Axis, ctrl: DobLqr) -> SampledLoopCertificate:
     """Spectral radius of the loop sampled at ``ctrl.Ts`` for ``F`` in ``{-1, 0, +1}``."""
     idx = loop_states(ctrl)
     rho, loop = {}, {}

@@ -33,27 +33,16 @@ DC gain and some overshoot). It is left out, as in the typeset (32)-(33).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 
 import numpy as np
 
-from ..errors import ConfigError, DesignInfeasibleError
+from ..errors import DesignInfeasibleError
 from ..model.axis import Axis, ReferenceModel
+from ..modes import ObserverMethod
 from ._linalg import jacobi_max_eig, sym
 from ._sdp import LOCK, cached_problem, solve
 
-SAMPLES_PER_PERIOD = 20
-
-__all__ = ["ObserverMethod", "DobDesign", "dob_lmi", "bandwidth_gain"]
-
-
-class ObserverMethod(StrEnum):
-    """Where ``L`` came from: the ``[observer] method`` of a config (a ``str``, so it compares equal to one)."""
-
-    BANDWIDTH = "bandwidth"
-    """The least-norm gain for ``[observer] bandwidth`` (:func:`bandwidth_gain`)."""
-    GIVEN = "given"
-    """A printed or hand-tuned ``L``, certified as it is."""
+__all__ = ["DobDesign", "dob_lmi"]
 
 
 # Strictness margin of the solved LMIs in the balanced coordinates, relative to each block's own
@@ -85,18 +74,6 @@ class DobDesign:
     mu: float
     gamma: float
     method: ObserverMethod
-
-
-def bandwidth_gain(axis: Axis, bandwidth: float) -> np.ndarray:
-    """The least-norm observer gain with ``L B1 = bandwidth`` (rad/s).
-
-    See Also
-    --------
-    dob_lmi : certifies the gain.
-    lqrdob_casadi.design.hinf.hinf_dob : the baseline's gain for the same bandwidth cap.
-    """
-    B1 = axis.B1
-    return bandwidth * B1.T / (B1.T @ B1)[0, 0]
 
 
 def _he(M):
@@ -393,30 +370,3 @@ def _solved(v) -> np.ndarray:
     if v.value is None:
         raise DesignInfeasibleError(f"the solver returned no value for {v.name()} despite its status")
     return np.asarray(v.value, dtype=float)
-
-
-def check_observer_pole(axis: Axis, bandwidth: float, L: np.ndarray, Gamma: np.ndarray, Ts: float) -> None:
-    """Raise :class:`ConfigError` unless the sampled observer pole ``1 - L Gamma`` lies in ``(0, 1)``.
-
-    ``L`` is the bandwidth gain (:func:`bandwidth_gain`) of ``bandwidth`` rad/s and ``Gamma`` the
-    ZOH input matrix at ``Ts``; the message says which of ``Ts`` and the bandwidth to change.
-    """
-    ax = axis
-    # L Gamma < 1 keeps the discrete observer pole 1 - L Gamma inside (0, 1): no ringing.
-    LG = float((L @ Gamma)[0, 0])
-    if LG <= 0:
-        # The sampled input gain Gamma has turned against B1: the plant's own modes swing through
-        # more than half a period within one sample, and no observer bandwidth mends that.
-        fast = float(np.max(np.abs(np.linalg.eigvals(ax.A1))))
-        raise ConfigError(
-            f"[loop] Ts = {Ts:g} s is too slow for the plant: the observer's sampled gain L Gamma = {LG:.3g} "
-            f"is not positive, because the plant's fastest mode ({fast:.4g} rad/s) turns {Ts * fast:.3g} rad "
-            f"within one sample; sample at least {SAMPLES_PER_PERIOD} times that mode's frequency "
-            f"(Ts <= {2 * np.pi / SAMPLES_PER_PERIOD / fast:.3g} s)"
-        )
-    if LG >= 1:
-        raise ConfigError(
-            f"[observer] bandwidth = {bandwidth:g} rad/s is too fast for Ts = {Ts:g} s: the discrete "
-            f"observer pole 1 - L Gamma = {1 - LG:.3g} must lie in (0, 1); keep the bandwidth well below "
-            f"1/Ts = {1 / Ts:g} rad/s (default {2 * np.pi / Ts / 50:.4g})"
-        )

@@ -27,7 +27,6 @@ with the Riccati one.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 import scipy.linalg as sla
@@ -37,6 +36,7 @@ from .._json import FLAT
 from ..errors import DesignInfeasibleError
 from ..model.axis import Axis
 from ..model.sampling import zoh, zoh_cost
+from ..modes import LqrKind, LqrSource
 from ._linalg import sym
 from ._lqr_sdp import solve_scaled
 
@@ -51,30 +51,6 @@ __all__ = [
     "lyapunov_bound",
     "riccati_gain",
 ]
-
-
-class LqrKind(StrEnum):
-    """How ``K`` was obtained: the ``[lqr] method`` of a config (a ``str``, so it compares equal to one)."""
-
-    CONTINUOUS = "continuous"
-    """Synthesised by the paper's continuous LMI (eq. 20-24)."""
-    SAMPLED = "sampled"
-    """Synthesised by the LMI of the loop sampled at ``Ts``."""
-    GIVEN = "given"
-    """Given (e.g. the paper's printed gain); only its cost bound ``X`` was sought."""
-
-
-class LqrSource(StrEnum):
-    """Where the numbers of ``K`` came from (what decides their digits)."""
-
-    RICCATI = "riccati"
-    """No uncertainty: the LMI's optimum, computed exactly as the Riccati gain."""
-    NOMINAL_CERTIFIED = "nominal-certified"
-    """The nominal Riccati gain, certified over the uncertainty by the robust LMI."""
-    LMI = "lmi"
-    """Synthesised by the LMI: its digits beyond about 1e-5 are the solver's."""
-    GIVEN = "given"
-    """Given by the config; the LMI only sought its cost bound."""
 
 
 @dataclass(frozen=True, eq=False)

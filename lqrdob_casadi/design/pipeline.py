@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._digits import significant
-from ..controllers.discrete import DiscreteController, closed_loop_matrix, discretize
+from ..controllers.doblqr import DobLqr, closed_loop_matrix, discretize
 from ..errors import (
     CertificateError,
     ConfigError,
@@ -24,6 +24,8 @@ from ..errors import (
 )
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
+from ..modes import LqrKind, LqrSource, ObserverMethod
+from .bandwidth import SAMPLES_PER_PERIOD, bandwidth_gain, check_observer_pole
 from .certify import (
     Check,
     DobCertificate,
@@ -33,8 +35,8 @@ from .certify import (
     certify_lqr,
     certify_sampled,
 )
-from .dob import SAMPLES_PER_PERIOD, DobDesign, ObserverMethod, bandwidth_gain, check_observer_pole, dob_lmi
-from .lqr import CrossChecks, LqrDesign, LqrKind, LqrSource, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
+from .dob import DobDesign, dob_lmi
+from .lqr import CrossChecks, LqrDesign, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
 from .summary import DesignSummary, summarize
 from .targets import (
@@ -63,7 +65,7 @@ __all__ = [
     "bandwidth_gain",
     "discretize",
     "closed_loop_matrix",
-    "DiscreteController",
+    "DobLqr",
     "LqrKind",
     "LqrSource",
     "LqrDesign",
@@ -93,7 +95,7 @@ class Design:
         Model-matching gains (Assumption 2).
     lqr : LqrDesign
     dob : DobDesign
-    controller : DiscreteController
+    controller : DobLqr
         The numbers of the controller step at ``Ts``.
     lqr_certificate, dob_certificate, sampled : certificates
     cross_checks : CrossChecks or None
@@ -108,7 +110,7 @@ class Design:
     K2: np.ndarray
     lqr: LqrDesign
     dob: DobDesign
-    controller: DiscreteController
+    controller: DobLqr
     lqr_certificate: LqrCertificate
     dob_certificate: DobCertificate
     sampled: SampledLoopCertificate
@@ -173,7 +175,7 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
         # non-finite intermediate surfaces as a failed certificate, which names the check.
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            if config.lqr.targets and config.lqr.method == "sampled":
+            if config.lqr.targets and config.lqr.method == LqrKind.SAMPLED:
                 # Frequency-domain targets: choose R for them first, then design as below (design/targets.py).
                 # A config derived with another method (the baselines' given or continuous K) has no R to choose.
                 return design_for_targets(config, strict=strict, cross_check=cross_check)
@@ -207,14 +209,14 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         solver=config.solver,
     )
     K = lqr.K
-    if oc.method != "given":
+    if oc.method != ObserverMethod.GIVEN:
         L = significant(bandwidth_gain(ax, oc.bandwidth))
     elif oc.L is None:  # the config parser requires it; a hand-built ObserverConfig may not have it
         raise ConfigError("[observer] method = 'given' needs L = [l1, l2, ...]; got none")
     else:
         L = oc.L
     ctrl = discretize(ax, ref, K1, K2, K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
-    if oc.method != "given":
+    if oc.method != ObserverMethod.GIVEN:
         check_observer_pole(ax, oc.bandwidth, L, ctrl.Gamma, Ts)
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)
     sampled = certify_sampled(ax, ctrl)
@@ -362,10 +364,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     targets = dict(targets_of(config))
     R0 = float(config.lqr.R[0, 0])
     key = cache_key(config)
-    if key in CHOSEN:
-        rho, at_bound, binding = CHOSEN[key]
-    else:
-        rho, _, binding, at_bound = choose_weighting(config)
+    rho, at_bound, binding = CHOSEN.get(key, lambda: _chosen(config))
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
@@ -380,7 +379,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
             best=reached,
             targets=targets,
         )
-    CHOSEN[key] = (rho, at_bound, binding)
+    CHOSEN.put(key, (rho, at_bound, binding))  # the R the steps up arrived at: the next call starts there
     choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
     warn: tuple[str, ...] = ()
@@ -393,3 +392,8 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
             "want rejected",
         )
     return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)
+
+
+def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...]]:
+    rho, _, binding, at_bound = choose_weighting(config)
+    return rho, at_bound, binding

@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._json import FLAT, JSON
+from ..modes import LqrKind, LqrSource, ObserverMethod
 from .certify import Check
-from .dob import ObserverMethod
-from .lqr import CrossChecks, LqrKind, LqrSource
+from .lqr import CrossChecks
 
 if TYPE_CHECKING:
     from .pipeline import Design

@@ -26,13 +26,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..controllers.discrete import discretize
+from .._cache import Cache
+from ..controllers.doblqr import discretize
 from ..errors import ConfigError, DesignInfeasibleError
 from ..loop.frequency import default_frequencies
 from ..loop.margins import LoopAnalysis, loop_margins
 from ..model.config import Config
 from ..model.sampling import zoh, zoh_cost
-from .dob import bandwidth_gain, check_observer_pole
+from ..modes import ObserverMethod
+from .bandwidth import bandwidth_gain, check_observer_pole
 from .matching import match_reference
 
 __all__ = [
@@ -53,7 +55,8 @@ REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relati
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
 N_FREQ = 400  # the search's grid: crossings and peaks are refined off-grid, so it need not be dense
-CHOSEN: dict[tuple, tuple[float, bool, tuple]] = {}  # config -> (rho, at_bound): one search per config and process
+# config -> (rho, at_bound, binding): one search per config and process
+CHOSEN: Cache[tuple[float, bool, tuple]] = Cache("R chosen for the targets", 64)
 
 
 class TargetsInfeasibleError(DesignInfeasibleError):
@@ -198,13 +201,13 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, targets_of(config)
     K1, K2 = match_reference(ax, config.ref)
     oc = config.observer
-    L = oc.L if oc.method == "given" else bandwidth_gain(ax, oc.bandwidth)
+    L = oc.L if oc.method == ObserverMethod.GIVEN else bandwidth_gain(ax, oc.bandwidth)
     R0 = float(lc.R[0, 0])
 
     ctrl0 = discretize(
         ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=config.loop.u_max, delay=config.loop.delay
     )
-    if oc.method != "given":
+    if oc.method != ObserverMethod.GIVEN:
         check_observer_pole(ax, oc.bandwidth, np.asarray(L), ctrl0.Gamma, Ts)
     gain = _riccati_family(ax, lc.Q, lc.R, Ts)
 

@@ -1,1 +1,7 @@
-"""loop."""
+"""The sampled loop as a linear system: any controller around the ZOH of the axis.
+
+:mod:`.frequency` composes the loop from the controller's state space (its step's Jacobian) and
+evaluates its transfer functions exactly at the samples; :mod:`.margins` reads the margins, the
+sensitivity peak and the rejection off them. Design (the R search for frequency-domain targets)
+and analysis both stand on it, so it comes before both.
+"""

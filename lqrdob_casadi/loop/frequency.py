@@ -10,7 +10,7 @@ system ``u = C(z) x`` (measured state in, control out, ``r = 0``) and the plant 
 so ``S = 1 / (1 + L)`` and ``T = L / (1 + L)`` are the sensitivity and complementary sensitivity at
 the plant input, evaluated on the unit circle ``z = exp(j w Ts)``, ``0 < w <= pi / Ts``.
 
-The controller's state-space form comes from the step (:mod:`lqrdob_casadi.controllers.discrete`) with
+The controller's state-space form comes from the step (:mod:`lqrdob_casadi.controllers.doblqr`) with
 ``r = 0``: the reference state ``e_r`` and ``r_prev`` are then autonomous (neither fed nor seen by
 ``x``) and drop out of every transfer function. What is left is the observer state ``sigma`` (and
 ``u_prev`` with ``delay = 1``). For ``delay = 0``, since ``u + d_hat = K x``,
@@ -33,24 +33,20 @@ Sensor noise is a sampled sequence added to the measured ``x``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
 
-from ..controllers.discrete import DiscreteController
 from ..model.axis import Axis
 from ..model.sampling import zoh
 
 if TYPE_CHECKING:
-    from ..controllers.base import Competitor
+    from ..controllers.base import Controller
 
 __all__ = [
     "FrequencyResponse",
     "SampledLoop",
-    "controller_state_space",
-    "state_space_of",
     "default_frequencies",
     "sampled_loop",
 ]
@@ -59,37 +55,6 @@ __all__ = [
 # by a vanishing A - j w I: the relative error grows as eps / (|lambda - j w| Ts), squared for a Jordan
 # block (a double integrator), so 1e-4 keeps it below 1e-8. Those few frequencies use a block exponential.
 _NEAR_EIGENVALUE = 1e-4
-
-
-def state_space_of(controller: DiscreteController | Competitor):
-    """``(Ac, Bc, Cc, Dc)`` of any controller: DOB-LQR's (:func:`controller_state_space`) or a competitor's.
-
-    With ``delay = 1`` the last state is ``u_prev`` for both, and its row of ``(Ac, Bc)`` is the new control.
-    """
-    if isinstance(controller, DiscreteController):
-        return controller_state_space(controller)
-    return controller.state_space()
-
-
-def controller_state_space(ctrl: DiscreteController):
-    """The controller as ``c+ = Ac c + Bc x``, ``u = Cc c + Dc x`` (``r = 0``, no saturation).
-
-    ``c = (sigma,)`` for ``delay = 0`` and ``(sigma, u_prev)`` for ``delay = 1``; ``u`` is the control
-    that reaches the plant over the sample. See the module notes for the equations.
-    """
-    K, L, PmI, Gam = ctrl.K, ctrl.L, ctrl.Phi_minus_I, ctrl.Gamma
-    nx = ctrl.nx
-    LG = float((L @ Gam)[0, 0])
-    if not ctrl.delay:
-        Ac = np.ones((1, 1))
-        Bc = -(L @ PmI + LG * K)
-        return Ac, Bc, -np.ones((1, 1)), K - L
-    Phi = np.eye(nx) + PmI
-    # d_hat = sigma + L x; x_pred = Phi x + Gamma (u_prev + d_hat); u = K x_pred - d_hat.
-    KG = float((K @ Gam)[0, 0])
-    Ac = np.array([[1.0 - LG, -LG], [KG - 1.0, KG]])
-    Bc = np.vstack([-(L @ PmI) - LG * L, K @ Phi + KG * L - L])
-    return Ac, Bc, np.array([[0.0, 1.0]]), np.zeros((1, nx))
 
 
 def default_frequencies(Ts: float, n: int = 1000, *, decades: float = 6.0) -> np.ndarray:
@@ -139,7 +104,7 @@ class SampledLoop:
         ``[B1, Dw]``: where the continuous ``d`` and ``w`` enter.
     C1 : (1, nx) array
     Ac, Bc, Cc, Dc : arrays
-        The controller (:func:`controller_state_space`).
+        The controller (its step's Jacobian, :meth:`~lqrdob_casadi.controllers.base.Controller.state_space`).
     A_ol, B_ol, C_ol : arrays
         The open loop from the plant input to the controller output, state ``(x, c)``.
     A_cl : array
@@ -253,28 +218,16 @@ class SampledLoop:
         )
 
 
-@lru_cache(maxsize=64)
-def _zoh_cached(A: bytes, B: bytes, n: int, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    # A search or a sweep analyses many controllers on the same few plants: one exponential each.
-    return zoh(np.frombuffer(A).reshape(n, n), np.frombuffer(B).reshape(n, -1), Ts)
-
-
-def sampled_loop(axis: Axis, controller: DiscreteController | Competitor, *, F: float = 0.0) -> SampledLoop:
+def sampled_loop(axis: Axis, controller: Controller, *, F: float = 0.0) -> SampledLoop:
     """The loop of ``controller`` around the ZOH of ``axis`` at uncertainty ``F``, broken at the plant input.
 
     The controller keeps its own (nominal) model; only the plant moves with ``F``: pass a perturbed
     :class:`~lqrdob_casadi.model.axis.Axis` to analyse another plant with the same controller.
     """
     A = axis.A(F)
-    Phi, Gam = _zoh_cached(
-        np.ascontiguousarray(A, float).tobytes(),
-        np.ascontiguousarray(axis.B1, float).tobytes(),
-        axis.nx,
-        float(controller.Ts),
-    )
-    # Any controller that offers its discrete state space (measured x -> u at the plant input) joins
-    # the analysis: the jitter comparison's PID, ADRC and LQG (design/competitors).
-    Ac, Bc, Cc, Dc = state_space_of(controller)
+    Phi, Gam = zoh(A, axis.B1, controller.Ts)  # kept: a search analyses many controllers on a few plants
+    # Every controller's state space is its step's Jacobian (measured x -> u at the plant input).
+    Ac, Bc, Cc, Dc = controller.state_space()
     nx, nc = axis.nx, Ac.shape[0]
     A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
     B_ol = np.vstack([Gam, np.zeros((nc, 1))])

@@ -35,12 +35,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import brentq
 
-from ..controllers.discrete import DiscreteController
 from ..model.axis import Axis
 from .frequency import FrequencyResponse, SampledLoop, default_frequencies, sampled_loop
 
 if TYPE_CHECKING:
-    from ..controllers.base import Competitor
+    from ..controllers.base import Controller
 
 __all__ = [
     "REJECTION_DB",
@@ -370,7 +369,7 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0, transfe
 
 
 def loop_margins(
-    axis: Axis, controller: DiscreteController | Competitor, *, F: float = 0.0, frequencies=None, transfers: bool = True
+    axis: Axis, controller: Controller, *, F: float = 0.0, frequencies=None, transfers: bool = True
 ) -> LoopAnalysis:
     """The frequency-domain analysis of ``controller`` on the ZOH of ``axis`` at uncertainty ``F``.
 
@@ -378,7 +377,7 @@ def loop_margins(
     ----------
     axis : Axis
         The plant; a perturbed axis analyses a perturbed plant with the same controller.
-    controller : DiscreteController
+    controller : Controller
         As designed (``design(config).controller``); its ``delay`` is part of the loop.
     F : float
         Uncertainty value of ``A1 + D2 F E1`` (the controller keeps its nominal model).

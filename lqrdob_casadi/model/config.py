@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -19,11 +18,13 @@ import numpy as np
 
 from .. import _validate as v
 from ..errors import ConfigError, ModelError
+from ..modes import LqrKind, ObserverMethod
 from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
-from .scenario import Scenario, parse_scenario
-from .scenario.spread import Spread, parse_robustness
+from .scenario import parse_scenario
+from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
+from .sections import Config, LoopConfig, LqrConfig, ObserverConfig
 
 __all__ = [
     "Config",
@@ -42,8 +43,8 @@ __all__ = [
 
 PRESETS = ("paper", "paper-printed", "paper-jitter")  # paper-jitter: docs/jitter.md
 DEFAULT_PRESET = "paper"
-LQR_METHODS = ("sampled", "continuous", "given")
-OBSERVER_METHODS = ("bandwidth", "given")
+LQR_METHODS = tuple(m.value for m in LqrKind)
+OBSERVER_METHODS = tuple(m.value for m in ObserverMethod)
 # Default observer bandwidth as a fraction of the sampling frequency 2 pi / Ts (rad/s): 1/50 puts
 # the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
 # the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
@@ -55,58 +56,6 @@ TARGET_KEYS = {
     "disk_alpha": ("smallest balanced disk margin alpha", ""),
     "crossover_hz_max": ("highest gain crossover", "Hz"),
 }
-
-
-@dataclass(frozen=True)
-class LoopConfig:
-    """How the controller runs: period ``Ts`` (s), actuator limit ``u_max`` (``inf``: none) and
-    ``delay``, the samples between reading ``x`` and applying ``u`` (0: in the same interrupt;
-    1: ``u`` is written at the next one, and the step predicts the state it will act on)."""
-
-    Ts: float
-    u_max: float = math.inf
-    delay: int = 0
-    x_max: tuple[float, ...] | None = None  # plausibility bound of the generated C, per state; None: the default
-
-
-@dataclass(frozen=True, eq=False)
-class LqrConfig:
-    """Step 2-3 choices: weights, the cost level ``gamma``, the LMI kind or a given gain."""
-
-    method: str
-    Q: np.ndarray
-    R: np.ndarray
-    gamma: float
-    initial_error: object = "identity"
-    K: np.ndarray | None = None
-    robust: bool = True
-    # Frequency-domain targets (TARGET_KEYS -> value): the design then chooses the scale on R (design/targets.py).
-    targets: dict | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class ObserverConfig:
-    """Step 4 choices: bandwidth ``L B1`` (rad/s) or a given ``L``; ``gamma`` of eq. (37)."""
-
-    method: str
-    bandwidth: float
-    gamma: float
-    L: np.ndarray | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Config:
-    """A validated configuration."""
-
-    name: str
-    axis: Axis
-    ref: ReferenceModel
-    loop: LoopConfig
-    lqr: LqrConfig
-    observer: ObserverConfig
-    solver: str | None = None
-    scenario: Scenario | None = None
-    robustness: Spread | None = None
 
 
 def _section(data: dict, key: str) -> dict:
@@ -254,7 +203,7 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
 
 
 def _lqr(sec: dict, nx: int) -> LqrConfig:
-    method = _choice(sec, "lqr", "method", LQR_METHODS, "sampled")
+    method = LqrKind(_choice(sec, "lqr", "method", LQR_METHODS, "sampled"))
     Q = _matrix(sec, "lqr", "Q", (nx, nx))
     if not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() < -1e-12 * max(np.abs(Q).max(), 1):
         raise ConfigError(f"[lqr] Q must be symmetric positive semidefinite; got eigenvalues {np.linalg.eigvals(Q)}")
@@ -281,23 +230,23 @@ def _lqr(sec: dict, nx: int) -> LqrConfig:
         if not np.any(init):
             raise ConfigError("[lqr] initial_error must not be zero: with x0 = 0 every stabilising gain is optimal")
     K = _matrix(sec, "lqr", "K", (1, nx), None)
-    if method == "given" and K is None:
+    if method is LqrKind.GIVEN and K is None:
         raise ConfigError("[lqr] K is missing: method = 'given' needs the gain")
-    if method != "given" and K is not None:
+    if method is not LqrKind.GIVEN and K is not None:
         raise ConfigError(f"[lqr] K is given but method = {method!r}; set method = 'given' to use it")
     robust = v.get(sec, "lqr", "robust", bool, True)
     return LqrConfig(method, Q, R, gamma, init, K, robust, _targets(sec, method))
 
 
 def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
-    method = _choice(sec, "observer", "method", OBSERVER_METHODS, "bandwidth")
+    method = ObserverMethod(_choice(sec, "observer", "method", OBSERVER_METHODS, "bandwidth"))
     bw = _num(sec, "observer", "bandwidth", DEFAULT_BANDWIDTH_FRACTION * 2 * math.pi / Ts)
     if not (0 < bw < math.inf):
         raise ConfigError(f"[observer] bandwidth must be a positive number of rad/s; got {bw!r}")
     L = _matrix(sec, "observer", "L", (1, nx), None)
-    if method == "given" and L is None:
+    if method is ObserverMethod.GIVEN and L is None:
         raise ConfigError("[observer] L is missing: method = 'given' needs the gain")
-    if method != "given" and L is not None:
+    if method is not ObserverMethod.GIVEN and L is not None:
         raise ConfigError(f"[observer] L is given but method = {method!r}; set method = 'given' to use it")
     gamma = _num(sec, "observer", "gamma", 10.0)
     if not (0 < gamma < math.inf):
@@ -326,7 +275,7 @@ def _targets(qsec: dict, method: str) -> dict | None:
             raise ConfigError(
                 f"[lqr] targets.{k} must be a positive finite number ({TARGET_KEYS[k][1] or 'ratio'}); got {val!r}"
             )
-    if method != "sampled":
+    if method is not LqrKind.SAMPLED:
         raise ConfigError(
             f"[lqr] targets need method = 'sampled' (the gain the sampled loop runs); got method = {method!r}"
         )

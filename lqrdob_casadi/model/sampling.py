@@ -1,11 +1,20 @@
-"""Exact zero-order-hold sampling of a plant and of a quadratic cost (numpy/scipy only)."""
+"""Exact zero-order-hold sampling of a plant and of a quadratic cost (numpy/scipy only).
+
+A design, its certificates, its margins and its comparisons sample the same plant at the same
+``Ts`` many times; :func:`zoh` computes each ``(A, B, Ts)`` once and keeps it (:data:`SAMPLED`), and
+returns read-only arrays, so no caller can change what the next one gets.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["zoh", "zoh_cost"]
+from .._cache import Cache
+
+__all__ = ["SAMPLED", "zoh", "zoh_cost"]
+
+SAMPLED: Cache[tuple[np.ndarray, np.ndarray]] = Cache("ZOH of the plants", 256)
 
 
 def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -25,12 +34,20 @@ def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray
     Gamma : (n, m) array
         ``int_0^Ts expm(A s) ds B``.
     """
+    A, B = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float)
+    return SAMPLED.get((A.shape, B.shape, A.tobytes(), B.tobytes(), float(Ts)), lambda: _zoh(A, B, Ts))
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
     E = sla.expm(M * Ts)
-    return E[:n, :n], E[:n, n:]
+    Phi, Gamma = E[:n, :n].copy(), E[:n, n:].copy()
+    Phi.setflags(write=False)
+    Gamma.setflags(write=False)
+    return Phi, Gamma
 
 
 def zoh_cost(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Ts: float):

@@ -1,7 +1,7 @@
 """The jitter comparison: every controller tuned by the one rule, then simulated on the same spectrum.
 
 For each family of :data:`~lqrdob_casadi.controllers.registry.FAMILIES` the knob is tuned
-(:func:`~lqrdob_casadi.analysis.jitter.tune`); the config's DOB-LQR as designed and, on the paper's
+(:func:`~lqrdob_casadi.tuning.rule.tune`); the config's DOB-LQR as designed and, on the paper's
 axis, the paper's printed gains are added untuned. Each is simulated by
 :func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
 scenario (same seeds), and the residual is measured after ``settle`` seconds. The limit
@@ -19,26 +19,26 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis.jitter import Targets, Tuned, check_spectral, evaluate, tune
 from ..analysis.simulate import simulate
-from ..controllers.discrete import discretize
-from ..controllers.doblqr import DobLqr
-from ..controllers.registry import FAMILIES
+from ..controllers.base import Controller
+from ..controllers.doblqr import discretize
+from ..controllers.registry import FAMILIES, family_of
 from ..design.matching import match_reference
 from ..design.pipeline import design
 from ..errors import ScenarioError
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
-from ..model.scenario.spectrum import Spectrum
+from ..model.scenario.spectrum import Spectrum, check_spectral
+from ..modes import Family
 from .limit import Limit, jitter_limit
+from .rule import Targets, Tuned, evaluate, tune
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
 
 DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
 
-# The JSON's family of a run: the tuned families by their lower-case names, the designed DOB-LQR
-# with its family, the printed gains apart (they are the paper's, not a tuning of anything).
-FAMILY_LABELS = {"PID": "pid", "ADRC": "adrc", "LQG": "lqg", "DOB-LQR": "dob-lqr", "designed": "dob-lqr"}
+# Runs that are no tuning of a family: the config's DOB-LQR as designed, and the paper's printed gains.
+DESIGNED, PRINTED = "designed", "printed"
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +58,7 @@ class JitterRun:
     """
 
     name: str
-    family: str
+    family: Family | str
     tuned: Tuned
     t: np.ndarray
     z: np.ndarray
@@ -66,6 +66,13 @@ class JitterRun:
     residual_rms: float
     u_rms: float
     u_peak: float
+
+    @property
+    def json_family(self) -> str:
+        """The JSON's family: the tuned family's, DOB-LQR's for the design, ``"printed"`` for the paper's gains."""
+        if isinstance(self.family, Family):
+            return self.family.value
+        return Family.DOB_LQR.value if self.family == DESIGNED else PRINTED
 
     @property
     def knob(self) -> float | None:
@@ -83,7 +90,7 @@ class JitterRun:
 
         return {
             "name": self.name,
-            "family": FAMILY_LABELS.get(self.family, "printed"),
+            "family": self.json_family,
             "knob": num(self.knob),
             "knob_name": self.tuned.controller.knob_name,
             "residual_rms": num(self.residual_rms),
@@ -119,7 +126,7 @@ class JitterComparison:
 
     def best_tuned(self) -> JitterRun:
         """The tuned run with the least simulated residual among those that meet the targets."""
-        ok = [r for r in self.runs if r.family in FAMILIES and r.tuned.feasible]
+        ok = [r for r in self.runs if isinstance(r.family, Family) and r.tuned.feasible]
         return min(ok or self.runs, key=lambda r: r.residual_rms)
 
 
@@ -164,14 +171,11 @@ def _printed(config: Config):
     K1, K2 = match_reference(config.axis, config.ref)
     lp = config.loop
     ctrl = discretize(config.axis, config.ref, K1, K2, pp.lqr.K, pp.observer.L, lp.Ts, u_max=lp.u_max, delay=lp.delay)
-    return DobLqr.wrap("DOB-LQR (printed gains)", ctrl, None)
+    return ctrl.named("DOB-LQR (printed gains)", None)
 
 
 def _simulate(config: Config, controller, scenario: Scenario, settle: float):
-    if isinstance(controller, DobLqr):
-        res = simulate(config.axis, controller.controller, scenario, compiled=False)
-    else:
-        res = simulate(config.axis, controller, scenario, step=controller.step_function(), compiled=False)
+    res = simulate(config.axis, controller, scenario, compiled=False)
     keep = res.t >= settle
     if keep.sum() < 2:
         raise ScenarioError(
@@ -188,7 +192,7 @@ def compare_jitter(
     seed: int | None = None,
     settle: float = DEFAULT_SETTLE,
     targets: Targets | None = None,
-    families=tuple(FAMILIES),
+    families: tuple[Family, ...] = tuple(FAMILIES),
     limit: bool = True,
     progress=None,
 ) -> JitterComparison:
@@ -212,25 +216,25 @@ def compare_jitter(
         if progress is not None:
             progress(step, total)
 
-    entries = []
-    for fam in families:
+    entries: list[tuple[str, Family | str, Controller]] = []
+    for fam in map(family_of, families):
         tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
-        entries.append((f"{fam} (tuned)", fam, tuned.controller))
+        entries.append((f"{fam.label} (tuned)", fam, tuned.controller))
         advance()
     # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
     rho = float(d.weighting.rho) if d.weighting is not None else 1.0
-    entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, rho)))
+    entries.append(("DOB-LQR (as designed)", DESIGNED, d.controller.named("DOB-LQR (as designed)", rho)))
     if printed is not None:
-        entries.append((printed.name, "printed", printed))
+        entries.append((printed.name, PRINTED, printed))
     runs = []
-    for name, fam, ctrl in entries:
+    for name, kind, ctrl in entries:
         # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
         full = evaluate(config.axis, ctrl, scenario, targets, frequencies=_full_grid(ctrl.Ts))
         t, z, u = _simulate(config, ctrl, scenario, settle)
         runs.append(
             JitterRun(
                 name,
-                fam,
+                kind,
                 full,
                 t,
                 z,

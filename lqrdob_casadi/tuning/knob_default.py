@@ -1,6 +1,6 @@
 """A competitor's knob when the scenario has no spectrum to tune it on.
 
-The jitter rule (:func:`lqrdob_casadi.analysis.jitter.tune`) picks the knob with the least predicted
+The jitter rule (:func:`lqrdob_casadi.tuning.rule.tune`) picks the knob with the least predicted
 residual, which needs a disturbance spectrum. The paper's scenario has none (``d = sin t``), so
 ``--controller pid|adrc|lqg`` without ``--knob`` takes the **most aggressive knob that meets the
 same margins**: peak ``|S|`` <= 6 dB and delay margin >= 1 sample (:class:`~.jitter.Targets`), i.e.
@@ -21,11 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.jitter import GRID_POINTS, Targets
-from ..controllers.base import Competitor
-from ..controllers.registry import FAMILIES, build
+from ..controllers.base import Controller
+from ..controllers.registry import FAMILIES, build, family_of
 from ..loop.margins import loop_margins
 from ..model.config import Config
+from ..modes import Family
+from .rule import GRID_POINTS, Targets
 
 __all__ = [
     "AGGRESSIVE_UPWARD",
@@ -39,18 +40,22 @@ __all__ = [
 DEFAULT_POSITION_NOISE = 1e-6  # rad rms a sample: the paper-jitter preset's position sensor (issue 15)
 
 
-def filter_noise(config: Config, family: str):
+def filter_noise(config: Config, family: Family | str):
     """The sensor noise std a competitor is built for: the scenario's, or for an LQG on a 2-state
     axis whose scenario has none, 1 urad on the position and the speed differenced from it
     (``sqrt(2) 1e-6 / Ts``: the difference of two independent samples over ``Ts``)."""
     noise = config.scenario.noise_std if config.scenario is not None else None
-    if family != "LQG" or config.axis.nx != 2 or (noise is not None and max(noise, default=0.0) > 0):
+    if (
+        family_of(family) is not Family.LQG
+        or config.axis.nx != 2
+        or (noise is not None and max(noise, default=0.0) > 0)
+    ):
         return noise
     return (DEFAULT_POSITION_NOISE, math.sqrt(2.0) * DEFAULT_POSITION_NOISE / config.loop.Ts)
 
 
 # Which way each family's knob makes the loop faster (DOB-LQR: a smaller R scale).
-AGGRESSIVE_UPWARD = {"PID": True, "ADRC": True, "LQG": True, "DOB-LQR": False}
+AGGRESSIVE_UPWARD = {Family.PID: True, Family.ADRC: True, Family.LQG: True, Family.DOB_LQR: False}
 BISECTIONS = 12  # halvings of the log-interval between the last feasible and the first infeasible grid point
 
 
@@ -60,14 +65,14 @@ class MarginTuned:
 
     Attributes
     ----------
-    controller : Competitor
+    controller : Controller
     knob : float
     peak_sensitivity_db, delay_margin_samples : float
     feasible : bool
         False when no knob in the family's range meets the targets (then the one that misses least).
     """
 
-    controller: Competitor
+    controller: Controller
     knob: float
     peak_sensitivity_db: float
     delay_margin_samples: float
@@ -94,6 +99,7 @@ def tune_for_margins(family: str, config: Config, *, K, L, targets: Targets | No
     MarginTuned
     """
     targets = Targets() if targets is None else targets
+    family = family_of(family)
     fam = FAMILIES[family]
     noise = filter_noise(config, family)
     up = AGGRESSIVE_UPWARD[family]

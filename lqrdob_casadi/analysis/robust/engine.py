@@ -21,21 +21,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...controllers.discrete import DiscreteController
+from ...controllers.base import Controller
 from ...errors import ConfigError
 from ...model import axis as axis_mod
 from ...model.axis import Axis
 from ...model.config import Config
 from ...model.scenario.spread import Spread
+from ...modes import Family
 from .. import simulate as sim
 from .sim import METRICS, measures, simulate_plant
-
-if TYPE_CHECKING:
-    from ...controllers.base import Competitor
 
 __all__ = [
     "METRICS",
@@ -56,7 +53,7 @@ class Job:
     """Everything a worker needs, picklable: the config, the designed controller, what to compute."""
 
     config: Config
-    controller: DiscreteController | Competitor
+    controller: Controller
     spread: Spread
     simulate: bool = True
     margins: bool = False
@@ -133,53 +130,18 @@ def plant_matrices(config: Config, draws: list[dict]) -> tuple[np.ndarray, np.nd
     return A1, B1
 
 
-def _loop_structure(ctrl: DiscreteController | Competitor, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
+def _loop_structure(ctrl: Controller, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
     """The loop ``z+ = M z`` without the plant's rows, and the row of ``z`` that is the plant's input.
 
-    ``z = (x, e_r, sigma, r_prev[, u_prev][, u_buf])``: ``x`` has the plant's ``n`` states, of which
-    the controller reads the first ``nx``; ``u_prev`` is the design's own (``ctrl.delay = 1``);
-    ``u_buf`` holds the last control for a plant latency the design did not assume. ``r = d = w = 0``,
-    no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH. A
-    competitor of the jitter comparison has no reference model: its loop is built from its state
-    space (:func:`_competitor_structure`).
+    ``z = (x, c[, u_buf])``: ``x`` has the plant's ``n`` states, of which the controller reads the
+    first ``nx``; ``c`` is every state of the controller's step, in order (DOB-LQR's ``e_r, sigma,
+    r_prev[, u_prev]``: the reference model's poles are the loop's too), from its Jacobian
+    (``c+ = Ac c + Bc x``, ``u = Cc c + Dc x``, ``u_prev`` when the design assumed a delay);
+    ``u_buf`` holds the last control for a plant latency the design did not assume. A plant without
+    the latency the design assumed gets ``u_prev``'s update, the new control, at once. ``r = d = w =
+    0``, no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH.
     """
-    if not isinstance(ctrl, DiscreteController):
-        return _competitor_structure(ctrl, n, delay)
-    nx = ctrl.nx
-    buf = int(delay == 1 and ctrl.delay == 0)
-    nz = n + nx + 2 + ctrl.delay + buf
-    eye = np.eye(nz)
-    X, Er, S, Rp = eye[:nx], eye[n : n + nx], eye[n + nx : n + nx + 1], eye[n + nx + 1 : n + nx + 2]
-    K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
-    Xr = Er + M_r @ Rp
-    D = L @ X + S
-    Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp
-    if ctrl.delay:
-        Up = eye[n + nx + 2 : n + nx + 3]
-        X_pred = X + ctrl.Phi_minus_I @ X + ctrl.Gamma @ (Up + D)
-        U = (K1 - K) @ Er_next + K @ X_pred - D
-        U_obs = Up  # the design believes the plant gets u_prev now
-    else:
-        U = (K1 - K) @ Xr + K @ X - D
-        U_obs = U
-    U_in = (Up if ctrl.delay else eye[nz - 1 : nz]) if delay else U
-    S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_obs + D)
-    rows = [np.zeros((n, nz)), Er_next, S_next, np.zeros((1, nz))]
-    if ctrl.delay:
-        rows.append(U)
-    if buf:
-        rows.append(U)
-    return np.vstack(rows), U_in
-
-
-def _competitor_structure(ctrl: Competitor, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_loop_structure` of a controller given by its state space: ``z = (x, c[, u_buf])``.
-
-    ``c+ = Ac c + Bc x``, ``u = Cc c + Dc x`` (``u_prev`` when the design assumed a delay). A plant
-    latency the design did not assume goes through ``u_buf``; a plant without the latency the design
-    assumed gets ``u_prev``'s update, the new control, at once.
-    """
-    Ac, Bc, Cc, Dc = ctrl.state_space()
+    Ac, Bc, Cc, Dc = ctrl.state_space(reachable_only=False)
     nx, nc = ctrl.nx, Ac.shape[0]
     buf = int(delay == 1 and ctrl.delay == 0)
     nz = n + nc + buf
@@ -227,11 +189,11 @@ def _zoh_batch(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.
     return E[:, :n, :n], E[:, :n, n:]
 
 
-def loop_matrix(plant: Axis, ctrl: DiscreteController, *, F: float = 0.0, delay: int | None = None) -> np.ndarray:
+def loop_matrix(plant: Axis, ctrl: Controller, *, F: float = 0.0, delay: int | None = None) -> np.ndarray:
     """The sampled loop of ``ctrl`` (unchanged) on ``plant`` frozen at ``F``, with plant latency ``delay``.
 
     With ``plant`` the design's axis and ``delay = ctrl.delay`` it is
-    :func:`~lqrdob_casadi.controllers.discrete.closed_loop_matrix`.
+    :func:`~lqrdob_casadi.controllers.doblqr.closed_loop_matrix`.
     """
     delay = ctrl.delay if delay is None else delay
     return _loop_batch(plant.A1[None], plant.B1[None], plant.D2 @ plant.E1, ctrl, F=F, delay=delay)[0]
@@ -345,8 +307,9 @@ def certified(job: Job, draw: dict, F_peak: float) -> bool:
     The relative draws must all be zero (``D2 F E1`` is the only deviation the LMIs cover), no lag
     added, the latency the design assumed.
     """
-    if not isinstance(job.controller, DiscreteController):
-        return False  # a competitor of the jitter comparison carries no certificate
+    c = job.controller
+    if c.family is not Family.DOB_LQR or c.knob is not None:
+        return False  # only the config's design carries a certificate: not a competitor, not a retuned DOB-LQR
     rel = [k for k, _ in job.spread.tf] + [n for e in job.spread.entries for n in e.names()]
     return (
         all(draw[k] == 0.0 for k in rel)

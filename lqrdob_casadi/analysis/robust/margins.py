@@ -1,7 +1,7 @@
 """Peak sensitivity and delay margin of many drawn plants at once, with the controller unchanged.
 
 The loop is the one of :mod:`lqrdob_casadi.loop.frequency`, broken at the plant input:
-``L(z) = -C(z) P(z)`` with the controller of :func:`~lqrdob_casadi.loop.frequency.state_space_of`
+``L(z) = -C(z) P(z)`` with the controller of :meth:`~lqrdob_casadi.controllers.base.Controller.state_space`
 and ``P`` the ZOH of the drawn plant. :func:`lqrdob_casadi.loop.margins.loop_margins` refines every
 crossing with ``brentq`` (about 50 ms a plant); 100,000 plants need a batch: each open loop is
 diagonalised once, ``L(z) = -sum_k r_k / (z - lambda_k)``, evaluated on a log grid for a whole chunk
@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...loop.frequency import state_space_of
-
 __all__ = ["GRID_POINTS", "MARGINS", "batch_margins", "open_loops"]
 
 MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
@@ -32,7 +30,7 @@ _FINE = 33
 def open_loops(Phi: np.ndarray, Gam: np.ndarray, ctrl, delay: int):
     """``A_ol (N, m, m), B_ol (N, m, 1), C_ol (1, m)`` of the loops broken at the plant input."""
     N, n = Phi.shape[0], Phi.shape[1]
-    Ac, Bc, Cc, Dc = state_space_of(ctrl)
+    Ac, Bc, Cc, Dc = ctrl.state_space()
     if ctrl.delay and not delay:
         Cc, Dc = Ac[-1:], Bc[-1:]  # u_prev's update, the new control, computed for a latency the plant does not have
     if delay and not ctrl.delay:  # a buffer in front of the plant: (x, u_buf)
@@ -64,7 +62,7 @@ def batch_margins(Phi, Gam, ctrl, delay: int, *, points: int = GRID_POINTS) -> d
     ----------
     Phi, Gam : (N, n, n), (N, n, 1) arrays
         The drawn plants' ZOH (``n >= ctrl.nx``; the controller reads the first ``nx`` states).
-    ctrl : DiscreteController
+    ctrl : DobLqr
     delay : int
         The plants' latency in samples.
     """

@@ -1,7 +1,7 @@
 """Identification of the axis from measured data: ``fit(read_csv(path))`` and the config it implies.
 
-Both model structures of :mod:`.fit_models` are fitted (by :mod:`.fit_freq` for a frequency
-response, :mod:`.fit_time` for a time record) and ``model="auto"`` keeps the one with the lower
+Both model structures of :mod:`.models` are fitted (by :mod:`.freq` for a frequency
+response, :mod:`.time` for a time record) and ``model="auto"`` keeps the one with the lower
 BIC, ``n ln(SSR/n) + p ln n`` on the real residuals: the lag ``T`` must lower the residual by
 more than ``ln n`` per point of log-likelihood to be kept. BIC rather than AIC because a lag far
 above the measured band lowers the residual by chance only, and AIC's fixed penalty of 2 keeps it
@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ...errors import DataError
+from ...modes import FitModel
 from .freq import fit_frequency, refine
 from .measured import FrequencyResponse, TimeRecord, require_points
 from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, response
@@ -103,14 +104,16 @@ def _lag_invisible(f: ModelFit, data) -> bool:
     return f.theta[3] * w_max < LAG_INVISIBLE
 
 
-def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap: int = 0, seed: int = 0) -> FitResult:
+def fit(
+    data: FrequencyResponse | TimeRecord, *, model: FitModel | str = FitModel.AUTO, bootstrap: int = 0, seed: int = 0
+) -> FitResult:
     """Fit ``tf2``, ``tf3`` or the better of them (``"auto"``, by BIC) to measured data.
 
     Parameters
     ----------
     data : FrequencyResponse or TimeRecord
         From :func:`.measured.read_csv`.
-    model : {"auto", "tf2", "tf3"}
+    model : {FitModel.AUTO, FitModel.TF2, FitModel.TF3}
     bootstrap : int
         If > 0, that many residual-bootstrap refits of the chosen model replace the Jacobian
         intervals by percentile intervals (the Jacobian ones stay in ``ci95_jacobian``).
@@ -122,8 +125,9 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
     DataError
         Too few points for the model, or ``model="tf3"`` on data that cannot see the lag.
     """
-    if model not in ("auto", *MODELS):
-        raise DataError(f"model must be 'auto', 'tf2' or 'tf3'; got {model!r}")
+    if model not in (FitModel.AUTO, *MODELS):
+        raise DataError(f"model must be 'auto', 'tf2' or 'tf3'; got {str(model)!r}")
+    model = FitModel(model)
     if not (isinstance(bootstrap, int) and bootstrap >= 0):
         raise DataError(f"bootstrap must be a number of resamples >= 0; got {bootstrap!r}")
     kind = "frequency" if isinstance(data, FrequencyResponse) else "time"
@@ -134,11 +138,11 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
                     f"{data.source}: {name} is constant over the record; a fit needs an input that moves the axis"
                 )
     notes = []
-    if model == "auto":
-        require_points(data, len(PARAMS["tf2"]), "tf2")
+    if model == FitModel.AUTO:
+        require_points(data, len(PARAMS[FitModel.TF2]), FitModel.TF2)
         wanted = [m for m in MODELS if data.n_points >= 3 * len(PARAMS[m])]
-        if "tf3" not in wanted:
-            notes.append(f"tf3 not fitted: {data.n_points} points, it needs {3 * len(PARAMS['tf3'])}")
+        if FitModel.TF3 not in wanted:
+            notes.append(f"tf3 not fitted: {data.n_points} points, it needs {3 * len(PARAMS[FitModel.TF3])}")
     else:
         require_points(data, len(PARAMS[model]), model)
         wanted = [model]
@@ -147,24 +151,24 @@ def fit(data: FrequencyResponse | TimeRecord, *, model: str = "auto", bootstrap:
         try:
             cands[m] = _fit_one(m, data)
         except np.linalg.LinAlgError as exc:  # a numerical failure of the optional candidate only
-            if model != "auto" or m == "tf2":
+            if model != FitModel.AUTO or m == FitModel.TF2:
                 raise DataError(f"{data.source}: the {m} fit failed numerically ({exc})") from None
             notes.append(f"{m} not fitted: {exc}")
     eligible = dict(cands)
-    if "tf3" in cands:
-        f3 = cands["tf3"]
+    if FitModel.TF3 in cands:
+        f3 = cands[FitModel.TF3]
         if _lag_invisible(f3, data):
-            if model == "tf3":
+            if model == FitModel.TF3:
                 raise DataError(
                     f"{data.source}: the lag T is not identifiable from this data (the fit runs to T = "
                     f"{f3.theta[3]:.3g} s, a corner far above the data's band): fit model 'tf2'"
                 )
             notes.append(f"tf3 not eligible: its lag ran to T = {f3.theta[3]:.3g} s (no lag visible in the data)")
-            del eligible["tf3"]
-        elif model == "auto" and f3.ci95["T"][0] <= 0:
+            del eligible[FitModel.TF3]
+        elif model == FitModel.AUTO and f3.ci95["T"][0] <= 0:
             lo, hi = f3.ci95["T"]
             notes.append(f"tf3 not eligible: the 95 % interval of T, [{lo:.3g}, {hi:.3g}] s, includes 0")
-            del eligible["tf3"]
+            del eligible[FitModel.TF3]
     best = min(eligible.values(), key=lambda f: f.bic)
     if kind == "time" and best.fit_rms["relative"] > NO_FIT:
         raise DataError(
@@ -221,7 +225,7 @@ def uncertainty(f: ModelFit) -> tuple[np.ndarray, np.ndarray]:
         h.append(max(hi - f.theta[i], f.theta[i] - lo, 0.0))
     hb, ha = h
     sigma = 1.0 if f.cov[i_a, i_b] >= 0 else -1.0
-    nx = 2 if f.model == "tf2" else 3
+    nx = 2 if f.model == FitModel.TF2 else 3
     norm = float(np.hypot(hb, ha))
     s = np.sqrt(norm) if norm > 0 else 1.0
     D2 = np.zeros((nx, 1))

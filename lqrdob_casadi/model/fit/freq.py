@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
+from ...modes import FitModel
 from .measured import FrequencyResponse
 from .models import PARAMS, ModelFit, information, intervals, log_jacobian, response
 
@@ -36,7 +37,7 @@ def _solve(columns: list[np.ndarray], rhs: np.ndarray, w: np.ndarray) -> np.ndar
     return x / scale
 
 
-def linear_start(model: str, data: FrequencyResponse) -> np.ndarray:
+def linear_start(model: FitModel, data: FrequencyResponse) -> np.ndarray:
     """``K, a, b[, T]`` from Levy's linear fit refined by Sanathanan-Koerner iterations.
 
     ``tf2``: ``H (s^2 + a s + b) = K``. ``tf3``: the cubic ``c3 s^3 + s^2 + c1 s + c0`` (normalised by
@@ -46,14 +47,14 @@ def linear_start(model: str, data: FrequencyResponse) -> np.ndarray:
     """
     s, H = 1j * data.omega, data.H
     w = 1 / np.abs(H)
-    if model == "tf2":
+    if model == FitModel.TF2:
         cols, rhs = [H * s, H, -np.ones_like(H)], -H * s * s
     else:
         cols, rhs = [H * s**3, H * s, H, -np.ones_like(H)], -H * s * s
     x: np.ndarray  # set by the first pass: the loop runs at least once
     for _ in range(SK_ITERATIONS + 1):
         x = _solve(cols, rhs, w)
-        if model == "tf2":
+        if model == FitModel.TF2:
             D = s * s + x[0] * s + x[1]
         else:
             D = x[0] * s**3 + s * s + x[1] * s + x[2]
@@ -61,7 +62,7 @@ def linear_start(model: str, data: FrequencyResponse) -> np.ndarray:
         if not np.all(np.isfinite(w_new)):
             break
         w = w_new
-    if model == "tf2":
+    if model == FitModel.TF2:
         a, b, K = x
         return np.array([K, a, b])
     c3, c1, c0, n0 = x
@@ -74,7 +75,7 @@ def linear_start(model: str, data: FrequencyResponse) -> np.ndarray:
             T = -1.0 / p
             if np.all(np.isfinite(quad)) and quad.size == 3:
                 return np.array([n0 * T / c3, quad[1], quad[2], T])
-    K, a, b = linear_start("tf2", data)
+    K, a, b = linear_start(FitModel.TF2, data)
     return np.array([K, a, b, 0.1 / data.omega[-1]])
 
 
@@ -83,7 +84,7 @@ def _residuals(model, theta, s, H):
     return np.concatenate([r.real, r.imag])
 
 
-def refine(model: str, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """Nonlinear least squares from ``theta0``: ``(theta, residuals, converged)``."""
     s, H = 1j * data.omega, data.H
 
@@ -106,16 +107,16 @@ def refine(model: str, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.
         max_nfev=2000,
     )
     theta = sol.x.copy()
-    if model == "tf3":
+    if model == FitModel.TF3:
         theta[3] = abs(theta[3])
     return theta, sol.fun, bool(sol.status > 0)
 
 
-def fit_frequency(model: str, data: FrequencyResponse) -> ModelFit:
+def fit_frequency(model: FitModel, data: FrequencyResponse) -> ModelFit:
     """Fit ``model`` to ``data``: linear start, nonlinear refinement, Jacobian intervals."""
     theta, r, ok = refine(model, data, linear_start(model, data))
-    if model == "tf3":  # a lag the data cannot see may run off to T -> 0: compare with tf2's start too
-        K, a, b = linear_start("tf2", data)
+    if model == FitModel.TF3:  # a lag the data cannot see may run off to T -> 0: compare with tf2's start too
+        K, a, b = linear_start(FitModel.TF2, data)
         alt, r_alt, ok_alt = refine(model, data, np.array([K, a, b, 0.1 / data.omega[-1]]))
         if r_alt @ r_alt < r @ r:
             theta, r, ok = alt, r_alt, ok_alt

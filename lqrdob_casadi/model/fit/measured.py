@@ -220,6 +220,6 @@ def require_points(data: FrequencyResponse | TimeRecord, n_params: int, model: s
     need = 3 * n_params
     if data.n_points < need:
         raise DataError(
-            f"{data.source}: {data.n_points} data points; model {model!r} has {n_params} parameters and needs at "
+            f"{data.source}: {data.n_points} data points; model {str(model)!r} has {n_params} parameters and needs at "
             f"least {need} (3 per parameter)"
         )

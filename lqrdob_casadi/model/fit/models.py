@@ -11,9 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from ...modes import FitModel
+
 __all__ = ["CONFIDENCE", "MODELS", "PARAMS", "ModelFit", "intervals", "log_jacobian", "response", "state_space"]
 
-PARAMS = {"tf2": ("K", "a", "b"), "tf3": ("K", "a", "b", "T")}
+PARAMS = {FitModel.TF2: ("K", "a", "b"), FitModel.TF3: ("K", "a", "b", "T")}
 MODELS = tuple(PARAMS)
 CONFIDENCE = 0.95
 
@@ -49,7 +51,7 @@ class ModelFit:
         The nonlinear least squares reported convergence.
     """
 
-    model: str
+    model: FitModel
     theta: np.ndarray
     cov: np.ndarray
     ci95: dict
@@ -74,36 +76,36 @@ class ModelFit:
         return np.sqrt(np.diag(self.cov))
 
 
-def response(model: str, theta, s: np.ndarray) -> np.ndarray:
+def response(model: FitModel, theta, s: np.ndarray) -> np.ndarray:
     """``G(s)`` of ``model`` at the complex frequencies ``s``."""
     K, a, b = theta[:3]
     G = K / (s * s + a * s + b)
-    if model == "tf3":  # |T|: the fits run unconstrained (MINPACK's lm), and only T > 0 is a lag
+    if model == FitModel.TF3:  # |T|: the fits run unconstrained (MINPACK's lm), and only T > 0 is a lag
         G = G / (abs(theta[3]) * s + 1)
     return G
 
 
-def log_jacobian(model: str, theta, s: np.ndarray) -> np.ndarray:
+def log_jacobian(model: FitModel, theta, s: np.ndarray) -> np.ndarray:
     """``d log G(s) / d theta``, one column per parameter (complex)."""
     K, a, b = theta[:3]
     D = s * s + a * s + b
     cols = [np.full_like(s, 1 / K), -s / D, -1 / D]
-    if model == "tf3":
+    if model == FitModel.TF3:
         cols.append(-np.sign(theta[3]) * s / (abs(theta[3]) * s + 1))
     return np.column_stack(cols)
 
 
-def state_space(model: str, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def state_space(model: FitModel, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(A1, B1, C1)`` in the axis's own coordinates (position, speed[, lag]), as :mod:`.axis` builds them."""
     K, a, b = theta[:3]
-    if model == "tf2":
+    if model == FitModel.TF2:
         return np.array([[0.0, 1.0], [-b, -a]]), np.array([[0.0], [K]]), np.array([[1.0, 0.0]])
     T = abs(theta[3])
     A = np.array([[0.0, 1.0, 0.0], [-b, -a, K], [0.0, 0.0, -1.0 / T]])
     return A, np.array([[0.0], [0.0], [1.0 / T]]), np.array([[1.0, 0.0, 0.0]])
 
 
-def intervals(model: str, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[np.ndarray, dict]:
+def intervals(model: FitModel, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[np.ndarray, dict]:
     """Covariance and 95 % intervals from the Jacobian ``J`` of the residuals at the optimum.
 
     ``cov = s^2 (J^T J)^-1`` with ``s^2 = SSR / (n - p)``; the half-width is the Student-t quantile

@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ...modes import FitModel
 from .models import response
 
 __all__ = ["plot_fit"]
@@ -21,7 +22,7 @@ def _band(f, s: np.ndarray, seed: int = 0):
     """2.5 and 97.5 percentiles of |G| (dB) and phase (deg) over draws from N(theta, cov)."""
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(f.theta, f.cov, BAND_SAMPLES, method="eigh")
-    if f.model == "tf3":
+    if f.model == FitModel.TF3:
         draws[:, 3] = np.abs(draws[:, 3])
     G = np.array([response(f.model, th, s) for th in draws])
     mag = 20 * np.log10(np.abs(G))

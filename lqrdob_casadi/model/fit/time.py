@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import bilinear, lfilter
 
+from ...modes import FitModel
 from ..sampling import zoh
 from .measured import TimeRecord
 from .models import PARAMS, ModelFit, information, intervals, state_space
@@ -54,7 +55,7 @@ def zoh_modal(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.n
     return ((V * np.exp(x)) @ Vi).real, ((V * g) @ (Vi @ B)).real
 
 
-def _discrete_tf(model: str, theta, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+def _discrete_tf(model: FitModel, theta, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Numerator and denominator (in ``z^-1``) of the ZOH-sampled model."""
     A, B, C = state_space(model, theta)
     Phi, Gamma = zoh_modal(A, B, Ts)
@@ -65,7 +66,7 @@ def _discrete_tf(model: str, theta, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     return num, den
 
 
-def simulate(model: str, theta, u: np.ndarray, Ts: float) -> np.ndarray:
+def simulate(model: FitModel, theta, u: np.ndarray, Ts: float) -> np.ndarray:
     """Position of the ZOH-sampled model from rest for the held input ``u`` (one value per sample)."""
     num, den = _discrete_tf(model, theta, Ts)
     with np.errstate(over="ignore", invalid="ignore"):
@@ -79,14 +80,14 @@ def _continuous_poles(alpha: np.ndarray, Ts: float) -> np.ndarray | None:
     return np.log(z.astype(complex)) / Ts
 
 
-def arx_start(model: str, data: TimeRecord) -> np.ndarray:
+def arx_start(model: FitModel, data: TimeRecord) -> np.ndarray:
     """``K, a, b[, T]`` from an ARX fit of the model's order (see the module docstring).
 
     Falls back to the second-order ARX with ``T = 2 Ts`` when the third-order poles have no
     fast real pole to read ``T`` from.
     """
     y, u, Ts = data.y, data.u, data.Ts
-    n = 2 if model == "tf2" else 3
+    n = 2 if model == FitModel.TF2 else 3
     rows = np.column_stack(
         [-y[n - i - 1 : y.size - i - 1] for i in range(n)] + [u[n - i - 1 : u.size - i - 1] for i in range(n)]
     )
@@ -103,7 +104,7 @@ def arx_start(model: str, data: TimeRecord) -> np.ndarray:
             theta = np.array([1.0, -np.sum(rest).real, np.prod(rest).real, -1.0 / fast])
     if theta is None:
         if n == 3:
-            return np.r_[arx_start("tf2", data), 2 * Ts]
+            return np.r_[arx_start(FitModel.TF2, data), 2 * Ts]
         theta = np.array([1.0, 1.0 / Ts, 1.0])  # a slow, well-damped guess; output error takes over
     y1 = simulate(model, theta, u, Ts)
     if np.all(np.isfinite(y1)) and np.sum(y1 * y1) > 0:
@@ -111,7 +112,7 @@ def arx_start(model: str, data: TimeRecord) -> np.ndarray:
     return theta
 
 
-def svf_start(model: str, data: TimeRecord) -> np.ndarray | None:
+def svf_start(model: FitModel, data: TimeRecord) -> np.ndarray | None:
     """``K, a, b[, T]`` from a continuous-time equation error through a state-variable filter.
 
     Both sides of ``D(s) y = K u`` pass through ``F(s) = lam^n / (s + lam)^n`` (``n`` the model's
@@ -120,7 +121,7 @@ def svf_start(model: str, data: TimeRecord) -> np.ndarray | None:
     the dynamics. ``lam`` is set at the frequency below which 99 % of the input's energy lies.
     """
     y, u, Ts = data.y, data.u, data.Ts
-    n = 2 if model == "tf2" else 3
+    n = 2 if model == FitModel.TF2 else 3
     U = np.abs(np.fft.rfft(u - u.mean())) ** 2
     f = np.fft.rfftfreq(u.size, Ts)
     cum = np.cumsum(U)
@@ -171,7 +172,7 @@ def _jacobian(fun, theta: np.ndarray, *, central: bool = True) -> np.ndarray:
     return np.column_stack(cols)
 
 
-def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
+def fit_time(model: FitModel, data: TimeRecord, theta0=None) -> ModelFit:
     """Output-error fit of ``model`` to ``data`` from the ARX start (or ``theta0``)."""
     y, u, Ts = data.y, data.u, data.Ts
     scale = max(float(np.sqrt(np.mean(y**2))), 1e-300)
@@ -184,16 +185,16 @@ def fit_time(model: str, data: TimeRecord, theta0=None) -> ModelFit:
         starts = [th for th in (arx_start(model, data), svf_start(model, data)) if th is not None]
         theta0 = min(starts, key=lambda th: float(np.sum(fun(th) ** 2)))  # the better start by the OE cost
     theta0 = np.array(theta0, dtype=float)
-    if model == "tf3":
+    if model == FitModel.TF3:
         theta0[3] = max(abs(theta0[3]), 0.1 * Ts)
 
     # The optimiser works on (K, a, b, ln T): on a record without a lag the cost flattens as T -> 0
     # and the search stops there, where in T itself it would creep towards 0 step after step.
     def to_x(th):
-        return th if model == "tf2" else np.r_[th[:3], np.log(th[3])]
+        return th if model == FitModel.TF2 else np.r_[th[:3], np.log(th[3])]
 
     def to_theta(x):
-        return x if model == "tf2" else np.r_[x[:3], np.exp(x[3])]
+        return x if model == FitModel.TF2 else np.r_[x[:3], np.exp(x[3])]
 
     def fun_x(x):
         return fun(to_theta(x))

@@ -29,9 +29,9 @@ from typing import ClassVar
 import numpy as np
 
 from ...errors import ScenarioError
-from .signals import Signal
+from .signals import Scenario, Signal, Zero
 
-__all__ = ["PSD_KEYS", "Spectrum", "parse_psd"]
+__all__ = ["PSD_KEYS", "Spectrum", "check_spectral", "parse_psd", "spectral_sources"]
 
 # key -> default (``...``: required). Lines and floor both default to none: the empty spectrum is zero.
 PSD_KEYS = {
@@ -202,3 +202,29 @@ def parse_psd(key: str, sec: dict) -> Spectrum:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _fail(f"{key}.seed", "an integer >= 0", seed)
     return Spectrum(tuple(lines), seed=seed, **opts)
+
+
+def check_spectral(scenario: Scenario) -> None:
+    """Raise unless every disturbance is of kind ``psd`` or ``zero`` (what the prediction covers)."""
+    for key, sig in [("d", scenario.d)] + [(f"w[{i}]", s) for i, s in enumerate(scenario.w)]:
+        if not isinstance(sig, (Spectrum, Zero)):
+            raise ScenarioError(
+                f"[scenario] {key} must be of kind 'psd' (or 'zero') for the jitter comparison; got kind {sig.kind!r}"
+            )
+
+
+def spectral_sources(scenario: Scenario, nw: int, which: str):
+    """The spectra of ``d`` or ``w`` with the input columns they drive; one object on several channels is one source."""
+    out = []
+    if which == "d":
+        if isinstance(scenario.d, Spectrum):
+            out.append((scenario.d, np.eye(1 + nw)[:, 0]))
+        return out
+    groups: dict[int, tuple[Spectrum, np.ndarray]] = {}
+    for i, sig in enumerate(scenario.w):
+        if isinstance(sig, Spectrum):
+            spec, wts = groups.get(id(sig), (sig, np.zeros(1 + nw)))
+            wts = wts.copy()
+            wts[1 + i] = 1.0  # the same realization on every channel it drives: their responses add
+            groups[id(sig)] = (spec, wts)
+    return list(groups.values())

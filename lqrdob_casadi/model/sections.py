@@ -1,0 +1,69 @@
+"""The validated sections of a config (:mod:`.config` parses them): the loop, the LQR and observer
+choices, and the :class:`Config` that holds them with the axis, the reference model, the scenario
+and the robustness spread."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..modes import LqrKind, ObserverMethod
+from .axis import Axis, ReferenceModel
+from .scenario import Scenario
+from .scenario.spread import Spread
+
+__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig"]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the controller runs: period ``Ts`` (s), actuator limit ``u_max`` (``inf``: none) and
+    ``delay``, the samples between reading ``x`` and applying ``u`` (0: in the same interrupt;
+    1: ``u`` is written at the next one, and the step predicts the state it will act on)."""
+
+    Ts: float
+    u_max: float = math.inf
+    delay: int = 0
+    x_max: tuple[float, ...] | None = None  # plausibility bound of the generated C, per state; None: the default
+
+
+@dataclass(frozen=True, eq=False)
+class LqrConfig:
+    """Step 2-3 choices: weights, the cost level ``gamma``, the LMI kind or a given gain."""
+
+    method: LqrKind
+    Q: np.ndarray
+    R: np.ndarray
+    gamma: float
+    initial_error: object = "identity"
+    K: np.ndarray | None = None
+    robust: bool = True
+    # Frequency-domain targets (TARGET_KEYS -> value): the design then chooses the scale on R (design/targets.py).
+    targets: dict | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ObserverConfig:
+    """Step 4 choices: bandwidth ``L B1`` (rad/s) or a given ``L``; ``gamma`` of eq. (37)."""
+
+    method: ObserverMethod
+    bandwidth: float
+    gamma: float
+    L: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Config:
+    """A validated configuration."""
+
+    name: str
+    axis: Axis
+    ref: ReferenceModel
+    loop: LoopConfig
+    lqr: LqrConfig
+    observer: ObserverConfig
+    solver: str | None = None
+    scenario: Scenario | None = None
+    robustness: Spread | None = None

@@ -1,0 +1,280 @@
+"""The results of the Python API (:mod:`lqrdob_casadi.api`): frozen, with a short ``repr`` and ``to_json()``.
+
+Each holds the numbers a person reads, the JSON the matching ``lqrdob ... --json`` prints, and the
+object underneath for whoever needs more.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run"]
+
+
+def _floats(v) -> tuple[float, ...]:
+    return tuple(float(x) for x in np.ravel(v))
+
+
+def _short(v: tuple[float, ...]) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+
+def _dumps(obj: dict) -> str:
+    from ._json import to_jsonable
+
+    return json.dumps(to_jsonable(obj), indent=2, allow_nan=False)
+
+
+def _fmt(v, spec: str) -> str:
+    """``v`` formatted for a repr, ``None`` where a figure does not exist (an unstable loop's margins)."""
+    return "None" if v is None else format(v, spec)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class DesignResult:
+    """A certified DOB-LQR design (``lqrdob design``).
+
+    Attributes
+    ----------
+    name : str
+        The config's name.
+    K1 : tuple of float
+        Model-matching gain on the reference state.
+    K2 : float
+        Model-matching gain on the reference.
+    K : tuple of float
+        LQR gain on the tracking error, one entry per state (``u = ... + K (x - xr)``).
+    L : tuple of float
+        Observer gain, ``d_hat = sigma + L x``.
+    R : tuple of float
+        The LQR control weight the design used (chosen by ``[lqr] targets`` when the config has them).
+    certified : bool
+        Always True: :func:`design` raises rather than return an uncertified controller.
+    spectral_radius : float
+        Of the sampled loop at ``Ts``.
+    warnings : tuple of str
+        Certified, but the loop may not do its job (as ``lqrdob design`` prints them).
+    config : Config
+    design : Design
+        Everything else: certificates, the :class:`~lqrdob_casadi.controllers.doblqr.DobLqr`.
+    """
+
+    name: str
+    K1: tuple[float, ...]
+    K2: float
+    K: tuple[float, ...]
+    L: tuple[float, ...]
+    R: tuple[float, ...]
+    certified: bool
+    spectral_radius: float
+    warnings: tuple[str, ...]
+    config: Any = field(repr=False)
+    design: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        return (
+            f"DesignResult(name={self.name!r}, K={_short(self.K)}, L={_short(self.L)}, R={_short(self.R)}, "
+            f"certified={self.certified}, spectral_radius={self.spectral_radius:.8f}, "
+            f"warnings={len(self.warnings)})"
+        )
+
+    def to_json(self) -> str:
+        """The report of ``lqrdob design --json``."""
+        from ._json import to_jsonable
+
+        return json.dumps(to_jsonable(self.design.summary()), indent=2)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Competitor:
+    """A controller of the jitter comparison on the config's axis: PID, ADRC, LQG or DOB-LQR at a knob.
+
+    Attributes
+    ----------
+    name : str
+        The config's name.
+    family : str
+        ``"PID"``, ``"ADRC"``, ``"LQG"`` or ``"DOB-LQR"``.
+    knob : float
+        The family's one knob (``knob_name``: PID crossover in Hz, ADRC ``wc`` in rad/s, LQG ``q``,
+        DOB-LQR's scale of ``[lqr] R``).
+    knob_name : str
+    tuned_by : str
+        ``""`` (``knob`` was given), ``"jitter"`` (tuned on the scenario's spectrum) or ``"margins"``
+        (no spectrum: the most aggressive knob with peak ``|S|`` <= 6 dB and delay margin >= 1 sample).
+    config : Config
+    target : Target
+        The controller and what the C generator needs of it.
+    """
+
+    name: str
+    family: str
+    knob: float | None
+    knob_name: str
+    tuned_by: str
+    config: Any = field(repr=False)
+    target: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        from .cli._common import target_knob_text
+
+        return f"Competitor(name={self.name!r}, family={self.family!r}, {target_knob_text(self.target, self.config)})"
+
+    def to_json(self) -> str:
+        return _dumps(
+            {
+                "name": self.name,
+                "family": self.family,
+                "knob": self.knob,
+                "knob_name": self.knob_name,
+                "tuned_by": self.tuned_by or None,
+            }
+        )
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Analysis:
+    """The sampled loop in the frequency domain (``lqrdob analyze``), broken at the plant input.
+
+    Attributes
+    ----------
+    name, controller : str
+    crossover_hz : float or None
+        Gain crossover (None: ``|L|`` never crosses 1).
+    phase_margin_deg, gain_margin_db : float or None
+    delay_margin_samples : float or None
+        Added delay, in samples, that destabilises the loop (None: unbounded).
+    peak_sensitivity_db : float
+        Peak ``|S|``.
+    disk_margin_alpha : float
+    spectral_radius : float
+    lines : tuple of dict
+        ``{frequency_hz, sensitivity_db, w_to_error_db}`` at each vibration line (Hz).
+    loop : LoopAnalysis
+        The full analysis: responses on the grid, poles, every margin.
+    """
+
+    name: str
+    controller: str
+    crossover_hz: float | None
+    phase_margin_deg: float | None
+    gain_margin_db: float | None
+    delay_margin_samples: float | None
+    peak_sensitivity_db: float
+    disk_margin_alpha: float
+    spectral_radius: float
+    lines: tuple[dict, ...]
+    summary: dict = field(repr=False)
+    loop: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        f = _fmt
+        return (
+            f"Analysis(name={self.name!r}, controller={self.controller!r}, crossover_hz={f(self.crossover_hz, '.4g')}, "
+            f"phase_margin_deg={f(self.phase_margin_deg, '.3g')}, "
+            f"delay_margin_samples={f(self.delay_margin_samples, '.3g')}, "
+            f"peak_sensitivity_db={self.peak_sensitivity_db:.3g}, disk_margin_alpha={self.disk_margin_alpha:.3g})"
+        )
+
+    def to_json(self) -> str:
+        """The JSON of ``lqrdob analyze --json`` (without ``--compare`` and ``--plot``)."""
+        return _dumps(self.summary)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Run:
+    """A simulated scenario (``lqrdob simulate``, one controller, no comparison).
+
+    Attributes
+    ----------
+    name, controller : str
+    settling_time, rise_time, overshoot : float or None
+        Of the position's step response (s, s, %); None when the reference is not a step or never settles.
+    tracking_rms : float
+        RMS of ``z - z_r`` after the reference model settles (rad).
+    dob_error_rms : float or None
+        RMS of ``d - d_hat`` (V); None for a controller that estimates no disturbance (PID).
+    u_peak : float
+        Largest ``|u|`` (V).
+    diverged_at : float or None
+    wall_s : float
+        Seconds of simulation.
+    result : SimResult
+        Every signal: ``t``, ``x``, ``z``, ``u``, ``d``, ``d_hat``, ...
+    performance : Performance
+    """
+
+    name: str
+    controller: str
+    settling_time: float | None
+    rise_time: float | None
+    overshoot: float | None
+    tracking_rms: float
+    dob_error_rms: float | None
+    u_peak: float
+    diverged_at: float | None
+    wall_s: float
+    summary: dict = field(repr=False)
+    result: Any = field(repr=False)
+    performance: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        f = _fmt
+        return (
+            f"Run(name={self.name!r}, controller={self.controller!r}, settling_time={f(self.settling_time, '.4g')}, "
+            f"rise_time={f(self.rise_time, '.4g')}, overshoot={f(self.overshoot, '.3g')}, "
+            f"tracking_rms={self.tracking_rms:.4g}, dob_error_rms={f(self.dob_error_rms, '.4g')}, "
+            f"u_peak={self.u_peak:.4g}, samples={self.result.t.size})"
+        )
+
+    def to_json(self) -> str:
+        """The JSON of ``lqrdob simulate --no-compare --json`` (or ``--controller NAME``)."""
+        return _dumps(self.summary)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Code:
+    """The generated C controller (``lqrdob codegen``).
+
+    Attributes
+    ----------
+    directory : Path
+    files : tuple of str
+        Every file written, ``vectors.csv`` (the golden trajectory) among them when it was.
+    design_sha256 : str
+        Hash of every number and switch that changes the generated step.
+    controller : str
+    warnings : tuple of str
+        What ``lqrdob codegen`` warns of (the design's warnings, an unbounded output).
+    generated : GeneratedCode
+        The sources in memory, the CasADi step they were generated from, the render context.
+    """
+
+    directory: Path
+    files: tuple[str, ...]
+    design_sha256: str
+    controller: str
+    warnings: tuple[str, ...]
+    generated: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        return (
+            f"Code(directory={str(self.directory)!r}, files={list(self.files)}, controller={self.controller!r}, "
+            f"design_sha256={self.design_sha256[:16]!r}, warnings={len(self.warnings)})"
+        )
+
+    def to_json(self) -> str:
+        return _dumps(
+            {
+                "directory": str(self.directory),
+                "files": list(self.files),
+                "design_sha256": self.design_sha256,
+                "controller": self.controller,
+                "warnings": list(self.warnings),
+            }
+        )

@@ -1,0 +1,162 @@
+"""The one tuning rule for every family: the knob of least predicted residual within the targets.
+
+**Tuning rule** (the same for every family): over the family's one knob, minimise the predicted
+residual rms subject to a stable loop, peak ``|S| <= 6 dB``, delay margin ``>= 1`` sample and the
+control's predicted peak ``4 u_rms <= u_max`` (``Targets``); the margins are those of
+:func:`lqrdob_casadi.loop.margins.analyze_loop`, on the loop broken at the plant input. A log
+grid brackets the knob's optimum and golden-section search refines it to the constraint boundary
+(:func:`~lqrdob_casadi.tuning.search.bracket_and_refine`), not to the nearest grid point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..analysis.jitter import JitterPrediction, predict_jitter, shared_input_loop
+from ..controllers.base import Controller
+from ..controllers.registry import FAMILIES, build, family_of
+from ..errors import ScenarioError
+from ..loop.frequency import default_frequencies
+from ..loop.margins import LoopAnalysis, analyze_loop
+from ..model.config import Config
+from ..model.scenario import Scenario
+from ..model.scenario.spectrum import check_spectral
+from ..modes import Family
+from .search import bracket_and_refine
+
+__all__ = ["GRID_POINTS", "Targets", "Tuned", "evaluate", "tune"]
+
+GRID_POINTS = 16  # log grid over each family's knob range, to bracket the optimum
+# Frequency grid of the margins during the search, four decades below Nyquist: crossings and peaks
+# are refined on the exact response anyway, and each point near a plant mode costs an expm.
+ANALYSIS_POINTS, ANALYSIS_DECADES = 250, 4.0
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The robustness every tuned controller must meet (issue 15).
+
+    Attributes
+    ----------
+    peak_sensitivity_db : float
+        Largest ``|S|`` at the plant input, dB.
+    delay_margin_samples : float
+        Smallest delay margin, samples.
+    u_peak_sigmas : float
+        The control's peak is taken as this many predicted rms; it must stay within ``u_max``.
+    """
+
+    peak_sensitivity_db: float = 6.0
+    delay_margin_samples: float = 1.0
+    u_peak_sigmas: float = 4.0
+
+
+@dataclass(frozen=True, eq=False)
+class Tuned:
+    """A controller at its knob, with its margins and predicted jitter.
+
+    Attributes
+    ----------
+    controller : Controller
+    analysis : LoopAnalysis
+    prediction : JitterPrediction
+    feasible : bool
+        Whether it meets the targets.
+    violations : tuple of str
+        The targets it misses (empty when feasible).
+    """
+
+    controller: Controller
+    analysis: LoopAnalysis
+    prediction: JitterPrediction
+    feasible: bool
+    violations: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return self.controller.name
+
+
+def evaluate(axis, controller: Controller, scenario: Scenario, targets: Targets, *, frequencies=None) -> Tuned:
+    """Margins, predicted jitter and the targets' verdict for one controller."""
+    loop = shared_input_loop(axis, controller)
+    f = (
+        default_frequencies(controller.Ts, ANALYSIS_POINTS, decades=ANALYSIS_DECADES)
+        if frequencies is None
+        else frequencies
+    )
+    an = analyze_loop(loop, f)
+    pred = predict_jitter(loop, scenario)
+    bad = []
+    if not an.stable:
+        bad.append(f"unstable (spectral radius {an.spectral_radius:.4g})")
+    if an.peak_sensitivity_db > targets.peak_sensitivity_db:
+        bad.append(f"peak |S| {an.peak_sensitivity_db:.2f} dB > {targets.peak_sensitivity_db:g} dB")
+    if an.delay_margin_samples < targets.delay_margin_samples:
+        bad.append(f"delay margin {an.delay_margin_samples:.2f} < {targets.delay_margin_samples:g} samples")
+    if targets.u_peak_sigmas * pred.u_rms > controller.u_max:
+        bad.append(
+            f"{targets.u_peak_sigmas:g} u_rms = {targets.u_peak_sigmas * pred.u_rms:.3g} V "
+            f"> u_max = {controller.u_max:g} V"
+        )
+    return Tuned(controller, an, pred, not bad, tuple(bad))
+
+
+def tune(
+    family: Family | str,
+    config: Config,
+    *,
+    K,
+    L,
+    scenario: Scenario | None = None,
+    targets: Targets = Targets(),
+    lo: float | None = None,
+    hi: float | None = None,
+) -> Tuned:
+    """The controller of ``family`` whose knob gives the least predicted jitter within ``targets``.
+
+    Parameters
+    ----------
+    family : str
+        A key of :data:`lqrdob_casadi.controllers.registry.FAMILIES`.
+    config : Config
+        The axis, the loop (``Ts``, ``u_max``, ``delay``) and, unless ``scenario`` is given, the scenario.
+    K, L : arrays
+        The config's designed LQR and observer gains (LQG shares ``K``; DOB-LQR keeps ``L``).
+    lo, hi : float, optional
+        The knob's search range (default the family's).
+
+    Returns
+    -------
+    Tuned
+        The best feasible point; if none is feasible, the one that misses the targets least (its
+        ``feasible`` is False and ``violations`` says why).
+    """
+    family = family_of(family)
+    fam = FAMILIES[family]
+    scenario = config.scenario if scenario is None else scenario
+    if scenario is None:
+        raise ScenarioError("tuning needs a scenario: the config has no [scenario] and none was given")
+    check_spectral(scenario)
+    lo = fam.lo if lo is None else lo
+    hi = fam.hi if hi is None else hi
+    noise = scenario.noise_std
+
+    def at(knob: float) -> Tuned:
+        c = build(family, config, float(knob), K=K, L=L, noise_std=noise)
+        return evaluate(config.axis, c, scenario, targets)
+
+    def cost(t: Tuned) -> float:
+        return t.prediction.residual_rms if t.feasible else math.inf
+
+    best, points = bracket_and_refine(at, cost, lo, hi, points=GRID_POINTS)
+    return best if best is not None else _best(points)
+
+
+def _best(points: list[Tuned]) -> Tuned:
+    ok = [p for p in points if p.feasible]
+    if ok:
+        return min(ok, key=lambda p: p.prediction.residual_rms)
+    # None meets the targets: the one with the fewest violations, then the most sensitivity headroom.
+    return min(points, key=lambda p: (len(p.violations), p.analysis.peak_sensitivity_db))
