@@ -37,6 +37,7 @@ spectrum (the metric of every row), the margins those of ``analyze_loop``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -60,8 +61,11 @@ __all__ = [
     "Limit",
     "LimitLqg",
     "augmented_model",
+    "filter_gain",
     "jitter_limit",
     "limit_controller",
+    "regulator_gain",
+    "search_weights",
     "speed_sensor",
 ]
 
@@ -385,15 +389,30 @@ class Limit:
         }
 
 
-def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = None, **model_options) -> Limit:
-    """Search the augmented LQG's ``(rho, scale)`` for the least predicted residual within ``targets``.
+def search_weights(
+    config: Config,
+    scenario: Scenario,
+    targets: Targets,
+    model: AugmentedModel,
+    make: Callable[[float, float, np.ndarray, np.ndarray], Competitor],
+) -> tuple[Tuned | None, int]:
+    """The controller ``make(rho, scale, K, M)`` of least predicted residual within ``targets``, and the count.
 
-    For each noise scale the best ``rho`` is bracketed and refined
-    (:func:`~lqrdob_casadi.analysis.knob_search.bracket_and_refine`), and the scale by the same
-    over the best ``rho``'s residual. The result is analysed again on the full frequency grid.
+    The search both weighted designs on the augmented model share (the limit here, the spectrum
+    DOB-LQR of :mod:`lqrdob_casadi.design.spectrum`): for each noise scale ``s`` the best ``rho`` is
+    bracketed and refined (:func:`~lqrdob_casadi.analysis.knob_search.bracket_and_refine`), and
+    ``s`` by the same over the best ``rho``'s residual. ``K`` is :func:`regulator_gain` at ``rho``
+    (computed once per ``rho``) and ``M`` :func:`filter_gain` at ``scale`` (once per scale). Each
+    point is the H2-optimal pair for its weights; the targets are checked on the sampled loop as
+    run (the delay included) by :func:`~lqrdob_casadi.analysis.jitter.evaluate`, on its search grid.
+
+    Returns
+    -------
+    best : Tuned or None
+        The best point that meets the targets (None if none does).
+    evaluations : int
+        Controllers analysed.
     """
-    targets = Targets() if targets is None else targets
-    model = augmented_model(config.axis, scenario, config.loop.Ts, **model_options)
     gains: dict[float, np.ndarray] = {}
     count = 0
 
@@ -402,8 +421,7 @@ def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = N
         count += 1
         if rho not in gains:
             gains[rho] = regulator_gain(model, rho)
-        c = limit_controller(config, model, rho, scale, K=gains[rho], M=M)
-        return evaluate(config.axis, c, scenario, targets)
+        return evaluate(config.axis, make(rho, scale, gains[rho], M), scenario, targets)
 
     def cost(t: Tuned | None) -> float:
         return t.prediction.residual_rms if t is not None and t.feasible else math.inf
@@ -414,6 +432,21 @@ def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = N
         return best if best is not None else min(seen, key=lambda t: t.analysis.peak_sensitivity_db)
 
     found, _ = bracket_and_refine(best_rho, cost, SCALE_RANGE[0], SCALE_RANGE[1], points=SCALE_POINTS, rtol=0.25)
+    return found, count
+
+
+def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = None, **model_options) -> Limit:
+    """Search the augmented LQG's ``(rho, scale)`` for the least predicted residual within ``targets``.
+
+    The search is :func:`search_weights`; the result is analysed again on the full frequency grid.
+    """
+    targets = Targets() if targets is None else targets
+    model = augmented_model(config.axis, scenario, config.loop.Ts, **model_options)
+
+    def make(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> LimitLqg:
+        return limit_controller(config, model, rho, scale, K=K, M=M)
+
+    found, count = search_weights(config, scenario, targets, model, make)
     if found is None:
         raise ScenarioError("no augmented LQG meets the targets: the limit is undefined for this config")
     final = evaluate(config.axis, found.controller, scenario, targets, frequencies=default_frequencies(config.loop.Ts))
