@@ -23,6 +23,7 @@ from ..design import design
 from ..design.competitors import FAMILIES, DobLqr
 from ..design.controller import discretize
 from ..design.matching import match_reference
+from ..design.spectrum import design_spectrum_dob
 from ..errors import ScenarioError
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
@@ -37,7 +38,14 @@ DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode
 
 # The JSON's family of a run: the tuned families by their lower-case names, the designed DOB-LQR
 # with its family, the printed gains apart (they are the paper's, not a tuning of anything).
-FAMILY_LABELS = {"PID": "pid", "ADRC": "adrc", "LQG": "lqg", "DOB-LQR": "dob-lqr", "designed": "dob-lqr"}
+FAMILY_LABELS = {
+    "PID": "pid",
+    "ADRC": "adrc",
+    "LQG": "lqg",
+    "DOB-LQR": "dob-lqr",
+    "designed": "dob-lqr",
+    "spectrum": "dob-lqr",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +118,7 @@ class JitterComparison:
     wall_s: float
     limit: Limit | None = None
     limit_note: str | None = None  # why there is no limit, when there is none
+    spectrum_note: str | None = None  # why there is no spectrum DOB-LQR row, when there is none
 
     def rows(self) -> list[dict]:
         """Every run's JSON row, with its ratio to the limit when there is one."""
@@ -202,7 +211,7 @@ def compare_jitter(
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
     printed = _printed(config)
-    total = 2 * len(families) + 1 + (printed is not None) + bool(limit)
+    total = 2 * len(families) + 3 + (printed is not None) + bool(limit)
     step = 0
 
     def advance():
@@ -221,6 +230,15 @@ def compare_jitter(
     entries.append(("DOB-LQR (as designed)", "designed", DobLqr.wrap("DOB-LQR (as designed)", d.controller, rho)))
     if printed is not None:
         entries.append((printed.name, "printed", printed))
+    # The paper's structure on the spectrum's observer, co-designed by the limit's own search.
+    spectrum_note = None
+    try:
+        spec = design_spectrum_dob(config, scenario, targets)
+        entries.append((spec.controller.name, "spectrum", spec.controller))
+    except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario it does not model (no noise): the rest stands
+        spectrum_note = str(e)
+        total -= 1
+    advance()
     runs = []
     for name, fam, ctrl in entries:
         # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
@@ -253,7 +271,9 @@ def compare_jitter(
         lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
     if limit:
         advance()
-    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note)
+    return JitterComparison(
+        tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note, spectrum_note
+    )
 
 
 def _full_grid(Ts: float) -> np.ndarray:
