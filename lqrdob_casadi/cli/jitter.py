@@ -42,7 +42,11 @@ def _table(cmp, config) -> str:
     units = f"{'':<26} {'':>18} {'(urad)':>10} {'(urad)':>10} {'(V)':>8} {'(V)':>8} {'(dB)':>8} {'(samp.)':>8}"
     rows = [head, units]
     for d in cmp.rows():
-        family = d.get("family") if d.get("family") in ("PID", "ADRC", "LQG") else "DOB-LQR"
+        # The JSON's family is lower case; knob_text wants the FAMILIES key. A DOB-LQR knob is an R
+        # scale only for the paper's observer: the spectrum DOB-LQR's is rho, shown as it is.
+        family = {"pid": "PID", "adrc": "ADRC", "lqg": "LQG"}.get(d["family"], "")
+        if d["family"] != "dob-lqr" or d["knob_name"] == "R scale":
+            family = family or "DOB-LQR"
         knob = knob_text(family, d["knob"], d["knob_name"], config, compact=True)
         rows.append(
             f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "
