@@ -242,7 +242,9 @@ def test_jitter_json_lists_every_controller(capsys):
     for c in out["controllers"][:4]:
         assert c["meets_targets"] and c["peak_sensitivity_db"] <= 6.0 and c["delay_margin_samples"] >= 1.0
     families = [c["family"] for c in out["controllers"]]
-    assert families == ["pid", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed"]
+    # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer.
+    assert families == ["pid", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr"]
+    assert names[-1] == "DOB-LQR (spectrum)" and out["controllers"][-1]["meets_targets"]
     lim = out["limit"]
     assert {"residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples", "method"} <= set(lim)
     assert lim["simulated_residual_rms"] > 0
