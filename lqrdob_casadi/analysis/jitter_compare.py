@@ -2,7 +2,8 @@
 
 For each family of :data:`~lqrdob_casadi.design.competitors.FAMILIES` the knob is tuned
 (:func:`~lqrdob_casadi.analysis.jitter.tune`); the config's DOB-LQR as designed and, on the paper's
-axis, the paper's printed gains are added untuned. Each is simulated by
+axis, the paper's printed gains are added untuned, and the spectrum DOB-LQR
+(:func:`~lqrdob_casadi.design.spectrum.design_spectrum_dob`) co-designed. Each is simulated by
 :func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
 scenario (same seeds), and the residual is measured after ``settle`` seconds. The limit
 (:func:`~lqrdob_casadi.analysis.jitter_limit.jitter_limit`, the best augmented LQG within the same

@@ -25,9 +25,12 @@ Gamma d`` and ``d_hat = d`` exactly, and the part of ``G eta`` outside the range
 ``d`` that changes within the sample) is the part no input can cancel in one step. ``eta`` is the
 estimate of the sample over which ``u`` acts: the filtered ``eta_k`` without delay; with
 ``delay = 1`` (``u`` computed from ``x_k`` acts over ``[t_k+1, t_k+2)``) the predicted
-``eta_k+1 = Ad eta_k``, as ``x_hat`` is then the predicted ``x_k+1``. This row is what the LQR's optimal
-disturbance feedforward ``Kd`` would be if the LQR looked one sample ahead only; the comparison
-(:mod:`lqrdob_casadi.design.spectrum`) reports how far the two are apart.
+``eta_k+1 = Ad eta_k``, as ``x_hat`` is then the predicted ``x_k+1``. The LQR's optimal feedforward on
+the same states is ``Kd = -(rho + Gamma' P Gamma)^-1 Gamma' (P G + P12 Ad)``
+(:func:`~lqrdob_casadi.analysis.jitter_limit.regulator_gain`): ``-Gamma^+ G`` differs from it by the
+metric of the projection (the identity instead of the Riccati ``P``) and by the future's term
+``P12 Ad``; :attr:`lqrdob_casadi.design.spectrum.SpectrumDesign.feedforward_gap` measures how far apart
+they are (under 1 % on the paper's axis at the weights the search chooses).
 
 The step, with the state ``s = (xp, xr[, u_prev])``, ``xp`` the predicted augmented estimate::
 
