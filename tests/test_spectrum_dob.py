@@ -9,15 +9,19 @@
 - the predicted residual is not below the limit's (the limit's LQG has the optimal feedforward
   where this has the paper's cancellation), lies within the goal's 1.25x of it, and the simulated
   residual agrees with the prediction within the record's own scatter;
-- both sensor cases (a speed differenced from the position sensor, and a rate sensor) meet the targets.
+- both sensor cases (a speed differenced from the position sensor, and a rate sensor) meet the targets;
+- its ``_c_doc`` renders as C through the competitors' generator, and the compiled step replays the
+  CasADi step (the CLI's ``codegen`` is not wired to it).
 """
 
 import dataclasses
 import math
+import shutil
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from codegen_support import fresh_sil_cache  # noqa: F401  (an autouse fixture, by import)
 
 from lqrdob_casadi.analysis.jitter import Targets
 from lqrdob_casadi.analysis.jitter_limit import AugmentedModel, jitter_limit
@@ -190,3 +194,22 @@ def test_the_simulated_residual_is_the_predicted_one(case):
     tol = 3 * 0.5 * float(np.std(batches, ddof=1) / math.sqrt(batches.size)) / float(np.mean(batches))
     assert 0 < tol < 0.2
     assert rms == pytest.approx(d.tuned.prediction.residual_rms, rel=tol)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the generated C")
+def test_the_generated_c_replays_the_step(paper):
+    from lqrdob_casadi.ccode import sil
+    from lqrdob_casadi.ccode.target import competitor_target
+
+    cfg, d = paper
+    c = d.controller
+    f, f_c = c.step_function(), sil.compiled_step(competitor_target(cfg, c))
+    rng = np.random.default_rng(11)
+    s = np.zeros(c.ns)
+    for k in range(300):
+        x, r = rng.normal(size=c.nx) * [1e-5, 1e-2], (1e-4 if k > 50 else 0.0)
+        u, s_next, _, _ = f(x, r, s)
+        u_c, s_next_c, _, _ = f_c(x, r, s)
+        assert float(u_c) == pytest.approx(float(u), rel=1e-12, abs=1e-15)
+        np.testing.assert_allclose(np.array(s_next_c).ravel(), np.array(s_next).ravel(), rtol=1e-12, atol=1e-18)
+        s = np.array(s_next).ravel()
