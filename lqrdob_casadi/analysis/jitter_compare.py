@@ -24,7 +24,7 @@ from ..design import design
 from ..design.competitors import FAMILIES, DobLqr
 from ..design.controller import discretize
 from ..design.matching import match_reference
-from ..design.spectrum import design_spectrum_dob
+from ..design.spectrum import SpectrumDesign, design_spectrum_dob
 from ..errors import ScenarioError
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
@@ -120,6 +120,7 @@ class JitterComparison:
     limit: Limit | None = None
     limit_note: str | None = None  # why there is no limit, when there is none
     spectrum_note: str | None = None  # why there is no spectrum DOB-LQR row, when there is none
+    spectrum: SpectrumDesign | None = None  # how the spectrum DOB-LQR row was designed
 
     def rows(self) -> list[dict]:
         """Every run's JSON row, with its ratio to the limit when there is one."""
@@ -232,7 +233,7 @@ def compare_jitter(
     if printed is not None:
         entries.append((printed.name, "printed", printed))
     # The paper's structure on the spectrum's observer, co-designed by the limit's own search.
-    spectrum_note = None
+    spectrum_note, spec = None, None
     try:
         spec = design_spectrum_dob(config, scenario, targets)
         entries.append((spec.controller.name, "spectrum", spec.controller))
@@ -273,7 +274,7 @@ def compare_jitter(
     if limit:
         advance()
     return JitterComparison(
-        tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note, spectrum_note
+        tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note, spectrum_note, spec
     )
 
 

@@ -94,6 +94,9 @@ def run(args) -> int:
             "limit": None if cmp.limit is None else cmp.limit.as_dict(),
             **({} if cmp.limit is not None else {"limit_note": cmp.limit_note}),
             "controllers": cmp.rows(),
+            # The spectrum DOB-LQR's weights, certificate and how far its cancellation is from the LQR's Kd.
+            "spectrum_design": None if cmp.spectrum is None else cmp.spectrum.as_dict(),
+            **({"spectrum_note": cmp.spectrum_note} if cmp.spectrum_note else {}),
             "best": best.name,
             "wall_s": cmp.wall_s,
             "figures": figures,

@@ -64,6 +64,7 @@ __all__ = [
     "SpectrumDesign",
     "certify_spectrum_loop",
     "design_spectrum_dob",
+    "lyapunov_checks",
     "spectrum_dob_lqr",
 ]
 
