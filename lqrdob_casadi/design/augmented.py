@@ -1,4 +1,4 @@
-"""The axis with its disturbances' shaping filters and its sensors as measured: the augmented model.
+"""The axis with its disturbances' shaping filters and its sensors as measured, and its H2-optimal gains.
 
 What an estimator that knows the spectrum it faces is built on (the jitter limit,
 :mod:`lqrdob_casadi.tuning.limit`, and the spectrum DOB-LQR): continuous, sampled exactly by the
@@ -36,7 +36,7 @@ from ..model.scenario import Scenario
 from ..model.scenario.spectrum import Spectrum, check_spectral, spectral_sources
 from ..modes import SpeedSensor
 
-__all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "speed_sensor"]
+__all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", "regulator_gain", "speed_sensor"]
 
 LINE_SETTLING = 0.5  # s: each line's resonator decays with this time constant, zeta = 1 / (w tau)
 NOISE_FLOOR = 1e-6  # a noiseless channel gets this fraction of the noisiest one's variance (as LQG)
@@ -181,3 +181,38 @@ def augmented_model(
     Cm = np.hstack([select, np.zeros((select.shape[0], nf))])
     Cp = np.hstack([axis.C1, np.zeros((1, nf))])
     return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor)
+
+
+def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
+    """``K`` of ``u = K xa`` minimising ``E[p^2] + rho E[u^2]`` on the augmented model.
+
+    The filter states are uncontrollable, with poles a hair inside the unit circle, which puts
+    eigenvalue pairs ``lambda, 1/lambda`` of the full Riccati pencil next to each other. So the
+    plant's block comes from the plant's own Riccati equation, and the filters' feedforward from
+    its Stein equation ``P12 = Acl' (P11 G + P12 Ad)``, the (1, 2) block of the same equation,
+    which needs no ordering of the pencil (where the full solve succeeds they agree,
+    ``tests/test_jitter_limit.py``).
+    """
+    nx = model.nx
+    Phi, Gam = model.Phi[:nx, :nx], model.Gamma[:nx]
+    Q = model.Cp[:, :nx].T @ model.Cp[:, :nx]
+    P11 = sla.solve_discrete_are(Phi, Gam, Q, np.array([[rho]]))
+    Rt = rho + float((Gam.T @ P11 @ Gam)[0, 0])
+    Kx = -(Gam.T @ P11 @ Phi) / Rt
+    G, Ad = model.Phi[:nx, nx:], model.Phi[nx:, nx:]
+    if Ad.size == 0:
+        return Kx
+    Acl = Phi + Gam @ Kx
+    nf = Ad.shape[0]
+    # vec(Acl' P12 Ad) = (Ad' kron Acl') vec(P12), column-major vec.
+    lhs = np.eye(nx * nf) - np.kron(Ad.T, Acl.T)
+    P12 = np.linalg.solve(lhs, (Acl.T @ P11 @ G).reshape(-1, order="F")).reshape(nx, nf, order="F")
+    Kd = -(Gam.T @ (P11 @ G + P12 @ Ad)) / Rt
+    return np.hstack([Kx, Kd])
+
+
+def filter_gain(model: AugmentedModel, scale: float) -> np.ndarray:
+    """The current estimator's gain ``M`` for measurement noise ``scale V``."""
+    V = scale * model.V
+    P = sla.solve_discrete_are(model.Phi.T, model.Cm.T, model.W, V)
+    return P @ model.Cm.T @ np.linalg.inv(model.Cm @ P @ model.Cm.T + V)

@@ -2,7 +2,8 @@
 
 For each family of :data:`~lqrdob_casadi.controllers.registry.FAMILIES` the knob is tuned
 (:func:`~lqrdob_casadi.tuning.rule.tune`); the config's DOB-LQR as designed and, on the paper's
-axis, the paper's printed gains are added untuned. Each is simulated by
+axis, the paper's printed gains are added untuned, and the spectrum DOB-LQR
+(:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`) co-designed. Each is simulated by
 :func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
 scenario (same seeds), and the residual is measured after ``settle`` seconds. The limit
 (:func:`~lqrdob_casadi.tuning.limit.jitter_limit`, the best augmented LQG within the same
@@ -32,13 +33,15 @@ from ..model.scenario.spectrum import Spectrum, check_spectral
 from ..modes import Family
 from .limit import Limit, jitter_limit
 from .rule import Targets, Tuned, evaluate, tune
+from .spectrum import SpectrumDesign, design_spectrum_dob
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
 
 DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
 
-# Runs that are no tuning of a family: the config's DOB-LQR as designed, and the paper's printed gains.
-DESIGNED, PRINTED = "designed", "printed"
+# Runs that are no tuning of a family: the config's DOB-LQR as designed, the paper's printed
+# gains, and the DOB-LQR on the spectrum's observer (co-designed, family dob-lqr).
+DESIGNED, PRINTED, SPECTRUM = "designed", "printed", "spectrum"
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +75,7 @@ class JitterRun:
         """The JSON's family: the tuned family's, DOB-LQR's for the design, ``"printed"`` for the paper's gains."""
         if isinstance(self.family, Family):
             return self.family.value
-        return Family.DOB_LQR.value if self.family == DESIGNED else PRINTED
+        return Family.DOB_LQR.value if self.family in (DESIGNED, SPECTRUM) else PRINTED
 
     @property
     def knob(self) -> float | None:
@@ -118,6 +121,8 @@ class JitterComparison:
     wall_s: float
     limit: Limit | None = None
     limit_note: str | None = None  # why there is no limit, when there is none
+    spectrum_note: str | None = None  # why there is no spectrum DOB-LQR row, when there is none
+    spectrum: SpectrumDesign | None = None  # how the spectrum DOB-LQR row was designed
 
     def rows(self) -> list[dict]:
         """Every run's JSON row, with its ratio to the limit when there is one."""
@@ -207,7 +212,7 @@ def compare_jitter(
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
     printed = _printed(config)
-    total = 2 * len(families) + 1 + (printed is not None) + bool(limit)
+    total = 2 * len(families) + 3 + (printed is not None) + bool(limit)
     step = 0
 
     def advance():
@@ -226,6 +231,15 @@ def compare_jitter(
     entries.append(("DOB-LQR (as designed)", DESIGNED, d.controller.named("DOB-LQR (as designed)", rho)))
     if printed is not None:
         entries.append((printed.name, PRINTED, printed))
+    # The paper's structure on the spectrum's observer, co-designed by the limit's own search.
+    spectrum_note, spec = None, None
+    try:
+        spec = design_spectrum_dob(config, scenario, targets)
+        entries.append((spec.controller.name, SPECTRUM, spec.controller))
+    except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario it does not model (no noise): the rest stands
+        spectrum_note = str(e)
+        total -= 1
+    advance()
     runs = []
     for name, kind, ctrl in entries:
         # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
@@ -258,7 +272,9 @@ def compare_jitter(
         lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
     if limit:
         advance()
-    return JitterComparison(tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note)
+    return JitterComparison(
+        tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note, spectrum_note, spec
+    )
 
 
 def _full_grid(Ts: float) -> np.ndarray:

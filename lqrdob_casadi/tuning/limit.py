@@ -22,14 +22,14 @@ spectrum (the metric of every row), the margins those of ``analyze_loop``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 
 from ..controllers.base import CDoc, Controller, saturate
-from ..design.augmented import LINE_SETTLING, AugmentedModel, augmented_model
+from ..design.augmented import LINE_SETTLING, AugmentedModel, augmented_model, filter_gain, regulator_gain
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
@@ -37,45 +37,10 @@ from ..model.scenario import Scenario
 from .rule import Targets, Tuned, evaluate
 from .search import bracket_and_refine
 
-__all__ = ["Limit", "LimitLqg", "filter_gain", "jitter_limit", "limit_controller", "regulator_gain"]
+__all__ = ["Limit", "LimitLqg", "jitter_limit", "limit_controller", "search_weights"]
 
 RHO_RANGE, RHO_POINTS = (1e-20, 1e-6), 8  # rad^2 per V^2: from cheap control to a loop that barely acts
 SCALE_RANGE, SCALE_POINTS = (1e-1, 1e4), 5  # the measurement-noise scale the filter assumes
-
-
-def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
-    """``K`` of ``u = K xa`` minimising ``E[p^2] + rho E[u^2]`` on the augmented model.
-
-    The filter states are uncontrollable, with poles a hair inside the unit circle, which puts
-    eigenvalue pairs ``lambda, 1/lambda`` of the full Riccati pencil next to each other. So the
-    plant's block comes from the plant's own Riccati equation, and the filters' feedforward from
-    its Stein equation ``P12 = Acl' (P11 G + P12 Ad)``, the (1, 2) block of the same equation,
-    which needs no ordering of the pencil (where the full solve succeeds they agree,
-    ``tests/test_jitter_limit.py``).
-    """
-    nx = model.nx
-    Phi, Gam = model.Phi[:nx, :nx], model.Gamma[:nx]
-    Q = model.Cp[:, :nx].T @ model.Cp[:, :nx]
-    P11 = sla.solve_discrete_are(Phi, Gam, Q, np.array([[rho]]))
-    Rt = rho + float((Gam.T @ P11 @ Gam)[0, 0])
-    Kx = -(Gam.T @ P11 @ Phi) / Rt
-    G, Ad = model.Phi[:nx, nx:], model.Phi[nx:, nx:]
-    if Ad.size == 0:
-        return Kx
-    Acl = Phi + Gam @ Kx
-    nf = Ad.shape[0]
-    # vec(Acl' P12 Ad) = (Ad' kron Acl') vec(P12), column-major vec.
-    lhs = np.eye(nx * nf) - np.kron(Ad.T, Acl.T)
-    P12 = np.linalg.solve(lhs, (Acl.T @ P11 @ G).reshape(-1, order="F")).reshape(nx, nf, order="F")
-    Kd = -(Gam.T @ (P11 @ G + P12 @ Ad)) / Rt
-    return np.hstack([Kx, Kd])
-
-
-def filter_gain(model: AugmentedModel, scale: float) -> np.ndarray:
-    """The current estimator's gain ``M`` for measurement noise ``scale V``."""
-    V = scale * model.V
-    P = sla.solve_discrete_are(model.Phi.T, model.Cm.T, model.W, V)
-    return P @ model.Cm.T @ np.linalg.inv(model.Cm @ P @ model.Cm.T + V)
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,15 +175,30 @@ class Limit:
         }
 
 
-def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = None, **model_options) -> Limit:
-    """Search the augmented LQG's ``(rho, scale)`` for the least predicted residual within ``targets``.
+def search_weights(
+    config: Config,
+    scenario: Scenario,
+    targets: Targets,
+    model: AugmentedModel,
+    make: Callable[[float, float, np.ndarray, np.ndarray], Controller],
+) -> tuple[Tuned | None, int]:
+    """The controller ``make(rho, scale, K, M)`` of least predicted residual within ``targets``, and the count.
 
-    For each noise scale the best ``rho`` is bracketed and refined
-    (:func:`~lqrdob_casadi.tuning.search.bracket_and_refine`), and the scale by the same
-    over the best ``rho``'s residual. The result is analysed again on the full frequency grid.
+    The search both weighted designs on the augmented model share (the limit here, the spectrum
+    DOB-LQR of :mod:`lqrdob_casadi.tuning.spectrum`): for each noise scale ``s`` the best ``rho`` is
+    bracketed and refined (:func:`~lqrdob_casadi.tuning.search.bracket_and_refine`), and
+    ``s`` by the same over the best ``rho``'s residual. ``K`` is :func:`regulator_gain` at ``rho``
+    (computed once per ``rho``) and ``M`` :func:`filter_gain` at ``scale`` (once per scale). Each
+    point is the H2-optimal pair for its weights; the targets are checked on the sampled loop as
+    run (the delay included) by :func:`~lqrdob_casadi.tuning.rule.evaluate`, on its search grid.
+
+    Returns
+    -------
+    best : Tuned or None
+        The best point that meets the targets (None if none does).
+    evaluations : int
+        Controllers analysed.
     """
-    targets = Targets() if targets is None else targets
-    model = augmented_model(config.axis, scenario, config.loop.Ts, **model_options)
     gains: dict[float, np.ndarray] = {}
     count = 0
 
@@ -227,8 +207,7 @@ def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = N
         count += 1
         if rho not in gains:
             gains[rho] = regulator_gain(model, rho)
-        c = limit_controller(config, model, rho, scale, K=gains[rho], M=M)
-        return evaluate(config.axis, c, scenario, targets)
+        return evaluate(config.axis, make(rho, scale, gains[rho], M), scenario, targets)
 
     def cost(t: Tuned | None) -> float:
         return t.prediction.residual_rms if t is not None and t.feasible else math.inf
@@ -239,6 +218,21 @@ def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = N
         return best if best is not None else min(seen, key=lambda t: t.analysis.peak_sensitivity_db)
 
     found, _ = bracket_and_refine(best_rho, cost, SCALE_RANGE[0], SCALE_RANGE[1], points=SCALE_POINTS, rtol=0.25)
+    return found, count
+
+
+def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = None, **model_options) -> Limit:
+    """Search the augmented LQG's ``(rho, scale)`` for the least predicted residual within ``targets``.
+
+    The search is :func:`search_weights`; the result is analysed again on the full frequency grid.
+    """
+    targets = Targets() if targets is None else targets
+    model = augmented_model(config.axis, scenario, config.loop.Ts, **model_options)
+
+    def make(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> LimitLqg:
+        return limit_controller(config, model, rho, scale, K=K, M=M)
+
+    found, count = search_weights(config, scenario, targets, model, make)
     if found is None:
         raise ScenarioError("no augmented LQG meets the targets: the limit is undefined for this config")
     final = evaluate(config.axis, found.controller, scenario, targets, frequencies=default_frequencies(config.loop.Ts))

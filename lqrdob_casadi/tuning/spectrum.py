@@ -1,0 +1,132 @@
+"""The spectrum DOB-LQR co-designed: its two weights searched for the least residual within the targets.
+
+**Co-design** (the method): ``rho`` and ``s`` are searched together for the least predicted
+residual (:func:`~lqrdob_casadi.analysis.jitter.predict_jitter`, the sampled position's rms on
+the scenario's own spectrum and noise: the H2 norm of the loop from the shaped disturbance and the
+noise to ``p``) subject to the rule's targets, peak ``|S| <= 6 dB``, delay margin ``>= 1`` sample and
+``4 u_rms <= u_max``, checked on the sampled loop as it runs (with ``delay = 1`` the delayed,
+predicting loop) by :func:`~lqrdob_casadi.tuning.rule.evaluate`. The search is the limit's own
+(:func:`~lqrdob_casadi.tuning.limit.search_weights`: bracket and refine ``rho`` for each
+``s``, and ``s`` over the best ``rho``), so the two differ only in the compensation's structure.
+This is not an LMI co-design: the LMIs of issue 20 would bound the H2 norm and the sensitivity
+conservatively; here each weight pair is exactly optimal for its weights and the margins are
+exact on the sampled loop, and the search ends on the constraint boundary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..controllers.spectrum import SpectrumDobLqr
+from ..design.augmented import LINE_SETTLING, AugmentedModel, augmented_model, regulator_gain
+from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
+from ..errors import ScenarioError
+from ..loop.frequency import default_frequencies
+from ..model.config import Config
+from ..model.scenario import Scenario
+from .limit import search_weights
+from .rule import Targets, Tuned, evaluate
+
+__all__ = ["SpectrumDesign", "design_spectrum_dob"]
+
+
+@dataclass(frozen=True, eq=False)
+class SpectrumDesign:
+    """The co-designed spectrum DOB-LQR, how it was found, and its certificate.
+
+    Attributes
+    ----------
+    tuned : Tuned
+        The controller with its margins (full analysis grid) and predicted jitter.
+    model : AugmentedModel
+    evaluations : int
+        Controllers analysed by the search.
+    certificate : LyapunovCertificate
+    Kd : (1, nf) array
+        The LQR's optimal feedforward on the filter states at the chosen ``rho``: what the
+        cancellation row ``-Gamma^+ G`` stands in for.
+    """
+
+    tuned: Tuned
+    model: AugmentedModel
+    evaluations: int
+    certificate: LyapunovCertificate
+    Kd: np.ndarray
+
+    @property
+    def controller(self) -> SpectrumDobLqr:
+        assert isinstance(self.tuned.controller, SpectrumDobLqr)
+        return self.tuned.controller
+
+    @property
+    def feedforward_gap(self) -> float:
+        """``|Kd + Gamma^+ G| / |Kd|`` in the filter states' stationary covariance: 0 if the cancellation is optimal."""
+        c = self.controller
+        # Weigh each filter state by its open-loop stationary rms, so the gap is in volts of u, not units of eta.
+        Ad, W = self.model.Phi[c.nx :, c.nx :], self.model.W[c.nx :, c.nx :]
+        X = sla.solve_discrete_lyapunov(Ad, W)
+        diff = self.Kd + c.Dplus
+        return float(np.sqrt((diff @ X @ diff.T)[0, 0] / (self.Kd @ X @ self.Kd.T)[0, 0]))
+
+    def as_dict(self) -> dict:
+        c = self.controller
+        return {
+            "rho": c.rho,
+            "noise_scale": c.scale,
+            "speed_sensor": self.model.sensor,
+            "evaluations": self.evaluations,
+            "certificate_holds": self.certificate.holds,
+            "feedforward_gap": self.feedforward_gap,
+        }
+
+
+def design_spectrum_dob(
+    config: Config,
+    scenario: Scenario | None = None,
+    targets: Targets | None = None,
+    *,
+    line_settling: float = LINE_SETTLING,
+    sensor: str | None = None,
+) -> SpectrumDesign:
+    """Co-design the spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
+
+    Parameters
+    ----------
+    config : Config
+    scenario : Scenario, optional
+        Its spectra and sensor noise are the observer's model and the residual's metric.
+    targets : Targets, optional
+        Default the rule's: 6 dB, one sample, ``4 u_rms <= u_max``.
+    line_settling : float
+        Each line resonator's decay time constant, s.
+    sensor : str, optional
+        ``"differenced"`` or ``"independent"``, overriding what the noise says
+        (:func:`~lqrdob_casadi.design.augmented.speed_sensor`).
+
+    Raises
+    ------
+    ScenarioError
+        When the scenario is not spectral, has no sensor noise, or no weight pair meets the targets.
+    """
+    targets = Targets() if targets is None else targets
+    scenario = config.scenario if scenario is None else scenario
+    if scenario is None:
+        raise ScenarioError("the spectrum DOB-LQR needs a [scenario] with d or w of kind 'psd' and sensor noise")
+    if not (line_settling > 0 and np.isfinite(line_settling)):
+        raise ScenarioError(f"line_settling must be a positive number of seconds; got {line_settling!r}")
+    model = augmented_model(config.axis, scenario, config.loop.Ts, settling=line_settling, sensor=sensor)
+
+    def make(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> SpectrumDobLqr:
+        return spectrum_dob_lqr(config, model, rho, scale, K=K, M=M)
+
+    found, count = search_weights(config, scenario, targets, model, make)
+    if found is None:
+        raise ScenarioError("no spectrum DOB-LQR meets the targets for this config")
+    final = evaluate(config.axis, found.controller, scenario, targets, frequencies=default_frequencies(config.loop.Ts))
+    c = final.controller
+    assert isinstance(c, SpectrumDobLqr)
+    Kd = regulator_gain(model, c.rho)[:, config.axis.nx :]
+    return SpectrumDesign(final, model, count, certify_spectrum_loop(config.axis, c), Kd)
