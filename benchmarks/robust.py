@@ -94,27 +94,23 @@ def _map_vs_loop(job, n_plants: int) -> dict:
     """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores)."""
     import casadi as ca
 
+    from lqrdob_casadi.analysis import sample as smp
     from lqrdob_casadi.analysis import simulate as sim
     from lqrdob_casadi.analysis.robust import engine
     from lqrdob_casadi.analysis.robust import sim as robust_sim
-    from lqrdob_casadi.symbolic import controller_parameters
 
     ctrl, sc = job.controller, job.config.scenario
     t = sim.time_grid(sc, ctrl.Ts)
-    run, substeps, n_blocks = robust_sim._compiled_loop(job, job.config.axis.nx, t.size)
+    run, substeps, n_blocks, p = robust_sim._run(job, job.config.axis.nx, t.size)
     data = ca.DM(
         robust_sim._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(
             -1, n_blocks, order="F"
         )
     )
-    p = controller_parameters(ctrl)
     accs = []
     for i in range(n_plants):
         plant = engine.perturbed_axis(job.config, job.spread.draw(i))
-        q = np.concatenate(
-            [plant.A1.ravel("F"), (plant.D2 @ plant.E1).ravel("F"), plant.B1.ravel("F"), plant.Dw.ravel("F")]
-        )
-        accs.append(np.concatenate([sc.x0, np.zeros(ctrl.ns + 1), p, q, [1.0, 0.0]]))
+        accs.append(np.concatenate([sc.x0, np.zeros(ctrl.ns + 1), p, smp.plant_parameters(plant), [1.0, 0.0]]))
     out = {"plants": n_plants}
     t0 = time.perf_counter()
     for a in accs:

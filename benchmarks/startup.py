@@ -28,7 +28,8 @@ import json, time
 t0 = time.perf_counter()
 import cvxpy
 from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.design import design, targets
+from lqrdob_casadi.design import targets
+from lqrdob_casadi.design.pipeline import design
 t1 = time.perf_counter()
 cfg = load_preset({preset!r})
 t2 = time.perf_counter()

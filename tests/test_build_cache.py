@@ -102,9 +102,9 @@ def test_a_run_in_chunks_is_the_run_in_one_piece(monkeypatch):
     scenario = paper_scenario(duration=0.5)  # 2,501 samples: 101 blocks
     whole = sim.simulate(d.axis, d.controller, scenario, compiled=False)
     monkeypatch.setattr(sim, "CHUNK_BLOCKS", 7)  # 15 chunks, the last one partly past the end
-    sim._LOOPS.clear()
+    sim.LOOPS.clear()
     chunked = sim.simulate(d.axis, d.controller, scenario, compiled=False)
-    sim._LOOPS.clear()
+    sim.LOOPS.clear()
     np.testing.assert_array_equal(chunked.x, whole.x)
     np.testing.assert_array_equal(chunked.u, whole.u)
     np.testing.assert_array_equal(chunked.s, whole.s)
