@@ -42,10 +42,10 @@ class Family(StrEnum):
 class LqrKind(StrEnum):
     """How ``K`` was obtained: the ``[lqr] method`` of a config."""
 
-    CONTINUOUS = "continuous"
-    """Synthesised by the paper's continuous LMI (eq. 20-24)."""
     SAMPLED = "sampled"
     """Synthesised by the LMI of the loop sampled at ``Ts``."""
+    CONTINUOUS = "continuous"
+    """Synthesised by the paper's continuous LMI (eq. 20-24)."""
     GIVEN = "given"
     """Given (e.g. the paper's printed gain); only its cost bound ``X`` was sought."""
 
@@ -70,6 +70,11 @@ class ObserverMethod(StrEnum):
     """The least-norm gain for ``[observer] bandwidth`` (:func:`~lqrdob_casadi.design.bandwidth.bandwidth_gain`)."""
     GIVEN = "given"
     """A printed or hand-tuned ``L``, certified as it is."""
+    SPECTRUM = "spectrum"
+    """The estimate from a model of the scenario's spectrum (a resonator per line, the floor's filter)
+    and of the sensors' noise, its weights co-designed for the least residual within the targets
+    (:mod:`lqrdob_casadi.tuning.spectrum`); the paper's bandwidth observer is still designed and
+    certified beside it, as the reference."""
 
 
 class FitModel(StrEnum):

@@ -71,7 +71,8 @@ def knob_text(
     """The knob as every command prints it: ``crossover = 425.2 Hz``, ``R = 5.962 (59.62 x the config's 0.1)``.
 
     DOB-LQR's knob (``--knob``) scales the config's ``[lqr] R``; it is shown as the ``R`` it gives,
-    the number ``lqrdob design`` prints, with the scale beside it. ``compact``: ``R=5.962`` for a table.
+    the number ``lqrdob design`` prints, with the scale beside it (the spectrum DOB-LQR's ``rho`` is
+    shown as it is). ``compact``: ``R=5.962`` for a table.
     ``tuned_by="margins"`` (no ``--knob``, no spectrum) says how the knob was chosen.
     """
     if knob is None:
@@ -81,7 +82,7 @@ def knob_text(
         return f"{knob_text(family, knob, knob_name, config)}, {rule}"
     name, _, unit = knob_name.partition(" (")
     unit = unit.rstrip(")")
-    if family == "DOB-LQR":
+    if family == "DOB-LQR" and knob_name == "R scale":  # the spectrum DOB-LQR's knob is its rho, as it is
         import numpy as np
 
         R0 = np.ravel(config.lqr.R)

@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from .._json import to_jsonable
+from ..modes import ObserverMethod
 from ._common import add_config_arguments, load_config
 
 __all__ = ["format_report", "format_warnings", "add_arguments", "run"]
@@ -100,6 +101,48 @@ def run(args) -> int:
     with Progress("design", quiet=args.json) as progress:
         progress.phase("solving the LMIs" + ("" if args.no_cross_check else " and the Riccati cross-checks"))
         d = design(cfg, cross_check=not args.no_cross_check)
+        spectrum = None
+        if cfg.observer.method is ObserverMethod.SPECTRUM:
+            from ..tuning.jitter import jitter_scenario
+            from ..tuning.spectrum import design_spectrum_dob
+
+            progress.phase("co-designing the spectrum DOB-LQR (its two weights, for the least residual)")
+            spectrum = design_spectrum_dob(cfg, jitter_scenario(cfg), line_settling=cfg.observer.line_settling)
     s = d.summary()
-    print(json.dumps(to_jsonable(s), indent=2) if args.json else format_report(s))
+    if args.json:
+        out = to_jsonable(s)
+        if spectrum is not None:
+            out["spectrum"] = to_jsonable(spectrum.as_dict() | _spectrum_gains(spectrum))
+        print(json.dumps(out, indent=2))
+    else:
+        print(format_report(s) + ("" if spectrum is None else "\n" + format_spectrum(spectrum)))
     return 0
+
+
+def _spectrum_gains(spectrum) -> dict:
+    c, t = spectrum.controller, spectrum.tuned
+    return {
+        "K": np.ravel(c.K).tolist(),
+        "predicted_residual_rms": t.prediction.residual_rms,
+        "predicted_u_rms": t.prediction.u_rms,
+        "peak_sensitivity_db": t.analysis.peak_sensitivity_db,
+        "delay_margin_samples": t.analysis.delay_margin_samples,
+        "meets_targets": t.feasible,
+    }
+
+
+def format_spectrum(spectrum) -> str:
+    """The spectrum DOB-LQR's lines of the report: what runs with ``[observer] method = "spectrum"``."""
+    c, t, g = spectrum.controller, spectrum.tuned, _spectrum_gains(spectrum)
+    return "\n".join(
+        [
+            "spectrum DOB-LQR (what runs with [observer] method = 'spectrum'; the paper's observer is the reference):",
+            f"  K = {_fmt(c.K)} on the observer's filtered state; rho = {c.rho:.4g}, noise scale {c.scale:.4g} "
+            f"({spectrum.evaluations} controllers searched, {spectrum.model.sensor} speed sensor)",
+            f"  predicted residual {g['predicted_residual_rms'] * 1e6:.4g} urad rms, "
+            f"u {g['predicted_u_rms']:.4g} V rms; "
+            f"peak |S| {g['peak_sensitivity_db']:.2f} dB, delay margin {g['delay_margin_samples']:.2f} samples "
+            f"({'targets met' if t.feasible else 'targets MISSED: ' + '; '.join(t.violations)})",
+            f"  Lyapunov certificate of the sampled loop: {'holds' if spectrum.certificate.holds else 'FAILS'}",
+        ]
+    )

@@ -43,12 +43,8 @@ def _table(cmp, config) -> str:
     units = f"{'':<26} {'':>18} {'(urad)':>10} {'(urad)':>10} {'(V)':>8} {'(V)':>8} {'(dB)':>8} {'(samp.)':>8}"
     rows = [head, units]
     for d in cmp.rows():
-        # The JSON's family is the command-line name ("pid"); the printed gains are DOB-LQR's. A
-        # DOB-LQR knob is an R scale only for the paper's observer: the spectrum DOB-LQR's is rho, as it is.
-        fam = d["family"]
-        family = Family(fam).label if fam != "printed" else Family.DOB_LQR.label
-        if fam == Family.DOB_LQR and d["knob_name"] != "R scale":
-            family = ""
+        # The JSON's family is the command-line name ("pid"); the printed gains are DOB-LQR's.
+        family = Family(d["family"]).label if d["family"] != "printed" else Family.DOB_LQR.label
         knob = knob_text(family, d["knob"], d["knob_name"], config, compact=True)
         rows.append(
             f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "

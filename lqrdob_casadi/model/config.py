@@ -233,7 +233,7 @@ def _lqr(sec: dict, nx: int) -> LqrConfig:
     if method is LqrKind.GIVEN and K is None:
         raise ConfigError("[lqr] K is missing: method = 'given' needs the gain")
     if method is not LqrKind.GIVEN and K is not None:
-        raise ConfigError(f"[lqr] K is given but method = {method!r}; set method = 'given' to use it")
+        raise ConfigError(f"[lqr] K is given but method = {method.value!r}; set method = 'given' to use it")
     robust = v.get(sec, "lqr", "robust", bool, True)
     return LqrConfig(method, Q, R, gamma, init, K, robust, _targets(sec, method))
 
@@ -247,11 +247,16 @@ def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
     if method is ObserverMethod.GIVEN and L is None:
         raise ConfigError("[observer] L is missing: method = 'given' needs the gain")
     if method is not ObserverMethod.GIVEN and L is not None:
-        raise ConfigError(f"[observer] L is given but method = {method!r}; set method = 'given' to use it")
+        raise ConfigError(f"[observer] L is given but method = {method.value!r}; set method = 'given' to use it")
     gamma = _num(sec, "observer", "gamma", 10.0)
     if not (0 < gamma < math.inf):
         raise ConfigError(f"[observer] gamma must be a positive finite L2-Linf level; got {gamma!r}")
-    return ObserverConfig(method, bw, gamma, L)
+    settling = _num(sec, "observer", "line_settling", 0.5)
+    if not (0 < settling < math.inf):
+        raise ConfigError(f"[observer] line_settling must be a positive number of seconds; got {settling!r}")
+    if "line_settling" in sec and method is not ObserverMethod.SPECTRUM:
+        raise ConfigError(f"[observer] line_settling is for method = 'spectrum'; got method = {method.value!r}")
+    return ObserverConfig(method, bw, gamma, L, settling)
 
 
 def _default_name(stem: str) -> str:
@@ -259,7 +264,7 @@ def _default_name(stem: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64] or "config"
 
 
-def _targets(qsec: dict, method: str) -> dict | None:
+def _targets(qsec: dict, method: LqrKind) -> dict | None:
     """``[lqr] targets = { peak_sensitivity_db = 6.0, ... }``: a table of positive numbers, or None."""
     if "targets" not in qsec:
         return None
@@ -277,7 +282,7 @@ def _targets(qsec: dict, method: str) -> dict | None:
             )
     if method is not LqrKind.SAMPLED:
         raise ConfigError(
-            f"[lqr] targets need method = 'sampled' (the gain the sampled loop runs); got method = {method!r}"
+            f"[lqr] targets need method = 'sampled' (the gain the sampled loop runs); got method = {method.value!r}"
         )
     return out
 

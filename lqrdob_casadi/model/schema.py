@@ -74,10 +74,11 @@ SCHEMA: tuple[Key, ...] = (
     Key("lqr", "K", "vector nx", "V/state", "none", "the gain, with method = given"),
     Key("lqr", "robust", "bool", "-", "true", "design against |F| <= 1 (false: nominal gain, checked robustly)"),
     Key("lqr", "targets", "table", "-", "none", "frequency-domain targets the design scales R for (docs/analysis.md)"),
-    Key("observer", "method", "string", "-", '"bandwidth"', "bandwidth (L = wo B1^+) or given (L)"),
+    Key("observer", "method", "string", "-", '"bandwidth"', "bandwidth (L = wo B1^+), given (L) or spectrum"),
     Key("observer", "bandwidth", "number", "rad/s", "2 pi/(50 Ts)", "observer bandwidth L B1"),
     Key("observer", "gamma", "number", "-", "10", "L2-Linf level of eq. (37)"),
     Key("observer", "L", "vector nx", "1/(state units)", "none", "the gain, with method = given"),
+    Key("observer", "line_settling", "number", "s", "0.5", "each line's estimate settles in it, method = spectrum"),
     Key("robustness", "samples", "integer", "-", "1000", "plants drawn by lqrdob robust"),
     Key("robustness", "seed", "integer", "-", "0", "seed of the draws (each sample its own child SeedSequence)"),
     Key(

@@ -46,12 +46,14 @@ class LqrConfig:
 
 @dataclass(frozen=True, eq=False)
 class ObserverConfig:
-    """Step 4 choices: bandwidth ``L B1`` (rad/s) or a given ``L``; ``gamma`` of eq. (37)."""
+    """Step 4 choices: bandwidth ``L B1`` (rad/s) or a given ``L``; ``gamma`` of eq. (37); with
+    ``method = "spectrum"`` the spectrum DOB-LQR runs (its lines' estimates settle in ``line_settling`` s)."""
 
     method: ObserverMethod
     bandwidth: float
     gamma: float
     L: np.ndarray | None = None
+    line_settling: float = 0.5  # s, each line resonator's decay time (method = spectrum)
 
 
 @dataclass(frozen=True, eq=False)

@@ -234,7 +234,7 @@ def compare_jitter(
     # The paper's structure on the spectrum's observer, co-designed by the limit's own search.
     spectrum_note, spec = None, None
     try:
-        spec = design_spectrum_dob(config, scenario, targets)
+        spec = design_spectrum_dob(config, scenario, targets, line_settling=config.observer.line_settling)
         entries.append((spec.controller.name, SPECTRUM, spec.controller))
     except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario it does not model (no noise): the rest stands
         spectrum_note = str(e)

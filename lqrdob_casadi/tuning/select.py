@@ -18,10 +18,11 @@ from ..design.pipeline import design as make_design
 from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.config import Config
-from ..modes import Family
+from ..modes import Family, ObserverMethod
 from .jitter import jitter_scenario
 from .knob_default import filter_noise, tune_for_margins
 from .rule import tune
+from .spectrum import design_spectrum_dob
 
 __all__ = ["Choice", "choose"]
 
@@ -36,7 +37,8 @@ class Choice:
     controller : Controller
     tuned_by : str
         ``""`` (the knob was given, or DOB-LQR as designed), ``"jitter"`` (tuned on the scenario's
-        spectrum) or ``"margins"`` (no spectrum: :mod:`lqrdob_casadi.tuning.knob_default`).
+        spectrum), ``"margins"`` (no spectrum: :mod:`lqrdob_casadi.tuning.knob_default`) or
+        ``"spectrum"`` (the spectrum DOB-LQR of ``[observer] method = "spectrum"``, co-designed).
     """
 
     config: Config
@@ -80,7 +82,8 @@ def choose(
         competitor is tuned by the jitter comparison's rule on the config's spectral scenario
         (:func:`lqrdob_casadi.tuning.rule.tune`), or, when the scenario has no spectrum, is the
         most aggressive knob that keeps peak |S| <= 6 dB and a delay margin >= 1 sample
-        (:func:`lqrdob_casadi.tuning.knob_default.tune_for_margins`); DOB-LQR is the config's own design.
+        (:func:`lqrdob_casadi.tuning.knob_default.tune_for_margins`); DOB-LQR is the config's own design
+        (with ``[observer] method = "spectrum"`` the spectrum DOB-LQR, co-designed on the scenario).
     design : Design, optional
         ``design(config)``, if already made (its ``K`` and ``L`` are what LQG and DOB-LQR share).
 
@@ -96,6 +99,10 @@ def choose(
     if knob is not None:
         return Choice(config, build(fam, config, float(knob), K=d.K, L=d.L, noise_std=filter_noise(config, fam)))
     if fam is Family.DOB_LQR:
+        if config.observer.method is ObserverMethod.SPECTRUM:
+            # The observer of the scenario's spectrum, its weights co-designed by the rule (tuning/spectrum.py).
+            spec = design_spectrum_dob(config, jitter_scenario(config), line_settling=config.observer.line_settling)
+            return Choice(config, spec.controller, "spectrum")
         return Choice(config, d.controller)
     try:
         scenario = jitter_scenario(config)

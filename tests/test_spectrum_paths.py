@@ -1,0 +1,115 @@
+"""``[observer] method = "spectrum"`` reaches every path: design, analyze, simulate, robust, codegen.
+
+One config (``docs/examples/jitter-spectrum.toml``, the paper-jitter preset with the spectrum
+observer) through each command. Expected values come from a second computation of the same
+quantity: the margins of ``analyze`` against the co-design's own (another frequency grid), the
+design's residual against the augmented-LQG limit (another controller structure), the simulated
+residual against the spectral prediction, the generated C against the CasADi step.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from codegen_support import fresh_sil_cache  # noqa: F401  (an autouse fixture, by import)
+
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.controllers.spectrum import SpectrumDobLqr
+from lqrdob_casadi.errors import ConfigError
+from lqrdob_casadi.model.config import load, parse, preset_text
+from lqrdob_casadi.modes import ObserverMethod
+from lqrdob_casadi.tuning.jitter import jitter_scenario
+from lqrdob_casadi.tuning.limit import jitter_limit
+from lqrdob_casadi.tuning.select import choose
+from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
+
+from conftest import run_cli
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-spectrum.toml"
+
+
+@pytest.fixture(scope="module")
+def spectrum():
+    cfg = load(EXAMPLE)
+    return cfg, design_spectrum_dob(cfg, jitter_scenario(cfg), line_settling=cfg.observer.line_settling)
+
+
+def _json(*argv):
+    proc = run_cli(*argv, "--json")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_the_config_parses_the_method_and_refuses_line_settling_without_it():
+    cfg = load(EXAMPLE)
+    assert cfg.observer.method is ObserverMethod.SPECTRUM and cfg.observer.line_settling == 0.5
+    text = preset_text("paper-jitter").replace("[observer]\n", "[observer]\nline_settling = 0.3\n")
+    import tomllib
+
+    with pytest.raises(ConfigError, match=r"\[observer\] line_settling is for method = 'spectrum'; got method = 'band"):
+        parse(tomllib.loads(text))
+
+
+def test_design_reports_the_spectrum_dob_lqr_within_the_limit(spectrum):
+    cfg, spec = spectrum
+    out = _json("design", str(EXAMPLE), "--no-cross-check")
+    s = out["spectrum"]
+    assert s["certificate_holds"] and s["meets_targets"] and out["observer_method"] == "spectrum"
+    assert s["predicted_residual_rms"] == pytest.approx(spec.tuned.prediction.residual_rms, rel=1e-9)
+    limit = jitter_limit(cfg, jitter_scenario(cfg))  # the augmented LQG: no structural constraint
+    assert limit.residual_rms * (1 - 1e-6) <= s["predicted_residual_rms"] <= 1.25 * limit.residual_rms
+
+
+def test_analyze_margins_are_the_co_designs(spectrum):
+    _, spec = spectrum
+    out = _json("analyze", str(EXAMPLE))
+    assert out["knob"] == pytest.approx(spec.controller.rho, rel=1e-12)
+    # The co-design's margins on its search grid (250 points), the report's on the full one.
+    assert out["peak_sensitivity_db"] == pytest.approx(spec.tuned.analysis.peak_sensitivity_db, abs=0.05)
+    assert out["delay_margin_samples"] == pytest.approx(spec.tuned.analysis.delay_margin_samples, abs=0.05)
+
+
+def test_simulate_runs_the_spectrum_dob_lqr_and_leaves_the_predicted_residual(spectrum):
+    cfg, spec = spectrum
+    c = choose(cfg).controller
+    assert isinstance(c, SpectrumDobLqr)
+    res = simulate(cfg.axis, c, jitter_scenario(cfg))
+    keep = res.t >= 2.0
+    rms = float(np.sqrt(np.mean(res.z[keep] ** 2)))
+    # 10 s of a 3 Hz line and a 1/f^2 floor: the record's own scatter is a few per cent.
+    assert rms == pytest.approx(spec.tuned.prediction.residual_rms, rel=0.1)
+    out = _json("simulate", str(EXAMPLE), "--no-compare")
+    assert out["knob"] == pytest.approx(spec.controller.rho, rel=1e-12)
+
+
+def test_robust_sweeps_the_spectrum_dob_lqr(tmp_path):
+    out = _json("robust", str(EXAMPLE), "--samples", "4", "--workers", "1", "--no-simulate")
+    assert out["controller"] == "DOB-LQR" and math.isfinite(out["knob"])
+    assert out["samples"] == 4
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the generated C")
+def test_codegen_writes_the_spectrum_dob_lqr_and_its_c_replays_the_step(tmp_path):
+    from lqrdob_casadi.ccode import sil
+    from lqrdob_casadi.ccode.target import as_target
+
+    out = _json("codegen", str(EXAMPLE), "-o", str(tmp_path / "gen"))
+    assert (tmp_path / "gen" / "lqrdob.c").is_file() and "rho" in out["knob_name"]
+    cfg = load(EXAMPLE)
+    choice = choose(cfg)
+    f, f_c = choice.controller.step_function(), sil.compiled_step(as_target(choice))
+    rng = np.random.default_rng(3)
+    s = np.zeros(choice.controller.ns)
+    for _ in range(200):
+        x = rng.normal(size=2) * [1e-5, 1e-2]
+        u, s_next, _, _ = f(x, 0.0, s)
+        u_c, s_next_c, _, _ = f_c(x, 0.0, s)
+        assert float(u_c) == pytest.approx(float(u), rel=1e-12, abs=1e-15)
+        want = np.array(s_next, dtype=float).ravel()
+        np.testing.assert_allclose(np.array(s_next_c, dtype=float).ravel(), want, rtol=1e-12, atol=1e-15)
+        s = want
