@@ -126,8 +126,8 @@ def test_no_import_from_a_later_stage():
     assert not bad, "imports against the flow:\n" + "\n".join(bad)
 
 
-def test_no_import_cycle():
-    # Tarjan's strongly connected components: a component of more than one module is a cycle.
+def _cycles(edges: dict[str, set[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components of ``edges``: each of more than one module is a cycle."""
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -138,7 +138,7 @@ def test_no_import_cycle():
         index[v] = low[v] = len(index)
         stack.append(v)
         on.add(v)
-        for w in EDGES.get(v, ()):
+        for w in edges.get(v, ()):
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
@@ -155,13 +155,23 @@ def test_no_import_cycle():
             if len(comp) > 1:
                 cycles.append(sorted(comp))
 
-    for v in sorted(MODULES):
+    for v in sorted(edges):
         if v not in index:
             visit(v)
+    return cycles
+
+
+def test_no_import_cycle():
+    cycles = _cycles(EDGES)
     assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
 
 
-def test_the_checker_sees_a_cycle_and_a_lazy_import(tmp_path, monkeypatch):
+def test_the_cycle_check_finds_a_cycle_through_three_modules():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": set()}) == []
+
+
+def test_the_reader_sees_a_lazy_import_and_skips_a_type_checking_one():
     """The test can fail: a lazy import inside a function is an edge, a TYPE_CHECKING one is not."""
     src = "def f():\n    from .b import x\nif TYPE_CHECKING:\n    from .c import y\n"
     names = [n for n in _imports(ast.parse(src)) if isinstance(n, ast.ImportFrom)]
@@ -172,3 +182,14 @@ def test_the_checker_sees_a_cycle_and_a_lazy_import(tmp_path, monkeypatch):
 def test_modules_are_small_enough_to_read_in_one_sitting(mod):
     n = len(MODULES[mod].read_text(encoding="utf-8").splitlines())
     assert n <= MAX_LINES, f"{mod} has {n} lines (at most {MAX_LINES})"
+
+
+def test_the_module_map_names_every_module():
+    """docs/layout.md, the one-line-a-module map, names every module of the package."""
+    text = (ROOT.parent / "docs" / "layout.md").read_text(encoding="utf-8")
+    missing = [
+        p.relative_to(ROOT.parent).as_posix()
+        for p in ROOT.rglob("*.py")
+        if p.parent.name != "presets" and f"`{p.relative_to(ROOT.parent).as_posix()}`" not in text
+    ]
+    assert not missing, f"docs/layout.md does not list {missing}"

@@ -1,4 +1,4 @@
-"""The ``[scenario]`` of a config: what the simulated axis is asked to do and what it suffers.
+"""Parsing the ``[scenario]`` of a config: what the simulated axis is asked to do and what it suffers.
 
 A scenario is validated once, here, into frozen dataclasses; every error names the key, what was
 expected and what came. Signals are small tables, ``r = { kind = "step", amplitude = 1.0 }``, and
