@@ -86,16 +86,38 @@ def run_all(out: Path) -> int:
     return failed
 
 
+def _paths(x, y, at: str = "") -> list[str]:
+    """Where two JSON values differ: a path per difference (``rows[3].residual_rms``, ``+key``, ``-key``)."""
+    if isinstance(x, dict) and isinstance(y, dict):
+        out = [f"{at}-{k}" for k in x.keys() - y.keys()] + [f"{at}+{k}" for k in y.keys() - x.keys()]
+        for k in sorted(x.keys() & y.keys()):
+            out += _paths(x[k], y[k], f"{at}.{k}" if at else k)
+        return out
+    if isinstance(x, list) and isinstance(y, list):
+        if len(x) != len(y):
+            return [f"{at}: {len(x)} -> {len(y)} entries"]
+        return [p for i, (u, v) in enumerate(zip(x, y)) for p in _paths(u, v, f"{at}[{i}]")]
+    return [] if x == y else [f"{at}: {x!r} -> {y!r}"]
+
+
 def compare(a: Path, b: Path) -> int:
     names = sorted({p.name for p in a.glob("*.json")} | {p.name for p in b.glob("*.json")})
-    differ = []
+    differ = 0
     for n in names:
         pa, pb = a / n, b / n
-        if not (pa.exists() and pb.exists()) or json.loads(pa.read_text()) != json.loads(pb.read_text()):
-            differ.append(n)
-    for n in differ:
-        print(f"differs: {n}")
-    print(f"{len(names) - len(differ)} of {len(names)} outputs identical")
+        if not (pa.exists() and pb.exists()):
+            print(f"differs: {n} (only in {'the second' if pb.exists() else 'the first'})")
+            differ += 1
+            continue
+        where = _paths(json.loads(pa.read_text()), json.loads(pb.read_text()))
+        if where:
+            differ += 1
+            print(f"differs: {n}")
+            for w in where[:20]:
+                print(f"  {w}"[:240])
+            if len(where) > 20:
+                print(f"  ... {len(where) - 20} more")
+    print(f"{len(names) - differ} of {len(names)} outputs identical")
     return 1 if differ else 0
 
 

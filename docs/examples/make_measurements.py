@@ -16,7 +16,7 @@ Both come from one axis, a voice-coil mirror with its driver's current loop as a
 i.e. a 50.0 Hz suspension mode (``sqrt(b) / 2 pi``) damped at ``zeta = a / (2 sqrt(b)) = 0.10``, a DC
 gain of ``K / b = 2.03 mrad/V`` and the lag's corner at ``1 / (2 pi T) = 796 Hz``. The noise is what
 makes the files look measured and what the fit's intervals are for: 1.5 % complex multiplicative
-noise on the response (``H = G exp(e)``, the model ``fit_freq.py`` is the maximum-likelihood fit of),
+noise on the response (``H = G exp(e)``, the model ``model/fit/freq.py`` is the maximum-likelihood fit of),
 2 urad rms on the position of the chirp. The seeds are fixed, so the files are reproducible to
 the byte; ``tests/test_examples.py`` regenerates them and fits both.
 """
