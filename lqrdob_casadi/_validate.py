@@ -19,6 +19,7 @@ import numpy as np
 from .errors import ConfigError, ModelError, SignalError
 
 __all__ = [
+    "is_count",
     "as_matrix",
     "as_positive",
     "as_finite",
@@ -160,6 +161,15 @@ def get(sec: dict, section: str, key: str, kind=float, default=_MISSING, **numbe
             raise ConfigError(f"{where} must be true or false; got {_describe(v)}")
         return v
     return v
+
+
+def is_count(value, lo: int = 0) -> bool:
+    """Whether ``value`` is an integer (a ``bool`` is not one, though Python says so) of at least ``lo``.
+
+    The one test of a seed, a number of samples or workers, a count of sub-steps; the caller's error
+    names the key.
+    """
+    return isinstance(value, int) and not isinstance(value, bool) and value >= lo
 
 
 def check_magnitude(where: str, value, *, error=ConfigError) -> None:

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from lqrdob_casadi.errors import ConfigError
-from lqrdob_casadi.model import scenario
 from lqrdob_casadi.model.config import SCHEMA, parse, preset_text
+from lqrdob_casadi.model.scenario import parse as scenario
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 

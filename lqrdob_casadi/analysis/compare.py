@@ -65,11 +65,6 @@ class Row:
         return out | p.as_dict() if p is not None else out
 
 
-def performance_dict(p: Performance) -> dict:
-    """``p.as_dict()``: kept for ``cli/simulate.py`` until it calls that itself."""
-    return p.as_dict()
-
-
 @dataclass(frozen=True, eq=False)
 class Comparison:
     """The rows, the reference model's own measures and the simulated runs by row name."""

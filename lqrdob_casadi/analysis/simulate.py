@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from .._cache import Cache
+from .._validate import is_count
 from ..controllers.base import Controller, Setpoint
 from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
@@ -257,7 +258,7 @@ def simulate(
     scenario = controller.follow(scenario)  # a competitor follows the reference model's output; DOB-LQR its own
     Ts, nx = controller.Ts, axis.nx
     substeps = default_substeps(axis, Ts) if substeps is None else substeps
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+    if not is_count(substeps, 1):
         raise ConfigError(f"substeps must be an integer >= 1; got {substeps!r}")
     step, p = step_and_parameters(controller, step)
     check_run_length(axis, scenario, Ts, ns=step.size1_in(2), substeps=substeps)

@@ -96,7 +96,6 @@ def _c_step(d):
 
 def simulation_summary(res, perf, comparison=None, *, name: str, step: str, target=None) -> dict:
     """Everything the command reports, as JSON-able values (nan as None)."""
-    from ..analysis.compare import performance_dict
 
     out = {
         "name": name,
@@ -113,7 +112,7 @@ def simulation_summary(res, perf, comparison=None, *, name: str, step: str, targ
         "compile_s": res.compile_s,
         "build_s": res.build_s,
     }
-    out |= performance_dict(perf)
+    out |= perf.as_dict()
     if out["controller"] not in ESTIMATORS:
         out["dob_error_rms"] = None  # no observer, no estimate to measure (see format_summary)
     ref = {"position": perf.reference_position, "speed": perf.reference_speed}

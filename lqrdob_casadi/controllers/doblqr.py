@@ -1,4 +1,4 @@
-"""DOB-LQR, the paper's controller, as it runs at ``Ts``: its numbers, its step, and its closed loop with the sampled plant.
+"""DOB-LQR, the paper's controller, as it runs at ``Ts``: its numbers, its step, its loop with the sampled plant.
 
 One sample of the controller (the definition that :mod:`lqrdob_casadi.symbolic` turns into a CasADi
 Function and, from there, into C) is, with the controller state ``s = (e_r, sigma, r_prev)``:

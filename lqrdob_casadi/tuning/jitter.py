@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import is_count
 from ..analysis.simulate import simulate
 from ..controllers.base import Controller
 from ..controllers.doblqr import discretize
@@ -154,7 +155,7 @@ def jitter_scenario(config: Config, *, duration: float | None = None, seed: int 
             raise ScenarioError(f"--duration must be a positive number of seconds; got {duration!r}")
         kw["duration"] = float(duration)
     if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        if not is_count(seed, 0):
             raise ScenarioError(f"--seed must be an integer >= 0; got {seed!r}")
         if isinstance(sc.d, Spectrum):
             kw["d"] = dataclasses.replace(sc.d, seed=seed)

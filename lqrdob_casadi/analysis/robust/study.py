@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..._validate import is_count
 from ...errors import ConfigError
 from ...model.scenario.spread import MARGIN_SPEC_KEYS, SPEC_KEYS
 from . import engine, executor
@@ -189,9 +190,9 @@ def run_robust(
     (RobustReport, rows)
     """
     n = job.spread.samples if samples is None else samples
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if not is_count(workers, 1):
         raise ConfigError(f"workers must be an integer >= 1; got {workers!r}")
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+    if not is_count(n, 1):
         raise ConfigError(f"samples must be an integer >= 1; got {n!r}")
     if resume and out is None:
         raise ConfigError("resume needs out: the CSV whose samples to skip")

@@ -28,7 +28,7 @@ import math
 import warnings
 from itertools import pairwise
 
-from ..._validate import check_magnitude, number
+from ..._validate import check_magnitude, is_count, number
 from ...errors import ScenarioError
 from .signals import (
     Constant,
@@ -256,7 +256,7 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: in
     std = (_number("noise.std", std, nonneg=True),) * nx if not isinstance(std, (list, tuple)) else std
     std = _vector("noise.std", std, nx, nonneg=True)
     seed = noise.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not is_count(seed, 0):
         raise _fail("noise.seed", "an integer >= 0", seed)
     x0 = _vector("x0", data.get("x0", [0.0] * nx), nx)
     delay = data.get("delay", default_delay)

@@ -28,6 +28,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..._validate import is_count
 from ...errors import ScenarioError
 from .signals import Scenario, Signal, Zero
 
@@ -199,7 +200,7 @@ def parse_psd(key: str, sec: dict) -> Spectrum:
             opts["resolution"],
         )
     seed = sec.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not is_count(seed, 0):
         raise _fail(f"{key}.seed", "an integer >= 0", seed)
     return Spectrum(tuple(lines), seed=seed, **opts)
 

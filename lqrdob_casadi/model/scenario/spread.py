@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..._validate import is_count
 from ...errors import ConfigError
 
 __all__ = [
@@ -313,10 +314,10 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
     if bad:
         raise ConfigError(f"unknown key(s) {sorted(bad)} in [robustness]; expected some of {sorted(KEYS)}")
     samples = data.get("samples", DEFAULT_SAMPLES)
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+    if not is_count(samples, 1):
         raise _fail("samples", "an integer >= 1", samples)
     seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not is_count(seed, 0):
         raise _fail("seed", "an integer >= 0", seed)
     state_space = axis_model == "state_space"
     wrong = [k for k in (("A1", "B1") if not state_space else (*TF_KEYS, "T")) if k in data]
