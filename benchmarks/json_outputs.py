@@ -48,8 +48,10 @@ RUNS: list[tuple[str, list[str]]] = [
     ("codegen-paper-jitter-pid", ["codegen", "--preset", "paper-jitter", "--controller", "pid", "-o", "{tmp}"]),
 ]
 
+# A difference of a number by at most this (relative) is rounding: the summation order of a sum.
+RTOL = 1e-12
 # Keys whose values are the machine's (wall time) or a temporary path, not the code's.
-VOLATILE = ("elapsed", "seconds", "time_s", "wall", "duration_s", "per_sample", "path", "dir", "output")
+VOLATILE = ("elapsed", "seconds", "time_s", "wall", "build_s", "compile_s", "per_sample", "path", "dir", "output")
 
 
 def _scrub(obj):
@@ -74,6 +76,7 @@ def run_all(out: Path) -> int:
                 env=env,
                 check=False,
             )
+        # The examples' paths are the tree's: the command line by the file's name, not where it lies.
         record = {"argv": argv, "returncode": proc.returncode}
         try:
             record["output"] = _scrub(json.loads(proc.stdout))
@@ -97,7 +100,26 @@ def _paths(x, y, at: str = "") -> list[str]:
         if len(x) != len(y):
             return [f"{at}: {len(x)} -> {len(y)} entries"]
         return [p for i, (u, v) in enumerate(zip(x, y)) for p in _paths(u, v, f"{at}[{i}]")]
-    return [] if x == y else [f"{at}: {x!r} -> {y!r}"]
+    if x == y:
+        return []
+    if isinstance(x, (int, float)) and isinstance(y, (int, float)) and not isinstance(x, bool) and x and y:
+        return [f"{at}: {x!r} -> {y!r} (relative {abs(x - y) / max(abs(x), abs(y)):.1e})"]
+    return [f"{at}: {x!r} -> {y!r}"]
+
+
+def _rounding_only(where: list[str], rtol: float) -> bool:
+    """Whether every difference is a number that moved by at most ``rtol`` (relative)."""
+    return all(w.endswith(")") and "(relative " in w and float(w.rsplit(" ", 1)[1][:-1]) <= rtol for w in where)
+
+
+def _view(path: Path) -> dict:
+    """A run's record as compared: the volatile keys dropped (also from a record written before they
+    were), the examples by their file's name (the tree they lie in is not the code's)."""
+    rec = json.loads(path.read_text())
+    rec["argv"] = [Path(a).name if "/" in a else a for a in rec["argv"]]
+    if "output" in rec:
+        rec["output"] = _scrub(rec["output"])
+    return rec
 
 
 def compare(a: Path, b: Path) -> int:
@@ -109,10 +131,11 @@ def compare(a: Path, b: Path) -> int:
             print(f"differs: {n} (only in {'the second' if pb.exists() else 'the first'})")
             differ += 1
             continue
-        where = _paths(json.loads(pa.read_text()), json.loads(pb.read_text()))
+        where = _paths(_view(pa), _view(pb))
         if where:
             differ += 1
-            print(f"differs: {n}")
+            note = f" (numbers only, each within {RTOL:g} relative)" if _rounding_only(where, RTOL) else ""
+            print(f"differs: {n}{note}")
             for w in where[:20]:
                 print(f"  {w}"[:240])
             if len(where) > 20:

@@ -178,16 +178,20 @@ def _hand_derived_state_space(ctrl):
 @pytest.mark.parametrize("delay", [0, 1])
 def test_dob_lqr_state_space_from_its_step_is_the_hand_derived_one(paper_design, delay):
     # One protocol: DOB-LQR's state space is its step's Jacobian, as every family's; here against
-    # the equations derived by hand, entry by entry (the reference model and r_prev, which x does
-    # not reach, are left out of the reachable form; the full form has them, the step's order).
+    # the equations derived by hand, entry by entry (the reference model and r_prev, which only r
+    # drives, are left out; with reference=True they are kept, in the step's order).
     ctrl = dataclasses.replace(paper_design.controller, delay=delay)
     for ours, hand in zip(ctrl.state_space(), _hand_derived_state_space(ctrl)):
         np.testing.assert_allclose(ours, hand, rtol=1e-12, atol=1e-14)
-    Ac, Bc, Cc, Dc = ctrl.state_space(reachable_only=False)
+    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
     assert Ac.shape == (ctrl.ns, ctrl.ns) and Bc.shape == (ctrl.ns, ctrl.nx)
     np.testing.assert_array_equal(Bc[: ctrl.nx], 0.0)  # e_r is not driven by x
     z = _z(FREQS)
     np.testing.assert_allclose(_tf_of((Ac, Bc, Cc, Dc), z), _tf_of(_hand_derived_state_space(ctrl), z), rtol=1e-8)
+    # Without the observer (L = 0) sigma is driven by nothing, not by r either: it stays, with its
+    # pole at 1 (sigma+ = sigma), the marginal mode the L = 0 ablation reports.
+    Ac0 = ctrl.with_gains(L=0 * ctrl.L).state_space()[0]
+    assert Ac0.shape == (1 + delay, 1 + delay) and np.isclose(np.max(np.abs(np.linalg.eigvals(Ac0))), 1.0)
 
 
 def test_every_competitor_runs_in_the_sampled_loop_analysis(paper_axis):

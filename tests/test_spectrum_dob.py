@@ -133,7 +133,7 @@ def _numpy_step(c, x, r, s):
 def test_the_analysed_loop_is_the_simulated_loop(paper, delay):
     _, d = paper
     c = dataclasses.replace(d.controller, delay=delay, u_max=math.inf)
-    for got, want in zip(c.state_space(reachable_only=False), _numpy_state_space(c)):
+    for got, want in zip(c.state_space(reference=True), _numpy_state_space(c)):
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * max(np.abs(want).max(), 1e-300))
     step = c.step_function()
     rng = np.random.default_rng(7)

@@ -141,7 +141,7 @@ def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:
         constants=doc.constants,
         notes=doc.notes,
         knob=controller.knob,
-        knob_name=controller.knob_name,
+        knob_name=controller.knob_name if controller.knob is not None else "",  # as designed: no knob
         tuned_by=tuned_by,
     )
 

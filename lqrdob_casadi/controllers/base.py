@@ -150,30 +150,37 @@ class Controller:
             fname, [x, r, s], [u, s_next, d_hat, u_raw], ["x", "r", "s"], ["u", "s_next", "d_hat", "u_raw"]
         )
 
-    def state_space(self, *, reachable_only: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def state_space(self, *, reference: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(Ac, Bc, Cc, Dc)`` from the measured ``x`` to the control at the plant input (``r = 0``, linear).
 
-        The Jacobians of the step without saturation. With ``reachable_only`` the states that ``x``
-        cannot reach (at ``r = 0``, DOB-LQR's reference model and ``r_prev``: autonomous, they drop
-        out of every transfer function) are left out; without it every state of ``s`` is kept, in
-        order (the loop whose every pole a certificate must see).
+        The Jacobians of the step without saturation. The states that only the reference drives
+        (DOB-LQR's reference model and ``r_prev``: reached from ``r``, not from ``x``) are autonomous
+        at ``r = 0`` and drop out of every transfer function; they are left out unless ``reference``
+        (the loop whose every pole a certificate must see keeps them, in the step's order).
         """
         x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
         u, s_next, _, _ = self._step(x, r, s, sat=False)
         jac = ca.Function(
             "linearized",
             [x, r, s],
-            [ca.jacobian(s_next, s), ca.jacobian(s_next, x), ca.jacobian(u, s), ca.jacobian(u, x)],
+            [
+                ca.jacobian(s_next, s),
+                ca.jacobian(s_next, x),
+                ca.jacobian(u, s),
+                ca.jacobian(u, x),
+                ca.jacobian(s_next, r),
+            ],
         )
-        Ac, Bc, Cu, Du = (np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
+        mats = jac(np.zeros(self.nx), 0.0, np.zeros(self.ns))
+        Ac, Bc, Cu, Du, Br = (np.array(m, dtype=float) for m in mats)
         if self.delay:
             Cu = np.zeros((1, self.ns))
             Cu[0, -1] = 1.0
             Du = np.zeros((1, self.nx))
         Cu, Du = Cu.reshape(1, -1), Du.reshape(1, -1)
-        if not reachable_only:
+        if reference:
             return Ac, Bc, Cu, Du
-        keep = _reachable(Ac, Bc)
+        keep = np.flatnonzero(~(_reached(Ac, Br) & ~_reached(Ac, Bc)))
         return Ac[np.ix_(keep, keep)], Bc[keep], Cu[:, keep], Du
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -196,13 +203,13 @@ class Controller:
         return dataclasses.replace(scenario, r=Setpoint.of(r, *self.reference, self.Ts))
 
 
-def _reachable(Ac: np.ndarray, Bc: np.ndarray) -> np.ndarray:
-    """Indices of the states that the input reaches through the structure of ``(Ac, Bc)``, in order."""
-    reached = np.any(Bc != 0.0, axis=1)
+def _reached(Ac: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Which states an input through ``B`` reaches, by the structure of ``(Ac, B)`` (a boolean mask)."""
+    reached = np.any(B != 0.0, axis=1)
     while True:
         grown = reached | np.any(Ac[:, reached] != 0.0, axis=1)
         if np.array_equal(grown, reached):
-            return np.flatnonzero(reached)
+            return reached
         reached = grown
 
 

@@ -168,7 +168,7 @@ def augmented_model(
     Phi = E[na:, na:].T
     W = Phi @ E[:na, na:]
     W = (W + W.T) / 2
-    Gamma = np.array(zoh(A, Bu, Ts)[1])
+    Gamma = zoh(A, Bu, Ts)[1]
     if not scenario.has_noise:
         # Noiseless sensors make the limit zero (a deadbeat estimate of every state): nothing to measure against.
         raise ScenarioError("the jitter limit needs sensor noise ([scenario] noise); the scenario has none")

@@ -44,10 +44,8 @@ def _zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarra
     M[:n, :n] = A
     M[:n, n:] = B
     E = sla.expm(M * Ts)
-    Phi, Gamma = E[:n, :n].copy(), E[:n, n:].copy()
-    Phi.setflags(write=False)
-    Gamma.setflags(write=False)
-    return Phi, Gamma
+    E.setflags(write=False)  # Phi and Gamma are views of it, as they always were (a copy changes BLAS's sums)
+    return E[:n, :n], E[:n, n:]
 
 
 def zoh_cost(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Ts: float):

@@ -141,7 +141,7 @@ def _loop_structure(ctrl: Controller, n: int, delay: int) -> tuple[np.ndarray, n
     the latency the design assumed gets ``u_prev``'s update, the new control, at once. ``r = d = w =
     0``, no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH.
     """
-    Ac, Bc, Cc, Dc = ctrl.state_space(reachable_only=False)
+    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
     nx, nc = ctrl.nx, Ac.shape[0]
     buf = int(delay == 1 and ctrl.delay == 0)
     nz = n + nc + buf

@@ -140,7 +140,7 @@ def _fingerprint(job: Job, cols: list[str]) -> str:
     ctrl = job.controller
     parts = [repr(job.spread), repr(job.config.scenario), repr(cols), ctrl.delay, ctrl.Ts]
     # The controller by its name and its whole state space (every gain of the step is in it).
-    parts += [ctrl.name, *(np.asarray(m).tobytes().hex() for m in ctrl.state_space(reachable_only=False))]
+    parts += [ctrl.name, *(np.asarray(m).tobytes().hex() for m in ctrl.state_space(reference=True))]
     parts += [np.asarray(getattr(job.config.axis, k)).tobytes().hex() for k in ("A1", "B1", "D2", "E1", "Dw")]
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:16]
 
