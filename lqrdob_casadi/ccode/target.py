@@ -123,7 +123,8 @@ def as_target(obj) -> Target:
 def _source(controller: Controller) -> str:
     """Where the step is defined, for the banner: the symbolic step of a parametric one, else its class."""
     cls = type(controller)
-    return "symbolic.controller_step" if controller.parameters() is not None else f"{cls.__module__}.{cls.__name__}"
+    module = cls.__module__.removeprefix("lqrdob_casadi.")
+    return "symbolic.controller_step" if controller.parameters() is not None else f"{module}.{cls.__name__}"
 
 
 def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:

@@ -28,6 +28,12 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR"
     )
+    p.add_argument(
+        "--drift",
+        action="store_true",
+        help="also predict each controller's residual with the vibration lines moved by -5 %% .. +5 %% "
+        "(the controllers unchanged; docs/jitter.md)",
+    )
     add_progress_argument(p)
 
 
@@ -79,6 +85,7 @@ def run(args) -> int:
         figures = [str(p) for p in plot_jitter(cmp, args.plot)]
     best = cmp.best_tuned()
     dob = next((r for r in cmp.runs if r.family is Family.DOB_LQR), None)
+    drift = _drift(config, cmp) if args.drift else None
     if args.json:
         out = {
             "name": config.name,
@@ -96,6 +103,7 @@ def run(args) -> int:
             "spectrum_design": None if cmp.spectrum is None else cmp.spectrum.as_dict(),
             **({"spectrum_note": cmp.spectrum_note} if cmp.spectrum_note else {}),
             "best": best.name,
+            **({} if drift is None else {"drift": drift}),
             "wall_s": cmp.wall_s,
             "figures": figures,
         }
@@ -126,7 +134,32 @@ def run(args) -> int:
             else f"is {ratio:.2f}x the best tuned ({best.name}, {best.residual_rms * 1e6:.3f} urad)"
         )
         print(f"DOB-LQR (tuned), {dob.residual_rms * 1e6:.3f} urad, {verdict}")
+    if drift is not None:
+        print(_drift_table(drift))
     for f in figures:
         print(f"wrote {f}")
     print(f"({cmp.wall_s:.1f} s)")
     return 0
+
+
+def _drift(config, cmp) -> dict:
+    """The line-drift study of every row (and the limit): predicted residuals, the worst over the nominal."""
+    from ..tuning.drift import drift_study
+
+    controllers = {r.name: r.tuned.controller for r in cmp.runs}
+    if cmp.limit is not None:
+        controllers["limit"] = cmp.limit.controller
+    study = drift_study(config.axis, controllers, cmp.scenario)
+    return {
+        "drifts": list(study.drifts),
+        "residual_rms": {k: list(v) for k, v in study.residuals.items()},
+        "degradation": {k: study.degradation(k) for k in study.residuals},
+    }
+
+
+def _drift_table(drift: dict) -> str:
+    head = f"{'lines drifted by':<26} " + " ".join(f"{d * 100:+7.0f}%" for d in drift["drifts"]) + "   worst/nominal"
+    rows = ["predicted residual (urad) with the lines moved, the controllers unchanged:", head]
+    for name, res in drift["residual_rms"].items():
+        rows.append(f"{name:<26} " + " ".join(f"{v * 1e6:8.3f}" for v in res) + f"   {drift['degradation'][name]:.2f}")
+    return "\n".join(rows)
