@@ -63,7 +63,14 @@ import numpy as np
 from ..modes import Family
 from .base import CDoc, Controller, saturate
 
-__all__ = ["SpectrumDobLqr", "cancellation_row"]
+__all__ = ["SpectrumDobLqr", "cancellation_row", "current_estimate"]
+
+
+def current_estimate(c, x, xp):
+    """The current estimator's measurement update ``xf = xp + M (S x - Cm xp)`` of a controller ``c``
+    on the augmented model (its ``M``, ``Cm`` and ``select`` S): the sample just read is used."""
+    y = ca.mtimes(ca.DM(c.select), x)
+    return xp + ca.mtimes(ca.DM(c.M), y - ca.mtimes(ca.DM(c.Cm), xp))
 
 
 def cancellation_row(Phi_a: np.ndarray, Gamma_a: np.ndarray, nx: int) -> np.ndarray:
@@ -126,12 +133,11 @@ class SpectrumDobLqr(Controller):
 
     def _step(self, x, r, s, *, sat: bool):
         nx, na = self.nx, self.na
-        Phi, Gam, M = ca.DM(self.Phi), ca.DM(self.Gamma), ca.DM(self.M)
+        Phi, Gam = ca.DM(self.Phi), ca.DM(self.Gamma)
         K1, K2, K, Dp = ca.DM(self.K1), ca.DM(self.K2), ca.DM(self.K), ca.DM(self.Dplus)
         Phi_r, Gam_r = ca.DM(self.Phi_r), ca.DM(self.Gamma_r)
         xp, xr = s[:na], s[na : na + nx]
-        y = ca.mtimes(ca.DM(self.select), x)
-        xf = xp + ca.mtimes(M, y - ca.mtimes(ca.DM(self.Cm), xp))
+        xf = current_estimate(self, x, xp)
         if self.delay:
             xa = ca.mtimes(Phi, xf) + Gam * s[na + nx]  # the estimate at the sample where u will act
             xr_a = ca.mtimes(Phi_r, xr) + Gam_r * r

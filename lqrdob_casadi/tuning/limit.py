@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.base import CDoc, Controller, saturate
+from ..controllers.spectrum import current_estimate
 from ..design.augmented import LINE_SETTLING, AugmentedModel, augmented_model, filter_gain, regulator_gain
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
@@ -75,10 +76,9 @@ class LimitLqg(Controller):
 
     def _step(self, x, r, s, *, sat: bool):
         na = self.nc
-        Phi, Gam, M, K = ca.DM(self.Phi), ca.DM(self.Gamma), ca.DM(self.M), ca.DM(self.K)
+        Phi, Gam, K = ca.DM(self.Phi), ca.DM(self.Gamma), ca.DM(self.K)
         xp = s[:na]
-        y = ca.mtimes(ca.DM(self.select), x)
-        xf = xp + ca.mtimes(M, y - ca.mtimes(ca.DM(self.Cm), xp))
+        xf = current_estimate(self, x, xp)
         e1 = ca.DM.eye(na)[:, 0]
         d_hat = ca.mtimes(ca.DM(self.Cd), xf)
         if self.delay:
