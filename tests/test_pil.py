@@ -33,8 +33,8 @@ def _pil_module():
 pil = _pil_module()
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def _pil(tmp: Path, generate_into) -> dict:
+    """Generate a float controller into ``tmp / "gen"`` and run ``make pil`` on it: host and QEMU M4F."""
     if _missing:
         pytest.skip(
             f"not installed: {', '.join(_missing)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
@@ -42,13 +42,7 @@ def run(tmp_path_factory):
         )
     if shutil.which(os.environ.get("CC", "cc")) is None:
         pytest.skip("no host C compiler")
-    from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design.pipeline import design
-    from lqrdob_casadi.model.config import load
-
-    tmp = tmp_path_factory.mktemp("pil")
-    # The 2 V design: the limit acts in the first seconds, so the saturated path runs on the target too.
-    generate(design(load(REPO / "codegen" / "paper-2V.toml")), tmp / "gen", options=CodegenOptions(real="float"))
+    generate_into(tmp / "gen")
     figures = tmp / "pil.json"
     proc = subprocess.run(
         [
@@ -60,16 +54,57 @@ def run(tmp_path_factory):
             f"PIL_ROWS={ROWS}",
             f"PIL_JSON={figures}",
             f"PYTHON={sys.executable}",
-            "PIL_TIMEOUT=50",
+            "PIL_TIMEOUT=100",
             "pil",
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=300,
         check=False,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return {"figures": json.loads(figures.read_text()), "stdout": proc.stdout, "build": tmp / "build" / "pil"}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    from lqrdob_casadi.ccode import CodegenOptions, generate
+    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.model.config import load
+
+    # The 2 V design: the limit acts in the first seconds, so the saturated path runs on the target too.
+    return _pil(
+        tmp_path_factory.mktemp("pil"),
+        lambda gen: generate(
+            design(load(REPO / "codegen" / "paper-2V.toml")), gen, options=CodegenOptions(real="float")
+        ),
+    )
+
+
+@pytest.fixture(scope="module")
+def spectrum_run(tmp_path_factory):
+    from lqrdob_casadi.ccode import CodegenOptions, generate
+    from lqrdob_casadi.ccode.target import as_target
+    from lqrdob_casadi.model.config import load
+    from lqrdob_casadi.tuning.select import choose
+
+    config = load(REPO / "docs" / "examples" / "jitter-spectrum.toml")
+    return _pil(
+        tmp_path_factory.mktemp("pil-spectrum"),
+        lambda gen: generate(as_target(choose(config)), gen, options=CodegenOptions(real="float")),
+    )
+
+
+def test_the_spectrum_dob_lqr_runs_on_the_target_as_on_the_host_and_as_the_model(spectrum_run):
+    # Issue 20: the spectrum observer (a resonator per line, the floor's filter) in single precision on
+    # the Cortex-M4F: bit for bit the host float build without contraction, and within 1e-4 of max|u|
+    # of the double-precision model over the first 4 s of the vibration scenario.
+    f = spectrum_run["figures"]
+    off = f["runs"]["m4-off"]
+    assert off["bit_identical_to_host"] == ROWS and off["max_rel_err_vs_host"] == 0.0
+    for name, e in f["runs"].items():
+        assert e["flags_equal_to_host"] == ROWS and e["rejected"] == 0, name
+        assert 0 < e["max_rel_err_vs_python"] <= 1e-4, name
 
 
 def test_target_without_contraction_is_the_host_float_build_bit_for_bit(run):
