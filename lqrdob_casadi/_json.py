@@ -4,7 +4,8 @@
 dict, a tuple or list into a list, a numpy array into (nested) lists, an enum into its value and a
 float that is not finite (``nan``, ``inf``) into ``None``, so ``json.dumps`` writes standard JSON
 (never ``NaN`` or ``Infinity``). A field can say how it is written with :data:`JSON` in its
-metadata: ``False`` leaves it out, a callable maps its value first (e.g. :func:`flat`).
+metadata: ``False`` leaves it out, ``"omit-none"`` leaves it out when it is None, a callable maps its
+value first (e.g. :func:`flat`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["JSON", "FLAT", "SKIP", "flat", "to_jsonable"]
+__all__ = ["JSON", "FLAT", "OMIT_NONE", "SKIP", "flat", "to_jsonable"]
 
 JSON = "json"
 """The field-metadata key the walker reads."""
@@ -33,6 +34,8 @@ FLAT: Mapping[str, Callable[[Any], Any]] = MappingProxyType({JSON: flat})
 """Metadata for a field written flat: ``K: np.ndarray = field(metadata=FLAT)``."""
 SKIP: Mapping[str, bool] = MappingProxyType({JSON: False})
 """Metadata for a field left out of the JSON (e.g. whole simulated runs)."""
+OMIT_NONE: Mapping[str, str] = MappingProxyType({JSON: "omit-none"})
+"""Metadata for a field left out of the JSON when it is None (a figure that only some rows have)."""
 
 
 def to_jsonable(obj: Any, *, exclude: tuple[str, ...] = ()) -> Any:
@@ -57,6 +60,8 @@ def to_jsonable(obj: Any, *, exclude: tuple[str, ...] = ()) -> Any:
             if f.name in exclude or how is False:
                 continue
             value = getattr(obj, f.name)
+            if how == "omit-none" and value is None:
+                continue
             out[f.name] = to_jsonable(how(value) if callable(how) else value)
         return out
     if isinstance(obj, Enum):  # before str: a StrEnum is a str

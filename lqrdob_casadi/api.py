@@ -87,7 +87,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     from .design.pipeline import design as _design
 
     d = _design(config, cross_check=cross_check)
-    R = config.lqr.R if d.weighting is None else d.weighting.summary()["R"]
+    R = config.lqr.R if d.weighting is None else d.weighting.summary().R
     return DesignResult(
         name=config.name,
         K1=_floats(d.controller.K1),

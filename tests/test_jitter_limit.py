@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from lqrdob_casadi._json import to_jsonable
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.registry import FAMILIES, build
 from lqrdob_casadi.design.augmented import augmented_model, speed_sensor
@@ -191,7 +192,7 @@ def test_a_floor_the_limit_does_not_model_leaves_the_table_without_a_limit(cfg):
     c = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, d=d))
     cmp = compare_jitter(c, duration=3.0, families=("PID",))
     assert cmp.limit is None and "slope 1.5" in cmp.limit_note
-    assert all("ratio_to_limit" not in row for row in cmp.rows())
+    assert all("ratio_to_limit" not in to_jsonable(row) for row in cmp.rows())
 
 
 def test_no_point_of_a_weight_grid_beats_the_limit(case):

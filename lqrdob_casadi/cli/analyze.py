@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 
+from .._json import to_jsonable
 from ._common import add_config_arguments, add_controller_arguments, load_config, target_knob_text
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
@@ -109,7 +110,7 @@ def _samples(v) -> str:
     return f"{text} sample" + ("" if text == "1" else "s")
 
 
-def _weighting(d) -> dict | None:
+def _weighting(d):
     w = getattr(d, "weighting", None)
     return None if w is None else w.summary()
 
@@ -216,7 +217,7 @@ def run(args) -> int:
     s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
     weighting = _weighting(d) if target.controller is d.controller else None
     if weighting:
-        s["weighting"] = weighting
+        s["weighting"] = to_jsonable(weighting)
     rows = _compare_rows(config, d, lines_hz) if args.compare else []
     if rows:
         s["baselines"] = [
@@ -247,7 +248,7 @@ def run(args) -> int:
         lines_hz,
     )
     if weighting:
-        out.insert(1, f"  weighting chosen for the targets: {weighting['text']}")
+        out.insert(1, f"  weighting chosen for the targets: {weighting.text}")
     if rows:
         out += _table(rows, lines_hz)
     if args.plot:

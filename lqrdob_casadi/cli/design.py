@@ -60,7 +60,7 @@ def format_report(s) -> str:
         f"(reference model's own radius {fb.reference_model_spectral_radius:.9f})"
     )
     if s.weighting:
-        lines.append(f"weighting for [lqr] targets: {s.weighting['text']}")
+        lines.append(f"weighting for [lqr] targets: {s.weighting.text}")
     lines.append(f"certified: {'yes' if s.certified else 'NO'}")
     lines += format_warnings(s.warnings)
     cc = s.cross_checks
@@ -112,36 +112,24 @@ def run(args) -> int:
     if args.json:
         out = to_jsonable(s)
         if spectrum is not None:
-            out["spectrum"] = to_jsonable(spectrum.as_dict() | _spectrum_gains(spectrum))
+            out["spectrum"] = to_jsonable(spectrum.summary())
         print(json.dumps(out, indent=2))
     else:
         print(format_report(s) + ("" if spectrum is None else "\n" + format_spectrum(spectrum)))
     return 0
 
 
-def _spectrum_gains(spectrum) -> dict:
-    c, t = spectrum.controller, spectrum.tuned
-    return {
-        "K": np.ravel(c.K).tolist(),
-        "predicted_residual_rms": t.prediction.residual_rms,
-        "predicted_u_rms": t.prediction.u_rms,
-        "peak_sensitivity_db": t.analysis.peak_sensitivity_db,
-        "delay_margin_samples": t.analysis.delay_margin_samples,
-        "meets_targets": t.feasible,
-    }
-
-
 def format_spectrum(spectrum) -> str:
     """The spectrum DOB-LQR's lines of the report: what runs with ``[observer] method = "spectrum"``."""
-    c, t, g = spectrum.controller, spectrum.tuned, _spectrum_gains(spectrum)
+    c, t, g = spectrum.controller, spectrum.tuned, spectrum.summary()
     return "\n".join(
         [
             "spectrum DOB-LQR (what runs with [observer] method = 'spectrum'; the paper's observer is the reference):",
             f"  K = {_fmt(c.K)} on the observer's filtered state; rho = {c.rho:.4g}, noise scale {c.scale:.4g} "
             f"({spectrum.evaluations} controllers searched, {spectrum.model.sensor} speed sensor)",
-            f"  predicted residual {g['predicted_residual_rms'] * 1e6:.4g} urad rms, "
-            f"u {g['predicted_u_rms']:.4g} V rms; "
-            f"peak |S| {g['peak_sensitivity_db']:.2f} dB, delay margin {g['delay_margin_samples']:.2f} samples "
+            f"  predicted residual {g.predicted_residual_rms * 1e6:.4g} urad rms, "
+            f"u {g.predicted_u_rms:.4g} V rms; "
+            f"peak |S| {g.peak_sensitivity_db:.2f} dB, delay margin {g.delay_margin_samples:.2f} samples "
             f"({'targets met' if t.feasible else 'targets MISSED: ' + '; '.join(t.violations)})",
             f"  Lyapunov certificate of the sampled loop: {'holds' if spectrum.certificate.holds else 'FAILS'}",
         ]

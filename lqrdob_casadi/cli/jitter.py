@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 
+from .._json import to_jsonable
 from ..modes import Family
 from ._common import add_config_arguments, add_progress_argument, knob_text, load_config, progress_reporter
 
@@ -50,14 +51,14 @@ def _table(cmp, config) -> str:
     rows = [head, units]
     for d in cmp.rows():
         # The JSON's family is the command-line name ("pid"); the printed gains are DOB-LQR's.
-        family = Family(d["family"]).label if d["family"] != "printed" else Family.DOB_LQR.label
-        knob = knob_text(family, d["knob"], d["knob_name"], config, compact=True)
+        family = Family(d.family).label if d.family != "printed" else Family.DOB_LQR.label
+        knob = knob_text(family, d.knob, d.knob_name, config, compact=True)
         rows.append(
-            f"{d['name']:<26} {knob:>18} {_fmt(d['residual_rms'], '.3f', 1e6):>10} "
-            f"{_fmt(d['predicted_residual_rms'], '.3f', 1e6):>10} "
-            f"{_fmt(d['u_rms'], '.4f'):>8} {_fmt(d['u_peak'], '.3f'):>8} {_fmt(d['peak_sensitivity_db'], '.2f'):>8} "
-            f"{_fmt(d['delay_margin_samples'], '.2f'):>8}  {_fmt(d.get('ratio_to_limit'), '.2f'):>8}  "
-            f"{'met' if d['meets_targets'] else '; '.join(d['violations'])}"
+            f"{d.name:<26} {knob:>18} {_fmt(d.residual_rms, '.3f', 1e6):>10} "
+            f"{_fmt(d.predicted_residual_rms, '.3f', 1e6):>10} "
+            f"{_fmt(d.u_rms, '.4f'):>8} {_fmt(d.u_peak, '.3f'):>8} {_fmt(d.peak_sensitivity_db, '.2f'):>8} "
+            f"{_fmt(d.delay_margin_samples, '.2f'):>8}  {_fmt(d.ratio_to_limit, '.2f'):>8}  "
+            f"{'met' if d.meets_targets else '; '.join(d.violations)}"
         )
     return "\n".join(rows)
 
@@ -96,18 +97,18 @@ def run(args) -> int:
                 "delay_margin_samples": cmp.targets.delay_margin_samples,
                 "u_peak_sigmas": cmp.targets.u_peak_sigmas,
             },
-            "limit": None if cmp.limit is None else cmp.limit.as_dict(),
+            "limit": None if cmp.limit is None else cmp.limit.summary(),
             **({} if cmp.limit is not None else {"limit_note": cmp.limit_note}),
             "controllers": cmp.rows(),
             # The spectrum DOB-LQR's weights, certificate and how far its cancellation is from the LQR's Kd.
-            "spectrum_design": None if cmp.spectrum is None else cmp.spectrum.as_dict(),
+            "spectrum_design": None if cmp.spectrum is None else cmp.spectrum.summary(),
             **({"spectrum_note": cmp.spectrum_note} if cmp.spectrum_note else {}),
             "best": best.name,
             **({} if drift is None else {"drift": drift}),
             "wall_s": cmp.wall_s,
             "figures": figures,
         }
-        print(json.dumps(out, indent=2))
+        print(json.dumps(to_jsonable(out), indent=2))
         return 0
     print(f"lqrdob jitter: {config.name}, {cmp.scenario.duration:g} s simulated, rms after {cmp.settle:g} s")
     print(
@@ -117,12 +118,12 @@ def run(args) -> int:
     )
     print(_table(cmp, config))
     if cmp.limit is not None:
-        lim = cmp.limit.as_dict()
+        lim = cmp.limit.summary()
         print(
-            f"limit: {lim['residual_rms'] * 1e6:.3f} urad predicted "
-            f"({_fmt(lim['simulated_residual_rms'], '.3f', 1e6)} simulated), u rms {lim['u_rms']:.3f} V, "
-            f"peak |S| {lim['peak_sensitivity_db']:.2f} dB, delay margin {lim['delay_margin_samples']:.2f} samples "
-            f"({lim['method']})"
+            f"limit: {lim.residual_rms * 1e6:.3f} urad predicted "
+            f"({_fmt(lim.simulated_residual_rms, '.3f', 1e6)} simulated), u rms {lim.u_rms:.3f} V, "
+            f"peak |S| {lim.peak_sensitivity_db:.2f} dB, delay margin {lim.delay_margin_samples:.2f} samples "
+            f"({lim.method})"
         )
     else:
         print(f"limit: not computed ({cmp.limit_note})")

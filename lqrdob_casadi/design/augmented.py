@@ -106,8 +106,10 @@ class AugmentedModel:
         The sampled position, the residual's metric.
     Cd : (1, na) array
         The input-referred disturbance ``d`` (what the controller cancels).
-    sensor : str
+    sensor : SpeedSensor
         ``"differenced"`` or ``"independent"``.
+    settling : float
+        Each line resonator's decay time constant, s.
     """
 
     Phi: np.ndarray
@@ -119,6 +121,7 @@ class AugmentedModel:
     Cp: np.ndarray
     Cd: np.ndarray
     sensor: str
+    settling: float = LINE_SETTLING
 
     @property
     def nx(self) -> int:
@@ -180,7 +183,7 @@ def augmented_model(
     V = select @ np.diag(var) @ select.T
     Cm = np.hstack([select, np.zeros((select.shape[0], nf))])
     Cp = np.hstack([axis.C1, np.zeros((1, nf))])
-    return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor)
+    return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor, float(settling))
 
 
 def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:

@@ -19,6 +19,7 @@ from .lqr import CrossChecks
 
 if TYPE_CHECKING:
     from .pipeline import Design
+    from .targets import WeightingSummary
 
 __all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "FeedbackLoopSummary", "summarize"]
 
@@ -131,7 +132,7 @@ class DesignSummary:
     lqr_certificate: LqrCertificateSummary
     dob_certificate: DobCertificateSummary
     cross_checks: CrossChecks | None = field(default=None, metadata={JSON: _empty_when_none})
-    weighting: dict | None = None
+    weighting: WeightingSummary | None = None
 
 
 def summarize(d: Design) -> DesignSummary:

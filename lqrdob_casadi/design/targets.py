@@ -40,6 +40,7 @@ from .matching import match_reference
 __all__ = [
     "CHOSEN",
     "TargetDesign",
+    "WeightingSummary",
     "TargetsInfeasibleError",
     "cache_key",
     "choose_weighting",
@@ -127,24 +128,33 @@ class TargetDesign:
     binding: tuple[str, ...]
     at_bound: bool
 
-    def summary(self) -> dict:
-        """JSON-able, with a one-line ``text`` for reports."""
+    def summary(self) -> WeightingSummary:
+        """What the reports show of it, with a one-line ``text``."""
         bound = " (the search's lower end)" if self.at_bound else ""
         text = (
             f"R = {self.R:.4g} = {self.rho:.4g} x the config's {self.R_config:g}{bound}; reached "
             + ", ".join(f"{k} {self.reached[k]:.4g} (target {v:g})" for k, v in self.targets.items())
             + (f"; binding: {', '.join(self.binding)}" if self.binding else "")
         )
-        return {
-            "targets": dict(self.targets),
-            "R_config": self.R_config,
-            "R": self.R,
-            "R_scale": self.rho,
-            "reached": dict(self.reached),
-            "binding": list(self.binding),
-            "at_bound": self.at_bound,
-            "text": text,
-        }
+        return WeightingSummary(
+            dict(self.targets), self.R_config, self.R, self.rho, dict(self.reached), self.binding, self.at_bound, text
+        )
+
+
+@dataclass(frozen=True)
+class WeightingSummary:
+    """The weighting of a report (``weighting`` in ``lqrdob design --json``): the targets, the config's
+    and the chosen ``R`` and their ratio ``R_scale``, the figures reached (by target name), the targets
+    that bind, whether the search stopped at its end, and the line the human report prints."""
+
+    targets: dict
+    R_config: float
+    R: float
+    R_scale: float
+    reached: dict
+    binding: tuple[str, ...]
+    at_bound: bool
+    text: str
 
 
 # The figures of a loop that is unstable, or of no loop at all: they meet no target.

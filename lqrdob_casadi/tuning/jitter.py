@@ -15,11 +15,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from .._json import OMIT_NONE
 from .._validate import is_count
 from ..analysis.simulate import simulate
 from ..controllers.base import Controller
@@ -36,7 +37,7 @@ from .limit import Limit, jitter_limit
 from .rule import Targets, Tuned, evaluate, tune
 from .spectrum import SpectrumDesign, design_spectrum_dob
 
-__all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
+__all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRow", "JitterRun", "compare_jitter", "jitter_scenario"]
 
 DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
 
@@ -82,33 +83,51 @@ class JitterRun:
     def knob(self) -> float | None:
         return self.tuned.controller.knob
 
-    def as_dict(self, limit: float | None = None) -> dict:
-        """The JSON row: ``name, family, knob, residual_rms`` (rad), ``u_rms`` (V), margins, and the rest.
+    def row(self, limit: float | None = None) -> JitterRow:
+        """The JSON row; with ``limit`` (rad) its ``ratio_to_limit``, the simulated residual over it."""
+        an, pred, c = self.tuned.analysis, self.tuned.prediction, self.tuned.controller
+        return JitterRow(
+            name=self.name,
+            family=self.json_family,
+            knob=c.knob,
+            knob_name=c.knob_name,
+            residual_rms=self.residual_rms,
+            predicted_residual_rms=pred.residual_rms,
+            predicted_parts=dict(pred.residual_parts),
+            u_rms=self.u_rms,
+            u_peak=self.u_peak,
+            peak_sensitivity_db=an.peak_sensitivity_db,
+            delay_margin_samples=an.delay_margin_samples,
+            crossover_hz=an.crossover_hz,
+            meets_targets=self.tuned.feasible,
+            violations=self.tuned.violations,
+            ratio_to_limit=None if limit is None else self.residual_rms / limit,
+        )
 
-        With ``limit`` (rad) the row has ``ratio_to_limit``, its simulated residual over it.
-        """
-        an, pred = self.tuned.analysis, self.tuned.prediction
 
-        def num(v):
-            return None if v is None or not math.isfinite(v) else float(v)
+@dataclass(frozen=True)
+class JitterRow:
+    """A row of ``lqrdob jitter --json``: residuals in rad, controls in V, margins (a non-finite figure: null).
 
-        return {
-            "name": self.name,
-            "family": self.json_family,
-            "knob": num(self.knob),
-            "knob_name": self.tuned.controller.knob_name,
-            "residual_rms": num(self.residual_rms),
-            "predicted_residual_rms": num(pred.residual_rms),
-            "predicted_parts": {k: num(v) for k, v in pred.residual_parts.items()},
-            "u_rms": num(self.u_rms),
-            "u_peak": num(self.u_peak),
-            "peak_sensitivity_db": num(an.peak_sensitivity_db),
-            "delay_margin_samples": num(an.delay_margin_samples),
-            "crossover_hz": num(an.crossover_hz),
-            "meets_targets": self.tuned.feasible,
-            "violations": list(self.tuned.violations),
-            **({} if limit is None else {"ratio_to_limit": num(self.residual_rms / limit)}),
-        }
+    ``family`` is the command-line name (``"pid"``, ``"dob-lqr"``) or ``"printed"``;
+    ``ratio_to_limit`` (left out without a limit) is the simulated residual over the limit's.
+    """
+
+    name: str
+    family: str
+    knob: float | None
+    knob_name: str
+    residual_rms: float
+    predicted_residual_rms: float
+    predicted_parts: dict
+    u_rms: float
+    u_peak: float
+    peak_sensitivity_db: float
+    delay_margin_samples: float
+    crossover_hz: float | None
+    meets_targets: bool
+    violations: tuple[str, ...]
+    ratio_to_limit: float | None = field(default=None, metadata=OMIT_NONE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,10 +144,10 @@ class JitterComparison:
     spectrum_note: str | None = None  # why there is no spectrum DOB-LQR row, when there is none
     spectrum: SpectrumDesign | None = None  # how the spectrum DOB-LQR row was designed
 
-    def rows(self) -> list[dict]:
+    def rows(self) -> list[JitterRow]:
         """Every run's JSON row, with its ratio to the limit when there is one."""
         lim = None if self.limit is None else self.limit.residual_rms
-        return [r.as_dict(lim) for r in self.runs]
+        return [r.row(lim) for r in self.runs]
 
     def best_tuned(self) -> JitterRun:
         """The tuned run with the least simulated residual among those that meet the targets."""

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..controllers.base import CDoc, Controller, saturate
 from ..controllers.spectrum import current_estimate
-from ..design.augmented import LINE_SETTLING, AugmentedModel, augmented_model, filter_gain, regulator_gain
+from ..design.augmented import AugmentedModel, augmented_model, filter_gain, regulator_gain
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
@@ -38,7 +38,7 @@ from ..model.scenario import Scenario
 from .rule import Targets, Tuned, evaluate
 from .search import bracket_and_refine
 
-__all__ = ["Limit", "LimitLqg", "jitter_limit", "limit_controller", "search_weights"]
+__all__ = ["Limit", "LimitLqg", "LimitSummary", "jitter_limit", "limit_controller", "search_weights"]
 
 RHO_RANGE, RHO_POINTS = (1e-20, 1e-6), 8  # rad^2 per V^2: from cheap control to a loop that barely acts
 SCALE_RANGE, SCALE_POINTS = (1e-1, 1e4), 5  # the measurement-noise scale the filter assumes
@@ -153,26 +153,43 @@ class Limit:
     def method(self) -> str:
         c = self.controller
         return (
-            f"augmented LQG (ZOH plant + a resonator per line settling in {LINE_SETTLING:g} s + the 1/f^2 floor's "
-            f"filter; {self.model.sensor} speed sensor), rho = {c.rho:.4g} rad^2/V^2 and noise scale "
+            f"augmented LQG (ZOH plant + a resonator per line settling in {self.model.settling:g} s + the 1/f^2 "
+            f"floor's filter; {self.model.sensor} speed sensor), rho = {c.rho:.4g} rad^2/V^2 and noise scale "
             f"{c.scale:.4g} searched for the least predicted residual within the targets"
         )
 
-    def as_dict(self) -> dict:
+    def summary(self) -> LimitSummary:
         """The JSON ``limit``: residual and control rms, margins, method (and the weights)."""
         an, pred = self.tuned.analysis, self.tuned.prediction
-        return {
-            "residual_rms": pred.residual_rms,
-            "simulated_residual_rms": self.simulated_residual_rms,
-            "u_rms": pred.u_rms,
-            "peak_sensitivity_db": an.peak_sensitivity_db,
-            "delay_margin_samples": an.delay_margin_samples,
-            "method": self.method(),
-            "meets_targets": self.tuned.feasible,
-            "rho": self.controller.rho,
-            "noise_scale": self.controller.scale,
-            "speed_sensor": self.model.sensor,
-        }
+        return LimitSummary(
+            residual_rms=pred.residual_rms,
+            simulated_residual_rms=self.simulated_residual_rms,
+            u_rms=pred.u_rms,
+            peak_sensitivity_db=an.peak_sensitivity_db,
+            delay_margin_samples=an.delay_margin_samples,
+            method=self.method(),
+            meets_targets=self.tuned.feasible,
+            rho=self.controller.rho,
+            noise_scale=self.controller.scale,
+            speed_sensor=self.model.sensor,
+        )
+
+
+@dataclass(frozen=True)
+class LimitSummary:
+    """The ``limit`` of ``lqrdob jitter --json``: predicted residual (rad) and control (V) rms, the
+    simulated residual (None until simulated), the margins, how it was found and its two weights."""
+
+    residual_rms: float
+    simulated_residual_rms: float | None
+    u_rms: float
+    peak_sensitivity_db: float
+    delay_margin_samples: float
+    method: str
+    meets_targets: bool
+    rho: float
+    noise_scale: float
+    speed_sensor: str
 
 
 def search_weights(

@@ -30,7 +30,7 @@ from ..model.scenario import Scenario
 from .limit import search_weights
 from .rule import Targets, Tuned, evaluate
 
-__all__ = ["SpectrumDesign", "design_spectrum_dob"]
+__all__ = ["SpectrumDesign", "SpectrumSummary", "design_spectrum_dob"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,16 +71,45 @@ class SpectrumDesign:
         diff = self.Kd + c.Dplus
         return float(np.sqrt((diff @ X @ diff.T)[0, 0] / (self.Kd @ X @ self.Kd.T)[0, 0]))
 
-    def as_dict(self) -> dict:
-        c = self.controller
-        return {
-            "rho": c.rho,
-            "noise_scale": c.scale,
-            "speed_sensor": self.model.sensor,
-            "evaluations": self.evaluations,
-            "certificate_holds": self.certificate.holds,
-            "feedforward_gap": self.feedforward_gap,
-        }
+    def summary(self) -> SpectrumSummary:
+        """What ``lqrdob design`` and ``lqrdob jitter`` report of it (``--json``: ``spectrum``, ``spectrum_design``)."""
+        c, t = self.controller, self.tuned
+        return SpectrumSummary(
+            rho=c.rho,
+            noise_scale=c.scale,
+            speed_sensor=self.model.sensor,
+            line_settling=self.model.settling,
+            evaluations=self.evaluations,
+            certificate_holds=self.certificate.holds,
+            feedforward_gap=self.feedforward_gap,
+            K=np.ravel(c.K),
+            predicted_residual_rms=t.prediction.residual_rms,
+            predicted_u_rms=t.prediction.u_rms,
+            peak_sensitivity_db=t.analysis.peak_sensitivity_db,
+            delay_margin_samples=t.analysis.delay_margin_samples,
+            meets_targets=t.feasible,
+        )
+
+
+@dataclass(frozen=True)
+class SpectrumSummary:
+    """The co-designed spectrum DOB-LQR in numbers: its weights, certificate and gap to the LQR's
+    feedforward, its gain ``K`` on the filtered state, its predicted residual (rad) and control (V) rms
+    and its margins."""
+
+    rho: float
+    noise_scale: float
+    speed_sensor: str
+    line_settling: float
+    evaluations: int
+    certificate_holds: bool
+    feedforward_gap: float
+    K: np.ndarray
+    predicted_residual_rms: float
+    predicted_u_rms: float
+    peak_sensitivity_db: float
+    delay_margin_samples: float
+    meets_targets: bool
 
 
 def design_spectrum_dob(
