@@ -122,13 +122,13 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
         if key == "dob_error_rms" and controller not in ESTIMATORS:
             continue  # a PID has no observer: the column is d itself, not an estimate's error
         w = rep.worst.get(key)
-        where = "" if w is None else f"#{w['sample']} " + ", ".join(f"{p}={v:.4g}" for p, v in w["parameters"].items())
-        nan = f" ({e['nan']} nan)" if e["nan"] and key != "diverged_at" else ""
+        where = "" if w is None else f"#{w.sample} " + ", ".join(f"{p}={v:.4g}" for p, v in w.parameters.items())
+        nan = f" ({e.nan} nan)" if e.nan and key != "diverged_at" else ""
         if key == "diverged_at":
-            lines.append(f"  {'diverged':<20} {rep.samples - e['nan']} of {rep.samples} runs diverged")
+            lines.append(f"  {'diverged':<20} {rep.samples - e.nan} of {rep.samples} runs diverged")
             continue
-        shown = {_fmt(e[q], key) for q in ("p50", "p95", "p99", "worst")}
-        if e["nan"] == 0 and len(shown) == 1:
+        shown = {_fmt(getattr(e, q), key) for q in ("p50", "p95", "p99", "worst")}
+        if e.nan == 0 and len(shown) == 1:
             # Four copies of one number say nothing: the measure does not move over this spread (to
             # the digits shown). rho sits on the reference model's pole, which no plant moves.
             why = _CONSTANT_WHY.get(key, "")
@@ -136,7 +136,7 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
             continue
         lines.append(
             f"  {key:<20} "
-            + " ".join(f"{_fmt(e[q], key):>11}" for q in ("p50", "p95", "p99", "worst"))
+            + " ".join(f"{_fmt(getattr(e, q), key):>11}" for q in ("p50", "p95", "p99", "worst"))
             + f"  {where}{nan}"
         )
     return "\n".join(lines)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..._json import to_jsonable
 from ..._validate import is_count
 from ...errors import ConfigError
 from ...model.scenario.spread import MARGIN_SPEC_KEYS, SPEC_KEYS
@@ -36,6 +37,8 @@ from .table import OrderedWriter, read_rows, truncate_partial_line
 
 __all__ = [
     "MARGIN_COLUMNS",
+    "Percentiles",
+    "Worst",
     "RobustInterrupted",
     "RobustReport",
     "columns",
@@ -53,6 +56,29 @@ CHUNK_RHO = 2000
 
 
 @dataclass(frozen=True)
+class Percentiles:
+    """A measure over the samples: median, 95th and 99th percentiles, the worst value (None where no
+    sample has a finite value), and the count of samples where it is not finite. For a measure bounded
+    from below (a margin) the percentiles are taken from the bottom: p95 is the value 95 % of the
+    samples do at least as well as."""
+
+    p50: float | None
+    p95: float | None
+    p99: float | None
+    worst: float | None
+    nan: int
+
+
+@dataclass(frozen=True)
+class Worst:
+    """The sample with a measure's worst value, and that sample's drawn parameters."""
+
+    sample: int
+    value: float
+    parameters: dict
+
+
+@dataclass(frozen=True)
 class RobustReport:
     """The yields of a study and the spread of every measure.
 
@@ -65,10 +91,9 @@ class RobustReport:
     certified_stable : bool or None
         Whether every one of those is stable (None when there are none).
     percentiles : dict
-        ``{measure: {p50, p95, p99, worst, nan}}``; for a measure bounded from below (a margin) the
-        percentiles are taken from the bottom (p95: 95 % of the samples do at least this well).
+        ``{measure: Percentiles}``.
     worst : dict
-        ``{measure: {sample, value, parameters}}``.
+        ``{measure: Worst}``, for the measures some sample has a finite value of.
     spec : dict
         The bounds, and which were evaluated (``checked``).
     wall_s : float
@@ -84,8 +109,8 @@ class RobustReport:
     spec_fraction: float
     certified_samples: int
     certified_stable: bool | None
-    percentiles: dict
-    worst: dict
+    percentiles: dict[str, Percentiles]
+    worst: dict[str, Worst]
     spec: dict
     wall_s: float = 0.0
     evaluated: int = 0
@@ -94,7 +119,8 @@ class RobustReport:
     parameters: tuple[str, ...] = field(default=())
 
     def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__} | {"parameters": list(self.parameters)}
+        """JSON-able values, by :func:`lqrdob_casadi._json.to_jsonable`."""
+        return to_jsonable(self)
 
 
 def margins_available() -> bool:
@@ -254,24 +280,20 @@ def summarize(job: Job, rows: list[dict], **info) -> RobustReport:
     n = len(rows)
     params = job.spread.parameter_names()
     measures = ["rho", "rho_feedback"] + [c for c in columns(job) if c in METRICS or c in MARGIN_COLUMNS]
-    pct, worst = {}, {}
+    pct: dict[str, Percentiles] = {}
+    worst: dict[str, Worst] = {}
     for m in measures:
         v = np.array([r[m] for r in rows], dtype=float)
         ok = np.isfinite(v)
-        entry: dict[str, float | int | None] = {"p50": None, "p95": None, "p99": None, "worst": None}
-        entry["nan"] = int((~ok).sum())
-        if ok.any():
-            lo = _sense(m) == "min"
-            q = np.percentile(v[ok], [50, 5, 1] if lo else [50, 95, 99])
-            entry |= {"p50": float(q[0]), "p95": float(q[1]), "p99": float(q[2])}
-            i = int(np.flatnonzero(ok)[np.argmin(v[ok]) if lo else np.argmax(v[ok])])
-            entry["worst"] = float(v[i])
-            worst[m] = {
-                "sample": rows[i]["sample"],
-                "value": float(v[i]),
-                "parameters": {p: rows[i][p] for p in params},
-            }
-        pct[m] = entry
+        nan = int((~ok).sum())
+        if not ok.any():
+            pct[m] = Percentiles(None, None, None, None, nan)
+            continue
+        lo = _sense(m) == "min"
+        q = np.percentile(v[ok], [50, 5, 1] if lo else [50, 95, 99])
+        i = int(np.flatnonzero(ok)[np.argmin(v[ok]) if lo else np.argmax(v[ok])])
+        pct[m] = Percentiles(float(q[0]), float(q[1]), float(q[2]), float(v[i]), nan)
+        worst[m] = Worst(rows[i]["sample"], float(v[i]), {p: rows[i][p] for p in params})
     cert = [r for r in rows if r["certified"]]
     spec = {k: b for k, b in job.spread.spec.bounds}
     return RobustReport(
