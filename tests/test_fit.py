@@ -6,6 +6,7 @@ import tomllib
 import numpy as np
 import pytest
 
+from lqrdob_casadi._json import to_jsonable
 from lqrdob_casadi.errors import DataError
 from lqrdob_casadi.model.axis import from_transfer_function
 from lqrdob_casadi.model.config import preset_text
@@ -60,7 +61,7 @@ def test_recovers_the_axis_within_a_tolerance_that_scales_with_the_noise(name, b
 def test_auto_picks_by_bic_and_reports_both():
     f = np.logspace(np.log10(0.3), np.log10(300), 100)
     r = fit(measured(AXES["lag"], f, 0.01, seed=1))
-    s = r.summary()
+    s = to_jsonable(r.summary())
     assert set(s["candidates"]) == {"tf2", "tf3"} and s["criterion"] == "BIC"
     assert s["candidates"]["tf3"]["bic"] < s["candidates"]["tf2"]["bic"]
     # A lag of 0.1 ms (1.6 kHz) is invisible below 300 Hz at this noise: tf2 is kept.

@@ -10,6 +10,7 @@ import json
 import math
 from pathlib import Path
 
+from .._json import to_jsonable
 from ..modes import FitModel
 
 __all__ = ["add_arguments", "run"]
@@ -80,7 +81,7 @@ def run(args) -> int:
     if args.plot:
         check_output_dir(args.plot, "--plot")
     result = fit(read_csv(args.data), model=args.model, bootstrap=args.bootstrap, seed=args.seed)
-    s = result.summary()
+    s = to_jsonable(result.summary())
     try:
         if args.output:
             out = Path(args.output)

@@ -13,11 +13,13 @@ too often on the thousands of residuals of a time record.
 
 from __future__ import annotations
 
+import math
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..._json import OMIT_NONE
 from ...errors import DataError
 from ...modes import FitModel
 from .freq import fit_frequency, refine
@@ -25,13 +27,56 @@ from .measured import FrequencyResponse, TimeRecord, require_points
 from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, response
 from .time import fit_time, simulate
 
-__all__ = ["CRITERION", "FitResult", "config_text", "fit", "uncertainty"]
+__all__ = ["CRITERION", "FitCandidate", "FitResult", "FitSummary", "config_text", "fit", "uncertainty"]
 
 CRITERION = "BIC"
 # A time fit whose output error is this fraction of rms y or more has not found the axis.
 NO_FIT = 0.5
 # A lag whose corner lies this far above the data's band is no lag the data can see (the fit ran to T -> 0).
 LAG_INVISIBLE = 1e-4  # T times the highest measured angular frequency (or times pi / Ts)
+
+
+def _params(f: ModelFit) -> dict:
+    """``K, a, b`` and ``T`` (None for ``tf2``) of a fit."""
+    return {"K": f.params["K"], "a": f.params["a"], "b": f.params["b"], "T": f.params.get("T")}
+
+
+@dataclass(frozen=True)
+class FitCandidate:
+    """One fitted structure: its parameters (``T`` left out for ``tf2``), intervals, residual and criteria."""
+
+    K: float
+    a: float
+    b: float
+    T: float | None = field(metadata=OMIT_NONE)
+    ci95: dict = field(default_factory=dict)
+    fit_rms: dict = field(default_factory=dict)
+    aic: float = math.nan
+    bic: float = math.nan
+    converged: bool = True
+
+
+@dataclass(frozen=True)
+class FitSummary:
+    """The JSON of ``lqrdob fit --json``: the chosen model, its parameters (``T`` only for ``tf3``) and
+    95 % intervals (``[lo, hi]`` by parameter), every candidate, the criterion; the Jacobian's intervals
+    beside the bootstrap's, and the notes, when there are any."""
+
+    model: str
+    K: float
+    a: float
+    b: float
+    T: float | None = field(metadata=OMIT_NONE)
+    ci95: dict = field(default_factory=dict)
+    ci_method: str = ""
+    fit_rms: dict = field(default_factory=dict)
+    n_points: int = 0
+    data: str = ""
+    criterion: str = CRITERION
+    confidence: float = CONFIDENCE
+    candidates: dict = field(default_factory=dict)
+    ci95_jacobian: dict | None = field(default=None, metadata=OMIT_NONE)
+    notes: tuple[str, ...] | None = field(default=None, metadata=OMIT_NONE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,36 +101,30 @@ class FitResult:
     data: FrequencyResponse | TimeRecord
     notes: tuple = ()
 
-    def summary(self) -> dict:
-        """The JSON of ``lqrdob fit --json``."""
+    def summary(self) -> FitSummary:
+        """What ``lqrdob fit --json`` prints: the chosen model, its parameters with their 95 % intervals,
+        every candidate, the criterion."""
         b = self.best
-        out = {
-            "model": b.model,
-            **b.params,
-            "ci95": {k: list(v) for k, v in b.ci95.items()},
-            "ci_method": b.ci_method,
-            "fit_rms": b.fit_rms,
-            "n_points": b.n_points,
-            "data": self.kind,
-            "criterion": CRITERION,
-            "confidence": CONFIDENCE,
-        }
-        out["candidates"] = {
-            m: {
-                **f.params,
-                "ci95": {k: list(v) for k, v in f.ci95.items()},
-                "fit_rms": f.fit_rms,
-                "aic": f.aic,
-                "bic": f.bic,
-                "converged": f.converged,
-            }
-            for m, f in self.candidates.items()
-        }
-        if b.ci95_jacobian is not None:
-            out["ci95_jacobian"] = {k: list(v) for k, v in b.ci95_jacobian.items()}
-        if self.notes:
-            out["notes"] = list(self.notes)
-        return out
+
+        def candidate(f: ModelFit) -> FitCandidate:
+            return FitCandidate(
+                **_params(f), ci95=f.ci95, fit_rms=f.fit_rms, aic=f.aic, bic=f.bic, converged=f.converged
+            )
+
+        return FitSummary(
+            model=b.model,
+            **_params(b),
+            ci95=b.ci95,
+            ci_method=b.ci_method,
+            fit_rms=b.fit_rms,
+            n_points=b.n_points,
+            data=self.kind,
+            criterion=CRITERION,
+            confidence=CONFIDENCE,
+            candidates={m: candidate(f) for m, f in self.candidates.items()},
+            ci95_jacobian=b.ci95_jacobian,
+            notes=tuple(self.notes) or None,
+        )
 
     def model_output(self, fit: ModelFit | None = None):
         """The fitted model on the data's own grid: ``G(j w)`` or the simulated ``y``."""
