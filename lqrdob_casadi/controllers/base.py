@@ -158,21 +158,7 @@ class Controller:
         at ``r = 0`` and drop out of every transfer function; they are left out unless ``reference``
         (the loop whose every pole a certificate must see keeps them, in the step's order).
         """
-        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
-        u, s_next, _, _ = self._step(x, r, s, sat=False)
-        jac = ca.Function(
-            "linearized",
-            [x, r, s],
-            [
-                ca.jacobian(s_next, s),
-                ca.jacobian(s_next, x),
-                ca.jacobian(u, s),
-                ca.jacobian(u, x),
-                ca.jacobian(s_next, r),
-            ],
-        )
-        mats = jac(np.zeros(self.nx), 0.0, np.zeros(self.ns))
-        Ac, Bc, Cu, Du, Br = (np.array(m, dtype=float) for m in mats)
+        Ac, Bc, Cu, Du, Br = self._jacobians()
         if self.delay:
             Cu = np.zeros((1, self.ns))
             Cu[0, -1] = 1.0
@@ -182,6 +168,13 @@ class Controller:
             return Ac, Bc, Cu, Du
         keep = np.flatnonzero(~(_reached(Ac, Br) & ~_reached(Ac, Bc)))
         return Ac[np.ix_(keep, keep)], Bc[keep], Cu[:, keep], Du
+
+    def _jacobians(self) -> tuple[np.ndarray, ...]:
+        """``d s_next / d (s, x)``, ``d u / d (s, x)`` and ``d s_next / d r`` of the unsaturated step at rest."""
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        u, s_next, _, _ = self._step(x, r, s, sat=False)
+        jac = ca.Function("linearized", [x, r, s], _jacobian_outputs(x, r, s, u, s_next))
+        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""
@@ -201,6 +194,17 @@ class Controller:
         if self.reference is None or isinstance(r, Zero) or (isinstance(r, Step) and r.amplitude == 0):
             return scenario
         return dataclasses.replace(scenario, r=Setpoint.of(r, *self.reference, self.Ts))
+
+
+def _jacobian_outputs(x, r, s, u, s_next) -> list:
+    """The Jacobians :meth:`Controller.state_space` reads, in its order."""
+    return [
+        ca.jacobian(s_next, s),
+        ca.jacobian(s_next, x),
+        ca.jacobian(u, s),
+        ca.jacobian(u, x),
+        ca.jacobian(s_next, r),
+    ]
 
 
 def _reached(Ac: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -40,8 +40,10 @@ import dataclasses
 from dataclasses import dataclass
 from typing import ClassVar
 
+import casadi as ca
 import numpy as np
 
+from .._cache import Cache
 from .._digits import exact_affine, significant
 from .._validate import as_matrix
 from ..errors import CodegenError
@@ -49,7 +51,7 @@ from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh
 from ..modes import Family
 from ..symbolic import controller_parameters, controller_step, parameter_layout
-from .base import CDoc, Controller
+from .base import CDoc, Controller, _jacobian_outputs
 
 __all__ = ["DobLqr", "discretize", "closed_loop_matrix"]
 
@@ -126,6 +128,15 @@ class DobLqr(Controller):
         if not gg > 0:
             raise CodegenError("Gamma is zero: the plant has no input, and no controller can be generated for it")
         return gam @ np.asarray(self.Phi_minus_I, float) / gg, np.asarray(self.L, float).reshape(-1)
+
+    def _jacobians(self) -> tuple[np.ndarray, ...]:
+        # The parametric step's Jacobians, built once per shape (JACOBIANS) and fed these numbers: a
+        # design-for-targets search analyses dozens of gains, and building the step costs milliseconds.
+        nx, ns = self.nx, self.ns
+        jac = JACOBIANS.get((nx, self.delay), lambda: _parametric_jacobians(dataclasses.replace(self, u_max=np.inf)))
+        p = self.parameters()
+        p[-1] = np.inf  # u_max: the linear loop, without the limit
+        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(nx), 0.0, np.zeros(ns), p))
 
     def _step(self, x, r, s, *, sat: bool):
         return tuple(self.step_function(saturated=sat)(x, r, s))
@@ -217,6 +228,18 @@ _DOB_LAW_DELAYED = (
     "e_r'    = e_r + (Phi_r - I) e_r + Phi_r M_r (r_prev - r)",
     "r_prev' = r",
 )
+
+
+JACOBIANS: Cache[ca.Function] = Cache("DOB-LQR step Jacobians by shape", 8)
+
+
+def _parametric_jacobians(ctrl: DobLqr) -> ca.Function:
+    """The Jacobians of :meth:`Controller.state_space` of the parametric step: ``(x, r, s, p) -> ...``."""
+    step = ctrl.step_function(parametric=True)
+    x, r, s = ca.SX.sym("x", ctrl.nx), ca.SX.sym("r"), ca.SX.sym("s", ctrl.ns)
+    p = ca.SX.sym("p", step.size1_in(3))
+    u, s_next, _, _ = step(x, r, s, p)
+    return ca.Function("linearized", [x, r, s, p], _jacobian_outputs(x, r, s, u, s_next))
 
 
 def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
