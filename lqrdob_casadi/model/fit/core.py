@@ -43,12 +43,12 @@ def _params(f: ModelFit) -> dict:
 
 @dataclass(frozen=True)
 class FitCandidate:
-    """One fitted structure: its parameters (``T`` left out for ``tf2``), intervals, residual and criteria."""
+    """One fitted structure: its parameters (``T`` None for ``tf2``), intervals, residual and criteria."""
 
     K: float
     a: float
     b: float
-    T: float | None = field(metadata=OMIT_NONE)
+    T: float | None
     ci95: dict = field(default_factory=dict)
     fit_rms: dict = field(default_factory=dict)
     aic: float = math.nan
@@ -58,7 +58,7 @@ class FitCandidate:
 
 @dataclass(frozen=True)
 class FitSummary:
-    """The JSON of ``lqrdob fit --json``: the chosen model, its parameters (``T`` only for ``tf3``) and
+    """The JSON of ``lqrdob fit --json``: the chosen model, its parameters (``T`` None for ``tf2``) and
     95 % intervals (``[lo, hi]`` by parameter), every candidate, the criterion; the Jacobian's intervals
     beside the bootstrap's, and the notes, when there are any."""
 
@@ -66,7 +66,7 @@ class FitSummary:
     K: float
     a: float
     b: float
-    T: float | None = field(metadata=OMIT_NONE)
+    T: float | None
     ci95: dict = field(default_factory=dict)
     ci_method: str = ""
     fit_rms: dict = field(default_factory=dict)
