@@ -19,6 +19,8 @@ class Family(StrEnum):
     """The paper's disturbance-observer-based LQR (:mod:`lqrdob_casadi.controllers.doblqr`)."""
     PID = "pid"
     """Parallel PID with a filtered derivative (:mod:`lqrdob_casadi.controllers.pid`)."""
+    PID_RESONANT = "pid-resonant"
+    """The PID with a peak filter at each vibration line of the scenario (:mod:`lqrdob_casadi.controllers.resonant`)."""
     ADRC = "adrc"
     """Linear ADRC with the ZOH of its extended state observer (:mod:`lqrdob_casadi.controllers.adrc`)."""
     LQG = "lqg"

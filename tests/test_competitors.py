@@ -237,7 +237,7 @@ DELAY1 = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-del
 U_MAX = 0.25  # V: not the example's 5 V, so that the value seen in the controller is the one written here
 NOISE_STD = (1e-6, 7.07e-3)  # the example's sensor noise, for LQG's filter
 R_SCALE = 300.0  # near the example's designed R scale (docs/jitter.md); LQG shares this K
-KNOBS = {Family.PID: 160.0, Family.ADRC: 300.0, Family.LQG: 1e-8, Family.DOB_LQR: R_SCALE}
+KNOBS = {Family.PID: 160.0, Family.PID_RESONANT: 160.0, Family.ADRC: 300.0, Family.LQG: 1e-8, Family.DOB_LQR: R_SCALE}
 
 
 def _config(delay=1):

@@ -32,7 +32,7 @@ from ..model.sampling import zoh
 from ..modes import Family
 from .base import CDoc, Controller, saturate
 
-__all__ = ["INTEGRAL_RATIO", "LEAD_RATIO", "Pid"]
+__all__ = ["INTEGRAL_RATIO", "LEAD_RATIO", "Pid", "fixed_shape", "unit_gain"]
 
 LEAD_RATIO = 3.0  # derivative zero at wc / 3, filter pole at 3 wc
 INTEGRAL_RATIO = 10.0  # integral zero at wc / 10
@@ -67,17 +67,22 @@ class Pid(Controller):
         """Back-calculation time constant ``sqrt(Ti Td)``, ``Ti = Kp / Ki``, ``Td = Kd / Kp``."""
         return math.sqrt((self.Kp / self.Ki) * (self.Kd / self.Kp)) if self.Ki > 0 and self.Kd > 0 else self.Ts
 
-    def _step(self, x, r, s, *, sat: bool):
+    def _law(self, e, I, D, e_prev, *, sat: bool):
+        """``(u, I_store, D_new, u_raw, I_new)``: the PID on the error ``e`` (shared with :mod:`.resonant`)."""
         Ts = self.Ts
         a = (2 * self.Tf - Ts) / (2 * self.Tf + Ts)
         b = 2 * self.Kd / (2 * self.Tf + Ts)
-        I, D, e_prev = s[0], s[1], s[2]
-        e = r - ca.mtimes(ca.DM(self.C1), x)
         I_new = I + self.Ki * Ts * e
         D_new = a * D + b * (e - e_prev)
         u_raw = self.Kp * e + I_new + D_new
         u = saturate(u_raw, self.u_max, sat)
         I_store = I_new + (Ts / self.Tt) * (u - u_raw)  # zero unless saturated
+        return u, I_store, D_new, u_raw, I_new
+
+    def _step(self, x, r, s, *, sat: bool):
+        I, D, e_prev = s[0], s[1], s[2]
+        e = r - ca.mtimes(ca.DM(self.C1), x)
+        u, I_store, D_new, u_raw, I_new = self._law(e, I, D, e_prev, sat=sat)
         # d_hat: the integral holds -d at rest, the PID's implicit estimate of the input disturbance.
         return u, ca.vertcat(I_store, D_new, e, *([u] if self.delay else [])), -I_new, u_raw
 
@@ -111,36 +116,51 @@ class Pid(Controller):
         )
 
     @classmethod
-    def tuned(cls, axis: Axis, Ts: float, crossover_hz: float, *, u_max: float = math.inf, delay: int = 0) -> Pid:
-        """The PID of the fixed shape whose sampled loop crosses over at ``crossover_hz`` (Hz)."""
-        if not 0 < crossover_hz < 0.5 / Ts:
-            raise ConfigError(
-                f"PID crossover_hz must lie in (0, {0.5 / Ts:g}) Hz (below Nyquist); got {crossover_hz!r}"
-            )
-        wc = 2 * math.pi * crossover_hz
-        Tf = 1.0 / (LEAD_RATIO * wc)
-        Td = LEAD_RATIO / wc - Tf
-        unit = cls(
-            "PID", Ts, u_max, delay, axis.nx, crossover_hz, "crossover (Hz)", 1.0, wc / INTEGRAL_RATIO, Td, Tf, axis.C1
-        )
-        # |C(z) P(z)| at z = exp(j wc Ts) with Kp = 1 (delay included): Kp = 1 / that.
-        Ac, Bc, Cc, Dc = unit.state_space()
-        Phi, Gam = zoh(axis.A1, axis.B1, Ts)
-        z = np.exp(1j * wc * Ts)
-        Px = np.linalg.solve(z * np.eye(axis.nx) - Phi, Gam)  # x per unit u
-        Cz = Cc @ np.linalg.solve(z * np.eye(Ac.shape[0]) - Ac, Bc) + Dc
-        Kp = 1.0 / abs((Cz @ Px)[0, 0])
-        return cls(
-            "PID",
-            Ts,
-            u_max,
-            delay,
-            axis.nx,
-            crossover_hz,
-            "crossover (Hz)",
-            Kp,
-            Kp * wc / INTEGRAL_RATIO,
-            Kp * Td,
-            Tf,
-            axis.C1,
-        )
+    def tuned(
+        cls,
+        axis: Axis,
+        Ts: float,
+        crossover_hz: float,
+        *,
+        u_max: float = math.inf,
+        delay: int = 0,
+        integral_ratio: float = INTEGRAL_RATIO,
+    ) -> Pid:
+        """The PID of the fixed shape whose sampled loop crosses over at ``crossover_hz`` (Hz).
+
+        ``integral_ratio`` puts the integral's zero at ``wc / integral_ratio`` (the second knob of
+        :mod:`lqrdob_casadi.tuning.two_knobs`; default :data:`INTEGRAL_RATIO`).
+        """
+        wc, Td, Tf = fixed_shape(Ts, crossover_hz, integral_ratio)
+        name, knob_name = "PID", "crossover (Hz)"
+        unit = cls(name, Ts, u_max, delay, axis.nx, crossover_hz, knob_name, 1.0, wc / integral_ratio, Td, Tf, axis.C1)
+        Kp = unit_gain(unit, axis, wc)
+        # Kp * wc / ratio, in this order: the one-knob rows keep their digits (benchmarks/json_outputs.py).
+        Ki = Kp * wc / integral_ratio
+        return cls(name, Ts, u_max, delay, axis.nx, crossover_hz, knob_name, Kp, Ki, Kp * Td, Tf, axis.C1)
+
+
+def fixed_shape(Ts: float, crossover_hz: float, integral_ratio: float) -> tuple[float, float, float]:
+    """``(wc, Td, Tf)`` of the fixed shape around the crossover, the knobs checked."""
+    if not 0 < crossover_hz < 0.5 / Ts:
+        raise ConfigError(f"PID crossover_hz must lie in (0, {0.5 / Ts:g}) Hz (below Nyquist); got {crossover_hz!r}")
+    if not (math.isfinite(integral_ratio) and integral_ratio > 0):
+        raise ConfigError(f"PID integral_ratio must be a positive number; got {integral_ratio!r}")
+    wc = 2 * math.pi * crossover_hz
+    Tf = 1.0 / (LEAD_RATIO * wc)
+    return wc, LEAD_RATIO / wc - Tf, Tf
+
+
+def unit_gain(unit: Controller, axis: Axis, wc: float) -> float:
+    """The ``Kp`` that puts ``|L| = 1`` at ``wc`` for a controller ``unit`` built with ``Kp = 1``.
+
+    The controller's whole response is linear in ``Kp`` (every gain is ``Kp`` times a shape), so
+    ``Kp = 1 / |C(z) P(z)|`` at ``z = exp(j wc Ts)``, the delay included, on the ZOH plant.
+    """
+    Ts = unit.Ts
+    Ac, Bc, Cc, Dc = unit.state_space()
+    Phi, Gam = zoh(axis.A1, axis.B1, Ts)
+    z = np.exp(1j * wc * Ts)
+    Px = np.linalg.solve(z * np.eye(axis.nx) - Phi, Gam)  # x per unit u
+    Cz = Cc @ np.linalg.solve(z * np.eye(Ac.shape[0]) - Ac, Bc) + Dc
+    return 1.0 / abs((Cz @ Px)[0, 0])

@@ -55,7 +55,13 @@ def filter_noise(config: Config, family: Family | str):
 
 
 # Which way each family's knob makes the loop faster (DOB-LQR: a smaller R scale).
-AGGRESSIVE_UPWARD = {Family.PID: True, Family.ADRC: True, Family.LQG: True, Family.DOB_LQR: False}
+AGGRESSIVE_UPWARD = {
+    Family.PID: True,
+    Family.PID_RESONANT: True,
+    Family.ADRC: True,
+    Family.LQG: True,
+    Family.DOB_LQR: False,
+}
 BISECTIONS = 12  # halvings of the log-interval between the last feasible and the first infeasible grid point
 
 
