@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -36,7 +36,7 @@ from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
 from .rule import Targets, Tuned, evaluate
-from .search import bracket_and_refine
+from .search import bracket_and_refine_2d
 
 __all__ = ["Limit", "LimitLqg", "jitter_limit", "limit_controller", "search_weights"]
 
@@ -134,12 +134,15 @@ class Limit:
         Controllers analysed by the search.
     simulated_residual_rms : float or None
         The limit controller's residual in the comparison's simulation, rad (None until simulated).
+    simulated_z : array or None
+        Its simulated position after settling, rad (the figures' limit curve; None until simulated).
     """
 
     tuned: Tuned
     model: AugmentedModel
     evaluations: int
     simulated_residual_rms: float | None = None
+    simulated_z: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def controller(self) -> LimitLqg:
@@ -200,25 +203,36 @@ def search_weights(
         Controllers analysed.
     """
     gains: dict[float, np.ndarray] = {}
+    filters: dict[float, np.ndarray] = {}
     count = 0
 
-    def at(rho: float, M: np.ndarray, scale: float) -> Tuned:
+    def at(rho: float, scale: float) -> Tuned:
         nonlocal count
         count += 1
         if rho not in gains:
             gains[rho] = regulator_gain(model, rho)
-        return evaluate(config.axis, make(rho, scale, gains[rho], M), scenario, targets)
+        if scale not in filters:
+            filters[scale] = filter_gain(model, scale)
+        return evaluate(config.axis, make(rho, scale, gains[rho], filters[scale]), scenario, targets)
 
-    def cost(t: Tuned | None) -> float:
-        return t.prediction.residual_rms if t is not None and t.feasible else math.inf
+    def cost(t: Tuned) -> float:
+        return t.prediction.residual_rms if t.feasible else math.inf
 
-    def best_rho(scale: float) -> Tuned:
-        M = filter_gain(model, scale)
-        best, seen = bracket_and_refine(lambda r: at(r, M, scale), cost, *RHO_RANGE, points=RHO_POINTS, rtol=0.1)
-        return best if best is not None else min(seen, key=lambda t: t.analysis.peak_sensitivity_db)
+    def least_sensitive(seen: list[Tuned]) -> Tuned:  # no rho met the targets at this scale
+        return min(seen, key=lambda t: t.analysis.peak_sensitivity_db)
 
-    found, _ = bracket_and_refine(best_rho, cost, SCALE_RANGE[0], SCALE_RANGE[1], points=SCALE_POINTS, rtol=0.25)
-    return found, count
+    searched = bracket_and_refine_2d(
+        at,
+        cost,
+        RHO_RANGE,
+        SCALE_RANGE,
+        inner_points=RHO_POINTS,
+        outer_points=SCALE_POINTS,
+        inner_rtol=0.1,
+        outer_rtol=0.25,
+        fallback=least_sensitive,
+    )
+    return searched[0], count
 
 
 def jitter_limit(config: Config, scenario: Scenario, targets: Targets | None = None, **model_options) -> Limit:

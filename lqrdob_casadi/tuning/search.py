@@ -1,4 +1,4 @@
-"""One-dimensional knob search that ends on the constraint boundary: a coarse log grid, then golden section.
+"""Knob search that ends on the constraint boundary: a log grid, then golden section; two knobs nested.
 
 A tuning knob's best feasible value is usually where a margin binds: the residual keeps improving
 as the knob pushes the loop harder, until peak ``|S|``, the delay margin or the actuator budget
@@ -17,7 +17,7 @@ from typing import TypeVar
 
 import numpy as np
 
-__all__ = ["KNOB_RTOL", "bracket_and_refine"]
+__all__ = ["KNOB_RTOL", "bracket_and_refine", "bracket_and_refine_2d"]
 
 P = TypeVar("P")
 
@@ -86,3 +86,58 @@ def bracket_and_refine(
             if f < best_cost:
                 best, best_cost = p, f
     return best, evaluated
+
+
+def bracket_and_refine_2d(
+    at: Callable[[float, float], P],
+    cost: Callable[[P], float],
+    inner: tuple[float, float],
+    outer: tuple[float, float],
+    *,
+    inner_points: int = 16,
+    outer_points: int = 6,
+    inner_rtol: float = KNOB_RTOL,
+    outer_rtol: float = 0.05,
+    fallback: Callable[[list[P]], P] | None = None,
+) -> tuple[P | None, list[P]]:
+    """The point of least ``cost`` over two knobs: :func:`bracket_and_refine` of one inside the other's.
+
+    For each value of the outer knob the inner one is bracketed and refined to its constraint
+    boundary (or interior optimum); the outer knob is then bracketed and refined on the best inner
+    point's cost. Where a target binds, the inner search ends on it, so the pair ends on the
+    boundary too; the outer knob, whose optimum is usually interior and flat, needs a looser
+    ``outer_rtol``.
+
+    Parameters
+    ----------
+    at : callable
+        ``(inner_knob, outer_knob) -> point``.
+    cost : callable
+        ``point -> float``, ``+inf`` where infeasible.
+    inner, outer : (lo, hi)
+        The knobs' ranges (log scale).
+    inner_points, outer_points : int
+        Points of each bracketing grid.
+    inner_rtol, outer_rtol : float
+        Relative widths of the final brackets.
+    fallback : callable, optional
+        ``evaluated -> point``, the point an outer value stands for when no inner value is feasible
+        (default: the first evaluated; its cost is ``+inf`` either way).
+
+    Returns
+    -------
+    best : point or None
+        The least-cost point, or None if none is feasible.
+    evaluated : list
+        The outer search's points (each the best of its inner search).
+    """
+
+    def best_inner(k_out: float) -> P:
+        best, seen = bracket_and_refine(
+            lambda k_in: at(k_in, k_out), cost, *inner, points=inner_points, rtol=inner_rtol
+        )
+        if best is not None:
+            return best
+        return fallback(seen) if fallback is not None else seen[0]
+
+    return bracket_and_refine(best_inner, cost, *outer, points=outer_points, rtol=outer_rtol)
