@@ -29,6 +29,11 @@ def add_arguments(p) -> None:
         "--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR"
     )
     p.add_argument(
+        "--two-knobs",
+        action="store_true",
+        help="also tune every family over its two natural knobs (rows '<family> (2 knobs)'; docs/jitter.md)",
+    )
+    p.add_argument(
         "--drift",
         action="store_true",
         help="also predict each controller's residual with the vibration lines moved by -5 %% .. +5 %% "
@@ -75,9 +80,11 @@ def run(args) -> int:
 
         with Progress("jitter") as status:
             status.phase("tuning and simulating PID, ADRC, LQG and DOB-LQR")
-            cmp = compare_jitter(config, duration=args.duration, seed=args.seed)
+            cmp = compare_jitter(config, duration=args.duration, seed=args.seed, two_knobs=args.two_knobs)
     else:
-        cmp = compare_jitter(config, duration=args.duration, seed=args.seed, progress=report or None)
+        cmp = compare_jitter(
+            config, duration=args.duration, seed=args.seed, two_knobs=args.two_knobs, progress=report or None
+        )
     figures = []
     if args.plot:
         from ..analysis.plots.jitter import plot_jitter
@@ -116,6 +123,10 @@ def run(args) -> int:
         f"{cmp.targets.delay_margin_samples:g} sample, {cmp.targets.u_peak_sigmas:g} u_rms <= u_max"
     )
     print(_table(cmp, config))
+    for d in cmp.rows():
+        if "knob2_name" in d:
+            value = "as designed" if d["knob2"] is None else format(d["knob2"], ".4g")
+            print(f"  {d['name']}: {d['knob2_name']} = {value}")
     if cmp.limit is not None:
         lim = cmp.limit.as_dict()
         print(

@@ -35,6 +35,7 @@ from ..modes import Family
 from .limit import Limit, jitter_limit
 from .rule import Targets, Tuned, evaluate, tune
 from .spectrum import SpectrumDesign, design_spectrum_dob
+from .two_knobs import tune_two_knobs
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRun", "compare_jitter", "jitter_scenario"]
 
@@ -70,6 +71,7 @@ class JitterRun:
     residual_rms: float
     u_rms: float
     u_peak: float
+    second: tuple[str, float | None] | None = None  # (name, value) of a two-knob row's second knob
 
     @property
     def json_family(self) -> str:
@@ -108,6 +110,7 @@ class JitterRun:
             "meets_targets": self.tuned.feasible,
             "violations": list(self.tuned.violations),
             **({} if limit is None else {"ratio_to_limit": num(self.residual_rms / limit)}),
+            **({} if self.second is None else {"knob2_name": self.second[0], "knob2": num(self.second[1])}),
         }
 
 
@@ -200,11 +203,14 @@ def compare_jitter(
     targets: Targets | None = None,
     families: tuple[Family, ...] = tuple(FAMILIES),
     limit: bool = True,
+    two_knobs: bool = False,
     progress=None,
 ) -> JitterComparison:
     """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual.
 
-    With ``limit`` the augmented-LQG limit is computed too (:mod:`~lqrdob_casadi.tuning.limit`).
+    With ``limit`` the augmented-LQG limit is computed too (:mod:`~lqrdob_casadi.tuning.limit`);
+    with ``two_knobs`` each family is tuned again over its two natural knobs
+    (:mod:`~lqrdob_casadi.tuning.two_knobs`), a row ``"<family> (2 knobs)"`` after the one-knob rows.
     ``progress``, if given, is called as ``progress(done, total)`` after each family is tuned, each
     controller simulated and the limit computed (``total`` counts them all).
     """
@@ -213,7 +219,7 @@ def compare_jitter(
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
     printed = _printed(config)
-    total = 2 * len(families) + 3 + (printed is not None) + bool(limit)
+    total = 2 * len(families) * (1 + two_knobs) + 3 + (printed is not None) + bool(limit)
     step = 0
 
     def advance():
@@ -222,27 +228,31 @@ def compare_jitter(
         if progress is not None:
             progress(step, total)
 
-    entries: list[tuple[str, Family | str, Controller]] = []
+    entries: list[tuple[str, Family | str, Controller, tuple[str, float | None] | None]] = []
     for fam in map(family_of, families):
         tuned = tune(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
-        entries.append((f"{fam.label} (tuned)", fam, tuned.controller))
+        entries.append((f"{fam.label} (tuned)", fam, tuned.controller, None))
+        advance()
+    for fam in map(family_of, families if two_knobs else ()):
+        two = tune_two_knobs(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
+        entries.append((f"{fam.label} (2 knobs)", fam, two.tuned.controller, (two.knob2_name, two.knob2)))
         advance()
     # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
     rho = float(d.weighting.rho) if d.weighting is not None else 1.0
-    entries.append(("DOB-LQR (as designed)", DESIGNED, d.controller.named("DOB-LQR (as designed)", rho)))
+    entries.append(("DOB-LQR (as designed)", DESIGNED, d.controller.named("DOB-LQR (as designed)", rho), None))
     if printed is not None:
-        entries.append((printed.name, PRINTED, printed))
+        entries.append((printed.name, PRINTED, printed, None))
     # The paper's structure on the spectrum's observer, co-designed by the limit's own search.
     spectrum_note, spec = None, None
     try:
         spec = design_spectrum_dob(config, scenario, targets, line_settling=config.observer.line_settling)
-        entries.append((spec.controller.name, SPECTRUM, spec.controller))
+        entries.append((spec.controller.name, SPECTRUM, spec.controller, None))
     except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario it does not model (no noise): the rest stands
         spectrum_note = str(e)
         total -= 1
     advance()
     runs = []
-    for name, kind, ctrl in entries:
+    for name, kind, ctrl, second in entries:
         # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
         full = evaluate(config.axis, ctrl, scenario, targets, frequencies=_full_grid(ctrl.Ts))
         t, z, u = _simulate(config, ctrl, scenario, settle)
@@ -257,6 +267,7 @@ def compare_jitter(
                 float(np.sqrt(np.mean(z**2))),
                 float(np.sqrt(np.mean(u**2))),
                 float(np.max(np.abs(u))),
+                second,
             )
         )
         advance()
@@ -270,7 +281,7 @@ def compare_jitter(
     if lim is not None:
         # Simulated on the same realization as the rows, so its prediction is checked like theirs.
         _, z, _ = _simulate(config, lim.controller, scenario, settle)
-        lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
+        lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))), simulated_z=z)
     if limit:
         advance()
     return JitterComparison(

@@ -3,12 +3,15 @@
 Matplotlib's object API with the Agg canvas, as :mod:`lqrdob_casadi.analysis.plots.time`, so nothing
 touches pyplot's global state. The PSD is Welch's (Hann window, half overlap) of the simulated
 position after settling; the cumulative rms is ``sqrt(int_0^f PSD)``, whose value at Nyquist is the
-residual rms of the table (up to the window's leakage).
+residual rms of the table (up to the window's leakage). The limit (the comparison's augmented LQG,
+simulated on the same realization) is drawn in both as a thick black line, so each controller's
+excess over it can be read where in frequency it is left.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -22,6 +25,7 @@ __all__ = ["JITTER_FIGURES", "plot_jitter", "residual_psd"]
 
 JITTER_FIGURES = ("jitter_psd.png", "jitter_cumulative.png", "jitter_sensitivity.png")
 STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
+LIMIT_STYLE: dict[str, Any] = {"color": "k", "lw": 2.5, "alpha": 0.6, "ls": "-"}  # the yardstick, under the others
 
 
 def residual_psd(z: np.ndarray, Ts: float, *, resolution_hz: float = 0.2):
@@ -47,12 +51,17 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
 
     fig, ax = _figure("Residual position PSD (simulated, after settling)")
     fig2, ax2 = _figure("Cumulative residual rms from low frequency")
-    for i, run in enumerate(cmp.runs):
-        f, P = residual_psd(run.z, Ts)
-        ls = STYLES[i % len(STYLES)]
-        ax.loglog(f[1:], P[1:] * 1e12, ls=ls, label=f"{run.name}: {run.residual_rms * 1e6:.2f} urad rms")
+    curves: list[tuple[str, np.ndarray, float, dict[str, Any]]] = [
+        (run.name, run.z, run.residual_rms, {"ls": STYLES[i % len(STYLES)]}) for i, run in enumerate(cmp.runs)
+    ]
+    lim = getattr(cmp, "limit", None)
+    if lim is not None and lim.simulated_z is not None:
+        curves.append(("limit (augmented LQG)", lim.simulated_z, lim.simulated_residual_rms, LIMIT_STYLE))
+    for name, z, rms, style in curves:
+        f, P = residual_psd(z, Ts)
+        ax.loglog(f[1:], P[1:] * 1e12, label=f"{name}: {rms * 1e6:.2f} urad rms", **style)
         cum = np.sqrt(np.cumsum(P) * (f[1] - f[0]))
-        ax2.loglog(f[1:], cum[1:] * 1e6, ls=ls, label=run.name)  # log: the runs span two decades
+        ax2.loglog(f[1:], cum[1:] * 1e6, label=name, **style)  # log: the runs span two decades
     ax.set(xlabel="frequency (Hz)", ylabel="PSD (urad^2/Hz)")
     ax2.set(xlabel="frequency (Hz)", ylabel="cumulative rms (urad)")
     for a in (ax, ax2):
