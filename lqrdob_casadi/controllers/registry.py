@@ -64,6 +64,9 @@ class SecondKnob:
     hi: float
     default: Callable[[Config], float | None]
     make: Callable[..., Controller]
+    first_range: tuple[float, float] | None = (
+        None  # the first knob's range when this one is free (default the family's)
+    )
 
 
 @dataclass(frozen=True)
@@ -183,7 +186,9 @@ FAMILIES = {
         1e-3,
         1e6,
         _dob,
-        SecondKnob("observer bandwidth L B1 (rad/s)", 30.0, 3e4, _dob_bandwidth, _dob),
+        # With a fast observer the LQR may be nearly off (u ~ -d_hat): the R scale's optimum then lies
+        # beyond the one-knob range (1e7 on paper-jitter), so the two-knob search reaches 1e10.
+        SecondKnob("observer bandwidth L B1 (rad/s)", 30.0, 3e4, _dob_bandwidth, _dob, (1e-3, 1e10)),
     ),
 }
 

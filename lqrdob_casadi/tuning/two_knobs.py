@@ -114,7 +114,7 @@ def tune_two_knobs(
     found, _ = bracket_and_refine_2d(
         at,
         cost,
-        (fam.lo, fam.hi),
+        second.first_range or (fam.lo, fam.hi),
         (second.lo, second.hi),
         inner_points=GRID_POINTS,
         outer_points=OUTER_POINTS,
