@@ -35,7 +35,7 @@ from lqrdob_casadi.model import config as cfg
 from lqrdob_casadi.tuning.select import choose
 
 PRESET = Path(cfg.__file__).parent / "presets" / "paper-jitter.toml"
-KNOBS = {"pid": 300.0, "adrc": 300.0, "lqg": 1e-6}  # fixed knobs: no tuning in these tests
+KNOBS = {"pid": 300.0, "pid-resonant": 300.0, "adrc": 300.0, "lqg": 1e-6}  # fixed knobs: no tuning in these tests
 U_MAX = 0.05  # V: below the controls' peaks in the jitter scenario, so the limit acts
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the generated C")

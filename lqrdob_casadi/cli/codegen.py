@@ -109,8 +109,10 @@ def run(args) -> int:
     from ..tuning.select import choose
 
     check_output_dir(args.output, "-o")
-    # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test.
-    prefix = args.prefix if args.prefix is not None else ("lqrdob" if args.controller == "dob-lqr" else args.controller)
+    # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test
+    # (as a C identifier: "pid-resonant" -> "pid_resonant").
+    family_prefix = args.controller.replace("-", "_")
+    prefix = args.prefix if args.prefix is not None else ("lqrdob" if args.controller == "dob-lqr" else family_prefix)
     options = CodegenOptions(
         prefix=prefix,
         real=args.real,
