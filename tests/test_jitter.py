@@ -235,14 +235,14 @@ def test_jitter_json_lists_every_controller(capsys):
     assert main(["jitter", "--json", "--duration", "4"]) == 0
     out = json.loads(capsys.readouterr().out)
     names = [c["name"] for c in out["controllers"]]
-    assert names[:4] == ["PID (tuned)", "ADRC (tuned)", "LQG (tuned)", "DOB-LQR (tuned)"]
+    assert names[:5] == ["PID (tuned)", "PID-RESONANT (tuned)", "ADRC (tuned)", "LQG (tuned)", "DOB-LQR (tuned)"]
     for c in out["controllers"]:
         assert {"name", "knob", "residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples"} <= set(c)
-    for c in out["controllers"][:4]:
+    for c in out["controllers"][:5]:
         assert c["meets_targets"] and c["peak_sensitivity_db"] <= 6.0 and c["delay_margin_samples"] >= 1.0
     families = [c["family"] for c in out["controllers"]]
     # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer.
-    assert families == ["pid", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr"]
+    assert families == ["pid", "pid-resonant", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr"]
     assert names[-1] == "DOB-LQR (spectrum)" and out["controllers"][-1]["meets_targets"]
     lim = out["limit"]
     assert {"residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples", "method"} <= set(lim)

@@ -1,6 +1,6 @@
 """``lqrdob jitter``: residual jitter of DOB-LQR against PID, ADRC and LQG, each tuned by one rule.
 
-``lqrdob jitter [CONFIG | --preset NAME] [--duration S] [--seed S] [--plot DIR] [--json]``
+``lqrdob jitter [CONFIG | --preset NAME] [--duration S] [--seed S] [--two-knobs] [--drift] [--plot DIR] [--json]``
 
 The config's ``[scenario]`` must give ``d`` and/or ``w`` of kind ``psd`` and/or sensor noise (the
 ``paper-jitter`` preset does). Every family's knob is chosen for the least predicted residual with
