@@ -29,7 +29,8 @@ from ..design.matching import match_reference
 from ..errors import ConfigError
 from ..model.config import Config
 from ..model.sampling import zoh
-from ..modes import Family
+from ..model.scenario.spectrum import Spectrum
+from ..modes import Family, ObserverMethod
 from .adrc import DEFAULT_OBSERVER_RATIO, Adrc
 from .base import Controller
 from .doblqr import DobLqr, discretize
@@ -97,8 +98,6 @@ def _pid(config, knob, K, L, noise_std, knob2=INTEGRAL_RATIO):
 
 def scenario_lines(config: Config) -> tuple[float, ...]:
     """The vibration lines (Hz) of the config's spectral ``d`` and ``w``: where a resonant PID puts its filters."""
-    from ..model.scenario.spectrum import Spectrum
-
     sc = config.scenario
     if sc is None:
         return ()
@@ -140,13 +139,17 @@ def _dob(config, knob, K, L, noise_std, knob2=None):
     return dob_lqr(config, knob, L if knob2 is None else bandwidth_gain(config.axis, knob2))
 
 
-def _dob_bandwidth(config: Config) -> float:
-    """The DOB-LQR's second knob as designed: ``L B1`` of the config's observer, rad/s."""
-    return config.observer.bandwidth
+def _dob_bandwidth(config: Config) -> float | None:
+    """The DOB-LQR's second knob as designed: ``L B1`` of the config's bandwidth observer, rad/s.
+
+    None for a given ``L``: the one-knob DOB-LQR's gain is not then the bandwidth rule's at any
+    value. (With ``method = "spectrum"`` the family's DOB-LQR keeps the bandwidth observer.)
+    """
+    return None if config.observer.method is ObserverMethod.GIVEN else config.observer.bandwidth
 
 
 # Search ranges wide enough that the optimum of the paper's axis is inside, not at an end; the second
-# knobs' ranges bracket their textbook values (the default) by a decade or more each way.
+# knobs' ranges bracket their textbook values (the one-knob rule's) with room on both sides.
 FAMILIES = {
     Family.PID: FamilyEntry(
         Family.PID,
