@@ -1,6 +1,6 @@
 """``lqrdob jitter``: residual jitter of DOB-LQR against PID, ADRC and LQG, each tuned by one rule.
 
-``lqrdob jitter [CONFIG | --preset NAME] [--duration S] [--seed S] [--plot DIR] [--json]``
+``lqrdob jitter [CONFIG | --preset NAME] [--duration S] [--seed S] [--two-knobs] [--drift] [--plot DIR] [--json]``
 
 The config's ``[scenario]`` must give ``d`` and/or ``w`` of kind ``psd`` and/or sensor noise (the
 ``paper-jitter`` preset does). Every family's knob is chosen for the least predicted residual with
@@ -28,6 +28,11 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, metavar="S", help="reseed the spectra and the sensor noise")
     p.add_argument(
         "--plot", metavar="DIR", help="write the residual PSD, cumulative rms and |S| figures (PNG) into DIR"
+    )
+    p.add_argument(
+        "--two-knobs",
+        action="store_true",
+        help="also tune every family over its two natural knobs (rows '<family> (2 knobs)'; docs/jitter.md)",
     )
     p.add_argument(
         "--drift",
@@ -76,9 +81,11 @@ def run(args) -> int:
 
         with Progress("jitter") as status:
             status.phase("tuning and simulating PID, ADRC, LQG and DOB-LQR")
-            cmp = compare_jitter(config, duration=args.duration, seed=args.seed)
+            cmp = compare_jitter(config, duration=args.duration, seed=args.seed, two_knobs=args.two_knobs)
     else:
-        cmp = compare_jitter(config, duration=args.duration, seed=args.seed, progress=report or None)
+        cmp = compare_jitter(
+            config, duration=args.duration, seed=args.seed, two_knobs=args.two_knobs, progress=report or None
+        )
     figures = []
     if args.plot:
         from ..analysis.plots.jitter import plot_jitter
@@ -117,6 +124,10 @@ def run(args) -> int:
         f"{cmp.targets.delay_margin_samples:g} sample, {cmp.targets.u_peak_sigmas:g} u_rms <= u_max"
     )
     print(_table(cmp, config))
+    for d in cmp.rows():
+        if d.knob2_name is not None:
+            value = "as designed" if d.knob2 is None else format(d.knob2, ".4g")
+            print(f"  {d.name}: {d.knob2_name} = {value}")
     if cmp.limit is not None:
         lim = cmp.limit.summary()
         print(
