@@ -17,15 +17,32 @@ change to the step that they miss fails there, not silently.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
 
 from .model.axis import Axis, ReferenceModel
 
-if TYPE_CHECKING:  # the step reads the controller's numbers; it needs no controller module to run
-    from .controllers.doblqr import DobLqr
+
+class StepNumbers(Protocol):
+    """What the DOB-LQR step reads of its controller: the numbers of :func:`parameter_layout` (``K1``,
+    ``K2``, ``K``, ``L``, the sampled plant and reference model, ``u_max``) and its shape. The
+    controller that has them is :class:`lqrdob_casadi.controllers.doblqr.DobLqr`; the step needs no
+    controller module to be written."""
+
+    @property
+    def nx(self) -> int: ...
+
+    @property
+    def ns(self) -> int: ...
+
+    @property
+    def delay(self) -> int: ...
+
+    @property
+    def u_max(self) -> float: ...
+
 
 __all__ = [
     "plant_function",
@@ -81,7 +98,7 @@ def parameter_layout(nx: int) -> list[tuple[str, tuple[int, int]]]:
     ]
 
 
-def controller_parameters(ctrl: DobLqr) -> np.ndarray:
+def controller_parameters(ctrl: StepNumbers) -> np.ndarray:
     """The controller's numbers flattened in :func:`parameter_layout` order."""
     parts = []
     for name, shape in parameter_layout(ctrl.nx):
@@ -98,15 +115,16 @@ def _unpack(p, nx):
     return out
 
 
-def controller_step(ctrl: DobLqr, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
+def controller_step(ctrl: StepNumbers, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
     """One sample of the controller: ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``.
 
     ``s = (e_r, sigma, r_prev)`` has ``nx + 2`` entries, ``nx + 3`` with ``u_prev`` for a controller
-    designed for one sample of delay (:attr:`DobLqr.ns`).
+    designed for one sample of delay (``ctrl.ns``).
 
     Parameters
     ----------
-    ctrl : DobLqr
+    ctrl : StepNumbers
+        :class:`~lqrdob_casadi.controllers.doblqr.DobLqr`, whose numbers the step folds in or takes as ``p``.
     parametric : bool
         If True the gains and matrices come in through a parameter vector ``p``
         (:func:`controller_parameters`) instead of being constants folded into the expressions.

@@ -1,4 +1,5 @@
-"""The observer's gain of the bandwidth rule, and the check that its sampled pole is where it belongs.
+"""The observer's gain of the bandwidth rule, the check that its sampled pole is where it belongs, and the
+warnings of a certified loop sampled too slowly for its plant, reference model or observer.
 
 ``L = wo B1^+`` (the least-norm gain with ``L B1 = wo``) puts the continuous observer's pole at
 ``-wo``; sampled at ``Ts`` the pole is ``1 - L Gamma``, which must lie in ``(0, 1)``. Both the
@@ -11,8 +12,10 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model.axis import Axis
+from ..model.sections import Config
+from .certify import SampledLoopCertificate
 
-__all__ = ["SAMPLES_PER_PERIOD", "bandwidth_gain", "check_observer_pole"]
+__all__ = ["OBSERVER_FRACTION", "SAMPLES_PER_PERIOD", "bandwidth_gain", "check_observer_pole", "fitness_warnings"]
 
 # A plant mode must be sampled at least this many times a period for the ZOH's input gain to keep
 # B1's direction (the observer's gain per sample L Gamma positive).
@@ -56,3 +59,49 @@ def check_observer_pole(axis: Axis, bandwidth: float, L: np.ndarray, Gamma: np.n
             f"observer pole 1 - L Gamma = {1 - LG:.3g} must lie in (0, 1); keep the bandwidth well below "
             f"1/Ts = {1 / Ts:g} rad/s (default {2 * np.pi / Ts / 50:.4g})"
         )
+
+
+# Sample at least 20 times the frequency of the fastest mode of the plant and the reference model:
+# Ts * |lambda| <= 2 pi / 20. Keep the observer bandwidth below a tenth of the sampling frequency:
+# (L B1) Ts <= 2 pi / 10. Slower sampling or a faster observer is certified but leaves the ZOH's
+# half-sample delay and the discrete observer's own lag in the loop's response.
+OBSERVER_FRACTION = 10
+
+
+def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertificate) -> tuple[str, ...]:
+    """Reasons a certified loop may still not do its job, each with its rule and its numbers.
+
+    - the sample rate is too slow for the reference model or the plant: ``Ts |lambda| > 2 pi / 20``;
+    - the feedback loop's slowest error mode is slower than the reference model's slowest mode, so
+      the error outlives the transient it should track;
+    - the observer bandwidth ``L B1`` is beyond what ``Ts`` supports: ``(L B1) Ts > 2 pi / 10``.
+    """
+    ax, ref, Ts = config.axis, config.ref, config.loop.Ts
+    out = []
+    limit = 2 * np.pi / SAMPLES_PER_PERIOD
+    for what, M in (("reference model", ref.Ar), ("plant", ax.A1)):
+        fast = float(np.max(np.abs(np.linalg.eigvals(M))))
+        if Ts * fast > limit:
+            out.append(
+                f"sample rate too slow for the {what}: its fastest mode is {fast:.4g} rad/s and Ts * |lambda| = "
+                f"{Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least {SAMPLES_PER_PERIOD} "
+                "times "
+                f"the mode's frequency: Ts <= {limit / fast:.3g} s)"
+            )
+    ref_tau = 1.0 / float(np.min(-np.linalg.eigvals(ref.Ar).real))
+    loop_tau = sampled.loop_time_constant
+    if loop_tau > ref_tau:
+        out.append(
+            f"the feedback loop's slowest error mode (time constant {loop_tau:.4g} s, spectral radius "
+            f"{sampled.loop_rho:.9f}) is slower than the reference model's ({ref_tau:.4g} s): the tracking error "
+            "outlives the transient; raise Q relative to R or shorten Ts"
+        )
+    wo = float(abs((L @ ax.B1)[0, 0]))
+    olimit = 2 * np.pi / OBSERVER_FRACTION
+    if wo * Ts > olimit:
+        out.append(
+            f"observer bandwidth L B1 = {wo:.4g} rad/s is beyond what Ts = {Ts:g} s supports: "
+            f"(L B1) Ts = {wo * Ts:.3g} "
+            f"> 2 pi/{OBSERVER_FRACTION} = {olimit:.3g} (keep it below {olimit / Ts:.4g} rad/s)"
+        )
+    return tuple(out)

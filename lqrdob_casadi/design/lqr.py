@@ -41,6 +41,7 @@ from ._linalg import sym
 from ._lqr_sdp import solve_scaled
 
 __all__ = [
+    "source_warnings",
     "LqrKind",
     "LqrSource",
     "LqrDesign",
@@ -325,3 +326,13 @@ class CrossChecks:
     continuous: RiccatiCheck
     sampled: RiccatiCheck
     continuous_riccati_at_Ts: SampledRiccati
+
+
+def source_warnings(lqr: LqrDesign) -> tuple[str, ...]:
+    """A gain synthesised by the solver is certified, but its last digits are the solver's, not the config's."""
+    if lqr.source is not LqrSource.LMI:
+        return ()
+    return (
+        "the nominal LQR gain is not robust to [axis] D2 F E1, so K was synthesised by the robust LMI: it is "
+        "certified, but its digits beyond about 1e-5 follow the solver and the machine's BLAS, not the config alone",
+    )

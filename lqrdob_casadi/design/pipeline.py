@@ -25,7 +25,7 @@ from ..errors import (
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
 from ..modes import LqrKind, LqrSource, ObserverMethod
-from .bandwidth import SAMPLES_PER_PERIOD, bandwidth_gain, check_observer_pole
+from .bandwidth import bandwidth_gain, check_observer_pole, fitness_warnings
 from .certify import (
     Check,
     DobCertificate,
@@ -36,9 +36,9 @@ from .certify import (
     certify_sampled,
 )
 from .dob import DobDesign, dob_lmi
-from .lqr import CrossChecks, LqrDesign, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
+from .lqr import CrossChecks, LqrDesign, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain, source_warnings
 from .matching import match_reference
-from .summary import DesignSummary, summarize
+from .summary import DesignSummary, DobCertificateSummary, FeedbackLoopSummary, LqrCertificateSummary
 from .targets import (
     CHOSEN,
     MAX_STEPS,
@@ -56,7 +56,6 @@ __all__ = [
     "Design",
     "DesignSummary",
     "design",
-    "fitness_warnings",
     "cross_checks",
     "match_reference",
     "lqr_lmi",
@@ -102,7 +101,7 @@ class Design:
         The Riccati cross-checks, when asked for (``design(..., cross_check=True)``).
     warnings : tuple of str
         Certified but unfit: the sample rate, the loop's speed, the observer bandwidth (rules in
-        :func:`fitness_warnings`).
+        :func:`~lqrdob_casadi.design.bandwidth.fitness_warnings`).
     """
 
     config: Config
@@ -118,7 +117,10 @@ class Design:
     # With [lqr] targets: the weighting chosen for them (design/targets.py TargetDesign), else None.
     weighting: TargetDesign | None = None
     warnings: tuple[str, ...] = ()
-    """Why a certified controller may still not do its job (:func:`fitness_warnings`); ``codegen`` repeats them."""
+    """Why a certified controller may still not do its job; ``codegen`` repeats them.
+
+    See :func:`lqrdob_casadi.design.bandwidth.fitness_warnings`.
+    """
 
     @property
     def axis(self) -> Axis:
@@ -143,7 +145,54 @@ class Design:
 
     def summary(self) -> DesignSummary:
         """What ``lqrdob design`` reports; ``to_jsonable(d.summary())`` is its JSON."""
-        return summarize(self)
+        d, c = self, self.config
+        lc, dc, sc = d.lqr_certificate, d.dob_certificate, d.sampled
+        return DesignSummary(
+            name=c.name,
+            Ts=c.loop.Ts,
+            u_max=c.loop.u_max,
+            lqr_method=d.lqr.kind,
+            lqr_source=d.lqr.source,
+            observer_method=d.dob.method,
+            K1=d.K1,
+            K2=float(d.K2[0, 0]),
+            K=d.K,
+            L=d.L,
+            observer_bandwidth=float((d.L @ d.axis.B1)[0, 0]),
+            certified=d.certified,
+            sampled_spectral_radius=sc.rho,
+            sampled_spectral_radius_by_F={f"{F:+g}": v for F, v in sc.spectral_radius.items()},
+            feedback_loop=FeedbackLoopSummary(
+                spectral_radius=sc.loop_rho,
+                slowest_time_constant_s=sc.loop_time_constant,
+                reference_model_spectral_radius=float(
+                    np.max(np.abs(np.linalg.eigvals(np.eye(d.axis.nx) + d.controller.Phi_r_minus_I)))
+                ),
+            ),
+            warnings=tuple(d.warnings),
+            lqr_certificate=LqrCertificateSummary(
+                holds=lc.holds,
+                checks=lc.checks,
+                cost_bound=lc.cost_bound,
+                cost_nominal=lc.cost_nominal,
+                gamma=lc.gamma,
+                gamma_met=lc.gamma_met,
+                bound_scale=lc.scale,
+            ),
+            dob_certificate=DobCertificateSummary(
+                holds=dc.holds,
+                checks=dc.checks,
+                mu=dc.mu,
+                l2linf_bound=dc.l2linf_bound,
+                gamma=dc.gamma,
+                gamma_met=dc.gamma_met,
+                P1=d.dob.P1,
+                P2=float(d.dob.P2[0, 0]),
+                P3=d.dob.P3,
+            ),
+            cross_checks=d.cross_checks,
+            weighting=None if d.weighting is None else d.weighting.summary(),
+        )
 
     def failed_checks(self) -> list[Check]:
         groups = (self.lqr_certificate.checks, self.dob_certificate.checks, self.sampled.checks)
@@ -231,64 +280,8 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         dob_certificate=certify_dob(ax, ref, K, dob),
         sampled=sampled,
         cross_checks=cross_checks(config) if cross_check else None,
-        warnings=fitness_warnings(config, L, sampled) + _source_warnings(lqr),
+        warnings=fitness_warnings(config, L, sampled) + source_warnings(lqr),
     )
-
-
-def _source_warnings(lqr: LqrDesign) -> tuple[str, ...]:
-    """A gain synthesised by the solver is certified, but its last digits are the solver's, not the config's."""
-    if lqr.source is not LqrSource.LMI:
-        return ()
-    return (
-        "the nominal LQR gain is not robust to [axis] D2 F E1, so K was synthesised by the robust LMI: it is "
-        "certified, but its digits beyond about 1e-5 follow the solver and the machine's BLAS, not the config alone",
-    )
-
-
-# Sample at least 20 times the frequency of the fastest mode of the plant and the reference model:
-# Ts * |lambda| <= 2 pi / 20. Keep the observer bandwidth below a tenth of the sampling frequency:
-# (L B1) Ts <= 2 pi / 10. Slower sampling or a faster observer is certified but leaves the ZOH's
-# half-sample delay and the discrete observer's own lag in the loop's response.
-OBSERVER_FRACTION = 10
-
-
-def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertificate) -> tuple[str, ...]:
-    """Reasons a certified loop may still not do its job, each with its rule and its numbers.
-
-    - the sample rate is too slow for the reference model or the plant: ``Ts |lambda| > 2 pi / 20``;
-    - the feedback loop's slowest error mode is slower than the reference model's slowest mode, so
-      the error outlives the transient it should track;
-    - the observer bandwidth ``L B1`` is beyond what ``Ts`` supports: ``(L B1) Ts > 2 pi / 10``.
-    """
-    ax, ref, Ts = config.axis, config.ref, config.loop.Ts
-    out = []
-    limit = 2 * np.pi / SAMPLES_PER_PERIOD
-    for what, M in (("reference model", ref.Ar), ("plant", ax.A1)):
-        fast = float(np.max(np.abs(np.linalg.eigvals(M))))
-        if Ts * fast > limit:
-            out.append(
-                f"sample rate too slow for the {what}: its fastest mode is {fast:.4g} rad/s and Ts * |lambda| = "
-                f"{Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least {SAMPLES_PER_PERIOD} "
-                "times "
-                f"the mode's frequency: Ts <= {limit / fast:.3g} s)"
-            )
-    ref_tau = 1.0 / float(np.min(-np.linalg.eigvals(ref.Ar).real))
-    loop_tau = sampled.loop_time_constant
-    if loop_tau > ref_tau:
-        out.append(
-            f"the feedback loop's slowest error mode (time constant {loop_tau:.4g} s, spectral radius "
-            f"{sampled.loop_rho:.9f}) is slower than the reference model's ({ref_tau:.4g} s): the tracking error "
-            "outlives the transient; raise Q relative to R or shorten Ts"
-        )
-    wo = float(abs((L @ ax.B1)[0, 0]))
-    olimit = 2 * np.pi / OBSERVER_FRACTION
-    if wo * Ts > olimit:
-        out.append(
-            f"observer bandwidth L B1 = {wo:.4g} rad/s is beyond what Ts = {Ts:g} s supports: "
-            f"(L B1) Ts = {wo * Ts:.3g} "
-            f"> 2 pi/{OBSERVER_FRACTION} = {olimit:.3g} (keep it below {olimit / Ts:.4g} rad/s)"
-        )
-    return tuple(out)
 
 
 def _raise_if_uncertified(d: Design) -> None:

@@ -8,7 +8,6 @@ cannot drift apart.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,12 +15,9 @@ from .._json import FLAT, JSON
 from ..modes import LqrKind, LqrSource, ObserverMethod
 from .certify import Check
 from .lqr import CrossChecks
+from .targets import WeightingSummary
 
-if TYPE_CHECKING:
-    from .pipeline import Design
-    from .targets import WeightingSummary
-
-__all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "FeedbackLoopSummary", "summarize"]
+__all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "FeedbackLoopSummary"]
 
 
 @dataclass(frozen=True)
@@ -100,7 +96,7 @@ class DesignSummary:
         Keyed ``"-1"``, ``"+0"``, ``"+1"``.
     feedback_loop : FeedbackLoopSummary
     warnings : tuple of str
-        Why the certified loop may still not do its job (:func:`lqrdob_casadi.design.pipeline.fitness_warnings`).
+        Why the certified loop may still not do its job (:func:`lqrdob_casadi.design.bandwidth.fitness_warnings`).
     lqr_certificate : LqrCertificateSummary
     dob_certificate : DobCertificateSummary
     cross_checks : CrossChecks or None
@@ -110,7 +106,7 @@ class DesignSummary:
 
     See Also
     --------
-    summarize : builds it from a :class:`~lqrdob_casadi.design.pipeline.Design`.
+    lqrdob_casadi.design.pipeline.Design.summary : builds it.
     """
 
     name: str
@@ -133,55 +129,3 @@ class DesignSummary:
     dob_certificate: DobCertificateSummary
     cross_checks: CrossChecks | None = field(default=None, metadata={JSON: _empty_when_none})
     weighting: WeightingSummary | None = None
-
-
-def summarize(d: Design) -> DesignSummary:
-    """The report's view of a design (also :meth:`lqrdob_casadi.design.pipeline.Design.summary`)."""
-    c = d.config
-    lc, dc, sc = d.lqr_certificate, d.dob_certificate, d.sampled
-    return DesignSummary(
-        name=c.name,
-        Ts=c.loop.Ts,
-        u_max=c.loop.u_max,
-        lqr_method=d.lqr.kind,
-        lqr_source=d.lqr.source,
-        observer_method=d.dob.method,
-        K1=d.K1,
-        K2=float(d.K2[0, 0]),
-        K=d.K,
-        L=d.L,
-        observer_bandwidth=float((d.L @ d.axis.B1)[0, 0]),
-        certified=d.certified,
-        sampled_spectral_radius=sc.rho,
-        sampled_spectral_radius_by_F={f"{F:+g}": v for F, v in sc.spectral_radius.items()},
-        feedback_loop=FeedbackLoopSummary(
-            spectral_radius=sc.loop_rho,
-            slowest_time_constant_s=sc.loop_time_constant,
-            reference_model_spectral_radius=float(
-                np.max(np.abs(np.linalg.eigvals(np.eye(d.axis.nx) + d.controller.Phi_r_minus_I)))
-            ),
-        ),
-        warnings=tuple(d.warnings),
-        lqr_certificate=LqrCertificateSummary(
-            holds=lc.holds,
-            checks=lc.checks,
-            cost_bound=lc.cost_bound,
-            cost_nominal=lc.cost_nominal,
-            gamma=lc.gamma,
-            gamma_met=lc.gamma_met,
-            bound_scale=lc.scale,
-        ),
-        dob_certificate=DobCertificateSummary(
-            holds=dc.holds,
-            checks=dc.checks,
-            mu=dc.mu,
-            l2linf_bound=dc.l2linf_bound,
-            gamma=dc.gamma,
-            gamma_met=dc.gamma_met,
-            P1=d.dob.P1,
-            P2=float(d.dob.P2[0, 0]),
-            P3=d.dob.P3,
-        ),
-        cross_checks=d.cross_checks,
-        weighting=None if d.weighting is None else d.weighting.summary(),
-    )
