@@ -1,7 +1,8 @@
 """The package's layout: data flows one way, and no module imports one that imports it back.
 
-Every import of every module is read with ``ast`` (module level and inside functions; the
-``if TYPE_CHECKING:`` blocks, which never run, are left out), and an import of ``a.b.c`` from outside
+Every import of every module is read with ``ast``: module level, inside functions and in
+``if TYPE_CHECKING:`` blocks alike (a type-only import that closes a cycle is a cycle a reader
+meets all the same), and an import of ``a.b.c`` from outside
 package ``a.b`` also counts as an import of ``a.b``, whose ``__init__`` runs first. The stages, each
 importing only from its own and earlier ones::
 
@@ -42,24 +43,11 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
-def _is_type_checking(node: ast.If) -> bool:
-    t = node.test
-    return (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING") or (
-        isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING"
-    )
-
-
 def _imports(tree: ast.AST):
-    """The import nodes of ``tree``, skipping ``if TYPE_CHECKING:`` bodies."""
-    stack = [tree]
-    while stack:
-        node = stack.pop()
-        if isinstance(node, ast.If) and _is_type_checking(node):
-            stack.extend(node.orelse)
-            continue
+    """The import nodes of ``tree``, wherever they are (``if TYPE_CHECKING:`` bodies included)."""
+    for node in ast.walk(tree):
         if isinstance(node, (ast.Import, ast.ImportFrom)):
             yield node
-        stack.extend(ast.iter_child_nodes(node))
 
 
 def _owner(name: str) -> str:
@@ -171,11 +159,11 @@ def test_the_cycle_check_finds_a_cycle_through_three_modules():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": set()}) == []
 
 
-def test_the_reader_sees_a_lazy_import_and_skips_a_type_checking_one():
-    """The test can fail: a lazy import inside a function is an edge, a TYPE_CHECKING one is not."""
+def test_the_reader_sees_a_lazy_import_and_a_type_checking_one():
+    """The test can fail: an import inside a function and a type-only one are edges too."""
     src = "def f():\n    from .b import x\nif TYPE_CHECKING:\n    from .c import y\n"
     names = [n for n in _imports(ast.parse(src)) if isinstance(n, ast.ImportFrom)]
-    assert [n.module for n in names] == ["b"]
+    assert sorted(n.module for n in names) == ["b", "c"]
 
 
 @pytest.mark.parametrize("mod", sorted(MODULES))
