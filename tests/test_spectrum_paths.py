@@ -113,3 +113,21 @@ def test_codegen_writes_the_spectrum_dob_lqr_and_its_c_replays_the_step(tmp_path
         want = np.array(s_next, dtype=float).ravel()
         np.testing.assert_allclose(np.array(s_next_c, dtype=float).ravel(), want, rtol=1e-12, atol=1e-15)
         s = want
+
+
+def test_line_settling_reaches_every_path_through_the_one_constructor(tmp_path):
+    # [observer] line_settling = 0.2: the co-design, the controller every command runs (choose) and the
+    # report all carry it; a narrower or wider model is another controller.
+    text = EXAMPLE.read_text().replace("line_settling = 0.5", "line_settling = 0.2")
+    path = tmp_path / "settling.toml"
+    path.write_text(text)
+    cfg = load(path)
+    assert cfg.observer.line_settling == 0.2
+    chosen = choose(cfg).controller
+    spec = design_spectrum_dob(cfg, jitter_scenario(cfg), line_settling=0.2)
+    np.testing.assert_array_equal(chosen.Phi, spec.controller.Phi)
+    nominal = choose(load(EXAMPLE)).controller
+    assert not np.array_equal(chosen.Phi, nominal.Phi)  # the resonators' damping is 1 / (w tau)
+    assert spec.summary().line_settling == 0.2
+    out = _json("design", str(path), "--no-cross-check")
+    assert out["spectrum"]["line_settling"] == 0.2
