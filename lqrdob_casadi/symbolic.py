@@ -35,6 +35,9 @@ class StepNumbers(Protocol):
     def nx(self) -> int: ...
 
     @property
+    def nu(self) -> int: ...
+
+    @property
     def ns(self) -> int: ...
 
     @property
@@ -82,18 +85,21 @@ def observer_function(axis: Axis, L: np.ndarray) -> ca.Function:
     return ca.Function("observer", [sigma, x, u], [sigma_dot, d_hat], ["sigma", "x", "u"], ["sigma_dot", "d_hat"])
 
 
-def parameter_layout(nx: int) -> list[tuple[str, tuple[int, int]]]:
-    """Names and shapes of the entries of the parameter vector ``p``, in order (column-major each)."""
+def parameter_layout(nx: int, nu: int = 1) -> list[tuple[str, tuple[int, int]]]:
+    """Names and shapes of the entries of the parameter vector ``p``, in order (column-major each).
+
+    ``nu`` inputs (2 for a tip-tilt mirror): the same numbers, each gain with a row per input.
+    """
     return [
-        ("K1", (1, nx)),
-        ("K2", (1, 1)),
-        ("K", (1, nx)),
-        ("L", (1, nx)),
+        ("K1", (nu, nx)),
+        ("K2", (nu, nu)),
+        ("K", (nu, nx)),
+        ("L", (nu, nx)),
         ("Phi_minus_I", (nx, nx)),
-        ("Gamma", (nx, 1)),
+        ("Gamma", (nx, nu)),
         ("Phi_r_minus_I", (nx, nx)),
-        ("M_r", (nx, 1)),
-        ("Phi_r_M_r", (nx, 1)),
+        ("M_r", (nx, nu)),
+        ("Phi_r_M_r", (nx, nu)),
         ("u_max", (1, 1)),
     ]
 
@@ -101,15 +107,15 @@ def parameter_layout(nx: int) -> list[tuple[str, tuple[int, int]]]:
 def controller_parameters(ctrl: StepNumbers) -> np.ndarray:
     """The controller's numbers flattened in :func:`parameter_layout` order."""
     parts = []
-    for name, shape in parameter_layout(ctrl.nx):
+    for name, shape in parameter_layout(ctrl.nx, ctrl.nu):
         v = np.asarray(getattr(ctrl, name), dtype=float).reshape(shape)
         parts.append(v.ravel(order="F"))
     return np.concatenate(parts)
 
 
-def _unpack(p, nx):
+def _unpack(p, nx, nu):
     out, k = {}, 0
-    for name, (r, c) in parameter_layout(nx):
+    for name, (r, c) in parameter_layout(nx, nu):
         out[name] = ca.reshape(p[k : k + r * c], r, c)
         k += r * c
     return out
@@ -118,8 +124,9 @@ def _unpack(p, nx):
 def controller_step(ctrl: StepNumbers, *, parametric: bool = False, name: str = "lqrdob_step") -> ca.Function:
     """One sample of the controller: ``step(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``.
 
-    ``s = (e_r, sigma, r_prev)`` has ``nx + 2`` entries, ``nx + 3`` with ``u_prev`` for a controller
-    designed for one sample of delay (``ctrl.ns``).
+    ``s = (e_r, sigma, r_prev)`` has ``nx + 2 nu`` entries, ``nx + 3 nu`` with ``u_prev`` for a
+    controller designed for one sample of delay (``ctrl.ns``); ``r``, ``u``, ``d_hat`` and ``u_raw``
+    have ``nu`` entries (1, or 2 for both axes of a tip-tilt mirror: one step, both axes).
 
     Parameters
     ----------
@@ -151,21 +158,21 @@ def controller_step(ctrl: StepNumbers, *, parametric: bool = False, name: str = 
     observer sees the saturated ``u``. Increments are formed before they are added to the state, so
     single precision keeps them.
     """
-    nx = ctrl.nx
-    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r"), ca.SX.sym("s", ctrl.ns)
+    nx, nu = ctrl.nx, ctrl.nu
+    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r", nu), ca.SX.sym("s", ctrl.ns)
     if parametric:
         p = ca.SX.sym("p", int(controller_parameters(ctrl).size))
-        m = _unpack(p, nx)
+        m = _unpack(p, nx, nu)
         u_max = m["u_max"]
         saturate = True
     else:
         m = {
             name_: ca.DM(np.asarray(getattr(ctrl, name_), float).reshape(shape))
-            for name_, shape in parameter_layout(nx)
+            for name_, shape in parameter_layout(nx, nu)
         }
         u_max = ctrl.u_max
         saturate = math.isfinite(u_max)
-    e_r, sigma, r_prev = s[:nx], s[nx], s[nx + 1]
+    e_r, sigma, r_prev = s[:nx], s[nx : nx + nu], s[nx + nu : nx + 2 * nu]
     xr = e_r + ca.mtimes(m["M_r"], r_prev)
     d_hat = sigma + ca.mtimes(m["L"], x)
     d_er = ca.mtimes(m["Phi_r_minus_I"], e_r) + ca.mtimes(m["Phi_r_M_r"], r_prev - r)
@@ -173,18 +180,18 @@ def controller_step(ctrl: StepNumbers, *, parametric: bool = False, name: str = 
     L_PmI, L_Gam = ca.mtimes(m["L"], m["Phi_minus_I"]), ca.mtimes(m["L"], m["Gamma"])
     if ctrl.delay:
         # u acts from the next sample on: act on the predicted state, with the control applied now.
-        u_now = s[nx + 2]
-        x_act = x + ca.mtimes(m["Phi_minus_I"], x) + m["Gamma"] * (u_now + d_hat)
+        u_now = s[nx + 2 * nu : nx + 3 * nu]
+        x_act = x + ca.mtimes(m["Phi_minus_I"], x) + ca.mtimes(m["Gamma"], u_now + d_hat)
         xr_act = e_r + d_er + ca.mtimes(m["M_r"], r)
     else:
         x_act, xr_act = x, xr
     u_raw = ca.mtimes(m["K1"], xr_act) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], x_act - xr_act) - d_hat
-    if saturate:
-        u = ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
+    if saturate:  # each input to its own limit
+        u = ca.vertcat(*(ca.if_else(v > u_max, u_max, ca.if_else(v < -u_max, -u_max, v)) for v in ca.vertsplit(u_raw)))
     else:
         u = u_raw
     u_applied = u_now if ctrl.delay else u  # what the plant gets over this sample: the observer's input
-    d_sigma = ca.mtimes(L_PmI, x) + L_Gam * (u_applied + d_hat)
+    d_sigma = ca.mtimes(L_PmI, x) + ca.mtimes(L_Gam, u_applied + d_hat)
     s_next = ca.vertcat(e_r + d_er, sigma - d_sigma, r, *([u] if ctrl.delay else []))
     ins, names = [x, r, s], ["x", "r", "s"]
     if parametric:

@@ -111,6 +111,12 @@ class Controller:
         return None
 
     @property
+    def nu(self) -> int:
+        """Inputs the step drives (``u``, ``r``, ``d_hat`` and ``u_raw`` have as many entries): 1, or 2
+        for both axes of a tip-tilt mirror in one step."""
+        return 1
+
+    @property
     def nc(self) -> int:
         """The controller's own state without ``u_prev``."""
         raise NotImplementedError
@@ -118,7 +124,7 @@ class Controller:
     @property
     def ns(self) -> int:
         """Size of the step's state ``s`` (``nc``, plus ``u_prev`` with a delay)."""
-        return self.nc + self.delay
+        return self.nc + self.delay * self.nu
 
     def _step(self, x, r, s, *, sat: bool):
         """``(u, s_next, d_hat, u_raw)`` as CasADi expressions; subclasses define the law."""
@@ -128,7 +134,8 @@ class Controller:
         """The step in words for the generated C: the family's own blocks and law, with ``u_prev``."""
         doc = self._c_doc()
         if self.delay:
-            return doc._replace(state=(*doc.state, U_PREV), law=(*doc.law, U_PREV_LAW))
+            u_prev = (U_PREV[0], self.nu, *U_PREV[2:])
+            return doc._replace(state=(*doc.state, u_prev), law=(*doc.law, U_PREV_LAW))
         return doc
 
     def _c_doc(self) -> CDoc:
@@ -143,7 +150,7 @@ class Controller:
         """
         if parametric:
             raise TypeError(f"{type(self).__name__} folds its gains into its step; it has no parametric form")
-        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r", self.nu), ca.SX.sym("s", self.ns)
         u, s_next, d_hat, u_raw = self._step(x, r, s, sat=saturated)
         fname = name or f"{type(self).__name__.lower()}_step"
         return ca.Function(
@@ -159,11 +166,12 @@ class Controller:
         (the loop whose every pole a certificate must see keeps them, in the step's order).
         """
         Ac, Bc, Cu, Du, Br = self._jacobians()
-        if self.delay:
-            Cu = np.zeros((1, self.ns))
-            Cu[0, -1] = 1.0
-            Du = np.zeros((1, self.nx))
-        Cu, Du = Cu.reshape(1, -1), Du.reshape(1, -1)
+        nu = self.nu
+        if self.delay:  # u_prev, the last nu entries of s, is what reaches the plant
+            Cu = np.zeros((nu, self.ns))
+            Cu[:, self.ns - nu :] = np.eye(nu)
+            Du = np.zeros((nu, self.nx))
+        Cu, Du = Cu.reshape(nu, -1), Du.reshape(nu, -1)
         if reference:
             return Ac, Bc, Cu, Du
         keep = np.flatnonzero(~(_reached(Ac, Br) & ~_reached(Ac, Bc)))
@@ -171,10 +179,10 @@ class Controller:
 
     def _jacobians(self) -> tuple[np.ndarray, ...]:
         """``d s_next / d (s, x)``, ``d u / d (s, x)`` and ``d s_next / d r`` of the unsaturated step at rest."""
-        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r"), ca.SX.sym("s", self.ns)
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r", self.nu), ca.SX.sym("s", self.ns)
         u, s_next, _, _ = self._step(x, r, s, sat=False)
         jac = ca.Function("linearized", [x, r, s], _jacobian_outputs(x, r, s, u, s_next))
-        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(self.nx), 0.0, np.zeros(self.ns)))
+        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(self.nx), np.zeros(self.nu), np.zeros(self.ns)))
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""

@@ -100,9 +100,14 @@ class DobLqr(Controller):
     family: ClassVar[Family] = Family.DOB_LQR
 
     @property
+    def nu(self) -> int:
+        """Inputs: a row of ``K`` each (2 for a tip-tilt mirror's two axes in one step)."""
+        return int(self.K.shape[0])
+
+    @property
     def nc(self) -> int:
-        """``(e_r, sigma, r_prev)``: ``nx + 2`` entries, before ``u_prev`` (:attr:`ns`)."""
-        return self.nx + 2
+        """``(e_r, sigma, r_prev)``: ``nx + 2 nu`` entries, before ``u_prev`` (:attr:`ns`)."""
+        return self.nx + 2 * self.nu
 
     def named(self, name: str, knob: float | None = None) -> DobLqr:
         """The same controller under another ``name`` (a row of a table), at ``knob`` (its R scale)."""
@@ -118,11 +123,18 @@ class DobLqr(Controller):
         return controller_parameters(self)
 
     def bumpless_start(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(g, L)``, ``g = Gamma' (Phi - I) / (Gamma' Gamma)``: the observer's bumpless start.
+        """``(g, L)``, ``g = Gamma^+ (Phi - I)``: the observer's bumpless start.
 
         The least-squares disturbance that holds the plant at ``x`` under ``u_applied`` is
         ``d = -g x - u_applied`` (exact at rest), and the observer starts there, ``sigma = d - L x``.
+        One input: ``g`` and ``L`` as vectors (``Gamma^+ = Gamma' / (Gamma' Gamma)``); ``nu`` inputs:
+        ``(nu, nx)`` matrices.
         """
+        if self.nu > 1:
+            Gam = np.asarray(self.Gamma, float)
+            if np.linalg.matrix_rank(Gam) < self.nu:
+                raise CodegenError("Gamma has rank below the number of inputs: the inputs do not act independently")
+            return np.linalg.pinv(Gam) @ np.asarray(self.Phi_minus_I, float), np.asarray(self.L, float)
         gam = np.asarray(self.Gamma, float).reshape(-1)
         gg = float(gam @ gam)
         if not gg > 0:
@@ -132,28 +144,31 @@ class DobLqr(Controller):
     def _jacobians(self) -> tuple[np.ndarray, ...]:
         # The parametric step's Jacobians, built once per shape (JACOBIANS) and fed these numbers: a
         # design-for-targets search analyses dozens of gains, and building the step costs milliseconds.
-        nx, ns = self.nx, self.ns
-        jac = JACOBIANS.get((nx, self.delay), lambda: _parametric_jacobians(dataclasses.replace(self, u_max=np.inf)))
+        nx, nu, ns = self.nx, self.nu, self.ns
+        jac = JACOBIANS.get(
+            (nx, nu, self.delay), lambda: _parametric_jacobians(dataclasses.replace(self, u_max=np.inf))
+        )
         p = self.parameters()
         p[-1] = np.inf  # u_max: the linear loop, without the limit
-        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(nx), 0.0, np.zeros(ns), p))
+        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(nx), np.zeros(nu), np.zeros(ns), p))
 
     def _step(self, x, r, s, *, sat: bool):
         return tuple(self.step_function(saturated=sat)(x, r, s))
 
     def _c_doc(self) -> CDoc:
-        nx = self.nx
+        nx, nu = self.nx, self.nu
         state = (
             ("E_R", nx, "e_r[0..NX-1]: reference model state minus its equilibrium, xr = e_r + M_r r_prev", "x"),
-            ("SIGMA", 1, "observer state, d_hat = sigma + L x", "u"),
-            ("R_PREV", 1, "the reference of the previous sample", "y"),
+            ("SIGMA", nu, "observer state, d_hat = sigma + L x", "u"),
+            ("R_PREV", nu, "the reference of the previous sample", "y"),
         )
-        l_gamma = float((np.asarray(self.L, float) @ self.Gamma)[0, 0])
+        LG = np.asarray(self.L, float) @ self.Gamma
+        l_gamma = f"{LG[0, 0]:.6g}" if nu == 1 else "diag(" + ", ".join(f"{v:.6g}" for v in np.diag(LG)) + ")"
         return CDoc(
             state,
             _DOB_LAW + (_DOB_LAW_DELAYED if self.delay else _DOB_LAW_NOW),
-            tuple((n, r, c, PARAMETER_DOCS[n]) for n, (r, c) in parameter_layout(nx)),
-            (f"L (Phi - I) and L Gamma = {l_gamma:.6g} are formed once, before they meet x (they are of order Ts).",),
+            tuple((n, r, c, PARAMETER_DOCS[n]) for n, (r, c) in parameter_layout(nx, nu)),
+            (f"L (Phi - I) and L Gamma = {l_gamma} are formed once, before they meet x (they are of order Ts).",),
         )
 
     def with_gains(self, *, K1=None, K2=None, K=None, L=None) -> DobLqr:
@@ -190,7 +205,9 @@ class DobLqr(Controller):
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` from controller states ``s`` (shape ``(..., ns)``)."""
         s = np.asarray(s, dtype=float)
-        nx = self.nx
+        nx, nu = self.nx, self.nu
+        if nu > 1:  # (xr, sigma) with sigma of nu entries
+            return s[..., :nx] + s[..., nx + nu : nx + 2 * nu] @ self.M_r.T, s[..., nx : nx + nu]
         return s[..., :nx] + s[..., nx + 1 : nx + 2] * self.M_r[:, 0], s[..., nx]
 
 
@@ -236,7 +253,7 @@ JACOBIANS: Cache[ca.Function] = Cache("DOB-LQR step Jacobians by shape", 8)
 def _parametric_jacobians(ctrl: DobLqr) -> ca.Function:
     """The Jacobians of :meth:`Controller.state_space` of the parametric step: ``(x, r, s, p) -> ...``."""
     step = ctrl.step_function(parametric=True)
-    x, r, s = ca.SX.sym("x", ctrl.nx), ca.SX.sym("r"), ca.SX.sym("s", ctrl.ns)
+    x, r, s = ca.SX.sym("x", ctrl.nx), ca.SX.sym("r", ctrl.nu), ca.SX.sym("s", ctrl.ns)
     p = ca.SX.sym("p", step.size1_in(3))
     u, s_next, _, _ = step(x, r, s, p)
     return ca.Function("linearized", [x, r, s, p], _jacobian_outputs(x, r, s, u, s_next))
@@ -306,27 +323,29 @@ def discretize(
 def closed_loop_matrix(axis: Axis, ctrl: DobLqr, F: float = 0.0) -> np.ndarray:
     """The sampled loop ``z+ = M z``, ``z = (x, e_r, sigma, r_prev[, u_prev])``, no saturation, ``r = d = w = 0``.
 
-    The plant is the ZOH of ``A1 + D2 F E1``; the controller uses the nominal model, as it will.
-    With ``delay = 1`` the plant is driven by ``u_prev``, the control computed a sample earlier.
+    The plant is the ZOH of ``axis.A(F), axis.B(F)`` (``A1 + D2 F E1`` and ``B1`` for one axis; a
+    :class:`~lqrdob_casadi.model.tiptilt.TipTilt` at a vertex of its uncertainty for two). The
+    controller uses the nominal model, as it will. With ``delay = 1`` the plant is driven by
+    ``u_prev``, the control computed a sample earlier.
 
     See Also
     --------
     lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
     """
-    nx, nz = ctrl.nx, ctrl.nx + ctrl.ns
-    Phi, Gam = zoh(axis.A(F), axis.B1, ctrl.Ts)
+    nx, nu, nz = ctrl.nx, ctrl.nu, ctrl.nx + ctrl.ns
+    Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
     K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
     Phin = np.eye(nx) + ctrl.Phi_minus_I
 
     def pick(i, n=1):  # the rows of z that hold entries i .. i+n-1
         return np.eye(nz)[i : i + n]
 
-    X, Er, S, Rp = pick(0, nx), pick(nx, nx), pick(2 * nx), pick(2 * nx + 1)
+    X, Er, S, Rp = pick(0, nx), pick(nx, nx), pick(2 * nx, nu), pick(2 * nx + nu, nu)
     Xr = Er + M_r @ Rp
     D = L @ X + S
     Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp  # r = 0
     if ctrl.delay:
-        Up = pick(2 * nx + 2)
+        Up = pick(2 * nx + 2 * nu, nu)
         U_in = Up  # the control applied over this sample
         X_pred = Phin @ X + ctrl.Gamma @ (Up + D)
         U = (K1 - K) @ Er_next + K @ X_pred - D  # xr_next = e_r' + M_r r, r = 0
@@ -334,7 +353,7 @@ def closed_loop_matrix(axis: Axis, ctrl: DobLqr, F: float = 0.0) -> np.ndarray:
         U = (K1 - K) @ Xr + K @ X - D
         U_in = U
     S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_in + D)
-    rows = [Phi @ X + Gam @ U_in, Er_next, S_next, np.zeros((1, nz))]
+    rows = [Phi @ X + Gam @ U_in, Er_next, S_next, np.zeros((nu, nz))]
     if ctrl.delay:
         rows.append(U)
     return np.vstack(rows)

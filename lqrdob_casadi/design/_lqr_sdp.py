@@ -67,8 +67,8 @@ def _unscaled(S, Xz, Wz, Kshift):
     return Xv, (Wz @ S.T) @ np.linalg.inv(Xv) + Kshift
 
 
-def _sampled_problem(nx: int, n_vertices: int, given: bool):
-    """The sampled LQR LMI for ``nx`` states and ``n_vertices`` vertices, its data as cvxpy Parameters.
+def _sampled_problem(nx: int, nu: int, n_vertices: int, given: bool):
+    """The sampled LQR LMI for ``nx`` states, ``nu`` inputs and ``n_vertices`` vertices, its data as cvxpy Parameters.
 
     Synthesis (``given=False``): ``Az, Bz`` per vertex and ``Rh``; with a given gain the loop
     ``Acl = Az + Bz Kv`` per vertex and ``RK = Rh Kv`` (a product of data is one Parameter, as DPP needs).
@@ -76,22 +76,22 @@ def _sampled_problem(nx: int, n_vertices: int, given: bool):
     import cvxpy as cp
 
     Xz = cp.Variable((nx, nx), symmetric=True)
-    Y = cp.Variable((1, 1), symmetric=True)
+    Y = cp.Variable((nu, nu), symmetric=True)
     Gz = cp.Parameter((nx, nx))
     QQ = cp.Parameter((nx, nx))
     par: dict = {"Gz": Gz, "QQ": QQ}
     cons = []
     if given:
         par["Acl"] = [cp.Parameter((nx, nx)) for _ in range(n_vertices)]
-        par["RK"] = cp.Parameter((1, nx))
+        par["RK"] = cp.Parameter((nu, nx))
         Wz = None
         RW = par["RK"] @ Xz
         Ms = [A @ Xz for A in par["Acl"]]
     else:
         par["Az"] = [cp.Parameter((nx, nx)) for _ in range(n_vertices)]
-        par["Bz"] = [cp.Parameter((nx, 1)) for _ in range(n_vertices)]
-        par["Rh"] = cp.Parameter((1, 1))
-        Wz = cp.Variable((1, nx))
+        par["Bz"] = [cp.Parameter((nx, nu)) for _ in range(n_vertices)]
+        par["Rh"] = cp.Parameter((nu, nu))
+        Wz = cp.Variable((nu, nx))
         RW = par["Rh"] @ Wz
         Ms = [A @ Xz + B @ Wz for A, B in zip(par["Az"], par["Bz"], strict=True)]
     for M in Ms:
@@ -102,28 +102,32 @@ def _sampled_problem(nx: int, n_vertices: int, given: bool):
 
 
 def _solve_sampled(axis, Q, R, Gz, S, *, Ts, robust, K, solver):
-    """The sampled LMI in coordinates ``x = S z`` (``Gz`` already scaled): ``(X, K)`` in the user's."""
-    nx = axis.nx
+    """The sampled LMI in coordinates ``x = S z`` (``Gz`` already scaled): ``(X, K)`` in the user's.
+
+    Robust: at every vertex of the plant's uncertainty (``axis.vertices()``: ``F = -1, +1`` for one
+    axis; for a tip-tilt mirror, every corner of its axes' and its coupling's uncertainty).
+    """
+    nx, nu = axis.nx, axis.nu
     Si = np.linalg.inv(S)
     Qd, Rd, Nd = zoh_cost(axis.A1, axis.B1, Q, R, Ts)
     # u = Kshift x + v removes the cross term: cost x'(Qd - Nd Rd^-1 Nd')x + v'Rd v.
     Kshift = -np.linalg.solve(Rd, Nd.T)
     Qt = Qd - Nd @ np.linalg.solve(Rd, Nd.T)
     Rh = psd_sqrt(Rd)
-    vertices = (-1.0, 1.0) if robust else (0.0,)
+    vertices = axis.vertices() if robust else (axis.nominal,)
     loops = []
     for F in vertices:
-        Ad, Bd = zoh(axis.A(F), axis.B1, Ts)
+        Ad, Bd = zoh(axis.A(F), axis.B(F), Ts)
         loops.append((Si @ (Ad + Bd @ Kshift) @ S, Si @ Bd))
     given = K is not None
     problem, par, Xz, Wz = cached_problem(
-        ("lqr-sampled", nx, len(vertices), given), lambda: _sampled_problem(nx, len(vertices), given)
+        ("lqr-sampled", nx, nu, len(vertices), given), lambda: _sampled_problem(nx, nu, len(vertices), given)
     )
     with LOCK:
         par["Gz"].value = (Gz + Gz.T) / 2
         par["QQ"].value = S @ Qt @ S
         if given:
-            Kv = (np.asarray(K, float).reshape(1, -1) - Kshift) @ S
+            Kv = (np.asarray(K, float).reshape(nu, -1) - Kshift) @ S
             for p, (Az, Bz) in zip(par["Acl"], loops, strict=True):
                 p.value = Az + Bz @ Kv
             par["RK"].value = Rh @ Kv

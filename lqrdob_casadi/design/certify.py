@@ -59,6 +59,14 @@ class Check:
     holds: bool
 
 
+def vertex_label(F) -> str:
+    """How a check names a value of the uncertainty: ``+1`` for one axis's ``F``, ``(+1, -1, ...)`` for a
+    vertex of a tip-tilt mirror's several uncertain parameters."""
+    if isinstance(F, tuple):
+        return "(" + ", ".join(f"{v:+g}" for v in F) + ")"
+    return f"{F:+g}"
+
+
 def _negdef(name: str, M: np.ndarray) -> Check:
     """``M < 0`` with a margin relative to its own diagonal (Jacobi scaling)."""
     lam = jacobi_max_eig(M)
@@ -128,7 +136,8 @@ class SampledLoopCertificate:
     @property
     def checks(self) -> tuple[Check, ...]:
         return tuple(
-            Check(f"rho(F={F:+g}) < 1", 1.0 - rho, rho < 1.0 - 1e-12) for F, rho in self.spectral_radius.items()
+            Check(f"rho(F={vertex_label(F)}) < 1", 1.0 - rho, rho < 1.0 - 1e-12)
+            for F, rho in self.spectral_radius.items()
         )
 
     @property
@@ -159,8 +168,8 @@ def loop_states(ctrl: DobLqr) -> np.ndarray:
     ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
     triangular), so the loop's own modes are the eigenvalues of the rest.
     """
-    nx = ctrl.nx
-    idx = [*range(nx), 2 * nx] + ([2 * nx + 2] if ctrl.delay else [])
+    nx, nu = ctrl.nx, ctrl.nu
+    idx = [*range(nx), *range(2 * nx, 2 * nx + nu)] + ([*range(2 * nx + 2 * nu, 2 * nx + 3 * nu)] if ctrl.delay else [])
     return np.array(idx)
 
 
@@ -175,13 +184,13 @@ def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma:
     c = 0.0
     for F in axis.vertices():
         if Ts is not None:
-            Phi, Gam = zoh(axis.A(F), axis.B1, Ts)
+            Phi, Gam = zoh(axis.A(F), axis.B(F), Ts)
             Acl = Phi + Gam @ K
             decrease = Acl @ X @ Acl.T - X
         else:
-            Acl = axis.A(F) + axis.B1 @ K
+            Acl = axis.A(F) + axis.B(F) @ K
             decrease = Acl @ X + X @ Acl.T
-        check = _negdef(f"decrease(F={F:+g}) < 0", decrease)
+        check = _negdef(f"decrease(F={vertex_label(F)}) < 0", decrease)
         checks.append(check)
         if check.holds:
             c = max(c, float(sla.eigh(G, -(decrease + decrease.T) / 2, eigvals_only=True).max()))

@@ -171,7 +171,7 @@ def lqr_lmi(
         return LqrDesign(K=Kout, X=X, alpha=alpha, kind=kind, G=G, Ts=Ts_out, source=source)
 
     if K is not None:
-        Kg = np.asarray(K, dtype=float).reshape(1, -1)
+        Kg = np.asarray(K, dtype=float).reshape(axis.nu, -1)
         X, alpha = _given(axis, Q, R, G, Kg, Ts=Ts, robust=robust, solver=solver)
         return result(Kg, X, alpha, LqrSource.GIVEN)
     if exact:
@@ -217,7 +217,7 @@ def lyapunov_bound(A: np.ndarray, B: np.ndarray, K: np.ndarray, G: np.ndarray, T
 
 def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
     try:
-        Kc = riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0] if K is None else np.asarray(K, float).reshape(1, -1)
+        Kc = riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0] if K is None else np.asarray(K, float).reshape(axis.nu, -1)
         d = np.diag(lyapunov_bound(axis.A1, axis.B1, Kc, G, Ts))
         if np.all(np.isfinite(d)) and np.all(d > 0):
             return np.diag(np.sqrt(d))

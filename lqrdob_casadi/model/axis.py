@@ -12,6 +12,7 @@ the latter is ``Dw`` and the uncertainty's left factor ``D2`` is a separate para
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -64,9 +65,21 @@ class Axis:
     def nw(self) -> int:
         return self.Dw.shape[1]
 
+    @property
+    def nu(self) -> int:
+        """Control inputs: 1 (a two-axis mirror is :class:`~lqrdob_casadi.model.tiptilt.TipTilt`)."""
+        return self.B1.shape[1]
+
+    # The value of F of the nominal plant, as :meth:`vertices` spells the uncertainty's values.
+    nominal: ClassVar[float] = 0.0
+
     def A(self, F: float) -> np.ndarray:
         """The system matrix ``A1 + D2 F E1`` at uncertainty value ``F``."""
         return self.A1 + F * (self.D2 @ self.E1)
+
+    def B(self, F: float) -> np.ndarray:
+        """The input matrix at uncertainty value ``F``: ``B1`` (the uncertainty is in ``A`` alone)."""
+        return self.B1
 
     @property
     def is_uncertain(self) -> bool:
@@ -92,16 +105,16 @@ class Axis:
 
 @dataclass(frozen=True, eq=False)
 class ReferenceModel:
-    """The reference model ``xr' = Ar xr + Br r`` of eq. (7); ``Ar`` is Hurwitz."""
+    """The reference model ``xr' = Ar xr + Br r`` of eq. (7); ``Ar`` is Hurwitz; ``r`` has ``nu`` entries."""
 
     Ar: np.ndarray
     Br: np.ndarray
 
-    def __init__(self, Ar, Br, *, nx: int | None = None):
+    def __init__(self, Ar, Br, *, nx: int | None = None, nu: int = 1):
         Ar = as_matrix("Ar", Ar, (nx, nx))
         if Ar.shape[0] != Ar.shape[1]:
             raise ModelError(f"Ar must be square; got {Ar.shape[0]}x{Ar.shape[1]}")
-        Br = as_matrix("Br", Br, (Ar.shape[0], 1))
+        Br = as_matrix("Br", Br, (Ar.shape[0], nu))
         eig = np.linalg.eigvals(Ar)
         worst = eig[np.argmax(eig.real)]
         if worst.real >= 0:

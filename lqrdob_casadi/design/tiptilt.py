@@ -1,0 +1,263 @@
+"""The paper's pipeline for both axes of a tip-tilt mirror: two inputs, two outputs, one controller.
+
+On the coupled plant ``x' = A x + B (u + d)``, ``B = diag(B_tip, B_tilt) M``
+(:class:`~lqrdob_casadi.model.tiptilt.TipTilt`):
+
+1. **Model matching** against the decoupled reference model ``diag(Ar_tip, Ar_tilt)``:
+   ``K1 = B^+ (Ar - A)``, ``K2 = B^+ Br``, checked exactly (:func:`.matching.match_reference`);
+   with ``M`` invertible the matching is exact whenever each axis alone matches, and ``K1``, ``K2``
+   undo the coupling.
+2. **LQR by LMI**, sampled at ``Ts`` (:func:`.lqr.lqr_lmi`), ``Q = diag(Q_tip, Q_tilt)``,
+   ``R = diag(R_tip, R_tilt)``, with a common ``X`` at every corner of the uncertainty: each axis's
+   ``|F_i| <= 1`` and the coupling's ``+-coupling_uncertainty`` on ``m12, m21``. Each axis's ``R`` is
+   the one its own ``[lqr] targets`` choose for it alone (design/targets.py), so a decoupled mirror
+   gets exactly its two one-axis gains.
+3. **Observer**: ``L = W B^+`` with ``W = diag(wo_tip, wo_tilt)`` (each axis's ``[observer]
+   bandwidth``), so ``L B = W``: each axis's disturbance estimate has its own bandwidth, the coupling
+   undone by the pseudo-inverse.
+4. **Certificates, checked in numpy**: the LQR's (cost decrease at every corner), the sampled loop's
+   spectral radius at every corner and the nominal plant, and a common quadratic Lyapunov function
+   of the whole sampled loop (plant, observer, LQR) at every corner, found by an LMI and checked
+   with numpy: ``P > 0``, ``M_v' P M_v - P < 0``.
+
+Not done for two inputs: the paper's continuous observer LMI (33)/(37). Its L2-Linf bound is
+replaced by the sampled loop's Lyapunov certificate, which is stronger about the loop that runs (it
+sees ``Ts`` and the delay) and says nothing about a disturbance-to-error bound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from .._digits import significant
+from ..controllers.doblqr import DobLqr, closed_loop_matrix, discretize
+from ..errors import CertificateError, DesignInfeasibleError, SampledLoopUnstableError
+from ..model.tiptilt_config import TipTiltConfig
+from ._linalg import sym
+from ._sdp import LOCK, cached_problem, solve
+from .certify import (
+    Check,
+    LqrCertificate,
+    SampledLoopCertificate,
+    _negdef,
+    _posdef,
+    certify_lqr,
+    certify_sampled,
+    loop_states,
+)
+from .certify import vertex_label as _label
+from .lqr import LqrDesign, lqr_lmi
+from .matching import match_reference
+
+__all__ = ["LyapunovCertificate", "TipTiltDesign", "design_tip_tilt", "observer_gain"]
+
+LMI_MARGIN = 1e-7  # M'PM - P <= -margin * trace(P)/n * I: strict, relative to P's own size
+
+
+@dataclass(frozen=True, eq=False)
+class LyapunovCertificate:
+    """A common quadratic Lyapunov function ``x' P x`` of the sampled loop at every corner.
+
+    Attributes
+    ----------
+    P : array
+        Over the loop's own states (plant, observer, ``u_prev``; the reference model's, which the loop
+        does not feed back, left out).
+    checks : tuple of Check
+        ``P > 0`` and ``M_v' P M_v - P < 0`` per corner ``v``, computed in numpy.
+    """
+
+    P: np.ndarray
+    checks: tuple[Check, ...]
+
+    @property
+    def holds(self) -> bool:
+        return all(c.holds for c in self.checks)
+
+
+@dataclass(frozen=True, eq=False)
+class TipTiltDesign:
+    """A two-axis DOB-LQR and the certificates that back it.
+
+    Attributes
+    ----------
+    config : TipTiltConfig
+    K1, K2 : arrays
+        Model-matching gains, ``(2, nx)`` and ``(2, 2)``.
+    lqr : LqrDesign
+    L : (2, nx) array
+    controller : DobLqr
+        One step for both axes (``nu = 2``): what the simulator runs and the C generator generates.
+    lqr_certificate : LqrCertificate
+    lyapunov : LyapunovCertificate
+    sampled : SampledLoopCertificate
+    R_scale : (float, float)
+        The factor on each axis's ``[lqr] R`` its own targets chose (1 without targets).
+    """
+
+    config: TipTiltConfig
+    K1: np.ndarray
+    K2: np.ndarray
+    lqr: LqrDesign
+    L: np.ndarray
+    controller: DobLqr
+    lqr_certificate: LqrCertificate
+    lyapunov: LyapunovCertificate
+    sampled: SampledLoopCertificate
+    R_scale: tuple[float, float] = (1.0, 1.0)
+
+    @property
+    def plant(self):
+        return self.config.plant
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.lqr.K
+
+    @property
+    def certified(self) -> bool:
+        return self.lqr_certificate.holds and self.lyapunov.holds and self.sampled.holds
+
+    def failed_checks(self) -> list[Check]:
+        return [c for c in (*self.lqr_certificate.checks, *self.lyapunov.checks, *self.sampled.checks) if not c.holds]
+
+
+def observer_gain(plant, bandwidths) -> np.ndarray:
+    """``L = diag(bandwidths) B^+``: ``L B = diag(bandwidths)``, the least-norm gain that gives it.
+
+    ``B = diag(b_tip, b_tilt) M`` with ``M`` invertible, so ``B^+ = M^-1 diag(b_tip^+, b_tilt^+)``
+    exactly: the structural zeros stay zeros (a pseudo-inverse by SVD leaves 1e-17 in them, which
+    would follow the machine's BLAS into the generated C).
+    """
+    Bd_plus = sla.block_diag(*(b.T / float((b.T @ b)[0, 0]) for b in (plant.tip.B1, plant.tilt.B1)))
+    return np.diag(np.asarray(bandwidths, float)) @ np.linalg.solve(plant.coupling, Bd_plus)
+
+
+def _axis_R(cfg) -> tuple[np.ndarray, float]:
+    """An axis's ``R`` as its own ``[lqr] targets`` choose it (the one-axis design), and the factor."""
+    if not cfg.lqr.targets:
+        return cfg.lqr.R, 1.0
+    from .pipeline import design
+
+    d = design(cfg)
+    return d.config.lqr.R, float(d.config.lqr.R[0, 0] / cfg.lqr.R[0, 0])
+
+
+def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1.0) -> TipTiltDesign:
+    """Run the two-axis pipeline (the module's docstring) on a validated tip-tilt config.
+
+    Parameters
+    ----------
+    config : TipTiltConfig
+    strict : bool
+        Raise instead of returning a design whose certificates fail.
+    R_factor : float
+        A further factor on both axes' ``R`` (the margin-target search of the coupled loop).
+
+    Raises
+    ------
+    MatchingError, DesignInfeasibleError
+        From the steps.
+    SampledLoopUnstableError, CertificateError
+        When a certificate fails in numpy (``strict`` only).
+    """
+    plant, ref = config.plant, config.ref
+    tip, tilt = config.axes
+    Ts = config.loop.Ts
+    (R_tip, s_tip), (R_tilt, s_tilt) = _axis_R(tip), _axis_R(tilt)
+    Q = sla.block_diag(tip.lqr.Q, tilt.lqr.Q)
+    R = sla.block_diag(R_tip, R_tilt) * R_factor
+    K1, K2 = (significant(M) for M in match_reference(plant, ref))
+    lqr = lqr_lmi(plant, Q, R, Ts=Ts, initial_error="identity", robust=True, solver=config.solver)
+    L = significant(observer_gain(plant, (tip.observer.bandwidth, tilt.observer.bandwidth)))
+    ctrl = discretize(plant, ref, K1, K2, lqr.K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
+    ctrl = dataclasses.replace(ctrl, name="DOB-LQR (two-axis)")
+    sampled = certify_sampled(plant, ctrl)
+    lyap = lyapunov_certificate(plant, ctrl, solver=config.solver) if sampled.holds else _unstable(sampled)
+    d = TipTiltDesign(
+        config=config,
+        K1=K1,
+        K2=K2,
+        lqr=lqr,
+        L=L,
+        controller=ctrl,
+        lqr_certificate=certify_lqr(plant, Q, R, lqr, tip.lqr.gamma),
+        lyapunov=lyap,
+        sampled=sampled,
+        R_scale=(s_tip * R_factor, s_tilt * R_factor),
+    )
+    if strict:
+        if not sampled.holds:
+            raise SampledLoopUnstableError(
+                f"the two-axis loop sampled at Ts = {Ts:g} s is unstable: spectral radius {sampled.rho:.6g} >= 1; "
+                "lower the observer bandwidths, soften Q relative to R, or shorten Ts"
+            )
+        failed = d.failed_checks()
+        if failed:
+            names = ", ".join(f"{c.name} (margin {c.margin:.3g})" for c in failed)
+            raise CertificateError(f"the two-axis design's certificate checks fail in numpy: {names}")
+    return d
+
+
+def _unstable(sampled: SampledLoopCertificate) -> LyapunovCertificate:
+    return LyapunovCertificate(np.zeros((0, 0)), (Check("a stable sampled loop to seek P for", -1.0, False),))
+
+
+def _loop_matrices(plant, ctrl: DobLqr) -> list[tuple[object, np.ndarray]]:
+    idx = loop_states(ctrl)
+    return [(F, closed_loop_matrix(plant, ctrl, F)[np.ix_(idx, idx)]) for F in plant.vertices(nominal=True)]
+
+
+def lyapunov_certificate(plant, ctrl: DobLqr, *, solver: str | None = None) -> LyapunovCertificate:
+    """``P > 0`` with ``M_v' P M_v - P < 0`` at every corner ``v``, by LMI, checked in numpy.
+
+    With one corner (a mirror without uncertainty) ``P`` solves the discrete Lyapunov equation
+    ``M' P M - P = -I`` exactly. Otherwise the LMI is solved in the coordinates in which the
+    nominal loop's Lyapunov solution has a unit diagonal (the loop's states span decades of scale).
+    """
+    loops = _loop_matrices(plant, ctrl)
+    M0 = loops[0][1]
+    n = M0.shape[0]
+    P0 = sym(sla.solve_discrete_lyapunov(M0.T, np.eye(n)))
+    if len(loops) == 1:
+        return _checked(P0, loops)
+    T = np.diag(1.0 / np.sqrt(np.abs(np.diag(P0))))  # x = T z: P_z = T' P T
+    problem, par, P = cached_problem(("lyapunov", n, len(loops)), lambda: _lyapunov_problem(n, len(loops)))
+    with LOCK:
+        for p, (_, M) in zip(par, loops, strict=True):
+            p.value = np.linalg.solve(T, M @ T)
+        solve(
+            problem,
+            what="the sampled loop's common Lyapunov LMI",
+            relax="the corners of the uncertainty have no common quadratic Lyapunov function: reduce "
+            "coupling_uncertainty or the axes' D2 E1, or lower the observer bandwidths",
+            solver=solver,
+        )
+        if P.value is None:
+            raise DesignInfeasibleError("the solver returned no P for the common Lyapunov LMI despite its status")
+        Pz = np.asarray(P.value, float)
+    Ti = np.linalg.inv(T)
+    return _checked(sym(Ti.T @ Pz @ Ti), loops)
+
+
+def _lyapunov_problem(n: int, n_vertices: int):
+    import cvxpy as cp
+
+    P = cp.Variable((n, n), symmetric=True)
+    Ms = [cp.Parameter((n, n)) for _ in range(n_vertices)]
+    t = cp.trace(P) / n
+    cons = [P >> np.eye(n)]
+    for M in Ms:
+        # M'PM - P < 0 as its Schur complement, strict by a margin relative to P's size.
+        cons.append(cp.bmat([[P - LMI_MARGIN * t * np.eye(n), M.T @ P], [P @ M, P]]) >> 0)
+    return cp.Problem(cp.Minimize(cp.trace(P)), cons), Ms, P
+
+
+def _checked(P: np.ndarray, loops) -> LyapunovCertificate:
+    checks = [_posdef("P > 0", P)]
+    checks += [_negdef(f"M'PM - P (F={_label(F)}) < 0", M.T @ P @ M - P) for F, M in loops]
+    return LyapunovCertificate(P, tuple(checks))
