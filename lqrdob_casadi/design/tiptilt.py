@@ -39,6 +39,7 @@ from ..errors import CertificateError, DesignInfeasibleError, SampledLoopUnstabl
 from ..model.tiptilt_config import TipTiltConfig
 from ._linalg import sym
 from ._sdp import LOCK, cached_problem, solve
+from .bandwidth import check_observer_pole
 from .certify import (
     Check,
     LqrCertificate,
@@ -176,6 +177,8 @@ def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True, R_factor: flo
     L = significant(observer_gain(plant, (tip.observer.bandwidth, tilt.observer.bandwidth)))
     ctrl = discretize(plant, ref, K1, K2, lqr.K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
     ctrl = dataclasses.replace(ctrl, name="DOB-LQR (two-axis)")
+    for i, cfg in enumerate(config.axes):  # each axis's sampled observer pole, 1 - (L Gamma)_ii, as for one axis
+        check_observer_pole(cfg.axis, cfg.observer.bandwidth, L[i : i + 1], ctrl.Gamma[:, i : i + 1], Ts)
     sampled = certify_sampled(plant, ctrl)
     lyap = lyapunov_certificate(plant, ctrl, solver=config.solver) if sampled.holds else _unstable(sampled)
     d = TipTiltDesign(
