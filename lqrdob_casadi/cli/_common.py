@@ -36,7 +36,7 @@ EXIT_OK, EXIT_INPUT, EXIT_DESIGN = 0, 2, 3
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
     """CONFIG | --preset NAME, and --json: shared by every subcommand that reads an axis."""
     p.add_argument("config", nargs="?", help="TOML config of the axis (default: the built-in 'paper' preset)")
-    p.add_argument("--preset", help="a built-in config: paper, paper-printed, paper-jitter")
+    p.add_argument("--preset", help="a built-in config: paper, paper-printed, paper-jitter, tip-tilt")
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
 
 
@@ -100,15 +100,25 @@ def target_knob_text(target, config) -> str:
     return knob_text(target.family, target.knob, target.knob_name, config, tuned_by=target.tuned_by)
 
 
-def load_config(args):
-    """The config named by the arguments: a file, a preset, or the default preset."""
+def load_config(args, *, tip_tilt: str | None = None):
+    """The config named by the arguments: a file, a preset, or the default preset.
+
+    A tip-tilt config (``[axis] model = "tip_tilt"``) is returned as a
+    :class:`~lqrdob_casadi.model.tiptilt_config.TipTiltConfig` where the command has a two-axis path;
+    ``tip_tilt`` is the command's name where it has none, and such a config is then refused by name.
+    """
     from ..model import config as cfg
+    from ..model.tiptilt_config import TipTiltConfig, load_any, load_preset_any
 
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
-    if args.config:
-        return cfg.load(args.config)
-    return cfg.load_preset(args.preset or cfg.DEFAULT_PRESET)
+    out = load_any(args.config) if args.config else load_preset_any(args.preset or cfg.DEFAULT_PRESET)
+    if tip_tilt is not None and isinstance(out, TipTiltConfig):
+        raise cfg.ConfigError(
+            f"lqrdob {tip_tilt} runs one axis; {out.name!r} is a tip-tilt config ([axis] model = 'tip_tilt'): "
+            "`lqrdob design`, `analyze`, `simulate`, `robust` and `codegen` run both axes"
+        )
+    return out
 
 
 def check_output_dir(path, option: str = "-o") -> Path:

@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from .._json import to_jsonable
+from ..model.tiptilt_config import TipTiltConfig
 from ..modes import ObserverMethod
 from ._common import add_config_arguments, load_config
 
@@ -98,6 +99,10 @@ def run(args) -> int:
     from ._common import Progress
 
     cfg = load_config(args)
+    if isinstance(cfg, TipTiltConfig):
+        from . import tiptilt
+
+        return tiptilt.run("design", args, cfg)
     with Progress("design", quiet=args.json) as progress:
         progress.phase("solving the LMIs" + ("" if args.no_cross_check else " and the Riccati cross-checks"))
         d = design(cfg, cross_check=not args.no_cross_check)

@@ -74,7 +74,7 @@ def run(args) -> int:
 
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
-    config = load_config(args) if (args.config or args.preset) else cfg.load_preset(DEFAULT_PRESET)
+    config = load_config(args, tip_tilt="jitter") if (args.config or args.preset) else cfg.load_preset(DEFAULT_PRESET)
     report = progress_reporter(args, "jitter", "steps")
     if report is True:  # a terminal: the in-place status line, as every other command
         from ._common import Progress

@@ -54,7 +54,7 @@ from .certify import vertex_label as _label
 from .lqr import LqrDesign, lqr_lmi
 from .matching import match_reference
 
-__all__ = ["LyapunovCertificate", "TipTiltDesign", "design_tip_tilt", "observer_gain"]
+__all__ = ["LyapunovCertificate", "TipTiltDesign", "TipTiltSummary", "design_tip_tilt", "observer_gain", "summary"]
 
 LMI_MARGIN = 1e-7  # M'PM - P <= -margin * trace(P)/n * I: strict, relative to P's own size
 
@@ -264,3 +264,67 @@ def _checked(P: np.ndarray, loops) -> LyapunovCertificate:
     checks = [_posdef("P > 0", P)]
     checks += [_negdef(f"M'PM - P (F={_label(F)}) < 0", M.T @ P @ M - P) for F, M in loops]
     return LyapunovCertificate(P, tuple(checks))
+
+
+@dataclass(frozen=True)
+class CertificateSummary:
+    """A group of checks in the report: whether all hold, how many, the smallest margin and where."""
+
+    holds: bool
+    checks: int
+    smallest_margin: float
+    smallest_at: str
+
+    @classmethod
+    def of(cls, checks) -> CertificateSummary:
+        worst = min(checks, key=lambda c: c.margin)
+        return cls(all(c.holds for c in checks), len(checks), float(worst.margin), worst.name)
+
+
+@dataclass(frozen=True)
+class TipTiltSummary:
+    """What ``lqrdob design`` shows of a two-axis design; ``--json`` walks it."""
+
+    name: str
+    Ts: float
+    u_max: float
+    delay: int
+    coupling: np.ndarray
+    coupling_uncertainty: float
+    corners: int
+    K1: np.ndarray
+    K2: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+    observer_bandwidth_rad_s: np.ndarray
+    R_scale: tuple[float, float]
+    lqr_source: str
+    lqr_certificate: CertificateSummary
+    lyapunov_certificate: CertificateSummary
+    sampled_spectral_radius: float
+    certified: bool
+
+
+def summary(d: TipTiltDesign) -> TipTiltSummary:
+    """The report of ``d``."""
+    p = d.plant
+    return TipTiltSummary(
+        name=d.config.name,
+        Ts=d.config.loop.Ts,
+        u_max=d.config.loop.u_max,
+        delay=d.config.loop.delay,
+        coupling=p.coupling,
+        coupling_uncertainty=p.coupling_uncertainty,
+        corners=len(p.vertices()),
+        K1=d.K1,
+        K2=d.K2,
+        K=d.K,
+        L=d.L,
+        observer_bandwidth_rad_s=np.diag(d.L @ p.B1).copy(),
+        R_scale=d.R_scale,
+        lqr_source=d.lqr.source.value,
+        lqr_certificate=CertificateSummary.of(d.lqr_certificate.checks),
+        lyapunov_certificate=CertificateSummary.of(d.lyapunov.checks),
+        sampled_spectral_radius=d.sampled.rho,
+        certified=d.certified,
+    )
