@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 __all__ = [
     "FrequencyResponse",
     "SampledLoop",
+    "continuous_input",
     "default_frequencies",
     "sampled_loop",
 ]
@@ -61,6 +62,48 @@ def default_frequencies(Ts: float, n: int = 1000, *, decades: float = 6.0) -> np
     """``n`` log-spaced frequencies (Hz) from ``decades`` below the Nyquist frequency up to it."""
     f_nyq = 0.5 / Ts
     return np.logspace(np.log10(f_nyq) - decades, np.log10(f_nyq), int(n))
+
+
+def continuous_input(A: np.ndarray, Phi: np.ndarray, Bin: np.ndarray, Ts: float, f) -> np.ndarray:
+    """The per-sample effect on ``x`` of a continuous input ``exp(j w t)`` entering through ``Bin``.
+
+    Parameters
+    ----------
+    A : (n, n) array
+        The continuous plant.
+    Phi : (n, n) array
+        ``expm(A Ts)``, its ZOH (passed in: the caller has it already).
+    Bin : (n, m) array
+        Where the continuous inputs enter.
+    Ts : float
+        Sample period, s.
+    f : array_like
+        Frequencies, Hz.
+
+    Returns
+    -------
+    (N, n, m) complex array
+        ``G(w) = exp(j w Ts) int_0^Ts expm((A - j w I) s) ds Bin``: the input ``exp(j w t)`` moves
+        ``x_{k+1}`` by ``G(w) exp(j w k Ts)`` over sample ``k``.
+    """
+    f = np.atleast_1d(np.asarray(f, dtype=float))
+    w = 2 * np.pi * f
+    n = Phi.shape[0]
+    ez = np.exp(1j * w * Ts)
+    Aj = A[None, :, :] - 1j * w[:, None, None] * np.eye(n)
+    lam = np.linalg.eigvals(A)
+    near = np.min(np.abs(lam[None, :] - 1j * w[:, None]), axis=1) * Ts < _NEAR_EIGENVALUE
+    G = np.empty((w.size, n, Bin.shape[1]), dtype=complex)
+    ok = ~near
+    if ok.any():
+        num = (Phi[None, :, :] - ez[ok, None, None] * np.eye(n)) @ Bin
+        G[ok] = np.linalg.solve(Aj[ok], num)
+    for i in np.flatnonzero(near):  # at most a handful: w next to an eigenvalue of A on the j-axis
+        m = Bin.shape[1]
+        M = np.zeros((n + m, n + m), dtype=complex)
+        M[:n, :n], M[:n, n:] = Aj[i], Bin
+        G[i] = ez[i] * sla.expm(M * Ts)[:n, n:]
+    return G
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,24 +201,7 @@ class SampledLoop:
 
         The per-sample effect on ``x`` of a continuous input ``exp(j w t)`` through ``B1`` and ``Dw``.
         """
-        f = np.atleast_1d(np.asarray(f, dtype=float))
-        w = 2 * np.pi * f
-        n, Ts = self.nx, self.Ts
-        ez = np.exp(1j * w * Ts)
-        Aj = self.A[None, :, :] - 1j * w[:, None, None] * np.eye(n)
-        lam = np.linalg.eigvals(self.A)
-        near = np.min(np.abs(lam[None, :] - 1j * w[:, None]), axis=1) * Ts < _NEAR_EIGENVALUE
-        G = np.empty((w.size, n, self.Bin.shape[1]), dtype=complex)
-        ok = ~near
-        if ok.any():
-            num = (self.Phi[None, :, :] - ez[ok, None, None] * np.eye(n)) @ self.Bin
-            G[ok] = np.linalg.solve(Aj[ok], num)
-        for i in np.flatnonzero(near):  # at most a handful: w next to an eigenvalue of A on the j-axis
-            m = self.Bin.shape[1]
-            M = np.zeros((n + m, n + m), dtype=complex)
-            M[:n, :n], M[:n, n:] = Aj[i], self.Bin
-            G[i] = ez[i] * sla.expm(M * Ts)[:n, n:]
-        return G
+        return continuous_input(self.A, self.Phi, self.Bin, self.Ts, f)
 
     def loop_response(self, f) -> FrequencyResponse:
         """``L``, ``S`` and ``T`` at the frequencies ``f`` (Hz); the disturbance and noise entries are empty."""
