@@ -23,19 +23,19 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..controllers.base import Controller
+from ..design.tiptilt_targets import loop_of, misses
 from ..loop.mimo import (
     CrossAxis,
     LoopMargins,
     MultiloopDiskMargin,
     cross_axis,
     loop_at_a_time,
-    mimo_loop,
     multiloop_disk_margin,
     sigma,
 )
 from ..model.scenario.spectrum import Spectrum
 
-__all__ = ["Jitter", "TipTiltAnalysis", "analyze_tip_tilt", "loop_of", "meets_targets"]
+__all__ = ["Jitter", "TipTiltAnalysis", "analyze_tip_tilt", "meets_targets"]
 
 
 @dataclass(frozen=True)
@@ -63,13 +63,6 @@ class TipTiltAnalysis:
     peak_sigma_sensitivity_hz: float
     cross_axis: tuple[CrossAxis, ...]
     jitter: Jitter | None
-
-
-def loop_of(plant, controller: Controller, F=None):
-    """The two-input sampled loop of ``controller`` on ``plant`` (at its uncertainty value ``F``)."""
-    F = plant.nominal if F is None else F
-    Ac, Bc, Cc, Dc = controller.state_space()
-    return mimo_loop(plant.A(F), plant.B(F), plant.C1, Ac, Bc, Cc, Dc, controller.Ts)
 
 
 def _jitter(loop, plant, scenario) -> Jitter | None:
@@ -126,20 +119,9 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
     )
 
 
-def meets_targets(a: TipTiltAnalysis, targets: dict) -> bool:
-    """Whether the loop is stable and each input, broken with the other closed, meets the one-axis targets.
+def meets_targets(plant, controller: Controller, targets: dict, F=None) -> bool:
+    """Whether the loop meets the one-axis targets as the two-axis design holds them.
 
-    ``peak_sensitivity_db`` is held against ``sigma_max(S)`` (every input direction), the delay
-    margin and disk alpha against each loop-at-a-time value.
+    See :mod:`lqrdob_casadi.design.tiptilt_targets`.
     """
-    if not a.stable:
-        return False
-    ok = True
-    if "peak_sensitivity_db" in targets:
-        ok &= a.peak_sigma_sensitivity_db <= targets["peak_sensitivity_db"] + 1e-9
-    for m in a.loop_at_a_time:
-        if "delay_margin_samples" in targets:
-            ok &= m.delay_margin_samples >= targets["delay_margin_samples"] - 1e-9
-        if "disk_alpha" in targets:
-            ok &= m.disk_alpha >= targets["disk_alpha"] - 1e-9
-    return bool(ok)
+    return not misses(loop_of(plant, controller, F), targets)

@@ -25,16 +25,15 @@ from .._json import SKIP
 from ..controllers.pair import AxisPair
 from ..design.pipeline import design
 from ..design.tiptilt import design_tip_tilt
+from ..design.tiptilt_targets import targets_of
 from .tiptilt import TipTiltAnalysis, analyze_tip_tilt, meets_targets
 from .tiptilt_sim import step_cross_talk
 
 __all__ = ["KINDS", "Comparison", "Row", "SweepPoint", "compare_tip_tilt", "critical_coupling", "coupling_of"]
 
 KINDS = ("symmetric", "rotation")
-# The targets the pair is held to when the config sets none: the paper presets' (docs/analysis.md).
-DEFAULT_TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
 BISECTIONS = 30  # on m in [0, M_MAX]: 1e-9 of resolution
-M_MAX = 1.0
+M_MAX = 0.9  # below the symmetric coupling's singular m = 1
 
 
 def coupling_of(kind: str, m: float) -> np.ndarray:
@@ -66,7 +65,7 @@ class SweepPoint:
 
 @dataclass(frozen=True)
 class Comparison:
-    """The table, the coupling at which the pair loses its targets (per kind; None: not within ``m <= 1``)
+    """The table, the coupling at which the pair loses its targets (per kind; None: not within ``m <= M_MAX``)
     and the sweep behind the figure."""
 
     name: str
@@ -76,23 +75,17 @@ class Comparison:
     sweep: tuple[SweepPoint, ...] = field(default=(), metadata=SKIP)
 
 
-def targets_of(config) -> dict:
-    """The tip axis's ``[lqr] targets`` (one ``[lqr]`` serves both axes), else :data:`DEFAULT_TARGETS`."""
-    return dict(config.tip.lqr.targets or DEFAULT_TARGETS)
-
-
 def pair_of(config) -> AxisPair:
     """The two one-axis DOB-LQRs, each designed on its axis alone (with its own targets)."""
     return AxisPair.of(design(config.tip).controller, design(config.tilt).controller)
 
 
 def critical_coupling(config, pair: AxisPair, kind: str) -> float | None:
-    """The least ``m`` at which ``pair`` on the coupled plant misses the targets (None within ``m <= 1``)."""
+    """The least ``m`` at which ``pair`` on the coupled plant misses the targets (None within ``m <= M_MAX``)."""
     targets = targets_of(config)
 
     def ok(m):
-        plant = config.plant.with_coupling(coupling_of(kind, m))
-        return meets_targets(analyze_tip_tilt(plant, pair), targets)
+        return meets_targets(config.plant.with_coupling(coupling_of(kind, m)), pair, targets)
 
     if ok(M_MAX):
         return None
@@ -106,16 +99,15 @@ def critical_coupling(config, pair: AxisPair, kind: str) -> float | None:
 def _sweep_point(config, pair, kind: str, m: float, targets: dict) -> SweepPoint:
     plant = config.plant.with_coupling(coupling_of(kind, m))
     ap = analyze_tip_tilt(plant, pair)
-    cfg_m = dataclasses.replace(config, plant=plant)
-    two = design_tip_tilt(cfg_m, strict=False)
+    two = design_tip_tilt(dataclasses.replace(config, plant=plant), strict=False)
     at = analyze_tip_tilt(plant, two.controller)
     return SweepPoint(
         kind,
         float(m),
         ap.multiloop_disk_margin.alpha,
-        meets_targets(ap, targets),
+        meets_targets(plant, pair, targets),
         at.multiloop_disk_margin.alpha,
-        meets_targets(at, targets) and two.certified,
+        meets_targets(plant, two.controller, targets) and two.certified,
     )
 
 
@@ -127,7 +119,8 @@ def compare_tip_tilt(config, *, lines_hz=(1.0, 10.0, 29.0, 100.0), sweep=None, s
     rows = []
     for c in (two.controller, pair):
         a = analyze_tip_tilt(config.plant, c, scenario=config.scenario, lines_hz=lines_hz)
-        rows.append(Row(c.name, a, step_cross_talk(config.plant, c, duration=step_s), meets_targets(a, targets)))
+        met = meets_targets(config.plant, c, targets)
+        rows.append(Row(c.name, a, step_cross_talk(config.plant, c, duration=step_s), met))
     critical = {k: critical_coupling(config, pair, k) for k in KINDS}
     points = tuple(
         _sweep_point(config, pair, k, float(m), targets) for k in KINDS for m in (() if sweep is None else sweep)

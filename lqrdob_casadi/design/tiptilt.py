@@ -53,8 +53,17 @@ from .certify import (
 from .certify import vertex_label as _label
 from .lqr import LqrDesign, lqr_lmi
 from .matching import match_reference
+from .targets import TargetsInfeasibleError
 
-__all__ = ["LyapunovCertificate", "TipTiltDesign", "TipTiltSummary", "design_tip_tilt", "observer_gain", "summary"]
+__all__ = [
+    "LyapunovCertificate",
+    "TipTiltDesign",
+    "TipTiltSummary",
+    "design_at",
+    "design_tip_tilt",
+    "observer_gain",
+    "summary",
+]
 
 LMI_MARGIN = 1e-7  # M'PM - P <= -margin * trace(P)/n * I: strict, relative to P's own size
 
@@ -148,8 +157,37 @@ def _axis_R(cfg) -> tuple[np.ndarray, float]:
     return d.config.lqr.R, float(d.config.lqr.R[0, 0] / cfg.lqr.R[0, 0])
 
 
-def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1.0) -> TipTiltDesign:
-    """Run the two-axis pipeline (the module's docstring) on a validated tip-tilt config.
+def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True) -> TipTiltDesign:
+    """The two-axis pipeline with both axes' ``R`` scaled up until the coupled loop meets the targets.
+
+    The targets are the one-axis ``[lqr] targets`` (or :data:`.tiptilt_targets.DEFAULT_TARGETS`),
+    held against the coupled loop as :mod:`.tiptilt_targets` says; ``R_scale`` of the result records
+    the factor on each axis's ``[lqr] R``.
+
+    Raises
+    ------
+    TargetsInfeasibleError
+        When the targets still miss after :data:`.tiptilt_targets.MAX_STEPS` steps up.
+    """
+    from .tiptilt_targets import MAX_STEPS, STEP_UP, loop_of, misses, targets_of
+
+    targets, factor = targets_of(config), 1.0
+    for _ in range(MAX_STEPS):
+        d = design_at(config, strict=strict, R_factor=factor)
+        missed = misses(loop_of(d.plant, d.controller), targets)
+        if not missed:
+            return d
+        factor *= STEP_UP
+    raise TargetsInfeasibleError(
+        f"the two-axis loop misses the targets {targets} with both axes' R scaled {factor / STEP_UP:.4g} times: "
+        + "; ".join(missed),
+        best={},
+        targets=targets,
+    )
+
+
+def design_at(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1.0) -> TipTiltDesign:
+    """Run the two-axis pipeline (the module's docstring) once, at one scale on ``R``.
 
     Parameters
     ----------

@@ -1,0 +1,52 @@
+"""The two-axis loop held to the one-axis ``[lqr] targets``: each input broken with the other loop closed.
+
+The one-axis design chooses ``R`` for its targets on its own loop (:mod:`.targets`); two such
+choices side by side are where the two-axis design starts (:func:`.tiptilt.design_tip_tilt`). The
+coupling moves the loops' margins, so the coupled loop is checked against the same targets: peak
+``sigma_max(S)`` at the plant inputs (every input direction) against ``peak_sensitivity_db``, and
+the delay margin and disk alpha of each input, the other loop closed (loop-at-a-time), against
+``delay_margin_samples`` and ``disk_alpha``. Where they miss, both axes' ``R`` are scaled up together
+(:data:`STEP_UP` a step) until they hold.
+"""
+
+from __future__ import annotations
+
+from ..loop.mimo import MimoLoop, loop_at_a_time, mimo_loop, sigma
+
+__all__ = ["DEFAULT_TARGETS", "MAX_STEPS", "STEP_UP", "loop_of", "misses", "targets_of"]
+
+# The targets the coupled loop is held to when the config sets none: the paper presets'.
+DEFAULT_TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
+STEP_UP = 1.25  # on both axes' R per step of the coupled loop's search
+MAX_STEPS = 40  # 1.25^40 = 7500: beyond that the targets are not for this mirror
+
+
+def targets_of(config) -> dict:
+    """The tip axis's ``[lqr] targets`` (one ``[lqr]`` serves both axes), else :data:`DEFAULT_TARGETS`."""
+    return dict(config.tip.lqr.targets or DEFAULT_TARGETS)
+
+
+def loop_of(plant, controller, F=None) -> MimoLoop:
+    """The two-input sampled loop of ``controller`` on ``plant`` (at its uncertainty value ``F``)."""
+    F = plant.nominal if F is None else F
+    Ac, Bc, Cc, Dc = controller.state_space()
+    return mimo_loop(plant.A(F), plant.B(F), plant.C1, Ac, Bc, Cc, Dc, controller.Ts)
+
+
+def misses(loop: MimoLoop, targets: dict) -> list[str]:
+    """The targets the loop misses, in words (empty: all met; an unstable loop misses them all)."""
+    if not loop.stable:
+        return [f"the loop is unstable (spectral radius {loop.spectral_radius:.6g})"]
+    out = []
+    if "peak_sensitivity_db" in targets:
+        peak = sigma(loop).peak_sigma_sensitivity_db
+        if peak > targets["peak_sensitivity_db"] + 1e-9:
+            out.append(f"peak sigma_max(S) {peak:.3f} dB > {targets['peak_sensitivity_db']:g}")
+    for m in loop_at_a_time(loop):
+        if "delay_margin_samples" in targets and m.delay_margin_samples < targets["delay_margin_samples"] - 1e-9:
+            out.append(
+                f"input {m.input}: delay margin {m.delay_margin_samples:.3f} < {targets['delay_margin_samples']:g}"
+            )
+        if "disk_alpha" in targets and m.disk_alpha < targets["disk_alpha"] - 1e-9:
+            out.append(f"input {m.input}: disk alpha {m.disk_alpha:.3f} < {targets['disk_alpha']:g}")
+    return out
