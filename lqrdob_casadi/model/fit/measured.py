@@ -27,7 +27,17 @@ import numpy as np
 
 from ...errors import DataError
 
-__all__ = ["LAYOUTS", "FrequencyResponse", "TimeRecord", "read_csv", "require_points"]
+__all__ = [
+    "LAYOUTS",
+    "FrequencyResponse",
+    "TimeRecord",
+    "from_table",
+    "read_csv",
+    "read_table",
+    "require_points",
+    "response_of",
+    "uniform_period",
+]
 
 LAYOUTS = {
     "magnitude_phase": ("frequency_hz", "magnitude", "phase_deg"),
@@ -108,37 +118,29 @@ def _rows(path: Path):
         yield lineno, [c.strip() for c in next(csv.reader([line]))]
 
 
-def _layout(path: Path, lineno: int, header: list[str]) -> tuple[str, list[int]]:
+def _layout(path: Path, lineno: int, header: list[str], layouts: dict) -> tuple[str, list[int]]:
     names = [h.lower() for h in header]
-    for kind, cols in LAYOUTS.items():
+    for kind, cols in layouts.items():
         if sorted(names) == sorted(cols):
             return kind, [names.index(c) for c in cols]
-    known = "; ".join(",".join(c) for c in LAYOUTS.values())
+    known = "; ".join(",".join(c) for c in layouts.values())
     raise DataError(f"{path}, line {lineno}: unknown header {','.join(header)!r}; expected one of: {known}")
 
 
-def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
-    """Read a measured frequency response or time record from a CSV file with a header row.
+def read_table(path: str | Path, layouts: dict = LAYOUTS) -> tuple[str, tuple, list[int], np.ndarray, list[int]]:
+    """The numbers of a CSV file whose header is one of ``layouts``: ``(kind, columns, order, data, lines)``.
 
-    Returns
-    -------
-    FrequencyResponse or TimeRecord
-        By the header: frequency layouts give a :class:`FrequencyResponse`, ``t,u,y`` a :class:`TimeRecord`.
-
-    Raises
-    ------
-    DataError
-        Naming the line and column: an unknown header, a wrong number of cells, an empty or
-        non-numeric cell, NaN or infinity, a frequency that is not positive or not strictly
-        increasing, a negative magnitude, a non-uniform ``t``; or fewer than 3 data lines.
+    ``data[:, k]`` is the column named ``columns[k]``, found at position ``order[k]`` of the header;
+    ``lines[i]`` is the file's line number of ``data[i]``. Refuses (naming line and column) an unknown
+    header, a wrong number of cells, an empty, non-numeric or non-finite cell, fewer than 3 data lines.
     """
     path = Path(path)
     rows = _rows(path)
     first = next(rows, None)
     if first is None:
         raise DataError(f"{path}: no header row; the file is empty")
-    kind, order = _layout(path, *first)
-    cols = LAYOUTS[kind]
+    kind, order = _layout(path, *first, layouts)
+    cols = layouts[kind]
     header = first[1]
     values, lines = [], []
     for lineno, cells in rows:
@@ -163,11 +165,36 @@ def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
         lines.append(lineno)
     if len(values) < 3:
         raise DataError(f"{path}: {len(values)} data line(s); a fit needs many more (3 per model parameter)")
-    data = np.array(values)
+    return kind, cols, order, np.array(values), lines
+
+
+def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
+    """Read a measured frequency response or time record from a CSV file with a header row.
+
+    Returns
+    -------
+    FrequencyResponse or TimeRecord
+        By the header: frequency layouts give a :class:`FrequencyResponse`, ``t,u,y`` a :class:`TimeRecord`.
+
+    Raises
+    ------
+    DataError
+        Naming the line and column: an unknown header, a wrong number of cells, an empty or
+        non-numeric cell, NaN or infinity, a frequency that is not positive or not strictly
+        increasing, a negative magnitude, a non-uniform ``t``; or fewer than 3 data lines.
+    """
+    return from_table(Path(path), *read_table(path))
+
+
+def from_table(
+    path: Path, kind: str, cols, order, data: np.ndarray, lines: list[int]
+) -> FrequencyResponse | TimeRecord:
+    """The record of one of :data:`LAYOUTS` from :func:`read_table`'s numbers."""
     x = data[:, 0]
     col0 = f"column {order[0] + 1} ({cols[0]!r})"
     if kind == "time":
-        return _time_record(path, lines, col0, data)
+        t, u, y = data.T
+        return TimeRecord(t, u, y, uniform_period(path, lines, col0, t), str(path))
     if x[0] <= 0:
         raise DataError(f"{path}, line {lines[0]}, {col0}: frequency {x[0]!r} Hz; frequencies must be > 0")
     bad = np.flatnonzero(np.diff(x) <= 0)
@@ -178,8 +205,16 @@ def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
             f"{path}, line {lines[i]}, {col0}: frequency {x[i]!r} Hz {what} the previous line's {x[i - 1]!r} Hz; "
             "frequencies must be strictly increasing"
         )
-    if kind == "magnitude_phase":
-        mag, phase = data[:, 1], np.radians(np.unwrap(data[:, 2], period=360.0))
+    return FrequencyResponse(x, response_of(path, kind, order, data[:, 1], data[:, 2], lines), str(path))
+
+
+def response_of(path: Path, kind: str, order, c1: np.ndarray, c2: np.ndarray, lines: list[int]) -> np.ndarray:
+    """The complex response from its two columns (``magnitude, phase_deg`` or ``real, imag``), in frequency order.
+
+    A magnitude <= 0 or ``real = imag = 0`` is refused naming the line (and column ``order[1] + 1``).
+    """
+    if kind.endswith("magnitude_phase"):
+        mag, phase = c1, np.radians(np.unwrap(c2, period=360.0))
         bad = np.flatnonzero(mag <= 0)
         if bad.size:
             i = bad[0]
@@ -187,17 +222,16 @@ def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
                 f"{path}, line {lines[i]}, column {order[1] + 1} ('magnitude'): {mag[i]!r}; a magnitude must be "
                 "> 0 (linear, rad per V, not dB)"
             )
-        H = mag * np.exp(1j * phase)
-    else:
-        H = data[:, 1] + 1j * data[:, 2]
-        bad = np.flatnonzero(H == 0)
-        if bad.size:
-            raise DataError(f"{path}, line {lines[bad[0]]}: real = imag = 0; the response must be nonzero")
-    return FrequencyResponse(x, H, str(path))
+        return mag * np.exp(1j * phase)
+    H = c1 + 1j * c2
+    bad = np.flatnonzero(H == 0)
+    if bad.size:
+        raise DataError(f"{path}, line {lines[bad[0]]}: real = imag = 0; the response must be nonzero")
+    return H
 
 
-def _time_record(path, lines, col0, data) -> TimeRecord:
-    t, u, y = data.T
+def uniform_period(path: Path, lines: list[int], col0: str, t: np.ndarray) -> float:
+    """The period ``Ts`` of a uniform ``t``, refusing (naming the line) a ``t`` off the grid ``t0 + k Ts``."""
     n = t.size
     Ts = (t[-1] - t[0]) / (n - 1)
     if not Ts > 0:
@@ -212,7 +246,7 @@ def _time_record(path, lines, col0, data) -> TimeRecord:
             f"{path}, line {lines[i]}, {col0}: t = {t[i]!r} s is off the uniform grid t0 + k Ts "
             f"(Ts = {Ts:.6g} s, expected {t[0] + Ts * i:.6g} s); t must be uniformly sampled"
         )
-    return TimeRecord(t, u, y, float(Ts), str(path))
+    return float(Ts)
 
 
 def require_points(data: FrequencyResponse | TimeRecord, n_params: int, model: str) -> None:

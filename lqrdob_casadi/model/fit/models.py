@@ -13,7 +13,17 @@ from scipy import stats
 
 from ...modes import FitModel
 
-__all__ = ["CONFIDENCE", "MODELS", "PARAMS", "ModelFit", "intervals", "log_jacobian", "response", "state_space"]
+__all__ = [
+    "CONFIDENCE",
+    "MODELS",
+    "PARAMS",
+    "ModelFit",
+    "information",
+    "intervals",
+    "log_jacobian",
+    "response",
+    "state_space",
+]
 
 PARAMS = {FitModel.TF2: ("K", "a", "b"), FitModel.TF3: ("K", "a", "b", "T")}
 MODELS = tuple(PARAMS)
@@ -105,8 +115,10 @@ def state_space(model: FitModel, theta) -> tuple[np.ndarray, np.ndarray, np.ndar
     return A, np.array([[0.0], [0.0], [1.0 / T]]), np.array([[1.0, 0.0, 0.0]])
 
 
-def intervals(model: FitModel, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[np.ndarray, dict]:
+def intervals(model: FitModel | tuple, theta, J: np.ndarray, residuals: np.ndarray) -> tuple[np.ndarray, dict]:
     """Covariance and 95 % intervals from the Jacobian ``J`` of the residuals at the optimum.
+
+    ``model`` names the parameters (``PARAMS[model]``), or is the tuple of their names (a joint fit's).
 
     ``cov = s^2 (J^T J)^-1`` with ``s^2 = SSR / (n - p)``; the half-width is the Student-t quantile
     ``t_{0.975, n - p}`` times the standard error (for the hundreds of residuals of real data it is
@@ -127,7 +139,8 @@ def intervals(model: FitModel, theta, J: np.ndarray, residuals: np.ndarray) -> t
     Js = J * d
     cov = s2 * (d[:, None] * np.linalg.pinv(np.einsum("ij,ik->jk", Js, Js)) * d[None, :])
     half = stats.t.ppf(0.5 + CONFIDENCE / 2, dof) * np.sqrt(np.maximum(np.diag(cov), 0.0))
-    ci = {name: (float(v - h), float(v + h)) for name, v, h in zip(PARAMS[model], theta, half)}
+    names = model if isinstance(model, tuple) else PARAMS[model]
+    ci = {name: (float(v - h), float(v + h)) for name, v, h in zip(names, theta, half)}
     return cov, ci
 
 

@@ -31,7 +31,7 @@ from ..sampling import zoh
 from .measured import TimeRecord
 from .models import PARAMS, ModelFit, information, intervals, state_space
 
-__all__ = ["arx_start", "fit_time", "simulate", "svf_start", "zoh_modal"]
+__all__ = ["arx_start", "fd_jacobian", "fit_time", "simulate", "svf_start", "zoh_modal"]
 
 
 # Eigenvector matrices worse conditioned than this (near-repeated poles) go to sampling.zoh.
@@ -160,7 +160,7 @@ def svf_start(model: FitModel, data: TimeRecord) -> np.ndarray | None:
     return np.array([k * T / c3, quad[1], quad[2], T])
 
 
-def _jacobian(fun, theta: np.ndarray, *, central: bool = True) -> np.ndarray:
+def fd_jacobian(fun, theta: np.ndarray, *, central: bool = True) -> np.ndarray:
     """Finite differences: forward ones while iterating (half the simulations), central ones for the intervals."""
     h = (1e-6 if central else 1e-7) * np.maximum(np.abs(theta), 1e-8)
     f0 = None if central else fun(theta)
@@ -203,7 +203,7 @@ def fit_time(model: FitModel, data: TimeRecord, theta0=None) -> ModelFit:
     sol = least_squares(
         fun_x,
         to_x(theta0),
-        jac=lambda x: _jacobian(fun_x, x, central=False),
+        jac=lambda x: fd_jacobian(fun_x, x, central=False),
         method="lm",
         x_scale="jac",
         xtol=1e-8,
@@ -213,7 +213,7 @@ def fit_time(model: FitModel, data: TimeRecord, theta0=None) -> ModelFit:
     )
     theta = to_theta(sol.x)
     r = fun(theta) * scale
-    cov, ci = intervals(model, theta, _jacobian(fun, theta) * scale, r)
+    cov, ci = intervals(model, theta, fd_jacobian(fun, theta) * scale, r)
     rms = float(np.sqrt(np.mean(r**2)))
     aic, bic = information(r, len(PARAMS[model]))
     return ModelFit(
