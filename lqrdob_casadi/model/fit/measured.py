@@ -139,7 +139,7 @@ def read_table(path: str | Path, layouts: dict = LAYOUTS) -> tuple[str, tuple, l
     first = next(rows, None)
     if first is None:
         raise DataError(f"{path}: no header row; the file is empty")
-    kind, order = _layout(path, *first, layouts)
+    kind, order = _layout(path, first[0], first[1], layouts)
     cols = layouts[kind]
     header = first[1]
     values, lines = [], []
