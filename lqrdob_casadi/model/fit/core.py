@@ -27,7 +27,7 @@ from .measured import FrequencyResponse, TimeRecord, require_points
 from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, response
 from .time import fit_time, simulate
 
-__all__ = ["CRITERION", "FitCandidate", "FitResult", "FitSummary", "config_text", "fit", "uncertainty"]
+__all__ = ["CRITERION", "FitCandidate", "FitResult", "FitSummary", "config_text", "fit", "sections", "uncertainty"]
 
 CRITERION = "BIC"
 # A time fit whose output error is this fraction of rms y or more has not found the axis.
@@ -286,7 +286,7 @@ def _mat(M) -> str:
     return "[" + ", ".join(_vec(r) for r in np.atleast_2d(M)) + "]"
 
 
-def _sections(text: str) -> dict:
+def sections(text: str) -> dict:
     """The preset's text cut at its ``[section]`` lines (the part before the first under ``""``)."""
     out: dict[str, list[str]] = {"": []}
     key = ""
@@ -310,7 +310,7 @@ def config_text(result: FitResult, *, name: str = "fitted", preset: str = "paper
     f = result.best
     p = f.params
     base = tomllib.loads(preset_text(preset))
-    sec = _sections(preset_text(preset))
+    sec = sections(preset_text(preset))
     D2, E1 = uncertainty(f)
     nx = D2.shape[0]
     Dw = np.zeros(nx)
