@@ -2,6 +2,8 @@
 
 Reads a measured frequency response or time record, fits the axis (docs/fit.md) and prints the
 parameters with their 95 % intervals; ``-o`` writes a config that ``lqrdob design`` takes as it is.
+A two-axis file (``frequency_hz,input,output,...`` or ``t,u1,u2,y1,y2``) gets the coupled tip-tilt
+fit instead, and ``-o`` its tip-tilt config.
 """
 
 from __future__ import annotations
@@ -17,7 +19,11 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
-    p.add_argument("data", help="CSV with a header: frequency_hz,magnitude,phase_deg | frequency_hz,real,imag | t,u,y")
+    p.add_argument(
+        "data",
+        help="CSV with a header: frequency_hz,magnitude,phase_deg | frequency_hz,real,imag | t,u,y; two axes: "
+        "frequency_hz,input,output,magnitude,phase_deg | frequency_hz,input,output,real,imag | t,u1,u2,y1,y2",
+    )
     p.add_argument(
         "--model",
         choices=tuple(m.value for m in FitModel),
@@ -69,7 +75,7 @@ def _finite(v):
 def run(args) -> int:
     from ..errors import DataError, OutputPathError
     from ..model.fit.core import config_text, fit
-    from ..model.fit.measured import read_csv
+    from ..model.fit.measured2 import FrequencyResponse2, TimeRecord2, read_any
     from ._common import check_output_dir, check_output_file
 
     if args.bootstrap < 0:
@@ -80,7 +86,10 @@ def run(args) -> int:
         check_output_file(args.output, "-o")
     if args.plot:
         check_output_dir(args.plot, "--plot")
-    result = fit(read_csv(args.data), model=args.model, bootstrap=args.bootstrap, seed=args.seed)
+    data = read_any(args.data)
+    if isinstance(data, (FrequencyResponse2, TimeRecord2)):
+        return _run_coupled(args, data)
+    result = fit(data, model=args.model, bootstrap=args.bootstrap, seed=args.seed)
     s = to_jsonable(result.summary())
     try:
         if args.output:
@@ -100,4 +109,67 @@ def run(args) -> int:
         for key in ("config", "figures"):
             if key in s:
                 print(f"{key}: {s[key] if key == 'config' else ', '.join(s[key])}")
+    return 0
+
+
+def _report_coupled(s: dict) -> str:
+    lines = [
+        f"{s['data']} data, {s['n_points']} points, two axes: {s['identified']} (95 % intervals: {s['ci_method']})"
+    ]
+    for axis in ("tip", "tilt"):
+        a = s[axis]
+        lines.append(f"{axis}: model {a['model']} (by {s['criterion']})")
+        for k, (lo, hi) in a["ci95"].items():
+            lines.append(f"  {k:2s} = {a[k]:<12.6g} [{lo:.6g}, {hi:.6g}]")
+        rms = a["fit_rms"]
+        if "relative" in rms:
+            lines.append(f"  fit {100 * (1 - rms['relative']):.2f} % (rms output error {rms['output']:.3g} rad)")
+        else:
+            lines.append("  fit rms: " + ", ".join(f"{k} {v:.3g}" for k, v in rms.items()))
+        lines += [f"  note: {n}" for n in a.get("notes", [])]
+    c = s["coupling"]
+    lines.append("coupling: M = [[1, m12], [m21, 1]]")
+    for k in ("m12", "m21"):
+        lo, hi = c["ci95"][k]
+        lines.append(f"  {k} = {c[k]:<12.6g} [{lo:.6g}, {hi:.6g}]")
+    if not s["converged"]:
+        lines.append("  note: the joint least squares stopped at its evaluation limit before its tolerances")
+    return "\n".join(lines)
+
+
+def _run_coupled(args, data) -> int:
+    """The two-axis fit of ``data`` (a ``FrequencyResponse2`` or ``TimeRecord2``): report, ``-o``, ``--plot``."""
+    from ..errors import DataError, OutputPathError
+    from ..model.fit.coupled import fit_coupled
+    from ..model.fit.coupled_config import tip_tilt_config_text
+
+    if args.bootstrap:
+        raise DataError("--bootstrap is for single-axis data; the two-axis fit gives the Jacobian's 95 % intervals")
+    result = fit_coupled(data, model=args.model)
+    s = to_jsonable(result.summary())
+    text = refused = None
+    if args.output:
+        try:
+            text = tip_tilt_config_text(result, name=Path(args.output).stem)
+        except DataError as exc:  # the fit stands: print it, then refuse the config
+            refused = exc
+    try:
+        if text is not None:
+            Path(args.output).write_text(text, encoding="utf-8")
+            s["config"] = str(args.output)
+        if args.plot:
+            from ..model.fit.coupled_plot import plot_coupled
+
+            s["figures"] = [str(p) for p in plot_coupled(result, args.plot)]
+    except OSError as exc:
+        raise OutputPathError(f"cannot write {exc.filename!r}: {exc.strerror}") from None
+    if args.json:
+        print(json.dumps(_finite(s), indent=2, allow_nan=False))
+    else:
+        print(_report_coupled(s))
+        for key in ("config", "figures"):
+            if key in s:
+                print(f"{key}: {s[key] if key == 'config' else ', '.join(s[key])}")
+    if refused is not None:
+        raise refused
     return 0

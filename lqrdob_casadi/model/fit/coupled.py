@@ -36,6 +36,8 @@ from .time import fd_jacobian, simulate
 
 __all__ = ["AxisFit", "CoupledFit", "CoupledSummary", "Coupling", "IDENTIFIED", "fit_coupled"]
 
+START_PASSES = 4  # refits of a time record's axis on its effective input, at most
+START_TOL = 0.01  # ... until m changes by less than this fraction of |m| + 0.01
 IDENTIFIED = "static input coupling only: y_i = G_i(s) (u_i + m_ij u_j); dynamic cross terms are not identified"
 
 
@@ -222,16 +224,28 @@ def _start_frequency(data: FrequencyResponse2, model):
     return sel, m
 
 
+def _coupling(f: ModelFit, data: TimeRecord2, i: int) -> float:
+    """``m_ij`` by linear least squares: what axis ``i``'s model leaves of ``y_i`` against its response to ``u_j``."""
+    z = simulate(f.model, f.theta, data.u[:, 1 - i], data.Ts)
+    rest = data.y[:, i] - simulate(f.model, f.theta, data.u[:, i], data.Ts)
+    zz = float(np.sum(z * z))
+    return float(np.sum(z * rest)) / zz if zz > 0 else 0.0
+
+
 def _start_time(data: TimeRecord2, model):
     sel, m = {}, np.zeros(2)
     for i, name in enumerate(AXES):
-        j = 1 - i
-        first = fit(data.axis(i + 1), model=model).best  # the other input's share taken as noise
-        z = simulate(first.model, first.theta, data.u[:, j], data.Ts)  # axis i's response to u_j
-        rest = data.y[:, i] - simulate(first.model, first.theta, data.u[:, i], data.Ts)
-        zz = float(np.sum(z * z))
-        m[i] = float(np.sum(z * rest)) / zz if zz > 0 else 0.0
-        sel[name] = fit(data.axis(i + 1, data.u[:, i] + m[i] * data.u[:, j]), model=model)
+        # The first pass takes the other input's share as noise, which biases the axis and so m (by 10 %
+        # on the tests' record), and a biased m leaves a share of u_j that a small spurious lag fits: refit
+        # on the effective input until m settles.
+        m[i] = _coupling(fit(data.axis(i + 1), model=model).best, data, i)
+        for _ in range(START_PASSES):
+            sel[name] = fit(data.axis(i + 1, data.u[:, i] + m[i] * data.u[:, 1 - i]), model=model)
+            m_new = _coupling(sel[name].best, data, i)
+            settled = abs(m_new - m[i]) <= START_TOL * (abs(m[i]) + 0.01)
+            m[i] = m_new
+            if settled:
+                break
     return sel, m
 
 

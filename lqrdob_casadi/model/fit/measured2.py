@@ -120,14 +120,14 @@ def _pairs(path: Path, kind: str, cols, order, data: np.ndarray, lines: np.ndarr
         if bad.size:
             i = bad[0]
             raise DataError(
-                f"{path}, line {lines[i]}, column {order[k] + 1} ({cols[k]!r}): {data[i, k]!r}; {cols[k]} must be "
-                "1 or 2 (tip or tilt of the two-axis mirror)"
+                f"{path}, line {lines[i]}, column {order[k] + 1} ({cols[k]!r}): {float(data[i, k])!r}; "
+                f"{cols[k]} must be 1 or 2 (tip or tilt of the two-axis mirror)"
             )
     bad = np.flatnonzero(f <= 0)
     if bad.size:
         i = bad[0]
         raise DataError(
-            f"{path}, line {lines[i]}, column {order[0] + 1} ('frequency_hz'): frequency {f[i]!r} Hz; "
+            f"{path}, line {lines[i]}, column {order[0] + 1} ('frequency_hz'): frequency {float(f[i])!r} Hz; "
             "frequencies must be > 0"
         )
     rows = {}
@@ -144,7 +144,7 @@ def _pairs(path: Path, kind: str, cols, order, data: np.ndarray, lines: np.ndarr
             if rep.size:
                 a, b = idx[rep[0]], idx[rep[0] + 1]
                 raise DataError(
-                    f"{path}, line {lines[b]}, column {order[0] + 1} ('frequency_hz'): frequency {f[b]!r} Hz of "
+                    f"{path}, line {lines[b]}, column {order[0] + 1} ('frequency_hz'): frequency {float(f[b])!r} Hz of "
                     f"input {inp}, output {out} repeats line {lines[a]}; each pair has one line per frequency"
                 )
             rows[out, inp] = idx
@@ -157,7 +157,7 @@ def _pairs(path: Path, kind: str, cols, order, data: np.ndarray, lines: np.ndarr
             if extra:
                 i = extra[0]
                 raise DataError(
-                    f"{path}, line {lines[i]}, column {order[0] + 1} ('frequency_hz'): frequency {f[i]!r} Hz of "
+                    f"{path}, line {lines[i]}, column {order[0] + 1} ('frequency_hz'): frequency {float(f[i])!r} Hz of "
                     f"input {ia}, output {oa} is not measured for input {ib}, output {ob}; all four pairs must "
                     "share one set of frequencies"
                 )
