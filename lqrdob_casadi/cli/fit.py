@@ -114,7 +114,8 @@ def run(args) -> int:
 
 def _report_coupled(s: dict) -> str:
     lines = [
-        f"{s['data']} data, {s['n_points']} points, two axes: {s['identified']} (95 % intervals: {s['ci_method']})"
+        f"{s['data']} data, {s['n_points']} points, two axes: y_i = G_i(s) (u_i + m_ij u_j), static coupling only "
+        f"(95 % intervals: {s['ci_method']})"
     ]
     for axis in ("tip", "tilt"):
         a = s[axis]
