@@ -211,6 +211,12 @@ def run(args) -> int:
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     config = load_config(args)
+    from ..model.tiptilt_config import TipTiltConfig
+
+    if isinstance(config, TipTiltConfig):
+        from . import tiptilt
+
+        return tiptilt.run("analyze", args, config)
     d = design(config)
     target = choose(config, args.controller, knob=args.knob, design=d)
     a = loop_margins(target.axis, target.controller)

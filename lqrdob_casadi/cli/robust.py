@@ -151,6 +151,12 @@ def run(args) -> int:
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before the study: a bad path fails now, not after it
     cfg = load_config(args)
+    from ..model.tiptilt_config import TipTiltConfig
+
+    if isinstance(cfg, TipTiltConfig):
+        from . import tiptilt
+
+        return tiptilt.run("robust", args, cfg)
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out FILE: the CSV whose samples to skip")
     spread = cfg.robustness

@@ -185,6 +185,12 @@ def run(args) -> int:
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
     cfg = load_config(args)
+    from ..model.tiptilt_config import TipTiltConfig
+
+    if isinstance(cfg, TipTiltConfig):
+        from . import tiptilt
+
+        return tiptilt.run("simulate", args, cfg)
     # The comparison is of the paper's family: another controller runs on its own.
     alone = args.no_compare or args.controller != "dob-lqr" or args.knob is not None
     others = {} if alone else _companions(cfg)

@@ -50,13 +50,138 @@ def design_text(s) -> str:
     )
 
 
+def _analysis_json(a) -> dict:
+    """The ``analyze --json`` contract of one controller on the coupled mirror."""
+    out = to_jsonable(a)
+    out["multiloop_disk_margin"]["gain_margin_db"] = out["multiloop_disk_margin"]["gain_margin_db"][1]
+    return out
+
+
+def analysis_text(a) -> list[str]:
+    """A :class:`~lqrdob_casadi.analysis.tiptilt.TipTiltAnalysis` in a few lines."""
+    m = a.multiloop_disk_margin
+    lines = [f"{a.controller}: {'stable' if a.stable else 'UNSTABLE'} (spectral radius {a.spectral_radius:.9f})"]
+    for lm in a.loop_at_a_time:
+        gm = "none" if lm.gain_margin_db is None else f"{lm.gain_margin_db:.2f} dB"
+        lines.append(
+            f"  input {lm.input} (other loop closed): gain margin {gm}, phase margin {lm.phase_margin_deg:.1f} deg, "
+            f"delay margin {lm.delay_margin_samples:.3f} samples, disk alpha {lm.disk_alpha:.3f}"
+        )
+    lines.append(
+        f"  multiloop disk margin: alpha {m.alpha:.3f} (+-{m.gain_margin_db[1]:.2f} dB, +-{m.phase_margin_deg:.1f} deg "
+        f"at both inputs at once; worst at {m.frequency_hz:.4g} Hz); peak sigma_max(S) "
+        f"{a.peak_sigma_sensitivity_db:.2f} dB"
+    )
+    lines.append(
+        "  cross-axis (axis-2 disturbance on axis 1 / on axis 2; and 1 on 2): "
+        + ", ".join(f"{c.frequency_hz:g} Hz {c.db_12:.1f}/{c.db_21:.1f} dB" for c in a.cross_axis)
+    )
+    if a.jitter is not None:
+        j = a.jitter
+        lines.append(
+            f"  jitter: tip {j.per_axis_rad[0] * 1e6:.4g}, tilt {j.per_axis_rad[1] * 1e6:.4g}, "
+            f"line of sight {j.vector_sum_rad * 1e6:.4g} urad rms"
+        )
+    return lines
+
+
+def _analyze(args, cfg, d) -> int:
+    from ..analysis.tiptilt import analyze_tip_tilt
+
+    lines_hz = _lines_of(args, cfg)
+    a = analyze_tip_tilt(cfg.plant, d.controller, scenario=cfg.scenario, lines_hz=lines_hz)
+    out = {"name": cfg.name, **_analysis_json(a)}
+    text = analysis_text(a)
+    if getattr(args, "compare", False) or getattr(args, "plot", None):
+        from ..analysis.tiptilt_compare import compare_tip_tilt
+
+        c = compare_tip_tilt(cfg, lines_hz=lines_hz, sweep=SWEEP if args.plot else None)
+        out["comparison"] = {
+            "targets": c.targets,
+            "critical_coupling": c.critical_coupling,
+            "rows": [
+                {"name": r.name, "meets_targets": r.meets_targets, "step_cross_talk": r.step_cross_talk,
+                 **_analysis_json(r.analysis)}
+                for r in c.rows
+            ],
+        }  # fmt: skip
+        text += ["", "against two one-axis DOB-LQRs on the coupled mirror:", *analysis_text(c.rows[1].analysis)]
+        text.append(
+            "  the pair misses the targets from m = "
+            + ", ".join(
+                f"{v:.4g} ({k})" if v is not None else f"none below 0.9 ({k})" for k, v in c.critical_coupling.items()
+            )
+        )
+        if args.plot:
+            from ..analysis.plots.tiptilt import plot_coupling_sweep
+
+            out["figures"] = [str(p) for p in plot_coupling_sweep(c, args.plot)]
+            text.append("figures: " + ", ".join(out["figures"]))
+    print(json.dumps(out, indent=2) if args.json else "\n".join(text))
+    return 0
+
+
+SWEEP = tuple(np.round(np.linspace(0.0, 0.5, 11), 3))  # the couplings of the figure
+
+
+def _lines_of(args, cfg) -> tuple[float, ...]:
+    from .analyze import DEFAULT_LINES_HZ, _lines
+
+    if getattr(args, "lines", None):
+        return _lines(args.lines)
+    spec = cfg.scenario.d if cfg.scenario is not None else None
+    lines = getattr(spec, "lines", None)
+    return tuple(float(f) for f, _ in lines) if lines else DEFAULT_LINES_HZ
+
+
+def _simulate(args, cfg, d) -> int:
+    from ..analysis.tiptilt_compare import pair_of
+    from ..analysis.tiptilt_sim import step_cross_talk
+
+    rows = {c.name: step_cross_talk(cfg.plant, c) for c in (d.controller, pair_of(cfg))}
+    if args.json:
+        print(json.dumps({"name": cfg.name, "step_cross_talk": rows}, indent=2))
+        return 0
+    print(f"{cfg.name}: a unit step on one axis's reference, 2 s; the other axis's largest excursion")
+    for name, r in rows.items():
+        print(
+            f"  {name}: "
+            + "; ".join(f"r{x['driven']}: final {x['final']:.4g}, other axis {x['cross_talk']:.3g} of it" for x in r)
+        )
+    return 0
+
+
+def _robust(args, cfg, d) -> int:
+    from ..analysis.tiptilt_robust import coupling_study
+
+    n = args.samples if args.samples is not None else cfg.robustness.samples
+    seed = args.seed if args.seed is not None else cfg.robustness.seed
+    rep = coupling_study(cfg, d, samples=n, seed=seed)
+    if args.json:
+        print(json.dumps(to_jsonable(rep), indent=2))
+        return 0
+    print(f"{cfg.name}: {rep.samples} couplings, m12 and m21 each +-{rep.spread:g} about the model's (seed {rep.seed})")
+    for r in rep.rows:
+        print(
+            f"  {r.name}: stable {r.stable_fraction:.1%}, targets met {r.targets_met_fraction:.1%}, "
+            f"multiloop alpha min {r.alpha_min:.3f}, median {r.alpha_median:.3f}"
+        )
+    return 0
+
+
 def run(command: str, args, cfg) -> int:
     """``lqrdob COMMAND`` on the tip-tilt config ``cfg``."""
     from ..design.tiptilt import summary
+    from ..errors import ConfigError
 
+    if getattr(args, "controller", "dob-lqr") != "dob-lqr" or getattr(args, "knob", None) is not None:
+        raise ConfigError(
+            f"--controller {args.controller}: a tip-tilt config runs the two-axis DOB-LQR (and, for comparison, "
+            "two one-axis DOB-LQRs); the other families are one-axis"
+        )
     d = _design(cfg)
     if command == "design":
         s = summary(d)
         print(json.dumps(to_jsonable(s), indent=2) if args.json else design_text(s))
         return 0
-    raise NotImplementedError(command)
+    return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, d)
