@@ -14,10 +14,11 @@ from lqrdob_casadi.controllers.doblqr import closed_loop_matrix
 from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.design.tiptilt import design_tip_tilt
-from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError, ModelError, SampledLoopUnstableError
+from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError, ModelError
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
 
 PRESET = tip_tilt_preset_text("tip-tilt")
+_TILT_END = "b = 1151.2\nD2 = [0.01, 0.01]\nE1 = [0.01, 0.01]\nDw = [0.01, 0.01]\n\n[reference]"
 
 
 def _config(coupling="[[1.0, 0.05], [0.05, 1.0]]", uncertainty=0.01, extra=""):
@@ -108,7 +109,7 @@ def test_delay_reaches_the_two_axis_step_and_its_certificate():
     text = PRESET.replace("u_max = 5.0 ", "delay = 1\nu_max = 5.0 ")
     d = design_tip_tilt(parse_any(tomllib.loads(text)))
     assert d.controller.delay == 1 and d.controller.ns == 4 + 3 * 2
-    Ac, Bc, Cc, Dc = d.controller.state_space()
+    _, _, Cc, Dc = d.controller.state_space()
     assert np.array_equal(Cc[:, -2:], np.eye(2)) and not Dc.any()
     assert d.certified and cfg.loop.delay == 0
 
@@ -141,7 +142,7 @@ def test_the_loop_certificates_fail_for_an_unstable_loop(coupled):
         (("coupling = [[1.0, 0.05], [0.05, 1.0]]", "coupling = [1.0, 0.05]"), ModelError, "coupling"),
         (("coupling_uncertainty = 0.01", "coupling_uncertainty = -1"), ModelError, "coupling_uncertainty"),
         (("[axis.tilt]", "[axis.tolt]"), ConfigError, "tolt"),
-        (("b = 1151.2\nD2 = [0.01, 0.01]\nE1 = [0.01, 0.01]\nDw = [0.01, 0.01]\n\n[reference]", "b = 1151.2\nD2 = [0.01, 0.01]\nE1 = [0.01, 0.01]\nDw = [0.01, 0.01]\nQ = 1\n\n[reference]"), ConfigError, "tilt axis"),
+        ((_TILT_END, _TILT_END.replace("\n\n[reference]", "\nQ = 1\n\n[reference]")), ConfigError, "tilt axis"),
         (("coupling = 0.05   ", "coupling = -0.05   "), ConfigError, "[robustness] coupling"),
     ],
 )

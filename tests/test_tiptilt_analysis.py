@@ -1,0 +1,105 @@
+"""The two-axis analysis, simulation, comparison and CLI: against the one-axis analysis and simulator of a
+decoupled mirror (second methods), and the issue's JSON contract."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, meets_targets
+from lqrdob_casadi.analysis.tiptilt_compare import coupling_of, critical_coupling, pair_of
+from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt, step_cross_talk
+from lqrdob_casadi.cli import main
+from lqrdob_casadi.design.pipeline import design
+from lqrdob_casadi.design.tiptilt import design_tip_tilt
+from lqrdob_casadi.design.tiptilt_targets import targets_of
+from lqrdob_casadi.model.scenario import Scenario, Step, Zero
+from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
+
+PRESET = tip_tilt_preset_text("tip-tilt")
+
+
+@pytest.fixture(scope="module")
+def decoupled():
+    text = PRESET.replace("coupling = [[1.0, 0.05], [0.05, 1.0]]", "coupling = [[1.0, 0.0], [0.0, 1.0]]")
+    cfg = parse_any(tomllib.loads(text.replace("coupling_uncertainty = 0.01", "coupling_uncertainty = 0.0")))
+    return cfg, design_tip_tilt(cfg), design(cfg.tip)
+
+
+def test_jitter_of_a_decoupled_mirror_is_the_one_axis_prediction_per_axis(decoupled):
+    cfg, d, one = decoupled
+    a = analyze_tip_tilt(cfg.plant, d.controller, scenario=cfg.scenario)
+    ref = predict_jitter(shared_input_loop(cfg.tip.axis, one.controller), cfg.tip.scenario).residual_rms
+    assert a.jitter.per_axis_rad == pytest.approx((ref, ref), rel=1e-6)
+    assert a.jitter.vector_sum_rad == pytest.approx(np.sqrt(2) * ref, rel=1e-6)
+    assert all(c.db_12 <= -299 and c.db_21 <= -299 for c in a.cross_axis)  # no path: the clamp
+
+
+def test_two_axis_run_of_a_decoupled_mirror_is_the_one_axis_simulators(decoupled):
+    # Second method: the one-axis simulator (RK4 between samples) on the tip axis alone.
+    cfg, d, one = decoupled
+    n = 2001
+    r = np.zeros((n, 2))
+    r[:, 0] = 1.0
+    run = simulate_tip_tilt(cfg.plant, d.controller, r)
+    sc = Scenario(
+        duration=(n - 1) * cfg.loop.Ts, r=Step(1.0), d=Zero(), w=(Zero(),), F=Zero(), noise_std=(), noise_seed=0,
+        x0=(0.0, 0.0), delay=0,
+    )  # fmt: skip
+    ref = simulate(cfg.tip.axis, one.controller, sc)
+    assert np.abs(run.z[:, 0] - ref.z).max() < 1e-9 * np.abs(ref.z).max()
+    assert np.abs(run.z[:, 1]).max() < 1e-30  # rounding of the decoupled gains only
+
+
+def test_the_coupled_two_axis_design_leaks_less_than_the_one_axis_pair():
+    cfg = load_preset_any("tip-tilt")
+    d = design_tip_tilt(cfg)
+    two, pair = (step_cross_talk(cfg.plant, c)[0]["cross_talk"] for c in (d.controller, pair_of(cfg)))
+    assert 0 < two < pair
+
+
+def test_the_critical_coupling_separates_meeting_from_missing_the_targets():
+    cfg = load_preset_any("tip-tilt")
+    pair = pair_of(cfg)
+    targets = targets_of(cfg)
+    m = critical_coupling(cfg, pair, "symmetric")
+    assert m is not None and 0 < m < 0.9
+    assert meets_targets(cfg.plant.with_coupling(coupling_of("symmetric", 0.9 * m)), pair, targets)
+    assert not meets_targets(cfg.plant.with_coupling(coupling_of("symmetric", 1.1 * m)), pair, targets)
+
+
+def test_analyze_json_gives_the_contract(capsys):
+    assert main(["analyze", "--preset", "tip-tilt", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [m["input"] for m in out["loop_at_a_time"]] == [1, 2]
+    for m in out["loop_at_a_time"]:
+        assert set(m) == {"input", "gain_margin_db", "phase_margin_deg", "delay_margin_samples", "disk_alpha"}
+        assert m["disk_alpha"] >= out["multiloop_disk_margin"]["alpha"] - 1e-12
+    assert {"alpha", "gain_margin_db", "phase_margin_deg"} <= set(out["multiloop_disk_margin"])
+    assert isinstance(out["multiloop_disk_margin"]["gain_margin_db"], float)
+    assert isinstance(out["peak_sigma_sensitivity_db"], float)
+    assert [c["frequency_hz"] for c in out["cross_axis"]] == [3.0, 29.0, 52.0]  # the scenario's lines
+    assert set(out["cross_axis"][0]) == {"frequency_hz", "db_12", "db_21"}
+    assert out["jitter"]["vector_sum_rad"] == pytest.approx(np.hypot(*out["jitter"]["per_axis_rad"]))
+
+
+def test_design_json_certifies_and_one_axis_commands_refuse_a_tip_tilt_config(capsys):
+    assert main(["design", "--preset", "tip-tilt", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["certified"] is True
+    assert main(["jitter", "--preset", "tip-tilt"]) != 0
+    assert "tip-tilt config" in capsys.readouterr().err
+    assert main(["analyze", "--preset", "tip-tilt", "--controller", "pid"]) != 0
+    assert "--controller pid" in capsys.readouterr().err
+
+
+def test_robust_draws_the_couplings_spread(capsys):
+    assert main(["robust", "--preset", "tip-tilt", "--samples", "8", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["samples"] == 8 and out["spread"] == 0.05
+    assert [r["name"] for r in out["rows"]] == ["DOB-LQR (two-axis)", "two one-axis DOB-LQRs"]
+    assert all(0 <= r["targets_met_fraction"] <= r["stable_fraction"] <= 1 for r in out["rows"])
