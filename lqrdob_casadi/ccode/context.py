@@ -33,8 +33,10 @@ _UNITS = {"position": "rad", "speed": "rad/s", "lag": "V"}
 
 
 def state_units(axis) -> tuple[list[str | None], str | None]:
-    """Units of ``x`` and of ``u`` where the axis's state names tell them (None: the model's units)."""
-    units = [_UNITS.get(n) for n in axis.state_names]
+    """Units of ``x`` and of ``u`` where the axis's state names tell them (None: the model's units).
+
+    A tip-tilt plant names its states ``tip.position`` ...: the unit is the one-axis name's."""
+    units = [_UNITS.get(n.rsplit(".", 1)[-1]) for n in axis.state_names]
     return units, ("V" if all(u is not None for u in units) else None)
 
 
@@ -107,10 +109,29 @@ def reference_range(target: Target) -> np.ndarray:
     return total * r_max
 
 
+def _config_x_max(config):
+    """``[loop] x_max`` of the config: a tip-tilt config's ``[loop]`` is read per axis, so both axes' side by side."""
+    axes = getattr(config, "axes", None)
+    if axes is None:
+        return config.loop.x_max
+    given = [a.loop.x_max for a in axes]
+    return None if any(g is None for g in given) else [v for g in given for v in g]
+
+
+def _r_unit(axis, x_units, nu: int):
+    """The unit of ``r`` (that of ``C1 x``) when each row of ``C1`` picks one state of the same unit."""
+    C1 = np.asarray(axis.C1, float)
+    if nu == 1:
+        return x_units[0] if (C1[0, 0] == 1.0 and np.count_nonzero(C1) == 1) else None
+    picked = [int(np.flatnonzero(row)[0]) for row in C1 if np.count_nonzero(row) == 1 and row.max() == 1.0]
+    units = {x_units[j] for j in picked}
+    return units.pop() if len(picked) == C1.shape[0] and len(units) == 1 else None
+
+
 def _x_bounds(target: Target, options: CodegenOptions) -> list[float]:
     """The plausibility bound on each ``|x_i|``: the option, the config's ``[loop] x_max``, or the default."""
     nx = int(target.controller.nx)
-    given = options.x_max if options.x_max is not None else target.config.loop.x_max
+    given = options.x_max if options.x_max is not None else _config_x_max(target.config)
     if given is not None:
         if len(given) != nx:
             raise ConfigError(f"x_max must have {nx} entries, one per state; got {len(given)}")
@@ -151,6 +172,8 @@ def _rearm(ctrl, lit) -> dict | None:
     if start is None:
         return None
     g, L = start
+    if np.ndim(g) == 2:  # nu inputs: a row of literals per input
+        return {"g": [[lit(float(v)) for v in row] for row in g], "L": [[lit(float(v)) for v in row] for row in L]}
     return {"g": [lit(float(v)) for v in g], "L": [lit(float(v)) for v in L]}
 
 
@@ -178,7 +201,10 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
     if options.params and values is None:
         target.step(parametric=True)  # raises: only a layout can be retuned
     x_units, u_unit = state_units(axis)
-    r_unit = x_units[0] if (axis.C1[0, 0] == 1.0 and np.count_nonzero(axis.C1) == 1) else None
+    nu = target.nu
+    if nu > 2 and options.params:
+        raise CodegenError(f"--params with {nu} inputs: the bumpless re-arm is written for at most 2 inputs")
+    r_unit = _r_unit(axis, x_units, nu)
     x_max = _x_bounds(target, options)
     _recovery_bound(step, values, float(options.input_max), real, x_max)
 
@@ -199,6 +225,11 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         else "u       = u_raw                                (no actuator limit)"
     )
     ins, outs = core.inputs, core.outputs
+    # The signatures' r, u and u_applied: scalars for one input (the one-axis API), arrays for nu.
+    arr = f"{P}_NU"
+    r_arg = f"{p}_real r" if nu == 1 else f"const {p}_real r[{arr}]"
+    u_arg = f"{p}_real *u" if nu == 1 else f"{p}_real u[{arr}]"
+    ua_arg = f"{p}_real u_applied" if nu == 1 else f"const {p}_real u_applied[{arr}]"
     return {
         "format": 3,
         "name": target.name,
@@ -218,6 +249,10 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "params": bool(options.params),
         "delay": int(ctrl.delay),
         "nx": nx,
+        "nu": nu,
+        "r_arg": r_arg,
+        "u_arg": u_arg,
+        "ua_arg": ua_arg,
         "ns": int(ctrl.ns),
         "np": 0 if values is None else int(values.size),
         "Ts": c_literal(ctrl.Ts, real),

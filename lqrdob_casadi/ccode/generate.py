@@ -104,8 +104,14 @@ def core_function(target, options: CodegenOptions) -> ca.Function:
 
 
 def design_hash(ctx: dict) -> str:
-    """sha256 over the context (the numbers as ``float.hex`` and as written, the switches, the names)."""
-    doc = {k: v for k, v in ctx.items() if k not in ("design_hash", "version", "casadi_version")}
+    """sha256 over the context (the numbers as ``float.hex`` and as written, the switches, the names).
+
+    ``r_arg``, ``u_arg`` and ``ua_arg`` follow from ``nu`` and the prefix; ``nu = 1`` is left out, so a
+    one-input step hashes as it did before the context knew ``nu``."""
+    skip = {"design_hash", "version", "casadi_version", "r_arg", "u_arg", "ua_arg"}
+    if ctx.get("nu", 1) == 1:
+        skip.add("nu")
+    doc = {k: v for k, v in ctx.items() if k not in skip}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode("ascii")).hexdigest()
 
 

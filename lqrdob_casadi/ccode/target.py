@@ -21,8 +21,10 @@ from ..controllers.base import Controller
 from ..errors import CodegenError, ConfigError
 from ..model.axis import Axis
 from ..model.config import Config
+from ..model.tiptilt import TipTilt
+from ..model.tiptilt_config import TipTiltConfig
 
-__all__ = ["StateEntry", "Target", "as_target", "target_of", "u_limit"]
+__all__ = ["StateEntry", "Target", "as_target", "target_of", "target_of_tip_tilt", "u_limit"]
 
 
 @dataclass(frozen=True)
@@ -55,11 +57,12 @@ class Target:
         The config's name (banner, vectors).
     family : str
         ``"DOB-LQR"``, ``"PID"``, ``"ADRC"`` or ``"LQG"``.
-    axis : Axis
-        The plant (state names and units; the simulator of the golden vectors).
+    axis : Axis or TipTilt
+        The plant (state names and units; the simulator of the golden vectors): a
+        :class:`~lqrdob_casadi.model.tiptilt.TipTilt` for the two-axis step (``nu = 2``).
     controller : DobLqr or Controller
         What the simulator runs with the generated step.
-    config : Config
+    config : Config or TipTiltConfig
         The scenario of the golden vectors.
     source : str
         Where the step is defined, for the banner.
@@ -79,9 +82,9 @@ class Target:
 
     name: str
     family: str
-    axis: Axis
+    axis: Axis | TipTilt
     controller: Controller
-    config: Config
+    config: Config | TipTiltConfig
     source: str
     state: tuple[StateEntry, ...]
     law: tuple[str, ...]
@@ -90,6 +93,11 @@ class Target:
     knob: float | None = None
     knob_name: str = ""
     tuned_by: str = ""  # how a knob not given was chosen: "jitter" (the spectrum) or "margins" (none)
+
+    @property
+    def nu(self) -> int:
+        """Inputs of the step: 1, or 2 for both axes of a tip-tilt mirror (``r``, ``u`` of ``nu`` entries)."""
+        return int(getattr(self.controller, "nu", 1))
 
     @property
     def parametric(self) -> bool:
@@ -112,11 +120,14 @@ class Target:
 
 def as_target(obj) -> Target:
     """``obj`` as a :class:`Target`: a Target, a :class:`~lqrdob_casadi.tuning.select.Choice` (any
-    family), or a :class:`~lqrdob_casadi.design.pipeline.Design` (the DOB-LQR as designed)."""
+    family), a :class:`~lqrdob_casadi.design.pipeline.Design` (the DOB-LQR as designed) or a
+    :class:`~lqrdob_casadi.design.tiptilt.TipTiltDesign` (both axes in one step)."""
     if isinstance(obj, Target):
         return obj
     if isinstance(obj, Controller):
         raise CodegenError("a controller needs its config: use ccode.target.target_of(config, controller)")
+    if isinstance(obj.config, TipTiltConfig):
+        return target_of_tip_tilt(obj)
     return target_of(obj.config, obj.controller, tuned_by=getattr(obj, "tuned_by", ""))
 
 
@@ -144,6 +155,30 @@ def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:
         knob=controller.knob,
         knob_name=controller.knob_name if controller.knob is not None else "",  # as designed: no knob
         tuned_by=tuned_by,
+    )
+
+
+def target_of_tip_tilt(design) -> Target:
+    """The generator's view of a two-axis design (duck-typed: ``.config`` a TipTiltConfig, ``.controller``
+    its DOB-LQR with ``nu = 2``): one step for both axes, ``x`` the plant's ``nx`` states, ``r`` and ``u``
+    one entry per axis (tip, tilt), in rad and V as the one-axis paper preset."""
+    config, ctrl = design.config, design.controller
+    if not isinstance(config, TipTiltConfig):
+        raise CodegenError(f"target_of_tip_tilt needs a tip-tilt design; got a config of {type(config).__name__}")
+    if getattr(ctrl, "nu", 1) != config.plant.nu or ctrl.parameters() is None:
+        raise CodegenError("a two-axis target is the DOB-LQR of both axes (nu = 2); got another controller")
+    doc = ctrl.c_doc()
+    return Target(
+        name=config.name,
+        family=ctrl.family.label,
+        axis=config.plant,
+        controller=ctrl,
+        config=config,
+        source=_source(ctrl),
+        state=tuple(StateEntry(*e) for e in doc.state),
+        law=doc.law,
+        constants=doc.constants,
+        notes=(*doc.notes, "Both axes in one step: r, u, d_hat, u_raw hold (tip, tilt); each u saturates alone."),
     )
 
 
