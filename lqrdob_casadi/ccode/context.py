@@ -93,7 +93,8 @@ def reference_range(target: Target) -> np.ndarray:
     from .vectors import scenario_of
 
     ref, Ts = target.config.ref, float(target.controller.Ts)
-    Phi_r, Gam_r = zoh(np.asarray(ref.Ar, float), np.asarray(ref.Br, float).reshape(-1, 1), Ts)
+    Ar = np.asarray(ref.Ar, float)
+    Phi_r, Gam_r = zoh(Ar, np.asarray(ref.Br, float).reshape(Ar.shape[0], -1), Ts)  # a column per input
     sc = scenario_of(target)
     t = np.arange(0.0, sc.duration + Ts / 2, Ts)
     r_max = max(1.0, float(np.max(np.abs(sc.r(t)))))

@@ -1,4 +1,5 @@
 {% from "_macros.in" import banner with context %}
+{% set ix = [] %}{% for j in range(nu) %}{% set _ = ix.append("[" ~ j ~ "]" if nu > 1 else "") %}{% endfor %}
 {{ banner(fname) }}
 #include "{{ p }}.h"
 
@@ -68,9 +69,17 @@ static void {{ p }}_rest({{ p }}_state *s)
     for (i = 0; i < {{ P }}_NS; ++i) {
         s->s[i] = ({{ p }}_real)0;
     }
+{% if nu > 1 %}
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        s->u[i] = ({{ p }}_real)0;
+        s->d_hat[i] = ({{ p }}_real)0;
+        s->u_raw[i] = ({{ p }}_real)0;
+    }
+{% else %}
     s->u = ({{ p }}_real)0;
     s->d_hat = ({{ p }}_real)0;
     s->u_raw = ({{ p }}_real)0;
+{% endif %}
 }
 
 /* v limited to [-lim, lim] by comparison; a NaN lim (refused before it gets here) would leave v. */
@@ -90,7 +99,7 @@ static {{ p }}_real {{ p }}_clamp({{ p }}_real v, {{ p }}_real lim)
 /* A rejected sample: the held output (limited to the u_max in force now), or the safe output once
    the leaky bucket is full. Each rejection adds {{ P }}_FAULT_UP; the bucket never exceeds
    {{ P }}_FAULT_LIMIT, a multiple of it, so the sum cannot wrap. */
-static uint32_t {{ p }}_reject({{ p }}_state *s, {{ p }}_real *u, uint32_t flag, {{ p }}_real u_lim)
+static uint32_t {{ p }}_reject({{ p }}_state *s, {{ u_arg }}, uint32_t flag, {{ p }}_real u_lim)
 {
     uint32_t flags = flag;
     s->n_rejected++;
@@ -100,12 +109,22 @@ static uint32_t {{ p }}_reject({{ p }}_state *s, {{ p }}_real *u, uint32_t flag,
     if (s->fault_level >= {{ P }}_FAULT_LIMIT) {
         flags |= {{ P }}_FLAG_FAULT;
         s->armed = 0u; /* latched: only {{ p }}_init or {{ p }}_rearm write {{ P }}_ARMED back */
-        s->u = {{ P }}_SAFE_OUTPUT;
+{% for j in ix %}
+        s->u{{ j }} = {{ P }}_SAFE_OUTPUT;
+{% endfor %}
     } else {
-        s->u = {{ p }}_clamp(s->u, u_lim);
+{% for j in ix %}
+        s->u{{ j }} = {{ p }}_clamp(s->u{{ j }}, u_lim);
+{% endfor %}
     }
     s->flags = flags;
+{% if nu > 1 %}
+{% for j in ix %}
+    u{{ j }} = s->u{{ j }};
+{% endfor %}
+{% else %}
     *u = s->u;
+{% endif %}
     return flags;
 }
 
@@ -151,7 +170,9 @@ static int {{ p }}_params_check(const {{ p }}_params *src)
     return status;
 }
 {% endif %}
-{% if rearm %}
+{% if rearm and nu > 1 %}
+{% include "_rearm_nu.in" %}
+{% elif rearm %}
 
 {% if params %}
 int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
@@ -312,7 +333,7 @@ int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src)
 }
 {% if rearm %}
 
-int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }})
 {
     const volatile uint32_t *active = &bank->active;
     uint32_t k = *active;
@@ -322,9 +343,9 @@ int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const 
 {% endif %}
 
 {% if params %}
-uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }})
 {% else %}
-uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }})
 {% endif %}
 {
     {{ p }}_result res;
@@ -338,8 +359,10 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
 
     if (s->armed != {{ P }}_ARMED) { /* latched, or a state never initialised: the safe output */
         s->flags = {{ P }}_FLAG_FAULT;
-        s->u = {{ P }}_SAFE_OUTPUT;
-        *u = {{ P }}_SAFE_OUTPUT;
+{% for j in ix %}
+        s->u{{ j }} = {{ P }}_SAFE_OUTPUT;
+        {{ "*u" if nu == 1 else "u" ~ j }} = {{ P }}_SAFE_OUTPUT;
+{% endfor %}
         flags = {{ P }}_FLAG_FAULT;
 {% if params %}
     } else if (!((prm->u_max > ({{ p }}_real)0) && (prm->u_max >= {{ safe_abs }}))) { /* NaN, 0, negative: the limit would act wrongly */
@@ -347,7 +370,9 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
 {% endif %}
     } else {
         /* Each input on its own (a sum could overflow where every input is plausible). */
-        ok = {{ p }}_in_range(r, {{ P }}_INPUT_MAX);
+{% for j in ix %}
+        ok = {{ "(ok != 0) ? " if not loop.first }}{{ p }}_in_range(r{{ j }}, {{ P }}_INPUT_MAX){{ " : 0" if not loop.first }};
+{% endfor %}
 {% for v in x %}
         ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_X_MAX_{{ v.macro }}) : 0;
 {% endfor %}
@@ -397,23 +422,29 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
                 /* The state that overflowed means nothing any more: restart from rest, from which a
                    plausible sample cannot overflow, so the next one is accepted. */
                 {{ p }}_rest(s);
-                s->u = {{ P }}_SAFE_OUTPUT;
+{% for j in ix %}
+                s->u{{ j }} = {{ P }}_SAFE_OUTPUT;
+{% endfor %}
                 flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_RESULT, {{ u_lim }});
             } else {
 {% if u_max is not none or params %}
-                if (res.u != res.u_raw) {
+                if ({% for j in ix %}{{ " || " if not loop.first }}{{ "(" if nu > 1 }}res.u{{ j }} != res.u_raw{{ j }}{{ ")" if nu > 1 }}{% endfor %}) {
                     flags = {{ P }}_FLAG_SATURATED;
                 }
 {% endif %}
 {% for j in range(ns) %}
                 s->s[{{ j }}] = res.s_next[{{ j }}];
 {% endfor %}
-                s->u = res.u;
-                s->d_hat = res.d_hat;
-                s->u_raw = res.u_raw;
+{% for j in ix %}
+                s->u{{ j }} = res.u{{ j }};
+                s->d_hat{{ j }} = res.d_hat{{ j }};
+                s->u_raw{{ j }} = res.u_raw{{ j }};
+{% endfor %}
                 s->fault_level = (s->fault_level > {{ P }}_FAULT_DOWN) ? (s->fault_level - {{ P }}_FAULT_DOWN) : 0u;
                 s->flags = flags;
-                *u = res.u;
+{% for j in ix %}
+                {{ "*u" if nu == 1 else "u" ~ j }} = res.u{{ j }};
+{% endfor %}
             }
         }
     }
@@ -421,12 +452,12 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
 }
 {% if params %}
 
-uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }})
 {
     return {{ p }}_step_params(s, &{{ p }}_params_default, x, r, u);
 }
 
-uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u)
+uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }})
 {
     /* The index is read once, here: the whole sample then uses that one set, whatever a publisher does. */
     const volatile uint32_t *active = &bank->active;
@@ -435,7 +466,17 @@ uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, co
 }
 {% endif %}
 
+{% if nu > 1 %}
+void {{ p }}_d_hat(const {{ p }}_state *s, {{ p }}_real d_hat[{{ P }}_NU])
+{
+    int i;
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        d_hat[i] = s->d_hat[i];
+    }
+}
+{% else %}
 {{ p }}_real {{ p }}_d_hat(const {{ p }}_state *s)
 {
     return s->d_hat;
 }
+{% endif %}

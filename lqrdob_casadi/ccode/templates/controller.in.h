@@ -66,6 +66,9 @@ extern "C" {
 typedef {{ real }} {{ p }}_real;
 
 #define {{ P }}_NX {{ nx }} /* plant states fed to the step, x[{{ P }}_X_*] */
+{% if nu > 1 %}
+#define {{ P }}_NU {{ nu }} /* inputs, one per axis (0 tip, 1 tilt): r[i], u[i], d_hat[i], u_raw[i]; each u[i] is limited on its own */
+{% endif %}
 {% for v in x %}
 #define {{ P }}_X_{{ v.macro }} {{ v.index }} /* {{ v.name }}, {{ unit(v.unit, "units of the model") }} */
 {% endfor %}
@@ -107,9 +110,10 @@ typedef {{ real }} {{ p }}_real;
 /* The controller's state. Owned by the caller; set by {{ p }}_init, written only by the step. */
 typedef struct {
     {{ p }}_real s[{{ P }}_NS]; /* s[{{ P }}_S_*]: {% for r in state %}{{ r.symbol }}{{ ", " if not loop.last }}{% endfor %} */
-    {{ p }}_real u; /* last safe output, {{ unit(u_unit, "units of u") }}: the control of the last accepted sample (0 after init) */
-    {{ p }}_real d_hat; /* disturbance estimate of the last accepted sample, {{ unit(u_unit, "units of u") }} */
-    {{ p }}_real u_raw; /* control before the actuator limit, last accepted sample */
+{% set nu_ = "[" ~ P ~ "_NU]" if nu > 1 else "" %}
+    {{ p }}_real u{{ nu_ }}; /* last safe output, {{ unit(u_unit, "units of u") }}: the control of the last accepted sample (0 after init) */
+    {{ p }}_real d_hat{{ nu_ }}; /* disturbance estimate of the last accepted sample, {{ unit(u_unit, "units of u") }} */
+    {{ p }}_real u_raw{{ nu_ }}; /* control before the actuator limit, last accepted sample */
     uint32_t n_rejected; /* samples rejected since init (wraps around) */
     uint32_t fault_level; /* leaky bucket: +{{ P }}_FAULT_UP a rejection, -{{ P }}_FAULT_DOWN an accepted sample */
     uint32_t flags; /* return value of the last {{ p }}_step (informational) */
@@ -143,7 +147,7 @@ extern const {{ p }}_params {{ p }}_params_default;
 int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
 
 /* {{ p }}_step with the numbers in *prm (set through {{ p }}_params_set; not written during the call). */
-uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
+uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }});
 
 /*
  * Retuning a running loop: two parameter sets and the index of the one the step uses.
@@ -169,7 +173,7 @@ typedef struct {
 
 void {{ p }}_params_bank_init({{ p }}_params_bank *bank);
 int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src); /* {{ P }}_PARAMS_OK or error; on error nothing changes */
-uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real r, {{ p }}_real *u);
+uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }});
 {% endif %}
 
 /* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */
@@ -181,10 +185,10 @@ void {{ p }}_init({{ p }}_state *s);
  * that holds the plant at x under u_applied (d_hat = -Gamma'(Phi - I) x / Gamma'Gamma - u_applied, the true d
  * at rest){{ "; with a delay u_prev = u_applied" if delay }}. Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT
  * (an x[i] beyond its {{ P }}_X_MAX_* or not finite, u_applied not finite) and leaves *s as it was. */
-int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
 {% if params %}
-int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
-int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
 {% endif %}
 {% else %}
 /* Clears a latched fault: the {{ family }} step restarts at rest (as {{ p }}_init; no bumpless start for it).
@@ -195,6 +199,16 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
 /* 1 while the fault is latched (s->armed is not {{ P }}_ARMED), else 0. */
 int {{ p }}_faulted(const {{ p }}_state *s);
 
+{% if nu > 1 %}
+/* One sample of both axes: reads x (the measured plant state, x[{{ P }}_X_*]) and r[{{ P }}_NU] (each axis's
+ * reference, {{ unit(r_unit, "units of C1 x") }}), writes each axis's control ({{ unit(u_unit, "units of u") }}) to u[{{ P }}_NU]
+ * and returns 0 or a combination of the {{ P }}_FLAG_* bits: a rejection holds both outputs, and
+ * {{ P }}_FLAG_SATURATED says that at least one u[i] was limited. s, x, r and u must be valid. */
+uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }});
+
+/* The disturbance estimates d_hat[{{ P }}_NU] (input-referred, {{ unit(u_unit, "units of u") }}) of the last accepted sample. */
+void {{ p }}_d_hat(const {{ p }}_state *s, {{ p }}_real d_hat[{{ P }}_NU]);
+{% else %}
 /* One sample: reads x (the measured plant state, x[{{ P }}_X_*]) and r (the reference, {{ unit(r_unit, "units of C1 x") }}),
  * writes the control ({{ unit(u_unit, "units of u") }}) to *u and returns 0 or a combination of the
  * {{ P }}_FLAG_* bits. s and u must be valid; x must hold {{ P }}_NX values. */
@@ -202,6 +216,7 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }
 
 /* The disturbance estimate d_hat (input-referred, {{ unit(u_unit, "units of u") }}) of the last accepted sample. */
 {{ p }}_real {{ p }}_d_hat(const {{ p }}_state *s);
+{% endif %}
 
 #ifdef __cplusplus
 } /* extern "C" */
