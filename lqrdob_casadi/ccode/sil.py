@@ -104,6 +104,9 @@ def compiled_step(
 class CController:
     """The compiled controller with its state kept in memory owned here, sample after sample.
 
+    A two-axis build (``nu = 2``) takes ``r`` and ``u_applied`` as arrays of ``nu`` and returns ``u``
+    as an array; a one-input build takes and returns numbers.
+
     Parameters
     ----------
     sil : SilBuild
@@ -116,6 +119,8 @@ class CController:
         p, n = sil.options.prefix, sil.name
         self.nx = int(getattr(lib, f"{n}_nx")())
         self.ns = int(getattr(lib, f"{n}_ns")())
+        self.nu = int(getattr(lib, f"{n}_nu")())
+        num = ctypes.POINTER(ctypes.c_double) if self.nu > 1 else ctypes.c_double  # r, u_applied
         size = getattr(lib, f"{n}_sizeof_state")
         size.restype = ctypes.c_size_t
         self._state = (ctypes.c_double * ((size() + 7) // 8))()  # 8-byte aligned storage
@@ -124,13 +129,13 @@ class CController:
         self._step.argtypes = [
             ctypes.c_void_p,
             ctypes.POINTER(ctypes.c_double),
-            ctypes.c_double,
+            num,
             ctypes.POINTER(ctypes.c_double),
         ]
         self._get = getattr(lib, f"{n}_get")
         self._set_s = getattr(lib, f"{n}_set_s")
         self._rearm = getattr(lib, f"{n}_rearm_d")
-        self._rearm.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double]
+        self._rearm.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), num]
         self._step_params = None
         self._params_set = None
         if sil.options.params:
@@ -145,13 +150,26 @@ class CController:
         """``<prefix>_init``: at rest."""
         self._init(ctypes.byref(self._state))
 
-    def step(self, x, r: float, *, p=None) -> tuple[float, int]:
-        """One ``<prefix>_step`` (or ``<prefix>_step_params`` with the vector ``p``): ``(u, flags)``."""
+    def _num(self, v, what: str):
+        """A number, or with ``nu > 1`` a pointer to ``nu`` doubles (kept alive by the caller's array)."""
+        if self.nu == 1:
+            return float(v), None
+        a = np.ascontiguousarray(v, dtype=float).reshape(-1)
+        if a.size != self.nu:
+            raise CodegenError(f"{what} must have {self.nu} entries, one per input; got {a.size}")
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), a
+
+    def step(self, x, r, *, p=None):
+        """One ``<prefix>_step`` (or ``<prefix>_step_params`` with the vector ``p``): ``(u, flags)``.
+
+        ``r`` and ``u``: numbers, or arrays of ``nu`` for a two-axis build."""
         xv = np.ascontiguousarray(x, dtype=float)
-        u = ctypes.c_double()
+        rv, _keep = self._num(r, "r")
+        ub = (ctypes.c_double * self.nu)()
+        u = ctypes.cast(ub, ctypes.POINTER(ctypes.c_double)) if self.nu > 1 else ctypes.byref(ub)
         xp = xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         if p is None:
-            flags = self._step(ctypes.byref(self._state), xp, float(r), ctypes.byref(u))
+            flags = self._step(ctypes.byref(self._state), xp, rv, u)
         else:
             if self._step_params is None:
                 raise CodegenError("step(p=...) needs a build with params=True")
@@ -160,10 +178,10 @@ class CController:
                 ctypes.byref(self._state),
                 pv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
                 xp,
-                float(r),
-                ctypes.byref(u),
+                rv,
+                u,
             )
-        return u.value, int(flags)
+        return (np.array(ub[:]) if self.nu > 1 else float(ub[0])), int(flags)
 
     def set_params(self, p) -> int:
         """``<prefix>_params_set`` on the vector ``p``: 0, or the ``<PREFIX>_PARAMS_*`` error (nothing is kept)."""
@@ -175,26 +193,32 @@ class CController:
     def state(self) -> dict:
         """The ``<prefix>_state`` fields: ``s`` (``s[<PREFIX>_S_*]``), ``u``, ``d_hat``, ``u_raw``, ``flags``,
         ``n_rejected``, ``fault_level`` (the leaky bucket) and ``faulted`` (the latch, ``<prefix>_faulted``)."""
-        ns = self.ns
-        v = np.zeros(ns + 7)
+        ns, nu = self.ns, self.nu
+        v = np.zeros(ns + 3 * nu + 4)
         self._get(ctypes.byref(self._state), v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        k = ns + 3 * nu
+
+        def one(i):  # u, d_hat, u_raw: a number, or nu of them
+            return v[ns + i * nu] if nu == 1 else v[ns + i * nu : ns + (i + 1) * nu].copy()
+
         return {
             "s": v[:ns].copy(),
-            "u": v[ns],
-            "d_hat": v[ns + 1],
-            "u_raw": v[ns + 2],
-            "flags": int(v[ns + 3]),
-            "n_rejected": int(v[ns + 4]),
-            "fault_level": int(v[ns + 5]),
-            "faulted": bool(v[ns + 6]),
+            "u": one(0),
+            "d_hat": one(1),
+            "u_raw": one(2),
+            "flags": int(v[k]),
+            "n_rejected": int(v[k + 1]),
+            "fault_level": int(v[k + 2]),
+            "faulted": bool(v[k + 3]),
         }
 
-    def rearm(self, x, u_applied: float) -> int:
-        """``<prefix>_rearm(s, x, u_applied)``: 0, or ``<PREFIX>_REARM_BAD_INPUT`` (-1, the state unchanged)."""
+    def rearm(self, x, u_applied) -> int:
+        """``<prefix>_rearm(s, x, u_applied)``: 0, or ``<PREFIX>_REARM_BAD_INPUT`` (-1, the state unchanged).
+
+        ``u_applied``: a number, or an array of ``nu`` for a two-axis build."""
         xv = np.ascontiguousarray(x, dtype=float)
-        return int(
-            self._rearm(ctypes.byref(self._state), xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), float(u_applied))
-        )
+        ua, _keep = self._num(u_applied, "u_applied")
+        return int(self._rearm(ctypes.byref(self._state), xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), ua))
 
     def set_s(self, s) -> None:
         """Load ``s = (e_r, sigma, r_prev)`` into the state (the other fields stay)."""

@@ -37,7 +37,11 @@ int {{ sil }}(const double **arg, double **res, {{ sil }}_int *iw, double *w, in
 {% set i_out = {} %}
 {% for s in sil_outputs %}{% set _ = i_out.update({s.name: s.index}) %}{% endfor %}
     {{ p }}_state st;
+{% if nu > 1 %}
+    {{ p }}_real x[{{ P }}_NX], r[{{ P }}_NU], u[{{ P }}_NU], dh[{{ P }}_NU];
+{% else %}
     {{ p }}_real x[{{ P }}_NX], r, u;
+{% endif %}
     int i;
     (void)iw;
     (void)w;
@@ -46,6 +50,32 @@ int {{ sil }}(const double **arg, double **res, {{ sil }}_int *iw, double *w, in
     for (i = 0; i < {{ P }}_NX; ++i) {
         x[i] = arg[{{ i_in.x }}] ? ({{ p }}_real)arg[{{ i_in.x }}][i] : ({{ p }}_real)0;
     }
+{% if nu > 1 %}
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        r[i] = arg[{{ i_in.r }}] ? ({{ p }}_real)arg[{{ i_in.r }}][i] : ({{ p }}_real)0;
+    }
+    if (arg[{{ i_in.s }}]) {
+        {{ sil }}_load_s(&st, arg[{{ i_in.s }}]);
+    }
+    (void){{ p }}_step(&st, x, r, u);
+    {{ p }}_d_hat(&st, dh);
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        if (res[{{ i_out.u }}]) {
+            res[{{ i_out.u }}][i] = (double)u[i];
+        }
+        if (res[{{ i_out.d_hat }}]) {
+            res[{{ i_out.d_hat }}][i] = (double)dh[i];
+        }
+        if (res[{{ i_out.u_raw }}]) {
+            res[{{ i_out.u_raw }}][i] = (double)st.u_raw[i];
+        }
+    }
+    if (res[{{ i_out.s_next }}]) {
+        for (i = 0; i < {{ P }}_NS; ++i) {
+            res[{{ i_out.s_next }}][i] = (double)st.s[i];
+        }
+    }
+{% else %}
     r = arg[{{ i_in.r }}] ? ({{ p }}_real)arg[{{ i_in.r }}][0] : ({{ p }}_real)0;
     if (arg[{{ i_in.s }}]) {
         {{ sil }}_load_s(&st, arg[{{ i_in.s }}]);
@@ -65,6 +95,7 @@ int {{ sil }}(const double **arg, double **res, {{ sil }}_int *iw, double *w, in
     if (res[{{ i_out.u_raw }}]) {
         res[{{ i_out.u_raw }}][0] = (double)st.u_raw;
     }
+{% endif %}
     return 0;
 }
 
@@ -134,9 +165,67 @@ int {{ sil }}_nx(void);
 int {{ sil }}_nx(void) { return {{ P }}_NX; }
 int {{ sil }}_ns(void);
 int {{ sil }}_ns(void) { return {{ P }}_NS; }
+int {{ sil }}_nu(void);
+int {{ sil }}_nu(void) { return {{ nu }}; }
 int {{ sil }}_real_is_float(void);
 int {{ sil }}_real_is_float(void) { return sizeof({{ p }}_real) == sizeof(float); }
 
+{% if nu > 1 %}
+/* r, u: NU doubles each. */
+int {{ sil }}_step_d({{ p }}_state *st, const double *x, const double *r, double *u);
+int {{ sil }}_step_d({{ p }}_state *st, const double *x, const double *r, double *u)
+{
+    {{ p }}_real xv[{{ P }}_NX], rv[{{ P }}_NU], uv[{{ P }}_NU];
+    int i, flags;
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        xv[i] = ({{ p }}_real)x[i];
+    }
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        rv[i] = ({{ p }}_real)r[i];
+    }
+    flags = (int){{ p }}_step(st, xv, rv, uv);
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        u[i] = (double)uv[i];
+    }
+    return flags;
+}
+
+/* out = (s[0..NS-1], u[NU], d_hat[NU], u_raw[NU], flags, n_rejected, fault_level, faulted) */
+void {{ sil }}_get(const {{ p }}_state *st, double *out);
+void {{ sil }}_get(const {{ p }}_state *st, double *out)
+{
+    {{ p }}_real dh[{{ P }}_NU];
+    int i;
+    for (i = 0; i < {{ P }}_NS; ++i) {
+        out[i] = (double)st->s[i];
+    }
+    {{ p }}_d_hat(st, dh);
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        out[{{ P }}_NS + i] = (double)st->u[i];
+        out[{{ P }}_NS + {{ P }}_NU + i] = (double)dh[i];
+        out[{{ P }}_NS + 2 * {{ P }}_NU + i] = (double)st->u_raw[i];
+    }
+    out[{{ P }}_NS + 3 * {{ P }}_NU] = (double)st->flags;
+    out[{{ P }}_NS + 3 * {{ P }}_NU + 1] = (double)st->n_rejected;
+    out[{{ P }}_NS + 3 * {{ P }}_NU + 2] = (double)st->fault_level;
+    out[{{ P }}_NS + 3 * {{ P }}_NU + 3] = (double){{ p }}_faulted(st);
+}
+
+/* {{ p }}_rearm from doubles (u_applied: NU of them): its return code. */
+int {{ sil }}_rearm_d({{ p }}_state *st, const double *x, const double *u_applied);
+int {{ sil }}_rearm_d({{ p }}_state *st, const double *x, const double *u_applied)
+{
+    {{ p }}_real xv[{{ P }}_NX], uv[{{ P }}_NU];
+    int i;
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        xv[i] = ({{ p }}_real)x[i];
+    }
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        uv[i] = ({{ p }}_real)u_applied[i];
+    }
+    return {{ p }}_rearm(st, xv, uv);
+}
+{% else %}
 int {{ sil }}_step_d({{ p }}_state *st, const double *x, double r, double *u);
 int {{ sil }}_step_d({{ p }}_state *st, const double *x, double r, double *u)
 {
@@ -178,6 +267,7 @@ int {{ sil }}_rearm_d({{ p }}_state *st, const double *x, double u_applied)
     }
     return {{ p }}_rearm(st, xv, ({{ p }}_real)u_applied);
 }
+{% endif %}
 
 void {{ sil }}_set_s({{ p }}_state *st, const double *s);
 void {{ sil }}_set_s({{ p }}_state *st, const double *s)
@@ -213,6 +303,27 @@ int {{ sil }}_params_set_d(const double *pv)
 }
 
 /* {{ p }}_step_params with the numbers pv[] as they are (unchecked: the step's own check is under test). */
+{% if nu > 1 %}
+int {{ sil }}_step_params_d({{ p }}_state *st, const double *pv, const double *x, const double *r, double *u);
+int {{ sil }}_step_params_d({{ p }}_state *st, const double *pv, const double *x, const double *r, double *u)
+{
+    {{ p }}_params prm;
+    {{ p }}_real xv[{{ P }}_NX], rv[{{ P }}_NU], uv[{{ P }}_NU];
+    int i, flags;
+    {{ sil }}_pack(&prm, pv);
+    for (i = 0; i < {{ P }}_NX; ++i) {
+        xv[i] = ({{ p }}_real)x[i];
+    }
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        rv[i] = ({{ p }}_real)r[i];
+    }
+    flags = (int){{ p }}_step_params(st, &prm, xv, rv, uv);
+    for (i = 0; i < {{ P }}_NU; ++i) {
+        u[i] = (double)uv[i];
+    }
+    return flags;
+}
+{% else %}
 int {{ sil }}_step_params_d({{ p }}_state *st, const double *pv, const double *x, double r, double *u);
 int {{ sil }}_step_params_d({{ p }}_state *st, const double *pv, const double *x, double r, double *u)
 {
@@ -227,4 +338,5 @@ int {{ sil }}_step_params_d({{ p }}_state *st, const double *pv, const double *x
     *u = (double)uv;
     return flags;
 }
+{% endif %}
 {% endif %}
