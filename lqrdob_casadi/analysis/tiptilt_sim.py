@@ -57,7 +57,7 @@ def _sample_function(Phi, Gamma, step: ca.Function, delay: int) -> ca.Function:
     return ca.Function("tiptilt_sample", [acc, data], [ca.vertcat(x_next, s_next, u), ca.vertcat(x, u)])
 
 
-def simulate_tip_tilt(plant, controller: Controller, r, *, d=None, noise=None, F=None) -> TipTiltRun:
+def simulate_tip_tilt(plant, controller: Controller, r, *, d=None, noise=None, F=None, step=None) -> TipTiltRun:
     """Run ``controller`` on ``plant`` (a :class:`~lqrdob_casadi.model.tiptilt.TipTilt`) from rest.
 
     Parameters
@@ -74,12 +74,15 @@ def simulate_tip_tilt(plant, controller: Controller, r, *, d=None, noise=None, F
         Added to the measured state.
     F : vertex, optional
         The plant's uncertainty value (default nominal).
+    step : casadi.Function, optional
+        ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` to run instead of the controller's own step (the C
+        generator's golden vectors run the very Function it generated).
     """
     r = np.atleast_2d(np.asarray(r, float))
     n = r.shape[0]
     F = plant.nominal if F is None else F
     Phi, Gam = zoh(plant.A(F), plant.B(F), controller.Ts)
-    step = controller.step_function()
+    step = controller.step_function() if step is None else step
     sample = _sample_function(Phi, Gam, step, controller.delay)
     d = np.zeros((n, 2)) if d is None else np.asarray(d, float)
     noise = np.zeros((n, plant.nx)) if noise is None else np.asarray(noise, float)

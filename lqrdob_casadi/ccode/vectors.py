@@ -6,6 +6,10 @@ code-generated as its step, so the delay, the limit and every other switch of th
 simulator's: there is no second loop here. ``r`` and ``x`` are what the step read (``x`` measured,
 noise included), ``u`` what it returned; the C code is checked by replaying ``(r, x)`` and
 comparing ``u``.
+
+A two-axis step (``nu = 2``) runs in :func:`lqrdob_casadi.analysis.tiptilt_sim.simulate_tip_tilt`
+(the coupled plant's exact ZOH) on :func:`tip_tilt_reference`: a step on axis 1, then one on axis
+2, under the scenario's sensor noise; its file has ``r1,r2,x1,...,xN,u1,u2`` columns.
 """
 
 from __future__ import annotations
@@ -15,7 +19,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["golden_vectors", "scenario_of", "write_vectors", "read_vectors"]
+__all__ = ["golden_vectors", "scenario_of", "tip_tilt_reference", "write_vectors", "read_vectors"]
+
+# The two-axis run's reference: a step of this amplitude on axis 1 at t = 0, on axis 2 at half the run
+# (rad, the one-axis paper scenario's unit step), unless the scenario's step is larger.
+TIP_TILT_STEP = 1.0
 
 
 def scenario_of(design):
@@ -58,15 +66,49 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
     from .target import as_target
 
     t = as_target(design)
+    if t.nu > 1:
+        return _tip_tilt_vectors(t, step, scenario if scenario is not None else scenario_of(t))
     sim = simulate(t.axis, t.controller, scenario if scenario is not None else scenario_of(t), step=step)
     return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
 
 
+def tip_tilt_reference(scenario, Ts: float) -> np.ndarray:
+    """``(N, 2)``: a step on axis 1 from the first sample, a step on axis 2 from half the run on."""
+    n = int(round(scenario.duration / Ts)) + 1
+    amp = max(TIP_TILT_STEP, float(np.max(np.abs(scenario.r(np.zeros(1))))))
+    r = np.zeros((n, 2))
+    r[:, 0] = amp
+    r[n // 2 :, 1] = amp
+    return r
+
+
+def _tip_tilt_vectors(t, step: ca.Function, sc):
+    from ..analysis.tiptilt_sim import simulate_tip_tilt
+
+    ctrl, plant = t.controller, t.axis
+    if step.n_in() == 4:  # the --params step: fed the default numbers
+        x, r, s = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "r", "s")))
+        step = ca.Function("golden_step", [x, r, s], step(x, r, s, ctrl.parameters()), ["x", "r", "s"], step.name_out())
+    r = tip_tilt_reference(sc, ctrl.Ts)
+    noise = None
+    if sc.has_noise:  # the scenario's sensor noise, its per-axis std on each axis, seeded
+        std = np.resize(np.asarray(sc.noise_std, float), plant.nx)
+        noise = np.random.default_rng(sc.noise_seed).standard_normal((r.shape[0], plant.nx)) * std
+    run = simulate_tip_tilt(plant, ctrl, r, noise=noise, step=step)
+    x_meas = run.x + (0.0 if noise is None else noise)
+    return run.r.copy(), x_meas, run.u.copy()
+
+
 def write_vectors(path: str | Path, r, x, u) -> Path:
-    """Write ``r,x1,...,xN,u`` rows with ``%.17g`` (every double round-trips exactly)."""
+    """Write ``r,x1,...,xN,u`` rows with ``%.17g`` (every double round-trips exactly).
+
+    ``r`` and ``u`` of shape ``(N, nu)`` with ``nu > 1`` (both axes): ``r1,...,r<nu>,x1,...,xN,u1,...,u<nu>``."""
     x = np.atleast_2d(np.asarray(x, float))
-    header = ",".join(["r"] + [f"x{i + 1}" for i in range(x.shape[1])] + ["u"])
-    data = np.column_stack([np.asarray(r, float), x, np.asarray(u, float)])
+    r, u = np.asarray(r, float), np.asarray(u, float)
+    nu = 1 if r.ndim == 1 else r.shape[1]
+    names = (lambda v: [v]) if nu == 1 else (lambda v: [f"{v}{i + 1}" for i in range(nu)])
+    header = ",".join(names("r") + [f"x{i + 1}" for i in range(x.shape[1])] + names("u"))
+    data = np.column_stack([r, x, u])
     path = Path(path)
     with open(path, "w", encoding="ascii", newline="\n") as fh:
         np.savetxt(fh, data, fmt="%.17g", delimiter=",", header=header, comments="")
@@ -74,6 +116,11 @@ def write_vectors(path: str | Path, r, x, u) -> Path:
 
 
 def read_vectors(path: str | Path):
-    """``(r, x, u)`` from a file written by :func:`write_vectors`."""
+    """``(r, x, u)`` from a file written by :func:`write_vectors` (``r``, ``u`` ``(N, nu)`` with ``r1`` columns)."""
+    with open(path, encoding="ascii") as fh:
+        header = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return data[:, 0], data[:, 1:-1], data[:, -1]
+    if header[0] == "r":
+        return data[:, 0], data[:, 1:-1], data[:, -1]
+    nu = sum(1 for h in header if h.startswith("r"))
+    return data[:, :nu], data[:, nu:-nu], data[:, -nu:]
