@@ -100,15 +100,36 @@ def target_knob_text(target, config) -> str:
     return knob_text(target.family, target.knob, target.knob_name, config, tuned_by=target.tuned_by)
 
 
-def load_config(args):
-    """The config named by the arguments: a file, a preset, or the default preset."""
+def load_config(args, *, tip_tilt: bool = False):
+    """The config named by the arguments: a file, a preset, or the default preset.
+
+    ``tip_tilt``: a tip-tilt config (``[axis] model = "tip_tilt"``, ``--preset tip-tilt``) is read too,
+    as a :class:`~lqrdob_casadi.model.tiptilt_config.TipTiltConfig`, for the commands that handle both axes.
+    """
     from ..model import config as cfg
 
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
+    if tip_tilt:
+        from ..model import tiptilt_config as tt
+
+        if args.preset in tt.TIP_TILT_PRESETS or (args.config and _is_tip_tilt_file(args.config)):
+            return tt.load_any(args.config or args.preset)
     if args.config:
         return cfg.load(args.config)
     return cfg.load_preset(args.preset or cfg.DEFAULT_PRESET)
+
+
+def _is_tip_tilt_file(path) -> bool:
+    """Whether ``path`` reads as a tip-tilt TOML config; anything unreadable is left to the one-axis loader's errors."""
+    import tomllib
+
+    from ..model.tiptilt_config import is_tip_tilt
+
+    try:
+        return is_tip_tilt(tomllib.loads(Path(path).read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
 
 
 def check_output_dir(path, option: str = "-o") -> Path:

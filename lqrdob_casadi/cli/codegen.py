@@ -122,8 +122,10 @@ def run(args) -> int:
         fault_after=args.fault_after,
         safe_output=args.safe_output,
     )
-    config = load_config(args)
+    config = load_config(args, tip_tilt=True)
     _require_limit(config, args)
+    if hasattr(config, "plant"):  # a TipTiltConfig: both axes in one step
+        return _run_tip_tilt(args, config, options)
     d = design(config)
     target = as_target(choose(config, args.controller, knob=args.knob, design=d))
     as_designed = target.controller is d.controller  # the certified design, with its warnings
@@ -181,4 +183,62 @@ def run(args) -> int:
             f"  sampled loop: peak |S| {margins['peak_sensitivity_db']:.2f} dB, "
             f"delay margin {margins['delay_margin_samples']:.2f} samples" + ("" if margins["stable"] else ", UNSTABLE")
         )
+    return 0
+
+
+def _run_tip_tilt(args, config, options) -> int:
+    """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
+    from ..ccode.generate import UnboundedOutputWarning, generate
+    from ..design.tiptilt import design_tip_tilt
+    from ..errors import ConfigError
+
+    if args.controller != "dob-lqr" or args.knob is not None:
+        what = f"--controller {args.controller}" if args.controller != "dob-lqr" else "--knob"
+        raise ConfigError(
+            f"{what}: a tip-tilt config generates only the two-axis DOB-LQR (one step for both axes); "
+            "drop the option, or generate a competitor for one axis from a one-axis config"
+        )
+    d = design_tip_tilt(config)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnboundedOutputWarning)
+        code = generate(d, args.output, options=options, vectors=not args.no_vectors)
+    said = [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, UnboundedOutputWarning)]
+    for line in said:
+        print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
+    files = sorted(code.files) + ([VECTORS] if code.vectors else [])
+    ctrl = d.controller
+    u_max = float(ctrl.u_max)
+    rho = float(d.sampled.rho)
+    if args.json:
+        doc = {
+            "directory": str(code.directory),
+            "files": files,
+            "design_sha256": code.design_hash,
+            "controller": ctrl.family.label,
+            "nu": int(ctrl.nu),
+            "knob": None,
+            "knob_name": None,
+            "prefix": options.prefix,
+            "real": options.real,
+            "target": options.target,
+            "params": options.params,
+            "delay": int(ctrl.delay),
+            "u_max": u_max if math.isfinite(u_max) else None,
+            "input_max": options.input_max if math.isfinite(options.input_max) else None,
+            "fault_after": code.context["fault_after"],
+            "safe_output": options.safe_output,
+            "certified": bool(d.certified),
+            "margins": None,  # one-axis loop margins; the two-axis loop has its certificate
+            "spectral_radius": rho,
+            "warnings": said,
+        }
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"{config.name}: DOB-LQR, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(files)} to {code.directory}")
+    print(
+        f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
+        f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
+        f"delay = {ctrl.delay}, u_max = {u_max:g} each axis; design sha256 {code.design_hash[:16]}"
+    )
+    print(f"  sampled loop: spectral radius {rho:.6f} at every corner, " + ("certified" if d.certified else "NOT certified"))
     return 0
