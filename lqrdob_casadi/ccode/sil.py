@@ -166,7 +166,7 @@ class CController:
         xv = np.ascontiguousarray(x, dtype=float)
         rv, _keep = self._num(r, "r")
         ub = (ctypes.c_double * self.nu)()
-        u = ctypes.cast(ub, ctypes.POINTER(ctypes.c_double)) if self.nu > 1 else ctypes.byref(ub)
+        u = ctypes.cast(ub, ctypes.POINTER(ctypes.c_double))
         xp = xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         if p is None:
             flags = self._step(ctypes.byref(self._state), xp, rv, u)
