@@ -68,14 +68,15 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
     t = as_target(design)
     if t.nu > 1:
         return _tip_tilt_vectors(t, step, scenario if scenario is not None else scenario_of(t))
-    sim = simulate(t.axis, t.controller, scenario if scenario is not None else scenario_of(t), step=step)
+    sc = scenario if scenario is not None else scenario_of(t)
+    sim = simulate(t.axis, t.controller, sc, step=step)  # type: ignore[arg-type]  # nu = 1: an Axis
     return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
 
 
 def tip_tilt_reference(scenario, Ts: float) -> np.ndarray:
     """``(N, 2)``: a step on axis 1 from the first sample, a step on axis 2 from half the run on."""
-    n = int(round(scenario.duration / Ts)) + 1
-    amp = max(TIP_TILT_STEP, float(np.max(np.abs(scenario.r(np.zeros(1))))))
+    n = round(scenario.duration / Ts) + 1
+    amp = max(TIP_TILT_STEP, float(np.max(np.abs(scenario.r(np.arange(n) * Ts)))))
     r = np.zeros((n, 2))
     r[:, 0] = amp
     r[n // 2 :, 1] = amp
@@ -87,8 +88,9 @@ def _tip_tilt_vectors(t, step: ca.Function, sc):
 
     ctrl, plant = t.controller, t.axis
     if step.n_in() == 4:  # the --params step: fed the default numbers
-        x, r, s = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "r", "s")))
-        step = ca.Function("golden_step", [x, r, s], step(x, r, s, ctrl.parameters()), ["x", "r", "s"], step.name_out())
+        ins = [ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "r", "s"))]
+        outs = list(step(*ins, ca.DM(ctrl.parameters())))
+        step = ca.Function("golden_step", ins, outs, ["x", "r", "s"], step.name_out())
     r = tip_tilt_reference(sc, ctrl.Ts)
     noise = None
     if sc.has_noise:  # the scenario's sensor noise, its per-axis std on each axis, seeded

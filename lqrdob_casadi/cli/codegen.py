@@ -234,11 +234,16 @@ def _run_tip_tilt(args, config, options) -> int:
         }
         print(json.dumps(doc, indent=2))
         return 0
-    print(f"{config.name}: DOB-LQR, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(files)} to {code.directory}")
+    print(
+        f"{config.name}: DOB-LQR, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(files)} to {code.directory}"
+    )
     print(
         f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
         f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
         f"delay = {ctrl.delay}, u_max = {u_max:g} each axis; design sha256 {code.design_hash[:16]}"
     )
-    print(f"  sampled loop: spectral radius {rho:.6f} at every corner, " + ("certified" if d.certified else "NOT certified"))
+    print(
+        f"  sampled loop: spectral radius {rho:.6f} at every corner, "
+        + ("certified" if d.certified else "NOT certified")
+    )
     return 0
