@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import threading
@@ -98,6 +99,25 @@ def knob_text(
 def target_knob_text(target, config) -> str:
     """:func:`knob_text` of a :class:`~lqrdob_casadi.ccode.target.Target`."""
     return knob_text(target.family, target.knob, target.knob_name, config, tuned_by=target.tuned_by)
+
+
+# Vibration lines of a mirror's mount: 1 and 10 Hz (pointing, wind), 29 Hz (a telescope structure), 100 Hz.
+DEFAULT_LINES_HZ = (1.0, 10.0, 29.0, 100.0)
+
+
+def parse_lines(text: str) -> tuple[float, ...]:
+    """``--lines HZ,HZ,...`` as frequencies (Hz), every one positive and finite."""
+    from ..errors import ConfigError
+
+    try:
+        out = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(
+            f"--lines must be comma-separated frequencies in Hz, e.g. 1,10,29,100; got {text!r}"
+        ) from None
+    if not out or not all(0 < f < math.inf for f in out):
+        raise ConfigError(f"--lines must be positive frequencies in Hz; got {text!r}")
+    return out
 
 
 def load_config(args, *, tip_tilt: str | None = None):

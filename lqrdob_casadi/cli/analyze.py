@@ -10,26 +10,10 @@ import json
 import math
 
 from .._json import to_jsonable
-from ._common import add_config_arguments, add_controller_arguments, load_config, target_knob_text
+from ._common import DEFAULT_LINES_HZ, add_config_arguments, add_controller_arguments, load_config, target_knob_text
+from ._common import parse_lines as _lines
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
-
-# Vibration lines of a mirror's mount: 1 and 10 Hz (pointing, wind), 29 Hz (a telescope structure), 100 Hz.
-DEFAULT_LINES_HZ = (1.0, 10.0, 29.0, 100.0)
-
-
-def _lines(text: str) -> tuple[float, ...]:
-    from ..errors import ConfigError
-
-    try:
-        out = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise ConfigError(
-            f"--lines must be comma-separated frequencies in Hz, e.g. 1,10,29,100; got {text!r}"
-        ) from None
-    if not out or not all(0 < f < math.inf for f in out):
-        raise ConfigError(f"--lines must be positive frequencies in Hz; got {text!r}")
-    return out
 
 
 def add_arguments(p) -> None:

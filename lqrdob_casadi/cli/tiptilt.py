@@ -125,10 +125,10 @@ SWEEP = tuple(np.round(np.linspace(0.0, 0.5, 11), 3))  # the couplings of the fi
 
 
 def _lines_of(args, cfg) -> tuple[float, ...]:
-    from .analyze import DEFAULT_LINES_HZ, _lines
+    from ._common import DEFAULT_LINES_HZ, parse_lines
 
     if getattr(args, "lines", None):
-        return _lines(args.lines)
+        return parse_lines(args.lines)
     spec = cfg.scenario.d if cfg.scenario is not None else None
     lines = getattr(spec, "lines", None)
     return tuple(float(f) for f, _ in lines) if lines else DEFAULT_LINES_HZ
