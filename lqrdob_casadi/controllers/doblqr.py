@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -47,8 +47,9 @@ from .._cache import Cache
 from .._digits import exact_affine, significant
 from .._validate import as_matrix
 from ..errors import CodegenError
-from ..model.axis import Axis, ReferenceModel
+from ..model.axis import ReferenceModel
 from ..model.sampling import zoh
+from ..model.tiptilt import Plant
 from ..modes import Family
 from ..symbolic import controller_parameters, controller_step, parameter_layout
 from .base import CDoc, Controller, _jacobian_outputs
@@ -268,7 +269,7 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
 
 
 def discretize(
-    axis: Axis, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
+    axis: Plant, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
 ) -> DobLqr:
     """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers.
 
@@ -320,7 +321,7 @@ def discretize(
     )
 
 
-def closed_loop_matrix(axis: Axis, ctrl: DobLqr, F: float = 0.0) -> np.ndarray:
+def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
     """The sampled loop ``z+ = M z``, ``z = (x, e_r, sigma, r_prev[, u_prev])``, no saturation, ``r = d = w = 0``.
 
     The plant is the ZOH of ``axis.A(F), axis.B(F)`` (``A1 + D2 F E1`` and ``B1`` for one axis; a

@@ -74,7 +74,7 @@ class AxisPair(Controller):
     def state_space(self, *, reference: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Each axis's state space (its step's Jacobian), side by side."""
         a, b = self.tip.state_space(reference=reference), self.tilt.state_space(reference=reference)
-        return tuple(sla.block_diag(p, q) for p, q in zip(a, b))  # type: ignore[return-value]
+        return tuple(sla.block_diag(p, q) for p, q in zip(a, b))
 
     def _c_doc(self) -> CDoc:
         raise NotImplementedError("two one-axis controllers are generated one axis at a time: `lqrdob codegen` each")

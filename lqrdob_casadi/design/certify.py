@@ -17,6 +17,7 @@ the number found and whether it holds. Three groups:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -24,6 +25,7 @@ import scipy.linalg as sla
 from ..controllers.doblqr import DobLqr, closed_loop_matrix
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh, zoh_cost
+from ..model.tiptilt import Plant
 from ._linalg import jacobi_max_eig
 from .dob import DobDesign
 from .lqr import LqrDesign
@@ -130,8 +132,8 @@ class SampledLoopCertificate:
     """
 
     Ts: float
-    spectral_radius: dict[float, float]
-    loop_spectral_radius: dict[float, float] = field(default_factory=dict)
+    spectral_radius: dict[Any, float]  # by the uncertainty's value: F, or a tip-tilt vertex
+    loop_spectral_radius: dict[Any, float] = field(default_factory=dict)
 
     @property
     def checks(self) -> tuple[Check, ...]:
@@ -173,7 +175,7 @@ def loop_states(ctrl: DobLqr) -> np.ndarray:
     return np.array(idx)
 
 
-def certify_lqr(axis: Axis, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma: float) -> LqrCertificate:
+def certify_lqr(axis: Plant, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma: float) -> LqrCertificate:
     """Check the LQR certificate ``(K, X)`` and compute the cost bound and the nominal cost."""
     K, X, G = lqr.K, lqr.X, lqr.G
     checks = [_posdef("X > 0", X)]
@@ -259,7 +261,7 @@ def certify_dob(axis: Axis, ref: ReferenceModel, K: np.ndarray, dob: DobDesign) 
     return DobCertificate(tuple(checks), dob.mu, dob.gamma)
 
 
-def certify_sampled(axis: Axis, ctrl: DobLqr) -> SampledLoopCertificate:
+def certify_sampled(axis: Plant, ctrl: DobLqr) -> SampledLoopCertificate:
     """Spectral radius of the loop sampled at ``ctrl.Ts`` for ``F`` in ``{-1, 0, +1}``."""
     idx = loop_states(ctrl)
     rho, loop = {}, {}

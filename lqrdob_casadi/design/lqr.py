@@ -34,8 +34,8 @@ import scipy.linalg as sla
 from .._digits import significant
 from .._json import FLAT
 from ..errors import DesignInfeasibleError
-from ..model.axis import Axis
 from ..model.sampling import zoh, zoh_cost
+from ..model.tiptilt import Plant
 from ..modes import LqrKind, LqrSource
 from ._linalg import sym
 from ._lqr_sdp import solve_scaled
@@ -111,7 +111,7 @@ def initial_error_term(initial_error, nx: int) -> np.ndarray:
 
 
 def lqr_lmi(
-    axis: Axis,
+    axis: Plant,
     Q: np.ndarray,
     R: np.ndarray,
     *,

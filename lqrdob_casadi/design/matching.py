@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import MatchingError
-from ..model.axis import Axis, ReferenceModel
+from ..model.axis import ReferenceModel
+from ..model.tiptilt import Plant
 
 __all__ = ["match_reference"]
 
@@ -13,7 +14,7 @@ __all__ = ["match_reference"]
 MATCH_TOL = 1e-9
 
 
-def match_reference(axis: Axis, ref: ReferenceModel) -> tuple[np.ndarray, np.ndarray]:
+def match_reference(axis: Plant, ref: ReferenceModel) -> tuple[np.ndarray, np.ndarray]:
     """Solve Assumption 2 for the feedforward gains ``K1`` (1 x nx) and ``K2`` (1 x 1).
 
     The equations are solved by least squares and the residual is checked: a reference model that

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import scipy.linalg as sla
@@ -26,7 +26,7 @@ from .._validate import as_matrix
 from ..errors import ModelError
 from .axis import Axis, ReferenceModel, controllability_rank
 
-__all__ = ["AXES", "TipTilt", "Vertex", "decoupled_reference"]
+__all__ = ["AXES", "Plant", "TipTilt", "Vertex", "decoupled_reference"]
 
 AXES = ("tip", "tilt")
 
@@ -146,8 +146,10 @@ class TipTilt:
         if not any(free):
             return (self.nominal,)
         axes_ = [(-1.0, 1.0) if f else (0.0,) for f in free]
-        corners = tuple(tuple(float(v) for v in c) for c in itertools.product(*axes_))
-        return ((self.nominal,) if nominal else ()) + corners  # type: ignore[return-value]
+        corners: tuple[Vertex, ...] = tuple(
+            (float(a), float(b), float(c), float(d)) for a, b, c, d in itertools.product(*axes_)
+        )
+        return ((self.nominal,) if nominal else ()) + corners
 
     def with_coupling(self, coupling) -> TipTilt:
         """The same axes under another coupling (the comparison's sweep, the robustness draws)."""
@@ -157,3 +159,30 @@ class TipTilt:
 def decoupled_reference(tip: ReferenceModel, tilt: ReferenceModel) -> ReferenceModel:
     """The two axes' reference models side by side: ``r_i`` drives axis ``i``'s model alone."""
     return ReferenceModel(sla.block_diag(tip.Ar, tilt.Ar), sla.block_diag(tip.Br, tilt.Br), nu=2)
+
+
+class Plant(Protocol):
+    """What the design's steps read of a plant: one :class:`Axis`, or both axes of a :class:`TipTilt`.
+
+    ``F`` is a value of the plant's uncertainty as :meth:`vertices` spells it (a float for one axis,
+    a :data:`Vertex` for two).
+    """
+
+    @property
+    def A1(self) -> np.ndarray: ...
+    @property
+    def B1(self) -> np.ndarray: ...
+    @property
+    def C1(self) -> np.ndarray: ...
+    @property
+    def nx(self) -> int: ...
+    @property
+    def nu(self) -> int: ...
+    @property
+    def is_uncertain(self) -> bool: ...
+    @property
+    def nominal(self) -> Any: ...
+
+    def A(self, F: Any) -> np.ndarray: ...
+    def B(self, F: Any) -> np.ndarray: ...
+    def vertices(self, *, nominal: bool = False) -> tuple[Any, ...]: ...
