@@ -329,6 +329,11 @@ def parse(data: dict, *, name: str = "config") -> Config:
 
 def load(path: str | Path) -> Config:
     """Read and validate a TOML config file."""
+    return parse(read_toml(path), name=Path(path).stem)
+
+
+def read_toml(path: str | Path) -> dict:
+    """A config file's TOML document; a file that cannot be read or is not TOML is a :class:`ConfigError`."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -340,7 +345,7 @@ def load(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    return parse(data, name=p.stem)
+    return data
 
 
 def load_preset(name: str = DEFAULT_PRESET) -> Config:

@@ -30,7 +30,7 @@ from pathlib import Path
 from .. import _validate as v
 from ..errors import ConfigError
 from .axis import ReferenceModel
-from .config import PRESETS, Config, parse, preset_text
+from .config import PRESETS, Config, parse, preset_text, read_toml
 from .tiptilt import AXES, TipTilt, decoupled_reference
 
 __all__ = ["TIP_TILT", "TipTiltConfig", "is_tip_tilt", "load_any", "parse_any", "parse_tip_tilt", "TIP_TILT_PRESETS"]
@@ -160,20 +160,12 @@ def load_any(path: str | Path) -> Config | TipTiltConfig:
     p = Path(path)
     if not p.exists() and str(path) in (*PRESETS, *TIP_TILT_PRESETS):
         return load_preset_any(str(path))
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {str(p)!r}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"cannot read config {str(p)!r}: not UTF-8 text ({exc.reason})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    data = read_toml(p)
     return parse_any(data, name=p.stem)
 
 
 def tip_tilt_preset_text(name: str) -> str:
+    """The TOML text of a built-in preset, one-axis or ``"tip-tilt"``."""
     if name not in TIP_TILT_PRESETS:
         return preset_text(name)
     return resources.files("lqrdob_casadi.model.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
