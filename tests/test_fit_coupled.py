@@ -208,15 +208,20 @@ def test_cli_json_on_a_lagged_mirror_and_the_config_it_cannot_share(capsys, tmp_
             if v is not None:
                 assert s[axis]["ci95"][k][0] <= v <= s[axis]["ci95"][k][1], (axis, k)
     assert (tmp_path / "figs" / "fit_bode_2x2.png").stat().st_size > 10_000
-    # A tf3 tilt needs its own [reference] and Q: one shared set cannot serve it, so -o refuses (after the report).
+    # A tf3 tilt needs its own [reference] and Q: written as [reference.tilt] and [lqr.tilt] overrides.
     cfg = tmp_path / "tt.toml"
     code, out, err = run(capsys, "fit", csv, "-o", cfg)
-    assert code == EXIT_INPUT and not cfg.exists()
-    assert "tilt: model tf3" in out and "m12 =" in out
-    assert "needs its own [lqr], [reference]" in err and "--model tf2" in err
-    code, out, err = run(capsys, "fit", csv, "--model", "tf2", "-o", cfg)  # what the message suggests
     assert code == 0, err
-    assert tomllib.loads(cfg.read_text())["axis"]["model"] == "tip_tilt"
+    assert "tilt: model tf3" in out and "m12 =" in out
+    data = tomllib.loads(cfg.read_text())
+    assert data["axis"]["model"] == "tip_tilt" and np.shape(data["lqr"]["tilt"]["Q"]) == (3, 3)
+    assert np.shape(data["reference"]["tilt"]["Ar"]) == (3, 3) and np.shape(data["reference"]["Ar"]) == (2, 2)
+    from lqrdob_casadi.design.tiptilt import design_tip_tilt
+    from lqrdob_casadi.model.tiptilt_config import load_any
+
+    tt = load_any(cfg)
+    assert (tt.tip.axis.nx, tt.tilt.axis.nx) == (2, 3)
+    assert design_tip_tilt(tt).certified  # the fitted mirror, lag and all, designs as one two-axis controller
 
 
 def single_axis(data, axis):

@@ -15,8 +15,9 @@
 Every other section (``[reference]``, ``[loop]``, ``[lqr]``, ``[observer]``, ``[scenario]``,
 ``[robustness]``) is the one-axis section, read for each axis by the one-axis parser
 (:func:`lqrdob_casadi.model.config.parse`), so every key means what it means for one axis and is
-checked by the same code. A sub-table ``[lqr.tilt]`` (likewise ``.tip``, and in ``[reference]``
-and ``[observer]``) overrides keys for that axis alone, e.g. a 3x3 ``Q`` for an axis with a lag.
+checked by the same code. A sub-table ``[lqr.tilt]`` (likewise ``.tip``, and in ``[reference]``,
+``[observer]`` and ``[scenario]``) overrides keys for that axis alone, e.g. a 3x3 ``Q`` for an axis
+with a lag.
 ``[robustness] coupling`` is the spread of ``m12`` and ``m21`` the robustness study draws.
 """
 
@@ -33,12 +34,21 @@ from .axis import ReferenceModel
 from .config import PRESETS, Config, parse, preset_text, read_toml
 from .tiptilt import AXES, TipTilt, decoupled_reference
 
-__all__ = ["TIP_TILT", "TipTiltConfig", "is_tip_tilt", "load_any", "parse_any", "parse_tip_tilt", "TIP_TILT_PRESETS"]
+__all__ = [
+    "PER_AXIS",
+    "TIP_TILT",
+    "TipTiltConfig",
+    "is_tip_tilt",
+    "load_any",
+    "parse_any",
+    "parse_tip_tilt",
+    "TIP_TILT_PRESETS",
+]
 
 TIP_TILT = "tip_tilt"
 TIP_TILT_PRESETS = ("tip-tilt",)
 _AXIS_KEYS = {"model", "coupling", "coupling_uncertainty", *AXES}
-_PER_AXIS = ("reference", "lqr", "observer")  # sections whose keys an axis may override
+PER_AXIS = ("reference", "lqr", "observer", "scenario")  # sections whose keys an axis may override
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +111,7 @@ def _axis_document(data: dict, which: str) -> dict:
         )
     out = {k: val for k, val in data.items() if k != "axis"}
     out["axis"] = ax[which]
-    for sec in _PER_AXIS:
+    for sec in PER_AXIS:
         if isinstance(data.get(sec), dict):
             shared = {k: val for k, val in data[sec].items() if k not in AXES}
             own = data[sec].get(which, {})

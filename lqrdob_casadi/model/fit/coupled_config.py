@@ -12,17 +12,19 @@ The shape (defined for the tip-tilt parser)::
     [reference], [loop], [lqr], [observer], [scenario]   # the single-axis config's, of the tip axis
 
 Each axis's table with the shared sections is a single-axis config (:func:`single_axis`). The
-shared sections must serve both axes: they do when both are ``tf2`` (the preset's sections, the
-same for any ``tf2`` axis); a ``tf3`` axis's reference model is matched through its own lag
-(:func:`.core.config_text`), so a lagged axis cannot share another axis's ``[reference]``, and
-:func:`tip_tilt_config_text` refuses rather than write a config one axis cannot be designed from.
+shared sections are the tip's; where the tilt axis's own config differs (a ``tf3`` axis: its
+reference model is matched through its own lag, :func:`.core.config_text`, and its ``Q`` has a lag
+state), its keys are written as ``[reference.tilt]`` / ``[lqr.tilt]`` overrides, which the tip-tilt
+parser reads for that axis alone. The text is parsed by the tip-tilt parser before it is returned.
 """
 
 from __future__ import annotations
 
+import json
 import tomllib
 
 from ...errors import DataError
+from ..tiptilt_config import PER_AXIS
 from .core import config_text, sections
 from .coupled import IDENTIFIED, CoupledFit
 from .measured2 import AXES
@@ -62,21 +64,25 @@ def tip_tilt_config_text(result: CoupledFit, *, name: str = "fitted-tip-tilt", p
         When an axis's own single-axis config needs sections other than the tip axis's (a ``tf3``
         axis: its reference model and ``Q`` are its own), so the shared sections cannot serve it.
     """
-    from ..config import parse
+    from ..tiptilt_config import parse_tip_tilt
 
     texts = {a: config_text(result.axis_result(a), name=f"{name}-{a}", preset=preset) for a in AXES}
     tip = _shared(texts["tip"])
+    overrides: list[str] = []
     for a in AXES[1:]:
         own = _shared(texts[a])
         diff = [k for k in sorted(set(own) | set(tip)) if own.get(k) != tip.get(k)]
-        if diff:
+        shared_only = [k for k in diff if k not in PER_AXIS or not isinstance(own.get(k), dict)]
+        if shared_only:
             models = ", ".join(f"{x} {result.axes[x].model}" for x in AXES)
             raise DataError(
-                f"{result.data.source}: the tip-tilt config shares one set of sections between the axes, but the "
-                f"{a} axis needs its own [{'], ['.join(diff)}] ({models}: a tf3 axis's reference model is matched "
-                "through its own lag, so no other axis can share it). Not written; the fit stands. For a config "
-                "both axes share, fit with --model tf2 (docs/fit.md, 'Two-axis mirror')"
+                f"{result.data.source}: the {a} axis needs its own [{'], ['.join(shared_only)}] ({models}), which a "
+                "tip-tilt config shares between the axes. Not written; the fit stands"
             )
+        for k in diff:  # e.g. a tf3 axis's reference model (matched through its own lag) and its 3x3 Q
+            keys = [key for key in own[k] if own[k][key] != tip.get(k, {}).get(key)]
+            overrides += ["", f"[{k}.{a}]   # this axis's own keys (a {result.axes[a].model} axis)"]
+            overrides += [f"{key} = {_toml(own[k][key])}" for key in keys]
     m12, m21 = (float(v) for v in result.m)
     ci = "; ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in ((k, result.ci95[k]) for k in ("m12", "m21")))
     head = [
@@ -102,8 +108,19 @@ def tip_tilt_config_text(result: CoupledFit, *, name: str = "fitted-tip-tilt", p
     for key, lines in sections(texts["tip"]).items():
         if key not in ("", "axis"):
             body += lines
-    text = "\n".join(head + body) + "\n"
-    data = tomllib.loads(text)
-    for a in AXES:  # never write a config whose axes do not load as single-axis configs
-        parse(single_axis(data, a), name=f"{name}-{a}")
+    text = "\n".join(head + body + overrides) + "\n"
+    parse_tip_tilt(tomllib.loads(text), name=name)  # never write a config the tip-tilt parser refuses
     return text
+
+
+def _toml(v) -> str:
+    """A TOML value: a number, a string, a (nested) list or an inline table."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + " }"
+    return "[" + ", ".join(_toml(x) for x in v) + "]"
