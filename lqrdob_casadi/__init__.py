@@ -24,7 +24,7 @@ from ._version import __version__
 from .errors import *  # noqa: F403  (the exceptions are the package's public face)
 
 _API = ("load", "load_preset", "design", "analyze", "simulate", "generate", "competitor")
-_API_TYPES = ("DesignResult", "Competitor", "Analysis", "Run", "Code")
+_API_TYPES = ("DesignResult", "Competitor", "Analysis", "Run", "Code", "TipTiltDesign", "TipTiltAnalysis")
 
 
 class _DesignEntry:

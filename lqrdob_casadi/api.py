@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import Analysis, Code, Competitor, DesignResult, Run, _floats
+from .results import Analysis, Code, Competitor, DesignResult, Run, TipTiltAnalysis, TipTiltDesign, _floats
 
 __all__ = [
     "Analysis",
@@ -35,6 +35,8 @@ __all__ = [
     "Competitor",
     "DesignResult",
     "Run",
+    "TipTiltAnalysis",
+    "TipTiltDesign",
     "analyze",
     "competitor",
     "design",
@@ -46,23 +48,30 @@ __all__ = [
 
 
 def load(path: str | Path):
-    """The config in the TOML file ``path`` (``docs/config.md`` lists every key).
+    """The config in the TOML file ``path`` (``docs/config.md`` lists every key): one axis, or a tip-tilt
+    mirror's two (``[axis] model = "tip_tilt"``, docs/tip-tilt.md).
 
     Raises
     ------
     ConfigError, ModelError, ScenarioError
         With the offending key named.
     """
-    from .model.config import load as _load
+    from .model.tiptilt_config import load_any
 
-    return _load(path)
+    return load_any(path)
 
 
 def load_preset(name: str = "paper"):
-    """A built-in config: ``"paper"``, ``"paper-printed"`` or ``"paper-jitter"``."""
-    from .model.config import load_preset as _load_preset
+    """A built-in config: ``"paper"``, ``"paper-printed"``, ``"paper-jitter"`` or ``"tip-tilt"`` (both axes)."""
+    from .model.tiptilt_config import load_preset_any
 
-    return _load_preset(name)
+    return load_preset_any(name)
+
+
+def _is_tip_tilt(obj) -> bool:
+    from .model.tiptilt_config import TipTiltConfig
+
+    return isinstance(obj, (TipTiltConfig, TipTiltDesign))
 
 
 def design(config, *, cross_check: bool = False) -> DesignResult:
@@ -86,6 +95,10 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     """
     from .design.pipeline import design as _design
 
+    if _is_tip_tilt(config):  # both axes of a mirror: one two-input controller
+        from .design.tiptilt import design_tip_tilt
+
+        return TipTiltDesign.of(design_tip_tilt(config))  # type: ignore[return-value]
     d = _design(config, cross_check=cross_check)
     R = config.lqr.R if d.weighting is None else d.weighting.summary().R
     return DesignResult(
@@ -139,8 +152,11 @@ def _target(obj):
 
     if isinstance(obj, Competitor):
         return obj.config, obj.target, None
-    if isinstance(obj, DesignResult):
+    if isinstance(obj, (DesignResult, TipTiltDesign)):
         return obj.config, as_target(obj.design), obj.design
+    if _is_tip_tilt(obj):
+        d = design(obj)
+        return obj, as_target(d.design), d.design
     if hasattr(obj, "lqr") and hasattr(obj, "axis"):  # a Config: designed here
         d = design(obj)
         return obj, as_target(d.design), d.design
@@ -169,6 +185,8 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
         from .errors import ConfigError
 
         raise ConfigError(f"lines_hz must be positive frequencies in Hz; got {lines_hz!r}")
+    if _is_tip_tilt(controller):
+        return _analyze_tip_tilt(controller, lines)  # type: ignore[return-value]
     config, target, _ = _target(controller)
     a = loop_margins(target.axis, target.controller)
     s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines)}
@@ -185,6 +203,24 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
         lines=tuple(s["lines"]),
         summary=s,
         loop=a,
+    )
+
+
+def _analyze_tip_tilt(controller, lines) -> TipTiltAnalysis:
+    from .analysis.tiptilt import analyze_tip_tilt, contract
+
+    d = controller if isinstance(controller, TipTiltDesign) else design(controller)
+    cfg = d.config
+    a = analyze_tip_tilt(cfg.plant, d.design.controller, scenario=cfg.scenario, lines_hz=lines)
+    return TipTiltAnalysis(
+        name=cfg.name,
+        controller=a.controller,
+        multiloop_disk_alpha=float(a.multiloop_disk_margin.alpha),
+        loop_at_a_time_alpha=tuple(float(m.disk_alpha) for m in a.loop_at_a_time),
+        peak_sigma_sensitivity_db=float(a.peak_sigma_sensitivity_db),
+        line_of_sight_jitter_rad=None if a.jitter is None else float(a.jitter.vector_sum_rad),
+        summary={"name": cfg.name, **contract(a)},
+        analysis=a,
     )
 
 
@@ -205,6 +241,13 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     from .analysis.simulate import simulate as _simulate
     from .cli.simulate import simulation_summary
 
+    if _is_tip_tilt(controller):
+        from .errors import ConfigError
+
+        raise ConfigError(
+            "simulate: a tip-tilt design runs as lqrdob_casadi.analysis.tiptilt_sim.simulate_tip_tilt(plant, "
+            "controller, r) (or `lqrdob simulate` on the config: the step cross-talk)"
+        )
     config, target, d = _target(controller)
     if d is None:
         d = design(config).design  # the reference model's commanded position comes with the design
@@ -263,7 +306,7 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
         code = _generate(target, directory, options=opts, vectors=vectors)
-    said = list(d.warnings) if d is not None else []
+    said = list(getattr(d, "warnings", ()))
     for w in caught:
         if issubclass(w.category, UnboundedOutputWarning):
             said.append(" ".join(str(w.message).split()))

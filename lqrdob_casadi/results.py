@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run"]
+__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run", "TipTiltAnalysis", "TipTiltDesign"]
 
 
 def _floats(v) -> tuple[float, ...]:
@@ -24,7 +24,7 @@ def _short(v: tuple[float, ...]) -> str:
     return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
 
 
-def _dumps(obj: dict) -> str:
+def _dumps(obj: Any) -> str:
     from ._json import to_jsonable
 
     return json.dumps(to_jsonable(obj), indent=2, allow_nan=False)
@@ -278,3 +278,102 @@ class Code:
                 "warnings": list(self.warnings),
             }
         )
+
+
+def _rows(M) -> tuple[tuple[float, ...], ...]:
+    return tuple(_floats(r) for r in np.atleast_2d(M))
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class TipTiltDesign:
+    """A certified two-axis DOB-LQR (``lqrdob design`` on a tip-tilt config): one controller, both axes.
+
+    Attributes
+    ----------
+    name : str
+    K1, K, L : tuple of rows
+        ``(2, nx)``: a row per input (tip, tilt).
+    K2 : tuple of rows
+        ``(2, 2)``.
+    R_scale : (float, float)
+        The factor on each axis's ``[lqr] R`` (its own targets, then the coupled loop's).
+    certified : bool
+        Always True: :func:`~lqrdob_casadi.api.design` raises rather than return an uncertified controller.
+    spectral_radius : float
+        Of the sampled loop at its worst corner.
+    config : TipTiltConfig
+    design : lqrdob_casadi.design.tiptilt.TipTiltDesign
+    """
+
+    name: str
+    K1: tuple[tuple[float, ...], ...]
+    K2: tuple[tuple[float, ...], ...]
+    K: tuple[tuple[float, ...], ...]
+    L: tuple[tuple[float, ...], ...]
+    R_scale: tuple[float, float]
+    certified: bool
+    spectral_radius: float
+    config: Any = field(repr=False)
+    design: Any = field(repr=False)
+
+    @classmethod
+    def of(cls, d) -> TipTiltDesign:
+        return cls(
+            d.config.name, _rows(d.K1), _rows(d.K2), _rows(d.K), _rows(d.L), d.R_scale, d.certified, d.sampled.rho,
+            d.config, d,
+        )  # fmt: skip
+
+    def __repr__(self) -> str:
+        K = "; ".join(_short(r) for r in self.K)
+        return (
+            f"TipTiltDesign(name={self.name!r}, K=[{K}], R_scale=({self.R_scale[0]:.4g}, {self.R_scale[1]:.4g}), "
+            f"certified={self.certified}, spectral_radius={self.spectral_radius:.8f})"
+        )
+
+    def to_json(self) -> str:
+        """The report of ``lqrdob design --json`` on the tip-tilt config."""
+        from .design.tiptilt import summary
+
+        return _dumps(summary(self.design))
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class TipTiltAnalysis:
+    """The two-input loop analysed (``lqrdob analyze`` on a tip-tilt config).
+
+    Attributes
+    ----------
+    name, controller : str
+    multiloop_disk_alpha : float
+        Both inputs perturbed at once.
+    loop_at_a_time_alpha : tuple of float
+        Each input broken, the other loop closed.
+    peak_sigma_sensitivity_db : float
+    line_of_sight_jitter_rad : float or None
+        The two axes' rms, as a vector sum (None without a spectrum).
+    summary : dict
+        The JSON contract of ``lqrdob analyze --json``.
+    analysis : lqrdob_casadi.analysis.tiptilt.TipTiltAnalysis
+    """
+
+    name: str
+    controller: str
+    multiloop_disk_alpha: float
+    loop_at_a_time_alpha: tuple[float, ...]
+    peak_sigma_sensitivity_db: float
+    line_of_sight_jitter_rad: float | None
+    summary: dict = field(repr=False)
+    analysis: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        j = _fmt(None if self.line_of_sight_jitter_rad is None else self.line_of_sight_jitter_rad * 1e6, ".4g")
+        return (
+            f"TipTiltAnalysis(name={self.name!r}, controller={self.controller!r}, "
+            f"multiloop_disk_alpha={self.multiloop_disk_alpha:.3g}, "
+            f"loop_at_a_time_alpha={_short(self.loop_at_a_time_alpha)}, "
+            f"peak_sigma_sensitivity_db={self.peak_sigma_sensitivity_db:.3g}, line_of_sight_jitter_urad={j})"
+        )
+
+    def to_json(self) -> str:
+        """The JSON of ``lqrdob analyze --json`` on the tip-tilt config (without ``--compare``)."""
+        return _dumps(self.summary)

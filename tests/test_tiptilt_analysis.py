@@ -103,3 +103,17 @@ def test_robust_draws_the_couplings_spread(capsys):
     assert out["samples"] == 8 and out["spread"] == 0.05
     assert [r["name"] for r in out["rows"]] == ["DOB-LQR (two-axis)", "two one-axis DOB-LQRs"]
     assert all(0 <= r["targets_met_fraction"] <= r["stable_fraction"] <= 1 for r in out["rows"])
+
+
+def test_the_api_takes_a_tip_tilt_config_as_the_cli_does(capsys, tmp_path):
+    import lqrdob_casadi as lq
+
+    d = lq.design(lq.load_preset("tip-tilt"))
+    assert d.certified and len(d.K) == 2 and len(d.K[0]) == 4
+    a = lq.analyze(d)
+    assert main(["analyze", "--preset", "tip-tilt", "--json"]) == 0
+    assert json.loads(a.to_json()) == json.loads(capsys.readouterr().out)
+    assert main(["design", "--preset", "tip-tilt", "--json"]) == 0
+    assert json.loads(d.to_json()) == json.loads(capsys.readouterr().out)
+    code = lq.generate(d, tmp_path, vectors=False)
+    assert "LQRDOB_NU 2" in (tmp_path / "lqrdob.h").read_text() and code.controller == "DOB-LQR"

@@ -35,7 +35,7 @@ from ..loop.mimo import (
 )
 from ..model.scenario.spectrum import Spectrum
 
-__all__ = ["Jitter", "TipTiltAnalysis", "analyze_tip_tilt", "meets_targets"]
+__all__ = ["Jitter", "TipTiltAnalysis", "analyze_tip_tilt", "contract", "meets_targets"]
 
 
 @dataclass(frozen=True)
@@ -117,6 +117,16 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
         cross_axis=cross_axis(loop, lines_hz),
         jitter=_jitter(loop, plant, scenario),
     )
+
+
+def contract(a: TipTiltAnalysis) -> dict:
+    """``a`` as ``lqrdob analyze --json`` and the API's ``to_json`` give it: the issue's contract, the
+    multiloop ``gain_margin_db`` as its upper (the symmetric) bound."""
+    from .._json import to_jsonable
+
+    out = to_jsonable(a)
+    out["multiloop_disk_margin"]["gain_margin_db"] = out["multiloop_disk_margin"]["gain_margin_db"][1]
+    return out
 
 
 def meets_targets(plant, controller: Controller, targets: dict, F=None) -> bool:

@@ -50,13 +50,6 @@ def design_text(s) -> str:
     )
 
 
-def _analysis_json(a) -> dict:
-    """The ``analyze --json`` contract of one controller on the coupled mirror."""
-    out = to_jsonable(a)
-    out["multiloop_disk_margin"]["gain_margin_db"] = out["multiloop_disk_margin"]["gain_margin_db"][1]
-    return out
-
-
 def analysis_text(a) -> list[str]:
     """A :class:`~lqrdob_casadi.analysis.tiptilt.TipTiltAnalysis` in a few lines."""
     m = a.multiloop_disk_margin
@@ -86,11 +79,11 @@ def analysis_text(a) -> list[str]:
 
 
 def _analyze(args, cfg, d) -> int:
-    from ..analysis.tiptilt import analyze_tip_tilt
+    from ..analysis.tiptilt import analyze_tip_tilt, contract
 
     lines_hz = _lines_of(args, cfg)
     a = analyze_tip_tilt(cfg.plant, d.controller, scenario=cfg.scenario, lines_hz=lines_hz)
-    out = {"name": cfg.name, **_analysis_json(a)}
+    out = {"name": cfg.name, **contract(a)}
     text = analysis_text(a)
     if getattr(args, "compare", False) or getattr(args, "plot", None):
         from ..analysis.tiptilt_compare import compare_tip_tilt
@@ -101,7 +94,7 @@ def _analyze(args, cfg, d) -> int:
             "critical_coupling": c.critical_coupling,
             "rows": [
                 {"name": r.name, "meets_targets": r.meets_targets, "step_cross_talk": r.step_cross_talk,
-                 **_analysis_json(r.analysis)}
+                 **contract(r.analysis)}
                 for r in c.rows
             ],
         }  # fmt: skip
