@@ -83,7 +83,7 @@ def test_analyze_json_gives_the_contract(capsys):
     assert {"alpha", "gain_margin_db", "phase_margin_deg"} <= set(out["multiloop_disk_margin"])
     assert isinstance(out["multiloop_disk_margin"]["gain_margin_db"], float)
     assert isinstance(out["peak_sigma_sensitivity_db"], float)
-    assert [c["frequency_hz"] for c in out["cross_axis"]] == [3.0, 29.0, 52.0]  # the scenario's lines
+    assert [c["frequency_hz"] for c in out["cross_axis"]] == [1.0, 10.0, 29.0, 100.0]  # as one axis: --lines
     assert set(out["cross_axis"][0]) == {"frequency_hz", "db_12", "db_21"}
     assert out["jitter"]["vector_sum_rad"] == pytest.approx(np.hypot(*out["jitter"]["per_axis_rad"]))
 

@@ -118,13 +118,10 @@ SWEEP = tuple(np.round(np.linspace(0.0, 0.5, 11), 3))  # the couplings of the fi
 
 
 def _lines_of(args, cfg) -> tuple[float, ...]:
+    """``--lines``, else the one-axis ``analyze``'s default lines (the API's too)."""
     from ._common import DEFAULT_LINES_HZ, parse_lines
 
-    if getattr(args, "lines", None):
-        return parse_lines(args.lines)
-    spec = cfg.scenario.d if cfg.scenario is not None else None
-    lines = getattr(spec, "lines", None)
-    return tuple(float(f) for f, _ in lines) if lines else DEFAULT_LINES_HZ
+    return parse_lines(args.lines) if getattr(args, "lines", None) else DEFAULT_LINES_HZ
 
 
 def _simulate(args, cfg, d) -> int:
