@@ -645,8 +645,16 @@ def measure(
             "model": "ARM Cortex-M4 TRM (DDI 0439) Tables 3-1 and 7-1; lo: P=1, loads/stores pipelined; "
             "hi: P=3, none pipelined; zero wait states",
         }
+        # A two-axis step (``<PREFIX>_NU 2`` in its header) takes r[2] and u[2]: the driver is told so.
+        nu = re.search(rf"#define {prefix.upper()}_NU (\d+)", (gen_dir / f"{prefix}.h").read_text())
+        res["nu"] = int(nu.group(1)) if nu else 1
         elf = build_elf(
-            [gen_dir / f"{prefix}.c"], [gen_dir], prefix, work / "cycles_generated.elf", fp_contract=fp_contract
+            [gen_dir / f"{prefix}.c"],
+            [gen_dir],
+            prefix,
+            work / "cycles_generated.elf",
+            fp_contract=fp_contract,
+            defines=[f"-DPIL_NU={res['nu']}"] if nu else [],
         )
         res["generated"] = trace_elf(elf, prefix, flash_wait=flash_wait)
         if design_header is not None:

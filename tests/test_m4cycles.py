@@ -257,3 +257,21 @@ def test_generated_and_same_contract_steps(tmp_path):
         isr = r["isr"][0]
         assert isr["cycles_lo"] > r["worst"]["cycles_lo"] and isr["cycles_hi"] > r["worst"]["cycles_hi"] + 56
     assert res["ratio"]["common"]["lo"] > 0
+
+
+@needs_tools
+def test_the_two_axis_step_is_priced_on_every_path_and_calls_no_library(tmp_path):
+    # The driver takes r[2], u[2] (PIL_NU from the header); the written-out rest leaves gcc no loop to
+    # turn into memset, so the step calls nothing and the static bound covers every path.
+    from lqrdob_casadi.ccode import CodegenOptions, generate
+    from lqrdob_casadi.design.tiptilt import design_tip_tilt
+    from lqrdob_casadi.model.tiptilt_config import load_preset_any
+
+    d = design_tip_tilt(load_preset_any("tip-tilt"))
+    generate(d, tmp_path / "gen", options=CodegenOptions(real="float"), vectors=False)
+    res = m4.measure(tmp_path / "gen")
+    g = res["generated"]
+    assert res["nu"] == 2 and g["functions"] == ["lqrdob_step"]
+    assert all(c["path_as_named"] for c in g["cases"].values()), {k: c["flags"] for k, c in g["cases"].items()}
+    assert all(c["cycles_hi"] <= g["worst"]["cycles_hi"] for c in g["cases"].values())
+    assert g["cases"]["rejected_input"]["cycles_hi"] < g["cases"]["common"]["cycles_lo"]

@@ -13,7 +13,8 @@
  *                   (limited: u_raw is huge); issue 21's path the four cases above missed
  *
  * PIL_PREFIX / PIL_PREFIX_UC name the API (lqrdob / LQRDOB by default; hand_contract / HAND_CONTRACT
- * for benchmarks/c/hand_contract.c).
+ * for benchmarks/c/hand_contract.c). PIL_NU = 2 (m4cycles.py sets it from <PREFIX>_NU of the header)
+ * drives the two-axis step, r[2] and u[2]: the cases act on axis 1 (x[0], r[0]), the other axis at rest.
  */
 #include <stdint.h>
 #include <stdio.h>
@@ -22,6 +23,15 @@
 
 #define NX MACRO(_NX)
 #define NCASES 5
+#ifndef PIL_NU
+#define PIL_NU 1
+#endif
+#if PIL_NU > 1
+/* The two-axis step: r and u are arrays; the cases below read and write their first entry. */
+#define STEP(st, x, r, u) API(_step)((st), (x), (r), (u))
+#else
+#define STEP(st, x, r, u) API(_step)((st), (x), (r)[0], &(u)[0])
+#endif
 typedef API(_real) real_t;
 
 static const char *const names[NCASES] = {"common", "saturated", "rejected_input", "rejected_result", "sum_overflow"};
@@ -34,6 +44,25 @@ static volatile real_t sink;
    it is not in the vector table. */
 void TIMx_IRQHandler(void);
 static API(_state) isr_state;
+#if PIL_NU > 1
+static volatile real_t isr_x[NX], isr_r[PIL_NU], isr_u[PIL_NU];
+static volatile uint32_t isr_flags;
+void TIMx_IRQHandler(void)
+{
+    real_t x[NX], r[PIL_NU], u[PIL_NU];
+    int i;
+    for (i = 0; i < NX; ++i) {
+        x[i] = isr_x[i];
+    }
+    for (i = 0; i < PIL_NU; ++i) {
+        r[i] = isr_r[i];
+    }
+    isr_flags = (uint32_t)API(_step)(&isr_state, x, r, u);
+    for (i = 0; i < PIL_NU; ++i) {
+        isr_u[i] = u[i];
+    }
+}
+#else
 static volatile real_t isr_x[NX], isr_r, isr_u;
 static volatile uint32_t isr_flags;
 void TIMx_IRQHandler(void)
@@ -46,11 +75,12 @@ void TIMx_IRQHandler(void)
     isr_flags = (uint32_t)API(_step)(&isr_state, x, isr_r, &u);
     isr_u = u;
 }
+#endif
 
 int main(void)
 {
     static API(_state) st;
-    real_t x[NX], r, u;
+    real_t x[NX], r[PIL_NU], u[PIL_NU];
     int c, i, flags[NCASES];
 
     API(_init)(&st);
@@ -58,10 +88,12 @@ int main(void)
         for (i = 0; i < NX; ++i) {
             x[i] = zero;
         }
-        r = zero;
+        for (i = 0; i < PIL_NU; ++i) {
+            r[i] = zero;
+        }
         if (c == 0) {
             x[0] = (real_t)1e-3 + zero;
-            r = (real_t)1e-3 + zero;
+            r[0] = (real_t)1e-3 + zero;
         } else if (c == 1) {
             x[0] = (real_t)-1 + zero;
         } else if (c == 2) {
@@ -77,8 +109,8 @@ int main(void)
             x[0] = (real_t)1e-3 + zero;
             st.s[NX] = big * (real_t)0.75;
         }
-        flags[c] = API(_step)(&st, x, r, &u);
-        sink = u;
+        flags[c] = (int)STEP(&st, x, r, u);
+        sink = u[0];
     }
     for (c = 0; c < NCASES; ++c) {
         printf("case %s flags %d\n", names[c], flags[c]);

@@ -65,17 +65,22 @@ static int {{ p }}_in_range({{ p }}_real v, {{ p }}_real lim)
 /* The controller at rest: every state at zero, output 0. */
 static void {{ p }}_rest({{ p }}_state *s)
 {
+{% if nu > 1 %}
+    /* Written out: gcc -O2 turns a loop of this many stores into a call of memset, a library
+       dependency the step must not have and a loop a static timing bound cannot price. */
+{% for i in range(ns) %}
+    s->s[{{ i }}] = ({{ p }}_real)0;
+{% endfor %}
+{% for k in range(nu) %}
+    s->u[{{ k }}] = ({{ p }}_real)0;
+    s->d_hat[{{ k }}] = ({{ p }}_real)0;
+    s->u_raw[{{ k }}] = ({{ p }}_real)0;
+{% endfor %}
+{% else %}
     int i;
     for (i = 0; i < {{ P }}_NS; ++i) {
         s->s[i] = ({{ p }}_real)0;
     }
-{% if nu > 1 %}
-    for (i = 0; i < {{ P }}_NU; ++i) {
-        s->u[i] = ({{ p }}_real)0;
-        s->d_hat[i] = ({{ p }}_real)0;
-        s->u_raw[i] = ({{ p }}_real)0;
-    }
-{% else %}
     s->u = ({{ p }}_real)0;
     s->d_hat = ({{ p }}_real)0;
     s->u_raw = ({{ p }}_real)0;
