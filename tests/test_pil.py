@@ -95,6 +95,31 @@ def spectrum_run(tmp_path_factory):
     )
 
 
+@pytest.fixture(scope="module")
+def tip_tilt_run(tmp_path_factory):
+    from lqrdob_casadi.ccode import CodegenOptions, generate
+    from lqrdob_casadi.design.tiptilt import design_tip_tilt
+    from lqrdob_casadi.model.tiptilt_config import load_preset_any
+
+    d = design_tip_tilt(load_preset_any("tip-tilt"))
+    return _pil(
+        tmp_path_factory.mktemp("pil-tip-tilt"),
+        lambda gen: generate(d, gen, options=CodegenOptions(real="float")),
+    )
+
+
+def test_the_two_axis_step_runs_on_the_target_as_on_the_host_and_as_the_model(tip_tilt_run):
+    # Issue 24: one step for both axes (r[2], u[2]) in single precision on the Cortex-M4F: bit for bit the
+    # host float build without contraction on both outputs of every sample, and within the float replay's
+    # drift of the double-precision model (codegen/README.md: 1.8e-3 of max|u| over the whole run).
+    f = tip_tilt_run["figures"]
+    off = f["runs"]["m4-off"]
+    assert off["bit_identical_to_host"] == ROWS and off["max_rel_err_vs_host"] == 0.0
+    for name, e in f["runs"].items():
+        assert e["flags_equal_to_host"] == ROWS and e["rejected"] == 0, name
+        assert 0 < e["max_rel_err_vs_python"] <= 5e-3, name
+
+
 def test_the_spectrum_dob_lqr_runs_on_the_target_as_on_the_host_and_as_the_model(spectrum_run):
     # Issue 20: the spectrum observer (a resonator per line, the floor's filter) in single precision on
     # the Cortex-M4F: bit for bit the host float build without contraction, and within 1e-4 of max|u|

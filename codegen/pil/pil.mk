@@ -21,7 +21,9 @@ PIL_DIR     := $(HERE)pil/
 PIL_OUT     := $(OUT)/pil
 PIL_TABLE   := $(PIL_OUT)/pil_table_$(PIL_ROWS).c
 PIL_SRC     := $(GEN)/$(PREFIX).c $(PIL_DIR)pil_main.c $(PIL_TABLE)
-PIL_DEFS    := -I$(GEN) -DPIL_PREFIX=$(PREFIX) -DPIL_PREFIX_UC=$(PREFIX_UC)
+# A two-axis step's header defines <PREFIX>_NU: the harness is built for its r[NU], u[NU].
+PIL_NU      := $(shell sed -n 's/^\#define $(PREFIX_UC)_NU \([0-9][0-9]*\).*/\1/p' $(GEN)/$(PREFIX).h 2>/dev/null)
+PIL_DEFS    := -I$(GEN) -DPIL_PREFIX=$(PREFIX) -DPIL_PREFIX_UC=$(PREFIX_UC) $(if $(PIL_NU),-DPIL_NU=$(PIL_NU))
 
 $(PIL_OUT):
 	mkdir -p $@

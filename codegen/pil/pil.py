@@ -39,12 +39,22 @@ def real_type(header: Path, prefix: str = "lqrdob") -> str:
     return m.group(1)
 
 
+def inputs(head) -> int:
+    """How many inputs a vectors header has: 1 (``r,x1..xN,u``) or ``nu`` (``r1..r_nu,x1..xN,u1..u_nu``)."""
+    if head and head[0] == "r" and head[-1] == "u" and len(head) >= 3:
+        return 1
+    nu = sum(1 for h in head or () if re.fullmatch(r"r\d+", h))
+    if nu > 1 and head[:nu] == [f"r{i + 1}" for i in range(nu)] and head[-nu:] == [f"u{i + 1}" for i in range(nu)]:
+        return nu
+    return 0
+
+
 def _read_vectors(path: Path, rows: int | None):
     with open(path, newline="", encoding="ascii") as fh:
         reader = csv.reader(fh)
         head = next(reader, None)
-        if not head or head[0] != "r" or head[-1] != "u" or len(head) < 3:
-            raise PilError(f"{path}: expected the header r,x1,...,xN,u; got {head!r}")
+        if not inputs(head):
+            raise PilError(f"{path}: expected the header r,x1,...,xN,u (or r1,r2,x1,...,xN,u1,u2); got {head!r}")
         out = []
         for row in reader:
             if rows is not None and len(out) >= rows:
@@ -69,10 +79,10 @@ def _literal(v: float, real: str) -> str:
 
 
 def write_table(vectors: Path, header: Path, out: Path, *, rows: int, prefix: str = "lqrdob") -> Path:
-    """Write ``out``: ``pil_rows`` and ``pil_table[rows][1 + NX]`` (r, x) from ``vectors``."""
+    """Write ``out``: ``pil_rows`` and ``pil_table[rows][NU + NX]`` (r, x) from ``vectors``."""
     real = real_type(header, prefix)
     head, data = _read_vectors(Path(vectors), rows)
-    ncol = len(head) - 1  # r, x1..xN (not u)
+    ncol = len(head) - inputs(head)  # r (one per input), x1..xN; not u
     lines = [
         f"/* written by codegen/pil/pil.py from {Path(vectors).name}: {rows} rows of r, x; real = {real} */",
         f'#include "{prefix}.h"',
@@ -88,30 +98,33 @@ def write_table(vectors: Path, header: Path, out: Path, *, rows: int, prefix: st
 
 
 def read_run(path: Path) -> tuple[list[float], list[int]]:
-    """The ``u`` values and flags a harness printed (``u <hex> <flags>`` lines; others ignored)."""
+    """The ``u`` values and flags a harness printed (``u <hex> [<hex> ...] <flags>`` lines, one ``<hex>`` per
+    input, the inputs of a sample one after another in the list; other lines ignored)."""
     us, flags, done = [], [], False
     for line in Path(path).read_text(encoding="utf-8", errors="replace").splitlines():
         parts = line.split()
-        if len(parts) == 3 and parts[0] == "u":
-            bits = bytes.fromhex(parts[1])
-            us.append(struct.unpack(">f" if len(bits) == 4 else ">d", bits)[0])
-            flags.append(int(parts[2]))
+        if len(parts) >= 3 and parts[0] == "u":
+            for h in parts[1:-1]:
+                bits = bytes.fromhex(h)
+                us.append(struct.unpack(">f" if len(bits) == 4 else ">d", bits)[0])
+            flags.append(int(parts[-1]))
         elif line.startswith("pil: rows"):
-            done = int(parts[2]) == len(us)
+            done = int(parts[2]) == len(flags)
     if not done:
-        raise PilError(f"{path}: the run did not finish (no 'pil: rows {len(us)}' line after the samples)")
+        raise PilError(f"{path}: the run did not finish (no 'pil: rows {len(flags)}' line after the samples)")
     return us, flags
 
 
 def compare(vectors: Path, runs: dict[str, Path], *, rows: int) -> dict:
     """Errors of every run against the first one (the host build) and against the Python model."""
-    _, data = _read_vectors(Path(vectors), rows)
-    u_py = [row[-1] for row in data]
+    head, data = _read_vectors(Path(vectors), rows)
+    nu = inputs(head)
+    u_py = [v for row in data for v in row[-nu:]]
     scale = max(abs(v) for v in u_py) or 1.0
     loaded = {k: read_run(p) for k, p in runs.items()}
     for k, (u, _) in loaded.items():
-        if len(u) != rows:
-            raise PilError(f"run {k!r}: {len(u)} samples, expected {rows}")
+        if len(u) != rows * nu:
+            raise PilError(f"run {k!r}: {len(u) // nu} samples, expected {rows}")
     ref_name = next(iter(loaded))
     u_ref, f_ref = loaded[ref_name]
     out = {"rows": rows, "max_abs_u_py": scale, "reference_run": ref_name, "runs": {}}
@@ -121,8 +134,10 @@ def compare(vectors: Path, runs: dict[str, Path], *, rows: int) -> dict:
         out["runs"][k] = {
             f"max_rel_err_vs_{ref_name}": max(d_ref) / scale,
             "max_rel_err_vs_python": max(d_py) / scale,
-            "worst_row_vs_python": d_py.index(max(d_py)) + 1,
-            f"bit_identical_to_{ref_name}": sum(a == b for a, b in zip(u, u_ref)),
+            "worst_row_vs_python": d_py.index(max(d_py)) // nu + 1,
+            f"bit_identical_to_{ref_name}": sum(
+                all(a == b for a, b in zip(u[i * nu : (i + 1) * nu], u_ref[i * nu : (i + 1) * nu])) for i in range(rows)
+            ),
             f"flags_equal_to_{ref_name}": sum(a == b for a, b in zip(f, f_ref)),
             "saturated": sum(1 for v in f if v & 1),
             "rejected": sum(1 for v in f if v & 6),
