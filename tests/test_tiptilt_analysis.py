@@ -27,7 +27,7 @@ PRESET = tip_tilt_preset_text("tip-tilt")
 @pytest.fixture(scope="module")
 def decoupled():
     text = PRESET.replace("coupling = [[1.0, 0.05], [0.05, 1.0]]", "coupling = [[1.0, 0.0], [0.0, 1.0]]")
-    cfg = parse_any(tomllib.loads(text.replace("coupling_uncertainty = 0.01", "coupling_uncertainty = 0.0")))
+    cfg = parse_any(tomllib.loads(text.replace("coupling_uncertainty = 0.05", "coupling_uncertainty = 0.0")))
     return cfg, design_tip_tilt(cfg), design(cfg.tip)
 
 

@@ -21,9 +21,9 @@ PRESET = tip_tilt_preset_text("tip-tilt")
 _TILT_END = "b = 1151.2\nD2 = [0.01, 0.01]\nE1 = [0.01, 0.01]\nDw = [0.01, 0.01]\n\n[reference]"
 
 
-def _config(coupling="[[1.0, 0.05], [0.05, 1.0]]", uncertainty=0.01, extra=""):
+def _config(coupling="[[1.0, 0.05], [0.05, 1.0]]", uncertainty=0.05, extra=""):
     text = PRESET.replace("coupling = [[1.0, 0.05], [0.05, 1.0]]", f"coupling = {coupling}")
-    text = text.replace("coupling_uncertainty = 0.01", f"coupling_uncertainty = {uncertainty}")
+    text = text.replace("coupling_uncertainty = 0.05", f"coupling_uncertainty = {uncertainty}")
     return parse_any(tomllib.loads(text + extra))
 
 
@@ -140,7 +140,7 @@ def test_the_loop_certificates_fail_for_an_unstable_loop(coupled):
     [
         (("coupling = [[1.0, 0.05], [0.05, 1.0]]", "coupling = [[1.0, 1.0], [1.0, 1.0]]"), ModelError, "invertible"),
         (("coupling = [[1.0, 0.05], [0.05, 1.0]]", "coupling = [1.0, 0.05]"), ModelError, "coupling"),
-        (("coupling_uncertainty = 0.01", "coupling_uncertainty = -1"), ModelError, "coupling_uncertainty"),
+        (("coupling_uncertainty = 0.05", "coupling_uncertainty = -1"), ModelError, "coupling_uncertainty"),
         (("[axis.tilt]", "[axis.tolt]"), ConfigError, "tolt"),
         ((_TILT_END, _TILT_END.replace("\n\n[reference]", "\nQ = 1\n\n[reference]")), ConfigError, "tilt axis"),
         (("coupling = 0.05   ", "coupling = -0.05   "), ConfigError, "[robustness] coupling"),

@@ -161,20 +161,26 @@ def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True) -> TipTiltDes
     """The two-axis pipeline with both axes' ``R`` scaled up until the coupled loop meets the targets.
 
     The targets are the one-axis ``[lqr] targets`` (or :data:`.tiptilt_targets.DEFAULT_TARGETS`),
-    held against the coupled loop as :mod:`.tiptilt_targets` says; ``R_scale`` of the result records
-    the factor on each axis's ``[lqr] R``.
+    held against the coupled loop as :mod:`.tiptilt_targets` says, at the nominal coupling and at
+    every corner of ``[axis] coupling_uncertainty`` (:func:`.tiptilt_targets.coupling_corners`): the
+    design knows ``M`` and leans on it, so its margins must hold for every coupling it claims to cover.
+    ``R_scale`` of the result records the factor on each axis's ``[lqr] R``.
 
     Raises
     ------
     TargetsInfeasibleError
         When the targets still miss after :data:`.tiptilt_targets.MAX_STEPS` steps up.
     """
-    from .tiptilt_targets import MAX_STEPS, STEP_UP, loop_of, misses, targets_of
+    from .tiptilt_targets import MAX_STEPS, STEP_UP, coupling_corners, loop_of, misses, targets_of
 
     targets, factor = targets_of(config), 1.0
     for _ in range(MAX_STEPS):
         d = design_at(config, strict=strict, R_factor=factor)
-        missed = misses(loop_of(d.plant, d.controller), targets)
+        missed = [
+            f"{m} (coupling {_label(F)})" if F != d.plant.nominal else m
+            for F in coupling_corners(d.plant)
+            for m in misses(loop_of(d.plant, d.controller, F), targets)
+        ]
         if not missed:
             return d
         factor *= STEP_UP

@@ -5,15 +5,16 @@ choices side by side are where the two-axis design starts (:func:`.tiptilt.desig
 coupling moves the loops' margins, so the coupled loop is checked against the same targets: peak
 ``sigma_max(S)`` at the plant inputs (every input direction) against ``peak_sensitivity_db``, and
 the delay margin and disk alpha of each input, the other loop closed (loop-at-a-time), against
-``delay_margin_samples`` and ``disk_alpha``. Where they miss, both axes' ``R`` are scaled up together
-(:data:`STEP_UP` a step) until they hold.
+``delay_margin_samples`` and ``disk_alpha``, at the nominal coupling and at every corner of the
+coupling's uncertainty. Where they miss, both axes' ``R`` are scaled up together (:data:`STEP_UP` a
+step) until they hold.
 """
 
 from __future__ import annotations
 
 from ..loop.mimo import MimoLoop, loop_at_a_time, mimo_loop, sigma
 
-__all__ = ["DEFAULT_TARGETS", "MAX_STEPS", "STEP_UP", "loop_of", "misses", "targets_of"]
+__all__ = ["DEFAULT_TARGETS", "MAX_STEPS", "STEP_UP", "coupling_corners", "loop_of", "misses", "targets_of"]
 
 # The targets the coupled loop is held to when the config sets none: the paper presets'.
 DEFAULT_TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
@@ -31,6 +32,13 @@ def loop_of(plant, controller, F=None) -> MimoLoop:
     F = plant.nominal if F is None else F
     Ac, Bc, Cc, Dc = controller.state_space()
     return mimo_loop(plant.A(F), plant.B(F), plant.C1, Ac, Bc, Cc, Dc, controller.Ts)
+
+
+def coupling_corners(plant) -> tuple:
+    """The nominal plant and the corners of its coupling's uncertainty (the axes at their nominal ``F``)."""
+    if not plant.coupling_uncertainty > 0:
+        return (plant.nominal,)
+    return (plant.nominal, *((0.0, 0.0, a, b) for a in (-1.0, 1.0) for b in (-1.0, 1.0)))
 
 
 def misses(loop: MimoLoop, targets: dict) -> list[str]:
