@@ -46,6 +46,10 @@ RUNS: list[tuple[str, list[str]]] = [
     ("fit-chirp", ["fit", str(EXAMPLES / "fsm-chirp.csv")]),
     ("codegen-paper-jitter", ["codegen", "--preset", "paper-jitter", "-o", "{tmp}"]),
     ("codegen-paper-jitter-pid", ["codegen", "--preset", "paper-jitter", "--controller", "pid", "-o", "{tmp}"]),
+    # Both axes of a mirror (issue 24): every command with a two-axis path.
+    *((f"{cmd}-tip-tilt", [cmd, "--preset", "tip-tilt"]) for cmd in ("design", "analyze", "simulate")),
+    ("robust-tip-tilt", ["robust", "--preset", "tip-tilt", "--samples", "40"]),
+    ("codegen-tip-tilt", ["codegen", "--preset", "tip-tilt", "-o", "{tmp}"]),
 ]
 
 # A difference of a number by at most this (relative) is rounding: the summation order of a sum.
