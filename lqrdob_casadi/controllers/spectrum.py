@@ -50,6 +50,10 @@ The observer is fed the control actually applied (after saturation), as the pape
 cannot wind up. With no line and no floor and ``d`` a random walk (``eta = d``, ``G = Gamma``) this is
 the LQG of :mod:`~lqrdob_casadi.controllers.lqg`: the paper's slow-``d`` observer with its
 noise model (``tests/test_spectrum_dob.py``).
+
+**Two inputs** (both axes of a tip-tilt mirror, :mod:`lqrdob_casadi.tuning.tiptilt_spectrum`): the
+same step with ``u``, ``r``, ``d_hat`` of two entries, ``Gamma`` of two columns (the coupled ZOH
+plant's), ``Gamma^+ G`` of two rows, and each input saturated on its own.
 """
 
 from __future__ import annotations
@@ -74,10 +78,16 @@ def current_estimate(c, x, xp):
 
 
 def cancellation_row(Phi_a: np.ndarray, Gamma_a: np.ndarray, nx: int) -> np.ndarray:
-    """``Gamma^+ G``: the input-equivalent of the filter states' effect on ``x`` over one sample, ``(1, nf)``."""
+    """``Gamma^+ G``: the input-equivalent of the filter states' effect on ``x`` over one sample, ``(nu, nf)``."""
     Gam, G = Gamma_a[:nx], Phi_a[:nx, nx:]
     # Least squares in x's own coordinates, as the paper's B1^+ = (B1' B1)^-1 B1'.
-    return np.linalg.lstsq(Gam, G, rcond=None)[0].reshape(1, -1)
+    return np.linalg.lstsq(Gam, G, rcond=None)[0].reshape(Gam.shape[1], -1)
+
+
+def _times(G, v):
+    """``G v``: a product by a vector, or (one input) the scaling it has always been, so the one-axis
+    step's expressions (and its generated C) are unchanged."""
+    return G * v if v.shape[0] == 1 else ca.mtimes(G, v)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,20 +96,20 @@ class SpectrumDobLqr(Controller):
 
     Attributes
     ----------
-    K1 : (1, nx) array
-    K2 : (1, 1) array
+    K1 : (nu, nx) array
+    K2 : (nu, nu) array
         Model-matching gains (eq. 13, 14).
-    K : (1, nx) array
+    K : (nu, nx) array
         The LQR gain on the tracking error, the plant block of the sampled LQR on the augmented model.
     M : (na, ny) array
         The current estimator's gain.
-    Phi, Gamma : (na, na), (na, 1) arrays
+    Phi, Gamma : (na, na), (na, nu) arrays
         The augmented ZOH model.
     Cm : (ny, na) array
         What is measured of ``xa``.
     select : (ny, nx) array
         The measured channels of ``x`` (the position alone for a differenced speed).
-    Dplus : (1, na - nx) array
+    Dplus : (nu, na - nx) array
         ``Gamma^+ G`` (:func:`cancellation_row`).
     Phi_r, Gamma_r : arrays
         The reference model sampled at ``Ts``.
@@ -124,6 +134,11 @@ class SpectrumDobLqr(Controller):
     scale: float
 
     @property
+    def nu(self) -> int:
+        """Inputs: a row of ``K`` each (2 for both axes of a tip-tilt mirror, each saturated on its own)."""
+        return int(self.K.shape[0])
+
+    @property
     def na(self) -> int:
         return self.Phi.shape[0]
 
@@ -132,33 +147,35 @@ class SpectrumDobLqr(Controller):
         return self.na + self.nx
 
     def _step(self, x, r, s, *, sat: bool):
-        nx, na = self.nx, self.na
+        nx, na, nu = self.nx, self.na, self.nu
         Phi, Gam = ca.DM(self.Phi), ca.DM(self.Gamma)
         K1, K2, K, Dp = ca.DM(self.K1), ca.DM(self.K2), ca.DM(self.K), ca.DM(self.Dplus)
         Phi_r, Gam_r = ca.DM(self.Phi_r), ca.DM(self.Gamma_r)
         xp, xr = s[:na], s[na : na + nx]
         xf = current_estimate(self, x, xp)
         if self.delay:
-            xa = ca.mtimes(Phi, xf) + Gam * s[na + nx]  # the estimate at the sample where u will act
-            xr_a = ca.mtimes(Phi_r, xr) + Gam_r * r
+            xa = ca.mtimes(Phi, xf) + _times(Gam, s[na + nx : na + nx + nu])  # the estimate where u will act
+            xr_a = ca.mtimes(Phi_r, xr) + _times(Gam_r, r)
         else:
             xa, xr_a = xf, xr
-        d_hat = ca.mtimes(Dp, xa[nx:]) if na > nx else ca.DM.zeros(1, 1)
+        d_hat = ca.mtimes(Dp, xa[nx:]) if na > nx else ca.DM.zeros(nu, 1)
         u_raw = ca.mtimes(K1, xr_a) + ca.mtimes(K2, r) + ca.mtimes(K, xa[:nx] - xr_a) - d_hat
         u = saturate(u_raw, self.u_max, sat)
         if self.delay:
             return u, ca.vertcat(xa, xr_a, u), d_hat, u_raw
-        s_next = ca.vertcat(ca.mtimes(Phi, xf) + Gam * u, ca.mtimes(Phi_r, xr) + Gam_r * r)
+        s_next = ca.vertcat(ca.mtimes(Phi, xf) + _times(Gam, u), ca.mtimes(Phi_r, xr) + _times(Gam_r, r))
         return u, s_next, d_hat, u_raw
 
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(xr, d_hat)``: the reference state and the disturbance estimate of the predicted filter states."""
+        """``(xr, d_hat)``: the reference state and the disturbance estimate of the predicted filter states
+        (``d_hat`` with a last axis of ``nu`` entries for more than one input)."""
         s = np.asarray(s, dtype=float)
         nx, na = self.nx, self.na
-        return s[..., na : na + nx], s[..., nx:na] @ self.Dplus[0]
+        D = self.Dplus[0] if self.nu == 1 else self.Dplus.T
+        return s[..., na : na + nx], s[..., nx:na] @ D
 
     def _c_doc(self) -> CDoc:
-        nx, na = self.nx, self.na
+        nx, na, nu = self.nx, self.na, self.nu
         ny = self.Cm.shape[0]
         update = ("xf      = xp + M (S x - Cm xp)               (measurement update with this sample)",)
         law: tuple[str, ...]
@@ -189,13 +206,13 @@ class SpectrumDobLqr(Controller):
             ),
             law,
             (
-                ("K1", 1, nx, "model-matching gain on xr"),
-                ("K2", 1, 1, "model-matching gain on r"),
-                ("K", 1, nx, f"LQR gain on the filtered tracking error (rho = {self.rho:.6g} rad^2/V^2)"),
+                ("K1", nu, nx, "model-matching gain on xr"),
+                ("K2", nu, nu, "model-matching gain on r"),
+                ("K", nu, nx, f"LQR gain on the filtered tracking error (rho = {self.rho:.6g} rad^2/V^2)"),
                 ("M", na, ny, f"steady-state current-estimator gain (noise scale {self.scale:.6g})"),
                 ("S, Cm", ny, nx + na, "the measured channels of x, and of the augmented state"),
-                ("Phi_a, Gamma_a", na, na + 1, "the ZOH axis with the lines' resonators and the floor's filter"),
-                ("Dplus", 1, na - nx, "Gamma^+ G: the filter states' input-equivalent over one sample"),
-                ("Phi_r, Gamma_r", nx, nx + 1, "the reference model sampled at Ts"),
+                ("Phi_a, Gamma_a", na, na + nu, "the ZOH axis with the lines' resonators and the floor's filter"),
+                ("Dplus", nu, na - nx, "Gamma^+ G: the filter states' input-equivalent over one sample"),
+                ("Phi_r, Gamma_r", nx, nx + nu, "the reference model sampled at Ts"),
             ),
         )

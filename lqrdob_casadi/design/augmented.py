@@ -34,6 +34,7 @@ from ..model.axis import Axis
 from ..model.sampling import zoh
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import Spectrum, check_spectral, spectral_sources
+from ..model.tiptilt import TipTilt
 from ..modes import SpeedSensor
 
 __all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", "regulator_gain", "speed_sensor"]
@@ -94,7 +95,7 @@ class AugmentedModel:
     Attributes
     ----------
     Phi, Gamma : arrays
-        ``xa+ = Phi xa + Gamma u + noise``, ``xa = (x, filter states)``.
+        ``xa+ = Phi xa + Gamma u + noise``, ``xa = (x, filter states)``; ``Gamma`` has a column per input.
     W : array
         Covariance of the sampled process noise.
     Cm : (ny, na) array
@@ -102,12 +103,12 @@ class AugmentedModel:
     V : (ny, ny) array
     select : (ny, nx) array
         The measured channels of the plant's ``x`` (the position alone for a differenced speed).
-    Cp : (1, na) array
-        The sampled position, the residual's metric.
-    Cd : (1, na) array
-        The input-referred disturbance ``d`` (what the controller cancels).
-    sensor : SpeedSensor
-        ``"differenced"`` or ``"independent"``.
+    Cp : (nu, na) array
+        The sampled position (of each axis), the residual's metric.
+    Cd : (nu, na) array
+        The input-referred disturbance ``d`` (of each input: what the controller cancels).
+    sensor : str
+        ``"differenced"`` or ``"independent"`` (each axis's, comma-separated, if the axes differ).
     settling : float
         Each line resonator's decay time constant, s.
     """
@@ -128,41 +129,72 @@ class AugmentedModel:
         return self.select.shape[1]
 
 
+def _inputs(plant: Axis | TipTilt, scenario: Scenario) -> list[tuple[np.ndarray, int]]:
+    """Per input ``j``: the columns ``[d_j, w...]`` drive (``d_j`` with ``u_j``) and how many ``w`` there are.
+
+    One axis: ``[B1, Dw]``. A tip-tilt mirror: column ``j`` of ``B = diag(B_tip, B_tilt) M`` per axis,
+    each axis's ``d`` its own realisation of the scenario's spectrum; its ``w`` are not modelled
+    (the two-axis prediction, :mod:`lqrdob_casadi.analysis.tiptilt`, has none), so a ``w`` spectrum
+    is refused rather than left out silently.
+    """
+    if not isinstance(plant, TipTilt):
+        return [(np.hstack([plant.B1, plant.Dw]), plant.nw)]
+    if spectral_sources(scenario, len(scenario.w), "w"):
+        raise ScenarioError(
+            "the two-axis spectrum model has each axis's d only; [scenario] w of kind 'psd' is one-axis"
+        )
+    return [(plant.B1[:, j : j + 1], 0) for j in range(plant.nu)]
+
+
+def _axes(plant: Axis | TipTilt) -> tuple[Axis, ...]:
+    return plant.axes if isinstance(plant, TipTilt) else (plant,)
+
+
 def augmented_model(
-    axis: Axis, scenario: Scenario, Ts: float, *, settling: float = LINE_SETTLING, sensor: str | None = None
+    axis: Axis | TipTilt,
+    scenario: Scenario,
+    Ts: float,
+    *,
+    settling: float = LINE_SETTLING,
+    sensor: str | None = None,
 ) -> AugmentedModel:
     """The :class:`AugmentedModel` of ``axis`` under ``scenario``'s spectra and sensor noise at ``Ts``.
 
-    ``sensor`` (``"differenced"`` or ``"independent"``) overrides what :func:`speed_sensor` reads
-    from the noise; ``settling`` is each line resonator's decay time constant, s.
+    ``axis`` may be a :class:`~lqrdob_casadi.model.tiptilt.TipTilt`: then the coupled plant with
+    each axis's ``d`` shaped by its own copy of the filters (two independent realisations, ``d_j``
+    entering with ``u_j`` through column ``j`` of ``B``), each axis's sensors as measured, and a row
+    of ``Cp`` and ``Cd`` per axis. ``sensor`` (``"differenced"`` or ``"independent"``) overrides
+    what :func:`speed_sensor` reads from the noise (on every axis); ``settling`` is each line
+    resonator's decay time constant, s.
     """
     check_spectral(scenario)
-    nx, nw = axis.nx, axis.nw
-    Bin = np.hstack([axis.B1, axis.Dw])
-    blocks = []  # (A, B, C, input direction of the plant)
-    for which in ("d", "w"):
-        for spec, weights in spectral_sources(scenario, nw, which):
-            direction = Bin @ weights[:, None]
-            for f, rms in spec.lines:
-                if rms > 0:  # zeta = 1 / (w tau): the resonator's free response decays as exp(-t / tau)
-                    blocks.append((*_line_filter(f, rms, 1.0 / (2 * math.pi * f * settling)), direction))
-            if spec.floor > 0:
-                blocks.append((*_floor_filter(spec), direction))
+    nx, nu = axis.nx, axis.nu
+    Bu0 = axis.B1
+    blocks = []  # (A, B, C, input direction of the plant, input)
+    for j, (Bin, nw) in enumerate(_inputs(axis, scenario)):
+        for which in ("d", "w"):
+            for spec, weights in spectral_sources(scenario, nw, which):
+                direction = Bin @ weights[:, None]
+                for f, rms in spec.lines:
+                    if rms > 0:  # zeta = 1 / (w tau): the resonator's free response decays as exp(-t / tau)
+                        blocks.append((*_line_filter(f, rms, 1.0 / (2 * math.pi * f * settling)), direction, j))
+                if spec.floor > 0:
+                    blocks.append((*_floor_filter(spec), direction, j))
     nf = sum(b[0].shape[0] for b in blocks)
     na = nx + nf
     A = np.zeros((na, na))
     A[:nx, :nx] = axis.A1
-    Bu = np.vstack([axis.B1, np.zeros((nf, 1))])
+    Bu = np.vstack([Bu0, np.zeros((nf, nu))])
     Bw = np.zeros((na, len(blocks)))
-    Cd = np.zeros((1, na))
+    Cd = np.zeros((nu, na))
     i = nx
-    for j, (Af, Bf, Cf, direction) in enumerate(blocks):
+    for k, (Af, Bf, Cf, direction, j) in enumerate(blocks):
         n = Af.shape[0]
         A[i : i + n, i : i + n] = Af
         A[:nx, i : i + n] = direction @ Cf
-        Bw[i : i + n, j : j + 1] = Bf
-        if np.allclose(direction, axis.B1):
-            Cd[0, i : i + n] = Cf[0]
+        Bw[i : i + n, k : k + 1] = Bf
+        if np.allclose(direction, Bu0[:, j : j + 1]):
+            Cd[j, i : i + n] = Cf[0]
         i += n
     # Van Loan: [[-A, Bw Bw'], [0, A']] Ts exponentiated gives Phi and the sampled noise covariance.
     M = np.zeros((2 * na, 2 * na))
@@ -176,32 +208,44 @@ def augmented_model(
         # Noiseless sensors make the limit zero (a deadbeat estimate of every state): nothing to measure against.
         raise ScenarioError("the jitter limit needs sensor noise ([scenario] noise); the scenario has none")
     std = np.asarray(scenario.noise_std, dtype=float)
+    axes = _axes(axis)
+    if any(ax.nx != std.size for ax in axes):
+        raise ScenarioError(f"[scenario] noise has {std.size} std(s); each axis has {[ax.nx for ax in axes]} states")
     var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))
-    sensor = speed_sensor(axis, std, Ts) if sensor is None else sensor
+    sensors = [speed_sensor(ax, std, Ts) if sensor is None else sensor for ax in axes]
     # A differenced speed is a function of the position samples: the position alone is the measurement.
-    select = axis.C1 if sensor == "differenced" else np.eye(nx)
-    V = select @ np.diag(var) @ select.T
+    selects = [ax.C1 if s == "differenced" else np.eye(ax.nx) for ax, s in zip(axes, sensors, strict=True)]
+    select = selects[0] if len(axes) == 1 else sla.block_diag(*selects)
+    V = select @ np.diag(np.concatenate([var] * len(axes))) @ select.T
     Cm = np.hstack([select, np.zeros((select.shape[0], nf))])
-    Cp = np.hstack([axis.C1, np.zeros((1, nf))])
-    return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor, float(settling))
+    Cp = np.hstack([axis.C1, np.zeros((axis.C1.shape[0], nf))])
+    sensor_name = sensors[0] if len(set(sensors)) == 1 else ", ".join(sensors)
+    return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor_name, float(settling))
+
+
+def _divide(Rt: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``Rt^-1 X``; for one input the division it has always been (the one-axis numbers, bit for bit)."""
+    return X / Rt[0, 0] if Rt.shape == (1, 1) else np.linalg.solve(Rt, X)
 
 
 def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
-    """``K`` of ``u = K xa`` minimising ``E[p^2] + rho E[u^2]`` on the augmented model.
+    """``K`` of ``u = K xa`` minimising ``E[|p|^2] + rho E[|u|^2]`` on the augmented model (``R = rho I``).
 
     The filter states are uncontrollable, with poles a hair inside the unit circle, which puts
     eigenvalue pairs ``lambda, 1/lambda`` of the full Riccati pencil next to each other. So the
     plant's block comes from the plant's own Riccati equation, and the filters' feedforward from
     its Stein equation ``P12 = Acl' (P11 G + P12 Ad)``, the (1, 2) block of the same equation,
     which needs no ordering of the pencil (where the full solve succeeds they agree,
-    ``tests/test_jitter_limit.py``).
+    ``tests/test_jitter_limit.py``). With two inputs (a tip-tilt mirror) ``p`` is both axes'
+    positions, ``|p|^2`` their sum of squares.
     """
     nx = model.nx
     Phi, Gam = model.Phi[:nx, :nx], model.Gamma[:nx]
+    nu = Gam.shape[1]
     Q = model.Cp[:, :nx].T @ model.Cp[:, :nx]
-    P11 = sla.solve_discrete_are(Phi, Gam, Q, np.array([[rho]]))
-    Rt = rho + float((Gam.T @ P11 @ Gam)[0, 0])
-    Kx = -(Gam.T @ P11 @ Phi) / Rt
+    P11 = sla.solve_discrete_are(Phi, Gam, Q, rho * np.eye(nu) if nu > 1 else np.array([[rho]]))
+    Rt = rho * np.eye(nu) + Gam.T @ P11 @ Gam if nu > 1 else np.array([[rho + float((Gam.T @ P11 @ Gam)[0, 0])]])
+    Kx = -_divide(Rt, Gam.T @ P11 @ Phi)
     G, Ad = model.Phi[:nx, nx:], model.Phi[nx:, nx:]
     if Ad.size == 0:
         return Kx
@@ -210,7 +254,7 @@ def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
     # vec(Acl' P12 Ad) = (Ad' kron Acl') vec(P12), column-major vec.
     lhs = np.eye(nx * nf) - np.kron(Ad.T, Acl.T)
     P12 = np.linalg.solve(lhs, (Acl.T @ P11 @ G).reshape(-1, order="F")).reshape(nx, nf, order="F")
-    Kd = -(Gam.T @ (P11 @ G + P12 @ Ad)) / Rt
+    Kd = -_divide(Rt, Gam.T @ (P11 @ G + P12 @ Ad))
     return np.hstack([Kx, Kd])
 
 

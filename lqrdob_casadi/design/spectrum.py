@@ -25,6 +25,7 @@ measures how far that is.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -34,25 +35,42 @@ from ..loop.frequency import sampled_loop
 from ..model.axis import Axis
 from ..model.config import Config
 from ..model.sampling import zoh
+from ..model.tiptilt import TipTilt
+from ..model.tiptilt_config import TipTiltConfig
 from ._linalg import jacobi_max_eig
 from .augmented import AugmentedModel, filter_gain, regulator_gain
-from .certify import STRICT, Check
+from .certify import STRICT, Check, vertex_label
 from .matching import match_reference
+from .tiptilt_targets import loop_of
 
-__all__ = ["NAME", "LyapunovCertificate", "certify_spectrum_loop", "lyapunov_checks", "spectrum_dob_lqr"]
+__all__ = ["NAME", "LyapunovCertificate", "certify_spectrum_loop", "lyapunov_checks", "plant_of", "spectrum_dob_lqr"]
 
 NAME = "DOB-LQR (spectrum)"
 
 
+def plant_of(config: Config | TipTiltConfig) -> Axis | TipTilt:
+    """The plant a config designs for: its axis, or a tip-tilt config's coupled mirror."""
+    return config.plant if isinstance(config, TipTiltConfig) else config.axis
+
+
 def spectrum_dob_lqr(
-    config: Config, model: AugmentedModel, rho: float, scale: float, *, K=None, M=None, name: str = NAME
+    config: Config | TipTiltConfig,
+    model: AugmentedModel,
+    rho: float,
+    scale: float,
+    *,
+    K=None,
+    M=None,
+    name: str = NAME,
 ) -> SpectrumDobLqr:
     """The :class:`SpectrumDobLqr` of ``model`` at the weights ``(rho, scale)`` on ``config``'s loop.
 
     ``K`` (the whole regulator gain on the augmented model, :func:`regulator_gain`; its plant block
-    is used) and ``M`` (:func:`filter_gain`), if given, are reused by a search.
+    is used) and ``M`` (:func:`filter_gain`), if given, are reused by a search. A tip-tilt config
+    gives the two-input controller of its coupled mirror (``model`` of that plant), matched to the
+    decoupled reference model (``K1 = B^+ (Ar - A)``, ``K2 = B^+ Br``).
     """
-    ax, lp = config.axis, config.loop
+    ax, lp = plant_of(config), config.loop
     nx = ax.nx
     K_full = regulator_gain(model, rho) if K is None else np.atleast_2d(K)
     M = filter_gain(model, scale) if M is None else M
@@ -92,7 +110,7 @@ class LyapunovCertificate:
     """
 
     checks: tuple[Check, ...]
-    spectral_radius: dict[float, float]
+    spectral_radius: dict
 
     @property
     def holds(self) -> bool:
@@ -113,16 +131,24 @@ def lyapunov_checks(Acl: np.ndarray, label: str) -> tuple[Check, Check]:
     )
 
 
-def certify_spectrum_loop(axis: Axis, controller: SpectrumDobLqr) -> LyapunovCertificate:
-    """The :class:`LyapunovCertificate` of ``controller``'s sampled loop for ``F`` in ``{-1, 0, +1}``.
+def certify_spectrum_loop(axis: Axis | TipTilt, controller: SpectrumDobLqr) -> LyapunovCertificate:
+    """The :class:`LyapunovCertificate` of ``controller``'s sampled loop at every corner of the uncertainty.
 
-    The loop is :func:`~lqrdob_casadi.loop.frequency.sampled_loop`'s, the controller's state
-    space being its step's Jacobian: the loop that is analysed and simulated.
+    One axis: ``F`` in ``{-1, 0, +1}``, the loop :func:`~lqrdob_casadi.loop.frequency.sampled_loop`'s.
+    A tip-tilt mirror: the nominal plant and every corner of its box (each axis's ``F_i`` and the
+    coupling's ``+-``, :meth:`~lqrdob_casadi.model.tiptilt.TipTilt.vertices`), the loop
+    :func:`~lqrdob_casadi.design.tiptilt_targets.loop_of`'s. Either way the controller's state
+    space is its step's Jacobian: the loop that is analysed and simulated. Each corner has its own
+    ``P`` (a certificate of each loop's stability, not a common Lyapunov function).
     """
     checks: list[Check] = []
     radius = {}
-    for F in axis.vertices(nominal=True):
-        Acl = sampled_loop(axis, controller, F=F).A_cl
-        checks.extend(lyapunov_checks(Acl, f"F={F:+g}"))
+    loops: list[tuple[Any, np.ndarray]]
+    if isinstance(axis, TipTilt):
+        loops = [(F, loop_of(axis, controller, F).A_cl) for F in axis.vertices(nominal=True)]
+    else:
+        loops = [(F, sampled_loop(axis, controller, F=F).A_cl) for F in axis.vertices(nominal=True)]
+    for F, Acl in loops:
+        checks.extend(lyapunov_checks(Acl, f"F={vertex_label(F)}"))
         radius[F] = float(np.max(np.abs(np.linalg.eigvals(Acl))))
     return LyapunovCertificate(tuple(checks), radius)
