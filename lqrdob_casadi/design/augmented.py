@@ -19,6 +19,12 @@ position's (``V = diag(std^2)``). A speed *differenced* from the position sensor
 / Ts``: a function of the position samples, so it carries nothing they do not, and the estimator
 reads the position alone. Which one the config has is read from its noise: a speed std within 1 %
 of ``sqrt(2) std_position / Ts`` is the difference (:func:`speed_sensor`).
+
+**Both axes of a tip-tilt mirror** (a :class:`~lqrdob_casadi.model.tiptilt.TipTilt`): the coupled
+ZOH plant, each axis's ``d`` shaped by its own copy of the filters (independent realisations,
+``d_j`` entering with ``u_j`` through column ``j`` of ``B = diag(B_tip, B_tilt) M``), each axis's
+sensors as :func:`speed_sensor` reads them; ``Cp`` and ``Cd`` have a row per axis and the
+regulator's cost is the sum of the axes' ``E[p^2]``.
 """
 
 from __future__ import annotations
