@@ -22,8 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from .._cache import Cache
 from ..controllers.base import Controller
 from ..design.tiptilt_targets import loop_of, misses
+from ..loop.frequency import continuous_input
 from ..loop.mimo import (
     CrossAxis,
     LoopMargins,
@@ -35,7 +37,7 @@ from ..loop.mimo import (
 )
 from ..model.scenario.spectrum import Spectrum
 
-__all__ = ["Jitter", "TipTiltAnalysis", "analyze_tip_tilt", "meets_targets"]
+__all__ = ["Jitter", "TipTiltAnalysis", "TipTiltPrediction", "analyze_tip_tilt", "meets_targets", "predict_tip_tilt"]
 
 
 @dataclass(frozen=True)
@@ -65,27 +67,68 @@ class TipTiltAnalysis:
     jitter: Jitter | None
 
 
-def _jitter(loop, plant, scenario) -> Jitter | None:
+@dataclass(frozen=True)
+class TipTiltPrediction:
+    """The two-axis stationary prediction: each axis's position (and the line of sight's) and each input's rms (V)."""
+
+    jitter: Jitter
+    u_rms: tuple[float, float]
+
+
+INPUTS: Cache[np.ndarray] = Cache("disturbance inputs of the sampled two-axis plants", 16)
+
+
+def _d_responses(loop, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(position, control)`` per unit continuous ``d_j``, ``(N, 2, 2)`` each (``[:, i, j]``: axis/input ``i``).
+
+    The plant's part (:func:`~lqrdob_casadi.loop.frequency.continuous_input`, an exponential per
+    frequency) is kept by plant and grid: a search analyses dozens of controllers on one plant.
+    """
+    key = (loop.A.tobytes(), loop.B1.tobytes(), loop.Ts, f.tobytes())
+    G = INPUTS.get(key, lambda: continuous_input(loop.A, loop.Phi, loop.B1, loop.Ts, f))
+    nc = loop.Ac.shape[0]
+    X = loop._resolvent(loop.A_cl, f, np.concatenate([G, np.zeros((G.shape[0], nc, loop.nu))], axis=1))
+    return np.hstack([loop.Cz, np.zeros((loop.nu, nc))]) @ X, loop.C_ol @ X
+
+
+def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
+    """The jitter of the module's docstring and the control's rms, for the loop of :func:`loop_of`.
+
+    The one prediction of the two-axis analysis and of the two-axis spectrum co-design
+    (:mod:`lqrdob_casadi.tuning.tiptilt_spectrum`). None for a scenario without a ``d`` spectrum;
+    an unstable loop with sensor noise has infinite variances.
+    """
     if scenario is None or not isinstance(scenario.d, Spectrum):
         return None
     spec = scenario.d
-    var = np.zeros(2)
+    vz, vu = np.zeros(2), np.zeros(2)
     if spec.frequencies.size:
-        H = loop.d_to_position(spec.frequencies)  # (N, 2, 2): position i per unit d_j
-        var += np.einsum("k,kij->i", spec.power, np.abs(H) ** 2)
+        Hz, Hu = _d_responses(loop, spec.frequencies)  # position i (input i) per unit d_j
+        vz += np.einsum("k,kij->i", spec.power, np.abs(Hz) ** 2)
+        vu += np.einsum("k,kij->i", spec.power, np.abs(Hu) ** 2)
     if scenario.has_noise and loop.stable:
         std = np.concatenate([np.asarray(scenario.noise_std, float)] * 2)[: plant.nx]
+        N = np.diag(std**2)
+        # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
         Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
         Ab, (sc, _) = sla.matrix_balance(loop.A_cl, permute=False, separate=True)
-        W = Bn @ np.diag(std**2) @ Bn.T
+        W = Bn @ N @ Bn.T
         Sb = sla.solve_discrete_lyapunov(Ab, W / sc[:, None] / sc[None, :])
         Sigma = sc[:, None] * Sb * sc[None, :]
         Cp = np.hstack([plant.C1, np.zeros((2, loop.A_cl.shape[0] - plant.nx))])
-        var += np.diag(Cp @ Sigma @ Cp.T)
+        vz += np.diag(Cp @ Sigma @ Cp.T)
+        # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
+        vu += np.diag(loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T)
     elif scenario.has_noise:
-        var[:] = math.inf
-    rms = np.sqrt(var)
-    return Jitter((float(rms[0]), float(rms[1])), float(math.hypot(*rms)))
+        vz[:] = vu[:] = math.inf
+    rms, urms = np.sqrt(vz), np.sqrt(vu)
+    jitter = Jitter((float(rms[0]), float(rms[1])), float(math.hypot(*rms)))
+    return TipTiltPrediction(jitter, (float(urms[0]), float(urms[1])))
+
+
+def _jitter(loop, plant, scenario) -> Jitter | None:
+    p = predict_tip_tilt(loop, plant, scenario)
+    return None if p is None else p.jitter
 
 
 def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(1.0, 10.0, 29.0, 100.0), F=None):

@@ -33,16 +33,20 @@ def loop_of(plant, controller, F=None) -> MimoLoop:
     return mimo_loop(plant.A(F), plant.B(F), plant.C1, Ac, Bc, Cc, Dc, controller.Ts)
 
 
-def misses(loop: MimoLoop, targets: dict) -> list[str]:
-    """The targets the loop misses, in words (empty: all met; an unstable loop misses them all)."""
+def misses(loop: MimoLoop, targets: dict, f=None) -> list[str]:
+    """The targets the loop misses, in words (empty: all met; an unstable loop misses them all).
+
+    ``f``: the frequency grid (Hz; default :func:`~lqrdob_casadi.loop.frequency.default_frequencies`;
+    a search may pass a coarser one, the peaks being refined on the exact response either way).
+    """
     if not loop.stable:
         return [f"the loop is unstable (spectral radius {loop.spectral_radius:.6g})"]
     out = []
     if "peak_sensitivity_db" in targets:
-        peak = sigma(loop).peak_sigma_sensitivity_db
+        peak = sigma(loop, f).peak_sigma_sensitivity_db
         if peak > targets["peak_sensitivity_db"] + 1e-9:
             out.append(f"peak sigma_max(S) {peak:.3f} dB > {targets['peak_sensitivity_db']:g}")
-    for m in loop_at_a_time(loop):
+    for m in loop_at_a_time(loop, f):
         if "delay_margin_samples" in targets and m.delay_margin_samples < targets["delay_margin_samples"] - 1e-9:
             out.append(
                 f"input {m.input}: delay margin {m.delay_margin_samples:.3f} < {targets['delay_margin_samples']:g}"

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
@@ -38,7 +39,17 @@ from ..model.scenario import Scenario
 from .rule import Targets, Tuned, evaluate
 from .search import bracket_and_refine_2d
 
-__all__ = ["Limit", "LimitLqg", "LimitSummary", "jitter_limit", "limit_controller", "search_weights"]
+__all__ = [
+    "Limit",
+    "LimitLqg",
+    "LimitSummary",
+    "jitter_limit",
+    "limit_controller",
+    "search_weight_pairs",
+    "search_weights",
+]
+
+T = TypeVar("T")
 
 RHO_RANGE, RHO_POINTS = (1e-20, 1e-6), 8  # rad^2 per V^2: from cheap control to a loop that barely acts
 SCALE_RANGE, SCALE_POINTS = (1e-1, 1e4), 5  # the measurement-noise scale the filter assumes
@@ -219,18 +230,9 @@ def search_weights(
     evaluations : int
         Controllers analysed.
     """
-    gains: dict[float, np.ndarray] = {}
-    filters: dict[float, np.ndarray] = {}
-    count = 0
 
-    def at(rho: float, scale: float) -> Tuned:
-        nonlocal count
-        count += 1
-        if rho not in gains:
-            gains[rho] = regulator_gain(model, rho)
-        if scale not in filters:
-            filters[scale] = filter_gain(model, scale)
-        return evaluate(config.axis, make(rho, scale, gains[rho], filters[scale]), scenario, targets)
+    def at(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> Tuned:
+        return evaluate(config.axis, make(rho, scale, K, M), scenario, targets)
 
     def cost(t: Tuned) -> float:
         return t.prediction.residual_rms if t.feasible else math.inf
@@ -238,8 +240,35 @@ def search_weights(
     def least_sensitive(seen: list[Tuned]) -> Tuned:  # no rho met the targets at this scale
         return min(seen, key=lambda t: t.analysis.peak_sensitivity_db)
 
+    return search_weight_pairs(model, at, cost, least_sensitive)
+
+
+def search_weight_pairs(
+    model: AugmentedModel,
+    at: Callable[[float, float, np.ndarray, np.ndarray], T],
+    cost: Callable[[T], float],
+    fallback: Callable[[list[T]], T],
+) -> tuple[T | None, int]:
+    """:func:`search_weights` for any judge of a point: ``at(rho, scale, K, M)`` judged, ``cost`` its
+    residual (``inf`` where it misses the targets), ``fallback`` the point a scale stands for when no
+    ``rho`` meets them. The two-axis co-design (:mod:`lqrdob_casadi.tuning.tiptilt_spectrum`) judges
+    its points on the coupled loop with this same search.
+    """
+    gains: dict[float, np.ndarray] = {}
+    filters: dict[float, np.ndarray] = {}
+    count = 0
+
+    def point(rho: float, scale: float) -> T:
+        nonlocal count
+        count += 1
+        if rho not in gains:
+            gains[rho] = regulator_gain(model, rho)
+        if scale not in filters:
+            filters[scale] = filter_gain(model, scale)
+        return at(rho, scale, gains[rho], filters[scale])
+
     searched = bracket_and_refine_2d(
-        at,
+        point,
         cost,
         RHO_RANGE,
         SCALE_RANGE,
@@ -247,7 +276,7 @@ def search_weights(
         outer_points=SCALE_POINTS,
         inner_rtol=0.1,
         outer_rtol=0.25,
-        fallback=least_sensitive,
+        fallback=fallback,
     )
     return searched[0], count
 

@@ -1,0 +1,248 @@
+"""The spectrum DOB-LQR for both axes of a tip-tilt mirror, co-designed on the coupled loop.
+
+The one-axis method (:mod:`.spectrum`) on the coupled plant: the augmented model is
+:func:`~lqrdob_casadi.design.augmented.augmented_model` of the
+:class:`~lqrdob_casadi.model.tiptilt.TipTilt` (each axis's ``d`` its own realisation of the
+scenario's spectrum, entering with its input through column ``j`` of ``B = diag(B_tip, B_tilt) M``;
+each axis's sensors as measured), the regulator the LQR of ``E[|p|^2] + rho E[|u|^2]`` (``R = rho
+I``), the estimator the Kalman filter for the noise ``s V``, and the law the paper's
+``u = K1 xr + K2 r + K (x_hat - xr) - Gamma^+ G eta`` with two inputs
+(:class:`~lqrdob_casadi.controllers.spectrum.SpectrumDobLqr`).
+
+**Co-design.** ``rho`` and ``s`` are searched by the one-axis search
+(:func:`~lqrdob_casadi.tuning.limit.search_weight_pairs`) for the least predicted line-of-sight
+residual, ``sqrt(rms_tip^2 + rms_tilt^2)`` (:func:`~lqrdob_casadi.analysis.tiptilt.predict_tip_tilt`,
+the prediction ``lqrdob analyze`` reports), within the targets of the coupled loop
+(:func:`~lqrdob_casadi.design.tiptilt_targets.misses`: peak ``sigma_max(S)`` and each input's delay
+margin, the other loop closed) and each input's ``4 u_rms <= u_max`` (the jitter rule's). The two
+weights are one pair for both axes: the cost is their sum and ``R = rho I``, ``s`` scales both axes'
+noise alike, which suits a symmetric mirror (the ``tip-tilt`` preset); two different axes would want
+a pair each, a four-weight search this does not do. The search grid is the rule's coarse one; the
+chosen controller is judged again on the full grid.
+
+**Certificate**: :func:`~lqrdob_casadi.design.spectrum.certify_spectrum_loop`, a Lyapunov matrix
+of the sampled loop at the nominal plant and every corner of the uncertainty box, checked in numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis.tiptilt import TipTiltAnalysis, TipTiltPrediction, analyze_tip_tilt, predict_tip_tilt
+from ..controllers.spectrum import SpectrumDobLqr
+from ..design.augmented import AugmentedModel, augmented_model
+from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
+from ..design.tiptilt_targets import loop_of, misses, targets_of
+from ..errors import ScenarioError
+from ..loop.frequency import default_frequencies
+from ..model.scenario import Scenario
+from ..model.tiptilt import TipTilt
+from ..model.tiptilt_config import TipTiltConfig
+from .limit import search_weight_pairs
+from .rule import ANALYSIS_DECADES, ANALYSIS_POINTS, Targets
+
+__all__ = [
+    "NAME",
+    "TipTiltSpectrumDesign",
+    "TipTiltSpectrumSummary",
+    "TipTiltTuned",
+    "design_tip_tilt_spectrum",
+    "evaluate_tip_tilt",
+]
+
+NAME = "DOB-LQR (spectrum, two-axis)"
+
+
+@dataclass(frozen=True, eq=False)
+class TipTiltTuned:
+    """A two-axis controller judged on the coupled loop: its prediction and the targets it misses."""
+
+    controller: SpectrumDobLqr
+    prediction: TipTiltPrediction
+    spectral_radius: float
+    violations: tuple[str, ...]
+
+    @property
+    def feasible(self) -> bool:
+        return not self.violations
+
+    @property
+    def residual_rms(self) -> float:
+        """The line of sight's predicted rms, rad: the vector sum of the two axes'."""
+        return self.prediction.jitter.vector_sum_rad
+
+
+def evaluate_tip_tilt(
+    plant: TipTilt,
+    controller: SpectrumDobLqr,
+    scenario: Scenario,
+    targets: dict,
+    *,
+    u_peak_sigmas: float = 4.0,
+    f=None,
+    exhaustive: bool = True,
+) -> TipTiltTuned:
+    """The prediction and the verdict of the targets: :func:`misses` on the grid ``f``, and each input's
+    ``u_peak_sigmas u_rms <= u_max``.
+
+    Without ``exhaustive`` (the search) the checks stop at the first kind that misses, cheapest first
+    (stability, the control's budget, peak ``sigma_max(S)``, each input's margins): a point that
+    misses is infeasible whatever else it misses, and loop-at-a-time margins cost the most.
+    """
+    loop = loop_of(plant, controller)
+    pred = predict_tip_tilt(loop, plant, scenario)
+    if pred is None:
+        raise ScenarioError("the two-axis spectrum DOB-LQR needs a [scenario] d of kind 'psd'")
+    bad = [] if loop.stable else misses(loop, targets, f)
+    for i, u in enumerate(pred.u_rms):
+        if u_peak_sigmas * u > controller.u_max:
+            bad.append(
+                f"input {i + 1}: {u_peak_sigmas:g} u_rms = {u_peak_sigmas * u:.3g} V > u_max = {controller.u_max:g} V"
+            )
+    if loop.stable:
+        peak = {k: v for k, v in targets.items() if k == "peak_sensitivity_db"}
+        rest = {k: v for k, v in targets.items() if k != "peak_sensitivity_db"}
+        for part in (peak, rest):
+            if bad and not exhaustive:
+                break
+            bad += misses(loop, part, f) if part else []
+    return TipTiltTuned(controller, pred, loop.spectral_radius, tuple(bad))
+
+
+@dataclass(frozen=True, eq=False)
+class TipTiltSpectrumDesign:
+    """The co-designed two-axis spectrum DOB-LQR, how it was found, its analysis and its certificate.
+
+    Attributes
+    ----------
+    tuned : TipTiltTuned
+        Judged on the full frequency grid.
+    analysis : TipTiltAnalysis
+        :func:`~lqrdob_casadi.analysis.tiptilt.analyze_tip_tilt` of it (what ``lqrdob analyze`` prints).
+    model : AugmentedModel
+    evaluations : int
+        Controllers judged by the search.
+    certificate : LyapunovCertificate
+    targets : dict
+        The coupled loop's targets (:func:`~lqrdob_casadi.design.tiptilt_targets.targets_of`).
+    """
+
+    tuned: TipTiltTuned
+    analysis: TipTiltAnalysis
+    model: AugmentedModel
+    evaluations: int
+    certificate: LyapunovCertificate
+    targets: dict
+
+    @property
+    def controller(self) -> SpectrumDobLqr:
+        return self.tuned.controller
+
+    def summary(self) -> TipTiltSpectrumSummary:
+        """What ``lqrdob design`` reports of it (``--json``: ``spectrum``)."""
+        c, t, a = self.controller, self.tuned, self.analysis
+        return TipTiltSpectrumSummary(
+            rho=c.rho,
+            noise_scale=c.scale,
+            speed_sensor=self.model.sensor,
+            line_settling=self.model.settling,
+            evaluations=self.evaluations,
+            certificate_holds=self.certificate.holds,
+            certificate_corners=len(self.certificate.spectral_radius),
+            K=c.K,
+            predicted_residual_rms=t.prediction.jitter.per_axis_rad,
+            predicted_line_of_sight_rms=t.residual_rms,
+            predicted_u_rms=t.prediction.u_rms,
+            peak_sigma_sensitivity_db=a.peak_sigma_sensitivity_db,
+            delay_margin_samples=tuple(m.delay_margin_samples for m in a.loop_at_a_time),
+            meets_targets=t.feasible,
+            violations=t.violations,
+        )
+
+
+@dataclass(frozen=True)
+class TipTiltSpectrumSummary:
+    """The two-axis spectrum DOB-LQR in numbers: its weights (one pair for both axes), certificate, gain
+    ``K`` (2, nx) on the filtered state, each axis's and the line of sight's predicted residual (rad),
+    each input's predicted rms (V), and the coupled loop's margins."""
+
+    rho: float
+    noise_scale: float
+    speed_sensor: str
+    line_settling: float
+    evaluations: int
+    certificate_holds: bool
+    certificate_corners: int
+    K: np.ndarray
+    predicted_residual_rms: tuple[float, float]
+    predicted_line_of_sight_rms: float
+    predicted_u_rms: tuple[float, float]
+    peak_sigma_sensitivity_db: float
+    delay_margin_samples: tuple[float, ...]
+    meets_targets: bool
+    violations: tuple[str, ...]
+
+
+def design_tip_tilt_spectrum(
+    config: TipTiltConfig,
+    scenario: Scenario | None = None,
+    targets: dict | None = None,
+    *,
+    line_settling: float | None = None,
+    sensor: str | None = None,
+    u_peak_sigmas: float = Targets().u_peak_sigmas,
+) -> TipTiltSpectrumDesign:
+    """Co-design the two-axis spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
+
+    Parameters
+    ----------
+    config : TipTiltConfig
+    scenario : Scenario, optional
+        Its ``d`` spectrum (on each axis) and sensor noise are the observer's model and the residual's metric.
+    targets : dict, optional
+        Default :func:`~lqrdob_casadi.design.tiptilt_targets.targets_of` the config.
+    line_settling : float, optional
+        Each line resonator's decay time constant, s (default the tip axis's ``[observer] line_settling``).
+    sensor : str, optional
+        ``"differenced"`` or ``"independent"`` on both axes, overriding what the noise says.
+    u_peak_sigmas : float
+        Each input's peak is taken as this many predicted rms; it must stay within ``u_max``.
+
+    Raises
+    ------
+    ScenarioError
+        When the scenario has no ``d`` spectrum or no sensor noise, or no weight pair meets the targets.
+    """
+    scenario = config.scenario if scenario is None else scenario
+    if scenario is None:
+        raise ScenarioError("the spectrum DOB-LQR needs a [scenario] with d of kind 'psd' and sensor noise")
+    targets = targets_of(config) if targets is None else targets
+    settling = config.tip.observer.line_settling if line_settling is None else line_settling
+    if not (settling > 0 and np.isfinite(settling)):
+        raise ScenarioError(f"line_settling must be a positive number of seconds; got {settling!r}")
+    plant = config.plant
+    model = augmented_model(plant, scenario, config.loop.Ts, settling=settling, sensor=sensor)
+    coarse = default_frequencies(config.loop.Ts, ANALYSIS_POINTS, decades=ANALYSIS_DECADES)
+
+    def at(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> TipTiltTuned:
+        c = spectrum_dob_lqr(config, model, rho, scale, K=K, M=M, name=NAME)
+        return evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas, f=coarse, exhaustive=False)
+
+    def cost(t: TipTiltTuned) -> float:
+        return t.residual_rms if t.feasible else math.inf
+
+    def least_missing(seen: list[TipTiltTuned]) -> TipTiltTuned:  # no rho met the targets at this scale
+        return min(seen, key=lambda t: (len(t.violations), t.spectral_radius))
+
+    searched = search_weight_pairs(model, at, cost, least_missing)
+    found, count = searched
+    if found is None:
+        raise ScenarioError("no two-axis spectrum DOB-LQR meets the targets for this config")
+    c = found.controller
+    final = evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas)
+    lines = tuple(float(f) for f, _ in getattr(scenario.d, "lines", ())) or (1.0, 10.0, 29.0, 100.0)
+    analysis = analyze_tip_tilt(plant, c, scenario=scenario, lines_hz=lines)
+    return TipTiltSpectrumDesign(final, analysis, model, count, certify_spectrum_loop(plant, c), targets)
