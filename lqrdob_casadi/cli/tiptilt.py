@@ -27,6 +27,42 @@ def _design(cfg):
     return design_tip_tilt(cfg)
 
 
+def _spectrum(cfg):
+    """The two-axis spectrum DOB-LQR when both axes' ``[observer] method = "spectrum"``, else None."""
+    from ..errors import ConfigError
+    from ..modes import ObserverMethod
+
+    spectrum = [c.observer.method is ObserverMethod.SPECTRUM for c in cfg.axes]
+    if not any(spectrum):
+        return None
+    if not all(spectrum):
+        raise ConfigError("[observer] method = 'spectrum' is for both axes of a tip-tilt mirror or neither")
+    from ..tuning.tiptilt_spectrum import design_tip_tilt_spectrum
+
+    return design_tip_tilt_spectrum(cfg)
+
+
+def spectrum_text(g) -> str:
+    """The lines of a :class:`~lqrdob_casadi.tuning.tiptilt_spectrum.TipTiltSpectrumSummary`."""
+    r, u, dm = g.predicted_residual_rms, g.predicted_u_rms, g.delay_margin_samples
+    return "\n".join(
+        [
+            "spectrum DOB-LQR, two-axis (what runs with [observer] method = 'spectrum'; the paper's observer is the "
+            "reference):",
+            f"  K  = {_fmt(g.K)} on the observer's filtered state; rho = {g.rho:.4g}, noise scale {g.noise_scale:.4g} "
+            f"for both axes ({g.evaluations} controllers searched, {g.speed_sensor} speed sensor)",
+            f"  predicted residual tip {r[0] * 1e6:.4g}, tilt {r[1] * 1e6:.4g}, line of sight "
+            f"{g.predicted_line_of_sight_rms * 1e6:.4g} urad rms; u {u[0]:.4g}, {u[1]:.4g} V rms",
+            f"  peak sigma_max(S) {g.peak_sigma_sensitivity_db:.2f} dB, delay margins "
+            f"{', '.join(f'{v:.2f}' for v in dm)} samples ("
+            + ("targets met" if g.meets_targets else "targets MISSED: " + "; ".join(g.violations))
+            + ")",
+            f"  Lyapunov certificate of the sampled loop at {g.certificate_corners} plants: "
+            + ("holds" if g.certificate_holds else "FAILS"),
+        ]
+    )
+
+
 def design_text(s) -> str:
     """The human report of a :class:`~lqrdob_casadi.design.tiptilt.TipTiltSummary`."""
     limit = f", |u_i| <= {s.u_max:g}" if np.isfinite(s.u_max) else ""
@@ -180,8 +216,13 @@ def run(command: str, args, cfg) -> int:
             "two one-axis DOB-LQRs); the other families are one-axis"
         )
     d = _design(cfg)
+    spectrum = _spectrum(cfg) if command in ("design", "analyze") else None
     if command == "design":
         s = summary(d)
-        print(json.dumps(to_jsonable(s), indent=2) if args.json else design_text(s))
+        out = to_jsonable(s) | ({} if spectrum is None else {"spectrum": to_jsonable(spectrum.summary())})
+        text = design_text(s) + ("" if spectrum is None else "\n" + spectrum_text(spectrum.summary()))
+        print(json.dumps(out, indent=2) if args.json else text)
         return 0
+    if command == "analyze" and spectrum is not None:  # the controller that runs
+        return _analyze(args, cfg, spectrum)
     return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, d)
