@@ -2,7 +2,8 @@
 
 - on a decoupled mirror the two-axis controller at given weights is the one-axis spectrum controller
   block by block (its gain ``K``, the estimator gain ``M`` after permuting the states, ``Gamma^+ G``),
-  and its predicted jitter and control per axis are the one-axis ``predict_jitter``'s;
+  and its predicted jitter and control per axis are the one-axis ``predict_jitter``'s; the limit's
+  controller (the LQR's feedforward for the cancellation) is the one-axis limit's ``LimitLqg``;
 - the two-axis CasADi step is a numpy transcription of the law written here, with and without the
   sample of delay and with each input saturated on its own;
 - on the coupled preset the co-designed controller meets the coupled loop's targets (checked again
@@ -27,13 +28,14 @@ from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, predict_tip_tilt
 from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.design.augmented import augmented_model
+from lqrdob_casadi.design.augmented import augmented_model, regulator_gain
 from lqrdob_casadi.design.spectrum import certify_spectrum_loop, spectrum_dob_lqr
 from lqrdob_casadi.design.tiptilt import design_tip_tilt
 from lqrdob_casadi.design.tiptilt_targets import loop_of, misses, targets_of
 from lqrdob_casadi.model.tiptilt_config import load_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.modes import ObserverMethod
 from lqrdob_casadi.tuning import tiptilt_spectrum
+from lqrdob_casadi.tuning.limit import limit_controller
 from lqrdob_casadi.tuning.tiptilt_spectrum import design_tip_tilt_spectrum
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "tip-tilt-spectrum.toml"
@@ -100,6 +102,25 @@ def test_a_decoupled_mirrors_prediction_is_the_one_axis_prediction_per_axis(deco
     assert p.jitter.vector_sum_rad == pytest.approx(np.sqrt(2) * ref.residual_rms, rel=1e-6)
     a = analyze_tip_tilt(cfg.plant, two, scenario=cfg.scenario)  # the analysis reports the same prediction
     assert a.jitter == p.jitter
+
+
+def test_the_limits_controller_is_the_augmented_lqg(decoupled):
+    # The two-axis limit (design_tip_tilt_spectrum(limit=True)) is the spectrum controller with the LQR's
+    # feedforward Kd for Gamma^+ G. On one axis that is the limit's LimitLqg (a second implementation
+    # of the law, u = K xf); on a decoupled mirror, that on each axis.
+    cfg, two, one = decoupled
+    Ts = cfg.loop.Ts
+    m1, m2 = augmented_model(cfg.tip.axis, cfg.tip.scenario, Ts), augmented_model(cfg.plant, cfg.scenario, Ts)
+    lqg = limit_controller(cfg.tip, m1, RHO, SCALE)
+    ref = predict_jitter(shared_input_loop(cfg.tip.axis, lqg), cfg.tip.scenario)
+    one_ff = dataclasses.replace(one, Dplus=-regulator_gain(m1, RHO)[:, one.nx :])
+    assert predict_jitter(shared_input_loop(cfg.tip.axis, one_ff), cfg.tip.scenario).residual_rms == pytest.approx(
+        ref.residual_rms, rel=1e-9
+    )
+    two_ff = dataclasses.replace(two, Dplus=-regulator_gain(m2, RHO)[:, two.nx :])
+    p = predict_tip_tilt(loop_of(cfg.plant, two_ff), cfg.plant, cfg.scenario)
+    assert p.jitter.per_axis_rad == pytest.approx((ref.residual_rms, ref.residual_rms), rel=1e-6)
+    assert p.u_rms == pytest.approx((ref.u_rms, ref.u_rms), rel=1e-6)
 
 
 def _law(c, x, r, s):

@@ -20,12 +20,22 @@ noise alike, which suits a symmetric mirror (the ``tip-tilt`` preset); two diffe
 a pair each, a four-weight search this does not do. The search grid is the rule's coarse one; the
 chosen controller is judged again on the full grid.
 
+**The two-axis jitter limit** (``limit=True``): the same search over the same augmented model with
+the LQR's own feedforward ``Kd`` on the filter states in place of the cancellation ``-Gamma^+ G``
+(``Dplus = -Kd``). At ``r = 0`` that controller is ``u = K xf`` on the current estimate, the
+augmented LQG of :mod:`.limit` with two inputs (on one axis it is
+:class:`~lqrdob_casadi.tuning.limit.LimitLqg`, ``tests/test_tiptilt_spectrum.py``): the least
+line-of-sight residual a linear controller leaves within the same targets, as far as the search
+finds it. Its ``d_hat`` is then the feedforward, not an estimate of ``d``, and its tracking is not
+the paper's: a yardstick, not a controller to run.
+
 **Certificate**: :func:`~lqrdob_casadi.design.spectrum.certify_spectrum_loop`, a Lyapunov matrix
 of the sampled loop at the nominal plant and every corner of the uncertainty box, checked in numpy.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -45,6 +55,7 @@ from .limit import search_weight_pairs
 from .rule import ANALYSIS_DECADES, ANALYSIS_POINTS, Targets
 
 __all__ = [
+    "LIMIT_NAME",
     "NAME",
     "TipTiltSpectrumDesign",
     "TipTiltSpectrumSummary",
@@ -54,6 +65,7 @@ __all__ = [
 ]
 
 NAME = "DOB-LQR (spectrum, two-axis)"
+LIMIT_NAME = "limit (augmented LQG, two-axis)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,6 +206,7 @@ def design_tip_tilt_spectrum(
     line_settling: float | None = None,
     sensor: str | None = None,
     u_peak_sigmas: float = Targets().u_peak_sigmas,
+    limit: bool = False,
 ) -> TipTiltSpectrumDesign:
     """Co-design the two-axis spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
 
@@ -210,6 +223,8 @@ def design_tip_tilt_spectrum(
         ``"differenced"`` or ``"independent"`` on both axes, overriding what the noise says.
     u_peak_sigmas : float
         Each input's peak is taken as this many predicted rms; it must stay within ``u_max``.
+    limit : bool
+        Search the two-axis jitter limit instead (the LQR's feedforward for the cancellation; the module).
 
     Raises
     ------
@@ -228,7 +243,9 @@ def design_tip_tilt_spectrum(
     coarse = default_frequencies(config.loop.Ts, ANALYSIS_POINTS, decades=ANALYSIS_DECADES)
 
     def at(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> TipTiltTuned:
-        c = spectrum_dob_lqr(config, model, rho, scale, K=K, M=M, name=NAME)
+        c = spectrum_dob_lqr(config, model, rho, scale, K=K, M=M, name=LIMIT_NAME if limit else NAME)
+        if limit:
+            c = dataclasses.replace(c, Dplus=-K[:, plant.nx :])
         return evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas, f=coarse, exhaustive=False)
 
     def cost(t: TipTiltTuned) -> float:
