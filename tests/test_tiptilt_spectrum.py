@@ -234,3 +234,32 @@ def test_design_and_analyze_of_the_example(coupled, capsys, monkeypatch):
     a = json.loads(capsys.readouterr().out)
     assert a["controller"] == "DOB-LQR (spectrum, two-axis)"  # the controller that runs
     assert a["jitter"]["vector_sum_rad"] == pytest.approx(d.tuned.residual_rms, rel=1e-9)
+
+
+def test_every_command_runs_the_spectrum_controller_and_its_c_replays_its_vectors(
+    coupled, capsys, monkeypatch, tmp_path
+):
+    # [observer] method = "spectrum" reaches simulate, robust and codegen, not only design and analyze;
+    # the generated two-axis spectrum step (double) replays the vectors of its own Function to 1e-12.
+    import shutil
+
+    from lqrdob_casadi.ccode.sil import CController, build
+    from lqrdob_casadi.ccode.target import target_of_tip_tilt
+    from lqrdob_casadi.ccode.vectors import read_vectors
+
+    cfg, d = coupled[0], coupled[1]
+    monkeypatch.setattr(tiptilt_spectrum, "design_tip_tilt_spectrum", lambda config: d)
+    assert main(["simulate", str(EXAMPLE), "--json"]) == 0
+    assert "DOB-LQR (spectrum, two-axis)" in json.loads(capsys.readouterr().out)["step_cross_talk"]
+    assert main(["robust", str(EXAMPLE), "--samples", "4", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rows"][0]["name"] == "DOB-LQR (spectrum, two-axis)"
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    assert main(["codegen", str(EXAMPLE), "-o", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["nu"] == 2 and out["certified"] is True
+    assert f"#define LQRDOB_NS {d.controller.ns} " in (tmp_path / "lqrdob.h").read_text()
+    r, x, u = read_vectors(tmp_path / "vectors.csv")
+    c = CController(build(target_of_tip_tilt(cfg, d.controller)))
+    got = np.array([c.step(x[k], r[k])[0] for k in range(2000)])
+    assert np.max(np.abs(got - u[:2000])) <= 1e-12 * np.max(np.abs(u))

@@ -127,7 +127,7 @@ def as_target(obj) -> Target:
     if isinstance(obj, Controller):
         raise CodegenError("a controller needs its config: use ccode.target.target_of(config, controller)")
     if isinstance(obj.config, TipTiltConfig):
-        return target_of_tip_tilt(obj)
+        return target_of_tip_tilt(obj.config, obj.controller)
     return target_of(obj.config, obj.controller, tuned_by=getattr(obj, "tuned_by", ""))
 
 
@@ -158,15 +158,15 @@ def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:
     )
 
 
-def target_of_tip_tilt(design) -> Target:
-    """The generator's view of a two-axis design (duck-typed: ``.config`` a TipTiltConfig, ``.controller``
-    its DOB-LQR with ``nu = 2``): one step for both axes, ``x`` the plant's ``nx`` states, ``r`` and ``u``
-    one entry per axis (tip, tilt), in rad and V as the one-axis paper preset."""
-    config, ctrl = design.config, design.controller
+def target_of_tip_tilt(config, ctrl: Controller) -> Target:
+    """The generator's view of a two-axis controller on a tip-tilt config: one step for both axes, ``x``
+    the plant's ``nx`` states, ``r`` and ``u`` one entry per axis (tip, tilt), in rad and V as the
+    one-axis paper preset. The paper's two-axis DOB-LQR or the spectrum one (``[observer] method =
+    "spectrum"``)."""
     if not isinstance(config, TipTiltConfig):
-        raise CodegenError(f"target_of_tip_tilt needs a tip-tilt design; got a config of {type(config).__name__}")
-    if getattr(ctrl, "nu", 1) != config.plant.nu or ctrl.parameters() is None:
-        raise CodegenError("a two-axis target is the DOB-LQR of both axes (nu = 2); got another controller")
+        raise CodegenError(f"target_of_tip_tilt needs a tip-tilt config; got a {type(config).__name__}")
+    if getattr(ctrl, "nu", 1) != config.plant.nu:
+        raise CodegenError(f"a two-axis target drives both axes (nu = {config.plant.nu}); got nu = {ctrl.nu}")
     doc = ctrl.c_doc()
     return Target(
         name=config.name,

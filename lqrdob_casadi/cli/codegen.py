@@ -189,8 +189,10 @@ def run(args) -> int:
 def _run_tip_tilt(args, config, options) -> int:
     """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
     from ..ccode.generate import UnboundedOutputWarning, generate
+    from ..ccode.target import target_of_tip_tilt
     from ..design.tiptilt import design_tip_tilt
     from ..errors import ConfigError
+    from .tiptilt import spectrum_of as tiptilt_spectrum
 
     if args.controller != "dob-lqr" or args.knob is not None:
         what = f"--controller {args.controller}" if args.controller != "dob-lqr" else "--knob"
@@ -199,16 +201,18 @@ def _run_tip_tilt(args, config, options) -> int:
             "drop the option, or generate a competitor for one axis from a one-axis config"
         )
     d = design_tip_tilt(config)
+    spectrum = tiptilt_spectrum(config)  # [observer] method = "spectrum": the controller that runs
+    ctrl = d.controller if spectrum is None else spectrum.controller
+    certified = d.certified if spectrum is None else spectrum.certificate.holds
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
-        code = generate(d, args.output, options=options, vectors=not args.no_vectors)
+        code = generate(target_of_tip_tilt(config, ctrl), args.output, options=options, vectors=not args.no_vectors)
     said = [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, UnboundedOutputWarning)]
     for line in said:
         print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
-    ctrl = d.controller
     u_max = float(ctrl.u_max)
-    rho = float(d.sampled.rho)
+    rho = float(d.sampled.rho if spectrum is None else spectrum.tuned.spectral_radius)
     if args.json:
         doc = {
             "directory": str(code.directory),
@@ -227,7 +231,7 @@ def _run_tip_tilt(args, config, options) -> int:
             "input_max": options.input_max if math.isfinite(options.input_max) else None,
             "fault_after": code.context["fault_after"],
             "safe_output": options.safe_output,
-            "certified": bool(d.certified),
+            "certified": bool(certified),
             "margins": None,  # one-axis loop margins; the two-axis loop has its certificate
             "spectral_radius": rho,
             "warnings": said,
@@ -235,7 +239,8 @@ def _run_tip_tilt(args, config, options) -> int:
         print(json.dumps(doc, indent=2))
         return 0
     print(
-        f"{config.name}: DOB-LQR, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(files)} to {code.directory}"
+        f"{config.name}: {ctrl.name}, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(files)} "
+        f"to {code.directory}"
     )
     print(
         f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
@@ -243,7 +248,6 @@ def _run_tip_tilt(args, config, options) -> int:
         f"delay = {ctrl.delay}, u_max = {u_max:g} each axis; design sha256 {code.design_hash[:16]}"
     )
     print(
-        f"  sampled loop: spectral radius {rho:.6f} at every corner, "
-        + ("certified" if d.certified else "NOT certified")
+        f"  sampled loop: spectral radius {rho:.6f} at every corner, " + ("certified" if certified else "NOT certified")
     )
     return 0

@@ -27,7 +27,7 @@ def _design(cfg):
     return design_tip_tilt(cfg)
 
 
-def _spectrum(cfg):
+def spectrum_of(cfg):
     """The two-axis spectrum DOB-LQR when both axes' ``[observer] method = "spectrum"``, else None."""
     from ..errors import ConfigError
     from ..modes import ObserverMethod
@@ -206,13 +206,12 @@ def run(command: str, args, cfg) -> int:
             "two one-axis DOB-LQRs); the other families are one-axis"
         )
     d = _design(cfg)
-    spectrum = _spectrum(cfg) if command in ("design", "analyze") else None
+    spectrum = spectrum_of(cfg)  # [observer] method = "spectrum": the controller that runs
     if command == "design":
         s = summary(d)
         out = to_jsonable(s) | ({} if spectrum is None else {"spectrum": to_jsonable(spectrum.summary())})
         text = design_text(s) + ("" if spectrum is None else "\n" + spectrum_text(spectrum.summary()))
         print(json.dumps(out, indent=2) if args.json else text)
         return 0
-    if command == "analyze" and spectrum is not None:  # the controller that runs
-        return _analyze(args, cfg, spectrum)
-    return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, d)
+    runs = d if spectrum is None else spectrum
+    return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, runs)

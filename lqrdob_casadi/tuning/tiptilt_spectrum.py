@@ -44,8 +44,9 @@ import numpy as np
 from ..analysis.tiptilt import TipTiltAnalysis, TipTiltPrediction, analyze_tip_tilt, predict_tip_tilt
 from ..controllers.spectrum import SpectrumDobLqr
 from ..design.augmented import AugmentedModel, augmented_model
+from ..design.certify import vertex_label
 from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
-from ..design.tiptilt_targets import loop_of, misses, targets_of
+from ..design.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.scenario import Scenario
@@ -260,6 +261,15 @@ def design_tip_tilt_spectrum(
         raise ScenarioError("no two-axis spectrum DOB-LQR meets the targets for this config")
     c = found.controller
     final = evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas)
+    # The search holds the targets at the nominal coupling (each point costs a loop-at-a-time analysis);
+    # the chosen controller is held to them at every corner of the coupling's uncertainty too, as the
+    # paper observer's design is (design/tiptilt.py), and a miss there is reported, not hidden.
+    corner_misses = tuple(
+        f"{m} (coupling {vertex_label(F)})"
+        for F in coupling_corners(plant)[1:]
+        for m in misses(loop_of(plant, c, F), targets)
+    )
+    final = dataclasses.replace(final, violations=final.violations + corner_misses)
     lines = tuple(float(f) for f, _ in getattr(scenario.d, "lines", ())) or (1.0, 10.0, 29.0, 100.0)
     analysis = analyze_tip_tilt(plant, c, scenario=scenario, lines_hz=lines)
     return TipTiltSpectrumDesign(final, analysis, model, count, certify_spectrum_loop(plant, c), targets)

@@ -268,11 +268,18 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
 {% endif %}
 {% else %}
 
-int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied)
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }})
 {
     int ok;
     int status = {{ P }}_REARM_BAD_INPUT;
+{% if nu > 1 %}
+    ok = {{ p }}_in_range(u_applied[0], {{ P }}_REAL_MAX);
+{% for k in range(1, nu) %}
+    ok = (ok != 0) ? {{ p }}_in_range(u_applied[{{ k }}], {{ P }}_REAL_MAX) : 0;
+{% endfor %}
+{% else %}
     ok = {{ p }}_in_range(u_applied, {{ P }}_REAL_MAX);
+{% endif %}
 {% for v in x %}
     ok = (ok != 0) ? {{ p }}_in_range(x[{{ v.index }}], {{ P }}_X_MAX_{{ v.macro }}) : 0;
 {% endfor %}

@@ -193,7 +193,7 @@ int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const 
 {% else %}
 /* Clears a latched fault: the {{ family }} step restarts at rest (as {{ p }}_init; no bumpless start for it).
  * Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT (x or u_applied not plausible) and leaves *s as it was. */
-int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_real u_applied);
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
 {% endif %}
 
 /* 1 while the fault is latched (s->armed is not {{ P }}_ARMED), else 0. */
