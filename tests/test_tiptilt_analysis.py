@@ -40,6 +40,24 @@ def test_jitter_of_a_decoupled_mirror_is_the_one_axis_prediction_per_axis(decoup
     assert all(c.db_12 <= -299 and c.db_21 <= -299 for c in a.cross_axis)  # no path: the clamp
 
 
+def test_each_axis_has_its_own_sensor_noise(decoupled):
+    # [scenario.tilt] gives the tilt a sensor twice as noisy: each axis's jitter is its own one-axis prediction.
+    cfg0 = decoupled[0]
+    text = PRESET.replace("coupling = [[1.0, 0.05], [0.05, 1.0]]", "coupling = [[1.0, 0.0], [0.0, 1.0]]")
+    text = text.replace("coupling_uncertainty = 0.05", "coupling_uncertainty = 0.0")
+    text += "\n[scenario.tilt]\nnoise = { std = [2e-6, 1.414e-2], seed = 3 }\n"
+    cfg = parse_any(tomllib.loads(text))
+    assert cfg.scenario.noise_std == (1e-6, 7.07e-3, 2e-6, 1.414e-2)
+    d = design_tip_tilt(cfg)
+    a = analyze_tip_tilt(cfg.plant, d.controller, scenario=cfg.scenario)
+    for i, one_cfg in enumerate(cfg.axes):
+        one = design(one_cfg)
+        ref = predict_jitter(shared_input_loop(one_cfg.axis, one.controller), one_cfg.scenario).residual_rms
+        assert a.jitter.per_axis_rad[i] == pytest.approx(ref, rel=1e-6)
+    assert a.jitter.per_axis_rad[1] > a.jitter.per_axis_rad[0]
+    assert cfg0.scenario.noise_std == (1e-6, 7.07e-3) * 2
+
+
 def test_two_axis_run_of_a_decoupled_mirror_is_the_one_axis_simulators(decoupled):
     # Second method: the one-axis simulator (RK4 between samples) on the tip axis alone.
     cfg, d, one = decoupled

@@ -201,7 +201,7 @@ def test_a_run_of_the_coupled_loop_leaves_the_predicted_residual(coupled):
             for _ in range(2)
         ]
     )
-    std = np.tile(np.asarray(cfg.scenario.noise_std, float), 2)
+    std = np.asarray(cfg.scenario.noise_std, float)  # both axes' sensors, tip's states then tilt's
     noise = rng.normal(size=(n, cfg.plant.nx)) * std
     run = simulate_tip_tilt(cfg.plant, c, np.zeros((n, 2)), d=dist, noise=noise)
     settled = run.z[n // 6 :]  # 2 s: the line estimates settle in a few line_settling = 0.5 s

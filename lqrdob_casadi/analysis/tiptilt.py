@@ -115,7 +115,7 @@ def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
         vz += np.einsum("k,kij->i", spec.power, np.abs(Hz) ** 2)
         vu += np.einsum("k,kij->i", spec.power, np.abs(Hu) ** 2)
     if scenario.has_noise and loop.stable:
-        std = np.concatenate([np.asarray(scenario.noise_std, float)] * 2)[: plant.nx]
+        std = np.concatenate(plant.noise_per_axis(scenario.noise_std))
         N = np.diag(std**2)
         # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
         Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])

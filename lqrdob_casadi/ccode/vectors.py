@@ -94,7 +94,7 @@ def _tip_tilt_vectors(t, step: ca.Function, sc):
     r = tip_tilt_reference(sc, ctrl.Ts)
     noise = None
     if sc.has_noise:  # the scenario's sensor noise, its per-axis std on each axis, seeded
-        std = np.resize(np.asarray(sc.noise_std, float), plant.nx)
+        std = np.concatenate(plant.noise_per_axis(sc.noise_std))
         noise = np.random.default_rng(sc.noise_seed).standard_normal((r.shape[0], plant.nx)) * std
     run = simulate_tip_tilt(plant, ctrl, r, noise=noise, step=step)
     x_meas = run.x + (0.0 if noise is None else noise)

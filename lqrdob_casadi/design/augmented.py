@@ -213,16 +213,20 @@ def augmented_model(
     if not scenario.has_noise:
         # Noiseless sensors make the limit zero (a deadbeat estimate of every state): nothing to measure against.
         raise ScenarioError("the jitter limit needs sensor noise ([scenario] noise); the scenario has none")
-    std = np.asarray(scenario.noise_std, dtype=float)
     axes = _axes(axis)
-    if any(ax.nx != std.size for ax in axes):
-        raise ScenarioError(f"[scenario] noise has {std.size} std(s); each axis has {[ax.nx for ax in axes]} states")
+    if isinstance(axis, TipTilt):  # each axis's own sensors (TipTiltConfig.scenario holds both)
+        stds: tuple[np.ndarray, ...] = axis.noise_per_axis(scenario.noise_std)
+    else:
+        stds = (np.asarray(scenario.noise_std, dtype=float),)
+        if stds[0].size != axis.nx:
+            raise ScenarioError(f"[scenario] noise has {stds[0].size} std(s); the axis has {axis.nx} states")
+    std = np.concatenate(stds)
     var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))
-    sensors = [speed_sensor(ax, std, Ts) if sensor is None else sensor for ax in axes]
+    sensors = [speed_sensor(ax, sd, Ts) if sensor is None else sensor for ax, sd in zip(axes, stds, strict=True)]
     # A differenced speed is a function of the position samples: the position alone is the measurement.
     selects = [ax.C1 if s == "differenced" else np.eye(ax.nx) for ax, s in zip(axes, sensors, strict=True)]
     select = selects[0] if len(axes) == 1 else sla.block_diag(*selects)
-    V = select @ np.diag(np.concatenate([var] * len(axes))) @ select.T
+    V = select @ np.diag(var) @ select.T
     Cm = np.hstack([select, np.zeros((select.shape[0], nf))])
     Cp = np.hstack([axis.C1, np.zeros((axis.C1.shape[0], nf))])
     sensor_name = sensors[0] if len(set(sensors)) == 1 else ", ".join(sensors)

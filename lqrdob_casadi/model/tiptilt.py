@@ -151,6 +151,19 @@ class TipTilt:
         )
         return ((self.nominal,) if nominal else ()) + corners
 
+    def noise_per_axis(self, noise_std) -> tuple[np.ndarray, np.ndarray]:
+        """Each axis's sensor-noise std from ``noise_std``: ``nx`` entries (tip's states, then tilt's), or
+        one axis's that both share (two axes of one shape)."""
+        std = np.asarray(noise_std, dtype=float).reshape(-1)
+        if std.size == self.nx:
+            return std[self.slices[0]], std[self.slices[1]]
+        if std.size == self.tip.nx == self.tilt.nx:
+            return std, std
+        raise ModelError(
+            f"[scenario] noise: {std.size} std(s) for a mirror of {self.tip.nx} + {self.tilt.nx} states; give each "
+            "axis's (its own [scenario] or [scenario.tilt])"
+        )
+
     def with_coupling(self, coupling) -> TipTilt:
         """The same axes under another coupling (the comparison's sweep, the robustness draws)."""
         return TipTilt(self.tip, self.tilt, np.asarray(coupling, float), self.coupling_uncertainty)

@@ -23,6 +23,7 @@ with a lag.
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -85,7 +86,14 @@ class TipTiltConfig:
 
     @property
     def scenario(self):
-        return self.tip.scenario
+        """The tip axis's ``[scenario]`` (its signals drive both axes) with both axes' sensor noise, tip's
+        states then tilt's (each axis's own: ``[scenario.tilt]`` may give the tilt its own)."""
+        tip, tilt = self.tip.scenario, self.tilt.scenario
+        if tip is None or tilt is None:
+            return tip
+        return dataclasses.replace(
+            tip, noise_std=(*tip.noise_std, *tilt.noise_std) if tip.noise_std else (), x0=(*tip.x0, *tilt.x0)
+        )
 
     @property
     def robustness(self):
