@@ -135,3 +135,15 @@ def test_the_api_takes_a_tip_tilt_config_as_the_cli_does(capsys, tmp_path):
     assert json.loads(d.to_json()) == json.loads(capsys.readouterr().out)
     code = lq.generate(d, tmp_path, vectors=False)
     assert "LQRDOB_NU 2" in (tmp_path / "lqrdob.h").read_text() and code.controller == "DOB-LQR"
+
+
+def test_analyze_compare_sets_the_two_axis_design_beside_the_one_axis_pair(capsys, tmp_path):
+    assert main(["analyze", "--preset", "tip-tilt", "--compare", "--json"]) == 0
+    c = json.loads(capsys.readouterr().out)["comparison"]
+    assert [r["name"] for r in c["rows"]] == ["DOB-LQR (two-axis)", "two one-axis DOB-LQRs"]
+    two, pair = c["rows"]
+    assert two["meets_targets"] and pair["meets_targets"]  # at the preset's 5 %
+    # the pair is blind to the coupling: its steps leak more into the other axis, its multiloop margin is smaller
+    assert two["step_cross_talk"][0]["cross_talk"] < pair["step_cross_talk"][0]["cross_talk"]
+    assert two["multiloop_disk_margin"]["alpha"] > pair["multiloop_disk_margin"]["alpha"]
+    assert 0.05 < c["critical_coupling"]["symmetric"] < 0.9 and 0 < c["critical_coupling"]["rotation"] < 0.05

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._json import SKIP
+from ..controllers.base import Controller
 from ..controllers.pair import AxisPair
 from ..design.pipeline import design
 from ..design.tiptilt import design_tip_tilt
@@ -111,13 +112,26 @@ def _sweep_point(config, pair, kind: str, m: float, targets: dict) -> SweepPoint
     )
 
 
-def compare_tip_tilt(config, *, lines_hz=(1.0, 10.0, 29.0, 100.0), sweep=None, step_s: float = 2.0) -> Comparison:
-    """The two-axis design and the one-axis pair on ``config``'s mirror; ``sweep``: couplings ``m`` for the figure."""
+def compare_tip_tilt(
+    config,
+    *,
+    lines_hz=(1.0, 10.0, 29.0, 100.0),
+    sweep=None,
+    step_s: float = 2.0,
+    two_axis: Controller | None = None,
+    pair: AxisPair | None = None,
+) -> Comparison:
+    """The two-axis design and the one-axis pair on ``config``'s mirror; ``sweep``: couplings ``m`` for the figure.
+
+    ``two_axis`` and ``pair`` are the controllers compared (default: the paper's two-axis design and
+    :func:`pair_of`; the CLI passes the spectrum ones for ``[observer] method = "spectrum"``). The
+    critical coupling is the pair's; the sweep redesigns the paper's two-axis DOB-LQR at each ``m``.
+    """
     targets = targets_of(config)
-    two = design_tip_tilt(config)
-    pair = pair_of(config)
+    two = design_tip_tilt(config).controller if two_axis is None else two_axis
+    pair = pair_of(config) if pair is None else pair
     rows = []
-    for c in (two.controller, pair):
+    for c in (two, pair):
         a = analyze_tip_tilt(config.plant, c, scenario=config.scenario, lines_hz=lines_hz)
         met = meets_targets(config.plant, c, targets)
         rows.append(Row(c.name, a, step_cross_talk(config.plant, c, duration=step_s), met))

@@ -124,7 +124,7 @@ def _analyze(args, cfg, d) -> int:
     if getattr(args, "compare", False) or getattr(args, "plot", None):
         from ..analysis.tiptilt_compare import compare_tip_tilt
 
-        c = compare_tip_tilt(cfg, lines_hz=lines_hz, sweep=SWEEP if args.plot else None)
+        c = compare_tip_tilt(cfg, lines_hz=lines_hz, sweep=SWEEP if args.plot else None, **_compared(cfg, d))
         out["comparison"] = {
             "targets": c.targets,
             "critical_coupling": c.critical_coupling,
@@ -151,6 +151,18 @@ def _analyze(args, cfg, d) -> int:
 
 
 SWEEP = tuple(np.round(np.linspace(0.0, 0.5, 11), 3))  # the couplings of the figure
+
+
+def _compared(cfg, d) -> dict:
+    """The controllers ``--compare`` sets side by side: the two-axis one that runs (``d``) and the pair of
+    the one-axis controllers each axis's config runs alone (with ``[observer] method = "spectrum"`` the
+    one-axis spectrum DOB-LQRs, each co-designed on its axis: like against like)."""
+    from ..controllers.pair import AxisPair
+    from ..tuning.select import choose
+
+    tip, tilt = choose(cfg.tip), choose(cfg.tilt)
+    name = "two one-axis DOB-LQRs" + (" (spectrum)" if tip.tuned_by == "spectrum" else "")
+    return {"two_axis": d.controller, "pair": AxisPair.of(tip.controller, tilt.controller, name=name)}
 
 
 def _lines_of(args, cfg) -> tuple[float, ...]:
