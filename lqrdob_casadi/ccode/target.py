@@ -139,19 +139,26 @@ def _source(controller: Controller) -> str:
 
 
 def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:
-    """The generator's view of ``controller`` (any family) on ``config``'s axis."""
+    """The generator's view of ``controller`` (any family) on ``config``'s axis, or on both axes of a
+    tip-tilt config (:func:`target_of_tip_tilt`)."""
     doc = controller.c_doc()
+    two_axis = isinstance(config, TipTiltConfig)
+    notes = (
+        (*doc.notes, "Both axes in one step: r, u, d_hat, u_raw hold (tip, tilt); each u saturates alone.")
+        if two_axis
+        else doc.notes
+    )
     return Target(
         name=config.name,
         family=controller.family.label,
-        axis=config.axis,
+        axis=config.plant if two_axis else config.axis,
         controller=controller,
         config=config,
         source=_source(controller),
         state=tuple(StateEntry(*e) for e in doc.state),
         law=doc.law,
         constants=doc.constants,
-        notes=doc.notes,
+        notes=notes,
         knob=controller.knob,
         knob_name=controller.knob_name if controller.knob is not None else "",  # as designed: no knob
         tuned_by=tuned_by,
@@ -167,19 +174,7 @@ def target_of_tip_tilt(config, ctrl: Controller) -> Target:
         raise CodegenError(f"target_of_tip_tilt needs a tip-tilt config; got a {type(config).__name__}")
     if getattr(ctrl, "nu", 1) != config.plant.nu:
         raise CodegenError(f"a two-axis target drives both axes (nu = {config.plant.nu}); got nu = {ctrl.nu}")
-    doc = ctrl.c_doc()
-    return Target(
-        name=config.name,
-        family=ctrl.family.label,
-        axis=config.plant,
-        controller=ctrl,
-        config=config,
-        source=_source(ctrl),
-        state=tuple(StateEntry(*e) for e in doc.state),
-        law=doc.law,
-        constants=doc.constants,
-        notes=(*doc.notes, "Both axes in one step: r, u, d_hat, u_raw hold (tip, tilt); each u saturates alone."),
-    )
+    return target_of(config, ctrl)
 
 
 def u_limit(target: Target) -> float:
