@@ -125,7 +125,7 @@ def _solve_sampled(axis, Q, R, Gz, S, *, Ts, robust, K, solver):
     )
     with LOCK:
         par["Gz"].value = (Gz + Gz.T) / 2
-        par["QQ"].value = S @ Qt @ S
+        par["QQ"].value = S.T @ Qt @ S  # x = S z: x' Q x = z' S' Q S z (S need not be diagonal)
         if given:
             Kv = (np.asarray(K, float).reshape(nu, -1) - Kshift) @ S
             for p, (Az, Bz) in zip(par["Acl"], loops, strict=True):
