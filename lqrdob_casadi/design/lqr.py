@@ -33,7 +33,7 @@ import scipy.linalg as sla
 
 from .._digits import significant
 from .._json import FLAT
-from ..errors import DesignInfeasibleError
+from ..errors import DesignInfeasibleError, SolverFailedError
 from ..model.sampling import zoh, zoh_cost
 from ..model.tiptilt import Plant
 from ..modes import LqrKind, LqrSource
@@ -121,6 +121,7 @@ def lqr_lmi(
     K: np.ndarray | None = None,
     solver: str | None = None,
     exact: bool = True,
+    K0: np.ndarray | None = None,
 ) -> LqrDesign:
     """The LQR gain of the LMI, continuous (``Ts=None``, eq. 20-24) or sampled at ``Ts``.
 
@@ -141,6 +142,9 @@ def lqr_lmi(
         A given gain: only the cost bound ``X`` is sought (analysis of e.g. the paper's printed gain).
     solver : str, optional
         cvxpy solver name, default Clarabel.
+    K0 : (nu, nx) array, optional
+        A stabilising gain from which the Riccati gain is found by Newton's iteration alone (see
+        :func:`riccati_gain`): the two-axis design's start.
     exact : bool
         Return the LMI's optimum where it is known in closed form (the Riccati gain without
         uncertainty, or the nominal gain where the robust LMI certifies it) rather than the solver's
@@ -175,7 +179,7 @@ def lqr_lmi(
         X, alpha = _given(axis, Q, R, G, Kg, Ts=Ts, robust=robust, solver=solver)
         return result(Kg, X, alpha, LqrSource.GIVEN)
     if exact:
-        K_ric = significant(riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts)[0])
+        K_ric = significant(riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts, K0=K0)[0])
         if not robust:
             return result(K_ric, lyapunov_bound(axis.A1, axis.B1, K_ric, G, Ts), float("nan"), LqrSource.RICCATI)
         try:
@@ -188,7 +192,8 @@ def lqr_lmi(
     # solver its accuracy or its convergence. The first scaling comes from the nominal Riccati
     # closed loop, a refinement from the LMI's own solution. Scaling changes coordinates, not the
     # problem: the LMI alone decides the gain.
-    S = _initial_scaling(axis, Q, R, G, Ts, None)
+    K_start = None if K0 is None else riccati_gain(axis.A1, axis.B1, Q, R, Ts=Ts, K0=K0)[0]
+    S = _initial_scaling(axis, Q, R, G, Ts, K_start)
     for _ in range(2):
         (X, Kz), alpha = solve_scaled(axis, Q, R, G, S, Ts=Ts, robust=robust, K=None, solver=solver)
         S = np.diag(np.sqrt(np.abs(np.diag(X))))
@@ -226,7 +231,9 @@ def _initial_scaling(axis, Q, R, G, Ts, K) -> np.ndarray:
     return np.eye(axis.nx)
 
 
-def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, Ts: float | None = None):
+def riccati_gain(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, Ts: float | None = None, K0: np.ndarray | None = None
+):
     """The nominal LQR gain from the Riccati equation (a second method to cross-check the LMIs).
 
     Continuous (``Ts=None``): ``solve_continuous_are``. Sampled: ``solve_discrete_are`` on the ZOH
@@ -237,6 +244,12 @@ def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, 
     the gain that is optimal against it). On a stiff mirror in SI units the Schur solution is only
     good to 1e-9 and follows the machine's BLAS kernel; two Newton steps bring it to 1e-15, the
     same on every kernel.
+
+    With ``K0``, a gain that stabilises the sampled plant, the sampled solution is Hewer's iteration
+    from it alone, run to convergence, with no Schur step: the two-axis design starts it from the
+    axes' own gains decoupled through ``M^-1``. Two identical axes give the Hamiltonian pencil every
+    eigenvalue twice, and the Schur method's reordering then fails (``Reordering of (A, B) failed``);
+    Newton's iteration does not reorder anything and converges quadratically from a stabilising gain.
 
     See Also
     --------
@@ -254,20 +267,48 @@ def riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, 
         return K, P
     Ad, Bd = zoh(A, B, Ts)
     Qd, Rd, Nd = zoh_cost(A, B, Q, R, Ts)
-    P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
-    K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
     W = np.block([[Qd, Nd], [Nd.T, Rd]])
-    for _ in range(NEWTON_STEPS):
+
+    def hewer(K):
         Acl = Ad + Bd @ K
         if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
-            break
+            return None
         IK = np.vstack([np.eye(A.shape[0]), K])
         P = sym(sla.solve_discrete_lyapunov(Acl.T, IK.T @ W @ IK))
-        K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+        return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T), P
+
+    if K0 is not None:
+        K = np.asarray(K0, dtype=float)
+        last = np.inf
+        for _ in range(HEWER_MAX):
+            step = hewer(K)
+            if step is None:
+                raise SolverFailedError(
+                    "the LQR's Newton iteration left the stabilising gains (the start does not stabilise the "
+                    "sampled plant): the coupling is too strong for the axes' own gains to start from"
+                )
+            K_new, P = step
+            change = float(np.abs(K_new - K).max() / np.abs(K_new).max())
+            K = K_new
+            # Quadratic convergence until the Lyapunov solves' rounding: then the change stops halving.
+            if change <= HEWER_TOL or (change <= HEWER_FLOOR and change > last / 2):
+                return K, P
+            last = change
+        raise SolverFailedError(f"the LQR's Newton iteration did not converge in {HEWER_MAX} steps")
+    P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
+    K = -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)
+    for _ in range(NEWTON_STEPS):
+        step = hewer(K)
+        if step is None:
+            break
+        K, P = step
     return K, P
 
 
 NEWTON_STEPS = 2  # after the Schur solution: quadratic convergence, so two reach rounding
+HEWER_MAX = 60  # Newton steps from a given stabilising gain (quadratic near the end; linear far from it)
+HEWER_TOL = 1e-14  # relative change of the gain at which the iteration has converged
+HEWER_FLOOR = 1e-8  # below this a change that no longer halves is the Lyapunov solves' rounding: converged
 
 
 @dataclass(frozen=True, eq=False)

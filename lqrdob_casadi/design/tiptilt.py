@@ -51,7 +51,7 @@ from .certify import (
     loop_states,
 )
 from .certify import vertex_label as _label
-from .lqr import LqrDesign, lqr_lmi
+from .lqr import LqrDesign, lqr_lmi, riccati_gain
 from .matching import match_reference
 from .targets import TargetsInfeasibleError
 
@@ -66,6 +66,7 @@ __all__ = [
 ]
 
 LMI_MARGIN = 1e-7  # M'PM - P <= -margin * trace(P)/n * I: strict, relative to P's own size
+LYAPUNOV_ROUNDS = 3  # solves of the common Lyapunov LMI at most: the first coordinates, then refined
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,7 +218,13 @@ def design_at(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1
     Q = sla.block_diag(tip.lqr.Q, tilt.lqr.Q)
     R = sla.block_diag(R_tip, R_tilt) * R_factor
     K1, K2 = (significant(M) for M in match_reference(plant, ref))
-    lqr = lqr_lmi(plant, Q, R, Ts=Ts, initial_error="identity", robust=True, solver=config.solver)
+    # Newton's iteration from the axes' own gains decoupled through M^-1 (each axis's loop as if alone):
+    # two alike axes give the Riccati pencil every eigenvalue twice, which the Schur method cannot order.
+    K_axes = [
+        riccati_gain(c.axis.A1, c.axis.B1, c.lqr.Q, Rc * R_factor, Ts=Ts)[0] for c, Rc in ((tip, R_tip), (tilt, R_tilt))
+    ]
+    K0 = np.linalg.solve(plant.coupling, sla.block_diag(*K_axes))
+    lqr = lqr_lmi(plant, Q, R, Ts=Ts, initial_error="identity", robust=True, solver=config.solver, K0=K0)
     L = significant(observer_gain(plant, (tip.observer.bandwidth, tilt.observer.bandwidth)))
     ctrl = discretize(plant, ref, K1, K2, lqr.K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
     ctrl = dataclasses.replace(ctrl, name="DOB-LQR (two-axis)")
@@ -272,7 +279,23 @@ def lyapunov_certificate(plant, ctrl: DobLqr, *, solver: str | None = None) -> L
     P0 = sym(sla.solve_discrete_lyapunov(M0.T, np.eye(n)))
     if len(loops) == 1:
         return _checked(P0, loops)
+    # The solver's answer can miss its own inequalities by its tolerance where the loop is slow (a
+    # spectral radius near 1 leaves M'PM - P of order 1 - rho): then the coordinates are refined from
+    # that answer, so its P has a unit diagonal, and the LMI solved again (as the observer LMIs are).
     T = np.diag(1.0 / np.sqrt(np.abs(np.diag(P0))))  # x = T z: P_z = T' P T
+    cert = None
+    for _ in range(LYAPUNOV_ROUNDS):
+        P_new = _solve_lyapunov(T, loops, n, solver)
+        cert = _checked(P_new, loops)
+        if cert.holds:
+            return cert
+        T = np.diag(1.0 / np.sqrt(np.abs(np.diag(P_new))))
+    assert cert is not None
+    return cert
+
+
+def _solve_lyapunov(T: np.ndarray, loops, n: int, solver) -> np.ndarray:
+    """One solve of the common Lyapunov LMI in the coordinates ``x = T z``; ``P`` in the user's."""
     problem, par, P = cached_problem(("lyapunov", n, len(loops)), lambda: _lyapunov_problem(n, len(loops)))
     with LOCK:
         for p, (_, M) in zip(par, loops, strict=True):
@@ -288,7 +311,7 @@ def lyapunov_certificate(plant, ctrl: DobLqr, *, solver: str | None = None) -> L
             raise DesignInfeasibleError("the solver returned no P for the common Lyapunov LMI despite its status")
         Pz = np.asarray(P.value, float)
     Ti = np.linalg.inv(T)
-    return _checked(sym(Ti.T @ Pz @ Ti), loops)
+    return sym(Ti.T @ Pz @ Ti)
 
 
 def _lyapunov_problem(n: int, n_vertices: int):
