@@ -32,7 +32,7 @@ from ...modes import FitModel
 from .core import CRITERION, FitCandidate, FitResult, fit
 from .measured2 import AXES, FrequencyResponse2, TimeRecord2
 from .models import CONFIDENCE, PARAMS, ModelFit, information, intervals, log_jacobian, response
-from .time import fd_jacobian, simulate
+from .time import fd_jacobian, output_error_solve, simulate
 
 __all__ = ["AxisFit", "CoupledFit", "CoupledSummary", "Coupling", "IDENTIFIED", "fit_coupled"]
 
@@ -315,17 +315,7 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
         def fun_x(x):
             return fun(_lag_to_log(models, x, inverse=True))
 
-        sol = least_squares(
-            fun_x,
-            _lag_to_log(models, x0),
-            jac=lambda x: fd_jacobian(fun_x, x, central=False),
-            method="lm",
-            x_scale="jac",
-            xtol=1e-8,
-            ftol=1e-9,
-            gtol=1e-8,
-            max_nfev=200,
-        )
+        sol = output_error_solve(fun_x, _lag_to_log(models, x0))
         theta = _lag_to_log(models, sol.x, inverse=True)
         r = fun(theta)
         J = fd_jacobian(fun, theta)

@@ -172,6 +172,22 @@ def fd_jacobian(fun, theta: np.ndarray, *, central: bool = True) -> np.ndarray:
     return np.column_stack(cols)
 
 
+def output_error_solve(fun_x, x0):
+    """The output-error least squares of a time fit (one axis, or both of a coupled mirror): MINPACK's
+    ``lm``, unconstrained (see :func:`.freq.refine`), on a forward-difference Jacobian."""
+    return least_squares(
+        fun_x,
+        x0,
+        jac=lambda x: fd_jacobian(fun_x, x, central=False),
+        method="lm",
+        x_scale="jac",
+        xtol=1e-8,
+        ftol=1e-9,
+        gtol=1e-8,
+        max_nfev=200,
+    )
+
+
 def fit_time(model: FitModel, data: TimeRecord, theta0=None) -> ModelFit:
     """Output-error fit of ``model`` to ``data`` from the ARX start (or ``theta0``)."""
     y, u, Ts = data.y, data.u, data.Ts
@@ -199,18 +215,7 @@ def fit_time(model: FitModel, data: TimeRecord, theta0=None) -> ModelFit:
     def fun_x(x):
         return fun(to_theta(x))
 
-    # MINPACK's lm, unconstrained: see fit_freq.refine.
-    sol = least_squares(
-        fun_x,
-        to_x(theta0),
-        jac=lambda x: fd_jacobian(fun_x, x, central=False),
-        method="lm",
-        x_scale="jac",
-        xtol=1e-8,
-        ftol=1e-9,
-        gtol=1e-8,
-        max_nfev=200,
-    )
+    sol = output_error_solve(fun_x, to_x(theta0))
     theta = to_theta(sol.x)
     r = fun(theta) * scale
     cov, ci = intervals(model, theta, fd_jacobian(fun, theta) * scale, r)
