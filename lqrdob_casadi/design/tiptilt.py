@@ -175,8 +175,9 @@ def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True) -> TipTiltDes
     from .tiptilt_targets import MAX_STEPS, STEP_UP, coupling_corners, loop_of, misses, targets_of
 
     targets, factor = targets_of(config), 1.0
+    axis_R = (_axis_R(config.tip), _axis_R(config.tilt))  # each axis's own choice: once, not per step up
     for _ in range(MAX_STEPS):
-        d = design_at(config, strict=strict, R_factor=factor)
+        d = design_at(config, strict=strict, R_factor=factor, axis_R=axis_R)
         missed = [
             f"{m} (coupling {_label(F)})" if F != d.plant.nominal else m
             for F in coupling_corners(d.plant)
@@ -193,7 +194,9 @@ def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True) -> TipTiltDes
     )
 
 
-def design_at(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1.0) -> TipTiltDesign:
+def design_at(
+    config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1.0, axis_R: tuple | None = None
+) -> TipTiltDesign:
     """Run the two-axis pipeline (the module's docstring) once, at one scale on ``R``.
 
     Parameters
@@ -203,6 +206,9 @@ def design_at(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1
         Raise instead of returning a design whose certificates fail.
     R_factor : float
         A further factor on both axes' ``R`` (the margin-target search of the coupled loop).
+    axis_R : ((R, scale), (R, scale)), optional
+        Each axis's ``R`` as its own targets choose it and the factor on its ``[lqr] R`` (default:
+        chosen here, by each axis's one-axis design).
 
     Raises
     ------
@@ -214,7 +220,7 @@ def design_at(config: TipTiltConfig, *, strict: bool = True, R_factor: float = 1
     plant, ref = config.plant, config.ref
     tip, tilt = config.axes
     Ts = config.loop.Ts
-    (R_tip, s_tip), (R_tilt, s_tilt) = _axis_R(tip), _axis_R(tilt)
+    (R_tip, s_tip), (R_tilt, s_tilt) = (_axis_R(tip), _axis_R(tilt)) if axis_R is None else axis_R
     Q = sla.block_diag(tip.lqr.Q, tilt.lqr.Q)
     R = sla.block_diag(R_tip, R_tilt) * R_factor
     K1, K2 = (significant(M) for M in match_reference(plant, ref))
