@@ -191,19 +191,15 @@ def _run_tip_tilt(args, config, options) -> int:
     from ..ccode.generate import UnboundedOutputWarning, generate
     from ..ccode.target import target_of_tip_tilt
     from ..design.tiptilt import design_tip_tilt
-    from ..errors import ConfigError
+    from .tiptilt import refuse_other_families
     from .tiptilt import spectrum_of as tiptilt_spectrum
 
-    if args.controller != "dob-lqr" or args.knob is not None:
-        what = f"--controller {args.controller}" if args.controller != "dob-lqr" else "--knob"
-        raise ConfigError(
-            f"{what}: a tip-tilt config generates only the two-axis DOB-LQR (one step for both axes); "
-            "drop the option, or generate a competitor for one axis from a one-axis config"
-        )
-    d = design_tip_tilt(config)
+    refuse_other_families(args)
     spectrum = tiptilt_spectrum(config)  # [observer] method = "spectrum": the controller that runs
-    ctrl = d.controller if spectrum is None else spectrum.controller
-    certified = d.certified if spectrum is None else spectrum.certificate.holds
+    d = design_tip_tilt(config) if spectrum is None else None
+    ctrl = d.controller if d is not None else spectrum.controller
+    certified = d.certified if d is not None else spectrum.certificate.holds
+    rho = float(d.sampled.rho if d is not None else spectrum.tuned.spectral_radius)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
         code = generate(target_of_tip_tilt(config, ctrl), args.output, options=options, vectors=not args.no_vectors)
@@ -212,7 +208,6 @@ def _run_tip_tilt(args, config, options) -> int:
         print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
     files = sorted(code.files) + ([VECTORS] if code.vectors else [])
     u_max = float(ctrl.u_max)
-    rho = float(d.sampled.rho if spectrum is None else spectrum.tuned.spectral_radius)
     if args.json:
         doc = {
             "directory": str(code.directory),

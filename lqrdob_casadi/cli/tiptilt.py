@@ -207,23 +207,29 @@ def _robust(args, cfg, d) -> int:
     return 0
 
 
-def run(command: str, args, cfg) -> int:
-    """``lqrdob COMMAND`` on the tip-tilt config ``cfg``."""
-    from ..design.tiptilt import summary
+def refuse_other_families(args) -> None:
+    """A tip-tilt config runs the two-axis DOB-LQR: ``--controller`` of another family, or ``--knob``, is refused."""
     from ..errors import ConfigError
 
     if getattr(args, "controller", "dob-lqr") != "dob-lqr" or getattr(args, "knob", None) is not None:
+        what = f"--controller {args.controller}" if args.controller != "dob-lqr" else "--knob"
         raise ConfigError(
-            f"--controller {args.controller}: a tip-tilt config runs the two-axis DOB-LQR (and, for comparison, "
-            "two one-axis DOB-LQRs); the other families are one-axis"
+            f"{what}: a tip-tilt config runs the two-axis DOB-LQR (one step for both axes; and, for comparison, "
+            "two one-axis DOB-LQRs); the other families are one-axis: drop the option, or use a one-axis config"
         )
-    d = _design(cfg)
+
+
+def run(command: str, args, cfg) -> int:
+    """``lqrdob COMMAND`` on the tip-tilt config ``cfg``."""
+    from ..design.tiptilt import summary
+
+    refuse_other_families(args)
     spectrum = spectrum_of(cfg)  # [observer] method = "spectrum": the controller that runs
-    if command == "design":
-        s = summary(d)
+    if command == "design":  # the paper's two-axis design, and beside it the spectrum one
+        s = summary(_design(cfg))
         out = to_jsonable(s) | ({} if spectrum is None else {"spectrum": to_jsonable(spectrum.summary())})
         text = design_text(s) + ("" if spectrum is None else "\n" + spectrum_text(spectrum.summary()))
         print(json.dumps(out, indent=2) if args.json else text)
         return 0
-    runs = d if spectrum is None else spectrum
+    runs = _design(cfg) if spectrum is None else spectrum
     return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, runs)
