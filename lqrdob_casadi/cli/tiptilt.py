@@ -64,7 +64,7 @@ def spectrum_text(g) -> str:
 
 
 def design_text(s) -> str:
-    """The human report of a :class:`~lqrdob_casadi.design.tiptilt.TipTiltSummary`."""
+    """The human report of a :class:`~lqrdob_casadi.design.summary.TipTiltSummary`."""
     limit = f", |u_i| <= {s.u_max:g}" if np.isfinite(s.u_max) else ""
     lc, ly = s.lqr_certificate, s.lyapunov_certificate
     return "\n".join(

@@ -1,5 +1,8 @@
 """What the design report shows, as one frozen dataclass: the human report formats it, JSON walks it.
 
+One axis: :class:`DesignSummary` (built by the pipeline); both axes of a tip-tilt mirror:
+:class:`TipTiltSummary` (built by :func:`lqrdob_casadi.design.tiptilt.summary`).
+
 ``to_jsonable(design.summary())`` (:func:`lqrdob_casadi._json.to_jsonable`) is the JSON of
 ``lqrdob design --json``, key for key; a report formats the same object's attributes, so the two
 cannot drift apart.
@@ -17,7 +20,14 @@ from .certify import Check
 from .lqr import CrossChecks
 from .targets import WeightingSummary
 
-__all__ = ["DesignSummary", "LqrCertificateSummary", "DobCertificateSummary", "FeedbackLoopSummary"]
+__all__ = [
+    "DesignSummary",
+    "LqrCertificateSummary",
+    "DobCertificateSummary",
+    "FeedbackLoopSummary",
+    "CertificateSummary",
+    "TipTiltSummary",
+]
 
 
 @dataclass(frozen=True)
@@ -129,3 +139,42 @@ class DesignSummary:
     dob_certificate: DobCertificateSummary
     cross_checks: CrossChecks | None = field(default=None, metadata={JSON: _empty_when_none})
     weighting: WeightingSummary | None = None
+
+
+@dataclass(frozen=True)
+class CertificateSummary:
+    """A group of checks in the report: whether all hold, how many, the smallest margin and where."""
+
+    holds: bool
+    checks: int
+    smallest_margin: float
+    smallest_at: str
+
+    @classmethod
+    def of(cls, checks) -> CertificateSummary:
+        worst = min(checks, key=lambda c: c.margin)
+        return cls(all(c.holds for c in checks), len(checks), float(worst.margin), worst.name)
+
+
+@dataclass(frozen=True)
+class TipTiltSummary:
+    """What ``lqrdob design`` shows of a two-axis design; ``--json`` walks it."""
+
+    name: str
+    Ts: float
+    u_max: float
+    delay: int
+    coupling: np.ndarray
+    coupling_uncertainty: float
+    corners: int
+    K1: np.ndarray
+    K2: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+    observer_bandwidth_rad_s: np.ndarray
+    R_scale: tuple[float, float]
+    lqr_source: str
+    lqr_certificate: CertificateSummary
+    lyapunov_certificate: CertificateSummary
+    sampled_spectral_radius: float
+    certified: bool

@@ -53,6 +53,7 @@ from .certify import (
 from .certify import vertex_label as _label
 from .lqr import LqrDesign, lqr_lmi, riccati_gain
 from .matching import match_reference
+from .summary import CertificateSummary, TipTiltSummary
 from .targets import TargetsInfeasibleError
 
 __all__ = [
@@ -337,45 +338,6 @@ def _checked(P: np.ndarray, loops) -> LyapunovCertificate:
     checks = [_posdef("P > 0", P)]
     checks += [_negdef(f"M'PM - P (F={_label(F)}) < 0", M.T @ P @ M - P) for F, M in loops]
     return LyapunovCertificate(P, tuple(checks))
-
-
-@dataclass(frozen=True)
-class CertificateSummary:
-    """A group of checks in the report: whether all hold, how many, the smallest margin and where."""
-
-    holds: bool
-    checks: int
-    smallest_margin: float
-    smallest_at: str
-
-    @classmethod
-    def of(cls, checks) -> CertificateSummary:
-        worst = min(checks, key=lambda c: c.margin)
-        return cls(all(c.holds for c in checks), len(checks), float(worst.margin), worst.name)
-
-
-@dataclass(frozen=True)
-class TipTiltSummary:
-    """What ``lqrdob design`` shows of a two-axis design; ``--json`` walks it."""
-
-    name: str
-    Ts: float
-    u_max: float
-    delay: int
-    coupling: np.ndarray
-    coupling_uncertainty: float
-    corners: int
-    K1: np.ndarray
-    K2: np.ndarray
-    K: np.ndarray
-    L: np.ndarray
-    observer_bandwidth_rad_s: np.ndarray
-    R_scale: tuple[float, float]
-    lqr_source: str
-    lqr_certificate: CertificateSummary
-    lyapunov_certificate: CertificateSummary
-    sampled_spectral_radius: float
-    certified: bool
 
 
 def summary(d: TipTiltDesign) -> TipTiltSummary:

@@ -24,12 +24,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..._json import OMIT_NONE
 from ...errors import DataError
 from ...modes import FitModel
 from .core import CRITERION, FitCandidate, FitResult, fit
+from .freq import frequency_solve
 from .measured2 import AXES, FrequencyResponse2, TimeRecord2
 from .models import CONFIDENCE, PARAMS, ModelFit, information, intervals, log_jacobian, response
 from .time import fd_jacobian, output_error_solve, simulate
@@ -292,16 +292,8 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
         s, H = 1j * data.omega, data.H
         r0 = _freq_residuals(models, x0, s, H, np.ones(2))
         w = 1 / np.array([max(float(np.sqrt(np.mean(r * r))), 1e-300) for r in np.split(r0, 2)])
-        sol = least_squares(
-            lambda x: _freq_residuals(models, x, s, H, w),
-            x0,
-            jac=lambda x: _freq_jacobian(models, x, s, H, w),
-            x_scale="jac",
-            method="lm",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=2000,
+        sol = frequency_solve(
+            lambda x: _freq_residuals(models, x, s, H, w), x0, lambda x: _freq_jacobian(models, x, s, H, w)
         )
         theta = _lag_to_log(models, _lag_to_log(models, sol.x), inverse=True)  # |T|
         r = _freq_residuals(models, theta, s, H, w)

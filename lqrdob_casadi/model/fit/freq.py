@@ -84,6 +84,14 @@ def _residuals(model, theta, s, H):
     return np.concatenate([r.real, r.imag])
 
 
+def frequency_solve(fun, x0, jac):
+    """The least squares of a frequency fit (one axis, or the four responses of a coupled mirror):
+    MINPACK's ``lm`` on an analytic Jacobian, to the tolerances the response's accuracy allows."""
+    return least_squares(
+        fun, x0, jac=jac, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000
+    )
+
+
 def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """Nonlinear least squares from ``theta0``: ``(theta, residuals, converged)``."""
     s, H = 1j * data.omega, data.H
@@ -95,17 +103,7 @@ def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tupl
     theta0 = np.array(theta0, dtype=float)
     # MINPACK's Levenberg-Marquardt, unconstrained: the model uses |T|, so no bound is needed, and
     # no threaded LAPACK call runs per iteration (trf's SVD of J fights the BLAS threads on a busy machine).
-    sol = least_squares(
-        lambda th: _residuals(model, th, s, H),
-        theta0,
-        jac=jac,
-        x_scale="jac",
-        method="lm",
-        xtol=1e-12,
-        ftol=1e-12,
-        gtol=1e-12,
-        max_nfev=2000,
-    )
+    sol = frequency_solve(lambda th: _residuals(model, th, s, H), theta0, jac)
     theta = sol.x.copy()
     if model == FitModel.TF3:
         theta[3] = abs(theta[3])
