@@ -134,11 +134,6 @@ def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
     return TipTiltPrediction(jitter, (float(urms[0]), float(urms[1])))
 
 
-def _jitter(loop, plant, scenario) -> Jitter | None:
-    p = predict_tip_tilt(loop, plant, scenario)
-    return None if p is None else p.jitter
-
-
 def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(1.0, 10.0, 29.0, 100.0), F=None):
     """The two-input loop of ``controller`` on ``plant`` analysed.
 
@@ -157,6 +152,7 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
     """
     loop = loop_of(plant, controller, F)
     sg = sigma(loop)
+    pred = predict_tip_tilt(loop, plant, scenario)
     return TipTiltAnalysis(
         controller=controller.name,
         stable=loop.stable,
@@ -166,7 +162,7 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
         peak_sigma_sensitivity_db=sg.peak_sigma_sensitivity_db,
         peak_sigma_sensitivity_hz=sg.peak_sigma_sensitivity_hz,
         cross_axis=cross_axis(loop, lines_hz),
-        jitter=_jitter(loop, plant, scenario),
+        jitter=None if pred is None else pred.jitter,
     )
 
 
