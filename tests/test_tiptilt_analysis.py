@@ -147,3 +147,19 @@ def test_analyze_compare_sets_the_two_axis_design_beside_the_one_axis_pair(capsy
     assert two["step_cross_talk"][0]["cross_talk"] < pair["step_cross_talk"][0]["cross_talk"]
     assert two["multiloop_disk_margin"]["alpha"] > pair["multiloop_disk_margin"]["alpha"]
     assert 0.05 < c["critical_coupling"]["symmetric"] < 0.9 and 0 < c["critical_coupling"]["rotation"] < 0.05
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_u_max_and_delay_reach_the_two_axis_run(delay):
+    # [loop] u_max limits each input of the two-axis step in the run; [loop] delay holds the first control
+    # back a sample (the plant moves from sample 2 on, not 1).
+    text = PRESET.replace("u_max = 5.0 ", f"delay = {delay}\nu_max = 0.5 ")
+    cfg = parse_any(tomllib.loads(text))
+    d = design_tip_tilt(cfg)
+    assert (d.controller.u_max, d.controller.delay) == (0.5, delay)
+    r = np.zeros((400, 2))
+    r[:, 0] = 100.0  # the slow reference model asks 0.03 V per rad at first: 100 rad asks beyond the limit
+    run = simulate_tip_tilt(cfg.plant, d.controller, r)
+    assert np.max(np.abs(run.u)) == 0.5  # the limit, exactly: each input saturated on its own
+    moved = np.flatnonzero(np.abs(run.x[:, 1]) > 0)[0]  # the first sample the tip's speed has moved
+    assert moved == 1 + delay
