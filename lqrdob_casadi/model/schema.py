@@ -133,6 +133,14 @@ SCHEMA: tuple[Key, ...] = (
     Key("scenario", "noise", "table", "state units", "none", "measurement noise { std = [...], seed = 0 }"),
     Key("scenario", "x0", "vector nx", "state units", "zeros", "initial plant state"),
     Key("scenario", "delay", "integer", "samples", "[loop] delay", "computational delay in the simulated plant"),
+    Key(
+        "scenario",
+        "line_drift",
+        "number",
+        "-",
+        "0",
+        "how far the lines may move, a fraction: the jitter limit's worst case",
+    ),
 )
 REQUIRED_SECTIONS = ("axis", "reference", "loop", "lqr")
 OPTIONAL_SECTIONS = ("observer", "scenario", "robustness")

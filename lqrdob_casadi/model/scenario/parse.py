@@ -68,7 +68,7 @@ REFERENCE_KINDS = ("step", "sine", "ramp", "table")
 DISTURBANCE_KINDS = ("step", "sine", "ramp", "table", "exp", "zero", "psd")  # psd: model/spectrum.py
 UNCERTAINTY_KINDS = ("sin", "constant", "switching", "zero")
 
-KEYS = ("duration", "r", "d", "w", "F", "noise", "x0", "delay")
+KEYS = ("duration", "r", "d", "w", "F", "noise", "x0", "delay", "line_drift")
 
 
 def _fail(key: str, expected: str, got) -> ScenarioError:
@@ -262,7 +262,10 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: in
     delay = data.get("delay", default_delay)
     if isinstance(delay, bool) or delay not in (0, 1):
         raise _fail("delay", "0 or 1 (samples of computational delay)", delay)
-    return Scenario(duration, r, d, w, F, std, seed, x0, int(delay))
+    line_drift = _number("line_drift", data.get("line_drift", 0.0), nonneg=True)
+    if not line_drift < 0.5:
+        raise _fail("line_drift", "a fraction in [0, 0.5) (how far the lines may move, e.g. 0.05)", line_drift)
+    return Scenario(duration, r, d, w, F, std, seed, x0, int(delay), line_drift)
 
 
 def paper_scenario(*, nx: int = 2, nw: int = 1, duration: float = 40.0) -> Scenario:

@@ -174,6 +174,9 @@ class Scenario:
         Initial plant state.
     delay : int
         0, or 1: the ``u`` computed at sample ``k`` is applied from sample ``k + 1``.
+    line_drift : float
+        How far (a fraction of each line's frequency, either way) the vibration lines may move: the
+        jitter limit is the worst residual over that range (0: the lines as given).
     """
 
     duration: float
@@ -185,6 +188,7 @@ class Scenario:
     noise_seed: int
     x0: tuple[float, ...]
     delay: int
+    line_drift: float = 0.0
 
     @property
     def has_noise(self) -> bool:
