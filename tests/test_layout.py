@@ -7,7 +7,7 @@ package ``a.b`` also counts as an import of ``a.b``, whose ``__init__`` runs fir
 importing only from its own and earlier ones::
 
     base (errors, _validate, _json, _digits, _version, modes, _cache, _build)
-      -> model -> symbolic -> controllers, loop, design -> analysis, tuning -> ccode -> cli -> api
+      -> model -> symbolic -> controllers, loop, design -> analysis, tuning, limits -> ccode -> cli -> api
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ STAGES = [
     ("model",),
     ("symbolic",),
     ("controllers", "loop", "design"),
-    ("analysis", "tuning"),
+    ("analysis", "tuning", "limits"),
     ("ccode",),
     ("cli",),
     ("api", "results", ""),  # "" is the package's own __init__: the public API
