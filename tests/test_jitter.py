@@ -241,12 +241,29 @@ def test_jitter_json_lists_every_controller(capsys):
     for c in out["controllers"][:5]:
         assert c["meets_targets"] and c["peak_sensitivity_db"] <= 6.0 and c["delay_margin_samples"] >= 1.0
     families = [c["family"] for c in out["controllers"]]
-    # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer.
-    assert families == ["pid", "pid-resonant", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr"]
-    assert names[-1] == "DOB-LQR (spectrum)" and out["controllers"][-1]["meets_targets"]
+    # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer;
+    # the augmented LQG (the limit before issue 29) a row of its own.
+    assert families == [
+        "pid",
+        "pid-resonant",
+        "adrc",
+        "lqg",
+        "dob-lqr",
+        "dob-lqr",
+        "printed",
+        "dob-lqr",
+        "lqg-augmented",
+    ]
+    assert names[-2] == "DOB-LQR (spectrum)" and out["controllers"][-2]["meets_targets"]
+    assert names[-1] == "LQG, augmented (lines settle in 0.5 s)" and out["controllers"][-1]["meets_targets"]
     lim = out["limit"]
-    assert {"residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples", "method"} <= set(lim)
+    assert {"achieved", "lower_bound", "drift", "basis", "method", "residual_rms", "u_rms"} <= set(lim)
+    assert lim["residual_rms"] == lim["achieved"] and lim["lower_bound"] <= lim["achieved"] and lim["drift"] == 0
     assert lim["simulated_residual_rms"] > 0
     assert lim["peak_sensitivity_db"] <= 6.0 and lim["delay_margin_samples"] >= 1.0 and 4 * lim["u_rms"] <= 5.0
+    # No row beats the limit by more than a record's scatter (the limit's own 2 s record: its
+    # simulated rms from 0.94 to 1.03 times its achieved over seeds 0-4, measured).
     for c in out["controllers"]:
-        assert c["ratio_to_limit"] == pytest.approx(c["residual_rms"] / lim["residual_rms"], rel=1e-12)
+        assert c["residual_rms"] >= 0.9 * lim["lower_bound"], c["name"]
+    for c in out["controllers"]:
+        assert c["ratio_to_limit"] == pytest.approx(c["residual_rms"] / lim["achieved"], rel=1e-12)

@@ -187,12 +187,15 @@ def test_a_search_ending_on_a_target_ends_on_its_boundary(cfg):
     assert not above.feasible
 
 
-def test_a_floor_the_limit_does_not_model_leaves_the_table_without_a_limit(cfg):
+def test_a_floor_the_augmented_lqg_does_not_model_leaves_its_row_out_and_the_limit_in(cfg):
+    # The augmented LQG models a 1/f^2 floor only; the convex limit sums the spectrum as it is.
     d = dataclasses.replace(cfg.scenario.d, slope=1.5)
     c = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, d=d))
     cmp = compare_jitter(c, duration=3.0, families=("PID",))
-    assert cmp.limit is None and "slope 1.5" in cmp.limit_note
-    assert all("ratio_to_limit" not in to_jsonable(row) for row in cmp.rows())
+    assert "slope 1.5" in cmp.augmented_note
+    assert not any(r.family == "lqg-augmented" for r in cmp.runs)
+    assert cmp.limit is not None and cmp.limit_note is None
+    assert all("ratio_to_limit" in to_jsonable(row) for row in cmp.rows())
 
 
 def test_no_point_of_a_weight_grid_beats_the_limit(case):

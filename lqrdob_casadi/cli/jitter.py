@@ -5,7 +5,8 @@
 The config's ``[scenario]`` must give ``d`` and/or ``w`` of kind ``psd`` and/or sensor noise (the
 ``paper-jitter`` preset does). Every family's knob is chosen for the least predicted residual with
 peak |S| <= 6 dB, delay margin >= 1 sample and 4 u_rms <= u_max (docs/jitter.md). The limit, the
-best augmented LQG within the same targets, is reported with each row's ratio to it.
+least residual any stabilising linear controller leaves within the same targets (a convex program,
+bracketed by ``achieved`` and ``lower_bound``), is reported with each row's ratio to ``achieved``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ def _fmt(v, spec: str, scale: float = 1.0) -> str:
     return "-" if v is None or not math.isfinite(v) else format(v * scale, spec)
 
 
+_ROW_FAMILY = {"printed": Family.DOB_LQR.label, "lqg-augmented": Family.LQG.label}  # rows that are no family's
+
+
 def _table(cmp, config) -> str:
     head = (
         f"{'controller':<26} {'knob':>18} {'residual':>10} {'predicted':>10} {'u rms':>8} {'peak |u|':>8} "
@@ -56,7 +60,7 @@ def _table(cmp, config) -> str:
     rows = [head, units]
     for d in cmp.rows():
         # The JSON's family is the command-line name ("pid"); the printed gains are DOB-LQR's.
-        family = Family(d.family).label if d.family != "printed" else Family.DOB_LQR.label
+        family = _ROW_FAMILY.get(d.family) or Family(d.family).label
         knob = knob_text(family, d.knob, d.knob_name, config, compact=True)
         rows.append(
             f"{d.name:<26} {knob:>18} {_fmt(d.residual_rms, '.3f', 1e6):>10} "
@@ -130,14 +134,17 @@ def run(args) -> int:
             print(f"  {d.name}: {d.knob2_name} = {value}")
     if cmp.limit is not None:
         lim = cmp.limit.summary()
+        moving = f", lines drifting +-{lim.drift * 100:g} %" if lim.drift else ""
         print(
-            f"limit: {lim.residual_rms * 1e6:.3f} urad predicted "
+            f"limit{moving}: {lim.achieved * 1e6:.3f} urad achieved, >= {lim.lower_bound * 1e6:.3f} urad lower bound "
             f"({_fmt(lim.simulated_residual_rms, '.3f', 1e6)} simulated), u rms {lim.u_rms:.3f} V, "
             f"peak |S| {lim.peak_sensitivity_db:.2f} dB, delay margin {lim.delay_margin_samples:.2f} samples "
-            f"({lim.method})"
+            f"(any stabilising controller, a convex program on {lim.basis} coefficients; --json: method)"
         )
     else:
         print(f"limit: not computed ({cmp.limit_note})")
+    if cmp.augmented_note:
+        print(f"augmented LQG: no row ({cmp.augmented_note})")
     if dob is not None:
         ratio = dob.residual_rms / best.residual_rms
         verdict = (
@@ -155,18 +162,27 @@ def run(args) -> int:
 
 
 def _drift(config, cmp) -> dict:
-    """The line-drift study of every row (and the limit): predicted residuals, the worst over the nominal."""
+    """The line-drift study of every row (and the limit's controller), and the drift limit at each drift."""
+    from ..limits.limit import convex_limit
     from ..tuning.drift import drift_study
 
     controllers = {r.name: r.tuned.controller for r in cmp.runs}
     if cmp.limit is not None:
-        controllers["limit"] = cmp.limit.controller
+        controllers["limit (its controller)"] = cmp.limit.controller
     study = drift_study(config.axis, controllers, cmp.scenario)
-    return {
+    out = {
         "drifts": list(study.drifts),
         "residual_rms": {k: list(v) for k, v in study.residuals.items()},
         "degradation": {k: study.degradation(k) for k in study.residuals},
     }
+    if cmp.limit is not None:
+        # The drift limit at +-|d|: the least worst residual over the lines moved within it, a
+        # controller of its own for each |d| (the row above it is the nominal limit's controller).
+        worst: dict[float, float] = {cmp.limit.drift: cmp.limit.achieved}
+        for d in sorted({abs(d) for d in study.drifts} - set(worst)):
+            worst[d] = convex_limit(config, cmp.scenario, cmp.targets, settle=cmp.settle, drift=d).achieved
+        out["limit"] = [worst[abs(d)] for d in study.drifts]
+    return out
 
 
 def _drift_table(drift: dict) -> str:
@@ -174,4 +190,6 @@ def _drift_table(drift: dict) -> str:
     rows = ["predicted residual (urad) with the lines moved, the controllers unchanged:", head]
     for name, res in drift["residual_rms"].items():
         rows.append(f"{name:<26} " + " ".join(f"{v * 1e6:8.3f}" for v in res) + f"   {drift['degradation'][name]:.2f}")
+    if "limit" in drift:
+        rows.append(f"{'limit, worst over +-drift':<26} " + " ".join(f"{v * 1e6:8.3f}" for v in drift["limit"]))
     return "\n".join(rows)

@@ -5,9 +5,14 @@ For each family of :data:`~lqrdob_casadi.controllers.registry.FAMILIES` the knob
 axis, the paper's printed gains are added untuned, and the spectrum DOB-LQR
 (:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`) co-designed. Each is simulated by
 :func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
-scenario (same seeds), and the residual is measured after ``settle`` seconds. The limit
-(:func:`~lqrdob_casadi.tuning.limit.jitter_limit`, the best augmented LQG within the same
-targets) is computed on the same scenario, and each row's residual is reported as a ratio to it.
+scenario (same seeds), and the residual is measured after ``settle`` seconds.
+
+The limit (:func:`~lqrdob_casadi.limits.limit.convex_limit`: the least record residual any
+stabilising linear controller leaves within the same targets, at the scenario's ``line_drift``) is
+computed on the same scenario and each row's residual is reported as a ratio to its ``achieved``.
+The augmented LQG of :func:`~lqrdob_casadi.tuning.limit.jitter_limit` (the vibration-model LQG of
+adaptive optics, its lines settling in ``[observer] line_settling``) is a row of its own,
+``lqg-augmented``.
 """
 
 from __future__ import annotations
@@ -29,11 +34,12 @@ from ..controllers.registry import FAMILIES, family_of
 from ..design.matching import match_reference
 from ..design.pipeline import design
 from ..errors import ScenarioError
+from ..limits.limit import ConvexLimit, convex_limit
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import Spectrum, check_spectral
 from ..modes import Family
-from .limit import Limit, jitter_limit
+from .limit import jitter_limit
 from .rule import Targets, Tuned, evaluate, tune
 from .spectrum import SpectrumDesign, design_spectrum_dob
 from .two_knobs import tune_two_knobs
@@ -43,8 +49,9 @@ __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRow", "JitterRun", "comp
 DEFAULT_SETTLE = 2.0  # s discarded before the rms: the slowest closed-loop mode here has tau = 0.32 s
 
 # Runs that are no tuning of a family: the config's DOB-LQR as designed, the paper's printed
-# gains, and the DOB-LQR on the spectrum's observer (co-designed, family dob-lqr).
-DESIGNED, PRINTED, SPECTRUM = "designed", "printed", "spectrum"
+# gains, the DOB-LQR on the spectrum's observer (co-designed, family dob-lqr) and the augmented
+# LQG (the vibration-model LQG, a family of its own in the JSON).
+DESIGNED, PRINTED, SPECTRUM, AUGMENTED = "designed", "printed", "spectrum", "lqg-augmented"
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,9 +83,12 @@ class JitterRun:
 
     @property
     def json_family(self) -> str:
-        """The JSON's family: the tuned family's, DOB-LQR's for the design, ``"printed"`` for the paper's gains."""
+        """The JSON's family: the tuned family's, DOB-LQR's for the design, ``"printed"`` for the paper's
+        gains, ``"lqg-augmented"`` for the augmented LQG."""
         if isinstance(self.family, Family):
             return self.family.value
+        if self.family == AUGMENTED:
+            return AUGMENTED
         return Family.DOB_LQR.value if self.family in (DESIGNED, SPECTRUM) else PRINTED
 
     @property
@@ -113,8 +123,8 @@ class JitterRun:
 class JitterRow:
     """A row of ``lqrdob jitter --json``: residuals in rad, controls in V, margins (a non-finite figure: null).
 
-    ``family`` is the command-line name (``"pid"``, ``"dob-lqr"``) or ``"printed"``;
-    ``ratio_to_limit`` (left out without a limit) is the simulated residual over the limit's;
+    ``family`` is the command-line name (``"pid"``, ``"dob-lqr"``), ``"printed"`` or ``"lqg-augmented"``;
+    ``ratio_to_limit`` (left out without a limit) is the simulated residual over the limit's ``achieved``;
     ``knob2_name`` and ``knob2`` (left out of a one-knob row; ``knob2`` also when that knob is as designed)
     the second knob of a two-knob row.
     """
@@ -147,8 +157,9 @@ class JitterComparison:
     targets: Targets
     settle: float
     wall_s: float
-    limit: Limit | None = None
+    limit: ConvexLimit | None = None
     limit_note: str | None = None  # why there is no limit, when there is none
+    augmented_note: str | None = None  # why there is no augmented-LQG row, when there is none
     spectrum_note: str | None = None  # why there is no spectrum DOB-LQR row, when there is none
     spectrum: SpectrumDesign | None = None  # how the spectrum DOB-LQR row was designed
 
@@ -232,7 +243,8 @@ def compare_jitter(
 ) -> JitterComparison:
     """Tune every family, add the designed (and printed) DOB-LQR, simulate all, measure the residual.
 
-    With ``limit`` the augmented-LQG limit is computed too (:mod:`~lqrdob_casadi.tuning.limit`);
+    With ``limit`` the convex limit (:mod:`~lqrdob_casadi.limits`) and the augmented-LQG row
+    (:mod:`~lqrdob_casadi.tuning.limit`) are computed too;
     with ``two_knobs`` each family is tuned again over its two natural knobs
     (:mod:`~lqrdob_casadi.tuning.two_knobs`), a row ``"<family> (2 knobs)"`` after the one-knob rows.
     ``progress``, if given, is called as ``progress(done, total)`` after each family is tuned, each
@@ -243,7 +255,7 @@ def compare_jitter(
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
     printed = _printed(config)
-    total = 2 * len(families) * (1 + two_knobs) + 3 + (printed is not None) + bool(limit)
+    total = 2 * len(families) * (1 + two_knobs) + 3 + (printed is not None) + 3 * bool(limit)
     step = 0
 
     def advance():
@@ -275,6 +287,16 @@ def compare_jitter(
         spectrum_note = str(e)
         total -= 1
     advance()
+    augmented_note = None if limit else "not asked for"
+    if limit:  # the vibration-model LQG of adaptive optics, searched by the same rule
+        try:
+            aug = jitter_limit(config, scenario, targets)
+            label = f"LQG, augmented (lines settle in {aug.model.settling:g} s)"
+            entries.append((label, AUGMENTED, dataclasses.replace(aug.controller, name=label), None))
+        except (ScenarioError, np.linalg.LinAlgError) as e:  # a floor it does not model: the rest stands
+            augmented_note = str(e)
+            total -= 1
+        advance()
     runs = []
     for name, kind, ctrl, second in entries:
         # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
@@ -295,11 +317,11 @@ def compare_jitter(
             )
         )
         advance()
-    lim: Limit | None = None
+    lim: ConvexLimit | None = None
     note = None if limit else "not asked for"
     if limit:
         try:
-            lim = jitter_limit(config, scenario, targets)
+            lim = convex_limit(config, scenario, targets, settle=settle, drift=scenario.line_drift)
         except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario the limit does not model: the table stands
             note = str(e)
     if lim is not None:
@@ -309,7 +331,16 @@ def compare_jitter(
     if limit:
         advance()
     return JitterComparison(
-        tuple(runs), scenario, targets, float(settle), time.perf_counter() - t0, lim, note, spectrum_note, spec
+        tuple(runs),
+        scenario,
+        targets,
+        float(settle),
+        time.perf_counter() - t0,
+        lim,
+        note,
+        augmented_note,
+        spectrum_note,
+        spec,
     )
 
 
