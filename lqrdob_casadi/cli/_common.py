@@ -19,6 +19,7 @@ __all__ = [
     "EXIT_CODES",
     "add_config_arguments",
     "load_config",
+    "check_memory",
     "check_output_dir",
     "check_output_file",
     "knob_text",
@@ -139,6 +140,34 @@ def load_config(args, *, tip_tilt: str | None = None):
             "`lqrdob design`, `analyze`, `simulate`, `robust` and `codegen` run both axes"
         )
     return out
+
+
+def check_memory(config, *, scenario=None, runs: int = 1) -> None:
+    """Refuse, before any design, tuning or allocation, a ``[scenario]`` whose run exceeds the memory budget.
+
+    The one check of ``[scenario] duration`` for every command that runs or samples the scenario in
+    time (simulate, robust, codegen, jitter): a run of 1e9 s would otherwise fail minutes later
+    with a ``MemoryError``, or after the tuning. It is
+    :func:`~lqrdob_casadi.analysis.simulate.check_run_length` on each axis of the config (both of a
+    tip-tilt config: a lower bound of the two-axis run's memory, so nothing the run could hold is let
+    through unchecked). ``scenario`` replaces the config's (``jitter --duration``); ``runs`` is how
+    many runs are held at once.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``[scenario] duration`` with the samples and memory the run would need.
+    """
+    from ..analysis.simulate import check_run_length
+
+    for axis_config in getattr(config, "axes", None) or (config,):
+        sc = scenario if scenario is not None else axis_config.scenario
+        if sc is None:  # no [scenario]: the paper's 40 s run
+            continue
+        loop = axis_config.loop
+        # The DOB-LQR step's state (observer, integrator, delay line): the family every config designs.
+        ns = axis_config.axis.nx + 2 + loop.delay
+        check_run_length(axis_config.axis, sc, loop.Ts, ns=ns, runs=runs)
 
 
 def check_output_dir(path, option: str = "-o") -> Path:

@@ -8,7 +8,14 @@ import sys
 import warnings
 
 from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, TARGETS, VECTORS, CodegenOptions
-from ._common import add_config_arguments, add_controller_arguments, check_output_dir, load_config, target_knob_text
+from ._common import (
+    add_config_arguments,
+    add_controller_arguments,
+    check_memory,
+    check_output_dir,
+    load_config,
+    target_knob_text,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -124,6 +131,7 @@ def run(args) -> int:
     )
     config = load_config(args)
     _require_limit(config, args)
+    check_memory(config)  # the reference's range (and the vectors) span the scenario, even with --no-vectors
     if hasattr(config, "plant"):  # a TipTiltConfig: both axes in one step
         return _run_tip_tilt(args, config, options)
     d = design(config)

@@ -15,7 +15,14 @@ import math
 
 from .._json import to_jsonable
 from ..modes import Family
-from ._common import add_config_arguments, add_progress_argument, knob_text, load_config, progress_reporter
+from ._common import (
+    add_config_arguments,
+    add_progress_argument,
+    check_memory,
+    knob_text,
+    load_config,
+    progress_reporter,
+)
 
 __all__ = ["DEFAULT_PRESET", "add_arguments", "run"]
 
@@ -70,11 +77,13 @@ def _table(cmp, config) -> str:
 
 def run(args) -> int:
     from ..model import config as cfg
-    from ..tuning.jitter import compare_jitter
+    from ..tuning.jitter import compare_jitter, jitter_scenario
 
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
     config = load_config(args, tip_tilt="jitter") if (args.config or args.preset) else cfg.load_preset(DEFAULT_PRESET)
+    # Before the 10-30 s of tuning: the run the tuned controllers are simulated over must fit in memory.
+    check_memory(config, scenario=jitter_scenario(config, duration=args.duration, seed=args.seed))
     report = progress_reporter(args, "jitter", "steps")
     if report is True:  # a terminal: the in-place status line, as every other command
         from ._common import Progress

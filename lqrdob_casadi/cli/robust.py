@@ -16,6 +16,7 @@ from ._common import (
     add_config_arguments,
     add_controller_arguments,
     add_progress_argument,
+    check_memory,
     check_output_dir,
     load_config,
     progress_reporter,
@@ -165,6 +166,7 @@ def run(args) -> int:
     if args.samples is not None:
         spread = replace(spread, samples=args.samples)
     cfg = replace(cfg, robustness=spread)
+    check_memory(cfg)  # before the design: every sample's run (and --no-simulate's peak of F) spans the scenario
     d = design(cfg)
     target = choose(cfg, args.controller, knob=args.knob, design=d)
     job = make_job(cfg, target.controller, simulate=not args.no_simulate)

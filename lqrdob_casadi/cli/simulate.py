@@ -18,6 +18,7 @@ from ._common import (
     Progress,
     add_config_arguments,
     add_controller_arguments,
+    check_memory,
     check_output_dir,
     load_config,
     target_knob_text,
@@ -178,7 +179,7 @@ def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
 def run(args) -> int:
     from ..analysis.compare import compare, format_table
     from ..analysis.performance import commanded_final_position, performance
-    from ..analysis.simulate import check_run_length, simulate
+    from ..analysis.simulate import simulate
     from ..design.pipeline import design
     from ..tuning.select import choose
 
@@ -196,7 +197,7 @@ def run(args) -> int:
     others = {} if alone else _companions(cfg)
     # The comparison keeps every method's run: the proposed design, the companions and four baselines.
     runs = 1 if alone else 5 + len(others)
-    check_run_length(cfg.axis, cfg.scenario, cfg.loop.Ts, ns=cfg.axis.nx + 2 + cfg.loop.delay, runs=runs)
+    check_memory(cfg, runs=runs)
     with Progress("simulate", quiet=args.json) as progress:
         progress.phase("designing")
         d = design(cfg)
