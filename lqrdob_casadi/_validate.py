@@ -24,6 +24,7 @@ __all__ = [
     "as_positive",
     "as_finite",
     "number",
+    "describe",
     "get",
     "signal",
     "time_vector",
@@ -49,7 +50,11 @@ TS_RATE_MAX = 50.0
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_.+-]{1,64}")
 
 
-def _describe(value) -> str:
+def describe(value) -> str:
+    """``value`` as an error message shows it: a number as it was written (``-0.1``, not numpy 2's
+    ``np.float64(-0.1)``), an array as a nested list, anything else by its ``repr``; at most 60 characters."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        value = value.tolist()  # numpy scalars and arrays as the plain Python numbers they hold
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -63,7 +68,7 @@ def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = No
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise error(f"{name} must be a matrix of numbers; got {_describe(value)}") from None
+        raise error(f"{name} must be a matrix of numbers; got {describe(value)}") from None
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     elif arr.ndim == 1:
@@ -74,9 +79,9 @@ def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = No
     elif arr.ndim > 2:
         raise error(f"{name} must be a 2-D matrix; got an array of {arr.ndim} dimensions")
     if arr.size == 0:
-        raise error(f"{name} must not be empty; got {_describe(value)}")
+        raise error(f"{name} must not be empty; got {describe(value)}")
     if not np.all(np.isfinite(arr)):
-        raise error(f"{name} must contain only finite numbers; got {_describe(value)}")
+        raise error(f"{name} must contain only finite numbers; got {describe(value)}")
     if shape is not None:
         want = tuple("any" if s is None else s for s in shape)
         if any(s is not None and s != got for s, got in zip(shape, arr.shape)):
@@ -101,7 +106,7 @@ def number(
     """
 
     def fail(what, got):
-        return error(f"{name} must be {expected or what}; got {_describe(got)}")
+        return error(f"{name} must be {expected or what}; got {describe(got)}")
 
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise fail("a number", v)
@@ -154,11 +159,11 @@ def get(sec: dict, section: str, key: str, kind=float, default=_MISSING, **numbe
         return number(where, v, finite=False, **number_options)
     if kind is str:
         if not isinstance(v, str):
-            raise ConfigError(f"{where} must be a string; got {_describe(v)}")
+            raise ConfigError(f"{where} must be a string; got {describe(v)}")
         return v
     if kind is bool:
         if not isinstance(v, bool):
-            raise ConfigError(f"{where} must be true or false; got {_describe(v)}")
+            raise ConfigError(f"{where} must be true or false; got {describe(v)}")
         return v
     return v
 
@@ -205,7 +210,7 @@ def safe_name(where: str, value) -> str:
     if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
         raise ConfigError(
             f"{where} must be 1 to 64 characters from A-Z, a-z, 0-9 and _ . + - (it is written into C "
-            f"comments and file names); got {_describe(value)}"
+            f"comments and file names); got {describe(value)}"
         )
     return value
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.errors import ConfigError, ModelError
-from lqrdob_casadi.model.config import PRESETS, load, load_preset, parse, preset_text
+from lqrdob_casadi.model.config import ONE_AXIS_PRESETS, load, load_preset, parse, preset_text
 
 
 def paper_dict():
@@ -13,7 +13,7 @@ def paper_dict():
 
 
 def test_presets_load_with_the_papers_numbers():
-    for name in PRESETS:
+    for name in ONE_AXIS_PRESETS:
         cfg = load_preset(name)
         np.testing.assert_array_equal(cfg.axis.A1, [[0, 1], [-1151.2, -25.78]])
         assert cfg.loop.Ts == 2e-4 and cfg.lqr.gamma == 10 and cfg.lqr.R[0, 0] == 0.1
@@ -61,7 +61,7 @@ def _with(section, key, value):
         ("loop", "Ts", "2e-4", r"\[loop\] Ts must be a number; got '2e-4'"),
         ("loop", "Ts", None, r"\[loop\] Ts is missing"),
         ("loop", "u_max", 0.0, r"\[loop\] u_max must be a positive actuator limit"),
-        ("lqr", "Q", [[1.0, 0.0], [0.0, -1.0]], r"\[lqr\] Q must be symmetric positive semidefinite"),
+        ("lqr", "Q", [[1.0, 0.0], [0.0, -1.0]], r"\[lqr\] Q must be positive semidefinite; got eigenvalues -1, 1"),
         ("lqr", "Q", [[1.0, 2.0, 3.0]], r"\[lqr\] Q must have shape 2x2; got 1x3"),
         ("lqr", "R", 0.0, r"\[lqr\] R must be positive"),
         (
@@ -103,7 +103,8 @@ def test_unknown_section_is_named():
 def test_unknown_preset_lists_the_presets():
     with pytest.raises(
         ConfigError,
-        match=r"unknown preset 'paper2'; the built-in presets are \['paper', 'paper-printed', 'paper-jitter'\]",
+        match=r"unknown preset 'paper2'; the built-in presets are "
+        r"\['paper', 'paper-printed', 'paper-jitter', 'tip-tilt'\]",
     ):
         load_preset("paper2")
 

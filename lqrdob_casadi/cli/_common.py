@@ -38,7 +38,9 @@ EXIT_OK, EXIT_INPUT, EXIT_DESIGN = 0, 2, 3
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
     """CONFIG | --preset NAME, and --json: shared by every subcommand that reads an axis."""
     p.add_argument("config", nargs="?", help="TOML config of the axis (default: the built-in 'paper' preset)")
-    p.add_argument("--preset", help="a built-in config: paper, paper-printed, paper-jitter, tip-tilt")
+    from ..model.presets import PRESETS  # imports nothing: --help stays fast
+
+    p.add_argument("--preset", help=f"a built-in config: {', '.join(PRESETS)}")
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
 
 

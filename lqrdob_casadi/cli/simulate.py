@@ -64,7 +64,8 @@ def _signal(sig) -> str:
 
 def _companions(config) -> dict:
     """The other paper preset, when ``config`` is one of them: the printed gains vs our design."""
-    from ..model.config import PRESETS, load_preset
+    from ..model.config import ONE_AXIS_PRESETS as PRESETS
+    from ..model.config import load_preset
 
     if config.name not in PRESETS:
         return {}

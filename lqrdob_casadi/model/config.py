@@ -21,6 +21,7 @@ from ..errors import ConfigError, ModelError
 from ..modes import LqrKind, ObserverMethod
 from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
+from .presets import ONE_AXIS_PRESETS, PRESETS, TIP_TILT_PRESETS
 from .scenario import parse_scenario
 from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
@@ -38,10 +39,11 @@ __all__ = [
     "parse",
     "preset_text",
     "PRESETS",
+    "ONE_AXIS_PRESETS",
+    "TIP_TILT_PRESETS",
     "DEFAULT_PRESET",
 ]
 
-PRESETS = ("paper", "paper-printed", "paper-jitter")  # paper-jitter: docs/jitter.md
 DEFAULT_PRESET = "paper"
 LQR_METHODS = tuple(m.value for m in LqrKind)
 OBSERVER_METHODS = tuple(m.value for m in ObserverMethod)
@@ -189,8 +191,16 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
     slow, fast = _rates(ax, ref)
     v.check_sample_period(Ts, rate_slow=slow, rate_fast=fast)
     u_max = v.get(sec, "loop", "u_max", float, math.inf)
+    if "u_max" in sec and math.isinf(u_max) and u_max > 0:
+        # Refused rather than read as "no limit": inf is what a typo or a script's placeholder writes,
+        # and an unbounded loop is a choice codegen asks for by name (--unbounded).
+        raise ConfigError(
+            "[loop] u_max must be a positive finite actuator limit in V; got inf: omit the key for no limit"
+        )
     if not u_max > 0:
-        raise ConfigError(f"[loop] u_max must be a positive actuator limit (or absent for none); got {u_max!r}")
+        raise ConfigError(
+            f"[loop] u_max must be a positive actuator limit (or absent for none); got {v.describe(u_max)}"
+        )
     delay = sec.get("delay", 0)
     if isinstance(delay, bool) or delay not in (0, 1):
         raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
@@ -205,13 +215,23 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
 def _lqr(sec: dict, nx: int) -> LqrConfig:
     method = LqrKind(_choice(sec, "lqr", "method", LQR_METHODS, "sampled"))
     Q = _matrix(sec, "lqr", "Q", (nx, nx))
-    if not np.allclose(Q, Q.T) or np.linalg.eigvalsh((Q + Q.T) / 2).min() < -1e-12 * max(np.abs(Q).max(), 1):
-        raise ConfigError(f"[lqr] Q must be symmetric positive semidefinite; got eigenvalues {np.linalg.eigvals(Q)}")
+    if not np.allclose(Q, Q.T):
+        # Its eigenvalues say nothing here: [[1, 5], [0, 1]] has 1 and 1 and is no weight x' Q x names.
+        i, j = np.unravel_index(np.argmax(np.abs(Q - Q.T)), Q.shape)
+        raise ConfigError(
+            f"[lqr] Q must be symmetric; got Q[{i}][{j}] = {v.describe(Q[i, j])} "
+            f"but Q[{j}][{i}] = {v.describe(Q[j, i])}"
+        )
+    eig = np.linalg.eigvalsh((Q + Q.T) / 2)
+    if eig.min() < -1e-12 * max(np.abs(Q).max(), 1):
+        raise ConfigError(
+            f"[lqr] Q must be positive semidefinite; got eigenvalues {', '.join(f'{e:.4g}' for e in eig)}"
+        )
     if not np.any(Q):
         raise ConfigError("[lqr] Q must not be zero: with no state weight every stabilising gain is optimal")
     R = _matrix(sec, "lqr", "R", (1, 1))
     if R[0, 0] <= 0:
-        raise ConfigError(f"[lqr] R must be positive; got {R[0, 0]!r}")
+        raise ConfigError(f"[lqr] R must be positive; got {v.describe(R[0, 0])}")
     spread = float(np.abs(Q).max() / R[0, 0])
     if not 1 / v.MAX_MAGNITUDE <= spread <= v.MAX_MAGNITUDE:
         raise ConfigError(
@@ -349,12 +369,20 @@ def read_toml(path: str | Path) -> dict:
 
 
 def load_preset(name: str = DEFAULT_PRESET) -> Config:
-    """A built-in configuration: ``"paper"`` or ``"paper-printed"``."""
+    """A built-in one-axis configuration, one of :data:`ONE_AXIS_PRESETS`.
+
+    ``"tip-tilt"`` has two axes: :func:`~lqrdob_casadi.model.tiptilt_config.load_preset_any` reads it.
+    """
+    if name in TIP_TILT_PRESETS:
+        raise ConfigError(
+            f"preset {name!r} has two axes; load it with lqrdob_casadi.load_preset (or "
+            f"model.tiptilt_config.load_preset_any); the one-axis presets are {list(ONE_AXIS_PRESETS)}"
+        )
     return parse(tomllib.loads(preset_text(name)), name=name)
 
 
 def preset_text(name: str) -> str:
-    """The TOML text of a preset, to start a config of one's own from."""
+    """The TOML text of a preset (any of :data:`PRESETS`), to start a config of one's own from."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; the built-in presets are {list(PRESETS)}")
     return resources.files("lqrdob_casadi.model.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")

@@ -56,7 +56,7 @@ SCHEMA: tuple[Key, ...] = (
     Key("reference", "zeta", "number", "-", "required*", "damping ratio, > 0 (with wn)"),
     Key("reference", "dc_gain", "number", "rad per unit r", "1", "position per unit r at rest (with wn)"),
     Key("loop", "Ts", "number", "s", "required", "sample period of the controller"),
-    Key("loop", "u_max", "number", "V", "none", "actuator limit |u| <= u_max"),
+    Key("loop", "u_max", "number", "V", "none", "actuator limit |u| <= u_max, finite; omit the key for no limit"),
     Key("loop", "delay", "integer", "samples", "0", "0: u in the same interrupt; 1: at the next"),
     Key(
         "loop",

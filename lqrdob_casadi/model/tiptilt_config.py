@@ -26,13 +26,12 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 from .. import _validate as v
 from ..errors import ConfigError
 from .axis import ReferenceModel
-from .config import PRESETS, Config, parse, preset_text, read_toml
+from .config import PRESETS, TIP_TILT_PRESETS, Config, parse, preset_text, read_toml
 from .tiptilt import AXES, TipTilt, decoupled_reference
 
 __all__ = [
@@ -47,7 +46,6 @@ __all__ = [
 ]
 
 TIP_TILT = "tip_tilt"
-TIP_TILT_PRESETS = ("tip-tilt",)
 _AXIS_KEYS = {"model", "coupling", "coupling_uncertainty", *AXES}
 PER_AXIS = ("reference", "lqr", "observer", "scenario")  # sections whose keys an axis may override
 
@@ -176,17 +174,15 @@ def parse_any(data: dict, *, name: str = "config") -> Config | TipTiltConfig:
 def load_any(path: str | Path) -> Config | TipTiltConfig:
     """Read a config file or a built-in preset name: one axis, or both axes of a tip-tilt mirror."""
     p = Path(path)
-    if not p.exists() and str(path) in (*PRESETS, *TIP_TILT_PRESETS):
+    if not p.exists() and str(path) in PRESETS:
         return load_preset_any(str(path))
     data = read_toml(p)
     return parse_any(data, name=p.stem)
 
 
 def tip_tilt_preset_text(name: str) -> str:
-    """The TOML text of a built-in preset, one-axis or ``"tip-tilt"``."""
-    if name not in TIP_TILT_PRESETS:
-        return preset_text(name)
-    return resources.files("lqrdob_casadi.model.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    """The TOML text of a built-in preset, one-axis or ``"tip-tilt"`` (:func:`.config.preset_text`)."""
+    return preset_text(name)
 
 
 def load_preset_any(name: str) -> Config | TipTiltConfig:

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..._validate import describe
 from ...errors import DataError
 
 __all__ = [
@@ -196,13 +197,14 @@ def from_table(
         t, u, y = data.T
         return TimeRecord(t, u, y, uniform_period(path, lines, col0, t), str(path))
     if x[0] <= 0:
-        raise DataError(f"{path}, line {lines[0]}, {col0}: frequency {x[0]!r} Hz; frequencies must be > 0")
+        raise DataError(f"{path}, line {lines[0]}, {col0}: frequency {describe(x[0])} Hz; frequencies must be > 0")
     bad = np.flatnonzero(np.diff(x) <= 0)
     if bad.size:
         i = bad[0] + 1
         what = "repeats" if x[i] == x[i - 1] else "is below"
         raise DataError(
-            f"{path}, line {lines[i]}, {col0}: frequency {x[i]!r} Hz {what} the previous line's {x[i - 1]!r} Hz; "
+            f"{path}, line {lines[i]}, {col0}: frequency {describe(x[i])} Hz {what} the previous line's "
+            f"{describe(x[i - 1])} Hz; "
             "frequencies must be strictly increasing"
         )
     return FrequencyResponse(x, response_of(path, kind, order, data[:, 1], data[:, 2], lines), str(path))

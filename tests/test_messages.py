@@ -1,0 +1,89 @@
+"""What a new user reads when the input is wrong (issue 35 B): plain numbers, the real fault named.
+
+Each case runs the CLI in-process (``main(argv)``) or the loader, and checks the message against
+what the input says (the numbers typed into the file), never against the code's own output.
+"""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from lqrdob_casadi.cli import main
+from lqrdob_casadi.errors import ConfigError
+from lqrdob_casadi.model.config import load_preset, parse, preset_text
+from lqrdob_casadi.model.tiptilt_config import load_preset_any
+
+PAPER_Q = "Q = [[100000.0, 0.0], [0.0, 10000.0]]"
+
+
+def _run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def _config(tmp_path, old, new):
+    text = preset_text("paper")
+    assert old in text, old
+    p = tmp_path / "case.toml"
+    p.write_text(text.replace(old, new))
+    return p
+
+
+def test_a_negative_R_is_printed_as_the_number_written(tmp_path, capsys):
+    code, out, err = _run(capsys, "design", _config(tmp_path, "R = 0.1", "R = -0.1"))
+    assert code == 2 and out == ""
+    assert "[lqr] R must be positive; got -0.1" in err
+    assert "np." not in err
+
+
+def test_a_negative_frequency_is_printed_as_the_number_written(tmp_path, capsys):
+    data = tmp_path / "frf.csv"
+    data.write_text("frequency_hz,magnitude,phase_deg\n-5.0,1.0,0\n10,1,0\n20,1,0\n")
+    code, _, err = _run(capsys, "fit", data)
+    assert code == 2
+    assert "frequency -5.0 Hz" in err and "np." not in err, err
+
+
+def test_an_asymmetric_Q_is_said_to_be_asymmetric_not_indefinite(tmp_path, capsys):
+    # [[1, 5], [0, 1]] has the eigenvalues 1 and 1 (triangular): only its asymmetry is wrong.
+    code, _, err = _run(capsys, "design", _config(tmp_path, PAPER_Q, "Q = [[1.0, 5.0], [0.0, 1.0]]"))
+    assert code == 2
+    assert "[lqr] Q must be symmetric" in err and "5.0" in err and "eigenvalues" not in err, err
+
+
+def test_an_indefinite_Q_names_its_eigenvalues_as_plain_numbers(tmp_path, capsys):
+    # [[1, 2], [2, 1]] has the eigenvalues -1 and 3.
+    code, _, err = _run(capsys, "design", _config(tmp_path, PAPER_Q, "Q = [[1.0, 2.0], [2.0, 1.0]]"))
+    assert code == 2
+    assert "[lqr] Q must be positive semidefinite; got eigenvalues -1, 3" in err, err
+
+
+def test_an_unknown_preset_lists_every_preset_and_every_listed_one_loads(capsys):
+    code, _, err = _run(capsys, "design", "--preset", "nope")
+    assert code == 2
+    listed = err.split("the built-in presets are ")[1].strip()
+    names = [n.strip(" '[]") for n in listed.split(",")]
+    # The presets the README names: the paper's two, the jitter study's and the two-axis mirror.
+    assert set(names) == {"paper", "paper-printed", "paper-jitter", "tip-tilt"}, err
+    for name in names:
+        assert load_preset_any(name) is not None
+        assert preset_text(name).lstrip().startswith("#")
+
+
+def test_the_tip_tilt_preset_text_is_the_two_axis_config():
+    data = tomllib.loads(preset_text("tip-tilt"))
+    assert data["axis"]["model"] == "tip_tilt"
+    with pytest.raises(ConfigError, match="two axes"):
+        load_preset("tip-tilt")
+
+
+def test_an_infinite_u_max_is_refused_with_how_to_say_no_limit():
+    data = tomllib.loads(preset_text("paper"))
+    data["loop"]["u_max"] = float("inf")
+    with pytest.raises(ConfigError, match=r"\[loop\] u_max .*got inf: omit the key for no limit"):
+        parse(data)
+    del data["loop"]["u_max"]
+    assert parse(data).loop.u_max == float("inf")  # no key: no limit, as before
