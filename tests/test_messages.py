@@ -87,3 +87,20 @@ def test_an_infinite_u_max_is_refused_with_how_to_say_no_limit():
         parse(data)
     del data["loop"]["u_max"]
     assert parse(data).loop.u_max == float("inf")  # no key: no limit, as before
+
+
+def test_an_unmet_observer_level_is_a_warning_not_a_line_beside_certified(tmp_path, capsys):
+    # The bound gamma*sqrt(mu) does not depend on [observer] gamma (test_design): 0.2106 on the paper's
+    # axis (docs/reproduction.md), so the preset's gamma = 10 is met and gamma = 0.1 cannot be.
+    code, out, _ = _run(capsys, "design", "--no-cross-check")
+    head, _, rest = out.partition("certified: yes")
+    assert code == 0 and "L2-Linf bound" in head and ": met" in head and "warnings" not in rest, out
+    text = preset_text("paper")
+    observer = text.index("[observer]")
+    p = tmp_path / "tight.toml"
+    p.write_text(text[:observer] + text[observer:].replace("gamma = 10.0", "gamma = 0.1", 1))
+    code, out, _ = _run(capsys, "design", p, "--no-cross-check")
+    assert code == 0
+    head, _, warnings = out.partition("certified: yes")
+    assert "L2-Linf" not in head, out
+    assert "warnings (1" in warnings and "exceeds [observer] gamma = 0.1" in warnings, out

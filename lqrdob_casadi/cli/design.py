@@ -51,8 +51,8 @@ def format_report(s) -> str:
     lines.append(
         f"  LQR cost bound {lc.cost_bound:.4g} vs gamma {lc.gamma:g}: {level}; nominal cost {lc.cost_nominal:.4g}"
     )
-    met = "met" if dc.gamma_met else "not met"
-    lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} vs gamma {dc.gamma:g}: {met}")
+    if dc.gamma_met:  # unmet, it is one of the warnings: the certificate above is of stability alone
+        lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} vs gamma {dc.gamma:g}: met")
     rho = ", ".join(f"F={k}: {v:.9f}" for k, v in s.sampled_spectral_radius_by_F.items())
     lines.append(f"  sampled loop at Ts: spectral radius {s.sampled_spectral_radius:.9f} ({rho})")
     lines.append(

@@ -120,6 +120,20 @@ class DobCertificate:
         """The paper's form of (33), ``-I`` blocks, holds: the bound is at most ``gamma``."""
         return self.mu <= 1.0
 
+    def warnings(self) -> tuple[str, ...]:
+        """The level ``[observer] gamma`` asked for and not reached: certified stable, a promise unkept.
+
+        A design warning, not a line beside "certified: yes": the certificate is of stability, and
+        ``gamma`` is what the user asked of the disturbance-to-error gain.
+        """
+        if self.gamma_met:
+            return ()
+        return (
+            f"the observer's L2-Linf bound gamma*sqrt(mu) = {self.l2linf_bound:.4g} exceeds [observer] gamma = "
+            f"{self.gamma:g}: the estimate's error level asked for is not certified (its stability is); raise "
+            "[observer] gamma to the bound, or change [observer] bandwidth",
+        )
+
 
 @dataclass(frozen=True)
 class SampledLoopCertificate:

@@ -269,6 +269,7 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         check_observer_pole(ax, oc.bandwidth, L, ctrl.Gamma, Ts)
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)
     sampled = certify_sampled(ax, ctrl)
+    dob_certificate = certify_dob(ax, ref, K, dob)
     return Design(
         config=config,
         K1=K1,
@@ -277,10 +278,10 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         dob=dob,
         controller=ctrl,
         lqr_certificate=certify_lqr(ax, lc.Q, lc.R, lqr, lc.gamma),
-        dob_certificate=certify_dob(ax, ref, K, dob),
+        dob_certificate=dob_certificate,
         sampled=sampled,
         cross_checks=cross_checks(config) if cross_check else None,
-        warnings=fitness_warnings(config, L, sampled) + source_warnings(lqr),
+        warnings=fitness_warnings(config, L, sampled) + source_warnings(lqr) + dob_certificate.warnings(),
     )
 
 
