@@ -109,7 +109,8 @@ def test_continuous_lmi_design_is_reported_unstable_and_not_simulated(table, pap
     report = paper_weights_design.cross_checks.continuous_riccati_at_Ts
     assert not r.stable and r.performance is None and r.name not in table.results
     assert r.spectral_radius == pytest.approx(report.spectral_radius, rel=0.01)
-    assert "continuous LMI K           UNSTABLE at Ts: spectral radius 12.06" in format_table(table)
+    assert "continuous LMI K           UNSTABLE at Ts (K at R = 0.1): spectral radius 12.06" in format_table(table)
+    assert r.R == 0.1  # the config's R, as written in the preset
 
 
 def test_proposed_design_beats_the_printed_gains_on_both_error_norms(table):

@@ -52,7 +52,8 @@ def test_walker_refuses_a_value_without_json_form():
 
 def test_design_cross_checks_are_a_json_object_with_the_report_keys(paper_design):
     cc = to_jsonable(paper_design.cross_checks)
-    assert set(cc) == {"continuous", "sampled", "continuous_riccati_at_Ts"}
+    assert set(cc) == {"continuous", "sampled", "continuous_riccati_at_Ts", "R"}
+    assert cc["R"] == float(paper_design.config.lqr.R[0, 0])  # the design's R, which every check runs at
     assert set(cc["continuous"]) == {"K_lmi", "K_riccati", "relative_error", "failed"}
     assert cc["continuous"]["failed"] is None and cc["sampled"]["failed"] is None
     assert len(cc["sampled"]["K_riccati"]) == paper_design.axis.nx  # flat, as the report prints it

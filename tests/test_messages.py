@@ -104,3 +104,16 @@ def test_an_unmet_observer_level_is_a_warning_not_a_line_beside_certified(tmp_pa
     head, _, warnings = out.partition("certified: yes")
     assert "L2-Linf" not in head, out
     assert "warnings (1" in warnings and "exceeds [observer] gamma = 0.1" in warnings, out
+
+
+def test_the_continuous_rows_say_which_R_they_run_at(capsys):
+    # The preset's [lqr] R = 0.1 (its text); its targets choose R = 5.962 (README) for the design,
+    # and the cross-checks run at the design's R while the "continuous LMI K" row runs at the config's.
+    assert "R = 0.1 " in preset_text("paper")
+    code, out, _ = _run(capsys, "design")
+    assert code == 0
+    assert "continuous Riccati gain (R = 5.962) run at Ts" in out, out
+    code, out, _ = _run(capsys, "analyze", "--compare")
+    assert code == 0
+    row = next(line for line in out.splitlines() if line.strip().startswith("continuous LMI K"))
+    assert "R = 0.1," in row, row

@@ -85,6 +85,10 @@ class Method:
     reason : str or None
         Why the row is not compared: the error that building it raised, as ``"ErrorClass: message"``
         (worded as the ``lqrdob`` command words an error). None for a built row.
+    R : float or None
+        The control weight its ``K`` was designed at; None for ``K = 0`` and for a row not built. The
+        rows differ: "continuous LMI K" runs the config's ``R``, the proposed design the one its
+        ``[lqr] targets`` chose, and a table must say which.
     """
 
     kind: MethodKind
@@ -93,6 +97,7 @@ class Method:
     controller: DobLqr | None
     sampled: SampledLoopCertificate | None
     reason: str | None = None
+    R: float | None = None
 
     @property
     def compared(self) -> bool:
@@ -115,17 +120,24 @@ def _attempt(
     name: str,
     description: str,
     build: Callable[[], tuple[DobLqr, SampledLoopCertificate, str | None]],
+    R: Callable[[], float | None] | float | None = None,
 ) -> Method:
     """The row ``build()`` makes (controller, certificate, a description or None for ``description``),
     or, when it raises a :class:`~lqrdob_casadi.errors.LqrdobError`, the row with that reason.
 
+    ``R`` is the row's control weight, or a function giving it once ``build`` has run.
     Only the package's own errors are caught: anything else is a bug and must surface.
     """
     try:
         ctrl, sampled, desc = build()
     except LqrdobError as exc:
         return Method(kind, name, description, None, None, reason=reason_of(exc))
-    return Method(kind, name, desc or description, ctrl, sampled)
+    return Method(kind, name, desc or description, ctrl, sampled, R=R() if callable(R) else R)
+
+
+def _R(d: Design) -> float:
+    """The scalar control weight a design's ``K`` was made at (its config's, after any ``[lqr] targets``)."""
+    return float(np.ravel(d.config.lqr.R)[0])
 
 
 def _certify_without_observer(axis: Axis, ctrl: DobLqr) -> SampledLoopCertificate:
@@ -177,15 +189,28 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
             "the proposed controller, designed by this package",
             main.controller,
             main.sampled,
+            R=_R(main),
         )
     ]
     for name, other in (others or {}).items():
+        made: list[Design] = []
 
-        def build_other(other=other):
-            d = design(other)
-            return d.controller, d.sampled, None
+        def build_other(other=other, made=made):
+            made.append(design(other))
+            return made[0].controller, made[0].sampled, None
 
-        rows.append(_attempt(MethodKind.OTHER, name, f"the proposed controller of config {other.name!r}", build_other))
+        def R_other(made=made) -> float:
+            return _R(made[0])
+
+        rows.append(
+            _attempt(
+                MethodKind.OTHER,
+                name,
+                f"the proposed controller of config {other.name!r}",
+                build_other,
+                R=R_other,
+            )
+        )
 
     ax, c = config.axis, main.controller
 
@@ -199,7 +224,13 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
         return ctrl, certify_sampled(ax, ctrl), desc
 
     rows.append(
-        _attempt(MethodKind.HINF, "LQR + DOB, H-inf", "K of the proposed design, L from the H-infinity LMI", build_hinf)
+        _attempt(
+            MethodKind.HINF,
+            "LQR + DOB, H-inf",
+            "K of the proposed design, L from the H-infinity LMI",
+            build_hinf,
+            R=_R(main),
+        )
     )
 
     def build_no_lqr():
@@ -220,12 +251,21 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
         return ctrl, _certify_without_observer(ax, ctrl), None
 
     rows.append(
-        _attempt(MethodKind.NO_OBSERVER, "no observer, L = 0", "K of the proposed design, d_hat = 0", build_no_observer)
+        _attempt(
+            MethodKind.NO_OBSERVER,
+            "no observer, L = 0",
+            "K of the proposed design, d_hat = 0",
+            build_no_observer,
+            R=_R(main),
+        )
     )
 
+    continuous: list[Design] = []
+
     def build_continuous():
-        d = design(_with_lqr(config, method=LqrKind.CONTINUOUS, K=None), strict=False)
-        return d.controller, d.sampled, None
+        # At the config's R: [lqr] targets choose R for method = 'sampled' only.
+        continuous.append(design(_with_lqr(config, method=LqrKind.CONTINUOUS, K=None), strict=False))
+        return continuous[0].controller, continuous[0].sampled, None
 
     rows.append(
         _attempt(
@@ -233,6 +273,7 @@ def methods(config: Config, *, others: dict[str, Config] | None = None, main: De
             "continuous LMI K",
             "[lqr] method = 'continuous' (eq. 20-24) run at Ts",
             build_continuous,
+            R=lambda: _R(continuous[0]),
         )
     )
     return rows

@@ -44,6 +44,8 @@ class Row:
         False when the row could not be built or simulated; ``reason`` then says why.
     reason : str or None
         ``"ErrorClass: message"`` of the failure, None for a compared row.
+    R : float or None
+        The control weight the row's ``K`` was designed at (:attr:`.baselines.Method.R`).
     """
 
     kind: MethodKind = field(metadata=SKIP)
@@ -56,6 +58,7 @@ class Row:
     performance: Performance | None = field(metadata=SKIP)
     compared: bool = True
     reason: str | None = None
+    R: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-able values: the row's fields (``compared``, ``reason``), ``simulated`` and, when simulated,
@@ -146,13 +149,15 @@ def compare(
                 if m.kind is MethodKind.PROPOSED:  # the config's own design: its failure is the command's
                     raise
                 K, L, rho = m.controller.K, m.controller.L, m.sampled.rho
-                rows.append(Row(m.kind, m.name, m.description, K, L, rho, m.stable, None, False, reason_of(exc)))
+                rows.append(Row(m.kind, m.name, m.description, K, L, rho, m.stable, None, False, reason_of(exc), R=m.R))
                 continue
             perf = performance(res, z_final=z_final, state_names=config.axis.state_names)
             results[m.name] = res
             if perf.reference_position is not None:
                 ref_pos, ref_speed = perf.reference_position, perf.reference_speed
-        rows.append(Row(m.kind, m.name, m.description, m.controller.K, m.controller.L, m.sampled.rho, m.stable, perf))
+        rows.append(
+            Row(m.kind, m.name, m.description, m.controller.K, m.controller.L, m.sampled.rho, m.stable, perf, R=m.R)
+        )
     return Comparison(tuple(rows), ref_pos, ref_speed, results)
 
 
@@ -187,7 +192,10 @@ def format_table(c: Comparison) -> str:
             lines.append(f"{r.name:26s} not compared: {r.reason}")
             continue
         if p is None:
-            lines.append(f"{r.name:26s} UNSTABLE at Ts: spectral radius {r.spectral_radius:.4g} >= 1, not simulated")
+            at = "" if r.R is None else f" (K at R = {r.R:.4g})"  # the rows' R differ: say which this K had
+            lines.append(
+                f"{r.name:26s} UNSTABLE at Ts{at}: spectral radius {r.spectral_radius:.4g} >= 1, not simulated"
+            )
             continue
         if p.diverged_at is not None:
             lines.append(f"{r.name:26s} DIVERGED at t = {p.diverged_at:.3g} s (the scenario leaves the certified loop)")

@@ -178,7 +178,8 @@ def _table(rows, lines_hz) -> list[str]:
             out.append(f"  {m.name:28s} not compared: {m.reason}")
             continue
         if s is None:
-            out.append(f"  {m.name:28s} unstable at Ts (spectral radius {m.sampled.rho:.4g}): no margins")
+            at = "" if m.R is None else f"K at R = {m.R:.4g}, "  # the rows' R differ: say which this K had
+            out.append(f"  {m.name:28s} unstable at Ts ({at}spectral radius {m.sampled.rho:.4g}): no margins")
             continue
         out.append(
             f"  {m.name:28s} {_crossing(s)} {_f(s['phase_margin_deg'], '6.1f')} "
@@ -217,6 +218,7 @@ def run(args) -> int:
                 "stable": m.stable,
                 "compared": m.compared,
                 "reason": m.reason,
+                "R": m.R,
                 **(r or {}),
             }
             for m, _, r in rows

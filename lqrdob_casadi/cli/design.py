@@ -66,7 +66,7 @@ def format_report(s) -> str:
     lines += format_warnings(s.warnings)
     cc = s.cross_checks
     if cc is not None:
-        lines.append("cross-checks (no uncertainty, identity initial error):")
+        lines.append(f"cross-checks (no uncertainty, identity initial error, the design's R = {cc.R:.4g}):")
         for key, check, solver in (
             ("continuous", cc.continuous, "solve_continuous_are"),
             ("sampled", cc.sampled, "solve_discrete_are"),
@@ -81,8 +81,8 @@ def format_report(s) -> str:
         r = cc.continuous_riccati_at_Ts
         verdict = "UNSTABLE" if r.spectral_radius >= 1 else "stable"
         lines.append(
-            f"  continuous Riccati gain run at Ts: spectral radius {r.spectral_radius:.4g} ({verdict}; "
-            f"its fastest pole {r.fastest_pole_rad_s:.4g} rad/s)"
+            f"  continuous Riccati gain (R = {cc.R:.4g}) run at Ts: spectral radius {r.spectral_radius:.4g} "
+            f"({verdict}; its fastest pole {r.fastest_pole_rad_s:.4g} rad/s)"
         )
     return "\n".join(lines)
 

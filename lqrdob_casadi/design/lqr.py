@@ -362,11 +362,15 @@ class CrossChecks:
         The sampled LMI without uncertainty vs ``solve_discrete_are`` on the ZOH plant.
     continuous_riccati_at_Ts : SampledRiccati
         The continuous Riccati gain in the sampled loop (unstable for the paper's axis at 5 kHz).
+    R : float
+        The control weight of every check: the design's (the one ``[lqr] targets`` chose, when given),
+        which is not the config's ``R`` that the comparison's "continuous LMI K" row runs at.
     """
 
     continuous: RiccatiCheck
     sampled: RiccatiCheck
     continuous_riccati_at_Ts: SampledRiccati
+    R: float
 
 
 def source_warnings(lqr: LqrDesign) -> tuple[str, ...]:

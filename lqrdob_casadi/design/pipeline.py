@@ -340,7 +340,7 @@ def cross_checks(config: Config) -> CrossChecks:
         spectral_radius=float(np.max(np.abs(np.linalg.eigvals(Phi + Gam @ K_c)))),
         fastest_pole_rad_s=float(np.min(np.linalg.eigvals(ax.A1 + ax.B1 @ K_c).real)),
     )
-    return CrossChecks(checks["continuous"], checks["sampled"], at_Ts)
+    return CrossChecks(checks["continuous"], checks["sampled"], at_Ts, R=float(np.ravel(lc.R)[0]))
 
 
 def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool = False):
