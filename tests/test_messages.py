@@ -117,3 +117,11 @@ def test_the_continuous_rows_say_which_R_they_run_at(capsys):
     assert code == 0
     row = next(line for line in out.splitlines() if line.strip().startswith("continuous LMI K"))
     assert "R = 0.1," in row, row
+
+
+
+def test_analyze_refuses_lines_above_nyquist_naming_the_option_the_limit_and_the_value(capsys):
+    code, out, err = _run(capsys, "analyze", "--lines", "10,1e6")
+    assert code == 2 and out == ""
+    # The paper's Ts = 2e-4 s: the Nyquist frequency is 1 / (2 Ts) = 2500 Hz.
+    assert "--lines" in err and "Nyquist frequency 2500 Hz" in err and "1e+06 Hz" in err, err

@@ -123,6 +123,23 @@ def parse_lines(text: str) -> tuple[float, ...]:
     return out
 
 
+def check_lines(lines_hz, Ts: float) -> None:
+    """Refuse ``--lines`` above the Nyquist frequency ``1 / (2 Ts)``: a sampled loop has no response there.
+
+    Without this the rejection table is silently empty (issue 35). Raises
+    :class:`~lqrdob_casadi.errors.ConfigError` naming ``--lines``, the Nyquist frequency and the values.
+    """
+    from ..errors import ConfigError
+
+    f_nyq = 0.5 / Ts
+    above = [f for f in lines_hz if f > f_nyq]
+    if above:
+        raise ConfigError(
+            f"--lines must be at or below the Nyquist frequency {f_nyq:g} Hz of Ts = {Ts:g} s (the sampled loop "
+            f"has no response above it); got {', '.join(f'{f:g}' for f in above)} Hz"
+        )
+
+
 def load_config(args, *, tip_tilt: str | None = None):
     """The config named by the arguments: a file, a preset, or the default preset.
 

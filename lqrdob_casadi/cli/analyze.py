@@ -10,7 +10,14 @@ import json
 import math
 
 from .._json import to_jsonable
-from ._common import DEFAULT_LINES_HZ, add_config_arguments, add_controller_arguments, load_config, target_knob_text
+from ._common import (
+    DEFAULT_LINES_HZ,
+    add_config_arguments,
+    add_controller_arguments,
+    check_lines,
+    load_config,
+    target_knob_text,
+)
 from ._common import parse_lines as _lines
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
@@ -196,6 +203,7 @@ def run(args) -> int:
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     config = load_config(args)
+    check_lines(lines_hz, config.loop.Ts)
     from ..model.tiptilt_config import TipTiltConfig
 
     if isinstance(config, TipTiltConfig):
