@@ -6,6 +6,7 @@ what the input says (the numbers typed into the file), never against the code's 
 
 from __future__ import annotations
 
+import json
 import tomllib
 
 import pytest
@@ -119,9 +120,22 @@ def test_the_continuous_rows_say_which_R_they_run_at(capsys):
     assert "R = 0.1," in row, row
 
 
-
 def test_analyze_refuses_lines_above_nyquist_naming_the_option_the_limit_and_the_value(capsys):
     code, out, err = _run(capsys, "analyze", "--lines", "10,1e6")
     assert code == 2 and out == ""
     # The paper's Ts = 2e-4 s: the Nyquist frequency is 1 / (2 Ts) = 2500 Hz.
     assert "--lines" in err and "Nyquist frequency 2500 Hz" in err and "1e+06 Hz" in err, err
+
+
+def test_analyze_says_which_targets_a_knob_misses(capsys):
+    # The preset's R = 5.962 is the smallest meeting delay margin >= 1 sample (README); a 12x smaller
+    # R = 0.5 (knob 5 x the config's 0.1) is a faster loop with less delay margin.
+    code, out, _ = _run(capsys, "analyze", "--knob", "5")
+    assert code == 0
+    missed = [line for line in out.splitlines() if "targets missed" in line]
+    assert len(missed) == 1 and "delay margin" in missed[0] and "< 1 samples" in missed[0], out
+    code, out, _ = _run(capsys, "analyze", "--knob", "5", "--json")
+    assert code == 0
+    assert any(m.startswith("delay margin ") for m in json.loads(out)["targets_missed"]), out
+    code, out, _ = _run(capsys, "analyze")
+    assert code == 0 and "targets missed" not in out  # as designed, the design meets them

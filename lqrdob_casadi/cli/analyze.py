@@ -196,6 +196,20 @@ def _table(rows, lines_hz) -> list[str]:
     return out
 
 
+def _targets_missed(config, d, target, a) -> list[str] | None:
+    """The config's ``[lqr] targets`` this DOB-LQR loop misses (a ``--knob`` moves it off the chosen R).
+
+    None without targets, for another family (its knob follows its own rule, docs/jitter.md) and
+    for the design itself: it was checked at every vertex and its ``weighting`` line says what it
+    reached (a delay margin chosen at exactly 1 sample must not read as "0.99999 < 1" here).
+    """
+    from ..design.targets import loop_figures, misses
+
+    if config.lqr.targets is None or target.family != "DOB-LQR" or target.controller is d.controller:
+        return None
+    return misses(loop_figures(a), config.lqr.targets)
+
+
 def run(args) -> int:
     from ..design.pipeline import design
     from ..loop.margins import loop_margins
@@ -214,6 +228,9 @@ def run(args) -> int:
     target = choose(config, args.controller, knob=args.knob, design=d)
     a = loop_margins(target.axis, target.controller)
     s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
+    missed = _targets_missed(config, d, target, a)
+    if missed is not None:
+        s["targets_missed"] = missed
     weighting = _weighting(d) if target.controller is d.controller else None
     if weighting:
         s["weighting"] = to_jsonable(weighting)
@@ -249,6 +266,8 @@ def run(args) -> int:
     )
     if weighting:
         out.insert(1, f"  weighting chosen for the targets: {weighting.text}")
+    if missed:
+        out.insert(1, f"  targets missed ([lqr] targets, nominal plant): {'; '.join(missed)}")
     if rows:
         out += _table(rows, lines_hz)
     if args.plot:

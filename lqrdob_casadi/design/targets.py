@@ -47,6 +47,7 @@ __all__ = [
     "figures_of",
     "loop_figures",
     "meets",
+    "misses",
     "targets_of",
 ]
 
@@ -95,9 +96,30 @@ def targets_of(config: Config) -> dict:
     return config.lqr.targets
 
 
+UPPER = ("peak_sensitivity_db", "crossover_hz_max")  # targets that are upper bounds; the rest are lower
+# How a missed target reads: its figure, its unit.
+TARGET_TEXT = {
+    "peak_sensitivity_db": ("peak |S|", "dB"),
+    "delay_margin_samples": ("delay margin", "samples"),
+    "disk_alpha": ("disk margin alpha", ""),
+    "crossover_hz_max": ("highest crossover", "Hz"),
+}
+
+
 def meets(fig: dict, targets: dict) -> bool:
-    upper = ("peak_sensitivity_db", "crossover_hz_max")  # the rest are lower bounds
-    return all(fig[k] <= v if k in upper else fig[k] >= v for k, v in targets.items())
+    return all(fig[k] <= v if k in UPPER else fig[k] >= v for k, v in targets.items())
+
+
+def misses(fig: dict, targets: dict) -> list[str]:
+    """Each target ``fig`` misses, as ``"peak |S| 9.86 dB > 6 dB"``; empty when :func:`meets`."""
+    out = []
+    for k, v in targets.items():
+        if fig[k] <= v if k in UPPER else fig[k] >= v:
+            continue
+        name, unit = TARGET_TEXT[k]
+        unit = f" {unit}" if unit else ""
+        out.append(f"{name} {fig[k]:.3g}{unit} {'>' if k in UPPER else '<'} {v:g}{unit}")
+    return out
 
 
 @dataclass(frozen=True)
