@@ -35,9 +35,14 @@ __all__ = [
 EXIT_OK, EXIT_INPUT, EXIT_DESIGN = 0, 2, 3
 
 
-def add_config_arguments(p: argparse.ArgumentParser) -> None:
-    """CONFIG | --preset NAME, and --json: shared by every subcommand that reads an axis."""
-    p.add_argument("config", nargs="?", help="TOML config of the axis (default: the built-in 'paper' preset)")
+def add_config_arguments(p: argparse.ArgumentParser, *, default_preset: str = "paper") -> None:
+    """CONFIG | --preset NAME, and --json: shared by every subcommand that reads an axis.
+
+    ``default_preset`` is the preset the command loads without either (``jitter``: ``paper-jitter``).
+    """
+    p.add_argument(
+        "config", nargs="?", help=f"TOML config of the axis (default: the built-in {default_preset!r} preset)"
+    )
     from ..model.presets import PRESETS  # imports nothing: --help stays fast
 
     p.add_argument("--preset", help=f"a built-in config: {', '.join(PRESETS)}")

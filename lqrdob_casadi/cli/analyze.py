@@ -27,7 +27,11 @@ def add_arguments(p) -> None:
     add_config_arguments(p)
     add_controller_arguments(p)
     p.add_argument("--lines", metavar="HZ,HZ,...", help="vibration lines for the rejection table (default 1,10,29,100)")
-    p.add_argument("--plot", metavar="DIR", help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR")
+    p.add_argument(
+        "--plot",
+        metavar="DIR",
+        help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR; a tip-tilt config: its coupling figure only",
+    )
     p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
 
 

@@ -30,7 +30,7 @@ DEFAULT_PRESET = "paper-jitter"
 
 
 def add_arguments(p) -> None:
-    add_config_arguments(p)
+    add_config_arguments(p, default_preset=DEFAULT_PRESET)
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, metavar="S", help="reseed the spectra and the sensor noise")
     p.add_argument(

@@ -62,7 +62,9 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", action="store_true", help="skip the samples already in --out")
     p.add_argument("--plot", metavar="DIR", help="write the histograms and the stability/spec regions as PNG into DIR")
     p.add_argument(
-        "--no-simulate", action="store_true", help="spectral radius (and margins) only, no 40 s run a sample"
+        "--no-simulate",
+        action="store_true",
+        help="spectral radius (and margins) only, no run of the config's [scenario] a sample",
     )
     p.add_argument("--chunk", type=_positive_int, help="samples a task (default 8 simulating, 2000 without)")
     add_progress_argument(p)
