@@ -139,3 +139,18 @@ def test_analyze_says_which_targets_a_knob_misses(capsys):
     assert any(m.startswith("delay margin ") for m in json.loads(out)["targets_missed"]), out
     code, out, _ = _run(capsys, "analyze")
     assert code == 0 and "targets missed" not in out  # as designed, the design meets them
+
+
+def test_a_binding_target_says_where_it_fails_when_its_figure_jumps(tmp_path, capsys):
+    # With delay = 1 the reached delay margin is 2 samples against a target of 1, yet it binds: 2 %
+    # less R and one more sample of delay destabilise the loop (tests/test_targets.py, by
+    # python-control), so no whole sample can be added just below, a margin of 0 there.
+    text = preset_text("paper")
+    p = tmp_path / "delay1.toml"
+    p.write_text(text.replace("[loop]\n", "[loop]\ndelay = 1\n", 1))
+    code, out, _ = _run(capsys, "design", p, "--no-cross-check", "--json")
+    assert code == 0
+    w = json.loads(out)["weighting"]
+    assert w["binding"] == ["delay_margin_samples"]
+    assert w["reached"]["delay_margin_samples"] > 1.5 and w["below"]["delay_margin_samples"] < 1, w
+    assert "binding: delay_margin_samples (0 just below this R: one more sample of delay destabilises" in w["text"]

@@ -358,7 +358,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     targets = dict(targets_of(config))
     R0 = float(config.lqr.R[0, 0])
     key = cache_key(config)
-    rho, at_bound, binding = CHOSEN.get(key, lambda: _chosen(config))
+    rho, at_bound, binding, below = CHOSEN.get(key, lambda: _chosen(config))
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
@@ -373,8 +373,8 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
             best=reached,
             targets=targets,
         )
-    CHOSEN.put(key, (rho, at_bound, binding))  # the R the steps up arrived at: the next call starts there
-    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
+    CHOSEN.put(key, (rho, at_bound, binding, below))  # the R the steps up arrived at: the next call starts there
+    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound, below)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
     warn: tuple[str, ...] = ()
     if at_bound:
@@ -388,6 +388,6 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)
 
 
-def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...]]:
-    rho, _, binding, at_bound = choose_weighting(config)
-    return rho, at_bound, binding
+def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...], dict | None]:
+    rho, _, binding, at_bound, below = choose_weighting(config)
+    return rho, at_bound, binding, below

@@ -57,8 +57,8 @@ REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relati
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
 N_FREQ = 400  # the search's grid: crossings and peaks are refined off-grid, so it need not be dense
-# config -> (rho, at_bound, binding): one search per config and process
-CHOSEN: Cache[tuple[float, bool, tuple]] = Cache("R chosen for the targets", 64)
+# config -> (rho, at_bound, binding, below): one search per config and process
+CHOSEN: Cache[tuple[float, bool, tuple, dict | None]] = Cache("R chosen for the targets", 64)
 
 
 class TargetsInfeasibleError(DesignInfeasibleError):
@@ -140,6 +140,11 @@ class TargetDesign:
         For the delay margin this can be the whole-sample check rather than the phase-based figure.
     at_bound : bool
         ``rho`` is the search's lower end (the targets would allow an even lower ``R``).
+    below : dict or None
+        The four figures just below the chosen ``R`` (the search's failing end, nominal Riccati gain),
+        where the binding targets fail; None when no target binds. A binding figure can jump there
+        (the whole-sample delay check, a crossover that appears): ``reached`` alone would then show
+        a delay margin of 2 samples binding a target of 1 with nothing to say why.
     """
 
     targets: dict
@@ -149,6 +154,7 @@ class TargetDesign:
     reached: dict
     binding: tuple[str, ...]
     at_bound: bool
+    below: dict | None = None
 
     def summary(self) -> WeightingSummary:
         """What the reports show of it, with a one-line ``text``."""
@@ -156,18 +162,40 @@ class TargetDesign:
         text = (
             f"R = {self.R:.4g} = {self.rho:.4g} x the config's {self.R_config:g}{bound}; reached "
             + ", ".join(f"{k} {self.reached[k]:.4g} (target {v:g})" for k, v in self.targets.items())
-            + (f"; binding: {', '.join(self.binding)}" if self.binding else "")
+            + (f"; binding: {', '.join(_binding_text(k, self.below) for k in self.binding)}" if self.binding else "")
         )
         return WeightingSummary(
-            dict(self.targets), self.R_config, self.R, self.rho, dict(self.reached), self.binding, self.at_bound, text
+            dict(self.targets),
+            self.R_config,
+            self.R,
+            self.rho,
+            dict(self.reached),
+            self.binding,
+            self.at_bound,
+            text,
+            None if self.below is None else dict(self.below),
         )
+
+
+def _binding_text(k: str, below: dict | None) -> str:
+    """A binding target with what its figure is just below the chosen ``R``: where it fails."""
+    if below is None:
+        return k
+    v = below[k]
+    why = ""
+    if k == "delay_margin_samples" and math.isfinite(v) and v == int(v):
+        # A whole number is the whole-sample check's: that many samples more keep the loop stable.
+        n = int(v) + 1
+        why = ": one more sample of delay destabilises the loop" if n == 1 else f": {n} more samples destabilise it"
+    return f"{k} ({v:.4g} just below this R{why})"
 
 
 @dataclass(frozen=True)
 class WeightingSummary:
     """The weighting of a report (``weighting`` in ``lqrdob design --json``): the targets, the config's
     and the chosen ``R`` and their ratio ``R_scale``, the figures reached (by target name), the targets
-    that bind, whether the search stopped at its end, and the line the human report prints."""
+    that bind, whether the search stopped at its end, the line the human report prints, and the
+    figures just below the chosen ``R`` (``below``, None when no target binds)."""
 
     targets: dict
     R_config: float
@@ -177,6 +205,7 @@ class WeightingSummary:
     binding: tuple[str, ...]
     at_bound: bool
     text: str
+    below: dict | None = None
 
 
 # The figures of a loop that is unstable, or of no loop at all: they meet no target.
@@ -220,10 +249,11 @@ def _riccati_family(ax, Q, R, Ts):
     return gain
 
 
-def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool]:
-    """``(rho, figures, binding, at_bound)``: the smallest scale on ``R`` whose loop (nominal Riccati
-    gain) meets the targets, its figures, the targets that fail just below it, and whether what stops
-    ``R`` is the search's floor or a Riccati solve that fails below it rather than a target.
+def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool, dict | None]:
+    """``(rho, figures, binding, at_bound, below)``: the smallest scale on ``R`` whose loop (nominal
+    Riccati gain) meets the targets, its figures, the targets that fail just below it, whether what
+    stops ``R`` is the search's floor or a Riccati solve that fails below it rather than a target,
+    and the figures just below it (None when no target binds or the Riccati solve failed there).
 
     Raises
     ------
@@ -283,7 +313,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     while i > 0 and ok[i - 1]:
         i -= 1
     if i == 0:
-        return float(10.0 ** grid[0]), figs[0], (), True  # at the floor: design_for_targets warns
+        return float(10.0 ** grid[0]), figs[0], (), True, None  # at the floor: design_for_targets warns
     lo, hi, f_lo, f_hi = grid[i - 1], grid[i], figs[i - 1], figs[i]
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
@@ -294,7 +324,9 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
             lo, f_lo = mid, f_mid
     # The targets that fail just below the chosen R are the ones that stop it there.
     binding = tuple(k for k in targets if not meets(f_lo, {k: targets[k]}))
-    return float(10.0**hi), f_hi, binding, bool(f_lo.get("riccati_failed", False))
+    failed = bool(f_lo.get("riccati_failed", False))
+    just_below = None if failed else {k: float(f_lo[k]) for k in UNSTABLE}
+    return float(10.0**hi), f_hi, binding, failed, just_below
 
 
 def cache_key(config: Config) -> tuple:
