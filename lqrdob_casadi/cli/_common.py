@@ -19,6 +19,7 @@ __all__ = [
     "EXIT_CODES",
     "add_config_arguments",
     "load_config",
+    "check_memory",
     "check_output_dir",
     "check_output_file",
     "knob_text",
@@ -34,10 +35,17 @@ __all__ = [
 EXIT_OK, EXIT_INPUT, EXIT_DESIGN = 0, 2, 3
 
 
-def add_config_arguments(p: argparse.ArgumentParser) -> None:
-    """CONFIG | --preset NAME, and --json: shared by every subcommand that reads an axis."""
-    p.add_argument("config", nargs="?", help="TOML config of the axis (default: the built-in 'paper' preset)")
-    p.add_argument("--preset", help="a built-in config: paper, paper-printed, paper-jitter, tip-tilt")
+def add_config_arguments(p: argparse.ArgumentParser, *, default_preset: str = "paper") -> None:
+    """CONFIG | --preset NAME, and --json: shared by every subcommand that reads an axis.
+
+    ``default_preset`` is the preset the command loads without either (``jitter``: ``paper-jitter``).
+    """
+    p.add_argument(
+        "config", nargs="?", help=f"TOML config of the axis (default: the built-in {default_preset!r} preset)"
+    )
+    from ..model.presets import PRESETS  # imports nothing: --help stays fast
+
+    p.add_argument("--preset", help=f"a built-in config: {', '.join(PRESETS)}")
     p.add_argument("--json", action="store_true", help="print one JSON object for scripts")
 
 
@@ -120,6 +128,23 @@ def parse_lines(text: str) -> tuple[float, ...]:
     return out
 
 
+def check_lines(lines_hz, Ts: float) -> None:
+    """Refuse ``--lines`` above the Nyquist frequency ``1 / (2 Ts)``: a sampled loop has no response there.
+
+    Without this the rejection table is silently empty (issue 35). Raises
+    :class:`~lqrdob_casadi.errors.ConfigError` naming ``--lines``, the Nyquist frequency and the values.
+    """
+    from ..errors import ConfigError
+
+    f_nyq = 0.5 / Ts
+    above = [f for f in lines_hz if f > f_nyq]
+    if above:
+        raise ConfigError(
+            f"--lines must be at or below the Nyquist frequency {f_nyq:g} Hz of Ts = {Ts:g} s (the sampled loop "
+            f"has no response above it); got {', '.join(f'{f:g}' for f in above)} Hz"
+        )
+
+
 def load_config(args, *, tip_tilt: str | None = None):
     """The config named by the arguments: a file, a preset, or the default preset.
 
@@ -139,6 +164,34 @@ def load_config(args, *, tip_tilt: str | None = None):
             "`lqrdob design`, `analyze`, `simulate`, `robust` and `codegen` run both axes"
         )
     return out
+
+
+def check_memory(config, *, scenario=None, runs: int = 1) -> None:
+    """Refuse, before any design, tuning or allocation, a ``[scenario]`` whose run exceeds the memory budget.
+
+    The one check of ``[scenario] duration`` for every command that runs or samples the scenario in
+    time (simulate, robust, codegen, jitter): a run of 1e9 s would otherwise fail minutes later
+    with a ``MemoryError``, or after the tuning. It is
+    :func:`~lqrdob_casadi.analysis.simulate.check_run_length` on each axis of the config (both of a
+    tip-tilt config: a lower bound of the two-axis run's memory, so nothing the run could hold is let
+    through unchecked). ``scenario`` replaces the config's (``jitter --duration``); ``runs`` is how
+    many runs are held at once.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``[scenario] duration`` with the samples and memory the run would need.
+    """
+    from ..analysis.simulate import check_run_length
+
+    for axis_config in getattr(config, "axes", None) or (config,):
+        sc = scenario if scenario is not None else axis_config.scenario
+        if sc is None:  # no [scenario]: the paper's 40 s run
+            continue
+        loop = axis_config.loop
+        # The DOB-LQR step's state (observer, integrator, delay line): the family every config designs.
+        ns = axis_config.axis.nx + 2 + loop.delay
+        check_run_length(axis_config.axis, sc, loop.Ts, ns=ns, runs=runs)
 
 
 def check_output_dir(path, option: str = "-o") -> Path:

@@ -10,7 +10,14 @@ import json
 import math
 
 from .._json import to_jsonable
-from ._common import DEFAULT_LINES_HZ, add_config_arguments, add_controller_arguments, load_config, target_knob_text
+from ._common import (
+    DEFAULT_LINES_HZ,
+    add_config_arguments,
+    add_controller_arguments,
+    check_lines,
+    load_config,
+    target_knob_text,
+)
 from ._common import parse_lines as _lines
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
@@ -20,7 +27,11 @@ def add_arguments(p) -> None:
     add_config_arguments(p)
     add_controller_arguments(p)
     p.add_argument("--lines", metavar="HZ,HZ,...", help="vibration lines for the rejection table (default 1,10,29,100)")
-    p.add_argument("--plot", metavar="DIR", help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR")
+    p.add_argument(
+        "--plot",
+        metavar="DIR",
+        help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR; a tip-tilt config: its coupling figure only",
+    )
     p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
 
 
@@ -178,7 +189,8 @@ def _table(rows, lines_hz) -> list[str]:
             out.append(f"  {m.name:28s} not compared: {m.reason}")
             continue
         if s is None:
-            out.append(f"  {m.name:28s} unstable at Ts (spectral radius {m.sampled.rho:.4g}): no margins")
+            at = "" if m.R is None else f"K at R = {m.R:.4g}, "  # the rows' R differ: say which this K had
+            out.append(f"  {m.name:28s} unstable at Ts ({at}spectral radius {m.sampled.rho:.4g}): no margins")
             continue
         out.append(
             f"  {m.name:28s} {_crossing(s)} {_f(s['phase_margin_deg'], '6.1f')} "
@@ -188,6 +200,20 @@ def _table(rows, lines_hz) -> list[str]:
     return out
 
 
+def _targets_missed(config, d, target, a) -> list[str] | None:
+    """The config's ``[lqr] targets`` this DOB-LQR loop misses (a ``--knob`` moves it off the chosen R).
+
+    None without targets, for another family (its knob follows its own rule, docs/jitter.md) and
+    for the design itself: it was checked at every vertex and its ``weighting`` line says what it
+    reached (a delay margin chosen at exactly 1 sample must not read as "0.99999 < 1" here).
+    """
+    from ..design.targets import loop_figures, misses
+
+    if config.lqr.targets is None or target.family != "DOB-LQR" or target.controller is d.controller:
+        return None
+    return misses(loop_figures(a), config.lqr.targets)
+
+
 def run(args) -> int:
     from ..design.pipeline import design
     from ..loop.margins import loop_margins
@@ -195,6 +221,7 @@ def run(args) -> int:
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     config = load_config(args)
+    check_lines(lines_hz, config.loop.Ts)
     from ..model.tiptilt_config import TipTiltConfig
 
     if isinstance(config, TipTiltConfig):
@@ -205,6 +232,9 @@ def run(args) -> int:
     target = choose(config, args.controller, knob=args.knob, design=d)
     a = loop_margins(target.axis, target.controller)
     s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
+    missed = _targets_missed(config, d, target, a)
+    if missed is not None:
+        s["targets_missed"] = missed
     weighting = _weighting(d) if target.controller is d.controller else None
     if weighting:
         s["weighting"] = to_jsonable(weighting)
@@ -217,6 +247,7 @@ def run(args) -> int:
                 "stable": m.stable,
                 "compared": m.compared,
                 "reason": m.reason,
+                "R": m.R,
                 **(r or {}),
             }
             for m, _, r in rows
@@ -239,6 +270,8 @@ def run(args) -> int:
     )
     if weighting:
         out.insert(1, f"  weighting chosen for the targets: {weighting.text}")
+    if missed:
+        out.insert(1, f"  targets missed ([lqr] targets, nominal plant): {'; '.join(missed)}")
     if rows:
         out += _table(rows, lines_hz)
     if args.plot:

@@ -51,8 +51,8 @@ def format_report(s) -> str:
     lines.append(
         f"  LQR cost bound {lc.cost_bound:.4g} vs gamma {lc.gamma:g}: {level}; nominal cost {lc.cost_nominal:.4g}"
     )
-    met = "met" if dc.gamma_met else "not met"
-    lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} vs gamma {dc.gamma:g}: {met}")
+    if dc.gamma_met:  # unmet, it is one of the warnings: the certificate above is of stability alone
+        lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} vs gamma {dc.gamma:g}: met")
     rho = ", ".join(f"F={k}: {v:.9f}" for k, v in s.sampled_spectral_radius_by_F.items())
     lines.append(f"  sampled loop at Ts: spectral radius {s.sampled_spectral_radius:.9f} ({rho})")
     lines.append(
@@ -66,7 +66,7 @@ def format_report(s) -> str:
     lines += format_warnings(s.warnings)
     cc = s.cross_checks
     if cc is not None:
-        lines.append("cross-checks (no uncertainty, identity initial error):")
+        lines.append(f"cross-checks (no uncertainty, identity initial error, the design's R = {cc.R:.4g}):")
         for key, check, solver in (
             ("continuous", cc.continuous, "solve_continuous_are"),
             ("sampled", cc.sampled, "solve_discrete_are"),
@@ -81,8 +81,8 @@ def format_report(s) -> str:
         r = cc.continuous_riccati_at_Ts
         verdict = "UNSTABLE" if r.spectral_radius >= 1 else "stable"
         lines.append(
-            f"  continuous Riccati gain run at Ts: spectral radius {r.spectral_radius:.4g} ({verdict}; "
-            f"its fastest pole {r.fastest_pole_rad_s:.4g} rad/s)"
+            f"  continuous Riccati gain (R = {cc.R:.4g}) run at Ts: spectral radius {r.spectral_radius:.4g} "
+            f"({verdict}; its fastest pole {r.fastest_pole_rad_s:.4g} rad/s)"
         )
     return "\n".join(lines)
 

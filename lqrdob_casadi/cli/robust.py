@@ -16,6 +16,7 @@ from ._common import (
     add_config_arguments,
     add_controller_arguments,
     add_progress_argument,
+    check_memory,
     check_output_dir,
     load_config,
     progress_reporter,
@@ -61,7 +62,9 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", action="store_true", help="skip the samples already in --out")
     p.add_argument("--plot", metavar="DIR", help="write the histograms and the stability/spec regions as PNG into DIR")
     p.add_argument(
-        "--no-simulate", action="store_true", help="spectral radius (and margins) only, no 40 s run a sample"
+        "--no-simulate",
+        action="store_true",
+        help="spectral radius (and margins) only, no run of the config's [scenario] a sample",
     )
     p.add_argument("--chunk", type=_positive_int, help="samples a task (default 8 simulating, 2000 without)")
     add_progress_argument(p)
@@ -165,6 +168,7 @@ def run(args) -> int:
     if args.samples is not None:
         spread = replace(spread, samples=args.samples)
     cfg = replace(cfg, robustness=spread)
+    check_memory(cfg)  # before the design: every sample's run (and --no-simulate's peak of F) spans the scenario
     d = design(cfg)
     target = choose(cfg, args.controller, knob=args.knob, design=d)
     job = make_job(cfg, target.controller, simulate=not args.no_simulate)

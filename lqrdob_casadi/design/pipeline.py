@@ -269,6 +269,7 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         check_observer_pole(ax, oc.bandwidth, L, ctrl.Gamma, Ts)
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)
     sampled = certify_sampled(ax, ctrl)
+    dob_certificate = certify_dob(ax, ref, K, dob)
     return Design(
         config=config,
         K1=K1,
@@ -277,10 +278,10 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         dob=dob,
         controller=ctrl,
         lqr_certificate=certify_lqr(ax, lc.Q, lc.R, lqr, lc.gamma),
-        dob_certificate=certify_dob(ax, ref, K, dob),
+        dob_certificate=dob_certificate,
         sampled=sampled,
         cross_checks=cross_checks(config) if cross_check else None,
-        warnings=fitness_warnings(config, L, sampled) + source_warnings(lqr),
+        warnings=fitness_warnings(config, L, sampled) + source_warnings(lqr) + dob_certificate.warnings(),
     )
 
 
@@ -339,7 +340,7 @@ def cross_checks(config: Config) -> CrossChecks:
         spectral_radius=float(np.max(np.abs(np.linalg.eigvals(Phi + Gam @ K_c)))),
         fastest_pole_rad_s=float(np.min(np.linalg.eigvals(ax.A1 + ax.B1 @ K_c).real)),
     )
-    return CrossChecks(checks["continuous"], checks["sampled"], at_Ts)
+    return CrossChecks(checks["continuous"], checks["sampled"], at_Ts, R=float(np.ravel(lc.R)[0]))
 
 
 def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool = False):
@@ -357,7 +358,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     targets = dict(targets_of(config))
     R0 = float(config.lqr.R[0, 0])
     key = cache_key(config)
-    rho, at_bound, binding = CHOSEN.get(key, lambda: _chosen(config))
+    rho, at_bound, binding, below = CHOSEN.get(key, lambda: _chosen(config))
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
@@ -372,8 +373,8 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
             best=reached,
             targets=targets,
         )
-    CHOSEN.put(key, (rho, at_bound, binding))  # the R the steps up arrived at: the next call starts there
-    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound)
+    CHOSEN.put(key, (rho, at_bound, binding, below))  # the R the steps up arrived at: the next call starts there
+    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound, below)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
     warn: tuple[str, ...] = ()
     if at_bound:
@@ -387,6 +388,6 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)
 
 
-def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...]]:
-    rho, _, binding, at_bound = choose_weighting(config)
-    return rho, at_bound, binding
+def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...], dict | None]:
+    rho, _, binding, at_bound, below = choose_weighting(config)
+    return rho, at_bound, binding, below
