@@ -142,11 +142,13 @@ def test_analyze_compare_sets_the_two_axis_design_beside_the_one_axis_pair(capsy
     c = json.loads(capsys.readouterr().out)["comparison"]
     assert [r["name"] for r in c["rows"]] == ["DOB-LQR (two-axis)", "two one-axis DOB-LQRs"]
     two, pair = c["rows"]
-    assert two["meets_targets"] and pair["meets_targets"]  # at the preset's 5 %
+    # at the preset's 5 %: the pair meets the loop-at-a-time targets but not the delay of both inputs at once
+    assert two["meets_targets"] and not pair["meets_targets"]
+    assert min(m["delay_margin_samples"] for m in pair["loop_at_a_time"]) > 1 > pair["common_delay_margin_samples"]
     # the pair is blind to the coupling: its steps leak more into the other axis, its multiloop margin is smaller
     assert two["step_cross_talk"][0]["cross_talk"] < pair["step_cross_talk"][0]["cross_talk"]
     assert two["multiloop_disk_margin"]["alpha"] > pair["multiloop_disk_margin"]["alpha"]
-    assert 0.05 < c["critical_coupling"]["symmetric"] < 0.9 and 0 < c["critical_coupling"]["rotation"] < 0.05
+    assert 0 < c["critical_coupling"]["symmetric"] < 0.05 and 0 < c["critical_coupling"]["rotation"] < 0.05
 
 
 @pytest.mark.parametrize("delay", [0, 1])

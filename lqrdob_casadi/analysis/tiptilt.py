@@ -1,7 +1,8 @@
 """Both axes judged: the two-input loop's margins, its cross-axis leakage and its jitter, for any two-input controller.
 
 :func:`analyze_tip_tilt` is what ``lqrdob analyze`` gives for a tip-tilt config: loop-at-a-time
-margins (each input broken with the other loop closed), the multiloop disk margin (both inputs
+margins (each input broken with the other loop closed), the delay margin with both inputs delayed
+together (:mod:`lqrdob_casadi.loop.common_delay`), the multiloop disk margin (both inputs
 perturbed at once), the peak of ``sigma_max(S)``, the cross-axis ratios at the vibration lines and
 the jitter of each axis and their vector sum, all from :mod:`lqrdob_casadi.loop.mimo` on the
 exact sampled loop.
@@ -25,6 +26,7 @@ import scipy.linalg as sla
 from .._cache import Cache
 from ..controllers.base import Controller
 from ..design.tiptilt_targets import loop_of, misses
+from ..loop.common_delay import common_delay_margin
 from ..loop.frequency import continuous_input
 from ..loop.mimo import (
     CrossAxis,
@@ -61,13 +63,18 @@ class TipTiltAnalysis:
     """The two-input loop analysed (see the module's docstring); ``analyze --json`` walks it.
 
     ``peak_sigma_sensitivity_db`` is the largest singular value of ``S`` at the plant inputs over
-    frequency (the worst input direction); ``jitter`` is None for a scenario without a spectrum.
+    frequency (the worst input direction); ``common_delay_margin_samples`` the delay on both inputs at
+    once the loop tolerates, set by an eigenvalue locus crossing the unit circle at
+    ``common_delay_margin_hz`` (NaN when a whole-sample check sets it); ``jitter`` is None for a
+    scenario without a spectrum.
     """
 
     controller: str
     stable: bool
     spectral_radius: float
     loop_at_a_time: tuple[LoopMargins, ...]
+    common_delay_margin_samples: float
+    common_delay_margin_hz: float
     multiloop_disk_margin: MultiloopDiskMargin
     peak_sigma_sensitivity_db: float
     peak_sigma_sensitivity_hz: float
@@ -152,12 +159,15 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
     """
     loop = loop_of(plant, controller, F)
     sg = sigma(loop)
+    cd = common_delay_margin(loop)
     pred = predict_tip_tilt(loop, plant, scenario)
     return TipTiltAnalysis(
         controller=controller.name,
         stable=loop.stable,
         spectral_radius=loop.spectral_radius,
         loop_at_a_time=loop_at_a_time(loop),
+        common_delay_margin_samples=cd.samples,
+        common_delay_margin_hz=cd.frequency_hz,
         multiloop_disk_margin=multiloop_disk_margin(loop),
         peak_sigma_sensitivity_db=sg.peak_sigma_sensitivity_db,
         peak_sigma_sensitivity_hz=sg.peak_sigma_sensitivity_hz,

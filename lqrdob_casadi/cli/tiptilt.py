@@ -96,6 +96,7 @@ def analysis_text(a) -> list[str]:
             f"  input {lm.input} (other loop closed): gain margin {gm}, phase margin {lm.phase_margin_deg:.1f} deg, "
             f"delay margin {lm.delay_margin_samples:.3f} samples, disk alpha {lm.disk_alpha:.3f}"
         )
+    lines.append(f"  both inputs delayed together: delay margin {a.common_delay_margin_samples:.3f} samples")
     lines.append(
         f"  multiloop disk margin: alpha {m.alpha:.3f} (+-{m.gain_margin_db[1]:.2f} dB, +-{m.phase_margin_deg:.1f} deg "
         f"at both inputs at once; worst at {m.frequency_hz:.4g} Hz); peak sigma_max(S) "

@@ -74,6 +74,7 @@ def loop_figures(a: LoopAnalysis) -> dict:
     return {
         "peak_sensitivity_db": a.peak_sensitivity_db,
         "delay_margin_samples": a.delay_margin_samples,
+        "common_delay_margin_samples": a.delay_margin_samples,  # one input: delayed together is delayed alone
         "disk_alpha": a.disk.alpha,
         "crossover_hz_max": max((c.frequency_hz for c in a.crossovers), default=0.0),
     }
@@ -83,6 +84,7 @@ def _worst(figs: list[dict]) -> dict:
     return {
         "peak_sensitivity_db": max(f["peak_sensitivity_db"] for f in figs),
         "delay_margin_samples": min(f["delay_margin_samples"] for f in figs),
+        "common_delay_margin_samples": min(f["common_delay_margin_samples"] for f in figs),
         "disk_alpha": min(f["disk_alpha"] for f in figs),
         "crossover_hz_max": max(f["crossover_hz_max"] for f in figs),
     }
@@ -161,6 +163,7 @@ class WeightingSummary:
 UNSTABLE = {
     "peak_sensitivity_db": math.inf,
     "delay_margin_samples": 0.0,
+    "common_delay_margin_samples": 0.0,
     "disk_alpha": 0.0,
     "crossover_hz_max": math.inf,
 }
