@@ -26,8 +26,10 @@ import pytest
 
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, predict_tip_tilt
-from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt
+from lqrdob_casadi.analysis.tiptilt_compare import pair_of
+from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt, step_cross_talk
 from lqrdob_casadi.cli import main
+from lqrdob_casadi.controllers.pair import AxisPair
 from lqrdob_casadi.design.augmented import augmented_model, regulator_gain
 from lqrdob_casadi.design.spectrum import certify_spectrum_loop, spectrum_dob_lqr
 from lqrdob_casadi.design.tiptilt import design_tip_tilt
@@ -36,6 +38,7 @@ from lqrdob_casadi.model.tiptilt_config import load_any, parse_any, tip_tilt_pre
 from lqrdob_casadi.modes import ObserverMethod
 from lqrdob_casadi.tuning import tiptilt_spectrum
 from lqrdob_casadi.tuning.limit import limit_controller
+from lqrdob_casadi.tuning.select import choose
 from lqrdob_casadi.tuning.tiptilt_spectrum import design_tip_tilt_spectrum
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "tip-tilt-spectrum.toml"
@@ -250,7 +253,15 @@ def test_every_command_runs_the_spectrum_controller_and_its_c_replays_its_vector
     cfg, d = coupled[0], coupled[1]
     monkeypatch.setattr(tiptilt_spectrum, "design_tip_tilt_spectrum", lambda config: d)
     assert main(["simulate", str(EXAMPLE), "--json"]) == 0
-    assert "DOB-LQR (spectrum, two-axis)" in json.loads(capsys.readouterr().out)["step_cross_talk"]
+    rows = json.loads(capsys.readouterr().out)["step_cross_talk"]
+    # beside the one-axis spectrum pair (like against like, as --compare), not the paper-observer pair
+    assert list(rows) == ["DOB-LQR (spectrum, two-axis)", "two one-axis DOB-LQRs (spectrum)"]
+    spectrum_pair = AxisPair.of(*(choose(c).controller for c in cfg.axes))
+    assert [x["cross_talk"] for x in rows["two one-axis DOB-LQRs (spectrum)"]] == pytest.approx(
+        [x["cross_talk"] for x in step_cross_talk(cfg.plant, spectrum_pair)], rel=1e-9
+    )
+    paper_pair = step_cross_talk(cfg.plant, pair_of(cfg))[0]["cross_talk"]
+    assert abs(rows["two one-axis DOB-LQRs (spectrum)"][0]["cross_talk"] / paper_pair - 1) > 0.5
     assert main(["robust", str(EXAMPLE), "--samples", "4", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["rows"][0]["name"] == "DOB-LQR (spectrum, two-axis)"
     if shutil.which("gcc") is None:

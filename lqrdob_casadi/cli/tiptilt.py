@@ -174,10 +174,10 @@ def _lines_of(args, cfg) -> tuple[float, ...]:
 
 
 def _simulate(args, cfg, d) -> int:
-    from ..analysis.tiptilt_compare import pair_of
     from ..analysis.tiptilt_sim import step_cross_talk
 
-    rows = {c.name: step_cross_talk(cfg.plant, c) for c in (d.controller, pair_of(cfg))}
+    # Beside the pair that --compare sets it against (the spectrum pair for a spectrum config): like against like.
+    rows = {c.name: step_cross_talk(cfg.plant, c) for c in _compared(cfg, d).values()}
     if args.json:
         print(json.dumps({"name": cfg.name, "step_cross_talk": rows}, indent=2))
         return 0
