@@ -35,9 +35,11 @@ def G(axis, s):
     return g if T is None else g / (T * s + 1)
 
 
-def response2(tilt, f, sigma, seed):
+def response2(tilt, f, sigma, seed, cross=None):
     """The 2x2 response with noise relative to each output's direct response: ``H_ii = G_ii exp(sigma e)``,
-    ``H_ij = G_ij + sigma |G_ii| e``, ``e`` complex with independent standard normal parts."""
+    ``H_ij = G_ij + cross |G_ii| e`` (``cross`` default ``sigma``), ``e`` complex with independent standard
+    normal parts."""
+    cross = sigma if cross is None else cross
     rng = np.random.default_rng(seed)
     s = 2j * np.pi * f
     M = np.array([[1.0, M12], [M21, 1.0]])
@@ -49,7 +51,7 @@ def response2(tilt, f, sigma, seed):
 
     for i in range(2):
         H[:, i, i] *= np.exp(sigma * e())
-        H[:, i, 1 - i] += sigma * np.abs(D[:, i]) * e()
+        H[:, i, 1 - i] += cross * np.abs(D[:, i]) * e()
     return H
 
 
@@ -136,6 +138,54 @@ def test_95_percent_intervals_of_the_joint_frequency_fit_cover_the_truth():
         r = fit_coupled(FrequencyResponse2(F, response2(TILT, F, 0.02, seed=100 + k), "draw"))
         hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in truth(TILT).items()]
     assert np.all(hits >= 34), dict(zip(truth(TILT), hits))
+
+
+def test_95_percent_intervals_cover_at_95_percent_when_the_responses_differ_in_noise():
+    """A Monte Carlo over 200 fresh responses whose cross terms are measured ten times better than the
+    direct ones (relative to the direct response): each interval holds the truth in 88-99 % of them, and
+    its half-width / 1.96 is the spread of the estimates over the draws (within 20 %). One pooled residual
+    variance per axis gave, over 1000 draws, 82-84 % for K, a, b and 100 % for m12, m21, whose intervals
+    were 6.4 times too wide."""
+    true = truth(TILT_NO_LAG)
+    hits, se, est = np.zeros(len(true)), np.zeros(len(true)), []
+    for k in range(200):
+        r = fit_coupled(
+            FrequencyResponse2(F, response2(TILT_NO_LAG, F, 0.02, 5000 + k, cross=0.002), "draw"), model="tf2"
+        )
+        hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in true.items()]
+        se += [(r.ci95[n][1] - r.ci95[n][0]) / (2 * 1.96) for n in true]
+        est.append([(r.ci95[n][1] + r.ci95[n][0]) / 2 for n in true])
+    coverage = dict(zip(true, hits / 200))
+    assert all(0.88 <= c <= 0.99 for c in coverage.values()), coverage
+    ratio = dict(zip(true, se / 200 / np.std(est, axis=0, ddof=1)))
+    assert all(0.8 <= q <= 1.25 for q in ratio.values()), ratio
+
+
+def test_95_percent_intervals_of_a_time_record_cover_when_the_outputs_differ_in_noise():
+    """The same over 60 two-input records whose outputs carry 0.2 % and 5 % noise: each interval holds
+    the truth in at least 50 of the 60 (95 % expected; 50 is 4 standard deviations below)."""
+    true = truth(TILT_NO_LAG)
+    hits = np.zeros(len(true))
+    for k in range(60):
+        t, U, Y = record2(TILT_NO_LAG, 2000, 0.0, 7000 + k)
+        noise = np.random.default_rng(8000 + k).standard_normal(Y.shape)
+        Y = Y + np.array([0.002, 0.05]) * np.sqrt(np.mean(Y**2, axis=0)) * noise
+        r = fit_coupled(TimeRecord2(t, U, Y, TS, "draw"), model="tf2")
+        hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in true.items()]
+    assert np.all(hits >= 50), dict(zip(true, hits))
+
+
+def test_a_noise_free_cross_response_does_not_collapse_the_intervals():
+    """The cross responses exact, the direct ones noisy (1 %): the cross block fits exactly, and a block
+    weight re-estimated at each solve without a floor on the block's rms grows until every interval has
+    zero width and excludes the truth (K 206.83 +- 0). The model's shape is then known exactly, its scale
+    only from the direct magnitude: K's half-width ~ 1.96 * 207 * 0.01 / sqrt(150) = 0.33."""
+    r = fit_coupled(FrequencyResponse2(F, response2(TILT_NO_LAG, F, 0.01, 1, cross=0.0), "draw"), model="tf2")
+    for n, v in truth(TILT_NO_LAG).items():
+        lo, hi = r.ci95[n]
+        assert lo <= v <= hi, (n, v, (lo, hi))
+    lo, hi = r.ci95["tip.K"]
+    assert 0.1 < (hi - lo) / 2 < 0.5, (lo, hi)
 
 
 def test_two_input_time_record_recovers_both_axes_and_the_coupling(tmp_path):

@@ -13,9 +13,18 @@ cross terms (a cross response with poles of its own) are not identified.
    four responses (``log(G_i / H_ii)`` for the diagonal, as the single-axis fit, and
    ``(m_ij G_i - H_ij) / |H_ii|`` for the cross terms, which is the noise when it is relative to the
    direct response and stays defined at ``m = 0``); time data by output error on both outputs of the
-   ZOH-sampled model. Each output's residuals are divided by their rms at the start, so that one
-   residual variance serves both axes. The 95 % intervals come from the Jacobian as in the
-   single-axis fit (:func:`.models.intervals`).
+   ZOH-sampled model.
+3. *Weighted least squares.* The residuals are of different kinds and sizes (an analyser's cross
+   responses are often measured far better, relative to the direct ones, than the direct responses'
+   phase; two sensors differ), so one pooled variance would make some intervals too narrow and
+   others too wide. Each block of residuals gets its own variance, estimated from its residuals at
+   the solution and the fit solved again with those weights (:data:`REWEIGHTS` times): per axis its
+   log magnitude, its phase and its cross response (real and imaginary parts together, a circular
+   complex noise) for frequency data, per output for time data. The 95 % intervals come from the
+   weighted Jacobian as in the single-axis fit (:func:`.models.intervals`; the weighted residuals
+   then have unit variance in every block). A block's rms is floored at :data:`BLOCK_FLOOR` of the
+   largest block's, so that a block the model fits exactly (a noise-free cross response) cannot take
+   all the weight.
 """
 
 from __future__ import annotations
@@ -38,6 +47,8 @@ __all__ = ["AxisFit", "CoupledFit", "CoupledSummary", "Coupling", "IDENTIFIED", 
 
 START_PASSES = 4  # refits of a time record's axis on its effective input, at most
 START_TOL = 0.01  # ... until m changes by less than this fraction of |m| + 0.01
+REWEIGHTS = 2  # weighted solves after the first: the block variances settle to a few per cent by then
+BLOCK_FLOOR = 1e-6  # a block's rms, at least this fraction of the largest block's (see _block_weights)
 IDENTIFIED = "static input coupling only: y_i = G_i(s) (u_i + m_ij u_j); dynamic cross terms are not identified"
 
 
@@ -179,14 +190,16 @@ def _split(models, x):
 
 
 def _freq_residuals(models, x, s, H, w):
+    """The residuals of the four responses, axis by axis ``[log|.|, phase, cross re, cross im]``, times ``w``
+    (one weight a row, :func:`_block_weights`)."""
     ths, m = _split(models, x)
     out = []
     for i in (0, 1):
         G = response(models[i], ths[i], s)
         rd = np.log(G / H[:, i, i])
         rc = (m[i] * G - H[:, i, 1 - i]) / np.abs(H[:, i, i])
-        out.append(w[i] * np.concatenate([rd.real, rd.imag, rc.real, rc.imag]))
-    return np.concatenate(out)
+        out.append(np.concatenate([rd.real, rd.imag, rc.real, rc.imag]))
+    return w * np.concatenate(out)
 
 
 def _freq_jacobian(models, x, s, H, w):
@@ -200,20 +213,41 @@ def _freq_jacobian(models, x, s, H, w):
         g = G / np.abs(H[:, i, i])
         rows = slice(4 * n * i, 4 * n * (i + 1))
         Lc = (m[i] * g)[:, None] * L
-        J[rows, c : c + p[i]] = w[i] * np.vstack([L.real, L.imag, Lc.real, Lc.imag])
-        J[rows, sum(p) + i] = w[i] * np.concatenate([np.zeros(2 * n), g.real, g.imag])
+        J[rows, c : c + p[i]] = np.vstack([L.real, L.imag, Lc.real, Lc.imag])
+        J[rows, sum(p) + i] = np.concatenate([np.zeros(2 * n), g.real, g.imag])
         c += p[i]
-    return J
+    return w[:, None] * J
+
+
+def _blocks(kind: str, n: int) -> list[slice]:
+    """The rows of each residual block with a variance of its own (the module's docstring, step 3)."""
+    if kind == "time":
+        return [slice(0, n), slice(n, 2 * n)]
+    return [slice(4 * n * i + a * n, 4 * n * i + b * n) for i in (0, 1) for a, b in ((0, 1), (1, 2), (2, 4))]
+
+
+def _block_weights(r: np.ndarray, blocks: list[slice]) -> np.ndarray:
+    """One weight a row: the inverse rms of its block's unweighted residuals ``r``, the rms floored at
+    :data:`BLOCK_FLOOR` of the largest block's. A block the model can fit exactly (a noise-free cross
+    response) would otherwise take an ever larger weight at each solve, and its rows would swamp the
+    Jacobian and zero every interval."""
+    rms = np.array([float(np.sqrt(np.mean(r[b] ** 2))) for b in blocks])
+    rms = np.maximum(rms, max(BLOCK_FLOOR * float(rms.max()), 1e-300))
+    w = np.empty(r.size)
+    for b, v in zip(blocks, rms):
+        w[b] = 1.0 / v
+    return w
 
 
 def _time_residuals(models, x, data: TimeRecord2, w):
+    """Both outputs' output errors, ``y1`` then ``y2``, times ``w`` (one weight a row, or a scalar)."""
     ths, m = _split(models, x)
     out = []
     for i in (0, 1):
         ue = data.u[:, i] + m[i] * data.u[:, 1 - i]
-        r = w[i] * (data.y[:, i] - simulate(models[i], ths[i], ue, data.Ts))
-        out.append(np.where(np.isfinite(r), r, 1e150))  # a diverging trial point: a huge residual
-    return np.concatenate(out)
+        out.append(data.y[:, i] - simulate(models[i], ths[i], ue, data.Ts))
+    r = w * np.concatenate(out)
+    return np.where(np.isfinite(r), r, 1e150)  # a diverging trial point: a huge residual
 
 
 def _start_frequency(data: FrequencyResponse2, model):
@@ -288,29 +322,31 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
     x0 = np.concatenate([sel[a].best.theta for a in AXES] + [m0])
     names = (*(f"{a}.{k}" for a in AXES for k in PARAMS[sel[a].best.model]), "m12", "m21")
     npts = data.n_points
+    blocks = _blocks("frequency" if freq else "time", npts)
     if isinstance(data, FrequencyResponse2):  # freq, spelled so that the type narrows
         s, H = 1j * data.omega, data.H
-        r0 = _freq_residuals(models, x0, s, H, np.ones(2))
-        w = 1 / np.array([max(float(np.sqrt(np.mean(r * r))), 1e-300) for r in np.split(r0, 2)])
-        sol = frequency_solve(
-            lambda x: _freq_residuals(models, x, s, H, w), x0, lambda x: _freq_jacobian(models, x, s, H, w)
-        )
-        theta = _lag_to_log(models, _lag_to_log(models, sol.x), inverse=True)  # |T|
+        w, theta = _block_weights(_freq_residuals(models, x0, s, H, 1.0), blocks), x0
+        for _ in range(1 + REWEIGHTS):
+            sol = frequency_solve(
+                lambda x, w=w: _freq_residuals(models, x, s, H, w),
+                theta,
+                lambda x, w=w: _freq_jacobian(models, x, s, H, w),
+            )
+            theta = _lag_to_log(models, _lag_to_log(models, sol.x), inverse=True)  # |T|
+            w = _block_weights(_freq_residuals(models, theta, s, H, 1.0), blocks)
         r = _freq_residuals(models, theta, s, H, w)
         J = _freq_jacobian(models, theta, s, H, w)
     else:
-        w = 1 / np.array([max(sel[a].best.fit_rms["output"], 1e-300) for a in AXES])
-
-        def fun(th):
-            return _time_residuals(models, th, data, w)
-
-        def fun_x(x):
-            return fun(_lag_to_log(models, x, inverse=True))
-
-        sol = output_error_solve(fun_x, _lag_to_log(models, x0))
-        theta = _lag_to_log(models, sol.x, inverse=True)
-        r = fun(theta)
-        J = fd_jacobian(fun, theta)
+        w, theta = _block_weights(_time_residuals(models, x0, data, 1.0), blocks), x0
+        for _ in range(1 + REWEIGHTS):
+            sol = output_error_solve(
+                lambda x, w=w: _time_residuals(models, _lag_to_log(models, x, inverse=True), data, w),
+                _lag_to_log(models, theta),
+            )
+            theta = _lag_to_log(models, sol.x, inverse=True)
+            w = _block_weights(_time_residuals(models, theta, data, 1.0), blocks)
+        r = _time_residuals(models, theta, data, w)
+        J = fd_jacobian(lambda th: _time_residuals(models, th, data, w), theta)
     if not np.all(np.isfinite(J)):
         raise DataError(f"{data.source}: the joint two-axis fit failed numerically (a non-finite Jacobian)")
     cov, ci = intervals(names, theta, J, r)
@@ -318,7 +354,7 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
     axes, c = {}, 0
     for i, a in enumerate(AXES):
         p = len(PARAMS[models[i]])
-        ri = np.split(r, 2)[i] / w[i]
+        ri = np.split(r / w, 2)[i]  # unweighted: the residual in the data's own units
         if isinstance(data, FrequencyResponse2):
             q = ri.size // 4
             rms = {
