@@ -55,14 +55,19 @@ def response2(tilt, f, sigma, seed, cross=None):
     return H
 
 
-def record2(tilt, n, sigma, seed):
-    """Chirp 0.5-150 Hz on u1, a 60-tone multisine 0.5-200 Hz on u2, the exact ZOH, output noise sigma rms y."""
+def record2(tilt, n, sigma, seed, collinear=None):
+    """Chirp 0.5-150 Hz on u1, a 60-tone multisine 0.5-200 Hz on u2, the exact ZOH, output noise sigma rms y.
+
+    ``collinear = (c, eps)``: u2 replaced by ``c u1 + eps u2`` (one signal on both inputs, plus ``eps`` of
+    an independent one)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * TS
     u1 = signal.chirp(t, 0.5, t[-1], 150.0, method="logarithmic")
     tones = np.linspace(0.5, 200.0, 60)
     u2 = np.sum(np.sin(2 * np.pi * tones[:, None] * t + rng.uniform(0, 2 * np.pi, 60)[:, None]), axis=0)
     u2 /= np.sqrt(2) * np.std(u2)
+    if collinear is not None:
+        u2 = collinear[0] * u1 + collinear[1] * u2
     ss = []
     for K, a, b, T in (TIP, tilt):
         ss.append(signal.tf2ss([K], [1.0, a, b] if T is None else np.polymul([1.0, a, b], [T, 1.0])))
@@ -173,6 +178,21 @@ def test_95_percent_intervals_of_a_time_record_cover_when_the_outputs_differ_in_
         r = fit_coupled(TimeRecord2(t, U, Y, TS, "draw"), model="tf2")
         hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in true.items()]
     assert np.all(hits >= 50), dict(zip(true, hits))
+
+
+def test_a_nearly_collinear_record_still_fits_within_its_intervals():
+    """u2 = u1 + 1 % of an independent multisine: m_ij is barely told apart from the axis's gain, so its
+    interval is wide, but it holds the truth (in 25 or more of 30 records; 95 % expected). The joint
+    fit's finite-difference step on m was relative to |m|, and so vanished at the start m = 0 that such
+    a record gives: the fit stayed at m = 0, K took the coupling (217 against 207), and every interval
+    excluded the truth."""
+    true = truth(TILT_NO_LAG)
+    hits = np.zeros(len(true))
+    for k in range(30):
+        t, U, Y = record2(TILT_NO_LAG, 2000, 0.005, 300 + k, collinear=(1.0, 0.01))
+        r = fit_coupled(TimeRecord2(t, U, Y, TS, "draw"), model="tf2")
+        hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in true.items()]
+    assert np.all(hits >= 25), dict(zip(true, hits))
 
 
 def test_a_noise_free_cross_response_does_not_collapse_the_intervals():

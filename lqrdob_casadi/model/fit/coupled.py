@@ -337,16 +337,19 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
         r = _freq_residuals(models, theta, s, H, w)
         J = _freq_jacobian(models, theta, s, H, w)
     else:
+        # m12, m21 are often near 0, where a step relative to |m| vanishes: their natural size is 1.
+        typical = np.r_[np.full(x0.size - 2, 1e-8), 1.0, 1.0]
         w, theta = _block_weights(_time_residuals(models, x0, data, 1.0), blocks), x0
         for _ in range(1 + REWEIGHTS):
             sol = output_error_solve(
                 lambda x, w=w: _time_residuals(models, _lag_to_log(models, x, inverse=True), data, w),
                 _lag_to_log(models, theta),
+                typical,
             )
             theta = _lag_to_log(models, sol.x, inverse=True)
             w = _block_weights(_time_residuals(models, theta, data, 1.0), blocks)
         r = _time_residuals(models, theta, data, w)
-        J = fd_jacobian(lambda th: _time_residuals(models, th, data, w), theta)
+        J = fd_jacobian(lambda th: _time_residuals(models, th, data, w), theta, typical=typical)
     if not np.all(np.isfinite(J)):
         raise DataError(f"{data.source}: the joint two-axis fit failed numerically (a non-finite Jacobian)")
     cov, ci = intervals(names, theta, J, r)

@@ -160,9 +160,14 @@ def svf_start(model: FitModel, data: TimeRecord) -> np.ndarray | None:
     return np.array([k * T / c3, quad[1], quad[2], T])
 
 
-def fd_jacobian(fun, theta: np.ndarray, *, central: bool = True) -> np.ndarray:
-    """Finite differences: forward ones while iterating (half the simulations), central ones for the intervals."""
-    h = (1e-6 if central else 1e-7) * np.maximum(np.abs(theta), 1e-8)
+def fd_jacobian(fun, theta: np.ndarray, *, central: bool = True, typical=1e-8) -> np.ndarray:
+    """Finite differences: forward ones while iterating (half the simulations), central ones for the intervals.
+
+    The step is relative to ``max(|theta|, typical)``: ``typical`` (a scalar or one per parameter) is
+    the size below which a parameter counts as zero. A parameter that may sit at 0 (a coupling) needs
+    its natural size there, or its step shrinks with it into the rounding of the residuals.
+    """
+    h = (1e-6 if central else 1e-7) * np.maximum(np.abs(theta), typical)
     f0 = None if central else fun(theta)
     cols = []
     for i in range(theta.size):
@@ -172,13 +177,14 @@ def fd_jacobian(fun, theta: np.ndarray, *, central: bool = True) -> np.ndarray:
     return np.column_stack(cols)
 
 
-def output_error_solve(fun_x, x0):
+def output_error_solve(fun_x, x0, typical=1e-8):
     """The output-error least squares of a time fit (one axis, or both of a coupled mirror): MINPACK's
-    ``lm``, unconstrained (see :func:`.freq.refine`), on a forward-difference Jacobian."""
+    ``lm``, unconstrained (see :func:`.freq.refine`), on a forward-difference Jacobian (``typical``
+    as for :func:`fd_jacobian`)."""
     return least_squares(
         fun_x,
         x0,
-        jac=lambda x: fd_jacobian(fun_x, x, central=False),
+        jac=lambda x: fd_jacobian(fun_x, x, central=False, typical=typical),
         method="lm",
         x_scale="jac",
         xtol=1e-8,
