@@ -195,6 +195,28 @@ def test_a_nearly_collinear_record_still_fits_within_its_intervals():
     assert np.all(hits >= 25), dict(zip(true, hits))
 
 
+def test_collinear_inputs_are_refused_naming_the_couplings():
+    """One signal on both inputs: each axis's gain and its m_ij move the fit alike, and the record cannot
+    tell them apart (the fit used to return m = 0 with a narrow interval and K 5 % off)."""
+    t, U, Y = record2(TILT_NO_LAG, 2000, 0.005, seed=6, collinear=(1.0, 0.0))
+    with pytest.raises(DataError) as exc:
+        fit_coupled(TimeRecord2(t, U, Y, TS, "rec"), model="tf2")
+    msg = str(exc.value)
+    assert msg.startswith("rec: the inputs u1 and u2 are (nearly) collinear"), msg
+    assert "m12 (how much of u2 the tip axis feels) cannot be told apart" in msg, msg
+    assert "m21 (how much of u1 the tilt axis feels) cannot be told apart" in msg, msg
+    assert "at least 0.001" in msg and "independent signals" in msg, msg
+
+
+def test_nearly_collinear_inputs_are_refused_by_the_cli(capsys, tmp_path):
+    """u2 = -2 u1 + 1e-4 of an independent signal, through ``lqrdob fit``: an input error naming the file."""
+    t, U, Y = record2(TILT_NO_LAG, 2000, 0.005, seed=7, collinear=(-2.0, 1e-4))
+    csv = write_record(tmp_path / "rec.csv", t, U, Y)
+    code, out, err = run(capsys, "fit", csv, "--model", "tf2")
+    assert code == EXIT_INPUT and out == "", (code, out)
+    assert f"{csv}: the inputs u1 and u2 are (nearly) collinear" in err and "m12 (how much of u2" in err, err
+
+
 def test_a_noise_free_cross_response_does_not_collapse_the_intervals():
     """The cross responses exact, the direct ones noisy (1 %): the cross block fits exactly, and a block
     weight re-estimated at each solve without a floor on the block's rms grows until every interval has

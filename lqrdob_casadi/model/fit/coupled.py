@@ -48,6 +48,7 @@ __all__ = ["AxisFit", "CoupledFit", "CoupledSummary", "Coupling", "IDENTIFIED", 
 START_PASSES = 4  # refits of a time record's axis on its effective input, at most
 START_TOL = 0.01  # ... until m changes by less than this fraction of |m| + 0.01
 REWEIGHTS = 2  # weighted solves after the first: the block variances settle to a few per cent by then
+INDEPENDENCE_MIN = 1e-3  # a time record is refused below this (_independence): the inputs are collinear
 BLOCK_FLOOR = 1e-6  # a block's rms, at least this fraction of the largest block's (see _block_weights)
 IDENTIFIED = "static input coupling only: y_i = G_i(s) (u_i + m_ij u_j); dynamic cross terms are not identified"
 
@@ -239,6 +240,42 @@ def _block_weights(r: np.ndarray, blocks: list[slice]) -> np.ndarray:
     return w
 
 
+def _independence(J: np.ndarray) -> np.ndarray:
+    """For ``m12``, ``m21`` (the last two columns of ``J``): the fraction of the residuals' sensitivity
+    to it that no combination of the other parameters' reproduces, ``|(I - P) j_m| / |j_m|`` with ``P``
+    the projection on the other columns (on columns scaled to unit norm). 1: nothing else moves the
+    fit as it does; 0: another parameter (the axis's gain, when ``u_j`` is a multiple of ``u_i``) does
+    exactly the same, and the data cannot tell them apart."""
+    norms = np.sqrt(np.einsum("ij,ij->j", J, J))
+    Js = J / np.where(norms > 0, norms, 1.0)
+    out = np.zeros(2)
+    for k, col in enumerate((J.shape[1] - 2, J.shape[1] - 1)):
+        if norms[col] == 0:
+            continue
+        others = np.delete(Js, col, axis=1)
+        coef, *_ = np.linalg.lstsq(others, Js[:, col], rcond=None)
+        out[k] = float(np.linalg.norm(Js[:, col] - others @ coef))
+    return out
+
+
+def _refuse_collinear(source: str, independence: np.ndarray) -> None:
+    """Refuse a record in which ``m12`` or ``m21`` cannot be told apart from its axis's own parameters."""
+    bad = []
+    for k, (name, axis, i, j) in enumerate((("m12", "tip", 1, 2), ("m21", "tilt", 2, 1))):
+        if independence[k] < INDEPENDENCE_MIN:
+            bad.append(
+                f"{name} (how much of u{j} the {axis} axis feels) cannot be told apart from the {axis} axis's own "
+                f"parameters: the part of its effect on y{i} that they cannot reproduce is {independence[k]:.2g} "
+                f"of it, and the fit needs at least {INDEPENDENCE_MIN:g}"
+            )
+    if bad:
+        raise DataError(
+            f"{source}: the inputs u1 and u2 are (nearly) collinear, one (nearly) a multiple of the other as the "
+            "axes respond to them: " + "; ".join(bad) + ". Drive the two inputs with independent signals "
+            "(e.g. a chirp on one and a multisine on the other) and record again"
+        )
+
+
 def _time_residuals(models, x, data: TimeRecord2, w):
     """Both outputs' output errors, ``y1`` then ``y2``, times ``w`` (one weight a row, or a scalar)."""
     ths, m = _split(models, x)
@@ -309,7 +346,10 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
     ------
     DataError
         What the single-axis fit refuses (too few points, a constant signal, a fit that explains
-        nothing), or a joint fit that fails numerically.
+        nothing), a joint fit that fails numerically, or a time record whose inputs are (nearly)
+        collinear: where ``u_j`` is (nearly) a multiple of ``u_i`` as axis ``i`` responds to them, its
+        gain and ``m_ij`` move the fit alike and the record cannot tell them apart (below
+        :data:`INDEPENDENCE_MIN` of ``m_ij``'s effect is its own, :func:`_independence`).
     """
     freq = isinstance(data, FrequencyResponse2)
     if isinstance(data, TimeRecord2):
@@ -352,6 +392,8 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
         J = fd_jacobian(lambda th: _time_residuals(models, th, data, w), theta, typical=typical)
     if not np.all(np.isfinite(J)):
         raise DataError(f"{data.source}: the joint two-axis fit failed numerically (a non-finite Jacobian)")
+    if isinstance(data, TimeRecord2):
+        _refuse_collinear(data.source, _independence(J))
     cov, ci = intervals(names, theta, J, r)
     ths, m = _split(models, theta)
     axes, c = {}, 0
