@@ -9,7 +9,8 @@ same analysis (:func:`.tiptilt.analyze_tip_tilt`) and the same steps (:func:`.ti
 it); the plant's coupling grows, ``M = [[1, m], [m, 1]]`` (symmetric: each drive reaches the other
 axis) or ``[[1, m], [-m, 1]]`` (a rotated frame: the drives' axes turned by ``atan(m)``), until the
 loop no longer meets the one-axis designs' own ``[lqr] targets`` (peak ``sigma_max(S)``, delay
-margin and disk alpha at each input with the other loop closed; :func:`.tiptilt.meets_targets`).
+margin and disk alpha at each input with the other loop closed, the delay margin with both inputs
+delayed together; :func:`.tiptilt.meets_targets`).
 That ``m`` is found by bisection. The two-axis design, which knows ``M``, is designed anew at each
 coupling of the sweep.
 """
@@ -81,9 +82,10 @@ def pair_of(config) -> AxisPair:
     return AxisPair.of(design(config.tip).controller, design(config.tilt).controller)
 
 
-def critical_coupling(config, pair: AxisPair, kind: str) -> float | None:
-    """The least ``m`` at which ``pair`` on the coupled plant misses the targets (None within ``m <= M_MAX``)."""
-    targets = targets_of(config)
+def critical_coupling(config, pair: AxisPair, kind: str, targets: dict | None = None) -> float | None:
+    """The least ``m`` at which ``pair`` on the coupled plant misses ``targets`` (default the config's,
+    :func:`~lqrdob_casadi.design.tiptilt_targets.targets_of`; None within ``m <= M_MAX``)."""
+    targets = targets_of(config) if targets is None else targets
 
     def ok(m):
         return meets_targets(config.plant.with_coupling(coupling_of(kind, m)), pair, targets)
