@@ -4,8 +4,13 @@
  *
  *   replay VECTORS.csv [MAX_REL_ERR [MAX_ROWS]]
  *
- * The error is relative to max |u_ref| over the rows replayed. Exit status: 0 within MAX_REL_ERR (or
- * none given), 1 above it, 2 for a usage or input error. Host tool: uses stdio, never in firmware.
+ * The error is relative to max |u_ref| over the rows replayed (and over the inputs of a two-axis
+ * step). Exit status: 0 within MAX_REL_ERR (or none given), 1 above it, 2 for a usage or input error.
+ * Host tool: uses stdio, never in firmware.
+ *
+ * One step for any number of inputs: a header that defines <PREFIX>_NU > 1 (the two-axis step,
+ * r[NU] and u[NU]) reads the rows r1,...,rNU,x1,...,xNX,u1,...,uNU; without it (one axis, r and *u
+ * scalars) r,x1,...,xNX,u.
  *
  * Build against a controller generated with another --prefix by defining LQRDOB_REPLAY_PREFIX
  * (e.g. foo) and LQRDOB_REPLAY_PREFIX_UC (FOO); the Makefile and CMakeLists.txt do.
@@ -29,7 +34,13 @@
 #include RP_STR(LQRDOB_REPLAY_PREFIX.h)
 
 #define NX MACRO(_NX)
-#define NCOL (NX + 2)
+/* <PREFIX>_NU is defined only by a header of more than one input; undefined, it reads 0 here. */
+#if MACRO(_NU) > 1
+#define NU MACRO(_NU)
+#else
+#define NU 1
+#endif
+#define NCOL (NX + 2 * NU)
 #define LINE_MAX_CHARS 4096
 
 typedef API(_real) real_t;
@@ -72,10 +83,10 @@ int main(int argc, char **argv)
     double v[NCOL], tol = -1.0, worst = 0.0, u_abs_max = 0.0, rel;
     long max_rows = -1, rows = 0, worst_row = -1, saturated = 0, rejected = 0;
     API(_state) st;
-    real_t x[NX], u;
+    real_t x[NX], r[NU], u[NU];
     FILE *f;
     uint32_t flags;
-    int i, bad;
+    int i, k, bad, worst_input = 0;
 
     if (argc < 2 || argc > 4) {
         fprintf(stderr, "usage: %s VECTORS.csv [MAX_REL_ERR [MAX_ROWS]]\n", argv[0]);
@@ -92,8 +103,13 @@ int main(int argc, char **argv)
         fprintf(stderr, "replay: cannot open %s\n", argv[1]);
         return 2;
     }
-    if (!fgets(line, (int)sizeof line, f) || strncmp(line, "r,", 2) != 0 || count_columns(line) != NCOL) {
-        fprintf(stderr, "replay: %s: expected the header r,x1,...,x%d,u\n", argv[1], NX);
+    if (!fgets(line, (int)sizeof line, f) || strncmp(line, NU == 1 ? "r," : "r1,", NU == 1 ? 2 : 3) != 0 ||
+        count_columns(line) != NCOL) {
+        if (NU == 1) {
+            fprintf(stderr, "replay: %s: expected the header r,x1,...,x%d,u\n", argv[1], NX);
+        } else {
+            fprintf(stderr, "replay: %s: expected the header r1,...,r%d,x1,...,x%d,u1,...,u%d\n", argv[1], NU, NX, NU);
+        }
         fclose(f);
         return 2;
     }
@@ -107,21 +123,32 @@ int main(int argc, char **argv)
             bad = 1;
             break;
         }
-        for (i = 0; i < NX; ++i) {
-            x[i] = (real_t)v[1 + i];
+        for (k = 0; k < NU; ++k) {
+            r[k] = (real_t)v[k];
         }
-        flags = API(_step)(&st, x, (real_t)v[0], &u);
+        for (i = 0; i < NX; ++i) {
+            x[i] = (real_t)v[NU + i];
+        }
+#if NU > 1
+        flags = API(_step)(&st, x, r, u);
+#else
+        flags = API(_step)(&st, x, r[0], &u[0]);
+#endif
         saturated += (flags & MACRO(_FLAG_SATURATED)) != 0u;
         rejected += (flags & (MACRO(_FLAG_REJECTED_INPUT) | MACRO(_FLAG_REJECTED_RESULT) | MACRO(_FLAG_FAULT))) != 0u;
-        e = (double)u - v[NCOL - 1];
-        e = e < 0 ? -e : e;
-        if (e > worst || worst_row < 0) {
-            worst = e;
-            worst_row = rows;
-        }
-        a = v[NCOL - 1] < 0 ? -v[NCOL - 1] : v[NCOL - 1];
-        if (a > u_abs_max) {
-            u_abs_max = a;
+        for (k = 0; k < NU; ++k) {
+            const double ref = v[NU + NX + k];
+            e = (double)u[k] - ref;
+            e = e < 0 ? -e : e;
+            if (e > worst || worst_row < 0) {
+                worst = e;
+                worst_row = rows;
+                worst_input = k;
+            }
+            a = ref < 0 ? -ref : ref;
+            if (a > u_abs_max) {
+                u_abs_max = a;
+            }
         }
         ++rows;
     }
@@ -137,7 +164,11 @@ int main(int argc, char **argv)
     printf("replay: %ld rows of %s through %s (%s)\n", rows, argv[1], RP_STR(API(_step)),
            sizeof(real_t) == sizeof(float) ? "float" : "double");
     printf("  max |u_ref|          %.6g\n", u_abs_max);
-    printf("  worst |u - u_ref|    %.3e at row %ld\n", worst, worst_row + 1);
+    printf("  worst |u - u_ref|    %.3e at row %ld", worst, worst_row + 1);
+    if (NU > 1) {
+        printf(", u%d", worst_input + 1);
+    }
+    printf("\n");
     printf("  relative to max|u|   %.3e", rel);
     if (tol >= 0) {
         printf(" (threshold %.3e)", tol);

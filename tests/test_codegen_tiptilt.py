@@ -14,11 +14,22 @@ import functools
 import json
 import re
 import shutil
+import subprocess
 import tomllib
 
 import numpy as np
 import pytest
-from codegen_support import FAULT, REJECTED_INPUT, REJECTED_RESULT, SATURATED, STRICT_C, fresh_sil_cache, run, tool
+from codegen_support import (
+    CODEGEN,
+    FAULT,
+    REJECTED_INPUT,
+    REJECTED_RESULT,
+    SATURATED,
+    STRICT_C,
+    fresh_sil_cache,
+    run,
+    tool,
+)
 
 from lqrdob_casadi.ccode import CodegenOptions, generate, render
 from lqrdob_casadi.ccode.vectors import read_vectors
@@ -86,6 +97,36 @@ def test_the_c_step_replays_its_golden_vectors_to_1e_12(delay, tmp_path):
     assert not any(f & ~SATURATED for f in flags)
     err = np.max(np.abs(got - u)) / np.max(np.abs(u))
     assert err <= 1e-12, err
+
+
+def test_make_check_replays_a_two_axis_folder_and_fails_on_a_wrong_u2(tmp_path):
+    """``make -C codegen check`` on the two-axis step: codegen/replay.c reads ``r1, r2, x1..x4, u1, u2``
+    and replays the golden vectors (the CasADi step's) through the C exactly; a copy whose u2 is 1e-6
+    off at one row fails, the worst error named at that row and input; one-axis vectors are refused."""
+    _need("gcc")
+    _need("make")
+    code = generate(design_of(0), tmp_path / "gen")
+    build = tmp_path / "build"
+    proc = run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={build}", "CC=gcc", "check", "TOL=1e-12"])
+    rows = len(read_vectors(code.vectors)[0])
+    assert f"replay: {rows} rows" in proc.stdout and "worst |u - u_ref|    0.000e+00" in proc.stdout, proc.stdout
+
+    lines = code.vectors.read_text().splitlines()
+    cells = lines[1000].split(",")  # data row 1000: lines[0] is the header
+    cells[-1] = repr(float(cells[-1]) + 1e-6)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([*lines[:1000], ",".join(cells), *lines[1001:]]) + "\n")
+    p = subprocess.run([str(build / "replay"), str(bad), "1e-12"], capture_output=True, text=True)
+    assert p.returncode == 1 and "replay: FAIL" in p.stdout, p.stdout + p.stderr
+    assert re.search(r"worst \|u - u_ref\|\s+1\.000e-06 at row 1000, u2\n", p.stdout), p.stdout
+    u_max = float(re.search(r"max \|u_ref\|\s+(\S+)", p.stdout).group(1))
+    rel = float(re.search(r"relative to max\|u\|\s+(\S+)", p.stdout).group(1))
+    assert rel == pytest.approx(1e-6 / u_max, rel=1e-3)
+
+    one_axis = tmp_path / "one.csv"
+    one_axis.write_text("r,x1,x2,x3,x4,u\n0,0,0,0,0,0\n")
+    p = subprocess.run([str(build / "replay"), str(one_axis)], capture_output=True, text=True)
+    assert p.returncode == 2 and "expected the header r1,...,r2,x1,...,x4,u1,...,u2" in p.stderr, p.stderr
 
 
 # ---- the strict flag set ------------------------------------------------------------------------------------
