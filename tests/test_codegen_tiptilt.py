@@ -235,6 +235,33 @@ def test_the_fault_latches_after_fault_after_rejections_and_rearm_is_bumpless(cc
     assert f in (0, SATURATED)
 
 
+def test_the_header_documents_the_two_input_rearm_as_the_code_does_it(cc0):
+    """The header states the two-input start (Gamma^+, not the one-axis Gamma'/Gamma'Gamma), and the C does
+    what it says, checked against the plant's own ZOH (scipy's matrix exponential of the coupled A, B):
+    d_hat = -Gamma^+ (Phi - I) x - u_applied, e_r = x, r_prev = 0, the last safe output u_applied limited to
+    u_max on each input (7 V asked of a 5 V limit)."""
+    import scipy.linalg as sla
+
+    d = design_of(0)
+    h = render(d).files["lqrdob.h"]
+    doc = h[h.index("/* Clears a latched fault") : h.index("int lqrdob_rearm(")]
+    assert "d_hat = -Gamma^+ (Phi - I) x - u_applied" in doc and "Gamma^+ = (Gamma' Gamma)^-1 Gamma'" in doc, doc
+    assert "/ Gamma'Gamma" not in doc and "u_applied[LQRDOB_NU]" in doc and "limited to u_max" in doc, doc
+    A, B = np.asarray(d.plant.A1, float), np.asarray(d.plant.B1, float)
+    Ts = float(re.search(r"#define LQRDOB_TS (\S+)", h).group(1))
+    E = sla.expm(np.block([[A, B], [np.zeros((NU, NX + NU))]]) * Ts)
+    Phi, Gamma = E[:NX, :NX], E[:NX, NX:]
+    x, ua = np.array([0.02, -0.1, 0.01, 0.05]), np.array([7.0, -0.2])
+    _warm(cc0)
+    assert cc0.rearm(x, ua) == 0
+    st = cc0.state()
+    d_doc = -np.linalg.solve(Gamma.T @ Gamma, Gamma.T @ (Phi - np.eye(NX)) @ x) - ua
+    np.testing.assert_allclose(st["d_hat"], d_doc, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(st["s"][:NX], x)
+    np.testing.assert_array_equal(st["s"][NX + NU :], [0.0, 0.0])
+    np.testing.assert_array_equal(st["u"], [5.0, -0.2])
+
+
 def test_a_non_finite_result_restarts_at_rest_with_the_safe_output_on_both(cc0):
     _warm(cc0)
     s = cc0.state()["s"]

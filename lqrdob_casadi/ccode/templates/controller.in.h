@@ -179,7 +179,26 @@ uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, co
 /* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */
 void {{ p }}_init({{ p }}_state *s);
 
-{% if rearm %}
+{% if rearm and nu > 1 %}
+/* Clears a latched fault bumplessly, from the measured state x and the outputs u_applied[{{ P }}_NU] the driver
+ * applies now (the last safe output becomes u_applied, each limited to u_max): the reference model starts at x
+ * (e_r = x, r_prev = 0: xr = x, it asks for no jump) and the observer at the disturbance that holds the plant
+ * at x under u_applied in the least-squares sense, d_hat = -Gamma^+ (Phi - I) x - u_applied with
+ * Gamma^+ = (Gamma' Gamma)^-1 Gamma' (the true d at rest; sigma = d_hat - L x){{ "; with a delay u_prev = u_applied" if delay }}.
+{% if params %}
+ * Gamma' Gamma (2 x 2) is formed from prm->Gamma and inverted here; a singular one (the inputs do not act
+ * independently) returns {{ P }}_REARM_BAD_INPUT.
+{% else %}
+ * Gamma^+ (Phi - I) and L are baked in.
+{% endif %}
+ * Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT (an x[i] beyond its {{ P }}_X_MAX_* or not finite, a
+ * u_applied[k] not finite{{ ", the parameters not valid" if params }}, or a start that is not finite) and leaves *s as it was. */
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+{% if params %}
+int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+{% endif %}
+{% elif rearm %}
 /* Clears a latched fault bumplessly, from the measured state x and the output u_applied the driver applies
  * now: the reference model starts at x (xr = x, it asks for no jump) and the observer at the disturbance
  * that holds the plant at x under u_applied (d_hat = -Gamma'(Phi - I) x / Gamma'Gamma - u_applied, the true d
