@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis, cstep, fit, loops, mirror_grid, pystep, robust, startup
+from . import analysis, cstep, fit, limit, loops, mirror_grid, pystep, robust, startup
 from .machine import machine_info
 from .report import targets
 from .stats import log
@@ -89,11 +89,12 @@ def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python 
         "analysis": lambda: analysis.run(d, smoke=smoke),
         "robust": lambda: robust.run(d, cfg, build / "robust", smoke=smoke),
         "mirror_grid": lambda: mirror_grid.run(smoke=smoke),
+        "limit": lambda: limit.run(smoke=smoke),
     }
     t0 = time.monotonic()
     for k, (key, stage) in enumerate(stages.items(), 1):
         res[key] = stage()
-        # A line a stage (an eighth each): a log or a pipe shows how far a several-minute run is.
+        # A line a stage: a log or a pipe shows how far a several-minute run is.
         log(f"{100 * k // len(stages)} % ({k} of {len(stages)} benchmarks, {key} done, {time.monotonic() - t0:.0f} s)")
-    res["targets"] = targets(res) + fit.targets(res) + mirror_grid.targets(res)
+    res["targets"] = targets(res) + fit.targets(res) + mirror_grid.targets(res) + limit.targets(res)
     return jsonable(res)

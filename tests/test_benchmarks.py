@@ -490,3 +490,16 @@ def test_every_grid_point_is_a_valid_config_of_the_documented_grid():
     for p in pts:  # a ConfigError here would count as a design failure in the benchmark
         cfg = mirror_config(mirror(p))
         assert cfg.loop.delay == p["delay"] and cfg.axis.nx == (3 if p["T"] else 2)
+
+
+# --- the jitter limit's solve (benchmarks/limit.py) -------------------------------------------------
+
+
+def test_smoke_limit(smoke):
+    lim = smoke["limit"]
+    for name in ("paper-jitter", "jitter-gyro"):
+        r = lim[name]
+        assert _positive(r["wall_s"]) and r["limit_s"] == 30.0
+        assert 0 < r["lower_bound"] <= r["achieved"] and r["basis"] > 0
+    keys = {t["key"] for t in smoke["targets"]}
+    assert {"limit_paper_jitter_s", "limit_jitter_gyro_s"} <= keys
