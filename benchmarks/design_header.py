@@ -54,10 +54,10 @@ def design_header(d: Design) -> str:
     opts = CodegenOptions()
     lines["D_INPUT_MAX"] = _real(opts.input_max) if np.isfinite(opts.input_max) else "REAL_MAX"
     # The per-state bounds on |x_i|: what the generated step of this design gets by default.
-    from lqrdob_casadi.ccode.context import _x_bounds
+    from lqrdob_casadi.ccode.plausible import x_bounds
     from lqrdob_casadi.ccode.target import as_target
 
-    for i, xm in enumerate(_x_bounds(as_target(d), opts)):
+    for i, xm in enumerate(x_bounds(as_target(d), opts)):
         lines[f"D_X_MAX{i}"] = _real(xm)
     lines["D_FAULT_AFTER"] = f"{opts.fault_samples(c.Ts)}u"
     # The generated step's leaky bucket and latch word (ccode.options).

@@ -307,11 +307,11 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
 
     opts = CodegenOptions(real="double")
     fault_after = opts.fault_samples(design_.controller.Ts)
-    # The default bound on each |x_i|: ten times the reference model's range (codegen/README.md).
-    from lqrdob_casadi.ccode.context import reference_range
+    # The default bound on each |x_i|: what the plant reaches (codegen/README.md), as the header has it.
+    from lqrdob_casadi.ccode.plausible import x_bounds
     from lqrdob_casadi.ccode.target import as_target
 
-    x_max = 10 * reference_range(as_target(design_))
+    x_max = np.array(x_bounds(as_target(design_), opts))
     code = generate(design_, tmp_path / "gen", options=opts, vectors=False)
     (tmp_path / "design.h").write_text(design_header(design_))
     (tmp_path / "shim.c").write_text(_CONTRACT_SHIM)

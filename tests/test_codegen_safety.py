@@ -423,23 +423,7 @@ def test_rearm_refuses_an_implausible_measurement_and_stays_latched():
 # ---- issue 21: the plausibility bound per state ----------------------------------------------------------
 
 
-def test_the_default_bound_on_each_state_is_ten_times_the_reference_models_range():
-    from lqrdob_casadi.model.sampling import zoh
-
-    d = design_of(U_MAX, 0)
-    # Independently: the reference model's step response to r = 1 (the scenario's largest |r|), its peak
-    # per state, is a lower bound of its range; the l1 bound for the paper model is within 10 % above it.
-    Pr, Gr = zoh(d.config.ref.Ar, np.asarray(d.config.ref.Br, float).reshape(-1, 1), TS)
-    xr, peak = np.zeros(2), np.zeros(2)
-    for _ in range(100_000):
-        xr = Pr @ xr + Gr[:, 0]
-        peak = np.maximum(peak, np.abs(xr))
-    h = render(d).files["lqrdob.h"]
-    got = [float(v) for v in re.findall(r"#define LQRDOB_X_MAX_\w+ ([\d.e+-]+)", h)]
-    assert len(got) == 2
-    for g, p_ in zip(got, peak):
-        assert 10 * p_ <= g <= 10 * 2.2 * p_, (got, peak)
-    assert got[0] == pytest.approx(2.726, rel=1e-3)  # the README's figure
+# The default bound itself (what the plant reaches, issue 32): tests/test_codegen_plausible.py.
 
 
 @pytest.mark.parametrize("real", ["double", "float"])
@@ -484,22 +468,28 @@ def test_a_clamp_outside_the_step_winds_the_observer_up_the_limit_inside_does_no
     # The README's old recipe for an unbounded build (clamp u after the step) against the right one (the
     # limit in the step, whose observer is fed the applied u). A 2.5 V disturbance for 2 s is beyond the
     # 2 V limit, so the loop saturates; then it drops to 0.5 V.
+    # Measured after the drop, where the wound-up d_hat acts: the largest deviation from the set point,
+    # and the deviation 1 s later. (Under the old plausibility bound, 4.77 rad/s, the wound-up loop
+    # was rejected and latched the fault, which then held it 0.0649 rad off: issue 32.)
     Phi, Gam = zoh(design_of(None, 0).axis.A1, design_of(None, 0).axis.B1, TS)
     results = {}
     for name, d, clamp in (("outside", design_of(None, 0), True), ("inside", design_of(U_MAX, 0), False)):
         c = controller(d)
-        x = np.zeros(2)
+        x, err = np.zeros(2), np.empty(25_000)
         for k in range(25_000):  # 5 s
             dist = 2.5 if k < 10_000 else 0.5
-            u, _ = c.step(x, 0.1)
+            u, flags = c.step(x, 0.1)
+            assert not flags & (REJECTED_INPUT | FAULT), (name, k, flags)  # every state here is reachable
             if k == 9_999:
                 d_hat_saturated = c.state()["d_hat"]
             applied = min(max(u, -U_MAX), U_MAX) if clamp else u
             x = Phi @ x + Gam[:, 0] * (applied + dist)
-        results[name] = (d_hat_saturated, abs(x[0] - 0.025))  # r = 0.1 holds the mirror at 0.025 rad
-    (dh_out, err_out), (dh_in, err_in) = results["outside"], results["inside"]
+            err[k] = abs(x[0] - 0.025)  # r = 0.1 holds the mirror at 0.025 rad
+        results[name] = (d_hat_saturated, err[10_000:].max(), err[15_000])
+    (dh_out, peak_out, err_out), (dh_in, peak_in, err_in) = results["outside"], results["inside"]
     print(f"d_hat at the end of saturation: outside {dh_out:.4g} V, inside {dh_in:.4g} V (true 2.5)")
-    print(f"position error 3 s after: outside {err_out:.3g} rad, inside {err_in:.3g} rad")
+    print(f"after the drop: largest error outside {peak_out:.3g} rad, inside {peak_in:.3g} rad")
+    print(f"position error 1 s after the drop: outside {err_out:.3g} rad, inside {err_in:.3g} rad")
     assert abs(dh_in - 2.5) < 0.05  # fed the applied u, the observer sees the true disturbance
     assert abs(dh_out - 2.5) > 10 * abs(dh_in - 2.5) and abs(dh_out - 2.5) > 0.5
-    assert err_in < 1e-4 and err_out > 10 * err_in
+    assert peak_out > 3 * peak_in and err_out > 5 * err_in

@@ -13,12 +13,12 @@ import re
 import casadi as ca
 import numpy as np
 
-from .._digits import significant
 from ..errors import CodegenError, ConfigError
 from ..modes import Real
 from .bound import magnitude_bound
 from .core import CoreSource, c_literal
-from .options import ARMED_WORD, FAULT_DOWN, FAULT_UP, TARGETS, X_MAX_FACTOR, CodegenOptions
+from .options import ARMED_WORD, FAULT_DOWN, FAULT_UP, TARGETS, CodegenOptions
+from .plausible import x_bounds
 from .target import Target, u_limit
 
 __all__ = ["context", "casadi_int_type", "state_units"]
@@ -82,43 +82,6 @@ def _state_layout(target: Target, u_unit, r_unit):
     return rows
 
 
-def reference_range(target: Target) -> np.ndarray:
-    """The largest ``|xr_i|`` a reference within ``+-max(1, max |r|)`` of the config's scenario can produce.
-
-    The l1 norm of the sampled reference model's impulse response, ``sum_k |Phi_r^k Gamma_r|``, times
-    that bound on ``r``: a bound for every reference signal, not one trajectory. Summed in blocks that
-    double in length until the last block adds less than 1e-12 of the sum.
-    """
-    from ..model.sampling import zoh
-    from .vectors import scenario_of
-
-    ref, Ts = target.config.ref, float(target.controller.Ts)
-    Ar = np.asarray(ref.Ar, float)
-    Phi_r, Gam_r = zoh(Ar, np.asarray(ref.Br, float).reshape(Ar.shape[0], -1), Ts)  # a column per input
-    sc = scenario_of(target)
-    t = np.arange(0.0, sc.duration + Ts / 2, Ts)
-    r_max = max(1.0, float(np.max(np.abs(sc.r(t)))))
-    block, power = Gam_r.copy(), Phi_r.copy()
-    total = np.abs(block).sum(axis=1)
-    for _ in range(40):  # 2**40 samples: far past any Hurwitz model's settling at any Ts
-        block = np.hstack([block, power @ block])
-        power = power @ power
-        tail = np.abs(block[:, block.shape[1] // 2 :]).sum(axis=1)
-        total = total + tail
-        if np.all(tail <= 1e-12 * total):
-            break
-    return total * r_max
-
-
-def _config_x_max(config):
-    """``[loop] x_max`` of the config: a tip-tilt config's ``[loop]`` is read per axis, so both axes' side by side."""
-    axes = getattr(config, "axes", None)
-    if axes is None:
-        return config.loop.x_max
-    given = [a.loop.x_max for a in axes]
-    return None if any(g is None for g in given) else [v for g in given for v in g]
-
-
 def _r_unit(axis, x_units, nu: int):
     """The unit of ``r`` (that of ``C1 x``) when each row of ``C1`` picks one state of the same unit."""
     C1 = np.asarray(axis.C1, float)
@@ -127,20 +90,6 @@ def _r_unit(axis, x_units, nu: int):
     picked = [int(np.flatnonzero(row)[0]) for row in C1 if np.count_nonzero(row) == 1 and row.max() == 1.0]
     units = {x_units[j] for j in picked}
     return units.pop() if len(picked) == C1.shape[0] and len(units) == 1 else None
-
-
-def _x_bounds(target: Target, options: CodegenOptions) -> list[float]:
-    """The plausibility bound on each ``|x_i|``: the option, the config's ``[loop] x_max``, or the default."""
-    nx = int(target.controller.nx)
-    given = options.x_max if options.x_max is not None else _config_x_max(target.config)
-    if given is not None:
-        if len(given) != nx:
-            raise ConfigError(f"x_max must have {nx} entries, one per state; got {len(given)}")
-        xs = [float(v) for v in given]
-    else:
-        # Rounded like every number the controller runs with, so the bound is the same on every machine.
-        xs = [float(significant(X_MAX_FACTOR * float(v))) for v in reference_range(target)]
-    return [min(v, float(options.input_max)) for v in xs]
 
 
 def _recovery_bound(step: ca.Function, params, input_max: float, real: str, x_max=None) -> None:
@@ -206,7 +155,7 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
     if nu > 2 and options.params:
         raise CodegenError(f"--params with {nu} inputs: the bumpless re-arm is written for at most 2 inputs")
     r_unit = _r_unit(axis, x_units, nu)
-    x_max = _x_bounds(target, options)
+    x_max = x_bounds(target, options)
     _recovery_bound(step, values, float(options.input_max), real, x_max)
 
     def lit(v: float) -> str:

@@ -73,12 +73,12 @@ FAULT_UP = 8
 FAULT_DOWN = 1
 # fault_after * FAULT_UP must fit a uint32_t with room for one more FAULT_UP.
 FAULT_AFTER_MAX = (2**32 - 1) // FAULT_UP - 1
-# The default plausibility bound on |x_i| ([loop] x_max absent): this factor times the reference
-# model's range, the largest |xr_i| any reference within +-max(1, max |r| of the scenario) can drive
-# it to (the l1 norm of its sampled impulse response times that bound on r). The plant follows the
-# reference model, so a reading ten times beyond anything the reference asks for is a sensor fault
-# (issue 21: the old 1e6 rad was six orders above a mirror's range, and a sensor stuck at 1e6 drove
-# u to 3.2e11 V on an unbounded build). The paper's axis: 2.73 rad and 4.77 rad/s.
+# The default position range ([loop] position_max absent), from which ccode/plausible.py computes
+# the default plausibility bound on each |x_i| (what the plant reaches from rest within it under
+# |u| <= u_max): this factor times the reference model's range of C1 xr, the largest |C1 xr| any
+# reference within +-max(1, max |r| of the scenario) can drive it to (the l1 norm of its sampled
+# impulse response times that bound on r). The paper's axis: 2.73 rad. Without an actuator limit it
+# is also the bound itself on each state (raised to the free plant's release from the position range).
 X_MAX_FACTOR = 10.0
 # The value of <prefix>_state.armed while the controller runs; any other value (a zeroed or
 # never-initialised state, an accidental write) is a latched fault. Neither 0 nor all ones.
@@ -114,8 +114,8 @@ class CodegenOptions:
         ``[-u_max, u_max]`` of a design with a limit.
     x_max : tuple of float or None
         Plausibility bound on each ``|x_i|`` (state units; ``inf``: none); None: the config's
-        ``[loop] x_max``, else :data:`X_MAX_FACTOR` times the reference model's range. Each is
-        also capped by ``input_max``, which alone bounds ``r``.
+        ``[loop] x_max``, else what the plant reaches (:func:`lqrdob_casadi.ccode.plausible.x_bounds`).
+        Each is also capped by ``input_max``, which alone bounds ``r``.
     """
 
     prefix: str = "lqrdob"

@@ -199,7 +199,17 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
         if not isinstance(x_max, list) or len(x_max) != ax.nx:
             raise ConfigError(f"[loop] x_max must be a list of {ax.nx} positive numbers (state units); got {x_max!r}")
         x_max = tuple(v.number(f"[loop] x_max[{i}]", e, positive=True) for i, e in enumerate(x_max))
-    return LoopConfig(Ts, u_max, int(delay), x_max)
+    position_max = sec.get("position_max")
+    if position_max is not None:
+        position_max = v.number(
+            "[loop] position_max", position_max, positive=True, expected="a positive finite number (units of C1 x)"
+        )
+        if x_max is not None:
+            raise ConfigError(
+                "[loop] position_max and [loop] x_max both given: x_max is every state's bound, position_max the "
+                "range the bounds are computed from; expected one of them; got both"
+            )
+    return LoopConfig(Ts, u_max, int(delay), x_max, position_max)
 
 
 def _lqr(sec: dict, nx: int) -> LqrConfig:

@@ -63,8 +63,17 @@ SCHEMA: tuple[Key, ...] = (
         "x_max",
         "vector nx",
         "state units",
+        "plant reach",
+        "plausibility bound on |x_i| in the generated C: a reading beyond it is rejected; default: what the plant "
+        "reaches from rest within position_max under |u| <= u_max (codegen/README.md)",
+    ),
+    Key(
+        "loop",
+        "position_max",
+        "number",
+        "units of C1 x",
         "10 x reference range",
-        "plausibility bound on |x_i| in the generated C: a reading beyond it is rejected (codegen/README.md)",
+        "range of the position (the mirror's stops): the C's default x_max is what the plant reaches from it",
     ),
     Key("lqr", "method", "string", "-", '"sampled"', "sampled (ZOH LMI), continuous, or given (K)"),
     Key("lqr", "Q", "matrix nx x nx", "1/state^2", "required", "state weight, symmetric >= 0"),

@@ -27,6 +27,9 @@ class LoopConfig:
     u_max: float = math.inf
     delay: int = 0
     x_max: tuple[float, ...] | None = None  # plausibility bound of the generated C, per state; None: the default
+    # The range of the position |C1 x| (the mirror's stops) the generated C's bounds are computed from
+    # (ccode/plausible.py); None: X_MAX_FACTOR times the reference model's range.
+    position_max: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
