@@ -71,6 +71,7 @@ def test_publish_validates_writes_the_idle_set_and_switches(real):
     lib.lqrdob_params_bank_init(ctypes.byref(bank))
     assert bank.active == 0 and list(bank.set[0]) == list(bank.set[1]) == list(default)
     cand = default * 1.25
+    cand[-1] = default[-1] * 0.8  # u_max: publish refuses one above the design's LQRDOB_U_MAX_HARD
     assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*cand))) == 0
     assert bank.active == 1
     np.testing.assert_array_equal(
@@ -115,11 +116,91 @@ def test_step_bank_runs_the_published_set_and_a_lowered_u_max_limits_the_held_ou
     # saturated sample advanced it, so start both from init).
     lib.lqrdob_init(ctypes.byref(s))
     other = p * 1.1
+    other[-1] = p[-1]  # u_max stays within the design's hard limit
     assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*other))) == 0
     x1 = (rt * 2)(0.01, 0.02)
     lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), x1, rt(0.2), ctypes.byref(u))
     want = float(controller_step(d.controller, parametric=True)([0.01, 0.02], 0.2, np.zeros(4), other)[0])
     assert u.value == pytest.approx(want, rel=1e-5 if real == "float" else 1e-13)
+
+
+def _bank_at(lib, params, B, state, rt, p):
+    """A bank initialised to the default set, ``p`` published (must be accepted), and a state at rest."""
+    bank, s = B(), state()
+    lib.lqrdob_params_bank_init(ctypes.byref(bank))
+    assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*p))) == 0
+    lib.lqrdob_init(ctypes.byref(s))
+    return bank, s
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize(
+    "what, value, code",
+    [
+        ("u_max", math.inf, -3),  # LQRDOB_PARAMS_U_MAX_ABOVE_HARD: the -121 V of issue 32
+        ("u_max", 2.5, -3),  # above the design's 2 V
+        ("u_max", math.nan, -2),  # LQRDOB_PARAMS_BAD_U_MAX
+        ("u_max", -1.0, -2),
+        ("K", math.inf, -1),  # LQRDOB_PARAMS_NOT_FINITE
+        ("K", math.nan, -1),
+        ("L", -math.inf, -1),
+    ],
+)
+def test_a_refused_publish_returns_its_code_and_the_active_set_stays_in_force(real, what, value, code):
+    # The active set is a retuned one (K 10 % larger, u_max 1.5 V); each bad candidate must be refused
+    # with its documented code, and the next sample must be the one the active set gives: the CasADi step
+    # with the active numbers, from rest, limited to the active 1.5 V.
+    from lqrdob_casadi.symbolic import parameter_layout
+
+    lib, np_, rt, d = _lib(real)
+    params, B, state = _types(np_, rt)
+    lib.lqrdob_step_bank.restype = ctypes.c_uint32
+    h = render(d, CodegenOptions(real=real, params=True)).files["lqrdob.h"]
+    assert re.search(r"#define LQRDOB_U_MAX_HARD 2\.0f? ", h)  # the design's [loop] u_max, compile-time
+    assert "#define LQRDOB_PARAMS_U_MAX_ABOVE_HARD (-3)" in h
+    p = controller_parameters(d.controller)
+    offsets, k = {}, 0
+    for name, (rows, cols) in parameter_layout(d.controller.nx):
+        offsets[name], k = k, k + rows * cols
+    active = p.copy()
+    active[offsets["K"] : offsets["K"] + 2] *= 1.1
+    active[-1] = 1.5
+    bad = active.copy()
+    bad[offsets[what]] = value
+    for x0, r in (([0.3, 0.0], 1.0), ([0.001, 0.002], 0.01)):  # saturated, and within the limit
+        bank, s = _bank_at(lib, params, B, state, rt, active)
+        before = (bank.active, list(bank.set[0]), list(bank.set[1]))
+        assert lib.lqrdob_params_publish(ctypes.byref(bank), ctypes.byref(params(*bad))) == code
+        assert (bank.active, list(bank.set[0]), list(bank.set[1])) == before  # nothing written, no switch
+        u = rt()
+        flags = lib.lqrdob_step_bank(ctypes.byref(s), ctypes.byref(bank), (rt * 2)(*x0), rt(r), ctypes.byref(u))
+        raw = float(controller_step(d.controller, parametric=True)(x0, r, np.zeros(4), active)[3])
+        want = min(max(raw, -1.5), 1.5)
+        assert flags == (SATURATED if abs(raw) > 1.5 else 0)
+        assert u.value == pytest.approx(want, rel=1e-5 if real == "float" else 1e-13), (x0, raw)
+        # params_set, the same check: refused, the destination untouched.
+        dst = params(*active)
+        assert lib.lqrdob_params_set(ctypes.byref(dst), ctypes.byref(params(*bad))) == code
+        assert list(dst) == list(params(*active))
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_step_params_rejects_a_u_max_above_the_hard_limit_that_bypassed_the_checks(real):
+    # A struct written directly (not through params_set or publish): the step refuses it as it refuses NaN.
+    from codegen_support import REJECTED_PARAMS
+
+    lib, np_, rt, d = _lib(real)
+    params, _, state = _types(np_, rt)
+    lib.lqrdob_step_params.restype = ctypes.c_uint32
+    p = controller_parameters(d.controller).copy()
+    s, u = state(), rt()
+    lib.lqrdob_init(ctypes.byref(s))
+    for u_max in (math.inf, 2.5):
+        p[-1] = u_max
+        flags = lib.lqrdob_step_params(
+            ctypes.byref(s), ctypes.byref(params(*p)), (rt * 2)(0.3, 0.0), rt(1.0), ctypes.byref(u)
+        )
+        assert flags == REJECTED_PARAMS and u.value == 0.0  # held: the output after init
 
 
 def _harness(tmp_path, real, cc):

@@ -107,6 +107,29 @@ def test_params_with_a_bad_u_max_are_refused_by_the_setter_and_the_step(bad):
     assert (u, flags) == (0.0, REJECTED_PARAMS)
 
 
+def test_without_a_design_limit_the_hard_limit_is_real_max_and_inf_is_still_refused():
+    # Issue 32: params_set accepted u_max = +Inf. Without [loop] u_max the hard limit is DBL_MAX: the
+    # default set (u_max = DBL_MAX) passes and runs unlimited (the CasADi step's u from rest), any
+    # finite limit up to it is accepted, +Inf is refused by the setter and by the step.
+    d = design_of(None, 0)
+    h = render(d, CodegenOptions(params=True)).files["lqrdob.h"]
+    assert "#define LQRDOB_U_MAX_HARD LQRDOB_REAL_MAX " in h
+    c = controller(d, params=True)
+    p = controller_parameters(d.controller).copy()
+    dbl_max = float(np.finfo(float).max)
+    x, r = np.array([0.3, 0.0]), 1.0
+    for u_max in (dbl_max, 1e300, 0.5):
+        p[-1] = u_max
+        assert c.set_params(p) == 0, u_max
+    p[-1] = dbl_max
+    u, flags = c.step(x, r, p=p)
+    assert flags == 0 and u == pytest.approx(from_rest(d, x, r), rel=1e-15)
+    p[-1] = math.inf
+    assert c.set_params(p) == -3  # LQRDOB_PARAMS_U_MAX_ABOVE_HARD
+    c.reset()
+    assert c.step(x, r, p=p) == (0.0, REJECTED_PARAMS)
+
+
 def test_params_with_a_nonfinite_gain_are_refused_by_the_setter():
     d = design_of(U_MAX, 0)
     c = controller(d, params=True)

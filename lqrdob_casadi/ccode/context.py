@@ -99,8 +99,8 @@ def _recovery_bound(step: ca.Function, params, input_max: float, real: str, x_ma
     from rest (``s = 0``) with every ``x_i`` and ``r`` within ``input_max`` (and the default
     parameters, with ``--params``): every number the code computes stays below that bound. A
     parameter that is not finite is ``u_max`` of a design without a limit (``REAL_MAX`` in C, the
-    only number ``<prefix>_params_set`` lets be infinite): it is only compared with and selected
-    against ``u_raw``, and never selected for a finite ``u_raw``, so it counts as 0.
+    largest a parameter set may carry there, ``<PREFIX>_U_MAX_HARD``): it is only compared with and
+    selected against ``u_raw``, and never selected for a finite ``u_raw``, so it counts as 0.
     """
     xb = np.full(1, input_max) if x_max is None else np.asarray(x_max, float)
     if math.isinf(input_max) or not np.all(np.isfinite(xb)):

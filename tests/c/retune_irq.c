@@ -75,6 +75,7 @@ int main(void)
     for (i = 0; i < sizeof set_b / sizeof *v; ++i) {
         v[i] = v[i] * (lqrdob_real)1.25; /* every number differs: a mixed set changes the result */
     }
+    set_b.u_max = set_a.u_max * (lqrdob_real)0.8; /* publish refuses a limit above LQRDOB_U_MAX_HARD */
     direct = set_a;
     lqrdob_params_bank_init(&bank);
     lqrdob_init(&s0);

@@ -63,7 +63,8 @@ static void on_alarm(int sig)
     n_steps++;
 }
 
-/* Every number of the default set times 1.25: a tear that mixes the sets changes the result. */
+/* Every number of the default set times 1.25, u_max times 0.8 (publish refuses a limit above the design's
+   LQRDOB_U_MAX_HARD): every number differs, so a tear that mixes the sets changes the result. */
 static void scaled(lqrdob_params *p)
 {
     lqrdob_real *v = (lqrdob_real *)(void *)p;
@@ -72,6 +73,7 @@ static void scaled(lqrdob_params *p)
     for (i = 0; i < sizeof *p / sizeof *v; ++i) {
         v[i] = v[i] * (lqrdob_real)1.25;
     }
+    p->u_max = lqrdob_params_default.u_max * (lqrdob_real)0.8;
 }
 
 int main(int argc, char **argv)

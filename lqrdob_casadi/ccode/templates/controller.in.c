@@ -148,7 +148,8 @@ int {{ p }}_faulted(const {{ p }}_state *s)
 }
 {% if params %}
 
-/* 0 if every number is finite and u_max is a usable limit, else the {{ P }}_PARAMS_* error. */
+/* 0 if every number is finite and u_max is a usable limit within the design's hard limit, else the
+   {{ P }}_PARAMS_* error. Every comparison is false for NaN, so a NaN is refused wherever it is. */
 static int {{ p }}_params_check(const {{ p }}_params *src)
 {
     int ok = 1;
@@ -169,6 +170,8 @@ static int {{ p }}_params_check(const {{ p }}_params *src)
         status = {{ P }}_PARAMS_NOT_FINITE;
     } else if (!((src->u_max > ({{ p }}_real)0) && (src->u_max >= {{ safe_abs }}))) { /* NaN fails this too */
         status = {{ P }}_PARAMS_BAD_U_MAX;
+    } else if (!(src->u_max <= {{ P }}_U_MAX_HARD)) { /* +Inf too: a limit the driver cannot take is no limit */
+        status = {{ P }}_PARAMS_U_MAX_ABOVE_HARD;
     } else {
         status = {{ P }}_PARAMS_OK;
     }
@@ -377,7 +380,8 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_a
 {% endfor %}
         flags = {{ P }}_FLAG_FAULT;
 {% if params %}
-    } else if (!((prm->u_max > ({{ p }}_real)0) && (prm->u_max >= {{ safe_abs }}))) { /* NaN, 0, negative: the limit would act wrongly */
+    } else if (!((prm->u_max > ({{ p }}_real)0) && (prm->u_max >= {{ safe_abs }}) && (prm->u_max <= {{ P }}_U_MAX_HARD))) {
+        /* NaN, 0, negative, +Inf or above the hard limit: the limit would act wrongly */
         flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS, {{ P }}_REAL_MAX);
 {% endif %}
     } else {

@@ -26,7 +26,7 @@
  * What {{ p }}_step does, in this order:
  *   0. While the fault is latched (below), *u = {{ P }}_SAFE_OUTPUT and {{ P }}_FLAG_FAULT is returned; nothing else.
 {% if params %}
- *      With {{ p }}_step_params, a u_max that is not > 0 (NaN, 0, negative) rejects the sample as in 1,
+ *      With {{ p }}_step_params, a u_max that is not > 0 (NaN, 0, negative) or above {{ P }}_U_MAX_HARD rejects the sample as in 1,
  *      with {{ P }}_FLAG_REJECTED_PARAMS; {{ p }}_params_set refuses such parameters up front.
 {% endif %}
  *   1. If any x[i] or r is NaN, +-Inf or beyond its plausibility bound ({{ P }}_X_MAX_*, {{ P }}_INPUT_MAX for r), the
@@ -100,7 +100,7 @@ typedef {{ real }} {{ p }}_real;
 #define {{ P }}_FLAG_SATURATED 1u /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
 #define {{ P }}_FLAG_REJECTED_INPUT 2u /* NaN/Inf/implausible x or r: output held, state not advanced */
 #define {{ P }}_FLAG_REJECTED_RESULT 4u /* the step overflowed: state restarted at rest, *u = 0 */
-#define {{ P }}_FLAG_REJECTED_PARAMS 8u /* {{ p }}_step_params: u_max not > 0: output held, state not advanced */
+#define {{ P }}_FLAG_REJECTED_PARAMS 8u /* {{ p }}_step_params: u_max not > 0 or above the hard limit: output held, state not advanced */
 #define {{ P }}_FLAG_FAULT 16u /* latched (bucket full): *u = {{ P }}_SAFE_OUTPUT until {{ p }}_rearm or {{ p }}_init */
 #define {{ P }}_REARM_OK 0 /* {{ p }}_rearm: running again */
 #define {{ P }}_REARM_BAD_INPUT (-1) /* {{ p }}_rearm: an x[i] beyond {{ P }}_X_MAX_*, u_applied or parameters not finite; still latched */
@@ -125,6 +125,12 @@ typedef struct {
 #define {{ P }}_PARAMS_OK 0 /* {{ p }}_params_set: accepted */
 #define {{ P }}_PARAMS_NOT_FINITE (-1) /* {{ p }}_params_set: a number is NaN or Inf (u_max aside) */
 #define {{ P }}_PARAMS_BAD_U_MAX (-2) /* {{ p }}_params_set: u_max is not > 0 or below |{{ P }}_SAFE_OUTPUT| */
+#define {{ P }}_PARAMS_U_MAX_ABOVE_HARD (-3) /* {{ p }}_params_set: u_max above {{ P }}_U_MAX_HARD (+Inf included) */
+{% if u_max is none %}
+#define {{ P }}_U_MAX_HARD {{ P }}_REAL_MAX /* no [loop] u_max: the largest u_max a parameter set may carry */
+{% else %}
+#define {{ P }}_U_MAX_HARD {{ u_max }} /* the design's [loop] u_max: a parameter set may lower the limit, never raise it, {{ unit(u_unit, "units of u") }} */
+{% endif %}
 
 /* The controller's numbers (lqrdob_casadi.symbolic.parameter_layout), to retune without recompiling. */
 typedef struct {
@@ -140,10 +146,11 @@ typedef struct {
 /* The designed values; {{ p }}_step uses them. */
 extern const {{ p }}_params {{ p }}_params_default;
 
-/* Copies *src into *dst if every number is finite and u_max > 0 and >= |{{ P }}_SAFE_OUTPUT| (u_max may be
- * {{ P }}_REAL_MAX or +Inf: no limit); otherwise leaves *dst as it was. Returns {{ P }}_PARAMS_OK or the
- * {{ P }}_PARAMS_* error. NOT safe while a step reads *dst from an interrupt: the step can see half the
- * copy. To retune a running loop use a {{ p }}_params_bank. */
+/* Copies *src into *dst if every number is finite (u_max included), u_max > 0, u_max >= |{{ P }}_SAFE_OUTPUT| and
+ * u_max <= {{ P }}_U_MAX_HARD; otherwise leaves *dst as it was. Returns {{ P }}_PARAMS_OK or the
+ * {{ P }}_PARAMS_* error: _NOT_FINITE (a gain), _BAD_U_MAX (NaN, <= 0, below the safe output), _U_MAX_ABOVE_HARD.
+ * NOT safe while a step reads *dst from an interrupt: the step can see half the copy. To retune a running
+ * loop use a {{ p }}_params_bank. */
 int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
 
 /* {{ p }}_step with the numbers in *prm (set through {{ p }}_params_set; not written during the call). */
@@ -172,7 +179,9 @@ typedef struct {
 } {{ p }}_params_bank;
 
 void {{ p }}_params_bank_init({{ p }}_params_bank *bank);
-int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src); /* {{ P }}_PARAMS_OK or error; on error nothing changes */
+/* Validates *src as {{ p }}_params_set does: {{ P }}_PARAMS_OK, or the {{ P }}_PARAMS_* error and nothing changes (the
+ * active set stays in force). */
+int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src);
 uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }});
 {% endif %}
 

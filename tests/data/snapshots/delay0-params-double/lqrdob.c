@@ -222,7 +222,8 @@ int lqrdob_faulted(const lqrdob_state *s)
     return (s->armed == LQRDOB_ARMED) ? 0 : 1;
 }
 
-/* 0 if every number is finite and u_max is a usable limit, else the LQRDOB_PARAMS_* error. */
+/* 0 if every number is finite and u_max is a usable limit within the design's hard limit, else the
+   LQRDOB_PARAMS_* error. Every comparison is false for NaN, so a NaN is refused wherever it is. */
 static int lqrdob_params_check(const lqrdob_params *src)
 {
     int ok = 1;
@@ -257,6 +258,8 @@ static int lqrdob_params_check(const lqrdob_params *src)
         status = LQRDOB_PARAMS_NOT_FINITE;
     } else if (!((src->u_max > (lqrdob_real)0) && (src->u_max >= 0.0))) { /* NaN fails this too */
         status = LQRDOB_PARAMS_BAD_U_MAX;
+    } else if (!(src->u_max <= LQRDOB_U_MAX_HARD)) { /* +Inf too: a limit the driver cannot take is no limit */
+        status = LQRDOB_PARAMS_U_MAX_ABOVE_HARD;
     } else {
         status = LQRDOB_PARAMS_OK;
     }
@@ -412,7 +415,8 @@ uint32_t lqrdob_step_params(lqrdob_state *s, const lqrdob_params *prm, const lqr
         s->u = LQRDOB_SAFE_OUTPUT;
         *u = LQRDOB_SAFE_OUTPUT;
         flags = LQRDOB_FLAG_FAULT;
-    } else if (!((prm->u_max > (lqrdob_real)0) && (prm->u_max >= 0.0))) { /* NaN, 0, negative: the limit would act wrongly */
+    } else if (!((prm->u_max > (lqrdob_real)0) && (prm->u_max >= 0.0) && (prm->u_max <= LQRDOB_U_MAX_HARD))) {
+        /* NaN, 0, negative, +Inf or above the hard limit: the limit would act wrongly */
         flags = lqrdob_reject(s, u, LQRDOB_FLAG_REJECTED_PARAMS, LQRDOB_REAL_MAX);
     } else {
         /* Each input on its own (a sum could overflow where every input is plausible). */

@@ -85,7 +85,7 @@ typedef float lqrdob_real;
 #define LQRDOB_FLAG_SATURATED 1u /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
 #define LQRDOB_FLAG_REJECTED_INPUT 2u /* NaN/Inf/implausible x or r: output held, state not advanced */
 #define LQRDOB_FLAG_REJECTED_RESULT 4u /* the step overflowed: state restarted at rest, *u = 0 */
-#define LQRDOB_FLAG_REJECTED_PARAMS 8u /* lqrdob_step_params: u_max not > 0: output held, state not advanced */
+#define LQRDOB_FLAG_REJECTED_PARAMS 8u /* lqrdob_step_params: u_max not > 0 or above the hard limit: output held, state not advanced */
 #define LQRDOB_FLAG_FAULT 16u /* latched (bucket full): *u = LQRDOB_SAFE_OUTPUT until lqrdob_rearm or lqrdob_init */
 #define LQRDOB_REARM_OK 0 /* lqrdob_rearm: running again */
 #define LQRDOB_REARM_BAD_INPUT (-1) /* lqrdob_rearm: an x[i] beyond LQRDOB_X_MAX_*, u_applied or parameters not finite; still latched */

@@ -19,7 +19,7 @@
  *
  * What lqrdob_step does, in this order:
  *   0. While the fault is latched (below), *u = LQRDOB_SAFE_OUTPUT and LQRDOB_FLAG_FAULT is returned; nothing else.
- *      With lqrdob_step_params, a u_max that is not > 0 (NaN, 0, negative) rejects the sample as in 1,
+ *      With lqrdob_step_params, a u_max that is not > 0 (NaN, 0, negative) or above LQRDOB_U_MAX_HARD rejects the sample as in 1,
  *      with LQRDOB_FLAG_REJECTED_PARAMS; lqrdob_params_set refuses such parameters up front.
  *   1. If any x[i] or r is NaN, +-Inf or beyond its plausibility bound (LQRDOB_X_MAX_*, LQRDOB_INPUT_MAX for r), the
  *      sample is rejected: *u is the last safe output (0 before the first accepted sample), limited to the
@@ -87,7 +87,7 @@ typedef float lqrdob_real;
 #define LQRDOB_FLAG_SATURATED 1u /* |u_raw| > u_max: *u is the limit +-u_max (apply it) */
 #define LQRDOB_FLAG_REJECTED_INPUT 2u /* NaN/Inf/implausible x or r: output held, state not advanced */
 #define LQRDOB_FLAG_REJECTED_RESULT 4u /* the step overflowed: state restarted at rest, *u = 0 */
-#define LQRDOB_FLAG_REJECTED_PARAMS 8u /* lqrdob_step_params: u_max not > 0: output held, state not advanced */
+#define LQRDOB_FLAG_REJECTED_PARAMS 8u /* lqrdob_step_params: u_max not > 0 or above the hard limit: output held, state not advanced */
 #define LQRDOB_FLAG_FAULT 16u /* latched (bucket full): *u = LQRDOB_SAFE_OUTPUT until lqrdob_rearm or lqrdob_init */
 #define LQRDOB_REARM_OK 0 /* lqrdob_rearm: running again */
 #define LQRDOB_REARM_BAD_INPUT (-1) /* lqrdob_rearm: an x[i] beyond LQRDOB_X_MAX_*, u_applied or parameters not finite; still latched */
@@ -110,6 +110,8 @@ typedef struct {
 #define LQRDOB_PARAMS_OK 0 /* lqrdob_params_set: accepted */
 #define LQRDOB_PARAMS_NOT_FINITE (-1) /* lqrdob_params_set: a number is NaN or Inf (u_max aside) */
 #define LQRDOB_PARAMS_BAD_U_MAX (-2) /* lqrdob_params_set: u_max is not > 0 or below |LQRDOB_SAFE_OUTPUT| */
+#define LQRDOB_PARAMS_U_MAX_ABOVE_HARD (-3) /* lqrdob_params_set: u_max above LQRDOB_U_MAX_HARD (+Inf included) */
+#define LQRDOB_U_MAX_HARD 2.0f /* the design's [loop] u_max: a parameter set may lower the limit, never raise it, V */
 
 /* The controller's numbers (lqrdob_casadi.symbolic.parameter_layout), to retune without recompiling. */
 typedef struct {
@@ -128,10 +130,11 @@ typedef struct {
 /* The designed values; lqrdob_step uses them. */
 extern const lqrdob_params lqrdob_params_default;
 
-/* Copies *src into *dst if every number is finite and u_max > 0 and >= |LQRDOB_SAFE_OUTPUT| (u_max may be
- * LQRDOB_REAL_MAX or +Inf: no limit); otherwise leaves *dst as it was. Returns LQRDOB_PARAMS_OK or the
- * LQRDOB_PARAMS_* error. NOT safe while a step reads *dst from an interrupt: the step can see half the
- * copy. To retune a running loop use a lqrdob_params_bank. */
+/* Copies *src into *dst if every number is finite (u_max included), u_max > 0, u_max >= |LQRDOB_SAFE_OUTPUT| and
+ * u_max <= LQRDOB_U_MAX_HARD; otherwise leaves *dst as it was. Returns LQRDOB_PARAMS_OK or the
+ * LQRDOB_PARAMS_* error: _NOT_FINITE (a gain), _BAD_U_MAX (NaN, <= 0, below the safe output), _U_MAX_ABOVE_HARD.
+ * NOT safe while a step reads *dst from an interrupt: the step can see half the copy. To retune a running
+ * loop use a lqrdob_params_bank. */
 int lqrdob_params_set(lqrdob_params *dst, const lqrdob_params *src);
 
 /* lqrdob_step with the numbers in *prm (set through lqrdob_params_set; not written during the call). */
@@ -160,7 +163,9 @@ typedef struct {
 } lqrdob_params_bank;
 
 void lqrdob_params_bank_init(lqrdob_params_bank *bank);
-int lqrdob_params_publish(lqrdob_params_bank *bank, const lqrdob_params *src); /* LQRDOB_PARAMS_OK or error; on error nothing changes */
+/* Validates *src as lqrdob_params_set does: LQRDOB_PARAMS_OK, or the LQRDOB_PARAMS_* error and nothing changes (the
+ * active set stays in force). */
+int lqrdob_params_publish(lqrdob_params_bank *bank, const lqrdob_params *src);
 uint32_t lqrdob_step_bank(lqrdob_state *s, const lqrdob_params_bank *bank, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u);
 
 /* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */
