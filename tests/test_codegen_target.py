@@ -83,3 +83,56 @@ def test_a_build_without_the_fpu_the_real_type_needs_stops_with_an_error(tmp_pat
     _, _, cmd = _objects(tmp_path, target, extra=wrong)
     proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
     assert proc.returncode != 0 and f"generated for {target}" in proc.stderr, proc.stderr[-2000:]
+
+
+# ---- issue 32, item 7: a double build is refused on Arm without double hardware, whatever --target said -------
+
+M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]  # single precision only
+M7 = ["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"]  # double precision
+
+
+def _host_build(tmp_path, real):
+    gen = tmp_path / f"host-{real}"
+    generate(design_of(U_MAX, 0), gen, options=CodegenOptions(real=real), vectors=False)  # --target host
+    return gen
+
+
+@pytest.mark.parametrize(
+    "real, defines, refused",
+    [
+        # ACLE's __ARM_FP for each FPU (what arm-none-eabi-gcc predefines): fpv4-sp-d16 0x6, fpv5-d16 0xE,
+        # none (-mfloat-abi=soft) not defined. Defined here by hand, on the host compiler, to run the guard
+        # without the Arm toolchain; the test below runs the real cross-compiler.
+        ("double", ["-D__arm__", "-D__ARM_FP=6"], True),  # an M4F: double would be soft-float
+        ("double", ["-D__arm__"], True),  # no FPU
+        ("double", ["-D__thumb__", "-D__ARM_FP=4"], True),
+        ("double", ["-D__arm__", "-D__ARM_FP=14"], False),  # an M7's fpv5-d16
+        ("double", [], False),  # not Arm: no check
+        ("float", ["-D__arm__"], False),  # host float: unchecked (a core without an FPU has no other choice)
+        ("float", ["-D__arm__", "-D__ARM_FP=6"], False),
+    ],
+)
+def test_the_guard_of_a_host_build_refuses_double_without_double_hardware(tmp_path, real, defines, refused):
+    gen = _host_build(tmp_path, real)
+    cmd = ["gcc", *STRICT_C, *defines, "-fsyntax-only", "-I", str(gen), str(gen / "lqrdob.c")]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if refused:
+        assert proc.returncode != 0 and "real = double on an Arm core without a double-precision FPU" in proc.stderr
+        assert "--real float" in proc.stderr and "fpv5-d16" in proc.stderr  # the two ways out, named
+    else:
+        assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+@tool("arm-none-eabi-gcc")
+def test_a_host_double_build_cross_compiled_for_an_m4f_stops_and_for_an_m7_builds_in_hardware(tmp_path):
+    # Issue 32: `lqrdob codegen` (default --target host, double) cross-compiled for a Cortex-M4F linked
+    # 8 __aeabi_d* helpers silently. Now it stops; for the M7's double FPU it builds with .f64 arithmetic.
+    gen = _host_build(tmp_path, "double")
+    base = ["arm-none-eabi-gcc", *STRICT_C, "-I", gen, "-c", gen / "lqrdob.c"]
+    for flags in (M4F, ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=soft"], ["-mcpu=cortex-m3", "-mthumb"]):
+        proc = subprocess.run([str(c) for c in [*base, *flags, "-o", tmp_path / "x.o"]], capture_output=True, text=True)
+        assert proc.returncode != 0 and "real = double on an Arm core" in proc.stderr, (flags, proc.stderr[-2000:])
+    obj = tmp_path / "m7.o"
+    run([*base, *M7, "-o", obj])
+    assert "__aeabi_d" not in run(["arm-none-eabi-nm", "-u", obj]).stdout
+    assert re.search(r"\bv(mul|add)\.f64\b", run(["arm-none-eabi-objdump", "-d", obj]).stdout)

@@ -31,9 +31,12 @@ REALS = tuple(r.value for r in Real)
 class Processor:
     """A processor ``lqrdob codegen --target`` generates for: its default real type and its flags.
 
-    ``fpu`` names the FPU of the flags (empty for the host): the generated ``.c`` checks, when it is
-    built for Arm, that ``__ARM_FP`` (ACLE: bit 0x4 single, 0x8 double precision) has the real
-    type in hardware, and stops with ``#error`` otherwise.
+    ``fpu`` names the FPU of the flags (empty for the host), for the ``#error`` message: built for
+    32-bit Arm, the generated ``.c`` checks that ``__ARM_FP`` (ACLE: bit 0x4 single, 0x8 double
+    precision) has the real type in hardware and stops with ``#error`` otherwise. A Cortex-M target
+    checks its real type; every ``--real double`` build is checked, ``host`` included (the default
+    target, cross-compiled for an M4F, would link soft-float ``__aeabi_d*`` calls); a ``host`` float
+    build is not (a core without any FPU has no other choice than soft float).
     """
 
     name: str
@@ -97,8 +100,9 @@ class CodegenOptions:
     real : {"double", "float"} or ""
         The C type of every number, ``<prefix>_real``; "" (the default): the target's (:data:`TARGETS`).
     target : {"host", "cortex-m4f", "cortex-m7"}
-        The processor: its default real type, the flags written to ``<prefix>.flags``, and an
-        ``#error`` in ``<prefix>.c`` when it is built for Arm without the FPU the real type needs.
+        The processor: its default real type, the flags written to ``<prefix>.flags`` and the
+        ``#error`` of ``<prefix>.c`` built for Arm without the FPU the real type needs (a double
+        build has that check whatever the target, :class:`Processor`).
     params : bool
         Gains in a ``<prefix>_params`` struct (retunable without recompiling) instead of constants.
     input_max : float

@@ -6,11 +6,18 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
 #error "{{ p }}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf checks of {{ p }}_step; build without them"
 #endif
-{% if target != "host" %}
-/* Generated for {{ target }}: {{ real }} must be in the FPU's hardware, or every operation is a library call. */
+{% if target != "host" or real == "double" %}
+/* Built for 32-bit Arm, {{ real }} must be in the FPU's hardware (ACLE __ARM_FP: bit 2 single, bit 3 double
+   precision), or every operation is a soft-float library call ({{ "__aeabi_f*" if real == "float" else "__aeabi_d*" }}): several times the code,
+   the stack and the cycles the step was measured with. {{ "Generated for " ~ target if target != "host" else "Checked for a double build whatever --target said" }};
+   other hosts: no check. */
 #if defined(__arm__) || defined(__thumb__)
 #if !defined(__ARM_FP) || ((__ARM_FP & {{ "0x4" if real == "float" else "0x8" }}) == 0)
+{% if target != "host" %}
 #error "{{ p }}.c: generated for {{ target }} with real = {{ real }}, which needs the {{ target_fpu }} FPU: build with {{ target_flags }}"
+{% else %}
+#error "{{ p }}.c: real = double on an Arm core without a double-precision FPU (__ARM_FP bit 3) would be soft-float __aeabi_d* calls: generate with --real float (--target cortex-m4f) for a single-precision FPU, or build for a double-precision one (--target cortex-m7: -mfpu=fpv5-d16 -mfloat-abi=hard)"
+{% endif %}
 #endif
 #endif
 {% endif %}

@@ -9,6 +9,15 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
 #error "lqrdob.c: -ffast-math / -ffinite-math-only remove the NaN/Inf checks of lqrdob_step; build without them"
 #endif
+/* Built for 32-bit Arm, double must be in the FPU's hardware (ACLE __ARM_FP: bit 2 single, bit 3 double
+   precision), or every operation is a soft-float library call (__aeabi_d*): several times the code,
+   the stack and the cycles the step was measured with. Checked for a double build whatever --target said;
+   other hosts: no check. */
+#if defined(__arm__) || defined(__thumb__)
+#if !defined(__ARM_FP) || ((__ARM_FP & 0x8) == 0)
+#error "lqrdob.c: real = double on an Arm core without a double-precision FPU (__ARM_FP bit 3) would be soft-float __aeabi_d* calls: generate with --real float (--target cortex-m4f) for a single-precision FPU, or build for a double-precision one (--target cortex-m7: -mfpu=fpv5-d16 -mfloat-abi=hard)"
+#endif
+#endif
 
 /* What one evaluation of the core writes: the results of lqrdob_core:(x[2],r,s[5])->(u,s_next[5],d_hat,u_raw),
    held here until the step's checks commit them to the state. */
