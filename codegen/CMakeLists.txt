@@ -5,6 +5,9 @@
 #   add_subdirectory(path/to/lqrdob-casadi/codegen lqrdob)
 #   target_link_libraries(firmware PRIVATE lqrdob::controller)
 #
+# Cross-compiled (-DCMAKE_SYSTEM_NAME=Generic -DCMAKE_C_COMPILER=arm-none-eabi-gcc
+# "-DCMAKE_C_FLAGS=$(cat generated/lqrdob.flags)", or a toolchain file): the library and its install,
+# no option of this project needed.
 # On its own (host): builds the replay harness too, and `ctest` replays vectors.csv:
 #   cmake -S codegen -B codegen/build -DLQRDOB_GENERATED_DIR=$PWD/generated && cmake --build codegen/build
 #   ctest --test-dir codegen/build
@@ -21,7 +24,16 @@ if(CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
 else()
   set(_lqrdob_top OFF)
 endif()
-option(LQRDOB_BUILD_REPLAY "build the host replay harness and its test" ${_lqrdob_top})
+# The replay harness is a host program (stdio, a file, an exit code): cross-compiled for a bare-metal
+# target it does not link, so it defaults OFF when CMAKE_CROSSCOMPILING (the target-side replay is the
+# PIL run, codegen/PIL.md); the library and its install cross-compile with no extra flag.
+if(_lqrdob_top AND NOT CMAKE_CROSSCOMPILING)
+  set(_lqrdob_replay_default ON)
+else()
+  set(_lqrdob_replay_default OFF)
+endif()
+option(LQRDOB_BUILD_REPLAY "build the host replay harness and its test (default OFF when cross-compiling)"
+       ${_lqrdob_replay_default})
 option(LQRDOB_INSTALL "install the library, its header and the CMake package <prefix>_controller" ${_lqrdob_top})
 
 get_filename_component(_gen "${LQRDOB_GENERATED_DIR}" ABSOLUTE BASE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")

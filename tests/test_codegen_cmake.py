@@ -165,3 +165,48 @@ def test_a_competitor_and_the_dob_lqr_link_into_one_program_with_their_default_p
         ]
     )
     assert subprocess.run([str(exe)]).returncode == 0
+
+
+def _configure_build_install(tmp_path, gen, *defs):
+    build, inst = tmp_path / "build-x", tmp_path / "inst-x"
+    run(["cmake", "-S", CODEGEN, "-B", build, f"-DLQRDOB_GENERATED_DIR={gen}", f"-DCMAKE_INSTALL_PREFIX={inst}", *defs])
+    run(["cmake", "--build", build])
+    run(["cmake", "--install", build])
+    cache = (build / "CMakeCache.txt").read_text()
+    return build, inst, cache
+
+
+def test_cross_compiling_builds_and_installs_the_library_without_an_option(tmp_path):
+    # Issue 32: cross-compiling the package failed at link unless -DLQRDOB_BUILD_REPLAY=OFF was given
+    # (the replay harness is a host program). Bare metal is emulated with the host compiler: the system
+    # Generic and a link with no C runtime (-nostdlib: no crt0, no libc, as a bare-metal toolchain
+    # without the firmware's startup code), on which the harness does not link (the old default: ld
+    # fails on lqrdob_replay).
+    gen = tmp_path / "gen"
+    generate(design_of(U_MAX, 0), gen, vectors=True)
+    build, inst, cache = _configure_build_install(
+        tmp_path, gen, "-DCMAKE_SYSTEM_NAME=Generic", "-DCMAKE_C_COMPILER=gcc", "-DCMAKE_EXE_LINKER_FLAGS=-nostdlib"
+    )
+    assert "LQRDOB_BUILD_REPLAY:BOOL=OFF" in cache
+    assert not list(build.rglob("lqrdob_replay*"))
+    libs = list(inst.rglob("liblqrdob_controller.a"))
+    assert libs and (inst / "include" / "lqrdob.h").exists()
+    assert "lqrdob_step" in run(["nm", libs[0]]).stdout
+    # On the host the harness still defaults on (and its replay test with it).
+    host = tmp_path / "build-host"
+    run(["cmake", "-S", CODEGEN, "-B", host, f"-DLQRDOB_GENERATED_DIR={gen}", "-DCMAKE_C_COMPILER=gcc"])
+    assert "LQRDOB_BUILD_REPLAY:BOOL=ON" in (host / "CMakeCache.txt").read_text()
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc is not installed")
+def test_the_package_cross_compiles_for_the_m4f_with_its_flags_file(tmp_path):
+    gen = tmp_path / "gen"
+    generate(design_of(U_MAX, 0), gen, options=CodegenOptions(target="cortex-m4f"), vectors=True)
+    flags = (gen / "lqrdob.flags").read_text().strip()
+    _, inst, cache = _configure_build_install(
+        tmp_path, gen, "-DCMAKE_SYSTEM_NAME=Generic", "-DCMAKE_C_COMPILER=arm-none-eabi-gcc", f"-DCMAKE_C_FLAGS={flags}"
+    )
+    assert "LQRDOB_BUILD_REPLAY:BOOL=OFF" in cache
+    (lib,) = inst.rglob("liblqrdob_controller.a")
+    assert "__aeabi_" not in run(["arm-none-eabi-nm", "-u", lib]).stdout
+    assert ".f32" in run(["arm-none-eabi-objdump", "-d", lib]).stdout
