@@ -6,11 +6,18 @@
 #if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
 #error "{{ p }}.c: -ffast-math / -ffinite-math-only remove the NaN/Inf checks of {{ p }}_step; build without them"
 #endif
-{% if target != "host" %}
-/* Generated for {{ target }}: {{ real }} must be in the FPU's hardware, or every operation is a library call. */
+{% if target != "host" or real == "double" %}
+/* Built for 32-bit Arm, {{ real }} must be in the FPU's hardware (ACLE __ARM_FP: bit 2 single, bit 3 double
+   precision), or every operation is a soft-float library call ({{ "__aeabi_f*" if real == "float" else "__aeabi_d*" }}): several times the code,
+   the stack and the cycles the step was measured with. {{ "Generated for " ~ target if target != "host" else "Checked for a double build whatever --target said" }};
+   other hosts: no check. */
 #if defined(__arm__) || defined(__thumb__)
 #if !defined(__ARM_FP) || ((__ARM_FP & {{ "0x4" if real == "float" else "0x8" }}) == 0)
+{% if target != "host" %}
 #error "{{ p }}.c: generated for {{ target }} with real = {{ real }}, which needs the {{ target_fpu }} FPU: build with {{ target_flags }}"
+{% else %}
+#error "{{ p }}.c: real = double on an Arm core without a double-precision FPU (__ARM_FP bit 3) would be soft-float __aeabi_d* calls: generate with --real float (--target cortex-m4f) for a single-precision FPU, or build for a double-precision one (--target cortex-m7: -mfpu=fpv5-d16 -mfloat-abi=hard)"
+{% endif %}
 #endif
 #endif
 {% endif %}
@@ -148,7 +155,8 @@ int {{ p }}_faulted(const {{ p }}_state *s)
 }
 {% if params %}
 
-/* 0 if every number is finite and u_max is a usable limit, else the {{ P }}_PARAMS_* error. */
+/* 0 if every number is finite and u_max is a usable limit within the design's hard limit, else the
+   {{ P }}_PARAMS_* error. Every comparison is false for NaN, so a NaN is refused wherever it is. */
 static int {{ p }}_params_check(const {{ p }}_params *src)
 {
     int ok = 1;
@@ -169,6 +177,8 @@ static int {{ p }}_params_check(const {{ p }}_params *src)
         status = {{ P }}_PARAMS_NOT_FINITE;
     } else if (!((src->u_max > ({{ p }}_real)0) && (src->u_max >= {{ safe_abs }}))) { /* NaN fails this too */
         status = {{ P }}_PARAMS_BAD_U_MAX;
+    } else if (!(src->u_max <= {{ P }}_U_MAX_HARD)) { /* +Inf too: a limit the driver cannot take is no limit */
+        status = {{ P }}_PARAMS_U_MAX_ABOVE_HARD;
     } else {
         status = {{ P }}_PARAMS_OK;
     }
@@ -377,7 +387,8 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_a
 {% endfor %}
         flags = {{ P }}_FLAG_FAULT;
 {% if params %}
-    } else if (!((prm->u_max > ({{ p }}_real)0) && (prm->u_max >= {{ safe_abs }}))) { /* NaN, 0, negative: the limit would act wrongly */
+    } else if (!((prm->u_max > ({{ p }}_real)0) && (prm->u_max >= {{ safe_abs }}) && (prm->u_max <= {{ P }}_U_MAX_HARD))) {
+        /* NaN, 0, negative, +Inf or above the hard limit: the limit would act wrongly */
         flags = {{ p }}_reject(s, u, {{ P }}_FLAG_REJECTED_PARAMS, {{ P }}_REAL_MAX);
 {% endif %}
     } else {
