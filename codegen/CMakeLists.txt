@@ -12,6 +12,11 @@
 #   cmake -S codegen -B codegen/build -DLQRDOB_GENERATED_DIR=$PWD/generated && cmake --build codegen/build
 #   ctest --test-dir codegen/build
 cmake_minimum_required(VERSION 3.13)
+# A bare-metal toolchain (CMAKE_SYSTEM_NAME Generic) has no C runtime to link a test program
+# against: CMake's compiler check then compiles a static library instead of linking an executable.
+if(CMAKE_SYSTEM_NAME STREQUAL "Generic" AND NOT DEFINED CMAKE_TRY_COMPILE_TARGET_TYPE)
+  set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
+endif()
 project(lqrdob_codegen LANGUAGES C)
 
 set(LQRDOB_GENERATED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../generated" CACHE PATH
