@@ -55,8 +55,7 @@ DEFAULT_BANDWIDTH_FRACTION = 1 / 50
 TARGET_KEYS = {
     "peak_sensitivity_db": ("largest |S| at the plant input", "dB"),
     "delay_margin_samples": ("smallest delay margin", "samples"),
-    # Every input delayed together (one interrupt runs them): on a two-input (tip-tilt) loop; with one
-    # input it is the delay margin. A tip-tilt config without it holds delay_margin_samples here too.
+    # Every input delayed at once (one interrupt runs them; default delay_margin_samples; one input: the same).
     "common_delay_margin_samples": ("smallest delay margin with every input delayed together", "samples"),
     "disk_alpha": ("smallest balanced disk margin alpha", ""),
     "crossover_hz_max": ("highest gain crossover", "Hz"),

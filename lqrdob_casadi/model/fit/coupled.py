@@ -22,7 +22,7 @@ cross terms (a cross response with poles of its own) are not identified.
    log magnitude, its phase and its cross response (real and imaginary parts together, a circular
    complex noise) for frequency data, per output for time data. The 95 % intervals come from the
    weighted Jacobian as in the single-axis fit (:func:`.models.intervals`; the weighted residuals
-   then have unit variance in every block). A block's rms is floored at :data:`BLOCK_FLOOR` of the
+   then have unit variance in every block). A block's rms is floored at :data:`.coupled_weights.BLOCK_FLOOR` of the
    largest block's, so that a block the model fits exactly (a noise-free cross response) cannot take
    all the weight.
 """
@@ -38,6 +38,7 @@ from ..._json import OMIT_NONE
 from ...errors import DataError
 from ...modes import FitModel
 from .core import CRITERION, FitCandidate, FitResult, fit
+from .coupled_weights import block_weights, blocks, independence, refuse_collinear
 from .freq import frequency_solve
 from .measured2 import AXES, FrequencyResponse2, TimeRecord2
 from .models import CONFIDENCE, PARAMS, ModelFit, information, intervals, log_jacobian, response
@@ -48,8 +49,6 @@ __all__ = ["AxisFit", "CoupledFit", "CoupledSummary", "Coupling", "IDENTIFIED", 
 START_PASSES = 4  # refits of a time record's axis on its effective input, at most
 START_TOL = 0.01  # ... until m changes by less than this fraction of |m| + 0.01
 REWEIGHTS = 2  # weighted solves after the first: the block variances settle to a few per cent by then
-INDEPENDENCE_MIN = 1e-3  # a time record is refused below this (_independence): the inputs are collinear
-BLOCK_FLOOR = 1e-6  # a block's rms, at least this fraction of the largest block's (see _block_weights)
 IDENTIFIED = "static input coupling only: y_i = G_i(s) (u_i + m_ij u_j); dynamic cross terms are not identified"
 
 
@@ -192,7 +191,7 @@ def _split(models, x):
 
 def _freq_residuals(models, x, s, H, w):
     """The residuals of the four responses, axis by axis ``[log|.|, phase, cross re, cross im]``, times ``w``
-    (one weight a row, :func:`_block_weights`)."""
+    (one weight a row, :func:`.coupled_weights.block_weights`)."""
     ths, m = _split(models, x)
     out = []
     for i in (0, 1):
@@ -218,62 +217,6 @@ def _freq_jacobian(models, x, s, H, w):
         J[rows, sum(p) + i] = np.concatenate([np.zeros(2 * n), g.real, g.imag])
         c += p[i]
     return w[:, None] * J
-
-
-def _blocks(kind: str, n: int) -> list[slice]:
-    """The rows of each residual block with a variance of its own (the module's docstring, step 3)."""
-    if kind == "time":
-        return [slice(0, n), slice(n, 2 * n)]
-    return [slice(4 * n * i + a * n, 4 * n * i + b * n) for i in (0, 1) for a, b in ((0, 1), (1, 2), (2, 4))]
-
-
-def _block_weights(r: np.ndarray, blocks: list[slice]) -> np.ndarray:
-    """One weight a row: the inverse rms of its block's unweighted residuals ``r``, the rms floored at
-    :data:`BLOCK_FLOOR` of the largest block's. A block the model can fit exactly (a noise-free cross
-    response) would otherwise take an ever larger weight at each solve, and its rows would swamp the
-    Jacobian and zero every interval."""
-    rms = np.array([float(np.sqrt(np.mean(r[b] ** 2))) for b in blocks])
-    rms = np.maximum(rms, max(BLOCK_FLOOR * float(rms.max()), 1e-300))
-    w = np.empty(r.size)
-    for b, v in zip(blocks, rms):
-        w[b] = 1.0 / v
-    return w
-
-
-def _independence(J: np.ndarray) -> np.ndarray:
-    """For ``m12``, ``m21`` (the last two columns of ``J``): the fraction of the residuals' sensitivity
-    to it that no combination of the other parameters' reproduces, ``|(I - P) j_m| / |j_m|`` with ``P``
-    the projection on the other columns (on columns scaled to unit norm). 1: nothing else moves the
-    fit as it does; 0: another parameter (the axis's gain, when ``u_j`` is a multiple of ``u_i``) does
-    exactly the same, and the data cannot tell them apart."""
-    norms = np.sqrt(np.einsum("ij,ij->j", J, J))
-    Js = J / np.where(norms > 0, norms, 1.0)
-    out = np.zeros(2)
-    for k, col in enumerate((J.shape[1] - 2, J.shape[1] - 1)):
-        if norms[col] == 0:
-            continue
-        others = np.delete(Js, col, axis=1)
-        coef, *_ = np.linalg.lstsq(others, Js[:, col], rcond=None)
-        out[k] = float(np.linalg.norm(Js[:, col] - others @ coef))
-    return out
-
-
-def _refuse_collinear(source: str, independence: np.ndarray) -> None:
-    """Refuse a record in which ``m12`` or ``m21`` cannot be told apart from its axis's own parameters."""
-    bad = []
-    for k, (name, axis, i, j) in enumerate((("m12", "tip", 1, 2), ("m21", "tilt", 2, 1))):
-        if independence[k] < INDEPENDENCE_MIN:
-            bad.append(
-                f"{name} (how much of u{j} the {axis} axis feels) cannot be told apart from the {axis} axis's own "
-                f"parameters: the part of its effect on y{i} that they cannot reproduce is {independence[k]:.2g} "
-                f"of it, and the fit needs at least {INDEPENDENCE_MIN:g}"
-            )
-    if bad:
-        raise DataError(
-            f"{source}: the inputs u1 and u2 are (nearly) collinear, one (nearly) a multiple of the other as the "
-            "axes respond to them: " + "; ".join(bad) + ". Drive the two inputs with independent signals "
-            "(e.g. a chirp on one and a multisine on the other) and record again"
-        )
 
 
 def _time_residuals(models, x, data: TimeRecord2, w):
@@ -349,7 +292,8 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
         nothing), a joint fit that fails numerically, or a time record whose inputs are (nearly)
         collinear: where ``u_j`` is (nearly) a multiple of ``u_i`` as axis ``i`` responds to them, its
         gain and ``m_ij`` move the fit alike and the record cannot tell them apart (below
-        :data:`INDEPENDENCE_MIN` of ``m_ij``'s effect is its own, :func:`_independence`).
+        :data:`.coupled_weights.INDEPENDENCE_MIN` of ``m_ij``'s effect is its own,
+        :func:`.coupled_weights.independence`).
     """
     freq = isinstance(data, FrequencyResponse2)
     if isinstance(data, TimeRecord2):
@@ -362,10 +306,10 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
     x0 = np.concatenate([sel[a].best.theta for a in AXES] + [m0])
     names = (*(f"{a}.{k}" for a in AXES for k in PARAMS[sel[a].best.model]), "m12", "m21")
     npts = data.n_points
-    blocks = _blocks("frequency" if freq else "time", npts)
+    rows = blocks("frequency" if freq else "time", npts)
     if isinstance(data, FrequencyResponse2):  # freq, spelled so that the type narrows
         s, H = 1j * data.omega, data.H
-        w, theta = _block_weights(_freq_residuals(models, x0, s, H, 1.0), blocks), x0
+        w, theta = block_weights(_freq_residuals(models, x0, s, H, 1.0), rows), x0
         for _ in range(1 + REWEIGHTS):
             sol = frequency_solve(
                 lambda x, w=w: _freq_residuals(models, x, s, H, w),
@@ -373,13 +317,13 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
                 lambda x, w=w: _freq_jacobian(models, x, s, H, w),
             )
             theta = _lag_to_log(models, _lag_to_log(models, sol.x), inverse=True)  # |T|
-            w = _block_weights(_freq_residuals(models, theta, s, H, 1.0), blocks)
+            w = block_weights(_freq_residuals(models, theta, s, H, 1.0), rows)
         r = _freq_residuals(models, theta, s, H, w)
         J = _freq_jacobian(models, theta, s, H, w)
     else:
         # m12, m21 are often near 0, where a step relative to |m| vanishes: their natural size is 1.
         typical = np.r_[np.full(x0.size - 2, 1e-8), 1.0, 1.0]
-        w, theta = _block_weights(_time_residuals(models, x0, data, 1.0), blocks), x0
+        w, theta = block_weights(_time_residuals(models, x0, data, 1.0), rows), x0
         for _ in range(1 + REWEIGHTS):
             sol = output_error_solve(
                 lambda x, w=w: _time_residuals(models, _lag_to_log(models, x, inverse=True), data, w),
@@ -387,13 +331,13 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
                 typical,
             )
             theta = _lag_to_log(models, sol.x, inverse=True)
-            w = _block_weights(_time_residuals(models, theta, data, 1.0), blocks)
+            w = block_weights(_time_residuals(models, theta, data, 1.0), rows)
         r = _time_residuals(models, theta, data, w)
         J = fd_jacobian(lambda th: _time_residuals(models, th, data, w), theta, typical=typical)
     if not np.all(np.isfinite(J)):
         raise DataError(f"{data.source}: the joint two-axis fit failed numerically (a non-finite Jacobian)")
     if isinstance(data, TimeRecord2):
-        _refuse_collinear(data.source, _independence(J))
+        refuse_collinear(data.source, independence(J))
     cov, ci = intervals(names, theta, J, r)
     ths, m = _split(models, theta)
     axes, c = {}, 0
