@@ -244,17 +244,13 @@ def test_jitter_json_lists_every_controller(capsys):
     # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer;
     # the augmented LQG (the limit before issue 29) a row of its own.
     assert families == [
-        "pid",
-        "pid-resonant",
-        "adrc",
-        "lqg",
-        "dob-lqr",
-        "dob-lqr",
-        "printed",
-        "dob-lqr",
+        *("pid", "pid-resonant", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr", "dob-lqr"),
         "lqg-augmented",
     ]
-    assert names[-2] == "DOB-LQR (spectrum)" and out["controllers"][-2]["meets_targets"]
+    assert names[-3] == "DOB-LQR (spectrum)" and out["controllers"][-3]["meets_targets"]
+    # The paper's law on line models whose width the protocol searched (issue 29 item 3).
+    searched = out["controllers"][-2]
+    assert names[-2].startswith("DOB-LQR (spectrum, line_settling ") and searched["meets_targets"]
     assert names[-1] == "LQG, augmented (lines settle in 0.5 s)" and out["controllers"][-1]["meets_targets"]
     lim = out["limit"]
     assert {"achieved", "lower_bound", "drift", "basis", "method", "residual_rms", "u_rms"} <= set(lim)
@@ -267,3 +263,4 @@ def test_jitter_json_lists_every_controller(capsys):
         assert c["residual_rms"] >= 0.9 * lim["lower_bound"], c["name"]
     for c in out["controllers"]:
         assert c["ratio_to_limit"] == pytest.approx(c["residual_rms"] / lim["achieved"], rel=1e-12)
+    assert searched["ratio_to_limit"] <= 1.25

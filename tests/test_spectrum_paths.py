@@ -131,3 +131,26 @@ def test_line_settling_reaches_every_path_through_the_one_constructor(tmp_path):
     assert spec.summary().line_settling == 0.2
     out = _json("design", str(path), "--no-cross-check")
     assert out["spectrum"]["line_settling"] == 0.2
+
+
+def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drift():
+    # With the lines drifting +-5 % the search must give up the narrow models that win at the
+    # nominal lines: judged by the prediction over 61 drifts (not the search's own grid of 41, nor
+    # its simulated cost), its design leaves less at the worst drift than the one-resonator
+    # models of the default 0.5 s and of 1e5 s.
+    from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
+    from lqrdob_casadi.tuning.drift import drifted
+    from lqrdob_casadi.tuning.spectrum import search_line_settling
+
+    cfg = load(EXAMPLE)
+    sc = jitter_scenario(cfg, duration=4.0)
+    found, costs = search_line_settling(cfg, sc, settle=2.0, drift=0.05)
+
+    def worst(c):
+        loop = shared_input_loop(cfg.axis, c)
+        return max(predict_jitter(loop, drifted(sc, f)).residual_rms for f in np.linspace(-0.05, 0.05, 61))
+
+    mine = worst(found.controller)
+    for tau in (0.5, 1e5):
+        assert mine < worst(design_spectrum_dob(cfg, sc, line_settling=tau).controller), tau
+    assert found.model.settling in costs and costs[found.model.settling] == min(costs.values())

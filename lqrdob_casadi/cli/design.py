@@ -112,7 +112,7 @@ def run(args) -> int:
             from ..tuning.spectrum import design_spectrum_dob
 
             progress.phase("co-designing the spectrum DOB-LQR (its two weights, for the least residual)")
-            spectrum = design_spectrum_dob(cfg, jitter_scenario(cfg), line_settling=cfg.observer.line_settling)
+            spectrum = design_spectrum_dob(cfg, jitter_scenario(cfg))
     s = d.summary()
     if args.json:
         out = to_jsonable(s)

@@ -45,6 +45,7 @@ from ..modes import SpeedSensor
 
 __all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", "regulator_gain", "speed_sensor"]
 
+SPREAD_POINTS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # a drifting line's resonators, in fractions of its spread
 LINE_SETTLING = 0.5  # s: each line's resonator decays with this time constant, zeta = 1 / (w tau)
 NOISE_FLOOR = 1e-6  # a noiseless channel gets this fraction of the noisiest one's variance (as LQG)
 DIFFERENCED_RTOL = 0.01
@@ -162,6 +163,7 @@ def augmented_model(
     Ts: float,
     *,
     settling: float = LINE_SETTLING,
+    spread: float = 0.0,
     sensor: str | None = None,
 ) -> AugmentedModel:
     """The :class:`AugmentedModel` of ``axis`` under ``scenario``'s spectra and sensor noise at ``Ts``.
@@ -171,7 +173,8 @@ def augmented_model(
     entering with ``u_j`` through column ``j`` of ``B``), each axis's sensors as measured, and a row
     of ``Cp`` and ``Cd`` per axis. ``sensor`` (``"differenced"`` or ``"independent"``) overrides
     what :func:`speed_sensor` reads from the noise (on every axis); ``settling`` is each line
-    resonator's decay time constant, s.
+    resonator's decay time constant, s; ``spread`` (a fraction) models each line as five resonators
+    across ``(1 +- spread) f``, its variance shared among them: a line that may drift within that band.
     """
     check_spectral(scenario)
     nx, nu = axis.nx, axis.nu
@@ -181,8 +184,13 @@ def augmented_model(
         for which in ("d", "w"):
             for spec, weights in spectral_sources(scenario, nw, which):
                 direction = Bin @ weights[:, None]
-                for f, rms in spec.lines:
-                    if rms > 0:  # zeta = 1 / (w tau): the resonator's free response decays as exp(-t / tau)
+                for f0, rms0 in spec.lines:
+                    if rms0 <= 0:
+                        continue
+                    places = SPREAD_POINTS if spread else (0.0,)
+                    for f in (f0 * (1 + spread * p) for p in places):
+                        # zeta = 1 / (w tau): the resonator's free response decays as exp(-t / tau)
+                        rms = rms0 / math.sqrt(len(places))
                         blocks.append((*_line_filter(f, rms, 1.0 / (2 * math.pi * f * settling)), direction, j))
                 if spec.floor > 0:
                     blocks.append((*_floor_filter(spec), direction, j))

@@ -18,16 +18,12 @@ adaptive optics, its lines settling in ``[observer] line_settling``) is a row of
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from .._json import OMIT_NONE
-from .._validate import is_count
-from ..analysis.simulate import simulate
 from ..controllers.base import Controller
 from ..controllers.doblqr import discretize
 from ..controllers.registry import FAMILIES, family_of
@@ -37,11 +33,11 @@ from ..errors import ScenarioError
 from ..limits.limit import ConvexLimit, convex_limit
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
-from ..model.scenario.spectrum import Spectrum, check_spectral
 from ..modes import Family
 from .limit import jitter_limit
+from .protocol import jitter_scenario, simulate_record
 from .rule import Targets, Tuned, evaluate, tune
-from .spectrum import SpectrumDesign, design_spectrum_dob
+from .spectrum import SpectrumDesign, design_spectrum_dob, search_line_settling
 from .two_knobs import tune_two_knobs
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRow", "JitterRun", "compare_jitter", "jitter_scenario"]
@@ -174,38 +170,6 @@ class JitterComparison:
         return min(ok or self.runs, key=lambda r: r.residual_rms)
 
 
-def jitter_scenario(config: Config, *, duration: float | None = None, seed: int | None = None) -> Scenario:
-    """The config's scenario, checked to be spectral, with ``duration`` and the seeds replaced if given.
-
-    ``seed`` reseeds ``d`` (``seed``), each distinct ``w`` spectrum (``seed + 1``, ...) and the noise (``seed + 100``).
-    """
-    sc = config.scenario
-    if sc is None:
-        raise ScenarioError("the jitter comparison needs a [scenario] with d or w of kind 'psd'")
-    check_spectral(sc)
-    if not any(isinstance(s, Spectrum) for s in (sc.d, *sc.w)) and not sc.has_noise:
-        raise ScenarioError(
-            "[scenario] has neither a 'psd' disturbance nor sensor noise: there is no jitter to compare"
-        )
-    kw: dict[str, Any] = {}
-    if duration is not None:
-        if not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
-            raise ScenarioError(f"--duration must be a positive number of seconds; got {duration!r}")
-        kw["duration"] = float(duration)
-    if seed is not None:
-        if not is_count(seed, 0):
-            raise ScenarioError(f"--seed must be an integer >= 0; got {seed!r}")
-        if isinstance(sc.d, Spectrum):
-            kw["d"] = dataclasses.replace(sc.d, seed=seed)
-        fresh: dict[int, Spectrum] = {}
-        for s in sc.w:
-            if isinstance(s, Spectrum) and id(s) not in fresh:
-                fresh[id(s)] = dataclasses.replace(s, seed=seed + 1 + len(fresh))
-        kw["w"] = tuple(fresh.get(id(s), s) for s in sc.w)
-        kw["noise_seed"] = seed + 100
-    return dataclasses.replace(sc, **kw)
-
-
 def _printed(config: Config):
     """The paper's printed K and L on this config's loop, or None when the axis is not the paper's."""
     pp = load_preset("paper-printed")
@@ -216,17 +180,6 @@ def _printed(config: Config):
     lp = config.loop
     ctrl = discretize(config.axis, config.ref, K1, K2, pp.lqr.K, pp.observer.L, lp.Ts, u_max=lp.u_max, delay=lp.delay)
     return ctrl.named("DOB-LQR (printed gains)", None)
-
-
-def _simulate(config: Config, controller, scenario: Scenario, settle: float):
-    res = simulate(config.axis, controller, scenario, compiled=False)
-    keep = res.t >= settle
-    if keep.sum() < 2:
-        raise ScenarioError(
-            f"[scenario] duration {scenario.duration:g} s leaves nothing after the {settle:g} s of settling"
-        )
-    z, u = res.z[keep], res.u[keep]
-    return res.t[keep], z, u
 
 
 def compare_jitter(
@@ -255,7 +208,7 @@ def compare_jitter(
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)
     printed = _printed(config)
-    total = 2 * len(families) * (1 + two_knobs) + 3 + (printed is not None) + 3 * bool(limit)
+    total = 2 * len(families) * (1 + two_knobs) + 4 + (printed is not None) + 3 * bool(limit)
     step = 0
 
     def advance():
@@ -281,11 +234,15 @@ def compare_jitter(
     # The paper's structure on the spectrum's observer, co-designed by the limit's own search.
     spectrum_note, spec = None, None
     try:
-        spec = design_spectrum_dob(config, scenario, targets, line_settling=config.observer.line_settling)
+        spec = design_spectrum_dob(config, scenario, targets)
         entries.append((spec.controller.name, SPECTRUM, spec.controller, None))
+        # Its line width searched by the protocol (and the drift): the structure at the limit.
+        searched, _ = search_line_settling(config, scenario, targets, settle=settle, drift=scenario.line_drift)
+        label = f"DOB-LQR (spectrum, line_settling {searched.model.settling:g} s)"
+        entries.append((label, SPECTRUM, dataclasses.replace(searched.controller, name=label), None))
     except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario it does not model (no noise): the rest stands
         spectrum_note = str(e)
-        total -= 1
+        total -= 2 if spec is None else 1
     advance()
     augmented_note = None if limit else "not asked for"
     if limit:  # the vibration-model LQG of adaptive optics, searched by the same rule
@@ -301,7 +258,7 @@ def compare_jitter(
     for name, kind, ctrl, second in entries:
         # The reported margins on the analysis' full grid (as `lqrdob analyze` reports them).
         full = evaluate(config.axis, ctrl, scenario, targets, frequencies=_full_grid(ctrl.Ts))
-        t, z, u = _simulate(config, ctrl, scenario, settle)
+        t, z, u = simulate_record(config, ctrl, scenario, settle)
         runs.append(
             JitterRun(
                 name,
@@ -326,7 +283,7 @@ def compare_jitter(
             note = str(e)
     if lim is not None:
         # Simulated on the same realization as the rows, so its prediction is checked like theirs.
-        _, z, _ = _simulate(config, lim.controller, scenario, settle)
+        _, z, _ = simulate_record(config, lim.controller, scenario, settle)
         lim = dataclasses.replace(lim, simulated_residual_rms=float(np.sqrt(np.mean(z**2))), simulated_z=z)
     if limit:
         advance()

@@ -101,7 +101,7 @@ def choose(
     if fam is Family.DOB_LQR:
         if config.observer.method is ObserverMethod.SPECTRUM:
             # The observer of the scenario's spectrum, its weights co-designed by the rule (tuning/spectrum.py).
-            spec = design_spectrum_dob(config, jitter_scenario(config), line_settling=config.observer.line_settling)
+            spec = design_spectrum_dob(config, jitter_scenario(config))
             return Choice(config, spec.controller, "spectrum")
         return Choice(config, d.controller)
     try:

@@ -11,26 +11,46 @@ predicting loop) by :func:`~lqrdob_casadi.tuning.rule.evaluate`. The search is t
 This is not an LMI co-design: the LMIs of issue 20 would bound the H2 norm and the sensitivity
 conservatively; here each weight pair is exactly optimal for its weights and the margins are
 exact on the sampled loop, and the search ends on the constraint boundary.
+
+**The lines' width searched by the protocol** (:func:`search_line_settling`, issue 29). Every line is
+a pure sinusoid: the model that rejects it best remembers it for ever, and what stops that is the
+time its estimate takes to converge from rest and, when the lines drift, how far a moved line stays
+inside its model. ``line_settling`` sets both (the resonator's decay time, its driving noise tied to
+it), and is searched down a decade grid by the protocol itself: each candidate co-designed as above,
+then simulated on an independent realization of the scenario (the record after its settle time,
+from rest, so a line model that has not converged is charged for it); a drift, when the scenario has
+one, is charged by the worst predicted residual over the drifted lines, and each line is then
+modelled across its drift (five resonators sharing its variance, ``line_spread``). (Undamped resonators with
+their drive a knob of its own were tried too: at the nominal lines they leave the same residual as
+this family at the same drive time, and more under a drift; ``docs/jitter.md``.)
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
+from ..analysis.jitter import predict_jitter, shared_input_loop
 from ..controllers.spectrum import SpectrumDobLqr
-from ..design.augmented import LINE_SETTLING, AugmentedModel, augmented_model, regulator_gain
+from ..design.augmented import AugmentedModel, augmented_model, regulator_gain
 from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
+from .drift import drifted
 from .limit import search_weights
+from .protocol import jitter_scenario, simulate_record
 from .rule import Targets, Tuned, evaluate
 
-__all__ = ["SpectrumDesign", "SpectrumSummary", "design_spectrum_dob"]
+__all__ = ["SETTLINGS", "SpectrumDesign", "SpectrumSummary", "design_spectrum_dob", "search_line_settling"]
+
+SETTLINGS = (1e6, 1e5, 1e4, 1e3, 1e2, 10.0, 1.0, 0.3, 0.1, 0.03)  # s: the line widths tried, narrowest first
+DRIFT_CHECK = 41  # drifts across +-line_drift on which a width's worst residual is predicted
+SEARCH_SEED = 7919  # the realization the width is chosen on: not the one its row is measured on
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,7 +137,8 @@ def design_spectrum_dob(
     scenario: Scenario | None = None,
     targets: Targets | None = None,
     *,
-    line_settling: float = LINE_SETTLING,
+    line_settling: float | None = None,
+    line_spread: float = 0.0,
     sensor: str | None = None,
 ) -> SpectrumDesign:
     """Co-design the spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
@@ -129,8 +150,11 @@ def design_spectrum_dob(
         Its spectra and sensor noise are the observer's model and the residual's metric.
     targets : Targets, optional
         Default the rule's: 6 dB, one sample, ``4 u_rms <= u_max``.
-    line_settling : float
-        Each line resonator's decay time constant, s.
+    line_settling : float, optional
+        Each line resonator's decay time constant, s (default the config's ``[observer] line_settling``).
+    line_spread : float
+        Each line modelled across ``(1 +- line_spread)`` of its frequency (five resonators): a line
+        that drifts (0: one resonator at the line).
     sensor : str, optional
         ``"differenced"`` or ``"independent"``, overriding what the noise says
         (:func:`~lqrdob_casadi.design.augmented.speed_sensor`).
@@ -144,9 +168,12 @@ def design_spectrum_dob(
     scenario = config.scenario if scenario is None else scenario
     if scenario is None:
         raise ScenarioError("the spectrum DOB-LQR needs a [scenario] with d or w of kind 'psd' and sensor noise")
+    line_settling = config.observer.line_settling if line_settling is None else line_settling
     if not (line_settling > 0 and np.isfinite(line_settling)):
         raise ScenarioError(f"line_settling must be a positive number of seconds; got {line_settling!r}")
-    model = augmented_model(config.axis, scenario, config.loop.Ts, settling=line_settling, sensor=sensor)
+    model = augmented_model(
+        config.axis, scenario, config.loop.Ts, settling=line_settling, spread=line_spread, sensor=sensor
+    )
 
     def make(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> SpectrumDobLqr:
         return spectrum_dob_lqr(config, model, rho, scale, K=K, M=M)
@@ -159,3 +186,47 @@ def design_spectrum_dob(
     assert isinstance(c, SpectrumDobLqr)
     Kd = regulator_gain(model, c.rho)[:, config.axis.nx :]
     return SpectrumDesign(final, model, count, certify_spectrum_loop(config.axis, c), Kd)
+
+
+def search_line_settling(
+    config: Config,
+    scenario: Scenario,
+    targets: Targets | None = None,
+    *,
+    settle: float,
+    drift: float = 0.0,
+) -> tuple[SpectrumDesign, dict[float, float]]:
+    """The spectrum DOB-LQR whose ``line_settling`` leaves the least protocol residual (see the module).
+
+    Down :data:`SETTLINGS` (narrowest first), each co-designed by :func:`design_spectrum_dob`,
+    simulated on an independent realization of ``scenario`` (seeds from :data:`SEARCH_SEED`) and
+    judged by its record after ``settle`` s; with ``drift`` each line is modelled across its drift
+    (``line_spread``) and the cost is the larger of that and the worst predicted residual with the
+    lines moved anywhere in ``+-drift`` (:data:`DRIFT_CHECK` points). The walk stops
+    at the first width that does no better than the best before it. Returns the best design and the
+    cost of each width tried (rad rms, ``inf`` where no weight pair met the targets).
+    """
+    targets = Targets() if targets is None else targets
+    trial = jitter_scenario(config, seed=SEARCH_SEED)
+    moved = [drifted(scenario, f * drift) for f in np.linspace(-1.0, 1.0, DRIFT_CHECK)] if drift else []
+    costs: dict[float, float] = {}
+    best: SpectrumDesign | None = None
+    for tau in SETTLINGS:
+        try:
+            d = design_spectrum_dob(config, scenario, targets, line_settling=tau, line_spread=drift)
+        except ScenarioError:
+            costs[tau] = math.inf
+            continue
+        _, z, _ = simulate_record(config, d.controller, trial, settle)
+        cost = float(np.sqrt(np.mean(z**2)))
+        if moved:
+            loop = shared_input_loop(config.axis, d.controller)
+            cost = max(cost, *(predict_jitter(loop, sc).residual_rms for sc in moved))
+        costs[tau] = cost
+        if best is None or cost < costs[best.model.settling]:
+            best = d
+        else:
+            break  # past the best: a wider model only loses more of the lines
+    if best is None:
+        raise ScenarioError("no spectrum DOB-LQR meets the targets for this config at any line width")
+    return best, costs
