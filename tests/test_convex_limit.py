@@ -27,7 +27,8 @@ from lqrdob_casadi.limits.program import Components, realize, solve
 from lqrdob_casadi.limits.record import noise_gram, record_gram, stationary_rows
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario.parse import parse_scenario
-from lqrdob_casadi.tuning.jitter import _simulate
+from lqrdob_casadi.tuning.drift import drifted
+from lqrdob_casadi.tuning.protocol import simulate_record as _simulate
 from lqrdob_casadi.tuning.rule import Targets
 
 
@@ -200,11 +201,17 @@ def test_the_bracket_holds_and_the_controller_meets_the_targets_on_the_loop_as_r
     assert float(np.sqrt(np.mean(z**2))) == pytest.approx(s.achieved, rel=0.08)
 
 
-def test_a_drift_is_charged_and_the_worst_case_is_the_objective(short, lim):
-    drifted = convex_limit(short, short.scenario, settle=1.0, drift=0.05, max_level=1)
-    s = drifted.summary()
-    assert s.drift == 0.05 and len(s.drift_residuals) == len(s.drift_points) == 5
-    assert s.achieved == pytest.approx(max(s.drift_residuals))
+def test_a_drift_is_charged_over_the_whole_range_and_checked_by_the_prediction(short, lim):
+    drifted_limit = convex_limit(short, short.scenario, settle=1.0, drift=0.05, max_level=1)
+    s = drifted_limit.summary()
+    assert s.drift == 0.05 and len(s.drift_residuals) == len(s.drift_points) >= 5
+    assert s.achieved == pytest.approx(max(*s.drift_residuals, s.drift_worst_checked))
+    assert s.lower_bound <= s.achieved
+    # The analysis' own prediction of the achieved controller with the lines moved anywhere in the
+    # range (a grid the program never saw): never above what the limit says it achieves.
+    loop = shared_input_loop(short.axis, drifted_limit.controller)
+    worst = max(predict_jitter(loop, drifted(short.scenario, f)).residual_rms for f in np.linspace(-0.05, 0.05, 33))
+    assert worst <= s.achieved * 1.01
     assert s.achieved > lim.achieved  # a line that may move cannot be rejected as well as one that does not
 
 
@@ -220,3 +227,17 @@ def test_line_drift_is_read_from_the_scenario_and_refused_out_of_range():
     assert parse_scenario(base, nx=2, nw=1).line_drift == 0.0
     with pytest.raises(ScenarioError, match="line_drift"):
         parse_scenario({**base, "line_drift": 0.7}, nx=2, nw=1)
+
+
+def test_what_binds_is_what_the_analysis_of_the_loop_finds_on_its_bound(short, lim):
+    # The loose targets of paper-jitter: the sensor noise sets the limit, and no target it does not
+    # list is within 0.99 of its bound by the analysis' own grid (0.087 dB below the peak target).
+    s = lim.summary()
+    if "peak_sensitivity" not in s.binds:
+        assert s.peak_sensitivity_db < Targets().peak_sensitivity_db + 20 * math.log10(0.99) + 0.01
+    # A peak target the loose optimum breaks must bind, and the analysis finds the peak on it.
+    tight = Targets(peak_sensitivity_db=s.peak_sensitivity_db - 2.0)
+    t = convex_limit(short, short.scenario, tight, settle=1.0, max_level=0).summary()
+    assert "peak_sensitivity" in t.binds
+    assert t.peak_sensitivity_db == pytest.approx(tight.peak_sensitivity_db, abs=0.05)
+    assert t.achieved > s.achieved  # a tighter target cannot leave less

@@ -148,7 +148,8 @@ def run(args) -> int:
             f"limit{moving}: {lim.achieved * 1e6:.3f} urad achieved, >= {lim.lower_bound * 1e6:.3f} urad lower bound "
             f"({_fmt(lim.simulated_residual_rms, '.3f', 1e6)} simulated), u rms {lim.u_rms:.3f} V, "
             f"peak |S| {lim.peak_sensitivity_db:.2f} dB, delay margin {lim.delay_margin_samples:.2f} samples "
-            f"(any stabilising controller, a convex program on {lim.basis} coefficients; --json: method)"
+            f"(any stabilising controller, a convex program on {lim.basis} coefficients; --json: method); "
+            f"binds: {', '.join(lim.binds) or 'no target (the noise and the lines set it)'}"
         )
     else:
         print(f"limit: not computed ({cmp.limit_note})")
@@ -171,8 +172,7 @@ def run(args) -> int:
 
 
 def _drift(config, cmp) -> dict:
-    """The line-drift study of every row (and the limit's controller), and the drift limit at each drift."""
-    from ..limits.limit import convex_limit
+    """The line-drift study of every row (and the limit's controller), and the drift limit if asked for."""
     from ..tuning.drift import drift_study
 
     controllers = {r.name: r.tuned.controller for r in cmp.runs}
@@ -184,13 +184,9 @@ def _drift(config, cmp) -> dict:
         "residual_rms": {k: list(v) for k, v in study.residuals.items()},
         "degradation": {k: study.degradation(k) for k in study.residuals},
     }
-    if cmp.limit is not None:
-        # The drift limit at +-|d|: the least worst residual over the lines moved within it, a
-        # controller of its own for each |d| (the row above it is the nominal limit's controller).
-        worst: dict[float, float] = {cmp.limit.drift: cmp.limit.achieved}
-        for d in sorted({abs(d) for d in study.drifts} - set(worst)):
-            worst[d] = convex_limit(config, cmp.scenario, cmp.targets, settle=cmp.settle, drift=d).achieved
-        out["limit"] = [worst[abs(d)] for d in study.drifts]
+    if cmp.limit is not None and cmp.limit.drift:
+        # The drift limit: the least worst residual over the lines moved within +-line_drift.
+        out["limit"] = {"drift": cmp.limit.drift, "achieved": cmp.limit.achieved, "lower_bound": cmp.limit.lower_bound}
     return out
 
 
@@ -200,5 +196,9 @@ def _drift_table(drift: dict) -> str:
     for name, res in drift["residual_rms"].items():
         rows.append(f"{name:<26} " + " ".join(f"{v * 1e6:8.3f}" for v in res) + f"   {drift['degradation'][name]:.2f}")
     if "limit" in drift:
-        rows.append(f"{'limit, worst over +-drift':<26} " + " ".join(f"{v * 1e6:8.3f}" for v in drift["limit"]))
+        lim = drift["limit"]
+        rows.append(
+            f"drift limit over +-{lim['drift'] * 100:g} %: {lim['achieved'] * 1e6:.3f} urad achieved, "
+            f">= {lim['lower_bound'] * 1e6:.3f} lower bound ([scenario] line_drift)"
+        )
     return "\n".join(rows)

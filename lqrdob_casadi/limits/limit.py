@@ -19,7 +19,11 @@ largest level is reached, then checks the answer on the loop as it runs. It repo
 remove it completely in the stationary metric. What stops a real controller is the time its
 internal model takes to converge, which the protocol's record charges (the record after its settle
 time, from rest), and the drift of the line, which ``line_drift`` charges (the worst residual over
-the lines moved within ``+-delta``).
+the lines moved within ``+-delta``). The drift is charged on a grid of drifted spectra that starts
+at ``0, +-delta/2, +-delta`` and grows: the achieved controller's settled residual is checked on
+:data:`DRIFT_CHECK` drifts across the range, and the worst joins the program's cases until no drift
+between them leaves more than the objective (a line between two narrow models is where a fixed
+controller loses it).
 """
 
 from __future__ import annotations
@@ -39,11 +43,16 @@ from ..tuning.rule import Targets, Tuned, evaluate
 from .basis import basis
 from .maps import Maps
 from .plant import centre, measured_plant
-from .program import Components, Solution, realize, solve
+from .program import Components, Solution, realize, solve, target_use
+from .record import noise_gram, stationary_rows
 
 __all__ = ["ConvexLimit", "ConvexLimitSummary", "convex_limit", "DRIFT_POINTS"]
 
-DRIFT_POINTS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # the lines moved by these fractions of +-delta
+DRIFT_POINTS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # the lines moved by these fractions of +-delta, to start
+DRIFT_CHECK = 81  # the drift range checked on this many points; the worst joins the cases until none is worse
+DRIFT_ROUNDS = 6
+DRIFT_MAX_LEVEL = 1  # with a drift every pole pair is five, and each round a solve: the basis stops lower
+BINDS = 0.99  # a target the solution uses this much of binds it
 TOLERANCE = 0.01  # doubling the basis moves the optimum by less than this: converged
 MAX_LEVEL = 3
 CENTRE_BANDWIDTH = 0.01  # of the sample rate: the centre LQG's bandwidth (it only has to stabilise)
@@ -85,7 +94,10 @@ class ConvexLimitSummary:
     ``residual_rms`` equals ``achieved``; ``basis`` is the number of ``Q``'s coefficients at the
     achieved level, ``levels`` the optimum at each level solved, ``converged`` whether ``lower_bound``
     is within 1 % of ``achieved``; ``drift`` the line drift ``delta`` it holds over; ``drift_residuals`` the
-    residual at each drift point (``drift_points``, fractions of ``delta``).
+    residual at each drift point (``drift_points``, fractions of ``delta``) the program charged, and
+    ``drift_worst_checked`` the worst settled residual over :data:`DRIFT_CHECK` drifts across the range;
+    ``target_use`` how much of each target the solution uses (``peak_sensitivity``, ``delay_margin``
+    in the program's small-gain form, ``u_rms``; 1 on the bound) and ``binds`` those at 0.99 or more.
     """
 
     residual_rms: float
@@ -100,6 +112,9 @@ class ConvexLimitSummary:
     drift: float
     drift_points: tuple[float, ...]
     drift_residuals: tuple[float, ...]
+    drift_worst_checked: float
+    target_use: dict[str, float]
+    binds: tuple[str, ...]
     basis: int
     level: int
     levels: tuple[float, ...]
@@ -133,6 +148,9 @@ class ConvexLimit:
     drift: float
     sensor: str
     solve_s: float
+    drift_points: tuple[float, ...] = (0.0,)
+    drift_worst_checked: float = 0.0
+    target_use: dict[str, float] = field(default_factory=dict)
     simulated_residual_rms: float | None = None
     simulated_z: np.ndarray | None = field(default=None, repr=False)
 
@@ -142,8 +160,9 @@ class ConvexLimit:
 
     @property
     def achieved(self) -> float:
-        """The record residual the achieved controller leaves (the worst over the drift), rad rms."""
-        return math.sqrt(self.solution.value)
+        """The record residual the achieved controller leaves, rad rms: with a drift, the worst of the
+        program's cases and of the settled residual checked across the whole range."""
+        return max(math.sqrt(self.solution.value), self.drift_worst_checked)
 
     @property
     def residual_rms(self) -> float:
@@ -174,8 +193,11 @@ class ConvexLimit:
             delay_margin_samples=an.delay_margin_samples,
             meets_targets=self.tuned.feasible,
             drift=self.drift,
-            drift_points=DRIFT_POINTS if self.drift else (0.0,),
+            drift_points=self.drift_points,
             drift_residuals=tuple(float(math.sqrt(v)) for v in self.solution.cases),
+            drift_worst_checked=self.drift_worst_checked,
+            target_use=dict(self.target_use),
+            binds=tuple(k for k, v in self.target_use.items() if v >= BINDS),
             basis=int(self.solution.q.size),
             level=self.level,
             levels=self.levels,
@@ -212,7 +234,7 @@ def convex_limit(
     sensor : str, optional
         ``"differenced"`` or ``"independent"``, overriding what the noise says.
     max_level : int
-        The largest basis level tried.
+        The largest basis level tried (with a drift at most :data:`DRIFT_MAX_LEVEL`).
     rho_u : float
         Weight of the control's variance in the objective (0: the residual alone).
     """
@@ -225,10 +247,13 @@ def convex_limit(
     Ts = lp.Ts
     plant = measured_plant(config.axis, Ts, lp.delay, scenario.noise_std, sensor)
     maps = Maps(centre(plant, CENTRE_BANDWIDTH / Ts))
-    factors = [1.0 + drift * p for p in DRIFT_POINTS] if drift else [1.0]
-    cases = [_components(plant, scenario, fac) for fac in factors]
+    points = list(DRIFT_POINTS) if drift else [0.0]
+    cases = [_components(plant, scenario, 1.0 + drift * p) for p in points]
     lines = _lines(scenario)
     grid = _grid(Ts, lines, drift)
+    # A drifting line is met by internal models across its range: the basis' pole pairs sit at the
+    # lines moved by each starting drift point (one set at the line without a drift).
+    poles_at = sorted({f * (1 + drift * p) for f in lines for p in points})
     settle_k = math.ceil(settle / Ts - 1e-9)
     end_k = math.floor(scenario.duration / Ts + 1e-9) + 1
     if end_k - settle_k < 2:
@@ -238,7 +263,7 @@ def convex_limit(
     def at(level: int, refine: bool) -> Solution:
         return solve(
             maps,
-            basis(level, Ts, lines, BASIS_BANDWIDTH / Ts),
+            basis(level, Ts, poles_at, BASIS_BANDWIDTH / Ts),
             cases,
             grid,
             settle_k=settle_k,
@@ -252,17 +277,55 @@ def convex_limit(
 
     # Each level's basis holds the last's, so each optimum is at most the last; stop when doubling
     # the basis moves it by less than TOLERANCE (or at max_level) and keep the last, the best.
+    top = min(max_level, DRIFT_MAX_LEVEL) if drift else max_level
     sols = [at(0, True)]
-    while len(sols) <= max_level:
+    while len(sols) <= top:
         sols.append(at(len(sols), True))
         if abs(math.sqrt(sols[-1].value / sols[-2].value) - 1) < TOLERANCE:
             break
     level = len(sols) - 1
     sol = sols[-1]
+    B = basis(level, Ts, poles_at, BASIS_BANDWIDTH / Ts)
+    checked = np.linspace(-1.0, 1.0, DRIFT_CHECK) if drift else np.zeros(1)
+    check_rows = [
+        stationary_rows(maps, B, c.zeta, c.b, c.power, 0)
+        for c in (_components(plant, scenario, 1.0 + drift * p) for p in checked)
+    ]
+    Gn = noise_gram(maps, B, 0)
+
+    def settled(q: np.ndarray) -> np.ndarray:
+        """The settled residual (rad^2) of ``q`` at each checked drift."""
+        x = np.concatenate([[1.0], q])
+        return np.array([float(np.sum((R @ x) ** 2) + x @ Gn @ x) for R in check_rows])
+
+    worst = settled(sol.q)
+    for _ in range(DRIFT_ROUNDS if drift else 0):
+        over = worst > sol.value * (1 + 2 * TOLERANCE)
+        if not over.any():  # no drift between the cases leaves more
+            break
+        # Every local peak above the objective joins the cases (the worst four).
+        padded = np.concatenate([[-np.inf], worst, [-np.inf]])
+        peak = over & (worst >= padded[:-2]) & (worst >= padded[2:])
+        for k in np.flatnonzero(peak)[np.argsort(-worst[peak])][:4]:
+            points.append(float(checked[k]))
+            cases.append(_components(plant, scenario, 1.0 + drift * checked[k]))
+        sol = at(level, True)
+        worst = settled(sol.q)
     relaxed = at(level + 1, False)  # the lower bound: a longer basis, the targets on the grid only
-    B = basis(level, Ts, lines, BASIS_BANDWIDTH / Ts)
     ctrl = realize(maps, B, sol.q, name="limit (convex)", u_max=lp.u_max)
     tuned = evaluate(config.axis, ctrl, scenario, targets, frequencies=default_frequencies(Ts))
+    use = target_use(
+        maps,
+        B,
+        sol,
+        peak_db=targets.peak_sensitivity_db,
+        delay_samples=targets.delay_margin_samples,
+        u_bound=u_bound,
+    )
+    # A 50 s internal model makes |S| peak within 1e-4 of its line, finer than any fixed grid: the
+    # analysis refines its peaks, so its figure counts where it is the larger.
+    found = 10 ** ((tuned.analysis.peak_sensitivity_db - targets.peak_sensitivity_db) / 20)
+    use["peak_sensitivity"] = max(use["peak_sensitivity"], found)
     return ConvexLimit(
         tuned,
         sol,
@@ -272,4 +335,7 @@ def convex_limit(
         float(drift),
         plant.sensor,
         time.perf_counter() - t0,
+        tuple(points),
+        float(math.sqrt(worst.max())),
+        use,
     )

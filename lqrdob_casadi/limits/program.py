@@ -34,7 +34,7 @@ from .basis import Basis
 from .maps import Maps
 from .record import noise_gram, record_gram, stationary_rows
 
-__all__ = ["Components", "Solution", "solve", "realize"]
+__all__ = ["Components", "Solution", "solve", "realize", "target_use"]
 
 DENSE = 20000  # frequencies on which a solution's constraints are checked between the grid's points
 ROUNDS = 6  # cutting-plane rounds at most
@@ -112,6 +112,28 @@ def _violations(maps, basis, q, f, s_max, tau) -> np.ndarray:
     w = 2 * np.pi * f
     bad = (np.abs(S) > s_max * (1 + 1e-6)) | (np.abs(T) * np.abs(1 - np.exp(-1j * w * tau)) > 1 + 1e-6)
     return f[bad]
+
+
+def target_use(
+    maps: Maps, basis: Basis, sol: Solution, *, peak_db: float, delay_samples: float, u_bound: float
+) -> dict[str, float]:
+    """How much of each target ``sol`` uses on the dense grid (1: on its bound).
+
+    ``peak_sensitivity``: ``max |S|`` over the bound; ``delay_margin``: the small-gain term
+    ``max |T| |1 - e^(-j w tau)|`` (the form the program imposes, not the margin the analysis
+    reports, which is larger); ``u_rms``: the control's rms over its bound.
+    """
+    p = maps.c.plant
+    f = np.geomspace(float(sol.grid[0]), 0.5 / p.Ts * (1 - 1e-9), DENSE)
+    s0, M = _affine_s(maps, basis, f)
+    S = s0 + M @ sol.q
+    use = {"peak_sensitivity": float(np.abs(S).max() / 10 ** (peak_db / 20))}
+    if delay_samples > 0:
+        wt = np.abs(1 - np.exp(-2j * np.pi * f * delay_samples * p.Ts))
+        use["delay_margin"] = float((np.abs(1.0 - S) * wt).max())
+    if math.isfinite(u_bound):
+        use["u_rms"] = sol.u_rms / u_bound
+    return use
 
 
 def solve(
