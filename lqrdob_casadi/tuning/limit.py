@@ -1,9 +1,11 @@
-"""The limit: the least residual a linear controller can leave within the tuning rule's targets.
+"""The augmented LQG: the best vibration-model LQG whose lines settle in a given time, within the targets.
 
-A second method, independent of the families in the table: an LQG on an *augmented* model of this
-plant, spectrum and sensor noise (the vibration-model LQG of adaptive-optics tip-tilt control, e.g.
-Petit, Kulcsar, Conan et al.), whose weights are searched until the sampled loop meets the rule's
-targets.
+Until issue 29 this was the comparison's limit; it is the best of one model class, not of every
+controller (that is :mod:`lqrdob_casadi.limits`), and is now the row ``lqg-augmented``: an LQG on an
+*augmented* model of this plant, spectrum and sensor noise (the vibration-model LQG of
+adaptive-optics tip-tilt control, e.g. Petit, Kulcsar, Conan et al.), whose weights are searched
+until the sampled loop meets the rule's targets. Its two-weight search is also the spectrum
+DOB-LQR's (:func:`search_weights`).
 
 **The model** is :func:`~lqrdob_casadi.design.augmented.augmented_model`: the ZOH axis with a
 resonator per vibration line, the floor's shaping filter, and the sensors as measured (a speed
