@@ -136,14 +136,18 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
     Competitor
     """
     from .ccode.target import as_target
+    from .design.pipeline import design as _design
     from .tuning.select import choose
 
+    # The design is kept: "dob-lqr" without a knob is that design's controller, and the command reports
+    # it as designed (its warnings, certified, weighting); LQG shares its K, every family its reference model.
+    d = _design(config) if design is None else design.design
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        t = as_target(choose(config, family, knob=knob, design=None if design is None else design.design))
+        t = as_target(choose(config, family, knob=knob, design=d))
     for w in caught:  # re-raised from here, so that the warning points at the caller's line
         warnings.warn(str(w.message), w.category, stacklevel=2)
-    return Competitor(config.name, t.family, t.knob, t.knob_name, t.tuned_by, config, t)
+    return Competitor(config.name, t.family, t.knob, t.knob_name, t.tuned_by, config, t, d)
 
 
 def _target(obj):
@@ -292,24 +296,34 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
         Also write ``vectors.csv``, the golden trajectory from the project's simulator.
     **options
         :class:`~lqrdob_casadi.ccode.options.CodegenOptions` fields: ``prefix``, ``real``, ``params``, ...
+        Without ``prefix``, the command's default: ``lqrdob``, or a competitor's family (``pid``, ...).
 
     Returns
     -------
     Code
+        Its ``to_json()`` is the document of ``lqrdob codegen --json`` with the same options.
     """
-    from .ccode.generate import UnboundedOutputWarning
-    from .ccode.generate import generate as _generate
-    from .ccode.options import VECTORS, CodegenOptions
+    from .ccode.options import CodegenOptions
+    from .cli.codegen import default_prefix, generate_report
 
     _, target, d = _target(controller)
+    # The command's default prefix, so the same controller gets the same files and design hash either way.
+    options.setdefault("prefix", default_prefix(target.family))
     opts = CodegenOptions(**options)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", UnboundedOutputWarning)
-        code = _generate(target, directory, options=opts, vectors=vectors)
-    said = list(getattr(d, "warnings", ()))
-    for w in caught:
-        if issubclass(w.category, UnboundedOutputWarning):
-            said.append(" ".join(str(w.message).split()))
+    if _is_tip_tilt(controller):  # both axes in one step: its certificate instead of one-axis margins
+        code, doc, caught = generate_report(
+            target, directory, opts, vectors=vectors, certified=d.certified, rho=d.sampled.rho
+        )
+    else:
+        code, doc, caught = generate_report(target, directory, opts, vectors=vectors, design=d)
+    for w in caught:  # re-raised from here, so that the warning points at the caller's line
         warnings.warn(str(w.message), w.category, stacklevel=2)
-    files = tuple(sorted(code.files)) + ((VECTORS,) if code.vectors else ())
-    return Code(Path(code.directory or directory), files, code.design_hash, target.family, tuple(said), code)
+    return Code(
+        directory=Path(doc["directory"]),
+        files=tuple(doc["files"]),
+        design_sha256=code.design_hash,
+        controller=target.family,
+        warnings=tuple(doc["warnings"]),
+        summary=doc,
+        generated=code,
+    )

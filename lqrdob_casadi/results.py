@@ -110,6 +110,8 @@ class Competitor:
     config : Config
     target : Target
         The controller and what the C generator needs of it.
+    design : Design
+        The config's DOB-LQR design it was chosen beside (``"dob-lqr"`` without a knob is its controller).
     """
 
     name: str
@@ -119,6 +121,7 @@ class Competitor:
     tuned_by: str
     config: Any = field(repr=False)
     target: Any = field(repr=False)
+    design: Any = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         from .cli._common import target_knob_text
@@ -251,6 +254,8 @@ class Code:
     controller : str
     warnings : tuple of str
         What ``lqrdob codegen`` warns of (the design's warnings, an unbounded output).
+    summary : dict
+        The JSON document of ``lqrdob codegen --json`` (options, margins, ...), built by the command's code.
     generated : GeneratedCode
         The sources in memory, the CasADi step they were generated from, the render context.
     """
@@ -260,6 +265,7 @@ class Code:
     design_sha256: str
     controller: str
     warnings: tuple[str, ...]
+    summary: dict = field(repr=False)
     generated: Any = field(repr=False)
 
     def __repr__(self) -> str:
@@ -269,15 +275,8 @@ class Code:
         )
 
     def to_json(self) -> str:
-        return _dumps(
-            {
-                "directory": str(self.directory),
-                "files": list(self.files),
-                "design_sha256": self.design_sha256,
-                "controller": self.controller,
-                "warnings": list(self.warnings),
-            }
-        )
+        """The JSON of ``lqrdob codegen --json`` with the same controller and options."""
+        return _dumps(self.summary)
 
 
 def _rows(M) -> tuple[tuple[float, ...], ...]:

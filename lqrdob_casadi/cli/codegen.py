@@ -17,7 +17,7 @@ from ._common import (
     target_knob_text,
 )
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "default_prefix", "generate_report", "run"]
 
 
 def add_arguments(p) -> None:
@@ -109,17 +109,101 @@ def _require_limit(config, args) -> None:
         )
 
 
-def run(args) -> int:
+def default_prefix(family: str) -> str:
+    """The C prefix of ``family``'s code without ``--prefix``: ``lqrdob`` for DOB-LQR, else the family.
+
+    A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test
+    (as a C identifier: "pid-resonant" -> "pid_resonant"). ``family`` is the ``--controller`` name
+    or the label (``"PID"``), so ``lq.generate`` of a competitor gets the command's prefix.
+    """
+    from ..modes import Family
+
+    fam = Family(family)
+    return "lqrdob" if fam is Family.DOB_LQR else fam.value.replace("-", "_")
+
+
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def generate_report(
+    target, directory, options: CodegenOptions, *, vectors: bool = True, design=None, certified=None, rho=None
+):
+    """Write ``target``'s C into ``directory`` and build the ``lqrdob codegen --json`` document.
+
+    The one place that document is built: the command prints it and ``lq.generate(...).to_json()``
+    returns it, so the two cannot drift apart (issue 35).
+
+    Parameters
+    ----------
+    target : Target
+    directory : path
+    options : CodegenOptions
+    vectors : bool
+        Also write ``vectors.csv``.
+    design : Design, optional
+        The config's certified one-axis design. When ``target`` is its controller as designed, its
+        warnings lead the document's and ``certified`` is its; another controller has neither (None).
+    certified, rho : bool and float, optional
+        Of a two-axis step (its certificate and worst-corner spectral radius): given, the document is
+        the two-axis one (``nu``, ``spectral_radius``, no one-axis ``margins``).
+
+    Returns
+    -------
+    code : GeneratedCode
+    doc : dict
+        The JSON document; ``doc["warnings"]`` is what the command prints as ``WARNING:`` lines.
+    caught : list of warnings.WarningMessage
+        Every warning the generator raised, for the caller to re-raise or print.
+    """
     from ..ccode.generate import UnboundedOutputWarning, generate
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnboundedOutputWarning)
+        code = generate(target, directory, options=options, vectors=vectors)
+    two_axis = rho is not None
+    as_designed = design is not None and target.controller is design.controller
+    # One list for both channels: what stderr warns of is what --json's "warnings" holds, in order
+    # (the design's own, certified but perhaps unfit, then the generator's).
+    said = list(design.warnings) if as_designed else []
+    said += [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, UnboundedOutputWarning)]
+    if not two_axis:
+        certified = bool(design.certified) if as_designed else None
+    ctrl = target.controller
+    doc = {
+        "directory": str(code.directory),
+        "files": sorted(code.files) + ([VECTORS] if code.vectors else []),
+        "design_sha256": code.design_hash,
+        "controller": target.family,
+        **({"nu": int(ctrl.nu)} if two_axis else {}),
+        "knob": None if two_axis else target.knob,
+        "knob_name": None if two_axis else (target.knob_name or None),
+        "prefix": options.prefix,
+        "real": options.real,
+        "target": options.target,
+        "params": options.params,
+        "delay": int(ctrl.delay),
+        "u_max": _finite(float(ctrl.u_max)),
+        "input_max": _finite(options.input_max),
+        "fault_after": code.context["fault_after"],
+        "safe_output": options.safe_output,
+        "certified": None if certified is None else bool(certified),
+        # One-axis loop margins; the two-axis loop has its certificate and spectral radius instead.
+        "margins": None if two_axis else _margins(target),
+        **({"spectral_radius": float(rho)} if two_axis else {}),
+        "warnings": said,
+    }
+    return code, doc, list(caught)
+
+
+def run(args) -> int:
+    from ..ccode.generate import UnboundedOutputWarning
     from ..ccode.target import as_target
     from ..design.pipeline import design
     from ..tuning.select import choose
 
     check_output_dir(args.output, "-o")
-    # A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test
-    # (as a C identifier: "pid-resonant" -> "pid_resonant").
-    family_prefix = args.controller.replace("-", "_")
-    prefix = args.prefix if args.prefix is not None else ("lqrdob" if args.controller == "dob-lqr" else family_prefix)
+    prefix = args.prefix if args.prefix is not None else default_prefix(args.controller)
     options = CodegenOptions(
         prefix=prefix,
         real=args.real,
@@ -136,67 +220,32 @@ def run(args) -> int:
         return _run_tip_tilt(args, config, options)
     d = design(config)
     target = as_target(choose(config, args.controller, knob=args.knob, design=d))
-    as_designed = target.controller is d.controller  # the certified design, with its warnings
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", UnboundedOutputWarning)
-        code = generate(target, args.output, options=options, vectors=not args.no_vectors)
-    # One list for both channels: what stderr warns of is what --json's "warnings" holds, in order
-    # (the design's own, certified but perhaps unfit, then the generator's).
-    said = list(d.warnings) if as_designed else []
+    code, doc, caught = generate_report(target, args.output, options, vectors=not args.no_vectors, design=d)
     for w in caught:
-        if issubclass(w.category, UnboundedOutputWarning):
-            said.append(" ".join(str(w.message).split()))
-        else:
+        if not issubclass(w.category, UnboundedOutputWarning):  # that one is in doc["warnings"]
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    for line in said:
+    for line in doc["warnings"]:
         print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
-    files = sorted(code.files) + ([VECTORS] if code.vectors else [])
-    u_max = float(target.controller.u_max)
-    margins = _margins(target)
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "directory": str(code.directory),
-                    "files": files,
-                    "design_sha256": code.design_hash,
-                    "controller": target.family,
-                    "knob": target.knob,
-                    "knob_name": target.knob_name or None,
-                    "prefix": options.prefix,
-                    "real": options.real,
-                    "target": options.target,
-                    "params": options.params,
-                    "delay": int(target.controller.delay),
-                    "u_max": u_max if math.isfinite(u_max) else None,
-                    "input_max": options.input_max if math.isfinite(options.input_max) else None,
-                    "fault_after": code.context["fault_after"],
-                    "safe_output": options.safe_output,
-                    "certified": bool(d.certified) if as_designed else None,
-                    "margins": margins,
-                    "warnings": said,
-                },
-                indent=2,
-            )
-        )
-    else:
-        knob = "" if target.knob is None else f" ({target_knob_text(target, config)})"
-        print(f"{config.name}: {target.family}{knob}: wrote {', '.join(files)} to {code.directory}")
-        print(
-            f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
-            f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
-            f"delay = {target.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
-        )
-        print(
-            f"  sampled loop: peak |S| {margins['peak_sensitivity_db']:.2f} dB, "
-            f"delay margin {margins['delay_margin_samples']:.2f} samples" + ("" if margins["stable"] else ", UNSTABLE")
-        )
+        print(json.dumps(doc, indent=2))
+        return 0
+    margins, u_max = doc["margins"], float(target.controller.u_max)
+    knob = "" if target.knob is None else f" ({target_knob_text(target, config)})"
+    print(f"{config.name}: {target.family}{knob}: wrote {', '.join(doc['files'])} to {code.directory}")
+    print(
+        f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
+        f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
+        f"delay = {target.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
+    )
+    print(
+        f"  sampled loop: peak |S| {margins['peak_sensitivity_db']:.2f} dB, "
+        f"delay margin {margins['delay_margin_samples']:.2f} samples" + ("" if margins["stable"] else ", UNSTABLE")
+    )
     return 0
 
 
 def _run_tip_tilt(args, config, options) -> int:
     """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
-    from ..ccode.generate import UnboundedOutputWarning, generate
     from ..ccode.target import target_of_tip_tilt
     from ..design.tiptilt import design_tip_tilt
     from .tiptilt import refuse_other_families
@@ -208,47 +257,23 @@ def _run_tip_tilt(args, config, options) -> int:
     ctrl = d.controller if d is not None else spectrum.controller
     certified = d.certified if d is not None else spectrum.certificate.holds
     rho = float(d.sampled.rho if d is not None else spectrum.tuned.spectral_radius)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", UnboundedOutputWarning)
-        code = generate(target_of_tip_tilt(config, ctrl), args.output, options=options, vectors=not args.no_vectors)
-    said = [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, UnboundedOutputWarning)]
-    for line in said:
+    target = target_of_tip_tilt(config, ctrl)
+    code, doc, _ = generate_report(
+        target, args.output, options, vectors=not args.no_vectors, certified=certified, rho=rho
+    )
+    for line in doc["warnings"]:
         print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
-    files = sorted(code.files) + ([VECTORS] if code.vectors else [])
-    u_max = float(ctrl.u_max)
     if args.json:
-        doc = {
-            "directory": str(code.directory),
-            "files": files,
-            "design_sha256": code.design_hash,
-            "controller": ctrl.family.label,
-            "nu": int(ctrl.nu),
-            "knob": None,
-            "knob_name": None,
-            "prefix": options.prefix,
-            "real": options.real,
-            "target": options.target,
-            "params": options.params,
-            "delay": int(ctrl.delay),
-            "u_max": u_max if math.isfinite(u_max) else None,
-            "input_max": options.input_max if math.isfinite(options.input_max) else None,
-            "fault_after": code.context["fault_after"],
-            "safe_output": options.safe_output,
-            "certified": bool(certified),
-            "margins": None,  # one-axis loop margins; the two-axis loop has its certificate
-            "spectral_radius": rho,
-            "warnings": said,
-        }
         print(json.dumps(doc, indent=2))
         return 0
     print(
-        f"{config.name}: {ctrl.name}, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(files)} "
+        f"{config.name}: {ctrl.name}, both axes in one step (nu = {ctrl.nu}): wrote {', '.join(doc['files'])} "
         f"to {code.directory}"
     )
     print(
         f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
         f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
-        f"delay = {ctrl.delay}, u_max = {u_max:g} each axis; design sha256 {code.design_hash[:16]}"
+        f"delay = {ctrl.delay}, u_max = {float(ctrl.u_max):g} each axis; design sha256 {code.design_hash[:16]}"
     )
     print(
         f"  sampled loop: spectral radius {rho:.6f} at every corner, " + ("certified" if certified else "NOT certified")
