@@ -261,7 +261,9 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     perf = performance(
         res, z_final=commanded_final_position(d.axis, d.ref, config.scenario), state_names=d.axis.state_names
     )
-    s = simulation_summary(res, perf, name=config.name, step="casadi", target=target)
+    # The command's document, with what `lqrdob simulate --no-compare --json` adds (the design's warnings,
+    # no figures), so to_json() is its --json key for key.
+    s = simulation_summary(res, perf, name=config.name, step="casadi", target=target, warnings=d.warnings)
     pos = perf.position
 
     def finite(v):

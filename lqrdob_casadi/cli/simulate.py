@@ -96,8 +96,16 @@ def _c_step(d):
     return compiled_step(d)
 
 
-def simulation_summary(res, perf, comparison=None, *, name: str, step: str, target=None) -> dict:
-    """Everything the command reports, as JSON-able values (nan as None)."""
+def simulation_summary(
+    res, perf, comparison=None, *, name: str, step: str, target=None, warnings=(), figures=()
+) -> dict:
+    """The ``lqrdob simulate --json`` document: everything the command reports, as JSON-able values (nan as None).
+
+    The one place it is built: the command prints it and ``lq.simulate(...).to_json()`` returns it,
+    so the two cannot drift apart (issue 35). ``warnings`` are the config's design's (what the
+    command prints under the run); ``figures`` the paths ``--plot`` wrote, an empty list without it,
+    so a script reads the same keys from either.
+    """
 
     out = {
         "name": name,
@@ -121,6 +129,8 @@ def simulation_summary(res, perf, comparison=None, *, name: str, step: str, targ
     out["reference_model"] = {k: None if v is None else v.as_dict() for k, v in ref.items()}
     if comparison is not None:
         out["comparison"] = comparison.as_dict()["rows"]
+    out["figures"] = [str(f) for f in figures]
+    out["warnings"] = list(warnings)
     return out
 
 
@@ -238,9 +248,9 @@ def run(args) -> int:
                 )
             ]
     if args.json:
-        summary = simulation_summary(res, perf, comparison, name=cfg.name, step=args.step, target=target)
-        summary["figures"] = figures
-        summary["warnings"] = list(d.warnings)
+        summary = simulation_summary(
+            res, perf, comparison, name=cfg.name, step=args.step, target=target, warnings=d.warnings, figures=figures
+        )
         print(json.dumps(summary, indent=2))
         return 0
     print(format_summary(cfg, res, perf, step=args.step, target=target))
