@@ -181,8 +181,7 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
     -------
     Analysis
     """
-    from .cli.analyze import analysis_summary
-    from .loop.margins import loop_margins
+    from .cli.analyze import analysis_report
 
     lines = tuple(float(f) for f in lines_hz)
     if not lines or not all(0 < f < math.inf for f in lines):
@@ -191,9 +190,10 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
         raise ConfigError(f"lines_hz must be positive frequencies in Hz; got {lines_hz!r}")
     if _is_tip_tilt(controller):
         return _analyze_tip_tilt(controller, lines)  # type: ignore[return-value]
-    config, target, _ = _target(controller)
-    a = loop_margins(target.axis, target.controller)
-    s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines)}
+    config, target, d = _target(controller)
+    if d is None:
+        d = design(config).design  # the weighting and the targets a DOB-LQR loop misses are the design's
+    a, s = analysis_report(config, d, target, lines)  # the command's document: to_json() is its --json
     return Analysis(
         name=config.name,
         controller=target.family,
@@ -211,7 +211,8 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
 
 
 def _analyze_tip_tilt(controller, lines) -> TipTiltAnalysis:
-    from .analysis.tiptilt import analyze_tip_tilt, contract
+    from .analysis.tiptilt import analyze_tip_tilt
+    from .cli.tiptilt import analysis_document
 
     d = controller if isinstance(controller, TipTiltDesign) else design(controller)
     cfg = d.config
@@ -223,7 +224,7 @@ def _analyze_tip_tilt(controller, lines) -> TipTiltAnalysis:
         loop_at_a_time_alpha=tuple(float(m.disk_alpha) for m in a.loop_at_a_time),
         peak_sigma_sensitivity_db=float(a.peak_sigma_sensitivity_db),
         line_of_sight_jitter_rad=None if a.jitter is None else float(a.jitter.vector_sum_rad),
-        summary={"name": cfg.name, **contract(a)},
+        summary=analysis_document(cfg, a),
         analysis=a,
     )
 

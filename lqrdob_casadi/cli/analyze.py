@@ -20,7 +20,7 @@ from ._common import (
 )
 from ._common import parse_lines as _lines
 
-__all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_summary", "run"]
+__all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_report", "analysis_summary", "run"]
 
 
 def add_arguments(p) -> None:
@@ -214,9 +214,45 @@ def _targets_missed(config, d, target, a) -> list[str] | None:
     return misses(loop_figures(a), config.lqr.targets)
 
 
+def analysis_report(config, d, target, lines_hz) -> tuple:
+    """The loop of ``target`` analysed, and the ``lqrdob analyze --json`` document of it.
+
+    The one place that document is built: the command prints it (adding ``baselines`` with
+    ``--compare`` and the paths in ``figures`` with ``--plot``) and ``lq.analyze(...).to_json()``
+    returns it, so the two cannot drift apart (issue 35). ``figures`` is always there, empty until
+    figures are written, so a script reads the same keys from either.
+
+    Parameters
+    ----------
+    config : Config
+    d : Design
+        The config's certified design: its ``weighting`` is reported when ``target`` is its controller.
+    target : Choice or Target
+        The controller analysed (``choose(config, family, knob=..., design=d)``).
+    lines_hz : sequence of float
+        The vibration lines of the rejection table.
+
+    Returns
+    -------
+    a : LoopAnalysis
+    doc : dict
+    """
+    from ..loop.margins import loop_margins
+
+    a = loop_margins(target.axis, target.controller)
+    s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
+    missed = _targets_missed(config, d, target, a)
+    if missed is not None:
+        s["targets_missed"] = missed
+    weighting = _weighting(d) if target.controller is d.controller else None
+    if weighting:
+        s["weighting"] = to_jsonable(weighting)
+    s["figures"] = []
+    return a, s
+
+
 def run(args) -> int:
     from ..design.pipeline import design
-    from ..loop.margins import loop_margins
     from ..tuning.select import choose
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
@@ -230,14 +266,9 @@ def run(args) -> int:
         return tiptilt.run("analyze", args, config)
     d = design(config)
     target = choose(config, args.controller, knob=args.knob, design=d)
-    a = loop_margins(target.axis, target.controller)
-    s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
-    missed = _targets_missed(config, d, target, a)
-    if missed is not None:
-        s["targets_missed"] = missed
+    a, s = analysis_report(config, d, target, lines_hz)
+    missed = s.get("targets_missed")
     weighting = _weighting(d) if target.controller is d.controller else None
-    if weighting:
-        s["weighting"] = to_jsonable(weighting)
     rows = _compare_rows(config, d, lines_hz) if args.compare else []
     if rows:
         s["baselines"] = [
@@ -257,8 +288,7 @@ def run(args) -> int:
 
         loops = {f"{target.family} ({config.name})": a}
         loops.update({m.name: an for m, an, _ in rows[1:] if an is not None})
-        paths = plot_loops(loops, args.plot, lines_hz=lines_hz)
-        s["figures"] = [str(p) for p in paths]
+        s["figures"] = [str(p) for p in plot_loops(loops, args.plot, lines_hz=lines_hz)]
     if args.json:
         print(json.dumps(s, indent=2))
         return 0

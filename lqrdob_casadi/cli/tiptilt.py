@@ -13,7 +13,7 @@ import numpy as np
 
 from .._json import to_jsonable
 
-__all__ = ["run"]
+__all__ = ["analysis_document", "design_document", "run"]
 
 
 def _fmt(M) -> str:
@@ -115,12 +115,33 @@ def analysis_text(a) -> list[str]:
     return lines
 
 
+def design_document(d, spectrum=None) -> dict:
+    """The ``lqrdob design --json`` document of the two-axis design ``d`` (and of its spectrum DOB-LQR, if any).
+
+    One function for the command and ``lq.design(...).to_json()``, so they cannot drift apart (issue 35).
+    """
+    from ..design.tiptilt import summary
+
+    return to_jsonable(summary(d)) | ({} if spectrum is None else {"spectrum": to_jsonable(spectrum.summary())})
+
+
+def analysis_document(cfg, a) -> dict:
+    """The ``lqrdob analyze --json`` document of the two-axis analysis ``a``, and of ``lq.analyze``'s to_json.
+
+    One function for both, so they cannot drift apart (issue 35); ``--compare`` adds ``comparison``
+    and ``--plot`` fills ``figures``, empty otherwise, so a script reads the same keys from either.
+    """
+    from ..analysis.tiptilt import contract
+
+    return {"name": cfg.name, **contract(a), "figures": []}
+
+
 def _analyze(args, cfg, d) -> int:
     from ..analysis.tiptilt import analyze_tip_tilt, contract
 
     lines_hz = _lines_of(args, cfg)
     a = analyze_tip_tilt(cfg.plant, d.controller, scenario=cfg.scenario, lines_hz=lines_hz)
-    out = {"name": cfg.name, **contract(a)}
+    out = analysis_document(cfg, a)
     text = analysis_text(a)
     if getattr(args, "compare", False) or getattr(args, "plot", None):
         from ..analysis.tiptilt_compare import compare_tip_tilt
@@ -227,10 +248,10 @@ def run(command: str, args, cfg) -> int:
     refuse_other_families(args)
     spectrum = spectrum_of(cfg)  # [observer] method = "spectrum": the controller that runs
     if command == "design":  # the paper's two-axis design, and beside it the spectrum one
-        s = summary(_design(cfg))
-        out = to_jsonable(s) | ({} if spectrum is None else {"spectrum": to_jsonable(spectrum.summary())})
+        d = _design(cfg)
+        s = summary(d)
         text = design_text(s) + ("" if spectrum is None else "\n" + spectrum_text(spectrum.summary()))
-        print(json.dumps(out, indent=2) if args.json else text)
+        print(json.dumps(design_document(d, spectrum), indent=2) if args.json else text)
         return 0
     runs = _design(cfg) if spectrum is None else spectrum
     return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, runs)
