@@ -96,9 +96,13 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     from .design.pipeline import design as _design
 
     if _is_tip_tilt(config):  # both axes of a mirror: one two-input controller
+        from .cli.tiptilt import spectrum_of
         from .design.tiptilt import design_tip_tilt
 
-        return TipTiltDesign.of(design_tip_tilt(config))  # type: ignore[return-value]
+        # With [observer] method = "spectrum" the spectrum one too, as `lqrdob design` reports it.
+        return TipTiltDesign.of(design_tip_tilt(config), spectrum_of(config))  # type: ignore[return-value]
+    from .cli.design import spectrum_design
+
     d = _design(config, cross_check=cross_check)
     R = config.lqr.R if d.weighting is None else d.weighting.summary().R
     return DesignResult(
@@ -113,6 +117,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
         warnings=tuple(d.warnings),
         config=config,
         design=d,
+        spectrum=spectrum_design(config),  # [observer] method = "spectrum": what runs, as the command reports it
     )
 
 
@@ -155,7 +160,12 @@ def _target(obj):
     from .ccode.target import as_target
 
     if isinstance(obj, Competitor):
-        return obj.config, obj.target, None
+        return obj.config, obj.target, obj.design
+    if isinstance(obj, DesignResult) and obj.spectrum is not None:
+        from .tuning.select import Choice
+
+        # [observer] method = "spectrum": the spectrum DOB-LQR is what runs, as in every command (choose).
+        return obj.config, as_target(Choice(obj.config, obj.spectrum.controller, "spectrum")), obj.design
     if isinstance(obj, (DesignResult, TipTiltDesign)):
         return obj.config, as_target(obj.design), obj.design
     if _is_tip_tilt(obj):

@@ -62,6 +62,9 @@ class DesignResult:
     config : Config
     design : Design
         Everything else: certificates, the :class:`~lqrdob_casadi.controllers.doblqr.DobLqr`.
+    spectrum : SpectrumDesign or None
+        With ``[observer] method = "spectrum"``, the spectrum DOB-LQR co-designed on the scenario
+        (what runs; ``lqrdob design`` reports it beside the paper's design); else None.
     """
 
     name: str
@@ -75,6 +78,7 @@ class DesignResult:
     warnings: tuple[str, ...]
     config: Any = field(repr=False)
     design: Any = field(repr=False)
+    spectrum: Any = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         return (
@@ -84,10 +88,10 @@ class DesignResult:
         )
 
     def to_json(self) -> str:
-        """The report of ``lqrdob design --json``."""
-        from ._json import to_jsonable
+        """The report of ``lqrdob design --json`` (``--no-cross-check`` unless designed with ``cross_check=True``)."""
+        from .cli.design import design_document
 
-        return json.dumps(to_jsonable(self.design.summary()), indent=2)
+        return _dumps(design_document(self.design, self.spectrum))
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -302,6 +306,9 @@ class TipTiltDesign:
         Of the sampled loop at its worst corner.
     config : TipTiltConfig
     design : lqrdob_casadi.design.tiptilt.TipTiltDesign
+    spectrum : TipTiltSpectrumDesign or None
+        With both axes' ``[observer] method = "spectrum"``, the two-axis spectrum DOB-LQR (what runs;
+        ``lqrdob design`` reports it beside the paper's design); else None.
     """
 
     name: str
@@ -314,12 +321,13 @@ class TipTiltDesign:
     spectral_radius: float
     config: Any = field(repr=False)
     design: Any = field(repr=False)
+    spectrum: Any = field(default=None, repr=False)
 
     @classmethod
-    def of(cls, d) -> TipTiltDesign:
+    def of(cls, d, spectrum=None) -> TipTiltDesign:
         return cls(
             d.config.name, _rows(d.K1), _rows(d.K2), _rows(d.K), _rows(d.L), d.R_scale, d.certified, d.sampled.rho,
-            d.config, d,
+            d.config, d, spectrum,
         )  # fmt: skip
 
     def __repr__(self) -> str:
@@ -331,9 +339,9 @@ class TipTiltDesign:
 
     def to_json(self) -> str:
         """The report of ``lqrdob design --json`` on the tip-tilt config."""
-        from .design.tiptilt import summary
+        from .cli.tiptilt import design_document
 
-        return _dumps(summary(self.design))
+        return _dumps(design_document(self.design, self.spectrum))
 
 
 @dataclass(frozen=True, eq=False, repr=False)

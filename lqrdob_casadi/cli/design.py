@@ -11,7 +11,7 @@ from ..model.tiptilt_config import TipTiltConfig
 from ..modes import ObserverMethod
 from ._common import add_config_arguments, load_config
 
-__all__ = ["format_report", "format_warnings", "add_arguments", "run"]
+__all__ = ["format_report", "format_warnings", "add_arguments", "design_document", "spectrum_design", "run"]
 
 
 def add_arguments(p) -> None:
@@ -94,6 +94,31 @@ def format_warnings(warnings) -> list[str]:
     return [f"warnings ({len(warnings)}: certified, but the loop may not do its job):"] + [f"  - {w}" for w in warnings]
 
 
+def spectrum_design(cfg):
+    """The spectrum DOB-LQR that runs with ``[observer] method = "spectrum"``, co-designed on the scenario; else None.
+
+    ``lqrdob design`` reports it beside the paper's design, and so does ``lq.design`` (issue 35).
+    """
+    if cfg.observer.method is not ObserverMethod.SPECTRUM:
+        return None
+    from ..tuning.jitter import jitter_scenario
+    from ..tuning.spectrum import design_spectrum_dob
+
+    return design_spectrum_dob(cfg, jitter_scenario(cfg))
+
+
+def design_document(d, spectrum=None) -> dict:
+    """The ``lqrdob design --json`` document of the design ``d`` (and of its spectrum DOB-LQR, if any).
+
+    The one place it is built: the command prints it and ``lq.design(...).to_json()`` returns it, so
+    the two cannot drift apart (issue 35).
+    """
+    out = to_jsonable(d.summary())
+    if spectrum is not None:
+        out["spectrum"] = to_jsonable(spectrum.summary())
+    return out
+
+
 def run(args) -> int:
     from ..design.pipeline import design
     from ._common import Progress
@@ -106,19 +131,12 @@ def run(args) -> int:
     with Progress("design", quiet=args.json) as progress:
         progress.phase("solving the LMIs" + ("" if args.no_cross_check else " and the Riccati cross-checks"))
         d = design(cfg, cross_check=not args.no_cross_check)
-        spectrum = None
         if cfg.observer.method is ObserverMethod.SPECTRUM:
-            from ..tuning.jitter import jitter_scenario
-            from ..tuning.spectrum import design_spectrum_dob
-
             progress.phase("co-designing the spectrum DOB-LQR (its two weights, for the least residual)")
-            spectrum = design_spectrum_dob(cfg, jitter_scenario(cfg))
+        spectrum = spectrum_design(cfg)
     s = d.summary()
     if args.json:
-        out = to_jsonable(s)
-        if spectrum is not None:
-            out["spectrum"] = to_jsonable(spectrum.summary())
-        print(json.dumps(out, indent=2))
+        print(json.dumps(design_document(d, spectrum), indent=2))
     else:
         print(format_report(s) + ("" if spectrum is None else "\n" + format_spectrum(spectrum)))
     return 0
