@@ -156,7 +156,11 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
 
 
 def _target(obj):
-    """``(config, Target, Design or None)`` of a DesignResult, a Competitor or a Config."""
+    """``(config, Target, design)`` of a DesignResult, a Competitor or a Config: the controller the command runs.
+
+    ``design`` is the one-axis :class:`~lqrdob_casadi.design.pipeline.Design` (None for a Competitor made
+    without one), or for a mirror the :class:`TipTiltDesign` result (its design and spectrum controller).
+    """
     from .ccode.target import as_target
 
     if isinstance(obj, Competitor):
@@ -166,11 +170,16 @@ def _target(obj):
 
         # [observer] method = "spectrum": the spectrum DOB-LQR is what runs, as in every command (choose).
         return obj.config, as_target(Choice(obj.config, obj.spectrum.controller, "spectrum")), obj.design
-    if isinstance(obj, (DesignResult, TipTiltDesign)):
+    if isinstance(obj, TipTiltDesign):
+        from .ccode.target import target_of_tip_tilt
+        from .cli.tiptilt import what_runs
+
+        # The spectrum two-axis DOB-LQR when the config asks for it, as the commands run it.
+        return obj.config, target_of_tip_tilt(obj.config, what_runs(obj.design, obj.spectrum)[0]), obj
+    if isinstance(obj, DesignResult):
         return obj.config, as_target(obj.design), obj.design
     if _is_tip_tilt(obj):
-        d = design(obj)
-        return obj, as_target(d.design), d.design
+        return _target(design(obj))
     if hasattr(obj, "lqr") and hasattr(obj, "axis"):  # a Config: designed here
         d = design(obj)
         return obj, as_target(d.design), d.design
@@ -224,9 +233,8 @@ def _analyze_tip_tilt(controller, lines) -> TipTiltAnalysis:
     from .analysis.tiptilt import analyze_tip_tilt
     from .cli.tiptilt import analysis_document
 
-    d = controller if isinstance(controller, TipTiltDesign) else design(controller)
-    cfg = d.config
-    a = analyze_tip_tilt(cfg.plant, d.design.controller, scenario=cfg.scenario, lines_hz=lines)
+    cfg, target, _ = _target(controller)  # the two-axis step that runs (the spectrum one, if asked for)
+    a = analyze_tip_tilt(cfg.plant, target.controller, scenario=cfg.scenario, lines_hz=lines)
     return TipTiltAnalysis(
         name=cfg.name,
         controller=a.controller,
@@ -324,9 +332,10 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     options.setdefault("prefix", default_prefix(target.family))
     opts = CodegenOptions(**options)
     if _is_tip_tilt(controller):  # both axes in one step: its certificate instead of one-axis margins
-        code, doc, caught = generate_report(
-            target, directory, opts, vectors=vectors, certified=d.certified, rho=d.sampled.rho
-        )
+        from .cli.tiptilt import what_runs
+
+        _, certified, rho = what_runs(d.design, d.spectrum)
+        code, doc, caught = generate_report(target, directory, opts, vectors=vectors, certified=certified, rho=rho)
     else:
         code, doc, caught = generate_report(target, directory, opts, vectors=vectors, design=d)
     for w in caught:  # re-raised from here, so that the warning points at the caller's line

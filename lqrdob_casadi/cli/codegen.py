@@ -248,15 +248,12 @@ def _run_tip_tilt(args, config, options) -> int:
     """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
     from ..ccode.target import target_of_tip_tilt
     from ..design.tiptilt import design_tip_tilt
-    from .tiptilt import refuse_other_families
+    from .tiptilt import refuse_other_families, what_runs
     from .tiptilt import spectrum_of as tiptilt_spectrum
 
     refuse_other_families(args)
     spectrum = tiptilt_spectrum(config)  # [observer] method = "spectrum": the controller that runs
-    d = design_tip_tilt(config) if spectrum is None else None
-    ctrl = d.controller if d is not None else spectrum.controller
-    certified = d.certified if d is not None else spectrum.certificate.holds
-    rho = float(d.sampled.rho if d is not None else spectrum.tuned.spectral_radius)
+    ctrl, certified, rho = what_runs(design_tip_tilt(config) if spectrum is None else None, spectrum)
     target = target_of_tip_tilt(config, ctrl)
     code, doc, _ = generate_report(
         target, args.output, options, vectors=not args.no_vectors, certified=certified, rho=rho

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._json import to_jsonable
 
-__all__ = ["analysis_document", "design_document", "run"]
+__all__ = ["analysis_document", "design_document", "run", "spectrum_of", "what_runs"]
 
 
 def _fmt(M) -> str:
@@ -40,6 +40,17 @@ def spectrum_of(cfg):
     from ..tuning.tiptilt_spectrum import design_tip_tilt_spectrum
 
     return design_tip_tilt_spectrum(cfg)
+
+
+def what_runs(d, spectrum) -> tuple:
+    """``(controller, certified, spectral radius)`` of the two-axis step that runs.
+
+    The spectrum DOB-LQR when the config asks for it (``spectrum``, from :func:`spectrum_of`), else the
+    design ``d``'s: one rule for ``lqrdob codegen`` and ``lq.analyze`` / ``lq.generate`` (issue 35).
+    """
+    if spectrum is not None:
+        return spectrum.controller, bool(spectrum.certificate.holds), float(spectrum.tuned.spectral_radius)
+    return d.controller, bool(d.certified), float(d.sampled.rho)
 
 
 def spectrum_text(g) -> str:
