@@ -13,6 +13,11 @@ certificates are checked on the rounded numbers, which are the ones that run.
 A number that is the sum of rounded ones is formed from them here, exactly rounded (``fsum``), and
 not rounded on its own: ``Phi_r M_r = M_r + (Phi_r - I) M_r`` differs from ``M_r`` by 1e-8 on the
 paper's axis, and two independent roundings would lose that difference.
+
+An entry that is zero in exact arithmetic (the speed of the reference model's equilibrium ``M_r``,
+a row of ``Phi - I`` the plant's lag does not couple) comes out of the computation as round-off,
+``-5.7e-13`` on one kernel and ``-6.0e-13`` on another, which rounding to significant digits keeps:
+:func:`controller_digits` sets such an entry to exactly 0 before it rounds (:data:`ZERO_BELOW`).
 """
 
 from __future__ import annotations
@@ -21,9 +26,18 @@ import math
 
 import numpy as np
 
-__all__ = ["SIGNIFICANT", "significant", "exact_affine"]
+__all__ = ["SIGNIFICANT", "ZERO_BELOW", "significant", "without_roundoff", "controller_digits", "exact_affine"]
 
 SIGNIFICANT = 12
+# An entry at most this fraction of its matrix's largest is round-off, and is set to exactly 0. The
+# round-off of an entry that cancels to zero is a small multiple of eps times the size of the terms
+# that cancelled, which are of the matrix's scale: across the 720 axes of benchmarks/mirror_grid.py
+# it reaches 404 eps of the largest entry (Phi - I [2, 0] of a lagged axis; M_r [1], 262 eps), while
+# the smallest true entry of any of those matrices is 8.8e6 eps of it (2e-9, Phi_r - I [0, 2]).
+# 4096 eps (9.1e-13, about the 1e-12 of SIGNIFICANT digits) is ten times the worst round-off and
+# four decades below the smallest true entry; the largest magnitude is the norm because it is exact
+# (no BLAS sum), so the threshold is the same on every machine too.
+ZERO_BELOW = 4096 * float(np.finfo(float).eps)
 
 
 def significant(M, digits: int = SIGNIFICANT) -> np.ndarray:
@@ -31,6 +45,46 @@ def significant(M, digits: int = SIGNIFICANT) -> np.ndarray:
     A = np.asarray(M, dtype=float)
     flat = [float(f"{x:.{digits - 1}e}") if np.isfinite(x) else float(x) for x in A.ravel()]
     return np.array(flat, dtype=float).reshape(A.shape)
+
+
+def without_roundoff(M) -> np.ndarray:
+    """``M`` with every entry of magnitude at most ``ZERO_BELOW * max|M|`` set to exactly ``+0.0``.
+
+    Parameters
+    ----------
+    M : array_like
+        A matrix (or vector) of the controller; a non-finite entry is kept, and not counted in the scale.
+
+    Returns
+    -------
+    ndarray
+        A float copy of ``M``; a zero's sign is dropped too, since it is as much round-off as the
+        entry (``-0.0`` prints as ``-0.0`` in C).
+    """
+    A = np.asarray(M, dtype=float)
+    finite = np.isfinite(A)
+    if not finite.any():  # empty, or nothing to measure a scale by: left as it is, for the caller to refuse
+        return A.copy()
+    scale = float(np.max(np.abs(A[finite])))
+    return np.where(finite & (np.abs(A) <= ZERO_BELOW * scale), 0.0, A)
+
+
+def controller_digits(M) -> np.ndarray:
+    """``M`` as the controller runs it: :func:`without_roundoff`, then :func:`significant` digits.
+
+    Parameters
+    ----------
+    M : array_like
+        A matrix (or vector) of the controller's numbers, one scale: a gain, a sampled matrix, the
+        bumpless start's ``Gamma^+ (Phi - I)``. Not a vector of unrelated numbers (bounds of
+        different states), where the largest says nothing of the others' round-off.
+
+    Returns
+    -------
+    ndarray
+        The same bits on every machine, but for a value within 1e-15 of a rounding boundary.
+    """
+    return significant(without_roundoff(M))
 
 
 def exact_affine(c: np.ndarray, A: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -44,7 +44,7 @@ import casadi as ca
 import numpy as np
 
 from .._cache import Cache
-from .._digits import exact_affine, significant
+from .._digits import controller_digits, exact_affine
 from .._validate import as_matrix
 from ..errors import CodegenError
 from ..model.axis import ReferenceModel
@@ -131,16 +131,21 @@ class DobLqr(Controller):
         One input: ``g`` and ``L`` as vectors (``Gamma^+ = Gamma' / (Gamma' Gamma)``); ``nu`` inputs:
         ``(nu, nx)`` matrices.
         """
+        # g is formed here, after discretize gave every other number its digits, and goes into the C
+        # (<prefix>_rearm) as they do: rounded the same way, or its last bits follow the BLAS kernel
+        # (the pseudo-inverse's SVD, the order of the dot product's sum).
         if self.nu > 1:
             Gam = np.asarray(self.Gamma, float)
             if np.linalg.matrix_rank(Gam) < self.nu:
                 raise CodegenError("Gamma has rank below the number of inputs: the inputs do not act independently")
-            return np.linalg.pinv(Gam) @ np.asarray(self.Phi_minus_I, float), np.asarray(self.L, float)
+            g = np.linalg.pinv(Gam) @ np.asarray(self.Phi_minus_I, float)
+            return controller_digits(g), np.asarray(self.L, float)
         gam = np.asarray(self.Gamma, float).reshape(-1)
         gg = float(gam @ gam)
         if not gg > 0:
             raise CodegenError("Gamma is zero: the plant has no input, and no controller can be generated for it")
-        return gam @ np.asarray(self.Phi_minus_I, float) / gg, np.asarray(self.L, float).reshape(-1)
+        g = gam @ np.asarray(self.Phi_minus_I, float) / gg
+        return controller_digits(g), np.asarray(self.L, float).reshape(-1)
 
     def _jacobians(self) -> tuple[np.ndarray, ...]:
         # The parametric step's Jacobians, built once per shape (JACOBIANS) and fed these numbers: a
@@ -197,7 +202,7 @@ class DobLqr(Controller):
         """
 
         def gain(name: str, new, old: np.ndarray) -> np.ndarray:
-            return old if new is None else significant(as_matrix(name, new, old.shape))
+            return old if new is None else controller_digits(as_matrix(name, new, old.shape))
 
         return dataclasses.replace(
             self, K1=gain("K1", K1, self.K1), K2=gain("K2", K2, self.K2), K=gain("K", K, self.K), L=gain("L", L, self.L)
@@ -294,12 +299,14 @@ def discretize(
     DobLqr.with_gains : the same loop with other gains (ablations, baselines).
     lqrdob_casadi.design.pipeline.design : the pipeline that calls this with the config's ``[loop]``.
     """
-    # Every number is given the digits of lqrdob_casadi._digits, so it is the same on every machine.
-    PmI, Gam = (significant(M) for M in _expm_minus_identity(axis.A1, axis.B1, Ts))
-    PrmI, Gamr = (significant(M) for M in _expm_minus_identity(ref.Ar, ref.Br, Ts))
+    # Every number is given the digits of lqrdob_casadi._digits, so it is the same on every machine:
+    # an entry that is round-off of its matrix's scale (an exact zero computed inexactly, such as the
+    # speed of M_r) is made exactly 0 first, or its noise would be kept to twelve digits.
+    PmI, Gam = (controller_digits(M) for M in _expm_minus_identity(axis.A1, axis.B1, Ts))
+    PrmI, Gamr = (controller_digits(M) for M in _expm_minus_identity(ref.Ar, ref.Br, Ts))
     # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
-    M_r = significant(-np.linalg.solve(ref.Ar, ref.Br))
-    K = significant(np.atleast_2d(K))
+    M_r = controller_digits(-np.linalg.solve(ref.Ar, ref.Br))
+    K = controller_digits(np.atleast_2d(K))
     return DobLqr(
         name="DOB-LQR",
         Ts=float(Ts),
@@ -308,15 +315,16 @@ def discretize(
         nx=K.shape[1],
         knob=None,
         knob_name="R scale",
-        K1=significant(np.atleast_2d(K1)),
-        K2=significant(np.atleast_2d(K2)),
+        K1=controller_digits(np.atleast_2d(K1)),
+        K2=controller_digits(np.atleast_2d(K2)),
         K=K,
-        L=significant(np.atleast_2d(L)),
+        L=controller_digits(np.atleast_2d(L)),
         Phi_minus_I=PmI,
         Gamma=Gam,
         Phi_r_minus_I=PrmI,
         Gamma_r=Gamr,
         M_r=M_r,
+        # Not snapped: a sum of the rounded numbers, exactly rounded (fsum), so already the same everywhere.
         Phi_r_M_r=exact_affine(M_r, PrmI, M_r),
     )
 
