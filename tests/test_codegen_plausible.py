@@ -29,7 +29,7 @@ from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixtur
 )
 
 from lqrdob_casadi.ccode import CodegenOptions, render, sil
-from lqrdob_casadi.ccode.plausible import position_range
+from lqrdob_casadi.ccode.plausible import BOUND_DIGITS, position_range
 from lqrdob_casadi.ccode.target import as_target
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model import config
@@ -122,7 +122,9 @@ def test_without_a_limit_the_bound_is_the_reference_range_or_the_free_release_wh
             x = Phi @ x
     got = _header_bounds(d)
     assert got[0] == pytest.approx(max(2.726, free[0]), rel=1e-3)
-    assert got[1] == pytest.approx(max(4.766, free[1]), rel=1e-6) and free[1] > 4.766
+    # The bound is the free release rounded up to BOUND_DIGITS significant digits: never below it.
+    assert got[1] == pytest.approx(max(4.766, free[1]), rel=10.0 ** (1 - BOUND_DIGITS)) and free[1] > 4.766
+    assert got[1] >= free[1] * (1 - 1e-12)
 
 
 def test_position_max_reaches_the_header_and_bad_values_are_refused_naming_the_key():

@@ -26,9 +26,11 @@ the reference-model bound, or the free release if that is larger. Give ``[loop] 
 
 from __future__ import annotations
 
+import math
+from decimal import ROUND_CEILING, Decimal
+
 import numpy as np
 
-from .._digits import significant
 from ..errors import ConfigError
 from .options import X_MAX_FACTOR, CodegenOptions
 from .target import Target, u_limit
@@ -38,6 +40,11 @@ __all__ = ["reference_range", "position_range", "plant_reach", "x_bounds"]
 _CHUNK = 2048  # samples per block of the sums
 _MAX_SAMPLES = 2**22  # 14 min at 5 kHz: past the settling of any plant this toolkit designs for
 _TAIL = 1e-12  # a block adding less than this of the sum ends it
+# The digits of a bound the plant's reach gives, rounded up. The sums run over thousands of powers of
+# Phi, and their last digits follow the BLAS kernel by up to 1e-11 (a 1 kHz mirror at 20 kHz), more
+# than the 12 digits of lqrdob_casadi._digits absorb; a bound needs no such digits (it is up to twice
+# what the plant reaches), and rounded up it never drops below the reach.
+BOUND_DIGITS = 6
 
 
 def _l1(Phi: np.ndarray, cols: np.ndarray, *, C: np.ndarray | None = None, peak: bool = False):
@@ -149,6 +156,14 @@ def plant_reach(plant, Ts: float, position_max, u_max: float) -> tuple[np.ndarra
     return reach, free
 
 
+def _rounded_up(v: float) -> float:
+    """``v`` rounded up to :data:`BOUND_DIGITS` significant digits, exactly (decimal arithmetic, no BLAS)."""
+    if not (math.isfinite(v) and v > 0):
+        return v
+    d = Decimal(v)
+    return float(d.quantize(Decimal(1).scaleb(d.adjusted() - BOUND_DIGITS + 1), rounding=ROUND_CEILING))
+
+
 def x_bounds(target: Target, options: CodegenOptions) -> list[float]:
     """The plausibility bound on each ``|x_i|`` of the generated C: the option, the config's
     ``[loop] x_max``, or what the plant reaches (:func:`plant_reach`); each capped by ``input_max``."""
@@ -161,6 +176,6 @@ def x_bounds(target: Target, options: CodegenOptions) -> list[float]:
     else:
         reach, free = plant_reach(target.axis, float(target.controller.Ts), position_range(target), u_limit(target))
         fallback = np.maximum(X_MAX_FACTOR * reference_range(target), free)
-        # Rounded like every number the controller runs with, so the bound is the same on every machine.
-        xs = [float(significant(float(v))) for v in np.where(np.isfinite(reach), reach, fallback)]
+        # Rounded up to a few digits, so the bound is the same on every machine (BOUND_DIGITS).
+        xs = [_rounded_up(float(v)) for v in np.where(np.isfinite(reach), reach, fallback)]
     return [min(v, float(options.input_max)) for v in xs]
