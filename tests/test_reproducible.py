@@ -5,6 +5,9 @@ the generic SSE3 one; ``Haswell``, AVX2 with fused multiply-adds) and its thread
 environment, and their roundings differ in the last bits of every matrix product. Before the design
 computed its optimum exactly and rounded the controller's numbers (lqrdob_casadi/_digits.py), the
 gains of the ``paper`` preset moved by 1e-4 between these runs and the generated C with them.
+Once the gains agreed, the C of ``tip-tilt``, ``tests/data/mirror-1khz-lag.toml`` and most grid
+mirrors still differed under ``Prescott`` by the bumpless start's unrounded ``Gamma^+ (Phi - I)``,
+exact zeros kept as round-off (``M_r``'s speed entry) and the plausibility bounds' last digits.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
+from lqrdob_casadi.model.mirror import Mirror, config_text
+from lqrdob_casadi.model.presets import PRESETS
 
 from conftest import lqrdob_script
 
@@ -73,3 +79,55 @@ def test_generated_c_is_byte_identical_on_every_kernel(tmp_path):
         assert other.keys() == outputs[0].keys()
         for name in other:
             assert other[name] == outputs[0][name], f"{name} differs between kernels"
+
+
+# Points of benchmarks/mirror_grid.py's grid whose generated C followed the kernel. The grid's mirrors
+# span decades: the first two (without a lag at 10 kHz; a 0.5 ms lag and a sample of delay) have
+# sampled matrices with entries that are zero only up to round-off; the third, a lightly damped
+# 1 kHz mirror at 20 kHz, a plausibility bound summed over thousands of samples (ccode/plausible.py).
+GRID_MIRRORS = {
+    "grid-150Hz": Mirror(150.0, 0.5, 1e-2, 10e3),
+    "grid-50Hz-lag-delay1": Mirror(50.0, 0.5, 1e-2, 5e3, T=5e-4, delay=1),
+    "grid-1kHz-lag-delay1": Mirror(1000.0, 0.02, 1e-3, 20e3, T=5e-4, delay=1),
+}
+
+
+def _two_kernels() -> list[dict]:
+    """The generic SSE3 kernel and the one OpenBLAS picks for this CPU (AVX2 or AVX-512 on a current x86)."""
+    return [{"OPENBLAS_CORETYPE": "Prescott"}, {}]
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
+@pytest.mark.parametrize("name", [*PRESETS, "mirror-1khz-lag", *GRID_MIRRORS])
+def test_generated_c_and_design_hash_are_the_same_under_two_kernels(name, tmp_path):
+    """Every built-in preset, the lagged mirror fixture and two grid mirrors: the same C, byte for byte.
+
+    The expected output is the other kernel's: each run generates in its own process (the kernel is
+    chosen when OpenBLAS loads), and neither is compared with anything this process computed.
+    """
+    if name in PRESETS:
+        source = f"--preset={name}"
+    elif name in GRID_MIRRORS:
+        source = str(tmp_path / f"{name}.toml")
+        Path(source).write_text(config_text(GRID_MIRRORS[name]), encoding="utf-8")
+    else:
+        source = str(DATA / f"{name}.toml")
+    runs = []
+    for i, env in enumerate(_two_kernels()):
+        out = tmp_path / f"gen{i}"
+        # --unbounded: paper and paper-printed have no [loop] u_max (the paper gives none).
+        p = _run(env, "codegen", source, "-o", str(out), "--unbounded", "--no-vectors", "--json")
+        assert p.returncode == 0, p.stderr
+        files = {f.name: f.read_bytes() for f in sorted(out.iterdir())}
+        assert {f"lqrdob.{ext}" for ext in "ch"} <= files.keys()
+        runs.append((json.loads(p.stdout)["design_sha256"], files))
+    (hash_a, files_a), (hash_b, files_b) = runs
+    assert files_b.keys() == files_a.keys()
+    differ = {}
+    for f in files_a:
+        if files_b[f] != files_a[f]:
+            lines = zip(files_a[f].decode().splitlines(), files_b[f].decode().splitlines())
+            # Each file's first difference other than the hash's own lines (None: the hash alone).
+            differ[f] = next(((a, b) for a, b in lines if a != b and hash_a not in a), None)
+    assert not differ, f"generated files differ between {_two_kernels()}: {differ}"
+    assert hash_b == hash_a
