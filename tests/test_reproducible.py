@@ -13,13 +13,16 @@ exact zeros kept as round-off (``M_r``'s speed entry) and the plausibility bound
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from lqrdob_casadi._digits import ZERO_BELOW, controller_digits
 from lqrdob_casadi.model.mirror import Mirror, config_text
 from lqrdob_casadi.model.presets import PRESETS
 
@@ -131,3 +134,17 @@ def test_generated_c_and_design_hash_are_the_same_under_two_kernels(name, tmp_pa
             differ[f] = next(((a, b) for a, b in lines if a != b and hash_a not in a), None)
     assert not differ, f"generated files differ between {_two_kernels()}: {differ}"
     assert hash_b == hash_a
+
+
+def test_round_off_zeros_become_one_exact_zero_and_true_small_entries_stay():
+    # M_r of tests/data/mirror-1khz-lag.toml as the two kernels computed it: its speed entry is zero
+    # in exact arithmetic (the equilibrium is at rest), 2.6 eps of the largest entry on either.
+    eps = float(np.finfo(float).eps)
+    default, prescott = [1.0, -5.74276686286e-13, 1000.0], [1.0, -6.02519802005e-13, 1000.0]
+    assert controller_digits(default).tolist() == controller_digits(prescott).tolist() == [1.0, 0.0, 1000.0]
+    assert math.copysign(1.0, controller_digits([1.0, -0.0])[1]) == 1.0  # the sign of a zero is round-off too
+    # The smallest true entry over the mirror grid is 8.8e6 eps of its matrix's largest; it is kept.
+    assert controller_digits([1.0, 8.8e6 * eps])[1] == pytest.approx(8.8e6 * eps, rel=1e-11)
+    assert ZERO_BELOW < 8.8e6 * eps / 1000
+    # A non-finite entry is kept and measures no scale: the caller refuses it where it must.
+    assert controller_digits([math.inf, 1e-20]).tolist() == [math.inf, 1e-20]
