@@ -6,7 +6,7 @@ the drift limit: for each ``delta`` the least worst residual over the lines move
 ``+-delta`` that any stabilising controller leaves within the targets
 (:func:`lqrdob_casadi.limits.convex_limit` with ``drift = delta``, a controller of its own for each).
 Prints the table of docs/jitter.md ("When the lines drift") and, with ``DIR``, writes
-``DIR/drift_tradeoff.png``. Takes about 15 minutes on two cores: each drift limit is a program over
+``DIR/drift_tradeoff.png``. Takes about 30-40 minutes on two shared cores: each drift limit is a program over
 the lines moved to a dozen or more places.
 """
 
