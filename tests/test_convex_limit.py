@@ -202,7 +202,7 @@ def test_the_bracket_holds_and_the_controller_meets_the_targets_on_the_loop_as_r
 
 
 def test_a_drift_is_charged_over_the_whole_range_and_checked_by_the_prediction(short, lim):
-    drifted_limit = convex_limit(short, short.scenario, settle=1.0, drift=0.05, max_level=1)
+    drifted_limit = convex_limit(short, short.scenario, settle=1.0, drift=0.05, max_level=0)
     s = drifted_limit.summary()
     assert s.drift == 0.05 and len(s.drift_residuals) == len(s.drift_points) >= 5
     assert s.achieved == pytest.approx(max(*s.drift_residuals, s.drift_worst_checked))
