@@ -137,6 +137,28 @@ def _error_axis(ax, label: str) -> None:
     ax.grid(True, which="major", alpha=0.4)
 
 
+# The error axis reaches at most this many decades below the smallest run's rms error.
+FLOOR_DECADES_BELOW_RMS = 3
+
+
+def _error_floor(errors) -> float | None:
+    """The log error axis' lower limit: a decade below the smallest typical error (5th percentile of
+    the nonzero values), but no more than :data:`FLOOR_DECADES_BELOW_RMS` decades below the smallest
+    run's rms.
+
+    Zero crossings dip to 0 on a log axis, and a stretch of round-off (an estimate at 1e-16 before a
+    disturbance starts) pulls the percentile down to it: the axis then ran to 1e-17, squeezing the
+    errors that matter into its top decades. The rms is what the tables report, so a few decades
+    below it is the smallest error worth reading.
+    """
+    errors = [e for e in errors if np.any(e > 0)]
+    if not errors:
+        return None
+    typical = min(float(np.percentile(e[e > 0], 5)) for e in errors)
+    rms = min(float(np.sqrt(np.mean(e**2))) for e in errors)
+    return float(10 ** max(np.floor(np.log10(typical)) - 1, np.floor(np.log10(rms)) - FLOOR_DECADES_BELOW_RMS))
+
+
 def _panel(runs, signal, reference, ref_label, title, ylabel, elabel, path, window):
     t_end = float(next(iter(runs.values())).t[-1])
     split = window < 0.8 * t_end
@@ -168,10 +190,9 @@ def _panel(runs, signal, reference, ref_label, title, ylabel, elabel, path, wind
                 f"the transient, 0 to {t_max:.3g} s" if col == 0 else f"the whole run, 0 to {t_end:.3g} s", fontsize=10
             )
         _error_axis(bottom, elabel)
-        # The floor: a decade below the smallest typical error; zero crossings dip to 0 on a log axis.
-        typical = [np.percentile(e[e > 0], 5) for e in errors if np.any(e > 0)]
-        if typical:
-            bottom.set_ylim(bottom=10 ** np.floor(np.log10(min(typical)) - 1))
+        floor = _error_floor(errors)
+        if floor is not None:
+            bottom.set_ylim(bottom=floor)
     # Below the axes, in rows: inside them it always covers some curve of one of the figures.
     fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     fig.savefig(path, dpi=110)

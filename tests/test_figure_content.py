@@ -1,0 +1,84 @@
+"""What the figures of issue 35 item 5 hold, read from the matplotlib Figure each command saves.
+
+``Figure.savefig`` is wrapped so every test sees the Figure object a command wrote (its lines, their
+labels, titles, axis limits) as well as the PNG on disk. The expectations come from the data the
+figure is of (the command's JSON, or synthetic runs whose statistics the test computes), not from
+the plotting code.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from lqrdob_casadi.cli import main
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """``{file name: Figure}`` of every figure saved while the test runs (saved as usual too)."""
+    figures: dict[str, Figure] = {}
+    save = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        figures[Path(fname).name] = self
+        return save(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return figures
+
+
+def _png(path: Path) -> None:
+    data = path.read_bytes()
+    assert data[:8] == PNG and len(data) > 10_000, path
+
+
+def _labels(ax) -> list[str]:
+    return [line.get_label() for line in ax.get_lines() if not line.get_label().startswith("_")]
+
+
+def _line(ax, label: str):
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+    return line
+
+
+# --- fig5: the disturbance estimate's error axis -------------------------------------------------
+
+
+def _run(t, d, d_hat):
+    z_r = 0.25 * (1 - np.exp(-2 * t))
+    z = z_r + 1e-4 * np.sin(3 * t)
+    x = np.column_stack([z, np.gradient(z, t)])
+    xr = np.column_stack([z_r, np.gradient(z_r, t)])
+    return SimpleNamespace(t=t, z=z, z_r=z_r, x=x, xr=xr, d=d, d_hat=d_hat, u_applied=np.sin(t))
+
+
+def test_fig5_error_axis_stops_a_few_decades_below_the_error_not_at_round_off(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.time import plot_runs
+
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 10.0, 10_001)
+    d = np.where(t >= 5.0, 1.0, 0.0)  # a disturbance that starts mid-run
+    # Before it starts the estimate is round-off (1e-16, one sample exactly 0); after, an error of 1e-3.
+    err = np.where(t >= 5.0, 1e-3 * (1.5 + np.sin(7 * t)), 1e-16 * np.abs(rng.standard_normal(t.size)))
+    err[1000] = 0.0
+    runs = {"DOB-LQR": _run(t, d, d - err), "other": _run(t, d, d - 3 * err)}
+    plot_runs(runs, tmp_path)
+    _png(tmp_path / "fig5_disturbance.png")
+    fig = drawn["fig5_disturbance.png"]
+    late = t >= 0.1
+    rms = np.sqrt(np.mean(err[late] ** 2))
+    after = err[t >= 5.0]
+    error_axes = [ax for ax in fig.axes if ax.get_yscale() == "log"]
+    assert error_axes
+    for ax in error_axes:
+        lo, hi = ax.get_ylim()
+        assert lo >= 1e-5 * rms, (lo, rms)  # a few decades below the rms (of either panel's span), not at round-off
+        assert lo <= np.percentile(after, 1) and hi >= 3 * after.max()  # the errors that matter are in view
