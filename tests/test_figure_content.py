@@ -49,6 +49,53 @@ def _line(ax, label: str):
     return line
 
 
+# --- robust: the settling-time histogram ---------------------------------------------------------
+
+
+def _job(duration=40.0):
+    spread = SimpleNamespace(spec=SimpleNamespace(bounds=()), parameter_names=lambda: [])
+    return SimpleNamespace(spread=spread, config=SimpleNamespace(scenario=SimpleNamespace(duration=duration)))
+
+
+def _row(settling, *, stable=True, diverged=np.nan):
+    return {
+        "stable": stable,
+        "passes_spec": stable,
+        "settling_time": settling,
+        "tracking_rms": 1e-5 if np.isnan(diverged) else np.nan,
+        "delay_margin_samples": 2.0 if stable else np.nan,
+        "diverged_at": diverged,
+    }
+
+
+def test_a_histogram_of_no_settled_sample_says_none_settled_not_diverged(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.robust import plot_study
+
+    rows = [_row(np.nan) for _ in range(200)]  # every loop stable and bounded, none inside 2 % by the end
+    plot_study(_job(), rows, tmp_path)
+    _png(tmp_path / "robust_settling_time.png")
+    ax = drawn["robust_settling_time.png"].axes[0]
+    assert "200 not settled within the 40 s run" in ax.get_title(), ax.get_title()
+    assert "diverged" not in ax.get_title()
+    assert not ax.patches  # no bar: nothing settled
+    inside = " ".join(t.get_text() for t in ax.texts)
+    assert "no sample" in inside and "200 not settled" in inside, inside
+
+
+def test_a_histogram_counts_diverged_unstable_and_unsettled_apart(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.robust import plot_study
+
+    settled = list(np.linspace(2.9, 3.1, 20))
+    rows = [_row(s) for s in settled] + [_row(np.nan) for _ in range(5)]
+    rows += [_row(np.nan, stable=False, diverged=7.5) for _ in range(3)]
+    plot_study(_job(), rows, tmp_path)
+    ax = drawn["robust_settling_time.png"].axes[0]
+    title = ax.get_title()
+    assert "28 samples" in title and "5 not settled within the 40 s run" in title and "3 diverged" in title, title
+    assert sum(p.get_height() for p in ax.patches) == len(settled)  # the bars count the settled samples
+    assert not ax.texts  # not empty: nothing to explain in the axes
+
+
 # --- fig5: the disturbance estimate's error axis -------------------------------------------------
 
 

@@ -85,8 +85,18 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
             ax.legend(fontsize=8)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
-        missing = f", {int((~ok).sum())} diverged or undefined" if (~ok).any() else ""
-        ax.set_title(f"{key}: {n} samples{missing}", fontsize=10)
+        why = _missing(job, rows, key, ok)
+        ax.set_title(f"{key}: {n} samples" + "".join(f", {k} {w}" for w, k in why.items()), fontsize=10)
+        if not ok.any():  # an empty panel says why it is empty, not only its title
+            ax.text(
+                0.5,
+                0.5,
+                "no sample to count:\n" + "\n".join(f"{k} {w}" for w, k in why.items()),
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                fontsize=10,
+            )
         ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4), useMathText=True)
         p = folder / f"robust_{key}.png"
         fig.savefig(p, dpi=120)
@@ -96,6 +106,31 @@ def plot_study(job: Job, rows: list[dict], folder) -> list[Path]:
     if len(two) == 2:
         paths.append(_regions(job, rows, two, folder, plt))
     return paths
+
+
+def _missing(job: Job, rows: list[dict], key: str, ok: np.ndarray) -> dict[str, int]:
+    """Why ``key`` is undefined in the rows it is not finite in: ``{reason: count}``, largest first.
+
+    A run that diverged, an unstable loop (no margin: nothing to measure), and a run that did not
+    settle within its length (stable and bounded, the 2 % band not held by the end) are three
+    different findings: one "diverged or undefined" count hid the last behind the first.
+    """
+    why: dict[str, int] = {}
+    t_end = getattr(getattr(getattr(job, "config", None), "scenario", None), "duration", None)
+    run = f"the {t_end:g} s run" if t_end is not None else "the run"
+    for r, good in zip(rows, ok):
+        if good:
+            continue
+        if np.isfinite(r.get("diverged_at", np.nan)):
+            w = "diverged"
+        elif not r.get("stable", True):
+            w = "unstable (rho >= 1)"
+        elif key.endswith("settling_time"):
+            w = f"not settled within {run}"
+        else:
+            w = "undefined"
+        why[w] = why.get(w, 0) + 1
+    return dict(sorted(why.items(), key=lambda kv: -kv[1]))
 
 
 def _axis_label(name: str) -> str:
