@@ -96,6 +96,63 @@ def test_a_histogram_counts_diverged_unstable_and_unsettled_apart(tmp_path, draw
     assert not ax.texts  # not empty: nothing to explain in the axes
 
 
+# --- jitter: the residual PSD --------------------------------------------------------------------
+
+TS = 1e-4
+
+
+def _jitter_comparison(rng, sigmas):
+    """Rows whose residual is white noise of the given rms (2 s after settling), and a limit below them."""
+    n = round(2.0 / TS)
+
+    def tuned():
+        loop = SimpleNamespace(response=lambda f: SimpleNamespace(S=0.5 * np.ones_like(f)))
+        return SimpleNamespace(controller=SimpleNamespace(Ts=TS), analysis=SimpleNamespace(loop=loop))
+
+    runs = []
+    for i, s in enumerate(sigmas):
+        z = s * rng.standard_normal(n)
+        runs.append(SimpleNamespace(name=f"row {i}", z=z, residual_rms=float(np.sqrt(np.mean(z**2))), tuned=tuned()))
+    z = 0.5 * min(sigmas) * rng.standard_normal(n)
+    limit = SimpleNamespace(simulated_z=z, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
+    return SimpleNamespace(
+        runs=runs,
+        limit=limit,
+        targets=SimpleNamespace(peak_sensitivity_db=6.0),
+        scenario=SimpleNamespace(d=None, w=()),
+    )
+
+
+def test_the_psd_draws_the_limit_and_the_three_best_rows_welch_averaged(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.jitter import plot_jitter
+
+    rng = np.random.default_rng(35)
+    sigmas = [3e-6, 1e-6, 5e-6, 2e-6, 8e-6, 1.5e-6, 6e-6, 4e-6]
+    cmp = _jitter_comparison(rng, sigmas)
+    plot_jitter(cmp, tmp_path)
+    _png(tmp_path / "jitter_psd.png")
+    ax = drawn["jitter_psd.png"].axes[0]
+    best = sorted(cmp.runs, key=lambda r: r.residual_rms)[:3]
+    want = {"limit (augmented LQG)"} | {r.name for r in best}
+    got = {label.split(":")[0] for label in _labels(ax)}
+    assert got == want, got
+    # The others are named as left out, so a reader knows they exist.
+    left = {r.name for r in cmp.runs} - want
+    assert all(name in ax.get_title() for name in left), ax.get_title()
+    for r in best:
+        P = _line(ax, f"{r.name}: {r.residual_rms * 1e6:.2f} urad rms").get_ydata() * 1e-12
+        # White noise: flat at 2 sigma^2 Ts (one-sided). A raw periodogram scatters by its own size
+        # about it (std / mean = 1); an average of K segments by about 1 / sqrt(K).
+        level = 2 * r.residual_rms**2 * TS
+        assert np.mean(P) == pytest.approx(level, rel=0.15)
+        assert np.std(P) / np.mean(P) < 0.4
+    # The cumulative rms keeps every row (and the limit), each ending at its residual rms.
+    cum = drawn["jitter_cumulative.png"].axes[0]
+    assert len(_labels(cum)) == len(cmp.runs) + 1
+    for r in cmp.runs:
+        assert _line(cum, r.name).get_ydata()[-1] * 1e-6 == pytest.approx(r.residual_rms, rel=0.05)
+
+
 # --- fig5: the disturbance estimate's error axis -------------------------------------------------
 
 

@@ -1,11 +1,13 @@
 """The tip-tilt figures of the jitter comparison: residual PSD, cumulative rms, and |S| with the lines.
 
 Matplotlib's object API with the Agg canvas, as :mod:`lqrdob_casadi.analysis.plots.time`, so nothing
-touches pyplot's global state. The PSD is Welch's (Hann window, half overlap) of the simulated
-position after settling; the cumulative rms is ``sqrt(int_0^f PSD)``, whose value at Nyquist is the
-residual rms of the table (up to the window's leakage). The limit (the comparison's augmented LQG,
-simulated on the same realization) is drawn in both as a thick black line, so each controller's
-excess over it can be read where in frequency it is left.
+touches pyplot's global state. The PSD is Welch's (Hann window, half overlap, at least
+:data:`MIN_AVERAGES` segments averaged) of the simulated position after settling; the cumulative
+rms is ``sqrt(int_0^f PSD)``, whose value at Nyquist is the residual rms of the table (up to the
+window's leakage). The limit (the comparison's augmented LQG, simulated on the same realization) is
+drawn in both as a thick black line, so each controller's excess over it can be read where in
+frequency it is left. The PSD draws the limit and the :data:`PSD_ROWS` rows of least residual, the
+cumulative rms every row.
 """
 
 from __future__ import annotations
@@ -28,9 +30,24 @@ STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 LIMIT_STYLE: dict[str, Any] = {"color": "k", "lw": 2.5, "alpha": 0.6, "ls": "-"}  # the yardstick, under the others
 
 
+# Welch's estimate averages this many half-overlapping segments at least: one segment (a run shorter
+# than 1 / resolution_hz) is a raw periodogram, whose every bin scatters by its own size (chi^2 with
+# 2 degrees of freedom) and buries one curve under the next.
+MIN_AVERAGES = 8
+# The PSD figure draws the limit and the best rows only: eight noisy PSDs overlaid hide one another,
+# and what it is read for is where the best controllers leave their residual above the limit. Every
+# row stays in the cumulative rms, whose curves rise monotonically and stay apart.
+PSD_ROWS = 3
+
+
 def residual_psd(z: np.ndarray, Ts: float, *, resolution_hz: float = 0.2):
-    """``(f, PSD)`` of ``z`` (one-sided, units^2/Hz) by Welch with segments of ``1 / resolution_hz`` s."""
-    nper = min(z.size, round(1.0 / (resolution_hz * Ts)))
+    """``(f, PSD)`` of ``z`` (one-sided, units^2/Hz) by Welch's method.
+
+    Segments of ``1 / resolution_hz`` s, or shorter when the run holds fewer than
+    :data:`MIN_AVERAGES` of them overlapping by half: the average is what makes the estimate smooth
+    enough to compare rows (its spread falls as one over the root of the segments averaged).
+    """
+    nper = min(round(1.0 / (resolution_hz * Ts)), max(2 * z.size // (MIN_AVERAGES + 1), 16), z.size)
     return welch(z, fs=1.0 / Ts, window="hann", nperseg=nper, detrend="constant")
 
 
@@ -49,7 +66,7 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
     Ts = cmp.runs[0].tuned.controller.Ts
     paths = []
 
-    fig, ax = _figure("Residual position PSD (simulated, after settling)")
+    fig, ax = _figure("Residual position PSD (simulated, after settling; Welch-averaged)")
     fig2, ax2 = _figure("Cumulative residual rms from low frequency")
     curves: list[tuple[str, np.ndarray, float, dict[str, Any]]] = [
         (run.name, run.z, run.residual_rms, {"ls": STYLES[i % len(STYLES)]}) for i, run in enumerate(cmp.runs)
@@ -57,12 +74,22 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
     lim = getattr(cmp, "limit", None)
     if lim is not None and lim.simulated_z is not None:
         curves.append(("limit (augmented LQG)", lim.simulated_z, lim.simulated_residual_rms, LIMIT_STYLE))
+    best = {c[0] for c in sorted(curves[: len(cmp.runs)], key=lambda c: c[2])[:PSD_ROWS]}
     for name, z, rms, style in curves:
         f, P = residual_psd(z, Ts)
-        ax.loglog(f[1:], P[1:] * 1e12, label=f"{name}: {rms * 1e6:.2f} urad rms", **style)
+        if name in best or style is LIMIT_STYLE:
+            ax.loglog(f[1:], P[1:] * 1e12, label=f"{name}: {rms * 1e6:.2f} urad rms", **style)
         cum = np.sqrt(np.cumsum(P) * (f[1] - f[0]))
         ax2.loglog(f[1:], cum[1:] * 1e6, label=name, **style)  # log: the runs span two decades
     ax.set(xlabel="frequency (Hz)", ylabel="PSD (urad^2/Hz)")
+    hidden = [r.name for r in cmp.runs if r.name not in best]
+    if hidden:
+        ax.set_title(
+            f"the {len(best)} rows of least residual; not drawn (every row is in {JITTER_FIGURES[1]}): "
+            + "; ".join(hidden),
+            fontsize=8,
+            wrap=True,
+        )
     ax2.set(xlabel="frequency (Hz)", ylabel="cumulative rms (urad)")
     for a in (ax, ax2):
         a.grid(True, which="both", alpha=0.3)
