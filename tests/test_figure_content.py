@@ -49,6 +49,72 @@ def _line(ax, label: str):
     return line
 
 
+# --- tip-tilt: simulate and analyze ------------------------------------------------------------
+
+
+def test_tip_tilt_simulate_plot_draws_both_axes_positions_and_controls(tmp_path, capsys, drawn):
+    out = tmp_path / "figs"
+    assert main(["simulate", "--preset", "tip-tilt", "--plot", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [Path(p).name for p in doc["figures"]] == ["tiptilt_steps.png"]
+    _png(out / "tiptilt_steps.png")
+    fig = drawn["tiptilt_steps.png"]
+    axes = np.array(fig.axes).reshape(3, 2)
+    for name, rows in doc["step_cross_talk"].items():
+        for col, axis in enumerate(("tip", "tilt")):
+            top, mid, bottom = axes[:, col]
+            for a in ("tip", "tilt"):
+                assert f"{name}: z_{a}" in _labels(top) and f"{name}: u_{a}" in _labels(bottom)
+            assert f"reference model z_r,{axis}" in _labels(top)
+            # The driven axis ends where the command's report says, and the other's peak is its cross-talk.
+            row = rows[col]
+            assert _line(top, f"{name}: z_{axis}").get_ydata()[-1] == pytest.approx(row["final"], rel=1e-9)
+            other = ("tip", "tilt")[1 - col]
+            leak = _line(mid, f"{name}: |z_{other}|").get_ydata()
+            assert np.max(leak) == pytest.approx(row["peak_other"], rel=1e-9)
+            assert mid.get_ylim()[0] <= np.median(leak)  # the cross-talk is in view on its log axis
+    # The reference model, not the raw unit step: the positions follow it to a small fraction of its final value.
+    top = axes[0, 0]
+    ref = _line(top, "reference model z_r,tip").get_ydata()
+    first = next(iter(doc["step_cross_talk"]))
+    z = _line(top, f"{first}: z_tip").get_ydata()
+    assert np.max(np.abs(z - ref)) < 0.01 * abs(ref[-1])
+
+
+def test_tip_tilt_analyze_plot_draws_each_inputs_loop_with_the_margins_it_reports(tmp_path, capsys, drawn, monkeypatch):
+    import lqrdob_casadi.cli.tiptilt as tiptilt
+
+    monkeypatch.setattr(tiptilt, "SWEEP", (0.0, 0.5))  # the coupling figure's sweep: two designs, not 22
+    out = tmp_path / "figs"
+    assert main(["analyze", "--preset", "tip-tilt", "--compare", "--plot", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    names = {Path(p).name for p in doc["figures"]}
+    loop_figures = {f"{a}_{n}" for a in ("tip", "tilt") for n in ("bode_L.png", "sensitivity.png", "nyquist_L.png")}
+    assert names == loop_figures | {"tiptilt_coupling.png"}
+    for n in names:
+        _png(out / n)
+    rows = {r["name"]: r for r in doc["comparison"]["rows"]}
+    for i, axis in enumerate(("tip", "tilt")):
+        where = f"input {i + 1} ({axis}), the other loop closed"
+        bode = drawn[f"{axis}_bode_L.png"]
+        assert where in bode.get_suptitle()
+        legend = " | ".join(t.get_text() for t in bode.axes[0].get_legend().get_texts())
+        for name, row in rows.items():
+            lm = row["loop_at_a_time"][i]
+            assert lm["input"] == i + 1
+            # The margins the report prints for this input, with the other loop closed.
+            assert f"{name}: PM {lm['phase_margin_deg']:.1f}°" in legend, legend
+        sens = drawn[f"{axis}_sensitivity.png"]
+        assert where in sens.get_suptitle()
+        assert all(any(t.startswith(name) for t in _labels(sens.axes[0])) for name in rows)
+        nyq = drawn[f"{axis}_nyquist_L.png"].axes[0]
+        assert where in nyq.get_title()
+        alpha = doc["loop_at_a_time"][i]["disk_alpha"]  # the two-axis design's: the first controller
+        texts = [t.get_text() for t in nyq.get_legend().get_texts()]
+        assert f"disk-margin exclusion region (alpha = {alpha:.2f})" in texts, texts
+    assert len(drawn["tiptilt_coupling.png"].axes) == 2
+
+
 # --- robust: the settling-time histogram ---------------------------------------------------------
 
 

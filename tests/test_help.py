@@ -39,6 +39,14 @@ def test_robust_help_does_not_promise_a_40_s_run_for_every_scenario(capsys, monk
 
 
 def test_analyze_help_says_what_a_tip_tilt_plot_holds(capsys, monkeypatch):
-    # A tip-tilt config writes only tiptilt_coupling.png (issue 35): the help must not promise more.
+    # docs/analysis.md: a tip-tilt config writes the loop figures of each input (tip_*, tilt_*) and
+    # tiptilt_coupling.png (issue 35 item 5); the help says so, not "its coupling figure only".
     text = _help(capsys, monkeypatch, "analyze")
-    assert "Bode" in text and "tip-tilt config: its coupling figure only" in text, text
+    assert "Bode" in text and "tip_*, tilt_*" in text and "tiptilt_coupling.png" in text, text
+    assert "coupling figure only" not in text, text
+
+
+def test_simulate_help_names_the_tip_tilt_figure(capsys, monkeypatch):
+    # docs/simulation.md: a tip-tilt config's --plot writes tiptilt_steps.png.
+    text = _help(capsys, monkeypatch, "simulate")
+    assert "tiptilt_steps.png" in text, text

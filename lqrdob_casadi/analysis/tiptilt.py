@@ -28,6 +28,7 @@ from ..controllers.base import Controller
 from ..design.tiptilt_targets import loop_of, misses
 from ..loop.common_delay import common_delay_margin
 from ..loop.frequency import continuous_input
+from ..loop.margins import LoopAnalysis, analyze_loop
 from ..loop.mimo import (
     CrossAxis,
     LoopMargins,
@@ -45,6 +46,7 @@ __all__ = [
     "TipTiltPrediction",
     "analyze_tip_tilt",
     "contract",
+    "loops_at_a_time",
     "meets_targets",
     "predict_tip_tilt",
 ]
@@ -192,3 +194,13 @@ def meets_targets(plant, controller: Controller, targets: dict, F=None) -> bool:
     See :mod:`lqrdob_casadi.design.tiptilt_targets`.
     """
     return not misses(loop_of(plant, controller, F), targets)
+
+
+def loops_at_a_time(plant, controller: Controller, F=None) -> tuple[LoopAnalysis, ...]:
+    """Each input's single-input loop, the other closed, analysed whole: what ``analyze --plot`` draws.
+
+    The same loops and grid as :func:`~lqrdob_casadi.loop.mimo.loop_at_a_time`, whose margins the
+    report prints; here with their responses ``L``, ``S``, ``T`` kept for the figures.
+    """
+    loop = loop_of(plant, controller, F)
+    return tuple(analyze_loop(loop.broken_at(i), transfers=False) for i in range(loop.nu))

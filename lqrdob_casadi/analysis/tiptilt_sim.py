@@ -21,7 +21,7 @@ from .._json import SKIP
 from ..controllers.base import Controller
 from ..model.sampling import zoh
 
-__all__ = ["TipTiltRun", "simulate_tip_tilt", "step_cross_talk"]
+__all__ = ["TipTiltRun", "cross_talk_of", "reference_positions", "simulate_tip_tilt", "step_cross_talk", "step_runs"]
 
 
 @dataclass(frozen=True)
@@ -95,18 +95,50 @@ def simulate_tip_tilt(plant, controller: Controller, r, *, d=None, noise=None, F
     return TipTiltRun(t=np.arange(n) * controller.Ts, z=x @ plant.C1.T, r=r, u=u, x=x)
 
 
+def reference_positions(ref, plant, r, Ts: float) -> np.ndarray:
+    """``(N, 2)`` positions of the reference model ``ref`` (both axes) driven by ``r`` at the samples.
+
+    What the DOB-LQR's ``K1 xr + K2 r`` makes each axis follow, and so what its position is to be
+    compared with: the raw ``r`` is a step the reference model shapes (the paper's settles in about
+    3 s). Exact at the samples for a ``r`` held over each one (ZOH of ``xr' = Ar xr + Br r``).
+    """
+    r = np.atleast_2d(np.asarray(r, float))
+    Phi, Gam = zoh(ref.Ar, ref.Br, Ts)
+    xr = np.zeros((r.shape[0], Phi.shape[0]))
+    for k in range(r.shape[0] - 1):
+        xr[k + 1] = Phi @ xr[k] + Gam @ r[k]
+    return xr @ plant.C1.T
+
+
+def step_runs(
+    plant, controller: Controller, *, duration: float = 2.0, amplitude: float = 1.0
+) -> tuple[TipTiltRun, ...]:
+    """A step of ``amplitude`` on each axis's reference in turn, from rest: the two runs, tip's first.
+
+    What :func:`step_cross_talk` measures and ``lqrdob simulate --plot`` draws, run once for both.
+    """
+    n = round(duration / controller.Ts) + 1
+    runs = []
+    for i in (0, 1):
+        r = np.zeros((n, 2))
+        r[:, i] = amplitude
+        runs.append(simulate_tip_tilt(plant, controller, r))
+    return tuple(runs)
+
+
+def cross_talk_of(runs) -> list[dict]:
+    """The measures of :func:`step_cross_talk` from its runs (:func:`step_runs`)."""
+    out = []
+    for i, run in enumerate(runs):
+        final, other = float(run.z[-1, i]), float(np.max(np.abs(run.z[:, 1 - i])))
+        out.append({"driven": i + 1, "final": final, "peak_other": other, "cross_talk": other / abs(final)})
+    return out
+
+
 def step_cross_talk(plant, controller: Controller, *, duration: float = 2.0, amplitude: float = 1.0) -> list[dict]:
     """A step on each axis's reference in turn: how far the other axis moves.
 
     Returns, per driven axis, ``{"driven", "final", "peak_other", "cross_talk"}``: the driven axis's
     final position, the other axis's largest excursion, and their ratio (0 for a decoupled loop).
     """
-    n = round(duration / controller.Ts) + 1
-    out = []
-    for i in (0, 1):
-        r = np.zeros((n, 2))
-        r[:, i] = amplitude
-        run = simulate_tip_tilt(plant, controller, r)
-        final, other = float(run.z[-1, i]), float(np.max(np.abs(run.z[:, 1 - i])))
-        out.append({"driven": i + 1, "final": final, "peak_other": other, "cross_talk": other / abs(final)})
-    return out
+    return cross_talk_of(step_runs(plant, controller, duration=duration, amplitude=amplitude))

@@ -30,7 +30,8 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--plot",
         metavar="DIR",
-        help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR; a tip-tilt config: its coupling figure only",
+        help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR; a tip-tilt config: those of each input "
+        "(tip_*, tilt_*: the loop broken there, the other closed) and tiptilt_coupling.png",
     )
     p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
 

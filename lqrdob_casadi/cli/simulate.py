@@ -31,7 +31,12 @@ __all__ = ["add_arguments", "run", "simulation_summary"]
 def add_arguments(p) -> None:
     add_config_arguments(p)
     add_controller_arguments(p)
-    p.add_argument("--plot", metavar="DIR", help="write the figures (position, speed, disturbance) as PNG into DIR")
+    p.add_argument(
+        "--plot",
+        metavar="DIR",
+        help="write the figures (position, speed, disturbance, control) as PNG into DIR; a tip-tilt config: "
+        "tiptilt_steps.png (both axes' positions and controls)",
+    )
     p.add_argument(
         "--step",
         choices=("casadi", "c"),

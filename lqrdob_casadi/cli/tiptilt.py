@@ -157,7 +157,8 @@ def _analyze(args, cfg, d) -> int:
     if getattr(args, "compare", False) or getattr(args, "plot", None):
         from ..analysis.tiptilt_compare import compare_tip_tilt
 
-        c = compare_tip_tilt(cfg, lines_hz=lines_hz, sweep=SWEEP if args.plot else None, **_compared(cfg, d))
+        compared = _compared(cfg, d)
+        c = compare_tip_tilt(cfg, lines_hz=lines_hz, sweep=SWEEP if args.plot else None, **compared)
         out["comparison"] = {
             "targets": c.targets,
             "critical_coupling": c.critical_coupling,
@@ -175,9 +176,12 @@ def _analyze(args, cfg, d) -> int:
             )
         )
         if args.plot:
-            from ..analysis.plots.tiptilt import plot_coupling_sweep
+            from ..analysis.plots.tiptilt import plot_coupling_sweep, plot_input_loops
+            from ..analysis.tiptilt import loops_at_a_time
 
-            out["figures"] = [str(p) for p in plot_coupling_sweep(c, args.plot)]
+            loops = {ctrl.name: loops_at_a_time(cfg.plant, ctrl) for ctrl in compared.values()}
+            figures = plot_coupling_sweep(c, args.plot) + plot_input_loops(loops, args.plot, lines_hz=lines_hz)
+            out["figures"] = [str(p) for p in figures]
             text.append("figures: " + ", ".join(out["figures"]))
     print(json.dumps(out, indent=2) if args.json else "\n".join(text))
     return 0
@@ -206,12 +210,20 @@ def _lines_of(args, cfg) -> tuple[float, ...]:
 
 
 def _simulate(args, cfg, d) -> int:
-    from ..analysis.tiptilt_sim import step_cross_talk
+    from ..analysis.tiptilt_sim import cross_talk_of, reference_positions, step_runs
 
     # Beside the pair that --compare sets it against (the spectrum pair for a spectrum config): like against like.
-    rows = {c.name: step_cross_talk(cfg.plant, c) for c in _compared(cfg, d).values()}
+    runs = {c.name: step_runs(cfg.plant, c) for c in _compared(cfg, d).values()}
+    rows = {name: cross_talk_of(r) for name, r in runs.items()}
+    figures = []
+    if args.plot:
+        from ..analysis.plots.tiptilt import plot_steps
+
+        first = next(iter(runs.values()))
+        refs = [reference_positions(cfg.ref, cfg.plant, run.r, cfg.loop.Ts) for run in first]
+        figures = [str(p) for p in plot_steps(runs, refs, args.plot)]
     if args.json:
-        print(json.dumps({"name": cfg.name, "step_cross_talk": rows}, indent=2))
+        print(json.dumps({"name": cfg.name, "step_cross_talk": rows, "figures": figures}, indent=2))
         return 0
     print(f"{cfg.name}: a unit step on one axis's reference, 2 s; the other axis's largest excursion")
     for name, r in rows.items():
@@ -219,6 +231,8 @@ def _simulate(args, cfg, d) -> int:
             f"  {name}: "
             + "; ".join(f"r{x['driven']}: final {x['final']:.4g}, other axis {x['cross_talk']:.3g} of it" for x in r)
         )
+    for f in figures:
+        print(f"wrote {f}")
     return 0
 
 

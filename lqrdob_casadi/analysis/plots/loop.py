@@ -42,8 +42,8 @@ def _fmin(loops) -> float:
     return min([0.1] + [f / 10 for f in fc])
 
 
-def _bode(loops: Mapping[str, LoopAnalysis], path: Path) -> None:
-    fig, (mag, ph) = _fig(2, "Loop gain L of the sampled loop, broken at the plant input")
+def _bode(loops: Mapping[str, LoopAnalysis], path: Path, where: str) -> None:
+    fig, (mag, ph) = _fig(2, f"Loop gain L of the sampled loop, broken at {where}")
     groups = _groups(loops)  # S = 1 / (1 + L): the same S and T is the same L
     for i, ((name, a), style) in enumerate(zip(loops.items(), STYLES)):
         if name not in groups:
@@ -118,8 +118,8 @@ def _db_limits(curves, fmask, *, floor: float, pad: float = 5.0, least: float = 
     return max(lo, floor), hi
 
 
-def _sensitivity(loops: Mapping[str, LoopAnalysis], lines_hz, path: Path) -> None:
-    fig, (sa, ta) = _fig(2, "Sensitivity |S| (error rejection) and complementary sensitivity |T| at the plant input")
+def _sensitivity(loops: Mapping[str, LoopAnalysis], lines_hz, path: Path, where: str) -> None:
+    fig, (sa, ta) = _fig(2, f"Sensitivity |S| (error rejection) and complementary sensitivity |T| at {where}")
     groups = _groups(loops)
     f_lo = _fmin(loops)
     s_curves, t_curves, masks = [], [], []
@@ -162,7 +162,7 @@ def _sensitivity(loops: Mapping[str, LoopAnalysis], lines_hz, path: Path) -> Non
     fig.savefig(path, dpi=110)
 
 
-def _nyquist(name: str, a: LoopAnalysis, path: Path) -> None:
+def _nyquist(name: str, a: LoopAnalysis, path: Path, where: str) -> None:
     fig = Figure(figsize=(7.5, 7), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
@@ -212,19 +212,39 @@ def _nyquist(name: str, a: LoopAnalysis, path: Path) -> None:
     ax.grid(True, alpha=0.3)
     ax.set_xlabel("Re L")
     ax.set_ylabel("Im L")
-    ax.set_title("Nyquist plot of L (zoom on -1; |L| is large at low frequency)")
+    ax.set_title(f"Nyquist plot of L, broken at {where} (zoom on -1; |L| is large at low frequency)", wrap=True)
     ax.legend(loc="upper right", fontsize=8)
     fig.savefig(path, dpi=110)
 
 
-def plot_loops(loops: Mapping[str, LoopAnalysis], directory, *, lines_hz=()) -> list[Path]:
+def plot_loops(
+    loops: Mapping[str, LoopAnalysis], directory, *, lines_hz=(), prefix: str = "", where: str = "the plant input"
+) -> list[Path]:
     """Write :data:`FREQUENCY_FIGURES` into ``directory``: Bode and ``|S|, |T|`` of every loop, the
-    first loop's Nyquist plot. Returns the paths."""
+    first loop's Nyquist plot.
+
+    Parameters
+    ----------
+    loops : mapping of str to LoopAnalysis
+        The loops to draw, by name; the first is the Nyquist plot's.
+    directory : path
+        Created if missing.
+    lines_hz : sequence of float
+        The vibration lines, dotted on ``|S|`` and ``|T|``.
+    prefix : str
+        Put before each file name: a tip-tilt mirror writes a set per input (``tip_bode_L.png``).
+    where : str
+        Where the loops are broken, for the titles.
+
+    Returns
+    -------
+    list of Path
+    """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / n for n in FREQUENCY_FIGURES]
-    _bode(loops, paths[0])
-    _sensitivity(loops, lines_hz, paths[1])
+    paths = [out / f"{prefix}{n}" for n in FREQUENCY_FIGURES]
+    _bode(loops, paths[0], where)
+    _sensitivity(loops, lines_hz, paths[1], where)
     name, first = next(iter(loops.items()))
-    _nyquist(name, first, paths[2])
+    _nyquist(name, first, paths[2], where)
     return paths

@@ -1,14 +1,25 @@
-"""The tip-tilt comparison's figure: multiloop disk margin against the coupling, two-axis design and one-axis pair."""
+"""The tip-tilt figures: the multiloop disk margin against the coupling (two-axis design and one-axis
+pair), each input's loop with the other closed, and the step responses of both axes.
+
+Matplotlib's object API with the Agg canvas, as :mod:`lqrdob_casadi.analysis.plots.time`.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["plot_coupling_sweep"]
+from .loop import plot_loops
+from .time import _error_floor, method_color
+
+__all__ = ["AXES", "STEP_FIGURE", "plot_coupling_sweep", "plot_input_loops", "plot_steps"]
+
+AXES = ("tip", "tilt")
+STEP_FIGURE = "tiptilt_steps.png"
 
 
 def plot_coupling_sweep(comparison, directory) -> list[Path]:
@@ -40,4 +51,87 @@ def plot_coupling_sweep(comparison, directory) -> list[Path]:
     axes[0].set_ylabel("multiloop disk margin alpha (x: targets missed)")
     path = out / "tiptilt_coupling.png"
     fig.savefig(path, dpi=120)
+    return [path]
+
+
+def plot_input_loops(loops: Mapping[str, tuple], directory, *, lines_hz=()) -> list[Path]:
+    """Bode, ``|S|, |T|`` and Nyquist at each input in turn, the other loop closed, of every controller.
+
+    ``loops`` maps a controller's name to its loops at inputs 1 and 2
+    (:func:`~lqrdob_casadi.analysis.tiptilt.loops_at_a_time`): the loops whose margins ``analyze``
+    prints. A set per input, ``tip_*.png`` and ``tilt_*.png`` (:data:`.loop.FREQUENCY_FIGURES`), each
+    with the controllers side by side; the Nyquist plot is the first controller's.
+    """
+    paths = []
+    for i, axis in enumerate(AXES):
+        at = {name: pair[i] for name, pair in loops.items()}
+        where = f"input {i + 1} ({axis}), the other loop closed"
+        paths += plot_loops(at, directory, lines_hz=lines_hz, prefix=f"{axis}_", where=where)
+    return paths
+
+
+def plot_steps(runs: Mapping[str, tuple], references, directory) -> list[Path]:
+    """:data:`STEP_FIGURE`: a step on each axis's reference in turn, both axes' positions and controls.
+
+    Parameters
+    ----------
+    runs : mapping of str to (TipTiltRun, TipTiltRun)
+        Each controller's two runs (:func:`~lqrdob_casadi.analysis.tiptilt_sim.step_runs`), the step on
+        tip first.
+    references : (array, array)
+        The reference model's ``(N, 2)`` positions in each run
+        (:func:`~lqrdob_casadi.analysis.tiptilt_sim.reference_positions`): what the positions follow.
+    directory : path
+        Created if missing.
+
+    Returns
+    -------
+    list of Path
+
+    Notes
+    -----
+    A column per driven axis: on top both positions against the reference model's, in the middle the
+    undriven axis's ``|z|`` on a log axis (the cross-talk, 1e-7 to 1e-5 of the step: flat at 0 on the
+    linear axis above), below both controls. A controller keeps its colour; tip is solid and tilt
+    dashed. The first controller is drawn thin on top of the others' wider, paler lines: the two
+    designs' driven-axis curves coincide to the pixel, and each must stay visible.
+    """
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(12, 9), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 2, sharex=True, height_ratios=(3, 2, 3))
+    styles = ("-", "--")
+    for col, driven in enumerate(AXES):
+        top, mid, bottom = axes[:, col]
+        first = next(iter(runs.values()))[col]
+        leaks: list[np.ndarray] = []
+        for j, axis in enumerate(AXES):
+            ref = references[col][:, j]
+            top.plot(first.t, ref, color="k", lw=2.5, alpha=0.3, ls=styles[j], label=f"reference model z_r,{axis}")
+        for k, (name, pair) in enumerate(runs.items()):
+            run = pair[col]
+            style = {"color": method_color(name, first=k == 0), "zorder": 10 - k, "lw": 1.2 + 2.0 * k}
+            style["alpha"] = 1.0 if k == 0 else 0.5
+            for j, axis in enumerate(AXES):
+                top.plot(run.t, run.z[:, j], ls=styles[j], label=f"{name}: z_{axis}", **style)
+                bottom.plot(run.t, run.u[:, j], ls=styles[j], label=f"{name}: u_{axis}", **style)
+            other = 1 - col
+            leak = np.abs(run.z[:, other])
+            leaks.append(leak)
+            mid.semilogy(run.t, leak, ls=styles[other], label=f"{name}: |z_{AXES[other]}|", **style)
+        floor = _error_floor(leaks)  # the run starts from rest: its first samples would pull the axis to 1e-20
+        if floor is not None:
+            mid.set_ylim(bottom=floor)
+        top.set_title(f"a unit step on the {driven} reference", fontsize=10)
+        top.set_ylabel("position z (rad)")
+        mid.set_ylabel(f"undriven |z_{AXES[1 - col]}| (rad)")
+        bottom.set_ylabel("control u (V)")
+        bottom.set_xlabel("time t (s)")
+        for ax in axes[:, col]:
+            ax.grid(True, alpha=0.4)
+            ax.legend(fontsize=7)
+    fig.suptitle("Tip-tilt step responses: both axes' positions against the reference model, and both controls")
+    path = out / STEP_FIGURE
+    fig.savefig(path, dpi=110)
     return [path]
