@@ -201,6 +201,19 @@ def loops_at_a_time(plant, controller: Controller, F=None) -> tuple[LoopAnalysis
 
     The same loops and grid as :func:`~lqrdob_casadi.loop.mimo.loop_at_a_time`, whose margins the
     report prints; here with their responses ``L``, ``S``, ``T`` kept for the figures.
+
+    Parameters
+    ----------
+    plant : TipTilt
+    controller : Controller
+        Two inputs.
+    F : vertex, optional
+        The plant's uncertainty value (default nominal).
+
+    Returns
+    -------
+    tuple of LoopAnalysis
+        One per input, in order (``response`` holds ``L``, ``S``, ``T`` only).
     """
     loop = loop_of(plant, controller, F)
     return tuple(analyze_loop(loop.broken_at(i), transfers=False) for i in range(loop.nu))

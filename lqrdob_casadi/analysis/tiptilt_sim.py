@@ -101,6 +101,21 @@ def reference_positions(ref, plant, r, Ts: float) -> np.ndarray:
     What the DOB-LQR's ``K1 xr + K2 r`` makes each axis follow, and so what its position is to be
     compared with: the raw ``r`` is a step the reference model shapes (the paper's settles in about
     3 s). Exact at the samples for a ``r`` held over each one (ZOH of ``xr' = Ar xr + Br r``).
+
+    Parameters
+    ----------
+    ref : ReferenceModel
+        Both axes' reference models side by side (``TipTiltConfig.ref``).
+    plant : TipTilt
+        Its ``C1`` picks the positions out of the reference model's state.
+    r : (N, 2) array
+        The reference at the samples.
+    Ts : float
+        Sample period, s.
+
+    Returns
+    -------
+    (N, 2) array
     """
     r = np.atleast_2d(np.asarray(r, float))
     Phi, Gam = zoh(ref.Ar, ref.Br, Ts)
@@ -116,6 +131,19 @@ def step_runs(
     """A step of ``amplitude`` on each axis's reference in turn, from rest: the two runs, tip's first.
 
     What :func:`step_cross_talk` measures and ``lqrdob simulate --plot`` draws, run once for both.
+
+    Parameters
+    ----------
+    plant : TipTilt
+    controller : Controller
+    duration : float
+        Of each run, s.
+    amplitude : float
+        Of the step.
+
+    Returns
+    -------
+    (TipTiltRun, TipTiltRun)
     """
     n = round(duration / controller.Ts) + 1
     runs = []
@@ -127,7 +155,18 @@ def step_runs(
 
 
 def cross_talk_of(runs) -> list[dict]:
-    """The measures of :func:`step_cross_talk` from its runs (:func:`step_runs`)."""
+    """The measures of :func:`step_cross_talk` from its runs.
+
+    Parameters
+    ----------
+    runs : sequence of TipTiltRun
+        From :func:`step_runs`: run ``i`` steps axis ``i``.
+
+    Returns
+    -------
+    list of dict
+        As :func:`step_cross_talk`.
+    """
     out = []
     for i, run in enumerate(runs):
         final, other = float(run.z[-1, i]), float(np.max(np.abs(run.z[:, 1 - i])))

@@ -61,6 +61,20 @@ def plot_input_loops(loops: Mapping[str, tuple], directory, *, lines_hz=()) -> l
     (:func:`~lqrdob_casadi.analysis.tiptilt.loops_at_a_time`): the loops whose margins ``analyze``
     prints. A set per input, ``tip_*.png`` and ``tilt_*.png`` (:data:`.loop.FREQUENCY_FIGURES`), each
     with the controllers side by side; the Nyquist plot is the first controller's.
+
+    Parameters
+    ----------
+    loops : mapping of str to (LoopAnalysis, LoopAnalysis)
+        Each controller's loops broken at input 1 and at input 2.
+    directory : path
+        Created if missing.
+    lines_hz : sequence of float
+        The vibration lines, dotted on ``|S|`` and ``|T|``.
+
+    Returns
+    -------
+    list of Path
+        The tip figures, then the tilt ones.
     """
     paths = []
     for i, axis in enumerate(AXES):
