@@ -195,18 +195,24 @@ def test_the_psd_draws_the_limit_and_the_three_best_rows_welch_averaged(tmp_path
     rng = np.random.default_rng(35)
     sigmas = [3e-6, 1e-6, 5e-6, 2e-6, 8e-6, 1.5e-6, 6e-6, 4e-6]
     cmp = _jitter_comparison(rng, sigmas)
+    least = min(cmp.runs, key=lambda r: r.residual_rms)
+    # A row on the least one's curve (the same controller under two names): named with it, drawn once.
+    cmp.runs.append(
+        SimpleNamespace(name="its copy", z=least.z.copy(), residual_rms=least.residual_rms, tuned=least.tuned)
+    )
     plot_jitter(cmp, tmp_path)
     _png(tmp_path / "jitter_psd.png")
     ax = drawn["jitter_psd.png"].axes[0]
-    best = sorted(cmp.runs, key=lambda r: r.residual_rms)[:3]
-    want = {"limit (augmented LQG)"} | {r.name for r in best}
+    best = sorted(cmp.runs[:-1], key=lambda r: r.residual_rms)[:3]
+    names = {r.name: r.name for r in best} | {least.name: f"{least.name}; its copy (curves coincide)"}
+    want = {"limit (augmented LQG)"} | set(names.values())
     got = {label.split(":")[0] for label in _labels(ax)}
     assert got == want, got
     # The others are named as left out, so a reader knows they exist.
-    left = {r.name for r in cmp.runs} - want
-    assert all(name in ax.get_title() for name in left), ax.get_title()
+    left = {r.name for r in cmp.runs} - {r.name for r in best} - {"its copy"}
+    assert left and all(name in ax.get_title() for name in left), ax.get_title()
     for r in best:
-        P = _line(ax, f"{r.name}: {r.residual_rms * 1e6:.2f} urad rms").get_ydata() * 1e-12
+        P = _line(ax, f"{names[r.name]}: {r.residual_rms * 1e6:.2f} urad rms").get_ydata() * 1e-12
         # White noise: flat at 2 sigma^2 Ts (one-sided). A raw periodogram scatters by its own size
         # about it (std / mean = 1); an average of K segments by about 1 / sqrt(K).
         level = 2 * r.residual_rms**2 * TS
@@ -214,9 +220,10 @@ def test_the_psd_draws_the_limit_and_the_three_best_rows_welch_averaged(tmp_path
         assert np.std(P) / np.mean(P) < 0.4
     # The cumulative rms keeps every row (and the limit), each ending at its residual rms.
     cum = drawn["jitter_cumulative.png"].axes[0]
-    assert len(_labels(cum)) == len(cmp.runs) + 1
-    for r in cmp.runs:
-        assert _line(cum, r.name).get_ydata()[-1] * 1e-6 == pytest.approx(r.residual_rms, rel=0.05)
+    assert len(_labels(cum)) == len(cmp.runs)  # the copy shares its row's curve; the limit has its own
+    for r in cmp.runs[:-1]:
+        line = _line(cum, names.get(r.name, r.name))
+        assert line.get_ydata()[-1] * 1e-6 == pytest.approx(r.residual_rms, rel=0.05)
 
 
 # --- fig5: the disturbance estimate's error axis -------------------------------------------------

@@ -22,6 +22,7 @@ from scipy.signal import welch
 
 from ...loop.frequency import default_frequencies
 from ...model.scenario.spectrum import Spectrum
+from .time import group_by_curve
 
 __all__ = ["JITTER_FIGURES", "plot_jitter", "residual_psd"]
 
@@ -38,6 +39,9 @@ MIN_AVERAGES = 8
 # and what it is read for is where the best controllers leave their residual above the limit. Every
 # row stays in the cumulative rms, whose curves rise monotonically and stay apart.
 PSD_ROWS = 3
+# Two rows whose residuals differ by less than this share of the rms are one curve (the spectrum
+# DOB-LQR and the augmented LQG can be the same controller): drawn apart, one would hide the other.
+SAME_CURVE = 0.01
 
 
 def residual_psd(z: np.ndarray, Ts: float, *, resolution_hz: float = 0.2):
@@ -49,6 +53,10 @@ def residual_psd(z: np.ndarray, Ts: float, *, resolution_hz: float = 0.2):
     """
     nper = min(round(1.0 / (resolution_hz * Ts)), max(2 * z.size // (MIN_AVERAGES + 1), 16), z.size)
     return welch(z, fs=1.0 / Ts, window="hann", nperseg=nper, detrend="constant")
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.sqrt(np.mean((a - b) ** 2)) <= SAME_CURVE * np.sqrt(np.mean(a**2)))
 
 
 def _figure(title):
@@ -74,18 +82,24 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
     lim = getattr(cmp, "limit", None)
     if lim is not None and lim.simulated_z is not None:
         curves.append(("limit (augmented LQG)", lim.simulated_z, lim.simulated_residual_rms, LIMIT_STYLE))
-    best = {c[0] for c in sorted(curves[: len(cmp.runs)], key=lambda c: c[2])[:PSD_ROWS]}
+    rows = {c[0]: c for c in curves[: len(cmp.runs)]}
+    groups = group_by_curve(list(rows), lambda k, n: _same(rows[k][1], rows[n][1]))
+    groups |= {c[0]: [c[0]] for c in curves[len(cmp.runs) :]}  # the limit: its own curve
+    best = set(sorted((k for k in rows if k in groups), key=lambda k: rows[k][2])[:PSD_ROWS])
     for name, z, rms, style in curves:
+        if name not in groups:
+            continue  # on another row's curve: named in its legend entry
+        who = "; ".join(groups[name]) + (" (curves coincide)" if len(groups[name]) > 1 else "")
         f, P = residual_psd(z, Ts)
         if name in best or style is LIMIT_STYLE:
-            ax.loglog(f[1:], P[1:] * 1e12, label=f"{name}: {rms * 1e6:.2f} urad rms", **style)
+            ax.loglog(f[1:], P[1:] * 1e12, label=f"{who}: {rms * 1e6:.2f} urad rms", **style)
         cum = np.sqrt(np.cumsum(P) * (f[1] - f[0]))
-        ax2.loglog(f[1:], cum[1:] * 1e6, label=name, **style)  # log: the runs span two decades
+        ax2.loglog(f[1:], cum[1:] * 1e6, label=who, **style)  # log: the runs span two decades
     ax.set(xlabel="frequency (Hz)", ylabel="PSD (urad^2/Hz)")
-    hidden = [r.name for r in cmp.runs if r.name not in best]
+    hidden = [n for k, names in groups.items() if k in rows and k not in best for n in names]
     if hidden:
         ax.set_title(
-            f"the {len(best)} rows of least residual; not drawn (every row is in {JITTER_FIGURES[1]}): "
+            f"the {len(best)} curves of least residual; not drawn (every row is in {JITTER_FIGURES[1]}): "
             + "; ".join(hidden),
             fontsize=8,
             wrap=True,
