@@ -218,6 +218,9 @@ def test_the_psd_draws_the_limit_and_the_three_best_rows_welch_averaged(tmp_path
         level = 2 * r.residual_rms**2 * TS
         assert np.mean(P) == pytest.approx(level, rel=0.15)
         assert np.std(P) / np.mean(P) < 0.4
+    # The axis starts near the drawn PSDs' lowest values, not at a stray bin some decades below.
+    floor = min(np.percentile(line.get_ydata(), 1) for line in ax.get_lines())
+    assert 0.05 * floor <= ax.get_ylim()[0] <= floor
     # The cumulative rms keeps every row (and the limit), each ending at its residual rms.
     cum = drawn["jitter_cumulative.png"].axes[0]
     assert len(_labels(cum)) == len(cmp.runs)  # the copy shares its row's curve; the limit has its own

@@ -86,6 +86,7 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
     groups = group_by_curve(list(rows), lambda k, n: _same(rows[k][1], rows[n][1]))
     groups |= {c[0]: [c[0]] for c in curves[len(cmp.runs) :]}  # the limit: its own curve
     best = set(sorted((k for k in rows if k in groups), key=lambda k: rows[k][2])[:PSD_ROWS])
+    lows: list[float] = []
     for name, z, rms, style in curves:
         if name not in groups:
             continue  # on another row's curve: named in its legend entry
@@ -93,9 +94,14 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
         f, P = residual_psd(z, Ts)
         if name in best or style is LIMIT_STYLE:
             ax.loglog(f[1:], P[1:] * 1e12, label=f"{who}: {rms * 1e6:.2f} urad rms", **style)
+            lows.append(float(np.percentile(P[1:], 1)) * 1e12)
         cum = np.sqrt(np.cumsum(P) * (f[1] - f[0]))
         ax2.loglog(f[1:], cum[1:] * 1e6, label=who, **style)  # log: the runs span two decades
     ax.set(xlabel="frequency (Hz)", ylabel="PSD (urad^2/Hz)")
+    if lows and min(lows) > 0:
+        # A decade below the drawn PSDs' 1st percentiles: a loop with a zero at Nyquist dips to 1e-12
+        # in the last bin, which stretched the axis over five empty decades.
+        ax.set_ylim(bottom=min(lows) / 10)
     hidden = [n for k, names in groups.items() if k in rows and k not in best for n in names]
     if hidden:
         ax.set_title(
