@@ -4,7 +4,7 @@ Matplotlib's object API with the Agg canvas, as :mod:`lqrdob_casadi.analysis.plo
 touches pyplot's global state. The PSD is Welch's (Hann window, half overlap, at least
 :data:`MIN_AVERAGES` segments averaged) of the simulated position after settling; the cumulative
 rms is ``sqrt(int_0^f PSD)``, whose value at Nyquist is the residual rms of the table (up to the
-window's leakage). The limit (the comparison's augmented LQG, simulated on the same realization) is
+window's leakage). The limit (the convex limit's controller, simulated on the same realization) is
 drawn in both as a thick black line, so each controller's excess over it can be read where in
 frequency it is left. The PSD draws the limit and the :data:`PSD_ROWS` rows of least residual, the
 cumulative rms every row.
@@ -81,7 +81,7 @@ def plot_jitter(cmp, out_dir) -> list[Path]:
     ]
     lim = getattr(cmp, "limit", None)
     if lim is not None and lim.simulated_z is not None:
-        curves.append(("limit (augmented LQG)", lim.simulated_z, lim.simulated_residual_rms, LIMIT_STYLE))
+        curves.append(("limit (convex, any controller)", lim.simulated_z, lim.simulated_residual_rms, LIMIT_STYLE))
     rows = {c[0]: c for c in curves[: len(cmp.runs)]}
     groups = group_by_curve(list(rows), lambda k, n: _same(rows[k][1], rows[n][1]))
     groups |= {c[0]: [c[0]] for c in curves[len(cmp.runs) :]}  # the limit: its own curve
