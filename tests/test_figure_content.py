@@ -205,7 +205,7 @@ def test_the_psd_draws_the_limit_and_the_three_best_rows_welch_averaged(tmp_path
     ax = drawn["jitter_psd.png"].axes[0]
     best = sorted(cmp.runs[:-1], key=lambda r: r.residual_rms)[:3]
     names = {r.name: r.name for r in best} | {least.name: f"{least.name}; its copy (curves coincide)"}
-    want = {"limit (augmented LQG)"} | set(names.values())
+    want = {"limit (convex, any controller)"} | set(names.values())
     got = {label.split(":")[0] for label in _labels(ax)}
     assert got == want, got
     # The others are named as left out, so a reader knows they exist.

@@ -1,6 +1,6 @@
 """The vibration lines drift: each controller of the comparison, unchanged, on lines moved by a few per cent.
 
-A controller that carries a model of each line (the spectrum DOB-LQR, the limit's augmented LQG)
+A controller that carries a model of each line (the spectrum DOB-LQR, the augmented LQG)
 rejects the line where its resonator sits; a line that moves away from it meets the loop's ordinary
 ``|S|``. How narrow the model is, is ``[observer] line_settling`` (``tau``: the resonator's damping is
 ``zeta = 1 / (w tau)``, its half-power width ``2 zeta f = 1 / (pi tau)`` Hz): a longer ``tau`` rejects
