@@ -1,0 +1,264 @@
+"""What the figures of issue 35 item 5 hold, read from the matplotlib Figure each command saves.
+
+``Figure.savefig`` is wrapped so every test sees the Figure object a command wrote (its lines, their
+labels, titles, axis limits) as well as the PNG on disk. The expectations come from the data the
+figure is of (the command's JSON, or synthetic runs whose statistics the test computes), not from
+the plotting code.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from lqrdob_casadi.cli import main
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """``{file name: Figure}`` of every figure saved while the test runs (saved as usual too)."""
+    figures: dict[str, Figure] = {}
+    save = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        figures[Path(fname).name] = self
+        return save(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return figures
+
+
+def _png(path: Path) -> None:
+    data = path.read_bytes()
+    assert data[:8] == PNG and len(data) > 10_000, path
+
+
+def _labels(ax) -> list[str]:
+    return [line.get_label() for line in ax.get_lines() if not line.get_label().startswith("_")]
+
+
+def _line(ax, label: str):
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+    return line
+
+
+# --- tip-tilt: simulate and analyze ------------------------------------------------------------
+
+
+def test_tip_tilt_simulate_plot_draws_both_axes_positions_and_controls(tmp_path, capsys, drawn):
+    out = tmp_path / "figs"
+    assert main(["simulate", "--preset", "tip-tilt", "--plot", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [Path(p).name for p in doc["figures"]] == ["tiptilt_steps.png"]
+    _png(out / "tiptilt_steps.png")
+    fig = drawn["tiptilt_steps.png"]
+    axes = np.array(fig.axes).reshape(3, 2)
+    for name, rows in doc["step_cross_talk"].items():
+        for col, axis in enumerate(("tip", "tilt")):
+            top, mid, bottom = axes[:, col]
+            for a in ("tip", "tilt"):
+                assert f"{name}: z_{a}" in _labels(top) and f"{name}: u_{a}" in _labels(bottom)
+            assert f"reference model z_r,{axis}" in _labels(top)
+            # The driven axis ends where the command's report says, and the other's peak is its cross-talk.
+            row = rows[col]
+            assert _line(top, f"{name}: z_{axis}").get_ydata()[-1] == pytest.approx(row["final"], rel=1e-9)
+            other = ("tip", "tilt")[1 - col]
+            leak = _line(mid, f"{name}: |z_{other}|").get_ydata()
+            assert np.max(leak) == pytest.approx(row["peak_other"], rel=1e-9)
+            assert mid.get_ylim()[0] <= np.median(leak)  # the cross-talk is in view on its log axis
+    # The reference model, not the raw unit step: the positions follow it to a small fraction of its final value.
+    top = axes[0, 0]
+    ref = _line(top, "reference model z_r,tip").get_ydata()
+    first = next(iter(doc["step_cross_talk"]))
+    z = _line(top, f"{first}: z_tip").get_ydata()
+    assert np.max(np.abs(z - ref)) < 0.01 * abs(ref[-1])
+
+
+def test_tip_tilt_analyze_plot_draws_each_inputs_loop_with_the_margins_it_reports(tmp_path, capsys, drawn, monkeypatch):
+    import lqrdob_casadi.cli.tiptilt as tiptilt
+
+    monkeypatch.setattr(tiptilt, "SWEEP", (0.0, 0.5))  # the coupling figure's sweep: two designs, not 22
+    out = tmp_path / "figs"
+    assert main(["analyze", "--preset", "tip-tilt", "--compare", "--plot", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    names = {Path(p).name for p in doc["figures"]}
+    loop_figures = {f"{a}_{n}" for a in ("tip", "tilt") for n in ("bode_L.png", "sensitivity.png", "nyquist_L.png")}
+    assert names == loop_figures | {"tiptilt_coupling.png"}
+    for n in names:
+        _png(out / n)
+    rows = {r["name"]: r for r in doc["comparison"]["rows"]}
+    for i, axis in enumerate(("tip", "tilt")):
+        where = f"input {i + 1} ({axis}), the other loop closed"
+        bode = drawn[f"{axis}_bode_L.png"]
+        assert where in bode.get_suptitle()
+        legend = " | ".join(t.get_text() for t in bode.axes[0].get_legend().get_texts())
+        for name, row in rows.items():
+            lm = row["loop_at_a_time"][i]
+            assert lm["input"] == i + 1
+            # The margins the report prints for this input, with the other loop closed.
+            assert f"{name}: PM {lm['phase_margin_deg']:.1f}°" in legend, legend
+        sens = drawn[f"{axis}_sensitivity.png"]
+        assert where in sens.get_suptitle()
+        assert all(any(t.startswith(name) for t in _labels(sens.axes[0])) for name in rows)
+        nyq = drawn[f"{axis}_nyquist_L.png"].axes[0]
+        assert where in nyq.get_title()
+        alpha = doc["loop_at_a_time"][i]["disk_alpha"]  # the two-axis design's: the first controller
+        texts = [t.get_text() for t in nyq.get_legend().get_texts()]
+        assert f"disk-margin exclusion region (alpha = {alpha:.2f})" in texts, texts
+    assert len(drawn["tiptilt_coupling.png"].axes) == 2
+
+
+# --- robust: the settling-time histogram ---------------------------------------------------------
+
+
+def _job(duration=40.0):
+    spread = SimpleNamespace(spec=SimpleNamespace(bounds=()), parameter_names=lambda: [])
+    return SimpleNamespace(spread=spread, config=SimpleNamespace(scenario=SimpleNamespace(duration=duration)))
+
+
+def _row(settling, *, stable=True, diverged=np.nan):
+    return {
+        "stable": stable,
+        "passes_spec": stable,
+        "settling_time": settling,
+        "tracking_rms": 1e-5 if np.isnan(diverged) else np.nan,
+        "delay_margin_samples": 2.0 if stable else np.nan,
+        "diverged_at": diverged,
+    }
+
+
+def test_a_histogram_of_no_settled_sample_says_none_settled_not_diverged(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.robust import plot_study
+
+    rows = [_row(np.nan) for _ in range(200)]  # every loop stable and bounded, none inside 2 % by the end
+    plot_study(_job(), rows, tmp_path)
+    _png(tmp_path / "robust_settling_time.png")
+    ax = drawn["robust_settling_time.png"].axes[0]
+    assert "200 not settled within the 40 s run" in ax.get_title(), ax.get_title()
+    assert "diverged" not in ax.get_title()
+    assert not ax.patches  # no bar: nothing settled
+    inside = " ".join(t.get_text() for t in ax.texts)
+    assert "no sample" in inside and "200 not settled" in inside, inside
+
+
+def test_a_histogram_counts_diverged_unstable_and_unsettled_apart(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.robust import plot_study
+
+    settled = list(np.linspace(2.9, 3.1, 20))
+    rows = [_row(s) for s in settled] + [_row(np.nan) for _ in range(5)]
+    rows += [_row(np.nan, stable=False, diverged=7.5) for _ in range(3)]
+    plot_study(_job(), rows, tmp_path)
+    ax = drawn["robust_settling_time.png"].axes[0]
+    title = ax.get_title()
+    assert "28 samples" in title and "5 not settled within the 40 s run" in title and "3 diverged" in title, title
+    assert sum(p.get_height() for p in ax.patches) == len(settled)  # the bars count the settled samples
+    assert not ax.texts  # not empty: nothing to explain in the axes
+
+
+# --- jitter: the residual PSD --------------------------------------------------------------------
+
+TS = 1e-4
+
+
+def _jitter_comparison(rng, sigmas):
+    """Rows whose residual is white noise of the given rms (2 s after settling), and a limit below them."""
+    n = round(2.0 / TS)
+
+    def tuned():
+        loop = SimpleNamespace(response=lambda f: SimpleNamespace(S=0.5 * np.ones_like(f)))
+        return SimpleNamespace(controller=SimpleNamespace(Ts=TS), analysis=SimpleNamespace(loop=loop))
+
+    runs = []
+    for i, s in enumerate(sigmas):
+        z = s * rng.standard_normal(n)
+        runs.append(SimpleNamespace(name=f"row {i}", z=z, residual_rms=float(np.sqrt(np.mean(z**2))), tuned=tuned()))
+    z = 0.5 * min(sigmas) * rng.standard_normal(n)
+    limit = SimpleNamespace(simulated_z=z, simulated_residual_rms=float(np.sqrt(np.mean(z**2))))
+    return SimpleNamespace(
+        runs=runs,
+        limit=limit,
+        targets=SimpleNamespace(peak_sensitivity_db=6.0),
+        scenario=SimpleNamespace(d=None, w=()),
+    )
+
+
+def test_the_psd_draws_the_limit_and_the_three_best_rows_welch_averaged(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.jitter import plot_jitter
+
+    rng = np.random.default_rng(35)
+    sigmas = [3e-6, 1e-6, 5e-6, 2e-6, 8e-6, 1.5e-6, 6e-6, 4e-6]
+    cmp = _jitter_comparison(rng, sigmas)
+    least = min(cmp.runs, key=lambda r: r.residual_rms)
+    # A row on the least one's curve (the same controller under two names): named with it, drawn once.
+    cmp.runs.append(
+        SimpleNamespace(name="its copy", z=least.z.copy(), residual_rms=least.residual_rms, tuned=least.tuned)
+    )
+    plot_jitter(cmp, tmp_path)
+    _png(tmp_path / "jitter_psd.png")
+    ax = drawn["jitter_psd.png"].axes[0]
+    best = sorted(cmp.runs[:-1], key=lambda r: r.residual_rms)[:3]
+    names = {r.name: r.name for r in best} | {least.name: f"{least.name}; its copy (curves coincide)"}
+    want = {"limit (convex, any controller)"} | set(names.values())
+    got = {label.split(":")[0] for label in _labels(ax)}
+    assert got == want, got
+    # The others are named as left out, so a reader knows they exist.
+    left = {r.name for r in cmp.runs} - {r.name for r in best} - {"its copy"}
+    assert left and all(name in ax.get_title() for name in left), ax.get_title()
+    for r in best:
+        P = _line(ax, f"{names[r.name]}: {r.residual_rms * 1e6:.2f} urad rms").get_ydata() * 1e-12
+        # White noise: flat at 2 sigma^2 Ts (one-sided). A raw periodogram scatters by its own size
+        # about it (std / mean = 1); an average of K segments by about 1 / sqrt(K).
+        level = 2 * r.residual_rms**2 * TS
+        assert np.mean(P) == pytest.approx(level, rel=0.15)
+        assert np.std(P) / np.mean(P) < 0.4
+    # The axis starts near the drawn PSDs' lowest values, not at a stray bin some decades below.
+    floor = min(np.percentile(line.get_ydata(), 1) for line in ax.get_lines())
+    assert 0.05 * floor <= ax.get_ylim()[0] <= floor
+    # The cumulative rms keeps every row (and the limit), each ending at its residual rms.
+    cum = drawn["jitter_cumulative.png"].axes[0]
+    assert len(_labels(cum)) == len(cmp.runs)  # the copy shares its row's curve; the limit has its own
+    for r in cmp.runs[:-1]:
+        line = _line(cum, names.get(r.name, r.name))
+        assert line.get_ydata()[-1] * 1e-6 == pytest.approx(r.residual_rms, rel=0.05)
+
+
+# --- fig5: the disturbance estimate's error axis -------------------------------------------------
+
+
+def _run(t, d, d_hat):
+    z_r = 0.25 * (1 - np.exp(-2 * t))
+    z = z_r + 1e-4 * np.sin(3 * t)
+    x = np.column_stack([z, np.gradient(z, t)])
+    xr = np.column_stack([z_r, np.gradient(z_r, t)])
+    return SimpleNamespace(t=t, z=z, z_r=z_r, x=x, xr=xr, d=d, d_hat=d_hat, u_applied=np.sin(t))
+
+
+def test_fig5_error_axis_stops_a_few_decades_below_the_error_not_at_round_off(tmp_path, drawn):
+    from lqrdob_casadi.analysis.plots.time import plot_runs
+
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 10.0, 10_001)
+    d = np.where(t >= 5.0, 1.0, 0.0)  # a disturbance that starts mid-run
+    # Before it starts the estimate is round-off (1e-16, one sample exactly 0); after, an error of 1e-3.
+    err = np.where(t >= 5.0, 1e-3 * (1.5 + np.sin(7 * t)), 1e-16 * np.abs(rng.standard_normal(t.size)))
+    err[1000] = 0.0
+    runs = {"DOB-LQR": _run(t, d, d - err), "other": _run(t, d, d - 3 * err)}
+    plot_runs(runs, tmp_path)
+    _png(tmp_path / "fig5_disturbance.png")
+    fig = drawn["fig5_disturbance.png"]
+    late = t >= 0.1
+    rms = np.sqrt(np.mean(err[late] ** 2))
+    after = err[t >= 5.0]
+    error_axes = [ax for ax in fig.axes if ax.get_yscale() == "log"]
+    assert error_axes
+    for ax in error_axes:
+        lo, hi = ax.get_ylim()
+        assert lo >= 1e-5 * rms, (lo, rms)  # a few decades below the rms (of either panel's span), not at round-off
+        assert lo <= np.percentile(after, 1) and hi >= 3 * after.max()  # the errors that matter are in view
