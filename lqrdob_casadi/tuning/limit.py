@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TypeVar
 
 import casadi as ca
@@ -44,7 +44,6 @@ from .search import bracket_and_refine_2d
 __all__ = [
     "Limit",
     "LimitLqg",
-    "LimitSummary",
     "jitter_limit",
     "limit_controller",
     "search_weight_pairs",
@@ -136,7 +135,7 @@ def limit_controller(config: Config, model: AugmentedModel, rho: float, scale: f
 
 @dataclass(frozen=True, eq=False)
 class Limit:
-    """The margin-constrained optimum and how it was found.
+    """The augmented LQG of least predicted residual within the targets, and how it was found.
 
     Attributes
     ----------
@@ -145,17 +144,11 @@ class Limit:
     model : AugmentedModel
     evaluations : int
         Controllers analysed by the search.
-    simulated_residual_rms : float or None
-        The limit controller's residual in the comparison's simulation, rad (None until simulated).
-    simulated_z : array or None
-        Its simulated position after settling, rad (the figures' limit curve; None until simulated).
     """
 
     tuned: Tuned
     model: AugmentedModel
     evaluations: int
-    simulated_residual_rms: float | None = None
-    simulated_z: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def controller(self) -> LimitLqg:
@@ -165,47 +158,6 @@ class Limit:
     @property
     def residual_rms(self) -> float:
         return self.tuned.prediction.residual_rms
-
-    def method(self) -> str:
-        c = self.controller
-        return (
-            f"augmented LQG (ZOH plant + a resonator per line settling in {self.model.settling:g} s + the 1/f^2 "
-            f"floor's filter; {self.model.sensor} speed sensor), rho = {c.rho:.4g} rad^2/V^2 and noise scale "
-            f"{c.scale:.4g} searched for the least predicted residual within the targets"
-        )
-
-    def summary(self) -> LimitSummary:
-        """The JSON ``limit``: residual and control rms, margins, method (and the weights)."""
-        an, pred = self.tuned.analysis, self.tuned.prediction
-        return LimitSummary(
-            residual_rms=pred.residual_rms,
-            simulated_residual_rms=self.simulated_residual_rms,
-            u_rms=pred.u_rms,
-            peak_sensitivity_db=an.peak_sensitivity_db,
-            delay_margin_samples=an.delay_margin_samples,
-            method=self.method(),
-            meets_targets=self.tuned.feasible,
-            rho=self.controller.rho,
-            noise_scale=self.controller.scale,
-            speed_sensor=self.model.sensor,
-        )
-
-
-@dataclass(frozen=True)
-class LimitSummary:
-    """The ``limit`` of ``lqrdob jitter --json``: predicted residual (rad) and control (V) rms, the
-    simulated residual (None until simulated), the margins, how it was found and its two weights."""
-
-    residual_rms: float
-    simulated_residual_rms: float | None
-    u_rms: float
-    peak_sensitivity_db: float
-    delay_margin_samples: float
-    method: str
-    meets_targets: bool
-    rho: float
-    noise_scale: float
-    speed_sensor: str
 
 
 def search_weights(
