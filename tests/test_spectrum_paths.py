@@ -154,3 +154,26 @@ def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drif
     for tau in (0.5, 1e5):
         assert mine < worst(design_spectrum_dob(cfg, sc, line_settling=tau).controller), tau
     assert found.model.settling in costs and costs[found.model.settling] == min(costs.values())
+
+
+def test_the_line_width_search_simulates_the_scenario_it_is_given(monkeypatch):
+    # --duration (and any scenario the caller passes) reaches the search's protocol: it simulates
+    # the given scenario's duration on a realization of its own, not the config's 12 s.
+    import lqrdob_casadi.tuning.spectrum as spectrum
+
+    class Seen(Exception):
+        pass
+
+    seen = []
+
+    def spy(config, controller, scenario, settle):
+        seen.append(scenario)
+        raise Seen
+
+    monkeypatch.setattr(spectrum, "simulate_record", spy)
+    cfg = load(EXAMPLE)
+    sc = jitter_scenario(cfg, duration=3.5)
+    with pytest.raises(Seen):
+        spectrum.search_line_settling(cfg, sc, settle=1.0)
+    assert seen[0].duration == 3.5 and cfg.scenario.duration != 3.5
+    assert seen[0].noise_seed != sc.noise_seed  # its own realization

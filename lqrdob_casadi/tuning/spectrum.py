@@ -27,6 +27,7 @@ this family at the same drive time, and more under a drift; ``docs/jitter.md``.)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -207,7 +208,8 @@ def search_line_settling(
     cost of each width tried (rad rms, ``inf`` where no weight pair met the targets).
     """
     targets = Targets() if targets is None else targets
-    trial = jitter_scenario(config, seed=SEARCH_SEED)
+    # The scenario as given (its duration, its spectra), on a realization of its own.
+    trial = jitter_scenario(dataclasses.replace(config, scenario=scenario), seed=SEARCH_SEED)
     moved = [drifted(scenario, f * drift) for f in np.linspace(-1.0, 1.0, DRIFT_CHECK)] if drift else []
     costs: dict[float, float] = {}
     best: SpectrumDesign | None = None
