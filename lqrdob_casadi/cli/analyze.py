@@ -111,6 +111,24 @@ def _weighting(d):
     return None if w is None else w.summary()
 
 
+def _crossovers(s) -> str:
+    """Each gain crossover with the phase and delay margins that belong to it."""
+    stable = s["spectral_radius"] < 1.0
+
+    def one(c) -> str:
+        pm = c["phase_margin_deg"]
+        # A stable loop crossing 0 dB with the phase past -180 deg goes round -1 on its far side.
+        note = ", phase-stabilised" if stable and pm is not None and pm < 0 else ""
+        return f"{c['frequency_hz']:.4g} Hz (phase margin {_f(pm, '.1f')} deg, delay margin " + (
+            f"{_samples(c['delay_margin_samples'])}{note})"
+        )
+
+    xs = s["crossovers"]
+    if not xs:
+        return "no gain crossover"
+    return ("crossover " if len(xs) == 1 else f"{len(xs)} gain crossovers: ") + ", ".join(one(c) for c in xs)
+
+
 def _report(name, s, lines_hz) -> list[str]:
     dm = s["disk_margin"]
     gm = (
@@ -122,18 +140,13 @@ def _report(name, s, lines_hz) -> list[str]:
         f"{g:+.2f}" if g is not None else ("-inf" if i == 0 else "+inf") for i, g in enumerate(dm["gain_margin_db"])
     )
     bw = s["rejection_bandwidth_hz"]
-    xs = s["crossovers_hz"]
-    crossing = (
-        f"  crossover {_f(s['crossover_hz'], '.4g')} Hz, phase margin {_f(s['phase_margin_deg'], '.1f')} deg"
-        if len(xs) < 2  # with several, say so: the worst need not be where the rejection ends
-        else f"  {len(xs)} gain crossovers ({', '.join(f'{x:.4g}' for x in xs)} Hz); the worst at "
-        f"{s['crossover_hz']:.4g} Hz, phase margin {s['phase_margin_deg']:.1f} deg"
-    )
+    at = "" if s["delay_margin_hz"] is None else f", set at {s['delay_margin_hz']:.4g} Hz"
     out = [
         f"{name}: sampled loop at Ts = {s['Ts']:g} s, delay {s['delay']}, loop gain taken at the plant input",
-        f"{crossing}; gain margin {gm}",
+        # The delay and disk margins lead: each covers every crossover at once, where a phase margin is one
+        # crossover's, and a negative one at a resonance of a stable loop only says it is phase-stabilised.
         f"  delay margin {_samples(s['delay_margin_samples'])} ("
-        + (f"{s['delay_margin_s'] * 1e6:.4g} us)" if s["delay_margin_s"] is not None else "unbounded)")
+        + (f"{s['delay_margin_s'] * 1e6:.4g} us{at})" if s["delay_margin_s"] is not None else "unbounded)")
         + f"; stable with up to {_count(s['delay_margin_whole_samples'], 'whole sample')} added"
         + (
             ""
@@ -141,6 +154,7 @@ def _report(name, s, lines_hz) -> list[str]:
             else f" (the phase alone suggests {s['delay_margin_phase_samples']:.3g}: |L| > 1 near Nyquist)"
         ),
         f"  disk margin alpha {dm['alpha']:.3g}: gain [{lo}, {hi}] dB, phase +-{dm['phase_margin_deg']:.1f} deg",
+        f"  {_crossovers(s)}; gain margin {gm}",
         f"  peak |S| {s['peak_sensitivity_db']:.2f} dB at {s['peak_sensitivity_hz']:.4g} Hz, peak |T| "
         f"{s['peak_complementary_db']:.2f} dB; |S| rises through -3 dB at "
         + (f"{bw:.4g} Hz (rejection bandwidth)" if bw else "no frequency"),

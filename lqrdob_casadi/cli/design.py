@@ -53,6 +53,11 @@ def format_report(s) -> str:
     )
     if dc.gamma_met:  # unmet, it is one of the warnings: the certificate above is of stability alone
         lines.append(f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} vs gamma {dc.gamma:g}: met")
+    elif not dc.gamma_asked:  # the default level, not asked for: a fact, not a warning
+        lines.append(
+            f"  observer L2-Linf bound gamma*sqrt(mu) = {dc.l2linf_bound:.4g} (no [observer] gamma asked; "
+            f"above the default {dc.gamma:g})"
+        )
     rho = ", ".join(f"F={k}: {v:.9f}" for k, v in s.sampled_spectral_radius_by_F.items())
     lines.append(f"  sampled loop at Ts: spectral radius {s.sampled_spectral_radius:.9f} ({rho})")
     lines.append(

@@ -13,9 +13,18 @@ import numpy as np
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.sections import Config
-from .certify import SampledLoopCertificate
+from .certify import DobCertificate, SampledLoopCertificate
+from .lqr import LqrDesign, source_warnings
 
-__all__ = ["OBSERVER_FRACTION", "SAMPLES_PER_PERIOD", "bandwidth_gain", "check_observer_pole", "fitness_warnings"]
+__all__ = [
+    "OBSERVER_FRACTION",
+    "SAMPLES_PER_PERIOD",
+    "bandwidth_gain",
+    "check_observer_pole",
+    "design_warnings",
+    "fastest_oscillation",
+    "fitness_warnings",
+]
 
 # A plant mode must be sampled at least this many times a period for the ZOH's input gain to keep
 # B1's direction (the observer's gain per sample L Gamma positive).
@@ -68,10 +77,37 @@ def check_observer_pole(axis: Axis, bandwidth: float, L: np.ndarray, Gamma: np.n
 OBSERVER_FRACTION = 10
 
 
+def fastest_oscillation(M: np.ndarray) -> float:
+    """``|lambda|`` (rad/s) of the fastest oscillatory mode of ``M``: 0 when every mode is real.
+
+    A real mode has no period for the sample rate to resolve: the ZOH samples it exactly, and one
+    faster than the rate has decayed within a sample. The driver lag's pole ``-1/T`` is such a mode,
+    and so is the reference model's copy of it, which Assumption 2 makes it keep: asking for a
+    faster ``Ts`` on their account would ask the user to change what neither the user nor the rate
+    can, so the rate rule reads the oscillatory modes alone.
+    """
+    lam = np.linalg.eigvals(M)
+    osc = lam[np.abs(lam.imag) > 1e-9 * np.maximum(1.0, np.abs(lam))]
+    return float(np.max(np.abs(osc))) if osc.size else 0.0
+
+
+def _slow_loop_remedy(config: Config) -> str:
+    """What changes a loop slower than its reference model: the weights, unless the targets choose ``R``."""
+    if config.lqr.targets:
+        # The targets' search rescales R until they bind: a Q raised against R is scaled back.
+        return (
+            "[lqr] targets choose R, so a Q raised relative to R is scaled back by them: slow the reference "
+            "model ([reference] wn or Ar) to the loop's pace, or relax the target that binds"
+        )
+    return "raise Q relative to R or shorten Ts"
+
+
 def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertificate) -> tuple[str, ...]:
     """Reasons a certified loop may still not do its job, each with its rule and its numbers.
 
-    - the sample rate is too slow for the reference model or the plant: ``Ts |lambda| > 2 pi / 20``;
+    - the sample rate is too slow for an oscillatory mode of the reference model or the plant:
+      ``Ts |lambda| > 2 pi / 20`` (:func:`fastest_oscillation`: real modes, such as a driver lag, are
+      sampled exactly and ask nothing of the rate);
     - the feedback loop's slowest error mode is slower than the reference model's slowest mode, so
       the error outlives the transient it should track;
     - the observer bandwidth ``L B1`` is beyond what ``Ts`` supports: ``(L B1) Ts > 2 pi / 10``.
@@ -80,13 +116,12 @@ def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertific
     out = []
     limit = 2 * np.pi / SAMPLES_PER_PERIOD
     for what, M in (("reference model", ref.Ar), ("plant", ax.A1)):
-        fast = float(np.max(np.abs(np.linalg.eigvals(M))))
+        fast = fastest_oscillation(M)
         if Ts * fast > limit:
             out.append(
-                f"sample rate too slow for the {what}: its fastest mode is {fast:.4g} rad/s and Ts * |lambda| = "
-                f"{Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least {SAMPLES_PER_PERIOD} "
-                "times "
-                f"the mode's frequency: Ts <= {limit / fast:.3g} s)"
+                f"sample rate too slow for the {what}: its fastest oscillatory mode is {fast:.4g} rad/s and "
+                f"Ts * |lambda| = {Ts * fast:.3g} > 2 pi/{SAMPLES_PER_PERIOD} = {limit:.3g} (sample at least "
+                f"{SAMPLES_PER_PERIOD} times the mode's frequency: Ts <= {limit / fast:.3g} s)"
             )
     ref_tau = 1.0 / float(np.min(-np.linalg.eigvals(ref.Ar).real))
     loop_tau = sampled.loop_time_constant
@@ -94,7 +129,7 @@ def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertific
         out.append(
             f"the feedback loop's slowest error mode (time constant {loop_tau:.4g} s, spectral radius "
             f"{sampled.loop_rho:.9f}) is slower than the reference model's ({ref_tau:.4g} s): the tracking error "
-            "outlives the transient; raise Q relative to R or shorten Ts"
+            f"outlives the transient; {_slow_loop_remedy(config)}"
         )
     wo = float(abs((L @ ax.B1)[0, 0]))
     olimit = 2 * np.pi / OBSERVER_FRACTION
@@ -105,3 +140,12 @@ def fitness_warnings(config: Config, L: np.ndarray, sampled: SampledLoopCertific
             f"> 2 pi/{OBSERVER_FRACTION} = {olimit:.3g} (keep it below {olimit / Ts:.4g} rad/s)"
         )
     return tuple(out)
+
+
+def design_warnings(
+    config: Config, L: np.ndarray, sampled: SampledLoopCertificate, lqr: LqrDesign, dob_certificate: DobCertificate
+) -> tuple[str, ...]:
+    """Certified but unfit (:func:`fitness_warnings`), a solver's gain, an asked level unmet."""
+    # An [observer] gamma left to its default is no promise the user asked for: unmet, it is no warning.
+    dob = dob_certificate.warnings() if config.observer.gamma_asked else ()
+    return fitness_warnings(config, L, sampled) + source_warnings(lqr) + dob

@@ -25,7 +25,7 @@ from ..errors import (
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
 from ..modes import LqrKind, LqrSource, ObserverMethod
-from .bandwidth import bandwidth_gain, check_observer_pole, fitness_warnings
+from .bandwidth import bandwidth_gain, check_observer_pole, design_warnings
 from .certify import (
     Check,
     DobCertificate,
@@ -36,7 +36,7 @@ from .certify import (
     certify_sampled,
 )
 from .dob import DobDesign, dob_lmi
-from .lqr import CrossChecks, LqrDesign, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain, source_warnings
+from .lqr import CrossChecks, LqrDesign, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
 from .summary import DesignSummary, DobCertificateSummary, FeedbackLoopSummary, LqrCertificateSummary
 from .targets import (
@@ -186,6 +186,7 @@ class Design:
                 l2linf_bound=dc.l2linf_bound,
                 gamma=dc.gamma,
                 gamma_met=dc.gamma_met,
+                gamma_asked=c.observer.gamma_asked,
                 P1=d.dob.P1,
                 P2=float(d.dob.P2[0, 0]),
                 P3=d.dob.P3,
@@ -281,7 +282,7 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         dob_certificate=dob_certificate,
         sampled=sampled,
         cross_checks=cross_checks(config) if cross_check else None,
-        warnings=fitness_warnings(config, L, sampled) + source_warnings(lqr) + dob_certificate.warnings(),
+        warnings=design_warnings(config, L, sampled, lqr, dob_certificate),
     )
 
 
@@ -385,7 +386,9 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
             "(or a 1e-8 x R the loop would not need). Tighten the targets, or raise Q's weight on the error you "
             "want rejected",
         )
-    return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=d.warnings + warn)
+    # The warnings again with the targets in the config: its remedies then name what the targets did to R.
+    again = design_warnings(final_cfg, d.L, d.sampled, d.lqr, d.dob_certificate)
+    return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=again + warn)
 
 
 def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...], dict | None]:

@@ -59,6 +59,7 @@ class DobCertificateSummary:
     P1: np.ndarray
     P2: float
     P3: np.ndarray
+    gamma_asked: bool = True  # False: [observer] gamma was left to its default, and unmet is no warning
 
 
 @dataclass(frozen=True)

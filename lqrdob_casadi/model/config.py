@@ -288,7 +288,7 @@ def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
         raise ConfigError(f"[observer] line_settling must be a positive number of seconds; got {settling!r}")
     if "line_settling" in sec and method is not ObserverMethod.SPECTRUM:
         raise ConfigError(f"[observer] line_settling is for method = 'spectrum'; got method = {method.value!r}")
-    return ObserverConfig(method, bw, gamma, L, settling)
+    return ObserverConfig(method, bw, gamma, L, settling, gamma_asked="gamma" in (sec or {}))
 
 
 def _default_name(stem: str) -> str:

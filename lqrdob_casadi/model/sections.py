@@ -57,6 +57,8 @@ class ObserverConfig:
     gamma: float
     L: np.ndarray | None = None
     line_settling: float = 0.5  # s, each line resonator's decay time (method = spectrum)
+    # False when the config left gamma to its default: an unmet default is not a promise the user asked for.
+    gamma_asked: bool = True
 
 
 @dataclass(frozen=True, eq=False)
