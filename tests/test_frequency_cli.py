@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -118,4 +119,8 @@ def test_json_and_report_list_every_crossover_of_a_stiff_mirror(tmp_path, capsys
     assert s["rejection_bandwidth_hz"] < fc[0]
     assert main(["analyze", str(cfg)]) == 0
     text = capsys.readouterr().out
-    assert f"3 gain crossovers ({fc[0]:.4g}, {fc[1]:.4g}, {fc[2]:.4g} Hz); the worst at {fc[worst]:.4g} Hz" in text
+    # Each crossover with its own phase margin (python-control's), in order; the margins that cover all lead.
+    listed = re.findall(r"([0-9.]+) Hz \(phase margin (-?[0-9.]+) deg", text.split("gain crossovers:")[1])
+    assert [float(f) for f, _ in listed] == pytest.approx(list(fc), rel=1e-3)
+    assert [float(m) for _, m in listed] == pytest.approx(list(pm), abs=0.06)
+    assert text.index("delay margin") < text.index("gain crossovers:")
