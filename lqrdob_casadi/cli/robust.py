@@ -78,13 +78,16 @@ def _fmt(v, key: str) -> str:
     return f"{v:.4g}"
 
 
-def _spread_text(spread) -> str:
+def spread_text(spread, *, plant_only: bool = False) -> str:
+    """The ``[robustness]`` draws in a line; ``plant_only``: the plant's, without the latency and ``F``."""
     parts = [f"{k} +-{s.rel * 100:g} % {s.dist}" for k, s in spread.tf]
     parts += [
         f"{e.matrix}{list(map(list, e.entries))} +-{e.spread.rel * 100:g} % {e.spread.dist}" for e in spread.entries
     ]
     if spread.T is not None:
         parts.append(f"T in [{spread.T.lo:g}, {spread.T.hi:g}] s")
+    if plant_only:
+        return ", ".join(parts) or "nominal"
     parts.append(f"delay in {list(spread.delay)}")
     parts.append(
         f"F gain {spread.F.lo:g}" if spread.F.lo == spread.F.hi else f"F gain in [{spread.F.lo:g}, {spread.F.hi:g}]"
@@ -103,7 +106,7 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
         f"Dask scheduler {rep.scheduler}" if rep.scheduler else f"{rep.workers} worker{'s' if rep.workers > 1 else ''}"
     )
     lines = [
-        f"{name}: {rep.samples} plants drawn (seed {spread.seed}): {_spread_text(spread)}",
+        f"{name}: {rep.samples} plants drawn (seed {spread.seed}): {spread_text(spread)}",
         f"  {rep.evaluated} evaluated in {rep.wall_s:.1f} s on {where}",
         f"  stable (rho < 1): {rep.stable_fraction * 100:.2f} %   passes spec: {rep.spec_fraction * 100:.2f} %"
         + ("" if rep.spec["bounds"] else "   (no [robustness] spec: passes = stable)"),

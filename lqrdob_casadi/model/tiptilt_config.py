@@ -47,7 +47,7 @@ __all__ = [
 
 TIP_TILT = "tip_tilt"
 _AXIS_KEYS = {"model", "coupling", "coupling_uncertainty", *AXES}
-PER_AXIS = ("reference", "lqr", "observer", "scenario")  # sections whose keys an axis may override
+PER_AXIS = ("reference", "lqr", "observer", "scenario", "robustness")  # sections whose keys an axis may override
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,9 +124,8 @@ def _axis_document(data: dict, which: str) -> dict:
             if not isinstance(own, dict):
                 raise ConfigError(f"[{sec}.{which}] must be a table of [{sec}] keys for that axis; got {own!r}")
             out[sec] = shared | own
-    rob = data.get("robustness")
-    if isinstance(rob, dict):
-        out["robustness"] = {k: val for k, val in rob.items() if k != "coupling"}
+    if "robustness" in out:  # the coupling's spread is the mirror's, not an axis's
+        out["robustness"].pop("coupling", None)
     return out
 
 

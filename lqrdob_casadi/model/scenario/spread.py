@@ -178,13 +178,15 @@ class Spread:
             names.append("T")
         return [*names, "delay", "F"]
 
-    def draw(self, index: int) -> dict[str, float]:
+    def draw(self, index: int, stream: int = 0) -> dict[str, float]:
         """Sample ``index``: relative deviations ``e`` of ``K, a, b`` and entries, ``T``, ``delay``, ``F``.
 
         The values of ``K, a, b`` and entries are the *relative* deviations (the perturbed value is
         ``nominal * (1 + e)``); :func:`lqrdob_casadi.analysis.robust.engine.perturbed_axis` applies them.
+        ``stream`` > 0 draws from a generator of its own for the same index (the tilt axis of a mirror
+        beside its tip axis: two axes built alike are not alike), stream 0 the one-axis study's.
         """
-        rng = sample_rng(self.seed, index)
+        rng = sample_rng(self.seed, index, stream)
         out: dict[str, float] = {}
         for key, s in self.tf:
             out[key] = s.draw(rng)
@@ -198,9 +200,13 @@ class Spread:
         return out
 
 
-def sample_rng(seed: int, index: int) -> np.random.Generator:
-    """The generator of sample ``index``: the ``index``-th child of ``SeedSequence(seed)``, made directly."""
-    return np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(index,)))
+def sample_rng(seed: int, index: int, stream: int = 0) -> np.random.Generator:
+    """The generator of sample ``index``: the ``index``-th child of ``SeedSequence(seed)``, made directly.
+
+    ``stream`` > 0: that child's ``stream``-th child, independent of it and of every other sample's.
+    """
+    key = (index,) if stream == 0 else (index, stream)
+    return np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=key))
 
 
 def _fail(key: str, expected: str, got) -> ConfigError:
