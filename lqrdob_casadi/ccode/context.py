@@ -127,6 +127,28 @@ def _rearm(ctrl, lit) -> dict | None:
     return {"g": [lit(float(v)) for v in g], "L": [lit(float(v)) for v in L]}
 
 
+def _rearm_map(target: Target, lit) -> dict | None:
+    """The spectrum step's bumpless start (:func:`.spectrum.rearm_map`) as sparse rows of literals."""
+    if not target.spectrum:
+        return None
+    from .spectrum import REARM_DOC, rearm_map
+
+    m = rearm_map(target.controller)
+
+    def terms(row, var):
+        return [(var, j, lit(float(v))) for j, v in enumerate(row) if v != 0.0]
+
+    rows = [terms(m["R"][i], "x") + terms(m["Q"][i], "ua") for i in range(m["R"].shape[0])]
+    delayed = ""
+    if target.controller.delay:
+        delayed = " (u_prev = u_applied, and Dplus Ad eta = d: the predicted estimate reads d)"
+    return {
+        "s": rows,
+        "g": [[lit(float(v)) for v in row] for row in m["g"]],
+        "doc": [ln.format(delayed) for ln in REARM_DOC],
+    }
+
+
 def _blocks(layout, values, lit):
     """``parameter_layout``-shaped rows (name, rows, cols, size, offset, doc[, literals])."""
     out, k = [], 0
@@ -161,7 +183,7 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
     def lit(v: float) -> str:
         return c_literal(v, real) if math.isfinite(v) else f"{P}_REAL_MAX"
 
-    params = _blocks(target.constants, values, lit) if values is not None else []
+    params = _blocks(target.layout, values, lit) if values is not None else []
     safe = float(options.safe_output)
     if not abs(safe) <= u_max:
         raise ConfigError(
@@ -221,7 +243,8 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "safe_output_hex": safe.hex(),
         "safe_abs": c_literal(abs(safe), real),
         "u_lim": "prm->u_max" if options.params else (f"{P}_U_MAX" if math.isfinite(u_max) else f"{P}_REAL_MAX"),
-        "rearm": _rearm(ctrl, lit),
+        "rearm": None if target.spectrum else _rearm(ctrl, lit),
+        "rearm_map": _rearm_map(target, lit),
         "parameters": params,
         "parameters_hex": [] if values is None else [float(v).hex() for v in values],
         "x": [

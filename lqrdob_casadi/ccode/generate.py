@@ -107,10 +107,13 @@ def design_hash(ctx: dict) -> str:
     """sha256 over the context (the numbers as ``float.hex`` and as written, the switches, the names).
 
     ``r_arg``, ``u_arg`` and ``ua_arg`` follow from ``nu`` and the prefix; ``nu = 1`` is left out, so a
-    one-input step hashes as it did before the context knew ``nu``."""
+    one-input step hashes as it did before the context knew ``nu`` (and ``rearm_map = None``, so does every
+    step but the spectrum DOB-LQR's)."""
     skip = {"design_hash", "version", "casadi_version", "r_arg", "u_arg", "ua_arg"}
     if ctx.get("nu", 1) == 1:
         skip.add("nu")
+    if ctx.get("rearm_map") is None:  # only the spectrum step has one: every other hash is as it was
+        skip.add("rearm_map")
     doc = {k: v for k, v in ctx.items() if k not in skip}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode("ascii")).hexdigest()
 

@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..controllers.base import Controller
+from ..controllers.spectrum import SpectrumDobLqr
 from ..errors import CodegenError, ConfigError
 from ..model.axis import Axis
 from ..model.config import Config
@@ -93,6 +94,16 @@ class Target:
     knob: float | None = None
     knob_name: str = ""
     tuned_by: str = ""  # how a knob not given was chosen: "jitter" (the spectrum) or "margins" (none)
+    spectrum: bool = False  # the spectrum DOB-LQR: its --params layout and re-arm from ccode.spectrum
+
+    @property
+    def layout(self) -> tuple[tuple[str, int, int, str], ...]:
+        """``(name, rows, cols, doc)`` of ``<prefix>_params`` in ``p`` order (the DOB-LQR's: its constants)."""
+        if self.spectrum:
+            from .spectrum import layout
+
+            return layout(self.controller)
+        return self.constants
 
     @property
     def nu(self) -> int:
@@ -102,19 +113,27 @@ class Target:
     @property
     def parametric(self) -> bool:
         """Whether the step has a ``<prefix>_params`` layout (its numbers can be data: DOB-LQR's)."""
-        return self.controller.parameters() is not None
+        return self.spectrum or self.controller.parameters() is not None
 
     def parameters(self) -> np.ndarray | None:
         """The numbers behind ``<prefix>_params_default`` (None without a layout)."""
+        if self.spectrum:
+            from .spectrum import values
+
+            return values(self.controller)
         return self.controller.parameters()
 
     def step(self, *, parametric: bool = False, name: str | None = None) -> ca.Function:
         """The step ``(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``, named ``name``."""
         if parametric and not self.parametric:
             raise ConfigError(
-                f"--params: the {self.family} step has no parameter layout (only DOB-LQR's gains can be "
-                "retuned at run time); generate it with its gains baked in"
+                f"--params: the {self.family} step has no parameter layout (only DOB-LQR's gains, the paper's "
+                "or the spectrum one's, can be retuned at run time); generate it with its gains baked in"
             )
+        if parametric and self.spectrum:
+            from .spectrum import parametric_step
+
+            return parametric_step(self.controller, name=name)
         return self.controller.step_function(parametric=parametric, name=name)
 
 
@@ -162,6 +181,7 @@ def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:
         knob=controller.knob,
         knob_name=controller.knob_name if controller.knob is not None else "",  # as designed: no knob
         tuned_by=tuned_by,
+        spectrum=isinstance(controller, SpectrumDobLqr),
     )
 
 

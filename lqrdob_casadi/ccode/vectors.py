@@ -69,8 +69,17 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
     if t.nu > 1:
         return _tip_tilt_vectors(t, step, scenario if scenario is not None else scenario_of(t))
     sc = scenario if scenario is not None else scenario_of(t)
+    if step.n_in() == 4 and t.controller.parameters() is None:  # the spectrum's --params step: bound here
+        step = _bound(step, t.parameters())
     sim = simulate(t.axis, t.controller, sc, step=step)  # type: ignore[arg-type]  # nu = 1: an Axis
     return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
+
+
+def _bound(step: ca.Function, p) -> ca.Function:
+    """The ``--params`` step with the numbers ``p`` bound: ``(x, r, s) -> (u, s_next, d_hat, u_raw)``."""
+    ins = [ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "r", "s"))]
+    outs = list(step(*ins, ca.DM(p)))
+    return ca.Function("golden_step", ins, outs, ["x", "r", "s"], step.name_out())
 
 
 def tip_tilt_reference(scenario, Ts: float) -> np.ndarray:
@@ -88,9 +97,7 @@ def _tip_tilt_vectors(t, step: ca.Function, sc):
 
     ctrl, plant = t.controller, t.axis
     if step.n_in() == 4:  # the --params step: fed the default numbers
-        ins = [ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x", "r", "s"))]
-        outs = list(step(*ins, ca.DM(ctrl.parameters())))
-        step = ca.Function("golden_step", ins, outs, ["x", "r", "s"], step.name_out())
+        step = _bound(step, t.parameters())
     r = tip_tilt_reference(sc, ctrl.Ts)
     noise = None
     if sc.has_noise:  # the scenario's sensor noise, its per-axis std on each axis, seeded

@@ -185,7 +185,9 @@ static int {{ p }}_params_check(const {{ p }}_params *src)
     return status;
 }
 {% endif %}
-{% if rearm and nu > 1 %}
+{% if rearm_map %}
+{% include "_rearm_map.in" %}
+{% elif rearm and nu > 1 %}
 {% include "_rearm_nu.in" %}
 {% elif rearm %}
 
@@ -353,7 +355,7 @@ int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src)
     }
     return status;
 }
-{% if rearm %}
+{% if rearm or rearm_map %}
 
 int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }})
 {

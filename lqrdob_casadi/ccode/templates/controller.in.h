@@ -188,7 +188,21 @@ uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, co
 /* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */
 void {{ p }}_init({{ p }}_state *s);
 
-{% if rearm and nu > 1 %}
+{% if rearm_map %}
+/* Clears a latched fault bumplessly, from the measured state x and the output{{ "s" if nu > 1 }} u_applied the driver applies now
+ * (limited to the u_max in force{{ ", each on its own" if nu > 1 }}; it becomes the last safe output).
+{% for ln in rearm_map.doc %}
+ * {{ ln }}
+{% endfor %}
+ * R, Q and Gamma^+ (Phi - I) are the design's, baked in{{ " (a published set's gains and Dplus act from the first step on)" if params }}.
+ * Returns {{ P }}_REARM_OK, or {{ P }}_REARM_BAD_INPUT (an x[i] beyond its {{ P }}_X_MAX_* or not finite, u_applied not
+ * finite{{ ", the parameters not valid" if params }}, or a start that is not finite) and leaves *s as it was. */
+int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+{% if params %}
+int {{ p }}_rearm_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }});
+{% endif %}
+{% elif rearm and nu > 1 %}
 /* Clears a latched fault bumplessly, from the measured state x and the outputs u_applied[{{ P }}_NU] the driver
  * applies now (the last safe output becomes u_applied, each limited to u_max): the reference model starts at x
  * (e_r = x, r_prev = 0: xr = x, it asks for no jump) and the observer at the disturbance that holds the plant

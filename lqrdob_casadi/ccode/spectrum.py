@@ -1,0 +1,153 @@
+"""The spectrum DOB-LQR's generated C at parity with the paper's: a ``--params`` layout and a bumpless re-arm.
+
+:class:`~lqrdob_casadi.controllers.spectrum.SpectrumDobLqr` folds its numbers into its step. For the C
+generator this module gives it what the paper's step has (issue 32, item 3), without touching its law:
+
+- :func:`layout` / :func:`values`: the numbers a running loop may retune, ``K1, K2, K, M, Dplus,
+  u_max`` (matrices column-major, as ``symbolic.parameter_layout``); the augmented ZOH model, the
+  measured channels and the reference model belong to ``Ts`` and the plant and stay compiled in;
+- :func:`parametric_step`: the same step with those numbers as its input ``p``, written out here as a
+  second transcription of ``SpectrumDobLqr._step`` (``tests/test_codegen_spectrum.py`` holds the two
+  together to 1e-12 over the golden run);
+- :func:`rearm_map`: the bumpless start ``s = R x + Q u_applied`` (see :func:`rearm_map`).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .._digits import controller_digits
+
+__all__ = ["layout", "values", "parametric_step", "rearm_map", "REARM_DOC", "REARM_HORIZON_S"]
+
+# The horizon over which the re-armed filter state keeps pushing the plant as the held d does: on
+# jitter-spectrum.toml, 50 ms left the output within 1.2e-6 V of u_applied for the 50 ms after a
+# re-arm at rest under 0.5 V, against 1.4e-2 V with 10 ms and 2.9e-3 V with 500 ms.
+REARM_HORIZON_S = 0.05
+
+
+def layout(c) -> tuple[tuple[str, int, int, str], ...]:
+    """``(name, rows, cols, doc)`` of each retunable number of the spectrum step, in ``p`` order."""
+    nx, nu, na = c.nx, c.nu, c.na
+    return (
+        ("K1", nu, nx, "model-matching gain on the reference state xr"),
+        ("K2", nu, nu, "model-matching gain on r"),
+        ("K", nu, nx, "LQR gain on the filtered tracking error xf[0..NX-1] - xr"),
+        ("M", na, c.Cm.shape[0], "the current estimator's gain, xf = xp + M (S x - Cm xp)"),
+        ("Dplus", nu, na - nx, "Gamma^+ G: the filter states' input-equivalent over one sample (the G projection)"),
+        ("u_max", 1, 1, "actuator limit, |u| <= u_max (units of u); REAL_MAX for none"),
+    )
+
+
+def values(c) -> np.ndarray:
+    """The designed numbers, flattened in :func:`layout` order (column-major)."""
+    parts = []
+    for name, rows, cols, _ in layout(c):
+        v = np.full((1, 1), float(c.u_max)) if name == "u_max" else np.asarray(getattr(c, name), float)
+        parts.append(v.reshape(rows, cols).ravel(order="F"))
+    return np.concatenate(parts)
+
+
+def _times(G, v):
+    return G * v if v.shape[0] == 1 else ca.mtimes(G, v)
+
+
+def parametric_step(c, *, name: str | None = None) -> ca.Function:
+    """``(x, r, s, p) -> (u, s_next, d_hat, u_raw)``: ``SpectrumDobLqr._step`` with :func:`layout`'s numbers as ``p``.
+
+    Always saturated, at ``p``'s ``u_max`` (``REAL_MAX`` in C when the design has none)."""
+    nx, na, nu = c.nx, c.na, c.nu
+    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r", nu), ca.SX.sym("s", c.ns)
+    p = ca.SX.sym("p", int(values(c).size))
+    m, k = {}, 0
+    for key, rows, cols, _ in layout(c):
+        m[key] = ca.reshape(p[k : k + rows * cols], rows, cols)
+        k += rows * cols
+    Phi, Gam = ca.DM(c.Phi), ca.DM(c.Gamma)
+    Phi_r, Gam_r = ca.DM(c.Phi_r), ca.DM(c.Gamma_r)
+    xp, xr = s[:na], s[na : na + nx]
+    y = ca.mtimes(ca.DM(c.select), x)
+    xf = xp + ca.mtimes(m["M"], y - ca.mtimes(ca.DM(c.Cm), xp))
+    if c.delay:
+        xa = ca.mtimes(Phi, xf) + _times(Gam, s[na + nx : na + nx + nu])
+        xr_a = ca.mtimes(Phi_r, xr) + _times(Gam_r, r)
+    else:
+        xa, xr_a = xf, xr
+    d_hat = ca.mtimes(m["Dplus"], xa[nx:]) if na > nx else ca.SX.zeros(nu, 1)
+    u_raw = ca.mtimes(m["K1"], xr_a) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], xa[:nx] - xr_a) - d_hat
+    u_max = m["u_max"]
+    u = ca.vertcat(*(ca.if_else(v > u_max, u_max, ca.if_else(v < -u_max, -u_max, v)) for v in ca.vertsplit(u_raw)))
+    if c.delay:
+        s_next = ca.vertcat(xa, xr_a, u)
+    else:
+        s_next = ca.vertcat(ca.mtimes(Phi, xf) + _times(Gam, u), ca.mtimes(Phi_r, xr) + _times(Gam_r, r))
+    return ca.Function(
+        name or "spectrum_step",
+        [x, r, s, p],
+        [u, s_next, d_hat, u_raw],
+        ["x", "r", "s", "p"],
+        ["u", "s_next", "d_hat", "u_raw"],
+    )
+
+
+REARM_DOC = (
+    "The reference model starts at the measured state (xr = x) and the estimate at xp = (x, eta): d =",
+    "-Gamma^+ (Phi - I) x - u_applied is the disturbance that holds the plant at x under u_applied (the true d",
+    "at rest), and eta = H d, among the filter states with G eta = Gamma d (the model predicts the plant",
+    "staying at x), the one whose push G Ad^k eta stays Gamma d best over the next 50 ms (least squares){}.",
+    "The first step(x, r) after rearm then outputs u_applied exactly (to rounding) when the mirror is at rest",
+    "at the position r asks for (xr = M_r r = x); otherwise u_applied plus the reference model's own pull",
+    "from x towards r (with delay 0: + K1 x + K2 r + Gamma^+ (Phi - I) x).",
+)
+
+
+def rearm_map(c) -> dict:
+    """The bumpless start of a spectrum step as linear maps: ``s = R x + Q ua`` and ``d = -g x - ua``.
+
+    ``ua`` is the applied output (clamped to the limit in force). With ``g = Gamma^+ (Phi - I)`` (the
+    plant's block of the augmented model) ``d = -g x - ua`` is the disturbance that holds the plant at
+    ``x`` under ``ua`` in the least-squares sense (the true ``d`` at rest). The filter states start at
+    ``eta = H d``: among those that make the model predict the plant staying at ``x`` (``G eta = Gamma d``;
+    with a delay also ``Dplus Ad eta = d``, so the predicted estimate reads ``d``), the one whose
+    predicted push ``G Ad^k eta`` stays ``Gamma d`` best over the next :data:`REARM_HORIZON_S` (least
+    squares): a constant ``d`` is held by the slow floor filter rather than by a line's resonator,
+    which would ring after the start (the minimum-norm ``eta`` did: 0.027 V within 50 ms).
+    ``(x, eta)`` is then what the measurement update returns (its innovation is zero where ``Cm``
+    measures only plant channels), so ``d_hat = Dplus eta = d`` at the first sample.
+
+    Returns ``{"R": (ns, nx), "Q": (ns, nu), "g": (nu, nx), "H": (nf, nu)}``.
+    """
+    nx, na, nu, ns = c.nx, c.na, c.nu, c.ns
+    nf = na - nx
+    Phi, Gam = np.asarray(c.Phi, float), np.asarray(c.Gamma, float)
+    P, B = Phi[:nx, :nx], Gam[:nx]
+    # Given the digits of every other number (lqrdob_casadi._digits), so the C is the same on every machine.
+    g = controller_digits(np.linalg.lstsq(B, P - np.eye(nx), rcond=None)[0])
+    H = np.zeros((nf, nu))
+    if nf:
+        G, Ad = Phi[:nx, nx:], Phi[nx:, nx:]
+        D = np.asarray(c.Dplus, float).reshape(nu, nf)
+        A_eq, b_eq = G, B
+        if c.delay:
+            A_eq, b_eq = np.vstack([G, D @ Ad]), np.vstack([B, np.eye(nu)])
+        # Least sum over the horizon of ||G Ad^k eta - Gamma d||^2 (k = 1..N, scaled by Gamma's size):
+        # the filter state whose predicted push on the plant stays Gamma d longest.
+        n = max(1, round(REARM_HORIZON_S / c.Ts))
+        rows, Ak = [], np.eye(nf)
+        for _ in range(n):
+            Ak = Ad @ Ak
+            rows.append(G @ Ak)
+        sc = 1.0 / float(np.abs(B).max())
+        A, b = np.vstack(rows) * sc, np.vstack([B] * n) * sc
+        kkt = np.block([[2 * A.T @ A, A_eq.T * sc], [A_eq * sc, np.zeros((A_eq.shape[0],) * 2)]])
+        rhs = np.vstack([2 * A.T @ b, b_eq * sc])
+        H = controller_digits(np.linalg.lstsq(kkt, rhs, rcond=None)[0][:nf])
+    R, Q = np.zeros((ns, nx)), np.zeros((ns, nu))
+    R[:nx] = np.eye(nx)  # xp's plant block: the measured state
+    R[nx:na] = -H @ g  # eta = H d
+    Q[nx:na] = -H
+    R[na : na + nx] = np.eye(nx)  # xr = x
+    if c.delay:
+        Q[na + nx :] = np.eye(nu)  # u_prev = ua
+    return {"R": R, "Q": Q, "g": g, "H": H}
