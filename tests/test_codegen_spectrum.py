@@ -69,8 +69,8 @@ def test_cli_codegen_params_writes_the_bank_and_the_c_replays_the_python_step_to
     # The C replays the vectors (the parametric step in the simulator's loop) to 1e-12 of max |u|.
     if shutil.which("make"):
         run(["make", "-C", CODEGEN, f"GEN={out}", f"OUT={tmp_path / 'build'}", "check", "TOL=1e-12"])
-    # The parametric step is a second transcription of the controller's own: replayed open loop on the
-    # same samples, the Python step gives the same u to 1e-12 of max |u| (the limit acts in the run).
+    # The vectors come from the parametric step (the numbers fed as p): replayed open loop on the same
+    # samples, the step with its numbers folded in gives the same u to 1e-12 of max |u| (the limit acts).
     r, x, u = read_vectors(out / "vectors.csv")
     step, s = spec.controller.step_function(), np.zeros(spec.controller.ns)
     want = np.empty_like(u)

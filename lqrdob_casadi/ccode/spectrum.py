@@ -6,9 +6,8 @@ generator this module gives it what the paper's step has (issue 32, item 3), wit
 - :func:`layout` / :func:`values`: the numbers a running loop may retune, ``K1, K2, K, M, Dplus,
   u_max`` (matrices column-major, as ``symbolic.parameter_layout``); the augmented ZOH model, the
   measured channels and the reference model belong to ``Ts`` and the plant and stay compiled in;
-- :func:`parametric_step`: the same step with those numbers as its input ``p``, written out here as a
-  second transcription of ``SpectrumDobLqr._step`` (``tests/test_codegen_spectrum.py`` holds the two
-  together to 1e-12 over the golden run);
+- :func:`parametric_step`: the controller's own step (``SpectrumDobLqr._step``, the one law of the
+  simulator and of both C builds) with those numbers fed as its input ``p``;
 - :func:`rearm_map`: the bumpless start ``s = R x + Q u_applied`` (see :func:`rearm_map`).
 """
 
@@ -49,39 +48,18 @@ def values(c) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _times(G, v):
-    return G * v if v.shape[0] == 1 else ca.mtimes(G, v)
-
-
 def parametric_step(c, *, name: str | None = None) -> ca.Function:
-    """``(x, r, s, p) -> (u, s_next, d_hat, u_raw)``: ``SpectrumDobLqr._step`` with :func:`layout`'s numbers as ``p``.
+    """``(x, r, s, p) -> (u, s_next, d_hat, u_raw)``: the controller's own step, :func:`layout`'s numbers as ``p``.
 
     Always saturated, at ``p``'s ``u_max`` (``REAL_MAX`` in C when the design has none)."""
-    nx, na, nu = c.nx, c.na, c.nu
-    x, r, s = ca.SX.sym("x", nx), ca.SX.sym("r", nu), ca.SX.sym("s", c.ns)
+    x, r, s = ca.SX.sym("x", c.nx), ca.SX.sym("r", c.nu), ca.SX.sym("s", c.ns)
     p = ca.SX.sym("p", int(values(c).size))
-    m, k = {}, 0
+    numbers, k = {}, 0
     for key, rows, cols, _ in layout(c):
-        m[key] = ca.reshape(p[k : k + rows * cols], rows, cols)
+        numbers[key] = ca.reshape(p[k : k + rows * cols], rows, cols)
         k += rows * cols
-    Phi, Gam = ca.DM(c.Phi), ca.DM(c.Gamma)
-    Phi_r, Gam_r = ca.DM(c.Phi_r), ca.DM(c.Gamma_r)
-    xp, xr = s[:na], s[na : na + nx]
-    y = ca.mtimes(ca.DM(c.select), x)
-    xf = xp + ca.mtimes(m["M"], y - ca.mtimes(ca.DM(c.Cm), xp))
-    if c.delay:
-        xa = ca.mtimes(Phi, xf) + _times(Gam, s[na + nx : na + nx + nu])
-        xr_a = ca.mtimes(Phi_r, xr) + _times(Gam_r, r)
-    else:
-        xa, xr_a = xf, xr
-    d_hat = ca.mtimes(m["Dplus"], xa[nx:]) if na > nx else ca.SX.zeros(nu, 1)
-    u_raw = ca.mtimes(m["K1"], xr_a) + ca.mtimes(m["K2"], r) + ca.mtimes(m["K"], xa[:nx] - xr_a) - d_hat
-    u_max = m["u_max"]
-    u = ca.vertcat(*(ca.if_else(v > u_max, u_max, ca.if_else(v < -u_max, -u_max, v)) for v in ca.vertsplit(u_raw)))
-    if c.delay:
-        s_next = ca.vertcat(xa, xr_a, u)
-    else:
-        s_next = ca.vertcat(ca.mtimes(Phi, xf) + _times(Gam, u), ca.mtimes(Phi_r, xr) + _times(Gam_r, r))
+    numbers["u_max"] = numbers["u_max"][0, 0]
+    u, s_next, d_hat, u_raw = c._step(x, r, s, sat=True, numbers=numbers)
     return ca.Function(
         name or "spectrum_step",
         [x, r, s, p],

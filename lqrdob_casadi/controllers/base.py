@@ -29,9 +29,11 @@ from ..modes import Family
 __all__ = ["CDoc", "Controller", "Setpoint", "saturate"]
 
 
-def saturate(u_raw, u_max: float, enabled: bool = True):
-    """``min(max(u_raw, -u_max), u_max)`` with comparisons (no libm in generated C); identity if disabled."""
-    if not enabled or not math.isfinite(u_max):
+def saturate(u_raw, u_max, enabled: bool = True):
+    """``min(max(u_raw, -u_max), u_max)`` with comparisons (no libm in generated C); identity if disabled.
+
+    ``u_max`` a number (infinite: no limit) or an expression (a parametric step's, always applied)."""
+    if not enabled or (isinstance(u_max, (int, float)) and not math.isfinite(u_max)):
         return u_raw
     return ca.if_else(u_raw > u_max, u_max, ca.if_else(u_raw < -u_max, -u_max, u_raw))
 

@@ -70,11 +70,12 @@ from .base import CDoc, Controller, saturate
 __all__ = ["SpectrumDobLqr", "cancellation_row", "current_estimate"]
 
 
-def current_estimate(c, x, xp):
+def current_estimate(c, x, xp, M=None):
     """The current estimator's measurement update ``xf = xp + M (S x - Cm xp)`` of a controller ``c``
-    on the augmented model (its ``M``, ``Cm`` and ``select`` S): the sample just read is used."""
+    on the augmented model (its ``M``, ``Cm`` and ``select`` S): the sample just read is used.
+    ``M``: the gain as an expression (a parametric step's), default ``c.M``."""
     y = ca.mtimes(ca.DM(c.select), x)
-    return xp + ca.mtimes(ca.DM(c.M), y - ca.mtimes(ca.DM(c.Cm), xp))
+    return xp + ca.mtimes(ca.DM(c.M) if M is None else M, y - ca.mtimes(ca.DM(c.Cm), xp))
 
 
 def cancellation_row(Phi_a: np.ndarray, Gamma_a: np.ndarray, nx: int) -> np.ndarray:
@@ -146,13 +147,16 @@ class SpectrumDobLqr(Controller):
     def nc(self) -> int:
         return self.na + self.nx
 
-    def _step(self, x, r, s, *, sat: bool):
+    def _step(self, x, r, s, *, sat: bool, numbers: dict | None = None):
+        """The step; ``numbers``: ``K1, K2, K, M, Dplus, u_max`` as expressions (the ``--params`` C's
+        parameter vector, :func:`lqrdob_casadi.ccode.spectrum.parametric_step`), default these numbers."""
         nx, na, nu = self.nx, self.na, self.nu
         Phi, Gam = ca.DM(self.Phi), ca.DM(self.Gamma)
-        K1, K2, K, Dp = ca.DM(self.K1), ca.DM(self.K2), ca.DM(self.K), ca.DM(self.Dplus)
+        n = numbers or {k: ca.DM(getattr(self, k)) for k in ("K1", "K2", "K", "M", "Dplus")}
+        K1, K2, K, Dp = n["K1"], n["K2"], n["K"], n["Dplus"]
         Phi_r, Gam_r = ca.DM(self.Phi_r), ca.DM(self.Gamma_r)
         xp, xr = s[:na], s[na : na + nx]
-        xf = current_estimate(self, x, xp)
+        xf = current_estimate(self, x, xp, n["M"])
         if self.delay:
             xa = ca.mtimes(Phi, xf) + _times(Gam, s[na + nx : na + nx + nu])  # the estimate where u will act
             xr_a = ca.mtimes(Phi_r, xr) + _times(Gam_r, r)
@@ -160,7 +164,7 @@ class SpectrumDobLqr(Controller):
             xa, xr_a = xf, xr
         d_hat = ca.mtimes(Dp, xa[nx:]) if na > nx else ca.DM.zeros(nu, 1)
         u_raw = ca.mtimes(K1, xr_a) + ca.mtimes(K2, r) + ca.mtimes(K, xa[:nx] - xr_a) - d_hat
-        u = saturate(u_raw, self.u_max, sat)
+        u = saturate(u_raw, n.get("u_max", self.u_max), sat)
         if self.delay:
             return u, ca.vertcat(xa, xr_a, u), d_hat, u_raw
         s_next = ca.vertcat(ca.mtimes(Phi, xf) + _times(Gam, u), ca.mtimes(Phi_r, xr) + _times(Gam_r, r))
