@@ -1,8 +1,9 @@
 """Residual jitter predicted from the spectrum and the sampled loop (used by :mod:`lqrdob_casadi.tuning.rule`).
 
 **Prediction.** With the disturbances of kind ``psd`` (:class:`~lqrdob_casadi.model.scenario.spectrum.Spectrum`,
-a sum of sinusoids ``P_k`` at ``f_k``) and white sensor noise of variance ``N = diag(std^2)`` at the
-samples, the stationary variance of the position ``C1 x`` at the samples is
+a sum of sinusoids ``P_k`` at ``f_k``) and sensor noise ``N = diag(std^2)`` at the samples (white; a
+differenced speed makes it a moving average, :mod:`~lqrdob_casadi.model.scenario.noise`, whose
+``e_k-1`` joins the Lyapunov state), the stationary variance of the position ``C1 x`` at the samples is
 
     var = sum_k P_k |H_d(f_k)|^2  +  (the same for w)  +  trace(Cp Sigma Cp'),
     Sigma = A_cl Sigma A_cl' + Bn N Bn'      (discrete Lyapunov: the noise part, exact, no grid)
@@ -27,6 +28,7 @@ import scipy.linalg as sla
 from .._cache import Cache
 from ..loop.frequency import SampledLoop, sampled_loop
 from ..model.scenario import Scenario
+from ..model.scenario.noise import SensorNoise
 from ..model.scenario.spectrum import check_spectral, spectral_sources
 
 __all__ = ["JitterPrediction", "predict_jitter", "shared_input_loop"]
@@ -104,6 +106,30 @@ def _stationary_covariance(A: np.ndarray, W: np.ndarray) -> np.ndarray:
     return (sc[:, None] * Sb) * sc[None, :]
 
 
+def _noise_variance(loop: SampledLoop, noise: SensorNoise) -> tuple[float, float]:
+    """Variance of position and control from the sensor noise ``n_k = G0 e_k + G1 e_k-1``."""
+    G0, G1 = noise.moving_average()
+    # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
+    Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
+    nc = loop.Ac.shape[0]
+    Cp = np.hstack([loop.C1, np.zeros((1, nc))])
+    if not noise.differenced:  # white: z+ = A_cl z + Bn n
+        N = G0 @ G0.T
+        Sigma = _stationary_covariance(loop.A_cl, Bn @ N @ Bn.T)
+        # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
+        return float((Cp @ Sigma @ Cp.T)[0, 0]), float((loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T)[0, 0])
+    # A moving average: the state (z_k, e_k-1), z+ = A_cl z + Bn G1 e_k-1 + Bn G0 e_k, e+ = e_k.
+    n, ne = loop.A_cl.shape[0], G0.shape[1]
+    A = np.block([[loop.A_cl, Bn @ G1], [np.zeros((ne, n + ne))]])
+    B = np.vstack([Bn @ G0, np.eye(ne)])
+    Sigma = _stationary_covariance(A, B @ B.T)
+    Cz = np.hstack([Cp, np.zeros((1, ne))])
+    # u_k = C_ol z_k + Dc G1 e_k-1 + Dc G0 e_k, the last independent of the state.
+    Cu = np.hstack([loop.C_ol, loop.Dc @ G1])
+    Du = loop.Dc @ G0
+    return float((Cz @ Sigma @ Cz.T)[0, 0]), float((Cu @ Sigma @ Cu.T + Du @ Du.T)[0, 0])
+
+
 def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:
     """The stationary residual and control rms of ``loop`` under ``scenario``'s spectra and noise."""
     check_spectral(scenario)
@@ -113,15 +139,7 @@ def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:
     vz_n = vu_n = 0.0
     # A closed-loop pole within 1e-9 of the unit circle makes the Lyapunov solve meaningless: call it unbounded.
     if scenario.has_noise and np.max(np.abs(np.linalg.eigvals(loop.A_cl))) < 1 - 1e-9:
-        N = np.diag(np.asarray(scenario.noise_std, dtype=float) ** 2)
-        # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
-        Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
-        Sigma = _stationary_covariance(loop.A_cl, Bn @ N @ Bn.T)
-        nc = loop.Ac.shape[0]
-        Cp = np.hstack([loop.C1, np.zeros((1, nc))])
-        vz_n = float((Cp @ Sigma @ Cp.T)[0, 0])
-        # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
-        vu_n = float((loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T)[0, 0])
+        vz_n, vu_n = _noise_variance(loop, scenario.sensor_noise(loop.Ts, loop.A, loop.Bin[:, :1], loop.C1))
     elif scenario.has_noise:
         vz_n = vu_n = math.inf
     parts = {"d": math.sqrt(vz_d), "w": math.sqrt(vz_w), "noise": math.sqrt(vz_n)}

@@ -43,7 +43,7 @@ def simulate_reference(
     step, p = step_and_parameters(controller, step)
     extra = [p] if p.size else []
     t = time_grid(scenario, Ts)
-    noise = _noise(scenario, t.size) if scenario.has_noise else None
+    noise = _noise(scenario, t.size, axis, Ts) if scenario.has_noise else None
     B1, Dw = axis.B1[:, 0], axis.Dw
     DE = axis.D2 @ axis.E1
     r = scenario.r(t)

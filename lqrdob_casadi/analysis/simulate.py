@@ -133,9 +133,10 @@ def time_grid(scenario: Scenario, Ts: float) -> np.ndarray:
     return np.arange(n) * Ts
 
 
-def _noise(scenario: Scenario, n: int) -> np.ndarray:
-    rng = np.random.default_rng(scenario.noise_seed)
-    return rng.standard_normal((n, len(scenario.noise_std))) * np.asarray(scenario.noise_std)
+def _noise(scenario: Scenario, n: int, axis: Axis, Ts: float) -> np.ndarray:
+    """``(n, nx)`` sensor-noise samples of the scenario's model (a differenced speed: ``(n_k - n_k-1) / Ts``)."""
+    model = scenario.sensor_noise(Ts, axis.A1, axis.B1, axis.C1)
+    return model.draw(n, np.random.default_rng(scenario.noise_seed))
 
 
 def step_and_parameters(controller: Controller, step: ca.Function | None):
@@ -272,7 +273,7 @@ def simulate(
     n_chunks = -(-n_blocks // chunk)
     # The last block (and chunk) runs past the duration; its extra samples are dropped.
     n_run = n_chunks * chunk * BLOCK
-    noise = _noise(scenario, n_run) if scenario.has_noise else None
+    noise = _noise(scenario, n_run, axis, Ts) if scenario.has_noise else None
     run, use_c, compile_s = loop(
         axis, step, p.size, Ts, substeps, scenario.delay, noise is not None, chunk, compiled, cache_dir
     )

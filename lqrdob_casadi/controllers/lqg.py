@@ -32,6 +32,7 @@ import scipy.linalg as sla
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.sampling import zoh
+from ..model.scenario.noise import SensorNoise
 from ..modes import Family
 from .base import CDoc, Controller, saturate
 
@@ -139,8 +140,14 @@ class Lqg(Controller):
 
     @classmethod
     def tuned(cls, axis: Axis, Ts: float, K, q: float, noise_std, *, u_max: float = math.inf, delay: int = 0) -> Lqg:
-        """The LQG with LQR gain ``K`` and disturbance intensity ``q`` (V^2/sample) for sensor noise ``noise_std``."""
-        std = np.asarray(noise_std, dtype=float).reshape(-1)
+        """The LQG with LQR gain ``K`` and disturbance intensity ``q`` (V^2/sample) for sensor noise ``noise_std``.
+
+        ``noise_std`` is a :class:`~lqrdob_casadi.model.scenario.noise.SensorNoise` (a differenced speed:
+        the filter reads the position alone, the speed carrying nothing more) or each state's std (every
+        channel read, its noise white and independent).
+        """
+        model = noise_std if isinstance(noise_std, SensorNoise) else None
+        std = np.asarray(noise_std.std if model is not None else noise_std, dtype=float).reshape(-1)
         if std.size != axis.nx or not np.all(np.isfinite(std)) or std.max(initial=0.0) <= 0:
             raise ConfigError(
                 "LQG needs the sensor noise of every measured state "
@@ -149,7 +156,12 @@ class Lqg(Controller):
             )
         if not q > 0:
             raise ConfigError(f"LQG disturbance intensity q must be positive (V^2 per sample); got {q!r}")
-        var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))  # only the noiseless channels
+        if model is None:
+            select = np.eye(axis.nx)
+            var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))  # only the noiseless channels
+        else:
+            select, var = model.measured(NOISE_FLOOR)
         Aa, Ba, Ca, G = augmented_model(axis, Ts)
-        M, _ = kalman_gain(Aa, Ca, G, q, np.diag(var))
+        M, _ = kalman_gain(Aa, select @ Ca, G, q, np.diag(var))
+        M = M @ select  # an unread channel gets no gain
         return cls("LQG", Ts, u_max, delay, axis.nx, q, "q (V^2/sample)", np.atleast_2d(K), M, Aa, Ba, float(q))

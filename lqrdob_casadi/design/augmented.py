@@ -17,8 +17,9 @@ ZOH of ``u``; ``d`` is a state, so its effect between samples is exact too.
 **The sensor noise as it is.** A rate sensor is a measurement of its own, independent of the
 position's (``V = diag(std^2)``). A speed *differenced* from the position sensor is ``(y_k - y_k-1)
 / Ts``: a function of the position samples, so it carries nothing they do not, and the estimator
-reads the position alone. Which one the config has is read from its noise: a speed std within 1 %
-of ``sqrt(2) std_position / Ts`` is the difference (:func:`speed_sensor`).
+reads the position alone. Which one the config has is its ``[scenario] noise.speed``, or without
+it read from its noise: a speed std within 1 % of ``sqrt(2) std_position / Ts`` is the difference
+(:func:`speed_sensor`, the rule of :mod:`lqrdob_casadi.model.scenario.noise`).
 
 **Both axes of a tip-tilt mirror** (a :class:`~lqrdob_casadi.model.tiptilt.TipTilt`): the coupled
 ZOH plant, each axis's ``d`` shaped by its own copy of the filters (independent realisations,
@@ -39,6 +40,7 @@ from ..errors import ScenarioError
 from ..model.axis import Axis
 from ..model.sampling import zoh
 from ..model.scenario import Scenario
+from ..model.scenario.noise import is_position_speed, sensor_noise
 from ..model.scenario.spectrum import Spectrum, check_spectral, spectral_sources
 from ..model.tiptilt import TipTilt
 from ..modes import SpeedSensor
@@ -48,27 +50,15 @@ __all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", 
 SPREAD_POINTS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # a drifting line's resonators, in fractions of its spread
 LINE_SETTLING = 0.5  # s: each line's resonator decays with this time constant, zeta = 1 / (w tau)
 NOISE_FLOOR = 1e-6  # a noiseless channel gets this fraction of the noisiest one's variance (as LQG)
-DIFFERENCED_RTOL = 0.01
 
 
-def speed_sensor(axis: Axis, noise_std, Ts: float) -> SpeedSensor:
-    """``"differenced"`` if the speed's noise is the position sensor's differenced at ``Ts``, else ``"independent"``.
+def speed_sensor(axis: Axis, noise_std, Ts: float, speed: str | None = None) -> SpeedSensor:
+    """``"differenced"`` or ``"independent"``: ``speed`` as declared, else read from the noise's std.
 
-    Only a position/speed axis (``C1 = e1``, ``x1' = x2``) can have a differenced speed; its noise
-    std is then ``sqrt(2) std_position / Ts``.
+    The rule is :func:`~lqrdob_casadi.model.scenario.noise.sensor_noise`'s (a position/speed axis
+    whose speed std is within 1 % of ``sqrt(2) std_position / Ts``: the difference).
     """
-    std = np.asarray(noise_std, dtype=float).reshape(-1)
-    pos_speed = (
-        axis.nx == 2
-        and np.array_equal(axis.C1, [[1.0, 0.0]])
-        and np.array_equal(axis.A1[0], [0.0, 1.0])
-        and axis.B1[0, 0] == 0
-    )
-    if not pos_speed or std.size != 2 or not std[0] > 0:
-        return SpeedSensor.INDEPENDENT
-    differenced = math.sqrt(2.0) * std[0] / Ts
-    close = abs(std[1] - differenced) <= DIFFERENCED_RTOL * differenced
-    return SpeedSensor.DIFFERENCED if close else SpeedSensor.INDEPENDENT
+    return sensor_noise(noise_std, speed, Ts, position_speed=is_position_speed(axis.A1, axis.B1, axis.C1)).speed
 
 
 def _line_filter(f_hz: float, rms: float, zeta: float):
@@ -230,7 +220,11 @@ def augmented_model(
             raise ScenarioError(f"[scenario] noise has {stds[0].size} std(s); the axis has {axis.nx} states")
     std = np.concatenate(stds)
     var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))
-    sensors = [speed_sensor(ax, sd, Ts) if sensor is None else sensor for ax, sd in zip(axes, stds, strict=True)]
+    # The config's noise.speed (or its guess from the std) unless overridden.
+    sensors = [
+        speed_sensor(ax, sd, Ts, scenario.noise_speed) if sensor is None else sensor
+        for ax, sd in zip(axes, stds, strict=True)
+    ]
     # A differenced speed is a function of the position samples: the position alone is the measurement.
     selects = [ax.C1 if s == "differenced" else np.eye(ax.nx) for ax, s in zip(axes, sensors, strict=True)]
     select = selects[0] if len(axes) == 1 else sla.block_diag(*selects)

@@ -245,7 +245,7 @@ def convex_limit(
         raise ScenarioError(f"line_drift must be a fraction in [0, 0.5); got {drift!r}")
     lp = config.loop
     Ts = lp.Ts
-    plant = measured_plant(config.axis, Ts, lp.delay, scenario.noise_std, sensor)
+    plant = measured_plant(config.axis, Ts, lp.delay, scenario.noise_std, sensor, speed=scenario.noise_speed)
     maps = Maps(centre(plant, CENTRE_BANDWIDTH / Ts))
     points = list(DRIFT_POINTS) if drift else [0.0]
     cases = [_components(plant, scenario, 1.0 + drift * p) for p in points]

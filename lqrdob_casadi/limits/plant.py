@@ -7,7 +7,7 @@
 
 ``xp = (x[, u_prev])``. What is measured is the sensors as they are: the position alone for a speed
 differenced from the position sensor (the difference carries nothing the samples do not), both
-states with a rate sensor (:func:`~lqrdob_casadi.design.augmented.speed_sensor`).
+states with a rate sensor (the scenario's ``noise.speed``, :mod:`lqrdob_casadi.model.scenario.noise`).
 
 **Every stabilising controller.** Around an observer-based controller with a stabilising state
 feedback ``F`` and predictor gain ``H`` (``A + B F`` and ``A + H C`` Schur)::
@@ -106,12 +106,15 @@ class MeasuredPlant:
         return out
 
 
-def measured_plant(axis: Axis, Ts: float, delay: int, noise_std, sensor: str | None = None) -> MeasuredPlant:
-    """The :class:`MeasuredPlant` of ``axis`` at ``Ts`` with ``delay`` samples and the scenario's sensors."""
+def measured_plant(
+    axis: Axis, Ts: float, delay: int, noise_std, sensor: str | None = None, *, speed: str | None = None
+) -> MeasuredPlant:
+    """The :class:`MeasuredPlant` of ``axis`` at ``Ts`` with ``delay`` samples and the scenario's sensors:
+    ``speed`` is its declared ``noise.speed`` (None: read from the std), ``sensor`` an override of both."""
     std = np.asarray(noise_std, dtype=float).reshape(-1)
     if std.size != axis.nx or not np.any(std > 0):
         raise ScenarioError(f"[scenario] noise must give one std per state, some positive; got {std.tolist()}")
-    sensor = str(speed_sensor(axis, std, Ts)) if sensor is None else str(sensor)
+    sensor = str(speed_sensor(axis, std, Ts, speed)) if sensor is None else str(sensor)
     select = axis.C1 if sensor == "differenced" else np.eye(axis.nx)
     # A noiseless channel gets a hair of the noisiest one's variance, as the augmented model does.
     var = np.where(select @ std > 0, (select @ std) ** 2, NOISE_FLOOR * float(np.max(std**2)))

@@ -345,7 +345,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
         raise ConfigError(f"solver must be a solver name such as 'CLARABEL'; got {solver!r}")
     if "scenario" in data and not isinstance(data["scenario"], dict):
         raise ConfigError(f"[scenario] must be a table; got {type(data['scenario']).__name__}")
-    scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.delay)
+    scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.delay, axis=ax, Ts=loop.Ts)
     cname = v.safe_name("name", data["name"]) if "name" in data else _default_name(name)
     model = data["axis"]["model"]
     spread = parse_robustness(

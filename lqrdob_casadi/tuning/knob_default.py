@@ -43,8 +43,13 @@ DEFAULT_POSITION_NOISE = 1e-6  # rad rms a sample: the paper-jitter preset's pos
 def filter_noise(config: Config, family: Family | str):
     """The sensor noise std a competitor is built for: the scenario's, or for an LQG on a 2-state
     axis whose scenario has none, 1 urad on the position and the speed differenced from it
-    (``sqrt(2) 1e-6 / Ts``: the difference of two independent samples over ``Ts``)."""
-    noise = config.scenario.noise_std if config.scenario is not None else None
+    (``sqrt(2) 1e-6 / Ts``: the difference of two independent samples over ``Ts``, its std only: the
+    LQG weighs both channels as today). A scenario's noise comes as its
+    :class:`~lqrdob_casadi.model.scenario.noise.SensorNoise` (``noise.speed`` honoured)."""
+    sc, ax = config.scenario, config.axis
+    if sc is not None and sc.has_noise:
+        return sc.sensor_noise(config.loop.Ts, ax.A1, ax.B1, ax.C1)
+    noise = sc.noise_std if sc is not None else None
     if (
         family_of(family) is not Family.LQG
         or config.axis.nx != 2

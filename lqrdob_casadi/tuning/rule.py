@@ -141,7 +141,8 @@ def tune(
     check_spectral(scenario)
     lo = fam.lo if lo is None else lo
     hi = fam.hi if hi is None else hi
-    noise = scenario.noise_std
+    ax = config.axis
+    noise = scenario.sensor_noise(config.loop.Ts, ax.A1, ax.B1, ax.C1)  # the sensors as the scenario has them
 
     def at(knob: float) -> Tuned:
         c = build(family, config, float(knob), K=K, L=L, noise_std=noise)

@@ -99,7 +99,8 @@ def tune_two_knobs(
     if scenario is None:
         raise ScenarioError("tuning needs a scenario: the config has no [scenario] and none was given")
     check_spectral(scenario)
-    noise = scenario.noise_std
+    ax = config.axis
+    noise = scenario.sensor_noise(config.loop.Ts, ax.A1, ax.B1, ax.C1)  # the sensors as the scenario has them
     count = 0
 
     def at(k1: float, k2: float) -> tuple[Tuned, float | None]:

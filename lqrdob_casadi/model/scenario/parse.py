@@ -16,7 +16,8 @@ w          exogenous disturbance through Dw: as d; one     zero
            table for every channel or a list of nw
 F          uncertainty dA1 = D2 F(t) E1, |F| <= 1: sin,    zero
            constant, switching, zero
-noise      measurement noise { std = [...], seed = 0 }     none
+noise      measurement noise { std = [...], seed = 0,      none
+           speed = "differenced" | "independent" }
 x0         initial plant state, nx numbers                 zeros
 delay      0 or 1 sample of computational delay            0
 =========  ==============================================  ===================================
@@ -68,6 +69,7 @@ REFERENCE_KINDS = ("step", "sine", "ramp", "table")
 DISTURBANCE_KINDS = ("step", "sine", "ramp", "table", "exp", "zero", "psd")  # psd: model/spectrum.py
 UNCERTAINTY_KINDS = ("sin", "constant", "switching", "zero")
 
+SPEEDS = ("differenced", "independent")  # noise.speed: model/scenario/noise.py
 KEYS = ("duration", "r", "d", "w", "F", "noise", "x0", "delay", "line_drift")
 
 
@@ -209,7 +211,9 @@ def _uncertainty(key: str, sec) -> Signal:
     return Zero()
 
 
-def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: int = 0) -> Scenario:
+def parse_scenario(
+    data: dict | None, *, nx: int, nw: int = 1, default_delay: int = 0, axis=None, Ts: float | None = None
+) -> Scenario:
     """Validate the ``[scenario]`` table of a config.
 
     Parameters
@@ -222,6 +226,8 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: in
         Number of exogenous disturbance channels (columns of ``Dw``).
     default_delay : int
         ``delay`` when the table does not give it: the ``[loop] delay`` the controller is designed for.
+    axis, Ts : Axis and float, optional
+        The axis and sample period a declared ``noise.speed`` is checked against (:mod:`.noise`).
 
     Raises
     ------
@@ -249,9 +255,12 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: in
     noise = data.get("noise", {})
     if not isinstance(noise, dict):
         raise _fail("noise", "a table like { std = [1e-6, 1e-4], seed = 0 }", noise)
-    bad = set(noise) - {"std", "seed"}
+    bad = set(noise) - {"std", "seed", "speed"}
     if bad:
-        raise ScenarioError(f"[scenario] unknown key(s) {sorted(bad)} in noise; expected some of ['seed', 'std']")
+        raise ScenarioError(
+            f"[scenario] unknown key(s) {sorted(bad)} in noise; expected some of ['seed', 'speed', 'std']"
+        )
+    speed = _speed(noise, nx)
     std = noise.get("std", [0.0] * nx)
     std = (_number("noise.std", std, nonneg=True),) * nx if not isinstance(std, (list, tuple)) else std
     std = _vector("noise.std", std, nx, nonneg=True)
@@ -265,7 +274,28 @@ def parse_scenario(data: dict | None, *, nx: int, nw: int = 1, default_delay: in
     line_drift = _number("line_drift", data.get("line_drift", 0.0), nonneg=True)
     if not line_drift < 0.5:
         raise _fail("line_drift", "a fraction in [0, 0.5) (how far the lines may move, e.g. 0.05)", line_drift)
-    return Scenario(duration, r, d, w, F, std, seed, x0, int(delay), line_drift)
+    out = Scenario(duration, r, d, w, F, std, seed, x0, int(delay), line_drift, speed)
+    if speed is not None and axis is not None and Ts is not None:
+        out.sensor_noise(Ts, axis.A1, axis.B1, axis.C1)  # a differenced speed: on a position/speed axis, its std
+    return out
+
+
+def _speed(noise: dict, nx: int) -> str | None:
+    """``noise.speed`` as declared (None: absent, the std decides), with the std it needs."""
+    if "speed" not in noise:
+        return None
+    speed = noise["speed"]
+    if speed not in SPEEDS:
+        raise _fail("noise.speed", f"one of {list(SPEEDS)} (how the speed is measured)", speed)
+    std = noise.get("std")
+    if nx < 2 or not isinstance(std, (list, tuple)) or len(std) != nx:
+        raise _fail(
+            "noise.speed",
+            f"given with noise.std a list of {nx} numbers, the position's and the speed's noise "
+            f"(a {nx}-state axis{'' if nx >= 2 else ', which has no speed'})",
+            {"speed": speed, "std": std},
+        )
+    return str(speed)
 
 
 def paper_scenario(*, nx: int = 2, nw: int = 1, duration: float = 40.0) -> Scenario:

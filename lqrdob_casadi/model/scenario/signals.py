@@ -11,6 +11,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from .noise import SensorNoise, is_position_speed, sensor_noise
+
 __all__ = [
     "Constant",
     "Exp",
@@ -177,6 +179,9 @@ class Scenario:
     line_drift : float
         How far (a fraction of each line's frequency, either way) the vibration lines may move: the
         jitter limit is the worst residual over that range (0: the lines as given).
+    noise_speed : str or None
+        ``noise.speed`` as declared, ``"differenced"`` or ``"independent"``; None: guessed from the std
+        (:func:`~lqrdob_casadi.model.scenario.noise.sensor_noise`, read through :meth:`sensor_noise`).
     """
 
     duration: float
@@ -189,7 +194,12 @@ class Scenario:
     x0: tuple[float, ...]
     delay: int
     line_drift: float = 0.0
+    noise_speed: str | None = None
 
     @property
     def has_noise(self) -> bool:
         return any(s > 0 for s in self.noise_std)
+
+    def sensor_noise(self, Ts: float, A1, B1, C1) -> SensorNoise:
+        """The noise model of the sensors of the axis ``(A1, B1, C1)`` sampled at ``Ts`` (the one rule)."""
+        return sensor_noise(self.noise_std, self.noise_speed, Ts, position_speed=is_position_speed(A1, B1, C1))
