@@ -117,7 +117,8 @@ def _noise_variance(loop: SampledLoop, noise: SensorNoise) -> tuple[float, float
         N = G0 @ G0.T
         Sigma = _stationary_covariance(loop.A_cl, Bn @ N @ Bn.T)
         # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
-        return float((Cp @ Sigma @ Cp.T)[0, 0]), float((loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T)[0, 0])
+        vu = loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T
+        return float((Cp @ Sigma @ Cp.T)[0, 0]), float(vu[0, 0])
     # A moving average: the state (z_k, e_k-1), z+ = A_cl z + Bn G1 e_k-1 + Bn G0 e_k, e+ = e_k.
     n, ne = loop.A_cl.shape[0], G0.shape[1]
     A = np.block([[loop.A_cl, Bn @ G1], [np.zeros((ne, n + ne))]])

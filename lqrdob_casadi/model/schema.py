@@ -139,7 +139,14 @@ SCHEMA: tuple[Key, ...] = (
     ),
     Key("scenario", "w", "signal table(s)", "-", "zero", "disturbance through Dw: as d; one table or nw"),
     Key("scenario", "F", "uncertainty table", "-", "zero", "F(t), |F| <= 1: sin, constant, switching, zero"),
-    Key("scenario", "noise", "table", "state units", "none", "measurement noise { std = [...], seed = 0 }"),
+    Key(
+        "scenario",
+        "noise",
+        "table",
+        "state units",
+        "none",
+        'measurement noise { std = [...], speed = "differenced" or "independent", seed = 0 } (speed: below)',
+    ),
     Key("scenario", "x0", "vector nx", "state units", "zeros", "initial plant state"),
     Key("scenario", "delay", "integer", "samples", "[loop] delay", "computational delay in the simulated plant"),
     Key(

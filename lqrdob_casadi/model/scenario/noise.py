@@ -38,10 +38,7 @@ def is_position_speed(A1, B1, C1) -> bool:
     be differenced from its position sensor."""
     A1, B1, C1 = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A1, B1, C1))
     return (
-        A1.shape == (2, 2)
-        and np.array_equal(C1, [[1.0, 0.0]])
-        and np.array_equal(A1[0], [0.0, 1.0])
-        and B1[0, 0] == 0
+        A1.shape == (2, 2) and np.array_equal(C1, [[1.0, 0.0]]) and np.array_equal(A1[0], [0.0, 1.0]) and B1[0, 0] == 0
     )
 
 
