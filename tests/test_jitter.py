@@ -120,7 +120,7 @@ def test_simulated_dob_lqr_residual_matches_the_prediction(paper_design):
     cfg = load_preset("paper-jitter")
     import dataclasses
 
-    sc = dataclasses.replace(cfg.scenario, noise_std=(1e-6, 1e-4))
+    sc = dataclasses.replace(cfg.scenario, noise_std=(1e-6, 1e-4), noise_speed="independent")
     ctrl = paper_design.controller
     pred = predict_jitter(sampled_loop(cfg.axis, ctrl.named("DOB-LQR", 1.0)), sc)
     res = simulate(cfg.axis, ctrl, sc, compiled=False)
