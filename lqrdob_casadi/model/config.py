@@ -25,24 +25,10 @@ from .presets import ONE_AXIS_PRESETS, PRESETS, TIP_TILT_PRESETS
 from .scenario import parse_scenario
 from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
-from .sections import Config, LoopConfig, LqrConfig, ObserverConfig
+from .sections import SENSORS, Config, LoopConfig, LqrConfig, ObserverConfig
 
-__all__ = [
-    "Config",
-    "LoopConfig",
-    "LqrConfig",
-    "ObserverConfig",
-    "Key",
-    "SCHEMA",
-    "load",
-    "load_preset",
-    "parse",
-    "preset_text",
-    "PRESETS",
-    "ONE_AXIS_PRESETS",
-    "TIP_TILT_PRESETS",
-    "DEFAULT_PRESET",
-]
+__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA", "load", "load_preset", "parse"]
+__all__ += ["preset_text", "PRESETS", "ONE_AXIS_PRESETS", "TIP_TILT_PRESETS", "DEFAULT_PRESET", "SENSORS"]
 
 DEFAULT_PRESET = "paper"
 LQR_METHODS = tuple(m.value for m in LqrKind)
@@ -221,7 +207,8 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
                 "[loop] position_max and [loop] x_max both given: x_max is every state's bound, position_max the "
                 "range the bounds are computed from; expected one of them; got both"
             )
-    return LoopConfig(Ts, u_max, int(delay), x_max, position_max)
+    sensors = _choice(sec, "loop", "sensors", SENSORS, "state")
+    return LoopConfig(Ts, u_max, int(delay), x_max, position_max, sensors)
 
 
 def _lqr(sec: dict, nx: int) -> LqrConfig:

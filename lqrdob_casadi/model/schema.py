@@ -60,6 +60,14 @@ SCHEMA: tuple[Key, ...] = (
     Key("loop", "delay", "integer", "samples", "0", "0: u in the same interrupt; 1: at the next"),
     Key(
         "loop",
+        "sensors",
+        "string",
+        "-",
+        '"state"',
+        "state: every state measured; position: C1 x alone, the DOB-LQR estimates x from it (docs/design.md)",
+    ),
+    Key(
+        "loop",
         "x_max",
         "vector nx",
         "state units",

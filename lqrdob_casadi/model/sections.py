@@ -17,6 +17,9 @@ from .scenario.spread import Spread
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig"]
 
 
+SENSORS = ("state", "position")  # [loop] sensors
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """How the controller runs: period ``Ts`` (s), actuator limit ``u_max`` (``inf``: none) and
@@ -30,6 +33,9 @@ class LoopConfig:
     # The range of the position |C1 x| (the mirror's stops) the generated C's bounds are computed from
     # (ccode/plausible.py); None: X_MAX_FACTOR times the reference model's range.
     position_max: float | None = None
+    # What the controller reads: "state" (every state, the paper's assumption) or "position" (C1 x
+    # alone; the DOB-LQR runs a current estimator on it, lqrdob_casadi/controllers/position.py).
+    sensors: str = "state"
 
 
 @dataclass(frozen=True, eq=False)
