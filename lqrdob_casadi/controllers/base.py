@@ -117,6 +117,12 @@ class Controller:
         return 1
 
     @property
+    def ny(self) -> int:
+        """Entries of the step's input: the plant's first ``ny`` states, as measured (``nx``: the whole
+        state; 1 for a DOB-LQR that reads the position alone, ``[loop] sensors = "position"``)."""
+        return self.nx
+
+    @property
     def nc(self) -> int:
         """The controller's own state without ``u_prev``."""
         raise NotImplementedError

@@ -46,7 +46,7 @@ import numpy as np
 from .._cache import Cache
 from .._digits import controller_digits, exact_affine
 from .._validate import as_matrix
-from ..errors import CodegenError
+from ..errors import CodegenError, ConfigError
 from ..model.axis import ReferenceModel
 from ..model.sampling import zoh
 from ..model.tiptilt import Plant
@@ -119,11 +119,11 @@ class DobLqr(Controller):
         ctrl = self if saturated else dataclasses.replace(self, u_max=np.inf)
         return controller_step(ctrl, parametric=parametric, name=name or "lqrdob_step")
 
-    def parameters(self) -> np.ndarray:
+    def parameters(self) -> np.ndarray | None:
         """The numbers of the parametric step, :func:`~lqrdob_casadi.symbolic.controller_parameters`."""
         return controller_parameters(self)
 
-    def bumpless_start(self) -> tuple[np.ndarray, np.ndarray]:
+    def bumpless_start(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(g, L)``, ``g = Gamma^+ (Phi - I)``: the observer's bumpless start.
 
         The least-squares disturbance that holds the plant at ``x`` under ``u_applied`` is
@@ -154,7 +154,7 @@ class DobLqr(Controller):
         jac = JACOBIANS.get(
             (nx, nu, self.delay), lambda: _parametric_jacobians(dataclasses.replace(self, u_max=np.inf))
         )
-        p = self.parameters()
+        p = controller_parameters(self)
         p[-1] = np.inf  # u_max: the linear loop, without the limit
         return tuple(np.array(m, dtype=float) for m in jac(np.zeros(nx), np.zeros(nu), np.zeros(ns), p))
 
@@ -274,7 +274,17 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
 
 
 def discretize(
-    axis: Plant, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
+    axis: Plant,
+    ref: ReferenceModel,
+    K1,
+    K2,
+    K,
+    L,
+    Ts: float,
+    *,
+    u_max: float = np.inf,
+    delay: int = 0,
+    sensors: str = "state",
 ) -> DobLqr:
     """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers.
 
@@ -293,6 +303,10 @@ def discretize(
         Actuator limit (``inf``: none).
     delay : int
         0 or 1 sample from reading ``x`` to applying ``u``.
+    sensors : {"state", "position"}
+        ``[loop] sensors``: "position" returns the
+        :class:`~lqrdob_casadi.controllers.position.PositionDobLqr` of these numbers, which
+        estimates the state from ``C1 x``.
 
     See Also
     --------
@@ -307,7 +321,7 @@ def discretize(
     # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
     M_r = controller_digits(-np.linalg.solve(ref.Ar, ref.Br))
     K = controller_digits(np.atleast_2d(K))
-    return DobLqr(
+    ctrl = DobLqr(
         name="DOB-LQR",
         Ts=float(Ts),
         u_max=float(u_max),
@@ -327,6 +341,13 @@ def discretize(
         # Not snapped: a sum of the rounded numbers, exactly rounded (fsum), so already the same everywhere.
         Phi_r_M_r=exact_affine(M_r, PrmI, M_r),
     )
+    if sensors == "state":
+        return ctrl
+    if sensors != "position":
+        raise ConfigError(f"[loop] sensors must be one of ['state', 'position']; got {sensors!r}")
+    from .position import with_position_estimator
+
+    return with_position_estimator(ctrl, np.asarray(axis.C1, float))
 
 
 def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
@@ -341,6 +362,11 @@ def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
     --------
     lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
     """
+    if ctrl.ny != ctrl.nx:  # the position alone read: the loop of the step's Jacobian (controllers/position.py)
+        from .position import PositionDobLqr, loop_matrix
+
+        assert isinstance(ctrl, PositionDobLqr)
+        return loop_matrix(axis, ctrl, F)
     nx, nu, nz = ctrl.nx, ctrl.nu, ctrl.nx + ctrl.ns
     Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
     K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r

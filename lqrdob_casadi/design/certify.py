@@ -148,13 +148,15 @@ class SampledLoopCertificate:
     Ts: float
     spectral_radius: dict[Any, float]  # by the uncertainty's value: F, or a tip-tilt vertex
     loop_spectral_radius: dict[Any, float] = field(default_factory=dict)
+    # With [loop] sensors = "position": P > 0 and M' P M - P < 0 at each vertex, checked in numpy.
+    lyapunov: tuple[Check, ...] = ()
 
     @property
     def checks(self) -> tuple[Check, ...]:
         return tuple(
             Check(f"rho(F={vertex_label(F)}) < 1", 1.0 - rho, rho < 1.0 - 1e-12)
             for F, rho in self.spectral_radius.items()
-        )
+        ) + tuple(self.lyapunov)
 
     @property
     def rho(self) -> float:
@@ -184,6 +186,12 @@ def loop_states(ctrl: DobLqr) -> np.ndarray:
     ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
     triangular), so the loop's own modes are the eigenvalues of the rest.
     """
+    if ctrl.ny != ctrl.nx:  # z = (x, xp, e_r, sigma, r_prev[, u_prev]): controllers/position.py
+        from ..controllers.position import PositionDobLqr
+        from ..controllers.position import loop_states as position_states
+
+        assert isinstance(ctrl, PositionDobLqr)
+        return position_states(ctrl)
     nx, nu = ctrl.nx, ctrl.nu
     idx = [*range(nx), *range(2 * nx, 2 * nx + nu)] + ([*range(2 * nx + 2 * nu, 2 * nx + 3 * nu)] if ctrl.delay else [])
     return np.array(idx)
@@ -279,8 +287,28 @@ def certify_sampled(axis: Plant, ctrl: DobLqr) -> SampledLoopCertificate:
     """Spectral radius of the loop sampled at ``ctrl.Ts`` for ``F`` in ``{-1, 0, +1}``."""
     idx = loop_states(ctrl)
     rho, loop = {}, {}
+    lyapunov: list[Check] = []
     for F in axis.vertices(nominal=True):
         M = closed_loop_matrix(axis, ctrl, F)
         rho[F] = float(np.max(np.abs(np.linalg.eigvals(M))))
         loop[F] = float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)]))))
-    return SampledLoopCertificate(ctrl.Ts, rho, loop)
+        if ctrl.ny != ctrl.nx:  # the estimator's loop, from the step's Jacobian: a Lyapunov certificate too
+            lyapunov += lyapunov_checks(M, vertex_label(F))
+    return SampledLoopCertificate(ctrl.Ts, rho, loop, tuple(lyapunov))
+
+
+def lyapunov_checks(M: np.ndarray, label: str) -> list[Check]:
+    """``P > 0`` and ``M' P M - P < 0``, ``P`` from ``M' P M - P = -I`` (scipy), both checked by eigenvalues.
+
+    The margins are relative to ``P``'s scale: the smallest eigenvalue of ``P`` and of ``P - M' P M``
+    over the largest of ``P``, all in the coordinates that balance ``M``.
+    """
+    # In balanced coordinates Mb = T^-1 M T (the states' units span decades); Pb certifies Mb, and
+    # P = T^-T Pb T^-1 certifies M by congruence, so the checks are of the same inequality.
+    M, _ = sla.matrix_balance(M, permute=False)
+    P = sla.solve_discrete_lyapunov(M.T, np.eye(M.shape[0]))
+    P = (P + P.T) / 2
+    scale = float(np.max(np.abs(np.linalg.eigvalsh(P))))
+    dec = P - M.T @ P @ M
+    pos, neg = (float(np.linalg.eigvalsh(X).min()) / scale for X in (P, (dec + dec.T) / 2))
+    return [Check(f"P(F={label}) > 0", pos, pos > 0), Check(f"M'PM - P (F={label}) < 0", neg, neg > 0)]

@@ -264,7 +264,8 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         raise ConfigError("[observer] method = 'given' needs L = [l1, l2, ...]; got none")
     else:
         L = oc.L
-    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, u_max=config.loop.u_max, delay=config.loop.delay)
+    lp = config.loop
+    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, u_max=lp.u_max, delay=lp.delay, sensors=lp.sensors)
     if oc.method != ObserverMethod.GIVEN:
         check_observer_pole(ax, oc.bandwidth, L, ctrl.Gamma, Ts)
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)

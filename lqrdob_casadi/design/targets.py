@@ -269,8 +269,9 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     L = oc.L if oc.method == ObserverMethod.GIVEN else bandwidth_gain(ax, oc.bandwidth)
     R0 = float(lc.R[0, 0])
 
+    lp = config.loop
     ctrl0 = discretize(
-        ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=config.loop.u_max, delay=config.loop.delay
+        ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=lp.u_max, delay=lp.delay, sensors=lp.sensors
     )
     if oc.method != ObserverMethod.GIVEN:
         check_observer_pole(ax, oc.bandwidth, np.asarray(L), ctrl0.Gamma, Ts)
@@ -284,7 +285,10 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
         except (np.linalg.LinAlgError, ValueError):
             # A Riccati solve that fails this far out has no loop to offer: it meets no target.
             return dict(figures_of(config, None, vertices=()), riccati_failed=True)
-        return figures_of(config, dataclasses.replace(ctrl0, K=K), vertices=(0.0,))
+        ctrl = dataclasses.replace(ctrl0, K=K)
+        if ctrl.ny != ctrl.nx:  # [loop] sensors = "position": the estimator's poles follow K
+            ctrl = ctrl.with_gains(K=K)
+        return figures_of(config, ctrl, vertices=(0.0,))
 
     grid = np.arange(DECADES[0], DECADES[1] + 1, dtype=float)
     figs = [figures(g) for g in grid]
@@ -341,6 +345,7 @@ def cache_key(config: Config) -> tuple:
         tuple(np.asarray(m, float).tobytes() for m in mats),
         lp.Ts,
         lp.delay,
+        lp.sensors,
         lc.method,
         lc.robust,
         str(init),
