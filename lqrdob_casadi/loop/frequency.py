@@ -255,6 +255,11 @@ def sampled_loop(axis: Axis, controller: Controller, *, F: float = 0.0) -> Sampl
     # Every controller's state space is its step's Jacobian (measured x -> u at the plant input).
     Ac, Bc, Cc, Dc = controller.state_space()
     nx, nc = axis.nx, Ac.shape[0]
+    if controller.ny != Bc.shape[1] or controller.ny > nx:
+        raise ValueError(f"the controller reads {controller.ny} states and its step {Bc.shape[1]}; the axis has {nx}")
+    # The step reads the plant's first ny states (the position alone for [loop] sensors = "position"):
+    # the states it does not read get zero columns, their sensor noise reaches nothing.
+    Bc, Dc = (np.hstack([m, np.zeros((m.shape[0], nx - controller.ny))]) for m in (Bc, Dc))
     A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
     B_ol = np.vstack([Gam, np.zeros((nc, 1))])
     C_ol = np.hstack([Dc, Cc])

@@ -142,7 +142,7 @@ def _loop_structure(ctrl: Controller, n: int, delay: int) -> tuple[np.ndarray, n
     0``, no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH.
     """
     Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
-    nx, nc = ctrl.nx, Ac.shape[0]
+    nx, nc = ctrl.ny, Ac.shape[0]  # the step reads the plant's first ny states
     buf = int(delay == 1 and ctrl.delay == 0)
     nz = n + nc + buf
     eye = np.eye(nz)

@@ -39,7 +39,7 @@ def open_loops(Phi: np.ndarray, Gam: np.ndarray, ctrl, delay: int):
         G = np.zeros((N, n + 1, 1))
         G[:, n, 0] = 1.0
         Phi, Gam, n = P, G, n + 1
-    nx, nc = ctrl.nx, Ac.shape[0]
+    nx, nc = ctrl.ny, Ac.shape[0]  # the step reads the plant's first ny states
     Bc_pad = np.hstack([Bc, np.zeros((nc, n - nx))])
     Dc_pad = np.hstack([Dc, np.zeros((1, n - nx))])
     A = np.zeros((N, n + nc, n + nc))
