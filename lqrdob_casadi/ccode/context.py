@@ -145,7 +145,7 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
     ctrl, axis = target.controller, target.axis
     p, real = options.prefix, options.real
     P = p.upper()
-    nx = int(ctrl.nx)
+    nx = int(ctrl.ny)  # the plant's first ny states are the step's input ([loop] sensors = "position": 1)
     u_max = u_limit(target)
     values = target.parameters()
     if options.params and values is None:
@@ -226,8 +226,9 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "parameters_hex": [] if values is None else [float(v).hex() for v in values],
         "x": [
             dict(index=i, name=n, macro=_ident(n), unit=x_units[i], x_max=lit(x_max[i]), x_max_hex=x_max[i].hex())
-            for i, n in enumerate(axis.state_names)
+            for i, n in enumerate(axis.state_names[:nx])
         ],
+        "measured": nx < int(ctrl.nx),
         "u_unit": u_unit,
         "r_unit": r_unit,
         "state": _state_layout(target, u_unit, r_unit),

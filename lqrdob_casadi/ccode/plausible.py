@@ -167,7 +167,7 @@ def _rounded_up(v: float) -> float:
 def x_bounds(target: Target, options: CodegenOptions) -> list[float]:
     """The plausibility bound on each ``|x_i|`` of the generated C: the option, the config's
     ``[loop] x_max``, or what the plant reaches (:func:`plant_reach`); each capped by ``input_max``."""
-    nx = int(target.controller.nx)
+    nx = int(target.controller.ny)  # the step's input: the position alone with [loop] sensors = "position"
     given = options.x_max if options.x_max is not None else _config_loop(target.config, "x_max")
     if given is not None:
         if len(given) != nx:
@@ -177,5 +177,5 @@ def x_bounds(target: Target, options: CodegenOptions) -> list[float]:
         reach, free = plant_reach(target.axis, float(target.controller.Ts), position_range(target), u_limit(target))
         fallback = np.maximum(X_MAX_FACTOR * reference_range(target), free)
         # Rounded up to a few digits, so the bound is the same on every machine (BOUND_DIGITS).
-        xs = [_rounded_up(float(v)) for v in np.where(np.isfinite(reach), reach, fallback)]
+        xs = [_rounded_up(float(v)) for v in np.where(np.isfinite(reach), reach, fallback)][:nx]
     return [min(v, float(options.input_max)) for v in xs]

@@ -70,7 +70,8 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
         return _tip_tilt_vectors(t, step, scenario if scenario is not None else scenario_of(t))
     sc = scenario if scenario is not None else scenario_of(t)
     sim = simulate(t.axis, t.controller, sc, step=step)  # type: ignore[arg-type]  # nu = 1: an Axis
-    return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
+    # The step's input: the plant's first ny measured states (the position alone, [loop] sensors = "position").
+    return sim.r.copy(), sim.x_meas[:, : t.controller.ny].copy(), sim.u.copy()
 
 
 def tip_tilt_reference(scenario, Ts: float) -> np.ndarray:

@@ -415,7 +415,7 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_a
 {% endfor %}
 {% endif %}
 {% set bind_in = {"x": "x", "r": "r", "s": "s->s", "p": "pv"} %}
-            {{ core.name }}({% for i in core.inputs %}{{ bind_in[i.name] }}, {% endfor %}&res);
+            {{ core.name }}({% for i in core.inputs %}{{ "x[0]" if i.name == "x" and i.size == 1 else bind_in[i.name] }}, {% endfor %}&res);
 {% set copied = core.copies | map("first") | list %}
 {% set results = [] %}
 {% for o in core.outputs %}

@@ -65,7 +65,14 @@ extern "C" {
 
 typedef {{ real }} {{ p }}_real;
 
+{% if measured %}
+/* [loop] sensors = "position": the step reads the position alone, x[0] = C1 x (the measured
+ * position, x[{{ P }}_X_*] below); it estimates the rest of the state itself (a current estimator,
+ * its prediction in s[{{ P }}_S_X_P]). */
+#define {{ P }}_NX {{ nx }} /* measured states fed to the step: the position alone, x[{{ P }}_X_*] */
+{% else %}
 #define {{ P }}_NX {{ nx }} /* plant states fed to the step, x[{{ P }}_X_*] */
+{% endif %}
 {% if nu > 1 %}
 #define {{ P }}_NU {{ nu }} /* inputs, one per axis (0 tip, 1 tilt): r[i], u[i], d_hat[i], u_raw[i]; each u[i] is limited on its own */
 {% endif %}
