@@ -46,7 +46,7 @@ def dob_lqr(config: Config, r_scale: float, L: np.ndarray, *, name: str = "DOB-L
     ax, lc, loop = config.axis, config.lqr, config.loop
     K1, K2 = match_reference(ax, config.ref)
     K, _ = riccati_gain(ax.A1, ax.B1, lc.Q, np.atleast_2d(lc.R) * r_scale, Ts=loop.Ts)
-    ctrl = discretize(ax, config.ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay)
+    ctrl = discretize(ax, config.ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay, sensors=loop.sensors)
     return ctrl.named(name, float(r_scale))
 
 

@@ -178,7 +178,18 @@ def _printed(config: Config):
         return None
     K1, K2 = match_reference(config.axis, config.ref)
     lp = config.loop
-    ctrl = discretize(config.axis, config.ref, K1, K2, pp.lqr.K, pp.observer.L, lp.Ts, u_max=lp.u_max, delay=lp.delay)
+    ctrl = discretize(
+        config.axis,
+        config.ref,
+        K1,
+        K2,
+        pp.lqr.K,
+        pp.observer.L,
+        lp.Ts,
+        u_max=lp.u_max,
+        delay=lp.delay,
+        sensors=lp.sensors,
+    )
     return ctrl.named("DOB-LQR (printed gains)", None)
 
 
