@@ -110,6 +110,11 @@ class Target:
 
     def step(self, *, parametric: bool = False, name: str | None = None) -> ca.Function:
         """The step ``(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``, named ``name``."""
+        if parametric and not self.parametric and self.controller.ny != self.controller.nx:
+            raise ConfigError(
+                "--params: a DOB-LQR with [loop] sensors = 'position' folds its estimator into its step and has "
+                "no parameter layout yet; generate it with its gains baked in, or use sensors = 'state'"
+            )
         if parametric and not self.parametric:
             raise ConfigError(
                 f"--params: the {self.family} step has no parameter layout (only DOB-LQR's gains can be "
