@@ -102,6 +102,28 @@ def test_the_position_design_estimates_the_state_and_its_loop_has_the_separation
     assert position_design.sampled.rho == pytest.approx(rho, rel=1e-9)
 
 
+def test_with_one_sample_of_delay_the_loop_has_the_separation_poles_and_one_more_at_zero():
+    cfg = _with_sensors(mirror_config(dataclasses.replace(STIFF, delay=1)), "position")
+    d = design(cfg)
+    c = d.controller
+    assert isinstance(c, PositionDobLqr) and c.delay == 1 and d.certified
+    Phi, Gam, C = _hand_matrices(c)
+    Ae = Phi @ (np.eye(2) - c.M @ C)
+    err = np.block([[Ae, Gam], [-c.L @ c.M @ C @ Ae, 1 - c.L @ c.M @ C @ Gam]])
+    Phi_r = np.eye(2) + c.Phi_r_minus_I
+    # The predicted loop is the undelayed one a sample later: the LQR's poles and the delay's 0.
+    expected = np.concatenate(
+        [np.linalg.eigvals(Phi + Gam @ c.K), np.linalg.eigvals(err), np.linalg.eigvals(Phi_r), [0.0, 0.0]]
+    )
+    got = np.linalg.eigvals(closed_loop_matrix(cfg.axis, c))
+    assert got.size == expected.size
+    for z in expected:
+        assert np.min(np.abs(got - z)) < 1e-6
+    run = simulate(cfg.axis, c, cfg.scenario)
+    amp = float(cfg.scenario.r(np.array([0.0]))[0])
+    assert abs(run.z[-1] - amp) < 1e-6 * amp
+
+
 def test_the_estimator_poles_are_the_lqrs_three_times_faster(position_design):
     c = position_design.controller
     Phi, Gam, C = _hand_matrices(c)

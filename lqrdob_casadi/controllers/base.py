@@ -176,7 +176,7 @@ class Controller:
         if self.delay:  # u_prev, the last nu entries of s, is what reaches the plant
             Cu = np.zeros((nu, self.ns))
             Cu[:, self.ns - nu :] = np.eye(nu)
-            Du = np.zeros((nu, self.nx))
+            Du = np.zeros((nu, self.ny))
         Cu, Du = Cu.reshape(nu, -1), Du.reshape(nu, -1)
         if reference:
             return Ac, Bc, Cu, Du
