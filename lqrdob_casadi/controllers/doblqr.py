@@ -46,7 +46,7 @@ import numpy as np
 from .._cache import Cache
 from .._digits import controller_digits, exact_affine
 from .._validate import as_matrix
-from ..errors import CodegenError, ConfigError
+from ..errors import CodegenError
 from ..model.axis import ReferenceModel
 from ..model.sampling import zoh
 from ..model.tiptilt import Plant
@@ -274,17 +274,7 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
 
 
 def discretize(
-    axis: Plant,
-    ref: ReferenceModel,
-    K1,
-    K2,
-    K,
-    L,
-    Ts: float,
-    *,
-    u_max: float = np.inf,
-    delay: int = 0,
-    sensors: str = "state",
+    axis: Plant, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
 ) -> DobLqr:
     """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers.
 
@@ -303,15 +293,11 @@ def discretize(
         Actuator limit (``inf``: none).
     delay : int
         0 or 1 sample from reading ``x`` to applying ``u``.
-    sensors : {"state", "position"}
-        ``[loop] sensors``: "position" returns the
-        :class:`~lqrdob_casadi.controllers.position.PositionDobLqr` of these numbers, which
-        estimates the state from ``C1 x``.
 
     See Also
     --------
     DobLqr.with_gains : the same loop with other gains (ablations, baselines).
-    lqrdob_casadi.design.pipeline.design : the pipeline that calls this with the config's ``[loop]``.
+    lqrdob_casadi.controllers.position.from_loop : this with the config's ``[loop]``, its ``sensors`` too.
     """
     # Every number is given the digits of lqrdob_casadi._digits, so it is the same on every machine:
     # an entry that is round-off of its matrix's scale (an exact zero computed inexactly, such as the
@@ -321,7 +307,7 @@ def discretize(
     # (I - Phi_r) M_r = Gamma_r; equivalently M_r = -Ar^-1 Br, which is better conditioned to form.
     M_r = controller_digits(-np.linalg.solve(ref.Ar, ref.Br))
     K = controller_digits(np.atleast_2d(K))
-    ctrl = DobLqr(
+    return DobLqr(
         name="DOB-LQR",
         Ts=float(Ts),
         u_max=float(u_max),
@@ -341,13 +327,6 @@ def discretize(
         # Not snapped: a sum of the rounded numbers, exactly rounded (fsum), so already the same everywhere.
         Phi_r_M_r=exact_affine(M_r, PrmI, M_r),
     )
-    if sensors == "state":
-        return ctrl
-    if sensors != "position":
-        raise ConfigError(f"[loop] sensors must be one of ['state', 'position']; got {sensors!r}")
-    from .position import with_position_estimator
-
-    return with_position_estimator(ctrl, np.asarray(axis.C1, float))
 
 
 def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
@@ -362,11 +341,8 @@ def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
     --------
     lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
     """
-    if ctrl.ny != ctrl.nx:  # the position alone read: the loop of the step's Jacobian (controllers/position.py)
-        from .position import PositionDobLqr, loop_matrix
-
-        assert isinstance(ctrl, PositionDobLqr)
-        return loop_matrix(axis, ctrl, F)
+    if ctrl.ny != ctrl.nx:  # the position alone read (controllers/position.py): the step's Jacobian loop
+        return _jacobian_loop(axis, ctrl, F)
     nx, nu, nz = ctrl.nx, ctrl.nu, ctrl.nx + ctrl.ns
     Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
     K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
@@ -392,3 +368,12 @@ def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
     if ctrl.delay:
         rows.append(U)
     return np.vstack(rows)
+
+
+def _jacobian_loop(axis: Plant, ctrl: DobLqr, F: Any) -> np.ndarray:
+    """``z+ = M z``, ``z = (x, s)``, from the step's Jacobian (``c+ = Ac c + Bc y``, ``u_in = Cc c + Dc y``,
+    the reference's states kept), the step reading the plant's first ``ny`` states, ``y = E x``."""
+    Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
+    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
+    E = np.eye(ctrl.ny, ctrl.nx)
+    return np.block([[Phi + Gam @ Dc @ E, Gam @ Cc], [Bc @ E, Ac]])

@@ -55,9 +55,9 @@ import numpy as np
 from .._digits import controller_digits
 from ..errors import ConfigError
 from .base import CDoc
-from .doblqr import DobLqr
+from .doblqr import DobLqr, discretize
 
-__all__ = ["ESTIMATOR_SPEED", "PositionDobLqr", "estimator_gain", "with_position_estimator"]
+__all__ = ["ESTIMATOR_SPEED", "PositionDobLqr", "estimator_gain", "from_loop", "with_position_estimator"]
 
 # The estimator's poles are the LQR's closed-loop poles this many times faster (in s).
 ESTIMATOR_SPEED = 3
@@ -223,25 +223,25 @@ def with_position_estimator(ctrl: DobLqr, C1: np.ndarray, *, speed: float = ESTI
     return dataclasses.replace(out, M=_gain(out))
 
 
-def loop_matrix(axis, ctrl: PositionDobLqr, F=0.0) -> np.ndarray:
-    """The sampled loop ``z+ = M z``, ``z = (x, s)``, from the step's Jacobian: no second transcription.
-
-    ``s = (xp, e_r, sigma, r_prev[, u_prev])``; ``c+ = Ac c + Bc y``, ``u_in = Cc c + Dc y``
-    (:meth:`~.base.Controller.state_space` with the reference's states kept), ``y = C1 x``, and
-    the plant the ZOH of ``axis.A(F), axis.B(F)``: ``x+ = Phi x + Gamma u_in``. No saturation,
-    ``r = d = w = 0``.
-    """
-    from ..model.sampling import zoh
-
-    Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
-    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
-    C = ctrl.Cm
-    return np.block([[Phi + Gam @ Dc @ C, Gam @ Cc], [Bc @ C, Ac]])
-
-
 def loop_states(ctrl: PositionDobLqr) -> np.ndarray:
-    """Indices of :func:`loop_matrix`'s ``z`` that are the feedback's: all but ``e_r`` and ``r_prev``."""
+    """Indices of :func:`~.doblqr.closed_loop_matrix`'s ``z = (x, s)`` that are the feedback's: not ``e_r, r_prev``."""
     nx, nu = ctrl.nx, ctrl.nu
     sigma = [*range(3 * nx, 3 * nx + nu)]
     u_prev = [*range(3 * nx + 2 * nu, 3 * nx + 3 * nu)] if ctrl.delay else []
     return np.array([*range(2 * nx), *sigma, *u_prev])
+
+
+def from_loop(axis, ref, K1, K2, K, L, loop) -> DobLqr:
+    """The DOB-LQR of these gains run as ``loop`` (a :class:`~lqrdob_casadi.model.config.LoopConfig`) says.
+
+    The one constructor from a config: ``Ts``, ``u_max``, ``delay`` and ``sensors`` all travel, so no
+    caller can drop the sensors; "position" gives the :class:`PositionDobLqr` of
+    :func:`~.doblqr.discretize`'s numbers.
+    """
+    ctrl = discretize(axis, ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay)
+    sensors = getattr(loop, "sensors", "state")
+    if sensors == "state":
+        return ctrl
+    if sensors != "position":
+        raise ConfigError(f"[loop] sensors must be one of ['state', 'position']; got {sensors!r}")
+    return with_position_estimator(ctrl, np.asarray(axis.C1, float))

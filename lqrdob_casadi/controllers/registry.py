@@ -33,9 +33,10 @@ from ..model.scenario.spectrum import Spectrum
 from ..modes import Family, ObserverMethod
 from .adrc import DEFAULT_OBSERVER_RATIO, Adrc
 from .base import Controller
-from .doblqr import DobLqr, discretize
+from .doblqr import DobLqr
 from .lqg import Lqg
 from .pid import INTEGRAL_RATIO, Pid
+from .position import from_loop
 from .resonant import PEAK_SHARE, PidResonant
 
 __all__ = ["FAMILIES", "FamilyEntry", "SecondKnob", "build", "dob_lqr", "family_of", "scenario_lines"]
@@ -46,7 +47,7 @@ def dob_lqr(config: Config, r_scale: float, L: np.ndarray, *, name: str = "DOB-L
     ax, lc, loop = config.axis, config.lqr, config.loop
     K1, K2 = match_reference(ax, config.ref)
     K, _ = riccati_gain(ax.A1, ax.B1, lc.Q, np.atleast_2d(lc.R) * r_scale, Ts=loop.Ts)
-    ctrl = discretize(ax, config.ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay, sensors=loop.sensors)
+    ctrl = from_loop(ax, config.ref, K1, K2, K, L, loop)
     return ctrl.named(name, float(r_scale))
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from .._digits import significant
 from ..controllers.doblqr import DobLqr, closed_loop_matrix, discretize
+from ..controllers.position import from_loop
 from ..errors import (
     CertificateError,
     ConfigError,
@@ -264,8 +265,7 @@ def _design(config: Config, *, cross_check: bool) -> Design:
         raise ConfigError("[observer] method = 'given' needs L = [l1, l2, ...]; got none")
     else:
         L = oc.L
-    lp = config.loop
-    ctrl = discretize(ax, ref, K1, K2, K, L, Ts, u_max=lp.u_max, delay=lp.delay, sensors=lp.sensors)
+    ctrl = from_loop(ax, ref, K1, K2, K, L, config.loop)
     if oc.method != ObserverMethod.GIVEN:
         check_observer_pole(ax, oc.bandwidth, L, ctrl.Gamma, Ts)
     dob = dob_lmi(ax, ref, K, gamma=oc.gamma, L=L, method=oc.method, solver=config.solver)

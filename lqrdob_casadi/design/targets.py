@@ -27,7 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._cache import Cache
-from ..controllers.doblqr import discretize
+from ..controllers.position import from_loop
 from ..errors import ConfigError, DesignInfeasibleError
 from ..loop.frequency import default_frequencies
 from ..loop.margins import LoopAnalysis, loop_margins
@@ -269,10 +269,7 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
     L = oc.L if oc.method == ObserverMethod.GIVEN else bandwidth_gain(ax, oc.bandwidth)
     R0 = float(lc.R[0, 0])
 
-    lp = config.loop
-    ctrl0 = discretize(
-        ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, Ts, u_max=lp.u_max, delay=lp.delay, sensors=lp.sensors
-    )
+    ctrl0 = from_loop(ax, config.ref, K1, K2, np.zeros((1, ax.nx)), L, config.loop)
     if oc.method != ObserverMethod.GIVEN:
         check_observer_pole(ax, oc.bandwidth, np.asarray(L), ctrl0.Gamma, Ts)
     gain = _riccati_family(ax, lc.Q, lc.R, Ts)

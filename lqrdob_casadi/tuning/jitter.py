@@ -25,7 +25,7 @@ import numpy as np
 
 from .._json import OMIT_NONE
 from ..controllers.base import Controller
-from ..controllers.doblqr import discretize
+from ..controllers.position import from_loop
 from ..controllers.registry import FAMILIES, family_of
 from ..design.matching import match_reference
 from ..design.pipeline import design
@@ -177,19 +177,7 @@ def _printed(config: Config):
     if not same:
         return None
     K1, K2 = match_reference(config.axis, config.ref)
-    lp = config.loop
-    ctrl = discretize(
-        config.axis,
-        config.ref,
-        K1,
-        K2,
-        pp.lqr.K,
-        pp.observer.L,
-        lp.Ts,
-        u_max=lp.u_max,
-        delay=lp.delay,
-        sensors=lp.sensors,
-    )
+    ctrl = from_loop(config.axis, config.ref, K1, K2, pp.lqr.K, pp.observer.L, config.loop)
     return ctrl.named("DOB-LQR (printed gains)", None)
 
 
