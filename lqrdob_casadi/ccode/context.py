@@ -228,7 +228,8 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
             dict(index=i, name=n, macro=_ident(n), unit=x_units[i], x_max=lit(x_max[i]), x_max_hex=x_max[i].hex())
             for i, n in enumerate(axis.state_names[:nx])
         ],
-        "measured": nx < int(ctrl.nx),
+        # Only with [loop] sensors = "position", so the hash of every other design is unchanged.
+        **({"measured": True} if nx < int(ctrl.nx) else {}),
         "u_unit": u_unit,
         "r_unit": r_unit,
         "state": _state_layout(target, u_unit, r_unit),

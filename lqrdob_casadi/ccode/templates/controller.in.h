@@ -65,7 +65,7 @@ extern "C" {
 
 typedef {{ real }} {{ p }}_real;
 
-{% if measured %}
+{% if measured is defined %}
 /* [loop] sensors = "position": the step reads the position alone, x[0] = C1 x (the measured
  * position, x[{{ P }}_X_*] below); it estimates the rest of the state itself (a current estimator,
  * its prediction in s[{{ P }}_S_X_P]). */
