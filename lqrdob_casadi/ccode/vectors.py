@@ -72,7 +72,8 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
     if step.n_in() == 4 and t.controller.parameters() is None:  # the spectrum's --params step: bound here
         step = _bound(step, t.parameters())
     sim = simulate(t.axis, t.controller, sc, step=step)  # type: ignore[arg-type]  # nu = 1: an Axis
-    return sim.r.copy(), sim.x_meas.copy(), sim.u.copy()
+    # The step's input: the plant's first ny measured states (the position alone, [loop] sensors = "position").
+    return sim.r.copy(), sim.x_meas[:, : t.controller.ny].copy(), sim.u.copy()
 
 
 def _bound(step: ca.Function, p) -> ca.Function:

@@ -119,6 +119,12 @@ class Controller:
         return 1
 
     @property
+    def ny(self) -> int:
+        """Entries of the step's input: the plant's first ``ny`` states, as measured (``nx``: the whole
+        state; 1 for a DOB-LQR that reads the position alone, ``[loop] sensors = "position"``)."""
+        return self.nx
+
+    @property
     def nc(self) -> int:
         """The controller's own state without ``u_prev``."""
         raise NotImplementedError
@@ -172,7 +178,7 @@ class Controller:
         if self.delay:  # u_prev, the last nu entries of s, is what reaches the plant
             Cu = np.zeros((nu, self.ns))
             Cu[:, self.ns - nu :] = np.eye(nu)
-            Du = np.zeros((nu, self.nx))
+            Du = np.zeros((nu, self.ny))
         Cu, Du = Cu.reshape(nu, -1), Du.reshape(nu, -1)
         if reference:
             return Ac, Bc, Cu, Du

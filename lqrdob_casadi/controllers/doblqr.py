@@ -119,11 +119,11 @@ class DobLqr(Controller):
         ctrl = self if saturated else dataclasses.replace(self, u_max=np.inf)
         return controller_step(ctrl, parametric=parametric, name=name or "lqrdob_step")
 
-    def parameters(self) -> np.ndarray:
+    def parameters(self) -> np.ndarray | None:
         """The numbers of the parametric step, :func:`~lqrdob_casadi.symbolic.controller_parameters`."""
         return controller_parameters(self)
 
-    def bumpless_start(self) -> tuple[np.ndarray, np.ndarray]:
+    def bumpless_start(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(g, L)``, ``g = Gamma^+ (Phi - I)``: the observer's bumpless start.
 
         The least-squares disturbance that holds the plant at ``x`` under ``u_applied`` is
@@ -154,7 +154,7 @@ class DobLqr(Controller):
         jac = JACOBIANS.get(
             (nx, nu, self.delay), lambda: _parametric_jacobians(dataclasses.replace(self, u_max=np.inf))
         )
-        p = self.parameters()
+        p = controller_parameters(self)
         p[-1] = np.inf  # u_max: the linear loop, without the limit
         return tuple(np.array(m, dtype=float) for m in jac(np.zeros(nx), np.zeros(nu), np.zeros(ns), p))
 
@@ -297,7 +297,7 @@ def discretize(
     See Also
     --------
     DobLqr.with_gains : the same loop with other gains (ablations, baselines).
-    lqrdob_casadi.design.pipeline.design : the pipeline that calls this with the config's ``[loop]``.
+    lqrdob_casadi.controllers.position.from_loop : this with the config's ``[loop]``, its ``sensors`` too.
     """
     # Every number is given the digits of lqrdob_casadi._digits, so it is the same on every machine:
     # an entry that is round-off of its matrix's scale (an exact zero computed inexactly, such as the
@@ -341,6 +341,8 @@ def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
     --------
     lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
     """
+    if ctrl.ny != ctrl.nx:  # the position alone read (controllers/position.py): the step's Jacobian loop
+        return _jacobian_loop(axis, ctrl, F)
     nx, nu, nz = ctrl.nx, ctrl.nu, ctrl.nx + ctrl.ns
     Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
     K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
@@ -366,3 +368,12 @@ def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
     if ctrl.delay:
         rows.append(U)
     return np.vstack(rows)
+
+
+def _jacobian_loop(axis: Plant, ctrl: DobLqr, F: Any) -> np.ndarray:
+    """``z+ = M z``, ``z = (x, s)``, from the step's Jacobian (``c+ = Ac c + Bc y``, ``u_in = Cc c + Dc y``,
+    the reference's states kept), the step reading the plant's first ``ny`` states, ``y = E x``."""
+    Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
+    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
+    E = np.eye(ctrl.ny, ctrl.nx)
+    return np.block([[Phi + Gam @ Dc @ E, Gam @ Cc], [Bc @ E, Ac]])
