@@ -78,23 +78,6 @@ def _fmt(v, key: str) -> str:
     return f"{v:.4g}"
 
 
-def spread_text(spread, *, plant_only: bool = False) -> str:
-    """The ``[robustness]`` draws in a line; ``plant_only``: the plant's, without the latency and ``F``."""
-    parts = [f"{k} +-{s.rel * 100:g} % {s.dist}" for k, s in spread.tf]
-    parts += [
-        f"{e.matrix}{list(map(list, e.entries))} +-{e.spread.rel * 100:g} % {e.spread.dist}" for e in spread.entries
-    ]
-    if spread.T is not None:
-        parts.append(f"T in [{spread.T.lo:g}, {spread.T.hi:g}] s")
-    if plant_only:
-        return ", ".join(parts) or "nominal"
-    parts.append(f"delay in {list(spread.delay)}")
-    parts.append(
-        f"F gain {spread.F.lo:g}" if spread.F.lo == spread.F.hi else f"F gain in [{spread.F.lo:g}, {spread.F.hi:g}]"
-    )
-    return ", ".join(parts)
-
-
 _CONSTANT_WHY = {
     "rho": " (the slowest pole is the reference model's, which no plant moves; rho_feedback is the loop's own)",
     "rho_feedback": " (the feedback loop without the reference model; the margins show the spread)",
@@ -106,7 +89,7 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
         f"Dask scheduler {rep.scheduler}" if rep.scheduler else f"{rep.workers} worker{'s' if rep.workers > 1 else ''}"
     )
     lines = [
-        f"{name}: {rep.samples} plants drawn (seed {spread.seed}): {spread_text(spread)}",
+        f"{name}: {rep.samples} plants drawn (seed {spread.seed}): {spread.text()}",
         f"  {rep.evaluated} evaluated in {rep.wall_s:.1f} s on {where}",
         f"  stable (rho < 1): {rep.stable_fraction * 100:.2f} %   passes spec: {rep.spec_fraction * 100:.2f} %"
         + ("" if rep.spec["bounds"] else "   (no [robustness] spec: passes = stable)"),

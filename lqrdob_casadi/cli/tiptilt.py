@@ -238,7 +238,6 @@ def _simulate(args, cfg, d) -> int:
 
 def _robust(args, cfg, d) -> int:
     from ..analysis.tiptilt_robust import coupling_study
-    from .robust import spread_text
 
     n = args.samples if args.samples is not None else cfg.robustness.samples
     seed = args.seed if args.seed is not None else cfg.robustness.seed
@@ -249,7 +248,7 @@ def _robust(args, cfg, d) -> int:
     print(f"{cfg.name}: {rep.samples} mirrors, m12 and m21 each +-{rep.spread:g} about the model's (seed {rep.seed})")
     if rep.axes_drawn:
         for c, name in zip(cfg.axes, ("tip", "tilt")):
-            print(f"  {name} axis drawn from its [robustness]: {spread_text(c.robustness, plant_only=True)}")
+            print(f"  {name} axis drawn from its [robustness]: {c.robustness.text(plant_only=True)}")
     else:
         print("  the axes kept nominal (no [robustness] of their own)")
     for r in rep.rows:

@@ -178,6 +178,21 @@ class Spread:
             names.append("T")
         return [*names, "delay", "F"]
 
+    def text(self, *, plant_only: bool = False) -> str:
+        """The draws in a line; ``plant_only``: the plant's, without the latency and ``F``."""
+        parts = [f"{k} +-{s.rel * 100:g} % {s.dist}" for k, s in self.tf]
+        parts += [
+            f"{e.matrix}{list(map(list, e.entries))} +-{e.spread.rel * 100:g} % {e.spread.dist}" for e in self.entries
+        ]
+        if self.T is not None:
+            parts.append(f"T in [{self.T.lo:g}, {self.T.hi:g}] s")
+        if plant_only:
+            return ", ".join(parts) or "nominal"
+        parts.append(f"delay in {list(self.delay)}")
+        F = self.F
+        parts.append(f"F gain {F.lo:g}" if F.lo == F.hi else f"F gain in [{F.lo:g}, {F.hi:g}]")
+        return ", ".join(parts)
+
     def draw(self, index: int, stream: int = 0) -> dict[str, float]:
         """Sample ``index``: relative deviations ``e`` of ``K, a, b`` and entries, ``T``, ``delay``, ``F``.
 
