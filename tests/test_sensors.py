@@ -59,7 +59,7 @@ def test_sensors_default_to_state_and_parse_position_and_refuse_anything_else():
     data["loop"]["sensors"] = "position"
     assert parse(data).loop.sensors == "position"
     data["loop"]["sensors"] = "speed"
-    with pytest.raises(ConfigError, match=r"\[loop\] sensors must be one of \['state', 'position'\]"):
+    with pytest.raises(ConfigError, match=r"\[loop\] sensors must be one of \['state', 'position', 'differenced'\]"):
         parse(data)
 
 

@@ -64,6 +64,8 @@ def _unit(kind: str, u_unit, r_unit) -> str:
         return u_unit or "units of u"
     if kind == "x":
         return "units of x"
+    if kind == "1":  # a flag ([loop] sensors = "differenced": whether a sample has been read)
+        return "1, a flag"
     if kind in per:
         return f"{r_unit}{per[kind]}" if r_unit else "units of C1 x" + per[kind].replace("/", " per ")
     raise CodegenError(f"unknown unit kind {kind!r} of a state entry")
@@ -251,8 +253,9 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
             dict(index=i, name=n, macro=_ident(n), unit=x_units[i], x_max=lit(x_max[i]), x_max_hex=x_max[i].hex())
             for i, n in enumerate(axis.state_names[:nx])
         ],
-        # Only with [loop] sensors = "position", so the hash of every other design is unchanged.
-        **({"measured": True} if nx < int(ctrl.nx) else {}),
+        # Only with [loop] sensors = "position" / "differenced", so the hash of every other design is unchanged.
+        **({"measured": True} if nx < int(ctrl.nx) and getattr(ctrl, "sensors", "") != "differenced" else {}),
+        **({"differenced": True} if getattr(ctrl, "sensors", "") == "differenced" else {}),
         "u_unit": u_unit,
         "r_unit": r_unit,
         "state": _state_layout(target, u_unit, r_unit),

@@ -127,7 +127,8 @@ class Target:
         """The step ``(x, r, s[, p]) -> (u, s_next, d_hat, u_raw)``, named ``name``."""
         if parametric and not self.parametric and self.controller.ny != self.controller.nx:
             raise ConfigError(
-                "--params: a DOB-LQR with [loop] sensors = 'position' folds its estimator into its step and has "
+                f"--params: a DOB-LQR with [loop] sensors = {getattr(self.controller, 'sensors', 'position')!r} "
+                "folds its estimator into its step and has "
                 "no parameter layout yet; generate it with its gains baked in, or use sensors = 'state'"
             )
         if parametric and not self.parametric:

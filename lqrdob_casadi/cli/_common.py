@@ -191,8 +191,11 @@ def check_memory(config, *, scenario=None, runs: int = 1) -> None:
         loop = axis_config.loop
         # The DOB-LQR step's state (observer, integrator, delay line): the family every config designs.
         ns = axis_config.axis.nx + 2 + loop.delay
-        if getattr(loop, "sensors", "state") == "position":  # the estimator's prediction of x
+        sensors = getattr(loop, "sensors", "state")
+        if sensors == "position":  # the estimator's prediction of x
             ns += axis_config.axis.nx
+        elif sensors == "differenced":  # y_prev and the flag primed
+            ns += 2
         check_run_length(axis_config.axis, sc, loop.Ts, ns=ns, runs=runs)
 
 

@@ -1,4 +1,4 @@
-"""The paper's DOB-LQR with the position alone measured (``[loop] sensors = "position"``).
+"""The paper's DOB-LQR with the position alone measured (``[loop] sensors = "position" | "differenced"``).
 
 The paper's controller reads the whole state: ``K x`` and the disturbance observer (eq. 18, 25)
 take the mirror's speed as measured. A fast steering mirror usually has a position sensor only,
@@ -48,16 +48,27 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
 from .._digits import controller_digits
 from ..errors import ConfigError
-from .base import CDoc
+from .differenced import DifferencedDobLqr, with_differenced_speed
 from .doblqr import DobLqr, discretize
+from .measured import MeasuredDobLqr
 
-__all__ = ["ESTIMATOR_SPEED", "PositionDobLqr", "estimator_gain", "from_loop", "with_position_estimator"]
+__all__ = [
+    "ESTIMATOR_SPEED",
+    "DifferencedDobLqr",
+    "MeasuredDobLqr",
+    "PositionDobLqr",
+    "estimator_gain",
+    "from_loop",
+    "with_differenced_speed",
+    "with_position_estimator",
+]
 
 # The estimator's poles are the LQR's closed-loop poles this many times faster (in s).
 ESTIMATOR_SPEED = 3
@@ -92,87 +103,34 @@ def estimator_gain(Phi, Gamma, K, L, C, speed: float = ESTIMATOR_SPEED) -> np.nd
 
 
 @dataclass(frozen=True, eq=False)
-class PositionDobLqr(DobLqr):
+class PositionDobLqr(MeasuredDobLqr):
     """The paper's DOB-LQR on a current estimator of the state from the position (see the module).
-
-    Every number of :class:`~.doblqr.DobLqr` (the paper's step's), and:
 
     Attributes
     ----------
     M : (nx, ny) array
         The current estimator's gain (:func:`estimator_gain`).
-    Cm : (ny, nx) array
-        What is measured: ``C1``, the position.
     speed : float
         The estimator's poles are the LQR's this many times faster.
     """
 
     M: np.ndarray
-    Cm: np.ndarray
     speed: float
+    sensors: ClassVar[str] = "position"
 
     @property
-    def ny(self) -> int:
-        """The step reads the position alone."""
-        return int(self.Cm.shape[0])
+    def ne(self) -> int:
+        """``xp``: the estimator's prediction of ``x``."""
+        return self.nx
 
-    @property
-    def nc(self) -> int:
-        """``(xp, e_r, sigma, r_prev)``: the estimator's prediction before the paper's state."""
-        return 2 * self.nx + 2 * self.nu
-
-    def paper(self) -> DobLqr:
-        """The paper's controller with these numbers: the step the estimate feeds."""
-        return DobLqr(**{f.name: getattr(self, f.name) for f in dataclasses.fields(DobLqr)})
-
-    def parameters(self) -> None:
-        """None: the estimator's gain is folded into the step (no parametric form)."""
-        return None
-
-    def bumpless_start(self) -> None:
-        """None: no re-arm from a running plant (the paper's needs the measured ``x``)."""
-        return None
-
-    def step_function(self, *, saturated: bool = True, name: str | None = None, parametric: bool = False):
-        """``step(y, r, s) -> (u, s_next, d_hat, u_raw)``: ``y`` the position (``ny`` entries).
-
-        The input keeps the name ``x`` of every step (the simulator, the C generator and the C
-        API's ``x[NX]`` know the measured input by it); it holds ``y = C1 x``, ``NX = ny = 1``.
-        """
-        if parametric:
-            raise TypeError("PositionDobLqr folds its gains into its step; it has no parametric form")
-        y, r, s = ca.SX.sym("y", self.ny), ca.SX.sym("r", self.nu), ca.SX.sym("s", self.ns)
-        u, s_next, d_hat, u_raw = self._step(y, r, s, sat=saturated)
-        return ca.Function(
-            name or "lqrdob_step",
-            [y, r, s],
-            [u, s_next, d_hat, u_raw],
-            ["x", "r", "s"],
-            ["u", "s_next", "d_hat", "u_raw"],
-        )
-
-    def _step(self, y, r, s, *, sat: bool):
-        nx, nu = self.nx, self.nu
-        paper = self.paper()
-        xp, s_paper = s[:nx], s[nx:]
+    def _estimate(self, y, xp):
         x_hat = xp + ca.mtimes(ca.DM(self.M), y - ca.mtimes(ca.DM(self.Cm), xp))
-        u, s_paper_next, d_hat, u_raw = paper.step_function(saturated=sat)(x_hat, r, s_paper)
-        u_applied = s_paper[paper.nc : paper.nc + nu] if self.delay else u
         PmI, Gam = ca.DM(self.Phi_minus_I), ca.DM(self.Gamma)
-        xp_next = x_hat + (ca.mtimes(PmI, x_hat) + ca.mtimes(Gam, u_applied + d_hat))
-        return u, ca.vertcat(xp_next, s_paper_next), d_hat, u_raw
 
-    def _jacobians(self) -> tuple[np.ndarray, ...]:
-        from .base import _jacobian_outputs
+        def predict(x_hat, u_applied, d_hat):
+            return x_hat + (ca.mtimes(PmI, x_hat) + ca.mtimes(Gam, u_applied + d_hat))
 
-        y, r, s = ca.SX.sym("y", self.ny), ca.SX.sym("r", self.nu), ca.SX.sym("s", self.ns)
-        u, s_next, _, _ = self._step(y, r, s, sat=False)
-        jac = ca.Function("linearized", [y, r, s], _jacobian_outputs(y, r, s, u, s_next))
-        return tuple(np.array(m, dtype=float) for m in jac(np.zeros(self.ny), np.zeros(self.nu), np.zeros(self.ns)))
-
-    def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(xr, sigma)`` of the paper's part of ``s``."""
-        return self.paper().split_state(np.asarray(s, dtype=float)[..., self.nx :])
+        return x_hat, predict
 
     def with_gains(self, *, K1=None, K2=None, K=None, L=None) -> PositionDobLqr:
         """:meth:`DobLqr.with_gains`, the estimator re-placed for the new ``K`` (its poles follow the LQR's)."""
@@ -180,19 +138,13 @@ class PositionDobLqr(DobLqr):
         assert isinstance(c, PositionDobLqr)
         return dataclasses.replace(c, M=_gain(c))
 
-    def _c_doc(self) -> CDoc:
-        doc = self.paper()._c_doc()
+    def _c_estimator(self):
         xp = ("X_P", self.nx, "the estimator's prediction of x for this sample", "x", "xp")
         u_in = "u_prev" if self.delay else "u"
-        law = (
-            "x_hat   = xp + M (y - C1 xp)                 (the state estimated from the position y)",
-            *(line.replace(" x ", " x_hat ").replace(" x)", " x_hat)").replace("(x ", "(x_hat ") for line in doc.law),
-            f"xp'     = x_hat + (Phi - I) x_hat + Gamma ({u_in} + d_hat)   (the estimator's prediction)",
-        )
+        before = ("x_hat   = xp + M (y - C1 xp)                 (the state estimated from the position y)",)
+        after = (f"xp'     = x_hat + (Phi - I) x_hat + Gamma ({u_in} + d_hat)   (the estimator's prediction)",)
         note = f"the current estimator's gain (its poles: the LQR's to the power {self.speed:g})"
-        # NX is the step's input here (the position): the paper's blocks of nx say their size.
-        state = tuple((b[0], b[1], b[2].replace("NX-1", str(self.nx - 1)), *b[3:]) for b in doc.state)
-        return CDoc((xp, *state), law, (*doc.constants, ("M", self.nx, self.ny, note)), (*doc.notes,))
+        return (xp,), before, after, (("M", self.nx, self.ny, note),)
 
 
 def _gain(c: PositionDobLqr) -> np.ndarray:
@@ -219,16 +171,8 @@ def with_position_estimator(ctrl: DobLqr, C1: np.ndarray, *, speed: float = ESTI
             "order the states with the position first, or use sensors = 'state'"
         )
     fields = {f.name: getattr(ctrl, f.name) for f in dataclasses.fields(DobLqr)}
-    out = PositionDobLqr(**fields, M=np.zeros((ctrl.nx, 1)), Cm=C1, speed=float(speed))
+    out = PositionDobLqr(**fields, Cm=C1, M=np.zeros((ctrl.nx, 1)), speed=float(speed))
     return dataclasses.replace(out, M=_gain(out))
-
-
-def loop_states(ctrl: PositionDobLqr) -> np.ndarray:
-    """Indices of :func:`~.doblqr.closed_loop_matrix`'s ``z = (x, s)`` that are the feedback's: not ``e_r, r_prev``."""
-    nx, nu = ctrl.nx, ctrl.nu
-    sigma = [*range(3 * nx, 3 * nx + nu)]
-    u_prev = [*range(3 * nx + 2 * nu, 3 * nx + 3 * nu)] if ctrl.delay else []
-    return np.array([*range(2 * nx), *sigma, *u_prev])
 
 
 def from_loop(axis, ref, K1, K2, K, L, loop) -> DobLqr:
@@ -236,12 +180,14 @@ def from_loop(axis, ref, K1, K2, K, L, loop) -> DobLqr:
 
     The one constructor from a config: ``Ts``, ``u_max``, ``delay`` and ``sensors`` all travel, so no
     caller can drop the sensors; "position" gives the :class:`PositionDobLqr` of
-    :func:`~.doblqr.discretize`'s numbers.
+    :func:`~.doblqr.discretize`'s numbers, "differenced" the :class:`DifferencedDobLqr`.
     """
     ctrl = discretize(axis, ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay)
     sensors = getattr(loop, "sensors", "state")
     if sensors == "state":
         return ctrl
-    if sensors != "position":
-        raise ConfigError(f"[loop] sensors must be one of ['state', 'position']; got {sensors!r}")
-    return with_position_estimator(ctrl, np.asarray(axis.C1, float))
+    if sensors == "position":
+        return with_position_estimator(ctrl, np.asarray(axis.C1, float))
+    if sensors == "differenced":
+        return with_differenced_speed(ctrl, axis)
+    raise ConfigError(f"[loop] sensors must be one of ['state', 'position', 'differenced']; got {sensors!r}")

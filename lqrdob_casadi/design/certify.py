@@ -148,7 +148,7 @@ class SampledLoopCertificate:
     Ts: float
     spectral_radius: dict[Any, float]  # by the uncertainty's value: F, or a tip-tilt vertex
     loop_spectral_radius: dict[Any, float] = field(default_factory=dict)
-    # With [loop] sensors = "position": P > 0 and M' P M - P < 0 at each vertex, checked in numpy.
+    # With [loop] sensors = "position" or "differenced": P > 0 and M' P M - P < 0 at each vertex, in numpy.
     lyapunov: tuple[Check, ...] = ()
 
     @property
@@ -186,12 +186,12 @@ def loop_states(ctrl: DobLqr) -> np.ndarray:
     ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
     triangular), so the loop's own modes are the eigenvalues of the rest.
     """
-    if ctrl.ny != ctrl.nx:  # z = (x, xp, e_r, sigma, r_prev[, u_prev]): controllers/position.py
-        from ..controllers.position import PositionDobLqr
-        from ..controllers.position import loop_states as position_states
+    if ctrl.ny != ctrl.nx:  # z = (x, e, e_r, sigma, r_prev[, u_prev]): controllers/measured.py
+        from ..controllers.measured import MeasuredDobLqr
+        from ..controllers.measured import loop_states as measured_states
 
-        assert isinstance(ctrl, PositionDobLqr)
-        return position_states(ctrl)
+        assert isinstance(ctrl, MeasuredDobLqr)
+        return measured_states(ctrl)
     nx, nu = ctrl.nx, ctrl.nu
     idx = [*range(nx), *range(2 * nx, 2 * nx + nu)] + ([*range(2 * nx + 2 * nu, 2 * nx + 3 * nu)] if ctrl.delay else [])
     return np.array(idx)

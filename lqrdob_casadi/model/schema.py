@@ -64,7 +64,8 @@ SCHEMA: tuple[Key, ...] = (
         "string",
         "-",
         '"state"',
-        "state: every state measured; position: C1 x alone, the DOB-LQR estimates x from it (docs/design.md)",
+        "state: every state measured; position: C1 x alone, the DOB-LQR estimates x from it; differenced: "
+        "C1 x alone, the speed its backward difference (docs/design.md)",
     ),
     Key(
         "loop",

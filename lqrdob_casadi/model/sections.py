@@ -17,7 +17,7 @@ from .scenario.spread import Spread
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig"]
 
 
-SENSORS = ("state", "position")  # [loop] sensors
+SENSORS = ("state", "position", "differenced")  # [loop] sensors
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,9 @@ class LoopConfig:
     # The range of the position |C1 x| (the mirror's stops) the generated C's bounds are computed from
     # (ccode/plausible.py); None: X_MAX_FACTOR times the reference model's range.
     position_max: float | None = None
-    # What the controller reads: "state" (every state, the paper's assumption) or "position" (C1 x
-    # alone; the DOB-LQR runs a current estimator on it, lqrdob_casadi/controllers/position.py).
+    # What the controller reads: "state" (every state, the paper's assumption), "position" (C1 x
+    # alone; the DOB-LQR runs a current estimator on it, lqrdob_casadi/controllers/position.py) or
+    # "differenced" (C1 x alone, the speed its backward difference, controllers/differenced.py).
     sensors: str = "state"
 
 

@@ -65,7 +65,13 @@ extern "C" {
 
 typedef {{ real }} {{ p }}_real;
 
-{% if measured is defined %}
+{% if differenced is defined %}
+/* [loop] sensors = "differenced": the step reads the position alone, x[0] = C1 x (the measured
+ * position, x[{{ P }}_X_*] below), and differences it for the speed, (y - y_prev) / Ts: no model,
+ * half a sample of lag in the speed term (y_prev in s[{{ P }}_S_Y_PREV]; the first difference
+ * after {{ p }}_init or {{ p }}_rearm is 0, s[{{ P }}_S_PRIMED]). */
+#define {{ P }}_NX {{ nx }} /* measured states fed to the step: the position alone, x[{{ P }}_X_*] */
+{% elif measured is defined %}
 /* [loop] sensors = "position": the step reads the position alone, x[0] = C1 x (the measured
  * position, x[{{ P }}_X_*] below); it estimates the rest of the state itself (a current estimator,
  * its prediction in s[{{ P }}_S_X_P]). */
