@@ -23,10 +23,9 @@ from . import axis as axis_mod
 from .axis import Axis, ReferenceModel
 from .presets import ONE_AXIS_PRESETS, PRESETS, TIP_TILT_PRESETS
 from .scenario import parse_scenario
-from .scenario.noise import is_position_speed
 from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
-from .sections import SENSORS, Config, LoopConfig, LqrConfig, ObserverConfig
+from .sections import SENSORS, Config, LoopConfig, LqrConfig, ObserverConfig, check_sensors
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA", "load", "load_preset", "parse"]
 __all__ += ["preset_text", "PRESETS", "ONE_AXIS_PRESETS", "TIP_TILT_PRESETS", "DEFAULT_PRESET", "SENSORS"]
@@ -212,35 +211,6 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
     return LoopConfig(Ts, u_max, int(delay), x_max, position_max, sensors)
 
 
-def _check_differenced(loop: LoopConfig, ax: Axis, scenario) -> None:
-    """``[loop] sensors = "differenced"``: an axis with a speed to difference, and a scenario that agrees.
-
-    The step differences the position, so the speed it sees carries the position's noise
-    differenced, whatever the scenario says of a speed sensor; a scenario whose speed has a sensor
-    of its own (``noise.speed = "independent"`` declared, or guessed from noise whose speed std is
-    not the difference's) describes another loop, and every noise figure drawn from it (the jitter
-    prediction, the limit, the tuning rules) would disagree with the step. Refused, naming both keys.
-    """
-    if loop.sensors != "differenced":
-        return
-    if not is_position_speed(ax.A1, ax.B1, ax.C1):
-        raise ConfigError(
-            f"[loop] sensors = 'differenced' feeds the step the position and its backward difference as the "
-            f"speed, so it needs a position/speed axis (C1 = [1, 0], x1' = x2); this axis has {ax.nx} states "
-            "(a lag state cannot be differenced from the position): use 'position', which estimates them"
-        )
-    if scenario is None:
-        return
-    noise = scenario.sensor_noise(loop.Ts, ax.A1, ax.B1, ax.C1)
-    if not noise.differenced and (noise.declared or any(s > 0 for s in noise.std)):
-        how = "says" if noise.declared else "is guessed from noise.std (the speed's std is not sqrt(2) std_pos / Ts):"
-        raise ConfigError(
-            f"[loop] sensors = 'differenced' differences the position into the speed, but [scenario] noise.speed "
-            f"{how} 'independent', a speed sensor of its own: set noise.speed = 'differenced' (the speed's std is "
-            "then sqrt(2) std_pos / Ts), or use [loop] sensors = 'state' for a measured speed"
-        )
-
-
 def _lqr(sec: dict, nx: int) -> LqrConfig:
     method = LqrKind(_choice(sec, "lqr", "method", LQR_METHODS, "sampled"))
     Q = _matrix(sec, "lqr", "Q", (nx, nx))
@@ -363,7 +333,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
     if "scenario" in data and not isinstance(data["scenario"], dict):
         raise ConfigError(f"[scenario] must be a table; got {type(data['scenario']).__name__}")
     scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.delay, axis=ax, Ts=loop.Ts)
-    _check_differenced(loop, ax, scenario)
+    check_sensors(loop, ax, scenario)
     cname = v.safe_name("name", data["name"]) if "name" in data else _default_name(name)
     model = data["axis"]["model"]
     spread = parse_robustness(

@@ -9,12 +9,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..modes import LqrKind, ObserverMethod
 from .axis import Axis, ReferenceModel
 from .scenario import Scenario
+from .scenario.noise import is_position_speed
 from .scenario.spread import Spread
 
-__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig"]
+__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "check_sensors"]
 
 
 SENSORS = ("state", "position", "differenced")  # [loop] sensors
@@ -81,3 +83,32 @@ class Config:
     solver: str | None = None
     scenario: Scenario | None = None
     robustness: Spread | None = None
+
+
+def check_sensors(loop: LoopConfig, ax: Axis, scenario: Scenario | None) -> None:
+    """``[loop] sensors = "differenced"``: an axis with a speed to difference, and a scenario that agrees.
+
+    The step differences the position, so the speed it sees carries the position's noise
+    differenced, whatever the scenario says of a speed sensor; a scenario whose speed has a sensor
+    of its own (``noise.speed = "independent"`` declared, or guessed from noise whose speed std is
+    not the difference's) describes another loop, and every noise figure drawn from it (the jitter
+    prediction, the limit, the tuning rules) would disagree with the step. Refused, naming both keys.
+    """
+    if loop.sensors != "differenced":
+        return
+    if not is_position_speed(ax.A1, ax.B1, ax.C1):
+        raise ConfigError(
+            f"[loop] sensors = 'differenced' feeds the step the position and its backward difference as the "
+            f"speed, so it needs a position/speed axis (C1 = [1, 0], x1' = x2); this axis has {ax.nx} states "
+            "(a lag state cannot be differenced from the position): use 'position', which estimates them"
+        )
+    if scenario is None:
+        return
+    noise = scenario.sensor_noise(loop.Ts, ax.A1, ax.B1, ax.C1)
+    if not noise.differenced and (noise.declared or any(s > 0 for s in noise.std)):
+        how = "says" if noise.declared else "is guessed from noise.std (the speed's std is not sqrt(2) std_pos / Ts):"
+        raise ConfigError(
+            f"[loop] sensors = 'differenced' differences the position into the speed, but [scenario] noise.speed "
+            f"{how} 'independent', a speed sensor of its own: set noise.speed = 'differenced' (the speed's std is "
+            "then sqrt(2) std_pos / Ts), or use [loop] sensors = 'state' for a measured speed"
+        )
