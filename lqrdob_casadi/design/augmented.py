@@ -47,7 +47,7 @@ from ..modes import SpeedSensor
 
 __all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", "regulator_gain", "speed_sensor"]
 
-SPREAD_POINTS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # a drifting line's resonators, in fractions of its spread
+SPREAD_RESONATORS = 5  # a drifting line's resonators, evenly across its spread (ends included)
 LINE_SETTLING = 0.5  # s: each line's resonator decays with this time constant, zeta = 1 / (w tau)
 NOISE_FLOOR = 1e-6  # a noiseless channel gets this fraction of the noisiest one's variance (as LQG)
 
@@ -107,7 +107,12 @@ class AugmentedModel:
     sensor : str
         ``"differenced"`` or ``"independent"`` (each axis's, comma-separated, if the axes differ).
     settling : float
-        Each line resonator's decay time constant, s.
+        Each line resonator's decay time constant, s (unless ``damping``).
+    damping : float or None
+        Every line resonator's damping ratio ``zeta``, if given in place of ``settling``: its
+        half-power width ``2 zeta f`` in proportion to its frequency (the lines' drift, a fraction).
+    line_settlings : tuple of float
+        Each modelled line's decay time at its nominal frequency, s, in the scenario's order.
     """
 
     Phi: np.ndarray
@@ -120,6 +125,8 @@ class AugmentedModel:
     Cd: np.ndarray
     sensor: str
     settling: float = LINE_SETTLING
+    damping: float | None = None
+    line_settlings: tuple[float, ...] = ()
 
     @property
     def nx(self) -> int:
@@ -154,6 +161,8 @@ def augmented_model(
     *,
     settling: float = LINE_SETTLING,
     spread: float = 0.0,
+    damping: float | None = None,
+    points: int = SPREAD_RESONATORS,
     sensor: str | None = None,
 ) -> AugmentedModel:
     """The :class:`AugmentedModel` of ``axis`` under ``scenario``'s spectra and sensor noise at ``Ts``.
@@ -163,13 +172,16 @@ def augmented_model(
     entering with ``u_j`` through column ``j`` of ``B``), each axis's sensors as measured, and a row
     of ``Cp`` and ``Cd`` per axis. ``sensor`` (``"differenced"`` or ``"independent"``) overrides
     what :func:`speed_sensor` reads from the noise (on every axis); ``settling`` is each line
-    resonator's decay time constant, s; ``spread`` (a fraction) models each line as five resonators
-    across ``(1 +- spread) f``, its variance shared among them: a line that may drift within that band.
+    resonator's decay time constant, s, or ``damping`` every resonator's damping ratio (its width
+    ``2 zeta f`` Hz in proportion to its frequency, as a fractional drift moves it); ``spread`` (a
+    fraction) models each line as ``points`` resonators (default five) evenly across ``(1 +- spread) f``,
+    its variance shared among them: a line that may drift within that band.
     """
     check_spectral(scenario)
     nx, nu = axis.nx, axis.nu
     Bu0 = axis.B1
     blocks = []  # (A, B, C, input direction of the plant, input)
+    settlings: list[float] = []  # each modelled line's decay time at its nominal frequency
     for j, (Bin, nw) in enumerate(_inputs(axis, scenario)):
         for which in ("d", "w"):
             for spec, weights in spectral_sources(scenario, nw, which):
@@ -177,11 +189,14 @@ def augmented_model(
                 for f0, rms0 in spec.lines:
                     if rms0 <= 0:
                         continue
-                    places = SPREAD_POINTS if spread else (0.0,)
+                    places = tuple(np.linspace(-1.0, 1.0, points)) if spread else (0.0,)
+                    w0 = 2 * math.pi * f0
+                    settlings.append(settling if damping is None else 1.0 / (damping * w0))
                     for f in (f0 * (1 + spread * p) for p in places):
                         # zeta = 1 / (w tau): the resonator's free response decays as exp(-t / tau)
                         rms = rms0 / math.sqrt(len(places))
-                        blocks.append((*_line_filter(f, rms, 1.0 / (2 * math.pi * f * settling)), direction, j))
+                        zeta = 1.0 / (2 * math.pi * f * settling) if damping is None else damping
+                        blocks.append((*_line_filter(f, rms, zeta), direction, j))
                 if spec.floor > 0:
                     blocks.append((*_floor_filter(spec), direction, j))
     nf = sum(b[0].shape[0] for b in blocks)
@@ -232,7 +247,7 @@ def augmented_model(
     Cm = np.hstack([select, np.zeros((select.shape[0], nf))])
     Cp = np.hstack([axis.C1, np.zeros((axis.C1.shape[0], nf))])
     sensor_name = sensors[0] if len(set(sensors)) == 1 else ", ".join(sensors)
-    return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor_name, float(settling))
+    return AugmentedModel(Phi, Gamma, W, Cm, V, select, Cp, Cd, sensor_name, float(settling), damping, tuple(settlings))
 
 
 def _divide(Rt: np.ndarray, X: np.ndarray) -> np.ndarray:
