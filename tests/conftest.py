@@ -160,3 +160,7 @@ def run_cli(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
     if not exe.is_file():
         pytest.fail(f"the lqrdob script is not installed next to {sys.executable}: run pip install -e .")
     return subprocess.run([str(exe), *argv], capture_output=True, text=True, check=False, timeout=timeout)
+
+
+slow = pytest.mark.skipif(os.environ.get("LQRDOB_SLOW") != "1", reason="slow (minutes): set LQRDOB_SLOW=1 to run")
+"""Marker for an end-to-end check that takes minutes (a search of 9-resonator designs): run with LQRDOB_SLOW=1."""

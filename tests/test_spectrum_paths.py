@@ -28,7 +28,7 @@ from lqrdob_casadi.tuning.limit import jitter_limit
 from lqrdob_casadi.tuning.select import choose
 from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
 
-from conftest import run_cli
+from conftest import run_cli, slow
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-spectrum.toml"
 
@@ -133,6 +133,7 @@ def test_line_settling_reaches_every_path_through_the_one_constructor(tmp_path):
     assert out["spectrum"]["line_settling"] == 0.2
 
 
+@slow  # several 9-resonator co-designs: minutes on two cores
 def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drift():
     # With the lines drifting +-5 % the search must give up the narrow models that win at the
     # nominal lines: judged by the prediction over 61 drifts (not the search's own grid of 41, nor
@@ -153,7 +154,9 @@ def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drif
     mine = worst(found.controller)
     for tau in (0.5, 1e5):
         assert mine < worst(design_spectrum_dob(cfg, sc, line_settling=tau).controller), tau
-    assert found.model.settling in costs and costs[found.model.settling] == min(costs.values())
+    # With a drift the knob is kappa, each resonator's width in units of its line's drift.
+    kappa = min(costs, key=costs.__getitem__)
+    assert found.model.damping == pytest.approx(kappa * 0.05 / 2)
 
 
 def test_the_line_width_search_simulates_the_scenario_it_is_given(monkeypatch):

@@ -237,7 +237,7 @@ def compare_jitter(
         entries.append((spec.controller.name, SPECTRUM, spec.controller, None))
         # Its line width searched by the protocol (and the drift): the structure at the limit.
         searched, _ = search_line_settling(config, scenario, targets, settle=settle, drift=scenario.line_drift)
-        label = f"DOB-LQR (spectrum, line_settling {searched.model.settling:g} s)"
+        label = f"DOB-LQR (spectrum, line_settling {_settling_text(searched.model)} s)"
         entries.append((label, SPECTRUM, dataclasses.replace(searched.controller, name=label), None))
     except (ScenarioError, np.linalg.LinAlgError) as e:  # a scenario it does not model (no noise): the rest stands
         spectrum_note = str(e)
@@ -298,6 +298,13 @@ def compare_jitter(
         spectrum_note,
         spec,
     )
+
+
+def _settling_text(model) -> str:
+    """The searched line width: one ``line_settling``, or with a drift each line's (``8.8/0.91/0.51``)."""
+    if model.damping is None:
+        return f"{model.settling:g}"
+    return "/".join(f"{t:.2g}" for t in model.line_settlings)
 
 
 def _full_grid(Ts: float) -> np.ndarray:

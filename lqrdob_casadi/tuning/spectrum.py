@@ -20,7 +20,10 @@ it), and is searched down a decade grid by the protocol itself: each candidate c
 then simulated on an independent realization of the scenario (the record after its settle time,
 from rest, so a line model that has not converged is charged for it); a drift, when the scenario has
 one, is charged by the worst predicted residual over the drifted lines, and each line is then
-modelled across its drift (five resonators sharing its variance, ``line_spread``). (Undamped resonators with
+modelled across its drift (:data:`DRIFT_RESONATORS` resonators sharing its variance, ``line_spread``),
+the knob then ``kappa``, each resonator's width in units of its line's drift ``delta f``: a fractional
+drift moves a high line further in Hz than a low one, so one ``line_settling`` for all is the wrong width.
+(Undamped resonators with
 their drive a knob of its own were tried too: at the nominal lines they leave the same residual as
 this family at the same drive time, and more under a drift; ``docs/jitter.md``.)
 """
@@ -39,6 +42,7 @@ from ..controllers.spectrum import SpectrumDobLqr
 from ..design.augmented import AugmentedModel, augmented_model, regulator_gain
 from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from ..errors import ScenarioError
+from ..limits.limit import DRIFT_CHECK
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
@@ -47,10 +51,21 @@ from .limit import search_weights
 from .protocol import jitter_scenario, simulate_record
 from .rule import Targets, Tuned, evaluate
 
-__all__ = ["SETTLINGS", "SpectrumDesign", "SpectrumSummary", "design_spectrum_dob", "search_line_settling"]
+__all__ = [
+    "DRIFT_RESONATORS",
+    "DRIFT_WIDTHS",
+    "SETTLINGS",
+    "SpectrumDesign",
+    "SpectrumSummary",
+    "design_spectrum_dob",
+    "search_line_settling",
+]
 
 SETTLINGS = (1e6, 1e5, 1e4, 1e3, 1e2, 10.0, 1.0, 0.3, 0.1, 0.03)  # s: the line widths tried, narrowest first
-DRIFT_CHECK = 41  # drifts across +-line_drift on which a width's worst residual is predicted
+# With a drift: each resonator's half-power width in units of its line's drift delta f, narrowest first
+# (the resonators are delta f / 4 apart), and how many model each line across its +-delta.
+DRIFT_WIDTHS = (0.08, 0.12, 0.17, 0.24, 0.34, 0.48, 0.7, 1.0)
+DRIFT_RESONATORS = 9
 SEARCH_SEED = 7919  # the realization the width is chosen on: not the one its row is measured on
 
 
@@ -140,6 +155,8 @@ def design_spectrum_dob(
     *,
     line_settling: float | None = None,
     line_spread: float = 0.0,
+    line_damping: float | None = None,
+    line_points: int = 5,
     sensor: str | None = None,
 ) -> SpectrumDesign:
     """Co-design the spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
@@ -173,7 +190,14 @@ def design_spectrum_dob(
     if not (line_settling > 0 and np.isfinite(line_settling)):
         raise ScenarioError(f"line_settling must be a positive number of seconds; got {line_settling!r}")
     model = augmented_model(
-        config.axis, scenario, config.loop.Ts, settling=line_settling, spread=line_spread, sensor=sensor
+        config.axis,
+        scenario,
+        config.loop.Ts,
+        settling=line_settling,
+        spread=line_spread,
+        damping=line_damping,
+        points=line_points,
+        sensor=sensor,
     )
 
     def make(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> SpectrumDobLqr:
@@ -197,38 +221,51 @@ def search_line_settling(
     settle: float,
     drift: float = 0.0,
 ) -> tuple[SpectrumDesign, dict[float, float]]:
-    """The spectrum DOB-LQR whose ``line_settling`` leaves the least protocol residual (see the module).
+    """The spectrum DOB-LQR whose line width leaves the least protocol residual (see the module).
 
-    Down :data:`SETTLINGS` (narrowest first), each co-designed by :func:`design_spectrum_dob`,
-    simulated on an independent realization of ``scenario`` (seeds from :data:`SEARCH_SEED`) and
-    judged by its record after ``settle`` s; with ``drift`` each line is modelled across its drift
-    (``line_spread``) and the cost is the larger of that and the worst predicted residual with the
-    lines moved anywhere in ``+-drift`` (:data:`DRIFT_CHECK` points). The walk stops
-    at the first width that does no better than the best before it. Returns the best design and the
-    cost of each width tried (rad rms, ``inf`` where no weight pair met the targets).
+    Without ``drift``: down :data:`SETTLINGS` (``line_settling``, narrowest first), each co-designed
+    by :func:`design_spectrum_dob`, simulated on an independent realization of ``scenario`` (seeds
+    from :data:`SEARCH_SEED`) and judged by its record after ``settle`` s. With ``drift``: each line
+    is modelled across its drift by :data:`DRIFT_RESONATORS` resonators, each of half-power width
+    ``kappa drift f`` (damping ``kappa drift / 2``: the same fraction of every line's drift band),
+    ``kappa`` walked up :data:`DRIFT_WIDTHS`, and the cost is the larger of the record's and the worst
+    predicted residual with the lines moved anywhere in ``+-drift`` (the drift limit's own
+    :data:`~lqrdob_casadi.limits.limit.DRIFT_CHECK` points). The walk stops at the first width that
+    does no better than the best before it. Returns the best design and the cost of each width tried
+    (rad rms, ``inf`` where no weight pair met the targets), keyed by ``line_settling`` or ``kappa``.
     """
     targets = Targets() if targets is None else targets
     # The scenario as given (its duration, its spectra), on a realization of its own.
     trial = jitter_scenario(dataclasses.replace(config, scenario=scenario), seed=SEARCH_SEED)
     moved = [drifted(scenario, f * drift) for f in np.linspace(-1.0, 1.0, DRIFT_CHECK)] if drift else []
     costs: dict[float, float] = {}
-    best: SpectrumDesign | None = None
-    for tau in SETTLINGS:
+    best: tuple[float, SpectrumDesign] | None = None
+    for knob in DRIFT_WIDTHS if drift else SETTLINGS:
         try:
-            d = design_spectrum_dob(config, scenario, targets, line_settling=tau, line_spread=drift)
+            if drift:
+                d = design_spectrum_dob(
+                    config,
+                    scenario,
+                    targets,
+                    line_spread=drift,
+                    line_damping=knob * drift / 2,
+                    line_points=DRIFT_RESONATORS,
+                )
+            else:
+                d = design_spectrum_dob(config, scenario, targets, line_settling=knob)
         except ScenarioError:
-            costs[tau] = math.inf
+            costs[knob] = math.inf
             continue
         _, z, _ = simulate_record(config, d.controller, trial, settle)
         cost = float(np.sqrt(np.mean(z**2)))
         if moved:
             loop = shared_input_loop(config.axis, d.controller)
             cost = max(cost, *(predict_jitter(loop, sc).residual_rms for sc in moved))
-        costs[tau] = cost
-        if best is None or cost < costs[best.model.settling]:
-            best = d
+        costs[knob] = cost
+        if best is None or cost < costs[best[0]]:
+            best = knob, d
         else:
             break  # past the best: a wider model only loses more of the lines
     if best is None:
         raise ScenarioError("no spectrum DOB-LQR meets the targets for this config at any line width")
-    return best, costs
+    return best[1], costs
