@@ -148,3 +148,50 @@ def test_round_off_zeros_become_one_exact_zero_and_true_small_entries_stay():
     assert ZERO_BELOW < 8.8e6 * eps / 1000
     # A non-finite entry is kept and measures no scale: the caller refuses it where it must.
     assert controller_digits([math.inf, 1e-20]).tolist() == [math.inf, 1e-20]
+
+
+def _c_under_two_kernels(tmp_path, *argv: str) -> tuple[dict[str, bytes], dict[str, bytes]]:
+    """The files ``lqrdob codegen ARGV`` writes under each of :func:`_two_kernels`, each in its own process."""
+    runs = []
+    for i, env in enumerate(_two_kernels()):
+        out = tmp_path / f"gen{i}"
+        p = _run(env, "codegen", *argv, "-o", str(out), "--no-vectors", "--json")
+        assert p.returncode == 0, p.stderr
+        runs.append({f.name: f.read_bytes() for f in sorted(out.iterdir())})
+    return runs[0], runs[1]
+
+
+def _first_differences(a: dict[str, bytes], b: dict[str, bytes]) -> dict[str, tuple[str, str] | None]:
+    differ = {}
+    for f in a:
+        if b.get(f) != a[f]:
+            lines = zip(a[f].decode().splitlines(), b.get(f, b"").decode().splitlines())
+            differ[f] = next(((x, y) for x, y in lines if x != y and "sha256" not in x.lower()), None)
+    return differ
+
+
+# The competitors of the jitter comparison. Under Prescott their C differed in the 16th digit of
+# Kp (PID and resonant PID: its unit-gain solve), of the ESO's ZOH (ADRC) and of the augmented ZOH,
+# and in the 8th of the Kalman gain (LQG: the Schur solution of its Riccati equation). The knob is
+# the tuning rule's own (not fixed with --knob): the rule chose the same knob under both kernels.
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
+@pytest.mark.parametrize("family", ["pid", "pid-resonant", "adrc", "lqg"])
+def test_every_competitors_c_is_the_same_under_two_kernels(family, tmp_path):
+    a, b = _c_under_two_kernels(tmp_path, "--preset=paper-jitter", "--controller", family)
+    assert b.keys() == a.keys() and any(f.endswith(".c") for f in a)
+    differ = _first_differences(a, b)
+    assert not differ, f"{family}: generated files differ between {_two_kernels()}: {differ}"
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
+@pytest.mark.xfail(
+    strict=True,
+    reason="the spectrum step's filter gain M follows the kernel in its 8th digit (its Riccati equation, "
+    "resonators a hair inside the unit circle, is too ill-conditioned for Newton refinement: the Lyapunov "
+    "solves warn rcond 1e-19) and the bumpless start's KKT solve (ccode/spectrum.py) in its 4th",
+)
+def test_the_spectrum_steps_c_is_the_same_under_two_kernels(tmp_path):
+    a, b = _c_under_two_kernels(tmp_path, str(REPO / "docs" / "examples" / "jitter-spectrum.toml"))
+    assert b.keys() == a.keys()
+    differ = _first_differences(a, b)
+    assert not differ, f"generated files differ between {_two_kernels()}: {differ}"

@@ -28,6 +28,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
+from .._digits import significant
 from ..errors import ModelError
 from ..model.axis import Axis
 from ..model.sampling import zoh
@@ -136,5 +137,9 @@ class Adrc(Controller):
             )
         wo = observer_ratio * wc
         Ae, Be = eso_matrices(wo, b0)
-        Phi_o, Gamma_o = zoh(Ae, Be, Ts)
+        # The ZOH's last bits follow the BLAS kernel (Phi_o and Gamma_o moved in their 16th digit under
+        # Prescott, and the generated C with them): rounded to the controller's digits where they are
+        # made. Significant digits alone, not controller_digits: the ESO's entries span 14 decades
+        # (1e-8 to 6e5 on paper-jitter), none zero, so a share of the largest would zero true entries.
+        Phi_o, Gamma_o = (significant(M) for M in zoh(Ae, Be, Ts))
         return cls("ADRC", Ts, u_max, delay, axis.nx, wc, "wc (rad/s)", wc, wo, b0, Phi_o, Gamma_o, C1)

@@ -7,9 +7,9 @@ The ZOH axis with the input disturbance as a random walk (constant over each sam
 
 ``V = diag(noise std^2)`` from the scenario's sensor noise and ``q`` (V^2 per sample) the knob: the
 disturbance intensity, i.e. how fast the filter lets ``d_hat`` move. ``P`` solves the filter's
-Riccati equation (``scipy.linalg.solve_discrete_are`` on the dual pair), ``M = P Ca' (Ca P Ca' + V)^-1``
-is the *current* (filtered) estimator's gain (Franklin, Powell and Workman, "Digital Control of
-Dynamic Systems", 3rd ed., sec. 8.2)::
+Riccati equation (``scipy.linalg.solve_discrete_are`` on the dual pair, refined by Newton),
+``M = P Ca' (Ca P Ca' + V)^-1`` is the *current* (filtered) estimator's gain (Franklin, Powell and
+Workman, "Digital Control of Dynamic Systems", 3rd ed., sec. 8.2)::
 
     xf    = xp + M (y - Ca xp)                 measurement update with the sample just read
     u     = sat(K (xf_x - r e1) - xf_d)          the LQR gain K, and the disturbance cancelled
@@ -29,12 +29,14 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from .._digits import controller_digits, significant
+from ..design._linalg import sym
 from ..errors import ConfigError
 from ..model.axis import Axis
-from ..model.sampling import zoh
 from ..model.scenario.noise import SensorNoise
 from ..modes import Family
 from .base import CDoc, Controller, saturate
+from .doblqr import _expm_minus_identity
 
 __all__ = ["Lqg", "augmented_model", "kalman_gain"]
 
@@ -46,7 +48,10 @@ NOISE_FLOOR = 1e-6
 def augmented_model(axis: Axis, Ts: float):
     """``(Aa, Ba, Ca, G)`` of the ZOH axis with the input disturbance appended as a random walk."""
     nx = axis.nx
-    Phi, Gam = zoh(axis.A1, axis.B1, Ts)
+    # The DOB-LQR's sampled plant, to its digits (controllers/doblqr.py): Phi - I and Gamma rounded
+    # where they are made, so the ZOH's last bits (which follow the BLAS kernel) do not reach the C.
+    PmI, Gam = (controller_digits(M) for M in _expm_minus_identity(axis.A1, axis.B1, Ts))
+    Phi = np.eye(nx) + PmI
     Aa = np.block([[Phi, Gam], [np.zeros((1, nx)), np.ones((1, 1))]])
     Ba = np.vstack([Gam, [[0.0]]])
     Ca = np.hstack([np.eye(nx), np.zeros((nx, 1))])
@@ -54,10 +59,30 @@ def augmented_model(axis: Axis, Ts: float):
     return Aa, Ba, Ca, G
 
 
+# Newton steps on the filter's Riccati equation after its Schur solution (Hewer's iteration on the
+# dual, as :func:`lqrdob_casadi.design.lqr.riccati_gain` refines the LQR's): quadratic convergence,
+# so two reach rounding. The Schur solution alone was good to 4e-8 on paper-jitter (a random walk:
+# a pole on the unit circle) and followed the BLAS kernel, and the generated C with it; refined, the
+# gains of OPENBLAS_CORETYPE=Prescott and the default kernel agree to 1e-15.
+NEWTON_STEPS = 2
+
+
 def kalman_gain(Aa, Ca, G, q: float, V: np.ndarray):
-    """``(M, P)``: the current estimator's gain and the a-priori error covariance (steady state)."""
+    """``(M, P)``: the current estimator's gain and the a-priori error covariance (steady state).
+
+    ``P`` from ``solve_discrete_are`` on the dual pair, then :data:`NEWTON_STEPS` of Hewer's
+    iteration: the covariance of the predictor gain ``Lp = Aa P Ca' (Ca P Ca' + V)^-1`` by a
+    Lyapunov equation, then the gain optimal against it.
+    """
     W = q * (G @ G.T)
     P = sla.solve_discrete_are(Aa.T, Ca.T, W, V)
+    for _ in range(NEWTON_STEPS):
+        S = Ca @ P @ Ca.T + V
+        Lp = np.linalg.solve(S.T, (Aa @ P @ Ca.T).T).T
+        Acl = Aa - Lp @ Ca
+        if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
+            break
+        P = sym(sla.solve_discrete_lyapunov(Acl, W + Lp @ V @ Lp.T))
     M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
     return M, P
 
@@ -163,5 +188,8 @@ class Lqg(Controller):
             select, var = model.measured(NOISE_FLOOR)
         Aa, Ba, Ca, G = augmented_model(axis, Ts)
         M, _ = kalman_gain(Aa, select @ Ca, G, q, np.diag(var))
-        M = M @ select  # an unread channel gets no gain
+        # To the controller's digits where it is made (significant digits: its rows are of different
+        # units, rad, rad/s and V, so no share of the largest entry is round-off); an unread channel
+        # gets no gain, exactly.
+        M = significant(M @ select)
         return cls("LQG", Ts, u_max, delay, axis.nx, q, "q (V^2/sample)", np.atleast_2d(K), M, Aa, Ba, float(q))

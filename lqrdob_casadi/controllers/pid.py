@@ -26,6 +26,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
+from .._digits import significant
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.sampling import zoh
@@ -155,7 +156,8 @@ def unit_gain(unit: Controller, axis: Axis, wc: float) -> float:
     """The ``Kp`` that puts ``|L| = 1`` at ``wc`` for a controller ``unit`` built with ``Kp = 1``.
 
     The controller's whole response is linear in ``Kp`` (every gain is ``Kp`` times a shape), so
-    ``Kp = 1 / |C(z) P(z)|`` at ``z = exp(j wc Ts)``, the delay included, on the ZOH plant.
+    ``Kp = 1 / |C(z) P(z)|`` at ``z = exp(j wc Ts)``, the delay included, on the ZOH plant, to
+    :data:`~lqrdob_casadi._digits.SIGNIFICANT` digits (:mod:`lqrdob_casadi._digits`).
     """
     Ts = unit.Ts
     Ac, Bc, Cc, Dc = unit.state_space()
@@ -163,4 +165,7 @@ def unit_gain(unit: Controller, axis: Axis, wc: float) -> float:
     z = np.exp(1j * wc * Ts)
     Px = np.linalg.solve(z * np.eye(axis.nx) - Phi, Gam)  # x per unit u
     Cz = Cc @ np.linalg.solve(z * np.eye(Ac.shape[0]) - Ac, Bc) + Dc
-    return 1.0 / abs((Cz @ Px)[0, 0])
+    # The solves' last bits follow the BLAS kernel (Kp moved in its 16th digit under Prescott, and
+    # the generated C with it): rounded to the controller's digits here, where Kp is made, so Ki, Kd
+    # and the C's constants (scalar products of Kp, exact in IEEE arithmetic) are the same anywhere.
+    return float(significant(1.0 / abs((Cz @ Px)[0, 0])))
