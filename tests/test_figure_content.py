@@ -262,3 +262,204 @@ def test_fig5_error_axis_stops_a_few_decades_below_the_error_not_at_round_off(tm
         lo, hi = ax.get_ylim()
         assert lo >= 1e-5 * rms, (lo, rms)  # a few decades below the rms (of either panel's span), not at round-off
         assert lo <= np.percentile(after, 1) and hi >= 3 * after.max()  # the errors that matter are in view
+
+
+# --- the default preset's simulate and analyze figures, against the command's own --json -----------
+
+
+def _saved_run(argv: list[str]) -> tuple[dict, dict[str, Figure]]:
+    """``(--json document, {file name: Figure})`` of one in-process run of ``lqrdob ARGV --json``."""
+    import contextlib
+    import io
+
+    figures: dict[str, Figure] = {}
+    save = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        figures[Path(fname).name] = self
+        return save(self, fname, *args, **kwargs)
+
+    out = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
+        mp.setattr(Figure, "savefig", keep)
+        assert main([*argv, "--json"]) == 0
+    return json.loads(out.getvalue()), figures
+
+
+def _names(label: str) -> list[str]:
+    """The rows a legend entry names: one, or several drawn once (``a; b (curves coincide)``)."""
+    return label.removesuffix(" (curves coincide)").split("; ")
+
+
+def _drawn_rows(ax) -> dict[str, object]:
+    """``{row name: its line}`` of every named curve of ``ax``."""
+    return {
+        n: line for line in ax.get_lines() if not line.get_label().startswith("_") for n in _names(line.get_label())
+    }
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    doc, figures = _saved_run(["simulate", "--plot", str(out)])
+    return doc, figures, out
+
+
+def test_simulate_figures_hold_every_rows_position_as_the_report_measures_it(simulated):
+    doc, figures, out = simulated
+    assert [Path(p).name for p in doc["figures"]] == [
+        "fig3_position.png",
+        "fig4_speed.png",
+        "fig5_disturbance.png",
+        "fig6_control.png",
+    ]
+    for name in figures:
+        _png(out / name)
+    rows = {r["name"]: r for r in doc["comparison"] if r["simulated"]}
+    fig = figures["fig3_position.png"]
+    top_transient, top_whole, err_transient, err_whole = fig.axes
+    assert set(_drawn_rows(err_transient)) == set(rows)
+    # Every simulated row is named once, and nothing else but the reference model.
+    for ax in (top_transient, top_whole, err_whole):
+        assert set(_drawn_rows(ax)) - {"reference model z_r"} == set(rows), _labels(ax)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert sorted(n for label in legend for n in _names(label)) == sorted([*rows, "reference model z_r"])
+    # The transient column: the reference model's settling time three times over (the title's span).
+    window = 3 * doc["reference_model"]["position"]["settling_time"]
+    assert _line(top_transient, "reference model z_r").get_xdata()[-1] == pytest.approx(window, abs=2 * doc["Ts"] * 10)
+    assert f"0 to {window:.3g} s" in top_transient.get_title()
+    curves, errors = _drawn_rows(top_whole), _drawn_rows(err_whole)
+    final = _line(top_whole, "reference model z_r").get_ydata()[-1]  # the step the runs are measured against
+    for name, row in rows.items():
+        t, z = curves[name].get_xdata(), curves[name].get_ydata()
+        assert t[-1] == pytest.approx(doc["duration"])
+        # The position the report measured: its overshoot over the step and its 2 % settling time.
+        assert 100 * (z.max() / final - 1) == pytest.approx(row["position"]["overshoot"], abs=0.02), name
+        outside = t[np.abs(z - final) > 0.02 * abs(final)]
+        if row["position"]["settling_time"] is None:  # reported as not settled: outside the band at the end
+            assert outside[-1] >= doc["duration"] - 1.0, name
+        else:
+            assert outside[-1] == pytest.approx(row["position"]["settling_time"], abs=0.01), name
+        # The error panel is |z - z_r| of the same run: its worst and rms after tracking_t_start are the report's.
+        te, e = errors[name].get_xdata(), errors[name].get_ydata()
+        late = te >= doc["tracking_t_start"]
+        assert e[late].max() == pytest.approx(row["tracking_max"], rel=0.03), name
+        assert np.sqrt(np.mean(e[late] ** 2)) == pytest.approx(row["tracking_rms"], rel=0.05), name
+    assert err_whole.get_yscale() == "log"
+
+
+def test_simulate_speed_disturbance_and_control_figures_are_the_same_runs(simulated):
+    doc, figures, _ = simulated
+    rows = {r["name"]: r for r in doc["comparison"] if r["simulated"]}
+    for col in (0, 1):
+        speed = _drawn_rows(figures["fig4_speed.png"].axes[col])
+        assert set(speed) - {"reference speed"} == set(rows)
+    dist = figures["fig5_disturbance.png"]
+    d_whole, e_whole = dist.axes[1], dist.axes[3]
+    estimates, errors = _drawn_rows(d_whole), _drawn_rows(e_whole)
+    d = _line(d_whole, "disturbance d").get_ydata()
+    assert set(estimates) - {"disturbance d"} == set(rows)
+    for name, row in rows.items():
+        te, e = errors[name].get_xdata(), errors[name].get_ydata()
+        d_hat = estimates[name].get_ydata()
+        np.testing.assert_allclose(e, np.abs(d - d_hat), atol=1e-12)  # the error panel is |d - d_hat|
+        if row["dob_error_rms"] is None:  # no observer: no estimate
+            assert not np.any(d_hat)
+        else:
+            assert np.sqrt(np.mean(e[te >= 0.1] ** 2)) == pytest.approx(row["dob_error_rms"], rel=0.05), name
+    control = figures["fig6_control.png"]
+    u_lines = _drawn_rows(control.axes[1])
+    assert set(u_lines) == set(rows)
+    assert not any("u_max" in t.get_text() for t in control.legends[0].get_texts())  # the paper sets no limit
+    for name, row in rows.items():
+        u = u_lines[name].get_ydata()
+        assert np.max(np.abs(u)) == pytest.approx(row["u_peak"], rel=1e-3), name
+        assert np.sqrt(np.mean(u**2)) == pytest.approx(row["u_rms"], rel=1e-2), name
+
+
+@pytest.fixture(scope="module")
+def analyzed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("an")
+    doc, figures = _saved_run(["analyze", "--compare", "--plot", str(out)])
+    return doc, figures, out
+
+
+def _loop_rows(doc) -> dict[str, dict]:
+    """The drawn loops' numbers by their figure names: the design's (the document itself), the baselines'."""
+    first = f"{doc['controller']} ({doc['name']})"
+    rows = {first: doc}
+    rows |= {b["name"]: b for b in doc["baselines"][1:] if b["stable"] and "crossover_hz" in b}
+    return rows
+
+
+def _at(line, f: float) -> float:
+    x, y = line.get_xdata(), line.get_ydata()
+    return float(np.interp(np.log(f), np.log(x), y))
+
+
+def test_the_bode_plot_crosses_0_db_where_the_report_says_with_its_phase_margin(analyzed):
+    doc, figures, out = analyzed
+    assert [Path(p).name for p in doc["figures"]] == ["bode_L.png", "sensitivity.png", "nyquist_L.png"]
+    for name in figures:
+        _png(out / name)
+    rows = _loop_rows(doc)
+    mag, ph = figures["bode_L.png"].axes
+    drawn = [ln for ln in mag.get_lines() if not ln.get_label().startswith("_")]
+    phases = [ln for ln in ph.get_lines() if len(ln.get_xdata()) > 2]
+    assert len(phases) == len(drawn)
+    assert {n for ln in drawn for n in _names(ln.get_label().split(": PM")[0])} == set(rows)
+    for line, phase in zip(drawn, phases, strict=True):
+        who = _names(line.get_label().split(": PM")[0])
+        for name in who:
+            r = rows[name]
+            assert f"PM {r['phase_margin_deg']:.1f}°" in line.get_label() or len(who) > 1
+            assert _at(line, r["crossover_hz"]) == pytest.approx(0.0, abs=0.1), name
+            assert (_at(phase, r["crossover_hz"]) + 180) % 360 == pytest.approx(r["phase_margin_deg"], abs=0.5), name
+            if r["gain_margin_db"] is not None:
+                assert _at(line, r["phase_crossover_hz"]) == pytest.approx(-r["gain_margin_db"], abs=0.1), name
+
+
+def test_the_sensitivity_plot_peaks_at_the_reported_peaks_and_marks_the_lines(analyzed):
+    doc, figures, _ = analyzed
+    rows = _loop_rows(doc)
+    sa, ta = figures["sensitivity.png"].axes
+    drawn = [ln for ln in sa.get_lines() if not ln.get_label().startswith("_")]
+    t_curves = [ln for ln in ta.get_lines() if len(ln.get_xdata()) > 2]
+    assert len(t_curves) == len(drawn)
+    assert {n for ln in drawn for n in _names(ln.get_label().split(": peak")[0])} == set(rows)
+    for s_line, t_line in zip(drawn, t_curves, strict=True):
+        r = rows[_names(s_line.get_label().split(": peak")[0])[0]]
+        S, T = s_line.get_ydata(), t_line.get_ydata()
+        assert S.max() == pytest.approx(r["peak_sensitivity_db"], abs=0.05)
+        assert S.max() <= r["peak_sensitivity_db"] + 1e-6  # the report's peak is refined between grid points
+        assert T.max() == pytest.approx(r["peak_complementary_db"], abs=0.05)
+    design = next(ln for ln in drawn if doc["controller"] in ln.get_label())
+    verticals = sorted(
+        ln.get_xdata()[0] for ln in sa.get_lines() if np.ptp(ln.get_xdata()) == 0 and len(ln.get_xdata()) == 2
+    )
+    assert verticals == pytest.approx([row["frequency_hz"] for row in doc["lines"]])
+    for row in doc["lines"]:
+        assert _at(design, row["frequency_hz"]) == pytest.approx(row["sensitivity_db"], abs=0.5)
+
+
+def test_the_nyquist_curve_keeps_its_distance_from_minus_one_and_out_of_the_disk(analyzed):
+    doc, figures, _ = analyzed
+    ax = figures["nyquist_L.png"].axes[0]
+    L = _line(ax, f"L, 0 < f <= Nyquist ({doc['controller']} ({doc['name']}))")
+    re, im = L.get_xdata(), L.get_ydata()
+    # min |1 + L| = 1 / max |S|: the closest the curve comes to -1.
+    closest = float(np.min(np.hypot(re + 1, im)))
+    assert closest == pytest.approx(10 ** (-doc["peak_sensitivity_db"] / 20), rel=0.02)
+    mirror = _line(ax, "L, negative frequencies")
+    np.testing.assert_array_equal(mirror.get_ydata(), -im)
+    # The crossover marker is on the unit circle at -180 deg + the phase margin.
+    (pm,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("crossover")]
+    Lc = complex(pm.get_xdata()[0], pm.get_ydata()[0])
+    assert abs(Lc) == pytest.approx(1.0, abs=1e-6)
+    assert (np.degrees(np.angle(Lc)) + 180) % 360 == pytest.approx(doc["phase_margin_deg"], abs=0.05)
+    # The exclusion disk of the reported disk margin, which the curve stays out of.
+    alpha = doc["disk_margin"]["alpha"]
+    lo, hi = (2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)
+    (disk,) = [p for p in ax.patches if p.get_label().startswith("disk-margin")]
+    assert disk.center == pytest.approx((-(lo + hi) / 2, 0.0)) and disk.radius == pytest.approx((hi - lo) / 2)
+    assert np.min(np.hypot(re - disk.center[0], im)) >= disk.radius * (1 - 1e-3)
