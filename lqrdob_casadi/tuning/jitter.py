@@ -1,6 +1,6 @@
 """The jitter comparison: every controller tuned by the one rule, then simulated on the same spectrum.
 
-For each family of :data:`~lqrdob_casadi.controllers.registry.FAMILIES` the knob is tuned
+For each family of :data:`~lqrdob_casadi.tuning.registry.FAMILIES` the knob is tuned
 (:func:`~lqrdob_casadi.tuning.rule.tune`); the config's DOB-LQR as designed and, on the paper's
 axis, the paper's printed gains are added untuned, and the spectrum DOB-LQR
 (:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`) co-designed. Each is simulated by
@@ -26,7 +26,7 @@ import numpy as np
 from .._json import OMIT_NONE
 from ..controllers.base import Controller
 from ..controllers.doblqr import discretize
-from ..controllers.registry import FAMILIES, family_of
+from .registry import FAMILIES, family_of
 from ..design.matching import match_reference
 from ..design.pipeline import design
 from ..errors import ScenarioError

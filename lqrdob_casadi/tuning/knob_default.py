@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..controllers.base import Controller
-from ..controllers.registry import FAMILIES, build, family_of
+from .registry import FAMILIES, build, family_of
 from ..loop.margins import loop_margins
 from ..model.config import Config
 from ..modes import Family
@@ -91,7 +91,7 @@ def tune_for_margins(family: str, config: Config, *, K, L, targets: Targets | No
     Parameters
     ----------
     family : str
-        A key of :data:`lqrdob_casadi.controllers.registry.FAMILIES`.
+        A key of :data:`lqrdob_casadi.tuning.registry.FAMILIES`.
     config : Config
         The axis and the loop (``Ts``, ``u_max``, ``delay``).
     K, L : arrays

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from ..analysis.jitter import JitterPrediction, predict_jitter, shared_input_loop
 from ..controllers.base import Controller
-from ..controllers.registry import FAMILIES, build, family_of
+from .registry import FAMILIES, build, family_of
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..loop.margins import LoopAnalysis, analyze_loop
@@ -119,7 +119,7 @@ def tune(
     Parameters
     ----------
     family : str
-        A key of :data:`lqrdob_casadi.controllers.registry.FAMILIES`.
+        A key of :data:`lqrdob_casadi.tuning.registry.FAMILIES`.
     config : Config
         The axis, the loop (``Ts``, ``u_max``, ``delay``) and, unless ``scenario`` is given, the scenario.
     K, L : arrays

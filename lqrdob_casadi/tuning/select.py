@@ -1,7 +1,7 @@
 """A controller from a config and a family: what ``--controller NAME [--knob V]`` runs.
 
 One constructor for every command (``simulate``, ``analyze``, ``robust``, ``codegen``) and for the
-API's ``competitor``: the family's :func:`~lqrdob_casadi.controllers.registry.build` with the
+API's ``competitor``: the family's :func:`~lqrdob_casadi.tuning.registry.build` with the
 config's loop, its knob given or tuned by the rule, DOB-LQR without a knob the config's own design.
 """
 
@@ -12,7 +12,7 @@ import warnings
 from dataclasses import dataclass
 
 from ..controllers.base import Controller
-from ..controllers.registry import build, family_of
+from .registry import build, family_of
 from ..design.pipeline import Design
 from ..design.pipeline import design as make_design
 from ..errors import ConfigError, ScenarioError
@@ -78,7 +78,7 @@ def choose(
     family : Family or str
         ``"dob-lqr"`` (default), ``"pid"``, ``"adrc"`` or ``"lqg"`` (or the label, ``"PID"``).
     knob : float, optional
-        The family's one knob (:data:`lqrdob_casadi.controllers.registry.FAMILIES`). Without it a
+        The family's one knob (:data:`lqrdob_casadi.tuning.registry.FAMILIES`). Without it a
         competitor is tuned by the jitter comparison's rule on the config's spectral scenario
         (:func:`lqrdob_casadi.tuning.rule.tune`), or, when the scenario has no spectrum, is the
         most aggressive knob that keeps peak |S| <= 6 dB and a delay margin >= 1 sample

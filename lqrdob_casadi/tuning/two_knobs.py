@@ -5,7 +5,7 @@ zero at ``wc / 10``, the resonant PID's peak filters at 5 % of the gain at cross
 ``wo = 5 wc``, LQG's LQR gain the config's, DOB-LQR's observer at the config's
 bandwidth. Issue 20 measured what that costs (the PID's fixed integral ratio 27 %), so a fair
 comparison frees the natural second knob of each family
-(:class:`~lqrdob_casadi.controllers.registry.SecondKnob`) and applies the same rule: the least
+(:class:`~lqrdob_casadi.tuning.registry.SecondKnob`) and applies the same rule: the least
 predicted residual within the targets.
 
 **The search** is :func:`~.search.bracket_and_refine_2d`, the one the limit's two weights use
@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..controllers.registry import FAMILIES, build, family_of
+from .registry import FAMILIES, build, family_of
 from ..errors import ConfigError, ScenarioError
 from ..model.config import Config
 from ..model.scenario import Scenario
@@ -74,7 +74,7 @@ def tune_two_knobs(
     ----------
     family : Family or str
         A family with a second knob (every family of
-        :data:`~lqrdob_casadi.controllers.registry.FAMILIES` has one).
+        :data:`~lqrdob_casadi.tuning.registry.FAMILIES` has one).
     config : Config
         The axis, the loop and, unless ``scenario`` is given, the scenario.
     K, L : arrays

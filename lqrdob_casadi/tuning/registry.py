@@ -23,6 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..controllers.adrc import DEFAULT_OBSERVER_RATIO, Adrc
+from ..controllers.base import Controller
+from ..controllers.doblqr import DobLqr, discretize
+from ..controllers.lqg import Lqg
+from ..controllers.pid import INTEGRAL_RATIO, Pid
+from ..controllers.resonant import PEAK_SHARE, PidResonant
 from ..design.bandwidth import bandwidth_gain
 from ..design.lqr import riccati_gain
 from ..design.matching import match_reference
@@ -31,12 +37,6 @@ from ..model.config import Config
 from ..model.sampling import zoh
 from ..model.scenario.spectrum import Spectrum
 from ..modes import Family, ObserverMethod
-from .adrc import DEFAULT_OBSERVER_RATIO, Adrc
-from .base import Controller
-from .doblqr import DobLqr, discretize
-from .lqg import Lqg
-from .pid import INTEGRAL_RATIO, Pid
-from .resonant import PEAK_SHARE, PidResonant
 
 __all__ = ["FAMILIES", "FamilyEntry", "SecondKnob", "build", "dob_lqr", "family_of", "scenario_lines"]
 
