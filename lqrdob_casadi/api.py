@@ -93,17 +93,14 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     DesignInfeasibleError, CertificateError, SampledLoopUnstableError, SolverFailedError
         Rather than return an uncertified controller.
     """
-    from .design.pipeline import design as _design
+    from .tuning.runs import designed
 
-    if _is_tip_tilt(config):  # both axes of a mirror: one two-input controller
-        from .cli.tiptilt import spectrum_of
-        from .design.tiptilt import design_tip_tilt
-
-        # With [observer] method = "spectrum" the spectrum one too, as `lqrdob design` reports it.
-        return TipTiltDesign.of(design_tip_tilt(config), spectrum_of(config))  # type: ignore[return-value]
-    from .cli.design import spectrum_design
-
-    d = _design(config, cross_check=cross_check)
+    # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs (as
+    # `lqrdob design` reports both); for a mirror, one two-input controller for both axes.
+    x = designed(config, cross_check=cross_check)
+    if _is_tip_tilt(config):
+        return TipTiltDesign.of(x.design, x.spectrum)  # type: ignore[return-value]
+    d = x.design
     R = config.lqr.R if d.weighting is None else d.weighting.summary().R
     return DesignResult(
         name=config.name,
@@ -117,7 +114,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
         warnings=tuple(d.warnings),
         config=config,
         design=d,
-        spectrum=spectrum_design(config),  # [observer] method = "spectrum": what runs, as the command reports it
+        spectrum=x.spectrum,
     )
 
 
@@ -161,28 +158,22 @@ def _target(obj):
     ``design`` is the one-axis :class:`~lqrdob_casadi.design.pipeline.Design` (None for a Competitor made
     without one), or for a mirror the :class:`TipTiltDesign` result (its design and spectrum controller).
     """
-    from .ccode.target import as_target
+    from .ccode.target import as_target, target_of_tip_tilt
+    from .tuning.runs import designed
+    from .tuning.select import Choice
 
     if isinstance(obj, Competitor):
         return obj.config, obj.target, obj.design
-    if isinstance(obj, DesignResult) and obj.spectrum is not None:
-        from .tuning.select import Choice
-
-        # [observer] method = "spectrum": the spectrum DOB-LQR is what runs, as in every command (choose).
-        return obj.config, as_target(Choice(obj.config, obj.spectrum.controller, "spectrum")), obj.design
-    if isinstance(obj, TipTiltDesign):
-        from .ccode.target import target_of_tip_tilt
-        from .cli.tiptilt import what_runs
-
-        # The spectrum two-axis DOB-LQR when the config asks for it, as the commands run it.
-        return obj.config, target_of_tip_tilt(obj.config, what_runs(obj.design, obj.spectrum)[0]), obj
-    if isinstance(obj, DesignResult):
-        return obj.config, as_target(obj.design), obj.design
-    if _is_tip_tilt(obj):
-        return _target(design(obj))
-    if hasattr(obj, "lqr") and hasattr(obj, "axis"):  # a Config: designed here
-        d = design(obj)
-        return obj, as_target(d.design), d.design
+    if isinstance(obj, (DesignResult, TipTiltDesign)):
+        # What the config's [observer] method names, from the parts designed already, as every command runs it.
+        x = designed(obj.config, design=obj.design, spectrum=obj.spectrum)
+        if isinstance(obj, TipTiltDesign):
+            return obj.config, target_of_tip_tilt(obj.config, x.controller), obj
+        if x.spectrum is None:
+            return obj.config, as_target(obj.design), obj.design  # as designed: its warnings, its certificate
+        return obj.config, as_target(Choice(obj.config, x.controller, x.tuned_by)), obj.design
+    if _is_tip_tilt(obj) or (hasattr(obj, "lqr") and hasattr(obj, "axis")):  # a Config: designed here
+        return _target(design(obj))  # and run as its design runs (the spectrum DOB-LQR, if it names it)
     raise TypeError(f"expected a DesignResult, a Competitor or a Config; got {type(obj).__name__}")
 
 
@@ -200,7 +191,7 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
     -------
     Analysis
     """
-    from .cli.analyze import analysis_report
+    from .analysis.documents import analysis_report
 
     lines = tuple(float(f) for f in lines_hz)
     if not lines or not all(0 < f < math.inf for f in lines):
@@ -230,8 +221,8 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
 
 
 def _analyze_tip_tilt(controller, lines) -> TipTiltAnalysis:
+    from .analysis.documents import analysis_document
     from .analysis.tiptilt import analyze_tip_tilt
-    from .cli.tiptilt import analysis_document
 
     cfg, target, _ = _target(controller)  # the two-axis step that runs (the spectrum one, if asked for)
     a = analyze_tip_tilt(cfg.plant, target.controller, scenario=cfg.scenario, lines_hz=lines)
@@ -260,9 +251,9 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     -------
     Run
     """
+    from .analysis.documents import simulation_summary
     from .analysis.performance import commanded_final_position, performance
     from .analysis.simulate import simulate as _simulate
-    from .cli.simulate import simulation_summary
 
     if _is_tip_tilt(controller):
         from .errors import ConfigError
@@ -325,16 +316,17 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
         Its ``to_json()`` is the document of ``lqrdob codegen --json`` with the same options.
     """
     from .ccode.options import CodegenOptions
-    from .cli.codegen import default_prefix, generate_report
+    from .ccode.report import default_prefix, generate_report
 
     _, target, d = _target(controller)
     # The command's default prefix, so the same controller gets the same files and design hash either way.
     options.setdefault("prefix", default_prefix(target.family))
     opts = CodegenOptions(**options)
     if _is_tip_tilt(controller):  # both axes in one step: its certificate instead of one-axis margins
-        from .cli.tiptilt import what_runs
+        from .tuning.runs import designed
 
-        _, certified, rho = what_runs(d.design, d.spectrum)
+        x = designed(d.config, design=d.design, spectrum=d.spectrum)
+        certified, rho = x.certified, x.spectral_radius
         code, doc, caught = generate_report(target, directory, opts, vectors=vectors, certified=certified, rho=rho)
     else:
         code, doc, caught = generate_report(target, directory, opts, vectors=vectors, design=d)

@@ -89,9 +89,9 @@ class DesignResult:
 
     def to_json(self) -> str:
         """The report of ``lqrdob design --json`` (``--no-cross-check`` unless designed with ``cross_check=True``)."""
-        from .cli.design import design_document
+        from .tuning.runs import designed
 
-        return _dumps(design_document(self.design, self.spectrum))
+        return _dumps(designed(self.config, design=self.design, spectrum=self.spectrum).document())
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -128,7 +128,7 @@ class Competitor:
     design: Any = field(default=None, repr=False)
 
     def __repr__(self) -> str:
-        from .cli._common import target_knob_text
+        from .tuning.knobs import target_knob_text
 
         return f"Competitor(name={self.name!r}, family={self.family!r}, {target_knob_text(self.target, self.config)})"
 
@@ -339,9 +339,9 @@ class TipTiltDesign:
 
     def to_json(self) -> str:
         """The report of ``lqrdob design --json`` on the tip-tilt config."""
-        from .cli.tiptilt import design_document
+        from .tuning.runs import designed
 
-        return _dumps(design_document(self.design, self.spectrum))
+        return _dumps(designed(self.config, design=self.design, spectrum=self.spectrum).document())
 
 
 @dataclass(frozen=True, eq=False, repr=False)

@@ -22,9 +22,6 @@ __all__ = [
     "check_memory",
     "check_output_dir",
     "check_output_file",
-    "knob_text",
-    "target_knob_text",
-    "ESTIMATORS",
     "Progress",
     "ProgressLines",
     "add_progress_argument",
@@ -67,46 +64,6 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
         "competitor tuned by the jitter rule on the config's spectral scenario, or without a spectrum the "
         "most aggressive knob with peak |S| <= 6 dB and delay margin >= 1 sample; DOB-LQR as designed",
     )
-
-
-# The families whose step estimates the input disturbance with an observer of its own (d_hat is an
-# estimate there); a PID has none (its d_hat is the integral's value), so its report has no d_hat error.
-ESTIMATORS = {"DOB-LQR": "observer", "ADRC": "extended state observer", "LQG": "Kalman filter"}
-
-
-def knob_text(
-    family: str, knob: float | None, knob_name: str, config, *, compact: bool = False, tuned_by: str = ""
-) -> str:
-    """The knob as every command prints it: ``crossover = 425.2 Hz``, ``R = 5.962 (59.62 x the config's 0.1)``.
-
-    DOB-LQR's knob (``--knob``) scales the config's ``[lqr] R``; it is shown as the ``R`` it gives,
-    the number ``lqrdob design`` prints, with the scale beside it (the spectrum DOB-LQR's ``rho`` is
-    shown as it is). ``compact``: ``R=5.962`` for a table.
-    ``tuned_by="margins"`` (no ``--knob``, no spectrum) says how the knob was chosen.
-    """
-    if knob is None:
-        return "-"
-    if tuned_by == "margins" and not compact:
-        rule = "the most aggressive with peak |S| <= 6 dB and delay margin >= 1 sample: the scenario has no spectrum"
-        return f"{knob_text(family, knob, knob_name, config)}, {rule}"
-    name, _, unit = knob_name.partition(" (")
-    unit = unit.rstrip(")")
-    if family == "DOB-LQR" and knob_name == "R scale":  # the spectrum DOB-LQR's knob is its rho, as it is
-        import numpy as np
-
-        R0 = np.ravel(config.lqr.R)
-        if R0.size == 1:
-            R = knob * float(R0[0])
-            return f"R={R:.4g}" if compact else f"R = {R:.4g} ({knob:.4g} x the config's {float(R0[0]):g})"
-        name, unit = "R scale", ""
-    if compact:
-        return f"{name}={knob:.4g}"
-    return f"{name} = {knob:.4g}" + (f" {unit}" if unit else "")
-
-
-def target_knob_text(target, config) -> str:
-    """:func:`knob_text` of a :class:`~lqrdob_casadi.ccode.target.Target`."""
-    return knob_text(target.family, target.knob, target.knob_name, config, tuned_by=target.tuned_by)
 
 
 # Vibration lines of a mirror's mount: 1 and 10 Hz (pointing, wind), 29 Hz (a telescope structure), 100 Hz.

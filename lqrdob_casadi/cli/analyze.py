@@ -7,20 +7,19 @@
 from __future__ import annotations
 
 import json
-import math
 
-from .._json import to_jsonable
+from ..analysis.documents import analysis_report, analysis_summary, weighting_of
+from ..tuning.knobs import target_knob_text
 from ._common import (
     DEFAULT_LINES_HZ,
     add_config_arguments,
     add_controller_arguments,
     check_lines,
     load_config,
-    target_knob_text,
 )
 from ._common import parse_lines as _lines
 
-__all__ = ["DEFAULT_LINES_HZ", "add_arguments", "analysis_report", "analysis_summary", "run"]
+__all__ = ["DEFAULT_LINES_HZ", "add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
@@ -36,61 +35,6 @@ def add_arguments(p) -> None:
     p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
 
 
-def _num(v):
-    """A float for JSON: None for nan and infinities."""
-    return float(v) if v is not None and math.isfinite(v) else None
-
-
-def analysis_summary(a, lines_hz) -> dict:
-    """The JSON contract of ``lqrdob analyze`` for one :class:`~lqrdob_casadi.loop.margins.LoopAnalysis`."""
-    f_nyq = 0.5 / a.Ts
-    return {
-        # The worst crossover (smallest |phase margin|) and its margin; every crossover follows.
-        "crossover_hz": _num(a.crossover_hz),
-        "phase_margin_deg": _num(a.phase_margin_deg),
-        "crossovers_hz": [c.frequency_hz for c in a.crossovers],
-        "crossovers": [
-            {
-                "frequency_hz": c.frequency_hz,
-                "phase_margin_deg": c.phase_margin_deg,
-                "delay_margin_samples": _num(c.delay_margin_s / a.Ts),
-            }
-            for c in a.crossovers
-        ],
-        "delay_margin_hz": _num(a.delay_margin_hz),
-        "gain_margin_db": _num(a.gain_margin_db),
-        "phase_crossover_hz": _num(a.phase_crossover_hz),
-        "delay_margin_s": _num(a.delay_margin_s),
-        "delay_margin_samples": _num(a.delay_margin_samples),
-        "delay_margin_phase_samples": _num(a.delay_margin_phase_samples),
-        "delay_margin_whole_samples": a.delay_margin_whole_samples,
-        "disk_margin": {
-            "alpha": _num(a.disk.alpha),
-            "gain_margin_db": [_num(g) for g in a.disk.gain_margin_db],
-            "phase_margin_deg": _num(a.disk.phase_margin_deg),
-        },
-        "peak_sensitivity_db": _num(a.peak_sensitivity_db),
-        "peak_sensitivity_hz": _num(a.peak_sensitivity_hz),
-        "peak_complementary_db": _num(a.peak_complementary_db),
-        "rejection_bandwidth_hz": _num(a.rejection_bandwidth_hz),
-        "lines": [
-            {
-                "frequency_hz": r["frequency_hz"],
-                "sensitivity_db": _num(r["sensitivity_db"]),
-                "w_to_error_db": _num(r["w_to_error_db"]),
-            }
-            for r in a.lines([f for f in lines_hz if f <= f_nyq])
-        ],
-        "poles": [
-            {"z_abs": p.z_abs, "freq_hz": _num(p.freq_hz), "zeta": _num(p.zeta), "tau_s": _num(p.tau_s)}
-            for p in a.poles
-        ],
-        "spectral_radius": a.spectral_radius,
-        "Ts": a.Ts,
-        "delay": a.delay,
-    }
-
-
 def _f(v, spec: str) -> str:
     """``v`` formatted, or a dash of the same width for None (no crossover, unbounded)."""
     width = int(spec.split(".")[0] or 0)
@@ -104,11 +48,6 @@ def _count(n: int, noun: str) -> str:
 def _samples(v) -> str:
     text = _f(v, ".3g")
     return f"{text} sample" + ("" if text == "1" else "s")
-
-
-def _weighting(d):
-    w = getattr(d, "weighting", None)
-    return None if w is None else w.summary()
 
 
 def _report(name, s, lines_hz) -> list[str]:
@@ -201,57 +140,6 @@ def _table(rows, lines_hz) -> list[str]:
     return out
 
 
-def _targets_missed(config, d, target, a) -> list[str] | None:
-    """The config's ``[lqr] targets`` this DOB-LQR loop misses (a ``--knob`` moves it off the chosen R).
-
-    None without targets, for another family (its knob follows its own rule, docs/jitter.md) and
-    for the design itself: it was checked at every vertex and its ``weighting`` line says what it
-    reached (a delay margin chosen at exactly 1 sample must not read as "0.99999 < 1" here).
-    """
-    from ..design.targets import loop_figures, misses
-
-    if config.lqr.targets is None or target.family != "DOB-LQR" or target.controller is d.controller:
-        return None
-    return misses(loop_figures(a), config.lqr.targets)
-
-
-def analysis_report(config, d, target, lines_hz) -> tuple:
-    """The loop of ``target`` analysed, and the ``lqrdob analyze --json`` document of it.
-
-    The one place that document is built: the command prints it (adding ``baselines`` with
-    ``--compare`` and the paths in ``figures`` with ``--plot``) and ``lq.analyze(...).to_json()``
-    returns it, so the two cannot drift apart (issue 35). ``figures`` is always there, empty until
-    figures are written, so a script reads the same keys from either.
-
-    Parameters
-    ----------
-    config : Config
-    d : Design
-        The config's certified design: its ``weighting`` is reported when ``target`` is its controller.
-    target : Choice or Target
-        The controller analysed (``choose(config, family, knob=..., design=d)``).
-    lines_hz : sequence of float
-        The vibration lines of the rejection table.
-
-    Returns
-    -------
-    a : LoopAnalysis
-    doc : dict
-    """
-    from ..loop.margins import loop_margins
-
-    a = loop_margins(target.axis, target.controller)
-    s = {"name": config.name, "controller": target.family, "knob": target.knob, **analysis_summary(a, lines_hz)}
-    missed = _targets_missed(config, d, target, a)
-    if missed is not None:
-        s["targets_missed"] = missed
-    weighting = _weighting(d) if target.controller is d.controller else None
-    if weighting:
-        s["weighting"] = to_jsonable(weighting)
-    s["figures"] = []
-    return a, s
-
-
 def run(args) -> int:
     from ..design.pipeline import design
     from ..tuning.select import choose
@@ -269,7 +157,7 @@ def run(args) -> int:
     target = choose(config, args.controller, knob=args.knob, design=d)
     a, s = analysis_report(config, d, target, lines_hz)
     missed = s.get("targets_missed")
-    weighting = _weighting(d) if target.controller is d.controller else None
+    weighting = weighting_of(d) if target.controller is d.controller else None
     rows = _compare_rows(config, d, lines_hz) if args.compare else []
     if rows:
         s["baselines"] = [

@@ -8,16 +8,17 @@ import sys
 import warnings
 
 from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, TARGETS, VECTORS, CodegenOptions
+from ..ccode.report import default_prefix, generate_report
+from ..tuning.knobs import target_knob_text
 from ._common import (
     add_config_arguments,
     add_controller_arguments,
     check_memory,
     check_output_dir,
     load_config,
-    target_knob_text,
 )
 
-__all__ = ["add_arguments", "default_prefix", "generate_report", "run"]
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
@@ -81,18 +82,6 @@ def add_arguments(p) -> None:
     p.add_argument("--no-vectors", action="store_true", help=f"skip {VECTORS} (the golden trajectory of the scenario)")
 
 
-def _margins(target) -> dict:
-    """Peak |S| and delay margin of the generated controller's sampled loop, as `lqrdob analyze` gives them."""
-    from ..loop.margins import loop_margins
-
-    an = loop_margins(target.axis, target.controller, transfers=False)
-    return {
-        "stable": bool(an.stable),
-        "peak_sensitivity_db": float(an.peak_sensitivity_db),
-        "delay_margin_samples": float(an.delay_margin_samples),
-    }
-
-
 def _require_limit(config, args) -> None:
     """Refuse a config without ``[loop] u_max`` unless ``--unbounded`` says so, before any design work.
 
@@ -107,93 +96,6 @@ def _require_limit(config, args) -> None:
             "give [loop] u_max (the driver's range, V), or --unbounded to generate it anyway "
             "(expected a finite u_max or --unbounded; got neither)"
         )
-
-
-def default_prefix(family: str) -> str:
-    """The C prefix of ``family``'s code without ``--prefix``: ``lqrdob`` for DOB-LQR, else the family.
-
-    A competitor's default prefix is its family, so it links beside the DOB-LQR for an A/B test
-    (as a C identifier: "pid-resonant" -> "pid_resonant"). ``family`` is the ``--controller`` name
-    or the label (``"PID"``), so ``lq.generate`` of a competitor gets the command's prefix.
-    """
-    from ..modes import Family
-
-    fam = Family(family)
-    return "lqrdob" if fam is Family.DOB_LQR else fam.value.replace("-", "_")
-
-
-def _finite(v: float) -> float | None:
-    return v if math.isfinite(v) else None
-
-
-def generate_report(
-    target, directory, options: CodegenOptions, *, vectors: bool = True, design=None, certified=None, rho=None
-):
-    """Write ``target``'s C into ``directory`` and build the ``lqrdob codegen --json`` document.
-
-    The one place that document is built: the command prints it and ``lq.generate(...).to_json()``
-    returns it, so the two cannot drift apart (issue 35).
-
-    Parameters
-    ----------
-    target : Target
-    directory : path
-    options : CodegenOptions
-    vectors : bool
-        Also write ``vectors.csv``.
-    design : Design, optional
-        The config's certified one-axis design. When ``target`` is its controller as designed, its
-        warnings lead the document's and ``certified`` is its; another controller has neither (None).
-    certified, rho : bool and float, optional
-        Of a two-axis step (its certificate and worst-corner spectral radius): given, the document is
-        the two-axis one (``nu``, ``spectral_radius``, no one-axis ``margins``).
-
-    Returns
-    -------
-    code : GeneratedCode
-    doc : dict
-        The JSON document; ``doc["warnings"]`` is what the command prints as ``WARNING:`` lines.
-    caught : list of warnings.WarningMessage
-        Every warning the generator raised, for the caller to re-raise or print.
-    """
-    from ..ccode.generate import UnboundedOutputWarning, generate
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", UnboundedOutputWarning)
-        code = generate(target, directory, options=options, vectors=vectors)
-    two_axis = rho is not None
-    as_designed = design is not None and target.controller is design.controller
-    # One list for both channels: what stderr warns of is what --json's "warnings" holds, in order
-    # (the design's own, certified but perhaps unfit, then the generator's).
-    said = list(design.warnings) if as_designed else []
-    said += [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, UnboundedOutputWarning)]
-    if not two_axis:
-        certified = bool(design.certified) if as_designed else None
-    ctrl = target.controller
-    doc = {
-        "directory": str(code.directory),
-        "files": sorted(code.files) + ([VECTORS] if code.vectors else []),
-        "design_sha256": code.design_hash,
-        "controller": target.family,
-        **({"nu": int(ctrl.nu)} if two_axis else {}),
-        "knob": None if two_axis else target.knob,
-        "knob_name": None if two_axis else (target.knob_name or None),
-        "prefix": options.prefix,
-        "real": options.real,
-        "target": options.target,
-        "params": options.params,
-        "delay": int(ctrl.delay),
-        "u_max": _finite(float(ctrl.u_max)),
-        "input_max": _finite(options.input_max),
-        "fault_after": code.context["fault_after"],
-        "safe_output": options.safe_output,
-        "certified": None if certified is None else bool(certified),
-        # One-axis loop margins; the two-axis loop has its certificate and spectral radius instead.
-        "margins": None if two_axis else _margins(target),
-        **({"spectral_radius": float(rho)} if two_axis else {}),
-        "warnings": said,
-    }
-    return code, doc, list(caught)
 
 
 def run(args) -> int:
@@ -247,13 +149,12 @@ def run(args) -> int:
 def _run_tip_tilt(args, config, options) -> int:
     """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
     from ..ccode.target import target_of_tip_tilt
-    from ..design.tiptilt import design_tip_tilt
-    from .tiptilt import refuse_other_families, what_runs
-    from .tiptilt import spectrum_of as tiptilt_spectrum
+    from ..tuning.runs import designed
+    from .tiptilt import refuse_other_families
 
     refuse_other_families(args)
-    spectrum = tiptilt_spectrum(config)  # [observer] method = "spectrum": the controller that runs
-    ctrl, certified, rho = what_runs(design_tip_tilt(config) if spectrum is None else None, spectrum)
+    x = designed(config, paper=False)  # what [observer] method names: the two-axis DOB-LQR or the spectrum one
+    ctrl, certified, rho = x.controller, x.certified, x.spectral_radius
     target = target_of_tip_tilt(config, ctrl)
     code, doc, _ = generate_report(
         target, args.output, options, vectors=not args.no_vectors, certified=certified, rho=rho

@@ -6,12 +6,10 @@ import json
 
 import numpy as np
 
-from .._json import to_jsonable
 from ..model.tiptilt_config import TipTiltConfig
-from ..modes import ObserverMethod
 from ._common import add_config_arguments, load_config
 
-__all__ = ["format_report", "format_warnings", "add_arguments", "design_document", "spectrum_design", "run"]
+__all__ = ["format_report", "format_warnings", "add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
@@ -94,33 +92,8 @@ def format_warnings(warnings) -> list[str]:
     return [f"warnings ({len(warnings)}: certified, but the loop may not do its job):"] + [f"  - {w}" for w in warnings]
 
 
-def spectrum_design(cfg):
-    """The spectrum DOB-LQR that runs with ``[observer] method = "spectrum"``, co-designed on the scenario; else None.
-
-    ``lqrdob design`` reports it beside the paper's design, and so does ``lq.design`` (issue 35).
-    """
-    if cfg.observer.method is not ObserverMethod.SPECTRUM:
-        return None
-    from ..tuning.jitter import jitter_scenario
-    from ..tuning.spectrum import design_spectrum_dob
-
-    return design_spectrum_dob(cfg, jitter_scenario(cfg))
-
-
-def design_document(d, spectrum=None) -> dict:
-    """The ``lqrdob design --json`` document of the design ``d`` (and of its spectrum DOB-LQR, if any).
-
-    The one place it is built: the command prints it and ``lq.design(...).to_json()`` returns it, so
-    the two cannot drift apart (issue 35).
-    """
-    out = to_jsonable(d.summary())
-    if spectrum is not None:
-        out["spectrum"] = to_jsonable(spectrum.summary())
-    return out
-
-
 def run(args) -> int:
-    from ..design.pipeline import design
+    from ..tuning.runs import designed
     from ._common import Progress
 
     cfg = load_config(args)
@@ -130,15 +103,12 @@ def run(args) -> int:
         return tiptilt.run("design", args, cfg)
     with Progress("design", quiet=args.json) as progress:
         progress.phase("solving the LMIs" + ("" if args.no_cross_check else " and the Riccati cross-checks"))
-        d = design(cfg, cross_check=not args.no_cross_check)
-        if cfg.observer.method is ObserverMethod.SPECTRUM:
-            progress.phase("co-designing the spectrum DOB-LQR (its two weights, for the least residual)")
-        spectrum = spectrum_design(cfg)
-    s = d.summary()
+        # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs.
+        x = designed(cfg, cross_check=not args.no_cross_check, phase=progress.phase)
     if args.json:
-        print(json.dumps(design_document(d, spectrum), indent=2))
+        print(json.dumps(x.document(), indent=2))
     else:
-        print(format_report(s) + ("" if spectrum is None else "\n" + format_spectrum(spectrum)))
+        print(format_report(x.design.summary()) + ("" if x.spectrum is None else "\n" + format_spectrum(x.spectrum)))
     return 0
 
 

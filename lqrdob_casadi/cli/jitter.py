@@ -16,11 +16,11 @@ import math
 
 from .._json import to_jsonable
 from ..modes import Family
+from ..tuning.knobs import knob_text
 from ._common import (
     add_config_arguments,
     add_progress_argument,
     check_memory,
-    knob_text,
     load_config,
     progress_reporter,
 )

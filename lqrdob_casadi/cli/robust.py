@@ -11,8 +11,9 @@ import math
 import sys
 from dataclasses import replace
 
+from ..analysis.documents import ESTIMATORS
+from ..tuning.knobs import target_knob_text
 from ._common import (
-    ESTIMATORS,
     add_config_arguments,
     add_controller_arguments,
     add_progress_argument,
@@ -20,7 +21,6 @@ from ._common import (
     check_output_dir,
     load_config,
     progress_reporter,
-    target_knob_text,
 )
 
 __all__ = ["add_arguments", "format_report", "run"]

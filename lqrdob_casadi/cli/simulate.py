@@ -12,8 +12,9 @@ import warnings
 
 import numpy as np
 
+from ..analysis.documents import ESTIMATORS, simulation_summary
+from ..tuning.knobs import target_knob_text
 from ._common import (
-    ESTIMATORS,
     EXIT_INPUT,
     Progress,
     add_config_arguments,
@@ -21,11 +22,10 @@ from ._common import (
     check_memory,
     check_output_dir,
     load_config,
-    target_knob_text,
 )
 from .design import format_warnings
 
-__all__ = ["add_arguments", "run", "simulation_summary"]
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p) -> None:
@@ -99,44 +99,6 @@ def _c_step(d):
         )
         return None
     return compiled_step(d)
-
-
-def simulation_summary(
-    res, perf, comparison=None, *, name: str, step: str, target=None, warnings=(), figures=()
-) -> dict:
-    """The ``lqrdob simulate --json`` document: everything the command reports, as JSON-able values (nan as None).
-
-    The one place it is built: the command prints it and ``lq.simulate(...).to_json()`` returns it,
-    so the two cannot drift apart (issue 35). ``warnings`` are the config's design's (what the
-    command prints under the run); ``figures`` the paths ``--plot`` wrote, an empty list without it,
-    so a script reads the same keys from either.
-    """
-
-    out = {
-        "name": name,
-        "controller": "DOB-LQR" if target is None else target.family,
-        "knob": None if target is None else target.knob,
-        "step": step,
-        "compiled": res.compiled,
-        "Ts": res.Ts,
-        "duration": float(res.t[-1]),
-        "samples": int(res.t.size),
-        "substeps": res.substeps,
-        "delay": res.delay,
-        "wall_s": res.wall_s,
-        "compile_s": res.compile_s,
-        "build_s": res.build_s,
-    }
-    out |= perf.as_dict()
-    if out["controller"] not in ESTIMATORS:
-        out["dob_error_rms"] = None  # no observer, no estimate to measure (see format_summary)
-    ref = {"position": perf.reference_position, "speed": perf.reference_speed}
-    out["reference_model"] = {k: None if v is None else v.as_dict() for k, v in ref.items()}
-    if comparison is not None:
-        out["comparison"] = comparison.as_dict()["rows"]
-    out["figures"] = [str(f) for f in figures]
-    out["warnings"] = list(warnings)
-    return out
 
 
 def _measures(s) -> str:

@@ -13,44 +13,12 @@ import numpy as np
 
 from .._json import to_jsonable
 
-__all__ = ["analysis_document", "design_document", "run", "spectrum_of", "what_runs"]
+__all__ = ["refuse_other_families", "run"]
 
 
 def _fmt(M) -> str:
     M = np.atleast_2d(M)
     return "[" + "; ".join(", ".join(f"{v:.6g}" for v in row) for row in M) + "]"
-
-
-def _design(cfg):
-    from ..design.tiptilt import design_tip_tilt
-
-    return design_tip_tilt(cfg)
-
-
-def spectrum_of(cfg):
-    """The two-axis spectrum DOB-LQR when both axes' ``[observer] method = "spectrum"``, else None."""
-    from ..errors import ConfigError
-    from ..modes import ObserverMethod
-
-    spectrum = [c.observer.method is ObserverMethod.SPECTRUM for c in cfg.axes]
-    if not any(spectrum):
-        return None
-    if not all(spectrum):
-        raise ConfigError("[observer] method = 'spectrum' is for both axes of a tip-tilt mirror or neither")
-    from ..tuning.tiptilt_spectrum import design_tip_tilt_spectrum
-
-    return design_tip_tilt_spectrum(cfg)
-
-
-def what_runs(d, spectrum) -> tuple:
-    """``(controller, certified, spectral radius)`` of the two-axis step that runs.
-
-    The spectrum DOB-LQR when the config asks for it (``spectrum``, from :func:`spectrum_of`), else the
-    design ``d``'s: one rule for ``lqrdob codegen`` and ``lq.analyze`` / ``lq.generate`` (issue 35).
-    """
-    if spectrum is not None:
-        return spectrum.controller, bool(spectrum.certificate.holds), float(spectrum.tuned.spectral_radius)
-    return d.controller, bool(d.certified), float(d.sampled.rho)
 
 
 def spectrum_text(g) -> str:
@@ -126,28 +94,8 @@ def analysis_text(a) -> list[str]:
     return lines
 
 
-def design_document(d, spectrum=None) -> dict:
-    """The ``lqrdob design --json`` document of the two-axis design ``d`` (and of its spectrum DOB-LQR, if any).
-
-    One function for the command and ``lq.design(...).to_json()``, so they cannot drift apart (issue 35).
-    """
-    from ..design.tiptilt import summary
-
-    return to_jsonable(summary(d)) | ({} if spectrum is None else {"spectrum": to_jsonable(spectrum.summary())})
-
-
-def analysis_document(cfg, a) -> dict:
-    """The ``lqrdob analyze --json`` document of the two-axis analysis ``a``, and of ``lq.analyze``'s to_json.
-
-    One function for both, so they cannot drift apart (issue 35); ``--compare`` adds ``comparison``
-    and ``--plot`` fills ``figures``, empty otherwise, so a script reads the same keys from either.
-    """
-    from ..analysis.tiptilt import contract
-
-    return {"name": cfg.name, **contract(a), "figures": []}
-
-
 def _analyze(args, cfg, d) -> int:
+    from ..analysis.documents import analysis_document
     from ..analysis.tiptilt import analyze_tip_tilt, contract
 
     lines_hz = _lines_of(args, cfg)
@@ -269,14 +217,16 @@ def refuse_other_families(args) -> None:
 def run(command: str, args, cfg) -> int:
     """``lqrdob COMMAND`` on the tip-tilt config ``cfg``."""
     from ..design.tiptilt import summary
+    from ..tuning.runs import designed
 
     refuse_other_families(args)
-    spectrum = spectrum_of(cfg)  # [observer] method = "spectrum": the controller that runs
-    if command == "design":  # the paper's two-axis design, and beside it the spectrum one
-        d = _design(cfg)
-        s = summary(d)
-        text = design_text(s) + ("" if spectrum is None else "\n" + spectrum_text(spectrum.summary()))
-        print(json.dumps(design_document(d, spectrum), indent=2) if args.json else text)
+    # What [observer] method names: the two-axis DOB-LQR or the two-axis spectrum one (and, for `design`,
+    # the paper's beside it).
+    x = designed(cfg, paper=command == "design")
+    if command == "design":
+        text = design_text(summary(x.design)) + (
+            "" if x.spectrum is None else "\n" + spectrum_text(x.spectrum.summary())
+        )
+        print(json.dumps(x.document(), indent=2) if args.json else text)
         return 0
-    runs = _design(cfg) if spectrum is None else spectrum
-    return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, runs)
+    return {"analyze": _analyze, "simulate": _simulate, "robust": _robust}[command](args, cfg, x.runs)

@@ -26,7 +26,6 @@ import numpy as np
 from .._json import OMIT_NONE
 from ..controllers.base import Controller
 from ..controllers.doblqr import discretize
-from .registry import FAMILIES, family_of
 from ..design.matching import match_reference
 from ..design.pipeline import design
 from ..errors import ScenarioError
@@ -36,6 +35,7 @@ from ..model.scenario import Scenario
 from ..modes import Family
 from .limit import jitter_limit
 from .protocol import jitter_scenario, simulate_record
+from .registry import FAMILIES, family_of
 from .rule import Targets, Tuned, evaluate, tune
 from .spectrum import SpectrumDesign, design_spectrum_dob, search_line_settling
 from .two_knobs import tune_two_knobs

@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..controllers.base import Controller
-from .registry import FAMILIES, build, family_of
 from ..loop.margins import loop_margins
 from ..model.config import Config
 from ..modes import Family
+from .registry import FAMILIES, build, family_of
 from .rule import GRID_POINTS, Targets
 
 __all__ = [

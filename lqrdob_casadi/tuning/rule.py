@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 from ..analysis.jitter import JitterPrediction, predict_jitter, shared_input_loop
 from ..controllers.base import Controller
-from .registry import FAMILIES, build, family_of
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..loop.margins import LoopAnalysis, analyze_loop
@@ -23,6 +22,7 @@ from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import check_spectral
 from ..modes import Family
+from .registry import FAMILIES, build, family_of
 from .search import bracket_and_refine
 
 __all__ = ["GRID_POINTS", "Targets", "Tuned", "evaluate", "tune"]

@@ -12,17 +12,17 @@ import warnings
 from dataclasses import dataclass
 
 from ..controllers.base import Controller
-from .registry import build, family_of
 from ..design.pipeline import Design
 from ..design.pipeline import design as make_design
 from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.config import Config
-from ..modes import Family, ObserverMethod
+from ..modes import Family
 from .jitter import jitter_scenario
 from .knob_default import filter_noise, tune_for_margins
+from .registry import build, family_of
 from .rule import tune
-from .spectrum import design_spectrum_dob
+from .runs import designed
 
 __all__ = ["Choice", "choose"]
 
@@ -98,12 +98,9 @@ def choose(
     d = make_design(config) if design is None else design
     if knob is not None:
         return Choice(config, build(fam, config, float(knob), K=d.K, L=d.L, noise_std=filter_noise(config, fam)))
-    if fam is Family.DOB_LQR:
-        if config.observer.method is ObserverMethod.SPECTRUM:
-            # The observer of the scenario's spectrum, its weights co-designed by the rule (tuning/spectrum.py).
-            spec = design_spectrum_dob(config, jitter_scenario(config))
-            return Choice(config, spec.controller, "spectrum")
-        return Choice(config, d.controller)
+    if fam is Family.DOB_LQR:  # what the config's [observer] method names, as every path runs it
+        runs = designed(config, design=d)
+        return Choice(config, runs.controller, runs.tuned_by)
     try:
         scenario = jitter_scenario(config)
     except ScenarioError:

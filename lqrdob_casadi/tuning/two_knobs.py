@@ -21,12 +21,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .registry import FAMILIES, build, family_of
 from ..errors import ConfigError, ScenarioError
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import check_spectral
 from ..modes import Family
+from .registry import FAMILIES, build, family_of
 from .rule import GRID_POINTS, Targets, Tuned, evaluate, tune
 from .search import bracket_and_refine_2d
 
