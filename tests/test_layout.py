@@ -8,6 +8,11 @@ importing only from its own and earlier ones::
 
     base (errors, _validate, _json, _digits, _version, modes, _cache, _build)
       -> model -> symbolic -> controllers, loop, design -> analysis, tuning, limits -> ccode -> cli -> api
+
+Nothing outside ``cli`` imports from it: the commands are a shell over the stages, and the API
+(``api``, ``results``) reads the stages directly. The rooms (each subpackage, the base modules as one,
+each other top-level module its own) import one another without a cycle, but for the one listed in
+:data:`ROOM_CYCLES_LEFT`.
 """
 
 from __future__ import annotations
@@ -181,3 +186,53 @@ def test_the_module_map_names_every_module():
         if p.parent.name != "presets" and f"`{p.relative_to(ROOT.parent).as_posix()}`" not in text
     ]
     assert not missing, f"docs/layout.md does not list {missing}"
+
+
+def test_nothing_outside_cli_imports_cli():
+    """The API and the stages borrow nothing from the commands (JSON documents, what runs): the CLI
+    imports them from the stage they belong to."""
+    cli = f"{PKG}.cli"
+    bad = [
+        f"{m} imports {t}"
+        for m, ts in sorted(EDGES.items())
+        if not (m == cli or m.startswith(cli + "."))
+        for t in sorted(ts)
+        if t == cli or t.startswith(cli + ".")
+    ]
+    assert not bad, "imports of the CLI from outside it:\n" + "\n".join(bad)
+
+
+def _room(mod: str) -> str:
+    """A module's room: its subpackage (``design``), ``base`` for the base modules, else its own name."""
+    top = mod[len(PKG) :].lstrip(".").split(".", 1)[0]
+    return "base" if top in STAGES[0] else (top or "__init__")
+
+
+def _room_edges(edges: dict[str, set[str]]) -> dict[str, set[str]]:
+    rooms: dict[str, set[str]] = {}
+    for m, ts in edges.items():
+        rooms.setdefault(_room(m), set()).update(_room(t) for t in ts)
+    for r, ts in rooms.items():
+        ts.discard(r)
+    return rooms
+
+
+# The room cycles not broken yet (issue 30), each as a sorted list of rooms. limits <-> tuning:
+# limits.limit judges its controller by tuning.rule (Targets, Tuned, evaluate), and the jitter
+# comparison (tuning.jitter) runs limits.limit.convex_limit as its yardstick row. Breaking it
+# wants the comparison above both rooms, or the rule's judge below them. Asserted exactly, so a
+# new room cycle fails, and so does this one once broken (then empty this list).
+ROOM_CYCLES_LEFT = [["limits", "tuning"]]
+
+
+def test_the_rooms_import_one_another_without_a_new_cycle():
+    cycles = _cycles(_room_edges(EDGES))
+    assert cycles == ROOM_CYCLES_LEFT, "room cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_room_graph_groups_modules_by_subpackage():
+    """The test can fail: two modules of different rooms importing each other make a room cycle."""
+    edges = {f"{PKG}.design.a": {f"{PKG}.loop.b"}, f"{PKG}.loop.b": {f"{PKG}.errors"}, f"{PKG}.errors": set()}
+    assert _room_edges(edges) == {"design": {"loop"}, "loop": {"base"}, "base": set()}
+    edges[f"{PKG}.loop.c"] = {f"{PKG}.design.d"}
+    assert _cycles(_room_edges(edges)) == [["design", "loop"]]
