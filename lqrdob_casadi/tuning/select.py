@@ -1,7 +1,7 @@
 """A controller from a config and a family: what ``--controller NAME [--knob V]`` runs.
 
 One constructor for every command (``simulate``, ``analyze``, ``robust``, ``codegen``) and for the
-API's ``competitor``: the family's :func:`~lqrdob_casadi.controllers.registry.build` with the
+API's ``competitor``: the family's :func:`~lqrdob_casadi.tuning.registry.build` with the
 config's loop, its knob given or tuned by the rule, DOB-LQR without a knob the config's own design.
 """
 
@@ -12,17 +12,17 @@ import warnings
 from dataclasses import dataclass
 
 from ..controllers.base import Controller
-from ..controllers.registry import build, family_of
 from ..design.pipeline import Design
 from ..design.pipeline import design as make_design
 from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.config import Config
-from ..modes import Family, ObserverMethod
+from ..modes import Family
 from .jitter import jitter_scenario
 from .knob_default import filter_noise, tune_for_margins
+from .registry import build, family_of
 from .rule import tune
-from .spectrum import design_spectrum_dob
+from .runs import designed
 
 __all__ = ["Choice", "choose"]
 
@@ -78,7 +78,7 @@ def choose(
     family : Family or str
         ``"dob-lqr"`` (default), ``"pid"``, ``"adrc"`` or ``"lqg"`` (or the label, ``"PID"``).
     knob : float, optional
-        The family's one knob (:data:`lqrdob_casadi.controllers.registry.FAMILIES`). Without it a
+        The family's one knob (:data:`lqrdob_casadi.tuning.registry.FAMILIES`). Without it a
         competitor is tuned by the jitter comparison's rule on the config's spectral scenario
         (:func:`lqrdob_casadi.tuning.rule.tune`), or, when the scenario has no spectrum, is the
         most aggressive knob that keeps peak |S| <= 6 dB and a delay margin >= 1 sample
@@ -98,12 +98,9 @@ def choose(
     d = make_design(config) if design is None else design
     if knob is not None:
         return Choice(config, build(fam, config, float(knob), K=d.K, L=d.L, noise_std=filter_noise(config, fam)))
-    if fam is Family.DOB_LQR:
-        if config.observer.method is ObserverMethod.SPECTRUM:
-            # The observer of the scenario's spectrum, its weights co-designed by the rule (tuning/spectrum.py).
-            spec = design_spectrum_dob(config, jitter_scenario(config))
-            return Choice(config, spec.controller, "spectrum")
-        return Choice(config, d.controller)
+    if fam is Family.DOB_LQR:  # what the config's [observer] method names, as every path runs it
+        runs = designed(config, design=d)
+        return Choice(config, runs.controller, runs.tuned_by)
     try:
         scenario = jitter_scenario(config)
     except ScenarioError:
