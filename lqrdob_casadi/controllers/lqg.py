@@ -30,7 +30,6 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._digits import controller_digits, significant
-from ..design._linalg import sym
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.scenario.noise import SensorNoise
@@ -82,7 +81,8 @@ def kalman_gain(Aa, Ca, G, q: float, V: np.ndarray):
         Acl = Aa - Lp @ Ca
         if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
             break
-        P = sym(sla.solve_discrete_lyapunov(Acl, W + Lp @ V @ Lp.T))
+        X = sla.solve_discrete_lyapunov(Acl, W + Lp @ V @ Lp.T)
+        P = (X + X.T) / 2  # its symmetric part (controllers sit below design: no import of design._linalg)
     M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
     return M, P
 
