@@ -84,8 +84,11 @@ TIMINGS = {
     "mul": (1, 1),  # MUL: 1
     "mla": (1, 2),  # MLA, MLS: 1 (M4 single-cycle MAC) .. 2
     "div": (2, 12),  # SDIV, UDIV: 2 to 12 by the operands
-    "ldst": (1, 2),  # LDR/STR (any width): 2; 1 when it pipelines behind a neighbouring load/store
-    "ldst2": (3, 3),  # LDRD, STRD: 1 + N = 3
+    "ldst": (
+        1,
+        2,
+    ),  # LDR/STR (any width): 2; 1 when it pipelines behind a neighbouring load/store; +1 at hi PC-relative
+    "ldst2": (3, 3),  # LDRD, STRD: 1 + N = 3 (+1 at hi when PC-relative, LITERAL_EXTRA)
     "multi": None,  # LDM, STM, PUSH, POP: 1 + N (+ P when POP/LDM loads PC)
     "branch": None,  # B<c>, CBZ, CBNZ: 1 not taken, 1 + P taken
     "call": None,  # BL, BLX, BX: 1 + P
@@ -96,15 +99,21 @@ TIMINGS = {
     "vmac": (3, 3),  # VMLA, VMLS, VNMLA, VNMLS, VFMA, VFMS, VFNMA, VFNMS: 3
     "vdiv": (14, 14),  # VDIV, VSQRT: 14
     "vldst": (1, 2),  # VLDR, VSTR: 2; 1 taken as pipelined behind a neighbouring load/store (as LDR/STR)
-    "vmulti": None,  # VLDM, VSTM, VPUSH, VPOP: 1 + N
+    "vmulti": None,  # VLDM, VSTM, VPUSH, VPOP: 1 + N singles (1 + 2N for N doubles: d8 is s16, s17)
 }
 P_RANGE = (1, 3)
+# TRM 3.3.2 (load/store timings): "LDR [PC, #imm] ... may add a cycle because of contention with the
+# fetch unit". Charged at hi on every PC-relative load (LDR, LDRD, VLDR literal), never at lo.
+LITERAL_EXTRA = 1
 # Exception entry and return on the Cortex-M4 at zero wait states (ARM Cortex-M4 TRM DDI 0439 and
 # Application Note 298, "Cortex-M4(F) Lazy Stacking and Context Switching"): 12 cycles to stack the
 # 8-word integer frame and fetch the vector, 10 to return; when the interrupted code had an active FP
 # context (EXC_RETURN 0xFFFFFFE9, a 26-word, 104 B frame) the 17 words S0-S15 and FPSCR are stacked
 # lazily, when the handler's first FP instruction executes, and unstacked on return: 17 cycles each.
 ISR_ENTRY, ISR_EXIT, LAZY_FP_STACK, LAZY_FP_UNSTACK = 12, 10, 17, 17
+# The vector read of exception entry: one word of the vector table, in flash (the stacking writes go to
+# RAM, in parallel with it: TRM 5.5 / Definitive Guide 8.9), W stall cycles with W wait states.
+ISR_VECTOR_READS = 1
 ISR_HANDLER = "TIMx_IRQHandler"  # pil/cycles_main.c: the step called as an interrupt calls it
 FLASH_LINE = 16  # bytes of one flash read (128-bit lines: STM32F4's flash interface, for example)
 
@@ -213,6 +222,23 @@ def _reglist(ops: str) -> list[str]:
     return regs
 
 
+def _words_moved(insn: Insn) -> int:
+    """The 32-bit words an LDM/STM/PUSH/POP/VLDM/VSTM/VPUSH/VPOP moves: its N in the TRM's 1 + N.
+
+    A double register (``vpush {d8-d13}``) is two words: the FPU moves one single a cycle (TRM Table
+    7-1: VLDM/VSTM/VPUSH/VPOP 1 + N for N singles, 1 + 2N for N doubles)."""
+    return sum(2 if r.lower().startswith("d") else 1 for r in _reglist(insn.operands))
+
+
+def pc_relative_load(insn: Insn) -> bool:
+    """A load from a literal pool: ``ldr r3, [pc, #48]``, ``vldr s15, [pc, #80]``, ``ldrd r0, r1, [pc, #8]``."""
+    if insn.data:
+        return False
+    cls, base = _classify(insn.mnemonic)
+    loads = (cls in ("ldst", "ldst2") and base.startswith("ldr")) or (cls == "vldst" and base == "vldr")
+    return loads and "[pc" in insn.operands.replace(" ", "").lower()
+
+
 def _dest(insn: Insn) -> str:
     return insn.operands.split(",")[0].strip().lower()
 
@@ -232,11 +258,16 @@ def price(insn: Insn, *, taken: bool, prev: Insn | None) -> tuple[int, int]:
     if cls == "call":
         return 1 + p_lo, 1 + p_hi
     if cls in ("multi", "vmulti"):
-        n = len(_reglist(insn.operands))
+        n = _words_moved(insn)
         if n == 0:
             raise M4CyclesError(f"{insn.mnemonic} {insn.operands}: no register list")
         refill = "pc" in _reglist(insn.operands)
         return 1 + n + (p_lo if refill else 0), 1 + n + (p_hi if refill else 0)
+    # TRM 3.3.2: a PC-relative load (LDR/LDRD/VLDR literal) may add a cycle (contention with the fetch).
+    literal = LITERAL_EXTRA if pc_relative_load(insn) else 0
+    if cls == "ldst2":
+        lo, hi = TIMINGS["ldst2"]
+        return lo, hi + literal
     if cls in ("ldst", "vldst"):
         if cls == "ldst" and base.startswith("ldr") and _dest(insn) == "pc":
             return 2 + p_lo, 2 + p_hi
@@ -244,7 +275,7 @@ def price(insn: Insn, *, taken: bool, prev: Insn | None) -> tuple[int, int]:
         # A load whose address needs the previous load's result waits for it.
         if pipelined and _classify(prev.mnemonic)[1].startswith("ldr") and _dest(prev) in _address_regs(insn):
             pipelined = False
-        return (1 if pipelined else 2), 2
+        return (1 if pipelined else 2), 2 + literal
     if cls == "vfp1" and base == "vmov" and insn.operands.count(",") >= 2 and re.match(r"\s*(r\d|s\d)", insn.operands):
         regs = [r.strip() for r in insn.operands.split(",")]
         if sum(r.startswith("r") for r in regs) == 2:
@@ -357,7 +388,7 @@ def _conditional(insn: Insn) -> bool:
     return False
 
 
-def static_worst(insns: dict[int, Insn], function: str) -> dict:
+def static_worst(insns: dict[int, Insn], function: str, *, flash_wait: int = 0) -> dict:
     """The costliest path through ``function`` and its callees over every combination of its branches.
 
     Every conditional branch is followed both ways, every ``bl`` into its callee (and a ``b`` to
@@ -367,6 +398,11 @@ def static_worst(insns: dict[int, Insn], function: str) -> dict:
     cost more (to the timing table's accuracy). A loop is refused: its trip count would be needed.
     Returns the path's addresses in execution order, its cycles (``lo`` re-priced along it with
     :func:`count_path`) and the branches enumerated.
+
+    With ``flash_wait`` W > 0 the search prices, on top of ``hi``, W stall cycles per flash line the
+    fetch enters and per word read from flash (:func:`flash_loads`: literal pools, ``.rodata``, and
+    any load whose base the analysis cannot place in RAM), so the path kept is the costliest with its
+    wait states, not the zero-wait one with wait states added; ``flash`` gives them along it.
     """
     by_fn: dict[str, list[int]] = {}
     for a, insn in insns.items():
@@ -381,105 +417,349 @@ def static_worst(insns: dict[int, Insn], function: str) -> dict:
     for addrs in by_fn.values():
         for i, a in enumerate(addrs):
             nxt_of[a] = addrs[i + 1] if i + 1 < len(addrs) else None
-    memo: dict[int, tuple[int, tuple[int, ...]]] = {}
-    active: set[int] = set()
     branches = 0
 
-    def walk(a: int) -> tuple[int, tuple[int, ...]]:
-        """(hi cycles, path) of the costliest way from instruction ``a`` to the return of its function."""
+    def options_of(a: int) -> list[tuple[int, tuple[int, ...]]]:
+        """The ways on from instruction ``a``: (its hi price, the instructions whose costliest ways to
+        their function's return follow it, in order: a callee's entry then the return address)."""
         nonlocal branches
-        if a in memo:
-            return memo[a]
-        if a in active:
-            raise M4CyclesError(f"0x{a:x} in {insns[a].function}: a loop; the static bound needs its trip count")
-        active.add(a)
         insn = insns[a]
         cls, base = _classify(insn.mnemonic)
         fall = nxt_of[a]
-        options: list[tuple[int, tuple[int, ...]]] = []
+        out: list[tuple[int, tuple[int, ...]]] = []
 
-        def then(cost: int, head: tuple[int, ...], at: int | None) -> None:
+        def on(at: int | None) -> int:
             if at is None:
                 raise M4CyclesError(f"0x{a:x}: {insn.function} runs off its end")
-            c, p = walk(at)
-            options.append((cost + c, head + p))
+            return at
 
         if _returns(insn):
-            options.append((price(insn, taken=True, prev=None)[1], (a,)))
+            out.append((price(insn, taken=True, prev=None)[1], ()))
             if _conditional(insn):  # a conditional return (in an IT block) may also fall through
                 branches += 1
-                then(price(insn, taken=False, prev=None)[1], (a,), fall)
+                out.append((price(insn, taken=False, prev=None)[1], (on(fall),)))
         elif cls == "branch":
             target, fn = _branch_target(insn)
             taken = price(insn, taken=True, prev=None)[1]
             if fn != insn.function:  # a tail call: the callee returns for us
                 if fn not in entry:
                     raise M4CyclesError(f"0x{a:x}: tail call to {fn}, which is not in the disassembly")
-                c, p = walk(entry[fn])
-                options.append((taken + c, (a, *p)))
+                out.append((taken, (entry[fn],)))
             else:
-                then(taken, (a,), target)
+                out.append((taken, (on(target),)))
             if _conditional(insn):
                 branches += 1
-                then(price(insn, taken=False, prev=None)[1], (a,), fall)
+                out.append((price(insn, taken=False, prev=None)[1], (on(fall),)))
         elif cls == "call":
             if base != "bl":
                 raise M4CyclesError(f"0x{a:x}: {insn.mnemonic} {insn.operands}: an indirect call has no static target")
             _, fn = _branch_target(insn)
             if fn not in entry:
                 raise M4CyclesError(f"0x{a:x}: call to {fn}, which is not in the disassembly (a library call?)")
-            c, p = walk(entry[fn])
-            then(price(insn, taken=True, prev=None)[1] + c, (a, *p), fall)
+            out.append((price(insn, taken=True, prev=None)[1], (entry[fn], on(fall))))
         else:
-            then(price(insn, taken=False, prev=None)[1], (a,), fall)
+            out.append((price(insn, taken=False, prev=None)[1], (on(fall),)))
+        return out
+
+    # The costliest way from each instruction to its function's return, memoised over the graph of
+    # instructions (a DAG once loops are refused), by an explicit depth-first stack: no recursion, so
+    # a step of thousands of instructions (tip-tilt-spectrum) is searched like a small one.
+    words = flash_loads(insns, function) if flash_wait else {}
+
+    def enter(a: int | None, x: int) -> int:
+        """Wait states of fetching ``x`` after ``a`` (None: the entry) and of the flash words it reads."""
+        if not flash_wait:
+            return 0
+        return flash_wait * (_lines_entered(insns[a] if a is not None else None, insns[x]) + words.get(x, 0))
+
+    best: dict[int, tuple[int, tuple[int, ...]]] = {}  # addr -> (hi cycles to the return, the way chosen)
+    opts: dict[int, list[tuple[int, tuple[int, ...]]]] = {}
+    stack = [entry[function]]
+    active: set[int] = set()  # on the depth-first chain: met again, it closes a loop
+    while stack:
+        a = stack[-1]
+        if a not in opts:
+            opts[a] = options_of(a)
+            active.add(a)
+        pending = next((x for _, way in opts[a] for x in way if x not in best), None)
+        if pending is not None:
+            if pending in active:
+                raise M4CyclesError(
+                    f"0x{pending:x} in {insns[pending].function}: a loop; the static bound needs its trip count"
+                )
+            stack.append(pending)
+            continue
+        stack.pop()
         active.discard(a)
-        memo[a] = max(options, key=lambda o: o[0])
-        return memo[a]
+        # max() keeps the first of equal costs: the taken way before the fall-through, as before.
+        # Each instruction of a way is entered from the one before it: the first from a, a return
+        # address from a return (never sequential).
+        best[a] = max(
+            (
+                (c + sum(best[x][0] + enter(a if i == 0 else None, x) for i, x in enumerate(way)), way)
+                for c, way in opts[a]
+            ),
+            key=lambda o: o[0],
+        )
+        del opts[a]
 
-    hi, path = walk(entry[function])
+    hi = best[entry[function]][0] + enter(None, entry[function])
+    path: list[int] = []
+    todo = [entry[function]]  # the chosen ways expanded in execution order, again without recursion
+    while todo:
+        a = todo.pop()
+        path.append(a)
+        todo.extend(reversed(best[a][1]))
     count = count_path(list(path), insns)
-    if count.hi != hi:  # the path re-priced in order must agree with the search
-        raise M4CyclesError(f"static path of {function}: {hi} cycles by the search, {count.hi} re-priced")
-    return {**count.as_dict(), "path": list(path), "branches_enumerated": branches}
+    fl = flash_fetches(path, insns, words)
+    stalls = flash_wait * (fl["lines"] + fl["flash_load_words"])
+    if count.hi + stalls != hi:  # the path re-priced in order must agree with the search
+        raise M4CyclesError(f"static path of {function}: {hi} cycles by the search, {count.hi} + {stalls} re-priced")
+    out = {**count.as_dict(), "path": list(path), "branches_enumerated": branches}
+    if flash_wait:
+        out["flash"] = fl
+        out["flash_cycles_hi"] = stalls
+    return out
 
 
-def flash_fetches(path: list[int], insns: dict[int, Insn]) -> dict:
-    """What a path reads from flash: the 16-byte lines its fetch enters, and its PC-relative loads.
+def _lines_entered(prev: Insn | None, insn: Insn) -> int:
+    """Flash lines the fetch of ``insn`` enters after ``prev``: every line it spans, less its first when
+    it follows ``prev`` in sequence in the same line (a branch target, a callee's entry, a return
+    address and the first instruction are fetched anew)."""
+    first, end = insn.addr // FLASH_LINE, (insn.addr + insn.size - 1) // FLASH_LINE
+    n = end - first + 1
+    if prev is not None and prev.addr + prev.size == insn.addr and (insn.addr - 1) // FLASH_LINE == first:
+        n -= 1
+    return n
+
+
+_IMM = re.compile(r"#(-?(?:0x[0-9a-f]+|\d+))", re.IGNORECASE)
+_GPR = {f"r{i}" for i in range(13)} | {"sl", "fp", "ip", "lr", "sp"}
+_NODEST = {"cmp", "cmn", "tst", "teq", "str", "strb", "strh", "strd", "b", "cbz", "cbnz", "it", "nop", "vstr"}
+
+
+def _literal_word(insn: Insn, insns: dict[int, Insn]) -> int | None:
+    """The word a PC-relative ``ldr`` reads, from the disassembly's literal pool (Thumb: Align(PC, 4) + imm)."""
+    m = _IMM.search(insn.operands.split("[", 1)[1]) if "[" in insn.operands else None
+    imm = int(m.group(1), 0) if m else 0
+    w = insns.get(((insn.addr + 4) & ~3) + imm)
+    if w is None or not w.data or not w.mnemonic.startswith(".word"):
+        return None
+    try:
+        return int(w.operands.split()[0], 16)
+    except (ValueError, IndexError):
+        return None
+
+
+def _in_it(insn: Insn, base: str) -> bool:
+    """Whether an instruction carries a condition suffix (``movne``, ``ldrlt``: in an IT block)."""
+    m = insn.mnemonic.lower().split(".")[0]
+    return _conditional(insn) or (m != base and m.rstrip("s")[len(base) :][-2:] in _CONDS - {"al"})
+
+
+def flash_loads(insns: dict[int, Insn], function: str) -> dict[int, int]:
+    """The words each load reachable from ``function`` may read from flash (the code region below
+    0x20000000, where ``pil.ld`` and every Cortex-M part put ``.text``, ``.rodata`` and the literal pools).
+
+    A forward analysis over the instruction graph (every branch both ways, into callees and back to
+    every return address): each core register is known to point into flash (``F``: an address from a
+    literal pool, ``movw``/``movt`` or ``adr`` below 0x20000000, or arithmetic on one), into RAM (``R``:
+    ``sp``, or such an address at or above 0x20000000), or not known; registers meeting with different
+    kinds are not known. A PC-relative load reads flash; so does a load through an ``F`` base and, for
+    the bound, one through a base not known (a pointer argument from outside the analysed code); a load
+    through an ``R`` base does not. Words: 1 per LDR/VLDR, 2 per LDRD, N per LDM/VLDM/POP (doubles 2).
+    AAPCS: ``r4``-``r11`` and ``sp`` hold across a call, what the callee leaves in ``r0``-``r3`` is
+    taken from its returns.
+    """
+    by_fn: dict[str, list[int]] = {}
+    for a, insn in insns.items():
+        if not insn.data:
+            by_fn.setdefault(insn.function, []).append(a)
+    for v in by_fn.values():
+        v.sort()
+    entry = {fn: addrs[0] for fn, addrs in by_fn.items()}
+    nxt = {a: (v[i + 1] if i + 1 < len(v) else None) for v in by_fn.values() for i, a in enumerate(v)}
+
+    def kind(v: int) -> str:
+        return "F" if v < 0x20000000 else "R"
+
+    def _region(v):
+        return kind(v) if isinstance(v, int) else v
+
+    def join(a: dict, b: dict | None) -> dict:
+        if b is None:
+            return dict(a)
+        out = {}
+        for r in a.keys() & b.keys():
+            if a[r] == b[r]:
+                out[r] = a[r]
+            elif _region(a[r]) == _region(b[r]):
+                out[r] = _region(a[r])
+        return out
+
+    state_in: dict[int, dict] = {entry[function]: {"sp": "R"}}
+    ret_state: dict[str, dict] = {}
+    callers: dict[str, set[tuple[int, str]]] = {}  # fn -> {(call address, caller)}: where its returns go
+    tails: dict[str, set[str]] = {}  # fn -> the functions that tail-call it (its returns are theirs)
+    loads: dict[int, int] = {}
+
+    def flow(x: int | None, st: dict) -> bool:
+        if x is None:
+            return False
+        new = join(st, state_in.get(x)) if x in state_in else dict(st)
+        if state_in.get(x) != new:
+            state_in[x] = new
+            return True
+        return False
+
+    changed = True
+    while changed:
+        changed = False
+        for a in sorted(state_in):
+            insn = insns[a]
+            st = dict(state_in[a])
+            cls, base = _classify(insn.mnemonic)
+            ops = [o.strip().lower() for o in re.split(r",(?![^{]*\})(?![^\[]*\])", insn.operands)]
+            cond = _in_it(insn, base)
+            breg = ""
+            if "[" in insn.operands:
+                breg = insn.operands.split("[", 1)[1].split(",")[0].strip(" ]!").lower()
+            out = dict(st)
+            dests: list[str] = []
+            if cls in ("ldst", "ldst2", "vldst") and base.startswith(("ldr", "vldr")):
+                n = 2 if cls == "ldst2" else 1
+                if breg == "pc":
+                    loads[a] = n
+                else:
+                    loads[a] = 0 if _region(st.get(breg)) == "R" else n
+                if base.startswith("ldr"):
+                    dests = ops[: 2 if cls == "ldst2" else 1]
+                    lit = _literal_word(insn, insns) if breg == "pc" and cls == "ldst" else None
+                    for d in dests:
+                        out.pop(d, None)
+                    if lit is not None:
+                        out[dests[0]] = lit
+                    dests = []
+            elif cls in ("multi", "vmulti") and base.startswith(("ldm", "pop", "vldm", "vpop")):
+                b = "sp" if base in ("pop", "vpop") else ops[0].rstrip("!")
+                loads[a] = 0 if _region(st.get(b)) == "R" else _words_moved(insn)
+                dests = [r for r in _reglist(insn.operands) if r in _GPR]
+            elif base in ("movw",) and (m := _IMM.search(insn.operands)):
+                out[ops[0]] = int(m.group(1), 0) & 0xFFFF
+            elif base == "movt" and (m := _IMM.search(insn.operands)):
+                lo = st.get(ops[0])
+                out[ops[0]] = (int(m.group(1), 0) << 16 | (lo & 0xFFFF)) if isinstance(lo, int) else None
+                if out[ops[0]] is None:
+                    out.pop(ops[0])
+            elif base == "adr":
+                out[ops[0]] = "F"
+            elif base == "mov" and len(ops) == 2 and ops[1] in _GPR:
+                if ops[1] in st:
+                    out[ops[0]] = st[ops[1]]
+                else:
+                    out.pop(ops[0], None)
+            elif base in ("add", "sub", "addw", "subw") and len(ops) >= 2 and ops[0] in _GPR:
+                src = [o for o in (ops[1:] if len(ops) == 3 else ops[:2]) if o in _GPR]
+                known = {_region(st.get(o)) for o in src} - {None}
+                if len(known) == 1:
+                    out[ops[0]] = known.pop()
+                else:
+                    out.pop(ops[0], None)
+            elif cls == "call":
+                pass
+            elif base not in _NODEST and not base.startswith(("str", "vst", "push", "stm", "vpush", "b")):
+                if ops and ops[0] in _GPR:
+                    dests = [ops[0]]
+            for d in dests:
+                out.pop(d, None)
+            if cond:  # may not execute: the old value or the new one
+                out = join(out, st)
+            out["sp"] = "R"
+            fall = nxt[a]
+            if _returns(insn):
+                old = ret_state.get(insn.function)
+                nw = join(out, old) if old is not None else dict(out)
+                if nw != old:
+                    ret_state[insn.function] = nw
+                    changed = True
+                if cond:
+                    changed |= flow(fall, out)
+            elif cls == "branch":
+                target, fn = _branch_target(insn)
+                if fn != insn.function:
+                    tails.setdefault(fn, set()).add(insn.function)
+                    changed |= flow(entry.get(fn), out)
+                else:
+                    changed |= flow(target, out)
+                if _conditional(insn):
+                    changed |= flow(fall, out)
+            elif cls == "call" and base == "bl":
+                _, fn = _branch_target(insn)
+                callers.setdefault(fn, set()).add((a, insn.function))
+                changed |= flow(entry.get(fn), out)
+            elif cls != "call":
+                changed |= flow(fall, out)
+        # Returns: to every call site of the function (and of the functions that tail-called it).
+        for fn, rs in list(ret_state.items()):
+            todo, seen = [fn], set()
+            while todo:
+                f = todo.pop()
+                if f in seen:
+                    continue
+                seen.add(f)
+                todo.extend(tails.get(f, ()))
+                for site, _caller in callers.get(f, ()):
+                    pre = state_in.get(site, {})
+                    st = {r: v for r, v in rs.items() if r in ("r0", "r1", "r2", "r3")}
+                    st |= {r: v for r, v in pre.items() if r not in ("r0", "r1", "r2", "r3", "ip", "r12", "lr")}
+                    changed |= flow(nxt[site], st)
+    return loads
+
+
+def flash_fetches(path: list[int], insns: dict[int, Insn], loads: dict[int, int] | None = None) -> dict:
+    """What a path reads from flash: the 16-byte lines its fetch enters (:func:`_lines_entered`), its
+    PC-relative loads and, with ``loads`` (:func:`flash_loads`), every word its loads may read from flash.
 
     With W wait states and no cache, each costs up to W stall cycles (the prefetch buffer hides some
     of the sequential ones: this is the bound, the cache-hit case is 0).
     """
-    lines, last = 0, None
-    pc_loads = 0
+    lines, prev = 0, None
+    pc_loads = words = 0
     for a in path:
         insn = insns[a]
-        first, end = a // FLASH_LINE, (a + insn.size - 1) // FLASH_LINE
-        for line in range(first, end + 1):
-            if line != last:
-                lines += 1
-                last = line
-        if _classify(insn.mnemonic)[0] in ("ldst", "vldst", "ldst2") and "[pc" in insn.operands.replace(" ", ""):
+        lines += _lines_entered(prev, insn)
+        prev = insn
+        if pc_relative_load(insn):
             pc_loads += 1
-    return {"lines": lines, "pc_relative_loads": pc_loads}
+        words += (loads or {}).get(a, 0)
+    return {"lines": lines, "pc_relative_loads": pc_loads, "flash_load_words": words}
 
 
 def isr_cycles(insns: dict[int, Insn], *, flash_wait: int = 0, handler: str = ISR_HANDLER) -> dict:
     """The step called from a timer interrupt, worst case: handler path + exception entry and return.
 
     ``lo``: no FP context to stack, the handler's costliest path at its ``lo`` price, zero wait states
-    (or a flash cache that always hits). ``hi``: lazy FP stacking and unstacking, the path's ``hi``,
-    and ``flash_wait`` stall cycles for every flash line entered and every PC-relative load.
+    (or a flash cache that always hits). ``hi``: lazy FP stacking and unstacking, and the handler's
+    costliest path searched with ``flash_wait`` stall cycles for every flash line its fetch enters and
+    every word it may read from flash (:func:`static_worst`), plus the vector fetch of the entry
+    (:data:`ISR_VECTOR_READS` words from the vector table in flash).
     """
     path = static_worst(insns, handler)
-    fl = flash_fetches(path["path"], insns)
-    flash = flash_wait * (fl["lines"] + fl["pc_relative_loads"])
+    worst = static_worst(insns, handler, flash_wait=flash_wait) if flash_wait else path
+    vector = flash_wait * ISR_VECTOR_READS
+    flash = (worst.get("flash_cycles_hi", 0) if flash_wait else 0) + vector
     lo = ISR_ENTRY + path["cycles_lo"] + ISR_EXIT
-    hi = ISR_ENTRY + LAZY_FP_STACK + path["cycles_hi"] + ISR_EXIT + LAZY_FP_UNSTACK + flash
+    hi = ISR_ENTRY + LAZY_FP_STACK + worst["cycles_hi"] + ISR_EXIT + LAZY_FP_UNSTACK + flash
+    fl = dict(worst.get("flash", {"lines": 0, "pc_relative_loads": 0, "flash_load_words": 0}))
+    if not flash_wait:
+        fl = flash_fetches(path["path"], insns, flash_loads(insns, handler))
+    fl["vector_reads"] = ISR_VECTOR_READS
     return {
         "handler": handler,
         "handler_cycles_lo": path["cycles_lo"],
         "handler_cycles_hi": path["cycles_hi"],
         "handler_instructions": path["instructions"],
+        "functions": worst["functions"],
         "entry_exit": [ISR_ENTRY + ISR_EXIT, ISR_ENTRY + LAZY_FP_STACK + ISR_EXIT + LAZY_FP_UNSTACK],
         "flash_wait_states": flash_wait,
         "flash": fl,
@@ -648,13 +928,21 @@ def measure(
         # A two-axis step (``<PREFIX>_NU 2`` in its header) takes r[2] and u[2]: the driver is told so.
         nu = re.search(rf"#define {prefix.upper()}_NU (\d+)", (gen_dir / f"{prefix}.h").read_text())
         res["nu"] = int(nu.group(1)) if nu else 1
+        # The interrupt figure is the README's ISR recipe, re-arm included, where the step has one.
+        header = (gen_dir / f"{prefix}.h").read_text()
+        rearm = f"int {prefix}_rearm(" in header and f"int {prefix}_faulted(" in header
+        res["isr_recipe"] = (
+            "read x, re-arm if faulted and the sensor is back, step, write u, count flags"
+            if rearm
+            else ("read x, step, write u (no rearm in the header)")
+        )
         elf = build_elf(
             [gen_dir / f"{prefix}.c"],
             [gen_dir],
             prefix,
             work / "cycles_generated.elf",
             fp_contract=fp_contract,
-            defines=[f"-DPIL_NU={res['nu']}"] if nu else [],
+            defines=[*([f"-DPIL_NU={res['nu']}"] if nu else []), *(["-DPIL_REARM"] if rearm else [])],
         )
         res["generated"] = trace_elf(elf, prefix, flash_wait=flash_wait)
         if design_header is not None:

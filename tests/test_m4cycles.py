@@ -51,6 +51,13 @@ def insn(mnemonic, operands="", addr=0, size=4):
         ("push", "{r4, r5, lr}", (4, 4)),  # 1 + N
         ("pop", "{r4, r5, pc}", (5, 7)),  # 1 + N + P, P = 1..3
         ("vpush", "{s16-s19}", (5, 5)),  # 1 + N
+        ("vpush", "{d8-d13}", (13, 13)),  # 6 doubles are 12 singles: 1 + 12 (the +12 of tip-tilt's push and pop)
+        ("vpop", "{d8}", (3, 3)),  # 1 + 2
+        ("vldmia", "r0, {d0-d1}", (5, 5)),
+        ("ldr", "r3, [pc, #48]", (2, 3)),  # PC-relative: 2, and "may add a cycle" (TRM 3.3.2) at hi
+        ("vldr", "s15, [pc, #80]", (2, 3)),
+        ("ldrd", "r0, r1, [pc, #8]", (3, 4)),
+        ("ldrd", "r0, r1, [r2]", (3, 3)),
         ("strd", "r1, r0, [r3, #28]", (3, 3)),  # 1 + N
         ("bl", "1f0 <lqrdob_core>", (2, 4)),  # 1 + P
         ("bx", "lr", (2, 4)),
@@ -108,9 +115,9 @@ def test_segments_cut_at_entry_and_return():
 
 
 # A step in assembly whose path and price are worked out by hand (TRM, P = 1 .. 3):
-#   vldr 2 | vldr 1..2 (pipelined) | vadd 1 | vmul 1 | vdiv 14 | vldr (literal) 2 | vstr 1..2 (after vldr)
+#   vldr 2 | vldr 1..2 (pipelined) | vadd 1 | vmul 1 | vdiv 14 | vldr (literal) 2..3 | vstr 1..2 (after vldr)
 #   movs 1 | cmp 1 | beq not taken 1 | b taken 1+P | bx lr 1+P
-#   lo = 2+1+1+1+14+2+1+1+1+1+2+2 = 29, hi = 2+2+1+1+14+2+2+1+1+1+4+4 = 35; 12 instructions
+#   lo = 2+1+1+1+14+2+1+1+1+1+2+2 = 29, hi = 2+2+1+1+14+3+2+1+1+1+4+4 = 36; 12 instructions
 ASM = r"""
     .syntax unified
     .thumb
@@ -159,15 +166,15 @@ def test_hand_priced_assembly_step(tmp_path):
     elf = m4.build_elf([tmp_path / "tst_step.S"], [tmp_path], "tst", tmp_path / "tst.elf")
     res = m4.trace_elf(elf, "tst")
     common = res["cases"]["common"]
-    assert (common["cycles_lo"], common["cycles_hi"], common["instructions"]) == (29, 35, 12)
+    assert (common["cycles_lo"], common["cycles_hi"], common["instructions"]) == (29, 36, 12)
     assert common["flags"] == 0 and common["path_as_named"]
     # It always returns 0: the other cases did not take their paths and are not the worst case.
     others = ("saturated", "rejected_input", "rejected_result", "sum_overflow")
     assert not any(res["cases"][c]["path_as_named"] for c in others)
-    assert res["worst_traced"] == {"case": "common", "cycles_lo": 29, "cycles_hi": 35}
-    # Every path: beq taken -> nop -> bx costs the same 35 at hi as the path run (4 + 1 + 4 = 1 + 4 + 4).
+    assert res["worst_traced"] == {"case": "common", "cycles_lo": 29, "cycles_hi": 36}
+    # Every path: beq taken -> nop -> bx costs the same 36 at hi as the path run (4 + 1 + 4 = 1 + 4 + 4).
     w = res["worst"]
-    assert (w["cycles_hi"], w["branches_enumerated"]) == (35, 1) and w["cycles_lo"] == 29
+    assert (w["cycles_hi"], w["branches_enumerated"]) == (36, 1) and w["cycles_lo"] == 29
     assert (
         res["code"]["literal_pool_words"] == 1 and res["code"]["instructions_static"] == 13
     )  # tst_step only (executed)
@@ -219,12 +226,76 @@ def test_the_interrupt_figure_adds_entry_exit_lazy_fp_stacking_and_flash_wait_st
             (0x24, 2, "bx", "lr", "s"),
         ]
     )
-    # hi: push 1 + 2, bl 4, vldr 2, bx 4, pop 1 + 2 + 3 = 19; lines entered: 0x0, 0x20, back to 0x0: 3; 1 PC load.
+    # hi: push 1 + 2, bl 4, vldr (literal) 2 + 1, bx 4, pop 1 + 2 + 3 = 20; lines entered: 0x0, 0x20, the
+    # return address 0x6 fetched anew: 3; 1 word read from flash (the PC-relative load); 1 vector read.
     zero = m4.isr_cycles(insns, flash_wait=0)
-    assert zero["handler_cycles_hi"] == 19 and zero["cycles_hi"] == 12 + 17 + 19 + 10 + 17
+    assert zero["handler_cycles_hi"] == 20 and zero["cycles_hi"] == 12 + 17 + 20 + 10 + 17
     assert zero["cycles_lo"] == 12 + zero["handler_cycles_lo"] + 10
     five = m4.isr_cycles(insns, flash_wait=5)
-    assert five["flash"] == {"lines": 3, "pc_relative_loads": 1} and five["cycles_hi"] == zero["cycles_hi"] + 5 * 4
+    assert five["flash"] == {"lines": 3, "pc_relative_loads": 1, "flash_load_words": 1, "vector_reads": 1}
+    assert five["cycles_hi"] == zero["cycles_hi"] + 5 * (3 + 1 + 1)
+
+
+def test_flash_loads_place_rodata_ram_and_unknown_bases():
+    # r3 <- a literal-pool address in .rodata (0x400: flash), r2 <- a RAM address (0x20000010), r0 an
+    # argument nobody placed: the .rodata load and the unknown-base load are charged, the RAM one and
+    # the stack one are not; the literal loads themselves read flash.
+    insns = _insns(
+        [
+            (0x0, 2, "ldr", "r3, [pc, #8]", "f"),
+            (0x2, 2, "ldr", "r2, [pc, #8]", "f"),
+            (0x4, 4, "vldr", "s0, [r3, #4]", "f"),
+            (0x8, 4, "vldr", "s1, [r2]", "f"),
+            (0xC, 2, "ldr", "r1, [r0, #4]", "f"),
+            (0xE, 2, "ldr", "r1, [sp, #4]", "f"),
+            (0x10, 2, "bx", "lr", "f"),
+        ]
+    )
+    insns[0x14] = m4.Insn(0x14, 4, ".word", "0x00000400", "f", True)
+    insns[0x18] = m4.Insn(0x18, 4, ".word", "0x20000010", "f", True)
+    # Thumb literal address: Align(address + 4, 4) + imm.
+    insns[0x0] = m4.Insn(0x0, 2, "ldr", "r3, [pc, #16]", "f")  # (0 + 4) + 16 = 0x14
+    insns[0x2] = m4.Insn(0x2, 2, "ldr", "r2, [pc, #20]", "f")  # align(2 + 4, 4) = 4, + 20 = 0x18
+    loads = m4.flash_loads(insns, "f")
+    assert loads == {0x0: 1, 0x2: 1, 0x4: 1, 0x8: 0, 0xC: 1, 0xE: 0}
+    # In the search: W per line entered (0x0-0xF, 0x10: 2) and per flash word (4).
+    w = m4.static_worst(insns, "f", flash_wait=2)
+    assert w["flash"] == {"lines": 2, "pc_relative_loads": 2, "flash_load_words": 4}
+    assert w["cycles_hi"] == m4.static_worst(insns, "f")["cycles_hi"] and w["flash_cycles_hi"] == 2 * (2 + 4)
+
+
+def test_the_search_with_wait_states_keeps_the_path_that_is_costliest_with_them():
+    # Zero wait states: the fall-through arm is the worst (1 + 1 + 14 + 4 x 1 + 4 = 24 against the taken
+    # arm's 1 + 4 + 14 + 4 = 23), in 2 flash lines; the taken arm's vsqrt straddles a line: 3 lines. With
+    # W = 5 the taken arm is the worst, 23 + 15 = 38 against 24 + 10: the search must price the wait
+    # states itself, not add them to the zero-wait path.
+    insns = _insns(
+        [
+            (0x0, 2, "cmp", "r0, #0", "f"),
+            (0x2, 2, "beq.n", "3e <f+0x3e>", "f"),
+            (0x4, 4, "vsqrt.f32", "s0, s0", "f"),
+            (0x8, 2, "nop", "", "f"),
+            (0xA, 2, "nop", "", "f"),
+            (0xC, 2, "nop", "", "f"),
+            (0xE, 2, "nop", "", "f"),
+            (0x10, 2, "bx", "lr", "f"),
+            (0x3E, 4, "vsqrt.f32", "s0, s0", "f"),
+            (0x42, 2, "bx", "lr", "f"),
+        ]
+    )
+    zero = m4.static_worst(insns, "f")
+    assert zero["cycles_hi"] == 24 and 0x3E not in zero["path"]
+    w = m4.static_worst(insns, "f", flash_wait=5)
+    assert w["path"] == [0x0, 0x2, 0x3E, 0x42] and w["flash"]["lines"] == 3
+    assert (w["cycles_hi"], w["flash_cycles_hi"]) == (23, 15)
+
+
+def test_the_static_search_is_not_recursive():
+    # 20,000 instructions in a row: a recursive walk overflows Python's stack (tip-tilt-spectrum's RecursionError).
+    n = 20000
+    rows = [(2 * i, 2, "vadd.f32", "s0, s0, s1", "f") for i in range(n)] + [(2 * n, 2, "bx", "lr", "f")]
+    w = m4.static_worst(_insns(rows), "f")
+    assert w["cycles_hi"] == n + 4 and w["instructions"] == n + 1
 
 
 @needs_tools

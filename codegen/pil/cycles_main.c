@@ -39,17 +39,23 @@ static const char *const names[NCASES] = {"common", "saturated", "rejected_input
 static volatile real_t zero = 0, big = sizeof(real_t) == 4 ? (real_t)3e38f : (real_t)1.7e308;
 static volatile real_t sink;
 
-/* The step as a 5 kHz timer interrupt calls it: codegen/m4cycles.py prices this handler's costliest
-   static path (the call's set-up, the step, the store of u) for its interrupt figure. Never run here:
-   it is not in the vector table. */
+/* The step as a 5 kHz timer interrupt calls it, as codegen/README.md's ISR recipe writes it: the
+   inputs read, the bumpless re-arm when the fault is latched and the sensor is back, the step, u
+   written and kept as the applied output, the flags counted. codegen/m4cycles.py prices this
+   handler's costliest static path (every branch both ways: the re-arm path included) for its
+   interrupt figure. Never run here: it is not in the vector table. PIL_REARM (m4cycles.py sets it
+   when the header declares <prefix>_rearm and _faulted) selects the recipe; without it (the
+   hand-written same-contract step, which has neither) the handler reads, steps and writes only. */
 void TIMx_IRQHandler(void);
 static API(_state) isr_state;
-#if PIL_NU > 1
 static volatile real_t isr_x[NX], isr_r[PIL_NU], isr_u[PIL_NU];
-static volatile uint32_t isr_flags;
+static volatile int isr_sensor_ok;
+static volatile uint32_t isr_sensor_faults, isr_fault_reports;
+static real_t isr_u_applied[PIL_NU];
 void TIMx_IRQHandler(void)
 {
     real_t x[NX], r[PIL_NU], u[PIL_NU];
+    uint32_t flags;
     int i;
     for (i = 0; i < NX; ++i) {
         x[i] = isr_x[i];
@@ -57,25 +63,34 @@ void TIMx_IRQHandler(void)
     for (i = 0; i < PIL_NU; ++i) {
         r[i] = isr_r[i];
     }
-    isr_flags = (uint32_t)API(_step)(&isr_state, x, r, u);
+#ifdef PIL_REARM
+    if ((API(_faulted)(&isr_state) != 0) && (isr_sensor_ok != 0)) {
+#if PIL_NU > 1
+        (void)API(_rearm)(&isr_state, x, isr_u_applied);
+#else
+        (void)API(_rearm)(&isr_state, x, isr_u_applied[0]);
+#endif
+    }
+#endif
+    flags = (uint32_t)STEP(&isr_state, x, r, u);
     for (i = 0; i < PIL_NU; ++i) {
         isr_u[i] = u[i];
+        isr_u_applied[i] = u[i];
     }
-}
+#ifdef PIL_REARM
+    if ((flags & (MACRO(_FLAG_REJECTED_INPUT) | MACRO(_FLAG_REJECTED_RESULT))) != 0u) {
+        isr_sensor_faults++;
+    }
+    if ((flags & MACRO(_FLAG_FAULT)) != 0u) {
+        isr_fault_reports++;
+    }
 #else
-static volatile real_t isr_x[NX], isr_r, isr_u;
-static volatile uint32_t isr_flags;
-void TIMx_IRQHandler(void)
-{
-    real_t x[NX], u;
-    int i;
-    for (i = 0; i < NX; ++i) {
-        x[i] = isr_x[i];
-    }
-    isr_flags = (uint32_t)API(_step)(&isr_state, x, isr_r, &u);
-    isr_u = u;
-}
+    (void)isr_sensor_ok;
+    (void)isr_sensor_faults;
+    (void)isr_fault_reports;
+    isr_fault_reports = flags;
 #endif
+}
 
 int main(void)
 {
