@@ -72,22 +72,18 @@ static int {{ p }}_in_range({{ p }}_real v, {{ p }}_real lim)
 /* The controller at rest: every state at zero, output 0. */
 static void {{ p }}_rest({{ p }}_state *s)
 {
-{% if nu > 1 %}
     /* Written out: gcc -O2 turns a loop of this many stores into a call of memset, a library
        dependency the step must not have and a loop a static timing bound cannot price. */
 {% for i in range(ns) %}
     s->s[{{ i }}] = ({{ p }}_real)0;
 {% endfor %}
+{% if nu > 1 %}
 {% for k in range(nu) %}
     s->u[{{ k }}] = ({{ p }}_real)0;
     s->d_hat[{{ k }}] = ({{ p }}_real)0;
     s->u_raw[{{ k }}] = ({{ p }}_real)0;
 {% endfor %}
 {% else %}
-    int i;
-    for (i = 0; i < {{ P }}_NS; ++i) {
-        s->s[i] = ({{ p }}_real)0;
-    }
     s->u = ({{ p }}_real)0;
     s->d_hat = ({{ p }}_real)0;
     s->u_raw = ({{ p }}_real)0;
@@ -161,16 +157,13 @@ static int {{ p }}_params_check(const {{ p }}_params *src)
 {
     int ok = 1;
     int status;
-{% if parameters | selectattr("size", "gt", 1) | list %}
-    int i;
-{% endif %}
 {% for f in parameters if f.name != "u_max" %}
 {% if f.size == 1 %}
     ok = (ok != 0) ? {{ p }}_in_range(src->{{ f.name }}, {{ P }}_REAL_MAX) : 0;
 {% else %}
-    for (i = 0; i < {{ f.size }}; ++i) {
-        ok = (ok != 0) ? {{ p }}_in_range(src->{{ f.name }}[i], {{ P }}_REAL_MAX) : 0;
-    }
+{% for i in range(f.size) %}
+    ok = (ok != 0) ? {{ p }}_in_range(src->{{ f.name }}[{{ i }}], {{ P }}_REAL_MAX) : 0;
+{% endfor %}
 {% endif %}
 {% endfor %}
     if (ok == 0) {
@@ -203,9 +196,7 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
 {% if params %}
     {{ p }}_real gg = ({{ p }}_real)0;
     {{ p }}_real gi;
-    int j;
 {% endif %}
-    int i;
     int ok;
     int status;
 
@@ -226,21 +217,23 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
         d = -u_applied;
         lx = ({{ p }}_real)0;
 {% if params %}
-        for (j = 0; j < {{ P }}_NX; ++j) {
-            gg += prm->Gamma[j] * prm->Gamma[j];
-        }
+        /* Written out, as every loop of the re-arm: no loop for a static timing bound to need a trip
+           count for, none for gcc to turn into a library call. */
+{% for j in range(nx) %}
+        gg += prm->Gamma[{{ j }}] * prm->Gamma[{{ j }}];
+{% endfor %}
         if (!(gg > ({{ p }}_real)0)) {
             gg = ({{ p }}_real)1; /* Gamma = 0 (no input): d is not observable; the result test below refuses */
             d = {{ P }}_REAL_MAX * ({{ p }}_real)2;
         }
-        for (i = 0; i < {{ P }}_NX; ++i) {
-            gi = ({{ p }}_real)0;
-            for (j = 0; j < {{ P }}_NX; ++j) {
-                gi += prm->Gamma[j] * prm->Phi_minus_I[j + ({{ P }}_NX * i)];
-            }
-            d -= (gi / gg) * x[i];
-            lx += prm->L[i] * x[i];
-        }
+{% for i in range(nx) %}
+        gi = ({{ p }}_real)0;
+{% for j in range(nx) %}
+        gi += prm->Gamma[{{ j }}] * prm->Phi_minus_I[{{ j + nx * i }}];
+{% endfor %}
+        d -= (gi / gg) * x[{{ i }}];
+        lx += prm->L[{{ i }}] * x[{{ i }}];
+{% endfor %}
         ua = {{ p }}_clamp(u_applied, prm->u_max);
 {% else %}
 {% for i in range(nx) %}
@@ -252,9 +245,10 @@ int {{ p }}_rearm({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ p }}_re
         if (({{ p }}_in_range(d, {{ P }}_REAL_MAX) != 0) && ({{ p }}_in_range(d - lx, {{ P }}_REAL_MAX) != 0)) {
             /* The reference model starts at the measured state (xr = e_r + M_r r_prev = x with r_prev = 0), so it
                asks for no jump; the observer at d, so d_hat = sigma + L x = d. */
-            for (i = 0; i < {{ P }}_NX; ++i) {
-                s->s[i] = x[i]; /* e_r is s[0 .. NX-1] ({{ P }}_S_E_R = 0) */
-            }
+            /* e_r is s[0 .. NX-1] ({{ P }}_S_E_R = 0) */
+{% for i in range(nx) %}
+            s->s[{{ i }}] = x[{{ i }}];
+{% endfor %}
             s->s[{{ P }}_S_SIGMA] = d - lx;
             s->s[{{ P }}_S_R_PREV] = ({{ p }}_real)0;
 {% if delay %}

@@ -168,10 +168,13 @@ static int lqrdob_in_range(lqrdob_real v, lqrdob_real lim)
 /* The controller at rest: every state at zero, output 0. */
 static void lqrdob_rest(lqrdob_state *s)
 {
-    int i;
-    for (i = 0; i < LQRDOB_NS; ++i) {
-        s->s[i] = (lqrdob_real)0;
-    }
+    /* Written out: gcc -O2 turns a loop of this many stores into a call of memset, a library
+       dependency the step must not have and a loop a static timing bound cannot price. */
+    s->s[0] = (lqrdob_real)0;
+    s->s[1] = (lqrdob_real)0;
+    s->s[2] = (lqrdob_real)0;
+    s->s[3] = (lqrdob_real)0;
+    s->s[4] = (lqrdob_real)0;
     s->u = (lqrdob_real)0;
     s->d_hat = (lqrdob_real)0;
     s->u_raw = (lqrdob_real)0;
@@ -232,7 +235,6 @@ int lqrdob_rearm(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_real u_
     lqrdob_real d;
     lqrdob_real lx;
     lqrdob_real ua;
-    int i;
     int ok;
     int status;
 
@@ -254,9 +256,9 @@ int lqrdob_rearm(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_real u_
         if ((lqrdob_in_range(d, LQRDOB_REAL_MAX) != 0) && (lqrdob_in_range(d - lx, LQRDOB_REAL_MAX) != 0)) {
             /* The reference model starts at the measured state (xr = e_r + M_r r_prev = x with r_prev = 0), so it
                asks for no jump; the observer at d, so d_hat = sigma + L x = d. */
-            for (i = 0; i < LQRDOB_NX; ++i) {
-                s->s[i] = x[i]; /* e_r is s[0 .. NX-1] (LQRDOB_S_E_R = 0) */
-            }
+            /* e_r is s[0 .. NX-1] (LQRDOB_S_E_R = 0) */
+            s->s[0] = x[0];
+            s->s[1] = x[1];
             s->s[LQRDOB_S_SIGMA] = d - lx;
             s->s[LQRDOB_S_R_PREV] = (lqrdob_real)0;
             s->s[LQRDOB_S_U_PREV] = ua; /* the control applied now, which the next step's prediction uses */

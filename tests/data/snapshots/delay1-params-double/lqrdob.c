@@ -199,10 +199,13 @@ static int lqrdob_in_range(lqrdob_real v, lqrdob_real lim)
 /* The controller at rest: every state at zero, output 0. */
 static void lqrdob_rest(lqrdob_state *s)
 {
-    int i;
-    for (i = 0; i < LQRDOB_NS; ++i) {
-        s->s[i] = (lqrdob_real)0;
-    }
+    /* Written out: gcc -O2 turns a loop of this many stores into a call of memset, a library
+       dependency the step must not have and a loop a static timing bound cannot price. */
+    s->s[0] = (lqrdob_real)0;
+    s->s[1] = (lqrdob_real)0;
+    s->s[2] = (lqrdob_real)0;
+    s->s[3] = (lqrdob_real)0;
+    s->s[4] = (lqrdob_real)0;
     s->u = (lqrdob_real)0;
     s->d_hat = (lqrdob_real)0;
     s->u_raw = (lqrdob_real)0;
@@ -264,32 +267,27 @@ static int lqrdob_params_check(const lqrdob_params *src)
 {
     int ok = 1;
     int status;
-    int i;
-    for (i = 0; i < 2; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->K1[i], LQRDOB_REAL_MAX) : 0;
-    }
+    ok = (ok != 0) ? lqrdob_in_range(src->K1[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->K1[1], LQRDOB_REAL_MAX) : 0;
     ok = (ok != 0) ? lqrdob_in_range(src->K2, LQRDOB_REAL_MAX) : 0;
-    for (i = 0; i < 2; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->K[i], LQRDOB_REAL_MAX) : 0;
-    }
-    for (i = 0; i < 2; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->L[i], LQRDOB_REAL_MAX) : 0;
-    }
-    for (i = 0; i < 4; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->Phi_minus_I[i], LQRDOB_REAL_MAX) : 0;
-    }
-    for (i = 0; i < 2; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->Gamma[i], LQRDOB_REAL_MAX) : 0;
-    }
-    for (i = 0; i < 4; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_minus_I[i], LQRDOB_REAL_MAX) : 0;
-    }
-    for (i = 0; i < 2; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->M_r[i], LQRDOB_REAL_MAX) : 0;
-    }
-    for (i = 0; i < 2; ++i) {
-        ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_M_r[i], LQRDOB_REAL_MAX) : 0;
-    }
+    ok = (ok != 0) ? lqrdob_in_range(src->K[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->K[1], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->L[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->L[1], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_minus_I[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_minus_I[1], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_minus_I[2], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_minus_I[3], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Gamma[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Gamma[1], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_minus_I[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_minus_I[1], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_minus_I[2], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_minus_I[3], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->M_r[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->M_r[1], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_M_r[0], LQRDOB_REAL_MAX) : 0;
+    ok = (ok != 0) ? lqrdob_in_range(src->Phi_r_M_r[1], LQRDOB_REAL_MAX) : 0;
     if (ok == 0) {
         status = LQRDOB_PARAMS_NOT_FINITE;
     } else if (!((src->u_max > (lqrdob_real)0) && (src->u_max >= 0.0))) { /* NaN fails this too */
@@ -309,8 +307,6 @@ int lqrdob_rearm_params(lqrdob_state *s, const lqrdob_params *prm, const lqrdob_
     lqrdob_real ua;
     lqrdob_real gg = (lqrdob_real)0;
     lqrdob_real gi;
-    int j;
-    int i;
     int ok;
     int status;
 
@@ -327,28 +323,31 @@ int lqrdob_rearm_params(lqrdob_state *s, const lqrdob_params *prm, const lqrdob_
            At rest that is the true d; d_hat starts there instead of at L x. */
         d = -u_applied;
         lx = (lqrdob_real)0;
-        for (j = 0; j < LQRDOB_NX; ++j) {
-            gg += prm->Gamma[j] * prm->Gamma[j];
-        }
+        /* Written out, as every loop of the re-arm: no loop for a static timing bound to need a trip
+           count for, none for gcc to turn into a library call. */
+        gg += prm->Gamma[0] * prm->Gamma[0];
+        gg += prm->Gamma[1] * prm->Gamma[1];
         if (!(gg > (lqrdob_real)0)) {
             gg = (lqrdob_real)1; /* Gamma = 0 (no input): d is not observable; the result test below refuses */
             d = LQRDOB_REAL_MAX * (lqrdob_real)2;
         }
-        for (i = 0; i < LQRDOB_NX; ++i) {
-            gi = (lqrdob_real)0;
-            for (j = 0; j < LQRDOB_NX; ++j) {
-                gi += prm->Gamma[j] * prm->Phi_minus_I[j + (LQRDOB_NX * i)];
-            }
-            d -= (gi / gg) * x[i];
-            lx += prm->L[i] * x[i];
-        }
+        gi = (lqrdob_real)0;
+        gi += prm->Gamma[0] * prm->Phi_minus_I[0];
+        gi += prm->Gamma[1] * prm->Phi_minus_I[1];
+        d -= (gi / gg) * x[0];
+        lx += prm->L[0] * x[0];
+        gi = (lqrdob_real)0;
+        gi += prm->Gamma[0] * prm->Phi_minus_I[2];
+        gi += prm->Gamma[1] * prm->Phi_minus_I[3];
+        d -= (gi / gg) * x[1];
+        lx += prm->L[1] * x[1];
         ua = lqrdob_clamp(u_applied, prm->u_max);
         if ((lqrdob_in_range(d, LQRDOB_REAL_MAX) != 0) && (lqrdob_in_range(d - lx, LQRDOB_REAL_MAX) != 0)) {
             /* The reference model starts at the measured state (xr = e_r + M_r r_prev = x with r_prev = 0), so it
                asks for no jump; the observer at d, so d_hat = sigma + L x = d. */
-            for (i = 0; i < LQRDOB_NX; ++i) {
-                s->s[i] = x[i]; /* e_r is s[0 .. NX-1] (LQRDOB_S_E_R = 0) */
-            }
+            /* e_r is s[0 .. NX-1] (LQRDOB_S_E_R = 0) */
+            s->s[0] = x[0];
+            s->s[1] = x[1];
             s->s[LQRDOB_S_SIGMA] = d - lx;
             s->s[LQRDOB_S_R_PREV] = (lqrdob_real)0;
             s->s[LQRDOB_S_U_PREV] = ua; /* the control applied now, which the next step's prediction uses */
