@@ -39,6 +39,7 @@ pipelined, ``hi`` with P = 3 and no pipelining. The step's figures assume zero-w
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import re
@@ -62,6 +63,7 @@ __all__ = [
     "segments",
     "static_worst",
     "trace_pcs",
+    "trace_rows",
 ]
 
 HERE = Path(__file__).resolve().parent
@@ -516,6 +518,7 @@ def static_worst(insns: dict[int, Insn], function: str, *, flash_wait: int = 0) 
     if count.hi + stalls != hi:  # the path re-priced in order must agree with the search
         raise M4CyclesError(f"static path of {function}: {hi} cycles by the search, {count.hi} + {stalls} re-priced")
     out = {**count.as_dict(), "path": list(path), "branches_enumerated": branches}
+    out["reachable"] = sorted({insns[a].function for a in best})
     if flash_wait:
         out["flash"] = fl
         out["flash_cycles_hi"] = stalls
@@ -760,6 +763,7 @@ def isr_cycles(insns: dict[int, Insn], *, flash_wait: int = 0, handler: str = IS
         "handler_cycles_hi": path["cycles_hi"],
         "handler_instructions": path["instructions"],
         "functions": worst["functions"],
+        "reachable": path["reachable"],
         "entry_exit": [ISR_ENTRY + ISR_EXIT, ISR_ENTRY + LAZY_FP_STACK + ISR_EXIT + LAZY_FP_UNSTACK],
         "flash_wait_states": flash_wait,
         "flash": fl,
@@ -788,8 +792,10 @@ def _run(cmd, **kw) -> subprocess.CompletedProcess:
     return proc
 
 
-def build_elf(sources, includes, prefix: str, out: Path, *, fp_contract: str = "off", defines=()) -> Path:
-    """Link ``sources`` with the cycles driver and the mps2-an386 start-up into ``out``."""
+def build_elf(
+    sources, includes, prefix: str, out: Path, *, fp_contract: str = "off", defines=(), driver: Path | None = None
+) -> Path:
+    """Link ``sources`` with the cycles driver (or ``driver``) and the mps2-an386 start-up into ``out``."""
     cc = _tool("arm-none-eabi-gcc", "M4_CC")
     _run(
         [
@@ -805,7 +811,7 @@ def build_elf(sources, includes, prefix: str, out: Path, *, fp_contract: str = "
             "-nostartfiles",
             f"-T{PIL / 'pil.ld'}",
             PIL / "startup.c",
-            PIL / "cycles_main.c",
+            driver or PIL / "cycles_main.c",
             *sources,
             "-o",
             out,
@@ -900,6 +906,97 @@ def trace_elf(elf: Path, prefix: str, timeout: float = 60.0, *, flash_wait: int 
     if ISR_HANDLER in syms:
         out["isr"] = {w: isr_cycles(insns, flash_wait=w) for w in sorted({0, flash_wait})}
     return out
+
+
+def _qemu_trace(elf: Path, ranges: list[tuple[int, int]] | None, timeout: float) -> tuple[str, list[int]]:
+    """Run ``elf`` on QEMU's mps2-an386 with the exec trace (only ``ranges``, if given): stdout, addresses."""
+    qemu = _tool("qemu-system-arm", "QEMU")
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "exec.log"
+        dfilter = ["-dfilter", ",".join(f"0x{a:x}+0x{b - a:x}" for a, b in ranges)] if ranges else []
+        proc = _run(
+            [
+                *(qemu, "-M", "mps2-an386", "-nographic", "-monitor", "none", "-semihosting", "-singlestep"),
+                *("-d", "exec,nochain", *dfilter, "-D", log, "-kernel", elf),
+            ],
+            timeout=timeout,
+        )
+        return proc.stdout, trace_pcs(log.read_text(encoding="utf-8", errors="replace"))
+
+
+def trace_rows(
+    gen_dir: Path,
+    vectors: Path,
+    rows: int,
+    *,
+    prefix: str = "lqrdob",
+    fp_contract: str = "off",
+    timeout: float = 600.0,
+    out: Path | None = None,
+) -> dict:
+    """The step on the first ``rows`` rows of ``vectors`` (its golden trajectory) under QEMU's exec
+    trace, every call priced (:func:`count_path`), against the static bound of the same ELF.
+
+    The independent check of :func:`static_worst`: QEMU says which instructions each call executed,
+    the prices are the same table's, so a traced ``hi`` above the bound is a path the search missed.
+    ``pil/rows_main.c`` drives it; only the step's functions are traced (``-dfilter``), the trace is
+    cut at each entry of ``<prefix>_step``.
+    """
+    gen_dir = Path(gen_dir).resolve()
+    spec = importlib.util.spec_from_file_location("m4cycles_pil", PIL / "pil.py")
+    pil = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pil)  # type: ignore[union-attr]
+    header = gen_dir / f"{prefix}.h"
+    nu = re.search(rf"#define {prefix.upper()}_NU (\d+)", header.read_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(out).resolve() if out else Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        table = pil.write_table(Path(vectors), header, work / "pil_table.c", rows=rows, prefix=prefix)
+        elf = build_elf(
+            [gen_dir / f"{prefix}.c", table],
+            [gen_dir],
+            prefix,
+            work / "rows.elf",
+            fp_contract=fp_contract,
+            defines=[f"-DPIL_NU={nu.group(1)}"] if nu else [],
+            driver=PIL / "rows_main.c",
+        )
+        objdump = _tool("arm-none-eabi-objdump", "M4_OBJDUMP")
+        insns = parse_objdump(_run([objdump, "-d", elf]).stdout)
+        syms = _symbols(elf)
+        step = f"{prefix}_step"
+        bound = static_worst(insns, step)
+        stdout, pcs = _qemu_trace(elf, [syms[f] for f in bound["reachable"]], timeout)
+    m = re.search(r"^rows (\d+) flags (\d+)$", stdout, re.MULTILINE)
+    entry = syms[step][0]
+    calls: list[list[int]] = []
+    for pc in pcs:
+        if pc == entry:
+            calls.append([])
+        if calls:
+            calls[-1].append(pc)
+    if m is None or int(m.group(1)) != rows or len(calls) != rows:
+        raise M4CyclesError(
+            f"{elf}: {rows} rows asked for; the run printed {stdout[-200:]!r}, traced {len(calls)} calls"
+        )
+    priced: dict[tuple[int, ...], PathCount] = {}
+    for c in calls:
+        key = tuple(c)
+        if key not in priced:
+            priced[key] = count_path(c, insns)
+    his = [priced[tuple(c)].hi for c in calls]
+    worst = max(range(rows), key=his.__getitem__)
+    return {
+        "rows": rows,
+        "flags_or": int(m.group(2)),
+        "distinct_paths": len(priced),
+        "traced_hi_max": his[worst],
+        "traced_lo_max": max(p.lo for p in priced.values()),
+        "traced_worst_row": worst,
+        "bound_lo": bound["cycles_lo"],
+        "bound_hi": bound["cycles_hi"],
+        "reachable": bound["reachable"],
+    }
 
 
 def measure(
@@ -997,11 +1094,22 @@ def _format(res: dict) -> str:
             f"{w['cycles_lo']}-{w['cycles_hi']} cycles, {w['instructions']} instructions"
         )
         for ws, isr in r.get("isr", {}).items():
+            fl = isr["flash"]
             lines.append(
-                f"    as a timer interrupt ({isr['handler']}: call set-up, step, store), entry/exit "
+                f"    as a timer interrupt ({isr['handler']}, the ISR recipe: {res.get('isr_recipe', 'step')}; "
+                f"worst path through {', '.join(isr['functions'])}), entry/exit "
                 f"{isr['entry_exit'][0]}-{isr['entry_exit'][1]} incl. lazy FP stacking, {ws} flash wait states "
-                f"(+{isr['flash_cycles_hi']} hi): {isr['cycles_lo']}-{isr['cycles_hi']} cycles"
+                f"(+{isr['flash_cycles_hi']} hi: {fl['lines']} lines, {fl['flash_load_words']} flash words of which "
+                f"{fl['pc_relative_loads']} literal, {fl['vector_reads']} vector): "
+                f"{isr['cycles_lo']}-{isr['cycles_hi']} cycles"
             )
+    if "rows" in res:
+        w = res["rows"]
+        lines.append(
+            f"  traced on the first {w['rows']} rows of vectors.csv: {w['distinct_paths']} distinct paths, costliest "
+            f"{w['traced_lo_max']}-{w['traced_hi_max']} (row {w['traced_worst_row']}) against the static bound "
+            f"{w['bound_lo']}-{w['bound_hi']}"
+        )
     if "ratio" in res:
         for case, q in res["ratio"].items():
             lines.append(f"  generated / hand-written same contract, {case}: {q['lo']:.2f} (lo) .. {q['hi']:.2f} (hi)")
@@ -1026,6 +1134,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="W",
         help="flash wait states for the interrupt figure's upper bound (e.g. 5 at 168 MHz on an STM32F4; default 0)",
     )
+    p.add_argument(
+        "--rows",
+        type=int,
+        metavar="N",
+        help="also run the step on the first N rows of GEN/vectors.csv under the exec trace and check every "
+        "call's traced count against the static bound",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     args = p.parse_args(argv)
     try:
@@ -1037,10 +1152,17 @@ def main(argv: list[str] | None = None) -> int:
             out=args.out,
             flash_wait=args.flash_wait,
         )
+        if args.rows:
+            res["rows"] = trace_rows(
+                args.gen, args.gen / "vectors.csv", args.rows, prefix=args.prefix, fp_contract=args.fp_contract
+            )
     except (M4CyclesError, subprocess.TimeoutExpired) as e:
         print(f"m4cycles.py: {e}", file=sys.stderr)
         return 2
     print(json.dumps(res, indent=1) if args.json else _format(res))
+    if "rows" in res and res["rows"]["traced_hi_max"] > res["rows"]["bound_hi"]:
+        print("m4cycles.py: a traced call costs more than the static bound: the search missed a path", file=sys.stderr)
+        return 1
     return 0
 
 
