@@ -28,8 +28,12 @@ Method (codegen/PIL.md has the why):
    ``hi`` and reports the costliest, which bounds every executed path, fuzzed or not (the cases are
    kept as ``worst_traced``). :func:`isr_cycles` does the same for ``TIMx_IRQHandler`` of
    ``pil/cycles_main.c`` (the step called as a timer interrupt calls it: the call's set-up included)
-   and adds exception entry and return with lazy FP stacking (:data:`ISR_ENTRY` ...) and, with
-   ``--flash-wait W``, W stall cycles per flash line entered and per PC-relative load.
+   and adds exception entry and return with lazy FP stacking (:data:`ISR_ENTRY` ...). The handler is
+   codegen/README.md's ISR recipe: the re-arm branch is priced with the rest. With ``--flash-wait W``
+   the search itself adds W stall cycles per flash line entered, per word a load may read from flash
+   (:func:`flash_loads`: literal pools, ``.rodata``, unknown bases) and for the vector read.
+6. ``--rows N`` checks the bound against the trace: the step on the first N rows of ``vectors.csv``
+   (``pil/rows_main.c``), every call priced (:func:`trace_rows`); none may cost more.
 
 Every count is a range: ``lo`` with the pipeline refill P = 1 and neighbouring loads/stores
 pipelined, ``hi`` with P = 3 and no pipelining. The step's figures assume zero-wait-state memory
