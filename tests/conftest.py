@@ -1,5 +1,6 @@
 """Shared fixtures and helpers: the paper's numbers, one design of each preset, the loop matrix by a
-second method, the compiler marker and the installed command.
+second method, the compiler marker, and the command two ways: ``cli`` (in this process, the default)
+and :func:`run_cli` (the installed script in a subprocess, where the process is what is tested).
 
 Test modules import the helpers with ``from conftest import ...`` (pytest puts ``tests/`` on the path).
 """
@@ -148,6 +149,40 @@ def loop_matrix_via_casadi(axis, ctrl, F: float = 0.0) -> np.ndarray:
 def lqrdob_script() -> Path:
     """The ``lqrdob`` console script that ``pip install`` put next to this Python."""
     return Path(sys.executable).with_name("lqrdob.exe" if os.name == "nt" else "lqrdob")
+
+
+@pytest.fixture
+def cli(capfd):
+    """``lqrdob ARGV`` run in this process: a function ``(*argv, cache=None, **env) -> (code, stdout, stderr)``.
+
+    What the installed script does, without its 8 s cold start (the imports, and every design and
+    compiled loop a fresh process builds again): :func:`lqrdob_casadi.cli.main` called with
+    ``argv`` (paths and numbers as ``str``), its exit code (``SystemExit``'s, for argparse's errors,
+    ``--help`` and ``--version``), and what it wrote to file descriptors 1 and 2, C libraries' output
+    included (``capfd``). ``cache`` is ``$LQRDOB_CACHE_DIR`` and ``env`` more environment variables,
+    set for the call and restored after it; warnings filters are main's own (it records and restores
+    them). Use :func:`run_cli` (a real process) where the process is what a test checks: signals, the
+    entry point's exit code, a fresh interpreter.
+    """
+    from lqrdob_casadi.cli import main
+
+    def run(*argv, cache=None, **env) -> tuple[int, str, str]:
+        capfd.readouterr()  # what the test printed before the command is not the command's
+        with pytest.MonkeyPatch.context() as mp:
+            if cache is not None:
+                mp.setenv("LQRDOB_CACHE_DIR", str(cache))
+            for k, v in env.items():
+                mp.setenv(k, str(v))
+            try:
+                code = main([str(a) for a in argv])
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            sys.stdout.flush()
+            sys.stderr.flush()
+        out, err = capfd.readouterr()
+        return code, out, err
+
+    return run
 
 
 def run_cli(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_bad_input import LQRDOB, lqrdob
 
 import lqrdob_casadi as lq
 
@@ -53,31 +52,31 @@ def test_one_import_gives_the_whole_pipeline_and_the_subpackage_stays_reachable(
         assert callable(getattr(lq, name)), name
 
 
-def test_design_result_is_frozen_flat_and_agrees_with_the_command(made):
+def test_design_result_is_frozen_flat_and_agrees_with_the_command(cli, made):
     cfg, d, _ = made
     with pytest.raises(dataclasses.FrozenInstanceError):
         d.K = (0.0, 0.0)
     assert isinstance(d.K, tuple) and len(d.K) == cfg.axis.nx  # not a 1 x 2 array
     assert np.array_equal(np.ravel(d.design.K), d.K)
     assert "array(" not in repr(d) and len(repr(d)) < 300
-    code, out, err = lqrdob("design", "--json", "--no-cross-check")
+    code, out, err = cli("design", "--json", "--no-cross-check")
     assert code == 0, err
-    cli = json.loads(out)
-    assert np.allclose(np.ravel(cli["K"]), d.K, rtol=1e-9) and np.allclose(np.ravel(cli["L"]), d.L, rtol=1e-9)
-    assert d.R == pytest.approx((cli["weighting"]["R"],), rel=1e-9)
+    cmd = json.loads(out)
+    assert np.allclose(np.ravel(cmd["K"]), d.K, rtol=1e-9) and np.allclose(np.ravel(cmd["L"]), d.L, rtol=1e-9)
+    assert d.R == pytest.approx((cmd["weighting"]["R"],), rel=1e-9)
     assert json.loads(d.to_json())["certified"] is True
 
 
-def test_analysis_to_json_is_what_lqrdob_analyze_prints(made):
+def test_analysis_to_json_is_what_lqrdob_analyze_prints(cli, made):
     _, d, _ = made
     a = lq.analyze(d)
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.peak_sensitivity_db = 0.0
-    code, out, err = lqrdob("analyze", "--json")
+    code, out, err = cli("analyze", "--json")
     assert code == 0, err
-    cli, api = json.loads(out), json.loads(a.to_json())
+    cmd, api = json.loads(out), json.loads(a.to_json())
     for key in ("crossover_hz", "phase_margin_deg", "delay_margin_samples", "peak_sensitivity_db", "lines"):
-        assert api[key] == pytest.approx(cli[key], rel=1e-9) if not isinstance(cli[key], list) else api[key] == cli[key]
+        assert api[key] == pytest.approx(cmd[key], rel=1e-9) if not isinstance(cmd[key], list) else api[key] == cmd[key]
     assert a.peak_sensitivity_db == api["peak_sensitivity_db"]
 
 
@@ -111,6 +110,3 @@ def test_a_wrong_argument_names_what_was_expected():
         lq.analyze("paper")
     with pytest.raises(lq.ConfigError, match="lines_hz"):
         lq.analyze(lq.load_preset("paper"), lines_hz=(-1.0,))
-
-
-pytestmark = pytest.mark.skipif(LQRDOB is None, reason="the lqrdob script is not installed")

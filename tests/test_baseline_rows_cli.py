@@ -78,12 +78,12 @@ def assert_clean(code, out, err):
 
 
 @pytest.mark.parametrize("b", ["4e5", "-4e4"], ids=["issue-100Hz-mirror", "negative-stiffness"])
-def test_simulate_reports_a_failing_row_and_succeeds(tmp_path, cache, b):
+def test_simulate_reports_a_failing_row_and_succeeds(cli, tmp_path, cache, b):
     # b = 4e5 is the issue's config (simulate exited 3 on the K = 0 row); b = -4e4 is a mirror with
     # net negative stiffness (a magnetic preload), where K = 0 cannot be certified whatever the
     # numerics: the open loop has a pole at s = +172 rad/s and K = 0 leaves the error system as it.
     cfg = mirror_config(tmp_path / "mirror.toml", b=b)
-    code, out, err = lqrdob("simulate", cfg, "--json", cache=cache)
+    code, out, err = cli("simulate", cfg, "--json", cache=cache)
     assert_clean(code, out, err)
     rows = json.loads(out)["comparison"]
     assert rows[0]["compared"] is True and rows[0]["simulated"] is True  # the config's own design runs
@@ -93,7 +93,7 @@ def test_simulate_reports_a_failing_row_and_succeeds(tmp_path, cache, b):
     for r in failed:
         assert r["simulated"] is False and "tracking_rms" not in r and r["K"] is None
         assert re.match(r"^[A-Za-z]+Error: ", r["reason"]), r["reason"]
-    code, text, err = lqrdob("simulate", cfg, cache=cache)
+    code, text, err = cli("simulate", cfg, cache=cache)
     assert_clean(code, text, err)
     for r in failed:
         assert f"{r['name']:26s} not compared: {r['reason']}" in text.splitlines()
@@ -111,21 +111,21 @@ def unstable_axis(tmp_path_factory):
     return cfg, code, err
 
 
-def test_the_failing_row_is_one_that_must_fail_and_says_what_design_says(unstable_axis, cache):
+def test_the_failing_row_is_one_that_must_fail_and_says_what_design_says(cli, unstable_axis, cache):
     cfg, code, err = unstable_axis
     # Why K = 0 must fail here (independent of the solver): s^2 + 60 s - 4e4 has a root in the right
     # half plane, and with K = 0 the error system is the open-loop axis.
     assert max(np.roots([1.0, 60.0, -4e4]).real) > 100
     assert code == errors.DesignInfeasibleError.exit_code, err  # lqrdob design on the row's own config fails
     expected = err.strip().removeprefix("lqrdob design: ")
-    out = json.loads(lqrdob("simulate", cfg, "--json", cache=cache)[1])
+    out = json.loads(cli("simulate", cfg, "--json", cache=cache)[1])
     assert rows_by_name(out["comparison"])[K0_ROW]["reason"] == expected
 
 
-def test_analyze_compare_reports_the_failing_row_and_succeeds(unstable_axis):
+def test_analyze_compare_reports_the_failing_row_and_succeeds(cli, unstable_axis):
     cfg, _, err = unstable_axis
     expected = err.strip().removeprefix("lqrdob design: ")
-    code, out, err = lqrdob("analyze", cfg, "--compare", "--json")
+    code, out, err = cli("analyze", cfg, "--compare", "--json")
     assert_clean(code, out, err)
     base = rows_by_name(json.loads(out)["baselines"])
     assert base[K0_ROW]["compared"] is False and base[K0_ROW]["reason"] == expected
@@ -133,6 +133,6 @@ def test_analyze_compare_reports_the_failing_row_and_succeeds(unstable_axis):
     others = [r for n, r in base.items() if n != K0_ROW]
     assert all(r["compared"] is True and r["reason"] is None for r in others)
     assert any("crossover_hz" in r for r in others)  # the rows that could be built are still analysed
-    code, text, err = lqrdob("analyze", cfg, "--compare")
+    code, text, err = cli("analyze", cfg, "--compare")
     assert_clean(code, text, err)
     assert f"  {K0_ROW:28s} not compared: {expected}" in text.splitlines()

@@ -151,13 +151,13 @@ def test_a_competitor_has_no_params_layout(configs):
         generate(as_target(choose(configs[0], "pid", knob=300.0)), "unused", options=CodegenOptions(params=True))
 
 
-def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(tmp_path):
-    from conftest import run_cli
-
+def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(cli, tmp_path):
     out = tmp_path / "adrc"
-    proc = run_cli("codegen", "--preset", "paper-jitter", "--controller", "adrc", "--knob", "250", "-o", out, "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+    code, stdout, stderr = cli(
+        "codegen", "--preset", "paper-jitter", "--controller", "adrc", "--knob", "250", "-o", out, "--json"
+    )
+    assert code == 0, stderr
+    doc = json.loads(stdout)
     assert (doc["controller"], doc["knob"], doc["u_max"], doc["delay"]) == ("ADRC", 250.0, 5.0, 0)
     # A competitor's default prefix is its family: it links beside the DOB-LQR's lqrdob_* for an A/B test.
     assert doc["certified"] is None and sorted(doc["files"]) == ["adrc.c", "adrc.h", "vectors.csv"]
@@ -179,9 +179,9 @@ def test_cli_codegen_of_a_competitor_reports_it_and_refuses_bad_input(tmp_path):
             "-o",
             tmp_path / "x",
         ]
-        bad = run_cli(*argv)
-        assert bad.returncode == 2, (args, bad.stderr)
-        assert words in bad.stderr and "Traceback" not in bad.stderr
+        code, _, stderr = cli(*argv)
+        assert code == 2, (args, stderr)
+        assert words in stderr and "Traceback" not in stderr
 
 
 @tool("cppcheck")

@@ -8,9 +8,6 @@ import json
 from pathlib import Path
 
 import pytest
-from test_bad_input import LQRDOB, lqrdob
-
-pytestmark = pytest.mark.skipif(LQRDOB is None, reason="the lqrdob script is not installed")
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 FILES = ("fsm-frf.csv", "fsm-chirp.csv")
@@ -31,10 +28,10 @@ def test_the_committed_files_are_what_the_script_writes(tmp_path):
 
 
 @pytest.mark.parametrize("name", FILES)
-def test_fit_finds_the_mirror_the_script_made(name, tmp_path):
+def test_fit_finds_the_mirror_the_script_made(cli, name, tmp_path):
     m = _script()
     truth = {"K": m.K, "a": m.A, "b": m.B, "T": m.T}
-    code, out, err = lqrdob("fit", EXAMPLES / name, "--json", "-o", tmp_path / "fsm.toml")
+    code, out, err = cli("fit", EXAMPLES / name, "--json", "-o", tmp_path / "fsm.toml")
     assert code == 0, err
     s = json.loads(out)
     assert s["model"] == "tf3", s["model"]  # the lag at 796 Hz is inside both records' band
@@ -48,10 +45,10 @@ def test_fit_finds_the_mirror_the_script_made(name, tmp_path):
     assert (tmp_path / "fsm.toml").exists()
 
 
-def test_the_jacobian_interval_of_b_is_the_bootstraps_not_zero():
+def test_the_jacobian_interval_of_b_is_the_bootstraps_not_zero(cli):
     # With K, a, b, T spanning 1e-4 .. 1e5, an unscaled pseudo-inverse dropped b's direction and
     # reported a zero-width interval; the residual bootstrap (no Jacobian at all) is the referee.
-    code, out, err = lqrdob("fit", EXAMPLES / "fsm-frf.csv", "--json", "--bootstrap", "200")
+    code, out, err = cli("fit", EXAMPLES / "fsm-frf.csv", "--json", "--bootstrap", "200")
     assert code == 0, err
     s = json.loads(out)
     for k in ("K", "a", "b", "T"):

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from test_bad_input import LQRDOB, WARNING_TEXT, lqrdob
+from test_bad_input import WARNING_TEXT
 
 from lqrdob_casadi.analysis.plots.loop import _db_limits, _groups
 from lqrdob_casadi.analysis.plots.robust import _axis_label
@@ -74,14 +74,13 @@ def test_the_regions_axes_carry_the_units_of_docs_config_md(key):
     assert _axis_label(key) == f"{key} ({_doc_unit(key)})"
 
 
-@pytest.mark.skipif(LQRDOB is None, reason="the lqrdob script is not installed")
-def test_every_figure_command_writes_its_figures_cleanly(tmp_path):
+def test_every_figure_command_writes_its_figures_cleanly(cli, tmp_path):
     robust = ("robust", "--samples", "60", "--no-simulate", "--workers", "1", "--plot", tmp_path / "rob")
     for argv, names in (
         (("analyze", "--compare", "--plot", tmp_path / "an"), ("sensitivity.png", "bode_L.png", "nyquist_L.png")),
         (robust, ("robust_regions.png",)),
     ):
-        code, _, err = lqrdob(*argv)
+        code, _, err = cli(*argv)
         assert code == 0, err
         assert not WARNING_TEXT.search(err), err
         for n in names:

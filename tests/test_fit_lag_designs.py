@@ -12,8 +12,6 @@ import json
 
 import numpy as np
 
-from conftest import run_cli
-
 F0, ZETA, GAIN, LAG = 80.0, 0.1, 5e-3, 3e-4
 
 
@@ -29,16 +27,16 @@ def _measurement(path):
     path.write_text("\n".join(lines) + "\n")
 
 
-def test_the_fitted_config_of_a_lag_mirror_designs_and_certifies(tmp_path):
+def test_the_fitted_config_of_a_lag_mirror_designs_and_certifies(cli, tmp_path):
     data, cfg = tmp_path / "fsm.csv", tmp_path / "fsm.toml"
     _measurement(data)
-    fit = run_cli("fit", str(data), "-o", str(cfg), "--json")
-    assert fit.returncode == 0, fit.stderr
-    model = json.loads(fit.stdout)
+    code, out, err = cli("fit", data, "-o", cfg, "--json")
+    assert code == 0, err
+    model = json.loads(out)
     assert model["model"] == "tf3"  # the lag is found
     assert abs(model["T"] - LAG) < 0.05 * LAG
-    d = run_cli("design", str(cfg), "--json")
-    assert d.returncode == 0, d.stderr
-    out = json.loads(d.stdout)
+    code, out, err = cli("design", cfg, "--json")
+    assert code == 0, err
+    out = json.loads(out)
     assert out["certified"] is True
     assert out["lqr_source"] in ("nominal-certified", "lmi")  # the fitted axis carries its uncertainty

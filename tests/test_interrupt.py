@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_bad_input import LQRDOB, lqrdob
+from test_bad_input import LQRDOB
 
 pytestmark = pytest.mark.skipif(LQRDOB is None, reason="the lqrdob script is not installed")
 
@@ -85,7 +85,7 @@ def _assert_prefix(csv: Path, total: int) -> int:
 
 
 @pytest.mark.parametrize("group", [False, True], ids=["kill-pid", "terminal-group"])
-def test_one_sigint_stops_the_local_pool_keeps_rows_and_resume_completes_the_study(tmp_path, cache, group):
+def test_one_sigint_stops_the_local_pool_keeps_rows_and_resume_completes_the_study(cli, tmp_path, cache, group):
     csv = tmp_path / "study.csv"
     code, took, out, err, workers = _interrupt([*STUDY, "--workers", "2"], csv, cache, group=group)
     assert code == 130, (code, out, err)
@@ -97,11 +97,11 @@ def test_one_sigint_stops_the_local_pool_keeps_rows_and_resume_completes_the_stu
     time.sleep(0.2)
     assert not [w for w in workers if _alive(w)], "workers still running after the command exited"
 
-    code, _, err = lqrdob("robust", *STUDY, "--workers", "2", "--out", csv, "--resume", "--json", cache=cache)
+    code, _, err = cli("robust", *STUDY, "--workers", "2", "--out", csv, "--resume", "--json", cache=cache)
     assert code == 0, err
     # The study run in one process, never interrupted: an independent path to the same file.
     ref = tmp_path / "ref.csv"
-    code, _, err = lqrdob("robust", *STUDY, "--workers", "1", "--out", ref, "--json", cache=cache)
+    code, _, err = cli("robust", *STUDY, "--workers", "1", "--out", ref, "--json", cache=cache)
     assert code == 0, err
     assert csv.read_text() == ref.read_text()
 
@@ -135,24 +135,24 @@ def test_one_sigint_stops_a_dask_study_and_cancels_what_is_pending(tmp_path, cac
 PERCENT = re.compile(r"^lqrdob robust: (\d+) % \((\d+) of (\d+) samples, \d+ s\)$", re.M)
 
 
-def test_progress_is_one_line_per_10_percent_when_stderr_is_not_a_terminal(tmp_path, cache):
+def test_progress_is_one_line_per_10_percent_when_stderr_is_not_a_terminal(cli, tmp_path, cache):
     # 20 samples in chunks of 2: ten chunks, each 10 % of the study.
-    code, _, err = lqrdob("robust", "--samples", "20", "--chunk", "2", "--workers", "1", cache=cache)
+    code, _, err = cli("robust", "--samples", "20", "--chunk", "2", "--workers", "1", cache=cache)
     assert code == 0, err
     got = [(int(p), int(d), int(n)) for p, d, n in PERCENT.findall(err)]
     assert got == [(10 * k, 2 * k, 20) for k in range(1, 11)], err
     assert "\r" not in err
-    code, _, err = lqrdob("robust", "--samples", "20", "--chunk", "2", "--workers", "1", "--json", cache=cache)
+    code, _, err = cli("robust", "--samples", "20", "--chunk", "2", "--workers", "1", "--json", cache=cache)
     assert code == 0 and not PERCENT.search(err), err  # --json alone: stderr stays quiet
-    code, _, err = lqrdob(
+    code, _, err = cli(
         "robust", "--samples", "20", "--chunk", "10", "--workers", "1", "--json", "--progress", cache=cache
     )
     assert code == 0, err
     assert [int(p) for p, _, _ in PERCENT.findall(err)] == [50, 100], err
 
 
-def test_a_spread_that_moves_nothing_prints_one_number_not_four(cache):
-    code, out, err = lqrdob("robust", "--samples", "50", "--no-simulate", "--workers", "1", cache=cache)
+def test_a_spread_that_moves_nothing_prints_one_number_not_four(cli, cache):
+    code, out, err = cli("robust", "--samples", "50", "--no-simulate", "--workers", "1", cache=cache)
     assert code == 0, err
     # The reference model's pole, exp(-zeta wn Ts) with the preset's zeta wn = 1.414 rad/s, Ts = 2e-4 s.
     import math

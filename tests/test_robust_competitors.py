@@ -99,12 +99,10 @@ def test_a_competitor_follows_the_reference_state_dob_lqr_carries_in_its_own_ste
     assert np.max(np.abs(pid.z - pid.z_r)) < 1e-2 * np.max(np.abs(pid.z_r))  # and it follows it
 
 
-def test_cli_robust_runs_a_competitor_and_says_it_has_no_certificate():
-    from conftest import run_cli
-
-    proc = run_cli("robust", "--controller", "pid", "--knob", "300", "--samples", "6", "--no-simulate", "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+def test_cli_robust_runs_a_competitor_and_says_it_has_no_certificate(cli):
+    code, out, err = cli("robust", "--controller", "pid", "--knob", "300", "--samples", "6", "--no-simulate", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     assert (doc["controller"], doc["knob"]) == ("PID", 300.0)
-    human = run_cli("robust", "--controller", "pid", "--knob", "300", "--samples", "6", "--no-simulate")
-    assert "PID carries no certificate" in human.stdout
+    _, human, _ = cli("robust", "--controller", "pid", "--knob", "300", "--samples", "6", "--no-simulate")
+    assert "PID carries no certificate" in human

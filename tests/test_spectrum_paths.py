@@ -28,8 +28,6 @@ from lqrdob_casadi.tuning.limit import jitter_limit
 from lqrdob_casadi.tuning.select import choose
 from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
 
-from conftest import run_cli
-
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-spectrum.toml"
 
 
@@ -39,10 +37,10 @@ def spectrum():
     return cfg, design_spectrum_dob(cfg, jitter_scenario(cfg), line_settling=cfg.observer.line_settling)
 
 
-def _json(*argv):
-    proc = run_cli(*argv, "--json")
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
+def _json(cli, *argv):
+    code, out, err = cli(*argv, "--json")
+    assert code == 0, err
+    return json.loads(out)
 
 
 def test_the_config_parses_the_method_and_refuses_line_settling_without_it():
@@ -55,9 +53,9 @@ def test_the_config_parses_the_method_and_refuses_line_settling_without_it():
         parse(tomllib.loads(text))
 
 
-def test_design_reports_the_spectrum_dob_lqr_within_the_limit(spectrum):
+def test_design_reports_the_spectrum_dob_lqr_within_the_limit(cli, spectrum):
     cfg, spec = spectrum
-    out = _json("design", str(EXAMPLE), "--no-cross-check")
+    out = _json(cli, "design", str(EXAMPLE), "--no-cross-check")
     s = out["spectrum"]
     assert s["certificate_holds"] and s["meets_targets"] and out["observer_method"] == "spectrum"
     assert s["predicted_residual_rms"] == pytest.approx(spec.tuned.prediction.residual_rms, rel=1e-9)
@@ -65,16 +63,16 @@ def test_design_reports_the_spectrum_dob_lqr_within_the_limit(spectrum):
     assert limit.residual_rms * (1 - 1e-6) <= s["predicted_residual_rms"] <= 1.25 * limit.residual_rms
 
 
-def test_analyze_margins_are_the_co_designs(spectrum):
+def test_analyze_margins_are_the_co_designs(cli, spectrum):
     _, spec = spectrum
-    out = _json("analyze", str(EXAMPLE))
+    out = _json(cli, "analyze", str(EXAMPLE))
     assert out["knob"] == pytest.approx(spec.controller.rho, rel=1e-12)
     # The co-design's margins on its search grid (250 points), the report's on the full one.
     assert out["peak_sensitivity_db"] == pytest.approx(spec.tuned.analysis.peak_sensitivity_db, abs=0.05)
     assert out["delay_margin_samples"] == pytest.approx(spec.tuned.analysis.delay_margin_samples, abs=0.05)
 
 
-def test_simulate_runs_the_spectrum_dob_lqr_and_leaves_the_predicted_residual(spectrum):
+def test_simulate_runs_the_spectrum_dob_lqr_and_leaves_the_predicted_residual(cli, spectrum):
     cfg, spec = spectrum
     c = choose(cfg).controller
     assert isinstance(c, SpectrumDobLqr)
@@ -83,22 +81,22 @@ def test_simulate_runs_the_spectrum_dob_lqr_and_leaves_the_predicted_residual(sp
     rms = float(np.sqrt(np.mean(res.z[keep] ** 2)))
     # 10 s of a 3 Hz line and a 1/f^2 floor: the record's own scatter is a few per cent.
     assert rms == pytest.approx(spec.tuned.prediction.residual_rms, rel=0.1)
-    out = _json("simulate", str(EXAMPLE), "--no-compare")
+    out = _json(cli, "simulate", str(EXAMPLE), "--no-compare")
     assert out["knob"] == pytest.approx(spec.controller.rho, rel=1e-12)
 
 
-def test_robust_sweeps_the_spectrum_dob_lqr(tmp_path):
-    out = _json("robust", str(EXAMPLE), "--samples", "4", "--workers", "1", "--no-simulate")
+def test_robust_sweeps_the_spectrum_dob_lqr(cli, tmp_path):
+    out = _json(cli, "robust", str(EXAMPLE), "--samples", "4", "--workers", "1", "--no-simulate")
     assert out["controller"] == "DOB-LQR" and math.isfinite(out["knob"])
     assert out["samples"] == 4
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the generated C")
-def test_codegen_writes_the_spectrum_dob_lqr_and_its_c_replays_the_step(tmp_path):
+def test_codegen_writes_the_spectrum_dob_lqr_and_its_c_replays_the_step(cli, tmp_path):
     from lqrdob_casadi.ccode import sil
     from lqrdob_casadi.ccode.target import as_target
 
-    out = _json("codegen", str(EXAMPLE), "-o", str(tmp_path / "gen"))
+    out = _json(cli, "codegen", str(EXAMPLE), "-o", str(tmp_path / "gen"))
     assert (tmp_path / "gen" / "lqrdob.c").is_file() and "rho" in out["knob_name"]
     cfg = load(EXAMPLE)
     choice = choose(cfg)
@@ -115,7 +113,7 @@ def test_codegen_writes_the_spectrum_dob_lqr_and_its_c_replays_the_step(tmp_path
         s = want
 
 
-def test_line_settling_reaches_every_path_through_the_one_constructor(tmp_path):
+def test_line_settling_reaches_every_path_through_the_one_constructor(cli, tmp_path):
     # [observer] line_settling = 0.2: the co-design, the controller every command runs (choose) and the
     # report all carry it; a narrower or wider model is another controller.
     text = EXAMPLE.read_text().replace("line_settling = 0.5", "line_settling = 0.2")
@@ -129,7 +127,7 @@ def test_line_settling_reaches_every_path_through_the_one_constructor(tmp_path):
     nominal = choose(load(EXAMPLE)).controller
     assert not np.array_equal(chosen.Phi, nominal.Phi)  # the resonators' damping is 1 / (w tau)
     assert spec.summary().line_settling == 0.2
-    out = _json("design", str(path), "--no-cross-check")
+    out = _json(cli, "design", str(path), "--no-cross-check")
     assert out["spectrum"]["line_settling"] == 0.2
 
 

@@ -19,8 +19,6 @@ from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import load_preset, parse, preset_text
 
-from conftest import run_cli
-
 TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
 
 
@@ -153,7 +151,7 @@ def test_analyze_reports_the_chosen_weighting(capsys):
     assert s["peak_sensitivity_db"] <= 6.0 and s["delay_margin_samples"] >= 1.0
 
 
-def test_targets_that_do_not_bind_widen_the_search_and_say_so():
+def test_targets_that_do_not_bind_widen_the_search_and_say_so(cli):
     # A 40 dB peak is met by every stable loop of this axis: nothing stops R from falling, so the
     # search widens to its floor and the design must say the targets did not choose R.
     cfg = load_preset("paper")
@@ -164,5 +162,5 @@ def test_targets_that_do_not_bind_widen_the_search_and_say_so():
     assert any("do not bind" in w for w in d.warnings)
     # Second route: the frequency analysis of the designed loop, well inside the target.
     assert loop_margins(d.axis, d.controller).peak_sensitivity_db < 40.0
-    out = run_cli("design", "--preset", "paper", "--json")  # the preset's own targets do bind: no warning
-    assert not any("do not bind" in w for w in json.loads(out.stdout)["warnings"])
+    _, out, _ = cli("design", "--preset", "paper", "--json")  # the preset's own targets do bind: no warning
+    assert not any("do not bind" in w for w in json.loads(out)["warnings"])
