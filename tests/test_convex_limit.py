@@ -201,6 +201,7 @@ def test_the_bracket_holds_and_the_controller_meets_the_targets_on_the_loop_as_r
     assert float(np.sqrt(np.mean(z**2))) == pytest.approx(s.achieved, rel=0.08)
 
 
+@pytest.mark.slow  # the drifted program charges every drift point: the largest convex program here
 def test_a_drift_is_charged_over_the_whole_range_and_checked_by_the_prediction(short, lim):
     drifted_limit = convex_limit(short, short.scenario, settle=1.0, drift=0.05, max_level=0)
     s = drifted_limit.summary()

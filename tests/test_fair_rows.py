@@ -17,6 +17,8 @@ from lqrdob_casadi.modes import Family
 from lqrdob_casadi.tuning.jitter import compare_jitter
 from lqrdob_casadi.tuning.rule import Targets
 
+pytestmark = pytest.mark.slow  # the module's comparison tunes every family twice (one and two knobs)
+
 
 @pytest.fixture(scope="module")
 def cmp():

@@ -68,6 +68,7 @@ def test_a_pid_report_lists_no_observer_error_and_an_adrc_report_does(cli, cache
     assert "dob_error_rms" not in out and "tracking_rms" in out, out
 
 
+@pytest.mark.slow  # a whole `lqrdob jitter` comparison (every family tuned, the limit)
 def test_the_dob_lqr_knob_is_the_same_R_in_every_command(cli, cache):
     d, _ = _json(cli, "design", "--no-cross-check", cache=cache)
     R, scale = d["weighting"]["R"], d["weighting"]["R_scale"]

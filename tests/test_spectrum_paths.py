@@ -131,6 +131,7 @@ def test_line_settling_reaches_every_path_through_the_one_constructor(cli, tmp_p
     assert out["spectrum"]["line_settling"] == 0.2
 
 
+@pytest.mark.slow  # the line-width search with its drift check, and two more co-designs
 def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drift():
     # With the lines drifting +-5 % the search must give up the narrow models that win at the
     # nominal lines: judged by the prediction over 61 drifts (not the search's own grid of 41, nor
