@@ -20,6 +20,18 @@ import pytest
 from lqrdob_casadi.model import axis as axis_mod
 from lqrdob_casadi.model.config import load_preset
 
+
+def pytest_configure(config):
+    """One BLAS thread for each pytest-xdist worker (and each command a test starts).
+
+    addopts runs one worker per core; a BLAS thread pool in each would oversubscribe the cores, and
+    the tests' matrices are small, where a pool only costs. Set here, before the workers start, they
+    inherit it and load numpy with it. A value already in the environment is kept.
+    """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 # The paper's tip-tilt axis, eq. (38)-(40), and its printed results (41)-(44).
 PAPER = dict(K=207.0, a=25.78, b=1151.2)
 PAPER_AR = np.array([[0.0, 1.0], [-4.0, -2.828]])
