@@ -1,5 +1,6 @@
 """Shared fixtures and helpers: the paper's numbers, one design of each preset, the loop matrix by a
-second method, the compiler marker and the installed command.
+second method, the compiler marker, and the command two ways: ``cli`` (in this process, the default)
+and :func:`run_cli` (the installed script in a subprocess, where the process is what is tested).
 
 Test modules import the helpers with ``from conftest import ...`` (pytest puts ``tests/`` on the path).
 """
@@ -18,6 +19,18 @@ import pytest
 
 from lqrdob_casadi.model import axis as axis_mod
 from lqrdob_casadi.model.config import load_preset
+
+
+def pytest_configure(config):
+    """One BLAS thread for each pytest-xdist worker (and each command a test starts).
+
+    addopts runs one worker per core; a BLAS thread pool in each would oversubscribe the cores, and
+    the tests' matrices are small, where a pool only costs. Set here, before the workers start, they
+    inherit it and load numpy with it. A value already in the environment is kept.
+    """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
 
 # The paper's tip-tilt axis, eq. (38)-(40), and its printed results (41)-(44).
 PAPER = dict(K=207.0, a=25.78, b=1151.2)
@@ -150,6 +163,40 @@ def lqrdob_script() -> Path:
     return Path(sys.executable).with_name("lqrdob.exe" if os.name == "nt" else "lqrdob")
 
 
+@pytest.fixture
+def cli(capfd):
+    """``lqrdob ARGV`` run in this process: a function ``(*argv, cache=None, **env) -> (code, stdout, stderr)``.
+
+    What the installed script does, without its 8 s cold start (the imports, and every design and
+    compiled loop a fresh process builds again): :func:`lqrdob_casadi.cli.main` called with
+    ``argv`` (paths and numbers as ``str``), its exit code (``SystemExit``'s, for argparse's errors,
+    ``--help`` and ``--version``), and what it wrote to file descriptors 1 and 2, C libraries' output
+    included (``capfd``). ``cache`` is ``$LQRDOB_CACHE_DIR`` and ``env`` more environment variables,
+    set for the call and restored after it; warnings filters are main's own (it records and restores
+    them). Use :func:`run_cli` (a real process) where the process is what a test checks: signals, the
+    entry point's exit code, a fresh interpreter.
+    """
+    from lqrdob_casadi.cli import main
+
+    def run(*argv, cache=None, **env) -> tuple[int, str, str]:
+        capfd.readouterr()  # what the test printed before the command is not the command's
+        with pytest.MonkeyPatch.context() as mp:
+            if cache is not None:
+                mp.setenv("LQRDOB_CACHE_DIR", str(cache))
+            for k, v in env.items():
+                mp.setenv(k, str(v))
+            try:
+                code = main([str(a) for a in argv])
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            sys.stdout.flush()
+            sys.stderr.flush()
+        out, err = capfd.readouterr()
+        return code, out, err
+
+    return run
+
+
 def run_cli(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run the installed ``lqrdob`` script with ``argv`` in a subprocess; output captured as text.
 
@@ -160,7 +207,3 @@ def run_cli(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
     if not exe.is_file():
         pytest.fail(f"the lqrdob script is not installed next to {sys.executable}: run pip install -e .")
     return subprocess.run([str(exe), *argv], capture_output=True, text=True, check=False, timeout=timeout)
-
-
-slow = pytest.mark.skipif(os.environ.get("LQRDOB_SLOW") != "1", reason="slow (minutes): set LQRDOB_SLOW=1 to run")
-"""Marker for an end-to-end check that takes minutes (a search of 9-resonator designs): run with LQRDOB_SLOW=1."""

@@ -7,7 +7,8 @@ controller's worst residual is predicted on the limit's own drift grid (``DRIFT_
 across ``+-line_drift``), so the two are compared like for like.
 
 The fast test rebuilds the searched design at its stored weights (the search itself walks several
-9-resonator co-designs, minutes on two cores); the slow one (``LQRDOB_SLOW=1``) runs the search.
+9-resonator co-designs, minutes on two cores); the one marked ``slow`` runs the search (every run,
+CI's included: the marker only lets ``-m 'not slow'`` leave it out locally).
 """
 
 from __future__ import annotations
@@ -27,8 +28,6 @@ from lqrdob_casadi.tuning.drift import drifted
 from lqrdob_casadi.tuning.protocol import jitter_scenario
 from lqrdob_casadi.tuning.rule import Targets, evaluate
 from lqrdob_casadi.tuning.spectrum import DRIFT_RESONATORS, DRIFT_WIDTHS, search_line_settling
-
-from conftest import slow
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "jitter-drift.toml"
@@ -70,7 +69,7 @@ def test_the_searched_drift_design_is_within_the_issue_ratio_of_the_drift_limit(
     assert worst / DATA["lower_bound"] == pytest.approx(s["ratio_to_lower_bound"], abs=0.01)
 
 
-@slow
+@pytest.mark.slow  # the search itself: several 9-resonator co-designs, minutes on two cores
 def test_the_line_width_search_under_drift_reaches_the_issue_ratio(case):
     cfg, sc = case
     found, costs = search_line_settling(cfg, sc, settle=2.0, drift=sc.line_drift)
