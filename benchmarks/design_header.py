@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from lqrdob_casadi.ccode import CodegenOptions
-from lqrdob_casadi.design.pipeline import Design
+from lqrdob_casadi.synthesis.pipeline import Design
 
 
 def _init(v) -> str:

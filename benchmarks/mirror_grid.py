@@ -1,7 +1,7 @@
 """The realistic mirror family (issue 19, item 5): how many fast steering mirrors design and certify.
 
 Every point of :data:`GRID` is a :class:`~lqrdob_casadi.model.mirror.Mirror` weighted by the rule of
-docs/design.md ("How to weight a mirror") and designed with ``lqrdob_casadi.design.pipeline.design`` as
+docs/design.md ("How to weight a mirror") and designed with ``lqrdob_casadi.synthesis.pipeline.design`` as
 ``lqrdob design`` runs it (strict: an uncertified design raises). A point passes when the design
 returns and ``d.certified``; a failure is classed by its exception and the first clause of its
 message with the numbers blanked, so the margins of one failure mode do not split it into classes.
@@ -92,8 +92,8 @@ def classify(name: str, message: str) -> str:
 
 def _init() -> None:
     """Import and warm the design once per worker, so that the timings are of the design alone."""
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.mirror import mirror_config
+    from lqrdob_casadi.synthesis.pipeline import design
 
     try:
         design(mirror_config(mirror(SMOKE[0])))
@@ -103,8 +103,8 @@ def _init() -> None:
 
 def design_point(p: dict) -> dict:
     """Design one point: passed or the failure's class and message, the time, the chosen ``R``."""
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.mirror import mirror_config
+    from lqrdob_casadi.synthesis.pipeline import design
 
     cfg = mirror_config(mirror(p))
     out = {**p, "name": cfg.name}

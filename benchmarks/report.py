@@ -521,8 +521,8 @@ def markdown(res: dict) -> str:
                 f"{_f(im['lqrdob_casadi']['import_s'])} ({_f(im['lqrdob_casadi'].get('in_process_s'))})",
             ),
             _row(
-                "`import lqrdob_casadi.design` (timed inside)",
-                f"{_f(im['lqrdob_casadi.design']['import_s'])} ({_f(im['lqrdob_casadi.design'].get('in_process_s'))})",
+                "`import lqrdob_casadi.synthesis` (timed inside)",
+                f"{_f(im['lqrdob_casadi.synthesis']['import_s'])} ({_f(im['lqrdob_casadi.synthesis'].get('in_process_s'))})",
             ),
             _row(
                 "`import cvxpy`, what the first design call pays (timed inside)",

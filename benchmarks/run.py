@@ -56,9 +56,9 @@ def jsonable(v):
 
 
 def run_all(*, smoke: bool, build: Path = DEFAULT_BUILD, command: str = "python -m benchmarks") -> dict:
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load_preset
     from lqrdob_casadi.symbolic import controller_step
+    from lqrdob_casadi.synthesis.pipeline import design
 
     build = Path(build).resolve()
     build.mkdir(parents=True, exist_ok=True)

@@ -2,7 +2,7 @@
 
 * ``design(config)`` (steps 1-4 and the certificates, no cross-check): the first call, which pays
   for the lazy imports (cvxpy) and the solver's first set-up, and the median of the calls after it;
-* ``import lqrdob_casadi`` and ``import lqrdob_casadi.design``: wall time of ``python -c "import
+* ``import lqrdob_casadi`` and ``import lqrdob_casadi.synthesis``: wall time of ``python -c "import
   ..."`` minus that of ``python -c pass`` (medians, interleaved);
 * ``lqrdob design``: from starting the process to its first byte of output, and to its exit.
 """
@@ -28,8 +28,8 @@ import json, time
 t0 = time.perf_counter()
 import cvxpy
 from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.design import targets
-from lqrdob_casadi.design.pipeline import design
+from lqrdob_casadi.synthesis import targets
+from lqrdob_casadi.synthesis.pipeline import design
 t1 = time.perf_counter()
 cfg = load_preset({preset!r})
 t2 = time.perf_counter()
@@ -64,7 +64,7 @@ def import_times(repeats: int) -> dict:
     cases = {
         "bare_interpreter": "pass",
         "lqrdob_casadi": "import lqrdob_casadi",
-        "lqrdob_casadi.design": "import lqrdob_casadi.design",
+        "lqrdob_casadi.synthesis": "import lqrdob_casadi.synthesis",
         "cvxpy": "import cvxpy",
     }
     walls = {k: [] for k in cases}

@@ -19,9 +19,9 @@ import sys
 import numpy as np
 
 from lqrdob_casadi.ccode import CodegenOptions, sil
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model import config
 from lqrdob_casadi.model.sampling import zoh
+from lqrdob_casadi.synthesis.pipeline import design
 
 TOL = 1e-6  # rad
 

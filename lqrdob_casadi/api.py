@@ -13,7 +13,7 @@
 
 Every result is a frozen dataclass with a short ``repr`` (the numbers a person reads) and
 ``to_json()`` (the JSON the matching ``lqrdob ... --json`` prints, so a script and the command agree).
-The objects underneath (the certified :class:`~lqrdob_casadi.design.pipeline.Design`, the
+The objects underneath (the certified :class:`~lqrdob_casadi.synthesis.pipeline.Design`, the
 :class:`~lqrdob_casadi.loop.margins.LoopAnalysis`, the :class:`~lqrdob_casadi.analysis.result.SimResult`
 with every signal, the :class:`~lqrdob_casadi.ccode.generate.GeneratedCode`) are attributes of each,
 for whoever needs more than the summary. The modules behind are imported on first use.
@@ -138,7 +138,7 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
     Competitor
     """
     from .ccode.target import as_target
-    from .design.pipeline import design as _design
+    from .synthesis.pipeline import design as _design
     from .tuning.select import choose
 
     # The design is kept: "dob-lqr" without a knob is that design's controller, and the command reports
@@ -155,7 +155,7 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
 def _target(obj):
     """``(config, Target, design)`` of a DesignResult, a Competitor or a Config: the controller the command runs.
 
-    ``design`` is the one-axis :class:`~lqrdob_casadi.design.pipeline.Design` (None for a Competitor made
+    ``design`` is the one-axis :class:`~lqrdob_casadi.synthesis.pipeline.Design` (None for a Competitor made
     without one), or for a mirror the :class:`TipTiltDesign` result (its design and spectrum controller).
     """
     from .ccode.target import as_target, target_of_tip_tilt

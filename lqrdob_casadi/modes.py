@@ -69,7 +69,7 @@ class ObserverMethod(StrEnum):
     """Where ``L`` came from: the ``[observer] method`` of a config."""
 
     BANDWIDTH = "bandwidth"
-    """The least-norm gain for ``[observer] bandwidth`` (:func:`~lqrdob_casadi.design.bandwidth.bandwidth_gain`)."""
+    """The least-norm gain for ``[observer] bandwidth`` (:func:`~lqrdob_casadi.synthesis.bandwidth.bandwidth_gain`)."""
     GIVEN = "given"
     """A printed or hand-tuned ``L``, certified as it is."""
     SPECTRUM = "spectrum"

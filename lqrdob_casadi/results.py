@@ -305,7 +305,7 @@ class TipTiltDesign:
     spectral_radius : float
         Of the sampled loop at its worst corner.
     config : TipTiltConfig
-    design : lqrdob_casadi.design.tiptilt.TipTiltDesign
+    design : lqrdob_casadi.synthesis.tiptilt.TipTiltDesign
     spectrum : TipTiltSpectrumDesign or None
         With both axes' ``[observer] method = "spectrum"``, the two-axis spectrum DOB-LQR (what runs;
         ``lqrdob design`` reports it beside the paper's design); else None.

@@ -69,6 +69,6 @@ def config_data(*, u_max: float | None = U_MAX, delay: int = 0) -> dict:
 @functools.cache
 def design_of(u_max: float | None = U_MAX, delay: int = 0):
     """The paper axis designed with this limit and delay (the same LMIs as the paper preset)."""
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     return design(config.parse(config_data(u_max=u_max, delay=delay)))

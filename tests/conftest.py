@@ -83,7 +83,7 @@ def paper_ref():
 @pytest.fixture(scope="session")
 def paper_design():
     """``design`` of the paper preset, cross-checks included: the one design the tests share."""
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     return design(load_preset("paper"), cross_check=True)
 
@@ -91,7 +91,7 @@ def paper_design():
 @pytest.fixture(scope="session")
 def printed_design():
     """``design`` of the paper-printed preset (the paper's own gains, certified)."""
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     return design(load_preset("paper-printed"))
 
@@ -99,7 +99,7 @@ def printed_design():
 @pytest.fixture(scope="session")
 def delayed_design():
     """``design`` of the paper preset with ``[loop] delay = 1`` (and the scenario's delay with it)."""
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     return design(with_loop(load_preset("paper"), delay=1))
 
@@ -107,7 +107,7 @@ def delayed_design():
 @pytest.fixture(scope="session")
 def paper_weights_design():
     """``design`` at the paper's weights as written (:func:`paper_weights`, R = 0.1), cross-checks included."""
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     return design(paper_weights(), cross_check=True)
 
@@ -115,7 +115,7 @@ def paper_weights_design():
 @pytest.fixture(scope="session")
 def paper_weights_delayed_design():
     """:func:`paper_weights` with ``[loop] delay = 1``: the same gains as ``paper_weights_design``, delayed."""
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     return design(with_loop(paper_weights(), delay=1))
 
@@ -136,7 +136,7 @@ def with_loop(config, *, duration: float | None = None, **loop):
 def loop_matrix_via_casadi(axis, ctrl, F: float = 0.0) -> np.ndarray:
     """The sampled loop ``z+ = M z``, ``z = (x, s)``, from the CasADi step's Jacobian and scipy's ZOH.
 
-    A second derivation of :func:`lqrdob_casadi.design.pipeline.closed_loop_matrix`: the controller is
+    A second derivation of :func:`lqrdob_casadi.synthesis.pipeline.closed_loop_matrix`: the controller is
     linearised at rest (``r = 0``, inside any actuator limit) by CasADi, the plant ``A1 + F D2 E1``
     is sampled by ``expm`` of the augmented matrix, and the plant is driven by ``u`` (no delay) or
     by ``u_prev``, the last entry of ``s`` (one sample of delay).

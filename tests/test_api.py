@@ -42,12 +42,12 @@ def made(tmp_path_factory):
 
 
 def test_one_import_gives_the_whole_pipeline_and_the_subpackage_stays_reachable():
-    import lqrdob_casadi.design.pipeline as sub  # the subpackage shares the name of the API's function
+    import lqrdob_casadi.synthesis.pipeline as sub  # the subpackage shares the name of the API's function
 
-    assert sub.Design.__module__ == "lqrdob_casadi.design.pipeline" and callable(lq.design)
-    from lqrdob_casadi.design.pipeline import design as inner
+    assert sub.Design.__module__ == "lqrdob_casadi.synthesis.pipeline" and callable(lq.design)
+    from lqrdob_casadi.synthesis.pipeline import design as inner
 
-    assert inner is not lq.design and inner.__module__ == "lqrdob_casadi.design.pipeline"
+    assert inner is not lq.design and inner.__module__ == "lqrdob_casadi.synthesis.pipeline"
     for name in ("load", "load_preset", "design", "analyze", "simulate", "generate", "competitor"):
         assert callable(getattr(lq, name)), name
 

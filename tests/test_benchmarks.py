@@ -179,8 +179,8 @@ def test_numpy_step_matches_casadi_step_with_the_configs_actuator_limit(paper_de
     # [loop] u_max reaches the benchmarks' numpy step through the design's controller.
     from benchmarks.numpy_impl import NumpyStep
     from benchmarks.pystep import agreement
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.symbolic import controller_step
+    from lqrdob_casadi.synthesis.pipeline import design
 
     ctrl = design(with_loop(paper_design.config, u_max=0.05)).controller
     f, ref = controller_step(ctrl), NumpyStep(ctrl)
@@ -295,8 +295,8 @@ def test_contract_step_matches_generated_step(design_, u_max, tmp_path):
     import dataclasses
 
     from benchmarks.design_header import design_header
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load_preset
+    from lqrdob_casadi.synthesis.pipeline import design
 
     if u_max is not None:
         cfg = load_preset("paper")

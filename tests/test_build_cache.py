@@ -15,9 +15,9 @@ import pytest
 
 from lqrdob_casadi._build import build_library, c_compiler, compile_function
 from lqrdob_casadi.analysis.simulate import UNROLL_MAX, default_substeps, rk4_function, sample_function
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.symbolic import controller_parameters, controller_step
+from lqrdob_casadi.synthesis.pipeline import design
 
 needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler")
 

@@ -55,8 +55,8 @@ XFAIL = {
 def families():
     """Each family's target: the paper-jitter preset (5 V) for all but the spectrum DOB-LQR, which is
     what `lqrdob codegen docs/examples/jitter-spectrum.toml` writes (the same axis and 5 V)."""
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load, load_preset
+    from lqrdob_casadi.synthesis.pipeline import design
     from lqrdob_casadi.tuning.select import choose
 
     cfg = load_preset("paper-jitter")

@@ -31,9 +31,9 @@ from codegen_support import (  # noqa: F401  (fresh_sil_cache: an autouse fixtur
 from lqrdob_casadi import __version__
 from lqrdob_casadi.ccode import CodegenOptions, generate, render, sil
 from lqrdob_casadi.ccode.vectors import golden_vectors, read_vectors
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model import config
 from lqrdob_casadi.symbolic import controller_parameters, controller_step
+from lqrdob_casadi.synthesis.pipeline import design
 
 N_SAMPLES = 200_001  # 40 s at Ts = 200 us, both ends included (the simulator's grid)
 LIBM = {

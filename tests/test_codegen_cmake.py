@@ -98,8 +98,8 @@ def test_install_and_find_package_link_a_consumer(tmp_path):
 
 @pytest.mark.skipif(not LQRDOB.exists(), reason="the lqrdob command is not installed beside this python")
 def test_lqrdob_generate_runs_the_generator_at_build_time_and_checks_the_hash(tmp_path):
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load
+    from lqrdob_casadi.synthesis.pipeline import design
 
     config = CODEGEN / "paper-2V.toml"
     d = design(load(config))

@@ -203,7 +203,7 @@ def test_on_a_step_the_vectors_hold_the_setpoint_the_competitor_read_and_the_c_r
     # C step fed it reproduces the simulation.
     from lqrdob_casadi.analysis.simulate import simulate
     from lqrdob_casadi.ccode.vectors import read_vectors
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     if shutil.which("make") is None:
         pytest.skip("make is needed for the replay harness")

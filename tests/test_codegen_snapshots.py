@@ -22,8 +22,8 @@ from pathlib import Path
 import pytest
 
 from lqrdob_casadi.ccode import CodegenOptions, render
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model import config
+from lqrdob_casadi.synthesis.pipeline import design
 
 SNAPSHOTS = Path(__file__).parent / "data" / "snapshots"
 VARIANTS = list(itertools.product((0, 1), (False, True), ("double", "float")))

@@ -41,8 +41,8 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is need
 @pytest.fixture(scope="module")
 def spec():
     """The controller `lqrdob codegen` writes for the spectrum config (co-designed on its scenario)."""
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load
+    from lqrdob_casadi.synthesis.pipeline import design
     from lqrdob_casadi.tuning.select import choose
 
     cfg = load(CONFIG)

@@ -60,7 +60,7 @@ def config_of(delay: int = 0, identity: bool = False):
 
 @functools.cache
 def design_of(delay: int = 0, identity: bool = False):
-    from lqrdob_casadi.design.tiptilt import design_tip_tilt
+    from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
     return design_tip_tilt(config_of(delay, identity))
 
@@ -301,7 +301,7 @@ def test_the_params_build_steps_and_rearms_as_the_baked_one():
 def test_with_the_identity_coupling_the_two_axis_c_is_two_one_axis_c_steps():
     _need("gcc")
     from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt
-    from lqrdob_casadi.design.pipeline import design
+    from lqrdob_casadi.synthesis.pipeline import design
 
     cfg = config_of(0, identity=True)
     two = _controller(design_of(0, identity=True))

@@ -22,14 +22,14 @@ import scipy.linalg as sla
 from lqrdob_casadi.analysis.tiptilt import meets_targets
 from lqrdob_casadi.analysis.tiptilt_compare import coupling_of, pair_of
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.design.pipeline import design
-from lqrdob_casadi.design.tiptilt import design_tip_tilt
-from lqrdob_casadi.design.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.loop.common_delay import common_delay_margin
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.loop.mimo import loop_at_a_time, mimo_loop
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
+from lqrdob_casadi.synthesis.pipeline import design
+from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
+from lqrdob_casadi.synthesis.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 
 V = np.array([[1.0, 0.7], [0.2, 1.0]])  # not orthogonal: the loci are not the loops at each input
 

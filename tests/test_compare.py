@@ -9,8 +9,8 @@ import scipy.optimize
 
 from lqrdob_casadi.analysis.baselines import MethodKind, methods
 from lqrdob_casadi.analysis.compare import compare, format_table
-from lqrdob_casadi.design.hinf import hinf_dob
 from lqrdob_casadi.model.config import load_preset
+from lqrdob_casadi.synthesis.hinf import hinf_dob
 
 from conftest import loop_matrix_via_casadi, with_loop
 

@@ -26,12 +26,12 @@ from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.adrc import Adrc
 from lqrdob_casadi.controllers.lqg import Lqg, augmented_model
 from lqrdob_casadi.controllers.pid import Pid
-from lqrdob_casadi.design.bandwidth import bandwidth_gain
-from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ConfigError, ModelError
 from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.modes import Family
+from lqrdob_casadi.synthesis.bandwidth import bandwidth_gain
+from lqrdob_casadi.synthesis.lqr import riccati_gain
 from lqrdob_casadi.tuning.registry import FAMILIES, build
 
 from conftest import PAPER, TS

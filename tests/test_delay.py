@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design.pipeline import closed_loop_matrix
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.symbolic import controller_step
+from lqrdob_casadi.synthesis.pipeline import closed_loop_matrix
 
 from conftest import loop_matrix_via_casadi, requires_cc, with_loop
 
@@ -73,8 +73,8 @@ def test_generated_c_of_the_delay_design_equals_its_casadi_step(delayed):
 
 
 def test_with_gains_keeps_the_loop_settings_and_equals_a_fresh_discretization(delayed):
-    from lqrdob_casadi.design.pipeline import discretize
     from lqrdob_casadi.errors import ModelError
+    from lqrdob_casadi.synthesis.pipeline import discretize
 
     c, d = delayed.controller, delayed
     L2 = 2 * c.L

@@ -4,7 +4,15 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from lqrdob_casadi.design.pipeline import (
+from lqrdob_casadi.errors import (
+    DesignInfeasibleError,
+    MatchingError,
+    SampledLoopUnstableError,
+    SolverMissingError,
+)
+from lqrdob_casadi.model import axis as ax
+from lqrdob_casadi.model.config import load_preset
+from lqrdob_casadi.synthesis.pipeline import (
     DobDesign,
     LqrSource,
     ObserverMethod,
@@ -18,14 +26,6 @@ from lqrdob_casadi.design.pipeline import (
     match_reference,
     riccati_gain,
 )
-from lqrdob_casadi.errors import (
-    DesignInfeasibleError,
-    MatchingError,
-    SampledLoopUnstableError,
-    SolverMissingError,
-)
-from lqrdob_casadi.model import axis as ax
-from lqrdob_casadi.model.config import load_preset
 
 from conftest import PAPER_K, PAPER_L, PAPER_P1, PAPER_P2, PAPER_P3, PAPER_Q, TS, loop_matrix_via_casadi, paper_weights
 

@@ -6,7 +6,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import (
     CertificateError,
     ConfigError,
@@ -15,6 +14,7 @@ from lqrdob_casadi.errors import (
     SampledLoopUnstableError,
 )
 from lqrdob_casadi.model.config import parse
+from lqrdob_casadi.synthesis.pipeline import design
 
 from conftest import loop_matrix_via_casadi
 

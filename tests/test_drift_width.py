@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
-from lqrdob_casadi.design.augmented import augmented_model
-from lqrdob_casadi.design.spectrum import spectrum_dob_lqr
 from lqrdob_casadi.limits.limit import DRIFT_CHECK
 from lqrdob_casadi.model.config import load
+from lqrdob_casadi.synthesis.augmented import augmented_model
+from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
 from lqrdob_casadi.tuning.drift import drifted
 from lqrdob_casadi.tuning.protocol import jitter_scenario
 from lqrdob_casadi.tuning.rule import Targets, evaluate

@@ -16,11 +16,11 @@ from scipy import signal
 from scipy.linalg import block_diag
 
 from lqrdob_casadi.cli import EXIT_INPUT, main
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import DataError
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.model.fit.coupled import fit_coupled
 from lqrdob_casadi.model.fit.measured2 import FrequencyResponse2, TimeRecord2, read_any
+from lqrdob_casadi.synthesis.pipeline import design
 
 TIP = (207.0, 25.78, 1151.2, None)  # the paper's axis, eq. (38)
 TILT = (300.0, 40.0, 2500.0, 2e-4)  # a stiffer axis with a 0.2 ms driver lag
@@ -308,8 +308,8 @@ def test_cli_json_on_a_lagged_mirror_and_the_config_it_cannot_share(capsys, tmp_
     data = tomllib.loads(cfg.read_text())
     assert data["axis"]["model"] == "tip_tilt" and np.shape(data["lqr"]["tilt"]["Q"]) == (3, 3)
     assert np.shape(data["reference"]["tilt"]["Ar"]) == (3, 3) and np.shape(data["reference"]["Ar"]) == (2, 2)
-    from lqrdob_casadi.design.tiptilt import design_tip_tilt
     from lqrdob_casadi.model.tiptilt_config import load_any
+    from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
     tt = load_any(cfg)
     assert (tt.tip.axis.nx, tt.tilt.axis.nx) == (2, 3)

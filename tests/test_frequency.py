@@ -15,11 +15,11 @@ import pytest
 import scipy.linalg as sla
 from scipy.optimize import brentq
 
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.symbolic import controller_step
+from lqrdob_casadi.synthesis.pipeline import design
 
 
 def paper_with(R=0.1, delay=0):
@@ -338,7 +338,7 @@ def test_disk_margin_matches_python_control(which, request):
 
 
 def test_loop_poles_are_eigenvalues_of_the_designs_closed_loop_matrix(d01, d_delay):
-    from lqrdob_casadi.design.pipeline import closed_loop_matrix
+    from lqrdob_casadi.synthesis.pipeline import closed_loop_matrix
 
     for d in (d01, d_delay):
         a = loop_margins(d.axis, d.controller, F=1.0)

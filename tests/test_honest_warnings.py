@@ -23,9 +23,9 @@ import pytest
 from test_frequency import independent_crossings, independent_loop
 
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.model.mirror import Mirror, config_text, mirror_config
+from lqrdob_casadi.synthesis.pipeline import design
 
 LAG = Mirror(141.0, 0.1, 3.16e-3, 6.32e3, T=2.5e-4, delay=0)  # 1/T = 4000 rad/s at Ts = 158 us
 SLOW = Mirror(1000.0, 0.02, 1e-3, 2e3, delay=1)  # a 1 kHz mode at 2 kHz: the loop's error decays in seconds

@@ -21,13 +21,13 @@ from lqrdob_casadi.analysis.jitter import predict_jitter
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.cli import main
 from lqrdob_casadi.controllers.pid import Pid
-from lqrdob_casadi.design.bandwidth import bandwidth_gain
-from lqrdob_casadi.design.lqr import riccati_gain
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.config import load_preset, parse
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.scenario.spectrum import Spectrum
+from lqrdob_casadi.synthesis.bandwidth import bandwidth_gain
+from lqrdob_casadi.synthesis.lqr import riccati_gain
 from lqrdob_casadi.tuning.registry import build
 from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi._json import FLAT, SKIP, to_jsonable
-from lqrdob_casadi.design.pipeline import LqrKind
+from lqrdob_casadi.synthesis.pipeline import LqrKind
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ package ``a.b`` also counts as an import of ``a.b``, whose ``__init__`` runs fir
 importing only from its own and earlier ones::
 
     base (errors, _validate, _json, _digits, _version, modes, _cache, _build)
-      -> model -> symbolic -> controllers, loop, design -> analysis, tuning, limits -> ccode -> cli -> api
+      -> model -> symbolic -> controllers, loop, synthesis -> analysis, tuning, limits -> ccode -> cli -> api
 
 Nothing outside ``cli`` imports from it: the commands are a shell over the stages, and the API
 (``api``, ``results``) reads the stages directly. The rooms (each subpackage, the base modules as one,
@@ -28,7 +28,7 @@ STAGES = [
     ("errors", "_validate", "_json", "_digits", "_version", "modes", "_cache", "_build"),
     ("model",),
     ("symbolic",),
-    ("controllers", "loop", "design"),
+    ("controllers", "loop", "synthesis"),
     ("analysis", "tuning", "limits"),
     ("ccode",),
     ("cli",),

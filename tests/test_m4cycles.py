@@ -302,8 +302,8 @@ def test_the_static_search_is_not_recursive():
 def test_generated_and_same_contract_steps(tmp_path):
     from benchmarks.design_header import design_header
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load
+    from lqrdob_casadi.synthesis.pipeline import design
 
     d = design(load(REPO / "codegen" / "paper-2V.toml"))
     generate(d, tmp_path / "gen", options=CodegenOptions(real="float"), vectors=False)
@@ -335,8 +335,8 @@ def test_the_two_axis_step_is_priced_on_every_path_and_calls_no_library(tmp_path
     # The driver takes r[2], u[2] (PIL_NU from the header); the written-out rest leaves gcc no loop to
     # turn into memset, so the step calls nothing and the static bound covers every path.
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design.tiptilt import design_tip_tilt
     from lqrdob_casadi.model.tiptilt_config import load_preset_any
+    from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
     d = design_tip_tilt(load_preset_any("tip-tilt"))
     generate(d, tmp_path / "gen", options=CodegenOptions(real="float"), vectors=False)

@@ -37,8 +37,19 @@ def no_work(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("designed or tuned before the memory check")
 
-    import lqrdob_casadi.design.pipeline as pipeline
-    import lqrdob_casadi.design.tiptilt as tiptilt
+    # Every module imported first: one imported for the first time under the patch would bind
+    # `forbidden` by `from ... import design` and keep it after the test (in-process runs share it).
+    import importlib
+    import pkgutil
+
+    import lqrdob_casadi
+
+    for m in pkgutil.walk_packages(lqrdob_casadi.__path__, "lqrdob_casadi."):
+        if not m.name.endswith("__main__"):  # that one runs the command
+            importlib.import_module(m.name)
+
+    import lqrdob_casadi.synthesis.pipeline as pipeline
+    import lqrdob_casadi.synthesis.tiptilt as tiptilt
     import lqrdob_casadi.tuning.jitter as jitter
 
     monkeypatch.setattr(pipeline, "design", forbidden)

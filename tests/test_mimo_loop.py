@@ -20,7 +20,6 @@ import scipy.linalg as sla
 from scipy.optimize import minimize_scalar
 
 from lqrdob_casadi._json import to_jsonable
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import ModelError
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.loop.mimo import (
@@ -36,6 +35,7 @@ from lqrdob_casadi.loop.mimo import (
     structured_singular_value,
 )
 from lqrdob_casadi.model.config import load_preset
+from lqrdob_casadi.synthesis.pipeline import design
 
 COUPLED = np.array([[1.0, 0.3], [0.3, 1.0]])
 

@@ -19,9 +19,9 @@ import itertools
 
 import pytest
 
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.model.mirror import Mirror, mirror_config
+from lqrdob_casadi.synthesis.pipeline import design
 
 ENDS = {"f0": (20.0, 1000.0), "zeta": (0.02, 0.5), "dc_gain": (1e-3, 1e-2), "T": (0.0, 5e-4), "fs": (2e3, 20e3)}
 MIDDLE = {"f0": 141.0, "zeta": 0.1, "dc_gain": 3.16e-3, "T": 2.5e-4, "fs": 6.32e3}

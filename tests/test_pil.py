@@ -69,8 +69,8 @@ def _pil(tmp: Path, generate_into) -> dict:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design.pipeline import design
     from lqrdob_casadi.model.config import load
+    from lqrdob_casadi.synthesis.pipeline import design
 
     # The 2 V design: the limit acts in the first seconds, so the saturated path runs on the target too.
     return _pil(
@@ -98,8 +98,8 @@ def spectrum_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def tip_tilt_run(tmp_path_factory):
     from lqrdob_casadi.ccode import CodegenOptions, generate
-    from lqrdob_casadi.design.tiptilt import design_tip_tilt
     from lqrdob_casadi.model.tiptilt_config import load_preset_any
+    from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
     d = design_tip_tilt(load_preset_any("tip-tilt"))
     return _pil(

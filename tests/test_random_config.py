@@ -15,9 +15,9 @@ from collections import Counter
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.model.config import SCHEMA, parse, preset_text
+from lqrdob_casadi.synthesis.pipeline import design
 
 BASE = tomllib.loads(preset_text("paper"))
 KEYS = [(k.section, k.key) for k in SCHEMA if k.section != "scenario"] + [("axis", "bogus"), ("", "bogus")]

@@ -12,10 +12,10 @@ import pytest
 from lqrdob_casadi.analysis.robust import engine
 from lqrdob_casadi.analysis.robust.study import make_job, read_rows, run_robust
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design.pipeline import closed_loop_matrix, design
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.scenario.spread import sample_rng
+from lqrdob_casadi.synthesis.pipeline import closed_loop_matrix, design
 
 PAPER = tomllib.loads(preset_text("paper"))
 

@@ -19,10 +19,10 @@ import pytest
 from lqrdob_casadi.analysis.robust import engine
 from lqrdob_casadi.analysis.robust.study import make_job
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import parse, preset_text
+from lqrdob_casadi.synthesis.pipeline import design
 from lqrdob_casadi.tuning.registry import build
 
 PAPER = tomllib.loads(preset_text("paper"))

@@ -22,11 +22,11 @@ from lqrdob_casadi.analysis.metrics import step_info
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.doblqr import DobLqr, closed_loop_matrix
 from lqrdob_casadi.controllers.position import PositionDobLqr, with_position_estimator
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.mirror import Mirror, config_text, mirror_config
+from lqrdob_casadi.synthesis.pipeline import design
 
 STIFF = Mirror(f0=300, zeta=0.05, dc_gain=5e-3, fs=10e3)
 

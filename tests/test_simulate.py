@@ -11,10 +11,10 @@ from lqrdob_casadi._build import compile_function
 from lqrdob_casadi.analysis.performance import performance
 from lqrdob_casadi.analysis.reference import simulate_reference
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.model.scenario import Step, Zero, parse_scenario
 from lqrdob_casadi.symbolic import controller_step
+from lqrdob_casadi.synthesis.pipeline import design
 
 from conftest import requires_cc, with_loop
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from lqrdob_casadi.design.pipeline import discretize
 from lqrdob_casadi.symbolic import controller_step, observer_function, plant_function, reference_function
+from lqrdob_casadi.synthesis.pipeline import discretize
 
 RNG = np.random.default_rng(11)
 

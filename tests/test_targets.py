@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from test_frequency import independent_loop, paper_with
 
-from lqrdob_casadi.design import targets
-from lqrdob_casadi.design.pipeline import design
-from lqrdob_casadi.design.targets import TargetsInfeasibleError
 from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import load_preset, parse, preset_text
+from lqrdob_casadi.synthesis import targets
+from lqrdob_casadi.synthesis.pipeline import design
+from lqrdob_casadi.synthesis.targets import TargetsInfeasibleError
 
 TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
 

@@ -15,11 +15,11 @@ from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, meets_targets
 from lqrdob_casadi.analysis.tiptilt_compare import coupling_of, critical_coupling, pair_of
 from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt, step_cross_talk
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.design.pipeline import design
-from lqrdob_casadi.design.tiptilt import design_tip_tilt
-from lqrdob_casadi.design.tiptilt_targets import targets_of
 from lqrdob_casadi.model.scenario import Scenario, Step, Zero
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
+from lqrdob_casadi.synthesis.pipeline import design
+from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
+from lqrdob_casadi.synthesis.tiptilt_targets import targets_of
 
 PRESET = tip_tilt_preset_text("tip-tilt")
 

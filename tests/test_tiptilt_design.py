@@ -11,11 +11,11 @@ import pytest
 import scipy.linalg as sla
 
 from lqrdob_casadi.controllers.doblqr import closed_loop_matrix
-from lqrdob_casadi.design.lqr import riccati_gain
-from lqrdob_casadi.design.pipeline import design
-from lqrdob_casadi.design.tiptilt import design_tip_tilt
 from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError, ModelError
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
+from lqrdob_casadi.synthesis.lqr import riccati_gain
+from lqrdob_casadi.synthesis.pipeline import design
+from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
 PRESET = tip_tilt_preset_text("tip-tilt")
 _TILT_END = "b = 1151.2\nD2 = [0.01, 0.01]\nE1 = [0.01, 0.01]\nDw = [0.01, 0.01]\n\n[reference]"
@@ -71,8 +71,8 @@ def test_lqr_gain_is_the_two_input_riccati_gain(coupled):
 def test_the_robust_lmi_certifies_the_riccati_gain_and_refuses_a_bad_one(coupled):
     # The LMI with a given gain (the design's path): it finds a cost bound for the design's K at all
     # 16 corners, and none for a gain that destabilises a corner (the loop with K halved and negated).
-    from lqrdob_casadi.design.lqr import lqr_lmi
     from lqrdob_casadi.errors import DesignInfeasibleError
+    from lqrdob_casadi.synthesis.lqr import lqr_lmi
 
     cfg, p = coupled.config, coupled.plant
     Q = sla.block_diag(cfg.tip.lqr.Q, cfg.tilt.lqr.Q)
@@ -125,8 +125,8 @@ def test_an_observer_too_fast_for_the_sample_rate_is_refused(targets):
 
 def test_the_loop_certificates_fail_for_an_unstable_loop(coupled):
     # L twenty times the design's: the sampled observer pole 1 - L Gamma leaves the unit circle.
-    from lqrdob_casadi.design.certify import certify_sampled
-    from lqrdob_casadi.design.tiptilt import lyapunov_certificate
+    from lqrdob_casadi.synthesis.certify import certify_sampled
+    from lqrdob_casadi.synthesis.tiptilt import lyapunov_certificate
 
     bad = coupled.controller.with_gains(L=20 * coupled.L)
     assert not certify_sampled(coupled.plant, bad).holds

@@ -3,7 +3,7 @@ mirror of tests/test_mirror_family.py, its axis twice with 5 % input coupling co
 
 At least 98 % design and certify; every failure is one of the package's errors, with its message
 (never a solver's traceback). Two alike axes give the Riccati pencil every eigenvalue twice, which
-the Schur method cannot order: this is the test that keeps the Newton start of design/tiptilt.py.
+the Schur method cannot order: this is the test that keeps the Newton start of synthesis/tiptilt.py.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import tomllib
 import pytest
 from test_mirror_family import POINTS, REQUIRED
 
-from lqrdob_casadi.design.tiptilt import design_tip_tilt
 from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.model.mirror import Mirror, config_text
 from lqrdob_casadi.model.tiptilt_config import parse_any
+from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
 
 def _tip_tilt(m: Mirror, coupling: float = 0.05) -> dict:

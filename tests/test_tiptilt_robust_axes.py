@@ -17,9 +17,9 @@ import pytest
 from lqrdob_casadi.analysis.robust.study import make_job, run_robust
 from lqrdob_casadi.analysis.tiptilt_robust import coupling_study, drawn_mirror
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.design.pipeline import design
-from lqrdob_casadi.design.tiptilt import design_tip_tilt
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_tip_tilt, tip_tilt_preset_text
+from lqrdob_casadi.synthesis.pipeline import design
+from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 
 
 def _tf(axis) -> tuple[float, float, float]:

@@ -30,12 +30,12 @@ from lqrdob_casadi.analysis.tiptilt_compare import pair_of
 from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt, step_cross_talk
 from lqrdob_casadi.cli import main
 from lqrdob_casadi.controllers.pair import AxisPair
-from lqrdob_casadi.design.augmented import augmented_model, regulator_gain
-from lqrdob_casadi.design.spectrum import certify_spectrum_loop, spectrum_dob_lqr
-from lqrdob_casadi.design.tiptilt import design_tip_tilt
-from lqrdob_casadi.design.tiptilt_targets import loop_of, misses, targets_of
 from lqrdob_casadi.model.tiptilt_config import load_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.modes import ObserverMethod
+from lqrdob_casadi.synthesis.augmented import augmented_model, regulator_gain
+from lqrdob_casadi.synthesis.spectrum import certify_spectrum_loop, spectrum_dob_lqr
+from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
+from lqrdob_casadi.synthesis.tiptilt_targets import loop_of, misses, targets_of
 from lqrdob_casadi.tuning import tiptilt_spectrum
 from lqrdob_casadi.tuning.limit import limit_controller
 from lqrdob_casadi.tuning.select import choose

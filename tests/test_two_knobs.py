@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.controllers.lqg import augmented_model, kalman_gain
-from lqrdob_casadi.design.pipeline import design
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.modes import Family
+from lqrdob_casadi.synthesis.pipeline import design
 from lqrdob_casadi.tuning.registry import FAMILIES, build
 from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
 from lqrdob_casadi.tuning.search import bracket_and_refine_2d

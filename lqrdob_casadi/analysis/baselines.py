@@ -1,6 +1,6 @@
 """The paper's comparison methods (Tables 1-2) and the ablations, each a :class:`MethodKind`.
 
-Every controller here comes from :func:`lqrdob_casadi.design.pipeline.design` or from the proposed
+Every controller here comes from :func:`lqrdob_casadi.synthesis.pipeline.design` or from the proposed
 design's controller by :meth:`~lqrdob_casadi.controllers.doblqr.DobLqr.with_gains`, so
 each runs at the config's ``[loop]`` (``Ts``, ``u_max``, ``delay``) and is certified for that loop.
 
@@ -8,7 +8,7 @@ The paper names its two baselines but gives neither's design; these are our read
 they can be argued with:
 
 - **LQR + DOB with H-infinity performance**: the proposed controller's LQR term ``K`` with an
-  observer gain from :func:`~lqrdob_casadi.design.hinf.hinf_dob`, the LMI that minimises the L2
+  observer gain from :func:`~lqrdob_casadi.synthesis.hinf.hinf_dob`, the LMI that minimises the L2
   gain from ``(w, d')`` to the observer error ``e_d`` over the nominal error dynamics (eq. 26 with ``dA1 = 0``)
   ``e_d' = -L B1 e_d - L Dw w + d'``. That gain is ``|[-L Dw, 1]| / (L B1)``: it falls without bound
   as the observer gets faster, so the LMI needs the bandwidth cap that the sample rate imposes
@@ -39,13 +39,13 @@ from enum import StrEnum
 import numpy as np
 
 from ..controllers.doblqr import DobLqr, closed_loop_matrix
-from ..design.certify import SampledLoopCertificate, certify_sampled
-from ..design.hinf import hinf_dob
-from ..design.pipeline import Design, design
 from ..errors import LqrdobError
 from ..model.axis import Axis
 from ..model.config import Config
 from ..modes import LqrKind
+from ..synthesis.certify import SampledLoopCertificate, certify_sampled
+from ..synthesis.hinf import hinf_dob
+from ..synthesis.pipeline import Design, design
 
 __all__ = ["MethodKind", "Method", "methods", "reason_of"]
 

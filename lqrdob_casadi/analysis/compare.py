@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._json import FLAT, SKIP, to_jsonable
-from ..design.pipeline import Design
 from ..errors import ConfigError, LqrdobError
 from ..model.config import Config
+from ..synthesis.pipeline import Design
 from .baselines import MethodKind, methods, reason_of
 from .performance import Performance, StepMeasures, commanded_final_position, performance
 from .simulate import SimResult, simulate

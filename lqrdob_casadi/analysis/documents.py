@@ -92,7 +92,7 @@ def _targets_missed(config, d, target, a) -> list[str] | None:
     for the design itself: it was checked at every vertex and its ``weighting`` line says what it
     reached (a delay margin chosen at exactly 1 sample must not read as "0.99999 < 1" here).
     """
-    from ..design.targets import loop_figures, misses
+    from ..synthesis.targets import loop_figures, misses
 
     if config.lqr.targets is None or target.family != "DOB-LQR" or target.controller is d.controller:
         return None

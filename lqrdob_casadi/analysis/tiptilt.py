@@ -25,7 +25,6 @@ import scipy.linalg as sla
 
 from .._cache import Cache
 from ..controllers.base import Controller
-from ..design.tiptilt_targets import loop_of, misses
 from ..loop.common_delay import common_delay_margin
 from ..loop.frequency import continuous_input
 from ..loop.margins import LoopAnalysis, analyze_loop
@@ -39,6 +38,7 @@ from ..loop.mimo import (
     sigma,
 )
 from ..model.scenario.spectrum import Spectrum
+from ..synthesis.tiptilt_targets import loop_of, misses
 
 __all__ = [
     "Jitter",
@@ -191,7 +191,7 @@ def contract(a: TipTiltAnalysis) -> dict:
 def meets_targets(plant, controller: Controller, targets: dict, F=None) -> bool:
     """Whether the loop meets the one-axis targets as the two-axis design holds them.
 
-    See :mod:`lqrdob_casadi.design.tiptilt_targets`.
+    See :mod:`lqrdob_casadi.synthesis.tiptilt_targets`.
     """
     return not misses(loop_of(plant, controller, F), targets)
 

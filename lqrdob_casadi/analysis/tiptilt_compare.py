@@ -1,6 +1,6 @@
 """What the coupling costs: the two-axis DOB-LQR against two one-axis DOB-LQRs on the coupled mirror.
 
-The engineer's alternative is to design each axis alone (:func:`lqrdob_casadi.design.pipeline.design`
+The engineer's alternative is to design each axis alone (:func:`lqrdob_casadi.synthesis.pipeline.design`
 on each axis's config) and run the two side by side, blind to the coupling
 (:class:`~lqrdob_casadi.controllers.pair.AxisPair`). Both are judged on the same coupled plant by the
 same analysis (:func:`.tiptilt.analyze_tip_tilt`) and the same steps (:func:`.tiptilt_sim.step_cross_talk`).
@@ -25,9 +25,9 @@ import numpy as np
 from .._json import SKIP
 from ..controllers.base import Controller
 from ..controllers.pair import AxisPair
-from ..design.pipeline import design
-from ..design.tiptilt import design_tip_tilt
-from ..design.tiptilt_targets import targets_of
+from ..synthesis.pipeline import design
+from ..synthesis.tiptilt import design_tip_tilt
+from ..synthesis.tiptilt_targets import targets_of
 from .tiptilt import TipTiltAnalysis, analyze_tip_tilt, meets_targets
 from .tiptilt_sim import step_cross_talk
 
@@ -84,7 +84,7 @@ def pair_of(config) -> AxisPair:
 
 def critical_coupling(config, pair: AxisPair, kind: str, targets: dict | None = None) -> float | None:
     """The least ``m`` at which ``pair`` on the coupled plant misses ``targets`` (default the config's,
-    :func:`~lqrdob_casadi.design.tiptilt_targets.targets_of`; None within ``m <= M_MAX``)."""
+    :func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of`; None within ``m <= M_MAX``)."""
     targets = targets_of(config) if targets is None else targets
 
     def ok(m):

@@ -8,7 +8,7 @@ are the one-axis study's, the tilt axis's from a stream of its own, so the two a
 differ); ``axes = False`` keeps them nominal (the coupling alone). The latency and ``F`` draws are
 the one-axis study's alone: one interrupt runs both axes, and ``F`` scales a scenario this study
 does not run. Each controller, as designed for the model, runs on each drawn mirror and is judged as
-the design judges it (:func:`~lqrdob_casadi.design.tiptilt_targets.misses`): stable, the targets
+the design judges it (:func:`~lqrdob_casadi.synthesis.tiptilt_targets.misses`): stable, the targets
 met, its multiloop disk margin.
 """
 
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..design.tiptilt_targets import loop_of, misses, targets_of
 from ..loop.mimo import multiloop_disk_margin
 from ..model.tiptilt import AXES
+from ..synthesis.tiptilt_targets import loop_of, misses, targets_of
 
 __all__ = ["CouplingRow", "CouplingStudy", "coupling_study", "drawn_mirror"]
 

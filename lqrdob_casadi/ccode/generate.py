@@ -138,7 +138,7 @@ def render(design, options: CodegenOptions = DEFAULT_OPTIONS) -> GeneratedCode:
     Parameters
     ----------
     design : Design or Target
-        From :func:`lqrdob_casadi.design.pipeline.design` (the DOB-LQR as designed), or a competitor through
+        From :func:`lqrdob_casadi.synthesis.pipeline.design` (the DOB-LQR as designed), or a competitor through
         :func:`lqrdob_casadi.ccode.target.competitor_target`.
     options : CodegenOptions
 

@@ -3,7 +3,7 @@
 The generator needs, of any controller: the step Function ``(x, r, s) -> (u, s_next, d_hat,
 u_raw)`` (the one the simulator runs), the loop settings (``Ts``, ``u_max``, ``delay``), what each
 entry of ``s`` is, the law in words for the header, and the numbers folded into the code. A
-:class:`Target` holds them; :func:`as_target` makes one of a :class:`~lqrdob_casadi.design.pipeline.Design`
+:class:`Target` holds them; :func:`as_target` makes one of a :class:`~lqrdob_casadi.synthesis.pipeline.Design`
 (the paper's controller, the only one with a ``--params`` layout) or of a competitor of the jitter
 comparison (:mod:`lqrdob_casadi.controllers`), so the wrapper, its checks, its fail-safe and
 its flags are the same code for every controller.
@@ -145,8 +145,8 @@ class Target:
 
 def as_target(obj) -> Target:
     """``obj`` as a :class:`Target`: a Target, a :class:`~lqrdob_casadi.tuning.select.Choice` (any
-    family), a :class:`~lqrdob_casadi.design.pipeline.Design` (the DOB-LQR as designed) or a
-    :class:`~lqrdob_casadi.design.tiptilt.TipTiltDesign` (both axes in one step)."""
+    family), a :class:`~lqrdob_casadi.synthesis.pipeline.Design` (the DOB-LQR as designed) or a
+    :class:`~lqrdob_casadi.synthesis.tiptilt.TipTiltDesign` (both axes in one step)."""
     if isinstance(obj, Target):
         return obj
     if isinstance(obj, Controller):

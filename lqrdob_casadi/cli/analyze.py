@@ -155,7 +155,7 @@ def _table(rows, lines_hz) -> list[str]:
 
 
 def run(args) -> int:
-    from ..design.pipeline import design
+    from ..synthesis.pipeline import design
     from ..tuning.select import choose
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ

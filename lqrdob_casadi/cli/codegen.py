@@ -101,7 +101,7 @@ def _require_limit(config, args) -> None:
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning
     from ..ccode.target import as_target
-    from ..design.pipeline import design
+    from ..synthesis.pipeline import design
     from ..tuning.select import choose
 
     check_output_dir(args.output, "-o")

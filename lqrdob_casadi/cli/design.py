@@ -22,7 +22,7 @@ def _fmt(v) -> str:
 
 
 def format_report(s) -> str:
-    """The human report of a :class:`~lqrdob_casadi.design.pipeline.DesignSummary`: gains, certificates with their
+    """The human report of a :class:`~lqrdob_casadi.synthesis.pipeline.DesignSummary`: gains, certificates with their
     margins, the sampled loop, the cross-checks."""
     lc, dc, fb = s.lqr_certificate, s.dob_certificate, s.feedback_loop
     limit = f", |u| <= {s.u_max:g}" if np.isfinite(s.u_max) else ""

@@ -133,8 +133,8 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
 
 def run(args) -> int:
     from ..analysis.robust.study import RobustInterrupted, make_job, run_robust, workers_default
-    from ..design.pipeline import design
     from ..errors import ConfigError
+    from ..synthesis.pipeline import design
     from ..tuning.select import choose
 
     if args.plot:

@@ -158,7 +158,7 @@ def run(args) -> int:
     from ..analysis.compare import compare, format_table
     from ..analysis.performance import commanded_final_position, performance
     from ..analysis.simulate import simulate
-    from ..design.pipeline import design
+    from ..synthesis.pipeline import design
     from ..tuning.select import choose
 
     if args.plot:

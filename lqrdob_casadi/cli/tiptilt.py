@@ -43,7 +43,7 @@ def spectrum_text(g) -> str:
 
 
 def design_text(s) -> str:
-    """The human report of a :class:`~lqrdob_casadi.design.summary.TipTiltSummary`."""
+    """The human report of a :class:`~lqrdob_casadi.synthesis.summary.TipTiltSummary`."""
     limit = f", |u_i| <= {s.u_max:g}" if np.isfinite(s.u_max) else ""
     lc, ly = s.lqr_certificate, s.lyapunov_certificate
     return "\n".join(
@@ -221,7 +221,7 @@ def refuse_other_families(args) -> None:
 
 def run(command: str, args, cfg) -> int:
     """``lqrdob COMMAND`` on the tip-tilt config ``cfg``."""
-    from ..design.tiptilt import summary
+    from ..synthesis.tiptilt import summary
     from ..tuning.runs import designed
 
     refuse_other_families(args)

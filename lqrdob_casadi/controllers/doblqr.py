@@ -339,7 +339,7 @@ def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
 
     See Also
     --------
-    lqrdob_casadi.design.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
+    lqrdob_casadi.synthesis.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
     """
     if ctrl.ny != ctrl.nx:  # the position alone read (controllers/position.py): the step's Jacobian loop
         return _jacobian_loop(axis, ctrl, F)

@@ -59,7 +59,7 @@ def augmented_model(axis: Axis, Ts: float):
 
 
 # Newton steps on the filter's Riccati equation after its Schur solution (Hewer's iteration on the
-# dual, as :func:`lqrdob_casadi.design.lqr.riccati_gain` refines the LQR's): quadratic convergence,
+# dual, as :func:`lqrdob_casadi.synthesis.lqr.riccati_gain` refines the LQR's): quadratic convergence,
 # so two reach rounding. The Schur solution alone was good to 4e-8 on paper-jitter (a random walk:
 # a pole on the unit circle) and followed the BLAS kernel, and the generated C with it; refined, the
 # gains of OPENBLAS_CORETYPE=Prescott and the default kernel agree to 1e-15.

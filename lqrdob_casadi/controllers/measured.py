@@ -6,7 +6,7 @@ are each a :class:`MeasuredDobLqr`: the step reads ``y = C1 x``, forms ``x_hat``
 estimator's own state ``e`` (the first block of ``s``), and runs the paper's step
 (:func:`~lqrdob_casadi.symbolic.controller_step`, ``K x`` and eq. 18) on ``x_hat`` unchanged. The
 estimators differ in :meth:`MeasuredDobLqr._estimate` and the C's words for it alone; the step
-Function, its Jacobians (the loop that :mod:`..design.certify`, :mod:`..loop.frequency` and the
+Function, its Jacobians (the loop that :mod:`..synthesis.certify`, :mod:`..loop.frequency` and the
 robustness sweep see), the simulator's record and the C's state layout are written once, here.
 """
 

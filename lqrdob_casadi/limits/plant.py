@@ -30,11 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..design.augmented import NOISE_FLOOR, speed_sensor
 from ..errors import ScenarioError
 from ..loop.frequency import continuous_input
 from ..model.axis import Axis
 from ..model.sampling import zoh
+from ..synthesis.augmented import NOISE_FLOOR, speed_sensor
 
 __all__ = ["MeasuredPlant", "Centre", "measured_plant", "centre"]
 

@@ -37,7 +37,7 @@ OBSERVER_METHODS = tuple(m.value for m in ObserverMethod)
 # the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
 # the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
 DEFAULT_BANDWIDTH_FRACTION = 1 / 50
-# [lqr] targets: key -> (meaning, unit); every value a positive number (see design/targets.py).
+# [lqr] targets: key -> (meaning, unit); every value a positive number (see synthesis/targets.py).
 TARGET_KEYS = {
     "peak_sensitivity_db": ("largest |S| at the plant input", "dB"),
     "delay_margin_samples": ("smallest delay margin", "samples"),

@@ -24,12 +24,12 @@ from .config import DEFAULT_BANDWIDTH_FRACTION, Config, parse
 
 __all__ = ["Mirror", "Weighting", "weighting", "config_text", "mirror_config", "TARGETS"]
 
-# The loop's targets (design/targets.py): 6 dB of peak sensitivity is the usual robustness bound
+# The loop's targets (synthesis/targets.py): 6 dB of peak sensitivity is the usual robustness bound
 # (a gain margin of at least 2 and a phase margin of at least 29 deg follow from it), and one sample
 # of delay margin keeps the loop stable if the controller's output slips by one interrupt.
 TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
 # The reference model's bandwidth is kept this far below the sampling frequency 2 pi fs: 20 %
-# inside the design's own fitness rule, Ts |lambda| <= 2 pi / 20 (design/__init__.py), which a cap
+# inside the design's own fitness rule, Ts |lambda| <= 2 pi / 20 (synthesis/__init__.py), which a cap
 # at exactly 1/20 trips by rounding; the 10-90 % rise of its step, 2.2/wn at zeta = 0.707, then
 # spans nine samples.
 REFERENCE_FRACTION = 1 / 25

@@ -52,7 +52,7 @@ class LqrConfig:
     initial_error: object = "identity"
     K: np.ndarray | None = None
     robust: bool = True
-    # Frequency-domain targets (TARGET_KEYS -> value): the design then chooses the scale on R (design/targets.py).
+    # Frequency-domain targets (TARGET_KEYS -> value): the design then chooses the scale on R (synthesis/targets.py).
     targets: dict | None = None
 
 

@@ -156,7 +156,7 @@ def parse_tip_tilt(data: dict, *, name: str = "tip-tilt") -> TipTiltConfig:
     tip, tilt = configs
     if (tip.loop.Ts, tip.loop.u_max, tip.loop.delay) != (tilt.loop.Ts, tilt.loop.u_max, tilt.loop.delay):
         raise ConfigError("[loop] must be the same for both axes (one interrupt runs them)")
-    if tip.loop.sensors != "state":  # the coupled step reads both axes' states (design/tiptilt.py)
+    if tip.loop.sensors != "state":  # the coupled step reads both axes' states (synthesis/tiptilt.py)
         raise ConfigError(
             f"[loop] sensors = {tip.loop.sensors!r} is not supported for a tip-tilt mirror yet: its coupled "
             "DOB-LQR step reads every state of both axes; use sensors = 'state'"

@@ -26,13 +26,13 @@ import numpy as np
 from .._json import OMIT_NONE
 from ..controllers.base import Controller
 from ..controllers.position import from_loop
-from ..design.matching import match_reference
-from ..design.pipeline import design
 from ..errors import ScenarioError
 from ..limits.limit import ConvexLimit, convex_limit
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
 from ..modes import Family
+from ..synthesis.matching import match_reference
+from ..synthesis.pipeline import design
 from .limit import jitter_limit
 from .protocol import jitter_scenario, simulate_record
 from .registry import FAMILIES, family_of
@@ -225,7 +225,7 @@ def compare_jitter(
         two = tune_two_knobs(fam, config, K=d.K, L=d.L, scenario=scenario, targets=targets)
         entries.append((f"{fam.label} (2 knobs)", fam, two.tuned.controller, (two.knob2_name, two.knob2)))
         advance()
-    # As designed: with [lqr] targets the design chose its own R scale (design/targets.py), else 1.
+    # As designed: with [lqr] targets the design chose its own R scale (synthesis/targets.py), else 1.
     rho = float(d.weighting.rho) if d.weighting is not None else 1.0
     entries.append(("DOB-LQR (as designed)", DESIGNED, d.controller.named("DOB-LQR (as designed)", rho), None))
     if printed is not None:

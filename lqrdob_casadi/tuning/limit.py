@@ -7,7 +7,7 @@ adaptive-optics tip-tilt control, e.g. Petit, Kulcsar, Conan et al.), whose weig
 until the sampled loop meets the rule's targets. Its two-weight search is also the spectrum
 DOB-LQR's (:func:`search_weights`).
 
-**The model** is :func:`~lqrdob_casadi.design.augmented.augmented_model`: the ZOH axis with a
+**The model** is :func:`~lqrdob_casadi.synthesis.augmented.augmented_model`: the ZOH axis with a
 resonator per vibration line, the floor's shaping filter, and the sensors as measured (a speed
 differenced from the position carries nothing the position does not).
 
@@ -33,11 +33,11 @@ import numpy as np
 
 from ..controllers.base import CDoc, Controller, saturate
 from ..controllers.spectrum import current_estimate
-from ..design.augmented import AugmentedModel, augmented_model, filter_gain, regulator_gain
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
+from ..synthesis.augmented import AugmentedModel, augmented_model, filter_gain, regulator_gain
 from .rule import Targets, Tuned, evaluate
 from .search import bracket_and_refine_2d
 

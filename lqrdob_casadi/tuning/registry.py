@@ -30,14 +30,14 @@ from ..controllers.lqg import Lqg
 from ..controllers.pid import INTEGRAL_RATIO, Pid
 from ..controllers.position import from_loop
 from ..controllers.resonant import PEAK_SHARE, PidResonant
-from ..design.bandwidth import bandwidth_gain
-from ..design.lqr import riccati_gain
-from ..design.matching import match_reference
 from ..errors import ConfigError
 from ..model.config import Config
 from ..model.sampling import zoh
 from ..model.scenario.spectrum import Spectrum
 from ..modes import Family, ObserverMethod
+from ..synthesis.bandwidth import bandwidth_gain
+from ..synthesis.lqr import riccati_gain
+from ..synthesis.matching import match_reference
 
 __all__ = ["FAMILIES", "FamilyEntry", "SecondKnob", "build", "dob_lqr", "family_of", "scenario_lines"]
 

@@ -1,10 +1,10 @@
 """The controller a config runs: the one place that reads ``[observer] method`` to choose it.
 
 With ``method = "bandwidth"`` or ``"given"`` it is the paper's DOB-LQR design
-(:func:`~lqrdob_casadi.design.pipeline.design`); with ``method = "spectrum"`` it is the spectrum
+(:func:`~lqrdob_casadi.synthesis.pipeline.design`); with ``method = "spectrum"`` it is the spectrum
 DOB-LQR co-designed on the config's jitter scenario (:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`),
 the paper's design beside it as the reference. A tip-tilt config runs the two-axis DOB-LQR
-(:func:`~lqrdob_casadi.design.tiptilt.design_tip_tilt`) or, with both axes' ``method = "spectrum"``,
+(:func:`~lqrdob_casadi.synthesis.tiptilt.design_tip_tilt`) or, with both axes' ``method = "spectrum"``,
 the two-axis spectrum DOB-LQR (:func:`~lqrdob_casadi.tuning.tiptilt_spectrum.design_tip_tilt_spectrum`).
 
 Every path calls :func:`designed`: ``lqrdob design``, :func:`~lqrdob_casadi.tuning.select.choose` (so
@@ -85,7 +85,7 @@ class Designed:
         so the two cannot drift apart (issue 35).
         """
         if self.two_axis:
-            from ..design.tiptilt import summary
+            from ..synthesis.tiptilt import summary
 
             out = to_jsonable(summary(self.design))
         else:
@@ -143,11 +143,11 @@ def designed(
     two_axis = isinstance(config, TipTiltConfig)
     if design is None and (paper or not asks or not two_axis):
         if two_axis:
-            from ..design.tiptilt import design_tip_tilt
+            from ..synthesis.tiptilt import design_tip_tilt
 
             design = design_tip_tilt(config)
         else:
-            from ..design.pipeline import design as make_design
+            from ..synthesis.pipeline import design as make_design
 
             design = make_design(config, cross_check=cross_check)
     if asks and spectrum is None:

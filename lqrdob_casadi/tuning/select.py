@@ -12,12 +12,12 @@ import warnings
 from dataclasses import dataclass
 
 from ..controllers.base import Controller
-from ..design.pipeline import Design
-from ..design.pipeline import design as make_design
 from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
 from ..model.config import Config
 from ..modes import Family
+from ..synthesis.pipeline import Design
+from ..synthesis.pipeline import design as make_design
 from .jitter import jitter_scenario
 from .knob_default import filter_noise, tune_for_margins
 from .registry import build, family_of

@@ -39,13 +39,13 @@ import scipy.linalg as sla
 
 from ..analysis.jitter import predict_jitter, shared_input_loop
 from ..controllers.spectrum import SpectrumDobLqr
-from ..design.augmented import AugmentedModel, augmented_model, regulator_gain
-from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from ..errors import ScenarioError
 from ..limits.limit import DRIFT_CHECK
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
+from ..synthesis.augmented import AugmentedModel, augmented_model, regulator_gain
+from ..synthesis.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from .drift import drifted
 from .limit import search_weights
 from .protocol import jitter_scenario, simulate_record
@@ -175,7 +175,7 @@ def design_spectrum_dob(
         that drifts (0: one resonator at the line).
     sensor : str, optional
         ``"differenced"`` or ``"independent"``, overriding what the noise says
-        (:func:`~lqrdob_casadi.design.augmented.speed_sensor`).
+        (:func:`~lqrdob_casadi.synthesis.augmented.speed_sensor`).
 
     Raises
     ------

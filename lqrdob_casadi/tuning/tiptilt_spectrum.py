@@ -1,7 +1,7 @@
 """The spectrum DOB-LQR for both axes of a tip-tilt mirror, co-designed on the coupled loop.
 
 The one-axis method (:mod:`.spectrum`) on the coupled plant: the augmented model is
-:func:`~lqrdob_casadi.design.augmented.augmented_model` of the
+:func:`~lqrdob_casadi.synthesis.augmented.augmented_model` of the
 :class:`~lqrdob_casadi.model.tiptilt.TipTilt` (each axis's ``d`` its own realisation of the
 scenario's spectrum, entering with its input through column ``j`` of ``B = diag(B_tip, B_tilt) M``;
 each axis's sensors as measured), the regulator the LQR of ``E[|p|^2] + rho E[|u|^2]`` (``R = rho
@@ -13,7 +13,7 @@ I``), the estimator the Kalman filter for the noise ``s V``, and the law the pap
 (:func:`~lqrdob_casadi.tuning.limit.search_weight_pairs`) for the least predicted line-of-sight
 residual, ``sqrt(rms_tip^2 + rms_tilt^2)`` (:func:`~lqrdob_casadi.analysis.tiptilt.predict_tip_tilt`,
 the prediction ``lqrdob analyze`` reports), within the targets of the coupled loop
-(:func:`~lqrdob_casadi.design.tiptilt_targets.misses`: peak ``sigma_max(S)`` and each input's delay
+(:func:`~lqrdob_casadi.synthesis.tiptilt_targets.misses`: peak ``sigma_max(S)`` and each input's delay
 margin, the other loop closed) and each input's ``4 u_rms <= u_max`` (the jitter rule's). The two
 weights are one pair for both axes: the cost is their sum and ``R = rho I``, ``s`` scales both axes'
 noise alike, which suits a symmetric mirror (the ``tip-tilt`` preset); two different axes would want
@@ -29,7 +29,7 @@ line-of-sight residual a linear controller leaves within the same targets, as fa
 finds it. Its ``d_hat`` is then the feedforward, not an estimate of ``d``, and its tracking is not
 the paper's: a yardstick, not a controller to run.
 
-**Certificate**: :func:`~lqrdob_casadi.design.spectrum.certify_spectrum_loop`, a Lyapunov matrix
+**Certificate**: :func:`~lqrdob_casadi.synthesis.spectrum.certify_spectrum_loop`, a Lyapunov matrix
 of the sampled loop at the nominal plant and every corner of the uncertainty box, checked in numpy.
 """
 
@@ -43,15 +43,15 @@ import numpy as np
 
 from ..analysis.tiptilt import TipTiltAnalysis, TipTiltPrediction, analyze_tip_tilt, predict_tip_tilt
 from ..controllers.spectrum import SpectrumDobLqr
-from ..design.augmented import AugmentedModel, augmented_model
-from ..design.certify import vertex_label
-from ..design.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
-from ..design.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.scenario import Scenario
 from ..model.tiptilt import TipTilt
 from ..model.tiptilt_config import TipTiltConfig
+from ..synthesis.augmented import AugmentedModel, augmented_model
+from ..synthesis.certify import vertex_label
+from ..synthesis.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
+from ..synthesis.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from .limit import search_weight_pairs
 from .rule import ANALYSIS_DECADES, ANALYSIS_POINTS, Targets
 
@@ -140,7 +140,7 @@ class TipTiltSpectrumDesign:
         Controllers judged by the search.
     certificate : LyapunovCertificate
     targets : dict
-        The coupled loop's targets (:func:`~lqrdob_casadi.design.tiptilt_targets.targets_of`).
+        The coupled loop's targets (:func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of`).
     """
 
     tuned: TipTiltTuned
@@ -217,7 +217,7 @@ def design_tip_tilt_spectrum(
     scenario : Scenario, optional
         Its ``d`` spectrum (on each axis) and sensor noise are the observer's model and the residual's metric.
     targets : dict, optional
-        Default :func:`~lqrdob_casadi.design.tiptilt_targets.targets_of` the config.
+        Default :func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of` the config.
     line_settling : float, optional
         Each line resonator's decay time constant, s (default the tip axis's ``[observer] line_settling``).
     sensor : str, optional
@@ -263,7 +263,7 @@ def design_tip_tilt_spectrum(
     final = evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas)
     # The search holds the targets at the nominal coupling (each point costs a loop-at-a-time analysis);
     # the chosen controller is held to them at every corner of the coupling's uncertainty too, as the
-    # paper observer's design is (design/tiptilt.py), and a miss there is reported, not hidden.
+    # paper observer's design is (synthesis/tiptilt.py), and a miss there is reported, not hidden.
     corner_misses = tuple(
         f"{m} (coupling {vertex_label(F)})"
         for F in coupling_corners(plant)[1:]

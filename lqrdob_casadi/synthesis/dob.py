@@ -159,7 +159,7 @@ def dob_lmi(
     """Solve the observer LMIs (33) + (37) for a fixed LQR gain ``K``.
 
     The LMIs are solved in the balanced coordinates of :func:`observer_scaling` and the storage
-    matrices mapped back; the numpy certificate (:func:`~lqrdob_casadi.design.certify.certify_dob`)
+    matrices mapped back; the numpy certificate (:func:`~lqrdob_casadi.synthesis.certify.certify_dob`)
     checks them in the user's units.
 
     Parameters
@@ -182,7 +182,7 @@ def dob_lmi(
     See Also
     --------
     bandwidth_gain : the default ``L``.
-    lqrdob_casadi.design.certify.certify_dob : the numpy check of the returned certificate.
+    lqrdob_casadi.synthesis.certify.certify_dob : the numpy check of the returned certificate.
     """
     nx = axis.nx
     L = np.asarray(L, dtype=float).reshape(1, nx)

@@ -95,8 +95,8 @@ def hinf_dob(axis: Axis, *, bandwidth: float, solver: str | None = None) -> Hinf
 
     See Also
     --------
-    lqrdob_casadi.design.dob.dob_lmi : the proposed observer's L2-Linf LMIs.
-    lqrdob_casadi.design.bandwidth.bandwidth_gain : the proposed observer's gain for the same bandwidth.
+    lqrdob_casadi.synthesis.dob.dob_lmi : the proposed observer's L2-Linf LMIs.
+    lqrdob_casadi.synthesis.bandwidth.bandwidth_gain : the proposed observer's gain for the same bandwidth.
     """
     import cvxpy as cp
 

@@ -102,7 +102,7 @@ class Design:
         The Riccati cross-checks, when asked for (``design(..., cross_check=True)``).
     warnings : tuple of str
         Certified but unfit: the sample rate, the loop's speed, the observer bandwidth (rules in
-        :func:`~lqrdob_casadi.design.bandwidth.fitness_warnings`).
+        :func:`~lqrdob_casadi.synthesis.bandwidth.fitness_warnings`).
     """
 
     config: Config
@@ -115,12 +115,12 @@ class Design:
     dob_certificate: DobCertificate
     sampled: SampledLoopCertificate
     cross_checks: CrossChecks | None = None
-    # With [lqr] targets: the weighting chosen for them (design/targets.py TargetDesign), else None.
+    # With [lqr] targets: the weighting chosen for them (synthesis/targets.py TargetDesign), else None.
     weighting: TargetDesign | None = None
     warnings: tuple[str, ...] = ()
     """Why a certified controller may still not do its job; ``codegen`` repeats them.
 
-    See :func:`lqrdob_casadi.design.bandwidth.fitness_warnings`.
+    See :func:`lqrdob_casadi.synthesis.bandwidth.fitness_warnings`.
     """
 
     @property
@@ -227,7 +227,7 @@ def design(config: Config, *, strict: bool = True, cross_check: bool = False) ->
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
             if config.lqr.targets and config.lqr.method == LqrKind.SAMPLED:
-                # Frequency-domain targets: choose R for them first, then design as below (design/targets.py).
+                # Frequency-domain targets: choose R for them first, then design as below (synthesis/targets.py).
                 # A config derived with another method (the baselines' given or continuous K) has no R to choose.
                 return design_for_targets(config, strict=strict, cross_check=cross_check)
             result = _design(config, cross_check=cross_check)
@@ -346,9 +346,9 @@ def cross_checks(config: Config) -> CrossChecks:
 
 
 def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool = False):
-    """:func:`~lqrdob_casadi.design.pipeline.design` with ``R`` chosen for ``config.lqr.targets``.
+    """:func:`~lqrdob_casadi.synthesis.pipeline.design` with ``R`` chosen for ``config.lqr.targets``.
 
-    Returns the certified :class:`~lqrdob_casadi.design.pipeline.Design` of the chosen ``R``, its config
+    Returns the certified :class:`~lqrdob_casadi.synthesis.pipeline.Design` of the chosen ``R``, its config
     carrying the chosen ``R`` (and the targets), and ``weighting`` the :class:`TargetDesign`.
 
     Raises

@@ -164,7 +164,7 @@ def lqr_lmi(
     See Also
     --------
     riccati_gain : the nominal gain by the Riccati equation, the second method.
-    lqrdob_casadi.design.certify.certify_lqr : the numpy check of the returned certificate.
+    lqrdob_casadi.synthesis.certify.certify_lqr : the numpy check of the returned certificate.
     """
     G = initial_error_term(initial_error, axis.nx)
     robust = robust and axis.is_uncertain
@@ -352,7 +352,7 @@ class SampledRiccati:
 
 @dataclass(frozen=True, eq=False)
 class CrossChecks:
-    """The second-method checks of the LQR step (see :func:`lqrdob_casadi.design.pipeline.cross_checks`).
+    """The second-method checks of the LQR step (see :func:`lqrdob_casadi.synthesis.pipeline.cross_checks`).
 
     Attributes
     ----------

@@ -1,9 +1,9 @@
 """The LQR LMIs as the solver sees them: in coordinates ``x = S z``, the sampled one compiled once per shape.
 
-:func:`~lqrdob_casadi.design.lqr.lqr_lmi` chooses what to solve and :func:`solve_scaled` solves it:
+:func:`~lqrdob_casadi.synthesis.lqr.lqr_lmi` chooses what to solve and :func:`solve_scaled` solves it:
 the paper's continuous LMI (21)-(23) built anew (only the paper's continuous design and the
 cross-check use it), the sampled LMI at the vertices as a cvxpy DPP problem kept in
-:func:`~lqrdob_casadi.design._sdp.cached_problem`. Both return ``X`` and ``K`` in the user's coordinates.
+:func:`~lqrdob_casadi.synthesis._sdp.cached_problem`. Both return ``X`` and ``K`` in the user's coordinates.
 """
 
 from __future__ import annotations

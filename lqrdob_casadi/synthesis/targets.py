@@ -11,7 +11,7 @@ the delay and disk margins and the crossover are each monotone in ``R`` over ``1
 (docs/analysis.md has the sweep), and the search itself checks it on a grid of one point a decade
 before it bisects. The search runs on the nominal plant; the chosen design is checked at every vertex.
 
-The search runs on the nominal Riccati gain of the same cost (:func:`~lqrdob_casadi.design.lqr.
+The search runs on the nominal Riccati gain of the same cost (:func:`~lqrdob_casadi.synthesis.lqr.
 riccati_gain`: milliseconds, where an LMI takes a few hundred), bisecting ``log rho`` to 0.1 %; the
 chosen ``R`` is then designed by the LMIs and certified as usual, and its loop is checked again
 with the LMI's own gain (stepping ``rho`` up by 0.5 % until it passes, a few times at most).

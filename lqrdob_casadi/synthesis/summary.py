@@ -1,7 +1,7 @@
 """What the design report shows, as one frozen dataclass: the human report formats it, JSON walks it.
 
 One axis: :class:`DesignSummary` (built by the pipeline); both axes of a tip-tilt mirror:
-:class:`TipTiltSummary` (built by :func:`lqrdob_casadi.design.tiptilt.summary`).
+:class:`TipTiltSummary` (built by :func:`lqrdob_casadi.synthesis.tiptilt.summary`).
 
 ``to_jsonable(design.summary())`` (:func:`lqrdob_casadi._json.to_jsonable`) is the JSON of
 ``lqrdob design --json``, key for key; a report formats the same object's attributes, so the two
@@ -107,7 +107,7 @@ class DesignSummary:
         Keyed ``"-1"``, ``"+0"``, ``"+1"``.
     feedback_loop : FeedbackLoopSummary
     warnings : tuple of str
-        Why the certified loop may still not do its job (:func:`lqrdob_casadi.design.bandwidth.fitness_warnings`).
+        Why the certified loop may still not do its job (:func:`lqrdob_casadi.synthesis.bandwidth.fitness_warnings`).
     lqr_certificate : LqrCertificateSummary
     dob_certificate : DobCertificateSummary
     cross_checks : CrossChecks or None
@@ -117,7 +117,7 @@ class DesignSummary:
 
     See Also
     --------
-    lqrdob_casadi.design.pipeline.Design.summary : builds it.
+    lqrdob_casadi.synthesis.pipeline.Design.summary : builds it.
     """
 
     name: str

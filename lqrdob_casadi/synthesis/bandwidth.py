@@ -37,7 +37,7 @@ def bandwidth_gain(axis: Axis, bandwidth: float) -> np.ndarray:
     See Also
     --------
     dob_lmi : certifies the gain.
-    lqrdob_casadi.design.hinf.hinf_dob : the baseline's gain for the same bandwidth cap.
+    lqrdob_casadi.synthesis.hinf.hinf_dob : the baseline's gain for the same bandwidth cap.
     """
     B1 = axis.B1
     return bandwidth * B1.T / (B1.T @ B1)[0, 0]

@@ -10,7 +10,7 @@ On the coupled plant ``x' = A x + B (u + d)``, ``B = diag(B_tip, B_tilt) M``
 2. **LQR by LMI**, sampled at ``Ts`` (:func:`.lqr.lqr_lmi`), ``Q = diag(Q_tip, Q_tilt)``,
    ``R = diag(R_tip, R_tilt)``, with a common ``X`` at every corner of the uncertainty: each axis's
    ``|F_i| <= 1`` and the coupling's ``+-coupling_uncertainty`` on ``m12, m21``. Each axis's ``R`` is
-   the one its own ``[lqr] targets`` choose for it alone (design/targets.py), so a decoupled mirror
+   the one its own ``[lqr] targets`` choose for it alone (synthesis/targets.py), so a decoupled mirror
    gets exactly its two one-axis gains.
 3. **Observer**: ``L = W B^+`` with ``W = diag(wo_tip, wo_tilt)`` (each axis's ``[observer]
    bandwidth``), so ``L B = W``: each axis's disturbance estimate has its own bandwidth, the coupling

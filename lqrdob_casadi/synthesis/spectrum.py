@@ -2,17 +2,17 @@
 
 The weights are co-designed by :func:`lqrdob_casadi.tuning.spectrum.design_spectrum_dob`.
 
-**The model.** :func:`~lqrdob_casadi.design.augmented.augmented_model` of the scenario: the ZOH
+**The model.** :func:`~lqrdob_casadi.synthesis.augmented.augmented_model` of the scenario: the ZOH
 axis, a resonator per spectral line whose free response decays in ``line_settling`` (default
 0.5 s, so every line's estimate settles within a few seconds of record), the ``1/f^2`` floor's
 shaping filter, the sensor noise as it is (a differenced speed carries nothing the position samples
 do not, so the position alone is measured; a rate sensor is a measurement of its own).
 
 **The gains at a weight pair** ``(rho, s)``: ``K`` is the plant block of the sampled LQR for
-``E[p^2] + rho E[u^2]`` (:func:`~lqrdob_casadi.design.augmented.regulator_gain`; the plant's
+``E[p^2] + rho E[u^2]`` (:func:`~lqrdob_casadi.synthesis.augmented.regulator_gain`; the plant's
 own Riccati equation, so ``K`` does not depend on the spectrum), and ``M`` the steady-state
 current estimator (Kalman filter) for the process noise of the model and the measurement noise
-``s V`` (:func:`~lqrdob_casadi.design.augmented.filter_gain`). Each is H2-optimal for its
+``s V`` (:func:`~lqrdob_casadi.synthesis.augmented.filter_gain`). Each is H2-optimal for its
 weight: together they would be the LQG of least ``E[p^2] + rho E[u^2]`` if the compensation were the
 LQR's own feedforward ``Kd``; the paper's structure replaces it by the cancellation ``-Gamma^+ G eta``
 (:mod:`~lqrdob_casadi.controllers.spectrum`), and :attr:`SpectrumDesign.feedforward_gap`
@@ -137,7 +137,7 @@ def certify_spectrum_loop(axis: Axis | TipTilt, controller: SpectrumDobLqr) -> L
     One axis: ``F`` in ``{-1, 0, +1}``, the loop :func:`~lqrdob_casadi.loop.frequency.sampled_loop`'s.
     A tip-tilt mirror: the nominal plant and every corner of its box (each axis's ``F_i`` and the
     coupling's ``+-``, :meth:`~lqrdob_casadi.model.tiptilt.TipTilt.vertices`), the loop
-    :func:`~lqrdob_casadi.design.tiptilt_targets.loop_of`'s. Either way the controller's state
+    :func:`~lqrdob_casadi.synthesis.tiptilt_targets.loop_of`'s. Either way the controller's state
     space is its step's Jacobian: the loop that is analysed and simulated. Each corner has its own
     ``P`` (a certificate of each loop's stability, not a common Lyapunov function).
     """
