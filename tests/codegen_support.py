@@ -72,3 +72,31 @@ def design_of(u_max: float | None = U_MAX, delay: int = 0):
     from lqrdob_casadi.synthesis.pipeline import design
 
     return design(config.parse(config_data(u_max=u_max, delay=delay)))
+
+
+def generate_and_replay(design, tmp_path, tol: float = 1e-12):
+    """Generate ``design``'s C (double, golden vectors) into ``tmp_path/gen``, build the replay harness
+    and replay the vectors within ``tol`` of max |u|; returns ``(header text, vectors path)``.
+
+    Skips (after the generation, whose header the caller may still check) without gcc and make.
+    """
+    import re
+    import shutil
+    import subprocess
+
+    import pytest
+
+    from lqrdob_casadi.ccode.generate import generate
+    from lqrdob_casadi.ccode.options import CodegenOptions
+
+    code = generate(design, tmp_path / "gen", options=CodegenOptions(real="double"), vectors=True)
+    header = (code.directory / "lqrdob.h").read_text()
+    if shutil.which("gcc") is None or shutil.which("make") is None:
+        pytest.skip("gcc and make are needed to build the replay harness")
+    build = tmp_path / "build"
+    build.mkdir()
+    run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={build}", "CC=gcc", f"{build}/replay"])
+    proc = subprocess.run([str(build / "replay"), str(code.vectors), str(tol)], capture_output=True, text=True)
+    m = re.search(r"relative to max\|u\|\s+(\S+)", proc.stdout)
+    assert m and proc.returncode == 0 and float(m.group(1)) <= tol, proc.stdout + proc.stderr
+    return header, code.vectors

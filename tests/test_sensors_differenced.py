@@ -8,9 +8,6 @@ speed the simulated step sees from the simulated position samples, differenced i
 
 import dataclasses
 import json
-import re
-import shutil
-import subprocess
 import tomllib
 
 import numpy as np
@@ -284,24 +281,12 @@ def test_the_robustness_sweeps_margins_of_the_nominal_plant_are_the_hand_loops(s
 
 
 def test_the_c_differences_the_position_and_replays_its_golden_vectors(diff_design, tmp_path):
-    from codegen_support import CODEGEN, run
+    from codegen_support import generate_and_replay
 
-    from lqrdob_casadi.ccode.generate import generate
-    from lqrdob_casadi.ccode.options import CodegenOptions
-
-    code = generate(diff_design, tmp_path / "gen", options=CodegenOptions(real="double"), vectors=True)
-    header = (code.directory / "lqrdob.h").read_text()
+    header, vectors = generate_and_replay(diff_design, tmp_path)
     assert "#define LQRDOB_NX 1" in header and '[loop] sensors = "differenced"' in header
     assert "differences it for the speed" in header and "LQRDOB_S_PRIMED" in header
-    assert open(code.vectors).readline().strip() == "r,x1,u"
-    if shutil.which("gcc") is None or shutil.which("make") is None:
-        pytest.skip("gcc and make are needed to build the replay harness")
-    build = tmp_path / "build"
-    build.mkdir()
-    run(["make", "-s", "-C", CODEGEN, f"GEN={code.directory}", f"OUT={build}", "CC=gcc", f"{build}/replay"])
-    proc = subprocess.run([str(build / "replay"), str(code.vectors), "1e-12"], capture_output=True, text=True)
-    m = re.search(r"relative to max\|u\|\s+(\S+)", proc.stdout)
-    assert m and proc.returncode == 0 and float(m.group(1)) <= 1e-12, proc.stdout + proc.stderr
+    assert open(vectors).readline().strip() == "r,x1,u"
 
 
 def test_the_retunable_c_refuses_the_differenced_speed_by_name(diff_design, tmp_path):
