@@ -1,0 +1,96 @@
+"""The searched spectrum DOB-LQR on spectra of paper-jitter's kind it was not tuned on (issue 29).
+
+Issue 29's done-when: the spectrum DOB-LQR within 1.25x of the limit's ``achieved`` "on any other
+spectrum of the same kind". ``docs/examples/jitter-lines-b.toml`` moves the lines (7, 41, 83 Hz),
+``docs/examples/jitter-floor-b.toml`` raises the floor 10x.
+
+Expected values from elsewhere: the limit is the convex program over every stabilising controller
+(``lqrdob_casadi/limits``), solved by ``lqrdob jitter CONFIG --json`` (a minute or two each) and
+stored in ``tests/data/other_spectra_limits.json`` with the command that made it. The fast tests
+rebuild the row ``DOB-LQR (spectrum, line_settling X s)`` at its stored width and weights (the
+search walks several co-designs) and measure it as the row is measured: the protocol's record (12 s
+from rest, rms after 2 s, the config's realization) and the predicted stationary residual. The one
+marked ``slow`` runs the search itself on jitter-floor-b.
+
+On jitter-lines-b the searched design misses the ratio on the record (1.41x) while its prediction
+meets it (1.20x): its line estimates are still converging after the 2 s settle (docs/jitter.md,
+"Other spectra of the same kind"). That test is an ``xfail(strict=True)``: it fails the suite the day
+the miss is fixed, so the docs and this file are updated with it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lqrdob_casadi.model.config import load
+from lqrdob_casadi.synthesis.augmented import augmented_model
+from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
+from lqrdob_casadi.tuning.protocol import jitter_scenario, simulate_record
+from lqrdob_casadi.tuning.rule import Targets, evaluate
+from lqrdob_casadi.tuning.spectrum import SETTLINGS, search_line_settling
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = json.loads((ROOT / "tests" / "data" / "other_spectra_limits.json").read_text())["configs"]
+ISSUE_RATIO = 1.25  # issue 29: within 1.25x of the limit's achieved
+SETTLE = 2.0  # s: the protocol's record starts here (lqrdob jitter --json: "settle")
+
+
+def _rebuilt(name: str):
+    cfg = load(ROOT / "docs" / "examples" / f"{name}.toml")
+    sc = jitter_scenario(cfg)
+    s = DATA[name]["searched"]
+    assert s["line_settling"] in SETTLINGS
+    model = augmented_model(cfg.axis, sc, cfg.loop.Ts, settling=s["line_settling"])
+    return cfg, sc, spectrum_dob_lqr(cfg, model, s["rho"], s["scale"])
+
+
+def _record(cfg, sc, controller) -> float:
+    _, z, _ = simulate_record(cfg, controller, sc, SETTLE)
+    return float(np.sqrt(np.mean(z**2)))
+
+
+@pytest.fixture(scope="module", params=sorted(DATA))
+def case(request):
+    return request.param, *_rebuilt(request.param)
+
+
+def test_the_rebuilt_design_is_the_rows_and_meets_the_targets(case):
+    name, cfg, sc, c = case
+    s = DATA[name]["searched"]
+    tuned = evaluate(cfg.axis, c, sc, Targets())
+    assert tuned.feasible
+    assert tuned.prediction.residual_rms == pytest.approx(s["predicted_residual_rms"], rel=1e-3)
+    assert _record(cfg, sc, c) == pytest.approx(s["residual_rms"], rel=1e-3)
+
+
+def test_the_predicted_residual_is_within_the_issue_ratio(case):
+    name, cfg, sc, c = case
+    predicted = evaluate(cfg.axis, c, sc, Targets()).prediction.residual_rms
+    assert predicted <= ISSUE_RATIO * DATA[name]["achieved"], predicted / DATA[name]["achieved"]
+
+
+def test_the_floor_b_record_is_within_the_issue_ratio():
+    cfg, sc, c = _rebuilt("jitter-floor-b")
+    ratio = _record(cfg, sc, c) / DATA["jitter-floor-b"]["achieved"]
+    assert ratio <= ISSUE_RATIO, ratio
+
+
+@pytest.mark.xfail(strict=True, reason="lines-b: the record is 1.41x (line estimates still converging after 2 s)")
+def test_the_lines_b_record_is_within_the_issue_ratio():
+    cfg, sc, c = _rebuilt("jitter-lines-b")
+    ratio = _record(cfg, sc, c) / DATA["jitter-lines-b"]["achieved"]
+    assert ratio <= ISSUE_RATIO, ratio
+
+
+@pytest.mark.slow  # the search itself: three co-designs and simulations, about 15 s on two cores
+def test_the_line_width_search_on_floor_b_reaches_the_issue_ratio():
+    cfg = load(ROOT / "docs" / "examples" / "jitter-floor-b.toml")
+    sc = jitter_scenario(cfg)
+    found, costs = search_line_settling(cfg, sc, settle=SETTLE)
+    assert found.model.settling == DATA["jitter-floor-b"]["searched"]["line_settling"]
+    assert found.tuned.feasible
+    assert _record(cfg, sc, found.controller) <= ISSUE_RATIO * DATA["jitter-floor-b"]["achieved"]
