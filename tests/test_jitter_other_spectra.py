@@ -92,5 +92,6 @@ def test_the_line_width_search_on_floor_b_reaches_the_issue_ratio():
     sc = jitter_scenario(cfg)
     found, costs = search_line_settling(cfg, sc, settle=SETTLE)
     assert found.model.settling == DATA["jitter-floor-b"]["searched"]["line_settling"]
+    assert costs[found.model.settling] == min(costs.values())
     assert found.tuned.feasible
     assert _record(cfg, sc, found.controller) <= ISSUE_RATIO * DATA["jitter-floor-b"]["achieved"]
