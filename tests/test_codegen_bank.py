@@ -51,11 +51,16 @@ class Bank(ctypes.Structure):
 
 def _types(np_, rt):
     # lqrdob_params is NP reals in parameter_layout order (scalars and arrays of the one real type:
-    # no padding); the bank is two of them and a uint32_t index.
+    # no padding); the bank is two of them, the uint32_t index, publish count and busy flag.
     params = rt * np_
 
     class B(ctypes.Structure):
-        _fields_ = [("set", params * 2), ("active", ctypes.c_uint32)]
+        _fields_ = [
+            ("set", params * 2),
+            ("active", ctypes.c_uint32),
+            ("seq", ctypes.c_uint32),
+            ("busy", ctypes.c_uint32),
+        ]
 
     state = ctypes.c_double * 32  # larger than any lqrdob_state, 8-byte aligned
     return params, B, state

@@ -89,7 +89,12 @@ def _bank_lib(spec, real):
     rt = ctypes.c_float if real == "float" else ctypes.c_double
 
     class Bank(ctypes.Structure):
-        _fields_ = [("set", (rt * n) * 2), ("active", ctypes.c_uint32)]
+        _fields_ = [
+            ("set", (rt * n) * 2),
+            ("active", ctypes.c_uint32),
+            ("seq", ctypes.c_uint32),
+            ("busy", ctypes.c_uint32),
+        ]
 
     lib.lqrdob_step_bank.restype = ctypes.c_uint32
     return lib, rt * n, Bank, rt

@@ -317,19 +317,32 @@ void {{ p }}_params_bank_init({{ p }}_params_bank *bank)
     bank->set[0] = {{ p }}_params_default;
     bank->set[1] = {{ p }}_params_default;
     bank->active = 0u;
+    bank->seq = 0u;
+    bank->busy = 0u;
 }
 
 int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src)
 {
-    /* Volatile lvalues: the compiler keeps every store to the idle set before the store that switches. */
+    /* Volatile lvalues: the compiler keeps the claim, the seq stores, every store to the idle set and the
+       switch in this order (the bank's rule in {{ p }}.h). */
     volatile {{ p }}_params *dst;
     volatile uint32_t *active = &bank->active;
+    volatile uint32_t *seq = &bank->seq;
+    volatile uint32_t *busy = &bank->busy;
     uint32_t idle;
 {% if parameters | selectattr("size", "gt", 1) | list %}
     int i;
 {% endif %}
     int status = {{ p }}_params_check(src);
+    if ((status == {{ P }}_PARAMS_OK) && (*busy != 0u)) {
+        /* This publish preempted another one, which would resume into the set this one writes. */
+        status = {{ P }}_PARAMS_BUSY;
+    }
     if (status == {{ P }}_PARAMS_OK) {
+        /* A publish preempting us from here on sees busy. One that preempted us between the test and this
+           store ran to completion first, so the index read below is already its. */
+        *busy = 1u;
+        *seq = *seq + 1u; /* odd: a step copying from now on copies again */
         if (*active == 0u) {
             idle = 1u;
         } else {
@@ -345,17 +358,55 @@ int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src)
         }
 {% endif %}
 {% endfor %}
-        *active = idle; /* one aligned 32-bit store: a step sees the old set or the new one, whole */
+        *active = idle; /* one aligned 32-bit store: the new set is whole before it is in force */
+        *seq = *seq + 1u; /* even again: one publish more */
+        *busy = 0u;
     }
     return status;
+}
+
+/* Copies the set in force into *dst between two reads of bank->seq; 1 if seq did not change (no publish
+   ran amid the copy, so *dst is one whole set), after up to {{ P }}_BANK_TRIES copies; else 0. A publish this
+   preempted writes the idle set, not the one copied; one that preempts this changes seq. */
+static int {{ p }}_params_snapshot(const {{ p }}_params_bank *bank, {{ p }}_params *dst)
+{
+    const volatile {{ p }}_params *src;
+    const volatile uint32_t *active = &bank->active;
+    const volatile uint32_t *seq = &bank->seq;
+    uint32_t before;
+    uint32_t k;
+    int tries;
+{% if parameters | selectattr("size", "gt", 1) | list %}
+    int i;
+{% endif %}
+    int whole = 0;
+    for (tries = 0; (tries < {{ P }}_BANK_TRIES) && (whole == 0); ++tries) {
+        before = *seq;
+        k = *active;
+        src = &bank->set[(k == 0u) ? 0 : 1];
+{% for f in parameters %}
+{% if f.size == 1 %}
+        dst->{{ f.name }} = src->{{ f.name }};
+{% else %}
+        for (i = 0; i < {{ f.size }}; ++i) {
+            dst->{{ f.name }}[i] = src->{{ f.name }}[i];
+        }
+{% endif %}
+{% endfor %}
+        whole = (*seq == before) ? 1 : 0;
+    }
+    return whole;
 }
 {% if rearm or rearm_map %}
 
 int {{ p }}_rearm_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ ua_arg }})
 {
-    const volatile uint32_t *active = &bank->active;
-    uint32_t k = *active;
-    return {{ p }}_rearm_params(s, &bank->set[(k == 0u) ? 0 : 1], x, u_applied);
+    {{ p }}_params prm;
+    int status = {{ P }}_REARM_BUSY;
+    if ({{ p }}_params_snapshot(bank, &prm) != 0) {
+        status = {{ p }}_rearm_params(s, &prm, x, u_applied);
+    }
+    return status;
 }
 {% endif %}
 {% endif %}
@@ -478,10 +529,20 @@ uint32_t {{ p }}_step({{ p }}_state *s, const {{ p }}_real x[{{ P }}_NX], {{ r_a
 
 uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }})
 {
-    /* The index is read once, here: the whole sample then uses that one set, whatever a publisher does. */
-    const volatile uint32_t *active = &bank->active;
-    uint32_t k = *active;
-    return {{ p }}_step_params(s, &bank->set[(k == 0u) ? 0 : 1], x, r, u);
+    /* The whole sample runs on a private copy of one set, whatever a publisher does meanwhile. */
+    {{ p }}_params prm;
+    uint32_t flags;
+    if ({{ p }}_params_snapshot(bank, &prm) != 0) {
+        flags = {{ p }}_step_params(s, &prm, x, r, u);
+    } else {
+        /* Held: the last output (within the u_max of the set it was computed with), not a rejection. */
+        flags = (s->armed == {{ P }}_ARMED) ? {{ P }}_FLAG_PARAMS_BUSY : ({{ P }}_FLAG_PARAMS_BUSY | {{ P }}_FLAG_FAULT);
+        s->flags = flags;
+{% for j in ix %}
+        {{ "*u" if nu == 1 else "u" ~ j }} = s->u{{ j }};
+{% endfor %}
+    }
+    return flags;
 }
 {% endif %}
 

@@ -139,6 +139,14 @@ typedef struct {
 #define {{ P }}_PARAMS_NOT_FINITE (-1) /* {{ p }}_params_set: a number is NaN or Inf (u_max aside) */
 #define {{ P }}_PARAMS_BAD_U_MAX (-2) /* {{ p }}_params_set: u_max is not > 0 or below |{{ P }}_SAFE_OUTPUT| */
 #define {{ P }}_PARAMS_U_MAX_ABOVE_HARD (-3) /* {{ p }}_params_set: u_max above {{ P }}_U_MAX_HARD (+Inf included) */
+#define {{ P }}_PARAMS_BUSY (-4) /* {{ p }}_params_publish: it preempted another publish; nothing changed, publish again */
+#define {{ P }}_FLAG_PARAMS_BUSY 32u /* {{ p }}_step_bank: no whole set could be read (publishes amid the copy): output held, state not advanced */
+{% if rearm or rearm_map %}
+#define {{ P }}_REARM_BUSY (-2) /* {{ p }}_rearm_bank: no whole set could be read; still latched, try again */
+{% endif %}
+#ifndef {{ P }}_BANK_TRIES
+#define {{ P }}_BANK_TRIES 2 /* {{ p }}_step_bank: copies of the active set it tries before it holds (at least 1) */
+#endif
 {% if u_max is none %}
 #define {{ P }}_U_MAX_HARD {{ P }}_REAL_MAX /* no [loop] u_max: the largest u_max a parameter set may carry */
 {% else %}
@@ -170,31 +178,41 @@ int {{ p }}_params_set({{ p }}_params *dst, const {{ p }}_params *src);
 uint32_t {{ p }}_step_params({{ p }}_state *s, const {{ p }}_params *prm, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }});
 
 /*
- * Retuning a running loop: two parameter sets and the index of the one the step uses.
+ * Retuning a running loop: two parameter sets, the index of the one in force, a publish count and a flag.
  *
- *   {{ p }}_params_bank_init(&bank);                    once, before the interrupt runs: both sets = default
- *   {{ p }}_step_bank(&ctl, &bank, x, r, &u);           in the interrupt: reads bank->active once, uses that set
- *   {{ p }}_params_publish(&bank, &candidate);          in the main loop: validates, writes the set the step is
- *                                                     not using, then switches with one aligned 32-bit store
+ *   {{ p }}_params_bank_init(&bank);                    once, before any step or publish: both sets = default
+ *   {{ p }}_step_bank(&ctl, &bank, x, r, &u);           copies the set in force between two reads of bank->seq and
+ *                                                     steps on the copy; seq changed = a publish ran amid the copy:
+ *                                                     copy again, up to {{ P }}_BANK_TRIES times, then hold the output
+ *                                                     and return {{ P }}_FLAG_PARAMS_BUSY (state not advanced)
+ *   {{ p }}_params_publish(&bank, &candidate);          validates; returns {{ P }}_PARAMS_BUSY if it preempted another
+ *                                                     publish (bank->busy set); else seq odd, writes the idle set,
+ *                                                     switches with one aligned 32-bit store, seq even
  *
- * Single core (one writer, preempted by the step's interrupt, which runs to completion): every step sees one
- * whole set, old or new; a lowered u_max also limits the held output from the next sample on. Only one
- * context may publish (a publish preempted by another publish breaks the rule).
- * Multicore (the step on another core, or a writer that can run while a step is part-way): the rule is not
- * enough. The writer must not publish again until every step that may have read the old index has returned
- * (for example: publish at most once per sample period, after the step has signalled it started), and both
- * sides need the core's memory barrier (a DMB on Arm) between the copy and the switch and after reading the
- * index; C99 has no portable barrier, so that is the integrator's code.
+ * Guarantee, on one core: every {{ p }}_step_bank computes with exactly one set a publish completed (or the
+ * initial one), or holds and says so; every publish either takes effect whole or returns {{ P }}_PARAMS_BUSY and
+ * changes nothing. Any number of publishing contexts and one stepping context, at any interrupt priorities
+ * (the step may preempt a publish, a publish the step or another publish), provided that
+ *   - a context that preempts another runs to completion before that one resumes (interrupts, nested or not;
+ *     not time-sliced threads of equal priority: there, wrap publish in the RTOS's mutex);
+ *   - aligned 32-bit loads and stores are single instructions (Cortex-M, x86; not 8/16-bit cores);
+ *   - the core sees its own accesses in program order (true on one core; volatile keeps the compiler's order).
+ * Multicore (the step on another core): not enough; both sides need the core's barrier (a DMB on Arm) around
+ * the seq and index accesses, which C99 cannot express: that is the integrator's code.
  */
 typedef struct {
     {{ p }}_params set[2];
-    uint32_t active; /* 0 or 1: the set {{ p }}_step_bank uses; written only by {{ p }}_params_publish */
+    uint32_t active; /* 0 or 1: the set in force; written only by {{ p }}_params_publish */
+    uint32_t seq; /* odd while a publish writes, +2 per publish that completes (wraps around) */
+    uint32_t busy; /* 1 while a publish runs: a publish that finds it set returns {{ P }}_PARAMS_BUSY */
 } {{ p }}_params_bank;
 
 void {{ p }}_params_bank_init({{ p }}_params_bank *bank);
-/* Validates *src as {{ p }}_params_set does: {{ P }}_PARAMS_OK, or the {{ P }}_PARAMS_* error and nothing changes (the
- * active set stays in force). */
+/* Validates *src as {{ p }}_params_set does: {{ P }}_PARAMS_OK, or the {{ P }}_PARAMS_* error (_BUSY included) and
+ * nothing changes (the active set stays in force). */
 int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src);
+/* {{ p }}_step_params on a whole copy of the set in force, or *u held and {{ P }}_FLAG_PARAMS_BUSY (with
+ * {{ P }}_FLAG_FAULT if latched): see the bank above. */
 uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, const {{ p }}_real x[{{ P }}_NX], {{ r_arg }}, {{ u_arg }});
 {% endif %}
 

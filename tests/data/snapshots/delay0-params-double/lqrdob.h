@@ -107,6 +107,12 @@ typedef struct {
 #define LQRDOB_PARAMS_NOT_FINITE (-1) /* lqrdob_params_set: a number is NaN or Inf (u_max aside) */
 #define LQRDOB_PARAMS_BAD_U_MAX (-2) /* lqrdob_params_set: u_max is not > 0 or below |LQRDOB_SAFE_OUTPUT| */
 #define LQRDOB_PARAMS_U_MAX_ABOVE_HARD (-3) /* lqrdob_params_set: u_max above LQRDOB_U_MAX_HARD (+Inf included) */
+#define LQRDOB_PARAMS_BUSY (-4) /* lqrdob_params_publish: it preempted another publish; nothing changed, publish again */
+#define LQRDOB_FLAG_PARAMS_BUSY 32u /* lqrdob_step_bank: no whole set could be read (publishes amid the copy): output held, state not advanced */
+#define LQRDOB_REARM_BUSY (-2) /* lqrdob_rearm_bank: no whole set could be read; still latched, try again */
+#ifndef LQRDOB_BANK_TRIES
+#define LQRDOB_BANK_TRIES 2 /* lqrdob_step_bank: copies of the active set it tries before it holds (at least 1) */
+#endif
 #define LQRDOB_U_MAX_HARD 2.0 /* the design's [loop] u_max: a parameter set may lower the limit, never raise it, V */
 
 /* The controller's numbers (lqrdob_casadi.symbolic.parameter_layout), to retune without recompiling. */
@@ -137,31 +143,41 @@ int lqrdob_params_set(lqrdob_params *dst, const lqrdob_params *src);
 uint32_t lqrdob_step_params(lqrdob_state *s, const lqrdob_params *prm, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u);
 
 /*
- * Retuning a running loop: two parameter sets and the index of the one the step uses.
+ * Retuning a running loop: two parameter sets, the index of the one in force, a publish count and a flag.
  *
- *   lqrdob_params_bank_init(&bank);                    once, before the interrupt runs: both sets = default
- *   lqrdob_step_bank(&ctl, &bank, x, r, &u);           in the interrupt: reads bank->active once, uses that set
- *   lqrdob_params_publish(&bank, &candidate);          in the main loop: validates, writes the set the step is
- *                                                     not using, then switches with one aligned 32-bit store
+ *   lqrdob_params_bank_init(&bank);                    once, before any step or publish: both sets = default
+ *   lqrdob_step_bank(&ctl, &bank, x, r, &u);           copies the set in force between two reads of bank->seq and
+ *                                                     steps on the copy; seq changed = a publish ran amid the copy:
+ *                                                     copy again, up to LQRDOB_BANK_TRIES times, then hold the output
+ *                                                     and return LQRDOB_FLAG_PARAMS_BUSY (state not advanced)
+ *   lqrdob_params_publish(&bank, &candidate);          validates; returns LQRDOB_PARAMS_BUSY if it preempted another
+ *                                                     publish (bank->busy set); else seq odd, writes the idle set,
+ *                                                     switches with one aligned 32-bit store, seq even
  *
- * Single core (one writer, preempted by the step's interrupt, which runs to completion): every step sees one
- * whole set, old or new; a lowered u_max also limits the held output from the next sample on. Only one
- * context may publish (a publish preempted by another publish breaks the rule).
- * Multicore (the step on another core, or a writer that can run while a step is part-way): the rule is not
- * enough. The writer must not publish again until every step that may have read the old index has returned
- * (for example: publish at most once per sample period, after the step has signalled it started), and both
- * sides need the core's memory barrier (a DMB on Arm) between the copy and the switch and after reading the
- * index; C99 has no portable barrier, so that is the integrator's code.
+ * Guarantee, on one core: every lqrdob_step_bank computes with exactly one set a publish completed (or the
+ * initial one), or holds and says so; every publish either takes effect whole or returns LQRDOB_PARAMS_BUSY and
+ * changes nothing. Any number of publishing contexts and one stepping context, at any interrupt priorities
+ * (the step may preempt a publish, a publish the step or another publish), provided that
+ *   - a context that preempts another runs to completion before that one resumes (interrupts, nested or not;
+ *     not time-sliced threads of equal priority: there, wrap publish in the RTOS's mutex);
+ *   - aligned 32-bit loads and stores are single instructions (Cortex-M, x86; not 8/16-bit cores);
+ *   - the core sees its own accesses in program order (true on one core; volatile keeps the compiler's order).
+ * Multicore (the step on another core): not enough; both sides need the core's barrier (a DMB on Arm) around
+ * the seq and index accesses, which C99 cannot express: that is the integrator's code.
  */
 typedef struct {
     lqrdob_params set[2];
-    uint32_t active; /* 0 or 1: the set lqrdob_step_bank uses; written only by lqrdob_params_publish */
+    uint32_t active; /* 0 or 1: the set in force; written only by lqrdob_params_publish */
+    uint32_t seq; /* odd while a publish writes, +2 per publish that completes (wraps around) */
+    uint32_t busy; /* 1 while a publish runs: a publish that finds it set returns LQRDOB_PARAMS_BUSY */
 } lqrdob_params_bank;
 
 void lqrdob_params_bank_init(lqrdob_params_bank *bank);
-/* Validates *src as lqrdob_params_set does: LQRDOB_PARAMS_OK, or the LQRDOB_PARAMS_* error and nothing changes (the
- * active set stays in force). */
+/* Validates *src as lqrdob_params_set does: LQRDOB_PARAMS_OK, or the LQRDOB_PARAMS_* error (_BUSY included) and
+ * nothing changes (the active set stays in force). */
 int lqrdob_params_publish(lqrdob_params_bank *bank, const lqrdob_params *src);
+/* lqrdob_step_params on a whole copy of the set in force, or *u held and LQRDOB_FLAG_PARAMS_BUSY (with
+ * LQRDOB_FLAG_FAULT if latched): see the bank above. */
 uint32_t lqrdob_step_bank(lqrdob_state *s, const lqrdob_params_bank *bank, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u);
 
 /* Puts the controller at rest: every state at zero, output 0, no flags, fault cleared. */

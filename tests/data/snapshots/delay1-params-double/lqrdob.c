@@ -382,17 +382,30 @@ void lqrdob_params_bank_init(lqrdob_params_bank *bank)
     bank->set[0] = lqrdob_params_default;
     bank->set[1] = lqrdob_params_default;
     bank->active = 0u;
+    bank->seq = 0u;
+    bank->busy = 0u;
 }
 
 int lqrdob_params_publish(lqrdob_params_bank *bank, const lqrdob_params *src)
 {
-    /* Volatile lvalues: the compiler keeps every store to the idle set before the store that switches. */
+    /* Volatile lvalues: the compiler keeps the claim, the seq stores, every store to the idle set and the
+       switch in this order (the bank's rule in lqrdob.h). */
     volatile lqrdob_params *dst;
     volatile uint32_t *active = &bank->active;
+    volatile uint32_t *seq = &bank->seq;
+    volatile uint32_t *busy = &bank->busy;
     uint32_t idle;
     int i;
     int status = lqrdob_params_check(src);
+    if ((status == LQRDOB_PARAMS_OK) && (*busy != 0u)) {
+        /* This publish preempted another one, which would resume into the set this one writes. */
+        status = LQRDOB_PARAMS_BUSY;
+    }
     if (status == LQRDOB_PARAMS_OK) {
+        /* A publish preempting us from here on sees busy. One that preempted us between the test and this
+           store ran to completion first, so the index read below is already its. */
+        *busy = 1u;
+        *seq = *seq + 1u; /* odd: a step copying from now on copies again */
         if (*active == 0u) {
             idle = 1u;
         } else {
@@ -425,16 +438,69 @@ int lqrdob_params_publish(lqrdob_params_bank *bank, const lqrdob_params *src)
             dst->Phi_r_M_r[i] = src->Phi_r_M_r[i];
         }
         dst->u_max = src->u_max;
-        *active = idle; /* one aligned 32-bit store: a step sees the old set or the new one, whole */
+        *active = idle; /* one aligned 32-bit store: the new set is whole before it is in force */
+        *seq = *seq + 1u; /* even again: one publish more */
+        *busy = 0u;
     }
     return status;
 }
 
+/* Copies the set in force into *dst between two reads of bank->seq; 1 if seq did not change (no publish
+   ran amid the copy, so *dst is one whole set), after up to LQRDOB_BANK_TRIES copies; else 0. A publish this
+   preempted writes the idle set, not the one copied; one that preempts this changes seq. */
+static int lqrdob_params_snapshot(const lqrdob_params_bank *bank, lqrdob_params *dst)
+{
+    const volatile lqrdob_params *src;
+    const volatile uint32_t *active = &bank->active;
+    const volatile uint32_t *seq = &bank->seq;
+    uint32_t before;
+    uint32_t k;
+    int tries;
+    int i;
+    int whole = 0;
+    for (tries = 0; (tries < LQRDOB_BANK_TRIES) && (whole == 0); ++tries) {
+        before = *seq;
+        k = *active;
+        src = &bank->set[(k == 0u) ? 0 : 1];
+        for (i = 0; i < 2; ++i) {
+            dst->K1[i] = src->K1[i];
+        }
+        dst->K2 = src->K2;
+        for (i = 0; i < 2; ++i) {
+            dst->K[i] = src->K[i];
+        }
+        for (i = 0; i < 2; ++i) {
+            dst->L[i] = src->L[i];
+        }
+        for (i = 0; i < 4; ++i) {
+            dst->Phi_minus_I[i] = src->Phi_minus_I[i];
+        }
+        for (i = 0; i < 2; ++i) {
+            dst->Gamma[i] = src->Gamma[i];
+        }
+        for (i = 0; i < 4; ++i) {
+            dst->Phi_r_minus_I[i] = src->Phi_r_minus_I[i];
+        }
+        for (i = 0; i < 2; ++i) {
+            dst->M_r[i] = src->M_r[i];
+        }
+        for (i = 0; i < 2; ++i) {
+            dst->Phi_r_M_r[i] = src->Phi_r_M_r[i];
+        }
+        dst->u_max = src->u_max;
+        whole = (*seq == before) ? 1 : 0;
+    }
+    return whole;
+}
+
 int lqrdob_rearm_bank(lqrdob_state *s, const lqrdob_params_bank *bank, const lqrdob_real x[LQRDOB_NX], lqrdob_real u_applied)
 {
-    const volatile uint32_t *active = &bank->active;
-    uint32_t k = *active;
-    return lqrdob_rearm_params(s, &bank->set[(k == 0u) ? 0 : 1], x, u_applied);
+    lqrdob_params prm;
+    int status = LQRDOB_REARM_BUSY;
+    if (lqrdob_params_snapshot(bank, &prm) != 0) {
+        status = lqrdob_rearm_params(s, &prm, x, u_applied);
+    }
+    return status;
 }
 
 uint32_t lqrdob_step_params(lqrdob_state *s, const lqrdob_params *prm, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u)
@@ -544,10 +610,18 @@ uint32_t lqrdob_step(lqrdob_state *s, const lqrdob_real x[LQRDOB_NX], lqrdob_rea
 
 uint32_t lqrdob_step_bank(lqrdob_state *s, const lqrdob_params_bank *bank, const lqrdob_real x[LQRDOB_NX], lqrdob_real r, lqrdob_real *u)
 {
-    /* The index is read once, here: the whole sample then uses that one set, whatever a publisher does. */
-    const volatile uint32_t *active = &bank->active;
-    uint32_t k = *active;
-    return lqrdob_step_params(s, &bank->set[(k == 0u) ? 0 : 1], x, r, u);
+    /* The whole sample runs on a private copy of one set, whatever a publisher does meanwhile. */
+    lqrdob_params prm;
+    uint32_t flags;
+    if (lqrdob_params_snapshot(bank, &prm) != 0) {
+        flags = lqrdob_step_params(s, &prm, x, r, u);
+    } else {
+        /* Held: the last output (within the u_max of the set it was computed with), not a rejection. */
+        flags = (s->armed == LQRDOB_ARMED) ? LQRDOB_FLAG_PARAMS_BUSY : (LQRDOB_FLAG_PARAMS_BUSY | LQRDOB_FLAG_FAULT);
+        s->flags = flags;
+        *u = s->u;
+    }
+    return flags;
 }
 
 lqrdob_real lqrdob_d_hat(const lqrdob_state *s)
