@@ -145,7 +145,7 @@ def test_a_publish_that_finds_another_under_way_returns_busy_and_changes_nothing
 
 def test_a_step_that_cannot_copy_a_whole_set_holds_the_output_and_the_state():
     # LQRDOB_BANK_TRIES=0 makes every copy fail: the hold path, deterministically.
-    lib, params, Bank = _lib(tries=0)
+    lib, _, Bank = _lib(tries=0)
     ns = int(
         re.search(
             r"#define LQRDOB_NS (\d+)", render(design_of(U_MAX, 0), CodegenOptions(params=True)).files["lqrdob.h"]
