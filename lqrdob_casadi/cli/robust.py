@@ -145,6 +145,14 @@ def run(args) -> int:
     if isinstance(cfg, TipTiltConfig):
         from . import tiptilt
 
+        # The coupling study writes no per-sample rows and draws no figure: accepting these options
+        # ended with exit 0 and nothing written where the user asked for it.
+        given = [o for o, v in (("--plot", args.plot), ("--out", args.out), ("--resume", args.resume)) if v]
+        if given:
+            raise ConfigError(
+                f"{', '.join(given)}: a tip-tilt config's robust study (the mirrors' coupling spread) writes no "
+                "sample CSV and no figure; drop the option (--json has the study's numbers)"
+            )
         return tiptilt.run("robust", args, cfg)
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out FILE: the CSV whose samples to skip")
