@@ -164,3 +164,93 @@ def test_robust_on_a_tip_tilt_config_refuses_the_outputs_it_does_not_write(tmp_p
     assert main(["robust", "--preset", "tip-tilt", "--samples", "2", option[0], str(where)]) == 2
     assert f"{option[0]}: a tip-tilt config's robust study" in capsys.readouterr().err
     assert not where.exists()
+
+
+# --- fit --plot on the example measurements -------------------------------------------------------
+
+
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a measurement CSV (its ``#`` lines are comments), by header name."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def _model(doc, s):
+    """``G(s)`` of the fitted parameters the command printed: K / (s^2 + a s + b), with its lag if tf3."""
+    G = doc["K"] / (s * s + doc["a"] * s + doc["b"])
+    return G / (doc["T"] * s + 1) if doc["model"] == "tf3" else G
+
+
+def test_the_fit_bode_draws_the_frf_csv_the_printed_model_and_their_difference(tmp_path):
+    csv_path = EXAMPLES / "fsm-frf.csv"
+    doc, figures = _saved_run(["fit", str(csv_path), "--plot", str(tmp_path)])
+    assert [Path(p).name for p in doc["figures"]] == ["fit_bode.png"]
+    _png(tmp_path / "fit_bode.png")
+    top, dtop, bottom, dbottom = figures["fit_bode.png"].axes
+    data = _columns(csv_path)
+    fd, mag_db, phase = data["frequency_hz"], 20 * np.log10(data["magnitude"]), data["phase_deg"]
+    # The data points are the file's, magnitude and phase (up to a whole turn).
+    points = next(ln for ln in top.get_lines() if ln.get_label() == "data")
+    np.testing.assert_array_equal(points.get_xdata(), fd)
+    np.testing.assert_allclose(points.get_ydata(), mag_db, rtol=0, atol=1e-9)
+    ph_points = bottom.get_lines()[0]
+    np.testing.assert_array_equal(ph_points.get_xdata(), fd)
+    turns = (ph_points.get_ydata() - phase) / 360
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+    assert np.max(np.abs(np.diff(ph_points.get_ydata()))) < 180  # unwrapped: the file's wraps are gone
+    # The model curve is the printed K, a, b, T's, and flat at K/b at its low end.
+    curve = next(ln for ln in top.get_lines() if ln.get_label() == f"fit {doc['model']}")
+    fg = curve.get_xdata()
+    assert fg[0] == pytest.approx(fd[0]) and fg[-1] == pytest.approx(fd[-1])
+    G = _model(doc, 2j * np.pi * fg)
+    np.testing.assert_allclose(curve.get_ydata(), 20 * np.log10(np.abs(G)), atol=1e-6)
+    assert curve.get_ydata()[0] == pytest.approx(20 * np.log10(doc["K"] / doc["b"]), abs=0.01)
+    assert abs(curve.get_ydata()[1] - curve.get_ydata()[0]) < 0.01  # on its DC asymptote there
+    # The residual panels: data minus the model at the data's frequencies.
+    Gd = _model(doc, 2j * np.pi * fd)
+    dm = next(ln for ln in dtop.get_lines() if ln.get_label() == "data - fit")
+    np.testing.assert_array_equal(dm.get_xdata(), fd)
+    np.testing.assert_allclose(dm.get_ydata(), mag_db - 20 * np.log10(np.abs(Gd)), atol=1e-6)
+    dp = next(ln for ln in dbottom.get_lines() if len(ln.get_xdata()) == fd.size)
+    want = (phase - np.degrees(np.angle(Gd)) + 180) % 360 - 180
+    np.testing.assert_allclose(dp.get_ydata(), want, atol=1e-6)
+    # Its rms is the one printed (natural-log magnitude).
+    ln_err = dm.get_ydata() * np.log(10) / 20
+    assert np.sqrt(np.mean(ln_err**2)) == pytest.approx(doc["fit_rms"]["log_magnitude"], rel=1e-3)
+    assert set(_legend(dtop)) == {"95 % band of the fit", "data - fit"}
+    assert set(_legend(top)) == {"data", f"fit {doc['model']}"}
+
+
+def test_the_fit_time_figure_draws_the_chirp_csv_the_printed_model_and_the_residual(tmp_path):
+    from scipy.signal import cont2discrete, dlsim
+
+    csv_path = EXAMPLES / "fsm-chirp.csv"
+    doc, figures = _saved_run(["fit", str(csv_path), "--plot", str(tmp_path)])
+    assert [Path(p).name for p in doc["figures"]] == ["fit_time.png"]
+    _png(tmp_path / "fit_time.png")
+    top, bottom = figures["fit_time.png"].axes
+    data = _columns(csv_path)
+    t, u, y = data["t"], data["u"], data["y"]
+    measured = next(ln for ln in top.get_lines() if ln.get_label() == "measured y")
+    np.testing.assert_array_equal(measured.get_xdata(), t)
+    np.testing.assert_array_equal(measured.get_ydata(), y)
+    # The model's y: the printed K, a, b, T driven by the file's u, held (ZOH) as the DAC holds it.
+    K, a, b, T = doc["K"], doc["a"], doc["b"], doc["T"]
+    A = np.array([[0.0, 1.0, 0.0], [-b, -a, K], [0.0, 0.0, -1.0 / T]])
+    B = np.array([[0.0], [0.0], [1.0 / T]])
+    Ts = float(np.mean(np.diff(t)))
+    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, np.array([[1.0, 0.0, 0.0]]), np.zeros((1, 1))), Ts, method="zoh")
+    _, y_model, _ = dlsim((Ad, Bd, Cd, Dd, Ts), u)
+    y_model = y_model[:, 0]
+    sim = next(ln for ln in top.get_lines() if ln.get_label() == "simulated y (tf3)")
+    np.testing.assert_array_equal(sim.get_xdata(), t)
+    np.testing.assert_allclose(sim.get_ydata(), y_model, rtol=0, atol=1e-6 * np.max(np.abs(y)))
+    # Its DC gain is K/b: a held 1 V settles at K/b rad.
+    _, step, _ = dlsim((Ad, Bd, Cd, Dd, Ts), np.ones(round(1.0 / Ts)))
+    assert step[-1, 0] == pytest.approx(K / b, rel=1e-6)
+    # The residual panel is measured minus simulated, with the rms the command printed.
+    (res,) = bottom.get_lines()
+    np.testing.assert_allclose(res.get_ydata(), y - sim.get_ydata(), rtol=0, atol=1e-15)
+    assert np.sqrt(np.mean(res.get_ydata() ** 2)) == pytest.approx(doc["fit_rms"]["output"], rel=1e-3)
+    assert set(_legend(top)) == {"measured y", "simulated y (tf3)"}
