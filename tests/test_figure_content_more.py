@@ -254,3 +254,88 @@ def test_the_fit_time_figure_draws_the_chirp_csv_the_printed_model_and_the_resid
     np.testing.assert_allclose(res.get_ydata(), y - sim.get_ydata(), rtol=0, atol=1e-15)
     assert np.sqrt(np.mean(res.get_ydata() ** 2)) == pytest.approx(doc["fit_rms"]["output"], rel=1e-3)
     assert set(_legend(top)) == {"measured y", "simulated y (tf3)"}
+
+
+# --- jitter --plot: one short paper-jitter comparison shared by the tests -------------------------
+
+LIMIT = "limit (convex, any controller)"
+
+
+@pytest.fixture(scope="module")
+def jitter_run(tmp_path_factory):
+    # The tuning searches and the convex limit take the time (about 2 min), not the run's length:
+    # --duration 4 keeps 2 s after the settling for the spectra.
+    out = tmp_path_factory.mktemp("jitter")
+    doc, figures = _saved_run(["jitter", "--duration", "4", "--plot", str(out)])
+    return doc, figures, out
+
+
+@pytest.mark.slow
+def test_jitter_plot_writes_the_psd_the_cumulative_rms_and_the_sensitivity(jitter_run):
+    doc, figures, out = jitter_run
+    assert set(figures) >= {"jitter_psd.png", "jitter_cumulative.png", "jitter_sensitivity.png"}
+    names = ["jitter_psd.png", "jitter_cumulative.png", "jitter_sensitivity.png"]
+    assert [Path(p).name for p in doc["figures"]] == names
+    for n in names:
+        _png(out / n)
+
+
+@pytest.mark.slow
+def test_every_cumulative_rms_curve_ends_at_its_rows_residual(jitter_run):
+    doc, figures, _ = jitter_run
+    ax = figures["jitter_cumulative.png"].axes[0]
+    rows = {r["name"]: r["residual_rms"] for r in doc["controllers"]} | {LIMIT: doc["limit"]["simulated_residual_rms"]}
+    lines = _named(ax)
+    assert sorted(n for ln in lines for n in _names(ln.get_label())) == sorted(rows)  # every row, each once
+    assert sorted(_legend(ax)) == sorted(ln.get_label() for ln in lines)
+    for ln in lines:
+        cum = ln.get_ydata() * 1e-6
+        assert np.all(np.diff(cum) >= 0)
+        for name in _names(ln.get_label()):
+            # sqrt of the integrated PSD at Nyquist: the residual's rms, up to the Hann window's leakage.
+            assert cum[-1] == pytest.approx(rows[name], rel=0.03), name
+
+
+@pytest.mark.slow
+def test_the_psd_draws_the_limit_and_the_three_rows_of_least_residual(jitter_run):
+    doc, figures, _ = jitter_run
+    ax = figures["jitter_psd.png"].axes[0]
+    residual = {r["name"]: r["residual_rms"] for r in doc["controllers"]}
+    lines = {ln.get_label(): ln for ln in _named(ax)}
+    limit = [k for k in lines if k.startswith(LIMIT)]
+    assert limit == [f"{LIMIT}: {doc['limit']['simulated_residual_rms'] * 1e6:.2f} urad rms"]
+    rows = {n: label for label in lines if label not in limit for n in _names(label.split(": ")[0])}
+    drawn_first = {_names(label.split(": ")[0])[0] for label in lines if label not in limit}
+    # The three curves are the least residuals (a row on one of them is named with it).
+    least = sorted(residual, key=residual.get)
+    assert len(drawn_first) == 3 and all(n in rows for n in least[:3])
+    hidden = set(residual) - set(rows)
+    assert all(n in ax.get_title() for n in hidden), ax.get_title()
+    for label, ln in lines.items():
+        f, P = ln.get_xdata(), ln.get_ydata() * 1e-12
+        rms = float(label.rsplit(": ", 1)[1].split(" urad")[0]) * 1e-6
+        who = _names(label.split(": ")[0])[0]
+        printed = doc["limit"]["simulated_residual_rms"] if label in limit else residual[who]
+        assert rms == pytest.approx(printed, abs=5e-9)  # the legend's rms, to its two decimals
+        # The PSD integrates to the residual's variance (its DC bin, 0 after the detrend, left out).
+        assert np.sqrt(np.sum(P) * (f[1] - f[0])) == pytest.approx(rms, rel=0.03), label
+    assert set(_legend(ax)) == set(lines)
+
+
+@pytest.mark.slow
+def test_each_sensitivity_curve_peaks_at_its_rows_peak_and_the_target_is_drawn(jitter_run):
+    doc, figures, _ = jitter_run
+    ax = figures["jitter_sensitivity.png"].axes[0]
+    rows = {r["name"]: r for r in doc["controllers"]}
+    curves = {ln.get_label(): ln for ln in _named(ax) if len(ln.get_xdata()) > 2}
+    assert set(curves) == set(rows)
+    for name, ln in curves.items():
+        S = ln.get_ydata()
+        peak = rows[name]["peak_sensitivity_db"]
+        assert S.max() == pytest.approx(peak, abs=0.05), name
+        assert S.max() <= peak + 1e-6, name  # the report's peak is refined between grid points
+    target = doc["targets"]["peak_sensitivity_db"]
+    (line,) = [ln for ln in _named(ax) if ln.get_label() == f"target {target:g} dB"]
+    assert np.all(np.asarray(line.get_ydata()) == target)
+    drawn = {ln.get_label() for ln in _named(ax)} | {p.get_label() for p in ax.patches}
+    assert set(_legend(ax)) <= drawn, _legend(ax)
