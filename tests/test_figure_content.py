@@ -377,6 +377,39 @@ def test_simulate_speed_disturbance_and_control_figures_are_the_same_runs(simula
         assert np.sqrt(np.mean(u**2)) == pytest.approx(row["u_rms"], rel=1e-2), name
 
 
+def _cumtrapz(y, t):
+    return np.concatenate([[0.0], np.cumsum((y[1:] + y[:-1]) / 2 * np.diff(t))])
+
+
+def test_fig4_speed_integrates_to_fig3_position_once_w_and_f_in_the_position_row_are_added(simulated):
+    """The drawn speed is the speed state, not dz/dt: the paper's axis has w and D2 F E1 in its position row.
+
+    ``dz/dt = speed + Dw[0] w + D2[0] F (E1 x)``, with the preset's Dw = D2 = E1 = 0.01 [1 1], w = exp(-5 t)
+    and F = sin t; ``Dw[0]`` integrates to 0.01 / 5 = 2 mrad, the 0.8 % of the 0.25 rad step by which the
+    drawn speed alone falls short of the drawn position. The sum, on the drawn (thinned) samples, closes it.
+    """
+    import tomllib
+
+    import lqrdob_casadi
+
+    doc, figures, _ = simulated
+    preset = tomllib.loads((Path(lqrdob_casadi.__file__).parent / "model/presets/paper.toml").read_text())
+    axis, scen = preset["axis"], preset["scenario"]
+    assert scen["w"]["kind"] == "exp" and scen["F"]["kind"] == "sin"  # the signals integrated below
+    rate, amp = scen["w"]["rate"], scen["w"]["amplitude"]
+    positions = _drawn_rows(figures["fig3_position.png"].axes[1])
+    speeds = _drawn_rows(figures["fig4_speed.png"].axes[1])
+    for name in (r["name"] for r in doc["comparison"] if r["simulated"]):
+        t, z = positions[name].get_xdata(), positions[name].get_ydata()
+        tv, v = speeds[name].get_xdata(), speeds[name].get_ydata()
+        np.testing.assert_array_equal(tv, t)  # the same samples, neither thinned apart nor shifted
+        w_part = axis["Dw"][0] * amp * (1 - np.exp(-rate * t)) / rate
+        f_part = _cumtrapz(axis["D2"][0] * np.sin(t) * (axis["E1"][0] * z + axis["E1"][1] * v), t)
+        rise = z - z[0]
+        assert rise[-1] - _cumtrapz(v, t)[-1] == pytest.approx(w_part[-1], rel=0.05), name  # the colleague's gap
+        np.testing.assert_allclose(_cumtrapz(v, t) + w_part + f_part, rise, rtol=0, atol=2e-5 * abs(rise[-1]))
+
+
 @pytest.fixture(scope="module")
 def analyzed(tmp_path_factory):
     out = tmp_path_factory.mktemp("an")
