@@ -28,7 +28,7 @@ HARNESS = Path(__file__).parent / "c" / "retune_interleave.c"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed")
 FLAG_PARAMS_BUSY, FAULT = 32, 16
 PARAMS_BUSY, REARM_BUSY = -4, -2
-SEQ_CHECK = "whole = (*seq == before) ? 1 : 0;"
+SEQ_CHECK = "if (*seq == before) {"
 BUSY_TEST = "(status == LQRDOB_PARAMS_OK) && (*busy != 0u)"
 
 
@@ -93,7 +93,7 @@ def test_with_one_copy_allowed_a_step_preempted_mid_copy_holds_and_says_so(tmp_p
 
 
 def test_without_the_seq_check_publishes_preempting_the_step_tear_it(tmp_path):
-    c = _counts(_harness(tmp_path, mutate=(SEQ_CHECK, "whole = 1; (void)before;")), "publish-irq", seconds=2)
+    c = _counts(_harness(tmp_path, mutate=(SEQ_CHECK, "(void)before; {")), "publish-irq", seconds=2)
     assert c["torn"] > 0, c
 
 

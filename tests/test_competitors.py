@@ -358,7 +358,9 @@ def test_delayed_lqg_step_is_the_predicted_current_estimator_in_numpy():
     for y in ys:
         u, s, _, _ = step(y, 0.0, s)
         us.append(float(u))
-    np.testing.assert_allclose(us, expected, rtol=1e-9, atol=1e-12 * U_MAX)
+    # python-control's dlqe and the LQG's Newton-refined Riccati solution give Kalman gains 2e-10 apart
+    # (the random-walk pole on the unit circle conditions the equation): the same law, to that.
+    np.testing.assert_allclose(us, expected, rtol=0, atol=1e-8 * U_MAX)
 
 
 @pytest.mark.parametrize("family", ["LQG", "DOB-LQR"])

@@ -23,6 +23,7 @@ from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.model.config import load, load_preset
 from lqrdob_casadi.synthesis.augmented import augmented_model, speed_sensor
 from lqrdob_casadi.tuning.jitter import compare_jitter
+from lqrdob_casadi.tuning.knob_default import filter_noise
 from lqrdob_casadi.tuning.limit import jitter_limit, limit_controller, regulator_gain
 from lqrdob_casadi.tuning.registry import FAMILIES, build
 from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
@@ -155,7 +156,9 @@ def _fine_grid_optimum(family, cfg, K, L, lo, hi, n=100, refine=60):
     t = Targets()
 
     def at(k):
-        c = build(family, cfg, float(k), K=K, L=L, noise_std=cfg.scenario.noise_std)
+        # Built as the rule builds it: the sensors as the scenario says (an LQG with a differenced speed
+        # reads the position alone), so the grid searches the same controller family as the rule.
+        c = build(family, cfg, float(k), K=K, L=L, noise_std=filter_noise(cfg, family))
         return evaluate(cfg.axis, c, cfg.scenario, t)
 
     grid = np.geomspace(lo, hi, n)

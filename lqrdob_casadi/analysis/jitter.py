@@ -106,29 +106,37 @@ def _stationary_covariance(A: np.ndarray, W: np.ndarray) -> np.ndarray:
     return (sc[:, None] * Sb) * sc[None, :]
 
 
+def noise_covariance(A_cl, Bn, Cp, C_ol, Dc, G0, G1) -> tuple[np.ndarray, np.ndarray]:
+    """Covariances of the outputs ``Cp z`` and of the control from the noise ``n_k = G0 e_k + G1 e_k-1``.
+
+    The loop ``z+ = A_cl z + Bn n``, ``u = C_ol z + Dc n`` (``e`` unit white): for one axis and for
+    several (block-diagonal ``G0, G1``, :func:`lqrdob_casadi.analysis.tiptilt.predict_tip_tilt`).
+    """
+    if not np.any(G1):  # white: z+ = A_cl z + Bn n
+        N = G0 @ G0.T
+        Sigma = _stationary_covariance(A_cl, Bn @ N @ Bn.T)
+        # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
+        return Cp @ Sigma @ Cp.T, C_ol @ Sigma @ C_ol.T + Dc @ N @ Dc.T
+    # A moving average: the state (z_k, e_k-1), z+ = A_cl z + Bn G1 e_k-1 + Bn G0 e_k, e+ = e_k.
+    n, ne = A_cl.shape[0], G0.shape[1]
+    A = np.block([[A_cl, Bn @ G1], [np.zeros((ne, n + ne))]])
+    B = np.vstack([Bn @ G0, np.eye(ne)])
+    Sigma = _stationary_covariance(A, B @ B.T)
+    Cz = np.hstack([Cp, np.zeros((Cp.shape[0], ne))])
+    # u_k = C_ol z_k + Dc G1 e_k-1 + Dc G0 e_k, the last independent of the state.
+    Cu = np.hstack([C_ol, Dc @ G1])
+    Du = Dc @ G0
+    return Cz @ Sigma @ Cz.T, Cu @ Sigma @ Cu.T + Du @ Du.T
+
+
 def _noise_variance(loop: SampledLoop, noise: SensorNoise) -> tuple[float, float]:
     """Variance of position and control from the sensor noise ``n_k = G0 e_k + G1 e_k-1``."""
     G0, G1 = noise.moving_average()
     # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
     Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
-    nc = loop.Ac.shape[0]
-    Cp = np.hstack([loop.C1, np.zeros((1, nc))])
-    if not noise.differenced:  # white: z+ = A_cl z + Bn n
-        N = G0 @ G0.T
-        Sigma = _stationary_covariance(loop.A_cl, Bn @ N @ Bn.T)
-        # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
-        vu = loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T
-        return float((Cp @ Sigma @ Cp.T)[0, 0]), float(vu[0, 0])
-    # A moving average: the state (z_k, e_k-1), z+ = A_cl z + Bn G1 e_k-1 + Bn G0 e_k, e+ = e_k.
-    n, ne = loop.A_cl.shape[0], G0.shape[1]
-    A = np.block([[loop.A_cl, Bn @ G1], [np.zeros((ne, n + ne))]])
-    B = np.vstack([Bn @ G0, np.eye(ne)])
-    Sigma = _stationary_covariance(A, B @ B.T)
-    Cz = np.hstack([Cp, np.zeros((1, ne))])
-    # u_k = C_ol z_k + Dc G1 e_k-1 + Dc G0 e_k, the last independent of the state.
-    Cu = np.hstack([loop.C_ol, loop.Dc @ G1])
-    Du = loop.Dc @ G0
-    return float((Cz @ Sigma @ Cz.T)[0, 0]), float((Cu @ Sigma @ Cu.T + Du @ Du.T)[0, 0])
+    Cp = np.hstack([loop.C1, np.zeros((1, loop.Ac.shape[0]))])
+    Vz, Vu = noise_covariance(loop.A_cl, Bn, Cp, loop.C_ol, loop.Dc, G0, G1)
+    return float(Vz[0, 0]), float(Vu[0, 0])
 
 
 def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:

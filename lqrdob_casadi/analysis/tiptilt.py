@@ -17,6 +17,7 @@ line-of-sight error of the mirror is the vector sum ``sqrt(rms_1^2 + rms_2^2)``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -39,6 +40,7 @@ from ..loop.mimo import (
 )
 from ..model.scenario.spectrum import Spectrum
 from ..synthesis.tiptilt_targets import loop_of, misses
+from .jitter import noise_covariance
 
 __all__ = [
     "Jitter",
@@ -108,6 +110,15 @@ def _d_responses(loop, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.hstack([loop.Cz, np.zeros((loop.nu, nc))]) @ X, loop.C_ol @ X
 
 
+def _axis_noise(plant, scenario, Ts: float):
+    """``(G0, G1)`` of each axis's sensor noise (:meth:`~lqrdob_casadi.model.scenario.Scenario.sensor_noise`)."""
+    out = []
+    for ax, std in zip(plant.axes, plant.noise_per_axis(scenario.noise_std)):
+        one = dataclasses.replace(scenario, noise_std=tuple(float(x) for x in std))
+        out.append(one.sensor_noise(Ts, ax.A1, ax.B1, ax.C1).moving_average())
+    return out
+
+
 def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
     """The jitter of the module's docstring and the control's rms, for the loop of :func:`loop_of`.
 
@@ -124,18 +135,14 @@ def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
         vz += np.einsum("k,kij->i", spec.power, np.abs(Hz) ** 2)
         vu += np.einsum("k,kij->i", spec.power, np.abs(Hu) ** 2)
     if scenario.has_noise and loop.stable:
-        std = np.concatenate(plant.noise_per_axis(scenario.noise_std))
-        N = np.diag(std**2)
+        # Each axis's sensors as the one-axis rule says (a differenced speed a moving average), side by side.
+        G0, G1 = (sla.block_diag(*m) for m in zip(*_axis_noise(plant, scenario, loop.Ts)))
         # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
         Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
-        Ab, (sc, _) = sla.matrix_balance(loop.A_cl, permute=False, separate=True)
-        W = Bn @ N @ Bn.T
-        Sb = sla.solve_discrete_lyapunov(Ab, W / sc[:, None] / sc[None, :])
-        Sigma = sc[:, None] * Sb * sc[None, :]
         Cp = np.hstack([plant.C1, np.zeros((2, loop.A_cl.shape[0] - plant.nx))])
-        vz += np.diag(Cp @ Sigma @ Cp.T)
-        # z_k depends on the noise up to k-1 only, so the direct term adds without a cross term.
-        vu += np.diag(loop.C_ol @ Sigma @ loop.C_ol.T + loop.Dc @ N @ loop.Dc.T)
+        Vz, Vu = noise_covariance(loop.A_cl, Bn, Cp, loop.C_ol, loop.Dc, G0, G1)
+        vz += np.diag(Vz)
+        vu += np.diag(Vu)
     elif scenario.has_noise:
         vz[:] = vu[:] = math.inf
     rms, urms = np.sqrt(vz), np.sqrt(vu)

@@ -393,7 +393,9 @@ static int {{ p }}_params_snapshot(const {{ p }}_params_bank *bank, {{ p }}_para
         }
 {% endif %}
 {% endfor %}
-        whole = (*seq == before) ? 1 : 0;
+        if (*seq == before) {
+            whole = 1;
+        }
     }
     return whole;
 }
@@ -536,7 +538,10 @@ uint32_t {{ p }}_step_bank({{ p }}_state *s, const {{ p }}_params_bank *bank, co
         flags = {{ p }}_step_params(s, &prm, x, r, u);
     } else {
         /* Held: the last output (within the u_max of the set it was computed with), not a rejection. */
-        flags = (s->armed == {{ P }}_ARMED) ? {{ P }}_FLAG_PARAMS_BUSY : ({{ P }}_FLAG_PARAMS_BUSY | {{ P }}_FLAG_FAULT);
+        flags = {{ P }}_FLAG_PARAMS_BUSY;
+        if (s->armed != {{ P }}_ARMED) {
+            flags |= {{ P }}_FLAG_FAULT;
+        }
         s->flags = flags;
 {% for j in ix %}
         {{ "*u" if nu == 1 else "u" ~ j }} = s->u{{ j }};

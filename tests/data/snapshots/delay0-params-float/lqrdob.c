@@ -450,7 +450,9 @@ static int lqrdob_params_snapshot(const lqrdob_params_bank *bank, lqrdob_params 
             dst->Phi_r_M_r[i] = src->Phi_r_M_r[i];
         }
         dst->u_max = src->u_max;
-        whole = (*seq == before) ? 1 : 0;
+        if (*seq == before) {
+            whole = 1;
+        }
     }
     return whole;
 }
@@ -578,7 +580,10 @@ uint32_t lqrdob_step_bank(lqrdob_state *s, const lqrdob_params_bank *bank, const
         flags = lqrdob_step_params(s, &prm, x, r, u);
     } else {
         /* Held: the last output (within the u_max of the set it was computed with), not a rejection. */
-        flags = (s->armed == LQRDOB_ARMED) ? LQRDOB_FLAG_PARAMS_BUSY : (LQRDOB_FLAG_PARAMS_BUSY | LQRDOB_FLAG_FAULT);
+        flags = LQRDOB_FLAG_PARAMS_BUSY;
+        if (s->armed != LQRDOB_ARMED) {
+            flags |= LQRDOB_FLAG_FAULT;
+        }
         s->flags = flags;
         *u = s->u;
     }
