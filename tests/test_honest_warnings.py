@@ -15,6 +15,7 @@ docs/design.md) show each case:
 
 from __future__ import annotations
 
+import json
 import re
 import tomllib
 
@@ -109,3 +110,20 @@ def test_a_phase_stabilised_crossover_is_named_and_the_margins_lead(three, capsy
     (stab,) = re.findall(r"([0-9.]+) Hz \(phase margin (-[0-9.]+) deg, delay margin [^)]*phase-stabilised\)", line)
     assert float(stab[0]) == pytest.approx(neg, rel=2e-3)
     assert float(stab[1]) == pytest.approx(min(pms), abs=0.2)
+
+
+def test_a_run_shorter_than_the_estimates_window_simulates_and_sweeps(tmp_path, capsys):
+    # A stiff mirror's config (the rule's duration: ten settling times of its fast reference model,
+    # 30 ms) ends before the 0.1 s from which the paper measures the disturbance estimate: simulate
+    # and robust ran into a SignalError; the measure is undefined there, said so, and the rest stands.
+    path = tmp_path / "stiff.toml"
+    path.write_text(config_text(Mirror(300.0, 0.05, 5e-3, 10e3)), encoding="utf-8")
+    duration = tomllib.loads(path.read_text())["scenario"]["duration"]
+    assert duration < 0.1
+    assert main(["simulate", str(path), "--no-compare", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["dob_error_rms"] is None and out["tracking_rms"] > 0
+    assert main(["simulate", str(path), "--no-compare"]) == 0
+    assert "dob_error_rms undefined (the run ends before t = 0.1 s" in capsys.readouterr().out
+    assert main(["robust", str(path), "--samples", "3"]) == 0
+    assert "dob_error_rms" in capsys.readouterr().out

@@ -146,7 +146,9 @@ def performance(result, *, z_final: float | None, state_names=("position", "spee
         speed = _speed(t, result.x[:, iv], V)
         t_start = ref_position.settling_time if math.isfinite(ref_position.settling_time) else 0.0
     track = tracking_error(t, result.z, result.z_r, t_start=t_start)
-    dob = tracking_error(t, result.d, result.d_hat, t_start=DOB_T_START)
+    # The estimate is judged after its own transient, from DOB_T_START on (the paper's 0.1 s); a run
+    # that ends before then (a stiff mirror's few-millisecond step) has no such window: undefined.
+    dob_rms = tracking_error(t, result.d, result.d_hat, t_start=DOB_T_START).rms if t[-1] >= DOB_T_START else math.nan
     effort = control_effort(t, result.u_applied)
     return Performance(
         position=position,
@@ -156,7 +158,7 @@ def performance(result, *, z_final: float | None, state_names=("position", "spee
         tracking_rms=track.rms,
         tracking_max=track.max_abs,
         tracking_t_start=t_start,
-        dob_error_rms=dob.rms,
+        dob_error_rms=dob_rms,
         u_peak=effort.peak,
         u_rms=effort.rms,
     )

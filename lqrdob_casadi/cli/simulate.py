@@ -143,7 +143,11 @@ def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
         ]
     family = "DOB-LQR" if target is None else target.family
     estimate = (
-        f"dob_error_rms {perf.dob_error_rms:.3e} V (t >= 0.1 s; the {ESTIMATORS[family]}'s d_hat), "
+        (
+            f"dob_error_rms {perf.dob_error_rms:.3e} V (t >= 0.1 s; the {ESTIMATORS[family]}'s d_hat), "
+            if math.isfinite(perf.dob_error_rms)
+            else "dob_error_rms undefined (the run ends before t = 0.1 s, where it is measured from), "
+        )
         if family in ESTIMATORS
         else ""  # a PID estimates no disturbance: its integral is not an observer's d_hat
     )
