@@ -262,12 +262,13 @@ def test_the_retunable_c_refuses_position_sensing_by_name(position_design, tmp_p
 # --- refusals ------------------------------------------------------------------------------------
 
 
-def test_a_tip_tilt_mirror_refuses_position_sensing_by_name():
+@pytest.mark.parametrize("sensors", ["position", "differenced"])
+def test_a_tip_tilt_mirror_refuses_a_measured_sensor_by_name(sensors):
     from lqrdob_casadi.model.tiptilt_config import parse_any, tip_tilt_preset_text
 
     data = tomllib.loads(tip_tilt_preset_text("tip-tilt"))
-    data.setdefault("loop", {})["sensors"] = "position"
-    with pytest.raises(ConfigError, match=r"\[loop\] sensors = 'position' is not supported for a tip-tilt"):
+    data.setdefault("loop", {})["sensors"] = sensors
+    with pytest.raises(ConfigError, match=rf"\[loop\] sensors = '{sensors}' is not supported for a tip-tilt"):
         parse_any(data)
 
 

@@ -300,15 +300,6 @@ def test_the_retunable_c_refuses_the_differenced_speed_by_name(diff_design, tmp_
 # --- refusals ------------------------------------------------------------------------------------
 
 
-def test_a_tip_tilt_mirror_refuses_the_differenced_speed_by_name():
-    from lqrdob_casadi.model.tiptilt_config import parse_any, tip_tilt_preset_text
-
-    data = tomllib.loads(tip_tilt_preset_text("tip-tilt"))
-    data.setdefault("loop", {})["sensors"] = "differenced"
-    with pytest.raises(ConfigError, match=r"\[loop\] sensors = 'differenced' is not supported for a tip-tilt"):
-        parse_any(data)
-
-
 def test_the_paper_preset_differenced_still_parses():
     text = preset_text("paper").replace("Ts = 2e-4", 'Ts = 2e-4\nsensors = "differenced"', 1)
     assert parse(tomllib.loads(text)).loop.sensors == "differenced"
