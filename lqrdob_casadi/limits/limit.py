@@ -38,7 +38,7 @@ from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
-from ..model.scenario.spectrum import Spectrum, check_spectral, spectral_sources
+from ..model.scenario.spectrum import check_spectral, spectral_lines, spectral_sources
 from ..tuning.rule import Targets, Tuned, evaluate
 from .basis import basis
 from .maps import Maps
@@ -73,10 +73,6 @@ def _components(plant, scenario: Scenario, factor: float) -> Components:
     if out is None:
         return Components(np.zeros(0, complex), np.zeros((0, plant.n), complex), np.zeros(0))
     return out
-
-
-def _lines(scenario: Scenario) -> list[float]:
-    return sorted({f for s in (scenario.d, *scenario.w) if isinstance(s, Spectrum) for f, a in s.lines if a > 0})
 
 
 def _grid(Ts: float, lines: list[float], drift: float) -> np.ndarray:
@@ -249,7 +245,7 @@ def convex_limit(
     maps = Maps(centre(plant, CENTRE_BANDWIDTH / Ts))
     points = list(DRIFT_POINTS) if drift else [0.0]
     cases = [_components(plant, scenario, 1.0 + drift * p) for p in points]
-    lines = _lines(scenario)
+    lines = spectral_lines(scenario)
     grid = _grid(Ts, lines, drift)
     # A drifting line is met by internal models across its range: the basis' pole pairs sit at the
     # lines moved by each starting drift point (one set at the line without a drift).

@@ -32,7 +32,7 @@ from ..._validate import is_count
 from ...errors import ScenarioError
 from .signals import Scenario, Signal, Zero
 
-__all__ = ["PSD_KEYS", "Spectrum", "check_spectral", "parse_psd", "spectral_sources"]
+__all__ = ["PSD_KEYS", "Spectrum", "check_spectral", "parse_psd", "spectral_lines", "spectral_sources"]
 
 # key -> default (``...``: required). Lines and floor both default to none: the empty spectrum is zero.
 PSD_KEYS = {
@@ -229,3 +229,8 @@ def spectral_sources(scenario: Scenario, nw: int, which: str):
             wts[1 + i] = 1.0  # the same realization on every channel it drives: their responses add
             groups[id(sig)] = (spec, wts)
     return list(groups.values())
+
+
+def spectral_lines(scenario: Scenario) -> list[float]:
+    """The frequencies (Hz) of every line of power in ``d`` and ``w``, ascending, each once."""
+    return sorted({f for s in (scenario.d, *scenario.w) if isinstance(s, Spectrum) for f, a in s.lines if a > 0})
