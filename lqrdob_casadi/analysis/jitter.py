@@ -14,6 +14,18 @@ which is ``|S|``-shaped: ``H_d = S P_d``. For the floor this is the discrete for
 ``int |S|^2 |P_d|^2 PSD df``, and it is exact for the process the simulator is fed (the spectrum's
 module says why). The control's variance comes the same way.
 
+**The record, from rest** (:func:`record_residual`, what the scenario's protocol measures: the loop
+at rest when the disturbance starts, the rms over ``settle <= t <= duration``). A component ``P``
+at ``zeta = e^(j w Ts)`` with per-sample input ``g`` drives the loop ``z+ = A z + g zeta^k`` from
+``z_0 = 0``; over its random phase the mean square of ``y = c z`` is ``P |y_k|^2``. In the frame
+that turns with the component the loop is time-invariant, so the record's sum of ``|y_k|^2`` is a
+Gramian over the record's samples at the state the record starts from, taken by doubling: no
+simulation, no truncation, and no split into a steady state and a transient, which for an
+internal model a few ``1e-6`` from the unit circle are each ``1e5`` times the response and cancel.
+The sensor noise enters stationary (its transient only lowers the record), as in the convex limit
+(:mod:`lqrdob_casadi.limits.record`), which computes the same quantity in the Youla parameter: the
+two agree on the limit's own controller (``tests/test_record_residual.py``).
+
 """
 
 from __future__ import annotations
@@ -31,7 +43,7 @@ from ..model.scenario import Scenario
 from ..model.scenario.noise import SensorNoise
 from ..model.scenario.spectrum import check_spectral, spectral_sources
 
-__all__ = ["JitterPrediction", "predict_jitter", "shared_input_loop"]
+__all__ = ["JitterPrediction", "predict_jitter", "record_residual", "shared_input_loop"]
 
 
 @dataclass(frozen=True)
@@ -39,12 +51,14 @@ class JitterPrediction:
     """Predicted stationary rms of the position (rad) and the control (V), and the parts of the former.
 
     ``residual_parts`` maps ``"d"``, ``"w"`` and ``"noise"`` to their rms contributions (they add in
-    squares).
+    squares). ``record_rms``, where asked for, is the residual over the protocol's record from rest
+    (:func:`record_residual`): the stationary one charged for what has not converged by then.
     """
 
     residual_rms: float
     u_rms: float
     residual_parts: dict
+    record_rms: float | None = None
 
 
 INPUTS: Cache[np.ndarray] = Cache("disturbance inputs of the sampled plants", 16)
@@ -153,3 +167,69 @@ def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:
         vz_n = vu_n = math.inf
     parts = {"d": math.sqrt(vz_d), "w": math.sqrt(vz_w), "noise": math.sqrt(vz_n)}
     return JitterPrediction(math.sqrt(vz_d + vz_w + vz_n), math.sqrt(vu_d + vu_w + vu_n), parts)
+
+
+BLOCK = 128  # samples the record's recursion advances at once (:func:`_record_mean_squares`)
+
+
+def _record_mean_squares(A, g, zeta, c, k0: int, k1: int) -> np.ndarray:
+    """Each component's mean of ``|y_k|^2`` over ``k0 <= k < k1``, ``y = c z`` from rest (module docstring).
+
+    In the frame that turns with the component, ``w_k = conj(zeta)^k z_k``, the loop is the
+    time-invariant ``x+ = M x``, ``x = (w, 1)``, ``M = [[conj(zeta) A, conj(zeta) g], [0, 1]]``, and
+    ``|y_k| = |c w_k|``. The recursion advances :data:`BLOCK` samples at a time (``M^BLOCK``) and
+    reads the block's outputs from the rows ``(c, 0) M^j``, ``j < BLOCK``: a forward recursion, so
+    every term is the loop's actual response. Closed forms (a steady state and a transient, or a
+    Gramian by repeated squaring) cancel terms ``1 / |zeta - p|`` times the response for an
+    internal-model pole ``p`` a few ``1e-6`` from the line and lose the answer to rounding.
+    """
+    N, n = g.shape
+    rot = np.conj(zeta)[:, None, None]
+    M = np.zeros((N, n + 1, n + 1), dtype=complex)
+    M[:, :n, :n] = rot * A
+    M[:, :n, n] = rot[:, :, 0] * g
+    M[:, n, n] = 1.0
+    rows = np.empty((N, BLOCK, n + 1), dtype=complex)  # (c, 0) M^j
+    rows[:, 0] = np.concatenate([c, [0.0]])
+    for j in range(1, BLOCK):
+        rows[:, j] = np.einsum("ni,nij->nj", rows[:, j - 1], M)
+    step = np.linalg.matrix_power(M, BLOCK)
+    x = np.zeros((N, n + 1, 1), dtype=complex)
+    x[:, n, 0] = 1.0
+    total = np.zeros(N)
+    for start in range(0, k1, BLOCK):
+        lo, hi = max(k0 - start, 0), min(k1 - start, BLOCK)
+        if lo < hi:
+            y = (rows[:, lo:hi] @ x)[:, :, 0]
+            total += np.sum(y.real**2 + y.imag**2, axis=1)
+        x = step @ x
+    return total / (k1 - k0)
+
+
+def record_residual(loop: SampledLoop, scenario: Scenario, settle: float) -> float:
+    """The position's rms over the protocol's record (``settle`` s to the end, from rest), rad.
+
+    The mean over the spectral components' random phases, exact (the module docstring), plus the
+    sensor noise's stationary variance. ``inf`` for a loop that is not stable.
+    """
+    check_spectral(scenario)
+    if np.max(np.abs(np.linalg.eigvals(loop.A_cl))) >= 1 - 1e-9:
+        return math.inf
+    Ts = loop.Ts
+    k0 = math.ceil(settle / Ts - 1e-9)
+    k1 = math.floor(scenario.duration / Ts + 1e-9) + 1
+    nw, nc = loop.Bin.shape[1] - 1, loop.Ac.shape[0]
+    c = np.concatenate([loop.C1[0], np.zeros(nc)])
+    var = 0.0
+    for which in ("d", "w"):
+        for spec, weights in spectral_sources(scenario, nw, which):
+            if spec.frequencies.size == 0:
+                continue
+            f = spec.frequencies
+            G = _continuous_input(loop, f) @ weights  # (N, nx): the plant's per-sample input
+            g = np.concatenate([G, np.zeros((f.size, nc))], axis=1)
+            zeta = np.exp(2j * np.pi * f * Ts)
+            var += float(np.sum(spec.power * _record_mean_squares(loop.A_cl, g, zeta, c, k0, k1)))
+    if scenario.has_noise:
+        var += _noise_variance(loop, scenario.sensor_noise(Ts, loop.A, loop.Bin[:, :1], loop.C1))[0]
+    return math.sqrt(var)
