@@ -31,6 +31,7 @@ regulator's cost is the sum of the axes' ``E[p^2]``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,6 +165,7 @@ def augmented_model(
     damping: float | None = None,
     points: int = SPREAD_RESONATORS,
     sensor: str | None = None,
+    line_settling: Mapping[float, float] | None = None,
 ) -> AugmentedModel:
     """The :class:`AugmentedModel` of ``axis`` under ``scenario``'s spectra and sensor noise at ``Ts``.
 
@@ -175,7 +177,8 @@ def augmented_model(
     resonator's decay time constant, s, or ``damping`` every resonator's damping ratio (its width
     ``2 zeta f`` Hz in proportion to its frequency, as a fractional drift moves it); ``spread`` (a
     fraction) models each line as ``points`` resonators (default five) evenly across ``(1 +- spread) f``,
-    its variance shared among them: a line that may drift within that band.
+    its variance shared among them: a line that may drift within that band. ``line_settling`` maps a
+    line's frequency (Hz, as the scenario gives it) to a decay time of its own, in place of ``settling``.
     """
     check_spectral(scenario)
     nx, nu = axis.nx, axis.nu
@@ -191,11 +194,12 @@ def augmented_model(
                         continue
                     places = tuple(np.linspace(-1.0, 1.0, points)) if spread else (0.0,)
                     w0 = 2 * math.pi * f0
-                    settlings.append(settling if damping is None else 1.0 / (damping * w0))
+                    tau = (line_settling or {}).get(f0, settling)
+                    settlings.append(tau if damping is None else 1.0 / (damping * w0))
                     for f in (f0 * (1 + spread * p) for p in places):
                         # zeta = 1 / (w tau): the resonator's free response decays as exp(-t / tau)
                         rms = rms0 / math.sqrt(len(places))
-                        zeta = 1.0 / (2 * math.pi * f * settling) if damping is None else damping
+                        zeta = 1.0 / (2 * math.pi * f * tau) if damping is None else damping
                         blocks.append((*_line_filter(f, rms, zeta), direction, j))
                 if spec.floor > 0:
                     blocks.append((*_floor_filter(spec), direction, j))

@@ -301,8 +301,11 @@ def compare_jitter(
 
 
 def _settling_text(model) -> str:
-    """The searched line width: one ``line_settling``, or with a drift each line's (``8.8/0.91/0.51``)."""
-    if model.damping is None:
+    """The searched line width: one ``line_settling``, or each line's.
+
+    ``1e+06/30/1e+06`` without a drift, ``8.8/0.91/0.51`` with one.
+    """
+    if model.damping is None and len(set(model.line_settlings)) <= 1:
         return f"{model.settling:g}"
     return "/".join(f"{t:.2g}" for t in model.line_settlings)
 

@@ -166,8 +166,14 @@ def search_weights(
     targets: Targets,
     model: AugmentedModel,
     make: Callable[[float, float, np.ndarray, np.ndarray], Controller],
+    *,
+    settle: float | None = None,
 ) -> tuple[Tuned | None, int]:
     """The controller ``make(rho, scale, K, M)`` of least predicted residual within ``targets``, and the count.
+
+    With ``settle`` (s) the residual is the protocol's record from rest
+    (:func:`~lqrdob_casadi.analysis.jitter.record_residual`): a line estimate still converging when
+    the record starts is charged for it, as the convex limit charges it.
 
     The search both weighted designs on the augmented model share (the limit here, the spectrum
     DOB-LQR of :mod:`lqrdob_casadi.tuning.spectrum`): for each noise scale ``s`` the best ``rho`` is
@@ -186,10 +192,12 @@ def search_weights(
     """
 
     def at(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> Tuned:
-        return evaluate(config.axis, make(rho, scale, K, M), scenario, targets)
+        return evaluate(config.axis, make(rho, scale, K, M), scenario, targets, settle=settle)
 
     def cost(t: Tuned) -> float:
-        return t.prediction.residual_rms if t.feasible else math.inf
+        if not t.feasible:
+            return math.inf
+        return t.prediction.residual_rms if t.prediction.record_rms is None else t.prediction.record_rms
 
     def least_sensitive(seen: list[Tuned]) -> Tuned:  # no rho met the targets at this scale
         return min(seen, key=lambda t: t.analysis.peak_sensitivity_db)

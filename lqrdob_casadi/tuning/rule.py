@@ -10,10 +10,11 @@ grid brackets the knob's optimum and golden-section search refines it to the con
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..analysis.jitter import JitterPrediction, predict_jitter, shared_input_loop
+from ..analysis.jitter import JitterPrediction, predict_jitter, record_residual, shared_input_loop
 from ..controllers.base import Controller
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
@@ -78,8 +79,11 @@ class Tuned:
         return self.controller.name
 
 
-def evaluate(axis, controller: Controller, scenario: Scenario, targets: Targets, *, frequencies=None) -> Tuned:
-    """Margins, predicted jitter and the targets' verdict for one controller."""
+def evaluate(
+    axis, controller: Controller, scenario: Scenario, targets: Targets, *, frequencies=None, settle: float | None = None
+) -> Tuned:
+    """Margins, predicted jitter and the targets' verdict for one controller; with ``settle`` (s) the
+    prediction's ``record_rms`` too (:func:`~lqrdob_casadi.analysis.jitter.record_residual`)."""
     loop = shared_input_loop(axis, controller)
     f = (
         default_frequencies(controller.Ts, ANALYSIS_POINTS, decades=ANALYSIS_DECADES)
@@ -88,6 +92,8 @@ def evaluate(axis, controller: Controller, scenario: Scenario, targets: Targets,
     )
     an = analyze_loop(loop, f)
     pred = predict_jitter(loop, scenario)
+    if settle is not None:
+        pred = dataclasses.replace(pred, record_rms=record_residual(loop, scenario, settle))
     bad = []
     if not an.stable:
         bad.append(f"unstable (spectral radius {an.spectral_radius:.4g})")

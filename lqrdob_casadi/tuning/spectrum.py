@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,7 @@ from ..limits.limit import DRIFT_CHECK
 from ..loop.frequency import default_frequencies
 from ..model.config import Config
 from ..model.scenario import Scenario
+from ..model.scenario.spectrum import spectral_lines
 from ..synthesis.augmented import AugmentedModel, augmented_model, regulator_gain
 from ..synthesis.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from .drift import drifted
@@ -158,6 +160,8 @@ def design_spectrum_dob(
     line_damping: float | None = None,
     line_points: int = 5,
     sensor: str | None = None,
+    per_line: Mapping[float, float] | None = None,
+    settle: float | None = None,
 ) -> SpectrumDesign:
     """Co-design the spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
 
@@ -176,6 +180,10 @@ def design_spectrum_dob(
     sensor : str, optional
         ``"differenced"`` or ``"independent"``, overriding what the noise says
         (:func:`~lqrdob_casadi.synthesis.augmented.speed_sensor`).
+    per_line : mapping of float to float, optional
+        A line's own decay time, s, by its frequency (Hz), in place of ``line_settling``.
+    settle : float, optional
+        Co-design for the protocol's record after ``settle`` s from rest, not the stationary residual.
 
     Raises
     ------
@@ -198,15 +206,18 @@ def design_spectrum_dob(
         damping=line_damping,
         points=line_points,
         sensor=sensor,
+        line_settling=per_line,
     )
 
     def make(rho: float, scale: float, K: np.ndarray, M: np.ndarray) -> SpectrumDobLqr:
         return spectrum_dob_lqr(config, model, rho, scale, K=K, M=M)
 
-    found, count = search_weights(config, scenario, targets, model, make)
+    found, count = search_weights(config, scenario, targets, model, make, settle=settle)
     if found is None:
         raise ScenarioError("no spectrum DOB-LQR meets the targets for this config")
-    final = evaluate(config.axis, found.controller, scenario, targets, frequencies=default_frequencies(config.loop.Ts))
+    final = evaluate(
+        config.axis, found.controller, scenario, targets, frequencies=default_frequencies(config.loop.Ts), settle=settle
+    )
     c = final.controller
     assert isinstance(c, SpectrumDobLqr)
     Kd = regulator_gain(model, c.rho)[:, config.axis.nx :]
@@ -220,47 +231,48 @@ def search_line_settling(
     *,
     settle: float,
     drift: float = 0.0,
-) -> tuple[SpectrumDesign, dict[float, float]]:
-    """The spectrum DOB-LQR whose line width leaves the least protocol residual (see the module).
+) -> tuple[SpectrumDesign, dict]:
+    """The spectrum DOB-LQR whose line widths leave the least protocol residual (see the module).
 
-    Without ``drift``: down :data:`SETTLINGS` (``line_settling``, narrowest first), each co-designed
-    by :func:`design_spectrum_dob`, simulated on an independent realization of ``scenario`` (seeds
-    from :data:`SEARCH_SEED`) and judged by its record after ``settle`` s. With ``drift``: each line
-    is modelled across its drift by :data:`DRIFT_RESONATORS` resonators, each of half-power width
-    ``kappa drift f`` (damping ``kappa drift / 2``: the same fraction of every line's drift band),
-    ``kappa`` walked up :data:`DRIFT_WIDTHS`, and the cost is the larger of the record's and the worst
-    predicted residual with the lines moved anywhere in ``+-drift`` (the drift limit's own
-    :data:`~lqrdob_casadi.limits.limit.DRIFT_CHECK` points). The walk stops at the first width that
-    does no better than the best before it. Returns the best design and the cost of each width tried
-    (rad rms, ``inf`` where no weight pair met the targets), keyed by ``line_settling`` or ``kappa``.
+    Without ``drift``: each line's width walked on its own (:func:`_search_per_line`), each candidate
+    co-designed by :func:`design_spectrum_dob` for the protocol's record after ``settle`` s from rest
+    (:func:`~lqrdob_casadi.analysis.jitter.record_residual`, exact over the lines' phases) and judged
+    by that record. Returns the best design and the cost of each set of widths tried (rad rms,
+    ``inf`` where no weight pair met the targets), keyed by the widths in line order.
+
+    With ``drift``: each line is modelled across its drift by :data:`DRIFT_RESONATORS` resonators,
+    each of half-power width ``kappa drift f`` (damping ``kappa drift / 2``: the same fraction of
+    every line's drift band), ``kappa`` walked up :data:`DRIFT_WIDTHS`, and the cost is the larger of
+    the record's (simulated on an independent realization of ``scenario``, seeds from
+    :data:`SEARCH_SEED`) and the worst predicted residual with the lines moved anywhere in
+    ``+-drift`` (the drift limit's own :data:`~lqrdob_casadi.limits.limit.DRIFT_CHECK` points). The
+    walk stops at the first width that does no better than the best before it; the costs are keyed
+    by ``kappa``.
     """
     targets = Targets() if targets is None else targets
+    if not drift:
+        return _search_per_line(config, scenario, targets, settle)
     # The scenario as given (its duration, its spectra), on a realization of its own.
     trial = jitter_scenario(dataclasses.replace(config, scenario=scenario), seed=SEARCH_SEED)
-    moved = [drifted(scenario, f * drift) for f in np.linspace(-1.0, 1.0, DRIFT_CHECK)] if drift else []
+    moved = [drifted(scenario, f * drift) for f in np.linspace(-1.0, 1.0, DRIFT_CHECK)]
     costs: dict[float, float] = {}
     best: tuple[float, SpectrumDesign] | None = None
-    for knob in DRIFT_WIDTHS if drift else SETTLINGS:
+    for knob in DRIFT_WIDTHS:
         try:
-            if drift:
-                d = design_spectrum_dob(
-                    config,
-                    scenario,
-                    targets,
-                    line_spread=drift,
-                    line_damping=knob * drift / 2,
-                    line_points=DRIFT_RESONATORS,
-                )
-            else:
-                d = design_spectrum_dob(config, scenario, targets, line_settling=knob)
+            d = design_spectrum_dob(
+                config,
+                scenario,
+                targets,
+                line_spread=drift,
+                line_damping=knob * drift / 2,
+                line_points=DRIFT_RESONATORS,
+            )
         except ScenarioError:
             costs[knob] = math.inf
             continue
         _, z, _ = simulate_record(config, d.controller, trial, settle)
-        cost = float(np.sqrt(np.mean(z**2)))
-        if moved:
-            loop = shared_input_loop(config.axis, d.controller)
-            cost = max(cost, *(predict_jitter(loop, sc).residual_rms for sc in moved))
+        loop = shared_input_loop(config.axis, d.controller)
+        cost = max(float(np.sqrt(np.mean(z**2))), *(predict_jitter(loop, sc).residual_rms for sc in moved))
         costs[knob] = cost
         if best is None or cost < costs[best[0]]:
             best = knob, d
@@ -269,3 +281,44 @@ def search_line_settling(
     if best is None:
         raise ScenarioError("no spectrum DOB-LQR meets the targets for this config at any line width")
     return best[1], costs
+
+
+def _search_per_line(
+    config: Config, scenario: Scenario, targets: Targets, settle: float
+) -> tuple[SpectrumDesign, dict[tuple[float, ...], float]]:
+    """Every line at the narrowest width of :data:`SETTLINGS`, then each line's own width walked down
+    the grid while the record improves, the lowest line first.
+
+    One width for every line is the wrong trade when the lines differ: an estimate converges in a
+    number of its own line's periods (and faster the more of the position the line moves), so a line
+    a few hertz above the mirror's mode may still be converging when the record starts while lines
+    at tens of hertz have long settled. A narrower model rejects its line better once settled and
+    passes less noise; a wider one converges sooner. Each line is walked from the narrowest, so the
+    lines that settle anyway keep the narrowest model. Each candidate is co-designed for the record
+    (its own ``rho`` and noise scale), so the walk compares optima.
+    """
+    lines = spectral_lines(scenario)
+    widths = dict.fromkeys(lines, SETTLINGS[0])
+    costs: dict[tuple[float, ...], float] = {}
+
+    def tried(w: dict[float, float]) -> SpectrumDesign | None:
+        try:
+            d = design_spectrum_dob(config, scenario, targets, line_settling=SETTLINGS[0], per_line=w, settle=settle)
+        except ScenarioError:
+            costs[tuple(w.values())] = math.inf
+            return None
+        assert d.tuned.prediction.record_rms is not None
+        costs[tuple(w.values())] = d.tuned.prediction.record_rms
+        return d
+
+    best = tried(widths)
+    for f in lines:  # ascending: the lowest line is the slowest to converge in seconds
+        for tau in SETTLINGS[SETTLINGS.index(widths[f]) + 1 :]:
+            w = {**widths, f: tau}
+            d = tried(w)
+            if d is None or costs[tuple(w.values())] >= costs[tuple(widths.values())]:
+                break  # past this line's best: a wider model only loses more of it
+            best, widths = d, w
+    if best is None:
+        raise ScenarioError("no spectrum DOB-LQR meets the targets for this config at any line width")
+    return best, costs
