@@ -2,11 +2,12 @@
 controller step at ``Ts``.
 
 ``controller_step`` is the single definition of what the controller computes in one sample: the
-simulator evaluates it and the C generator generates it. Three references write the step again,
-on purpose, each as a second method that must agree with it:
+simulator evaluates it and the C generator generates it; every linear loop is built from its
+Jacobian (:mod:`lqrdob_casadi.loop.closed`). Three references write the step again, on purpose,
+each as a second method that must agree with it:
 
-- :func:`lqrdob_casadi.controllers.doblqr.closed_loop_matrix`, the linear loop without saturation
-  that the sampled-loop certificate is computed from (tests: it equals this step's CasADi Jacobian);
+- ``tests/oracles.py`` (``closed_loop_matrix``), the linear loop without saturation written out by
+  hand, that the one loop builder the certificates read is tested against;
 - ``benchmarks/numpy_impl.py`` (``NumpyStep``), the per-sample numpy baseline of the benchmarks;
 - ``benchmarks/c/hand_step.c``, the hand-written C the generated C is timed against.
 

@@ -136,19 +136,18 @@ def with_loop(config, *, duration: float | None = None, **loop):
 def loop_matrix_via_casadi(axis, ctrl, F: float = 0.0) -> np.ndarray:
     """The sampled loop ``z+ = M z``, ``z = (x, s)``, from the CasADi step's Jacobian and scipy's ZOH.
 
-    A second derivation of :func:`lqrdob_casadi.synthesis.pipeline.closed_loop_matrix`: the controller is
-    linearised at rest (``r = 0``, inside any actuator limit) by CasADi, the plant ``A1 + F D2 E1``
-    is sampled by ``expm`` of the augmented matrix, and the plant is driven by ``u`` (no delay) or
-    by ``u_prev``, the last entry of ``s`` (one sample of delay).
+    A second derivation of :func:`lqrdob_casadi.loop.closed.closed_loop` (and of
+    ``oracles.closed_loop_matrix``): the whole loop, the step reading the plant's first ``ny`` states,
+    is linearised at rest (``r = 0``, no actuator limit) by CasADi in one Jacobian, the plant
+    ``A1 + F D2 E1`` is sampled by ``expm`` of the augmented matrix, and the plant is driven by ``u``
+    (no delay) or by ``u_prev``, the last entry of ``s`` (one sample of delay).
     """
     import casadi as ca
     import scipy.linalg as sla
 
-    from lqrdob_casadi.symbolic import controller_step
-
     nx, ns = axis.nx, ctrl.ns
     x, s = ca.SX.sym("x", nx), ca.SX.sym("s", ns)
-    out = controller_step(ctrl)(x=x, r=0, s=s)
+    out = ctrl.step_function(saturated=False)(x=x[: ctrl.ny], r=0, s=s)
     J = ca.Function("J", [x, s], [ca.jacobian(ca.vertcat(out["u"], out["s_next"]), ca.vertcat(x, s))])
     Ju = np.array(J(np.zeros(nx), np.zeros(ns)))
     A = axis.A1 + F * axis.D2 @ axis.E1

@@ -5,12 +5,12 @@ import tomllib
 
 import numpy as np
 import pytest
+from oracles import closed_loop_matrix
 
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.symbolic import controller_step
-from lqrdob_casadi.synthesis.pipeline import closed_loop_matrix
 
 from conftest import loop_matrix_via_casadi, requires_cc, with_loop
 

@@ -3,6 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from oracles import closed_loop_matrix
 
 from lqrdob_casadi.errors import (
     DesignInfeasibleError,
@@ -19,7 +20,6 @@ from lqrdob_casadi.synthesis.pipeline import (
     certify_dob,
     certify_lqr,
     certify_sampled,
-    closed_loop_matrix,
     cross_checks,
     design,
     lqr_lmi,

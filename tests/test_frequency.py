@@ -338,7 +338,7 @@ def test_disk_margin_matches_python_control(which, request):
 
 
 def test_loop_poles_are_eigenvalues_of_the_designs_closed_loop_matrix(d01, d_delay):
-    from lqrdob_casadi.synthesis.pipeline import closed_loop_matrix
+    from oracles import closed_loop_matrix
 
     for d in (d01, d_delay):
         a = loop_margins(d.axis, d.controller, F=1.0)

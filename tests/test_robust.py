@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from oracles import closed_loop_matrix
 
 from lqrdob_casadi.analysis.robust import engine
 from lqrdob_casadi.analysis.robust.study import make_job, read_rows, run_robust
@@ -15,7 +16,7 @@ from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.scenario.spread import sample_rng
-from lqrdob_casadi.synthesis.pipeline import closed_loop_matrix, design
+from lqrdob_casadi.synthesis.pipeline import design
 
 PAPER = tomllib.loads(preset_text("paper"))
 

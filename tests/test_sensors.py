@@ -17,9 +17,10 @@ from scipy.optimize import brentq, minimize_scalar
 
 from lqrdob_casadi.analysis.metrics import step_info
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.controllers.doblqr import DobLqr, closed_loop_matrix
+from lqrdob_casadi.controllers.doblqr import DobLqr
 from lqrdob_casadi.controllers.position import PositionDobLqr, with_position_estimator
 from lqrdob_casadi.errors import ConfigError
+from lqrdob_casadi.loop.closed import closed_loop
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.mirror import Mirror, config_text, mirror_config
@@ -91,7 +92,7 @@ def test_the_position_design_estimates_the_state_and_its_loop_has_the_separation
     expected = np.concatenate(
         [np.linalg.eigvals(Phi + Gam @ c.K), np.linalg.eigvals(err), np.linalg.eigvals(Phi_r), [0.0]]
     )
-    got = np.linalg.eigvals(closed_loop_matrix(mirror_config(STIFF).axis, c))
+    got = np.linalg.eigvals(closed_loop(mirror_config(STIFF).axis, c))
     assert got.size == expected.size
     for z in expected:  # each expected pole is a pole of the loop
         assert np.min(np.abs(got - z)) < 1e-6
@@ -112,7 +113,7 @@ def test_with_one_sample_of_delay_the_loop_has_the_separation_poles_and_one_more
     expected = np.concatenate(
         [np.linalg.eigvals(Phi + Gam @ c.K), np.linalg.eigvals(err), np.linalg.eigvals(Phi_r), [0.0, 0.0]]
     )
-    got = np.linalg.eigvals(closed_loop_matrix(cfg.axis, c))
+    got = np.linalg.eigvals(closed_loop(cfg.axis, c))
     assert got.size == expected.size
     for z in expected:
         assert np.min(np.abs(got - z)) < 1e-6

@@ -17,8 +17,9 @@ from scipy.optimize import brentq, minimize_scalar
 
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.differenced import DifferencedDobLqr, with_differenced_speed
-from lqrdob_casadi.controllers.doblqr import DobLqr, closed_loop_matrix
+from lqrdob_casadi.controllers.doblqr import DobLqr
 from lqrdob_casadi.errors import ConfigError
+from lqrdob_casadi.loop.closed import closed_loop
 from lqrdob_casadi.loop.margins import loop_margins
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.mirror import Mirror, config_text, mirror_config
@@ -170,7 +171,7 @@ def test_the_differenced_design_is_certified_and_its_loop_has_the_hand_built_pol
     feedback = np.block([[Phi + Gam @ Uy @ C, Gam @ Uc], [Bc @ C, Ac]])
     Phi_r = np.eye(2) + c.Phi_r_minus_I
     expected = np.concatenate([np.linalg.eigvals(feedback), np.linalg.eigvals(Phi_r), [0.0, 0.0]])
-    got = np.linalg.eigvals(closed_loop_matrix(stiff.axis, c))
+    got = np.linalg.eigvals(closed_loop(stiff.axis, c))
     assert got.size == expected.size
     for z in expected:
         assert np.min(np.abs(got - z)) < 1e-6

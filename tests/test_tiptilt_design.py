@@ -9,8 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from oracles import closed_loop_matrix
 
-from lqrdob_casadi.controllers.doblqr import closed_loop_matrix
 from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError, ModelError
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.synthesis.lqr import riccati_gain

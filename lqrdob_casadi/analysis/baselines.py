@@ -38,8 +38,9 @@ from enum import StrEnum
 
 import numpy as np
 
-from ..controllers.doblqr import DobLqr, closed_loop_matrix
+from ..controllers.doblqr import DobLqr
 from ..errors import LqrdobError
+from ..loop.closed import closed_loop
 from ..model.axis import Axis
 from ..model.config import Config
 from ..modes import LqrKind
@@ -149,7 +150,7 @@ def _certify_without_observer(axis: Axis, ctrl: DobLqr) -> SampledLoopCertificat
     i = 2 * axis.nx  # sigma's place in z = (x, e_r, sigma, r_prev[, u_prev])
 
     def rho_without_sigma(F: float) -> float:
-        M = closed_loop_matrix(axis, ctrl, F)
+        M = closed_loop(axis, ctrl, F)
         return float(np.max(np.abs(np.linalg.eigvals(np.delete(np.delete(M, i, axis=0), i, axis=1)))))
 
     rho = {F: rho_without_sigma(F) for F in axis.vertices(nominal=True)}

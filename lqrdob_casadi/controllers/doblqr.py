@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -54,7 +54,7 @@ from ..modes import Family
 from ..symbolic import controller_parameters, controller_step, parameter_layout
 from .base import CDoc, Controller, _jacobian_outputs
 
-__all__ = ["DobLqr", "discretize", "closed_loop_matrix"]
+__all__ = ["DobLqr", "discretize"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,53 +327,3 @@ def discretize(
         # Not snapped: a sum of the rounded numbers, exactly rounded (fsum), so already the same everywhere.
         Phi_r_M_r=exact_affine(M_r, PrmI, M_r),
     )
-
-
-def closed_loop_matrix(axis: Plant, ctrl: DobLqr, F: Any = 0.0) -> np.ndarray:
-    """The sampled loop ``z+ = M z``, ``z = (x, e_r, sigma, r_prev[, u_prev])``, no saturation, ``r = d = w = 0``.
-
-    The plant is the ZOH of ``axis.A(F), axis.B(F)`` (``A1 + D2 F E1`` and ``B1`` for one axis; a
-    :class:`~lqrdob_casadi.model.tiptilt.TipTilt` at a vertex of its uncertainty for two). The
-    controller uses the nominal model, as it will. With ``delay = 1`` the plant is driven by
-    ``u_prev``, the control computed a sample earlier.
-
-    See Also
-    --------
-    lqrdob_casadi.synthesis.certify.certify_sampled : its spectral radius at the uncertainty's vertices.
-    """
-    if ctrl.ny != ctrl.nx:  # the position alone read (controllers/position.py): the step's Jacobian loop
-        return _jacobian_loop(axis, ctrl, F)
-    nx, nu, nz = ctrl.nx, ctrl.nu, ctrl.nx + ctrl.ns
-    Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
-    K1, K, L, M_r = ctrl.K1, ctrl.K, ctrl.L, ctrl.M_r
-    Phin = np.eye(nx) + ctrl.Phi_minus_I
-
-    def pick(i, n=1):  # the rows of z that hold entries i .. i+n-1
-        return np.eye(nz)[i : i + n]
-
-    X, Er, S, Rp = pick(0, nx), pick(nx, nx), pick(2 * nx, nu), pick(2 * nx + nu, nu)
-    Xr = Er + M_r @ Rp
-    D = L @ X + S
-    Er_next = Er + ctrl.Phi_r_minus_I @ Er + ctrl.Phi_r_M_r @ Rp  # r = 0
-    if ctrl.delay:
-        Up = pick(2 * nx + 2 * nu, nu)
-        U_in = Up  # the control applied over this sample
-        X_pred = Phin @ X + ctrl.Gamma @ (Up + D)
-        U = (K1 - K) @ Er_next + K @ X_pred - D  # xr_next = e_r' + M_r r, r = 0
-    else:
-        U = (K1 - K) @ Xr + K @ X - D
-        U_in = U
-    S_next = S - L @ ctrl.Phi_minus_I @ X - L @ ctrl.Gamma @ (U_in + D)
-    rows = [Phi @ X + Gam @ U_in, Er_next, S_next, np.zeros((nu, nz))]
-    if ctrl.delay:
-        rows.append(U)
-    return np.vstack(rows)
-
-
-def _jacobian_loop(axis: Plant, ctrl: DobLqr, F: Any) -> np.ndarray:
-    """``z+ = M z``, ``z = (x, s)``, from the step's Jacobian (``c+ = Ac c + Bc y``, ``u_in = Cc c + Dc y``,
-    the reference's states kept), the step reading the plant's first ``ny`` states, ``y = E x``."""
-    Phi, Gam = zoh(axis.A(F), axis.B(F), ctrl.Ts)
-    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
-    E = np.eye(ctrl.ny, ctrl.nx)
-    return np.block([[Phi + Gam @ Dc @ E, Gam @ Cc], [Bc @ E, Ac]])

@@ -136,7 +136,7 @@ class MeasuredDobLqr(DobLqr):
 
 
 def loop_states(ctrl: MeasuredDobLqr) -> np.ndarray:
-    """Indices of :func:`~.doblqr.closed_loop_matrix`'s ``z = (x, e, s_paper)``: the feedback's, not ``e_r, r_prev``."""
+    """Indices of the certified loop's ``z = (x, e, s_paper)`` (:mod:`lqrdob_casadi.loop.closed`) but e_r, r_prev."""
     nx, nu, ne = ctrl.nx, ctrl.nu, ctrl.ne
     sigma = [*range(2 * nx + ne, 2 * nx + ne + nu)]
     u_prev = [*range(2 * nx + ne + 2 * nu, 2 * nx + ne + 3 * nu)] if ctrl.delay else []

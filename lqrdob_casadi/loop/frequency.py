@@ -40,6 +40,7 @@ import scipy.linalg as sla
 
 from ..model.axis import Axis
 from ..model.sampling import zoh
+from .closed import loop_structure
 
 if TYPE_CHECKING:
     from ..controllers.base import Controller
@@ -252,17 +253,10 @@ def sampled_loop(axis: Axis, controller: Controller, *, F: float = 0.0) -> Sampl
     """
     A = axis.A(F)
     Phi, Gam = zoh(A, axis.B1, controller.Ts)  # kept: a search analyses many controllers on a few plants
-    # Every controller's state space is its step's Jacobian (measured x -> u at the plant input).
-    Ac, Bc, Cc, Dc = controller.state_space()
-    nx, nc = axis.nx, Ac.shape[0]
-    if controller.ny != Bc.shape[1] or controller.ny > nx:
-        raise ValueError(f"the controller reads {controller.ny} states and its step {Bc.shape[1]}; the axis has {nx}")
-    # The step reads the plant's first ny states (the position alone for [loop] sensors = "position"):
-    # the states it does not read get zero columns, their sensor noise reaches nothing.
-    Bc, Dc = (np.hstack([m, np.zeros((m.shape[0], nx - controller.ny))]) for m in (Bc, Dc))
-    A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
-    B_ol = np.vstack([Gam, np.zeros((nc, 1))])
-    C_ol = np.hstack([Dc, Cc])
+    # The one loop builder: the step's Jacobian (measured x -> u at the plant input) around the ZOH; the
+    # states it does not read (a lag) get zero columns in Bc, Dc, so their sensor noise reaches nothing.
+    loop = loop_structure(controller, axis.nx)
+    A_ol, B_ol, C_ol = loop.open_loop(Phi, Gam)
     return SampledLoop(
         Ts=controller.Ts,
         delay=controller.delay,
@@ -271,12 +265,12 @@ def sampled_loop(axis: Axis, controller: Controller, *, F: float = 0.0) -> Sampl
         Gamma=Gam,
         Bin=np.hstack([axis.B1, axis.Dw]),
         C1=axis.C1,
-        Ac=Ac,
-        Bc=Bc,
-        Cc=Cc,
-        Dc=Dc,
+        Ac=loop.Ac,
+        Bc=loop.Bc,
+        Cc=loop.Cc,
+        Dc=loop.Dc,
         A_ol=A_ol,
         B_ol=B_ol,
         C_ol=C_ol,
-        A_cl=A_ol + B_ol @ C_ol,
+        A_cl=loop.close(Phi, Gam),
     )

@@ -33,6 +33,7 @@ import numpy as np
 
 from .._validate import as_matrix, as_positive
 from ..model.sampling import zoh
+from .closed import structure
 from .frequency import SampledLoop, continuous_input, default_frequencies
 from .margins import DiskMargin, _db, _refine_peak, analyze_loop
 
@@ -211,10 +212,9 @@ def mimo_loop(A, B1, Cz, Ac, Bc, Cc, Dc, Ts: float) -> MimoLoop:
     Cc = _matrix("Cc", Cc, (nu, nc))
     Dc = as_matrix("Dc", Dc, (nu, nx))
     Phi, Gamma = zoh(A, B1, Ts)
-    A_ol = np.block([[Phi, np.zeros((nx, nc))], [Bc, Ac]])
-    B_ol = np.vstack([Gamma, np.zeros((nc, nu))])
-    C_ol = np.hstack([Dc, Cc])
-    return MimoLoop(Ts, A, B1, Cz, Phi, Gamma, Ac, Bc, Cc, Dc, A_ol, B_ol, C_ol, A_ol + B_ol @ C_ol)
+    loop = structure(Ac, Bc, Cc, Dc, nx)
+    A_ol, B_ol, C_ol = loop.open_loop(Phi, Gamma)
+    return MimoLoop(Ts, A, B1, Cz, Phi, Gamma, Ac, Bc, Cc, Dc, A_ol, B_ol, C_ol, loop.close(Phi, Gamma))
 
 
 def _grid(loop: MimoLoop, f) -> np.ndarray:

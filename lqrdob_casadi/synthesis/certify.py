@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from ..controllers.doblqr import DobLqr, closed_loop_matrix
+from ..controllers.doblqr import DobLqr
+from ..loop.closed import closed_loop
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh, zoh_cost
 from ..model.tiptilt import Plant
@@ -181,7 +182,7 @@ class SampledLoopCertificate:
 
 
 def loop_states(ctrl: DobLqr) -> np.ndarray:
-    """Indices of ``closed_loop_matrix``'s state that are the feedback's, not the reference model's.
+    """Indices of the certified loop's state (:func:`~lqrdob_casadi.loop.closed.closed_loop`) that are the feedback's.
 
     ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
     triangular), so the loop's own modes are the eigenvalues of the rest.
@@ -289,7 +290,7 @@ def certify_sampled(axis: Plant, ctrl: DobLqr) -> SampledLoopCertificate:
     rho, loop = {}, {}
     lyapunov: list[Check] = []
     for F in axis.vertices(nominal=True):
-        M = closed_loop_matrix(axis, ctrl, F)
+        M = closed_loop(axis, ctrl, F)
         rho[F] = float(np.max(np.abs(np.linalg.eigvals(M))))
         loop[F] = float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)]))))
         if ctrl.ny != ctrl.nx:  # the estimator's loop, from the step's Jacobian: a Lyapunov certificate too

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._digits import significant
-from ..controllers.doblqr import DobLqr, closed_loop_matrix, discretize
+from ..controllers.doblqr import DobLqr, discretize
 from ..controllers.position import from_loop
 from ..errors import (
     CertificateError,
@@ -64,7 +64,6 @@ __all__ = [
     "dob_lmi",
     "bandwidth_gain",
     "discretize",
-    "closed_loop_matrix",
     "DobLqr",
     "LqrKind",
     "LqrSource",

@@ -34,8 +34,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._digits import significant
-from ..controllers.doblqr import DobLqr, closed_loop_matrix, discretize
+from ..controllers.doblqr import DobLqr, discretize
 from ..errors import CertificateError, DesignInfeasibleError, SampledLoopUnstableError
+from ..loop.closed import closed_loop
 from ..model.tiptilt_config import TipTiltConfig
 from ._linalg import sym
 from ._sdp import LOCK, cached_problem, solve
@@ -270,7 +271,7 @@ def _unstable(sampled: SampledLoopCertificate) -> LyapunovCertificate:
 
 def _loop_matrices(plant, ctrl: DobLqr) -> list[tuple[object, np.ndarray]]:
     idx = loop_states(ctrl)
-    return [(F, closed_loop_matrix(plant, ctrl, F)[np.ix_(idx, idx)]) for F in plant.vertices(nominal=True)]
+    return [(F, closed_loop(plant, ctrl, F)[np.ix_(idx, idx)]) for F in plant.vertices(nominal=True)]
 
 
 def lyapunov_certificate(plant, ctrl: DobLqr, *, solver: str | None = None) -> LyapunovCertificate:

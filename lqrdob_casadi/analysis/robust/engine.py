@@ -5,14 +5,10 @@ whole batch, :func:`plant_matrices`), the spectral radius of the sampled loop it
 nominal controller (:func:`loop_matrix`) and, optionally, the scenario simulated on it with all the
 measures of :mod:`lqrdob_casadi.analysis.performance`.
 
-**The loop with a plant the controller was not designed for.** :func:`design.controller.closed_loop_matrix`
-assumes the plant has the controller's states and the latency it was designed for. Here the plant
-may carry a driver lag (a third state the controller never reads: it measures the first ``nx``) and
-a latency the design did not assume. The controller's recursion stays as designed; only the plant's
-input changes: with ``delay = 1`` the plant is driven by the control computed a sample earlier,
-which a controller designed for ``delay = 1`` holds in its own ``u_prev`` and a controller designed
-for ``delay = 0`` does not (then the loop gets a one-sample buffer state); with ``delay = 0`` on a
-``delay = 1`` design the plant gets the new control at once while the controller still predicts.
+**The loop with a plant the controller was not designed for** is :mod:`lqrdob_casadi.loop.closed`'s:
+the plant may carry a driver lag (a third state the controller never reads: it measures the first
+``nx``) and a latency the design did not assume; the controller's recursion stays as designed, only
+the plant's input changes. Its plant-independent blocks are built once per controller and latency.
 
 **The simulation** is :mod:`lqrdob_casadi.analysis.robust.sim`: one compiled loop with the plant as data.
 """
@@ -26,6 +22,7 @@ import numpy as np
 
 from ...controllers.base import Controller
 from ...errors import ConfigError
+from ...loop.closed import loop_structure
 from ...model import axis as axis_mod
 from ...model.axis import Axis
 from ...model.config import Config
@@ -130,35 +127,6 @@ def plant_matrices(config: Config, draws: list[dict]) -> tuple[np.ndarray, np.nd
     return A1, B1
 
 
-def _loop_structure(ctrl: Controller, n: int, delay: int) -> tuple[np.ndarray, np.ndarray]:
-    """The loop ``z+ = M z`` without the plant's rows, and the row of ``z`` that is the plant's input.
-
-    ``z = (x, c[, u_buf])``: ``x`` has the plant's ``n`` states, of which the controller reads the
-    first ``nx``; ``c`` is every state of the controller's step, in order (DOB-LQR's ``e_r, sigma,
-    r_prev[, u_prev]``: the reference model's poles are the loop's too), from its Jacobian
-    (``c+ = Ac c + Bc x``, ``u = Cc c + Dc x``, ``u_prev`` when the design assumed a delay);
-    ``u_buf`` holds the last control for a plant latency the design did not assume. A plant without
-    the latency the design assumed gets ``u_prev``'s update, the new control, at once. ``r = d = w =
-    0``, no saturation. Then ``M[:n, :n] = Phi`` and ``M[:n] += Gamma u_in`` for the plant's ZOH.
-    """
-    Ac, Bc, Cc, Dc = ctrl.state_space(reference=True)
-    nx, nc = ctrl.ny, Ac.shape[0]  # the step reads the plant's first ny states
-    buf = int(delay == 1 and ctrl.delay == 0)
-    nz = n + nc + buf
-    eye = np.eye(nz)
-    X, C = eye[:nx], eye[n : n + nc]
-    C_next = Ac @ C + Bc @ X
-    U = Cc @ C + Dc @ X
-    if delay == ctrl.delay:
-        U_in = U
-    elif buf:
-        U_in = eye[nz - 1 : nz]
-    else:
-        U_in = C_next[-1:]
-    rows = [np.zeros((n, nz)), C_next] + ([U] if buf else [])
-    return np.vstack(rows), U_in
-
-
 def _expm_batch(X: np.ndarray, terms: int = 12) -> np.ndarray:
     """``expm`` of each matrix of ``X`` (N, n, n): Taylor on ``X / 2^s`` with ``|X / 2^s|_inf <= 1/4``.
 
@@ -192,22 +160,11 @@ def _zoh_batch(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.
 def loop_matrix(plant: Axis, ctrl: Controller, *, F: float = 0.0, delay: int | None = None) -> np.ndarray:
     """The sampled loop of ``ctrl`` (unchanged) on ``plant`` frozen at ``F``, with plant latency ``delay``.
 
-    With ``plant`` the design's axis and ``delay = ctrl.delay`` it is
-    :func:`~lqrdob_casadi.controllers.doblqr.closed_loop_matrix`.
+    :func:`lqrdob_casadi.loop.closed.closed_loop` with the plant sampled as :func:`loop_measures` does.
     """
     delay = ctrl.delay if delay is None else delay
-    return _loop_batch(plant.A1[None], plant.B1[None], plant.D2 @ plant.E1, ctrl, F=F, delay=delay)[0]
-
-
-def _loop_batch(A1, B1, DE, ctrl, *, F, delay):
-    n = A1.shape[1]
-    M0, U_in = _loop_structure(ctrl, n, delay)
-    F = np.broadcast_to(np.asarray(F, float), (A1.shape[0],))
-    Phi, Gam = _zoh_batch(A1 + F[:, None, None] * DE, B1, ctrl.Ts)
-    M = np.repeat(M0[None], A1.shape[0], axis=0)
-    M[:, :n, :n] = Phi
-    M[:, :n, :] += Gam @ U_in[None]
-    return M
+    Phi, Gam = _zoh_batch((plant.A1 + F * plant.D2 @ plant.E1)[None], plant.B1[None], ctrl.Ts)
+    return loop_structure(ctrl, plant.nx, delay=delay, reference=True).close(Phi, Gam)[0]
 
 
 def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.ndarray]:
@@ -229,18 +186,19 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
         out |= {"peak_sensitivity_db": np.full(N, -np.inf), "delay_margin_samples": np.full(N, np.inf)}
     for dl in np.unique(delays):
         idx = np.flatnonzero(delays == dl)
-        M0, U_in = _loop_structure(ctrl, A1.shape[1], int(dl))
+        # The plant-independent blocks once per latency: every loop (for rho, with the reference's
+        # states) and the loop broken at the plant input (for the margins, without) of the batch.
+        loop = loop_structure(ctrl, A1.shape[1], delay=int(dl), reference=True)
+        broken = loop_structure(ctrl, A1.shape[1], delay=int(dl)) if job.margins else None
+        keep = _feedback_states(loop.A0, A1.shape[1])
         for sign in (1.0, -1.0):
             Phi, Gam = _zoh_batch(A1[idx] + (sign * Fv[idx])[:, None, None] * DE, B1[idx], ctrl.Ts)
-            M = np.repeat(M0[None], idx.size, axis=0)
-            M[:, : Phi.shape[1], : Phi.shape[1]] = Phi
-            M[:, : Phi.shape[1], :] += Gam @ U_in[None]
+            M = loop.close(Phi, Gam)
             out["rho"][idx] = np.maximum(out["rho"][idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
-            keep = _feedback_states(M0, Phi.shape[1])
             fb = np.abs(np.linalg.eigvals(M[:, keep][:, :, keep])).max(axis=1) if keep.size else np.zeros(idx.size)
             out["rho_feedback"][idx] = np.maximum(out["rho_feedback"][idx], fb)
             if job.margins:
-                m = batch_margins(Phi, Gam, ctrl, int(dl))
+                m = batch_margins(Phi, Gam, ctrl, int(dl), loop=broken)
                 out["peak_sensitivity_db"][idx] = np.maximum(out["peak_sensitivity_db"][idx], m["peak_sensitivity_db"])
                 out["delay_margin_samples"][idx] = np.minimum(
                     out["delay_margin_samples"][idx], m["delay_margin_samples"]

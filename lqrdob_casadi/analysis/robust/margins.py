@@ -8,17 +8,17 @@ diagonalised once, ``L(z) = -sum_k r_k / (z - lambda_k)``, evaluated on a log gr
 of plants, the peak of ``|S|`` refined on a finer grid and a parabola in ``log f`` and each gain crossover by secant
 steps on ``log |L|``. ``tests/test_robust_margins.py`` compares both with ``loop_margins``.
 
-A plant the design did not expect changes only the plant side: a driver lag is a third plant state
-the controller does not read; a latency of one sample the design did not assume is a buffer state
-in front of the plant; a ``delay = 1`` design run without the latency hands the control it computed
-straight to the plant (its observer still assumes the previous one).
+The open loops are :meth:`lqrdob_casadi.loop.closed.LoopStructure.open_loop`'s, so a plant the design
+did not expect (a driver lag, a latency it did not assume) is the builder's: see that module.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["GRID_POINTS", "MARGINS", "batch_margins", "open_loops"]
+from ...loop.closed import LoopStructure, loop_structure
+
+__all__ = ["GRID_POINTS", "MARGINS", "batch_margins"]
 
 MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 GRID_POINTS = 400
@@ -27,35 +27,14 @@ _SECANT_STEPS = 4
 _FINE = 33
 
 
-def open_loops(Phi: np.ndarray, Gam: np.ndarray, ctrl, delay: int):
-    """``A_ol (N, m, m), B_ol (N, m, 1), C_ol (1, m)`` of the loops broken at the plant input."""
-    N, n = Phi.shape[0], Phi.shape[1]
-    Ac, Bc, Cc, Dc = ctrl.state_space()
-    if ctrl.delay and not delay:
-        Cc, Dc = Ac[-1:], Bc[-1:]  # u_prev's update, the new control, computed for a latency the plant does not have
-    if delay and not ctrl.delay:  # a buffer in front of the plant: (x, u_buf)
-        P = np.zeros((N, n + 1, n + 1))
-        P[:, :n, :n], P[:, :n, n:] = Phi, Gam
-        G = np.zeros((N, n + 1, 1))
-        G[:, n, 0] = 1.0
-        Phi, Gam, n = P, G, n + 1
-    nx, nc = ctrl.ny, Ac.shape[0]  # the step reads the plant's first ny states
-    Bc_pad = np.hstack([Bc, np.zeros((nc, n - nx))])
-    Dc_pad = np.hstack([Dc, np.zeros((1, n - nx))])
-    A = np.zeros((N, n + nc, n + nc))
-    A[:, :n, :n] = Phi
-    A[:, n:, :n] = Bc_pad
-    A[:, n:, n:] = Ac
-    B = np.concatenate([Gam, np.zeros((N, nc, 1))], axis=1)
-    return A, B, np.hstack([Dc_pad, Cc])
-
-
 def _gain(lam, res, z):
     """``L = -sum_k res_k / (z - lam_k)`` for plants ``(N, m)`` at points ``z`` (N, J) -> (N, J)."""
     return -(res[:, None, :] / (z[:, :, None] - lam[:, None, :])).sum(axis=2)
 
 
-def batch_margins(Phi, Gam, ctrl, delay: int, *, points: int = GRID_POINTS) -> dict[str, np.ndarray]:
+def batch_margins(
+    Phi, Gam, ctrl, delay: int, *, points: int = GRID_POINTS, loop: LoopStructure | None = None
+) -> dict[str, np.ndarray]:
     """``peak_sensitivity_db`` and ``delay_margin_samples`` (inf: no crossover) of each plant.
 
     Parameters
@@ -65,8 +44,12 @@ def batch_margins(Phi, Gam, ctrl, delay: int, *, points: int = GRID_POINTS) -> d
     ctrl : DobLqr
     delay : int
         The plants' latency in samples.
+    loop : LoopStructure, optional
+        ``loop_structure(ctrl, n, delay=delay)`` when the caller has it (once per controller and latency).
     """
-    A, B, C = open_loops(Phi, Gam, ctrl, delay)
+    if loop is None:
+        loop = loop_structure(ctrl, Phi.shape[1], delay=delay)
+    A, B, C = loop.open_loop(Phi, Gam)
     lam, V = np.linalg.eig(A)
     res = (C @ V)[:, 0, :] * np.linalg.solve(V, B.astype(complex))[:, :, 0]
     Ts = ctrl.Ts
