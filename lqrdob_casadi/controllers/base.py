@@ -9,8 +9,8 @@ the loop that is simulated and there is no second transcription to drift:
     c+ = Ac c + Bc x,   u = Cc c + Dc x      (u: the control that reaches the plant over the sample)
 
 With ``delay = 1`` the last entry of ``s`` is ``u_prev``, the control being applied now: then
-``u = u_prev`` (``Cc`` picks it, ``Dc = 0``), as :func:`lqrdob_casadi.loop.frequency.sampled_loop`
-expects.
+``u = u_prev`` (``Cc`` picks it, ``Dc = 0``), as :mod:`lqrdob_casadi.loop.closed`, which builds every
+loop from it, expects.
 """
 
 from __future__ import annotations

@@ -10,10 +10,10 @@ system ``u = C(z) x`` (measured state in, control out, ``r = 0``) and the plant 
 so ``S = 1 / (1 + L)`` and ``T = L / (1 + L)`` are the sensitivity and complementary sensitivity at
 the plant input, evaluated on the unit circle ``z = exp(j w Ts)``, ``0 < w <= pi / Ts``.
 
-The controller's state-space form comes from the step (:mod:`lqrdob_casadi.controllers.doblqr`) with
-``r = 0``: the reference state ``e_r`` and ``r_prev`` are then autonomous (neither fed nor seen by
-``x``) and drop out of every transfer function. What is left is the observer state ``sigma`` (and
-``u_prev`` with ``delay = 1``). For ``delay = 0``, since ``u + d_hat = K x``,
+The loop is :mod:`.closed`'s, the controller's state-space form the Jacobian of its step
+(:mod:`lqrdob_casadi.controllers.doblqr`) with ``r = 0``: the reference state ``e_r`` and ``r_prev``
+are then autonomous (neither fed nor seen by ``x``) and drop out of every transfer function. What is
+left is the observer state ``sigma`` (and ``u_prev`` with ``delay = 1``). For ``delay = 0``, since ``u + d_hat = K x``,
 
     sigma+ = sigma - (L (Phi - I) + L Gamma K) x,      u = -sigma + (K - L) x
 
