@@ -12,6 +12,7 @@ import scipy.linalg as sla
 from oracles import closed_loop_matrix
 
 from lqrdob_casadi.errors import ConfigError, DesignInfeasibleError, ModelError
+from lqrdob_casadi.loop.closed import closed_loop
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.synthesis.lqr import riccati_gain
 from lqrdob_casadi.synthesis.pipeline import design
@@ -90,7 +91,7 @@ def test_certificates_hold_at_every_corner(coupled):
     assert coupled.sampled.rho < 1
 
 
-def test_closed_loop_matrix_is_the_steps_jacobian(coupled):
+def test_the_certified_loop_is_the_steps_jacobian(coupled):
     # Second method for the certificate's loop: the CasADi step composed with the ZOH plant.
     from lqrdob_casadi.model.sampling import zoh
 
@@ -101,7 +102,8 @@ def test_closed_loop_matrix_is_the_steps_jacobian(coupled):
     u, s_next, _, _ = step(z[: p.nx], ca.DM.zeros(2), z[p.nx :])
     nxt = ca.vertcat(ca.mtimes(ca.DM(Phi), z[: p.nx]) + ca.mtimes(ca.DM(Gam), u), s_next)
     J = np.array(ca.Function("j", [z], [ca.jacobian(nxt, z)])(np.zeros(z.numel())))
-    assert np.allclose(closed_loop_matrix(p, ctrl, p.nominal), J, atol=1e-12)
+    assert np.allclose(closed_loop(p, ctrl, p.nominal), J, atol=1e-12)  # the certified loop
+    assert np.allclose(closed_loop_matrix(p, ctrl, p.nominal), J, atol=1e-12)  # and the tests' oracle
 
 
 def test_delay_reaches_the_two_axis_step_and_its_certificate():
