@@ -27,7 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import Analysis, Code, Competitor, DesignResult, Run, TipTiltAnalysis, TipTiltDesign, _floats
+from .results import (
+    Analysis,
+    Code,
+    Competitor,
+    DesignResult,
+    Run,
+    TipTiltAnalysis,
+    TipTiltDesign,
+    TipTiltRun,
+    _floats,
+)
 
 __all__ = [
     "Analysis",
@@ -244,24 +254,20 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     Parameters
     ----------
     controller : DesignResult, Competitor or Config
+        Or a tip-tilt config or design: both axes in the one simulator, each measured as one axis is.
     compiled : bool
         Compile the loop to C (the default; False: CasADi's VM).
 
     Returns
     -------
-    Run
+    Run, or TipTiltRun for a tip-tilt mirror
     """
     from .analysis.documents import simulation_summary
     from .analysis.performance import commanded_final_position, performance
     from .analysis.simulate import simulate as _simulate
 
     if _is_tip_tilt(controller):
-        from .errors import ConfigError
-
-        raise ConfigError(
-            "simulate: a tip-tilt design runs as lqrdob_casadi.analysis.tiptilt_sim.simulate_tip_tilt(plant, "
-            "controller, r) (or `lqrdob simulate` on the config: the step cross-talk)"
-        )
+        return _simulate_tip_tilt(controller, compiled)  # type: ignore[return-value]
     config, target, d = _target(controller)
     if d is None:
         d = design(config).design  # the reference model's commanded position comes with the design
@@ -291,6 +297,48 @@ def simulate(controller, *, compiled: bool = True) -> Run:
         diverged_at=perf.diverged_at,
         wall_s=float(res.wall_s),
         summary=s,
+        result=res,
+        performance=perf,
+    )
+
+
+def _simulate_tip_tilt(controller, compiled: bool) -> TipTiltRun:
+    """Both axes through the config's scenario, by the one simulator; each axis measured as one axis is."""
+    from ._json import to_jsonable
+    from .analysis.performance import commanded_final_position, performance
+    from .analysis.simulate import simulate as _simulate
+    from .model.tiptilt import AXES
+
+    config, target, _ = _target(controller)  # the two-axis step that runs (the spectrum one, if asked for)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # "runs in the VM": summary["compiled"] says where
+        res = _simulate(target.axis, target.controller, config.scenario, compiled=compiled)
+    perf = tuple(
+        performance(
+            res.axis(i, states),
+            z_final=commanded_final_position(c.axis, c.ref, config.scenario),
+            state_names=c.axis.state_names,
+        )
+        for i, (c, states) in enumerate(zip(config.axes, config.plant.slices))
+    )
+    rms = tuple(float(p.tracking_rms) for p in perf)
+    los = float(math.hypot(*rms))
+    summary = {
+        "name": config.name,
+        "controller": target.family,
+        "axes": [{"axis": a, "performance": to_jsonable(p)} for a, p in zip(AXES, perf)],
+        "line_of_sight_rms": los,
+        "diverged_at": res.diverged_at,
+        "wall_s": float(res.wall_s),
+        "compiled": bool(res.compiled),
+    }
+    return TipTiltRun(
+        name=config.name,
+        controller=target.family,
+        tracking_rms=rms,
+        u_peak=tuple(float(p.u_peak) for p in perf),
+        line_of_sight_rms=los,
+        summary=summary,
         result=res,
         performance=perf,
     )

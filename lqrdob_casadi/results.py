@@ -13,7 +13,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run", "TipTiltAnalysis", "TipTiltDesign"]
+from .analysis.result import TipTiltRun  # the mirror's run is measured where its SimResult is made
+
+__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run", "TipTiltAnalysis", "TipTiltDesign", "TipTiltRun"]
 
 
 def _floats(v) -> tuple[float, ...]:

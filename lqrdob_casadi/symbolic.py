@@ -58,9 +58,14 @@ __all__ = [
 
 
 def plant_function(axis: Axis) -> ca.Function:
-    """``x' = (A1 + D2 F E1) x + B1 (u + d) + Dw w`` as ``plant(x, u, d, w, F) -> xdot``."""
-    nx, nw = axis.nx, axis.nw
-    x, u, d, w, F = ca.SX.sym("x", nx), ca.SX.sym("u"), ca.SX.sym("d"), ca.SX.sym("w", nw), ca.SX.sym("F")
+    """``x' = (A1 + D2 F E1) x + B1 (u + d) + Dw w`` as ``plant(x, u, d, w, F) -> xdot``.
+
+    ``u`` and ``d`` have ``axis.nu`` entries (2 for a :class:`~lqrdob_casadi.model.tiptilt.TipTilt`,
+    whose block-diagonal ``D2 F E1`` puts the one ``F`` on each axis's own uncertainty).
+    """
+    nx, nu, nw = axis.nx, axis.nu, axis.nw
+    x, u, d = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("d", nu)
+    w, F = ca.SX.sym("w", nw), ca.SX.sym("F")
     A1, B1, D2, E1, Dw = (ca.DM(m) for m in (axis.A1, axis.B1, axis.D2, axis.E1, axis.Dw))
     xdot = ca.mtimes(A1, x) + ca.mtimes(D2, F * ca.mtimes(E1, x)) + ca.mtimes(B1, u + d) + ca.mtimes(Dw, w)
     return ca.Function("plant", [x, u, d, w, F], [xdot], ["x", "u", "d", "w", "F"], ["xdot"])

@@ -2,16 +2,23 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-__all__ = ["SimResult"]
+__all__ = ["SimResult", "TipTiltRun"]
 
 
 @dataclass(frozen=True, eq=False)
 class SimResult:
     """A simulated run, one row per sample ``t_k = k Ts``.
+
+    A plant of ``nu > 1`` inputs (both axes of a tip-tilt mirror) has a column per input in each
+    per-input signal below (``sigma``, ``z``, ``z_r``, ``r``, ``d``, ``d_hat``, ``u``, ``u_raw``,
+    ``u_applied``: ``(N, nu)`` instead of ``(N,)``); :meth:`axis` takes one of them apart.
 
     Attributes
     ----------
@@ -77,8 +84,65 @@ class SimResult:
     def Ts(self) -> float:
         return float(self.t[1] - self.t[0])
 
+    def axis(self, i: int, states: slice) -> SimResult:
+        """Input ``i`` of a run of several (tip 0, tilt 1) as a one-input run, its plant states ``states``
+        (``TipTilt.slices[i]``): what the one-axis measures (:mod:`.performance`) read.
+
+        ``s`` stays the whole controller's state and ``w`` every channel.
+        """
+        if self.u.ndim != 2:
+            raise ValueError("axis(): a one-input run is already one axis")
+        cols = {k: getattr(self, k)[:, i] for k in ("z", "z_r", "r", "d", "d_hat", "u", "u_raw", "u_applied")}
+        sigma = self.sigma[:, i] if self.sigma.ndim == 2 else self.sigma
+        x = {k: getattr(self, k)[:, states] for k in ("x", "x_meas", "xr")}
+        return dataclasses.replace(self, sigma=sigma, **cols, **x)
+
     @property
     def diverged_at(self) -> float | None:
         """The first sample time at which the plant state is no longer finite, or None."""
         bad = np.flatnonzero(~np.isfinite(self.x).all(axis=1))
         return float(self.t[bad[0]]) if bad.size else None
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class TipTiltRun:
+    """Both axes of a tip-tilt mirror through its config's scenario (``lq.simulate`` on a tip-tilt config).
+
+    Attributes
+    ----------
+    name, controller : str
+    tracking_rms, u_peak : tuple of float
+        Each axis's RMS of ``z - z_r`` (rad) and largest ``|u|`` (V), measured as for one axis
+        (:func:`lqrdob_casadi.analysis.performance.performance` of :meth:`SimResult.axis`).
+    line_of_sight_rms : float
+        Their vector sum, ``sqrt(rms_tip^2 + rms_tilt^2)`` (rad).
+    summary : dict
+        ``name``, ``controller``, ``axes`` (each ``{axis, performance}``), ``line_of_sight_rms``,
+        ``diverged_at``, ``wall_s``, ``compiled``: what :meth:`to_json` writes.
+    result : SimResult
+        Every signal, ``(N, 2)`` for the per-input ones.
+    performance : tuple of Performance
+        Each axis's.
+    """
+
+    name: str
+    controller: str
+    tracking_rms: tuple[float, ...]
+    u_peak: tuple[float, ...]
+    line_of_sight_rms: float
+    summary: dict = field(repr=False)
+    result: Any = field(repr=False)
+    performance: Any = field(repr=False)
+
+    def __repr__(self) -> str:
+        rms, peak = (", ".join(f"{v:.4g}" for v in vals) for vals in (self.tracking_rms, self.u_peak))
+        return (
+            f"TipTiltRun(name={self.name!r}, controller={self.controller!r}, tracking_rms=[{rms}], "
+            f"line_of_sight_rms={self.line_of_sight_rms:.4g}, u_peak=[{peak}], samples={self.result.t.size})"
+        )
+
+    def to_json(self) -> str:
+        """The :attr:`summary` as JSON."""
+        from .._json import to_jsonable
+
+        return json.dumps(to_jsonable(self.summary), indent=2, allow_nan=False)

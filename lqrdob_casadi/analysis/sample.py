@@ -5,16 +5,22 @@ fixed-step RK4 (:func:`rk4_function`), the signals ``d, w, F`` taken at the RK4 
 as data (:func:`sample_data` lays them out). Up to :data:`UNROLL_MAX` sub-steps are written out; more
 (a slow ``Ts`` on a fast axis) are one sub-step folded by CasADi, so the generated C grows with the
 number of digits of the count, not the count. :mod:`.simulate` runs these Functions over the samples.
+
+The plant may have ``nu`` inputs (both axes of a tip-tilt mirror, :class:`~lqrdob_casadi.model.tiptilt.TipTilt`,
+``nu = 2``): ``u``, ``r`` and each stage's ``d`` then have ``nu`` entries, one path for one axis or two.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from ..errors import ConfigError
 from ..model.axis import Axis
+from ..model.scenario import Scenario
 from ..symbolic import plant_function
 
 __all__ = [
@@ -23,6 +29,8 @@ __all__ = [
     "rk4_function",
     "default_substeps",
     "sample_data",
+    "per_input",
+    "shared_w",
     "layout",
     "block_function",
     "DEFAULT_SUBSTEPS",
@@ -44,17 +52,17 @@ UNROLL_MAX = 16
 
 def default_substeps(axis: Axis, Ts: float) -> int:
     """RK4 steps per sample: ``DEFAULT_SUBSTEPS``, or more for an axis with faster modes."""
-    lam = max(float(np.max(np.abs(np.linalg.eigvals(axis.A(F))))) for F in (-1.0, 0.0, 1.0))
+    lam = max(float(np.max(np.abs(np.linalg.eigvals(axis.A1 + F * (axis.D2 @ axis.E1))))) for F in (-1.0, 0.0, 1.0))
     return max(DEFAULT_SUBSTEPS, int(np.ceil(Ts * lam / H_LAMBDA_MAX)))
 
 
-def _rk4_substep(plant, h: float, x, u, d, W, F):
-    """One RK4 step of length ``h`` of ``plant(x, u, d, w, F) -> xdot``; ``d, W, F`` hold the start,
-    middle and end stage values."""
-    k1 = plant(x, u, d[0], W[:, 0], F[0])
-    k2 = plant(x + h / 2 * k1, u, d[1], W[:, 1], F[1])
-    k3 = plant(x + h / 2 * k2, u, d[1], W[:, 1], F[1])
-    k4 = plant(x + h * k3, u, d[2], W[:, 2], F[2])
+def _rk4_substep(plant, h: float, x, u, D, W, F):
+    """One RK4 step of length ``h`` of ``plant(x, u, d, w, F) -> xdot``; ``D`` (a row per input), ``W``
+    (a row per channel) and ``F`` hold the start, middle and end stage values."""
+    k1 = plant(x, u, D[:, 0], W[:, 0], F[0])
+    k2 = plant(x + h / 2 * k1, u, D[:, 1], W[:, 1], F[1])
+    k3 = plant(x + h / 2 * k2, u, D[:, 1], W[:, 1], F[1])
+    k4 = plant(x + h * k3, u, D[:, 2], W[:, 2], F[2])
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
@@ -82,19 +90,20 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     """The plant over one sample with ``u`` held: ``rk4(x, u, d, w, F) -> x_next``.
 
     ``d`` and ``F`` hold the signal at the ``2 substeps + 1`` stage times ``t_k + i h / 2``
-    (``h = Ts / substeps``); ``w`` holds them for every channel, channel after channel. Up to
+    (``h = Ts / substeps``); ``d`` for every input and ``w`` for every channel, one after the other. Up to
     :data:`UNROLL_MAX` sub-steps are written out (SX); more are one sub-step Function folded over
     the sub-steps (``mapaccum``), whose generated C grows only with the count's number of digits.
     """
     if substeps <= UNROLL_MAX:
         return _rk4_unrolled(axis, Ts, substeps)
-    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
+    nx, nu, nw, S = axis.nx, axis.nu, axis.nw, 2 * substeps + 1
     # Convenience form of the folded integrator: the stage values as the unrolled one takes them.
-    x, u = ca.MX.sym("x", nx), ca.MX.sym("u")
-    d, w, F = ca.MX.sym("d", S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
-    W = ca.reshape(w, S, nw).T  # (nw, S)
+    x, u = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
+    d, w, F = ca.MX.sym("d", nu * S), ca.MX.sym("w", nw * S), ca.MX.sym("F", S)
+    D, W = ca.reshape(d, S, nu).T, ca.reshape(w, S, nw).T  # (nu, S), (nw, S)
     per_step = [
-        ca.vertcat(d[2 * j : 2 * j + 3], ca.vec(W[:, 2 * j : 2 * j + 3]), F[2 * j : 2 * j + 3]) for j in range(substeps)
+        ca.vertcat(ca.vec(D[:, 2 * j : 2 * j + 3]), ca.vec(W[:, 2 * j : 2 * j + 3]), F[2 * j : 2 * j + 3])
+        for j in range(substeps)
     ]
     x_next = _rk4_folded(axis, Ts, substeps)(x, u, ca.vertcat(*per_step))
     return ca.Function("rk4", [x, u, d, w, F], [x_next], ["x", "u", "d", "w", "F"], ["x_next"])
@@ -103,17 +112,17 @@ def rk4_function(axis: Axis, Ts: float, substeps: int) -> ca.Function:
 def _rk4_unrolled(axis: Axis, Ts: float, substeps: int, *, plant_as_data: bool = False) -> ca.Function:
     """:func:`rk4_function` with every sub-step written out (SX); with ``plant_as_data`` the plant's
     matrices are a sixth input ``q`` (:func:`plant_parameters`) instead of constants."""
-    nx, nw, S = axis.nx, axis.nw, 2 * substeps + 1
+    nx, nu, nw, S = axis.nx, axis.nu, axis.nw, 2 * substeps + 1
     h = Ts / substeps
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u")
-    d, w, F = ca.SX.sym("d", S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    d, w, F = ca.SX.sym("d", nu * S), ca.SX.sym("w", nw * S), ca.SX.sym("F", S)
     q = ca.SX.sym("q", plant_parameters(axis).size)
     plant = _plant_of(q, nx, nw) if plant_as_data else plant_function(axis)
-    W = ca.reshape(w, S, nw).T  # column i: w at stage time i
+    D, W = ca.reshape(d, S, nu).T, ca.reshape(w, S, nw).T  # column i: d, w at stage time i
     xi = x
     for j in range(substeps):
         a, b = 2 * j, 2 * j + 3  # start, middle and end of the sub-step
-        xi = _rk4_substep(plant, h, xi, u, d[a:b], W[:, a:b], F[a:b])
+        xi = _rk4_substep(plant, h, xi, u, D[:, a:b], W[:, a:b], F[a:b])
     if plant_as_data:
         return ca.Function("rk4q", [x, u, d, w, F, q], [xi], ["x", "u", "d", "w", "F", "q"], ["x_next"])
     return ca.Function("rk4", [x, u, d, w, F], [xi], ["x", "u", "d", "w", "F"], ["x_next"])
@@ -122,36 +131,36 @@ def _rk4_unrolled(axis: Axis, Ts: float, substeps: int, *, plant_as_data: bool =
 def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     """``rk4(x, u, stages) -> x_next`` as one sub-step folded over the sub-steps (``mapaccum``).
 
-    ``stages`` holds, sub-step after sub-step, the three stage values (start, middle, end) of ``d``,
-    of every ``w`` channel (channel-major per stage) and of ``F``: ``3 (2 + nw)`` numbers each. The
+    ``stages`` holds, sub-step after sub-step, the three stage values (start, middle, end) of every
+    ``d`` input and ``w`` channel (input-major per stage) and of ``F``: ``3 (nu + nw + 1)`` numbers each. The
     data is laid out so that the fold reads it by a reshape, with no index list: the Function's
     generated C is the same size for any number of sub-steps.
     """
-    nx, nw = axis.nx, axis.nw
+    nx, nu, nw = axis.nx, axis.nu, axis.nw
     h = Ts / substeps
-    xu, st = ca.SX.sym("xu", nx + 1), ca.SX.sym("stage", 3 * (2 + nw))
-    x, u = xu[:nx], xu[nx]
-    x_next = _rk4_substep(
-        plant_function(axis), h, x, u, st[0:3], ca.reshape(st[3 : 3 + 3 * nw], nw, 3), st[3 + 3 * nw :]
-    )
+    per = 3 * (nu + nw + 1)
+    xu, st = ca.SX.sym("xu", nx + nu), ca.SX.sym("stage", per)
+    x, u = xu[:nx], xu[nx:]
+    D, W = ca.reshape(st[: 3 * nu], nu, 3), ca.reshape(st[3 * nu : 3 * (nu + nw)], nw, 3)
+    x_next = _rk4_substep(plant_function(axis), h, x, u, D, W, st[3 * (nu + nw) :])
     one = ca.Function("rk4_substep", [xu, st], [ca.vertcat(x_next, u)])
     fold = one.fold(substeps)  # the final accumulator only
     # The Function's own inputs are MX (a fold is an MX node), the sub-step's above SX.
-    xm, um, stages = ca.MX.sym("x", nx), ca.MX.sym("u"), ca.MX.sym("stages", 3 * (2 + nw) * substeps)
-    out = fold(ca.vertcat(xm, um), ca.reshape(stages, 3 * (2 + nw), substeps))
+    xm, um, stages = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("stages", per * substeps)
+    out = fold(ca.vertcat(xm, um), ca.reshape(stages, per, substeps))
     return ca.Function("rk4", [xm, um, stages], [out[:nx]], ["x", "u", "stages"], ["x_next"])
 
 
-def layout(nx: int, nw: int, substeps: int, noise: bool) -> dict[str, Any]:
+def layout(nx: int, nw: int, substeps: int, noise: bool, nu: int = 1) -> dict[str, Any]:
     """Where each quantity sits in one sample's input column (folded sub-steps: :func:`_rk4_folded`).
 
-    A slice per quantity, and ``"size"``: the column's length (an int).
+    A slice per quantity, and ``"size"``: the column's length (an int). ``r`` has ``nu`` entries.
     """
     S = 2 * substeps + 1
     if substeps > UNROLL_MAX:
-        sizes = [("r", 1), ("noise", nx if noise else 0), ("stages", 3 * (2 + nw) * substeps)]
+        sizes = [("r", nu), ("noise", nx if noise else 0), ("stages", 3 * (nu + nw + 1) * substeps)]
     else:
-        sizes = [("r", 1), ("noise", nx if noise else 0), ("d", S), ("w", nw * S), ("F", S)]
+        sizes = [("r", nu), ("noise", nx if noise else 0), ("d", nu * S), ("w", nw * S), ("F", S)]
     out: dict[str, Any] = {}
     k = 0
     for key, n in sizes:
@@ -175,6 +184,7 @@ def sample_function(
     """One sample of the loop: ``sample(acc, data) -> (acc_next, y)``.
 
     ``acc = (x, s, u_prev, p)`` is the plant state, the controller state, the last computed control
+    (``nu`` entries, as ``r`` and each of ``y``'s ``u, u_raw, d_hat``)
     and the step's parameter vector (``n_p`` entries, carried through unchanged, so that one
     compiled loop serves every design of the same axis); ``data`` is the sample's input column
     (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded. The
@@ -186,10 +196,12 @@ def sample_function(
     of ``axis``' shape), a gain on ``F`` and the plant's latency (``> 0.5``: one sample), and
     ``delay`` is ignored; its sub-steps are written out, at most :data:`UNROLL_MAX`.
     """
-    nx, nw = axis.nx, axis.nw
+    nx, nu, nw = axis.nx, axis.nu, axis.nw
     ns, n_meas = step.size1_in(2), step.size1_in(0)
-    lay = layout(nx, nw, substeps, noise)
+    lay = layout(nx, nw, substeps, noise, nu)
     folded = substeps > UNROLL_MAX
+    if plant_as_data and nu > 1:
+        raise ValueError(f"a loop with the plant as data is one-axis; got a plant of {nu} inputs")
     if folded and plant_as_data:
         raise ValueError(
             f"a loop with the plant as data writes its sub-steps out: at most {UNROLL_MAX}, not {substeps}"
@@ -199,9 +211,9 @@ def sample_function(
     # MX keeps the folded sub-steps a loop. The stubs type SX and MX expressions apart; this code is
     # the same for both, so the symbols are untyped (Any) rather than cast at every use.
     sym: Any = ca.MX if folded else ca.SX
-    acc, data = sym.sym("acc", nx + ns + 1 + n_p + n_q), sym.sym("data", lay["size"])
-    k = nx + ns + 1
-    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns], acc[k : k + n_p]
+    acc, data = sym.sym("acc", nx + ns + nu + n_p + n_q), sym.sym("data", lay["size"])
+    k = nx + ns + nu
+    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns : k], acc[k : k + n_p]
     x_meas = x + data[lay["noise"]] if noise else x
     args = [x_meas[:n_meas], data[lay["r"]], s] + ([p] if n_p else [])
     u, s_next, d_hat, u_raw = step(*args)
@@ -235,22 +247,41 @@ def block_function(sample: ca.Function, block: int) -> ca.Function:
     return ca.Function("lqrdob_block", [acc, data], [a, ca.vertcat(*ys)], ["acc", "data"], ["acc_next", "y"])
 
 
-def sample_data(scenario, t, Ts, substeps, noise) -> np.ndarray:
+def per_input(signal, t: np.ndarray, nu: int) -> list[np.ndarray]:
+    """``signal`` at the times ``t``, one array per input: a scalar signal drives every input alike, a
+    :class:`~lqrdob_casadi.model.scenario.PerInput` one each input its own (its values' last axis)."""
+    v = np.asarray(signal(t), dtype=float)
+    if v.ndim == t.ndim + 1:
+        if v.shape[-1] != nu:
+            raise ConfigError(f"a per-input signal of {v.shape[-1]} inputs drives a plant of {nu}")
+        return [v[..., j] for j in range(nu)]
+    return [v] * nu
+
+
+def shared_w(scenario: Scenario, plant) -> Scenario:
+    """A mirror's scenario with a ``w`` signal per column of its ``Dw``: one axis's channels (a
+    :class:`~lqrdob_casadi.model.tiptilt_config.TipTiltConfig`'s scenario is the tip axis's) drive both."""
+    if plant.nu == 1 or len(scenario.w) == plant.nw or len(scenario.w) * plant.nu != plant.nw:
+        return scenario
+    return replace(scenario, w=tuple(scenario.w) * plant.nu)
+
+
+def sample_data(scenario, t, Ts, substeps, noise, nu: int = 1) -> np.ndarray:
     """The input columns of every sample, one row per sample, in :func:`layout` order."""
     S = 2 * substeps + 1
     stages = t[:, None] + (Ts / substeps / 2) * np.arange(S)[None, :]
-    parts = [scenario.r(t)[:, None]]
+    parts = [np.column_stack(per_input(scenario.r, t, nu))]
     if noise is not None:
         parts.append(noise)
-    d, F = scenario.d(stages), scenario.F(stages)
+    d, F = per_input(scenario.d, stages, nu), scenario.F(stages)
     w = [sig(stages) for sig in scenario.w]
     if substeps <= UNROLL_MAX:
-        parts += [d, *w, F]
+        parts += [*d, *w, F]
         return np.hstack(parts)
-    # Sub-step j reads stages 2j, 2j+1, 2j+2: d's three, w's three (channel-major), F's three.
+    # Sub-step j reads stages 2j, 2j+1, 2j+2: each d input's three, w's three (channel-major), F's three.
     idx = 2 * np.arange(substeps)[:, None] + np.arange(3)[None, :]  # (substeps, 3)
     n = t.size
-    block = [d[:, idx]]  # (n, substeps, 3)
+    block = [np.stack([dc[:, idx] for dc in d], axis=-1).reshape(n, substeps, 3 * nu)]
     block.append(np.stack([wc[:, idx] for wc in w], axis=-1).reshape(n, substeps, 3 * len(w)))
     block.append(F[:, idx])
     parts.append(np.concatenate(block, axis=2).reshape(n, -1))

@@ -10,6 +10,13 @@ or over ``[t_k+1, t_k+2)`` with one sample of computational delay. Between sampl
 is integrated with fixed-step RK4, ``substeps`` steps a sample, the signals ``d, w, F`` taken at the
 RK4 stage times (precomputed with numpy and fed in as data).
 
+One loop for one axis or two: the plant is an :class:`~lqrdob_casadi.model.axis.Axis` or a tip-tilt
+mirror (:class:`~lqrdob_casadi.model.tiptilt.TipTilt`, ``nu = 2``: ``r, u, d`` an entry per input).
+The mirror is integrated as the axis is, not by its exact zero-order-hold map: LTI only for a
+constant ``F`` and ``d, w`` held over each sample, which the scenario need not give (an ``F(t)``,
+the vibration spectrum's ``d``); one integrator keeps one path, and at the default sub-steps it
+meets the exact ZOH to ~1e-12 relative (``tests/test_simulate_nu.py`` holds 1e-9 on the mirror).
+
 A run is one CasADi Function evaluated chunk after chunk: a per-sample Function (step + RK4)
 composed with ``mapaccum`` over up to ``CHUNK_BLOCKS`` blocks of samples, the state carried between
 chunks, through generated and compiled C where a compiler is present and CasADi's virtual machine
@@ -25,7 +32,6 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -44,13 +50,12 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
     block_function,
     default_substeps,
     layout,
+    per_input,
     rk4_function,
     sample_data,
     sample_function,
+    shared_w,
 )
-
-if TYPE_CHECKING:
-    from ..controllers.base import Controller
 
 __all__ = [
     "SimResult",
@@ -81,10 +86,10 @@ MEMORY_BUDGET = 1.5e9  # bytes
 
 def run_bytes(axis: Axis, *, ns: int, substeps: int, noise: bool) -> int:
     """Bytes a run holds per sample: its input column, its output row and the SimResult arrays."""
-    nx, nw = axis.nx, axis.nw
-    data = layout(nx, nw, substeps, noise)["size"]
-    y = nx + ns + 3
-    result = 1 + 4 * nx + ns + nw + 10  # t, x, x_meas, xr, noise, s, w and the scalar signals
+    nx, nu, nw = axis.nx, axis.nu, axis.nw
+    data = layout(nx, nw, substeps, noise, nu)["size"]
+    y = nx + ns + 3 * nu
+    result = 1 + 4 * nx + ns + nw + 10 * nu  # t, x, x_meas, xr, noise, s, w and the per-input signals
     return 8 * (data + y + result)
 
 
@@ -134,9 +139,12 @@ def time_grid(scenario: Scenario, Ts: float) -> np.ndarray:
 
 
 def _noise(scenario: Scenario, n: int, axis: Axis, Ts: float) -> np.ndarray:
-    """``(n, nx)`` sensor-noise samples of the scenario's model (a differenced speed: ``(n_k - n_k-1) / Ts``)."""
-    model = scenario.sensor_noise(Ts, axis.A1, axis.B1, axis.C1)
-    return model.draw(n, np.random.default_rng(scenario.noise_seed))
+    """``(n, nx)`` sensor-noise samples of the scenario's model (a differenced speed: ``(n_k - n_k-1) / Ts``).
+
+    Each axis of a mirror draws its own sensors' noise from the one seeded generator, tip's first.
+    """
+    rng = np.random.default_rng(scenario.noise_seed)
+    return np.hstack([model.draw(n, rng) for model in scenario.sensor_noises(Ts, axis)])
 
 
 def step_and_parameters(controller: Controller, step: ca.Function | None):
@@ -232,11 +240,16 @@ def simulate(
 
     Parameters
     ----------
-    axis : Axis
-        The plant as it is (with its uncertainty; the controller only knows the nominal model).
+    axis : Axis or TipTilt
+        The plant as it is (with its uncertainty; the controller only knows the nominal model): one
+        axis, or both axes of a tip-tilt mirror (``nu = 2``; ``[scenario] F`` moves each axis's own
+        uncertainty, the coupling stays the plant's).
     controller : Controller
-        DOB-LQR (``design.controller``) or any other family's controller.
+        DOB-LQR (``design.controller``) or any other family's controller, of ``axis.nu`` inputs.
     scenario : Scenario
+        For ``nu = 2`` a scalar ``r`` or ``d`` drives both inputs alike, a
+        :class:`~lqrdob_casadi.model.scenario.PerInput` one each its own; ``w`` has a signal per
+        column of ``Dw`` (tip's channels, then tilt's), or one axis's that both axes share.
     step : casadi.Function, optional
         The controller step, ``(x, r, s) -> (u, s_next, d_hat, u_raw)`` (or with a fourth input
         ``p``, fed ``controller.parameters()``). Default: the controller's own step, parametric where
@@ -257,7 +270,10 @@ def simulate(
     """
     t0 = time.perf_counter()
     scenario = controller.follow(scenario)  # a competitor follows the reference model's output; DOB-LQR its own
-    Ts, nx = controller.Ts, axis.nx
+    Ts, nx, nu = controller.Ts, axis.nx, axis.nu
+    if controller.nu != nu:
+        raise ConfigError(f"controller: a plant of {nu} input(s) needs a controller of as many; got {controller.nu}")
+    scenario = shared_w(scenario, axis)
     substeps = default_substeps(axis, Ts) if substeps is None else substeps
     if not is_count(substeps, 1):
         raise ConfigError(f"substeps must be an integer >= 1; got {substeps!r}")
@@ -281,13 +297,15 @@ def simulate(
 
     # s(0) = 0: the controller starts at rest; u_prev = 0 before the first sample.
     ns = step.size1_in(2)
-    acc = np.concatenate([scenario.x0, np.zeros(ns + 1), p])
-    y = np.empty((n_run, nx + ns + 3))
+    acc = np.concatenate([scenario.x0, np.zeros(ns + nu), p])
+    y = np.empty((n_run, nx + ns + 3 * nu))
     wall_s = 0.0
     rows = chunk * BLOCK
     for c in range(n_chunks):
         k = slice(c * rows, (c + 1) * rows)
-        data = sample_data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k])
+        data = sample_data(
+            scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k], nu
+        )
         t1 = time.perf_counter()
         acc = evaluate_run(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1
@@ -339,18 +357,25 @@ def result(axis, controller, scenario, t, y, noise, *, C1_ref=None, F_gain: floa
 
     ``axis`` is the plant run (its ``C1`` gives ``z``); ``C1_ref`` the position of the controller's
     own axis (``z_r``; default the plant's), for a plant with states the design does not have.
+    One input: ``(N,)`` signals; ``nu`` inputs: ``(N, nu)``.
     """
-    nx = axis.nx
+    nx, nu = axis.nx, axis.nu
     n = t.size
-    ns = y.shape[1] - nx - 3
+    ns = y.shape[1] - nx - 3 * nu
     x, s = y[:, :nx], y[:, nx : nx + ns]
     xr, sigma = record_state(controller, s, scenario, t)
-    u, u_raw, d_hat = y[:, nx + ns], y[:, nx + ns + 1], y[:, nx + ns + 2]
+    k = nx + ns
+    u, u_raw, d_hat = (y[:, k + i * nu : k + (i + 1) * nu] for i in range(3))
     x_meas = x + noise[:n] if noise is not None else x.copy()
     delay = info.pop("delay", scenario.delay)
-    u_applied = np.concatenate([[0.0], u[:-1]]) if delay else u.copy()
-    C1 = axis.C1[0]
-    C1r = C1 if C1_ref is None else np.asarray(C1_ref)[0]
+    C1r = axis.C1 if C1_ref is None else np.atleast_2d(np.asarray(C1_ref, dtype=float))
+    if nu == 1:  # one axis: (N,) signals, as they always were
+        u, u_raw, d_hat = u[:, 0], u_raw[:, 0], d_hat[:, 0]
+        z, z_r, r, d = x @ axis.C1[0], xr @ C1r[0], scenario.r(t), scenario.d(t)
+    else:
+        z, z_r = x @ axis.C1.T, xr @ C1r.T
+        r, d = (np.column_stack(per_input(sig, t, nu)) for sig in (scenario.r, scenario.d))
+    u_applied = np.concatenate([np.zeros_like(u[:1]), u[:-1]]) if delay else u.copy()
     return SimResult(
         t=t,
         x=x,
@@ -358,10 +383,10 @@ def result(axis, controller, scenario, t, y, noise, *, C1_ref=None, F_gain: floa
         s=s,
         xr=xr,
         sigma=sigma,
-        z=x @ C1,
-        z_r=xr @ C1r,
-        r=scenario.r(t),
-        d=scenario.d(t),
+        z=z,
+        z_r=z_r,
+        r=r,
+        d=d,
         w=np.column_stack([sig(t) for sig in scenario.w]),
         F=F_gain * scenario.F(t),
         d_hat=d_hat,

@@ -71,6 +71,12 @@ class AxisPair(Controller):
         b = self.tilt.step_function(saturated=sat)(x[n1:], r[1], s[m1:])
         return tuple(ca.vertcat(p, q) for p, q in zip(a, b))
 
+    def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(xr, sigma)`` of each axis's controller side by side (the simulator's record)."""
+        s = np.asarray(s, dtype=float)
+        (xa, sa), (xb, sb) = self.tip.split_state(s[..., : self.tip.ns]), self.tilt.split_state(s[..., self.tip.ns :])
+        return np.concatenate([xa, xb], axis=-1), np.stack([sa, sb], axis=-1)
+
     def state_space(self, *, reference: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Each axis's state space (its step's Jacobian), side by side."""
         a, b = self.tip.state_space(reference=reference), self.tilt.state_space(reference=reference)

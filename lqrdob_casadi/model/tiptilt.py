@@ -115,6 +115,16 @@ class TipTilt:
         return sla.block_diag(self.tip.Dw, self.tilt.Dw)
 
     @property
+    def D2(self) -> np.ndarray:
+        """``diag(D2_tip, D2_tilt)``: with ``E1``, ``A1 + D2 F E1 = A((F, F, 0, 0))``, one ``F`` on both axes
+        (the simulator's ``[scenario] F``, the coupling at its nominal)."""
+        return sla.block_diag(self.tip.D2, self.tilt.D2)
+
+    @property
+    def E1(self) -> np.ndarray:
+        return sla.block_diag(self.tip.E1, self.tilt.E1)
+
+    @property
     def state_names(self) -> tuple[str, ...]:
         return tuple(f"{a}.{n}" for a, ax in zip(AXES, self.axes) for n in ax.state_names)
 

@@ -17,6 +17,7 @@ __all__ = [
     "Constant",
     "Exp",
     "FrequencyKeyWarning",
+    "PerInput",
     "Ramp",
     "Scenario",
     "Signal",
@@ -36,6 +37,22 @@ class Signal:
     def __call__(self, t) -> np.ndarray:
         """The signal at the times ``t`` (s), an array of the same shape."""
         raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class PerInput(Signal):
+    """One signal per input of a plant with several (a tip-tilt mirror: tip's, then tilt's).
+
+    Its values have one more axis than the times, the last, an entry per input; the simulator
+    (:func:`lqrdob_casadi.analysis.sample.per_input`) reads it so, where a scalar signal drives every
+    input alike. Built in code (a step on one axis), not parsed from a config.
+    """
+
+    signals: tuple[Signal, ...]
+    kind: ClassVar[str] = "per_input"
+
+    def __call__(self, t) -> np.ndarray:
+        return np.stack([s(t) for s in self.signals], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -203,3 +220,14 @@ class Scenario:
     def sensor_noise(self, Ts: float, A1, B1, C1) -> SensorNoise:
         """The noise model of the sensors of the axis ``(A1, B1, C1)`` sampled at ``Ts`` (the one rule)."""
         return sensor_noise(self.noise_std, self.noise_speed, Ts, position_speed=is_position_speed(A1, B1, C1))
+
+    def sensor_noises(self, Ts: float, plant) -> tuple[SensorNoise, ...]:
+        """Each axis's :meth:`sensor_noise`: one axis's, or a tip-tilt mirror's two, each with its own
+        share of ``noise_std`` (``plant.noise_per_axis``) and its own axis's matrices."""
+        axes = getattr(plant, "axes", None)
+        if axes is None:
+            return (self.sensor_noise(Ts, plant.A1, plant.B1, plant.C1),)
+        return tuple(
+            sensor_noise(std, self.noise_speed, Ts, position_speed=is_position_speed(ax.A1, ax.B1, ax.C1))
+            for ax, std in zip(axes, plant.noise_per_axis(self.noise_std))
+        )
