@@ -1,6 +1,6 @@
 """The two-axis C step (both axes of a tip-tilt mirror in one ``<prefix>_step``), against independent values.
 
-- its golden vectors (the CasADi step in ``simulate_tip_tilt``) replayed through the C, to 1e-12;
+- its golden vectors (the CasADi step in ``analysis.simulate`` on the mirror) replayed through the C, to 1e-12;
 - the strict firmware flag set with gcc and clang;
 - the contract, through the SIL: NaN in one x or in r[1] holds both outputs, one channel saturates
   alone, the fault latch, re-arm, a non-finite result, recovery;
@@ -300,7 +300,10 @@ def test_the_params_build_steps_and_rearms_as_the_baked_one():
 
 def test_with_the_identity_coupling_the_two_axis_c_is_two_one_axis_c_steps():
     _need("gcc")
-    from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt
+    from dataclasses import replace
+
+    from lqrdob_casadi.analysis.simulate import simulate
+    from lqrdob_casadi.model.scenario import PerInput, Sine, Step
     from lqrdob_casadi.synthesis.pipeline import design
 
     cfg = config_of(0, identity=True)
@@ -308,11 +311,12 @@ def test_with_the_identity_coupling_the_two_axis_c_is_two_one_axis_c_steps():
     tip = _controller(design(cfg.tip), options=CodegenOptions(prefix="tip"))
     tilt = _controller(design(cfg.tilt), options=CodegenOptions(prefix="tilt"))
     # A plausible sequence: the two-axis loop's own run (steps on both axes, a disturbance), plus noise.
-    n = 4000
-    r = np.zeros((n, NU))
-    r[:, 0], r[n // 3 :, 1] = 1.0, -0.5
-    dist = np.column_stack([0.3 * np.sin(np.arange(n) * 2e-3), 0.2 * np.cos(np.arange(n) * 3e-3)])
-    run_ = simulate_tip_tilt(cfg.plant, design_of(0, identity=True).controller, r, d=dist)
+    n, Ts = 4000, cfg.loop.Ts
+    ref = PerInput((Step(1.0), Step(-0.5, time=(n // 3) * Ts)))
+    dist = PerInput((Sine(0.3, 2e-3 / Ts), Sine(0.2, 3e-3 / Ts, phase=np.pi / 2)))  # rad/s
+    sc = replace(cfg.scenario, duration=(n - 1) * Ts, r=ref, d=dist, noise_std=())
+    run_ = simulate(cfg.plant, design_of(0, identity=True).controller, sc, compiled=False)
+    r = run_.r
     x = run_.x + np.random.default_rng(7).normal(0, 1e-4, run_.x.shape)
     u2, u1 = np.empty((n, NU)), np.empty((n, NU))
     for k in range(n):

@@ -156,9 +156,9 @@ def test_lq_simulate_and_lqrdob_simulate_run_one_controller(designs, capsys):
 
 
 def test_lqrdob_simulate_of_a_tip_tilt_spectrum_config_steps_the_api_designs_controller(designs, capsys):
-    # lq.simulate refuses a mirror (its steps are simulate_tip_tilt's); the command's step cross-talk
-    # row of the two-axis controller must be that of the API design's spectrum controller.
-    from lqrdob_casadi.analysis.tiptilt_sim import cross_talk_of, step_runs
+    # The command's step cross-talk row of the two-axis controller must be that of the API design's
+    # spectrum controller (lq.simulate of the mirror: tests/test_simulate_nu.py).
+    from lqrdob_casadi.analysis.tiptilt import cross_talk_of, step_runs
 
     d = designs[TIP_TILT]
     cli = command_json(capsys, "simulate", TIP_TILT)

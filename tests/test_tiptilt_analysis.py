@@ -3,6 +3,7 @@ decoupled mirror (second methods), and the issue's JSON contract."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import tomllib
 
@@ -11,11 +12,10 @@ import pytest
 
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.analysis.simulate import simulate
-from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, meets_targets
+from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, meets_targets, step_cross_talk
 from lqrdob_casadi.analysis.tiptilt_compare import coupling_of, critical_coupling, pair_of
-from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt, step_cross_talk
 from lqrdob_casadi.cli import main
-from lqrdob_casadi.model.scenario import Scenario, Step, Zero
+from lqrdob_casadi.model.scenario import PerInput, Scenario, Step, Zero
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.synthesis.pipeline import design
 from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
@@ -59,16 +59,15 @@ def test_each_axis_has_its_own_sensor_noise(decoupled):
 
 
 def test_two_axis_run_of_a_decoupled_mirror_is_the_one_axis_simulators(decoupled):
-    # Second method: the one-axis simulator (RK4 between samples) on the tip axis alone.
+    # Second method: the one-axis design (its own step) on the tip axis alone, through the same simulator.
     cfg, d, one = decoupled
     n = 2001
-    r = np.zeros((n, 2))
-    r[:, 0] = 1.0
-    run = simulate_tip_tilt(cfg.plant, d.controller, r)
     sc = Scenario(
         duration=(n - 1) * cfg.loop.Ts, r=Step(1.0), d=Zero(), w=(Zero(),), F=Zero(), noise_std=(), noise_seed=0,
         x0=(0.0, 0.0), delay=0,
     )  # fmt: skip
+    mirror = dataclasses.replace(sc, r=PerInput((Step(1.0), Zero())), x0=(0.0,) * 4)
+    run = simulate(cfg.plant, d.controller, mirror)
     ref = simulate(cfg.tip.axis, one.controller, sc)
     assert np.abs(run.z[:, 0] - ref.z).max() < 1e-9 * np.abs(ref.z).max()
     assert np.abs(run.z[:, 1]).max() < 1e-30  # rounding of the decoupled gains only
@@ -165,9 +164,11 @@ def test_u_max_and_delay_reach_the_two_axis_run(delay):
     cfg = parse_any(tomllib.loads(text))
     d = design_tip_tilt(cfg)
     assert (d.controller.u_max, d.controller.delay) == (0.5, delay)
-    r = np.zeros((400, 2))
-    r[:, 0] = 100.0  # the slow reference model asks 0.03 V per rad at first: 100 rad asks beyond the limit
-    run = simulate_tip_tilt(cfg.plant, d.controller, r)
+    # The slow reference model asks 0.03 V per rad at first: 100 rad asks beyond the limit.
+    r = PerInput((Step(100.0), Zero()))
+    sc = dataclasses.replace(cfg.scenario, duration=399 * cfg.loop.Ts, r=r, d=Zero(), noise_std=())
+    assert sc.delay == delay  # the config's [loop] delay, as the one-axis scenario has it
+    run = simulate(cfg.plant, d.controller, sc, compiled=False)
     assert np.max(np.abs(run.u)) == 0.5  # the limit, exactly: each input saturated on its own
     moved = np.flatnonzero(np.abs(run.x[:, 1]) > 0)[0]  # the first sample the tip's speed has moved
     assert moved == 1 + delay

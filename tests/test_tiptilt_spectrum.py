@@ -25,11 +25,12 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
-from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, predict_tip_tilt
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, predict_tip_tilt, step_cross_talk
 from lqrdob_casadi.analysis.tiptilt_compare import pair_of
-from lqrdob_casadi.analysis.tiptilt_sim import simulate_tip_tilt, step_cross_talk
 from lqrdob_casadi.cli import main
 from lqrdob_casadi.controllers.pair import AxisPair
+from lqrdob_casadi.model.scenario import PerInput, Signal, Zero
 from lqrdob_casadi.model.tiptilt_config import load_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.modes import ObserverMethod
 from lqrdob_casadi.synthesis.augmented import augmented_model, regulator_gain
@@ -190,28 +191,34 @@ def test_the_spectrum_observer_leaves_less_line_of_sight_residual_than_the_paper
 
 def test_a_run_of_the_coupled_loop_leaves_the_predicted_residual(coupled):
     # Second method: the time domain. Each axis's d is the spectrum's lines (the part the observer
-    # models as resonators) with phases of its own; the sensor noise is white. The run holds d over
-    # each sample (the prediction's d is continuous): at 52 Hz and 5 kHz that is a 0.3 % difference.
+    # models as resonators) with phases of its own, continuous between samples as the prediction's;
+    # each axis's sensor noise is the model the config states (a differenced speed), as predicted.
     cfg, d, _ = coupled
     c, spec = d.controller, cfg.scenario.d
     lines = [(f, rms) for f, rms in spec.lines if rms > 0]
     Ts, n = cfg.loop.Ts, 60000
-    t = np.arange(n) * Ts
     rng = np.random.default_rng(7)
-    dist = np.column_stack(
-        [
-            sum(rms * np.sqrt(2) * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) for f, rms in lines)
-            for _ in range(2)
-        ]
+    dist = PerInput(
+        tuple(_Lines(tuple((f, rms * np.sqrt(2), rng.uniform(0, 2 * np.pi)) for f, rms in lines)) for _ in range(2))
     )
-    std = np.asarray(cfg.scenario.noise_std, float)  # both axes' sensors, tip's states then tilt's
-    noise = rng.normal(size=(n, cfg.plant.nx)) * std
-    run = simulate_tip_tilt(cfg.plant, c, np.zeros((n, 2)), d=dist, noise=noise)
+    sc = dataclasses.replace(cfg.scenario, duration=(n - 1) * Ts, r=Zero(), d=dist)
+    run = simulate(cfg.plant, c, sc, compiled=False)
     settled = run.z[n // 6 :]  # 2 s: the line estimates settle in a few line_settling = 0.5 s
     rms = np.sqrt(np.mean(settled**2, axis=0))
     lines_only = dataclasses.replace(cfg.scenario, d=dataclasses.replace(spec, floor=0.0))
     pred = predict_tip_tilt(loop_of(cfg.plant, c), cfg.plant, lines_only).jitter.per_axis_rad
     np.testing.assert_allclose(rms, pred, rtol=0.05)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Lines(Signal):
+    """``sum a sin(2 pi f t + phase)`` over ``(f, a, phase)``: the spectrum's lines at phases of their own."""
+
+    lines: tuple
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        return sum(a * np.sin(2 * np.pi * f * t + ph) for f, a, ph in self.lines) + np.zeros_like(t)
 
 
 def test_the_example_is_the_preset_with_the_spectrum_observer():

@@ -1,4 +1,4 @@
-"""Both axes judged: the two-input loop's margins, its cross-axis leakage and its jitter, for any two-input controller.
+"""Both axes judged: the two-input loop's margins, its cross-axis leakage, its jitter and its step cross-talk.
 
 :func:`analyze_tip_tilt` is what ``lqrdob analyze`` gives for a tip-tilt config: loop-at-a-time
 margins (each input broken with the other loop closed), the delay margin with both inputs delayed
@@ -13,11 +13,14 @@ exact sampled loop.
 (:mod:`lqrdob_casadi.model.scenario.spectrum`) with ``H = d_to_position``, plus the noise part from
 the discrete Lyapunov equation of the closed loop, as :mod:`.jitter` does for one axis. The
 line-of-sight error of the mirror is the vector sum ``sqrt(rms_1^2 + rms_2^2)``.
+
+**Step cross-talk.** :func:`step_runs` steps each axis's reference in turn through the one simulator
+(:func:`lqrdob_casadi.analysis.simulate.simulate`, the mirror as a plant of two inputs);
+:func:`step_cross_talk` measures how far the other axis moves.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -48,6 +51,9 @@ __all__ = [
     "TipTiltPrediction",
     "analyze_tip_tilt",
     "contract",
+    "cross_talk_of",
+    "step_cross_talk",
+    "step_runs",
     "loops_at_a_time",
     "meets_targets",
     "predict_tip_tilt",
@@ -111,12 +117,9 @@ def _d_responses(loop, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _axis_noise(plant, scenario, Ts: float):
-    """``(G0, G1)`` of each axis's sensor noise (:meth:`~lqrdob_casadi.model.scenario.Scenario.sensor_noise`)."""
-    out = []
-    for ax, std in zip(plant.axes, plant.noise_per_axis(scenario.noise_std)):
-        one = dataclasses.replace(scenario, noise_std=tuple(float(x) for x in std))
-        out.append(one.sensor_noise(Ts, ax.A1, ax.B1, ax.C1).moving_average())
-    return out
+    """``(G0, G1)`` of each axis's sensor noise (:meth:`~lqrdob_casadi.model.scenario.Scenario.sensor_noises`,
+    the model the simulator draws from)."""
+    return [model.moving_average() for model in scenario.sensor_noises(Ts, plant)]
 
 
 def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
@@ -224,3 +227,61 @@ def loops_at_a_time(plant, controller: Controller, F=None) -> tuple[LoopAnalysis
     """
     loop = loop_of(plant, controller, F)
     return tuple(analyze_loop(loop.broken_at(i), transfers=False) for i in range(loop.nu))
+
+
+def step_runs(plant, controller: Controller, *, duration: float = 2.0, amplitude: float = 1.0) -> tuple:
+    """A step of ``amplitude`` on each axis's reference in turn, from rest: the two runs, tip's first.
+
+    What :func:`step_cross_talk` measures and ``lqrdob simulate --plot`` draws, run once for both, by
+    the one simulator (:func:`lqrdob_casadi.analysis.simulate.simulate`) without disturbance or noise.
+
+    Parameters
+    ----------
+    plant : TipTilt
+    controller : Controller
+        Of two inputs.
+    duration : float
+        Of each run, s.
+    amplitude : float
+        Of the step.
+
+    Returns
+    -------
+    (SimResult, SimResult)
+        ``(N, 2)`` signals; ``z_r`` is the controller's reference model's position (zeros for a
+        controller without one).
+    """
+    from ..model.scenario import PerInput, Scenario, Step, Zero
+    from .simulate import simulate
+
+    runs = []
+    for i in (0, 1):
+        r = PerInput(tuple(Step(amplitude) if j == i else Zero() for j in (0, 1)))
+        sc = Scenario(duration, r, Zero(), (Zero(),) * plant.nw, Zero(), (), 0, (0.0,) * plant.nx, controller.delay)
+        # The VM: two short runs, not worth a compiler's seconds for a controller seen once (a pair, a sweep).
+        runs.append(simulate(plant, controller, sc, compiled=False))
+    return tuple(runs)
+
+
+def cross_talk_of(runs) -> list[dict]:
+    """The measures of :func:`step_cross_talk` from its runs (run ``i`` steps axis ``i``).
+
+    Returns
+    -------
+    list of dict
+        As :func:`step_cross_talk`.
+    """
+    out = []
+    for i, run in enumerate(runs):
+        final, other = float(run.z[-1, i]), float(np.max(np.abs(run.z[:, 1 - i])))
+        out.append({"driven": i + 1, "final": final, "peak_other": other, "cross_talk": other / abs(final)})
+    return out
+
+
+def step_cross_talk(plant, controller: Controller, *, duration: float = 2.0, amplitude: float = 1.0) -> list[dict]:
+    """A step on each axis's reference in turn: how far the other axis moves.
+
+    Returns, per driven axis, ``{"driven", "final", "peak_other", "cross_talk"}``: the driven axis's
+    final position, the other axis's largest excursion, and their ratio (0 for a decoupled loop).
+    """
+    return cross_talk_of(step_runs(plant, controller, duration=duration, amplitude=amplitude))

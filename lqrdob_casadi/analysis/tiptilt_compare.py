@@ -3,7 +3,7 @@
 The engineer's alternative is to design each axis alone (:func:`lqrdob_casadi.synthesis.pipeline.design`
 on each axis's config) and run the two side by side, blind to the coupling
 (:class:`~lqrdob_casadi.controllers.pair.AxisPair`). Both are judged on the same coupled plant by the
-same analysis (:func:`.tiptilt.analyze_tip_tilt`) and the same steps (:func:`.tiptilt_sim.step_cross_talk`).
+same analysis (:func:`.tiptilt.analyze_tip_tilt`) and the same steps (:func:`.tiptilt.step_cross_talk`).
 
 **The coupling that breaks the pair.** The pair does not change with the coupling (it never saw
 it); the plant's coupling grows, ``M = [[1, m], [m, 1]]`` (symmetric: each drive reaches the other
@@ -28,8 +28,7 @@ from ..controllers.pair import AxisPair
 from ..synthesis.pipeline import design
 from ..synthesis.tiptilt import design_tip_tilt
 from ..synthesis.tiptilt_targets import targets_of
-from .tiptilt import TipTiltAnalysis, analyze_tip_tilt, meets_targets
-from .tiptilt_sim import step_cross_talk
+from .tiptilt import TipTiltAnalysis, analyze_tip_tilt, meets_targets, step_cross_talk
 
 __all__ = ["KINDS", "Comparison", "Row", "SweepPoint", "compare_tip_tilt", "critical_coupling", "coupling_of"]
 

@@ -7,13 +7,14 @@ simulator's: there is no second loop here. ``r`` and ``x`` are what the step rea
 noise included), ``u`` what it returned; the C code is checked by replaying ``(r, x)`` and
 comparing ``u``.
 
-A two-axis step (``nu = 2``) runs in :func:`lqrdob_casadi.analysis.tiptilt_sim.simulate_tip_tilt`
-(the coupled plant's exact ZOH) on :func:`tip_tilt_reference`: a step on axis 1, then one on axis
-2, under the scenario's sensor noise; its file has ``r1,r2,x1,...,xN,u1,u2`` columns.
+A two-axis step (``nu = 2``) runs in the same simulator, on the coupled plant, with the scenario's
+reference replaced by :func:`tip_tilt_reference`: a step on axis 1, then one on axis 2 (its
+disturbance and sensor noise the scenario's); its file has ``r1,r2,x1,...,xN,u1,u2`` columns.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
@@ -36,8 +37,6 @@ def scenario_of(design):
     if sc is None:
         sc = paper_scenario(nx=t.axis.nx, nw=t.axis.nw)
         if t.controller.delay:
-            from dataclasses import replace
-
             sc = replace(sc, delay=t.controller.delay)
     return sc
 
@@ -66,12 +65,14 @@ def golden_vectors(design, step: ca.Function, *, scenario=None):
     from .target import as_target
 
     t = as_target(design)
-    if t.nu > 1:
-        return _tip_tilt_vectors(t, step, scenario if scenario is not None else scenario_of(t))
     sc = scenario if scenario is not None else scenario_of(t)
-    if step.n_in() == 4 and t.controller.parameters() is None:  # the spectrum's --params step: bound here
+    if t.nu > 1:  # both axes: a step on each in turn (the --params step is fed the default numbers)
+        sc = replace(sc, r=tip_tilt_reference(sc, t.controller.Ts))
+        if step.n_in() == 4:
+            step = _bound(step, t.parameters())
+    elif step.n_in() == 4 and t.controller.parameters() is None:  # the spectrum's --params step: bound here
         step = _bound(step, t.parameters())
-    sim = simulate(t.axis, t.controller, sc, step=step)  # type: ignore[arg-type]  # nu = 1: an Axis
+    sim = simulate(t.axis, t.controller, sc, step=step)  # type: ignore[arg-type]
     # The step's input: the plant's first ny measured states (the position alone, [loop] sensors = "position").
     return sim.r.copy(), sim.x_meas[:, : t.controller.ny].copy(), sim.u.copy()
 
@@ -83,30 +84,15 @@ def _bound(step: ca.Function, p) -> ca.Function:
     return ca.Function("golden_step", ins, outs, ["x", "r", "s"], step.name_out())
 
 
-def tip_tilt_reference(scenario, Ts: float) -> np.ndarray:
-    """``(N, 2)``: a step on axis 1 from the first sample, a step on axis 2 from half the run on."""
-    n = round(scenario.duration / Ts) + 1
-    amp = max(TIP_TILT_STEP, float(np.max(np.abs(scenario.r(np.arange(n) * Ts)))))
-    r = np.zeros((n, 2))
-    r[:, 0] = amp
-    r[n // 2 :, 1] = amp
-    return r
+def tip_tilt_reference(scenario, Ts: float):
+    """A :class:`~lqrdob_casadi.model.scenario.PerInput` reference: a step on axis 1 from the first
+    sample, a step on axis 2 from the sample at half the run on."""
+    from ..analysis.simulate import time_grid
+    from ..model.scenario import PerInput, Step
 
-
-def _tip_tilt_vectors(t, step: ca.Function, sc):
-    from ..analysis.tiptilt_sim import simulate_tip_tilt
-
-    ctrl, plant = t.controller, t.axis
-    if step.n_in() == 4:  # the --params step: fed the default numbers
-        step = _bound(step, t.parameters())
-    r = tip_tilt_reference(sc, ctrl.Ts)
-    noise = None
-    if sc.has_noise:  # the scenario's sensor noise, its per-axis std on each axis, seeded
-        std = np.concatenate(plant.noise_per_axis(sc.noise_std))
-        noise = np.random.default_rng(sc.noise_seed).standard_normal((r.shape[0], plant.nx)) * std
-    run = simulate_tip_tilt(plant, ctrl, r, noise=noise, step=step)
-    x_meas = run.x + (0.0 if noise is None else noise)
-    return run.r.copy(), x_meas, run.u.copy()
+    t = time_grid(scenario, Ts)
+    amp = max(TIP_TILT_STEP, float(np.max(np.abs(scenario.r(t)))))
+    return PerInput((Step(amp), Step(amp, time=float(t[t.size // 2]))))
 
 
 def write_vectors(path: str | Path, r, x, u) -> Path:

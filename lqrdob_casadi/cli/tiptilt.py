@@ -158,7 +158,7 @@ def _lines_of(args, cfg) -> tuple[float, ...]:
 
 
 def _simulate(args, cfg, d) -> int:
-    from ..analysis.tiptilt_sim import cross_talk_of, reference_positions, step_runs
+    from ..analysis.tiptilt import cross_talk_of, step_runs
 
     # Beside the pair that --compare sets it against (the spectrum pair for a spectrum config): like against like.
     runs = {c.name: step_runs(cfg.plant, c) for c in _compared(cfg, d).values()}
@@ -167,9 +167,7 @@ def _simulate(args, cfg, d) -> int:
     if args.plot:
         from ..analysis.plots.tiptilt import plot_steps
 
-        first = next(iter(runs.values()))
-        refs = [reference_positions(cfg.ref, cfg.plant, run.r, cfg.loop.Ts) for run in first]
-        figures = [str(p) for p in plot_steps(runs, refs, args.plot)]
+        figures = [str(p) for p in plot_steps(runs, args.plot)]
     if args.json:
         print(json.dumps({"name": cfg.name, "step_cross_talk": rows, "figures": figures}, indent=2))
         return 0

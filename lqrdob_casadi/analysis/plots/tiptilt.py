@@ -84,17 +84,15 @@ def plot_input_loops(loops: Mapping[str, tuple], directory, *, lines_hz=()) -> l
     return paths
 
 
-def plot_steps(runs: Mapping[str, tuple], references, directory) -> list[Path]:
+def plot_steps(runs: Mapping[str, tuple], directory) -> list[Path]:
     """:data:`STEP_FIGURE`: a step on each axis's reference in turn, both axes' positions and controls.
 
     Parameters
     ----------
-    runs : mapping of str to (TipTiltRun, TipTiltRun)
-        Each controller's two runs (:func:`~lqrdob_casadi.analysis.tiptilt_sim.step_runs`), the step on
-        tip first.
-    references : (array, array)
-        The reference model's ``(N, 2)`` positions in each run
-        (:func:`~lqrdob_casadi.analysis.tiptilt_sim.reference_positions`): what the positions follow.
+    runs : mapping of str to (SimResult, SimResult)
+        Each controller's two runs (:func:`~lqrdob_casadi.analysis.tiptilt.step_runs`), the step on
+        tip first. The first controller's reference-model positions (``z_r``, ``(N, 2)``) are what the
+        positions follow.
     directory : path
         Created if missing.
 
@@ -121,7 +119,7 @@ def plot_steps(runs: Mapping[str, tuple], references, directory) -> list[Path]:
         first = next(iter(runs.values()))[col]
         leaks: list[np.ndarray] = []
         for j, axis in enumerate(AXES):
-            ref = references[col][:, j]
+            ref = first.z_r[:, j]
             top.plot(first.t, ref, color="k", lw=2.5, alpha=0.3, ls=styles[j], label=f"reference model z_r,{axis}")
         for k, (name, pair) in enumerate(runs.items()):
             run = pair[col]
