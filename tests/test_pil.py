@@ -111,7 +111,7 @@ def tip_tilt_run(tmp_path_factory):
 def test_the_two_axis_step_runs_on_the_target_as_on_the_host_and_as_the_model(tip_tilt_run):
     # Issue 24: one step for both axes (r[2], u[2]) in single precision on the Cortex-M4F: bit for bit the
     # host float build without contraction on both outputs of every sample, and within the float replay's
-    # drift of the double-precision model (codegen/README.md: 1.8e-3 of max|u| over the whole run).
+    # drift of the double-precision model (codegen/README.md: 1.5e-3 of max|u| over the whole run).
     f = tip_tilt_run["figures"]
     off = f["runs"]["m4-off"]
     assert off["bit_identical_to_host"] == ROWS and off["max_rel_err_vs_host"] == 0.0
