@@ -17,7 +17,7 @@ import scipy.linalg as sla
 from scipy.signal import cont2discrete
 
 import lqrdob_casadi as lq
-from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.analysis.simulate import UNROLL_MAX, simulate
 from lqrdob_casadi.model.scenario import Constant, PerInput, Step, Zero
 from lqrdob_casadi.model.tiptilt_config import parse_any, tip_tilt_preset_text
 from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
@@ -64,8 +64,9 @@ def test_the_mirror_run_is_the_exact_zoh_recursion_of_the_coupled_plant(delay):
     d = PerInput((Constant(0.2), Constant(-0.1)))
     sc = dataclasses.replace(cfg.scenario, duration=(n - 1) * Ts, r=r, d=d)
     assert sc.has_noise
-    for compiled in (False, True):
-        res = simulate(cfg.plant, c, sc, compiled=compiled)
+    # The VM, compiled C, and the folded sub-steps of a slow Ts (more than UNROLL_MAX, in the VM).
+    for compiled, substeps in ((False, None), (True, None), (False, UNROLL_MAX + 1)):
+        res = simulate(cfg.plant, c, sc, compiled=compiled, substeps=substeps)
         assert res.x.shape == (n, 4) and res.u.shape == res.z.shape == res.r.shape == res.d.shape == (n, 2)
         r_k = np.zeros((n, 2))
         r_k[:, 0], r_k[n // 3 :, 1] = 1.0, -0.5

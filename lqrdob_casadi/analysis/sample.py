@@ -132,7 +132,8 @@ def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     """``rk4(x, u, stages) -> x_next`` as one sub-step folded over the sub-steps (``mapaccum``).
 
     ``stages`` holds, sub-step after sub-step, the three stage values (start, middle, end) of every
-    ``d`` input and ``w`` channel (input-major per stage) and of ``F``: ``3 (nu + nw + 1)`` numbers each. The
+    ``d`` input, of every ``w`` channel (stage after stage, each with every input or channel) and of
+    ``F``: ``3 (nu + nw + 1)`` numbers each. The
     data is laid out so that the fold reads it by a reshape, with no index list: the Function's
     generated C is the same size for any number of sub-steps.
     """
