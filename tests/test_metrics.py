@@ -16,7 +16,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import optimize, signal
 
-from lqrdob_casadi.analysis.metrics import control_effort, rms, step_info, tracking_error
+from lqrdob_casadi.analysis.metrics import control_effort, rms, step_info, step_info_rows, tracking_error
 from lqrdob_casadi.errors import SignalError
 
 CASES_FILE = Path("data") / "stepinfo_reference_cases.json"
@@ -380,6 +380,47 @@ def test_step_info_rejects_bad_input_naming_the_parameter(kwargs, message):
 def test_error_measures_reject_bad_input_naming_the_parameter(call, message):
     with pytest.raises(SignalError, match=message):
         call()
+
+
+def test_step_info_rows_is_step_info_of_each_row_to_the_last_bit():
+    # Rows that settle, overshoot, never reach the upper rise level, end outside the band, sit inside
+    # it from the start, step down, and start from y_initial: each must be step_info of that row alone.
+    t = np.arange(5001) * 1e-3
+    rng = np.random.default_rng(11)
+    Y, y_final, y_initial = [], [], []
+    for k in range(24):
+        zeta, wn = rng.uniform(0.1, 0.95), rng.uniform(1.0, 20.0)  # some settle within the 5 s, some not
+        wd = wn * math.sqrt(1 - zeta**2)
+        y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+        y = y + (1e-3 * rng.normal(size=t.size) if k % 3 == 0 else 0.0)
+        if k % 8 == 5:
+            y = 0.5 * t / t[-1]  # never reaches 90 %, last sample outside the band
+        if k % 8 == 6:
+            y = np.ones(t.size)  # inside the band from the first sample
+        yf, yi = (-1.0, 0.0) if k % 4 == 1 else (1.0, 0.25 if k % 5 == 0 else 0.0)
+        Y.append(yi + (yf - yi) * y)
+        y_final.append(yf)
+        y_initial.append(yi)
+    got = step_info_rows(t, np.array(Y), y_final=y_final, y_initial=y_initial)
+    for i in range(len(Y)):
+        want = step_info(t, Y[i], y_final=y_final[i], y_initial=y_initial[i])
+        for key in ("rise_time", "settling_time", "overshoot"):
+            assert repr(float(got[key][i])) == repr(float(getattr(want, key))), (i, key)
+    assert np.isnan(got["rise_time"]).any() and (got["settling_time"] == 0.0).any()
+
+
+@pytest.mark.parametrize(
+    "Y, y_final, message",
+    [
+        (np.ones((2, 3)), 0.0, "y_final and y_initial must be finite and differ"),
+        (np.ones((2, 4)), 2.0, r"Y must have shape \(N, 3\)"),
+        (np.array([[0.0, 1.0, np.inf]]), 2.0, "Y must be finite"),
+    ],
+    ids=["zero-step", "wrong-length", "inf"],
+)
+def test_step_info_rows_rejects_bad_input_naming_the_parameter(Y, y_final, message):
+    with pytest.raises(SignalError, match=message):
+        step_info_rows([0.0, 1.0, 2.0], Y, y_final=y_final)
 
 
 # ----- error measures ----------------------------------------------------------------------

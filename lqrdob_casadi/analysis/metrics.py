@@ -13,7 +13,16 @@ from lqrdob_casadi._validate import signal as _signal
 from lqrdob_casadi._validate import time_vector as _time
 from lqrdob_casadi.errors import SignalError
 
-__all__ = ["StepInfo", "TrackingError", "ControlEffort", "step_info", "rms", "tracking_error", "control_effort"]
+__all__ = [
+    "StepInfo",
+    "TrackingError",
+    "ControlEffort",
+    "step_info",
+    "step_info_rows",
+    "rms",
+    "tracking_error",
+    "control_effort",
+]
 
 
 @dataclass(frozen=True)
@@ -189,6 +198,84 @@ def step_info(
         peak_time=float(t[i_peak]),
         steady_state_value=y_final,
     )
+
+
+def _reach_rows(t, Y, k, level):
+    """:func:`_reach_time` of every row: ``k`` (N,) first samples at or past ``level`` (N,)."""
+    rows = np.arange(Y.shape[0])
+    km = np.maximum(k - 1, 0)
+    y0, y1 = Y[rows, km], Y[rows, k]
+    with np.errstate(divide="ignore", invalid="ignore"):  # k == 0 rows divide 0 by 0; np.where drops them
+        chord = t[km] + (level - y0) / (y1 - y0) * (t[k] - t[km])
+    return np.where(k == 0, t[k], chord)
+
+
+def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, rise_limits=(0.1, 0.9)) -> dict:
+    """``rise_time``, ``settling_time`` and ``overshoot`` of every row of ``Y``, at once.
+
+    The same numbers, bit for bit, as ``step_info(t, Y[i], y_final=y_final[i], y_initial=y_initial[i],
+    settling_threshold=settling_threshold, rise_limits=rise_limits)`` (``band="final"``,
+    ``interpolate=True``), with the same arithmetic done elementwise on the rows: first crossings by
+    ``argmax`` of a mask rather than ``flatnonzero`` index lists, and ``t`` validated once for the
+    batch. For many responses on one time grid (the robustness sweep's plants).
+
+    Parameters
+    ----------
+    t : (n,) array_like
+        Strictly increasing sample times, n >= 2.
+    Y : (N, n) array_like
+        Finite responses, one a row.
+    y_final, y_initial : float or (N,) array_like
+        Each row's step, finite, ``y_final != y_initial``.
+    settling_threshold, rise_limits
+        As in :func:`step_info` (not validated again here: pass step_info's own values).
+
+    Returns
+    -------
+    dict of (N,) arrays
+        ``rise_time``, ``settling_time``, ``overshoot``.
+
+    Raises
+    ------
+    SignalError
+        If ``t`` is malformed, ``Y`` is not finite or of the wrong shape, or a step is not finite
+        or of zero size.
+    """
+    t = _time(t)
+    Y = np.asarray(Y, dtype=float)
+    if Y.ndim != 2 or Y.shape[1] != t.size:
+        raise SignalError(f"Y must have shape (N, {t.size}), one response a row; got shape {Y.shape}")
+    if not np.isfinite(Y).all():
+        raise SignalError("Y must be finite; got a non-finite sample")
+    N = Y.shape[0]
+    yf = np.broadcast_to(np.asarray(y_final, dtype=float), (N,))
+    yi = np.broadcast_to(np.asarray(y_initial, dtype=float), (N,))
+    if not (np.isfinite(yf).all() and np.isfinite(yi).all()) or np.any(yf == yi):
+        raise SignalError("y_final and y_initial must be finite and differ in every row (a step of nonzero size)")
+    lo, hi = (float(v) for v in rise_limits)
+    step = yf - yi
+    d, size = np.copysign(1.0, step), np.abs(step)
+    rows = np.arange(N)
+    reach = []
+    for f in (lo, hi):
+        level = yi + f * step
+        mask = d[:, None] * (Y - level[:, None]) >= 0
+        k = np.argmax(mask, axis=1)
+        reach.append((k, mask[rows, k], level))
+    (k_lo, _, level_lo), (k_hi, hit_hi, level_hi) = reach
+    rise = np.where(hit_hi, _reach_rows(t, Y, k_hi, level_hi) - _reach_rows(t, Y, k_lo, level_lo), math.nan)
+    error = np.abs(Y - yf[:, None])
+    width = settling_threshold * size
+    outside = (error >= width[:, None]) & (error > 0)
+    last = t.size - 1 - np.argmax(outside[:, ::-1], axis=1)
+    any_out = outside[rows, last]
+    k = np.minimum(last + 1, t.size - 1)
+    edge = yf + np.copysign(width, Y[rows, last] - yf)
+    settle = np.where(~any_out, t[0], np.where(last == t.size - 1, math.nan, _reach_rows(t, Y, k, edge)))
+    peak_error = np.max(d[:, None] * (Y - yf[:, None]), axis=1)
+    # step_info's max(0.0, m) keeps 0.0 unless m > 0 (np.maximum could return -0.0, another repr in a CSV).
+    over = 100.0 * np.where(peak_error > 0.0, peak_error, 0.0) / size
+    return {"rise_time": rise, "settling_time": settle, "overshoot": over}
 
 
 def rms(x) -> float:

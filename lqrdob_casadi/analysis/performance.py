@@ -29,9 +29,17 @@ import numpy as np
 
 from .._json import to_jsonable
 from ..model.scenario import Step
-from .metrics import control_effort, step_info, tracking_error
+from .metrics import control_effort, step_info, step_info_rows, tracking_error
 
-__all__ = ["StepMeasures", "Performance", "performance", "commanded_final_position", "DOB_T_START"]
+__all__ = [
+    "StepMeasures",
+    "Performance",
+    "performance",
+    "performance_rows",
+    "speed_index",
+    "commanded_final_position",
+    "DOB_T_START",
+]
 
 # s: the observer's transient from d_hat(0) = 0 is over by then for any bandwidth above some 50 rad/s
 # (five time constants); the default bandwidth at 5 kHz is an order of magnitude faster.
@@ -93,7 +101,8 @@ class Performance:
         return to_jsonable(self, exclude=("reference_position", "reference_speed"))
 
 
-def _speed_index(state_names) -> int:
+def speed_index(state_names) -> int:
+    """The column of the speed among an axis' states: the one named "speed", else the second."""
     return list(state_names).index("speed") if "speed" in state_names else 1
 
 
@@ -134,7 +143,7 @@ def performance(result, *, z_final: float | None, state_names=("position", "spee
     if result.diverged_at is not None:
         nan = math.nan
         return Performance(None, None, None, None, nan, nan, nan, nan, nan, nan, diverged_at=result.diverged_at)
-    iv = _speed_index(state_names)
+    iv = speed_index(state_names)
     position = speed = ref_position = ref_speed = None
     t_start = 0.0
     if z_final is not None:
@@ -162,6 +171,65 @@ def performance(result, *, z_final: float | None, state_names=("position", "spee
         u_peak=effort.peak,
         u_rms=effort.rms,
     )
+
+
+def _rms_rows(E: np.ndarray) -> np.ndarray:
+    # metrics.rms of each row. numpy sums a contiguous last axis pairwise, as it sums a 1-D array; a
+    # boolean column mask returns Fortran order, whose rows it would sum one by one (other last bits).
+    return np.sqrt(np.mean(np.ascontiguousarray(E) ** 2, axis=1))
+
+
+def performance_rows(t, z, z_r, v, v_r, d, d_hat, u_applied, *, z_final: float | None) -> dict[str, np.ndarray]:
+    """The measures of :func:`performance` for many runs on one time grid, one run a row.
+
+    Every value equals, bit for bit, the one :func:`performance` gives the run alone (a test runs
+    both): the same arithmetic on ``(N, n)`` arrays. The reference model's own measures (its settling
+    time starts the tracking window, its peak speed scales the speed's) are computed once for all rows
+    whose ``z_r`` and ``v_r`` equal the first row's (a reference model no plant enters: every row).
+
+    Parameters
+    ----------
+    t : (n,) array
+    z, z_r, v, v_r, d, d_hat, u_applied : (N, n) arrays
+        Position, reference position, speed, reference speed, disturbance, its estimate and the
+        applied control of each run; finite (a run that diverged goes through :func:`performance`).
+    z_final : float or None
+        As in :func:`performance`.
+
+    Returns
+    -------
+    dict of (N,) arrays
+        ``settling_time, rise_time, overshoot`` (position), ``speed_settling_time, speed_rise_time,
+        speed_overshoot``, ``tracking_rms, tracking_max, dob_error_rms, u_peak, u_rms``.
+    """
+    t = np.asarray(t, dtype=float)
+    N = z.shape[0]
+    nan = np.full(N, math.nan)
+    out = {k: nan for k in ("settling_time", "rise_time", "overshoot")}
+    out |= {f"speed_{k}": nan for k in ("settling_time", "rise_time", "overshoot")}
+    t_start = np.zeros(N)
+    if z_final is not None:
+        V, ref = np.empty(N), {}
+        for i in range(N):
+            j = 0 if np.array_equal(z_r[i], z_r[0]) and np.array_equal(v_r[i], v_r[0]) else i
+            if j not in ref:
+                p = _position(t, z_r[j], z_final)
+                ref[j] = (p.settling_time if math.isfinite(p.settling_time) else 0.0, v_r[j][np.argmax(np.abs(v_r[j]))])
+            t_start[i], V[i] = ref[j]
+        pos = step_info_rows(t, z, y_final=z_final)
+        rise = step_info_rows(t, v, y_final=V)
+        back = step_info_rows(t, v, y_final=0.0, y_initial=V)
+        out |= {k: pos[k] for k in ("settling_time", "rise_time", "overshoot")}
+        out |= {"speed_settling_time": back["settling_time"], "speed_rise_time": rise["rise_time"]}
+        out["speed_overshoot"] = rise["overshoot"]
+    out["tracking_rms"], out["tracking_max"] = np.empty(N), np.empty(N)
+    for ts in np.unique(t_start):  # one window for every row whose reference settles alike
+        rows, kept = t_start == ts, t >= ts
+        E = (z[rows] - z_r[rows])[:, kept]
+        out["tracking_rms"][rows], out["tracking_max"][rows] = _rms_rows(E), np.max(np.abs(E), axis=1)
+    out["dob_error_rms"] = _rms_rows((d - d_hat)[:, t >= DOB_T_START]) if t[-1] >= DOB_T_START else nan
+    out["u_peak"], out["u_rms"] = np.max(np.abs(u_applied), axis=1), _rms_rows(u_applied)
+    return out
 
 
 def commanded_final_position(axis, ref, scenario) -> float | None:

@@ -32,7 +32,7 @@ from ...model.config import Config
 from ...model.scenario.spread import Spread
 from ...modes import Family
 from .. import simulate as sim
-from .sim import METRICS, measures, simulate_plant
+from .sim import METRICS, batch_measures, measures, simulate_plant
 
 __all__ = [
     "METRICS",
@@ -50,13 +50,18 @@ MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 
 @dataclass(frozen=True, eq=False)
 class Job:
-    """Everything a worker needs, picklable: the config, the designed controller, what to compute."""
+    """Everything a worker needs, picklable: the config, the designed controller, what to compute.
+
+    ``batched`` measures a chunk's runs together (:func:`~lqrdob_casadi.analysis.robust.sim.batch_measures`);
+    False measures each run alone, the reference the batch is tested against (the same rows).
+    """
 
     config: Config
     controller: Controller
     spread: Spread
     simulate: bool = True
     margins: bool = False
+    batched: bool = True
 
 
 def _nominal_tf(axis: Axis) -> tuple[float, float, float, float | None]:
@@ -335,11 +340,18 @@ def evaluate(job: Job, indices) -> list[dict]:
         row["certified"] = certified(job, dr, peak)
         # A margin measures how far a stable loop is from instability: for an unstable one it is undefined.
         row |= {m: float(loop[m][k]) if row["stable"] else math.nan for m in MARGINS if m in loop}
-        if job.simulate:
-            plant = perturbed_axis(job.config, dr)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
-                res = simulate_plant(job, plant, F_gain=dr["F"], delay=int(dr["delay"]))
-                row |= measures(job, res)
         rows.append(row)
+    if job.simulate:
+        plants = [perturbed_axis(job.config, dr) for dr in draws]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
+            if job.batched:
+                sims = batch_measures(job, plants, draws)
+            else:
+                sims = [
+                    measures(job, simulate_plant(job, p, F_gain=dr["F"], delay=int(dr["delay"])))
+                    for p, dr in zip(plants, draws)
+                ]
+        for row, m in zip(rows, sims):
+            row |= m
     return rows

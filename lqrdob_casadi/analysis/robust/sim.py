@@ -6,6 +6,12 @@ same sample Function, :func:`~lqrdob_casadi.analysis.sample.sample_function`, in
 in its ``plant_as_data`` mode: the plant's matrices, the gain on ``F`` and the latency are data,
 so one compiled loop serves every sample; ``tests/test_robust.py`` checks it against ``simulate``
 on a drawn plant.
+
+A chunk of samples is measured as a batch (:func:`batch_measures`): each plant's run is one call
+of the compiled loop, and the measures of all the chunk's runs are computed together on ``(plants,
+samples)`` arrays (:func:`~lqrdob_casadi.analysis.performance.performance_rows`), the reference
+model's once. A run that is not finite everywhere (a diverging plant) is measured alone by
+:func:`measures`, as every run is with ``Job.batched = False``: the rows are the same bytes.
 """
 
 from __future__ import annotations
@@ -19,9 +25,9 @@ from ...errors import ConfigError
 from ...model.axis import Axis
 from .. import sample as smp
 from .. import simulate as sim
-from ..performance import commanded_final_position, performance
+from ..performance import commanded_final_position, performance, performance_rows, speed_index
 
-__all__ = ["METRICS", "measures", "precompile", "simulate_plant"]
+__all__ = ["METRICS", "batch_measures", "measures", "precompile", "simulate_plant"]
 
 METRICS = (
     "settling_time",
@@ -56,8 +62,16 @@ def _substeps(job, n: int) -> int:
     return base
 
 
+# The compiled loop and the step's parameters of a job, once per worker (building the step costs ms).
+_RUNS: Cache[tuple] = Cache("robustness loops by job", 4)
+
+
 def _run(job, n: int, n_samples: int):
     """The compiled loop of ``job``'s controller on plants of ``n`` states (any matrices), its sub-steps and blocks."""
+    return _RUNS.get((job, n, n_samples), lambda: _build_run(job, n, n_samples))  # a Job hashes by identity
+
+
+def _build_run(job, n: int, n_samples: int):
     ctrl, ax = job.controller, job.config.axis
     substeps = _substeps(job, n)
     n_blocks = -(-n_samples // sim.BLOCK)
@@ -69,8 +83,8 @@ def _run(job, n: int, n_samples: int):
     return run, substeps, n_blocks, p
 
 
-def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimResult:
-    """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
+def _run_plant(job, plant: Axis, F_gain: float, delay: int):
+    """The compiled loop on ``plant``: the followed scenario, its sample times and the recorded rows."""
     ctrl = job.controller
     sc = ctrl.follow(job.config.scenario)  # a competitor follows the reference model's output, as in simulate
     t = sim.time_grid(sc, ctrl.Ts)
@@ -80,12 +94,22 @@ def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimRes
     acc0 = np.concatenate([x0, np.zeros(ctrl.ns + 1), p, smp.plant_parameters(plant), [F_gain, float(delay)]])
     y = np.empty((n_blocks * sim.BLOCK, plant.nx + ctrl.ns + 3))
     sim.evaluate_run(run, acc0, _scenario_data(sc, t_run, ctrl.Ts, substeps), y)
+    return sc, t, y[: t.size], substeps
+
+
+def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimResult:
+    """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
+    sc, t, y, substeps = _run_plant(job, plant, F_gain, delay)
+    return _result(job, plant, sc, t, y, F_gain, delay, substeps)
+
+
+def _result(job, plant, sc, t, y, F_gain, delay, substeps) -> sim.SimResult:
     return sim.result(
         plant,
-        ctrl,
+        job.controller,
         sc,
         t,
-        y[: t.size],
+        y,
         None,
         C1_ref=job.config.axis.C1,
         F_gain=F_gain,
@@ -96,6 +120,55 @@ def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimRes
         compiled=True,
         substeps=substeps,
     )
+
+
+def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
+    """:func:`measures` of each plant's run (``draws`` give its ``F`` gain and latency), as a batch.
+
+    The signals :func:`measures` reads are taken from each run exactly as
+    :func:`~lqrdob_casadi.analysis.simulate.result` takes them (the same expressions on the same
+    arrays), stacked, and measured by :func:`~lqrdob_casadi.analysis.performance.performance_rows`;
+    a run with a sample that is not finite goes through :func:`measures` alone.
+    """
+    ctrl, cfg = job.controller, job.config
+    C1r, iv = cfg.axis.C1[0], speed_index(cfg.axis.state_names)
+    sc = ctrl.follow(cfg.scenario)
+    t = sim.time_grid(sc, ctrl.Ts)
+    out: list[dict | None] = [None] * len(plants)
+    stack: dict[str, np.ndarray] = {}  # (plants, samples) arrays, filled run by run (no copy to stack them)
+    kept: list[int] = []
+    for i, (plant, dr) in enumerate(zip(plants, draws)):
+        F_gain, delay = dr["F"], int(dr["delay"])
+        _, _, y, substeps = _run_plant(job, plant, F_gain, delay)
+        nx, ns = plant.nx, y.shape[1] - plant.nx - 3
+        x = y[:, :nx]
+        xr, _ = sim.record_state(ctrl, y[:, nx : nx + ns], sc, t)
+        u = y[:, nx + ns]
+        sig = {
+            "z": x @ plant.C1[0],
+            "z_r": xr @ C1r,
+            "v": x[:, iv],
+            "v_r": xr[:, iv],
+            "d_hat": y[:, nx + ns + 2],
+            "u_applied": np.concatenate([[0.0], u[:-1]]) if delay else u,
+        }
+        finite = np.isfinite(x).all()
+        if finite and all(np.isfinite(a).all() for a in sig.values()):
+            for k, a in sig.items():
+                stack.setdefault(k, np.empty((len(plants), t.size)))[len(kept)] = a
+            kept.append(i)
+        elif not finite:  # diverged: every measure undefined, as performance() has it; the batch unharmed
+            bad = np.flatnonzero(~np.isfinite(x).all(axis=1))  # SimResult.diverged_at's own expression
+            out[i] = {k: math.nan for k in METRICS} | {"diverged_at": float(t[bad[0]])}
+        else:  # finite states, a signal overflowed: measured alone, as the per-plant path does
+            out[i] = measures(job, _result(job, plant, sc, t, y, F_gain, delay, substeps))
+    if kept:
+        st = {k: a[: len(kept)] for k, a in stack.items()}
+        d = np.broadcast_to(sc.d(t), st["z"].shape)
+        m = performance_rows(t, d=d, **st, z_final=commanded_final_position(cfg.axis, cfg.ref, cfg.scenario))
+        for j, i in enumerate(kept):
+            out[i] = {k: float(m[k][j]) for k in METRICS if k != "diverged_at"} | {"diverged_at": math.nan}
+    return [r for r in out if r is not None]
 
 
 # The input columns of the scenario, once per worker: they do not depend on the plant.

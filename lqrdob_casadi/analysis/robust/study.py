@@ -132,8 +132,10 @@ def margins_available() -> bool:
     return True
 
 
-def make_job(config, controller, *, simulate: bool = True) -> Job:
+def make_job(config, controller, *, simulate: bool = True, batched: bool = True) -> Job:
     """The study of ``config`` (its ``[robustness]``) for the designed ``controller``.
+
+    ``batched = False`` measures every simulated plant alone: the reference path, the same rows.
 
     Raises
     ------
@@ -147,7 +149,7 @@ def make_job(config, controller, *, simulate: bool = True) -> Job:
             "(lqrdob_casadi.loop.frequency, issue 11), which this installation does not have; "
             "remove the key(s) or install a version with it"
         )
-    return Job(config, controller, config.robustness, simulate=simulate, margins=margins_available())
+    return Job(config, controller, config.robustness, simulate=simulate, margins=margins_available(), batched=batched)
 
 
 def columns(job: Job) -> list[str]:
