@@ -203,11 +203,21 @@ def targets(res: dict) -> list[dict]:
     )
     out.append(
         _target(
+            "robust_1000_vs_hand_c",
+            "lqrdob robust, 1,000 plants on 2 workers / the hand-written C loop's bound (same run)",
+            _get(R, "simulate_big_over_hand_c") if _get(R, "simulate_big", "samples") == 1000 else None,
+            "<=",
+            1.5,
+            "x",
+        )
+    )
+    out.append(
+        _target(
             "robust_speedup_2",
             "lqrdob robust: 2 workers / 1 worker (simulated samples)",
             _get(R, "speedup_2_workers"),
             ">=",
-            1.7,
+            1.8,
             "x",
         )
     )

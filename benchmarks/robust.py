@@ -3,7 +3,11 @@
 Measured with :func:`lqrdob_casadi.analysis.robust.study.run_robust` as ``lqrdob robust`` runs it (rows to
 a CSV), so the figures include drawing, the loop matrices, the margins, the compiled simulation,
 the metrics and the writing. Also: one compiled loop called plant after plant against a CasADi
-``map`` over the same plants (serial and threaded), the other batching the issue names.
+``map`` over the same plants (serial and threaded), the other batching the issue names; and the
+bound a hand-written C loop sets (``benchmarks/c/hand_loop.c``, one plant's run timed in the same
+run, times the plants, over the two cores).
+
+Alone: ``python -m benchmarks.robust [--smoke]`` prints this section's JSON.
 """
 
 from __future__ import annotations
@@ -91,9 +95,11 @@ def _timed(job, out: Path, **kw) -> dict:
 
 
 def _map_vs_loop(job, n_plants: int) -> dict:
-    """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores)."""
-    import casadi as ca
+    """One compiled loop called per plant vs ``run.map(n)`` (serial, and threads on 2 cores).
 
+    All on numpy buffers (no DM conversion), the scenario's input columns shared by the map's
+    plants (``reduce_in``) as the calls share them, so only the map itself differs.
+    """
     from lqrdob_casadi.analysis import sample as smp
     from lqrdob_casadi.analysis import simulate as sim
     from lqrdob_casadi.analysis.robust import engine
@@ -102,26 +108,43 @@ def _map_vs_loop(job, n_plants: int) -> dict:
     ctrl, sc = job.controller, job.config.scenario
     t = sim.time_grid(sc, ctrl.Ts)
     run, substeps, n_blocks, p = robust_sim._run(job, job.config.axis.nx, t.size)
-    data = ca.DM(
-        robust_sim._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps).T.reshape(
-            -1, n_blocks, order="F"
-        )
-    )
+    data = robust_sim._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps)
     accs = []
     for i in range(n_plants):
         plant = engine.perturbed_axis(job.config, job.spread.draw(i))
         accs.append(np.concatenate([sc.x0, np.zeros(ctrl.ns + 1), p, smp.plant_parameters(plant), [1.0, 0.0]]))
+    ny = run.size1_out(1) // sim.BLOCK
     out = {"plants": n_plants}
-    t0 = time.perf_counter()
-    for a in accs:
-        run(a, data)
-    out["loop_s"] = time.perf_counter() - t0
-    A = ca.DM(np.column_stack(accs))
-    for label, f in (("map_serial_s", run.map(n_plants)), ("map_thread2_s", run.map(n_plants, "thread", 2))):
-        t0 = time.perf_counter()
-        f(A, data)
-        out[label] = time.perf_counter() - t0
+
+    def calls():
+        for a in accs:
+            sim.evaluate_run(run, a, data, np.empty((n_blocks * sim.BLOCK, ny)))
+
+    out["loop_s"] = _best(calls)
+    A = np.ascontiguousarray(np.array(accs))  # (plants, acc): CasADi's (acc, plants), column-major
+    for label, f in (
+        ("map_serial_s", run.map("m", "serial", n_plants, [1], [])),
+        ("map_thread2_s", run.map("m", "thread", n_plants, [1], [])),
+    ):
+        acc_out = np.empty((n_plants, n_blocks, run.size1_out(0)))
+        y = np.empty((n_plants, n_blocks * sim.BLOCK, ny))
+        buf, evaluate = f.buffer()
+        for i, a in enumerate((A, data)):
+            buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        buf.set_res(0, memoryview(acc_out))  # type: ignore[call-arg, arg-type]
+        buf.set_res(1, memoryview(y))  # type: ignore[call-arg, arg-type]
+        out[label] = _best(evaluate)
     return out
+
+
+def _best(f, repeats: int = 2) -> float:
+    """The shortest of ``repeats`` walls of ``f()``: the first also pays for touching fresh memory."""
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        walls.append(time.perf_counter() - t0)
+    return min(walls)
 
 
 def _dask(job_sim, job_fast, build: Path, *, n_sim: int, n_fast: int, chunk_fast: int) -> dict:
@@ -146,6 +169,22 @@ def _dask(job_sim, job_fast, build: Path, *, n_sim: int, n_fast: int, chunk_fast
     return out
 
 
+def hand_c_bound(d, n_samples: int, plants: int, build: Path, *, workers: int = 2, repeats: int = 5) -> dict:
+    """What the hand-written C loop would take for ``plants`` runs of ``n_samples`` on ``workers`` cores.
+
+    Its median wall for one run (the signal table before its clock, as the toolkit's input data is
+    built once per worker) times ``plants / workers``: the loop alone, no measures, perfect scaling.
+    """
+    from lqrdob_casadi.analysis.simulate import default_substeps
+
+    from .loops import hand_loop
+    from .stats import median
+
+    _, once = hand_loop(d, n_samples, build / "hand_loop", substeps=default_substeps(d.axis, d.controller.Ts))
+    per_plant = median([once() for _ in range(repeats)])
+    return {"per_plant_s": per_plant, "plants": plants, "workers": workers, "bound_s": per_plant * plants / workers}
+
+
 def run(d, cfg, build: Path, *, smoke: bool) -> dict:
     build = Path(build)
     build.mkdir(parents=True, exist_ok=True)
@@ -164,7 +203,11 @@ def run(d, cfg, build: Path, *, smoke: bool) -> dict:
     res["parallelism_after"] = parallelism_available(burn)
     log(f"robust: {n_big} simulated samples on 2 workers")
     res["simulate_big"] = _timed(sim_job, build / "big.csv", samples=n_big, workers=2)
-    res["simulate_big"]["controller_steps"] = n_big * (round(sim_job.config.scenario.duration / d.controller.Ts) + 1)
+    n_samples = round(sim_job.config.scenario.duration / d.controller.Ts) + 1
+    res["simulate_big"]["controller_steps"] = n_big * n_samples
+    log(f"robust: the hand-written C loop's bound for {n_big} plants on 2 cores")
+    res["hand_c"] = hand_c_bound(d, n_samples, n_big, build)
+    res["simulate_big_over_hand_c"] = res["simulate_big"]["wall_s"] / res["hand_c"]["bound_s"]
     log(f"robust: {n_fast} samples, margins only, 2 workers")
     res["no_simulate"] = _timed(fast_job, build / "fast.csv", samples=n_fast, workers=2)
     log("robust: CasADi map over plants vs one call a plant")
@@ -172,3 +215,26 @@ def run(d, cfg, build: Path, *, smoke: bool) -> dict:
     log("robust: Dask LocalCluster vs the local pool")
     res["dask"] = _dask(sim_job, fast_job, build, n_sim=8 if smoke else 40, n_fast=n_fast // 5, chunk_fast=500)
     return res
+
+
+def main(argv=None) -> None:
+    """``python -m benchmarks.robust [--smoke] [--build DIR]``: this section alone, its JSON on stdout."""
+    import argparse
+    import json
+
+    from lqrdob_casadi.model.config import load_preset
+    from lqrdob_casadi.synthesis.pipeline import design
+
+    from .run import DEFAULT_BUILD, PRESET, jsonable
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.robust", description=main.__doc__)
+    p.add_argument("--smoke", action="store_true", help="seconds, not minutes: a 2 s scenario, few plants")
+    p.add_argument("--build", type=Path, default=DEFAULT_BUILD, help="scratch folder (default: benchmarks/_build)")
+    args = p.parse_args(argv)
+    cfg = load_preset(PRESET)
+    res = run(design(cfg), cfg, Path(args.build).resolve() / "robust", smoke=args.smoke)
+    print(json.dumps(jsonable(res), indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -437,6 +437,9 @@ def test_smoke_robust(smoke):
     for key in ("workers_1", "workers_2", "simulate_big", "no_simulate"):
         assert _positive(r[key]["wall_s"]) and _positive(r[key]["per_sample_ms"]), key
     assert _positive(r["speedup_2_workers"])
+    hand = r["hand_c"]  # the hand-written loop's bound, from the same run
+    assert _positive(hand["per_plant_s"]) and hand["bound_s"] == hand["per_plant_s"] * hand["plants"] / 2
+    assert r["simulate_big_over_hand_c"] == r["simulate_big"]["wall_s"] / hand["bound_s"]
     for k in ("loop_s", "map_serial_s", "map_thread2_s"):
         assert _positive(r["map_vs_loop"][k])
     if "skipped" not in r["dask"]:

@@ -210,6 +210,16 @@ def _reach_rows(t, Y, k, level):
     return np.where(k == 0, t[k], chord)
 
 
+def _at_or_past(Y, level, d):
+    """``d (Y - level) >= 0`` row by row: for ``d = +-1`` the comparison itself (fl(y - c) has the sign
+    of y - c), one pass over ``Y`` instead of three."""
+    if (d > 0).all():
+        return Y >= level[:, None]
+    if (d < 0).all():
+        return Y <= level[:, None]
+    return d[:, None] * (Y - level[:, None]) >= 0
+
+
 def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, rise_limits=(0.1, 0.9)) -> dict:
     """``rise_time``, ``settling_time`` and ``overshoot`` of every row of ``Y``, at once.
 
@@ -259,7 +269,7 @@ def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, ris
     reach = []
     for f in (lo, hi):
         level = yi + f * step
-        mask = d[:, None] * (Y - level[:, None]) >= 0
+        mask = _at_or_past(Y, level, d)
         k = np.argmax(mask, axis=1)
         reach.append((k, mask[rows, k], level))
     (k_lo, _, level_lo), (k_hi, hit_hi, level_hi) = reach
@@ -272,7 +282,9 @@ def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, ris
     k = np.minimum(last + 1, t.size - 1)
     edge = yf + np.copysign(width, Y[rows, last] - yf)
     settle = np.where(~any_out, t[0], np.where(last == t.size - 1, math.nan, _reach_rows(t, Y, k, edge)))
-    peak_error = np.max(d[:, None] * (Y - yf[:, None]), axis=1)
+    # max(d (y - y_final)) without the (N, n) products: fl(y - c) is monotonic in y, so the largest
+    # difference is the largest sample's, and for d = -1 the smallest sample's, negated.
+    peak_error = np.where(d > 0, Y.max(axis=1) - yf, -(Y.min(axis=1) - yf))
     # step_info's max(0.0, m) keeps 0.0 unless m > 0 (np.maximum could return -0.0, another repr in a CSV).
     over = 100.0 * np.where(peak_error > 0.0, peak_error, 0.0) / size
     return {"rise_time": rise, "settling_time": settle, "overshoot": over}
