@@ -215,11 +215,14 @@ def _loop_batch(A1, B1, DE, ctrl, *, F, delay):
     return M
 
 
-def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.ndarray]:
+def loop_measures(job: Job, draws: list[dict], F_peak: float, *, stable_only: bool = False) -> dict[str, np.ndarray]:
     """``rho`` and (with ``job.margins``) the margins of each sample, the worse of ``F = +-F F_peak``.
 
     ``rho`` is the largest ``|eig|`` of the sampled loop frozen at the uncertainty's extremes; the
     margins are those of the same frozen loops (:mod:`lqrdob_casadi.analysis.robust.margins`).
+    ``stable_only`` computes the margins of the samples with ``rho < 1`` alone (nan for the others:
+    a margin of an unstable loop is undefined); each sample's margins are its own, so the stable
+    ones are the same numbers either way.
     """
     from .margins import batch_margins
 
@@ -235,8 +238,10 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
     for dl in np.unique(delays):
         idx = np.flatnonzero(delays == dl)
         M0, U_in = _loop_structure(ctrl, A1.shape[1], int(dl))
+        zohs = []
         for sign in (1.0, -1.0):
             Phi, Gam = _zoh_batch(A1[idx] + (sign * Fv[idx])[:, None, None] * DE, B1[idx], ctrl.Ts)
+            zohs.append((Phi, Gam))
             M = np.repeat(M0[None], idx.size, axis=0)
             M[:, : Phi.shape[1], : Phi.shape[1]] = Phi
             M[:, : Phi.shape[1], :] += Gam @ U_in[None]
@@ -244,12 +249,15 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
             keep = _feedback_states(M0, Phi.shape[1])
             fb = np.abs(np.linalg.eigvals(M[:, keep][:, :, keep])).max(axis=1) if keep.size else np.zeros(idx.size)
             out["rho_feedback"][idx] = np.maximum(out["rho_feedback"][idx], fb)
-            if job.margins:
-                m = batch_margins(Phi, Gam, ctrl, int(dl))
-                out["peak_sensitivity_db"][idx] = np.maximum(out["peak_sensitivity_db"][idx], m["peak_sensitivity_db"])
-                out["delay_margin_samples"][idx] = np.minimum(
-                    out["delay_margin_samples"][idx], m["delay_margin_samples"]
-                )
+        if not job.margins:
+            continue
+        sel = out["rho"][idx] < 1.0 if stable_only else np.ones(idx.size, dtype=bool)
+        for Phi, Gam in zohs if sel.any() else ():
+            m = batch_margins(Phi[sel], Gam[sel], ctrl, int(dl))
+            at = idx[sel]
+            out["peak_sensitivity_db"][at] = np.maximum(out["peak_sensitivity_db"][at], m["peak_sensitivity_db"])
+            out["delay_margin_samples"][at] = np.minimum(out["delay_margin_samples"][at], m["delay_margin_samples"])
+        out["peak_sensitivity_db"][idx[~sel]] = out["delay_margin_samples"][idx[~sel]] = np.nan
     return out
 
 
@@ -331,7 +339,7 @@ def evaluate(job: Job, indices) -> list[dict]:
     spread = job.spread
     draws = [spread.draw(int(i)) for i in indices]
     peak = F_peak(job)
-    loop = loop_measures(job, draws, peak)
+    loop = loop_measures(job, draws, peak, stable_only=True)  # unstable: margins undefined, not computed
     rows = []
     for k, (i, dr) in enumerate(zip(indices, draws)):
         r = float(loop["rho"][k])

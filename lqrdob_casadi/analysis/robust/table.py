@@ -16,6 +16,8 @@ __all__ = ["OrderedWriter", "format_value", "read_rows", "truncate_partial_line"
 
 
 def format_value(v) -> str:
+    if type(v) is float:  # most values: tested first, 100,000 rows of them are written by one process
+        return repr(v)
     if isinstance(v, bool | np.bool_):
         return "true" if v else "false"
     if isinstance(v, int | np.integer):
