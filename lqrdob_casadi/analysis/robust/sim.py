@@ -208,6 +208,10 @@ def measures(job, res) -> dict:
 
 
 def precompile(job) -> None:
-    """Build (or load from the cache) the compiled loop of ``job``'s plants in this process."""
+    """Build (or load from the cache) the compiled loop of ``job``'s plants, and the scenario's input
+    columns, in this process: forked workers then share both (the columns' pages are read, never written)."""
     n = job.config.axis.nx + (1 if job.spread.T is not None else 0)
-    _run(job, n, sim.time_grid(job.config.scenario, job.controller.Ts).size)
+    ctrl = job.controller
+    sc = ctrl.follow(job.config.scenario)
+    _, substeps, n_blocks, _ = _run(job, n, sim.time_grid(sc, ctrl.Ts).size)
+    _scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps)
