@@ -29,7 +29,7 @@ from ...model.config import Config
 from ...model.scenario.spread import Spread
 from ...modes import Family
 from .. import simulate as sim
-from .sim import METRICS, measures, simulate_plant
+from .sim import METRICS, batch_measures, measures, simulate_plant
 
 __all__ = [
     "METRICS",
@@ -47,13 +47,18 @@ MARGINS = ("peak_sensitivity_db", "delay_margin_samples")
 
 @dataclass(frozen=True, eq=False)
 class Job:
-    """Everything a worker needs, picklable: the config, the designed controller, what to compute."""
+    """Everything a worker needs, picklable: the config, the designed controller, what to compute.
+
+    ``batched`` measures a chunk's runs together (:func:`~lqrdob_casadi.analysis.robust.sim.batch_measures`);
+    False measures each run alone, the reference the batch is tested against (the same rows).
+    """
 
     config: Config
     controller: Controller
     spread: Spread
     simulate: bool = True
     margins: bool = False
+    batched: bool = True
 
 
 def _nominal_tf(axis: Axis) -> tuple[float, float, float, float | None]:
@@ -167,11 +172,14 @@ def loop_matrix(plant: Axis, ctrl: Controller, *, F: float = 0.0, delay: int | N
     return loop_structure(ctrl, plant.nx, delay=delay, reference=True).close(Phi, Gam)[0]
 
 
-def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.ndarray]:
+def loop_measures(job: Job, draws: list[dict], F_peak: float, *, stable_only: bool = False) -> dict[str, np.ndarray]:
     """``rho`` and (with ``job.margins``) the margins of each sample, the worse of ``F = +-F F_peak``.
 
     ``rho`` is the largest ``|eig|`` of the sampled loop frozen at the uncertainty's extremes; the
     margins are those of the same frozen loops (:mod:`lqrdob_casadi.analysis.robust.margins`).
+    ``stable_only`` computes the margins of the samples with ``rho < 1`` alone (nan for the others:
+    a margin of an unstable loop is undefined); each sample's margins are its own, so the stable
+    ones are the same numbers either way.
     """
     from .margins import batch_margins
 
@@ -191,18 +199,23 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float) -> dict[str, np.nd
         loop = loop_structure(ctrl, A1.shape[1], delay=int(dl), reference=True)
         broken = loop_structure(ctrl, A1.shape[1], delay=int(dl)) if job.margins else None
         keep = _feedback_states(loop.A0, A1.shape[1])
+        zohs = []
         for sign in (1.0, -1.0):
             Phi, Gam = _zoh_batch(A1[idx] + (sign * Fv[idx])[:, None, None] * DE, B1[idx], ctrl.Ts)
+            zohs.append((Phi, Gam))
             M = loop.close(Phi, Gam)
             out["rho"][idx] = np.maximum(out["rho"][idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
             fb = np.abs(np.linalg.eigvals(M[:, keep][:, :, keep])).max(axis=1) if keep.size else np.zeros(idx.size)
             out["rho_feedback"][idx] = np.maximum(out["rho_feedback"][idx], fb)
-            if job.margins:
-                m = batch_margins(Phi, Gam, ctrl, int(dl), loop=broken)
-                out["peak_sensitivity_db"][idx] = np.maximum(out["peak_sensitivity_db"][idx], m["peak_sensitivity_db"])
-                out["delay_margin_samples"][idx] = np.minimum(
-                    out["delay_margin_samples"][idx], m["delay_margin_samples"]
-                )
+        if not job.margins:
+            continue
+        sel = out["rho"][idx] < 1.0 if stable_only else np.ones(idx.size, dtype=bool)
+        for Phi, Gam in zohs if sel.any() else ():
+            m = batch_margins(Phi[sel], Gam[sel], ctrl, int(dl), loop=broken)
+            at = idx[sel]
+            out["peak_sensitivity_db"][at] = np.maximum(out["peak_sensitivity_db"][at], m["peak_sensitivity_db"])
+            out["delay_margin_samples"][at] = np.minimum(out["delay_margin_samples"][at], m["delay_margin_samples"])
+        out["peak_sensitivity_db"][idx[~sel]] = out["delay_margin_samples"][idx[~sel]] = np.nan
     return out
 
 
@@ -284,7 +297,7 @@ def evaluate(job: Job, indices) -> list[dict]:
     spread = job.spread
     draws = [spread.draw(int(i)) for i in indices]
     peak = F_peak(job)
-    loop = loop_measures(job, draws, peak)
+    loop = loop_measures(job, draws, peak, stable_only=True)  # unstable: margins undefined, not computed
     rows = []
     for k, (i, dr) in enumerate(zip(indices, draws)):
         r = float(loop["rho"][k])
@@ -293,11 +306,18 @@ def evaluate(job: Job, indices) -> list[dict]:
         row["certified"] = certified(job, dr, peak)
         # A margin measures how far a stable loop is from instability: for an unstable one it is undefined.
         row |= {m: float(loop[m][k]) if row["stable"] else math.nan for m in MARGINS if m in loop}
-        if job.simulate:
-            plant = perturbed_axis(job.config, dr)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
-                res = simulate_plant(job, plant, F_gain=dr["F"], delay=int(dr["delay"]))
-                row |= measures(job, res)
         rows.append(row)
+    if job.simulate:
+        plants = [perturbed_axis(job.config, dr) for dr in draws]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run overflows: measured as diverged
+            if job.batched:
+                sims = batch_measures(job, plants, draws)
+            else:
+                sims = [
+                    measures(job, simulate_plant(job, p, F_gain=dr["F"], delay=int(dr["delay"])))
+                    for p, dr in zip(plants, draws)
+                ]
+        for row, m in zip(rows, sims):
+            row |= m
     return rows
