@@ -56,7 +56,7 @@ def test_loop_and_targets_are_the_mirrors(m):
 def test_bryson_weights_from_range_and_u_max(m):
     cfg = mirror_config(m)
     rng = m.dc_gain * m.u_max  # the full static deflection, rad
-    wn = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 25)
+    wn = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 40)
     want = np.diag([1 / rng**2, 1 / (rng * wn) ** 2] + ([0.0] if m.T > 0 else []))
     np.testing.assert_allclose(cfg.lqr.Q, want, rtol=1e-12, atol=0)
     assert cfg.lqr.R[0, 0] == pytest.approx(1 / m.u_max**2, rel=1e-12)
@@ -65,7 +65,7 @@ def test_bryson_weights_from_range_and_u_max(m):
 @pytest.mark.parametrize("m", MIRRORS, ids=lambda m: m.label)
 def test_reference_model_has_the_rules_poles_and_unit_dc_gain(m):
     cfg = mirror_config(m)
-    wn, zeta = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 25), 0.707
+    wn, zeta = min(2 * math.pi * m.f0, 2 * math.pi * m.fs / 40), 0.707
     want = [complex(-zeta * wn, s * wn * math.sqrt(1 - zeta**2)) for s in (1, -1)]
     if m.T > 0:
         want.append(complex(-1 / m.T, 0))
@@ -77,8 +77,8 @@ def test_reference_model_has_the_rules_poles_and_unit_dc_gain(m):
 
 
 def test_reference_bandwidth_is_capped_by_the_loop_rate():
-    # A 1 kHz mirror at 2 kHz: the rate's cap, 2 pi 2000 / 25, is below the resonance.
-    assert weighting(Mirror(1000.0, 0.1, 1e-3, 2e3)).wn == pytest.approx(2 * math.pi * 80.0)
+    # A 1 kHz mirror at 2 kHz: the rate's cap, 2 pi 2000 / 40, is below the resonance.
+    assert weighting(Mirror(1000.0, 0.1, 1e-3, 2e3)).wn == pytest.approx(2 * math.pi * 50.0)
     # A 20 Hz mirror at 20 kHz: the resonance is the cap.
     assert weighting(Mirror(20.0, 0.1, 1e-3, 20e3)).wn == pytest.approx(2 * math.pi * 20.0)
 
@@ -117,3 +117,34 @@ def test_bad_parameters_are_refused_by_name(kwargs):
     key = next(iter(kwargs))
     with pytest.raises(ModelError, match=key):
         Mirror(**args)
+
+
+def test_a_transfer_function_maps_onto_the_mirror_it_describes():
+    # The paper's axis, eq. (38): K / (s^2 + a s + b) with a 1 ms lag; f0, zeta and the DC gain by hand.
+    K, a, b, T = 207.0, 25.78, 1151.2, 1e-3
+    m = Mirror.from_transfer_function(K, a, b, T, fs=5e3)
+    assert m.f0 == pytest.approx(math.sqrt(b) / (2 * math.pi), rel=1e-15)
+    assert m.zeta == pytest.approx(a / (2 * math.sqrt(b)), rel=1e-15)
+    assert m.dc_gain == pytest.approx(K / b, rel=1e-15) and m.T == T
+    np.testing.assert_allclose(m.tf, (K, a, b), rtol=1e-14)
+
+
+@pytest.mark.parametrize("K, a, b", [(207.0, 25.78, -100.0), (207.0, 0.0, 1151.2), (-207.0, 25.78, 1151.2)])
+def test_a_transfer_function_without_a_damped_resonance_is_no_mirror(K, a, b):
+    with pytest.raises(ModelError, match="damped resonance"):
+        Mirror.from_transfer_function(K, a, b, fs=5e3)
+
+
+@pytest.mark.parametrize(
+    "f0, T, want",
+    [
+        (50.0, 2e-4, 5000.0),  # 40 f0 = 2 kHz; 5 / (2 pi 0.2 ms) = 3979 Hz: the lag asks more, 5 kHz
+        (25.0, 0.0, 1000.0),  # 40 f0 is 1 kHz exactly, kept
+        (300.0, 0.0, 20000.0),  # 12 kHz, rounded up to 2 x 10^4
+        (80.0, 3e-4, 5000.0),  # 3200 Hz and 2653 Hz
+    ],
+)
+def test_loop_rate_is_the_larger_of_the_mode_and_the_lag_rounded_up(f0, T, want):
+    from lqrdob_casadi.model.mirror import loop_rate
+
+    assert loop_rate(f0, T) == want

@@ -195,7 +195,13 @@ def test_the_position_margins_agree_with_a_loop_built_by_hand_to_1_percent(which
 def test_the_analysis_sees_the_estimator(stiff, state_design):
     state = _margins(loop_margins(stiff.axis, state_design.controller))
     same_gains = _margins(loop_margins(stiff.axis, with_position_estimator(state_design.controller, stiff.axis.C1)))
-    assert state["crossover"] == pytest.approx(1457, rel=1e-3)  # the stiff mirror's, with the speed measured
+    # The stiff mirror's crossover with the speed measured, as python-control finds it on the loop built
+    # apart (scipy's ZOH, the step's Jacobians), not a number of this code's.
+    from test_frequency import independent_crossings, independent_loop
+
+    P, C = independent_loop(state_design)
+    (f_cross,), _ = independent_crossings(-(C * P))
+    assert state["crossover"] == pytest.approx(f_cross, rel=1e-3)
     assert abs(same_gains["crossover"] / state["crossover"] - 1) > 0.2
 
 

@@ -22,22 +22,34 @@ from .. import _validate as v
 from ..errors import ConfigError, ModelError
 from .config import DEFAULT_BANDWIDTH_FRACTION, Config, parse
 
-__all__ = ["Mirror", "Weighting", "weighting", "config_text", "mirror_config", "TARGETS"]
+__all__ = ["Mirror", "Weighting", "weighting", "loop_rate", "config_text", "mirror_config", "TARGETS"]
 
 # The loop's targets (synthesis/targets.py): 6 dB of peak sensitivity is the usual robustness bound
 # (a gain margin of at least 2 and a phase margin of at least 29 deg follow from it), and one sample
 # of delay margin keeps the loop stable if the controller's output slips by one interrupt.
 TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
-# The reference model's bandwidth is kept this far below the sampling frequency 2 pi fs: 20 %
-# inside the design's own fitness rule, Ts |lambda| <= 2 pi / 20 (synthesis/__init__.py), which a cap
-# at exactly 1/20 trips by rounding; the 10-90 % rise of its step, 2.2/wn at zeta = 0.707, then
-# spans nine samples.
-REFERENCE_FRACTION = 1 / 25
+# The reference model's bandwidth is kept this far below the sampling frequency 2 pi fs. Not faster:
+# under the targets (one sample of delay margin) the feedback loop's slowest error mode of a lag-free
+# mirror runs at about 2 pi fs / 47 (1320 rad/s for a 300 Hz mirror at 10 kHz: `lqrdob init --mirror
+# --f0 300 --zeta 0.05 --dc-gain 1e-3 --fs 10e3 --u-max 10 -o m.toml` at the old cap 2 pi fs / 25,
+# then `lqrdob design m.toml`), and a reference model whose slowest mode, zeta wn, outran it left the
+# tracking error to outlive the transient (the design's warning). At 1/40 that mode is 2 pi fs / 57;
+# the design's rate rule, Ts |lambda| <= 2 pi / 20, holds with room; the 10-90 % rise of the step,
+# 2.2/wn at zeta = 0.707, spans 14 samples.
+REFERENCE_FRACTION = 1 / 40
 REFERENCE_ZETA = 0.707  # Butterworth: maximally flat, 4 % overshoot, the paper's choice (eq. 40)
 # The observer bandwidth L B1 as a fraction of 2 pi fs: the config's own default (1/50, config.py),
 # written out so that the file shows it.
 OBSERVER_FRACTION = DEFAULT_BANDWIDTH_FRACTION
 STEP_FRACTION = 0.1  # the scenario's reference step, as a fraction of the range: small-signal, unsaturated
+# The loop rate for a mirror known only by its model (`lqrdob fit`), the larger of two (loop_rate):
+# 40 f0, where the reference model's cap 2 pi fs / 40 reaches the resonance (wn = w0, the fastest the
+# rule allows) and the mode lies well inside the design's rate rule Ts |lambda| <= 2 pi / 20; and
+# 5 corners of the lag, 5 / (2 pi T), where the hold's half sample of delay costs 36 deg of phase at
+# the corner, less than the lag's own 45.
+RATE_PER_MODE = 40.0
+RATE_PER_LAG_CORNER = 5.0
+NICE_RATES = (1.0, 2.0, 5.0)  # loop rates are rounded up to 1, 2 or 5 times a power of ten (Hz)
 
 
 @dataclass(frozen=True)
@@ -85,6 +97,32 @@ class Mirror:
             except ConfigError as exc:  # a Mirror is a model: its bad parameters are ModelErrors
                 raise ModelError(str(exc)) from None
 
+    @classmethod
+    def from_transfer_function(
+        cls, K: float, a: float, b: float, T: float | None = None, *, fs: float | None = None, **kwargs
+    ) -> Mirror:
+        """The mirror of ``K / (s^2 + a s + b)``, times ``1/(T s + 1)``: what ``lqrdob fit`` found.
+
+        ``f0 = sqrt(b) / 2 pi``, ``zeta = a / (2 sqrt(b))``, ``dc_gain = K / b``; ``fs`` defaults to
+        :func:`loop_rate`. ``kwargs`` are the other fields (``delay``, ``u_max``, ``name``).
+
+        Raises
+        ------
+        ModelError
+            When the axis is no damped resonance with a positive static gain (``b <= 0``, ``a <= 0``
+            or ``K / b <= 0``): the rule has no range and no resonance to scale by.
+        """
+        for key, x in (("K", K), ("a", a), ("b", b)):
+            v.number(key, x, error=ModelError)
+        if not (b > 0 and a > 0 and K / b > 0):
+            raise ModelError(
+                "the mirror rule needs a damped resonance with a positive static gain (b > 0, a > 0, K / b > 0); "
+                f"got K = {K:g}, a = {a:g}, b = {b:g}"
+            )
+        w0 = math.sqrt(b)
+        f0, lag = w0 / (2 * math.pi), float(T or 0.0)
+        return cls(f0, a / (2 * w0), K / b, loop_rate(f0, lag) if fs is None else fs, lag, **kwargs)
+
     @property
     def w0(self) -> float:
         """Resonance, rad/s."""
@@ -129,7 +167,7 @@ class Weighting:
     R : float
         ``1/u_max^2``.
     wn : float
-        Reference model's natural frequency, rad/s: ``min(w0, 2 pi fs / 25)``.
+        Reference model's natural frequency, rad/s: ``min(w0, 2 pi fs / 40)``.
     zeta : float
         Reference model's damping, 0.707.
     observer_bandwidth : float
@@ -164,6 +202,28 @@ def weighting(m: Mirror) -> Weighting:
     return Weighting(np.array(x_max), np.diag(q), 1 / m.u_max**2, wn, REFERENCE_ZETA, OBSERVER_FRACTION * ws)
 
 
+def loop_rate(f0: float, T: float = 0.0) -> float:
+    """The loop rate (Hz) the rule gives a mirror: ``max(40 f0, 5 / (2 pi T))`` rounded up to 1, 2 or 5 x 10^k.
+
+    Parameters
+    ----------
+    f0 : float
+        Resonance, Hz.
+    T : float
+        Driver lag, s (0: none).
+
+    Returns
+    -------
+    float
+    """
+    v.number("f0", f0, error=ModelError, positive=True)
+    v.number("T", T, error=ModelError, nonneg=True)
+    need = max(RATE_PER_MODE * f0, RATE_PER_LAG_CORNER / (2 * math.pi * T) if T > 0 else 0.0)
+    decade = 10.0 ** math.floor(math.log10(need))
+    # 1e-9 of slack: 40 x 25 Hz is 1000 Hz, not the 2000 Hz a rounding of log10 would make it.
+    return next(k * decade for k in (*NICE_RATES, 10.0) if k * decade >= need * (1 - 1e-9))
+
+
 def _num(x: float) -> str:
     return repr(float(x))  # repr round-trips a double exactly: the file designs what the program designs
 
@@ -194,12 +254,25 @@ def _reference_lines(m: Mirror, w: Weighting) -> list[str]:
     ]
 
 
-def config_text(m: Mirror) -> str:
+def config_text(
+    m: Mirror,
+    *,
+    uncertainty: tuple[np.ndarray, np.ndarray] | None = None,
+    header: list[str] | None = None,
+    u_max_comment: str | None = None,
+) -> str:
     """The TOML config of a mirror with the rule's weights: ``lqrdob design`` reads it as it is.
 
     Parameters
     ----------
     m : Mirror
+    uncertainty : (D2, E1), optional
+        ``dA1 = D2 F E1`` of the axis (``lqrdob fit``: the 95 % intervals of ``a`` and ``b``); none
+        by default, the rule's (a spread belongs in ``[robustness]``).
+    header : list of str, optional
+        The comment lines at the top, each starting with ``#``; default: the mirror's parameters.
+    u_max_comment : str, optional
+        A comment on the ``[loop] u_max`` line (``lqrdob fit`` without ``--u-max``: a placeholder).
 
     Returns
     -------
@@ -209,10 +282,18 @@ def config_text(m: Mirror) -> str:
     w = weighting(m)
     K, a, b = m.tf
     targets = ", ".join(f"{k} = {_num(x)}" for k, x in TARGETS.items())
+    if header is None:
+        header = [
+            "# A fast steering mirror axis (lqrdob_casadi.model.mirror), weighted by the rule of docs/design.md,",
+            f"# 'How to weight a mirror': f0 = {m.f0:g} Hz, zeta = {m.zeta:g}, dc_gain = {m.dc_gain:g} rad/V, "
+            f"T = {m.T:g} s, fs = {m.fs:g} Hz, delay = {m.delay}, u_max = {m.u_max:g} V.",
+        ]
+    du = []
+    if uncertainty is not None:
+        D2, E1 = uncertainty
+        du = [f"D2 = {_vec(D2)}", f"E1 = {_vec(E1)}"]
     lines = [
-        "# A fast steering mirror axis (lqrdob_casadi.model.mirror), weighted by the rule of docs/design.md,",
-        f"# 'How to weight a mirror': f0 = {m.f0:g} Hz, zeta = {m.zeta:g}, dc_gain = {m.dc_gain:g} rad/V, "
-        f"T = {m.T:g} s, fs = {m.fs:g} Hz, delay = {m.delay}, u_max = {m.u_max:g} V.",
+        *header,
         f'name = "{m.label}"',
         "",
         "[axis]",
@@ -221,13 +302,14 @@ def config_text(m: Mirror) -> str:
         f"a = {_num(a)}",
         f"b = {_num(b)}",
         *([f"T = {_num(m.T)}"] if m.T > 0 else []),
+        *du,
         "",
         "[reference]",
         *_reference_lines(m, w),
         "",
         "[loop]",
         f"Ts = {_num(m.Ts)}",
-        f"u_max = {_num(m.u_max)}",
+        f"u_max = {_num(m.u_max)}" + (f"   # {u_max_comment}" if u_max_comment else ""),
         f"delay = {m.delay}",
         "",
         "[lqr]",
