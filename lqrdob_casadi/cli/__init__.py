@@ -24,6 +24,7 @@ __all__ = ["main", "parser", "COMMANDS", "EXIT_DESIGN", "EXIT_INPUT", "EXIT_CODE
 
 # name -> (module in this package, one-line help)
 COMMANDS = {
+    "init": ("init", "write the config of a mirror from its resonance, damping, DC gain and loop rate"),
     "design": ("design", "design the controller and check its certificates"),
     "simulate": ("simulate", "simulate the sampled-data closed loop and compare"),
     "codegen": ("codegen", "generate the C controller for the loop"),
