@@ -100,3 +100,18 @@ def generate_and_replay(design, tmp_path, tol: float = 1e-12):
     m = re.search(r"relative to max\|u\|\s+(\S+)", proc.stdout)
     assert m and proc.returncode == 0 and float(m.group(1)) <= tol, proc.stdout + proc.stderr
     return header, code.vectors
+
+
+def compile_and_replay(gen, tmp_path) -> None:
+    """The generated C compiles under the strict flags and replays its golden vectors to 1e-12 of max |u|."""
+    import re
+
+    run(["gcc", *STRICT_C, "-c", gen / "lqrdob.c", "-o", tmp_path / "lqrdob.o"])
+    if shutil.which("make") is None:
+        pytest.skip("make is needed to build the replay harness")
+    build = tmp_path / "build"
+    build.mkdir()
+    run(["make", "-s", "-C", CODEGEN, f"GEN={gen}", f"OUT={build}", "CC=gcc", f"{build}/replay"])
+    out = run([build / "replay", gen / "vectors.csv", "1e-12"]).stdout
+    m = re.search(r"relative to max\|u\|\s+(\S+)", out)
+    assert m and float(m.group(1)) <= 1e-12, out

@@ -71,7 +71,8 @@ def test_json_contract_and_the_config_it_writes(capsys, freq_csv, tmp_path):
 
 def test_chirp_with_a_lag_gives_a_three_state_config_that_designs(capsys, chirp_csv, tmp_path):
     cfg = tmp_path / "lag.toml"
-    code, out, err = run(capsys, "fit", chirp_csv, "--json", "-o", cfg)
+    # The paper's sections around the fitted axis (--preset paper): the reproduction's path.
+    code, out, err = run(capsys, "fit", chirp_csv, "--json", "-o", cfg, "--preset", "paper")
     assert code == 0, err
     s = json.loads(out)
     assert s["model"] == "tf3" and s["T"] == pytest.approx(1e-3, rel=0.02)
@@ -106,10 +107,25 @@ def test_configs_of_unstable_and_lightly_damped_axes_design(capsys, tmp_path, a,
     H = K / (s**2 + a * s + b) * np.exp(0.02 * (rng.standard_normal(150) + 1j * rng.standard_normal(150)))
     data, cfg = tmp_path / "h.csv", tmp_path / "axis.toml"
     data.write_text("frequency_hz,real,imag\n" + "".join(f"{x:.9g},{h.real:.9g},{h.imag:.9g}\n" for x, h in zip(f, H)))
-    code, out, err = run(capsys, "fit", data, "--json", "-o", cfg)
+    options = ["--preset", "paper"] if b < 0 else []  # an unstable axis has no resonance for the mirror rule
+    code, out, err = run(capsys, "fit", data, "--json", "-o", cfg, *options)
     assert code == 0, err
     fitted = json.loads(out)
     assert fitted["model"] == "tf2" and fitted["ci95"]["b"][0] < b < fitted["ci95"]["b"][1]
     code, out, err = run(capsys, "design", cfg, "--json")
     assert code == 0, err
     assert json.loads(out)["certified"] is True
+
+
+def test_an_unstable_fit_is_printed_and_its_mirror_config_refused_with_the_remedy(capsys, tmp_path):
+    f = np.logspace(-1, 2.5, 60)
+    s = 2j * np.pi * f
+    H = K / (s**2 + A * s - 100.0)  # a real pole in the right half-plane: no resonance, no mirror
+    data, cfg = tmp_path / "h.csv", tmp_path / "axis.toml"
+    data.write_text("frequency_hz,real,imag\n" + "".join(f"{x:.9g},{h.real:.9g},{h.imag:.9g}\n" for x, h in zip(f, H)))
+    code, out, err = run(capsys, "fit", data, "-o", cfg)
+    assert code == 2 and not cfg.exists()
+    assert "b = -100" in err and "--preset paper" in err, err
+    assert "model tf2" in out  # the fit stands and is printed
+    code, _, err = run(capsys, "fit", data, "-o", cfg, "--preset", "paper")  # the remedy the message names
+    assert code == 0 and load(cfg).axis.A1[1, 0] == pytest.approx(100.0, rel=1e-6), err

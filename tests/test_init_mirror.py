@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 
 import numpy as np
 import pytest
-from codegen_support import CODEGEN, STRICT_C, run
+from codegen_support import compile_and_replay
 
 from lqrdob_casadi.model.config import load
 
@@ -26,18 +25,6 @@ FLAGS = ["--f0", F0, "--zeta", ZETA, "--dc-gain", GAIN, "--fs", FS, "--u-max", U
 def _response(cfg, s: complex) -> complex:
     ax = cfg.axis
     return complex((ax.C1 @ np.linalg.solve(s * np.eye(ax.nx) - ax.A1, ax.B1))[0, 0])
-
-
-def compile_and_replay(gen, tmp_path) -> None:
-    """The generated C compiles under the strict flags and replays its golden vectors to 1e-12 of max |u|."""
-    run(["gcc", *STRICT_C, "-c", gen / "lqrdob.c", "-o", tmp_path / "lqrdob.o"])
-    if shutil.which("make") is None:
-        pytest.skip("make is needed to build the replay harness")
-    build = tmp_path / "build"
-    build.mkdir()
-    run(["make", "-s", "-C", CODEGEN, f"GEN={gen}", f"OUT={build}", "CC=gcc", f"{build}/replay"])
-    out = run([build / "replay", gen / "vectors.csv", "1e-12"]).stdout
-    assert "relative to max|u|" in out, out
 
 
 @requires_cc

@@ -1,7 +1,10 @@
-"""``lqrdob fit DATA.csv [--model auto|tf2|tf3] [-o axis.toml] [--plot DIR] [--json] [--bootstrap N]``.
+"""``lqrdob fit DATA.csv [--model auto|tf2|tf3] [-o axis.toml [--u-max V] [--fs HZ]] [--plot DIR] [--json]``.
 
 Reads a measured frequency response or time record, fits the axis (docs/fit.md) and prints the
-parameters with their 95 % intervals; ``-o`` writes a config that ``lqrdob design`` takes as it is.
+parameters with their 95 % intervals; ``-o`` writes a config that ``lqrdob design`` and ``lqrdob
+codegen`` take as it is: the fitted axis as a mirror, weighted by the mirror rule
+(:mod:`lqrdob_casadi.model.fit.mirror_config`), or with ``--preset NAME`` that preset's sections
+around it (the paper's reproduction).
 A two-axis file (``frequency_hz,input,output,...`` or ``t,u1,u2,y1,y2``) gets the coupled tip-tilt
 fit instead, and ``-o`` its tip-tilt config.
 """
@@ -10,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 from .._json import to_jsonable
@@ -30,7 +34,28 @@ def add_arguments(p) -> None:
         default=FitModel.AUTO.value,
         help="tf2 = K/(s^2+as+b), tf3 = tf2/(Ts+1); auto: the lower BIC (default)",
     )
-    p.add_argument("-o", "--output", metavar="TOML", help="write a complete config (the paper preset's other sections)")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="TOML",
+        help="write a complete config: the fitted axis, its uncertainty, and the mirror rule's weights, reference "
+        "model, targets, loop rate and drive limit (docs/fit.md)",
+    )
+    p.add_argument(
+        "--u-max",
+        type=float,
+        metavar="V",
+        help="the driver's range |u| <= u_max, V, for -o (default: a placeholder of 10 V, marked in the file)",
+    )
+    p.add_argument(
+        "--fs", type=float, metavar="HZ", help="the loop rate for -o, Hz (default: the rule's, from mode and lag)"
+    )
+    p.add_argument(
+        "--preset",
+        metavar="NAME",
+        help="with -o: the preset's sections around the fitted axis instead of the mirror rule (paper: the "
+        "paper's weights and scenario, to reproduce it; no u_max)",
+    )
     p.add_argument(
         "--plot", metavar="DIR", help="write the figure (Bode with the 95 %% band, or y and residual) into DIR"
     )
@@ -73,13 +98,14 @@ def _finite(v):
 
 
 def run(args) -> int:
-    from ..errors import DataError, OutputPathError
-    from ..model.fit.core import config_text, fit
+    from ..errors import DataError, ModelError, OutputPathError
+    from ..model.fit.core import fit
     from ..model.fit.measured2 import FrequencyResponse2, TimeRecord2, read_any
     from ._common import check_output_dir, check_output_file
 
     if args.bootstrap < 0:
         raise DataError(f"--bootstrap must be a number of resamples >= 0; got {args.bootstrap}")
+    _check_config_options(args)
     # Output paths before the fit (a bootstrap can take a minute), and as OutputPathError: the data
     # is fine, the place to write is not.
     if args.output:
@@ -88,14 +114,28 @@ def run(args) -> int:
         check_output_dir(args.plot, "--plot")
     data = read_any(args.data)
     if isinstance(data, (FrequencyResponse2, TimeRecord2)):
+        if args.u_max is not None or args.fs is not None or args.preset is not None:
+            raise DataError(
+                "--u-max, --fs and --preset are for single-axis data; the two-axis config has the 'paper' "
+                "preset's sections (docs/fit.md, 'Two-axis mirror')"
+            )
         return _run_coupled(args, data)
     result = fit(data, model=args.model, bootstrap=args.bootstrap, seed=args.seed)
     s = to_jsonable(result.summary())
+    text: str | None = None
+    notes: list[str] = []
+    refused: ModelError | None = None
+    if args.output:
+        try:
+            text, notes = _config(args, result, Path(args.output).stem)
+        except ModelError as exc:  # the fit stands: print it, then refuse the config
+            refused = exc
     try:
-        if args.output:
-            out = Path(args.output)
-            out.write_text(config_text(result, name=out.stem), encoding="utf-8")
-            s["config"] = str(out)
+        if text is not None:
+            Path(args.output).write_text(text, encoding="utf-8")
+            s["config"] = str(args.output)
+            if notes:
+                s["config_notes"] = notes
         if args.plot:
             from ..model.fit.plot import plot_fit
 
@@ -109,7 +149,59 @@ def run(args) -> int:
         for key in ("config", "figures"):
             if key in s:
                 print(f"{key}: {s[key] if key == 'config' else ', '.join(s[key])}")
+    for note in notes:  # on stderr, also with --json: what the user must still do to the file
+        print(f"lqrdob fit: note: {note}", file=sys.stderr)
+    if refused is not None:
+        raise refused
     return 0
+
+
+def _check_config_options(args) -> None:
+    """``--u-max``, ``--fs`` and ``--preset`` shape the config of ``-o``: refused without it, or mixed."""
+    from .. import _validate as v
+    from ..errors import ConfigError
+    from ..model.presets import PRESETS
+
+    options = (("--u-max", args.u_max), ("--fs", args.fs), ("--preset", args.preset))
+    given = [flag for flag, value in options if value is not None]
+    if given and not args.output:
+        raise ConfigError(f"{', '.join(given)}: only for the config that -o writes; give -o FILE")
+    if args.preset is not None:
+        if args.preset not in PRESETS:
+            raise ConfigError(f"--preset must be one of {', '.join(PRESETS)}; got {args.preset!r}")
+        if args.u_max is not None or args.fs is not None:
+            raise ConfigError(
+                "--preset copies the preset's [loop] as it is; --u-max and --fs set the mirror rule's: give one "
+                "or the other"
+            )
+    for flag, value in (("--u-max", args.u_max), ("--fs", args.fs)):
+        if value is not None:
+            v.number(flag, value, positive=True)
+
+
+def _config(args, result, name: str) -> tuple[str, list[str]]:
+    """The text ``-o`` writes and the notes on what the file still needs."""
+    from ..errors import ConfigError, ModelError
+    from ..model.fit import core, mirror_config
+
+    if args.preset is not None:
+        return core.config_text(result, name=name, preset=args.preset), []
+    try:
+        m = mirror_config.mirror_of(result, fs=args.fs, u_max=args.u_max, name=name)
+    except ModelError as exc:  # an unstable or undamped axis: no resonance for the rule to scale by
+        raise ModelError(
+            f"no config written: {exc}; give --preset paper to write the paper's sections around the fitted axis"
+        ) from None
+    if m.f0 >= m.fs / 2:
+        raise ConfigError(f"--fs must be above twice the fitted resonance, {2 * m.f0:g} Hz; got {m.fs:g} Hz")
+    notes = []
+    if args.u_max is None:
+        notes.append(
+            f"[loop] u_max = {mirror_config.PLACEHOLDER_U_MAX:g} V in {args.output} is a placeholder: the data "
+            "gives no drive limit, and Bryson's weights and the C's clamp follow from it; run the fit again "
+            "with --u-max V, the driver's range"
+        )
+    return mirror_config.config_text(result, name=name, fs=args.fs, u_max=args.u_max), notes
 
 
 def _report_coupled(s: dict) -> str:
