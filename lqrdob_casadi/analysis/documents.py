@@ -1,12 +1,16 @@
 """The JSON documents of ``lqrdob analyze`` and ``lqrdob simulate``: one function each for the command and the API.
 
 The command prints the document (adding what its options add) and ``lq.analyze(...).to_json()`` /
-``lq.simulate(...).to_json()`` return it, so the two cannot drift apart (issue 35).
+``lq.simulate(...).to_json()`` return it, so the two cannot drift apart (issue 35). The loop's
+transfer functions as CSV (``lqrdob analyze --csv DIR``) are :func:`write_loop_csv`.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
+
+import numpy as np
 
 from .._json import to_jsonable
 
@@ -17,7 +21,17 @@ __all__ = [
     "analysis_summary",
     "simulation_summary",
     "weighting_of",
+    "write_loop_csv",
+    "LOOP_CSV",
 ]
+
+# file -> (what it holds, docs/analysis.md; the FrequencyResponse attribute, None: the position controller)
+LOOP_CSV = {
+    "loop.csv": ("L, the loop gain at the plant input", "L"),
+    "sensitivity.csv": ("S = 1 / (1 + L)", "S"),
+    "complementary.csv": ("T = L / (1 + L)", "T"),
+    "controller.csv": ("K_eq = L / P1, the controller as the position sees it (u = -K_eq y)", None),
+}
 
 
 # The families whose step estimates the input disturbance with an observer of its own (d_hat is an
@@ -183,3 +197,33 @@ def analysis_document(cfg, a) -> dict:
     from .tiptilt import contract
 
     return {"name": cfg.name, **contract(a), "figures": []}
+
+
+def write_loop_csv(a, directory) -> list[Path]:
+    """Write :data:`LOOP_CSV` of the loop analysis ``a`` into ``directory``, on its analysis grid.
+
+    Each file has the columns ``frequency_hz,magnitude_db,phase_deg`` (the phase wrapped to
+    (-180, 180]), 12 significant digits: enough to rebuild the complex values (``S + T = 1``) to 1e-10.
+
+    Parameters
+    ----------
+    a : LoopAnalysis
+    directory : path
+        Created if absent.
+
+    Returns
+    -------
+    list of Path
+    """
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    r = a.response
+    paths = []
+    for name, (_, attr) in LOOP_CSV.items():
+        v = getattr(r, attr) if attr else a.loop.position_controller(r.f)
+        db, deg = 20 * np.log10(np.abs(v)), np.degrees(np.angle(v))
+        rows = "".join(f"{f:.12g},{m:.12g},{p:.12g}\n" for f, m, p in zip(r.f, db, deg, strict=True))
+        path = out / name
+        path.write_text("frequency_hz,magnitude_db,phase_deg\n" + rows, encoding="utf-8")
+        paths.append(path)
+    return paths

@@ -1,20 +1,22 @@
 """``lqrdob analyze``: the sampled loop in the frequency domain: margins, sensitivity, rejection, poles.
 
-``lqrdob analyze [CONFIG | --preset NAME] [--controller NAME [--knob V]] [--lines HZ,HZ,...] [--plot DIR] [--json]
-[--compare]``
+``lqrdob analyze [CONFIG | --preset NAME] [--controller NAME [--knob V]] [--lines HZ,HZ,...] [--plot DIR]
+[--csv DIR] [--json] [--compare]``
 """
 
 from __future__ import annotations
 
 import json
 
-from ..analysis.documents import analysis_report, analysis_summary, weighting_of
+from ..analysis.documents import analysis_report, analysis_summary, weighting_of, write_loop_csv
+from ..errors import ConfigError
 from ..tuning.knobs import target_knob_text
 from ._common import (
     DEFAULT_LINES_HZ,
     add_config_arguments,
     add_controller_arguments,
     check_lines,
+    check_output_dir,
     load_config,
 )
 from ._common import parse_lines as _lines
@@ -31,6 +33,12 @@ def add_arguments(p) -> None:
         metavar="DIR",
         help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR; a tip-tilt config: those of each input "
         "(tip_*, tilt_*: the loop broken there, the other closed) and tiptilt_coupling.png",
+    )
+    p.add_argument(
+        "--csv",
+        metavar="DIR",
+        help="write loop.csv (L), sensitivity.csv (S), complementary.csv (T) and controller.csv (the controller as "
+        "the position sees it) into DIR: frequency_hz,magnitude_db,phase_deg",
     )
     p.add_argument("--compare", action="store_true", help="also analyse the paper's baselines, side by side")
 
@@ -159,6 +167,8 @@ def run(args) -> int:
     from ..tuning.select import choose
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
+    if args.csv:
+        check_output_dir(args.csv, "--csv")
     config = load_config(args)
     check_lines(lines_hz, config.loop.Ts)
     from ..model.tiptilt_config import TipTiltConfig
@@ -166,6 +176,11 @@ def run(args) -> int:
     if isinstance(config, TipTiltConfig):
         from . import tiptilt
 
+        if args.csv:
+            raise ConfigError(
+                f"--csv writes the transfer functions of one loop; {config.name!r} is a tip-tilt config with one "
+                "loop per input: use --plot DIR for its figures or --json for its numbers"
+            )
         return tiptilt.run("analyze", args, config)
     d = design(config)
     target = choose(config, args.controller, knob=args.knob, design=d)
@@ -192,6 +207,8 @@ def run(args) -> int:
         loops = {f"{target.family} ({config.name})": a}
         loops.update({m.name: an for m, an, _ in rows[1:] if an is not None})
         s["figures"] = [str(p) for p in plot_loops(loops, args.plot, lines_hz=lines_hz)]
+    if args.csv:
+        s["csv"] = [str(p) for p in write_loop_csv(a, args.csv)]
     if args.json:
         print(json.dumps(s, indent=2))
         return 0
@@ -209,5 +226,7 @@ def run(args) -> int:
         out += _table(rows, lines_hz)
     if args.plot:
         out.append("figures: " + ", ".join(s["figures"]))
+    if args.csv:
+        out.append("csv: " + ", ".join(s["csv"]))
     print("\n".join(out))
     return 0

@@ -196,6 +196,18 @@ class SampledLoop:
         X = self._resolvent(self.A_ol, f, self.B_ol.astype(complex))
         return -(self.C_ol @ X)[:, 0, 0]
 
+    def position_controller(self, f) -> np.ndarray:
+        """``K_eq = L / P1`` at the frequencies ``f`` (Hz): the controller as the position sees it.
+
+        ``P1 = C1 (z I - Phi)^-1 Gamma`` is the sampled plant from ``u`` to the position; ``K_eq`` is
+        the one-input controller ``u = -K_eq y`` that closes the same loop on the position alone (the
+        controller's other measured states, its observer and its delay folded in): what a Bode plot of
+        "the controller" beside the plant's shows, ``L = K_eq P1``.
+        """
+        f = np.atleast_1d(np.asarray(f, dtype=float))
+        P1 = (self.C1 @ self._resolvent(self.Phi, f, self.Gamma.astype(complex)))[:, 0, 0]
+        return self.loop_gain(f) / P1
+
     def continuous_input(self, f) -> np.ndarray:
         """``G(w) = exp(j w Ts) int_0^Ts expm((A - j w I) s) ds [B1, Dw]``, ``(N, nx, 1 + nw)``.
 
