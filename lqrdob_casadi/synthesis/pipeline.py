@@ -44,12 +44,14 @@ from .targets import (
     CHOSEN,
     MAX_STEPS,
     STEP_UP,
+    UPPER,
     TargetDesign,
     TargetsInfeasibleError,
     cache_key,
     choose_weighting,
     figures_of,
     meets,
+    robust_gain_missed,
     targets_of,
 )
 
@@ -361,20 +363,18 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     R0 = float(config.lqr.R[0, 0])
     key = cache_key(config)
     rho, at_bound, binding, below = CHOSEN.get(key, lambda: _chosen(config))
+    rho0, worst = rho, dict[str, float]()
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
         reached = figures_of(cfg, d.controller)
         if meets(reached, targets):
             break
+        worst = {k: (max if k in UPPER else min)(worst.get(k, v), v) for k, v in reached.items()}
         rho *= STEP_UP
     else:
-        raise TargetsInfeasibleError(
-            f"the LMI gain misses [lqr] targets {targets} at R = {R0 * rho:.4g} after {MAX_STEPS} steps up from the "
-            f"Riccati choice; reached {reached}",
-            best=reached,
-            targets=targets,
-        )
+        msg = robust_gain_missed(targets, R0, rho0, rho / STEP_UP, binding, worst)
+        raise TargetsInfeasibleError(msg, best=reached, targets=targets)
     CHOSEN.put(key, (rho, at_bound, binding, below))  # the R the steps up arrived at: the next call starts there
     choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound, below)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))

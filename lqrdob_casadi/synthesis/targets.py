@@ -46,6 +46,7 @@ __all__ = [
     "choose_weighting",
     "figures_of",
     "loop_figures",
+    "robust_gain_missed",
     "meets",
     "misses",
     "targets_of",
@@ -122,6 +123,34 @@ def misses(fig: dict, targets: dict) -> list[str]:
         unit = f" {unit}" if unit else ""
         out.append(f"{name} {fig[k]:.3g}{unit} {'>' if k in UPPER else '<'} {v:g}{unit}")
     return out
+
+
+def _relaxed(key: str, worst: float) -> float:
+    """A bound on ``key`` below what a gain reached at worst: 0.8 x for a lower bound, +1 dB or 1.25 x for an upper."""
+    if key == "peak_sensitivity_db":
+        return math.ceil(worst + 1.0)
+    if key in UPPER:
+        return float(f"{1.25 * worst:.2g}")
+    return math.floor(80 * worst) / 100  # 0.8 x, two decimals, rounded towards the looser bound
+
+
+def robust_gain_missed(targets: dict, R0: float, rho0: float, rho: float, binding: tuple, worst: dict) -> str:
+    """The message of a robust LMI gain that misses the targets the nominal Riccati gain met.
+
+    It says what the targets did (the ``R`` they chose, by how much they scaled the config's, which
+    target bound it), what the robust gain reached at worst over the steps of ``R`` up to ``R0 rho``,
+    and remedies that work: each missed target relaxed below what the robust gain reached, or a
+    smaller uncertainty. ``worst`` holds, per target, the worst figure of the steps.
+    """
+    missed = [k for k in targets if not meets(worst, {k: targets[k]})]
+    relax = ", ".join(f"{k} = {_relaxed(k, worst[k]):g}" for k in missed)
+    return (
+        f"[lqr] targets chose R = {R0 * rho0:.4g} ({rho0:.4g} x the config's {R0:g}; binding: "
+        f"{', '.join(binding) or 'none'}) for the nominal Riccati gain, but the robust LMI gain, designed against "
+        f"[axis] D2 F E1, misses them there and in {MAX_STEPS} steps of R up to {R0 * rho:.4g}: at worst "
+        f"{'; '.join(misses(worst, targets))}. Relax [lqr] targets to {relax} (below what the robust gain reaches), "
+        "or give D2, E1 the smaller uncertainty the axis really has"
+    )
 
 
 @dataclass(frozen=True)
