@@ -83,11 +83,19 @@ class FitModel(StrEnum):
     """The model structure of an identification (``lqrdob fit --model``)."""
 
     AUTO = "auto"
-    """Both structures fitted; the lower BIC kept."""
+    """Every structure fitted (on a time record ``tf2`` and ``tf3``); the lower BIC kept."""
     TF2 = "tf2"
     """``K / (s^2 + a s + b)``, the paper's eq. (38)."""
     TF3 = "tf3"
     """``tf2 / (T s + 1)``: a driver or amplifier lag."""
+    MODES2 = "modes2"
+    """Two modes, ``sum_i K_i / (s^2 + a_i s + b_i)`` (the modal sum; ``tf2`` is one mode)."""
+    MODES2_LAG = "modes2-lag"
+    """``modes2 / (T s + 1)`` (``tf3`` is one mode with the lag)."""
+    MODES3 = "modes3"
+    """Three modes."""
+    MODES3_LAG = "modes3-lag"
+    """``modes3 / (T s + 1)``."""
 
 
 class Real(StrEnum):

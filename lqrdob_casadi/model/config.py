@@ -20,6 +20,7 @@ from .. import _validate as v
 from ..errors import ConfigError, ModelError
 from ..modes import LqrKind, ObserverMethod
 from . import axis as axis_mod
+from . import modal
 from .axis import Axis, ReferenceModel
 from .presets import ONE_AXIS_PRESETS, PRESETS, TIP_TILT_PRESETS
 from .scenario import parse_scenario
@@ -102,7 +103,7 @@ def _matrix(sec, section, key, shape, default=...):
 
 
 def _axis(sec: dict) -> Axis:
-    model = _choice(sec, "axis", "model", tuple(m for m in ("transfer_function", "motor", "state_space")))
+    model = _choice(sec, "axis", "model", ("transfer_function", "modes", "motor", "state_space"))
     allowed = keys("axis", model)
     unknown = set(sec) - allowed
     if unknown:
@@ -122,6 +123,11 @@ def _axis_of(model: str, sec: dict, unc: dict) -> Axis:
         T = _num(sec, "axis", "T", None, positive=True)
         args = [_num(sec, "axis", k) for k in ("K", "a", "b")]
         return _model(lambda: axis_mod.from_transfer_function(*args, T=T, **unc), "axis")
+    if model == "modes":
+        if "modes" not in sec:
+            raise ConfigError("[axis] modes is missing (model = 'modes'): a list of { f0, zeta, gain } tables")
+        T, modes = _num(sec, "axis", "T", None, positive=True), modal.parse_modes(sec["modes"])
+        return _model(lambda: modal.from_modes(modes, T=T, **unc), "axis")
     if model == "motor":
         args = [_num(sec, "axis", k) for k in ("Ra", "La", "Kb", "Cm", "fm", "Km", "JL")]
         red = _choice(sec, "axis", "reduction", ("exact", "La0"), "exact")
@@ -138,8 +144,12 @@ def _axis_of(model: str, sec: dict, unc: dict) -> Axis:
     )
 
 
-def _reference(sec: dict, nx: int) -> ReferenceModel:
-    """``Ar``/``Br``, or ``wn``/``zeta`` (and ``dc_gain``) of a 2-state second-order model: exactly one form."""
+def _reference(sec: dict, ax: Axis) -> ReferenceModel:
+    """``Ar``/``Br``, or ``wn``/``zeta`` (and ``dc_gain``) of a second-order model: exactly one form.
+
+    On more than two states ``wn``/``zeta`` give :func:`.modal.matched_reference`: that pair, and the
+    axis's other poles (the other modes, the lag) kept."""
+    nx = ax.nx
     matrices, numbers = {"Ar", "Br"} & set(sec), {"wn", "zeta", "dc_gain"} & set(sec)
     if matrices and numbers:
         raise ConfigError(
@@ -153,9 +163,7 @@ def _reference(sec: dict, nx: int) -> ReferenceModel:
         if dc == 0:
             raise ConfigError("[reference] dc_gain must be nonzero; got 0.0")
         if nx != 2:
-            raise ConfigError(
-                f"[reference] wn and zeta give a 2-state reference model, but this axis has {nx} states; give Ar and Br"
-            )
+            return _model(lambda: modal.matched_reference(ax.A1, ax.B1, ax.C1, wn, zeta, dc), "reference")
         # xr'' + 2 zeta wn xr' + wn^2 xr = dc_gain wn^2 r: at rest xr = dc_gain r.
         Ar = np.array([[0.0, 1.0], [-(wn**2), -2 * zeta * wn]])
         Br = np.array([[0.0], [dc * wn**2]])
@@ -323,7 +331,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
     if unknown:
         raise ConfigError(f"unknown section(s) {sorted(unknown)}; expected some of {sorted(known)}")
     ax = _axis(_section(data, "axis"))
-    ref = _reference(_section(data, "reference"), ax.nx)
+    ref = _reference(_section(data, "reference"), ax)
     loop = _loop(_section(data, "loop"), ax, ref)
     lqr = _lqr(_section(data, "lqr"), ax.nx)
     obs = _observer(_section(data, "observer"), ax.nx, loop.Ts)
@@ -341,7 +349,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
         axis_model=model,
         A1=ax.A1,
         B1=ax.B1,
-        has_lag=ax.nx == 3 and model != "state_space",
+        has_lag=(ax.nx == 3 and model != "state_space") or (model == "modes" and "T" in data["axis"]),
         loop_delay=loop.delay,
     )
     return Config(cname, ax, ref, loop, lqr, obs, solver, scenario, spread)

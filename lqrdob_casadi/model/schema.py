@@ -24,16 +24,25 @@ class Key:
     models: tuple[str, ...] = ()  # [axis] only: the models that take the key
 
 
-_TF, _MOTOR, _SS = ("transfer_function",), ("motor",), ("state_space",)
-_ALL = ("transfer_function", "motor", "state_space")
+_TF, _MOTOR, _SS, _MODES = ("transfer_function",), ("motor",), ("state_space",), ("modes",)
+_ALL = ("transfer_function", "modes", "motor", "state_space")
 SCHEMA: tuple[Key, ...] = (
     Key("", "name", "string", "-", "file name", "name of the design; 1-64 of A-Z a-z 0-9 _ . + -"),
     Key("", "solver", "string", "-", '"CLARABEL"', "cvxpy SDP solver for every LMI"),
-    Key("axis", "model", "string", "-", "required", "transfer_function, motor or state_space"),
+    Key("axis", "model", "string", "-", "required", "transfer_function, modes, motor or state_space"),
     Key("axis", "K", "number", "rad/s^2/V", "required", "gain of G(s) = K/(s^2 + a s + b), nonzero", _TF),
     Key("axis", "a", "number", "1/s", "required", "a = 2 zeta wn of the open-loop resonance", _TF),
     Key("axis", "b", "number", "1/s^2", "required", "b = wn^2 of the open-loop resonance", _TF),
-    Key("axis", "T", "number", "s", "none", "parasitic lag 1/(T s + 1), kept as a third state", _TF),
+    Key(
+        "axis",
+        "modes",
+        "list of tables",
+        "Hz, -, rad/V",
+        "required",
+        "G(s) = sum of gain w0^2/(s^2 + 2 zeta w0 s + w0^2); each { f0 or b, zeta or a, gain }",
+        _MODES,
+    ),
+    Key("axis", "T", "number", "s", "none", "parasitic lag 1/(T s + 1), kept as one more state", (*_TF, *_MODES)),
     Key("axis", "Ra", "number", "Ohm", "required", "armature resistance, > 0", _MOTOR),
     Key("axis", "La", "number", "H", "required", "armature inductance, >= 0", _MOTOR),
     Key("axis", "Kb", "number", "V s/rad", "required", "back-EMF constant, >= 0", _MOTOR),
@@ -52,7 +61,14 @@ SCHEMA: tuple[Key, ...] = (
     Key("axis", "Dw", "matrix nx x nw", "state units", "zeros", "input matrix of the disturbance w", _ALL),
     Key("reference", "Ar", "matrix nx x nx", "1/s", "required*", "reference model xr' = Ar xr + Br r, Hurwitz"),
     Key("reference", "Br", "vector nx", "1/s", "required*", "input of r into the reference model"),
-    Key("reference", "wn", "number", "rad/s", "required*", "natural frequency (2-state axes; instead of Ar, Br)"),
+    Key(
+        "reference",
+        "wn",
+        "number",
+        "rad/s",
+        "required*",
+        "natural frequency (instead of Ar, Br; more states: the axis's other poles kept)",
+    ),
     Key("reference", "zeta", "number", "-", "required*", "damping ratio, > 0 (with wn)"),
     Key("reference", "dc_gain", "number", "rad per unit r", "1", "position per unit r at rest (with wn)"),
     Key("loop", "Ts", "number", "s", "required", "sample period of the controller"),

@@ -24,7 +24,7 @@ from ...errors import DataError
 from ...modes import FitModel
 from .freq import fit_frequency, refine
 from .measured import FrequencyResponse, TimeRecord, require_points
-from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, response
+from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, has_lag, model_of, n_modes, response
 from .time import fit_time, simulate
 
 __all__ = ["CRITERION", "FitCandidate", "FitResult", "FitSummary", "config_text", "fit", "sections", "uncertainty"]
@@ -37,18 +37,39 @@ LAG_INVISIBLE = 1e-4  # T times the highest measured angular frequency (or times
 
 
 def _params(f: ModelFit) -> dict:
-    """``K, a, b`` and ``T`` (None for ``tf2``) of a fit."""
-    return {"K": f.params["K"], "a": f.params["a"], "b": f.params["b"], "T": f.params.get("T")}
+    """``K, a, b`` (of the lowest mode), ``T`` (None without the lag), every parameter, and the modes."""
+    th, m = f.theta, n_modes(f.model)
+    modes = [_mode(*(float(x) for x in row)) for row in th[: 3 * m].reshape(m, 3)]
+    one = {"K": float(th[0]), "a": float(th[1]), "b": float(th[2]), "T": f.params.get("T")}
+    return one | {"params": {k: float(x) for k, x in zip(PARAMS[f.model], th)}, "modes": modes if m > 1 else None}
+
+
+def _mode(K: float, a: float, b: float) -> dict:
+    """One mode as the JSON gives it: ``K, a, b`` and, for a resonance (``b > 0``), ``gain, f0_hz, zeta``."""
+    if b <= 0:
+        return {"K": K, "a": a, "b": b}
+    return {
+        "K": K,
+        "a": a,
+        "b": b,
+        "gain": K / b,
+        "f0_hz": math.sqrt(b) / (2 * math.pi),
+        "zeta": a / (2 * math.sqrt(b)),
+    }
 
 
 @dataclass(frozen=True)
 class FitCandidate:
-    """One fitted structure: its parameters (``T`` None for ``tf2``), intervals, residual and criteria."""
+    """One fitted structure: its parameters (``T`` None without the lag; ``K, a, b`` the lowest mode's, every
+    parameter in ``params`` and each mode's ``K, a, b, gain, f0_hz, zeta`` in ``modes``), intervals, residual
+    and criteria."""
 
     K: float
     a: float
     b: float
     T: float | None
+    params: dict = field(default_factory=dict)
+    modes: list | None = field(default=None, metadata=OMIT_NONE)
     ci95: dict = field(default_factory=dict)
     fit_rms: dict = field(default_factory=dict)
     aic: float = math.nan
@@ -58,7 +79,7 @@ class FitCandidate:
 
 @dataclass(frozen=True)
 class FitSummary:
-    """The JSON of ``lqrdob fit --json``: the chosen model, its parameters (``T`` None for ``tf2``) and
+    """The JSON of ``lqrdob fit --json``: the chosen model, its parameters (as :class:`FitCandidate`) and
     95 % intervals (``[lo, hi]`` by parameter), every candidate, the criterion; the Jacobian's intervals
     beside the bootstrap's, and the notes, when there are any."""
 
@@ -67,6 +88,8 @@ class FitSummary:
     a: float
     b: float
     T: float | None
+    params: dict = field(default_factory=dict)
+    modes: list | None = field(default=None, metadata=OMIT_NONE)
     ci95: dict = field(default_factory=dict)
     ci_method: str = ""
     fit_rms: dict = field(default_factory=dict)
@@ -140,35 +163,89 @@ def _fit_one(model, data):
 
 def _lag_invisible(f: ModelFit, data) -> bool:
     w_max = data.omega[-1] if isinstance(data, FrequencyResponse) else np.pi / data.Ts
-    return f.theta[3] * w_max < LAG_INVISIBLE
+    return f.theta[-1] * w_max < LAG_INVISIBLE
+
+
+def _candidates(data, model: FitModel, max_modes: int) -> tuple[list, list]:
+    """The structures to fit and the notes on those left out: time data and ``max_modes`` limit the modes."""
+    if model != FitModel.AUTO:
+        if n_modes(model) > 1 and not isinstance(data, FrequencyResponse):
+            raise DataError(
+                f"{data.source}: model {str(model)!r} has {n_modes(model)} modes, which are fitted to frequency "
+                "data only (a time record's output error fits 'tf2' or 'tf3'): measure a frequency response"
+            )
+        if n_modes(model) > max_modes:
+            raise DataError(f"model must have at most {max_modes} mode(s) here; got {str(model)!r}")
+        require_points(data, len(PARAMS[model]), model)
+        return [model], []
+    require_points(data, len(PARAMS[FitModel.TF2]), FitModel.TF2)
+    top = max_modes if isinstance(data, FrequencyResponse) else 1
+    wanted, notes = [], []
+    for m in MODELS:
+        if n_modes(m) > top:
+            continue
+        if data.n_points >= 3 * len(PARAMS[m]):
+            wanted.append(m)
+        elif m == FitModel.TF3 or n_modes(m) > 1:
+            notes.append(f"{m} not fitted: {data.n_points} points, it needs {3 * len(PARAMS[m])}")
+    return wanted, notes
+
+
+def _ineligible(f: ModelFit, data, model: FitModel) -> str | None:
+    """Why an ``auto`` candidate cannot be the answer (a lag or a mode the data cannot tell from none)."""
+    names = PARAMS[f.model]
+    if has_lag(f.model) and f.ci95["T"][0] <= 0:
+        lo, hi = f.ci95["T"]
+        return f"the 95 % interval of T, [{lo:.3g}, {hi:.3g}] s, includes 0"
+    for i in range(n_modes(f.model) if n_modes(f.model) > 1 else 0):
+        K, b = names[3 * i], names[3 * i + 2]
+        if f.theta[3 * i + 2] <= 0:
+            return f"mode {i + 1} has {b} = {f.theta[3 * i + 2]:.3g} <= 0, no resonance"
+        lo, hi = f.ci95[K]
+        if lo <= 0 <= hi:
+            return f"the 95 % interval of {K}, [{lo:.3g}, {hi:.3g}], includes 0"
+    return None
 
 
 def fit(
-    data: FrequencyResponse | TimeRecord, *, model: FitModel | str = FitModel.AUTO, bootstrap: int = 0, seed: int = 0
+    data: FrequencyResponse | TimeRecord,
+    *,
+    model: FitModel | str = FitModel.AUTO,
+    bootstrap: int = 0,
+    seed: int = 0,
+    max_modes: int = 3,
 ) -> FitResult:
-    """Fit ``tf2``, ``tf3`` or the better of them (``"auto"``, by BIC) to measured data.
+    """Fit one structure, or the best of them (``"auto"``, by BIC), to measured data.
 
     Parameters
     ----------
     data : FrequencyResponse or TimeRecord
         From :func:`.measured.read_csv`.
-    model : {FitModel.AUTO, FitModel.TF2, FitModel.TF3}
+    model : FitModel or str
+        ``auto``, ``tf2``, ``tf3``, ``modes2``, ``modes2-lag``, ``modes3`` or ``modes3-lag``. ``auto``
+        fits one to ``max_modes`` modes with and without the lag (a time record: ``tf2`` and ``tf3``).
     bootstrap : int
         If > 0, that many residual-bootstrap refits of the chosen model replace the Jacobian
         intervals by percentile intervals (the Jacobian ones stay in ``ci95_jacobian``).
     seed : int
         Seed of the bootstrap's resampling.
+    max_modes : int
+        The most modes ``auto`` tries (1 to 3; the coupled two-axis fit asks for 1).
 
     Raises
     ------
     DataError
-        Too few points for the model, or ``model="tf3"`` on data that cannot see the lag.
+        Too few points for the model, ``model="tf3"`` on data that cannot see the lag, or a
+        several-mode model on a time record.
     """
     if model not in (FitModel.AUTO, *MODELS):
-        raise DataError(f"model must be 'auto', 'tf2' or 'tf3'; got {str(model)!r}")
+        names = ", ".join(repr(str(m)) for m in (FitModel.AUTO, *MODELS))
+        raise DataError(f"model must be one of {names}; got {str(model)!r}")
     model = FitModel(model)
     if not (isinstance(bootstrap, int) and bootstrap >= 0):
         raise DataError(f"bootstrap must be a number of resamples >= 0; got {bootstrap!r}")
+    if isinstance(max_modes, bool) or max_modes not in (1, 2, 3):
+        raise DataError(f"max_modes must be 1, 2 or 3; got {max_modes!r}")
     kind = "frequency" if isinstance(data, FrequencyResponse) else "time"
     if not isinstance(data, FrequencyResponse):  # kind == "time", spelled so that the type narrows
         for name, v in (("u", data.u), ("y", data.y)):
@@ -176,15 +253,7 @@ def fit(
                 raise DataError(
                     f"{data.source}: {name} is constant over the record; a fit needs an input that moves the axis"
                 )
-    notes = []
-    if model == FitModel.AUTO:
-        require_points(data, len(PARAMS[FitModel.TF2]), FitModel.TF2)
-        wanted = [m for m in MODELS if data.n_points >= 3 * len(PARAMS[m])]
-        if FitModel.TF3 not in wanted:
-            notes.append(f"tf3 not fitted: {data.n_points} points, it needs {3 * len(PARAMS[FitModel.TF3])}")
-    else:
-        require_points(data, len(PARAMS[model]), model)
-        wanted = [model]
+    wanted, notes = _candidates(data, model, max_modes)
     cands = {}
     for m in wanted:
         try:
@@ -194,20 +263,19 @@ def fit(
                 raise DataError(f"{data.source}: the {m} fit failed numerically ({exc})") from None
             notes.append(f"{m} not fitted: {exc}")
     eligible = dict(cands)
-    if FitModel.TF3 in cands:
-        f3 = cands[FitModel.TF3]
-        if _lag_invisible(f3, data):
-            if model == FitModel.TF3:
+    for m, f in cands.items():
+        if has_lag(m) and _lag_invisible(f, data):
+            if model == m:
                 raise DataError(
                     f"{data.source}: the lag T is not identifiable from this data (the fit runs to T = "
-                    f"{f3.theta[3]:.3g} s, a corner far above the data's band): fit model 'tf2'"
+                    f"{f.theta[-1]:.3g} s, a corner far above the data's band): fit model "
+                    f"{str(model_of(n_modes(m), False))!r}"
                 )
-            notes.append(f"tf3 not eligible: its lag ran to T = {f3.theta[3]:.3g} s (no lag visible in the data)")
-            del eligible[FitModel.TF3]
-        elif model == FitModel.AUTO and f3.ci95["T"][0] <= 0:
-            lo, hi = f3.ci95["T"]
-            notes.append(f"tf3 not eligible: the 95 % interval of T, [{lo:.3g}, {hi:.3g}] s, includes 0")
-            del eligible[FitModel.TF3]
+            notes.append(f"{m} not eligible: its lag ran to T = {f.theta[-1]:.3g} s (no lag visible in the data)")
+            del eligible[m]
+        elif model == FitModel.AUTO and (why := _ineligible(f, data, model)) is not None:
+            notes.append(f"{m} not eligible: {why}")
+            del eligible[m]
     best = min(eligible.values(), key=lambda f: f.bic)
     if kind == "time" and best.fit_rms["relative"] > NO_FIT:
         raise DataError(

@@ -233,7 +233,7 @@ def _time_residuals(models, x, data: TimeRecord2, w):
 def _start_frequency(data: FrequencyResponse2, model):
     sel, m = {}, np.zeros(2)
     for i, name in enumerate(AXES):
-        sel[name] = fit(data.pair(i + 1, i + 1), model=model)
+        sel[name] = fit(data.pair(i + 1, i + 1), model=model, max_modes=1)
         m[i] = float(np.mean((data.H[:, i, 1 - i] / data.H[:, i, i]).real))  # G_ij / G_ii = m_ij exactly
     return sel, m
 
@@ -252,9 +252,9 @@ def _start_time(data: TimeRecord2, model):
         # The first pass takes the other input's share as noise, which biases the axis and so m (by 10 %
         # on the tests' record), and a biased m leaves a share of u_j that a small spurious lag fits: refit
         # on the effective input until m settles.
-        m[i] = _coupling(fit(data.axis(i + 1), model=model).best, data, i)
+        m[i] = _coupling(fit(data.axis(i + 1), model=model, max_modes=1).best, data, i)
         for _ in range(START_PASSES):
-            sel[name] = fit(data.axis(i + 1, data.u[:, i] + m[i] * data.u[:, 1 - i]), model=model)
+            sel[name] = fit(data.axis(i + 1, data.u[:, i] + m[i] * data.u[:, 1 - i]), model=model, max_modes=1)
             m_new = _coupling(sel[name].best, data, i)
             settled = abs(m_new - m[i]) <= START_TOL * (abs(m[i]) + 0.01)
             m[i] = m_new

@@ -19,9 +19,9 @@ from scipy.optimize import least_squares
 
 from ...modes import FitModel
 from .measured import FrequencyResponse
-from .models import PARAMS, ModelFit, information, intervals, log_jacobian, response
+from .models import PARAMS, ModelFit, canonical, has_lag, information, intervals, log_jacobian, n_modes, response
 
-__all__ = ["fit_frequency", "linear_start", "refine"]
+__all__ = ["fit_frequency", "linear_start", "modal_start", "refine"]
 
 SK_ITERATIONS = 8
 
@@ -104,20 +104,95 @@ def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tupl
     # MINPACK's Levenberg-Marquardt, unconstrained: the model uses |T|, so no bound is needed, and
     # no threaded LAPACK call runs per iteration (trf's SVD of J fights the BLAS threads on a busy machine).
     sol = frequency_solve(lambda th: _residuals(model, th, s, H), theta0, jac)
-    theta = sol.x.copy()
-    if model == FitModel.TF3:
-        theta[3] = abs(theta[3])
-    return theta, sol.fun, bool(sol.status > 0)
+    if not np.all(np.isfinite(sol.fun)):
+        raise np.linalg.LinAlgError(f"the {model} least squares left the finite numbers")
+    return canonical(model, sol.x), sol.fun, bool(sol.status > 0)
+
+
+def _starts(model: FitModel, data: FrequencyResponse) -> list[np.ndarray]:
+    """The starts of the nonlinear least squares: its own linear start, and one without the lag's root."""
+    if n_modes(model) == 1:
+        K, a, b = linear_start(FitModel.TF2, data)
+        starts = [linear_start(model, data)]
+        if model == FitModel.TF3:  # a lag the data cannot see may run off to T -> 0: tf2's start too
+            starts.append(np.array([K, a, b, 0.1 / data.omega[-1]]))
+        return starts
+    starts = [modal_start(n_modes(model), has_lag(model), data)]
+    if has_lag(model):
+        starts.append(np.r_[modal_start(n_modes(model), False, data), 0.1 / data.omega[-1]])
+    return starts
+
+
+def modal_start(m: int, lag: bool, data: FrequencyResponse) -> np.ndarray:
+    """``K1, a1, b1, ...[, T]`` of ``m`` modes from a Sanathanan-Koerner fit of the rational model.
+
+    Levy's equation error ``H D - N`` with ``D`` of degree ``2m`` (``2m + 1`` with the lag, normalised
+    by its ``s^2m`` coefficient as ``tf3``'s is) and ``N`` of degree ``2m - 2`` (the degree of a modal
+    sum's numerator), in ``s / w_ref`` (``w_ref`` the geometric mean of the band, so that the powers of
+    ``s`` stay within ``(w_max / w_min)^(2m+1)`` of one another), then :data:`SK_ITERATIONS` reweightings
+    by ``1 / |H D_prev|`` (Sanathanan and Koerner, IEEE Trans. Automatic Control 8, 1963). The roots of
+    ``D`` give the modes (conjugate pairs, or real roots paired in order) and, with the lag, its
+    fastest stable real root ``-1/T``; the gains ``K_i`` then follow from one linear least squares of
+    the relative error with the poles fixed. Only the poles are kept from the rational fit: its
+    numerator has ``2m - 1`` free coefficients where the modal sum has ``m``.
+    """
+    w_ref = float(np.sqrt(data.omega[0] * data.omega[-1]))
+    s, H = 1j * data.omega / w_ref, data.H
+    nd = 2 * m  # coefficients d_0 .. d_(2m-1) of D; s^2m has coefficient 1
+    cols = ([H * s ** (nd + 1)] if lag else []) + [H * s**k for k in range(nd)] + [-(s**k) for k in range(nd - 1)]
+    rhs = -H * s**nd
+    w = 1 / np.abs(H)
+    x: np.ndarray
+    for _ in range(SK_ITERATIONS + 1):
+        x = _solve(cols, rhs, w)
+        D = s**nd + sum(x[int(lag) + k] * s**k for k in range(nd)) + (x[0] * s ** (nd + 1) if lag else 0)
+        w_new = 1 / np.abs(H * D)
+        if not np.all(np.isfinite(w_new)):
+            break
+        w = w_new
+    coeffs = np.r_[x[0] if lag else [], 1.0, x[int(lag) : int(lag) + nd][::-1]]
+    roots = np.roots(coeffs) * w_ref
+    T = 0.1 / data.omega[-1]
+    if lag:
+        real = roots[(np.abs(roots.imag) <= 1e-9 * np.abs(roots)) & (roots.real < 0)]
+        if x[0] > 0 and real.size:
+            fast = real[np.argmin(real.real)]
+            T = -1.0 / fast.real
+            roots = np.delete(roots, np.flatnonzero(roots == fast)[0])
+        else:  # no lag in the rational fit: the fastest root goes, the nonlinear step finds T
+            roots = np.delete(roots, np.argmax(np.abs(roots)))
+    quads = _pairs(roots, m, data)
+    L = 1 / (T * 1j * data.omega + 1) if lag else np.ones_like(H)
+    fr = [L / (-(data.omega**2) + a * 1j * data.omega + b) for a, b in quads]
+    K = _solve(fr, H, 1 / np.abs(H))
+    return np.r_[np.column_stack([K, quads]).ravel(), [T] if lag else []]
+
+
+def _pairs(roots: np.ndarray, m: int, data: FrequencyResponse) -> np.ndarray:
+    """``m`` quadratics ``(a, b)`` from ``2m`` roots: conjugate pairs, then real roots paired in order."""
+    upper = roots[roots.imag > 1e-9 * np.abs(roots)]
+    quads = [(-2 * p.real, abs(p) ** 2) for p in upper]
+    real = np.sort(roots[np.abs(roots.imag) <= 1e-9 * np.abs(roots)].real)
+    quads += [(-(p + q), p * q) for p, q in zip(real[0::2], real[1::2])]
+    # A rational fit that found fewer modes than asked: the rest spread over the band, lightly damped.
+    for w in np.geomspace(data.omega[0], data.omega[-1], m + 2)[1:-1][len(quads) :]:
+        quads.append((0.2 * w, w * w))
+    return np.array(sorted(quads[:m], key=lambda q: q[1]))
 
 
 def fit_frequency(model: FitModel, data: FrequencyResponse) -> ModelFit:
-    """Fit ``model`` to ``data``: linear start, nonlinear refinement, Jacobian intervals."""
-    theta, r, ok = refine(model, data, linear_start(model, data))
-    if model == FitModel.TF3:  # a lag the data cannot see may run off to T -> 0: compare with tf2's start too
-        K, a, b = linear_start(FitModel.TF2, data)
-        alt, r_alt, ok_alt = refine(model, data, np.array([K, a, b, 0.1 / data.omega[-1]]))
-        if r_alt @ r_alt < r @ r:
-            theta, r, ok = alt, r_alt, ok_alt
+    """Fit ``model`` to ``data``: linear starts, nonlinear refinement (the best optimum), Jacobian intervals."""
+    best = None
+    for start in _starts(model, data):
+        try:
+            trial = refine(model, data, start)
+        except np.linalg.LinAlgError:
+            continue
+        if best is None or trial[1] @ trial[1] < best[1] @ best[1]:
+            best = trial
+    if best is None:
+        raise np.linalg.LinAlgError(f"no start of the {model} least squares reached a finite optimum")
+    theta, r, ok = best
     s = 1j * data.omega
     J = log_jacobian(model, theta, s)
     cov, ci = intervals(model, theta, np.vstack([J.real, J.imag]), r)

@@ -1,7 +1,9 @@
-"""The two model structures that ``lqrdob fit`` identifies, and what every fit shares.
+"""The model structures that ``lqrdob fit`` identifies, and what every fit shares.
 
 ``tf2``: ``G(s) = K / (s^2 + a s + b)`` (eq. 4); ``tf3``: ``G(s) = K / ((s^2 + a s + b)(T s + 1))``
-(eq. 3, the driver lag). Parameters are always ordered ``K, a, b[, T]``.
+(eq. 3, the driver lag). Parameters are always ordered ``K, a, b[, T]``. ``modesN[-lag]``: the modal
+sum ``sum_i K_i / (s^2 + a_i s + b_i)`` of ``N`` modes (:mod:`..modal`), ``[/ (T s + 1)]``, ordered
+``K1, a1, b1, K2, ...[, T]``: ``tf2`` and ``tf3`` are its one-mode members, with the names of eq. (4).
 """
 
 from __future__ import annotations
@@ -12,22 +14,58 @@ import numpy as np
 from scipy import stats
 
 from ...modes import FitModel
+from ..modal import modal_matrices
 
 __all__ = [
     "CONFIDENCE",
     "MODELS",
     "PARAMS",
+    "has_lag",
+    "model_of",
+    "n_modes",
     "ModelFit",
     "information",
     "intervals",
     "log_jacobian",
+    "canonical",
     "response",
     "state_space",
 ]
 
-PARAMS = {FitModel.TF2: ("K", "a", "b"), FitModel.TF3: ("K", "a", "b", "T")}
-MODELS = tuple(PARAMS)
+# Structure -> (modes, lag): the one place that says what each name is.
+STRUCTURE = {
+    FitModel.TF2: (1, False),
+    FitModel.TF3: (1, True),
+    FitModel.MODES2: (2, False),
+    FitModel.MODES2_LAG: (2, True),
+    FitModel.MODES3: (3, False),
+    FitModel.MODES3_LAG: (3, True),
+}
+MODELS = tuple(STRUCTURE)
+
+
+def _names(m: int, lag: bool) -> tuple[str, ...]:
+    base = ("K", "a", "b") if m == 1 else tuple(f"{k}{i}" for i in range(1, m + 1) for k in ("K", "a", "b"))
+    return (*base, *(("T",) if lag else ()))
+
+
+PARAMS = {model: _names(*mm) for model, mm in STRUCTURE.items()}
 CONFIDENCE = 0.95
+
+
+def n_modes(model: FitModel) -> int:
+    """The number of modes of a structure (1 for ``tf2``, ``tf3``)."""
+    return STRUCTURE[model][0]
+
+
+def has_lag(model: FitModel) -> bool:
+    """Whether the structure has the lag ``1 / (T s + 1)``."""
+    return STRUCTURE[model][1]
+
+
+def model_of(m: int, lag: bool) -> FitModel:
+    """The structure of ``m`` modes with or without the lag."""
+    return next(k for k, v in STRUCTURE.items() if v == (m, lag))
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,26 +126,54 @@ class ModelFit:
 
 def response(model: FitModel, theta, s: np.ndarray) -> np.ndarray:
     """``G(s)`` of ``model`` at the complex frequencies ``s``."""
-    K, a, b = theta[:3]
-    G = K / (s * s + a * s + b)
-    if model == FitModel.TF3:  # |T|: the fits run unconstrained (MINPACK's lm), and only T > 0 is a lag
-        G = G / (abs(theta[3]) * s + 1)
+    m = n_modes(model)
+    G = sum(theta[3 * i] / (s * s + theta[3 * i + 1] * s + theta[3 * i + 2]) for i in range(m))
+    if has_lag(model):  # |T|: the fits run unconstrained (MINPACK's lm), and only T > 0 is a lag
+        G = G / (abs(theta[-1]) * s + 1)
     return G
 
 
 def log_jacobian(model: FitModel, theta, s: np.ndarray) -> np.ndarray:
-    """``d log G(s) / d theta``, one column per parameter (complex)."""
-    K, a, b = theta[:3]
-    D = s * s + a * s + b
-    cols = [np.full_like(s, 1 / K), -s / D, -1 / D]
-    if model == FitModel.TF3:
-        cols.append(-np.sign(theta[3]) * s / (abs(theta[3]) * s + 1))
+    """``d log G(s) / d theta``, one column per parameter (complex).
+
+    For one mode ``1/K, -s/D, -1/D``; for several, each mode's ``dG/dtheta`` over the sum ``S``.
+    """
+    m = n_modes(model)
+    Ds = [s * s + theta[3 * i + 1] * s + theta[3 * i + 2] for i in range(m)]
+    S = sum(theta[3 * i] / D for i, D in enumerate(Ds))
+    cols = []
+    for i, D in enumerate(Ds):
+        K = theta[3 * i]
+        cols += [1 / (D * S), -K * s / (D * D * S), -K / (D * D * S)]
+    if has_lag(model):
+        cols.append(-np.sign(theta[-1]) * s / (abs(theta[-1]) * s + 1))
     return np.column_stack(cols)
 
 
+def canonical(model: FitModel, theta) -> np.ndarray:
+    """``theta`` with the modes sorted by ``b`` (the modal sum is the same in any order) and ``T`` as ``|T|``."""
+    th = np.array(theta, dtype=float)
+    m = n_modes(model)
+    if m > 1:
+        modes = th[: 3 * m].reshape(m, 3)
+        th[: 3 * m] = modes[np.argsort(modes[:, 2], kind="stable")].ravel()
+    if has_lag(model):
+        th[-1] = abs(th[-1])
+    return th
+
+
 def state_space(model: FitModel, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(A1, B1, C1)`` in the axis's own coordinates (position, speed[, lag]), as :mod:`.axis` builds them."""
+    """``(A1, B1, C1)`` in the axis's own coordinates (position, speed[, lag]), as :mod:`.axis` builds them.
+
+    Several modes: :func:`..modal.modal_matrices` (position, speed, the other modes[, lag]).
+    """
     K, a, b = theta[:3]
+    if n_modes(model) > 1:
+        th = canonical(model, theta)
+        m = n_modes(model)
+        return modal_matrices(
+            th[0 : 3 * m : 3], th[1 : 3 * m : 3], th[2 : 3 * m : 3], th[-1] if has_lag(model) else None
+        )
     if model == FitModel.TF2:
         return np.array([[0.0, 1.0], [-b, -a]]), np.array([[0.0], [K]]), np.array([[1.0, 0.0]])
     T = abs(theta[3])

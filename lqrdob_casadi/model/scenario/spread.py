@@ -315,7 +315,8 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
     data : dict or None
         The parsed table; None gives the defaults (``K, a, b`` or ``A1, B1`` +-20 % uniform).
     axis_model : str
-        ``[axis] model``: "transfer_function", "motor" or "state_space".
+        ``[axis] model``: "transfer_function", "modes", "motor" or "state_space"; a "modes" axis is spread
+        as a state-space one (its ``A1``, ``B1`` entries: ``K, a, b`` name one mode only).
     A1, B1 : arrays
         The nominal axis, to find the nonzero entries of a state-space spread.
     has_lag : bool
@@ -340,7 +341,7 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
     seed = data.get("seed", 0)
     if not is_count(seed, 0):
         raise _fail("seed", "an integer >= 0", seed)
-    state_space = axis_model == "state_space"
+    state_space = axis_model in ("state_space", "modes")
     wrong = [k for k in (("A1", "B1") if not state_space else (*TF_KEYS, "T")) if k in data]
     if wrong:
         have = "K, a, b, T" if not state_space else "A1, B1"
