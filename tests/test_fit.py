@@ -62,7 +62,9 @@ def test_auto_picks_by_bic_and_reports_both():
     f = np.logspace(np.log10(0.3), np.log10(300), 100)
     r = fit(measured(AXES["lag"], f, 0.01, seed=1))
     s = to_jsonable(r.summary())
-    assert set(s["candidates"]) == {"tf2", "tf3"} and s["criterion"] == "BIC"
+    # One mode with and without the lag, and two and three modes (frequency data: every structure).
+    assert set(s["candidates"]) == {"tf2", "tf3", "modes2", "modes2-lag", "modes3", "modes3-lag"}
+    assert s["criterion"] == "BIC"
     assert s["candidates"]["tf3"]["bic"] < s["candidates"]["tf2"]["bic"]
     # A lag of 0.1 ms (1.6 kHz) is invisible below 300 Hz at this noise: tf2 is kept.
     r2 = fit(measured((*AXES["paper"][:3], 1e-4), np.logspace(-0.5, 1.5, 100), 0.03, seed=2))

@@ -1,160 +1,41 @@
 """Identification of the axis from measured data: ``fit(read_csv(path))`` and the config it implies.
 
-Both model structures of :mod:`.models` are fitted (by :mod:`.freq` for a frequency
-response, :mod:`.time` for a time record) and ``model="auto"`` keeps the one with the lower
-BIC, ``n ln(SSR/n) + p ln n`` on the real residuals: the lag ``T`` must lower the residual by
-more than ``ln n`` per point of log-likelihood to be kept. BIC rather than AIC because a lag far
-above the measured band lowers the residual by chance only, and AIC's fixed penalty of 2 keeps it
-too often on the thousands of residuals of a time record.
+The model structures of :mod:`.models` are fitted (by :mod:`.freq` for a frequency response: one
+to three modes, with and without the lag; by :mod:`.time` for a time record: ``tf2``, ``tf3``) and
+``model="auto"`` keeps the one with the lower BIC, ``n ln(SSR/n) + p ln n`` on the real residuals:
+the lag ``T`` (or a mode's three parameters) must lower the residual by more than ``ln n`` per
+point of log-likelihood to be kept. BIC rather than AIC because a lag far above the measured band
+lowers the residual by chance only, and AIC's fixed penalty of 2 keeps it too often on the
+thousands of residuals of a time record.
 
-:func:`uncertainty` turns the 95 % intervals of ``a`` and ``b`` into the axis's ``D2 F E1``, and
-:func:`config_text` writes a complete config with it (docs/fit.md derives both).
+The config it implies is written by :mod:`.write` (:func:`config_text`, :func:`uncertainty`, here too).
 """
 
 from __future__ import annotations
 
-import math
-import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from ..._json import OMIT_NONE
 from ...errors import DataError
 from ...modes import FitModel
 from .freq import fit_frequency, refine
 from .measured import FrequencyResponse, TimeRecord, require_points
 from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, has_lag, model_of, n_modes, response
+from .summary import CRITERION, FitCandidate, FitResult, FitSummary
 from .time import fit_time, simulate
+from .write import _lag_reference as _lag_reference  # model/mirror.py imports it from here
+from .write import config_text, sections, uncertainty
 
 __all__ = ["CRITERION", "FitCandidate", "FitResult", "FitSummary", "config_text", "fit", "sections", "uncertainty"]
 
-CRITERION = "BIC"
 # A time fit whose output error is this fraction of rms y or more has not found the axis.
 NO_FIT = 0.5
 # A lag whose corner lies this far above the data's band is no lag the data can see (the fit ran to T -> 0).
 LAG_INVISIBLE = 1e-4  # T times the highest measured angular frequency (or times pi / Ts)
-
-
-def _params(f: ModelFit) -> dict:
-    """``K, a, b`` (of the lowest mode), ``T`` (None without the lag), every parameter, and the modes."""
-    th, m = f.theta, n_modes(f.model)
-    modes = [_mode(*(float(x) for x in row)) for row in th[: 3 * m].reshape(m, 3)]
-    one = {"K": float(th[0]), "a": float(th[1]), "b": float(th[2]), "T": f.params.get("T")}
-    return one | {"params": {k: float(x) for k, x in zip(PARAMS[f.model], th)}, "modes": modes if m > 1 else None}
-
-
-def _mode(K: float, a: float, b: float) -> dict:
-    """One mode as the JSON gives it: ``K, a, b`` and, for a resonance (``b > 0``), ``gain, f0_hz, zeta``."""
-    if b <= 0:
-        return {"K": K, "a": a, "b": b}
-    return {
-        "K": K,
-        "a": a,
-        "b": b,
-        "gain": K / b,
-        "f0_hz": math.sqrt(b) / (2 * math.pi),
-        "zeta": a / (2 * math.sqrt(b)),
-    }
-
-
-@dataclass(frozen=True)
-class FitCandidate:
-    """One fitted structure: its parameters (``T`` None without the lag; ``K, a, b`` the lowest mode's, every
-    parameter in ``params`` and each mode's ``K, a, b, gain, f0_hz, zeta`` in ``modes``), intervals, residual
-    and criteria."""
-
-    K: float
-    a: float
-    b: float
-    T: float | None
-    params: dict = field(default_factory=dict)
-    modes: list | None = field(default=None, metadata=OMIT_NONE)
-    ci95: dict = field(default_factory=dict)
-    fit_rms: dict = field(default_factory=dict)
-    aic: float = math.nan
-    bic: float = math.nan
-    converged: bool = True
-
-
-@dataclass(frozen=True)
-class FitSummary:
-    """The JSON of ``lqrdob fit --json``: the chosen model, its parameters (as :class:`FitCandidate`) and
-    95 % intervals (``[lo, hi]`` by parameter), every candidate, the criterion; the Jacobian's intervals
-    beside the bootstrap's, and the notes, when there are any."""
-
-    model: str
-    K: float
-    a: float
-    b: float
-    T: float | None
-    params: dict = field(default_factory=dict)
-    modes: list | None = field(default=None, metadata=OMIT_NONE)
-    ci95: dict = field(default_factory=dict)
-    ci_method: str = ""
-    fit_rms: dict = field(default_factory=dict)
-    n_points: int = 0
-    data: str = ""
-    criterion: str = CRITERION
-    confidence: float = CONFIDENCE
-    candidates: dict = field(default_factory=dict)
-    ci95_jacobian: dict | None = field(default=None, metadata=OMIT_NONE)
-    notes: tuple[str, ...] | None = field(default=None, metadata=OMIT_NONE)
-
-
-@dataclass(frozen=True, eq=False)
-class FitResult:
-    """The chosen fit, every candidate, and the data.
-
-    Attributes
-    ----------
-    best : ModelFit
-    candidates : dict
-        ``{"tf2": ModelFit, "tf3": ModelFit}`` (those fitted).
-    kind : str
-        ``"frequency"`` or ``"time"``.
-    data : FrequencyResponse or TimeRecord
-    notes : tuple of str
-        Why a candidate was not fitted or not eligible.
-    """
-
-    best: ModelFit
-    candidates: dict
-    kind: str
-    data: FrequencyResponse | TimeRecord
-    notes: tuple = ()
-
-    def summary(self) -> FitSummary:
-        """What ``lqrdob fit --json`` prints: the chosen model, its parameters with their 95 % intervals,
-        every candidate, the criterion."""
-        b = self.best
-
-        def candidate(f: ModelFit) -> FitCandidate:
-            return FitCandidate(
-                **_params(f), ci95=f.ci95, fit_rms=f.fit_rms, aic=f.aic, bic=f.bic, converged=f.converged
-            )
-
-        return FitSummary(
-            model=b.model,
-            **_params(b),
-            ci95=b.ci95,
-            ci_method=b.ci_method,
-            fit_rms=b.fit_rms,
-            n_points=b.n_points,
-            data=self.kind,
-            criterion=CRITERION,
-            confidence=CONFIDENCE,
-            candidates={m: candidate(f) for m, f in self.candidates.items()},
-            ci95_jacobian=b.ci95_jacobian,
-            notes=tuple(self.notes) or None,
-        )
-
-    def model_output(self, fit: ModelFit | None = None):
-        """The fitted model on the data's own grid: ``G(j w)`` or the simulated ``y``."""
-        f, data = fit or self.best, self.data
-        if isinstance(data, FrequencyResponse):  # self.kind == "frequency"
-            return response(f.model, f.theta, 1j * data.omega)
-        return simulate(f.model, f.theta, data.u, data.Ts)
+# A mode that is nowhere in the band this fraction of the response is no mode the data shows (on
+# noise-free data BIC alone keeps any mode that lowers the residual's rounding).
+MODE_VISIBLE = 1e-3
 
 
 def _fit_one(model, data):
@@ -197,10 +78,17 @@ def _ineligible(f: ModelFit, data, model: FitModel) -> str | None:
     if has_lag(f.model) and f.ci95["T"][0] <= 0:
         lo, hi = f.ci95["T"]
         return f"the 95 % interval of T, [{lo:.3g}, {hi:.3g}] s, includes 0"
-    for i in range(n_modes(f.model) if n_modes(f.model) > 1 else 0):
+    m = n_modes(f.model)
+    if m > 1:
+        s = 1j * data.omega
+        parts = [th[0] / (s * s + th[1] * s + th[2]) for th in f.theta[: 3 * m].reshape(m, 3)]
+        share = [float(np.max(np.abs(g / sum(parts)))) for g in parts]
+    for i in range(m if m > 1 else 0):
         K, b = names[3 * i], names[3 * i + 2]
         if f.theta[3 * i + 2] <= 0:
             return f"mode {i + 1} has {b} = {f.theta[3 * i + 2]:.3g} <= 0, no resonance"
+        if share[i] < MODE_VISIBLE:
+            return f"mode {i + 1} is at most {share[i]:.2g} of the response in the band, below {MODE_VISIBLE:g}"
         lo, hi = f.ci95[K]
         if lo <= 0 <= hi:
             return f"the 95 % interval of {K}, [{lo:.3g}, {hi:.3g}], includes 0"
@@ -310,155 +198,3 @@ def _bootstrap(f: ModelFit, data, n: int, seed: int) -> ModelFit:
     lo, hi = np.percentile(np.array(thetas), [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)], axis=0)
     ci = {k: (float(a), float(b)) for k, a, b in zip(PARAMS[f.model], lo, hi)}
     return replace(f, ci95=ci, ci_method="bootstrap", ci95_jacobian=f.ci95)
-
-
-def uncertainty(f: ModelFit) -> tuple[np.ndarray, np.ndarray]:
-    """``(D2, E1)`` such that ``D2 F E1``, ``|F| <= 1``, spans the 95 % intervals of ``b`` and ``a``.
-
-    In the axis's coordinates ``x = (position, speed[, lag])`` the second row of ``A1`` is
-    ``[-b, -a(, K)]``, so ``b -> b + db`` and ``a -> a + da`` change ``A1`` by ``-[db, da]`` in that
-    row only. With ``D2 = s e2`` and ``E1 = [h_b, sigma h_a(, 0)] / s`` (``h`` the half-widths of the
-    intervals about the estimate, ``sigma`` the sign of the estimates' correlation, ``s`` balancing
-    ``|D2| = |E1|``), ``D2 F E1`` gives ``db = -F h_b`` and ``da = -F sigma h_a``: ``F`` from -1 to 1
-    sweeps both intervals end to end, along the direction in which the estimates err together. A
-    scalar ``F`` spans a segment, not the rectangle: the corners off that diagonal are not covered
-    (docs/fit.md).
-    """
-    names = PARAMS[f.model]
-    i_a, i_b = names.index("a"), names.index("b")
-    h = []
-    for i, k in ((i_b, "b"), (i_a, "a")):
-        lo, hi = f.ci95[k]
-        h.append(max(hi - f.theta[i], f.theta[i] - lo, 0.0))
-    hb, ha = h
-    sigma = 1.0 if f.cov[i_a, i_b] >= 0 else -1.0
-    nx = 2 if f.model == FitModel.TF2 else 3
-    norm = float(np.hypot(hb, ha))
-    s = np.sqrt(norm) if norm > 0 else 1.0
-    D2 = np.zeros((nx, 1))
-    D2[1, 0] = s
-    E1 = np.zeros((1, nx))
-    E1[0, :2] = [hb / s, sigma * ha / s]
-    return D2, E1
-
-
-def _num(v: float) -> str:
-    return repr(float(v))
-
-
-def _vec(v) -> str:
-    return "[" + ", ".join(_num(x) for x in np.ravel(v)) + "]"
-
-
-def _mat(M) -> str:
-    return "[" + ", ".join(_vec(r) for r in np.atleast_2d(M)) + "]"
-
-
-def sections(text: str) -> dict:
-    """The preset's text cut at its ``[section]`` lines (the part before the first under ``""``)."""
-    out: dict[str, list[str]] = {"": []}
-    key = ""
-    for line in text.splitlines():
-        if line.startswith("["):
-            key = line.split("]")[0][1:]
-            out[key] = []
-        out[key].append(line)
-    return out
-
-
-def config_text(result: FitResult, *, name: str = "fitted", preset: str = "paper") -> str:
-    """A complete config: the fitted axis with its ``D2``, ``E1``, the rest from ``preset``.
-
-    For ``tf3`` (three states) the preset's two-state sections are extended: the reference model
-    keeps the preset's two poles and adds the lag's own pole ``-1/T``, matched through the lag
-    (``Ar`` rows 1-2 are the plant's), and ``Q`` gets a zero weight on the lag state.
-    """
-    from ..config import parse, preset_text
-
-    f = result.best
-    p = f.params
-    base = tomllib.loads(preset_text(preset))
-    sec = sections(preset_text(preset))
-    D2, E1 = uncertainty(f)
-    nx = D2.shape[0]
-    Dw = np.zeros(nx)
-    Dw[:2] = np.ravel(base["axis"]["Dw"])[:2]
-    ci = "; ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in f.ci95.items())
-    rms = ", ".join(f"{k} {v:.3g}" for k, v in f.fit_rms.items())
-    head = [
-        (
-            f"# Written by `lqrdob fit {result.data.source}`: model {f.model} chosen by {CRITERION} "
-            f"from {', '.join(result.candidates)} on {f.n_points} {result.kind} points."
-        ),
-        f"# 95 % intervals ({f.ci_method}): {ci}.",
-        f"# Fit rms: {rms}. Sections after [axis] come from the {preset!r} preset.",
-        *(
-            [
-                "# Three states: the design report's cross-check (the nominal sampled LQR LMI) may make the solver",
-                "# give up; the report then says so and the design is unaffected (docs/fit.md, Limits).",
-            ]
-            if p["T"] is not None
-            else []
-        ),
-        f'name = "{name}"',
-        "",
-        "[axis]",
-        'model = "transfer_function"',
-        f"K = {_num(p['K'])}",
-        f"a = {_num(p['a'])}",
-        f"b = {_num(p['b'])}",
-    ]
-    if p["T"] is not None:
-        head.append(f"T = {_num(p['T'])}")
-    head += [
-        "# D2 F E1, |F| <= 1, sweeps b and a over their 95 % intervals (docs/fit.md, 'The uncertainty').",
-        f"D2 = {_vec(D2)}",
-        f"E1 = {_vec(E1)}",
-        f"Dw = {_vec(Dw)}",
-        "",
-    ]
-    body = []
-    for key, lines in sec.items():
-        if key in ("", "axis"):
-            continue
-        if nx == 3 and key == "reference":
-            Ar, Br = _lag_reference(p, np.array(base["reference"]["Ar"]), np.ravel(base["reference"]["Br"]))
-            lines = [
-                "[reference]                   # the preset's two poles and the lag's own pole -1/T",
-                f"Ar = {_mat(Ar)}",
-                f"Br = {_vec(Br)}",
-                "",
-            ]
-        elif nx == 3 and key == "lqr":
-            Q = np.zeros((3, 3))
-            Q[:2, :2] = base["lqr"]["Q"]
-            lines = [
-                (
-                    f"Q = {_mat(Q)}   # the lag state (the input seen through the lag) costs through R only"
-                    if ln.startswith("Q =")
-                    else ln
-                )
-                for ln in lines
-            ]
-        body += lines
-    text = "\n".join(head + body) + "\n"
-    parse(tomllib.loads(text), name=name)  # never write a config that does not load
-    return text
-
-
-def _lag_reference(p: dict, Ar2: np.ndarray, Br2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A three-state reference model matched by the ``tf3`` axis (Assumption 2).
-
-    Rows 1-2 are the plant's, row 3 (the range of ``B1``) places the characteristic polynomial at
-    ``(s^2 + c1 s + c0)(s + 1/T)``, the preset's reference poles and the lag's; ``Br = [0, 0,
-    br2 / (K T)]`` makes the position response the preset reference's times ``1/(T s + 1)``.
-    """
-    K, a, b, T = p["K"], p["a"], p["b"], p["T"]
-    c0, c1, br2 = -Ar2[1, 0], -Ar2[1, 1], Br2[1]
-    lam = 1.0 / T
-    # det(sI - Ar) = (s - r3)(s^2 + a s + b) - K r2 s - K r1; equate with (s^2 + c1 s + c0)(s + lam).
-    r3 = a - c1 - lam
-    r2 = (b - a * r3 - c0 - c1 * lam) / K
-    r1 = (-b * r3 - c0 * lam) / K
-    Ar = np.array([[0.0, 1.0, 0.0], [-b, -a, K], [r1, r2, r3]])
-    return Ar, np.array([0.0, 0.0, br2 * lam / K])
