@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
-FILES = ("fsm-frf.csv", "fsm-chirp.csv")
+FILES = ("fsm-frf.csv", "fsm-chirp.csv", "fsm2-frf.csv")
 
 
 def _script():
@@ -27,7 +27,7 @@ def test_the_committed_files_are_what_the_script_writes(tmp_path):
         assert (tmp_path / name).read_bytes() == (EXAMPLES / name).read_bytes(), name
 
 
-@pytest.mark.parametrize("name", FILES)
+@pytest.mark.parametrize("name", FILES[:2])
 def test_fit_finds_the_mirror_the_script_made(cli, name, tmp_path):
     m = _script()
     truth = {"K": m.K, "a": m.A, "b": m.B, "T": m.T}

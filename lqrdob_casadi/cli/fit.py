@@ -1,4 +1,4 @@
-"""``lqrdob fit DATA.csv [--model auto|tf2|tf3] [-o axis.toml] [--plot DIR] [--json] [--bootstrap N]``.
+"""``lqrdob fit DATA.csv [--model auto|tf2|tf3|modes2[-lag]|modes3[-lag]] [-o axis.toml] [--plot DIR] [--json]``.
 
 Reads a measured frequency response or time record, fits the axis (docs/fit.md) and prints the
 parameters with their 95 % intervals; ``-o`` writes a config that ``lqrdob design`` takes as it is.
@@ -28,7 +28,8 @@ def add_arguments(p) -> None:
         "--model",
         choices=tuple(m.value for m in FitModel),
         default=FitModel.AUTO.value,
-        help="tf2 = K/(s^2+as+b), tf3 = tf2/(Ts+1); auto: the lower BIC (default)",
+        help="tf2 = K/(s^2+as+b), tf3 = tf2/(Ts+1), modesN = sum of N such modes, modesN-lag = modesN/(Ts+1) "
+        "(frequency data); auto: the lowest BIC (default)",
     )
     p.add_argument("-o", "--output", metavar="TOML", help="write a complete config (the paper preset's other sections)")
     p.add_argument(
@@ -53,7 +54,10 @@ def _report(s: dict) -> str:
         )
     ]
     for k, (lo, hi) in s["ci95"].items():
-        lines.append(f"  {k:2s} = {s[k]:<12.6g} [{lo:.6g}, {hi:.6g}]")
+        lines.append(f"  {k:2s} = {s['params'][k]:<12.6g} [{lo:.6g}, {hi:.6g}]")
+    for i, md in enumerate(s.get("modes") or [], 1):
+        if "f0_hz" in md:
+            lines.append(f"  mode {i}: {md['f0_hz']:.6g} Hz, zeta {md['zeta']:.4g}, gain {md['gain']:.6g} rad/V")
     lines.append("  fit rms: " + ", ".join(f"{k} {v:.3g}" for k, v in s["fit_rms"].items()))
     for m, c in s["candidates"].items():
         lines.append(f"  candidate {m}: BIC {c['bic']:.1f}, AIC {c['aic']:.1f}")

@@ -84,11 +84,16 @@ def _residuals(model, theta, s, H):
     return np.concatenate([r.real, r.imag])
 
 
-def frequency_solve(fun, x0, jac):
+# Evaluations a several-mode fit may take: one that has not converged by then is a mode too many
+# wandering over a flat cost (on a one-mode record modes3 used all 2000 and 0.7 s).
+MODAL_NFEV = 400
+
+
+def frequency_solve(fun, x0, jac, max_nfev: int = 2000):
     """The least squares of a frequency fit (one axis, or the four responses of a coupled mirror):
     MINPACK's ``lm`` on an analytic Jacobian, to the tolerances the response's accuracy allows."""
     return least_squares(
-        fun, x0, jac=jac, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000
+        fun, x0, jac=jac, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev
     )
 
 
@@ -103,7 +108,8 @@ def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tupl
     theta0 = np.array(theta0, dtype=float)
     # MINPACK's Levenberg-Marquardt, unconstrained: the model uses |T|, so no bound is needed, and
     # no threaded LAPACK call runs per iteration (trf's SVD of J fights the BLAS threads on a busy machine).
-    sol = frequency_solve(lambda th: _residuals(model, th, s, H), theta0, jac)
+    nfev = MODAL_NFEV if n_modes(model) > 1 else 2000
+    sol = frequency_solve(lambda th: _residuals(model, th, s, H), theta0, jac, nfev)
     if not np.all(np.isfinite(sol.fun)):
         raise np.linalg.LinAlgError(f"the {model} least squares left the finite numbers")
     return canonical(model, sol.x), sol.fun, bool(sol.status > 0)
