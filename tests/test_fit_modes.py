@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lqrdob_casadi.errors import ConfigError
+from lqrdob_casadi.errors import ConfigError, DataError
 from lqrdob_casadi.model.axis import from_transfer_function
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.model.fit.core import fit
@@ -261,3 +261,18 @@ def test_the_fitted_two_mode_axis_designs_simulates_analyses_and_generates_c(cli
         code, o, err = cli(*argv)
         assert code == 0, (argv, o, err)
     assert (tmp_path / "gen" / "lqrdob.c").exists()
+
+
+def test_an_explicit_modal_model_reports_each_mode_and_plots_its_band(cli, tmp_path):
+    code, out, err = cli("fit", EXAMPLES / "fsm2-frf.csv", "--model", "modes2-lag", "--json", "--plot", tmp_path)
+    assert code == 0, err
+    s = json.loads(out)
+    assert s["model"] == "modes2-lag" and set(s["ci95"]) == {"K1", "a1", "b1", "K2", "a2", "b2", "T"}
+    f0 = [md["f0_hz"] for md in s["modes"]]
+    assert f0 == sorted(f0) and abs(f0[0] - 300.0) < 3 and abs(f0[1] - 2200.0) < 22  # the script's 300 Hz, 2.2 kHz
+    assert (tmp_path / "fit_bode.png").stat().st_size > 0
+
+
+def test_a_fit_limited_to_one_mode_refuses_a_modal_model_by_name():
+    with pytest.raises(DataError, match="'modes2' has 2 modes; this fit takes at most 1"):
+        fit(read_csv(EXAMPLES / "fsm2-frf.csv"), model="modes2", max_modes=1)

@@ -56,7 +56,10 @@ def _candidates(data, model: FitModel, max_modes: int) -> tuple[list, list]:
                 "data only (a time record's output error fits 'tf2' or 'tf3'): measure a frequency response"
             )
         if n_modes(model) > max_modes:
-            raise DataError(f"model must have at most {max_modes} mode(s) here; got {str(model)!r}")
+            raise DataError(
+                f"model {str(model)!r} has {n_modes(model)} modes; this fit takes at most {max_modes} "
+                "(the two-axis fit: one mode per axis, 'tf2' or 'tf3')"
+            )
         require_points(data, len(PARAMS[model]), model)
         return [model], []
     require_points(data, len(PARAMS[FitModel.TF2]), FitModel.TF2)

@@ -9,8 +9,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ...modes import FitModel
-from .models import response
+from .models import has_lag, response
 
 __all__ = ["plot_fit"]
 
@@ -22,8 +21,8 @@ def _band(f, s: np.ndarray, seed: int = 0):
     """2.5 and 97.5 percentiles of |G| (dB) and phase (deg) over draws from N(theta, cov)."""
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(f.theta, f.cov, BAND_SAMPLES, method="eigh")
-    if f.model == FitModel.TF3:
-        draws[:, 3] = np.abs(draws[:, 3])
+    if has_lag(f.model):
+        draws[:, -1] = np.abs(draws[:, -1])
     G = np.array([response(f.model, th, s) for th in draws])
     mag = 20 * np.log10(np.abs(G))
     ph = np.degrees(np.unwrap(np.angle(G), axis=1))
