@@ -11,11 +11,19 @@ fitted axis (``lqrdob fit --preset paper``) stay :func:`.core.config_text`.
 
 from __future__ import annotations
 
+import json
 import math
+import re
+import tomllib
 
-from ..mirror import RATE_PER_LAG_CORNER, RATE_PER_MODE, Mirror
+import numpy as np
+
+from ..config import parse
+from ..mirror import RATE_PER_LAG_CORNER, RATE_PER_MODE, Mirror, weighting
 from ..mirror import config_text as mirror_text
 from .core import CRITERION, FitResult, uncertainty
+from .models import n_modes
+from .write import axis_section
 
 __all__ = ["PLACEHOLDER_U_MAX", "mirror_of", "config_text"]
 
@@ -41,12 +49,20 @@ def mirror_of(result: FitResult, *, fs: float | None = None, u_max: float | None
     Raises
     ------
     ModelError
-        When the fit is no damped resonance with a positive static gain (the rule needs one).
+        When the fit is no damped resonance with a positive static gain (the rule needs one), or
+        has several modes (the rule scales by one).
     """
-    p = result.best.params
-    return Mirror.from_transfer_function(
-        p["K"], p["a"], p["b"], p.get("T"), fs=fs, u_max=PLACEHOLDER_U_MAX if u_max is None else u_max, name=name
-    )
+    f = result.best
+    p = f.params
+    u_max = PLACEHOLDER_U_MAX if u_max is None else u_max
+    if n_modes(f.model) == 1:
+        return Mirror.from_transfer_function(p["K"], p["a"], p["b"], p.get("T"), fs=fs, u_max=u_max, name=name)
+    # Several modes: the rule scales by the lowest (the suspension, where the loop crosses over) with
+    # the static gain of them all; the structural modes are the estimator's, not the rule's.
+    modes = f.theta[: 3 * n_modes(f.model)].reshape(-1, 3)
+    _, a1, b1 = modes[0]
+    dc = float(np.sum(modes[:, 0] / modes[:, 2]))
+    return Mirror.from_transfer_function(dc * b1, a1, b1, p.get("T"), fs=fs, u_max=u_max, name=name)
 
 
 def config_text(result: FitResult, *, name: str = "fitted", fs: float | None = None, u_max: float | None = None) -> str:
@@ -88,6 +104,40 @@ def config_text(result: FitResult, *, name: str = "fitted", fs: float | None = N
         f"# Loop rate fs = {m.fs:g} Hz: {rate}.",
         "# [axis] D2 F E1, |F| <= 1, sweeps b and a over their 95 % intervals (docs/fit.md, 'The uncertainty').",
     ]
-    return mirror_text(
-        m, uncertainty=uncertainty(f), header=header, u_max_comment=PLACEHOLDER if u_max is None else "V, --u-max"
+    one = n_modes(f.model) == 1
+    text = mirror_text(
+        m,
+        uncertainty=uncertainty(f) if one else None,  # a modal axis' D2, E1 go in with its [axis]
+        header=header,
+        u_max_comment=PLACEHOLDER if u_max is None else "V, --u-max",
     )
+    return text if one else _modal(text, f, m)
+
+
+def _modal(text: str, f, m: Mirror) -> str:
+    """The mirror's config of the lowest mode with the fitted modal axis in place of its ``[axis]``.
+
+    ``Q`` and ``Dw`` weigh position and speed as the rule does, zero on the other modes' states and
+    the lag (their states are estimated, not regulated); the reference model is the rule's ``wn``,
+    ``zeta``, which the parser matches through the modal axis (docs/config.md).
+    """
+    cfg = tomllib.loads(text)
+    D2, E1 = uncertainty(f)
+    nx = D2.shape[0]
+    Q, Dw = np.zeros((nx, nx)), np.zeros(nx)
+    Q[:2, :2] = np.asarray(cfg["lqr"]["Q"], float)[:2, :2]
+    Dw[:2] = np.ravel(parse(cfg, name=m.label).axis.Dw)[:2]
+    w = weighting(m)
+    out = _section(text, "axis", axis_section(f, D2, E1, Dw))
+    out = _section(out, "reference", ["[reference]", f"wn = {w.wn!r}", f"zeta = {w.zeta!r}", ""])
+    note = "   # Bryson on the lowest mode's position and speed, 0 on the other states"
+    out = re.sub(r"^Q = .*$", lambda _: f"Q = {json.dumps(Q.tolist())}{note}", out, count=1, flags=re.M)
+    parse(tomllib.loads(out), name=m.label)  # never hand out a config that does not load
+    return out
+
+
+def _section(text: str, name: str, lines: list[str]) -> str:
+    """``text`` with its ``[name]`` section replaced by ``lines``."""
+    head, rest = text.split(f"\n[{name}]\n", 1)
+    tail = rest.split("\n[", 1)[1]
+    return head + "\n" + "\n".join(lines).rstrip("\n") + "\n\n[" + tail
