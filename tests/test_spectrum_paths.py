@@ -157,24 +157,45 @@ def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drif
     assert found.model.damping == pytest.approx(kappa * 0.05 / 2)
 
 
-def test_the_line_width_search_simulates_the_scenario_it_is_given(monkeypatch):
-    # --duration (and any scenario the caller passes) reaches the search's protocol: it simulates
-    # the given scenario's duration on a realization of its own, not the config's 12 s.
+class _Seen(Exception):
+    pass
+
+
+def test_the_line_width_search_judges_the_record_of_the_scenario_it_is_given(monkeypatch):
+    # --duration (and any scenario the caller passes) reaches the search's protocol: without a drift
+    # each candidate is judged by the exact record of the given scenario (its duration, its settle),
+    # not the config's 12 s.
+    import lqrdob_casadi.tuning.rule as rule
     import lqrdob_casadi.tuning.spectrum as spectrum
 
-    class Seen(Exception):
-        pass
+    seen = []
+
+    def spy(loop, scenario, settle):
+        seen.append((scenario, settle))
+        raise _Seen
+
+    monkeypatch.setattr(rule, "record_residual", spy)
+    cfg = load(EXAMPLE)
+    sc = jitter_scenario(cfg, duration=3.5)
+    with pytest.raises(_Seen):
+        spectrum.search_line_settling(cfg, sc, settle=1.0)
+    assert seen[0][0] is sc and seen[0][1] == 1.0 and cfg.scenario.duration != 3.5
+
+
+def test_the_drift_search_simulates_the_scenario_it_is_given(monkeypatch):
+    # With a drift the record is simulated: the given scenario's duration on a realization of its own.
+    import lqrdob_casadi.tuning.spectrum as spectrum
 
     seen = []
 
     def spy(config, controller, scenario, settle):
         seen.append(scenario)
-        raise Seen
+        raise _Seen
 
     monkeypatch.setattr(spectrum, "simulate_record", spy)
     cfg = load(EXAMPLE)
     sc = jitter_scenario(cfg, duration=3.5)
-    with pytest.raises(Seen):
-        spectrum.search_line_settling(cfg, sc, settle=1.0)
+    with pytest.raises(_Seen):
+        spectrum.search_line_settling(cfg, sc, settle=1.0, drift=0.05)
     assert seen[0].duration == 3.5 and cfg.scenario.duration != 3.5
     assert seen[0].noise_seed != sc.noise_seed  # its own realization

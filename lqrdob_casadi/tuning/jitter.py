@@ -112,6 +112,7 @@ class JitterRun:
             ratio_to_limit=None if limit is None else self.residual_rms / limit,
             knob2_name=None if self.second is None else self.second[0],
             knob2=None if self.second is None else self.second[1],
+            predicted_record_rms=pred.record_rms,
         )
 
 
@@ -122,7 +123,8 @@ class JitterRow:
     ``family`` is the command-line name (``"pid"``, ``"dob-lqr"``), ``"printed"`` or ``"lqg-augmented"``;
     ``ratio_to_limit`` (left out without a limit) is the simulated residual over the limit's ``achieved``;
     ``knob2_name`` and ``knob2`` (left out of a one-knob row; ``knob2`` also when that knob is as designed)
-    the second knob of a two-knob row.
+    the second knob of a two-knob row; ``predicted_record_rms`` (left out where not computed) the
+    protocol's record from rest predicted exactly, what the searched spectrum row is chosen by.
     """
 
     name: str
@@ -142,6 +144,7 @@ class JitterRow:
     ratio_to_limit: float | None = field(default=None, metadata=OMIT_NONE)
     knob2_name: str | None = field(default=None, metadata=OMIT_NONE)
     knob2: float | None = field(default=None, metadata=OMIT_NONE)
+    predicted_record_rms: float | None = field(default=None, metadata=OMIT_NONE)
 
 
 @dataclass(frozen=True, eq=False)
