@@ -22,6 +22,7 @@ With ``delay = 1`` the control is computed for the next sample from the predicte
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -74,6 +75,13 @@ def kalman_gain(Aa, Ca, G, q: float, V: np.ndarray):
     Lyapunov equation, then the gain optimal against it.
     """
     W = q * (G @ G.T)
+
+    def residual(P: np.ndarray) -> float:
+        """The filter Riccati equation's residual at ``P``, relative to ``P``."""
+        S = Ca @ P @ Ca.T + V
+        R = Aa @ P @ Aa.T - Aa @ P @ Ca.T @ np.linalg.solve(S, Ca @ P @ Aa.T) + W - P
+        return float(np.linalg.norm(R) / max(np.linalg.norm(P), np.finfo(float).tiny))
+
     P = sla.solve_discrete_are(Aa.T, Ca.T, W, V)
     for _ in range(NEWTON_STEPS):
         S = Ca @ P @ Ca.T + V
@@ -81,8 +89,17 @@ def kalman_gain(Aa, Ca, G, q: float, V: np.ndarray):
         Acl = Aa - Lp @ Ca
         if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
             break
-        X = sla.solve_discrete_lyapunov(Acl, W + Lp @ V @ Lp.T)
-        P = (X + X.T) / 2  # its symmetric part (controllers sit below design: no import of design._linalg)
+        # With a random-walk disturbance and a small q the filter has a pole near 1, so the
+        # Lyapunov operator I - Acl (x) Acl is nearly singular and scipy warns of it (rcond ~1e-16).
+        # The step is a claim like any solver's: it is dropped where it leaves the equation worse off
+        # (a fixed floor keeps the choice the same on every BLAS kernel when both are at rounding).
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", sla.LinAlgWarning)
+            X = sla.solve_discrete_lyapunov(Acl, W + Lp @ V @ Lp.T)
+        P_new = (X + X.T) / 2  # its symmetric part (controllers sit below design: no import of design._linalg)
+        if not np.all(np.isfinite(P_new)) or residual(P_new) > max(2 * residual(P), 1e-9):
+            break
+        P = P_new
     M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
     return M, P
 
