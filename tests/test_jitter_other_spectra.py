@@ -7,15 +7,14 @@ spectrum of the same kind". ``docs/examples/jitter-lines-b.toml`` moves the line
 Expected values from elsewhere: the limit is the convex program over every stabilising controller
 (``lqrdob_casadi/limits``), solved by ``lqrdob jitter CONFIG --json`` (a minute or two each) and
 stored in ``tests/data/other_spectra_limits.json`` with the command that made it. The fast tests
-rebuild the row ``DOB-LQR (spectrum, line_settling X s)`` at its stored width and weights (the
-search walks several co-designs) and measure it as the row is measured: the protocol's record (12 s
-from rest, rms after 2 s, the config's realization) and the predicted stationary residual. The one
-marked ``slow`` runs the search itself on jitter-floor-b.
+rebuild the row ``DOB-LQR (spectrum, line_settling A/B/C s)`` at its stored widths (one per line) and
+weights (the search walks several co-designs) and measure it as the row is measured: the protocol's
+record (12 s from rest, rms after 2 s, the config's realization), the predicted stationary residual
+and the predicted record. The one marked ``slow`` runs the search itself on jitter-floor-b.
 
-On jitter-lines-b the searched design misses the ratio on the record (1.41x) while its prediction
-meets it (1.20x): its line estimates are still converging after the 2 s settle (docs/jitter.md,
-"Other spectra of the same kind"). That test is an ``xfail(strict=True)``: it fails the suite the day
-the miss is fixed, so the docs and this file are updated with it.
+Before the search judged the record (one width for every line, weights for the stationary residual)
+lines-b left 1.41x on the record: its 7 Hz line's estimate was still converging after the 2 s settle
+(docs/jitter.md, "Other spectra of the same kind").
 """
 
 from __future__ import annotations
@@ -27,6 +26,7 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.model.config import load
+from lqrdob_casadi.model.scenario.spectrum import spectral_lines
 from lqrdob_casadi.synthesis.augmented import augmented_model
 from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
 from lqrdob_casadi.tuning.protocol import jitter_scenario, simulate_record
@@ -43,8 +43,9 @@ def _rebuilt(name: str):
     cfg = load(ROOT / "docs" / "examples" / f"{name}.toml")
     sc = jitter_scenario(cfg)
     s = DATA[name]["searched"]
-    assert s["line_settling"] in SETTLINGS
-    model = augmented_model(cfg.axis, sc, cfg.loop.Ts, settling=s["line_settling"])
+    assert set(s["line_settling"]) <= set(SETTLINGS)
+    widths = dict(zip(spectral_lines(sc), s["line_settling"], strict=True))
+    model = augmented_model(cfg.axis, sc, cfg.loop.Ts, settling=SETTLINGS[0], line_settling=widths)
     return cfg, sc, spectrum_dob_lqr(cfg, model, s["rho"], s["scale"])
 
 
@@ -61,9 +62,10 @@ def case(request):
 def test_the_rebuilt_design_is_the_rows_and_meets_the_targets(case):
     name, cfg, sc, c = case
     s = DATA[name]["searched"]
-    tuned = evaluate(cfg.axis, c, sc, Targets())
+    tuned = evaluate(cfg.axis, c, sc, Targets(), settle=SETTLE)
     assert tuned.feasible
     assert tuned.prediction.residual_rms == pytest.approx(s["predicted_residual_rms"], rel=1e-3)
+    assert tuned.prediction.record_rms == pytest.approx(s["predicted_record_rms"], rel=1e-3)
     assert _record(cfg, sc, c) == pytest.approx(s["residual_rms"], rel=1e-3)
 
 
@@ -73,25 +75,19 @@ def test_the_predicted_residual_is_within_the_issue_ratio(case):
     assert predicted <= ISSUE_RATIO * DATA[name]["achieved"], predicted / DATA[name]["achieved"]
 
 
-def test_the_floor_b_record_is_within_the_issue_ratio():
-    cfg, sc, c = _rebuilt("jitter-floor-b")
-    ratio = _record(cfg, sc, c) / DATA["jitter-floor-b"]["achieved"]
+def test_the_record_is_within_the_issue_ratio(case):
+    name, cfg, sc, c = case
+    ratio = _record(cfg, sc, c) / DATA[name]["achieved"]
     assert ratio <= ISSUE_RATIO, ratio
 
 
-@pytest.mark.xfail(strict=True, reason="lines-b: the record is 1.41x (line estimates still converging after 2 s)")
-def test_the_lines_b_record_is_within_the_issue_ratio():
-    cfg, sc, c = _rebuilt("jitter-lines-b")
-    ratio = _record(cfg, sc, c) / DATA["jitter-lines-b"]["achieved"]
-    assert ratio <= ISSUE_RATIO, ratio
-
-
-@pytest.mark.slow  # the search itself: three co-designs and simulations, about 15 s on two cores
+@pytest.mark.slow  # the search itself: about ten co-designs, two minutes on two cores
 def test_the_line_width_search_on_floor_b_reaches_the_issue_ratio():
     cfg = load(ROOT / "docs" / "examples" / "jitter-floor-b.toml")
     sc = jitter_scenario(cfg)
     found, costs = search_line_settling(cfg, sc, settle=SETTLE)
-    assert found.model.settling == DATA["jitter-floor-b"]["searched"]["line_settling"]
-    assert costs[found.model.settling] == min(costs.values())
+    widths = tuple(DATA["jitter-floor-b"]["searched"]["line_settling"])
+    assert found.model.line_settlings == widths
+    assert costs[widths] == min(costs.values())
     assert found.tuned.feasible
     assert _record(cfg, sc, found.controller) <= ISSUE_RATIO * DATA["jitter-floor-b"]["achieved"]
