@@ -8,6 +8,7 @@ Test modules import the helpers with ``from conftest import ...`` (pytest puts `
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -155,6 +156,15 @@ def loop_matrix_via_casadi(axis, ctrl, F: float = 0.0) -> np.ndarray:
     Phi, Gam = E[:nx, :nx], E[:nx, nx:]
     u_applied = Ju[:1] if ctrl.delay == 0 else np.eye(1, nx + ns, nx + ns - 1)
     return np.vstack([np.hstack([Phi, np.zeros((nx, ns))]) + Gam @ u_applied, Ju[1:]])
+
+
+def load_script(path: Path):
+    """A script of the repository (``docs/examples/make_measurements.py``, ``codegen/latch.py``) as a module."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def lqrdob_script() -> Path:

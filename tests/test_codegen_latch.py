@@ -10,7 +10,6 @@ Lindley's recursion in numpy), and against the generated C step itself run under
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 import math
 import shutil
@@ -24,15 +23,14 @@ from codegen_support import STRICT_C, U_MAX, design_of, run
 from lqrdob_casadi.ccode import CodegenOptions, generate
 from lqrdob_casadi.ccode.latch import mean_samples_to_latch
 
+from conftest import load_script
+
 REPO = Path(__file__).resolve().parents[1]
 HARNESS = Path(__file__).parent / "c" / "latch_rate.c"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("latch_script", REPO / "codegen" / "latch.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(REPO / "codegen" / "latch.py")
 
 
 def _dense(p, fault_after, up=8):

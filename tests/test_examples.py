@@ -3,22 +3,19 @@ and ``lqrdob fit`` finds in them the mirror the script made (its constants are t
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+
+from conftest import load_script
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 FILES = ("fsm-frf.csv", "fsm-chirp.csv", "fsm2-frf.csv")
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("make_measurements", EXAMPLES / "make_measurements.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(EXAMPLES / "make_measurements.py")
 
 
 def test_the_committed_files_are_what_the_script_writes(tmp_path):

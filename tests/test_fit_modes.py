@@ -3,7 +3,6 @@ and ``lqrdob fit`` choosing one to three modes by BIC, with intervals that hold 
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import tomllib
@@ -22,6 +21,8 @@ from lqrdob_casadi.model.mirror import Mirror
 from lqrdob_casadi.model.mirror import config_text as mirror_text
 from lqrdob_casadi.model.modal import Mode, from_modes, matched_reference, modal_matrices
 
+from conftest import load_script
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 # (K, a, b) of three modes: 300 Hz, 2.2 kHz and 4 kHz, zeta 0.05, 0.02, 0.01.
 W = 2 * np.pi * np.array([300.0, 2200.0, 4000.0])
@@ -29,11 +30,7 @@ THREE = [(g * w**2, 2 * z * w, w**2) for g, z, w in zip((2e-3, 1e-5, -4e-6), (0.
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("make_measurements", EXAMPLES / "make_measurements.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(EXAMPLES / "make_measurements.py")
 
 
 def _fractions(modes, T, s):
