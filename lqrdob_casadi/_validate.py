@@ -127,6 +127,17 @@ def number(
     return v
 
 
+LATENCY_MAX = 2.0  # samples: the controller holds one, the plant's hold the rest (model/sampling.py)
+
+
+def latency(name: str, v, *, error=ConfigError) -> int | float:
+    """A latency in samples, a number in ``[0, LATENCY_MAX]``: an ``int`` when whole (the paths of a
+    whole-sample delay stay as they were), else a ``float``; or raise ``error`` naming ``name``."""
+    expected = f"a latency in samples, a number in [0, {LATENCY_MAX:g}] (e.g. 0.3, or 1.5 for a pipelined output)"
+    d = number(name, v, error=error, nonneg=True, bound=LATENCY_MAX, expected=expected)
+    return int(d) if d == int(d) else d
+
+
 def as_positive(name: str, value, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a float > 0, or raise a ModelError naming ``name``."""
     return number(

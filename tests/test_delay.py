@@ -25,8 +25,10 @@ def test_config_delay_sets_the_design_and_the_default_scenario():
     d["loop"]["delay"] = 1
     cfg = parse(d)
     assert cfg.loop.delay == 1 and cfg.scenario.delay == 1
-    d["loop"]["delay"] = 2
-    with pytest.raises(ConfigError, match=r"\[loop\] delay must be 0 or 1 .*got 2"):
+    d["loop"]["delay"] = 2.5  # a fraction is a latency too (tests/test_fractional_delay.py); beyond 2 is not
+    with pytest.raises(
+        ConfigError, match=r"\[loop\] delay must be a latency in samples, a number in \[0, 2\].*got 2\.5"
+    ):
         parse(d)
 
 

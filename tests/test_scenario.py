@@ -92,7 +92,7 @@ def test_one_w_table_drives_every_channel_or_a_list_gives_one_each():
         ({"x0": [0.0]}, r"\[scenario\] x0 must be a list of 2 numbers; got \[0\.0\]"),
         ({"noise": {"std": [1e-6, -1e-4]}}, r"noise\.std\[1\] must be a number >= 0"),
         ({"noise": {"std": [0.0, 0.0], "seed": -1}}, r"noise\.seed must be an integer >= 0"),
-        ({"delay": 2}, r"\[scenario\] delay must be 0 or 1 \(samples of computational delay\); got 2"),
+        ({"delay": 2.5}, r"\[scenario\] delay must be a latency in samples, a number in \[0, 2\] .*; got 2\.5"),
         ({"u_max": 5.0}, r"unknown key\(s\) \['u_max'\] in \[scenario\]"),
         (
             {"r": {"kind": "step", "amplitude": 1e300}},

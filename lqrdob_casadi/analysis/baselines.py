@@ -147,7 +147,8 @@ def _certify_without_observer(axis: Axis, ctrl: DobLqr) -> SampledLoopCertificat
     With ``L = 0`` the observer state ``sigma`` never moves from 0 (``sigma+ = sigma``): its eigenvalue
     1 is neither excited nor seen, so it is left out of the spectral radius.
     """
-    i = 2 * axis.nx  # sigma's place in z = (x, e_r, sigma, r_prev[, u_prev])
+    # sigma's place in z = (x[, u_old], e_r, sigma, r_prev[, u_prev]); u_old: a fractional latency's hold
+    i = 2 * axis.nx + (ctrl.nu if ctrl.fraction else 0)
 
     def rho_without_sigma(F: float) -> float:
         M = closed_loop(axis, ctrl, F)

@@ -38,6 +38,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._cache import Cache
+from ..errors import ConfigError
 from ..loop.frequency import SampledLoop, sampled_loop
 from ..model.scenario import Scenario
 from ..model.scenario.noise import SensorNoise
@@ -153,9 +154,19 @@ def _noise_variance(loop: SampledLoop, noise: SensorNoise) -> tuple[float, float
     return float(Vz[0, 0]), float(Vu[0, 0])
 
 
+def _check_whole_latency(loop: SampledLoop) -> None:
+    """The sensor-noise model reads the plant's own states: a fractional latency's ``u_old`` is not one yet."""
+    if loop.fraction:
+        raise ConfigError(
+            "[loop] delay: the jitter prediction models a whole-sample latency (0 or 1); "
+            f"got one with a fraction of {loop.fraction:g} sample: use 0 or 1 for jitter, or analyze/simulate"
+        )
+
+
 def predict_jitter(loop: SampledLoop, scenario: Scenario) -> JitterPrediction:
     """The stationary residual and control rms of ``loop`` under ``scenario``'s spectra and noise."""
     check_spectral(scenario)
+    _check_whole_latency(loop)
     nw = loop.Bin.shape[1] - 1
     vz_d, vu_d = _spectral_variance(loop, spectral_sources(scenario, nw, "d"))
     vz_w, vu_w = _spectral_variance(loop, spectral_sources(scenario, nw, "w"))
@@ -213,6 +224,7 @@ def record_residual(loop: SampledLoop, scenario: Scenario, settle: float) -> flo
     sensor noise's stationary variance. ``inf`` for a loop that is not stable.
     """
     check_spectral(scenario)
+    _check_whole_latency(loop)
     if np.max(np.abs(np.linalg.eigvals(loop.A_cl))) >= 1 - 1e-9:
         return math.inf
     Ts = loop.Ts

@@ -43,7 +43,8 @@ class SimResult:
     u, u_raw : (N,) arrays
         The step's output (after saturation) and its value before saturation.
     u_applied : (N,) array
-        The control held over ``[t_k, t_k+1)``: ``u`` itself, or ``u`` one sample late with a delay.
+        The control held over ``[t_k, t_k+1)``: ``u`` itself, or ``u`` one sample late with a delay
+        (with a fractional one, the control held from ``t_k + f Ts``, after the switch).
     wall_s : float
         Seconds of the evaluation of the run (data in and out included; compile and build excluded).
     compile_s : float
@@ -54,7 +55,7 @@ class SimResult:
         Whether the run went through compiled C (False: CasADi's VM, or the reference integrator).
     substeps : int
         RK4 steps per sample (0 for the reference integrator).
-    delay : int
+    delay : int or float
     """
 
     t: np.ndarray
@@ -78,7 +79,7 @@ class SimResult:
     build_s: float
     compiled: bool
     substeps: int
-    delay: int
+    delay: int | float
 
     @property
     def Ts(self) -> float:

@@ -6,12 +6,20 @@ as data (:func:`sample_data` lays them out). Up to :data:`UNROLL_MAX` sub-steps 
 (a slow ``Ts`` on a fast axis) are one sub-step folded by CasADi, so the generated C grows with the
 number of digits of the count, not the count. :mod:`.simulate` runs these Functions over the samples.
 
+A fractional latency ``d = n + f`` (``[scenario] delay``, :func:`~lqrdob_casadi.model.sampling.split_delay`)
+switches the held input ``f Ts`` into the sample, exactly: the sample is two segments
+(:func:`segments`), ``[t_k, t_k + f Ts)`` on the control of ``n + 1`` samples ago and the rest on
+that of ``n`` samples ago, each integrated by its own RK4 with its own stage times, so the switch
+is a segment boundary, never rounded to a sub-step. A whole-sample latency is one segment, as it
+always was.
+
 The plant may have ``nu`` inputs (both axes of a tip-tilt mirror, :class:`~lqrdob_casadi.model.tiptilt.TipTilt`,
 ``nu = 2``): ``u``, ``r`` and each stage's ``d`` then have ``nu`` entries, one path for one axis or two.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Any
 
@@ -20,11 +28,14 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model.axis import Axis
+from ..model.sampling import split_delay
 from ..model.scenario import Scenario
 from ..symbolic import plant_function
 
 __all__ = [
     "sample_function",
+    "segments",
+    "held_controls",
     "plant_parameters",
     "rk4_function",
     "default_substeps",
@@ -54,6 +65,28 @@ def default_substeps(axis: Axis, Ts: float) -> int:
     """RK4 steps per sample: ``DEFAULT_SUBSTEPS``, or more for an axis with faster modes."""
     lam = max(float(np.max(np.abs(np.linalg.eigvals(axis.A1 + F * (axis.D2 @ axis.E1))))) for F in (-1.0, 0.0, 1.0))
     return max(DEFAULT_SUBSTEPS, int(np.ceil(Ts * lam / H_LAMBDA_MAX)))
+
+
+def segments(Ts: float, substeps: int, delay: float = 0) -> tuple[tuple[float, float, int], ...]:
+    """``(start, length, sub-steps)`` of each piece of a sample over which the plant's input is held.
+
+    One, ``(0, Ts, substeps)``, for a whole-sample latency; with a fraction ``f`` of ``delay`` two,
+    ``[0, f Ts)`` and ``[f Ts, Ts)``, each with enough sub-steps that none is longer than ``Ts / substeps``.
+    """
+    _, f = split_delay(delay)
+    if f in (0.0, 1.0):
+        return ((0.0, Ts, substeps),)
+    return tuple(
+        (start, length, max(1, math.ceil(substeps * share - 1e-9)))
+        for start, length, share in ((0.0, f * Ts, f), (f * Ts, (1.0 - f) * Ts, 1.0 - f))
+    )
+
+
+def held_controls(delay: float, *, plant_as_data: bool = False) -> int:
+    """Past controls the loop's accumulator holds (each ``nu`` entries): ``u_prev``, and ``u_prev2``
+    when the plant's input switches, within the sample, from the control of two samples ago."""
+    n, f = split_delay(delay)
+    return 2 if f > 0.0 and (n == 1 or plant_as_data) else 1
 
 
 def _rk4_substep(plant, h: float, x, u, D, W, F):
@@ -152,16 +185,24 @@ def _rk4_folded(axis: Axis, Ts: float, substeps: int) -> ca.Function:
     return ca.Function("rk4", [xm, um, stages], [out[:nx]], ["x", "u", "stages"], ["x_next"])
 
 
-def layout(nx: int, nw: int, substeps: int, noise: bool, nu: int = 1) -> dict[str, Any]:
+def _stage_sizes(nw: int, substeps: int, nu: int, tag: str = "") -> list[tuple[str, int]]:
+    """One segment's stage values in the input column: unrolled ``d, w, F`` or the folded ``stages``."""
+    S = 2 * substeps + 1
+    if substeps > UNROLL_MAX:
+        return [("stages" + tag, 3 * (nu + nw + 1) * substeps)]
+    return [("d" + tag, nu * S), ("w" + tag, nw * S), ("F" + tag, S)]
+
+
+def layout(nx: int, nw: int, substeps: int, noise: bool, nu: int = 1, delay: float = 0) -> dict[str, Any]:
     """Where each quantity sits in one sample's input column (folded sub-steps: :func:`_rk4_folded`).
 
     A slice per quantity, and ``"size"``: the column's length (an int). ``r`` has ``nu`` entries.
+    A fractional ``delay``'s second segment (:func:`segments`) has its stage values after the first's,
+    under the same keys with a ``1`` (``d1, w1, F1`` or ``stages1``).
     """
-    S = 2 * substeps + 1
-    if substeps > UNROLL_MAX:
-        sizes = [("r", nu), ("noise", nx if noise else 0), ("stages", 3 * (nu + nw + 1) * substeps)]
-    else:
-        sizes = [("r", nu), ("noise", nx if noise else 0), ("d", nu * S), ("w", nw * S), ("F", S)]
+    sizes = [("r", nu), ("noise", nx if noise else 0)]
+    for i, (_, _, m) in enumerate(segments(1.0, substeps, delay)):
+        sizes += _stage_sizes(nw, m, nu, str(i) if i else "")
     out: dict[str, Any] = {}
     k = 0
     for key, n in sizes:
@@ -177,62 +218,83 @@ def sample_function(
     Ts: float,
     *,
     substeps: int,
-    delay: int,
+    delay: float,
     noise: bool,
     n_p: int = 0,
     plant_as_data: bool = False,
 ) -> ca.Function:
     """One sample of the loop: ``sample(acc, data) -> (acc_next, y)``.
 
-    ``acc = (x, s, u_prev, p)`` is the plant state, the controller state, the last computed control
-    (``nu`` entries, as ``r`` and each of ``y``'s ``u, u_raw, d_hat``)
+    ``acc = (x, s, u_prev[, u_prev2], p)`` is the plant state, the controller state, the last
+    computed control (``nu`` entries, as ``r`` and each of ``y``'s ``u, u_raw, d_hat``), with a
+    fractional latency past one sample the one before it (:func:`held_controls`),
     and the step's parameter vector (``n_p`` entries, carried through unchanged, so that one
     compiled loop serves every design of the same axis); ``data`` is the sample's input column
-    (``r``, noise, stage values of ``d, w, F``); ``y = (x, s, u, u_raw, d_hat)`` is recorded. The
+    (``r``, noise, stage values of ``d, w, F`` per segment); ``y = (x, s, u, u_raw, d_hat)`` is recorded. The
     step reads the first ``step.size1_in(0)`` states of the plant (a driver lag it was not designed
-    for is a state it does not measure).
+    for is a state it does not measure). ``delay`` is the plant's latency in samples: the held input
+    is the control of ``n`` samples ago, and of ``n + 1`` over the first ``f Ts`` (:func:`segments`).
 
     With ``plant_as_data`` (the robustness sweep: one compiled loop for every drawn plant) ``acc``
     also carries, after ``p`` and unchanged, the plant's matrices ``q`` (:func:`plant_parameters`,
-    of ``axis``' shape), a gain on ``F`` and the plant's latency (``> 0.5``: one sample), and
-    ``delay`` is ignored; its sub-steps are written out, at most :data:`UNROLL_MAX`.
+    of ``axis``' shape), a gain on ``F`` and the plant's whole latency (``> 0.5``: one sample), and
+    only ``delay``'s fraction is read; its sub-steps are written out, at most :data:`UNROLL_MAX`.
     """
     nx, nu, nw = axis.nx, axis.nu, axis.nw
     ns, n_meas = step.size1_in(2), step.size1_in(0)
-    lay = layout(nx, nw, substeps, noise, nu)
-    folded = substeps > UNROLL_MAX
+    lay = layout(nx, nw, substeps, noise, nu, delay)
+    pieces = segments(Ts, substeps, delay)
+    folded = any(m > UNROLL_MAX for _, _, m in pieces)
     if plant_as_data and nu > 1:
         raise ValueError(f"a loop with the plant as data is one-axis; got a plant of {nu} inputs")
     if folded and plant_as_data:
         raise ValueError(
             f"a loop with the plant as data writes its sub-steps out: at most {UNROLL_MAX}, not {substeps}"
         )
-    rk4 = _rk4_folded(axis, Ts, substeps) if folded else _rk4_unrolled(axis, Ts, substeps, plant_as_data=plant_as_data)
     n_q = plant_parameters(axis).size + 2 if plant_as_data else 0
+    nh = held_controls(delay, plant_as_data=plant_as_data)
     # MX keeps the folded sub-steps a loop. The stubs type SX and MX expressions apart; this code is
     # the same for both, so the symbols are untyped (Any) rather than cast at every use.
     sym: Any = ca.MX if folded else ca.SX
-    acc, data = sym.sym("acc", nx + ns + nu + n_p + n_q), sym.sym("data", lay["size"])
-    k = nx + ns + nu
-    x, s, u_prev, p = acc[:nx], acc[nx : nx + ns], acc[nx + ns : k], acc[k : k + n_p]
+    acc, data = sym.sym("acc", nx + ns + nh * nu + n_p + n_q), sym.sym("data", lay["size"])
+    k = nx + ns + nh * nu
+    x, s, p = acc[:nx], acc[nx : nx + ns], acc[k : k + n_p]
+    held = [acc[nx + ns + i * nu : nx + ns + (i + 1) * nu] for i in range(nh)]  # u_prev[, u_prev2]
     x_meas = x + data[lay["noise"]] if noise else x
     args = [x_meas[:n_meas], data[lay["r"]], s] + ([p] if n_p else [])
     u, s_next, d_hat, u_raw = step(*args)
+    whole, fraction = split_delay(delay)
+    past = [u, *held]  # the control of 0, 1[, 2] samples ago
+    gain = 1.0
     if plant_as_data:
         q, gain, late = acc[k + n_p : k + n_p + n_q - 2], acc[k + n_p + n_q - 2], acc[k + n_p + n_q - 1]
-        u_applied = ca.if_else(late > 0.5, u_prev, u)
-        x_next = rk4(x, u_applied, data[lay["d"]], data[lay["w"]], gain * data[lay["F"]], q)
-    elif folded:
-        x_next = rk4(x, u_prev if delay else u, data[lay["stages"]])
+        inputs = [ca.if_else(late > 0.5, past[i + 1], past[i]) for i in range(len(past) - 1)]
     else:
-        x_next = rk4(x, u_prev if delay else u, data[lay["d"]], data[lay["w"]], data[lay["F"]])
+        q, inputs = None, past[whole : whole + 2]
+    # Over the first segment the older control (with a fraction), over the second the newer one.
+    applied = inputs[1:2] + inputs[:1] if fraction > 0.0 else inputs[:1]
+    x_next = x
+    for i, ((_, length, m), u_held) in enumerate(zip(pieces, applied if len(pieces) > 1 else applied[:1])):
+        tag = str(i) if i else ""
+        x_next = _segment(axis, length, m, x_next, u_held, data, lay, tag, gain, q)
+    acc_next = ca.vertcat(x_next, s_next, u, *held[: nh - 1], acc[k:])
     return ca.Function(
         "lqrdob_sample",
         [acc, data],
-        [ca.vertcat(x_next, s_next, u, acc[k:]), ca.vertcat(x, s, u, u_raw, d_hat)],
+        [acc_next, ca.vertcat(x, s, u, u_raw, d_hat)],
         ["acc", "data"],
         ["acc_next", "y"],
     )
+
+
+def _segment(axis: Axis, length: float, m: int, x, u, data, lay: dict, tag: str, gain, q):
+    """The plant over one segment of ``length`` s, ``u`` held, by ``m`` RK4 sub-steps; ``q``: the plant as data."""
+    if m > UNROLL_MAX:
+        return _rk4_folded(axis, length, m)(x, u, data[lay["stages" + tag]])
+    d, w, F = data[lay["d" + tag]], data[lay["w" + tag]], data[lay["F" + tag]]
+    if q is not None:
+        return _rk4_unrolled(axis, length, m, plant_as_data=True)(x, u, d, w, gain * F, q)
+    return _rk4_unrolled(axis, length, m)(x, u, d, w, F)
 
 
 def block_function(sample: ca.Function, block: int) -> ca.Function:
@@ -267,23 +329,29 @@ def shared_w(scenario: Scenario, plant) -> Scenario:
     return replace(scenario, w=tuple(scenario.w) * plant.nu)
 
 
-def sample_data(scenario, t, Ts, substeps, noise, nu: int = 1) -> np.ndarray:
-    """The input columns of every sample, one row per sample, in :func:`layout` order."""
-    S = 2 * substeps + 1
-    stages = t[:, None] + (Ts / substeps / 2) * np.arange(S)[None, :]
+def sample_data(scenario, t, Ts, substeps, noise, nu: int = 1, delay: float = 0) -> np.ndarray:
+    """The input columns of every sample, one row per sample, in :func:`layout` order (``delay``: its
+    fraction's two segments, :func:`segments`, each at its own stage times)."""
     parts = [np.column_stack(per_input(scenario.r, t, nu))]
     if noise is not None:
         parts.append(noise)
+    for start, length, m in segments(Ts, substeps, delay):
+        parts += _stage_data(scenario, t + start, length, m, nu)
+    return np.hstack(parts)
+
+
+def _stage_data(scenario, t0: np.ndarray, length: float, substeps: int, nu: int) -> list[np.ndarray]:
+    """The stage values of ``d, w, F`` of one segment starting at the times ``t0``, of ``substeps`` RK4 steps."""
+    S = 2 * substeps + 1
+    stages = t0[:, None] + (length / substeps / 2) * np.arange(S)[None, :]
     d, F = per_input(scenario.d, stages, nu), scenario.F(stages)
     w = [sig(stages) for sig in scenario.w]
     if substeps <= UNROLL_MAX:
-        parts += [*d, *w, F]
-        return np.hstack(parts)
+        return [*d, *w, F]
     # Sub-step j reads stages 2j, 2j+1, 2j+2: each d input's three, w's three (channel-major), F's three.
     idx = 2 * np.arange(substeps)[:, None] + np.arange(3)[None, :]  # (substeps, 3)
-    n = t.size
+    n = t0.size
     block = [np.stack([dc[:, idx] for dc in d], axis=-1).reshape(n, substeps, 3 * nu)]
     block.append(np.stack([wc[:, idx] for wc in w], axis=-1).reshape(n, substeps, 3 * len(w)))
     block.append(F[:, idx])
-    parts.append(np.concatenate(block, axis=2).reshape(n, -1))
-    return np.hstack(parts)
+    return [np.concatenate(block, axis=2).reshape(n, -1)]

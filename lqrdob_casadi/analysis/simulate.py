@@ -41,6 +41,7 @@ from .._validate import is_count
 from ..controllers.base import Controller, Setpoint
 from ..errors import ConfigError, ScenarioError
 from ..model.axis import Axis
+from ..model.sampling import split_delay
 from ..model.scenario import Scenario
 from .result import SimResult
 from .sample import (  # noqa: F401  (re-exported: the simulator's integrator settings)
@@ -49,6 +50,7 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
     UNROLL_MAX,
     block_function,
     default_substeps,
+    held_controls,
     layout,
     per_input,
     rk4_function,
@@ -297,14 +299,20 @@ def simulate(
 
     # s(0) = 0: the controller starts at rest; u_prev = 0 before the first sample.
     ns = step.size1_in(2)
-    acc = np.concatenate([scenario.x0, np.zeros(ns + nu), p])
+    acc = np.concatenate([scenario.x0, np.zeros(ns + held_controls(scenario.delay) * nu), p])
     y = np.empty((n_run, nx + ns + 3 * nu))
     wall_s = 0.0
     rows = chunk * BLOCK
     for c in range(n_chunks):
         k = slice(c * rows, (c + 1) * rows)
         data = sample_data(
-            scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, None if noise is None else noise[k], nu
+            scenario,
+            np.arange(k.start, k.stop) * Ts,
+            Ts,
+            substeps,
+            None if noise is None else noise[k],
+            nu,
+            scenario.delay,
         )
         t1 = time.perf_counter()
         acc = evaluate_run(run, acc, data, y[k])
@@ -375,7 +383,8 @@ def result(axis, controller, scenario, t, y, noise, *, C1_ref=None, F_gain: floa
     else:
         z, z_r = x @ axis.C1.T, xr @ C1r.T
         r, d = (np.column_stack(per_input(sig, t, nu)) for sig in (scenario.r, scenario.d))
-    u_applied = np.concatenate([np.zeros_like(u[:1]), u[:-1]]) if delay else u.copy()
+    # From t_k + f Ts to t_k+1 (all of it without a fraction): the control of the whole samples ago.
+    u_applied = np.concatenate([np.zeros_like(u[:1]), u[:-1]]) if split_delay(delay)[0] else u.copy()
     return SimResult(
         t=t,
         x=x,

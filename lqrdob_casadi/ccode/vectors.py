@@ -36,8 +36,8 @@ def scenario_of(design):
     sc = t.config.scenario
     if sc is None:
         sc = paper_scenario(nx=t.axis.nx, nw=t.axis.nw)
-        if t.controller.delay:
-            sc = replace(sc, delay=t.controller.delay)
+        if t.controller.latency:  # its fraction too: the plant's hold switches when the firmware writes u
+            sc = replace(sc, delay=t.controller.latency)
     return sc
 
 

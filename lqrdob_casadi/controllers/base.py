@@ -75,7 +75,8 @@ class Controller:
     u_max : float
         Actuator limit, ``|u| <= u_max`` (``inf``: none).
     delay : int
-        Samples from reading ``x`` to applying ``u``, 0 or 1 (``[loop] delay``).
+        Whole samples from reading ``x`` to applying ``u`` the step holds in its state, 0 or 1 (the
+        whole part of ``[loop] delay``).
     nx : int
         Plant states (the step reads the whole measured ``x``; a PID uses only ``C1 x``).
     knob : float or None
@@ -85,6 +86,11 @@ class Controller:
     reference : (Phi_r, Gamma_r) or None
         The config's reference model sampled at ``Ts`` (keyword only; :func:`build` sets it): not
         part of the law, it is what a run's tracking is measured against, as for DOB-LQR.
+    fraction : float
+        The rest of ``[loop] delay`` (keyword only, ``[0, 1]``): the output is written ``fraction * Ts``
+        after the sample that ``delay`` says. Not part of the step (the firmware's timing, not its
+        law): every loop built from the controller (:mod:`lqrdob_casadi.loop.closed`) and the simulator
+        put it in the plant's hold (:func:`~lqrdob_casadi.model.sampling.zoh_late`).
     """
 
     name: str
@@ -95,7 +101,13 @@ class Controller:
     knob: float | None
     knob_name: str
     reference: tuple[np.ndarray, np.ndarray] | None = field(default=None, kw_only=True, repr=False)
+    fraction: float = field(default=0.0, kw_only=True)
     family: ClassVar[Family]
+
+    @property
+    def latency(self) -> int | float:
+        """Samples from reading ``x`` to applying ``u``: ``delay + fraction`` (an ``int`` when whole)."""
+        return self.delay if self.fraction == 0.0 else self.delay + self.fraction
 
     def parameters(self) -> np.ndarray | None:
         """The numbers a parametric step takes as data (``step_function(parametric=True)``), or None.

@@ -274,7 +274,17 @@ def _expm_minus_identity(A: np.ndarray, B: np.ndarray, Ts: float):
 
 
 def discretize(
-    axis: Plant, ref: ReferenceModel, K1, K2, K, L, Ts: float, *, u_max: float = np.inf, delay: int = 0
+    axis: Plant,
+    ref: ReferenceModel,
+    K1,
+    K2,
+    K,
+    L,
+    Ts: float,
+    *,
+    u_max: float = np.inf,
+    delay: int = 0,
+    fraction: float = 0.0,
 ) -> DobLqr:
     """Sample the plant and reference model exactly at ``Ts`` and collect the controller's numbers.
 
@@ -292,7 +302,10 @@ def discretize(
     u_max : float
         Actuator limit (``inf``: none).
     delay : int
-        0 or 1 sample from reading ``x`` to applying ``u``.
+        0 or 1 sample from reading ``x`` to applying ``u``, held in the step's state.
+    fraction : float
+        The rest of the latency, ``[0, 1]``: when into the sample the output is written (not part of
+        the step; every loop and the simulator put it in the plant's hold).
 
     See Also
     --------
@@ -312,6 +325,7 @@ def discretize(
         Ts=float(Ts),
         u_max=float(u_max),
         delay=int(delay),
+        fraction=float(fraction),
         nx=K.shape[1],
         knob=None,
         knob_name="R scale",

@@ -178,11 +178,12 @@ def with_position_estimator(ctrl: DobLqr, C1: np.ndarray, *, speed: float = ESTI
 def from_loop(axis, ref, K1, K2, K, L, loop) -> DobLqr:
     """The DOB-LQR of these gains run as ``loop`` (a :class:`~lqrdob_casadi.model.config.LoopConfig`) says.
 
-    The one constructor from a config: ``Ts``, ``u_max``, ``delay`` and ``sensors`` all travel, so no
+    The one constructor from a config: ``Ts``, ``u_max``, ``delay`` (its fraction too) and ``sensors`` all travel, so no
     caller can drop the sensors; "position" gives the :class:`PositionDobLqr` of
     :func:`~.doblqr.discretize`'s numbers, "differenced" the :class:`DifferencedDobLqr`.
     """
-    ctrl = discretize(axis, ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay)
+    fraction = getattr(loop, "fraction", 0.0)
+    ctrl = discretize(axis, ref, K1, K2, K, L, loop.Ts, u_max=loop.u_max, delay=loop.delay, fraction=fraction)
     sensors = getattr(loop, "sensors", "state")
     if sensors == "state":
         return ctrl

@@ -15,6 +15,12 @@ not read is a state it has no column for). The state is ``z = (x, c[, u_buf])``:
   ``u_prev``'s update, the control the step just computed, at once; its observer still assumes the
   previous one.
 
+A fractional latency (``ctrl.fraction``, the rest of ``[loop] delay`` after the whole samples the
+step holds) is the plant's: the hold switches to ``u_in`` that far into the sample, so the plant is
+:func:`~lqrdob_casadi.model.sampling.zoh_late`'s, of state ``(x, u_old)``, and the structure is
+built for its ``n + nu`` states (the step reads none of ``u_old``). :func:`plant_latency` splits a
+latency into the two parts, :func:`sampled_plant` samples the plant as it runs: the one place each.
+
 Nothing of this depends on the plant but the ``n x n`` block ``Phi`` and the ``Gamma u_in`` added to
 it, so :func:`loop_structure` is computed once per controller and :meth:`LoopStructure.close` or
 :meth:`LoopStructure.open_loop` is applied to one plant or to a stack of them (the robustness study's
@@ -31,12 +37,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ModelError
-from ..model.sampling import zoh
+from ..model.sampling import split_delay, zoh_late
 
 if TYPE_CHECKING:
     from ..controllers.base import Controller
 
-__all__ = ["LoopStructure", "closed_loop", "loop_structure", "structure"]
+__all__ = ["LoopStructure", "closed_loop", "loop_structure", "plant_latency", "sampled_plant", "structure"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,26 +137,48 @@ def structure(Ac, Bc, Cc, Dc, n: int, *, latency: int = 0) -> LoopStructure:
     return LoopStructure(n, A0, U_in, Ac, Bc, Cc, Dc, order)
 
 
-def loop_structure(ctrl: Controller, n: int, *, delay: int | None = None, reference: bool = False) -> LoopStructure:
+def plant_latency(ctrl: Controller, delay: float | None = None) -> tuple[int, float]:
+    """``(whole, fraction)`` of the plant's latency ``delay`` (samples) as ``ctrl``'s loop sees it.
+
+    ``whole`` is the plant's whole samples less those the step holds (``-1, 0, +1``: :func:`structure`'s
+    ``latency``), ``fraction`` the rest, for the plant's hold (:func:`sampled_plant`). ``delay`` None
+    is the design's, ``ctrl.delay + ctrl.fraction``.
+    """
+    n, f = split_delay(ctrl.latency if delay is None else delay)
+    return n - ctrl.delay, f
+
+
+def sampled_plant(A: np.ndarray, B: np.ndarray, ctrl: Controller, delay: float | None = None):
+    """``(Phi, Gamma)`` of the plant ``(A, B)`` as ``ctrl``'s loop drives it, with the latency ``delay``.
+
+    The ZOH at ``ctrl.Ts``; with a fractional latency the plant of state ``(x, u_old)`` whose hold
+    switches that far into the sample (:func:`~lqrdob_casadi.model.sampling.zoh_late`).
+    """
+    return zoh_late(A, B, ctrl.Ts, plant_latency(ctrl, delay)[1])
+
+
+def loop_structure(ctrl: Controller, n: int, *, delay: float | None = None, reference: bool = False) -> LoopStructure:
     """The :class:`LoopStructure` of ``ctrl``'s step on a plant of ``n`` states with latency ``delay``.
 
-    ``delay`` None is the design's (``ctrl.delay``). ``reference`` keeps the states only the
+    ``delay`` None is the design's (``ctrl.delay + ctrl.fraction``); a fractional one needs ``n`` to
+    count the plant's ``u_old`` too (:func:`sampled_plant`'s). ``reference`` keeps the states only the
     reference drives (DOB-LQR's ``e_r``, ``r_prev``): ``c`` is then the step's whole state ``s`` in its
     order, every pole a certificate must see; without, they drop out, as from every transfer function.
     """
     Ac, Bc, Cc, Dc = ctrl.state_space(reference=reference)
     if Bc.shape[1] != ctrl.ny:
         raise ModelError(f"the controller reads {ctrl.ny} states and its step {Bc.shape[1]}")
-    return structure(Ac, Bc, Cc, Dc, n, latency=(ctrl.delay if delay is None else delay) - ctrl.delay)
+    return structure(Ac, Bc, Cc, Dc, n, latency=plant_latency(ctrl, delay)[0])
 
 
-def closed_loop(plant: Any, ctrl: Controller, F: Any = 0.0, *, delay: int | None = None) -> np.ndarray:
-    """``M`` of ``z+ = M z``, ``z = (x, s[, u_buf])``: ``ctrl``'s step around the ZOH of ``plant`` at ``F``.
+def closed_loop(plant: Any, ctrl: Controller, F: Any = 0.0, *, delay: float | None = None) -> np.ndarray:
+    """``M`` of ``z+ = M z``, ``z = (x[, u_old], s[, u_buf])``: ``ctrl``'s step around the ZOH of ``plant`` at ``F``.
 
     ``plant`` is an :class:`~lqrdob_casadi.model.axis.Axis` (``A1 + D2 F E1``, ``B1``) or a
     :class:`~lqrdob_casadi.model.tiptilt.TipTilt` at a vertex ``F`` of its uncertainty; ``s`` is the
     step's whole state (DOB-LQR's ``e_r, sigma, r_prev[, u_prev]``), so every pole of the loop is
-    ``M``'s. ``delay`` None is the design's latency. The loop the certificates check.
+    ``M``'s. ``delay`` None is the design's latency (``u_old``: its fraction's, :func:`sampled_plant`).
+    The loop the certificates check.
     """
-    Phi, Gamma = zoh(plant.A(F), plant.B(F), ctrl.Ts)
+    Phi, Gamma = sampled_plant(plant.A(F), plant.B(F), ctrl, delay)
     return loop_structure(ctrl, Phi.shape[0], delay=delay, reference=True).close(Phi, Gamma)

@@ -28,6 +28,11 @@ The disturbances ``d`` (with ``u``) and ``w`` (through ``Dw``) are continuous si
 per sample (the exact integral of ``expm(A (Ts - t)) exp(j w t)`` over a sample), so their
 transfer functions are those of the sampled states the simulator produces, not of a held input.
 Sensor noise is a sampled sequence added to the measured ``x``.
+
+With a fractional latency (``controller.fraction``) the plant is the one whose hold switches that
+far into the sample (:func:`~lqrdob_casadi.loop.closed.sampled_plant`, the modified z-transform),
+of state ``(x, u_old)``: ``P(z)`` and so ``L``, ``S``, ``T`` and every margin include it exactly,
+and a continuous input moves ``x`` as before and ``u_old`` not at all.
 """
 
 from __future__ import annotations
@@ -39,8 +44,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..model.axis import Axis
-from ..model.sampling import zoh
-from .closed import loop_structure
+from .closed import loop_structure, sampled_plant
 
 if TYPE_CHECKING:
     from ..controllers.base import Controller
@@ -143,16 +147,20 @@ class SampledLoop:
     Ts : float
     delay : int
     A, Phi, Gamma : arrays
-        The plant ``A1 + D2 F E1`` and its ZOH with ``B1``.
-    Bin : (nx, 1 + nw) array
-        ``[B1, Dw]``: where the continuous ``d`` and ``w`` enter.
-    C1 : (1, nx) array
+        The plant ``A1 + D2 F E1`` and its ZOH with ``B1``; with a fractional latency the ZOH is the
+        plant's of state ``(x, u_old)`` (:func:`~lqrdob_casadi.loop.closed.sampled_plant`), ``A`` the
+        continuous ``x``'s alone.
+    Bin : (n, 1 + nw) array
+        ``[B1, Dw]``: where the continuous ``d`` and ``w`` enter (zero rows for ``u_old``).
+    C1 : (1, n) array
     Ac, Bc, Cc, Dc : arrays
         The controller (its step's Jacobian, :meth:`~lqrdob_casadi.controllers.base.Controller.state_space`).
     A_ol, B_ol, C_ol : arrays
         The open loop from the plant input to the controller output, state ``(x, c)``.
     A_cl : array
         The closed loop ``A_ol + B_ol C_ol``.
+    fraction : float
+        The controller's fractional latency (0: ``Phi`` is the plain ZOH).
     """
 
     Ts: float
@@ -170,6 +178,7 @@ class SampledLoop:
     B_ol: np.ndarray
     C_ol: np.ndarray
     A_cl: np.ndarray
+    fraction: float = 0.0
 
     @property
     def nx(self) -> int:
@@ -214,7 +223,11 @@ class SampledLoop:
 
         The per-sample effect on ``x`` of a continuous input ``exp(j w t)`` through ``B1`` and ``Dw``.
         """
-        return continuous_input(self.A, self.Phi, self.Bin, self.Ts, f)
+        n = self.A.shape[0]
+        if n == self.nx:
+            return continuous_input(self.A, self.Phi, self.Bin, self.Ts, f)
+        G = continuous_input(self.A, self.Phi[:n, :n], self.Bin[:n], self.Ts, f)  # u_old: not moved
+        return np.concatenate([G, np.zeros((G.shape[0], self.nx - n, G.shape[2]), dtype=complex)], axis=1)
 
     def loop_response(self, f) -> FrequencyResponse:
         """``L``, ``S`` and ``T`` at the frequencies ``f`` (Hz); the disturbance and noise entries are empty."""
@@ -253,7 +266,7 @@ class SampledLoop:
             T=1.0 - S,
             d_to_error=out_err[:, 0],
             w_to_error=out_err[:, 1:],
-            noise_to_u=n_u,
+            noise_to_u=n_u[:, : self.A.shape[0]],  # the measured states' (not u_old's, never measured)
         )
 
 
@@ -264,19 +277,24 @@ def sampled_loop(axis: Axis, controller: Controller, *, F: float = 0.0) -> Sampl
     :class:`~lqrdob_casadi.model.axis.Axis` to analyse another plant with the same controller.
     """
     A = axis.A(F)
-    Phi, Gam = zoh(A, axis.B1, controller.Ts)  # kept: a search analyses many controllers on a few plants
+    Phi, Gam = sampled_plant(A, axis.B1, controller)  # kept: a search analyses many controllers on a few plants
     # The one loop builder: the step's Jacobian (measured x -> u at the plant input) around the ZOH; the
-    # states it does not read (a lag) get zero columns in Bc, Dc, so their sensor noise reaches nothing.
-    loop = loop_structure(controller, axis.nx)
+    # states it does not read (a lag, a fractional latency's u_old) get zero columns in Bc, Dc, so
+    # their sensor noise reaches nothing.
+    n = Phi.shape[0]
+    loop = loop_structure(controller, n)
     A_ol, B_ol, C_ol = loop.open_loop(Phi, Gam)
+    Bin, C1 = np.hstack([axis.B1, axis.Dw]), axis.C1
+    if n > axis.nx:  # u_old: no continuous input reaches it, the position does not read it
+        Bin, C1 = np.vstack([Bin, np.zeros((n - axis.nx, Bin.shape[1]))]), np.hstack([C1, np.zeros((1, n - axis.nx))])
     return SampledLoop(
         Ts=controller.Ts,
         delay=controller.delay,
         A=A,
         Phi=Phi,
         Gamma=Gam,
-        Bin=np.hstack([axis.B1, axis.Dw]),
-        C1=axis.C1,
+        Bin=Bin,
+        C1=C1,
         Ac=loop.Ac,
         Bc=loop.Bc,
         Cc=loop.Cc,
@@ -285,4 +303,5 @@ def sampled_loop(axis: Axis, controller: Controller, *, F: float = 0.0) -> Sampl
         B_ol=B_ol,
         C_ol=C_ol,
         A_cl=loop.close(Phi, Gam),
+        fraction=controller.fraction,
     )

@@ -23,6 +23,7 @@ from . import axis as axis_mod
 from . import modal
 from .axis import Axis, ReferenceModel
 from .presets import ONE_AXIS_PRESETS, PRESETS, TIP_TILT_PRESETS
+from .sampling import split_delay
 from .scenario import parse_scenario
 from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
@@ -197,9 +198,8 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
         raise ConfigError(
             f"[loop] u_max must be a positive actuator limit (or absent for none); got {v.describe(u_max)}"
         )
-    delay = sec.get("delay", 0)
-    if isinstance(delay, bool) or delay not in (0, 1):
-        raise ConfigError(f"[loop] delay must be 0 or 1 (samples from reading x to applying u); got {delay!r}")
+    # Samples from reading x to applying u: the controller holds the whole part, the plant the fraction.
+    held, fraction = split_delay(v.latency("[loop] delay", sec.get("delay", 0)))
     x_max = sec.get("x_max")
     if x_max is not None:
         if not isinstance(x_max, list) or len(x_max) != ax.nx:
@@ -216,7 +216,7 @@ def _loop(sec: dict, ax: Axis, ref: ReferenceModel) -> LoopConfig:
                 "range the bounds are computed from; expected one of them; got both"
             )
     sensors = _choice(sec, "loop", "sensors", SENSORS, "state")
-    return LoopConfig(Ts, u_max, int(delay), x_max, position_max, sensors)
+    return LoopConfig(Ts, u_max, held, x_max, position_max, sensors, fraction)
 
 
 def _lqr(sec: dict, nx: int) -> LqrConfig:
@@ -340,7 +340,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
         raise ConfigError(f"solver must be a solver name such as 'CLARABEL'; got {solver!r}")
     if "scenario" in data and not isinstance(data["scenario"], dict):
         raise ConfigError(f"[scenario] must be a table; got {type(data['scenario']).__name__}")
-    scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.delay, axis=ax, Ts=loop.Ts)
+    scenario = parse_scenario(data.get("scenario"), nx=ax.nx, nw=ax.nw, default_delay=loop.latency, axis=ax, Ts=loop.Ts)
     check_sensors(loop, ax, scenario)
     cname = v.safe_name("name", data["name"]) if "name" in data else _default_name(name)
     model = data["axis"]["model"]
@@ -350,7 +350,7 @@ def parse(data: dict, *, name: str = "config") -> Config:
         A1=ax.A1,
         B1=ax.B1,
         has_lag=(ax.nx == 3 and model != "state_space") or (model == "modes" and "T" in data["axis"]),
-        loop_delay=loop.delay,
+        loop_delay=loop.latency,
     )
     return Config(cname, ax, ref, loop, lqr, obs, solver, scenario, spread)
 

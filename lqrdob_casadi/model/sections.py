@@ -25,8 +25,13 @@ SENSORS = ("state", "position", "differenced")  # [loop] sensors
 @dataclass(frozen=True)
 class LoopConfig:
     """How the controller runs: period ``Ts`` (s), actuator limit ``u_max`` (``inf``: none) and
-    ``delay``, the samples between reading ``x`` and applying ``u`` (0: in the same interrupt;
-    1: ``u`` is written at the next one, and the step predicts the state it will act on)."""
+    the latency ``[loop] delay = delay + fraction`` samples between reading ``x`` and applying ``u``.
+
+    ``delay`` is the whole part the controller holds in its state (0: ``u`` in the same interrupt;
+    1: ``u`` is written at the next one, and the step predicts the state it will act on);
+    ``fraction`` (``[0, 1]``, 1 only for a latency of 2) is when, into the sample, the output is
+    written: the plant's hold switches to it ``fraction * Ts`` after ``t_k`` (model/sampling.py).
+    """
 
     Ts: float
     u_max: float = math.inf
@@ -39,6 +44,12 @@ class LoopConfig:
     # alone; the DOB-LQR runs a current estimator on it, lqrdob_casadi/controllers/position.py) or
     # "differenced" (C1 x alone, the speed its backward difference, controllers/differenced.py).
     sensors: str = "state"
+    fraction: float = 0.0
+
+    @property
+    def latency(self) -> int | float:
+        """``[loop] delay`` as written: ``delay + fraction`` samples (an ``int`` when whole)."""
+        return self.delay if self.fraction == 0.0 else self.delay + self.fraction
 
 
 @dataclass(frozen=True, eq=False)

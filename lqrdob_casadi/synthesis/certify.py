@@ -184,18 +184,26 @@ class SampledLoopCertificate:
 def loop_states(ctrl: DobLqr) -> np.ndarray:
     """Indices of the certified loop's state (:func:`~lqrdob_casadi.loop.closed.closed_loop`) that are the feedback's.
 
-    ``z = (x, e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own (block
-    triangular), so the loop's own modes are the eigenvalues of the rest.
+    ``z = (x[, u_old], e_r, sigma, r_prev[, u_prev])``: ``e_r`` and ``r_prev`` evolve on their own
+    (block triangular), so the loop's own modes are the eigenvalues of the rest (``u_old``, the
+    plant's hold with a fractional latency, is the loop's).
     """
     if ctrl.ny != ctrl.nx:  # z = (x, e, e_r, sigma, r_prev[, u_prev]): controllers/measured.py
         from ..controllers.measured import MeasuredDobLqr
         from ..controllers.measured import loop_states as measured_states
 
         assert isinstance(ctrl, MeasuredDobLqr)
-        return measured_states(ctrl)
+        return _past_hold(measured_states(ctrl), ctrl.nx, ctrl.nu, ctrl.fraction)
     nx, nu = ctrl.nx, ctrl.nu
     idx = [*range(nx), *range(2 * nx, 2 * nx + nu)] + ([*range(2 * nx + 2 * nu, 2 * nx + 3 * nu)] if ctrl.delay else [])
-    return np.array(idx)
+    return _past_hold(np.array(idx), nx, nu, ctrl.fraction)
+
+
+def _past_hold(idx: np.ndarray, nx: int, nu: int, fraction: float) -> np.ndarray:
+    """``idx`` of a loop without ``u_old`` moved past it, and ``u_old`` kept (a fractional latency)."""
+    if fraction == 0.0:
+        return idx
+    return np.concatenate([idx[idx < nx], np.arange(nx, nx + nu), idx[idx >= nx] + nu])
 
 
 def certify_lqr(axis: Plant, Q: np.ndarray, R: np.ndarray, lqr: LqrDesign, gamma: float) -> LqrCertificate:

@@ -210,9 +210,10 @@ def build(
 ) -> Controller:
     """The controller of ``family`` at ``knob`` (and its second knob ``knob2``, if given) for ``config``.
 
-    The one constructor: ``[loop] Ts``, ``u_max`` and ``delay`` from the config, and the config's
-    reference model (sampled at ``Ts``) as what a run's tracking is measured against (DOB-LQR
-    follows its own).
+    The one constructor: ``[loop] Ts``, ``u_max`` and ``delay`` from the config (its fraction, when
+    the output is written, too: every loop and run of the controller see it; a competitor's tuning
+    formula sees the whole part), and the config's reference model (sampled at ``Ts``) as what a
+    run's tracking is measured against (DOB-LQR follows its own).
     """
     fam = FAMILIES[family_of(family)]
     if knob2 is None:
@@ -222,6 +223,6 @@ def build(
     else:
         c = fam.second.make(config, knob, K, L, noise_std, float(knob2))
     if isinstance(c, DobLqr):
-        return c  # its reference model is its own
+        return c  # its reference model is its own; from_loop gave it the fraction
     Phi_r, Gamma_r = zoh(config.ref.Ar, config.ref.Br, config.loop.Ts)
-    return dataclasses.replace(c, reference=(Phi_r, Gamma_r))
+    return dataclasses.replace(c, reference=(Phi_r, Gamma_r), fraction=config.loop.fraction)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ...controllers.base import Controller
 from ...errors import ConfigError
-from ...loop.closed import loop_structure
+from ...loop.closed import loop_structure, plant_latency
 from ...model import axis as axis_mod
 from ...model.axis import Axis
 from ...model.config import Config
@@ -162,14 +162,28 @@ def _zoh_batch(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.
     return E[:, :n, :n], E[:, :n, n:]
 
 
-def loop_matrix(plant: Axis, ctrl: Controller, *, F: float = 0.0, delay: int | None = None) -> np.ndarray:
+def _zoh_late_batch(A: np.ndarray, B: np.ndarray, Ts: float, f: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~lqrdob_casadi.model.sampling.zoh_late` of a stack of plants (``f = 0``: :func:`_zoh_batch`)."""
+    if f == 0.0:
+        return _zoh_batch(A, B, Ts)
+    N, n = A.shape[0], A.shape[1]
+    Phi, _ = _zoh_batch(A, B, Ts)
+    _, G_head = _zoh_batch(A, B, f * Ts)
+    P_tail, G_0 = _zoh_batch(A, B, (1.0 - f) * Ts)
+    Phi_a = np.zeros((N, n + 1, n + 1))
+    Phi_a[:, :n, :n], Phi_a[:, :n, n:] = Phi, P_tail @ G_head
+    Gam_a = np.concatenate([G_0, np.ones((N, 1, 1))], axis=1)
+    return Phi_a, Gam_a
+
+
+def loop_matrix(plant: Axis, ctrl: Controller, *, F: float = 0.0, delay: float | None = None) -> np.ndarray:
     """The sampled loop of ``ctrl`` (unchanged) on ``plant`` frozen at ``F``, with plant latency ``delay``.
 
     :func:`lqrdob_casadi.loop.closed.closed_loop` with the plant sampled as :func:`loop_measures` does.
     """
-    delay = ctrl.delay if delay is None else delay
-    Phi, Gam = _zoh_batch((plant.A1 + F * plant.D2 @ plant.E1)[None], plant.B1[None], ctrl.Ts)
-    return loop_structure(ctrl, plant.nx, delay=delay, reference=True).close(Phi, Gam)[0]
+    f = plant_latency(ctrl, delay)[1]
+    Phi, Gam = _zoh_late_batch((plant.A1 + F * plant.D2 @ plant.E1)[None], plant.B1[None], ctrl.Ts, f)
+    return loop_structure(ctrl, Phi.shape[1], delay=delay, reference=True).close(Phi, Gam)[0]
 
 
 def loop_measures(job: Job, draws: list[dict], F_peak: float, *, stable_only: bool = False) -> dict[str, np.ndarray]:
@@ -196,12 +210,15 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float, *, stable_only: bo
         idx = np.flatnonzero(delays == dl)
         # The plant-independent blocks once per latency: every loop (for rho, with the reference's
         # states) and the loop broken at the plant input (for the margins, without) of the batch.
-        loop = loop_structure(ctrl, A1.shape[1], delay=int(dl), reference=True)
-        broken = loop_structure(ctrl, A1.shape[1], delay=int(dl)) if job.margins else None
-        keep = _feedback_states(loop.A0, A1.shape[1])
+        dl = dl.item()  # an int or a float, as drawn
+        f = plant_latency(ctrl, dl)[1]
+        n = A1.shape[1] + (1 if f else 0)  # a fractional latency: the hold's u_old is the plant's
+        loop = loop_structure(ctrl, n, delay=dl, reference=True)
+        broken = loop_structure(ctrl, n, delay=dl) if job.margins else None
+        keep = _feedback_states(loop.A0, n)
         zohs = []
         for sign in (1.0, -1.0):
-            Phi, Gam = _zoh_batch(A1[idx] + (sign * Fv[idx])[:, None, None] * DE, B1[idx], ctrl.Ts)
+            Phi, Gam = _zoh_late_batch(A1[idx] + (sign * Fv[idx])[:, None, None] * DE, B1[idx], ctrl.Ts, f)
             zohs.append((Phi, Gam))
             M = loop.close(Phi, Gam)
             out["rho"][idx] = np.maximum(out["rho"][idx], np.abs(np.linalg.eigvals(M)).max(axis=1))
@@ -211,7 +228,7 @@ def loop_measures(job: Job, draws: list[dict], F_peak: float, *, stable_only: bo
             continue
         sel = out["rho"][idx] < 1.0 if stable_only else np.ones(idx.size, dtype=bool)
         for Phi, Gam in zohs if sel.any() else ():
-            m = batch_margins(Phi[sel], Gam[sel], ctrl, int(dl), loop=broken)
+            m = batch_margins(Phi[sel], Gam[sel], ctrl, dl, loop=broken)
             at = idx[sel]
             out["peak_sensitivity_db"][at] = np.maximum(out["peak_sensitivity_db"][at], m["peak_sensitivity_db"])
             out["delay_margin_samples"][at] = np.minimum(out["delay_margin_samples"][at], m["delay_margin_samples"])
@@ -265,7 +282,7 @@ def values(job: Job, draw: dict) -> dict:
 
 def nominal_values(job: Job) -> dict:
     """The parameters of the nominal plant under the same keys (delay: the design's, F: 0)."""
-    zero = {n: 0.0 for n in job.spread.parameter_names()} | {"delay": job.controller.delay, "F": 0.0}
+    zero = {n: 0.0 for n in job.spread.parameter_names()} | {"delay": job.controller.latency, "F": 0.0}
     out = values(job, zero)
     if job.spread.T is not None:
         out.pop("T")
@@ -285,7 +302,7 @@ def certified(job: Job, draw: dict, F_peak: float) -> bool:
     return (
         all(draw[k] == 0.0 for k in rel)
         and "T" not in draw
-        and draw["delay"] == job.controller.delay
+        and draw["delay"] == job.controller.latency
         and abs(draw["F"]) * F_peak <= 1.0
     )
 
@@ -315,7 +332,7 @@ def evaluate(job: Job, indices) -> list[dict]:
                 sims = batch_measures(job, plants, draws)
             else:
                 sims = [
-                    measures(job, simulate_plant(job, p, F_gain=dr["F"], delay=int(dr["delay"])))
+                    measures(job, simulate_plant(job, p, F_gain=dr["F"], delay=dr["delay"]))
                     for p, dr in zip(plants, draws)
                 ]
         for row, m in zip(rows, sims):

@@ -33,7 +33,7 @@ def _gain(lam, res, z):
 
 
 def batch_margins(
-    Phi, Gam, ctrl, delay: int, *, points: int = GRID_POINTS, loop: LoopStructure | None = None
+    Phi, Gam, ctrl, delay: float, *, points: int = GRID_POINTS, loop: LoopStructure | None = None
 ) -> dict[str, np.ndarray]:
     """``peak_sensitivity_db`` and ``delay_margin_samples`` (inf: no crossover) of each plant.
 
@@ -42,8 +42,8 @@ def batch_margins(
     Phi, Gam : (N, n, n), (N, n, 1) arrays
         The drawn plants' ZOH (``n >= ctrl.nx``; the controller reads the first ``nx`` states).
     ctrl : DobLqr
-    delay : int
-        The plants' latency in samples.
+    delay : int or float
+        The plants' latency in samples (a fraction: ``Phi, Gam`` are the hold's, ``zoh_late``'s).
     loop : LoopStructure, optional
         ``loop_structure(ctrl, n, delay=delay)`` when the caller has it (once per controller and latency).
     """

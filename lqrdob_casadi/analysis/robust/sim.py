@@ -23,6 +23,7 @@ import numpy as np
 from ..._cache import Cache
 from ...errors import ConfigError
 from ...model.axis import Axis
+from ...model.sampling import split_delay
 from .. import sample as smp
 from .. import simulate as sim
 from ..performance import commanded_final_position, performance, performance_rows, speed_index
@@ -66,12 +67,14 @@ def _substeps(job, n: int) -> int:
 _RUNS: Cache[tuple] = Cache("robustness loops by job", 4)
 
 
-def _run(job, n: int, n_samples: int):
-    """The compiled loop of ``job``'s controller on plants of ``n`` states (any matrices), its sub-steps and blocks."""
-    return _RUNS.get((job, n, n_samples), lambda: _build_run(job, n, n_samples))  # a Job hashes by identity
+def _run(job, n: int, n_samples: int, fraction: float = 0.0):
+    """The compiled loop of ``job``'s controller on plants of ``n`` states (any matrices), its sub-steps
+    and blocks; ``fraction``: the plants' fractional latency, their hold's switch (one loop per value)."""
+    key = (job, n, n_samples, fraction)  # a Job hashes by identity
+    return _RUNS.get(key, lambda: _build_run(job, n, n_samples, fraction))
 
 
-def _build_run(job, n: int, n_samples: int):
+def _build_run(job, n: int, n_samples: int, fraction: float = 0.0):
     ctrl, ax = job.controller, job.config.axis
     substeps = _substeps(job, n)
     n_blocks = -(-n_samples // sim.BLOCK)
@@ -79,25 +82,29 @@ def _build_run(job, n: int, n_samples: int):
     # With the plant as data only its shape is built into the loop: n states, ax.nw disturbance channels.
     z = np.zeros
     shape = Axis(z((n, n)), z((n, 1)), z((1, n)), z((n, 1)), z((1, n)), z((n, ax.nw)), ("",) * n)
-    run, _, _ = sim.loop(shape, step, p.size, ctrl.Ts, substeps, 0, False, n_blocks, True, None, plant_as_data=True)
+    run, _, _ = sim.loop(
+        shape, step, p.size, ctrl.Ts, substeps, fraction, False, n_blocks, True, None, plant_as_data=True
+    )
     return run, substeps, n_blocks, p
 
 
-def _run_plant(job, plant: Axis, F_gain: float, delay: int):
+def _run_plant(job, plant: Axis, F_gain: float, delay: float):
     """The compiled loop on ``plant``: the followed scenario, its sample times and the recorded rows."""
     ctrl = job.controller
     sc = ctrl.follow(job.config.scenario)  # a competitor follows the reference model's output, as in simulate
     t = sim.time_grid(sc, ctrl.Ts)
-    run, substeps, n_blocks, p = _run(job, plant.nx, t.size)
+    whole, fraction = split_delay(delay)
+    run, substeps, n_blocks, p = _run(job, plant.nx, t.size, fraction)
     t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
     x0 = np.concatenate([sc.x0, np.zeros(plant.nx - ctrl.nx)])
-    acc0 = np.concatenate([x0, np.zeros(ctrl.ns + 1), p, smp.plant_parameters(plant), [F_gain, float(delay)]])
+    held = np.zeros(ctrl.ns + smp.held_controls(fraction, plant_as_data=True))
+    acc0 = np.concatenate([x0, held, p, smp.plant_parameters(plant), [F_gain, float(whole)]])
     y = np.empty((n_blocks * sim.BLOCK, plant.nx + ctrl.ns + 3))
-    sim.evaluate_run(run, acc0, _scenario_data(sc, t_run, ctrl.Ts, substeps), y)
+    sim.evaluate_run(run, acc0, _scenario_data(sc, t_run, ctrl.Ts, substeps, fraction), y)
     return sc, t, y[: t.size], substeps
 
 
-def simulate_plant(job, plant: Axis, *, F_gain: float, delay: int) -> sim.SimResult:
+def simulate_plant(job, plant: Axis, *, F_gain: float, delay: float) -> sim.SimResult:
     """The config's scenario on ``plant`` with the controller unchanged, ``F(t)`` times ``F_gain``."""
     sc, t, y, substeps = _run_plant(job, plant, F_gain, delay)
     return _result(job, plant, sc, t, y, F_gain, delay, substeps)
@@ -138,7 +145,7 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
     stack: dict[str, np.ndarray] = {}  # (plants, samples) arrays, filled run by run (no copy to stack them)
     kept: list[int] = []
     for i, (plant, dr) in enumerate(zip(plants, draws)):
-        F_gain, delay = dr["F"], int(dr["delay"])
+        F_gain, delay = dr["F"], dr["delay"]
         _, _, y, substeps = _run_plant(job, plant, F_gain, delay)
         nx, ns = plant.nx, y.shape[1] - plant.nx - 3
         x = y[:, :nx]
@@ -150,7 +157,7 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
             "v": x[:, iv],
             "v_r": xr[:, iv],
             "d_hat": y[:, nx + ns + 2],
-            "u_applied": np.concatenate([[0.0], u[:-1]]) if delay else u,
+            "u_applied": np.concatenate([[0.0], u[:-1]]) if split_delay(delay)[0] else u,
         }
         finite = np.isfinite(x).all()
         if finite and all(np.isfinite(a).all() for a in sig.values()):
@@ -175,12 +182,12 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
 _DATA: Cache[np.ndarray] = Cache("scenario data of the robustness runs", 2)
 
 
-def _scenario_data(sc, t_run, Ts, substeps):
+def _scenario_data(sc, t_run, Ts, substeps, fraction: float = 0.0):
     try:
-        key = (hash(sc), sc, t_run.size, Ts, substeps)  # frozen dataclasses: equal scenarios share the data
+        key = (hash(sc), sc, t_run.size, Ts, substeps, fraction)  # frozen dataclasses: equal scenarios share it
     except TypeError:
-        key = (id(sc), None, t_run.size, Ts, substeps)
-    return _DATA.get(key, lambda: np.ascontiguousarray(smp.sample_data(sc, t_run, Ts, substeps, None)))
+        key = (id(sc), None, t_run.size, Ts, substeps, fraction)
+    return _DATA.get(key, lambda: np.ascontiguousarray(smp.sample_data(sc, t_run, Ts, substeps, None, 1, fraction)))
 
 
 def measures(job, res) -> dict:

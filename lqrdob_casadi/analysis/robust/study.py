@@ -166,7 +166,7 @@ def columns(job: Job) -> list[str]:
 def _fingerprint(job: Job, cols: list[str]) -> str:
     """What the rows depend on: the spread, the seed, the design, the scenario, the columns."""
     ctrl = job.controller
-    parts = [repr(job.spread), repr(job.config.scenario), repr(cols), ctrl.delay, ctrl.Ts]
+    parts = [repr(job.spread), repr(job.config.scenario), repr(cols), ctrl.latency, ctrl.Ts]
     # The controller by its name and its whole state space (every gain of the step is in it).
     parts += [ctrl.name, *(np.asarray(m).tobytes().hex() for m in ctrl.state_space(reference=True))]
     parts += [np.asarray(getattr(job.config.axis, k)).tobytes().hex() for k in ("A1", "B1", "D2", "E1", "Dw")]

@@ -26,8 +26,10 @@ def format_value(v) -> str:
 
 
 def _parse(key: str, v: str):
-    if key in ("sample", "delay"):
+    if key == "sample":
         return int(v)
+    if key == "delay":  # a whole latency is written as an int, a fractional one as its double
+        return int(v) if v.lstrip("-").isdigit() else float(v)
     if key in ("stable", "certified", "passes_spec"):
         return v == "true"
     return float(v)

@@ -19,7 +19,7 @@ F          uncertainty dA1 = D2 F(t) E1, |F| <= 1: sin,    zero
 noise      measurement noise { std = [...], seed = 0,      none
            speed = "differenced" | "independent" }
 x0         initial plant state, nx numbers                 zeros
-delay      0 or 1 sample of computational delay            0
+delay      samples of computational delay, in [0, 2]       [loop] delay
 =========  ==============================================  ===================================
 """
 
@@ -29,7 +29,7 @@ import math
 import warnings
 from itertools import pairwise
 
-from ..._validate import check_magnitude, is_count, number
+from ..._validate import check_magnitude, is_count, latency, number
 from ...errors import ScenarioError
 from .signals import (
     Constant,
@@ -212,7 +212,7 @@ def _uncertainty(key: str, sec) -> Signal:
 
 
 def parse_scenario(
-    data: dict | None, *, nx: int, nw: int = 1, default_delay: int = 0, axis=None, Ts: float | None = None
+    data: dict | None, *, nx: int, nw: int = 1, default_delay: float = 0, axis=None, Ts: float | None = None
 ) -> Scenario:
     """Validate the ``[scenario]`` table of a config.
 
@@ -224,7 +224,7 @@ def parse_scenario(
         Number of plant states (length of ``x0`` and ``noise.std``).
     nw : int
         Number of exogenous disturbance channels (columns of ``Dw``).
-    default_delay : int
+    default_delay : int or float
         ``delay`` when the table does not give it: the ``[loop] delay`` the controller is designed for.
     axis, Ts : Axis and float, optional
         The axis and sample period a declared ``noise.speed`` is checked against (:mod:`.noise`).
@@ -268,13 +268,11 @@ def parse_scenario(
     if not is_count(seed, 0):
         raise _fail("noise.seed", "an integer >= 0", seed)
     x0 = _vector("x0", data.get("x0", [0.0] * nx), nx)
-    delay = data.get("delay", default_delay)
-    if isinstance(delay, bool) or delay not in (0, 1):
-        raise _fail("delay", "0 or 1 (samples of computational delay)", delay)
+    delay = latency("[scenario] delay", data.get("delay", default_delay), error=ScenarioError)
     line_drift = _number("line_drift", data.get("line_drift", 0.0), nonneg=True)
     if not line_drift < 0.5:
         raise _fail("line_drift", "a fraction in [0, 0.5) (how far the lines may move, e.g. 0.05)", line_drift)
-    out = Scenario(duration, r, d, w, F, std, seed, x0, int(delay), line_drift, speed)
+    out = Scenario(duration, r, d, w, F, std, seed, x0, delay, line_drift, speed)
     if speed is not None and axis is not None and Ts is not None:
         out.sensor_noise(Ts, axis.A1, axis.B1, axis.C1)  # a differenced speed: on a position/speed axis, its std
     return out

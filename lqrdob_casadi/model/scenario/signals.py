@@ -191,8 +191,10 @@ class Scenario:
         Seed of the noise generator, so that runs repeat.
     x0 : tuple of float
         Initial plant state.
-    delay : int
-        0, or 1: the ``u`` computed at sample ``k`` is applied from sample ``k + 1``.
+    delay : int or float
+        Samples, in ``[0, 2]``, from computing ``u`` at sample ``k`` to the plant's hold taking it: 0,
+        1 (applied from sample ``k + 1``) or a fraction, switched within the sample
+        (:mod:`lqrdob_casadi.analysis.sample`); an ``int`` when whole.
     line_drift : float
         How far (a fraction of each line's frequency, either way) the vibration lines may move: the
         jitter limit is the worst residual over that range (0: the lines as given).
@@ -209,7 +211,7 @@ class Scenario:
     noise_std: tuple[float, ...]
     noise_seed: int
     x0: tuple[float, ...]
-    delay: int
+    delay: int | float
     line_drift: float = 0.0
     noise_speed: str | None = None
 

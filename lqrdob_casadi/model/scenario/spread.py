@@ -19,7 +19,7 @@ A1, B1     state-space axis: relative spread of each nonzero    ``{ rel = 0.2 }`
 T          added driver lag, s: ``[lo, hi]`` uniform, a third   none
            state ``1 / (T s + 1)`` (transfer-function axes)
 delay      samples of plant latency, drawn uniformly from the   ``[loop] delay``
-           list: ``[0, 1]``
+           list, each in [0, 2]: ``[0, 1]``, ``[0.3, 1.3]``
 F          gain on the scenario's ``F(t)``: ``[lo, hi]``        1 (the scenario's own)
 spec       bounds each sample passes or fails, see SPEC_KEYS    none (passes = stable)
 =========  ===================================================  ==================================
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..._validate import is_count
+from ..._validate import is_count, latency
 from ...errors import ConfigError
 
 __all__ = [
@@ -153,8 +153,8 @@ class Spread:
         Relative spreads of state-space entries.
     T : RangeSpread or None
         Added driver lag, s.
-    delay : tuple of int
-        The plant latencies drawn from, in samples.
+    delay : tuple of int or float
+        The plant latencies drawn from, in samples, each in ``[0, 2]`` (an ``int`` when whole).
     F : RangeSpread
         Gain on the scenario's ``F(t)``.
     spec : Spec
@@ -165,7 +165,7 @@ class Spread:
     tf: tuple[tuple[str, RelSpread], ...]
     entries: tuple[EntrySpread, ...]
     T: RangeSpread | None
-    delay: tuple[int, ...]
+    delay: tuple[int | float, ...]
     F: RangeSpread
     spec: Spec
 
@@ -210,7 +210,7 @@ class Spread:
                 out[name] = e.spread.draw(rng)
         if self.T is not None:
             out["T"] = self.T.draw(rng)
-        out["delay"] = int(self.delay[int(rng.integers(len(self.delay)))]) if len(self.delay) > 1 else self.delay[0]
+        out["delay"] = self.delay[int(rng.integers(len(self.delay)))] if len(self.delay) > 1 else self.delay[0]
         out["F"] = self.F.draw(rng)
         return out
 
@@ -307,7 +307,7 @@ def _spec(v) -> Spec:
     return Spec(tuple((k, _number(f"spec.{k}", v[k])) for k in SPEC_KEYS if k in v))
 
 
-def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: bool, loop_delay: int) -> Spread:
+def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: bool, loop_delay: float) -> Spread:
     """Validate the ``[robustness]`` table of a config.
 
     Parameters
@@ -321,7 +321,7 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
         The nominal axis, to find the nonzero entries of a state-space spread.
     has_lag : bool
         Whether the nominal axis already has the lag state (then ``T`` cannot be added).
-    loop_delay : int
+    loop_delay : int or float
         ``[loop] delay``, the default plant latency.
 
     Raises
@@ -370,10 +370,9 @@ def parse_robustness(data: dict | None, *, axis_model: str, A1, B1, has_lag: boo
         T = _range("T", data["T"], positive=True)
     delay = data.get("delay", [loop_delay])
     delay = delay if isinstance(delay, list) else [delay]
-    if not delay or any(isinstance(x, bool) or x not in (0, 1) for x in delay):
-        raise _fail(
-            "delay", "a list of plant latencies in samples drawn from, each 0 or 1, e.g. [0, 1]", data.get("delay")
-        )
+    if not delay:
+        raise _fail("delay", "a list of plant latencies in samples drawn from, e.g. [0, 1] or [0.3, 1.3]", delay)
+    delay = [latency(f"[robustness] delay[{i}]", x) for i, x in enumerate(delay)]
     F = _range("F", data.get("F", 1.0))
     spec = _spec(data.get("spec", {}))
-    return Spread(samples, seed, tf, entries, T, tuple(sorted({int(x) for x in delay})), F, spec)
+    return Spread(samples, seed, tf, entries, T, tuple(sorted(set(delay))), F, spec)
