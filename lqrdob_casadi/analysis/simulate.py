@@ -305,15 +305,8 @@ def simulate(
     rows = chunk * BLOCK
     for c in range(n_chunks):
         k = slice(c * rows, (c + 1) * rows)
-        data = sample_data(
-            scenario,
-            np.arange(k.start, k.stop) * Ts,
-            Ts,
-            substeps,
-            None if noise is None else noise[k],
-            nu,
-            scenario.delay,
-        )
+        n_k = None if noise is None else noise[k]
+        data = sample_data(scenario, np.arange(k.start, k.stop) * Ts, Ts, substeps, n_k, nu, scenario.delay)
         t1 = time.perf_counter()
         acc = evaluate_run(run, acc, data, y[k])
         wall_s += time.perf_counter() - t1

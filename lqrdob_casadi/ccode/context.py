@@ -222,6 +222,10 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "real_max": "FLT_MAX" if real == Real.FLOAT else "DBL_MAX",
         "params": bool(options.params),
         "delay": int(ctrl.delay),
+        # A fractional [loop] delay: when into the sample the firmware writes u (none for a whole one).
+        "output_at": c_literal(ctrl.latency * ctrl.Ts, real) if ctrl.fraction else None,
+        "output_at_text": _output_at_text(ctrl),
+        "latency": f"{ctrl.latency:g}",
         "nx": nx,
         "nu": nu,
         "r_arg": r_arg,
@@ -270,3 +274,10 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
             copies=[list(c) for c in core.copies],
         ),
     }
+
+
+def _output_at_text(ctrl) -> str:
+    """When the design assumes the driver takes ``u``, in words, for the header (a fractional latency)."""
+    if ctrl.delay:
+        return f"{ctrl.fraction:g} of a sample after the next sample's read (held a sample in s[U_PREV])"
+    return f"{ctrl.fraction:g} of a sample after this sample's read, in the same interrupt"

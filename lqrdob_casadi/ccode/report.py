@@ -99,7 +99,7 @@ def generate_report(
         "real": options.real,
         "target": options.target,
         "params": options.params,
-        "delay": int(ctrl.delay),
+        "delay": ctrl.latency,  # [loop] delay: an int when whole, as it always was
         "u_max": _finite(float(ctrl.u_max)),
         "input_max": _finite(options.input_max),
         "fault_after": code.context["fault_after"],

@@ -137,7 +137,7 @@ def run(args) -> int:
     print(
         f"  target {options.target}, real = {options.real}, prefix = {options.prefix}, "
         f"{'gains in ' + options.prefix + '_params' if options.params else 'gains baked in'}, "
-        f"delay = {target.controller.delay}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
+        f"delay = {target.controller.latency:g}, u_max = {u_max:g}; design sha256 {code.design_hash[:16]}"
     )
     print(
         f"  sampled loop: peak |S| {margins['peak_sensitivity_db']:.2f} dB, "

@@ -127,7 +127,7 @@ def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
         f"{cfg.name}{who}: {sc.duration:g} s at Ts = {res.Ts:g} s ({res.t.size} samples); r = {_signal(sc.r)}, "
         f"d = {_signal(sc.d)}, w = {', '.join(_signal(w) for w in sc.w)}, F = {_signal(sc.F)}"
         + (f", noise std {list(sc.noise_std)}" if sc.has_noise else "")
-        + (", 1 sample of delay" if sc.delay else ""),
+        + (f", {sc.delay:g} sample of delay" if sc.delay else ""),
         f"  {_where(step, res.compiled)}, RK4 with {res.substeps} sub-steps a sample: "
         f"simulation {res.wall_s:.3f} s (compile {res.compile_s:.2f} s, build {res.build_s:.2f} s)",
     ]

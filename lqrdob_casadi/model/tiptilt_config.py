@@ -156,6 +156,11 @@ def parse_tip_tilt(data: dict, *, name: str = "tip-tilt") -> TipTiltConfig:
     tip, tilt = configs
     if (tip.loop.Ts, tip.loop.u_max, tip.loop.delay) != (tilt.loop.Ts, tilt.loop.u_max, tilt.loop.delay):
         raise ConfigError("[loop] must be the same for both axes (one interrupt runs them)")
+    if tip.loop.fraction:  # the two-axis design and its MIMO loop hold whole samples only
+        raise ConfigError(
+            f"[loop] delay of a tip-tilt mirror must be 0 or 1 (whole samples); got {tip.loop.latency:g}: "
+            "a fractional latency is modelled for one axis"
+        )
     if tip.loop.sensors != "state":  # the coupled step reads both axes' states (synthesis/tiptilt.py)
         raise ConfigError(
             f"[loop] sensors = {tip.loop.sensors!r} is not supported for a tip-tilt mirror yet: its coupled "

@@ -97,6 +97,7 @@ def spectrum_dob_lqr(
         Gamma_r,
         float(rho),
         float(scale),
+        fraction=lp.fraction,  # when the output is written: every loop of it sees it (its jitter model refuses it)
     )
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from .._json import OMIT_NONE
 from ..controllers.base import Controller
 from ..controllers.position import from_loop
-from ..errors import ScenarioError
+from ..errors import ConfigError, ScenarioError
 from ..limits.limit import ConvexLimit, convex_limit
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
@@ -203,6 +203,10 @@ def compare_jitter(
     controller simulated and the limit computed (``total`` counts them all).
     """
     t0 = time.perf_counter()
+    if config.loop.fraction:  # the limit and the noise model hold whole samples: refuse before any tuning
+        raise ConfigError(
+            f"[loop] delay must be 0 or 1 (whole samples) for the jitter comparison; got {config.loop.latency:g}"
+        )
     targets = Targets() if targets is None else targets
     scenario = jitter_scenario(config, duration=duration, seed=seed)
     d = design(config)

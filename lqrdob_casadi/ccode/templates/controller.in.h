@@ -93,6 +93,11 @@ typedef {{ real }} {{ p }}_real;
 #define {{ P }}_S_{{ r.macro }} {{ r.index }} /* {{ r.doc }}; {{ r.unit }} */
 {% endfor %}
 #define {{ P }}_TS {{ Ts }} /* s, the sample period the gains were computed for */
+{% if output_at %}
+/* [loop] delay = {{ latency }}: the design's loop, margins and golden vectors assume the driver takes u
+ * {{ output_at_text }}: write it then (codegen/README.md, the ISR recipe). */
+#define {{ P }}_OUTPUT_AT_S {{ output_at }} /* s after the sample's read that u reaches the driver */
+{% endif %}
 #define {{ P }}_REAL_MAX {{ real_max }} /* largest finite {{ p }}_real: results beyond it are rejected */
 {% if u_max is none %}
 /* No actuator limit ([loop] u_max not set): the output is UNBOUNDED. */
