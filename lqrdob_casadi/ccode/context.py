@@ -223,7 +223,7 @@ def context(target: Target, options: CodegenOptions, core: CoreSource, step: ca.
         "params": bool(options.params),
         "delay": int(ctrl.delay),
         # A fractional [loop] delay: when into the sample the firmware writes u (none for a whole one).
-        "output_at": c_literal(ctrl.latency * ctrl.Ts, real) if ctrl.fraction else None,
+        "output_at": c_literal(float(f"{ctrl.latency * ctrl.Ts:.12g}"), real) if ctrl.fraction else None,
         "output_at_text": _output_at_text(ctrl),
         "latency": f"{ctrl.latency:g}",
         "nx": nx,

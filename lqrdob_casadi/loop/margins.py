@@ -122,7 +122,7 @@ class LoopAnalysis:
 
     Attributes
     ----------
-    Ts, delay, F : float, int, float
+    Ts, delay, F : float, int or float, float
     spectral_radius : float
         Largest ``|z|`` of the closed loop; the margins mean what they say only when it is below 1.
     crossover_hz, phase_margin_deg : float
@@ -153,7 +153,7 @@ class LoopAnalysis:
     """
 
     Ts: float
-    delay: int
+    delay: int | float
     F: float
     spectral_radius: float
     crossover_hz: float
@@ -343,7 +343,7 @@ def analyze_loop(loop: SampledLoop, frequencies=None, *, F: float = 0.0, transfe
         dm_s = whole * Ts
     return LoopAnalysis(
         Ts=Ts,
-        delay=loop.delay,
+        delay=loop.delay + loop.fraction if loop.fraction else loop.delay,  # [loop] delay, its fraction too
         F=float(F),
         spectral_radius=rho,
         crossover_hz=crossover_hz,

@@ -8,8 +8,8 @@ A latency of ``d = n + f`` samples (``[loop] delay``, ``n`` whole, ``0 <= f < 1`
 :func:`split_delay`: the controller holds the whole part in its state (``u_prev``), and the fraction
 is the plant's: the held input switches ``f Ts`` into each sample, from the previous ``u_in`` to the
 new one. :func:`zoh_late` samples that plant exactly (the modified z-transform, Franklin, Powell and
-Workman, *Digital Control of Dynamic Systems*, 3rd ed., sec. 4.3.4; Astrom and Wittenmark,
-*Computer-Controlled Systems*, 3rd ed., sec. 2.3): over ``[t_k, t_k + f Ts)`` the plant sees
+Workman, *Digital Control of Dynamic Systems*, 3rd ed.; Astrom and Wittenmark, *Computer-Controlled
+Systems*, 3rd ed., ch. 2, sampling a system with a time delay): over ``[t_k, t_k + f Ts)`` the plant sees
 ``u_old`` and over the rest ``u_in``, so with the state ``(x, u_old)``
 
     x+     = Phi x + Gamma_1 u_old + Gamma_0 u_in,      u_old+ = u_in

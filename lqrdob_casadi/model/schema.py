@@ -73,7 +73,7 @@ SCHEMA: tuple[Key, ...] = (
     Key("reference", "dc_gain", "number", "rad per unit r", "1", "position per unit r at rest (with wn)"),
     Key("loop", "Ts", "number", "s", "required", "sample period of the controller"),
     Key("loop", "u_max", "number", "V", "none", "actuator limit |u| <= u_max, finite; omit the key for no limit"),
-    Key("loop", "delay", "integer", "samples", "0", "0: u in the same interrupt; 1: at the next"),
+    Key("loop", "delay", "number in [0, 2]", "samples", "0", "x read to u applied: 0, 1, or a fraction (0.3; 1.5)"),
     Key(
         "loop",
         "sensors",
@@ -142,7 +142,7 @@ SCHEMA: tuple[Key, ...] = (
         "state space: spread of each nonzero entry (or entries = [[i, j]])",
     ),
     Key("robustness", "T", "[lo, hi]", "s", "none", "added driver lag 1/(T s + 1), uniform"),
-    Key("robustness", "delay", "list of 0/1", "samples", "[loop] delay", "plant latency drawn from the list"),
+    Key("robustness", "delay", "list in [0, 2]", "samples", "[loop] delay", "plant latency drawn from the list"),
     Key("robustness", "F", "[lo, hi]", "-", "1", "gain on the scenario's F(t)"),
     Key("robustness", "spec", "table", "-", "none", "bounds each sample passes or fails (docs/robustness.md)"),
     Key("scenario", "duration", "number", "s", "10", "simulated time (at most MAX_SAMPLES samples)"),
@@ -173,7 +173,9 @@ SCHEMA: tuple[Key, ...] = (
         'measurement noise { std = [...], speed = "differenced" or "independent", seed = 0 } (speed: below)',
     ),
     Key("scenario", "x0", "vector nx", "state units", "zeros", "initial plant state"),
-    Key("scenario", "delay", "integer", "samples", "[loop] delay", "computational delay in the simulated plant"),
+    Key(
+        "scenario", "delay", "number in [0, 2]", "samples", "[loop] delay", "computational delay in the simulated plant"
+    ),
     Key(
         "scenario",
         "line_drift",
