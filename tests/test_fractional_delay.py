@@ -129,7 +129,7 @@ def aliased_loop_gain(axis, ctrl, delay, f_hz, terms=20000):
         P = V @ (VB * np.array([np.sum(h / (s - li)) for li in lam])) / Ts  # (sI - A)^-1 B, aliased
         z = np.exp(2j * np.pi * fq * Ts)
         C = Cc @ np.linalg.solve(z * np.eye(Ac.shape[0]) - Ac, Bc) + Dc
-        out.append(-(z ** int(ctrl.delay)) * (C @ P)[0])
+        out.append(-(z ** int(ctrl.delay)) * (C @ P[: Bc.shape[1]])[0])  # the states the step reads
     return np.array(out)
 
 
@@ -185,7 +185,7 @@ def integrated_run(axis, ctrl, sc):
     xs = np.empty((n, axis.nx))
     for k in range(n):
         xs[k] = x
-        u, s_next, _, _ = step(x, float(sc.r(k * Ts)), s)
+        u, s_next, _, _ = step(x[: ctrl.ny], float(sc.r(k * Ts)), s)  # what it measures
         past = [float(u), *past[:2]]  # the controls of 0, 1, 2 samples ago
         t0 = k * Ts
         for a, b, ua in ((t0, t0 + f * Ts, past[whole + 1]), (t0 + f * Ts, t0 + Ts, past[whole])):
@@ -304,3 +304,35 @@ def test_the_generated_c_step_in_the_late_loop_is_the_integrated_loop(designs):
 def test_a_whole_latency_writes_no_output_time(tmp_path):
     api.generate(api.design(config_with(1)), tmp_path)
     assert "_OUTPUT_AT_S" not in (tmp_path / "lqrdob.h").read_text()
+
+
+def test_a_position_sensed_design_runs_its_estimator_in_the_late_loop():
+    from lqrdob_casadi.model.mirror import Mirror, config_text
+
+    # The 300 Hz mirror of issue 31 at 10 kHz (the paper's LQR poles are repeated: no estimator there).
+    data = tomllib.loads(config_text(Mirror(300.0, 0.05, 2e-3, 1e4, u_max=5.0, delay=0.3)))
+    data["loop"]["sensors"] = "position"
+    r = api.design(parse(data))
+    ctrl, axis = r.design.controller, r.config.axis
+    assert ctrl.ny == 1 and ctrl.fraction == pytest.approx(0.3)
+    _, _, dm, peak = margins_of(lambda f: aliased_loop_gain(axis, ctrl, 0.3, f), ctrl.Ts)
+    a = api.analyze(r)
+    assert a.delay_margin_samples == pytest.approx(min(dm), rel=1e-6)
+    assert a.peak_sensitivity_db == pytest.approx(peak, rel=1e-6)
+    sc = dataclasses.replace(r.config.scenario, duration=0.05)
+    ref = integrated_run(axis, ctrl, sc)
+    # RK4 at h |lambda| = 0.02 on this stiff mirror: 2e-9 measured, the brief's 1e-6 asked.
+    assert (np.abs(simulate(axis, ctrl, sc).x - ref).max(axis=0) / np.abs(ref).max(axis=0)).max() < 1e-6
+
+
+def test_the_paths_that_hold_whole_samples_only_say_so():
+    from lqrdob_casadi.tuning.jitter import compare_jitter
+
+    with pytest.raises(ConfigError, match=r"\[loop\] delay must be 0 or 1 \(whole samples\) for the jitter comparison"):
+        compare_jitter(config_with(0.3))
+    from lqrdob_casadi.model.tiptilt_config import parse_tip_tilt, tip_tilt_preset_text
+
+    data = tomllib.loads(tip_tilt_preset_text("tip-tilt"))
+    data["loop"]["delay"] = 0.3
+    with pytest.raises(ConfigError, match=r"\[loop\] delay of a tip-tilt mirror must be 0 or 1"):
+        parse_tip_tilt(data)

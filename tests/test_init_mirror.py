@@ -60,7 +60,7 @@ def test_three_commands_from_a_data_sheet_to_certified_c(cli, tmp_path):
         (("--dc-gain", "nan"), "--dc-gain"),
         (("--fs", "inf"), "--fs"),
         (("--lag-s", -1e-4), "--lag-s"),
-        (("--delay", 2), "--delay"),
+        (("--delay", 2.5), "--delay"),
         (("--name", "no spaces"), "--name"),
     ],
 )

@@ -106,7 +106,7 @@ def test_toml_text_is_the_config(m):
         {"dc_gain": float("nan")},
         {"fs": float("inf")},
         {"T": -1e-4},
-        {"delay": 2},
+        {"delay": 2.5},
         {"delay": True},
         {"u_max": 0.0},
         {"name": "no spaces"},

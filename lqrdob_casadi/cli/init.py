@@ -41,7 +41,11 @@ def add_arguments(p) -> None:
         help="the driver's lag 1/(T s + 1), s (default 0: none)",
     )
     p.add_argument(
-        "--delay", type=int, default=0, metavar="0|1", help="samples between reading x and applying u (default 0)"
+        "--delay",
+        type=float,
+        default=0,
+        metavar="D",
+        help="samples between reading x and applying u, in [0, 2], e.g. 0.3 (default 0)",
     )
     p.add_argument("--name", help="the config's name (default: the parameters spelled out)")
     p.add_argument("-o", "--output", metavar="TOML", help="the config file to write (required)")
@@ -62,8 +66,7 @@ def _mirror(args):
             raise ConfigError(f"lqrdob init --mirror needs {flag} ({what})")
         got[key] = v.number(flag, value, positive=True)
     T = v.number("--lag-s", args.lag_s, nonneg=True, expected="a lag >= 0 in s (0: none)")
-    if args.delay not in (0, 1):
-        raise ConfigError(f"--delay must be 0 or 1 samples; got {args.delay}")
+    delay = v.latency("--delay", args.delay)
     nyquist = got["fs"] / 2
     if got["f0"] >= nyquist:
         raise ConfigError(
@@ -72,7 +75,7 @@ def _mirror(args):
         )
     if args.name is not None:
         v.safe_name("--name", args.name)
-    return Mirror(**got, T=T, delay=args.delay, name=args.name)
+    return Mirror(**got, T=T, delay=delay, name=args.name)
 
 
 def run(args) -> int:

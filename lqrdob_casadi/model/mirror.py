@@ -68,8 +68,8 @@ class Mirror:
         Loop rate, Hz (``Ts = 1/fs``).
     T : float
         Time constant of the driver/amplifier lag, s; 0 for none (two states instead of three).
-    delay : int
-        Samples between reading the position and applying the voltage, 0 or 1.
+    delay : int or float
+        Samples between reading the position and applying the voltage, in ``[0, 2]`` (``[loop] delay``).
     u_max : float
         Drive limit, V: ``|u| <= u_max``.
     name : str or None
@@ -81,7 +81,7 @@ class Mirror:
     dc_gain: float
     fs: float
     T: float = 0.0
-    delay: int = 0
+    delay: int | float = 0
     u_max: float = 10.0
     name: str | None = None
 
@@ -89,8 +89,7 @@ class Mirror:
         for key in ("f0", "zeta", "dc_gain", "fs", "u_max"):
             v.number(key, getattr(self, key), error=ModelError, positive=True)
         v.number("T", self.T, error=ModelError, nonneg=True)
-        if isinstance(self.delay, bool) or self.delay not in (0, 1):
-            raise ModelError(f"delay must be 0 or 1 samples; got {self.delay!r}")
+        object.__setattr__(self, "delay", v.latency("delay", self.delay, error=ModelError))  # int when whole
         if self.name is not None:
             try:
                 v.safe_name("name", self.name)

@@ -174,7 +174,7 @@ def _regions(job: Job, rows, two, folder, plt) -> Path:
                 ax.scatter(
                     x[mask], y[mask], s=14, c=color, marker=marker, label=f"{label}: {int(mask.sum())}", alpha=0.8
                 )
-        if dl == job.controller.delay:
+        if dl == job.controller.latency:
             # The certified set A1 + D2 F E1 (|F| <= 1) moves no K, a, b, T: in this plane it is the
             # nominal point, or the segment |F| <= 1 at it when F is one of the axes.
             cx = [-1.0, 1.0] if px == "F" else [nom.get(px, np.nan)] * 2
