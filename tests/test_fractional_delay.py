@@ -262,14 +262,18 @@ def test_the_robust_sweep_draws_fractional_latencies_and_runs_them_as_simulated(
     assert cfg.robustness.delay == (0.3, 1.3)
     job = make_job(cfg, r.design.controller)
     nominal = {"K": 0.0, "a": 0.0, "b": 0.0, "delay": 0.3, "F": 0.0}
-    late = {"K": 0.05, "a": 0.0, "b": 0.0, "delay": 1.3, "F": 0.0}
+    late = {"K": -0.1, "a": 0.0, "b": 0.0, "delay": 1.3, "F": 0.0}
     m = loop_measures(job, [nominal, late], 1.0)
     a = api.analyze(r)
     assert m["delay_margin_samples"][0] == pytest.approx(a.delay_margin_samples, rel=1e-3)
     assert m["peak_sensitivity_db"][0] == pytest.approx(a.peak_sensitivity_db, abs=1e-2)
     assert m["rho"][0] == pytest.approx(np.abs(np.linalg.eigvals(closed_loop(cfg.axis, job.controller))).max())
-    # A drawn plant one sample later still: the compiled sweep against the integrated loop.
+    # A drawn plant one sample later still (K - 10 %: stable): its margin against the aliased loop gain, and the
+    # compiled sweep against the integrated loop.
     plant = perturbed_axis(cfg, late)
+    assert m["rho"][1] < 1.0
+    dm_late = margins_of(lambda f: aliased_loop_gain(plant, job.controller, 1.3, f), cfg.loop.Ts)[2]
+    assert m["delay_margin_samples"][1] == pytest.approx(min(dm_late), rel=1e-3)
     res = simulate_plant(job, plant, F_gain=1.0, delay=1.3)
     ref = integrated_run(plant, job.controller, dataclasses.replace(cfg.scenario, delay=1.3))
     assert np.abs(res.x - ref).max() / np.abs(ref).max() < 1e-9

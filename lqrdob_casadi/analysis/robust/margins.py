@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...loop.closed import LoopStructure, loop_structure
+from ...loop.closed import LoopStructure, loop_structure, plant_latency
 
 __all__ = ["GRID_POINTS", "MARGINS", "batch_margins"]
 
@@ -47,8 +47,19 @@ def batch_margins(
     loop : LoopStructure, optional
         ``loop_structure(ctrl, n, delay=delay)`` when the caller has it (once per controller and latency).
     """
+    shift = 0
     if loop is None:
         loop = loop_structure(ctrl, Phi.shape[1], delay=delay)
+    whole, fraction = plant_latency(ctrl, delay)
+    if fraction and whole == 1:
+        # The hold's u_old and a sample's buffer are two zero modes in a chain: the open loop is not
+        # diagonalisable. The loop is one input's, so its gain is the same taken before the buffer,
+        # times the buffer's z^-1.
+        loop, shift = loop_structure(ctrl, Phi.shape[1], delay=delay - 1), 1
+
+    def gain(lam, res, z):
+        return _gain(lam, res, z) * z**-shift if shift else _gain(lam, res, z)
+
     A, B, C = loop.open_loop(Phi, Gam)
     lam, V = np.linalg.eig(A)
     res = (C @ V)[:, 0, :] * np.linalg.solve(V, B.astype(complex))[:, :, 0]
@@ -57,13 +68,13 @@ def batch_margins(
     logf = np.linspace(np.log10(f_nyq) - DECADES, np.log10(f_nyq), points)
     z = np.exp(2j * np.pi * 10.0**logf * Ts)
     N = A.shape[0]
-    L = _gain(lam, res, np.broadcast_to(z, (N, points)))
+    L = gain(lam, res, np.broadcast_to(z, (N, points)))
     s_db = -20 * np.log10(np.abs(1.0 + L))
     # Peak of |S|: a fine grid between the neighbours of the grid's best point, then a parabola there.
     rows = np.arange(N)
     j = np.clip(np.argmax(s_db, axis=1), 1, points - 2)
     fine = logf[j - 1][:, None] + (logf[j + 1] - logf[j - 1])[:, None] * np.linspace(0.0, 1.0, _FINE)[None, :]
-    s_fine = -20 * np.log10(np.abs(1.0 + _gain(lam, res, np.exp(2j * np.pi * 10.0**fine * Ts))))
+    s_fine = -20 * np.log10(np.abs(1.0 + gain(lam, res, np.exp(2j * np.pi * 10.0**fine * Ts))))
     k = np.clip(np.argmax(s_fine, axis=1), 1, _FINE - 2)
     y0, y1, y2 = s_fine[rows, k - 1], s_fine[rows, k], s_fine[rows, k + 1]
     den = y0 - 2 * y1 + y2
@@ -78,10 +89,10 @@ def batch_margins(
     for _ in range(_SECANT_STEPS):
         c = b - gb * (b - a) / np.where(gb != ga, gb - ga, 1.0)
         c = np.clip(c, np.minimum(a, b) - 0.1, np.maximum(a, b) + 0.1)
-        gc = np.log(np.abs(_gain(lam[pi], res[pi], np.exp(2j * np.pi * 10.0 ** c[:, None] * Ts))[:, 0]))
+        gc = np.log(np.abs(gain(lam[pi], res[pi], np.exp(2j * np.pi * 10.0 ** c[:, None] * Ts))[:, 0]))
         a, ga, b, gb = b, gb, c, gc
     fc = 10.0**b
-    Lc = _gain(lam[pi], res[pi], np.exp(2j * np.pi * fc[:, None] * Ts))[:, 0]
+    Lc = gain(lam[pi], res[pi], np.exp(2j * np.pi * fc[:, None] * Ts))[:, 0]
     ang = np.degrees(np.angle(Lc))
     dm = ((ang + 180.0) % 360.0) / 360.0 / fc / Ts
     dm_min = np.full(N, np.inf)
