@@ -108,12 +108,14 @@ def design_hash(ctx: dict) -> str:
 
     ``r_arg``, ``u_arg`` and ``ua_arg`` follow from ``nu`` and the prefix; ``nu = 1`` is left out, so a
     one-input step hashes as it did before the context knew ``nu`` (and ``rearm_map = None``, so does every
-    step but the spectrum DOB-LQR's)."""
+    step but the spectrum DOB-LQR's; and without ``output_at``, every step of a whole-sample delay)."""
     skip = {"design_hash", "version", "casadi_version", "r_arg", "u_arg", "ua_arg"}
     if ctx.get("nu", 1) == 1:
         skip.add("nu")
     if ctx.get("rearm_map") is None:  # only the spectrum step has one: every other hash is as it was
         skip.add("rearm_map")
+    if ctx.get("output_at") is None:  # a whole-sample delay writes no output time: its hash is as it was
+        skip |= {"output_at", "output_at_text", "latency"}
     doc = {k: v for k, v in ctx.items() if k not in skip}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode("ascii")).hexdigest()
 
