@@ -340,3 +340,13 @@ def test_the_paths_that_hold_whole_samples_only_say_so():
     data["loop"]["delay"] = 0.3
     with pytest.raises(ConfigError, match=r"\[loop\] delay of a tip-tilt mirror must be 0 or 1"):
         parse_tip_tilt(data)
+
+
+@pytest.mark.parametrize("substeps", [40, 80])  # segments of 12 and 28, 24 and 56: one folded, both folded
+def test_the_switch_is_exact_with_folded_sub_steps_too(designs, substeps):
+    r = designs[0.3]
+    ctrl, axis = r.design.controller, r.config.axis
+    sc = dataclasses.replace(r.config.scenario, duration=0.02)
+    ref = integrated_run(axis, ctrl, sc)
+    res = simulate(axis, ctrl, sc, substeps=substeps)
+    assert (np.abs(res.x - ref).max(axis=0) / np.abs(ref).max(axis=0)).max() < 1e-9
