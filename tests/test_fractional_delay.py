@@ -1,6 +1,7 @@
 """A fractional computational latency, ``[loop] delay = n + f`` (issue 31, item 3).
 
-Each path is checked against a second method that shares no code with it:
+Each path is checked against a second method that treats the latency on its own (the controller, its
+step or its step's Jacobian, is what runs in both):
 
 - the plant with the latency against ``scipy.signal.cont2discrete`` and a quadrature of ``expm``;
 - the certified loop against a hand-built one (the step's CasADi Jacobian around that plant);
@@ -350,3 +351,16 @@ def test_the_switch_is_exact_with_folded_sub_steps_too(designs, substeps):
     ref = integrated_run(axis, ctrl, sc)
     res = simulate(axis, ctrl, sc, substeps=substeps)
     assert (np.abs(res.x - ref).max(axis=0) / np.abs(ref).max(axis=0)).max() < 1e-9
+
+
+def test_a_latency_of_two_samples_is_the_held_sample_and_a_whole_one_on_the_older_control(designs):
+    r = designs[1.5]  # delay margin 1.87 beyond 1.5 samples: stable at 2
+    ctrl, axis = r.design.controller, r.config.axis
+    assert split_delay(2) == (1, 1.0)
+    sc = dataclasses.replace(r.config.scenario, duration=0.05, delay=2)
+    ref = integrated_run(axis, ctrl, sc)
+    assert (np.abs(simulate(axis, ctrl, sc).x - ref).max(axis=0) / np.abs(ref).max(axis=0)).max() < 1e-9
+    assert np.abs(np.linalg.eigvals(closed_loop(axis, ctrl, delay=2))).max() < 1.0
+    assert np.abs(np.linalg.eigvals(closed_loop(axis, ctrl, delay=2 + 0.0))).max() == pytest.approx(
+        np.abs(np.linalg.eigvals(closed_loop(axis, ctrl, delay=1.999999))).max(), abs=1e-5
+    )
