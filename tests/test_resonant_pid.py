@@ -81,6 +81,55 @@ def test_the_step_is_its_difference_equations(cfg):
     np.testing.assert_allclose(u, expected, rtol=1e-9, atol=1e-12 * np.max(np.abs(expected)))
 
 
+def _numpy_saturated(ctrl: PidResonant, e: np.ndarray) -> np.ndarray:
+    """``u`` of the resonant PID limited to ``u_max``, in direct form I: the PID's back-calculation
+    (Astrom and Hagglund) on its integral, and each peak filter's history kept as the error of the
+    applied output, ``e_aw = e + (u - u_raw) / Kp``, and what the filter makes of it."""
+    Ts = ctrl.Ts
+    a = (2 * ctrl.Tf - Ts) / (2 * ctrl.Tf + Ts)
+    b = 2 * ctrl.Kd / (2 * ctrl.Tf + Ts)
+    filters = [_scipy_band_pass(f, Ts, TAU) for f in ctrl.lines_hz]
+    e_aw = np.zeros(e.size)
+    y_aw = [np.zeros(e.size) for _ in filters]
+    I = D = e_prev = 0.0
+    u = np.zeros(e.size)
+    for k in range(e.size):
+        e_bar, heads = e[k], []
+        for (bb, aa), yh, g in zip(filters, y_aw, ctrl.gains):
+            past = sum(bb[j] * e_aw[k - j] - aa[j] * yh[k - j] for j in (1, 2) if k >= j)
+            heads.append(past / aa[0])
+            e_bar += g * (bb[0] * e[k] / aa[0] + heads[-1])
+        I_new = I + ctrl.Ki * Ts * e_bar
+        D = a * D + b * (e_bar - e_prev)
+        u_raw = ctrl.Kp * e_bar + I_new + D
+        u[k] = min(max(u_raw, -ctrl.u_max), ctrl.u_max)
+        I = I_new + (Ts / ctrl.Tt) * (u[k] - u_raw)
+        e_aw[k] = e[k] + (u[k] - u_raw) / ctrl.Kp
+        for (bb, aa), yh, head in zip(filters, y_aw, heads):
+            yh[k] = bb[0] * e_aw[k] / aa[0] + head
+        e_prev = e_bar
+    return u
+
+
+def test_saturated_the_peak_filters_advance_on_the_error_of_the_applied_output(cfg):
+    # 40 ms at 0.01 rad keeps the 5 V limit active (Kp ~ 5800 V/rad), then a 10 urad error at the
+    # 29 Hz line: the limit stays active while the wound terms unwind (2300 samples, open loop), then the law is linear.
+    ctrl = build("pid-resonant", cfg, 300.0)
+    assert ctrl.u_max == 5.0
+    n = 3000
+    k = np.arange(n)
+    e = np.where(k < 200, 0.01, 1e-5 * np.cos(2 * math.pi * 29.0 * ctrl.Ts * k))
+    f = ctrl.step_function()
+    s = np.zeros(ctrl.ns)
+    u, limited = np.zeros(n), np.zeros(n, dtype=bool)
+    for j in range(n):
+        uk, s, _, u_raw = f([-e[j], 0.0], 0.0, s)
+        u[j] = float(uk)
+        limited[j] = float(u_raw) != u[j]
+    assert limited[:200].all() and not limited[-500:].any()
+    np.testing.assert_allclose(u, _numpy_saturated(ctrl, e), rtol=0, atol=1e-9)
+
+
 def test_each_peak_filter_has_unit_gain_and_zero_phase_at_its_line(cfg):
     ctrl = build("pid-resonant", cfg, 300.0)
     for f, (b0, a1, a2) in zip(ctrl.lines_hz, ctrl.coeffs):

@@ -19,6 +19,14 @@ the line models of the limit and of the spectrum DOB-LQR (``[observer] line_sett
 runs in transposed direct form II (two states per line): ``y = b0 e + w1``, ``w1' = w2 - a1 y``,
 ``w2' = -b0 e - a2 y``.
 
+**Anti-windup of the peak filters.** Under saturation the filters advance on ``e_aw = e + (u -
+u_raw) / Kp``, the error whose proportional action is the output applied (``e`` itself while
+``|u_raw| <= u_max``, so the unsaturated step is unchanged to the bit): a filter's input is then
+about ``-sum_i g_i y_i``, its own output fed back, and it unwinds. Fed the raw error instead, a
+saturated start (0.2 rad and more on ``paper-jitter`` at 300 Hz) locked the loop at +-u_max in a
+limit cycle at the 29 Hz line, 0.055 rad and 9.2 rad/s at 14 s (issue 32): the raised loop gain at
+a line is what a saturated loop cannot deliver, and the filter, like an integrator, winds up.
+
 **The gain rule.** Far above the line ``B_i`` is a lag of magnitude ``~ 2 zeta w_i / w``: a
 large ``g_i`` eats phase at the crossover. So the peak filters together may add a share ``eps``
 (:data:`PEAK_SHARE`, 5 %, about 3 deg of phase) of the PID's gain at the crossover, split equally:
@@ -91,13 +99,18 @@ class PidResonant(Pid):
     def _step(self, x, r, s, *, sat: bool):
         I, D, e_prev = s[0], s[1], s[2]
         e = r - ca.mtimes(ca.DM(self.C1), x)
-        e_bar, peaks = e, []
-        for i, (g, (b0, a1, a2)) in enumerate(zip(self.gains, self.coeffs)):
-            w1, w2 = s[3 + 2 * i], s[4 + 2 * i]
-            y = b0 * e + w1
-            peaks += [w2 - a1 * y, -b0 * e - a2 * y]
-            e_bar = e_bar + g * y
+        e_bar = e
+        for i, (g, (b0, _, _)) in enumerate(zip(self.gains, self.coeffs)):
+            e_bar = e_bar + g * (b0 * e + s[3 + 2 * i])
         u, I_store, D_new, u_raw, I_new = self._law(e_bar, I, D, e_prev, sat=sat)
+        # Anti-windup of the resonators: they advance on the error the applied output answers, e +
+        # (u - u_raw) / Kp (e itself unless limited). Fed the raw error under saturation, the line's
+        # resonator keeps the loop at +-u_max in a limit cycle at its line (issue 32).
+        e_aw = e + (u - u_raw) / self.Kp
+        peaks = []
+        for i, (b0, a1, a2) in enumerate(self.coeffs):
+            y = b0 * e_aw + s[3 + 2 * i]
+            peaks += [s[4 + 2 * i] - a1 * y, -b0 * e_aw - a2 * y]
         return u, ca.vertcat(I_store, D_new, e_bar, *peaks, *([u] if self.delay else [])), -I_new, u_raw
 
     def _c_doc(self) -> CDoc:
@@ -107,14 +120,15 @@ class PidResonant(Pid):
         law = (
             "e       = r - C1 x                            (position error)",
             "y_i     = b0_i e + w1_i                       (peak filter i, transposed direct form II)",
-            "w1_i'   = w2_i - a1_i y_i",
-            "w2_i'   = -b0_i e - a2_i y_i",
             "e_bar   = e + sum_i g_i y_i                   (the error with the lines' loop gain raised)",
             "I_new   = I + Ki Ts e_bar                     (backward-Euler integral)",
             "D'      = a D + b (e_bar - e_prev)            (Tustin derivative filter)",
             "u_raw   = Kp e_bar + I_new + D'",
             "{sat}",
             "I'      = I_new + (Ts / Tt) (u - u_raw)       (back-calculation anti-windup, 0 unless limited)",
+            "e_aw    = e + (u - u_raw) / Kp                (the peak filters' anti-windup: e unless limited)",
+            "w1_i'   = w2_i - a1_i (b0_i e_aw + w1_i)",
+            "w2_i'   = -b0_i e_aw - a2_i (b0_i e_aw + w1_i)",
             "e_prev' = e_bar",
             "d_hat   = -I_new                              (the integral holds -d at rest)",
         )
