@@ -5,6 +5,10 @@ sampled exactly (ZOH, numpy), under the ISR recipe of codegen/README.md:
     if faulted and sensor_ok: rearm(x, u_applied)
     flags = step(x, r, &u); pwm_set(u); u_applied = u
 
+One axis or both axes of a tip-tilt mirror (a two-axis build: ``r`` and ``u`` of ``nu`` entries, the
+plant's coupled ``B1``), and with ``delay = 1`` the output applied one sample late, as a
+``[loop] delay = 1`` design expects (``u_applied`` is then also what the plant gets in the sample).
+
 Not a test module; ``tests/test_c_fault_paths.py`` drives it through the fault paths.
 """
 
@@ -27,7 +31,7 @@ Sensor = Callable[[int, np.ndarray], "tuple[np.ndarray, bool] | None"]
 @dataclass
 class Run:
     x: np.ndarray  # (n, nx) true plant state at each sample
-    u: np.ndarray  # (n,) the output applied
+    u: np.ndarray  # (n,) the output the step returned, or (n, nu) for a two-axis build
     flags: np.ndarray  # (n,) what the step returned
     rearms: list  # (sample, return code) of each rearm the recipe made
 
@@ -35,24 +39,30 @@ class Run:
         return (self.flags & FAULT) != 0
 
 
-def isr_loop(c, axis, Ts: float, x0, n: int, *, sensor: Sensor | None = None, dist: float = 0.0, r: float = 0.0):
-    """``n`` samples of the README's ISR: the C step on the ZOH plant ``x+ = Phi x + Gamma (u + dist)``."""
+def isr_loop(c, axis, Ts: float, x0, n: int, *, sensor: Sensor | None = None, dist=0.0, r=0.0, delay: int = 0) -> Run:
+    """``n`` samples of the README's ISR: the C step on the ZOH plant ``x+ = Phi x + Gamma (u + dist)``.
+
+    ``dist`` and ``r``: numbers, or ``nu`` entries each for a two-axis build (a number: on every axis).
+    With ``delay = 1`` the plant gets the previous sample's output (0 before the first)."""
     Phi, Gam = zoh(axis.A1, axis.B1, Ts)
-    gam = Gam[:, 0]
+    nu = Gam.shape[1]
+    dist_v = np.broadcast_to(np.asarray(dist, float), (nu,))
+    r_in = float(r) if nu == 1 else np.broadcast_to(np.asarray(r, float), (nu,)).copy()
     x = np.array(x0, float)
-    xs, us, fl, rearms = np.empty((n, x.size)), np.empty(n), np.zeros(n, dtype=np.int64), []
-    u_applied, faulted = 0.0, False
+    xs, us, fl, rearms = np.empty((n, x.size)), np.empty((n, nu)), np.zeros(n, dtype=np.int64), []
+    u_applied, faulted = np.zeros(nu), False  # what the driver outputs now
     for k in range(n):
         got = sensor(k, x) if sensor is not None else None
         read, ok = (x, True) if got is None else got
         if faulted and ok:  # the sensor is back: restart bumplessly from the mirror and the driver
-            rearms.append((k, c.rearm(read, u_applied)))
-        u, flags = c.step(read, r)
+            rearms.append((k, c.rearm(read, u_applied[0] if nu == 1 else u_applied)))
+        u, flags = c.step(read, r_in)
+        u = np.atleast_1d(np.asarray(u, float))
         faulted = bool(flags & FAULT)
         xs[k], us[k], fl[k] = x, u, flags
-        x = Phi @ x + gam * (u + dist)
+        x = Phi @ x + Gam @ ((u_applied if delay else u) + dist_v)
         u_applied = u
-    return Run(xs, us, fl, rearms)
+    return Run(xs, us[:, 0] if nu == 1 else us, fl, rearms)
 
 
 def nan_between(a: int, b: int) -> Sensor:
@@ -64,7 +74,16 @@ def nan_between(a: int, b: int) -> Sensor:
     return sensor
 
 
-def settled(run: Run, Ts: float, *, r: float = 0.0, tail_s: float = 0.5):
-    """``(pos, speed)``: the largest ``|x1 - r|`` and ``|x2|`` over the run's last ``tail_s``."""
+def positions(axis) -> list[int]:
+    """Where each axis's position sits in ``x`` (its speed follows it): ``[0]``, or both axes' of a mirror."""
+    return [sl.start for sl in getattr(axis, "slices", (slice(0, axis.nx),))]
+
+
+def settled(run: Run, Ts: float, *, axis=None, r=0.0, tail_s: float = 0.5):
+    """``(pos, speed)``: the largest ``|x_pos - r|`` and ``|x_speed|`` over the run's last ``tail_s``,
+    over every axis (``axis``: the plant, for a two-axis run; default one axis, x = (position, speed))."""
     tail = run.x[-round(tail_s / Ts) :]
-    return float(np.max(np.abs(tail[:, 0] - r))), float(np.max(np.abs(tail[:, 1])))
+    at = positions(axis) if axis is not None else [0]
+    r_v = np.broadcast_to(np.asarray(r, float), (len(at),))
+    pos = max(float(np.max(np.abs(tail[:, i] - ri))) for i, ri in zip(at, r_v))
+    return pos, max(float(np.max(np.abs(tail[:, i + 1]))) for i in at)

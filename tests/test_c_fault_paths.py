@@ -2,9 +2,11 @@
 
 The shipped C step of each family runs against the exactly sampled plant (``tests/c_loop.py``, one
 harness for all) under the README's ISR recipe (re-arm when the fault is latched and the sensor is
-back), with a constant 0.2 V input disturbance and r = 0, through:
+back), with a constant 0.2 V input disturbance (on each drive) and r = 0, through:
 
 (a) a start at rest away from the reference, up to 0.95 of the position bound (the lockout of issue 32);
+    on the two-axis step (`lqrdob codegen --preset tip-tilt`, and docs/examples/tip-tilt-spectrum.toml)
+    +p on tip and -p on tilt, up to 0.95 of the nearer axis's bound;
 (b) a sensor outage (NaN) of 40 samples (rides through) and of 1 s (latches, then re-arm);
 (c) a latch while the mirror moves (a 60-sample outage 0.1 s after a 0.2 rad start), then re-arm;
 (d) a burst of 30 implausible readings (1e7 rad) and then 1 s of 5 % random NaN samples.
@@ -13,7 +15,7 @@ Each must end with the mirror at rest at the reference, no latch in the last 5 s
 accepted; (b)-(d) also end where the same family's fault-free run from the same start ends (within
 1e-6 rad: a family's own steady state under the constant disturbance, such as the spectrum step's
 1.9e-5 rad, is not the fault path's doing). Expected values are physical: at rest means |x1 - r| <=
-1e-4 rad and |x2| <= 1e-3 rad/s over the last 0.5 s.
+1e-4 rad and |x2| <= 1e-3 rad/s over the last 0.5 s, on every axis.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import shutil
 
 import numpy as np
 import pytest
-from c_loop import Run, isr_loop, nan_between, settled
+from c_loop import Run, isr_loop, nan_between, positions, settled
 from codegen_support import fresh_sil_cache  # noqa: F401  (an autouse fixture, by import)
 
 from lqrdob_casadi.ccode import CodegenOptions, sil
@@ -37,18 +39,9 @@ DIST = 0.2  # V, constant input disturbance
 SETTLE = round(2.0 / TS)  # faults strike 2 s in, when the loop has settled
 LENGTH = round(14.0 / TS)
 KNOBS = {"pid": 300.0, "pid-resonant": 300.0, "adrc": 300.0, "lqg": 1e-6}  # as test_codegen_competitors
-FAMILIES = ["dob-lqr", "spectrum", "pid", "pid-resonant", "adrc", "lqg"]
+FAMILIES = ["dob-lqr", "spectrum", "pid", "pid-resonant", "adrc", "lqg", "tip-tilt", "tip-tilt-spectrum"]
+TWO_AXIS = {"tip-tilt": None, "tip-tilt-spectrum": "docs/examples/tip-tilt-spectrum.toml"}  # preset, or a config
 PATHS = ["start-0.02", "start-2", "start-bound", "outage-40", "outage-1s", "rearm-moving", "burst"]
-
-# Findings: measured, not fixed here (the controller's law is not the generator's).
-XFAIL = {
-    ("pid-resonant", "start-2"): "a saturated start winds the resonant PID into a limit cycle: "
-    "0.055 rad, 9.2 rad/s still at 14 s (from 2 rad; from 0.02 rad it settles)",
-    ("pid-resonant", "start-bound"): "a saturated start winds the resonant PID into a limit cycle: "
-    "0.055 rad, 9.2 rad/s still at 14 s (from 4.09 rad)",
-    ("pid-resonant", "rearm-moving"): "the fault-free run from 0.2 rad is itself in the saturated limit cycle "
-    "at 14 s (0.042 rad, 4.1 rad/s); the faulted run, restarted at rest by rearm, settles",
-}
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +59,19 @@ def families():
         out[name] = as_target(choose(cfg, name, knob=knob, design=d))
     spec = load("docs/examples/jitter-spectrum.toml")
     out["spectrum"] = as_target(choose(spec, "dob-lqr", design=design(spec)))
+    for name, path in TWO_AXIS.items():
+        out[name] = two_axis_target(path)
     return out
+
+
+def two_axis_target(path: str | None):
+    """What `lqrdob codegen --preset tip-tilt` (or `lqrdob codegen PATH`) generates: both axes in one step."""
+    from lqrdob_casadi.ccode.target import target_of_tip_tilt
+    from lqrdob_casadi.model.tiptilt_config import load_any, load_preset_any
+    from lqrdob_casadi.tuning.runs import designed
+
+    cfg = load_preset_any("tip-tilt") if path is None else load_any(path)
+    return target_of_tip_tilt(cfg, designed(cfg, paper=False).controller)
 
 
 DROPPED = np.random.default_rng(3).random(LENGTH) < 0.05  # the random 5 % of (d), seeded
@@ -74,22 +79,32 @@ DROPPED = np.random.default_rng(3).random(LENGTH) < 0.05  # the random 5 % of (d
 
 def _burst(k, x):
     if SETTLE <= k < SETTLE + 30:
-        return np.array([1e7, 0.0]), False
+        return np.r_[1e7, np.zeros(x.size - 1)], False
     if SETTLE + 30 <= k < SETTLE + 5030 and DROPPED[k]:
         return np.full(x.size, math.nan), False
     return None
 
 
+def _start(target, p: float) -> np.ndarray:
+    """At rest, ``p`` rad from the reference: on one axis; on a mirror's two, ``+p`` on tip and ``-p`` on tilt."""
+    x0 = np.zeros(target.axis.nx)
+    x0[positions(target.axis)] = [p, -p][: target.nu]
+    return x0
+
+
 def _case(target, path):
     """``(x0, sensor)`` of a fault path."""
     if path.startswith("start-"):
-        p = 0.95 * float(x_bounds(target, CodegenOptions())[0]) if path == "start-bound" else float(path[6:])
-        return [p, 0.0], None
+        if path == "start-bound":  # the nearer of the axes' position bounds
+            p = 0.95 * min(float(x_bounds(target, CodegenOptions())[i]) for i in positions(target.axis))
+        else:
+            p = float(path[6:])
+        return _start(target, p), None
     return {
-        "outage-40": ([0.0, 0.0], nan_between(SETTLE, SETTLE + 40)),
-        "outage-1s": ([0.0, 0.0], nan_between(SETTLE, SETTLE + 5000)),
-        "rearm-moving": ([0.2, 0.0], nan_between(500, 560)),
-        "burst": ([0.0, 0.0], _burst),
+        "outage-40": (_start(target, 0.0), nan_between(SETTLE, SETTLE + 40)),
+        "outage-1s": (_start(target, 0.0), nan_between(SETTLE, SETTLE + 5000)),
+        "rearm-moving": (_start(target, 0.2), nan_between(500, 560)),
+        "burst": (_start(target, 0.0), _burst),
     }[path]
 
 
@@ -100,13 +115,11 @@ def _run(target, x0, sensor) -> tuple[Run, dict]:
 
 @pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("family", FAMILIES)
-def test_the_c_loop_ends_at_rest_at_the_reference_without_a_lasting_latch(families, family, path, request):
-    if (family, path) in XFAIL:
-        request.applymarker(pytest.mark.xfail(reason=XFAIL[family, path], strict=True))
+def test_the_c_loop_ends_at_rest_at_the_reference_without_a_lasting_latch(families, family, path):
     target = families[family]
     x0, sensor = _case(target, path)
     run, state = _run(target, x0, sensor)
-    pos, speed = settled(run, TS)
+    pos, speed = settled(run, TS, axis=target.axis)
     tail = run.latched()[-round(5.0 / TS) :]
     print(f"{family} {path}: |x1| {pos:.3g} rad, |x2| {speed:.3g} rad/s, rearms {run.rearms}")
     assert not state["faulted"] and not tail.any()
