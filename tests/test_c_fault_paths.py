@@ -15,7 +15,10 @@ Each must end with the mirror at rest at the reference, no latch in the last 5 s
 accepted; (b)-(d) also end where the same family's fault-free run from the same start ends (within
 1e-6 rad: a family's own steady state under the constant disturbance, such as the spectrum step's
 1.9e-5 rad, is not the fault path's doing). Expected values are physical: at rest means |x1 - r| <=
-1e-4 rad and |x2| <= 1e-3 rad/s over the last 0.5 s, on every axis.
+1e-4 rad and |x2| <= 1e-3 rad/s over the last 0.5 s, on every axis. The spectrum step runs twice: as
+docs/examples/jitter-spectrum.toml writes it and with ``[loop] delay = 1`` (its output applied a sample
+late by the harness), and its re-arm, with a safe output that is not 0, is bumpless in both: latched at
+rest, its outputs after re-arm stay at the held one (the output that holds the plant there).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from codegen_support import fresh_sil_cache  # noqa: F401  (an autouse fixture, 
 from lqrdob_casadi.ccode import CodegenOptions, sil
 from lqrdob_casadi.ccode.plausible import x_bounds
 from lqrdob_casadi.ccode.target import as_target
+from lqrdob_casadi.model.sampling import zoh
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed to build the generated C")
 
@@ -39,7 +43,17 @@ DIST = 0.2  # V, constant input disturbance
 SETTLE = round(2.0 / TS)  # faults strike 2 s in, when the loop has settled
 LENGTH = round(14.0 / TS)
 KNOBS = {"pid": 300.0, "pid-resonant": 300.0, "adrc": 300.0, "lqg": 1e-6}  # as test_codegen_competitors
-FAMILIES = ["dob-lqr", "spectrum", "pid", "pid-resonant", "adrc", "lqg", "tip-tilt", "tip-tilt-spectrum"]
+FAMILIES = [
+    "dob-lqr",
+    "spectrum",
+    "spectrum-delay1",
+    "pid",
+    "pid-resonant",
+    "adrc",
+    "lqg",
+    "tip-tilt",
+    "tip-tilt-spectrum",
+]
 TWO_AXIS = {"tip-tilt": None, "tip-tilt-spectrum": "docs/examples/tip-tilt-spectrum.toml"}  # preset, or a config
 PATHS = ["start-0.02", "start-2", "start-bound", "outage-40", "outage-1s", "rearm-moving", "burst"]
 
@@ -59,9 +73,24 @@ def families():
         out[name] = as_target(choose(cfg, name, knob=knob, design=d))
     spec = load("docs/examples/jitter-spectrum.toml")
     out["spectrum"] = as_target(choose(spec, "dob-lqr", design=design(spec)))
+    delayed = spectrum_delay1()
+    out["spectrum-delay1"] = as_target(choose(delayed, "dob-lqr", design=design(delayed)))
     for name, path in TWO_AXIS.items():
         out[name] = two_axis_target(path)
     return out
+
+
+def spectrum_delay1():
+    """docs/examples/jitter-spectrum.toml with ``[loop] delay = 1``: its step predicts the state its output meets."""
+    import tomllib
+    from pathlib import Path
+
+    from lqrdob_casadi.model.config import parse
+
+    text = Path("docs/examples/jitter-spectrum.toml").read_text()
+    cfg = parse(tomllib.loads(text.replace("u_max = 5.0 ", "u_max = 5.0\ndelay = 1 ", 1)), name="spectrum-delay1")
+    assert cfg.loop.delay == 1
+    return cfg
 
 
 def two_axis_target(path: str | None):
@@ -108,9 +137,11 @@ def _case(target, path):
     }[path]
 
 
-def _run(target, x0, sensor) -> tuple[Run, dict]:
-    c = sil.CController(sil.build(target))
-    return isr_loop(c, target.axis, TS, x0, LENGTH, sensor=sensor, dist=DIST), c.state()
+def _run(target, x0, sensor, *, r=0.0, n=LENGTH, options=None) -> tuple[Run, dict]:
+    """The harness on the family's C, its output applied a sample late where its design has ``[loop] delay = 1``."""
+    c = sil.CController(sil.build(target, options=options))
+    run = isr_loop(c, target.axis, TS, x0, n, sensor=sensor, dist=DIST, r=r, delay=int(target.controller.delay))
+    return run, c.state()
 
 
 @pytest.mark.parametrize("path", PATHS)
@@ -134,3 +165,31 @@ def test_the_c_loop_ends_at_rest_at_the_reference_without_a_lasting_latch(famili
             assert not run.latched().any()
         else:
             assert run.latched().any() and len(run.rearms) == 1
+
+
+SAFE = -0.1  # V: a safe output that is not 0, so the re-armed delay state must hold what the driver applies
+
+
+@pytest.mark.parametrize("family", ["spectrum", "spectrum-delay1"])
+def test_the_spectrum_step_rearms_bumplessly_its_applied_output_does_not_jump(families, family):
+    """Latched at rest (1 s outage; u = the safe output, SAFE), with r where the mirror rests: the output
+    that holds the plant there is the held SAFE, so a bumpless re-arm's outputs stay at it (with delay = 1
+    the driver applies SAFE in the re-arm's sample and the first output in the next: the re-armed step
+    must predict with u_prev = SAFE)."""
+    target = families[family]
+    Phi, Gam = zoh(target.axis.A1, target.axis.B1, TS)
+    x_eq = -np.linalg.solve(Phi - np.eye(2), Gam[:, 0] * (DIST + SAFE))  # rest under SAFE: numpy, exact ZOH
+    ref = target.config.ref
+    r_x = float(x_eq[0] / -np.linalg.solve(ref.Ar, np.asarray(ref.Br, float).reshape(-1))[0])
+    options = CodegenOptions(safe_output=SAFE)
+    run, state = _run(target, x_eq, nan_between(SETTLE, SETTLE + 5000), r=r_x, n=SETTLE + 7500, options=options)
+    assert [code for _, code in run.rearms] == [0] and not state["faulted"]
+    k = run.rearms[0][0]
+    assert run.u[k - 1] == SAFE and np.max(np.abs(run.x[k] - x_eq)) < 1e-6  # latched at rest, holding SAFE
+    first, swing = abs(run.u[k] - SAFE), float(np.max(np.abs(run.u[k : k + 250] - SAFE)))
+    # Restarted from rest instead (lqrdob_init), the same sample saturates.
+    c0 = sil.CController(sil.build(target, options=options))
+    u_init = c0.step(run.x[k], r_x)[0]
+    print(f"{family}: first |u - held| {first:.3g} V, 50 ms max {swing:.3g} V; from rest u = {u_init:.3g} V")
+    assert first < 1e-6 and swing < 1e-5, (first, swing)
+    assert abs(u_init) == 5.0
