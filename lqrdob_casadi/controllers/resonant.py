@@ -106,7 +106,7 @@ class PidResonant(Pid):
         # Anti-windup of the resonators: they advance on the error the applied output answers, e +
         # (u - u_raw) / Kp (e itself unless limited). Fed the raw error under saturation, the line's
         # resonator keeps the loop at +-u_max in a limit cycle at its line (issue 32).
-        e_aw = e + (u - u_raw) / self.Kp
+        e_aw = e + (u - u_raw) * (1.0 / self.Kp)  # a product: no division in the C step
         peaks = []
         for i, (b0, a1, a2) in enumerate(self.coeffs):
             y = b0 * e_aw + s[3 + 2 * i]
