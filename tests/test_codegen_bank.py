@@ -261,11 +261,26 @@ PIL = Path(__file__).resolve().parents[1] / "codegen" / "pil"
 _QEMU_TOOLS = ("arm-none-eabi-gcc", "qemu-system-arm")
 
 
-def _qemu_counts(tmp_path, bank: bool):
+# Virtual time from the instruction count (8 ns each): SysTick fires at an exact instruction, anywhere in a
+# publish or a step (without it QEMU took interrupts between its translated blocks only and never landed
+# one amid main's publish: busy stayed 0 in two-publishers), and a run is the same every time.
+ICOUNT = ("-icount", "shift=3")
+QEMU_MODES = ("step-irq", "publish-irq", "two-publishers", "direct")  # RETUNE_MODE 0..3 of tests/c/retune_modes.h
+
+
+def _qemu_counts(tmp_path, mode: str, mutate=None):
+    """The counts of tests/c/retune_irq.c in ``mode`` (tests/c/retune_modes.h), the float M4F build on QEMU;
+    ``mutate = (old, new)``: with one protection taken out of the generated C."""
     gen = tmp_path / "gen-m4f"
     if not (gen / "lqrdob.c").exists():
         generate(design_of(U_MAX, 0), gen, options=CodegenOptions(target="cortex-m4f", params=True), vectors=False)
-    elf = tmp_path / f"retune-{int(bank)}.elf"
+    src = gen / "lqrdob.c"
+    if mutate is not None:
+        text = src.read_text()
+        assert text.count(mutate[0]) == 1, mutate[0]
+        src = tmp_path / "mutated.c"
+        src.write_text(text.replace(*mutate))
+    elf = tmp_path / f"retune-{mode}-{mutate is not None}.elf"
     run(
         [
             "arm-none-eabi-gcc",
@@ -275,32 +290,62 @@ def _qemu_counts(tmp_path, bank: bool):
             *(gen / "lqrdob.flags").read_text().split(),
             "-I",
             gen,
-            f"-DRETUNE_BANK={int(bank)}",
+            f"-DRETUNE_MODE={QEMU_MODES.index(mode)}",
             "--specs=rdimon.specs",
             "-nostartfiles",
             f"-T{PIL / 'pil.ld'}",
             PIL / "startup.c",
             IRQ_HARNESS,
-            gen / "lqrdob.c",
+            src,
             "-o",
             elf,
         ]
     )
-    cmd = ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none", "-semihosting", "-kernel", elf]
+    cmd = [
+        "qemu-system-arm",
+        "-M",
+        "mps2-an386",
+        "-nographic",
+        "-monitor",
+        "none",
+        "-semihosting",
+        *ICOUNT,
+        "-kernel",
+        elf,
+    ]
     out = run(cmd, timeout=120).stdout
-    m = re.search(r"steps (\d+) torn (\d+) a (\d+) b (\d+) publishes (\d+)", out)
+    keys = ("steps", "torn", "a", "b", "held", "publishes", "busy", "preempted")
+    m = re.search(" ".join(f"{k} (\\d+)" for k in keys), out)
     assert m, out
-    return dict(zip(("steps", "torn", "a", "b", "publishes"), map(int, m.groups())))
+    counts = dict(zip(keys, map(int, m.groups())))
+    print(mode, counts)
+    return counts
 
 
 @pytest.mark.skipif(any(shutil.which(t) is None for t in _QEMU_TOOLS), reason="arm-none-eabi-gcc and QEMU needed")
-def test_in_qemu_a_systick_interrupt_stepping_while_main_publishes_never_sees_a_torn_set(tmp_path):
-    # The Cortex-M4F float build, its step in the SysTick interrupt of QEMU's mps2-an386, main publishing.
-    c = _qemu_counts(tmp_path, bank=True)
-    assert c["steps"] >= 5000 and c["a"] > 0 and c["b"] > 0 and c["publishes"] > 10 * c["steps"]
+def test_in_qemu_no_step_is_torn_in_any_interleaving_and_the_unprotected_path_tears(tmp_path):
+    # The Cortex-M4F float build under QEMU's mps2-an386, its SysTick interrupt the timer interrupt, in
+    # the modes of the host harness (tests/test_codegen_interleave.py), judged by the same code.
+    # (1) the step in the interrupt, main publishing: the step preempts publishes.
+    c = _qemu_counts(tmp_path, "step-irq")
+    assert c["steps"] >= 5000 and c["a"] > 0 and c["b"] > 0 and c["publishes"] > 10 * c["steps"], c
+    assert c["torn"] == 0 and c["busy"] == 0, c
+    # (2) the step in main, two publishes per interrupt: publishes preempt the step.
+    c = _qemu_counts(tmp_path, "publish-irq")
+    assert c["preempted"] > 1000 and c["a"] > 0 and c["b"] > 0, c
+    assert c["torn"] == 0 and c["busy"] == 0, c
+    # (3) main and the interrupt both publish (and step): the interrupt's publish finds main's under way.
+    c = _qemu_counts(tmp_path, "two-publishers")
+    assert c["preempted"] > 1000 and c["busy"] > 0 and c["a"] > 0 and c["b"] > 0, c
     assert c["torn"] == 0, c
-    old = _qemu_counts(tmp_path, bank=False)  # the params_set path under the same interrupt tears
-    assert old["torn"] > 0, old
+    # (4) the unprotected lqrdob_params_set path under the same interrupt tears: the check can fail;
+    # so do the bank without its seq check, and without its busy test (as on the host).
+    c = _qemu_counts(tmp_path, "direct")
+    assert c["torn"] > 0, c
+    c = _qemu_counts(tmp_path, "publish-irq", mutate=("if (*seq == before) {", "(void)before; {"))
+    assert c["torn"] > 0, c
+    c = _qemu_counts(tmp_path, "two-publishers", mutate=("(status == LQRDOB_PARAMS_OK) && (*busy != 0u)", "0"))
+    assert c["torn"] > 0 and c["busy"] == 0, c
 
 
 @pytest.mark.parametrize("real", ["double", "float"])
