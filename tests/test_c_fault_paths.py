@@ -61,7 +61,8 @@ PATHS = ["start-0.02", "start-2", "start-bound", "outage-40", "outage-1s", "rear
 @pytest.fixture(scope="module")
 def families():
     """Each family's target: the paper-jitter preset (5 V) for all but the spectrum DOB-LQR, which is
-    what `lqrdob codegen docs/examples/jitter-spectrum.toml` writes (the same axis and 5 V)."""
+    what `lqrdob codegen docs/examples/jitter-spectrum.toml` writes (the same axis and 5 V), also with
+    ``[loop] delay = 1``, and the two-axis steps of the tip-tilt preset and tip-tilt-spectrum.toml."""
     from lqrdob_casadi.model.config import load, load_preset
     from lqrdob_casadi.synthesis.pipeline import design
     from lqrdob_casadi.tuning.select import choose
