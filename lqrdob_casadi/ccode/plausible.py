@@ -45,6 +45,10 @@ _TAIL = 1e-12  # a block adding less than this of the sum ends it
 # than the 12 digits of lqrdob_casadi._digits absorb; a bound needs no such digits (it is up to twice
 # what the plant reaches), and rounded up it never drops below the reach.
 BOUND_DIGITS = 6
+# A reach is often a round number (a lag state's u_max, a position bound times a whole gain), and a
+# round number sits on a rounding-up boundary where the kernels' last digits would pick either side
+# (10010.0 against 10010.1 on a 1 kHz mirror with a lag): the slack moves it off the boundary.
+BOUND_SLACK = 1e-9
 
 
 def _l1(Phi: np.ndarray, cols: np.ndarray, *, C: np.ndarray | None = None, peak: bool = False):
@@ -157,10 +161,11 @@ def plant_reach(plant, Ts: float, position_max, u_max: float) -> tuple[np.ndarra
 
 
 def _rounded_up(v: float) -> float:
-    """``v`` rounded up to :data:`BOUND_DIGITS` significant digits, exactly (decimal arithmetic, no BLAS)."""
+    """``v`` (plus :data:`BOUND_SLACK`) rounded up to :data:`BOUND_DIGITS` significant digits, exactly
+    (decimal arithmetic, no BLAS)."""
     if not (math.isfinite(v) and v > 0):
         return v
-    d = Decimal(v)
+    d = Decimal(v * (1 + BOUND_SLACK))
     return float(d.quantize(Decimal(1).scaleb(d.adjusted() - BOUND_DIGITS + 1), rounding=ROUND_CEILING))
 
 
