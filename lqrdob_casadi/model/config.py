@@ -28,6 +28,7 @@ from .scenario import parse_scenario
 from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
 from .sections import SENSORS, Config, LoopConfig, LqrConfig, ObserverConfig, check_sensors
+from .targets_table import parse_targets
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA", "load", "load_preset", "parse"]
 __all__ += ["preset_text", "PRESETS", "ONE_AXIS_PRESETS", "TIP_TILT_PRESETS", "DEFAULT_PRESET", "SENSORS"]
@@ -39,15 +40,6 @@ OBSERVER_METHODS = tuple(m.value for m in ObserverMethod)
 # the discrete observer pole at 1 - L Gamma ~ 0.87, well inside the unit circle and a decade below
 # the Nyquist frequency, so its phase lag at the loop's crossover stays small (docs/design.md).
 DEFAULT_BANDWIDTH_FRACTION = 1 / 50
-# [lqr] targets: key -> (meaning, unit); every value a positive number (see synthesis/targets.py).
-TARGET_KEYS = {
-    "peak_sensitivity_db": ("largest |S| at the plant input", "dB"),
-    "delay_margin_samples": ("smallest delay margin", "samples"),
-    # Every input delayed at once (one interrupt runs them; default delay_margin_samples; one input: the same).
-    "common_delay_margin_samples": ("smallest delay margin with every input delayed together", "samples"),
-    "disk_alpha": ("smallest balanced disk margin alpha", ""),
-    "crossover_hz_max": ("highest gain crossover", "Hz"),
-}
 
 
 def _section(data: dict, key: str) -> dict:
@@ -262,7 +254,7 @@ def _lqr(sec: dict, nx: int) -> LqrConfig:
     if method is not LqrKind.GIVEN and K is not None:
         raise ConfigError(f"[lqr] K is given but method = {method.value!r}; set method = 'given' to use it")
     robust = v.get(sec, "lqr", "robust", bool, True)
-    return LqrConfig(method, Q, R, gamma, init, K, robust, _targets(sec, method))
+    return LqrConfig(method, Q, R, gamma, init, K, robust, parse_targets(sec, method))
 
 
 def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
@@ -289,29 +281,6 @@ def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
 def _default_name(stem: str) -> str:
     """A file's stem made safe for the name: characters outside the safe set become ``_``."""
     return re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64] or "config"
-
-
-def _targets(qsec: dict, method: LqrKind) -> dict | None:
-    """``[lqr] targets = { peak_sensitivity_db = 6.0, ... }``: a table of positive numbers, or None."""
-    if "targets" not in qsec:
-        return None
-    t = qsec["targets"]
-    if not isinstance(t, dict) or not t:
-        raise ConfigError(f"[lqr] targets must be a non-empty table of some of {sorted(TARGET_KEYS)}; got {t!r}")
-    unknown = set(t) - set(TARGET_KEYS)
-    if unknown:
-        raise ConfigError(f"unknown key(s) {sorted(unknown)} in [lqr] targets; expected some of {sorted(TARGET_KEYS)}")
-    out = {k: _num(t, "lqr targets", k) for k in t}
-    for k, val in out.items():
-        if not (0 < val < math.inf):
-            raise ConfigError(
-                f"[lqr] targets.{k} must be a positive finite number ({TARGET_KEYS[k][1] or 'ratio'}); got {val!r}"
-            )
-    if method is not LqrKind.SAMPLED:
-        raise ConfigError(
-            f"[lqr] targets need method = 'sampled' (the gain the sampled loop runs); got method = {method.value!r}"
-        )
-    return out
 
 
 def parse(data: dict, *, name: str = "config") -> Config:

@@ -259,6 +259,7 @@ def config_text(
     uncertainty: tuple[np.ndarray, np.ndarray] | None = None,
     header: list[str] | None = None,
     u_max_comment: str | None = None,
+    targets: dict | None = None,
 ) -> str:
     """The TOML config of a mirror with the rule's weights: ``lqrdob design`` reads it as it is.
 
@@ -272,6 +273,10 @@ def config_text(
         The comment lines at the top, each starting with ``#``; default: the mirror's parameters.
     u_max_comment : str, optional
         A comment on the ``[loop] u_max`` line (``lqrdob fit`` without ``--u-max``: a placeholder).
+    targets : dict, optional
+        ``[lqr] targets``; default :data:`TARGETS`. A rejection target (``rejection_bandwidth_hz``,
+        ``sensitivity_at = {"hz": [...], "db": ...}``) makes the design search the observer and the
+        speed weight too (synthesis/reach.py).
 
     Returns
     -------
@@ -280,7 +285,7 @@ def config_text(
     """
     w = weighting(m)
     K, a, b = m.tf
-    targets = ", ".join(f"{k} = {_num(x)}" for k, x in TARGETS.items())
+    targets = ", ".join(f"{k} = {_target(x)}" for k, x in (TARGETS if targets is None else targets).items())
     if header is None:
         header = [
             "# A fast steering mirror axis (lqrdob_casadi.model.mirror), weighted by the rule of docs/design.md,",
@@ -331,20 +336,29 @@ def config_text(
     return text
 
 
+def _target(x) -> str:
+    """A target's TOML: a number, or ``sensitivity_at``'s inline table."""
+    if isinstance(x, dict):
+        return f"{{ hz = {_vec(x['hz'])}, db = {_num(x['db'])} }}"
+    return _num(x)
+
+
 def _duration(w: Weighting) -> float:
     # Ten settling times of the reference model (4/(zeta wn) each), so the step's tail is in the run.
     return float(f"{40 / (w.zeta * w.wn):.3g}")
 
 
-def mirror_config(m: Mirror) -> Config:
+def mirror_config(m: Mirror, *, targets: dict | None = None) -> Config:
     """The :class:`~.config.Config` of :func:`config_text`, parsed from that text.
 
     Parameters
     ----------
     m : Mirror
+    targets : dict, optional
+        ``[lqr] targets`` (:func:`config_text`); default :data:`TARGETS`.
 
     Returns
     -------
     Config
     """
-    return parse(tomllib.loads(config_text(m)), name=m.label)
+    return parse(tomllib.loads(config_text(m, targets=targets)), name=m.label)

@@ -39,6 +39,7 @@ from .certify import (
 from .dob import DobDesign, dob_lmi
 from .lqr import CrossChecks, LqrDesign, RiccatiCheck, SampledRiccati, lqr_lmi, riccati_gain
 from .matching import match_reference
+from .reach import choose, knobbed, robust_gain_missed
 from .summary import DesignSummary, DobCertificateSummary, FeedbackLoopSummary, LqrCertificateSummary
 from .targets import (
     CHOSEN,
@@ -47,11 +48,10 @@ from .targets import (
     UPPER,
     TargetDesign,
     TargetsInfeasibleError,
+    bound,
     cache_key,
-    choose_weighting,
     figures_of,
     meets,
-    robust_gain_missed,
     targets_of,
 )
 
@@ -361,10 +361,10 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     targets = dict(targets_of(config))
     R0 = float(config.lqr.R[0, 0])
     key = cache_key(config)
-    rho, at_bound, binding, below = CHOSEN.get(key, lambda: _chosen(config))
-    rho0, worst = rho, dict[str, float]()
+    rho, at_bound, binding, below, knobs = CHOSEN.get(key, lambda: choose(config))
+    rho0, worst, base = rho, dict[str, float](), knobbed(config, *knobs)  # observer, speed weight: synthesis/reach.py
     for _ in range(MAX_STEPS):
-        cfg = dataclasses.replace(config, lqr=dataclasses.replace(config.lqr, R=config.lqr.R * rho, targets=None))
+        cfg = dataclasses.replace(base, lqr=dataclasses.replace(base.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
         reached = figures_of(cfg, d.controller)
         if meets(reached, targets):
@@ -374,14 +374,14 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     else:
         msg = robust_gain_missed(targets, R0, rho0, rho / STEP_UP, binding, worst)
         raise TargetsInfeasibleError(msg, best=reached, targets=targets)
-    CHOSEN.put(key, (rho, at_bound, binding, below))  # the R the steps up arrived at: the next call starts there
-    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound, below)
+    CHOSEN.put(key, (rho, at_bound, binding, below, knobs))  # the R the steps up arrived at: the next call starts there
+    choice = TargetDesign(targets, R0, R0 * rho, rho, reached, binding, at_bound, below, knobs)
     final_cfg = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, targets=targets))
     warn: tuple[str, ...] = ()
     if at_bound:
         warn = (
             f"[lqr] targets do not bind: R = {R0 * rho:.3g} ({rho:.0e} x the config's) still meets "
-            + ", ".join(f"{k} {v:g}" for k, v in targets.items())
+            + ", ".join(f"{k} {bound(k, v):g}" for k, v in targets.items())
             + "; the search stops there because a lower R gives a gain the double-precision design cannot carry "
             "(or a 1e-8 x R the loop would not need). Tighten the targets, or raise Q's weight on the error you "
             "want rejected",
@@ -389,8 +389,3 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     # The warnings again with the targets in the config: its remedies then name what the targets did to R.
     again = design_warnings(final_cfg, d.L, d.sampled, d.lqr, d.dob_certificate)
     return dataclasses.replace(d, config=final_cfg, weighting=choice, warnings=again + warn)
-
-
-def _chosen(config: Config) -> tuple[float, bool, tuple[str, ...], dict | None]:
-    rho, _, binding, at_bound, below = choose_weighting(config)
-    return rho, at_bound, binding, below

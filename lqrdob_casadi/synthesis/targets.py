@@ -30,7 +30,7 @@ from .._cache import Cache
 from ..controllers.position import from_loop
 from ..errors import ConfigError, DesignInfeasibleError
 from ..loop.frequency import default_frequencies
-from ..loop.margins import LoopAnalysis, loop_margins
+from ..loop.margins import REJECTION_DB, LoopAnalysis, loop_margins
 from ..model.config import Config
 from ..model.sampling import zoh, zoh_cost
 from ..modes import ObserverMethod
@@ -46,7 +46,6 @@ __all__ = [
     "choose_weighting",
     "figures_of",
     "loop_figures",
-    "robust_gain_missed",
     "meets",
     "misses",
     "targets_of",
@@ -58,8 +57,8 @@ REL_TOL = 1e-3  # bisection stops when the bracket on rho is this narrow (relati
 STEP_UP = 1.005  # how rho grows when the LMI's gain misses a target the Riccati gain met
 MAX_STEPS = 20
 N_FREQ = 400  # the search's grid: crossings and peaks are refined off-grid, so it need not be dense
-# config -> (rho, at_bound, binding, below): one search per config and process
-CHOSEN: Cache[tuple[float, bool, tuple, dict | None]] = Cache("R chosen for the targets", 64)
+# config -> (rho, at_bound, binding, below, (observer factor, speed factor)): one search per config and process
+CHOSEN: Cache[tuple[float, bool, tuple, dict | None, tuple[float, float]]] = Cache("R chosen for the targets", 64)
 
 
 class TargetsInfeasibleError(DesignInfeasibleError):
@@ -71,25 +70,34 @@ class TargetsInfeasibleError(DesignInfeasibleError):
         self.targets = targets
 
 
-def loop_figures(a: LoopAnalysis) -> dict:
-    """The four target figures of one analysed loop (the highest crossover, for ``crossover_hz_max``)."""
+def loop_figures(a: LoopAnalysis, lines: tuple[float, ...] = ()) -> dict:
+    """The target figures of one analysed loop (the highest crossover, for ``crossover_hz_max``).
+
+    ``rejection_bandwidth_hz`` is the frequency up to which ``|S| <= -3 dB`` from the grid's lowest
+    (0 when ``|S|`` is above -3 dB there, Nyquist when it never rises through); ``sensitivity_at`` the
+    largest ``|S|`` (dB) at the ``lines`` (Hz), ``-inf`` without lines.
+    """
+    bw = a.rejection_bandwidth_hz
+    if bw is None:  # |S| never rises through -3 dB: rejects nothing at the grid's start, or everything to Nyquist
+        s0 = abs(a.response.S[0]) if a.response is not None and len(a.response.S) else 1.0
+        bw = 0.5 / a.Ts if 20 * math.log10(max(s0, 1e-300)) < REJECTION_DB else 0.0
+    at_lines = -math.inf
+    if lines:
+        S = 1.0 / (1.0 + a.loop.loop_gain(np.asarray(lines, float)))
+        at_lines = float(np.max(20 * np.log10(np.abs(S))))
     return {
         "peak_sensitivity_db": a.peak_sensitivity_db,
         "delay_margin_samples": a.delay_margin_samples,
         "common_delay_margin_samples": a.delay_margin_samples,  # one input: delayed together is delayed alone
         "disk_alpha": a.disk.alpha,
         "crossover_hz_max": max((c.frequency_hz for c in a.crossovers), default=0.0),
+        "rejection_bandwidth_hz": float(bw),
+        "sensitivity_at": at_lines,
     }
 
 
 def _worst(figs: list[dict]) -> dict:
-    return {
-        "peak_sensitivity_db": max(f["peak_sensitivity_db"] for f in figs),
-        "delay_margin_samples": min(f["delay_margin_samples"] for f in figs),
-        "common_delay_margin_samples": min(f["common_delay_margin_samples"] for f in figs),
-        "disk_alpha": min(f["disk_alpha"] for f in figs),
-        "crossover_hz_max": max(f["crossover_hz_max"] for f in figs),
-    }
+    return {k: (max if k in UPPER else min)(f[k] for f in figs) for k in figs[0]}
 
 
 def targets_of(config: Config) -> dict:
@@ -99,58 +107,39 @@ def targets_of(config: Config) -> dict:
     return config.lqr.targets
 
 
-UPPER = ("peak_sensitivity_db", "crossover_hz_max")  # targets that are upper bounds; the rest are lower
+UPPER = ("peak_sensitivity_db", "crossover_hz_max", "sensitivity_at")  # upper bounds; the rest are lower
 # How a missed target reads: its figure, its unit.
 TARGET_TEXT = {
     "peak_sensitivity_db": ("peak |S|", "dB"),
     "delay_margin_samples": ("delay margin", "samples"),
     "disk_alpha": ("disk margin alpha", ""),
     "crossover_hz_max": ("highest crossover", "Hz"),
+    "rejection_bandwidth_hz": ("rejection bandwidth (|S| <= -3 dB)", "Hz"),
+    "sensitivity_at": ("largest |S| at the lines", "dB"),
 }
 
 
+def bound(key: str, value) -> float:
+    """The number a target bounds its figure by: the value, or ``sensitivity_at``'s level ``db``."""
+    return float(value["db"]) if key == "sensitivity_at" else float(value)
+
+
 def meets(fig: dict, targets: dict) -> bool:
-    return all(fig[k] <= v if k in UPPER else fig[k] >= v for k, v in targets.items())
+    """Whether ``fig`` meets every target of ``targets``."""
+    return all(fig[k] <= bound(k, v) if k in UPPER else fig[k] >= bound(k, v) for k, v in targets.items())
 
 
 def misses(fig: dict, targets: dict) -> list[str]:
     """Each target ``fig`` misses, as ``"peak |S| 9.86 dB > 6 dB"``; empty when :func:`meets`."""
     out = []
-    for k, v in targets.items():
+    for k, t in targets.items():
+        v = bound(k, t)
         if fig[k] <= v if k in UPPER else fig[k] >= v:
             continue
         name, unit = TARGET_TEXT[k]
         unit = f" {unit}" if unit else ""
         out.append(f"{name} {fig[k]:.3g}{unit} {'>' if k in UPPER else '<'} {v:g}{unit}")
     return out
-
-
-def _relaxed(key: str, worst: float) -> float:
-    """A bound on ``key`` below what a gain reached at worst: 0.8 x for a lower bound, +1 dB or 1.25 x for an upper."""
-    if key == "peak_sensitivity_db":
-        return math.ceil(worst + 1.0)
-    if key in UPPER:
-        return float(f"{1.25 * worst:.2g}")
-    return math.floor(80 * worst) / 100  # 0.8 x, two decimals, rounded towards the looser bound
-
-
-def robust_gain_missed(targets: dict, R0: float, rho0: float, rho: float, binding: tuple, worst: dict) -> str:
-    """The message of a robust LMI gain that misses the targets the nominal Riccati gain met.
-
-    It says what the targets did (the ``R`` they chose, by how much they scaled the config's, which
-    target bound it), what the robust gain reached at worst over the steps of ``R`` up to ``R0 rho``,
-    and remedies that work: each missed target relaxed below what the robust gain reached, or a
-    smaller uncertainty. ``worst`` holds, per target, the worst figure of the steps.
-    """
-    missed = [k for k in targets if not meets(worst, {k: targets[k]})]
-    relax = ", ".join(f"{k} = {_relaxed(k, worst[k]):g}" for k in missed)
-    return (
-        f"[lqr] targets chose R = {R0 * rho0:.4g} ({rho0:.4g} x the config's {R0:g}; binding: "
-        f"{', '.join(binding) or 'none'}) for the nominal Riccati gain, but the robust LMI gain, designed against "
-        f"[axis] D2 F E1, misses them there and in {MAX_STEPS} steps of R up to {R0 * rho:.4g}: at worst "
-        f"{'; '.join(misses(worst, targets))}. Relax [lqr] targets to {relax} (below what the robust gain reaches), "
-        "or give D2, E1 the smaller uncertainty the axis really has"
-    )
 
 
 @dataclass(frozen=True)
@@ -176,6 +165,9 @@ class TargetDesign:
         where the binding targets fail; None when no target binds. A binding figure can jump there
         (the whole-sample delay check, a crossover that appears): ``reached`` alone would then show
         a delay margin of 2 samples binding a target of 1 with nothing to say why.
+    knobs : (float, float)
+        The factors on the config's observer bandwidth and speed weight ``Q[1, 1]`` the search chose
+        (:mod:`.reach`; ``(1, 1)`` without a rejection target).
     """
 
     targets: dict
@@ -186,13 +178,20 @@ class TargetDesign:
     binding: tuple[str, ...]
     at_bound: bool
     below: dict | None = None
+    knobs: tuple[float, float] = (1.0, 1.0)
 
     def summary(self) -> WeightingSummary:
         """What the reports show of it, with a one-line ``text``."""
-        bound = " (the search's lower end)" if self.at_bound else ""
+        end = " (the search's lower end)" if self.at_bound else ""
+        ko, ks = self.knobs
+        knobs = (
+            ""
+            if self.knobs == (1.0, 1.0)
+            else f", the observer at {ko:g} x and the speed weight at {ks:g} x the config's"
+        )
         text = (
-            f"R = {self.R:.4g} = {self.rho:.4g} x the config's {self.R_config:g}{bound}; reached "
-            + ", ".join(f"{k} {self.reached[k]:.4g} (target {v:g})" for k, v in self.targets.items())
+            f"R = {self.R:.4g} = {self.rho:.4g} x the config's {self.R_config:g}{end}{knobs}; reached "
+            + ", ".join(f"{k} {self.reached[k]:.4g} (target {bound(k, v):g})" for k, v in self.targets.items())
             + (f"; binding: {', '.join(_binding_text(k, self.below) for k in self.binding)}" if self.binding else "")
         )
         return WeightingSummary(
@@ -205,6 +204,7 @@ class TargetDesign:
             self.at_bound,
             text,
             None if self.below is None else dict(self.below),
+            self.knobs,
         )
 
 
@@ -226,7 +226,8 @@ class WeightingSummary:
     """The weighting of a report (``weighting`` in ``lqrdob design --json``): the targets, the config's
     and the chosen ``R`` and their ratio ``R_scale``, the figures reached (by target name), the targets
     that bind, whether the search stopped at its end, the line the human report prints, and the
-    figures just below the chosen ``R`` (``below``, None when no target binds)."""
+    figures just below the chosen ``R`` (``below``, None when no target binds), and the factors on the
+    config's observer bandwidth and speed weight (``knobs``)."""
 
     targets: dict
     R_config: float
@@ -237,6 +238,7 @@ class WeightingSummary:
     at_bound: bool
     text: str
     below: dict | None = None
+    knobs: tuple[float, float] = (1.0, 1.0)
 
 
 # The figures of a loop that is unstable, or of no loop at all: they meet no target.
@@ -246,11 +248,15 @@ UNSTABLE = {
     "common_delay_margin_samples": 0.0,
     "disk_alpha": 0.0,
     "crossover_hz_max": math.inf,
+    "rejection_bandwidth_hz": 0.0,
+    "sensitivity_at": math.inf,
 }
 
 
 def figures_of(config: Config, controller, vertices=None) -> dict:
+    """The target figures of ``controller``'s loop, worst over ``vertices`` (default every vertex of ``F``)."""
     f = default_frequencies(config.loop.Ts, N_FREQ)
+    lines = tuple((config.lqr.targets or {}).get("sensitivity_at", {}).get("hz", ()))
     out: list[dict] = []
     if controller is None:
         return dict(UNSTABLE)
@@ -258,7 +264,7 @@ def figures_of(config: Config, controller, vertices=None) -> dict:
         a = loop_margins(config.axis, controller, F=F, frequencies=f, transfers=False)
         if not a.stable:
             return dict(UNSTABLE)
-        out.append(loop_figures(a))
+        out.append(loop_figures(a, lines))
     return _worst(out)
 
 
@@ -281,18 +287,23 @@ def _riccati_family(ax, Q, R, Ts):
     return gain
 
 
-def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool, dict | None]:
+def choose_weighting(
+    config: Config, targets: dict | None = None
+) -> tuple[float, dict, tuple[str, ...], bool, dict | None]:
     """``(rho, figures, binding, at_bound, below)``: the smallest scale on ``R`` whose loop (nominal
     Riccati gain) meets the targets, its figures, the targets that fail just below it, whether what
     stops ``R`` is the search's floor or a Riccati solve that fails below it rather than a target,
     and the figures just below it (None when no target binds or the Riccati solve failed there).
+    ``targets`` (default the config's) are those the search meets: :mod:`.reach` passes the
+    robustness targets alone, the figures keeping the config's lines.
 
     Raises
     ------
     TargetsInfeasibleError
         When even the largest ``R`` of the search misses a target, with the best figures reached.
     """
-    ax, lc, Ts, targets = config.axis, config.lqr, config.loop.Ts, targets_of(config)
+    ax, lc, Ts = config.axis, config.lqr, config.loop.Ts
+    targets = targets_of(config) if targets is None else targets
     K1, K2 = match_reference(ax, config.ref)
     oc = config.observer
     L = oc.L if oc.method == ObserverMethod.GIVEN else bandwidth_gain(ax, oc.bandwidth)
@@ -326,13 +337,11 @@ def choose_weighting(config: Config) -> tuple[float, dict, tuple[str, ...], bool
         grid = np.concatenate([below, grid])
     ok = [meets(f, targets) for f in figs]
     if not ok[-1]:
-        best = {
-            k: (min if k in ("peak_sensitivity_db", "crossover_hz_max") else max)(f[k] for f in figs) for k in targets
-        }
+        best = {k: (min if k in UPPER else max)(f[k] for f in figs) for k in targets}
         at_top = figs[-1]
         raise TargetsInfeasibleError(
             "no weighting meets [lqr] targets "
-            + ", ".join(f"{k} {v:g}" for k, v in targets.items())
+            + ", ".join(f"{k} {bound(k, v):g}" for k, v in targets.items())
             + f": scaling R = {R0:g} from 1e{DECADES[0]} to 1e{DECADES[1]} x, the best reached is "
             + ", ".join(f"{k} {best[k]:.4g}" for k in targets)
             + f" (at R = {R0 * 10.0 ** DECADES[1]:.3g}: "
@@ -378,6 +387,6 @@ def cache_key(config: Config) -> tuple:
         oc.method,
         oc.bandwidth,
         L,
-        tuple(sorted(targets_of(config).items())),
+        tuple(sorted((k, repr(v)) for k, v in targets_of(config).items())),
         config.solver,
     )
