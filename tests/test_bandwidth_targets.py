@@ -15,17 +15,19 @@ import re
 import tomllib
 from pathlib import Path
 
+import control
 import numpy as np
 import pytest
+from scipy.optimize import brentq
+from test_frequency import independent_loop
 
 from lqrdob_casadi.errors import ConfigError
-from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.model.mirror import TARGETS, Mirror, config_text, mirror_config
 from lqrdob_casadi.synthesis import reach
 from lqrdob_casadi.synthesis.bandwidth import bandwidth_gain
 from lqrdob_casadi.synthesis.pipeline import design
-from lqrdob_casadi.synthesis.targets import choose_weighting, figures_of
+from lqrdob_casadi.synthesis.targets import choose_weighting
 
 from conftest import load_script
 
@@ -38,10 +40,11 @@ def _with(targets: dict, m: Mirror = STIFF):
     return mirror_config(m, targets={**TARGETS, **targets})
 
 
-def _S(config, controller, F: float, f: np.ndarray) -> np.ndarray:
-    """|S| (dB) of the sampled loop at uncertainty ``F`` on the frequencies ``f``: 1 / (1 + L)."""
-    L = sampled_loop(config.axis, controller, F=F).loop_gain(f)
-    return 20 * np.log10(np.abs(1 / (1 + L)))
+def _S_db(d, F: float):
+    """``f -> |S|`` (dB) by python-control, on the loop test_frequency builds at uncertainty ``F``."""
+    P, C = independent_loop(d, F)
+    S = control.feedback(1, -(C * P))
+    return lambda f: 20 * np.log10(np.abs(control.frequency_response(S, 2 * np.pi * f).complex.ravel()))
 
 
 @pytest.mark.parametrize(
@@ -79,11 +82,14 @@ def test_without_a_rejection_target_the_single_r_search_is_the_same_call():
 
 
 def test_the_stiff_mirror_reaches_fs_40_with_more_than_r_and_every_vertex_shows_it():
-    asked = STIFF.fs / 40
+    asked, lines = STIFF.fs / 40, [10.0, 50.0]
     # R alone, the observer at fs/50: the robustness targets bind below the bandwidth asked.
     _, figs_r, _, _, _ = choose_weighting(mirror_config(STIFF))
     assert figs_r["rejection_bandwidth_hz"] < asked
-    cfg = _with({"rejection_bandwidth_hz": asked, "sensitivity_at": {"hz": [10.0, 50.0], "db": -12.0}})
+    b = STIFF.tf[2]
+    unc = (np.array([0.0, 0.03 * b, 0.0]), np.array([-1.0, 0.0, 0.0]))  # the stiffness +-3 %
+    targets = {**TARGETS, "rejection_bandwidth_hz": asked, "sensitivity_at": {"hz": lines, "db": -12.0}}
+    cfg = parse(tomllib.loads(config_text(STIFF, uncertainty=unc, targets=targets)))
     d = design(cfg)
     assert d.certified
     ko, ks = d.weighting.knobs
@@ -92,15 +98,22 @@ def test_the_stiff_mirror_reaches_fs_40_with_more_than_r_and_every_vertex_shows_
     assert d.config.observer.bandwidth == pytest.approx(ko * cfg.observer.bandwidth, rel=1e-12)
     assert d.config.lqr.Q[1, 1] == pytest.approx(ks * cfg.lqr.Q[1, 1], rel=1e-12)
     np.testing.assert_allclose(d.L, bandwidth_gain(cfg.axis, ko * cfg.observer.bandwidth), rtol=1e-12)
-    # The definitions, on a dense linear grid of this test's own, at every vertex: |S| <= -3 dB up to
-    # the bandwidth asked, |S| <= -12 dB at both lines; the loop's own peak and the reported figure agree.
-    f = np.linspace(0.01, asked, 4000)
-    for F in d.config.axis.vertices(nominal=True):
-        S = _S(d.config, d.controller, F, f)
-        assert S.max() <= -3.0, F
-        assert _S(d.config, d.controller, F, np.array([10.0, 50.0])).max() <= -12.0, F
-    reported = figures_of(d.config, d.controller)
-    assert reported["rejection_bandwidth_hz"] >= asked
+    # python-control on the loop test_frequency builds (scipy's ZOH, the CasADi step's Jacobians), at
+    # every vertex: |S| <= -3 dB on a dense grid up to the bandwidth asked, its first rise through -3 dB
+    # and |S| at the lines; the reported figures are the worst of the vertices.
+    bws, at_lines = [], []
+    for F in cfg.axis.vertices(nominal=True):
+        S_db = _S_db(d, F)
+        f = np.linspace(0.01, asked, 4000)
+        assert S_db(f).max() <= -3.0, F
+        g = np.geomspace(0.01, 0.4999 * STIFF.fs, 20_001)
+        i = int(np.flatnonzero((S_db(g)[:-1] < -3.0) & (S_db(g)[1:] >= -3.0))[0])
+        bws.append(brentq(lambda x, s=S_db: s(np.array([x]))[0] + 3.0, g[i], g[i + 1], xtol=1e-9))
+        at_lines.append(S_db(np.array(lines)).max())
+    assert max(at_lines) <= -12.0
+    reached = d.weighting.reached
+    assert reached["rejection_bandwidth_hz"] == pytest.approx(min(bws), rel=1e-6)
+    assert reached["sensitivity_at"] == pytest.approx(max(at_lines), abs=1e-6)
 
 
 def test_an_impossible_bandwidth_names_the_sample_rate_and_its_remedy_certifies(cli, tmp_path):

@@ -7,9 +7,10 @@ the rule's peak ``|S|`` <= 6 dB and one sample of delay margin, for a rejection 
 designs and certifies at that bandwidth or fails with the limit its message names
 (``synthesis/reach.py``). Usage::
 
-    python docs/examples/bandwidth_grid.py [--quick] [--json]
+    python docs/examples/bandwidth_grid.py [--quick] [--json] [--ask N0 N1]
 
-``--quick`` runs the dozen mirrors ``tests/test_bandwidth_targets.py`` checks. It prints one line
+``--quick`` runs the dozen mirrors ``tests/test_bandwidth_targets.py`` checks; ``--ask N0 N1``
+asks ``fs/N0`` without delay and ``fs/N1`` with one sample instead (default 20 40). It prints one line
 a mirror and a table of the outcomes by loop rate and delay.
 """
 
@@ -55,21 +56,21 @@ def points(quick: bool = False) -> list[tuple[float, float, float, float, int]]:
     return list(QUICK) if quick else list(itertools.product(F0, ZETA, LAG, FS, DELAY))
 
 
-def targets(fs: float, delay: int) -> dict:
+def targets(fs: float, delay: int, fraction: dict | None = None) -> dict:
     """The rule's targets and the rejection bandwidth asked of a mirror at ``fs`` with ``delay``."""
-    return {**TARGETS, "rejection_bandwidth_hz": FRACTION[delay] * fs}
+    return {**TARGETS, "rejection_bandwidth_hz": (fraction or FRACTION)[delay] * fs}
 
 
-def outcome(p: tuple) -> dict:
+def outcome(p: tuple, fraction: dict | None = None) -> dict:
     """One mirror designed: ``status`` "reached" or the limit its message names, and the figures."""
     f0, zeta, T, fs, delay = p
     m = Mirror(f0, zeta, DC_GAIN, fs, T=T, delay=delay)
-    asked = targets(fs, delay)
+    asked = targets(fs, delay, fraction)
     row = {"f0": f0, "zeta": zeta, "T": T, "fs": fs, "delay": delay, "asked_hz": asked["rejection_bandwidth_hz"]}
     try:
         d = design(mirror_config(m, targets=asked))
     except LqrdobError as exc:
-        limit = re.search(r"The limit is (the [a-z ]+?)[:(]", str(exc))
+        limit = re.search(r"The limit is (the (?:sample rate|delay|mode|robustness targets))", str(exc))
         return {**row, "status": limit.group(1).strip() if limit else type(exc).__name__, "message": str(exc)}
     w = d.weighting
     ok = d.certified and w.reached["rejection_bandwidth_hz"] >= asked["rejection_bandwidth_hz"]
@@ -82,7 +83,7 @@ def outcome(p: tuple) -> dict:
     }
 
 
-def table(rows: list[dict]) -> str:
+def table(rows: list[dict], fraction: dict | None = None) -> str:
     """Counts of each outcome by loop rate and delay, and in all."""
     statuses = sorted({r["status"] for r in rows}, key=lambda s: (s != "reached", s))
     head = f"{'fs (Hz)':>8} {'delay':>5} {'asked':>8} {'n':>4} " + " ".join(f"{s:>16}" for s in statuses)
@@ -92,7 +93,7 @@ def table(rows: list[dict]) -> str:
         groups[(r["fs"], r["delay"])].append(r)
     for (fs, delay), g in sorted(groups.items()):
         c = collections.Counter(r["status"] for r in g)
-        asked = f"fs/{round(1 / FRACTION[delay])}"
+        asked = f"fs/{1 / (fraction or FRACTION)[delay]:g}"
         lines.append(f"{fs:8.0f} {delay:5d} {asked:>8} {len(g):4d} " + " ".join(f"{c[s]:16d}" for s in statuses))
     c = collections.Counter(r["status"] for r in rows)
     lines.append(f"{'all':>8} {'':5} {'':>8} {len(rows):4d} " + " ".join(f"{c[s]:16d}" for s in statuses))
@@ -103,11 +104,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="the dozen mirrors of the test only")
     ap.add_argument("--json", action="store_true", help="every row as JSON")
+    ap.add_argument("--ask", nargs=2, type=float, metavar=("N0", "N1"), help="ask fs/N0 (delay 0), fs/N1 (delay 1)")
     args = ap.parse_args(argv)
+    fraction = None if args.ask is None else {0: 1 / args.ask[0], 1: 1 / args.ask[1]}
     rows = []
     t0 = time.perf_counter()
     for p in points(args.quick):
-        r = outcome(p)
+        r = outcome(p, fraction)
         rows.append(r)
         if not args.json:
             got = f"{r['reached_hz']:.0f} Hz, knobs {r['knobs']}" if "reached_hz" in r else r.get("message", "")[:160]
@@ -115,7 +118,7 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
-        print(table(rows))
+        print(table(rows, fraction))
         print(f"{len(rows)} mirrors in {time.perf_counter() - t0:.0f} s")
     return 0
 

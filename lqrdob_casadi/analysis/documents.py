@@ -110,7 +110,8 @@ def _targets_missed(config, d, target, a) -> list[str] | None:
 
     if config.lqr.targets is None or target.family != "DOB-LQR" or target.controller is d.controller:
         return None
-    return misses(loop_figures(a), config.lqr.targets)
+    lines = tuple(config.lqr.targets.get("sensitivity_at", {}).get("hz", ()))  # |S| at them: sensitivity_at
+    return misses(loop_figures(a, lines), config.lqr.targets)
 
 
 def analysis_report(config, d, target, lines_hz) -> tuple:

@@ -285,7 +285,7 @@ def config_text(
     """
     w = weighting(m)
     K, a, b = m.tf
-    targets = ", ".join(f"{k} = {_target(x)}" for k, x in (TARGETS if targets is None else targets).items())
+    targets_line = ", ".join(f"{k} = {_target(x)}" for k, x in (TARGETS if targets is None else targets).items())
     if header is None:
         header = [
             "# A fast steering mirror axis (lqrdob_casadi.model.mirror), weighted by the rule of docs/design.md,",
@@ -320,7 +320,7 @@ def config_text(
         'method = "sampled"',
         f"Q = {_mat(w.Q)}   # Bryson: 1/range^2, 1/(range wn)^2" + (", 0 on the lag" if m.T > 0 else ""),
         f"R = {_num(w.R)}   # Bryson: 1/u_max^2; the targets then scale it",
-        f"targets = {{ {targets} }}",
+        f"targets = {{ {targets_line} }}",
         "",
         "[observer]",
         'method = "bandwidth"',

@@ -107,7 +107,15 @@ SCHEMA: tuple[Key, ...] = (
     Key("lqr", "initial_error", "string or vector nx", "state units", '"identity"', "initial error of the cost"),
     Key("lqr", "K", "vector nx", "V/state", "none", "the gain, with method = given"),
     Key("lqr", "robust", "bool", "-", "true", "design against |F| <= 1 (false: nominal gain, checked robustly)"),
-    Key("lqr", "targets", "table", "-", "none", "frequency-domain targets the design scales R for (docs/analysis.md)"),
+    Key(
+        "lqr",
+        "targets",
+        "table",
+        "-",
+        "none",
+        "frequency-domain targets the design scales R for (docs/analysis.md); rejection_bandwidth_hz and "
+        "sensitivity_at = { hz = [...], db = ... } also search the observer and the speed weight (docs/design.md)",
+    ),
     Key("observer", "method", "string", "-", '"bandwidth"', "bandwidth (L = wo B1^+), given (L) or spectrum"),
     Key("observer", "bandwidth", "number", "rad/s", "2 pi/(50 Ts)", "observer bandwidth L B1"),
     Key("observer", "gamma", "number", "-", "10", "L2-Linf level of eq. (37)"),

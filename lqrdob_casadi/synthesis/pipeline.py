@@ -366,7 +366,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
     for _ in range(MAX_STEPS):
         cfg = dataclasses.replace(base, lqr=dataclasses.replace(base.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
-        reached = figures_of(cfg, d.controller)
+        reached = figures_of(config, d.controller)  # config: its lines for sensitivity_at; the same axis and Ts
         if meets(reached, targets):
             break
         worst = {k: (max if k in UPPER else min)(worst.get(k, v), v) for k, v in reached.items()}

@@ -157,12 +157,13 @@ def _modes(config: Config) -> list[tuple[float, float]]:
 def limit_text(config: Config, targets: dict, tried: list) -> str:
     """Why no weighting of the grid meets ``targets``: the physical limit that stops the loop, and remedies.
 
-    The limits, in the order they are tested: the **sample rate** (a bandwidth asked above
-    :func:`rate_limit_hz`, where the delay alone takes 90 deg at the crossover; remedy: the rate
-    that puts it there), the **delay** (with ``[loop] delay > 0``, the same search without the delay
-    meets the targets; remedy: apply the output in the step that computes it), the **mode** (a
-    lightly damped resonance or the driver lag below the bandwidth asked: the robustness targets
-    bind on it) and ``u_max`` (only through ``R``: Bryson's ``1/u_max^2`` is the scale ``R`` is
+    The limits, each tested by the same search where a bound does not decide it: the **sample
+    rate** (a bandwidth asked above :func:`rate_limit_hz`, where the delay takes its last 90 deg at
+    the crossover, or one that a faster rate meets; remedy: the rate the search found, up to 8 x),
+    the **delay** (with ``[loop] delay > 0``, the same search without it meets the targets; remedy:
+    apply the output in the step that computes it; tested before the rate, the cheaper change),
+    the **mode** (neither mends it: the robustness targets bind on the resonance's phase) and
+    ``u_max`` (only through ``R``: Bryson's ``1/u_max^2`` is the scale ``R`` is
     searched on, over 16 decades, so it is named only as the scale of the search, never as the
     stop). Every message also gives the relaxation that the best point of the grid already meets.
     """
@@ -191,41 +192,53 @@ def limit_text(config: Config, targets: dict, tried: list) -> str:
     return f"{head}: {tried_text}; {best_text}. The limit is {limit}; or relax [lqr] targets to {relax}"
 
 
+def _faster(config: Config, targets: dict, asked: float | None, bfig: dict) -> float:
+    """The loop rate (Hz) at which the same search meets ``targets``, or NaN (up to 8 x the first guess)."""
+    fs = 1.0 / config.loop.Ts
+    # The rate that puts the asked bandwidth where the best point's lies relative to the rate, a
+    # quarter to spare (twice the rate without a bandwidth asked); doubled until the search meets it.
+    guess = 2.0 if asked is None else 1.25 * asked / max(bfig["rejection_bandwidth_hz"], 1e-3 * asked)
+    need = _nice_rate(fs * max(guess, 1.25))
+    for _ in range(3):
+        if _search(at_rate(config, need), targets)[0] is not None:
+            return need
+        need = _nice_rate(2 * need)
+    return math.nan
+
+
 def _limit(config: Config, targets: dict, asked: float | None, bfig: dict) -> str:
     lp, fs = config.loop, 1.0 / config.loop.Ts
     delay = float(lp.delay)
     f_rate = rate_limit_hz(config)
-    if asked is not None and asked >= f_rate:
-        # The rate that puts the asked bandwidth where the best point's lies relative to the rate,
-        # with a quarter to spare; checked by the same search, doubled (three times at most) until it meets.
-        need = _nice_rate(1.25 * fs * asked / max(bfig["rejection_bandwidth_hz"], 1e-3 * asked))
-        for _ in range(3):
-            if _search(at_rate(config, need), targets)[0] is not None:
-                break
-            need = _nice_rate(2 * need)
-        else:
-            need = math.nan
-        margin = float(targets.get("delay_margin_samples", 0.0))
-        remedy = (
-            f"raise the loop rate to {need:g} Hz ([loop] Ts = {1 / need:.6g}, [observer] bandwidth = "
-            f"{config.observer.bandwidth * need / fs:.6g} rad/s: the same fraction of the rate)"
-            if math.isfinite(need)
-            else "raise the loop rate"
-        )
-        return (
-            f"the sample rate: with {delay:g} sample(s) of delay, the hold's half sample and the {margin:g} sample(s) "
-            f"of delay margin asked, fs = {fs:g} Hz allows a rejection bandwidth of at most about {f_rate:.4g} Hz "
-            f"(fs / {fs / f_rate:.3g}, where the delay takes {DELAY_PHASE_DEG:g} deg at the crossover), below the "
-            f"{asked:g} Hz asked. Remedy: {remedy}"
-            + (", or apply the output in the step that computes it ([loop] delay = 0)" if delay > 0 else "")
-        )
-    if delay > 0:
+    above = asked is not None and asked >= f_rate
+    if delay > 0 and not above:
         nodelay = dataclasses.replace(config, loop=dataclasses.replace(lp, delay=0))
         if _search(nodelay, targets)[0] is not None:
             return (
                 f"the delay: without [loop] delay = {delay:g} the same search meets the targets. Remedy: apply the "
                 "output in the step that computes it ([loop] delay = 0)"
             )
+    need = _faster(config, targets, asked, bfig)
+    if above or math.isfinite(need):
+        margin = float(targets.get("delay_margin_samples", 0.0))
+        remedy = (
+            f"raise the loop rate to {need:g} Hz ([loop] Ts = {1 / need:.6g}, [observer] bandwidth = "
+            f"{config.observer.bandwidth * need / fs:.6g} rad/s: the same fraction of the rate)"
+            if math.isfinite(need)
+            else "raise the loop rate (8 x the first guess did not suffice)"
+        )
+        bound_text = (
+            f"with {delay:g} sample(s) of delay, the hold's half sample and the {margin:g} sample(s) of delay "
+            f"margin asked, fs = {fs:g} Hz allows a rejection bandwidth of at most about {f_rate:.4g} Hz "
+            f"(fs / {fs / f_rate:.3g}, where the delay takes {DELAY_PHASE_DEG:g} deg at the crossover), below the "
+            f"{asked:g} Hz asked"
+            if above
+            else f"fs = {fs:g} Hz is too slow for these targets on this mirror; the same search meets them at the "
+            "rate below"
+        )
+        return f"the sample rate: {bound_text}. Remedy: {remedy}" + (
+            ", or apply the output in the step that computes it ([loop] delay = 0)" if delay > 0 and above else ""
+        )
     modes = _modes(config)
     lag = float(getattr(config.axis, "T", 0.0) or 0.0)
     if modes:
@@ -233,11 +246,11 @@ def _limit(config: Config, targets: dict, asked: float | None, bfig: dict) -> st
         return (
             f"the mode at {f0:.4g} Hz (zeta {z:.3g}"
             + (f", with the driver lag's corner at {1 / (2 * math.pi * lag):.4g} Hz" if lag > 0 else "")
-            + "): the robustness targets bind on its phase at every weighting searched (u_max enters only as the "
-            "scale of R, searched over 16 decades, so it is not what stops the loop). Remedy: damp the mode, or "
-            "raise the loop rate"
+            + "): the robustness targets bind on its phase at every weighting searched, and neither a faster rate "
+            "nor less delay mends it (u_max enters only as the scale of R, searched over 16 decades, so it is not "
+            "what stops the loop). Remedy: damp the mode"
         )
-    return "the robustness targets at every weighting searched (no mode, and the rate and the delay allow it)"
+    return "the robustness targets at every weighting searched (no mode; neither a faster rate nor less delay helps)"
 
 
 def _nice_rate(f: float) -> float:
