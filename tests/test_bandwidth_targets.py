@@ -10,6 +10,7 @@ search's refined crossings; the limit a failure names is followed as a user woul
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import tomllib
@@ -171,3 +172,17 @@ def test_the_knobs_change_nothing_at_one_one():
     k = reach.knobbed(cfg, 2.0, 0.5)
     assert k.observer.bandwidth == 2.0 * cfg.observer.bandwidth and k.lqr.Q[1, 1] == 0.5 * cfg.lqr.Q[1, 1]
     assert k.lqr.Q[0, 0] == cfg.lqr.Q[0, 0] and dataclasses.replace(k, name=cfg.name).loop == cfg.loop
+
+
+def test_lqrdob_analyze_reports_the_loop_of_the_chosen_knobs(cli, tmp_path):
+    # The analysis path reads the design's config: its loop, not the rule's fs/50 observer, is analysed.
+    path = tmp_path / "stiff.toml"
+    path.write_text(config_text(STIFF, targets={**TARGETS, "rejection_bandwidth_hz": STIFF.fs / 40}))
+    code, out, err = cli("analyze", path, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["weighting"]["knobs"] != [1.0, 1.0]
+    assert doc["rejection_bandwidth_hz"] >= STIFF.fs / 40
+    assert doc["rejection_bandwidth_hz"] == pytest.approx(
+        doc["weighting"]["reached"]["rejection_bandwidth_hz"], rel=1e-6
+    )
