@@ -10,6 +10,8 @@ axis. That is measured, not assumed: on the paper's axis ``|S|`` at 1 and 10 Hz,
 the delay and disk margins and the crossover are each monotone in ``R`` over ``1e-4 .. 1e7``
 (docs/analysis.md has the sweep), and the search itself checks it on a grid of one point a decade
 before it bisects. The search runs on the nominal plant; the chosen design is checked at every vertex.
+The rejection targets (``rejection_bandwidth_hz``, ``sensitivity_at``) do not bound ``R``: with one
+set, :mod:`.reach` runs this search inside a small grid over the observer and the speed weight.
 
 The search runs on the nominal Riccati gain of the same cost (:func:`~lqrdob_casadi.synthesis.lqr.
 riccati_gain`: milliseconds, where an LMI takes a few hundred), bisecting ``log rho`` to 0.1 %; the
