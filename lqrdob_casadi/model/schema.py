@@ -182,6 +182,14 @@ SCHEMA: tuple[Key, ...] = (
         "0",
         "how far the lines may move, a fraction: the jitter limit's worst case",
     ),
+    Key(
+        "scenario",
+        "line_motion",
+        "table",
+        "%",
+        "none",
+        'lines that move in the run: { kind = "offset", offset }, "ramp" (rate %/s, start), "walk" (sigma, bound)',
+    ),
 )
 REQUIRED_SECTIONS = ("axis", "reference", "loop", "lqr")
 OPTIONAL_SECTIONS = ("observer", "scenario", "robustness")

@@ -20,17 +20,22 @@ noise      measurement noise { std = [...], seed = 0,      none
            speed = "differenced" | "independent" }
 x0         initial plant state, nx numbers                 zeros
 delay      0 or 1 sample of computational delay            0
+line_drift how far the lines may move, a fraction            0
+line_motion how the lines move during the run: offset,      none
+           ramp, walk (:mod:`.motion`, per cent)
 =========  ==============================================  ===================================
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from itertools import pairwise
 
 from ..._validate import check_magnitude, is_count, number
 from ...errors import ScenarioError
+from .motion import parse_motion
 from .signals import (
     Constant,
     Exp,
@@ -44,7 +49,7 @@ from .signals import (
     Table,
     Zero,
 )
-from .spectrum import parse_psd
+from .spectrum import Spectrum, parse_psd
 
 __all__ = [
     "DISTURBANCE_KINDS",
@@ -70,7 +75,7 @@ DISTURBANCE_KINDS = ("step", "sine", "ramp", "table", "exp", "zero", "psd")  # p
 UNCERTAINTY_KINDS = ("sin", "constant", "switching", "zero")
 
 SPEEDS = ("differenced", "independent")  # noise.speed: model/scenario/noise.py
-KEYS = ("duration", "r", "d", "w", "F", "noise", "x0", "delay", "line_drift")
+KEYS = ("duration", "r", "d", "w", "F", "noise", "x0", "delay", "line_drift", "line_motion")
 
 
 def _fail(key: str, expected: str, got) -> ScenarioError:
@@ -251,6 +256,8 @@ def parse_scenario(
         w = tuple(_signal(f"w[{i}]", s, DISTURBANCE_KINDS) for i, s in enumerate(w_data))
     else:
         w = (_signal("w", w_data, DISTURBANCE_KINDS),) * nw
+    if "line_motion" in data:
+        d, w = _moved(data["line_motion"], duration, d, w)
     F = _uncertainty("F", data.get("F", {"kind": "zero"}))
     noise = data.get("noise", {})
     if not isinstance(noise, dict):
@@ -278,6 +285,25 @@ def parse_scenario(
     if speed is not None and axis is not None and Ts is not None:
         out.sensor_noise(Ts, axis.A1, axis.B1, axis.C1)  # a differenced speed: on a position/speed axis, its std
     return out
+
+
+def _moved(sec, duration: float, d: Signal, w: tuple[Signal, ...]) -> tuple[Signal, tuple[Signal, ...]]:
+    """``d`` and ``w`` with every ``psd`` source's lines moving by ``line_motion`` (:mod:`.motion`)."""
+    motion = parse_motion(sec, duration)
+    moved: dict[int, Signal] = {}
+
+    def move(sig: Signal) -> Signal:
+        if not isinstance(sig, Spectrum):
+            return sig
+        if id(sig) not in moved:  # one spectrum on several channels stays one realization
+            moved[id(sig)] = dataclasses.replace(sig, motion=motion)
+        return moved[id(sig)]
+
+    if not any(isinstance(s, Spectrum) and s.lines for s in (d, *w)):
+        raise ScenarioError(
+            "[scenario] line_motion moves the vibration lines of d or w of kind 'psd'; the scenario has none"
+        )
+    return move(d), tuple(move(s) for s in w)
 
 
 def _speed(noise: dict, nx: int) -> str | None:

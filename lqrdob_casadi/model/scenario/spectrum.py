@@ -30,6 +30,7 @@ import numpy as np
 
 from ..._validate import is_count
 from ...errors import ScenarioError
+from .motion import LineMotion
 from .signals import Scenario, Signal, Zero
 
 __all__ = ["PSD_KEYS", "Spectrum", "check_spectral", "parse_psd", "spectral_lines", "spectral_sources"]
@@ -66,6 +67,9 @@ class Spectrum(Signal):
         (apart from the lines).
     seed : int
         Seed of the phases.
+    motion : LineMotion or None
+        How the lines' frequency moves during the run (:mod:`.motion`; the floor stays): the signal is
+        phase-continuous and :attr:`frequencies` puts the lines at the motion's frozen offset.
     """
 
     lines: tuple[tuple[float, float], ...] = ()
@@ -75,6 +79,7 @@ class Spectrum(Signal):
     f_max: float = 10.0
     resolution: float = 0.1
     seed: int = 0
+    motion: LineMotion | None = None
     frequencies: np.ndarray = field(init=False, repr=False, compare=False)
     amplitudes: np.ndarray = field(init=False, repr=False, compare=False)
     phases: np.ndarray = field(init=False, repr=False, compare=False)
@@ -82,6 +87,7 @@ class Spectrum(Signal):
     # controller, and 100 sinusoids on 300,000 stage times cost more than the rest of the input data.
     _memo: dict = field(init=False, repr=False, compare=False, default_factory=dict)
     kind: ClassVar[str] = "psd"
+    n_lines: int = field(init=False, repr=False, compare=False, default=0)
 
     def __post_init__(self):
         f_line = np.array([f for f, _ in self.lines], dtype=float)
@@ -91,6 +97,10 @@ class Spectrum(Signal):
         f = np.concatenate([f_line, f_grid])
         a = np.concatenate([a_line, a_grid])
         keep = a > 0
+        # The lines come first: the ones kept are the components the motion moves.
+        object.__setattr__(self, "n_lines", int(np.count_nonzero(keep[: f_line.size])))
+        if self.motion is not None:
+            f = np.concatenate([f_line * (1.0 + self.motion.frozen), f_grid])
         # One generator for every component, lines first, so adding a floor keeps the lines' phases.
         phi = np.random.default_rng(self.seed).uniform(0.0, 2.0 * np.pi, f.size)
         object.__setattr__(self, "frequencies", f[keep])
@@ -143,11 +153,18 @@ class Spectrum(Signal):
         flat = t.reshape(-1)
         out = np.zeros(flat.size)
         w = 2.0 * np.pi * self.frequencies
+        moving = self.motion is not None and self.n_lines > 0
+        if moving:
+            assert self.motion is not None
+            # Phase-continuous: a line's phase is 2 pi f0 (t + M(t)), M the integral of the offset.
+            w = w.copy()
+            w[: self.n_lines] = 2.0 * np.pi * np.array([f for f, a in self.lines if a > 0])
         for i in range(0, flat.size, _CHUNK):
             tc = flat[i : i + _CHUNK]
             acc = out[i : i + _CHUNK]
-            for a, wk, p in zip(self.amplitudes, w, self.phases):
-                acc += a * np.sin(wk * tc + p)
+            tl = tc + self.motion.integral(tc) if moving else tc  # type: ignore[union-attr]
+            for k, (a, wk, p) in enumerate(zip(self.amplitudes, w, self.phases)):
+                acc += a * np.sin(wk * (tl if k < self.n_lines else tc) + p)
         return out.reshape(t.shape)
 
 
@@ -202,7 +219,8 @@ def parse_psd(key: str, sec: dict) -> Spectrum:
     seed = sec.get("seed", 0)
     if not is_count(seed, 0):
         raise _fail(f"{key}.seed", "an integer >= 0", seed)
-    return Spectrum(tuple(lines), seed=seed, **opts)
+    o = opts
+    return Spectrum(tuple(lines), o["floor"], o["slope"], o["f_min"], o["f_max"], o["resolution"], seed)
 
 
 def check_spectral(scenario: Scenario) -> None:
