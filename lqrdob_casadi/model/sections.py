@@ -66,6 +66,9 @@ class ObserverConfig:
     gamma: float
     L: np.ndarray | None = None
     line_settling: float = 0.5  # s, each line resonator's decay time (method = spectrum)
+    # method = spectrum: schedule the line models on each line's estimated frequency over +-line_drift.
+    line_tracking: bool = False
+    line_drift: float = 0.05
     # False when the config left gamma to its default: an unmet default is not a promise the user asked for.
     gamma_asked: bool = True
 

@@ -1,0 +1,173 @@
+"""The tracking DOB-LQR designed: the spectrum DOB-LQR's schedule over the lines' range, and its certificates.
+
+``[observer] method = "spectrum"``, ``line_tracking = true``, ``line_drift = 0.05``: the spectrum
+DOB-LQR is co-designed at the nominal lines (:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`,
+one resonator a line settling in ``line_settling``), and at each point ``x_i`` of a uniform grid over
+``+-line_drift`` its observer is designed again for the lines moved to ``(1 + x_i) f``
+(:func:`~lqrdob_casadi.tuning.drift.drifted`) at the same two weights: ``Phi_a(x_i)``, the Kalman gain
+``M(x_i)``, the cancellation row ``Dplus(x_i)``. The step (:mod:`lqrdob_casadi.controllers.tracking`)
+interpolates that table at its estimate of the lines' offset.
+
+Certificates (:class:`TrackingDesign`): the schedule's common Lyapunov matrix over the whole range
+(:func:`~lqrdob_casadi.synthesis.tracking.certify_schedule`), and the rule's targets (peak ``|S|``,
+delay margin, actuator budget) on the loop frozen at every point of the grid, each with the lines at
+that point (:func:`~lqrdob_casadi.tuning.rule.evaluate` on the drifted scenario).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controllers.spectrum import SpectrumDobLqr, cancellation_row
+from ..controllers.tracking import MAX_PHASE_ADVANCE, TrackingDobLqr
+from ..errors import ConfigError, ScenarioError
+from ..loop.frequency import default_frequencies
+from ..model.config import Config
+from ..model.scenario import Scenario
+from ..model.scenario.spectrum import spectral_sources
+from ..synthesis.augmented import augmented_model, filter_gain
+from ..synthesis.tracking import ScheduleCertificate, certify_schedule
+from .drift import drifted
+from .rule import Targets, Tuned, evaluate
+from .spectrum import SpectrumDesign, design_spectrum_dob
+
+__all__ = ["TRACKING_POINTS", "TRACKING_TIME", "TrackingDesign", "design_tracking_dob", "tracking_dob_lqr"]
+
+TRACKING_POINTS = 11  # the table's grid over +-line_drift (1 % apart at 5 %)
+TRACKING_TIME = 0.1  # s: the lag-one products' averaging time (the estimate's lag in a ramp)
+NAME = "DOB-LQR (spectrum, tracking)"
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingDesign:
+    """The tracking DOB-LQR, the nominal design it extends, and its certificates.
+
+    Attributes
+    ----------
+    controller : TrackingDobLqr
+    nominal : SpectrumDesign
+        The co-designed spectrum DOB-LQR at the nominal lines (its weights are the table's).
+    certificate : ScheduleCertificate
+        The common Lyapunov matrix over the range.
+    grid_points : tuple of Tuned
+        The loop frozen at each point of the grid, judged on the lines at that point.
+    """
+
+    controller: TrackingDobLqr
+    nominal: SpectrumDesign
+    certificate: ScheduleCertificate
+    grid_points: tuple[Tuned, ...]
+
+    @property
+    def meets_targets(self) -> bool:
+        """The targets at every point of the grid."""
+        return all(t.feasible for t in self.grid_points)
+
+    @property
+    def holds(self) -> bool:
+        """Certified over the range and within the targets at every grid point."""
+        return self.certificate.holds and self.meets_targets
+
+
+def _lines(config: Config, scenario: Scenario, settling: float) -> np.ndarray:
+    """Per modelled line ``(first state in xa, frequency Hz, output gain c)``, in the augmented model's order."""
+    ax = config.axis
+    out, i = [], ax.nx
+    for which in ("d", "w"):
+        for spec, _ in spectral_sources(scenario, ax.nw, which):
+            for f, rms in spec.lines:
+                if rms <= 0:
+                    continue
+                out.append((i, f, rms * 2 / math.sqrt(settling)))  # c = rms sqrt(4 zeta w), zeta w = 1 / tau
+                i += 2
+            if spec.floor > 0:
+                i += 2
+    return np.array(out, dtype=float).reshape(-1, 3)
+
+
+def tracking_dob_lqr(
+    config: Config,
+    nominal: SpectrumDobLqr,
+    scenario: Scenario,
+    *,
+    drift: float,
+    settling: float,
+    points: int = TRACKING_POINTS,
+    tracking_time: float = TRACKING_TIME,
+) -> TrackingDobLqr:
+    """The :class:`TrackingDobLqr` that extends ``nominal`` (one resonator a line) over ``+-drift``."""
+    if not 0 < drift < 0.5:
+        raise ConfigError(f"[observer] line_drift must be a fraction in (0, 0.5); got {drift!r}")
+    if points < 3 or points % 2 == 0:
+        raise ConfigError(
+            f"the tracking table needs an odd number of points >= 3 (the nominal in the middle); got {points}"
+        )
+    lines = _lines(config, scenario, settling)
+    if lines.shape[0] == 0:
+        raise ScenarioError("line_tracking needs vibration lines in [scenario] d or w of kind 'psd'; there are none")
+    fastest = 2 * math.pi * float(lines[:, 1].max()) * (1 + drift) * config.loop.Ts
+    if fastest > MAX_PHASE_ADVANCE:
+        raise ScenarioError(
+            f"line_tracking estimates each line's phase advance a sample; the {lines[:, 1].max():g} Hz line "
+            f"moved by +{100 * drift:g} % turns {fastest:.3g} rad a sample, above {MAX_PHASE_ADVANCE} "
+            f"(lines below {MAX_PHASE_ADVANCE / (2 * math.pi * config.loop.Ts * (1 + drift)):.4g} Hz)"
+        )
+    grid = np.linspace(-drift, drift, points)
+    Phis, Ms, Ds = [], [], []
+    for x in grid:
+        model = augmented_model(config.axis, drifted(scenario, float(x)), config.loop.Ts, settling=settling)
+        if model.Phi.shape != nominal.Phi.shape:
+            raise ScenarioError("the tracking table's models differ in size from the nominal one")
+        Phis.append(model.Phi)
+        Ms.append(filter_gain(model, nominal.scale))
+        Ds.append(cancellation_row(model.Phi, model.Gamma, config.axis.nx))
+    return TrackingDobLqr(
+        NAME,
+        nominal.Ts,
+        nominal.u_max,
+        nominal.delay,
+        nominal.nx,
+        nominal.knob,
+        nominal.knob_name,
+        nominal=nominal,
+        grid=grid,
+        Phi_table=np.stack(Phis),
+        M_table=np.stack(Ms),
+        Dplus_table=np.stack(Ds),
+        lines=lines,
+        forgetting=math.exp(-config.loop.Ts / tracking_time),
+        reference=nominal.reference,
+    )
+
+
+def design_tracking_dob(
+    config: Config,
+    scenario: Scenario | None = None,
+    targets: Targets | None = None,
+    *,
+    drift: float | None = None,
+    settling: float | None = None,
+    nominal: SpectrumDesign | None = None,
+) -> TrackingDesign:
+    """Co-design the spectrum DOB-LQR at the nominal lines, schedule it over the range, certify it.
+
+    ``drift`` and ``settling`` default to the config's ``[observer] line_drift`` and ``line_settling``;
+    ``nominal``, if given, is the co-designed spectrum DOB-LQR to extend (one resonator a line).
+    """
+    targets = Targets() if targets is None else targets
+    scenario = config.scenario if scenario is None else scenario
+    if scenario is None:
+        raise ScenarioError("the tracking DOB-LQR needs a [scenario] with d or w of kind 'psd' and sensor noise")
+    drift = config.observer.line_drift if drift is None else drift
+    settling = config.observer.line_settling if settling is None else settling
+    if nominal is None:
+        nominal = design_spectrum_dob(config, scenario, targets, line_settling=settling)
+    c = tracking_dob_lqr(config, nominal.controller, scenario, drift=drift, settling=settling)
+    f = default_frequencies(config.loop.Ts)
+    frozen = tuple(
+        evaluate(config.axis, c.frozen(float(x)), drifted(scenario, float(x)), targets, frequencies=f) for x in c.grid
+    )
+    return TrackingDesign(c, nominal, certify_schedule(config.axis, c), frozen)
