@@ -123,7 +123,7 @@ def certify_schedule(axis: Axis, controller: TrackingDobLqr) -> ScheduleCertific
         _, (scale, _) = sla.matrix_balance(A0, permute=False, separate=True)
         T, Ti = np.diag(scale), np.diag(1.0 / scale)
 
-        def At(x: float, F=F) -> np.ndarray:
+        def At(x: float, F=F, T=T, Ti=Ti) -> np.ndarray:
             return Ti @ _loop(axis, controller, x, F) @ T
 
         mats = [At(float(x)) for x in points]
