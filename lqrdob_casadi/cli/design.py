@@ -130,5 +130,18 @@ def format_spectrum(spectrum) -> str:
             f"peak |S| {g.peak_sensitivity_db:.2f} dB, delay margin {g.delay_margin_samples:.2f} samples "
             f"({'targets met' if t.feasible else 'targets MISSED: ' + '; '.join(t.violations)})",
             f"  Lyapunov certificate of the sampled loop: {'holds' if spectrum.certificate.holds else 'FAILS'}",
+            *_tracking_lines(g),
         ]
     )
+
+
+def _tracking_lines(g) -> list[str]:
+    """With ``[observer] line_tracking``: the schedule's range, its certificate and its worst margins."""
+    if not hasattr(g, "schedule_bound"):
+        return []
+    return [
+        f"  line tracking over +-{100 * g.line_drift:g} % ({len(g.grid)} grid points, estimate averaged over "
+        f"{g.tracking_time:g} s): common Lyapunov bound sup ||A(x)||_P = {g.schedule_bound:.6f} (< 1 holds); "
+        f"worst peak |S| {g.worst_peak_sensitivity_db:.2f} dB, "
+        f"worst delay margin {g.worst_delay_margin_samples:.2f} samples"
+    ]

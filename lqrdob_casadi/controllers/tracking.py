@@ -17,8 +17,9 @@ lag-one autocorrelation, estimator of Doppler radar: D. S. Zrnic, "Spectral mome
 correlated pulse pairs", IEEE Trans. Aerospace and Electronic Systems 13(4), 1977; S. Kay, "A fast
 and accurate single frequency estimator", IEEE Trans. ASSP 37(12), 1989, is its weighted form). Each
 line ``l`` is one resonator of the observer, states ``(eta, eta')``; its phasor ``z = c (eta' + j w_l
-eta)`` (``c`` its output's gain, so ``|z|`` is the line's amplitude in V) turns by the phase advance
-``w Ts`` a sample. The step keeps ``z`` of the last sample and the lag-one products averaged over
+(1 + x_hat) eta)`` (``c`` its output's gain, so ``|z|`` is the line's amplitude in V; at the scheduled
+frequency, so that it is a circle and not an ellipse, whose lag-one angle is biased towards 0) turns
+by the phase advance ``w Ts`` a sample. The step keeps ``z`` of the last sample and the lag-one products averaged over
 ``line_tracking_time`` (forgetting factor ``lambda``)::
 
     R_l' = lambda R_l + (1 - lambda) z_l,k conj(z_l,k-1)      (two real states: C_l = Im R, D_l = Re R)
@@ -135,11 +136,13 @@ class TrackingDobLqr(Controller):
             Dplus=np.tensordot(w, self.Dplus_table, 1),
         )
 
-    def _phasors(self, xf) -> list[tuple]:
+    def _phasors(self, xf, x_hat) -> list[tuple]:
+        """Each line's ``c (eta', w_l (1 + x_hat) eta)``: at the scheduled frequency, so that the
+        phasor of a line tracked there is a circle (an ellipse biases the lag-one angle towards 0)."""
         out = []
         for i0, f, c in self.lines:
             i, w = int(i0), 2 * math.pi * float(f)
-            out.append((float(c) * xf[i + 1], float(c) * w * xf[i]))
+            out.append((float(c) * xf[i + 1], float(c) * w * (1 + x_hat) * xf[i]))
         return out
 
     def estimate(self, C, D):
@@ -177,7 +180,7 @@ class TrackingDobLqr(Controller):
         u = saturate(u_raw, self.u_max, sat)
         lam = self.forgetting
         z_next, C_next, D_next = [], [], []
-        for k, (p, q) in enumerate(self._phasors(xf)):
+        for k, (p, q) in enumerate(self._phasors(xf, x_hat)):
             p0, q0 = zp[2 * k], zp[2 * k + 1]
             z_next += [p, q]
             C_next.append(lam * C[k] + (1 - lam) * (q * p0 - p * q0))  # Im z_k conj(z_k-1)

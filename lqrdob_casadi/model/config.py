@@ -26,7 +26,7 @@ from .presets import ONE_AXIS_PRESETS, PRESETS, TIP_TILT_PRESETS
 from .scenario import parse_scenario
 from .scenario.spread import parse_robustness
 from .schema import OPTIONAL_SECTIONS, REQUIRED_SECTIONS, SCHEMA, TOP_KEYS, Key, keys
-from .sections import SENSORS, Config, LoopConfig, LqrConfig, ObserverConfig, check_sensors
+from .sections import SENSORS, Config, LoopConfig, LqrConfig, ObserverConfig, check_sensors, line_tracking
 
 __all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "Key", "SCHEMA", "load", "load_preset", "parse"]
 __all__ += ["preset_text", "PRESETS", "ONE_AXIS_PRESETS", "TIP_TILT_PRESETS", "DEFAULT_PRESET", "SENSORS"]
@@ -283,7 +283,8 @@ def _observer(sec: dict, nx: int, Ts: float) -> ObserverConfig:
         raise ConfigError(f"[observer] line_settling must be a positive number of seconds; got {settling!r}")
     if "line_settling" in sec and method is not ObserverMethod.SPECTRUM:
         raise ConfigError(f"[observer] line_settling is for method = 'spectrum'; got method = {method.value!r}")
-    return ObserverConfig(method, bw, gamma, L, settling, gamma_asked="gamma" in (sec or {}))
+    tracking, drift = line_tracking(sec or {}, method)
+    return ObserverConfig(method, bw, gamma, L, settling, tracking, drift, gamma_asked="gamma" in (sec or {}))
 
 
 def _default_name(stem: str) -> str:

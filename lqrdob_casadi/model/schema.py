@@ -113,6 +113,15 @@ SCHEMA: tuple[Key, ...] = (
     Key("observer", "gamma", "number", "-", "10", "L2-Linf level of eq. (37)"),
     Key("observer", "L", "vector nx", "1/(state units)", "none", "the gain, with method = given"),
     Key("observer", "line_settling", "number", "s", "0.5", "each line's estimate settles in it, method = spectrum"),
+    Key(
+        "observer",
+        "line_tracking",
+        "boolean",
+        "-",
+        "false",
+        "schedule the line models on each line's estimated frequency",
+    ),
+    Key("observer", "line_drift", "number", "-", "0.05", "the range line_tracking covers, a fraction of each line"),
     Key("robustness", "samples", "integer", "-", "1000", "plants drawn by lqrdob robust"),
     Key("robustness", "seed", "integer", "-", "0", "seed of the draws (each sample its own child SeedSequence)"),
     Key(

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _validate as v
 from ..errors import ConfigError
 from ..modes import LqrKind, ObserverMethod
 from .axis import Axis, ReferenceModel
@@ -16,7 +17,7 @@ from .scenario import Scenario
 from .scenario.noise import is_position_speed
 from .scenario.spread import Spread
 
-__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "check_sensors"]
+__all__ = ["Config", "LoopConfig", "LqrConfig", "ObserverConfig", "check_sensors", "line_tracking"]
 
 
 SENSORS = ("state", "position", "differenced")  # [loop] sensors
@@ -71,6 +72,20 @@ class ObserverConfig:
     line_drift: float = 0.05
     # False when the config left gamma to its default: an unmet default is not a promise the user asked for.
     gamma_asked: bool = True
+
+
+def line_tracking(sec: dict, method: ObserverMethod) -> tuple[bool, float]:
+    """``[observer] line_tracking`` and ``line_drift`` (the range it covers), for ``method = "spectrum"`` only."""
+    tracking = v.get(sec, "observer", "line_tracking", bool, False)
+    drift = v.get(sec, "observer", "line_drift", float, 0.05)
+    for key in ("line_tracking", "line_drift"):
+        if key in sec and method is not ObserverMethod.SPECTRUM:
+            raise ConfigError(f"[observer] {key} is for method = 'spectrum'; got method = {method.value!r}")
+    if "line_drift" in sec and not tracking:
+        raise ConfigError("[observer] line_drift is the range line_tracking covers; set line_tracking = true to use it")
+    if not 0 < drift < 0.5:
+        raise ConfigError(f"[observer] line_drift must be a fraction in (0, 0.5) (the tracked range); got {drift!r}")
+    return tracking, drift
 
 
 @dataclass(frozen=True, eq=False)

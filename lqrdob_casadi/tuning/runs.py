@@ -161,5 +161,10 @@ def designed(
             from .protocol import jitter_scenario
             from .spectrum import design_spectrum_dob
 
-            spectrum = design_spectrum_dob(config, jitter_scenario(config))
+            if config.observer.line_tracking:  # the same co-design, scheduled over the lines' range
+                from .tracking import design_tracking_dob
+
+                spectrum = design_tracking_dob(config, jitter_scenario(config))
+            else:
+                spectrum = design_spectrum_dob(config, jitter_scenario(config))
     return Designed(config, design, spectrum)

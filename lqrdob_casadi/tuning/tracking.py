@@ -16,6 +16,7 @@ that point (:func:`~lqrdob_casadi.tuning.rule.evaluate` on the drifted scenario)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -32,9 +33,16 @@ from ..synthesis.augmented import augmented_model, filter_gain
 from ..synthesis.tracking import ScheduleCertificate, certify_schedule
 from .drift import drifted
 from .rule import Targets, Tuned, evaluate
-from .spectrum import SpectrumDesign, design_spectrum_dob
+from .spectrum import SpectrumDesign, SpectrumSummary, design_spectrum_dob
 
-__all__ = ["TRACKING_POINTS", "TRACKING_TIME", "TrackingDesign", "design_tracking_dob", "tracking_dob_lqr"]
+__all__ = [
+    "TRACKING_POINTS",
+    "TRACKING_TIME",
+    "TrackingDesign",
+    "TrackingSummary",
+    "design_tracking_dob",
+    "tracking_dob_lqr",
+]
 
 TRACKING_POINTS = 11  # the table's grid over +-line_drift (1 % apart at 5 %)
 TRACKING_TIME = 0.1  # s: the lag-one products' averaging time (the estimate's lag in a ramp)
@@ -62,6 +70,35 @@ class TrackingDesign:
     grid_points: tuple[Tuned, ...]
 
     @property
+    def tuned(self) -> Tuned:
+        """The loop frozen at the nominal lines (the grid's middle point), judged on them."""
+        return self.grid_points[len(self.grid_points) // 2]
+
+    @property
+    def evaluations(self) -> int:
+        return self.nominal.evaluations
+
+    @property
+    def model(self):
+        return self.nominal.model
+
+    def summary(self) -> TrackingSummary:
+        """What ``lqrdob design`` reports of it (``--json``: ``spectrum``): the nominal design's numbers,
+        its certificates over the range, and the worst margins over the grid."""
+        base = self.nominal.summary()
+        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+        fields.update(certificate_holds=self.certificate.holds, meets_targets=self.meets_targets)
+        return TrackingSummary(
+            **fields,
+            line_drift=self.controller.drift,
+            grid=tuple(float(x) for x in self.controller.grid),
+            schedule_bound=max(self.certificate.bound.values()),
+            worst_peak_sensitivity_db=max(t.analysis.peak_sensitivity_db for t in self.grid_points),
+            worst_delay_margin_samples=min(t.analysis.delay_margin_samples for t in self.grid_points),
+            tracking_time=-self.controller.Ts / math.log(self.controller.forgetting),
+        )
+
+    @property
     def meets_targets(self) -> bool:
         """The targets at every point of the grid."""
         return all(t.feasible for t in self.grid_points)
@@ -70,6 +107,20 @@ class TrackingDesign:
     def holds(self) -> bool:
         """Certified over the range and within the targets at every grid point."""
         return self.certificate.holds and self.meets_targets
+
+
+@dataclass(frozen=True)
+class TrackingSummary(SpectrumSummary):
+    """:class:`~lqrdob_casadi.tuning.spectrum.SpectrumSummary` of the nominal design, with the
+    schedule's range and grid (fractions), the certificate's bound on ``sup ||A(x)||_P`` (< 1), the
+    worst margins over the grid, and the frequency estimate's averaging time (s)."""
+
+    line_drift: float
+    grid: tuple[float, ...]
+    schedule_bound: float
+    worst_peak_sensitivity_db: float
+    worst_delay_margin_samples: float
+    tracking_time: float
 
 
 def _lines(config: Config, scenario: Scenario, settling: float) -> np.ndarray:

@@ -1,0 +1,193 @@
+"""The tracking DOB-LQR (``[observer] line_tracking``): its step, its frequency estimate, its certificates.
+
+Second methods: the step frozen at a grid point against the fixed spectrum DOB-LQR built directly on
+the lines moved there (its own augmented model and Kalman gain); the frequency estimate against the
+configured offset and ramp of the scenario; the schedule's certificate against the spectral radii of
+the frozen loops, and failing on a schedule made unstable on purpose.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import lqrdob_casadi as lq
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.errors import ConfigError
+from lqrdob_casadi.loop.frequency import sampled_loop
+from lqrdob_casadi.model.config import parse, preset_text
+from lqrdob_casadi.model.scenario.motion import LineMotion
+from lqrdob_casadi.synthesis.augmented import augmented_model, filter_gain
+from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
+from lqrdob_casadi.synthesis.tracking import _interval_bound, certify_schedule
+from lqrdob_casadi.tuning.drift import drifted
+from lqrdob_casadi.tuning.protocol import jitter_scenario
+from lqrdob_casadi.tuning.tracking import design_tracking_dob
+
+SETTLING = 0.5
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return lq.load_preset("paper-jitter")
+
+
+@pytest.fixture(scope="module")
+def tracked(cfg):
+    return design_tracking_dob(cfg, jitter_scenario(cfg), drift=0.05, settling=SETTLING)
+
+
+def _state_at(c, x: float) -> np.ndarray:
+    """A step state whose lag-one products say the lines sit at offset ``x``: ``C/D = tan(w (1 + x) Ts)``."""
+    s = np.zeros(c.ns)
+    o, L = c.na + c.nx, c.n_lines
+    s[o + 3 * L : o + 4 * L] = 1.0
+    s[o + 2 * L : o + 3 * L] = np.tan(2 * np.pi * c.lines[:, 1] * (1 + x) * c.Ts)
+    return s
+
+
+@pytest.mark.parametrize("i", [0, 3, 10])
+def test_step_frozen_at_a_grid_point_is_the_fixed_design_on_those_lines(cfg, tracked, i):
+    c = tracked.controller
+    x = float(c.grid[i])
+    model = augmented_model(cfg.axis, drifted(jitter_scenario(cfg), x), cfg.loop.Ts, settling=SETTLING)
+    nom = c.nominal
+    fixed = spectrum_dob_lqr(cfg, model, nom.rho, nom.scale, M=filter_gain(model, nom.scale))
+    rng = np.random.default_rng(4)
+    s = _state_at(c, x)
+    s[: c.na + c.nx] = rng.normal(size=c.na + c.nx) * 1e-3
+    xm, r = rng.normal(size=2) * 1e-5, np.array([0.0])
+    u, s_next, d_hat, _ = c.step_function()(xm, r, s)
+    uf, sf, df, _ = fixed.step_function()(xm, r, s[: c.na + c.nx])
+    assert float(u) == pytest.approx(float(uf), rel=1e-9, abs=1e-15)
+    assert float(d_hat) == pytest.approx(float(df), rel=1e-9, abs=1e-15)
+    np.testing.assert_allclose(np.array(s_next)[: c.na + c.nx, 0], np.array(sf)[:, 0], rtol=1e-9, atol=1e-15)
+    assert c.offset_estimate(s)[0] == pytest.approx(x, abs=1e-12)
+
+
+def test_estimate_without_power_is_the_nominal_schedule(tracked):
+    c = tracked.controller
+    assert c.offset_estimate(np.zeros(c.ns))[0] == 0.0
+    s = _state_at(c, 0.2)  # far outside the range: clipped to its edge
+    assert c.offset_estimate(s)[0] == pytest.approx(0.05)
+
+
+def _estimate_record(cfg, c, scenario):
+    res = simulate(cfg.axis, c, scenario, compiled=False)
+    return res.t, c.offset_estimate(res.s), res.z
+
+
+@pytest.mark.parametrize("offset", [0.03, -0.045])
+def test_frequency_estimate_converges_to_a_constant_offset(cfg, tracked, offset):
+    sc = dataclasses.replace(drifted(jitter_scenario(cfg), offset), duration=3.0)
+    t, x_hat, _ = _estimate_record(cfg, tracked.controller, sc)
+    late = t >= 1.5
+    # Unbiased to 0.1 % (0.05 Hz at 52 Hz); its scatter over a 0.1 s average within 0.2 %, a third of
+    # the line models' half-power width (1 / (pi 0.5 s) = 0.64 Hz, 1.2 % at 52 Hz).
+    assert abs(np.mean(x_hat[late]) - offset) < 1e-3
+    assert np.sqrt(np.mean((x_hat[late] - offset) ** 2)) < 2e-3
+
+
+def test_frequency_estimate_follows_a_ramp_with_the_averaging_lag(cfg, tracked):
+    sc = jitter_scenario(cfg, duration=6.0)
+    sc = dataclasses.replace(sc, d=dataclasses.replace(sc.d, motion=LineMotion("ramp", offset=-0.04, rate=0.01)))
+    t, x_hat, _ = _estimate_record(cfg, tracked.controller, sc)
+    late = t >= 2.0
+    lag = 0.1 * 0.01  # the averaging time times the rate: a first-order filter's lag in a ramp
+    law = -0.04 + 0.01 * t[late] - lag
+    assert abs(np.mean(x_hat[late] - law)) < 1e-3
+    assert np.sqrt(np.mean((x_hat[late] - law) ** 2)) < 2e-3
+
+
+def test_certificate_holds_over_the_range_and_the_targets_at_every_grid_point(cfg, tracked):
+    cert = tracked.certificate
+    assert cert.holds
+    for F, bound in cert.bound.items():
+        assert bound < 1
+        # ||A||_P bounds the spectral radius of every frozen loop: the bound cannot be below it.
+        radius = max(
+            np.max(np.abs(np.linalg.eigvals(sampled_loop(cfg.axis, tracked.controller.frozen(x), F=F).A_cl)))
+            for x in tracked.controller.grid
+        )
+        assert radius <= bound
+    assert tracked.meets_targets and len(tracked.grid_points) == tracked.controller.grid.size
+    # Each grid point judged on its own lines: the frozen loop's prediction there.
+    assert all(t.prediction.residual_rms < 0.6e-6 for t in tracked.grid_points)
+
+
+def test_certificate_fails_on_a_schedule_made_unstable_on_purpose(cfg, tracked):
+    c = tracked.controller
+    M = c.M_table.copy()
+    M[7] = -M[7]  # the Kalman gain with the wrong sign at one point: that frozen loop is unstable
+    bad = dataclasses.replace(c, M_table=M)
+    radius = np.max(np.abs(np.linalg.eigvals(sampled_loop(cfg.axis, bad.frozen(float(c.grid[7]))).A_cl)))
+    assert radius > 1
+    cert = certify_schedule(cfg.axis, bad)
+    assert not cert.holds
+    assert all(not ch.holds for ch in cert.checks)
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+def test_interval_bound_covers_every_point_between_the_nodes(degree):
+    """The bound on ``sup ||A(t)||_P`` is never below ``||A(t)||_P`` on a fine grid of ``t`` (brute force)."""
+    rng = np.random.default_rng(degree)
+    coef = [rng.normal(size=(4, 4)) * s for s in (0.3, 0.8, 0.6, 0.4)[: degree + 1]]
+
+    def At(t):
+        return sum(c * t**k for k, c in enumerate(coef))
+
+    R = np.linalg.cholesky(np.eye(4) + 0.3 * np.ones((4, 4))).T
+    Ri = np.linalg.inv(R)
+    bound = _interval_bound(At, R, Ri, degree)
+    brute = max(np.linalg.norm(R @ At(t) @ Ri, 2) for t in np.linspace(0, 1, 2001))
+    assert brute <= bound < brute * 1.5
+    # A family that is not the assumed polynomial gets no bound at all.
+    assert _interval_bound(lambda t: At(t) + np.eye(4) * t ** (degree + 1), R, Ri, degree) == np.inf
+
+
+def test_step_is_one_casadi_function_without_libm(tracked):
+    f = tracked.controller.step_function()
+    assert isinstance(f, ca.Function) and f.n_in() == 3 and f.n_out() == 4
+    src = ca.CodeGenerator("trk", {"with_header": False})
+    src.add(f)
+    text = src.dump()
+    for name in ("atan", "sin(", "cos(", "exp(", "log(", "sqrt("):
+        assert name not in text
+
+
+def test_config_keys_reach_the_design(tmp_path):
+    text = preset_text("paper-jitter").replace(
+        'method = "bandwidth"          # L = wo B1^+, default wo = 2 pi / (50 Ts) = 628 rad/s',
+        'method = "spectrum"\nline_tracking = true\nline_drift = 0.03',
+    )
+    cfg = parse(tomllib.loads(text), name="trk")
+    assert cfg.observer.line_tracking and cfg.observer.line_drift == 0.03
+    from lqrdob_casadi.tuning.runs import designed
+
+    x = designed(cfg)
+    assert x.controller.grid[-1] == pytest.approx(0.03)
+    assert x.certified
+    assert math.isclose(x.spectrum.summary().line_drift, 0.03)
+
+
+@pytest.mark.parametrize(
+    ("observer", "words"),
+    [
+        ('method = "bandwidth"\nline_tracking = true', "line_tracking is for method = 'spectrum'"),
+        ('method = "spectrum"\nline_drift = 0.05', "set line_tracking = true"),
+        ('method = "spectrum"\nline_tracking = true\nline_drift = 0.7', "line_drift must be a fraction in (0, 0.5)"),
+        ('method = "spectrum"\nline_tracking = "yes"', "line_tracking"),
+    ],
+)
+def test_bad_tracking_keys_are_refused(observer, words):
+    text = preset_text("paper-jitter").replace(
+        'method = "bandwidth"          # L = wo B1^+, default wo = 2 pi / (50 Ts) = 628 rad/s', observer
+    )
+    with pytest.raises(ConfigError) as e:
+        parse(tomllib.loads(text), name="bad")
+    assert words in str(e.value)
