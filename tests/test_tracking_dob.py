@@ -46,8 +46,9 @@ def _state_at(c, x: float) -> np.ndarray:
     """A step state whose lag-one products say the lines sit at offset ``x``: ``C/D = tan(w (1 + x) Ts)``."""
     s = np.zeros(c.ns)
     o, L = c.na + c.nx, c.n_lines
-    s[o + 3 * L : o + 4 * L] = 1.0
-    s[o + 2 * L : o + 3 * L] = np.tan(2 * np.pi * c.lines[:, 1] * (1 + x) * c.Ts)
+    for first in (2, 4):  # both averages (C1, D1) and (C2, D2) there, so their combination is too
+        s[o + first * L : o + (first + 1) * L] = np.tan(2 * np.pi * c.lines[:, 1] * (1 + x) * c.Ts)
+        s[o + (first + 1) * L : o + (first + 2) * L] = 1.0
     return s
 
 
@@ -87,8 +88,8 @@ def test_frequency_estimate_converges_to_a_constant_offset(cfg, tracked, offset)
     sc = dataclasses.replace(drifted(jitter_scenario(cfg), offset), duration=3.0)
     t, x_hat, _ = _estimate_record(cfg, tracked.controller, sc)
     late = t >= 1.5
-    # Unbiased to 0.1 % (0.05 Hz at 52 Hz); its scatter over a 0.1 s average within 0.2 %, a third of
-    # the line models' half-power width (1 / (pi 0.5 s) = 0.64 Hz, 1.2 % at 52 Hz).
+    # Unbiased to 0.1 % (0.05 Hz at 52 Hz); its scatter (0.2 s, doubly smoothed) within 0.2 %, a
+    # sixth of the line models' half-power width (1 / (pi 0.5 s) = 0.64 Hz, 1.2 % at 52 Hz).
     assert abs(np.mean(x_hat[late]) - offset) < 1e-3
     assert np.sqrt(np.mean((x_hat[late] - offset) ** 2)) < 2e-3
 
@@ -98,8 +99,7 @@ def test_frequency_estimate_follows_a_ramp_with_the_averaging_lag(cfg, tracked):
     sc = dataclasses.replace(sc, d=dataclasses.replace(sc.d, motion=LineMotion("ramp", offset=-0.04, rate=0.01)))
     t, x_hat, _ = _estimate_record(cfg, tracked.controller, sc)
     late = t >= 2.0
-    lag = 0.1 * 0.01  # the averaging time times the rate: a first-order filter's lag in a ramp
-    law = -0.04 + 0.01 * t[late] - lag
+    law = -0.04 + 0.01 * t[late]  # double smoothing: no lag (one average would lag by 0.2 s x 1 %/s)
     assert abs(np.mean(x_hat[late] - law)) < 1e-3
     assert np.sqrt(np.mean((x_hat[late] - law) ** 2)) < 2e-3
 

@@ -173,21 +173,44 @@ def run(args) -> int:
 
 def _drift(config, cmp) -> dict:
     """The line-drift study of every row (and the limit's controller), and the drift limit if asked for."""
-    from ..tuning.drift import drift_study
+    from ..tuning.drift import DEFAULT_DRIFTS, drift_study
 
     controllers = {r.name: r.tuned.controller for r in cmp.runs}
     if cmp.limit is not None:
         controllers["limit (its controller)"] = cmp.limit.controller
+    tracking, note = _tracking(config, cmp, max(abs(d) for d in DEFAULT_DRIFTS))
+    if tracking is not None:
+        controllers[tracking.controller.name] = tracking.controller
     study = drift_study(config.axis, controllers, cmp.scenario)
     out = {
         "drifts": list(study.drifts),
         "residual_rms": {k: list(v) for k, v in study.residuals.items()},
         "degradation": {k: study.degradation(k) for k in study.residuals},
+        # The tracking DOB-LQR: its nominal design, its schedule's certificate and worst margins.
+        "tracking": None if tracking is None else tracking.summary(),
+        **({"tracking_note": note} if note else {}),
     }
     if cmp.limit is not None and cmp.limit.drift:
         # The drift limit: the least worst residual over the lines moved within +-line_drift.
         out["limit"] = {"drift": cmp.limit.drift, "achieved": cmp.limit.achieved, "lower_bound": cmp.limit.lower_bound}
     return out
+
+
+def _tracking(config, cmp, drift: float):
+    """The tracking DOB-LQR over ``+-drift`` (its line models at :data:`TRACKING_SETTLING`), or why not."""
+    from numpy.linalg import LinAlgError
+
+    from ..errors import ConfigError, ScenarioError
+    from ..tuning.tracking import TRACKING_SETTLING, design_tracking_dob
+
+    try:
+        drift = max(drift, cmp.scenario.line_drift)
+        design = design_tracking_dob(
+            config, cmp.scenario, cmp.targets, drift=drift, settling=TRACKING_SETTLING, settle=cmp.settle
+        )
+    except (ScenarioError, ConfigError, LinAlgError) as e:  # a scenario it does not model: the rest stands
+        return None, str(e)
+    return design, None
 
 
 def _drift_table(drift: dict) -> str:

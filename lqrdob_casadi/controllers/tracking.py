@@ -22,25 +22,32 @@ frequency, so that it is a circle and not an ellipse, whose lag-one angle is bia
 by the phase advance ``w Ts`` a sample. The step keeps ``z`` of the last sample and the lag-one products averaged over
 ``line_tracking_time`` (forgetting factor ``lambda``)::
 
-    R_l' = lambda R_l + (1 - lambda) z_l,k conj(z_l,k-1)      (two real states: C_l = Im R, D_l = Re R)
+    R1_l' = lambda R1_l + (1 - lambda) z_l,k conj(z_l,k-1)     (two real states: Im and Re)
+    R2_l' = lambda R2_l + (1 - lambda) R1_l'                   (averaged again)
+    D_l + j C_l = 2 R1_l - R2_l                                (Brown's double smoothing)
     theta_l = atan(C_l / D_l)                                  (the phase advance, an odd series)
     1 + x_hat = sum D_l f_l theta_l / (2 pi Ts sum D_l f_l^2)  (least squares, each line by its power)
 
-clipped to ``+-line_drift``. Why this estimator and not an adaptive notch or a PLL: the observer
+clipped to ``+-line_drift``. One average lags a ramp by its averaging time (``1 %/s`` times ``0.1
+s`` is 0.05 Hz at 52 Hz, wider than a narrow line model); twice the average less the average of
+the average (R. G. Brown, *Smoothing, Forecasting and Prediction of Discrete Time Series*,
+Prentice-Hall, 1963) follows a ramp without lag, at the cost of more scatter.
+
+Why this estimator and not an adaptive notch or a PLL: the observer
 already separates the lines (each resonator's estimate is its line, filtered from the noise and the
 other lines by the Kalman gain), and the estimate of an LTI filter driven by a sinusoid turns at the
 sinusoid's frequency, not at the model's: the phase advance is unbiased whatever the schedule's
 point (a PLL or a notch adapts a model of its own and converges only from near the truth, and would
-be a second estimator of what the observer already estimates). It adds four states a line, no
+be a second estimator of what the observer already estimates). It adds six states a line, no
 division by a signal that can be zero (a zero power leaves the nominal schedule) and no libm call.
 Its limits: the series needs a small phase advance (``w Ts <= 0.25`` rad, lines below ``fs / 25``),
 and one common fraction for every line (lines of independent machines would need a table over
 several fractions).
 
-The state ``s = (xp, xr, z_prev (2 a line), C (a line), D (a line)[, u_prev])``; the step without the
+The state ``s = (xp, xr, z_prev (2 a line), C1, D1, C2, D2 (one each a line)[, u_prev])``; the step without the
 estimate's update and at ``x_hat = 0`` is the spectrum DOB-LQR on the grid's middle point, so the
 loop's linearisation at rest (:meth:`Controller.state_space`) is that loop with the estimator's
-``2 L`` forgetting poles and ``2 L`` one-sample delays beside it.
+``4 L`` forgetting poles and ``2 L`` one-sample delays beside it.
 """
 
 from __future__ import annotations
@@ -117,7 +124,7 @@ class TrackingDobLqr(Controller):
 
     @property
     def nc(self) -> int:
-        return self.na + self.nx + 4 * self.n_lines
+        return self.na + self.nx + 6 * self.n_lines
 
     @property
     def ny(self) -> int:
@@ -162,8 +169,9 @@ class TrackingDobLqr(Controller):
         c, nx, na, nu, L = self.nominal, self.nx, self.na, self.nu, self.n_lines
         xp, xr = s[:na], s[na : na + nx]
         o = na + nx
-        zp, C, D = s[o : o + 2 * L], s[o + 2 * L : o + 3 * L], s[o + 3 * L : o + 4 * L]
-        x_hat = self.estimate(C, D)
+        zp = s[o : o + 2 * L]
+        C1, D1, C2, D2 = (s[o + (2 + i) * L : o + (3 + i) * L] for i in range(4))
+        x_hat = self.estimate(2 * C1 - C2, 2 * D1 - D2)  # Brown's double smoothing: no lag in a ramp
         w = hat_weights(x_hat, self.grid)
         Phi = sum((wi * ca.DM(P) for wi, P in zip(w, self.Phi_table)), ca.DM.zeros(na, na))
         M = sum((wi * ca.DM(P) for wi, P in zip(w, self.M_table)), ca.DM.zeros(*self.M_table.shape[1:]))
@@ -171,7 +179,7 @@ class TrackingDobLqr(Controller):
         Gam, Phi_r, Gam_r = ca.DM(c.Gamma), ca.DM(c.Phi_r), ca.DM(c.Gamma_r)
         xf = current_estimate(c, x, xp, M)
         if self.delay:
-            xa = ca.mtimes(Phi, xf) + ca.mtimes(Gam, s[o + 4 * L : o + 4 * L + nu])
+            xa = ca.mtimes(Phi, xf) + ca.mtimes(Gam, s[o + 6 * L : o + 6 * L + nu])
             xr_a = ca.mtimes(Phi_r, xr) + ca.mtimes(Gam_r, r)
         else:
             xa, xr_a = xf, xr
@@ -179,13 +187,15 @@ class TrackingDobLqr(Controller):
         u_raw = ca.mtimes(ca.DM(c.K1), xr_a) + ca.mtimes(ca.DM(c.K2), r) + ca.mtimes(ca.DM(c.K), xa[:nx] - xr_a) - d_hat
         u = saturate(u_raw, self.u_max, sat)
         lam = self.forgetting
-        z_next, C_next, D_next = [], [], []
+        z_next, C1n, D1n, C2n, D2n = [], [], [], [], []
         for k, (p, q) in enumerate(self._phasors(xf, x_hat)):
             p0, q0 = zp[2 * k], zp[2 * k + 1]
             z_next += [p, q]
-            C_next.append(lam * C[k] + (1 - lam) * (q * p0 - p * q0))  # Im z_k conj(z_k-1)
-            D_next.append(lam * D[k] + (1 - lam) * (p * p0 + q * q0))  # Re z_k conj(z_k-1)
-        trk = ca.vertcat(*z_next, *C_next, *D_next)
+            C1n.append(lam * C1[k] + (1 - lam) * (q * p0 - p * q0))  # Im z_k conj(z_k-1)
+            D1n.append(lam * D1[k] + (1 - lam) * (p * p0 + q * q0))  # Re z_k conj(z_k-1)
+            C2n.append(lam * C2[k] + (1 - lam) * C1n[k])  # the average of the average
+            D2n.append(lam * D2[k] + (1 - lam) * D1n[k])
+        trk = ca.vertcat(*z_next, *C1n, *D1n, *C2n, *D2n)
         if self.delay:
             return u, ca.vertcat(xa, xr_a, trk, u), d_hat, u_raw
         s_next = ca.vertcat(ca.mtimes(Phi, xf) + ca.mtimes(Gam, u), ca.mtimes(Phi_r, xr) + ca.mtimes(Gam_r, r), trk)
@@ -195,7 +205,8 @@ class TrackingDobLqr(Controller):
         """``x_hat`` of each state row of ``s`` (the simulator's record of the step's state), numpy."""
         s = np.atleast_2d(np.asarray(s, dtype=float))
         o, L = self.na + self.nx, self.n_lines
-        C, D = s[:, o + 2 * L : o + 3 * L], s[:, o + 3 * L : o + 4 * L]
+        C1, D1, C2, D2 = (s[:, o + (2 + i) * L : o + (3 + i) * L] for i in range(4))
+        C, D = 2 * C1 - C2, 2 * D1 - D2
         f = self.lines[:, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             q = np.where(D > 0, C / np.where(D > 0, D, 1.0), 0.0)
@@ -226,13 +237,17 @@ class TrackingDobLqr(Controller):
         state = (
             *doc.state,
             ("Z_PREV", 2 * L, "each line's phasor c (eta', w eta) of the last sample", "x", "z_prev"),
-            ("LAG_IM", L, "each line's lag-one product, imaginary part, averaged", "x", "C"),
-            ("LAG_RE", L, "each line's lag-one product, real part, averaged", "x", "D"),
+            ("LAG_IM", L, "each line's lag-one product, imaginary part, averaged", "x", "C1"),
+            ("LAG_RE", L, "each line's lag-one product, real part, averaged", "x", "D1"),
+            ("LAG_IM2", L, "the average of LAG_IM, averaged again", "x", "C2"),
+            ("LAG_RE2", L, "the average of LAG_RE, averaged again", "x", "D2"),
         )
         law = (
+            "C, D    = 2 (C1, D1) - (C2, D2)                 (Brown's double smoothing: no lag in a ramp)",
             "x_hat   = clip(sum D f atan(C/D) / (2 pi Ts sum D f^2) - 1, +-drift)   (the lines' offset)",
             "Phi_a, M, Dplus = the table interpolated at x_hat",
             *doc.law,
-            "C', D'  = lambda (C, D) + (1 - lambda) (Im, Re) z conj(z_prev)",
+            "C1', D1' = lambda (C1, D1) + (1 - lambda) (Im, Re) z conj(z_prev)",
+            "C2', D2' = lambda (C2, D2) + (1 - lambda) (C1', D1')",
         )
         return doc._replace(state=state, law=law)

@@ -10,7 +10,9 @@ For each drift ``delta`` every line of the scenario's ``psd`` sources moves to `
 (the floor and the noise stay); the controller is the one designed for the nominal lines; the
 residual is the prediction :func:`~lqrdob_casadi.analysis.jitter.predict_jitter` of every row of
 the table (the sampled position's rms, exact for the lines). No simulation: a drift study costs a
-millisecond a point.
+millisecond a point. The tracking DOB-LQR (:mod:`lqrdob_casadi.controllers.tracking`) is predicted
+frozen at each drift, its estimate converged on the lines moved there (what it is certified for;
+how fast it gets there is the simulated record's business).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 
 from ..analysis.jitter import predict_jitter, shared_input_loop
 from ..controllers.base import Controller
+from ..controllers.tracking import TrackingDobLqr
 from ..errors import ConfigError
 from ..model.axis import Axis
 from ..model.scenario import Scenario
@@ -76,6 +79,12 @@ def drift_study(
     scenarios = [drifted(scenario, d) for d in drifts]
     residuals = {}
     for name, c in controllers.items():
+        if isinstance(c, TrackingDobLqr):  # at a frozen offset: its estimate converged on the lines moved there
+            residuals[name] = tuple(
+                predict_jitter(shared_input_loop(axis, c.frozen(d)), sc).residual_rms
+                for d, sc in zip(drifts, scenarios)
+            )
+            continue
         loop = shared_input_loop(axis, c)
         residuals[name] = tuple(predict_jitter(loop, sc).residual_rms for sc in scenarios)
     return DriftStudy(drifts, residuals)

@@ -37,6 +37,7 @@ from .spectrum import SpectrumDesign, SpectrumSummary, design_spectrum_dob
 
 __all__ = [
     "TRACKING_POINTS",
+    "TRACKING_SETTLING",
     "TRACKING_TIME",
     "TrackingDesign",
     "TrackingSummary",
@@ -45,8 +46,11 @@ __all__ = [
 ]
 
 TRACKING_POINTS = 11  # the table's grid over +-line_drift (1 % apart at 5 %)
-TRACKING_TIME = 0.1  # s: the lag-one products' averaging time (the estimate's lag in a ramp)
+TRACKING_TIME = 0.2  # s: the lag-one products' averaging time (doubly smoothed: no lag in a ramp)
 NAME = "DOB-LQR (spectrum, tracking)"
+# s: the line models' width of the tracking row of `lqrdob jitter --drift` (docs/jitter.md, "Lines that
+# move": the narrowest tried, as the nominal search finds; the estimate puts the model on the line).
+TRACKING_SETTLING = 1e5
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,16 +127,17 @@ class TrackingSummary(SpectrumSummary):
     tracking_time: float
 
 
-def _lines(config: Config, scenario: Scenario, settling: float) -> np.ndarray:
+def _lines(config: Config, scenario: Scenario, settlings: tuple[float, ...]) -> np.ndarray:
     """Per modelled line ``(first state in xa, frequency Hz, output gain c)``, in the augmented model's order."""
     ax = config.axis
     out, i = [], ax.nx
+    tau = iter(settlings)
     for which in ("d", "w"):
         for spec, _ in spectral_sources(scenario, ax.nw, which):
             for f, rms in spec.lines:
                 if rms <= 0:
                     continue
-                out.append((i, f, rms * 2 / math.sqrt(settling)))  # c = rms sqrt(4 zeta w), zeta w = 1 / tau
+                out.append((i, f, rms * 2 / math.sqrt(next(tau))))  # c = rms sqrt(4 zeta w), zeta w = 1 / tau
                 i += 2
             if spec.floor > 0:
                 i += 2
@@ -145,18 +150,21 @@ def tracking_dob_lqr(
     scenario: Scenario,
     *,
     drift: float,
-    settling: float,
+    settlings: tuple[float, ...],
     points: int = TRACKING_POINTS,
     tracking_time: float = TRACKING_TIME,
 ) -> TrackingDobLqr:
-    """The :class:`TrackingDobLqr` that extends ``nominal`` (one resonator a line) over ``+-drift``."""
+    """The :class:`TrackingDobLqr` that extends ``nominal`` (one resonator a line) over ``+-drift``.
+
+    ``settlings``: each modelled line's decay time, s, in the scenario's order (the nominal model's
+    ``line_settlings``), kept at every point of the table."""
     if not 0 < drift < 0.5:
         raise ConfigError(f"[observer] line_drift must be a fraction in (0, 0.5); got {drift!r}")
     if points < 3 or points % 2 == 0:
         raise ConfigError(
             f"the tracking table needs an odd number of points >= 3 (the nominal in the middle); got {points}"
         )
-    lines = _lines(config, scenario, settling)
+    lines = _lines(config, scenario, settlings)
     if lines.shape[0] == 0:
         raise ScenarioError("line_tracking needs vibration lines in [scenario] d or w of kind 'psd'; there are none")
     fastest = 2 * math.pi * float(lines[:, 1].max()) * (1 + drift) * config.loop.Ts
@@ -169,7 +177,9 @@ def tracking_dob_lqr(
     grid = np.linspace(-drift, drift, points)
     Phis, Ms, Ds = [], [], []
     for x in grid:
-        model = augmented_model(config.axis, drifted(scenario, float(x)), config.loop.Ts, settling=settling)
+        # Each line keeps its own width where it moved (drifted's f (1 + x), the same float).
+        taus = dict(zip((f * (1.0 + float(x)) for f in lines[:, 1]), settlings, strict=True))
+        model = augmented_model(config.axis, drifted(scenario, float(x)), config.loop.Ts, line_settling=taus)
         if model.Phi.shape != nominal.Phi.shape:
             raise ScenarioError("the tracking table's models differ in size from the nominal one")
         Phis.append(model.Phi)
@@ -202,11 +212,13 @@ def design_tracking_dob(
     drift: float | None = None,
     settling: float | None = None,
     nominal: SpectrumDesign | None = None,
+    settle: float | None = None,
 ) -> TrackingDesign:
     """Co-design the spectrum DOB-LQR at the nominal lines, schedule it over the range, certify it.
 
     ``drift`` and ``settling`` default to the config's ``[observer] line_drift`` and ``line_settling``;
-    ``nominal``, if given, is the co-designed spectrum DOB-LQR to extend (one resonator a line).
+    ``nominal``, if given, is the co-designed spectrum DOB-LQR to extend (one resonator a line);
+    ``settle`` (s): co-design it for the protocol's record after ``settle`` s from rest.
     """
     targets = Targets() if targets is None else targets
     scenario = config.scenario if scenario is None else scenario
@@ -215,8 +227,12 @@ def design_tracking_dob(
     drift = config.observer.line_drift if drift is None else drift
     settling = config.observer.line_settling if settling is None else settling
     if nominal is None:
-        nominal = design_spectrum_dob(config, scenario, targets, line_settling=settling)
-    c = tracking_dob_lqr(config, nominal.controller, scenario, drift=drift, settling=settling)
+        nominal = design_spectrum_dob(config, scenario, targets, line_settling=settling, settle=settle)
+    if nominal.model.damping is not None:
+        raise ConfigError(
+            "line_tracking extends a spectrum DOB-LQR with one resonator a line, not one modelled across a drift"
+        )
+    c = tracking_dob_lqr(config, nominal.controller, scenario, drift=drift, settlings=nominal.model.line_settlings)
     f = default_frequencies(config.loop.Ts)
     frozen = tuple(
         evaluate(config.axis, c.frozen(float(x)), drifted(scenario, float(x)), targets, frequencies=f) for x in c.grid
