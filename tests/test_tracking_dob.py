@@ -49,6 +49,7 @@ def _state_at(c, x: float) -> np.ndarray:
     for first in (2, 4):  # both averages (C1, D1) and (C2, D2) there, so their combination is too
         s[o + first * L : o + (first + 1) * L] = np.tan(2 * np.pi * c.lines[:, 1] * (1 + x) * c.Ts)
         s[o + (first + 1) * L : o + (first + 2) * L] = 1.0
+    s[o + 6 * L] = x  # the schedule already there
     return s
 
 
@@ -68,19 +69,23 @@ def test_step_frozen_at_a_grid_point_is_the_fixed_design_on_those_lines(cfg, tra
     assert float(u) == pytest.approx(float(uf), rel=1e-9, abs=1e-15)
     assert float(d_hat) == pytest.approx(float(df), rel=1e-9, abs=1e-15)
     np.testing.assert_allclose(np.array(s_next)[: c.na + c.nx, 0], np.array(sf)[:, 0], rtol=1e-9, atol=1e-15)
-    assert c.offset_estimate(s)[0] == pytest.approx(x, abs=1e-12)
+    assert c.raw_estimate(s)[0] == pytest.approx(x, abs=1e-12)
+    # The schedule does not move while the estimate agrees with it.
+    assert float(np.array(s_next)[c.na + c.nx + 6 * c.n_lines, 0]) == pytest.approx(x, abs=1e-12)
 
 
 def test_estimate_without_power_is_the_nominal_schedule(tracked):
     c = tracked.controller
-    assert c.offset_estimate(np.zeros(c.ns))[0] == 0.0
+    assert c.raw_estimate(np.zeros(c.ns))[0] == 0.0
     s = _state_at(c, 0.2)  # far outside the range: clipped to its edge
-    assert c.offset_estimate(s)[0] == pytest.approx(0.05)
+    assert c.raw_estimate(s)[0] == pytest.approx(0.05)
 
 
 def _estimate_record(cfg, c, scenario):
     res = simulate(cfg.axis, c, scenario, compiled=False)
-    return res.t, c.offset_estimate(res.s), res.z
+    # The schedule follows the estimate within its slew limit, never faster.
+    assert np.max(np.abs(np.diff(c.offset_estimate(res.s)))) <= c.max_rate * (1 + 1e-9)
+    return res.t, c.raw_estimate(res.s), res.z
 
 
 @pytest.mark.parametrize("offset", [0.03, -0.045])
@@ -191,3 +196,50 @@ def test_bad_tracking_keys_are_refused(observer, words):
     with pytest.raises(ConfigError) as e:
         parse(tomllib.loads(text), name="bad")
     assert words in str(e.value)
+
+
+def test_drift_study_predicts_it_frozen_at_each_drift(cfg, tracked):
+    """At each drift (all on the table's grid) the row is the fixed design built on the lines moved there."""
+    from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
+    from lqrdob_casadi.tuning.drift import DEFAULT_DRIFTS, drift_study
+
+    c, sc = tracked.controller, jitter_scenario(cfg)
+    study = drift_study(cfg.axis, {"tracking": c, "fixed": c.nominal}, sc)
+    for d, got in zip(DEFAULT_DRIFTS, study.residuals["tracking"]):
+        moved = drifted(sc, d)
+        model = augmented_model(cfg.axis, moved, cfg.loop.Ts, settling=SETTLING)
+        fixed = spectrum_dob_lqr(cfg, model, c.nominal.rho, c.nominal.scale)
+        assert got == pytest.approx(predict_jitter(shared_input_loop(cfg.axis, fixed), moved).residual_rms, rel=1e-6)
+    # The fixed design at the nominal lines loses at the edges; the tracking one does not.
+    assert study.degradation("fixed") > 1.5 > 1.05 > study.degradation("tracking")
+
+
+def test_jitter_drift_gains_the_tracking_row(cfg):
+    from types import SimpleNamespace
+
+    from lqrdob_casadi.cli.jitter import _drift
+    from lqrdob_casadi.tuning.rule import Targets
+
+    sc = jitter_scenario(cfg)
+    cmp = SimpleNamespace(runs=(), limit=None, scenario=sc, targets=Targets(), settle=2.0)
+    out = _drift(cfg, cmp)
+    (name,) = out["residual_rms"]
+    assert name == "DOB-LQR (spectrum, tracking)"
+    g = out["tracking"]
+    assert g.certificate_holds and g.meets_targets and g.line_drift == pytest.approx(0.05)
+    assert max(out["residual_rms"][name]) < 0.3e-6  # its line models narrow, on the line at every drift
+
+
+def test_slow_variation_rate_is_the_lemma_on_a_scalar_family():
+    """``A(x) = a(x)``, ``P = 1 / (1 - a^2)``: the rate is ``1 / (SAFETY max|P'| max a^2)``, by hand."""
+    from lqrdob_casadi.synthesis.tracking import SAFETY, _slow_variation_rate
+
+    xs = np.linspace(-0.05, 0.05, 41)
+    a = 0.99 + 0.1 * xs  # 0.985 .. 0.995
+    rate, positive = _slow_variation_rate([np.array([[v]]) for v in a], xs)
+    P = 1 / (1 - a**2)
+    slope = np.max(np.abs(np.diff(P) / np.diff(xs)))
+    assert positive
+    assert rate == pytest.approx(1 / (SAFETY * slope * np.max(a) ** 2), rel=1e-9)
+    # And the slope is the derivative's: 2 a a' / (1 - a^2)^2 at the steep end, within the grid's step.
+    assert slope == pytest.approx(np.max(2 * a * 0.1 / (1 - a**2) ** 2), rel=0.05)

@@ -141,7 +141,12 @@ def _tracking_lines(g) -> list[str]:
         return []
     return [
         f"  line tracking over +-{100 * g.line_drift:g} % ({len(g.grid)} grid points, estimate averaged over "
-        f"{g.tracking_time:g} s): common Lyapunov bound sup ||A(x)||_P = {g.schedule_bound:.6f} (< 1 holds); "
-        f"worst peak |S| {g.worst_peak_sensitivity_db:.2f} dB, "
+        f"{g.tracking_time:g} s): "
+        + (
+            f"a common Lyapunov matrix, sup ||A(x)||_P <= {g.schedule_bound:.6f}, any rate; "
+            if g.schedule_bound < 1
+            else f"slow-variation certificate, the schedule slews at most {g.max_rate_pct_per_s:.3g} %/s; "
+        )
+        + f"worst peak |S| {g.worst_peak_sensitivity_db:.2f} dB, "
         f"worst delay margin {g.worst_delay_margin_samples:.2f} samples"
     ]

@@ -38,16 +38,20 @@ already separates the lines (each resonator's estimate is its line, filtered fro
 other lines by the Kalman gain), and the estimate of an LTI filter driven by a sinusoid turns at the
 sinusoid's frequency, not at the model's: the phase advance is unbiased whatever the schedule's
 point (a PLL or a notch adapts a model of its own and converges only from near the truth, and would
-be a second estimator of what the observer already estimates). It adds six states a line, no
+be a second estimator of what the observer already estimates). It adds six states a line and one, no
 division by a signal that can be zero (a zero power leaves the nominal schedule) and no libm call.
 Its limits: the series needs a small phase advance (``w Ts <= 0.25`` rad, lines below ``fs / 25``),
 and one common fraction for every line (lines of independent machines would need a table over
 several fractions).
 
-The state ``s = (xp, xr, z_prev (2 a line), C1, D1, C2, D2 (one each a line)[, u_prev])``; the step without the
+The schedule runs on ``x_hat``, the estimate slew-limited to ``max_rate`` a sample: the rate its
+certificate holds for (:mod:`lqrdob_casadi.synthesis.tracking`; a switched family of nearly undamped
+line models has no common Lyapunov function, as a swing pumped at the right moments shows).
+
+The state ``s = (xp, xr, z_prev (2 a line), C1, D1, C2, D2 (one each a line), x_hat[, u_prev])``; the step without the
 estimate's update and at ``x_hat = 0`` is the spectrum DOB-LQR on the grid's middle point, so the
 loop's linearisation at rest (:meth:`Controller.state_space`) is that loop with the estimator's
-``4 L`` forgetting poles and ``2 L`` one-sample delays beside it.
+``4 L`` forgetting poles, ``2 L`` one-sample delays and the schedule's integrator beside it.
 """
 
 from __future__ import annotations
@@ -98,6 +102,9 @@ class TrackingDobLqr(Controller):
         and its output's gain ``c``.
     forgetting : float
         ``lambda = exp(-Ts / line_tracking_time)`` of the lag-one products.
+    max_rate : float
+        The scheduled offset moves by at most this a sample (a fraction): the rate the schedule's
+        certificate holds for (``inf``: any rate, a common Lyapunov matrix).
     """
 
     family: ClassVar[Family] = Family.DOB_LQR
@@ -109,6 +116,7 @@ class TrackingDobLqr(Controller):
     Dplus_table: np.ndarray
     lines: np.ndarray
     forgetting: float
+    max_rate: float = math.inf
 
     @property
     def drift(self) -> float:
@@ -124,7 +132,7 @@ class TrackingDobLqr(Controller):
 
     @property
     def nc(self) -> int:
-        return self.na + self.nx + 6 * self.n_lines
+        return self.na + self.nx + 6 * self.n_lines + 1
 
     @property
     def ny(self) -> int:
@@ -171,7 +179,8 @@ class TrackingDobLqr(Controller):
         o = na + nx
         zp = s[o : o + 2 * L]
         C1, D1, C2, D2 = (s[o + (2 + i) * L : o + (3 + i) * L] for i in range(4))
-        x_hat = self.estimate(2 * C1 - C2, 2 * D1 - D2)  # Brown's double smoothing: no lag in a ramp
+        x_hat = s[o + 6 * L]  # the scheduled offset: the estimate, slew-limited to the certified rate
+        x_est = self.estimate(2 * C1 - C2, 2 * D1 - D2)  # Brown's double smoothing: no lag in a ramp
         w = hat_weights(x_hat, self.grid)
         Phi = sum((wi * ca.DM(P) for wi, P in zip(w, self.Phi_table)), ca.DM.zeros(na, na))
         M = sum((wi * ca.DM(P) for wi, P in zip(w, self.M_table)), ca.DM.zeros(*self.M_table.shape[1:]))
@@ -179,7 +188,7 @@ class TrackingDobLqr(Controller):
         Gam, Phi_r, Gam_r = ca.DM(c.Gamma), ca.DM(c.Phi_r), ca.DM(c.Gamma_r)
         xf = current_estimate(c, x, xp, M)
         if self.delay:
-            xa = ca.mtimes(Phi, xf) + ca.mtimes(Gam, s[o + 6 * L : o + 6 * L + nu])
+            xa = ca.mtimes(Phi, xf) + ca.mtimes(Gam, s[o + 6 * L + 1 : o + 6 * L + 1 + nu])
             xr_a = ca.mtimes(Phi_r, xr) + ca.mtimes(Gam_r, r)
         else:
             xa, xr_a = xf, xr
@@ -195,14 +204,19 @@ class TrackingDobLqr(Controller):
             D1n.append(lam * D1[k] + (1 - lam) * (p * p0 + q * q0))  # Re z_k conj(z_k-1)
             C2n.append(lam * C2[k] + (1 - lam) * C1n[k])  # the average of the average
             D2n.append(lam * D2[k] + (1 - lam) * D1n[k])
-        trk = ca.vertcat(*z_next, *C1n, *D1n, *C2n, *D2n)
+        step = ca.fmin(ca.fmax(x_est - x_hat, -self.max_rate), self.max_rate)
+        trk = ca.vertcat(*z_next, *C1n, *D1n, *C2n, *D2n, x_hat + step)
         if self.delay:
             return u, ca.vertcat(xa, xr_a, trk, u), d_hat, u_raw
         s_next = ca.vertcat(ca.mtimes(Phi, xf) + ca.mtimes(Gam, u), ca.mtimes(Phi_r, xr) + ca.mtimes(Gam_r, r), trk)
         return u, s_next, d_hat, u_raw
 
     def offset_estimate(self, s: np.ndarray) -> np.ndarray:
-        """``x_hat`` of each state row of ``s`` (the simulator's record of the step's state), numpy."""
+        """The scheduled offset ``x_hat`` of each state row of ``s`` (the simulator's record of the step's state)."""
+        return np.atleast_2d(np.asarray(s, dtype=float))[:, self.na + self.nx + 6 * self.n_lines]
+
+    def raw_estimate(self, s: np.ndarray) -> np.ndarray:
+        """The estimator's offset (before the slew limit) from the lag-one products of each row of ``s``, numpy."""
         s = np.atleast_2d(np.asarray(s, dtype=float))
         o, L = self.na + self.nx, self.n_lines
         C1, D1, C2, D2 = (s[:, o + (2 + i) * L : o + (3 + i) * L] for i in range(4))
@@ -241,13 +255,15 @@ class TrackingDobLqr(Controller):
             ("LAG_RE", L, "each line's lag-one product, real part, averaged", "x", "D1"),
             ("LAG_IM2", L, "the average of LAG_IM, averaged again", "x", "C2"),
             ("LAG_RE2", L, "the average of LAG_RE, averaged again", "x", "D2"),
+            ("X_SCHED", 1, "the scheduled offset of the lines (a fraction)", "x", "x_hat"),
         )
         law = (
             "C, D    = 2 (C1, D1) - (C2, D2)                 (Brown's double smoothing: no lag in a ramp)",
-            "x_hat   = clip(sum D f atan(C/D) / (2 pi Ts sum D f^2) - 1, +-drift)   (the lines' offset)",
+            "x_est   = clip(sum D f atan(C/D) / (2 pi Ts sum D f^2) - 1, +-drift)   (the lines' offset)",
             "Phi_a, M, Dplus = the table interpolated at x_hat",
             *doc.law,
             "C1', D1' = lambda (C1, D1) + (1 - lambda) (Im, Re) z conj(z_prev)",
             "C2', D2' = lambda (C2, D2) + (1 - lambda) (C1', D1')",
+            "x_hat'  = x_hat + clip(x_est - x_hat, +-max_rate)   (the certified rate)",
         )
         return doc._replace(state=state, law=law)

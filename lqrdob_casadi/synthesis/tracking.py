@@ -13,19 +13,22 @@ gamma^2 P`` at the table's points and the midpoints between them (in the nominal
 coordinates; ``gamma`` the largest contraction found among a few tried). Then numpy, not the
 solver, decides: on each interval of the table the interpolation weights are affine, so ``A`` is a
 polynomial in the position ``t`` within it (of degree 2 without delay and 3 with it, ``Phi`` times
-``M`` times ``Dplus``); its coefficients are fitted from four points and checked at a fifth (a
-wrong degree fails the certificate), and
+``M`` times ``Dplus``); its coefficients are fitted from ``degree + 1`` points and checked at one
+more (a wrong degree fails the certificate). On each of ``m`` cells of the interval, written
+``A = C0 + C1 s + C2 s^2 + C3 s^3`` for ``s`` in ``[0, 1]``,
 
-    sup_t ||A(t)||_P <= max_j ||A(t_j)||_P + (1 / (2 m)) sup_t ||A'(t)||_P,
-    ||A'(t)||_P <= ||A_1||_P + 2 ||A_2||_P + 3 ||A_3||_P
+    sup_s ||A||_P <= max(||C0||_P, ||C0 + C1||_P) + ||C2||_P + ||C3||_P
 
-on ``m`` evenly spaced points ``t_j`` (centres of ``m`` cells): ``||A||_P = ||R A R^-1||_2`` with
-``P = R' R``, and ``A' P A < P`` is ``||A||_P < 1``. The certificate holds when that bound is below 1
+(the norm of the affine part is convex in ``s``, so its largest value is at an end; ``C2, C3`` shrink
+as ``1 / m^2``, so cutting finer closes the bound on the grid's own values); ``||A||_P = ||R A
+R^-1||_2`` with ``P = R' R``, and ``A' P A < P`` is ``||A||_P < 1``. The certificate holds when that bound is below 1
 on every interval, at every corner ``F = -1, 0, +1`` of the uncertainty (a ``P`` for each).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,31 +42,60 @@ from .certify import Check, vertex_label
 
 __all__ = ["ScheduleCertificate", "certify_schedule"]
 
-CELLS = 8  # points a table interval is checked on, besides its polynomial's derivative bound
-CONTRACTIONS = (0.5, 0.2, 0.1, 0.05, 0.02)  # gamma = 1 - c (1 - worst radius), tried in order
+CELLS = 8  # cells a table interval is first cut into; four times more while the bound is not below 1
+MAX_CELLS = 2048
+CONTRACTION = 0.5  # the common Lyapunov matrix's gamma = 1 - c (1 - worst radius)
+DENSE = 4  # points a table interval is cut into for the slow-variation bound
+SAFETY = 2.0  # on the finite-difference slope of P(x): the bound is read on the dense grid
 
 
 @dataclass(frozen=True)
 class ScheduleCertificate:
-    """A common Lyapunov matrix over the schedule's range, per uncertainty corner, checked in numpy.
+    """The schedule's loop stable over its range: at every point, and for the estimate's rate, checked in numpy.
 
     Attributes
     ----------
     checks : tuple of Check
-        Per corner: ``sup ||A(x)||_P < 1`` over the range (its value is ``1 -`` the bound).
+        Per corner: every frozen loop of the dense grid Lyapunov-stable; and the controller's slew
+        limit within the certified rate.
     bound : dict
-        Corner -> the bound on ``sup_x ||A(x)||_P``.
+        Corner -> the common Lyapunov matrix's bound on ``sup_x ||A(x)||_P`` (``inf``: none found).
+    rate : dict
+        Corner -> the certified rate (a fraction a sample): ``inf`` with a common Lyapunov matrix,
+        else the slow-variation bound ``1 / (L_P max ||A||^2)``.
     radius : dict
-        Corner -> the largest spectral radius of the frozen loops on the table's points.
+        Corner -> the largest spectral radius of the frozen loops on the dense grid.
     """
 
     checks: tuple[Check, ...]
     bound: dict
+    rate: dict
     radius: dict
 
     @property
     def holds(self) -> bool:
         return all(c.holds for c in self.checks)
+
+    def with_slew(self, max_rate: float) -> ScheduleCertificate:
+        """This certificate judged for a schedule slewing at most ``max_rate`` a sample (the stability
+        checks kept, the slew checks made again): the rate does not change the frozen loops."""
+        kept = [c for c in self.checks if not c.name.startswith("the schedule's slew")]
+        for F, rate in self.rate.items():
+            margin = 1.0 - max_rate / rate if rate > 0 else -math.inf
+            what = (
+                "any rate (a common Lyapunov matrix)" if math.isinf(rate) else f"{rate:.3g} a sample (slow variation)"
+            )
+            kept.append(
+                Check(
+                    f"the schedule's slew {max_rate:.3g} within {what} (F={vertex_label(F)})", margin, max_rate <= rate
+                )
+            )
+        return dataclasses.replace(self, checks=tuple(kept))
+
+    @property
+    def certified_rate(self) -> float:
+        """The rate (a fraction a sample) the scheduled offset may move at for every corner."""
+        return min(self.rate.values())
 
 
 def _loop(axis: Axis, c: TrackingDobLqr, x: float, F: float) -> np.ndarray:
@@ -105,18 +137,48 @@ def _interval_bound(At, R, Ri, degree: int) -> float:
     true = At(probe)
     if not np.allclose(fitted, true, rtol=1e-7, atol=1e-9 * max(1.0, float(np.max(np.abs(true))))):
         return np.inf  # not the polynomial it was assumed to be: no bound
-    centres = (np.arange(CELLS) + 0.5) / CELLS
-    worst = max(_pnorm(R, Ri, sum(coef[k] * t**k for k in range(degree + 1))) for t in centres)
-    slope = sum(k * _pnorm(R, Ri, coef[k]) for k in range(1, degree + 1))
-    return worst + slope / (2 * CELLS)
+    Pc = np.stack([R @ c @ Ri for c in coef])  # the coefficients in the norm of P
+    best = np.inf
+    cells = CELLS
+    while cells <= MAX_CELLS:
+        best = min(best, max(_cell_bound(Pc, j / cells, 1.0 / cells) for j in range(cells)))
+        if best < 1:
+            break
+        cells *= 4
+    return best
+
+
+def _cell_bound(Pc: np.ndarray, t0: float, h: float) -> float:
+    """``max(||C0||, ||C0 + C1||) + sum_k>=2 ||C_k||`` for ``A(t0 + h s) = sum_k C_k s^k``, ``s in [0, 1]``:
+    the norm of the affine part is convex in ``s``, so its largest value is at an end."""
+    n = Pc.shape[0]
+    C = [sum(Pc[i] * math.comb(i, k) * t0 ** (i - k) for i in range(k, n)) * h**k for k in range(n)]
+    affine = max(np.linalg.norm(C[0], 2), np.linalg.norm(C[0] + C[1], 2))
+    return float(affine + sum(np.linalg.norm(c, 2) for c in C[2:]))
+
+
+def _slow_variation_rate(mats: list[np.ndarray], xs: np.ndarray) -> tuple[float, bool]:
+    """``1 / (L_P max ||A||^2)`` for ``P(x)`` of ``A(x)' P A(x) - P = -I`` on the dense grid, and whether
+    every ``P(x) > 0`` (see the module): ``V = z' P(x_k) z`` falls by ``|z|^2 (1 - r L_P ||A||^2)`` a
+    sample while the offset moves by at most ``r``."""
+    Ps = []
+    for A in mats:
+        P = sla.solve_discrete_lyapunov(A.T, np.eye(A.shape[0]))
+        Ps.append((P + P.T) / 2)
+    positive = all(np.all(np.linalg.eigvalsh(P) > 0) for P in Ps)
+    slopes = [np.linalg.norm(b - a, 2) / (x1 - x0) for a, b, x0, x1 in zip(Ps[:-1], Ps[1:], xs[:-1], xs[1:])]
+    L = SAFETY * max(slopes)
+    a2 = max(float(np.linalg.norm(A, 2)) ** 2 for A in mats)
+    return (math.inf if L == 0 else 1.0 / (L * a2)), positive
 
 
 def certify_schedule(axis: Axis, controller: TrackingDobLqr) -> ScheduleCertificate:
     """The :class:`ScheduleCertificate` of ``controller``'s schedule at every corner of the uncertainty."""
     grid = controller.grid
+    dense = np.linspace(grid[0], grid[-1], (grid.size - 1) * DENSE + 1)
     points = np.concatenate([grid, (grid[1:] + grid[:-1]) / 2])
     degree = 3 if controller.delay else 2
-    checks, bounds, radius = [], {}, {}
+    checks, bounds, rates, radius = [], {}, {}, {}
     for F in axis.vertices(nominal=True):
         # One diagonal scaling for the range, from the nominal loop: rad, V and filter units differ by decades.
         A0 = _loop(axis, controller, 0.0, F)
@@ -126,24 +188,25 @@ def certify_schedule(axis: Axis, controller: TrackingDobLqr) -> ScheduleCertific
         def At(x: float, F=F, T=T, Ti=Ti) -> np.ndarray:
             return Ti @ _loop(axis, controller, x, F) @ T
 
-        mats = [At(float(x)) for x in points]
+        mats = [At(float(x)) for x in dense]
         rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))) for A in mats)
         radius[F] = rho
+        label = f"F={vertex_label(F)}"
         best = np.inf
-        for c in CONTRACTIONS if rho < 1 else ():
-            P = _common_p(mats, 1.0 - c * (1.0 - rho))
-            if P is None:
-                continue
-            R = np.linalg.cholesky(P).T  # P = R' R
-            Ri = np.linalg.inv(R)
-            b = max(
-                _interval_bound(lambda t, a=a, h=h: At(a + t * h), R, Ri, degree)
-                for a, h in zip(grid[:-1], np.diff(grid))
-            )
-            best = min(best, b)
-            if best < 1:
-                break
+        if rho < 1:
+            P = _common_p([At(float(x)) for x in points], 1.0 - CONTRACTION * (1.0 - rho))
+            if P is not None:
+                R = np.linalg.cholesky(P).T  # P = R' R
+                Ri = np.linalg.inv(R)
+                best = max(
+                    _interval_bound(lambda t, a=a, h=h: At(a + t * h), R, Ri, degree)
+                    for a, h in zip(grid[:-1], np.diff(grid))
+                )
         bounds[F] = best
-        label = f"sup ||A(x)||_P < 1 over x in [{grid[0]:+g}, {grid[-1]:+g}] (F={vertex_label(F)})"
-        checks.append(Check(label, 1.0 - best, bool(np.isfinite(best) and best < 1.0)))
-    return ScheduleCertificate(tuple(checks), bounds, radius)
+        rate, positive = (math.inf, True) if best < 1 else _slow_variation_rate(mats, dense)
+        stable = rho < 1 and positive
+        rates[F] = rate if stable else 0.0
+        checks.append(
+            Check(f"every frozen loop on x in [{grid[0]:+g}, {grid[-1]:+g}] stable ({label})", 1.0 - rho, stable)
+        )
+    return ScheduleCertificate(tuple(checks), bounds, rates, radius).with_slew(controller.max_rate)

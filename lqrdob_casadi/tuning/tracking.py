@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 TRACKING_POINTS = 11  # the table's grid over +-line_drift (1 % apart at 5 %)
+RATE_MARGIN = 0.5  # the schedule's slew limit, a fraction of the rate its certificate holds for
 TRACKING_TIME = 0.2  # s: the lag-one products' averaging time (doubly smoothed: no lag in a ramp)
 NAME = "DOB-LQR (spectrum, tracking)"
 # s: the line models' width of the tracking row of `lqrdob jitter --drift` (docs/jitter.md, "Lines that
@@ -96,10 +97,11 @@ class TrackingDesign:
             **fields,
             line_drift=self.controller.drift,
             grid=tuple(float(x) for x in self.controller.grid),
-            schedule_bound=max(self.certificate.bound.values()),
+            schedule_bound=max(self.certificate.bound.values()),  # inf: no common P, the slow-variation bound holds
             worst_peak_sensitivity_db=max(t.analysis.peak_sensitivity_db for t in self.grid_points),
             worst_delay_margin_samples=min(t.analysis.delay_margin_samples for t in self.grid_points),
             tracking_time=-self.controller.Ts / math.log(self.controller.forgetting),
+            max_rate_pct_per_s=100 * self.controller.max_rate / self.controller.Ts,
         )
 
     @property
@@ -117,7 +119,8 @@ class TrackingDesign:
 class TrackingSummary(SpectrumSummary):
     """:class:`~lqrdob_casadi.tuning.spectrum.SpectrumSummary` of the nominal design, with the
     schedule's range and grid (fractions), the certificate's bound on ``sup ||A(x)||_P`` (< 1), the
-    worst margins over the grid, and the frequency estimate's averaging time (s)."""
+    worst margins over the grid, the frequency estimate's averaging time (s) and the schedule's slew
+    limit (%/s, half the certified rate; ``inf``: a common Lyapunov matrix, any rate)."""
 
     line_drift: float
     grid: tuple[float, ...]
@@ -125,6 +128,7 @@ class TrackingSummary(SpectrumSummary):
     worst_peak_sensitivity_db: float
     worst_delay_margin_samples: float
     tracking_time: float
+    max_rate_pct_per_s: float
 
 
 def _lines(config: Config, scenario: Scenario, settlings: tuple[float, ...]) -> np.ndarray:
@@ -237,4 +241,7 @@ def design_tracking_dob(
     frozen = tuple(
         evaluate(config.axis, c.frozen(float(x)), drifted(scenario, float(x)), targets, frequencies=f) for x in c.grid
     )
-    return TrackingDesign(c, nominal, certify_schedule(config.axis, c), frozen)
+    # The schedule slews at half the rate its certificate holds for (any rate with a common Lyapunov matrix).
+    cert = certify_schedule(config.axis, c)
+    c = dataclasses.replace(c, max_rate=RATE_MARGIN * cert.certified_rate)
+    return TrackingDesign(c, nominal, cert.with_slew(c.max_rate), frozen)
