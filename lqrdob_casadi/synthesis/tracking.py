@@ -1,28 +1,38 @@
 """The tracking DOB-LQR's certificate: its sampled loop stable at every offset of the schedule and between them.
 
 The step of :class:`~lqrdob_casadi.controllers.tracking.TrackingDobLqr` runs, at each sample, the
-spectrum DOB-LQR frozen at its estimate ``x_hat``: the loop ``z+ = A(x_hat) z``, with ``x_hat``
-clipped to the table's range and moved by the estimator at whatever rate it likes. One quadratic
-Lyapunov function for every ``A(x)`` of the range makes that loop exponentially stable for *any*
-sequence of ``x_hat`` in the range (no slow-variation assumption); the estimator's own states are
-stable filters of the loop's signals that feed back only through ``x_hat``, which the clip keeps
-in the range, so they cannot destabilise it.
+spectrum DOB-LQR frozen at its scheduled offset ``x_hat``: the loop ``z+ = A(x_hat) z``, ``x_hat``
+in the table's range and moved by at most ``max_rate`` a sample (its slew limit). Two certificates,
+the first that holds is kept; both are decided by numpy, not by a solver's status:
 
-**How it is found and checked.** ``P`` comes from an LMI (Clarabel through cvxpy): ``A_k' P A_k <=
-gamma^2 P`` at the table's points and the midpoints between them (in the nominal loop's balanced
-coordinates; ``gamma`` the largest contraction found among a few tried). Then numpy, not the
-solver, decides: on each interval of the table the interpolation weights are affine, so ``A`` is a
-polynomial in the position ``t`` within it (of degree 2 without delay and 3 with it, ``Phi`` times
-``M`` times ``Dplus``); its coefficients are fitted from ``degree + 1`` points and checked at one
-more (a wrong degree fails the certificate). On each of ``m`` cells of the interval, written
-``A = C0 + C1 s + C2 s^2 + C3 s^3`` for ``s`` in ``[0, 1]``,
+**A common Lyapunov matrix** (any rate). ``P`` from an LMI (Clarabel through cvxpy), ``A_k' P A_k <=
+gamma^2 P`` at the table's points and midpoints, in the nominal loop's balanced coordinates. On each
+interval of the table the interpolation weights are affine, so ``A`` is a polynomial in the position
+(degree 2 without delay, 3 with it: ``Phi`` times ``M`` times ``Dplus``), fitted from ``degree + 1``
+points and checked at one more (a wrong degree fails). On each of ``m`` cells, ``A = C0 + C1 s + C2
+s^2 + C3 s^3`` for ``s`` in ``[0, 1]``, and
 
     sup_s ||A||_P <= max(||C0||_P, ||C0 + C1||_P) + ||C2||_P + ||C3||_P
 
 (the norm of the affine part is convex in ``s``, so its largest value is at an end; ``C2, C3`` shrink
-as ``1 / m^2``, so cutting finer closes the bound on the grid's own values); ``||A||_P = ||R A
-R^-1||_2`` with ``P = R' R``, and ``A' P A < P`` is ``||A||_P < 1``. The certificate holds when that bound is below 1
-on every interval, at every corner ``F = -1, 0, +1`` of the uncertainty (a ``P`` for each).
+as ``1 / m^2``), ``||A||_P = ||R A R^-1||_2`` with ``P = R' R``; ``A' P A < P`` is ``||A||_P < 1``.
+Then ``x_hat`` may move at any rate. It exists when the line models are wide (0.5 s on paper-jitter);
+for narrow ones it does not, and cannot: an almost undamped resonator whose frequency is switched at
+the right moments gains energy (a swing pumped), so no quadratic function decreases for every
+sequence of frequencies.
+
+**A slow-variation bound** (the schedule's rate). With ``P(x)`` of ``A(x)' P A(x) - P = -I`` at each
+point of a dense grid (four cells an interval) and ``|x_k+1 - x_k| <= r``,
+
+    V_k+1 - V_k = -|z|^2 + z' A' (P(x_k+1) - P(x_k)) A z <= -(1 - r L_P max ||A||^2) |z|^2
+
+for ``V_k = z' P(x_k) z``: exponentially stable while ``r < 1 / (L_P max ||A||^2)``, ``L_P`` the
+slope of ``P(x)`` taken on the dense grid's differences times :data:`SAFETY` (a bound read on a
+grid, not proved between its points). The design sets the step's slew limit at half that rate.
+
+The estimator's own states are stable filters of the loop's signals that feed back only through
+``x_hat``, which the clip and the slew limit keep within what is certified. Checked at every corner
+``F = -1, 0, +1`` of the uncertainty.
 """
 
 from __future__ import annotations
