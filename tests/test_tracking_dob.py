@@ -227,7 +227,10 @@ def test_jitter_drift_gains_the_tracking_row(cfg):
     assert name == "DOB-LQR (spectrum, tracking)"
     g = out["tracking"]
     assert g.certificate_holds and g.meets_targets and g.line_drift == pytest.approx(0.05)
-    assert max(out["residual_rms"][name]) < 0.3e-6  # its line models narrow, on the line at every drift
+    # Its width is the narrowest with a common Lyapunov matrix: any rate, no slew limit.
+    assert g.schedule_bound < 1 and math.isinf(g.max_rate_pct_per_s)
+    res = out["residual_rms"][name]
+    assert max(res) < 1.05 * res[out["drifts"].index(0.0)]  # on the lines at every drift
 
 
 def test_slow_variation_rate_is_the_lemma_on_a_scalar_family():

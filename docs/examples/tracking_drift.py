@@ -1,4 +1,6 @@
-"""The tracking DOB-LQR on paper-jitter with its lines moved: ``python docs/examples/tracking_drift.py [SETTLING_S]``.
+"""The tracking DOB-LQR on paper-jitter with its lines moved.
+
+``python docs/examples/tracking_drift.py [SETTLING_S] [--any-rate]``.
 
 For each offset of every line (-5 .. +5 %, constant through the run), the residual (urad rms, the
 protocol's record after 2 s from rest, on the config's realization) simulated and predicted, of
@@ -11,7 +13,9 @@ protocol's record after 2 s from rest, on the config's realization) simulated an
 
 then the same three controllers with the lines on a ramp of 1 %/s (from -7 % at rest, so -5 % to
 +5 % over the record), against the nominal limit. Prints a markdown table and the certificates; a
-few minutes on two cores, most of it the seven limits.
+few minutes on two cores, most of it the seven limits. ``--any-rate`` lifts the schedule's slew
+limit where the certificate holds only for a slow rate (narrow line models): what such a design
+would leave, uncertified.
 """
 
 from __future__ import annotations
@@ -44,19 +48,22 @@ def predicted(cfg, c, sc) -> float:
     return predict_jitter(shared_input_loop(cfg.axis, c), sc).residual_rms * 1e6
 
 
-def main(settling: float) -> None:
+def main(settling: float, any_rate: bool = False) -> None:
     t0 = time.perf_counter()
     cfg = lq.load_preset("paper-jitter")
     sc = jitter_scenario(cfg)
     track = design_tracking_dob(cfg, sc, drift=0.05, settling=settling, settle=SETTLE)
     c, fixed = track.controller, track.nominal.controller
+    if any_rate:
+        c = dataclasses.replace(c, max_rate=float("inf"))
     default = design_spectrum_dob(cfg, sc).controller
     g = track.summary()
     print(
         f"tracking DOB-LQR, line models {settling:g} s: certificate {'holds' if g.certificate_holds else 'FAILS'} "
         f"(sup ||A(x)||_P <= {g.schedule_bound:.9f}), targets at every grid point "
         f"{'met' if g.meets_targets else 'MISSED'} (worst peak |S| {g.worst_peak_sensitivity_db:.2f} dB, "
-        f"worst delay margin {g.worst_delay_margin_samples:.2f} samples)"
+        f"worst delay margin {g.worst_delay_margin_samples:.2f} samples); the schedule slews at most "
+        f"{g.max_rate_pct_per_s:.3g} %/s" + (" (lifted here: --any-rate, uncertified)" if any_rate else "")
     )
     print()
     print(
@@ -89,4 +96,5 @@ def main(settling: float) -> None:
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else TRACKING_SETTLING)
+    args = [a for a in sys.argv[1:] if a != "--any-rate"]
+    main(float(args[0]) if args else TRACKING_SETTLING, "--any-rate" in sys.argv[1:])

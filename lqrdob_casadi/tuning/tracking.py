@@ -49,9 +49,10 @@ TRACKING_POINTS = 11  # the table's grid over +-line_drift (1 % apart at 5 %)
 RATE_MARGIN = 0.5  # the schedule's slew limit, a fraction of the rate its certificate holds for
 TRACKING_TIME = 0.2  # s: the lag-one products' averaging time (doubly smoothed: no lag in a ramp)
 NAME = "DOB-LQR (spectrum, tracking)"
-# s: the line models' width of the tracking row of `lqrdob jitter --drift` (docs/jitter.md, "Lines that
-# move": the narrowest tried, as the nominal search finds; the estimate puts the model on the line).
-TRACKING_SETTLING = 1e5
+# s: the line models' decay time of the tracking row of `lqrdob jitter --drift`: the narrowest of those
+# tried (0.5, 1, 2, 5, 10, 20, 100 s) whose schedule has a common Lyapunov matrix, so its estimate may
+# move at any rate (docs/jitter.md, "Lines that move").
+TRACKING_SETTLING = 10.0
 
 
 @dataclass(frozen=True, eq=False)
