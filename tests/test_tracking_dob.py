@@ -217,7 +217,7 @@ def test_drift_study_predicts_it_frozen_at_each_drift(cfg, tracked):
 def test_jitter_drift_gains_the_tracking_row(cfg):
     from types import SimpleNamespace
 
-    from lqrdob_casadi.cli.jitter import _drift
+    from lqrdob_casadi.cli.jitter import _drift, _drift_table
     from lqrdob_casadi.tuning.rule import Targets
 
     sc = jitter_scenario(cfg)
@@ -231,6 +231,7 @@ def test_jitter_drift_gains_the_tracking_row(cfg):
     assert g.schedule_bound < 1 and math.isinf(g.max_rate_pct_per_s)
     res = out["residual_rms"][name]
     assert max(res) < 1.05 * res[out["drifts"].index(0.0)]  # on the lines at every drift
+    assert "certified over +-5 % for any rate" in _drift_table(out)
 
 
 def test_slow_variation_rate_is_the_lemma_on_a_scalar_family():

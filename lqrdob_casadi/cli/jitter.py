@@ -224,4 +224,14 @@ def _drift_table(drift: dict) -> str:
             f"drift limit over +-{lim['drift'] * 100:g} %: {lim['achieved'] * 1e6:.3f} urad achieved, "
             f">= {lim['lower_bound'] * 1e6:.3f} lower bound ([scenario] line_drift)"
         )
+    g = drift.get("tracking")
+    if g is not None:
+        how = "any rate (a common Lyapunov matrix)" if g.schedule_bound < 1 else f"{g.max_rate_pct_per_s:.3g} %/s"
+        rows.append(
+            f"DOB-LQR (spectrum, tracking): predicted frozen at each drift (its estimate converged there); line "
+            f"models {g.line_settling:g} s, certified over +-{100 * g.line_drift:g} % for {how}, "
+            f"targets {'met' if g.meets_targets else 'MISSED'} at every grid point"
+        )
+    elif drift.get("tracking_note"):
+        rows.append(f"DOB-LQR (spectrum, tracking): no row ({drift['tracking_note']})")
     return "\n".join(rows)
