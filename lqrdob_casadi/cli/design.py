@@ -130,5 +130,23 @@ def format_spectrum(spectrum) -> str:
             f"peak |S| {g.peak_sensitivity_db:.2f} dB, delay margin {g.delay_margin_samples:.2f} samples "
             f"({'targets met' if t.feasible else 'targets MISSED: ' + '; '.join(t.violations)})",
             f"  Lyapunov certificate of the sampled loop: {'holds' if spectrum.certificate.holds else 'FAILS'}",
+            *_tracking_lines(g),
         ]
     )
+
+
+def _tracking_lines(g) -> list[str]:
+    """With ``[observer] line_tracking``: the schedule's range, its certificate and its worst margins."""
+    if not hasattr(g, "schedule_bound"):
+        return []
+    return [
+        f"  line tracking over +-{100 * g.line_drift:g} % ({len(g.grid)} grid points, estimate averaged over "
+        f"{g.tracking_time:g} s): "
+        + (
+            f"a common Lyapunov matrix, sup ||A(x)||_P <= {g.schedule_bound:.6f}, any rate; "
+            if g.schedule_bound < 1
+            else f"slow-variation certificate, the schedule slews at most {g.max_rate_pct_per_s:.3g} %/s; "
+        )
+        + f"worst peak |S| {g.worst_peak_sensitivity_db:.2f} dB, "
+        f"worst delay margin {g.worst_delay_margin_samples:.2f} samples"
+    ]
