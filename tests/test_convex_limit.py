@@ -155,9 +155,10 @@ def test_the_stationary_forms_are_the_prediction_of_every_row(cfg):
     # against predict_jitter on the same controller, the analysis' own closed loop.
     plant, maps = _maps(cfg)
     Ts, sc = plant.Ts, cfg.scenario
-    from lqrdob_casadi.limits.limit import _components, _lines
+    from lqrdob_casadi.limits.limit import _components
+    from lqrdob_casadi.model.scenario.spectrum import spectral_lines
 
-    lines = _lines(sc)
+    lines = spectral_lines(sc)
     B1 = basis(1, Ts, lines, BASIS_BANDWIDTH / Ts)
     comps = _components(plant, sc, 1.0)
     rng = np.random.default_rng(5)
