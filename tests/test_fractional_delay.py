@@ -364,3 +364,16 @@ def test_a_latency_of_two_samples_is_the_held_sample_and_a_whole_one_on_the_olde
     assert np.abs(np.linalg.eigvals(closed_loop(axis, ctrl, delay=2 + 0.0))).max() == pytest.approx(
         np.abs(np.linalg.eigvals(closed_loop(axis, ctrl, delay=1.999999))).max(), abs=1e-5
     )
+
+
+def test_the_targets_choice_of_another_latency_is_not_taken_from_the_cache():
+    # The R the targets chose is cached by config; a latency's fraction is part of the loop, so a
+    # design at 0.3 samples after one at 0 must choose as a fresh process does.
+    from lqrdob_casadi._cache import clear_all
+
+    clear_all()
+    fresh = api.design(config_with(0.3)).R
+    clear_all()
+    api.design(config_with(0))
+    after = api.design(config_with(0.3)).R
+    assert after == fresh and after != api.design(config_with(0)).R

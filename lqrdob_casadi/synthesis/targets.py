@@ -382,6 +382,7 @@ def cache_key(config: Config) -> tuple:
         tuple(np.asarray(m, float).tobytes() for m in mats),
         lp.Ts,
         lp.delay,
+        lp.fraction,  # the latency's fraction: the same whole part at 0.3 samples is another loop
         lp.sensors,
         lc.method,
         lc.robust,
