@@ -142,7 +142,7 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
     sc = ctrl.follow(cfg.scenario)
     t = sim.time_grid(sc, ctrl.Ts)
     out: list[dict | None] = [None] * len(plants)
-    stack: dict[str, np.ndarray] = {}  # (plants, samples) arrays, filled run by run (no copy to stack them)
+    stack = _stack(len(plants), t.size)  # (plants, samples) arrays, filled run by run (no copy to stack them)
     kept: list[int] = []
     for i, (plant, dr) in enumerate(zip(plants, draws)):
         F_gain, delay = dr["F"], dr["delay"]
@@ -159,10 +159,14 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
             "d_hat": y[:, nx + ns + 2],
             "u_applied": np.concatenate([[0.0], u[:-1]]) if split_delay(delay)[0] else u,
         }
+        for k, a in sig.items():
+            stack[k][len(kept)] = a
+        # A sum is finite only if every term is: one cheap pass a signal decides the usual case.
+        if all(math.isfinite(stack[k][len(kept)].sum()) for k in sig):
+            kept.append(i)
+            continue
         finite = np.isfinite(x).all()
-        if finite and all(np.isfinite(a).all() for a in sig.values()):
-            for k, a in sig.items():
-                stack.setdefault(k, np.empty((len(plants), t.size)))[len(kept)] = a
+        if finite and all(np.isfinite(a).all() for a in sig.values()):  # a sum that overflowed
             kept.append(i)
         elif not finite:  # diverged: every measure undefined, as performance() has it; the batch unharmed
             bad = np.flatnonzero(~np.isfinite(x).all(axis=1))  # SimResult.diverged_at's own expression
@@ -176,6 +180,22 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
         for j, i in enumerate(kept):
             out[i] = {k: float(m[k][j]) for k in METRICS if k != "diverged_at"} | {"diverged_at": math.nan}
     return [r for r in out if r is not None]
+
+
+# The signals of a chunk's runs, one (plants, samples) array each, once per worker: memory written
+# afresh for every chunk costs its page faults again (on the 40 s scenario as much as a third of the
+# loop's own time).
+_STACKS: Cache[dict[str, np.ndarray]] = Cache("signal stacks of the robustness runs", 1)
+_SIGNALS = ("z", "z_r", "v", "v_r", "d_hat", "u_applied")
+
+
+def _stack(n_plants: int, n: int) -> dict[str, np.ndarray]:
+    rows = max(n_plants, 8)  # the study's chunk (CHUNK_SIMULATE), or a larger one: one array for both
+    have = _STACKS.get(n, lambda: {k: np.empty((rows, n)) for k in _SIGNALS})
+    if have["z"].shape[0] < n_plants:
+        _STACKS.clear()
+        have = _STACKS.get(n, lambda: {k: np.empty((rows, n)) for k in _SIGNALS})
+    return have
 
 
 # The input columns of the scenario, once per worker: they do not depend on the plant.
