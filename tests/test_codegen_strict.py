@@ -244,6 +244,39 @@ def test_the_core_generator_refuses_a_step_that_needs_libm_or_sparse_slots():
         )
 
 
+def test_a_square_is_written_as_a_product_that_gives_casadis_number(tmp_path):
+    # CasADi writes x*x as its inline helper casadi_sq (a call the no-libm check refuses); the core
+    # writes the product instead. Compiled, it must give CasADi's own evaluation to the bit.
+    import ctypes
+
+    import casadi as ca
+
+    from lqrdob_casadi.ccode.core import generate_core
+
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("t_core", [x], [x[0] * x[0] - x[1]], ["x"], ["y"])
+    src = ca.CodeGenerator("probe", {"with_header": False})
+    src.add(f)
+    assert "casadi_sq(a0)" in src.dump()  # what CasADi writes, so the rewrite is exercised
+    core = generate_core(f, real="double", real_type="t_real")
+    assert "casadi_sq" not in core.body and "a0=(a0*a0);" in core.body
+    c = tmp_path / "sq.c"
+    c.write_text(
+        "typedef double t_real;\nstruct res { t_real y; };\n"
+        "void t_core(const t_real x[2], struct res *out)\n{\n" + core.body + "\n}\n"
+    )
+    so = tmp_path / "sq.so"
+    subprocess.run(
+        ["gcc", "-std=c99", "-O2", "-Wall", "-Werror", "-shared", "-fPIC", str(c), "-o", str(so)], check=True
+    )
+    lib = ctypes.CDLL(str(so))
+    out = ctypes.c_double()
+    for a, b in [(1.1, 0.3), (-3e150, 1e300), (1e-170, 0.0), (0.1, 0.01)]:
+        lib.t_core((ctypes.c_double * 2)(a, b), ctypes.byref(out))
+        want = float(f(ca.DM([a, b])))
+        assert out.value.hex() == want.hex()
+
+
 def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():
     from lqrdob_casadi.errors import CodegenError
 

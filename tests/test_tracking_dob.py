@@ -155,7 +155,7 @@ def test_interval_bound_covers_every_point_between_the_nodes(degree):
     assert _interval_bound(lambda t: At(t) + np.eye(4) * t ** (degree + 1), R, Ri, degree) == np.inf
 
 
-def test_step_is_one_casadi_function_without_libm(tracked):
+def test_step_is_one_casadi_function_without_transcendental_calls(tracked):
     f = tracked.controller.step_function()
     assert isinstance(f, ca.Function) and f.n_in() == 3 and f.n_out() == 4
     src = ca.CodeGenerator("trk", {"with_header": False})
@@ -163,6 +163,13 @@ def test_step_is_one_casadi_function_without_libm(tracked):
     text = src.dump()
     for name in ("atan", "sin(", "cos(", "exp(", "log(", "sqrt("):
         assert name not in text
+    # What stands between it and the generated C's contract (issue 33, item 4): CasADi's fabs, fmin and
+    # fmax helpers (libm calls) and divisions by a variable, which the magnitude bound does not cover.
+    names = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
+    ops = {names[f.instruction_id(k)] for k in range(f.n_instructions())}
+    plain = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_ADD", "OP_SUB", "OP_MUL", "OP_TWICE", "OP_SQ"}
+    plain |= {"OP_LT", "OP_NOT", "OP_IF_ELSE_ZERO"}
+    assert ops - plain == {"OP_DIV", "OP_FABS", "OP_FMAX", "OP_FMIN"}
 
 
 def test_config_keys_reach_the_design(tmp_path):

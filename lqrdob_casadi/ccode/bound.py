@@ -79,7 +79,9 @@ def magnitude_bound(f: ca.Function, bounds) -> float:
         elif op == ca.OP_IF_ELSE_ZERO:
             v = work[a[1]]
         else:
-            raise CodegenError(f"{f.name()}: instruction {k} (CasADi op {op}) is not covered by the magnitude bound")
+            raise CodegenError(
+                f"{f.name()}: instruction {k} (CasADi op {op}, {_op_name(op)}) is not covered by the magnitude bound"
+            )
         work[f.instruction_output(k)[0]] = v
         worst = max(worst, v)
     return float(worst)
@@ -99,3 +101,8 @@ def _constant_of(f: ca.Function, k: int, register: int) -> float | None:
         if f.instruction_output(j) and f.instruction_id(j) != ca.OP_OUTPUT and f.instruction_output(j)[0] == register:
             return float(f.instruction_constant(j)) if f.instruction_id(j) == ca.OP_CONST else None
     return None
+
+
+def _op_name(op: int) -> str:
+    """CasADi's name of operation ``op`` (``OP_FABS`` -> ``fabs``), for the message."""
+    return next((k[3:].lower() for k in dir(ca) if k.startswith("OP_") and getattr(ca, k) == op), "unknown")

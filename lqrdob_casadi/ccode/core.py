@@ -140,6 +140,9 @@ _CONST_ASSIGN = re.compile(r"^(\s+a\d+=)(-?\d+\.\d*(?:e[+-]\d+)?);$", re.M)
 _CMP = re.compile(r"^(\s+a\d+)=\((a\d+)(<=|<|>=|>|==|!=)(a\d+)\);$", re.M)
 _SEL = re.compile(r"^(\s+a\d+)=\((a\d+)\?(a\d+):0\);$", re.M)
 _NOT = re.compile(r"^(\s+a\d+)=\(!(a\d+)\);$", re.M)
+# CasADi writes a square as its own inline helper, casadi_sq(a); the product is the same number (one
+# rounding either way) and needs no helper. Any other use of it stays a call, which _check refuses.
+_SQ = re.compile(r"^(\s+a\d+)=casadi_sq\((a\d+)\);$", re.M)
 _FLOAT_TOKEN = re.compile(r"(?<![\w.])(\d+\.\d*|\.\d+|\d+(?=[eE]))([eE][+-]?\d+)?([fF]?)(?![\w.])")
 
 
@@ -216,6 +219,7 @@ def _rewrite(body: str, name: str, real: str, real_type: str, ins=(), outs=()) -
     body = _CMP.sub(rf"\1=((\2\3\4) ? {one} : {zero});", body)
     body = _SEL.sub(rf"\1=((\2 != {zero}) ? \3 : {zero});", body)
     body = _NOT.sub(rf"\1=((\2 == {zero}) ? {one} : {zero});", body)
+    body = _SQ.sub(r"\1=(\2*\2);", body)
     body = _CONST_ASSIGN.sub(lambda m: m.group(1) + c_literal(float(m.group(2)), real) + ";", body)
     body = re.sub(r"\bcasadi_real\b", real_type, body)
     # One local per declaration: a comma-separated list is a comma in MISRA's reading (12.3).
