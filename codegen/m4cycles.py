@@ -907,6 +907,14 @@ def trace_elf(elf: Path, prefix: str, timeout: float = 60.0, *, flash_wait: int 
     static.pop("path")
     static["case"] = "every path (static)"
     out = {"cases": cases, "functions": executed, "code": code, "worst_traced": worst, "worst": static}
+    # A --params build: the retuning steps, each copying the set in force up to <PREFIX>_BANK_TRIES times.
+    bank = [f"{prefix}_step_bank", f"{prefix}_rearm_bank"]
+    if bank[0] in syms:
+        out["bank"] = {}
+        for fn in (f for f in bank if f in syms):
+            b = static_worst(insns, fn, flash_wait=flash_wait)
+            out["bank"][fn] = {k: b[k] for k in ("cycles_lo", "cycles_hi", "instructions", "reachable")}
+            out["bank"][fn] |= {"flash_wait_states": flash_wait, "flash_cycles_hi": b.get("flash_cycles_hi", 0)}
     if ISR_HANDLER in syms:
         out["isr"] = {w: isr_cycles(insns, flash_wait=w) for w in sorted({0, flash_wait})}
     return out
@@ -1097,6 +1105,12 @@ def _format(res: dict) -> str:
             f"    worst over every path (static, {w['branches_enumerated']} branches both ways): "
             f"{w['cycles_lo']}-{w['cycles_hi']} cycles, {w['instructions']} instructions"
         )
+        for fn, b in r.get("bank", {}).items():
+            lines.append(
+                f"    {fn} (retuning: up to <PREFIX>_BANK_TRIES copies of the set in force, then the step), "
+                f"every path (static, {b['flash_wait_states']} flash wait states): "
+                f"{b['cycles_lo']}-{b['cycles_hi'] + b['flash_cycles_hi']} cycles"
+            )
         for ws, isr in r.get("isr", {}).items():
             fl = isr["flash"]
             lines.append(

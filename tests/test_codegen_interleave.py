@@ -102,10 +102,16 @@ def test_without_the_busy_test_two_publishers_tear_the_set(tmp_path):
     assert c["torn"] > 0 and c["busy"] == 0, c
 
 
-def _lib(tries=None):
+def _lib(tries=None, *, every_copy_torn=False):
     code = render(design_of(U_MAX, 0), CodegenOptions(params=True))
+    files = dict(code.files)
+    if every_copy_torn:  # as if a publish ran amid every copy: seq is never the one read before it
+        torn = files["lqrdob.c"].replace("if (*seq == before) {", "if (*seq == (before + 1u)) {")
+        assert torn != files["lqrdob.c"]
+        files["lqrdob.c"] = torn
     extra = () if tries is None else (f"-DLQRDOB_BANK_TRIES={tries}",)
-    lib, _ = build_library(code.files, name=f"interleave_{tries}", cflags=("-std=c99", "-O2", "-fPIC", *extra))
+    name = f"interleave_{tries}{'_torn' if every_copy_torn else ''}"
+    lib, _ = build_library(files, name=name, cflags=("-std=c99", "-O2", "-fPIC", *extra))
     np_ = int(re.search(r"#define LQRDOB_NP (\d+)", code.files["lqrdob.h"]).group(1))
     params = ctypes.c_double * np_
 
@@ -144,8 +150,11 @@ def test_a_publish_that_finds_another_under_way_returns_busy_and_changes_nothing
 
 
 def test_a_step_that_cannot_copy_a_whole_set_holds_the_output_and_the_state():
-    # LQRDOB_BANK_TRIES=0 makes every copy fail: the hold path, deterministically.
-    lib, _, Bank = _lib(tries=0)
+    # Every copy torn (the seq test mutated), after the most copies the macro allows: the hold path,
+    # deterministically.
+    from lqrdob_casadi.ccode.templating import MAX_BANK_TRIES
+
+    lib, _, Bank = _lib(tries=MAX_BANK_TRIES, every_copy_torn=True)
     ns = int(
         re.search(
             r"#define LQRDOB_NS (\d+)", render(design_of(U_MAX, 0), CodegenOptions(params=True)).files["lqrdob.h"]

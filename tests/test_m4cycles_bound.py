@@ -170,3 +170,38 @@ def test_the_issues_numbers_pc_relative_loads_and_double_register_stacking(tmp_p
 def m4_defines(gen: Path) -> list[str]:
     nu = re.search(r"#define LQRDOB_NU (\d+)", (gen / "lqrdob.h").read_text())
     return [f"-DPIL_NU={nu.group(1)}", "-DPIL_REARM"] if nu else ["-DPIL_REARM"]
+
+
+@needs_tools
+def test_the_retuning_steps_are_bounded_with_every_copy_the_macro_asks_for(tmp_path):
+    # lqrdob_step_bank and lqrdob_rearm_bank copy the set in force up to LQRDOB_BANK_TRIES times: the
+    # copies are written out (no loop), so the static search bounds them; each copy more costs more,
+    # and a count outside 1..MAX_BANK_TRIES does not compile.
+    from lqrdob_casadi.ccode.templating import MAX_BANK_TRIES
+
+    gen = tmp_path / "p"
+    _generate(["codegen/paper-2V.toml", "--params", "-o", str(gen)], gen)
+    bound = {}
+    for tries in (1, 2, MAX_BANK_TRIES):
+        elf = m4.build_elf(
+            [gen / "lqrdob.c"],
+            [gen],
+            "lqrdob",
+            gen / f"t{tries}.elf",
+            defines=["-DPIL_REARM", f"-DLQRDOB_BANK_TRIES={tries}"],
+        )
+        insns = m4.parse_objdump(m4._run(["arm-none-eabi-objdump", "-d", elf]).stdout)
+        step = m4.static_worst(insns, "lqrdob_step_params")["cycles_hi"]
+        for fn in ("lqrdob_step_bank", "lqrdob_rearm_bank"):
+            w = m4.static_worst(insns, fn)
+            assert all(f.startswith("lqrdob_") for f in w["reachable"]), w["reachable"]
+            bound[fn, tries] = w["cycles_hi"]
+        assert bound["lqrdob_step_bank", tries] > step  # the copy, then the step itself
+    for fn in ("lqrdob_step_bank", "lqrdob_rearm_bank"):
+        assert bound[fn, 1] < bound[fn, 2] < bound[fn, MAX_BANK_TRIES]
+    # The generated measure reports them, from the same search.
+    res = m4.measure(gen, prefix="lqrdob")
+    assert res["generated"]["bank"]["lqrdob_step_bank"]["cycles_hi"] == bound["lqrdob_step_bank", 2]
+    for bad in (0, MAX_BANK_TRIES + 1):
+        with pytest.raises(m4.M4CyclesError, match="BANK_TRIES must be 1 to"):
+            m4.build_elf([gen / "lqrdob.c"], [gen], "lqrdob", gen / "bad.elf", defines=[f"-DLQRDOB_BANK_TRIES={bad}"])

@@ -365,38 +365,48 @@ int {{ p }}_params_publish({{ p }}_params_bank *bank, const {{ p }}_params *src)
     return status;
 }
 
-/* Copies the set in force into *dst between two reads of bank->seq; 1 if seq did not change (no publish
-   ran amid the copy, so *dst is one whole set), after up to {{ P }}_BANK_TRIES copies; else 0. A publish this
-   preempted writes the idle set, not the one copied; one that preempts this changes seq. */
-static int {{ p }}_params_snapshot(const {{ p }}_params_bank *bank, {{ p }}_params *dst)
+/* One copy of the set in force into *dst between two reads of bank->seq; 1 if seq did not change (no
+   publish ran amid the copy, so *dst is one whole set), else 0. A publish this preempted writes the idle
+   set, not the one copied; one that preempts this changes seq. The stores are written out, one a number:
+   no loop, so the static search of codegen/m4cycles.py bounds every path of the steps that call it. */
+static int {{ p }}_params_copy(const {{ p }}_params_bank *bank, {{ p }}_params *dst)
 {
     const volatile {{ p }}_params *src;
     const volatile uint32_t *active = &bank->active;
     const volatile uint32_t *seq = &bank->seq;
     uint32_t before;
     uint32_t k;
-    int tries;
-{% if parameters | selectattr("size", "gt", 1) | list %}
-    int i;
-{% endif %}
     int whole = 0;
-    for (tries = 0; (tries < {{ P }}_BANK_TRIES) && (whole == 0); ++tries) {
-        before = *seq;
-        k = *active;
-        src = &bank->set[(k == 0u) ? 0 : 1];
+    before = *seq;
+    k = *active;
+    src = &bank->set[(k == 0u) ? 0 : 1];
 {% for f in parameters %}
 {% if f.size == 1 %}
-        dst->{{ f.name }} = src->{{ f.name }};
+    dst->{{ f.name }} = src->{{ f.name }};
 {% else %}
-        for (i = 0; i < {{ f.size }}; ++i) {
-            dst->{{ f.name }}[i] = src->{{ f.name }}[i];
-        }
+{% for j in range(f.size) %}
+    dst->{{ f.name }}[{{ j }}] = src->{{ f.name }}[{{ j }}];
+{% endfor %}
 {% endif %}
 {% endfor %}
-        if (*seq == before) {
-            whole = 1;
-        }
+    if (*seq == before) {
+        whole = 1;
     }
+    return whole;
+}
+
+/* The set in force copied into *dst, up to {{ P }}_BANK_TRIES copies (1 to {{ MAX_BANK_TRIES }}, written out by the
+   preprocessor rather than looped, for the same static bound); 1 once a copy is whole, else 0. */
+static int {{ p }}_params_snapshot(const {{ p }}_params_bank *bank, {{ p }}_params *dst)
+{
+    int whole = {{ p }}_params_copy(bank, dst);
+{% for t in range(1, MAX_BANK_TRIES) %}
+#if {{ P }}_BANK_TRIES > {{ t }}
+    if (whole == 0) {
+        whole = {{ p }}_params_copy(bank, dst);
+    }
+#endif
+{% endfor %}
     return whole;
 }
 {% if rearm or rearm_map %}

@@ -150,7 +150,10 @@ typedef struct {
 #define {{ P }}_REARM_BUSY (-2) /* {{ p }}_rearm_bank: no whole set could be read; still latched, try again */
 {% endif %}
 #ifndef {{ P }}_BANK_TRIES
-#define {{ P }}_BANK_TRIES 2 /* {{ p }}_step_bank: copies of the active set it tries before it holds (at least 1) */
+#define {{ P }}_BANK_TRIES 2 /* {{ p }}_step_bank: copies of the active set it tries before it holds (1 to {{ MAX_BANK_TRIES }}) */
+#endif
+#if ({{ P }}_BANK_TRIES < 1) || ({{ P }}_BANK_TRIES > {{ MAX_BANK_TRIES }})
+#error "{{ P }}_BANK_TRIES must be 1 to {{ MAX_BANK_TRIES }}: the copies are written out, so the step's every path has a static cycle bound"
 #endif
 {% if u_max is none %}
 #define {{ P }}_U_MAX_HARD {{ P }}_REAL_MAX /* no [loop] u_max: the largest u_max a parameter set may carry */

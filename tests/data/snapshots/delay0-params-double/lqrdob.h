@@ -111,7 +111,10 @@ typedef struct {
 #define LQRDOB_FLAG_PARAMS_BUSY 32u /* lqrdob_step_bank: no whole set could be read (publishes amid the copy): output held, state not advanced */
 #define LQRDOB_REARM_BUSY (-2) /* lqrdob_rearm_bank: no whole set could be read; still latched, try again */
 #ifndef LQRDOB_BANK_TRIES
-#define LQRDOB_BANK_TRIES 2 /* lqrdob_step_bank: copies of the active set it tries before it holds (at least 1) */
+#define LQRDOB_BANK_TRIES 2 /* lqrdob_step_bank: copies of the active set it tries before it holds (1 to 4) */
+#endif
+#if (LQRDOB_BANK_TRIES < 1) || (LQRDOB_BANK_TRIES > 4)
+#error "LQRDOB_BANK_TRIES must be 1 to 4: the copies are written out, so the step's every path has a static cycle bound"
 #endif
 #define LQRDOB_U_MAX_HARD 2.0 /* the design's [loop] u_max: a parameter set may lower the limit, never raise it, V */
 

@@ -407,53 +407,69 @@ int lqrdob_params_publish(lqrdob_params_bank *bank, const lqrdob_params *src)
     return status;
 }
 
-/* Copies the set in force into *dst between two reads of bank->seq; 1 if seq did not change (no publish
-   ran amid the copy, so *dst is one whole set), after up to LQRDOB_BANK_TRIES copies; else 0. A publish this
-   preempted writes the idle set, not the one copied; one that preempts this changes seq. */
-static int lqrdob_params_snapshot(const lqrdob_params_bank *bank, lqrdob_params *dst)
+/* One copy of the set in force into *dst between two reads of bank->seq; 1 if seq did not change (no
+   publish ran amid the copy, so *dst is one whole set), else 0. A publish this preempted writes the idle
+   set, not the one copied; one that preempts this changes seq. The stores are written out, one a number:
+   no loop, so the static search of codegen/m4cycles.py bounds every path of the steps that call it. */
+static int lqrdob_params_copy(const lqrdob_params_bank *bank, lqrdob_params *dst)
 {
     const volatile lqrdob_params *src;
     const volatile uint32_t *active = &bank->active;
     const volatile uint32_t *seq = &bank->seq;
     uint32_t before;
     uint32_t k;
-    int tries;
-    int i;
     int whole = 0;
-    for (tries = 0; (tries < LQRDOB_BANK_TRIES) && (whole == 0); ++tries) {
-        before = *seq;
-        k = *active;
-        src = &bank->set[(k == 0u) ? 0 : 1];
-        for (i = 0; i < 2; ++i) {
-            dst->K1[i] = src->K1[i];
-        }
-        dst->K2 = src->K2;
-        for (i = 0; i < 2; ++i) {
-            dst->K[i] = src->K[i];
-        }
-        for (i = 0; i < 2; ++i) {
-            dst->L[i] = src->L[i];
-        }
-        for (i = 0; i < 4; ++i) {
-            dst->Phi_minus_I[i] = src->Phi_minus_I[i];
-        }
-        for (i = 0; i < 2; ++i) {
-            dst->Gamma[i] = src->Gamma[i];
-        }
-        for (i = 0; i < 4; ++i) {
-            dst->Phi_r_minus_I[i] = src->Phi_r_minus_I[i];
-        }
-        for (i = 0; i < 2; ++i) {
-            dst->M_r[i] = src->M_r[i];
-        }
-        for (i = 0; i < 2; ++i) {
-            dst->Phi_r_M_r[i] = src->Phi_r_M_r[i];
-        }
-        dst->u_max = src->u_max;
-        if (*seq == before) {
-            whole = 1;
-        }
+    before = *seq;
+    k = *active;
+    src = &bank->set[(k == 0u) ? 0 : 1];
+    dst->K1[0] = src->K1[0];
+    dst->K1[1] = src->K1[1];
+    dst->K2 = src->K2;
+    dst->K[0] = src->K[0];
+    dst->K[1] = src->K[1];
+    dst->L[0] = src->L[0];
+    dst->L[1] = src->L[1];
+    dst->Phi_minus_I[0] = src->Phi_minus_I[0];
+    dst->Phi_minus_I[1] = src->Phi_minus_I[1];
+    dst->Phi_minus_I[2] = src->Phi_minus_I[2];
+    dst->Phi_minus_I[3] = src->Phi_minus_I[3];
+    dst->Gamma[0] = src->Gamma[0];
+    dst->Gamma[1] = src->Gamma[1];
+    dst->Phi_r_minus_I[0] = src->Phi_r_minus_I[0];
+    dst->Phi_r_minus_I[1] = src->Phi_r_minus_I[1];
+    dst->Phi_r_minus_I[2] = src->Phi_r_minus_I[2];
+    dst->Phi_r_minus_I[3] = src->Phi_r_minus_I[3];
+    dst->M_r[0] = src->M_r[0];
+    dst->M_r[1] = src->M_r[1];
+    dst->Phi_r_M_r[0] = src->Phi_r_M_r[0];
+    dst->Phi_r_M_r[1] = src->Phi_r_M_r[1];
+    dst->u_max = src->u_max;
+    if (*seq == before) {
+        whole = 1;
     }
+    return whole;
+}
+
+/* The set in force copied into *dst, up to LQRDOB_BANK_TRIES copies (1 to 4, written out by the
+   preprocessor rather than looped, for the same static bound); 1 once a copy is whole, else 0. */
+static int lqrdob_params_snapshot(const lqrdob_params_bank *bank, lqrdob_params *dst)
+{
+    int whole = lqrdob_params_copy(bank, dst);
+#if LQRDOB_BANK_TRIES > 1
+    if (whole == 0) {
+        whole = lqrdob_params_copy(bank, dst);
+    }
+#endif
+#if LQRDOB_BANK_TRIES > 2
+    if (whole == 0) {
+        whole = lqrdob_params_copy(bank, dst);
+    }
+#endif
+#if LQRDOB_BANK_TRIES > 3
+    if (whole == 0) {
+        whole = lqrdob_params_copy(bank, dst);
+    }
+#endif
     return whole;
 }
 
