@@ -159,11 +159,24 @@ def loop_matrix_via_casadi(axis, ctrl, F: float = 0.0) -> np.ndarray:
 
 
 def load_script(path: Path):
-    """A script of the repository (``docs/examples/make_measurements.py``, ``codegen/latch.py``) as a module."""
+    """A script of the repository (``docs/examples/make_measurements.py``, ``codegen/latch.py``) as a module.
+
+    Registered in ``sys.modules`` under its stem (a dataclass of the script looks its module up there),
+    and loaded once a process.
+    """
+    path = Path(path).resolve()
+    have = sys.modules.get(path.stem)
+    if have is not None and getattr(have, "__file__", None) == str(path):
+        return have
     spec = importlib.util.spec_from_file_location(path.stem, path)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    sys.modules[path.stem] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[path.stem]
+        raise
     return mod
 
 

@@ -244,7 +244,7 @@ def test_the_core_generator_refuses_a_step_that_needs_libm_or_sparse_slots():
         )
 
 
-def test_a_square_is_written_as_a_product_that_gives_casadis_number(tmp_path):
+def test_a_square_and_a_double_are_written_as_products_that_give_casadis_number(tmp_path):
     # CasADi writes x*x as its inline helper casadi_sq (a call the no-libm check refuses); the core
     # writes the product instead. Compiled, it must give CasADi's own evaluation to the bit.
     import ctypes
@@ -254,12 +254,13 @@ def test_a_square_is_written_as_a_product_that_gives_casadis_number(tmp_path):
     from lqrdob_casadi.ccode.core import generate_core
 
     x = ca.SX.sym("x", 2)
-    f = ca.Function("t_core", [x], [x[0] * x[0] - x[1]], ["x"], ["y"])
+    f = ca.Function("t_core", [x], [x[0] * x[0] - 2 * x[1]], ["x"], ["y"])
     src = ca.CodeGenerator("probe", {"with_header": False})
     src.add(f)
-    assert "casadi_sq(a0)" in src.dump()  # what CasADi writes, so the rewrite is exercised
+    assert "casadi_sq(a0)" in src.dump() and "(2.*a1)" in src.dump()  # what CasADi writes: both rewritten
     core = generate_core(f, real="double", real_type="t_real")
     assert "casadi_sq" not in core.body and "a0=(a0*a0);" in core.body
+    assert "(2.*" not in generate_core(f, real="float", real_type="t_real").body  # no double literal in float
     c = tmp_path / "sq.c"
     c.write_text(
         "typedef double t_real;\nstruct res { t_real y; };\n"
@@ -275,6 +276,49 @@ def test_a_square_is_written_as_a_product_that_gives_casadis_number(tmp_path):
         lib.t_core((ctypes.c_double * 2)(a, b), ctypes.byref(out))
         want = float(f(ca.DM([a, b])))
         assert out.value.hex() == want.hex()
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+def test_fabs_fmin_fmax_are_written_as_selections_that_give_cs_numbers(tmp_path, cc):
+    # CasADi's helpers for them call libm; the core writes selections with C's rules instead (NaN:
+    # fmin/fmax return the other operand, fabs keeps it). Compiled under the strict flags, each must
+    # equal the C library's own function, NaN and infinities included.
+    import ctypes
+    import math
+
+    import casadi as ca
+
+    from lqrdob_casadi.ccode.core import generate_core
+
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed")
+    x = ca.SX.sym("x", 2)
+    outs = [ca.fabs(x[0]), ca.fmin(x[0], x[1]), ca.fmax(x[0], x[1])]
+    f = ca.Function("t_core", [x], outs, ["x"], ["a", "lo", "hi"])
+    core = generate_core(f, real="double", real_type="t_real")
+    assert not re.search(r"\b(casadi_)?f(abs|min|max)\s*\(", core.body)
+    c = tmp_path / "sel.c"
+    c.write_text(
+        "typedef double t_real;\nstruct res { t_real a; t_real lo; t_real hi; };\n"
+        "void t_core(const t_real x[2], struct res *out);\n"
+        "void t_core(const t_real x[2], struct res *out)\n{\n" + core.body + "\n}\n"
+    )
+    so = tmp_path / "sel.so"
+    run([cc, *STRICT_C, "-shared", "-fPIC", str(c), "-o", str(so)])
+    lib, libm = ctypes.CDLL(str(so)), ctypes.CDLL("libm.so.6")
+    for name in ("fabs", "fmin", "fmax"):
+        getattr(libm, name).restype = ctypes.c_double
+    libm.fabs.argtypes = [ctypes.c_double]
+    libm.fmin.argtypes = libm.fmax.argtypes = [ctypes.c_double, ctypes.c_double]
+    out = (ctypes.c_double * 3)()
+    values = [-2.5, -0.0, 0.0, 1e-300, 3.0, math.inf, -math.inf, math.nan]
+    for a, b in itertools.product(values, repeat=2):
+        lib.t_core((ctypes.c_double * 2)(a, b), out)
+        want = [libm.fabs(a), libm.fmin(a, b), libm.fmax(a, b)]
+        for got, w in zip(out, want):
+            # The same number (a zero's sign is C's choice where both operands are zeros).
+            assert (math.isnan(got) and math.isnan(w)) or got == w, (a, b, list(out), want)
+        assert math.copysign(1.0, out[0]) == 1.0 or math.isnan(out[0])  # fabs(-0) is +0
 
 
 def test_an_input_bound_from_which_a_step_at_rest_could_overflow_is_refused():

@@ -17,30 +17,20 @@ would be some 8 minutes a variant; codegen/PIL.md gives a 20,000-row run).
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from conftest import load_script
+
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _load():
-    if "m4cycles" in sys.modules:
-        return sys.modules["m4cycles"]
-    spec = importlib.util.spec_from_file_location("m4cycles", REPO / "codegen" / "m4cycles.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["m4cycles"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-m4 = _load()
+m4 = load_script(REPO / "codegen" / "m4cycles.py")
 TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-objdump", "arm-none-eabi-nm", "qemu-system-arm")
 _missing = [t for t in TOOLS if shutil.which(t) is None]
 needs_tools = pytest.mark.skipif(bool(_missing), reason=f"not installed: {', '.join(_missing)}")

@@ -163,8 +163,8 @@ def test_step_is_one_casadi_function_without_transcendental_calls(tracked):
     text = src.dump()
     for name in ("atan", "sin(", "cos(", "exp(", "log(", "sqrt("):
         assert name not in text
-    # What stands between it and the generated C's contract (issue 33, item 4): CasADi's fabs, fmin and
-    # fmax helpers (libm calls) and divisions by a variable, which the magnitude bound does not cover.
+    # Beyond products and sums: fabs, fmin and fmax (CasADi's helpers call libm; the core generator writes
+    # them as selections) and guarded divisions (bounded from rest by ccode/bound.py's intervals).
     names = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
     ops = {names[f.instruction_id(k)] for k in range(f.n_instructions())}
     plain = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_ADD", "OP_SUB", "OP_MUL", "OP_TWICE", "OP_SQ"}

@@ -143,6 +143,12 @@ _NOT = re.compile(r"^(\s+a\d+)=\(!(a\d+)\);$", re.M)
 # CasADi writes a square as its own inline helper, casadi_sq(a); the product is the same number (one
 # rounding either way) and needs no helper. Any other use of it stays a call, which _check refuses.
 _SQ = re.compile(r"^(\s+a\d+)=casadi_sq\((a\d+)\);$", re.M)
+# CasADi's fabs, fmin and fmax helpers call libm's: written as selections with C's rules for them, NaN
+# included (fmin/fmax return the other operand where one is NaN; fabs of NaN is NaN).
+# CasADi writes 2 x as (2.*a): a double literal, which a float core must not have.
+_TWICE = re.compile(r"^(\s+a\d+)=\(2\.\*(a\d+)\);$", re.M)
+_FABS = re.compile(r"^(\s+a\d+)=casadi_fabs\((a\d+)\);$", re.M)
+_FMINMAX = re.compile(r"^(\s+a\d+)=casadi_(fmin|fmax)\((a\d+),(a\d+)\);$", re.M)
 _FLOAT_TOKEN = re.compile(r"(?<![\w.])(\d+\.\d*|\.\d+|\d+(?=[eE]))([eE][+-]?\d+)?([fF]?)(?![\w.])")
 
 
@@ -220,6 +226,15 @@ def _rewrite(body: str, name: str, real: str, real_type: str, ins=(), outs=()) -
     body = _SEL.sub(rf"\1=((\2 != {zero}) ? \3 : {zero});", body)
     body = _NOT.sub(rf"\1=((\2 == {zero}) ? {one} : {zero});", body)
     body = _SQ.sub(r"\1=(\2*\2);", body)
+    body = _TWICE.sub(rf"\1=({c_literal(2.0, real)}*\2);", body)
+    body = _FABS.sub(rf"\1=((\2 < {zero}) ? (-\2) : (\2+{zero}));", body)  # -0 + 0 is +0, as fabs(-0)
+    body = _FMINMAX.sub(
+        lambda m: (
+            f"{m.group(1)}=((({m.group(3)} {'<' if m.group(2) == 'fmin' else '>'} {m.group(4)}) || "
+            f"({m.group(4)} != {m.group(4)})) ? {m.group(3)} : {m.group(4)});"
+        ),
+        body,
+    )
     body = _CONST_ASSIGN.sub(lambda m: m.group(1) + c_literal(float(m.group(2)), real) + ";", body)
     body = re.sub(r"\bcasadi_real\b", real_type, body)
     # One local per declaration: a comma-separated list is a comma in MISRA's reading (12.3).

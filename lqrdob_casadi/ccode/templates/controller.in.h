@@ -46,7 +46,7 @@
  * Faults are counted in a leaky bucket, s->fault_level: each rejected sample adds {{ P }}_FAULT_UP, each
  * accepted one drains {{ P }}_FAULT_DOWN. When it reaches {{ P }}_FAULT_LIMIT ({{ P }}_FAULT_AFTER rejections in a
  * row from empty, {{ fault_after_ms }} ms;) the
- * step latches {{ P }}_FLAG_FAULT and outputs {{ P }}_SAFE_OUTPUT until {{ p }}_rearm (bumpless) or {{ p }}_init.
+ * step latches {{ P }}_FLAG_FAULT and outputs {{ P }}_SAFE_OUTPUT until {{ p }}_rearm ({{ "bumpless" if (rearm or rearm_map) else "a restart at rest" }}) or {{ p }}_init.
  * Intermittent faults latch: over a long run the bucket fills whenever more than
  * {{ P }}_FAULT_DOWN / ({{ P }}_FAULT_UP + {{ P }}_FAULT_DOWN) = 1 in {{ fault_ratio }} samples is rejected.
  * The latch is s->armed, a check word: the step runs only while it holds {{ P }}_ARMED, so a state that was
