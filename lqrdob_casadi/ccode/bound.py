@@ -96,24 +96,22 @@ def _hull(a, b):
     return (min(a[0], b[0]), max(a[1], b[1]), a[2] or b[2])
 
 
-def _fmax(a, b):
-    """C's ``fmax``: the larger, or the other operand where one is NaN (NaN only if both are)."""
-    out = (max(a[0], b[0]), max(a[1], b[1]), a[2] and b[2])
-    if a[2]:
-        out = _hull(out, (b[0], b[1], False))
-    if b[2]:
-        out = _hull(out, (a[0], a[1], False))
-    return (out[0], out[1], a[2] and b[2])
+def _c_extreme(pick):
+    """C's ``fmax`` (``pick = max``) or ``fmin``: the extreme of the two, or the other operand where one is
+    NaN, so the result is NaN only if both may be."""
+
+    def f(a, b):
+        out = (pick(a[0], b[0]), pick(a[1], b[1]), False)
+        if a[2]:
+            out = _hull(out, (b[0], b[1], False))
+        if b[2]:
+            out = _hull(out, (a[0], a[1], False))
+        return (out[0], out[1], a[2] and b[2])
+
+    return f
 
 
-def _fmin(a, b):
-    """C's ``fmin``, as :func:`_fmax`."""
-    out = (min(a[0], b[0]), min(a[1], b[1]), a[2] and b[2])
-    if a[2]:
-        out = _hull(out, (b[0], b[1], False))
-    if b[2]:
-        out = _hull(out, (a[0], a[1], False))
-    return (out[0], out[1], a[2] and b[2])
+_fmax, _fmin = _c_extreme(max), _c_extreme(min)
 
 
 def _fabs(a):
