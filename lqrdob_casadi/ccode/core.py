@@ -143,10 +143,10 @@ _NOT = re.compile(r"^(\s+a\d+)=\(!(a\d+)\);$", re.M)
 # CasADi writes a square as its own inline helper, casadi_sq(a); the product is the same number (one
 # rounding either way) and needs no helper. Any other use of it stays a call, which _check refuses.
 _SQ = re.compile(r"^(\s+a\d+)=casadi_sq\((a\d+)\);$", re.M)
-# CasADi's fabs, fmin and fmax helpers call libm's: written as selections with C's rules for them, NaN
-# included (fmin/fmax return the other operand where one is NaN; fabs of NaN is NaN).
 # CasADi writes 2 x as (2.*a): a double literal, which a float core must not have.
 _TWICE = re.compile(r"^(\s+a\d+)=\(2\.\*(a\d+)\);$", re.M)
+# CasADi's fabs, fmin and fmax helpers call libm's: written as selections with C's rules for them, NaN
+# included (fmin/fmax return the other operand where one is NaN; fabs of NaN is NaN).
 _FABS = re.compile(r"^(\s+a\d+)=casadi_fabs\((a\d+)\);$", re.M)
 _FMINMAX = re.compile(r"^(\s+a\d+)=casadi_(fmin|fmax)\((a\d+),(a\d+)\);$", re.M)
 _FLOAT_TOKEN = re.compile(r"(?<![\w.])(\d+\.\d*|\.\d+|\d+(?=[eE]))([eE][+-]?\d+)?([fF]?)(?![\w.])")

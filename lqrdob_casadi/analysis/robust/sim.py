@@ -190,12 +190,8 @@ _SIGNALS = ("z", "z_r", "v", "v_r", "d_hat", "u_applied")
 
 
 def _stack(n_plants: int, n: int) -> dict[str, np.ndarray]:
-    rows = max(n_plants, 8)  # the study's chunk (CHUNK_SIMULATE), or a larger one: one array for both
-    have = _STACKS.get(n, lambda: {k: np.empty((rows, n)) for k in _SIGNALS})
-    if have["z"].shape[0] < n_plants:
-        _STACKS.clear()
-        have = _STACKS.get(n, lambda: {k: np.empty((rows, n)) for k in _SIGNALS})
-    return have
+    rows = max(n_plants, 8)  # the study's chunk (CHUNK_SIMULATE) and its shorter last one share the arrays
+    return _STACKS.get((rows, n), lambda: {k: np.empty((rows, n)) for k in _SIGNALS})
 
 
 # The input columns of the scenario, once per worker: they do not depend on the plant.
