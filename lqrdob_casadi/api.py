@@ -103,7 +103,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     DesignInfeasibleError, CertificateError, SampledLoopUnstableError, SolverFailedError
         Rather than return an uncertified controller.
     """
-    from .tuning.runs import designed
+    from .selection.runs import designed
 
     # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs (as
     # `lqrdob design` reports both); for a mirror, one two-input controller for both axes.
@@ -148,8 +148,8 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
     Competitor
     """
     from .ccode.target import as_target
+    from .selection.select import choose
     from .synthesis.pipeline import design as _design
-    from .tuning.select import choose
 
     # The design is kept: "dob-lqr" without a knob is that design's controller, and the command reports
     # it as designed (its warnings, certified, weighting); LQG shares its K, every family its reference model.
@@ -169,8 +169,8 @@ def _target(obj):
     without one), or for a mirror the :class:`TipTiltDesign` result (its design and spectrum controller).
     """
     from .ccode.target import as_target, target_of_tip_tilt
-    from .tuning.runs import designed
-    from .tuning.select import Choice
+    from .selection.runs import designed
+    from .selection.select import Choice
 
     if isinstance(obj, Competitor):
         return obj.config, obj.target, obj.design
@@ -371,7 +371,7 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     options.setdefault("prefix", default_prefix(target.family))
     opts = CodegenOptions(**options)
     if _is_tip_tilt(controller):  # both axes in one step: its certificate instead of one-axis margins
-        from .tuning.runs import designed
+        from .selection.runs import designed
 
         x = designed(d.config, design=d.design, spectrum=d.spectrum)
         certified, rho = x.certified, x.spectral_radius

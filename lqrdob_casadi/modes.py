@@ -75,7 +75,7 @@ class ObserverMethod(StrEnum):
     SPECTRUM = "spectrum"
     """The estimate from a model of the scenario's spectrum (a resonator per line, the floor's filter)
     and of the sensors' noise, its weights co-designed for the least residual within the targets
-    (:mod:`lqrdob_casadi.tuning.spectrum`); the paper's bandwidth observer is still designed and
+    (:mod:`lqrdob_casadi.spectral.search`); the paper's bandwidth observer is still designed and
     certified beside it, as the reference."""
 
 

@@ -91,7 +91,7 @@ class DesignResult:
 
     def to_json(self) -> str:
         """The report of ``lqrdob design --json`` (``--no-cross-check`` unless designed with ``cross_check=True``)."""
-        from .tuning.runs import designed
+        from .selection.runs import designed
 
         return _dumps(designed(self.config, design=self.design, spectrum=self.spectrum).document())
 
@@ -341,7 +341,7 @@ class TipTiltDesign:
 
     def to_json(self) -> str:
         """The report of ``lqrdob design --json`` on the tip-tilt config."""
-        from .tuning.runs import designed
+        from .selection.runs import designed
 
         return _dumps(designed(self.config, design=self.design, spectrum=self.spectrum).document())
 

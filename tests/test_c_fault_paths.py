@@ -64,8 +64,8 @@ def families():
     what `lqrdob codegen docs/examples/jitter-spectrum.toml` writes (the same axis and 5 V), also with
     ``[loop] delay = 1``, and the two-axis steps of the tip-tilt preset and tip-tilt-spectrum.toml."""
     from lqrdob_casadi.model.config import load, load_preset
+    from lqrdob_casadi.selection.select import choose
     from lqrdob_casadi.synthesis.pipeline import design
-    from lqrdob_casadi.tuning.select import choose
 
     cfg = load_preset("paper-jitter")
     d = design(cfg)
@@ -98,7 +98,7 @@ def two_axis_target(path: str | None):
     """What `lqrdob codegen --preset tip-tilt` (or `lqrdob codegen PATH`) generates: both axes in one step."""
     from lqrdob_casadi.ccode.target import target_of_tip_tilt
     from lqrdob_casadi.model.tiptilt_config import load_any, load_preset_any
-    from lqrdob_casadi.tuning.runs import designed
+    from lqrdob_casadi.selection.runs import designed
 
     cfg = load_preset_any("tip-tilt") if path is None else load_any(path)
     return target_of_tip_tilt(cfg, designed(cfg, paper=False).controller)

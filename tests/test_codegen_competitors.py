@@ -32,7 +32,7 @@ from lqrdob_casadi.ccode import CodegenOptions, generate, sil
 from lqrdob_casadi.ccode.target import as_target
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model import config as cfg
-from lqrdob_casadi.tuning.select import choose
+from lqrdob_casadi.selection.select import choose
 
 PRESET = Path(cfg.__file__).parent / "presets" / "paper-jitter.toml"
 KNOBS = {"pid": 300.0, "pid-resonant": 300.0, "adrc": 300.0, "lqg": 1e-6}  # fixed knobs: no tuning in these tests

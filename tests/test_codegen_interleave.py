@@ -152,7 +152,7 @@ def test_a_publish_that_finds_another_under_way_returns_busy_and_changes_nothing
 def test_a_step_that_cannot_copy_a_whole_set_holds_the_output_and_the_state():
     # Every copy torn (the seq test mutated), after the most copies the macro allows: the hold path,
     # deterministically.
-    from lqrdob_casadi.ccode.templating import MAX_BANK_TRIES
+    from lqrdob_casadi.ccode.generate import MAX_BANK_TRIES
 
     lib, _, Bank = _lib(tries=MAX_BANK_TRIES, every_copy_torn=True)
     ns = int(

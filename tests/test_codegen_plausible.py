@@ -148,8 +148,8 @@ def targets():
     """The spectrum config's controller (the one `lqrdob codegen` writes for it), the paper preset's
     DOB-LQR at the same 5 V (`paper-jitter`) and at 2 V (codegen/paper-2V.toml)."""
     from lqrdob_casadi.model.config import load, load_preset
+    from lqrdob_casadi.selection.select import choose
     from lqrdob_casadi.synthesis.pipeline import design
-    from lqrdob_casadi.tuning.select import choose
 
     out = {}
     for name, cfg in (

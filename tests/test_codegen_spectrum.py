@@ -42,8 +42,8 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is need
 def spec():
     """The controller `lqrdob codegen` writes for the spectrum config (co-designed on its scenario)."""
     from lqrdob_casadi.model.config import load
+    from lqrdob_casadi.selection.select import choose
     from lqrdob_casadi.synthesis.pipeline import design
-    from lqrdob_casadi.tuning.select import choose
 
     cfg = load(CONFIG)
     return as_target(choose(cfg, "dob-lqr", design=design(cfg)))

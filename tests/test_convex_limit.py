@@ -27,7 +27,7 @@ from lqrdob_casadi.limits.program import Components, realize, solve
 from lqrdob_casadi.limits.record import noise_gram, record_gram, stationary_rows
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario.parse import parse_scenario
-from lqrdob_casadi.tuning.drift import drifted
+from lqrdob_casadi.spectral.drift import drifted
 from lqrdob_casadi.tuning.protocol import simulate_record as _simulate
 from lqrdob_casadi.tuning.rule import Targets
 
@@ -46,7 +46,7 @@ def _maps(cfg, delay=0):
 def _loop_matrices(plant, ctrl):
     """The sampled closed loop of ``plant`` and the limit's controller: ``X+ = Acl X + Bw w + Bn n``.
 
-    Written from the controller's equations (controllers/linear.py), not from the program's maps.
+    Written from the controller's equations (limits/controller.py), not from the program's maps.
     """
     A, B, C = plant.A, plant.B, plant.C
     n, nq, ny = A.shape[0], ctrl.Aq.shape[0], C.shape[0]

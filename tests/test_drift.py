@@ -16,10 +16,10 @@ from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario.spectrum import Spectrum
-from lqrdob_casadi.tuning.drift import drift_study, drifted
-from lqrdob_casadi.tuning.jitter import jitter_scenario
+from lqrdob_casadi.selection.jitter import jitter_scenario
+from lqrdob_casadi.spectral.drift import drift_study, drifted
+from lqrdob_casadi.spectral.search import design_spectrum_dob
 from lqrdob_casadi.tuning.registry import build
-from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
 
 
 @pytest.fixture(scope="module")

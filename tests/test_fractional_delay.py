@@ -331,7 +331,7 @@ def test_a_position_sensed_design_runs_its_estimator_in_the_late_loop():
 
 
 def test_the_paths_that_hold_whole_samples_only_say_so():
-    from lqrdob_casadi.tuning.jitter import compare_jitter
+    from lqrdob_casadi.selection.jitter import compare_jitter
 
     with pytest.raises(ConfigError, match=r"\[loop\] delay must be 0 or 1 \(whole samples\) for the jitter comparison"):
         compare_jitter(config_with(0.3))

@@ -7,12 +7,13 @@ package ``a.b`` also counts as an import of ``a.b``, whose ``__init__`` runs fir
 importing only from its own and earlier ones::
 
     base (errors, _validate, _json, _digits, _version, modes, _cache, _build)
-      -> model -> symbolic -> controllers, loop, synthesis -> analysis, tuning, limits -> ccode -> cli -> api
+      -> model -> symbolic -> lmi -> controllers, loop, synthesis -> analysis, tuning, limits
+      -> spectral, selection -> ccode -> cli -> api
 
 Nothing outside ``cli`` imports from it: the commands are a shell over the stages, and the API
 (``api``, ``results``) reads the stages directly. The rooms (each subpackage, the base modules as one,
-each other top-level module its own) import one another without a cycle, but for the one listed in
-:data:`ROOM_CYCLES_LEFT`.
+each other top-level module its own) import one another without a cycle, and each folder holds at most
+:data:`MAX_MODULES` modules.
 """
 
 from __future__ import annotations
@@ -28,13 +29,16 @@ STAGES = [
     ("errors", "_validate", "_json", "_digits", "_version", "modes", "_cache", "_build"),
     ("model",),
     ("symbolic",),
+    ("lmi",),
     ("controllers", "loop", "synthesis"),
     ("analysis", "tuning", "limits"),
+    ("spectral", "selection"),
     ("ccode",),
     ("cli",),
     ("api", "results", ""),  # "" is the package's own __init__: the public API
 ]
 MAX_LINES = 400
+MAX_MODULES = 12  # a room a reader can hold in mind: its modules, not counting __init__
 
 
 def _modules() -> dict[str, Path]:
@@ -217,17 +221,24 @@ def _room_edges(edges: dict[str, set[str]]) -> dict[str, set[str]]:
     return rooms
 
 
-# The room cycles not broken yet (issue 30), each as a sorted list of rooms. limits <-> tuning:
-# limits.limit judges its controller by tuning.rule (Targets, Tuned, evaluate), and the jitter
-# comparison (tuning.jitter) runs limits.limit.convex_limit as its yardstick row. Breaking it
-# wants the comparison above both rooms, or the rule's judge below them. Asserted exactly, so a
-# new room cycle fails, and so does this one once broken (then empty this list).
-ROOM_CYCLES_LEFT = [["limits", "tuning"]]
-
-
-def test_the_rooms_import_one_another_without_a_new_cycle():
+def test_the_rooms_import_one_another_without_a_cycle():
     cycles = _cycles(_room_edges(EDGES))
-    assert cycles == ROOM_CYCLES_LEFT, "room cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+    assert not cycles, "room cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def _folders() -> dict[str, list[str]]:
+    """Each folder of the package and the modules in it (``__init__`` and the presets' data aside)."""
+    out: dict[str, list[str]] = {}
+    for p in ROOT.rglob("*.py"):
+        if p.name != "__init__.py":
+            out.setdefault(p.parent.relative_to(ROOT.parent).as_posix(), []).append(p.stem)
+    return out
+
+
+@pytest.mark.parametrize("folder", sorted(_folders()))
+def test_each_room_holds_few_enough_modules_to_hold_in_mind(folder):
+    mods = _folders()[folder]
+    assert len(mods) <= MAX_MODULES, f"{folder} holds {len(mods)} modules (at most {MAX_MODULES}): {sorted(mods)}"
 
 
 def test_the_room_graph_groups_modules_by_subpackage():

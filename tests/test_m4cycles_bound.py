@@ -167,7 +167,7 @@ def test_the_retuning_steps_are_bounded_with_every_copy_the_macro_asks_for(tmp_p
     # lqrdob_step_bank and lqrdob_rearm_bank copy the set in force up to LQRDOB_BANK_TRIES times: the
     # copies are written out (no loop), so the static search bounds them; each copy more costs more,
     # and a count outside 1..MAX_BANK_TRIES does not compile.
-    from lqrdob_casadi.ccode.templating import MAX_BANK_TRIES
+    from lqrdob_casadi.ccode.generate import MAX_BANK_TRIES
 
     gen = tmp_path / "p"
     _generate(["codegen/paper-2V.toml", "--params", "-o", str(gen)], gen)

@@ -48,9 +48,9 @@ def no_work(monkeypatch):
         if not m.name.endswith("__main__"):  # that one runs the command
             importlib.import_module(m.name)
 
+    import lqrdob_casadi.selection.jitter as jitter
     import lqrdob_casadi.synthesis.pipeline as pipeline
     import lqrdob_casadi.synthesis.tiptilt as tiptilt
-    import lqrdob_casadi.tuning.jitter as jitter
 
     monkeypatch.setattr(pipeline, "design", forbidden)
     monkeypatch.setattr(tiptilt, "design_tip_tilt", forbidden)

@@ -36,7 +36,8 @@ CONFIGS = [pytest.param(ONE_AXIS, id="spectrum"), pytest.param(TIP_TILT, id="tip
 @pytest.fixture(scope="module", autouse=True)
 def co_design_once():
     """Each config's spectrum DOB-LQR co-designed once for the module (see the module's docstring)."""
-    from lqrdob_casadi.tuning import spectrum, tiptilt_spectrum
+    from lqrdob_casadi.spectral import search as spectrum
+    from lqrdob_casadi.spectral import tiptilt as tiptilt_spectrum
 
     made: dict = {}
 

@@ -86,7 +86,7 @@ def spectrum_run(tmp_path_factory):
     from lqrdob_casadi.ccode import CodegenOptions, generate
     from lqrdob_casadi.ccode.target import as_target
     from lqrdob_casadi.model.config import load
-    from lqrdob_casadi.tuning.select import choose
+    from lqrdob_casadi.selection.select import choose
 
     config = load(REPO / "docs" / "examples" / "jitter-spectrum.toml")
     return _pil(

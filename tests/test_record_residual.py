@@ -31,10 +31,10 @@ from lqrdob_casadi.analysis.jitter import (
     record_residual,
     shared_input_loop,
 )
+from lqrdob_casadi.model.augmented import augmented_model
 from lqrdob_casadi.model.config import load, load_preset
 from lqrdob_casadi.model.scenario.spectrum import spectral_sources
-from lqrdob_casadi.synthesis.augmented import augmented_model
-from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
+from lqrdob_casadi.spectral.design import spectrum_dob_lqr
 from lqrdob_casadi.tuning.protocol import jitter_scenario, simulate_record
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,12 +19,12 @@ from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.lqg import Lqg
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.loop.frequency import sampled_loop
+from lqrdob_casadi.model.augmented import augmented_model, speed_sensor
 from lqrdob_casadi.model.axis import from_transfer_function
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.scenario import Zero, parse_scenario
-from lqrdob_casadi.synthesis.augmented import augmented_model, speed_sensor
+from lqrdob_casadi.spectral.design import spectrum_dob_lqr
 from lqrdob_casadi.synthesis.lqr import riccati_gain
-from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
 
 TS = 2e-4
 S_POS = 1e-6

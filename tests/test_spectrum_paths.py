@@ -23,10 +23,10 @@ from lqrdob_casadi.controllers.spectrum import SpectrumDobLqr
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.model.config import load, parse, preset_text
 from lqrdob_casadi.modes import ObserverMethod
-from lqrdob_casadi.tuning.jitter import jitter_scenario
+from lqrdob_casadi.selection.jitter import jitter_scenario
+from lqrdob_casadi.selection.select import choose
+from lqrdob_casadi.spectral.search import design_spectrum_dob
 from lqrdob_casadi.tuning.limit import jitter_limit
-from lqrdob_casadi.tuning.select import choose
-from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "jitter-spectrum.toml"
 
@@ -138,8 +138,8 @@ def test_the_searched_line_width_beats_the_default_and_the_narrowest_over_a_drif
     # its simulated cost), its design leaves less at the worst drift than the one-resonator
     # models of the default 0.5 s and of 1e5 s.
     from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
-    from lqrdob_casadi.tuning.drift import drifted
-    from lqrdob_casadi.tuning.spectrum import search_line_settling
+    from lqrdob_casadi.spectral.drift import drifted
+    from lqrdob_casadi.spectral.search import search_line_settling
 
     cfg = load(EXAMPLE)
     sc = jitter_scenario(cfg, duration=4.0)
@@ -165,8 +165,8 @@ def test_the_line_width_search_judges_the_record_of_the_scenario_it_is_given(mon
     # --duration (and any scenario the caller passes) reaches the search's protocol: without a drift
     # each candidate is judged by the exact record of the given scenario (its duration, its settle),
     # not the config's 12 s.
+    import lqrdob_casadi.spectral.search as spectrum
     import lqrdob_casadi.tuning.rule as rule
-    import lqrdob_casadi.tuning.spectrum as spectrum
 
     seen = []
 
@@ -184,7 +184,7 @@ def test_the_line_width_search_judges_the_record_of_the_scenario_it_is_given(mon
 
 def test_the_drift_search_simulates_the_scenario_it_is_given(monkeypatch):
     # With a drift the record is simulated: the given scenario's duration on a realization of its own.
-    import lqrdob_casadi.tuning.spectrum as spectrum
+    import lqrdob_casadi.spectral.search as spectrum
 
     seen = []
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.analysis.robust.study import make_job, run_robust
-from lqrdob_casadi.analysis.tiptilt_robust import coupling_study, drawn_mirror
+from lqrdob_casadi.analysis.robust.tiptilt import coupling_study, drawn_mirror
 from lqrdob_casadi.cli import main
 from lqrdob_casadi.model.tiptilt_config import load_preset_any, parse_tip_tilt, tip_tilt_preset_text
 from lqrdob_casadi.synthesis.pipeline import design

@@ -30,17 +30,17 @@ from lqrdob_casadi.analysis.tiptilt import analyze_tip_tilt, predict_tip_tilt, s
 from lqrdob_casadi.analysis.tiptilt_compare import pair_of
 from lqrdob_casadi.cli import main
 from lqrdob_casadi.controllers.pair import AxisPair
+from lqrdob_casadi.model.augmented import augmented_model, regulator_gain
 from lqrdob_casadi.model.scenario import PerInput, Signal, Zero
 from lqrdob_casadi.model.tiptilt_config import load_any, parse_any, tip_tilt_preset_text
 from lqrdob_casadi.modes import ObserverMethod
-from lqrdob_casadi.synthesis.augmented import augmented_model, regulator_gain
-from lqrdob_casadi.synthesis.spectrum import certify_spectrum_loop, spectrum_dob_lqr
+from lqrdob_casadi.selection.select import choose
+from lqrdob_casadi.spectral import tiptilt as tiptilt_spectrum
+from lqrdob_casadi.spectral.design import certify_spectrum_loop, spectrum_dob_lqr
+from lqrdob_casadi.spectral.tiptilt import design_tip_tilt_spectrum
 from lqrdob_casadi.synthesis.tiptilt import design_tip_tilt
 from lqrdob_casadi.synthesis.tiptilt_targets import loop_of, misses, targets_of
-from lqrdob_casadi.tuning import tiptilt_spectrum
 from lqrdob_casadi.tuning.limit import limit_controller
-from lqrdob_casadi.tuning.select import choose
-from lqrdob_casadi.tuning.tiptilt_spectrum import design_tip_tilt_spectrum
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "tip-tilt-spectrum.toml"
 PRESET = tip_tilt_preset_text("tip-tilt").replace('method = "bandwidth"', 'method = "spectrum"')

@@ -20,14 +20,14 @@ import lqrdob_casadi as lq
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.errors import ConfigError
 from lqrdob_casadi.loop.frequency import sampled_loop
+from lqrdob_casadi.model.augmented import augmented_model, filter_gain
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.scenario.motion import LineMotion
-from lqrdob_casadi.synthesis.augmented import augmented_model, filter_gain
-from lqrdob_casadi.synthesis.spectrum import spectrum_dob_lqr
-from lqrdob_casadi.synthesis.tracking import _interval_bound, certify_schedule
-from lqrdob_casadi.tuning.drift import drifted
+from lqrdob_casadi.spectral.design import spectrum_dob_lqr
+from lqrdob_casadi.spectral.drift import drifted
+from lqrdob_casadi.spectral.schedule import _interval_bound, certify_schedule
+from lqrdob_casadi.spectral.tracking import design_tracking_dob
 from lqrdob_casadi.tuning.protocol import jitter_scenario
-from lqrdob_casadi.tuning.tracking import design_tracking_dob
 
 SETTLING = 0.5
 
@@ -179,7 +179,7 @@ def test_config_keys_reach_the_design(tmp_path):
     )
     cfg = parse(tomllib.loads(text), name="trk")
     assert cfg.observer.line_tracking and cfg.observer.line_drift == 0.03
-    from lqrdob_casadi.tuning.runs import designed
+    from lqrdob_casadi.selection.runs import designed
 
     x = designed(cfg)
     assert x.controller.grid[-1] == pytest.approx(0.03)
@@ -208,7 +208,7 @@ def test_bad_tracking_keys_are_refused(observer, words):
 def test_drift_study_predicts_it_frozen_at_each_drift(cfg, tracked):
     """At each drift (all on the table's grid) the row is the fixed design built on the lines moved there."""
     from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
-    from lqrdob_casadi.tuning.drift import DEFAULT_DRIFTS, drift_study
+    from lqrdob_casadi.spectral.drift import DEFAULT_DRIFTS, drift_study
 
     c, sc = tracked.controller, jitter_scenario(cfg)
     study = drift_study(cfg.axis, {"tracking": c, "fixed": c.nominal}, sc)
@@ -243,7 +243,7 @@ def test_jitter_drift_gains_the_tracking_row(cfg):
 
 def test_slow_variation_rate_is_the_lemma_on_a_scalar_family():
     """``A(x) = a(x)``, ``P = 1 / (1 - a^2)``: the rate is ``1 / (SAFETY max|P'| max a^2)``, by hand."""
-    from lqrdob_casadi.synthesis.tracking import SAFETY, _slow_variation_rate
+    from lqrdob_casadi.spectral.schedule import SAFETY, _slow_variation_rate
 
     xs = np.linspace(-0.05, 0.05, 41)
     a = 0.99 + 0.1 * xs  # 0.985 .. 0.995

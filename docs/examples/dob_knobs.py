@@ -38,8 +38,8 @@ from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.loop.frequency import default_frequencies
 from lqrdob_casadi.model.config import load, load_preset
+from lqrdob_casadi.selection.jitter import DEFAULT_SETTLE, jitter_scenario
 from lqrdob_casadi.synthesis.pipeline import design
-from lqrdob_casadi.tuning.jitter import DEFAULT_SETTLE, jitter_scenario
 from lqrdob_casadi.tuning.registry import FAMILIES, dob_lqr
 from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
 

@@ -1,7 +1,7 @@
 """The trade between the nominal residual and line drift: ``python docs/examples/drift_tradeoff.py [DIR]``.
 
 On the paper-jitter preset, each fixed controller (designed once, its lines where the scenario puts
-them) is predicted with every line moved by -5 % .. +5 % (:mod:`lqrdob_casadi.tuning.drift`), beside
+them) is predicted with every line moved by -5 % .. +5 % (:mod:`lqrdob_casadi.spectral.drift`), beside
 the drift limit: for each ``delta`` the least worst residual over the lines moved anywhere within
 ``+-delta`` that any stabilising controller leaves within the targets
 (:func:`lqrdob_casadi.limits.convex_limit` with ``drift = delta``, a controller of its own for each).
@@ -21,9 +21,9 @@ from matplotlib.figure import Figure
 
 from lqrdob_casadi.limits import convex_limit
 from lqrdob_casadi.model.config import load_preset
-from lqrdob_casadi.tuning.drift import drift_study
-from lqrdob_casadi.tuning.jitter import DEFAULT_SETTLE, compare_jitter, jitter_scenario
-from lqrdob_casadi.tuning.spectrum import search_line_settling
+from lqrdob_casadi.selection.jitter import DEFAULT_SETTLE, compare_jitter, jitter_scenario
+from lqrdob_casadi.spectral.drift import drift_study
+from lqrdob_casadi.spectral.search import search_line_settling
 
 DRIFTS = tuple(float(d) for d in np.round(np.linspace(-0.05, 0.05, 21), 4))
 DELTAS = (0.01, 0.02, 0.05)  # the drift limit's +-delta

@@ -2,7 +2,7 @@
 
 For each ``[observer] line_settling`` (the resonators' decay time ``tau``; half-power width
 ``1 / (pi tau)`` Hz) the spectrum DOB-LQR is co-designed on the nominal lines and its residual
-predicted with the lines moved by -5 % .. +5 % (:mod:`lqrdob_casadi.tuning.drift`), on the
+predicted with the lines moved by -5 % .. +5 % (:mod:`lqrdob_casadi.spectral.drift`), on the
 paper-jitter preset (speed differenced from the position) and on docs/examples/jitter-gyro.toml.
 """
 
@@ -11,9 +11,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from lqrdob_casadi.model.config import load, load_preset
-from lqrdob_casadi.tuning.drift import drift_study
-from lqrdob_casadi.tuning.jitter import jitter_scenario
-from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
+from lqrdob_casadi.selection.jitter import jitter_scenario
+from lqrdob_casadi.spectral.drift import drift_study
+from lqrdob_casadi.spectral.search import design_spectrum_dob
 
 DRIFTS = (-0.05, -0.02, 0.0, 0.02, 0.05)
 SETTLINGS = (0.1, 0.25, 0.5, 1.0, 2.0)

@@ -6,7 +6,7 @@ For each offset of every line (-5 .. +5 %, constant through the run), the residu
 protocol's record after 2 s from rest, on the config's realization) simulated and predicted, of
 
 - the tracking DOB-LQR (``[observer] line_tracking``, its line models decaying in SETTLING_S,
-  default :data:`~lqrdob_casadi.tuning.tracking.TRACKING_SETTLING`; predicted frozen at the offset),
+  default :data:`~lqrdob_casadi.spectral.tracking.TRACKING_SETTLING`; predicted frozen at the offset),
 - the fixed spectrum DOB-LQR it extends (the same co-design at the nominal lines, not scheduled),
 - the fixed spectrum DOB-LQR at the default 0.5 s width,
 - and the convex limit at that offset (``convex_limit`` on the drifted scenario: the lines known exactly);
@@ -30,10 +30,10 @@ import lqrdob_casadi as lq
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.limits.limit import convex_limit
 from lqrdob_casadi.model.scenario.motion import LineMotion
-from lqrdob_casadi.tuning.drift import drifted
+from lqrdob_casadi.spectral.drift import drifted
+from lqrdob_casadi.spectral.search import design_spectrum_dob
+from lqrdob_casadi.spectral.tracking import TRACKING_SETTLING, design_tracking_dob
 from lqrdob_casadi.tuning.protocol import jitter_scenario, simulate_record
-from lqrdob_casadi.tuning.spectrum import design_spectrum_dob
-from lqrdob_casadi.tuning.tracking import TRACKING_SETTLING, design_tracking_dob
 
 OFFSETS = (-0.05, -0.03, -0.01, 0.0, 0.01, 0.03, 0.05)
 SETTLE = 2.0

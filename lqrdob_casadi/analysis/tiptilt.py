@@ -126,7 +126,7 @@ def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
     """The jitter of the module's docstring and the control's rms, for the loop of :func:`loop_of`.
 
     The one prediction of the two-axis analysis and of the two-axis spectrum co-design
-    (:mod:`lqrdob_casadi.tuning.tiptilt_spectrum`). None for a scenario without a ``d`` spectrum;
+    (:mod:`lqrdob_casadi.spectral.tiptilt`). None for a scenario without a ``d`` spectrum;
     an unstable loop with sensor noise has infinite variances.
     """
     if scenario is None or not isinstance(scenario.d, Spectrum):

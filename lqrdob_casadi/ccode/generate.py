@@ -18,6 +18,7 @@ sha256 of the context, which says when generated code is stale.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -26,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+import jinja2
 import numpy as np
 
 from .._version import __version__
@@ -34,12 +36,12 @@ from .context import context as _context
 from .core import CoreSource, generate_core
 from .options import REALS, VECTORS, CodegenOptions
 from .target import Target, as_target
-from .templating import render_template
 
 # One shared default: CodegenOptions is frozen, so sharing the instance is safe.
 DEFAULT_OPTIONS = CodegenOptions()
 
 __all__ = [
+    "MAX_BANK_TRIES",
     "CodegenOptions",
     "GeneratedCode",
     "REALS",
@@ -51,6 +53,31 @@ __all__ = [
     "generate",
     "UnboundedOutputWarning",
 ]
+
+# The most copies <PREFIX>_BANK_TRIES may ask of a retuning step: written out, not looped, so every path
+# of <prefix>_step_bank has a static cycle bound (codegen/m4cycles.py). Two is the default; more only
+# help against publishes faster than a copy.
+MAX_BANK_TRIES = 4
+
+
+@functools.lru_cache(maxsize=1)
+def _environment() -> jinja2.Environment:
+    # StrictUndefined: a name missing from the context is an error, never an empty string in the C.
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("lqrdob_casadi.ccode", "templates"),
+        undefined=jinja2.StrictUndefined,
+        autoescape=False,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.globals["MAX_BANK_TRIES"] = MAX_BANK_TRIES
+    return env
+
+
+def render_template(name: str, ctx: dict, fname: str) -> str:
+    """Render ``templates/<name>`` from the context; ``fname`` is the output file's name (for its banner)."""
+    return _environment().get_template(name).render(ctx, fname=fname)
 
 
 class UnboundedOutputWarning(UserWarning):

@@ -144,7 +144,7 @@ class Target:
 
 
 def as_target(obj) -> Target:
-    """``obj`` as a :class:`Target`: a Target, a :class:`~lqrdob_casadi.tuning.select.Choice` (any
+    """``obj`` as a :class:`Target`: a Target, a :class:`~lqrdob_casadi.selection.select.Choice` (any
     family), a :class:`~lqrdob_casadi.synthesis.pipeline.Design` (the DOB-LQR as designed) or a
     :class:`~lqrdob_casadi.synthesis.tiptilt.TipTiltDesign` (both axes in one step)."""
     if isinstance(obj, Target):

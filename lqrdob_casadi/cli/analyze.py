@@ -163,8 +163,8 @@ def _table(rows, lines_hz) -> list[str]:
 
 
 def run(args) -> int:
+    from ..selection.select import choose
     from ..synthesis.pipeline import design
-    from ..tuning.select import choose
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
     if args.csv:

@@ -101,8 +101,8 @@ def _require_limit(config, args) -> None:
 def run(args) -> int:
     from ..ccode.generate import UnboundedOutputWarning
     from ..ccode.target import as_target
+    from ..selection.select import choose
     from ..synthesis.pipeline import design
-    from ..tuning.select import choose
 
     check_output_dir(args.output, "-o")
     prefix = args.prefix if args.prefix is not None else default_prefix(args.controller)
@@ -149,7 +149,7 @@ def run(args) -> int:
 def _run_tip_tilt(args, config, options) -> int:
     """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
     from ..ccode.target import target_of_tip_tilt
-    from ..tuning.runs import designed
+    from ..selection.runs import designed
     from .tiptilt import refuse_other_families
 
     refuse_other_families(args)

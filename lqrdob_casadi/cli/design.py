@@ -98,7 +98,7 @@ def format_warnings(warnings) -> list[str]:
 
 
 def run(args) -> int:
-    from ..tuning.runs import designed
+    from ..selection.runs import designed
     from ._common import Progress
 
     cfg = load_config(args)

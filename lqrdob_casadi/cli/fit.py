@@ -141,7 +141,7 @@ def run(args) -> int:
             if notes:
                 s["config_notes"] = notes
         if args.plot:
-            from ..model.fit.plot import plot_fit
+            from ..analysis.plots.fit import plot_fit
 
             s["figures"] = [str(p) for p in plot_fit(result, args.plot)]
     except OSError as exc:
@@ -255,7 +255,7 @@ def _run_coupled(args, data) -> int:
             Path(args.output).write_text(text, encoding="utf-8")
             s["config"] = str(args.output)
         if args.plot:
-            from ..model.fit.coupled_plot import plot_coupled
+            from ..analysis.plots.fit_coupled import plot_coupled
 
             s["figures"] = [str(p) for p in plot_coupled(result, args.plot)]
     except OSError as exc:

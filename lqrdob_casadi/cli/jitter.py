@@ -81,7 +81,7 @@ def _table(cmp, config) -> str:
 
 def run(args) -> int:
     from ..model import config as cfg
-    from ..tuning.jitter import compare_jitter, jitter_scenario
+    from ..selection.jitter import compare_jitter, jitter_scenario
 
     if args.config and args.preset:
         raise cfg.ConfigError("give either a CONFIG file or --preset, not both")
@@ -173,7 +173,7 @@ def run(args) -> int:
 
 def _drift(config, cmp) -> dict:
     """The line-drift study of every row (and the limit's controller), and the drift limit if asked for."""
-    from ..tuning.drift import DEFAULT_DRIFTS, drift_study
+    from ..spectral.drift import DEFAULT_DRIFTS, drift_study
 
     controllers = {r.name: r.tuned.controller for r in cmp.runs}
     if cmp.limit is not None:
@@ -201,7 +201,7 @@ def _tracking(config, cmp, drift: float):
     from numpy.linalg import LinAlgError
 
     from ..errors import ConfigError, ScenarioError
-    from ..tuning.tracking import TRACKING_SETTLING, design_tracking_dob
+    from ..spectral.tracking import TRACKING_SETTLING, design_tracking_dob
 
     try:
         drift = max(drift, cmp.scenario.line_drift)

@@ -134,8 +134,8 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
 def run(args) -> int:
     from ..analysis.robust.study import RobustInterrupted, make_job, run_robust, workers_default
     from ..errors import ConfigError
+    from ..selection.select import choose
     from ..synthesis.pipeline import design
-    from ..tuning.select import choose
 
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before the study: a bad path fails now, not after it

@@ -162,8 +162,8 @@ def run(args) -> int:
     from ..analysis.compare import compare, format_table
     from ..analysis.performance import commanded_final_position, performance
     from ..analysis.simulate import simulate
+    from ..selection.select import choose
     from ..synthesis.pipeline import design
-    from ..tuning.select import choose
 
     if args.plot:
         check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run

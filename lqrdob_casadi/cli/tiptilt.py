@@ -22,7 +22,7 @@ def _fmt(M) -> str:
 
 
 def spectrum_text(g) -> str:
-    """The lines of a :class:`~lqrdob_casadi.tuning.tiptilt_spectrum.TipTiltSpectrumSummary`."""
+    """The lines of a :class:`~lqrdob_casadi.spectral.tiptilt.TipTiltSpectrumSummary`."""
     r, u, dm = g.predicted_residual_rms, g.predicted_u_rms, g.delay_margin_samples
     return "\n".join(
         [
@@ -143,7 +143,7 @@ def _compared(cfg, d) -> dict:
     the one-axis controllers each axis's config runs alone (with ``[observer] method = "spectrum"`` the
     one-axis spectrum DOB-LQRs, each co-designed on its axis: like against like)."""
     from ..controllers.pair import AxisPair
-    from ..tuning.select import choose
+    from ..selection.select import choose
 
     tip, tilt = choose(cfg.tip), choose(cfg.tilt)
     name = "two one-axis DOB-LQRs" + (" (spectrum)" if tip.tuned_by == "spectrum" else "")
@@ -183,7 +183,7 @@ def _simulate(args, cfg, d) -> int:
 
 
 def _robust(args, cfg, d) -> int:
-    from ..analysis.tiptilt_robust import coupling_study
+    from ..analysis.robust.tiptilt import coupling_study
 
     n = args.samples if args.samples is not None else cfg.robustness.samples
     seed = args.seed if args.seed is not None else cfg.robustness.seed
@@ -219,8 +219,8 @@ def refuse_other_families(args) -> None:
 
 def run(command: str, args, cfg) -> int:
     """``lqrdob COMMAND`` on the tip-tilt config ``cfg``."""
+    from ..selection.runs import designed
     from ..synthesis.tiptilt import summary
-    from ..tuning.runs import designed
 
     refuse_other_families(args)
     # What [observer] method names: the two-axis DOB-LQR or the two-axis spectrum one (and, for `design`,

@@ -10,7 +10,7 @@ with two changes, both in what the observer supplies:
   from the position sensor has ``sqrt(2) std / Ts`` of noise (7 mrad/s on ``paper-jitter``), and
   ``K x`` with the raw ``x`` feeds it straight into ``u``;
 - ``d_hat`` comes from a current estimator on the *augmented* model ``xa = (x, eta)`` of
-  :func:`lqrdob_casadi.synthesis.augmented.augmented_model`: the ZOH axis, a resonator per
+  :func:`lqrdob_casadi.model.augmented.augmented_model`: the ZOH axis, a resonator per
   spectral line and the broadband floor's shaping filter, the sensors weighed by their noise.
 
 **The disturbance through ``B1^+``, sampled.** Over one sample the filter states move the plant by
@@ -27,9 +27,9 @@ estimate of the sample over which ``u`` acts: the filtered ``eta_k`` without del
 ``delay = 1`` (``u`` computed from ``x_k`` acts over ``[t_k+1, t_k+2)``) the predicted
 ``eta_k+1 = Ad eta_k``, as ``x_hat`` is then the predicted ``x_k+1``. The LQR's optimal feedforward on
 the same states is ``Kd = -(rho + Gamma' P Gamma)^-1 Gamma' (P G + P12 Ad)``
-(:func:`~lqrdob_casadi.synthesis.augmented.regulator_gain`): ``-Gamma^+ G`` differs from it by the
+(:func:`~lqrdob_casadi.model.augmented.regulator_gain`): ``-Gamma^+ G`` differs from it by the
 metric of the projection (the identity instead of the Riccati ``P``) and by the future's term
-``P12 Ad``; :attr:`lqrdob_casadi.synthesis.spectrum.SpectrumDesign.feedforward_gap` measures how far apart
+``P12 Ad``; :attr:`lqrdob_casadi.spectral.design.SpectrumDesign.feedforward_gap` measures how far apart
 they are (under 1 % on the paper's axis at the weights the search chooses).
 
 The step, with the state ``s = (xp, xr[, u_prev])``, ``xp`` the predicted augmented estimate::
@@ -51,7 +51,7 @@ cannot wind up. With no line and no floor and ``d`` a random walk (``eta = d``, 
 the LQG of :mod:`~lqrdob_casadi.controllers.lqg`: the paper's slow-``d`` observer with its
 noise model (``tests/test_spectrum_dob.py``).
 
-**Two inputs** (both axes of a tip-tilt mirror, :mod:`lqrdob_casadi.tuning.tiptilt_spectrum`): the
+**Two inputs** (both axes of a tip-tilt mirror, :mod:`lqrdob_casadi.spectral.tiptilt`): the
 same step with ``u``, ``r``, ``d_hat`` of two entries, ``Gamma`` of two columns (the coupled ZOH
 plant's), ``Gamma^+ G`` of two rows, and each input saturated on its own.
 """

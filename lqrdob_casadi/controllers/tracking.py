@@ -8,7 +8,7 @@ What changes is where the observer's line models sit. Every line of the scenario
 fraction ``x`` of its frequency (a machine that changes speed moves all its lines together; the
 scenario's ``line_motion`` and the drift limit's drift are of that kind), and the observer's model
 ``Phi_a``, its gain ``M`` and its cancellation row ``Dplus = Gamma^+ G`` are a table on a grid of
-``x`` over ``+-line_drift`` (designed by :mod:`lqrdob_casadi.tuning.tracking`), interpolated linearly at
+``x`` over ``+-line_drift`` (designed by :mod:`lqrdob_casadi.spectral.tracking`), interpolated linearly at
 the estimate ``x_hat`` inside the step (hat weights ``max(0, 1 - |x_hat - x_i| / h)``: comparisons
 and products only). ``K``, ``K1``, ``K2`` and ``Gamma_a`` do not depend on the lines.
 
@@ -45,7 +45,7 @@ and one common fraction for every line (lines of independent machines would need
 several fractions).
 
 The schedule runs on ``x_hat``, the estimate slew-limited to ``max_rate`` a sample: the rate its
-certificate holds for (:mod:`lqrdob_casadi.synthesis.tracking`; a switched family of nearly undamped
+certificate holds for (:mod:`lqrdob_casadi.spectral.schedule`; a switched family of nearly undamped
 line models has no common Lyapunov function, as a swing pumped at the right moments shows).
 
 The state ``s = (xp, xr, z_prev (2 a line), C1, D1, C2, D2 (one each a line), x_hat[, u_prev])``; the step without the

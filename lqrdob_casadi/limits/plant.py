@@ -32,9 +32,9 @@ import scipy.linalg as sla
 
 from ..errors import ScenarioError
 from ..loop.frequency import continuous_input
+from ..model.augmented import NOISE_FLOOR, speed_sensor
 from ..model.axis import Axis
 from ..model.sampling import zoh
-from ..synthesis.augmented import NOISE_FLOOR, speed_sensor
 
 __all__ = ["MeasuredPlant", "Centre", "measured_plant", "centre"]
 

@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from ..controllers.linear import YoulaController
 from ..errors import ScenarioError
 from .basis import Basis
+from .controller import YoulaController
 from .maps import Maps
 from .record import noise_gram, record_gram, stationary_rows
 

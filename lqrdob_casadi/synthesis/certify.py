@@ -23,11 +23,11 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..controllers.doblqr import DobLqr
+from ..lmi.linalg import jacobi_max_eig
 from ..loop.closed import closed_loop
 from ..model.axis import Axis, ReferenceModel
 from ..model.sampling import zoh, zoh_cost
 from ..model.tiptilt import Plant
-from ._linalg import jacobi_max_eig
 from .dob import DobDesign
 from .lqr import LqrDesign
 

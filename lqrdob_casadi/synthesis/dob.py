@@ -37,10 +37,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DesignInfeasibleError
+from ..lmi.linalg import jacobi_max_eig, sym
+from ..lmi.solver import LOCK, cached_problem, solve
 from ..model.axis import Axis, ReferenceModel
 from ..modes import ObserverMethod
-from ._linalg import jacobi_max_eig, sym
-from ._sdp import LOCK, cached_problem, solve
 
 __all__ = ["DobDesign", "dob_lmi"]
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..lmi.solver import solve
 from ..model.axis import Axis
-from ._sdp import solve
 from .certify import Check
 from .dob import _solved
 

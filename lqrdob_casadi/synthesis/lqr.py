@@ -34,11 +34,11 @@ import scipy.linalg as sla
 from .._digits import significant
 from .._json import FLAT
 from ..errors import DesignInfeasibleError, SolverFailedError
+from ..lmi.linalg import sym
+from ..lmi.lqr import solve_scaled
 from ..model.sampling import zoh, zoh_cost
 from ..model.tiptilt import Plant
 from ..modes import LqrKind, LqrSource
-from ._linalg import sym
-from ._lqr_sdp import solve_scaled
 
 __all__ = [
     "source_warnings",

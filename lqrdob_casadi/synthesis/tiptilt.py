@@ -36,10 +36,10 @@ import scipy.linalg as sla
 from .._digits import significant
 from ..controllers.doblqr import DobLqr, discretize
 from ..errors import CertificateError, DesignInfeasibleError, SampledLoopUnstableError
+from ..lmi.linalg import sym
+from ..lmi.solver import LOCK, cached_problem, solve
 from ..loop.closed import closed_loop
 from ..model.tiptilt_config import TipTiltConfig
-from ._linalg import sym
-from ._sdp import LOCK, cached_problem, solve
 from .bandwidth import check_observer_pole
 from .certify import (
     Check,

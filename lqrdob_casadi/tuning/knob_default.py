@@ -3,7 +3,7 @@
 The jitter rule (:func:`lqrdob_casadi.tuning.rule.tune`) picks the knob with the least predicted
 residual, which needs a disturbance spectrum. The paper's scenario has none (``d = sin t``), so
 ``--controller pid|adrc|lqg`` without ``--knob`` takes the **most aggressive knob that meets the
-same margins**: peak ``|S|`` <= 6 dB and delay margin >= 1 sample (:class:`~.jitter.Targets`), i.e.
+same margins**: peak ``|S|`` <= 6 dB and delay margin >= 1 sample (:class:`~.rule.Targets`), i.e.
 the highest PID crossover, ADRC ``wc`` or LQG ``q`` whose sampled loop keeps them. That is the rule
 the DOB-LQR design applies to its own ``[lqr] targets`` (the smallest ``R`` that meets them), so the
 families are compared at the same robustness with the most low-frequency rejection it allows. The
@@ -102,7 +102,7 @@ def tune_for_margins(family: str, config: Config, *, K, L, targets: Targets | No
     K, L : arrays
         The config's designed LQR and observer gains (LQG shares ``K``).
     targets : Targets, optional
-        Default :class:`~.jitter.Targets` (6 dB, 1 sample); only ``peak_sensitivity_db`` and
+        Default :class:`~.rule.Targets` (6 dB, 1 sample); only ``peak_sensitivity_db`` and
         ``delay_margin_samples`` are used.
 
     Returns

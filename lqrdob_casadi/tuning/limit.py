@@ -7,7 +7,7 @@ adaptive-optics tip-tilt control, e.g. Petit, Kulcsar, Conan et al.), whose weig
 until the sampled loop meets the rule's targets. Its two-weight search is also the spectrum
 DOB-LQR's (:func:`search_weights`).
 
-**The model** is :func:`~lqrdob_casadi.synthesis.augmented.augmented_model`: the ZOH axis with a
+**The model** is :func:`~lqrdob_casadi.model.augmented.augmented_model`: the ZOH axis with a
 resonator per vibration line, the floor's shaping filter, and the sensors as measured (a speed
 differenced from the position carries nothing the position does not).
 
@@ -35,9 +35,9 @@ from ..controllers.base import CDoc, Controller, saturate
 from ..controllers.spectrum import current_estimate
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
+from ..model.augmented import AugmentedModel, augmented_model, filter_gain, regulator_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
-from ..synthesis.augmented import AugmentedModel, augmented_model, filter_gain, regulator_gain
 from .rule import Targets, Tuned, evaluate
 from .search import bracket_and_refine_2d
 
@@ -176,7 +176,7 @@ def search_weights(
     the record starts is charged for it, as the convex limit charges it.
 
     The search both weighted designs on the augmented model share (the limit here, the spectrum
-    DOB-LQR of :mod:`lqrdob_casadi.tuning.spectrum`): for each noise scale ``s`` the best ``rho`` is
+    DOB-LQR of :mod:`lqrdob_casadi.spectral.search`): for each noise scale ``s`` the best ``rho`` is
     bracketed and refined (:func:`~lqrdob_casadi.tuning.search.bracket_and_refine`), and
     ``s`` by the same over the best ``rho``'s residual. ``K`` is :func:`regulator_gain` at ``rho``
     (computed once per ``rho``) and ``M`` :func:`filter_gain` at ``scale`` (once per scale). Each
@@ -213,7 +213,7 @@ def search_weight_pairs(
 ) -> tuple[T | None, int]:
     """:func:`search_weights` for any judge of a point: ``at(rho, scale, K, M)`` judged, ``cost`` its
     residual (``inf`` where it misses the targets), ``fallback`` the point a scale stands for when no
-    ``rho`` meets them. The two-axis co-design (:mod:`lqrdob_casadi.tuning.tiptilt_spectrum`) judges
+    ``rho`` meets them. The two-axis co-design (:mod:`lqrdob_casadi.spectral.tiptilt`) judges
     its points on the coupled loop with this same search.
     """
     gains: dict[float, np.ndarray] = {}

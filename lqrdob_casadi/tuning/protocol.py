@@ -1,7 +1,7 @@
 """The jitter protocol: the scenario as the comparison runs it, and a run's record after its settle time.
 
 Every row of ``lqrdob jitter`` and every search that judges a controller by the protocol (the
-spectrum DOB-LQR's line width, :mod:`.spectrum`) goes through these two.
+spectrum DOB-LQR's line width, :mod:`lqrdob_casadi.spectral.search`) goes through these two.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ def _figure(title):
 
 
 def plot_jitter(cmp, out_dir) -> list[Path]:
-    """Write :data:`JITTER_FIGURES` for a :class:`~lqrdob_casadi.tuning.jitter.JitterComparison`."""
+    """Write :data:`JITTER_FIGURES` for a :class:`~lqrdob_casadi.selection.jitter.JitterComparison`."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     Ts = cmp.runs[0].tuned.controller.Ts

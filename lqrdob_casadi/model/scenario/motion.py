@@ -25,7 +25,7 @@ wrong: its instantaneous frequency is ``f (1 + m + t m')``.
 **The prediction at a frozen offset.** The stationary prediction
 (:func:`~lqrdob_casadi.analysis.jitter.predict_jitter`) sees the lines at :attr:`LineMotion.frozen`
 (the offset; a ramp's and a walk's value at ``t = 0``); another offset is
-:func:`~lqrdob_casadi.tuning.drift.drifted`. The observers' line models are the lines as given:
+:func:`~lqrdob_casadi.spectral.drift.drifted`. The observers' line models are the lines as given:
 a controller is not told how they move.
 """
 

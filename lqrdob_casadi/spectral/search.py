@@ -43,15 +43,15 @@ from ..controllers.spectrum import SpectrumDobLqr
 from ..errors import ScenarioError
 from ..limits.limit import DRIFT_CHECK
 from ..loop.frequency import default_frequencies
+from ..model.augmented import AugmentedModel, augmented_model, regulator_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import spectral_lines
-from ..synthesis.augmented import AugmentedModel, augmented_model, regulator_gain
-from ..synthesis.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
+from ..tuning.limit import search_weights
+from ..tuning.protocol import jitter_scenario, simulate_record
+from ..tuning.rule import Targets, Tuned, evaluate
+from .design import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from .drift import drifted
-from .limit import search_weights
-from .protocol import jitter_scenario, simulate_record
-from .rule import Targets, Tuned, evaluate
 
 __all__ = [
     "DRIFT_RESONATORS",
@@ -179,7 +179,7 @@ def design_spectrum_dob(
         that drifts (0: one resonator at the line).
     sensor : str, optional
         ``"differenced"`` or ``"independent"``, overriding what the noise says
-        (:func:`~lqrdob_casadi.synthesis.augmented.speed_sensor`).
+        (:func:`~lqrdob_casadi.model.augmented.speed_sensor`).
     per_line : mapping of float to float, optional
         A line's own decay time, s, by its frequency (Hz), in place of ``line_settling``.
     settle : float, optional

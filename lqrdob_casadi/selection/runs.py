@@ -2,12 +2,12 @@
 
 With ``method = "bandwidth"`` or ``"given"`` it is the paper's DOB-LQR design
 (:func:`~lqrdob_casadi.synthesis.pipeline.design`); with ``method = "spectrum"`` it is the spectrum
-DOB-LQR co-designed on the config's jitter scenario (:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`),
+DOB-LQR co-designed on the config's jitter scenario (:func:`~lqrdob_casadi.spectral.search.design_spectrum_dob`),
 the paper's design beside it as the reference. A tip-tilt config runs the two-axis DOB-LQR
 (:func:`~lqrdob_casadi.synthesis.tiptilt.design_tip_tilt`) or, with both axes' ``method = "spectrum"``,
-the two-axis spectrum DOB-LQR (:func:`~lqrdob_casadi.tuning.tiptilt_spectrum.design_tip_tilt_spectrum`).
+the two-axis spectrum DOB-LQR (:func:`~lqrdob_casadi.spectral.tiptilt.design_tip_tilt_spectrum`).
 
-Every path calls :func:`designed`: ``lqrdob design``, :func:`~lqrdob_casadi.tuning.select.choose` (so
+Every path calls :func:`designed`: ``lqrdob design``, :func:`~lqrdob_casadi.selection.select.choose` (so
 ``analyze``, ``simulate``, ``robust`` and ``codegen``), the tip-tilt commands and the Python API, so
 they cannot run different controllers for one config (issue 30).
 """
@@ -154,15 +154,15 @@ def designed(
         if phase is not None:
             phase(SPECTRUM_PHASE)
         if two_axis:
-            from .tiptilt_spectrum import design_tip_tilt_spectrum
+            from ..spectral.tiptilt import design_tip_tilt_spectrum
 
             spectrum = design_tip_tilt_spectrum(config)
         else:
-            from .protocol import jitter_scenario
-            from .spectrum import design_spectrum_dob
+            from ..spectral.search import design_spectrum_dob
+            from ..tuning.protocol import jitter_scenario
 
             if config.observer.line_tracking:  # the same co-design, scheduled over the lines' range
-                from .tracking import design_tracking_dob
+                from ..spectral.tracking import design_tracking_dob
 
                 spectrum = design_tracking_dob(config, jitter_scenario(config))
             else:

@@ -1,6 +1,6 @@
 """Figures of a two-axis fit: the 2x2 Bode of data against model, or both outputs measured and simulated.
 
-Matplotlib's object API on the Agg canvas (no pyplot state), as :mod:`.plot`.
+Matplotlib's object API on the Agg canvas (no pyplot state), as :mod:`.fit`.
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .coupled import CoupledFit
-from .measured2 import FrequencyResponse2
-from .plot import MAX_POINTS
+from ...model.fit.coupled import CoupledFit
+from ...model.fit.measured2 import FrequencyResponse2
+from .fit import MAX_POINTS
 
 __all__ = ["plot_coupled"]
 

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..loop.mimo import multiloop_disk_margin
-from ..model.tiptilt import AXES
-from ..synthesis.tiptilt_targets import loop_of, misses, targets_of
+from ...loop.mimo import multiloop_disk_margin
+from ...model.tiptilt import AXES
+from ...synthesis.tiptilt_targets import loop_of, misses, targets_of
 
 __all__ = ["CouplingRow", "CouplingStudy", "coupling_study", "drawn_mirror"]
 
@@ -55,7 +55,7 @@ def drawn_mirror(config, index: int):
     Stream 0 for the tip axis (its draws are `lqrdob robust`'s on its own config), 1 for the tilt axis:
     two axes built alike are not alike, so the tilt is not the tip drawn twice.
     """
-    from .robust.engine import perturbed_axis
+    from .engine import perturbed_axis
 
     drawn = {
         name: perturbed_axis(c, c.robustness.draw(index, stream=k))
@@ -76,7 +76,7 @@ def coupling_study(config, design, *, samples: int = 200, seed: int = 0, axes: b
     axes : bool
         Also draw each axis from its ``[robustness]`` (the default, when the config has one).
     """
-    from .tiptilt_compare import pair_of
+    from ..tiptilt_compare import pair_of
 
     s = float(config.coupling_spread)
     rng = np.random.default_rng(seed)

@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .models import has_lag, response
+from ...model.fit.models import has_lag, response
 
 __all__ = ["plot_fit"]
 

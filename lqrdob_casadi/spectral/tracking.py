@@ -1,15 +1,15 @@
 """The tracking DOB-LQR designed: the spectrum DOB-LQR's schedule over the lines' range, and its certificates.
 
 ``[observer] method = "spectrum"``, ``line_tracking = true``, ``line_drift = 0.05``: the spectrum
-DOB-LQR is co-designed at the nominal lines (:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`,
+DOB-LQR is co-designed at the nominal lines (:func:`~lqrdob_casadi.spectral.search.design_spectrum_dob`,
 one resonator a line settling in ``line_settling``), and at each point ``x_i`` of a uniform grid over
 ``+-line_drift`` its observer is designed again for the lines moved to ``(1 + x_i) f``
-(:func:`~lqrdob_casadi.tuning.drift.drifted`) at the same two weights: ``Phi_a(x_i)``, the Kalman gain
+(:func:`~lqrdob_casadi.spectral.drift.drifted`) at the same two weights: ``Phi_a(x_i)``, the Kalman gain
 ``M(x_i)``, the cancellation row ``Dplus(x_i)``. The step (:mod:`lqrdob_casadi.controllers.tracking`)
 interpolates that table at its estimate of the lines' offset.
 
 Certificates (:class:`TrackingDesign`): the schedule's common Lyapunov matrix over the whole range
-(:func:`~lqrdob_casadi.synthesis.tracking.certify_schedule`), and the rule's targets (peak ``|S|``,
+(:func:`~lqrdob_casadi.spectral.schedule.certify_schedule`), and the rule's targets (peak ``|S|``,
 delay margin, actuator budget) on the loop frozen at every point of the grid, each with the lines at
 that point (:func:`~lqrdob_casadi.tuning.rule.evaluate` on the drifted scenario).
 """
@@ -26,14 +26,14 @@ from ..controllers.spectrum import SpectrumDobLqr, cancellation_row
 from ..controllers.tracking import MAX_PHASE_ADVANCE, TrackingDobLqr
 from ..errors import ConfigError, ScenarioError
 from ..loop.frequency import default_frequencies
+from ..model.augmented import augmented_model, filter_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import spectral_sources
-from ..synthesis.augmented import augmented_model, filter_gain
-from ..synthesis.tracking import ScheduleCertificate, certify_schedule
+from ..tuning.rule import Targets, Tuned, evaluate
 from .drift import drifted
-from .rule import Targets, Tuned, evaluate
-from .spectrum import SpectrumDesign, SpectrumSummary, design_spectrum_dob
+from .schedule import ScheduleCertificate, certify_schedule
+from .search import SpectrumDesign, SpectrumSummary, design_spectrum_dob
 
 __all__ = [
     "TRACKING_POINTS",
@@ -118,7 +118,7 @@ class TrackingDesign:
 
 @dataclass(frozen=True)
 class TrackingSummary(SpectrumSummary):
-    """:class:`~lqrdob_casadi.tuning.spectrum.SpectrumSummary` of the nominal design, with the
+    """:class:`~lqrdob_casadi.spectral.search.SpectrumSummary` of the nominal design, with the
     schedule's range and grid (fractions), the certificate's bound on ``sup ||A(x)||_P`` (< 1), the
     worst margins over the grid, the frequency estimate's averaging time (s) and the schedule's slew
     limit (%/s, half the certified rate; ``inf``: a common Lyapunov matrix, any rate)."""

@@ -3,7 +3,7 @@
 For each family of :data:`~lqrdob_casadi.tuning.registry.FAMILIES` the knob is tuned
 (:func:`~lqrdob_casadi.tuning.rule.tune`); the config's DOB-LQR as designed and, on the paper's
 axis, the paper's printed gains are added untuned, and the spectrum DOB-LQR
-(:func:`~lqrdob_casadi.tuning.spectrum.design_spectrum_dob`) co-designed. Each is simulated by
+(:func:`~lqrdob_casadi.spectral.search.design_spectrum_dob`) co-designed. Each is simulated by
 :func:`~lqrdob_casadi.analysis.simulate.simulate` with its own step on the same realization of the
 scenario (same seeds), and the residual is measured after ``settle`` seconds.
 
@@ -31,14 +31,14 @@ from ..limits.limit import ConvexLimit, convex_limit
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
 from ..modes import Family
+from ..spectral.search import SpectrumDesign, design_spectrum_dob, search_line_settling
 from ..synthesis.matching import match_reference
 from ..synthesis.pipeline import design
-from .limit import jitter_limit
-from .protocol import jitter_scenario, simulate_record
-from .registry import FAMILIES, family_of
-from .rule import Targets, Tuned, evaluate, tune
-from .spectrum import SpectrumDesign, design_spectrum_dob, search_line_settling
-from .two_knobs import tune_two_knobs
+from ..tuning.limit import jitter_limit
+from ..tuning.protocol import jitter_scenario, simulate_record
+from ..tuning.registry import FAMILIES, family_of
+from ..tuning.rule import Targets, Tuned, evaluate, tune
+from ..tuning.two_knobs import tune_two_knobs
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRow", "JitterRun", "compare_jitter", "jitter_scenario"]
 

@@ -38,13 +38,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ScenarioError
-from ..model.axis import Axis
-from ..model.sampling import zoh
-from ..model.scenario import Scenario
-from ..model.scenario.noise import is_position_speed, sensor_noise
-from ..model.scenario.spectrum import Spectrum, check_spectral, spectral_sources
-from ..model.tiptilt import TipTilt
 from ..modes import SpeedSensor
+from .axis import Axis
+from .sampling import zoh
+from .scenario import Scenario
+from .scenario.noise import is_position_speed, sensor_noise
+from .scenario.spectrum import Spectrum, check_spectral, spectral_sources
+from .tiptilt import TipTilt
 
 __all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", "regulator_gain", "speed_sensor"]
 

@@ -18,10 +18,10 @@ from ..model.config import Config
 from ..modes import Family
 from ..synthesis.pipeline import Design
 from ..synthesis.pipeline import design as make_design
+from ..tuning.knob_default import filter_noise, tune_for_margins
+from ..tuning.registry import build, family_of
+from ..tuning.rule import tune
 from .jitter import jitter_scenario
-from .knob_default import filter_noise, tune_for_margins
-from .registry import build, family_of
-from .rule import tune
 from .runs import designed
 
 __all__ = ["Choice", "choose"]

@@ -20,8 +20,8 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
+from ..controllers.base import CDoc, Controller, saturate
 from ..modes import Family
-from .base import CDoc, Controller, saturate
 
 __all__ = ["YoulaController"]
 

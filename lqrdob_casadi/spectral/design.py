@@ -1,18 +1,18 @@
 """The spectrum DOB-LQR at a weight pair: its observer from the scenario's spectrum, its gains, its certificate.
 
-The weights are co-designed by :func:`lqrdob_casadi.tuning.spectrum.design_spectrum_dob`.
+The weights are co-designed by :func:`lqrdob_casadi.spectral.search.design_spectrum_dob`.
 
-**The model.** :func:`~lqrdob_casadi.synthesis.augmented.augmented_model` of the scenario: the ZOH
+**The model.** :func:`~lqrdob_casadi.model.augmented.augmented_model` of the scenario: the ZOH
 axis, a resonator per spectral line whose free response decays in ``line_settling`` (default
 0.5 s, so every line's estimate settles within a few seconds of record), the ``1/f^2`` floor's
 shaping filter, the sensor noise as it is (a differenced speed carries nothing the position samples
 do not, so the position alone is measured; a rate sensor is a measurement of its own).
 
 **The gains at a weight pair** ``(rho, s)``: ``K`` is the plant block of the sampled LQR for
-``E[p^2] + rho E[u^2]`` (:func:`~lqrdob_casadi.synthesis.augmented.regulator_gain`; the plant's
+``E[p^2] + rho E[u^2]`` (:func:`~lqrdob_casadi.model.augmented.regulator_gain`; the plant's
 own Riccati equation, so ``K`` does not depend on the spectrum), and ``M`` the steady-state
 current estimator (Kalman filter) for the process noise of the model and the measurement noise
-``s V`` (:func:`~lqrdob_casadi.synthesis.augmented.filter_gain`). Each is H2-optimal for its
+``s V`` (:func:`~lqrdob_casadi.model.augmented.filter_gain`). Each is H2-optimal for its
 weight: together they would be the LQG of least ``E[p^2] + rho E[u^2]`` if the compensation were the
 LQR's own feedforward ``Kd``; the paper's structure replaces it by the cancellation ``-Gamma^+ G eta``
 (:mod:`~lqrdob_casadi.controllers.spectrum`), and :attr:`SpectrumDesign.feedforward_gap`
@@ -31,17 +31,17 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..controllers.spectrum import SpectrumDobLqr, cancellation_row
+from ..lmi.linalg import jacobi_max_eig
 from ..loop.frequency import sampled_loop
+from ..model.augmented import AugmentedModel, filter_gain, regulator_gain
 from ..model.axis import Axis
 from ..model.config import Config
 from ..model.sampling import zoh
 from ..model.tiptilt import TipTilt
 from ..model.tiptilt_config import TipTiltConfig
-from ._linalg import jacobi_max_eig
-from .augmented import AugmentedModel, filter_gain, regulator_gain
-from .certify import STRICT, Check, vertex_label
-from .matching import match_reference
-from .tiptilt_targets import loop_of
+from ..synthesis.certify import STRICT, Check, vertex_label
+from ..synthesis.matching import match_reference
+from ..synthesis.tiptilt_targets import loop_of
 
 __all__ = ["NAME", "LyapunovCertificate", "certify_spectrum_loop", "lyapunov_checks", "plant_of", "spectrum_dob_lqr"]
 

@@ -3,7 +3,7 @@
 :func:`~lqrdob_casadi.synthesis.lqr.lqr_lmi` chooses what to solve and :func:`solve_scaled` solves it:
 the paper's continuous LMI (21)-(23) built anew (only the paper's continuous design and the
 cross-check use it), the sampled LMI at the vertices as a cvxpy DPP problem kept in
-:func:`~lqrdob_casadi.synthesis._sdp.cached_problem`. Both return ``X`` and ``K`` in the user's coordinates.
+:func:`~lqrdob_casadi.lmi.solver.cached_problem`. Both return ``X`` and ``K`` in the user's coordinates.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.sampling import zoh, zoh_cost
-from ._linalg import psd_sqrt, sym
-from ._sdp import LOCK, cached_problem, solve
+from .linalg import psd_sqrt, sym
+from .solver import LOCK, cached_problem, solve
 
 __all__ = ["solve_scaled"]
 

@@ -45,10 +45,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..controllers.tracking import TrackingDobLqr
+from ..lmi.solver import solve
 from ..loop.frequency import sampled_loop
 from ..model.axis import Axis
-from ._sdp import solve
-from .certify import Check, vertex_label
+from ..synthesis.certify import Check, vertex_label
 
 __all__ = ["ScheduleCertificate", "certify_schedule"]
 

@@ -1,7 +1,7 @@
 """The spectrum DOB-LQR for both axes of a tip-tilt mirror, co-designed on the coupled loop.
 
-The one-axis method (:mod:`.spectrum`) on the coupled plant: the augmented model is
-:func:`~lqrdob_casadi.synthesis.augmented.augmented_model` of the
+The one-axis method (:mod:`.search`) on the coupled plant: the augmented model is
+:func:`~lqrdob_casadi.model.augmented.augmented_model` of the
 :class:`~lqrdob_casadi.model.tiptilt.TipTilt` (each axis's ``d`` its own realisation of the
 scenario's spectrum, entering with its input through column ``j`` of ``B = diag(B_tip, B_tilt) M``;
 each axis's sensors as measured), the regulator the LQR of ``E[|p|^2] + rho E[|u|^2]`` (``R = rho
@@ -29,7 +29,7 @@ line-of-sight residual a linear controller leaves within the same targets, as fa
 finds it. Its ``d_hat`` is then the feedforward, not an estimate of ``d``, and its tracking is not
 the paper's: a yardstick, not a controller to run.
 
-**Certificate**: :func:`~lqrdob_casadi.synthesis.spectrum.certify_spectrum_loop`, a Lyapunov matrix
+**Certificate**: :func:`~lqrdob_casadi.spectral.design.certify_spectrum_loop`, a Lyapunov matrix
 of the sampled loop at the nominal plant and every corner of the uncertainty box, checked in numpy.
 """
 
@@ -45,15 +45,15 @@ from ..analysis.tiptilt import TipTiltAnalysis, TipTiltPrediction, analyze_tip_t
 from ..controllers.spectrum import SpectrumDobLqr
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
+from ..model.augmented import AugmentedModel, augmented_model
 from ..model.scenario import Scenario
 from ..model.tiptilt import TipTilt
 from ..model.tiptilt_config import TipTiltConfig
-from ..synthesis.augmented import AugmentedModel, augmented_model
 from ..synthesis.certify import vertex_label
-from ..synthesis.spectrum import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from ..synthesis.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
-from .limit import search_weight_pairs
-from .rule import ANALYSIS_DECADES, ANALYSIS_POINTS, Targets
+from ..tuning.limit import search_weight_pairs
+from ..tuning.rule import ANALYSIS_DECADES, ANALYSIS_POINTS, Targets
+from .design import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 
 __all__ = [
     "LIMIT_NAME",
