@@ -5,7 +5,7 @@
     import lqrdob_casadi as lq
 
     cfg = lq.load_preset("paper")          # or lq.load("axis.toml")
-    d = lq.design(cfg)                     # DesignResult: K, L, R, certified, ...
+    d = lq.design(cfg)                     # DesignResult: K, L, R, certified, ...  (lq.design("paper") too)
     a = lq.analyze(d)                      # Analysis: margins, peak |S|, rejection at lines
     run = lq.simulate(d)                   # Run: step metrics, tracking and observer errors
     code = lq.generate(d, "out")           # Code: the C files written, vectors.csv among them
@@ -78,6 +78,39 @@ def load_preset(name: str = "paper"):
     return load_preset_any(name)
 
 
+def _config(obj, name: str = "config"):
+    """``obj`` as a config: a Config as it is, a preset's name or a TOML file's path loaded.
+
+    Every function that takes a config takes these three, as ``lqrdob`` takes ``--preset NAME`` or
+    ``CONFIG``: ``lq.design("paper")`` is ``lq.design(lq.load_preset("paper"))``.
+    """
+    import os
+
+    from .model.config import ConfigError
+    from .model.tiptilt_config import PRESETS, TipTiltConfig, load_any
+
+    if isinstance(obj, (str, os.PathLike)):
+        p = Path(obj)
+        if not p.exists() and str(obj) not in PRESETS and p.suffix != ".toml" and len(p.parts) == 1:
+            raise ConfigError(
+                f"{name}: {str(obj)!r} is neither a built-in preset ({', '.join(PRESETS)}) nor a config file"
+            )
+        return load_any(obj)
+    if isinstance(obj, TipTiltConfig) or (hasattr(obj, "lqr") and hasattr(obj, "axis")):
+        return obj
+    raise TypeError(
+        f"{name}: expected a Config (lq.load, lq.load_preset), a preset's name or a TOML file's path; "
+        f"got {type(obj).__name__}"
+    )
+
+
+def _named(controller):
+    """A preset's name or a TOML file's path loaded as its config; anything else as it is."""
+    import os
+
+    return _config(controller, "controller") if isinstance(controller, (str, os.PathLike)) else controller
+
+
 def _is_tip_tilt(obj) -> bool:
     from .model.tiptilt_config import TipTiltConfig
 
@@ -89,8 +122,8 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
 
     Parameters
     ----------
-    config : Config
-        From :func:`load` or :func:`load_preset`.
+    config : Config, str or path
+        From :func:`load` or :func:`load_preset`, or a preset's name (``"paper"``) or a TOML file's path.
     cross_check : bool
         Also solve the Riccati cross-checks (``DesignResult.to_json()`` then holds them).
 
@@ -105,6 +138,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     """
     from .selection.runs import designed
 
+    config = _config(config)
     # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs (as
     # `lqrdob design` reports both); for a mirror, one two-input controller for both axes.
     x = designed(config, cross_check=cross_check)
@@ -133,7 +167,8 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
 
     Parameters
     ----------
-    config : Config
+    config : Config, str or path
+        As :func:`design` takes it.
     family : str
         ``"pid"``, ``"adrc"``, ``"lqg"`` or ``"dob-lqr"`` (as ``--controller`` takes it).
     knob : float, optional
@@ -153,6 +188,7 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
 
     # The design is kept: "dob-lqr" without a knob is that design's controller, and the command reports
     # it as designed (its warnings, certified, weighting); LQG shares its K, every family its reference model.
+    config = _config(config)
     d = _design(config) if design is None else design.design
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -182,9 +218,14 @@ def _target(obj):
         if x.spectrum is None:
             return obj.config, as_target(obj.design), obj.design  # as designed: its warnings, its certificate
         return obj.config, as_target(Choice(obj.config, x.controller, x.tuned_by)), obj.design
-    if _is_tip_tilt(obj) or (hasattr(obj, "lqr") and hasattr(obj, "axis")):  # a Config: designed here
-        return _target(design(obj))  # and run as its design runs (the spectrum DOB-LQR, if it names it)
-    raise TypeError(f"expected a DesignResult, a Competitor or a Config; got {type(obj).__name__}")
+    try:
+        config = _config(obj, "controller")
+    except TypeError:
+        raise TypeError(
+            "controller: expected a DesignResult, a Competitor, a Config, a preset's name or a TOML file's path; "
+            f"got {type(obj).__name__}"
+        ) from None
+    return _target(design(config))  # a config: designed here, and run as its design runs
 
 
 def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
@@ -192,8 +233,8 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
 
     Parameters
     ----------
-    controller : DesignResult, Competitor or Config
-        A Config is designed first.
+    controller : DesignResult, Competitor, Config, str or path
+        A config (or a preset's name, or a TOML file's path) runs the controller its design names. It is designed first.
     lines_hz : sequence of float
         Vibration lines (Hz) for the rejection table; those above Nyquist are left out.
 
@@ -208,6 +249,7 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
         from .errors import ConfigError
 
         raise ConfigError(f"lines_hz must be positive frequencies in Hz; got {lines_hz!r}")
+    controller = _named(controller)
     if _is_tip_tilt(controller):
         return _analyze_tip_tilt(controller, lines)  # type: ignore[return-value]
     config, target, d = _target(controller)
@@ -253,7 +295,8 @@ def simulate(controller, *, compiled: bool = True) -> Run:
 
     Parameters
     ----------
-    controller : DesignResult, Competitor or Config
+    controller : DesignResult, Competitor, Config, str or path
+        A config (or a preset's name, or a TOML file's path) runs the controller its design names.
         Or a tip-tilt config or design: both axes in the one simulator, each measured as one axis is.
     compiled : bool
         Compile the loop to C (the default; False: CasADi's VM).
@@ -266,6 +309,7 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     from .analysis.performance import commanded_final_position, performance
     from .analysis.simulate import simulate as _simulate
 
+    controller = _named(controller)
     if _is_tip_tilt(controller):
         return _simulate_tip_tilt(controller, compiled)  # type: ignore[return-value]
     config, target, d = _target(controller)
@@ -349,7 +393,8 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
 
     Parameters
     ----------
-    controller : DesignResult, Competitor or Config
+    controller : DesignResult, Competitor, Config, str or path
+        A config (or a preset's name, or a TOML file's path) runs the controller its design names.
     directory : path
         Created if needed; only the generated files are replaced.
     vectors : bool
@@ -366,6 +411,7 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     from .ccode.options import CodegenOptions
     from .ccode.report import default_prefix, generate_report
 
+    controller = _named(controller)
     _, target, d = _target(controller)
     # The command's default prefix, so the same controller gets the same files and design hash either way.
     options.setdefault("prefix", default_prefix(target.family))
