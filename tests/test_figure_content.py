@@ -9,6 +9,7 @@ the plotting code.
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -17,6 +18,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from lqrdob_casadi.cli import main
+from lqrdob_casadi.model.tiptilt_config import tip_tilt_preset_text
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -90,7 +92,7 @@ def test_tip_tilt_analyze_plot_draws_each_inputs_loop_with_the_margins_it_report
     doc = json.loads(capsys.readouterr().out)
     names = {Path(p).name for p in doc["figures"]}
     loop_figures = {f"{a}_{n}" for a in ("tip", "tilt") for n in ("bode_L.png", "sensitivity.png", "nyquist_L.png")}
-    assert names == loop_figures | {"tiptilt_coupling.png"}
+    assert names == loop_figures | {"tiptilt_coupling.png", "tiptilt_jitter.png"}  # the preset has a d spectrum
     for n in names:
         _png(out / n)
     rows = {r["name"]: r for r in doc["comparison"]["rows"]}
@@ -113,6 +115,73 @@ def test_tip_tilt_analyze_plot_draws_each_inputs_loop_with_the_margins_it_report
         texts = [t.get_text() for t in nyq.get_legend().get_texts()]
         assert f"disk-margin exclusion region (alpha = {alpha:.2f})" in texts, texts
     assert len(drawn["tiptilt_coupling.png"].axes) == 2
+    _check_tip_tilt_jitter(doc, drawn["tiptilt_jitter.png"], tomllib.loads(tip_tilt_preset_text("tip-tilt")))
+
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "tip-tilt-spectrum.toml"
+
+
+def _check_tip_tilt_jitter(doc: dict, fig: Figure, config: dict) -> None:
+    """Each axis's PSD and cumulative rms, of the controller that runs and of the one it is compared with,
+    hold the jitter ``analyze --json`` reports for that axis; the spectrum's lines are marked."""
+    jitters = {doc["controller"]: doc["jitter"]["per_axis_rad"]}
+    jitters |= {r["name"]: r["jitter"]["per_axis_rad"] for r in doc["comparison"]["rows"]}
+    assert len(jitters) == 2  # the two-axis design and the pair of one-axis ones
+    nyquist = 0.5 / config["loop"]["Ts"]
+    lines_hz = sorted(f for f, _ in config["scenario"]["d"]["lines"])
+    axes = np.array(fig.axes).reshape(2, 2)
+    for col, axis in enumerate(("tip", "tilt")):
+        psd_ax, cum_ax = axes[:, col]
+        assert axis in psd_ax.get_title()
+        for name, per_axis in jitters.items():
+            rms = per_axis[col]
+            label = f"{name}: {rms * 1e6:.4g} urad rms"  # the legend's total is the report's
+            f, P = (np.asarray(v) for v in (_line(psd_ax, label).get_xdata(), _line(psd_ax, label).get_ydata()))
+            df = f[1] - f[0]
+            np.testing.assert_allclose(np.diff(f), df, rtol=1e-9)  # bins of one width, tiling 0 to Nyquist
+            assert f[0] == pytest.approx(df / 2) and f[-1] + df / 2 == pytest.approx(nyquist)
+            # The PSD's integral, by the bins it is drawn on, is the reported variance; and so is where
+            # the cumulative rms ends.
+            assert np.sqrt(np.sum(P * 1e-12) * df) == pytest.approx(rms, rel=1e-6), (axis, name)
+            assert _line(cum_ax, label).get_ydata()[-1] * 1e-6 == pytest.approx(rms, rel=1e-6), (axis, name)
+            assert np.all(np.diff(_line(cum_ax, label).get_ydata()) >= 0)
+        verticals = sorted(
+            ln.get_xdata()[0] for ln in psd_ax.get_lines() if len(ln.get_xdata()) == 2 and np.ptp(ln.get_xdata()) == 0
+        )
+        assert verticals == pytest.approx(lines_hz)
+
+
+@pytest.mark.slow
+def test_tip_tilt_spectrum_analyze_plot_draws_each_axis_jitter_as_the_report_gives_it(
+    tmp_path, capsys, drawn, monkeypatch
+):
+    import lqrdob_casadi.cli.tiptilt as tiptilt
+
+    monkeypatch.setattr(tiptilt, "SWEEP", (0.0,))  # the coupling figure's sweep: one design, not 11
+    out = tmp_path / "figs"
+    assert main(["analyze", str(EXAMPLE), "--plot", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["controller"] == "DOB-LQR (spectrum, two-axis)"
+    assert "tiptilt_jitter.png" in {Path(p).name for p in doc["figures"]}
+    _png(out / "tiptilt_jitter.png")
+    _check_tip_tilt_jitter(doc, drawn["tiptilt_jitter.png"], tomllib.loads(EXAMPLE.read_text()))
+
+
+def test_tip_tilt_analyze_plot_without_a_spectrum_writes_no_jitter_figure(tmp_path, capsys, drawn, monkeypatch):
+    import lqrdob_casadi.cli.tiptilt as tiptilt
+
+    monkeypatch.setattr(tiptilt, "SWEEP", (0.0,))
+    text = tip_tilt_preset_text("tip-tilt")
+    (d_line,) = [ln for ln in text.splitlines() if ln.startswith("d = ")]
+    config = tmp_path / "no-spectrum.toml"
+    config.write_text(text.replace(d_line, 'd = { kind = "step", amplitude = 0.1 }'))
+    out = tmp_path / "figs"
+    assert main(["analyze", str(config), "--plot", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["jitter"] is None  # nothing to show
+    names = {Path(p).name for p in doc["figures"]}
+    assert "tiptilt_coupling.png" in names and "tiptilt_jitter.png" not in names
+    assert not (out / "tiptilt_jitter.png").exists() and "tiptilt_jitter.png" not in drawn
 
 
 # --- robust: the settling-time histogram ---------------------------------------------------------

@@ -47,6 +47,7 @@ from .jitter import noise_covariance
 
 __all__ = [
     "Jitter",
+    "JitterSpectrum",
     "TipTiltAnalysis",
     "TipTiltPrediction",
     "analyze_tip_tilt",
@@ -54,6 +55,7 @@ __all__ = [
     "cross_talk_of",
     "step_cross_talk",
     "step_runs",
+    "jitter_spectrum",
     "loops_at_a_time",
     "meets_targets",
     "predict_tip_tilt",
@@ -122,35 +124,141 @@ def _axis_noise(plant, scenario, Ts: float):
     return [model.moving_average() for model in scenario.sensor_noises(Ts, plant)]
 
 
+def _noise_map(loop, plant, scenario) -> tuple[np.ndarray, ...]:
+    """``(Bn, Cp, G0, G1)``: the noise ``n_k = G0 e_k + G1 e_k-1`` (``e`` unit white) reaches the loop's
+    state through ``Bn`` and the positions are ``Cp`` of it."""
+    # Each axis's sensors as the one-axis rule says (a differenced speed a moving average), side by side.
+    G0, G1 = (sla.block_diag(*m) for m in zip(*_axis_noise(plant, scenario, loop.Ts)))
+    # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
+    Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
+    Cp = np.hstack([plant.C1, np.zeros((2, loop.A_cl.shape[0] - plant.nx))])
+    return Bn, Cp, G0, G1
+
+
+def _parts(loop, plant, scenario) -> tuple[np.ndarray, ...]:
+    """``(pz, pu, nz, nu)``: each spectral component's variance of each axis's position and input,
+    ``(K, 2)`` in the order of ``scenario.d.frequencies``, and the sensor noise's, ``(2,)``."""
+    spec = scenario.d
+    pz = pu = np.zeros((spec.frequencies.size, 2))
+    if spec.frequencies.size:
+        Hz, Hu = _d_responses(loop, spec.frequencies)  # position i (input i) per unit d_j
+        pz = np.einsum("k,kij->ki", spec.power, np.abs(Hz) ** 2)
+        pu = np.einsum("k,kij->ki", spec.power, np.abs(Hu) ** 2)
+    nz, nu = np.zeros(2), np.zeros(2)
+    if scenario.has_noise and loop.stable:
+        Bn, Cp, G0, G1 = _noise_map(loop, plant, scenario)
+        Vz, Vu = noise_covariance(loop.A_cl, Bn, Cp, loop.C_ol, loop.Dc, G0, G1)
+        nz, nu = np.diag(Vz).copy(), np.diag(Vu).copy()
+    elif scenario.has_noise:
+        nz[:] = nu[:] = math.inf
+    return pz, pu, nz, nu
+
+
+def _prediction(parts) -> TipTiltPrediction:
+    pz, pu, nz, nu = parts
+    rms, urms = np.sqrt(pz.sum(axis=0) + nz), np.sqrt(pu.sum(axis=0) + nu)
+    jitter = Jitter((float(rms[0]), float(rms[1])), float(math.hypot(*rms)))
+    return TipTiltPrediction(jitter, (float(urms[0]), float(urms[1])))
+
+
 def predict_tip_tilt(loop, plant, scenario) -> TipTiltPrediction | None:
     """The jitter of the module's docstring and the control's rms, for the loop of :func:`loop_of`.
 
     The one prediction of the two-axis analysis and of the two-axis spectrum co-design
-    (:mod:`lqrdob_casadi.tuning.tiptilt_spectrum`). None for a scenario without a ``d`` spectrum;
-    an unstable loop with sensor noise has infinite variances.
+    (:mod:`lqrdob_casadi.tuning.tiptilt_spectrum`); :func:`jitter_spectrum` spreads its variances
+    over frequency. None for a scenario without a ``d`` spectrum; an unstable loop with sensor noise
+    has infinite variances.
     """
     if scenario is None or not isinstance(scenario.d, Spectrum):
         return None
-    spec = scenario.d
-    vz, vu = np.zeros(2), np.zeros(2)
-    if spec.frequencies.size:
-        Hz, Hu = _d_responses(loop, spec.frequencies)  # position i (input i) per unit d_j
-        vz += np.einsum("k,kij->i", spec.power, np.abs(Hz) ** 2)
-        vu += np.einsum("k,kij->i", spec.power, np.abs(Hu) ** 2)
-    if scenario.has_noise and loop.stable:
-        # Each axis's sensors as the one-axis rule says (a differenced speed a moving average), side by side.
-        G0, G1 = (sla.block_diag(*m) for m in zip(*_axis_noise(plant, scenario, loop.Ts)))
-        # u = Cc c + Dc (x + n): the noise reaches the plant through Gamma Dc and the controller through Bc.
-        Bn = np.vstack([loop.Gamma @ loop.Dc, loop.Bc])
-        Cp = np.hstack([plant.C1, np.zeros((2, loop.A_cl.shape[0] - plant.nx))])
-        Vz, Vu = noise_covariance(loop.A_cl, Bn, Cp, loop.C_ol, loop.Dc, G0, G1)
-        vz += np.diag(Vz)
-        vu += np.diag(Vu)
-    elif scenario.has_noise:
-        vz[:] = vu[:] = math.inf
-    rms, urms = np.sqrt(vz), np.sqrt(vu)
-    jitter = Jitter((float(rms[0]), float(rms[1])), float(math.hypot(*rms)))
-    return TipTiltPrediction(jitter, (float(urms[0]), float(urms[1])))
+    return _prediction(_parts(loop, plant, scenario))
+
+
+@dataclass(frozen=True)
+class JitterSpectrum:
+    """Where in frequency each axis's predicted jitter lies: what ``analyze --plot`` draws.
+
+    Attributes
+    ----------
+    f_hz : ndarray
+        Centres of ``N`` bins of width ``df_hz`` tiling ``[0, 1 / (2 Ts)]``.
+    df_hz : float
+        The bins' width, Hz.
+    psd : ndarray
+        ``(N, 2)``: each axis's one-sided PSD of its position, rad^2/Hz, constant on a bin: the sensor
+        noise's at the bin's centre plus the variance of each spectral component in the bin over
+        its width (a line is a bin high).
+    lines_hz : tuple of float
+        The spectrum's vibration lines.
+    prediction : TipTiltPrediction
+        :func:`predict_tip_tilt`'s, from the same component variances; ``psd.sum(0) * df_hz`` is
+        its per-axis variance up to the noise part's quadrature.
+    """
+
+    f_hz: np.ndarray
+    df_hz: float
+    psd: np.ndarray
+    lines_hz: tuple[float, ...]
+    prediction: TipTiltPrediction
+
+
+MAX_BINS = 50_000  # of a JitterSpectrum: 25,000 of the spectrum's 0.1 Hz at 5 kHz, about a second's work
+CHUNK = 2_048  # frequencies solved at once: (N, n, n) complex of a 24-state loop is 19 MB, not 230
+
+
+def _noise_psd(loop, noise_map, f: np.ndarray) -> np.ndarray:
+    """Each axis's one-sided PSD of the position from the sensor noise, ``(N, 2)`` rad^2/Hz at ``f``.
+
+    ``2 Ts sum_m |H_im|^2`` with ``H = Cp (z I - A_cl)^-1 Bn (G0 + G1 / z)``: the Lyapunov variance of
+    :func:`~lqrdob_casadi.analysis.jitter.noise_covariance` is its integral from 0 to Nyquist.
+    """
+    Bn, Cp, G0, G1 = noise_map
+    out = np.empty((f.size, Cp.shape[0]))
+    for lo in range(0, f.size, CHUNK):
+        fc = f[lo : lo + CHUNK]
+        zinv = np.exp(-2j * np.pi * fc * loop.Ts)[:, None, None]
+        H = Cp @ loop._resolvent(loop.A_cl, fc, Bn) @ (G0 + zinv * G1)
+        out[lo : lo + CHUNK] = 2 * loop.Ts * np.sum(np.abs(H) ** 2, axis=2)
+    return out
+
+
+def jitter_spectrum(plant, controller: Controller, scenario, F=None) -> JitterSpectrum | None:
+    """:func:`predict_tip_tilt`'s per-axis variance spread over frequency (see :class:`JitterSpectrum`).
+
+    The bins are the spectrum's ``resolution`` wide (its floor's grid), or wider to keep to
+    :data:`MAX_BINS`, and tile ``[0, Nyquist]`` exactly: mirrored, their centres are a uniform grid
+    over a whole period of the sampled noise spectrum, on which the midpoint rule converges
+    geometrically (1e-8 of the Lyapunov variance at 0.1 Hz on the presets). A component above Nyquist
+    is drawn where the samples see it, at its alias.
+
+    Parameters
+    ----------
+    plant : TipTilt
+    controller : Controller
+        Two inputs.
+    scenario : Scenario
+        The config's; its ``d`` spectrum and sensor noise.
+    F : vertex, optional
+        The plant's uncertainty value (default nominal).
+
+    Returns
+    -------
+    JitterSpectrum or None
+        None where there is nothing to spread: no ``d`` spectrum, or an unstable loop.
+    """
+    loop = loop_of(plant, controller, F)
+    if scenario is None or not isinstance(scenario.d, Spectrum) or not loop.stable:
+        return None
+    spec, parts = scenario.d, _parts(loop, plant, scenario)
+    nyquist = 0.5 / loop.Ts
+    n = min(math.ceil(nyquist / spec.resolution - 1e-9), MAX_BINS)
+    df = nyquist / n
+    f = (np.arange(n) + 0.5) * df
+    psd = _noise_psd(loop, _noise_map(loop, plant, scenario), f) if scenario.has_noise else np.zeros((n, 2))
+    alias = np.abs((spec.frequencies + nyquist) % (2 * nyquist) - nyquist)
+    np.add.at(psd, np.minimum((alias / df).astype(int), n - 1), parts[0] / df)
+    lines = tuple(float(v) for v in spec.frequencies[: spec.n_lines])
+    return JitterSpectrum(f, df, psd, lines, _prediction(parts))
 
 
 def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(1.0, 10.0, 29.0, 100.0), F=None):

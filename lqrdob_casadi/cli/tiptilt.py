@@ -124,11 +124,13 @@ def _analyze(args, cfg, d) -> int:
             )
         )
         if args.plot:
-            from ..analysis.plots.tiptilt import plot_coupling_sweep, plot_input_loops
-            from ..analysis.tiptilt import loops_at_a_time
+            from ..analysis.plots.tiptilt import plot_coupling_sweep, plot_input_loops, plot_jitter
+            from ..analysis.tiptilt import jitter_spectrum, loops_at_a_time
 
             loops = {ctrl.name: loops_at_a_time(cfg.plant, ctrl) for ctrl in compared.values()}
+            spectra = {ctrl.name: jitter_spectrum(cfg.plant, ctrl, cfg.scenario) for ctrl in compared.values()}
             figures = plot_coupling_sweep(c, args.plot) + plot_input_loops(loops, args.plot, lines_hz=lines_hz)
+            figures += plot_jitter(spectra, args.plot)  # none without a d spectrum
             out["figures"] = [str(p) for p in figures]
             text.append("figures: " + ", ".join(out["figures"]))
     print(json.dumps(out, indent=2) if args.json else "\n".join(text))

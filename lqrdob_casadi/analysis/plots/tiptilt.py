@@ -1,5 +1,6 @@
 """The tip-tilt figures: the multiloop disk margin against the coupling (two-axis design and one-axis
-pair), each input's loop with the other closed, and the step responses of both axes.
+pair), each input's loop with the other closed, the step responses of both axes, and each axis's
+predicted jitter over frequency.
 
 Matplotlib's object API with the Agg canvas, as :mod:`lqrdob_casadi.analysis.plots.time`.
 """
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -16,10 +18,22 @@ from matplotlib.figure import Figure
 from .loop import plot_loops
 from .time import _error_floor, method_color
 
-__all__ = ["AXES", "STEP_FIGURE", "plot_coupling_sweep", "plot_input_loops", "plot_steps"]
+if TYPE_CHECKING:
+    from ..tiptilt import JitterSpectrum
+
+__all__ = [
+    "AXES",
+    "JITTER_FIGURE",
+    "STEP_FIGURE",
+    "plot_coupling_sweep",
+    "plot_input_loops",
+    "plot_jitter",
+    "plot_steps",
+]
 
 AXES = ("tip", "tilt")
 STEP_FIGURE = "tiptilt_steps.png"
+JITTER_FIGURE = "tiptilt_jitter.png"
 
 
 def plot_coupling_sweep(comparison, directory) -> list[Path]:
@@ -145,5 +159,79 @@ def plot_steps(runs: Mapping[str, tuple], directory) -> list[Path]:
             ax.legend(fontsize=7)
     fig.suptitle("Tip-tilt step responses: both axes' positions against the reference model, and both controls")
     path = out / STEP_FIGURE
+    fig.savefig(path, dpi=110)
+    return [path]
+
+
+def plot_jitter(spectra: Mapping[str, JitterSpectrum | None], directory) -> list[Path]:
+    """:data:`JITTER_FIGURE`: each axis's predicted residual PSD and its cumulative rms, per controller.
+
+    Parameters
+    ----------
+    spectra : mapping of str to JitterSpectrum or None
+        Each controller's :func:`~lqrdob_casadi.analysis.tiptilt.jitter_spectrum` (None: nothing to
+        spread, e.g. no ``d`` spectrum), the controller that runs first.
+    directory : path
+        Created if missing.
+
+    Returns
+    -------
+    list of Path
+        The figure, or none when no controller has a spectrum.
+
+    Notes
+    -----
+    A column per axis: on top the PSD (steps, one per bin: a line is a spike one bin wide), below
+    ``sqrt`` of its integral from 0, which ends at the rms the legend gives (the prediction
+    ``analyze`` reports). The spectrum's lines are dotted. The first controller is drawn thin on top
+    of the others' wider, paler lines: the two-axis design and the one-axis pair can coincide.
+    """
+    drawn = {name: s for name, s in spectra.items() if s is not None}
+    if not drawn:
+        return []
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 2, sharex=True)
+    for col, axis in enumerate(AXES):
+        top, bottom = axes[:, col]
+        for k, (name, s) in enumerate(drawn.items()):
+            style = {"color": method_color(name, first=k == 0), "zorder": 10 - k, "lw": 1.0 + 2.0 * k}
+            style["alpha"] = 1.0 if k == 0 else 0.5
+            label = f"{name}: {s.prediction.jitter.per_axis_rad[col] * 1e6:.4g} urad rms"
+            top.loglog(s.f_hz, s.psd[:, col] * 1e12, drawstyle="steps-mid", label=label, **style)
+            cum = np.sqrt(np.cumsum(s.psd[:, col]) * s.df_hz)
+            bottom.semilogx(s.f_hz + s.df_hz / 2, cum * 1e6, label=label, **style)  # at each bin's upper edge
+        # A decade below the 1st percentile: the noise's response dips by decades in the last bins below
+        # Nyquist, which would stretch the axis over empty decades.
+        lows = [np.percentile(p[p > 0], 1) for p in (s.psd[:, col] for s in drawn.values()) if np.any(p > 0)]
+        if lows:
+            top.set_ylim(bottom=1e12 * min(lows) / 10)
+        for fl in next(iter(drawn.values())).lines_hz:
+            for ax in (top, bottom):
+                ax.axvline(fl, color="tab:gray", lw=0.8, ls=":")
+            top.annotate(
+                f"{fl:g} Hz",
+                (fl, 0.98),
+                xycoords=("data", "axes fraction"),
+                fontsize=8,
+                va="top",
+                ha="right",
+                rotation=90,
+            )
+        top.set_title(f"{axis}: predicted residual PSD of the position", fontsize=10)
+        top.set_ylabel("PSD (urad^2/Hz)")
+        bottom.set_ylabel("cumulative rms from 0 Hz (urad)")
+        bottom.set_xlabel("frequency (Hz)")
+        for ax in (top, bottom):
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+    fig.suptitle(
+        "Tip-tilt jitter: each axis's position under its own realisation of the spectrum and its sensor noise "
+        "(dotted: the spectrum's lines)",
+        fontsize=10,
+    )
+    path = out / JITTER_FIGURE
     fig.savefig(path, dpi=110)
     return [path]
