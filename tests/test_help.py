@@ -44,6 +44,8 @@ def test_analyze_help_says_what_a_tip_tilt_plot_holds(capsys, monkeypatch):
     text = _help(capsys, monkeypatch, "analyze")
     assert "Bode" in text and "tip_*, tilt_*" in text and "tiptilt_coupling.png" in text, text
     assert "coupling figure only" not in text, text
+    # docs/tip-tilt.md, "The jitter figure": under a d spectrum, tiptilt_jitter.png too.
+    assert "tiptilt_jitter.png" in text, text
 
 
 def test_simulate_help_names_the_tip_tilt_figure(capsys, monkeypatch):

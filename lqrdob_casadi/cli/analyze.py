@@ -32,7 +32,8 @@ def add_arguments(p) -> None:
         "--plot",
         metavar="DIR",
         help="write Bode, |S|/|T| and Nyquist figures (PNG) into DIR; a tip-tilt config: those of each input "
-        "(tip_*, tilt_*: the loop broken there, the other closed) and tiptilt_coupling.png",
+        "(tip_*, tilt_*: the loop broken there, the other closed), tiptilt_coupling.png and, under a d spectrum, "
+        "tiptilt_jitter.png (each axis's residual PSD and cumulative rms)",
     )
     p.add_argument(
         "--csv",
