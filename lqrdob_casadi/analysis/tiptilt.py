@@ -12,7 +12,8 @@ exact sampled loop.
 ``i``'s variance is ``sum_j sum_k P_k |H_ij(f_k)|^2`` over the spectrum's lines and floor
 (:mod:`lqrdob_casadi.model.scenario.spectrum`) with ``H = d_to_position``, plus the noise part from
 the discrete Lyapunov equation of the closed loop, as :mod:`.jitter` does for one axis. The
-line-of-sight error of the mirror is the vector sum ``sqrt(rms_1^2 + rms_2^2)``.
+line-of-sight error of the mirror is the vector sum ``sqrt(rms_1^2 + rms_2^2)``. :func:`jitter_spectrum`
+spreads the same variances over frequency (the figure of ``analyze --plot``).
 
 **Step cross-talk.** :func:`step_runs` steps each axis's reference in turn through the one simulator
 (:func:`lqrdob_casadi.analysis.simulate.simulate`, the mirror as a plant of two inputs);
