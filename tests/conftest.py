@@ -229,3 +229,19 @@ def run_cli(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
     if not exe.is_file():
         pytest.fail(f"the lqrdob script is not installed next to {sys.executable}: run pip install -e .")
     return subprocess.run([str(exe), *argv], capture_output=True, text=True, check=False, timeout=timeout)
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """``{file name: Figure}`` of every figure saved while the test runs (saved as usual too)."""
+    from matplotlib.figure import Figure
+
+    figures: dict = {}
+    save = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        figures[Path(fname).name] = self
+        return save(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return figures

@@ -23,20 +23,6 @@ from lqrdob_casadi.model.tiptilt_config import tip_tilt_preset_text
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture
-def drawn(monkeypatch):
-    """``{file name: Figure}`` of every figure saved while the test runs (saved as usual too)."""
-    figures: dict[str, Figure] = {}
-    save = Figure.savefig
-
-    def keep(self, fname, *args, **kwargs):
-        figures[Path(fname).name] = self
-        return save(self, fname, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", keep)
-    return figures
-
-
 def _png(path: Path) -> None:
     data = path.read_bytes()
     assert data[:8] == PNG and len(data) > 10_000, path
@@ -118,12 +104,11 @@ def test_tip_tilt_analyze_plot_draws_each_inputs_loop_with_the_margins_it_report
     _check_tip_tilt_jitter(doc, drawn["tiptilt_jitter.png"], tomllib.loads(tip_tilt_preset_text("tip-tilt")))
 
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "tip-tilt-spectrum.toml"
-
-
 def _check_tip_tilt_jitter(doc: dict, fig: Figure, config: dict) -> None:
     """Each axis's PSD and cumulative rms, of the controller that runs and of the one it is compared with,
-    hold the jitter ``analyze --json`` reports for that axis; the spectrum's lines are marked."""
+    hold the jitter ``analyze --json`` reports for that axis; the spectrum's lines are marked.
+
+    Also run on the spectrum example, by ``tests/test_tiptilt_spectrum.py``, on the co-design it makes once."""
     jitters = {doc["controller"]: doc["jitter"]["per_axis_rad"]}
     jitters |= {r["name"]: r["jitter"]["per_axis_rad"] for r in doc["comparison"]["rows"]}
     assert len(jitters) == 2  # the two-axis design and the pair of one-axis ones
@@ -149,22 +134,6 @@ def _check_tip_tilt_jitter(doc: dict, fig: Figure, config: dict) -> None:
             ln.get_xdata()[0] for ln in psd_ax.get_lines() if len(ln.get_xdata()) == 2 and np.ptp(ln.get_xdata()) == 0
         )
         assert verticals == pytest.approx(lines_hz)
-
-
-@pytest.mark.slow
-def test_tip_tilt_spectrum_analyze_plot_draws_each_axis_jitter_as_the_report_gives_it(
-    tmp_path, capsys, drawn, monkeypatch
-):
-    import lqrdob_casadi.cli.tiptilt as tiptilt
-
-    monkeypatch.setattr(tiptilt, "SWEEP", (0.0,))  # the coupling figure's sweep: one design, not 11
-    out = tmp_path / "figs"
-    assert main(["analyze", str(EXAMPLE), "--plot", str(out), "--json"]) == 0
-    doc = json.loads(capsys.readouterr().out)
-    assert doc["controller"] == "DOB-LQR (spectrum, two-axis)"
-    assert "tiptilt_jitter.png" in {Path(p).name for p in doc["figures"]}
-    _png(out / "tiptilt_jitter.png")
-    _check_tip_tilt_jitter(doc, drawn["tiptilt_jitter.png"], tomllib.loads(EXAMPLE.read_text()))
 
 
 def test_tip_tilt_analyze_plot_without_a_spectrum_writes_no_jitter_figure(tmp_path, capsys, drawn, monkeypatch):

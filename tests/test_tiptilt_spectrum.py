@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_figure_content import _check_tip_tilt_jitter, _png
 
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.analysis.simulate import simulate
@@ -229,9 +230,12 @@ def test_the_example_is_the_preset_with_the_spectrum_observer():
     assert cfg.scenario == preset.scenario
 
 
-def test_design_and_analyze_of_the_example(coupled, capsys, monkeypatch):
+def test_design_and_analyze_of_the_example(coupled, capsys, monkeypatch, tmp_path, drawn):
+    import lqrdob_casadi.cli.tiptilt as cli_tiptilt
+
     d = coupled[1]
     monkeypatch.setattr(tiptilt_spectrum, "design_tip_tilt_spectrum", lambda config: d)  # the fixture's co-design
+    monkeypatch.setattr(cli_tiptilt, "SWEEP", (0.0,))  # the coupling figure's sweep: one design, not 11
     assert main(["design", str(EXAMPLE), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["certified"] is True  # the paper's two-axis design, reported beside
@@ -240,10 +244,14 @@ def test_design_and_analyze_of_the_example(coupled, capsys, monkeypatch):
     assert s["predicted_line_of_sight_rms"] == pytest.approx(np.hypot(*s["predicted_residual_rms"]))
     assert main(["design", str(EXAMPLE)]) == 0
     assert "spectrum DOB-LQR, two-axis" in capsys.readouterr().out
-    assert main(["analyze", str(EXAMPLE), "--json"]) == 0
+    assert main(["analyze", str(EXAMPLE), "--plot", str(tmp_path), "--json"]) == 0
     a = json.loads(capsys.readouterr().out)
     assert a["controller"] == "DOB-LQR (spectrum, two-axis)"  # the controller that runs
     assert a["jitter"]["vector_sum_rad"] == pytest.approx(d.tuned.residual_rms, rel=1e-9)
+    # Its jitter figure holds each axis's reported jitter, for it and for the spectrum pair beside it.
+    assert "tiptilt_jitter.png" in {Path(f).name for f in a["figures"]}
+    _png(tmp_path / "tiptilt_jitter.png")
+    _check_tip_tilt_jitter(a, drawn["tiptilt_jitter.png"], tomllib.loads(EXAMPLE.read_text()))
 
 
 def test_every_command_runs_the_spectrum_controller_and_its_c_replays_its_vectors(
