@@ -102,6 +102,21 @@ def generate_and_replay(design, tmp_path, tol: float = 1e-12):
     return header, code.vectors
 
 
+# The paper-jitter preset's observer line, which a tracking config replaces.
+_BANDWIDTH_OBSERVER = 'method = "bandwidth"          # L = wo B1^+, default wo = 2 pi / (50 Ts) = 628 rad/s'
+
+
+def tracking_config():
+    """paper-jitter with the spectrum observer tracking its lines over +-3 %, as a user writes it
+    (``line_tracking = true``, ``line_drift = 0.03``): the tracking DOB-LQR's config."""
+    from lqrdob_casadi.model.config import preset_text
+
+    text = preset_text("paper-jitter")
+    assert _BANDWIDTH_OBSERVER in text  # the preset still reads as this edit expects
+    tracking = 'method = "spectrum"\nline_tracking = true\nline_drift = 0.03'
+    return config.parse(tomllib.loads(text.replace(_BANDWIDTH_OBSERVER, tracking)), name="tracking")
+
+
 def compile_and_replay(gen, tmp_path) -> None:
     """The generated C compiles under the strict flags and replays its golden vectors to 1e-12 of max |u|."""
     import re

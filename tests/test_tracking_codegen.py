@@ -8,28 +8,24 @@ of the same C, and the cycle bound is checked against QEMU's trace of the step o
 from __future__ import annotations
 
 import shutil
-import tomllib
 from pathlib import Path
 
 import pytest
-from codegen_support import STRICT_C, compile_and_replay, run
+from codegen_support import STRICT_C, compile_and_replay, run, tracking_config
 from test_pil import _pil
 
 import lqrdob_casadi as lq
-from lqrdob_casadi.model.config import parse, preset_text
 
 from conftest import load_script
 
 REPO = Path(__file__).resolve().parents[1]
-OBSERVER = 'method = "bandwidth"          # L = wo B1^+, default wo = 2 pi / (50 Ts) = 628 rad/s'
 TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-objdump", "arm-none-eabi-nm", "qemu-system-arm")
 
 
 @pytest.fixture(scope="module")
 def tracking():
     """paper-jitter with the spectrum observer tracking its lines over +-3 %, as a user writes it."""
-    text = preset_text("paper-jitter").replace(OBSERVER, 'method = "spectrum"\nline_tracking = true\nline_drift = 0.03')
-    return lq.design(parse(tomllib.loads(text), name="tracking"))
+    return lq.design(tracking_config())
 
 
 def test_the_tracking_step_builds_strict_and_replays_its_vectors_to_1e_12(tracking, tmp_path):
