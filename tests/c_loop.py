@@ -34,23 +34,34 @@ class Run:
     u: np.ndarray  # (n,) the output the step returned, or (n, nu) for a two-axis build
     flags: np.ndarray  # (n,) what the step returned
     rearms: list  # (sample, return code) of each rearm the recipe made
+    s: np.ndarray | None = None  # (n, ns) the step's state s after each sample, where asked for
 
     def latched(self) -> np.ndarray:
         return (self.flags & FAULT) != 0
 
 
-def isr_loop(c, axis, Ts: float, x0, n: int, *, sensor: Sensor | None = None, dist=0.0, r=0.0, delay: int = 0) -> Run:
+def isr_loop(
+    c, axis, Ts: float, x0, n: int, *, sensor: Sensor | None = None, dist=0.0, r=0.0, delay: int = 0, states=False
+) -> Run:
     """``n`` samples of the README's ISR: the C step on the ZOH plant ``x+ = Phi x + Gamma (u + dist)``.
 
-    ``dist`` and ``r``: numbers, or ``nu`` entries each for a two-axis build (a number: on every axis).
-    With ``delay = 1`` the plant gets the previous sample's output (0 before the first)."""
+    ``dist`` and ``r``: numbers, or ``nu`` entries each for a two-axis build (a number: on every axis);
+    ``dist`` also a function of the sample ``k`` returning either, held over the sample (a disturbance
+    with lines in it). With ``delay = 1`` the plant gets the previous sample's output (0 before the first).
+    With ``states``, the run also records the step's state ``s`` after each sample (``Run.s``)."""
     Phi, Gam = zoh(axis.A1, axis.B1, Ts)
     nu = Gam.shape[1]
-    dist_v = np.broadcast_to(np.asarray(dist, float), (nu,))
+
+    const = None if callable(dist) else np.broadcast_to(np.asarray(dist, float), (nu,))
+
+    def dist_at(k: int) -> np.ndarray:
+        return const if const is not None else np.broadcast_to(np.asarray(dist(k), float), (nu,))
+
     r_in = float(r) if nu == 1 else np.broadcast_to(np.asarray(r, float), (nu,)).copy()
     x = np.array(x0, float)
     xs, us, fl, rearms = np.empty((n, x.size)), np.empty((n, nu)), np.zeros(n, dtype=np.int64), []
     u_applied, faulted = np.zeros(nu), False  # what the driver outputs now
+    ss = np.empty((n, c.ns)) if states else None
     for k in range(n):
         got = sensor(k, x) if sensor is not None else None
         read, ok = (x, True) if got is None else got
@@ -60,9 +71,11 @@ def isr_loop(c, axis, Ts: float, x0, n: int, *, sensor: Sensor | None = None, di
         u = np.atleast_1d(np.asarray(u, float))
         faulted = bool(flags & FAULT)
         xs[k], us[k], fl[k] = x, u, flags
-        x = Phi @ x + Gam @ ((u_applied if delay else u) + dist_v)
+        if ss is not None:
+            ss[k] = c.state()["s"]
+        x = Phi @ x + Gam @ ((u_applied if delay else u) + dist_at(k))
         u_applied = u
-    return Run(xs, us[:, 0] if nu == 1 else us, fl, rearms)
+    return Run(xs, us[:, 0] if nu == 1 else us, fl, rearms, ss)
 
 
 def nan_between(a: int, b: int) -> Sensor:
