@@ -19,6 +19,12 @@ accepted; (b)-(d) also end where the same family's fault-free run from the same 
 docs/examples/jitter-spectrum.toml writes it and with ``[loop] delay = 1`` (its output applied a sample
 late by the harness), and its re-arm, with a safe output that is not 0, is bumpless in both: latched at
 rest, its outputs after re-arm stay at the held one (the output that holds the plant there).
+
+The tracking DOB-LQR (paper-jitter with ``line_tracking = true``, ``line_drift = 0.03``; its re-arm a
+restart at rest) runs the same paths, and once more through the 1 s outage with the scenario's lines
+moved by +2 % on top of DIST: its schedule ``s[LQRDOB_S_X_SCHED]`` stays a number within the range
+after the re-arm and the lines' residual returns to the fault-free run's. That the schedule finds the
+lines again is expected to fail (strict): under a constant drive offset it sits at -line_drift.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ import shutil
 import numpy as np
 import pytest
 from c_loop import Run, isr_loop, nan_between, positions, settled
-from codegen_support import fresh_sil_cache  # noqa: F401  (an autouse fixture, by import)
+from codegen_support import fresh_sil_cache, tracking_config  # noqa: F401  (an autouse fixture, by import)
 
 from lqrdob_casadi.ccode import CodegenOptions, sil
 from lqrdob_casadi.ccode.plausible import x_bounds
@@ -53,32 +59,56 @@ FAMILIES = [
     "lqg",
     "tip-tilt",
     "tip-tilt-spectrum",
+    "tracking",
 ]
 TWO_AXIS = {"tip-tilt": None, "tip-tilt-spectrum": "docs/examples/tip-tilt-spectrum.toml"}  # preset, or a config
 PATHS = ["start-0.02", "start-2", "start-bound", "outage-40", "outage-1s", "rearm-moving", "burst"]
+
+
+class _Targets(dict):
+    """Each family's target, designed when a test first asks for it (``-k`` on one family designs that one)."""
+
+    def __init__(self, makers):
+        super().__init__()
+        self.makers = makers
+
+    def __missing__(self, name):
+        self[name] = target = self.makers[name]()
+        return target
 
 
 @pytest.fixture(scope="module")
 def families():
     """Each family's target: the paper-jitter preset (5 V) for all but the spectrum DOB-LQR, which is
     what `lqrdob codegen docs/examples/jitter-spectrum.toml` writes (the same axis and 5 V), also with
-    ``[loop] delay = 1``, and the two-axis steps of the tip-tilt preset and tip-tilt-spectrum.toml."""
+    ``[loop] delay = 1``, the two-axis steps of the tip-tilt preset and tip-tilt-spectrum.toml, and the
+    tracking DOB-LQR (paper-jitter, ``line_tracking = true``, ``line_drift = 0.03``)."""
+    import functools
+
     from lqrdob_casadi.model.config import load, load_preset
     from lqrdob_casadi.synthesis.pipeline import design
     from lqrdob_casadi.tuning.select import choose
 
     cfg = load_preset("paper-jitter")
-    d = design(cfg)
-    out = {"dob-lqr": as_target(choose(cfg, "dob-lqr", design=d))}
-    for name, knob in KNOBS.items():
-        out[name] = as_target(choose(cfg, name, knob=knob, design=d))
-    spec = load("docs/examples/jitter-spectrum.toml")
-    out["spectrum"] = as_target(choose(spec, "dob-lqr", design=design(spec)))
-    delayed = spectrum_delay1()
-    out["spectrum-delay1"] = as_target(choose(delayed, "dob-lqr", design=design(delayed)))
+    paper = functools.cache(lambda: design(cfg))  # one design for the five families of the preset
+
+    def chosen(name, knob=None):
+        return lambda: as_target(choose(cfg, name, knob=knob, design=paper()))
+
+    def designed(config):
+        def make():
+            c = config()
+            return as_target(choose(c, "dob-lqr", design=design(c)))
+
+        return make
+
+    makers = {"dob-lqr": chosen("dob-lqr"), **{name: chosen(name, knob) for name, knob in KNOBS.items()}}
+    makers["spectrum"] = designed(lambda: load("docs/examples/jitter-spectrum.toml"))
+    makers["spectrum-delay1"] = designed(spectrum_delay1)
+    makers["tracking"] = designed(tracking_config)
     for name, path in TWO_AXIS.items():
-        out[name] = two_axis_target(path)
-    return out
+        makers[name] = functools.partial(two_axis_target, path)
+    return _Targets(makers)
 
 
 def spectrum_delay1():
@@ -194,3 +224,68 @@ def test_the_spectrum_step_rearms_bumplessly_its_applied_output_does_not_jump(fa
     print(f"{family}: first |u - held| {first:.3g} V, 50 ms max {swing:.3g} V; from rest u = {u_init:.3g} V")
     assert first < 1e-6 and swing < 1e-5, (first, swing)
     assert abs(u_init) == 5.0
+
+
+OFFSET = 0.02  # every line of the scenario moved by +2 %, inside the tracking step's +-3 %
+
+
+def _sched_index(target) -> int:
+    """Where ``s[LQRDOB_S_X_SCHED]`` sits: from the header's state layout, not the controller's indexing."""
+    i = 0
+    for e in target.state:
+        if e.macro == "X_SCHED":
+            return i
+        i += e.size
+    raise AssertionError("no X_SCHED in the tracking step's state")
+
+
+@pytest.fixture(scope="module")
+def tracking_lines(families):
+    """The tracking step's C with the scenario's lines moved by OFFSET on top of the constant DIST, fault-free
+    and through the 1 s outage and re-arm, 6 s past the re-arm: ``(target, {name: Run})``, states recorded."""
+    target = families["tracking"]
+    lines = [(f * (1 + OFFSET), math.sqrt(2) * a, 1.0 + k) for k, (f, a) in enumerate(target.config.scenario.d.lines)]
+
+    def dist(k):  # held over the sample, as the drive would see the lines
+        return DIST + sum(a * math.sin(2 * math.pi * f * k * TS + ph) for f, a, ph in lines)
+
+    n = SETTLE + 5000 + round(6.0 / TS)
+    runs = {}
+    for name, sensor in (("fault-free", None), ("outage-1s", nan_between(SETTLE, SETTLE + 5000))):
+        c = sil.CController(sil.build(target))
+        runs[name] = isr_loop(c, target.axis, TS, np.zeros(2), n, sensor=sensor, dist=dist, states=True)
+    return target, runs
+
+
+LATE = slice(-round(1.0 / TS), None)  # the last second, 5 s after the re-arm
+
+
+def test_the_tracking_schedule_stays_in_its_range_after_a_1_s_outage_and_rearm_and_the_residual_returns(
+    tracking_lines,
+):
+    """After the re-arm (a restart at rest) the schedule ``s[LQRDOB_S_X_SCHED]`` is a number within
+    +-line_drift at every sample, and the lines' residual (the position's scatter about the constant
+    DIST's offset) returns to the fault-free run's: the same lines, the same loop."""
+    target, runs = tracking_lines
+    run, at = runs["outage-1s"], _sched_index(target)
+    assert [code for _, code in run.rearms] == [0] and not run.latched()[-round(2.0 / TS) :].any()
+    sched = run.s[run.rearms[0][0] :, at]
+    assert np.all(np.abs(sched) <= target.controller.drift), (sched.min(), sched.max())  # never NaN, in range
+    free, back = (float(np.std(runs[name].x[LATE, 0])) for name in ("fault-free", "outage-1s"))
+    print(f"tracking: residual {back:.3g} rad rms after the re-arm, {free:.3g} fault-free")
+    assert back <= 1.1 * free, (back, free)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="a constant drive offset sits in the line resonators as a static deflection: a phasor that does not "
+    "turn, counted as power at phase advance 0, pulls the estimate to -line_drift (issue 33, item 4: open)",
+)
+def test_the_tracking_schedule_is_on_the_moved_lines_fault_free_and_after_the_rearm(tracking_lines):
+    """Where the lines are: the schedule's mean over the last second within 1e-3 of OFFSET (the estimate's
+    own tolerance, tests/test_tracking_dob.py), in the fault-free run and 5 s after the re-arm."""
+    target, runs = tracking_lines
+    at = _sched_index(target)
+    means = {name: float(np.mean(r.s[LATE, at])) for name, r in runs.items()}
+    print(f"tracking: schedule {means} (lines at {OFFSET})")
+    assert all(abs(m - OFFSET) < 1e-3 for m in means.values()), means
