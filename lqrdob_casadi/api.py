@@ -11,12 +11,10 @@
     code = lq.generate(d, "out")           # Code: the C files written, vectors.csv among them
     pid = lq.competitor(cfg, "pid", knob=50.0)   # then lq.analyze(pid), lq.simulate(pid), ...
 
-Every result is a frozen dataclass with a short ``repr`` (the numbers a person reads) and
-``to_json()`` (the JSON the matching ``lqrdob ... --json`` prints, so a script and the command agree).
-The objects underneath (the certified :class:`~lqrdob_casadi.synthesis.pipeline.Design`, the
-:class:`~lqrdob_casadi.loop.margins.LoopAnalysis`, the :class:`~lqrdob_casadi.analysis.result.SimResult`
-with every signal, the :class:`~lqrdob_casadi.ccode.generate.GeneratedCode`) are attributes of each,
-for whoever needs more than the summary. The modules behind are imported on first use.
+Every result is a frozen dataclass with a short ``repr`` and ``to_json()`` (the JSON of the matching
+``lqrdob ... --json``). The objects underneath (the certified ``Design``, the ``LoopAnalysis``, the
+``SimResult`` with every signal, the ``GeneratedCode``) are attributes of each. A config is taken as the
+command takes it: a Config, a preset's name or a TOML file's path. The modules behind load on first use.
 """
 
 from __future__ import annotations
@@ -27,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import ConfigError
 from .results import (
     Analysis,
     Code,
@@ -78,37 +77,13 @@ def load_preset(name: str = "paper"):
     return load_preset_any(name)
 
 
-def _config(obj, name: str = "config"):
-    """``obj`` as a config: a Config as it is, a preset's name or a TOML file's path loaded.
-
-    Every function that takes a config takes these three, as ``lqrdob`` takes ``--preset NAME`` or
-    ``CONFIG``: ``lq.design("paper")`` is ``lq.design(lq.load_preset("paper"))``.
-    """
-    import os
-
-    from .model.config import ConfigError
-    from .model.tiptilt_config import PRESETS, TipTiltConfig, load_any
-
-    if isinstance(obj, (str, os.PathLike)):
-        p = Path(obj)
-        if not p.exists() and str(obj) not in PRESETS and p.suffix != ".toml" and len(p.parts) == 1:
-            raise ConfigError(
-                f"{name}: {str(obj)!r} is neither a built-in preset ({', '.join(PRESETS)}) nor a config file"
-            )
-        return load_any(obj)
-    if isinstance(obj, TipTiltConfig) or (hasattr(obj, "lqr") and hasattr(obj, "axis")):
+def _runnable(obj):
+    """A design or a competitor as it is; a config (a Config, a preset's name, a TOML path) designed."""
+    if isinstance(obj, (DesignResult, TipTiltDesign, Competitor)):
         return obj
-    raise TypeError(
-        f"{name}: expected a Config (lq.load, lq.load_preset), a preset's name or a TOML file's path; "
-        f"got {type(obj).__name__}"
-    )
+    from .model.tiptilt_config import as_config  # lq.design("paper") is lq.design(lq.load_preset("paper"))
 
-
-def _named(controller):
-    """A preset's name or a TOML file's path loaded as its config; anything else as it is."""
-    import os
-
-    return _config(controller, "controller") if isinstance(controller, (str, os.PathLike)) else controller
+    return design(as_config(obj, "controller", others="a DesignResult, a Competitor, "))
 
 
 def _is_tip_tilt(obj) -> bool:
@@ -136,9 +111,10 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     DesignInfeasibleError, CertificateError, SampledLoopUnstableError, SolverFailedError
         Rather than return an uncertified controller.
     """
+    from .model.tiptilt_config import as_config
     from .selection.runs import designed
 
-    config = _config(config)
+    config = as_config(config, "config")
     # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs (as
     # `lqrdob design` reports both); for a mirror, one two-input controller for both axes.
     x = designed(config, cross_check=cross_check)
@@ -183,12 +159,12 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
     Competitor
     """
     from .ccode.target import as_target
+    from .model.tiptilt_config import as_config
     from .selection.select import choose
     from .synthesis.pipeline import design as _design
 
-    # The design is kept: "dob-lqr" without a knob is that design's controller, and the command reports
-    # it as designed (its warnings, certified, weighting); LQG shares its K, every family its reference model.
-    config = _config(config)
+    # Kept: "dob-lqr" without a knob is the design as designed; LQG shares its K, all its reference model.
+    config = as_config(config, "config")
     d = _design(config) if design is None else design.design
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -199,11 +175,8 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
 
 
 def _target(obj):
-    """``(config, Target, design)`` of a DesignResult, a Competitor or a Config: the controller the command runs.
-
-    ``design`` is the one-axis :class:`~lqrdob_casadi.synthesis.pipeline.Design` (None for a Competitor made
-    without one), or for a mirror the :class:`TipTiltDesign` result (its design and spectrum controller).
-    """
+    """``(config, Target, design)``: the controller the command runs, and the one-axis ``Design`` (None for a
+    Competitor made without one) or for a mirror the :class:`TipTiltDesign` (its design and spectrum controller)."""
     from .ccode.target import as_target, target_of_tip_tilt
     from .selection.runs import designed
     from .selection.select import Choice
@@ -218,14 +191,7 @@ def _target(obj):
         if x.spectrum is None:
             return obj.config, as_target(obj.design), obj.design  # as designed: its warnings, its certificate
         return obj.config, as_target(Choice(obj.config, x.controller, x.tuned_by)), obj.design
-    try:
-        config = _config(obj, "controller")
-    except TypeError:
-        raise TypeError(
-            "controller: expected a DesignResult, a Competitor, a Config, a preset's name or a TOML file's path; "
-            f"got {type(obj).__name__}"
-        ) from None
-    return _target(design(config))  # a config: designed here, and run as its design runs
+    return _target(_runnable(obj))  # a config: designed here, and run as its design runs
 
 
 def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
@@ -234,7 +200,7 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
     Parameters
     ----------
     controller : DesignResult, Competitor, Config, str or path
-        A config (or a preset's name, or a TOML file's path) runs the controller its design names. It is designed first.
+        A config (or a preset's name, or a TOML file's path) is designed, and runs what its design names.
     lines_hz : sequence of float
         Vibration lines (Hz) for the rejection table; those above Nyquist are left out.
 
@@ -246,10 +212,8 @@ def analyze(controller, *, lines_hz=(1.0, 10.0, 29.0, 100.0)) -> Analysis:
 
     lines = tuple(float(f) for f in lines_hz)
     if not lines or not all(0 < f < math.inf for f in lines):
-        from .errors import ConfigError
-
         raise ConfigError(f"lines_hz must be positive frequencies in Hz; got {lines_hz!r}")
-    controller = _named(controller)
+    controller = _runnable(controller)
     if _is_tip_tilt(controller):
         return _analyze_tip_tilt(controller, lines)  # type: ignore[return-value]
     config, target, d = _target(controller)
@@ -296,7 +260,7 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     Parameters
     ----------
     controller : DesignResult, Competitor, Config, str or path
-        A config (or a preset's name, or a TOML file's path) runs the controller its design names.
+        A config (or a preset's name, or a TOML file's path) is designed, and runs what its design names.
         Or a tip-tilt config or design: both axes in the one simulator, each measured as one axis is.
     compiled : bool
         Compile the loop to C (the default; False: CasADi's VM).
@@ -309,7 +273,7 @@ def simulate(controller, *, compiled: bool = True) -> Run:
     from .analysis.performance import commanded_final_position, performance
     from .analysis.simulate import simulate as _simulate
 
-    controller = _named(controller)
+    controller = _runnable(controller)
     if _is_tip_tilt(controller):
         return _simulate_tip_tilt(controller, compiled)  # type: ignore[return-value]
     config, target, d = _target(controller)
@@ -394,7 +358,7 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     Parameters
     ----------
     controller : DesignResult, Competitor, Config, str or path
-        A config (or a preset's name, or a TOML file's path) runs the controller its design names.
+        A config (or a preset's name, or a TOML file's path) is designed, and runs what its design names.
     directory : path
         Created if needed; only the generated files are replaced.
     vectors : bool
@@ -411,19 +375,18 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     from .ccode.options import CodegenOptions
     from .ccode.report import default_prefix, generate_report
 
-    controller = _named(controller)
+    controller = _runnable(controller)
     _, target, d = _target(controller)
     # The command's default prefix, so the same controller gets the same files and design hash either way.
     options.setdefault("prefix", default_prefix(target.family))
     opts = CodegenOptions(**options)
+    made: dict = {"design": d}
     if _is_tip_tilt(controller):  # both axes in one step: its certificate instead of one-axis margins
         from .selection.runs import designed
 
         x = designed(d.config, design=d.design, spectrum=d.spectrum)
-        certified, rho = x.certified, x.spectral_radius
-        code, doc, caught = generate_report(target, directory, opts, vectors=vectors, certified=certified, rho=rho)
-    else:
-        code, doc, caught = generate_report(target, directory, opts, vectors=vectors, design=d)
+        made = {"certified": x.certified, "rho": x.spectral_radius}
+    code, doc, caught = generate_report(target, directory, opts, vectors=vectors, **made)
     for w in caught:  # re-raised from here, so that the warning points at the caller's line
         warnings.warn(str(w.message), w.category, stacklevel=2)
     return Code(

@@ -24,6 +24,7 @@ with a lag.
 from __future__ import annotations
 
 import dataclasses
+import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -197,3 +198,31 @@ def tip_tilt_preset_text(name: str) -> str:
 def load_preset_any(name: str) -> Config | TipTiltConfig:
     """A built-in preset: the one-axis ones and ``"tip-tilt"``."""
     return parse_any(tomllib.loads(tip_tilt_preset_text(name)), name=name)
+
+
+def as_config(obj, name: str = "config", *, others: str = "") -> Config | TipTiltConfig:
+    """``obj`` as a config: a Config as it is, a preset's name or a TOML file's path loaded.
+
+    What every function of the API that takes a config takes, as ``lqrdob`` takes ``--preset NAME``
+    or ``CONFIG``. ``name`` is the parameter's, and ``others`` what else it takes, for the message.
+
+    Raises
+    ------
+    ConfigError
+        A name that is no preset and no file, or a file that cannot be read or parsed.
+    TypeError
+        Anything else, naming ``name``, what it takes and what came.
+    """
+    if isinstance(obj, (str, os.PathLike)):
+        p = Path(obj)
+        if not p.exists() and str(obj) not in PRESETS and p.suffix != ".toml" and len(p.parts) == 1:
+            raise ConfigError(
+                f"{name}: {str(obj)!r} is neither a built-in preset ({', '.join(PRESETS)}) nor a config file"
+            )
+        return load_any(p)
+    if isinstance(obj, (Config, TipTiltConfig)):
+        return obj
+    raise TypeError(
+        f"{name}: expected {others}a Config (lq.load, lq.load_preset), a preset's name or a TOML file's path; "
+        f"got {type(obj).__name__}"
+    )
