@@ -23,8 +23,9 @@ rest, its outputs after re-arm stay at the held one (the output that holds the p
 The tracking DOB-LQR (paper-jitter with ``line_tracking = true``, ``line_drift = 0.03``; its re-arm a
 restart at rest) runs the same paths, and once more through the 1 s outage with the scenario's lines
 moved by +2 % on top of DIST: its schedule ``s[LQRDOB_S_X_SCHED]`` stays a number within the range
-after the re-arm and the lines' residual returns to the fault-free run's. That the schedule finds the
-lines again is expected to fail (strict): under a constant drive offset it sits at -line_drift.
+after the re-arm and the lines' residual returns to the fault-free run's, and the schedule finds the
+lines, fault-free and after the re-arm: under the constant drive offset too (its step removes each
+line phasor's average, the part of it that does not turn, before the lag-one products).
 """
 
 from __future__ import annotations
@@ -276,11 +277,6 @@ def test_the_tracking_schedule_stays_in_its_range_after_a_1_s_outage_and_rearm_a
     assert back <= 1.1 * free, (back, free)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a constant drive offset sits in the line resonators as a static deflection: a phasor that does not "
-    "turn, counted as power at phase advance 0, pulls the estimate to -line_drift (issue 33, item 4: open)",
-)
 def test_the_tracking_schedule_is_on_the_moved_lines_fault_free_and_after_the_rearm(tracking_lines):
     """Where the lines are: the schedule's mean over the last second within 1e-3 of OFFSET (the estimate's
     own tolerance, tests/test_tracking_dob.py), in the fault-free run and 5 s after the re-arm."""

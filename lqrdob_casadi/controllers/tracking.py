@@ -19,27 +19,41 @@ and accurate single frequency estimator", IEEE Trans. ASSP 37(12), 1989, is its 
 line ``l`` is one resonator of the observer, states ``(eta, eta')``; its phasor ``z = c (eta' + j w_l
 (1 + x_hat) eta)`` (``c`` its output's gain, so ``|z|`` is the line's amplitude in V; at the scheduled
 frequency, so that it is a circle and not an ellipse, whose lag-one angle is biased towards 0) turns
-by the phase advance ``w Ts`` a sample. The step keeps ``z`` of the last sample and the lag-one products averaged over
-``line_tracking_time`` (forgetting factor ``lambda``)::
+by the phase advance ``w Ts`` a sample. A part of ``z`` that does not turn is no line: a constant
+input disturbance (a drive's offset) sits in the resonators as a static deflection, and counted as a
+line's power at phase advance 0 it pulled the estimate to ``-1``, the range's lower edge (0.2 V on
+paper-jitter: ten times the 29 Hz line's power). So the step removes ``z``'s own average ``m``
+(over the same ``line_tracking_time``, a first-order high-pass on the phasor: linear and
+time-invariant, it scales a turning phasor and keeps its phase advance) and keeps ``z - m`` of the
+last sample and the lag-one products averaged over ``line_tracking_time`` (forgetting factor
+``lambda``)::
 
-    R1_l' = lambda R1_l + (1 - lambda) z_l,k conj(z_l,k-1)     (two real states: Im and Re)
+    m_l'  = lambda m_l + (1 - lambda) z_l,k                    (two real states; z~ = z - m)
+    R1_l' = lambda R1_l + (1 - lambda) z~_l,k conj(z~_l,k-1)   (two real states: Im and Re)
     R2_l' = lambda R2_l + (1 - lambda) R1_l'                   (averaged again)
     D_l + j C_l = 2 R1_l - R2_l                                (Brown's double smoothing)
     theta_l = atan(C_l / D_l)                                  (the phase advance, an odd series)
     1 + x_hat = sum D_l f_l theta_l / (2 pi Ts sum D_l f_l^2)  (least squares, each line by its power)
 
-clipped to ``+-line_drift``. One average lags a ramp by its averaging time (``1 %/s`` times ``0.1
-s`` is 0.05 Hz at 52 Hz, wider than a narrow line model); twice the average less the average of
-the average (R. G. Brown, *Smoothing, Forecasting and Prediction of Discrete Time Series*,
-Prentice-Hall, 1963) follows a ramp without lag, at the cost of more scatter.
+over the lines whose power ``D_l`` is above their floor ``D_min,l`` (a constant of the design,
+:func:`lqrdob_casadi.spectral.tracking.power_floor`; with none above it the estimate is 0, the nominal
+schedule), clipped to ``+-line_drift``. The floor is what keeps the high-pass's leftovers out: without
+any line, the products of what it leaves of a deflection decay towards 0 but stay signals of either
+sign, and counted, their angles threw the schedule between the range's edges.
+
+One average lags a ramp by its averaging time (``1 %/s`` times ``0.1 s`` is 0.05 Hz at 52 Hz, wider
+than a narrow line model); twice the average less the average of the average (R. G. Brown,
+*Smoothing, Forecasting and Prediction of Discrete Time Series*, Prentice-Hall, 1963) follows a
+ramp without lag, at the cost of more scatter.
 
 Why this estimator and not an adaptive notch or a PLL: the observer
 already separates the lines (each resonator's estimate is its line, filtered from the noise and the
 other lines by the Kalman gain), and the estimate of an LTI filter driven by a sinusoid turns at the
 sinusoid's frequency, not at the model's: the phase advance is unbiased whatever the schedule's
 point (a PLL or a notch adapts a model of its own and converges only from near the truth, and would
-be a second estimator of what the observer already estimates). It adds six states a line and one, no
-division by a signal that can be zero (a zero power leaves the nominal schedule) and no libm call.
+be a second estimator of what the observer already estimates). It adds eight states a line and one, no
+division by a signal that can be zero (a power at or below its floor, which is positive, leaves the
+nominal schedule) and no libm call.
 Its limits: the series needs a small phase advance (``w Ts <= 0.25`` rad, lines below ``fs / 25``),
 and one common fraction for every line (lines of independent machines would need a table over
 several fractions).
@@ -48,10 +62,10 @@ The schedule runs on ``x_hat``, the estimate slew-limited to ``max_rate`` a samp
 certificate holds for (:mod:`lqrdob_casadi.spectral.schedule`; a switched family of nearly undamped
 line models has no common Lyapunov function, as a swing pumped at the right moments shows).
 
-The state ``s = (xp, xr, z_prev (2 a line), C1, D1, C2, D2 (one each a line), x_hat[, u_prev])``; the step without the
-estimate's update and at ``x_hat = 0`` is the spectrum DOB-LQR on the grid's middle point, so the
-loop's linearisation at rest (:meth:`Controller.state_space`) is that loop with the estimator's
-``4 L`` forgetting poles, ``2 L`` one-sample delays and the schedule's integrator beside it.
+The state ``s = (xp, xr, z_prev (2 a line), C1, D1, C2, D2 (one each a line), x_hat, m (2 a line)[, u_prev])``;
+the step without the estimate's update and at ``x_hat = 0`` is the spectrum DOB-LQR on the grid's
+middle point, so the loop's linearisation at rest (:meth:`Controller.state_space`) is that loop with
+the estimator's ``6 L`` forgetting poles, ``2 L`` one-sample delays and the schedule's integrator beside it.
 """
 
 from __future__ import annotations
@@ -102,6 +116,10 @@ class TrackingDobLqr(Controller):
         and its output's gain ``c``.
     forgetting : float
         ``lambda = exp(-Ts / line_tracking_time)`` of the lag-one products.
+    power_floor : (L,) array
+        A line counts in the estimate while its smoothed lag-one power ``D_l`` is above this
+        (its amplitude squared, V^2; chosen where it is designed, :mod:`lqrdob_casadi.spectral.tracking`);
+        with no line above its floor the estimate is 0, the nominal schedule.
     max_rate : float
         The scheduled offset moves by at most this a sample (a fraction): the rate the schedule's
         certificate holds for (``inf``: any rate, a common Lyapunov matrix).
@@ -116,6 +134,7 @@ class TrackingDobLqr(Controller):
     Dplus_table: np.ndarray
     lines: np.ndarray
     forgetting: float
+    power_floor: np.ndarray
     max_rate: float = math.inf
 
     @property
@@ -132,7 +151,7 @@ class TrackingDobLqr(Controller):
 
     @property
     def nc(self) -> int:
-        return self.na + self.nx + 6 * self.n_lines + 1
+        return self.na + self.nx + 8 * self.n_lines + 1
 
     @property
     def ny(self) -> int:
@@ -161,10 +180,11 @@ class TrackingDobLqr(Controller):
         return out
 
     def estimate(self, C, D):
-        """``x_hat`` from the lag-one products ``C, D`` (one entry a line), clipped to the range; 0 without power."""
+        """``x_hat`` from the lag-one products ``C, D`` (one entry a line), clipped to the range; 0 when no
+        line's power ``D`` is above its floor (the floor is positive, so no quotient's divisor is 0)."""
         num, den = 0.0, 0.0
         for k, (_, f, _) in enumerate(self.lines):
-            ok = D[k] > 0
+            ok = D[k] > float(self.power_floor[k])
             Dk = ca.if_else(ok, D[k], 0.0)
             theta = phase_advance(ca.if_else(ok, C[k] / ca.if_else(ok, D[k], 1.0), 0.0))
             num += Dk * float(f) * theta
@@ -180,6 +200,7 @@ class TrackingDobLqr(Controller):
         zp = s[o : o + 2 * L]
         C1, D1, C2, D2 = (s[o + (2 + i) * L : o + (3 + i) * L] for i in range(4))
         x_hat = s[o + 6 * L]  # the scheduled offset: the estimate, slew-limited to the certified rate
+        zm = s[o + 6 * L + 1 : o + 8 * L + 1]  # each phasor's average: its part that does not turn
         x_est = self.estimate(2 * C1 - C2, 2 * D1 - D2)  # Brown's double smoothing: no lag in a ramp
         w = hat_weights(x_hat, self.grid)
         Phi = sum((wi * ca.DM(P) for wi, P in zip(w, self.Phi_table)), ca.DM.zeros(na, na))
@@ -188,7 +209,7 @@ class TrackingDobLqr(Controller):
         Gam, Phi_r, Gam_r = ca.DM(c.Gamma), ca.DM(c.Phi_r), ca.DM(c.Gamma_r)
         xf = current_estimate(c, x, xp, M)
         if self.delay:
-            xa = ca.mtimes(Phi, xf) + ca.mtimes(Gam, s[o + 6 * L + 1 : o + 6 * L + 1 + nu])
+            xa = ca.mtimes(Phi, xf) + ca.mtimes(Gam, s[o + 8 * L + 1 : o + 8 * L + 1 + nu])
             xr_a = ca.mtimes(Phi_r, xr) + ca.mtimes(Gam_r, r)
         else:
             xa, xr_a = xf, xr
@@ -196,8 +217,11 @@ class TrackingDobLqr(Controller):
         u_raw = ca.mtimes(ca.DM(c.K1), xr_a) + ca.mtimes(ca.DM(c.K2), r) + ca.mtimes(ca.DM(c.K), xa[:nx] - xr_a) - d_hat
         u = saturate(u_raw, self.u_max, sat)
         lam = self.forgetting
-        z_next, C1n, D1n, C2n, D2n = [], [], [], [], []
-        for k, (p, q) in enumerate(self._phasors(xf, x_hat)):
+        z_next, C1n, D1n, C2n, D2n, m_next = [], [], [], [], [], []
+        for k, (pz, qz) in enumerate(self._phasors(xf, x_hat)):
+            mp, mq = zm[2 * k], zm[2 * k + 1]
+            m_next += [lam * mp + (1 - lam) * pz, lam * mq + (1 - lam) * qz]
+            p, q = pz - mp, qz - mq  # the phasor less what of it does not turn (a constant d's deflection)
             p0, q0 = zp[2 * k], zp[2 * k + 1]
             z_next += [p, q]
             C1n.append(lam * C1[k] + (1 - lam) * (q * p0 - p * q0))  # Im z_k conj(z_k-1)
@@ -205,7 +229,7 @@ class TrackingDobLqr(Controller):
             C2n.append(lam * C2[k] + (1 - lam) * C1n[k])  # the average of the average
             D2n.append(lam * D2[k] + (1 - lam) * D1n[k])
         step = ca.fmin(ca.fmax(x_est - x_hat, -self.max_rate), self.max_rate)
-        trk = ca.vertcat(*z_next, *C1n, *D1n, *C2n, *D2n, x_hat + step)
+        trk = ca.vertcat(*z_next, *C1n, *D1n, *C2n, *D2n, x_hat + step, *m_next)
         if self.delay:
             return u, ca.vertcat(xa, xr_a, trk, u), d_hat, u_raw
         s_next = ca.vertcat(ca.mtimes(Phi, xf) + ca.mtimes(Gam, u), ca.mtimes(Phi_r, xr) + ca.mtimes(Gam_r, r), trk)
@@ -222,11 +246,12 @@ class TrackingDobLqr(Controller):
         C1, D1, C2, D2 = (s[:, o + (2 + i) * L : o + (3 + i) * L] for i in range(4))
         C, D = 2 * C1 - C2, 2 * D1 - D2
         f = self.lines[:, 1]
+        ok = D > np.asarray(self.power_floor, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.where(D > 0, C / np.where(D > 0, D, 1.0), 0.0)
+            q = np.where(ok, C / np.where(ok, D, 1.0), 0.0)
         q2 = q * q
         theta = q * (1 + q2 * (-1 / 3 + q2 * (1 / 5 + q2 * (-1 / 7 + q2 * (1 / 9 - q2 / 11)))))
-        Dk = np.where(D > 0, D, 0.0)
+        Dk = np.where(ok, D, 0.0)
         num, den = (Dk * f * theta).sum(axis=1), (Dk * f**2).sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             x = np.where(den > 0, num / (2 * math.pi * self.Ts * np.where(den > 0, den, 1.0)) - 1.0, 0.0)
@@ -250,19 +275,22 @@ class TrackingDobLqr(Controller):
         L = self.n_lines
         state = (
             *doc.state,
-            ("Z_PREV", 2 * L, "each line's phasor c (eta', w eta) of the last sample", "x", "z_prev"),
+            ("Z_PREV", 2 * L, "each line's phasor c (eta', w eta) less its average, of the last sample", "x", "z_prev"),
             ("LAG_IM", L, "each line's lag-one product, imaginary part, averaged", "x", "C1"),
             ("LAG_RE", L, "each line's lag-one product, real part, averaged", "x", "D1"),
             ("LAG_IM2", L, "the average of LAG_IM, averaged again", "x", "C2"),
             ("LAG_RE2", L, "the average of LAG_RE, averaged again", "x", "D2"),
             ("X_SCHED", 1, "the scheduled offset of the lines (a fraction)", "x", "x_hat"),
+            ("Z_MEAN", 2 * L, "each line's phasor averaged: its part that does not turn", "x", "m"),
         )
         law = (
             "C, D    = 2 (C1, D1) - (C2, D2)                 (Brown's double smoothing: no lag in a ramp)",
             "x_est   = clip(sum D f atan(C/D) / (2 pi Ts sum D f^2) - 1, +-drift)   (the lines' offset)",
+            "          over the lines with D > D_min (a constant a line); none: x_est = 0 (the nominal schedule)",
             "Phi_a, M, Dplus = the table interpolated at x_hat",
             *doc.law,
-            "C1', D1' = lambda (C1, D1) + (1 - lambda) (Im, Re) z conj(z_prev)",
+            "z~      = z - m,  m' = lambda m + (1 - lambda) z   (a constant d's deflection does not turn)",
+            "C1', D1' = lambda (C1, D1) + (1 - lambda) (Im, Re) z~ conj(z_prev)",
             "C2', D2' = lambda (C2, D2) + (1 - lambda) (C1', D1')",
             "x_hat'  = x_hat + clip(x_est - x_hat, +-max_rate)   (the certified rate)",
         )

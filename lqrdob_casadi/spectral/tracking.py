@@ -48,6 +48,7 @@ __all__ = [
 TRACKING_POINTS = 11  # the table's grid over +-line_drift (1 % apart at 5 %)
 RATE_MARGIN = 0.5  # the schedule's slew limit, a fraction of the rate its certificate holds for
 TRACKING_TIME = 0.2  # s: the lag-one products' averaging time (doubly smoothed: no lag in a ramp)
+LINE_FLOOR = 0.01  # a line counts in the estimate above this fraction of the weakest line's amplitude
 NAME = "DOB-LQR (spectrum, tracking)"
 # s: the line models' decay time of the tracking row of `lqrdob jitter --drift`: the narrowest of those
 # tried (0.5, 1, 2, 5, 10, 20, 100 s) whose schedule has a common Lyapunov matrix, so its estimate may
@@ -133,7 +134,7 @@ class TrackingSummary(SpectrumSummary):
 
 
 def _lines(config: Config, scenario: Scenario, settlings: tuple[float, ...]) -> np.ndarray:
-    """Per modelled line ``(first state in xa, frequency Hz, output gain c)``, in the augmented model's order."""
+    """Per modelled line ``(first state in xa, frequency Hz, output gain c, rms)``, in the augmented model's order."""
     ax = config.axis
     out, i = [], ax.nx
     tau = iter(settlings)
@@ -142,11 +143,35 @@ def _lines(config: Config, scenario: Scenario, settlings: tuple[float, ...]) -> 
             for f, rms in spec.lines:
                 if rms <= 0:
                     continue
-                out.append((i, f, rms * 2 / math.sqrt(next(tau))))  # c = rms sqrt(4 zeta w), zeta w = 1 / tau
+                out.append((i, f, rms * 2 / math.sqrt(next(tau)), rms))  # c = rms sqrt(4 zeta w), zeta w = 1 / tau
                 i += 2
             if spec.floor > 0:
                 i += 2
-    return np.array(out, dtype=float).reshape(-1, 3)
+    return np.array(out, dtype=float).reshape(-1, 4)
+
+
+def power_floor(rms: np.ndarray, fraction: float = LINE_FLOOR) -> np.ndarray:
+    """Each line's floor on its lag-one power ``D_l``: the power of a line ``fraction`` of the weakest
+    configured line's amplitude, ``(fraction sqrt(2) min rms)^2`` (V^2), the same for every line.
+
+    The phasor is scaled so that ``|z|`` is its line's amplitude in V (``c = rms sqrt(4 zeta w)`` is
+    the resonator's output gain), so ``D_l``, the smoothed ``Re z_k conj(z_k-1) = |z|^2 cos(w Ts)``, is
+    the amplitude squared of what the resonator holds (``cos(w Ts) >= 0.97`` below ``fs / 25``). A line
+    a hundredth of the weakest the scenario declares is not one the design was asked to track (on
+    paper-jitter, 1.4e-6 V against the 3 Hz line's 1.4e-4 V: 2e-12 V^2). What lies below it without
+    any line is what the high-pass leaves of a constant disturbance's deflection: it decays (by
+    ``exp(-2 t / line_tracking_time)`` in power once the deflection settles; under 0.2 V on
+    paper-jitter it is below 2e-12 V^2 0.75 s after the disturbance appears), turns at no frequency in
+    particular, and Brown's ``2 R1 - R2`` makes it of either sign while it decays. Counted, its angles
+    threw the schedule between the range's edges. A smaller floor only delays the crossing (by the
+    logarithm), a larger one would drop the weakest line. One number for all lines, not each line's own
+    fraction, because what it screens out does not scale with a line's configured amplitude.
+
+    It is no noise floor: sensor noise alone drives each resonator's estimate to a power that may be
+    above it (on paper-jitter's noise, of order 1e-5 V^2 on the 29 Hz model), so with noise and no line
+    the estimate follows the noise.
+    """
+    return np.full(rms.size, (fraction * math.sqrt(2) * float(np.min(rms))) ** 2)
 
 
 def tracking_dob_lqr(
@@ -169,7 +194,7 @@ def tracking_dob_lqr(
         raise ConfigError(
             f"the tracking table needs an odd number of points >= 3 (the nominal in the middle); got {points}"
         )
-    lines = _lines(config, scenario, settlings)
+    lines, rms = np.hsplit(_lines(config, scenario, settlings), [3])
     if lines.shape[0] == 0:
         raise ScenarioError("line_tracking needs vibration lines in [scenario] d or w of kind 'psd'; there are none")
     fastest = 2 * math.pi * float(lines[:, 1].max()) * (1 + drift) * config.loop.Ts
@@ -205,6 +230,7 @@ def tracking_dob_lqr(
         Dplus_table=np.stack(Ds),
         lines=lines,
         forgetting=math.exp(-config.loop.Ts / tracking_time),
+        power_floor=power_floor(rms[:, 0]),
         reference=nominal.reference,
     )
 
