@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -23,6 +24,7 @@ from lqrdob_casadi.loop.frequency import sampled_loop
 from lqrdob_casadi.model.augmented import augmented_model, filter_gain
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.model.scenario.motion import LineMotion
+from lqrdob_casadi.model.scenario.signals import Constant, Signal
 from lqrdob_casadi.spectral.design import spectrum_dob_lqr
 from lqrdob_casadi.spectral.drift import drifted
 from lqrdob_casadi.spectral.schedule import _interval_bound, certify_schedule
@@ -79,6 +81,60 @@ def test_estimate_without_power_is_the_nominal_schedule(tracked):
     assert c.raw_estimate(np.zeros(c.ns))[0] == 0.0
     s = _state_at(c, 0.2)  # far outside the range: clipped to its edge
     assert c.raw_estimate(s)[0] == pytest.approx(0.05)
+
+
+def test_a_line_below_its_power_floor_does_not_count(tracked):
+    c = tracked.controller
+    o, L = c.na + c.nx, c.n_lines
+    for factor, expected in ((0.99, 0.0), (1.01, 0.03)):  # every line's power just below its floor, then above
+        s = _state_at(c, 0.03)  # the angles of +3 %, each D = 1: scaled to the floor, the angles kept
+        s[o + 2 * L : o + 6 * L] *= factor * np.tile(c.power_floor, 4)
+        assert c.raw_estimate(s)[0] == pytest.approx(expected, abs=1e-9)
+        # The step, too (its slew limit lifted by the common Lyapunov matrix: the schedule takes the estimate).
+        assert math.isinf(c.max_rate)
+        _, s_next, *_ = c.step_function()(np.zeros(c.nx), np.zeros(1), s)
+        assert float(np.array(s_next)[o + 6 * L, 0]) == pytest.approx(expected, abs=1e-9)
+
+
+DRIVE = 0.2  # V: a drive's constant offset, as in tests/test_c_fault_paths.py
+
+
+@dataclasses.dataclass(frozen=True)
+class _Offset(Signal):
+    """``base(t) + value``: the scenario's disturbance with a drive's constant offset on top."""
+
+    base: Signal
+    value: float
+    kind: ClassVar[str] = "offset"
+
+    def __call__(self, t):
+        return self.base(t) + self.value
+
+
+def test_a_constant_drive_offset_leaves_the_schedule_at_rest_without_lines(cfg, tracked):
+    """Only the offset and no sensor noise (the C fault paths' case): the resonators hold a static
+    deflection, which does not turn, and once the high-pass has removed it (0.2 s averages) no line is
+    above its floor, so the estimate is 0, the nominal schedule, and stays there. (With the sensor noise
+    the resonators' noise-driven power is above the floor: the estimate then follows the noise.)"""
+    sc = dataclasses.replace(jitter_scenario(cfg), d=Constant(DRIVE), duration=3.0, noise_std=(0.0, 0.0))
+    c = tracked.controller
+    res = simulate(cfg.axis, c, sc, compiled=False)
+    late = res.t >= 1.0
+    # Exactly the nominal schedule, the estimate and the scheduled offset both: no line counts.
+    assert np.max(np.abs(c.raw_estimate(res.s)[late])) == 0.0
+    assert np.max(np.abs(c.offset_estimate(res.s)[late])) == 0.0
+
+
+def test_under_a_constant_drive_offset_the_estimate_finds_lines_moved_by_2_percent(cfg, tracked):
+    """The scenario (its lines, its floor, its sensor noise) with every line at +2 % and DRIVE on top:
+    the estimate converges to +0.02 within 3 s of the start (the offset's deflection decays out of
+    the high-pass first; without the offset, 1.5 s), as unbiased and as scattered as without it."""
+    sc = jitter_scenario(cfg)
+    sc = dataclasses.replace(sc, d=_Offset(drifted(sc, 0.02).d, DRIVE), duration=5.0)
+    t, x_hat, _ = _estimate_record(cfg, tracked.controller, sc)
+    late = t >= 3.0
+    assert abs(np.mean(x_hat[late]) - 0.02) < 1e-3
+    assert np.sqrt(np.mean((x_hat[late] - 0.02) ** 2)) < 2e-3
 
 
 def _estimate_record(cfg, c, scenario):
