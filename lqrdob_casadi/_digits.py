@@ -14,6 +14,11 @@ A number that is the sum of rounded ones is formed from them here, exactly round
 not rounded on its own: ``Phi_r M_r = M_r + (Phi_r - I) M_r`` differs from ``M_r`` by 1e-8 on the
 paper's axis, and two independent roundings would lose that difference.
 
+A solve too ill-conditioned for the rounding noise to stay below those digits (the spectrum step's
+bumpless start, a least-squares problem whose normal equations have a condition number of 1e13) is
+solved in exact rational arithmetic from its double data (:func:`rational`, :func:`rational_solve`):
+the exact solution of the problem as stated, rounded once, owes nothing to the kernel.
+
 An entry that is zero in exact arithmetic (the speed of the reference model's equilibrium ``M_r``,
 a row of ``Phi - I`` the plant's lag does not couple) comes out of the computation as round-off,
 ``-5.7e-13`` on one kernel and ``-6.0e-13`` on another, which rounding to significant digits keeps:
@@ -23,10 +28,23 @@ a row of ``Phi - I`` the plant's lag does not couple) comes out of the computati
 from __future__ import annotations
 
 import math
+import operator
+from fractions import Fraction
 
 import numpy as np
 
-__all__ = ["SIGNIFICANT", "ZERO_BELOW", "significant", "without_roundoff", "controller_digits", "exact_affine"]
+__all__ = [
+    "SIGNIFICANT",
+    "ZERO_BELOW",
+    "significant",
+    "without_roundoff",
+    "controller_digits",
+    "exact_affine",
+    "rational",
+    "rational_solve",
+    "rational_gram",
+    "nearest_float",
+]
 
 SIGNIFICANT = 12
 # An entry at most this fraction of its matrix's largest is round-off, and is set to exactly 0. The
@@ -97,3 +115,78 @@ def exact_affine(c: np.ndarray, A: np.ndarray, x: np.ndarray) -> np.ndarray:
         for j in range(c.shape[1]):
             out[i, j] = math.fsum([float(c[i, j]), *(float(A[i, k]) * float(x[k, j]) for k in range(A.shape[1]))])
     return out
+
+
+def rational(M) -> np.ndarray:
+    """``M``'s entries as the exact rationals their doubles are (an object array of ``Fraction``).
+
+    Sums and products of such arrays (``@`` included: numpy runs it in Python's arithmetic for
+    objects, never in BLAS) are exact, so they are the same on every machine.
+    """
+    A = np.asarray(M, dtype=float)
+    return np.array([Fraction(float(x)) for x in A.ravel()], dtype=object).reshape(A.shape)
+
+
+def _integer_columns(A: np.ndarray) -> tuple[list[list[int]], list[int]]:
+    """Each column of the double matrix ``A`` as integers over one power of two: ``A[:, j] = N[j] / d[j]``."""
+    cols, dens = [], []
+    for j in range(A.shape[1]):
+        ratios = [float(x).as_integer_ratio() for x in A[:, j]]
+        d = max(q for _, q in ratios)  # every q is a power of two, so each divides the largest
+        cols.append([p * (d // q) for p, q in ratios])
+        dens.append(d)
+    return cols, dens
+
+
+def rational_gram(A, B) -> np.ndarray:
+    """``A' B`` of two double matrices, exactly (an object array of ``Fraction``).
+
+    What ``rational(A).T @ rational(B)`` is, in integer dot products: a tall matrix's Gram matrix
+    (the bumpless start's 500 rows) without a rational normalisation at every sum.
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    (ca, da), (cb, db) = _integer_columns(A), _integer_columns(B)
+    out = np.empty((A.shape[1], B.shape[1]), dtype=object)
+    for i, (x, dx) in enumerate(zip(ca, da, strict=True)):
+        for j, (y, dy) in enumerate(zip(cb, db, strict=True)):
+            out[i, j] = Fraction(sum(map(operator.mul, x, y)), dx * dy)
+    return out
+
+
+def nearest_float(Q) -> np.ndarray:
+    """The double nearest each exact entry of ``Q`` (``float`` of a ``Fraction`` is correctly rounded)."""
+    A = np.asarray(Q, dtype=object)
+    return np.array([float(x) for x in A.ravel()], dtype=float).reshape(A.shape)
+
+
+def rational_solve(A, B) -> np.ndarray:
+    """``A^-1 B`` in exact rational arithmetic (Gauss-Jordan on ``Fraction`` arrays, any non-zero pivot).
+
+    Parameters
+    ----------
+    A : (n, n) array of Fraction
+        Square; :func:`rational` of a double matrix, or an exact expression of such matrices.
+    B : (n, k) array of Fraction
+
+    Returns
+    -------
+    (n, k) object array of Fraction
+        The exact solution: no pivot order or rounding can move it, so it is the same on every machine.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When ``A`` is singular (exactly: a column with no non-zero pivot left).
+    """
+    T = np.hstack([np.asarray(A, dtype=object), np.asarray(B, dtype=object)])
+    n = T.shape[0]
+    for j in range(n):
+        p = next((i for i in range(j, n) if T[i, j] != 0), None)
+        if p is None:
+            raise np.linalg.LinAlgError(f"the matrix is singular in exact arithmetic (column {j})")
+        T[[j, p]] = T[[p, j]]
+        T[j] = T[j] / T[j, j]
+        for i in range(n):
+            if i != j and T[i, j] != 0:
+                T[i] = T[i] - T[i, j] * T[j]
+    return T[:, n:]
