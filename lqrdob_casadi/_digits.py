@@ -43,6 +43,7 @@ __all__ = [
     "rational",
     "rational_solve",
     "rational_gram",
+    "dyadic",
     "nearest_float",
 ]
 
@@ -136,6 +137,19 @@ def _integer_columns(A: np.ndarray) -> tuple[list[list[int]], list[int]]:
         cols.append([p * (d // q) for p, q in ratios])
         dens.append(d)
     return cols, dens
+
+
+def dyadic(M) -> tuple[np.ndarray, int]:
+    """``(N, d)`` with ``M = N / d`` exactly: ``N`` an object array of Python ints, ``d`` a power of two.
+
+    Every double is an integer over a power of two, so a whole matrix is one over the largest:
+    products and sums of such matrices are integer ones (``@`` on object arrays, in Python's
+    arithmetic, no BLAS), exact and far faster than a ``Fraction`` normalised at every operation.
+    """
+    A = np.asarray(M, dtype=float)
+    ratios = [float(x).as_integer_ratio() for x in A.ravel()]
+    d = max((q for _, q in ratios), default=1)
+    return np.array([p * (d // q) for p, q in ratios], dtype=object).reshape(A.shape), d
 
 
 def rational_gram(A, B) -> np.ndarray:

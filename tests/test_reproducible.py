@@ -17,12 +17,20 @@ import math
 import os
 import platform
 import subprocess
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lqrdob_casadi._digits import ZERO_BELOW, controller_digits
+from lqrdob_casadi._digits import (
+    ZERO_BELOW,
+    controller_digits,
+    nearest_float,
+    rational,
+    rational_gram,
+    rational_solve,
+)
 from lqrdob_casadi.model.mirror import Mirror, config_text
 from lqrdob_casadi.model.presets import PRESETS
 
@@ -150,6 +158,25 @@ def test_round_off_zeros_become_one_exact_zero_and_true_small_entries_stay():
     assert controller_digits([math.inf, 1e-20]).tolist() == [math.inf, 1e-20]
 
 
+def test_the_exact_solve_and_gram_are_exact():
+    # A unimodular matrix and its inverse, its adjugate worked by hand: the solve returns its columns.
+    A = [[2.0, 3.0, 1.0], [1.0, 2.0, 1.0], [1.0, 1.0, 1.0]]
+    inverse = [[1, -2, 1], [0, 1, -1], [-1, 1, 1]]
+    assert rational_solve(rational(A), rational(np.eye(3))).tolist() == inverse
+    # A zero leading pivot, and a system of condition number 5e15 whose solution is (1, 1) exactly.
+    assert rational_solve(rational([[0.0, 1.0], [1.0, 0.0]]), rational([[2.0], [3.0]])).tolist() == [[3], [2]]
+    tiny = 2.0**-50  # 1 + tiny and 2 + tiny are doubles
+    x = rational_solve(rational([[1.0, 1.0], [1.0, 1.0 + tiny]]), rational([[2.0], [2.0 + tiny]]))
+    assert nearest_float(x).ravel().tolist() == [1.0, 1.0]
+    with pytest.raises(np.linalg.LinAlgError):
+        rational_solve(rational([[1.0, 2.0], [2.0, 4.0]]), rational([[1.0], [1.0]]))
+    # The Gram matrix in integers equals it in Fractions, across 600 decades of scale.
+    A = np.array([[0.1, 1e-300], [0.2, 3e300], [-0.3, 1.0]])
+    G = rational_gram(A, A)
+    assert G[0, 0] == Fraction(0.1) ** 2 + Fraction(0.2) ** 2 + Fraction(-0.3) ** 2
+    assert G[0, 1] == Fraction(0.1) * Fraction(1e-300) + Fraction(0.2) * Fraction(3e300) - Fraction(0.3)
+
+
 def _c_under_two_kernels(tmp_path, *argv: str) -> tuple[dict[str, bytes], dict[str, bytes]]:
     """The files ``lqrdob codegen ARGV`` writes under each of :func:`_two_kernels`, each in its own process."""
     runs = []
@@ -184,13 +211,14 @@ def test_every_competitors_c_is_the_same_under_two_kernels(family, tmp_path):
 
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
-@pytest.mark.xfail(
-    strict=True,
-    reason="the spectrum step's filter gain M follows the kernel in its 8th digit (its Riccati equation, "
-    "resonators a hair inside the unit circle, is too ill-conditioned for Newton refinement: the Lyapunov "
-    "solves warn rcond 1e-19) and the bumpless start's KKT solve (ccode/spectrum.py) in its 4th",
-)
 def test_the_spectrum_steps_c_is_the_same_under_two_kernels(tmp_path):
+    """The spectrum DOB-LQR of docs/examples/jitter-spectrum.toml: the same C, byte for byte.
+
+    Before its filter gain M was Newton-refined on an exactly computed residual and the bumpless
+    start's KKT system solved in exact arithmetic, M differed between these kernels in its 8th digit
+    (the Schur solution of its Riccati equation, resonators a hair inside the unit circle, 1e-6 of P
+    wrong) and the bumpless start's map in its 1st (its normal equations' condition number is 1e13).
+    """
     a, b = _c_under_two_kernels(tmp_path, str(REPO / "docs" / "examples" / "jitter-spectrum.toml"))
     assert b.keys() == a.keys()
     differ = _first_differences(a, b)

@@ -75,8 +75,9 @@ def test_without_lines_or_floor_the_observer_is_the_kalman_current_estimator_and
     np.testing.assert_allclose(c.M, M, rtol=1e-8, atol=1e-12 * np.abs(M).max())
     # d as a random walk is constant over the sample: Gamma^+ G = Gamma^+ Gamma = 1, the paper's d_hat.
     np.testing.assert_allclose(c.Dplus, [[1.0]], rtol=1e-12)
-    # The whole step is then the LQG competitor's (u = K xf_x - xf_d) with the same K and M.
-    lqg = Lqg("LQG", c.Ts, math.inf, 0, c.nx, None, "q", c.K, M, m.Phi, m.Gamma, 1e-10)
+    # The whole step is then the LQG competitor's (u = K xf_x - xf_d) with the same K and M (the
+    # spectrum's own M: scipy's Newton-refined, checked against it above; the law is compared here).
+    lqg = Lqg("LQG", c.Ts, math.inf, 0, c.nx, None, "q", c.K, c.M, m.Phi, m.Gamma, 1e-10)
     f, g = dataclasses.replace(c, u_max=math.inf).step_function(), lqg.step_function()
     rng = np.random.default_rng(3)
     s, sl = np.zeros(c.ns), np.zeros(lqg.ns)

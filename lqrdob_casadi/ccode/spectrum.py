@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .._digits import controller_digits
+from .._digits import controller_digits, exact_affine, nearest_float, rational, rational_gram, rational_solve
 
 __all__ = ["layout", "values", "parametric_step", "rearm_map", "REARM_DOC", "REARM_HORIZON_S"]
 
@@ -108,22 +108,30 @@ def rearm_map(c) -> dict:
         D = np.asarray(c.Dplus, float).reshape(nu, nf)
         A_eq, b_eq = G, B
         if c.delay:
-            A_eq, b_eq = np.vstack([G, D @ Ad]), np.vstack([B, np.eye(nu)])
-        # Least sum over the horizon of ||G Ad^k eta - Gamma d||^2 (k = 1..N, scaled by Gamma's size):
-        # the filter state whose predicted push on the plant stays Gamma d longest.
+            A_eq, b_eq = np.vstack([G, exact_affine(np.zeros((nu, nf)), D, Ad)]), np.vstack([B, np.eye(nu)])
+        # Least sum over the horizon of ||G Ad^k eta - Gamma d||^2 (k = 1..N): the filter state whose
+        # predicted push on the plant stays Gamma d longest. Its normal equations have a condition
+        # number of 1e13 on jitter-spectrum.toml (the slow modes' pushes are nearly collinear), so a
+        # floating-point solve was right to 3 digits and followed the BLAS kernel; the rows are formed
+        # in exactly rounded sums and the KKT system solved in exact rational arithmetic
+        # (lqrdob_casadi._digits): the exact solution of this problem, the same on every machine.
         n = max(1, round(REARM_HORIZON_S / c.Ts))
-        rows, Ak = [], np.eye(nf)
+        rows, push = [], G
         for _ in range(n):
-            Ak = Ad @ Ak
-            rows.append(G @ Ak)
-        sc = 1.0 / float(np.abs(B).max())
-        A, b = np.vstack(rows) * sc, np.vstack([B] * n) * sc
-        kkt = np.block([[2 * A.T @ A, A_eq.T * sc], [A_eq * sc, np.zeros((A_eq.shape[0],) * 2)]])
-        rhs = np.vstack([2 * A.T @ b, b_eq * sc])
-        H = controller_digits(np.linalg.lstsq(kkt, rhs, rcond=None)[0][:nf])
+            push = exact_affine(np.zeros(push.shape), push, Ad)  # G Ad^k
+            rows.append(push)
+        A, b = np.vstack(rows), np.vstack([B] * n)
+        E, m = rational(A_eq), A_eq.shape[0]
+        kkt = np.block([[2 * rational_gram(A, A), E.T], [E, rational(np.zeros((m, m)))]])
+        rhs = np.vstack([2 * rational_gram(A, b), rational(b_eq)])
+        try:
+            H = controller_digits(nearest_float(rational_solve(kkt, rhs)[:nf]))
+        except np.linalg.LinAlgError:  # more constraints than the filter states can meet: least squares
+            K = nearest_float(kkt)
+            H = controller_digits(np.linalg.lstsq(K, nearest_float(rhs), rcond=None)[0][:nf])
     R, Q = np.zeros((ns, nx)), np.zeros((ns, nu))
     R[:nx] = np.eye(nx)  # xp's plant block: the measured state
-    R[nx:na] = -H @ g  # eta = H d
+    R[nx:na] = exact_affine(np.zeros((nf, nx)), -H, g)  # eta = H d, in exactly rounded sums as every number here
     Q[nx:na] = -H
     R[na : na + nx] = np.eye(nx)  # xr = x
     if c.delay:

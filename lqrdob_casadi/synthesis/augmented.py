@@ -31,12 +31,15 @@ regulator's cost is the sum of the axes' ``E[p^2]``.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 import scipy.linalg as sla
 
+from .._digits import dyadic, rational, rational_solve, significant
 from ..errors import ScenarioError
 from ..model.axis import Axis
 from ..model.sampling import zoh
@@ -51,6 +54,9 @@ __all__ = ["LINE_SETTLING", "AugmentedModel", "augmented_model", "filter_gain", 
 SPREAD_RESONATORS = 5  # a drifting line's resonators, evenly across its spread (ends included)
 LINE_SETTLING = 0.5  # s: each line's resonator decays with this time constant, zeta = 1 / (w tau)
 NOISE_FLOOR = 1e-6  # a noiseless channel gets this fraction of the noisiest one's variance (as LQG)
+# Newton steps on the filter's Riccati equation after the Schur solve: on docs/examples/jitter-spectrum.toml
+# the third changes no bit (the first takes the Schur error, 1e-6 of P, to 1e-13, the second to rounding).
+FILTER_NEWTON_STEPS = 6
 
 
 def speed_sensor(axis: Axis, noise_std, Ts: float, speed: str | None = None) -> SpeedSensor:
@@ -225,8 +231,11 @@ def augmented_model(
     E = sla.expm(M * Ts)
     Phi = E[na:, na:].T
     W = Phi @ E[:na, na:]
-    W = (W + W.T) / 2
-    Gamma = zoh(A, Bu, Ts)[1]
+    # To the controller's digits where they are made (lqrdob_casadi._digits; significant digits, the
+    # states being of different units), so every gain designed on the model starts from the same
+    # bits on every machine; the exponential's last bits follow the BLAS kernel.
+    Phi, W = significant(Phi), significant((W + W.T) / 2)
+    Gamma = significant(zoh(A, Bu, Ts)[1])
     if not scenario.has_noise:
         # Noiseless sensors make the limit zero (a deadbeat estimate of every state): nothing to measure against.
         raise ScenarioError("the jitter limit needs sensor noise ([scenario] noise); the scenario has none")
@@ -290,7 +299,68 @@ def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
 
 
 def filter_gain(model: AugmentedModel, scale: float) -> np.ndarray:
-    """The current estimator's gain ``M`` for measurement noise ``scale V``."""
+    """The current estimator's gain ``M`` for measurement noise ``scale V``.
+
+    The a-priori error covariance ``P`` is the Schur solution refined by Newton's method on the
+    filter Riccati equation (:func:`_refined_covariance`), and ``M = P Cm' (Cm P Cm' + V)^-1`` is
+    formed exactly and rounded once: the same bits on every BLAS kernel.
+    """
     V = scale * model.V
     P = sla.solve_discrete_are(model.Phi.T, model.Cm.T, model.W, V)
-    return P @ model.Cm.T @ np.linalg.inv(model.Cm @ P @ model.Cm.T + V)
+    P = _refined_covariance(model.Phi, model.Cm, model.W, V, P)
+    (Nq, dq), (Nc, dc) = dyadic(P), dyadic(model.Cm)
+    Ni, D = _inverse(Nc @ Nq @ Nc.T, dc * dc * dq, V)
+    return _ratio(Nq @ Nc.T @ Ni, D * dq * dc)
+
+
+def _inverse(Ns: np.ndarray, ds: int, V: np.ndarray) -> tuple[np.ndarray, int]:
+    """``(Ni, D)`` with ``(Ns / ds + V)^-1 = Ni / D`` exactly (``Ni`` integers): the innovation's inverse."""
+    Nv, dv = dyadic(V)
+    S = rational(np.zeros(V.shape)) + (Ns * dv + Nv * ds)  # an integer matrix over ds dv
+    inv = rational_solve(S, rational(np.eye(len(V)))) * (ds * dv)
+    D = math.lcm(*(x.denominator for x in inv.ravel()))
+    return np.array([x.numerator * (D // x.denominator) for x in inv.ravel()], dtype=object).reshape(inv.shape), D
+
+
+def _ratio(N: np.ndarray, d: int) -> np.ndarray:
+    """The doubles nearest ``N / d`` (``N`` integers): each correctly rounded."""
+    return np.array([float(Fraction(int(n), d)) for n in N.ravel()], dtype=float).reshape(N.shape)
+
+
+def _refined_covariance(Phi, C, W, V, P: np.ndarray) -> np.ndarray:
+    """``P`` of ``P = Phi P Phi' - Phi P C' (C P C' + V)^-1 C P Phi' + W``, Newton-refined from ``P``.
+
+    The resonators' poles a hair inside the unit circle leave the Schur solution 1e-6 of ``P``
+    wrong, and wrong differently on each BLAS kernel. Each Newton step solves the Stein equation
+    ``Acl dP Acl' - dP + R = 0`` for the residual ``R`` at ``P`` (``Acl`` the predictor's closed
+    loop). ``R`` is computed exactly from the doubles (in integers over powers of two,
+    :func:`~lqrdob_casadi._digits.dyadic`), so its only error is the final rounding (a
+    floating-point ``R``, the rounding of terms that cancel, left ``M`` wandering by 1e-13 from
+    step to step, within reach of the 12th digit); the Stein solve, ill-conditioned (scipy warns of
+    a nearly singular solve) and kernel-dependent, only has to get ``dP`` right to a fraction of
+    itself for the steps to converge. They stop when a step changes no bit of ``P`` (or would leave
+    it non-finite, or the loop unstable): the double nearest the exact solution, up to an ulp,
+    whatever the kernel.
+    """
+    (Np, dp), (Nc, dc), (Nw, dw) = dyadic(Phi), dyadic(C), dyadic(W)
+    for _ in range(FILTER_NEWTON_STEPS):
+        P = np.triu(P) + np.triu(P, 1).T  # exactly symmetric, so the residual is too
+        Nq, dq = dyadic(P)
+        NqP = Nq @ Np.T  # P Phi', over dq dp
+        Napc = Nc @ NqP  # C P Phi' (ny, na), over dc dq dp
+        Ni, D = _inverse(Nc @ Nq @ Nc.T, dc * dc * dq, V)
+        # R = Phi P Phi' - (Phi P C') S^-1 (C P Phi') + W - P, each term an integer matrix over its own d.
+        terms = [(Np @ NqP, dp * dp * dq), (-(Napc.T @ Ni @ Napc), D * (dc * dq * dp) ** 2), (Nw, dw), (-Nq, dq)]
+        den = math.lcm(*(d for _, d in terms))
+        R = _ratio(sum(N * (den // d) for N, d in terms), den)
+        Acl = Phi - _ratio(Napc.T @ Ni, D * dc * dq * dp) @ C  # the predictor's closed loop
+        if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1:
+            break
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", sla.LinAlgWarning)
+            dP = sla.solve_discrete_lyapunov(Acl, R)
+        P_new = P + (dP + dP.T) / 2
+        if not np.all(np.isfinite(P_new)) or np.array_equal(P_new, P):
+            break
+        P = P_new
+    return P

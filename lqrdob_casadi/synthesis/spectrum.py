@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from .._digits import significant
 from ..controllers.spectrum import SpectrumDobLqr, cancellation_row
 from ..loop.frequency import sampled_loop
 from ..model.axis import Axis
@@ -74,8 +75,11 @@ def spectrum_dob_lqr(
     nx = ax.nx
     K_full = regulator_gain(model, rho) if K is None else np.atleast_2d(K)
     M = filter_gain(model, scale) if M is None else M
-    K1, K2 = match_reference(ax, config.ref)
-    Phi_r, Gamma_r = zoh(config.ref.Ar, config.ref.Br, lp.Ts)
+    # Every number of the step to the controller's digits where it is made (lqrdob_casadi._digits;
+    # significant digits, their entries being of different units), so the step that is certified,
+    # simulated and generated as C is the same on every machine. ``model`` is rounded already.
+    K1, K2 = (significant(G) for G in match_reference(ax, config.ref))
+    Phi_r, Gamma_r = (significant(G) for G in zoh(config.ref.Ar, config.ref.Br, lp.Ts))
     return SpectrumDobLqr(
         name,
         lp.Ts,
@@ -86,13 +90,13 @@ def spectrum_dob_lqr(
         "rho (rad^2/V^2)",
         np.atleast_2d(K1),
         np.atleast_2d(K2),
-        K_full[:, :nx],
-        M,
+        significant(K_full[:, :nx]),
+        significant(M),
         model.Phi,
         model.Gamma,
         model.Cm,
         model.select,
-        cancellation_row(model.Phi, model.Gamma, nx),
+        significant(cancellation_row(model.Phi, model.Gamma, nx)),
         Phi_r,
         Gamma_r,
         float(rho),
