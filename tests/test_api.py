@@ -106,7 +106,8 @@ def test_generate_lists_every_file_it_writes(made):
 
 
 def test_a_wrong_argument_names_what_was_expected():
-    with pytest.raises(TypeError, match="expected a DesignResult, a Competitor or a Config; got str"):
-        lq.analyze("paper")
+    # A preset's name is a config now (tests/test_api_names.py); a number is not.
+    with pytest.raises(TypeError, match="controller: expected a DesignResult, a Competitor, a Config .*; got int"):
+        lq.analyze(42)
     with pytest.raises(lq.ConfigError, match="lines_hz"):
         lq.analyze(lq.load_preset("paper"), lines_hz=(-1.0,))
