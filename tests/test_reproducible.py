@@ -223,3 +223,23 @@ def test_the_spectrum_steps_c_is_the_same_under_two_kernels(tmp_path):
     assert b.keys() == a.keys()
     differ = _first_differences(a, b)
     assert not differ, f"generated files differ between {_two_kernels()}: {differ}"
+
+
+# The tracking DOB-LQR: under Prescott its schedule's common Lyapunov LMI (gamma from the worst radius,
+# contraction 0.5) failed at the corner F = +1 where the default kernel's solve succeeded, so the step's
+# slew limit was a slow-variation rate (8e-11 a sample) on one machine and none on the other: another
+# controller, another C, and a schedule that never reached moved lines. The LMI's data are now rounded
+# to 12 digits and a looser contraction is tried before the slow-variation bound.
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
+def test_the_tracking_steps_c_is_the_same_under_two_kernels(tmp_path):
+    from codegen_support import _BANDWIDTH_OBSERVER
+
+    from lqrdob_casadi.model.config import preset_text
+
+    tracking = 'method = "spectrum"\nline_tracking = true\nline_drift = 0.03'
+    config = tmp_path / "tracking.toml"
+    config.write_text(preset_text("paper-jitter").replace(_BANDWIDTH_OBSERVER, tracking), encoding="utf-8")
+    a, b = _c_under_two_kernels(tmp_path, str(config))
+    assert b.keys() == a.keys()
+    differ = _first_differences(a, b)
+    assert not differ, f"generated files differ between {_two_kernels()}: {differ}"

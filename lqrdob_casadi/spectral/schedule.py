@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from .._digits import significant
 from ..controllers.tracking import TrackingDobLqr
 from ..lmi.solver import solve
 from ..loop.frequency import sampled_loop
@@ -54,7 +55,10 @@ __all__ = ["ScheduleCertificate", "certify_schedule"]
 
 CELLS = 8  # cells a table interval is first cut into; four times more while the bound is not below 1
 MAX_CELLS = 2048
-CONTRACTION = 0.5  # the common Lyapunov matrix's gamma = 1 - c (1 - worst radius)
+# The common Lyapunov matrix's gamma = 1 - c (1 - worst radius), tried tightest first: at 0.5 the LMI
+# can sit at the edge of what the solver finds, and a looser gamma still certifies any rate while the
+# interval bound stays below 1.
+CONTRACTIONS = (0.5, 0.25, 0.1)
 DENSE = 4  # points a table interval is cut into for the slow-variation bound
 SAFETY = 2.0  # on the finite-difference slope of P(x): the bound is read on the dense grid
 
@@ -203,15 +207,21 @@ def certify_schedule(axis: Axis, controller: TrackingDobLqr) -> ScheduleCertific
         radius[F] = rho
         label = f"F={vertex_label(F)}"
         best = np.inf
-        if rho < 1:
-            P = _common_p([At(float(x)) for x in points], 1.0 - CONTRACTION * (1.0 - rho))
-            if P is not None:
-                R = np.linalg.cholesky(P).T  # P = R' R
-                Ri = np.linalg.inv(R)
-                best = max(
-                    _interval_bound(lambda t, a=a, h=h: At(a + t * h), R, Ri, degree)
-                    for a, h in zip(grid[:-1], np.diff(grid))
-                )
+        # The LMI's data to 12 digits, so that every BLAS kernel poses the solver the same problem (its
+        # matrices and rho otherwise differ in the 13th digit, enough to flip a solve at the edge).
+        lmi_mats = [significant(At(float(x)), 12) for x in points]
+        for c in CONTRACTIONS if rho < 1 else ():
+            P = _common_p(lmi_mats, float(significant(1.0 - c * (1.0 - rho), 12)))
+            if P is None:
+                continue
+            R = np.linalg.cholesky(P).T  # P = R' R
+            Ri = np.linalg.inv(R)
+            best = max(
+                _interval_bound(lambda t, a=a, h=h: At(a + t * h), R, Ri, degree)
+                for a, h in zip(grid[:-1], np.diff(grid))
+            )
+            if best < 1:
+                break
         bounds[F] = best
         rate, positive = (math.inf, True) if best < 1 else _slow_variation_rate(mats, dense)
         stable = rho < 1 and positive
