@@ -107,7 +107,7 @@ def test_generate_lists_every_file_it_writes(made):
 
 def test_a_wrong_argument_names_what_was_expected():
     # A preset's name is a config now (tests/test_api_names.py); a number is not.
-    with pytest.raises(TypeError, match="controller: expected a DesignResult, a Competitor, a Config .*; got int"):
+    with pytest.raises(TypeError, match=r"controller: expected a DesignResult, a Competitor, a Config .*; got int"):
         lq.analyze(42)
     with pytest.raises(lq.ConfigError, match="lines_hz"):
         lq.analyze(lq.load_preset("paper"), lines_hz=(-1.0,))

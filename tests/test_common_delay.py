@@ -112,8 +112,8 @@ def test_the_one_axis_pair_is_unstable_with_one_sample_on_both_inputs(preset):
     assert min(m.delay_margin_samples for m in loop_at_a_time(loop)) > 1.0  # which the loop-at-a-time margins miss
     assert common_delay_margin(loop).samples < 1.0
     t = targets_of(cfg)
-    assert t["common_delay_margin_samples"] == t["delay_margin_samples"] == 1.0  # the default: the one-input target
-    assert any("both inputs delayed together" in m for m in misses(loop, t))
+    assert t.common_delay_margin_samples == t.delay_margin_samples == 1.0  # the default: the one-input target
+    assert any("every input delayed together" in m for m in misses(loop, t))
     assert not meets_targets(cfg.plant, pair, t)
 
 
@@ -148,7 +148,7 @@ def test_a_target_of_its_own_and_a_bad_one():
         "delay_margin_samples = 1.0 }", "delay_margin_samples = 1.0, common_delay_margin_samples = 0.5 }"
     )
     loose = parse_any(tomllib.loads(text))
-    assert targets_of(loose)["common_delay_margin_samples"] == 0.5
+    assert targets_of(loose).common_delay_margin_samples == 0.5
     assert meets_targets(loose.plant, pair_of(loose), targets_of(loose))  # 0.93 samples together: enough for 0.5
     bad = text.replace("common_delay_margin_samples = 0.5", "common_delay_margin_samples = -1")
     with pytest.raises(ConfigError, match=r"targets.common_delay_margin_samples must be a positive finite number"):

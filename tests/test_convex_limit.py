@@ -25,11 +25,11 @@ from lqrdob_casadi.limits.maps import Maps
 from lqrdob_casadi.limits.plant import centre, measured_plant
 from lqrdob_casadi.limits.program import Components, realize, solve
 from lqrdob_casadi.limits.record import noise_gram, record_gram, stationary_rows
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.model.scenario.parse import parse_scenario
 from lqrdob_casadi.spectral.drift import drifted
 from lqrdob_casadi.tuning.protocol import simulate_record as _simulate
-from lqrdob_casadi.tuning.rule import Targets
 
 
 @pytest.fixture(scope="module")

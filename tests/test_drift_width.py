@@ -21,13 +21,14 @@ import pytest
 
 from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.limits.limit import DRIFT_CHECK
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.augmented import augmented_model
 from lqrdob_casadi.model.config import load
 from lqrdob_casadi.spectral.design import spectrum_dob_lqr
 from lqrdob_casadi.spectral.drift import drifted
 from lqrdob_casadi.spectral.search import DRIFT_RESONATORS, DRIFT_WIDTHS, search_line_settling
 from lqrdob_casadi.tuning.protocol import jitter_scenario
-from lqrdob_casadi.tuning.rule import Targets, evaluate
+from lqrdob_casadi.tuning.rule import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "jitter-drift.toml"

@@ -11,11 +11,11 @@ import pytest
 
 from lqrdob_casadi._json import to_jsonable
 from lqrdob_casadi.analysis.plots.jitter import JITTER_FIGURES, plot_jitter
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.modes import Family
 from lqrdob_casadi.selection.jitter import compare_jitter
 from lqrdob_casadi.tuning.registry import FAMILIES
-from lqrdob_casadi.tuning.rule import Targets
 
 pytestmark = pytest.mark.slow  # the module's comparison tunes every family twice (one and two knobs)
 

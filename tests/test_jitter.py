@@ -23,13 +23,14 @@ from lqrdob_casadi.cli import main
 from lqrdob_casadi.controllers.pid import Pid
 from lqrdob_casadi.errors import ScenarioError
 from lqrdob_casadi.loop.frequency import sampled_loop
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.config import load_preset, parse
 from lqrdob_casadi.model.scenario import parse_scenario
 from lqrdob_casadi.model.scenario.spectrum import Spectrum
 from lqrdob_casadi.synthesis.bandwidth import bandwidth_gain
 from lqrdob_casadi.synthesis.lqr import riccati_gain
 from lqrdob_casadi.tuning.registry import build
-from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
+from lqrdob_casadi.tuning.rule import evaluate, tune
 
 from conftest import PAPER, TS
 

@@ -20,13 +20,14 @@ import scipy.linalg as sla
 
 from lqrdob_casadi._json import to_jsonable
 from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.augmented import augmented_model, speed_sensor
 from lqrdob_casadi.model.config import load, load_preset
 from lqrdob_casadi.selection.jitter import compare_jitter
 from lqrdob_casadi.tuning.knob_default import filter_noise
 from lqrdob_casadi.tuning.limit import jitter_limit, limit_controller, regulator_gain
 from lqrdob_casadi.tuning.registry import FAMILIES, build
-from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
+from lqrdob_casadi.tuning.rule import evaluate, tune
 
 from conftest import TS
 

@@ -25,13 +25,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.augmented import augmented_model
 from lqrdob_casadi.model.config import load
 from lqrdob_casadi.model.scenario.spectrum import spectral_lines
 from lqrdob_casadi.spectral.design import spectrum_dob_lqr
 from lqrdob_casadi.spectral.search import SETTLINGS, search_line_settling
 from lqrdob_casadi.tuning.protocol import jitter_scenario, simulate_record
-from lqrdob_casadi.tuning.rule import Targets, evaluate
+from lqrdob_casadi.tuning.rule import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = json.loads((ROOT / "tests" / "data" / "other_spectra_limits.json").read_text())["configs"]

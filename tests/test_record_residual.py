@@ -101,7 +101,7 @@ def test_an_unstable_loop_has_no_record():
 @pytest.mark.slow  # the convex limit on a 4 s protocol: a solve of about a minute
 def test_the_limits_own_controller_leaves_the_record_the_limit_computed():
     from lqrdob_casadi.limits.limit import convex_limit
-    from lqrdob_casadi.tuning.rule import Targets
+    from lqrdob_casadi.loop.targets import Targets
 
     cfg = load_preset("paper-jitter")
     sc = jitter_scenario(cfg, duration=4.0)

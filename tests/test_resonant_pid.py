@@ -17,10 +17,11 @@ from scipy.signal import bilinear
 
 from lqrdob_casadi.analysis.jitter import shared_input_loop
 from lqrdob_casadi.controllers.resonant import PidResonant
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.synthesis.pipeline import design
 from lqrdob_casadi.tuning.registry import build, scenario_lines
-from lqrdob_casadi.tuning.rule import Targets, tune
+from lqrdob_casadi.tuning.rule import tune
 
 TAU = 0.5  # the preset's [observer] line_settling (default)
 

@@ -25,13 +25,13 @@ from codegen_support import fresh_sil_cache  # noqa: F401  (an autouse fixture, 
 
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.controllers.lqg import Lqg
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.augmented import AugmentedModel
 from lqrdob_casadi.model.config import load, load_preset
 from lqrdob_casadi.model.sampling import zoh
 from lqrdob_casadi.spectral.design import certify_spectrum_loop, spectrum_dob_lqr
 from lqrdob_casadi.spectral.search import design_spectrum_dob
 from lqrdob_casadi.tuning.limit import jitter_limit
-from lqrdob_casadi.tuning.rule import Targets
 
 GYRO = "docs/examples/jitter-gyro.toml"
 GOAL = 1.25  # issue 20: within 1.25x of the limit

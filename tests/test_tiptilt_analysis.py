@@ -89,7 +89,7 @@ def test_the_critical_coupling_separates_meeting_from_missing_the_targets():
     assert meets_targets(cfg.plant.with_coupling(coupling_of("symmetric", 0.9 * m)), pair, targets)
     assert not meets_targets(cfg.plant.with_coupling(coupling_of("symmetric", 1.1 * m)), pair, targets)
     # Given targets: the loop-at-a-time ones alone, without the common delay, are missed later.
-    fewer = {k: v for k, v in targets.items() if k != "common_delay_margin_samples"}
+    fewer = targets.without("common_delay_margin_samples")
     m2 = critical_coupling(cfg, pair, "symmetric", fewer)
     assert m2 is not None and m < m2 < 0.9
     assert meets_targets(cfg.plant.with_coupling(coupling_of("symmetric", 0.99 * m2)), pair, fewer)

@@ -281,7 +281,7 @@ def test_jitter_drift_gains_the_tracking_row(cfg):
     from types import SimpleNamespace
 
     from lqrdob_casadi.cli.jitter import _drift, _drift_table
-    from lqrdob_casadi.tuning.rule import Targets
+    from lqrdob_casadi.loop.targets import Targets
 
     sc = jitter_scenario(cfg)
     cmp = SimpleNamespace(runs=(), limit=None, scenario=sc, targets=Targets(), settle=2.0)

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.controllers.lqg import augmented_model, kalman_gain
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.config import load_preset
 from lqrdob_casadi.modes import Family
 from lqrdob_casadi.synthesis.pipeline import design
 from lqrdob_casadi.tuning.registry import FAMILIES, build
-from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
+from lqrdob_casadi.tuning.rule import evaluate, tune
 from lqrdob_casadi.tuning.search import bracket_and_refine_2d
 from lqrdob_casadi.tuning.two_knobs import tune_two_knobs
 

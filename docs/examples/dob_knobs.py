@@ -37,11 +37,12 @@ from lqrdob_casadi.analysis.jitter import predict_jitter, shared_input_loop
 from lqrdob_casadi.analysis.simulate import simulate
 from lqrdob_casadi.errors import LqrdobError
 from lqrdob_casadi.loop.frequency import default_frequencies
+from lqrdob_casadi.loop.targets import Targets
 from lqrdob_casadi.model.config import load, load_preset
 from lqrdob_casadi.selection.jitter import DEFAULT_SETTLE, jitter_scenario
 from lqrdob_casadi.synthesis.pipeline import design
 from lqrdob_casadi.tuning.registry import FAMILIES, dob_lqr
-from lqrdob_casadi.tuning.rule import Targets, evaluate, tune
+from lqrdob_casadi.tuning.rule import evaluate, tune
 
 R_POINTS = 12  # log grid over FAMILIES["DOB-LQR"]'s range, 1e-3 .. 1e6
 WO_POINTS, WO_RANGE = 10, (10.0, 5000.0)  # rad/s, log grid; the designed wo is added to it

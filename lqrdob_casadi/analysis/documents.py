@@ -106,12 +106,12 @@ def _targets_missed(config, d, target, a) -> list[str] | None:
     for the design itself: it was checked at every vertex and its ``weighting`` line says what it
     reached (a delay margin chosen at exactly 1 sample must not read as "0.99999 < 1" here).
     """
-    from ..synthesis.targets import loop_figures, misses
+    from ..loop.targets import Targets, loop_figures
 
     if config.lqr.targets is None or target.family != "DOB-LQR" or target.controller is d.controller:
         return None
     lines = tuple(config.lqr.targets.get("sensitivity_at", {}).get("hz", ()))  # |S| at them: sensitivity_at
-    return misses(loop_figures(a, lines), config.lqr.targets)
+    return Targets.of(config.lqr.targets).misses(loop_figures(a, lines))
 
 
 def analysis_report(config, d, target, lines_hz) -> tuple:

@@ -42,6 +42,7 @@ from ..loop.mimo import (
     multiloop_disk_margin,
     sigma,
 )
+from ..loop.targets import Targets
 from ..model.scenario.spectrum import Spectrum
 from ..synthesis.tiptilt_targets import loop_of, misses
 from .jitter import noise_covariance
@@ -307,7 +308,7 @@ def contract(a: TipTiltAnalysis) -> dict:
     return out
 
 
-def meets_targets(plant, controller: Controller, targets: dict, F=None) -> bool:
+def meets_targets(plant, controller: Controller, targets: Targets, F=None) -> bool:
     """Whether the loop meets the one-axis targets as the two-axis design holds them.
 
     See :mod:`lqrdob_casadi.synthesis.tiptilt_targets`.

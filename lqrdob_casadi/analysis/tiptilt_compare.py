@@ -25,6 +25,7 @@ import numpy as np
 from .._json import SKIP
 from ..controllers.base import Controller
 from ..controllers.pair import AxisPair
+from ..loop.targets import Targets
 from ..synthesis.pipeline import design
 from ..synthesis.tiptilt import design_tip_tilt
 from ..synthesis.tiptilt_targets import targets_of
@@ -81,7 +82,7 @@ def pair_of(config) -> AxisPair:
     return AxisPair.of(design(config.tip).controller, design(config.tilt).controller)
 
 
-def critical_coupling(config, pair: AxisPair, kind: str, targets: dict | None = None) -> float | None:
+def critical_coupling(config, pair: AxisPair, kind: str, targets: Targets | None = None) -> float | None:
     """The least ``m`` at which ``pair`` on the coupled plant misses ``targets`` (default the config's,
     :func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of`; None within ``m <= M_MAX``)."""
     targets = targets_of(config) if targets is None else targets
@@ -98,7 +99,7 @@ def critical_coupling(config, pair: AxisPair, kind: str, targets: dict | None = 
     return hi
 
 
-def _sweep_point(config, pair, kind: str, m: float, targets: dict) -> SweepPoint:
+def _sweep_point(config, pair, kind: str, m: float, targets: Targets) -> SweepPoint:
     plant = config.plant.with_coupling(coupling_of(kind, m))
     ap = analyze_tip_tilt(plant, pair)
     two = design_tip_tilt(dataclasses.replace(config, plant=plant), strict=False)
@@ -140,4 +141,4 @@ def compare_tip_tilt(
     points = tuple(
         _sweep_point(config, pair, k, float(m), targets) for k in KINDS for m in (() if sweep is None else sweep)
     )
-    return Comparison(config.name, targets, tuple(rows), critical, points)
+    return Comparison(config.name, targets.table(), tuple(rows), critical, points)

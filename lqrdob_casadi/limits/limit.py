@@ -36,10 +36,11 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
+from ..loop.targets import Targets
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import check_spectral, spectral_lines, spectral_sources
-from ..tuning.rule import Targets, Tuned, evaluate
+from ..tuning.rule import Tuned, evaluate
 from .basis import basis
 from .maps import Maps
 from .plant import centre, measured_plant
@@ -237,6 +238,12 @@ def convex_limit(
     t0 = time.perf_counter()
     check_spectral(scenario)
     targets = Targets() if targets is None else targets
+    if targets.peak_sensitivity_db is None or targets.delay_margin_samples is None:
+        raise ScenarioError(
+            "the convex limit holds a peak |S| and a delay margin: targets need peak_sensitivity_db and "
+            f"delay_margin_samples; got {targets.table()}"
+        )
+    peak_db, delay_samples = targets.peak_sensitivity_db, targets.delay_margin_samples
     if not (math.isfinite(drift) and 0 <= drift < 0.5):
         raise ScenarioError(f"line_drift must be a fraction in [0, 0.5); got {drift!r}")
     lp = config.loop
@@ -264,8 +271,8 @@ def convex_limit(
             grid,
             settle_k=settle_k,
             end_k=end_k,
-            peak_db=targets.peak_sensitivity_db,
-            delay_samples=targets.delay_margin_samples,
+            peak_db=peak_db,
+            delay_samples=delay_samples,
             u_bound=u_bound,
             rho_u=rho_u,
             refine=refine,
@@ -314,13 +321,13 @@ def convex_limit(
         maps,
         B,
         sol,
-        peak_db=targets.peak_sensitivity_db,
-        delay_samples=targets.delay_margin_samples,
+        peak_db=peak_db,
+        delay_samples=delay_samples,
         u_bound=u_bound,
     )
     # A 50 s internal model makes |S| peak within 1e-4 of its line, finer than any fixed grid: the
     # analysis refines its peaks, so its figure counts where it is the larger.
-    found = 10 ** ((tuned.analysis.peak_sensitivity_db - targets.peak_sensitivity_db) / 20)
+    found = 10 ** ((tuned.analysis.peak_sensitivity_db - peak_db) / 20)
     use["peak_sensitivity"] = max(use["peak_sensitivity"], found)
     return ConvexLimit(
         tuned,

@@ -28,6 +28,7 @@ from ..controllers.base import Controller
 from ..controllers.position import from_loop
 from ..errors import ConfigError, ScenarioError
 from ..limits.limit import ConvexLimit, convex_limit
+from ..loop.targets import Targets
 from ..model.config import Config, load_preset
 from ..model.scenario import Scenario
 from ..modes import Family
@@ -37,7 +38,7 @@ from ..synthesis.pipeline import design
 from ..tuning.limit import jitter_limit
 from ..tuning.protocol import jitter_scenario, simulate_record
 from ..tuning.registry import FAMILIES, family_of
-from ..tuning.rule import Targets, Tuned, evaluate, tune
+from ..tuning.rule import Tuned, evaluate, tune
 from ..tuning.two_knobs import tune_two_knobs
 
 __all__ = ["DEFAULT_SETTLE", "JitterComparison", "JitterRow", "JitterRun", "compare_jitter", "jitter_scenario"]

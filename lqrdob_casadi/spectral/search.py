@@ -43,13 +43,14 @@ from ..controllers.spectrum import SpectrumDobLqr
 from ..errors import ScenarioError
 from ..limits.limit import DRIFT_CHECK
 from ..loop.frequency import default_frequencies
+from ..loop.targets import Targets
 from ..model.augmented import AugmentedModel, augmented_model, regulator_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import spectral_lines
 from ..tuning.limit import search_weights
 from ..tuning.protocol import jitter_scenario, simulate_record
-from ..tuning.rule import Targets, Tuned, evaluate
+from ..tuning.rule import Tuned, evaluate
 from .design import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 from .drift import drifted
 

@@ -45,6 +45,7 @@ from ..analysis.tiptilt import TipTiltAnalysis, TipTiltPrediction, analyze_tip_t
 from ..controllers.spectrum import SpectrumDobLqr
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
+from ..loop.targets import Targets
 from ..model.augmented import AugmentedModel, augmented_model
 from ..model.scenario import Scenario
 from ..model.tiptilt import TipTilt
@@ -52,7 +53,7 @@ from ..model.tiptilt_config import TipTiltConfig
 from ..synthesis.certify import vertex_label
 from ..synthesis.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from ..tuning.limit import search_weight_pairs
-from ..tuning.rule import ANALYSIS_DECADES, ANALYSIS_POINTS, Targets
+from ..tuning.rule import ANALYSIS_DECADES, ANALYSIS_POINTS
 from .design import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
 
 __all__ = [
@@ -92,14 +93,13 @@ def evaluate_tip_tilt(
     plant: TipTilt,
     controller: SpectrumDobLqr,
     scenario: Scenario,
-    targets: dict,
+    targets: Targets,
     *,
-    u_peak_sigmas: float = 4.0,
     f=None,
     exhaustive: bool = True,
 ) -> TipTiltTuned:
     """The prediction and the verdict of the targets: :func:`misses` on the grid ``f``, and each input's
-    ``u_peak_sigmas u_rms <= u_max``.
+    ``u_peak_sigmas u_rms <= u_max`` (:meth:`~lqrdob_casadi.loop.targets.Targets.u_misses`).
 
     Without ``exhaustive`` (the search) the checks stop at the first kind that misses, cheapest first
     (stability, the control's budget, peak ``sigma_max(S)``, each input's margins): a point that
@@ -109,16 +109,10 @@ def evaluate_tip_tilt(
     pred = predict_tip_tilt(loop, plant, scenario)
     if pred is None:
         raise ScenarioError("the two-axis spectrum DOB-LQR needs a [scenario] d of kind 'psd'")
-    bad = [] if loop.stable else misses(loop, targets, f)
-    for i, u in enumerate(pred.u_rms):
-        if u_peak_sigmas * u > controller.u_max:
-            bad.append(
-                f"input {i + 1}: {u_peak_sigmas:g} u_rms = {u_peak_sigmas * u:.3g} V > u_max = {controller.u_max:g} V"
-            )
+    bad = [] if loop.stable else targets.unstable(loop.spectral_radius)
+    bad += targets.u_misses(pred.u_rms, controller.u_max)
     if loop.stable:
-        peak = {k: v for k, v in targets.items() if k == "peak_sensitivity_db"}
-        rest = {k: v for k, v in targets.items() if k != "peak_sensitivity_db"}
-        for part in (peak, rest):
+        for part in (targets.only("peak_sensitivity_db"), targets.without("peak_sensitivity_db")):
             if bad and not exhaustive:
                 break
             bad += misses(loop, part, f) if part else []
@@ -139,7 +133,7 @@ class TipTiltSpectrumDesign:
     evaluations : int
         Controllers judged by the search.
     certificate : LyapunovCertificate
-    targets : dict
+    targets : Targets
         The coupled loop's targets (:func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of`).
     """
 
@@ -148,7 +142,7 @@ class TipTiltSpectrumDesign:
     model: AugmentedModel
     evaluations: int
     certificate: LyapunovCertificate
-    targets: dict
+    targets: Targets
 
     @property
     def controller(self) -> SpectrumDobLqr:
@@ -202,11 +196,10 @@ class TipTiltSpectrumSummary:
 def design_tip_tilt_spectrum(
     config: TipTiltConfig,
     scenario: Scenario | None = None,
-    targets: dict | None = None,
+    targets: Targets | None = None,
     *,
     line_settling: float | None = None,
     sensor: str | None = None,
-    u_peak_sigmas: float = Targets().u_peak_sigmas,
     limit: bool = False,
 ) -> TipTiltSpectrumDesign:
     """Co-design the two-axis spectrum DOB-LQR for ``scenario`` (default the config's) within ``targets``.
@@ -216,14 +209,13 @@ def design_tip_tilt_spectrum(
     config : TipTiltConfig
     scenario : Scenario, optional
         Its ``d`` spectrum (on each axis) and sensor noise are the observer's model and the residual's metric.
-    targets : dict, optional
-        Default :func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of` the config.
+    targets : Targets, optional
+        Default :func:`~lqrdob_casadi.synthesis.tiptilt_targets.targets_of` the config (its
+        ``u_peak_sigmas``: each input's peak is taken as this many predicted rms, within ``u_max``).
     line_settling : float, optional
         Each line resonator's decay time constant, s (default the tip axis's ``[observer] line_settling``).
     sensor : str, optional
         ``"differenced"`` or ``"independent"`` on both axes, overriding what the noise says.
-    u_peak_sigmas : float
-        Each input's peak is taken as this many predicted rms; it must stay within ``u_max``.
     limit : bool
         Search the two-axis jitter limit instead (the LQR's feedforward for the cancellation; the module).
 
@@ -247,7 +239,7 @@ def design_tip_tilt_spectrum(
         c = spectrum_dob_lqr(config, model, rho, scale, K=K, M=M, name=LIMIT_NAME if limit else NAME)
         if limit:
             c = dataclasses.replace(c, Dplus=-K[:, plant.nx :])
-        return evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas, f=coarse, exhaustive=False)
+        return evaluate_tip_tilt(plant, c, scenario, targets, f=coarse, exhaustive=False)
 
     def cost(t: TipTiltTuned) -> float:
         return t.residual_rms if t.feasible else math.inf
@@ -260,7 +252,7 @@ def design_tip_tilt_spectrum(
     if found is None:
         raise ScenarioError("no two-axis spectrum DOB-LQR meets the targets for this config")
     c = found.controller
-    final = evaluate_tip_tilt(plant, c, scenario, targets, u_peak_sigmas=u_peak_sigmas)
+    final = evaluate_tip_tilt(plant, c, scenario, targets)
     # The search holds the targets at the nominal coupling (each point costs a loop-at-a-time analysis);
     # the chosen controller is held to them at every corner of the coupling's uncertainty too, as the
     # paper observer's design is (synthesis/tiptilt.py), and a miss there is reported, not hidden.

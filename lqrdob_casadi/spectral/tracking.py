@@ -26,11 +26,12 @@ from ..controllers.spectrum import SpectrumDobLqr, cancellation_row
 from ..controllers.tracking import MAX_PHASE_ADVANCE, TrackingDobLqr
 from ..errors import ConfigError, ScenarioError
 from ..loop.frequency import default_frequencies
+from ..loop.targets import Targets
 from ..model.augmented import augmented_model, filter_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import spectral_sources
-from ..tuning.rule import Targets, Tuned, evaluate
+from ..tuning.rule import Tuned, evaluate
 from .drift import drifted
 from .schedule import ScheduleCertificate, certify_schedule
 from .search import SpectrumDesign, SpectrumSummary, design_spectrum_dob

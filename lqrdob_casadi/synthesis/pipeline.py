@@ -23,6 +23,7 @@ from ..errors import (
     SampledLoopUnstableError,
     SolverFailedError,
 )
+from ..loop.targets import UPPER, Targets, bound
 from ..model.axis import Axis, ReferenceModel
 from ..model.config import Config
 from ..modes import LqrKind, LqrSource, ObserverMethod
@@ -45,13 +46,10 @@ from .targets import (
     CHOSEN,
     MAX_STEPS,
     STEP_UP,
-    UPPER,
     TargetDesign,
     TargetsInfeasibleError,
-    bound,
     cache_key,
     figures_of,
-    meets,
     targets_of,
 )
 
@@ -367,7 +365,7 @@ def design_for_targets(config: Config, *, strict: bool = True, cross_check: bool
         cfg = dataclasses.replace(base, lqr=dataclasses.replace(base.lqr, R=config.lqr.R * rho, targets=None))
         d = design(cfg, strict=strict, cross_check=cross_check)
         reached = figures_of(config, d.controller)  # config: its lines for sensitivity_at; the same axis and Ts
-        if meets(reached, targets):
+        if Targets.of(targets).meets(reached):
             break
         worst = {k: (max if k in UPPER else min)(worst.get(k, v), v) for k, v in reached.items()}
         rho *= STEP_UP

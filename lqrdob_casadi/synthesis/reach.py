@@ -34,10 +34,11 @@ import math
 import numpy as np
 
 from ..errors import ConfigError, LqrdobError
+from ..loop.targets import UPPER, Targets, bound
 from ..model.config import Config
 from ..model.targets_table import PERFORMANCE_KEYS
 from ..modes import ObserverMethod
-from .targets import MAX_STEPS, UPPER, TargetsInfeasibleError, bound, choose_weighting, meets, misses, targets_of
+from .targets import MAX_STEPS, TargetsInfeasibleError, choose_weighting, targets_of
 
 __all__ = ["OBSERVER_FACTORS", "SPEED_FACTORS", "at_rate", "choose", "knobbed", "rate_limit_hz", "robust_gain_missed"]
 
@@ -106,7 +107,7 @@ def _search(config: Config, targets: dict):
             tried.append((ko, ks, None))
             continue
         tried.append((ko, ks, figs))
-        if meets(figs, perf):
+        if Targets.of(perf).meets(figs):
             return (rho, at_bound, binding, below, (ko, ks)), tried
     return None, tried
 
@@ -180,13 +181,14 @@ def limit_text(config: Config, targets: dict, tried: list) -> str:
     key = "rejection_bandwidth_hz" if asked is not None else "sensitivity_at"
     # The best point: the widest bandwidth, or the least |S| at the lines.
     bo, bs, bfig = max(ok, key=lambda t: t[2][key] if key == "rejection_bandwidth_hz" else -t[2][key])
-    best_text = f"the best reaches {'; '.join(misses(bfig, perf)) or 'them'} (observer x {bo:g}, speed weight x {bs:g})"
+    reaches = "; ".join(Targets.of(perf).misses(bfig)) or "them"
+    best_text = f"the best reaches {reaches} (observer x {bo:g}, speed weight x {bs:g})"
     relax = ", ".join(
         f"rejection_bandwidth_hz = {math.floor(0.9 * bfig[k]):g}"
         if k == "rejection_bandwidth_hz"
         else f"sensitivity_at.db = {math.ceil(bfig[k] + 1.0):g}"
         for k in perf
-        if not meets(bfig, {k: perf[k]})
+        if not Targets.of({k: perf[k]}).meets(bfig)
     )
     limit = _limit(config, targets, asked, bfig)
     return f"{head}: {tried_text}; {best_text}. The limit is {limit}; or relax [lqr] targets to {relax}"
@@ -276,12 +278,13 @@ def robust_gain_missed(targets: dict, R0: float, rho0: float, rho: float, bindin
     and remedies that work: each missed target relaxed below what the robust gain reached, or a
     smaller uncertainty. ``worst`` holds, per target, the worst figure of the steps.
     """
-    missed = [k for k in targets if not meets(worst, {k: targets[k]})]
+    missed = [k for k in targets if not Targets.of({k: targets[k]}).meets(worst)]
     relax = ", ".join(f"{k}{'.db' if k == 'sensitivity_at' else ''} = {_relaxed(k, worst[k]):g}" for k in missed)
     return (
         f"[lqr] targets chose R = {R0 * rho0:.4g} ({rho0:.4g} x the config's {R0:g}; binding: "
         f"{', '.join(binding) or 'none'}) for the nominal Riccati gain, but the robust LMI gain, designed against "
         f"[axis] D2 F E1, misses them there and in {MAX_STEPS} steps of R up to {R0 * rho:.4g}: at worst "
-        f"{'; '.join(misses(worst, targets))}. Relax [lqr] targets to {relax} (below what the robust gain reaches), "
+        f"{'; '.join(Targets.of(targets).misses(worst))}. Relax [lqr] targets to {relax} (below what the robust "
+        "gain reaches), "
         "or give D2, E1 the smaller uncertainty the axis really has"
     )

@@ -32,7 +32,8 @@ from .._cache import Cache
 from ..controllers.position import from_loop
 from ..errors import ConfigError, DesignInfeasibleError
 from ..loop.frequency import default_frequencies
-from ..loop.margins import REJECTION_DB, LoopAnalysis, loop_margins
+from ..loop.margins import loop_margins
+from ..loop.targets import UNSTABLE, UPPER, Targets, bound, loop_figures
 from ..model.config import Config
 from ..model.sampling import zoh, zoh_cost
 from ..modes import ObserverMethod
@@ -47,9 +48,6 @@ __all__ = [
     "cache_key",
     "choose_weighting",
     "figures_of",
-    "loop_figures",
-    "meets",
-    "misses",
     "targets_of",
 ]
 
@@ -72,32 +70,6 @@ class TargetsInfeasibleError(DesignInfeasibleError):
         self.targets = targets
 
 
-def loop_figures(a: LoopAnalysis, lines: tuple[float, ...] = ()) -> dict:
-    """The target figures of one analysed loop (the highest crossover, for ``crossover_hz_max``).
-
-    ``rejection_bandwidth_hz`` is the frequency up to which ``|S| <= -3 dB`` from the grid's lowest
-    (0 when ``|S|`` is above -3 dB there, Nyquist when it never rises through); ``sensitivity_at`` the
-    largest ``|S|`` (dB) at the ``lines`` (Hz), ``-inf`` without lines.
-    """
-    bw = a.rejection_bandwidth_hz
-    if bw is None:  # |S| never rises through -3 dB: rejects nothing at the grid's start, or everything to Nyquist
-        s0 = abs(a.response.S[0]) if a.response is not None and len(a.response.S) else 1.0
-        bw = 0.5 / a.Ts if 20 * math.log10(max(s0, 1e-300)) < REJECTION_DB else 0.0
-    at_lines = -math.inf
-    if lines:
-        S = 1.0 / (1.0 + a.loop.loop_gain(np.asarray(lines, float)))
-        at_lines = float(np.max(20 * np.log10(np.abs(S))))
-    return {
-        "peak_sensitivity_db": a.peak_sensitivity_db,
-        "delay_margin_samples": a.delay_margin_samples,
-        "common_delay_margin_samples": a.delay_margin_samples,  # one input: delayed together is delayed alone
-        "disk_alpha": a.disk.alpha,
-        "crossover_hz_max": max((c.frequency_hz for c in a.crossovers), default=0.0),
-        "rejection_bandwidth_hz": float(bw),
-        "sensitivity_at": at_lines,
-    }
-
-
 def _worst(figs: list[dict]) -> dict:
     return {k: (max if k in UPPER else min)(f[k] for f in figs) for k in figs[0]}
 
@@ -107,41 +79,6 @@ def targets_of(config: Config) -> dict:
     if config.lqr.targets is None:
         raise ConfigError("[lqr] targets: a design for targets needs the table set; got none")
     return config.lqr.targets
-
-
-UPPER = ("peak_sensitivity_db", "crossover_hz_max", "sensitivity_at")  # upper bounds; the rest are lower
-# How a missed target reads: its figure, its unit.
-TARGET_TEXT = {
-    "peak_sensitivity_db": ("peak |S|", "dB"),
-    "delay_margin_samples": ("delay margin", "samples"),
-    "disk_alpha": ("disk margin alpha", ""),
-    "crossover_hz_max": ("highest crossover", "Hz"),
-    "rejection_bandwidth_hz": ("rejection bandwidth (|S| <= -3 dB)", "Hz"),
-    "sensitivity_at": ("largest |S| at the lines", "dB"),
-}
-
-
-def bound(key: str, value) -> float:
-    """The number a target bounds its figure by: the value, or ``sensitivity_at``'s level ``db``."""
-    return float(value["db"]) if key == "sensitivity_at" else float(value)
-
-
-def meets(fig: dict, targets: dict) -> bool:
-    """Whether ``fig`` meets every target of ``targets``."""
-    return all(fig[k] <= bound(k, v) if k in UPPER else fig[k] >= bound(k, v) for k, v in targets.items())
-
-
-def misses(fig: dict, targets: dict) -> list[str]:
-    """Each target ``fig`` misses, as ``"peak |S| 9.86 dB > 6 dB"``; empty when :func:`meets`."""
-    out = []
-    for k, t in targets.items():
-        v = bound(k, t)
-        if fig[k] <= v if k in UPPER else fig[k] >= v:
-            continue
-        name, unit = TARGET_TEXT[k]
-        unit = f" {unit}" if unit else ""
-        out.append(f"{name} {fig[k]:.3g}{unit} {'>' if k in UPPER else '<'} {v:g}{unit}")
-    return out
 
 
 @dataclass(frozen=True)
@@ -243,18 +180,6 @@ class WeightingSummary:
     knobs: tuple[float, float] = (1.0, 1.0)
 
 
-# The figures of a loop that is unstable, or of no loop at all: they meet no target.
-UNSTABLE = {
-    "peak_sensitivity_db": math.inf,
-    "delay_margin_samples": 0.0,
-    "common_delay_margin_samples": 0.0,
-    "disk_alpha": 0.0,
-    "crossover_hz_max": math.inf,
-    "rejection_bandwidth_hz": 0.0,
-    "sensitivity_at": math.inf,
-}
-
-
 def figures_of(config: Config, controller, vertices=None) -> dict:
     """The target figures of ``controller``'s loop, worst over ``vertices`` (default every vertex of ``F``)."""
     f = default_frequencies(config.loop.Ts, N_FREQ)
@@ -306,6 +231,7 @@ def choose_weighting(
     """
     ax, lc, Ts = config.axis, config.lqr, config.loop.Ts
     targets = targets_of(config) if targets is None else targets
+    rule = Targets.of(targets)
     K1, K2 = match_reference(ax, config.ref)
     oc = config.observer
     L = oc.L if oc.method == ObserverMethod.GIVEN else bandwidth_gain(ax, oc.bandwidth)
@@ -333,11 +259,11 @@ def choose_weighting(
     figs = [figures(g) for g in grid]
     # Where even the lowest R of the range meets the targets, they do not bind there: widen the
     # range downwards (four decades at a time) until one fails or the floor is reached.
-    while meets(figs[0], targets) and grid[0] > FLOOR:
+    while rule.meets(figs[0]) and grid[0] > FLOOR:
         below = np.arange(max(grid[0] - 4, FLOOR), grid[0], dtype=float)
         figs = [figures(g) for g in below] + figs
         grid = np.concatenate([below, grid])
-    ok = [meets(f, targets) for f in figs]
+    ok = [rule.meets(f) for f in figs]
     if not ok[-1]:
         best = {k: (min if k in UPPER else max)(f[k] for f in figs) for k in targets}
         at_top = figs[-1]
@@ -362,12 +288,12 @@ def choose_weighting(
     while (hi - lo) * math.log(10) > REL_TOL:
         mid = (lo + hi) / 2
         f_mid = figures(mid)
-        if meets(f_mid, targets):
+        if rule.meets(f_mid):
             hi, f_hi = mid, f_mid
         else:
             lo, f_lo = mid, f_mid
     # The targets that fail just below the chosen R are the ones that stop it there.
-    binding = tuple(k for k in targets if not meets(f_lo, {k: targets[k]}))
+    binding = tuple(k for k in targets if not rule.only(k).meets(f_lo))
     failed = bool(f_lo.get("riccati_failed", False))
     just_below = None if failed else {k: float(f_lo[k]) for k in UNSTABLE}
     return float(10.0**hi), f_hi, binding, failed, just_below

@@ -189,10 +189,10 @@ def design_tip_tilt(config: TipTiltConfig, *, strict: bool = True) -> TipTiltDes
             return d
         factor *= STEP_UP
     raise TargetsInfeasibleError(
-        f"the two-axis loop misses the targets {targets} with both axes' R scaled {factor / STEP_UP:.4g} times: "
-        + "; ".join(missed),
+        f"the two-axis loop misses the targets {targets.table()} with both axes' R scaled {factor / STEP_UP:.4g} "
+        "times: " + "; ".join(missed),
         best={},
-        targets=targets,
+        targets=targets.table(),
     )
 
 

@@ -22,23 +22,37 @@ from __future__ import annotations
 
 from ..loop.common_delay import common_delay_margin
 from ..loop.mimo import MimoLoop, loop_at_a_time, mimo_loop, sigma
+from ..loop.targets import Targets
 
-__all__ = ["COMMON", "DEFAULT_TARGETS", "MAX_STEPS", "STEP_UP", "coupling_corners", "loop_of", "misses", "targets_of"]
+__all__ = [
+    "COUPLED",
+    "DEFAULT_TARGETS",
+    "MAX_STEPS",
+    "STEP_UP",
+    "coupled_figures",
+    "coupling_corners",
+    "loop_of",
+    "misses",
+    "targets_of",
+]
 
 # The targets the coupled loop is held to when the config sets none: the paper presets'.
 DEFAULT_TARGETS = {"peak_sensitivity_db": 6.0, "delay_margin_samples": 1.0}
-COMMON = "common_delay_margin_samples"  # the target on the delay of both inputs together
+# The targets of the loop's robustness that the coupled loop is held to; the rest (the crossover, the
+# rejection) each axis's own design meets on its own loop (:func:`.tiptilt.design_tip_tilt`).
+COUPLED = ("peak_sensitivity_db", "delay_margin_samples", "common_delay_margin_samples", "disk_alpha")
 STEP_UP = 1.25  # on both axes' R per step of the coupled loop's search
 MAX_STEPS = 40  # 1.25^40 = 7500: beyond that the targets are not for this mirror
 
 
-def targets_of(config) -> dict:
-    """The tip axis's ``[lqr] targets`` (one ``[lqr]`` serves both axes), else :data:`DEFAULT_TARGETS`;
-    ``common_delay_margin_samples`` defaults to ``delay_margin_samples`` (the module's docstring)."""
-    t = dict(config.tip.lqr.targets or DEFAULT_TARGETS)
+def targets_of(config) -> Targets:
+    """The tip axis's ``[lqr] targets`` (one ``[lqr]`` serves both axes), else :data:`DEFAULT_TARGETS`,
+    those of :data:`COUPLED`; ``common_delay_margin_samples`` defaults to ``delay_margin_samples`` (the
+    module's docstring)."""
+    t = {k: v for k, v in (config.tip.lqr.targets or DEFAULT_TARGETS).items() if k in COUPLED}
     if "delay_margin_samples" in t:
-        t.setdefault(COMMON, t["delay_margin_samples"])
-    return t
+        t.setdefault("common_delay_margin_samples", t["delay_margin_samples"])
+    return Targets.of(t)
 
 
 def loop_of(plant, controller, F=None) -> MimoLoop:
@@ -55,28 +69,34 @@ def coupling_corners(plant) -> tuple:
     return (plant.nominal, *((0.0, 0.0, a, b) for a in (-1.0, 1.0) for b in (-1.0, 1.0)))
 
 
-def misses(loop: MimoLoop, targets: dict, f=None) -> list[str]:
-    """The targets the loop misses, in words (empty: all met; an unstable loop misses them all).
+def coupled_figures(loop: MimoLoop, targets: Targets, f=None) -> tuple[dict, dict]:
+    """The figures of the stable coupled loop that ``targets`` bound, and where each was found.
 
-    ``f``: the frequency grid (Hz; default :func:`~lqrdob_casadi.loop.frequency.default_frequencies`;
-    a search may pass a coarser one, the peaks being refined on the exact response either way).
+    Peak ``sigma_max(S)`` at the plant inputs (every input direction), the least delay margin and disk
+    alpha over the inputs, each broken with the others closed, and the delay margin with every input
+    delayed together; each computed only when a target asks for it (the loop-at-a-time margins cost
+    the most). ``f``: the frequency grid (Hz; default
+    :func:`~lqrdob_casadi.loop.frequency.default_frequencies`; a search may pass a coarser one, the
+    peaks being refined on the exact response either way).
     """
+    fig: dict = {}
+    where: dict = {}
+    if targets.peak_sensitivity_db is not None:
+        fig["peak_sensitivity_db"] = sigma(loop, f).peak_sigma_sensitivity_db
+        where["peak_sensitivity_db"] = "sigma_max over the input directions"
+    if targets.delay_margin_samples is not None or targets.disk_alpha is not None:
+        each = loop_at_a_time(loop, f)
+        for key, of in (("delay_margin_samples", "delay_margin_samples"), ("disk_alpha", "disk_alpha")):
+            worst = min(each, key=lambda m: getattr(m, of))
+            fig[key], where[key] = getattr(worst, of), f"input {worst.input}, the other loop closed"
+    if targets.common_delay_margin_samples is not None:
+        fig["common_delay_margin_samples"] = common_delay_margin(loop, f).samples
+    return fig, where
+
+
+def misses(loop: MimoLoop, targets: Targets, f=None) -> list[str]:
+    """The targets the coupled loop misses, in words (empty: all met; an unstable loop misses them all),
+    by the one rule (:meth:`~lqrdob_casadi.loop.targets.Targets.misses`) on :func:`coupled_figures`."""
     if not loop.stable:
-        return [f"the loop is unstable (spectral radius {loop.spectral_radius:.6g})"]
-    out = []
-    if "peak_sensitivity_db" in targets:
-        peak = sigma(loop, f).peak_sigma_sensitivity_db
-        if peak > targets["peak_sensitivity_db"] + 1e-9:
-            out.append(f"peak sigma_max(S) {peak:.3f} dB > {targets['peak_sensitivity_db']:g}")
-    for m in loop_at_a_time(loop, f):
-        if "delay_margin_samples" in targets and m.delay_margin_samples < targets["delay_margin_samples"] - 1e-9:
-            out.append(
-                f"input {m.input}: delay margin {m.delay_margin_samples:.3f} < {targets['delay_margin_samples']:g}"
-            )
-        if "disk_alpha" in targets and m.disk_alpha < targets["disk_alpha"] - 1e-9:
-            out.append(f"input {m.input}: disk alpha {m.disk_alpha:.3f} < {targets['disk_alpha']:g}")
-    if COMMON in targets:
-        c = common_delay_margin(loop, f).samples
-        if c < targets[COMMON] - 1e-9:
-            out.append(f"both inputs delayed together: delay margin {c:.3f} < {targets[COMMON]:g}")
-    return out
+        return targets.unstable(loop.spectral_radius)
+    return targets.misses(*coupled_figures(loop, targets, f))

@@ -3,7 +3,7 @@
 The jitter rule (:func:`lqrdob_casadi.tuning.rule.tune`) picks the knob with the least predicted
 residual, which needs a disturbance spectrum. The paper's scenario has none (``d = sin t``), so
 ``--controller pid|adrc|lqg`` without ``--knob`` takes the **most aggressive knob that meets the
-same margins**: peak ``|S|`` <= 6 dB and delay margin >= 1 sample (:class:`~.rule.Targets`), i.e.
+same margins**: peak ``|S|`` <= 6 dB and delay margin >= 1 sample (:class:`~lqrdob_casadi.loop.targets.Targets`), i.e.
 the highest PID crossover, ADRC ``wc`` or LQG ``q`` whose sampled loop keeps them. That is the rule
 the DOB-LQR design applies to its own ``[lqr] targets`` (the smallest ``R`` that meets them), so the
 families are compared at the same robustness with the most low-frequency rejection it allows. The
@@ -23,10 +23,11 @@ import numpy as np
 
 from ..controllers.base import Controller
 from ..loop.margins import loop_margins
+from ..loop.targets import Targets, loop_figures
 from ..model.config import Config
 from ..modes import Family
 from .registry import FAMILIES, build, family_of
-from .rule import GRID_POINTS, Targets
+from .rule import GRID_POINTS
 
 __all__ = [
     "AGGRESSIVE_UPWARD",
@@ -102,8 +103,8 @@ def tune_for_margins(family: str, config: Config, *, K, L, targets: Targets | No
     K, L : arrays
         The config's designed LQR and observer gains (LQG shares ``K``).
     targets : Targets, optional
-        Default :class:`~.rule.Targets` (6 dB, 1 sample); only ``peak_sensitivity_db`` and
-        ``delay_margin_samples`` are used.
+        Default :class:`~lqrdob_casadi.loop.targets.Targets` (6 dB, 1 sample); the loop's targets
+        alone (its control budget needs a predicted rms, which this rule has none of).
 
     Returns
     -------
@@ -119,7 +120,7 @@ def tune_for_margins(family: str, config: Config, *, K, L, targets: Targets | No
         c = build(family, config, float(knob), K=K, L=L, noise_std=noise)
         a = loop_margins(config.axis, c, transfers=False)
         peak, dm = float(a.peak_sensitivity_db), float(a.delay_margin_samples)
-        ok = bool(a.stable) and peak <= targets.peak_sensitivity_db and dm >= targets.delay_margin_samples
+        ok = bool(a.stable) and targets.meets(loop_figures(a))
         return MarginTuned(c, float(knob), peak, dm, ok)
 
     grid = np.geomspace(fam.lo, fam.hi, GRID_POINTS)
@@ -132,7 +133,7 @@ def tune_for_margins(family: str, config: Config, *, K, L, targets: Targets | No
         return min(
             points,
             key=lambda p: (
-                (p.peak_sensitivity_db - targets.peak_sensitivity_db)
+                (p.peak_sensitivity_db - (targets.peak_sensitivity_db or 0.0))
                 if math.isfinite(p.peak_sensitivity_db)
                 else math.inf
             ),

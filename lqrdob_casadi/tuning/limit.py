@@ -35,10 +35,11 @@ from ..controllers.base import CDoc, Controller, saturate
 from ..controllers.spectrum import current_estimate
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
+from ..loop.targets import Targets
 from ..model.augmented import AugmentedModel, augmented_model, filter_gain, regulator_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
-from .rule import Targets, Tuned, evaluate
+from .rule import Tuned, evaluate
 from .search import bracket_and_refine_2d
 
 __all__ = [

@@ -2,7 +2,8 @@
 
 **Tuning rule** (the same for every family): over the family's one knob, minimise the predicted
 residual rms subject to a stable loop, peak ``|S| <= 6 dB``, delay margin ``>= 1`` sample and the
-control's predicted peak ``4 u_rms <= u_max`` (``Targets``); the margins are those of
+control's predicted peak ``4 u_rms <= u_max`` (:class:`~lqrdob_casadi.loop.targets.Targets`, the
+one rule of every loop's targets); the margins are those of
 :func:`lqrdob_casadi.loop.margins.analyze_loop`, on the loop broken at the plant input. A log
 grid brackets the knob's optimum and golden-section search refines it to the constraint boundary
 (:func:`~lqrdob_casadi.tuning.search.bracket_and_refine`), not to the nearest grid point.
@@ -19,6 +20,7 @@ from ..controllers.base import Controller
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
 from ..loop.margins import LoopAnalysis, analyze_loop
+from ..loop.targets import Targets, loop_figures
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import check_spectral
@@ -32,25 +34,6 @@ GRID_POINTS = 16  # log grid over each family's knob range, to bracket the optim
 # Frequency grid of the margins during the search, four decades below Nyquist: crossings and peaks
 # are refined on the exact response anyway, and each point near a plant mode costs an expm.
 ANALYSIS_POINTS, ANALYSIS_DECADES = 250, 4.0
-
-
-@dataclass(frozen=True)
-class Targets:
-    """The robustness every tuned controller must meet (issue 15).
-
-    Attributes
-    ----------
-    peak_sensitivity_db : float
-        Largest ``|S|`` at the plant input, dB.
-    delay_margin_samples : float
-        Smallest delay margin, samples.
-    u_peak_sigmas : float
-        The control's peak is taken as this many predicted rms; it must stay within ``u_max``.
-    """
-
-    peak_sensitivity_db: float = 6.0
-    delay_margin_samples: float = 1.0
-    u_peak_sigmas: float = 4.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,18 +77,8 @@ def evaluate(
     pred = predict_jitter(loop, scenario)
     if settle is not None:
         pred = dataclasses.replace(pred, record_rms=record_residual(loop, scenario, settle))
-    bad = []
-    if not an.stable:
-        bad.append(f"unstable (spectral radius {an.spectral_radius:.4g})")
-    if an.peak_sensitivity_db > targets.peak_sensitivity_db:
-        bad.append(f"peak |S| {an.peak_sensitivity_db:.2f} dB > {targets.peak_sensitivity_db:g} dB")
-    if an.delay_margin_samples < targets.delay_margin_samples:
-        bad.append(f"delay margin {an.delay_margin_samples:.2f} < {targets.delay_margin_samples:g} samples")
-    if targets.u_peak_sigmas * pred.u_rms > controller.u_max:
-        bad.append(
-            f"{targets.u_peak_sigmas:g} u_rms = {targets.u_peak_sigmas * pred.u_rms:.3g} V "
-            f"> u_max = {controller.u_max:g} V"
-        )
+    bad = targets.unstable(an.spectral_radius) if not an.stable else targets.misses(loop_figures(an))
+    bad += targets.u_misses((pred.u_rms,), controller.u_max)
     return Tuned(controller, an, pred, not bad, tuple(bad))
 
 
@@ -116,7 +89,7 @@ def tune(
     K,
     L,
     scenario: Scenario | None = None,
-    targets: Targets = Targets(),
+    targets: Targets | None = None,
     lo: float | None = None,
     hi: float | None = None,
 ) -> Tuned:
@@ -141,6 +114,7 @@ def tune(
     """
     family = family_of(family)
     fam = FAMILIES[family]
+    targets = Targets() if targets is None else targets
     scenario = config.scenario if scenario is None else scenario
     if scenario is None:
         raise ScenarioError("tuning needs a scenario: the config has no [scenario] and none was given")

@@ -22,12 +22,13 @@ import math
 from dataclasses import dataclass
 
 from ..errors import ConfigError, ScenarioError
+from ..loop.targets import Targets
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import check_spectral
 from ..modes import Family
 from .registry import FAMILIES, build, family_of
-from .rule import GRID_POINTS, Targets, Tuned, evaluate, tune
+from .rule import GRID_POINTS, Tuned, evaluate, tune
 from .search import bracket_and_refine_2d
 
 __all__ = ["OUTER_POINTS", "OUTER_RTOL", "TwoKnobTuned", "tune_two_knobs"]
