@@ -32,15 +32,15 @@ __all__ = ["SLACK", "UNSTABLE", "UPPER", "Targets", "bound", "loop_figures"]
 
 SLACK = 1e-9  # a figure this close to its bound meets it (the module's docstring)
 UPPER = ("peak_sensitivity_db", "crossover_hz_max", "sensitivity_at")  # upper bounds; the rest are lower
-# How a missed target reads: its figure, its unit.
+# How a missed target names its figure (its unit is the table's: TARGET_KEYS).
 TEXT = {
-    "peak_sensitivity_db": ("peak |S|", "dB"),
-    "delay_margin_samples": ("delay margin", "samples"),
-    "common_delay_margin_samples": ("delay margin with every input delayed together", "samples"),
-    "disk_alpha": ("disk margin alpha", ""),
-    "crossover_hz_max": ("highest crossover", "Hz"),
-    "rejection_bandwidth_hz": ("rejection bandwidth (|S| <= -3 dB)", "Hz"),
-    "sensitivity_at": ("largest |S| at the lines", "dB"),
+    "peak_sensitivity_db": "peak |S|",
+    "delay_margin_samples": "delay margin",
+    "common_delay_margin_samples": "delay margin with every input delayed together",
+    "disk_alpha": "disk margin alpha",
+    "crossover_hz_max": "highest crossover",
+    "rejection_bandwidth_hz": "rejection bandwidth (|S| <= -3 dB)",
+    "sensitivity_at": "largest |S| at the lines",
 }
 assert set(TEXT) == set(TARGET_KEYS)
 # The figures of a loop that is unstable, or of no loop at all: they meet no target.
@@ -127,7 +127,7 @@ class Targets:
             v, x = bound(k, t), float(figures[k])
             if x <= v + SLACK if k in UPPER else x >= v - SLACK:
                 continue
-            name, unit = TEXT[k]
+            name, unit = TEXT[k], TARGET_KEYS[k][1]
             unit = f" {unit}" if unit else ""
             at = f" ({where[k]})" if where and k in where else ""
             out.append(f"{name} {x:.4g}{unit} {'>' if k in UPPER else '<'} {v:g}{unit}{at}")

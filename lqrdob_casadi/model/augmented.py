@@ -283,8 +283,8 @@ def regulator_gain(model: AugmentedModel, rho: float) -> np.ndarray:
     Phi, Gam = model.Phi[:nx, :nx], model.Gamma[:nx]
     nu = Gam.shape[1]
     Q = model.Cp[:, :nx].T @ model.Cp[:, :nx]
-    P11 = sla.solve_discrete_are(Phi, Gam, Q, rho * np.eye(nu) if nu > 1 else np.array([[rho]]))
-    Rt = rho * np.eye(nu) + Gam.T @ P11 @ Gam if nu > 1 else np.array([[rho + float((Gam.T @ P11 @ Gam)[0, 0])]])
+    P11 = sla.solve_discrete_are(Phi, Gam, Q, rho * np.eye(nu))
+    Rt = rho * np.eye(nu) + Gam.T @ P11 @ Gam
     Kx = -_divide(Rt, Gam.T @ P11 @ Phi)
     G, Ad = model.Phi[:nx, nx:], model.Phi[nx:, nx:]
     if Ad.size == 0:

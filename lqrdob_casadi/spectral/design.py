@@ -44,7 +44,15 @@ from ..synthesis.certify import STRICT, Check, vertex_label
 from ..synthesis.matching import match_reference
 from ..synthesis.tiptilt_targets import loop_of
 
-__all__ = ["NAME", "LyapunovCertificate", "certify_spectrum_loop", "lyapunov_checks", "plant_of", "spectrum_dob_lqr"]
+__all__ = [
+    "NAME",
+    "LyapunovCertificate",
+    "SpectrumWeights",
+    "certify_spectrum_loop",
+    "lyapunov_checks",
+    "plant_of",
+    "spectrum_dob_lqr",
+]
 
 NAME = "DOB-LQR (spectrum)"
 
@@ -103,6 +111,32 @@ def spectrum_dob_lqr(
         float(scale),
         fraction=lp.fraction,  # when the output is written: every loop of it sees it (its jitter model refuses it)
     )
+
+
+@dataclass(frozen=True)
+class SpectrumWeights:
+    """What every summary of a co-designed spectrum DOB-LQR starts with, on one axis or two: its two
+    weights (``rho`` on the control, the scale ``s`` on the sensor noise), the speed sensor and line
+    width of its model, the controllers the search judged, and whether its certificate holds."""
+
+    rho: float
+    noise_scale: float
+    speed_sensor: str
+    line_settling: float
+    evaluations: int
+    certificate_holds: bool
+
+    @staticmethod
+    def of(controller: SpectrumDobLqr, model: AugmentedModel, evaluations: int, certificate) -> dict:
+        """The fields of a design's summary that this names (to splat into a summary that extends it)."""
+        return dict(
+            rho=controller.rho,
+            noise_scale=controller.scale,
+            speed_sensor=model.sensor,
+            line_settling=model.settling,
+            evaluations=evaluations,
+            certificate_holds=certificate.holds,
+        )
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,7 @@ from ..model.scenario.spectrum import spectral_lines
 from ..tuning.limit import search_weights
 from ..tuning.protocol import jitter_scenario, simulate_record
 from ..tuning.rule import Tuned, evaluate
-from .design import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
+from .design import LyapunovCertificate, SpectrumWeights, certify_spectrum_loop, spectrum_dob_lqr
 from .drift import drifted
 
 __all__ = [
@@ -114,12 +114,7 @@ class SpectrumDesign:
         """What ``lqrdob design`` and ``lqrdob jitter`` report of it (``--json``: ``spectrum``, ``spectrum_design``)."""
         c, t = self.controller, self.tuned
         return SpectrumSummary(
-            rho=c.rho,
-            noise_scale=c.scale,
-            speed_sensor=self.model.sensor,
-            line_settling=self.model.settling,
-            evaluations=self.evaluations,
-            certificate_holds=self.certificate.holds,
+            **SpectrumWeights.of(c, self.model, self.evaluations, self.certificate),
             feedforward_gap=self.feedforward_gap,
             K=np.ravel(c.K),
             predicted_residual_rms=t.prediction.residual_rms,
@@ -131,17 +126,11 @@ class SpectrumDesign:
 
 
 @dataclass(frozen=True)
-class SpectrumSummary:
-    """The co-designed spectrum DOB-LQR in numbers: its weights, certificate and gap to the LQR's
-    feedforward, its gain ``K`` on the filtered state, its predicted residual (rad) and control (V) rms
-    and its margins."""
+class SpectrumSummary(SpectrumWeights):
+    """The co-designed spectrum DOB-LQR in numbers: its weights and certificate (:class:`SpectrumWeights`),
+    its gap to the LQR's feedforward, its gain ``K`` on the filtered state, its predicted residual (rad)
+    and control (V) rms and its margins."""
 
-    rho: float
-    noise_scale: float
-    speed_sensor: str
-    line_settling: float
-    evaluations: int
-    certificate_holds: bool
     feedforward_gap: float
     K: np.ndarray
     predicted_residual_rms: float

@@ -54,7 +54,7 @@ from ..synthesis.certify import vertex_label
 from ..synthesis.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from ..tuning.limit import search_weight_pairs
 from ..tuning.rule import ANALYSIS_DECADES, ANALYSIS_POINTS
-from .design import LyapunovCertificate, certify_spectrum_loop, spectrum_dob_lqr
+from .design import LyapunovCertificate, SpectrumWeights, certify_spectrum_loop, spectrum_dob_lqr
 
 __all__ = [
     "LIMIT_NAME",
@@ -152,12 +152,7 @@ class TipTiltSpectrumDesign:
         """What ``lqrdob design`` reports of it (``--json``: ``spectrum``)."""
         c, t, a = self.controller, self.tuned, self.analysis
         return TipTiltSpectrumSummary(
-            rho=c.rho,
-            noise_scale=c.scale,
-            speed_sensor=self.model.sensor,
-            line_settling=self.model.settling,
-            evaluations=self.evaluations,
-            certificate_holds=self.certificate.holds,
+            **SpectrumWeights.of(c, self.model, self.evaluations, self.certificate),
             certificate_corners=len(self.certificate.spectral_radius),
             K=c.K,
             predicted_residual_rms=t.prediction.jitter.per_axis_rad,
@@ -171,17 +166,11 @@ class TipTiltSpectrumDesign:
 
 
 @dataclass(frozen=True)
-class TipTiltSpectrumSummary:
-    """The two-axis spectrum DOB-LQR in numbers: its weights (one pair for both axes), certificate, gain
-    ``K`` (2, nx) on the filtered state, each axis's and the line of sight's predicted residual (rad),
-    each input's predicted rms (V), and the coupled loop's margins."""
+class TipTiltSpectrumSummary(SpectrumWeights):
+    """The two-axis spectrum DOB-LQR in numbers: its weights (one pair for both axes) and certificate
+    (:class:`~.design.SpectrumWeights`), gain ``K`` (2, nx) on the filtered state, each axis's and the
+    line of sight's predicted residual (rad), each input's predicted rms (V), and the coupled loop's margins."""
 
-    rho: float
-    noise_scale: float
-    speed_sensor: str
-    line_settling: float
-    evaluations: int
-    certificate_holds: bool
     certificate_corners: int
     K: np.ndarray
     predicted_residual_rms: tuple[float, float]
