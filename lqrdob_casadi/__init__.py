@@ -20,7 +20,7 @@ from ._version import __version__
 from .errors import *  # noqa: F403  (the exceptions are the package's public face)
 
 _API = ("load", "load_preset", "design", "analyze", "simulate", "generate", "competitor")
-_API_TYPES = ("DesignResult", "Competitor", "Analysis", "Run", "Code", "TipTiltDesign", "TipTiltAnalysis", "TipTiltRun")
+_API_TYPES = ("DesignResult", "Competitor", "Analysis", "Run", "Code", "TipTiltAnalysis", "TipTiltRun")
 
 
 def __getattr__(name):

@@ -23,8 +23,6 @@ import math
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from .errors import ConfigError
 from .results import (
     Analysis,
@@ -33,9 +31,7 @@ from .results import (
     DesignResult,
     Run,
     TipTiltAnalysis,
-    TipTiltDesign,
     TipTiltRun,
-    _floats,
 )
 
 __all__ = [
@@ -45,7 +41,6 @@ __all__ = [
     "DesignResult",
     "Run",
     "TipTiltAnalysis",
-    "TipTiltDesign",
     "analyze",
     "competitor",
     "design",
@@ -79,7 +74,7 @@ def load_preset(name: str = "paper"):
 
 def _runnable(obj):
     """A design or a competitor as it is; a config (a Config, a preset's name, a TOML path) designed."""
-    if isinstance(obj, (DesignResult, TipTiltDesign, Competitor)):
+    if isinstance(obj, (DesignResult, Competitor)):
         return obj
     from .model.tiptilt_config import as_config  # lq.design("paper") is lq.design(lq.load_preset("paper"))
 
@@ -89,7 +84,7 @@ def _runnable(obj):
 def _is_tip_tilt(obj) -> bool:
     from .model.tiptilt_config import TipTiltConfig
 
-    return isinstance(obj, (TipTiltConfig, TipTiltDesign))
+    return isinstance(obj.config if isinstance(obj, DesignResult) else obj, TipTiltConfig)
 
 
 def design(config, *, cross_check: bool = False) -> DesignResult:
@@ -118,24 +113,7 @@ def design(config, *, cross_check: bool = False) -> DesignResult:
     # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs (as
     # `lqrdob design` reports both); for a mirror, one two-input controller for both axes.
     x = designed(config, cross_check=cross_check)
-    if _is_tip_tilt(config):
-        return TipTiltDesign.of(x.design, x.spectrum)  # type: ignore[return-value]
-    d = x.design
-    R = config.lqr.R if d.weighting is None else d.weighting.summary().R
-    return DesignResult(
-        name=config.name,
-        K1=_floats(d.controller.K1),
-        K2=float(np.ravel(d.controller.K2)[0]),
-        K=_floats(d.K),
-        L=_floats(d.L),
-        R=_floats(R),
-        certified=bool(d.certified),
-        spectral_radius=float(d.summary().sampled_spectral_radius),
-        warnings=tuple(d.warnings),
-        config=config,
-        design=d,
-        spectrum=x.spectrum,
-    )
+    return DesignResult.of(x.design, x.spectrum)
 
 
 def competitor(config, family: str, *, knob: float | None = None, design: DesignResult | None = None) -> Competitor:
@@ -176,17 +154,17 @@ def competitor(config, family: str, *, knob: float | None = None, design: Design
 
 def _target(obj):
     """``(config, Target, design)``: the controller the command runs, and the one-axis ``Design`` (None for a
-    Competitor made without one) or for a mirror the :class:`TipTiltDesign` (its design and spectrum controller)."""
+    Competitor made without one) or for a mirror its :class:`DesignResult` (its design and spectrum controller)."""
     from .ccode.target import as_target, target_of_tip_tilt
     from .selection.runs import designed
     from .selection.select import Choice
 
     if isinstance(obj, Competitor):
         return obj.config, obj.target, obj.design
-    if isinstance(obj, (DesignResult, TipTiltDesign)):
+    if isinstance(obj, DesignResult):
         # What the config's [observer] method names, from the parts designed already, as every command runs it.
         x = designed(obj.config, design=obj.design, spectrum=obj.spectrum)
-        if isinstance(obj, TipTiltDesign):
+        if _is_tip_tilt(obj):
             return obj.config, target_of_tip_tilt(obj.config, x.controller), obj
         if x.spectrum is None:
             return obj.config, as_target(obj.design), obj.design  # as designed: its warnings, its certificate

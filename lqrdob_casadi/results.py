@@ -15,7 +15,7 @@ import numpy as np
 
 from .analysis.result import TipTiltRun  # the mirror's run is measured where its SimResult is made
 
-__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run", "TipTiltAnalysis", "TipTiltDesign", "TipTiltRun"]
+__all__ = ["Analysis", "Code", "Competitor", "DesignResult", "Run", "TipTiltAnalysis", "TipTiltRun"]
 
 
 def _floats(v) -> tuple[float, ...]:
@@ -39,42 +39,50 @@ def _fmt(v, spec: str) -> str:
 
 @dataclass(frozen=True, eq=False, repr=False)
 class DesignResult:
-    """A certified DOB-LQR design (``lqrdob design``).
+    """A certified DOB-LQR design (``lqrdob design``): one axis, or both axes of a tip-tilt mirror in one
+    controller.
+
+    With one input each gain is a tuple, one entry a state (``K2`` a number); with several (a tip-tilt
+    mirror: tip, tilt) each is a tuple of rows, one row an input.
 
     Attributes
     ----------
     name : str
         The config's name.
-    K1 : tuple of float
+    K1 : tuple
         Model-matching gain on the reference state.
-    K2 : float
+    K2 : float or tuple of rows
         Model-matching gain on the reference.
-    K : tuple of float
-        LQR gain on the tracking error, one entry per state (``u = ... + K (x - xr)``).
-    L : tuple of float
+    K : tuple
+        LQR gain on the tracking error (``u = ... + K (x - xr)``).
+    L : tuple
         Observer gain, ``d_hat = sigma + L x``.
     R : tuple of float
-        The LQR control weight the design used (chosen by ``[lqr] targets`` when the config has them).
+        Each input's LQR control weight, as the design used it (chosen by ``[lqr] targets`` when the
+        config has them; for a mirror each axis's own choice, then the coupled loop's).
+    R_scale : tuple of float
+        Each input's factor on the config's ``[lqr] R`` (1 where no target moved it).
     certified : bool
-        Always True: :func:`design` raises rather than return an uncertified controller.
+        Always True: :func:`~lqrdob_casadi.api.design` raises rather than return an uncertified controller.
     spectral_radius : float
-        Of the sampled loop at ``Ts``.
+        Of the sampled loop at ``Ts`` (a mirror: at its worst corner).
     warnings : tuple of str
         Certified, but the loop may not do its job (as ``lqrdob design`` prints them).
-    config : Config
-    design : Design
+    config : Config or TipTiltConfig
+    design : Design or lqrdob_casadi.synthesis.tiptilt.TipTiltDesign
         Everything else: certificates, the :class:`~lqrdob_casadi.controllers.doblqr.DobLqr`.
-    spectrum : SpectrumDesign or None
+    spectrum : SpectrumDesign, TipTiltSpectrumDesign or None
         With ``[observer] method = "spectrum"``, the spectrum DOB-LQR co-designed on the scenario
         (what runs; ``lqrdob design`` reports it beside the paper's design); else None.
     """
 
     name: str
-    K1: tuple[float, ...]
-    K2: float
-    K: tuple[float, ...]
-    L: tuple[float, ...]
+    K1: tuple
+    K2: Any
+    K: tuple
+    L: tuple
     R: tuple[float, ...]
+    R_scale: tuple[float, ...]
     certified: bool
     spectral_radius: float
     warnings: tuple[str, ...]
@@ -82,11 +90,31 @@ class DesignResult:
     design: Any = field(repr=False)
     spectrum: Any = field(default=None, repr=False)
 
+    @classmethod
+    def of(cls, d, spectrum=None) -> DesignResult:
+        """The result of a design ``d`` (one axis or a mirror) and its spectrum controller, if any."""
+        c = d.controller
+        if c.nu > 1:  # a row an input; each axis's R as its targets and the coupled loop chose it
+            gains = _rows(d.K1), _rows(d.K2), _rows(d.K), _rows(d.L)
+            scale = tuple(float(x) for x in d.R_scale)
+            R = tuple(float(a.lqr.R[0, 0]) * f for a, f in zip(d.config.axes, scale, strict=True))
+            return cls(
+                d.config.name, *gains, R, scale, bool(d.certified), float(d.sampled.rho), (), d.config, d, spectrum
+            )
+        R = d.config.lqr.R if d.weighting is None else d.weighting.summary().R
+        return cls(
+            d.config.name, _floats(c.K1), float(np.ravel(c.K2)[0]), _floats(d.K), _floats(d.L), _floats(R),
+            (1.0 if d.weighting is None else float(d.weighting.rho),), bool(d.certified),
+            float(d.summary().sampled_spectral_radius), tuple(d.warnings), d.config, d, spectrum,
+        )  # fmt: skip
+
     def __repr__(self) -> str:
+        def gain(v: tuple) -> str:  # a row an input where there are several
+            return "[" + "; ".join(_short(r)[1:-1] for r in v) + "]" if v and isinstance(v[0], tuple) else _short(v)
+
         return (
-            f"DesignResult(name={self.name!r}, K={_short(self.K)}, L={_short(self.L)}, R={_short(self.R)}, "
-            f"certified={self.certified}, spectral_radius={self.spectral_radius:.8f}, "
-            f"warnings={len(self.warnings)})"
+            f"DesignResult(name={self.name!r}, K={gain(self.K)}, L={gain(self.L)}, R={_short(self.R)}, "
+            f"certified={self.certified}, spectral_radius={self.spectral_radius:.8f}, warnings={len(self.warnings)})"
         )
 
     def to_json(self) -> str:
@@ -287,63 +315,6 @@ class Code:
 
 def _rows(M) -> tuple[tuple[float, ...], ...]:
     return tuple(_floats(r) for r in np.atleast_2d(M))
-
-
-@dataclass(frozen=True, eq=False, repr=False)
-class TipTiltDesign:
-    """A certified two-axis DOB-LQR (``lqrdob design`` on a tip-tilt config): one controller, both axes.
-
-    Attributes
-    ----------
-    name : str
-    K1, K, L : tuple of rows
-        ``(2, nx)``: a row per input (tip, tilt).
-    K2 : tuple of rows
-        ``(2, 2)``.
-    R_scale : (float, float)
-        The factor on each axis's ``[lqr] R`` (its own targets, then the coupled loop's).
-    certified : bool
-        Always True: :func:`~lqrdob_casadi.api.design` raises rather than return an uncertified controller.
-    spectral_radius : float
-        Of the sampled loop at its worst corner.
-    config : TipTiltConfig
-    design : lqrdob_casadi.synthesis.tiptilt.TipTiltDesign
-    spectrum : TipTiltSpectrumDesign or None
-        With both axes' ``[observer] method = "spectrum"``, the two-axis spectrum DOB-LQR (what runs;
-        ``lqrdob design`` reports it beside the paper's design); else None.
-    """
-
-    name: str
-    K1: tuple[tuple[float, ...], ...]
-    K2: tuple[tuple[float, ...], ...]
-    K: tuple[tuple[float, ...], ...]
-    L: tuple[tuple[float, ...], ...]
-    R_scale: tuple[float, float]
-    certified: bool
-    spectral_radius: float
-    config: Any = field(repr=False)
-    design: Any = field(repr=False)
-    spectrum: Any = field(default=None, repr=False)
-
-    @classmethod
-    def of(cls, d, spectrum=None) -> TipTiltDesign:
-        return cls(
-            d.config.name, _rows(d.K1), _rows(d.K2), _rows(d.K), _rows(d.L), d.R_scale, d.certified, d.sampled.rho,
-            d.config, d, spectrum,
-        )  # fmt: skip
-
-    def __repr__(self) -> str:
-        K = "; ".join(_short(r) for r in self.K)
-        return (
-            f"TipTiltDesign(name={self.name!r}, K=[{K}], R_scale=({self.R_scale[0]:.4g}, {self.R_scale[1]:.4g}), "
-            f"certified={self.certified}, spectral_radius={self.spectral_radius:.8f})"
-        )
-
-    def to_json(self) -> str:
-        """The report of ``lqrdob design --json`` on the tip-tilt config."""
-        from .selection.runs import designed
-
-        return _dumps(designed(self.config, design=self.design, spectrum=self.spectrum).document())
 
 
 @dataclass(frozen=True, eq=False, repr=False)

@@ -44,7 +44,7 @@ def test_analyze_and_generate_take_a_name_as_the_command_takes_preset(tmp_path, 
 
 def test_a_tip_tilt_name_runs_both_axes():
     d = lq.design("tip-tilt")
-    assert isinstance(d, lq.TipTiltDesign)
+    assert isinstance(d, lq.DesignResult) and len(d.K) == 2  # one result type: a row per input
 
 
 def test_competitor_takes_a_name():

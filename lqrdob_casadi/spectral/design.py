@@ -40,13 +40,12 @@ from ..model.config import Config
 from ..model.sampling import zoh
 from ..model.tiptilt import TipTilt
 from ..model.tiptilt_config import TipTiltConfig
-from ..synthesis.certify import STRICT, Check, vertex_label
+from ..synthesis.certify import STRICT, Check, LyapunovCertificate, vertex_label
 from ..synthesis.matching import match_reference
 from ..synthesis.tiptilt_targets import loop_of
 
 __all__ = [
     "NAME",
-    "LyapunovCertificate",
     "SpectrumWeights",
     "certify_spectrum_loop",
     "lyapunov_checks",
@@ -139,23 +138,6 @@ class SpectrumWeights:
         )
 
 
-@dataclass(frozen=True)
-class LyapunovCertificate:
-    """``P > 0`` and ``Acl' P Acl - P < 0`` for the sampled loop at each uncertainty value.
-
-    ``P`` solves ``Acl' P Acl - P = -I`` in the loop's balanced coordinates (the states are rad, V
-    and the filters' own units, orders of magnitude apart); a similarity keeps both tests' verdict.
-    ``spectral_radius`` is reported beside them, not part of ``holds``.
-    """
-
-    checks: tuple[Check, ...]
-    spectral_radius: dict
-
-    @property
-    def holds(self) -> bool:
-        return all(c.holds for c in self.checks)
-
-
 def lyapunov_checks(Acl: np.ndarray, label: str) -> tuple[Check, Check]:
     """``(P > 0, Acl' P Acl - P < 0)`` for the ``P`` of ``Acl' P Acl - P = -I`` on the balanced ``Acl``."""
     Ab, _ = sla.matrix_balance(Acl, permute=False)
@@ -190,4 +172,4 @@ def certify_spectrum_loop(axis: Axis | TipTilt, controller: SpectrumDobLqr) -> L
     for F, Acl in loops:
         checks.extend(lyapunov_checks(Acl, f"F={vertex_label(F)}"))
         radius[F] = float(np.max(np.abs(np.linalg.eigvals(Acl))))
-    return LyapunovCertificate(tuple(checks), radius)
+    return LyapunovCertificate(tuple(checks), spectral_radius=radius)

@@ -48,10 +48,11 @@ from ..model.augmented import AugmentedModel, augmented_model, regulator_gain
 from ..model.config import Config
 from ..model.scenario import Scenario
 from ..model.scenario.spectrum import spectral_lines
+from ..synthesis.certify import LyapunovCertificate
 from ..tuning.limit import search_weights
 from ..tuning.protocol import jitter_scenario, simulate_record
 from ..tuning.rule import Tuned, evaluate
-from .design import LyapunovCertificate, SpectrumWeights, certify_spectrum_loop, spectrum_dob_lqr
+from .design import SpectrumWeights, certify_spectrum_loop, spectrum_dob_lqr
 from .drift import drifted
 
 __all__ = [

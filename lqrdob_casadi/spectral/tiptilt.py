@@ -50,11 +50,11 @@ from ..model.augmented import AugmentedModel, augmented_model
 from ..model.scenario import Scenario
 from ..model.tiptilt import TipTilt
 from ..model.tiptilt_config import TipTiltConfig
-from ..synthesis.certify import vertex_label
+from ..synthesis.certify import LyapunovCertificate, vertex_label
 from ..synthesis.tiptilt_targets import coupling_corners, loop_of, misses, targets_of
 from ..tuning.limit import search_weight_pairs
 from ..tuning.rule import ANALYSIS_DECADES, ANALYSIS_POINTS
-from .design import LyapunovCertificate, SpectrumWeights, certify_spectrum_loop, spectrum_dob_lqr
+from .design import SpectrumWeights, certify_spectrum_loop, spectrum_dob_lqr
 
 __all__ = [
     "LIMIT_NAME",

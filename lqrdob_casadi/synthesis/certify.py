@@ -33,6 +33,7 @@ from .lqr import LqrDesign
 
 __all__ = [
     "Check",
+    "LyapunovCertificate",
     "LqrCertificate",
     "DobCertificate",
     "SampledLoopCertificate",
@@ -78,6 +79,26 @@ def _negdef(name: str, M: np.ndarray) -> Check:
 
 def _posdef(name: str, M: np.ndarray) -> Check:
     return _negdef(name, -M)
+
+
+@dataclass(frozen=True, eq=False)
+class LyapunovCertificate:
+    """Lyapunov checks of the sampled loop at the nominal plant and every corner of its uncertainty,
+    computed in numpy.
+
+    Two kinds, one type: with ``P``, one matrix for every corner (``P > 0``, ``M_v' P M_v - P < 0``
+    at each: a quadratic Lyapunov function of the uncertain loop, which the two-axis paper design
+    finds by LMI); without, each corner's own ``P`` (each loop's stability; the spectrum design's,
+    ``spectral_radius`` beside it, by corner, not part of ``holds``).
+    """
+
+    checks: tuple[Check, ...]
+    P: np.ndarray | None = None
+    spectral_radius: dict = field(default_factory=dict)
+
+    @property
+    def holds(self) -> bool:
+        return all(c.holds for c in self.checks)
 
 
 @dataclass(frozen=True)

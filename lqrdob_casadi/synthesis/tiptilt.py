@@ -44,6 +44,7 @@ from .bandwidth import check_observer_pole
 from .certify import (
     Check,
     LqrCertificate,
+    LyapunovCertificate,
     SampledLoopCertificate,
     _negdef,
     _posdef,
@@ -58,7 +59,6 @@ from .summary import CertificateSummary, TipTiltSummary
 from .targets import TargetsInfeasibleError
 
 __all__ = [
-    "LyapunovCertificate",
     "TipTiltDesign",
     "TipTiltSummary",
     "design_at",
@@ -69,27 +69,6 @@ __all__ = [
 
 LMI_MARGIN = 1e-7  # M'PM - P <= -margin * trace(P)/n * I: strict, relative to P's own size
 LYAPUNOV_ROUNDS = 3  # solves of the common Lyapunov LMI at most: the first coordinates, then refined
-
-
-@dataclass(frozen=True, eq=False)
-class LyapunovCertificate:
-    """A common quadratic Lyapunov function ``x' P x`` of the sampled loop at every corner.
-
-    Attributes
-    ----------
-    P : array
-        Over the loop's own states (plant, observer, ``u_prev``; the reference model's, which the loop
-        does not feed back, left out).
-    checks : tuple of Check
-        ``P > 0`` and ``M_v' P M_v - P < 0`` per corner ``v``, computed in numpy.
-    """
-
-    P: np.ndarray
-    checks: tuple[Check, ...]
-
-    @property
-    def holds(self) -> bool:
-        return all(c.holds for c in self.checks)
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,7 +245,7 @@ def design_at(
 
 
 def _unstable(sampled: SampledLoopCertificate) -> LyapunovCertificate:
-    return LyapunovCertificate(np.zeros((0, 0)), (Check("a stable sampled loop to seek P for", -1.0, False),))
+    return LyapunovCertificate((Check("a stable sampled loop to seek P for", -1.0, False),), P=np.zeros((0, 0)))
 
 
 def _loop_matrices(plant, ctrl: DobLqr) -> list[tuple[object, np.ndarray]]:
@@ -338,7 +317,7 @@ def _lyapunov_problem(n: int, n_vertices: int):
 def _checked(P: np.ndarray, loops) -> LyapunovCertificate:
     checks = [_posdef("P > 0", P)]
     checks += [_negdef(f"M'PM - P (F={_label(F)}) < 0", M.T @ P @ M - P) for F, M in loops]
-    return LyapunovCertificate(P, tuple(checks))
+    return LyapunovCertificate(tuple(checks), P=P)
 
 
 def summary(d: TipTiltDesign) -> TipTiltSummary:
