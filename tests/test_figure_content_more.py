@@ -3,6 +3,10 @@
 As in :mod:`tests.test_figure_content`, ``Figure.savefig`` is wrapped so each test reads the Figure a
 command wrote. Every expected value comes from the command's own output (``--out`` CSV, ``--json``)
 or from the data file it read, recomputed here; none from the plotting code.
+
+The jitter comparison of the default preset runs once here (it takes minutes: every family tuned,
+the limit, the line widths searched) and serves its other checks too: its JSON's rows and limit,
+its progress lines, and the designed row's R against ``lqrdob design --json``.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import contextlib
 import csv
 import io
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +29,9 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def _saved_run(argv: list[str]) -> tuple[dict, dict[str, Figure]]:
-    """``(--json document, {file name: Figure})`` of one in-process run of ``lqrdob ARGV --json``."""
+def _saved_run(argv: list[str], err: io.StringIO | None = None) -> tuple[dict, dict[str, Figure]]:
+    """``(--json document, {file name: Figure})`` of one in-process run of ``lqrdob ARGV --json``
+    (its stderr into ``err`` when given)."""
     figures: dict[str, Figure] = {}
     save = Figure.savefig
 
@@ -34,7 +40,11 @@ def _saved_run(argv: list[str]) -> tuple[dict, dict[str, Figure]]:
         return save(self, fname, *args, **kwargs)
 
     out = io.StringIO()
-    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
+    with (
+        pytest.MonkeyPatch.context() as mp,
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err or io.StringIO()),
+    ):
         mp.setattr(Figure, "savefig", keep)
         assert main([*argv, "--json"]) == 0
     return json.loads(out.getvalue()), figures
@@ -264,15 +274,17 @@ LIMIT = "limit (convex, any controller)"
 @pytest.fixture(scope="module")
 def jitter_run(tmp_path_factory):
     # The tuning searches and the convex limit take the time (about 2 min), not the run's length:
-    # --duration 4 keeps 2 s after the settling for the spectra.
-    out = tmp_path_factory.mktemp("jitter")
-    doc, figures = _saved_run(["jitter", "--duration", "4", "--plot", str(out)])
-    return doc, figures, out
+    # --duration 4 keeps 2 s after the settling for the spectra. One whole comparison serves every
+    # check of `lqrdob jitter` on the default preset: its figures, its JSON and its progress lines
+    # (--progress: one line each 10 % on stderr even with --json).
+    out, err = tmp_path_factory.mktemp("jitter"), io.StringIO()
+    doc, figures = _saved_run(["jitter", "--duration", "4", "--plot", str(out), "--progress"], err)
+    return doc, figures, out, err.getvalue()
 
 
 @pytest.mark.slow
 def test_jitter_plot_writes_the_psd_the_cumulative_rms_and_the_sensitivity(jitter_run):
-    doc, figures, out = jitter_run
+    doc, figures, out, _ = jitter_run
     assert set(figures) >= {"jitter_psd.png", "jitter_cumulative.png", "jitter_sensitivity.png"}
     names = ["jitter_psd.png", "jitter_cumulative.png", "jitter_sensitivity.png"]
     assert [Path(p).name for p in doc["figures"]] == names
@@ -282,7 +294,7 @@ def test_jitter_plot_writes_the_psd_the_cumulative_rms_and_the_sensitivity(jitte
 
 @pytest.mark.slow
 def test_every_cumulative_rms_curve_ends_at_its_rows_residual(jitter_run):
-    doc, figures, _ = jitter_run
+    doc, figures, _, _ = jitter_run
     ax = figures["jitter_cumulative.png"].axes[0]
     rows = {r["name"]: r["residual_rms"] for r in doc["controllers"]} | {LIMIT: doc["limit"]["simulated_residual_rms"]}
     lines = _named(ax)
@@ -298,7 +310,7 @@ def test_every_cumulative_rms_curve_ends_at_its_rows_residual(jitter_run):
 
 @pytest.mark.slow
 def test_the_psd_draws_the_limit_and_the_three_rows_of_least_residual(jitter_run):
-    doc, figures, _ = jitter_run
+    doc, figures, _, _ = jitter_run
     ax = figures["jitter_psd.png"].axes[0]
     residual = {r["name"]: r["residual_rms"] for r in doc["controllers"]}
     lines = {ln.get_label(): ln for ln in _named(ax)}
@@ -324,7 +336,7 @@ def test_the_psd_draws_the_limit_and_the_three_rows_of_least_residual(jitter_run
 
 @pytest.mark.slow
 def test_each_sensitivity_curve_peaks_at_its_rows_peak_and_the_target_is_drawn(jitter_run):
-    doc, figures, _ = jitter_run
+    doc, figures, _, _ = jitter_run
     ax = figures["jitter_sensitivity.png"].axes[0]
     rows = {r["name"]: r for r in doc["controllers"]}
     curves = {ln.get_label(): ln for ln in _named(ax) if len(ln.get_xdata()) > 2}
@@ -339,3 +351,54 @@ def test_each_sensitivity_curve_peaks_at_its_rows_peak_and_the_target_is_drawn(j
     assert np.all(np.asarray(line.get_ydata()) == target)
     drawn = {ln.get_label() for ln in _named(ax)} | {p.get_label() for p in ax.patches}
     assert set(_legend(ax)) <= drawn, _legend(ax)
+
+
+@pytest.mark.slow
+def test_jitter_json_lists_every_controller(jitter_run):
+    out = jitter_run[0]
+    names = [c["name"] for c in out["controllers"]]
+    assert names[:5] == ["PID (tuned)", "PID-RESONANT (tuned)", "ADRC (tuned)", "LQG (tuned)", "DOB-LQR (tuned)"]
+    for c in out["controllers"]:
+        assert {"name", "knob", "residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples"} <= set(c)
+    for c in out["controllers"][:5]:
+        assert c["meets_targets"] and c["peak_sensitivity_db"] <= 6.0 and c["delay_margin_samples"] >= 1.0
+    families = [c["family"] for c in out["controllers"]]
+    # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer;
+    # the augmented LQG (the limit before issue 29) a row of its own.
+    assert families == [
+        *("pid", "pid-resonant", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr", "dob-lqr"),
+        "lqg-augmented",
+    ]
+    assert names[-3] == "DOB-LQR (spectrum)" and out["controllers"][-3]["meets_targets"]
+    # The paper's law on line models whose width the protocol searched (issue 29 item 3).
+    searched = out["controllers"][-2]
+    assert names[-2].startswith("DOB-LQR (spectrum, line_settling ") and searched["meets_targets"]
+    assert names[-1] == "LQG, augmented (lines settle in 0.5 s)" and out["controllers"][-1]["meets_targets"]
+    lim = out["limit"]
+    assert {"achieved", "lower_bound", "drift", "basis", "method", "residual_rms", "u_rms"} <= set(lim)
+    assert lim["residual_rms"] == lim["achieved"] and lim["lower_bound"] <= lim["achieved"] and lim["drift"] == 0
+    assert lim["simulated_residual_rms"] > 0
+    assert lim["peak_sensitivity_db"] <= 6.0 and lim["delay_margin_samples"] >= 1.0 and 4 * lim["u_rms"] <= 5.0
+    # No row beats the limit by more than a record's scatter (the limit's own 2 s record: its
+    # simulated rms from 0.94 to 1.03 times its achieved over seeds 0-4, measured).
+    for c in out["controllers"]:
+        assert c["residual_rms"] >= 0.9 * lim["lower_bound"], c["name"]
+    for c in out["controllers"]:
+        assert c["ratio_to_limit"] == pytest.approx(c["residual_rms"] / lim["achieved"], rel=1e-12)
+    assert searched["ratio_to_limit"] <= 1.25
+
+
+@pytest.mark.slow
+def test_the_progress_lines_rise_to_100_and_the_designed_rows_R_is_the_designs(jitter_run, capsys):
+    doc, _, _, err = jitter_run
+    # Not a terminal: one progress line each time another 10 % is passed (families tuned, runs, the
+    # limit), increasing, ending at 100 % (issue 22 item 6).
+    got = re.findall(r"^lqrdob jitter: (\d+) % \((\d+) of (\d+) steps, \d+ s\)$", err, re.M)
+    percents = [int(p) for p, _, _ in got]
+    assert len(got) == 10 and percents == sorted(percents) and percents[-1] == 100, err
+    assert all(int(p) == 100 * int(k) // int(n) for p, k, n in got), err
+    # The DOB-LQR knob is the design's R: the row's factor on the config's R is the weighting's.
+    assert main(["design", "--no-cross-check", "--json"]) == 0
+    w = json.loads(capsys.readouterr().out)["weighting"]
+    row = next(r for r in doc["controllers"] if r["name"] == "DOB-LQR (as designed)")
+    assert row["knob"] == pytest.approx(w["R_scale"], rel=1e-12), (row, w)

@@ -68,23 +68,14 @@ def test_a_pid_report_lists_no_observer_error_and_an_adrc_report_does(cli, cache
     assert "dob_error_rms" not in out and "tracking_rms" in out, out
 
 
-@pytest.mark.slow  # a whole `lqrdob jitter` comparison (every family tuned, the limit)
 def test_the_dob_lqr_knob_is_the_same_R_in_every_command(cli, cache):
+    # `lqrdob jitter`'s row of the design is checked on the one comparison of the default preset
+    # (test_figure_content_more.py: its R and its progress lines); here the commands that take --knob.
     d, _ = _json(cli, "design", "--no-cross-check", cache=cache)
     R, scale = d["weighting"]["R"], d["weighting"]["R_scale"]
     code, out, err = cli("jitter", "--preset", "paper", "--duration", "3", cache=cache)
-    # The paper preset has no spectrum for the jitter rule: that is a clean refusal, not the check.
+    # The paper preset has no spectrum for the jitter rule: that is a clean refusal.
     assert code == errors.ScenarioError.exit_code, err
-    code, out, err = cli("jitter", "--duration", "3", cache=cache)
-    assert code == 0, err
-    # Not a terminal: one progress line each time another 10 % is passed (families tuned, runs, the
-    # limit), increasing, ending at 100 %: item 6.
-    got = re.findall(r"^lqrdob jitter: (\d+) % \((\d+) of (\d+) steps, \d+ s\)$", err, re.M)
-    percents = [int(p) for p, _, _ in got]
-    assert len(got) == 10 and percents == sorted(percents) and percents[-1] == 100, err
-    assert all(int(p) == 100 * int(k) // int(n) for p, k, n in got), err
-    row = next(line for line in out.splitlines() if line.startswith("DOB-LQR (as designed)"))
-    assert f"R={R:.4g}" in row, (R, row)
     for command in ("analyze", "simulate"):
         code, out, err = cli(command, "--controller", "dob-lqr", "--knob", repr(scale), cache=cache)
         assert code == 0, err

@@ -7,7 +7,6 @@
 - the tuning rule's choice against its neighbours; the command's JSON and its bad-input errors.
 """
 
-import json
 import math
 import tomllib
 from pathlib import Path
@@ -230,38 +229,3 @@ def test_jitter_needs_a_spectral_scenario(capsys):
 def test_jitter_rejects_a_negative_duration(capsys):
     assert main(["jitter", "--duration", "-1"]) == 2
     assert "--duration must be a positive number" in capsys.readouterr().err
-
-
-def test_jitter_json_lists_every_controller(capsys):
-    assert main(["jitter", "--json", "--duration", "4"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    names = [c["name"] for c in out["controllers"]]
-    assert names[:5] == ["PID (tuned)", "PID-RESONANT (tuned)", "ADRC (tuned)", "LQG (tuned)", "DOB-LQR (tuned)"]
-    for c in out["controllers"]:
-        assert {"name", "knob", "residual_rms", "u_rms", "peak_sensitivity_db", "delay_margin_samples"} <= set(c)
-    for c in out["controllers"][:5]:
-        assert c["meets_targets"] and c["peak_sensitivity_db"] <= 6.0 and c["delay_margin_samples"] >= 1.0
-    families = [c["family"] for c in out["controllers"]]
-    # The spectrum DOB-LQR (issue 20) is a DOB-LQR: the paper's structure on the spectrum's observer;
-    # the augmented LQG (the limit before issue 29) a row of its own.
-    assert families == [
-        *("pid", "pid-resonant", "adrc", "lqg", "dob-lqr", "dob-lqr", "printed", "dob-lqr", "dob-lqr"),
-        "lqg-augmented",
-    ]
-    assert names[-3] == "DOB-LQR (spectrum)" and out["controllers"][-3]["meets_targets"]
-    # The paper's law on line models whose width the protocol searched (issue 29 item 3).
-    searched = out["controllers"][-2]
-    assert names[-2].startswith("DOB-LQR (spectrum, line_settling ") and searched["meets_targets"]
-    assert names[-1] == "LQG, augmented (lines settle in 0.5 s)" and out["controllers"][-1]["meets_targets"]
-    lim = out["limit"]
-    assert {"achieved", "lower_bound", "drift", "basis", "method", "residual_rms", "u_rms"} <= set(lim)
-    assert lim["residual_rms"] == lim["achieved"] and lim["lower_bound"] <= lim["achieved"] and lim["drift"] == 0
-    assert lim["simulated_residual_rms"] > 0
-    assert lim["peak_sensitivity_db"] <= 6.0 and lim["delay_margin_samples"] >= 1.0 and 4 * lim["u_rms"] <= 5.0
-    # No row beats the limit by more than a record's scatter (the limit's own 2 s record: its
-    # simulated rms from 0.94 to 1.03 times its achieved over seeds 0-4, measured).
-    for c in out["controllers"]:
-        assert c["residual_rms"] >= 0.9 * lim["lower_bound"], c["name"]
-    for c in out["controllers"]:
-        assert c["ratio_to_limit"] == pytest.approx(c["residual_rms"] / lim["achieved"], rel=1e-12)
-    assert searched["ratio_to_limit"] <= 1.25
