@@ -176,7 +176,7 @@ def target_of(config, controller: Controller, *, tuned_by: str = "") -> Target:
     return Target(
         name=config.name,
         family=controller.family.label,
-        axis=config.plant if two_axis else config.axis,
+        axis=config.plant,
         controller=controller,
         config=config,
         source=_source(controller),

@@ -118,7 +118,9 @@ def run(args) -> int:
     config = load_config(args)
     _require_limit(config, args)
     check_memory(config)  # the reference's range (and the vectors) span the scenario, even with --no-vectors
-    if hasattr(config, "plant"):  # a TipTiltConfig: both axes in one step
+    from ..model.tiptilt_config import TipTiltConfig
+
+    if isinstance(config, TipTiltConfig):  # both axes in one step
         return _run_tip_tilt(args, config, options)
     d = design(config)
     target = as_target(choose(config, args.controller, knob=args.knob, design=d))

@@ -40,7 +40,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .._digits import dyadic, rational, rational_solve, significant
-from ..errors import ScenarioError
+from ..errors import ModelError, ScenarioError
 from ..modes import SpeedSensor
 from .axis import Axis
 from .sampling import zoh
@@ -157,10 +157,6 @@ def _inputs(plant: Axis | TipTilt, scenario: Scenario) -> list[tuple[np.ndarray,
     return [(plant.B1[:, j : j + 1], 0) for j in range(plant.nu)]
 
 
-def _axes(plant: Axis | TipTilt) -> tuple[Axis, ...]:
-    return plant.axes if isinstance(plant, TipTilt) else (plant,)
-
-
 def augmented_model(
     axis: Axis | TipTilt,
     scenario: Scenario,
@@ -239,13 +235,11 @@ def augmented_model(
     if not scenario.has_noise:
         # Noiseless sensors make the limit zero (a deadbeat estimate of every state): nothing to measure against.
         raise ScenarioError("the jitter limit needs sensor noise ([scenario] noise); the scenario has none")
-    axes = _axes(axis)
-    if isinstance(axis, TipTilt):  # each axis's own sensors (TipTiltConfig.scenario holds both)
+    axes = axis.axes
+    try:  # each axis's own sensors (a TipTiltConfig's scenario holds both)
         stds: tuple[np.ndarray, ...] = axis.noise_per_axis(scenario.noise_std)
-    else:
-        stds = (np.asarray(scenario.noise_std, dtype=float),)
-        if stds[0].size != axis.nx:
-            raise ScenarioError(f"[scenario] noise has {stds[0].size} std(s); the axis has {axis.nx} states")
+    except ModelError as e:
+        raise ScenarioError(str(e)) from None
     std = np.concatenate(stds)
     var = np.where(std > 0, std**2, NOISE_FLOOR * float(np.max(std**2)))
     # The config's noise.speed (or its guess from the std) unless overridden.

@@ -70,6 +70,20 @@ class Axis:
         """Control inputs: 1 (a two-axis mirror is :class:`~lqrdob_casadi.model.tiptilt.TipTilt`)."""
         return self.B1.shape[1]
 
+    @property
+    def axes(self) -> tuple[Axis]:
+        """The axes the plant is made of: this one (a :class:`~lqrdob_casadi.model.tiptilt.TipTilt`'s are
+        tip and tilt), so that code over a plant's axes serves one axis and a mirror alike."""
+        return (self,)
+
+    def noise_per_axis(self, noise_std) -> tuple[np.ndarray]:
+        """The sensor-noise std of each axis of the plant: this axis's ``nx`` entries (as
+        :meth:`TipTilt.noise_per_axis <lqrdob_casadi.model.tiptilt.TipTilt.noise_per_axis>` splits a mirror's)."""
+        std = np.asarray(noise_std, dtype=float).reshape(-1)
+        if std.size != self.nx:
+            raise ModelError(f"[scenario] noise has {std.size} std(s); the axis has {self.nx} states")
+        return (std,)
+
     # The value of F of the nominal plant, as :meth:`vertices` spells the uncertainty's values.
     nominal: ClassVar[float] = 0.0
 

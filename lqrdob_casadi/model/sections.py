@@ -113,6 +113,11 @@ class Config:
     scenario: Scenario | None = None
     robustness: Spread | None = None
 
+    @property
+    def plant(self) -> Axis:
+        """The plant the design drives: this axis (a tip-tilt config's is both axes, coupled)."""
+        return self.axis
+
 
 def check_sensors(loop: LoopConfig, ax: Axis, scenario: Scenario | None) -> None:
     """``[loop] sensors = "differenced"``: an axis with a speed to difference, and a scenario that agrees.

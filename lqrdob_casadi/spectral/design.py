@@ -49,16 +49,10 @@ __all__ = [
     "SpectrumWeights",
     "certify_spectrum_loop",
     "lyapunov_checks",
-    "plant_of",
     "spectrum_dob_lqr",
 ]
 
 NAME = "DOB-LQR (spectrum)"
-
-
-def plant_of(config: Config | TipTiltConfig) -> Axis | TipTilt:
-    """The plant a config designs for: its axis, or a tip-tilt config's coupled mirror."""
-    return config.plant if isinstance(config, TipTiltConfig) else config.axis
 
 
 def spectrum_dob_lqr(
@@ -78,7 +72,7 @@ def spectrum_dob_lqr(
     gives the two-input controller of its coupled mirror (``model`` of that plant), matched to the
     decoupled reference model (``K1 = B^+ (Ar - A)``, ``K2 = B^+ Br``).
     """
-    ax, lp = plant_of(config), config.loop
+    ax, lp = config.plant, config.loop
     nx = ax.nx
     K_full = regulator_gain(model, rho) if K is None else np.atleast_2d(K)
     M = filter_gain(model, scale) if M is None else M

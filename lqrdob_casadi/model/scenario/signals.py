@@ -226,10 +226,7 @@ class Scenario:
     def sensor_noises(self, Ts: float, plant) -> tuple[SensorNoise, ...]:
         """Each axis's :meth:`sensor_noise`: one axis's, or a tip-tilt mirror's two, each with its own
         share of ``noise_std`` (``plant.noise_per_axis``) and its own axis's matrices."""
-        axes = getattr(plant, "axes", None)
-        if axes is None:
-            return (self.sensor_noise(Ts, plant.A1, plant.B1, plant.C1),)
         return tuple(
             sensor_noise(std, self.noise_speed, Ts, position_speed=is_position_speed(ax.A1, ax.B1, ax.C1))
-            for ax, std in zip(axes, plant.noise_per_axis(self.noise_std))
+            for ax, std in zip(plant.axes, plant.noise_per_axis(self.noise_std), strict=True)
         )
