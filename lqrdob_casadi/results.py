@@ -105,7 +105,7 @@ class DesignResult:
         return cls(
             d.config.name, _floats(c.K1), float(np.ravel(c.K2)[0]), _floats(d.K), _floats(d.L), _floats(R),
             (1.0 if d.weighting is None else float(d.weighting.rho),), bool(d.certified),
-            float(d.summary().sampled_spectral_radius), tuple(d.warnings), d.config, d, spectrum,
+            float(d.sampled.rho), tuple(d.warnings), d.config, d, spectrum,
         )  # fmt: skip
 
     def __repr__(self) -> str:

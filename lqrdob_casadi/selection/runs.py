@@ -47,10 +47,6 @@ class Designed:
     spectrum: Any = None
 
     @property
-    def two_axis(self) -> bool:
-        return isinstance(self.config, TipTiltConfig)
-
-    @property
     def runs(self):
         """The design object whose controller runs: the spectrum one if there is one, else the paper's."""
         return self.design if self.spectrum is None else self.spectrum
@@ -75,8 +71,7 @@ class Designed:
         """Of the sampled loop of the controller that runs (a mirror's: at its worst corner)."""
         if self.spectrum is not None:
             return float(self.spectrum.tuned.spectral_radius)
-        d = self.design
-        return float(d.sampled.rho if self.two_axis else d.summary().sampled_spectral_radius)
+        return float(self.design.sampled.rho)
 
     def document(self) -> dict:
         """The ``lqrdob design --json`` document: the paper's design, and its spectrum DOB-LQR as ``spectrum``.
@@ -84,12 +79,7 @@ class Designed:
         The one place it is built: the command prints it and ``lq.design(...).to_json()`` returns it,
         so the two cannot drift apart (issue 35).
         """
-        if self.two_axis:
-            from ..synthesis.tiptilt import summary
-
-            out = to_jsonable(summary(self.design))
-        else:
-            out = to_jsonable(self.design.summary())
+        out = to_jsonable(self.design.summary())
         if self.spectrum is not None:
             out["spectrum"] = to_jsonable(self.spectrum.summary())
         return out

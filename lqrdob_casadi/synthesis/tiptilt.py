@@ -117,6 +117,10 @@ class TipTiltDesign:
     def failed_checks(self) -> list[Check]:
         return [c for c in (*self.lqr_certificate.checks, *self.lyapunov.checks, *self.sampled.checks) if not c.holds]
 
+    def summary(self) -> TipTiltSummary:
+        """What ``lqrdob design`` reports of it, as ``Design.summary`` does of one axis."""
+        return summary(self)
+
 
 def observer_gain(plant, bandwidths) -> np.ndarray:
     """``L = diag(bandwidths) B^+``: ``L B = diag(bandwidths)``, the least-norm gain that gives it.
