@@ -31,7 +31,15 @@ from ..synthesis.tiptilt import design_tip_tilt
 from ..synthesis.tiptilt_targets import targets_of
 from .tiptilt import TipTiltAnalysis, analyze_tip_tilt, meets_targets, step_cross_talk
 
-__all__ = ["KINDS", "Comparison", "Row", "SweepPoint", "compare_tip_tilt", "critical_coupling", "coupling_of"]
+__all__ = [
+    "KINDS",
+    "CouplingComparison",
+    "CouplingRow",
+    "SweepPoint",
+    "compare_tip_tilt",
+    "critical_coupling",
+    "coupling_of",
+]
 
 KINDS = ("symmetric", "rotation")
 BISECTIONS = 30  # on m in [0, M_MAX]: 1e-9 of resolution
@@ -44,7 +52,7 @@ def coupling_of(kind: str, m: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Row:
+class CouplingRow:
     """One controller on the config's coupled mirror: its analysis and its steps' cross-talk."""
 
     name: str
@@ -66,13 +74,13 @@ class SweepPoint:
 
 
 @dataclass(frozen=True)
-class Comparison:
+class CouplingComparison:
     """The table, the coupling at which the pair loses its targets (per kind; None: not within ``m <= M_MAX``)
     and the sweep behind the figure."""
 
     name: str
     targets: dict
-    rows: tuple[Row, ...]
+    rows: tuple[CouplingRow, ...]
     critical_coupling: dict
     sweep: tuple[SweepPoint, ...] = field(default=(), metadata=SKIP)
 
@@ -122,7 +130,7 @@ def compare_tip_tilt(
     step_s: float = 2.0,
     two_axis: Controller | None = None,
     pair: AxisPair | None = None,
-) -> Comparison:
+) -> CouplingComparison:
     """The two-axis design and the one-axis pair on ``config``'s mirror; ``sweep``: couplings ``m`` for the figure.
 
     ``two_axis`` and ``pair`` are the controllers compared (default: the paper's two-axis design and
@@ -136,9 +144,9 @@ def compare_tip_tilt(
     for c in (two, pair):
         a = analyze_tip_tilt(config.plant, c, scenario=config.scenario, lines_hz=lines_hz)
         met = meets_targets(config.plant, c, targets)
-        rows.append(Row(c.name, a, step_cross_talk(config.plant, c, duration=step_s), met))
+        rows.append(CouplingRow(c.name, a, step_cross_talk(config.plant, c, duration=step_s), met))
     critical = {k: critical_coupling(config, pair, k) for k in KINDS}
     points = tuple(
         _sweep_point(config, pair, k, float(m), targets) for k in KINDS for m in (() if sweep is None else sweep)
     )
-    return Comparison(config.name, targets.table(), tuple(rows), critical, points)
+    return CouplingComparison(config.name, targets.table(), tuple(rows), critical, points)
