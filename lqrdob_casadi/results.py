@@ -333,7 +333,7 @@ class TipTiltAnalysis:
         The two axes' rms, as a vector sum (None without a spectrum).
     summary : dict
         The JSON contract of ``lqrdob analyze --json``.
-    analysis : lqrdob_casadi.analysis.tiptilt.TipTiltAnalysis
+    analysis : lqrdob_casadi.analysis.tiptilt.CoupledLoopAnalysis
     """
 
     name: str

@@ -11,7 +11,7 @@ from lqrdob_casadi.errors import DataError
 from lqrdob_casadi.model.axis import from_transfer_function
 from lqrdob_casadi.model.config import preset_text
 from lqrdob_casadi.model.fit.core import fit, uncertainty
-from lqrdob_casadi.model.fit.measured import FrequencyResponse
+from lqrdob_casadi.model.fit.measured import MeasuredResponse
 
 PAPER = {k: tomllib.loads(preset_text("paper"))["axis"][k] for k in ("K", "a", "b")}
 WN = np.sqrt(PAPER["b"])
@@ -35,7 +35,7 @@ def measured(axis, f, sigma, seed):
     """A response with multiplicative noise: log-magnitude and phase (rad) each N(0, sigma^2)."""
     rng = np.random.default_rng(seed)
     e = sigma * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
-    return FrequencyResponse(f, truth(*axis, f) * np.exp(e), "generated")
+    return MeasuredResponse(f, truth(*axis, f) * np.exp(e), "generated")
 
 
 @pytest.mark.parametrize("sigma", [0.0, 0.003, 0.03])

@@ -19,7 +19,7 @@ from lqrdob_casadi.cli import EXIT_INPUT, main
 from lqrdob_casadi.errors import DataError
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.model.fit.coupled import fit_coupled
-from lqrdob_casadi.model.fit.measured2 import FrequencyResponse2, TimeRecord2, read_any
+from lqrdob_casadi.model.fit.measured2 import MeasuredResponse2, TimeRecord2, read_any
 from lqrdob_casadi.synthesis.pipeline import design
 
 TIP = (207.0, 25.78, 1151.2, None)  # the paper's axis, eq. (38)
@@ -124,7 +124,7 @@ def check_recovery(r, tilt):
 @pytest.mark.parametrize("form", ["magnitude_phase", "real_imag"])
 def test_frequency_response_recovers_both_axes_and_the_coupling(tmp_path, form):
     data = read_any(write_pairs(tmp_path / "frf.csv", F, response2(TILT, F, 0.01, seed=1), form))
-    assert isinstance(data, FrequencyResponse2) and data.n_points == 150
+    assert isinstance(data, MeasuredResponse2) and data.n_points == 150
     r = fit_coupled(data)
     check_recovery(r, TILT)
     s = r.summary()
@@ -140,7 +140,7 @@ def test_95_percent_intervals_of_the_joint_frequency_fit_cover_the_truth():
     intervals are calibrated, not just wide)."""
     hits = np.zeros(len(truth(TILT)))
     for k in range(40):
-        r = fit_coupled(FrequencyResponse2(F, response2(TILT, F, 0.02, seed=100 + k), "draw"))
+        r = fit_coupled(MeasuredResponse2(F, response2(TILT, F, 0.02, seed=100 + k), "draw"))
         hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in truth(TILT).items()]
     assert np.all(hits >= 34), dict(zip(truth(TILT), hits))
 
@@ -155,7 +155,7 @@ def test_95_percent_intervals_cover_at_95_percent_when_the_responses_differ_in_n
     hits, se, est = np.zeros(len(true)), np.zeros(len(true)), []
     for k in range(200):
         r = fit_coupled(
-            FrequencyResponse2(F, response2(TILT_NO_LAG, F, 0.02, 5000 + k, cross=0.002), "draw"), model="tf2"
+            MeasuredResponse2(F, response2(TILT_NO_LAG, F, 0.02, 5000 + k, cross=0.002), "draw"), model="tf2"
         )
         hits += [r.ci95[n][0] <= v <= r.ci95[n][1] for n, v in true.items()]
         se += [(r.ci95[n][1] - r.ci95[n][0]) / (2 * 1.96) for n in true]
@@ -222,7 +222,7 @@ def test_a_noise_free_cross_response_does_not_collapse_the_intervals():
     weight re-estimated at each solve without a floor on the block's rms grows until every interval has
     zero width and excludes the truth (K 206.83 +- 0). The model's shape is then known exactly, its scale
     only from the direct magnitude: K's half-width ~ 1.96 * 207 * 0.01 / sqrt(150) = 0.33."""
-    r = fit_coupled(FrequencyResponse2(F, response2(TILT_NO_LAG, F, 0.01, 1, cross=0.0), "draw"), model="tf2")
+    r = fit_coupled(MeasuredResponse2(F, response2(TILT_NO_LAG, F, 0.01, 1, cross=0.0), "draw"), model="tf2")
     for n, v in truth(TILT_NO_LAG).items():
         lo, hi = r.ci95[n]
         assert lo <= v <= hi, (n, v, (lo, hi))

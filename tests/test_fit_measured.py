@@ -6,7 +6,7 @@ import pytest
 from lqrdob_casadi.cli import EXIT_INPUT, main
 from lqrdob_casadi.errors import ConfigError, DataError
 from lqrdob_casadi.model.fit.core import fit
-from lqrdob_casadi.model.fit.measured import FrequencyResponse, TimeRecord, read_csv
+from lqrdob_casadi.model.fit.measured import MeasuredResponse, TimeRecord, read_csv
 
 
 def write(tmp_path, text, name="data.csv"):
@@ -30,7 +30,7 @@ def test_magnitude_phase_and_real_imag_give_the_same_response(tmp_path):
         f"{x:.17g},{g.real:.17g},{g.imag:.17g}\n" for x, g in zip(f, G)
     )
     a, b = read_csv(write(tmp_path, mp, "a.csv")), read_csv(write(tmp_path, ri, "b.csv"))
-    assert isinstance(a, FrequencyResponse) and a.n_points == 12
+    assert isinstance(a, MeasuredResponse) and a.n_points == 12
     np.testing.assert_allclose(a.H, G, rtol=1e-12)
     np.testing.assert_allclose(b.H, G, rtol=1e-12)
 
@@ -89,13 +89,13 @@ def test_bad_data_is_refused_naming_line_and_column(tmp_path, text, where, what)
 
 def test_too_few_points_for_the_model(tmp_path):
     f, G = freq_lines(10)
-    d = FrequencyResponse(f, G, "ten.csv")
+    d = MeasuredResponse(f, G, "ten.csv")
     with pytest.raises(DataError, match=r"10 data points; model 'tf3' has 4 parameters and needs at least 12"):
         fit(d, model="tf3")
     r = fit(d)  # auto: tf2 only, and it says why
     assert r.best.model == "tf2" and "tf3 not fitted" in r.notes[0]
     with pytest.raises(DataError, match="needs at least 9"):
-        fit(FrequencyResponse(f[:8], G[:8], "eight.csv"))
+        fit(MeasuredResponse(f[:8], G[:8], "eight.csv"))
 
 
 def test_cli_bad_file_exits_2_with_the_line(tmp_path, capsys):

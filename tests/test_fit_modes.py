@@ -15,7 +15,7 @@ from lqrdob_casadi.errors import ConfigError, DataError
 from lqrdob_casadi.model.axis import from_transfer_function
 from lqrdob_casadi.model.config import parse
 from lqrdob_casadi.model.fit.core import fit
-from lqrdob_casadi.model.fit.measured import FrequencyResponse, read_csv
+from lqrdob_casadi.model.fit.measured import MeasuredResponse, read_csv
 from lqrdob_casadi.model.fit.write import _lag_reference, uncertainty
 from lqrdob_casadi.model.mirror import Mirror
 from lqrdob_casadi.model.mirror import config_text as mirror_text
@@ -194,7 +194,7 @@ def test_bic_picks_three_modes_on_a_three_mode_record():
     H = _fractions(THREE, None, 2j * np.pi * f) * np.exp(
         0.01 * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
     )
-    r = fit(FrequencyResponse(f, H, "three"))
+    r = fit(MeasuredResponse(f, H, "three"))
     assert r.best.model == "modes3", r.summary()
     truth = [v for mode in THREE for v in mode]
     np.testing.assert_allclose(r.best.theta, truth, rtol=0.05)

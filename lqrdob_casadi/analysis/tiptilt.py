@@ -50,7 +50,7 @@ from .jitter import noise_covariance
 __all__ = [
     "Jitter",
     "JitterSpectrum",
-    "TipTiltAnalysis",
+    "CoupledLoopAnalysis",
     "TipTiltPrediction",
     "analyze_tip_tilt",
     "contract",
@@ -73,7 +73,7 @@ class Jitter:
 
 
 @dataclass(frozen=True)
-class TipTiltAnalysis:
+class CoupledLoopAnalysis:
     """The two-input loop analysed (see the module's docstring); ``analyze --json`` walks it.
 
     ``peak_sigma_sensitivity_db`` is the largest singular value of ``S`` at the plant inputs over
@@ -283,7 +283,7 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
     sg = sigma(loop)
     cd = common_delay_margin(loop)
     pred = predict_tip_tilt(loop, plant, scenario)
-    return TipTiltAnalysis(
+    return CoupledLoopAnalysis(
         controller=controller.name,
         stable=loop.stable,
         spectral_radius=loop.spectral_radius,
@@ -298,7 +298,7 @@ def analyze_tip_tilt(plant, controller: Controller, *, scenario=None, lines_hz=(
     )
 
 
-def contract(a: TipTiltAnalysis) -> dict:
+def contract(a: CoupledLoopAnalysis) -> dict:
     """``a`` as ``lqrdob analyze --json`` and the API's ``to_json`` give it: the issue's contract, the
     multiloop ``gain_margin_db`` as its upper (the symmetric) bound."""
     from .._json import to_jsonable

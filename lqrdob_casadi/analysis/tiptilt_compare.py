@@ -29,12 +29,12 @@ from ..loop.targets import Targets
 from ..synthesis.pipeline import design
 from ..synthesis.tiptilt import design_tip_tilt
 from ..synthesis.tiptilt_targets import targets_of
-from .tiptilt import TipTiltAnalysis, analyze_tip_tilt, meets_targets, step_cross_talk
+from .tiptilt import CoupledLoopAnalysis, analyze_tip_tilt, meets_targets, step_cross_talk
 
 __all__ = [
     "KINDS",
     "CouplingComparison",
-    "CouplingRow",
+    "CoupledRow",
     "SweepPoint",
     "compare_tip_tilt",
     "critical_coupling",
@@ -52,11 +52,12 @@ def coupling_of(kind: str, m: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class CouplingRow:
-    """One controller on the config's coupled mirror: its analysis and its steps' cross-talk."""
+class CoupledRow:
+    """One controller on the config's coupled mirror (the two-axis design or the pair): its analysis and
+    its steps' cross-talk."""
 
     name: str
-    analysis: TipTiltAnalysis
+    analysis: CoupledLoopAnalysis
     step_cross_talk: list
     meets_targets: bool
 
@@ -80,7 +81,7 @@ class CouplingComparison:
 
     name: str
     targets: dict
-    rows: tuple[CouplingRow, ...]
+    rows: tuple[CoupledRow, ...]
     critical_coupling: dict
     sweep: tuple[SweepPoint, ...] = field(default=(), metadata=SKIP)
 
@@ -144,7 +145,7 @@ def compare_tip_tilt(
     for c in (two, pair):
         a = analyze_tip_tilt(config.plant, c, scenario=config.scenario, lines_hz=lines_hz)
         met = meets_targets(config.plant, c, targets)
-        rows.append(CouplingRow(c.name, a, step_cross_talk(config.plant, c, duration=step_s), met))
+        rows.append(CoupledRow(c.name, a, step_cross_talk(config.plant, c, duration=step_s), met))
     critical = {k: critical_coupling(config, pair, k) for k in KINDS}
     points = tuple(
         _sweep_point(config, pair, k, float(m), targets) for k in KINDS for m in (() if sweep is None else sweep)

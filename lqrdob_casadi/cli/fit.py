@@ -104,7 +104,7 @@ def _finite(v):
 def run(args) -> int:
     from ..errors import DataError, ModelError, OutputPathError
     from ..model.fit.core import fit
-    from ..model.fit.measured2 import FrequencyResponse2, TimeRecord2, read_any
+    from ..model.fit.measured2 import MeasuredResponse2, TimeRecord2, read_any
     from ._common import check_output_dir, check_output_file
 
     if args.bootstrap < 0:
@@ -117,7 +117,7 @@ def run(args) -> int:
     if args.plot:
         check_output_dir(args.plot, "--plot")
     data = read_any(args.data)
-    if isinstance(data, (FrequencyResponse2, TimeRecord2)):
+    if isinstance(data, (MeasuredResponse2, TimeRecord2)):
         if args.u_max is not None or args.fs is not None or args.preset is not None:
             raise DataError(
                 "--u-max, --fs and --preset are for single-axis data; the two-axis config has the 'paper' "
@@ -235,7 +235,7 @@ def _report_coupled(s: dict) -> str:
 
 
 def _run_coupled(args, data) -> int:
-    """The two-axis fit of ``data`` (a ``FrequencyResponse2`` or ``TimeRecord2``): report, ``-o``, ``--plot``."""
+    """The two-axis fit of ``data`` (a ``MeasuredResponse2`` or ``TimeRecord2``): report, ``-o``, ``--plot``."""
     from ..errors import DataError, OutputPathError
     from ..model.fit.coupled import fit_coupled
     from ..model.fit.coupled_config import tip_tilt_config_text

@@ -66,7 +66,7 @@ def design_text(s) -> str:
 
 
 def analysis_text(a) -> list[str]:
-    """A :class:`~lqrdob_casadi.analysis.tiptilt.TipTiltAnalysis` in a few lines."""
+    """A :class:`~lqrdob_casadi.analysis.tiptilt.CoupledLoopAnalysis` in a few lines."""
     m = a.multiloop_disk_margin
     lines = [f"{a.controller}: {'stable' if a.stable else 'UNSTABLE'} (spectral radius {a.spectral_radius:.9f})"]
     for lm in a.loop_at_a_time:

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.tiptilt import TipTiltAnalysis, TipTiltPrediction, analyze_tip_tilt, predict_tip_tilt
+from ..analysis.tiptilt import CoupledLoopAnalysis, TipTiltPrediction, analyze_tip_tilt, predict_tip_tilt
 from ..controllers.spectrum import SpectrumDobLqr
 from ..errors import ScenarioError
 from ..loop.frequency import default_frequencies
@@ -127,7 +127,7 @@ class TipTiltSpectrumDesign:
     ----------
     tuned : TipTiltTuned
         Judged on the full frequency grid.
-    analysis : TipTiltAnalysis
+    analysis : CoupledLoopAnalysis
         :func:`~lqrdob_casadi.analysis.tiptilt.analyze_tip_tilt` of it (what ``lqrdob analyze`` prints).
     model : AugmentedModel
     evaluations : int
@@ -138,7 +138,7 @@ class TipTiltSpectrumDesign:
     """
 
     tuned: TipTiltTuned
-    analysis: TipTiltAnalysis
+    analysis: CoupledLoopAnalysis
     model: AugmentedModel
     evaluations: int
     certificate: LyapunovCertificate

@@ -12,7 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ...model.fit.coupled import CoupledFit
-from ...model.fit.measured2 import FrequencyResponse2
+from ...model.fit.measured2 import MeasuredResponse2
 from .fit import MAX_POINTS
 
 __all__ = ["plot_coupled"]
@@ -34,7 +34,7 @@ def plot_coupled(result: CoupledFit, directory: str | Path) -> list[Path]:
     fig = Figure(figsize=(13, 10), layout="constrained")
     FigureCanvasAgg(fig)
     fig.suptitle(_title(result), fontsize=10)
-    if isinstance(data, FrequencyResponse2):
+    if isinstance(data, MeasuredResponse2):
         fd = data.frequency_hz
         fg = np.logspace(np.log10(fd[0]), np.log10(fd[-1]), 800)
         G = result.response(2j * np.pi * fg)

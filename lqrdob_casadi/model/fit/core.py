@@ -20,7 +20,7 @@ import numpy as np
 from ...errors import DataError
 from ...modes import FitModel
 from .freq import fit_frequency, refine
-from .measured import FrequencyResponse, TimeRecord, require_points
+from .measured import MeasuredResponse, TimeRecord, require_points
 from .models import CONFIDENCE, MODELS, PARAMS, ModelFit, has_lag, model_of, n_modes, response
 from .summary import CRITERION, FitCandidate, FitResult, FitSummary
 from .time import fit_time, simulate
@@ -39,18 +39,18 @@ MODE_VISIBLE = 1e-3
 
 
 def _fit_one(model, data):
-    return fit_frequency(model, data) if isinstance(data, FrequencyResponse) else fit_time(model, data)
+    return fit_frequency(model, data) if isinstance(data, MeasuredResponse) else fit_time(model, data)
 
 
 def _lag_invisible(f: ModelFit, data) -> bool:
-    w_max = data.omega[-1] if isinstance(data, FrequencyResponse) else np.pi / data.Ts
+    w_max = data.omega[-1] if isinstance(data, MeasuredResponse) else np.pi / data.Ts
     return f.theta[-1] * w_max < LAG_INVISIBLE
 
 
 def _candidates(data, model: FitModel, max_modes: int) -> tuple[list, list]:
     """The structures to fit and the notes on those left out: time data and ``max_modes`` limit the modes."""
     if model != FitModel.AUTO:
-        if n_modes(model) > 1 and not isinstance(data, FrequencyResponse):
+        if n_modes(model) > 1 and not isinstance(data, MeasuredResponse):
             raise DataError(
                 f"{data.source}: model {str(model)!r} has {n_modes(model)} modes, which are fitted to frequency "
                 "data only (a time record's output error fits 'tf2' or 'tf3'): measure a frequency response"
@@ -63,7 +63,7 @@ def _candidates(data, model: FitModel, max_modes: int) -> tuple[list, list]:
         require_points(data, len(PARAMS[model]), model)
         return [model], []
     require_points(data, len(PARAMS[FitModel.TF2]), FitModel.TF2)
-    top = max_modes if isinstance(data, FrequencyResponse) else 1
+    top = max_modes if isinstance(data, MeasuredResponse) else 1
     wanted, notes = [], []
     for m in MODELS:
         if n_modes(m) > top:
@@ -99,7 +99,7 @@ def _ineligible(f: ModelFit, data, model: FitModel) -> str | None:
 
 
 def fit(
-    data: FrequencyResponse | TimeRecord,
+    data: MeasuredResponse | TimeRecord,
     *,
     model: FitModel | str = FitModel.AUTO,
     bootstrap: int = 0,
@@ -110,7 +110,7 @@ def fit(
 
     Parameters
     ----------
-    data : FrequencyResponse or TimeRecord
+    data : MeasuredResponse or TimeRecord
         From :func:`.measured.read_csv`.
     model : FitModel or str
         ``auto``, ``tf2``, ``tf3``, ``modes2``, ``modes2-lag``, ``modes3`` or ``modes3-lag``. ``auto``
@@ -137,8 +137,8 @@ def fit(
         raise DataError(f"bootstrap must be a number of resamples >= 0; got {bootstrap!r}")
     if isinstance(max_modes, bool) or max_modes not in (1, 2, 3):
         raise DataError(f"max_modes must be 1, 2 or 3; got {max_modes!r}")
-    kind = "frequency" if isinstance(data, FrequencyResponse) else "time"
-    if not isinstance(data, FrequencyResponse):  # kind == "time", spelled so that the type narrows
+    kind = "frequency" if isinstance(data, MeasuredResponse) else "time"
+    if not isinstance(data, MeasuredResponse):  # kind == "time", spelled so that the type narrows
         for name, v in (("u", data.u), ("y", data.y)):
             if not np.ptp(v) > 0:
                 raise DataError(
@@ -186,7 +186,7 @@ def _bootstrap(f: ModelFit, data, n: int, seed: int) -> ModelFit:
     """Residual bootstrap: refit ``n`` data sets made of the fit plus resampled residuals."""
     rng = np.random.default_rng(seed)
     thetas = []
-    if isinstance(data, FrequencyResponse):
+    if isinstance(data, MeasuredResponse):
         G = response(f.model, f.theta, 1j * data.omega)
         m = data.n_points
         r = f.residuals[:m] + 1j * f.residuals[m:]  # log(G / H) per frequency, kept as pairs

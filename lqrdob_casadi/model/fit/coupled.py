@@ -40,7 +40,7 @@ from ...modes import FitModel
 from .core import CRITERION, FitCandidate, FitResult, fit
 from .coupled_weights import block_weights, blocks, independence, refuse_collinear
 from .freq import frequency_solve
-from .measured2 import AXES, FrequencyResponse2, TimeRecord2
+from .measured2 import AXES, MeasuredResponse2, TimeRecord2
 from .models import CONFIDENCE, PARAMS, ModelFit, information, intervals, log_jacobian, response
 from .time import fd_jacobian, output_error_solve, simulate
 
@@ -118,7 +118,7 @@ class CoupledFit:
         started the joint fit (on ``H_ii``, or on ``y_i`` against the effective input).
     kind : str
         ``"frequency"`` or ``"time"``.
-    data : FrequencyResponse2 or TimeRecord2
+    data : MeasuredResponse2 or TimeRecord2
     converged : bool
     """
 
@@ -129,7 +129,7 @@ class CoupledFit:
     ci95: dict
     selection: dict
     kind: str
-    data: FrequencyResponse2 | TimeRecord2
+    data: MeasuredResponse2 | TimeRecord2
     converged: bool = True
 
     @property
@@ -153,7 +153,7 @@ class CoupledFit:
     def model_output(self) -> np.ndarray:
         """On the data's own grid: ``G(j w)`` (n, 2, 2), or the simulated ``y`` (n, 2)."""
         data = self.data
-        if isinstance(data, FrequencyResponse2):
+        if isinstance(data, MeasuredResponse2):
             return self.response(1j * data.omega)
         ue = data.u @ self.M.T
         return np.column_stack(
@@ -230,7 +230,7 @@ def _time_residuals(models, x, data: TimeRecord2, w):
     return np.where(np.isfinite(r), r, 1e150)  # a diverging trial point: a huge residual
 
 
-def _start_frequency(data: FrequencyResponse2, model):
+def _start_frequency(data: MeasuredResponse2, model):
     sel, m = {}, np.zeros(2)
     for i, name in enumerate(AXES):
         sel[name] = fit(data.pair(i + 1, i + 1), model=model, max_modes=1)
@@ -275,12 +275,12 @@ def _lag_to_log(models, x, inverse=False):
     return x
 
 
-def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str = FitModel.AUTO) -> CoupledFit:
+def fit_coupled(data: MeasuredResponse2 | TimeRecord2, *, model: FitModel | str = FitModel.AUTO) -> CoupledFit:
     """Fit the coupled two-axis model to a 2x2 frequency response or a two-input time record.
 
     Parameters
     ----------
-    data : FrequencyResponse2 or TimeRecord2
+    data : MeasuredResponse2 or TimeRecord2
         From :func:`.measured2.read_any`.
     model : {FitModel.AUTO, FitModel.TF2, FitModel.TF3}
         Each axis's structure; ``"auto"`` chooses per axis by the single-axis BIC rule.
@@ -295,19 +295,19 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
         :data:`.coupled_weights.INDEPENDENCE_MIN` of ``m_ij``'s effect is its own,
         :func:`.coupled_weights.independence`).
     """
-    freq = isinstance(data, FrequencyResponse2)
+    freq = isinstance(data, MeasuredResponse2)
     if isinstance(data, TimeRecord2):
         for k in range(2):
             for name, v in ((f"u{k + 1}", data.u[:, k]), (f"y{k + 1}", data.y[:, k])):
                 if not np.ptp(v) > 0:
                     raise DataError(f"{data.source}: {name} is constant over the record; a fit needs it to move")
-    sel, m0 = _start_frequency(data, model) if isinstance(data, FrequencyResponse2) else _start_time(data, model)
+    sel, m0 = _start_frequency(data, model) if isinstance(data, MeasuredResponse2) else _start_time(data, model)
     models = tuple(sel[a].best.model for a in AXES)
     x0 = np.concatenate([sel[a].best.theta for a in AXES] + [m0])
     names = (*(f"{a}.{k}" for a in AXES for k in PARAMS[sel[a].best.model]), "m12", "m21")
     npts = data.n_points
     rows = blocks("frequency" if freq else "time", npts)
-    if isinstance(data, FrequencyResponse2):  # freq, spelled so that the type narrows
+    if isinstance(data, MeasuredResponse2):  # freq, spelled so that the type narrows
         s, H = 1j * data.omega, data.H
         w, theta = block_weights(_freq_residuals(models, x0, s, H, 1.0), rows), x0
         for _ in range(1 + REWEIGHTS):
@@ -344,7 +344,7 @@ def fit_coupled(data: FrequencyResponse2 | TimeRecord2, *, model: FitModel | str
     for i, a in enumerate(AXES):
         p = len(PARAMS[models[i]])
         ri = np.split(r / w, 2)[i]  # unweighted: the residual in the data's own units
-        if isinstance(data, FrequencyResponse2):
+        if isinstance(data, MeasuredResponse2):
             q = ri.size // 4
             rms = {
                 "log_magnitude": float(np.sqrt(np.mean(ri[:q] ** 2))),

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ...modes import FitModel
-from .measured import FrequencyResponse
+from .measured import MeasuredResponse
 from .models import PARAMS, ModelFit, canonical, has_lag, information, intervals, log_jacobian, n_modes, response
 
 __all__ = ["fit_frequency", "linear_start", "modal_start", "refine"]
@@ -37,7 +37,7 @@ def _solve(columns: list[np.ndarray], rhs: np.ndarray, w: np.ndarray) -> np.ndar
     return x / scale
 
 
-def linear_start(model: FitModel, data: FrequencyResponse) -> np.ndarray:
+def linear_start(model: FitModel, data: MeasuredResponse) -> np.ndarray:
     """``K, a, b[, T]`` from Levy's linear fit refined by Sanathanan-Koerner iterations.
 
     ``tf2``: ``H (s^2 + a s + b) = K``. ``tf3``: the cubic ``c3 s^3 + s^2 + c1 s + c0`` (normalised by
@@ -97,7 +97,7 @@ def frequency_solve(fun, x0, jac, max_nfev: int = 2000):
     )
 
 
-def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+def refine(model: FitModel, data: MeasuredResponse, theta0: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """Nonlinear least squares from ``theta0``: ``(theta, residuals, converged)``."""
     s, H = 1j * data.omega, data.H
 
@@ -115,7 +115,7 @@ def refine(model: FitModel, data: FrequencyResponse, theta0: np.ndarray) -> tupl
     return canonical(model, sol.x), sol.fun, bool(sol.status > 0)
 
 
-def _starts(model: FitModel, data: FrequencyResponse) -> list[np.ndarray]:
+def _starts(model: FitModel, data: MeasuredResponse) -> list[np.ndarray]:
     """The starts of the nonlinear least squares: its own linear start, and one without the lag's root."""
     if n_modes(model) == 1:
         K, a, b = linear_start(FitModel.TF2, data)
@@ -129,7 +129,7 @@ def _starts(model: FitModel, data: FrequencyResponse) -> list[np.ndarray]:
     return starts
 
 
-def modal_start(m: int, lag: bool, data: FrequencyResponse) -> np.ndarray:
+def modal_start(m: int, lag: bool, data: MeasuredResponse) -> np.ndarray:
     """``K1, a1, b1, ...[, T]`` of ``m`` modes from a Sanathanan-Koerner fit of the rational model.
 
     Levy's equation error ``H D - N`` with ``D`` of degree ``2m`` (``2m + 1`` with the lag, normalised
@@ -174,7 +174,7 @@ def modal_start(m: int, lag: bool, data: FrequencyResponse) -> np.ndarray:
     return np.r_[np.column_stack([K, quads]).ravel(), [T] if lag else []]
 
 
-def _pairs(roots: np.ndarray, m: int, data: FrequencyResponse) -> np.ndarray:
+def _pairs(roots: np.ndarray, m: int, data: MeasuredResponse) -> np.ndarray:
     """``m`` quadratics ``(a, b)`` from ``2m`` roots: conjugate pairs, then real roots paired in order."""
     upper = roots[roots.imag > 1e-9 * np.abs(roots)]
     quads = [(-2 * p.real, abs(p) ** 2) for p in upper]
@@ -186,7 +186,7 @@ def _pairs(roots: np.ndarray, m: int, data: FrequencyResponse) -> np.ndarray:
     return np.array(sorted(quads[:m], key=lambda q: q[1]))
 
 
-def fit_frequency(model: FitModel, data: FrequencyResponse) -> ModelFit:
+def fit_frequency(model: FitModel, data: MeasuredResponse) -> ModelFit:
     """Fit ``model`` to ``data``: linear starts, nonlinear refinement (the best optimum), Jacobian intervals."""
     best = None
     for start in _starts(model, data):

@@ -30,7 +30,7 @@ from ...errors import DataError
 
 __all__ = [
     "LAYOUTS",
-    "FrequencyResponse",
+    "MeasuredResponse",
     "TimeRecord",
     "from_table",
     "read_csv",
@@ -50,7 +50,7 @@ UNIFORM_TOL = 0.01
 
 
 @dataclass(frozen=True, eq=False)
-class FrequencyResponse:
+class MeasuredResponse:
     """A measured frequency response.
 
     Attributes
@@ -169,13 +169,13 @@ def read_table(path: str | Path, layouts: dict = LAYOUTS) -> tuple[str, tuple, l
     return kind, cols, order, np.array(values), lines
 
 
-def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
+def read_csv(path: str | Path) -> MeasuredResponse | TimeRecord:
     """Read a measured frequency response or time record from a CSV file with a header row.
 
     Returns
     -------
-    FrequencyResponse or TimeRecord
-        By the header: frequency layouts give a :class:`FrequencyResponse`, ``t,u,y`` a :class:`TimeRecord`.
+    MeasuredResponse or TimeRecord
+        By the header: frequency layouts give a :class:`MeasuredResponse`, ``t,u,y`` a :class:`TimeRecord`.
 
     Raises
     ------
@@ -187,9 +187,7 @@ def read_csv(path: str | Path) -> FrequencyResponse | TimeRecord:
     return from_table(Path(path), *read_table(path))
 
 
-def from_table(
-    path: Path, kind: str, cols, order, data: np.ndarray, lines: list[int]
-) -> FrequencyResponse | TimeRecord:
+def from_table(path: Path, kind: str, cols, order, data: np.ndarray, lines: list[int]) -> MeasuredResponse | TimeRecord:
     """The record of one of :data:`LAYOUTS` from :func:`read_table`'s numbers."""
     x = data[:, 0]
     col0 = f"column {order[0] + 1} ({cols[0]!r})"
@@ -207,7 +205,7 @@ def from_table(
             f"{describe(x[i - 1])} Hz; "
             "frequencies must be strictly increasing"
         )
-    return FrequencyResponse(x, response_of(path, kind, order, data[:, 1], data[:, 2], lines), str(path))
+    return MeasuredResponse(x, response_of(path, kind, order, data[:, 1], data[:, 2], lines), str(path))
 
 
 def response_of(path: Path, kind: str, order, c1: np.ndarray, c2: np.ndarray, lines: list[int]) -> np.ndarray:
@@ -251,7 +249,7 @@ def uniform_period(path: Path, lines: list[int], col0: str, t: np.ndarray) -> fl
     return float(Ts)
 
 
-def require_points(data: FrequencyResponse | TimeRecord, n_params: int, model: str) -> None:
+def require_points(data: MeasuredResponse | TimeRecord, n_params: int, model: str) -> None:
     """Refuse data with fewer than 3 points per parameter of ``model``."""
     need = 3 * n_params
     if data.n_points < need:

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import DataError
-from .measured import LAYOUTS, FrequencyResponse, TimeRecord, from_table, read_table, response_of, uniform_period
+from .measured import LAYOUTS, MeasuredResponse, TimeRecord, from_table, read_table, response_of, uniform_period
 
-__all__ = ["LAYOUTS2", "FrequencyResponse2", "TimeRecord2", "read_any"]
+__all__ = ["LAYOUTS2", "MeasuredResponse2", "TimeRecord2", "read_any"]
 
 LAYOUTS2 = {
     "pairs_magnitude_phase": ("frequency_hz", "input", "output", "magnitude", "phase_deg"),
@@ -39,7 +39,7 @@ FREQ_RTOL = 1e-9  # two pairs' frequencies are the same if they agree to this (t
 
 
 @dataclass(frozen=True, eq=False)
-class FrequencyResponse2:
+class MeasuredResponse2:
     """A measured 2x2 frequency response.
 
     Attributes
@@ -63,9 +63,9 @@ class FrequencyResponse2:
     def omega(self) -> np.ndarray:
         return 2 * np.pi * self.frequency_hz
 
-    def pair(self, output: int, input: int) -> FrequencyResponse:
+    def pair(self, output: int, input: int) -> MeasuredResponse:
         """One entry (1-based ``output``, ``input``) as a single-axis response."""
-        return FrequencyResponse(
+        return MeasuredResponse(
             self.frequency_hz, self.H[:, output - 1, input - 1], f"{self.source} (input {input}, output {output})"
         )
 
@@ -93,7 +93,7 @@ class TimeRecord2:
 
 def read_any(
     path: str | Path,
-) -> FrequencyResponse | TimeRecord | FrequencyResponse2 | TimeRecord2:
+) -> MeasuredResponse | TimeRecord | MeasuredResponse2 | TimeRecord2:
     """Read any of the five layouts; the header decides which record comes back.
 
     Raises
@@ -113,7 +113,7 @@ def read_any(
     return _pairs(path, kind, cols, order, data, np.array(lines))
 
 
-def _pairs(path: Path, kind: str, cols, order, data: np.ndarray, lines: np.ndarray) -> FrequencyResponse2:
+def _pairs(path: Path, kind: str, cols, order, data: np.ndarray, lines: np.ndarray) -> MeasuredResponse2:
     f = data[:, 0]
     for k in (1, 2):  # input, output
         bad = np.flatnonzero((data[:, k] != 1) & (data[:, k] != 2))
@@ -165,4 +165,4 @@ def _pairs(path: Path, kind: str, cols, order, data: np.ndarray, lines: np.ndarr
     sub = [order[0], order[3], order[4]]
     for (out, inp), idx in rows.items():
         H[:, out - 1, inp - 1] = response_of(path, kind, sub, data[idx, 3], data[idx, 4], list(lines[idx]))
-    return FrequencyResponse2(f[ref], H, str(path))
+    return MeasuredResponse2(f[ref], H, str(path))

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 from ..._json import OMIT_NONE
-from .measured import FrequencyResponse, TimeRecord
+from .measured import MeasuredResponse, TimeRecord
 from .models import CONFIDENCE, PARAMS, ModelFit, n_modes, response
 from .time import simulate
 
@@ -96,7 +96,7 @@ class FitResult:
         ``{"tf2": ModelFit, "tf3": ModelFit}`` (those fitted).
     kind : str
         ``"frequency"`` or ``"time"``.
-    data : FrequencyResponse or TimeRecord
+    data : MeasuredResponse or TimeRecord
     notes : tuple of str
         Why a candidate was not fitted or not eligible.
     """
@@ -104,7 +104,7 @@ class FitResult:
     best: ModelFit
     candidates: dict
     kind: str
-    data: FrequencyResponse | TimeRecord
+    data: MeasuredResponse | TimeRecord
     notes: tuple = ()
 
     def summary(self) -> FitSummary:
@@ -135,6 +135,6 @@ class FitResult:
     def model_output(self, fit: ModelFit | None = None):
         """The fitted model on the data's own grid: ``G(j w)`` or the simulated ``y``."""
         f, data = fit or self.best, self.data
-        if isinstance(data, FrequencyResponse):  # self.kind == "frequency"
+        if isinstance(data, MeasuredResponse):  # self.kind == "frequency"
             return response(f.model, f.theta, 1j * data.omega)
         return simulate(f.model, f.theta, data.u, data.Ts)
