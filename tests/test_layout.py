@@ -247,3 +247,14 @@ def test_the_room_graph_groups_modules_by_subpackage():
     assert _room_edges(edges) == {"design": {"loop"}, "loop": {"base"}, "base": set()}
     edges[f"{PKG}.loop.c"] = {f"{PKG}.design.d"}
     assert _cycles(_room_edges(edges)) == [["design", "loop"]]
+
+
+def test_no_two_classes_share_a_name():
+    # Two different things under one name (a Comparison here and another there) is a reader's trap
+    # and an import's: each class of the package has a name of its own (issue 30).
+    where: dict[str, list[str]] = {}
+    for mod, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                where.setdefault(node.name, []).append(mod)
+    assert not {name: mods for name, mods in where.items() if len(mods) > 1}
