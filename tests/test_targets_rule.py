@@ -87,7 +87,7 @@ def test_the_coupled_rule_reports_the_worst_input(paper):
     assert miss.startswith("delay margin ") and miss.endswith("(input 1, the other loop closed)")
 
 
-def test_the_jitter_rule_and_the_margin_rule_honour_a_disk_target(paper):
+def test_the_jitter_rule_and_the_margin_rule_honour_a_disk_target():
     cfg = load_preset("paper-jitter")
     d = design(cfg)
     alpha = loop_figures(loop_margins(cfg.axis, d.controller, transfers=False))["disk_alpha"]
