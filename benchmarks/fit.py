@@ -28,13 +28,13 @@ LIMITS = {"frequency": 0.5, "time": 2.0}  # s, issue 13
 
 
 def frequency_data(seed: int = 0):
-    from lqrdob_casadi.model.fit.measured import FrequencyResponse
+    from lqrdob_casadi.model.fit.measured import MeasuredResponse
 
     rng = np.random.default_rng(seed)
     f = np.logspace(np.log10(0.3), np.log10(300.0), N_FREQ)
     s = 2j * np.pi * f
     H = K / (s * s + A * s + B) * np.exp(0.01 * (rng.standard_normal(N_FREQ) + 1j * rng.standard_normal(N_FREQ)))
-    return FrequencyResponse(f, H, "bench-frequency")
+    return MeasuredResponse(f, H, "bench-frequency")
 
 
 def chirp_data(seed: int = 0):

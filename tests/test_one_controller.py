@@ -83,11 +83,9 @@ def header_hash(directory: Path, prefix: str = "lqrdob") -> str:
 def paper_hash(d, directory: Path) -> str:
     """The hash of the paper's design of the same config, the controller that must not run."""
     from lqrdob_casadi.ccode.generate import generate
-    from lqrdob_casadi.ccode.target import as_target, target_of_tip_tilt
+    from lqrdob_casadi.ccode.target import as_target
 
-    paper = d.design
-    target = target_of_tip_tilt(d.config, paper.controller) if hasattr(d.config, "plant") else as_target(paper)
-    generate(target, directory, vectors=False)
+    generate(as_target(d.design), directory, vectors=False)  # one axis or a mirror: as_target knows which
     return header_hash(directory)
 
 
