@@ -128,17 +128,6 @@ def rational(M) -> np.ndarray:
     return np.array([Fraction(float(x)) for x in A.ravel()], dtype=object).reshape(A.shape)
 
 
-def _integer_columns(A: np.ndarray) -> tuple[list[list[int]], list[int]]:
-    """Each column of the double matrix ``A`` as integers over one power of two: ``A[:, j] = N[j] / d[j]``."""
-    cols, dens = [], []
-    for j in range(A.shape[1]):
-        ratios = [float(x).as_integer_ratio() for x in A[:, j]]
-        d = max(q for _, q in ratios)  # every q is a power of two, so each divides the largest
-        cols.append([p * (d // q) for p, q in ratios])
-        dens.append(d)
-    return cols, dens
-
-
 def dyadic(M) -> tuple[np.ndarray, int]:
     """``(N, d)`` with ``M = N / d`` exactly: ``N`` an object array of Python ints, ``d`` a power of two.
 
@@ -159,10 +148,11 @@ def rational_gram(A, B) -> np.ndarray:
     (the bumpless start's 500 rows) without a rational normalisation at every sum.
     """
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
-    (ca, da), (cb, db) = _integer_columns(A), _integer_columns(B)
+    ca = [dyadic(A[:, i]) for i in range(A.shape[1])]  # each column over its own power of two
+    cb = [dyadic(B[:, j]) for j in range(B.shape[1])]
     out = np.empty((A.shape[1], B.shape[1]), dtype=object)
-    for i, (x, dx) in enumerate(zip(ca, da, strict=True)):
-        for j, (y, dy) in enumerate(zip(cb, db, strict=True)):
+    for i, (x, dx) in enumerate(ca):
+        for j, (y, dy) in enumerate(cb):
             out[i, j] = Fraction(sum(map(operator.mul, x, y)), dx * dy)
     return out
 

@@ -86,9 +86,9 @@ def coupled_figures(loop: MimoLoop, targets: Targets, f=None) -> tuple[dict, dic
         where["peak_sensitivity_db"] = "sigma_max over the input directions"
     if targets.delay_margin_samples is not None or targets.disk_alpha is not None:
         each = loop_at_a_time(loop, f)
-        for key, of in (("delay_margin_samples", "delay_margin_samples"), ("disk_alpha", "disk_alpha")):
-            worst = min(each, key=lambda m: getattr(m, of))
-            fig[key], where[key] = getattr(worst, of), f"input {worst.input}, the other loop closed"
+        for key in ("delay_margin_samples", "disk_alpha"):  # LoopMargins' fields of the targets' names
+            worst = min(each, key=lambda m: getattr(m, key))
+            fig[key], where[key] = getattr(worst, key), f"input {worst.input}, the other loop closed"
     if targets.common_delay_margin_samples is not None:
         fig["common_delay_margin_samples"] = common_delay_margin(loop, f).samples
     return fig, where
