@@ -7,6 +7,7 @@ The reference is the per-plant path (``make_job(..., batched=False)``: each run 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from types import SimpleNamespace
@@ -15,7 +16,10 @@ import numpy as np
 import pytest
 
 from lqrdob_casadi.analysis.performance import performance, performance_rows
+from lqrdob_casadi.analysis.robust.engine import perturbed_axis
 from lqrdob_casadi.analysis.robust.study import make_job, read_rows, run_robust
+from lqrdob_casadi.analysis.simulate import simulate
+from lqrdob_casadi.controllers.doblqr import DobLqr
 from lqrdob_casadi.model.config import parse, preset_text
 from lqrdob_casadi.synthesis.pipeline import design
 
@@ -62,6 +66,34 @@ def test_a_diverging_plant_does_not_poison_its_batch(controller, tmp_path):
     # Each plant alone (the per-plant path, and batches of one) gives the same bytes.
     assert batch == _csv(tmp_path / "alone.csv", cfg, controller, batched=False, samples=16)
     assert batch == _csv(tmp_path / "ones.csv", cfg, controller, batched=True, samples=16, chunk=1)
+
+
+def test_the_reference_model_is_one_no_plant_enters(controller):
+    # The symbolic answer against a second method: two plants far apart, each simulated alone,
+    # record the same reference states to the last bit (and different plant states).
+    assert controller.reference_sees_no_plant()
+    cfg = config({})
+    slow = perturbed_axis(cfg, {"K": 0.6, "a": 0.0, "b": -0.2})
+    a, b = simulate(cfg.axis, controller, cfg.scenario), simulate(slow, controller, cfg.scenario)
+    assert np.array_equal(a.xr, b.xr) and not np.array_equal(a.x, b.x)
+
+
+@dataclasses.dataclass(frozen=True)
+class _ReadsTheObserver(DobLqr):
+    """A record whose "reference" is the observer's state too, which the plant reaches."""
+
+    def split_state(self, s):
+        xr, sigma = super().split_state(s)
+        return xr + np.asarray(sigma)[..., None], sigma
+
+
+def test_a_reference_the_plant_enters_is_recorded_run_by_run(controller, tmp_path):
+    odd = _ReadsTheObserver(**{f.name: getattr(controller, f.name) for f in dataclasses.fields(controller) if f.init})
+    assert not odd.reference_sees_no_plant()
+    cfg = config({"K": {"rel": 0.3}, "delay": [0, 1]})
+    alone = _csv(tmp_path / "alone.csv", cfg, odd, batched=False, samples=10)
+    assert _csv(tmp_path / "batch.csv", cfg, odd, batched=True, samples=10) == alone
+    assert alone != _csv(tmp_path / "dob.csv", cfg, controller, batched=False, samples=10)
 
 
 def _run(t, z, z_r, v, v_r, d, d_hat, u):

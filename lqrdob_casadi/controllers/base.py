@@ -204,6 +204,28 @@ class Controller:
         jac = ca.Function("linearized", [x, r, s], _jacobian_outputs(x, r, s, u, s_next))
         return tuple(np.array(m, dtype=float) for m in jac(np.zeros(self.nx), np.zeros(self.nu), np.zeros(self.ns)))
 
+    def reference_sees_no_plant(self) -> bool:
+        """Whether the record's ``xr`` (:meth:`split_state`) is the same on every plant the step runs on.
+
+        True when every state ``xr`` is read from is out of the plant's reach in the step that runs
+        (saturated): no path from ``x`` by the *structure* of its CasADi graph, where a structural
+        zero is an exact one. Then ``xr`` is computed from ``r`` alone by the same operations on every
+        plant: the same bits (DOB-LQR's reference model; a competitor's is its setpoint, outside it).
+        ``split_state``'s ``xr`` is read as a linear map of ``s``, as every controller's is.
+        """
+        if self.ns == 0:
+            return True
+        x, r, s = ca.SX.sym("x", self.nx), ca.SX.sym("r", self.nu), ca.SX.sym("s", self.ns)
+        _, s_next, _, _ = self._step(x, r, s, sat=True)
+
+        def structure(f, v) -> np.ndarray:
+            return np.array(ca.DM(ca.jacobian(f, v).sparsity(), 1), dtype=float)
+
+        reached = _reached(structure(s_next, s), structure(s_next, x))
+        zero = self.split_state(np.zeros(self.ns))[0]
+        read = [np.any(self.split_state(e)[0] != zero) for e in np.eye(self.ns)]
+        return not np.any(reached & np.array(read, dtype=bool))
+
     def split_state(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xr, sigma)`` for the simulator's record: no reference model (zeros), and the first state."""
         s = np.asarray(s, dtype=float)

@@ -135,30 +135,33 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
     The signals :func:`measures` reads are taken from each run exactly as
     :func:`~lqrdob_casadi.analysis.simulate.result` takes them (the same expressions on the same
     arrays), stacked, and measured by :func:`~lqrdob_casadi.analysis.performance.performance_rows`;
-    a run with a sample that is not finite goes through :func:`measures` alone.
+    a run with a sample that is not finite goes through :func:`measures` alone. A reference no plant
+    enters (:meth:`~lqrdob_casadi.controllers.base.Controller.reference_sees_no_plant`: DOB-LQR's
+    reference model, a competitor's setpoint) is read from the first run alone: its bits are every run's.
     """
     ctrl, cfg = job.controller, job.config
     C1r, iv = cfg.axis.C1[0], speed_index(cfg.axis.state_names)
-    sc = ctrl.follow(cfg.scenario)
-    t = sim.time_grid(sc, ctrl.Ts)
+    sc, t, d, shared = _plant_free(job)
     out: list[dict | None] = [None] * len(plants)
     stack = _stack(len(plants), t.size)  # (plants, samples) arrays, filled run by run (no copy to stack them)
+    ref: dict[str, np.ndarray] = {}  # z_r, v_r of the first run, when every run has the same
     kept: list[int] = []
     for i, (plant, dr) in enumerate(zip(plants, draws)):
         F_gain, delay = dr["F"], dr["delay"]
         _, _, y, substeps = _run_plant(job, plant, F_gain, delay)
         nx, ns = plant.nx, y.shape[1] - plant.nx - 3
         x = y[:, :nx]
-        xr, _ = sim.record_state(ctrl, y[:, nx : nx + ns], sc, t)
+        if not (shared and ref):
+            xr, _ = sim.record_state(ctrl, y[:, nx : nx + ns], sc, t)
+            ref = {"z_r": xr @ C1r, "v_r": xr[:, iv]}
+            shared = shared and all(np.isfinite(a).all() for a in ref.values())
         u = y[:, nx + ns]
         sig = {
             "z": x @ plant.C1[0],
-            "z_r": xr @ C1r,
             "v": x[:, iv],
-            "v_r": xr[:, iv],
             "d_hat": y[:, nx + ns + 2],
             "u_applied": np.concatenate([[0.0], u[:-1]]) if split_delay(delay)[0] else u,
-        }
+        } | ({} if shared else ref)
         for k, a in sig.items():
             stack[k][len(kept)] = a
         # A sum is finite only if every term is: one cheap pass a signal decides the usual case.
@@ -174,9 +177,11 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
         else:  # finite states, a signal overflowed: measured alone, as the per-plant path does
             out[i] = measures(job, _result(job, plant, sc, t, y, F_gain, delay, substeps))
     if kept:
-        st = {k: a[: len(kept)] for k, a in stack.items()}
-        d = np.broadcast_to(sc.d(t), st["z"].shape)
-        m = performance_rows(t, d=d, **st, z_final=commanded_final_position(cfg.axis, cfg.ref, cfg.scenario))
+        st = {k: a[: len(kept)] for k, a in stack.items() if k in sig}
+        if shared:  # a reference no plant enters: one row, read by every run (its bits are each run's own)
+            st |= {k: np.broadcast_to(a, st["z"].shape) for k, a in ref.items()}
+        z_final = commanded_final_position(cfg.axis, cfg.ref, cfg.scenario)
+        m = performance_rows(t, d=np.broadcast_to(d, st["z"].shape), **st, z_final=z_final)
         for j, i in enumerate(kept):
             out[i] = {k: float(m[k][j]) for k in METRICS if k != "diverged_at"} | {"diverged_at": math.nan}
     return [r for r in out if r is not None]
@@ -228,6 +233,21 @@ def measures(job, res) -> dict:
         "u_rms": perf.u_rms,
         "diverged_at": nan if perf.diverged_at is None else perf.diverged_at,
     }
+
+
+# What every run of a job shares, once per worker: the followed scenario, its sample times, its
+# disturbance there, and whether the recorded reference is the same on every plant (a symbolic look
+# at the step: Controller.reference_sees_no_plant).
+_PLANT_FREE: Cache[tuple] = Cache("what the robustness runs of a job share", 4)
+
+
+def _plant_free(job) -> tuple:
+    def make():
+        sc = job.controller.follow(job.config.scenario)
+        t = sim.time_grid(sc, job.controller.Ts)
+        return sc, t, sc.d(t), job.controller.reference_sees_no_plant()
+
+    return _PLANT_FREE.get(job, make)  # a Job hashes by identity
 
 
 def precompile(job) -> None:
