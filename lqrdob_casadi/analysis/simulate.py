@@ -30,8 +30,10 @@ same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis mat
 from __future__ import annotations
 
 import math
+import threading
 import time
 import warnings
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -325,6 +327,21 @@ def simulate(
     )
 
 
+# A run's FunctionBuffer, once a thread: making one costs most of a millisecond (its work memory), a
+# robustness plant's whole run some 20. Kept with the Function it belongs to (an id can be reused).
+_BUFFERS = threading.local()
+
+
+def _buffer(run: ca.Function) -> tuple[ca.FunctionBuffer, Callable[[], None]]:
+    held = _BUFFERS.__dict__.setdefault("held", {})
+    entry = held.get(id(run))
+    if entry is None or entry[0] is not run:
+        if len(held) >= 4:
+            held.clear()
+        entry = held[id(run)] = (run, *run.buffer())
+    return entry[1], entry[2]
+
+
 def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Evaluate the run on numpy memory, without converting to and from DM.
 
@@ -334,7 +351,7 @@ def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.nda
     the accumulator after the last sample, to start the next chunk from.
     """
     acc_out = np.empty((run.size2_out(0), run.size1_out(0)))
-    buf, evaluate = run.buffer()
+    buf, evaluate = _buffer(run)
     for i, a in enumerate((np.ascontiguousarray(acc0), np.ascontiguousarray(data))):
         # CasADi's binding takes a buffer alone (its stubs want a size too), and numpy's stubs give
         # ndarray the buffer protocol only for Python >= 3.12: two stub gaps, not errors.
