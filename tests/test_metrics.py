@@ -407,6 +407,10 @@ def test_step_info_rows_is_step_info_of_each_row_to_the_last_bit():
         for key in ("rise_time", "settling_time", "overshoot"):
             assert repr(float(got[key][i])) == repr(float(getattr(want, key))), (i, key)
     assert np.isnan(got["rise_time"]).any() and (got["settling_time"] == 0.0).any()
+    # Each measure asked alone is the same bits, and only it is computed.
+    for key in ("rise_time", "settling_time", "overshoot"):
+        alone = step_info_rows(t, np.array(Y), y_final=y_final, y_initial=y_initial, measures=(key,))
+        assert list(alone) == [key] and np.array_equal(alone[key], got[key], equal_nan=True)
 
 
 @pytest.mark.parametrize(
@@ -421,6 +425,11 @@ def test_step_info_rows_is_step_info_of_each_row_to_the_last_bit():
 def test_step_info_rows_rejects_bad_input_naming_the_parameter(Y, y_final, message):
     with pytest.raises(SignalError, match=message):
         step_info_rows([0.0, 1.0, 2.0], Y, y_final=y_final)
+
+
+def test_step_info_rows_names_an_unknown_measure():
+    with pytest.raises(SignalError, match=r"measures must be among .*got \['peak_time'\]"):
+        step_info_rows([0.0, 1.0, 2.0], np.ones((1, 3)), y_final=2.0, measures=("overshoot", "peak_time"))
 
 
 # ----- error measures ----------------------------------------------------------------------

@@ -200,6 +200,9 @@ def step_info(
     )
 
 
+STEP_MEASURES = ("rise_time", "settling_time", "overshoot")
+
+
 def _reach_rows(t, Y, k, level):
     """:func:`_reach_time` of every row: ``k`` (N,) first samples at or past ``level`` (N,)."""
     rows = np.arange(Y.shape[0])
@@ -220,7 +223,9 @@ def _at_or_past(Y, level, d):
     return d[:, None] * (Y - level[:, None]) >= 0
 
 
-def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, rise_limits=(0.1, 0.9)) -> dict:
+def step_info_rows(
+    t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, rise_limits=(0.1, 0.9), measures=STEP_MEASURES
+) -> dict:
     """``rise_time``, ``settling_time`` and ``overshoot`` of every row of ``Y``, at once.
 
     The same numbers, bit for bit, as ``step_info(t, Y[i], y_final=y_final[i], y_initial=y_initial[i],
@@ -239,11 +244,13 @@ def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, ris
         Each row's step, finite, ``y_final != y_initial``.
     settling_threshold, rise_limits
         As in :func:`step_info` (not validated again here: pass step_info's own values).
+    measures : tuple of str
+        Which of :data:`STEP_MEASURES` to compute (each is a few passes over ``Y``).
 
     Returns
     -------
     dict of (N,) arrays
-        ``rise_time``, ``settling_time``, ``overshoot``.
+        The ``measures``: ``rise_time``, ``settling_time``, ``overshoot``.
 
     Raises
     ------
@@ -262,32 +269,41 @@ def step_info_rows(t, Y, *, y_final, y_initial=0.0, settling_threshold=0.02, ris
     yi = np.broadcast_to(np.asarray(y_initial, dtype=float), (N,))
     if not (np.isfinite(yf).all() and np.isfinite(yi).all()) or np.any(yf == yi):
         raise SignalError("y_final and y_initial must be finite and differ in every row (a step of nonzero size)")
-    lo, hi = (float(v) for v in rise_limits)
+    unknown = set(measures) - set(STEP_MEASURES)
+    if unknown:
+        raise SignalError(f"measures must be among {STEP_MEASURES}; got {sorted(unknown)}")
     step = yf - yi
     d, size = np.copysign(1.0, step), np.abs(step)
     rows = np.arange(N)
-    reach = []
-    for f in (lo, hi):
-        level = yi + f * step
-        mask = _at_or_past(Y, level, d)
-        k = np.argmax(mask, axis=1)
-        reach.append((k, mask[rows, k], level))
-    (k_lo, _, level_lo), (k_hi, hit_hi, level_hi) = reach
-    rise = np.where(hit_hi, _reach_rows(t, Y, k_hi, level_hi) - _reach_rows(t, Y, k_lo, level_lo), math.nan)
-    error = np.abs(Y - yf[:, None])
-    width = settling_threshold * size
-    outside = (error >= width[:, None]) & (error > 0)
-    last = t.size - 1 - np.argmax(outside[:, ::-1], axis=1)
-    any_out = outside[rows, last]
-    k = np.minimum(last + 1, t.size - 1)
-    edge = yf + np.copysign(width, Y[rows, last] - yf)
-    settle = np.where(~any_out, t[0], np.where(last == t.size - 1, math.nan, _reach_rows(t, Y, k, edge)))
-    # max(d (y - y_final)) without the (N, n) products: fl(y - c) is monotonic in y, so the largest
-    # difference is the largest sample's, and for d = -1 the smallest sample's, negated.
-    peak_error = np.where(d > 0, Y.max(axis=1) - yf, -(Y.min(axis=1) - yf))
-    # step_info's max(0.0, m) keeps 0.0 unless m > 0 (np.maximum could return -0.0, another repr in a CSV).
-    over = 100.0 * np.where(peak_error > 0.0, peak_error, 0.0) / size
-    return {"rise_time": rise, "settling_time": settle, "overshoot": over}
+    out = {}
+    if "rise_time" in measures:
+        reach = []
+        for f in (float(v) for v in rise_limits):
+            level = yi + f * step
+            mask = _at_or_past(Y, level, d)
+            k = np.argmax(mask, axis=1)
+            reach.append((k, mask[rows, k], level))
+        (k_lo, _, level_lo), (k_hi, hit_hi, level_hi) = reach
+        out["rise_time"] = np.where(
+            hit_hi, _reach_rows(t, Y, k_hi, level_hi) - _reach_rows(t, Y, k_lo, level_lo), math.nan
+        )
+    if "settling_time" in measures:
+        error = np.abs(Y - yf[:, None])
+        width = settling_threshold * size
+        outside = (error >= width[:, None]) & (error > 0)
+        last = t.size - 1 - np.argmax(outside[:, ::-1], axis=1)
+        any_out = outside[rows, last]
+        k = np.minimum(last + 1, t.size - 1)
+        edge = yf + np.copysign(width, Y[rows, last] - yf)
+        inside = np.where(last == t.size - 1, math.nan, _reach_rows(t, Y, k, edge))
+        out["settling_time"] = np.where(~any_out, t[0], inside)
+    if "overshoot" in measures:
+        # max(d (y - y_final)) without the (N, n) products: fl(y - c) is monotonic in y, so the largest
+        # difference is the largest sample's, and for d = -1 the smallest sample's, negated.
+        peak_error = np.where(d > 0, Y.max(axis=1) - yf, -(Y.min(axis=1) - yf))
+        # step_info's max(0.0, m) keeps 0.0 unless m > 0 (np.maximum could return -0.0, another repr in a CSV).
+        out["overshoot"] = 100.0 * np.where(peak_error > 0.0, peak_error, 0.0) / size
+    return out
 
 
 def rms(x) -> float:

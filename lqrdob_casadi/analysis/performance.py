@@ -217,8 +217,9 @@ def performance_rows(t, z, z_r, v, v_r, d, d_hat, u_applied, *, z_final: float |
                 ref[j] = (p.settling_time if math.isfinite(p.settling_time) else 0.0, v_r[j][np.argmax(np.abs(v_r[j]))])
             t_start[i], V[i] = ref[j]
         pos = step_info_rows(t, z, y_final=z_final)
-        rise = step_info_rows(t, v, y_final=V)
-        back = step_info_rows(t, v, y_final=0.0, y_initial=V)
+        # The speed's rise to its peak and its settling back: each only what it gives.
+        rise = step_info_rows(t, v, y_final=V, measures=("rise_time", "overshoot"))
+        back = step_info_rows(t, v, y_final=0.0, y_initial=V, measures=("settling_time",))
         out |= {k: pos[k] for k in ("settling_time", "rise_time", "overshoot")}
         out |= {"speed_settling_time": back["settling_time"], "speed_rise_time": rise["rise_time"]}
         out["speed_overshoot"] = rise["overshoot"]
