@@ -20,6 +20,8 @@ The plant may have ``nu`` inputs (both axes of a tip-tilt mirror, :class:`~lqrdo
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -44,6 +46,7 @@ __all__ = [
     "shared_w",
     "layout",
     "block_function",
+    "evaluate_run",
     "DEFAULT_SUBSTEPS",
     "H_LAMBDA_MAX",
     "UNROLL_MAX",
@@ -355,3 +358,40 @@ def _stage_data(scenario, t0: np.ndarray, length: float, substeps: int, nu: int)
     block.append(np.stack([wc[:, idx] for wc in w], axis=-1).reshape(n, substeps, 3 * len(w)))
     block.append(F[:, idx])
     return [np.concatenate(block, axis=2).reshape(n, -1)]
+
+
+# A run's FunctionBuffer, once a thread: making one costs most of a millisecond (its work memory), a
+# robustness plant's whole run some 20. Kept with the Function it belongs to (an id can be reused).
+_BUFFERS = threading.local()
+
+
+def _buffer(run: ca.Function) -> tuple[ca.FunctionBuffer, Callable[[], None]]:
+    held = _BUFFERS.__dict__.setdefault("held", {})
+    entry = held.get(id(run))
+    if entry is None or entry[0] is not run:
+        if len(held) >= 4:
+            held.clear()
+        entry = held[id(run)] = (run, *run.buffer())
+    return entry[1], entry[2]
+
+
+def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Evaluate the run on numpy memory, without converting to and from DM.
+
+    A C-contiguous ``(samples, rows)`` array is, byte for byte, CasADi's column-major
+    ``(rows * BLOCK, blocks)`` input with one block per column, and likewise for the output ``y``;
+    converting 5 million doubles through DM would cost more than the simulation itself. Returns
+    the accumulator after the last sample, to start the next chunk from.
+    """
+    acc_out = np.empty((run.size2_out(0), run.size1_out(0)))
+    buf, evaluate = _buffer(run)
+    for i, a in enumerate((np.ascontiguousarray(acc0), np.ascontiguousarray(data))):
+        # CasADi's binding takes a buffer alone (its stubs want a size too), and numpy's stubs give
+        # ndarray the buffer protocol only for Python >= 3.12: two stub gaps, not errors.
+        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+    buf.set_res(0, memoryview(acc_out))  # type: ignore[call-arg, arg-type]
+    buf.set_res(1, memoryview(y))  # type: ignore[call-arg, arg-type]
+    evaluate()
+    if buf.ret() != 0:
+        raise RuntimeError(f"the simulation Function {run.name()} returned {buf.ret()}")
+    return acc_out[-1].copy()

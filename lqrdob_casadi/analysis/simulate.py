@@ -30,10 +30,8 @@ same step, the plant by ``scipy.integrate.solve_ivp`` (DOP853) from the axis mat
 from __future__ import annotations
 
 import math
-import threading
 import time
 import warnings
-from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -52,6 +50,7 @@ from .sample import (  # noqa: F401  (re-exported: the simulator's integrator se
     UNROLL_MAX,
     block_function,
     default_substeps,
+    evaluate_run,
     held_controls,
     layout,
     per_input,
@@ -325,43 +324,6 @@ def simulate(
         compiled=use_c,
         substeps=substeps,
     )
-
-
-# A run's FunctionBuffer, once a thread: making one costs most of a millisecond (its work memory), a
-# robustness plant's whole run some 20. Kept with the Function it belongs to (an id can be reused).
-_BUFFERS = threading.local()
-
-
-def _buffer(run: ca.Function) -> tuple[ca.FunctionBuffer, Callable[[], None]]:
-    held = _BUFFERS.__dict__.setdefault("held", {})
-    entry = held.get(id(run))
-    if entry is None or entry[0] is not run:
-        if len(held) >= 4:
-            held.clear()
-        entry = held[id(run)] = (run, *run.buffer())
-    return entry[1], entry[2]
-
-
-def evaluate_run(run: ca.Function, acc0: np.ndarray, data: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Evaluate the run on numpy memory, without converting to and from DM.
-
-    A C-contiguous ``(samples, rows)`` array is, byte for byte, CasADi's column-major
-    ``(rows * BLOCK, blocks)`` input with one block per column, and likewise for the output ``y``;
-    converting 5 million doubles through DM would cost more than the simulation itself. Returns
-    the accumulator after the last sample, to start the next chunk from.
-    """
-    acc_out = np.empty((run.size2_out(0), run.size1_out(0)))
-    buf, evaluate = _buffer(run)
-    for i, a in enumerate((np.ascontiguousarray(acc0), np.ascontiguousarray(data))):
-        # CasADi's binding takes a buffer alone (its stubs want a size too), and numpy's stubs give
-        # ndarray the buffer protocol only for Python >= 3.12: two stub gaps, not errors.
-        buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-    buf.set_res(0, memoryview(acc_out))  # type: ignore[call-arg, arg-type]
-    buf.set_res(1, memoryview(y))  # type: ignore[call-arg, arg-type]
-    evaluate()
-    if buf.ret() != 0:
-        raise RuntimeError(f"the simulation Function {run.name()} returned {buf.ret()}")
-    return acc_out[-1].copy()
 
 
 def record_state(controller, s: np.ndarray, scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
