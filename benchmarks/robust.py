@@ -108,7 +108,7 @@ def _map_vs_loop(job, n_plants: int) -> dict:
     ctrl, sc = job.controller, job.config.scenario
     t = sim.time_grid(sc, ctrl.Ts)
     run, substeps, n_blocks, p = robust_sim._run(job, job.config.axis.nx, t.size)
-    data = robust_sim._scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps)
+    data = robust_sim._scenario_data(sc, n_blocks * sim.BLOCK, ctrl.Ts, substeps)
     accs = []
     for i in range(n_plants):
         plant = engine.perturbed_axis(job.config, job.spread.draw(i))

@@ -91,16 +91,14 @@ def _build_run(job, n: int, n_samples: int, fraction: float = 0.0):
 def _run_plant(job, plant: Axis, F_gain: float, delay: float):
     """The compiled loop on ``plant``: the followed scenario, its sample times and the recorded rows."""
     ctrl = job.controller
-    sc = ctrl.follow(job.config.scenario)  # a competitor follows the reference model's output, as in simulate
-    t = sim.time_grid(sc, ctrl.Ts)
+    sc, t, _, _ = _plant_free(job)  # a competitor follows the reference model's output, as in simulate
     whole, fraction = split_delay(delay)
     run, substeps, n_blocks, p = _run(job, plant.nx, t.size, fraction)
-    t_run = np.arange(n_blocks * sim.BLOCK) * ctrl.Ts
     x0 = np.concatenate([sc.x0, np.zeros(plant.nx - ctrl.nx)])
     held = np.zeros(ctrl.ns + smp.held_controls(fraction, plant_as_data=True))
     acc0 = np.concatenate([x0, held, p, smp.plant_parameters(plant), [F_gain, float(whole)]])
     y = np.empty((n_blocks * sim.BLOCK, plant.nx + ctrl.ns + 3))
-    sim.evaluate_run(run, acc0, _scenario_data(sc, t_run, ctrl.Ts, substeps, fraction), y)
+    sim.evaluate_run(run, acc0, _scenario_data(sc, n_blocks * sim.BLOCK, ctrl.Ts, substeps, fraction), y)
     return sc, t, y[: t.size], substeps
 
 
@@ -203,12 +201,17 @@ def _stack(n_plants: int, n: int) -> dict[str, np.ndarray]:
 _DATA: Cache[np.ndarray] = Cache("scenario data of the robustness runs", 2)
 
 
-def _scenario_data(sc, t_run, Ts, substeps, fraction: float = 0.0):
+def _scenario_data(sc, n: int, Ts, substeps, fraction: float = 0.0):
+    """The input columns of ``n`` samples of ``sc`` from t = 0."""
     try:
-        key = (hash(sc), sc, t_run.size, Ts, substeps, fraction)  # frozen dataclasses: equal scenarios share it
+        key = (hash(sc), sc, n, Ts, substeps, fraction)  # frozen dataclasses: equal scenarios share it
     except TypeError:
-        key = (id(sc), None, t_run.size, Ts, substeps, fraction)
-    return _DATA.get(key, lambda: np.ascontiguousarray(smp.sample_data(sc, t_run, Ts, substeps, None, 1, fraction)))
+        key = (id(sc), None, n, Ts, substeps, fraction)
+
+    def make():
+        return np.ascontiguousarray(smp.sample_data(sc, np.arange(n) * Ts, Ts, substeps, None, 1, fraction))
+
+    return _DATA.get(key, make)
 
 
 def measures(job, res) -> dict:
@@ -254,7 +257,6 @@ def precompile(job) -> None:
     """Build (or load from the cache) the compiled loop of ``job``'s plants, and the scenario's input
     columns, in this process: forked workers then share both (the columns' pages are read, never written)."""
     n = job.config.axis.nx + (1 if job.spread.T is not None else 0)
-    ctrl = job.controller
-    sc = ctrl.follow(job.config.scenario)
-    _, substeps, n_blocks, _ = _run(job, n, sim.time_grid(sc, ctrl.Ts).size)
-    _scenario_data(sc, np.arange(n_blocks * sim.BLOCK) * ctrl.Ts, ctrl.Ts, substeps)
+    sc, t, _, _ = _plant_free(job)
+    _, substeps, n_blocks, _ = _run(job, n, t.size)
+    _scenario_data(sc, n_blocks * sim.BLOCK, job.controller.Ts, substeps)
