@@ -138,6 +138,7 @@ def test_a_spectrum_config_reports_and_runs_the_spectrum_dob_lqr_either_way(caps
     assert_same(json.loads(lq.analyze(d).to_json()), command_json(capsys, "analyze", path))
 
 
+@pytest.mark.slow  # the two-axis spectrum co-design, twice over (command and API)
 def test_a_tip_tilt_spectrum_config_runs_the_same_two_axis_step_either_way(capsys, tmp_path):
     # Both axes' [observer] method = "spectrum": the commands report and run the co-designed two-axis
     # spectrum DOB-LQR; the API's design carries it and its code is of that same controller (the design

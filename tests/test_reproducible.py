@@ -231,6 +231,7 @@ def test_the_spectrum_steps_c_is_the_same_under_two_kernels(tmp_path):
 # controller, another C, and a schedule that never reached moved lines. The LMI's data are now rounded
 # to 12 digits and a looser contraction is tried before the slow-variation bound.
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="OPENBLAS_CORETYPE names x86 kernels")
+@pytest.mark.slow  # the tracking co-design in two processes, one a kernel
 def test_the_tracking_steps_c_is_the_same_under_two_kernels(tmp_path):
     from codegen_support import _BANDWIDTH_OBSERVER
 

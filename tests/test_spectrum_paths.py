@@ -182,6 +182,7 @@ def test_the_line_width_search_judges_the_record_of_the_scenario_it_is_given(mon
     assert seen[0][0] is sc and seen[0][1] == 1.0 and cfg.scenario.duration != 3.5
 
 
+@pytest.mark.slow  # a drift search with its simulations
 def test_the_drift_search_simulates_the_scenario_it_is_given(monkeypatch):
     # With a drift the record is simulated: the given scenario's duration on a realization of its own.
     import lqrdob_casadi.spectral.search as spectrum

@@ -42,6 +42,9 @@ def _outcome(p: dict) -> tuple[str, str, bool]:
     return ("pass", "", True) if d.certified else ("uncertified", str(d.failed_checks()), True)
 
 
+pytestmark = pytest.mark.slow  # the module designs a grid of two-axis mirrors
+
+
 @pytest.fixture(scope="module")
 def outcomes():
     return [(p, *_outcome(p)) for p in POINTS]

@@ -277,6 +277,7 @@ def test_drift_study_predicts_it_frozen_at_each_drift(cfg, tracked):
     assert study.degradation("fixed") > 1.5 > 1.05 > study.degradation("tracking")
 
 
+@pytest.mark.slow  # the whole --drift comparison
 def test_jitter_drift_gains_the_tracking_row(cfg):
     from types import SimpleNamespace
 

@@ -55,6 +55,7 @@ def _grid_optimum(family, cfg, K, L, knob2s, n1=60, refine=30):
     return best
 
 
+@pytest.mark.slow  # a fine grid of PID tunings
 def test_the_pid_s_two_knobs_are_within_one_percent_of_a_fine_grid(cfg, gains):
     K, L = gains
     two = tune_two_knobs(Family.PID, cfg, K=K, L=L)
