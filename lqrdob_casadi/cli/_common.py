@@ -19,6 +19,7 @@ __all__ = [
     "EXIT_CODES",
     "add_config_arguments",
     "load_config",
+    "on_track",
     "check_memory",
     "check_output_dir",
     "check_output_file",
@@ -121,6 +122,18 @@ def load_config(args, *, tip_tilt: str | None = None):
             "`lqrdob design`, `analyze`, `simulate`, `robust` and `codegen` run both axes"
         )
     return out
+
+
+def on_track(args, config, one_axis, mirror) -> int:
+    """``one_axis(args, config)``, or for a tip-tilt config ``mirror(args, config)``: its two-axis path.
+
+    The one place a command asks which track its config is on (the two-axis paths are in
+    :mod:`lqrdob_casadi.cli.tiptilt`); a command with none loads its config with ``load_config(args,
+    tip_tilt=NAME)``, which refuses a tip-tilt config by name.
+    """
+    from ..model.tiptilt_config import TipTiltConfig
+
+    return (mirror if isinstance(config, TipTiltConfig) else one_axis)(args, config)
 
 
 def check_memory(config, *, scenario=None, runs: int = 1) -> None:

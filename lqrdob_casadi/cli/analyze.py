@@ -18,6 +18,7 @@ from ._common import (
     check_lines,
     check_output_dir,
     load_config,
+    on_track,
 )
 from ._common import parse_lines as _lines
 
@@ -164,25 +165,29 @@ def _table(rows, lines_hz) -> list[str]:
 
 
 def run(args) -> int:
+    if args.csv:
+        check_output_dir(args.csv, "--csv")
+    config = load_config(args)
+    check_lines(_lines(args.lines) if args.lines else DEFAULT_LINES_HZ, config.loop.Ts)
+    return on_track(args, config, _run_axis, _run_mirror)
+
+
+def _run_mirror(args, config) -> int:
+    from . import tiptilt
+
+    if args.csv:
+        raise ConfigError(
+            f"--csv writes the transfer functions of one loop; {config.name!r} is a tip-tilt config with one "
+            "loop per input: use --plot DIR for its figures or --json for its numbers"
+        )
+    return tiptilt.run("analyze", args, config)
+
+
+def _run_axis(args, config) -> int:
     from ..selection.select import choose
     from ..synthesis.pipeline import design
 
     lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
-    if args.csv:
-        check_output_dir(args.csv, "--csv")
-    config = load_config(args)
-    check_lines(lines_hz, config.loop.Ts)
-    from ..model.tiptilt_config import TipTiltConfig
-
-    if isinstance(config, TipTiltConfig):
-        from . import tiptilt
-
-        if args.csv:
-            raise ConfigError(
-                f"--csv writes the transfer functions of one loop; {config.name!r} is a tip-tilt config with one "
-                "loop per input: use --plot DIR for its figures or --json for its numbers"
-            )
-        return tiptilt.run("analyze", args, config)
     d = design(config)
     target = choose(config, args.controller, knob=args.knob, design=d)
     a, s = analysis_report(config, d, target, lines_hz)

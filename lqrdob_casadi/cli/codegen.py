@@ -6,6 +6,7 @@ import json
 import math
 import sys
 import warnings
+from functools import partial
 
 from ..ccode.options import FAULT_AFTER_S, INPUT_MAX, REALS, TARGETS, VECTORS, CodegenOptions
 from ..ccode.report import default_prefix, generate_report
@@ -16,6 +17,7 @@ from ._common import (
     check_memory,
     check_output_dir,
     load_config,
+    on_track,
 )
 
 __all__ = ["add_arguments", "run"]
@@ -99,11 +101,6 @@ def _require_limit(config, args) -> None:
 
 
 def run(args) -> int:
-    from ..ccode.generate import UnboundedOutputWarning
-    from ..ccode.target import as_target
-    from ..selection.select import choose
-    from ..synthesis.pipeline import design
-
     check_output_dir(args.output, "-o")
     prefix = args.prefix if args.prefix is not None else default_prefix(args.controller)
     options = CodegenOptions(
@@ -118,10 +115,16 @@ def run(args) -> int:
     config = load_config(args)
     _require_limit(config, args)
     check_memory(config)  # the reference's range (and the vectors) span the scenario, even with --no-vectors
-    from ..model.tiptilt_config import TipTiltConfig
+    # A tip-tilt config: both axes in one step.
+    return on_track(args, config, partial(_run_axis, options=options), partial(_run_tip_tilt, options=options))
 
-    if isinstance(config, TipTiltConfig):  # both axes in one step
-        return _run_tip_tilt(args, config, options)
+
+def _run_axis(args, config, *, options) -> int:
+    from ..ccode.generate import UnboundedOutputWarning
+    from ..ccode.target import as_target
+    from ..selection.select import choose
+    from ..synthesis.pipeline import design
+
     d = design(config)
     target = as_target(choose(config, args.controller, knob=args.knob, design=d))
     code, doc, caught = generate_report(target, args.output, options, vectors=not args.no_vectors, design=d)
@@ -148,7 +151,7 @@ def run(args) -> int:
     return 0
 
 
-def _run_tip_tilt(args, config, options) -> int:
+def _run_tip_tilt(args, config, *, options) -> int:
     """Both axes of a tip-tilt config in one C step: the two-axis DOB-LQR only."""
     from ..ccode.target import target_of_tip_tilt
     from ..selection.runs import designed

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from functools import partial
 
 import numpy as np
 
-from ..model.tiptilt_config import TipTiltConfig
-from ._common import add_config_arguments, load_config
+from . import tiptilt
+from ._common import add_config_arguments, load_config, on_track
 
 __all__ = ["format_report", "format_warnings", "add_arguments", "run"]
 
@@ -98,14 +99,13 @@ def format_warnings(warnings) -> list[str]:
 
 
 def run(args) -> int:
+    return on_track(args, load_config(args), _run_axis, partial(tiptilt.run, "design"))
+
+
+def _run_axis(args, cfg) -> int:
     from ..selection.runs import designed
     from ._common import Progress
 
-    cfg = load_config(args)
-    if isinstance(cfg, TipTiltConfig):
-        from . import tiptilt
-
-        return tiptilt.run("design", args, cfg)
     with Progress("design", quiet=args.json) as progress:
         progress.phase("solving the LMIs" + ("" if args.no_cross_check else " and the Riccati cross-checks"))
         # The paper's design, and with [observer] method = "spectrum" the spectrum DOB-LQR that runs.

@@ -10,9 +10,11 @@ import json
 import math
 import sys
 from dataclasses import replace
+from functools import partial
 
 from ..analysis.documents import ESTIMATORS
 from ..tuning.knobs import target_knob_text
+from . import tiptilt
 from ._common import (
     add_config_arguments,
     add_controller_arguments,
@@ -20,6 +22,7 @@ from ._common import (
     check_memory,
     check_output_dir,
     load_config,
+    on_track,
     progress_reporter,
 )
 
@@ -132,28 +135,17 @@ def format_report(name: str, spread, rep, *, controller: str = "DOB-LQR") -> str
 
 
 def run(args) -> int:
+    if args.plot:
+        check_output_dir(args.plot, "--plot")  # before the study: a bad path fails now, not after it
+    return on_track(args, load_config(args), _run_axis, partial(tiptilt.run, "robust"))
+
+
+def _run_axis(args, cfg) -> int:
     from ..analysis.robust.study import RobustInterrupted, make_job, run_robust, workers_default
     from ..errors import ConfigError
     from ..selection.select import choose
     from ..synthesis.pipeline import design
 
-    if args.plot:
-        check_output_dir(args.plot, "--plot")  # before the study: a bad path fails now, not after it
-    cfg = load_config(args)
-    from ..model.tiptilt_config import TipTiltConfig
-
-    if isinstance(cfg, TipTiltConfig):
-        from . import tiptilt
-
-        # The coupling study writes no per-sample rows and draws no figure: accepting these options
-        # ended with exit 0 and nothing written where the user asked for it.
-        given = [o for o, v in (("--plot", args.plot), ("--out", args.out), ("--resume", args.resume)) if v]
-        if given:
-            raise ConfigError(
-                f"{', '.join(given)}: a tip-tilt config's robust study (the mirrors' coupling spread) writes no "
-                "sample CSV and no figure; drop the option (--json has the study's numbers)"
-            )
-        return tiptilt.run("robust", args, cfg)
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out FILE: the CSV whose samples to skip")
     spread = cfg.robustness

@@ -9,11 +9,13 @@ import json
 import math
 import sys
 import warnings
+from functools import partial
 
 import numpy as np
 
 from ..analysis.documents import ESTIMATORS, simulation_summary
 from ..tuning.knobs import target_knob_text
+from . import tiptilt
 from ._common import (
     EXIT_INPUT,
     Progress,
@@ -22,6 +24,7 @@ from ._common import (
     check_memory,
     check_output_dir,
     load_config,
+    on_track,
 )
 from .design import format_warnings
 
@@ -159,21 +162,18 @@ def format_summary(cfg, res, perf, *, step: str, target=None) -> str:
 
 
 def run(args) -> int:
+    if args.plot:
+        check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
+    return on_track(args, load_config(args), _run_axis, partial(tiptilt.run, "simulate"))
+
+
+def _run_axis(args, cfg) -> int:
     from ..analysis.compare import compare, format_table
     from ..analysis.performance import commanded_final_position, performance
     from ..analysis.simulate import simulate
     from ..selection.select import choose
     from ..synthesis.pipeline import design
 
-    if args.plot:
-        check_output_dir(args.plot, "--plot")  # before any work: a bad path fails in a second, not after the run
-    cfg = load_config(args)
-    from ..model.tiptilt_config import TipTiltConfig
-
-    if isinstance(cfg, TipTiltConfig):
-        from . import tiptilt
-
-        return tiptilt.run("simulate", args, cfg)
     # The comparison is of the paper's family: another controller runs on its own.
     alone = args.no_compare or args.controller != "dob-lqr" or args.knob is not None
     others = {} if alone else _companions(cfg)

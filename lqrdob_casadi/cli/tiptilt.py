@@ -12,6 +12,7 @@ import json
 import numpy as np
 
 from .._json import to_jsonable
+from ..errors import ConfigError
 
 __all__ = ["refuse_other_families", "run"]
 
@@ -187,6 +188,14 @@ def _simulate(args, cfg, d) -> int:
 def _robust(args, cfg, d) -> int:
     from ..analysis.robust.tiptilt import coupling_study
 
+    # The coupling study writes no per-sample rows and draws no figure: accepting these options
+    # ended with exit 0 and nothing written where the user asked for it.
+    given = [o for o, v in (("--plot", args.plot), ("--out", args.out), ("--resume", args.resume)) if v]
+    if given:
+        raise ConfigError(
+            f"{', '.join(given)}: a tip-tilt config's robust study (the mirrors' coupling spread) writes no "
+            "sample CSV and no figure; drop the option (--json has the study's numbers)"
+        )
     n = args.samples if args.samples is not None else cfg.robustness.samples
     seed = args.seed if args.seed is not None else cfg.robustness.seed
     rep = coupling_study(cfg, d, samples=n, seed=seed)
@@ -209,8 +218,6 @@ def _robust(args, cfg, d) -> int:
 
 def refuse_other_families(args) -> None:
     """A tip-tilt config runs the two-axis DOB-LQR: ``--controller`` of another family, or ``--knob``, is refused."""
-    from ..errors import ConfigError
-
     if getattr(args, "controller", "dob-lqr") != "dob-lqr" or getattr(args, "knob", None) is not None:
         what = f"--controller {args.controller}" if args.controller != "dob-lqr" else "--knob"
         raise ConfigError(

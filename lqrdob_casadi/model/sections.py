@@ -118,6 +118,11 @@ class Config:
         """The plant the design drives: this axis (a tip-tilt config's is both axes, coupled)."""
         return self.axis
 
+    @property
+    def axes(self) -> tuple[Config]:
+        """The config of each axis: this one (a tip-tilt config's are its tip and tilt configs)."""
+        return (self,)
+
 
 def check_sensors(loop: LoopConfig, ax: Axis, scenario: Scenario | None) -> None:
     """``[loop] sensors = "differenced"``: an axis with a speed to difference, and a scenario that agrees.

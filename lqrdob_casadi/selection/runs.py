@@ -87,8 +87,6 @@ class Designed:
 
 def _spectrum(config) -> bool:
     """Whether ``config`` asks for the spectrum DOB-LQR: the one test of ``[observer] method``."""
-    if not isinstance(config, TipTiltConfig):
-        return config.observer.method is ObserverMethod.SPECTRUM
     asked = [c.observer.method is ObserverMethod.SPECTRUM for c in config.axes]
     if any(asked) and not all(asked):
         raise ConfigError("[observer] method = 'spectrum' is for both axes of a tip-tilt mirror or neither")
