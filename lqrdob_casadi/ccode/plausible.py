@@ -101,11 +101,8 @@ def reference_range(target: Target, C: np.ndarray | None = None) -> np.ndarray:
 
 
 def _config_loop(config, key: str):
-    """``[loop] key`` of the config; a tip-tilt config's ``[loop]`` is read per axis, both side by side."""
-    axes = getattr(config, "axes", None)
-    if axes is None:
-        return getattr(config.loop, key)
-    given = [getattr(a.loop, key) for a in axes]
+    """``[loop] key`` of each axis's config, side by side (a one-axis config's alone); None if one has none."""
+    given = [getattr(a.loop, key) for a in config.axes]
     if any(g is None for g in given):
         return None
     return [v for g in given for v in g] if key == "x_max" else given

@@ -154,7 +154,7 @@ def check_memory(config, *, scenario=None, runs: int = 1) -> None:
     """
     from ..analysis.simulate import check_run_length
 
-    for axis_config in getattr(config, "axes", None) or (config,):
+    for axis_config in config.axes:
         sc = scenario if scenario is not None else axis_config.scenario
         if sc is None:  # no [scenario]: the paper's 40 s run
             continue
