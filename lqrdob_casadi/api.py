@@ -352,19 +352,18 @@ def generate(controller, directory: str | Path, *, vectors: bool = True, **optio
     """
     from .ccode.options import CodegenOptions
     from .ccode.report import default_prefix, generate_report
+    from .selection.runs import designed
 
     controller = _runnable(controller)
-    _, target, d = _target(controller)
+    _, target, _ = _target(controller)
     # The command's default prefix, so the same controller gets the same files and design hash either way.
     options.setdefault("prefix", default_prefix(target.family))
     opts = CodegenOptions(**options)
-    made: dict = {"design": d}
-    if _is_tip_tilt(controller):  # both axes in one step: its certificate instead of one-axis margins
-        from .selection.runs import designed
-
-        x = designed(d.config, design=d.design, spectrum=d.spectrum)
-        made = {"certified": x.certified, "rho": x.spectral_radius}
-    code, doc, caught = generate_report(target, directory, opts, vectors=vectors, **made)
+    # What a design runs, with its certificate; a competitor has none.
+    x = None
+    if isinstance(controller, DesignResult):
+        x = designed(controller.config, design=controller.design, spectrum=controller.spectrum)
+    code, doc, caught = generate_report(target, directory, opts, vectors=vectors, designed=x)
     for w in caught:  # re-raised from here, so that the warning points at the caller's line
         warnings.warn(str(w.message), w.category, stacklevel=2)
     return Code(

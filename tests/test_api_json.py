@@ -119,12 +119,24 @@ def test_a_competitors_code_has_the_commands_prefix_and_design_hash(capsys, pid,
 
 
 def test_tip_tilt_codegen_to_json_is_lqrdob_codegen_json(capsys, tmp_path):
-    # Both axes in one step: the two-axis document (nu, spectral_radius, no one-axis margins) from either.
+    # Both axes in one step: one document for one axis or two, from either, and its margins those
+    # `lqrdob analyze` reports of the coupled loop (its own analysis: sigma_max(S), each input's loop
+    # with the other closed, both inputs delayed together).
     d = lq.design(lq.load_preset("tip-tilt"))
     cli = command_json(capsys, "codegen", "--preset", "tip-tilt", "--no-vectors", "-o", tmp_path / "cli")
     api = json.loads(lq.generate(d, tmp_path / "api", vectors=False).to_json())
     assert_same(api, cli, skip={"directory"})
-    assert cli["nu"] == 2 and cli["margins"] is None
+    a = command_json(capsys, "analyze", "--preset", "tip-tilt")
+    assert cli["nu"] == 2 and cli["certified"] is True and cli["spectral_radius"] < 1
+    assert cli["margins"] == pytest.approx(
+        {
+            "stable": True,
+            "peak_sensitivity_db": a["peak_sigma_sensitivity_db"],
+            "delay_margin_samples": min(m["delay_margin_samples"] for m in a["loop_at_a_time"]),
+            "common_delay_margin_samples": a["common_delay_margin_samples"],
+        },
+        rel=1e-9,
+    )
 
 
 def test_a_spectrum_config_reports_and_runs_the_spectrum_dob_lqr_either_way(capsys):

@@ -14,16 +14,31 @@ from .options import VECTORS, CodegenOptions
 __all__ = ["default_prefix", "generate_report"]
 
 
-def _margins(target) -> dict:
-    """Peak |S| and delay margin of the generated controller's sampled loop, as `lqrdob analyze` gives them."""
-    from ..loop.margins import loop_margins
+# The loop figures the document gives, by their target names (lqrdob_casadi.loop.targets.Targets).
+MARGINS = ("peak_sensitivity_db", "delay_margin_samples", "common_delay_margin_samples")
 
-    an = loop_margins(target.axis, target.controller, transfers=False)
-    return {
-        "stable": bool(an.stable),
-        "peak_sensitivity_db": float(an.peak_sensitivity_db),
-        "delay_margin_samples": float(an.delay_margin_samples),
-    }
+
+def _margins(target) -> dict:
+    """The generated controller's sampled loop as ``lqrdob analyze`` reports it: whether it is stable,
+    peak ``|S|`` (with several inputs ``sigma_max(S)`` over the input directions), the delay margin
+    (with several, the least over the inputs, each broken with the others closed) and the delay margin
+    with every input delayed together (one input: the same number). None where the loop is unstable."""
+    ctrl = target.controller
+    if ctrl.nu == 1:
+        from ..loop.margins import loop_margins
+
+        an = loop_margins(target.axis, ctrl, transfers=False)
+        dm = float(an.delay_margin_samples)
+        return {"stable": bool(an.stable), "peak_sensitivity_db": float(an.peak_sensitivity_db),
+                "delay_margin_samples": dm, "common_delay_margin_samples": dm}  # fmt: skip
+    from ..loop.targets import Targets
+    from ..synthesis.tiptilt_targets import coupled_figures, loop_of
+
+    loop = loop_of(target.axis, ctrl)
+    if not loop.stable:
+        return {"stable": False} | dict.fromkeys(MARGINS)
+    figures, _ = coupled_figures(loop, Targets.of(dict.fromkeys(MARGINS, 1.0)))  # asks for each figure
+    return {"stable": True} | {k: float(figures[k]) for k in MARGINS}
 
 
 def default_prefix(family: str) -> str:
@@ -43,13 +58,11 @@ def _finite(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def generate_report(
-    target, directory, options: CodegenOptions, *, vectors: bool = True, design=None, certified=None, rho=None
-):
+def generate_report(target, directory, options: CodegenOptions, *, vectors: bool = True, designed=None):
     """Write ``target``'s C into ``directory`` and build the ``lqrdob codegen --json`` document.
 
     The one place that document is built: the command prints it and ``lq.generate(...).to_json()``
-    returns it, so the two cannot drift apart (issue 35).
+    returns it, so the two cannot drift apart (issue 35). One document for one axis or a mirror.
 
     Parameters
     ----------
@@ -58,12 +71,11 @@ def generate_report(
     options : CodegenOptions
     vectors : bool
         Also write ``vectors.csv``.
-    design : Design, optional
-        The config's certified one-axis design. When ``target`` is its controller as designed, its
-        warnings lead the document's and ``certified`` is its; another controller has neither (None).
-    certified, rho : bool and float, optional
-        Of a two-axis step (its certificate and worst-corner spectral radius): given, the document is
-        the two-axis one (``nu``, ``spectral_radius``, no one-axis ``margins``).
+    designed : Designed, optional
+        What the config designs (:func:`~lqrdob_casadi.selection.runs.designed`). When ``target``
+        runs its controller, the document's ``certified`` and ``spectral_radius`` are its (a mirror's:
+        at the coupling's worst corner), and when that is the paper's design its warnings lead the
+        document's; another controller (a competitor, a given knob) has none of them (None).
 
     Returns
     -------
@@ -78,23 +90,20 @@ def generate_report(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnboundedOutputWarning)
         code = generate(target, directory, options=options, vectors=vectors)
-    two_axis = rho is not None
-    as_designed = design is not None and target.controller is design.controller
+    ctrl = target.controller
+    as_designed = designed is not None and ctrl is designed.controller
     # One list for both channels: what stderr warns of is what --json's "warnings" holds, in order
     # (the design's own, certified but perhaps unfit, then the generator's).
-    said = list(design.warnings) if as_designed else []
+    said = list(designed.design.warnings) if as_designed and designed.spectrum is None else []
     said += [" ".join(str(w.message).split()) for w in caught if issubclass(w.category, UnboundedOutputWarning)]
-    if not two_axis:
-        certified = bool(design.certified) if as_designed else None
-    ctrl = target.controller
     doc = {
         "directory": str(code.directory),
         "files": sorted(code.files) + ([VECTORS] if code.vectors else []),
         "design_sha256": code.design_hash,
         "controller": target.family,
-        **({"nu": int(ctrl.nu)} if two_axis else {}),
-        "knob": None if two_axis else target.knob,
-        "knob_name": None if two_axis else (target.knob_name or None),
+        "nu": int(ctrl.nu),
+        "knob": target.knob,
+        "knob_name": target.knob_name or None,
         "prefix": options.prefix,
         "real": options.real,
         "target": options.target,
@@ -104,10 +113,9 @@ def generate_report(
         "input_max": _finite(options.input_max),
         "fault_after": code.context["fault_after"],
         "safe_output": options.safe_output,
-        "certified": None if certified is None else bool(certified),
-        # One-axis loop margins; the two-axis loop has its certificate and spectral radius instead.
-        "margins": None if two_axis else _margins(target),
-        **({"spectral_radius": float(rho)} if two_axis else {}),
+        "certified": bool(designed.certified) if as_designed else None,
+        "margins": _margins(target),
+        "spectral_radius": float(designed.spectral_radius) if as_designed else None,
         "warnings": said,
     }
     return code, doc, list(caught)

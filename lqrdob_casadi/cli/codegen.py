@@ -125,9 +125,11 @@ def _run_axis(args, config, *, options) -> int:
     from ..selection.select import choose
     from ..synthesis.pipeline import design
 
-    d = design(config)
-    target = as_target(choose(config, args.controller, knob=args.knob, design=d))
-    code, doc, caught = generate_report(target, args.output, options, vectors=not args.no_vectors, design=d)
+    choice = choose(config, args.controller, knob=args.knob, design=design(config))
+    target = as_target(choice)
+    code, doc, caught = generate_report(
+        target, args.output, options, vectors=not args.no_vectors, designed=choice.designed
+    )
     for w in caught:
         if not issubclass(w.category, UnboundedOutputWarning):  # that one is in doc["warnings"]
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -159,11 +161,10 @@ def _run_tip_tilt(args, config, *, options) -> int:
 
     refuse_other_families(args)
     x = designed(config, paper=False)  # what [observer] method names: the two-axis DOB-LQR or the spectrum one
-    ctrl, certified, rho = x.controller, x.certified, x.spectral_radius
+    ctrl = x.controller
     target = target_of_tip_tilt(config, ctrl)
-    code, doc, _ = generate_report(
-        target, args.output, options, vectors=not args.no_vectors, certified=certified, rho=rho
-    )
+    code, doc, _ = generate_report(target, args.output, options, vectors=not args.no_vectors, designed=x)
+    margins = doc["margins"]
     for line in doc["warnings"]:
         print(f"lqrdob codegen: WARNING: {line}", file=sys.stderr)
     if args.json:
@@ -179,6 +180,14 @@ def _run_tip_tilt(args, config, *, options) -> int:
         f"delay = {ctrl.delay}, u_max = {float(ctrl.u_max):g} each axis; design sha256 {code.design_hash[:16]}"
     )
     print(
-        f"  sampled loop: spectral radius {rho:.6f} at every corner, " + ("certified" if certified else "NOT certified")
+        f"  sampled loop: spectral radius {doc['spectral_radius']:.6f} at the worst corner, "
+        + ("certified" if doc["certified"] else "NOT certified")
+        + (
+            f"; peak sigma_max(S) {margins['peak_sensitivity_db']:.2f} dB, delay margin "
+            f"{margins['delay_margin_samples']:.2f} samples (each input, the other closed), "
+            f"{margins['common_delay_margin_samples']:.2f} (both together)"
+            if margins["stable"]
+            else "; the nominal loop UNSTABLE"
+        )
     )
     return 0

@@ -68,9 +68,10 @@ class Designed:
 
     @property
     def spectral_radius(self) -> float:
-        """Of the sampled loop of the controller that runs (a mirror's: at its worst corner)."""
+        """Of the sampled loop of the controller that runs, at the worst corner its certificate checks
+        (one axis: of ``D2 F E1``; a mirror: of the coupling's uncertainty)."""
         if self.spectrum is not None:
-            return float(self.spectrum.tuned.spectral_radius)
+            return float(max(self.spectrum.certificate.spectral_radius.values()))
         return float(self.design.sampled.rho)
 
     def document(self) -> dict:

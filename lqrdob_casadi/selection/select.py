@@ -22,7 +22,7 @@ from ..tuning.knob_default import filter_noise, tune_for_margins
 from ..tuning.registry import build, family_of
 from ..tuning.rule import tune
 from .jitter import jitter_scenario
-from .runs import designed
+from .runs import Designed, designed
 
 __all__ = ["Choice", "choose"]
 
@@ -39,11 +39,14 @@ class Choice:
         ``""`` (the knob was given, or DOB-LQR as designed), ``"jitter"`` (tuned on the scenario's
         spectrum), ``"margins"`` (no spectrum: :mod:`lqrdob_casadi.tuning.knob_default`) or
         ``"spectrum"`` (the spectrum DOB-LQR of ``[observer] method = "spectrum"``, co-designed).
+    designed : Designed or None
+        What the config designs, when ``controller`` is what it runs (DOB-LQR without a knob).
     """
 
     config: Config
     controller: Controller
     tuned_by: str = ""
+    designed: Designed | None = None
 
     @property
     def name(self) -> str:
@@ -100,7 +103,7 @@ def choose(
         return Choice(config, build(fam, config, float(knob), K=d.K, L=d.L, noise_std=filter_noise(config, fam)))
     if fam is Family.DOB_LQR:  # what the config's [observer] method names, as every path runs it
         runs = designed(config, design=d)
-        return Choice(config, runs.controller, runs.tuned_by)
+        return Choice(config, runs.controller, runs.tuned_by, runs)
     try:
         scenario = jitter_scenario(config)
     except ScenarioError:

@@ -89,6 +89,9 @@ class TipTiltDesign:
     sampled : SampledLoopCertificate
     R_scale : (float, float)
         The factor on each axis's ``[lqr] R`` its own targets chose (1 without targets).
+    warnings : tuple of str
+        Certified but perhaps unfit, as :class:`~lqrdob_casadi.synthesis.pipeline.Design` has them:
+        the fitness rules are the one-axis loop's, so none yet.
     """
 
     config: TipTiltConfig
@@ -101,6 +104,7 @@ class TipTiltDesign:
     lyapunov: LyapunovCertificate
     sampled: SampledLoopCertificate
     R_scale: tuple[float, float] = (1.0, 1.0)
+    warnings: tuple[str, ...] = ()
 
     @property
     def plant(self):
