@@ -109,6 +109,11 @@ def test_lq_generate_of_lq_design_and_lqrdob_codegen_write_one_controller(path, 
     assert cli["design_sha256"] == header_hash(tmp_path / "cli")
     assert cli["controller"] == json.loads(code.to_json())["controller"] == d.spectrum.controller.family.label
     assert header_hash(tmp_path / "api") != paper_hash(d, tmp_path / "paper")
+    # The certificate of the spectrum controller that runs, on one axis as on a mirror (its own
+    # Lyapunov certificate's worst corner), from either path.
+    cert = d.spectrum.certificate
+    assert cli["certified"] is True and cert.holds
+    assert cli["spectral_radius"] == json.loads(code.to_json())["spectral_radius"] == max(cert.spectral_radius.values())
 
 
 @pytest.mark.parametrize("path", CONFIGS)
