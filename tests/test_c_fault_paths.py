@@ -202,7 +202,7 @@ def test_the_c_loop_ends_at_rest_at_the_reference_without_a_lasting_latch(famili
 SAFE = -0.1  # V: a safe output that is not 0, so the re-armed delay state must hold what the driver applies
 
 
-@pytest.mark.parametrize("family", ["spectrum", "spectrum-delay1"])
+@pytest.mark.parametrize("family", ["spectrum", "spectrum-delay1", "tracking"])
 def test_the_spectrum_step_rearms_bumplessly_its_applied_output_does_not_jump(families, family):
     """Latched at rest (1 s outage; u = the safe output, SAFE), with r where the mirror rests: the output
     that holds the plant there is the held SAFE, so a bumpless re-arm's outputs stay at it (with delay = 1
@@ -264,16 +264,28 @@ LATE = slice(-round(1.0 / TS), None)  # the last second, 5 s after the re-arm
 def test_the_tracking_schedule_stays_in_its_range_after_a_1_s_outage_and_rearm_and_the_residual_returns(
     tracking_lines,
 ):
-    """After the re-arm (a restart at rest) the schedule ``s[LQRDOB_S_X_SCHED]`` is a number within
-    +-line_drift at every sample, and the lines' residual (the position's scatter about the constant
-    DIST's offset) returns to the fault-free run's: the same lines, the same loop."""
+    """After the re-arm the schedule ``s[LQRDOB_S_X_SCHED]`` is a number within +-line_drift at every
+    sample, and the lines' residual returns to the fault-free run's: the same lines, the same loop.
+
+    The re-arm is bumpless (the schedule restarts at the nominal lines): the reference model starts
+    where the mirror was left and brings it back to ``r`` at its own pace (about 3 s on paper-jitter),
+    so the residual is the position's scatter about a quadratic through the last second (the slow
+    return removed, the lines' 3 Hz and up kept), in both runs alike."""
     target, runs = tracking_lines
     run, at = runs["outage-1s"], _sched_index(target)
     assert [code for _, code in run.rearms] == [0] and not run.latched()[-round(2.0 / TS) :].any()
     sched = run.s[run.rearms[0][0] :, at]
     assert np.all(np.abs(sched) <= target.controller.drift), (sched.min(), sched.max())  # never NaN, in range
-    free, back = (float(np.std(runs[name].x[LATE, 0])) for name in ("fault-free", "outage-1s"))
-    print(f"tracking: residual {back:.3g} rad rms after the re-arm, {free:.3g} fault-free")
+
+    def scatter(x):
+        t = np.arange(x.size) * TS
+        return float(np.std(x - np.polyval(np.polyfit(t, x, 2), t)))
+
+    free, back = (scatter(runs[name].x[LATE, 0]) for name in ("fault-free", "outage-1s"))
+    k = run.rearms[0][0]
+    u_max = float(np.max(np.abs(run.u[k : k + round(1.0 / TS)])))
+    print(f"tracking: residual {back:.3g} rad rms after the re-arm, {free:.3g} fault-free; |u| <= {u_max:.3g} V")
+    assert u_max < 0.5 * float(target.controller.u_max)  # bumpless: no slam to the limit (a restart at rest: 5 V)
     assert back <= 1.1 * free, (back, free)
 
 

@@ -32,8 +32,10 @@ def test_the_tracking_step_builds_strict_and_replays_its_vectors_to_1e_12(tracki
     lq.generate(tracking, tmp_path / "gen", real="double")
     header = (tmp_path / "gen" / "lqrdob.h").read_text()
     assert "controllers.tracking.TrackingDobLqr" in header and "LQRDOB_S_X_SCHED" in header
-    # No bumpless start for it yet: the header says what lqrdob_rearm does, and does not claim more.
-    assert "no bumpless start for it" in header and "lqrdob_rearm (a restart at rest)" in header
+    # The bumpless start (ccode/spectrum.tracking_rearm_map): the header says what lqrdob_rearm does,
+    # the estimator's restart among it (tests/test_c_fault_paths.py runs it).
+    assert "no bumpless start for it" not in header and "lqrdob_rearm (bumpless)" in header
+    assert "The frequency estimate restarts at the nominal lines" in header
     text = (tmp_path / "gen" / "lqrdob.c").read_text()
     for call in ("fabs(", "fmin(", "fmax(", "casadi_", "sqrt(", "atan"):
         assert call not in text, call  # no libm, no CasADi helper: selections and products

@@ -130,12 +130,17 @@ def _rearm(ctrl, lit) -> dict | None:
 
 
 def _rearm_map(target: Target, lit) -> dict | None:
-    """The spectrum step's bumpless start (:func:`.spectrum.rearm_map`) as sparse rows of literals."""
-    if not target.spectrum:
-        return None
-    from .spectrum import REARM_DOC, rearm_map
+    """The spectrum step's bumpless start (:func:`.spectrum.rearm_map`; a line-tracking step's,
+    :func:`.spectrum.tracking_rearm_map`) as sparse rows of literals."""
+    from ..controllers.tracking import TrackingDobLqr
+    from .spectrum import REARM_DOC, TRACKING_REARM_DOC, rearm_map, tracking_rearm_map
 
-    m = rearm_map(target.controller)
+    if isinstance(target.controller, TrackingDobLqr):
+        m, doc = tracking_rearm_map(target.controller), REARM_DOC + TRACKING_REARM_DOC
+    elif target.spectrum:
+        m, doc = rearm_map(target.controller), REARM_DOC
+    else:
+        return None
 
     def terms(row, var):
         return [(var, j, lit(float(v))) for j, v in enumerate(row) if v != 0.0]
@@ -147,7 +152,7 @@ def _rearm_map(target: Target, lit) -> dict | None:
     return {
         "s": rows,
         "g": [[lit(float(v)) for v in row] for row in m["g"]],
-        "doc": [ln.format(delayed) for ln in REARM_DOC],
+        "doc": [ln.format(delayed) for ln in doc],
     }
 
 

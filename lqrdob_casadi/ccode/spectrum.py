@@ -8,7 +8,8 @@ generator this module gives it what the paper's step has (issue 32, item 3), wit
   measured channels and the reference model belong to ``Ts`` and the plant and stay compiled in;
 - :func:`parametric_step`: the controller's own step (``SpectrumDobLqr._step``, the one law of the
   simulator and of both C builds) with those numbers fed as its input ``p``;
-- :func:`rearm_map`: the bumpless start ``s = R x + Q u_applied`` (see :func:`rearm_map`).
+- :func:`rearm_map`: the bumpless start ``s = R x + Q u_applied`` (see :func:`rearm_map`), and
+  :func:`tracking_rearm_map` the same for the step that tracks its lines.
 """
 
 from __future__ import annotations
@@ -18,7 +19,16 @@ import numpy as np
 
 from .._digits import controller_digits, exact_affine, nearest_float, rational, rational_gram, rational_solve
 
-__all__ = ["layout", "values", "parametric_step", "rearm_map", "REARM_DOC", "REARM_HORIZON_S"]
+__all__ = [
+    "layout",
+    "values",
+    "parametric_step",
+    "rearm_map",
+    "tracking_rearm_map",
+    "REARM_DOC",
+    "TRACKING_REARM_DOC",
+    "REARM_HORIZON_S",
+]
 
 # The horizon over which the re-armed filter state keeps pushing the plant as the held d does: on
 # jitter-spectrum.toml, 50 ms left the output within 1.2e-6 V of u_applied for the 50 ms after a
@@ -137,3 +147,36 @@ def rearm_map(c) -> dict:
     if c.delay:
         Q[na + nx :] = np.eye(nu)  # u_prev = ua
     return {"R": R, "Q": Q, "g": g, "H": H}
+
+
+TRACKING_REARM_DOC = (
+    "The frequency estimate restarts at the nominal lines (x_hat = 0, where the step is the spectrum",
+    "DOB-LQR at its nominal lines: xp, xr as above), the lag-one products and the last phasor at 0 and",
+    "each line phasor's average at the phasor of the started filter state, so the high-pass starts at 0;",
+    "the schedule finds the lines again as it does from rest (within about line_tracking_time).",
+)
+
+
+def tracking_rearm_map(c) -> dict:
+    """The bumpless start of a line-tracking step (:class:`~lqrdob_casadi.controllers.tracking.TrackingDobLqr`).
+
+    At the schedule's nominal point (``x_hat = 0``) the step is its nominal spectrum DOB-LQR, so the
+    observer and the reference model start as :func:`rearm_map` starts that one; the estimator starts
+    at rest: ``z_prev``, the lag-one products ``C1, D1, C2, D2`` and ``x_hat`` at 0, and each line's
+    phasor average ``m`` at the phasor ``c (eta', w eta)`` of the started filter state (at the nominal
+    frequency, as the step forms it at ``x_hat = 0``), so that what the high-pass passes starts at 0
+    rather than at the started deflection. Returns ``{"R", "Q", "g", "H"}`` as :func:`rearm_map`.
+    """
+    m = rearm_map(c.nominal)
+    nx, na, nu, L = c.nx, c.na, c.nu, c.n_lines
+    o = na + nx  # (xp, xr), then z_prev (2 L), C1, D1, C2, D2 (L each), x_hat, m (2 L)[, u_prev]
+    R, Q = np.zeros((c.ns, nx)), np.zeros((c.ns, nu))
+    R[:o], Q[:o] = m["R"][:o], m["Q"][:o]
+    at = o + 6 * L + 1
+    for k, (i0, f, gain) in enumerate(c.lines):
+        i, w = int(i0), 2 * np.pi * float(f)
+        for row, scale, state in ((at + 2 * k, float(gain), i + 1), (at + 2 * k + 1, float(gain) * w, i)):
+            R[row], Q[row] = scale * m["R"][state], scale * m["Q"][state]
+    if c.delay:
+        R[-nu:], Q[-nu:] = m["R"][o:], m["Q"][o:]  # u_prev = ua
+    return {"R": R, "Q": Q, "g": m["g"], "H": m["H"]}

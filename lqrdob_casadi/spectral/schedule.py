@@ -90,6 +90,12 @@ class ScheduleCertificate:
     def holds(self) -> bool:
         return all(c.holds for c in self.checks)
 
+    @property
+    def spectral_radius(self) -> dict:
+        """Corner -> the largest spectral radius of its frozen loops: what a
+        :class:`~lqrdob_casadi.synthesis.certify.LyapunovCertificate` gives by corner."""
+        return self.radius
+
     def with_slew(self, max_rate: float) -> ScheduleCertificate:
         """This certificate judged for a schedule slewing at most ``max_rate`` a sample (the stability
         checks kept, the slew checks made again): the rate does not change the frozen loops."""
