@@ -135,10 +135,11 @@ def _rearm_map(target: Target, lit) -> dict | None:
     from ..controllers.tracking import TrackingDobLqr
     from .spectrum import REARM_DOC, TRACKING_REARM_DOC, rearm_map, tracking_rearm_map
 
+    doc: tuple[str, ...] = REARM_DOC
     if isinstance(target.controller, TrackingDobLqr):
         m, doc = tracking_rearm_map(target.controller), REARM_DOC + TRACKING_REARM_DOC
     elif target.spectrum:
-        m, doc = rearm_map(target.controller), REARM_DOC
+        m = rearm_map(target.controller)
     else:
         return None
 
