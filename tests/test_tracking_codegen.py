@@ -15,6 +15,7 @@ from codegen_support import STRICT_C, compile_and_replay, run, tracking_config
 from test_pil import _pil
 
 import lqrdob_casadi as lq
+from lqrdob_casadi.errors import ConfigError
 
 from conftest import load_script
 
@@ -26,6 +27,13 @@ TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-objdump", "arm-none-eabi-nm", "qemu
 def tracking():
     """paper-jitter with the spectrum observer tracking its lines over +-3 %, as a user writes it."""
     return lq.design(tracking_config())
+
+
+def test_params_is_refused_naming_the_tracking_step(tracking, tmp_path):
+    # Its table has no run-time layout yet: refused before anything is written, the step named.
+    with pytest.raises(ConfigError, match=r"--params: the DOB-LQR \(spectrum, tracking\) step has no parameter"):
+        lq.generate(tracking, tmp_path / "gen", params=True)
+    assert not (tmp_path / "gen" / "lqrdob.c").exists()
 
 
 def test_the_tracking_step_builds_strict_and_replays_its_vectors_to_1e_12(tracking, tmp_path):

@@ -133,8 +133,8 @@ class Target:
             )
         if parametric and not self.parametric:
             raise ConfigError(
-                f"--params: the {self.family} step has no parameter layout (only DOB-LQR's gains, the paper's "
-                "or the spectrum one's, can be retuned at run time); generate it with its gains baked in"
+                f"--params: the {self.controller.name} step has no parameter layout (only DOB-LQR's gains, the "
+                "paper's or the fixed spectrum one's, can be retuned at run time); generate it with its gains baked in"
             )
         if parametric and self.spectrum:
             from .spectrum import parametric_step
