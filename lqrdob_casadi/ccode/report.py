@@ -22,7 +22,8 @@ def _margins(target) -> dict:
     """The generated controller's sampled loop as ``lqrdob analyze`` reports it: whether it is stable,
     peak ``|S|`` (with several inputs ``sigma_max(S)`` over the input directions), the delay margin
     (with several, the least over the inputs, each broken with the others closed) and the delay margin
-    with every input delayed together (one input: the same number). None where the loop is unstable."""
+    with every input delayed together (one input: the same number). A mirror's figures are None where
+    its loop is unstable (one axis: ``loop_margins``' numbers, with ``stable`` false)."""
     ctrl = target.controller
     if ctrl.nu == 1:
         from ..loop.margins import loop_margins

@@ -20,6 +20,7 @@ __all__ = [
     "add_config_arguments",
     "load_config",
     "on_track",
+    "lines_of",
     "check_memory",
     "check_output_dir",
     "check_output_file",
@@ -84,6 +85,12 @@ def parse_lines(text: str) -> tuple[float, ...]:
     if not out or not all(0 < f < math.inf for f in out):
         raise ConfigError(f"--lines must be positive frequencies in Hz; got {text!r}")
     return out
+
+
+def lines_of(args) -> tuple[float, ...]:
+    """``--lines``, else :data:`DEFAULT_LINES_HZ` (the API's default too)."""
+    text = getattr(args, "lines", None)
+    return parse_lines(text) if text else DEFAULT_LINES_HZ
 
 
 def check_lines(lines_hz, Ts: float) -> None:

@@ -17,10 +17,10 @@ from ._common import (
     add_controller_arguments,
     check_lines,
     check_output_dir,
+    lines_of,
     load_config,
     on_track,
 )
-from ._common import parse_lines as _lines
 
 __all__ = ["DEFAULT_LINES_HZ", "add_arguments", "run"]
 
@@ -168,7 +168,7 @@ def run(args) -> int:
     if args.csv:
         check_output_dir(args.csv, "--csv")
     config = load_config(args)
-    check_lines(_lines(args.lines) if args.lines else DEFAULT_LINES_HZ, config.loop.Ts)
+    check_lines(lines_of(args), config.loop.Ts)
     return on_track(args, config, _run_axis, _run_mirror)
 
 
@@ -187,7 +187,7 @@ def _run_axis(args, config) -> int:
     from ..selection.select import choose
     from ..synthesis.pipeline import design
 
-    lines_hz = _lines(args.lines) if args.lines else DEFAULT_LINES_HZ
+    lines_hz = lines_of(args)
     d = design(config)
     target = choose(config, args.controller, knob=args.knob, design=d)
     a, s = analysis_report(config, d, target, lines_hz)

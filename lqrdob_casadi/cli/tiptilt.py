@@ -98,8 +98,9 @@ def analysis_text(a) -> list[str]:
 def _analyze(args, cfg, d) -> int:
     from ..analysis.documents import analysis_document
     from ..analysis.tiptilt import analyze_tip_tilt, contract
+    from ._common import lines_of
 
-    lines_hz = _lines_of(args, cfg)
+    lines_hz = lines_of(args)
     a = analyze_tip_tilt(cfg.plant, d.controller, scenario=cfg.scenario, lines_hz=lines_hz)
     out = analysis_document(cfg, a)
     text = analysis_text(a)
@@ -151,13 +152,6 @@ def _compared(cfg, d) -> dict:
     tip, tilt = choose(cfg.tip), choose(cfg.tilt)
     name = "two one-axis DOB-LQRs" + (" (spectrum)" if tip.tuned_by == "spectrum" else "")
     return {"two_axis": d.controller, "pair": AxisPair.of(tip.controller, tilt.controller, name=name)}
-
-
-def _lines_of(args, cfg) -> tuple[float, ...]:
-    """``--lines``, else the one-axis ``analyze``'s default lines (the API's too)."""
-    from ._common import DEFAULT_LINES_HZ, parse_lines
-
-    return parse_lines(args.lines) if getattr(args, "lines", None) else DEFAULT_LINES_HZ
 
 
 def _simulate(args, cfg, d) -> int:

@@ -175,11 +175,11 @@ def batch_measures(job, plants: list[Axis], draws: list[dict]) -> list[dict]:
         else:  # finite states, a signal overflowed: measured alone, as the per-plant path does
             out[i] = measures(job, _result(job, plant, sc, t, y, F_gain, delay, substeps))
     if kept:
-        st = {k: a[: len(kept)] for k, a in stack.items() if k in sig}
-        if shared:  # a reference no plant enters: one row, read by every run (its bits are each run's own)
-            st |= {k: np.broadcast_to(a, st["z"].shape) for k, a in ref.items()}
+        shape = (len(kept), t.size)
+        # A reference no plant enters: one row, read by every run (its bits are each run's own).
+        st = {k: np.broadcast_to(ref[k], shape) if shared and k in ref else a[: len(kept)] for k, a in stack.items()}
         z_final = commanded_final_position(cfg.axis, cfg.ref, cfg.scenario)
-        m = performance_rows(t, d=np.broadcast_to(d, st["z"].shape), **st, z_final=z_final)
+        m = performance_rows(t, d=np.broadcast_to(d, shape), **st, z_final=z_final)
         for j, i in enumerate(kept):
             out[i] = {k: float(m[k][j]) for k in METRICS if k != "diverged_at"} | {"diverged_at": math.nan}
     return [r for r in out if r is not None]
