@@ -107,9 +107,26 @@ def families():
     makers["spectrum"] = designed(lambda: load("docs/examples/jitter-spectrum.toml"))
     makers["spectrum-delay1"] = designed(spectrum_delay1)
     makers["tracking"] = designed(tracking_config)
+    makers["tracking-delay1"] = designed(tracking_delay1)
     for name, path in TWO_AXIS.items():
         makers[name] = functools.partial(two_axis_target, path)
     return _Targets(makers)
+
+
+def tracking_delay1():
+    """The tracking DOB-LQR's config with ``[loop] delay = 1``, as a user writes it: its re-arm starts
+    ``u_prev`` too."""
+    import tomllib
+
+    from codegen_support import _BANDWIDTH_OBSERVER
+
+    from lqrdob_casadi.model.config import parse, preset_text
+
+    tracking = 'method = "spectrum"\nline_tracking = true\nline_drift = 0.03'
+    text = preset_text("paper-jitter").replace(_BANDWIDTH_OBSERVER, tracking)
+    cfg = parse(tomllib.loads(text.replace("u_max = 5.0 ", "u_max = 5.0\ndelay = 1 ", 1)), name="tracking-delay1")
+    assert cfg.loop.delay == 1 and cfg.observer.line_tracking
+    return cfg
 
 
 def spectrum_delay1():
@@ -202,7 +219,7 @@ def test_the_c_loop_ends_at_rest_at_the_reference_without_a_lasting_latch(famili
 SAFE = -0.1  # V: a safe output that is not 0, so the re-armed delay state must hold what the driver applies
 
 
-@pytest.mark.parametrize("family", ["spectrum", "spectrum-delay1", "tracking"])
+@pytest.mark.parametrize("family", ["spectrum", "spectrum-delay1", "tracking", "tracking-delay1"])
 def test_the_spectrum_step_rearms_bumplessly_its_applied_output_does_not_jump(families, family):
     """Latched at rest (1 s outage; u = the safe output, SAFE), with r where the mirror rests: the output
     that holds the plant there is the held SAFE, so a bumpless re-arm's outputs stay at it (with delay = 1
